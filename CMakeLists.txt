@@ -1,0 +1,56 @@
+cmake_minimum_required(VERSION 3.25)
+# C is enabled because PCL's config pulls VTK, which looks for MPI::MPI_C.
+project(seereach VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(SEEREACH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(SEEREACH_BUILD_TESTS "Build the tests" ON)
+option(SEEREACH_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+  set(CMAKE_C_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(SEEREACH_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+find_package(Threads REQUIRED)
+
+# Version string compiled into the binary (also part of cache keys later).
+set(SEEREACH_VERSION_STRING "${PROJECT_VERSION}")
+
+include(cmake/EmbedSchemas.cmake)
+
+add_subdirectory(core)
+add_subdirectory(reconstruction)
+add_subdirectory(labeling)
+add_subdirectory(sim)
+add_subdirectory(pipeline)
+
+if(SEEREACH_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()
+if(SEEREACH_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+endif()

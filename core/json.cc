@@ -1,0 +1,247 @@
+#include "core/json.h"
+
+#include <cmath>
+#include <map>
+#include <memory>
+#include <mutex>
+
+#include <valijson/adapters/nlohmann_json_adapter.hpp>
+#include <valijson/schema.hpp>
+#include <valijson/schema_parser.hpp>
+#include <valijson/validation_results.hpp>
+#include <valijson/validator.hpp>
+
+#include "core/atomic_file.h"
+
+namespace seereach {
+namespace internal {
+const std::map<std::string, std::string>& EmbeddedSchemas();
+}
+
+namespace {
+
+constexpr const char* kNonFiniteMarker = "__seereach_non_finite_number__";
+
+// Python's json module and others write NaN / Infinity, which JSON forbids.
+// Replace those bare tokens (outside strings) by a marker string so the
+// error can name the field instead of a byte offset.
+std::string MarkNonFiniteTokens(const std::string& text, bool* found) {
+  std::string out;
+  out.reserve(text.size());
+  bool in_string = false;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      out += c;
+      if (c == '\\' && i + 1 < text.size()) out += text[++i];
+      else if (c == '"') in_string = false;
+      continue;
+    }
+    if (c == '"') {
+      in_string = true;
+      out += c;
+      continue;
+    }
+    for (const char* token : {"-Infinity", "Infinity", "NaN"}) {
+      const size_t n = std::char_traits<char>::length(token);
+      if (text.compare(i, n, token) == 0) {
+        out += std::string("\"") + kNonFiniteMarker + "\"";
+        i += n - 1;
+        *found = true;
+        goto next;
+      }
+    }
+    out += c;
+  next:;
+  }
+  return out;
+}
+
+void CollectMarkers(const Json& json, const std::string& pointer, std::vector<std::string>* out) {
+  if (json.is_string() && json.get<std::string>() == kNonFiniteMarker) {
+    out->push_back(pointer.empty() ? "/" : pointer);
+  } else if (json.is_array()) {
+    for (size_t i = 0; i < json.size(); ++i) CollectMarkers(json[i], pointer + "/" + std::to_string(i), out);
+  } else if (json.is_object()) {
+    for (auto it = json.begin(); it != json.end(); ++it) {
+      CollectMarkers(it.value(), pointer + "/" + JsonPointerToken(it.key()), out);
+    }
+  }
+}
+
+}  // namespace
+
+Json ParseJson(const std::string& text, const std::string& file) {
+  try {
+    return Json::parse(text);
+  } catch (const Json::parse_error& e) {
+    bool found = false;
+    const std::string marked = MarkNonFiniteTokens(text, &found);
+    if (found) {
+      Json lenient = Json::parse(marked, nullptr, /*allow_exceptions=*/false);
+      if (!lenient.is_discarded()) {
+        std::vector<std::string> pointers;
+        CollectMarkers(lenient, "", &pointers);
+        std::vector<Issue> issues;
+        for (const std::string& p : pointers) {
+          issues.push_back(Issue{file, "", p, "NaN or Infinity is not a valid JSON number (non-finite value)"});
+        }
+        throw InputError(std::move(issues));
+      }
+    }
+    // nlohmann's message includes line/column; strip its "[json.exception...]" prefix.
+    std::string what = e.what();
+    const auto pos = what.find("] ");
+    if (pos != std::string::npos) what = what.substr(pos + 2);
+    if (text.empty()) what = "file is empty";
+    throw InputError(Issue{file, "", "", "invalid JSON: " + what});
+  }
+}
+
+Json ReadJsonFile(const std::filesystem::path& path) {
+  return ParseJson(ReadFileBytes(path), path.string());
+}
+
+std::string DumpJson(const Json& json) {
+  return json.dump(2, ' ', false, Json::error_handler_t::strict) + "\n";
+}
+
+void WriteJsonFile(const std::filesystem::path& path, const Json& json) {
+  AtomicWriteFile(path, DumpJson(json));
+}
+
+void WriteJsonFile(const std::filesystem::path& path, const OrderedJson& json) {
+  AtomicWriteFile(path, json.dump(2, ' ', false, OrderedJson::error_handler_t::strict) + "\n");
+}
+
+namespace {
+
+class SchemaCache {
+ public:
+  const valijson::Schema& Get(const std::string& name) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = schemas_.find(name);
+    if (it != schemas_.end()) return *it->second;
+    const Json doc = Json::parse(EmbeddedSchemaText(name));
+    auto schema = std::make_unique<valijson::Schema>();
+    valijson::SchemaParser parser;
+    valijson::adapters::NlohmannJsonAdapter adapter(doc);
+    // Schemas reference each other by file name ("camera.schema.json#/...").
+    parser.populateSchema(
+        adapter, *schema,
+        [this](const std::string& uri) -> const Json* {
+          const std::string file = uri.substr(uri.find_last_of('/') + 1);
+          auto doc = std::make_unique<Json>(Json::parse(EmbeddedSchemaText(file)));
+          const Json* raw = doc.get();
+          fetched_.push_back(std::move(doc));
+          return raw;
+        },
+        [](const Json*) {});
+    auto& ref = *schema;
+    schemas_.emplace(name, std::move(schema));
+    return ref;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::map<std::string, std::unique_ptr<valijson::Schema>> schemas_;
+  std::vector<std::unique_ptr<Json>> fetched_;
+};
+
+SchemaCache& Cache() {
+  static SchemaCache cache;
+  return cache;
+}
+
+// valijson reports context as ["<root>", "[views]", "[0]", ...]; turn it into
+// an RFC 6901 pointer.
+std::string ContextToPointer(const std::vector<std::string>& context) {
+  std::string out;
+  for (const std::string& part : context) {
+    if (part == "<root>") continue;
+    std::string token = part;
+    if (token.size() >= 2 && token.front() == '[' && token.back() == ']') {
+      token = token.substr(1, token.size() - 2);
+      if (token.size() >= 2 && token.front() == '"' && token.back() == '"') {
+        token = token.substr(1, token.size() - 2);
+      }
+    }
+    out += "/" + JsonPointerToken(token);
+  }
+  return out.empty() ? "/" : out;
+}
+
+void CollectNonFinite(const Json& json, const std::string& pointer, std::vector<std::string>* out) {
+  if (json.is_number_float()) {
+    if (!std::isfinite(json.get<double>())) out->push_back(pointer.empty() ? "/" : pointer);
+  } else if (json.is_array()) {
+    for (size_t i = 0; i < json.size(); ++i) {
+      CollectNonFinite(json[i], pointer + "/" + std::to_string(i), out);
+    }
+  } else if (json.is_object()) {
+    for (auto it = json.begin(); it != json.end(); ++it) {
+      CollectNonFinite(it.value(), pointer + "/" + JsonPointerToken(it.key()), out);
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<std::string> EmbeddedSchemaNames() {
+  std::vector<std::string> names;
+  for (const auto& [name, text] : internal::EmbeddedSchemas()) names.push_back(name);
+  return names;
+}
+
+const std::string& EmbeddedSchemaText(const std::string& schema_name) {
+  const auto& schemas = internal::EmbeddedSchemas();
+  auto it = schemas.find(schema_name);
+  SEEREACH_CHECK(it != schemas.end(), "unknown embedded schema " + schema_name);
+  return it->second;
+}
+
+std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schema_name,
+                                      const std::string& file) {
+  const valijson::Schema& schema = Cache().Get(schema_name);
+  valijson::Validator validator(valijson::Validator::kStrongTypes);
+  valijson::ValidationResults results;
+  valijson::adapters::NlohmannJsonAdapter target(json);
+  std::vector<Issue> issues;
+  if (validator.validate(schema, target, &results)) return issues;
+  // valijson reports a failing leaf and then every enclosing constraint that
+  // failed because of it; keep the deepest error per pointer, first seen wins.
+  valijson::ValidationResults::Error error;
+  std::map<std::string, std::string> by_pointer;
+  std::vector<std::string> order;
+  while (results.popError(error)) {
+    const std::string pointer = ContextToPointer(error.context);
+    if (by_pointer.emplace(pointer, error.description).second) order.push_back(pointer);
+  }
+  for (const std::string& pointer : order) {
+    // Skip a parent whose failure is explained by a more specific child.
+    bool has_child = false;
+    for (const std::string& other : order) {
+      if (other.size() > pointer.size() && other.compare(0, pointer.size(), pointer) == 0 &&
+          (pointer == "/" || other[pointer.size()] == '/')) {
+        has_child = true;
+        break;
+      }
+    }
+    if (has_child) continue;
+    issues.push_back(Issue{file, "", pointer, "schema " + schema_name + ": " + by_pointer[pointer]});
+  }
+  return issues;
+}
+
+void RequireJsonSchema(const Json& json, const std::string& schema_name, const std::string& file) {
+  std::vector<Issue> issues = ValidateJsonSchema(json, schema_name, file);
+  if (!issues.empty()) throw InputError(std::move(issues));
+}
+
+std::vector<std::string> FindNonFiniteNumbers(const Json& json) {
+  std::vector<std::string> out;
+  CollectNonFinite(json, "", &out);
+  return out;
+}
+
+}  // namespace seereach

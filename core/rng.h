@@ -1,0 +1,37 @@
+#pragma once
+// Seeded random numbers that give the same sequence on every platform and
+// standard library. std::normal_distribution and friends are
+// implementation-defined, so seereach draws through its own transforms.
+//
+// Streams: Rng(seed, stream) gives an independent sequence per item (view,
+// bunch, sample block), so results do not depend on thread scheduling.
+
+#include <cstdint>
+
+namespace seereach {
+
+class Rng {
+ public:
+  explicit Rng(uint64_t seed, uint64_t stream = 0);
+
+  uint64_t NextU64();
+  // Uniform in [0, 1).
+  double Uniform();
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  // Uniform integer in [0, n).
+  uint64_t UniformInt(uint64_t n);
+  // Standard normal (Marsaglia polar method, deterministic).
+  double Normal();
+  double Normal(double mean, double sigma) { return mean + sigma * Normal(); }
+  bool Bernoulli(double p) { return Uniform() < p; }
+
+ private:
+  uint64_t state_[4];
+  bool has_spare_ = false;
+  double spare_ = 0.0;
+};
+
+// Mixes a seed and any number of ids into a new seed (SplitMix64 finaliser).
+uint64_t MixSeed(uint64_t seed, uint64_t id);
+
+}  // namespace seereach

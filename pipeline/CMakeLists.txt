@@ -1,0 +1,9 @@
+add_library(seereach_pipeline
+  cli.cc
+  command_validate.cc
+  command_info.cc)
+target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction CLI11::CLI11)
+
+add_executable(seereach main.cc)
+target_link_libraries(seereach PRIVATE seereach_pipeline)
+set_target_properties(seereach PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

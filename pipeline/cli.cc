@@ -1,0 +1,121 @@
+#include "pipeline/cli.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <iostream>
+#include <thread>
+
+#include "core/log.h"
+#include "pipeline/commands.h"
+
+namespace seereach::cli {
+
+int ResolveThreads(int threads) {
+  if (threads > 0) return threads;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+void AddGlobalOptions(CLI::App* app, GlobalOptions* globals, bool with_seed) {
+  app->add_option("--log-level", globals->log_level, "trace, debug, info, warn, error or off")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
+  app->add_option("--threads", globals->threads, "worker threads (0 = all cores)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  if (with_seed) {
+    app->add_option("--seed", globals->seed, "random seed; same inputs and seed give identical outputs")
+        ->capture_default_str();
+  }
+}
+
+void PrintIssues(const std::vector<Issue>& issues) {
+  for (const Issue& issue : issues) std::fprintf(stderr, "error: %s\n", issue.ToString().c_str());
+}
+
+namespace {
+
+void PrintCommandList(const CLI::App& app) {
+  std::printf("seereach %s — sign-aware vineyard harvesting toolkit\n\n", SEEREACH_VERSION);
+  std::printf("usage: seereach <command> [options]\n       seereach help <command>\n\ncommands:\n");
+  for (const CLI::App* sub : app.get_subcommands({})) {
+    std::printf("  %-12s %s\n", sub->get_name().c_str(), sub->get_description().c_str());
+  }
+  std::printf("\nexit codes: 0 success, 1 error (nothing written), 2 usage error,\n"
+              "            3 finished but some items were rejected (see the rejects file)\n");
+}
+
+}  // namespace
+
+int Main(int argc, char** argv) {
+  InitLogging();
+  CLI::App app{"seereach: sign-aware vineyard harvesting toolkit", "seereach"};
+  app.require_subcommand(0, 1);
+  app.set_version_flag("--version", std::string("seereach ") + SEEREACH_VERSION);
+  GlobalOptions globals;
+  RunFunction run;
+  std::vector<std::pair<CLI::App*, RunFunction>> commands;
+  for (CommandSetup setup : kCommands) {
+    RunFunction command_run;
+    setup(app, &globals, &command_run);
+    commands.emplace_back(app.get_subcommands({}).back(), std::move(command_run));
+  }
+  std::string help_topic;
+  CLI::App* help = app.add_subcommand("help", "show the commands, or the options of one command");
+  help->add_option("command", help_topic, "command to describe");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    // `seereach --help` and `seereach <cmd> --help`
+    CLI::App* chosen = nullptr;
+    for (auto& [sub, fn] : commands) if (sub->parsed()) chosen = sub;
+    if (chosen) std::cout << chosen->help();
+    else PrintCommandList(app);
+    return 0;
+  } catch (const CLI::CallForVersion&) {
+    std::printf("seereach %s\n", SEEREACH_VERSION);
+    return 0;
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "usage error: %s\n", e.what());
+    std::fprintf(stderr, "run 'seereach help' for the commands, 'seereach help <command>' for options\n");
+    return static_cast<int>(ExitCode::kUsage);
+  }
+
+  if (help->parsed() || app.get_subcommands().empty()) {
+    if (help_topic.empty()) {
+      PrintCommandList(app);
+      return app.get_subcommands().empty() && !help->parsed() ? static_cast<int>(ExitCode::kUsage) : 0;
+    }
+    for (auto& [sub, fn] : commands) {
+      if (sub->get_name() == help_topic) {
+        std::cout << sub->help();
+        return 0;
+      }
+    }
+    std::fprintf(stderr, "usage error: unknown command '%s'\n", help_topic.c_str());
+    return static_cast<int>(ExitCode::kUsage);
+  }
+
+  for (auto& [sub, fn] : commands) {
+    if (!sub->parsed()) continue;
+    if (!SetLogLevel(globals.log_level)) {
+      std::fprintf(stderr, "usage error: unknown log level '%s'\n", globals.log_level.c_str());
+      return static_cast<int>(ExitCode::kUsage);
+    }
+    try {
+      return static_cast<int>(fn());
+    } catch (const InputError& e) {
+      PrintIssues(e.issues());
+      return static_cast<int>(ExitCode::kError);
+    } catch (const UsageError& e) {
+      std::fprintf(stderr, "usage error: %s\n", e.what());
+      return static_cast<int>(ExitCode::kUsage);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "error: %s\n", e.what());
+      return static_cast<int>(ExitCode::kError);
+    }
+  }
+  return static_cast<int>(ExitCode::kUsage);
+}
+
+}  // namespace seereach::cli

@@ -1,0 +1,17 @@
+#pragma once
+// The list of subcommands. One setup function per command file.
+
+#include "pipeline/cli.h"
+
+namespace seereach::cli {
+
+void SetupValidateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupInfoCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+
+// In the order `seereach help` lists them.
+inline constexpr CommandSetup kCommands[] = {
+    SetupValidateCommand,
+    SetupInfoCommand,
+};
+
+}  // namespace seereach::cli

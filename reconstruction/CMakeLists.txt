@@ -1,0 +1,3 @@
+add_library(seereach_reconstruction
+  camera_model.cc)
+target_link_libraries(seereach_reconstruction PUBLIC seereach_core)

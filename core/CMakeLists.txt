@@ -8,10 +8,11 @@ add_library(seereach_core
   session.cc
   session_validate.cc
   session_info.cc
+  image_io.cc
 )
 seereach_embed_schemas(seereach_core)
 target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt Threads::Threads
-  PRIVATE ${OpenCV_LIBS})
+         ${OpenCV_LIBS})
 target_compile_definitions(seereach_core PUBLIC SEEREACH_VERSION="${SEEREACH_VERSION_STRING}")

@@ -1,0 +1,33 @@
+# Front door for the README's quick start. Every target installs missing
+# Debian packages first (scripts/install-deps), so both quick-start
+# commands work on a fresh Debian 12 machine as root.
+
+BUILD_DIR ?= build
+ASAN_BUILD_DIR ?= build-asan
+JOBS ?= $(shell nproc)
+
+.PHONY: all deps build demo test test-sanitize bench clean
+
+all: build
+
+deps:
+	@scripts/install-deps
+
+build: deps
+	@scripts/build $(BUILD_DIR)
+
+demo: build
+	@scripts/demo $(BUILD_DIR)
+
+test: build
+	@scripts/test $(BUILD_DIR)
+
+test-sanitize: deps
+	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=ON -DSEEREACH_BUILD_BENCHMARKS=OFF
+	@scripts/test $(ASAN_BUILD_DIR)
+
+bench: build
+	@scripts/bench $(BUILD_DIR)
+
+clean:
+	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) out

@@ -1,0 +1,1 @@
+seereach_add_test(schema_examples_test SOURCES schema_examples_test.cc LIBS seereach_core)

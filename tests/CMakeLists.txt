@@ -15,5 +15,6 @@ function(seereach_add_test name)
 endfunction()
 
 add_subdirectory(support)
+add_subdirectory(labeling)
 
 add_subdirectory(schemas)

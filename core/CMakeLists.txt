@@ -9,6 +9,8 @@ add_library(seereach_core
   session_validate.cc
   session_info.cc
   image_io.cc
+  colmap_io.cc
+  coco_io.cc
 )
 seereach_embed_schemas(seereach_core)
 target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -7,11 +7,15 @@ namespace seereach::cli {
 
 void SetupValidateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupInfoCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
     SetupValidateCommand,
     SetupInfoCommand,
+    SetupImportCommand,
+    SetupExportCommand,
 };
 
 }  // namespace seereach::cli

@@ -18,3 +18,5 @@ add_subdirectory(support)
 add_subdirectory(labeling)
 
 add_subdirectory(schemas)
+add_subdirectory(core)
+add_subdirectory(pipeline)

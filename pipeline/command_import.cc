@@ -1,0 +1,99 @@
+// `seereach import colmap ...` and `seereach import coco ...`: bring what
+// labs already have (COLMAP text models, CVAT / Label Studio COCO keypoints)
+// into a session. The work is in core/colmap_io.h and core/coco_io.h.
+
+#include <cstdio>
+#include <memory>
+
+#include "core/coco_io.h"
+#include "core/colmap_io.h"
+#include "core/log.h"
+#include "pipeline/commands.h"
+
+namespace seereach::cli {
+namespace {
+
+struct ImportColmapCommandOptions {
+  std::string model, images, out, session_id;
+  bool overwrite = false;
+  double sigma_rot_deg = 0, sigma_trans_mm = 0;
+};
+
+struct ImportCocoCommandOptions {
+  std::string annotations, session;
+  std::string pixel_origin = "corner";
+  std::vector<std::string> category_map;
+};
+
+}  // namespace
+
+void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP text model, or COCO keypoint annotations");
+  sub->require_subcommand(1);
+
+  auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
+  CLI::App* colmap = sub->add_subcommand(
+      "colmap", "create a session from a COLMAP text model (cameras.txt, images.txt) and its images");
+  colmap->add_option("--model", colmap_opts->model, "COLMAP text model directory")->required();
+  colmap->add_option("--images", colmap_opts->images,
+                     "directory the image NAMEs of images.txt are relative to")->required();
+  colmap->add_option("--out", colmap_opts->out, "new session directory (created atomically)")->required();
+  colmap->add_flag("--overwrite", colmap_opts->overwrite, "replace --out if it exists");
+  colmap->add_option("--session-id", colmap_opts->session_id, "session id (default: the name of --out)");
+  CLI::Option* rot = colmap->add_option("--pose-sigma-rot-deg", colmap_opts->sigma_rot_deg,
+                                        "pose covariance: rotation sigma per axis, degrees");
+  CLI::Option* trans = colmap->add_option("--pose-sigma-trans-mm", colmap_opts->sigma_trans_mm,
+                                          "pose covariance: camera centre sigma per axis, mm");
+  AddGlobalOptions(colmap, globals, /*with_seed=*/false);
+
+  auto coco_opts = std::make_shared<ImportCocoCommandOptions>();
+  CLI::App* coco = sub->add_subcommand(
+      "coco", "add COCO keypoint annotations (CVAT, Label Studio) to a session");
+  coco->add_option("--annotations", coco_opts->annotations, "COCO keypoint JSON file")->required();
+  coco->add_option("--session", coco_opts->session, "session directory to annotate")->required();
+  coco->add_option("--pixel-origin", coco_opts->pixel_origin,
+                   "corner: image spans [0, W] (CVAT, Label Studio); centre: pixel centres at "
+                   "integers (seereach files)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"corner", "centre", "center"}));
+  coco->add_option("--category-map", coco_opts->category_map,
+                   "NAME=bunch|leaf|ignore for categories not named bunch or leaf (repeatable)");
+  AddGlobalOptions(coco, globals, /*with_seed=*/false);
+
+  // The CLI prints the help of the top-level command; show both forms there.
+  sub->footer([colmap, coco]() { return "\n" + colmap->help() + "\n" + coco->help(); });
+
+  *run = [colmap, colmap_opts, rot, trans, coco, coco_opts]() {
+    if (colmap->parsed()) {
+      ColmapImportOptions options;
+      options.model_dir = colmap_opts->model;
+      options.images_dir = colmap_opts->images;
+      options.output_dir = colmap_opts->out;
+      options.overwrite = colmap_opts->overwrite;
+      options.session_id = colmap_opts->session_id;
+      if (rot->count()) options.pose_sigma_rotation_deg = colmap_opts->sigma_rot_deg;
+      if (trans->count()) options.pose_sigma_translation_mm = colmap_opts->sigma_trans_mm;
+      const ColmapImportSummary summary = ImportColmapModel(options);
+      std::printf("%s: %s\n", colmap_opts->out.c_str(), summary.ToString().c_str());
+      return ExitCode::kSuccess;
+    }
+    CocoImportOptions options;
+    options.annotations_file = coco_opts->annotations;
+    options.session_dir = coco_opts->session;
+    options.pixel_origin =
+        coco_opts->pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
+    for (const std::string& entry : coco_opts->category_map) {
+      const size_t eq = entry.find('=');
+      if (eq == std::string::npos || eq == 0) {
+        throw UsageError("--category-map " + entry + ": expected NAME=bunch|leaf|ignore");
+      }
+      options.category_map[entry.substr(0, eq)] = entry.substr(eq + 1);
+    }
+    const CocoImportSummary summary = ImportCocoAnnotations(options);
+    for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
+    std::printf("%s: %s\n", coco_opts->session.c_str(), summary.ToString().c_str());
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

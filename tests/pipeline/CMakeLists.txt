@@ -1,0 +1,3 @@
+# Tests of pipeline/ (one seereach_add_test block per test binary).
+
+seereach_add_test(import_export_cli_test SOURCES import_export_cli_test.cc LIBS seereach_reconstruction)

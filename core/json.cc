@@ -1,5 +1,6 @@
 #include "core/json.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -171,6 +172,18 @@ std::string ContextToPointer(const std::vector<std::string>& context) {
   return out.empty() ? "/" : out;
 }
 
+// valijson reports an unknown key on its object; point at the key itself.
+std::string UnknownKeyPointer(const std::string& pointer, const std::string& message) {
+  static const std::string kUnknownKey =
+      "could not be validated using 'properties' or 'additionalProperties' constraints: '";
+  const size_t at = message.find(kUnknownKey);
+  if (at == std::string::npos) return pointer;
+  const size_t begin = at + kUnknownKey.size();
+  const size_t end = message.find('\'', begin);
+  if (end == std::string::npos) return pointer;
+  return (pointer == "/" ? "" : pointer) + "/" + JsonPointerToken(message.substr(begin, end - begin));
+}
+
 void CollectNonFinite(const Json& json, const std::string& pointer, std::vector<std::string>* out) {
   if (json.is_number_float()) {
     if (!std::isfinite(json.get<double>())) out->push_back(pointer.empty() ? "/" : pointer);
@@ -209,26 +222,46 @@ std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schem
   std::vector<Issue> issues;
   if (validator.validate(schema, target, &results)) return issues;
   // valijson reports a failing leaf and then every enclosing constraint that
-  // failed because of it; keep the deepest error per pointer, first seen wins.
+  // failed because of it; keep the errors of the deepest pointers. One
+  // pointer can fail several constraints (two missing required keys), so
+  // every distinct message of a pointer is kept, in the order seen.
   valijson::ValidationResults::Error error;
-  std::map<std::string, std::string> by_pointer;
+  std::map<std::string, std::vector<std::string>> by_pointer;
   std::vector<std::string> order;
   while (results.popError(error)) {
     const std::string pointer = ContextToPointer(error.context);
-    if (by_pointer.emplace(pointer, error.description).second) order.push_back(pointer);
+    auto [it, inserted] = by_pointer.try_emplace(pointer);
+    if (inserted) order.push_back(pointer);
+    if (std::find(it->second.begin(), it->second.end(), error.description) == it->second.end()) {
+      it->second.push_back(error.description);
+    }
   }
-  for (const std::string& pointer : order) {
-    // Skip a parent whose failure is explained by a more specific child.
-    bool has_child = false;
+  // True when another reported pointer lies below `pointer`.
+  auto has_child = [&order](const std::string& pointer) {
     for (const std::string& other : order) {
       if (other.size() > pointer.size() && other.compare(0, pointer.size(), pointer) == 0 &&
           (pointer == "/" || other[pointer.size()] == '/')) {
-        has_child = true;
-        break;
+        return true;
       }
     }
-    if (has_child) continue;
-    issues.push_back(Issue{file, "", pointer, "schema " + schema_name + ": " + by_pointer[pointer]});
+    return false;
+  };
+  for (const std::string& pointer : order) {
+    // valijson's "Failed to validate ..." lines restate a more specific
+    // message of the same pointer (if-then-else); keep them only when alone.
+    const std::vector<std::string>& messages = by_pointer[pointer];
+    const bool has_specific = std::any_of(messages.begin(), messages.end(), [](const std::string& m) {
+      return m.rfind("Failed to validate", 0) != 0;
+    });
+    for (const std::string& message : messages) {
+      // Skip a parent whose failure is explained by a more specific child.
+      // An unknown key is its own, deeper field, unless errors below it
+      // show that another branch (oneOf) knew the key.
+      const std::string field = UnknownKeyPointer(pointer, message);
+      if (has_child(field) || (field == pointer && has_child(pointer))) continue;
+      if (has_specific && message.rfind("Failed to validate", 0) == 0) continue;
+      issues.push_back(Issue{file, "", field, "schema " + schema_name + ": " + message});
+    }
   }
   return issues;
 }

@@ -137,7 +137,7 @@ std::string FormatGrowth(const char* name, const AreaGrowthStats& g, double step
     return whole > 0 ? 100.0 * part / whole : 0.0;
   };
   std::string text = fmt::format(
-      "  {}: {} lateral cases occluded at d; step d -> {:.2f} d\n"
+      "  {}: {} lateral cases occluded at d; step d -> {:.4g} d\n"
       "    occluded area grows (closed form): {} ({:.2f} %, 1 in {:.1f}), max growth {:.4f} % "
       "of target area\n"
       "    occluded area grows (ray cast):    {} ({:.2f} %), max growth {:.4f} % of target area\n"

@@ -13,14 +13,14 @@
 namespace seereach::sim {
 namespace {
 
-void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent_from_world,
+void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& file_from_parent,
                 TriangleMesh* out) {
-  const aiMatrix4x4 transform = parent_from_world * node.mTransformation;
+  const aiMatrix4x4 file_from_node = file_from_parent * node.mTransformation;
   for (unsigned int m = 0; m < node.mNumMeshes; ++m) {
     const aiMesh& mesh = *scene.mMeshes[node.mMeshes[m]];
     const int base = static_cast<int>(out->vertices.size());
     for (unsigned int v = 0; v < mesh.mNumVertices; ++v) {
-      const aiVector3D p = transform * mesh.mVertices[v];
+      const aiVector3D p = file_from_node * mesh.mVertices[v];
       out->vertices.emplace_back(p.x, p.y, p.z);
     }
     for (unsigned int f = 0; f < mesh.mNumFaces; ++f) {
@@ -33,7 +33,7 @@ void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& par
     }
   }
   for (unsigned int c = 0; c < node.mNumChildren; ++c) {
-    AppendNode(scene, *node.mChildren[c], transform, out);
+    AppendNode(scene, *node.mChildren[c], file_from_node, out);
   }
 }
 

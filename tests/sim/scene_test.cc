@@ -117,6 +117,23 @@ TEST(MeshIoTest, LeafIsFlatFacingPlusZInsideUnitDisk) {
   EXPECT_LT(area, 0.8 * std::numbers::pi);
 }
 
+// A file with several parts (and quads) loads as one triangle mesh.
+TEST(MeshIoTest, MultiPartFileIsMergedAndTriangulated) {
+  const fs::path path = TempDir("multi") / "two_parts.obj";
+  AtomicWriteFile(path,
+                  "o first\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n"
+                  "o second\nv 0 0 2\nv 1 0 2\nv 0 1 2\nf 5 6 7\n");
+  const TriangleMesh mesh = LoadTriangleMesh(path);
+  EXPECT_EQ(mesh.vertices.size(), 7u);
+  EXPECT_EQ(mesh.triangles.size(), 3u);
+  double area = 0.0;
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    area += 0.5 * (mesh.vertices[t[1]] - mesh.vertices[t[0]]).cross(mesh.vertices[t[2]] - mesh.vertices[t[0]]).norm();
+  }
+  EXPECT_NEAR(area, 1.5, 1e-6);
+  EXPECT_NEAR(BoundingRadius(mesh), std::sqrt(5.0), 1e-6);
+}
+
 TEST(MeshIoTest, MissingMeshNamesTheFile) {
   const fs::path path = TempDir("missing") / "absent.obj";
   try {

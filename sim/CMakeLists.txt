@@ -1,1 +1,19 @@
+find_package(embree 3 REQUIRED)
+find_package(assimp REQUIRED)
 
+add_library(seereach_sim
+  renderer.cc
+  visibility.cc
+  cultivar.cc
+  mesh_io.cc
+  scene.cc
+)
+target_link_libraries(seereach_sim
+  PUBLIC seereach_core seereach_reconstruction seereach_labeling ${OpenCV_LIBS}
+  PRIVATE embree assimp::assimp)
+# Shipped cultivars and meshes; $SEEREACH_DATA_DIR overrides at run time.
+target_compile_definitions(seereach_sim PRIVATE SEEREACH_DEFAULT_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+
+# Procedural unit meshes (berry, leaf, cane, post, ground) used by the
+# renderer's tests and benchmark.
+add_subdirectory(tools)

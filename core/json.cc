@@ -107,11 +107,31 @@ std::string DumpJson(const Json& json) {
   return json.dump(2, ' ', false, Json::error_handler_t::strict) + "\n";
 }
 
+// nlohmann writes NaN and infinity as null without a word; a stage that
+// produced one has a bug, and the file would silently lose the value.
+namespace {
+template <typename J>
+void CollectNonFinite(const J& json, const std::string& pointer, std::vector<std::string>* out);
+
+// nlohmann writes NaN and infinity as null without a word: a stage that
+// produced one has a bug, and the file would silently lose the value.
+template <typename J>
+void RequireFinite(const std::filesystem::path& path, const J& json) {
+  std::vector<std::string> bad;
+  CollectNonFinite(json, "", &bad);
+  if (!bad.empty()) {
+    throw std::runtime_error("refusing to write " + path.string() + ": non-finite number at " + bad.front());
+  }
+}
+}  // namespace
+
 void WriteJsonFile(const std::filesystem::path& path, const Json& json) {
+  RequireFinite(path, json);
   AtomicWriteFile(path, DumpJson(json));
 }
 
 void WriteJsonFile(const std::filesystem::path& path, const OrderedJson& json) {
+  RequireFinite(path, json);
   AtomicWriteFile(path, json.dump(2, ' ', false, OrderedJson::error_handler_t::strict) + "\n");
 }
 
@@ -184,9 +204,10 @@ std::string UnknownKeyPointer(const std::string& pointer, const std::string& mes
   return (pointer == "/" ? "" : pointer) + "/" + JsonPointerToken(message.substr(begin, end - begin));
 }
 
-void CollectNonFinite(const Json& json, const std::string& pointer, std::vector<std::string>* out) {
+template <typename J>
+void CollectNonFinite(const J& json, const std::string& pointer, std::vector<std::string>* out) {
   if (json.is_number_float()) {
-    if (!std::isfinite(json.get<double>())) out->push_back(pointer.empty() ? "/" : pointer);
+    if (!std::isfinite(json.template get<double>())) out->push_back(pointer.empty() ? "/" : pointer);
   } else if (json.is_array()) {
     for (size_t i = 0; i < json.size(); ++i) {
       CollectNonFinite(json[i], pointer + "/" + std::to_string(i), out);

@@ -108,6 +108,7 @@ Json SessionToJson(const Session& s) {
   j["instruction"] = s.instruction;
   j["provenance"] = s.provenance;
   if (s.annotations) j["annotations"] = kAnnotationsFileName;
+  if (s.ground_truth) j["ground_truth"] = *s.ground_truth;
   Json cams = Json::array();
   for (const Camera& c : s.cameras) {
     Json cj{{"id", c.id}, {"model", CameraModelName(c.model)}, {"width", c.width},
@@ -125,6 +126,7 @@ Json SessionToJson(const Session& s) {
     Json vj{{"id", v.id}, {"image", v.image}, {"camera_id", v.camera_id},
             {"world_from_cam", PoseToJson(v.world_from_cam)}, {"timestamp_s", v.timestamp_s}};
     if (v.depth) vj["depth"] = *v.depth;
+    if (v.instance_mask) vj["instance_mask"] = *v.instance_mask;
     if (v.pose_covariance) vj["pose_covariance"] = CovarianceToJson(*v.pose_covariance);
     if (v.robot_state) vj["robot_state"] = *v.robot_state;
     views.push_back(vj);
@@ -218,6 +220,7 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
   s.session_id = j.at("session_id").get<std::string>();
   s.instruction = j.value("instruction", std::string());
   if (j.contains("provenance")) s.provenance = j.at("provenance");
+  if (j.contains("ground_truth")) s.ground_truth = j.at("ground_truth").get<std::string>();
   std::set<int64_t> camera_ids;
   for (size_t i = 0; i < j.at("cameras").size(); ++i) {
     const Json& cj = j["cameras"][i];
@@ -252,6 +255,7 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
     const std::string item = "view " + std::to_string(v.id);
     v.image = vj.at("image").get<std::string>();
     if (vj.contains("depth")) v.depth = vj["depth"].get<std::string>();
+    if (vj.contains("instance_mask")) v.instance_mask = vj["instance_mask"].get<std::string>();
     v.camera_id = vj.at("camera_id").get<int64_t>();
     v.world_from_cam = PoseFromJson(vj.at("world_from_cam"), file, item,
                                     pointer + "/world_from_cam", &issues);
@@ -273,9 +277,11 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
       issues.push_back(Issue{file, item, pointer + "/image",
                              "image path must be relative to the session and stay inside it"});
     }
-    if (v.depth && (fs::path(*v.depth).is_absolute() || v.depth->find("..") != std::string::npos)) {
-      issues.push_back(Issue{file, item, pointer + "/depth",
-                             "depth path must be relative to the session and stay inside it"});
+    for (const auto& [field, path] : {std::pair{"depth", v.depth}, std::pair{"instance_mask", v.instance_mask}}) {
+      if (path && (fs::path(*path).is_absolute() || path->find("..") != std::string::npos)) {
+        issues.push_back(Issue{file, item, pointer + "/" + field,
+                               std::string(field) + " path must be relative to the session and stay inside it"});
+      }
     }
     s.views.push_back(v);
   }

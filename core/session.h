@@ -67,6 +67,9 @@ struct View {
   int64_t id = 0;
   std::string image;                 // relative to the session root
   std::optional<std::string> depth;  // relative to the session root
+  // 16-bit PNG of instance ids (0 = none), matching annotation instance ids:
+  // what a segmentation model or the simulator gives. Optional.
+  std::optional<std::string> instance_mask;
   int64_t camera_id = 0;
   Pose world_from_cam;
   // Order (rx, ry, rz, tx, ty, tz); see the file comment. Absent means the
@@ -121,6 +124,8 @@ struct Session {
   std::vector<Camera> cameras;
   std::vector<View> views;
   std::optional<Annotations> annotations;
+  // Simulator ground truth file, relative to root (sim sessions only).
+  std::optional<std::string> ground_truth;
 
   const Camera* FindCamera(int64_t id) const;
   const View* FindView(int64_t id) const;

@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 #include <thread>
 
@@ -63,49 +64,53 @@ ViewResult CheckViewFiles(const Session& session, const View& view, size_t index
   const std::string item = "view " + std::to_string(view.id);
   const std::string pointer = "/views/" + std::to_string(index);
   const Camera* camera = session.FindCamera(view.camera_id);
-  const fs::path image_path = session.root / view.image;
-  if (!fs::is_regular_file(image_path)) {
-    r.errors.push_back(Issue{session_file, item, pointer + "/image",
-                             "image file " + image_path.string() + " does not exist"});
-  } else {
-    const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_UNCHANGED);
-    r.image_checked = true;
-    if (image.empty()) {
-      r.errors.push_back(Issue{image_path.string(), item, pointer + "/image",
-                               "image cannot be decoded (corrupt or not PNG/JPEG)"});
-    } else if (camera && (image.cols != camera->width || image.rows != camera->height)) {
-      r.errors.push_back(Issue{image_path.string(), item, pointer + "/image",
-                               "image is " + std::to_string(image.cols) + "x" +
-                                   std::to_string(image.rows) + " but camera " +
-                                   std::to_string(camera->id) + " is " +
-                                   std::to_string(camera->width) + "x" +
-                                   std::to_string(camera->height)});
+  const std::string size_text =
+      camera ? std::to_string(camera->width) + "x" + std::to_string(camera->height) : std::string();
+
+  // Reads one referenced file; nullopt (with an error) when missing or
+  // undecodable. Paths leaving the session were reported by the parser and
+  // are never opened.
+  auto load = [&](const std::string& rel, const std::string& field, const char* what) -> std::optional<cv::Mat> {
+    if (fs::path(rel).is_absolute() || rel.find("..") != std::string::npos) return std::nullopt;
+    const fs::path path = session.root / rel;
+    if (!fs::is_regular_file(path)) {
+      r.errors.push_back(Issue{session_file, item, pointer + "/" + field,
+                               std::string(what) + " file " + path.string() + " does not exist"});
+      return std::nullopt;
+    }
+    cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    if (m.empty()) {
+      r.errors.push_back(Issue{path.string(), item, pointer + "/" + field,
+                               std::string(what) + " cannot be decoded (corrupt or not PNG/JPEG)"});
+      return std::nullopt;
+    }
+    if (camera && (m.cols != camera->width || m.rows != camera->height)) {
+      r.errors.push_back(Issue{path.string(), item, pointer + "/" + field,
+                               std::string(what) + " is " + std::to_string(m.cols) + "x" +
+                                   std::to_string(m.rows) + " but camera " +
+                                   std::to_string(camera->id) + " is " + size_text});
+    }
+    return m;
+  };
+  auto require_16bit = [&](const cv::Mat& m, const std::string& rel, const std::string& field,
+                           const char* what) {
+    if (m.type() == CV_16UC1) return;
+    r.errors.push_back(Issue{(session.root / rel).string(), item, pointer + "/" + field,
+                             std::string(what) + " must be a single-channel 16-bit PNG, found " +
+                                 std::to_string(m.channels()) + " channel(s) of " +
+                                 std::to_string(8 * m.elemSize1()) + "-bit data"});
+  };
+
+  if (load(view.image, "image", "image")) r.image_checked = true;
+  if (view.depth) {
+    if (auto depth = load(*view.depth, "depth", "depth map")) {
+      r.depth_checked = true;
+      require_16bit(*depth, *view.depth, "depth", "depth");
     }
   }
-  if (view.depth) {
-    const fs::path depth_path = session.root / *view.depth;
-    if (!fs::is_regular_file(depth_path)) {
-      r.errors.push_back(Issue{session_file, item, pointer + "/depth",
-                               "depth file " + depth_path.string() + " does not exist"});
-    } else {
-      const cv::Mat depth = cv::imread(depth_path.string(), cv::IMREAD_UNCHANGED);
-      r.depth_checked = true;
-      if (depth.empty()) {
-        r.errors.push_back(Issue{depth_path.string(), item, pointer + "/depth",
-                                 "depth map cannot be decoded"});
-      } else if (depth.type() != CV_16UC1) {
-        r.errors.push_back(Issue{depth_path.string(), item, pointer + "/depth",
-                                 "depth must be a single-channel 16-bit PNG in millimetres, found " +
-                                     std::to_string(depth.channels()) + " channel(s) of " +
-                                     std::to_string(8 * depth.elemSize1()) + "-bit data"});
-      } else if (camera && (depth.cols != camera->width || depth.rows != camera->height)) {
-        r.errors.push_back(Issue{depth_path.string(), item, pointer + "/depth",
-                                 "depth map is " + std::to_string(depth.cols) + "x" +
-                                     std::to_string(depth.rows) + " but camera " +
-                                     std::to_string(camera->id) + " is " +
-                                     std::to_string(camera->width) + "x" +
-                                     std::to_string(camera->height)});
-      }
+  if (view.instance_mask) {
+    if (auto mask = load(*view.instance_mask, "instance_mask", "instance mask")) {
+      require_16bit(*mask, *view.instance_mask, "instance_mask", "instance mask");
     }
   }
   return r;

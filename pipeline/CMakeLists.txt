@@ -2,9 +2,10 @@ add_library(seereach_pipeline
   cli.cc
   command_validate.cc
   command_info.cc
+  command_sim.cc
   command_import.cc
   command_export.cc)
-target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction CLI11::CLI11)
+target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim CLI11::CLI11)
 
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)

@@ -69,6 +69,13 @@ int Main(int argc, char** argv) {
     // `seereach --help` and `seereach <cmd> --help`
     CLI::App* chosen = nullptr;
     for (auto& [sub, fn] : commands) if (sub->parsed()) chosen = sub;
+    // Nested commands (`import colmap --help`): describe the deepest one given.
+    while (chosen) {
+      CLI::App* deeper = nullptr;
+      for (CLI::App* child : chosen->get_subcommands()) deeper = child;
+      if (!deeper) break;
+      chosen = deeper;
+    }
     if (chosen) std::cout << chosen->help();
     else PrintCommandList(app);
     return 0;

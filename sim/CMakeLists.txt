@@ -7,6 +7,7 @@ add_library(seereach_sim
   cultivar.cc
   mesh_io.cc
   scene.cc
+  capture.cc
 )
 target_link_libraries(seereach_sim
   PUBLIC seereach_core seereach_reconstruction seereach_labeling ${OpenCV_LIBS}

@@ -3,3 +3,5 @@
 seereach_add_test(import_export_cli_test SOURCES import_export_cli_test.cc LIBS seereach_reconstruction)
 
 seereach_add_test(cli_test SOURCES cli_test.cc LIBS seereach_core seereach_test_subprocess)
+
+seereach_add_test(sim_cli_test SOURCES sim_cli_test.cc LIBS seereach_test_subprocess)

@@ -1,0 +1,99 @@
+// `seereach sim`: a simulated capture session with exact ground truth.
+
+#include <cstdio>
+
+#include "core/log.h"
+#include "pipeline/commands.h"
+#include "sim/capture.h"
+#include "sim/cultivar.h"
+
+namespace seereach::cli {
+namespace {
+
+struct SimCommandOptions {
+  std::string cultivar = "medium_leaf";
+  std::string out;
+  std::string data_dir;
+  int bunches = 10;
+  bool no_identity = false;
+  bool exact = false;
+  bool overwrite = false;
+  bool no_distortion = false;
+  bool no_depth = false;
+  bool no_masks = false;
+  bool list = false;
+  std::string target = "cut_zone";
+  sim::CaptureOptions capture;
+};
+
+}  // namespace
+
+void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  auto o = std::make_shared<SimCommandOptions>();
+  CLI::App* sub = app.add_subcommand("sim", "simulate a vineyard capture session with exact ground truth");
+  sub->add_option("--cultivar", o->cultivar, "cultivar name (data/cultivars/NAME.json) or a cultivar file")
+      ->capture_default_str();
+  sub->add_option("--bunches", o->bunches, "bunches in the row")->capture_default_str()->check(CLI::PositiveNumber);
+  sub->add_option("--views-per-bunch", o->capture.views_per_bunch, "views planned per bunch")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  sub->add_option("--out", o->out, "output session directory")->required();
+  sub->add_flag("--overwrite", o->overwrite, "replace --out if it exists");
+  sub->add_flag("--no-identity", o->no_identity, "drop instance ids from annotations (association must solve it)");
+  sub->add_flag("--list-cultivars", o->list, "print the available cultivars and exit");
+  sub->add_option("--data-dir", o->data_dir, "directory holding cultivars/ and meshes/ (default: the shipped data)");
+  sub->add_option("--target", o->target, "what the sign is about: cut_zone (the peduncle's cut zone) or bunch")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"cut_zone", "bunch"}));
+  auto* view = sub->add_option_group("views");
+  view->add_option("--standoff-min", o->capture.standoff_min_m, "closest planned camera-to-cut-point distance, m")->capture_default_str();
+  view->add_option("--standoff-max", o->capture.standoff_max_m, "farthest planned camera-to-cut-point distance, m")->capture_default_str();
+  view->add_option("--closest-reach", o->capture.closest_reach_m, "closest distance the arm reaches (ray-cast approach check), m")->capture_default_str();
+  view->add_option("--width", o->capture.width, "image width, px")->capture_default_str();
+  view->add_option("--height", o->capture.height, "image height, px")->capture_default_str();
+  view->add_option("--hfov-deg", o->capture.horizontal_fov_deg, "horizontal field of view, degrees")->capture_default_str();
+  view->add_flag("--no-distortion", o->no_distortion, "PINHOLE camera instead of mild OPENCV distortion");
+  view->add_flag("--no-depth", o->no_depth, "do not write depth maps");
+  view->add_flag("--no-masks", o->no_masks, "do not write instance masks");
+  auto* noise = sub->add_option_group("noise");
+  auto& n = o->capture.noise;
+  noise->add_flag("--exact", o->exact, "no sensor noise at all (exact poses, keypoints and depth)");
+  noise->add_option("--pose-sigma-mm", n.pose_sigma_translation_mm, "camera centre noise per axis, mm")->capture_default_str();
+  noise->add_option("--pose-sigma-deg", n.pose_sigma_rotation_deg, "camera rotation noise per axis, degrees")->capture_default_str();
+  noise->add_option("--keypoint-sigma-px", n.keypoint_sigma_px, "keypoint noise, px")->capture_default_str();
+  noise->add_option("--miss-rate", n.missed_detection_rate, "share of instances not annotated in a view")->capture_default_str();
+  noise->add_option("--outlier-rate", n.outlier_rate, "share of keypoints displaced as outliers")->capture_default_str();
+  noise->add_option("--depth-sigma-mm", n.depth_sigma_mm_at_1m, "depth noise at 1 m (grows with z^2), mm")->capture_default_str();
+  noise->add_option("--depth-hole-rate", n.depth_hole_rate, "share of depth pixels without a reading")->capture_default_str();
+  AddGlobalOptions(sub, globals, /*with_seed=*/true);
+  *run = [o, globals]() {
+    const std::filesystem::path data_dir = o->data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o->data_dir);
+    if (o->list) {
+      for (const std::string& name : sim::ListCultivars(data_dir)) {
+        const sim::Cultivar c = sim::LoadCultivar(name, data_dir);
+        std::printf("%-20s %s%s\n", name.c_str(), c.held_out ? "[held out] " : "", c.description.c_str());
+      }
+      return ExitCode::kSuccess;
+    }
+    const sim::Cultivar cultivar = sim::LoadCultivar(o->cultivar, data_dir);
+    sim::SceneOptions scene;
+    scene.num_bunches = o->bunches;
+    scene.seed = globals->seed;
+    sim::CaptureOptions capture = o->capture;
+    capture.seed = globals->seed;
+    capture.num_threads = ResolveThreads(globals->threads);
+    capture.identity = !o->no_identity;
+    capture.target = o->target == "bunch" ? sim::TargetKind::kBunch : sim::TargetKind::kCutZone;
+    capture.distortion = !o->no_distortion;
+    capture.write_depth = !o->no_depth;
+    capture.write_masks = !o->no_masks;
+    if (o->exact) capture.noise = sim::SensorNoiseOptions::Exact();
+    std::string error;
+    if (!capture.IsValid(&error)) throw UsageError(error);
+    if (!scene.IsValid(&error)) throw UsageError(error);
+    const sim::CaptureSummary summary = sim::SimulateCapture(cultivar, scene, capture, o->out, o->overwrite);
+    SEEREACH_LOG_INFO("sim: wrote {}: {}", o->out, summary.ToText());
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

@@ -1,0 +1,653 @@
+#include "sim/capture.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "core/atomic_file.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/rng.h"
+#include "core/session.h"
+#include "labeling/criterion.h"
+#include "reconstruction/camera_model.h"
+#include "sim/renderer.h"
+#include "sim/visibility.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach::sim {
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+constexpr int64_t kBunchCategoryId = 1;
+constexpr int64_t kLeafCategoryId = 2;
+// How close the camera may come to a leaf it would otherwise push through.
+constexpr double kLeafStandoff_m = 0.01;
+
+// Rng streams: one per view for planning, one per view for sensor noise, so
+// adding a noise draw never changes where the cameras are.
+constexpr uint64_t kPlanStream = 1ull << 40;
+constexpr uint64_t kNoiseStream = 2ull << 40;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+Json Vec(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
+
+Json PoseJson(const Pose& p) {
+  return Json{{"rotation_wxyz", {p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z()}},
+              {"translation_m", Vec(p.translation)}};
+}
+
+Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
+  const double angle = w.norm();
+  if (angle < 1e-15) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+}
+
+// Camera at `centre` looking along `forward`, image y towards world down.
+Eigen::Matrix3d LookRotation(const Eigen::Vector3d& forward) {
+  const Eigen::Vector3d z = forward.normalized();
+  Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ());
+  if (x.norm() < 1e-9) x = Eigen::Vector3d::UnitX();
+  x.normalize();
+  Eigen::Matrix3d r;
+  r.col(0) = x;
+  r.col(1) = z.cross(x);
+  r.col(2) = z;
+  return r;
+}
+
+Camera MakeCamera(const CaptureOptions& o) {
+  Camera c;
+  c.id = 1;
+  c.width = o.width;
+  c.height = o.height;
+  c.fx = c.fy = 0.5 * o.width / std::tan(0.5 * o.horizontal_fov_deg * kDegToRad);
+  c.cx = 0.5 * (o.width - 1);
+  c.cy = 0.5 * (o.height - 1);
+  if (o.distortion) {
+    c.model = CameraModelType::kOpenCV;
+    c.distortion = {-0.05, 0.01, 0.0, 0.0, 0.0};
+  }
+  return c;
+}
+
+struct PlannedView {
+  int64_t view_id = 0;
+  int target_bunch = 0;
+  Pose true_world_from_cam;
+  Pose measured_world_from_cam;
+};
+
+struct ViewOutput {
+  std::vector<KeypointAnnotation> annotations;  // ids assigned later, in view order
+  Json ground_truth;
+  int missed = 0;
+  int outliers = 0;
+  int helps = 0, hurts = 0, none = 0, pairs = 0, disagreements = 0;
+};
+
+// A keypoint's 3D point and the instances it belongs to (ignored when
+// testing whether it is hidden).
+struct KeypointSource {
+  Eigen::Vector3d point_world;
+  std::vector<int32_t> own_instances;
+};
+
+class CaptureWriter {
+ public:
+  CaptureWriter(const VineyardScene& scene, const Renderer& renderer, const Camera& camera,
+                const CaptureOptions& options)
+      : scene_(scene), renderer_(renderer), camera_(camera), o_(options) {
+    for (const RenderObject& obj : scene.render.objects) {
+      for (const Leaf& leaf : scene.leaves) {
+        if (obj.instance_id == leaf.instance_id) leaf_objects_[leaf.id] = &obj;
+      }
+    }
+    leaf_outline_ = LeafOutlinePoints();
+  }
+
+  std::vector<PlannedView> PlanViews() const {
+    std::vector<PlannedView> views;
+    const int m = o_.views_per_bunch;
+    for (const Bunch& b : scene_.bunches) {
+      for (int k = 0; k < m; ++k) {
+        PlannedView v;
+        v.view_id = static_cast<int64_t>(views.size()) + 1;
+        v.target_bunch = b.id;
+        Rng rng(o_.seed, kPlanStream + static_cast<uint64_t>(v.view_id));
+        const Eigen::Vector3d target = BunchTarget(b, o_.target).centre_world;
+        const Eigen::Vector3d u = b.approach_dir_world.normalized();
+        Eigen::Vector3d e1 = u.cross(Eigen::Vector3d::UnitZ());
+        if (e1.norm() < 1e-9) e1 = Eigen::Vector3d::UnitX();
+        e1.normalize();
+        const Eigen::Vector3d e2 = e1.cross(u).normalized();
+        // Stratified distances: every view of a bunch in its own slice of
+        // the standoff range, so the range is covered for any M.
+        const double d = o_.standoff_min_m +
+                         (k + rng.Uniform()) / m * (o_.standoff_max_m - o_.standoff_min_m);
+        const Eigen::Vector3d centre = target - d * u +
+                                       rng.Uniform(-o_.lateral_offset_max_m, o_.lateral_offset_max_m) * e1 +
+                                       rng.Uniform(-o_.height_offset_max_m, o_.height_offset_max_m) * e2;
+        const Eigen::Matrix3d aim = LookRotation(target - centre);
+        Eigen::Matrix3d rotation = aim;
+        // Wrist tilt: retry until the target stays in the image.
+        for (int attempt = 0; attempt < 10; ++attempt) {
+          const Eigen::Matrix3d tilt =
+              (Eigen::AngleAxisd(rng.Normal(0, o_.tilt_sd_deg * kDegToRad), Eigen::Vector3d::UnitX()) *
+               Eigen::AngleAxisd(rng.Normal(0, o_.tilt_sd_deg * kDegToRad), Eigen::Vector3d::UnitY()) *
+               Eigen::AngleAxisd(rng.Normal(0, o_.roll_sd_deg * kDegToRad), Eigen::Vector3d::UnitZ()))
+                  .toRotationMatrix();
+          rotation = aim * tilt;
+          Pose p;
+          p.rotation = Eigen::Quaterniond(rotation);
+          p.translation = centre;
+          const auto px = ProjectWorldPoint(camera_, p, target);
+          if (px && px->x() > 0.1 * camera_.width && px->x() < 0.9 * camera_.width &&
+              px->y() > 0.1 * camera_.height && px->y() < 0.9 * camera_.height) {
+            break;
+          }
+          rotation = aim;
+        }
+        v.true_world_from_cam.rotation = Eigen::Quaterniond(rotation).normalized();
+        v.true_world_from_cam.translation = centre;
+        // What the robot records: the pose with noise; its covariance says how much.
+        const double sr = o_.noise.pose_sigma_rotation_deg * kDegToRad;
+        const double st = o_.noise.pose_sigma_translation_mm * 1e-3;
+        const Eigen::Vector3d dtheta(rng.Normal(0, sr), rng.Normal(0, sr), rng.Normal(0, sr));
+        const Eigen::Vector3d dt(rng.Normal(0, st), rng.Normal(0, st), rng.Normal(0, st));
+        v.measured_world_from_cam.rotation = Eigen::Quaterniond(ExpSO3(dtheta) * rotation).normalized();
+        v.measured_world_from_cam.translation = centre + dt;
+        views.push_back(v);
+      }
+    }
+    return views;
+  }
+
+  ViewOutput ProcessView(const PlannedView& v, const RenderOutput& render, cv::Mat* depth_out) const {
+    ViewOutput out;
+    Rng rng(o_.seed, kNoiseStream + static_cast<uint64_t>(v.view_id));
+    const Pose& pose = v.true_world_from_cam;
+    const Eigen::Vector3d camera_centre = pose.translation;
+    if (depth_out) *depth_out = NoisyDepth(render.depth_mm, &rng);
+
+    // Annotations: bunches first, then leaves, in scene order.
+    const Eigen::Matrix3d r = pose.rotation.toRotationMatrix();
+    for (const Bunch& b : scene_.bunches) {
+      const std::vector<int32_t> own = {b.instance_id, b.peduncle.instance_id};
+      std::vector<KeypointSource> sources = {
+          {b.peduncle.cut_point_world, own}, {b.peduncle.top_world, own}, {b.centre_world, own},
+          {b.centre_world - b.radius_m * r.col(1), own}, {b.centre_world + b.radius_m * r.col(1), own},
+          {b.centre_world - b.radius_m * r.col(0), own}, {b.centre_world + b.radius_m * r.col(0), own}};
+      Annotate(kBunchCategoryId, b.instance_id, sources, pose, camera_centre, &rng, &out);
+    }
+    for (const Leaf& leaf : scene_.leaves) {
+      const RenderObject* obj = leaf_objects_.at(leaf.id);
+      const std::vector<int32_t> own = {leaf.instance_id};
+      std::vector<KeypointSource> sources = {{leaf.centre_world, own}};
+      for (const Eigen::Vector3d& p : leaf_outline_) sources.push_back({obj->world_from_object * p, own});
+      Annotate(kLeafCategoryId, leaf.instance_id, sources, pose, camera_centre, &rng, &out);
+    }
+
+    out.ground_truth = ViewGroundTruth(v, &out);
+    return out;
+  }
+
+ private:
+  // tip, base, left, right of the unit leaf mesh: the outline vertices
+  // farthest out along +y (top lobe tip), the petiole attachment (the
+  // vertex nearest the centre along -y), and the side lobe tips at ±72°
+  // from the top lobe, as a person would click them.
+  std::vector<Eigen::Vector3d> LeafOutlinePoints() const {
+    const RenderObject* any = leaf_objects_.empty() ? nullptr : leaf_objects_.begin()->second;
+    if (!any) return {};
+    const TriangleMesh& mesh = *any->mesh;
+    auto best_along = [&](double angle_rad) {
+      const Eigen::Vector2f dir(static_cast<float>(std::cos(angle_rad)), static_cast<float>(std::sin(angle_rad)));
+      Eigen::Vector3f best = Eigen::Vector3f::Zero();
+      float best_score = -1e30f;
+      for (const Eigen::Vector3f& p : mesh.vertices) {
+        const Eigen::Vector2f q = p.head<2>();
+        const float along = q.dot(dir);
+        const float across = std::abs(q.x() * dir.y() - q.y() * dir.x());
+        const float score = along - 4.0f * across;
+        if (score > best_score) {
+          best_score = score;
+          best = p;
+        }
+      }
+      return Eigen::Vector3d(best.cast<double>());
+    };
+    Eigen::Vector3d base = Eigen::Vector3d::Zero();
+    double best_base = 1e30;
+    for (const Eigen::Vector3f& p : mesh.vertices) {
+      // The petiolar sinus: the outline point nearest the centre on the -y side.
+      if (p.y() >= -1e-6f || std::abs(p.x()) > 0.05f) continue;
+      if (p.head<2>().norm() < 1e-4f) continue;
+      if (-p.y() < best_base) {
+        best_base = -p.y();
+        base = p.cast<double>();
+      }
+    }
+    return {best_along(M_PI / 2), base, best_along(M_PI / 2 + 2 * M_PI / 5),
+            best_along(M_PI / 2 - 2 * M_PI / 5)};
+  }
+
+  cv::Mat NoisyDepth(const cv::Mat& depth_mm, Rng* rng) const {
+    cv::Mat out = depth_mm.clone();
+    const double s1 = o_.noise.depth_sigma_mm_at_1m;
+    for (int y = 0; y < out.rows; ++y) {
+      uint16_t* row = out.ptr<uint16_t>(y);
+      for (int x = 0; x < out.cols; ++x) {
+        if (row[x] == 0) continue;
+        if (o_.noise.depth_hole_rate > 0 && rng->Bernoulli(o_.noise.depth_hole_rate)) {
+          row[x] = 0;
+          continue;
+        }
+        if (s1 > 0) {
+          const double z_m = row[x] * 1e-3;
+          const double noisy = row[x] + rng->Normal(0.0, s1 * z_m * z_m);
+          row[x] = static_cast<uint16_t>(std::clamp(std::lround(noisy), 1l, 65535l));
+        }
+      }
+    }
+    return out;
+  }
+
+  void Annotate(int64_t category, int32_t instance, const std::vector<KeypointSource>& sources,
+                const Pose& pose, const Eigen::Vector3d& camera_centre, Rng* rng, ViewOutput* out) const {
+    // Cheap cull before any ray: the instance's first point must be in front
+    // and inside the image (bunch: cut point; leaf: centre).
+    const auto first = ProjectWorldPoint(camera_, pose, sources[0].point_world);
+    const auto centre = ProjectWorldPoint(camera_, pose, sources[category == kBunchCategoryId ? 2 : 0].point_world);
+    if ((!first || !IsInsideImage(camera_, *first)) && (!centre || !IsInsideImage(camera_, *centre))) return;
+    // Draw the miss decision before anything else so the stream layout is fixed.
+    const bool missed = rng->Bernoulli(o_.noise.missed_detection_rate);
+    KeypointAnnotation an;
+    an.view_id = 0;
+    an.category_id = category;
+    if (o_.identity) an.instance_id = instance;
+    int labelled = 0;
+    for (const KeypointSource& src : sources) {
+      const double nx = rng->Normal(0, o_.noise.keypoint_sigma_px);
+      const double ny = rng->Normal(0, o_.noise.keypoint_sigma_px);
+      const bool outlier = rng->Bernoulli(o_.noise.outlier_rate);
+      const double angle = rng->Uniform(0, 2 * M_PI);
+      const double dist = rng->Uniform(o_.noise.outlier_min_px, o_.noise.outlier_max_px);
+      const auto px = ProjectWorldPoint(camera_, pose, src.point_world);
+      if (!px || !IsInsideImage(camera_, *px)) {
+        an.keypoints.push_back(Keypoint{0, 0, 0});
+        continue;
+      }
+      const Eigen::Vector3d points[1] = {src.point_world};
+      const VisibilityResult vis = ComputeVisibility(renderer_, camera_centre, points, src.own_instances);
+      Eigen::Vector2d measured = *px + Eigen::Vector2d(nx, ny);
+      if (outlier) {
+        measured += dist * Eigen::Vector2d(std::cos(angle), std::sin(angle));
+        ++out->outliers;
+      }
+      measured.x() = std::clamp(measured.x(), 0.0, camera_.width - 1.0);
+      measured.y() = std::clamp(measured.y(), 0.0, camera_.height - 1.0);
+      an.keypoints.push_back(Keypoint{measured.x(), measured.y(), vis.num_visible == 1 ? 2 : 1});
+      ++labelled;
+    }
+    if (labelled == 0) return;
+    if (missed) {
+      ++out->missed;
+      return;
+    }
+    out->annotations.push_back(std::move(an));
+  }
+
+  double TargetVisibility(const Bunch& b, const Eigen::Vector3d& camera_centre) const {
+    const TargetDisk t = BunchTarget(b, o_.target);
+    DiskTarget disk;
+    disk.centre_world = t.centre_world;
+    disk.normal_world = camera_centre - disk.centre_world;
+    disk.radius_m = t.radius_m;
+    const int32_t own[2] = {b.instance_id, b.peduncle.instance_id};
+    return ComputeDiskVisibility(renderer_, camera_centre, disk, DiskSampling{}, own).visible_fraction;
+  }
+
+  Json ViewGroundTruth(const PlannedView& v, ViewOutput* out) const {
+    const Eigen::Vector3d c = v.true_world_from_cam.translation;
+    Json bunches = Json::array();
+    for (const Bunch& b : scene_.bunches) {
+      const TargetDisk t = BunchTarget(b, o_.target);
+      const Eigen::Vector3d target = t.centre_world;
+      const auto px = ProjectWorldPoint(camera_, v.true_world_from_cam, target);
+      if (!px || !IsInsideImage(camera_, *px)) continue;
+      const double r_t = t.radius_m;
+      Json leaves = Json::array();
+      ApproachSign sign = ApproachSign::kNone;
+      double d_star_min = std::numeric_limits<double>::infinity();
+      const double d = (target - c).norm();
+      const Eigen::Vector3d u = (target - c) / d;
+      double closest = o_.closest_reach_m;
+      for (const Leaf& leaf : scene_.leaves) {
+        const LeafGeometry g = ComputeLeafGeometry(c, target, leaf.centre_world);
+        const SignResult s = EvaluateLeaf(g, r_t, leaf.radius_m);
+        sign = CombineSigns(sign, s.sign);
+        // The camera cannot pass through a leaf: a leaf whose disk the line
+        // of sight crosses (ΔL < r_L) stops the approach just in front of it.
+        if (s.regime == LeafRegime::kNearAxis) closest = std::max(closest, g.L_m + kLeafStandoff_m);
+        if (s.sign == ApproachSign::kHelps) d_star_min = std::min(d_star_min, s.d_star_m);
+        // Record the leaves that matter: candidates near enough the axis to
+        // be near-axis, lateral, or within one (r_T + r_L) of the lateral band.
+        if (s.regime == LeafRegime::kNotCandidate || s.regime == LeafRegime::kInvalid) continue;
+        if (s.regime == LeafRegime::kDistant && g.delta_L_m >= 2.0 * (r_t + leaf.radius_m)) continue;
+        Json lj{{"leaf_id", leaf.id}, {"L_m", g.L_m}, {"delta_L_m", g.delta_L_m},
+                {"regime", LeafRegimeName(s.regime)}, {"sign", ToInt(s.sign)}, {"occluded", s.occluded}};
+        lj["d_star_m"] = s.has_d_star ? Json(s.d_star_m) : Json(nullptr);
+        leaves.push_back(lj);
+      }
+      const double vis_now = TargetVisibility(b, c);
+      Json ray{{"visible_fraction", vis_now}, {"closest_reach_m", closest}};
+      bool clears = vis_now >= 1.0;
+      if (d > closest) {
+        const double vis_closest = TargetVisibility(b, target - closest * u);
+        ray["visible_fraction_at_closest_reach"] = vis_closest;
+        clears = clears || vis_closest >= 1.0;
+      } else {
+        ray["visible_fraction_at_closest_reach"] = nullptr;
+      }
+      if (sign == ApproachSign::kHelps && 0.99 * d_star_min > closest && 0.99 * d_star_min < d) {
+        const double vis_star = TargetVisibility(b, target - 0.99 * d_star_min * u);
+        ray["visible_fraction_at_d_star_minus_1pct"] = vis_star;
+        clears = clears || vis_star >= 1.0;
+      } else {
+        ray["visible_fraction_at_d_star_minus_1pct"] = nullptr;
+      }
+      ray["approach_clears"] = clears;
+      // The criterion's claims, in ray-cast terms: 0 — clear now; +1 —
+      // hidden now, clear after approaching; −1 — hidden and stays hidden.
+      bool agrees = true;
+      if (sign == ApproachSign::kNone) agrees = vis_now >= 1.0;
+      if (sign == ApproachSign::kHelps) agrees = vis_now < 1.0 && clears;
+      if (sign == ApproachSign::kHurts) agrees = vis_now < 1.0 && !clears;
+      ++out->pairs;
+      out->helps += sign == ApproachSign::kHelps;
+      out->hurts += sign == ApproachSign::kHurts;
+      out->none += sign == ApproachSign::kNone;
+      out->disagreements += !agrees;
+      Json bj{{"bunch_id", b.id}, {"d_m", d}, {"sign", ToInt(sign)}, {"leaves", leaves},
+              {"raycast", ray}, {"criterion_agrees_with_raycast", agrees},
+              {"d_star_min_m", std::isfinite(d_star_min) ? Json(d_star_min) : Json(nullptr)}};
+      bunches.push_back(bj);
+    }
+    return Json{{"view_id", v.view_id}, {"target_bunch_id", v.target_bunch},
+                {"true_world_from_cam", PoseJson(v.true_world_from_cam)}, {"bunches", bunches}};
+  }
+
+  const VineyardScene& scene_;
+  const Renderer& renderer_;
+  const Camera& camera_;
+  const CaptureOptions& o_;
+  std::map<int, const RenderObject*> leaf_objects_;
+  std::vector<Eigen::Vector3d> leaf_outline_;
+};
+
+Json SceneGroundTruth(const VineyardScene& scene) {
+  Json bunches = Json::array();
+  for (const Bunch& b : scene.bunches) {
+    bunches.push_back(Json{{"id", b.id}, {"instance_id", b.instance_id},
+                           {"peduncle_instance_id", b.peduncle.instance_id},
+                           {"centre_m", Vec(b.centre_world)}, {"radius_m", b.radius_m},
+                           {"cut_point_m", Vec(b.peduncle.cut_point_world)},
+                           {"cut_zone_radius_m", b.peduncle.cut_zone_radius_m},
+                           {"peduncle_top_m", Vec(b.peduncle.top_world)},
+                           {"approach_dir", Vec(b.approach_dir_world)},
+                           {"num_berries", static_cast<int>(b.berries.size())}});
+  }
+  Json leaves = Json::array();
+  for (const Leaf& l : scene.leaves) {
+    leaves.push_back(Json{{"id", l.id}, {"instance_id", l.instance_id}, {"centre_m", Vec(l.centre_world)},
+                          {"normal", Vec(l.normal_world)}, {"radius_m", l.radius_m},
+                          {"bunch_id", l.bunch_id ? Json(*l.bunch_id) : Json(nullptr)}});
+  }
+  return Json{{"bunches", bunches}, {"leaves", leaves}};
+}
+
+}  // namespace
+
+const char* TargetKindName(TargetKind kind) { return kind == TargetKind::kCutZone ? "cut_zone" : "bunch"; }
+
+TargetDisk BunchTarget(const Bunch& bunch, TargetKind kind) {
+  if (kind == TargetKind::kCutZone) return {bunch.peduncle.cut_point_world, bunch.peduncle.cut_zone_radius_m};
+  return {bunch.centre_world, bunch.radius_m};
+}
+
+bool SensorNoiseOptions::IsValid(std::string* error) const {
+  auto nonneg = [&](double v, const char* name) {
+    if (std::isfinite(v) && v >= 0) return true;
+    *error = std::string(name) + " must be a finite, non-negative number";
+    return false;
+  };
+  auto rate = [&](double v, const char* name) {
+    if (std::isfinite(v) && v >= 0 && v <= 1) return true;
+    *error = std::string(name) + " must be in [0, 1]";
+    return false;
+  };
+  if (!nonneg(pose_sigma_translation_mm, "pose translation sigma") ||
+      !nonneg(pose_sigma_rotation_deg, "pose rotation sigma") ||
+      !nonneg(keypoint_sigma_px, "keypoint sigma") || !rate(missed_detection_rate, "missed detection rate") ||
+      !rate(outlier_rate, "outlier rate") || !nonneg(outlier_min_px, "outlier min distance") ||
+      !nonneg(depth_sigma_mm_at_1m, "depth sigma") || !rate(depth_hole_rate, "depth hole rate")) {
+    return false;
+  }
+  if (outlier_max_px < outlier_min_px) {
+    *error = "outlier max distance must be at least the min distance";
+    return false;
+  }
+  return true;
+}
+
+Json SensorNoiseOptions::ToJson() const {
+  return Json{{"pose_sigma_translation_mm", pose_sigma_translation_mm},
+              {"pose_sigma_rotation_deg", pose_sigma_rotation_deg},
+              {"keypoint_sigma_px", keypoint_sigma_px},
+              {"missed_detection_rate", missed_detection_rate},
+              {"outlier_rate", outlier_rate},
+              {"outlier_min_px", outlier_min_px},
+              {"outlier_max_px", outlier_max_px},
+              {"depth_sigma_mm_at_1m", depth_sigma_mm_at_1m},
+              {"depth_hole_rate", depth_hole_rate}};
+}
+
+SensorNoiseOptions SensorNoiseOptions::Exact() {
+  SensorNoiseOptions n;
+  n.pose_sigma_translation_mm = n.pose_sigma_rotation_deg = n.keypoint_sigma_px = 0;
+  n.missed_detection_rate = n.outlier_rate = n.depth_sigma_mm_at_1m = n.depth_hole_rate = 0;
+  return n;
+}
+
+bool CaptureOptions::IsValid(std::string* error) const {
+  if (views_per_bunch < 1) *error = "views per bunch must be at least 1";
+  else if (!(standoff_min_m > 0) || !(standoff_max_m >= standoff_min_m)) *error = "standoff range must satisfy 0 < min <= max";
+  else if (!(closest_reach_m > 0)) *error = "closest reach must be positive";
+  else if (lateral_offset_max_m < 0 || height_offset_max_m < 0) *error = "offsets must be non-negative";
+  else if (tilt_sd_deg < 0 || roll_sd_deg < 0) *error = "tilt and roll sd must be non-negative";
+  else if (width < 16 || height < 16 || width > 8192 || height > 8192) *error = "image size must be 16..8192 pixels";
+  else if (!(horizontal_fov_deg > 1 && horizontal_fov_deg < 170)) *error = "horizontal field of view must be in (1, 170) degrees";
+  else if (num_threads < 1) *error = "threads must be at least 1";
+  else return noise.IsValid(error);
+  return false;
+}
+
+std::string CaptureSummary::ToText() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "%d bunches, %d leaves, %d views, %d annotations (%d missed, %d outlier keypoints); "
+                "%d view x bunch pairs: %d helps, %d hurts, %d none; criterion vs ray casting: %d disagree; "
+                "%.2f s (scene %.2f, render+annotate %.2f, write %.2f)",
+                num_bunches, num_leaves, num_views, num_annotations, num_missed, num_outlier_keypoints,
+                num_view_bunch_pairs, signs_helps, signs_hurts, signs_none, criterion_raycast_disagreements,
+                seconds_total, seconds_scene, seconds_render, seconds_write);
+  return buf;
+}
+
+CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& scene_options,
+                               const CaptureOptions& options, const fs::path& out_dir, bool overwrite) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("sim: " + error);
+  const auto t0 = std::chrono::steady_clock::now();
+  CaptureSummary summary;
+  AtomicDirectory out(out_dir, overwrite);
+
+  const VineyardScene scene = GenerateVineyardRow(cultivar, scene_options);
+  RendererOptions renderer_options;
+  renderer_options.num_build_threads = options.num_threads;
+  const Renderer renderer(scene.render, renderer_options);
+  summary.seconds_scene = Seconds(t0);
+  summary.num_bunches = static_cast<int>(scene.bunches.size());
+  summary.num_leaves = static_cast<int>(scene.leaves.size());
+
+  const Camera camera = MakeCamera(options);
+  CaptureWriter writer(scene, renderer, camera, options);
+  const std::vector<PlannedView> planned = writer.PlanViews();
+  summary.num_views = static_cast<int>(planned.size());
+
+  // Render, annotate and write each view in parallel; results land in
+  // per-view slots, so the assembled files do not depend on scheduling.
+  const auto t1 = std::chrono::steady_clock::now();
+  std::vector<ViewOutput> outputs(planned.size());
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::string failure;
+  std::mutex failure_mutex;
+  Progress progress("sim: rendering views", planned.size());
+  auto worker = [&]() {
+    RenderOptions render_options;
+    render_options.num_threads = 1;
+    for (size_t i = next++; i < planned.size() && !failed; i = next++) {
+      try {
+        const PlannedView& v = planned[i];
+        const RenderOutput render = renderer.Render(camera, v.true_world_from_cam, render_options);
+        cv::Mat depth;
+        outputs[i] = writer.ProcessView(v, render, options.write_depth ? &depth : nullptr);
+        char name[64];
+        std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(v.view_id));
+        WriteImageAtomic(out.staging() / "images" / name, render.bgr);
+        if (options.write_depth) WriteImageAtomic(out.staging() / "depth" / name, depth);
+        if (options.write_masks) {
+          cv::Mat mask;
+          render.instance_id.convertTo(mask, CV_16U);
+          WriteImageAtomic(out.staging() / "masks" / name, mask);
+        }
+        if (options.show_progress) progress.Advance();
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(failure_mutex);
+        if (!failed.exchange(true)) failure = e.what();
+      }
+    }
+  };
+  {
+    std::vector<std::thread> threads;
+    for (int t = 1; t < options.num_threads; ++t) threads.emplace_back(worker);
+    worker();
+    for (auto& t : threads) t.join();
+  }
+  progress.Finish();
+  if (failed) throw std::runtime_error("sim: " + failure);
+  summary.seconds_render = Seconds(t1);
+
+  const auto t2 = std::chrono::steady_clock::now();
+  Session session;
+  session.session_id = "sim-" + cultivar.name + "-" + std::to_string(options.seed);
+  session.instruction = "harvest the target bunch: cut its peduncle at the cut point without touching leaves or berries";
+  session.cameras.push_back(camera);
+  Annotations annotations;
+  annotations.categories.push_back(KeypointCategory{kBunchCategoryId, "bunch", BunchKeypointNames()});
+  annotations.categories.push_back(KeypointCategory{kLeafCategoryId, "leaf", LeafKeypointNames()});
+  Json gt_views = Json::array();
+  int64_t next_annotation = 1;
+  const double sr = options.noise.pose_sigma_rotation_deg * kDegToRad;
+  const double st = options.noise.pose_sigma_translation_mm * 1e-3;
+  for (size_t i = 0; i < planned.size(); ++i) {
+    const PlannedView& pv = planned[i];
+    char name[64];
+    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(pv.view_id));
+    View view;
+    view.id = pv.view_id;
+    view.camera_id = camera.id;
+    view.image = std::string("images/") + name;
+    if (options.write_depth) view.depth = std::string("depth/") + name;
+    if (options.write_masks) view.instance_mask = std::string("masks/") + name;
+    view.world_from_cam = pv.measured_world_from_cam;
+    Matrix6d cov = Matrix6d::Zero();
+    for (int k = 0; k < 3; ++k) {
+      cov(k, k) = sr * sr;
+      cov(k + 3, k + 3) = st * st;
+    }
+    view.pose_covariance = cov;
+    view.timestamp_s = 0.5 * static_cast<double>(i);
+    const Bunch& target = scene.bunches[pv.target_bunch];
+    view.robot_state = Json{{"base_standoff_m", (BunchTarget(target, options.target).centre_world - pv.true_world_from_cam.translation).norm()},
+                            {"target_bunch_id", target.id}};
+    session.views.push_back(view);
+    for (KeypointAnnotation& an : outputs[i].annotations) {
+      an.id = next_annotation++;
+      an.view_id = view.id;
+      annotations.annotations.push_back(an);
+    }
+    summary.num_missed += outputs[i].missed;
+    summary.num_outlier_keypoints += outputs[i].outliers;
+    summary.num_view_bunch_pairs += outputs[i].pairs;
+    summary.signs_helps += outputs[i].helps;
+    summary.signs_hurts += outputs[i].hurts;
+    summary.signs_none += outputs[i].none;
+    summary.criterion_raycast_disagreements += outputs[i].disagreements;
+    gt_views.push_back(std::move(outputs[i].ground_truth));
+  }
+  summary.num_annotations = static_cast<int>(annotations.annotations.size());
+  session.annotations = std::move(annotations);
+  session.provenance = Json{{"source", "sim"},
+                            {"tool", "seereach sim"},
+                            {"tool_version", SEEREACH_VERSION},
+                            {"seed", options.seed},
+                            {"cultivar", cultivar.name},
+                            {"noise", options.noise.ToJson()},
+                            {"notes", "poses and keypoints carry simulated sensor noise; ground_truth.json holds the truth"}};
+
+  Json gt = SceneGroundTruth(scene);
+  gt["format"] = "seereach.ground_truth";
+  gt["format_version"] = 1;
+  gt["session_id"] = session.session_id;
+  gt["cultivar"] = cultivar.name;
+  gt["seed"] = options.seed;
+  gt["target"] = {{"kind", TargetKindName(options.target)},
+                  {"description", options.target == TargetKind::kCutZone
+                                      ? "disk of the cut-zone radius at the peduncle cut point, facing the camera"
+                                      : "disk of the bunch radius at the bunch centre, facing the camera"}};
+  gt["closest_reach_m"] = options.closest_reach_m;
+  gt["views"] = std::move(gt_views);
+  gt["summary"] = {{"view_bunch_pairs", summary.num_view_bunch_pairs},
+                   {"helps", summary.signs_helps},
+                   {"hurts", summary.signs_hurts},
+                   {"none", summary.signs_none},
+                   {"criterion_raycast_disagreements", summary.criterion_raycast_disagreements}};
+  RequireJsonSchema(gt, "ground_truth.schema.json", (out_dir / kGroundTruthFileName).string());
+  WriteJsonFile(out.staging() / kGroundTruthFileName, gt);
+  // session.json names the ground truth, so `seereach validate` checks it too.
+  session.ground_truth = kGroundTruthFileName;
+  SaveSession(session, out.staging());
+  out.Commit();
+  summary.seconds_write = Seconds(t2);
+  summary.seconds_total = Seconds(t0);
+  return summary;
+}
+
+}  // namespace seereach::sim

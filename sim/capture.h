@@ -1,0 +1,112 @@
+#pragma once
+// The capture writer behind `seereach sim`: plans the robot's views of each
+// bunch, renders them, and writes a capture session in the same format as a
+// real one (docs/session-format.md) plus ground_truth.json with the exact
+// geometry and, for every view × bunch, what the criterion of DESIGN.md §2
+// says and what ray casting says.
+//
+// "Measured" versus true: the session holds what a robot would record —
+// poses with noise and the matching covariance, keypoints with pixel noise,
+// missed and outlier detections, COCO visibility from ray casting, depth with
+// noise and holes. ground_truth.json holds the truth those were made from.
+//
+// Determinism: every view draws from its own Rng stream (seed, view), every
+// random choice happens in a fixed order, and views are rendered in
+// parallel into preallocated slots, so the output is byte-identical for any
+// thread count.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "core/json.h"
+#include "sim/cultivar.h"
+#include "sim/scene.h"
+
+namespace seereach::sim {
+
+struct SensorNoiseOptions {
+  double pose_sigma_translation_mm = 2.0;  // per axis, camera centre
+  double pose_sigma_rotation_deg = 0.2;    // per axis, world-frame left perturbation
+  double keypoint_sigma_px = 1.0;          // isotropic Gaussian per keypoint
+  double missed_detection_rate = 0.02;     // an instance is not annotated in a view
+  double outlier_rate = 0.05;              // a keypoint lands far from the truth
+  double outlier_min_px = 15.0;            // outliers are displaced by at least this
+  double outlier_max_px = 80.0;
+  double depth_sigma_mm_at_1m = 2.0;       // depth noise grows with z^2 (structured light / stereo)
+  double depth_hole_rate = 0.01;           // pixels without a reading
+
+  bool IsValid(std::string* error) const;
+  Json ToJson() const;
+  static SensorNoiseOptions Exact();  // everything zero
+};
+
+// What the sign is about (DESIGN.md §2: "the target radius r_B is a
+// parameter"): the peduncle's cut zone (a disk of the cut-zone radius at
+// the cut point), or the whole bunch (a disk of the bunch radius at its centre).
+enum class TargetKind { kCutZone, kBunch };
+const char* TargetKindName(TargetKind kind);
+
+// The target of a bunch under `kind`: centre and radius.
+struct TargetDisk {
+  Eigen::Vector3d centre_world;
+  double radius_m;
+};
+TargetDisk BunchTarget(const Bunch& bunch, TargetKind kind);
+
+struct CaptureOptions {
+  TargetKind target = TargetKind::kCutZone;
+  int views_per_bunch = 8;
+  // Views aim at the target; camera-to-target distances span this range
+  // (stratified, one stratum per view), where d* of lateral leaves falls.
+  double standoff_min_m = 0.3;
+  double standoff_max_m = 1.1;
+  // The closest camera-to-target distance the arm can reach; the ray-cast
+  // "does approaching clear the target" check goes down to it.
+  double closest_reach_m = 0.2;
+  // Camera centre offsets perpendicular to the bunch's approach axis,
+  // uniform in ±this (lateral and height).
+  double lateral_offset_max_m = 0.08;
+  double height_offset_max_m = 0.08;
+  // Wrist camera: the optical axis deviates from the target by N(0, sd)
+  // about each image axis, and rolls by N(0, roll_sd).
+  double tilt_sd_deg = 2.0;
+  double roll_sd_deg = 3.0;
+  int width = 640;
+  int height = 480;
+  double horizontal_fov_deg = 60.0;
+  bool distortion = true;  // OPENCV model with mild barrel distortion, else PINHOLE
+  bool identity = true;    // write instance ids on annotations
+  bool write_depth = true;
+  bool write_masks = true;  // 16-bit instance masks (masks/), as a segmenter would give
+  SensorNoiseOptions noise;
+  uint64_t seed = 0;
+  int num_threads = 1;
+  bool show_progress = true;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct CaptureSummary {
+  int num_bunches = 0;
+  int num_leaves = 0;
+  int num_views = 0;
+  int num_annotations = 0;
+  int num_missed = 0;
+  int num_outlier_keypoints = 0;
+  int num_view_bunch_pairs = 0;
+  int signs_helps = 0, signs_hurts = 0, signs_none = 0;  // criterion, per view × bunch
+  // Views whose criterion sign and ray-cast outcome disagree (see ground_truth docs).
+  int criterion_raycast_disagreements = 0;
+  double seconds_scene = 0, seconds_render = 0, seconds_write = 0, seconds_total = 0;
+
+  std::string ToText() const;
+};
+
+// Simulates and writes SESSION (which must not exist unless `overwrite`).
+// The session directory appears atomically.
+CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& scene_options,
+                               const CaptureOptions& options, const std::filesystem::path& out_dir,
+                               bool overwrite = false);
+
+}  // namespace seereach::sim

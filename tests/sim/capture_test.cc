@@ -1,0 +1,240 @@
+// The capture writer: sessions validate, ground truth matches its schema and
+// the geometry it claims, outputs are deterministic across thread counts,
+// and sensor noise has the statistics it is configured with.
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "core/atomic_file.h"
+#include "core/json.h"
+#include "core/session.h"
+#include "core/session_validate.h"
+#include "reconstruction/camera_model.h"
+#include "sim/capture.h"
+#include "sim/cultivar.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach::sim {
+namespace {
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string name = (fs::temp_directory_path() / "seereach-capture-XXXXXX").string();
+    if (!::mkdtemp(name.data())) std::abort();
+    path_ = name;
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+CaptureOptions SmallOptions(uint64_t seed) {
+  CaptureOptions o;
+  o.views_per_bunch = 3;
+  o.width = 160;
+  o.height = 120;
+  o.seed = seed;
+  o.show_progress = false;
+  return o;
+}
+
+SceneOptions SmallScene(uint64_t seed, int bunches = 3) {
+  SceneOptions s;
+  s.num_bunches = bunches;
+  s.seed = seed;
+  return s;
+}
+
+std::map<std::string, std::string> ReadTree(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(root)) {
+    if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = ReadFileBytes(e.path());
+  }
+  return files;
+}
+
+Eigen::Vector3d Vec(const Json& j) { return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>()); }
+
+Pose PoseFrom(const Json& j) {
+  Pose p;
+  const Json& q = j["rotation_wxyz"];
+  p.rotation = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
+  p.translation = Vec(j["translation_m"]);
+  return p;
+}
+
+TEST(Capture, SessionValidatesAndGroundTruthMatchesSchema) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  const fs::path out = tmp.path() / "session";
+  const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(5), SmallOptions(5), out);
+  EXPECT_EQ(summary.num_views, 9);
+  const ValidationReport report = ValidateSession(out);
+  for (const Issue& i : report.errors) ADD_FAILURE() << i.ToString();
+  EXPECT_EQ(report.num_views, 9);
+  EXPECT_EQ(report.num_depth_checked, 9);
+  const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  EXPECT_TRUE(ValidateJsonSchema(gt, "ground_truth.schema.json", "gt").empty());
+  EXPECT_EQ(gt["views"].size(), 9u);
+  EXPECT_EQ(gt["summary"]["view_bunch_pairs"].get<int>(), summary.num_view_bunch_pairs);
+  EXPECT_EQ(summary.signs_helps + summary.signs_hurts + summary.signs_none, summary.num_view_bunch_pairs);
+}
+
+TEST(Capture, ByteIdenticalForAnyThreadCountAndSeedSensitive) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("small_leaf_sparse");
+  CaptureOptions one = SmallOptions(11);
+  CaptureOptions two = SmallOptions(11);
+  two.num_threads = 3;
+  SimulateCapture(cultivar, SmallScene(11), one, tmp.path() / "a");
+  SimulateCapture(cultivar, SmallScene(11), two, tmp.path() / "b");
+  SimulateCapture(cultivar, SmallScene(12), SmallOptions(12), tmp.path() / "c");
+  const auto a = ReadTree(tmp.path() / "a");
+  const auto b = ReadTree(tmp.path() / "b");
+  EXPECT_EQ(a.size(), b.size());
+  for (const auto& [name, bytes] : a) EXPECT_TRUE(b.count(name) && b.at(name) == bytes) << name;
+  EXPECT_NE(a.at("session.json"), ReadTree(tmp.path() / "c").at("session.json"));
+}
+
+// With --exact, every labelled keypoint is the projection of its 3D point
+// through the true pose, and the written pose is the true pose.
+TEST(Capture, ExactCaptureProjectsGroundTruth) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  CaptureOptions o = SmallOptions(21);
+  o.noise = SensorNoiseOptions::Exact();
+  const fs::path out = tmp.path() / "s";
+  SimulateCapture(cultivar, SmallScene(21), o, out);
+  const Session s = LoadSession(out);
+  const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  std::map<int64_t, Eigen::Vector3d> cut_points;
+  for (const Json& b : gt["bunches"]) cut_points[b["instance_id"].get<int64_t>()] = Vec(b["cut_point_m"]);
+  int checked = 0;
+  for (const KeypointAnnotation& an : s.annotations->annotations) {
+    if (an.category_id != s.annotations->FindCategory("bunch")->id) continue;
+    ASSERT_TRUE(an.instance_id.has_value());
+    const View& view = *s.FindView(an.view_id);
+    const Json& gv = gt["views"][static_cast<size_t>(an.view_id - 1)];
+    ASSERT_EQ(gv["view_id"].get<int64_t>(), an.view_id);
+    const Pose truth = PoseFrom(gv["true_world_from_cam"]);
+    EXPECT_LT((view.world_from_cam.translation - truth.translation).norm(), 1e-12);
+    EXPECT_LT(view.world_from_cam.rotation.angularDistance(truth.rotation), 1e-9);
+    const Keypoint& cut = an.keypoints[0];
+    if (cut.visibility == 0) continue;
+    const auto px = ProjectWorldPoint(s.cameras[0], truth, cut_points.at(*an.instance_id));
+    ASSERT_TRUE(px.has_value());
+    EXPECT_NEAR(cut.x, px->x(), 1e-9);
+    EXPECT_NEAR(cut.y, px->y(), 1e-9);
+    ++checked;
+  }
+  EXPECT_GT(checked, 3);
+}
+
+// The ground truth's (d, L, ΔL) follow from its own positions by plain
+// vector algebra (DESIGN.md §2), and the view sign follows the multi-leaf rule.
+TEST(Capture, GroundTruthGeometryIsConsistent) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  const fs::path out = tmp.path() / "s";
+  SimulateCapture(cultivar, SmallScene(31, 4), SmallOptions(31), out);
+  const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  int leaves_checked = 0;
+  for (const Json& v : gt["views"]) {
+    const Eigen::Vector3d c = Vec(v["true_world_from_cam"]["translation_m"]);
+    for (const Json& vb : v["bunches"]) {
+      const Json& b = gt["bunches"][vb["bunch_id"].get<size_t>()];
+      const Eigen::Vector3d target = Vec(b["cut_point_m"]);
+      const double r_t = b["cut_zone_radius_m"].get<double>();
+      const double d = (target - c).norm();
+      EXPECT_NEAR(vb["d_m"].get<double>(), d, 1e-12);
+      const Eigen::Vector3d u = (target - c) / d;
+      int expected_sign = 0;
+      bool any_hurts = false, any_helps = false;
+      for (const Json& l : vb["leaves"]) {
+        const Json& leaf = gt["leaves"][l["leaf_id"].get<size_t>()];
+        const Eigen::Vector3d p = Vec(leaf["centre_m"]);
+        const double r_l = leaf["radius_m"].get<double>();
+        const double L = (target - p).dot(u);
+        const double dl = ((p - target) - (p - target).dot(u) * u).norm();
+        EXPECT_NEAR(l["L_m"].get<double>(), L, 1e-12);
+        EXPECT_NEAR(l["delta_L_m"].get<double>(), dl, 1e-12);
+        int s = 0;
+        if (L > 0 && L < d) {
+          if (dl <= r_l) s = -1;
+          else if (dl < r_t + r_l && d > r_t * L / (r_t + r_l - dl)) s = 1;
+        }
+        EXPECT_EQ(l["sign"].get<int>(), s);
+        any_hurts |= s == -1;
+        any_helps |= s == 1;
+        ++leaves_checked;
+      }
+      expected_sign = any_hurts ? -1 : any_helps ? 1 : 0;
+      // Leaves left out of the list are distant or not candidates: sign 0.
+      EXPECT_EQ(vb["sign"].get<int>(), expected_sign);
+    }
+  }
+  EXPECT_GT(leaves_checked, 5);
+}
+
+TEST(Capture, PoseNoiseMatchesItsCovariance) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("small_leaf_sparse");
+  CaptureOptions o = SmallOptions(41);
+  o.views_per_bunch = 10;
+  o.noise.pose_sigma_translation_mm = 5.0;
+  const fs::path out = tmp.path() / "s";
+  SimulateCapture(cultivar, SmallScene(41, 6), o, out);
+  const Session s = LoadSession(out);
+  const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  double sum_sq = 0;
+  int n = 0;
+  for (size_t i = 0; i < s.views.size(); ++i) {
+    const Pose truth = PoseFrom(gt["views"][i]["true_world_from_cam"]);
+    const Eigen::Vector3d e = s.views[i].world_from_cam.translation - truth.translation;
+    sum_sq += e.squaredNorm();
+    n += 3;
+    ASSERT_TRUE(s.views[i].pose_covariance.has_value());
+    EXPECT_NEAR((*s.views[i].pose_covariance)(3, 3), 25e-6, 1e-15);
+  }
+  // 180 draws of N(0, 5 mm): the sample sd is within ±15 % with
+  // overwhelming probability (its standard error is ~5 %).
+  EXPECT_NEAR(std::sqrt(sum_sq / n), 5e-3, 0.75e-3);
+}
+
+TEST(Capture, NoIdentityDropsInstanceIds) {
+  TempDir tmp;
+  CaptureOptions o = SmallOptions(51);
+  o.identity = false;
+  o.write_depth = false;
+  o.write_masks = false;
+  SimulateCapture(LoadCultivar("medium_leaf"), SmallScene(51, 2), o, tmp.path() / "s");
+  const Session s = LoadSession(tmp.path() / "s");
+  ASSERT_FALSE(s.annotations->annotations.empty());
+  for (const auto& an : s.annotations->annotations) EXPECT_FALSE(an.instance_id.has_value());
+  for (const auto& v : s.views) EXPECT_FALSE(v.depth.has_value());
+}
+
+TEST(Capture, BadOptionsThrowAndWriteNothing) {
+  TempDir tmp;
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  CaptureOptions zero_views = SmallOptions(1);
+  zero_views.views_per_bunch = 0;
+  EXPECT_THROW(SimulateCapture(cultivar, SmallScene(1), zero_views, tmp.path() / "s"), UsageError);
+  CaptureOptions bad_rate = SmallOptions(1);
+  bad_rate.noise.outlier_rate = 1.5;
+  EXPECT_THROW(SimulateCapture(cultivar, SmallScene(1), bad_rate, tmp.path() / "s"), UsageError);
+  EXPECT_TRUE(fs::is_empty(tmp.path()));
+  EXPECT_THROW(LoadCultivar("no_such_cultivar"), InputError);
+}
+
+}  // namespace
+}  // namespace seereach::sim

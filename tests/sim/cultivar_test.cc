@@ -99,14 +99,15 @@ TEST(CultivarTest, ShippedOffsetRangesCoverAllRegimes) {
   }
 }
 
-// The schema's example is a complete cultivar: it loads, meshes included.
-TEST(CultivarTest, SchemaExampleLoads) {
-  const Cultivar example =
-      LoadCultivarFile(fs::path(SEEREACH_SOURCE_DIR) / "schemas" / "examples" / "cultivar.example.json");
-  const Cultivar medium = LoadCultivar("medium_leaf", kDataDir);
-  EXPECT_EQ(example.name, "example");
-  EXPECT_EQ(example.leaves.offset_m.max, medium.leaves.offset_m.max);
-  EXPECT_EQ(example.meshes.leaf, medium.meshes.leaf);
+// The schema's example is a shipped cultivar verbatim, so it passes the
+// content checks too (its mesh paths are relative to data/cultivars/).
+TEST(CultivarTest, SchemaExampleIsAShippedCultivar) {
+  const fs::path example = fs::path(SEEREACH_SOURCE_DIR) / "schemas" / "examples" / "cultivar.example.json";
+  const Json json = ReadJsonFile(example);
+  const std::string name = json.at("name").get<std::string>();
+  const fs::path shipped = kDataDir / "cultivars" / (name + ".json");
+  EXPECT_EQ(ReadFileBytes(example), ReadFileBytes(shipped));
+  EXPECT_EQ(CultivarFromJson(json, shipped).name, name);
 }
 
 TEST(CultivarTest, UnknownNameListsAvailableCultivars) {

@@ -2,6 +2,7 @@ add_library(seereach_pipeline
   cli.cc
   command_validate.cc
   command_info.cc
+  command_triangulate.cc
   command_sim.cc
   command_import.cc
   command_export.cc)

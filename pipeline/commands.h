@@ -7,6 +7,7 @@ namespace seereach::cli {
 
 void SetupValidateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupInfoCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
@@ -15,6 +16,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
 inline constexpr CommandSetup kCommands[] = {
     SetupValidateCommand,
     SetupInfoCommand,
+    SetupTriangulateCommand,
     SetupSimCommand,
     SetupImportCommand,
     SetupExportCommand,

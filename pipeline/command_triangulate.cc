@@ -1,0 +1,64 @@
+// `seereach triangulate SESSION --out RECON_DIR`: robust triangulation,
+// bundle adjustment with pose priors and covariances (reconstruction/triangulate.h).
+
+#include <cstdio>
+
+#include "reconstruction/triangulate.h"
+#include "pipeline/commands.h"
+
+namespace seereach::cli {
+namespace {
+
+struct TriangulateCommandOptions {
+  std::string session;
+  std::string out;
+  std::string loss = "huber";
+  bool fixed_poses = false;
+  bool no_progress = false;
+};
+
+}  // namespace
+
+void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  auto opts = std::make_shared<TriangulateCommandOptions>();
+  auto options = std::make_shared<TriangulateOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "triangulate", "triangulate keypoint tracks, bundle-adjust with pose priors, write geometry with covariances");
+  sub->add_option("session", opts->session, "session directory (holds session.json)")->required();
+  sub->add_option("--out", opts->out, "output directory (reconstruction.json, rejects.json)")->required();
+  sub->add_option("--sigma-px", options->sigma_px, "keypoint detection noise, pixels (1 sigma)")->capture_default_str();
+  sub->add_option("--loss", opts->loss, "robust loss: huber, cauchy or none")->capture_default_str();
+  sub->add_option("--loss-scale", options->bundle_adjustment.loss_scale, "robust loss scale, in sigmas")
+      ->capture_default_str();
+  sub->add_option("--create-max-angle-error-deg", options->triangulation.create_max_angle_error_deg,
+                  "RANSAC creation threshold, degrees")->capture_default_str();
+  sub->add_option("--complete-max-reproj-error-px", options->triangulation.complete_max_reproj_error_px,
+                  "inlier threshold on the reprojection error, pixels")->capture_default_str();
+  sub->add_option("--min-tri-angle-deg", options->triangulation.min_tri_angle_deg,
+                  "minimum triangulation angle, degrees")->capture_default_str();
+  sub->add_flag("--fixed-poses", opts->fixed_poses, "keep every pose fixed, whatever its covariance");
+  sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
+  AddGlobalOptions(sub, globals, /*with_seed=*/true);
+  *run = [opts, options, globals]() {
+    TriangulateOptions o = *options;
+    o.session_dir = opts->session;
+    o.output_dir = opts->out;
+    o.seed = globals->seed;
+    o.num_threads = ResolveThreads(globals->threads);
+    o.show_progress = !opts->no_progress;
+    o.bundle_adjustment.refine_poses = !opts->fixed_poses;
+    const auto loss = RobustLossFromName(opts->loss);
+    if (!loss) throw UsageError("--loss must be huber, cauchy or none, not '" + opts->loss + "'");
+    o.bundle_adjustment.loss = *loss;
+    const TriangulateSummary summary = RunTriangulate(o);
+    std::printf("%s", summary.ToText().c_str());
+    std::printf("wrote %s\n", summary.reconstruction_file.string().c_str());
+    if (summary.any_rejected()) {
+      std::printf("rejected: see %s\n", summary.rejects_file.string().c_str());
+      return ExitCode::kRejected;
+    }
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

@@ -1,0 +1,115 @@
+#include "reconstruction/evaluation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include <Eigen/Dense>
+
+namespace seereach {
+
+double Nees(const Eigen::Vector3d& error, const Eigen::Matrix3d& covariance) {
+  Eigen::LLT<Eigen::Matrix3d> llt(0.5 * (covariance + covariance.transpose()));
+  if (llt.info() != Eigen::Success) return -1.0;
+  return error.dot(llt.solve(error));
+}
+
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double pos = q * (values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (pos - lo) * (values[hi] - values[lo]);
+}
+
+namespace {
+
+double Mean(const std::vector<double>& v) {
+  if (v.empty()) return 0.0;
+  double s = 0;
+  for (double x : v) s += x;
+  return s / v.size();
+}
+
+}  // namespace
+
+EvaluationReport EvaluateReconstruction(const Reconstruction& recon, const ReconstructionTruth& truth) {
+  EvaluationReport r;
+  r.num_bunches_truth = static_cast<int>(truth.bunches.size());
+  r.num_leaves_truth = static_cast<int>(truth.leaves.size());
+  double ss = 0;
+  int inside = 0;
+  for (const TruthBunch& t : truth.bunches) {
+    const BunchGeometry* b = recon.FindBunch(t.instance_id);
+    if (b == nullptr) continue;
+    ++r.num_bunches_found;
+    r.bunch_ids.push_back(t.instance_id);
+    const Eigen::Vector3d e = b->cut_point - t.cut_point;
+    r.cut_point_errors_m.push_back(e.norm());
+    ss += e.squaredNorm();
+    if (t.radius_m > 0) r.bunch_radius_relative_errors.push_back(std::abs(b->radius_m - t.radius_m) / t.radius_m);
+    if (b->cut_point_covariance) {
+      const double nees = Nees(e, *b->cut_point_covariance);
+      if (nees >= 0) {
+        r.cut_point_nees.push_back(nees);
+        if (nees <= kChiSquare3Quantile95) ++inside;
+      }
+    }
+  }
+  for (const TruthLeaf& t : truth.leaves) {
+    const LeafGeometry* l = recon.FindLeaf(t.instance_id);
+    if (l == nullptr) continue;
+    ++r.num_leaves_found;
+    const Eigen::Vector3d e = l->centre - t.centre;
+    r.leaf_centre_errors_m.push_back(e.norm());
+    const double c = std::min(1.0, std::abs(l->normal.normalized().dot(t.normal.normalized())));
+    r.leaf_normal_errors_deg.push_back(std::acos(c) * 180.0 / std::numbers::pi);
+    if (t.radius_m > 0) r.leaf_radius_relative_errors.push_back(std::abs(l->radius_m - t.radius_m) / t.radius_m);
+    if (l->covariance) {
+      const double nees = Nees(e, l->covariance->block<3, 3>(0, 0));
+      if (nees >= 0) r.leaf_centre_nees.push_back(nees);
+    }
+  }
+  r.cut_point_median_m = Percentile(r.cut_point_errors_m, 0.5);
+  r.cut_point_p95_m = Percentile(r.cut_point_errors_m, 0.95);
+  r.cut_point_rmse_m = r.cut_point_errors_m.empty() ? 0.0 : std::sqrt(ss / r.cut_point_errors_m.size());
+  r.cut_point_mean_nees = Mean(r.cut_point_nees);
+  r.cut_point_inside_95 = r.cut_point_nees.empty() ? 0.0 : static_cast<double>(inside) / r.cut_point_nees.size();
+  r.leaf_centre_median_m = Percentile(r.leaf_centre_errors_m, 0.5);
+  r.leaf_radius_median_relative = Percentile(r.leaf_radius_relative_errors, 0.5);
+  r.leaf_normal_median_deg = Percentile(r.leaf_normal_errors_deg, 0.5);
+  return r;
+}
+
+Json EvaluationReport::ToJson() const {
+  return Json{{"num_bunches_truth", num_bunches_truth},
+              {"num_bunches_found", num_bunches_found},
+              {"num_leaves_truth", num_leaves_truth},
+              {"num_leaves_found", num_leaves_found},
+              {"cut_point_error_median_m", cut_point_median_m},
+              {"cut_point_error_p95_m", cut_point_p95_m},
+              {"cut_point_rmse_m", cut_point_rmse_m},
+              {"cut_point_mean_nees", cut_point_mean_nees},
+              {"cut_point_inside_95", cut_point_inside_95},
+              {"leaf_centre_error_median_m", leaf_centre_median_m},
+              {"leaf_radius_relative_error_median", leaf_radius_median_relative},
+              {"leaf_normal_error_median_deg", leaf_normal_median_deg},
+              {"cut_point_errors_m", cut_point_errors_m},
+              {"cut_point_nees", cut_point_nees}};
+}
+
+std::string EvaluationReport::ToText() const {
+  char buf[768];
+  std::snprintf(buf, sizeof buf,
+                "bunches %d/%d, leaves %d/%d\n"
+                "cut point error: median %.2f mm, p95 %.2f mm, RMSE %.2f mm\n"
+                "cut point NEES: mean %.2f (3 is ideal), %.1f %% inside the 95 %% ellipsoid\n"
+                "leaf: centre median %.2f mm, radius median %.1f %%, normal median %.2f deg\n",
+                num_bunches_found, num_bunches_truth, num_leaves_found, num_leaves_truth, 1e3 * cut_point_median_m,
+                1e3 * cut_point_p95_m, 1e3 * cut_point_rmse_m, cut_point_mean_nees, 100 * cut_point_inside_95,
+                1e3 * leaf_centre_median_m, 100 * leaf_radius_median_relative, leaf_normal_median_deg);
+  return buf;
+}
+
+}  // namespace seereach

@@ -1,0 +1,74 @@
+#pragma once
+// Accuracy of a reconstruction against known geometry (simulator or
+// synthetic truth), given as plain structs so that nothing here depends on
+// sim/. Reports the figures of issue 4: cut point errors (median, 95th
+// percentile, RMSE), covariance honesty (NEES and the fraction of true
+// points inside their 95 % ellipsoid), leaf centre, normal and radius errors.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/json.h"
+#include "reconstruction/reconstruction_io.h"
+
+namespace seereach {
+
+struct TruthBunch {
+  int64_t instance_id = 0;
+  Eigen::Vector3d cut_point = Eigen::Vector3d::Zero();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double radius_m = 0;
+};
+
+struct TruthLeaf {
+  int64_t instance_id = 0;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  double radius_m = 0;
+};
+
+struct ReconstructionTruth {
+  std::vector<TruthBunch> bunches;
+  std::vector<TruthLeaf> leaves;
+};
+
+// chi-square(3) 95 % quantile: a true point is inside its 95 % ellipsoid
+// when its NEES is below this.
+inline constexpr double kChiSquare3Quantile95 = 7.814727903251178;
+
+struct EvaluationReport {
+  int num_bunches_truth = 0;
+  int num_bunches_found = 0;
+  int num_leaves_truth = 0;
+  int num_leaves_found = 0;
+  std::vector<int64_t> bunch_ids;          // in the order of the per-bunch vectors
+  std::vector<double> cut_point_errors_m;  // per found bunch
+  std::vector<double> cut_point_nees;      // per found bunch with a covariance
+  std::vector<double> bunch_radius_relative_errors;
+  std::vector<double> leaf_centre_errors_m;
+  std::vector<double> leaf_normal_errors_deg;  // angle between normals, sign ignored
+  std::vector<double> leaf_radius_relative_errors;
+  std::vector<double> leaf_centre_nees;
+
+  // Summaries (0 when the vector is empty).
+  double cut_point_median_m = 0, cut_point_p95_m = 0, cut_point_rmse_m = 0;
+  double cut_point_mean_nees = 0, cut_point_inside_95 = 0;
+  double leaf_centre_median_m = 0, leaf_radius_median_relative = 0, leaf_normal_median_deg = 0;
+
+  Json ToJson() const;
+  std::string ToText() const;
+};
+
+// NEES e^T S^-1 e of an error under a covariance; negative when S is not
+// positive definite.
+double Nees(const Eigen::Vector3d& error, const Eigen::Matrix3d& covariance);
+
+// Percentile by linear interpolation between order statistics (q in [0, 1]).
+double Percentile(std::vector<double> values, double q);
+
+EvaluationReport EvaluateReconstruction(const Reconstruction& reconstruction, const ReconstructionTruth& truth);
+
+}  // namespace seereach

@@ -1,0 +1,115 @@
+#include "reconstruction/objects.h"
+
+#include <cmath>
+
+#include <Eigen/Dense>
+
+namespace seereach {
+
+RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::Matrix3d& centre_covariance,
+                                   const std::vector<BunchRimObservation>& observations) {
+  RadiusEstimate out;
+  std::vector<double> radii;
+  double pixel_variance_sum = 0;
+  Eigen::Vector3d depth_gradient = Eigen::Vector3d::Zero();
+  for (const BunchRimObservation& o : observations) {
+    const Pose cam_from_world = o.world_from_cam.Inverse();
+    const double z = (cam_from_world * centre).z();
+    if (!(z > 0)) continue;
+    const double half_x = 0.5 * (o.rim_px[3].x() - o.rim_px[2].x());
+    const double half_y = 0.5 * (o.rim_px[1].y() - o.rim_px[0].y());
+    if (!(half_x > 0 && half_y > 0)) continue;
+    const double normalized_half = 0.5 * (half_x / o.camera->fx + half_y / o.camera->fy);
+    const double r = z * normalized_half;
+    if (!std::isfinite(r)) continue;
+    radii.push_back(r);
+    // Each half-width is half a difference of two keypoints: variance
+    // sigma^2 / 2; the average of the two axes quarters that sum.
+    const double s2 = o.sigma_px * o.sigma_px;
+    pixel_variance_sum += z * z * 0.25 * (0.5 * s2 / (o.camera->fx * o.camera->fx) + 0.5 * s2 / (o.camera->fy * o.camera->fy));
+    depth_gradient += normalized_half * cam_from_world.rotation.toRotationMatrix().row(2).transpose();
+  }
+  const int n = static_cast<int>(radii.size());
+  if (n == 0) return out;
+  double mean = 0;
+  for (double r : radii) mean += r;
+  mean /= n;
+  depth_gradient /= n;
+  double variance = pixel_variance_sum / (static_cast<double>(n) * n) +
+                    depth_gradient.dot(centre_covariance * depth_gradient);
+  if (n >= 3) {
+    double ss = 0;
+    for (double r : radii) ss += (r - mean) * (r - mean);
+    variance = std::max(variance, ss / (n - 1) / n);
+  }
+  if (!std::isfinite(mean) || !std::isfinite(variance)) return out;
+  out.ok = true;
+  out.radius_m = mean;
+  out.variance_m2 = variance;
+  out.num_views = n;
+  return out;
+}
+
+namespace {
+
+// (centre, normal, radius) from the five points; `sign` orients the normal.
+Eigen::Matrix<double, 7, 1> DiskParameters(const Eigen::Matrix<double, 15, 1>& x, double sign) {
+  const Eigen::Vector3d c = x.segment<3>(0), tip = x.segment<3>(3), base = x.segment<3>(6), left = x.segment<3>(9),
+                        right = x.segment<3>(12);
+  const Eigen::Vector3d n = sign * (tip - base).cross(left - right).normalized();
+  const double r = 0.25 * ((tip - c).norm() + (base - c).norm() + (left - c).norm() + (right - c).norm());
+  Eigen::Matrix<double, 7, 1> out;
+  out << c, n, r;
+  return out;
+}
+
+}  // namespace
+
+LeafGeometry FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
+                         const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer) {
+  Eigen::Matrix<double, 15, 1> x;
+  for (int i = 0; i < 5; ++i) x.segment<3>(3 * i) = points[i];
+  const Eigen::Vector3d raw_normal = (points[1] - points[2]).cross(points[3] - points[4]);
+  const double sign = raw_normal.dot(viewer - points[0]) >= 0 ? 1.0 : -1.0;
+  LeafGeometry leaf;
+  const Eigen::Matrix<double, 7, 1> p = DiskParameters(x, sign);
+  leaf.centre = p.segment<3>(0);
+  leaf.normal = p.segment<3>(3);
+  leaf.radius_m = p(6);
+  if (!(raw_normal.norm() > 1e-12 * std::pow(leaf.radius_m, 2)) || !p.allFinite()) {
+    // Collinear rim points: no plane, so no normal and no covariance.
+    leaf.flags.push_back("degenerate_rim");
+    leaf.normal = Eigen::Vector3d::UnitZ();
+    if (!std::isfinite(leaf.radius_m)) leaf.radius_m = 0;
+    return leaf;
+  }
+  if (!joint_covariance || joint_covariance->rows() != 15 || joint_covariance->cols() != 15) return leaf;
+  // Central differences; the fit is smooth away from collinear rims.
+  Eigen::Matrix<double, 7, 15> jacobian;
+  const double h = 1e-6 * std::max(leaf.radius_m, 1e-3);
+  for (int k = 0; k < 15; ++k) {
+    Eigen::Matrix<double, 15, 1> plus = x, minus = x;
+    plus(k) += h;
+    minus(k) -= h;
+    jacobian.col(k) = (DiskParameters(plus, sign) - DiskParameters(minus, sign)) / (2 * h);
+  }
+  Matrix7d covariance = jacobian * *joint_covariance * jacobian.transpose();
+  covariance = 0.5 * (covariance + covariance.transpose());
+  if (covariance.allFinite()) leaf.covariance = covariance;
+  return leaf;
+}
+
+bool LeafOccludesFrom(const Eigen::Vector3d& camera_centre, const Eigen::Vector3d& bunch_centre, double bunch_radius_m,
+                      const Eigen::Vector3d& leaf_centre, double leaf_radius_m) {
+  const Eigen::Vector3d to_bunch = bunch_centre - camera_centre;
+  const double d = to_bunch.norm();
+  if (!(d > 0)) return false;
+  const Eigen::Vector3d u = to_bunch / d;
+  const Eigen::Vector3d pb = leaf_centre - bunch_centre;
+  const double l = -pb.dot(u);  // (B - P) . u
+  if (!(l > 0 && l < d)) return false;
+  const double lateral = (pb - pb.dot(u) * u).norm();
+  return (lateral - leaf_radius_m) / (d - l) < bunch_radius_m / d;
+}
+
+}  // namespace seereach

@@ -1,0 +1,93 @@
+#pragma once
+// Object geometry from triangulated keypoints, with first-order covariances.
+//
+// Bunch: the cut point and the centre are triangulated keypoints; the
+// radius comes from the rim keypoints, which mark the silhouette (not a 3D
+// point): per view, the image half-width of the silhouette times the
+// centre's depth over the focal length, averaged over views.
+//
+// Leaf: a disk. Centre = the centre keypoint; normal = the unit normal of
+// (tip - base) x (left - right), oriented towards the cameras; radius = the
+// mean distance of the four rim keypoints from the centre. The 7x7
+// covariance of (centre, normal, radius) is J * Sigma * J^T with Sigma the
+// joint 15x15 covariance of the five points (cross blocks included: the
+// points share poses) and J the Jacobian of the fit.
+//
+// Occlusion (DESIGN.md §2): a leaf may occlude a bunch when, from some
+// view's camera centre C, the leaf lies between C and the bunch
+// (0 < L < d) and its disk overlaps the bunch's cone,
+// (dL - r_L) / (d - L) < r_B / d.
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/session.h"
+
+namespace seereach {
+
+using Matrix7d = Eigen::Matrix<double, 7, 7>;
+
+struct BunchGeometry {
+  int64_t instance_id = 0;
+  Eigen::Vector3d cut_point = Eigen::Vector3d::Zero();
+  std::optional<Eigen::Matrix3d> cut_point_covariance;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  std::optional<Eigen::Matrix3d> centre_covariance;
+  double radius_m = 0;
+  double radius_variance_m2 = 0;
+  int radius_num_views = 0;
+  std::vector<std::string> flags;
+};
+
+struct LeafOcclusion {
+  int64_t bunch_instance_id = 0;
+  std::vector<int64_t> view_ids;  // views from which the leaf is in the way
+};
+
+struct LeafGeometry {
+  int64_t instance_id = 0;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  double radius_m = 0;
+  std::optional<Matrix7d> covariance;  // over (centre, normal, radius)
+  std::vector<LeafOcclusion> may_occlude;
+  std::vector<std::string> flags;
+};
+
+// The rim keypoints of one bunch in one view (top, bottom, left, right).
+struct BunchRimObservation {
+  const Camera* camera = nullptr;
+  Pose world_from_cam;
+  std::array<Eigen::Vector2d, 4> rim_px;
+  double sigma_px = 1.0;
+};
+
+struct RadiusEstimate {
+  bool ok = false;
+  double radius_m = 0;
+  double variance_m2 = 0;
+  int num_views = 0;
+};
+
+// Combines the per-view radii. The variance is the pixel noise of the rim
+// keypoints plus the depth uncertainty of the centre (fully correlated
+// across views), and never less than the spread of the per-view estimates
+// says (s^2 / n), so disagreeing views widen it.
+RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::Matrix3d& centre_covariance,
+                                   const std::vector<BunchRimObservation>& observations);
+
+// Leaf points in LeafKeypointNames() order: centre, tip, base, left, right.
+// `joint_covariance` is 15x15 over them (nullopt: no covariance).
+// `viewer` orients the normal (towards it).
+LeafGeometry FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
+                         const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer);
+
+bool LeafOccludesFrom(const Eigen::Vector3d& camera_centre, const Eigen::Vector3d& bunch_centre, double bunch_radius_m,
+                      const Eigen::Vector3d& leaf_centre, double leaf_radius_m);
+
+}  // namespace seereach

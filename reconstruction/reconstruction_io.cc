@@ -1,0 +1,283 @@
+#include "reconstruction/reconstruction_io.h"
+
+#include <cmath>
+
+#include "core/atomic_file.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach {
+
+const TrackRecord* Reconstruction::FindTrack(const TrackKey& key) const {
+  for (const auto& t : tracks) if (t.key == key) return &t;
+  return nullptr;
+}
+const BunchGeometry* Reconstruction::FindBunch(int64_t instance_id) const {
+  for (const auto& b : bunches) if (b.instance_id == instance_id) return &b;
+  return nullptr;
+}
+const LeafGeometry* Reconstruction::FindLeaf(int64_t instance_id) const {
+  for (const auto& l : leaves) if (l.instance_id == instance_id) return &l;
+  return nullptr;
+}
+
+namespace {
+
+template <typename Derived>
+Json MatrixToJson(const Eigen::MatrixBase<Derived>& m) {
+  Json out = Json::array();
+  for (int r = 0; r < m.rows(); ++r)
+    for (int c = 0; c < m.cols(); ++c) out.push_back(m(r, c));
+  return out;
+}
+
+template <typename Matrix>
+Json OptionalMatrixToJson(const std::optional<Matrix>& m) {
+  return m ? MatrixToJson(*m) : Json(nullptr);
+}
+
+template <int R, int C>
+Eigen::Matrix<double, R, C> MatrixFromJson(const Json& j) {
+  Eigen::Matrix<double, R, C> m;
+  for (int r = 0; r < R; ++r)
+    for (int c = 0; c < C; ++c) m(r, c) = j.at(r * C + c).get<double>();
+  return m;
+}
+
+template <int R, int C>
+std::optional<Eigen::Matrix<double, R, C>> OptionalMatrixFromJson(const Json& j) {
+  if (j.is_null()) return std::nullopt;
+  return MatrixFromJson<R, C>(j);
+}
+
+Json PoseToJson(const Pose& pose) {
+  const Eigen::Quaterniond& q = pose.rotation;
+  return Json{{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"translation_m", MatrixToJson(pose.translation)}};
+}
+
+Pose PoseFromJson(const Json& j) {
+  Pose pose;
+  const Json& q = j.at("rotation_wxyz");
+  pose.rotation = Eigen::Quaterniond(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
+                                     q.at(3).get<double>()).normalized();
+  pose.translation = MatrixFromJson<3, 1>(j.at("translation_m"));
+  return pose;
+}
+
+Json SummaryToJson(const BundleAdjustmentSummary& s) {
+  return Json{{"initial_cost", s.initial_cost}, {"final_cost", s.final_cost}, {"num_iterations", s.num_iterations},
+              {"termination", s.termination}, {"message", s.message}, {"usable", s.usable},
+              {"num_points", s.num_points}, {"num_free_poses", s.num_free_poses},
+              {"num_fixed_poses", s.num_fixed_poses}, {"num_observations", s.num_observations},
+              {"num_problems", s.num_problems}, {"linear_solver", s.linear_solver}};
+}
+
+BundleAdjustmentSummary SummaryFromJson(const Json& j) {
+  BundleAdjustmentSummary s;
+  s.initial_cost = j.at("initial_cost").get<double>();
+  s.final_cost = j.at("final_cost").get<double>();
+  s.num_iterations = j.at("num_iterations").get<int>();
+  s.termination = j.at("termination").get<std::string>();
+  s.message = j.at("message").get<std::string>();
+  s.usable = j.at("usable").get<bool>();
+  s.num_points = j.at("num_points").get<int>();
+  s.num_free_poses = j.at("num_free_poses").get<int>();
+  s.num_fixed_poses = j.at("num_fixed_poses").get<int>();
+  s.num_observations = j.at("num_observations").get<int>();
+  s.num_problems = j.at("num_problems").get<int>();
+  s.linear_solver = j.at("linear_solver").get<std::string>();
+  return s;
+}
+
+Json KeyToJson(const TrackKey& key) {
+  return Json{{"category", key.category}, {"instance_id", key.instance_id}, {"keypoint", key.keypoint}};
+}
+
+TrackKey KeyFromJson(const Json& j) {
+  return TrackKey{j.at("category").get<std::string>(), j.at("instance_id").get<int64_t>(),
+                  j.at("keypoint").get<std::string>()};
+}
+
+}  // namespace
+
+Json ReconstructionToJson(const Reconstruction& r) {
+  Json bunches = Json::array();
+  for (const BunchGeometry& b : r.bunches) {
+    bunches.push_back(Json{{"instance_id", b.instance_id},
+                           {"cut_point_m", MatrixToJson(b.cut_point)},
+                           {"cut_point_covariance", OptionalMatrixToJson(b.cut_point_covariance)},
+                           {"centre_m", MatrixToJson(b.centre)},
+                           {"centre_covariance", OptionalMatrixToJson(b.centre_covariance)},
+                           {"radius_m", b.radius_m},
+                           {"radius_variance_m2", b.radius_variance_m2},
+                           {"radius_num_views", b.radius_num_views},
+                           {"flags", b.flags}});
+  }
+  Json leaves = Json::array();
+  for (const LeafGeometry& l : r.leaves) {
+    Json occlusions = Json::array();
+    for (const LeafOcclusion& o : l.may_occlude) {
+      occlusions.push_back(Json{{"bunch_instance_id", o.bunch_instance_id}, {"view_ids", o.view_ids}});
+    }
+    Json leaf{{"instance_id", l.instance_id},
+              {"centre_m", MatrixToJson(l.centre)},
+              {"normal", MatrixToJson(l.normal)},
+              {"radius_m", l.radius_m},
+              {"covariance", OptionalMatrixToJson(l.covariance)},
+              {"may_occlude", occlusions},
+              {"flags", l.flags}};
+    if (l.covariance) {
+      leaf["centre_covariance"] = MatrixToJson(l.covariance->block<3, 3>(0, 0));
+      leaf["normal_covariance"] = MatrixToJson(l.covariance->block<3, 3>(3, 3));
+      leaf["radius_variance_m2"] = (*l.covariance)(6, 6);
+    } else {
+      leaf["centre_covariance"] = nullptr;
+      leaf["normal_covariance"] = nullptr;
+      leaf["radius_variance_m2"] = nullptr;
+    }
+    leaves.push_back(leaf);
+  }
+  Json tracks = Json::array();
+  for (const TrackRecord& t : r.tracks) {
+    Json j = KeyToJson(t.key);
+    j["point_m"] = MatrixToJson(t.point_world);
+    j["covariance"] = OptionalMatrixToJson(t.covariance);
+    j["view_ids"] = t.view_ids;
+    j["residuals_px"] = t.residuals_px;
+    j["outlier_view_ids"] = t.outlier_view_ids;
+    j["triangulation_angle_deg"] = t.triangulation_angle_deg;
+    j["rms_residual_px"] = t.rms_residual_px;
+    j["flags"] = t.flags;
+    tracks.push_back(j);
+  }
+  Json poses = Json::array();
+  for (const PoseRecord& p : r.poses) {
+    poses.push_back(Json{{"view_id", p.view_id}, {"world_from_cam", PoseToJson(p.world_from_cam)},
+                         {"refined", p.refined}, {"covariance", OptionalMatrixToJson(p.covariance)}});
+  }
+  return Json{{"format", "seereach-reconstruction"},
+              {"format_version", kReconstructionFormatVersion},
+              {"session_id", r.session_id},
+              {"sigma_px", r.sigma_px},
+              {"bundle_adjustment", SummaryToJson(r.bundle_adjustment)},
+              {"covariance", {{"method", r.covariance_method}, {"rank_deficient", r.covariance_rank_deficient}}},
+              {"bunches", bunches},
+              {"leaves", leaves},
+              {"tracks", tracks},
+              {"poses", poses}};
+}
+
+Json RejectsToJson(const Reconstruction& r) {
+  Json tracks = Json::array();
+  for (const TrackReject& t : r.track_rejects) {
+    Json j = KeyToJson(t.key);
+    j["reason"] = t.reason;
+    j["message"] = t.message;
+    j["view_ids"] = t.view_ids;
+    tracks.push_back(j);
+  }
+  Json objects = Json::array();
+  for (const ObjectReject& o : r.object_rejects) {
+    objects.push_back(Json{{"category", o.category}, {"instance_id", o.instance_id}, {"reason", o.reason},
+                           {"message", o.message}});
+  }
+  return Json{{"format", "seereach-reconstruction-rejects"},
+              {"format_version", kReconstructionFormatVersion},
+              {"session_id", r.session_id},
+              {"tracks", tracks},
+              {"objects", objects}};
+}
+
+Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const std::string& file) {
+  Reconstruction r;
+  try {
+    r.session_id = j.at("session_id").get<std::string>();
+    r.sigma_px = j.at("sigma_px").get<double>();
+    r.bundle_adjustment = SummaryFromJson(j.at("bundle_adjustment"));
+    r.covariance_method = j.at("covariance").at("method").get<std::string>();
+    r.covariance_rank_deficient = j.at("covariance").at("rank_deficient").get<bool>();
+    for (const Json& b : j.at("bunches")) {
+      BunchGeometry g;
+      g.instance_id = b.at("instance_id").get<int64_t>();
+      g.cut_point = MatrixFromJson<3, 1>(b.at("cut_point_m"));
+      g.cut_point_covariance = OptionalMatrixFromJson<3, 3>(b.at("cut_point_covariance"));
+      g.centre = MatrixFromJson<3, 1>(b.at("centre_m"));
+      g.centre_covariance = OptionalMatrixFromJson<3, 3>(b.at("centre_covariance"));
+      g.radius_m = b.at("radius_m").get<double>();
+      g.radius_variance_m2 = b.at("radius_variance_m2").get<double>();
+      g.radius_num_views = b.at("radius_num_views").get<int>();
+      g.flags = b.at("flags").get<std::vector<std::string>>();
+      r.bunches.push_back(g);
+    }
+    for (const Json& l : j.at("leaves")) {
+      LeafGeometry g;
+      g.instance_id = l.at("instance_id").get<int64_t>();
+      g.centre = MatrixFromJson<3, 1>(l.at("centre_m"));
+      g.normal = MatrixFromJson<3, 1>(l.at("normal"));
+      g.radius_m = l.at("radius_m").get<double>();
+      g.covariance = OptionalMatrixFromJson<7, 7>(l.at("covariance"));
+      for (const Json& o : l.at("may_occlude")) {
+        g.may_occlude.push_back(LeafOcclusion{o.at("bunch_instance_id").get<int64_t>(),
+                                              o.at("view_ids").get<std::vector<int64_t>>()});
+      }
+      g.flags = l.at("flags").get<std::vector<std::string>>();
+      r.leaves.push_back(g);
+    }
+    for (const Json& t : j.at("tracks")) {
+      TrackRecord rec;
+      rec.key = KeyFromJson(t);
+      rec.point_world = MatrixFromJson<3, 1>(t.at("point_m"));
+      rec.covariance = OptionalMatrixFromJson<3, 3>(t.at("covariance"));
+      rec.view_ids = t.at("view_ids").get<std::vector<int64_t>>();
+      rec.residuals_px = t.at("residuals_px").get<std::vector<double>>();
+      rec.outlier_view_ids = t.at("outlier_view_ids").get<std::vector<int64_t>>();
+      rec.triangulation_angle_deg = t.at("triangulation_angle_deg").get<double>();
+      rec.rms_residual_px = t.at("rms_residual_px").get<double>();
+      rec.flags = t.at("flags").get<std::vector<std::string>>();
+      r.tracks.push_back(rec);
+    }
+    for (const Json& p : j.at("poses")) {
+      r.poses.push_back(PoseRecord{p.at("view_id").get<int64_t>(), PoseFromJson(p.at("world_from_cam")),
+                                   p.at("refined").get<bool>(), OptionalMatrixFromJson<6, 6>(p.at("covariance"))});
+    }
+    for (const Json& t : rejects.at("tracks")) {
+      r.track_rejects.push_back(TrackReject{KeyFromJson(t), t.at("reason").get<std::string>(),
+                                            t.at("message").get<std::string>(),
+                                            t.at("view_ids").get<std::vector<int64_t>>()});
+    }
+    for (const Json& o : rejects.at("objects")) {
+      r.object_rejects.push_back(ObjectReject{o.at("category").get<std::string>(), o.at("instance_id").get<int64_t>(),
+                                              o.at("reason").get<std::string>(), o.at("message").get<std::string>()});
+    }
+  } catch (const Json::exception& e) {
+    throw InputError(Issue{file, "", "", std::string("malformed reconstruction: ") + e.what()});
+  }
+  if (r.session_id != rejects.value("session_id", std::string())) {
+    throw InputError(Issue{file, "", "/session_id", "reconstruction and rejects belong to different sessions"});
+  }
+  return r;
+}
+
+void WriteReconstruction(const Reconstruction& reconstruction, const fs::path& dir) {
+  const Json recon = ReconstructionToJson(reconstruction);
+  const Json rejects = RejectsToJson(reconstruction);
+  for (const Json* j : {&recon, &rejects}) {
+    const auto bad = FindNonFiniteNumbers(*j);
+    SEEREACH_CHECK(bad.empty(), "non-finite number in the reconstruction at " + (bad.empty() ? "" : bad.front()));
+  }
+  fs::create_directories(dir);
+  WriteJsonFile(dir / kRejectsFileName, rejects);
+  WriteJsonFile(dir / kReconstructionFileName, recon);
+}
+
+Reconstruction ReadReconstruction(const fs::path& dir) {
+  const fs::path recon_file = dir / kReconstructionFileName;
+  const fs::path rejects_file = dir / kRejectsFileName;
+  const Json recon = ReadJsonFile(recon_file);
+  RequireJsonSchema(recon, "reconstruction.schema.json", recon_file.string());
+  const Json rejects = ReadJsonFile(rejects_file);
+  RequireJsonSchema(rejects, "reconstruction_rejects.schema.json", rejects_file.string());
+  return ReconstructionFromJson(recon, rejects, recon_file.string());
+}
+
+}  // namespace seereach

@@ -1,0 +1,622 @@
+#include "reconstruction/triangulate.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <numeric>
+#include <set>
+#include <thread>
+
+#include "core/log.h"
+#include "core/progress.h"
+#include "core/rng.h"
+#include "reconstruction/camera_model.h"
+
+namespace seereach {
+
+bool TriangulateOptions::IsValid(std::string* error) const {
+  if (!(sigma_px > 0 && std::isfinite(sigma_px))) {
+    *error = "sigma_px must be positive";
+    return false;
+  }
+  if (num_threads < 1) {
+    *error = "num_threads must be positive";
+    return false;
+  }
+  if (!(high_residual_sigma > 0)) {
+    *error = "high_residual_sigma must be positive";
+    return false;
+  }
+  std::string sub;
+  if (!triangulation.IsValid(&sub)) *error = "triangulation: " + sub;
+  else if (!bundle_adjustment.IsValid(&sub)) *error = "bundle adjustment: " + sub;
+  else if (!covariance.IsValid(&sub)) *error = "covariance: " + sub;
+  else return true;
+  return false;
+}
+
+std::string TriangulateSummary::ToText() const {
+  char buf[1024];
+  std::snprintf(buf, sizeof buf,
+                "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
+                "%d bunches, %d leaves, %d objects rejected\n"
+                "%s\ncovariance: %s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
+                "total %.3f s\n",
+                num_tracks, num_triangulated, num_rejected_tracks, num_outlier_observations, num_observations,
+                num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.BriefReport().c_str(),
+                covariance_method.c_str(), triangulation_time_s, adjustment_time_s, objects_time_s, total_time_s);
+  return buf;
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// Runs f(i) for i in [0, n) on up to `threads` threads. Each f(i) writes
+// only its own outputs, so the result does not depend on scheduling.
+template <typename F>
+void ParallelFor(int n, int threads, F&& f) {
+  threads = std::min(threads, n);
+  if (threads <= 1) {
+    for (int i = 0; i < n; ++i) f(i);
+    return;
+  }
+  std::atomic<int> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  std::vector<std::thread> workers;
+  for (int t = 0; t < threads; ++t) {
+    workers.emplace_back([&] {
+      for (int i = next++; i < n; i = next++) {
+        try {
+          f(i);
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (!error) error = std::current_exception();
+        }
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  if (error) std::rethrow_exception(error);
+}
+
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int Find(int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void Union(int a, int b) {
+    a = Find(a);
+    b = Find(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  }
+};
+
+// One connected component of the adjustment, and what came out of it.
+struct Component {
+  std::vector<int> points;  // global point indices, ascending
+  std::vector<int> views;   // global view indices, ascending
+  std::vector<std::vector<int>> groups;  // local point indices, per object group
+  std::vector<int> group_ids;            // which global group each is
+  std::vector<std::vector<int>> inliers;  // per local point: observation indices of its track
+  // Outputs.
+  BundleAdjustmentSummary summary;
+  std::vector<Eigen::Vector3d> refined_points;
+  std::vector<std::optional<Eigen::Matrix3d>> point_covariances;
+  std::vector<std::optional<Eigen::MatrixXd>> group_covariances;
+  std::vector<Pose> refined_poses;
+  std::vector<bool> pose_free;
+  std::vector<std::optional<Matrix6d>> pose_covariances;
+  std::vector<double> residuals_px;  // per observation, in BAProblem order
+  std::vector<std::pair<int, int>> observation_keys;  // (global point, observation index in its track)
+  std::string covariance_method;
+  bool rank_deficient = false;
+  bool covariance_failed = false;
+};
+
+const std::vector<std::string>& GroupKeypoints(const std::string& category) {
+  static const std::vector<std::string> kBunch = {"cut_point", "peduncle_top", "centre"};
+  static const std::vector<std::string> kLeaf = {"centre", "tip", "base", "left", "right"};
+  return category == "bunch" ? kBunch : kLeaf;
+}
+
+}  // namespace
+
+Reconstruction ReconstructSession(const Session& session, const TriangulateOptions& options,
+                                  TriangulateSummary* summary_out) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("triangulate: " + error);
+  const auto start = Clock::now();
+  TriangulateSummary summary;
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.sigma_px = options.sigma_px;
+  summary.num_views = static_cast<int>(session.views.size());
+
+  if (!session.annotations) {
+    throw InputError(Issue{kAnnotationsFileName, "", "", "the session has no annotations; nothing to triangulate"});
+  }
+  std::vector<Issue> warnings;
+  const std::vector<Track> tracks =
+      BuildTracksFromIdentity(session, options.sigma_px, &warnings, &summary.num_without_identity);
+  for (const Issue& w : warnings) SEEREACH_LOG_WARN("{}", w.ToString());
+  if (tracks.empty() && summary.num_without_identity > 0) {
+    throw InputError(Issue{kAnnotationsFileName, "", "/annotations",
+                           "no annotation carries an instance_id; triangulation from identity needs it"});
+  }
+  std::map<int64_t, int> view_index;
+  for (size_t v = 0; v < session.views.size(); ++v) view_index[session.views[v].id] = static_cast<int>(v);
+  std::vector<const Camera*> view_camera(session.views.size());
+  for (size_t v = 0; v < session.views.size(); ++v) view_camera[v] = session.FindCamera(session.views[v].camera_id);
+
+  // ---- Robust triangulation, per track.
+  const int num_tracks = static_cast<int>(tracks.size());
+  summary.num_tracks = num_tracks;
+  std::vector<TriangulationResult> results(num_tracks);
+  std::vector<std::vector<int>> track_views(num_tracks);  // global view index per observation (-1 unknown)
+  {
+    std::unique_ptr<Progress> progress;
+    if (options.show_progress) progress = std::make_unique<Progress>("triangulate", num_tracks);
+    ParallelFor(num_tracks, options.num_threads, [&](int t) {
+      std::vector<TriangulationObservation> obs;
+      for (const TrackObservation& o : tracks[t].observations) {
+        const auto it = view_index.find(o.view_id);
+        const int v = it == view_index.end() ? -1 : it->second;
+        if (v < 0 || view_camera[v] == nullptr) continue;
+        track_views[t].push_back(v);
+        obs.push_back(TriangulationObservation{view_camera[v], session.views[v].world_from_cam, o.pixel});
+      }
+      results[t] = TriangulateRobust(obs, options.triangulation, MixSeed(options.seed, static_cast<uint64_t>(t)));
+      if (progress) progress->Advance();
+    });
+    if (progress) progress->Finish();
+  }
+  summary.triangulation_time_s = Seconds(start);
+
+  // Accepted tracks become BA points.
+  std::vector<int> point_of_track(num_tracks, -1);
+  std::vector<int> track_of_point;
+  for (int t = 0; t < num_tracks; ++t) {
+    summary.num_observations += static_cast<int>(tracks[t].observations.size());
+    const TriangulationResult& r = results[t];
+    if (!r.ok()) {
+      TrackReject reject{tracks[t].key, TriangulationStatusName(r.status), r.message, {}};
+      for (const TrackObservation& o : tracks[t].observations) reject.view_ids.push_back(o.view_id);
+      recon.track_rejects.push_back(std::move(reject));
+      continue;
+    }
+    point_of_track[t] = static_cast<int>(track_of_point.size());
+    track_of_point.push_back(t);
+  }
+  const int num_points = static_cast<int>(track_of_point.size());
+  summary.num_rejected_tracks = static_cast<int>(recon.track_rejects.size());
+  summary.num_triangulated = num_points;
+
+  // ---- Components: points joined through the poses that will be free.
+  const int num_views = static_cast<int>(session.views.size());
+  std::vector<bool> view_free(num_views, false);
+  for (int v = 0; v < num_views; ++v) {
+    const auto& cov = session.views[v].pose_covariance;
+    view_free[v] = options.bundle_adjustment.refine_poses && cov && PoseWhitening(*cov).has_value();
+  }
+  UnionFind uf(num_points + num_views);
+  for (int p = 0; p < num_points; ++p) {
+    const int t = track_of_point[p];
+    for (int k : results[t].inliers) {
+      const int v = track_views[t][k];
+      if (view_free[v]) uf.Union(p, num_points + v);
+    }
+  }
+  std::map<int, int> component_of_root;
+  std::vector<Component> components;
+  std::vector<int> component_of_point(num_points), local_of_point(num_points);
+  for (int p = 0; p < num_points; ++p) {
+    const int root = uf.Find(p);
+    auto [it, inserted] = component_of_root.emplace(root, static_cast<int>(components.size()));
+    if (inserted) components.emplace_back();
+    component_of_point[p] = it->second;
+    local_of_point[p] = static_cast<int>(components[it->second].points.size());
+    components[it->second].points.push_back(p);
+  }
+  // Object groups (global points), split over components.
+  std::map<std::pair<std::string, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
+  for (int t = 0; t < num_tracks; ++t) {
+    const TrackKey& key = tracks[t].key;
+    auto& slots = object_points[{key.category, key.instance_id}];
+    const auto& names = GroupKeypoints(key.category);
+    slots.resize(names.size(), -1);
+    const auto pos = std::find(names.begin(), names.end(), key.keypoint);
+    if (pos != names.end()) slots[pos - names.begin()] = point_of_track[t];
+  }
+  std::vector<std::vector<int>> groups;
+  std::map<std::pair<std::string, int64_t>, int> group_of_object;
+  for (const auto& [object, slots] : object_points) {
+    std::vector<int> g;
+    for (int p : slots) if (p >= 0) g.push_back(p);
+    if (g.size() < 2) continue;
+    group_of_object[object] = static_cast<int>(groups.size());
+    groups.push_back(g);
+  }
+  for (size_t g = 0; g < groups.size(); ++g) {
+    std::map<int, std::vector<int>> by_component;
+    for (int p : groups[g]) by_component[component_of_point[p]].push_back(local_of_point[p]);
+    for (auto& [c, local] : by_component) {
+      if (local.size() < 2) continue;
+      components[c].groups.push_back(local);
+      components[c].group_ids.push_back(static_cast<int>(g));
+    }
+  }
+
+  // ---- Adjustment and covariance, per component.
+  const auto adjust_start = Clock::now();
+  {
+    std::unique_ptr<Progress> progress;
+    if (options.show_progress) progress = std::make_unique<Progress>("adjust", components.size());
+    ParallelFor(static_cast<int>(components.size()), options.num_threads, [&](int c) {
+      Component& comp = components[c];
+      for (int p : comp.points) comp.inliers.push_back(results[track_of_point[p]].inliers);
+      std::vector<Eigen::Vector3d> start_points;
+      for (int p : comp.points) start_points.push_back(results[track_of_point[p]].point_world);
+      std::set<int> free_views;  // the free poses of this component: it must not grow new ones
+      for (int p : comp.points) {
+        const int t = track_of_point[p];
+        for (int k : results[t].inliers) if (view_free[track_views[t][k]]) free_views.insert(track_views[t][k]);
+      }
+      std::unique_ptr<BundleAdjuster> adjuster;
+      // Pass 0 adjusts the triangulated inliers; then detections that the
+      // noisy prior poses pushed over the completion threshold but that
+      // agree with the refined poses are re-admitted (COLMAP's track
+      // completion after adjustment) and pass 1 adjusts again.
+      for (int pass = 0; pass < 2; ++pass) {
+        std::map<int, int> local_view;
+        for (size_t lp = 0; lp < comp.points.size(); ++lp) {
+          const int t = track_of_point[comp.points[lp]];
+          for (int k : comp.inliers[lp]) local_view.emplace(track_views[t][k], 0);
+        }
+        BAProblem problem;
+        comp.views.clear();
+        for (auto& [v, local] : local_view) {
+          local = static_cast<int>(problem.views.size());
+          comp.views.push_back(v);
+          const View& view = session.views[v];
+          problem.views.push_back(BAView{view_camera[v], view.world_from_cam, view.pose_covariance});
+        }
+        for (size_t lp = 0; lp < comp.points.size(); ++lp) {
+          const int t = track_of_point[comp.points[lp]];
+          problem.points.push_back(start_points[lp]);
+          for (int k : comp.inliers[lp]) {
+            const TrackObservation& o = tracks[t].observations[k];
+            problem.observations.push_back(
+                BAObservation{static_cast<int>(lp), local_view.at(track_views[t][k]), o.pixel, o.sigma_px});
+          }
+        }
+        adjuster = std::make_unique<BundleAdjuster>(std::move(problem), options.bundle_adjustment);
+        const BundleAdjustmentSummary pass_summary = adjuster->Solve();
+        if (pass == 0) {
+          comp.summary = pass_summary;
+        } else {
+          comp.summary.final_cost = pass_summary.final_cost;
+          comp.summary.num_iterations += pass_summary.num_iterations;
+          comp.summary.termination = pass_summary.termination;
+          comp.summary.message = pass_summary.message;
+          comp.summary.usable = pass_summary.usable;
+          comp.summary.time_s += pass_summary.time_s;
+          comp.summary.num_observations = pass_summary.num_observations;
+          comp.summary.num_fixed_poses = pass_summary.num_fixed_poses;
+          break;
+        }
+        bool added = false;
+        for (size_t lp = 0; lp < comp.points.size(); ++lp) {
+          const int t = track_of_point[comp.points[lp]];
+          const Eigen::Vector3d x = adjuster->Point(static_cast<int>(lp));
+          start_points[lp] = x;
+          std::vector<int> next;
+          size_t i = 0;
+          for (int k = 0; k < static_cast<int>(track_views[t].size()); ++k) {
+            if (i < comp.inliers[lp].size() && comp.inliers[lp][i] == k) {
+              next.push_back(k);
+              ++i;
+              continue;
+            }
+            const int v = track_views[t][k];
+            if (view_free[v] && !free_views.count(v)) continue;
+            const auto lv = local_view.find(v);
+            const Pose pose = lv == local_view.end() ? session.views[v].world_from_cam : adjuster->RefinedPose(lv->second);
+            const auto px = ProjectWorldPoint(*view_camera[v], pose, x);
+            if (px && (*px - tracks[t].observations[k].pixel).norm() <= options.triangulation.complete_max_reproj_error_px) {
+              next.push_back(k);
+              added = true;
+            }
+          }
+          comp.inliers[lp] = next;
+        }
+        if (!added) break;
+      }
+      comp.residuals_px = adjuster->ReprojectionErrorsPx();
+      const CovarianceResult cov = ComputeCovariances(adjuster.get(), comp.groups, options.covariance);
+      comp.covariance_method = cov.method;
+      comp.rank_deficient = cov.rank_deficient;
+      comp.covariance_failed = !cov.success;
+      for (size_t lp = 0; lp < comp.points.size(); ++lp) comp.refined_points.push_back(adjuster->Point(static_cast<int>(lp)));
+      comp.point_covariances = cov.points;
+      comp.group_covariances = cov.groups;
+      for (size_t lv = 0; lv < comp.views.size(); ++lv) {
+        comp.refined_poses.push_back(adjuster->RefinedPose(static_cast<int>(lv)));
+        comp.pose_free.push_back(adjuster->PoseIsFree(static_cast<int>(lv)));
+      }
+      comp.pose_covariances = cov.poses;
+      if (progress) progress->Advance();
+    });
+    if (progress) progress->Finish();
+  }
+
+  for (const Component& comp : components) {
+    for (size_t lp = 0; lp < comp.points.size(); ++lp) results[track_of_point[comp.points[lp]]].inliers = comp.inliers[lp];
+  }
+  for (int p = 0; p < num_points; ++p) {
+    const int t = track_of_point[p];
+    summary.num_outlier_observations += static_cast<int>(track_views[t].size() - results[t].inliers.size());
+  }
+
+  // ---- Collect: summary, poses, tracks.
+  std::set<std::string> methods;
+  for (const Component& comp : components) {
+    summary.bundle_adjustment.Accumulate(comp.summary);
+    methods.insert(comp.covariance_method);
+    recon.covariance_rank_deficient = recon.covariance_rank_deficient || comp.rank_deficient;
+  }
+  for (const std::string& m : methods) {
+    recon.covariance_method += (recon.covariance_method.empty() ? "" : "+") + m;
+  }
+  if (components.empty()) recon.covariance_method = "none";
+  recon.bundle_adjustment = summary.bundle_adjustment;
+  summary.covariance_method = recon.covariance_method;
+  summary.adjustment_time_s = Seconds(adjust_start);
+
+  std::vector<PoseRecord> poses(num_views);
+  for (int v = 0; v < num_views; ++v) {
+    poses[v] = PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
+  }
+  for (const Component& comp : components) {
+    for (size_t lv = 0; lv < comp.views.size(); ++lv) {
+      if (!comp.pose_free[lv]) continue;
+      PoseRecord& pose = poses[comp.views[lv]];
+      pose.world_from_cam = comp.refined_poses[lv];
+      pose.refined = true;
+      pose.covariance = comp.pose_covariances[lv];
+    }
+  }
+  recon.poses = poses;
+
+  std::vector<Eigen::Vector3d> point_world(num_points);
+  std::vector<std::optional<Eigen::Matrix3d>> point_cov(num_points);
+  for (const Component& comp : components) {
+    size_t obs = 0;
+    for (size_t lp = 0; lp < comp.points.size(); ++lp) {
+      const int p = comp.points[lp];
+      const int t = track_of_point[p];
+      const TriangulationResult& r = results[t];
+      point_world[p] = comp.refined_points[lp];
+      point_cov[p] = comp.point_covariances[lp];
+      TrackRecord rec;
+      rec.key = tracks[t].key;
+      rec.point_world = point_world[p];
+      rec.covariance = point_cov[p];
+      rec.triangulation_angle_deg = r.triangulation_angle_deg;
+      double whitened_ss = 0, ss = 0;
+      bool behind = false;
+      std::set<int> inlier_set(r.inliers.begin(), r.inliers.end());
+      for (int k : r.inliers) {
+        const double e = comp.residuals_px[obs++];
+        rec.view_ids.push_back(tracks[t].observations[k].view_id);
+        rec.residuals_px.push_back(e);
+        if (e < 0) behind = true;
+        const double ee = std::max(e, 0.0);
+        ss += ee * ee;
+        whitened_ss += ee * ee / (tracks[t].observations[k].sigma_px * tracks[t].observations[k].sigma_px);
+      }
+      for (size_t k = 0; k < track_views[t].size(); ++k) {
+        if (!inlier_set.count(static_cast<int>(k))) rec.outlier_view_ids.push_back(tracks[t].observations[k].view_id);
+      }
+      const double n = static_cast<double>(r.inliers.size());
+      rec.rms_residual_px = std::sqrt(ss / n);
+      if (r.inliers.size() == 2) rec.flags.push_back("two_view");
+      if (!rec.outlier_view_ids.empty()) rec.flags.push_back("outliers_removed");
+      if (behind) rec.flags.push_back("behind_camera_after_adjustment");
+      if (std::sqrt(whitened_ss / n) > options.high_residual_sigma) rec.flags.push_back("high_residual");
+      if (comp.rank_deficient) rec.flags.push_back("covariance_pseudo_inverse");
+      if (!rec.covariance) rec.flags.push_back("covariance_unavailable");
+      recon.tracks.push_back(std::move(rec));
+    }
+  }
+  std::sort(recon.tracks.begin(), recon.tracks.end(),
+            [](const TrackRecord& a, const TrackRecord& b) { return a.key < b.key; });
+
+  // Joint covariance of each object group: within-component blocks from
+  // Ceres, zero across components (no shared free pose: independent).
+  std::vector<std::optional<Eigen::MatrixXd>> group_cov(groups.size());
+  for (size_t g = 0; g < groups.size(); ++g) {
+    Eigen::MatrixXd joint = Eigen::MatrixXd::Zero(3 * groups[g].size(), 3 * groups[g].size());
+    bool ok = true;
+    for (size_t a = 0; a < groups[g].size(); ++a) {
+      if (!point_cov[groups[g][a]]) ok = false;
+      else joint.block<3, 3>(3 * a, 3 * a) = *point_cov[groups[g][a]];
+    }
+    group_cov[g] = ok ? std::optional<Eigen::MatrixXd>(joint) : std::nullopt;
+  }
+  for (const Component& comp : components) {
+    for (size_t i = 0; i < comp.groups.size(); ++i) {
+      const int g = comp.group_ids[i];
+      if (!group_cov[g]) continue;
+      if (!comp.group_covariances[i]) {
+        group_cov[g].reset();
+        continue;
+      }
+      // Place the component's sub-group into the global group's order.
+      std::vector<int> slot;
+      for (int lp : comp.groups[i]) {
+        const int p = comp.points[lp];
+        slot.push_back(static_cast<int>(std::find(groups[g].begin(), groups[g].end(), p) - groups[g].begin()));
+      }
+      for (size_t a = 0; a < slot.size(); ++a)
+        for (size_t b = 0; b < slot.size(); ++b)
+          group_cov[g]->block<3, 3>(3 * slot[a], 3 * slot[b]) = comp.group_covariances[i]->block<3, 3>(3 * a, 3 * b);
+    }
+  }
+
+  // ---- Objects.
+  const auto objects_start = Clock::now();
+  auto point_of = [&](const std::string& category, int64_t instance, const std::string& keypoint) {
+    const auto& names = GroupKeypoints(category);
+    const auto& slots = object_points.at({category, instance});
+    return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
+  };
+  auto missing_reason = [&](const TrackKey& key) {
+    for (const TrackReject& r : recon.track_rejects) {
+      if (r.key == key) return key.keypoint + " rejected (" + r.reason + "): " + r.message;
+    }
+    return key.keypoint + " has no detections";
+  };
+  // Views that saw each bunch (inliers of its cut point and centre tracks).
+  std::map<int64_t, std::set<int>> bunch_views;
+  const Annotations& annotations = *session.annotations;
+  for (const auto& [object, slots] : object_points) {
+    const auto& [category, instance] = object;
+    if (category != "bunch") continue;
+    const int cut = point_of(category, instance, "cut_point");
+    const int centre = point_of(category, instance, "centre");
+    if (cut < 0 || centre < 0) {
+      const std::string which = cut < 0 ? "cut_point" : "centre";
+      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_" + which,
+                                                  missing_reason(TrackKey{category, instance, which})});
+      continue;
+    }
+    BunchGeometry bunch;
+    bunch.instance_id = instance;
+    bunch.cut_point = point_world[cut];
+    bunch.cut_point_covariance = point_cov[cut];
+    bunch.centre = point_world[centre];
+    bunch.centre_covariance = point_cov[centre];
+    std::set<int>& seen = bunch_views[instance];
+    for (int p : {cut, centre}) {
+      const int t = track_of_point[p];
+      for (int k : results[t].inliers) seen.insert(track_views[t][k]);
+    }
+    // Rim keypoints of this bunch in the views where the centre is an inlier.
+    std::set<int64_t> centre_inlier_views;
+    {
+      const int t = track_of_point[centre];
+      for (int k : results[t].inliers) centre_inlier_views.insert(tracks[t].observations[k].view_id);
+    }
+    std::vector<BunchRimObservation> rims;
+    for (const KeypointAnnotation& an : annotations.annotations) {
+      if (!an.instance_id || *an.instance_id != instance || !centre_inlier_views.count(an.view_id)) continue;
+      const KeypointCategory* cat = annotations.FindCategory(an.category_id);
+      if (cat == nullptr || cat->name != "bunch") continue;
+      BunchRimObservation rim;
+      int found = 0;
+      const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
+      for (int i = 0; i < 4; ++i) {
+        const auto pos = std::find(cat->keypoint_names.begin(), cat->keypoint_names.end(), names[i]);
+        const size_t k = pos - cat->keypoint_names.begin();
+        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size() || an.keypoints[k].visibility != 2) break;
+        rim.rim_px[i] = Eigen::Vector2d(an.keypoints[k].x, an.keypoints[k].y);
+        ++found;
+      }
+      if (found != 4) continue;
+      const int v = view_index.at(an.view_id);
+      rim.camera = view_camera[v];
+      rim.world_from_cam = poses[v].world_from_cam;
+      rim.sigma_px = options.sigma_px;
+      rims.push_back(rim);
+    }
+    const RadiusEstimate radius =
+        EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), rims);
+    if (!radius.ok) {
+      recon.object_rejects.push_back(ObjectReject{category, instance, "no_radius",
+                                                  "no view with all four rim keypoints visible around an inlier centre"});
+      continue;
+    }
+    bunch.radius_m = radius.radius_m;
+    bunch.radius_variance_m2 = radius.variance_m2;
+    bunch.radius_num_views = radius.num_views;
+    if (!bunch.cut_point_covariance || !bunch.centre_covariance) bunch.flags.push_back("covariance_unavailable");
+    recon.bunches.push_back(bunch);
+  }
+  for (const auto& [object, slots] : object_points) {
+    const auto& [category, instance] = object;
+    if (category != "leaf") continue;
+    std::array<Eigen::Vector3d, 5> pts;
+    std::string missing;
+    const auto& names = GroupKeypoints(category);
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (slots[i] < 0) {
+        missing = missing_reason(TrackKey{category, instance, names[i]});
+        break;
+      }
+      pts[i] = point_world[slots[i]];
+    }
+    if (!missing.empty()) {
+      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_keypoint", missing});
+      continue;
+    }
+    Eigen::Vector3d viewer = Eigen::Vector3d::Zero();
+    const int centre_track = track_of_point[slots[0]];
+    for (int k : results[centre_track].inliers) viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
+    viewer /= static_cast<double>(results[centre_track].inliers.size());
+    const auto g = group_of_object.find(object);
+    LeafGeometry leaf = FitLeafDisk(pts, g == group_of_object.end() ? std::nullopt : group_cov[g->second], viewer);
+    leaf.instance_id = instance;
+    if (!leaf.covariance) leaf.flags.push_back("covariance_unavailable");
+    for (const BunchGeometry& bunch : recon.bunches) {
+      LeafOcclusion occlusion{bunch.instance_id, {}};
+      for (int v : bunch_views[bunch.instance_id]) {
+        if (LeafOccludesFrom(poses[v].world_from_cam.translation, bunch.centre, bunch.radius_m, leaf.centre,
+                             leaf.radius_m)) {
+          occlusion.view_ids.push_back(session.views[v].id);
+        }
+      }
+      if (!occlusion.view_ids.empty()) leaf.may_occlude.push_back(occlusion);
+    }
+    recon.leaves.push_back(std::move(leaf));
+  }
+  summary.num_bunches = static_cast<int>(recon.bunches.size());
+  summary.num_leaves = static_cast<int>(recon.leaves.size());
+  summary.num_rejected_objects = static_cast<int>(recon.object_rejects.size());
+  summary.objects_time_s = Seconds(objects_start);
+  summary.total_time_s = Seconds(start);
+  if (summary_out) *summary_out = summary;
+  return recon;
+}
+
+TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("triangulate: " + error);
+  if (options.output_dir.empty()) throw UsageError("triangulate: an output directory is required");
+  const auto start = Clock::now();
+  const Session session = LoadSession(options.session_dir);
+  TriangulateSummary summary;
+  const Reconstruction recon = ReconstructSession(session, options, &summary);
+  WriteReconstruction(recon, options.output_dir);
+  summary.reconstruction_file = options.output_dir / kReconstructionFileName;
+  summary.rejects_file = options.output_dir / kRejectsFileName;
+  summary.total_time_s = Seconds(start);
+  SEEREACH_LOG_INFO("triangulate {}: {} of {} tracks triangulated, {} rejected; {} bunches, {} leaves; {:.3f} s",
+                    session.session_id, summary.num_triangulated, summary.num_tracks, summary.num_rejected_tracks,
+                    summary.num_bunches, summary.num_leaves, summary.total_time_s);
+  return summary;
+}
+
+}  // namespace seereach

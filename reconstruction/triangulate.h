@@ -1,0 +1,83 @@
+#pragma once
+// `seereach triangulate SESSION --out RECON_DIR`, as a library call.
+//
+// 1. Tracks from instance identity (triangulation.h).
+// 2. Robust triangulation of every track, in parallel; a track that fails
+//    goes to the rejects with its reason, the rest goes on.
+// 3. Bundle adjustment (bundle_adjustment.h) per connected component: points
+//    are coupled only through free (uncertain) poses, so with fixed poses
+//    every point is its own small problem and with free poses the
+//    components are the groups of bunches that share views.
+// 4. Marginal covariances per component (covariance.h), poses free.
+// 5. Object geometry (objects.h): bunches, leaf disks, occlusion candidates.
+//
+// Deterministic for any thread count: items are computed independently,
+// each track's RANSAC has its own seeded stream, results are stored by
+// index, and Ceres runs single-threaded within a component.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "core/session.h"
+#include "reconstruction/bundle_adjustment.h"
+#include "reconstruction/covariance.h"
+#include "reconstruction/reconstruction_io.h"
+#include "reconstruction/triangulation.h"
+
+namespace seereach {
+
+struct TriangulateOptions {
+  std::filesystem::path session_dir;
+  std::filesystem::path output_dir;
+  // Keypoint detection noise. Sessions carry no per-keypoint sigma yet.
+  double sigma_px = 1.0;
+  uint64_t seed = 0;
+  int num_threads = 1;
+  bool show_progress = true;
+  TriangulationOptions triangulation;
+  BundleAdjustmentOptions bundle_adjustment;
+  CovarianceOptions covariance;
+  // After the adjustment, a track whose RMS whitened residual exceeds this
+  // is flagged "high_residual" (kept: the flag is for audits).
+  double high_residual_sigma = 3.0;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct TriangulateSummary {
+  int num_views = 0;
+  int num_tracks = 0;
+  int num_triangulated = 0;
+  int num_rejected_tracks = 0;
+  int num_observations = 0;
+  int num_outlier_observations = 0;
+  int num_bunches = 0;
+  int num_leaves = 0;
+  int num_rejected_objects = 0;
+  int num_without_identity = 0;  // annotations skipped for lack of an instance id
+  BundleAdjustmentSummary bundle_adjustment;
+  std::string covariance_method;
+  double triangulation_time_s = 0;
+  double adjustment_time_s = 0;  // BA and covariance
+  double objects_time_s = 0;
+  double total_time_s = 0;
+  std::filesystem::path reconstruction_file;
+  std::filesystem::path rejects_file;
+
+  bool any_rejected() const { return num_rejected_tracks > 0 || num_rejected_objects > 0; }
+  std::string ToText() const;
+};
+
+// Works on a session in memory (tests, other stages); writes nothing.
+// `options.session_dir` and `output_dir` are not used. Throws InputError
+// when the session has no usable identity-annotated keypoints.
+Reconstruction ReconstructSession(const Session& session, const TriangulateOptions& options,
+                                  TriangulateSummary* summary);
+
+// Loads the session, reconstructs, writes RECON_DIR/reconstruction.json and
+// rejects.json. Throws UsageError for invalid options, InputError for bad
+// input.
+TriangulateSummary RunTriangulate(const TriangulateOptions& options);
+
+}  // namespace seereach

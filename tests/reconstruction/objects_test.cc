@@ -1,0 +1,127 @@
+// Object geometry: leaf disks, bunch radius, occlusion candidates, and the
+// first-order covariance propagation against Monte Carlo.
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+
+#include "core/rng.h"
+#include "reconstruction/camera_model.h"
+#include "reconstruction/objects.h"
+
+namespace seereach {
+namespace {
+
+std::array<Eigen::Vector3d, 5> DiskPoints(const Eigen::Vector3d& c, const Eigen::Vector3d& n, double r) {
+  const Eigen::Vector3d e1 = n.cross(Eigen::Vector3d::UnitX()).normalized();
+  const Eigen::Vector3d e2 = n.cross(e1).normalized();
+  return {c, c + r * e1, c - r * e1, c + r * e2, c - r * e2};
+}
+
+TEST(LeafDisk, ExactPointsGiveTheDiskAndTheNormalFacesTheViewer) {
+  const Eigen::Vector3d c(0.1, 0.2, 1.0), n = Eigen::Vector3d(0.1, 1.0, -0.2).normalized();
+  for (double side : {1.0, -1.0}) {
+    const LeafGeometry leaf = FitLeafDisk(DiskPoints(c, n, 0.06), std::nullopt, c + side * 0.7 * n);
+    EXPECT_LT((leaf.centre - c).norm(), 1e-12);
+    EXPECT_LT((leaf.normal - side * n).norm(), 1e-12);
+    EXPECT_NEAR(leaf.radius_m, 0.06, 1e-12);
+    EXPECT_FALSE(leaf.covariance.has_value());
+  }
+}
+
+TEST(LeafDisk, CovarianceMatchesMonteCarlo) {
+  const Eigen::Vector3d c(0, 0, 1), n = Eigen::Vector3d(0.2, 1.0, 0.1).normalized();
+  const auto pts = DiskPoints(c, n, 0.07);
+  // A correlated joint covariance (shared component, as shared poses give).
+  Eigen::MatrixXd cov = Eigen::MatrixXd::Identity(15, 15) * 4e-6;
+  for (int a = 0; a < 5; ++a)
+    for (int b = 0; b < 5; ++b) cov.block<3, 3>(3 * a, 3 * b) += Eigen::Matrix3d::Identity() * 2e-6;
+  const LeafGeometry leaf = FitLeafDisk(pts, cov, c + n);
+  ASSERT_TRUE(leaf.covariance.has_value());
+  const Eigen::MatrixXd l = cov.llt().matrixL();
+  Rng rng(5);
+  const int trials = 20000;
+  Eigen::Matrix<double, 7, 7> mc = Eigen::Matrix<double, 7, 7>::Zero();
+  for (int t = 0; t < trials; ++t) {
+    Eigen::VectorXd z(15);
+    for (int i = 0; i < 15; ++i) z(i) = rng.Normal();
+    const Eigen::VectorXd d = l * z;
+    std::array<Eigen::Vector3d, 5> p = pts;
+    for (int i = 0; i < 5; ++i) p[i] += d.segment<3>(3 * i);
+    const LeafGeometry s = FitLeafDisk(p, std::nullopt, c + n);
+    Eigen::Matrix<double, 7, 1> e;
+    e << s.centre - leaf.centre, s.normal - leaf.normal, s.radius_m - leaf.radius_m;
+    mc += e * e.transpose() / trials;
+  }
+  for (int i = 0; i < 7; ++i) {
+    EXPECT_NEAR(std::sqrt((*leaf.covariance)(i, i)), std::sqrt(mc(i, i)), 0.05 * std::sqrt(mc(i, i))) << i;
+  }
+}
+
+TEST(LeafDisk, CollinearRimIsFlaggedNotNaN) {
+  const Eigen::Vector3d c(0, 0, 1);
+  std::array<Eigen::Vector3d, 5> pts = {c, c + Eigen::Vector3d(0.05, 0, 0), c - Eigen::Vector3d(0.05, 0, 0),
+                                        c + Eigen::Vector3d(0.03, 0, 0), c - Eigen::Vector3d(0.03, 0, 0)};
+  const LeafGeometry leaf = FitLeafDisk(pts, Eigen::MatrixXd::Identity(15, 15) * 1e-6, Eigen::Vector3d::Zero());
+  EXPECT_TRUE(leaf.normal.allFinite());
+  EXPECT_FALSE(leaf.covariance.has_value());
+  EXPECT_EQ(leaf.flags, std::vector<std::string>{"degenerate_rim"});
+}
+
+TEST(BunchRadius, ExactRimsGiveTheRadiusAndNoiseGivesAnHonestVariance) {
+  Camera cam;
+  cam.width = 640;
+  cam.height = 480;
+  cam.fx = cam.fy = 500;
+  cam.cx = 320;
+  cam.cy = 240;
+  const Eigen::Vector3d centre(0.02, -0.01, 0.8);
+  const double radius = 0.05;
+  auto rims = [&](Rng* rng, double sigma) {
+    std::vector<BunchRimObservation> obs;
+    for (int v = 0; v < 6; ++v) {
+      BunchRimObservation o;
+      o.camera = &cam;
+      o.world_from_cam.translation = Eigen::Vector3d(0.05 * v - 0.15, 0, 0);
+      const Eigen::Vector2d c = *ProjectWorldPoint(cam, o.world_from_cam, centre);
+      const double z = (o.world_from_cam.Inverse() * centre).z();
+      const double r_px = cam.fx * radius / z;
+      o.rim_px = {c + Eigen::Vector2d(0, -r_px), c + Eigen::Vector2d(0, r_px), c + Eigen::Vector2d(-r_px, 0),
+                  c + Eigen::Vector2d(r_px, 0)};
+      if (rng) for (auto& p : o.rim_px) p += sigma * Eigen::Vector2d(rng->Normal(), rng->Normal());
+      o.sigma_px = sigma > 0 ? sigma : 1.0;
+      obs.push_back(o);
+    }
+    return obs;
+  };
+  const RadiusEstimate exact = EstimateBunchRadius(centre, Eigen::Matrix3d::Zero(), rims(nullptr, 0));
+  ASSERT_TRUE(exact.ok);
+  EXPECT_NEAR(exact.radius_m, radius, 1e-12);
+  EXPECT_EQ(exact.num_views, 6);
+  Rng rng(2);
+  double sum_z2 = 0;
+  const int trials = 3000;
+  for (int t = 0; t < trials; ++t) {
+    const RadiusEstimate e = EstimateBunchRadius(centre, Eigen::Matrix3d::Zero(), rims(&rng, 1.0));
+    sum_z2 += (e.radius_m - radius) * (e.radius_m - radius) / e.variance_m2;
+  }
+  // Mean normalised squared error of an honest variance is about 1; the
+  // sample-spread floor can only make it smaller.
+  EXPECT_GT(sum_z2 / trials, 0.6);
+  EXPECT_LT(sum_z2 / trials, 1.1);
+}
+
+TEST(Occlusion, FollowsTheCriterionOfTheDesign) {
+  const Eigen::Vector3d camera(0, 0, 0), bunch(0, 0, 1.0);
+  // On the axis, half-way: occludes.
+  EXPECT_TRUE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0, 0, 0.5), 0.05));
+  // Behind the bunch or behind the camera: never.
+  EXPECT_FALSE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0, 0, 1.2), 0.05));
+  EXPECT_FALSE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0, 0, -0.2), 0.05));
+  // Lateral: L = 0.5, d = 1, r_B = r_L = 0.05: occluded iff (dL - 0.05)/0.5 < 0.05, dL < 0.075.
+  EXPECT_TRUE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0.074, 0, 0.5), 0.05));
+  EXPECT_FALSE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0.076, 0, 0.5), 0.05));
+}
+
+}  // namespace
+}  // namespace seereach

@@ -1,0 +1,356 @@
+// The triangulate stage end to end on synthetic sessions with known truth:
+// exactness, covariance honesty (NEES, including pose uncertainty),
+// efficiency against the Cramér-Rao bound, outliers, degenerate tracks,
+// files, exit codes and determinism.
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <Eigen/Dense>
+
+#include "core/atomic_file.h"
+#include "core/json.h"
+#include "reconstruction/evaluation.h"
+#include "reconstruction/triangulate.h"
+#include "test_sessions.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach {
+namespace {
+
+TriangulateOptions QuietOptions() {
+  TriangulateOptions o;
+  o.show_progress = false;
+  return o;
+}
+
+TEST(Triangulate, NoiseFreeSessionIsReconstructedExactly) {
+  SyntheticSessionOptions so;
+  so.num_views = 8;
+  const SyntheticSession s = MakeSyntheticSession(so);
+  TriangulateSummary summary;
+  const Reconstruction r = ReconstructSession(s.session, QuietOptions(), &summary);
+  EXPECT_FALSE(summary.any_rejected());
+  EXPECT_EQ(summary.num_tracks, 16);
+  EXPECT_EQ(summary.bundle_adjustment.num_free_poses, 8);
+  ASSERT_EQ(r.tracks.size(), 16u);
+  for (const TrackRecord& t : r.tracks) {
+    EXPECT_LT((t.point_world - testing::TruePoint(s, t.key)).norm(), 1e-9) << t.key.ToString();
+    ASSERT_TRUE(t.covariance.has_value());
+    for (double e : t.residuals_px) EXPECT_LT(e, 1e-6);
+  }
+  const EvaluationReport e = EvaluateReconstruction(r, testing::TruthOf(s));
+  EXPECT_EQ(e.num_bunches_found, 2);
+  EXPECT_EQ(e.num_leaves_found, 2);
+  EXPECT_LT(e.cut_point_rmse_m, 1e-9);
+  EXPECT_LT(e.leaf_centre_median_m, 1e-9);
+  EXPECT_LT(e.leaf_normal_median_deg, 1e-6);
+  EXPECT_LT(e.leaf_radius_median_relative, 1e-9);
+  for (const auto& b : r.bunches) {
+    const auto& truth = s.bunches[b.instance_id - 1];
+    EXPECT_NEAR(b.radius_m, truth.radius_m, 1e-9);
+  }
+  for (const PoseRecord& p : r.poses) {
+    EXPECT_TRUE(p.refined);
+    ASSERT_TRUE(p.covariance.has_value());
+  }
+}
+
+// Over many noisy trials: NEES of every triangulated point (its marginal
+// covariance, pose uncertainty included) and RMSE against the Cramér-Rao
+// bound from the Fisher information at the true values.
+TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
+  const int trials = 40;
+  double nees_sum = 0, sq_err = 0, crlb_trace = 0;
+  int n = 0, inside = 0, cut_n = 0;
+  double cut_nees = 0;
+  for (int trial = 0; trial < trials; ++trial) {
+    SyntheticSessionOptions so;
+    so.num_views = 8;
+    so.seed = 100 + trial;
+    const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.0, 1000 + trial);
+    const Reconstruction r = ReconstructSession(ns.session, QuietOptions(), nullptr);
+    ASSERT_EQ(r.track_rejects.size(), 0u);
+
+    // Fisher information over all points and poses at the truth.
+    const Session& truth = ns.truth.session;
+    std::vector<Pose> poses;
+    std::vector<std::optional<Matrix6d>> priors;
+    for (const View& v : truth.views) {
+      poses.push_back(v.world_from_cam);
+      priors.push_back(v.pose_covariance);
+    }
+    std::vector<Eigen::Vector3d> points;
+    std::vector<testing::FisherObservation> obs;
+    for (const Track& t : BuildTracksFromIdentity(ns.session, 1.0, nullptr, nullptr)) {
+      const int p = static_cast<int>(points.size());
+      points.push_back(testing::TruePoint(ns.truth, t.key));
+      for (const auto& o : t.observations) obs.push_back({p, static_cast<int>(o.view_id - 1), 1.0});
+    }
+    const Eigen::MatrixXd crlb =
+        testing::FisherInformation(truth.cameras.front(), poses, priors, points, obs).inverse();
+
+    for (size_t p = 0; p < r.tracks.size(); ++p) {
+      const TrackRecord& t = r.tracks[p];  // same key order as BuildTracksFromIdentity
+      ASSERT_TRUE(t.covariance.has_value());
+      const Eigen::Vector3d e = t.point_world - points[p];
+      const double nees = Nees(e, *t.covariance);
+      ASSERT_GE(nees, 0);
+      nees_sum += nees;
+      inside += nees <= kChiSquare3Quantile95;
+      ++n;
+      if (t.key.keypoint == "cut_point") {
+        cut_nees += nees;
+        ++cut_n;
+      }
+      sq_err += e.squaredNorm();
+      crlb_trace += crlb.block<3, 3>(3 * p, 3 * p).trace();
+    }
+  }
+  const double mean_nees = nees_sum / n;
+  const double inside_fraction = static_cast<double>(inside) / n;
+  const double efficiency = std::sqrt(sq_err / crlb_trace);
+  std::printf("points %d: mean NEES %.3f (cut points %.3f over %d), inside 95%%: %.3f, RMSE/CRLB %.3f, RMSE %.2f mm\n",
+              n, mean_nees, cut_nees / cut_n, cut_n, inside_fraction, efficiency, 1e3 * std::sqrt(sq_err / n));
+  EXPECT_GT(mean_nees, 2.4);
+  EXPECT_LT(mean_nees, 3.6);
+  EXPECT_GT(inside_fraction, 0.90);
+  EXPECT_LT(inside_fraction, 0.98);
+  EXPECT_LE(efficiency, 1.2);
+}
+
+TEST(Triangulate, OutlierDetectionsAreRejected) {
+  int outliers_seen = 0, outliers_kept = 0, inliers_total = 0, inliers_dropped = 0;
+  for (int trial = 0; trial < 10; ++trial) {
+    SyntheticSessionOptions so;
+    so.num_views = 12;
+    so.seed = 300 + trial;
+    const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.05, 3000 + trial);
+    const Reconstruction r = ReconstructSession(ns.session, QuietOptions(), nullptr);
+    // Which (view, track) pairs are outliers.
+    std::set<std::pair<int64_t, TrackKey>> bad;
+    const Annotations& a = *ns.session.annotations;
+    for (const auto& an : a.annotations) {
+      const KeypointCategory* c = a.FindCategory(an.category_id);
+      for (size_t k = 0; k < an.keypoints.size(); ++k) {
+        if (ns.outliers.count({an.id, static_cast<int>(k)}) && IsPointKeypoint(c->name, c->keypoint_names[k])) {
+          bad.insert({an.view_id, TrackKey{c->name, *an.instance_id, c->keypoint_names[k]}});
+        }
+      }
+    }
+    for (const TrackRecord& t : r.tracks) {
+      for (int64_t v : t.view_ids) {
+        if (bad.count({v, t.key})) ++outliers_kept, ++outliers_seen;
+        else ++inliers_total;
+      }
+      for (int64_t v : t.outlier_view_ids) {
+        if (bad.count({v, t.key})) ++outliers_seen;
+        else ++inliers_dropped, ++inliers_total;
+      }
+      // Accurate within its own (honest) covariance: chi-square(3) p = 1e-5.
+      ASSERT_TRUE(t.covariance.has_value());
+      EXPECT_LT(Nees(t.point_world - testing::TruePoint(ns.truth, t.key), *t.covariance), 25.0) << t.key.ToString();
+    }
+  }
+  std::printf("outliers: %d seen, %d kept; inliers: %d, %d dropped\n", outliers_seen, outliers_kept, inliers_total,
+              inliers_dropped);
+  EXPECT_GT(outliers_seen, 50);
+  EXPECT_EQ(outliers_kept, 0);
+  EXPECT_LT(inliers_dropped, 0.03 * inliers_total);
+}
+
+// A session with one bad track of each kind next to two good bunches.
+struct DegenerateSession {
+  SyntheticSession synthetic;
+};
+
+DegenerateSession MakeDegenerateSession() {
+  SyntheticSessionOptions so;
+  so.num_views = 8;
+  DegenerateSession d{MakeSyntheticSession(so)};
+  Session& s = d.synthetic.session;
+  Annotations& a = *s.annotations;
+  const Camera& cam = s.cameras.front();
+  int64_t next_id = 100000;
+  auto add_view = [&](const Pose& pose) {
+    View v = s.views.front();
+    v.id = static_cast<int64_t>(s.views.size()) + 1;
+    v.image = "images/extra_" + std::to_string(v.id) + ".png";
+    v.depth.reset();
+    v.world_from_cam = pose;
+    s.views.push_back(v);
+    return v.id;
+  };
+  // A bunch-category detection of instance `id` with its cut point at `px`.
+  auto add_detection = [&](int64_t view_id, int64_t instance, const Eigen::Vector2d& px) {
+    KeypointAnnotation an;
+    an.id = next_id++;
+    an.view_id = view_id;
+    an.category_id = 1;
+    an.instance_id = instance;
+    an.keypoints.assign(7, Keypoint{0, 0, 0});
+    an.keypoints[0] = Keypoint{px.x(), px.y(), 2};
+    a.annotations.push_back(an);
+  };
+  // 1. Fewer than two views: bunch 1's peduncle top seen once.
+  bool kept = false;
+  for (auto& an : a.annotations) {
+    if (an.category_id == 1 && *an.instance_id == 1) {
+      if (kept) an.keypoints[1] = Keypoint{0, 0, 0};
+      kept = kept || an.keypoints[1].visibility == 2;
+    }
+  }
+  // 2. No baseline: instance 77 from two extra views at one centre.
+  const Eigen::Vector3d p77(0.0, 0.0, 1.0);
+  Pose base = s.views.front().world_from_cam;
+  Pose turned = base;
+  turned.rotation = (Eigen::Quaterniond(Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitZ())) * base.rotation).normalized();
+  turned.translation += Eigen::Vector3d(1e-7, 0, 0);
+  for (const Pose& p : {base, turned}) add_detection(add_view(p), 77, *ProjectWorldPoint(cam, p, p77));
+  // 3. Behind the cameras: instance 78, rays through a point behind all views.
+  const Eigen::Vector3d p78(0.0, 4.0, 1.0);
+  for (int v = 0; v < 8; ++v) {
+    const Eigen::Vector3d pc = s.views[v].world_from_cam.Inverse() * p78;
+    add_detection(s.views[v].id, 78, *ProjectCamPoint(cam, Eigen::Vector3d(-pc)));
+  }
+  // 4. Absurd but finite poses: instance 79 from two views a billion metres away.
+  const Eigen::Vector3d p79(0.1, 0.0, 1.0);
+  for (double x : {1e9, -2e9}) {
+    Pose far = base;
+    far.translation = Eigen::Vector3d(x, 3e9, -1e9);
+    const int64_t id = add_view(far);
+    add_detection(id, 79, Eigen::Vector2d(160, 120));
+  }
+  // 5. Only outliers: instance 80, random pixels in every view.
+  Rng rng(42);
+  for (int v = 0; v < 8; ++v) {
+    add_detection(s.views[v].id, 80, Eigen::Vector2d(rng.Uniform(0, cam.width - 1), rng.Uniform(0, cam.height - 1)));
+  }
+  (void)p79;
+  return d;
+}
+
+TEST(Triangulate, DegenerateTracksAreRejectedWithAReasonAndTheRestGoesOn) {
+  const DegenerateSession d = MakeDegenerateSession();
+  TriangulateSummary summary;
+  const Reconstruction r = ReconstructSession(d.synthetic.session, QuietOptions(), &summary);
+  std::map<std::pair<int64_t, std::string>, std::string> reasons;
+  for (const TrackReject& t : r.track_rejects) reasons[{t.key.instance_id, t.key.keypoint}] = t.reason;
+  EXPECT_EQ(reasons[std::make_pair(int64_t{1}, std::string("peduncle_top"))], "too_few_views");
+  EXPECT_EQ(reasons[std::make_pair(int64_t{77}, std::string("cut_point"))], "small_triangulation_angle");
+  EXPECT_EQ(reasons[std::make_pair(int64_t{78}, std::string("cut_point"))], "behind_cameras");
+  EXPECT_TRUE(reasons.count({79, "cut_point"}));
+  EXPECT_EQ(reasons[std::make_pair(int64_t{80}, std::string("cut_point"))], "too_few_inliers");
+  EXPECT_EQ(r.track_rejects.size(), 5u);
+  EXPECT_TRUE(summary.any_rejected());
+  // The good bunches and leaves are all there and exact.
+  const EvaluationReport e = EvaluateReconstruction(r, testing::TruthOf(d.synthetic));
+  EXPECT_EQ(e.num_bunches_found, 2);
+  EXPECT_EQ(e.num_leaves_found, 2);
+  EXPECT_LT(e.cut_point_rmse_m, 1e-9);
+  // The fake instances are rejected as objects, each with its reason.
+  std::set<int64_t> rejected_objects;
+  for (const ObjectReject& o : r.object_rejects) rejected_objects.insert(o.instance_id);
+  EXPECT_EQ(rejected_objects, (std::set<int64_t>{77, 78, 79, 80}));
+  EXPECT_TRUE(FindNonFiniteNumbers(ReconstructionToJson(r)).empty());
+  EXPECT_TRUE(FindNonFiniteNumbers(RejectsToJson(r)).empty());
+}
+
+fs::path FreshDir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("seereach_recon_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  return dir;
+}
+
+TEST(Triangulate, CommandWritesSchemaValidFilesAndExitsThreeOnRejects) {
+  const fs::path root = FreshDir("cli");
+  const DegenerateSession d = MakeDegenerateSession();
+  WriteSyntheticSession(d.synthetic, root / "session");
+  const fs::path out = root / "recon";
+  const std::string cmd = std::string(SEEREACH_BIN) + " triangulate " + (root / "session").string() + " --out " +
+                          out.string() + " --no-progress --threads 2 > " + (root / "log.txt").string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 3) << ReadFileBytes(root / "log.txt");
+  const Json recon = ReadJsonFile(out / kReconstructionFileName);
+  const Json rejects = ReadJsonFile(out / kRejectsFileName);
+  EXPECT_TRUE(ValidateJsonSchema(recon, "reconstruction.schema.json", "r").empty());
+  EXPECT_TRUE(ValidateJsonSchema(rejects, "reconstruction_rejects.schema.json", "r").empty());
+  for (const fs::path& f : {out / kReconstructionFileName, out / kRejectsFileName}) {
+    const std::string text = ReadFileBytes(f);
+    EXPECT_EQ(text.find("NaN"), std::string::npos);
+    EXPECT_EQ(text.find("nan"), std::string::npos);
+    EXPECT_EQ(text.find("Infinity"), std::string::npos);
+  }
+  // Round trip through the reader.
+  const Reconstruction back = ReadReconstruction(out);
+  EXPECT_EQ(back.track_rejects.size(), 5u);
+  EXPECT_EQ(back.bunches.size(), 2u);
+  EXPECT_EQ(DumpJson(ReconstructionToJson(back)), DumpJson(recon));
+  fs::remove_all(root);
+}
+
+TEST(Triangulate, CleanSessionExitsZero) {
+  const fs::path root = FreshDir("clean");
+  SyntheticSessionOptions so;
+  so.num_views = 6;
+  WriteSyntheticSession(MakeSyntheticSession(so), root / "session");
+  const std::string cmd = std::string(SEEREACH_BIN) + " triangulate " + (root / "session").string() + " --out " +
+                          (root / "recon").string() + " --no-progress > /dev/null 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  fs::remove_all(root);
+}
+
+TEST(Triangulate, OutputDoesNotDependOnTheThreadCount) {
+  SyntheticSessionOptions so;
+  so.num_views = 36;  // more pairs than RANSAC trials: random sampling is used
+  const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.05, 77);
+  std::string reference;
+  for (int threads : {1, 3}) {
+    for (bool fixed : {false, true}) {
+      TriangulateOptions o = QuietOptions();
+      o.num_threads = threads;
+      o.bundle_adjustment.refine_poses = !fixed;
+      const std::string text = DumpJson(ReconstructionToJson(ReconstructSession(ns.session, o, nullptr)));
+      if (threads == 1 && !fixed) reference = text;
+      if (!fixed) EXPECT_EQ(text, reference);
+    }
+  }
+}
+
+TEST(Triangulate, FixedPosesWhenTheSessionHasNoPoseCovariance) {
+  SyntheticSessionOptions so;
+  so.num_views = 6;
+  so.with_pose_covariance = false;
+  const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, false, 0.0, 5);
+  TriangulateSummary summary;
+  const Reconstruction r = ReconstructSession(ns.session, QuietOptions(), &summary);
+  EXPECT_EQ(summary.bundle_adjustment.num_free_poses, 0);
+  EXPECT_EQ(summary.bundle_adjustment.num_problems, static_cast<int>(r.tracks.size()));  // one per point
+  for (const PoseRecord& p : r.poses) {
+    EXPECT_FALSE(p.refined);
+    EXPECT_FALSE(p.covariance.has_value());
+  }
+}
+
+TEST(Triangulate, InvalidOptionsAreUsageErrors) {
+  SyntheticSessionOptions so;
+  const SyntheticSession s = MakeSyntheticSession(so);
+  TriangulateOptions o = QuietOptions();
+  o.sigma_px = 0;
+  EXPECT_THROW(ReconstructSession(s.session, o, nullptr), UsageError);
+  o = QuietOptions();
+  o.triangulation.min_num_inliers = 1;
+  EXPECT_THROW(ReconstructSession(s.session, o, nullptr), UsageError);
+}
+
+}  // namespace
+}  // namespace seereach

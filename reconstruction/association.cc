@@ -1,0 +1,879 @@
+#include "reconstruction/association.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <limits>
+#include <mutex>
+#include <queue>
+#include <set>
+#include <thread>
+#include <tuple>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include "core/error.h"
+#include "reconstruction/camera_model.h"
+#include "reconstruction/triangulation.h"
+
+namespace seereach {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr double kDegToRad = M_PI / 180.0;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+const char* const kCategories[] = {"bunch", "leaf"};
+constexpr int kNumCategories = 2;
+
+double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+
+// Runs f(i) for i in [0, n) on up to `threads` threads; each f(i) writes
+// only its own slot, so the result does not depend on scheduling.
+template <typename F>
+void ParallelFor(int n, int threads, F&& f) {
+  threads = std::min(threads, n);
+  if (threads <= 1) {
+    for (int i = 0; i < n; ++i) f(i);
+    return;
+  }
+  std::atomic<int> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  std::vector<std::thread> workers;
+  for (int t = 0; t < threads; ++t) {
+    workers.emplace_back([&] {
+      for (int i = next++; i < n; i = next++) {
+        try {
+          f(i);
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (!error) error = std::current_exception();
+        }
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  if (error) std::rethrow_exception(error);
+}
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return m;
+}
+
+// Index of the median in a sorted list of n errors: the upper median, so
+// that a strict majority of the keypoints must be within the gate
+// (n = 2: both; n = 3: two; n = 5: three).
+int MedianIndex(int n) { return n / 2; }
+
+struct ViewGeometry {
+  int64_t view_id = 0;
+  const Camera* camera = nullptr;
+  Pose cam_from_world;
+  Eigen::Matrix3d rotation_cw = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();
+  Matrix6d pose_covariance = Matrix6d::Zero();
+  // Keypoint noise in normalised units, per axis.
+  Eigen::Vector2d pixel_variance = Eigen::Vector2d::Ones();
+  double fx = 1, fy = 1;
+  // Per-axis angular variance of a ray at min_depth (epipolar prefilter).
+  double ray_variance_at_min_depth = 0;
+};
+
+struct Detection {
+  int64_t annotation_id = 0;
+  int view = 0;  // index into the view geometry
+  int category = 0;
+  // Normalised coordinates of the point keypoints, by slot; valid[k] says
+  // whether slot k is usable in this detection.
+  std::vector<Eigen::Vector2d> normalized;
+  std::vector<char> valid;
+  int num_valid = 0;
+};
+
+struct PointEstimate {
+  bool ok = false;
+  Eigen::Vector3d point_world = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+};
+
+// A 3D hypothesis of one instance: a point (with covariance) per keypoint slot.
+using Hypothesis = std::vector<PointEstimate>;
+
+struct Seed {
+  int det_a = 0, det_b = 0;  // detection indices, det_a < det_b
+  Hypothesis hypothesis;
+  double angle_deg = 0;
+  // Current score; epoch says against which assignment state it was computed.
+  int score = 0;
+  double cost = 0;
+  int epoch = -1;
+  // Set once the seed reached the top and was refined into a track at the
+  // current epoch: its score is then the refined track's size.
+  bool refined = false;
+  std::map<int, int> members;  // view -> detection
+  AssociationTrack track;
+};
+
+class Associator {
+ public:
+  Associator(const Session& session, const AssociationOptions& options) : session_(session), o_(options) {}
+
+  AssociationResult Run();
+
+ private:
+  // Projection of a world point into view v in normalised coordinates,
+  // with its Jacobian w.r.t. the point and the observation covariance
+  // (pixel noise + pose noise). Returns false when the point is closer
+  // than min_depth.
+  bool Predict(int v, const Eigen::Vector3d& x_world, Eigen::Vector2d* xn, Eigen::Matrix<double, 2, 3>* j_point,
+               Eigen::Matrix2d* observation_cov) const {
+    const ViewGeometry& g = views_[v];
+    const Eigen::Vector3d xc = g.cam_from_world * x_world;
+    if (!(xc.z() >= o_.min_depth_m)) return false;
+    const double iz = 1.0 / xc.z();
+    *xn = xc.head<2>() * iz;
+    Eigen::Matrix<double, 2, 3> jp;
+    jp << iz, 0, -xn->x() * iz, 0, iz, -xn->y() * iz;
+    *j_point = jp * g.rotation_cw;
+    Eigen::Matrix<double, 2, 6> j_pose;
+    j_pose.leftCols<3>() = *j_point * Skew(x_world - g.centre_world);
+    j_pose.rightCols<3>() = -*j_point;
+    *observation_cov = j_pose * g.pose_covariance * j_pose.transpose();
+    observation_cov->diagonal() += g.pixel_variance;
+    return true;
+  }
+
+  // Mahalanobis distance of observation `x` in view v from a point estimate.
+  double Distance(int v, const PointEstimate& p, const Eigen::Vector2d& x) const {
+    Eigen::Vector2d xn;
+    Eigen::Matrix<double, 2, 3> j;
+    Eigen::Matrix2d s;
+    if (!Predict(v, p.point_world, &xn, &j, &s)) return kInf;
+    s += j * p.covariance * j.transpose();
+    const Eigen::Vector2d r = x - xn;
+    return std::sqrt(r.dot(s.inverse() * r));
+  }
+
+  // Weighted multi-view triangulation of one point from (view, normalised
+  // observation) pairs: DLT, then Gauss-Newton on the Mahalanobis residuals;
+  // the covariance is the inverse of the Gauss-Newton information.
+  PointEstimate Triangulate(const std::vector<std::pair<int, Eigen::Vector2d>>& obs) const {
+    PointEstimate out;
+    if (obs.size() < 2) return out;
+    std::vector<Pose> poses;
+    std::vector<Eigen::Vector2d> xs;
+    for (const auto& [v, x] : obs) {
+      poses.push_back(views_[v].cam_from_world);
+      xs.push_back(x);
+    }
+    const std::optional<Eigen::Vector3d> init = TriangulateDlt(poses, xs);
+    if (!init) return out;
+    Eigen::Vector3d x = *init;
+    Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
+    for (int iter = 0; iter < 5; ++iter) {
+      info.setZero();
+      Eigen::Vector3d grad = Eigen::Vector3d::Zero();
+      for (const auto& [v, xo] : obs) {
+        Eigen::Vector2d xn;
+        Eigen::Matrix<double, 2, 3> j;
+        Eigen::Matrix2d s;
+        if (!Predict(v, x, &xn, &j, &s)) return out;
+        const Eigen::Matrix2d w = s.inverse();
+        info += j.transpose() * w * j;
+        grad += j.transpose() * w * (xo - xn);
+      }
+      const Eigen::FullPivLU<Eigen::Matrix3d> lu(info);
+      if (!lu.isInvertible()) return out;
+      const Eigen::Vector3d step = lu.solve(grad);
+      if (!step.allFinite()) return out;
+      x += step;
+      if (step.norm() < 1e-9) break;
+    }
+    const Eigen::FullPivLU<Eigen::Matrix3d> lu(info);
+    if (!lu.isInvertible() || !x.allFinite()) return out;
+    out.ok = true;
+    out.point_world = x;
+    out.covariance = lu.inverse();
+    return out;
+  }
+
+  // Two-view seed from detections a and b (different views), or nullopt.
+  std::optional<Seed> MakeSeed(int a, int b) const;
+  // Views supporting a hypothesis: for each view not in `fixed_views`, the
+  // best unassigned detection within the gate. Returns (view -> detection).
+  std::map<int, int> Support(const Hypothesis& h, int category, const std::set<int>& fixed_views,
+                             double* cost) const;
+  void ScoreSeed(Seed* seed) const;
+  // Refines a track until membership is stable; returns the final members
+  // (view -> detection) and fills the track's geometry.
+  // `cost` is set to minus the number of inlier keypoint observations (lower is better).
+  std::map<int, int> Refine(std::map<int, int> members, int category, AssociationTrack* track, double* cost);
+
+  // View geometry of every view whose camera is known.
+  void PrepareViews();
+
+  const Session& session_;
+  const AssociationOptions& o_;
+  std::vector<ViewGeometry> views_;
+  std::map<int64_t, int> view_index_;
+  std::vector<Detection> detections_;
+  // Detections by (category, view).
+  std::vector<std::vector<std::vector<int>>> by_view_;
+  std::vector<int> num_slots_;  // per category
+  std::vector<std::vector<std::string>> slot_names_;
+  std::vector<char> assigned_;
+  int refine_rounds_ = 0;
+};
+
+std::optional<Seed> Associator::MakeSeed(int a, int b) const {
+  const Detection& da = detections_[a];
+  const Detection& db = detections_[b];
+  const ViewGeometry& ga = views_[da.view];
+  const ViewGeometry& gb = views_[db.view];
+  // Epipolar prefilter (Sampson distance with per-view isotropic noise,
+  // pose noise taken at min_depth): the median over shared keypoints.
+  const Eigen::Matrix3d r_ba = gb.rotation_cw * ga.rotation_cw.transpose();
+  const Eigen::Vector3d t_ba = gb.cam_from_world.translation - r_ba * ga.cam_from_world.translation;
+  const Eigen::Matrix3d essential = Skew(t_ba) * r_ba;
+  const double var_a = ga.pixel_variance.mean() + ga.ray_variance_at_min_depth;
+  const double var_b = gb.pixel_variance.mean() + gb.ray_variance_at_min_depth;
+  std::vector<double> epipolar;
+  std::vector<int> shared;
+  for (size_t k = 0; k < da.valid.size(); ++k) {
+    if (!da.valid[k] || !db.valid[k]) continue;
+    const Eigen::Vector3d xa = da.normalized[k].homogeneous();
+    const Eigen::Vector3d xb = db.normalized[k].homogeneous();
+    const Eigen::Vector3d line_b = essential * xa;
+    const Eigen::Vector3d line_a = essential.transpose() * xb;
+    const double denom = line_b.head<2>().squaredNorm() * var_b + line_a.head<2>().squaredNorm() * var_a;
+    epipolar.push_back(denom > 0 ? std::abs(xb.dot(line_b)) / std::sqrt(denom) : kInf);
+    shared.push_back(static_cast<int>(k));
+  }
+  if (shared.empty()) return std::nullopt;
+  std::vector<double> sorted = epipolar;
+  std::nth_element(sorted.begin(), sorted.begin() + MedianIndex(static_cast<int>(sorted.size())), sorted.end());
+  if (!(sorted[MedianIndex(static_cast<int>(sorted.size()))] <= o_.max_epipolar_sigma)) return std::nullopt;
+
+  // Two-view triangulation of every shared keypoint; a strict majority must
+  // fit both views and lie in front of both cameras.
+  Seed seed;
+  seed.det_a = a;
+  seed.det_b = b;
+  seed.hypothesis.assign(da.valid.size(), PointEstimate{});
+  int agree = 0;
+  for (size_t s = 0; s < shared.size(); ++s) {
+    const int k = shared[s];
+    if (!(epipolar[s] <= o_.max_epipolar_sigma)) continue;
+    PointEstimate p = Triangulate({{da.view, da.normalized[k]}, {db.view, db.normalized[k]}});
+    if (!p.ok) continue;
+    // The fit's own residuals: the point is not yet uncertain about itself.
+    PointEstimate fixed = p;
+    fixed.covariance.setZero();
+    if (!(Distance(da.view, fixed, da.normalized[k]) <= o_.max_mahalanobis) ||
+        !(Distance(db.view, fixed, db.normalized[k]) <= o_.max_mahalanobis)) {
+      continue;
+    }
+    seed.angle_deg = std::max(seed.angle_deg,
+                              TriangulationAngle(ga.centre_world, gb.centre_world, p.point_world) / kDegToRad);
+    seed.hypothesis[k] = p;
+    ++agree;
+  }
+  if (agree < MedianIndex(static_cast<int>(shared.size())) + 1) return std::nullopt;
+  if (!(seed.angle_deg >= o_.min_seed_angle_deg)) return std::nullopt;
+  return seed;
+}
+
+std::map<int, int> Associator::Support(const Hypothesis& h, int category, const std::set<int>& fixed_views,
+                                       double* cost) const {
+  std::map<int, int> support;
+  *cost = 0;
+  // Per view: predicted position and gate radius of each hypothesis point,
+  // so most detections are rejected by a squared distance.
+  const int slots = static_cast<int>(h.size());
+  std::vector<Eigen::Vector2d> predicted(slots);
+  std::vector<Eigen::Matrix2d> inverse_cov(slots);
+  std::vector<double> radius2(slots);
+  std::vector<char> usable(slots);
+  const double gate2 = o_.max_mahalanobis * o_.max_mahalanobis;
+  std::vector<double> errors;
+  for (int v = 0; v < static_cast<int>(views_.size()); ++v) {
+    if (fixed_views.count(v)) continue;
+    const std::vector<int>& candidates = by_view_[category][v];
+    if (candidates.empty()) continue;
+    bool any = false, behind = false;
+    for (int k = 0; k < slots; ++k) {
+      usable[k] = 0;
+      if (!h[k].ok) continue;
+      Eigen::Matrix<double, 2, 3> j;
+      Eigen::Matrix2d s;
+      if (!Predict(v, h[k].point_world, &predicted[k], &j, &s)) {
+        behind = true;
+        break;
+      }
+      s += j * h[k].covariance * j.transpose();
+      inverse_cov[k] = s.inverse();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(s, Eigen::EigenvaluesOnly);
+      radius2[k] = gate2 * eig.eigenvalues().maxCoeff();
+      usable[k] = 1;
+      any = true;
+    }
+    // A track must be in front of every camera it is seen in.
+    if (!any || behind) continue;
+    int best = -1;
+    double best_error = kInf;
+    for (int d : candidates) {
+      if (assigned_[d]) continue;
+      const Detection& det = detections_[d];
+      errors.clear();
+      int shared = 0;
+      for (int k = 0; k < slots; ++k) {
+        if (!h[k].ok || !det.valid[k]) continue;
+        ++shared;
+        const Eigen::Vector2d r = det.normalized[k] - predicted[k];
+        if (r.squaredNorm() > radius2[k]) continue;
+        const double e2 = r.dot(inverse_cov[k] * r);
+        if (e2 <= gate2) errors.push_back(std::sqrt(e2));
+      }
+      const int need = MedianIndex(shared) + 1;
+      if (shared == 0 || static_cast<int>(errors.size()) < need) continue;
+      // The median over all shared slots, misses counting as infinite.
+      std::sort(errors.begin(), errors.end());
+      const double median = errors[MedianIndex(shared)];
+      if (median < best_error) {
+        best_error = median;
+        best = d;
+      }
+    }
+    if (best >= 0) {
+      support[v] = best;
+      *cost += best_error;
+    }
+  }
+  return support;
+}
+
+void Associator::ScoreSeed(Seed* seed) const {
+  const int category = detections_[seed->det_a].category;
+  double cost = 0;
+  const std::map<int, int> support =
+      Support(seed->hypothesis, category, {detections_[seed->det_a].view, detections_[seed->det_b].view}, &cost);
+  seed->score = 2 + static_cast<int>(support.size());
+  seed->cost = cost;
+}
+
+std::map<int, int> Associator::Refine(std::map<int, int> members, int category, AssociationTrack* track,
+                                      double* cost) {
+  const int slots = num_slots_[category];
+  Hypothesis h(slots);
+  std::vector<std::vector<std::pair<int, Eigen::Vector2d>>> inliers(slots);
+  // Each keypoint from every member that has it, dropping the worst
+  // observation until the rest fit.
+  auto fit = [&] {
+    for (int k = 0; k < slots; ++k) {
+      std::vector<std::pair<int, Eigen::Vector2d>> obs;
+      for (const auto& [v, d] : members) {
+        if (detections_[d].valid[k]) obs.emplace_back(v, detections_[d].normalized[k]);
+      }
+      h[k] = PointEstimate{};
+      while (obs.size() >= 2) {
+        PointEstimate p = Triangulate(obs);
+        if (!p.ok) break;
+        PointEstimate fixed = p;
+        fixed.covariance.setZero();
+        size_t worst = 0;
+        double worst_error = -1;
+        for (size_t i = 0; i < obs.size(); ++i) {
+          const double e = Distance(obs[i].first, fixed, obs[i].second);
+          if (e > worst_error) {
+            worst_error = e;
+            worst = i;
+          }
+        }
+        if (worst_error <= o_.max_mahalanobis) {
+          h[k] = p;
+          break;
+        }
+        obs.erase(obs.begin() + static_cast<std::ptrdiff_t>(worst));
+      }
+      inliers[k] = h[k].ok ? obs : std::vector<std::pair<int, Eigen::Vector2d>>{};
+    }
+  };
+  bool converged = false;
+  for (int round = 0; round < o_.max_refine_iterations && !converged; ++round) {
+    ++refine_rounds_;
+    fit();
+    // Re-search every view, members included, against the refined points.
+    double unused_cost = 0;
+    std::map<int, int> next = Support(h, category, {}, &unused_cost);
+    converged = next == members;
+    members = std::move(next);
+    if (static_cast<int>(members.size()) < o_.min_track_views) break;
+  }
+  if (!converged) {
+    // Still oscillating: keep the members that agree with a fit to all of them.
+    fit();
+    double unused_cost = 0;
+    const std::map<int, int> next = Support(h, category, {}, &unused_cost);
+    std::map<int, int> kept;
+    for (const auto& [v, d] : members) {
+      const auto it = next.find(v);
+      if (it != next.end() && it->second == d) kept[v] = d;
+    }
+    members = std::move(kept);
+    fit();
+  }
+  *cost = 0;
+  for (int k = 0; k < slots; ++k) *cost -= static_cast<double>(inliers[k].size());
+  // Geometry of the final membership.
+  std::vector<double> errors_px;
+  double max_angle = 0;
+  track->points_world.clear();
+  for (int k = 0; k < slots; ++k) {
+    if (!h[k].ok) continue;
+    track->points_world[slot_names_[category][k]] = h[k].point_world;
+    std::vector<int> used;
+    for (const auto& [v, x] : inliers[k]) {
+      if (!members.count(v)) continue;
+      used.push_back(v);
+      Eigen::Vector2d xn;
+      Eigen::Matrix<double, 2, 3> j;
+      Eigen::Matrix2d s;
+      if (Predict(v, h[k].point_world, &xn, &j, &s)) {
+        const Eigen::Vector2d r = x - xn;
+        errors_px.push_back(std::hypot(r.x() * views_[v].fx, r.y() * views_[v].fy));
+      }
+    }
+    for (size_t a = 0; a < used.size(); ++a) {
+      for (size_t b = a + 1; b < used.size(); ++b) {
+        max_angle = std::max(max_angle, TriangulationAngle(views_[used[a]].centre_world,
+                                                           views_[used[b]].centre_world, h[k].point_world));
+      }
+    }
+  }
+  if (!errors_px.empty()) {
+    std::nth_element(errors_px.begin(), errors_px.begin() + static_cast<std::ptrdiff_t>(errors_px.size() / 2),
+                     errors_px.end());
+    track->median_error_px = errors_px[errors_px.size() / 2];
+  }
+  track->max_triangulation_angle_deg = max_angle / kDegToRad;
+  return members;
+}
+
+void Associator::PrepareViews() {
+  const double default_rot_var = std::pow(o_.default_pose_sigma_rotation_deg * kDegToRad, 2);
+  const double default_trans_var = std::pow(o_.default_pose_sigma_translation_mm * 1e-3, 2);
+  for (const View& view : session_.views) {
+    const Camera* camera = session_.FindCamera(view.camera_id);
+    if (!camera || !(camera->fx > 0) || !(camera->fy > 0)) continue;
+    ViewGeometry g;
+    g.view_id = view.id;
+    g.camera = camera;
+    g.cam_from_world = view.world_from_cam.Inverse();
+    g.rotation_cw = g.cam_from_world.rotation.toRotationMatrix();
+    g.centre_world = view.world_from_cam.translation;
+    if (view.pose_covariance) {
+      g.pose_covariance = *view.pose_covariance;
+    } else {
+      g.pose_covariance.diagonal() << default_rot_var, default_rot_var, default_rot_var, default_trans_var,
+          default_trans_var, default_trans_var;
+    }
+    g.fx = camera->fx;
+    g.fy = camera->fy;
+    g.pixel_variance = Eigen::Vector2d(std::pow(o_.sigma_px / camera->fx, 2), std::pow(o_.sigma_px / camera->fy, 2));
+    g.ray_variance_at_min_depth = g.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0 +
+                                  g.pose_covariance.bottomRightCorner<3, 3>().trace() / 3.0 /
+                                      (o_.min_depth_m * o_.min_depth_m);
+    view_index_[view.id] = static_cast<int>(views_.size());
+    views_.push_back(g);
+  }
+}
+
+AssociationResult Associator::Run() {
+  const Clock::time_point start = Clock::now();
+  AssociationResult result;
+  if (!session_.annotations) return result;
+  const Annotations& annotations = *session_.annotations;
+  PrepareViews();
+
+  // Point keypoint slots per category, by name, from the category's own list.
+  num_slots_.assign(kNumCategories, 0);
+  slot_names_.assign(kNumCategories, {});
+  std::map<int64_t, std::pair<int, std::vector<int>>> category_slots;  // category id -> (category, slot per keypoint)
+  for (const KeypointCategory& c : annotations.categories) {
+    for (int ci = 0; ci < kNumCategories; ++ci) {
+      if (c.name != kCategories[ci] || !slot_names_[ci].empty()) continue;
+      std::vector<int> slot_of(c.keypoint_names.size(), -1);
+      for (size_t i = 0; i < c.keypoint_names.size(); ++i) {
+        if (!IsPointKeypoint(c.name, c.keypoint_names[i])) continue;
+        slot_of[i] = static_cast<int>(slot_names_[ci].size());
+        slot_names_[ci].push_back(c.keypoint_names[i]);
+      }
+      num_slots_[ci] = static_cast<int>(slot_names_[ci].size());
+      category_slots[c.id] = {ci, slot_of};
+    }
+  }
+
+  // Detections, in annotation id order.
+  std::vector<const KeypointAnnotation*> ordered;
+  for (const KeypointAnnotation& an : annotations.annotations) ordered.push_back(&an);
+  std::sort(ordered.begin(), ordered.end(), [](auto* a, auto* b) { return a->id < b->id; });
+  by_view_.assign(kNumCategories, std::vector<std::vector<int>>(views_.size()));
+  std::vector<int> detection_of(ordered.size(), -1);
+  for (size_t i = 0; i < ordered.size(); ++i) {
+    const KeypointAnnotation& an = *ordered[i];
+    DetectionAssignment out;
+    out.annotation_id = an.id;
+    out.view_id = an.view_id;
+    const KeypointCategory* category = annotations.FindCategory(an.category_id);
+    out.category = category ? category->name : "";
+    const auto cs = category_slots.find(an.category_id);
+    const auto vi = view_index_.find(an.view_id);
+    if (cs == category_slots.end() || an.keypoints.size() != category->keypoint_names.size()) {
+      out.status = AssociationStatus::kUnsupportedCategory;
+    } else if (vi == view_index_.end()) {
+      out.status = AssociationStatus::kUnknownView;
+    } else {
+      const auto& [ci, slot_of] = cs->second;
+      Detection d;
+      d.annotation_id = an.id;
+      d.view = vi->second;
+      d.category = ci;
+      d.normalized.assign(num_slots_[ci], Eigen::Vector2d::Zero());
+      d.valid.assign(num_slots_[ci], 0);
+      const Camera& camera = *views_[d.view].camera;
+      for (size_t k = 0; k < an.keypoints.size(); ++k) {
+        const Keypoint& kp = an.keypoints[k];
+        if (slot_of[k] < 0 || kp.visibility < o_.min_visibility || !std::isfinite(kp.x) || !std::isfinite(kp.y)) {
+          continue;
+        }
+        const std::optional<Eigen::Vector2d> xn = UnprojectToNormalized(camera, Eigen::Vector2d(kp.x, kp.y));
+        if (!xn) continue;
+        d.normalized[slot_of[k]] = *xn;
+        d.valid[slot_of[k]] = 1;
+        ++d.num_valid;
+      }
+      if (d.num_valid == 0) {
+        out.status = AssociationStatus::kNoUsableKeypoints;
+      } else {
+        detection_of[i] = static_cast<int>(detections_.size());
+        by_view_[ci][d.view].push_back(static_cast<int>(detections_.size()));
+        detections_.push_back(std::move(d));
+      }
+    }
+    result.detections.push_back(out);
+  }
+  assigned_.assign(detections_.size(), 0);
+
+  // Seeds: every pair of same-category detections in different views.
+  const Clock::time_point seeds_start = Clock::now();
+  const int num_det = static_cast<int>(detections_.size());
+  std::vector<std::vector<Seed>> seeds_of(num_det);
+  ParallelFor(num_det, o_.num_threads, [&](int a) {
+    const Detection& da = detections_[a];
+    for (int b = a + 1; b < num_det; ++b) {
+      const Detection& db = detections_[b];
+      if (db.category != da.category || db.view == da.view) continue;
+      if (std::optional<Seed> s = MakeSeed(a, b)) seeds_of[a].push_back(std::move(*s));
+    }
+  });
+  std::vector<Seed> seeds;
+  std::vector<char> has_partner(detections_.size(), 0);
+  for (auto& list : seeds_of) {
+    for (Seed& s : list) {
+      has_partner[s.det_a] = has_partner[s.det_b] = 1;
+      seeds.push_back(std::move(s));
+    }
+  }
+  seeds_of.clear();
+  result.summary.num_seeds = static_cast<int>(seeds.size());
+  result.summary.seconds_seeds = Seconds(seeds_start);
+
+  const Clock::time_point scoring_start = Clock::now();
+  ParallelFor(static_cast<int>(seeds.size()), o_.num_threads, [&](int i) {
+    ScoreSeed(&seeds[i]);
+    seeds[i].epoch = 0;
+  });
+  int num_scored = static_cast<int>(seeds.size());
+  result.summary.seconds_scoring = Seconds(scoring_start);
+
+  // Greedy best-first with lazy re-scoring. Key: more views, then lower
+  // cost, then lower seed index (seeds are in annotation id order).
+  const Clock::time_point greedy_start = Clock::now();
+  using Key = std::tuple<int, double, int>;
+  auto better = [](const Key& a, const Key& b) {
+    if (std::get<0>(a) != std::get<0>(b)) return std::get<0>(a) < std::get<0>(b);
+    if (std::get<1>(a) != std::get<1>(b)) return std::get<1>(a) > std::get<1>(b);
+    return std::get<2>(a) > std::get<2>(b);
+  };
+  std::priority_queue<Key, std::vector<Key>, decltype(better)> queue(better);
+  for (int i = 0; i < static_cast<int>(seeds.size()); ++i) queue.emplace(seeds[i].score, seeds[i].cost, i);
+  int epoch = 0;
+  struct Accepted {
+    int category;
+    std::vector<int> members;  // detection indices
+    AssociationTrack track;
+  };
+  std::vector<Accepted> accepted;
+  while (!queue.empty()) {
+    const int i = std::get<2>(queue.top());
+    queue.pop();
+    Seed& seed = seeds[i];
+    if (assigned_[seed.det_a] || assigned_[seed.det_b]) continue;
+    if (seed.epoch != epoch) {
+      ScoreSeed(&seed);
+      seed.epoch = epoch;
+      seed.refined = false;
+      ++num_scored;
+      queue.emplace(seed.score, seed.cost, i);
+      continue;
+    }
+    const int category = detections_[seed.det_a].category;
+    if (!seed.refined) {
+      // Two-view hypotheses with a short baseline are uncertain in depth and
+      // gather loose support; their refined size is what counts, so refine
+      // before accepting and queue again with the refined score.
+      double cost = 0;
+      std::map<int, int> members = Support(
+          seed.hypothesis, category, {detections_[seed.det_a].view, detections_[seed.det_b].view}, &cost);
+      members[detections_[seed.det_a].view] = seed.det_a;
+      members[detections_[seed.det_b].view] = seed.det_b;
+      seed.track = AssociationTrack{};
+      seed.track.category = kCategories[category];
+      seed.members = Refine(std::move(members), category, &seed.track, &seed.cost);
+      seed.refined = true;
+      seed.score = static_cast<int>(seed.members.size());
+      if (seed.score < o_.min_track_views || seed.track.points_world.empty()) continue;
+      queue.emplace(seed.score, seed.cost, i);
+      continue;
+    }
+    const std::map<int, int> members = std::move(seed.members);
+    AssociationTrack track = std::move(seed.track);
+    Accepted a;
+    a.category = category;
+    for (const auto& [v, d] : members) {
+      a.members.push_back(d);
+      assigned_[d] = 1;
+    }
+    a.track = std::move(track);
+    accepted.push_back(std::move(a));
+    ++epoch;
+  }
+  result.summary.seconds_greedy = Seconds(greedy_start);
+
+  // Deterministic numbering: category order, then smallest annotation id.
+  for (Accepted& a : accepted) {
+    std::sort(a.members.begin(), a.members.end(),
+              [&](int x, int y) { return views_[detections_[x].view].view_id < views_[detections_[y].view].view_id; });
+  }
+  auto min_id = [&](const Accepted& a) {
+    int64_t m = std::numeric_limits<int64_t>::max();
+    for (int d : a.members) m = std::min(m, detections_[d].annotation_id);
+    return m;
+  };
+  std::sort(accepted.begin(), accepted.end(), [&](const Accepted& a, const Accepted& b) {
+    if (a.category != b.category) return a.category < b.category;
+    return min_id(a) < min_id(b);
+  });
+  std::map<int64_t, int64_t> track_of_annotation;
+  for (size_t t = 0; t < accepted.size(); ++t) {
+    AssociationTrack& track = accepted[t].track;
+    track.track_id = static_cast<int64_t>(t) + 1;
+    for (int d : accepted[t].members) {
+      track.annotation_ids.push_back(detections_[d].annotation_id);
+      track.view_ids.push_back(views_[detections_[d].view].view_id);
+      track_of_annotation[detections_[d].annotation_id] = track.track_id;
+    }
+    result.tracks.push_back(std::move(track));
+  }
+  for (size_t i = 0; i < result.detections.size(); ++i) {
+    DetectionAssignment& out = result.detections[i];
+    if (detection_of[i] < 0) continue;
+    const auto it = track_of_annotation.find(out.annotation_id);
+    if (it != track_of_annotation.end()) {
+      out.track_id = it->second;
+      out.status = AssociationStatus::kAssigned;
+    } else {
+      out.status = has_partner[detection_of[i]] ? AssociationStatus::kNotInAnyTrack
+                                                : AssociationStatus::kNoConsistentPartner;
+    }
+  }
+
+  AssociationSummary& s = result.summary;
+  s.num_detections = static_cast<int>(result.detections.size());
+  s.num_tracks = static_cast<int>(result.tracks.size());
+  s.num_seeds_scored = num_scored;
+  s.num_refine_rounds = refine_rounds_;
+  for (const DetectionAssignment& d : result.detections) {
+    ++s.num_by_status[AssociationStatusName(d.status)];
+    if (d.track_id) ++s.num_assigned;
+  }
+  s.seconds_total = Seconds(start);
+  return result;
+}
+
+}  // namespace
+
+bool AssociationOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& m) {
+    if (error) *error = m;
+    return false;
+  };
+  if (!(sigma_px > 0) || !std::isfinite(sigma_px)) return fail("sigma_px must be positive");
+  if (!(default_pose_sigma_rotation_deg >= 0) || !std::isfinite(default_pose_sigma_rotation_deg) ||
+      !(default_pose_sigma_translation_mm >= 0) || !std::isfinite(default_pose_sigma_translation_mm)) {
+    return fail("default pose sigmas must be finite and non-negative");
+  }
+  if (!(max_mahalanobis > 0) || !std::isfinite(max_mahalanobis)) return fail("max_mahalanobis must be positive");
+  if (!(max_epipolar_sigma > 0) || !std::isfinite(max_epipolar_sigma)) {
+    return fail("max_epipolar_sigma must be positive");
+  }
+  if (!(min_seed_angle_deg >= 0) || !(min_seed_angle_deg < 90)) return fail("min_seed_angle_deg must be in [0, 90)");
+  if (!(min_depth_m > 0) || !std::isfinite(min_depth_m)) return fail("min_depth_m must be positive");
+  if (min_visibility < 1 || min_visibility > 2) return fail("min_visibility must be 1 or 2");
+  if (min_track_views < 2) return fail("min_track_views must be at least 2");
+  if (max_refine_iterations < 1) return fail("max_refine_iterations must be at least 1");
+  if (num_threads < 1) return fail("num_threads must be at least 1");
+  return true;
+}
+
+std::string AssociationStatusName(AssociationStatus status) {
+  switch (status) {
+    case AssociationStatus::kAssigned: return "assigned";
+    case AssociationStatus::kUnsupportedCategory: return "unsupported_category";
+    case AssociationStatus::kUnknownView: return "unknown_view";
+    case AssociationStatus::kNoUsableKeypoints: return "no_usable_keypoints";
+    case AssociationStatus::kNoConsistentPartner: return "no_consistent_partner";
+    case AssociationStatus::kNotInAnyTrack: return "not_in_any_track";
+  }
+  return "unknown";
+}
+
+std::string AssociationSummary::ToText() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "association: %d detections, %d assigned to %d tracks (%d seeds, %d scorings); %.2f s",
+                num_detections, num_assigned, num_tracks, num_seeds, num_seeds_scored, seconds_total);
+  std::string text = buf;
+  for (const auto& [name, count] : num_by_status) {
+    if (name != "assigned") text += "; " + name + " " + std::to_string(count);
+  }
+  return text;
+}
+
+const DetectionAssignment* AssociationResult::Find(int64_t annotation_id) const {
+  const auto it = std::lower_bound(detections.begin(), detections.end(), annotation_id,
+                                   [](const DetectionAssignment& d, int64_t id) { return d.annotation_id < id; });
+  return it != detections.end() && it->annotation_id == annotation_id ? &*it : nullptr;
+}
+
+AssociationResult AssociateDetections(const Session& session, const AssociationOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("association options: " + error);
+  return Associator(session, options).Run();
+}
+
+Annotations AnnotationsWithAssociatedIds(const Session& session, const AssociationResult& result) {
+  Annotations out = session.annotations.value_or(Annotations{});
+  for (KeypointAnnotation& an : out.annotations) {
+    const DetectionAssignment* d = result.Find(an.id);
+    an.instance_id = d && d->track_id ? std::optional<int64_t>(*d->track_id) : std::nullopt;
+  }
+  return out;
+}
+
+Session SessionWithAssociatedIds(const Session& session, const AssociationResult& result) {
+  Session out = session;
+  if (out.annotations) out.annotations = AnnotationsWithAssociatedIds(session, result);
+  return out;
+}
+
+std::map<int64_t, int64_t> TruthInstancesFromAnnotations(const Annotations& annotations) {
+  std::map<int64_t, int64_t> truth;
+  for (const KeypointAnnotation& an : annotations.annotations) {
+    if (an.instance_id) truth[an.id] = *an.instance_id;
+  }
+  return truth;
+}
+
+Session StripInstanceIds(const Session& session) {
+  Session out = session;
+  if (out.annotations) {
+    for (KeypointAnnotation& an : out.annotations->annotations) an.instance_id.reset();
+  }
+  return out;
+}
+
+AssociationMetrics EvaluateAssociation(const AssociationResult& result,
+                                       const std::map<int64_t, int64_t>& truth_instance_by_annotation,
+                                       const std::string& category) {
+  AssociationMetrics m;
+  // (category, true instance) -> detections; track -> (category, true instance) per member.
+  std::map<std::pair<std::string, int64_t>, std::vector<const DetectionAssignment*>> by_instance;
+  std::map<int64_t, std::vector<std::pair<std::string, int64_t>>> by_track;
+  for (const DetectionAssignment& d : result.detections) {
+    if (!category.empty() && d.category != category) continue;
+    const auto it = truth_instance_by_annotation.find(d.annotation_id);
+    if (it == truth_instance_by_annotation.end()) {
+      ++m.num_without_truth;
+      continue;
+    }
+    ++m.num_detections;
+    by_instance[{d.category, it->second}].push_back(&d);
+    if (d.track_id) {
+      ++m.num_assigned;
+      by_track[*d.track_id].push_back({d.category, it->second});
+    }
+  }
+  for (const auto& [instance, dets] : by_instance) {
+    const int64_t n = static_cast<int64_t>(dets.size());
+    m.num_true_pairs += n * (n - 1) / 2;
+    std::set<int64_t> views, tracks;
+    for (const DetectionAssignment* d : dets) {
+      views.insert(d->view_id);
+      if (d->track_id) tracks.insert(*d->track_id);
+    }
+    if (views.size() >= 2) {
+      ++m.num_multi_view_instances;
+      m.num_multi_view_detections += n;
+      for (const DetectionAssignment* d : dets) m.num_multi_view_assigned += d->track_id ? 1 : 0;
+      if (tracks.size() > 1) ++m.num_split_instances;
+    }
+  }
+  for (const auto& [track, members] : by_track) {
+    ++m.num_tracks;
+    const int64_t n = static_cast<int64_t>(members.size());
+    m.num_predicted_pairs += n * (n - 1) / 2;
+    std::map<std::pair<std::string, int64_t>, int64_t> count;
+    for (const auto& key : members) ++count[key];
+    for (const auto& [key, c] : count) m.num_correct_pairs += c * (c - 1) / 2;
+    if (count.size() == 1) ++m.num_pure_tracks;
+  }
+  if (m.num_predicted_pairs > 0) m.precision = static_cast<double>(m.num_correct_pairs) / m.num_predicted_pairs;
+  if (m.num_true_pairs > 0) m.recall = static_cast<double>(m.num_correct_pairs) / m.num_true_pairs;
+  if (m.num_detections > 0) m.assigned_fraction = static_cast<double>(m.num_assigned) / m.num_detections;
+  if (m.num_multi_view_detections > 0) {
+    m.multi_view_assigned_fraction = static_cast<double>(m.num_multi_view_assigned) / m.num_multi_view_detections;
+  }
+  return m;
+}
+
+std::string AssociationMetrics::ToText() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "pairwise precision %.4f (%lld/%lld), recall %.4f (%lld/%lld); assigned %.4f of %lld detections, "
+                "%.4f of %lld in multi-view instances; %d tracks (%d pure), %d multi-view instances (%d split)",
+                precision, static_cast<long long>(num_correct_pairs), static_cast<long long>(num_predicted_pairs),
+                recall, static_cast<long long>(num_correct_pairs), static_cast<long long>(num_true_pairs),
+                assigned_fraction, static_cast<long long>(num_detections), multi_view_assigned_fraction,
+                static_cast<long long>(num_multi_view_detections), num_tracks, num_pure_tracks,
+                num_multi_view_instances, num_split_instances);
+  return buf;
+}
+
+}  // namespace seereach

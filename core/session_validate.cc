@@ -75,7 +75,7 @@ ViewResult CheckViewFiles(const Session& session, const View& view, size_t index
     const fs::path path = session.root / rel;
     if (!fs::is_regular_file(path)) {
       r.errors.push_back(Issue{session_file, item, pointer + "/" + field,
-                               std::string(what) + " file " + path.string() + " does not exist"});
+                               field + " file " + path.string() + " does not exist"});
       return std::nullopt;
     }
     cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);

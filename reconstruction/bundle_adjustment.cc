@@ -123,9 +123,10 @@ struct FreePoseReprojection {
   double inv_sigma;
 
   template <typename T>
-  bool operator()(const T* point, const T* dtheta, const T* centre, T* residual) const {
+  bool operator()(const T* point, const T* pose, T* residual) const {
+    const T* centre = pose + 3;
     const T d[3] = {point[0] - centre[0], point[1] - centre[1], point[2] - centre[2]};
-    const T minus[3] = {-dtheta[0], -dtheta[1], -dtheta[2]};
+    const T minus[3] = {-pose[0], -pose[1], -pose[2]};
     T q[3];
     ceres::AngleAxisRotatePoint(minus, d, q);
     T pc[3];
@@ -138,21 +139,19 @@ struct FreePoseReprojection {
 };
 
 // Linear prior W * (dtheta, centre - centre_prior).
-class PosePriorCost : public ceres::SizedCostFunction<6, 3, 3> {
+class PosePriorCost : public ceres::SizedCostFunction<6, 6> {
  public:
   PosePriorCost(const Matrix6d& whitening, const Eigen::Vector3d& centre_prior)
       : whitening_(whitening), centre_prior_(centre_prior) {}
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     Eigen::Matrix<double, 6, 1> x;
-    x << parameters[0][0], parameters[0][1], parameters[0][2], parameters[1][0] - centre_prior_.x(),
-        parameters[1][1] - centre_prior_.y(), parameters[1][2] - centre_prior_.z();
+    const double* p = parameters[0];
+    x << p[0], p[1], p[2], p[3] - centre_prior_.x(), p[4] - centre_prior_.y(), p[5] - centre_prior_.z();
     Eigen::Map<Eigen::Matrix<double, 6, 1>> r(residuals);
     r = whitening_ * x;
-    for (int b = 0; b < 2; ++b) {
-      if (jacobians && jacobians[b]) {
-        Eigen::Map<Eigen::Matrix<double, 6, 3, Eigen::RowMajor>> j(jacobians[b]);
-        j = whitening_.middleCols<3>(3 * b);
-      }
+    if (jacobians && jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> j(jacobians[0]);
+      j = whitening_;
     }
     return true;
   }
@@ -192,8 +191,7 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
   const int num_views = static_cast<int>(problem_.views.size());
   params_.assign(3 * problem_.points.size() + 6 * num_views, 0.0);
   point_params_ = params_.data();
-  rotation_params_ = point_params_ + 3 * problem_.points.size();
-  centre_params_ = rotation_params_ + 3 * num_views;
+  pose_params_ = point_params_ + 3 * problem_.points.size();
   for (size_t i = 0; i < problem_.points.size(); ++i) {
     Eigen::Map<Eigen::Vector3d> x(&point_params_[3 * i]);
     x = problem_.points[i];
@@ -203,7 +201,7 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
   std::vector<bool> view_used(num_views, false);
   for (const BAObservation& o : problem_.observations) view_used[o.view] = true;
   for (int v = 0; v < num_views; ++v) {
-    Eigen::Map<Eigen::Vector3d> c(&centre_params_[3 * v]);
+    Eigen::Map<Eigen::Vector3d> c(&pose_params_[6 * v + 3]);
     c = problem_.views[v].world_from_cam.translation;
     if (options_.refine_poses && view_used[v] && problem_.views[v].pose_covariance) {
       impl_->whitening[v] = PoseWhitening(*problem_.views[v].pose_covariance);
@@ -219,9 +217,9 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
     else if (options_.loss == RobustLoss::kCauchy) loss = new ceres::CauchyLoss(options_.loss_scale);
     const double inv_sigma = 1.0 / o.sigma_px;
     if (pose_free_[o.view]) {
-      auto* cost = new ceres::AutoDiffCostFunction<FreePoseReprojection, 2, 3, 3, 3>(new FreePoseReprojection{
+      auto* cost = new ceres::AutoDiffCostFunction<FreePoseReprojection, 2, 3, 6>(new FreePoseReprojection{
           view.camera, view.world_from_cam.rotation.toRotationMatrix().transpose(), o.pixel, inv_sigma});
-      p.AddResidualBlock(cost, loss, PointBlock(o.point), RotationBlock(o.view), CentreBlock(o.view));
+      p.AddResidualBlock(cost, loss, PointBlock(o.point), PoseBlock(o.view));
     } else {
       const Pose cam_from_world = view.world_from_cam.Inverse();
       auto* cost = new ceres::AutoDiffCostFunction<FixedPoseReprojection, 2, 3>(new FixedPoseReprojection{
@@ -232,7 +230,7 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
   for (int v = 0; v < num_views; ++v) {
     if (!pose_free_[v]) continue;
     p.AddResidualBlock(new PosePriorCost(*impl_->whitening[v], problem_.views[v].world_from_cam.translation),
-                       nullptr, RotationBlock(v), CentreBlock(v));
+                       nullptr, PoseBlock(v));
   }
 }
 
@@ -240,8 +238,7 @@ BundleAdjuster::~BundleAdjuster() = default;
 
 ceres::Problem* BundleAdjuster::problem() { return &impl_->problem; }
 double* BundleAdjuster::PointBlock(int index) { return &point_params_[3 * index]; }
-double* BundleAdjuster::RotationBlock(int view) { return pose_free_[view] ? &rotation_params_[3 * view] : nullptr; }
-double* BundleAdjuster::CentreBlock(int view) { return pose_free_[view] ? &centre_params_[3 * view] : nullptr; }
+double* BundleAdjuster::PoseBlock(int view) { return pose_free_[view] ? &pose_params_[6 * view] : nullptr; }
 bool BundleAdjuster::PoseIsFree(int view) const { return pose_free_[view]; }
 
 Eigen::Vector3d BundleAdjuster::Point(int index) const {
@@ -251,18 +248,18 @@ Eigen::Vector3d BundleAdjuster::Point(int index) const {
 Pose BundleAdjuster::RefinedPose(int view) const {
   Pose pose = problem_.views[view].world_from_cam;
   if (!pose_free_[view]) return pose;
-  const Eigen::Vector3d dtheta(&rotation_params_[3 * view]);
+  const Eigen::Vector3d dtheta(&pose_params_[6 * view]);
   const double angle = dtheta.norm();
   const Eigen::Quaterniond delta =
       angle > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(angle, dtheta / angle)) : Eigen::Quaterniond::Identity();
   pose.rotation = (delta * pose.rotation).normalized();
-  pose.translation = Eigen::Vector3d(&centre_params_[3 * view]);
+  pose.translation = Eigen::Vector3d(&pose_params_[6 * view + 3]);
   return pose;
 }
 
 Eigen::Matrix3d BundleAdjuster::RotationJacobian(int view) const {
   if (!pose_free_[view]) return Eigen::Matrix3d::Identity();
-  const Eigen::Vector3d phi(&rotation_params_[3 * view]);
+  const Eigen::Vector3d phi(&pose_params_[6 * view]);
   const double theta = phi.norm();
   const Eigen::Matrix3d k = Skew(phi);
   if (theta < 1e-8) return Eigen::Matrix3d::Identity() + 0.5 * k;
@@ -312,15 +309,6 @@ BundleAdjustmentSummary BundleAdjuster::Solve() {
   if (summary.num_free_poses == 0) {
     solver.linear_solver_type = summary.num_points <= 8 ? ceres::DENSE_QR : ceres::SPARSE_NORMAL_CHOLESKY;
   } else {
-    // Points first in the elimination order (they are the e-blocks).
-    auto* ordering = new ceres::ParameterBlockOrdering;
-    for (size_t i = 0; i < problem_.points.size(); ++i) ordering->AddElementToGroup(PointBlock(static_cast<int>(i)), 0);
-    for (size_t v = 0; v < problem_.views.size(); ++v) {
-      if (!pose_free_[v]) continue;
-      ordering->AddElementToGroup(RotationBlock(static_cast<int>(v)), 1);
-      ordering->AddElementToGroup(CentreBlock(static_cast<int>(v)), 1);
-    }
-    solver.linear_solver_ordering.reset(ordering);
     if (summary.num_free_poses <= options_.dense_schur_max_poses) {
       solver.linear_solver_type = ceres::DENSE_SCHUR;
     } else {

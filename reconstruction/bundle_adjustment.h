@@ -14,7 +14,11 @@
 //
 // Linear solver: DENSE_SCHUR for few free poses, SPARSE_SCHUR with
 // SuiteSparse beyond options.dense_schur_max_poses, DENSE_QR when no pose is
-// free (then every point is its own small problem).
+// free (then every point is its own small problem). Each pose is one
+// 6-vector block, so Ceres can pick the elimination order itself: points
+// when they are the larger independent set (the usual case), poses when
+// many views share few points (then the reduced system over points is
+// small, where eliminating points would leave a dense pose system).
 //
 // Ceres is kept out of this header (forward declaration only) so that
 // including it stays cheap; covariance.cc reaches the problem through
@@ -123,8 +127,8 @@ class BundleAdjuster {
   // Access for covariance.cc: the problem and its parameter blocks.
   ceres::Problem* problem();
   double* PointBlock(int index);
-  double* RotationBlock(int view);  // nullptr for fixed poses
-  double* CentreBlock(int view);    // nullptr for fixed poses
+  // (dtheta, centre), 6 values; nullptr for fixed poses.
+  double* PoseBlock(int view);
   // Left Jacobian of SO(3) at the refined dtheta of `view`: maps a change of
   // dtheta to the left perturbation about the refined rotation.
   Eigen::Matrix3d RotationJacobian(int view) const;
@@ -132,13 +136,12 @@ class BundleAdjuster {
  private:
   BAProblem problem_;
   BundleAdjustmentOptions options_;
-  // All parameters in one buffer, [points | dtheta per view | centre per
-  // view]: ceres::Covariance orders blocks by address, so one fixed layout
-  // keeps the results bit-identical from run to run.
+  // All parameters in one buffer, [points | (dtheta, centre) per view]:
+  // ceres::Covariance orders blocks by address, so one fixed layout keeps
+  // the results bit-identical from run to run.
   std::vector<double> params_;
   double* point_params_ = nullptr;
-  double* rotation_params_ = nullptr;
-  double* centre_params_ = nullptr;
+  double* pose_params_ = nullptr;
   std::vector<bool> pose_free_;
   struct Impl;
   std::unique_ptr<Impl> impl_;

@@ -64,9 +64,7 @@ CovarianceResult ComputeCovariances(BundleAdjuster* adjuster, const std::vector<
   for (int v = 0; v < num_views; ++v) {
     if (!adjuster->PoseIsFree(v)) continue;
     num_parameters += 6;
-    blocks.emplace_back(adjuster->RotationBlock(v), adjuster->RotationBlock(v));
-    blocks.emplace_back(adjuster->RotationBlock(v), adjuster->CentreBlock(v));
-    blocks.emplace_back(adjuster->CentreBlock(v), adjuster->CentreBlock(v));
+    blocks.emplace_back(adjuster->PoseBlock(v), adjuster->PoseBlock(v));
   }
   if (blocks.empty()) {
     result.success = true;
@@ -142,18 +140,13 @@ CovarianceResult ComputeCovariances(BundleAdjuster* adjuster, const std::vector<
   }
   for (int v = 0; v < num_views; ++v) {
     if (!adjuster->PoseIsFree(v)) continue;
-    const auto rr = GetBlock<3, 3>(*covariance, adjuster->RotationBlock(v), adjuster->RotationBlock(v));
-    const auto rc = GetBlock<3, 3>(*covariance, adjuster->RotationBlock(v), adjuster->CentreBlock(v));
-    const auto cc = GetBlock<3, 3>(*covariance, adjuster->CentreBlock(v), adjuster->CentreBlock(v));
-    if (!rr || !rc || !cc) continue;
+    const auto block = GetBlock<6, 6>(*covariance, adjuster->PoseBlock(v), adjuster->PoseBlock(v));
+    if (!block) continue;
     // dtheta -> left perturbation about the refined rotation.
-    const Eigen::Matrix3d j = adjuster->RotationJacobian(v);
-    Matrix6d pose;
-    pose.topLeftCorner<3, 3>() = j * *rr * j.transpose();
-    pose.topRightCorner<3, 3>() = j * *rc;
-    pose.bottomLeftCorner<3, 3>() = (j * *rc).transpose();
-    pose.bottomRightCorner<3, 3>() = *cc;
-    result.poses[v] = pose;
+    Matrix6d j = Matrix6d::Identity();
+    j.topLeftCorner<3, 3>() = adjuster->RotationJacobian(v);
+    const Matrix6d pose = j * *block * j.transpose();
+    result.poses[v] = 0.5 * (pose + pose.transpose());
   }
   return result;
 }

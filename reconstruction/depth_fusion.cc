@@ -1,0 +1,936 @@
+#include "reconstruction/depth_fusion.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <sstream>
+#include <thread>
+#include <utility>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <fmt/format.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+// PCL and OctoMap stay in this file: their headers are heavy.
+#include <octomap/OcTree.h>
+#include <pcl/ModelCoefficients.h>
+#include <pcl/PointIndices.h>
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/segmentation/sac_segmentation.h>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/rng.h"
+#include "reconstruction/camera_model.h"
+
+namespace seereach {
+namespace {
+
+using Cloud = pcl::PointCloud<pcl::PointXYZ>;
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// Runs fn(i) for i in [0, n) on up to num_threads threads. fn must write
+// only into slot i, so results do not depend on scheduling.
+template <typename Fn>
+void ParallelFor(int n, int num_threads, Fn&& fn) {
+  std::atomic<int> next{0};
+  auto work = [&]() {
+    for (int i = next.fetch_add(1); i < n; i = next.fetch_add(1)) fn(i);
+  };
+  const int workers = std::max(1, std::min(num_threads, n));
+  std::vector<std::thread> threads;
+  for (int w = 1; w < workers; ++w) threads.emplace_back(work);
+  work();
+  for (std::thread& t : threads) t.join();
+}
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double pos = q * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
+// ---- Smallest enclosing circle (Welzl, iterative) on the convex hull ----
+
+struct Circle {
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  double radius = 0;
+  bool Contains(const Eigen::Vector2d& p) const { return (p - centre).norm() <= radius * (1 + 1e-12) + 1e-12; }
+};
+
+double Cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+}
+
+// Andrew's monotone chain; the hull without collinear points.
+std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
+  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  if (p.size() < 3) return p;
+  std::vector<Eigen::Vector2d> hull(2 * p.size());
+  size_t k = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], p[i]) <= 0) --k;
+    hull[k++] = p[i];
+  }
+  for (size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && Cross(hull[k - 2], hull[k - 1], p[i - 1]) <= 0) --k;
+    hull[k++] = p[i - 1];
+  }
+  hull.resize(k - 1);
+  return hull;
+}
+
+Circle CircleFrom2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return {0.5 * (a + b), 0.5 * (a - b).norm()};
+}
+
+Circle CircleFrom3(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
+  const Eigen::Vector2d ab = b - a, ac = c - a;
+  const double d = 2.0 * (ab.x() * ac.y() - ab.y() * ac.x());
+  if (std::abs(d) < 1e-18) {
+    // Collinear: the circle over the farthest pair.
+    Circle best = CircleFrom2(a, b);
+    for (const Circle& c2 : {CircleFrom2(a, c), CircleFrom2(b, c)}) {
+      if (c2.radius > best.radius) best = c2;
+    }
+    return best;
+  }
+  const double ab2 = ab.squaredNorm(), ac2 = ac.squaredNorm();
+  const Eigen::Vector2d offset((ac.y() * ab2 - ab.y() * ac2) / d, (ab.x() * ac2 - ac.x() * ab2) / d);
+  return {a + offset, offset.norm()};
+}
+
+Circle SmallestEnclosingCircle(const std::vector<Eigen::Vector2d>& points) {
+  std::vector<Eigen::Vector2d> p = ConvexHull(points);
+  if (p.empty()) return {};
+  // Welzl's expected linear time needs a random order; a fixed seed keeps
+  // the result reproducible (the circle itself is unique anyway).
+  Rng rng(0x5EC0C1);
+  for (size_t i = p.size(); i > 1; --i) std::swap(p[i - 1], p[rng.UniformInt(i)]);
+  Circle c{p[0], 0.0};
+  for (size_t i = 1; i < p.size(); ++i) {
+    if (c.Contains(p[i])) continue;
+    c = {p[i], 0.0};
+    for (size_t j = 0; j < i; ++j) {
+      if (c.Contains(p[j])) continue;
+      c = CircleFrom2(p[i], p[j]);
+      for (size_t k = 0; k < j; ++k) {
+        if (!c.Contains(p[k])) c = CircleFrom3(p[i], p[j], p[k]);
+      }
+    }
+  }
+  return c;
+}
+
+// ---- Inputs gathered per view ----
+
+struct ViewInfo {
+  Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();
+  std::optional<Matrix6d> pose_covariance;
+};
+
+struct ViewData {
+  std::optional<std::string> reject;
+  bool has_mask = false;
+  int64_t num_back_projected = 0;
+  // Per instance, voxel-downsampled world points.
+  std::map<int64_t, Cloud> instances;
+  // Instances whose eroded mask touches the image border in this view.
+  std::vector<int64_t> touches_border;
+  // Strided world points for the occupancy map.
+  std::vector<Eigen::Vector3f> scan_world;
+};
+
+// Unit-z rays (x, y, 1) of every pixel of a camera; NaN where the
+// distortion cannot be inverted.
+std::vector<Eigen::Vector3d> RayTable(const Camera& camera) {
+  std::vector<Eigen::Vector3d> rays(static_cast<size_t>(camera.width) * camera.height,
+                                    Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  for (int y = 0; y < camera.height; ++y) {
+    for (int x = 0; x < camera.width; ++x) {
+      const auto ray = PixelRayCam(camera, Eigen::Vector2d(x, y));
+      if (ray && ray->z() > 1e-6) rays[static_cast<size_t>(y) * camera.width + x] = *ray / ray->z();
+    }
+  }
+  return rays;
+}
+
+std::optional<cv::Mat> ReadUint16Image(const std::filesystem::path& path, const Camera& camera,
+                                       std::string* reason) {
+  cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  if (image.empty()) {
+    *reason = "cannot read " + path.string();
+    return std::nullopt;
+  }
+  if (image.type() != CV_16UC1) {
+    *reason = path.string() + " is not a 16-bit single-channel image";
+    return std::nullopt;
+  }
+  if (image.cols != camera.width || image.rows != camera.height) {
+    *reason = fmt::format("{} is {}x{}, the camera is {}x{}", path.string(), image.cols, image.rows, camera.width,
+                          camera.height);
+    return std::nullopt;
+  }
+  return image;
+}
+
+ViewData BackProjectView(const Session& session, const View& view, const Camera& camera,
+                         const std::vector<Eigen::Vector3d>& rays, const std::map<int64_t, std::string>& categories,
+                         const DepthFusionOptions& options) {
+  ViewData out;
+  if (!view.depth) {
+    out.reject = "no depth image";
+    return out;
+  }
+  std::string reason;
+  const std::optional<cv::Mat> depth = ReadUint16Image(session.root / *view.depth, camera, &reason);
+  if (!depth) {
+    out.reject = reason;
+    return out;
+  }
+  std::optional<cv::Mat> mask;
+  if (view.instance_mask) {
+    mask = ReadUint16Image(session.root / *view.instance_mask, camera, &reason);
+    if (!mask) {
+      out.reject = reason;
+      return out;
+    }
+  }
+  out.has_mask = mask.has_value();
+  const Eigen::Matrix3d r = view.world_from_cam.rotation.toRotationMatrix();
+  const Eigen::Vector3d t = view.world_from_cam.translation;
+  const int stride = options.octomap_pixel_stride;
+  std::map<int64_t, Cloud> raw;
+  std::map<int64_t, bool> border;
+  for (int y = 0; y < camera.height; ++y) {
+    const uint16_t* drow = depth->ptr<uint16_t>(y);
+    for (int x = 0; x < camera.width; ++x) {
+      if (drow[x] == 0) continue;
+      const double z = drow[x] * 1e-3;
+      if (z < options.min_depth_m || z > options.max_depth_m) continue;
+      const Eigen::Vector3d& ray = rays[static_cast<size_t>(y) * camera.width + x];
+      if (!std::isfinite(ray.x())) continue;
+      const Eigen::Vector3d p_world = r * (ray * z) + t;
+      const int64_t id = mask ? mask->at<uint16_t>(y, x) : 0;
+      const auto category = id == 0 ? categories.end() : categories.find(id);
+      if (options.build_octomap && (category != categories.end() || (y % stride == 0 && x % stride == 0))) {
+        out.scan_world.push_back(p_world.cast<float>());
+      }
+      if (category == categories.end()) continue;
+      const int e = category->second == "leaf" ? options.leaf_mask_erosion_px : options.bunch_mask_erosion_px;
+      // Eroded mask: the whole neighbourhood inside the image and the same id.
+      bool keep = y - e >= 0 && y + e < camera.height && x - e >= 0 && x + e < camera.width;
+      for (int dy = -e; keep && dy <= e; ++dy) {
+        const uint16_t* mrow = mask->ptr<uint16_t>(y + dy);
+        for (int dx = -e; dx <= e; ++dx) {
+          if (mrow[x + dx] != id) {
+            keep = false;
+            break;
+          }
+        }
+      }
+      if (!keep) continue;
+      if (y - e == 0 || x - e == 0 || y + e == camera.height - 1 || x + e == camera.width - 1) border[id] = true;
+      raw[id].push_back(pcl::PointXYZ(static_cast<float>(p_world.x()), static_cast<float>(p_world.y()),
+                                      static_cast<float>(p_world.z())));
+      ++out.num_back_projected;
+    }
+  }
+  for (auto& [id, cloud] : raw) {
+    Cloud::Ptr input(new Cloud(std::move(cloud)));
+    pcl::VoxelGrid<pcl::PointXYZ> grid;
+    grid.setInputCloud(input);
+    const float s = static_cast<float>(options.voxel_size_m);
+    grid.setLeafSize(s, s, s);
+    grid.filter(out.instances[id]);
+    if (border.count(id)) out.touches_border.push_back(id);
+  }
+  return out;
+}
+
+// ---- Fits ----
+
+// Points of one instance, each tagged with the view it came from.
+struct InstancePoints {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<int> view_index;  // into the session's views
+};
+
+struct LeafFit {
+  Eigen::Vector3d centre, normal;
+  double radius = 0;
+  Matrix7d fit_covariance = Matrix7d::Zero();  // plane noise + outline model
+  std::vector<int> inliers;
+  double rms = 0;
+};
+
+Cloud::Ptr ToCloud(const std::vector<Eigen::Vector3d>& points) {
+  Cloud::Ptr cloud(new Cloud);
+  cloud->reserve(points.size());
+  for (const auto& p : points) {
+    cloud->push_back(pcl::PointXYZ(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z())));
+  }
+  return cloud;
+}
+
+// Orientation of a normal: towards the points' cameras, weighted by points.
+Eigen::Vector3d OrientTowardsCameras(const Eigen::Vector3d& normal, const Eigen::Vector3d& at,
+                                     const InstancePoints& pts, const std::vector<int>& used,
+                                     const std::vector<ViewInfo>& views) {
+  double s = 0;
+  for (int i : used) s += normal.dot(views[pts.view_index[i]].centre_world - at);
+  return s < 0 ? -normal : normal;
+}
+
+std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<int>& subset,
+                                   const std::vector<ViewInfo>& views, const DepthFusionOptions& options,
+                                   std::string* reason) {
+  std::vector<Eigen::Vector3d> sub;
+  sub.reserve(subset.size());
+  for (int i : subset) sub.push_back(pts.points[i]);
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(pcl::SACMODEL_PLANE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(options.plane_distance_threshold_m);
+  seg.setMaxIterations(options.plane_max_iterations);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(ToCloud(sub));
+  pcl::PointIndices inliers;
+  pcl::ModelCoefficients coefficients;
+  seg.segment(inliers, coefficients);
+  if (static_cast<int>(inliers.indices.size()) < options.min_points) {
+    *reason = fmt::format("plane fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
+    return std::nullopt;
+  }
+  // Least-squares plane through the inliers (PCA).
+  const int n = static_cast<int>(inliers.indices.size());
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int i : inliers.indices) mean += sub[i];
+  mean /= n;
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (int i : inliers.indices) scatter += (sub[i] - mean) * (sub[i] - mean).transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter);
+  LeafFit fit;
+  for (int i : inliers.indices) fit.inliers.push_back(subset[i]);
+  fit.normal = OrientTowardsCameras(eig.eigenvectors().col(0), mean, pts, fit.inliers, views);
+  const Eigen::Vector3d u = eig.eigenvectors().col(2);
+  const Eigen::Vector3d w = fit.normal.cross(u);
+  std::vector<Eigen::Vector2d> q(n);
+  double ss = 0;
+  Eigen::Matrix2d qq = Eigen::Matrix2d::Zero();
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d d = sub[inliers.indices[k]] - mean;
+    q[k] = Eigen::Vector2d(d.dot(u), d.dot(w));
+    qq += q[k] * q[k].transpose();
+    ss += d.dot(fit.normal) * d.dot(fit.normal);
+  }
+  fit.rms = std::sqrt(ss / n);
+  Eigen::Vector2d m;
+  if (options.leaf_centre_method == LeafCentreMethod::kCircumscribedCircle) {
+    const Circle c = SmallestEnclosingCircle(q);
+    m = c.centre;
+    fit.radius = c.radius;
+  } else {
+    m = Eigen::Vector2d::Zero();
+    for (const auto& p : q) m += p;
+    m /= n;
+    std::vector<double> dist(n);
+    for (int k = 0; k < n; ++k) dist[k] = (q[k] - m).norm();
+    fit.radius = Quantile(std::move(dist), options.radius_quantile);
+  }
+  fit.centre = mean + m.x() * u + m.y() * w;
+  // Gauss-Newton covariance of the plane height h(q) = o + g . q over the
+  // in-plane coordinates q (slopes g along u, w and offset o), from the
+  // residual variance; q is centred, so o decouples from g.
+  const double sigma2 = ss / std::max(1, n - 3);
+  Eigen::Matrix3d plane_cov = Eigen::Matrix3d::Zero();
+  plane_cov.topLeftCorner<2, 2>() = sigma2 * qq.inverse();
+  plane_cov(2, 2) = sigma2 / n;
+  Eigen::Matrix<double, 7, 3> j = Eigen::Matrix<double, 7, 3>::Zero();
+  j.block<3, 1>(0, 0) = fit.normal * m.x();
+  j.block<3, 1>(0, 1) = fit.normal * m.y();
+  j.block<3, 1>(0, 2) = fit.normal;
+  j.block<3, 1>(3, 0) = -u;  // the plane rising along u tilts the normal away from u
+  j.block<3, 1>(3, 1) = -w;
+  fit.fit_covariance = j * plane_cov * j.transpose();
+  const double outline_var = std::pow(options.outline_sigma_fraction * fit.radius, 2);
+  fit.fit_covariance.topLeftCorner<3, 3>() += outline_var * (u * u.transpose() + w * w.transpose());
+  fit.fit_covariance(6, 6) += outline_var;
+  return fit;
+}
+
+struct SphereFit {
+  Eigen::Vector3d centre;
+  double radius = 0;
+  Eigen::Matrix4d fit_covariance = Eigen::Matrix4d::Zero();  // (centre, radius)
+  std::vector<int> inliers;
+  double rms = 0;
+  bool fit_covariance_ok = false;
+};
+
+std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vector<int>& subset,
+                                       const DepthFusionOptions& options, std::string* reason) {
+  std::vector<Eigen::Vector3d> sub;
+  sub.reserve(subset.size());
+  for (int i : subset) sub.push_back(pts.points[i]);
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(pcl::SACMODEL_SPHERE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(options.sphere_distance_threshold_m);
+  seg.setMaxIterations(options.sphere_max_iterations);
+  seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(ToCloud(sub));
+  pcl::PointIndices inliers;
+  pcl::ModelCoefficients coefficients;
+  seg.segment(inliers, coefficients);
+  if (static_cast<int>(inliers.indices.size()) < options.min_points || coefficients.values.size() != 4) {
+    *reason = fmt::format("sphere fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
+    return std::nullopt;
+  }
+  SphereFit fit;
+  fit.centre = Eigen::Vector3d(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
+  fit.radius = coefficients.values[3];
+  if (!fit.centre.allFinite() || !std::isfinite(fit.radius) || fit.radius < options.sphere_min_radius_m ||
+      fit.radius > options.sphere_max_radius_m) {
+    *reason = fmt::format("sphere radius {:.4f} m outside [{}, {}] after refinement", fit.radius,
+                          options.sphere_min_radius_m, options.sphere_max_radius_m);
+    return std::nullopt;
+  }
+  // Gauss-Newton covariance of (centre, radius): residual |p - c| - r.
+  Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
+  double ss = 0;
+  for (int i : inliers.indices) {
+    const Eigen::Vector3d d = sub[i] - fit.centre;
+    const double len = d.norm();
+    if (len <= 0) continue;
+    Eigen::Vector4d ji;
+    ji << -d / len, -1.0;
+    jtj += ji * ji.transpose();
+    ss += (len - fit.radius) * (len - fit.radius);
+    fit.inliers.push_back(subset[i]);
+  }
+  const int n = static_cast<int>(fit.inliers.size());
+  fit.rms = std::sqrt(ss / std::max(1, n));
+  const Eigen::LDLT<Eigen::Matrix4d> ldlt(jtj);
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive() && ldlt.vectorD().minCoeff() > 1e-9 * ldlt.vectorD().maxCoeff()) {
+    fit.fit_covariance = ss / std::max(1, n - 4) * ldlt.solve(Eigen::Matrix4d::Identity());
+    fit.fit_covariance_ok = fit.fit_covariance.allFinite();
+  }
+  if (!fit.fit_covariance_ok) fit.fit_covariance.setZero();
+  return fit;
+}
+
+// The bunch as seen: the smallest circle enclosing its points projected
+// onto the plane across the mean viewing direction v gives the lateral
+// centre and the radius (the bounding radius, as the silhouette shows it);
+// the centre lies one radius behind the visible surface on the axis
+// through the circle's centre (median depth along v of the points within
+// half a radius of that axis).
+std::optional<SphereFit> FitSilhouetteOnce(const InstancePoints& pts, const std::vector<int>& subset,
+                                           const std::vector<ViewInfo>& views, const DepthFusionOptions& options,
+                                           std::string* reason) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();
+  for (int i : subset) mean += pts.points[i];
+  mean /= static_cast<double>(subset.size());
+  for (int i : subset) v += (pts.points[i] - views[pts.view_index[i]].centre_world).normalized();
+  if (!(v.norm() > 0)) {
+    *reason = "no viewing direction";
+    return std::nullopt;
+  }
+  v.normalize();
+  const Eigen::Vector3d u = v.unitOrthogonal(), w = v.cross(u);
+  std::vector<Eigen::Vector2d> q;
+  q.reserve(subset.size());
+  for (int i : subset) q.emplace_back((pts.points[i] - mean).dot(u), (pts.points[i] - mean).dot(w));
+  const Circle c = SmallestEnclosingCircle(q);
+  if (c.radius < options.sphere_min_radius_m || c.radius > options.sphere_max_radius_m) {
+    *reason = fmt::format("silhouette radius {:.4f} m outside [{}, {}]", c.radius, options.sphere_min_radius_m,
+                          options.sphere_max_radius_m);
+    return std::nullopt;
+  }
+  std::vector<double> depth;
+  SphereFit fit;
+  for (size_t k = 0; k < subset.size(); ++k) {
+    if ((q[k] - c.centre).norm() < 0.5 * c.radius) {
+      depth.push_back((pts.points[subset[k]] - mean).dot(v));
+      fit.inliers.push_back(subset[k]);
+    }
+  }
+  if (static_cast<int>(depth.size()) < options.min_points / 4) {
+    *reason = fmt::format("{} points near the silhouette axis", depth.size());
+    return std::nullopt;
+  }
+  const double front = Quantile(depth, 0.5);
+  fit.radius = c.radius;
+  fit.centre = mean + c.centre.x() * u + c.centre.y() * w + (front + c.radius) * v;
+  double ss = 0;
+  for (double d : depth) ss += (d - front) * (d - front);
+  fit.rms = std::sqrt(ss / depth.size());
+  // No residual model for a silhouette: the outline model term, isotropic.
+  const double var = std::pow(options.outline_sigma_fraction * c.radius, 2);
+  fit.fit_covariance = var * Eigen::Matrix4d::Identity();
+  fit.fit_covariance_ok = true;
+  return fit;
+}
+
+// Delete-one-view jackknife: covariance of a parameter vector from the
+// refits without each contributing view; nullopt with fewer than 3 views.
+template <int N, typename Refit>
+std::optional<Eigen::Matrix<double, N, N>> JackknifeOverViews(const InstancePoints& pts, const std::vector<int>& all,
+                                                               Refit&& refit) {
+  std::vector<int> views;
+  for (int i : all) views.push_back(pts.view_index[i]);
+  std::sort(views.begin(), views.end());
+  views.erase(std::unique(views.begin(), views.end()), views.end());
+  if (views.size() < 3) return std::nullopt;
+  std::vector<Eigen::Matrix<double, N, 1>> estimates;
+  for (int v : views) {
+    std::vector<int> subset;
+    for (int i : all) {
+      if (pts.view_index[i] != v) subset.push_back(i);
+    }
+    const std::optional<Eigen::Matrix<double, N, 1>> theta = refit(subset);
+    if (theta) estimates.push_back(*theta);
+  }
+  const int k = static_cast<int>(estimates.size());
+  if (k < 3) return std::nullopt;
+  Eigen::Matrix<double, N, 1> mean = Eigen::Matrix<double, N, 1>::Zero();
+  for (const auto& e : estimates) mean += e;
+  mean /= k;
+  Eigen::Matrix<double, N, N> cov = Eigen::Matrix<double, N, N>::Zero();
+  for (const auto& e : estimates) cov += (e - mean) * (e - mean).transpose();
+  return cov * (static_cast<double>(k - 1) / k);
+}
+
+// Share of points per view among `used`, and the views.
+std::map<int, double> ViewShares(const InstancePoints& pts, const std::vector<int>& used) {
+  std::map<int, double> share;
+  for (int i : used) share[pts.view_index[i]] += 1.0;
+  for (auto& [v, s] : share) s /= static_cast<double>(used.size());
+  return share;
+}
+
+// Pose uncertainty propagated to (centre, normal): a view's pose error
+// (dtheta world-frame rotation, dc centre) moves its points by
+// dtheta x (p - C) + dc and turns normals by dtheta x n; the estimate moves
+// by the view's share of that.
+Matrix7d PoseCovariance(const Eigen::Vector3d& centre, const std::optional<Eigen::Vector3d>& normal,
+                        const std::map<int, double>& shares, const std::vector<ViewInfo>& views) {
+  Matrix7d cov = Matrix7d::Zero();
+  for (const auto& [v, w] : shares) {
+    if (!views[v].pose_covariance) continue;
+    Eigen::Matrix<double, 7, 6> j = Eigen::Matrix<double, 7, 6>::Zero();
+    j.block<3, 3>(0, 0) = -Skew(centre - views[v].centre_world);
+    j.block<3, 3>(0, 3) = Eigen::Matrix3d::Identity();
+    if (normal) j.block<3, 3>(3, 0) = -Skew(*normal);
+    cov += w * w * j * *views[v].pose_covariance * j.transpose();
+  }
+  return cov;
+}
+
+std::vector<int64_t> ViewIds(const std::map<int, double>& shares, const Session& session) {
+  std::vector<int64_t> ids;
+  for (const auto& [v, s] : shares) ids.push_back(session.views[v].id);
+  return ids;
+}
+
+constexpr const char* kFlagNoJackknife = "fewer_than_3_views";
+constexpr const char* kFlagImageBorder = "cut_by_image_border";
+
+struct InstanceOutcome {
+  std::optional<DepthLeaf> leaf;
+  std::optional<DepthBunch> bunch;
+  std::optional<std::string> reject;
+  int64_t removed_as_outliers = 0;
+};
+
+InstanceOutcome FitInstance(int64_t id, const std::string& category, const InstancePoints& raw,
+                            const std::vector<ViewInfo>& views, const Session& session,
+                            const DepthFusionOptions& options) {
+  InstanceOutcome out;
+  if (static_cast<int>(raw.points.size()) < options.min_points) {
+    out.reject = fmt::format("{} depth points (fewer than {})", raw.points.size(), options.min_points);
+    return out;
+  }
+  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
+  sor.setInputCloud(ToCloud(raw.points));
+  sor.setMeanK(options.outlier_mean_k);
+  sor.setStddevMulThresh(options.outlier_stddev_mult);
+  pcl::Indices kept;
+  sor.filter(kept);
+  out.removed_as_outliers = static_cast<int64_t>(raw.points.size() - kept.size());
+  std::vector<int> all(kept.begin(), kept.end());
+  if (static_cast<int>(all.size()) < options.min_points) {
+    out.reject = fmt::format("{} points after outlier removal (fewer than {})", all.size(), options.min_points);
+    return out;
+  }
+  std::string reason;
+  if (category == "leaf") {
+    const std::optional<LeafFit> fit = FitLeafOnce(raw, all, views, options, &reason);
+    if (!fit) {
+      out.reject = reason;
+      return out;
+    }
+    DepthLeaf leaf;
+    leaf.instance_id = id;
+    leaf.centre = fit->centre;
+    leaf.normal = fit->normal;
+    leaf.radius_m = fit->radius;
+    leaf.num_points = static_cast<int>(all.size());
+    leaf.num_inliers = static_cast<int>(fit->inliers.size());
+    leaf.plane_rms_m = fit->rms;
+    const std::map<int, double> shares = ViewShares(raw, fit->inliers);
+    leaf.view_ids = ViewIds(shares, session);
+    leaf.covariance = fit->fit_covariance + PoseCovariance(fit->centre, fit->normal, shares, views);
+    const auto jack = JackknifeOverViews<7>(raw, all, [&](const std::vector<int>& subset) {
+      std::string ignored;
+      const std::optional<LeafFit> f = FitLeafOnce(raw, subset, views, options, &ignored);
+      std::optional<Eigen::Matrix<double, 7, 1>> theta;
+      if (f) {
+        theta.emplace();
+        *theta << f->centre, (f->normal.dot(fit->normal) < 0 ? -f->normal : f->normal), f->radius;
+      }
+      return theta;
+    });
+    if (jack) {
+      leaf.covariance += *jack;
+    } else {
+      leaf.flags.push_back(kFlagNoJackknife);
+    }
+    out.leaf = leaf;
+  } else {
+    auto fit_bunch = [&](const std::vector<int>& subset, std::string* why) {
+      return options.bunch_method == BunchMethod::kSphere ? FitSphereOnce(raw, subset, options, why)
+                                                          : FitSilhouetteOnce(raw, subset, views, options, why);
+    };
+    const std::optional<SphereFit> fit = fit_bunch(all, &reason);
+    if (!fit) {
+      out.reject = reason;
+      return out;
+    }
+    DepthBunch bunch;
+    bunch.instance_id = id;
+    bunch.centre = fit->centre;
+    bunch.radius_m = fit->radius;
+    bunch.num_points = static_cast<int>(all.size());
+    bunch.num_inliers = static_cast<int>(fit->inliers.size());
+    bunch.sphere_rms_m = fit->rms;
+    const std::map<int, double> shares = ViewShares(raw, fit->inliers);
+    bunch.view_ids = ViewIds(shares, session);
+    Eigen::Matrix4d cov = fit->fit_covariance;
+    cov.topLeftCorner<3, 3>() += PoseCovariance(fit->centre, std::nullopt, shares, views).topLeftCorner<3, 3>();
+    const auto jack = JackknifeOverViews<4>(raw, all, [&](const std::vector<int>& subset) {
+      std::string ignored;
+      const std::optional<SphereFit> f = fit_bunch(subset, &ignored);
+      std::optional<Eigen::Vector4d> theta;
+      if (f) theta = Eigen::Vector4d(f->centre.x(), f->centre.y(), f->centre.z(), f->radius);
+      return theta;
+    });
+    if (jack) {
+      cov += *jack;
+    } else {
+      bunch.flags.push_back(kFlagNoJackknife);
+    }
+    cov += std::pow(options.bunch_model_sigma_fraction * fit->radius, 2) * Eigen::Matrix4d::Identity();
+    if (!fit->fit_covariance_ok) bunch.flags.push_back("sphere_fit_covariance_singular");
+    bunch.centre_covariance = cov.topLeftCorner<3, 3>();
+    bunch.radius_variance_m2 = cov(3, 3);
+    out.bunch = bunch;
+  }
+  return out;
+}
+
+}  // namespace
+
+const char* LeafCentreMethodName(LeafCentreMethod method) {
+  switch (method) {
+    case LeafCentreMethod::kCircumscribedCircle:
+      return "circumscribed_circle";
+    case LeafCentreMethod::kCentroid:
+      return "centroid";
+  }
+  return "unknown";
+}
+
+const char* BunchMethodName(BunchMethod method) {
+  switch (method) {
+    case BunchMethod::kSilhouette:
+      return "silhouette";
+    case BunchMethod::kSphere:
+      return "sphere";
+  }
+  return "unknown";
+}
+
+const char* DepthFusionStatusName(DepthFusionStatus status) {
+  switch (status) {
+    case DepthFusionStatus::kOk:
+      return "ok";
+    case DepthFusionStatus::kNoDepth:
+      return "no_depth";
+  }
+  return "unknown";
+}
+
+bool DepthFusionOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& message) {
+    if (error) *error = message;
+    return false;
+  };
+  for (int e : {leaf_mask_erosion_px, bunch_mask_erosion_px}) {
+    if (e < 0 || e > 10) return fail("mask erosion must be in [0, 10] pixels");
+  }
+  if (!(min_depth_m > 0) || !(max_depth_m > min_depth_m) || !std::isfinite(max_depth_m)) {
+    return fail("need 0 < min_depth_m < max_depth_m (finite)");
+  }
+  if (!(voxel_size_m > 0) || !std::isfinite(voxel_size_m)) return fail("voxel_size_m must be positive");
+  if (outlier_mean_k < 2) return fail("outlier_mean_k must be at least 2");
+  if (!(outlier_stddev_mult > 0)) return fail("outlier_stddev_mult must be positive");
+  if (min_points < 10) return fail("min_points must be at least 10");
+  if (!(plane_distance_threshold_m > 0) || !(sphere_distance_threshold_m > 0)) {
+    return fail("distance thresholds must be positive");
+  }
+  if (plane_max_iterations < 1 || sphere_max_iterations < 1) return fail("max iterations must be at least 1");
+  if (!(radius_quantile > 0.5 && radius_quantile <= 1.0)) return fail("radius_quantile must be in (0.5, 1]");
+  if (!(outline_sigma_fraction >= 0 && outline_sigma_fraction < 1)) {
+    return fail("outline_sigma_fraction must be in [0, 1)");
+  }
+  if (!(bunch_model_sigma_fraction >= 0 && bunch_model_sigma_fraction < 1)) {
+    return fail("bunch_model_sigma_fraction must be in [0, 1)");
+  }
+  if (!(sphere_min_radius_m > 0) || !(sphere_max_radius_m > sphere_min_radius_m)) {
+    return fail("need 0 < sphere_min_radius_m < sphere_max_radius_m");
+  }
+  if (!(octomap_resolution_m > 0) || !std::isfinite(octomap_resolution_m)) {
+    return fail("octomap_resolution_m must be positive");
+  }
+  if (!(octomap_max_range_m > 0)) return fail("octomap_max_range_m must be positive");
+  if (octomap_pixel_stride < 1) return fail("octomap_pixel_stride must be at least 1");
+  if (num_threads < 1) return fail("num_threads must be at least 1");
+  return true;
+}
+
+std::string DepthFusionSummary::ToText() const {
+  return fmt::format(
+      "depth fusion: {} | views {}/{} used | points {} back-projected, {} after voxel grid, {} outliers removed | "
+      "leaves {} bunches {} | octomap {} scans, {} occupied leaves | {:.2f} s (back-projection {:.2f}, fits "
+      "{:.2f}, octomap {:.2f})",
+      DepthFusionStatusName(status), num_views_used, num_views, num_points_back_projected, num_points_after_voxel,
+      num_points_removed_as_outliers, num_leaves, num_bunches, num_octomap_scans, num_octomap_occupied_leaves,
+      seconds_total, seconds_back_projection, seconds_fitting, seconds_octomap);
+}
+
+DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("depth fusion options: " + error);
+  const auto start = Clock::now();
+  DepthFusionResult result;
+  DepthFusionSummary& summary = result.summary;
+  summary.num_views = static_cast<int>(session.views.size());
+
+  // Category of each instance id, from the annotations.
+  std::map<int64_t, std::string> categories;
+  if (session.annotations) {
+    for (const KeypointAnnotation& a : session.annotations->annotations) {
+      const KeypointCategory* c = session.annotations->FindCategory(a.category_id);
+      if (a.instance_id && c && (c->name == "leaf" || c->name == "bunch")) categories.emplace(*a.instance_id, c->name);
+    }
+  }
+
+  // Ray tables per camera, then every view in parallel into its slot.
+  std::map<int64_t, std::vector<Eigen::Vector3d>> rays;
+  for (const Camera& camera : session.cameras) rays[camera.id] = RayTable(camera);
+  std::vector<ViewData> data(session.views.size());
+  std::vector<ViewInfo> views(session.views.size());
+  ParallelFor(static_cast<int>(session.views.size()), options.num_threads, [&](int i) {
+    const View& view = session.views[i];
+    views[i].centre_world = view.world_from_cam.translation;
+    views[i].pose_covariance = view.pose_covariance;
+    const Camera* camera = session.FindCamera(view.camera_id);
+    if (!camera) {
+      data[i].reject = fmt::format("camera {} not in the session", view.camera_id);
+      return;
+    }
+    data[i] = BackProjectView(session, view, *camera, rays.at(camera->id), categories, options);
+  });
+  summary.seconds_back_projection = SecondsSince(start);
+
+  std::map<int64_t, InstancePoints> instances;
+  std::map<int64_t, int> border_views, views_seen;
+  for (size_t v = 0; v < data.size(); ++v) {
+    if (data[v].reject) {
+      result.view_rejects.push_back({session.views[v].id, *data[v].reject});
+      continue;
+    }
+    ++summary.num_views_used;
+    summary.num_points_back_projected += data[v].num_back_projected;
+    for (const auto& [id, cloud] : data[v].instances) {
+      InstancePoints& ip = instances[id];
+      for (const pcl::PointXYZ& p : cloud) {
+        ip.points.emplace_back(p.x, p.y, p.z);
+        ip.view_index.push_back(static_cast<int>(v));
+      }
+      summary.num_points_after_voxel += static_cast<int64_t>(cloud.size());
+      ++views_seen[id];
+    }
+    for (int64_t id : data[v].touches_border) ++border_views[id];
+  }
+  if (summary.num_views_used == 0) {
+    summary.status = DepthFusionStatus::kNoDepth;
+    summary.seconds_total = SecondsSince(start);
+    return result;
+  }
+
+  const auto fit_start = Clock::now();
+  std::vector<int64_t> ids;
+  for (const auto& [id, pts] : instances) ids.push_back(id);
+  std::vector<InstanceOutcome> outcomes(ids.size());
+  ParallelFor(static_cast<int>(ids.size()), options.num_threads, [&](int i) {
+    outcomes[i] = FitInstance(ids[i], categories.at(ids[i]), instances.at(ids[i]), views, session, options);
+  });
+  for (size_t i = 0; i < ids.size(); ++i) {
+    summary.num_points_removed_as_outliers += outcomes[i].removed_as_outliers;
+    if (outcomes[i].reject) {
+      result.object_rejects.push_back({ids[i], categories.at(ids[i]), *outcomes[i].reject});
+      continue;
+    }
+    // Seen only where the image border cuts it: the outline is incomplete.
+    const bool cut_by_border = border_views[ids[i]] == views_seen[ids[i]];
+    if (outcomes[i].leaf) {
+      if (cut_by_border) outcomes[i].leaf->flags.push_back(kFlagImageBorder);
+      result.leaves.push_back(*outcomes[i].leaf);
+    } else if (outcomes[i].bunch) {
+      if (cut_by_border) outcomes[i].bunch->flags.push_back(kFlagImageBorder);
+      result.bunches.push_back(*outcomes[i].bunch);
+    }
+  }
+  summary.num_leaves = static_cast<int>(result.leaves.size());
+  summary.num_bunches = static_cast<int>(result.bunches.size());
+  summary.seconds_fitting = SecondsSince(fit_start);
+
+  if (options.build_octomap) {
+    const auto octo_start = Clock::now();
+    octomap::OcTree tree(options.octomap_resolution_m);
+    for (size_t v = 0; v < data.size(); ++v) {
+      if (data[v].reject) continue;
+      octomap::Pointcloud scan;
+      scan.reserve(data[v].scan_world.size());
+      for (const Eigen::Vector3f& p : data[v].scan_world) scan.push_back(p.x(), p.y(), p.z());
+      const Eigen::Vector3d& c = views[v].centre_world;
+      tree.insertPointCloud(scan, octomap::point3d(static_cast<float>(c.x()), static_cast<float>(c.y()),
+                                                   static_cast<float>(c.z())),
+                            options.octomap_max_range_m, /*lazy_eval=*/true, /*discretize=*/true);
+      ++summary.num_octomap_scans;
+    }
+    tree.updateInnerOccupancy();
+    // writeBinary stores the maximum-likelihood map (free / occupied), so
+    // count occupied leaves after it, as a reader will see them.
+    std::ostringstream stream;
+    tree.writeBinary(stream);
+    result.octomap_binary = stream.str();
+    for (auto it = tree.begin_leafs(); it != tree.end_leafs(); ++it) {
+      if (tree.isNodeOccupied(*it)) ++summary.num_octomap_occupied_leaves;
+    }
+    summary.seconds_octomap = SecondsSince(octo_start);
+  }
+  summary.seconds_total = SecondsSince(start);
+  return result;
+}
+
+void WriteOctoMap(const DepthFusionResult& result, const std::filesystem::path& path) {
+  SEEREACH_CHECK(!result.octomap_binary.empty(), "no occupancy map was built");
+  AtomicWriteFile(path, result.octomap_binary);
+}
+
+struct OccupancyMap::Impl {
+  std::unique_ptr<octomap::OcTree> tree;
+};
+
+OccupancyMap::OccupancyMap(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+OccupancyMap::OccupancyMap(OccupancyMap&&) noexcept = default;
+OccupancyMap& OccupancyMap::operator=(OccupancyMap&&) noexcept = default;
+OccupancyMap::~OccupancyMap() = default;
+
+OccupancyMap OccupancyMap::FromBinary(const std::string& bytes, const std::string& name) {
+  auto impl = std::make_unique<Impl>();
+  impl->tree = std::make_unique<octomap::OcTree>(0.1);
+  std::istringstream stream(bytes);
+  if (bytes.empty() || !impl->tree->readBinary(stream)) {
+    throw InputError(Issue{name, "", "", "not an OctoMap binary (.bt) occupancy map"});
+  }
+  return OccupancyMap(std::move(impl));
+}
+
+OccupancyMap OccupancyMap::Load(const std::filesystem::path& path) {
+  return FromBinary(ReadFileBytes(path), path.string());
+}
+
+OccupancyMap::State OccupancyMap::Query(const Eigen::Vector3d& point_world) const {
+  const octomap::OcTreeNode* node = impl_->tree->search(point_world.x(), point_world.y(), point_world.z());
+  if (!node) return State::kUnknown;
+  return impl_->tree->isNodeOccupied(node) ? State::kOccupied : State::kFree;
+}
+
+double OccupancyMap::resolution_m() const { return impl_->tree->getResolution(); }
+
+int64_t OccupancyMap::NumLeaves() const { return static_cast<int64_t>(impl_->tree->getNumLeafNodes()); }
+
+int64_t OccupancyMap::NumOccupiedLeaves() const {
+  int64_t n = 0;
+  for (auto it = impl_->tree->begin_leafs(); it != impl_->tree->end_leafs(); ++it) {
+    if (impl_->tree->isNodeOccupied(*it)) ++n;
+  }
+  return n;
+}
+
+std::optional<GaussianEstimate3> CombineEstimates(const GaussianEstimate3& a, const GaussianEstimate3& b) {
+  const Eigen::LLT<Eigen::Matrix3d> la(a.covariance), lb(b.covariance);
+  if (la.info() != Eigen::Success || lb.info() != Eigen::Success) return std::nullopt;
+  const Eigen::Matrix3d ia = la.solve(Eigen::Matrix3d::Identity());
+  const Eigen::Matrix3d ib = lb.solve(Eigen::Matrix3d::Identity());
+  const Eigen::LLT<Eigen::Matrix3d> sum(ia + ib);
+  if (sum.info() != Eigen::Success) return std::nullopt;
+  GaussianEstimate3 out;
+  out.covariance = sum.solve(Eigen::Matrix3d::Identity());
+  out.covariance = 0.5 * (out.covariance + out.covariance.transpose());
+  out.mean = out.covariance * (ia * a.mean + ib * b.mean);
+  return out;
+}
+
+std::optional<GaussianEstimate1> CombineEstimates(const GaussianEstimate1& a, const GaussianEstimate1& b) {
+  if (!(a.variance > 0) || !(b.variance > 0) || !std::isfinite(a.variance) || !std::isfinite(b.variance)) {
+    return std::nullopt;
+  }
+  GaussianEstimate1 out;
+  out.variance = 1.0 / (1.0 / a.variance + 1.0 / b.variance);
+  out.mean = out.variance * (a.mean / a.variance + b.mean / b.variance);
+  return out;
+}
+
+}  // namespace seereach

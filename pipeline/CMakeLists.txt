@@ -4,6 +4,8 @@ add_library(seereach_pipeline
   command_info.cc
   command_triangulate.cc
   command_sim.cc
+  command_evaluate.cc
+  evaluate.cc
   command_import.cc
   command_export.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim CLI11::CLI11)

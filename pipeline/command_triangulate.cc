@@ -15,6 +15,7 @@ struct TriangulateCommandOptions {
   std::string loss = "huber";
   bool fixed_poses = false;
   bool no_progress = false;
+  bool no_depth_fusion = false;
 };
 
 }  // namespace
@@ -27,6 +28,11 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
   sub->add_option("session", opts->session, "session directory (holds session.json)")->required();
   sub->add_option("--out", opts->out, "output directory (reconstruction.json, rejects.json)")->required();
   sub->add_option("--sigma-px", options->sigma_px, "keypoint detection noise, pixels (1 sigma)")->capture_default_str();
+  sub->add_flag("--no-depth-fusion", opts->no_depth_fusion,
+                "do not fit depth maps (PCL) nor write octomap.bt, even when the session has depth and masks");
+  sub->add_option("--occluded-sigma-scale", options->occluded_sigma_scale,
+                  "use COCO v=1 (occluded) keypoints with sigma-px times this; 0 ignores them")
+      ->capture_default_str();
   sub->add_option("--loss", opts->loss, "robust loss: huber, cauchy or none")->capture_default_str();
   sub->add_option("--loss-scale", options->bundle_adjustment.loss_scale, "robust loss scale, in sigmas")
       ->capture_default_str();
@@ -46,6 +52,7 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
     o.seed = globals->seed;
     o.num_threads = ResolveThreads(globals->threads);
     o.show_progress = !opts->no_progress;
+    o.fuse_depth = !opts->no_depth_fusion;
     o.bundle_adjustment.refine_poses = !opts->fixed_poses;
     const auto loss = RobustLossFromName(opts->loss);
     if (!loss) throw UsageError("--loss must be huber, cauchy or none, not '" + opts->loss + "'");

@@ -9,6 +9,7 @@ void SetupValidateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
 void SetupInfoCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
@@ -18,6 +19,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupInfoCommand,
     SetupTriangulateCommand,
     SetupSimCommand,
+    SetupEvaluateCommand,
     SetupImportCommand,
     SetupExportCommand,
 };

@@ -8,6 +8,7 @@ add_library(seereach_reconstruction
   evaluation.cc
   reconstruction_io.cc
   triangulate.cc
+  depth_merge.cc
   association.cc
   depth_fusion.cc)
 target_link_libraries(seereach_reconstruction PUBLIC seereach_core)

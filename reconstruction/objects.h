@@ -32,6 +32,17 @@ namespace seereach {
 
 using Matrix7d = Eigen::Matrix<double, 7, 7>;
 
+// The depth-based estimate of an object (reconstruction/depth_fusion.h),
+// kept beside the fused values so an audit can compare the two.
+struct DepthEstimate {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d centre_covariance = Eigen::Matrix3d::Zero();
+  std::optional<Eigen::Vector3d> normal;  // leaves only
+  double radius_m = 0;
+  double radius_variance_m2 = 0;
+  int num_points = 0;
+};
+
 struct BunchGeometry {
   int64_t instance_id = 0;
   Eigen::Vector3d cut_point = Eigen::Vector3d::Zero();
@@ -42,6 +53,7 @@ struct BunchGeometry {
   double radius_variance_m2 = 0;
   int radius_num_views = 0;
   std::vector<std::string> flags;
+  std::optional<DepthEstimate> depth;  // when depth was fused in (flag "depth_fused")
 };
 
 struct LeafOcclusion {
@@ -57,6 +69,7 @@ struct LeafGeometry {
   std::optional<Matrix7d> covariance;  // over (centre, normal, radius)
   std::vector<LeafOcclusion> may_occlude;
   std::vector<std::string> flags;
+  std::optional<DepthEstimate> depth;  // when depth was fused in (flag "depth_fused")
 };
 
 // The rim keypoints of one bunch in one view (top, bottom, left, right).

@@ -98,6 +98,29 @@ TrackKey KeyFromJson(const Json& j) {
                   j.at("keypoint").get<std::string>()};
 }
 
+Json DepthToJson(const std::optional<DepthEstimate>& d) {
+  if (!d) return nullptr;
+  Json j{{"centre_m", MatrixToJson(d->centre)},
+         {"centre_covariance", MatrixToJson(d->centre_covariance)},
+         {"radius_m", d->radius_m},
+         {"radius_variance_m2", d->radius_variance_m2},
+         {"num_points", d->num_points}};
+  if (d->normal) j["normal"] = MatrixToJson(*d->normal);
+  return j;
+}
+
+std::optional<DepthEstimate> DepthFromJson(const Json& j) {
+  if (j.is_null()) return std::nullopt;
+  DepthEstimate d;
+  d.centre = MatrixFromJson<3, 1>(j.at("centre_m"));
+  d.centre_covariance = MatrixFromJson<3, 3>(j.at("centre_covariance"));
+  if (j.contains("normal")) d.normal = MatrixFromJson<3, 1>(j.at("normal"));
+  d.radius_m = j.at("radius_m").get<double>();
+  d.radius_variance_m2 = j.at("radius_variance_m2").get<double>();
+  d.num_points = j.at("num_points").get<int>();
+  return d;
+}
+
 }  // namespace
 
 Json ReconstructionToJson(const Reconstruction& r) {
@@ -111,7 +134,8 @@ Json ReconstructionToJson(const Reconstruction& r) {
                            {"radius_m", b.radius_m},
                            {"radius_variance_m2", b.radius_variance_m2},
                            {"radius_num_views", b.radius_num_views},
-                           {"flags", b.flags}});
+                           {"flags", b.flags},
+                           {"depth", DepthToJson(b.depth)}});
   }
   Json leaves = Json::array();
   for (const LeafGeometry& l : r.leaves) {
@@ -125,7 +149,8 @@ Json ReconstructionToJson(const Reconstruction& r) {
               {"radius_m", l.radius_m},
               {"covariance", OptionalMatrixToJson(l.covariance)},
               {"may_occlude", occlusions},
-              {"flags", l.flags}};
+              {"flags", l.flags},
+              {"depth", DepthToJson(l.depth)}};
     if (l.covariance) {
       leaf["centre_covariance"] = MatrixToJson(l.covariance->block<3, 3>(0, 0));
       leaf["normal_covariance"] = MatrixToJson(l.covariance->block<3, 3>(3, 3));
@@ -207,6 +232,7 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
       g.radius_variance_m2 = b.at("radius_variance_m2").get<double>();
       g.radius_num_views = b.at("radius_num_views").get<int>();
       g.flags = b.at("flags").get<std::vector<std::string>>();
+      g.depth = DepthFromJson(b.at("depth"));
       r.bunches.push_back(g);
     }
     for (const Json& l : j.at("leaves")) {
@@ -221,6 +247,7 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
                                               o.at("view_ids").get<std::vector<int64_t>>()});
       }
       g.flags = l.at("flags").get<std::vector<std::string>>();
+      g.depth = DepthFromJson(l.at("depth"));
       r.leaves.push_back(g);
     }
     for (const Json& t : j.at("tracks")) {

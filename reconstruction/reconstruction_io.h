@@ -29,6 +29,8 @@
 namespace seereach {
 
 inline constexpr const char* kReconstructionFileName = "reconstruction.json";
+// The fused occupancy map (OctoMap binary), written when the session has depth.
+inline constexpr const char* kOctoMapFileName = "octomap.bt";
 inline constexpr const char* kRejectsFileName = "rejects.json";
 inline constexpr int kReconstructionFormatVersion = 1;
 

@@ -1,5 +1,8 @@
 #include "reconstruction/triangulate.h"
 
+#include "reconstruction/association.h"
+#include "reconstruction/depth_merge.h"
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -24,6 +27,10 @@ bool TriangulateOptions::IsValid(std::string* error) const {
     *error = "sigma_px must be positive";
     return false;
   }
+  if (!(occluded_sigma_scale >= 0 && std::isfinite(occluded_sigma_scale))) {
+    *error = "occluded_sigma_scale must be non-negative (0 ignores occluded keypoints)";
+    return false;
+  }
   if (num_threads < 1) {
     *error = "num_threads must be positive";
     return false;
@@ -45,11 +52,12 @@ std::string TriangulateSummary::ToText() const {
   std::snprintf(buf, sizeof buf,
                 "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
                 "%d bunches, %d leaves, %d objects rejected\n"
-                "%s\ncovariance: %s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
+                "%s\ncovariance: %s, %.3f s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
                 "total %.3f s\n",
                 num_tracks, num_triangulated, num_rejected_tracks, num_outlier_observations, num_observations,
                 num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.BriefReport().c_str(),
-                covariance_method.c_str(), triangulation_time_s, adjustment_time_s, objects_time_s, total_time_s);
+                covariance_method.c_str(), covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s,
+                total_time_s);
   return buf;
 }
 
@@ -122,6 +130,7 @@ struct Component {
   std::vector<double> residuals_px;  // per observation, in BAProblem order
   std::vector<std::pair<int, int>> observation_keys;  // (global point, observation index in its track)
   std::string covariance_method;
+  double covariance_time_s = 0;
   bool rank_deficient = false;
   bool covariance_failed = false;
 };
@@ -150,7 +159,8 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
   }
   std::vector<Issue> warnings;
   const std::vector<Track> tracks =
-      BuildTracksFromIdentity(session, options.sigma_px, &warnings, &summary.num_without_identity);
+      BuildTracksFromIdentity(session, options.sigma_px, options.occluded_sigma_scale, &warnings,
+                              &summary.num_without_identity);
   for (const Issue& w : warnings) SEEREACH_LOG_WARN("{}", w.ToString());
   if (tracks.empty() && summary.num_without_identity > 0) {
     throw InputError(Issue{kAnnotationsFileName, "", "/annotations",
@@ -345,7 +355,9 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
         if (!added) break;
       }
       comp.residuals_px = adjuster->ReprojectionErrorsPx();
+      const auto covariance_start = Clock::now();
       const CovarianceResult cov = ComputeCovariances(adjuster.get(), comp.groups, options.covariance);
+      comp.covariance_time_s = Seconds(covariance_start);
       comp.covariance_method = cov.method;
       comp.rank_deficient = cov.rank_deficient;
       comp.covariance_failed = !cov.success;
@@ -375,6 +387,7 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
   for (const Component& comp : components) {
     summary.bundle_adjustment.Accumulate(comp.summary);
     methods.insert(comp.covariance_method);
+    summary.covariance_time_s += comp.covariance_time_s;
     recon.covariance_rank_deficient = recon.covariance_rank_deficient || comp.rank_deficient;
   }
   for (const std::string& m : methods) {
@@ -531,7 +544,9 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
       for (int i = 0; i < 4; ++i) {
         const auto pos = std::find(cat->keypoint_names.begin(), cat->keypoint_names.end(), names[i]);
         const size_t k = pos - cat->keypoint_names.begin();
-        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size() || an.keypoints[k].visibility != 2) break;
+        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size()) break;
+        const int visibility = an.keypoints[k].visibility;
+        if (visibility == 0 || (visibility == 1 && options.occluded_sigma_scale <= 0)) break;
         rim.rim_px[i] = Eigen::Vector2d(an.keypoints[k].x, an.keypoints[k].y);
         ++found;
       }
@@ -606,9 +621,42 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
   if (!options.IsValid(&error)) throw UsageError("triangulate: " + error);
   if (options.output_dir.empty()) throw UsageError("triangulate: an output directory is required");
   const auto start = Clock::now();
-  const Session session = LoadSession(options.session_dir);
+  Session session = LoadSession(options.session_dir);
   TriangulateSummary summary;
-  const Reconstruction recon = ReconstructSession(session, options, &summary);
+  // Without any instance identity (`sim --no-identity`, or annotations
+  // without track ids), associate detections across views first.
+  if (session.annotations && !session.annotations->annotations.empty() &&
+      std::none_of(session.annotations->annotations.begin(), session.annotations->annotations.end(),
+                   [](const KeypointAnnotation& a) { return a.instance_id.has_value(); })) {
+    AssociationOptions association;
+    association.sigma_px = options.sigma_px;
+    const AssociationResult result = AssociateDetections(session, association);
+    summary.associated = true;
+    summary.num_association_tracks = static_cast<int>(result.tracks.size());
+    SEEREACH_LOG_INFO("triangulate: no instance ids; associated {} detections into {} tracks",
+                      session.annotations->annotations.size(), result.tracks.size());
+    session = SessionWithAssociatedIds(session, result);
+  }
+  Reconstruction recon = ReconstructSession(session, options, &summary);
+  const bool has_depth = std::any_of(session.views.begin(), session.views.end(), [](const View& v) {
+    return v.depth.has_value() && v.instance_mask.has_value();
+  });
+  if (options.fuse_depth && has_depth) {
+    DepthFusionOptions depth_options = options.depth_fusion;
+    depth_options.num_threads = options.num_threads;
+    const auto depth_start = Clock::now();
+    const DepthFusionResult depth = FuseDepth(session, depth_options);
+    const DepthMergeSummary merged = MergeDepthEstimates(depth, &recon);
+    summary.depth_leaves_fused = merged.leaves_fused;
+    summary.depth_bunches_fused = merged.bunches_fused;
+    if (!depth.octomap_binary.empty()) {
+      WriteOctoMap(depth, options.output_dir / kOctoMapFileName);
+      summary.octomap_file = options.output_dir / kOctoMapFileName;
+    }
+    summary.depth_time_s = Seconds(depth_start);
+    SEEREACH_LOG_INFO("triangulate: depth fusion: {}; fused {} leaves and {} bunches",
+                      depth.summary.ToText(), merged.leaves_fused, merged.bunches_fused);
+  }
   WriteReconstruction(recon, options.output_dir);
   summary.reconstruction_file = options.output_dir / kReconstructionFileName;
   summary.rejects_file = options.output_dir / kRejectsFileName;

@@ -22,6 +22,7 @@
 #include "core/session.h"
 #include "reconstruction/bundle_adjustment.h"
 #include "reconstruction/covariance.h"
+#include "reconstruction/depth_fusion.h"
 #include "reconstruction/reconstruction_io.h"
 #include "reconstruction/triangulation.h"
 
@@ -32,6 +33,14 @@ struct TriangulateOptions {
   std::filesystem::path output_dir;
   // Keypoint detection noise. Sessions carry no per-keypoint sigma yet.
   double sigma_px = 1.0;
+  // COCO v = 1 keypoints (labelled but occluded: the annotator's estimate)
+  // are used with sigma_px times this; 0 ignores them.
+  double occluded_sigma_scale = 3.0;
+  // With depth maps and instance masks in the session: fit leaves and
+  // bunches in the depth (PCL), fuse them with the keypoint estimates, and
+  // write RECON_DIR/octomap.bt.
+  bool fuse_depth = true;
+  DepthFusionOptions depth_fusion;
   uint64_t seed = 0;
   int num_threads = 1;
   bool show_progress = true;
@@ -56,10 +65,18 @@ struct TriangulateSummary {
   int num_leaves = 0;
   int num_rejected_objects = 0;
   int num_without_identity = 0;  // annotations skipped for lack of an instance id
+  bool associated = false;       // identity came from association (no ids in the input)
+  int num_association_tracks = 0;
+  int depth_leaves_fused = 0;    // objects whose depth estimate was fused in
+  int depth_bunches_fused = 0;
+  double depth_time_s = 0;
+  std::filesystem::path octomap_file;  // empty when no depth
   BundleAdjustmentSummary bundle_adjustment;
   std::string covariance_method;
   double triangulation_time_s = 0;
-  double adjustment_time_s = 0;  // BA and covariance
+  double adjustment_time_s = 0;  // BA and covariance (wall clock)
+  // Summed over the components (which run in parallel): not wall clock.
+  double covariance_time_s = 0;
   double objects_time_s = 0;
   double total_time_s = 0;
   std::filesystem::path reconstruction_file;

@@ -25,7 +25,7 @@ bool IsPointKeypoint(const std::string& category, const std::string& keypoint) {
   return true;
 }
 
-std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_px,
+std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_px, double occluded_sigma_scale,
                                            std::vector<Issue>* warnings, int* num_without_identity) {
   std::map<TrackKey, Track> tracks;
   int without_identity = 0;
@@ -42,7 +42,9 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
       for (size_t k = 0; k < n; ++k) {
         const Keypoint& kp = an.keypoints[k];
         const std::string& name = category->keypoint_names[k];
-        if (kp.visibility != 2 || !IsPointKeypoint(category->name, name)) continue;
+        const bool usable = kp.visibility == 2 || (kp.visibility == 1 && occluded_sigma_scale > 0);
+        if (!usable || !IsPointKeypoint(category->name, name)) continue;
+        const double sigma = kp.visibility == 2 ? sigma_px : sigma_px * occluded_sigma_scale;
         TrackKey key{category->name, *an.instance_id, name};
         Track& track = tracks[key];
         track.key = key;
@@ -56,7 +58,7 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
           }
           continue;
         }
-        track.observations.push_back(TrackObservation{an.view_id, Eigen::Vector2d(kp.x, kp.y), sigma_px, an.id});
+        track.observations.push_back(TrackObservation{an.view_id, Eigen::Vector2d(kp.x, kp.y), sigma, an.id});
       }
     }
   }

@@ -58,7 +58,7 @@ bool IsPointKeypoint(const std::string& category, const std::string& keypoint);
 // A second detection of the same track in the same view is dropped and
 // reported in `warnings` (may be null). Annotations without an instance id
 // are skipped and counted in `num_without_identity` (may be null).
-std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_px,
+std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_px, double occluded_sigma_scale,
                                            std::vector<Issue>* warnings, int* num_without_identity);
 
 struct TriangulationOptions {

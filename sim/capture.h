@@ -66,8 +66,8 @@ struct CaptureOptions {
   double closest_reach_m = 0.2;
   // Camera centre offsets perpendicular to the bunch's approach axis,
   // uniform in ±this (lateral and height).
-  double lateral_offset_max_m = 0.08;
-  double height_offset_max_m = 0.08;
+  double lateral_offset_max_m = 0.2;
+  double height_offset_max_m = 0.2;
   // Wrist camera: the optical axis deviates from the target by N(0, sd)
   // about each image axis, and rolls by N(0, roll_sd).
   double tilt_sd_deg = 2.0;

@@ -379,7 +379,7 @@ TEST_F(SimulatedAssociation, AssignedIdsFeedIdentityTracks) {
   }
   EXPECT_EQ(with_id, result_->summary.num_assigned);
   int without = 0;
-  const std::vector<Track> tracks = BuildTracksFromIdentity(associated, 1.0, nullptr, &without);
+  const std::vector<Track> tracks = BuildTracksFromIdentity(associated, 1.0, 0.0, nullptr, &without);
   EXPECT_EQ(without, result_->summary.num_detections - result_->summary.num_assigned);
   // Every identity track comes from one association track.
   std::set<std::pair<std::string, int64_t>> instances;

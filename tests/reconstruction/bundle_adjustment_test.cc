@@ -5,6 +5,7 @@
 
 #include <Eigen/Dense>
 
+#include "core/rng.h"
 #include "reconstruction/bundle_adjustment.h"
 #include "reconstruction/covariance.h"
 #include "test_sessions.h"
@@ -32,7 +33,7 @@ Scene MakeScene(int num_views, bool with_pose_covariance) {
   for (const View& v : session.views) {
     s.problem.views.push_back(BAView{&session.cameras.front(), v.world_from_cam, v.pose_covariance});
   }
-  for (const Track& t : BuildTracksFromIdentity(session, 1.0, nullptr, nullptr)) {
+  for (const Track& t : BuildTracksFromIdentity(session, 1.0, 0.0, nullptr, nullptr)) {
     const int p = static_cast<int>(s.problem.points.size());
     s.truth.push_back(testing::TruePoint(s.synthetic, t.key));
     s.problem.points.push_back(s.truth.back() + Eigen::Vector3d(0.004, -0.003, 0.005));  // a poor start
@@ -73,15 +74,29 @@ TEST(BundleAdjustment, SparseSchurForManyFreePoses) {
 }
 
 TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
-  for (bool sparse : {false, true}) {
-    Scene s = MakeScene(8, true);
+  // Schur path eliminating poses (8 views: 48 pose vs 48 point parameters)
+  // and points (3 views), ceres::Covariance dense and sparse.
+  struct Case {
+    int num_views;
+    CovarianceAlgorithm algorithm;
+    int max_dense_parameters;
+    std::string method;
+  };
+  for (const Case& c : {Case{8, CovarianceAlgorithm::kSchur, 600, "schur"},
+                        Case{3, CovarianceAlgorithm::kSchur, 600, "schur"},
+                        Case{8, CovarianceAlgorithm::kCeres, 10000, "dense_svd"},
+                        Case{8, CovarianceAlgorithm::kCeres, 0, "sparse_qr"}}) {
+    SCOPED_TRACE(c.method + " " + std::to_string(c.num_views) + " views");
+    const int num_views = c.num_views;
+    Scene s = MakeScene(num_views, true);
     BundleAdjuster ba(s.problem, BundleAdjustmentOptions{});
     ba.Solve();
     CovarianceOptions options;
-    options.max_dense_parameters = sparse ? 0 : 10000;
+    options.algorithm = c.algorithm;
+    options.max_dense_parameters = c.max_dense_parameters;
     const CovarianceResult cov = ComputeCovariances(&ba, {{0, 1, 2}}, options);
     ASSERT_TRUE(cov.success) << cov.message;
-    EXPECT_EQ(cov.method, sparse ? "sparse_qr" : "dense_svd");
+    EXPECT_EQ(cov.method, c.method);
     EXPECT_FALSE(cov.rank_deficient);
 
     std::vector<Pose> poses;
@@ -100,7 +115,7 @@ TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
     }
     ASSERT_TRUE(cov.groups[0].has_value());
     EXPECT_LT((*cov.groups[0] - expected.block(0, 0, 9, 9)).norm(), 1e-5 * expected.block(0, 0, 9, 9).norm());
-    for (int v = 0; v < 8; ++v) {
+    for (int v = 0; v < num_views; ++v) {
       ASSERT_TRUE(cov.poses[v].has_value());
       const Matrix6d e = expected.block<6, 6>(3 * np + 6 * v, 3 * np + 6 * v);
       EXPECT_LT((*cov.poses[v] - e).norm(), 1e-5 * e.norm()) << "view " << v;
@@ -108,11 +123,106 @@ TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
       EXPECT_LT(cov.poses[v]->trace(), s.problem.views[v].pose_covariance->trace());
     }
     // Marginal, not conditional: freeing the poses widens every point.
-    Scene fixed = MakeScene(8, false);
+    Scene fixed = MakeScene(num_views, false);
     BundleAdjuster ba_fixed(fixed.problem, BundleAdjustmentOptions{});
     ba_fixed.Solve();
-    const CovarianceResult cov_fixed = ComputeCovariances(&ba_fixed, {}, CovarianceOptions{});
-    for (int p = 0; p < np; ++p) EXPECT_GT(cov.points[p]->trace(), 1.2 * cov_fixed.points[p]->trace());
+    const CovarianceResult cov_fixed = ComputeCovariances(&ba_fixed, {}, options);
+    for (int p = 0; p < np; ++p) {
+      if (cov.points[p] && cov_fixed.points[p]) EXPECT_GT(cov.points[p]->trace(), 1.2 * cov_fixed.points[p]->trace());
+    }
+  }
+}
+
+// The Schur path against ceres::Covariance on the same problem, away from
+// the truth (noisy pixels, one gross outlier per point inside the Huber or
+// Cauchy tail, so the loss's correction matters): points, the joint blocks
+// of groups, poses, on both elimination sides.
+TEST(Covariance, SchurMatchesCeresCovarianceWithARobustLoss) {
+  for (const RobustLoss loss : {RobustLoss::kHuber, RobustLoss::kCauchy}) {
+    for (const int num_views : {3, 8}) {
+      SCOPED_TRACE(RobustLossName(loss) + " " + std::to_string(num_views) + " views");
+      Scene s = MakeScene(num_views, true);
+      Rng rng(7, static_cast<uint64_t>(num_views));
+      std::vector<bool> outlier_added(s.problem.points.size(), false);
+      for (BAObservation& o : s.problem.observations) {
+        o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+        if (!outlier_added[o.point]) {
+          o.pixel.x() += 8.0;  // whitened residual ~8 > loss scale 3
+          outlier_added[o.point] = true;
+        }
+      }
+      BundleAdjustmentOptions ba_options;
+      ba_options.loss = loss;
+      BundleAdjuster ba(s.problem, ba_options);
+      ASSERT_TRUE(ba.Solve().usable);
+      const std::vector<std::vector<int>> groups = {{0, 1, 2}, {3, 4, 5, 6, 7}, {8, 10}};
+      CovarianceOptions schur_options, ceres_options;
+      ceres_options.algorithm = CovarianceAlgorithm::kCeres;
+      const CovarianceResult schur = ComputeCovariances(&ba, groups, schur_options);
+      const CovarianceResult ceres = ComputeCovariances(&ba, groups, ceres_options);
+      ASSERT_TRUE(schur.success) << schur.message;
+      ASSERT_TRUE(ceres.success) << ceres.message;
+      EXPECT_EQ(schur.method, "schur");
+      EXPECT_EQ(ceres.method, "dense_svd");
+      auto expect_close = [](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const std::string& what) {
+        EXPECT_LT((a - b).norm(), 1e-8 * b.norm()) << what << "\n" << a << "\nvs\n" << b;
+      };
+      for (size_t p = 0; p < s.problem.points.size(); ++p) {
+        ASSERT_TRUE(schur.points[p] && ceres.points[p]);
+        expect_close(*schur.points[p], *ceres.points[p], "point " + std::to_string(p));
+      }
+      for (size_t g = 0; g < groups.size(); ++g) {
+        ASSERT_TRUE(schur.groups[g] && ceres.groups[g]);
+        expect_close(*schur.groups[g], *ceres.groups[g], "group " + std::to_string(g));
+      }
+      for (int v = 0; v < num_views; ++v) {
+        ASSERT_TRUE(schur.poses[v] && ceres.poses[v]);
+        expect_close(*schur.poses[v], *ceres.poses[v], "view " + std::to_string(v));
+      }
+    }
+  }
+}
+
+// Points that share no view but are one object (joint blocks outside the
+// pattern of the reduced system's factor), with free poses chained
+// through other points: the Schur path against ceres::Covariance.
+TEST(Covariance, SchurJointBlocksOfPointsWithoutSharedViews) {
+  Scene s = MakeScene(6, true);
+  BAProblem problem;
+  problem.views = s.problem.views;
+  problem.points = s.truth;
+  // Point p is seen by views p % 6 and (p + 1) % 6 only: a ring of poses.
+  const int np = static_cast<int>(s.truth.size());
+  for (int p = 0; p < np; ++p) {
+    for (int v : {p % 6, (p + 1) % 6}) {
+      const auto px = ProjectWorldPoint(*problem.views[v].camera, problem.views[v].world_from_cam, s.truth[p]);
+      ASSERT_TRUE(px.has_value());
+      problem.observations.push_back(BAObservation{p, v, *px, 1.0});
+    }
+  }
+  BundleAdjuster ba(problem, BundleAdjustmentOptions{});
+  ba.Solve();
+  const std::vector<std::vector<int>> groups = {{0, 3}, {1, 4, 8}, {2, 5, 9, 12}};
+  CovarianceOptions ceres_options;
+  ceres_options.algorithm = CovarianceAlgorithm::kCeres;
+  const CovarianceResult ceres = ComputeCovariances(&ba, groups, ceres_options);
+  ASSERT_TRUE(ceres.success);
+  // 16 points (48) vs 6 poses (36): points are eliminated.
+  const CovarianceResult schur = ComputeCovariances(&ba, groups, CovarianceOptions{});
+  ASSERT_TRUE(schur.success) << schur.message;
+  for (size_t g = 0; g < groups.size(); ++g) {
+    ASSERT_TRUE(schur.groups[g] && ceres.groups[g]);
+    EXPECT_LT((*schur.groups[g] - *ceres.groups[g]).norm(), 1e-8 * ceres.groups[g]->norm()) << "group " << g;
+    // The cross block of the first two points (no view in common) is not
+    // zero, the poses correlate them, and it matches on its own scale.
+    const Eigen::MatrixXd cross = schur.groups[g]->block(0, 3, 3, 3);
+    const Eigen::MatrixXd expected_cross = ceres.groups[g]->block(0, 3, 3, 3);
+    EXPECT_GT(expected_cross.norm(), 0);
+    EXPECT_LT((cross - expected_cross).norm(), 1e-6 * expected_cross.norm()) << "group " << g;
+  }
+  for (int p = 0; p < np; ++p) {
+    ASSERT_TRUE(schur.points[p] && ceres.points[p]);
+    EXPECT_LT((*schur.points[p] - *ceres.points[p]).norm(), 1e-8 * ceres.points[p]->norm()) << "point " << p;
   }
 }
 
@@ -130,11 +240,18 @@ TEST(Covariance, RankDeficientFallsBackToThePseudoInverseAndStaysFinite) {
   }
   BundleAdjuster ba(problem, BundleAdjustmentOptions{});
   ba.Solve();
-  const CovarianceResult cov = ComputeCovariances(&ba, {}, CovarianceOptions{});
-  EXPECT_TRUE(cov.rank_deficient);
-  EXPECT_EQ(cov.method, "dense_svd_pseudo_inverse");
-  ASSERT_TRUE(cov.points[0].has_value());
-  EXPECT_TRUE(cov.points[0]->allFinite());
+  for (const CovarianceAlgorithm algorithm : {CovarianceAlgorithm::kSchur, CovarianceAlgorithm::kCeres}) {
+    CovarianceOptions options;
+    options.algorithm = algorithm;
+    const CovarianceResult cov = ComputeCovariances(&ba, {}, options);
+    EXPECT_TRUE(cov.rank_deficient);
+    EXPECT_EQ(cov.method, algorithm == CovarianceAlgorithm::kSchur ? "schur_pseudo_inverse" : "dense_svd_pseudo_inverse");
+    ASSERT_TRUE(cov.points[0].has_value());
+    EXPECT_TRUE(cov.points[0]->allFinite());
+    // The observable directions keep their variance: the pseudo-inverse
+    // is not zero.
+    EXPECT_GT(cov.points[0]->trace(), 0);
+  }
 }
 
 TEST(BundleAdjustment, PoseWhiteningHandlesSingularCovariances) {

@@ -88,7 +88,7 @@ TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
     }
     std::vector<Eigen::Vector3d> points;
     std::vector<testing::FisherObservation> obs;
-    for (const Track& t : BuildTracksFromIdentity(ns.session, 1.0, nullptr, nullptr)) {
+    for (const Track& t : BuildTracksFromIdentity(ns.session, 1.0, 0.0, nullptr, nullptr)) {
       const int p = static_cast<int>(points.size());
       points.push_back(testing::TruePoint(ns.truth, t.key));
       for (const auto& o : t.observations) obs.push_back({p, static_cast<int>(o.view_id - 1), 1.0});

@@ -166,7 +166,7 @@ TEST(Tracks, FromIdentityKeepsPointKeypointsOnly) {
   SyntheticSessionOptions o;
   o.num_views = 4;
   const SyntheticSession s = MakeSyntheticSession(o);
-  const auto tracks = BuildTracksFromIdentity(s.session, 1.5, nullptr, nullptr);
+  const auto tracks = BuildTracksFromIdentity(s.session, 1.5, 0.0, nullptr, nullptr);
   // 2 bunches x 3 point keypoints + 2 leaves x 5.
   ASSERT_EQ(tracks.size(), 16u);
   for (const Track& t : tracks) {

@@ -1,0 +1,99 @@
+#include "reconstruction/depth_merge.h"
+
+#include <map>
+
+namespace seereach {
+namespace {
+
+DepthEstimate ToEstimate(const DepthLeaf& l) {
+  DepthEstimate d;
+  d.centre = l.centre;
+  d.centre_covariance = l.covariance.block<3, 3>(0, 0);
+  d.normal = l.normal;
+  d.radius_m = l.radius_m;
+  d.radius_variance_m2 = l.covariance(6, 6);
+  d.num_points = l.num_points;
+  return d;
+}
+
+DepthEstimate ToEstimate(const DepthBunch& b) {
+  DepthEstimate d;
+  d.centre = b.centre;
+  d.centre_covariance = b.centre_covariance;
+  d.radius_m = b.radius_m;
+  d.radius_variance_m2 = b.radius_variance_m2;
+  d.num_points = b.num_points;
+  return d;
+}
+
+}  // namespace
+
+DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruction* recon) {
+  DepthMergeSummary summary;
+  std::map<int64_t, const DepthLeaf*> leaves;
+  std::map<int64_t, const DepthBunch*> bunches;
+  for (const DepthLeaf& l : depth.leaves) leaves[l.instance_id] = &l;
+  for (const DepthBunch& b : depth.bunches) bunches[b.instance_id] = &b;
+
+  for (LeafGeometry& leaf : recon->leaves) {
+    auto it = leaves.find(leaf.instance_id);
+    if (it == leaves.end()) continue;
+    const DepthLeaf& d = *it->second;
+    leaf.depth = ToEstimate(d);
+    if (!leaf.covariance) {
+      ++summary.skipped_no_covariance;
+      continue;
+    }
+    const Matrix7d& k = *leaf.covariance;
+    const auto centre = CombineEstimates(GaussianEstimate3{leaf.centre, k.block<3, 3>(0, 0)}, GaussianEstimate3{d.centre, d.covariance.block<3, 3>(0, 0)});
+    const Eigen::Vector3d depth_normal = d.normal.dot(leaf.normal) >= 0 ? d.normal : Eigen::Vector3d(-d.normal);
+    const auto normal = CombineEstimates(GaussianEstimate3{leaf.normal, k.block<3, 3>(3, 3)}, GaussianEstimate3{depth_normal, d.covariance.block<3, 3>(3, 3)});
+    const auto radius = CombineEstimates(GaussianEstimate1{leaf.radius_m, k(6, 6)},
+                                         GaussianEstimate1{d.radius_m, d.covariance(6, 6)});
+    if (!centre || !normal || !radius || normal->mean.norm() < 1e-9) {
+      ++summary.skipped_no_covariance;
+      continue;
+    }
+    Matrix7d fused = Matrix7d::Zero();
+    fused.block<3, 3>(0, 0) = centre->covariance;
+    // Renormalising projects the combined normal onto the unit sphere; its
+    // covariance is projected onto the tangent plane to match.
+    const Eigen::Vector3d n = normal->mean.normalized();
+    const Eigen::Matrix3d tangent = (Eigen::Matrix3d::Identity() - n * n.transpose()) / normal->mean.norm();
+    fused.block<3, 3>(3, 3) = tangent * normal->covariance * tangent.transpose();
+    fused(6, 6) = radius->variance;
+    leaf.centre = centre->mean;
+    leaf.normal = n;
+    leaf.radius_m = radius->mean;
+    leaf.covariance = fused;
+    leaf.flags.push_back("depth_fused");
+    ++summary.leaves_fused;
+  }
+
+  for (BunchGeometry& bunch : recon->bunches) {
+    auto it = bunches.find(bunch.instance_id);
+    if (it == bunches.end()) continue;
+    const DepthBunch& d = *it->second;
+    bunch.depth = ToEstimate(d);
+    if (!bunch.centre_covariance) {
+      ++summary.skipped_no_covariance;
+      continue;
+    }
+    const auto centre = CombineEstimates(GaussianEstimate3{bunch.centre, *bunch.centre_covariance}, GaussianEstimate3{d.centre, d.centre_covariance});
+    const auto radius = CombineEstimates(GaussianEstimate1{bunch.radius_m, bunch.radius_variance_m2},
+                                         GaussianEstimate1{d.radius_m, d.radius_variance_m2});
+    if (!centre || !radius) {
+      ++summary.skipped_no_covariance;
+      continue;
+    }
+    bunch.centre = centre->mean;
+    bunch.centre_covariance = centre->covariance;
+    bunch.radius_m = radius->mean;
+    bunch.radius_variance_m2 = radius->variance;
+    bunch.flags.push_back("depth_fused");
+    ++summary.bunches_fused;
+  }
+  return summary;
+}
+
+}  // namespace seereach

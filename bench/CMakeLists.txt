@@ -4,3 +4,8 @@ find_package(benchmark REQUIRED)
 
 add_executable(bench_render bench_render.cc)
 target_link_libraries(bench_render PRIVATE seereach_sim seereach_mesh_shapes benchmark::benchmark)
+
+# bench_triangulate: triangulation + BA + covariances of a 100-bunch,
+# 800-view session on 2 threads (docs/BENCHMARKS.md, "Triangulation").
+add_executable(bench_triangulate bench_triangulate.cc)
+target_link_libraries(bench_triangulate PRIVATE seereach_reconstruction benchmark::benchmark)

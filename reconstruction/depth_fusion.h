@@ -147,7 +147,7 @@ struct DepthLeaf {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();  // unit, towards the cameras
   double radius_m = 0;
-  // Over (centre, normal, radius), as objects.h's LeafGeometry.
+  // Over (centre, normal, radius), as objects.h's LeafDisk.
   Matrix7d covariance = Matrix7d::Zero();
   int num_points = 0;   // cleaned points
   int num_inliers = 0;  // plane inliers

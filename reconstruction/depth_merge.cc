@@ -35,7 +35,7 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
   for (const DepthLeaf& l : depth.leaves) leaves[l.instance_id] = &l;
   for (const DepthBunch& b : depth.bunches) bunches[b.instance_id] = &b;
 
-  for (LeafGeometry& leaf : recon->leaves) {
+  for (LeafDisk& leaf : recon->leaves) {
     auto it = leaves.find(leaf.instance_id);
     if (it == leaves.end()) continue;
     const DepthLeaf& d = *it->second;

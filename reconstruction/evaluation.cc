@@ -58,7 +58,7 @@ EvaluationReport EvaluateReconstruction(const Reconstruction& recon, const Recon
     }
   }
   for (const TruthLeaf& t : truth.leaves) {
-    const LeafGeometry* l = recon.FindLeaf(t.instance_id);
+    const LeafDisk* l = recon.FindLeaf(t.instance_id);
     if (l == nullptr) continue;
     ++r.num_leaves_found;
     const Eigen::Vector3d e = l->centre - t.centre;

@@ -69,13 +69,13 @@ Eigen::Matrix<double, 7, 1> DiskParameters(const Eigen::Matrix<double, 15, 1>& x
 
 }  // namespace
 
-LeafGeometry FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
+LeafDisk FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
                          const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer) {
   Eigen::Matrix<double, 15, 1> x;
   for (int i = 0; i < 5; ++i) x.segment<3>(3 * i) = points[i];
   const Eigen::Vector3d raw_normal = (points[1] - points[2]).cross(points[3] - points[4]);
   const double sign = raw_normal.dot(viewer - points[0]) >= 0 ? 1.0 : -1.0;
-  LeafGeometry leaf;
+  LeafDisk leaf;
   const Eigen::Matrix<double, 7, 1> p = DiskParameters(x, sign);
   leaf.centre = p.segment<3>(0);
   leaf.normal = p.segment<3>(3);

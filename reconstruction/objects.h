@@ -61,7 +61,7 @@ struct LeafOcclusion {
   std::vector<int64_t> view_ids;  // views from which the leaf is in the way
 };
 
-struct LeafGeometry {
+struct LeafDisk {
   int64_t instance_id = 0;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
@@ -97,7 +97,7 @@ RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::M
 // Leaf points in LeafKeypointNames() order: centre, tip, base, left, right.
 // `joint_covariance` is 15x15 over them (nullopt: no covariance).
 // `viewer` orients the normal (towards it).
-LeafGeometry FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
+LeafDisk FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
                          const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer);
 
 bool LeafOccludesFrom(const Eigen::Vector3d& camera_centre, const Eigen::Vector3d& bunch_centre, double bunch_radius_m,

@@ -16,7 +16,7 @@ const BunchGeometry* Reconstruction::FindBunch(int64_t instance_id) const {
   for (const auto& b : bunches) if (b.instance_id == instance_id) return &b;
   return nullptr;
 }
-const LeafGeometry* Reconstruction::FindLeaf(int64_t instance_id) const {
+const LeafDisk* Reconstruction::FindLeaf(int64_t instance_id) const {
   for (const auto& l : leaves) if (l.instance_id == instance_id) return &l;
   return nullptr;
 }
@@ -138,7 +138,7 @@ Json ReconstructionToJson(const Reconstruction& r) {
                            {"depth", DepthToJson(b.depth)}});
   }
   Json leaves = Json::array();
-  for (const LeafGeometry& l : r.leaves) {
+  for (const LeafDisk& l : r.leaves) {
     Json occlusions = Json::array();
     for (const LeafOcclusion& o : l.may_occlude) {
       occlusions.push_back(Json{{"bunch_instance_id", o.bunch_instance_id}, {"view_ids", o.view_ids}});
@@ -236,7 +236,7 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
       r.bunches.push_back(g);
     }
     for (const Json& l : j.at("leaves")) {
-      LeafGeometry g;
+      LeafDisk g;
       g.instance_id = l.at("instance_id").get<int64_t>();
       g.centre = MatrixFromJson<3, 1>(l.at("centre_m"));
       g.normal = MatrixFromJson<3, 1>(l.at("normal"));

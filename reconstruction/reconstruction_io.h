@@ -74,7 +74,7 @@ struct Reconstruction {
   std::string covariance_method;
   bool covariance_rank_deficient = false;
   std::vector<BunchGeometry> bunches;
-  std::vector<LeafGeometry> leaves;
+  std::vector<LeafDisk> leaves;
   std::vector<TrackRecord> tracks;
   std::vector<PoseRecord> poses;
   std::vector<TrackReject> track_rejects;
@@ -82,7 +82,7 @@ struct Reconstruction {
 
   const TrackRecord* FindTrack(const TrackKey& key) const;
   const BunchGeometry* FindBunch(int64_t instance_id) const;
-  const LeafGeometry* FindLeaf(int64_t instance_id) const;
+  const LeafDisk* FindLeaf(int64_t instance_id) const;
 };
 
 Json ReconstructionToJson(const Reconstruction& reconstruction);

@@ -592,7 +592,7 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     for (int k : results[centre_track].inliers) viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
     viewer /= static_cast<double>(results[centre_track].inliers.size());
     const auto g = group_of_object.find(object);
-    LeafGeometry leaf = FitLeafDisk(pts, g == group_of_object.end() ? std::nullopt : group_cov[g->second], viewer);
+    LeafDisk leaf = FitLeafDisk(pts, g == group_of_object.end() ? std::nullopt : group_cov[g->second], viewer);
     leaf.instance_id = instance;
     if (!leaf.covariance) leaf.flags.push_back("covariance_unavailable");
     for (const BunchGeometry& bunch : recon.bunches) {

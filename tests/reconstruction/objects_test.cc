@@ -21,7 +21,7 @@ std::array<Eigen::Vector3d, 5> DiskPoints(const Eigen::Vector3d& c, const Eigen:
 TEST(LeafDisk, ExactPointsGiveTheDiskAndTheNormalFacesTheViewer) {
   const Eigen::Vector3d c(0.1, 0.2, 1.0), n = Eigen::Vector3d(0.1, 1.0, -0.2).normalized();
   for (double side : {1.0, -1.0}) {
-    const LeafGeometry leaf = FitLeafDisk(DiskPoints(c, n, 0.06), std::nullopt, c + side * 0.7 * n);
+    const LeafDisk leaf = FitLeafDisk(DiskPoints(c, n, 0.06), std::nullopt, c + side * 0.7 * n);
     EXPECT_LT((leaf.centre - c).norm(), 1e-12);
     EXPECT_LT((leaf.normal - side * n).norm(), 1e-12);
     EXPECT_NEAR(leaf.radius_m, 0.06, 1e-12);
@@ -36,7 +36,7 @@ TEST(LeafDisk, CovarianceMatchesMonteCarlo) {
   Eigen::MatrixXd cov = Eigen::MatrixXd::Identity(15, 15) * 4e-6;
   for (int a = 0; a < 5; ++a)
     for (int b = 0; b < 5; ++b) cov.block<3, 3>(3 * a, 3 * b) += Eigen::Matrix3d::Identity() * 2e-6;
-  const LeafGeometry leaf = FitLeafDisk(pts, cov, c + n);
+  const LeafDisk leaf = FitLeafDisk(pts, cov, c + n);
   ASSERT_TRUE(leaf.covariance.has_value());
   const Eigen::MatrixXd l = cov.llt().matrixL();
   Rng rng(5);
@@ -48,7 +48,7 @@ TEST(LeafDisk, CovarianceMatchesMonteCarlo) {
     const Eigen::VectorXd d = l * z;
     std::array<Eigen::Vector3d, 5> p = pts;
     for (int i = 0; i < 5; ++i) p[i] += d.segment<3>(3 * i);
-    const LeafGeometry s = FitLeafDisk(p, std::nullopt, c + n);
+    const LeafDisk s = FitLeafDisk(p, std::nullopt, c + n);
     Eigen::Matrix<double, 7, 1> e;
     e << s.centre - leaf.centre, s.normal - leaf.normal, s.radius_m - leaf.radius_m;
     mc += e * e.transpose() / trials;
@@ -62,7 +62,7 @@ TEST(LeafDisk, CollinearRimIsFlaggedNotNaN) {
   const Eigen::Vector3d c(0, 0, 1);
   std::array<Eigen::Vector3d, 5> pts = {c, c + Eigen::Vector3d(0.05, 0, 0), c - Eigen::Vector3d(0.05, 0, 0),
                                         c + Eigen::Vector3d(0.03, 0, 0), c - Eigen::Vector3d(0.03, 0, 0)};
-  const LeafGeometry leaf = FitLeafDisk(pts, Eigen::MatrixXd::Identity(15, 15) * 1e-6, Eigen::Vector3d::Zero());
+  const LeafDisk leaf = FitLeafDisk(pts, Eigen::MatrixXd::Identity(15, 15) * 1e-6, Eigen::Vector3d::Zero());
   EXPECT_TRUE(leaf.normal.allFinite());
   EXPECT_FALSE(leaf.covariance.has_value());
   EXPECT_EQ(leaf.flags, std::vector<std::string>{"degenerate_rim"});

@@ -32,6 +32,7 @@ bool BundleAdjustmentOptions::IsValid(std::string* error) const {
   else if (max_num_iterations < 1) *error = "max_num_iterations must be positive";
   else if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0)) *error = "tolerances must be non-negative";
   else if (dense_schur_max_poses < 0) *error = "dense_schur_max_poses must be non-negative";
+  else if (sparse_schur_max_poses < dense_schur_max_poses) *error = "sparse_schur_max_poses must be at least dense_schur_max_poses";
   else if (num_threads < 1) *error = "num_threads must be positive";
   else return true;
   return false;
@@ -311,9 +312,12 @@ BundleAdjustmentSummary BundleAdjuster::Solve() {
   } else {
     if (summary.num_free_poses <= options_.dense_schur_max_poses) {
       solver.linear_solver_type = ceres::DENSE_SCHUR;
-    } else {
+    } else if (summary.num_free_poses <= options_.sparse_schur_max_poses) {
       solver.linear_solver_type = ceres::SPARSE_SCHUR;
       solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    } else {
+      solver.linear_solver_type = ceres::ITERATIVE_SCHUR;
+      solver.preconditioner_type = ceres::SCHUR_JACOBI;
     }
   }
   summary.linear_solver = ceres::LinearSolverTypeToString(solver.linear_solver_type);

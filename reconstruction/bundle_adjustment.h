@@ -13,8 +13,9 @@
 // a covariance (or with a zero one) keep their pose fixed.
 //
 // Linear solver: DENSE_SCHUR for few free poses, SPARSE_SCHUR with
-// SuiteSparse beyond options.dense_schur_max_poses, DENSE_QR when no pose is
-// free (then every point is its own small problem). Each pose is one
+// SuiteSparse beyond options.dense_schur_max_poses, ITERATIVE_SCHUR beyond
+// options.sparse_schur_max_poses, DENSE_QR or SPARSE_NORMAL_CHOLESKY when no
+// pose is free (then every point is its own small problem). Each pose is one
 // 6-vector block, so Ceres can pick the elimination order itself: points
 // when they are the larger independent set (the usual case), poses when
 // many views share few points (then the reduced system over points is
@@ -54,6 +55,12 @@ struct BundleAdjustmentOptions {
   double gradient_tolerance = 1e-14;
   double parameter_tolerance = 1e-12;
   int dense_schur_max_poses = 40;
+  // Beyond this many free poses, ITERATIVE_SCHUR (conjugate gradients on
+  // the reduced camera system, SCHUR_JACOBI preconditioner) instead of
+  // SPARSE_SCHUR: factoring the reduced system of a whole row's poses
+  // (~800 views, one component) costs 3x more than the CG steps, for the
+  // same solution to the solver's tolerances.
+  int sparse_schur_max_poses = 400;
   // Ceres threads. More than one makes the Schur elimination order, and so
   // the last bits of the result, depend on scheduling.
   int num_threads = 1;

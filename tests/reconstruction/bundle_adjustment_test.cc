@@ -73,6 +73,28 @@ TEST(BundleAdjustment, SparseSchurForManyFreePoses) {
   EXPECT_LT(summary.final_cost, 1e-16);
 }
 
+// The iterative solver for very many poses reaches the sparse direct
+// solver's solution (noisy pixels, poor start).
+TEST(BundleAdjustment, IterativeSchurReachesTheSparseSchurSolution) {
+  Scene s = MakeScene(24, true);
+  Rng rng(3, 0);
+  for (BAObservation& o : s.problem.observations) o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+  BundleAdjustmentOptions sparse, iterative;
+  sparse.dense_schur_max_poses = iterative.dense_schur_max_poses = 4;
+  iterative.sparse_schur_max_poses = 8;
+  BundleAdjuster a(s.problem, sparse), b(s.problem, iterative);
+  const BundleAdjustmentSummary sa = a.Solve(), sb = b.Solve();
+  EXPECT_EQ(sa.linear_solver, "SPARSE_SCHUR");
+  EXPECT_EQ(sb.linear_solver, "ITERATIVE_SCHUR");
+  ASSERT_TRUE(sa.usable && sb.usable);
+  EXPECT_NEAR(sb.final_cost, sa.final_cost, 1e-9 * sa.final_cost);
+  for (size_t p = 0; p < s.truth.size(); ++p) EXPECT_LT((a.Point(static_cast<int>(p)) - b.Point(static_cast<int>(p))).norm(), 1e-8);
+  for (int v = 0; v < 24; ++v) {
+    EXPECT_LT((a.RefinedPose(v).translation - b.RefinedPose(v).translation).norm(), 1e-8);
+    EXPECT_LT(a.RefinedPose(v).rotation.angularDistance(b.RefinedPose(v).rotation), 1e-8);
+  }
+}
+
 TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
   // Schur path eliminating poses (8 views: 48 pose vs 48 point parameters)
   // and points (3 views), ceres::Covariance dense and sparse.

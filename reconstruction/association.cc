@@ -18,6 +18,7 @@
 #include <Eigen/LU>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "reconstruction/camera_model.h"
 #include "reconstruction/triangulation.h"
 
@@ -32,34 +33,6 @@ constexpr int kNumCategories = 2;
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 
-// Runs f(i) for i in [0, n) on up to `threads` threads; each f(i) writes
-// only its own slot, so the result does not depend on scheduling.
-template <typename F>
-void ParallelFor(int n, int threads, F&& f) {
-  threads = std::min(threads, n);
-  if (threads <= 1) {
-    for (int i = 0; i < n; ++i) f(i);
-    return;
-  }
-  std::atomic<int> next{0};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  std::vector<std::thread> workers;
-  for (int t = 0; t < threads; ++t) {
-    workers.emplace_back([&] {
-      for (int i = next++; i < n; i = next++) {
-        try {
-          f(i);
-        } catch (...) {
-          std::lock_guard<std::mutex> lock(error_mutex);
-          if (!error) error = std::current_exception();
-        }
-      }
-    });
-  }
-  for (auto& w : workers) w.join();
-  if (error) std::rethrow_exception(error);
-}
 
 Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d m;

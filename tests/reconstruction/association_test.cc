@@ -22,25 +22,14 @@
 #include "reconstruction/triangulation.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string name = (fs::temp_directory_path() / "seereach-association-XXXXXX").string();
-    if (!::mkdtemp(name.data())) std::abort();
-    path_ = name;
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 // ---- hand-built scenes ------------------------------------------------------
 

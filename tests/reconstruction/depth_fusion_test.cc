@@ -25,25 +25,14 @@
 #include "reconstruction/depth_fusion.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string name = (fs::temp_directory_path() / "seereach-depth-XXXXXX").string();
-    if (!::mkdtemp(name.data())) std::abort();
-    path_ = name;
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 Eigen::Vector3d Vec(const Json& j) { return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>()); }
 
@@ -85,7 +74,7 @@ struct TruthBunch {
 class DepthFusionTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new TempDir;
+    dir_ = new TempDir("seereach-depth");
     sim::SceneOptions scene;
     scene.num_bunches = 4;
     scene.seed = 7;
@@ -257,7 +246,7 @@ TEST_F(DepthFusionTest, FitsBunchSpheres) {
 TEST_F(DepthFusionTest, OctoMapRoundTripAndFreeSpace) {
   ASSERT_FALSE(result_->octomap_binary.empty());
   ASSERT_GT(result_->summary.num_octomap_occupied_leaves, 0);
-  TempDir tmp;
+  TempDir tmp("seereach-depth");
   const fs::path file = tmp.path() / "octomap.bt";
   WriteOctoMap(*result_, file);
   const OccupancyMap map = OccupancyMap::Load(file);
@@ -309,7 +298,7 @@ TEST_F(DepthFusionTest, MissingDepthIsFlaggedNotFatal) {
   EXPECT_EQ(r.view_rejects.front().reason, "no depth image");
 
   // One unreadable depth file: that view is rejected, the rest goes on.
-  TempDir tmp;
+  TempDir tmp("seereach-depth");
   Session broken = *session_;
   const fs::path bad = tmp.path() / "broken.png";
   AtomicWriteFile(bad, "not a png");

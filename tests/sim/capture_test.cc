@@ -17,25 +17,14 @@
 #include "reconstruction/camera_model.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach::sim {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    std::string name = (fs::temp_directory_path() / "seereach-capture-XXXXXX").string();
-    if (!::mkdtemp(name.data())) std::abort();
-    path_ = name;
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 CaptureOptions SmallOptions(uint64_t seed) {
   CaptureOptions o;
@@ -73,7 +62,7 @@ Pose PoseFrom(const Json& j) {
 }
 
 TEST(Capture, SessionValidatesAndGroundTruthMatchesSchema) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");
   const fs::path out = tmp.path() / "session";
   const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(5), SmallOptions(5), out);
@@ -90,7 +79,7 @@ TEST(Capture, SessionValidatesAndGroundTruthMatchesSchema) {
 }
 
 TEST(Capture, ByteIdenticalForAnyThreadCountAndSeedSensitive) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("small_leaf_sparse");
   CaptureOptions one = SmallOptions(11);
   CaptureOptions two = SmallOptions(11);
@@ -108,7 +97,7 @@ TEST(Capture, ByteIdenticalForAnyThreadCountAndSeedSensitive) {
 // With --exact, every labelled keypoint is the projection of its 3D point
 // through the true pose, and the written pose is the true pose.
 TEST(Capture, ExactCaptureProjectsGroundTruth) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");
   CaptureOptions o = SmallOptions(21);
   o.noise = SensorNoiseOptions::Exact();
@@ -142,7 +131,7 @@ TEST(Capture, ExactCaptureProjectsGroundTruth) {
 // The ground truth's (d, L, ΔL) follow from its own positions by plain
 // vector algebra (DESIGN.md §2), and the view sign follows the multi-leaf rule.
 TEST(Capture, GroundTruthGeometryIsConsistent) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");
   const fs::path out = tmp.path() / "s";
   SimulateCapture(cultivar, SmallScene(31, 4), SmallOptions(31), out);
@@ -186,7 +175,7 @@ TEST(Capture, GroundTruthGeometryIsConsistent) {
 }
 
 TEST(Capture, PoseNoiseMatchesItsCovariance) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("small_leaf_sparse");
   CaptureOptions o = SmallOptions(41);
   o.views_per_bunch = 10;
@@ -211,7 +200,7 @@ TEST(Capture, PoseNoiseMatchesItsCovariance) {
 }
 
 TEST(Capture, NoIdentityDropsInstanceIds) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   CaptureOptions o = SmallOptions(51);
   o.identity = false;
   o.write_depth = false;
@@ -224,7 +213,7 @@ TEST(Capture, NoIdentityDropsInstanceIds) {
 }
 
 TEST(Capture, BadOptionsThrowAndWriteNothing) {
-  TempDir tmp;
+  TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");
   CaptureOptions zero_views = SmallOptions(1);
   zero_views.views_per_bunch = 0;

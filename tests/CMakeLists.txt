@@ -1,16 +1,18 @@
-# Tests mirror the source folders. seereach_add_test(NAME SOURCES ... LIBS ...)
+# Tests mirror the source folders. seereach_add_test(NAME [NEEDS_BINARY] SOURCES ... LIBS ...)
 # builds one GoogleTest binary and registers its tests with CTest.
 set(SEEREACH_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/tests")
-set(SEEREACH_BIN "$<TARGET_FILE:seereach>")
 
+# Tests that run the `seereach` executable (SEEREACH_BIN) say NEEDS_BINARY,
+# so library tests build without waiting for (or linking) the whole CLI.
 function(seereach_add_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "NEEDS_BINARY" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
-  target_compile_definitions(${name} PRIVATE
-    SEEREACH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    SEEREACH_BIN="$<TARGET_FILE:seereach>")
-  add_dependencies(${name} seereach)
+  target_compile_definitions(${name} PRIVATE SEEREACH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(ARG_NEEDS_BINARY)
+    target_compile_definitions(${name} PRIVATE SEEREACH_BIN="$<TARGET_FILE:seereach>")
+    add_dependencies(${name} seereach)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 

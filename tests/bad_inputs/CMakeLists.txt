@@ -2,4 +2,4 @@
 add_library(seereach_test_subprocess STATIC subprocess.cc)
 target_include_directories(seereach_test_subprocess PUBLIC ${PROJECT_SOURCE_DIR})
 
-seereach_add_test(bad_inputs_test SOURCES bad_inputs_test.cc LIBS seereach_core seereach_test_subprocess)
+seereach_add_test(bad_inputs_test NEEDS_BINARY SOURCES bad_inputs_test.cc LIBS seereach_core seereach_test_subprocess)

@@ -1,16 +1,15 @@
 #include "core/session_validate.h"
 
-#include <atomic>
 #include <cmath>
 #include <map>
 #include <optional>
 #include <set>
-#include <thread>
 
 #include <Eigen/Eigenvalues>
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/json.h"
+#include "core/parallel.h"
 #include "core/progress.h"
 #include "core/session.h"
 
@@ -302,19 +301,11 @@ ValidationReport ValidateSession(const fs::path& session_dir, const ValidateOpti
 
   if (options.check_files) {
     std::vector<ViewResult> results(s.views.size());
-    std::atomic<size_t> next{0};
     Progress progress("validate: decoding views", s.views.size());
-    auto worker = [&]() {
-      for (size_t i = next++; i < s.views.size(); i = next++) {
-        results[i] = CheckViewFiles(s, s.views[i], i, session_file);
-        if (options.show_progress) progress.Advance();
-      }
-    };
-    const int n = std::min<int>(options.num_threads, std::max<size_t>(1, s.views.size()));
-    std::vector<std::thread> threads;
-    for (int t = 1; t < n; ++t) threads.emplace_back(worker);
-    worker();
-    for (auto& t : threads) t.join();
+    ParallelFor(static_cast<int>(s.views.size()), options.num_threads, [&](int i) {
+      results[i] = CheckViewFiles(s, s.views[i], i, session_file);
+      if (options.show_progress) progress.Advance();
+    });
     progress.Finish();
     for (ViewResult& r : results) {
       report.errors.insert(report.errors.end(), r.errors.begin(), r.errors.end());

@@ -1,14 +1,11 @@
 #include "sim/capture.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
-#include <mutex>
-#include <thread>
 
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
@@ -16,6 +13,7 @@
 #include "core/atomic_file.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
 #include "core/session.h"
@@ -524,44 +522,26 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
   // per-view slots, so the assembled files do not depend on scheduling.
   const auto t1 = std::chrono::steady_clock::now();
   std::vector<ViewOutput> outputs(planned.size());
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::string failure;
-  std::mutex failure_mutex;
   Progress progress("sim: rendering views", planned.size());
-  auto worker = [&]() {
-    RenderOptions render_options;
-    render_options.num_threads = 1;
-    for (size_t i = next++; i < planned.size() && !failed; i = next++) {
-      try {
-        const PlannedView& v = planned[i];
-        const RenderOutput render = renderer.Render(camera, v.true_world_from_cam, render_options);
-        cv::Mat depth;
-        outputs[i] = writer.ProcessView(v, render, options.write_depth ? &depth : nullptr);
-        char name[64];
-        std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(v.view_id));
-        WriteImageAtomic(out.staging() / "images" / name, render.bgr);
-        if (options.write_depth) WriteImageAtomic(out.staging() / "depth" / name, depth);
-        if (options.write_masks) {
-          cv::Mat mask;
-          render.instance_id.convertTo(mask, CV_16U);
-          WriteImageAtomic(out.staging() / "masks" / name, mask);
-        }
-        if (options.show_progress) progress.Advance();
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(failure_mutex);
-        if (!failed.exchange(true)) failure = e.what();
-      }
+  RenderOptions render_options;
+  render_options.num_threads = 1;
+  ParallelFor(static_cast<int>(planned.size()), options.num_threads, [&](int i) {
+    const PlannedView& v = planned[i];
+    const RenderOutput render = renderer.Render(camera, v.true_world_from_cam, render_options);
+    cv::Mat depth;
+    outputs[i] = writer.ProcessView(v, render, options.write_depth ? &depth : nullptr);
+    char name[64];
+    std::snprintf(name, sizeof name, "%06lld.png", static_cast<long long>(v.view_id));
+    WriteImageAtomic(out.staging() / "images" / name, render.bgr);
+    if (options.write_depth) WriteImageAtomic(out.staging() / "depth" / name, depth);
+    if (options.write_masks) {
+      cv::Mat mask;
+      render.instance_id.convertTo(mask, CV_16U);
+      WriteImageAtomic(out.staging() / "masks" / name, mask);
     }
-  };
-  {
-    std::vector<std::thread> threads;
-    for (int t = 1; t < options.num_threads; ++t) threads.emplace_back(worker);
-    worker();
-    for (auto& t : threads) t.join();
-  }
+    if (options.show_progress) progress.Advance();
+  });
   progress.Finish();
-  if (failed) throw std::runtime_error("sim: " + failure);
   summary.seconds_render = Seconds(t1);
 
   const auto t2 = std::chrono::steady_clock::now();

@@ -62,6 +62,14 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
     const Eigen::Matrix3d tangent = (Eigen::Matrix3d::Identity() - n * n.transpose()) / normal->mean.norm();
     fused.block<3, 3>(3, 3) = tangent * normal->covariance * tangent.transpose();
     fused(6, 6) = radius->variance;
+    // The fused centre is S (S_k^-1 x_k + S_d^-1 x_d); with the depth
+    // estimate independent of the keypoints, its cross-covariance with a
+    // bunch point y is S S_k^-1 Cov(x_k, y).
+    const Eigen::Matrix3d gain = centre->covariance * k.block<3, 3>(0, 0).inverse();
+    for (LeafOcclusion& o : leaf.may_occlude) {
+      if (o.cross_covariance_cut_point) o.cross_covariance_cut_point = gain * *o.cross_covariance_cut_point;
+      if (o.cross_covariance_centre) o.cross_covariance_centre = gain * *o.cross_covariance_centre;
+    }
     leaf.centre = centre->mean;
     leaf.normal = n;
     leaf.radius_m = radius->mean;
@@ -70,6 +78,7 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
     ++summary.leaves_fused;
   }
 
+  std::map<int64_t, Eigen::Matrix3d> centre_gain;  // fused bunch centres: S S_k^-1
   for (BunchGeometry& bunch : recon->bunches) {
     auto it = bunches.find(bunch.instance_id);
     if (it == bunches.end()) continue;
@@ -86,12 +95,21 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
       ++summary.skipped_no_covariance;
       continue;
     }
+    centre_gain[bunch.instance_id] = centre->covariance * bunch.centre_covariance->inverse();
     bunch.centre = centre->mean;
     bunch.centre_covariance = centre->covariance;
     bunch.radius_m = radius->mean;
     bunch.radius_variance_m2 = radius->variance;
     bunch.flags.push_back("depth_fused");
     ++summary.bunches_fused;
+  }
+  for (LeafDisk& leaf : recon->leaves) {
+    for (LeafOcclusion& o : leaf.may_occlude) {
+      const auto it = centre_gain.find(o.bunch_instance_id);
+      if (it != centre_gain.end() && o.cross_covariance_centre) {
+        o.cross_covariance_centre = *o.cross_covariance_centre * it->second.transpose();
+      }
+    }
   }
   return summary;
 }

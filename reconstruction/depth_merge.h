@@ -19,8 +19,11 @@ struct DepthMergeSummary {
 // likewise after aligning the depth normal's sign, then renormalised. The
 // fused leaf covariance keeps the combined centre, normal and radius
 // blocks; the keypoint estimate's cross-covariances between them are
-// dropped (the two estimates' correlations are not known). Each object
-// keeps its depth estimate and gets the flag "depth_fused".
+// dropped (the two estimates' correlations are not known). The leaf-bunch
+// cross-covariances of `may_occlude` follow the fused centres (depth
+// estimates taken as independent of the keypoints): Cov(x_f, y) =
+// S_f S_k^-1 Cov(x_k, y) on each side. Each object keeps its depth
+// estimate and gets the flag "depth_fused".
 DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruction* reconstruction);
 
 }  // namespace seereach

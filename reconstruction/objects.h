@@ -59,6 +59,12 @@ struct BunchGeometry {
 struct LeafOcclusion {
   int64_t bunch_instance_id = 0;
   std::vector<int64_t> view_ids;  // views from which the leaf is in the way
+  // Cross-covariances E[(leaf centre - mean)(point - mean)^T] (rows: the
+  // leaf centre, columns: the bunch point). The points share free poses,
+  // so they are correlated; nullopt where they share none (independent)
+  // or the covariance is unavailable.
+  std::optional<Eigen::Matrix3d> cross_covariance_cut_point;
+  std::optional<Eigen::Matrix3d> cross_covariance_centre;
 };
 
 struct LeafDisk {

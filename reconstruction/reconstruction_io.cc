@@ -141,7 +141,12 @@ Json ReconstructionToJson(const Reconstruction& r) {
   for (const LeafDisk& l : r.leaves) {
     Json occlusions = Json::array();
     for (const LeafOcclusion& o : l.may_occlude) {
-      occlusions.push_back(Json{{"bunch_instance_id", o.bunch_instance_id}, {"view_ids", o.view_ids}});
+      Json occlusion{{"bunch_instance_id", o.bunch_instance_id}, {"view_ids", o.view_ids}};
+      Json cross = Json::object();
+      if (o.cross_covariance_cut_point) cross["leaf_centre_cut_point"] = MatrixToJson(*o.cross_covariance_cut_point);
+      if (o.cross_covariance_centre) cross["leaf_centre_bunch_centre"] = MatrixToJson(*o.cross_covariance_centre);
+      if (!cross.empty()) occlusion["cross_covariance"] = cross;
+      occlusions.push_back(occlusion);
     }
     Json leaf{{"instance_id", l.instance_id},
               {"centre_m", MatrixToJson(l.centre)},
@@ -243,8 +248,17 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
       g.radius_m = l.at("radius_m").get<double>();
       g.covariance = OptionalMatrixFromJson<7, 7>(l.at("covariance"));
       for (const Json& o : l.at("may_occlude")) {
-        g.may_occlude.push_back(LeafOcclusion{o.at("bunch_instance_id").get<int64_t>(),
-                                              o.at("view_ids").get<std::vector<int64_t>>()});
+        LeafOcclusion occlusion{o.at("bunch_instance_id").get<int64_t>(),
+                                o.at("view_ids").get<std::vector<int64_t>>(), std::nullopt, std::nullopt};
+        if (const auto cross = o.find("cross_covariance"); cross != o.end()) {
+          if (cross->contains("leaf_centre_cut_point")) {
+            occlusion.cross_covariance_cut_point = MatrixFromJson<3, 3>(cross->at("leaf_centre_cut_point"));
+          }
+          if (cross->contains("leaf_centre_bunch_centre")) {
+            occlusion.cross_covariance_centre = MatrixFromJson<3, 3>(cross->at("leaf_centre_bunch_centre"));
+          }
+        }
+        g.may_occlude.push_back(occlusion);
       }
       g.flags = l.at("flags").get<std::vector<std::string>>();
       g.depth = DepthFromJson(l.at("depth"));

@@ -90,8 +90,12 @@ struct Component {
   std::vector<int> points;  // global point indices, ascending
   std::vector<int> views;   // global view indices, ascending
   std::vector<std::vector<int>> groups;  // local point indices, per object group
-  std::vector<int> group_ids;            // which global group each is
+  std::vector<int> group_ids;            // which global group each is (object groups come first)
+  std::vector<int> pair_ids;             // then the leaf-bunch pair groups: which global pair each is
   std::vector<std::vector<int>> inliers;  // per local point: observation indices of its track
+  // Kept from the adjustment to the covariance (the pair groups depend on
+  // the object geometry, which needs every component's refined values).
+  std::unique_ptr<BundleAdjuster> adjuster;
   // Outputs.
   BundleAdjustmentSummary summary;
   std::vector<Eigen::Vector3d> refined_points;
@@ -242,7 +246,7 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     }
   }
 
-  // ---- Adjustment and covariance, per component.
+  // ---- Adjustment, per component.
   const auto adjust_start = Clock::now();
   {
     std::unique_ptr<Progress> progress;
@@ -328,24 +332,17 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
         if (!added) break;
       }
       comp.residuals_px = adjuster->ReprojectionErrorsPx();
-      const auto covariance_start = Clock::now();
-      const CovarianceResult cov = ComputeCovariances(adjuster.get(), comp.groups, options.covariance);
-      comp.covariance_time_s = Seconds(covariance_start);
-      comp.covariance_method = cov.method;
-      comp.rank_deficient = cov.rank_deficient;
-      comp.covariance_failed = !cov.success;
       for (size_t lp = 0; lp < comp.points.size(); ++lp) comp.refined_points.push_back(adjuster->Point(static_cast<int>(lp)));
-      comp.point_covariances = cov.points;
-      comp.group_covariances = cov.groups;
       for (size_t lv = 0; lv < comp.views.size(); ++lv) {
         comp.refined_poses.push_back(adjuster->RefinedPose(static_cast<int>(lv)));
         comp.pose_free.push_back(adjuster->PoseIsFree(static_cast<int>(lv)));
       }
-      comp.pose_covariances = cov.poses;
+      comp.adjuster = std::move(adjuster);
       if (progress) progress->Advance();
     });
     if (progress) progress->Finish();
   }
+  summary.adjustment_time_s = Seconds(adjust_start);
 
   for (const Component& comp : components) {
     for (size_t lp = 0; lp < comp.points.size(); ++lp) results[track_of_point[comp.points[lp]]].inliers = comp.inliers[lp];
@@ -354,6 +351,202 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     const int t = track_of_point[p];
     summary.num_outlier_observations += static_cast<int>(track_views[t].size() - results[t].inliers.size());
   }
+
+  // Refined values (covariances below).
+  std::vector<PoseRecord> poses(num_views);
+  for (int v = 0; v < num_views; ++v) {
+    poses[v] = PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
+  }
+  for (const Component& comp : components) {
+    for (size_t lv = 0; lv < comp.views.size(); ++lv) {
+      if (!comp.pose_free[lv]) continue;
+      poses[comp.views[lv]].world_from_cam = comp.refined_poses[lv];
+      poses[comp.views[lv]].refined = true;
+    }
+  }
+  std::vector<Eigen::Vector3d> point_world(num_points);
+  for (const Component& comp : components) {
+    for (size_t lp = 0; lp < comp.points.size(); ++lp) point_world[comp.points[lp]] = comp.refined_points[lp];
+  }
+
+  // ---- Objects, values first: which leaf may occlude which bunch decides
+  // the cross-covariances the covariance pass computes.
+  const auto objects_start = Clock::now();
+  auto point_of = [&](const std::string& category, int64_t instance, const std::string& keypoint) {
+    const auto& names = GroupKeypoints(category);
+    const auto& slots = object_points.at({category, instance});
+    return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
+  };
+  auto missing_reason = [&](const TrackKey& key) {
+    for (const TrackReject& r : recon.track_rejects) {
+      if (r.key == key) return key.keypoint + " rejected (" + r.reason + "): " + r.message;
+    }
+    return key.keypoint + " has no detections";
+  };
+  // Views that saw each bunch (inliers of its cut point and centre tracks).
+  std::map<int64_t, std::set<int>> bunch_views;
+  std::vector<std::vector<BunchRimObservation>> bunch_rims;  // per recon.bunches entry
+  const Annotations& annotations = *session.annotations;
+  for (const auto& [object, slots] : object_points) {
+    const auto& [category, instance] = object;
+    if (category != "bunch") continue;
+    const int cut = point_of(category, instance, "cut_point");
+    const int centre = point_of(category, instance, "centre");
+    if (cut < 0 || centre < 0) {
+      const std::string which = cut < 0 ? "cut_point" : "centre";
+      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_" + which,
+                                                  missing_reason(TrackKey{category, instance, which})});
+      continue;
+    }
+    BunchGeometry bunch;
+    bunch.instance_id = instance;
+    bunch.cut_point = point_world[cut];
+    bunch.centre = point_world[centre];
+    std::set<int>& seen = bunch_views[instance];
+    for (int p : {cut, centre}) {
+      const int t = track_of_point[p];
+      for (int k : results[t].inliers) seen.insert(track_views[t][k]);
+    }
+    // Rim keypoints of this bunch in the views where the centre is an inlier.
+    std::set<int64_t> centre_inlier_views;
+    {
+      const int t = track_of_point[centre];
+      for (int k : results[t].inliers) centre_inlier_views.insert(tracks[t].observations[k].view_id);
+    }
+    std::vector<BunchRimObservation> rims;
+    for (const KeypointAnnotation& an : annotations.annotations) {
+      if (!an.instance_id || *an.instance_id != instance || !centre_inlier_views.count(an.view_id)) continue;
+      const KeypointCategory* cat = annotations.FindCategory(an.category_id);
+      if (cat == nullptr || cat->name != "bunch") continue;
+      BunchRimObservation rim;
+      int found = 0;
+      const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
+      for (int i = 0; i < 4; ++i) {
+        const auto pos = std::find(cat->keypoint_names.begin(), cat->keypoint_names.end(), names[i]);
+        const size_t k = pos - cat->keypoint_names.begin();
+        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size()) break;
+        const int visibility = an.keypoints[k].visibility;
+        if (visibility == 0 || (visibility == 1 && options.occluded_sigma_scale <= 0)) break;
+        rim.rim_px[i] = Eigen::Vector2d(an.keypoints[k].x, an.keypoints[k].y);
+        ++found;
+      }
+      if (found != 4) continue;
+      const int v = view_index.at(an.view_id);
+      rim.camera = view_camera[v];
+      rim.world_from_cam = poses[v].world_from_cam;
+      rim.sigma_px = options.sigma_px;
+      rims.push_back(rim);
+    }
+    // The radius does not depend on the centre's covariance, its variance
+    // does (set below).
+    const RadiusEstimate radius = EstimateBunchRadius(bunch.centre, Eigen::Matrix3d::Zero(), rims);
+    if (!radius.ok) {
+      recon.object_rejects.push_back(ObjectReject{category, instance, "no_radius",
+                                                  "no view with all four rim keypoints visible around an inlier centre"});
+      continue;
+    }
+    bunch.radius_m = radius.radius_m;
+    bunch.radius_num_views = radius.num_views;
+    recon.bunches.push_back(bunch);
+    bunch_rims.push_back(std::move(rims));
+  }
+  struct LeafInputs {
+    std::array<Eigen::Vector3d, 5> points;
+    Eigen::Vector3d viewer;
+    std::pair<std::string, int64_t> object;
+  };
+  std::vector<LeafInputs> leaf_inputs;  // per recon.leaves entry
+  for (const auto& [object, slots] : object_points) {
+    const auto& [category, instance] = object;
+    if (category != "leaf") continue;
+    LeafInputs in;
+    in.object = object;
+    std::string missing;
+    const auto& names = GroupKeypoints(category);
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (slots[i] < 0) {
+        missing = missing_reason(TrackKey{category, instance, names[i]});
+        break;
+      }
+      in.points[i] = point_world[slots[i]];
+    }
+    if (!missing.empty()) {
+      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_keypoint", missing});
+      continue;
+    }
+    in.viewer = Eigen::Vector3d::Zero();
+    const int centre_track = track_of_point[slots[0]];
+    for (int k : results[centre_track].inliers) in.viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
+    in.viewer /= static_cast<double>(results[centre_track].inliers.size());
+    LeafDisk leaf = FitLeafDisk(in.points, std::nullopt, in.viewer);
+    leaf.instance_id = instance;
+    for (const BunchGeometry& bunch : recon.bunches) {
+      LeafOcclusion occlusion{bunch.instance_id, {}, std::nullopt, std::nullopt};
+      for (int v : bunch_views[bunch.instance_id]) {
+        if (LeafOccludesFrom(poses[v].world_from_cam.translation, bunch.centre, bunch.radius_m, leaf.centre,
+                             leaf.radius_m)) {
+          occlusion.view_ids.push_back(session.views[v].id);
+        }
+      }
+      if (!occlusion.view_ids.empty()) leaf.may_occlude.push_back(occlusion);
+    }
+    recon.leaves.push_back(std::move(leaf));
+    leaf_inputs.push_back(in);
+  }
+  summary.objects_time_s = Seconds(objects_start);
+
+  // Leaf-bunch pairs for the cross-covariances: the leaf centre, then the
+  // bunch's cut point and centre where they are in the leaf centre's
+  // component (elsewhere they share no free pose: independent, zero).
+  struct PairGroup {
+    size_t leaf = 0, occlusion = 0;
+    int cut_slot = -1, centre_slot = -1;  // position in the group, -1 when independent
+  };
+  std::vector<PairGroup> pairs;
+  for (size_t li = 0; li < recon.leaves.size(); ++li) {
+    const LeafDisk& leaf = recon.leaves[li];
+    const int leaf_centre = point_of("leaf", leaf.instance_id, "centre");
+    const int c = component_of_point[leaf_centre];
+    for (size_t oi = 0; oi < leaf.may_occlude.size(); ++oi) {
+      const int64_t b = leaf.may_occlude[oi].bunch_instance_id;
+      PairGroup pair{li, oi, -1, -1};
+      std::vector<int> local = {local_of_point[leaf_centre]};
+      for (const auto& [keypoint, slot] : {std::pair<const char*, int*>{"cut_point", &pair.cut_slot},
+                                           std::pair<const char*, int*>{"centre", &pair.centre_slot}}) {
+        const int p = point_of("bunch", b, keypoint);
+        if (component_of_point[p] != c) continue;
+        *slot = static_cast<int>(local.size());
+        local.push_back(local_of_point[p]);
+      }
+      if (local.size() < 2) continue;
+      components[c].groups.push_back(local);
+      components[c].pair_ids.push_back(static_cast<int>(pairs.size()));
+      pairs.push_back(pair);
+    }
+  }
+
+  // ---- Covariance, per component.
+  const auto covariance_start = Clock::now();
+  {
+    std::unique_ptr<Progress> progress;
+    if (options.show_progress) progress = std::make_unique<Progress>("covariance", components.size());
+    ParallelFor(static_cast<int>(components.size()), options.num_threads, [&](int c) {
+      Component& comp = components[c];
+      const auto component_start = Clock::now();
+      const CovarianceResult cov = ComputeCovariances(comp.adjuster.get(), comp.groups, options.covariance);
+      comp.covariance_time_s = Seconds(component_start);
+      comp.covariance_method = cov.method;
+      comp.rank_deficient = cov.rank_deficient;
+      comp.covariance_failed = !cov.success;
+      comp.point_covariances = cov.points;
+      comp.group_covariances = cov.groups;
+      comp.pose_covariances = cov.poses;
+      comp.adjuster.reset();
+      if (progress) progress->Advance();
+    });
+    if (progress) progress->Finish();
+  }
+  summary.adjustment_time_s += Seconds(covariance_start);
 
   // ---- Collect: summary, poses, tracks.
   std::set<std::string> methods;
@@ -369,24 +562,14 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
   if (components.empty()) recon.covariance_method = "none";
   recon.bundle_adjustment = summary.bundle_adjustment;
   summary.covariance_method = recon.covariance_method;
-  summary.adjustment_time_s = Seconds(adjust_start);
 
-  std::vector<PoseRecord> poses(num_views);
-  for (int v = 0; v < num_views; ++v) {
-    poses[v] = PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
-  }
   for (const Component& comp : components) {
     for (size_t lv = 0; lv < comp.views.size(); ++lv) {
-      if (!comp.pose_free[lv]) continue;
-      PoseRecord& pose = poses[comp.views[lv]];
-      pose.world_from_cam = comp.refined_poses[lv];
-      pose.refined = true;
-      pose.covariance = comp.pose_covariances[lv];
+      if (comp.pose_free[lv]) poses[comp.views[lv]].covariance = comp.pose_covariances[lv];
     }
   }
   recon.poses = poses;
 
-  std::vector<Eigen::Vector3d> point_world(num_points);
   std::vector<std::optional<Eigen::Matrix3d>> point_cov(num_points);
   for (const Component& comp : components) {
     size_t obs = 0;
@@ -394,7 +577,6 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
       const int p = comp.points[lp];
       const int t = track_of_point[p];
       const TriangulationResult& r = results[t];
-      point_world[p] = comp.refined_points[lp];
       point_cov[p] = comp.point_covariances[lp];
       TrackRecord rec;
       rec.key = tracks[t].key;
@@ -431,7 +613,8 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
             [](const TrackRecord& a, const TrackRecord& b) { return a.key < b.key; });
 
   // Joint covariance of each object group: within-component blocks from
-  // Ceres, zero across components (no shared free pose: independent).
+  // the covariance pass, zero across components (no shared free pose:
+  // independent).
   std::vector<std::optional<Eigen::MatrixXd>> group_cov(groups.size());
   for (size_t g = 0; g < groups.size(); ++g) {
     Eigen::MatrixXd joint = Eigen::MatrixXd::Zero(3 * groups[g].size(), 3 * groups[g].size());
@@ -443,7 +626,7 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     group_cov[g] = ok ? std::optional<Eigen::MatrixXd>(joint) : std::nullopt;
   }
   for (const Component& comp : components) {
-    for (size_t i = 0; i < comp.groups.size(); ++i) {
+    for (size_t i = 0; i < comp.group_ids.size(); ++i) {
       const int g = comp.group_ids[i];
       if (!group_cov[g]) continue;
       if (!comp.group_covariances[i]) {
@@ -462,128 +645,40 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     }
   }
 
-  // ---- Objects.
-  const auto objects_start = Clock::now();
-  auto point_of = [&](const std::string& category, int64_t instance, const std::string& keypoint) {
-    const auto& names = GroupKeypoints(category);
-    const auto& slots = object_points.at({category, instance});
-    return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
-  };
-  auto missing_reason = [&](const TrackKey& key) {
-    for (const TrackReject& r : recon.track_rejects) {
-      if (r.key == key) return key.keypoint + " rejected (" + r.reason + "): " + r.message;
-    }
-    return key.keypoint + " has no detections";
-  };
-  // Views that saw each bunch (inliers of its cut point and centre tracks).
-  std::map<int64_t, std::set<int>> bunch_views;
-  const Annotations& annotations = *session.annotations;
-  for (const auto& [object, slots] : object_points) {
-    const auto& [category, instance] = object;
-    if (category != "bunch") continue;
-    const int cut = point_of(category, instance, "cut_point");
-    const int centre = point_of(category, instance, "centre");
-    if (cut < 0 || centre < 0) {
-      const std::string which = cut < 0 ? "cut_point" : "centre";
-      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_" + which,
-                                                  missing_reason(TrackKey{category, instance, which})});
-      continue;
-    }
-    BunchGeometry bunch;
-    bunch.instance_id = instance;
-    bunch.cut_point = point_world[cut];
-    bunch.cut_point_covariance = point_cov[cut];
-    bunch.centre = point_world[centre];
-    bunch.centre_covariance = point_cov[centre];
-    std::set<int>& seen = bunch_views[instance];
-    for (int p : {cut, centre}) {
-      const int t = track_of_point[p];
-      for (int k : results[t].inliers) seen.insert(track_views[t][k]);
-    }
-    // Rim keypoints of this bunch in the views where the centre is an inlier.
-    std::set<int64_t> centre_inlier_views;
-    {
-      const int t = track_of_point[centre];
-      for (int k : results[t].inliers) centre_inlier_views.insert(tracks[t].observations[k].view_id);
-    }
-    std::vector<BunchRimObservation> rims;
-    for (const KeypointAnnotation& an : annotations.annotations) {
-      if (!an.instance_id || *an.instance_id != instance || !centre_inlier_views.count(an.view_id)) continue;
-      const KeypointCategory* cat = annotations.FindCategory(an.category_id);
-      if (cat == nullptr || cat->name != "bunch") continue;
-      BunchRimObservation rim;
-      int found = 0;
-      const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
-      for (int i = 0; i < 4; ++i) {
-        const auto pos = std::find(cat->keypoint_names.begin(), cat->keypoint_names.end(), names[i]);
-        const size_t k = pos - cat->keypoint_names.begin();
-        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size()) break;
-        const int visibility = an.keypoints[k].visibility;
-        if (visibility == 0 || (visibility == 1 && options.occluded_sigma_scale <= 0)) break;
-        rim.rim_px[i] = Eigen::Vector2d(an.keypoints[k].x, an.keypoints[k].y);
-        ++found;
-      }
-      if (found != 4) continue;
-      const int v = view_index.at(an.view_id);
-      rim.camera = view_camera[v];
-      rim.world_from_cam = poses[v].world_from_cam;
-      rim.sigma_px = options.sigma_px;
-      rims.push_back(rim);
-    }
+  // ---- Objects, covariances.
+  const auto object_covariance_start = Clock::now();
+  for (size_t bi = 0; bi < recon.bunches.size(); ++bi) {
+    BunchGeometry& bunch = recon.bunches[bi];
+    bunch.cut_point_covariance = point_cov[point_of("bunch", bunch.instance_id, "cut_point")];
+    bunch.centre_covariance = point_cov[point_of("bunch", bunch.instance_id, "centre")];
     const RadiusEstimate radius =
-        EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), rims);
-    if (!radius.ok) {
-      recon.object_rejects.push_back(ObjectReject{category, instance, "no_radius",
-                                                  "no view with all four rim keypoints visible around an inlier centre"});
-      continue;
-    }
-    bunch.radius_m = radius.radius_m;
+        EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), bunch_rims[bi]);
     bunch.radius_variance_m2 = radius.variance_m2;
-    bunch.radius_num_views = radius.num_views;
     if (!bunch.cut_point_covariance || !bunch.centre_covariance) bunch.flags.push_back("covariance_unavailable");
-    recon.bunches.push_back(bunch);
   }
-  for (const auto& [object, slots] : object_points) {
-    const auto& [category, instance] = object;
-    if (category != "leaf") continue;
-    std::array<Eigen::Vector3d, 5> pts;
-    std::string missing;
-    const auto& names = GroupKeypoints(category);
-    for (size_t i = 0; i < names.size(); ++i) {
-      if (slots[i] < 0) {
-        missing = missing_reason(TrackKey{category, instance, names[i]});
-        break;
-      }
-      pts[i] = point_world[slots[i]];
+  for (size_t li = 0; li < recon.leaves.size(); ++li) {
+    LeafDisk& leaf = recon.leaves[li];
+    const auto g = group_of_object.find(leaf_inputs[li].object);
+    if (g != group_of_object.end() && group_cov[g->second]) {
+      leaf.covariance = FitLeafDisk(leaf_inputs[li].points, group_cov[g->second], leaf_inputs[li].viewer).covariance;
     }
-    if (!missing.empty()) {
-      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_keypoint", missing});
-      continue;
-    }
-    Eigen::Vector3d viewer = Eigen::Vector3d::Zero();
-    const int centre_track = track_of_point[slots[0]];
-    for (int k : results[centre_track].inliers) viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
-    viewer /= static_cast<double>(results[centre_track].inliers.size());
-    const auto g = group_of_object.find(object);
-    LeafDisk leaf = FitLeafDisk(pts, g == group_of_object.end() ? std::nullopt : group_cov[g->second], viewer);
-    leaf.instance_id = instance;
     if (!leaf.covariance) leaf.flags.push_back("covariance_unavailable");
-    for (const BunchGeometry& bunch : recon.bunches) {
-      LeafOcclusion occlusion{bunch.instance_id, {}};
-      for (int v : bunch_views[bunch.instance_id]) {
-        if (LeafOccludesFrom(poses[v].world_from_cam.translation, bunch.centre, bunch.radius_m, leaf.centre,
-                             leaf.radius_m)) {
-          occlusion.view_ids.push_back(session.views[v].id);
-        }
-      }
-      if (!occlusion.view_ids.empty()) leaf.may_occlude.push_back(occlusion);
-    }
-    recon.leaves.push_back(std::move(leaf));
   }
+  for (const Component& comp : components) {
+    for (size_t i = 0; i < comp.pair_ids.size(); ++i) {
+      const std::optional<Eigen::MatrixXd>& joint = comp.group_covariances[comp.group_ids.size() + i];
+      if (!joint) continue;
+      const PairGroup& pair = pairs[comp.pair_ids[i]];
+      LeafOcclusion& occlusion = recon.leaves[pair.leaf].may_occlude[pair.occlusion];
+      // The leaf disk's centre is its centre keypoint: rows 0-2 of the group.
+      if (pair.cut_slot >= 0) occlusion.cross_covariance_cut_point = joint->block<3, 3>(0, 3 * pair.cut_slot);
+      if (pair.centre_slot >= 0) occlusion.cross_covariance_centre = joint->block<3, 3>(0, 3 * pair.centre_slot);
+    }
+  }
+  summary.objects_time_s += Seconds(object_covariance_start);
   summary.num_bunches = static_cast<int>(recon.bunches.size());
   summary.num_leaves = static_cast<int>(recon.leaves.size());
   summary.num_rejected_objects = static_cast<int>(recon.object_rejects.size());
-  summary.objects_time_s = Seconds(objects_start);
   summary.total_time_s = Seconds(start);
   if (summary_out) *summary_out = summary;
   return recon;

@@ -7,6 +7,7 @@
 
 #include "core/rng.h"
 #include "reconstruction/camera_model.h"
+#include "reconstruction/depth_merge.h"
 #include "reconstruction/objects.h"
 
 namespace seereach {
@@ -121,6 +122,90 @@ TEST(Occlusion, FollowsTheCriterionOfTheDesign) {
   // Lateral: L = 0.5, d = 1, r_B = r_L = 0.05: occluded iff (dL - 0.05)/0.5 < 0.05, dL < 0.075.
   EXPECT_TRUE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0.074, 0, 0.5), 0.05));
   EXPECT_FALSE(LeafOccludesFrom(camera, bunch, 0.05, Eigen::Vector3d(0.076, 0, 0.5), 0.05));
+}
+
+// Depth fusion moves the fused centres linearly; the cross-covariances
+// must follow: Cov(f_L, f_B) = J_L Cov(x_L, x_B) J_B^T with J the
+// derivative of each fused centre with respect to its keypoint estimate,
+// here by finite differences of MergeDepthEstimates itself.
+TEST(DepthMerge, CrossCovariancesFollowTheFusedCentres) {
+  Reconstruction recon;
+  BunchGeometry bunch;
+  bunch.instance_id = 1;
+  bunch.cut_point = Eigen::Vector3d(0, 0, 1.1);
+  bunch.cut_point_covariance = Eigen::Vector3d(4e-6, 5e-6, 9e-6).asDiagonal();
+  bunch.centre = Eigen::Vector3d(0, 0, 1.0);
+  Eigen::Matrix3d bunch_cov;
+  bunch_cov << 6e-6, 1e-6, 0, 1e-6, 8e-6, 2e-6, 0, 2e-6, 1.2e-5;
+  bunch.centre_covariance = bunch_cov;
+  bunch.radius_m = 0.05;
+  bunch.radius_variance_m2 = 1e-5;
+  recon.bunches.push_back(bunch);
+  LeafDisk leaf;
+  leaf.instance_id = 7;
+  leaf.centre = Eigen::Vector3d(0.02, 0.1, 1.05);
+  leaf.normal = Eigen::Vector3d::UnitY();
+  leaf.radius_m = 0.06;
+  Matrix7d leaf_cov = Matrix7d::Zero();
+  leaf_cov.block<3, 3>(0, 0) << 5e-6, -1e-6, 0, -1e-6, 7e-6, 1e-6, 0, 1e-6, 9e-6;
+  leaf_cov.block<3, 3>(3, 3) = 1e-4 * Eigen::Matrix3d::Identity();
+  leaf_cov(6, 6) = 4e-6;
+  leaf.covariance = leaf_cov;
+  Eigen::Matrix3d cross_cut, cross_centre;
+  cross_cut << 2e-6, 1e-6, 0.5e-6, 0, 3e-6, 1e-6, 0.2e-6, 0, 4e-6;
+  cross_centre << 2.5e-6, 0.5e-6, 0, 0.3e-6, 3.5e-6, 1e-6, 0, 0.4e-6, 5e-6;
+  leaf.may_occlude.push_back(LeafOcclusion{1, {3}, cross_cut, cross_centre});
+  recon.leaves.push_back(leaf);
+
+  DepthFusionResult depth;
+  DepthLeaf dl;
+  dl.instance_id = 7;
+  dl.centre = Eigen::Vector3d(0.021, 0.099, 1.052);
+  dl.normal = Eigen::Vector3d(0.05, 1, 0).normalized();
+  dl.radius_m = 0.058;
+  dl.covariance = Matrix7d::Identity() * 1e-4;
+  dl.covariance.block<3, 3>(0, 0) << 8e-6, 2e-6, 0, 2e-6, 6e-6, 0, 0, 0, 1.5e-5;
+  depth.leaves.push_back(dl);
+  DepthBunch db;
+  db.instance_id = 1;
+  db.centre = Eigen::Vector3d(0.003, -0.002, 1.004);
+  db.centre_covariance << 2e-5, 0, 3e-6, 0, 2.5e-5, 0, 3e-6, 0, 3e-5;
+  db.radius_m = 0.045;
+  db.radius_variance_m2 = 5e-5;
+  depth.bunches.push_back(db);
+
+  Reconstruction fused = recon;
+  const DepthMergeSummary summary = MergeDepthEstimates(depth, &fused);
+  ASSERT_EQ(summary.leaves_fused, 1);
+  ASSERT_EQ(summary.bunches_fused, 1);
+  // Jacobians of the fused centres w.r.t. the keypoint centres.
+  Eigen::Matrix3d j_leaf, j_bunch;
+  const double h = 1e-4;
+  for (int k = 0; k < 3; ++k) {
+    for (const double sign : {1.0, -1.0}) {
+      Reconstruction moved = recon;
+      moved.leaves[0].centre(k) += sign * h;
+      moved.bunches[0].centre(k) += sign * h;
+      MergeDepthEstimates(depth, &moved);
+      const Eigen::Vector3d dl_k = sign * (moved.leaves[0].centre - fused.leaves[0].centre) / (2 * h);
+      const Eigen::Vector3d db_k = sign * (moved.bunches[0].centre - fused.bunches[0].centre) / (2 * h);
+      if (sign > 0) {
+        j_leaf.col(k) = dl_k;
+        j_bunch.col(k) = db_k;
+      } else {
+        j_leaf.col(k) += dl_k;
+        j_bunch.col(k) += db_k;
+      }
+    }
+  }
+  const LeafOcclusion& o = fused.leaves[0].may_occlude[0];
+  ASSERT_TRUE(o.cross_covariance_cut_point && o.cross_covariance_centre);
+  const Eigen::Matrix3d expected_cut = j_leaf * cross_cut;  // the cut point is not fused
+  const Eigen::Matrix3d expected_centre = j_leaf * cross_centre * j_bunch.transpose();
+  EXPECT_LT((*o.cross_covariance_cut_point - expected_cut).norm(), 1e-6 * expected_cut.norm());
+  EXPECT_LT((*o.cross_covariance_centre - expected_centre).norm(), 1e-6 * expected_centre.norm());
+  // Fusion shrinks the gains below one: the blocks change.
+  EXPECT_GT((*o.cross_covariance_centre - cross_centre).norm(), 0.1 * cross_centre.norm());
 }
 
 }  // namespace

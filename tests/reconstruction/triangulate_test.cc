@@ -326,6 +326,81 @@ TEST(Triangulate, OutputDoesNotDependOnTheThreadCount) {
   }
 }
 
+// The leaf-centre / bunch-point cross-covariances of `may_occlude` (the
+// points share free poses) against ceres::Covariance on the whole problem,
+// on a noisy session so the robust loss and the residuals are not trivial;
+// then through the file format and back.
+TEST(Triangulate, LeafBunchCrossCovariancesMatchCeresCovariance) {
+  SyntheticSessionOptions so;
+  so.num_views = 8;
+  so.num_bunches = 3;
+  so.leaves_per_bunch = 2;
+  const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.0, 21);
+  TriangulateOptions schur_options = QuietOptions();
+  TriangulateOptions ceres_options = QuietOptions();
+  ceres_options.covariance.algorithm = CovarianceAlgorithm::kCeres;
+  ceres_options.covariance.max_dense_parameters = 100000;
+  const Reconstruction schur = ReconstructSession(ns.session, schur_options, nullptr);
+  const Reconstruction ceres = ReconstructSession(ns.session, ceres_options, nullptr);
+  ASSERT_EQ(schur.leaves.size(), ceres.leaves.size());
+  int num_pairs = 0;
+  for (size_t l = 0; l < schur.leaves.size(); ++l) {
+    const LeafDisk& a = schur.leaves[l];
+    const LeafDisk& b = ceres.leaves[l];
+    ASSERT_EQ(a.may_occlude.size(), b.may_occlude.size());
+    ASSERT_TRUE(a.covariance.has_value());
+    for (size_t o = 0; o < a.may_occlude.size(); ++o) {
+      const LeafOcclusion& x = a.may_occlude[o];
+      const LeafOcclusion& y = b.may_occlude[o];
+      SCOPED_TRACE("leaf " + std::to_string(a.instance_id) + " bunch " + std::to_string(x.bunch_instance_id));
+      // One component (every view is free and sees every object): both blocks present.
+      ASSERT_TRUE(x.cross_covariance_cut_point && x.cross_covariance_centre);
+      ASSERT_TRUE(y.cross_covariance_cut_point && y.cross_covariance_centre);
+      for (const auto& [s, c] : {std::pair{*x.cross_covariance_cut_point, *y.cross_covariance_cut_point},
+                                 std::pair{*x.cross_covariance_centre, *y.cross_covariance_centre}}) {
+        EXPECT_GT(c.norm(), 0);
+        EXPECT_LT((s - c).norm(), 1e-6 * c.norm()) << s << "\nvs\n" << c;
+      }
+      // The joint 6x6 of (leaf centre, cut point) is a covariance: positive definite.
+      const BunchGeometry* bunch = schur.FindBunch(x.bunch_instance_id);
+      ASSERT_NE(bunch, nullptr);
+      Eigen::Matrix<double, 6, 6> joint;
+      joint << a.covariance->block<3, 3>(0, 0), *x.cross_covariance_cut_point,
+          x.cross_covariance_cut_point->transpose(), *bunch->cut_point_covariance;
+      const double min_eigenvalue = Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>>(joint).eigenvalues().minCoeff();
+      EXPECT_GT(min_eigenvalue, 0);
+      ++num_pairs;
+    }
+  }
+  EXPECT_GE(num_pairs, 2);
+  const Json json = ReconstructionToJson(schur);
+  EXPECT_TRUE(ValidateJsonSchema(json, "reconstruction.schema.json", "reconstruction.json").empty());
+  const Reconstruction back = ReconstructionFromJson(json, RejectsToJson(schur), "reconstruction.json");
+  EXPECT_EQ(DumpJson(ReconstructionToJson(back)), DumpJson(json));
+  for (size_t l = 0; l < back.leaves.size(); ++l) {
+    for (size_t o = 0; o < back.leaves[l].may_occlude.size(); ++o) {
+      EXPECT_EQ(*back.leaves[l].may_occlude[o].cross_covariance_centre,
+                *schur.leaves[l].may_occlude[o].cross_covariance_centre);
+    }
+  }
+
+  // Fixed poses: every point is its own problem, nothing is correlated.
+  TriangulateOptions fixed = QuietOptions();
+  fixed.bundle_adjustment.refine_poses = false;
+  const Reconstruction independent = ReconstructSession(ns.session, fixed, nullptr);
+  int num_occlusions = 0;
+  for (const LeafDisk& leaf : independent.leaves) {
+    for (const LeafOcclusion& o : leaf.may_occlude) {
+      EXPECT_FALSE(o.cross_covariance_cut_point.has_value());
+      EXPECT_FALSE(o.cross_covariance_centre.has_value());
+      ++num_occlusions;
+    }
+  }
+  EXPECT_GE(num_occlusions, 2);
+  const Json independent_json = ReconstructionToJson(independent);
+  EXPECT_EQ(DumpJson(independent_json).find("cross_covariance"), std::string::npos);
+}
+
 TEST(Triangulate, FixedPosesWhenTheSessionHasNoPoseCovariance) {
   SyntheticSessionOptions so;
   so.num_views = 6;

@@ -98,6 +98,20 @@ struct ViewOutput {
   int helps = 0, hurts = 0, none = 0, pairs = 0, disagreements = 0;
 };
 
+// What the robot records: the pose with noise; the covariance written with
+// it says how much.
+Pose MeasuredPose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& centre, const SensorNoiseOptions& noise,
+                  Rng* rng) {
+  const double sr = noise.pose_sigma_rotation_deg * kDegToRad;
+  const double st = noise.pose_sigma_translation_mm * 1e-3;
+  const Eigen::Vector3d dtheta(rng->Normal(0, sr), rng->Normal(0, sr), rng->Normal(0, sr));
+  const Eigen::Vector3d dt(rng->Normal(0, st), rng->Normal(0, st), rng->Normal(0, st));
+  Pose measured;
+  measured.rotation = Eigen::Quaterniond(ExpSO3(dtheta) * rotation).normalized();
+  measured.translation = centre + dt;
+  return measured;
+}
+
 // A keypoint's 3D point and the instances it belongs to (ignored when
 // testing whether it is hidden).
 struct KeypointSource {
@@ -162,16 +176,48 @@ class CaptureWriter {
         }
         v.true_world_from_cam.rotation = Eigen::Quaterniond(rotation).normalized();
         v.true_world_from_cam.translation = centre;
-        // What the robot records: the pose with noise; its covariance says how much.
-        const double sr = o_.noise.pose_sigma_rotation_deg * kDegToRad;
-        const double st = o_.noise.pose_sigma_translation_mm * 1e-3;
-        const Eigen::Vector3d dtheta(rng.Normal(0, sr), rng.Normal(0, sr), rng.Normal(0, sr));
-        const Eigen::Vector3d dt(rng.Normal(0, st), rng.Normal(0, st), rng.Normal(0, st));
-        v.measured_world_from_cam.rotation = Eigen::Quaterniond(ExpSO3(dtheta) * rotation).normalized();
-        v.measured_world_from_cam.translation = centre + dt;
+        v.measured_world_from_cam = MeasuredPose(rotation, centre, o_.noise, &rng);
         views.push_back(v);
       }
     }
+    return views;
+  }
+
+  // Views given from outside: rendered at their pose, measured with the
+  // same pose noise as planned views (from the view's planning stream).
+  std::vector<PlannedView> GivenPlannedViews(const GivenViews& given) const {
+    std::map<int64_t, int> bunch_by_instance;
+    for (const Bunch& b : scene_.bunches) bunch_by_instance[b.instance_id] = b.id;
+    std::vector<Issue> issues;
+    std::map<int64_t, size_t> seen;
+    std::vector<PlannedView> views;
+    for (size_t i = 0; i < given.views.size(); ++i) {
+      const GivenView& g = given.views[i];
+      const std::string at = given.views_pointer + "/" + std::to_string(i);
+      const std::string item = "view " + std::to_string(g.view_id);
+      const auto bunch = bunch_by_instance.find(g.bunch_instance_id);
+      if (bunch == bunch_by_instance.end()) {
+        issues.push_back(Issue{given.file, item, at + "/bunch_instance_id",
+                               "no bunch with instance id " + std::to_string(g.bunch_instance_id) +
+                                   " in the scene (its bunches are " + std::to_string(kBunchInstanceBase) + ".." +
+                                   std::to_string(kBunchInstanceBase + static_cast<int>(scene_.bunches.size()) - 1) + ")"});
+        continue;
+      }
+      if (g.view_id < 1 || !seen.emplace(g.view_id, i).second) {
+        issues.push_back(Issue{given.file, item, at, "view ids must be positive and unique"});
+        continue;
+      }
+      PlannedView v;
+      v.view_id = g.view_id;
+      v.target_bunch = bunch->second;
+      v.true_world_from_cam.rotation = g.world_from_cam.rotation.normalized();
+      v.true_world_from_cam.translation = g.world_from_cam.translation;
+      Rng rng(o_.seed, kPlanStream + static_cast<uint64_t>(v.view_id));
+      v.measured_world_from_cam =
+          MeasuredPose(v.true_world_from_cam.rotation.toRotationMatrix(), v.true_world_from_cam.translation, o_.noise, &rng);
+      views.push_back(v);
+    }
+    if (!issues.empty()) throw InputError(std::move(issues));
     return views;
   }
 
@@ -497,8 +543,51 @@ std::string CaptureSummary::ToText() const {
   return buf;
 }
 
-CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& scene_options,
-                               const CaptureOptions& options, const fs::path& out_dir, bool overwrite) {
+namespace {
+
+// FNV-1a over the scene's ground-truth geometry: the same scene gives the
+// same digest, a different cultivar file, seed or generator another.
+std::string SceneDigest(const VineyardScene& scene) {
+  uint64_t h = 1469598103934665603ull;
+  for (const char c : DumpJson(SceneGroundTruth(scene))) {
+    h ^= static_cast<unsigned char>(c);
+    h *= 1099511628211ull;
+  }
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+Json SceneOptionsJson(const SceneOptions& s) {
+  return Json{{"num_bunches", s.num_bunches},
+              {"seed", s.seed},
+              {"approach_yaw_sd_rad", s.approach_yaw_sd_rad},
+              {"approach_pitch_sd_rad", s.approach_pitch_sd_rad},
+              {"canopy", s.canopy},
+              {"ground", s.ground}};
+}
+
+Json CaptureOptionsJson(const CaptureOptions& o) {
+  return Json{{"target", TargetKindName(o.target)},
+              {"views_per_bunch", o.views_per_bunch},
+              {"standoff_min_m", o.standoff_min_m},
+              {"standoff_max_m", o.standoff_max_m},
+              {"closest_reach_m", o.closest_reach_m},
+              {"lateral_offset_max_m", o.lateral_offset_max_m},
+              {"height_offset_max_m", o.height_offset_max_m},
+              {"tilt_sd_deg", o.tilt_sd_deg},
+              {"roll_sd_deg", o.roll_sd_deg},
+              {"width", o.width},
+              {"height", o.height},
+              {"horizontal_fov_deg", o.horizontal_fov_deg},
+              {"distortion", o.distortion},
+              {"identity", o.identity},
+              {"write_depth", o.write_depth},
+              {"write_masks", o.write_masks}};
+}
+
+CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_options, const CaptureOptions& options,
+                        const GivenViews* given, const fs::path& out_dir, bool overwrite) {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("sim: " + error);
   const auto t0 = std::chrono::steady_clock::now();
@@ -506,6 +595,14 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
   AtomicDirectory out(out_dir, overwrite);
 
   const VineyardScene scene = GenerateVineyardRow(cultivar, scene_options);
+  const std::string scene_digest = SceneDigest(scene);
+  if (given && given->scene_digest != scene_digest) {
+    throw InputError(Issue{given->file, "", "/session_provenance/scene_digest",
+                           "is " + given->scene_digest + ", but cultivar '" + cultivar.name +
+                               "' with the recorded options gives scene " + scene_digest +
+                               ": the cultivar file or the simulator changed since the plan's session was made"});
+  }
+  const Camera camera = MakeCamera(options);
   RendererOptions renderer_options;
   renderer_options.num_build_threads = options.num_threads;
   const Renderer renderer(scene.render, renderer_options);
@@ -513,9 +610,8 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
   summary.num_bunches = static_cast<int>(scene.bunches.size());
   summary.num_leaves = static_cast<int>(scene.leaves.size());
 
-  const Camera camera = MakeCamera(options);
   CaptureWriter writer(scene, renderer, camera, options);
-  const std::vector<PlannedView> planned = writer.PlanViews();
+  const std::vector<PlannedView> planned = given ? writer.GivenPlannedViews(*given) : writer.PlanViews();
   summary.num_views = static_cast<int>(planned.size());
 
   // Render, annotate and write each view in parallel; results land in
@@ -546,7 +642,7 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
 
   const auto t2 = std::chrono::steady_clock::now();
   Session session;
-  session.session_id = "sim-" + cultivar.name + "-" + std::to_string(options.seed);
+  session.session_id = given ? given->session_id : "sim-" + cultivar.name + "-" + std::to_string(options.seed);
   session.instruction = "harvest the target bunch: cut its peduncle at the cut point without touching leaves or berries";
   session.cameras.push_back(camera);
   Annotations annotations;
@@ -600,7 +696,11 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
                             {"seed", options.seed},
                             {"cultivar", cultivar.name},
                             {"noise", options.noise.ToJson()},
-                            {"notes", "poses and keypoints carry simulated sensor noise; ground_truth.json holds the truth"}};
+                            {"notes", "poses and keypoints carry simulated sensor noise; ground_truth.json holds the truth"},
+                            {"scene", SceneOptionsJson(scene_options)},
+                            {"capture", CaptureOptionsJson(options)},
+                            {"scene_digest", scene_digest}};
+  if (given) session.provenance["plan"] = given->plan_provenance;
 
   Json gt = SceneGroundTruth(scene);
   gt["format"] = "seereach.ground_truth";
@@ -628,6 +728,102 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
   summary.seconds_write = Seconds(t2);
   summary.seconds_total = Seconds(t0);
   return summary;
+}
+
+// Typed reads of provenance keys; a missing or mistyped key names its field.
+class ProvenanceReader {
+ public:
+  ProvenanceReader(const Json& j, std::string file, std::string pointer)
+      : j_(j), file_(std::move(file)), pointer_(std::move(pointer)) {}
+
+  const Json& At(const char* key, bool (Json::*is)() const, const char* what) const {
+    if (!j_.is_object() || !j_.contains(key) || !(j_[key].*is)()) {
+      throw InputError(Issue{file_, "", pointer_ + "/" + key,
+                             std::string("missing or not ") + what +
+                                 ": the session was not written by a `seereach sim` that records its options"});
+    }
+    return j_[key];
+  }
+  double Number(const char* key) const { return At(key, &Json::is_number, "a number").get<double>(); }
+  int Int(const char* key) const { return At(key, &Json::is_number_integer, "an integer").get<int>(); }
+  uint64_t Seed(const char* key) const { return At(key, &Json::is_number_unsigned, "a non-negative integer").get<uint64_t>(); }
+  bool Bool(const char* key) const { return At(key, &Json::is_boolean, "true or false").get<bool>(); }
+  std::string String(const char* key) const { return At(key, &Json::is_string, "a string").get<std::string>(); }
+  ProvenanceReader Object(const char* key) const {
+    return ProvenanceReader(At(key, &Json::is_object, "an object"), file_, pointer_ + "/" + key);
+  }
+  void Fail(const char* key, const std::string& message) const {
+    throw InputError(Issue{file_, "", pointer_ + "/" + key, message});
+  }
+
+ private:
+  const Json& j_;
+  std::string file_;
+  std::string pointer_;
+};
+
+}  // namespace
+
+CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& scene_options,
+                               const CaptureOptions& options, const fs::path& out_dir, bool overwrite) {
+  return Simulate(cultivar, scene_options, options, nullptr, out_dir, overwrite);
+}
+
+CaptureSummary SimulateGivenViews(const Cultivar& cultivar, const SceneOptions& scene_options,
+                                  const CaptureOptions& options, const GivenViews& given, const fs::path& out_dir,
+                                  bool overwrite) {
+  return Simulate(cultivar, scene_options, options, &given, out_dir, overwrite);
+}
+
+SimProvenance OptionsFromProvenance(const Json& provenance, const std::string& file, const std::string& pointer) {
+  const ProvenanceReader p(provenance, file, pointer);
+  if (p.String("source") != "sim") p.Fail("source", "is not \"sim\": only simulated sessions can be regenerated");
+  SimProvenance out;
+  out.cultivar = p.String("cultivar");
+  out.scene_digest = p.String("scene_digest");
+  const ProvenanceReader s = p.Object("scene");
+  out.scene.num_bunches = s.Int("num_bunches");
+  out.scene.seed = s.Seed("seed");
+  out.scene.approach_yaw_sd_rad = s.Number("approach_yaw_sd_rad");
+  out.scene.approach_pitch_sd_rad = s.Number("approach_pitch_sd_rad");
+  out.scene.canopy = s.Bool("canopy");
+  out.scene.ground = s.Bool("ground");
+  const ProvenanceReader c = p.Object("capture");
+  CaptureOptions& o = out.capture;
+  o.seed = p.Seed("seed");
+  const std::string target = c.String("target");
+  if (target != "cut_zone" && target != "bunch") c.Fail("target", "must be cut_zone or bunch");
+  o.target = target == "bunch" ? TargetKind::kBunch : TargetKind::kCutZone;
+  o.views_per_bunch = c.Int("views_per_bunch");
+  o.standoff_min_m = c.Number("standoff_min_m");
+  o.standoff_max_m = c.Number("standoff_max_m");
+  o.closest_reach_m = c.Number("closest_reach_m");
+  o.lateral_offset_max_m = c.Number("lateral_offset_max_m");
+  o.height_offset_max_m = c.Number("height_offset_max_m");
+  o.tilt_sd_deg = c.Number("tilt_sd_deg");
+  o.roll_sd_deg = c.Number("roll_sd_deg");
+  o.width = c.Int("width");
+  o.height = c.Int("height");
+  o.horizontal_fov_deg = c.Number("horizontal_fov_deg");
+  o.distortion = c.Bool("distortion");
+  o.identity = c.Bool("identity");
+  o.write_depth = c.Bool("write_depth");
+  o.write_masks = c.Bool("write_masks");
+  const ProvenanceReader n = p.Object("noise");
+  SensorNoiseOptions& noise = o.noise;
+  noise.pose_sigma_translation_mm = n.Number("pose_sigma_translation_mm");
+  noise.pose_sigma_rotation_deg = n.Number("pose_sigma_rotation_deg");
+  noise.keypoint_sigma_px = n.Number("keypoint_sigma_px");
+  noise.missed_detection_rate = n.Number("missed_detection_rate");
+  noise.outlier_rate = n.Number("outlier_rate");
+  noise.outlier_min_px = n.Number("outlier_min_px");
+  noise.outlier_max_px = n.Number("outlier_max_px");
+  noise.depth_sigma_mm_at_1m = n.Number("depth_sigma_mm_at_1m");
+  noise.depth_hole_rate = n.Number("depth_hole_rate");
+  std::string error;
+  if (!o.IsValid(&error)) p.Fail("capture", "records invalid capture options: " + error);
+  if (!out.scene.IsValid(&error)) p.Fail("scene", "records invalid scene options: " + error);
+  return out;
 }
 
 }  // namespace seereach::sim

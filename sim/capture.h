@@ -17,9 +17,12 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "core/json.h"
+#include "core/session.h"
 #include "sim/cultivar.h"
 #include "sim/scene.h"
 
@@ -104,9 +107,54 @@ struct CaptureSummary {
 };
 
 // Simulates and writes SESSION (which must not exist unless `overwrite`).
-// The session directory appears atomically.
+// The session directory appears atomically. Its provenance records every
+// scene and capture option (see OptionsFromProvenance) and a digest of the
+// scene, so the same scene can be regenerated from a session's provenance.
 CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& scene_options,
                                const CaptureOptions& options, const std::filesystem::path& out_dir,
                                bool overwrite = false);
+
+// A view given from outside instead of planned by the simulator (a sample
+// plan, docs/sampling.md): rendered exactly at `world_from_cam` (the true
+// pose; the session's pose carries the sensor noise of the options).
+struct GivenView {
+  int64_t view_id = 0;
+  int64_t bunch_instance_id = 0;  // the bunch the view is for (annotation instance id)
+  Pose world_from_cam;
+};
+
+struct GivenViews {
+  std::string session_id;  // of the session written
+  std::vector<GivenView> views;
+  Json plan_provenance = Json::object();  // recorded as provenance.plan
+  // The scene the views were planned in (provenance "scene_digest"): the
+  // regenerated scene must be the same, else the poses mean nothing.
+  std::string scene_digest;
+  // Where the views come from, for messages: the file and the JSON pointer
+  // of its views array (view i is at views_pointer/i).
+  std::string file;
+  std::string views_pointer;
+};
+
+// Simulates the scene of (cultivar, scene_options, options.seed) and renders
+// exactly `given.views`, in their order. Throws InputError naming
+// given.file and the field when a view's bunch is not in the scene, view
+// ids repeat, or the scene digest differs.
+CaptureSummary SimulateGivenViews(const Cultivar& cultivar, const SceneOptions& scene_options,
+                                  const CaptureOptions& options, const GivenViews& given,
+                                  const std::filesystem::path& out_dir, bool overwrite = false);
+
+// The options a session's provenance records (keys "cultivar", "seed",
+// "noise", "scene", "capture", "scene_digest"), as written by
+// SimulateCapture. num_threads and show_progress keep their defaults.
+// Throws InputError naming `file` and `pointer` + the key when the
+// provenance is not a simulator's or lacks an option.
+struct SimProvenance {
+  std::string cultivar;
+  SceneOptions scene;
+  CaptureOptions capture;
+  std::string scene_digest;
+};
+SimProvenance OptionsFromProvenance(const Json& provenance, const std::string& file, const std::string& pointer);
 
 }  // namespace seereach::sim

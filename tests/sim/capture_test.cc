@@ -212,6 +212,151 @@ TEST(Capture, NoIdentityDropsInstanceIds) {
   for (const auto& v : s.views) EXPECT_FALSE(v.depth.has_value());
 }
 
+// The provenance records every scene and capture option, so a session's
+// scene can be regenerated from it.
+TEST(Capture, ProvenanceRecordsEveryOption) {
+  TempDir tmp("seereach-capture");
+  CaptureOptions o = SmallOptions(61);
+  o.target = TargetKind::kBunch;
+  o.standoff_min_m = 0.35;
+  o.standoff_max_m = 0.9;
+  o.closest_reach_m = 0.25;
+  o.lateral_offset_max_m = 0.1;
+  o.tilt_sd_deg = 1.5;
+  o.distortion = false;
+  o.write_masks = false;
+  o.noise.keypoint_sigma_px = 0.5;
+  SceneOptions scene = SmallScene(62, 2);
+  scene.canopy = false;
+  scene.approach_yaw_sd_rad = 0.05;
+  SimulateCapture(LoadCultivar("small_leaf_sparse"), scene, o, tmp.path() / "s");
+  const Session s = LoadSession(tmp.path() / "s");
+  const SimProvenance p = OptionsFromProvenance(s.provenance, "session.json", "/provenance");
+  EXPECT_EQ(p.cultivar, "small_leaf_sparse");
+  EXPECT_EQ(p.scene.num_bunches, 2);
+  EXPECT_EQ(p.scene.seed, 62u);
+  EXPECT_FALSE(p.scene.canopy);
+  EXPECT_TRUE(p.scene.ground);
+  EXPECT_EQ(p.scene.approach_yaw_sd_rad, 0.05);
+  EXPECT_EQ(p.scene.approach_pitch_sd_rad, scene.approach_pitch_sd_rad);
+  EXPECT_EQ(p.capture.seed, 61u);
+  EXPECT_EQ(p.capture.target, TargetKind::kBunch);
+  EXPECT_EQ(p.capture.views_per_bunch, 3);
+  EXPECT_EQ(p.capture.standoff_min_m, 0.35);
+  EXPECT_EQ(p.capture.standoff_max_m, 0.9);
+  EXPECT_EQ(p.capture.closest_reach_m, 0.25);
+  EXPECT_EQ(p.capture.lateral_offset_max_m, 0.1);
+  EXPECT_EQ(p.capture.height_offset_max_m, o.height_offset_max_m);
+  EXPECT_EQ(p.capture.tilt_sd_deg, 1.5);
+  EXPECT_EQ(p.capture.roll_sd_deg, o.roll_sd_deg);
+  EXPECT_EQ(p.capture.width, 160);
+  EXPECT_EQ(p.capture.height, 120);
+  EXPECT_EQ(p.capture.horizontal_fov_deg, o.horizontal_fov_deg);
+  EXPECT_FALSE(p.capture.distortion);
+  EXPECT_TRUE(p.capture.identity);
+  EXPECT_TRUE(p.capture.write_depth);
+  EXPECT_FALSE(p.capture.write_masks);
+  EXPECT_EQ(DumpJson(p.capture.noise.ToJson()), DumpJson(o.noise.ToJson()));
+  EXPECT_EQ(p.scene_digest.size(), 16u);
+
+  Json not_sim = s.provenance;
+  not_sim["source"] = "capture";
+  try {
+    OptionsFromProvenance(not_sim, "plan.json", "/session_provenance");
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.issues()[0].field, "/session_provenance/source");
+  }
+  Json lacking = s.provenance;
+  lacking["capture"].erase("closest_reach_m");
+  try {
+    OptionsFromProvenance(lacking, "plan.json", "/session_provenance");
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.issues()[0].field, "/session_provenance/capture/closest_reach_m");
+  }
+}
+
+// Given views render exactly at their poses in the same scene: the ground
+// truth's true pose is the given one, its d is the distance to the true
+// target, and the scene (bunches, leaves) is the original's.
+TEST(Capture, GivenViewsRenderAtTheirPosesInTheSameScene) {
+  TempDir tmp("seereach-capture");
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  SimulateCapture(cultivar, SmallScene(71), SmallOptions(71), tmp.path() / "a");
+  const Session a = LoadSession(tmp.path() / "a");
+  const Json gt_a = ReadJsonFile(tmp.path() / "a" / kGroundTruthFileName);
+  const SimProvenance p = OptionsFromProvenance(a.provenance, "session.json", "/provenance");
+
+  GivenViews given;
+  given.session_id = "given";
+  given.scene_digest = p.scene_digest;
+  given.file = "plan.json";
+  given.views_pointer = "/samples";
+  given.plan_provenance = Json{{"plan_id", "given"}};
+  const double distances[3] = {0.25, 0.5, 0.9};
+  for (int i = 0; i < 3; ++i) {
+    const Json& b = gt_a["bunches"][static_cast<size_t>(i)];
+    const Eigen::Vector3d target = Vec(b["cut_point_m"]);
+    const Eigen::Vector3d u = Vec(b["approach_dir"]).normalized();
+    GivenView v;
+    v.view_id = i + 1;
+    v.bunch_instance_id = b["instance_id"].get<int64_t>();
+    v.world_from_cam.translation = target - distances[i] * u;
+    const Eigen::Vector3d z = u;
+    const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+    Eigen::Matrix3d r;
+    r << x, z.cross(x), z;
+    v.world_from_cam.rotation = Eigen::Quaterniond(r);
+    given.views.push_back(v);
+  }
+  CaptureOptions o = p.capture;
+  o.show_progress = false;
+  const CaptureSummary summary = SimulateGivenViews(cultivar, p.scene, o, given, tmp.path() / "b");
+  EXPECT_EQ(summary.num_views, 3);
+  const ValidationReport report = ValidateSession(tmp.path() / "b");
+  for (const Issue& i : report.errors) ADD_FAILURE() << i.ToString();
+  const Session b = LoadSession(tmp.path() / "b");
+  EXPECT_EQ(b.session_id, "given");
+  EXPECT_EQ(b.provenance["plan"]["plan_id"], "given");
+  EXPECT_EQ(b.provenance["scene_digest"], a.provenance["scene_digest"]);
+  const Json gt_b = ReadJsonFile(tmp.path() / "b" / kGroundTruthFileName);
+  EXPECT_EQ(gt_b["bunches"], gt_a["bunches"]);
+  EXPECT_EQ(gt_b["leaves"], gt_a["leaves"]);
+  ASSERT_EQ(gt_b["views"].size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    const Json& v = gt_b["views"][static_cast<size_t>(i)];
+    EXPECT_EQ(v["view_id"].get<int64_t>(), i + 1);
+    EXPECT_EQ(v["target_bunch_id"].get<int>(), i);
+    const Pose truth = PoseFrom(v["true_world_from_cam"]);
+    EXPECT_LT((truth.translation - given.views[i].world_from_cam.translation).norm(), 1e-15);
+    EXPECT_LT(truth.rotation.angularDistance(given.views[i].world_from_cam.rotation), 1e-12);
+    bool found = false;
+    for (const Json& vb : v["bunches"]) {
+      if (vb["bunch_id"].get<int>() != i) continue;
+      found = true;
+      EXPECT_NEAR(vb["d_m"].get<double>(), distances[i], 1e-12);
+    }
+    EXPECT_TRUE(found) << "view " << i + 1 << " lost its bunch";
+    // The session's pose carries the recorded pose noise (2 mm per axis).
+    EXPECT_GT((b.views[static_cast<size_t>(i)].world_from_cam.translation - truth.translation).norm(), 0.0);
+  }
+
+  GivenViews unknown = given;
+  unknown.views[1].bunch_instance_id = 999;
+  try {
+    SimulateGivenViews(cultivar, p.scene, o, unknown, tmp.path() / "c");
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.issues()[0].file, "plan.json");
+    EXPECT_EQ(e.issues()[0].field, "/samples/1/bunch_instance_id");
+  }
+  GivenViews other_scene = given;
+  other_scene.scene_digest = "0123456789abcdef";
+  EXPECT_THROW(SimulateGivenViews(cultivar, p.scene, o, other_scene, tmp.path() / "c"), InputError);
+  EXPECT_FALSE(fs::exists(tmp.path() / "c"));
+}
+
 TEST(Capture, BadOptionsThrowAndWriteNothing) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");

@@ -1,0 +1,794 @@
+#include "labeling/belief.h"
+
+#include <openssl/evp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <set>
+
+#include <Eigen/Eigenvalues>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "core/progress.h"
+#include "core/rng.h"
+#include "reconstruction/camera_model.h"
+
+namespace seereach {
+namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+using Matrix4d = Eigen::Matrix4d;
+using Vector4d = Eigen::Vector4d;
+
+// A factor A with A Aᵀ = M for a symmetric positive semidefinite M
+// (eigenvalues below zero, from rounding or an inconsistent
+// cross-covariance, are clipped). Returns how much negative mass was
+// clipped, relative to the largest eigenvalue.
+template <int N>
+double PsdFactor(const Eigen::Matrix<double, N, N>& m, Eigen::Matrix<double, N, N>* factor) {
+  const Eigen::Matrix<double, N, N> sym = 0.5 * (m + m.transpose());
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, N, N>> eig(sym);
+  Eigen::Matrix<double, N, 1> values = eig.eigenvalues();
+  const double largest = std::max(values.maxCoeff(), 0.0);
+  const double smallest = values.minCoeff();
+  values = values.cwiseMax(0.0).cwiseSqrt();
+  *factor = eig.eigenvectors() * values.asDiagonal();
+  return largest > 0 && smallest < 0 ? -smallest / largest : 0.0;
+}
+
+// Moore–Penrose pseudo-inverse of a symmetric 3x3 (a zero covariance, or a
+// rank-deficient one, has no inverse; the conditional mean then only uses
+// the directions B actually varies in).
+Eigen::Matrix3d PseudoInverse(const Eigen::Matrix3d& m) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (m + m.transpose()));
+  const Eigen::Vector3d values = eig.eigenvalues();
+  const double largest = std::max(std::abs(values.maxCoeff()), std::abs(values.minCoeff()));
+  Eigen::Vector3d inverse = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 3; ++i) {
+    if (values(i) > 1e-12 * largest) inverse(i) = 1.0 / values(i);
+  }
+  return eig.eigenvectors() * inverse.asDiagonal() * eig.eigenvectors().transpose();
+}
+
+double LargestEigenvalue(const Eigen::Matrix3d& m) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(0.5 * (m + m.transpose()), Eigen::EigenvaluesOnly);
+  return std::max(eig.eigenvalues().maxCoeff(), 0.0);
+}
+
+// R type 7 quantiles (linear interpolation between order statistics) at
+// p = 0.05, 0.5, 0.95, by selection rather than a full sort (sorting was
+// most of the stage's time). `values` is reordered. After selecting the
+// median's order statistic m, [0, m) holds the smaller and (m, n) the
+// larger ones, so the outer quantiles select within those parts only.
+void Quantiles(std::vector<double>* values, double* q05, double* q50, double* q95) {
+  std::vector<double>& v = *values;
+  const size_t n = v.size();
+  auto rank = [&](double p) { return (static_cast<double>(n) - 1.0) * p; };
+  auto lerp = [](double h, size_t lo, double a, double b) { return a + (h - static_cast<double>(lo)) * (b - a); };
+  auto min_of = [&](size_t first, size_t last) { return *std::min_element(v.begin() + first, v.begin() + last); };
+
+  const double h50 = rank(0.5);
+  const size_t m = static_cast<size_t>(std::floor(h50));
+  std::nth_element(v.begin(), v.begin() + m, v.end());
+  const double a50 = v[m];
+  const double b50 = m + 1 < n ? min_of(m + 1, n) : a50;
+  *q50 = lerp(h50, m, a50, b50);
+
+  const double h95 = rank(0.95);
+  const size_t hi = static_cast<size_t>(std::floor(h95));
+  if (hi == m) {
+    *q95 = lerp(h95, hi, a50, b50);
+  } else {
+    std::nth_element(v.begin() + m + 1, v.begin() + hi, v.end());
+    *q95 = lerp(h95, hi, v[hi], hi + 1 < n ? min_of(hi + 1, n) : v[hi]);
+  }
+
+  const double h05 = rank(0.05);
+  const size_t lo = static_cast<size_t>(std::floor(h05));
+  if (lo == m) {
+    *q05 = lerp(h05, lo, a50, b50);
+  } else {
+    std::nth_element(v.begin(), v.begin() + lo, v.begin() + m);
+    *q05 = lerp(h05, lo, v[lo], lo + 1 < m ? min_of(lo + 1, m) : a50);
+  }
+}
+
+// Summary of `values` (reordered in place). Requires at least one value.
+SampleSummary Summarise(std::vector<double>* values) {
+  SampleSummary s;
+  const size_t n = values->size();
+  double sum = 0;
+  for (double v : *values) sum += v;
+  s.mean = sum / static_cast<double>(n);
+  double ss = 0;
+  for (double v : *values) ss += (v - s.mean) * (v - s.mean);
+  s.sd = n > 1 ? std::sqrt(ss / static_cast<double>(n - 1)) : 0.0;
+  Quantiles(values, &s.q05, &s.q50, &s.q95);
+  return s;
+}
+
+// One candidate leaf, ready to sample: P | B = mean + gain (B - μ_B) +
+// factor.topRows<3>() z, r_L = max(0, radius + factor.row(3) z).
+struct LeafModel {
+  const LeafDisk* leaf = nullptr;
+  bool named = false;
+  bool cross = false;
+  bool has_covariance = false;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double radius_m = 0;
+  Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
+  Matrix4d factor = Matrix4d::Zero();
+};
+
+struct EntryTask {
+  const View* view = nullptr;
+  const Camera* camera = nullptr;
+  const BunchGeometry* bunch = nullptr;
+  Eigen::Vector3d camera_centre = Eigen::Vector3d::Zero();
+};
+
+// The (centre, radius) block of a leaf's 7x7 (centre, normal, radius) covariance.
+Matrix4d LeafCentreRadiusCovariance(const Matrix7d& c) {
+  const int idx[4] = {0, 1, 2, 6};
+  Matrix4d out;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) out(i, j) = c(idx[i], idx[j]);
+  return out;
+}
+
+const std::optional<Eigen::Matrix3d>& TargetCovariance(const BunchGeometry& bunch, BeliefTarget kind) {
+  return kind == BeliefTarget::kCutZone ? bunch.cut_point_covariance : bunch.centre_covariance;
+}
+
+const Eigen::Vector3d& TargetMean(const BunchGeometry& bunch, BeliefTarget kind) {
+  return kind == BeliefTarget::kCutZone ? bunch.cut_point : bunch.centre;
+}
+
+double TargetRadius(const BunchGeometry& bunch, const TargetSpec& target) {
+  if (target.fixed_radius_m) return *target.fixed_radius_m;
+  if (target.kind == BeliefTarget::kBunch) return bunch.radius_m;
+  for (const auto& [id, r] : target.per_bunch) {
+    if (id == bunch.instance_id) return r;
+  }
+  return kDefaultCutZoneRadius_m;
+}
+
+BeliefEntry ComputeEntry(const EntryTask& task, const Reconstruction& recon, const TargetSpec& target,
+                         const BeliefOptions& options, BeliefEntrySamples* keep) {
+  const BunchGeometry& bunch = *task.bunch;
+  const double scale = std::sqrt(options.inflate_cov);
+  const int K = options.num_samples;
+  BeliefEntry entry;
+  entry.view_id = task.view->id;
+  entry.bunch_instance_id = bunch.instance_id;
+  entry.camera_centre_m = task.camera_centre;
+  const Eigen::Vector3d mu_b = TargetMean(bunch, target.kind);
+  entry.target_centre_m = mu_b;
+  const std::optional<Eigen::Matrix3d>& cov_b_opt = TargetCovariance(bunch, target.kind);
+  entry.target_has_covariance = cov_b_opt.has_value();
+  const Eigen::Matrix3d cov_b = cov_b_opt.value_or(Eigen::Matrix3d::Zero());
+  Eigen::Matrix3d factor_b;
+  PsdFactor<3>(cov_b, &factor_b);
+  factor_b *= scale;
+  const Eigen::Matrix3d cov_b_pinv = PseudoInverse(cov_b);
+  const double r_b_mean = TargetRadius(bunch, target);
+  const bool sample_r_b = target.kind == BeliefTarget::kBunch && !target.fixed_radius_m;
+  const double r_b_sd = sample_r_b ? scale * std::sqrt(std::max(bunch.radius_variance_m2, 0.0)) : 0.0;
+  entry.target_radius_m = r_b_mean;
+
+  // Candidate leaves, in instance-id order (reconstruction order is by id).
+  std::vector<LeafModel> models;
+  for (const LeafDisk& leaf : recon.leaves) {
+    const LeafOcclusion* occlusion = nullptr;
+    for (const LeafOcclusion& o : leaf.may_occlude) {
+      if (o.bunch_instance_id == bunch.instance_id) occlusion = &o;
+    }
+    Matrix4d cov_p = Matrix4d::Zero();
+    if (leaf.covariance) cov_p = LeafCentreRadiusCovariance(*leaf.covariance);
+    if (!occlusion) {
+      const LeafGeometry g = ComputeLeafGeometry(task.camera_centre, mu_b, leaf.centre);
+      if (g.status != CriterionStatus::kOk) continue;
+      const double sigma_pos =
+          std::sqrt(options.inflate_cov * LargestEigenvalue(cov_b + cov_p.topLeftCorner<3, 3>()));
+      const double sigma_rad =
+          std::sqrt(options.inflate_cov * (std::max(cov_p(3, 3), 0.0) + r_b_sd * r_b_sd / options.inflate_cov));
+      const double k = options.candidate_sigma;
+      const bool between = g.L_m > -k * sigma_pos && g.L_m < g.d_m + k * sigma_pos;
+      const bool near = g.delta_L_m < r_b_mean + leaf.radius_m + k * (sigma_pos + sigma_rad);
+      if (!between || !near) continue;
+    }
+    LeafModel m;
+    m.leaf = &leaf;
+    m.named = occlusion != nullptr;
+    m.has_covariance = leaf.covariance.has_value();
+    m.mean = leaf.centre;
+    m.radius_m = leaf.radius_m;
+    Matrix4d conditional = cov_p;
+    const std::optional<Eigen::Matrix3d>* cross = nullptr;
+    if (occlusion) {
+      cross = target.kind == BeliefTarget::kCutZone ? &occlusion->cross_covariance_cut_point
+                                                     : &occlusion->cross_covariance_centre;
+    }
+    if (cross && cross->has_value()) {
+      // Cov(P, B) = C (rows leaf centre, cols target point): P | B has mean
+      // μ_P + C Σ_B⁺ (B − μ_B) and covariance Σ_P − C Σ_B⁺ Cᵀ.
+      const Eigen::Matrix3d& c = **cross;
+      m.cross = true;
+      m.gain = c * cov_b_pinv;
+      conditional.topLeftCorner<3, 3>() -= c * cov_b_pinv * c.transpose();
+    }
+    const double clipped = PsdFactor<4>(conditional, &m.factor);
+    if (clipped > 1e-9) {
+      SEEREACH_LOG_DEBUG("belief: leaf {} and bunch {}: conditional covariance clipped ({:.2e})",
+                         leaf.instance_id, bunch.instance_id, clipped);
+    }
+    m.factor *= scale;
+    models.push_back(m);
+  }
+  const int n = static_cast<int>(models.size());
+
+  Rng rng(MixSeed(MixSeed(options.seed, static_cast<uint64_t>(task.view->id)),
+                  static_cast<uint64_t>(bunch.instance_id)));
+  std::vector<double> d_values(K), d_star_min_values;
+  d_star_min_values.reserve(K);
+  std::vector<std::vector<double>> delta_l(n, std::vector<double>(K)), l_values(n, std::vector<double>(K)),
+      d_star(n);
+  std::vector<std::array<int64_t, 5>> regime_counts(n, std::array<int64_t, 5>{});
+  std::vector<std::array<int64_t, 3>> sign_counts(n, std::array<int64_t, 3>{});
+  if (keep) {
+    keep->weight.assign(K, 1.0);
+    keep->target_xyz.resize(3 * K);
+    keep->target_radius.resize(K);
+    keep->d.resize(K);
+    keep->sign.resize(K);
+    auto per_leaf = [&](auto* v, size_t size) { v->assign(n, typename std::decay_t<decltype(*v)>::value_type(size)); };
+    per_leaf(&keep->leaf_xyz, 3 * K);
+    per_leaf(&keep->leaf_radius, K);
+    per_leaf(&keep->L, K);
+    per_leaf(&keep->delta_L, K);
+    per_leaf(&keep->d_star, K);
+    per_leaf(&keep->regime, K);
+    per_leaf(&keep->leaf_sign, K);
+  }
+  for (auto& v : d_star) v.reserve(K);
+
+  for (int k = 0; k < K; ++k) {
+    const Eigen::Vector3d z_b(rng.Normal(), rng.Normal(), rng.Normal());
+    const Eigen::Vector3d offset_b = factor_b * z_b;
+    const Eigen::Vector3d b = mu_b + offset_b;
+    const double r_b = sample_r_b ? std::max(0.0, r_b_mean + r_b_sd * rng.Normal()) : r_b_mean;
+    ApproachSign combined = ApproachSign::kNone;
+    double d_star_min = kInfinity;
+    // The approach axis depends on B only, so it is computed once per sample
+    // rather than once per leaf; L and ΔL then follow ComputeLeafGeometry's
+    // arithmetic exactly (the tests compare the two).
+    const Eigen::Vector3d camera_to_target = b - task.camera_centre;
+    const double d_k = camera_to_target.norm();
+    const Eigen::Vector3d u = camera_to_target / d_k;
+    for (int i = 0; i < n; ++i) {
+      const LeafModel& m = models[i];
+      const Vector4d z(rng.Normal(), rng.Normal(), rng.Normal(), rng.Normal());
+      const Vector4d x = m.factor * z;
+      const Eigen::Vector3d p = m.mean + m.gain * offset_b + x.head<3>();
+      const double r_l = std::max(0.0, m.radius_m + x(3));
+      const Eigen::Vector3d target_to_leaf = p - b;
+      const double l_m = -target_to_leaf.dot(u);
+      const double delta_l_m = (target_to_leaf + l_m * u).norm();
+      const SignResult s = EvaluateApproach(d_k, l_m, delta_l_m, r_b, r_l);
+      combined = CombineSigns(combined, s.sign);
+      l_values[i][k] = l_m;
+      delta_l[i][k] = delta_l_m;
+      if (s.has_d_star) d_star[i].push_back(s.d_star_m);
+      if (s.regime == LeafRegime::kLateral) d_star_min = std::min(d_star_min, s.d_star_m);
+      ++regime_counts[i][static_cast<int>(s.regime)];
+      ++sign_counts[i][ToInt(s.sign) + 1];
+      if (keep) {
+        for (int a = 0; a < 3; ++a) keep->leaf_xyz[i][3 * k + a] = p(a);
+        keep->leaf_radius[i][k] = r_l;
+        keep->L[i][k] = l_m;
+        keep->delta_L[i][k] = delta_l_m;
+        keep->d_star[i][k] = s.has_d_star ? s.d_star_m : kInfinity;
+        keep->regime[i][k] = static_cast<uint8_t>(s.regime);
+        keep->leaf_sign[i][k] = static_cast<int8_t>(ToInt(s.sign));
+      }
+    }
+    d_values[k] = d_k;
+    if (std::isfinite(d_star_min)) d_star_min_values.push_back(d_star_min);
+    entry.count_plus += combined == ApproachSign::kHelps;
+    entry.count_minus += combined == ApproachSign::kHurts;
+    entry.count_zero += combined == ApproachSign::kNone;
+    if (keep) {
+      for (int a = 0; a < 3; ++a) keep->target_xyz[3 * k + a] = b(a);
+      keep->target_radius[k] = r_b;
+      keep->d[k] = d_k;
+      keep->sign[k] = static_cast<int8_t>(ToInt(combined));
+    }
+  }
+
+  // Uniform weights: the draws come from the posterior itself.
+  entry.count_total = K;
+  entry.weight_sum = K;
+  entry.ess = K;
+  entry.p_plus = static_cast<double>(entry.count_plus) / K;
+  entry.p_minus = static_cast<double>(entry.count_minus) / K;
+  entry.p_zero = static_cast<double>(entry.count_zero) / K;
+  entry.d_m = Summarise(&d_values);
+  entry.d_star_min_fraction_defined = static_cast<double>(d_star_min_values.size()) / K;
+  if (!d_star_min_values.empty()) entry.d_star_min_m = Summarise(&d_star_min_values);
+  for (int i = 0; i < n; ++i) {
+    LeafBelief lb;
+    lb.leaf_instance_id = models[i].leaf->instance_id;
+    lb.named_by_may_occlude = models[i].named;
+    lb.cross_covariance = models[i].cross;
+    lb.has_covariance = models[i].has_covariance;
+    lb.delta_L_m = Summarise(&delta_l[i]);
+    lb.L_m = Summarise(&l_values[i]);
+    lb.d_star_fraction_defined = static_cast<double>(d_star[i].size()) / K;
+    if (!d_star[i].empty()) lb.d_star_m = Summarise(&d_star[i]);
+    const auto& rc = regime_counts[i];
+    lb.p_near_axis = static_cast<double>(rc[static_cast<int>(LeafRegime::kNearAxis)]) / K;
+    lb.p_lateral = static_cast<double>(rc[static_cast<int>(LeafRegime::kLateral)]) / K;
+    lb.p_distant = static_cast<double>(rc[static_cast<int>(LeafRegime::kDistant)]) / K;
+    lb.p_not_between = static_cast<double>(rc[static_cast<int>(LeafRegime::kNotCandidate)] +
+                                           rc[static_cast<int>(LeafRegime::kInvalid)]) /
+                       K;
+    lb.p_minus = static_cast<double>(sign_counts[i][0]) / K;
+    lb.p_zero = static_cast<double>(sign_counts[i][1]) / K;
+    lb.p_plus = static_cast<double>(sign_counts[i][2]) / K;
+    entry.leaves.push_back(lb);
+  }
+  return entry;
+}
+
+Json SummaryToJson(const SampleSummary& s) {
+  return Json{{"mean", s.mean}, {"sd", s.sd}, {"q05", s.q05}, {"q50", s.q50}, {"q95", s.q95}};
+}
+
+Json OptionalSummaryToJson(const std::optional<SampleSummary>& s, double fraction_defined) {
+  Json j = s ? SummaryToJson(*s)
+             : Json{{"mean", nullptr}, {"sd", nullptr}, {"q05", nullptr}, {"q50", nullptr}, {"q95", nullptr}};
+  j["fraction_defined"] = fraction_defined;
+  return j;
+}
+
+SampleSummary SummaryFromJson(const Json& j) {
+  return SampleSummary{j.at("mean").get<double>(), j.at("sd").get<double>(), j.at("q05").get<double>(),
+                       j.at("q50").get<double>(), j.at("q95").get<double>()};
+}
+
+std::optional<SampleSummary> OptionalSummaryFromJson(const Json& j) {
+  if (j.is_null() || j.at("mean").is_null()) return std::nullopt;
+  return SummaryFromJson(j);
+}
+
+Json Vec3(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
+Eigen::Vector3d Vec3FromJson(const Json& j) {
+  return Eigen::Vector3d(j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>());
+}
+
+template <typename T>
+void Append(std::string* out, T value) {
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  out->append(bytes, sizeof(T));
+}
+
+template <typename T>
+void AppendAll(std::string* out, const std::vector<T>& values) {
+  out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+}
+
+// samples.bin, docs/belief.md. x86-64 and aarch64 are little-endian, which
+// the layout specifies, so the arrays are copied as they are in memory.
+std::string SamplesToBytes(const Belief& belief, const std::vector<BeliefEntrySamples>& samples) {
+  static_assert(std::endian::native == std::endian::little, "samples.bin is little-endian");
+  std::string out;
+  out.append("SRBELIEF", 8);
+  Append<uint32_t>(&out, 1);
+  Append<uint32_t>(&out, static_cast<uint32_t>(belief.entries.size()));
+  Append<uint32_t>(&out, static_cast<uint32_t>(belief.num_samples));
+  Append<uint32_t>(&out, 0);
+  Append<uint64_t>(&out, 0);
+  for (size_t e = 0; e < belief.entries.size(); ++e) {
+    const BeliefEntry& entry = belief.entries[e];
+    const BeliefEntrySamples& s = samples[e];
+    Append<int64_t>(&out, entry.view_id);
+    Append<int64_t>(&out, entry.bunch_instance_id);
+    Append<uint32_t>(&out, static_cast<uint32_t>(entry.leaves.size()));
+    Append<uint32_t>(&out, 0);
+    for (const LeafBelief& leaf : entry.leaves) Append<int64_t>(&out, leaf.leaf_instance_id);
+    AppendAll(&out, s.weight);
+    AppendAll(&out, s.target_xyz);
+    AppendAll(&out, s.target_radius);
+    AppendAll(&out, s.d);
+    AppendAll(&out, s.sign);
+    for (size_t i = 0; i < entry.leaves.size(); ++i) {
+      AppendAll(&out, s.leaf_xyz[i]);
+      AppendAll(&out, s.leaf_radius[i]);
+      AppendAll(&out, s.L[i]);
+      AppendAll(&out, s.delta_L[i]);
+      AppendAll(&out, s.d_star[i]);
+      AppendAll(&out, s.regime[i]);
+      AppendAll(&out, s.leaf_sign[i]);
+    }
+  }
+  return out;
+}
+
+std::optional<BeliefTarget> TargetNamedBy(const Json& j) {
+  if (j.is_string()) return BeliefTargetFromName(j.get<std::string>());
+  if (j.is_object() && j.contains("kind") && j["kind"].is_string()) {
+    return BeliefTargetFromName(j["kind"].get<std::string>());
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+SampleSummary SummariseSamples(std::vector<double> values) { return Summarise(&values); }
+
+const char* BeliefTargetName(BeliefTarget target) {
+  return target == BeliefTarget::kCutZone ? "cut_zone" : "bunch";
+}
+
+std::optional<BeliefTarget> BeliefTargetFromName(const std::string& name) {
+  if (name == "cut_zone") return BeliefTarget::kCutZone;
+  if (name == "bunch") return BeliefTarget::kBunch;
+  return std::nullopt;
+}
+
+bool BeliefOptions::IsValid(std::string* error) const {
+  auto fail = [&](const std::string& message) {
+    if (error) *error = message;
+    return false;
+  };
+  if (num_samples < 1) return fail("--samples must be at least 1");
+  if (num_threads < 1) return fail("--threads must be at least 1");
+  if (!(std::isfinite(inflate_cov) && inflate_cov > 0)) return fail("--inflate-cov must be a positive number");
+  if (target_radius_m && !(std::isfinite(*target_radius_m) && *target_radius_m >= 0)) {
+    return fail("--target-radius-m must be a non-negative number");
+  }
+  if (!(std::isfinite(candidate_sigma) && candidate_sigma > 0)) return fail("candidate_sigma must be positive");
+  return true;
+}
+
+TargetSpec ResolveTarget(const Session& session, const BeliefOptions& options) {
+  TargetSpec spec;
+  std::optional<Json> ground_truth;
+  if (session.ground_truth) {
+    const std::filesystem::path file = session.root / *session.ground_truth;
+    Json gt = ReadJsonFile(file);
+    RequireJsonSchema(gt, "ground_truth.schema.json", file.string());
+    ground_truth = std::move(gt);
+  }
+  std::optional<BeliefTarget> named;
+  if (ground_truth) named = TargetNamedBy((*ground_truth)["target"]);
+  if (!named && session.provenance.is_object() && session.provenance.contains("target")) {
+    named = TargetNamedBy(session.provenance["target"]);
+  }
+  spec.kind = options.target.value_or(named.value_or(BeliefTarget::kCutZone));
+  if (options.target_radius_m) {
+    spec.fixed_radius_m = *options.target_radius_m;
+    spec.radius_source = "option";
+  } else if (spec.kind == BeliefTarget::kBunch) {
+    spec.radius_source = "reconstruction";
+  } else if (ground_truth) {
+    spec.radius_source = "ground_truth";
+    for (const Json& b : (*ground_truth)["bunches"]) {
+      spec.per_bunch.emplace_back(b["instance_id"].get<int64_t>(), b["cut_zone_radius_m"].get<double>());
+    }
+    // One radius for all when the ground truth's bunches agree (a cultivar constant).
+    if (!spec.per_bunch.empty() &&
+        std::all_of(spec.per_bunch.begin(), spec.per_bunch.end(),
+                    [&](const auto& p) { return p.second == spec.per_bunch.front().second; })) {
+      spec.fixed_radius_m = spec.per_bunch.front().second;
+      spec.per_bunch.clear();
+    }
+  } else {
+    spec.radius_source = "default";
+    spec.fixed_radius_m = kDefaultCutZoneRadius_m;
+  }
+  return spec;
+}
+
+void CheckReconstructionMatchesSession(const Session& session, const Reconstruction& recon,
+                                       const std::filesystem::path& recon_dir) {
+  const std::string file = (recon_dir / kReconstructionFileName).string();
+  if (recon.session_id != session.session_id) {
+    throw InputError(Issue{file, "", "/session_id",
+                           "reconstruction is of session '" + recon.session_id + "' but " +
+                               (session.root / kSessionFileName).string() + " has session_id '" +
+                               session.session_id + "'"});
+  }
+  std::vector<Issue> issues;
+  for (size_t i = 0; i < recon.poses.size(); ++i) {
+    if (!session.FindView(recon.poses[i].view_id)) {
+      issues.push_back(Issue{file, "view " + std::to_string(recon.poses[i].view_id),
+                             "/poses/" + std::to_string(i) + "/view_id",
+                             "view " + std::to_string(recon.poses[i].view_id) + " is not in " +
+                                 (session.root / kSessionFileName).string()});
+    }
+  }
+  for (size_t l = 0; l < recon.leaves.size(); ++l) {
+    const LeafDisk& leaf = recon.leaves[l];
+    for (size_t o = 0; o < leaf.may_occlude.size(); ++o) {
+      for (size_t v = 0; v < leaf.may_occlude[o].view_ids.size(); ++v) {
+        const int64_t id = leaf.may_occlude[o].view_ids[v];
+        if (session.FindView(id)) continue;
+        issues.push_back(Issue{file, "leaf " + std::to_string(leaf.instance_id),
+                               "/leaves/" + std::to_string(l) + "/may_occlude/" + std::to_string(o) + "/view_ids/" +
+                                   std::to_string(v),
+                               "view " + std::to_string(id) + " is not in " +
+                                   (session.root / kSessionFileName).string()});
+      }
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+}
+
+Belief ComputeBelief(const Session& session, const Reconstruction& recon, const TargetSpec& target,
+                     const BeliefOptions& options, std::vector<BeliefEntrySamples>* samples) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError(error);
+  Belief belief;
+  belief.session_id = session.session_id;
+  belief.num_samples = options.num_samples;
+  belief.seed = options.seed;
+  belief.target = target.kind;
+  belief.target_radius_source = target.radius_source;
+  belief.target_radius_m = target.fixed_radius_m;
+  belief.inflate_cov = options.inflate_cov;
+  belief.candidate_sigma = options.candidate_sigma;
+
+  std::map<int64_t, const PoseRecord*> refined;
+  for (const PoseRecord& p : recon.poses) refined[p.view_id] = &p;
+  std::vector<const View*> views;
+  for (const View& v : session.views) views.push_back(&v);
+  std::sort(views.begin(), views.end(), [](const View* a, const View* b) { return a->id < b->id; });
+  std::vector<const BunchGeometry*> bunches;
+  for (const BunchGeometry& b : recon.bunches) bunches.push_back(&b);
+  std::sort(bunches.begin(), bunches.end(),
+            [](const BunchGeometry* a, const BunchGeometry* b) { return a->instance_id < b->instance_id; });
+
+  // A view × bunch is labelled when the target's mean projects into the image.
+  std::vector<EntryTask> tasks;
+  for (const View* view : views) {
+    const Camera* camera = session.FindCamera(view->camera_id);
+    if (!camera) continue;
+    const auto it = refined.find(view->id);
+    const Pose pose = it != refined.end() ? it->second->world_from_cam : view->world_from_cam;
+    for (const BunchGeometry* bunch : bunches) {
+      const auto px = ProjectWorldPoint(*camera, pose, TargetMean(*bunch, target.kind));
+      if (!px || !IsInsideImage(*camera, *px)) continue;
+      tasks.push_back(EntryTask{view, camera, bunch, pose.translation});
+    }
+  }
+  belief.entries.resize(tasks.size());
+  if (samples) samples->assign(tasks.size(), BeliefEntrySamples{});
+  std::optional<Progress> progress;
+  if (options.show_progress) progress.emplace("belief", tasks.size());
+  ParallelFor(static_cast<int>(tasks.size()), options.num_threads, [&](int i) {
+    belief.entries[i] = ComputeEntry(tasks[i], recon, target, options, samples ? &(*samples)[i] : nullptr);
+    if (progress) progress->Advance();
+  });
+  if (progress) progress->Finish();
+  return belief;
+}
+
+Json BeliefToJson(const Belief& belief) {
+  Json entries = Json::array();
+  for (const BeliefEntry& e : belief.entries) {
+    Json leaves = Json::array();
+    for (const LeafBelief& l : e.leaves) {
+      leaves.push_back(Json{
+          {"leaf_instance_id", l.leaf_instance_id},
+          {"named_by_may_occlude", l.named_by_may_occlude},
+          {"cross_covariance", l.cross_covariance},
+          {"has_covariance", l.has_covariance},
+          {"delta_L_m", SummaryToJson(l.delta_L_m)},
+          {"L_m", SummaryToJson(l.L_m)},
+          {"d_star_m", OptionalSummaryToJson(l.d_star_m, l.d_star_fraction_defined)},
+          {"regime_probability",
+           {{"near_axis", l.p_near_axis}, {"lateral", l.p_lateral}, {"distant", l.p_distant},
+            {"not_between", l.p_not_between}}},
+          {"sign_probability", {{"plus", l.p_plus}, {"minus", l.p_minus}, {"zero", l.p_zero}}}});
+    }
+    entries.push_back(Json{
+        {"view_id", e.view_id},
+        {"bunch_instance_id", e.bunch_instance_id},
+        {"camera_centre_m", Vec3(e.camera_centre_m)},
+        {"target_centre_m", Vec3(e.target_centre_m)},
+        {"target_radius_m", e.target_radius_m},
+        {"target_has_covariance", e.target_has_covariance},
+        {"d_m", SummaryToJson(e.d_m)},
+        {"counts", {{"plus", e.count_plus}, {"minus", e.count_minus}, {"zero", e.count_zero}, {"total", e.count_total}}},
+        {"sign_probability", {{"plus", e.p_plus}, {"minus", e.p_minus}, {"zero", e.p_zero}}},
+        {"weight_sum", e.weight_sum},
+        {"ess", e.ess},
+        {"d_star_min_m",
+         e.d_star_min_m ? OptionalSummaryToJson(e.d_star_min_m, e.d_star_min_fraction_defined) : Json(nullptr)},
+        {"leaves", leaves}});
+  }
+  Json options{{"samples", belief.num_samples},
+               {"seed", belief.seed},
+               {"target", BeliefTargetName(belief.target)},
+               {"target_radius_m", belief.target_radius_m ? Json(*belief.target_radius_m) : Json(nullptr)},
+               {"target_radius_source", belief.target_radius_source},
+               {"inflate_cov", belief.inflate_cov},
+               {"candidate_sigma", belief.candidate_sigma}};
+  return Json{{"format", "seereach.belief"},
+              {"format_version", kBeliefFormatVersion},
+              {"session_id", belief.session_id},
+              {"options", options},
+              {"inputs",
+               {{"reconstruction_sha256", belief.reconstruction_sha256},
+                {"reconstruction_dir", belief.reconstruction_dir}}},
+              {"entries", entries}};
+}
+
+Belief BeliefFromJson(const Json& j, const std::string& file) {
+  Belief belief;
+  belief.session_id = j.at("session_id").get<std::string>();
+  const Json& o = j.at("options");
+  belief.num_samples = o.at("samples").get<int>();
+  belief.seed = o.at("seed").get<uint64_t>();
+  const auto target = BeliefTargetFromName(o.at("target").get<std::string>());
+  if (!target) throw InputError(Issue{file, "", "/options/target", "unknown target kind"});
+  belief.target = *target;
+  if (!o.at("target_radius_m").is_null()) belief.target_radius_m = o.at("target_radius_m").get<double>();
+  belief.target_radius_source = o.at("target_radius_source").get<std::string>();
+  belief.inflate_cov = o.at("inflate_cov").get<double>();
+  belief.candidate_sigma = o.at("candidate_sigma").get<double>();
+  belief.reconstruction_sha256 = j.at("inputs").at("reconstruction_sha256").get<std::string>();
+  belief.reconstruction_dir = j.at("inputs").at("reconstruction_dir").get<std::string>();
+  for (const Json& je : j.at("entries")) {
+    BeliefEntry e;
+    e.view_id = je.at("view_id").get<int64_t>();
+    e.bunch_instance_id = je.at("bunch_instance_id").get<int64_t>();
+    e.camera_centre_m = Vec3FromJson(je.at("camera_centre_m"));
+    e.target_centre_m = Vec3FromJson(je.at("target_centre_m"));
+    e.target_radius_m = je.at("target_radius_m").get<double>();
+    e.target_has_covariance = je.at("target_has_covariance").get<bool>();
+    e.d_m = SummaryFromJson(je.at("d_m"));
+    const Json& c = je.at("counts");
+    e.count_plus = c.at("plus").get<int64_t>();
+    e.count_minus = c.at("minus").get<int64_t>();
+    e.count_zero = c.at("zero").get<int64_t>();
+    e.count_total = c.at("total").get<int64_t>();
+    const Json& sp = je.at("sign_probability");
+    e.p_plus = sp.at("plus").get<double>();
+    e.p_minus = sp.at("minus").get<double>();
+    e.p_zero = sp.at("zero").get<double>();
+    e.weight_sum = je.at("weight_sum").get<double>();
+    e.ess = je.at("ess").get<double>();
+    e.d_star_min_m = OptionalSummaryFromJson(je.at("d_star_min_m"));
+    if (e.d_star_min_m) e.d_star_min_fraction_defined = je.at("d_star_min_m").at("fraction_defined").get<double>();
+    for (const Json& jl : je.at("leaves")) {
+      LeafBelief l;
+      l.leaf_instance_id = jl.at("leaf_instance_id").get<int64_t>();
+      l.named_by_may_occlude = jl.at("named_by_may_occlude").get<bool>();
+      l.cross_covariance = jl.at("cross_covariance").get<bool>();
+      l.has_covariance = jl.at("has_covariance").get<bool>();
+      l.delta_L_m = SummaryFromJson(jl.at("delta_L_m"));
+      l.L_m = SummaryFromJson(jl.at("L_m"));
+      l.d_star_m = OptionalSummaryFromJson(jl.at("d_star_m"));
+      l.d_star_fraction_defined = jl.at("d_star_m").at("fraction_defined").get<double>();
+      const Json& rp = jl.at("regime_probability");
+      l.p_near_axis = rp.at("near_axis").get<double>();
+      l.p_lateral = rp.at("lateral").get<double>();
+      l.p_distant = rp.at("distant").get<double>();
+      l.p_not_between = rp.at("not_between").get<double>();
+      const Json& lsp = jl.at("sign_probability");
+      l.p_plus = lsp.at("plus").get<double>();
+      l.p_minus = lsp.at("minus").get<double>();
+      l.p_zero = lsp.at("zero").get<double>();
+      e.leaves.push_back(l);
+    }
+    belief.entries.push_back(std::move(e));
+  }
+  return belief;
+}
+
+Belief ReadBelief(const std::filesystem::path& belief_dir) {
+  const std::filesystem::path file = belief_dir / kBeliefFileName;
+  const Json j = ReadJsonFile(file);
+  RequireJsonSchema(j, "belief.schema.json", file.string());
+  return BeliefFromJson(j, file.string());
+}
+
+std::string Sha256File(const std::filesystem::path& path) {
+  const std::string bytes = ReadFileBytes(path);
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int length = 0;
+  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1) {
+    throw std::runtime_error("SHA-256 of " + path.string() + " failed");
+  }
+  std::string hex;
+  char buf[3];
+  for (unsigned int i = 0; i < length; ++i) {
+    std::snprintf(buf, sizeof buf, "%02x", digest[i]);
+    hex += buf;
+  }
+  return hex;
+}
+
+std::string BeliefSummary::ToText() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "belief %s: %d view x bunch entries (%d views, %d bunches), %d leaf evaluations, %lld samples "
+                "evaluated, target %s; most probable sign +1: %d, -1: %d, 0: %d; %.3f s\n",
+                session_id.c_str(), num_entries, num_views, num_bunches, num_leaf_evaluations,
+                static_cast<long long>(num_samples_evaluated), target.c_str(), plus, minus, zero, seconds);
+  return buf;
+}
+
+BeliefSummary RunBelief(const BeliefOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError(error);
+  const Session session = LoadSession(options.session_dir, LoadOptions{.load_annotations = false});
+  const Reconstruction recon = ReadReconstruction(options.recon_dir);
+  CheckReconstructionMatchesSession(session, recon, options.recon_dir);
+  const TargetSpec target = ResolveTarget(session, options);
+  std::vector<BeliefEntrySamples> samples;
+  Belief belief = ComputeBelief(session, recon, target, options, options.keep_samples ? &samples : nullptr);
+  belief.reconstruction_sha256 = Sha256File(options.recon_dir / kReconstructionFileName);
+  belief.reconstruction_dir =
+      std::filesystem::weakly_canonical(options.recon_dir)
+          .lexically_relative(std::filesystem::weakly_canonical(options.output_dir))
+          .generic_string();
+  const Json json = BeliefToJson(belief);
+  const std::vector<std::string> non_finite = FindNonFiniteNumbers(json);
+  SEEREACH_CHECK(non_finite.empty(), "belief.json would hold a non-finite number at " +
+                                         (non_finite.empty() ? std::string() : non_finite.front()));
+  RequireJsonSchema(json, "belief.schema.json", (options.output_dir / kBeliefFileName).string());
+
+  BeliefSummary summary;
+  summary.session_id = belief.session_id;
+  summary.target = BeliefTargetName(belief.target);
+  summary.num_entries = static_cast<int>(belief.entries.size());
+  std::set<int64_t> views, bunches;
+  for (const BeliefEntry& e : belief.entries) {
+    views.insert(e.view_id);
+    bunches.insert(e.bunch_instance_id);
+    summary.num_leaf_evaluations += static_cast<int>(e.leaves.size());
+    summary.num_samples_evaluated += static_cast<int64_t>(e.leaves.size()) * e.count_total;
+    const double top = std::max({e.p_plus, e.p_minus, e.p_zero});
+    if (top == e.p_zero) {
+      ++summary.zero;
+    } else if (top == e.p_minus) {
+      ++summary.minus;
+    } else {
+      ++summary.plus;
+    }
+  }
+  summary.num_views = static_cast<int>(views.size());
+  summary.num_bunches = static_cast<int>(bunches.size());
+
+  // samples.bin first, so belief.json never names draws that are not there.
+  const std::filesystem::path samples_file = options.output_dir / kBeliefSamplesFileName;
+  if (options.keep_samples) {
+    AtomicWriteFile(samples_file, SamplesToBytes(belief, samples));
+    summary.samples_file = samples_file;
+  } else {
+    // A samples.bin of an earlier run would not match this belief.json.
+    std::error_code ec;
+    std::filesystem::remove(samples_file, ec);
+  }
+  WriteJsonFile(options.output_dir / kBeliefFileName, json);
+  summary.belief_file = options.output_dir / kBeliefFileName;
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  SEEREACH_LOG_INFO("{}", summary.ToText());
+  return summary;
+}
+
+}  // namespace seereach

@@ -1,0 +1,68 @@
+// `seereach belief SESSION --recon RECON_DIR --out BELIEF_DIR`: Monte Carlo
+// beliefs over the approach geometry of every view × bunch (labeling/belief.h).
+
+#include <cstdio>
+#include <memory>
+
+#include "labeling/belief.h"
+#include "pipeline/commands.h"
+
+namespace seereach::cli {
+namespace {
+
+struct BeliefCommandOptions {
+  std::string session;
+  std::string recon;
+  std::string out;
+  std::string target;
+  double target_radius_m = -1;
+  bool no_progress = false;
+};
+
+}  // namespace
+
+void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  auto opts = std::make_shared<BeliefCommandOptions>();
+  auto options = std::make_shared<BeliefOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "belief", "sample the reconstruction's posterior and evaluate the approach criterion per view x bunch");
+  sub->footer(
+      "Per view x bunch whose target projects into the view: K draws of (B, r_B, P, r_L) from the\n"
+      "reconstruction's Gaussian posterior (joint with the leaf/bunch cross-covariances when the\n"
+      "reconstruction has them), each evaluated by the criterion of DESIGN.md section 2; writes\n"
+      "BELIEF_DIR/belief.json (and samples.bin with --keep-samples). See docs/belief.md.");
+  sub->add_option("session", opts->session, "session directory (holds session.json)")->required();
+  sub->add_option("--recon", opts->recon, "reconstruction directory (reconstruction.json)")->required();
+  sub->add_option("--out", opts->out, "output directory (belief.json)")->required();
+  sub->add_option("--samples", options->num_samples, "samples K per view x bunch")->capture_default_str();
+  sub->add_option("--target", opts->target,
+                  "cut_zone or bunch (default: what the session's ground truth names, else cut_zone)");
+  sub->add_option("--target-radius-m", opts->target_radius_m,
+                  "fixed target radius r_B, metres (default: cut zone from ground truth or 0.012; bunch radius sampled)");
+  sub->add_option("--inflate-cov", options->inflate_cov, "multiply every covariance by this (sensitivity)")
+      ->capture_default_str();
+  sub->add_flag("--keep-samples", options->keep_samples, "also write every draw to BELIEF_DIR/samples.bin");
+  sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
+  AddGlobalOptions(sub, globals, /*with_seed=*/true);
+  *run = [opts, options, globals, sub]() {
+    BeliefOptions o = *options;
+    o.session_dir = opts->session;
+    o.recon_dir = opts->recon;
+    o.output_dir = opts->out;
+    o.seed = globals->seed;
+    o.num_threads = ResolveThreads(globals->threads);
+    o.show_progress = !opts->no_progress;
+    if (!opts->target.empty()) {
+      o.target = BeliefTargetFromName(opts->target);
+      if (!o.target) throw UsageError("--target must be cut_zone or bunch, not '" + opts->target + "'");
+    }
+    if (sub->count("--target-radius-m") > 0) o.target_radius_m = opts->target_radius_m;
+    const BeliefSummary summary = RunBelief(o);
+    std::printf("%s", summary.ToText().c_str());
+    std::printf("wrote %s\n", summary.belief_file.string().c_str());
+    if (!summary.samples_file.empty()) std::printf("wrote %s\n", summary.samples_file.string().c_str());
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

@@ -1,0 +1,446 @@
+// The belief stage against closed forms: exact geometry gives the criterion
+// on the means; a lateral leaf exactly at d* with symmetric radius noise
+// splits 50/50; a cross-covariance between leaf and target moves P(+1) as
+// the 1-D Gaussian derived below says; results do not depend on threads.
+
+#include "labeling/belief.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+#include <gtest/gtest.h>
+
+#include "core/json.h"
+#include "core/rng.h"
+#include "labeling/criterion.h"
+#include "labeling/soft_label.h"
+#include "reconstruction/triangulate.h"
+#include "sim/capture.h"
+#include "sim/cultivar.h"
+#include "tests/support/temp_dir.h"
+
+namespace seereach {
+namespace {
+
+// Camera 1 at the origin looking along +z (world = camera frame), 640x480.
+Session OneViewSession() {
+  Session s;
+  s.session_id = "belief-test";
+  Camera c;
+  c.id = 1;
+  c.width = 640;
+  c.height = 480;
+  c.fx = c.fy = 500;
+  c.cx = 320;
+  c.cy = 240;
+  s.cameras.push_back(c);
+  View v;
+  v.id = 7;
+  v.camera_id = 1;
+  v.image = "images/7.png";
+  s.views.push_back(v);
+  return s;
+}
+
+BunchGeometry Bunch(int64_t id, const Eigen::Vector3d& cut_point) {
+  BunchGeometry b;
+  b.instance_id = id;
+  b.cut_point = cut_point;
+  b.centre = cut_point + Eigen::Vector3d(0, 0.05, 0);
+  b.radius_m = 0.05;
+  return b;
+}
+
+LeafDisk Leaf(int64_t id, const Eigen::Vector3d& centre, double radius_m) {
+  LeafDisk l;
+  l.instance_id = id;
+  l.centre = centre;
+  l.normal = -Eigen::Vector3d::UnitZ();
+  l.radius_m = radius_m;
+  return l;
+}
+
+// The leaf may occlude bunch `bunch` from view 7 (no cross-covariance).
+LeafOcclusion Occlusion(int64_t bunch) {
+  LeafOcclusion o;
+  o.bunch_instance_id = bunch;
+  o.view_ids = {7};
+  return o;
+}
+
+BeliefOptions Options(int samples, int threads = 1) {
+  BeliefOptions o;
+  o.num_samples = samples;
+  o.num_threads = threads;
+  o.seed = 11;
+  return o;
+}
+
+TargetSpec CutZone(double r_b) {
+  TargetSpec t;
+  t.kind = BeliefTarget::kCutZone;
+  t.radius_source = "option";
+  t.fixed_radius_m = r_b;
+  return t;
+}
+
+const BeliefEntry& OnlyEntry(const Belief& b) {
+  EXPECT_EQ(b.entries.size(), 1u);
+  return b.entries.front();
+}
+
+// Reference: R type 7 on a fully sorted copy.
+double SortedQuantile(std::vector<double> v, double p) {
+  std::sort(v.begin(), v.end());
+  const double h = (static_cast<double>(v.size()) - 1.0) * p;
+  const size_t lo = static_cast<size_t>(std::floor(h));
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (h - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+TEST(Belief, QuantilesBySelectionEqualQuantilesOfTheSortedSamples) {
+  Rng rng(2);
+  for (size_t n : {1, 2, 3, 4, 5, 19, 20, 21, 40, 101, 2048}) {
+    for (int trial = 0; trial < 5; ++trial) {
+      std::vector<double> v(n);
+      // Ties included: half of the trials draw from a few values only.
+      for (double& x : v) x = trial % 2 ? rng.Normal() : std::floor(4 * rng.Uniform());
+      const SampleSummary s = SummariseSamples(v);
+      SCOPED_TRACE("n " + std::to_string(n));
+      EXPECT_EQ(s.q05, SortedQuantile(v, 0.05));
+      EXPECT_EQ(s.q50, SortedQuantile(v, 0.50));
+      EXPECT_EQ(s.q95, SortedQuantile(v, 0.95));
+    }
+  }
+}
+
+TEST(Belief, ZeroCovarianceGivesTheCriterionOnTheMeans) {
+  const Session session = OneViewSession();
+  const double r_b = 0.012;
+  const Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  const Eigen::Vector3d b(0.0, 0.0, 0.8);
+  // Leaf sets, each a view's worth: near-axis (hurts), lateral far (helps),
+  // lateral near (d < d*: none), distant, behind the target.
+  struct Case {
+    std::vector<std::pair<Eigen::Vector3d, double>> leaves;
+  };
+  const std::vector<Case> cases = {
+      {{{Eigen::Vector3d(0.01, 0.0, 0.6), 0.04}}},                                   // near-axis
+      {{{Eigen::Vector3d(0.045, 0.0, 0.7), 0.04}}},                                  // lateral, L = 0.1: d* = 0.171
+      {{{Eigen::Vector3d(0.045, 0.0, 0.1), 0.04}}},                                  // lateral, L = 0.7: d* = 1.2
+      {{{Eigen::Vector3d(0.2, 0.0, 0.6), 0.04}}},                                    // distant
+      {{{Eigen::Vector3d(0.0, 0.0, 0.9), 0.04}}},                                    // behind the target
+      {{{Eigen::Vector3d(0.045, 0.0, 0.7), 0.04}, {Eigen::Vector3d(0.0, 0.01, 0.5), 0.03}}},  // helps + hurts
+  };
+  for (size_t i = 0; i < cases.size(); ++i) {
+    Reconstruction recon;
+    recon.session_id = session.session_id;
+    recon.bunches.push_back(Bunch(1, b));
+    int64_t id = 100;
+    ApproachSign expected = ApproachSign::kNone;
+    std::vector<SignResult> expected_leaf;
+    for (const auto& [p, r] : cases[i].leaves) {
+      LeafDisk leaf = Leaf(id++, p, r);
+      // Named, so the candidate rule cannot drop it (a covariance-free leaf
+      // far from the axis would otherwise be left out, correctly).
+      leaf.may_occlude.push_back(Occlusion(1));
+      recon.leaves.push_back(leaf);
+      const SignResult s = EvaluateLeaf(ComputeLeafGeometry(c, b, p), r_b, r);
+      expected = CombineSigns(expected, s.sign);
+      expected_leaf.push_back(s);
+    }
+    const Belief belief = ComputeBelief(session, recon, CutZone(r_b), Options(64));
+    const BeliefEntry& e = OnlyEntry(belief);
+    SCOPED_TRACE("case " + std::to_string(i));
+    EXPECT_EQ(e.count_total, 64);
+    EXPECT_EQ(e.count_plus, expected == ApproachSign::kHelps ? 64 : 0);
+    EXPECT_EQ(e.count_minus, expected == ApproachSign::kHurts ? 64 : 0);
+    EXPECT_EQ(e.count_zero, expected == ApproachSign::kNone ? 64 : 0);
+    EXPECT_NEAR(e.d_m.mean, 0.8, 1e-12);
+    EXPECT_NEAR(e.d_m.sd, 0.0, 1e-15);
+    ASSERT_EQ(e.leaves.size(), expected_leaf.size());
+    for (size_t j = 0; j < expected_leaf.size(); ++j) {
+      const LeafBelief& l = e.leaves[j];
+      const SignResult& s = expected_leaf[j];
+      EXPECT_EQ(l.p_plus, s.sign == ApproachSign::kHelps ? 1.0 : 0.0);
+      EXPECT_EQ(l.p_minus, s.sign == ApproachSign::kHurts ? 1.0 : 0.0);
+      EXPECT_EQ(l.p_near_axis, s.regime == LeafRegime::kNearAxis ? 1.0 : 0.0);
+      EXPECT_EQ(l.p_lateral, s.regime == LeafRegime::kLateral ? 1.0 : 0.0);
+      EXPECT_EQ(l.p_distant, s.regime == LeafRegime::kDistant ? 1.0 : 0.0);
+      EXPECT_EQ(l.p_not_between, s.regime == LeafRegime::kNotCandidate ? 1.0 : 0.0);
+      EXPECT_EQ(l.d_star_m.has_value(), s.has_d_star);
+      if (s.has_d_star) {
+        EXPECT_DOUBLE_EQ(l.d_star_m->q50, s.d_star_m);
+      }
+    }
+    // d*_min is over the leaves lateral in the sample.
+    bool any_lateral = false;
+    for (const SignResult& s : expected_leaf) any_lateral |= s.regime == LeafRegime::kLateral;
+    EXPECT_EQ(e.d_star_min_m.has_value(), any_lateral);
+  }
+}
+
+TEST(Belief, LateralLeafAtDStarWithSymmetricRadiusNoiseSplitsEvenly) {
+  // d* = r_B L / (r_B + r_L - ΔL) is monotone in r_L, so with r_L symmetric
+  // about the value that puts d* at d, P(d > d*) = P(r_L < mean) = 1/2.
+  const Session session = OneViewSession();
+  const double r_b = 0.012, r_l = 0.04, d = 0.8, L = 0.2;
+  // d* = d  ⇔  ΔL = r_B + r_L - r_B L / d.
+  const double delta_l = r_b + r_l - r_b * L / d;
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, d)));
+  LeafDisk leaf = Leaf(100, Eigen::Vector3d(delta_l, 0, d - L), r_l);
+  Matrix7d cov = Matrix7d::Zero();
+  // Small enough that r_L stays clear of the distant boundary (r_L = ΔL − r_B,
+  // 6 sigma away), so d* is defined in every sample and its median is d.
+  cov(6, 6) = std::pow(0.0005, 2);
+  leaf.covariance = cov;
+  recon.leaves.push_back(leaf);
+  const int K = 20000;
+  const BeliefEntry e = OnlyEntry(ComputeBelief(session, recon, CutZone(r_b), Options(K)));
+  const double p = e.p_plus;
+  EXPECT_NEAR(p, 0.5, 4 * std::sqrt(0.25 / K));
+  EXPECT_EQ(e.p_minus, 0.0);
+  EXPECT_NEAR(e.p_zero, 1.0 - p, 1e-12);
+  ASSERT_TRUE(e.d_star_min_m.has_value());
+  EXPECT_EQ(e.d_star_min_fraction_defined, 1.0);
+  EXPECT_NEAR(e.d_star_min_m->q50, d, 4e-3);
+}
+
+// 1-D closed form for a leaf correlated with the target.
+// B = (0, 0, d + b), P = (ΔL, 0, d − L0 + p): the axis stays the z axis, so
+// ΔL is fixed, L = L0 + b − p and the camera distance is d + b. With
+// κ = r_B / (r_B + r_L − ΔL), d* = κ L and the leaf helps iff
+//   d + b > κ (L0 + b − p)  ⇔  (κ − 1) b − κ p < d − κ L0,
+// a Gaussian X with var (κ−1)² σ_b² + κ² σ_p² − 2 κ (κ−1) c, c = Cov(p, b):
+//   P(+1) = Φ((d − κ L0) / sd(X)).
+double ClosedFormPPlus(double d, double L0, double kappa, double sigma_b, double sigma_p, double c) {
+  const double var = std::pow(kappa - 1, 2) * sigma_b * sigma_b + kappa * kappa * sigma_p * sigma_p -
+                     2 * kappa * (kappa - 1) * c;
+  return 0.5 * std::erfc(-(d - kappa * L0) / std::sqrt(var) / std::sqrt(2.0));
+}
+
+TEST(Belief, CrossCovarianceMovesThePlusProbabilityAsTheClosedFormSays) {
+  const Session session = OneViewSession();
+  const double r_b = 0.012, r_l = 0.04, d = 0.8, L0 = 0.37, delta_l = 0.046;
+  const double kappa = r_b / (r_b + r_l - delta_l);  // 2, so d*(mean) = 0.74 < d
+  const double sigma_b = 0.05, sigma_p = 0.06;
+  const int K = 20000;
+  double previous = -1;
+  for (double rho : {-0.8, 0.0, 0.8}) {
+    const double c = rho * sigma_b * sigma_p;
+    Reconstruction recon;
+    recon.session_id = session.session_id;
+    BunchGeometry bunch = Bunch(1, Eigen::Vector3d(0, 0, d));
+    Eigen::Matrix3d cov_b = Eigen::Matrix3d::Zero();
+    cov_b(2, 2) = sigma_b * sigma_b;  // singular: exercises the pseudo-inverse
+    bunch.cut_point_covariance = cov_b;
+    recon.bunches.push_back(bunch);
+    LeafDisk leaf = Leaf(100, Eigen::Vector3d(delta_l, 0, d - L0), r_l);
+    Matrix7d cov = Matrix7d::Zero();
+    cov(2, 2) = sigma_p * sigma_p;
+    leaf.covariance = cov;
+    LeafOcclusion occlusion = Occlusion(1);
+    Eigen::Matrix3d cross = Eigen::Matrix3d::Zero();
+    cross(2, 2) = c;  // Cov(leaf centre z, cut point z)
+    occlusion.cross_covariance_cut_point = cross;
+    leaf.may_occlude.push_back(occlusion);
+    recon.leaves.push_back(leaf);
+    const BeliefEntry e = OnlyEntry(ComputeBelief(session, recon, CutZone(r_b), Options(K)));
+    const double expected = ClosedFormPPlus(d, L0, kappa, sigma_b, sigma_p, c);
+    SCOPED_TRACE("rho " + std::to_string(rho));
+    EXPECT_NEAR(e.p_plus, expected, 4 * std::sqrt(expected * (1 - expected) / K) + 1e-3);
+    ASSERT_EQ(e.leaves.size(), 1u);
+    EXPECT_TRUE(e.leaves[0].cross_covariance);
+    // More positive correlation: b and p move together, X shrinks, P(+1) grows.
+    EXPECT_GT(e.p_plus, previous + 0.02);
+    previous = e.p_plus;
+  }
+}
+
+TEST(Belief, InflatedCovarianceIsTheSameAsAScaledCovariance) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  BunchGeometry bunch = Bunch(1, Eigen::Vector3d(0, 0, 0.8));
+  bunch.cut_point_covariance = Eigen::Matrix3d::Identity() * 1e-4;
+  recon.bunches.push_back(bunch);
+  LeafDisk leaf = Leaf(100, Eigen::Vector3d(0.05, 0, 0.6), 0.04);
+  leaf.covariance = Matrix7d::Identity() * 1e-4;
+  recon.leaves.push_back(leaf);
+  BeliefOptions inflated = Options(512);
+  inflated.inflate_cov = 4.0;
+  Reconstruction scaled = recon;
+  *scaled.bunches[0].cut_point_covariance *= 4.0;
+  *scaled.leaves[0].covariance *= 4.0;
+  const Json a = BeliefToJson(ComputeBelief(session, recon, CutZone(0.012), inflated));
+  Json b = BeliefToJson(ComputeBelief(session, scaled, CutZone(0.012), Options(512)));
+  b["options"]["inflate_cov"] = 4.0;
+  EXPECT_EQ(DumpJson(a), DumpJson(b));
+}
+
+TEST(Belief, CandidateRuleKeepsLeavesNearTheConeAndDropsFarOnes) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
+  LeafDisk near = Leaf(100, Eigen::Vector3d(0.06, 0, 0.6), 0.04);  // ΔL = 0.06 < r_B + r_L = 0.052 + 5σ
+  Matrix7d cov = Matrix7d::Identity() * std::pow(0.005, 2);
+  near.covariance = cov;
+  LeafDisk far = Leaf(101, Eigen::Vector3d(0.5, 0, 0.6), 0.04);
+  far.covariance = cov;
+  LeafDisk behind = Leaf(102, Eigen::Vector3d(0.0, 0, 1.2), 0.04);
+  behind.covariance = cov;
+  recon.leaves = {near, far, behind};
+  const BeliefEntry e = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), Options(16)));
+  ASSERT_EQ(e.leaves.size(), 1u);
+  EXPECT_EQ(e.leaves[0].leaf_instance_id, 100);
+  EXPECT_FALSE(e.leaves[0].named_by_may_occlude);
+}
+
+TEST(Belief, TargetsOutsideTheImageGetNoEntry) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
+  recon.bunches.push_back(Bunch(2, Eigen::Vector3d(2.0, 0, 0.8)));   // far right of the image
+  recon.bunches.push_back(Bunch(3, Eigen::Vector3d(0, 0, -0.8)));    // behind the camera
+  const Belief belief = ComputeBelief(session, recon, CutZone(0.012), Options(4));
+  ASSERT_EQ(belief.entries.size(), 1u);
+  EXPECT_EQ(belief.entries[0].bunch_instance_id, 1);
+}
+
+TEST(Belief, IdenticalForAnyThreadCountAndSeedMatters) {
+  Session session = OneViewSession();
+  for (int v = 8; v < 14; ++v) {
+    View view = session.views[0];
+    view.id = v;
+    view.world_from_cam.translation = Eigen::Vector3d(0.01 * (v - 10), 0.0, -0.05 * (v - 8));
+    session.views.push_back(view);
+  }
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  for (int i = 0; i < 3; ++i) {
+    BunchGeometry b = Bunch(1 + i, Eigen::Vector3d(0.1 * (i - 1), 0, 0.8));
+    b.cut_point_covariance = Eigen::Matrix3d::Identity() * 4e-6;
+    recon.bunches.push_back(b);
+    LeafDisk leaf = Leaf(100 + i, Eigen::Vector3d(0.1 * (i - 1) + 0.045, 0, 0.55), 0.04);
+    leaf.covariance = Matrix7d::Identity() * 4e-6;
+    recon.leaves.push_back(leaf);
+  }
+  const std::string one = DumpJson(BeliefToJson(ComputeBelief(session, recon, CutZone(0.012), Options(300, 1))));
+  const std::string three = DumpJson(BeliefToJson(ComputeBelief(session, recon, CutZone(0.012), Options(300, 3))));
+  EXPECT_EQ(one, three);
+  BeliefOptions other = Options(300, 2);
+  other.seed = 12;
+  EXPECT_NE(one, DumpJson(BeliefToJson(ComputeBelief(session, recon, CutZone(0.012), other))));
+}
+
+TEST(Belief, ReconstructionOfAnotherSessionIsRejectedNamingTheField) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = "another";
+  try {
+    CheckReconstructionMatchesSession(session, recon, "/r");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    ASSERT_EQ(e.issues().size(), 1u);
+    EXPECT_EQ(e.issues()[0].file, "/r/reconstruction.json");
+    EXPECT_EQ(e.issues()[0].field, "/session_id");
+  }
+  recon.session_id = session.session_id;
+  PoseRecord pose;
+  pose.view_id = 99;
+  recon.poses.push_back(pose);
+  try {
+    CheckReconstructionMatchesSession(session, recon, "/r");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.issues()[0].field, "/poses/0/view_id");
+  }
+}
+
+TEST(Belief, JsonRoundTripsAndMatchesItsSchema) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  BunchGeometry bunch = Bunch(1, Eigen::Vector3d(0, 0, 0.8));
+  bunch.cut_point_covariance = Eigen::Matrix3d::Identity() * 1e-4;
+  recon.bunches.push_back(bunch);
+  LeafDisk leaf = Leaf(100, Eigen::Vector3d(0.05, 0, 0.6), 0.04);
+  leaf.covariance = Matrix7d::Identity() * 1e-4;
+  recon.leaves.push_back(leaf);
+  Belief belief = ComputeBelief(session, recon, CutZone(0.012), Options(256));
+  belief.reconstruction_sha256 = std::string(64, 'a');
+  belief.reconstruction_dir = "../recon";
+  const Json j = BeliefToJson(belief);
+  EXPECT_TRUE(ValidateJsonSchema(j, "belief.schema.json", "belief.json").empty());
+  EXPECT_EQ(DumpJson(BeliefToJson(BeliefFromJson(j, "belief.json"))), DumpJson(j));
+}
+
+// The issue's "with exact geometry (a session simulated without noise),
+// labels equal the ground-truth signs in every case": simulate without
+// noise, triangulate (keypoint sigma tiny, so the posterior is a point),
+// belief, label, and compare every view x bunch with ground_truth.json.
+TEST(Belief, ExactGeometryLabelsEqualTheGroundTruthSigns) {
+  test_support::TempDir tmp("seereach-belief-exact");
+  const sim::Cultivar cultivar = sim::LoadCultivar("medium_leaf");
+  sim::SceneOptions scene;
+  scene.num_bunches = 4;
+  scene.seed = 3;
+  sim::CaptureOptions capture;
+  capture.views_per_bunch = 6;
+  capture.noise = sim::SensorNoiseOptions::Exact();
+  capture.write_depth = false;
+  capture.seed = 3;
+  capture.show_progress = false;
+  const std::filesystem::path dir = tmp.path() / "session";
+  sim::SimulateCapture(cultivar, scene, capture, dir);
+  const Session session = LoadSession(dir);
+  TriangulateOptions tri;
+  tri.sigma_px = 1e-6;
+  tri.fuse_depth = false;
+  tri.show_progress = false;
+  TriangulateSummary tri_summary;
+  const Reconstruction recon = ReconstructSession(session, tri, &tri_summary);
+  BeliefOptions options = Options(32, 2);
+  const Belief belief = ComputeBelief(session, recon, ResolveTarget(session, options), options);
+  const std::vector<SoftLabel> labels = ComputeLabels(belief, 0.1);
+
+  const Json gt = ReadJsonFile(dir / kGroundTruthFileName);
+  std::map<int64_t, int64_t> instance_of_bunch;
+  for (const Json& b : gt["bunches"]) instance_of_bunch[b["id"].get<int64_t>()] = b["instance_id"].get<int64_t>();
+  std::map<std::pair<int64_t, int64_t>, int> truth;
+  for (const Json& v : gt["views"]) {
+    for (const Json& b : v["bunches"]) {
+      truth[{v["view_id"].get<int64_t>(), instance_of_bunch.at(b["bunch_id"].get<int64_t>())}] = b["sign"].get<int>();
+    }
+  }
+  int compared = 0;
+  std::map<int, int> by_sign;
+  for (const SoftLabel& l : labels) {
+    const auto it = truth.find({l.view_id, l.bunch_instance_id});
+    if (it == truth.end()) continue;
+    ++compared;
+    ++by_sign[it->second];
+    const HardLabel expected = it->second > 0   ? HardLabel::kHelps
+                               : it->second < 0 ? HardLabel::kHurts
+                                                : HardLabel::kAmbiguous;
+    EXPECT_EQ(l.hard_label, expected) << "view " << l.view_id << " bunch " << l.bunch_instance_id;
+    // One-hot: the posterior is a point.
+    EXPECT_EQ(l.u, 0.0) << "view " << l.view_id << " bunch " << l.bunch_instance_id;
+  }
+  // Every ground-truth pair has a label, and both signs occur.
+  EXPECT_EQ(compared, static_cast<int>(truth.size()));
+  RecordProperty("compared", compared);
+  std::printf("exact geometry: %d view x bunch pairs, truth -1: %d, 0: %d, +1: %d\n", compared, by_sign[-1],
+              by_sign[0], by_sign[1]);
+  EXPECT_GT(by_sign[-1] + by_sign[1], 0);
+  EXPECT_GT(by_sign[0], 0);
+}
+
+}  // namespace
+}  // namespace seereach

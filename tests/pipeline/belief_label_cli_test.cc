@@ -1,0 +1,166 @@
+// `seereach belief` and `seereach label` end to end through the real
+// executable: sim → triangulate → belief → label; byte-identical outputs
+// for any --threads; --inflate-cov through the recorded reconstruction;
+// bad inputs exit 1, name the file and field, and write nothing.
+
+#include <algorithm>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "core/atomic_file.h"
+#include "core/json.h"
+#include "labeling/soft_label.h"
+#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
+
+namespace fs = std::filesystem;
+using seereach::test_support::RunProcess;
+
+namespace seereach {
+namespace {
+
+// One small simulated session and its reconstruction, shared by the tests.
+class BeliefLabelCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    tmp_ = new test_support::TempDir("seereach-belief-cli");
+    const fs::path root = tmp_->path();
+    for (const char* name : {"a", "b"}) {
+      const auto sim = RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "4", "--seed",
+                                   name[0] == 'a' ? "5" : "6", "--out", (root / name).string(), "--threads", "2"});
+      ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
+      const auto tri = RunProcess({SEEREACH_BIN, "triangulate", (root / name).string(), "--out",
+                                   (root / (std::string(name) + "-recon")).string(), "--no-progress", "--threads",
+                                   "2"});
+      ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
+    }
+  }
+  static void TearDownTestSuite() { delete tmp_; }
+
+  static fs::path Root() { return tmp_->path(); }
+  static inline test_support::TempDir* tmp_ = nullptr;
+};
+
+test_support::ProcessResult Belief(const fs::path& session, const fs::path& recon, const fs::path& out,
+                                   const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> argv = {SEEREACH_BIN, "belief", session.string(), "--recon", recon.string(), "--out",
+                                   out.string(), "--no-progress"};
+  if (std::find(extra.begin(), extra.end(), "--samples") == extra.end()) {
+    argv.insert(argv.end(), {"--samples", "256"});
+  }
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  return RunProcess(argv);
+}
+
+test_support::ProcessResult Label(const fs::path& session, const fs::path& belief, const fs::path& out,
+                                  const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> argv = {SEEREACH_BIN, "label", session.string(), "--belief", belief.string(), "--out",
+                                   out.string(), "--no-progress"};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  return RunProcess(argv);
+}
+
+TEST_F(BeliefLabelCli, RunsEndToEndAndIsIdenticalForAnyThreadCount) {
+  const fs::path s = Root() / "a", r = Root() / "a-recon";
+  const auto one = Belief(s, r, Root() / "belief1", {"--threads", "1", "--keep-samples"});
+  ASSERT_EQ(one.exit_code, 0) << one.stderr_text;
+  EXPECT_NE(one.stdout_text.find("view x bunch entries"), std::string::npos) << one.stdout_text;
+  const auto two = Belief(s, r, Root() / "belief2", {"--threads", "2", "--keep-samples"});
+  ASSERT_EQ(two.exit_code, 0) << two.stderr_text;
+  for (const char* f : {"belief.json", "samples.bin"}) {
+    EXPECT_EQ(ReadFileBytes(Root() / "belief1" / f), ReadFileBytes(Root() / "belief2" / f)) << f;
+  }
+  const Json belief = ReadJsonFile(Root() / "belief1" / "belief.json");
+  EXPECT_EQ(belief["inputs"]["reconstruction_dir"], "../a-recon");
+  ASSERT_GT(belief["entries"].size(), 0u);
+
+  const auto label = Label(s, Root() / "belief1", Root() / "labels1");
+  ASSERT_EQ(label.exit_code, 0) << label.stderr_text;
+  const auto label2 = Label(s, Root() / "belief2", Root() / "labels2", {"--threads", "2"});
+  ASSERT_EQ(label2.exit_code, 0) << label2.stderr_text;
+  for (const char* f : {"labels.jsonl", "labels.csv", "label_summary.json"}) {
+    EXPECT_EQ(ReadFileBytes(Root() / "labels1" / f), ReadFileBytes(Root() / "labels2" / f)) << f;
+  }
+  const std::string jsonl = ReadFileBytes(Root() / "labels1" / "labels.jsonl");
+  const size_t lines = static_cast<size_t>(std::count(jsonl.begin(), jsonl.end(), '\n'));
+  EXPECT_EQ(lines, belief["entries"].size());
+  const std::string csv = ReadFileBytes(Root() / "labels1" / "labels.csv");
+  EXPECT_EQ(static_cast<size_t>(std::count(csv.begin(), csv.end(), '\n')), lines + 1);
+  const Json summary = ReadJsonFile(Root() / "labels1" / "label_summary.json");
+  EXPECT_EQ(summary["session_provenance"], ReadJsonFile(s / "session.json")["provenance"]);
+  EXPECT_EQ(summary["counts"]["labels"].get<size_t>(), lines);
+  // No absolute paths in any output.
+  for (const fs::path& f : {Root() / "belief1" / "belief.json", Root() / "labels1" / "labels.jsonl",
+                            Root() / "labels1" / "label_summary.json", Root() / "labels1" / "labels.csv"}) {
+    EXPECT_EQ(ReadFileBytes(f).find(Root().string()), std::string::npos) << f;
+  }
+
+  // --inflate-cov recomputes through the recorded reconstruction: the
+  // belief widens, so the summed uncertainty does not fall.
+  const auto inflated = Label(s, Root() / "belief1", Root() / "labels-inflated", {"--inflate-cov", "16"});
+  ASSERT_EQ(inflated.exit_code, 0) << inflated.stderr_text;
+  const Json wide = ReadJsonFile(Root() / "labels-inflated" / "label_summary.json");
+  EXPECT_TRUE(wide["options"]["belief_recomputed"].get<bool>());
+  EXPECT_EQ(wide["belief_options"]["inflate_cov"], 16.0);
+  auto total_u = [](const fs::path& dir) {
+    double u = 0;
+    for (const SoftLabel& l : ReadLabels(dir)) u += l.u;
+    return u;
+  };
+  EXPECT_GT(total_u(Root() / "labels-inflated"), total_u(Root() / "labels1"));
+}
+
+TEST_F(BeliefLabelCli, ReconstructionOfAnotherSessionIsRejected) {
+  const fs::path out = Root() / "belief-mismatch";
+  const auto r = Belief(Root() / "a", Root() / "b-recon", out);
+  EXPECT_EQ(r.exit_code, 1) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("b-recon/reconstruction.json"), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("/session_id"), std::string::npos) << r.stderr_text;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(BeliefLabelCli, BeliefWithAMissingFieldIsRejected) {
+  const fs::path belief_dir = Root() / "belief-broken";
+  ASSERT_EQ(Belief(Root() / "a", Root() / "a-recon", belief_dir).exit_code, 0);
+  Json belief = ReadJsonFile(belief_dir / "belief.json");
+  belief["entries"][0].erase("counts");
+  WriteJsonFile(belief_dir / "belief.json", belief);
+  const fs::path out = Root() / "labels-broken";
+  const auto r = Label(Root() / "a", belief_dir, out);
+  EXPECT_EQ(r.exit_code, 1) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("belief.json"), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("counts"), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("/entries/0"), std::string::npos) << r.stderr_text;
+  EXPECT_FALSE(fs::exists(out));
+  // A belief of another session is rejected too.
+  const auto other = Label(Root() / "b", Root() / "belief1", out);
+  EXPECT_EQ(other.exit_code, 1) << other.stderr_text;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(BeliefLabelCli, NegativeBandIsBadInputAndWritesNothing) {
+  const fs::path belief_dir = Root() / "belief-band";
+  ASSERT_EQ(Belief(Root() / "a", Root() / "a-recon", belief_dir).exit_code, 0);
+  const fs::path out = Root() / "labels-band";
+  const auto r = Label(Root() / "a", belief_dir, out, {"--band-eps", "-0.1"});
+  EXPECT_EQ(r.exit_code, 1) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("--band-eps"), std::string::npos) << r.stderr_text;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST_F(BeliefLabelCli, InvalidOptionsAreUsageErrors) {
+  for (const auto& args : std::vector<std::vector<std::string>>{
+           {"--samples", "0"}, {"--inflate-cov", "0"}, {"--target", "leaf"}, {"--target-radius-m", "-1"}}) {
+    const fs::path out = Root() / "belief-usage";
+    const auto r = Belief(Root() / "a", Root() / "a-recon", out, args);
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.stderr_text;
+    EXPECT_FALSE(fs::exists(out)) << args[0];
+  }
+}
+
+}  // namespace
+}  // namespace seereach

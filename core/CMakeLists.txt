@@ -1,3 +1,5 @@
+find_package(SQLite3 REQUIRED)
+
 add_library(seereach_core
   error.cc
   atomic_file.cc
@@ -16,5 +18,6 @@ seereach_embed_schemas(seereach_core)
 target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt Threads::Threads
-         ${OpenCV_LIBS})
+         ${OpenCV_LIBS}
+  PRIVATE SQLite::SQLite3)
 target_compile_definitions(seereach_core PUBLIC SEEREACH_VERSION="${SEEREACH_VERSION_STRING}")

@@ -3,10 +3,16 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <numbers>
+#include <set>
+#include <stdexcept>
 #include <string_view>
+#include <tuple>
+
+#include <sqlite3.h>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -18,6 +24,8 @@ namespace {
 
 // COLMAP stores ids as uint32.
 constexpr int64_t kMaxColmapId = std::numeric_limits<uint32_t>::max();
+// Its database: image ids below 2^31 - 1, pair id = id1 * (2^31 - 1) + id2.
+constexpr int64_t kMaxColmapDatabaseImageId = 2147483647;
 
 std::string FormatDouble(double value) {
   char buf[40];
@@ -434,18 +442,47 @@ std::string ColmapCamerasText(const Session& session) {
   return out;
 }
 
-std::string ColmapImagesText(const Session& session, const std::string& image_prefix) {
-  const std::string session_file = (session.root / kSessionFileName).string();
-  std::map<int64_t, std::vector<const KeypointAnnotation*>> by_view;
-  if (session.annotations) {
-    for (const KeypointAnnotation& a : session.annotations->annotations) by_view[a.view_id].push_back(&a);
+namespace {
+
+// The labelled keypoints (COCO v > 0) each view exports, in the one order
+// images.txt, the keypoint map and the database share: annotations in
+// annotations.json order, each annotation's keypoints in its category's
+// keypoint order.
+struct ExportedKeypoint {
+  const KeypointAnnotation* annotation = nullptr;
+  const KeypointCategory* category = nullptr;  // null for an unknown category id
+  size_t index = 0;                            // into annotation->keypoints
+};
+
+std::map<int64_t, std::vector<ExportedKeypoint>> ExportedKeypointsByView(const Session& session) {
+  std::map<int64_t, std::vector<ExportedKeypoint>> by_view;
+  if (!session.annotations) return by_view;
+  for (const KeypointAnnotation& a : session.annotations->annotations) {
+    const KeypointCategory* category = session.annotations->FindCategory(a.category_id);
+    for (size_t k = 0; k < a.keypoints.size(); ++k) {
+      if (a.keypoints[k].visibility == 0) continue;
+      by_view[a.view_id].push_back(ExportedKeypoint{&a, category, k});
+    }
   }
+  return by_view;
+}
+
+std::string ColmapImageName(const View& view, const std::string& image_prefix) {
+  return view.image.substr(image_prefix.size());
+}
+
+}  // namespace
+
+std::string ColmapImagesText(const Session& session, const std::string& image_prefix,
+                             bool with_points2d) {
+  const std::string session_file = (session.root / kSessionFileName).string();
+  const std::map<int64_t, std::vector<ExportedKeypoint>> by_view = ExportedKeypointsByView(session);
   std::string body;
   size_t num_points = 0;
   std::vector<Issue> issues;
   for (size_t i = 0; i < session.views.size(); ++i) {
     const View& view = session.views[i];
-    std::string name = view.image.substr(image_prefix.size());
+    const std::string name = ColmapImageName(view, image_prefix);
     if (name.find_first_of(" \t\r\n") != std::string::npos) {
       issues.push_back(Issue{session_file, "view " + std::to_string(view.id),
                              "/views/" + std::to_string(i) + "/image",
@@ -459,9 +496,10 @@ std::string ColmapImagesText(const Session& session, const std::string& image_pr
     for (double v : {q.w(), q.x(), q.y(), q.z(), t.x(), t.y(), t.z()}) body += " " + FormatDouble(v);
     body += " " + std::to_string(view.camera_id) + " " + name + "\n";
     std::string points;
-    for (const KeypointAnnotation* a : by_view[view.id]) {
-      for (const Keypoint& k : a->keypoints) {
-        if (k.visibility == 0) continue;
+    const auto it = by_view.find(view.id);
+    if (with_points2d && it != by_view.end()) {
+      for (const ExportedKeypoint& e : it->second) {
+        const Keypoint& k = e.annotation->keypoints[e.index];
         if (!points.empty()) points += " ";
         points += FormatDouble(k.x + 0.5) + " " + FormatDouble(k.y + 0.5) + " -1";
         ++num_points;
@@ -473,21 +511,478 @@ std::string ColmapImagesText(const Session& session, const std::string& image_pr
   char mean[64];
   std::snprintf(mean, sizeof mean, "%.6g",
                 session.views.empty() ? 0.0 : static_cast<double>(num_points) / session.views.size());
+  const std::string points_note =
+      with_points2d
+          ? "# Written by seereach export colmap. Poses are cam_from_world. POINTS2D lists the\n"
+            "# labelled keypoints (COCO v > 0) of the image: annotations in annotations.json\n"
+            "# order, each annotation's keypoints in its category's keypoint order.\n"
+          : "# Written by seereach export colmap --database. Poses are cam_from_world. POINTS2D\n"
+            "# lines are empty: the keypoints are in database.db (see keypoint_map.json).\n";
   return "# Image list with two lines of data per image:\n"
          "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
          "#   POINTS2D[] as (X, Y, POINT3D_ID)\n"
          "# Number of images: " + std::to_string(session.views.size()) +
-         ", mean observations per image: " + mean + "\n"
-         "# Written by seereach export colmap. Poses are cam_from_world. POINTS2D lists the\n"
-         "# labelled keypoints (COCO v > 0) of the image: annotations in annotations.json\n"
-         "# order, each annotation's keypoints in its category's keypoint order.\n" +
-         body;
+         ", mean observations per image: " + mean + "\n" + points_note + body;
 }
 
 std::string ColmapPoints3DText() {
   return "# 3D point list with one line of data per point:\n"
          "#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n"
          "# Number of points: 0, mean track length: 0\n";
+}
+
+// ------------------------------------------------------------ keypoint map
+
+const ColmapKeypointMapImage* ColmapKeypointMap::FindImage(int64_t image_id) const {
+  for (const ColmapKeypointMapImage& image : images) {
+    if (image.image_id == image_id) return &image;
+  }
+  return nullptr;
+}
+
+ColmapKeypointMap BuildColmapKeypointMap(const Session& session, const std::string& image_prefix) {
+  const std::map<int64_t, std::vector<ExportedKeypoint>> by_view = ExportedKeypointsByView(session);
+  ColmapKeypointMap map;
+  map.session_id = session.session_id;
+  for (const View& view : session.views) {
+    ColmapKeypointMapImage image;
+    image.image_id = view.id;
+    image.name = ColmapImageName(view, image_prefix);
+    const auto it = by_view.find(view.id);
+    if (it != by_view.end()) {
+      for (const ExportedKeypoint& e : it->second) {
+        ColmapKeypointRef ref;
+        ref.annotation_id = e.annotation->id;
+        ref.category = e.category != nullptr ? e.category->name : "";
+        ref.instance_id = e.annotation->instance_id;
+        if (e.category != nullptr && e.index < e.category->keypoint_names.size()) {
+          ref.keypoint = e.category->keypoint_names[e.index];
+        }
+        image.keypoints.push_back(std::move(ref));
+      }
+    }
+    map.images.push_back(std::move(image));
+  }
+  return map;
+}
+
+// Each image lists its annotations in POINT2D_IDX order, with the names of
+// the keypoints each contributes: entry i of the concatenated names is
+// POINT2D_IDX i. This keeps the file small (one record per annotation, not
+// per keypoint) and readable.
+Json ColmapKeypointMapToJson(const ColmapKeypointMap& map) {
+  Json images = Json::array();
+  for (const ColmapKeypointMapImage& image : map.images) {
+    Json annotations = Json::array();
+    for (size_t i = 0; i < image.keypoints.size();) {
+      const ColmapKeypointRef& first = image.keypoints[i];
+      Json names = Json::array();
+      size_t j = i;
+      while (j < image.keypoints.size() && image.keypoints[j].annotation_id == first.annotation_id) {
+        names.push_back(image.keypoints[j].keypoint);
+        ++j;
+      }
+      annotations.push_back(Json{{"annotation_id", first.annotation_id},
+                                 {"category", first.category},
+                                 {"instance_id", first.instance_id ? Json(*first.instance_id) : Json()},
+                                 {"keypoints", std::move(names)}});
+      i = j;
+    }
+    images.push_back(Json{{"image_id", image.image_id},
+                          {"name", image.name},
+                          {"num_points2d", image.keypoints.size()},
+                          {"annotations", std::move(annotations)}});
+  }
+  return Json{{"format", "seereach.colmap_keypoint_map"},
+              {"format_version", 1},
+              {"session_id", map.session_id},
+              {"images", std::move(images)}};
+}
+
+ColmapKeypointMap ReadColmapKeypointMap(const fs::path& file) {
+  const Json j = ReadJsonFile(file);
+  RequireJsonSchema(j, "colmap_keypoint_map.schema.json", file.string());
+  ColmapKeypointMap map;
+  map.session_id = j["session_id"].get<std::string>();
+  std::vector<Issue> issues;
+  for (size_t i = 0; i < j["images"].size(); ++i) {
+    const Json& ji = j["images"][i];
+    ColmapKeypointMapImage image;
+    image.image_id = ji["image_id"].get<int64_t>();
+    image.name = ji["name"].get<std::string>();
+    for (const Json& ja : ji["annotations"]) {
+      ColmapKeypointRef ref;
+      ref.annotation_id = ja["annotation_id"].get<int64_t>();
+      ref.category = ja["category"].get<std::string>();
+      if (!ja["instance_id"].is_null()) ref.instance_id = ja["instance_id"].get<int64_t>();
+      for (const Json& name : ja["keypoints"]) {
+        ref.keypoint = name.get<std::string>();
+        image.keypoints.push_back(ref);
+      }
+    }
+    const size_t declared = ji["num_points2d"].get<size_t>();
+    if (declared != image.keypoints.size()) {
+      issues.push_back(Issue{file.string(), "image " + std::to_string(image.image_id),
+                             "/images/" + std::to_string(i) + "/num_points2d",
+                             "num_points2d is " + std::to_string(declared) + " but the annotations list " +
+                                 std::to_string(image.keypoints.size()) + " keypoints"});
+    }
+    if (map.FindImage(image.image_id) != nullptr) {
+      issues.push_back(Issue{file.string(), "image " + std::to_string(image.image_id),
+                             "/images/" + std::to_string(i) + "/image_id", "duplicate image_id"});
+    }
+    map.images.push_back(std::move(image));
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return map;
+}
+
+// ------------------------------------------------------------ points3D
+
+namespace {
+
+std::vector<ColmapPoint3D> ReadColmapPoints3DTextFile(const fs::path& path) {
+  const std::string file = path.string();
+  const std::string text = ReadFileBytes(path);
+  const std::vector<std::string_view> lines = SplitLines(text);
+  std::vector<ColmapPoint3D> points;
+  std::vector<Issue> issues;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    if (IsBlankOrComment(lines[i])) continue;
+    const int line = static_cast<int>(i + 1);
+    const std::vector<std::string_view> tokens = SplitWhitespace(lines[i]);
+    auto fail = [&](const std::string& message) { issues.push_back(Issue{file, LineItem(line), "", message}); };
+    if (tokens.size() < 8 || (tokens.size() - 8) % 2 != 0) {
+      fail("malformed point line: expected POINT3D_ID X Y Z R G B ERROR TRACK[] as (IMAGE_ID, POINT2D_IDX)");
+      continue;
+    }
+    ColmapPoint3D p;
+    p.line = line;
+    double rgb[3];
+    bool ok = ParseInt(tokens[0], &p.id) && p.id >= 0;
+    for (int k = 0; k < 3 && ok; ++k) ok = ParseDouble(tokens[1 + k], &p.xyz[k]);
+    for (int k = 0; k < 3 && ok; ++k) ok = ParseDouble(tokens[4 + k], &rgb[k]);
+    ok = ok && ParseDouble(tokens[7], &p.error_px);
+    for (size_t k = 8; k < tokens.size() && ok; k += 2) {
+      int64_t image_id = 0, idx = 0;
+      ok = ParseInt(tokens[k], &image_id) && ParseInt(tokens[k + 1], &idx) && image_id >= 0 &&
+           image_id <= kMaxColmapId && idx >= 0 && idx <= std::numeric_limits<int>::max();
+      p.track.emplace_back(image_id, static_cast<int>(idx));
+    }
+    if (!ok) {
+      fail("point line holds a field that is not a finite number or a valid id/index");
+      continue;
+    }
+    points.push_back(std::move(p));
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return points;
+}
+
+// Binary layout (COLMAP's WritePoints3DBinary, little endian): uint64 count;
+// per point uint64 id, 3 × double xyz, 3 × uint8 rgb, double error, uint64
+// track length, then (uint32 image_id, uint32 point2D_idx) per element.
+std::vector<ColmapPoint3D> ReadColmapPoints3DBinaryFile(const fs::path& path) {
+  const std::string file = path.string();
+  const std::string bytes = ReadFileBytes(path);
+  size_t pos = 0;
+  auto take = [&](auto* value) {
+    if (pos + sizeof(*value) > bytes.size()) {
+      throw InputError(Issue{file, "", "", "truncated at byte " + std::to_string(pos)});
+    }
+    std::memcpy(value, bytes.data() + pos, sizeof(*value));
+    pos += sizeof(*value);
+  };
+  uint64_t count = 0;
+  take(&count);
+  // Each point needs at least 51 bytes; a larger count is a corrupt header.
+  if (count > bytes.size() / 51) throw InputError(Issue{file, "", "", "point count exceeds the file size"});
+  std::vector<ColmapPoint3D> points(count);
+  for (ColmapPoint3D& p : points) {
+    uint64_t id = 0, track_length = 0;
+    uint8_t rgb[3];
+    take(&id);
+    for (int k = 0; k < 3; ++k) take(&p.xyz[k]);
+    for (uint8_t& c : rgb) take(&c);
+    take(&p.error_px);
+    take(&track_length);
+    if (track_length > (bytes.size() - pos) / 8) throw InputError(Issue{file, "", "", "track exceeds the file size"});
+    p.id = static_cast<int64_t>(id);
+    if (!p.xyz.allFinite() || !std::isfinite(p.error_px)) {
+      throw InputError(Issue{file, "point " + std::to_string(id), "", "non-finite coordinates or error"});
+    }
+    for (uint64_t t = 0; t < track_length; ++t) {
+      uint32_t image_id = 0, idx = 0;
+      take(&image_id);
+      take(&idx);
+      p.track.emplace_back(image_id, static_cast<int>(idx));
+    }
+  }
+  if (pos != bytes.size()) throw InputError(Issue{file, "", "", "trailing bytes after the last point"});
+  return points;
+}
+
+}  // namespace
+
+std::vector<ColmapPoint3D> ReadColmapPoints3D(const fs::path& model_dir) {
+  const fs::path text = model_dir / kColmapPoints3DFile;
+  const fs::path binary = model_dir / kColmapPoints3DBinaryFile;
+  if (fs::is_regular_file(text)) return ReadColmapPoints3DTextFile(text);
+  if (fs::is_regular_file(binary)) return ReadColmapPoints3DBinaryFile(binary);
+  throw InputError(Issue{model_dir.string(), "", "", "holds neither points3D.txt nor points3D.bin"});
+}
+
+// ------------------------------------------------------------ database
+
+int64_t ColmapPairId(int64_t image_id1, int64_t image_id2) {
+  if (image_id1 > image_id2) std::swap(image_id1, image_id2);
+  return image_id1 * kMaxColmapDatabaseImageId + image_id2;
+}
+
+namespace {
+
+int ColmapModelCode(const std::string& model) {
+  static const std::map<std::string, int> kCodes = {{"SIMPLE_PINHOLE", 0}, {"PINHOLE", 1}, {"SIMPLE_RADIAL", 2},
+                                                    {"RADIAL", 3},         {"OPENCV", 4},  {"OPENCV_FISHEYE", 5},
+                                                    {"FULL_OPENCV", 6}};
+  return kCodes.at(model);
+}
+
+// Schema of COLMAP 3.8's Database::CreateTables, for the tables
+// point_triangulator reads (descriptors is created empty so COLMAP's own
+// tools accept the file).
+constexpr const char* kColmapSchemaSql = R"sql(
+CREATE TABLE cameras (camera_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, model INTEGER NOT NULL,
+  width INTEGER NOT NULL, height INTEGER NOT NULL, params BLOB, prior_focal_length INTEGER NOT NULL);
+CREATE TABLE images (image_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, name TEXT NOT NULL UNIQUE,
+  camera_id INTEGER NOT NULL, prior_qw REAL, prior_qx REAL, prior_qy REAL, prior_qz REAL, prior_tx REAL,
+  prior_ty REAL, prior_tz REAL, CONSTRAINT image_id_check CHECK(image_id >= 0 and image_id < 2147483647),
+  FOREIGN KEY(camera_id) REFERENCES cameras(camera_id));
+CREATE UNIQUE INDEX index_name ON images(name);
+CREATE TABLE keypoints (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols INTEGER NOT NULL,
+  data BLOB, FOREIGN KEY(image_id) REFERENCES images(image_id) ON DELETE CASCADE);
+CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols INTEGER NOT NULL,
+  data BLOB, FOREIGN KEY(image_id) REFERENCES images(image_id) ON DELETE CASCADE);
+CREATE TABLE matches (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols INTEGER NOT NULL,
+  data BLOB);
+CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL,
+  cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL, F BLOB, E BLOB, H BLOB, qvec BLOB, tvec BLOB);
+)sql";
+
+// A bunch's rim keypoints mark where its silhouette is in each view: a
+// different 3D point in every view, so matching them across views would
+// hand COLMAP false correspondences.
+bool IsSilhouetteKeypoint(const std::string& category, const std::string& keypoint) {
+  return category == "bunch" && keypoint.rfind("rim_", 0) == 0;
+}
+
+// COLMAP's TwoViewGeometry::CALIBRATED.
+constexpr int kColmapCalibrated = 2;
+
+// A prepared statement that finalises itself; every sqlite call is checked.
+class SqliteDatabase {
+ public:
+  explicit SqliteDatabase(const fs::path& file) : file_(file.string()) {
+    if (sqlite3_open_v2(file_.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr) != SQLITE_OK) {
+      const std::string message = db_ != nullptr ? sqlite3_errmsg(db_) : "out of memory";
+      sqlite3_close(db_);
+      throw std::runtime_error("cannot create " + file_ + ": " + message);
+    }
+  }
+  ~SqliteDatabase() { sqlite3_close(db_); }
+  SqliteDatabase(const SqliteDatabase&) = delete;
+  SqliteDatabase& operator=(const SqliteDatabase&) = delete;
+
+  void Exec(const char* sql) {
+    char* message = nullptr;
+    if (sqlite3_exec(db_, sql, nullptr, nullptr, &message) != SQLITE_OK) {
+      const std::string text = message != nullptr ? message : "unknown error";
+      sqlite3_free(message);
+      throw std::runtime_error("sqlite on " + file_ + ": " + text);
+    }
+  }
+  sqlite3_stmt* Prepare(const char* sql) {
+    sqlite3_stmt* stmt = nullptr;
+    Check(sqlite3_prepare_v2(db_, sql, -1, &stmt, nullptr));
+    return stmt;
+  }
+  void Check(int code) {
+    if (code != SQLITE_OK && code != SQLITE_DONE && code != SQLITE_ROW) {
+      throw std::runtime_error("sqlite on " + file_ + ": " + sqlite3_errmsg(db_));
+    }
+  }
+  // Runs a statement whose parameters are bound, then resets it for reuse.
+  void StepAndReset(sqlite3_stmt* stmt) {
+    Check(sqlite3_step(stmt));
+    Check(sqlite3_reset(stmt));
+  }
+
+ private:
+  std::string file_;
+  sqlite3* db_ = nullptr;
+};
+
+struct Statement {
+  sqlite3_stmt* stmt = nullptr;
+  ~Statement() { sqlite3_finalize(stmt); }
+};
+
+template <typename T>
+void BindBlob(SqliteDatabase& db, sqlite3_stmt* stmt, int index, const std::vector<T>& values) {
+  if (values.empty()) {
+    db.Check(sqlite3_bind_null(stmt, index));
+  } else {
+    db.Check(sqlite3_bind_blob(stmt, index, values.data(), static_cast<int>(values.size() * sizeof(T)),
+                               SQLITE_TRANSIENT));
+  }
+}
+
+}  // namespace
+
+ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKeypointMap& map,
+                                          const fs::path& file) {
+  if (fs::exists(file)) throw std::runtime_error(file.string() + " already exists");
+  const std::string session_file = (session.root / kSessionFileName).string();
+  std::vector<Issue> issues;
+  for (size_t i = 0; i < session.views.size(); ++i) {
+    if (session.views[i].id >= kMaxColmapDatabaseImageId) {
+      issues.push_back(Issue{session_file, "view " + std::to_string(session.views[i].id),
+                             "/views/" + std::to_string(i) + "/id",
+                             "a COLMAP database holds image ids below 2^31 - 1"});
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  if (map.images.size() != session.views.size()) {
+    throw std::invalid_argument("WriteColmapDatabase: the keypoint map is not of this session");
+  }
+  const std::map<int64_t, std::vector<ExportedKeypoint>> by_view = ExportedKeypointsByView(session);
+
+  ColmapDatabaseSummary summary;
+  SqliteDatabase db(file);
+  // The file lives in a staging directory until AtomicDirectory commits it,
+  // so sqlite's own journal buys nothing; one transaction keeps it fast and
+  // synchronous=FULL flushes it to disk at COMMIT, before the rename.
+  db.Exec("PRAGMA journal_mode=OFF; PRAGMA synchronous=FULL;");
+  db.Exec(kColmapSchemaSql);
+  db.Exec("BEGIN TRANSACTION;");
+  {
+    Statement insert{db.Prepare(
+        "INSERT INTO cameras(camera_id, model, width, height, params, prior_focal_length) "
+        "VALUES(?, ?, ?, ?, ?, 1);")};
+    for (const Camera& camera : session.cameras) {
+      const ColmapCamera c = CameraToColmap(camera);
+      db.Check(sqlite3_bind_int64(insert.stmt, 1, c.id));
+      db.Check(sqlite3_bind_int(insert.stmt, 2, ColmapModelCode(c.model)));
+      db.Check(sqlite3_bind_int(insert.stmt, 3, c.width));
+      db.Check(sqlite3_bind_int(insert.stmt, 4, c.height));
+      BindBlob(db, insert.stmt, 5, c.params);
+      db.StepAndReset(insert.stmt);
+      ++summary.num_cameras;
+    }
+  }
+  // Keypoint rows per image and the keypoints of each identity, per image.
+  using IdentityKey = std::tuple<std::string, int64_t, std::string>;
+  std::map<IdentityKey, std::vector<std::pair<int64_t, uint32_t>>> identities;
+  std::map<int64_t, Pose> cam_from_world;
+  {
+    Statement insert_image{db.Prepare(
+        "INSERT INTO images(image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, prior_tx, "
+        "prior_ty, prior_tz) VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?);")};
+    Statement insert_keypoints{db.Prepare("INSERT INTO keypoints(image_id, rows, cols, data) VALUES(?, ?, 2, ?);")};
+    for (size_t i = 0; i < session.views.size(); ++i) {
+      const View& view = session.views[i];
+      const ColmapKeypointMapImage& image = map.images[i];
+      if (image.image_id != view.id) {
+        throw std::invalid_argument("WriteColmapDatabase: the keypoint map is not of this session");
+      }
+      const Pose pose = view.world_from_cam.Inverse();
+      cam_from_world[view.id] = pose;
+      db.Check(sqlite3_bind_int64(insert_image.stmt, 1, view.id));
+      db.Check(sqlite3_bind_text(insert_image.stmt, 2, image.name.c_str(), -1, SQLITE_TRANSIENT));
+      db.Check(sqlite3_bind_int64(insert_image.stmt, 3, view.camera_id));
+      const double prior[7] = {pose.rotation.w(),    pose.rotation.x(),    pose.rotation.y(), pose.rotation.z(),
+                               pose.translation.x(), pose.translation.y(), pose.translation.z()};
+      for (int k = 0; k < 7; ++k) db.Check(sqlite3_bind_double(insert_image.stmt, 4 + k, prior[k]));
+      db.StepAndReset(insert_image.stmt);
+
+      std::vector<float> xy;
+      const auto it = by_view.find(view.id);
+      const size_t n = it == by_view.end() ? 0 : it->second.size();
+      if (n != image.keypoints.size()) {
+        throw std::invalid_argument("WriteColmapDatabase: the keypoint map is not of this session");
+      }
+      std::set<IdentityKey> seen;
+      for (size_t k = 0; k < n; ++k) {
+        const Keypoint& kp = it->second[k].annotation->keypoints[it->second[k].index];
+        // COLMAP's pixel convention, as in images.txt.
+        xy.push_back(static_cast<float>(kp.x + 0.5));
+        xy.push_back(static_cast<float>(kp.y + 0.5));
+        const ColmapKeypointRef& ref = image.keypoints[k];
+        if (!ref.instance_id || ref.keypoint.empty() || IsSilhouetteKeypoint(ref.category, ref.keypoint)) continue;
+        IdentityKey key{ref.category, *ref.instance_id, ref.keypoint};
+        // A view that annotates one instance twice matches only its first copy.
+        if (!seen.insert(key).second) continue;
+        identities[key].emplace_back(view.id, static_cast<uint32_t>(k));
+      }
+      db.Check(sqlite3_bind_int64(insert_keypoints.stmt, 1, view.id));
+      db.Check(sqlite3_bind_int64(insert_keypoints.stmt, 2, static_cast<int64_t>(n)));
+      BindBlob(db, insert_keypoints.stmt, 3, xy);
+      db.StepAndReset(insert_keypoints.stmt);
+      ++summary.num_images;
+      summary.num_keypoints += static_cast<int>(n);
+    }
+  }
+  // pair id -> (idx in the smaller image id, idx in the larger).
+  std::map<int64_t, std::vector<uint32_t>> pairs;
+  for (const auto& [key, observations] : identities) {
+    for (size_t a = 0; a < observations.size(); ++a) {
+      for (size_t b = a + 1; b < observations.size(); ++b) {
+        auto first = observations[a], second = observations[b];
+        if (first.first > second.first) std::swap(first, second);
+        std::vector<uint32_t>& m = pairs[ColmapPairId(first.first, second.first)];
+        m.push_back(first.second);
+        m.push_back(second.second);
+      }
+    }
+  }
+  {
+    Statement insert_matches{db.Prepare("INSERT INTO matches(pair_id, rows, cols, data) VALUES(?, ?, 2, ?);")};
+    Statement insert_geometry{db.Prepare(
+        "INSERT INTO two_view_geometries(pair_id, rows, cols, data, config, F, E, H, qvec, tvec) "
+        "VALUES(?, ?, 2, ?, ?, NULL, ?, NULL, ?, ?);")};
+    for (const auto& [pair_id, matches] : pairs) {
+      const int64_t rows = static_cast<int64_t>(matches.size() / 2);
+      db.Check(sqlite3_bind_int64(insert_matches.stmt, 1, pair_id));
+      db.Check(sqlite3_bind_int64(insert_matches.stmt, 2, rows));
+      BindBlob(db, insert_matches.stmt, 3, matches);
+      db.StepAndReset(insert_matches.stmt);
+
+      const Pose& cam1 = cam_from_world.at(pair_id / kMaxColmapDatabaseImageId);
+      const Pose& cam2 = cam_from_world.at(pair_id % kMaxColmapDatabaseImageId);
+      // cam2_from_cam1 = cam2_from_world * world_from_cam1.
+      const Eigen::Quaterniond q = (cam2.rotation * cam1.rotation.conjugate()).normalized();
+      const Eigen::Vector3d t = cam2.translation - q * cam1.translation;
+      Eigen::Matrix3d t_cross;
+      t_cross << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+      const Eigen::Matrix3d essential = t_cross * q.toRotationMatrix();
+      // Column-major, as COLMAP writes its Eigen::Matrix3d blobs.
+      const std::vector<double> e(essential.data(), essential.data() + 9);
+      const std::vector<double> qvec = {q.w(), q.x(), q.y(), q.z()};
+      const std::vector<double> tvec = {t.x(), t.y(), t.z()};
+      db.Check(sqlite3_bind_int64(insert_geometry.stmt, 1, pair_id));
+      db.Check(sqlite3_bind_int64(insert_geometry.stmt, 2, rows));
+      BindBlob(db, insert_geometry.stmt, 3, matches);
+      db.Check(sqlite3_bind_int(insert_geometry.stmt, 4, kColmapCalibrated));
+      BindBlob(db, insert_geometry.stmt, 5, e);
+      BindBlob(db, insert_geometry.stmt, 6, qvec);
+      BindBlob(db, insert_geometry.stmt, 7, tvec);
+      db.StepAndReset(insert_geometry.stmt);
+      ++summary.num_image_pairs;
+      summary.num_matches += rows;
+    }
+  }
+  db.Exec("COMMIT;");
+  return summary;
 }
 
 // ------------------------------------------------------------------ import
@@ -618,7 +1113,11 @@ std::string ColmapExportSummary::ToString() const {
          " cameras, " + std::to_string(num_points2d) +
          " 2D keypoints; image names are relative to " +
          (image_root.empty() ? std::string("the session directory")
-                             : "SESSION/" + image_root);
+                             : "SESSION/" + image_root) +
+         (database ? "; database: " + std::to_string(database->num_keypoints) + " keypoints, " +
+                         std::to_string(database->num_image_pairs) + " image pairs, " +
+                         std::to_string(database->num_matches) + " matches"
+                   : std::string());
 }
 
 ColmapExportSummary ExportColmapModel(const ColmapExportOptions& options) {
@@ -652,12 +1151,19 @@ ColmapExportSummary ExportColmapModel(const ColmapExportOptions& options) {
   for (const View& v : session.views) all_under_images &= v.image.rfind("images/", 0) == 0;
   const std::string prefix = all_under_images ? "images/" : "";
   summary.image_root = all_under_images ? "images" : "";
-  const std::string images_text = ColmapImagesText(session, prefix);
+  const std::string images_text = ColmapImagesText(session, prefix, !options.write_database);
 
   AtomicDirectory dir(options.output_dir, options.overwrite);
-  AtomicWriteFile(dir.staging() / kColmapCamerasFile, ColmapCamerasText(session));
-  AtomicWriteFile(dir.staging() / kColmapImagesFile, images_text);
-  AtomicWriteFile(dir.staging() / kColmapPoints3DFile, ColmapPoints3DText());
+  const fs::path model_dir = options.write_database ? dir.staging() / kColmapSparseDir : dir.staging();
+  fs::create_directories(model_dir);
+  AtomicWriteFile(model_dir / kColmapCamerasFile, ColmapCamerasText(session));
+  AtomicWriteFile(model_dir / kColmapImagesFile, images_text);
+  AtomicWriteFile(model_dir / kColmapPoints3DFile, ColmapPoints3DText());
+  if (options.write_database) {
+    const ColmapKeypointMap map = BuildColmapKeypointMap(session, prefix);
+    summary.database = WriteColmapDatabase(session, map, dir.staging() / kColmapDatabaseFile);
+    WriteJsonFile(dir.staging() / kColmapKeypointMapFile, ColmapKeypointMapToJson(map));
+  }
   dir.Commit();
 
   summary.num_cameras = static_cast<int>(session.cameras.size());

@@ -27,11 +27,13 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "core/json.h"
 #include "core/session.h"
 
 namespace seereach {
@@ -39,6 +41,11 @@ namespace seereach {
 inline constexpr const char* kColmapCamerasFile = "cameras.txt";
 inline constexpr const char* kColmapImagesFile = "images.txt";
 inline constexpr const char* kColmapPoints3DFile = "points3D.txt";
+inline constexpr const char* kColmapPoints3DBinaryFile = "points3D.bin";
+// Layout of `seereach export colmap --database` (docs/importers.md).
+inline constexpr const char* kColmapDatabaseFile = "database.db";
+inline constexpr const char* kColmapKeypointMapFile = "keypoint_map.json";
+inline constexpr const char* kColmapSparseDir = "sparse";
 
 // One line of cameras.txt, as written (COLMAP pixel convention).
 struct ColmapCamera {
@@ -71,6 +78,39 @@ struct ColmapModel {
   std::vector<ColmapImage> images;
 };
 
+// One line of points3D.txt (or one record of points3D.bin).
+struct ColmapPoint3D {
+  int64_t id = 0;
+  Eigen::Vector3d xyz = Eigen::Vector3d::Zero();  // world frame, metres for seereach sessions
+  double error_px = 0;                             // COLMAP's mean reprojection error
+  std::vector<std::pair<int64_t, int>> track;      // (IMAGE_ID, POINT2D_IDX)
+  int line = 0;                                    // 1-based line in points3D.txt (0 for .bin)
+};
+
+// Identity of each 2D point COLMAP sees: entry POINT2D_IDX of an image is
+// one labelled keypoint of one annotation (keypoint_map.json, schema
+// colmap_keypoint_map.schema.json). The order is the POINTS2D order of
+// ExportColmapModel and the row order of the database's keypoints table.
+struct ColmapKeypointRef {
+  int64_t annotation_id = 0;
+  std::string category;               // "bunch" or "leaf"
+  std::optional<int64_t> instance_id; // absent when the annotation has no identity
+  std::string keypoint;               // keypoint name of the category
+};
+
+struct ColmapKeypointMapImage {
+  int64_t image_id = 0;  // == view id
+  std::string name;      // NAME in images.txt and the database
+  std::vector<ColmapKeypointRef> keypoints;  // indexed by POINT2D_IDX
+};
+
+struct ColmapKeypointMap {
+  std::string session_id;
+  std::vector<ColmapKeypointMapImage> images;  // in session view order
+
+  const ColmapKeypointMapImage* FindImage(int64_t image_id) const;
+};
+
 // Number of parameters of a COLMAP camera model, or nullopt for a name
 // COLMAP does not define.
 std::optional<int> ColmapModelNumParams(const std::string& model);
@@ -96,8 +136,49 @@ Pose WorldFromCamFromColmap(const ColmapImage& image);
 // Text of the three files for a session; POINTS2D lines as in
 // ExportColmapModel. Exposed for tests and for writing elsewhere.
 std::string ColmapCamerasText(const Session& session);
-std::string ColmapImagesText(const Session& session, const std::string& image_prefix);
+// With with_points2d false every POINTS2D line is empty, as
+// `colmap point_triangulator` expects when the keypoints come from the
+// database.
+std::string ColmapImagesText(const Session& session, const std::string& image_prefix,
+                             bool with_points2d = true);
 std::string ColmapPoints3DText();
+
+// The keypoint identity of every POINTS2D entry that ColmapImagesText writes.
+ColmapKeypointMap BuildColmapKeypointMap(const Session& session, const std::string& image_prefix);
+Json ColmapKeypointMapToJson(const ColmapKeypointMap& map);
+// Schema-checked; throws InputError naming the file.
+ColmapKeypointMap ReadColmapKeypointMap(const std::filesystem::path& file);
+
+// points3D.txt, or points3D.bin when MODEL_DIR has no text file (COLMAP
+// writes binary models by default). Coordinates are returned as written;
+// InputError with file and line for malformed input.
+std::vector<ColmapPoint3D> ReadColmapPoints3D(const std::filesystem::path& model_dir);
+
+// COLMAP's image pair id (image_id1 < image_id2), as in its database.
+int64_t ColmapPairId(int64_t image_id1, int64_t image_id2);
+
+struct ColmapDatabaseSummary {
+  int num_cameras = 0;
+  int num_images = 0;
+  int num_keypoints = 0;
+  int num_image_pairs = 0;  // rows of matches (and of two_view_geometries)
+  int64_t num_matches = 0;  // keypoint correspondences over all pairs
+};
+
+// Writes a new SQLite database in COLMAP 3.8's schema (the Debian 12
+// package) at `file`, which must not exist:
+// - cameras: one row per session camera (CameraToColmap; prior_focal_length 1);
+// - images: IMAGE_ID = view id, NAME as in images.txt, priors = the session pose;
+// - keypoints: per image, the labelled keypoints in keypoint-map order, as
+//   float32 (x, y) rows in COLMAP's pixel convention;
+// - matches and two_view_geometries: for every pair of images, the keypoints
+//   of the same (category, instance_id, keypoint name); the geometry is
+//   CALIBRATED (config 2) with E, qvec, tvec of the relative pose
+//   cam2_from_cam1 from the session's poses, and every match an inlier.
+// Annotations without instance identity, and the bunch rim keypoints (silhouette
+// points, a different 3D point in every view), get keypoints but no matches.
+ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKeypointMap& map,
+                                          const std::filesystem::path& file);
 
 // ---- seereach import colmap ----
 struct ColmapImportOptions {
@@ -134,6 +215,10 @@ struct ColmapExportOptions {
   std::filesystem::path session_dir;
   std::filesystem::path output_dir;
   bool overwrite = false;
+  // Also the inputs of `colmap point_triangulator`: database.db,
+  // keypoint_map.json and sparse/ with empty POINTS2D lines (see
+  // ExportColmapModel).
+  bool write_database = false;
 
   bool IsValid(std::string* error) const;
 };
@@ -145,6 +230,7 @@ struct ColmapExportSummary {
   // Directory (relative to the session) the image NAMEs are relative to:
   // "images" when every view's image lies under images/, else "".
   std::string image_root;
+  std::optional<ColmapDatabaseSummary> database;  // with write_database
   std::string ToString() const;
 };
 
@@ -153,6 +239,13 @@ struct ColmapExportSummary {
 // keypoints (COCO v > 0) of that view, annotation by annotation in the
 // order of annotations.json, each annotation's keypoints in its category's
 // keypoint order, all with POINT3D_ID -1.
+//
+// With write_database the directory instead holds database.db
+// (WriteColmapDatabase), keypoint_map.json and sparse/cameras.txt,
+// sparse/images.txt (empty POINTS2D lines), sparse/points3D.txt (empty):
+// `colmap point_triangulator --database_path DIR/database.db
+// --input_path DIR/sparse` triangulates the session's observations with its
+// poses fixed.
 ColmapExportSummary ExportColmapModel(const ColmapExportOptions& options);
 
 }  // namespace seereach

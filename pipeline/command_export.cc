@@ -1,5 +1,7 @@
-// `seereach export colmap SESSION --out DIR`: the session's cameras, poses
-// and annotated keypoints as a COLMAP text model (core/colmap_io.h).
+// `seereach export colmap SESSION --out DIR [--database]`: the session's
+// cameras, poses and annotated keypoints as a COLMAP text model, or as the
+// database + fixed-pose model that `colmap point_triangulator` reads
+// (core/colmap_io.h).
 
 #include <cstdio>
 #include <memory>
@@ -13,6 +15,7 @@ namespace {
 struct ExportColmapCommandOptions {
   std::string session, out;
   bool overwrite = false;
+  bool database = false;
 };
 
 }  // namespace
@@ -26,6 +29,9 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   colmap->add_option("session", opts->session, "session directory")->required();
   colmap->add_option("--out", opts->out, "new COLMAP model directory (created atomically)")->required();
   colmap->add_flag("--overwrite", opts->overwrite, "replace --out if it exists");
+  colmap->add_flag("--database", opts->database,
+                   "write the inputs of `colmap point_triangulator` instead: database.db (keypoints, "
+                   "matches by instance identity), keypoint_map.json and sparse/ with empty POINTS2D lines");
   AddGlobalOptions(colmap, globals, /*with_seed=*/false);
   // The CLI prints the help of the top-level command; show the subcommand's there.
   sub->footer([colmap]() { return "\n" + colmap->help(); });
@@ -35,6 +41,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     options.session_dir = opts->session;
     options.output_dir = opts->out;
     options.overwrite = opts->overwrite;
+    options.write_database = opts->database;
     const ColmapExportSummary summary = ExportColmapModel(options);
     std::printf("%s: %s\n", opts->out.c_str(), summary.ToString().c_str());
     return ExitCode::kSuccess;

@@ -1,7 +1,10 @@
 #include "pipeline/evaluate.h"
 
+#include <cstdio>
 #include <limits>
+#include <map>
 #include <set>
+#include <tuple>
 
 #include "core/json.h"
 
@@ -72,6 +75,125 @@ int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_
     l.instance_id = new_id;
   }
   return relabelled;
+}
+
+Json ColmapPointMapping::ToJson() const {
+  return Json{{"num_points3d", num_points3d},
+              {"num_points_mapped", num_points_mapped},
+              {"num_points_duplicate", num_points_duplicate},
+              {"num_points_unidentified", num_points_unidentified},
+              {"mean_track_purity", mean_track_purity},
+              {"num_cut_points", num_cut_points}};
+}
+
+Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points,
+                                              const ColmapKeypointMap& map, const std::string& points_file,
+                                              ColmapPointMapping* mapping) {
+  using Identity = std::tuple<std::string, int64_t, std::string>;  // category, instance, keypoint
+  std::map<int64_t, const ColmapKeypointMapImage*> images;
+  for (const ColmapKeypointMapImage& image : map.images) images[image.image_id] = &image;
+
+  ColmapPointMapping m;
+  m.num_points3d = static_cast<int>(points.size());
+  // Best point per identity: (votes, -error, -id) compared lexicographically.
+  struct Candidate {
+    int votes = 0;
+    double error_px = 0;
+    int64_t id = 0;
+    Eigen::Vector3d xyz;
+  };
+  std::map<Identity, Candidate> best;
+  double purity_sum = 0;
+  std::vector<Issue> issues;
+  for (const ColmapPoint3D& p : points) {
+    std::map<Identity, int> votes;
+    for (const auto& [image_id, idx] : p.track) {
+      const auto it = images.find(image_id);
+      if (it == images.end() || idx < 0 || static_cast<size_t>(idx) >= it->second->keypoints.size()) {
+        issues.push_back(Issue{points_file, p.line > 0 ? "line " + std::to_string(p.line) : "point " + std::to_string(p.id),
+                               "", "track element (" + std::to_string(image_id) + ", " + std::to_string(idx) +
+                                       ") is not in the keypoint map; was the model made from this export?"});
+        continue;
+      }
+      const ColmapKeypointRef& ref = it->second->keypoints[idx];
+      if (ref.instance_id) ++votes[Identity{ref.category, *ref.instance_id, ref.keypoint}];
+    }
+    if (votes.empty()) {
+      ++m.num_points_unidentified;
+      continue;
+    }
+    // std::map iterates identities in increasing order, so ties keep the smallest.
+    auto majority = votes.begin();
+    for (auto it = votes.begin(); it != votes.end(); ++it) {
+      if (it->second > majority->second) majority = it;
+    }
+    ++m.num_points_mapped;
+    purity_sum += static_cast<double>(majority->second) / p.track.size();
+    const Candidate c{majority->second, p.error_px, p.id, p.xyz};
+    auto [slot, inserted] = best.emplace(majority->first, c);
+    if (!inserted) {
+      ++m.num_points_duplicate;
+      const Candidate& old = slot->second;
+      if (std::tie(c.votes, old.error_px, old.id) > std::tie(old.votes, c.error_px, c.id)) slot->second = c;
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  m.mean_track_purity = m.num_points_mapped > 0 ? purity_sum / m.num_points_mapped : 0.0;
+
+  Reconstruction recon;
+  recon.session_id = map.session_id;
+  for (const auto& [identity, candidate] : best) {
+    const auto& [category, instance, keypoint] = identity;
+    if (category != "bunch" || keypoint != "cut_point") continue;
+    BunchGeometry bunch;
+    bunch.instance_id = instance;
+    bunch.cut_point = candidate.xyz;
+    const auto centre = best.find(Identity{"bunch", instance, "centre"});
+    if (centre != best.end()) bunch.centre = centre->second.xyz;
+    recon.bunches.push_back(bunch);
+    ++m.num_cut_points;
+  }
+  if (mapping != nullptr) *mapping = m;
+  return recon;
+}
+
+Json EvaluationJson(const EvaluationReport& report) {
+  Json j = report.ToJson();
+  j["bunch_ids"] = report.bunch_ids;
+  return j;
+}
+
+Json ColmapEvaluation::ToJson() const {
+  Json j = EvaluationJson(report);
+  j["source"] = "colmap";
+  j["colmap_mapping"] = mapping.ToJson();
+  return j;
+}
+
+std::string ColmapEvaluation::ToText() const {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "COLMAP points: %d, mapped to an annotation identity %d (mean track purity %.3f), "
+                "duplicates %d, without identity %d\n"
+                "bunches with a cut point %d/%d\n"
+                "cut point error: median %.2f mm, p95 %.2f mm, RMSE %.2f mm\n",
+                mapping.num_points3d, mapping.num_points_mapped, mapping.mean_track_purity,
+                mapping.num_points_duplicate, mapping.num_points_unidentified, report.num_bunches_found,
+                report.num_bunches_truth, 1e3 * report.cut_point_median_m, 1e3 * report.cut_point_p95_m,
+                1e3 * report.cut_point_rmse_m);
+  return buf;
+}
+
+ColmapEvaluation EvaluateColmapModel(const std::filesystem::path& model_dir, const ColmapKeypointMap& map,
+                                     const ReconstructionTruth& truth) {
+  const std::vector<ColmapPoint3D> points = ReadColmapPoints3D(model_dir);
+  const std::filesystem::path text = model_dir / kColmapPoints3DFile;
+  const std::string file =
+      (std::filesystem::is_regular_file(text) ? text : model_dir / kColmapPoints3DBinaryFile).string();
+  ColmapEvaluation evaluation;
+  const Reconstruction recon = ReconstructionFromColmapPoints(points, map, file, &evaluation.mapping);
+  evaluation.report = EvaluateReconstruction(recon, truth);
+  return evaluation;
 }
 
 }  // namespace seereach

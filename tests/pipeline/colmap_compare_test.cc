@@ -125,7 +125,9 @@ TEST_F(ColmapCompare, EvaluatesAHandcraftedModelByTrackMajority) {
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   EXPECT_NE(r.stdout_text.find("bunches with a cut point 3/3"), std::string::npos) << r.stdout_text;
   const Json j = ReadJsonFile(report);
+  EXPECT_TRUE(ValidateJsonSchema(j, "evaluation.schema.json", report.string()).empty()) << j.dump();
   EXPECT_EQ(j["source"], "colmap");
+  EXPECT_EQ(j["bunch_ids"].size(), j["cut_point_errors_m"].size());
   EXPECT_EQ(j["num_bunches_found"], 3);
   EXPECT_NEAR(j["cut_point_error_median_m"].get<double>(), 0.002, 1e-9);
   EXPECT_NEAR(j["cut_point_error_p95_m"].get<double>(), 0.0029, 1e-9);
@@ -134,6 +136,21 @@ TEST_F(ColmapCompare, EvaluatesAHandcraftedModelByTrackMajority) {
   EXPECT_EQ(j["colmap_mapping"]["num_points_mapped"], 5);
   EXPECT_EQ(j["colmap_mapping"]["num_points_duplicate"], 1);
   EXPECT_EQ(j["colmap_mapping"]["num_cut_points"], 3);
+
+  // Our own reconstruction's report has the same layout, without "source".
+  const fs::path recon = tmp_->path() / "recon";
+  const auto tri = RunProcess({SEEREACH_BIN, "triangulate", Session().string(), "--out", recon.string(),
+                               "--no-depth-fusion", "--no-progress"});
+  ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
+  const fs::path ours = tmp_->path() / "ours_eval.json";
+  const auto ev = RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--recon", recon.string(), "--json",
+                              ours.string()});
+  ASSERT_EQ(ev.exit_code, 0) << ev.stderr_text;
+  const Json o = ReadJsonFile(ours);
+  EXPECT_TRUE(ValidateJsonSchema(o, "evaluation.schema.json", ours.string()).empty()) << o.dump();
+  EXPECT_FALSE(o.contains("source"));
+  EXPECT_EQ(o["bunch_ids"].size(), o["cut_point_errors_m"].size());
+  EXPECT_GT(o["num_bunches_found"].get<int>(), 0);
 
   // A track that points past the map is bad input, not a crash.
   AtomicWriteFile(Export() / "model" / "points3D.txt", PointLine(1, Eigen::Vector3d::Zero(), 0.5, {{first[0].first, 100000}}));

@@ -28,7 +28,10 @@ void AddRunFlags(CLI::App* app, RunFlags* f, bool with_sessions) {
 
 std::vector<ConfigOverride> RunFlags::Overrides() const {
   std::vector<ConfigOverride> o;
-  auto given = [&](const char* name) { return app->count(name) > 0; };
+  auto given = [&](const char* name) {
+    const CLI::Option* option = app->get_option_no_throw(name);
+    return option != nullptr && option->count() > 0;
+  };
   if (!sessions.empty()) o.push_back({"/sessions", Json(sessions), "session arguments"});
   if (given("--sessions-dir")) o.push_back({"/sessions_dir", sessions_dir, "--sessions-dir"});
   if (given("--session-list")) o.push_back({"/session_list", session_list, "--session-list"});

@@ -2,10 +2,15 @@
 
 #include <algorithm>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "labeling/audit.h"
+#include "labeling/belief.h"
+#include "labeling/sample_plan.h"
+#include "labeling/soft_label.h"
 #include "reconstruction/triangulate.h"
 
 namespace fs = std::filesystem;
@@ -64,9 +69,119 @@ Json RunTriangulateStage(const StageContext& c) {
               {"rejected_objects", s.num_rejected_objects}};
 }
 
+// null in the options: the stage's own default (std::nullopt).
+std::optional<double> OptionalNumber(const Json& options, const char* key) {
+  if (options.at(key).is_null()) return std::nullopt;
+  return options.at(key).get<double>();
+}
+
+// ---- belief ----
+
+Json BeliefDefaults() {
+  const BeliefOptions d;
+  return Json{{"samples", d.num_samples},
+              {"target", "auto"},
+              {"target_radius_m", nullptr},
+              {"inflate_cov", d.inflate_cov},
+              {"candidate_sigma", d.candidate_sigma},
+              {"keep_samples", d.keep_samples}};
+}
+
+Json RunBeliefStage(const StageContext& c) {
+  BeliefOptions o;
+  o.session_dir = c.session_dir;
+  o.recon_dir = c.input_dirs.at("triangulate");
+  o.output_dir = c.output_dir;
+  o.seed = c.seed;
+  o.num_threads = c.num_threads;
+  o.show_progress = false;
+  o.num_samples = Opt<int>(c.options, "samples");
+  const std::string target = Opt<std::string>(c.options, "target");
+  if (target != "auto") {
+    o.target = BeliefTargetFromName(target);
+    if (!o.target) throw UsageError("options.belief.target: unknown target '" + target + "'");
+  }
+  o.target_radius_m = OptionalNumber(c.options, "target_radius_m");
+  o.inflate_cov = Opt<double>(c.options, "inflate_cov");
+  o.candidate_sigma = Opt<double>(c.options, "candidate_sigma");
+  o.keep_samples = Opt<bool>(c.options, "keep_samples");
+  const BeliefSummary s = RunBelief(o);
+  return Json{{"entries", s.num_entries},
+              {"views", s.num_views},
+              {"bunches", s.num_bunches},
+              {"leaf_evaluations", s.num_leaf_evaluations},
+              {"samples_evaluated", s.num_samples_evaluated},
+              {"plus", s.plus},
+              {"minus", s.minus},
+              {"zero", s.zero},
+              {"target", s.target}};
+}
+
+// ---- label ----
+
+Json LabelDefaults() {
+  const LabelOptions d;
+  return Json{{"band_eps", d.band_eps}, {"inflate_cov", d.inflate_cov}};
+}
+
+Json RunLabelStage(const StageContext& c) {
+  LabelOptions o;
+  o.session_dir = c.session_dir;
+  o.belief_dir = c.input_dirs.at("belief");
+  o.recon_dir = c.input_dirs.at("triangulate");
+  o.output_dir = c.output_dir;
+  o.num_threads = c.num_threads;
+  o.show_progress = false;
+  o.band_eps = Opt<double>(c.options, "band_eps");
+  o.inflate_cov = Opt<double>(c.options, "inflate_cov");
+  const LabelSummary s = RunLabel(o);
+  return Json{{"labels", s.num_labels}, {"helps", s.helps},     {"hurts", s.hurts},
+              {"ambiguous", s.ambiguous}, {"in_band", s.in_band}};
+}
+
+// ---- sample ----
+
+Json SampleDefaults() {
+  const SamplePlanOptions d;
+  return Json{{"strategy", SampleStrategyName(d.strategy)},
+              {"band_fraction", d.band_fraction},
+              {"band_eps", nullptr},
+              {"budget", d.budget},
+              {"min_distance_m", nullptr},
+              {"max_distance_m", nullptr}};
+}
+
+Json RunSampleStage(const StageContext& c) {
+  SamplePlanOptions o;
+  o.labels_dir = c.input_dirs.at("label");
+  o.output_file = c.output_dir / "plan.json";
+  o.overwrite = true;
+  o.seed = c.seed;
+  const std::string strategy = Opt<std::string>(c.options, "strategy");
+  const auto parsed = SampleStrategyFromName(strategy);
+  if (!parsed) throw UsageError("options.sample.strategy: unknown strategy '" + strategy + "'");
+  o.strategy = *parsed;
+  o.band_fraction = Opt<double>(c.options, "band_fraction");
+  o.band_eps = OptionalNumber(c.options, "band_eps");
+  o.budget = Opt<int>(c.options, "budget");
+  o.min_distance_m = OptionalNumber(c.options, "min_distance_m");
+  o.max_distance_m = OptionalNumber(c.options, "max_distance_m");
+  fs::create_directories(c.output_dir);
+  const SamplePlanSummary s = RunSamplePlan(o);
+  return Json{{"labels", s.num_labels},
+              {"bunches", s.num_bunches},
+              {"band_bunches", s.num_band_bunches},
+              {"samples", s.num_samples},
+              {"drawn_from_band", s.num_drawn_from_band},
+              {"in_band", s.num_in_band}};
+}
+
 std::vector<StageDefinition> MakeSessionStages() {
   std::vector<StageDefinition> stages;
   stages.push_back({"triangulate", {"session"}, TriangulateDefaults(), 1, RunTriangulateStage});
+  stages.push_back({"belief", {"session", "triangulate"}, BeliefDefaults(), 1, RunBeliefStage});
+  stages.push_back({"label", {"session", "triangulate", "belief"}, LabelDefaults(), 1, RunLabelStage});
+  stages.push_back({"sample", {"label"}, SampleDefaults(), 1, RunSampleStage});
   return stages;
 }
 
@@ -88,9 +203,15 @@ const StageDefinition* FindSessionStage(const std::string& name) {
 
 namespace seereach {
 
-bool AuditStageAvailable() { return false; }
+bool AuditStageAvailable() { return true; }
 
-Json AuditDefaultOptions() { return Json::object(); }
+Json AuditDefaultOptions() {
+  const AuditOptions d;
+  return Json{{"calibration_bins", d.num_calibration_bins},
+              {"ranked", d.num_ranked},
+              {"max_drilldown_bunches", d.max_drilldown_bunches},
+              {"crop_size_px", d.crop_size_px}};
+}
 
 Json BuildDataset(const DatasetContext& c) {
   fs::create_directories(c.output_dir);
@@ -136,10 +257,34 @@ Json BuildDataset(const DatasetContext& c) {
     AtomicWriteFile(c.output_dir / "labels.jsonl", jsonl);
     AtomicWriteFile(c.output_dir / "labels.csv", csv);
   }
+  int audited = 0;
+  if (!c.audit_options.is_null()) {
+    AuditOptions o;
+    for (const DatasetSession& s : c.sessions) {
+      if (!s.stage_dirs.count("label")) continue;
+      AuditInput input;
+      input.session_dir = s.session_dir;
+      input.labels_dir = s.stage_dirs.at("label");
+      if (s.stage_dirs.count("triangulate")) input.recon_dir = s.stage_dirs.at("triangulate");
+      if (s.stage_dirs.count("belief")) input.belief_dir = s.stage_dirs.at("belief");
+      o.inputs.push_back(std::move(input));
+    }
+    o.output_dir = c.output_dir / "audit";
+    o.overwrite = true;
+    o.num_calibration_bins = c.audit_options.at("calibration_bins").get<int>();
+    o.num_ranked = c.audit_options.at("ranked").get<int>();
+    o.max_drilldown_bunches = c.audit_options.at("max_drilldown_bunches").get<int>();
+    o.crop_size_px = c.audit_options.at("crop_size_px").get<int>();
+    if (!o.inputs.empty()) {
+      RunAudit(o);
+      audited = static_cast<int>(o.inputs.size());
+    }
+  }
   const Json counts{{"sessions", c.sessions.size()},
                     {"rejected", c.rejected.size()},
                     {"labels", num_labels},
-                    {"plans", num_plans}};
+                    {"plans", num_plans},
+                    {"audited_sessions", audited}};
   WriteJsonFile(c.output_dir / "dataset.json", Json{{"format", "seereach.dataset"},
                                                      {"format_version", 1},
                                                      {"sessions", sessions},

@@ -130,7 +130,8 @@ TEST(RunConfig, SchemaListsExactlyTheOptionsOfEveryStage) {
   if (AuditStageAvailable()) {
     std::set<std::string> declared, defaults;
     for (const auto& [key, value] : options.at("audit").at("properties").items()) declared.insert(key);
-    for (const auto& [key, value] : AuditDefaultOptions().items()) defaults.insert(key);
+    const Json audit_defaults = AuditDefaultOptions();
+    for (const auto& [key, value] : audit_defaults.items()) defaults.insert(key);
     EXPECT_EQ(declared, defaults);
   }
 }

@@ -1,0 +1,215 @@
+// `seereach slurm` on a real single-node Slurm started by this test:
+// munged, slurmctld and slurmd as root with a slurm.conf in a temporary
+// directory (non-default ports, node name from `hostname`, CPUs and memory
+// from `slurmd -C`). The generated submit script runs a 2-task array and
+// the merge job that waits for it (afterok); the merged workspace must
+// equal a local unsharded run byte for byte. The test stops exactly the
+// daemons it started, by pid.
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <random>
+#include <regex>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "core/atomic_file.h"
+#include "tests/pipeline/run_test_support.h"
+#include "tests/support/temp_dir.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach {
+namespace {
+
+using test_support::OutputHashes;
+using test_support::RunProcess;
+using test_support::TempDir;
+
+int FreePort() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  socklen_t length = sizeof(addr);
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &length) != 0) {
+    ::close(fd);
+    return 0;
+  }
+  const int port = ntohs(addr.sin_port);
+  ::close(fd);
+  return port;
+}
+
+// The daemons of a one-node cluster, started in `dir` and stopped (by pid)
+// when the object goes.
+class SingleNodeSlurm {
+ public:
+  explicit SingleNodeSlurm(const fs::path& dir) : dir_(dir) {}
+  ~SingleNodeSlurm() { Stop(); }
+
+  // Returns an empty string when the cluster is up, else what went wrong.
+  std::string Start() {
+    for (const char* d : {"munge", "state", "spool", "log"}) fs::create_directories(dir_ / d);
+    fs::permissions(dir_ / "munge", fs::perms::owner_all);
+    const fs::path key = dir_ / "munge" / "munge.key";
+    std::string bytes(1024, '\0');
+    std::random_device random;
+    for (char& c : bytes) c = static_cast<char>(random());
+    AtomicWriteFile(key, bytes);
+    fs::permissions(key, fs::perms::owner_read);
+    const fs::path socket = dir_ / "munge" / "munge.socket";
+    pids_.push_back(test_support::Spawn({"/usr/sbin/munged", "--foreground", "--force", "--socket=" + socket.string(),
+                                         "--key-file=" + key.string(), "--log-file=" + (dir_ / "log" / "munged.log").string(),
+                                         "--pid-file=" + (dir_ / "munge" / "munged.pid").string(),
+                                         "--seed-file=" + (dir_ / "munge" / "munged.seed").string()},
+                                        dir_ / "log" / "munged.out"));
+    if (!WaitFor([&] { return fs::exists(socket); }, 20)) return "munged did not create its socket";
+
+    const auto node = RunProcess({"/usr/sbin/slurmd", "-C"});
+    std::smatch cpus, memory;
+    if (!std::regex_search(node.stdout_text, cpus, std::regex("CPUs=([0-9]+)")) ||
+        !std::regex_search(node.stdout_text, memory, std::regex("RealMemory=([0-9]+)"))) {
+      return "cannot read `slurmd -C`: " + node.stdout_text + node.stderr_text;
+    }
+    char host[256] = {0};
+    ::gethostname(host, sizeof(host) - 1);
+    const fs::path conf = dir_ / "slurm.conf";
+    std::ofstream(conf) << "ClusterName=seereachtest\n"
+                        << "SlurmctldHost=" << host << "\n"
+                        << "SlurmUser=root\nSlurmdUser=root\n"
+                        << "SlurmctldPort=" << FreePort() << "\nSlurmdPort=" << FreePort() << "\n"
+                        << "AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket=" << socket.string() << "\n"
+                        << "StateSaveLocation=" << (dir_ / "state").string() << "\n"
+                        << "SlurmdSpoolDir=" << (dir_ / "spool").string() << "\n"
+                        << "SlurmctldPidFile=" << (dir_ / "slurmctld.pid").string() << "\n"
+                        << "SlurmdPidFile=" << (dir_ / "slurmd.pid").string() << "\n"
+                        << "SlurmctldLogFile=" << (dir_ / "log" / "slurmctld.log").string() << "\n"
+                        << "SlurmdLogFile=" << (dir_ / "log" / "slurmd.log").string() << "\n"
+                        << "ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\n"
+                        << "SelectType=select/cons_tres\nSelectTypeParameters=CR_Core_Memory\n"
+                        << "SchedulerType=sched/builtin\nJobCompType=jobcomp/none\n"
+                        << "AccountingStorageType=accounting_storage/none\nJobAcctGatherType=jobacct_gather/none\n"
+                        << "MpiDefault=none\nReturnToService=2\nMinJobAge=600\n"
+                        << "NodeName=" << host << " CPUs=" << cpus[1] << " RealMemory=" << memory[1] << " State=UNKNOWN\n"
+                        << "PartitionName=seereach Nodes=" << host << " Default=YES MaxTime=INFINITE State=UP\n";
+    ::setenv("SLURM_CONF", conf.c_str(), 1);
+    pids_.push_back(test_support::Spawn({"/usr/sbin/slurmctld", "-D", "-i", "-c"}, dir_ / "log" / "slurmctld.out"));
+    pids_.push_back(test_support::Spawn({"/usr/sbin/slurmd", "-D"}, dir_ / "log" / "slurmd.out"));
+    if (!WaitFor([] { return RunProcess({"/usr/bin/sinfo", "-h", "-o", "%T"}).stdout_text.find("idle") == 0; }, 40)) {
+      return "the node did not become idle; see " + (dir_ / "log").string();
+    }
+    return "";
+  }
+
+  void Stop() {
+    // Reverse order: slurmd, slurmctld, munged.
+    for (auto it = pids_.rbegin(); it != pids_.rend(); ++it) {
+      ::kill(*it, SIGTERM);
+      bool exited = WaitFor([&] { return ::waitpid(*it, nullptr, WNOHANG) == *it; }, 15);
+      if (!exited) {
+        ::kill(*it, SIGKILL);
+        ::waitpid(*it, nullptr, 0);
+      }
+    }
+    pids_.clear();
+    ::unsetenv("SLURM_CONF");
+  }
+
+  template <typename F>
+  static bool WaitFor(F&& ready, double timeout_s) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    while (std::chrono::steady_clock::now() < end) {
+      if (ready()) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    return ready();
+  }
+
+ private:
+  fs::path dir_;
+  std::vector<pid_t> pids_;
+};
+
+std::string JobState(const std::string& job) {
+  const auto r = RunProcess({"/usr/bin/scontrol", "show", "job", job});
+  std::smatch m;
+  if (std::regex_search(r.stdout_text, m, std::regex("JobState=([A-Z_]+)"))) {
+    std::string state = m[1];
+    if (std::regex_search(r.stdout_text, m, std::regex("Reason=(DependencyNeverSatisfied)"))) state += " " + m[1].str();
+    return state;
+  }
+  return "UNKNOWN";
+}
+
+TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root: the test starts munged, slurmctld and slurmd itself";
+  for (const char* tool : {"/usr/sbin/munged", "/usr/sbin/slurmctld", "/usr/sbin/slurmd", "/usr/bin/sbatch",
+                           "/usr/bin/scontrol", "/usr/bin/sinfo"}) {
+    if (!fs::exists(tool)) GTEST_SKIP() << tool << " is not installed (Debian packages slurm-wlm and munge)";
+  }
+  TempDir tmp("seereach-slurm");
+  // slurmd runs the jobs as root in the submit directory; keep paths plain.
+  const fs::path sessions = tmp.path() / "sessions";
+  test_support::SimulateSessions(sessions, 4, 2, 3);
+  const auto local = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace",
+                                 (tmp.path() / "local").string(), "--seed", "11", "--threads", "2", "--no-progress",
+                                 "--set", "triangulate.fuse_depth=false"});
+  ASSERT_EQ(local.exit_code, 0) << local.stdout_text << local.stderr_text;
+
+  const fs::path config = tmp.path() / "PIPELINE.yaml";
+  std::ofstream(config) << "sessions_dir: sessions\nworkspace: cluster\nseed: 11\n"
+                        << "options:\n  triangulate:\n    fuse_depth: false\n"
+                        << "slurm:\n  job_name: seereach-test\n  cpus_per_task: 1\n  mem_mb: 400\n"
+                        << "  time: \"00:10:00\"\n  merge_cpus: 1\n  merge_mem_mb: 400\n  merge_time: \"00:10:00\"\n";
+  const auto scripts = RunProcess({SEEREACH_BIN, "slurm", "--config", config.string(), "--array", "2", "--out",
+                                   (tmp.path() / "scripts").string()});
+  ASSERT_EQ(scripts.exit_code, 0) << scripts.stderr_text;
+  const std::string shard_script = ReadFileBytes(tmp.path() / "scripts" / "shard.sbatch");
+  EXPECT_NE(shard_script.find("#SBATCH --array=1-2\n"), std::string::npos) << shard_script;
+  EXPECT_NE(shard_script.find("#SBATCH --mem=400M\n"), std::string::npos) << shard_script;
+  EXPECT_NE(ReadFileBytes(tmp.path() / "scripts" / "submit.sh").find("--dependency=afterok:"), std::string::npos);
+
+  SingleNodeSlurm slurm(tmp.path() / "slurm");
+  const std::string error = slurm.Start();
+  ASSERT_TRUE(error.empty()) << error;
+
+  const auto submit = RunProcess({"/bin/bash", (tmp.path() / "scripts" / "submit.sh").string()});
+  ASSERT_EQ(submit.exit_code, 0) << submit.stdout_text << submit.stderr_text;
+  std::ifstream ids(tmp.path() / "scripts" / "submitted_jobs.txt");
+  std::string array_job, merge_job;
+  ids >> array_job >> merge_job;
+  ASSERT_FALSE(merge_job.empty()) << submit.stdout_text;
+  // The merge job waits on the array.
+  EXPECT_NE(RunProcess({"/usr/bin/scontrol", "show", "job", merge_job}).stdout_text.find("Dependency=afterok:" + array_job),
+            std::string::npos);
+
+  std::string state;
+  const bool finished = SingleNodeSlurm::WaitFor([&] {
+    state = JobState(merge_job);
+    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
+           state.find("DependencyNeverSatisfied") != std::string::npos;
+  }, 100);
+  const fs::path logs = tmp.path() / "cluster" / "slurm";
+  auto log = [&](const std::string& name) { return fs::exists(logs / name) ? ReadFileBytes(logs / name) : std::string(); };
+  ASSERT_TRUE(finished) << "merge job " << merge_job << " still " << state;
+  ASSERT_EQ(state, "COMPLETED") << log("shard-1.out") << log("shard-2.out") << log("merge.out");
+  for (int task = 1; task <= 2; ++task) {
+    EXPECT_TRUE(fs::exists(tmp.path() / "cluster" / "shards" / std::to_string(task) / "run_manifest.json"));
+  }
+  EXPECT_EQ(OutputHashes(tmp.path() / "cluster"), OutputHashes(tmp.path() / "local")) << log("merge.out");
+  EXPECT_NE(log("merge.out").find("merge: 4 sessions"), std::string::npos) << log("merge.out");
+}
+
+}  // namespace
+}  // namespace seereach

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <bit>
+#include <cstring>
 #include <map>
 #include <numbers>
 #include <set>
@@ -180,12 +182,179 @@ Truth ReadTruth(const fs::path& path) {
   return truth;
 }
 
+std::string LeafRegimeOf(const LeafBelief& leaf) {
+  const double p[4] = {leaf.p_near_axis, leaf.p_lateral, leaf.p_distant, leaf.p_not_between};
+  const char* names[4] = {"near-axis", "lateral", "distant", "none"};
+  int best = 0;
+  for (int i = 1; i < 4; ++i) {
+    if (p[i] > p[best]) best = i;
+  }
+  return names[best];
+}
+
+// The draws of the belief's --keep-samples file (docs/belief.md,
+// samples.bin) for the entries in `wanted`: per leaf, L, ΔL and d* (finite
+// values only) and the weights.
+struct LeafDraws {
+  int64_t leaf_instance_id = 0;
+  std::vector<double> weight, L, delta_L, d_star;  // d_star: finite draws; weight_d_star beside it
+  std::vector<double> weight_d_star;
+};
+using EntryDraws = std::vector<LeafDraws>;
+
+class ByteReader {
+ public:
+  ByteReader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {}
+  template <typename T>
+  T Read() {
+    T v;
+    Need(sizeof(T));
+    std::memcpy(&v, bytes_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return v;
+  }
+  template <typename T>
+  std::vector<T> ReadArray(size_t n) {
+    Need(n * sizeof(T));
+    std::vector<T> v(n);
+    if (n) std::memcpy(v.data(), bytes_.data() + pos_, n * sizeof(T));
+    pos_ += n * sizeof(T);
+    return v;
+  }
+  void Skip(size_t n) {
+    Need(n);
+    pos_ += n;
+  }
+  bool AtEnd() const { return pos_ == bytes_.size(); }
+  [[noreturn]] void Fail(const std::string& message) const {
+    throw InputError(Issue{file_, "", "", message + " (at byte " + std::to_string(pos_) + ")"});
+  }
+
+ private:
+  void Need(size_t n) const {
+    if (bytes_.size() - pos_ < n) Fail("file is truncated");
+  }
+  const std::string& bytes_;
+  std::string file_;
+  size_t pos_ = 0;
+};
+
+std::map<std::pair<int64_t, int64_t>, EntryDraws> ReadBeliefSamples(const fs::path& path, const Belief& belief,
+                                                                    const std::set<std::pair<int64_t, int64_t>>& wanted) {
+  static_assert(std::endian::native == std::endian::little, "samples.bin is little-endian");
+  const std::string bytes = ReadFileBytes(path);
+  ByteReader in(bytes, path.string());
+  const std::vector<char> magic = in.ReadArray<char>(8);
+  if (std::string(magic.begin(), magic.end()) != "SRBELIEF") in.Fail("not a seereach belief samples file");
+  if (in.Read<uint32_t>() != 1) in.Fail("unknown samples.bin version");
+  const uint32_t num_entries = in.Read<uint32_t>();
+  const uint32_t k = in.Read<uint32_t>();
+  in.Skip(4 + 8);
+  if (num_entries != belief.entries.size()) in.Fail("holds " + std::to_string(num_entries) + " entries, belief.json " + std::to_string(belief.entries.size()));
+  std::map<std::pair<int64_t, int64_t>, EntryDraws> out;
+  for (uint32_t e = 0; e < num_entries; ++e) {
+    const int64_t view_id = in.Read<int64_t>();
+    const int64_t bunch_id = in.Read<int64_t>();
+    const uint32_t n = in.Read<uint32_t>();
+    in.Skip(4);
+    const BeliefEntry& entry = belief.entries[e];
+    if (view_id != entry.view_id || bunch_id != entry.bunch_instance_id || n != entry.leaves.size()) {
+      in.Fail("entry " + std::to_string(e) + " does not match belief.json");
+    }
+    const std::vector<int64_t> leaf_ids = in.ReadArray<int64_t>(n);
+    const bool keep = wanted.count({view_id, bunch_id}) > 0;
+    if (!keep) {
+      in.Skip(static_cast<size_t>(k) * (8 + 24 + 8 + 8 + 1) + static_cast<size_t>(n) * k * (24 + 8 + 8 + 8 + 8 + 1 + 1));
+      continue;
+    }
+    const std::vector<double> weight = in.ReadArray<double>(k);
+    in.Skip(static_cast<size_t>(k) * (24 + 8 + 8 + 1));
+    EntryDraws draws;
+    for (uint32_t j = 0; j < n; ++j) {
+      LeafDraws leaf;
+      leaf.leaf_instance_id = leaf_ids[j];
+      in.Skip(static_cast<size_t>(k) * (24 + 8));
+      leaf.weight = weight;
+      leaf.L = in.ReadArray<double>(k);
+      leaf.delta_L = in.ReadArray<double>(k);
+      const std::vector<double> d_star = in.ReadArray<double>(k);
+      for (uint32_t i = 0; i < k; ++i) {
+        if (std::isfinite(d_star[i])) {
+          leaf.d_star.push_back(d_star[i]);
+          leaf.weight_d_star.push_back(weight[i]);
+        }
+      }
+      in.Skip(static_cast<size_t>(k) * 2);
+      draws.push_back(std::move(leaf));
+    }
+    out[{view_id, bunch_id}] = std::move(draws);
+  }
+  if (!in.AtEnd()) in.Fail("has bytes after the last entry");
+  return out;
+}
+
+// Weighted histograms of one quantity, one outline per leaf, coloured by
+// the leaf's most probable regime.
+std::string LeafHistograms(const std::string& title, const std::string& x_label, const EntryDraws& draws,
+                           const BeliefEntry& entry, int which) {
+  auto values_of = [which](const LeafDraws& d) -> const std::vector<double>& {
+    return which == 0 ? d.delta_L : (which == 1 ? d.L : d.d_star);
+  };
+  auto weights_of = [which](const LeafDraws& d) -> const std::vector<double>& {
+    return which == 2 ? d.weight_d_star : d.weight;
+  };
+  std::vector<double> pooled;
+  for (const LeafDraws& d : draws) pooled.insert(pooled.end(), values_of(d).begin(), values_of(d).end());
+  if (pooled.empty()) return "";
+  // The 1-99 % range of the pooled draws, so one far tail does not flatten the rest.
+  double lo = Percentile(pooled, 0.01), hi = Percentile(pooled, 0.99);
+  if (!(hi > lo)) hi = lo + 1e-3;
+  constexpr int kBins = 30;
+  const double width = (hi - lo) / kBins;
+  svg::Plot plot(title, x_label, "fraction of draws", 300, 220);
+  plot.SetXRange(lo, hi);
+  double top = 0;
+  std::vector<std::vector<double>> fractions;
+  for (const LeafDraws& d : draws) {
+    std::vector<double> f(kBins, 0.0);
+    double total = 0;
+    const std::vector<double>& v = values_of(d);
+    const std::vector<double>& w = weights_of(d);
+    for (size_t i = 0; i < v.size(); ++i) total += w[i];
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (v[i] < lo || v[i] > hi) continue;
+      const int b = std::clamp(static_cast<int>((v[i] - lo) / width), 0, kBins - 1);
+      f[static_cast<size_t>(b)] += total > 0 ? w[i] / total : 0;
+    }
+    for (double x : f) top = std::max(top, x);
+    fractions.push_back(std::move(f));
+  }
+  plot.SetYRange(0, top > 0 ? top * 1.1 : 1);
+  for (size_t j = 0; j < draws.size(); ++j) {
+    std::string regime = "none";
+    for (const LeafBelief& lb : entry.leaves) {
+      if (lb.leaf_instance_id == draws[j].leaf_instance_id) regime = LeafRegimeOf(lb);
+    }
+    std::vector<std::pair<double, double>> outline;
+    for (int b = 0; b < kBins; ++b) {
+      const double f = fractions[j][static_cast<size_t>(b)];
+      outline.emplace_back(lo + b * width, f);
+      outline.emplace_back(lo + (b + 1) * width, f);
+    }
+    plot.AddPolyline(std::move(outline), RegimeColour(regime), 1.5);
+  }
+  return plot.Render();
+}
+
 // Everything loaded for one input.
 struct LoadedInput {
   Session session;
   std::optional<Reconstruction> recon;
   std::optional<Belief> belief;
   std::optional<Truth> truth;
+  // From BELIEF_DIR/samples.bin when present: the drill-down entries' draws.
+  bool has_samples = false;
+  std::map<std::pair<int64_t, int64_t>, EntryDraws> draws;
 };
 
 std::optional<double> CovarianceSdMm(const std::optional<Eigen::Matrix3d>& covariance) {
@@ -318,15 +487,6 @@ std::optional<Eigen::Matrix<double, 2, 3>> ProjectionJacobian(const Camera& came
   return jacobian;
 }
 
-std::string LeafRegimeOf(const LeafBelief& leaf) {
-  const double p[4] = {leaf.p_near_axis, leaf.p_lateral, leaf.p_distant, leaf.p_not_between};
-  const char* names[4] = {"near-axis", "lateral", "distant", "none"};
-  int best = 0;
-  for (int i = 1; i < 4; ++i) {
-    if (p[i] > p[best]) best = i;
-  }
-  return names[best];
-}
 
 Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* entry, const fs::path& staging,
                 const std::string& crop_name, int crop_size_px) {
@@ -367,6 +527,7 @@ Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* en
   plot.SetShowAxes(false);
   plot.SetEqualAspect(true);
   plot.SetYDown(true);
+  plot.SetClipToFrame(true);
   plot.SetXRange(x0, x1);
   plot.SetYRange(y0, y1);
 
@@ -661,8 +822,6 @@ AuditSummary RunAudit(const AuditOptions& options) {
     }
   }
   const CalibrationSubset reconstructed = Calibrate(with_deciding_leaf, options.num_calibration_bins);
-  const bool any_belief = std::any_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.belief.has_value(); });
-  summary.belief_histogram_source = any_belief ? "quantiles" : "none";
   const bool with_truth = summary.num_labels_with_truth > 0;
   // The target is the inequality itself, so it holds when u is 0 outside
   // the band; the ratio is only reported where it is finite.
@@ -688,6 +847,27 @@ AuditSummary RunAudit(const AuditOptions& options) {
   }
   std::set<std::pair<int, int64_t>> drilled;
   for (const Label* l : drill) drilled.insert({l->input, l->bunch_id});
+
+  // Belief histograms from the samples where the belief kept them.
+  int inputs_with_samples = 0, inputs_with_belief = 0;
+  for (size_t i = 0; i < loaded.size(); ++i) {
+    LoadedInput& in = loaded[i];
+    if (!in.belief) continue;
+    ++inputs_with_belief;
+    const fs::path samples = *options.inputs[i].belief_dir / kBeliefSamplesFileName;
+    if (!fs::exists(samples)) continue;
+    std::set<std::pair<int64_t, int64_t>> wanted;
+    for (const Label* l : drill) {
+      if (l->input == static_cast<int>(i)) wanted.insert({l->view_id, l->bunch_id});
+    }
+    in.draws = ReadBeliefSamples(samples, *in.belief, wanted);
+    in.has_samples = true;
+    ++inputs_with_samples;
+  }
+  summary.belief_histogram_source = inputs_with_belief == 0                     ? "none"
+                                    : inputs_with_samples == inputs_with_belief ? "samples"
+                                    : inputs_with_samples == 0                  ? "quantiles"
+                                                                                : "mixed";
 
   AtomicDirectory directory(options.output_dir, options.overwrite);
   const fs::path& staging = directory.staging();
@@ -1013,10 +1193,16 @@ AuditSummary RunAudit(const AuditOptions& options) {
          << " bunch(es), lowest label quality first; each shows the view of its lowest-quality label. White dot: "
             "reprojected cut point; yellow: its 2\u03c3 ellipse; leaf outlines coloured by their most probable "
             "regime (orange near-axis, green lateral, purple distant, grey not between).";
-    html << " Belief plots: "
-         << (any_belief ? "5\u201395 % ranges with the median, from the quantile summaries in belief.json."
-                        : "none (no --belief given).")
-         << "</p>";
+    html << " Belief plots: ";
+    if (summary.belief_histogram_source == "none") {
+      html << "none (no --belief given).";
+    } else if (summary.belief_histogram_source == "samples") {
+      html << "histograms of the draws in samples.bin (belief --keep-samples), one outline per leaf.";
+    } else {
+      html << "histograms of the draws in samples.bin where the belief kept them (--keep-samples), otherwise "
+              "5\u201395 % ranges with the median from the quantile summaries in belief.json.";
+    }
+    html << "</p>";
     for (const Label* l : drill) {
       const LoadedInput& in = loaded[static_cast<size_t>(l->input)];
       const BeliefEntry* entry = nullptr;
@@ -1033,7 +1219,12 @@ AuditSummary RunAudit(const AuditOptions& options) {
       if (!crop.note.empty()) html << "<p class=\"note\">" << EscapeXml(crop.note) << "</p>";
       html << "<div class=\"grid\">" << crop.svg;
       if (entry && entry->leaves.empty()) html << "<p class=\"note\">no candidate leaf in this view</p>";
-      if (entry && !entry->leaves.empty()) {
+      const auto draws = in.draws.find({l->view_id, l->bunch_id});
+      if (entry && !entry->leaves.empty() && draws != in.draws.end()) {
+        html << LeafHistograms("\u0394L per leaf", "\u0394L (m)", draws->second, *entry, 0)
+             << LeafHistograms("L per leaf", "L (m)", draws->second, *entry, 1)
+             << LeafHistograms("d* per leaf", "d* (m)", draws->second, *entry, 2);
+      } else if (entry && !entry->leaves.empty()) {
         html << QuantileStrips("\u0394L per leaf", "\u0394L (m)", *entry, 0)
              << QuantileStrips("L per leaf", "L (m)", *entry, 1) << QuantileStrips("d* per leaf", "d* (m)", *entry, 2);
       }

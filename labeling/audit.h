@@ -98,7 +98,7 @@ struct AuditSummary {
   bool has_truth = false;  // every session had ground truth
   int num_labels_with_truth = 0;
   CalibrationSubset all, in_band, outside_band;
-  std::string belief_histogram_source;  // "samples", "quantiles" or "none"
+  std::string belief_histogram_source;  // "samples", "quantiles", "mixed" or "none"
   std::filesystem::path report_file;
 
   std::string ToText() const;

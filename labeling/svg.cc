@@ -272,6 +272,13 @@ std::string Plot::Render() const {
         << ") rotate(-90)\" text-anchor=\"middle\" class=\"axis\">" << EscapeXml(y_label_) << "</text>\n";
   }
 
+  // A nested <svg> whose viewBox equals its place clips to the frame
+  // without needing a document-unique clipPath id.
+  if (clip_) {
+    out << "<svg x=\"" << n(f.left) << "\" y=\"" << n(f.top) << "\" width=\"" << n(f.width) << "\" height=\""
+        << n(f.height) << "\" viewBox=\"" << n(f.left) << ' ' << n(f.top) << ' ' << n(f.width) << ' ' << n(f.height)
+        << "\">\n";
+  }
   if (image_) {
     const double x0 = f.X(image_->x0), x1 = f.X(image_->x1);
     const double ya = f.Y(image_->y0, y_down_), yb = f.Y(image_->y1, y_down_);
@@ -336,6 +343,7 @@ std::string Plot::Render() const {
     }
   }
 
+  if (clip_) out << "</svg>\n";
   double lx = f.left;
   for (const auto& [label, colour] : legend_) {
     out << "<rect x=\"" << n(lx) << "\" y=\"" << n(kMarginTop - 4) << "\" width=\"10\" height=\"10\" fill=\""

@@ -54,6 +54,8 @@ class Plot {
   // Tick labels of one axis off (categorical axes), gridlines kept.
   void SetShowXTicks(bool show) { show_x_ticks_ = show; }
   void SetShowYTicks(bool show) { show_y_ticks_ = show; }
+  // Marks are clipped to the data rectangle (image overlays).
+  void SetClipToFrame(bool clip) { clip_ = clip; }
 
   void AddPoint(double x, double y, const std::string& colour, double radius_px = 3, std::string tooltip = "");
   void AddLine(double x0, double y0, double x1, double y1, const std::string& colour, double width_px = 1.5,
@@ -97,6 +99,7 @@ class Plot {
   bool show_axes_ = true;
   bool show_x_ticks_ = true;
   bool show_y_ticks_ = true;
+  bool clip_ = false;
   std::vector<Mark> marks_;
   std::vector<std::pair<std::string, std::string>> legend_;
   struct Image {

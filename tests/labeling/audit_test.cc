@@ -15,6 +15,7 @@
 #include "core/json.h"
 #include "core/session.h"
 #include "labeling/soft_label.h"
+#include "labeling/svg.h"
 #include "tests/support/temp_dir.h"
 
 namespace seereach {
@@ -344,6 +345,39 @@ TEST(Audit, BadInputNamesFileAndFieldAndWritesNothing) {
     EXPECT_EQ(e.issues()[0].field, "/view_id");
   }
   EXPECT_FALSE(fs::exists(tmp.path() / "report"));
+}
+
+TEST(Svg, NumbersTextAndTicks) {
+  EXPECT_EQ(svg::FormatNumber(1.5, 2), "1.5");
+  EXPECT_EQ(svg::FormatNumber(2.0, 3), "2");
+  EXPECT_EQ(svg::FormatNumber(-0.0001, 2), "0");
+  EXPECT_EQ(svg::FormatNumber(0.125, 2), "0.12");  // 0.125 is exact in binary: glibc rounds the half to even
+  EXPECT_EQ(svg::FormatNumber(-3.14159, 3), "-3.142");
+  EXPECT_EQ(svg::EscapeXml("a<b & \"c\" 'd'>"), "a&lt;b &amp; &quot;c&quot; &#39;d&#39;&gt;");
+  const std::vector<double> ticks = svg::NiceTicks(0, 1, 5);
+  ASSERT_EQ(ticks.size(), 6u);  // step 0.2
+  EXPECT_DOUBLE_EQ(ticks[0], 0);
+  EXPECT_NEAR(ticks[5], 1, 1e-12);
+  const std::vector<double> odd = svg::NiceTicks(0.37, 0.93, 5);
+  // (0.93 - 0.37) / 5 = 0.112: the next round step is 0.2.
+  ASSERT_EQ(odd.size(), 3u);
+  EXPECT_NEAR(odd.front(), 0.4, 1e-12);
+  EXPECT_NEAR(odd.back(), 0.8, 1e-12);
+}
+
+TEST(Svg, MarksAreCountedAndTextEscaped) {
+  svg::Plot plot("a <title>", "x", "y");
+  plot.AddPoint(0, 0, "#000000", 2, "tip & more");
+  plot.AddPoint(1, 1, "#000000");
+  plot.AddBar(0, 0.5, 0, 1, "#ff0000");
+  plot.AddLine(0, 0, 1, 1, "#00ff00");
+  const std::string out = plot.Render();
+  size_t marks = 0;
+  for (size_t pos = out.find("class=\"mark\""); pos != std::string::npos; pos = out.find("class=\"mark\"", pos + 1)) ++marks;
+  EXPECT_EQ(marks, 4u);
+  EXPECT_NE(out.find("a &lt;title&gt;"), std::string::npos);
+  EXPECT_NE(out.find("<title>tip &amp; more</title>"), std::string::npos);
+  EXPECT_EQ(out, plot.Render());
 }
 
 TEST(Audit, OptionsValidation) {

@@ -60,6 +60,19 @@ TEST_F(RunCli, OneAndTwoThreadsWriteTheSameBytesAndARerunSkipsEverything) {
   EXPECT_TRUE(hashes.count("sessions/s0/triangulate/reconstruction.json"));
   EXPECT_TRUE(hashes.count("sessions/s2/triangulate/stage.json"));
   EXPECT_TRUE(hashes.count("dataset/dataset.json"));
+  for (const char* f : {"sessions/s1/belief/belief.json", "sessions/s1/label/labels.jsonl", "sessions/s1/sample/plan.json",
+                        "dataset/plans/s2.json", "dataset/audit/audit.json", "dataset/audit/index.html"}) {
+    EXPECT_TRUE(hashes.count(f)) << f;
+  }
+  // The merged labels are the sessions' labels, concatenated in name order.
+  std::string concatenated;
+  for (const char* s : {"s0", "s1", "s2"}) {
+    concatenated += ReadFileBytes(tmp.path() / "t1" / "sessions" / s / "label" / "labels.jsonl");
+  }
+  EXPECT_FALSE(concatenated.empty());
+  EXPECT_EQ(ReadFileBytes(tmp.path() / "t1" / "dataset" / "labels.jsonl"), concatenated);
+  EXPECT_EQ(ReadFileBytes(tmp.path() / "t1" / "dataset" / "plans" / "s2.json"),
+            ReadFileBytes(tmp.path() / "t1" / "sessions" / "s2" / "sample" / "plan.json"));
 
   const Json manifest = Manifest(tmp.path() / "t2");
   EXPECT_TRUE(manifest.at("complete").get<bool>());
@@ -76,24 +89,37 @@ TEST_F(RunCli, OneAndTwoThreadsWriteTheSameBytesAndARerunSkipsEverything) {
 
 TEST_F(RunCli, ChangedOptionOrDamagedOutputRerunsOnlyWhatIsAffected) {
   TempDir tmp("seereach-run-change");
-  ASSERT_EQ(Run(tmp.path() / "w", {"--threads", "2"}).exit_code, 0);
+  // Without depth fusion (its octomap dominates the time; the thread test covers it).
+  const std::vector<std::string> fast = {"--set", "triangulate.fuse_depth=false"};
+  ASSERT_EQ(Run(tmp.path() / "w", {"--threads", "2", "--set", "triangulate.fuse_depth=false"}).exit_code, 0);
   // A damaged output no longer matches its stamp: that stage reruns and
   // restores the same bytes; the other sessions are skipped.
   const fs::path recon = tmp.path() / "w" / "sessions" / "s1" / "triangulate" / "reconstruction.json";
   const std::string original = ReadFileBytes(recon);
   { std::ofstream(recon, std::ios::trunc) << "{}"; }
-  ASSERT_EQ(Run(tmp.path() / "w").exit_code, 0);
+  ASSERT_EQ(Run(tmp.path() / "w", fast).exit_code, 0);
   EXPECT_EQ(ReadFileBytes(recon), original);
   auto outcomes = Outcomes(Manifest(tmp.path() / "w"));
   EXPECT_EQ(outcomes.at("s1/triangulate"), "ran");
+  // Same bytes again, so what reads them keeps its key.
+  EXPECT_EQ(outcomes.at("s1/belief"), "skipped");
   EXPECT_EQ(outcomes.at("s0/triangulate"), "skipped");
   EXPECT_EQ(outcomes.at("s2/triangulate"), "skipped");
 
   // A different option is a different cache key.
-  const auto changed = Run(tmp.path() / "w", {"--set", "triangulate.sigma_px=1.5"});
+  const auto changed = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--set", "triangulate.sigma_px=1.5"});
   ASSERT_EQ(changed.exit_code, 0) << changed.stderr_text;
   outcomes = Outcomes(Manifest(tmp.path() / "w"));
   for (const char* s : {"s0", "s1", "s2"}) EXPECT_EQ(outcomes.at(std::string(s) + "/triangulate"), "ran");
+  // A label option changes the label stage's key only: triangulate and belief stay cached.
+  const auto relabel = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--set",
+                                              "triangulate.sigma_px=1.5", "--set", "label.band_eps=0.2"});
+  ASSERT_EQ(relabel.exit_code, 0) << relabel.stderr_text;
+  outcomes = Outcomes(Manifest(tmp.path() / "w"));
+  EXPECT_EQ(outcomes.at("s0/triangulate"), "skipped");
+  EXPECT_EQ(outcomes.at("s0/belief"), "skipped");
+  EXPECT_EQ(outcomes.at("s0/label"), "ran");
+  EXPECT_EQ(outcomes.at("s0/sample"), "ran");
   const Json stamp = ReadJsonFile(tmp.path() / "w" / "sessions" / "s0" / "triangulate" / "stage.json");
   EXPECT_EQ(stamp.at("options").at("sigma_px").get<double>(), 1.5);
 }
@@ -106,7 +132,8 @@ TEST_F(RunCli, ABadSessionIsRejectedAndTheOthersGoOn) {
   fs::create_directories(sessions / "broken");
   { std::ofstream(sessions / "broken" / "session.json") << "{\"format\": \"seereach.session\""; }
   const auto r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace",
-                             (tmp.path() / "w").string(), "--seed", "3", "--no-progress"});
+                             (tmp.path() / "w").string(), "--seed", "3", "--no-progress", "--set",
+                             "triangulate.fuse_depth=false"});
   EXPECT_EQ(r.exit_code, 3) << r.stdout_text << r.stderr_text;
   EXPECT_NE(r.stdout_text.find("rejected sessions:"), std::string::npos) << r.stdout_text;
   EXPECT_NE(r.stdout_text.find("broken (triangulate)"), std::string::npos) << r.stdout_text;
@@ -126,7 +153,7 @@ TEST_F(RunCli, ABadSessionIsRejectedAndTheOthersGoOn) {
   EXPECT_FALSE(fs::exists(tmp.path() / "w" / "sessions" / "broken" / "triangulate"));
   // The same session's outputs equal those of the run without the bad one.
   TempDir good("seereach-run-good");
-  ASSERT_EQ(Run(good.path() / "w").exit_code, 0);
+  ASSERT_EQ(Run(good.path() / "w", {"--set", "triangulate.fuse_depth=false"}).exit_code, 0);
   const auto all = OutputHashes(good.path() / "w");
   const auto some = OutputHashes(tmp.path() / "w");
   for (const char* f : {"sessions/s0/triangulate/reconstruction.json", "sessions/s1/triangulate/stage.json"}) {

@@ -45,6 +45,44 @@ Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
 // (n = 2: both; n = 3: two; n = 5: three).
 int MedianIndex(int n) { return n / 2; }
 
+// The apparent radius over focal length of a bunch detection (normalised
+// units): the median of the two rim half-widths (rim_top..rim_bottom,
+// rim_left..rim_right) and the four rim distances from the detection's own
+// centre, as far as they are labelled. The median of up to six keeps one
+// outlier rim keypoint harmless. 0 when no rim keypoint is usable.
+double RimScale(const KeypointAnnotation& an, const KeypointCategory& category, const Camera& camera,
+                int min_visibility, const std::optional<Eigen::Vector2d>& centre) {
+  const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
+  std::optional<Eigen::Vector2d> rim[4];
+  for (int i = 0; i < 4; ++i) {
+    const auto pos = std::find(category.keypoint_names.begin(), category.keypoint_names.end(), names[i]);
+    const size_t k = pos - category.keypoint_names.begin();
+    if (pos == category.keypoint_names.end() || k >= an.keypoints.size()) continue;
+    const Keypoint& kp = an.keypoints[k];
+    if (kp.visibility < min_visibility || !std::isfinite(kp.x) || !std::isfinite(kp.y)) continue;
+    rim[i] = UnprojectToNormalized(camera, Eigen::Vector2d(kp.x, kp.y));
+  }
+  std::vector<double> estimates;
+  if (rim[0] && rim[1]) estimates.push_back(0.5 * (rim[1]->y() - rim[0]->y()));
+  if (rim[2] && rim[3]) estimates.push_back(0.5 * (rim[3]->x() - rim[2]->x()));
+  if (centre) {
+    for (int i = 0; i < 4; ++i) {
+      if (rim[i]) estimates.push_back(std::abs(i < 2 ? rim[i]->y() - centre->y() : rim[i]->x() - centre->x()));
+    }
+  }
+  if (estimates.empty()) return 0;
+  std::sort(estimates.begin(), estimates.end());
+  const size_t n = estimates.size();
+  const double median = n % 2 ? estimates[n / 2] : 0.5 * (estimates[n / 2 - 1] + estimates[n / 2]);
+  return median > 0 && std::isfinite(median) ? median : 0;
+}
+
+std::vector<int> Members(const std::map<int, int>& members) {
+  std::vector<int> out;
+  for (const auto& [view, detection] : members) out.push_back(detection);
+  return out;
+}
+
 struct ViewGeometry {
   int64_t view_id = 0;
   const Camera* camera = nullptr;
@@ -68,6 +106,9 @@ struct Detection {
   std::vector<Eigen::Vector2d> normalized;
   std::vector<char> valid;
   int num_valid = 0;
+  // Bunches: the apparent radius over focal length (normalised units) from
+  // the rim keypoints, so radius / depth; 0 when unknown.
+  double scale = 0;
 };
 
 struct PointEstimate {
@@ -181,8 +222,14 @@ class Associator {
   std::optional<Seed> MakeSeed(int a, int b) const;
   // Views supporting a hypothesis: for each view not in `fixed_views`, the
   // best unassigned detection within the gate. Returns (view -> detection).
-  std::map<int, int> Support(const Hypothesis& h, int category, const std::set<int>& fixed_views,
+  // `radius_m` > 0: bunch detections whose rim scale times the predicted
+  // depth differs from it by more than max_bunch_scale_ratio are skipped.
+  std::map<int, int> Support(const Hypothesis& h, int category, const std::set<int>& fixed_views, double radius_m,
                              double* cost) const;
+  // The radius of a bunch hypothesis: the median over detections with a rim
+  // scale of scale x depth of the hypothesis centre; 0 when unknown (or not
+  // a bunch, or the check is off).
+  double HypothesisRadius(const Hypothesis& h, int category, const std::vector<int>& detections) const;
   void ScoreSeed(Seed* seed) const;
   // Refines a track until membership is stable; returns the final members
   // (view -> detection) and fills the track's geometry.
@@ -203,6 +250,7 @@ class Associator {
   std::vector<std::vector<std::string>> slot_names_;
   std::vector<char> assigned_;
   int refine_rounds_ = 0;
+  int centre_slot_ = -1;  // the bunch "centre" slot
 };
 
 std::optional<Seed> Associator::MakeSeed(int a, int b) const {
@@ -260,11 +308,36 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
   }
   if (agree < MedianIndex(static_cast<int>(shared.size())) + 1) return std::nullopt;
   if (!(seed.angle_deg >= o_.min_seed_angle_deg)) return std::nullopt;
+  // Two detections of one bunch agree on its size (scale x depth).
+  if (o_.max_bunch_scale_ratio > 0 && da.scale > 0 && db.scale > 0 && centre_slot_ >= 0 &&
+      seed.hypothesis[centre_slot_].ok) {
+    const Eigen::Vector3d& x = seed.hypothesis[centre_slot_].point_world;
+    const double ratio = (ga.cam_from_world * x).z() * da.scale / ((gb.cam_from_world * x).z() * db.scale);
+    if (!(ratio <= o_.max_bunch_scale_ratio && ratio * o_.max_bunch_scale_ratio >= 1.0)) return std::nullopt;
+  }
   return seed;
 }
 
+double Associator::HypothesisRadius(const Hypothesis& h, int category, const std::vector<int>& detections) const {
+  if (o_.max_bunch_scale_ratio <= 0 || kCategories[category] != std::string("bunch") || centre_slot_ < 0 ||
+      !h[centre_slot_].ok) {
+    return 0;
+  }
+  std::vector<double> radii;
+  for (int d : detections) {
+    const Detection& det = detections_[d];
+    if (!(det.scale > 0)) continue;
+    const double z = (views_[det.view].cam_from_world * h[centre_slot_].point_world).z();
+    if (z > 0) radii.push_back(z * det.scale);
+  }
+  if (radii.empty()) return 0;
+  std::sort(radii.begin(), radii.end());
+  const size_t n = radii.size();
+  return n % 2 ? radii[n / 2] : 0.5 * (radii[n / 2 - 1] + radii[n / 2]);
+}
+
 std::map<int, int> Associator::Support(const Hypothesis& h, int category, const std::set<int>& fixed_views,
-                                       double* cost) const {
+                                       double radius_m, double* cost) const {
   std::map<int, int> support;
   *cost = 0;
   // Per view: predicted position and gate radius of each hypothesis point,
@@ -299,11 +372,17 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
     }
     // A track must be in front of every camera it is seen in.
     if (!any || behind) continue;
+    const double centre_depth =
+        radius_m > 0 ? (views_[v].cam_from_world * h[centre_slot_].point_world).z() : 0.0;
     int best = -1;
     double best_error = kInf;
     for (int d : candidates) {
       if (assigned_[d]) continue;
       const Detection& det = detections_[d];
+      if (radius_m > 0 && det.scale > 0) {
+        const double ratio = centre_depth * det.scale / radius_m;
+        if (!(ratio <= o_.max_bunch_scale_ratio && ratio * o_.max_bunch_scale_ratio >= 1.0)) continue;
+      }
       errors.clear();
       int shared = 0;
       for (int k = 0; k < slots; ++k) {
@@ -335,8 +414,9 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
 void Associator::ScoreSeed(Seed* seed) const {
   const int category = detections_[seed->det_a].category;
   double cost = 0;
-  const std::map<int, int> support =
-      Support(seed->hypothesis, category, {detections_[seed->det_a].view, detections_[seed->det_b].view}, &cost);
+  const double radius = HypothesisRadius(seed->hypothesis, category, {seed->det_a, seed->det_b});
+  const std::map<int, int> support = Support(
+      seed->hypothesis, category, {detections_[seed->det_a].view, detections_[seed->det_b].view}, radius, &cost);
   seed->score = 2 + static_cast<int>(support.size());
   seed->cost = cost;
 }
@@ -384,7 +464,7 @@ std::map<int, int> Associator::Refine(std::map<int, int> members, int category, 
     fit();
     // Re-search every view, members included, against the refined points.
     double unused_cost = 0;
-    std::map<int, int> next = Support(h, category, {}, &unused_cost);
+    std::map<int, int> next = Support(h, category, {}, HypothesisRadius(h, category, Members(members)), &unused_cost);
     converged = next == members;
     members = std::move(next);
     if (static_cast<int>(members.size()) < o_.min_track_views) break;
@@ -393,7 +473,8 @@ std::map<int, int> Associator::Refine(std::map<int, int> members, int category, 
     // Still oscillating: keep the members that agree with a fit to all of them.
     fit();
     double unused_cost = 0;
-    const std::map<int, int> next = Support(h, category, {}, &unused_cost);
+    const std::map<int, int> next =
+        Support(h, category, {}, HypothesisRadius(h, category, Members(members)), &unused_cost);
     std::map<int, int> kept;
     for (const auto& [v, d] : members) {
       const auto it = next.find(v);
@@ -492,6 +573,11 @@ AssociationResult Associator::Run() {
       category_slots[c.id] = {ci, slot_of};
     }
   }
+  {
+    const auto& names = slot_names_[0];  // bunch
+    const auto it = std::find(names.begin(), names.end(), "centre");
+    centre_slot_ = it == names.end() ? -1 : static_cast<int>(it - names.begin());
+  }
 
   // Detections, in annotation id order.
   std::vector<const KeypointAnnotation*> ordered;
@@ -531,6 +617,11 @@ AssociationResult Associator::Run() {
         d.normalized[slot_of[k]] = *xn;
         d.valid[slot_of[k]] = 1;
         ++d.num_valid;
+      }
+      if (ci == 0) {
+        d.scale = RimScale(an, *category, camera, o_.min_visibility,
+                           centre_slot_ >= 0 && d.valid[centre_slot_] ? std::optional(d.normalized[centre_slot_])
+                                                                      : std::nullopt);
       }
       if (d.num_valid == 0) {
         out.status = AssociationStatus::kNoUsableKeypoints;
@@ -613,8 +704,9 @@ AssociationResult Associator::Run() {
       // gather loose support; their refined size is what counts, so refine
       // before accepting and queue again with the refined score.
       double cost = 0;
-      std::map<int, int> members = Support(
-          seed.hypothesis, category, {detections_[seed.det_a].view, detections_[seed.det_b].view}, &cost);
+      std::map<int, int> members =
+          Support(seed.hypothesis, category, {detections_[seed.det_a].view, detections_[seed.det_b].view},
+                  HypothesisRadius(seed.hypothesis, category, {seed.det_a, seed.det_b}), &cost);
       members[detections_[seed.det_a].view] = seed.det_a;
       members[detections_[seed.det_b].view] = seed.det_b;
       seed.track = AssociationTrack{};
@@ -710,6 +802,9 @@ bool AssociationOptions::IsValid(std::string* error) const {
   if (!(min_seed_angle_deg >= 0) || !(min_seed_angle_deg < 90)) return fail("min_seed_angle_deg must be in [0, 90)");
   if (!(min_depth_m > 0) || !std::isfinite(min_depth_m)) return fail("min_depth_m must be positive");
   if (min_visibility < 1 || min_visibility > 2) return fail("min_visibility must be 1 or 2");
+  if (!(max_bunch_scale_ratio == 0 || max_bunch_scale_ratio > 1)) {
+    return fail("max_bunch_scale_ratio must be 0 (off) or greater than 1");
+  }
   if (min_track_views < 2) return fail("min_track_views must be at least 2");
   if (max_refine_iterations < 1) return fail("max_refine_iterations must be at least 1");
   if (num_threads < 1) return fail("num_threads must be at least 1");

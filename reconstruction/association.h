@@ -78,6 +78,14 @@ struct AssociationOptions {
   // Only keypoints with at least this COCO visibility are used (1: labelled
   // but occluded, 2: visible).
   int min_visibility = 1;
+  // Bunches: the rim keypoints give each detection's apparent radius over
+  // the focal length; times the depth of the hypothesis' centre it is the
+  // bunch radius, the same in every view. A detection (or a seed pair)
+  // whose radius differs from the track's by more than this factor is not
+  // the same bunch. 0 switches the check off. On the simulator's default
+  // noise (1 px, 5 % outlier keypoints) 95 % of correct detections give
+  // 0.93-1.03 of the true radius and 99 % 0.81-1.20 (docs/association.md).
+  double max_bunch_scale_ratio = 1.5;
   // Tracks need detections in at least this many views.
   int min_track_views = 2;
   // Refinement rounds per accepted track (re-triangulate, re-check,

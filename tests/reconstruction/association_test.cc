@@ -305,13 +305,11 @@ TEST_F(SimulatedAssociation, MeetsPrecisionAndRecallTargets) {
     const AssociationMetrics m = EvaluateAssociation(*result_, *truth_, category);
     std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
     EXPECT_GT(m.num_true_pairs, 0);
-    // Target 0.99. Bunches (3 point keypoints on one vertical line, at the
-    // image centre of the views aimed at them) measure 0.970 / 0.973 on
-    // this session: one detection of a neighbouring bunch joins a track
-    // (docs/association.md). The bound below guards that measured level.
-    const double floor = category == "leaf" ? 0.99 : 0.96;
-    EXPECT_GE(m.precision, floor) << category;
-    EXPECT_GE(m.recall, floor) << category;
+    // Target 0.99, met on this session since the bunch size check
+    // (measured 2026-12-12: bunches 1.000 / 1.000, leaves 0.9965 / 0.9956;
+    // docs/association.md). The README's larger session does not meet it.
+    EXPECT_GE(m.precision, 0.99) << category;
+    EXPECT_GE(m.recall, 0.99) << category;
     EXPECT_GE(m.multi_view_assigned_fraction, 0.97) << category;
   }
 }
@@ -375,6 +373,73 @@ TEST_F(SimulatedAssociation, AssignedIdsFeedIdentityTracks) {
   for (const Track& t : tracks) instances.insert({t.key.category, t.key.instance_id});
   EXPECT_LE(instances.size(), result_->tracks.size());
   EXPECT_GE(instances.size(), result_->tracks.size() * 9 / 10);
+}
+
+// A measurement on any simulated session, for docs/association.md: the
+// session in SEEREACH_ASSOCIATION_SESSION is loaded with its identity, the
+// ids are stripped in memory (the `sim --no-identity` session of the same
+// seed differs only by them), associated and scored; impure tracks and
+// split instances are listed. Skipped when the variable is unset.
+TEST(AssociationMeasurement, SessionFromEnvironment) {
+  const char* dir = std::getenv("SEEREACH_ASSOCIATION_SESSION");
+  if (dir == nullptr) GTEST_SKIP() << "SEEREACH_ASSOCIATION_SESSION is not set";
+  const Session with_identity = LoadSession(dir);
+  const std::map<int64_t, int64_t> truth = TruthInstancesFromAnnotations(*with_identity.annotations);
+  const Session session = StripInstanceIds(with_identity);
+  AssociationOptions options;
+  options.num_threads = 2;
+  AssociationOptions no_scale = options;
+  no_scale.max_bunch_scale_ratio = 0;
+  const AssociationResult without = AssociateDetections(session, no_scale);
+  for (const std::string category : {"bunch", "leaf", ""}) {
+    const AssociationMetrics m = EvaluateAssociation(without, truth, category);
+    std::printf("without the rim scale check: %-5s %s\n", category.empty() ? "all" : category.c_str(),
+                m.ToText().c_str());
+  }
+  const AssociationResult result = AssociateDetections(session, options);
+  std::printf("%s\n", result.summary.ToText().c_str());
+  std::map<int64_t, int64_t> view_of;
+  for (const KeypointAnnotation& an : session.annotations->annotations) view_of[an.id] = an.view_id;
+  std::map<std::pair<std::string, int64_t>, std::set<int64_t>> tracks_of_instance;
+  for (const AssociationTrack& t : result.tracks) {
+    std::map<int64_t, int> count;
+    for (int64_t id : t.annotation_ids) {
+      ++count[truth.at(id)];
+      tracks_of_instance[{t.category, truth.at(id)}].insert(t.track_id);
+    }
+    if (count.size() == 1) continue;
+    std::printf("impure %s track %lld:", t.category.c_str(), static_cast<long long>(t.track_id));
+    for (int64_t id : t.annotation_ids) {
+      std::printf(" a%lld(view %lld, instance %lld)", static_cast<long long>(id), static_cast<long long>(view_of[id]),
+                  static_cast<long long>(truth.at(id)));
+    }
+    std::printf("\n");
+  }
+  for (const auto& [instance, ids] : tracks_of_instance) {
+    if (ids.size() > 1) {
+      std::printf("split %s instance %lld over %zu tracks\n", instance.first.c_str(),
+                  static_cast<long long>(instance.second), ids.size());
+    }
+  }
+  for (const DetectionAssignment& d : result.detections) {
+    if (d.status != AssociationStatus::kAssigned && d.status != AssociationStatus::kNoConsistentPartner) {
+      std::printf("unassigned %s a%lld (view %lld, instance %lld): %s\n", d.category.c_str(),
+                  static_cast<long long>(d.annotation_id), static_cast<long long>(d.view_id),
+                  static_cast<long long>(truth.at(d.annotation_id)), AssociationStatusName(d.status).c_str());
+    }
+  }
+  for (const std::string category : {"bunch", "leaf", ""}) {
+    const AssociationMetrics m = EvaluateAssociation(result, truth, category);
+    std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
+    // A measurement: the target is 0.99; this guards the level measured on
+    // the README's default session (docs/association.md), not the target.
+    EXPECT_GE(m.precision, 0.95) << category;
+    EXPECT_GE(m.recall, 0.95) << category;
+    // The check only removes detections that disagree in size.
+    if (category == "bunch") {
+      EXPECT_GE(m.precision, EvaluateAssociation(without, truth, category).precision - 1e-12);
+    }
+  }
 }
 
 }  // namespace

@@ -40,6 +40,9 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
                   "RANSAC creation threshold, degrees")->capture_default_str();
   sub->add_option("--complete-max-reproj-error-px", options->triangulation.complete_max_reproj_error_px,
                   "inlier threshold on the reprojection error, pixels")->capture_default_str();
+  sub->add_option("--complete-max-reproj-error-sigma", options->triangulation.complete_max_reproj_error_sigma,
+                  "widen the inlier threshold of an observation with a pose covariance to this many standard "
+                  "deviations of its predicted error (0: the fixed threshold only)")->capture_default_str();
   sub->add_option("--min-tri-angle-deg", options->triangulation.min_tri_angle_deg,
                   "minimum triangulation angle, degrees")->capture_default_str();
   sub->add_flag("--fixed-poses", opts->fixed_poses, "keep every pose fixed, whatever its covariance");

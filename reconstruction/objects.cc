@@ -1,52 +1,77 @@
 #include "reconstruction/objects.h"
 
 #include <cmath>
+#include <tuple>
 
 #include <Eigen/Dense>
+
+#include "reconstruction/camera_model.h"
 
 namespace seereach {
 
 RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::Matrix3d& centre_covariance,
                                    const std::vector<BunchRimObservation>& observations) {
   RadiusEstimate out;
-  std::vector<double> radii;
-  double pixel_variance_sum = 0;
-  Eigen::Vector3d depth_gradient = Eigen::Vector3d::Zero();
+  std::vector<double> radii, weights;  // per view: radius, 1 / pixel-noise variance
+  std::vector<Eigen::Vector3d> depth_gradients;  // d radius / d centre, per view
+  int partial = 0;
   for (const BunchRimObservation& o : observations) {
     const Pose cam_from_world = o.world_from_cam.Inverse();
     const double z = (cam_from_world * centre).z();
     if (!(z > 0)) continue;
-    const double half_x = 0.5 * (o.rim_px[3].x() - o.rim_px[2].x());
-    const double half_y = 0.5 * (o.rim_px[1].y() - o.rim_px[0].y());
-    if (!(half_x > 0 && half_y > 0)) continue;
-    const double normalized_half = 0.5 * (half_x / o.camera->fx + half_y / o.camera->fy);
+    const double s2 = o.sigma_px * o.sigma_px;
+    // Normalised half-size estimates (pixels over focal length) and their variances.
+    double info = 0, weighted = 0;
+    auto add = [&](double half_normalized, double variance) {
+      if (!(half_normalized > 0) || !std::isfinite(half_normalized)) return;
+      info += 1.0 / variance;
+      weighted += half_normalized / variance;
+    };
+    // Pairs (top, bottom) = (0, 1) along y and (left, right) = (2, 3) along x.
+    const std::optional<Eigen::Vector2d> centre_px = ProjectWorldPoint(*o.camera, o.world_from_cam, centre);
+    for (const auto& [a, b, f, axis] : {std::tuple{0, 1, o.camera->fy, 1}, std::tuple{2, 3, o.camera->fx, 0}}) {
+      if (o.rim_valid[a] && o.rim_valid[b]) {
+        add(0.5 * (o.rim_px[b](axis) - o.rim_px[a](axis)) / f, 0.5 * s2 / (f * f));
+        continue;
+      }
+      for (const int k : {a, b}) {
+        if (!o.rim_valid[k] || !centre_px) continue;
+        add(std::abs(o.rim_px[k](axis) - (*centre_px)(axis)) / f, 2.0 * s2 / (f * f));
+      }
+    }
+    if (!(info > 0)) continue;
+    const bool complete = o.rim_valid[0] && o.rim_valid[1] && o.rim_valid[2] && o.rim_valid[3];
+    const double normalized_half = weighted / info;
     const double r = z * normalized_half;
     if (!std::isfinite(r)) continue;
     radii.push_back(r);
-    // Each half-width is half a difference of two keypoints: variance
-    // sigma^2 / 2; the average of the two axes quarters that sum.
-    const double s2 = o.sigma_px * o.sigma_px;
-    pixel_variance_sum += z * z * 0.25 * (0.5 * s2 / (o.camera->fx * o.camera->fx) + 0.5 * s2 / (o.camera->fy * o.camera->fy));
-    depth_gradient += normalized_half * cam_from_world.rotation.toRotationMatrix().row(2).transpose();
+    weights.push_back(info / (z * z));
+    depth_gradients.push_back(normalized_half * cam_from_world.rotation.toRotationMatrix().row(2).transpose());
+    if (!complete) ++partial;
   }
   const int n = static_cast<int>(radii.size());
   if (n == 0) return out;
-  double mean = 0;
-  for (double r : radii) mean += r;
-  mean /= n;
-  depth_gradient /= n;
-  double variance = pixel_variance_sum / (static_cast<double>(n) * n) +
-                    depth_gradient.dot(centre_covariance * depth_gradient);
+  double weight_sum = 0, mean = 0;
+  Eigen::Vector3d depth_gradient = Eigen::Vector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    weight_sum += weights[i];
+    mean += weights[i] * radii[i];
+    depth_gradient += weights[i] * depth_gradients[i];
+  }
+  mean /= weight_sum;
+  depth_gradient /= weight_sum;
+  double variance = 1.0 / weight_sum + depth_gradient.dot(centre_covariance * depth_gradient);
   if (n >= 3) {
     double ss = 0;
-    for (double r : radii) ss += (r - mean) * (r - mean);
-    variance = std::max(variance, ss / (n - 1) / n);
+    for (int i = 0; i < n; ++i) ss += weights[i] * (radii[i] - mean) * (radii[i] - mean);
+    variance = std::max(variance, ss / weight_sum / (n - 1));
   }
   if (!std::isfinite(mean) || !std::isfinite(variance)) return out;
   out.ok = true;
   out.radius_m = mean;
   out.variance_m2 = variance;
   out.num_views = n;
+  out.num_partial_views = partial;
   return out;
 }
 

@@ -78,11 +78,13 @@ struct LeafDisk {
   std::optional<DepthEstimate> depth;  // when depth was fused in (flag "depth_fused")
 };
 
-// The rim keypoints of one bunch in one view (top, bottom, left, right).
+// The rim keypoints of one bunch in one view (top, bottom, left, right);
+// `rim_valid` says which were annotated.
 struct BunchRimObservation {
   const Camera* camera = nullptr;
   Pose world_from_cam;
   std::array<Eigen::Vector2d, 4> rim_px;
+  std::array<bool, 4> rim_valid = {true, true, true, true};
   double sigma_px = 1.0;
 };
 
@@ -91,12 +93,20 @@ struct RadiusEstimate {
   double radius_m = 0;
   double variance_m2 = 0;
   int num_views = 0;
+  int num_partial_views = 0;  // views that lacked a rim keypoint
 };
 
-// Combines the per-view radii. The variance is the pixel noise of the rim
-// keypoints plus the depth uncertainty of the centre (fully correlated
-// across views), and never less than the spread of the per-view estimates
-// says (s^2 / n), so disagreeing views widen it.
+// Combines the per-view radii. In a view, each opposite pair of rim
+// keypoints gives a half-width (variance sigma^2 / 2 in pixels); a rim
+// keypoint whose partner is missing gives its distance from the projected
+// centre (variance 2 sigma^2: its own noise and about as much for where the
+// centre projects). A view's normalised half-size is the inverse-variance
+// mean of what it has, times the centre's depth; views are combined by
+// inverse variance. The variance is that pixel noise plus the depth
+// uncertainty of the centre (fully correlated across views), and never less
+// than the weighted spread of the per-view estimates says (s^2 / n), so
+// disagreeing views widen it. The value does not depend on
+// `centre_covariance`, only the variance does.
 RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::Matrix3d& centre_covariance,
                                    const std::vector<BunchRimObservation>& observations);
 

@@ -163,7 +163,8 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
         const int v = it == view_index.end() ? -1 : it->second;
         if (v < 0 || view_camera[v] == nullptr) continue;
         track_views[t].push_back(v);
-        obs.push_back(TriangulationObservation{view_camera[v], session.views[v].world_from_cam, o.pixel});
+        obs.push_back(TriangulationObservation{view_camera[v], session.views[v].world_from_cam, o.pixel,
+                                               session.views[v].pose_covariance, o.sigma_px});
       }
       results[t] = TriangulateRobust(obs, options.triangulation, MixSeed(options.seed, static_cast<uint64_t>(t)));
       if (progress) progress->Advance();
@@ -422,15 +423,17 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
       int found = 0;
       const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
       for (int i = 0; i < 4; ++i) {
+        rim.rim_valid[i] = false;
         const auto pos = std::find(cat->keypoint_names.begin(), cat->keypoint_names.end(), names[i]);
         const size_t k = pos - cat->keypoint_names.begin();
-        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size()) break;
+        if (pos == cat->keypoint_names.end() || k >= an.keypoints.size()) continue;
         const int visibility = an.keypoints[k].visibility;
-        if (visibility == 0 || (visibility == 1 && options.occluded_sigma_scale <= 0)) break;
+        if (visibility == 0 || (visibility == 1 && options.occluded_sigma_scale <= 0)) continue;
         rim.rim_px[i] = Eigen::Vector2d(an.keypoints[k].x, an.keypoints[k].y);
+        rim.rim_valid[i] = true;
         ++found;
       }
-      if (found != 4) continue;
+      if (found == 0) continue;
       const int v = view_index.at(an.view_id);
       rim.camera = view_camera[v];
       rim.world_from_cam = poses[v].world_from_cam;
@@ -442,11 +445,12 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     const RadiusEstimate radius = EstimateBunchRadius(bunch.centre, Eigen::Matrix3d::Zero(), rims);
     if (!radius.ok) {
       recon.object_rejects.push_back(ObjectReject{category, instance, "no_radius",
-                                                  "no view with all four rim keypoints visible around an inlier centre"});
+                                                  "no rim keypoint in any view where the centre is an inlier"});
       continue;
     }
     bunch.radius_m = radius.radius_m;
     bunch.radius_num_views = radius.num_views;
+    if (radius.num_partial_views > 0) bunch.flags.push_back("radius_from_partial_rim");
     recon.bunches.push_back(bunch);
     bunch_rims.push_back(std::move(rims));
   }

@@ -76,6 +76,7 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
 bool TriangulationOptions::IsValid(std::string* error) const {
   if (!(create_max_angle_error_deg > 0 && create_max_angle_error_deg < 90)) *error = "create_max_angle_error_deg must be in (0, 90)";
   else if (!(complete_max_reproj_error_px > 0)) *error = "complete_max_reproj_error_px must be positive";
+  else if (!(complete_max_reproj_error_sigma >= 0)) *error = "complete_max_reproj_error_sigma must be non-negative";
   else if (!(min_tri_angle_deg >= 0 && min_tri_angle_deg < 90)) *error = "min_tri_angle_deg must be in [0, 90)";
   else if (min_num_inliers < 2) *error = "min_num_inliers must be at least 2";
   else if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) *error = "min_inlier_ratio must be in [0, 1]";
@@ -165,6 +166,34 @@ double ReprojectionError(const TriangulationObservation& obs, const PreparedObse
   if (!px) return -1.0;
   const double e = (*px - obs.pixel).norm();
   return std::isfinite(e) ? e : -1.0;
+}
+
+// The completion threshold of one observation at `point`: the fixed one,
+// or widened to `sigmas` standard deviations of the predicted error along
+// its worst direction (pixel noise + pose covariance through the
+// projection; the pose perturbation is the session's: world-frame rotation
+// dtheta about the camera, camera centre C additive).
+double CompletionThreshold(const TriangulationObservation& obs, const PreparedObservation& o,
+                           const Eigen::Vector3d& point, const TriangulationOptions& options) {
+  const double fixed = options.complete_max_reproj_error_px;
+  if (!(options.complete_max_reproj_error_sigma > 0) || !obs.pose_covariance || !(obs.sigma_px > 0)) return fixed;
+  const Eigen::Vector3d xc = o.cam_from_world * point;
+  if (!(xc.z() > 0)) return fixed;
+  Eigen::Matrix<double, 2, 3> projection;
+  projection << obs.camera->fx / xc.z(), 0, -obs.camera->fx * xc.x() / (xc.z() * xc.z()), 0,
+      obs.camera->fy / xc.z(), -obs.camera->fy * xc.y() / (xc.z() * xc.z());
+  const Eigen::Matrix3d r_cw = o.cam_from_world.rotation.toRotationMatrix();
+  const Eigen::Vector3d d = point - o.centre;
+  Eigen::Matrix3d skew;
+  skew << 0, -d.z(), d.y(), d.z(), 0, -d.x(), -d.y(), d.x(), 0;
+  Eigen::Matrix<double, 2, 6> j;
+  j.leftCols<3>() = projection * r_cw * skew;
+  j.rightCols<3>() = -projection * r_cw;
+  Eigen::Matrix2d cov = j * *obs.pose_covariance * j.transpose();
+  cov.diagonal().array() += obs.sigma_px * obs.sigma_px;
+  const double largest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov, Eigen::EigenvaluesOnly).eigenvalues()(1);
+  const double widened = options.complete_max_reproj_error_sigma * std::sqrt(std::max(largest, 0.0));
+  return std::isfinite(widened) ? std::max(fixed, widened) : fixed;
 }
 
 std::optional<Eigen::Vector3d> Dlt(const std::vector<PreparedObservation>& prepared,
@@ -296,7 +325,7 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
     std::vector<int> next;
     for (int k : usable) {
       const double e = ReprojectionError(observations[k], prepared[k], point);
-      if (e >= 0 && e <= options.complete_max_reproj_error_px) next.push_back(k);
+      if (e >= 0 && e <= CompletionThreshold(observations[k], prepared[k], point, options)) next.push_back(k);
     }
     const bool settled = next == inliers;
     inliers = std::move(next);
@@ -307,12 +336,12 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
   }
   // Final residuals and inliers at the final point.
   inliers.clear();
+  result.thresholds_px.assign(n, options.complete_max_reproj_error_px);
   for (int k = 0; k < n; ++k) {
     if (!prepared[k].usable) continue;
     result.residuals_px[k] = ReprojectionError(observations[k], prepared[k], point);
-    if (result.residuals_px[k] >= 0 && result.residuals_px[k] <= options.complete_max_reproj_error_px) {
-      inliers.push_back(k);
-    }
+    result.thresholds_px[k] = CompletionThreshold(observations[k], prepared[k], point, options);
+    if (result.residuals_px[k] >= 0 && result.residuals_px[k] <= result.thresholds_px[k]) inliers.push_back(k);
   }
   result.point_world = point;
   result.inliers = inliers;
@@ -321,8 +350,9 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
   if (static_cast<int>(inliers.size()) < required) {
     result.status = TriangulationStatus::kTooFewInliers;
     result.message = std::to_string(inliers.size()) + " of " + std::to_string(n) +
-                     " observations agree within " + std::to_string(options.complete_max_reproj_error_px) +
-                     " px; " + std::to_string(required) + " needed";
+                     " observations agree within their completion threshold (at least " +
+                     std::to_string(options.complete_max_reproj_error_px) + " px); " + std::to_string(required) +
+                     " needed";
     return result;
   }
   result.triangulation_angle_deg = MaxPairAngle(prepared, inliers, point) / kDegToRad;

@@ -67,6 +67,13 @@ struct TriangulationOptions {
   double create_max_angle_error_deg = 2.0;
   // Completion threshold on the reprojection error (COLMAP: 4 px).
   double complete_max_reproj_error_px = 4.0;
+  // For an observation that carries its pose covariance and pixel sigma,
+  // the completion threshold is widened to this many standard deviations
+  // of its predicted error (pixel noise plus the pose covariance projected
+  // at the current point), never below complete_max_reproj_error_px:
+  // 2 mm / 0.2 degree of pose noise alone moves a projection by ~2 px, so a
+  // fixed 4 px drops correct detections. 0 keeps the fixed threshold.
+  double complete_max_reproj_error_sigma = 3.0;
   // Minimum angle at the point between the rays of some inlier pair
   // (COLMAP: min_tri_angle = 1.5).
   double min_tri_angle_deg = 1.5;
@@ -85,6 +92,10 @@ struct TriangulationObservation {
   const Camera* camera = nullptr;
   Pose world_from_cam;
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+  // Optional: the pose's 6x6 covariance (session convention) and the
+  // keypoint's noise, for the per-observation completion threshold.
+  std::optional<Matrix6d> pose_covariance;
+  double sigma_px = 0;
 };
 
 enum class TriangulationStatus {
@@ -105,6 +116,8 @@ struct TriangulationResult {
   // Reprojection error per observation; negative where the point does not
   // project (behind the camera, or the pixel does not undistort).
   std::vector<double> residuals_px;
+  // Completion threshold used per observation at the final point.
+  std::vector<double> thresholds_px;
   double triangulation_angle_deg = 0.0;  // max over inlier pairs
   int num_trials = 0;
 

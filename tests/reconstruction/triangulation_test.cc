@@ -48,7 +48,7 @@ std::vector<TriangulationObservation> Observe(const Rig& rig, const Eigen::Vecto
   std::vector<TriangulationObservation> obs;
   for (const Pose& p : rig.world_from_cam) {
     const auto px = ProjectWorldPoint(rig.camera, p, point);
-    obs.push_back(TriangulationObservation{&rig.camera, p, px.value_or(Eigen::Vector2d::Zero())});
+    obs.push_back(TriangulationObservation{&rig.camera, p, px.value_or(Eigen::Vector2d::Zero()), std::nullopt, 0.0});
   }
   return obs;
 }
@@ -133,7 +133,7 @@ TEST(Triangulation, PointBehindTheCamerasIsRejected) {
     const Eigen::Vector3d pc = p.Inverse() * behind;
     ASSERT_LT(pc.z(), 0);
     const auto px = ProjectCamPoint(rig.camera, Eigen::Vector3d(-pc));
-    obs.push_back(TriangulationObservation{&rig.camera, p, *px});
+    obs.push_back(TriangulationObservation{&rig.camera, p, *px, std::nullopt, 0.0});
   }
   const auto result = TriangulateRobust(obs, TriangulationOptions{}, 1);
   EXPECT_EQ(result.status, TriangulationStatus::kBehindCameras) << result.message;
@@ -144,7 +144,8 @@ TEST(Triangulation, OnlyOutliersIsRejected) {
   std::vector<TriangulationObservation> obs;
   Rng rng(11);
   for (const Pose& p : rig.world_from_cam) {
-    obs.push_back(TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), rng.Uniform(0, 480))});
+    obs.push_back(
+        TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), rng.Uniform(0, 480)), std::nullopt, 0.0});
   }
   const auto result = TriangulateRobust(obs, TriangulationOptions{}, 1);
   EXPECT_FALSE(result.ok());
@@ -177,6 +178,39 @@ TEST(Tracks, FromIdentityKeepsPointKeypointsOnly) {
                                [](auto& a, auto& b) { return a.view_id < b.view_id; }));
   }
   EXPECT_FALSE(IsPointKeypoint("bunch", "rim_left"));
+}
+
+// The completion threshold follows the pose covariance: a detection 6 px
+// off (about what 0.7 degrees of rotation error does at f = 500 px) is an
+// outlier for the fixed 4 px, an inlier when its view says its pose is
+// 0.3 degrees uncertain (3 sigma ~ 8-9 px).
+TEST(Triangulation, CompletionThresholdWidensWithThePoseCovariance) {
+  const Rig rig = MakeRig(8, 0.8, 0.8);
+  const Eigen::Vector3d point(0.02, 0.01, -0.03);
+  std::vector<TriangulationObservation> obs = Observe(rig, point);
+  obs[0].pixel += Eigen::Vector2d(6.0, 0.0);
+  const TriangulationOptions options;
+  const TriangulationResult fixed = TriangulateRobust(obs, options, 1);
+  ASSERT_TRUE(fixed.ok()) << fixed.message;
+  EXPECT_EQ(fixed.inliers, (std::vector<int>{1, 2, 3, 4, 5, 6, 7}));
+  Matrix6d cov = Matrix6d::Zero();
+  const double sigma_rad = 0.3 * M_PI / 180.0;
+  cov.diagonal() << sigma_rad * sigma_rad, sigma_rad * sigma_rad, sigma_rad * sigma_rad, 1e-6, 1e-6, 1e-6;
+  for (TriangulationObservation& o : obs) {
+    o.pose_covariance = cov;
+    o.sigma_px = 1.0;
+  }
+  const TriangulationResult widened = TriangulateRobust(obs, options, 1);
+  ASSERT_TRUE(widened.ok()) << widened.message;
+  EXPECT_EQ(widened.inliers.size(), 8u);
+  for (size_t k = 0; k < obs.size(); ++k) {
+    // 3 sigma of (1 px, 0.3 degrees ~ 2.6 px) along the worst direction.
+    EXPECT_GT(widened.thresholds_px[k], 7.0);
+    EXPECT_LT(widened.thresholds_px[k], 12.0);
+  }
+  TriangulationOptions off = options;
+  off.complete_max_reproj_error_sigma = 0;
+  EXPECT_EQ(TriangulateRobust(obs, off, 1).inliers.size(), 7u);
 }
 
 }  // namespace

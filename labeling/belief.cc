@@ -162,7 +162,112 @@ double TargetRadius(const BunchGeometry& bunch, const TargetSpec& target) {
   return kDefaultCutZoneRadius_m;
 }
 
-BeliefEntry ComputeEntry(const EntryTask& task, const Reconstruction& recon, const TargetSpec& target,
+const TrackRecord* LeafTrack(const Reconstruction& recon, int64_t id, const char* keypoint) {
+  return recon.FindTrack(TrackKey{"leaf", id, keypoint});
+}
+
+// The largest distance from the centre to the side-lobe tips and the base
+// that were triangulated (0 when none was).
+double SideRimDistance(const Reconstruction& recon, int64_t id, const Eigen::Vector3d& centre) {
+  double r = 0;
+  for (const char* k : {"left", "right", "base"}) {
+    if (const TrackRecord* t = LeafTrack(recon, id, k)) r = std::max(r, (t->point_world - centre).norm());
+  }
+  return r;
+}
+
+// Leaves the reconstruction rejected as objects (a keypoint track failed)
+// but whose centre (or tip and base) and some rim points were triangulated.
+// Centre: its track; else base + α (tip − base), α the median of the
+// centre's position along base → tip over the fully reconstructed leaves,
+// with the spread of that fit (1.4826 MAD, per axis) as centre variance.
+// Radius: the reconstruction's own rule |tip − centre| when the tip is
+// there, else the side-rim distance times the median ratio radius /
+// side-rim distance of the full leaves, with that ratio's spread as extra
+// radius variance. Without them the belief is blind to an occluder the
+// reconstruction saw but could not fit.
+std::vector<LeafDisk> PartialLeaves(const Reconstruction& recon) {
+  std::vector<double> ratios;
+  for (const LeafDisk& leaf : recon.leaves) {
+    const double side = SideRimDistance(recon, leaf.instance_id, leaf.centre);
+    if (side > 0 && leaf.radius_m > 0) ratios.push_back(leaf.radius_m / side);
+  }
+  double ratio = 0, ratio_sd = 0;
+  if (!ratios.empty()) {
+    ratio = SummariseSamples(ratios).q50;
+    std::vector<double> deviations;
+    for (double r : ratios) deviations.push_back(std::abs(r - ratio));
+    ratio_sd = 1.4826 * SummariseSamples(deviations).q50;
+  }
+  // Centre from tip and base: c ≈ base + α (tip − base).
+  std::vector<double> alphas, residuals;
+  for (const LeafDisk& leaf : recon.leaves) {
+    const TrackRecord* tip = LeafTrack(recon, leaf.instance_id, "tip");
+    const TrackRecord* base = LeafTrack(recon, leaf.instance_id, "base");
+    if (!tip || !base) continue;
+    const Eigen::Vector3d axis = tip->point_world - base->point_world;
+    if (!(axis.squaredNorm() > 0)) continue;
+    alphas.push_back((leaf.centre - base->point_world).dot(axis) / axis.squaredNorm());
+  }
+  double alpha = 0, centre_sd = 0;
+  if (!alphas.empty()) {
+    alpha = SummariseSamples(alphas).q50;
+    for (const LeafDisk& leaf : recon.leaves) {
+      const TrackRecord* tip = LeafTrack(recon, leaf.instance_id, "tip");
+      const TrackRecord* base = LeafTrack(recon, leaf.instance_id, "base");
+      if (!tip || !base) continue;
+      const Eigen::Vector3d fit = base->point_world + alpha * (tip->point_world - base->point_world);
+      residuals.push_back((leaf.centre - fit).norm() / std::sqrt(3.0));
+    }
+    centre_sd = 1.4826 * SummariseSamples(residuals).q50;
+  }
+  std::set<int64_t> done;
+  for (const LeafDisk& leaf : recon.leaves) done.insert(leaf.instance_id);
+  std::vector<LeafDisk> out;
+  for (const ObjectReject& reject : recon.object_rejects) {
+    if (reject.category != "leaf" || !done.insert(reject.instance_id).second) continue;
+    const TrackRecord* centre = LeafTrack(recon, reject.instance_id, "centre");
+    const TrackRecord* tip_track = LeafTrack(recon, reject.instance_id, "tip");
+    const TrackRecord* base_track = LeafTrack(recon, reject.instance_id, "base");
+    LeafDisk leaf;
+    leaf.instance_id = reject.instance_id;
+    Eigen::Matrix3d centre_cov = Eigen::Matrix3d::Zero();
+    if (centre) {
+      leaf.centre = centre->point_world;
+      centre_cov = centre->covariance.value_or(Eigen::Matrix3d::Zero());
+    } else if (tip_track && base_track && !alphas.empty()) {
+      leaf.centre = base_track->point_world + alpha * (tip_track->point_world - base_track->point_world);
+      centre_cov = Eigen::Matrix3d::Identity() * centre_sd * centre_sd +
+                   std::pow(1 - alpha, 2) * base_track->covariance.value_or(Eigen::Matrix3d::Zero()) +
+                   alpha * alpha * tip_track->covariance.value_or(Eigen::Matrix3d::Zero());
+    } else {
+      continue;
+    }
+    double variance = 0;
+    if (const TrackRecord* tip = LeafTrack(recon, reject.instance_id, "tip")) {
+      const Eigen::Vector3d arm = tip->point_world - leaf.centre;
+      leaf.radius_m = arm.norm();
+      if (leaf.radius_m > 0) {
+        const Eigen::Vector3d u = arm / leaf.radius_m;
+        variance = u.dot((centre_cov + tip->covariance.value_or(Eigen::Matrix3d::Zero())) * u);
+      }
+    } else {
+      const double side = SideRimDistance(recon, reject.instance_id, leaf.centre);
+      if (side <= 0 || ratio <= 0) continue;
+      leaf.radius_m = ratio * side;
+      variance = std::pow(ratio_sd * side, 2);
+    }
+    Matrix7d cov = Matrix7d::Zero();
+    cov.topLeftCorner<3, 3>() = centre_cov;
+    cov(6, 6) = variance;
+    leaf.covariance = cov;
+    leaf.flags.push_back(kPartialLeafFlag);
+    out.push_back(leaf);
+  }
+  return out;
+}
+
+BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk*>& leaves, const TargetSpec& target,
                          const BeliefOptions& options, BeliefEntrySamples* keep) {
   const BunchGeometry& bunch = *task.bunch;
   const double scale = std::sqrt(options.inflate_cov);
@@ -187,7 +292,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const Reconstruction& recon, con
 
   // Candidate leaves, in instance-id order (reconstruction order is by id).
   std::vector<LeafModel> models;
-  for (const LeafDisk& leaf : recon.leaves) {
+  for (const LeafDisk* leaf_ptr : leaves) {
+    const LeafDisk& leaf = *leaf_ptr;
     const LeafOcclusion* occlusion = nullptr;
     for (const LeafOcclusion& o : leaf.may_occlude) {
       if (o.bunch_instance_id == bunch.instance_id) occlusion = &o;
@@ -328,6 +434,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const Reconstruction& recon, con
     LeafBelief lb;
     lb.leaf_instance_id = models[i].leaf->instance_id;
     lb.named_by_may_occlude = models[i].named;
+    lb.partial = std::find(models[i].leaf->flags.begin(), models[i].leaf->flags.end(), kPartialLeafFlag) !=
+                 models[i].leaf->flags.end();
     lb.cross_covariance = models[i].cross;
     lb.has_covariance = models[i].has_covariance;
     lb.delta_L_m = Summarise(&delta_l[i]);
@@ -548,6 +656,7 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   belief.target_radius_m = target.fixed_radius_m;
   belief.inflate_cov = options.inflate_cov;
   belief.candidate_sigma = options.candidate_sigma;
+  belief.partial_leaves = options.partial_leaves;
 
   std::map<int64_t, const PoseRecord*> refined;
   for (const PoseRecord& p : recon.poses) refined[p.view_id] = &p;
@@ -572,12 +681,21 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
       tasks.push_back(EntryTask{view, camera, bunch, pose.translation});
     }
   }
+  // The candidate pool: the reconstruction's leaves and, unless disabled,
+  // the partially triangulated ones, in instance-id order.
+  std::vector<LeafDisk> partial;
+  if (options.partial_leaves) partial = PartialLeaves(recon);
+  std::vector<const LeafDisk*> leaves;
+  for (const LeafDisk& l : recon.leaves) leaves.push_back(&l);
+  for (const LeafDisk& l : partial) leaves.push_back(&l);
+  std::sort(leaves.begin(), leaves.end(),
+            [](const LeafDisk* a, const LeafDisk* b) { return a->instance_id < b->instance_id; });
   belief.entries.resize(tasks.size());
   if (samples) samples->assign(tasks.size(), BeliefEntrySamples{});
   std::optional<Progress> progress;
   if (options.show_progress) progress.emplace("belief", tasks.size());
   ParallelFor(static_cast<int>(tasks.size()), options.num_threads, [&](int i) {
-    belief.entries[i] = ComputeEntry(tasks[i], recon, target, options, samples ? &(*samples)[i] : nullptr);
+    belief.entries[i] = ComputeEntry(tasks[i], leaves, target, options, samples ? &(*samples)[i] : nullptr);
     if (progress) progress->Advance();
   });
   if (progress) progress->Finish();
@@ -592,6 +710,7 @@ Json BeliefToJson(const Belief& belief) {
       leaves.push_back(Json{
           {"leaf_instance_id", l.leaf_instance_id},
           {"named_by_may_occlude", l.named_by_may_occlude},
+          {"partial", l.partial},
           {"cross_covariance", l.cross_covariance},
           {"has_covariance", l.has_covariance},
           {"delta_L_m", SummaryToJson(l.delta_L_m)},
@@ -624,7 +743,8 @@ Json BeliefToJson(const Belief& belief) {
                {"target_radius_m", belief.target_radius_m ? Json(*belief.target_radius_m) : Json(nullptr)},
                {"target_radius_source", belief.target_radius_source},
                {"inflate_cov", belief.inflate_cov},
-               {"candidate_sigma", belief.candidate_sigma}};
+               {"candidate_sigma", belief.candidate_sigma},
+               {"partial_leaves", belief.partial_leaves}};
   return Json{{"format", "seereach.belief"},
               {"format_version", kBeliefFormatVersion},
               {"session_id", belief.session_id},
@@ -648,6 +768,7 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
   belief.target_radius_source = o.at("target_radius_source").get<std::string>();
   belief.inflate_cov = o.at("inflate_cov").get<double>();
   belief.candidate_sigma = o.at("candidate_sigma").get<double>();
+  belief.partial_leaves = o.at("partial_leaves").get<bool>();
   belief.reconstruction_sha256 = j.at("inputs").at("reconstruction_sha256").get<std::string>();
   belief.reconstruction_dir = j.at("inputs").at("reconstruction_dir").get<std::string>();
   for (const Json& je : j.at("entries")) {
@@ -676,6 +797,7 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
       LeafBelief l;
       l.leaf_instance_id = jl.at("leaf_instance_id").get<int64_t>();
       l.named_by_may_occlude = jl.at("named_by_may_occlude").get<bool>();
+      l.partial = jl.at("partial").get<bool>();
       l.cross_covariance = jl.at("cross_covariance").get<bool>();
       l.has_covariance = jl.at("has_covariance").get<bool>();
       l.delta_L_m = SummaryFromJson(jl.at("delta_L_m"));

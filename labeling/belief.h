@@ -51,6 +51,8 @@ inline constexpr int kBeliefFormatVersion = 1;
 // The cut-zone radius when neither --target-radius-m nor the session's
 // ground truth gives one (the default cultivar's).
 inline constexpr double kDefaultCutZoneRadius_m = 0.012;
+// LeafDisk flag of a leaf the belief built from the tracks of a rejected leaf.
+inline constexpr const char* kPartialLeafFlag = "partial_from_tracks";
 
 // What the sign is about: the peduncle's cut zone (B = cut point, r_B the
 // cut-zone radius, fixed) or the whole bunch (B = bunch centre, r_B the
@@ -78,6 +80,10 @@ struct BeliefOptions {
   double inflate_cov = 1.0;
   // Leaves within this many standard deviations of mattering are candidates.
   double candidate_sigma = 5.0;
+  // Also evaluate leaves the reconstruction rejected as objects but whose
+  // centre and rim points were triangulated (PartialLeaves in belief.cc,
+  // docs/belief.md).
+  bool partial_leaves = true;
   bool keep_samples = false;
   bool show_progress = false;
 
@@ -97,6 +103,7 @@ struct LeafBelief {
   bool named_by_may_occlude = false;  // else added by the sigma rule
   bool cross_covariance = false;      // Cov(P, B) from the reconstruction was used
   bool has_covariance = true;         // false: the leaf was taken as exact
+  bool partial = false;               // from the tracks of a leaf the reconstruction rejected
   SampleSummary delta_L_m, L_m;
   std::optional<SampleSummary> d_star_m;  // over samples with a finite d*
   double d_star_fraction_defined = 0;
@@ -143,6 +150,7 @@ struct Belief {
   std::optional<double> target_radius_m;  // set when one radius serves every bunch
   double inflate_cov = 1.0;
   double candidate_sigma = 5.0;
+  bool partial_leaves = true;
   std::string reconstruction_sha256;  // of reconstruction.json; empty in memory
   std::string reconstruction_dir;     // relative to the belief directory; empty in memory
   std::vector<BeliefEntry> entries;   // sorted by (view_id, bunch_instance_id)

@@ -361,6 +361,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
     if (belief.target_radius_source == "option") bo.target_radius_m = belief.target_radius_m;
     bo.inflate_cov = belief.inflate_cov * options.inflate_cov;
     bo.candidate_sigma = belief.candidate_sigma;
+    bo.partial_leaves = belief.partial_leaves;
     bo.show_progress = options.show_progress;
     const TargetSpec target = ResolveTarget(session, bo);
     Belief recomputed = ComputeBelief(session, recon, target, bo);

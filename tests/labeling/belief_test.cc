@@ -301,6 +301,55 @@ TEST(Belief, CandidateRuleKeepsLeavesNearTheConeAndDropsFarOnes) {
   EXPECT_FALSE(e.leaves[0].named_by_may_occlude);
 }
 
+TEST(Belief, RejectedLeavesWithTriangulatedCentreAndTipAreEvaluated) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
+  // A leaf on the axis (near-axis: hurts) that the reconstruction could not
+  // fit (its base track failed) but whose centre and tip it triangulated.
+  const Eigen::Vector3d centre(0.005, 0, 0.5), tip(0.005, -0.05, 0.5);
+  TrackRecord c, t;
+  c.key = TrackKey{"leaf", 200, "centre"};
+  c.point_world = centre;
+  t.key = TrackKey{"leaf", 200, "tip"};
+  t.point_world = tip;
+  recon.tracks = {c, t};
+  recon.object_rejects.push_back(ObjectReject{"leaf", 200, "missing_keypoint", "base rejected"});
+  BeliefOptions options = Options(32);
+  const BeliefEntry with = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), options));
+  ASSERT_EQ(with.leaves.size(), 1u);
+  EXPECT_TRUE(with.leaves[0].partial);
+  EXPECT_EQ(with.leaves[0].leaf_instance_id, 200);
+  EXPECT_EQ(with.count_minus, 32);
+  // Without the centre track, the centre comes from tip and base through
+  // the full leaves' α: one full leaf with its centre at 40 % of base → tip.
+  recon.tracks = {t};
+  TrackRecord b;
+  b.key = TrackKey{"leaf", 200, "base"};
+  b.point_world = Eigen::Vector3d(0.005, 0.05, 0.5);
+  recon.tracks.push_back(b);
+  LeafDisk full = Leaf(300, Eigen::Vector3d(1.0, 0.02, 0.5), 0.05);  // far off the axis
+  for (const auto& [k, p] : std::vector<std::pair<const char*, Eigen::Vector3d>>{
+           {"tip", Eigen::Vector3d(1.0, -0.04, 0.5)}, {"base", Eigen::Vector3d(1.0, 0.06, 0.5)}}) {
+    TrackRecord r;
+    r.key = TrackKey{"leaf", 300, k};
+    r.point_world = p;
+    recon.tracks.push_back(r);
+  }
+  recon.leaves.push_back(full);
+  const BeliefEntry from_tip_base = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), options));
+  ASSERT_EQ(from_tip_base.leaves.size(), 1u);
+  EXPECT_TRUE(from_tip_base.leaves[0].partial);
+  // α = 0.4: centre (0.005, 0.01, 0.5), 0.3 in front of the target.
+  EXPECT_NEAR(from_tip_base.leaves[0].L_m.q50, 0.3, 1e-12);
+  EXPECT_NEAR(from_tip_base.leaves[0].delta_L_m.q50, std::hypot(0.005, 0.01), 1e-12);
+  options.partial_leaves = false;
+  const BeliefEntry without = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), options));
+  EXPECT_TRUE(without.leaves.empty());
+  EXPECT_EQ(without.count_zero, 32);
+}
+
 TEST(Belief, TargetsOutsideTheImageGetNoEntry) {
   const Session session = OneViewSession();
   Reconstruction recon;

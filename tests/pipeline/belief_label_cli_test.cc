@@ -4,7 +4,9 @@
 // bad inputs exit 1, name the file and field, and write nothing.
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -77,6 +79,46 @@ TEST_F(BeliefLabelCli, RunsEndToEndAndIsIdenticalForAnyThreadCount) {
   const Json belief = ReadJsonFile(Root() / "belief1" / "belief.json");
   EXPECT_EQ(belief["inputs"]["reconstruction_dir"], "../a-recon");
   ASSERT_GT(belief["entries"].size(), 0u);
+  // samples.bin follows the layout of docs/belief.md: walk it entry by entry.
+  {
+    const std::string bin = ReadFileBytes(Root() / "belief1" / "samples.bin");
+    auto u32 = [&](size_t at) {
+      uint32_t v;
+      std::memcpy(&v, bin.data() + at, 4);
+      return v;
+    };
+    auto i64 = [&](size_t at) {
+      int64_t v;
+      std::memcpy(&v, bin.data() + at, 8);
+      return v;
+    };
+    ASSERT_GE(bin.size(), 32u);
+    EXPECT_EQ(bin.substr(0, 8), "SRBELIEF");
+    EXPECT_EQ(u32(8), 1u);
+    ASSERT_EQ(u32(12), belief["entries"].size());
+    const size_t K = u32(16);
+    EXPECT_EQ(K, 256u);
+    size_t at = 32;
+    for (const Json& e : belief["entries"]) {
+      ASSERT_LE(at + 24, bin.size());
+      EXPECT_EQ(i64(at), e["view_id"].get<int64_t>());
+      EXPECT_EQ(i64(at + 8), e["bunch_instance_id"].get<int64_t>());
+      const size_t n = u32(at + 16);
+      ASSERT_EQ(n, e["leaves"].size());
+      for (size_t j = 0; j < n; ++j) EXPECT_EQ(i64(at + 24 + 8 * j), e["leaves"][j]["leaf_instance_id"].get<int64_t>());
+      // The combined signs count to the belief's counts.
+      const size_t signs = at + 24 + 8 * n + 48 * K;
+      int plus = 0, minus = 0;
+      for (size_t k = 0; k < K; ++k) {
+        plus += bin[signs + k] == 1;
+        minus += bin[signs + k] == -1;
+      }
+      EXPECT_EQ(plus, e["counts"]["plus"].get<int>());
+      EXPECT_EQ(minus, e["counts"]["minus"].get<int>());
+      at += 24 + 8 * n + K * (49 + 58 * n);
+    }
+    EXPECT_EQ(at, bin.size());
+  }
 
   const auto label = Label(s, Root() / "belief1", Root() / "labels1");
   ASSERT_EQ(label.exit_code, 0) << label.stderr_text;

@@ -6,8 +6,10 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <numeric>
 #include <sstream>
 #include <thread>
+#include <unordered_map>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -290,6 +292,15 @@ struct LeafFit {
   double rms = 0;
 };
 
+// Every k-th point, k the smallest stride that leaves at most `max_points`.
+std::vector<Eigen::Vector3d> EveryKth(const std::vector<Eigen::Vector3d>& points, int max_points) {
+  const size_t stride = std::max<size_t>(1, (points.size() + max_points - 1) / static_cast<size_t>(max_points));
+  std::vector<Eigen::Vector3d> out;
+  out.reserve(points.size() / stride + 1);
+  for (size_t i = 0; i < points.size(); i += stride) out.push_back(points[i]);
+  return out;
+}
+
 Cloud::Ptr ToCloud(const std::vector<Eigen::Vector3d>& points) {
   Cloud::Ptr cloud(new Cloud);
   cloud->reserve(points.size());
@@ -308,22 +319,41 @@ Eigen::Vector3d OrientTowardsCameras(const Eigen::Vector3d& normal, const Eigen:
   return s < 0 ? -normal : normal;
 }
 
+// `ransac` false: `subset` is already the inlier set (the jackknife refits
+// of a fit's inliers), and only the least-squares plane and the disk are
+// computed.
 std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<int>& subset,
                                    const std::vector<ViewInfo>& views, const DepthFusionOptions& options,
-                                   std::string* reason) {
+                                   std::string* reason, bool ransac = true) {
   std::vector<Eigen::Vector3d> sub;
   sub.reserve(subset.size());
   for (int i : subset) sub.push_back(pts.points[i]);
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setModelType(pcl::SACMODEL_PLANE);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(options.plane_distance_threshold_m);
-  seg.setMaxIterations(options.plane_max_iterations);
-  seg.setOptimizeCoefficients(true);
-  seg.setInputCloud(ToCloud(sub));
   pcl::PointIndices inliers;
-  pcl::ModelCoefficients coefficients;
-  seg.segment(inliers, coefficients);
+  if (ransac) {
+    // RANSAC finds the plane on every k-th point (at most
+    // ransac_max_points); the inliers are then all points within the
+    // threshold of it.
+    pcl::SACSegmentation<pcl::PointXYZ> seg;
+    seg.setModelType(pcl::SACMODEL_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setDistanceThreshold(options.plane_distance_threshold_m);
+    seg.setMaxIterations(options.plane_max_iterations);
+    seg.setOptimizeCoefficients(true);
+    seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
+    pcl::PointIndices sample_inliers;
+    pcl::ModelCoefficients coefficients;
+    seg.segment(sample_inliers, coefficients);
+    if (coefficients.values.size() == 4) {
+      const Eigen::Vector3d normal(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
+      const double offset = coefficients.values[3];
+      for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
+        if (std::abs(normal.dot(sub[i]) + offset) <= options.plane_distance_threshold_m) inliers.indices.push_back(i);
+      }
+    }
+  } else {
+    inliers.indices.resize(sub.size());
+    std::iota(inliers.indices.begin(), inliers.indices.end(), 0);
+  }
   if (static_cast<int>(inliers.indices.size()) < options.min_points) {
     *reason = fmt::format("plane fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
     return std::nullopt;
@@ -394,22 +424,77 @@ struct SphereFit {
   bool fit_covariance_ok = false;
 };
 
+// Least squares sphere (centre, radius) through `points[indices]`, residual
+// |p - c| - r, by Gauss-Newton from `start` with the analytic Jacobian (the
+// objective PCL's optimizeModelCoefficients minimises, by Levenberg-Marquardt
+// with numeric differences, which was a quarter of the fitting time).
+Eigen::Vector4d RefineSphere(const std::vector<Eigen::Vector3d>& points, const pcl::Indices& indices,
+                             Eigen::Vector4d x) {
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
+    for (const int i : indices) {
+      const Eigen::Vector3d d = points[i] - x.head<3>();
+      const double len = d.norm();
+      if (!(len > 0)) continue;
+      Eigen::Vector4d j;
+      j << -d / len, -1.0;
+      jtj += j * j.transpose();
+      jtr += j * (len - x(3));
+    }
+    const Eigen::LDLT<Eigen::Matrix4d> ldlt(jtj);
+    if (ldlt.info() != Eigen::Success) break;
+    const Eigen::Vector4d step = -ldlt.solve(jtr);
+    if (!step.allFinite()) break;
+    x += step;
+    if (step.norm() < 1e-9) break;
+  }
+  return x;
+}
+
+// `start` set: `subset` is already the inlier set (the jackknife refits of
+// a fit's inliers), and the sphere is only refined on it from `start`.
 std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vector<int>& subset,
-                                       const DepthFusionOptions& options, std::string* reason) {
+                                       const DepthFusionOptions& options, std::string* reason,
+                                       const std::optional<Eigen::Vector4f>& start = std::nullopt) {
   std::vector<Eigen::Vector3d> sub;
   sub.reserve(subset.size());
   for (int i : subset) sub.push_back(pts.points[i]);
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setModelType(pcl::SACMODEL_SPHERE);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(options.sphere_distance_threshold_m);
-  seg.setMaxIterations(options.sphere_max_iterations);
-  seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
-  seg.setOptimizeCoefficients(true);
-  seg.setInputCloud(ToCloud(sub));
   pcl::PointIndices inliers;
   pcl::ModelCoefficients coefficients;
-  seg.segment(inliers, coefficients);
+  if (!start) {
+    // RANSAC on every k-th point (as for leaves), then the sphere is
+    // refined on all points within the threshold of it.
+    pcl::SACSegmentation<pcl::PointXYZ> seg;
+    seg.setModelType(pcl::SACMODEL_SPHERE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setDistanceThreshold(options.sphere_distance_threshold_m);
+    seg.setMaxIterations(options.sphere_max_iterations);
+    seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
+    seg.setOptimizeCoefficients(true);
+    seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
+    pcl::PointIndices sample_inliers;
+    pcl::ModelCoefficients sample_model;
+    seg.segment(sample_inliers, sample_model);
+    if (sample_model.values.size() == 4) {
+      const Eigen::Vector3d c(sample_model.values[0], sample_model.values[1], sample_model.values[2]);
+      const double r = sample_model.values[3];
+      for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
+        if (std::abs((sub[i] - c).norm() - r) <= options.sphere_distance_threshold_m) inliers.indices.push_back(i);
+      }
+      if (static_cast<int>(inliers.indices.size()) >= options.min_points) {
+        const Eigen::Vector4d refined = RefineSphere(sub, inliers.indices, Eigen::Vector4d(c.x(), c.y(), c.z(), r));
+        coefficients.values = {static_cast<float>(refined(0)), static_cast<float>(refined(1)),
+                               static_cast<float>(refined(2)), static_cast<float>(refined(3))};
+      }
+    }
+  } else {
+    inliers.indices.resize(sub.size());
+    std::iota(inliers.indices.begin(), inliers.indices.end(), 0);
+    const Eigen::Vector4d refined = RefineSphere(sub, inliers.indices, start->cast<double>());
+    coefficients.values = {static_cast<float>(refined(0)), static_cast<float>(refined(1)),
+                           static_cast<float>(refined(2)), static_cast<float>(refined(3))};
+  }
   if (static_cast<int>(inliers.indices.size()) < options.min_points || coefficients.values.size() != 4) {
     *reason = fmt::format("sphere fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
     return std::nullopt;
@@ -579,14 +664,48 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     out.reject = fmt::format("{} depth points (fewer than {})", raw.points.size(), options.min_points);
     return out;
   }
+  // Statistical outlier removal on one point per voxel of all views
+  // together (the views' clouds overlap, so this is several times fewer
+  // points than the union); a point stays when its voxel does.
+  std::vector<int> voxel_of(raw.points.size());
+  std::vector<Eigen::Vector3d> voxel_sum;
+  std::vector<int> voxel_count;
+  {
+    std::unordered_map<uint64_t, int> index;
+    const double inv = 1.0 / options.voxel_size_m;
+    // 21 bits per axis: +-2 km at 2 mm, far beyond max_depth_m.
+    auto cell = [&](double x) {
+      return static_cast<uint64_t>(static_cast<int64_t>(std::floor(x * inv)) + (1 << 20)) & 0x1fffff;
+    };
+    for (size_t i = 0; i < raw.points.size(); ++i) {
+      const Eigen::Vector3d& p = raw.points[i];
+      const uint64_t key = cell(p.x()) | cell(p.y()) << 21 | cell(p.z()) << 42;
+      const auto [it, inserted] = index.emplace(key, static_cast<int>(voxel_sum.size()));
+      if (inserted) {
+        voxel_sum.push_back(Eigen::Vector3d::Zero());
+        voxel_count.push_back(0);
+      }
+      voxel_of[i] = it->second;
+      voxel_sum[it->second] += p;
+      ++voxel_count[it->second];
+    }
+  }
+  std::vector<Eigen::Vector3d> voxels(voxel_sum.size());
+  for (size_t v = 0; v < voxels.size(); ++v) voxels[v] = voxel_sum[v] / voxel_count[v];
   pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
-  sor.setInputCloud(ToCloud(raw.points));
+  sor.setInputCloud(ToCloud(voxels));
   sor.setMeanK(options.outlier_mean_k);
   sor.setStddevMulThresh(options.outlier_stddev_mult);
-  pcl::Indices kept;
-  sor.filter(kept);
-  out.removed_as_outliers = static_cast<int64_t>(raw.points.size() - kept.size());
-  std::vector<int> all(kept.begin(), kept.end());
+  pcl::Indices kept_voxels;
+  sor.filter(kept_voxels);
+  std::vector<char> voxel_kept(voxels.size(), 0);
+  for (int v : kept_voxels) voxel_kept[v] = 1;
+  std::vector<int> all;
+  all.reserve(raw.points.size());
+  for (size_t i = 0; i < raw.points.size(); ++i) {
+    if (voxel_kept[voxel_of[i]]) all.push_back(static_cast<int>(i));
+  }
+  out.removed_as_outliers = static_cast<int64_t>(raw.points.size() - all.size());
   if (static_cast<int>(all.size()) < options.min_points) {
     out.reject = fmt::format("{} points after outlier removal (fewer than {})", all.size(), options.min_points);
     return out;
@@ -609,9 +728,12 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     const std::map<int, double> shares = ViewShares(raw, fit->inliers);
     leaf.view_ids = ViewIds(shares, session);
     leaf.covariance = fit->fit_covariance + PoseCovariance(fit->centre, fit->normal, shares, views);
-    const auto jack = JackknifeOverViews<7>(raw, all, [&](const std::vector<int>& subset) {
+    // Refits of the inliers without each view: the plane and the disk
+    // change with the view left out, the inlier selection hardly does, so
+    // RANSAC is not repeated (it was 8 of 9 RANSAC runs per leaf).
+    const auto jack = JackknifeOverViews<7>(raw, fit->inliers, [&](const std::vector<int>& subset) {
       std::string ignored;
-      const std::optional<LeafFit> f = FitLeafOnce(raw, subset, views, options, &ignored);
+      const std::optional<LeafFit> f = FitLeafOnce(raw, subset, views, options, &ignored, /*ransac=*/false);
       std::optional<Eigen::Matrix<double, 7, 1>> theta;
       if (f) {
         theta.emplace();
@@ -646,9 +768,13 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     bunch.view_ids = ViewIds(shares, session);
     Eigen::Matrix4d cov = fit->fit_covariance;
     cov.topLeftCorner<3, 3>() += PoseCovariance(fit->centre, std::nullopt, shares, views).topLeftCorner<3, 3>();
-    const auto jack = JackknifeOverViews<4>(raw, all, [&](const std::vector<int>& subset) {
+    const Eigen::Vector4f start(static_cast<float>(fit->centre.x()), static_cast<float>(fit->centre.y()),
+                                static_cast<float>(fit->centre.z()), static_cast<float>(fit->radius));
+    const bool sphere = options.bunch_method == BunchMethod::kSphere;
+    const auto jack = JackknifeOverViews<4>(raw, sphere ? fit->inliers : all, [&](const std::vector<int>& subset) {
       std::string ignored;
-      const std::optional<SphereFit> f = fit_bunch(subset, &ignored);
+      const std::optional<SphereFit> f =
+          sphere ? FitSphereOnce(raw, subset, options, &ignored, start) : fit_bunch(subset, &ignored);
       std::optional<Eigen::Vector4d> theta;
       if (f) theta = Eigen::Vector4d(f->centre.x(), f->centre.y(), f->centre.z(), f->radius);
       return theta;
@@ -718,6 +844,7 @@ bool DepthFusionOptions::IsValid(std::string* error) const {
     return fail("distance thresholds must be positive");
   }
   if (plane_max_iterations < 1 || sphere_max_iterations < 1) return fail("max iterations must be at least 1");
+  if (ransac_max_points < 100) return fail("ransac_max_points must be at least 100");
   if (!(radius_quantile > 0.5 && radius_quantile <= 1.0)) return fail("radius_quantile must be in (0.5, 1]");
   if (!(outline_sigma_fraction >= 0 && outline_sigma_fraction < 1)) {
     return fail("outline_sigma_fraction must be in [0, 1)");

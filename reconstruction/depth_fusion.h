@@ -105,6 +105,11 @@ struct DepthFusionOptions {
 
   double plane_distance_threshold_m = 0.004;
   int plane_max_iterations = 300;
+  // RANSAC (planes and spheres) searches the model on every k-th point, at
+  // most this many; the inliers are then taken among all points and the
+  // model refined on them. The delete-one-view jackknife refits the
+  // inliers without RANSAC.
+  int ransac_max_points = 3000;
   LeafCentreMethod leaf_centre_method = LeafCentreMethod::kCircumscribedCircle;
   double radius_quantile = 0.99;
   // One-sigma outline model error of the disk centre (per in-plane axis)
@@ -124,7 +129,10 @@ struct DepthFusionOptions {
 
   // Occupancy map.
   bool build_octomap = true;
-  double octomap_resolution_m = 0.01;
+  // Cost grows with the free volume each view carves, as 1 / resolution^3:
+  // 2 cm is 4x faster than 1 cm on the simulator's sessions
+  // (docs/depth_fusion.md).
+  double octomap_resolution_m = 0.02;
   double octomap_max_range_m = 2.0;  // rays longer than this are cut
   // Every n-th pixel in x and y of the background; pixels of leaves and
   // bunches all go in (the endpoints are merged per voxel anyway), so thin

@@ -251,7 +251,7 @@ TEST_F(DepthFusionTest, OctoMapRoundTripAndFreeSpace) {
   WriteOctoMap(*result_, file);
   const OccupancyMap map = OccupancyMap::Load(file);
   EXPECT_EQ(map.NumOccupiedLeaves(), result_->summary.num_octomap_occupied_leaves);
-  EXPECT_DOUBLE_EQ(map.resolution_m(), 0.01);
+  EXPECT_DOUBLE_EQ(map.resolution_m(), DepthFusionOptions{}.octomap_resolution_m);
 
   // Leaves whose true centre is seen (mask window of the leaf around the
   // projected centre, through the true pose): the centre is occupied, the

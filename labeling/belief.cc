@@ -702,6 +702,10 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   return belief;
 }
 
+Belief ComputeBelief(const Session& session, const Reconstruction& recon, const BeliefOptions& options) {
+  return ComputeBelief(session, recon, ResolveTarget(session, options), options);
+}
+
 Json BeliefToJson(const Belief& belief) {
   Json entries = Json::array();
   for (const BeliefEntry& e : belief.entries) {

@@ -172,6 +172,10 @@ TargetSpec ResolveTarget(const Session& session, const BeliefOptions& options);
 Belief ComputeBelief(const Session& session, const Reconstruction& reconstruction, const TargetSpec& target,
                      const BeliefOptions& options, std::vector<BeliefEntrySamples>* samples = nullptr);
 
+// The same with the target resolved from the options and the session
+// (ResolveTarget), as RunBelief does.
+Belief ComputeBelief(const Session& session, const Reconstruction& reconstruction, const BeliefOptions& options);
+
 // Throws InputError (naming the reconstruction file and field) when the
 // reconstruction is not of this session: another session_id, or a view id
 // the session does not have.

@@ -456,7 +456,7 @@ TEST(Belief, ExactGeometryLabelsEqualTheGroundTruthSigns) {
   TriangulateSummary tri_summary;
   const Reconstruction recon = ReconstructSession(session, tri, &tri_summary);
   BeliefOptions options = Options(32, 2);
-  const Belief belief = ComputeBelief(session, recon, ResolveTarget(session, options), options);
+  const Belief belief = ComputeBelief(session, recon, options);
   const std::vector<SoftLabel> labels = ComputeLabels(belief, 0.1);
 
   const Json gt = ReadJsonFile(dir / kGroundTruthFileName);

@@ -47,6 +47,8 @@ void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
     std::printf("manifest: %s\n", summary.manifest_file.string().c_str());
     if (summary.dataset.outcome == "ran" || summary.dataset.outcome == "skipped") {
       std::printf("dataset: %s\n", (summary.workspace / kDatasetDirName).string().c_str());
+      const std::filesystem::path report = summary.workspace / kDatasetDirName / "audit" / "index.html";
+      if (std::filesystem::exists(report)) std::printf("report: %s\n", report.string().c_str());
     }
     return summary.exit_code();
   };

@@ -9,3 +9,8 @@ target_link_libraries(bench_render PRIVATE seereach_sim seereach_mesh_shapes ben
 # 800-view session on 2 threads (docs/BENCHMARKS.md, "Triangulation").
 add_executable(bench_triangulate bench_triangulate.cc)
 target_link_libraries(bench_triangulate PRIVATE seereach_reconstruction benchmark::benchmark)
+
+# bench_belief: belief samples (one (B, r_B, P, r_L) draw through the
+# criterion) per second on 1 and 2 threads (docs/BENCHMARKS.md, "Belief").
+add_executable(bench_belief bench_belief.cc)
+target_link_libraries(bench_belief PRIVATE seereach_labeling benchmark::benchmark)

@@ -1,4 +1,13 @@
 add_library(seereach_labeling
   criterion.cc
-  disk_raycast.cc)
-target_link_libraries(seereach_labeling PUBLIC seereach_core Eigen3::Eigen)
+  disk_raycast.cc
+  calibration.cc
+  svg.cc
+  audit.cc
+  belief.cc
+  soft_label.cc
+  sample_plan.cc)
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+target_link_libraries(seereach_labeling PUBLIC seereach_core seereach_reconstruction Eigen3::Eigen PRIVATE OpenSSL::Crypto)
+# Audit crops (PNG encoding) stay private to audit.cc; OpenCV is found at the top level.
+target_link_libraries(seereach_labeling PRIVATE ${OpenCV_LIBS})

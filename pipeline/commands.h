@@ -12,6 +12,13 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupSampleCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupAuditCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupRunCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -22,6 +29,13 @@ inline constexpr CommandSetup kCommands[] = {
     SetupEvaluateCommand,
     SetupImportCommand,
     SetupExportCommand,
+    SetupBeliefCommand,
+    SetupLabelCommand,
+    SetupSampleCommand,
+    SetupAuditCommand,
+    SetupRunCommand,
+    SetupMergeCommand,
+    SetupSlurmCommand,
 };
 
 }  // namespace seereach::cli

@@ -1,8 +1,11 @@
-// `seereach sim`: a simulated capture session with exact ground truth.
+// `seereach sim`: a simulated capture session with exact ground truth; with
+// --plan, the scene of a sample plan's session rendered at the plan's poses.
 
 #include <cstdio>
+#include <vector>
 
 #include "core/log.h"
+#include "labeling/sample_plan.h"
 #include "pipeline/commands.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
@@ -23,8 +26,43 @@ struct SimCommandOptions {
   bool no_masks = false;
   bool list = false;
   std::string target = "cut_zone";
+  std::string plan;
+  bool no_noise = false;
   sim::CaptureOptions capture;
 };
+
+// `sim --plan PLAN`: everything but the views comes from the provenance of
+// the plan's session, so the scene is the one the plan was made in.
+ExitCode RunPlannedSim(const SimCommandOptions& o, const GlobalOptions& globals, const std::string& cultivar_override) {
+  const SamplePlan plan = ReadSamplePlan(o.plan);
+  const sim::SimProvenance recorded = sim::OptionsFromProvenance(plan.session_provenance, o.plan, "/session_provenance");
+  const std::filesystem::path data_dir = o.data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o.data_dir);
+  const sim::Cultivar cultivar = sim::LoadCultivar(cultivar_override.empty() ? recorded.cultivar : cultivar_override, data_dir);
+  sim::CaptureOptions capture = recorded.capture;
+  // The ground truth is about the target the plan's distances are to.
+  capture.target = plan.target == "bunch" ? sim::TargetKind::kBunch : sim::TargetKind::kCutZone;
+  capture.num_threads = ResolveThreads(globals.threads);
+  if (o.no_noise) capture.noise = sim::SensorNoiseOptions::Exact();
+  sim::GivenViews given;
+  given.session_id = plan.plan_id;
+  given.scene_digest = recorded.scene_digest;
+  given.file = o.plan;
+  given.views_pointer = "/samples";
+  for (const PlannedSample& s : plan.samples) {
+    given.views.push_back(sim::GivenView{s.sample_id, s.bunch_instance_id, s.world_from_cam});
+  }
+  given.plan_provenance = Json{{"plan_id", plan.plan_id},
+                               {"source_session_id", plan.session_id},
+                               {"strategy", SampleStrategyName(plan.strategy)},
+                               {"band_fraction", plan.band_fraction},
+                               {"band_eps", plan.band_eps},
+                               {"seed", plan.seed},
+                               {"num_samples", static_cast<int>(plan.samples.size())},
+                               {"noise", o.no_noise ? "none" : "as recorded"}};
+  const sim::CaptureSummary summary = sim::SimulateGivenViews(cultivar, recorded.scene, capture, given, o.out, o.overwrite);
+  SEEREACH_LOG_INFO("sim: wrote {} from plan {}: {}", o.out, plan.plan_id, summary.ToText());
+  return ExitCode::kSuccess;
+}
 
 }  // namespace
 
@@ -64,8 +102,30 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   noise->add_option("--outlier-rate", n.outlier_rate, "share of keypoints displaced as outliers")->capture_default_str();
   noise->add_option("--depth-sigma-mm", n.depth_sigma_mm_at_1m, "depth noise at 1 m (grows with z^2), mm")->capture_default_str();
   noise->add_option("--depth-hole-rate", n.depth_hole_rate, "share of depth pixels without a reading")->capture_default_str();
+  sub->add_option("--plan", o->plan,
+                  "render the views of a sample plan (plan.json of `seereach sample`) in the scene of its session")
+      ->check(CLI::ExistingFile);
+  sub->add_flag("--no-noise", o->no_noise, "with --plan: no sensor noise instead of the noise the session recorded");
   AddGlobalOptions(sub, globals, /*with_seed=*/true);
-  *run = [o, globals]() {
+  // What the plan's session fixes; giving any of it with --plan is a mistake.
+  std::vector<const CLI::Option*> scene_options;
+  for (const char* name : {"--bunches", "--views-per-bunch", "--no-identity", "--target", "--seed"}) {
+    scene_options.push_back(sub->get_option(name));
+  }
+  for (const CLI::App* group : {static_cast<const CLI::App*>(view), static_cast<const CLI::App*>(noise)}) {
+    for (const CLI::Option* opt : group->get_options()) scene_options.push_back(opt);
+  }
+  const CLI::Option* cultivar_option = sub->get_option("--cultivar");
+  *run = [o, globals, scene_options, cultivar_option]() {
+    if (!o->plan.empty()) {
+      for (const CLI::Option* opt : scene_options) {
+        if (opt->count() > 0) {
+          throw UsageError(opt->get_name() + " does not apply with --plan: the plan's session provenance fixes it");
+        }
+      }
+      return RunPlannedSim(*o, *globals, cultivar_option->count() > 0 ? o->cultivar : std::string());
+    }
+    if (o->no_noise) throw UsageError("--no-noise applies with --plan only (use --exact)");
     const std::filesystem::path data_dir = o->data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o->data_dir);
     if (o->list) {
       for (const std::string& name : sim::ListCultivars(data_dir)) {

@@ -1,14 +1,12 @@
 #include "reconstruction/depth_fusion.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <map>
 #include <numeric>
 #include <sstream>
-#include <thread>
 #include <unordered_map>
 #include <utility>
 
@@ -20,8 +18,11 @@
 #include <opencv2/imgcodecs.hpp>
 
 // PCL and OctoMap stay in this file: their headers are heavy.
+// OctoMap's header templates print debug lines on stderr unless told not to.
+#define OCTOMAP_NODEBUGOUT
 #include <octomap/OcTree.h>
 #include <pcl/ModelCoefficients.h>
+#include <pcl/console/print.h>
 #include <pcl/PointIndices.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
@@ -33,6 +34,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/parallel.h"
 #include "core/rng.h"
 #include "reconstruction/camera_model.h"
 
@@ -44,21 +46,6 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// Runs fn(i) for i in [0, n) on up to num_threads threads. fn must write
-// only into slot i, so results do not depend on scheduling.
-template <typename Fn>
-void ParallelFor(int n, int num_threads, Fn&& fn) {
-  std::atomic<int> next{0};
-  auto work = [&]() {
-    for (int i = next.fetch_add(1); i < n; i = next.fetch_add(1)) fn(i);
-  };
-  const int workers = std::max(1, std::min(num_threads, n));
-  std::vector<std::thread> threads;
-  for (int w = 1; w < workers; ++w) threads.emplace_back(work);
-  work();
-  for (std::thread& t : threads) t.join();
 }
 
 Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
@@ -875,6 +862,9 @@ std::string DepthFusionSummary::ToText() const {
 }
 
 DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& options) {
+  // RANSAC's rejected degenerate samples are logged by PCL as errors; they
+  // are routine here, and the fit's own summary reports what failed.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("depth fusion options: " + error);
   const auto start = Clock::now();
@@ -977,10 +967,18 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
       ++summary.num_octomap_scans;
     }
     tree.updateInnerOccupancy();
-    // writeBinary stores the maximum-likelihood map (free / occupied), so
-    // count occupied leaves after it, as a reader will see them.
+    // The .bt layout of AbstractOccupancyOcTree::writeBinary, byte for byte (maximum-likelihood
+    // map, pruned; then the header and the node data), written here because
+    // the library's writer prints " done." on stderr. Occupied leaves are
+    // counted after it, as a reader will see them.
+    tree.toMaxLikelihood();
+    tree.prune();
     std::ostringstream stream;
-    tree.writeBinary(stream);
+    stream << "# Octomap OcTree binary file"
+           << "\n# (feel free to add / change comments, but leave the first line as it is!)\n#\n"
+           << "id " << tree.getTreeType() << "\nsize " << tree.size() << "\nres " << tree.getResolution()
+           << "\ndata\n";
+    tree.writeBinaryData(stream);
     result.octomap_binary = stream.str();
     for (auto it = tree.begin_leafs(); it != tree.end_leafs(); ++it) {
       if (tree.isNodeOccupied(*it)) ++summary.num_octomap_occupied_leaves;

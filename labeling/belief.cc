@@ -851,7 +851,7 @@ std::string BeliefSummary::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "belief %s: %d view x bunch entries (%d views, %d bunches), %d leaf evaluations, %lld samples "
-                "evaluated, target %s; most probable sign +1: %d, -1: %d, 0: %d; %.3f s\n",
+                "evaluated, target %s; most probable sign +1: %d, -1: %d, 0: %d; %.3f s",
                 session_id.c_str(), num_entries, num_views, num_bunches, num_leaf_evaluations,
                 static_cast<long long>(num_samples_evaluated), target.c_str(), plus, minus, zero, seconds);
   return buf;

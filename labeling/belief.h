@@ -204,6 +204,7 @@ struct BeliefSummary {
   std::filesystem::path belief_file;
   std::filesystem::path samples_file;  // empty without keep_samples
 
+  // One line, without a trailing newline (the log and the command add it).
   std::string ToText() const;
 };
 

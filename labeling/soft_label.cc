@@ -309,7 +309,7 @@ std::string LabelSummary::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "label %s: %d labels (helps %d, hurts %d, ambiguous %d), %d in band; mean u in band %.4f, outside "
-                "%.4f%s; %.3f s\n",
+                "%.4f%s; %.3f s",
                 session_id.c_str(), num_labels, helps, hurts, ambiguous, in_band, mean_u_in_band, mean_u_outside_band,
                 belief_recomputed ? " (belief recomputed with inflated covariance)" : "", seconds);
   return buf;

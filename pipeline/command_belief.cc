@@ -62,7 +62,7 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     }
     if (sub->count("--target-radius-m") > 0) o.target_radius_m = opts->target_radius_m;
     const BeliefSummary summary = RunBelief(o);
-    std::printf("%s", summary.ToText().c_str());
+    std::printf("%s\n", summary.ToText().c_str());
     std::printf("wrote %s\n", summary.belief_file.string().c_str());
     if (!summary.samples_file.empty()) std::printf("wrote %s\n", summary.samples_file.string().c_str());
     return ExitCode::kSuccess;

@@ -51,7 +51,7 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
     o.num_threads = ResolveThreads(globals->threads);
     o.show_progress = !opts->no_progress;
     const LabelSummary summary = RunLabel(o);
-    std::printf("%s", summary.ToText().c_str());
+    std::printf("%s\n", summary.ToText().c_str());
     std::printf("wrote %s\n", summary.labels_file.string().c_str());
     return ExitCode::kSuccess;
   };

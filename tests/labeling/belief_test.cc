@@ -430,6 +430,20 @@ TEST(Belief, JsonRoundTripsAndMatchesItsSchema) {
   EXPECT_EQ(DumpJson(BeliefToJson(BeliefFromJson(j, "belief.json"))), DumpJson(j));
 }
 
+// The commands print ToText() with a newline and the log adds its own, so a
+// newline inside would show as a blank line on stdout or stderr.
+TEST(Belief, SummaryTextsAreOneLineWithoutNewline) {
+  BeliefSummary belief;
+  belief.session_id = "s";
+  belief.target = "cut_zone";
+  EXPECT_EQ(belief.ToText().find('\n'), std::string::npos) << belief.ToText();
+  EXPECT_FALSE(belief.ToText().empty());
+  LabelSummary label;
+  label.session_id = "s";
+  EXPECT_EQ(label.ToText().find('\n'), std::string::npos) << label.ToText();
+  EXPECT_FALSE(label.ToText().empty());
+}
+
 // The issue's "with exact geometry (a session simulated without noise),
 // labels equal the ground-truth signs in every case": simulate without
 // noise, triangulate (keypoint sigma tiny, so the posterior is a point),

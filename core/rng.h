@@ -6,6 +6,7 @@
 // Streams: Rng(seed, stream) gives an independent sequence per item (view,
 // bunch, sample block), so results do not depend on thread scheduling.
 
+#include <cstddef>
 #include <cstdint>
 
 namespace seereach {
@@ -20,9 +21,17 @@ class Rng {
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
   // Uniform integer in [0, n).
   uint64_t UniformInt(uint64_t n);
-  // Standard normal (Marsaglia polar method, deterministic).
+  // Standard normal (Marsaglia polar method, deterministic). Its stream is
+  // fixed: the simulator's scenes and many tests depend on it.
   double Normal();
   double Normal(double mean, double sigma) { return mean + sigma * Normal(); }
+  // Standard normal by the ziggurat method (Marsaglia & Tsang 2000, 256
+  // layers): usually one NextU64, a multiply and a compare per draw, about
+  // 3x faster than Normal(). A different stream from Normal(); it does not
+  // touch Normal()'s spare, so the two may be mixed.
+  double ZigguratNormal();
+  // n successive ZigguratNormal() draws (the same values), without a call per draw.
+  void ZigguratNormals(double* out, size_t n);
   bool Bernoulli(double p) { return Uniform() < p; }
 
  private:

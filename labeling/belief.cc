@@ -64,55 +64,138 @@ double LargestEigenvalue(const Eigen::Matrix3d& m) {
   return std::max(eig.eigenvalues().maxCoeff(), 0.0);
 }
 
-// R type 7 quantiles (linear interpolation between order statistics) at
-// p = 0.05, 0.5, 0.95, by selection rather than a full sort (sorting was
-// most of the stage's time). `values` is reordered. After selecting the
-// median's order statistic m, [0, m) holds the smaller and (m, n) the
-// larger ones, so the outer quantiles select within those parts only.
-void Quantiles(std::vector<double>* values, double* q05, double* q50, double* q95) {
-  std::vector<double>& v = *values;
-  const size_t n = v.size();
-  auto rank = [&](double p) { return (static_cast<double>(n) - 1.0) * p; };
-  auto lerp = [](double h, size_t lo, double a, double b) { return a + (h - static_cast<double>(lo)) * (b - a); };
-  auto min_of = [&](size_t first, size_t last) { return *std::min_element(v.begin() + first, v.begin() + last); };
+// Exact order statistics by bucket selection. The values are spread into
+// about n/2 buckets by linear position between their min and max; that map
+// is monotone (IEEE subtraction and multiplication round monotonically), so
+// the k-th smallest lies in the bucket where the counts pass k, and only
+// that bucket's few values are selected among. Buckets still large (a heavy
+// tail, as d* has near the distant boundary, crowds the bulk into one) are
+// bucketed again by their own range. This replaced three std::nth_element
+// passes per quantity, which mispredict a branch per comparison.
+struct SelectLevel {
+  std::vector<uint32_t> bucket, start;
+  std::vector<int32_t> slot;
+  std::vector<double> gathered;
+};
+constexpr size_t kSelectDirect = 48;  // below this, nth_element is cheaper
+constexpr int kSelectDepth = 4;
 
-  const double h50 = rank(0.5);
-  const size_t m = static_cast<size_t>(std::floor(h50));
-  std::nth_element(v.begin(), v.begin() + m, v.end());
-  const double a50 = v[m];
-  const double b50 = m + 1 < n ? min_of(m + 1, n) : a50;
-  *q50 = lerp(h50, m, a50, b50);
-
-  const double h95 = rank(0.95);
-  const size_t hi = static_cast<size_t>(std::floor(h95));
-  if (hi == m) {
-    *q95 = lerp(h95, hi, a50, b50);
-  } else {
-    std::nth_element(v.begin() + m + 1, v.begin() + hi, v.end());
-    *q95 = lerp(h95, hi, v[hi], hi + 1 < n ? min_of(hi + 1, n) : v[hi]);
+// out[i] = the ranks[i]-th smallest (0-based) of v[0, n), for up to 8
+// ranks below n in any order. v is reordered.
+void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int count, int depth,
+                 std::vector<SelectLevel>* levels) {
+  if (n <= kSelectDirect) {
+    std::sort(v, v + n);
+    for (int i = 0; i < count; ++i) out[i] = v[ranks[i]];
+    return;
   }
-
-  const double h05 = rank(0.05);
-  const size_t lo = static_cast<size_t>(std::floor(h05));
-  if (lo == m) {
-    *q05 = lerp(h05, lo, a50, b50);
-  } else {
-    std::nth_element(v.begin(), v.begin() + lo, v.begin() + m);
-    *q05 = lerp(h05, lo, v[lo], lo + 1 < m ? min_of(lo + 1, m) : a50);
+  if (depth >= kSelectDepth) {
+    for (int i = 0; i < count; ++i) {
+      std::nth_element(v, v + ranks[i], v + n);
+      out[i] = v[ranks[i]];
+    }
+    return;
+  }
+  // Sized once, before any level is referenced: deeper calls must not
+  // reallocate the levels above them.
+  if (levels->size() < static_cast<size_t>(kSelectDepth)) levels->resize(kSelectDepth);
+  double lo = v[0], hi = v[0];
+  for (size_t i = 1; i < n; ++i) {
+    lo = std::min(lo, v[i]);
+    hi = std::max(hi, v[i]);
+  }
+  if (lo == hi) {
+    for (int i = 0; i < count; ++i) out[i] = lo;
+    return;
+  }
+  const size_t num_buckets = n / 2;
+  const double scale = static_cast<double>(num_buckets) / (hi - lo);
+  if (!std::isfinite(scale)) {  // a range too small or too large to scale
+    SelectRanks(v, n, ranks, out, count, kSelectDepth, levels);
+    return;
+  }
+  SelectLevel& level = (*levels)[depth];
+  level.bucket.resize(n);
+  level.start.assign(num_buckets + 1, 0);
+  for (size_t i = 0; i < n; ++i) {
+    // Truncation of a non-negative value is a floor; the top value may land
+    // on num_buckets by rounding.
+    const uint32_t b = std::min(static_cast<uint32_t>((v[i] - lo) * scale), static_cast<uint32_t>(num_buckets - 1));
+    level.bucket[i] = b;
+    ++level.start[b + 1];
+  }
+  for (size_t b = 0; b < num_buckets; ++b) level.start[b + 1] += level.start[b];
+  // The bucket of each rank, and the ranks' distinct buckets in order.
+  level.slot.assign(num_buckets, -1);
+  uint32_t needed[8];
+  int num_needed = 0;
+  uint32_t rank_bucket[8];
+  for (int i = 0; i < count; ++i) {
+    const uint32_t b = static_cast<uint32_t>(
+        std::upper_bound(level.start.begin(), level.start.end(), static_cast<uint32_t>(ranks[i])) -
+        level.start.begin() - 1);
+    rank_bucket[i] = b;
+    if (level.slot[b] < 0) {
+      level.slot[b] = num_needed;
+      needed[num_needed++] = b;
+    }
+  }
+  // Gather the needed buckets' values, each contiguous.
+  uint32_t offset[9] = {0};
+  for (int s = 0; s < num_needed; ++s) offset[s + 1] = offset[s] + level.start[needed[s] + 1] - level.start[needed[s]];
+  level.gathered.resize(offset[num_needed]);
+  uint32_t fill[8];
+  for (int s = 0; s < num_needed; ++s) fill[s] = offset[s];
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t s = level.slot[level.bucket[i]];
+    if (s >= 0) level.gathered[fill[s]++] = v[i];
+  }
+  // Recurse per bucket with the ranks inside it (the gathered values of a
+  // deeper level live in that level's buffers, so this one's stay valid).
+  for (int s = 0; s < num_needed; ++s) {
+    size_t local[8];
+    double local_out[8];
+    int local_count = 0;
+    for (int i = 0; i < count; ++i) {
+      if (rank_bucket[i] == needed[s]) local[local_count++] = ranks[i] - level.start[needed[s]];
+    }
+    SelectRanks(level.gathered.data() + offset[s], offset[s + 1] - offset[s], local, local_out, local_count,
+                depth + 1, levels);
+    for (int i = 0, j = 0; i < count; ++i) {
+      if (rank_bucket[i] == needed[s]) out[i] = local_out[j++];
+    }
   }
 }
 
-// Summary of `values` (reordered in place). Requires at least one value.
-SampleSummary Summarise(std::vector<double>* values) {
+// R type 7 quantiles (linear interpolation between order statistics) at
+// p = 0.05, 0.5, 0.95: the six order statistics around them in one selection.
+void Quantiles(double* v, size_t n, double* q05, double* q50, double* q95, std::vector<SelectLevel>* levels) {
+  const double p[3] = {0.05, 0.5, 0.95};
+  double h[3];
+  size_t ranks[6];
+  for (int i = 0; i < 3; ++i) {
+    h[i] = (static_cast<double>(n) - 1.0) * p[i];
+    ranks[2 * i] = static_cast<size_t>(std::floor(h[i]));
+    ranks[2 * i + 1] = std::min(ranks[2 * i] + 1, n - 1);
+  }
+  double order[6];
+  SelectRanks(v, n, ranks, order, 6, 0, levels);
+  double* q[3] = {q05, q50, q95};
+  for (int i = 0; i < 3; ++i) {
+    *q[i] = order[2 * i] + (h[i] - static_cast<double>(ranks[2 * i])) * (order[2 * i + 1] - order[2 * i]);
+  }
+}
+
+// Summary of v[0, n) (reordered in place). Requires n ≥ 1.
+SampleSummary Summarise(double* v, size_t n, std::vector<SelectLevel>* levels) {
   SampleSummary s;
-  const size_t n = values->size();
   double sum = 0;
-  for (double v : *values) sum += v;
+  for (size_t i = 0; i < n; ++i) sum += v[i];
   s.mean = sum / static_cast<double>(n);
   double ss = 0;
-  for (double v : *values) ss += (v - s.mean) * (v - s.mean);
+  for (size_t i = 0; i < n; ++i) ss += (v[i] - s.mean) * (v[i] - s.mean);
   s.sd = n > 1 ? std::sqrt(ss / static_cast<double>(n - 1)) : 0.0;
-  Quantiles(values, &s.q05, &s.q50, &s.q95);
+  Quantiles(v, n, &s.q05, &s.q50, &s.q95, levels);
   return s;
 }
 
@@ -127,6 +210,21 @@ struct LeafModel {
   double radius_m = 0;
   Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
   Matrix4d factor = Matrix4d::Zero();
+};
+
+// Per-sample arrays of one entry (K each; xyz arrays 3K, normals 4K).
+struct EntryScratch {
+  std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, l, delta_l, d_star;
+  std::vector<ApproachSign> combined;
+  std::vector<SelectLevel> levels;
+
+  void Resize(int num_samples) {
+    const size_t k = static_cast<size_t>(num_samples);
+    normals.resize(4 * k);
+    for (auto* v : {&offset_b, &b, &u}) v->resize(3 * k);
+    for (auto* v : {&d, &r_b, &d_star_min, &l, &delta_l, &d_star}) v->resize(k);
+    combined.resize(k);
+  }
 };
 
 struct EntryTask {
@@ -342,20 +440,47 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
   }
   const int n = static_cast<int>(models.size());
 
-  Rng rng(MixSeed(MixSeed(options.seed, static_cast<uint64_t>(task.view->id)),
-                  static_cast<uint64_t>(bunch.instance_id)));
-  std::vector<double> d_values(K), d_star_min_values;
-  d_star_min_values.reserve(K);
-  std::vector<std::vector<double>> delta_l(n, std::vector<double>(K)), l_values(n, std::vector<double>(K)),
-      d_star(n);
-  std::vector<std::array<int64_t, 5>> regime_counts(n, std::array<int64_t, 5>{});
-  std::vector<std::array<int64_t, 3>> sign_counts(n, std::array<int64_t, 3>{});
+  // Buffers reused across the entries of a thread: nothing is allocated per
+  // entry once they have grown to K.
+  thread_local EntryScratch scratch;
+  EntryScratch& w = scratch;
+  w.Resize(K);
+  const uint64_t entry_seed =
+      MixSeed(MixSeed(options.seed, static_cast<uint64_t>(task.view->id)), static_cast<uint64_t>(bunch.instance_id));
+  // B (and r_B): 3 (4) normals per sample from the entry's own stream.
+  Rng target_rng(entry_seed);
+  target_rng.ZigguratNormals(w.normals.data(), 3 * static_cast<size_t>(K));
+  int d_star_min_count = 0;
+  for (int k = 0; k < K; ++k) {
+    const Eigen::Vector3d z_b(w.normals[3 * k], w.normals[3 * k + 1], w.normals[3 * k + 2]);
+    const Eigen::Vector3d offset_b = factor_b * z_b;
+    const Eigen::Vector3d b = mu_b + offset_b;
+    // The approach axis depends on B only, so it is computed once per sample
+    // rather than once per leaf; L and ΔL then follow ComputeLeafGeometry's
+    // arithmetic exactly (the tests compare the two).
+    const Eigen::Vector3d camera_to_target = b - task.camera_centre;
+    const double d_k = camera_to_target.norm();
+    const Eigen::Vector3d u = camera_to_target / d_k;
+    for (int a = 0; a < 3; ++a) {
+      w.offset_b[3 * k + a] = offset_b(a);
+      w.b[3 * k + a] = b(a);
+      w.u[3 * k + a] = u(a);
+    }
+    w.d[k] = d_k;
+    w.combined[k] = ApproachSign::kNone;
+    w.d_star_min[k] = kInfinity;
+  }
+  if (sample_r_b) {
+    target_rng.ZigguratNormals(w.normals.data(), K);
+    for (int k = 0; k < K; ++k) w.r_b[k] = std::max(0.0, r_b_mean + r_b_sd * w.normals[k]);
+  } else {
+    std::fill(w.r_b.begin(), w.r_b.end(), r_b_mean);
+  }
   if (keep) {
     keep->weight.assign(K, 1.0);
-    keep->target_xyz.resize(3 * K);
-    keep->target_radius.resize(K);
-    keep->d.resize(K);
-    keep->sign.resize(K);
+    keep->target_xyz = w.b;
+    keep->target_radius = w.r_b;
+    keep->d = w.d;
     auto per_leaf = [&](auto* v, size_t size) { v->assign(n, typename std::decay_t<decltype(*v)>::value_type(size)); };
     per_leaf(&keep->leaf_xyz, 3 * K);
     per_leaf(&keep->leaf_radius, K);
@@ -365,38 +490,36 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     per_leaf(&keep->regime, K);
     per_leaf(&keep->leaf_sign, K);
   }
-  for (auto& v : d_star) v.reserve(K);
 
-  for (int k = 0; k < K; ++k) {
-    const Eigen::Vector3d z_b(rng.Normal(), rng.Normal(), rng.Normal());
-    const Eigen::Vector3d offset_b = factor_b * z_b;
-    const Eigen::Vector3d b = mu_b + offset_b;
-    const double r_b = sample_r_b ? std::max(0.0, r_b_mean + r_b_sd * rng.Normal()) : r_b_mean;
-    ApproachSign combined = ApproachSign::kNone;
-    double d_star_min = kInfinity;
-    // The approach axis depends on B only, so it is computed once per sample
-    // rather than once per leaf; L and ΔL then follow ComputeLeafGeometry's
-    // arithmetic exactly (the tests compare the two).
-    const Eigen::Vector3d camera_to_target = b - task.camera_centre;
-    const double d_k = camera_to_target.norm();
-    const Eigen::Vector3d u = camera_to_target / d_k;
-    for (int i = 0; i < n; ++i) {
-      const LeafModel& m = models[i];
-      const Vector4d z(rng.Normal(), rng.Normal(), rng.Normal(), rng.Normal());
+  // Leaf by leaf, each from its own stream (seeded by its instance id, so a
+  // leaf's draws do not depend on which other leaves are candidates), its
+  // summaries taken before the next leaf reuses the buffers.
+  for (int i = 0; i < n; ++i) {
+    const LeafModel& m = models[i];
+    Rng leaf_rng(MixSeed(entry_seed, static_cast<uint64_t>(m.leaf->instance_id)), 1);
+    leaf_rng.ZigguratNormals(w.normals.data(), 4 * static_cast<size_t>(K));
+    std::array<int64_t, 5> regime_counts{};
+    std::array<int64_t, 3> sign_counts{};
+    size_t num_d_star = 0;
+    for (int k = 0; k < K; ++k) {
+      const Vector4d z(w.normals[4 * k], w.normals[4 * k + 1], w.normals[4 * k + 2], w.normals[4 * k + 3]);
       const Vector4d x = m.factor * z;
+      const Eigen::Vector3d offset_b(w.offset_b[3 * k], w.offset_b[3 * k + 1], w.offset_b[3 * k + 2]);
+      const Eigen::Vector3d b(w.b[3 * k], w.b[3 * k + 1], w.b[3 * k + 2]);
+      const Eigen::Vector3d u(w.u[3 * k], w.u[3 * k + 1], w.u[3 * k + 2]);
       const Eigen::Vector3d p = m.mean + m.gain * offset_b + x.head<3>();
       const double r_l = std::max(0.0, m.radius_m + x(3));
       const Eigen::Vector3d target_to_leaf = p - b;
       const double l_m = -target_to_leaf.dot(u);
       const double delta_l_m = (target_to_leaf + l_m * u).norm();
-      const SignResult s = EvaluateApproach(d_k, l_m, delta_l_m, r_b, r_l);
-      combined = CombineSigns(combined, s.sign);
-      l_values[i][k] = l_m;
-      delta_l[i][k] = delta_l_m;
-      if (s.has_d_star) d_star[i].push_back(s.d_star_m);
-      if (s.regime == LeafRegime::kLateral) d_star_min = std::min(d_star_min, s.d_star_m);
-      ++regime_counts[i][static_cast<int>(s.regime)];
-      ++sign_counts[i][ToInt(s.sign) + 1];
+      const SignResult s = EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
+      w.combined[k] = CombineSigns(w.combined[k], s.sign);
+      w.l[k] = l_m;
+      w.delta_l[k] = delta_l_m;
+      if (s.has_d_star) w.d_star[num_d_star++] = s.d_star_m;
+      if (s.regime == LeafRegime::kLateral) w.d_star_min[k] = std::min(w.d_star_min[k], s.d_star_m);
+      ++regime_counts[static_cast<int>(s.regime)];
+      ++sign_counts[ToInt(s.sign) + 1];
       if (keep) {
         for (int a = 0; a < 3; ++a) keep->leaf_xyz[i][3 * k + a] = p(a);
         keep->leaf_radius[i][k] = r_l;
@@ -407,19 +530,38 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
         keep->leaf_sign[i][k] = static_cast<int8_t>(ToInt(s.sign));
       }
     }
-    d_values[k] = d_k;
-    if (std::isfinite(d_star_min)) d_star_min_values.push_back(d_star_min);
-    entry.count_plus += combined == ApproachSign::kHelps;
-    entry.count_minus += combined == ApproachSign::kHurts;
-    entry.count_zero += combined == ApproachSign::kNone;
-    if (keep) {
-      for (int a = 0; a < 3; ++a) keep->target_xyz[3 * k + a] = b(a);
-      keep->target_radius[k] = r_b;
-      keep->d[k] = d_k;
-      keep->sign[k] = static_cast<int8_t>(ToInt(combined));
-    }
+    LeafBelief lb;
+    lb.leaf_instance_id = m.leaf->instance_id;
+    lb.named_by_may_occlude = m.named;
+    lb.partial = std::find(m.leaf->flags.begin(), m.leaf->flags.end(), kPartialLeafFlag) != m.leaf->flags.end();
+    lb.cross_covariance = m.cross;
+    lb.has_covariance = m.has_covariance;
+    lb.delta_L_m = Summarise(w.delta_l.data(), K, &w.levels);
+    lb.L_m = Summarise(w.l.data(), K, &w.levels);
+    lb.d_star_fraction_defined = static_cast<double>(num_d_star) / K;
+    if (num_d_star > 0) lb.d_star_m = Summarise(w.d_star.data(), num_d_star, &w.levels);
+    lb.p_near_axis = static_cast<double>(regime_counts[static_cast<int>(LeafRegime::kNearAxis)]) / K;
+    lb.p_lateral = static_cast<double>(regime_counts[static_cast<int>(LeafRegime::kLateral)]) / K;
+    lb.p_distant = static_cast<double>(regime_counts[static_cast<int>(LeafRegime::kDistant)]) / K;
+    lb.p_not_between = static_cast<double>(regime_counts[static_cast<int>(LeafRegime::kNotCandidate)] +
+                                           regime_counts[static_cast<int>(LeafRegime::kInvalid)]) /
+                       K;
+    lb.p_minus = static_cast<double>(sign_counts[0]) / K;
+    lb.p_zero = static_cast<double>(sign_counts[1]) / K;
+    lb.p_plus = static_cast<double>(sign_counts[2]) / K;
+    entry.leaves.push_back(lb);
   }
 
+  for (int k = 0; k < K; ++k) {
+    entry.count_plus += w.combined[k] == ApproachSign::kHelps;
+    entry.count_minus += w.combined[k] == ApproachSign::kHurts;
+    entry.count_zero += w.combined[k] == ApproachSign::kNone;
+    if (std::isfinite(w.d_star_min[k])) w.d_star_min[d_star_min_count++] = w.d_star_min[k];
+  }
+  if (keep) {
+    keep->sign.resize(K);
+    for (int k = 0; k < K; ++k) keep->sign[k] = static_cast<int8_t>(ToInt(w.combined[k]));
+  }
   // Uniform weights: the draws come from the posterior itself.
   entry.count_total = K;
   entry.weight_sum = K;
@@ -427,33 +569,9 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
   entry.p_plus = static_cast<double>(entry.count_plus) / K;
   entry.p_minus = static_cast<double>(entry.count_minus) / K;
   entry.p_zero = static_cast<double>(entry.count_zero) / K;
-  entry.d_m = Summarise(&d_values);
-  entry.d_star_min_fraction_defined = static_cast<double>(d_star_min_values.size()) / K;
-  if (!d_star_min_values.empty()) entry.d_star_min_m = Summarise(&d_star_min_values);
-  for (int i = 0; i < n; ++i) {
-    LeafBelief lb;
-    lb.leaf_instance_id = models[i].leaf->instance_id;
-    lb.named_by_may_occlude = models[i].named;
-    lb.partial = std::find(models[i].leaf->flags.begin(), models[i].leaf->flags.end(), kPartialLeafFlag) !=
-                 models[i].leaf->flags.end();
-    lb.cross_covariance = models[i].cross;
-    lb.has_covariance = models[i].has_covariance;
-    lb.delta_L_m = Summarise(&delta_l[i]);
-    lb.L_m = Summarise(&l_values[i]);
-    lb.d_star_fraction_defined = static_cast<double>(d_star[i].size()) / K;
-    if (!d_star[i].empty()) lb.d_star_m = Summarise(&d_star[i]);
-    const auto& rc = regime_counts[i];
-    lb.p_near_axis = static_cast<double>(rc[static_cast<int>(LeafRegime::kNearAxis)]) / K;
-    lb.p_lateral = static_cast<double>(rc[static_cast<int>(LeafRegime::kLateral)]) / K;
-    lb.p_distant = static_cast<double>(rc[static_cast<int>(LeafRegime::kDistant)]) / K;
-    lb.p_not_between = static_cast<double>(rc[static_cast<int>(LeafRegime::kNotCandidate)] +
-                                           rc[static_cast<int>(LeafRegime::kInvalid)]) /
-                       K;
-    lb.p_minus = static_cast<double>(sign_counts[i][0]) / K;
-    lb.p_zero = static_cast<double>(sign_counts[i][1]) / K;
-    lb.p_plus = static_cast<double>(sign_counts[i][2]) / K;
-    entry.leaves.push_back(lb);
-  }
+  entry.d_m = Summarise(w.d.data(), K, &w.levels);
+  entry.d_star_min_fraction_defined = static_cast<double>(d_star_min_count) / K;
+  if (d_star_min_count > 0) entry.d_star_min_m = Summarise(w.d_star_min.data(), d_star_min_count, &w.levels);
   return entry;
 }
 
@@ -542,7 +660,10 @@ std::optional<BeliefTarget> TargetNamedBy(const Json& j) {
 
 }  // namespace
 
-SampleSummary SummariseSamples(std::vector<double> values) { return Summarise(&values); }
+SampleSummary SummariseSamples(std::vector<double> values) {
+  std::vector<SelectLevel> levels;
+  return Summarise(values.data(), values.size(), &levels);
+}
 
 const char* BeliefTargetName(BeliefTarget target) {
   return target == BeliefTarget::kCutZone ? "cut_zone" : "bunch";

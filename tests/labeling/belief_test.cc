@@ -102,13 +102,26 @@ double SortedQuantile(std::vector<double> v, double p) {
 
 TEST(Belief, QuantilesBySelectionEqualQuantilesOfTheSortedSamples) {
   Rng rng(2);
-  for (size_t n : {1, 2, 3, 4, 5, 19, 20, 21, 40, 101, 2048}) {
-    for (int trial = 0; trial < 5; ++trial) {
+  // Kinds of samples: Gaussian; ties (a few values only); a heavy tail
+  // (Cauchy, as d* near the distant boundary: the bulk crowds into one
+  // bucket and is bucketed again); a spread of 600 orders of magnitude
+  // (the bucket scale is useless and selection falls back); all equal.
+  auto draw = [&](int kind) {
+    const double u = rng.Uniform();
+    switch (kind) {
+      case 0: return rng.Normal();
+      case 1: return std::floor(4 * u);
+      case 2: return std::tan(3.14159 * (u - 0.5));
+      case 3: return (u < 0.5 ? -1.0 : 1.0) * std::pow(10.0, 600.0 * rng.Uniform() - 300.0);
+      default: return 0.25;
+    }
+  };
+  for (size_t n : {1, 2, 3, 4, 5, 19, 20, 21, 40, 48, 49, 50, 97, 101, 1000, 2047, 2048, 20000}) {
+    for (int trial = 0; trial < 10; ++trial) {
       std::vector<double> v(n);
-      // Ties included: half of the trials draw from a few values only.
-      for (double& x : v) x = trial % 2 ? rng.Normal() : std::floor(4 * rng.Uniform());
+      for (double& x : v) x = draw(trial % 5);
       const SampleSummary s = SummariseSamples(v);
-      SCOPED_TRACE("n " + std::to_string(n));
+      SCOPED_TRACE("n " + std::to_string(n) + " kind " + std::to_string(trial % 5));
       EXPECT_EQ(s.q05, SortedQuantile(v, 0.05));
       EXPECT_EQ(s.q50, SortedQuantile(v, 0.50));
       EXPECT_EQ(s.q95, SortedQuantile(v, 0.95));

@@ -81,9 +81,10 @@ constexpr size_t kSelectDirect = 48;  // below this, nth_element is cheaper
 constexpr int kSelectDepth = 4;
 
 // out[i] = the ranks[i]-th smallest (0-based) of v[0, n), for up to 8
-// ranks below n in any order. v is reordered.
+// ranks below n in any order; lo and hi are the smallest and largest
+// value. v is reordered.
 void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int count, int depth,
-                 std::vector<SelectLevel>* levels) {
+                 std::vector<SelectLevel>* levels, double lo, double hi) {
   if (n <= kSelectDirect) {
     std::sort(v, v + n);
     for (int i = 0; i < count; ++i) out[i] = v[ranks[i]];
@@ -99,11 +100,6 @@ void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int coun
   // Sized once, before any level is referenced: deeper calls must not
   // reallocate the levels above them.
   if (levels->size() < static_cast<size_t>(kSelectDepth)) levels->resize(kSelectDepth);
-  double lo = v[0], hi = v[0];
-  for (size_t i = 1; i < n; ++i) {
-    lo = std::min(lo, v[i]);
-    hi = std::max(hi, v[i]);
-  }
   if (lo == hi) {
     for (int i = 0; i < count; ++i) out[i] = lo;
     return;
@@ -111,7 +107,7 @@ void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int coun
   const size_t num_buckets = n / 2;
   const double scale = static_cast<double>(num_buckets) / (hi - lo);
   if (!std::isfinite(scale)) {  // a range too small or too large to scale
-    SelectRanks(v, n, ranks, out, count, kSelectDepth, levels);
+    SelectRanks(v, n, ranks, out, count, kSelectDepth, levels, lo, hi);
     return;
   }
   SelectLevel& level = (*levels)[depth];
@@ -159,8 +155,10 @@ void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int coun
     for (int i = 0; i < count; ++i) {
       if (rank_bucket[i] == needed[s]) local[local_count++] = ranks[i] - level.start[needed[s]];
     }
+    const double* first = level.gathered.data() + offset[s];
+    const auto [bucket_lo, bucket_hi] = std::minmax_element(first, first + (offset[s + 1] - offset[s]));
     SelectRanks(level.gathered.data() + offset[s], offset[s + 1] - offset[s], local, local_out, local_count,
-                depth + 1, levels);
+                depth + 1, levels, *bucket_lo, *bucket_hi);
     for (int i = 0, j = 0; i < count; ++i) {
       if (rank_bucket[i] == needed[s]) out[i] = local_out[j++];
     }
@@ -169,7 +167,8 @@ void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int coun
 
 // R type 7 quantiles (linear interpolation between order statistics) at
 // p = 0.05, 0.5, 0.95: the six order statistics around them in one selection.
-void Quantiles(double* v, size_t n, double* q05, double* q50, double* q95, std::vector<SelectLevel>* levels) {
+void Quantiles(double* v, size_t n, double lo, double hi, double* q05, double* q50, double* q95,
+               std::vector<SelectLevel>* levels) {
   const double p[3] = {0.05, 0.5, 0.95};
   double h[3];
   size_t ranks[6];
@@ -179,7 +178,7 @@ void Quantiles(double* v, size_t n, double* q05, double* q50, double* q95, std::
     ranks[2 * i + 1] = std::min(ranks[2 * i] + 1, n - 1);
   }
   double order[6];
-  SelectRanks(v, n, ranks, order, 6, 0, levels);
+  SelectRanks(v, n, ranks, order, 6, 0, levels, lo, hi);
   double* q[3] = {q05, q50, q95};
   for (int i = 0; i < 3; ++i) {
     *q[i] = order[2 * i] + (h[i] - static_cast<double>(ranks[2 * i])) * (order[2 * i + 1] - order[2 * i]);
@@ -187,15 +186,35 @@ void Quantiles(double* v, size_t n, double* q05, double* q50, double* q95, std::
 }
 
 // Summary of v[0, n) (reordered in place). Requires n ≥ 1.
+// Sums, minima and maxima run in four interleaved accumulators (a fixed
+// order, so the result is still deterministic): one accumulator would wait
+// on the previous addition's latency at every value.
 SampleSummary Summarise(double* v, size_t n, std::vector<SelectLevel>* levels) {
   SampleSummary s;
-  double sum = 0;
-  for (size_t i = 0; i < n; ++i) sum += v[i];
-  s.mean = sum / static_cast<double>(n);
-  double ss = 0;
-  for (size_t i = 0; i < n; ++i) ss += (v[i] - s.mean) * (v[i] - s.mean);
-  s.sd = n > 1 ? std::sqrt(ss / static_cast<double>(n - 1)) : 0.0;
-  Quantiles(v, n, &s.q05, &s.q50, &s.q95, levels);
+  double sum[4] = {0, 0, 0, 0}, lo[4], hi[4];
+  std::fill(lo, lo + 4, v[0]);
+  std::fill(hi, hi + 4, v[0]);
+  size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    for (int a = 0; a < 4; ++a) {
+      sum[a] += v[i + a];
+      lo[a] = std::min(lo[a], v[i + a]);
+      hi[a] = std::max(hi[a], v[i + a]);
+    }
+  }
+  for (; i < n; ++i) {
+    sum[0] += v[i];
+    lo[0] = std::min(lo[0], v[i]);
+    hi[0] = std::max(hi[0], v[i]);
+  }
+  s.mean = ((sum[0] + sum[1]) + (sum[2] + sum[3])) / static_cast<double>(n);
+  double ss[4] = {0, 0, 0, 0};
+  for (i = 0; i + 4 <= n; i += 4) {
+    for (int a = 0; a < 4; ++a) ss[a] += (v[i + a] - s.mean) * (v[i + a] - s.mean);
+  }
+  for (; i < n; ++i) ss[0] += (v[i] - s.mean) * (v[i] - s.mean);
+  s.sd = n > 1 ? std::sqrt(((ss[0] + ss[1]) + (ss[2] + ss[3])) / static_cast<double>(n - 1)) : 0.0;
+  Quantiles(v, n, *std::min_element(lo, lo + 4), *std::max_element(hi, hi + 4), &s.q05, &s.q50, &s.q95, levels);
   return s;
 }
 

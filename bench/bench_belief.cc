@@ -2,14 +2,17 @@
 // 2 threads. A sample is one (B, r_B, P, r_L) draw of one candidate leaf
 // pushed through the criterion (ComputeLeafGeometry + EvaluateLeaf), with
 // its normal draws, the joint-Gaussian transform, the multi-leaf fold and
-// the per-leaf bookkeeping; the summaries (sorting for quantiles) are
+// the per-leaf bookkeeping; the summaries (selection for quantiles) are
 // included too, since they are part of the stage. items_per_second counts
 // samples = entries × candidate leaves × K.
 //
-// Scene: 20 views × 10 bunches (every target in every view), 5 candidate
-// leaves per bunch with full covariances and cross-covariances, K = 2048:
-// 200 entries, 2 048 000 samples per iteration. BM_Normal measures the
-// normal draws alone (core/rng.h, Marsaglia polar), the floor of the cost.
+// Scene: 20 views × 10 bunches (every target in every view), 5 leaves per
+// bunch named by may_occlude with full covariances and cross-covariances
+// (neighbouring bunches' leaves join by the candidate rule), K = 2048: 200
+// entries, 2 788 candidate leaves, 5 709 824 samples per iteration (the
+// samples_per_iteration counter). BM_Normal and BM_ZigguratNormal measure
+// the normal draws alone (core/rng.h: Marsaglia polar, which the simulator
+// uses, and the ziggurat, which the belief uses).
 
 #include <cmath>
 
@@ -95,6 +98,7 @@ void BM_BeliefSamples(benchmark::State& state) {
     benchmark::DoNotOptimize(belief.entries.data());
   }
   state.SetItemsProcessed(samples);
+  state.counters["samples_per_iteration"] = static_cast<double>(samples) / static_cast<double>(state.iterations());
 }
 BENCHMARK(BM_BeliefSamples)->Arg(1)->Arg(kThreads)->UseRealTime()->Unit(benchmark::kMillisecond);
 
@@ -106,6 +110,15 @@ void BM_Normal(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_Normal);
+
+void BM_ZigguratNormal(benchmark::State& state) {
+  Rng rng(1);
+  double sum = 0;
+  for (auto _ : state) sum += rng.ZigguratNormal();
+  benchmark::DoNotOptimize(sum);
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_ZigguratNormal);
 
 }  // namespace
 }  // namespace seereach

@@ -26,10 +26,11 @@
 // so weight_sum = K and ess = K; both are reported so consumers need not
 // assume it.
 //
-// Determinism: one Rng stream per view × bunch,
-// Rng(MixSeed(MixSeed(seed, view_id), bunch_instance_id)); entries are
-// computed independently and stored by index, so the output is
-// byte-identical for any thread count.
+// Determinism: per view × bunch, e = MixSeed(MixSeed(seed, view_id),
+// bunch_instance_id); the target's draws come from Rng(e) and each
+// candidate leaf's from Rng(MixSeed(e, leaf_instance_id), 1) (ziggurat
+// normals, docs/belief.md); entries are computed independently and stored
+// by index, so the output is byte-identical for any thread count.
 
 #include <cstdint>
 #include <filesystem>

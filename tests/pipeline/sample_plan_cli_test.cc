@@ -23,6 +23,7 @@
 #include "core/atomic_file.h"
 #include "core/json.h"
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using seereach::Json;
@@ -58,9 +59,8 @@ struct LabelInfo {
 class SamplePlanCli : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    std::string name = (fs::temp_directory_path() / "seereach-plancli-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(name.data()), nullptr);
-    dir_ = new fs::path(name);
+    temp_ = new seereach::test_support::TempDir("seereach-plancli");
+    dir_ = new fs::path(temp_->path());
     const std::string s = (*dir_ / "s").string();
     // Exact sensors: the labels' target centres are the true ones to
     // rounding, so planned and true distances agree to float precision.
@@ -73,8 +73,8 @@ class SamplePlanCli : public ::testing::Test {
     Seereach({"label", s, "--belief", (*dir_ / "b").string(), "--out", (*dir_ / "l").string(), "--no-progress"});
   }
   static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
     delete dir_;
+    delete temp_;
   }
   static fs::path Labels() { return *dir_ / "l"; }
 
@@ -92,9 +92,11 @@ class SamplePlanCli : public ::testing::Test {
     return out;
   }
 
+  static seereach::test_support::TempDir* temp_;
   static fs::path* dir_;
 };
 
+seereach::test_support::TempDir* SamplePlanCli::temp_ = nullptr;
 fs::path* SamplePlanCli::dir_ = nullptr;
 
 TEST_F(SamplePlanCli, BoundaryPlanRoundTripsThroughSimPlan) {

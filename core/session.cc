@@ -4,6 +4,7 @@
 #include <set>
 
 #include "core/atomic_file.h"
+#include "core/quaternion.h"
 
 namespace fs = std::filesystem;
 
@@ -173,6 +174,12 @@ Json AnnotationsToJson(const Annotations& a, const Session& s) {
 
 // -------------------------------------------------------------- from JSON
 
+Eigen::Quaterniond UnitQuaternionFromWxyz(double w, double x, double y, double z) {
+  Eigen::Quaterniond q(w, x, y, z);
+  if (!(std::abs(q.squaredNorm() - 1.0) <= 1e-15)) q.normalize();
+  return q;
+}
+
 namespace {
 
 Pose PoseFromJson(const Json& j, const std::string& file, const std::string& item,
@@ -188,7 +195,7 @@ Pose PoseFromJson(const Json& j, const std::string& file, const std::string& ite
                             "quaternion is not unit (norm " + std::to_string(norm) +
                                 ", tolerance 1e-3)"});
   } else {
-    quat.normalize();
+    quat = UnitQuaternionFromWxyz(quat.w(), quat.x(), quat.y(), quat.z());
   }
   pose.rotation = quat;
   pose.translation = Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>());

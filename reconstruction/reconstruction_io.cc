@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/atomic_file.h"
+#include "core/quaternion.h"
 
 namespace fs = std::filesystem;
 
@@ -58,8 +59,8 @@ Json PoseToJson(const Pose& pose) {
 Pose PoseFromJson(const Json& j) {
   Pose pose;
   const Json& q = j.at("rotation_wxyz");
-  pose.rotation = Eigen::Quaterniond(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
-                                     q.at(3).get<double>()).normalized();
+  pose.rotation = UnitQuaternionFromWxyz(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
+                                         q.at(3).get<double>());
   pose.translation = MatrixFromJson<3, 1>(j.at("translation_m"));
   return pose;
 }

@@ -51,9 +51,14 @@ struct BundleAdjustmentOptions {
   double loss_scale = 3.0;
   bool refine_poses = true;  // false: every pose fixed, whatever its covariance
   int max_num_iterations = 100;
-  double function_tolerance = 1e-12;
-  double gradient_tolerance = 1e-14;
-  double parameter_tolerance = 1e-12;
+  // Stopping rule. A relative cost change below 1e-8 of a cost of about N/2
+  // (N whitened residuals) leaves the estimate about 1e-4 sqrt(N) from the
+  // optimum in the Mahalanobis norm of its own covariance (0.03 for 90 000
+  // residuals): far inside one standard deviation, while tighter tolerances
+  // only buy iterations. Tests that compare solvers set their own.
+  double function_tolerance = 1e-8;
+  double gradient_tolerance = 1e-12;
+  double parameter_tolerance = 1e-10;
   int dense_schur_max_poses = 40;
   // Beyond this many free poses, ITERATIVE_SCHUR (conjugate gradients on
   // the reduced camera system, SCHUR_JACOBI preconditioner) instead of

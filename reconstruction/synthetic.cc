@@ -150,7 +150,7 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
         an.keypoints.push_back(c);
         const double depth = (cam_from_world * b.centre).z();
         const double r_px = cam.fx * b.radius_m / depth;
-        for (const Eigen::Vector2d off : {Eigen::Vector2d(0, -r_px), Eigen::Vector2d(0, r_px),
+        for (const Eigen::Vector2d& off : {Eigen::Vector2d(0, -r_px), Eigen::Vector2d(0, r_px),
                                           Eigen::Vector2d(-r_px, 0), Eigen::Vector2d(r_px, 0)}) {
           Keypoint k{c.x + off.x(), c.y + off.y(), c.visibility};
           if (k.visibility == 0 || !IsInsideImage(cam, Eigen::Vector2d(k.x, k.y))) k = Keypoint{0, 0, 0};

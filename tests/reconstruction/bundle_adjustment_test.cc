@@ -15,6 +15,16 @@ namespace {
 
 using testing::FisherObservation;
 
+// Solver comparisons need both solvers at the optimum to far more digits
+// than the default stopping rule gives.
+BundleAdjustmentOptions TightTolerances() {
+  BundleAdjustmentOptions o;
+  o.function_tolerance = 1e-12;
+  o.gradient_tolerance = 1e-14;
+  o.parameter_tolerance = 1e-12;
+  return o;
+}
+
 struct Scene {
   SyntheticSession synthetic;
   BAProblem problem;
@@ -65,7 +75,7 @@ TEST(BundleAdjustment, ConvergesToTheTruthWithExactData) {
 
 TEST(BundleAdjustment, SparseSchurForManyFreePoses) {
   Scene s = MakeScene(12, true);
-  BundleAdjustmentOptions options;
+  BundleAdjustmentOptions options = TightTolerances();
   options.dense_schur_max_poses = 4;
   BundleAdjuster ba(s.problem, options);
   const auto summary = ba.Solve();
@@ -79,7 +89,7 @@ TEST(BundleAdjustment, IterativeSchurReachesTheSparseSchurSolution) {
   Scene s = MakeScene(24, true);
   Rng rng(3, 0);
   for (BAObservation& o : s.problem.observations) o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
-  BundleAdjustmentOptions sparse, iterative;
+  BundleAdjustmentOptions sparse = TightTolerances(), iterative = TightTolerances();
   sparse.dense_schur_max_poses = iterative.dense_schur_max_poses = 4;
   iterative.sparse_schur_max_poses = 8;
   BundleAdjuster a(s.problem, sparse), b(s.problem, iterative);

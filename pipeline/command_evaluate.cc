@@ -79,8 +79,14 @@ void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
                              "reconstruction is of session '" + recon.session_id + "', not '" +
                                  session.session_id + "'"});
     }
+    std::map<int64_t, Eigen::Matrix3d> bounds;
+    std::string bound_note = "objects matched by position: the tracks carry association ids, not the truth's";
+    if (!o->match_by_position) {
+      bounds = CutPointCramerRaoBounds(session, recon, truth, MeasurementSigmaPx(session, recon.sigma_px), &bound_note);
+    }
     if (o->match_by_position) MatchInstancesToTruth(truth, o->match_distance_m, &recon);
-    const EvaluationReport report = EvaluateReconstruction(recon, truth);
+    EvaluationReport report = EvaluateReconstruction(recon, truth);
+    AddCutPointBounds(bounds, bound_note, &report);
     std::printf("%s", report.ToText().c_str());
     if (!o->json_out.empty()) WriteJsonFile(o->json_out, EvaluationJson(report));
     return ExitCode::kSuccess;

@@ -7,6 +7,7 @@
 #include <tuple>
 
 #include "core/json.h"
+#include "reconstruction/cramer_rao.h"
 
 namespace seereach {
 namespace {
@@ -33,6 +34,15 @@ ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& file) {
     t.radius_m = b["radius_m"].get<double>();
     truth.bunches.push_back(t);
   }
+  for (const Json& v : gt["views"]) {
+    const Json& pose = v["true_world_from_cam"];
+    const Json& q = pose["rotation_wxyz"];
+    Pose world_from_cam;
+    world_from_cam.rotation =
+        Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()).normalized();
+    world_from_cam.translation = Vec(pose["translation_m"]);
+    truth.world_from_cam[v["view_id"].get<int64_t>()] = world_from_cam;
+  }
   for (const Json& l : gt["leaves"]) {
     TruthLeaf t;
     t.instance_id = l["instance_id"].get<int64_t>();
@@ -42,6 +52,50 @@ ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& file) {
     truth.leaves.push_back(t);
   }
   return truth;
+}
+
+double MeasurementSigmaPx(const Session& session, double fallback_sigma_px) {
+  const Json& p = session.provenance;
+  if (p.is_object() && p.value("source", "") == "sim" && p.contains("noise") && p["noise"].is_object()) {
+    const Json& sigma = p["noise"].value("keypoint_sigma_px", Json());
+    if (sigma.is_number()) return sigma.get<double>();
+  }
+  return fallback_sigma_px;
+}
+
+std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& session, const Reconstruction& recon,
+                                                           const ReconstructionTruth& truth, double sigma_px,
+                                                           std::string* note) {
+  std::map<int64_t, Eigen::Matrix3d> out;
+  if (truth.world_from_cam.empty()) {
+    *note = "the ground truth has no true poses";
+    return out;
+  }
+  if (!(sigma_px > 0)) {
+    *note = "noise-free detections (sigma_px 0): the bound is zero";
+    return out;
+  }
+  std::map<TrackKey, Eigen::Vector3d> true_points;
+  for (const TruthBunch& b : truth.bunches) true_points[TrackKey{"bunch", b.instance_id, "cut_point"}] = b.cut_point;
+  CramerRaoOptions options;
+  options.sigma_px = sigma_px;
+  const CramerRaoResult bound = ComputeCramerRaoBound(session, recon, truth.world_from_cam, true_points, options);
+  if (!bound.success) {
+    *note = bound.message;
+    return out;
+  }
+  for (const TruthBunch& b : truth.bunches) {
+    const auto it = bound.point_bounds.find(TrackKey{"bunch", b.instance_id, "cut_point"});
+    if (it != bound.point_bounds.end()) out[b.instance_id] = it->second;
+  }
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "Fisher information at the true poses and cut points, sigma %.3g px, %d free poses marginalised, "
+                "%d of %d points at the truth",
+                sigma_px, bound.num_free_poses, bound.num_points_at_truth, bound.num_points);
+  *note = buf;
+  if (!bound.message.empty()) *note += "; " + bound.message;
+  return out;
 }
 
 int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_m, Reconstruction* recon) {

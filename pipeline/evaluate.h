@@ -3,17 +3,33 @@
 // ground truth (ground_truth.json), with the figures of issue 4.
 
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "core/colmap_io.h"
 #include "core/json.h"
+#include "core/session.h"
 #include "reconstruction/evaluation.h"
 
 namespace seereach {
 
 // Reads SESSION/ground_truth.json (schema-checked) into plain truth structs.
 ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& ground_truth_file);
+
+// The detection noise of the session's measurement model for the
+// Cramér–Rao bound: the simulator's keypoint_sigma_px from the session's
+// provenance, else `fallback_sigma_px` (the reconstruction's sigma_px).
+double MeasurementSigmaPx(const Session& session, double fallback_sigma_px);
+
+// Cramér–Rao bounds of the reconstruction's cut points (reconstruction/
+// cramer_rao.h) at the true poses and cut points, keyed by bunch instance
+// id; fills `note` with how they were computed, or why not (then the map
+// is empty). The reconstruction's tracks must carry the simulator's
+// instance ids (not association ids).
+std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& session, const Reconstruction& reconstruction,
+                                                           const ReconstructionTruth& truth, double sigma_px,
+                                                           std::string* note);
 
 // When the reconstruction's instance ids are association track ids rather
 // than the simulator's, relabels each reconstructed bunch and leaf with the

@@ -4,6 +4,7 @@ add_library(seereach_reconstruction
   triangulation.cc
   bundle_adjustment.cc
   covariance.cc
+  cramer_rao.cc
   objects.cc
   evaluation.cc
   reconstruction_io.cc

@@ -82,6 +82,24 @@ EvaluationReport EvaluateReconstruction(const Reconstruction& recon, const Recon
   return r;
 }
 
+void AddCutPointBounds(const std::map<int64_t, Eigen::Matrix3d>& bounds, const std::string& note,
+                       EvaluationReport* r) {
+  double error_ss = 0, bound_trace = 0;
+  int n = 0;
+  for (size_t i = 0; i < r->bunch_ids.size(); ++i) {
+    const auto bound = bounds.find(r->bunch_ids[i]);
+    if (bound == bounds.end()) continue;
+    error_ss += r->cut_point_errors_m[i] * r->cut_point_errors_m[i];
+    bound_trace += bound->second.trace();
+    ++n;
+  }
+  r->crlb_note = note;
+  r->num_cut_points_with_crlb = n;
+  r->crlb_computed = n > 0 && bound_trace > 0;
+  r->cut_point_crlb_rmse_m = n > 0 ? std::sqrt(bound_trace / n) : 0.0;
+  r->cut_point_rmse_over_crlb = r->crlb_computed ? std::sqrt(error_ss / bound_trace) : 0.0;
+}
+
 Json EvaluationReport::ToJson() const {
   return Json{{"num_bunches_truth", num_bunches_truth},
               {"num_bunches_found", num_bunches_found},
@@ -96,7 +114,12 @@ Json EvaluationReport::ToJson() const {
               {"leaf_radius_relative_error_median", leaf_radius_median_relative},
               {"leaf_normal_error_median_deg", leaf_normal_median_deg},
               {"cut_point_errors_m", cut_point_errors_m},
-              {"cut_point_nees", cut_point_nees}};
+              {"cut_point_nees", cut_point_nees},
+              {"crlb_computed", crlb_computed},
+              {"crlb_note", crlb_note},
+              {"num_cut_points_with_crlb", num_cut_points_with_crlb},
+              {"cut_point_crlb_rmse_m", cut_point_crlb_rmse_m},
+              {"cut_point_rmse_over_crlb", cut_point_rmse_over_crlb}};
 }
 
 std::string EvaluationReport::ToText() const {
@@ -109,7 +132,16 @@ std::string EvaluationReport::ToText() const {
                 num_bunches_found, num_bunches_truth, num_leaves_found, num_leaves_truth, 1e3 * cut_point_median_m,
                 1e3 * cut_point_p95_m, 1e3 * cut_point_rmse_m, cut_point_mean_nees, 100 * cut_point_inside_95,
                 1e3 * leaf_centre_median_m, 100 * leaf_radius_median_relative, leaf_normal_median_deg);
-  return buf;
+  std::string text = buf;
+  if (crlb_computed) {
+    std::snprintf(buf, sizeof buf,
+                  "cut point RMSE / CRLB-RMSE: %.3f (bound %.2f mm RMSE over %d bunches; %s)\n",
+                  cut_point_rmse_over_crlb, 1e3 * cut_point_crlb_rmse_m, num_cut_points_with_crlb, crlb_note.c_str());
+    text += buf;
+  } else if (!crlb_note.empty()) {
+    text += "cut point CRLB: not computed (" + crlb_note + ")\n";
+  }
+  return text;
 }
 
 }  // namespace seereach

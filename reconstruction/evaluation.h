@@ -6,6 +6,7 @@
 // points inside their 95 % ellipsoid), leaf centre, normal and radius errors.
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,7 @@ struct TruthLeaf {
 struct ReconstructionTruth {
   std::vector<TruthBunch> bunches;
   std::vector<TruthLeaf> leaves;
+  std::map<int64_t, Pose> world_from_cam;  // true pose per view id (may be empty)
 };
 
 // chi-square(3) 95 % quantile: a true point is inside its 95 % ellipsoid
@@ -58,6 +60,15 @@ struct EvaluationReport {
   double cut_point_mean_nees = 0, cut_point_inside_95 = 0;
   double leaf_centre_median_m = 0, leaf_radius_median_relative = 0, leaf_normal_median_deg = 0;
 
+  // Efficiency against the Cramér–Rao bound (reconstruction/cramer_rao.h),
+  // over the found bunches that have a bound: RMSE / CRLB-RMSE with
+  // CRLB-RMSE = sqrt(mean trace of the bound). Set by AddCutPointBounds.
+  bool crlb_computed = false;
+  std::string crlb_note;  // how it was computed, or why not
+  int num_cut_points_with_crlb = 0;
+  double cut_point_crlb_rmse_m = 0;
+  double cut_point_rmse_over_crlb = 0;
+
   Json ToJson() const;
   std::string ToText() const;
 };
@@ -70,5 +81,11 @@ double Nees(const Eigen::Vector3d& error, const Eigen::Matrix3d& covariance);
 double Percentile(std::vector<double> values, double q);
 
 EvaluationReport EvaluateReconstruction(const Reconstruction& reconstruction, const ReconstructionTruth& truth);
+
+// Fills the CRLB fields of a report from per-bunch bounds on the cut point
+// (keyed by the bunch ids of report.bunch_ids). `note` says how the bounds
+// were computed.
+void AddCutPointBounds(const std::map<int64_t, Eigen::Matrix3d>& cut_point_bound_by_bunch, const std::string& note,
+                       EvaluationReport* report);
 
 }  // namespace seereach

@@ -12,6 +12,8 @@
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 
+#include "core/parallel.h"
+
 namespace seereach {
 
 std::string CovarianceAlgorithmName(CovarianceAlgorithm algorithm) {
@@ -299,6 +301,29 @@ class ReducedInverse {
 
   bool pseudo_inverse() const { return pseudo_inverse_; }
 
+  // Whether (r, c) of the inverse needs a column solve (is off the factor's pattern).
+  bool NeedsSolve(int r, int c) const {
+    if (pseudo_inverse_) return false;
+    const int i = perm_[r], j = perm_[c];
+    return i != j && Find(std::max(i, j), std::min(i, j)) == nullptr;
+  }
+
+  // Solves for the given columns ahead of operator(), `threads` at a time:
+  // each column is its own solve, so the values do not depend on `threads`.
+  void SolveColumns(std::vector<int> columns, int threads) {
+    std::sort(columns.begin(), columns.end());
+    columns.erase(std::unique(columns.begin(), columns.end()), columns.end());
+    std::erase_if(columns, [&](int c) { return columns_.count(c) > 0; });
+    std::vector<Eigen::VectorXd> solved(columns.size());
+    const int n = static_cast<int>(z_diag_.size());
+    ParallelFor(static_cast<int>(columns.size()), threads, [&](int i) {
+      Eigen::VectorXd unit = Eigen::VectorXd::Zero(n);
+      unit(columns[i]) = 1.0;
+      solved[i] = ldlt_.solve(unit);
+    });
+    for (size_t i = 0; i < columns.size(); ++i) columns_.emplace(columns[i], std::move(solved[i]));
+  }
+
   double operator()(int r, int c) {
     if (pseudo_inverse_) return dense_(r, c);
     const int i = perm_[r], j = perm_[c];
@@ -497,6 +522,25 @@ std::optional<ArrowCovariance> SolveArrow(const Arrow<E, K>& arrow,
     }
     return k < l ? *block : MatK(block->transpose());
   };
+
+  // The blocks off R's pattern that the pairs below need, and among their
+  // entries those off the factor's pattern: solved for in one parallel batch.
+  {
+    std::vector<int> columns;
+    auto want = [&](int k, int l) {
+      const int lo = std::min(k, l), hi = std::max(k, l);
+      if (lo == hi || pair_index.count(static_cast<int64_t>(lo) * nk + hi)) return;
+      for (int a = 0; a < K; ++a)
+        for (int b = 0; b < K; ++b)
+          if (inverse.NeedsSolve(K * lo + a, K * hi + b)) columns.push_back(K * hi + b);
+    };
+    for (const auto& [e, f] : eliminated_pairs) {
+      for (const auto& [k, hk] : arrow.ek[e])
+        for (const auto& [l, hl] : arrow.ek[f]) want(k, l);
+    }
+    for (const auto& [k, l] : kept_pairs) want(k, l);
+    inverse.SolveColumns(std::move(columns), options.num_threads);
+  }
 
   out.eliminated.resize(ne);
   for (int e = 0; e < ne; ++e) {

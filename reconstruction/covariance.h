@@ -61,9 +61,11 @@ struct CovarianceOptions {
   // kSchur's eliminated blocks) or LDL^T pivot (kSchur's reduced system),
   // the information counts as rank deficient.
   double min_reciprocal_condition_number = 1e-14;
-  // kCeres only. More than one thread changes the last bits of the result
-  // with the thread count; the triangulate stage keeps 1 and runs
-  // components in parallel.
+  // kSchur: threads for the column solves of entries off the factor's
+  // pattern (each its own solve: the result is identical for any count).
+  // kCeres: more than one thread changes the last bits of the result with
+  // the thread count. The triangulate stage runs components in parallel and
+  // gives a lone component all its threads, for kSchur only.
   int num_threads = 1;
 
   bool IsValid(std::string* error) const;

@@ -537,7 +537,11 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     ParallelFor(static_cast<int>(components.size()), options.num_threads, [&](int c) {
       Component& comp = components[c];
       const auto component_start = Clock::now();
-      const CovarianceResult cov = ComputeCovariances(comp.adjuster.get(), comp.groups, options.covariance);
+      CovarianceOptions covariance = options.covariance;
+      if (components.size() == 1 && covariance.algorithm == CovarianceAlgorithm::kSchur) {
+        covariance.num_threads = options.num_threads;
+      }
+      const CovarianceResult cov = ComputeCovariances(comp.adjuster.get(), comp.groups, covariance);
       comp.covariance_time_s = Seconds(component_start);
       comp.covariance_method = cov.method;
       comp.rank_deficient = cov.rank_deficient;

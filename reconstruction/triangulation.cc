@@ -112,22 +112,28 @@ std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<Pose>& cam_from_
   double ms = 0;
   for (const auto& c : centres) ms += (c - mean).squaredNorm();
   const double scale = std::max(std::sqrt(ms / n), 1e-12);
-  Eigen::MatrixXd A(2 * n, 4);
+  // The null vector of the 2n x 4 system A h = 0 is the eigenvector of the
+  // smallest eigenvalue of A^T A: a fixed-size 4x4 problem instead of an SVD
+  // of A (RANSAC calls this for every hypothesis). Squaring the condition
+  // number costs nothing that matters after the conditioning above.
+  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Matrix3d R = cam_from_world[i].rotation.toRotationMatrix();
     Eigen::Matrix<double, 3, 4> P;
     P.leftCols<3>() = R;
     P.col(3) = (R * mean + cam_from_world[i].translation) / scale;
-    A.row(2 * i) = normalized[i].x() * P.row(2) - P.row(0);
-    A.row(2 * i + 1) = normalized[i].y() * P.row(2) - P.row(1);
-    // Equal weight per view regardless of its distance.
-    const double norm0 = A.row(2 * i).norm(), norm1 = A.row(2 * i + 1).norm();
-    if (norm0 > 0) A.row(2 * i) /= norm0;
-    if (norm1 > 0) A.row(2 * i + 1) /= norm1;
+    for (int axis = 0; axis < 2; ++axis) {
+      Eigen::RowVector4d row = normalized[i](axis) * P.row(2) - P.row(axis);
+      // Equal weight per view regardless of its distance.
+      const double norm = row.norm();
+      if (norm > 0) row /= norm;
+      ata.noalias() += row.transpose() * row;
+    }
   }
-  if (!A.allFinite()) return std::nullopt;
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-  const Eigen::Vector4d h = svd.matrixV().col(3);
+  if (!ata.allFinite()) return std::nullopt;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(ata);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  const Eigen::Vector4d h = eig.eigenvectors().col(0);
   if (!(std::abs(h(3)) > 1e-12 * h.head<3>().norm())) return std::nullopt;
   const Eigen::Vector3d point = mean + scale * h.head<3>() / h(3);
   if (!point.allFinite()) return std::nullopt;

@@ -28,6 +28,36 @@ DepthEstimate ToEstimate(const DepthBunch& b) {
 
 }  // namespace
 
+std::optional<NormalEstimate> CombineNormals(const NormalEstimate& a, const NormalEstimate& b) {
+  const Eigen::Vector3d na = a.normal.normalized(), nb = b.normal.normalized();
+  const double along = na.dot(nb);
+  if (!(along > 1e-6)) return std::nullopt;
+  Eigen::Matrix<double, 3, 2> basis;
+  basis.col(0) = na.unitOrthogonal();
+  basis.col(1) = na.cross(basis.col(0));
+  // Tangent coordinates at a: a is 0, b is its central projection onto the
+  // plane touching the sphere at a (exact direction, first-order covariance).
+  const Eigen::Vector2d b_t = basis.transpose() * nb / along;
+  const Eigen::Matrix2d cov_a = basis.transpose() * a.covariance * basis;
+  const Eigen::Matrix2d cov_b = basis.transpose() * b.covariance * basis / (along * along);
+  const Eigen::LLT<Eigen::Matrix2d> la(cov_a), lb(cov_b);
+  if (la.info() != Eigen::Success || lb.info() != Eigen::Success) return std::nullopt;
+  const Eigen::Matrix2d info_b = lb.solve(Eigen::Matrix2d::Identity());
+  const Eigen::LLT<Eigen::Matrix2d> sum(la.solve(Eigen::Matrix2d::Identity()) + info_b);
+  if (sum.info() != Eigen::Success) return std::nullopt;
+  Eigen::Matrix2d cov = sum.solve(Eigen::Matrix2d::Identity());
+  cov = 0.5 * (cov + cov.transpose());
+  const Eigen::Vector2d x = cov * info_b * b_t;
+  const Eigen::Vector3d raw = na + basis * x;
+  NormalEstimate out;
+  out.normal = raw.normalized();
+  // Normalising maps the tangent point onto the sphere: J = (I - n n^T) / |raw|.
+  const Eigen::Matrix<double, 3, 2> j =
+      (Eigen::Matrix3d::Identity() - out.normal * out.normal.transpose()) * basis / raw.norm();
+  out.covariance = j * cov * j.transpose();
+  return out;
+}
+
 DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruction* recon) {
   DepthMergeSummary summary;
   std::map<int64_t, const DepthLeaf*> leaves;
@@ -47,20 +77,17 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
     const Matrix7d& k = *leaf.covariance;
     const auto centre = CombineEstimates(GaussianEstimate3{leaf.centre, k.block<3, 3>(0, 0)}, GaussianEstimate3{d.centre, d.covariance.block<3, 3>(0, 0)});
     const Eigen::Vector3d depth_normal = d.normal.dot(leaf.normal) >= 0 ? d.normal : Eigen::Vector3d(-d.normal);
-    const auto normal = CombineEstimates(GaussianEstimate3{leaf.normal, k.block<3, 3>(3, 3)}, GaussianEstimate3{depth_normal, d.covariance.block<3, 3>(3, 3)});
+    const auto normal = CombineNormals(NormalEstimate{leaf.normal, k.block<3, 3>(3, 3)},
+                                       NormalEstimate{depth_normal, d.covariance.block<3, 3>(3, 3)});
     const auto radius = CombineEstimates(GaussianEstimate1{leaf.radius_m, k(6, 6)},
                                          GaussianEstimate1{d.radius_m, d.covariance(6, 6)});
-    if (!centre || !normal || !radius || normal->mean.norm() < 1e-9) {
+    if (!centre || !normal || !radius) {
       ++summary.skipped_no_covariance;
       continue;
     }
     Matrix7d fused = Matrix7d::Zero();
     fused.block<3, 3>(0, 0) = centre->covariance;
-    // Renormalising projects the combined normal onto the unit sphere; its
-    // covariance is projected onto the tangent plane to match.
-    const Eigen::Vector3d n = normal->mean.normalized();
-    const Eigen::Matrix3d tangent = (Eigen::Matrix3d::Identity() - n * n.transpose()) / normal->mean.norm();
-    fused.block<3, 3>(3, 3) = tangent * normal->covariance * tangent.transpose();
+    fused.block<3, 3>(3, 3) = normal->covariance;
     fused(6, 6) = radius->variance;
     // The fused centre is S (S_k^-1 x_k + S_d^-1 x_d); with the depth
     // estimate independent of the keypoints, its cross-covariance with a
@@ -71,7 +98,7 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
       if (o.cross_covariance_centre) o.cross_covariance_centre = gain * *o.cross_covariance_centre;
     }
     leaf.centre = centre->mean;
-    leaf.normal = n;
+    leaf.normal = normal->normal;
     leaf.radius_m = radius->mean;
     leaf.covariance = fused;
     leaf.flags.push_back("depth_fused");

@@ -23,6 +23,7 @@
 #include "core/session.h"
 #include "reconstruction/camera_model.h"
 #include "reconstruction/depth_fusion.h"
+#include "reconstruction/depth_merge.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
 #include "tests/support/temp_dir.h"
@@ -382,6 +383,36 @@ TEST(CombineEstimates, VectorMatchesClosedForm) {
   // A singular covariance is refused.
   b.covariance(2, 2) = 0;
   EXPECT_FALSE(CombineEstimates(a, b));
+}
+
+TEST(CombineNormals, FusesOnTheTangentPlaneWithTheClosedFormWeights) {
+  const double theta = 0.1, var_a = 1e-4, var_b = 3e-4;
+  const Eigen::Vector3d a = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d b(std::sin(theta), 0, std::cos(theta));
+  const Eigen::Matrix3d tangent_a = Eigen::Matrix3d::Identity() - a * a.transpose();
+  const Eigen::Matrix3d tangent_b = Eigen::Matrix3d::Identity() - b * b.transpose();
+  const auto c = CombineNormals(NormalEstimate{a, var_a * tangent_a}, NormalEstimate{b, var_b * tangent_b});
+  ASSERT_TRUE(c);
+  // In the plane touching the sphere at a, b is at tan(theta) with variance
+  // var_b along that direction: the scalar closed form there.
+  const double x = std::tan(theta) * var_a / (var_a + var_b);
+  const double phi = std::atan(x);
+  EXPECT_NEAR(c->normal.norm(), 1.0, 1e-15);
+  EXPECT_LT((c->normal - Eigen::Vector3d(std::sin(phi), 0, std::cos(phi))).norm(), 1e-12);
+  const Eigen::Vector3d along(std::cos(phi), 0, -std::sin(phi));  // tangent at the fused normal, in the xz plane
+  const double var = var_a * var_b / (var_a + var_b);
+  EXPECT_NEAR(along.dot(c->covariance * along), var * std::pow(std::cos(phi), 4), 1e-12);
+  EXPECT_NEAR(c->normal.dot(c->covariance * c->normal), 0.0, 1e-15);
+
+  // Tiny radial variances of different sizes (what rank-2 covariances carry
+  // after rounding) change nothing; combining the 3-vectors would divide by them.
+  const auto r = CombineNormals(NormalEstimate{a, var_a * tangent_a + 1e-20 * a * a.transpose()},
+                                NormalEstimate{b, var_b * tangent_b + 1e-16 * b * b.transpose()});
+  ASSERT_TRUE(r);
+  EXPECT_LT((r->normal - c->normal).norm(), 1e-12);
+
+  // Normals 90 degrees or more apart cannot be one normal.
+  EXPECT_FALSE(CombineNormals(NormalEstimate{a, var_a * tangent_a}, NormalEstimate{-a, var_b * tangent_a}));
 }
 
 }  // namespace

@@ -95,6 +95,13 @@ struct ViewGeometry {
   double fx = 1, fy = 1;
   // Per-axis angular variance of a ray at min_depth (epipolar prefilter).
   double ray_variance_at_min_depth = 0;
+  // The image in normalised coordinates: the bounding box of its undistorted
+  // border, and the largest squared radius of that box.
+  Eigen::Vector2d image_min_n = Eigen::Vector2d::Zero(), image_max_n = Eigen::Vector2d::Zero();
+  double image_max_r2 = 0;
+  // Largest eigenvalues of the pose covariance's rotation (rad^2) and
+  // translation (m^2) blocks.
+  double rotation_variance = 0, translation_variance = 0;
 };
 
 struct Detection {
@@ -173,6 +180,22 @@ class Associator {
     s += j * p.covariance * j.transpose();
     const Eigen::Vector2d r = x - xn;
     return std::sqrt(r.dot(s.inverse() * r));
+  }
+
+  // Whether a world point can be a labelled keypoint in view v: its
+  // projection must lie in the image, up to the gate of a point at the image
+  // border (pixel noise and pose noise; rotation noise moves a point at
+  // normalised radius r by (1 + r^2) times the angle). Labelled keypoints
+  // are inside the image, and the linearised gate of a point predicted far
+  // outside it means nothing: at 80 degrees off the axis 0.2 degree of
+  // rotation noise spans the whole image.
+  bool InImage(int v, const Eigen::Vector3d& x_world, const Eigen::Vector2d& xn) const {
+    const ViewGeometry& g = views_[v];
+    const double f = 1.0 + g.image_max_r2;
+    const double distance2 = (x_world - g.centre_world).squaredNorm();
+    const double margin = o_.max_mahalanobis * std::sqrt(g.pixel_variance.maxCoeff() + f * f * g.rotation_variance +
+                                                         f * g.translation_variance / distance2);
+    return (xn.array() >= g.image_min_n.array() - margin).all() && (xn.array() <= g.image_max_n.array() + margin).all();
   }
 
   // Weighted multi-view triangulation of one point from (view, normalised
@@ -363,6 +386,12 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
         behind = true;
         break;
       }
+      // A point predicted outside the image cannot match a labelled
+      // keypoint: detections that label it count it as a miss.
+      if (!InImage(v, h[k].point_world, predicted[k])) {
+        radius2[k] = -1;
+        continue;
+      }
       s += j * h[k].covariance * j.transpose();
       inverse_cov[k] = s.inverse();
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(s, Eigen::EigenvaluesOnly);
@@ -544,6 +573,34 @@ void Associator::PrepareViews() {
     g.ray_variance_at_min_depth = g.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0 +
                                   g.pose_covariance.bottomRightCorner<3, 3>().trace() / 3.0 /
                                       (o_.min_depth_m * o_.min_depth_m);
+    {
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> rot(g.pose_covariance.topLeftCorner<3, 3>(),
+                                                                Eigen::EigenvaluesOnly);
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> trans(g.pose_covariance.bottomRightCorner<3, 3>(),
+                                                                  Eigen::EigenvaluesOnly);
+      g.rotation_variance = std::max(0.0, rot.eigenvalues().maxCoeff());
+      g.translation_variance = std::max(0.0, trans.eigenvalues().maxCoeff());
+    }
+    // The image border, sampled and undistorted (pixel centres at integers,
+    // so the image spans -0.5 .. size - 0.5).
+    g.image_min_n = Eigen::Vector2d::Constant(kInf);
+    g.image_max_n = Eigen::Vector2d::Constant(-kInf);
+    constexpr int kBorderSamples = 16;
+    for (int i = 0; i <= kBorderSamples; ++i) {
+      const double u = -0.5 + camera->width * static_cast<double>(i) / kBorderSamples;
+      const double w = -0.5 + camera->height * static_cast<double>(i) / kBorderSamples;
+      for (const Eigen::Vector2d& px : {Eigen::Vector2d(u, -0.5), Eigen::Vector2d(u, camera->height - 0.5),
+                                        Eigen::Vector2d(-0.5, w), Eigen::Vector2d(camera->width - 0.5, w)}) {
+        const std::optional<Eigen::Vector2d> xn = UnprojectToNormalized(*camera, px);
+        if (!xn) continue;
+        g.image_min_n = g.image_min_n.cwiseMin(*xn);
+        g.image_max_n = g.image_max_n.cwiseMax(*xn);
+      }
+    }
+    if (!g.image_min_n.allFinite() || !g.image_max_n.allFinite()) continue;
+    g.image_max_r2 = std::max(g.image_min_n.cwiseAbs2().sum(), g.image_max_n.cwiseAbs2().sum());
+    g.image_max_r2 = std::max({g.image_max_r2, Eigen::Vector2d(g.image_min_n.x(), g.image_max_n.y()).squaredNorm(),
+                               Eigen::Vector2d(g.image_max_n.x(), g.image_min_n.y()).squaredNorm()});
     view_index_[view.id] = static_cast<int>(views_.size());
     views_.push_back(g);
   }

@@ -1,6 +1,7 @@
 #include "reconstruction/association.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -50,23 +51,32 @@ int MedianIndex(int n) { return n / 2; }
 // rim_left..rim_right) and the four rim distances from the detection's own
 // centre, as far as they are labelled. The median of up to six keeps one
 // outlier rim keypoint harmless. 0 when no rim keypoint is usable.
-double RimScale(const KeypointAnnotation& an, const KeypointCategory& category, const Camera& camera,
-                int min_visibility, const std::optional<Eigen::Vector2d>& centre) {
-  const char* names[4] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
-  std::optional<Eigen::Vector2d> rim[4];
-  for (int i = 0; i < 4; ++i) {
-    const auto pos = std::find(category.keypoint_names.begin(), category.keypoint_names.end(), names[i]);
+constexpr int kNumRim = 4;
+const char* const kRimNames[kNumRim] = {"rim_top", "rim_bottom", "rim_left", "rim_right"};
+
+// The bunch rim keypoints in normalised coordinates (nullopt: not labelled).
+std::array<std::optional<Eigen::Vector2d>, kNumRim> RimPoints(const KeypointAnnotation& an,
+                                                               const KeypointCategory& category,
+                                                               const Camera& camera, int min_visibility) {
+  std::array<std::optional<Eigen::Vector2d>, kNumRim> rim;
+  for (int i = 0; i < kNumRim; ++i) {
+    const auto pos = std::find(category.keypoint_names.begin(), category.keypoint_names.end(), kRimNames[i]);
     const size_t k = pos - category.keypoint_names.begin();
     if (pos == category.keypoint_names.end() || k >= an.keypoints.size()) continue;
     const Keypoint& kp = an.keypoints[k];
     if (kp.visibility < min_visibility || !std::isfinite(kp.x) || !std::isfinite(kp.y)) continue;
     rim[i] = UnprojectToNormalized(camera, Eigen::Vector2d(kp.x, kp.y));
   }
+  return rim;
+}
+
+double RimScale(const std::array<std::optional<Eigen::Vector2d>, kNumRim>& rim,
+                const std::optional<Eigen::Vector2d>& centre) {
   std::vector<double> estimates;
   if (rim[0] && rim[1]) estimates.push_back(0.5 * (rim[1]->y() - rim[0]->y()));
   if (rim[2] && rim[3]) estimates.push_back(0.5 * (rim[3]->x() - rim[2]->x()));
   if (centre) {
-    for (int i = 0; i < 4; ++i) {
+    for (int i = 0; i < kNumRim; ++i) {
       if (rim[i]) estimates.push_back(std::abs(i < 2 ? rim[i]->y() - centre->y() : rim[i]->x() - centre->x()));
     }
   }
@@ -116,6 +126,9 @@ struct Detection {
   // Bunches: the apparent radius over focal length (normalised units) from
   // the rim keypoints, so radius / depth; 0 when unknown.
   double scale = 0;
+  // Bunches: the rim keypoints (normalised), rim_valid[i] when labelled.
+  std::array<Eigen::Vector2d, kNumRim> rim;
+  std::array<char, kNumRim> rim_valid{};
 };
 
 struct PointEstimate {
@@ -370,6 +383,9 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
   std::vector<Eigen::Matrix2d> inverse_cov(slots);
   std::vector<double> radius2(slots);
   std::vector<char> usable(slots);
+  std::array<Eigen::Vector2d, kNumRim> rim_predicted;
+  std::array<Eigen::Matrix2d, kNumRim> rim_inverse_cov;
+  std::array<double, kNumRim> rim_radius2{};
   const double gate2 = o_.max_mahalanobis * o_.max_mahalanobis;
   std::vector<double> errors;
   for (int v = 0; v < static_cast<int>(views_.size()); ++v) {
@@ -401,19 +417,46 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
     }
     // A track must be in front of every camera it is seen in.
     if (!any || behind) continue;
-    const double centre_depth =
-        radius_m > 0 ? (views_[v].cam_from_world * h[centre_slot_].point_world).z() : 0.0;
+    // Bunches of known radius: the rim keypoints are where the annotation
+    // puts them, the centre -/+ radius along the camera's y (top, bottom)
+    // and x (left, right) axes; their gate adds the centre's uncertainty and
+    // bunch_rim_sigma_fraction of the radius along the axis.
+    const bool use_rim = radius_m > 0 && centre_slot_ >= 0 && h[centre_slot_].ok;
+    if (use_rim) {
+      const ViewGeometry& g = views_[v];
+      for (int i = 0; i < kNumRim; ++i) {
+        const Eigen::Vector3d axis = g.rotation_cw.row(i < 2 ? 1 : 0).transpose();
+        const Eigen::Vector3d x_world = h[centre_slot_].point_world + (i % 2 == 0 ? -radius_m : radius_m) * axis;
+        Eigen::Matrix<double, 2, 3> j;
+        Eigen::Matrix2d cov;
+        if (!Predict(v, x_world, &rim_predicted[i], &j, &cov) || !InImage(v, x_world, rim_predicted[i])) {
+          rim_radius2[i] = -1;
+          continue;
+        }
+        const Eigen::Vector2d along = j * axis * (o_.bunch_rim_sigma_fraction * radius_m);
+        cov += j * h[centre_slot_].covariance * j.transpose() + along * along.transpose();
+        rim_inverse_cov[i] = cov.inverse();
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov, Eigen::EigenvaluesOnly);
+        rim_radius2[i] = gate2 * eig.eigenvalues().maxCoeff();
+      }
+    }
     int best = -1;
     double best_error = kInf;
     for (int d : candidates) {
       if (assigned_[d]) continue;
       const Detection& det = detections_[d];
-      if (radius_m > 0 && det.scale > 0) {
-        const double ratio = centre_depth * det.scale / radius_m;
-        if (!(ratio <= o_.max_bunch_scale_ratio && ratio * o_.max_bunch_scale_ratio >= 1.0)) continue;
-      }
       errors.clear();
       int shared = 0;
+      if (use_rim) {
+        for (int i = 0; i < kNumRim; ++i) {
+          if (!det.rim_valid[i]) continue;
+          ++shared;
+          const Eigen::Vector2d r = det.rim[i] - rim_predicted[i];
+          if (r.squaredNorm() > rim_radius2[i]) continue;
+          const double e2 = r.dot(rim_inverse_cov[i] * r);
+          if (e2 <= gate2) errors.push_back(std::sqrt(e2));
+        }
+      }
       for (int k = 0; k < slots; ++k) {
         if (!h[k].ok || !det.valid[k]) continue;
         ++shared;
@@ -676,9 +719,13 @@ AssociationResult Associator::Run() {
         ++d.num_valid;
       }
       if (ci == 0) {
-        d.scale = RimScale(an, *category, camera, o_.min_visibility,
-                           centre_slot_ >= 0 && d.valid[centre_slot_] ? std::optional(d.normalized[centre_slot_])
-                                                                      : std::nullopt);
+        const auto rim = RimPoints(an, *category, camera, o_.min_visibility);
+        for (int i = 0; i < kNumRim; ++i) {
+          d.rim_valid[i] = rim[i].has_value();
+          if (rim[i]) d.rim[i] = *rim[i];
+        }
+        d.scale = RimScale(rim, centre_slot_ >= 0 && d.valid[centre_slot_] ? std::optional(d.normalized[centre_slot_])
+                                                                           : std::nullopt);
       }
       if (d.num_valid == 0) {
         out.status = AssociationStatus::kNoUsableKeypoints;
@@ -861,6 +908,9 @@ bool AssociationOptions::IsValid(std::string* error) const {
   if (min_visibility < 1 || min_visibility > 2) return fail("min_visibility must be 1 or 2");
   if (!(max_bunch_scale_ratio == 0 || max_bunch_scale_ratio > 1)) {
     return fail("max_bunch_scale_ratio must be 0 (off) or greater than 1");
+  }
+  if (!(bunch_rim_sigma_fraction >= 0) || !std::isfinite(bunch_rim_sigma_fraction)) {
+    return fail("bunch_rim_sigma_fraction must be finite and non-negative");
   }
   if (min_track_views < 2) return fail("min_track_views must be at least 2");
   if (max_refine_iterations < 1) return fail("max_refine_iterations must be at least 1");

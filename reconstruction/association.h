@@ -86,6 +86,15 @@ struct AssociationOptions {
   // noise (1 px, 5 % outlier keypoints) 95 % of correct detections give
   // 0.93-1.03 of the true radius and 99 % 0.81-1.20 (docs/association.md).
   double max_bunch_scale_ratio = 1.5;
+  // Bunches, once a hypothesis has a radius (the median over its detections
+  // of rim scale x depth): each labelled rim keypoint is predicted at the
+  // centre -/+ radius along the camera's y (top, bottom) and x (left, right)
+  // axes and joins the point keypoints in the strict-majority test, so a
+  // detection with two of its three point keypoints displaced still matches
+  // on its rim. The rim gate adds this fraction of the radius along the
+  // axis (the track radius' own error, a bunch a little out of round).
+  // Needs max_bunch_scale_ratio > 0 (the radius).
+  double bunch_rim_sigma_fraction = 0.05;
   // Tracks need detections in at least this many views.
   int min_track_views = 2;
   // Refinement rounds per accepted track (re-triangulate, re-check,

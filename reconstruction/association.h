@@ -24,7 +24,10 @@
 //  3. Scoring: a seed is projected, with its point covariance, into every
 //     other view; the best-fitting unassigned detection of that view (median
 //     Mahalanobis distance over the shared keypoints) supports it when it
-//     is within the gate. Score = number of views.
+//     is within the gate. A point predicted outside the image counts as a
+//     miss (the linearised gate means nothing there); bunch rim keypoints,
+//     predicted from the centre and the track's radius, count like point
+//     keypoints. Score = number of views.
 //  4. Greedy best-first assignment with lazy re-scoring (scores only fall
 //     as detections are taken, so a stale score is an upper bound): the
 //     best seed becomes a track, is refined (multi-view triangulation of
@@ -80,9 +83,10 @@ struct AssociationOptions {
   int min_visibility = 1;
   // Bunches: the rim keypoints give each detection's apparent radius over
   // the focal length; times the depth of the hypothesis' centre it is the
-  // bunch radius, the same in every view. A detection (or a seed pair)
-  // whose radius differs from the track's by more than this factor is not
-  // the same bunch. 0 switches the check off. On the simulator's default
+  // bunch radius, the same in every view. A seed pair whose radii differ by
+  // more than this factor is not one bunch; supporting detections are
+  // checked on their rim keypoints instead (bunch_rim_sigma_fraction). 0
+  // switches all size evidence off. On the simulator's default
   // noise (1 px, 5 % outlier keypoints) 95 % of correct detections give
   // 0.93-1.03 of the true radius and 99 % 0.81-1.20 (docs/association.md).
   double max_bunch_scale_ratio = 1.5;

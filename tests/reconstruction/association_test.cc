@@ -305,9 +305,9 @@ TEST_F(SimulatedAssociation, MeetsPrecisionAndRecallTargets) {
     const AssociationMetrics m = EvaluateAssociation(*result_, *truth_, category);
     std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
     EXPECT_GT(m.num_true_pairs, 0);
-    // Target 0.99, met on this session since the bunch size check
-    // (measured 2026-12-12: bunches 1.000 / 1.000, leaves 0.9965 / 0.9956;
-    // docs/association.md). The README's larger session does not meet it.
+    // Target 0.99 (measured 2026-12-12: bunches 1.000 / 1.000, leaves
+    // 0.9965 / 0.9956; docs/association.md), also met on the README's
+    // larger session.
     EXPECT_GE(m.precision, 0.99) << category;
     EXPECT_GE(m.recall, 0.99) << category;
     EXPECT_GE(m.multi_view_assigned_fraction, 0.97) << category;
@@ -393,7 +393,7 @@ TEST(AssociationMeasurement, SessionFromEnvironment) {
   const AssociationResult without = AssociateDetections(session, no_scale);
   for (const std::string category : {"bunch", "leaf", ""}) {
     const AssociationMetrics m = EvaluateAssociation(without, truth, category);
-    std::printf("without the rim scale check: %-5s %s\n", category.empty() ? "all" : category.c_str(),
+    std::printf("without the bunch size evidence: %-5s %s\n", category.empty() ? "all" : category.c_str(),
                 m.ToText().c_str());
   }
   const AssociationResult result = AssociateDetections(session, options);
@@ -408,10 +408,15 @@ TEST(AssociationMeasurement, SessionFromEnvironment) {
       tracks_of_instance[{t.category, truth.at(id)}].insert(t.track_id);
     }
     if (count.size() == 1) continue;
-    std::printf("impure %s track %lld:", t.category.c_str(), static_cast<long long>(t.track_id));
+    // The depth of the track's first point in each member view: a track of
+    // nearly parallel rays puts it far behind the instances it joins.
+    const Eigen::Vector3d point = t.points_world.begin()->second;
+    std::printf("impure %s track %lld (max angle %.1f deg):", t.category.c_str(), static_cast<long long>(t.track_id),
+                t.max_triangulation_angle_deg);
     for (int64_t id : t.annotation_ids) {
-      std::printf(" a%lld(view %lld, instance %lld)", static_cast<long long>(id), static_cast<long long>(view_of[id]),
-                  static_cast<long long>(truth.at(id)));
+      const double depth_m = (session.FindView(view_of[id])->world_from_cam.Inverse() * point).z();
+      std::printf(" a%lld(view %lld, instance %lld, depth %.2f m)", static_cast<long long>(id),
+                  static_cast<long long>(view_of[id]), static_cast<long long>(truth.at(id)), depth_m);
     }
     std::printf("\n");
   }
@@ -431,13 +436,14 @@ TEST(AssociationMeasurement, SessionFromEnvironment) {
   for (const std::string category : {"bunch", "leaf", ""}) {
     const AssociationMetrics m = EvaluateAssociation(result, truth, category);
     std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
-    // A measurement: the target is 0.99; this guards the level measured on
-    // the README's default session (docs/association.md), not the target.
-    EXPECT_GE(m.precision, 0.95) << category;
-    EXPECT_GE(m.recall, 0.95) << category;
-    // The check only removes detections that disagree in size.
+    // The target, met on the README's default session with seeds 5 and 6
+    // (docs/association.md).
+    EXPECT_GE(m.precision, 0.99) << category;
+    EXPECT_GE(m.recall, 0.99) << category;
+    // The size evidence (rim scale of seeds, rim keypoints of support)
+    // recovers bunch detections with displaced point keypoints.
     if (category == "bunch") {
-      EXPECT_GE(m.precision, EvaluateAssociation(without, truth, category).precision - 1e-12);
+      EXPECT_GE(m.recall, EvaluateAssociation(without, truth, category).recall) << category;
     }
   }
 }

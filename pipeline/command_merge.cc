@@ -1,8 +1,6 @@
 // `seereach merge`: the shard workspaces of one run into one workspace and
 // its merged dataset (pipeline/merge.h).
 
-#include <cstdio>
-
 #include "pipeline/commands.h"
 #include "pipeline/merge.h"
 #include "pipeline/run_flags.h"
@@ -43,13 +41,7 @@ void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
       for (const std::string& s : opts->shards) options.shard_workspaces.emplace_back(s);
     }
     const RunSummary summary = MergeShards(options);
-    std::printf("%s", summary.ToText().c_str());
-    std::printf("manifest: %s\n", summary.manifest_file.string().c_str());
-    if (summary.dataset.outcome == "ran" || summary.dataset.outcome == "skipped") {
-      std::printf("dataset: %s\n", (summary.workspace / kDatasetDirName).string().c_str());
-      const std::filesystem::path report = summary.workspace / kDatasetDirName / "audit" / "index.html";
-      if (std::filesystem::exists(report)) std::printf("report: %s\n", report.string().c_str());
-    }
+    PrintRunSummary(summary);
     return summary.exit_code();
   };
 }

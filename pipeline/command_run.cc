@@ -1,8 +1,6 @@
 // `seereach run --config PIPELINE.yaml` (or the same as flags): every stage
 // of every session into a workspace, cached and resumable (pipeline/run.h).
 
-#include <cstdio>
-
 #include "pipeline/commands.h"
 #include "pipeline/run.h"
 #include "pipeline/run_flags.h"
@@ -17,13 +15,7 @@ void SetupRunCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   *run = [flags]() {
     const RunConfig config = flags->Load();
     const RunSummary summary = RunPipeline(config);
-    std::printf("%s", summary.ToText().c_str());
-    std::printf("manifest: %s\n", summary.manifest_file.string().c_str());
-    if (summary.dataset.outcome == "ran" || summary.dataset.outcome == "skipped") {
-      std::printf("dataset: %s\n", (summary.workspace / kDatasetDirName).string().c_str());
-      const std::filesystem::path report = summary.workspace / kDatasetDirName / "audit" / "index.html";
-      if (std::filesystem::exists(report)) std::printf("report: %s\n", report.string().c_str());
-    }
+    PrintRunSummary(summary);
     return summary.exit_code();
   };
 }

@@ -1,7 +1,11 @@
 #include "pipeline/run_flags.h"
 
+#include <cstdio>
+#include <filesystem>
+
 #include "core/error.h"
 #include "core/log.h"
+#include "pipeline/run.h"
 
 namespace seereach::cli {
 
@@ -58,6 +62,16 @@ std::vector<ConfigOverride> RunFlags::Overrides() const {
 RunConfig RunFlags::Load() const {
   if (!SetLogLevel(log_level)) throw UsageError("unknown log level '" + log_level + "'");
   return LoadRunConfig(config, Overrides());
+}
+
+void PrintRunSummary(const RunSummary& summary) {
+  std::printf("%s", summary.ToText().c_str());
+  std::printf("manifest: %s\n", summary.manifest_file.string().c_str());
+  if (summary.dataset.outcome == "ran" || summary.dataset.outcome == "skipped") {
+    std::printf("dataset: %s\n", (summary.workspace / kDatasetDirName).string().c_str());
+    const std::filesystem::path report = summary.workspace / kDatasetDirName / "audit" / "index.html";
+    if (std::filesystem::exists(report)) std::printf("report: %s\n", report.string().c_str());
+  }
 }
 
 }  // namespace seereach::cli

@@ -10,6 +10,10 @@
 
 #include "pipeline/run_config.h"
 
+namespace seereach {
+struct RunSummary;
+}  // namespace seereach
+
 namespace seereach::cli {
 
 struct RunFlags {
@@ -36,5 +40,10 @@ struct RunFlags {
 // Adds the flags to `app`. `with_sessions`: session selection and --shard
 // (run and slurm; merge reads the shards' manifests instead).
 void AddRunFlags(CLI::App* app, RunFlags* flags, bool with_sessions);
+
+// What `seereach run` and `seereach merge` print at the end: the summary,
+// the manifest and, when the merged dataset was built or is current, its
+// folder and its audit report.
+void PrintRunSummary(const RunSummary& summary);
 
 }  // namespace seereach::cli

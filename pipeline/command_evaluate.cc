@@ -81,10 +81,11 @@ void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
     }
     std::map<int64_t, Eigen::Matrix3d> bounds;
     std::string bound_note = "objects matched by position: the tracks carry association ids, not the truth's";
-    if (!o->match_by_position) {
+    if (o->match_by_position) {
+      MatchInstancesToTruth(truth, o->match_distance_m, &recon);
+    } else {
       bounds = CutPointCramerRaoBounds(session, recon, truth, MeasurementSigmaPx(session, recon.sigma_px), &bound_note);
     }
-    if (o->match_by_position) MatchInstancesToTruth(truth, o->match_distance_m, &recon);
     EvaluationReport report = EvaluateReconstruction(recon, truth);
     AddCutPointBounds(bounds, bound_note, &report);
     std::printf("%s", report.ToText().c_str());

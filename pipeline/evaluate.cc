@@ -7,6 +7,7 @@
 #include <tuple>
 
 #include "core/json.h"
+#include "core/quaternion.h"
 #include "reconstruction/cramer_rao.h"
 
 namespace seereach {
@@ -38,8 +39,8 @@ ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& file) {
     const Json& pose = v["true_world_from_cam"];
     const Json& q = pose["rotation_wxyz"];
     Pose world_from_cam;
-    world_from_cam.rotation =
-        Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()).normalized();
+    world_from_cam.rotation = UnitQuaternionFromWxyz(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
+                                                     q[3].get<double>());
     world_from_cam.translation = Vec(pose["translation_m"]);
     truth.world_from_cam[v["view_id"].get<int64_t>()] = world_from_cam;
   }

@@ -17,6 +17,7 @@
 
 #include "core/error.h"
 #include "reconstruction/camera_model.h"
+#include "sim/embree_packet.h"
 
 namespace seereach::sim {
 namespace {
@@ -114,30 +115,6 @@ void ForEachRow(int num_rows, int num_threads, Fn&& fn) {
   work(0);
   for (auto& t : threads) t.join();
 }
-
-template <int N>
-struct Packet;
-template <>
-struct Packet<4> {
-  using RayHit = RTCRayHit4;
-  static void Intersect(const int* valid, RTCScene scene, RTCIntersectContext* ctx, RayHit* rh) {
-    rtcIntersect4(valid, scene, ctx, rh);
-  }
-};
-template <>
-struct Packet<8> {
-  using RayHit = RTCRayHit8;
-  static void Intersect(const int* valid, RTCScene scene, RTCIntersectContext* ctx, RayHit* rh) {
-    rtcIntersect8(valid, scene, ctx, rh);
-  }
-};
-template <>
-struct Packet<16> {
-  using RayHit = RTCRayHit16;
-  static void Intersect(const int* valid, RTCScene scene, RTCIntersectContext* ctx, RayHit* rh) {
-    rtcIntersect16(valid, scene, ctx, rh);
-  }
-};
 
 // Context for occlusion queries: Embree passes it to the filter, which
 // rejects hits on the excluded instances so traversal goes on past them.
@@ -461,14 +438,14 @@ void Renderer::Impl::TraceRowPacket(int row, const RayTable& table, int width,
   const float tnear = static_cast<float>(options.min_depth_m);
   const float* xy = table.xy.data() + 2 * static_cast<size_t>(row) * width;
   typename Packet<N>::RayHit rh;
-  int valid[N];
+  PacketMask<N> valid;
   Eigen::Vector3f dirs[N];
   for (int x0 = 0; x0 < width; x0 += N) {
     bool any = false;
     for (int i = 0; i < N; ++i) {
       const int x = x0 + i;
-      valid[i] = (x < width && !std::isnan(xy[2 * x])) ? -1 : 0;
-      if (valid[i] == 0) continue;
+      valid.lane[i] = (x < width && !std::isnan(xy[2 * x])) ? -1 : 0;
+      if (valid.lane[i] == 0) continue;
       any = true;
       dirs[i] = world_from_cam_r * Eigen::Vector3f(xy[2 * x], xy[2 * x + 1], 1.0f);
       rh.ray.org_x[i] = origin.x();
@@ -489,7 +466,7 @@ void Renderer::Impl::TraceRowPacket(int row, const RayTable& table, int width,
     if (!any) continue;
     Packet<N>::Intersect(valid, scene, &context, &rh);
     for (int i = 0; i < N; ++i) {
-      if (valid[i] == 0 || rh.hit.geomID[i] == kNoId) continue;
+      if (valid.lane[i] == 0 || rh.hit.geomID[i] == kNoId) continue;
       ++*num_hits;
       ShadeHit(row * width + x0 + i, rh.hit.instID[0][i], rh.hit.geomID[i], rh.ray.tfar[i], rh.hit.Ng_x[i],
                rh.hit.Ng_y[i], rh.hit.Ng_z[i], dirs[i], ambient, out);

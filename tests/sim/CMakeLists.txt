@@ -1,5 +1,7 @@
+find_package(embree 3 REQUIRED)
 seereach_add_test(sim_renderer_test SOURCES renderer_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_visibility_test SOURCES visibility_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_cultivar_test SOURCES cultivar_test.cc LIBS seereach_sim)
 seereach_add_test(sim_scene_test SOURCES scene_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_capture_test SOURCES capture_test.cc LIBS seereach_sim)
+seereach_add_test(sim_embree_packet_test SOURCES embree_packet_test.cc LIBS seereach_sim embree)

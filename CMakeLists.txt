@@ -10,7 +10,8 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
 
-option(SEEREACH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+set(SEEREACH_SANITIZE "" CACHE STRING
+    "Sanitizer build: address (AddressSanitizer + UndefinedBehaviorSanitizer), thread (ThreadSanitizer), or empty")
 option(SEEREACH_BUILD_TESTS "Build the tests" ON)
 option(SEEREACH_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 
@@ -21,9 +22,22 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
-if(SEEREACH_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+# Sanitizer builds compile at -O1 with line tables only (-g1): enough for
+# symbolised reports, and about half the compile time of -O2 -g on the
+# Eigen/PCL/Ceres translation units. The later -O1 -g1 override the build
+# type's flags.
+if(SEEREACH_SANITIZE MATCHES "^(ON|on|On|TRUE|true|1|address)$")
+  add_compile_options(-O1 -g1 -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  set(SEEREACH_SANITIZER address)
+elseif(SEEREACH_SANITIZE STREQUAL "thread")
+  add_compile_options(-O1 -g1 -fno-omit-frame-pointer -fsanitize=thread)
+  add_link_options(-fsanitize=thread)
+  set(SEEREACH_SANITIZER thread)
+elseif(SEEREACH_SANITIZE AND NOT SEEREACH_SANITIZE MATCHES "^(OFF|off|Off|FALSE|false|0)$")
+  message(FATAL_ERROR "SEEREACH_SANITIZE must be address, thread or empty, got '${SEEREACH_SANITIZE}'")
+else()
+  set(SEEREACH_SANITIZER "")
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -4,9 +4,10 @@
 
 BUILD_DIR ?= build
 ASAN_BUILD_DIR ?= build-asan
+TSAN_BUILD_DIR ?= build-tsan
 JOBS ?= $(shell nproc)
 
-.PHONY: all deps build demo test test-sanitize bench clean
+.PHONY: all deps build demo test test-sanitize test-tsan bench clean
 
 all: build
 
@@ -22,12 +23,19 @@ demo: build
 test: build
 	@scripts/test $(BUILD_DIR)
 
+# The whole suite under AddressSanitizer + UndefinedBehaviorSanitizer.
 test-sanitize: deps
-	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=ON -DSEEREACH_BUILD_BENCHMARKS=OFF
+	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=address -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test $(ASAN_BUILD_DIR)
+
+# The tests of code that shares memory across threads, under ThreadSanitizer
+# (docs/testing.md lists them).
+test-tsan: deps
+	@scripts/build $(TSAN_BUILD_DIR) -DSEEREACH_SANITIZE=thread -DSEEREACH_BUILD_BENCHMARKS=OFF
+	@scripts/test-tsan $(TSAN_BUILD_DIR)
 
 bench: build
 	@scripts/bench $(BUILD_DIR)
 
 clean:
-	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) out
+	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) $(TSAN_BUILD_DIR) out

@@ -11,7 +11,8 @@ add_library(seereach_pipeline
   command_belief.cc
   command_label.cc
   command_sample.cc
-  command_audit.cc)
+  command_audit.cc
+  command_harvest.cc)
 # `seereach run` / merge / slurm: the batch runner and its stage table.
 find_package(yaml-cpp REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)

@@ -19,6 +19,7 @@ void SetupAuditCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupRunCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -36,6 +37,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupRunCommand,
     SetupMergeCommand,
     SetupSlurmCommand,
+    SetupHarvestCommand,
 };
 
 }  // namespace seereach::cli

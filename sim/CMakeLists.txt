@@ -8,6 +8,12 @@ add_library(seereach_sim
   mesh_io.cc
   scene.cc
   capture.cc
+  approach_sign.cc
+  harvest_world.cc
+  harvest_policies.cc
+  harvest_episode.cc
+  harvest_run.cc
+  harvest_svg.cc
 )
 target_link_libraries(seereach_sim
   PUBLIC seereach_core seereach_reconstruction seereach_labeling ${OpenCV_LIBS}

@@ -3,3 +3,4 @@ seereach_add_test(sim_visibility_test SOURCES visibility_test.cc LIBS seereach_s
 seereach_add_test(sim_cultivar_test SOURCES cultivar_test.cc LIBS seereach_sim)
 seereach_add_test(sim_scene_test SOURCES scene_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_capture_test SOURCES capture_test.cc LIBS seereach_sim)
+seereach_add_test(sim_harvest_test SOURCES harvest_test.cc LIBS seereach_sim)

@@ -1,0 +1,73 @@
+// `seereach harvest`: closed-loop harvest episodes of a reference policy in
+// generated rows or from a start plan (sim/harvest.h, docs/harvest.md).
+
+#include <cstdio>
+
+#include "pipeline/commands.h"
+#include "sim/harvest.h"
+
+namespace seereach::cli {
+namespace {
+
+struct HarvestCommandOptions {
+  std::string out;
+  std::string start_plan;
+  double slow_latency_ms = 0;
+  double fast_latency_ms = 0;
+  int image_size = 96;
+};
+
+}  // namespace
+
+void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  auto opts = std::make_shared<HarvestCommandOptions>();
+  auto options = std::make_shared<sim::HarvestRunOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "harvest", "closed-loop harvest episodes: a quadruped with an arm, eight options, blind cuts, an expert");
+  sub->add_option("--policy", options->policy, "always-approach, random, expert or oracle-sign")->capture_default_str();
+  sub->add_option("--episodes", options->episodes, "number of episodes")->capture_default_str();
+  sub->add_option("--out", opts->out, "output directory (episodes.jsonl, summary.json, trajectories/)")->required();
+  sub->add_flag("--overwrite", options->overwrite, "replace --out if it exists");
+  CLI::Option* cultivar = sub->add_option("--cultivar", options->cultivar, "cultivar name or file")->capture_default_str();
+  sub->add_option("--start-plan", opts->start_plan,
+                  "start the episodes at the samples of a plan of `seereach sample` (its scene, its cultivar)");
+  sub->add_flag("--charge-latency", options->harvest.charge_latency,
+                "charge the policy's measured compute time in simulated time");
+  CLI::Option* slow_latency = sub->add_option("--slow-latency-ms", opts->slow_latency_ms,
+                                              "charge this fixed latency for every slow call instead (deterministic)");
+  CLI::Option* fast_latency = sub->add_option("--fast-latency-ms", opts->fast_latency_ms,
+                                              "charge this fixed latency for every fast call instead (deterministic)");
+  sub->add_option("--tick-hz", options->harvest.tick_hz, "control ticks per second (fast callback)")->capture_default_str();
+  sub->add_option("--slow-hz", options->harvest.slow_hz, "observations per second (slow callback)")->capture_default_str();
+  sub->add_option("--image-size", opts->image_size, "wrist camera image width = height, px")->capture_default_str();
+  sub->add_option("--bunches-per-scene", options->harvest.bunches_per_scene, "bunches in each generated row")
+      ->capture_default_str();
+  sub->add_option("--episodes-per-bunch", options->harvest.episodes_per_bunch,
+                  "episodes (different starts) per bunch of a generated row")
+      ->capture_default_str();
+  sub->add_option("--start-distance-min-m", options->harvest.start_distance_min_m, "closest sampled start distance")
+      ->capture_default_str();
+  sub->add_option("--start-distance-max-m", options->harvest.start_distance_max_m, "farthest sampled start distance")
+      ->capture_default_str();
+  sub->add_option("--expert-budget-s", options->harvest.expert_budget_s,
+                  "the expert skips when no plan succeeds within this")
+      ->capture_default_str();
+  sub->add_option("--svg", options->svg_episodes, "write trajectory pictures of the first N episodes")->capture_default_str();
+  AddGlobalOptions(sub, globals, /*with_seed=*/true);
+  *run = [opts, options, globals, cultivar, slow_latency, fast_latency]() {
+    sim::HarvestRunOptions o = *options;
+    o.out_dir = opts->out;
+    o.start_plan = opts->start_plan;
+    o.seed = globals->seed;
+    o.num_threads = ResolveThreads(globals->threads);
+    o.cultivar_given = cultivar->count() > 0;
+    o.harvest.image_width = o.harvest.image_height = opts->image_size;
+    if (slow_latency->count() > 0) o.harvest.slow_latency_ms = opts->slow_latency_ms;
+    if (fast_latency->count() > 0) o.harvest.fast_latency_ms = opts->fast_latency_ms;
+    const sim::HarvestRunSummary summary = sim::RunHarvest(o);
+    std::printf("%s\nwrote %s\n", summary.ToText().c_str(), summary.out_dir.string().c_str());
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

@@ -49,6 +49,9 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
       ->capture_default_str();
   sub->add_option("--start-distance-max-m", options->harvest.start_distance_max_m, "farthest sampled start distance")
       ->capture_default_str();
+  sub->add_option("--start-band-fraction", options->harvest.start_band_fraction,
+                  "share of sampled starts inside (1 ± 0.1) d* of a lateral leaf (without --start-plan)")
+      ->capture_default_str();
   sub->add_option("--expert-budget-s", options->harvest.expert_budget_s,
                   "the expert skips when no plan succeeds within this")
       ->capture_default_str();

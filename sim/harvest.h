@@ -104,6 +104,10 @@ struct HarvestOptions {
   double start_height_max_m = 0.1;
   double start_extension_min_m = 0.05;
   double start_extension_max_m = 0.3;
+  // Share of sampled starts placed inside the band (1 ± band_eps) d* of an
+  // axis that has a lateral leaf (ground truth), the rest as above: the
+  // boundary-focused strategy of the sample plans, for runs without a plan.
+  double start_band_fraction = 0.0;
   // Episodes per scene: every bunch of a scene is the target this many times.
   int bunches_per_scene = 6;
   int episodes_per_bunch = 2;
@@ -191,10 +195,15 @@ struct EpisodeOutcome {
   double cut_distance_m = 0.0;
 };
 
+// The smallest onset distance d* of the leaves that are lateral (criterion,
+// leaves at rest) on the axis from bunch `bunch`'s cut point along
+// `direction` (towards the camera); none when no leaf is lateral there.
+std::optional<double> LateralOnsetDistance(const HarvestWorld& world, int bunch, const Eigen::Vector3d& direction);
+
 // What the start state is, for splitting results.
 struct StartClass {
   double d_m = 0.0;
-  std::optional<double> d_star_m;  // the smallest d* of the leaves that help (criterion)
+  std::optional<double> d_star_m;  // LateralOnsetDistance on the start's axis
   bool in_band = false;
   int s_phys = 0;
   double visible_fraction = 0.0;

@@ -27,6 +27,7 @@ constexpr uint64_t kSceneTag = 0x5343;
 constexpr uint64_t kEpisodeTag = 0x4550;
 constexpr uint64_t kStartTag = 0x5354;
 constexpr int kStartAttempts = 50;
+constexpr int kBandStartAttempts = 400;
 // Seeds written to JSON keep 53 bits, so every JSON reader holds them exactly.
 constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
@@ -276,19 +277,48 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
     const HarvestWorld& world = *scenes[j].world;
     bool ok = false;
     std::string last_error;
-    for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
-      const double d = rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m);
+    const bool band = rng.Bernoulli(ho.start_band_fraction);
+    for (int attempt = 0; attempt < (band ? kBandStartAttempts : kStartAttempts) && !ok; ++attempt) {
+      double d = rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m);
       const double lateral = rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m);
       const double height = rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m);
       const double e_draw = rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m);
       const double heading = rng.Normal(0.0, 0.05);
-      spec.start = StartAroundAxis(world, spec.target_bunch, d, lateral, height, e_draw, ho);
+      const double in_band = rng.Uniform(1.0 - ho.band_eps, 1.0 + ho.band_eps);
+      if (band) {
+        // The same axis as the offsets give, at a distance inside its band.
+        const StartState probe = StartAroundAxis(world, spec.target_bunch, d, lateral, height, e_draw, ho);
+        const Eigen::Vector3d cut = world.scene().bunches[spec.target_bunch].peduncle.cut_point_world;
+        const Eigen::Vector3d dir = (probe.camera_centre_world - cut).normalized();
+        const auto d_star = LateralOnsetDistance(world, spec.target_bunch, dir);
+        if (!d_star || in_band * *d_star < ho.start_distance_min_m || in_band * *d_star > ho.start_distance_max_m) continue;
+        const double scale = in_band * *d_star / d;
+        spec.start = StartAroundAxis(world, spec.target_bunch, in_band * *d_star, scale * lateral, scale * height, e_draw, ho);
+      } else {
+        spec.start = StartAroundAxis(world, spec.target_bunch, d, lateral, height, e_draw, ho);
+      }
       spec.start.heading_offset_rad = heading;
       try {
         HarvestEpisodeSim check(world, spec, ho);
         ok = true;
       } catch (const InputError& e) {
         last_error = e.issues().front().message;
+      }
+    }
+    if (!ok && band) {
+      // No axis of this bunch has a lateral leaf within reach of the band:
+      // a start over the range instead.
+      for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
+        spec.start = StartAroundAxis(world, spec.target_bunch, rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m),
+                                     rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m),
+                                     rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m),
+                                     rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m), ho);
+        try {
+          HarvestEpisodeSim check(world, spec, ho);
+          ok = true;
+        } catch (const InputError& e) {
+          last_error = e.issues().front().message;
+        }
       }
     }
     if (!ok) {

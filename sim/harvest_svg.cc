@@ -42,6 +42,9 @@ std::string EpisodeSvg(const EpisodeLog& log, const HarvestWorld& world, const H
                      EpisodeResultName(log.outcome.result), log.outcome.cycle_time_s);
   svg += fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{:.1f}\" fill=\"none\" stroke=\"#999\"/>\n",
                      kMargin, kMargin, (x_max - x_min) * scale, (y_max - y_min) * scale);
+  svg += fmt::format("<clipPath id=\"top\"><rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{:.1f}\"/></clipPath>\n"
+                     "<g clip-path=\"url(#top)\">\n",
+                     kMargin, kMargin, (x_max - x_min) * scale, (y_max - y_min) * scale);
   svg += fmt::format("<line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"#8c6d31\" stroke-dasharray=\"4 3\"/>\n",
                      px(x_min), py(0.0), px(x_max), py(0.0));
   // Leaves near the target: their rims seen from above.
@@ -77,9 +80,15 @@ std::string EpisodeSvg(const EpisodeLog& log, const HarvestWorld& world, const H
     }
   }
   svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"#b2182b\"/>\n", px(target.x()), py(target.y()));
-  svg += fmt::format("<text x=\"{:.0f}\" y=\"{:.0f}\">top view: camera (blue), base (grey), contacts (orange), "
-                     "cut point (red), leaves (green)</text>\n",
-                     kMargin, 2 * kMargin + kPanel + 10);
+  const RobotState& base_end = log.ticks.empty() ? log.start_state : log.ticks.back().state;
+  svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"5\" fill=\"none\" stroke=\"#777\" stroke-width=\"2\"/>\n",
+                     px(log.start_state.base_x_m), py(log.start_state.base_y_m));
+  svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3\" fill=\"#777\"/>\n", px(base_end.base_x_m),
+                     py(base_end.base_y_m));
+  svg += "</g>\n";
+  svg += fmt::format("<text x=\"{:.0f}\" y=\"{:.0f}\">top view (x along the row, y away from it): camera path (blue),</text>\n"
+                     "<text x=\"{:.0f}\" y=\"{:.0f}\">base start (ring) and path (grey), contacts (orange), cut point (red), leaves (green)</text>\n",
+                     kMargin, 2 * kMargin + kPanel + 10, kMargin, 2 * kMargin + kPanel + 25);
 
   // Right panel: slow ticks over time.
   const double x0 = 2 * kMargin + kPanel, y0 = kMargin;
@@ -102,9 +111,9 @@ std::string EpisodeSvg(const EpisodeLog& log, const HarvestWorld& world, const H
   }
   svg += fmt::format("<polyline points=\"{}\" fill=\"none\" stroke=\"#333\"/>\n", vis);
   svg += fmt::format("<polyline points=\"{}\" fill=\"none\" stroke=\"#2166ac\" stroke-dasharray=\"5 3\"/>\n", dist);
-  svg += fmt::format("<text x=\"{:.0f}\" y=\"{:.0f}\">visible fraction (black; dots: s_phys +1 green, -1 red, 0 blue), "
-                     "camera distance / {:.2f} m (blue dashed), 0–{:.1f} s</text>\n",
-                     x0, 2 * kMargin + kPanel + 10, d_top, t_end);
+  svg += fmt::format("<text x=\"{:.0f}\" y=\"{:.0f}\">slow ticks over 0–{:.1f} s: visible fraction 0–1 (black; v_min dotted;</text>\n"
+                     "<text x=\"{:.0f}\" y=\"{:.0f}\">dots s_phys +1 green, −1 red, 0 blue), camera distance 0–{:.2f} m (blue dashed)</text>\n",
+                     x0, 2 * kMargin + kPanel + 10, t_end, x0, 2 * kMargin + kPanel + 25, d_top);
   svg += "</svg>\n";
   return svg;
 }

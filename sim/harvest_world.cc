@@ -211,6 +211,10 @@ bool HarvestOptions::IsValid(std::string* error) const {
     *error = "bunches_per_scene must be in [1, 50] and episodes_per_bunch >= 1";
     return false;
   }
+  if (!(start_band_fraction >= 0.0 && start_band_fraction <= 1.0)) {
+    *error = "start_band_fraction must be in [0, 1]";
+    return false;
+  }
   if (!(band_eps > 0.0 && band_eps < 1.0)) {
     *error = "band_eps must be in (0, 1)";
     return false;
@@ -261,6 +265,7 @@ Json HarvestOptions::ToJson() const {
               {"start_height_max_m", start_height_max_m},
               {"start_extension_min_m", start_extension_min_m},
               {"start_extension_max_m", start_extension_max_m},
+              {"start_band_fraction", start_band_fraction},
               {"bunches_per_scene", bunches_per_scene},
               {"episodes_per_bunch", episodes_per_bunch},
               {"band_eps", band_eps},
@@ -536,16 +541,25 @@ StartClass HarvestEpisodeSim::Classify() const {
   const Eigen::Vector3d cam = CameraCentre();
   c.d_m = (target_ - cam).norm();
   const double radius = world_->scene().bunches[spec_->target_bunch].peduncle.cut_zone_radius_m;
-  double d_star = std::numeric_limits<double>::infinity();
-  for (const Leaf& leaf : world_->scene().leaves) {
-    const SignResult s = EvaluateLeaf(ComputeLeafGeometry(cam, target_, leaf.centre_world), radius, leaf.radius_m);
-    if (s.sign == ApproachSign::kHelps) d_star = std::min(d_star, s.d_star_m);
-  }
-  if (std::isfinite(d_star)) {
-    c.d_star_m = d_star;
-    c.in_band = std::abs(c.d_m - d_star) <= options_->band_eps * d_star;
-  }
+  c.d_star_m = LateralOnsetDistance(*world_, spec_->target_bunch, (cam - target_).normalized());
+  if (c.d_star_m) c.in_band = std::abs(c.d_m - *c.d_star_m) <= options_->band_eps * *c.d_star_m;
   return c;
+}
+
+std::optional<double> LateralOnsetDistance(const HarvestWorld& world, int bunch, const Eigen::Vector3d& direction) {
+  const Bunch& b = world.scene().bunches.at(bunch);
+  const Eigen::Vector3d target = b.peduncle.cut_point_world;
+  // L and ΔL do not depend on the distance along the axis; a far camera
+  // makes every leaf in front of the target a candidate.
+  const Eigen::Vector3d far = target + 100.0 * direction.normalized();
+  double d_star = std::numeric_limits<double>::infinity();
+  for (const Leaf& leaf : world.scene().leaves) {
+    const SignResult s =
+        EvaluateLeaf(ComputeLeafGeometry(far, target, leaf.centre_world), b.peduncle.cut_zone_radius_m, leaf.radius_m);
+    if (s.regime == LeafRegime::kLateral && s.has_d_star) d_star = std::min(d_star, s.d_star_m);
+  }
+  if (!std::isfinite(d_star)) return std::nullopt;
+  return d_star;
 }
 
 std::string HarvestEpisodeSim::Instruction() const {

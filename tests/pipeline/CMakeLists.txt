@@ -22,3 +22,5 @@ seereach_add_test(belief_label_cli_test NEEDS_BINARY SOURCES belief_label_cli_te
 
 seereach_add_test(audit_browser_test NEEDS_BINARY SOURCES audit_browser_test.cc
   LIBS seereach_core seereach_test_subprocess ${OpenCV_LIBS})
+
+seereach_add_test(harvest_cli_test NEEDS_BINARY SOURCES harvest_cli_test.cc LIBS seereach_sim seereach_test_subprocess)

@@ -24,6 +24,17 @@ Action OneHot(HarvestOption option) {
   return a;
 }
 
+bool SamePlan(const std::vector<PlanStep>& a, const std::vector<PlanStep>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (a[i].option != b[i].option || a[i].goal != b[i].goal || a[i].goal2 != b[i].goal2 ||
+        a[i].lean_first != b[i].lean_first) {
+      return false;
+    }
+  }
+  return true;
+}
+
 bool IsViewpointChange(HarvestOption o) {
   return o == HarvestOption::kReposition || o == HarvestOption::kReconfigureWrist || o == HarvestOption::kBackOff;
 }
@@ -338,7 +349,11 @@ class OracleSignPolicy : public HarvestPolicy {
     if (!(escaping_ && !follower_.done())) {
       escaping_ = false;
       std::vector<PlanStep> plan;
-      if (sign_ == -1) {
+      // An approach that ended (goal or stall) while the sign still says
+      // helps cannot get closer from here: treat it as hurting.
+      const bool approach_exhausted = sign_ == +1 && follower_.done() && !follower_.plan().empty() &&
+                                      follower_.plan().back().option == HarvestOption::kApproach;
+      if (sign_ == -1 || approach_exhausted) {
         // Escape moves, absolute about the start: wrist yaw either way,
         // pitch either way, then the base a step either way.
         const double yaw0 = start_.wrist_yaw_rad, pitch0 = start_.wrist_pitch_rad;
@@ -360,7 +375,9 @@ class OracleSignPolicy : public HarvestPolicy {
       } else {
         plan = {PlanStep{HarvestOption::kApproach, o_.closest_reach_m}};
       }
-      follower_ = PlanFollower(plan, o_);
+      // The same plan again keeps its follower (and what it learned about
+      // stalled motions); a new one starts over.
+      if (follower_.done() || !SamePlan(plan, follower_.plan())) follower_ = PlanFollower(plan, o_);
     }
     SlowResult r;
     r.intent = follower_.current() ? static_cast<int>(follower_.current()->option) : -1;

@@ -605,6 +605,21 @@ Observation HarvestEpisodeSim::Observe(int index) const {
   const Eigen::Vector3d origin = pose.translation;
   const Eigen::Vector3d sun = world_->scene().render.sun_direction_world.normalized();
   const Srgb& srgb = SrgbTable();
+  // Only leaves whose bounding sphere meets the view cone can be drawn.
+  const Eigen::Vector3d axis = rot.col(2);
+  const double half_diagonal = std::atan(std::hypot(camera.width, camera.height) * 0.5 / camera.fx);
+  std::vector<size_t> in_view;
+  for (size_t k = 0; k < occluder.leaves().size(); ++k) {
+    const FrozenLeaf& f = occluder.leaves()[k];
+    const Eigen::Vector3d rel = f.centre - origin;
+    const double dist = rel.norm();
+    if (dist <= f.scale) {
+      in_view.push_back(k);
+      continue;
+    }
+    const double angle = std::acos(std::clamp(rel.dot(axis) / dist, -1.0, 1.0));
+    if (angle <= half_diagonal + std::asin(f.scale / dist)) in_view.push_back(k);
+  }
   const size_t num_leaves = occluder.leaves().size();
   Observation obs;
   obs.width = camera.width;
@@ -623,7 +638,7 @@ Observation HarvestEpisodeSim::Observe(int index) const {
       const double t_static = depth[x] > 0 ? depth[x] * 1e-3 : std::numeric_limits<double>::infinity();
       double best = t_static;
       size_t best_leaf = num_leaves;
-      for (size_t k = 0; k < num_leaves; ++k) {
+      for (size_t k : in_view) {
         const double t = occluder.Hit(k, origin, dir, best);
         if (t < best) {
           best = t;

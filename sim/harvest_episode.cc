@@ -81,11 +81,13 @@ EpisodeLog RunEpisode(const HarvestWorld& world, const EpisodeSpec& spec, const 
       rec.t_s = t;
       rec.sign = sim.PhysicalSign();
       rec.d_m = rec.sign.d_m;
+      // The privileged call is part of the slow branch's work (the expert
+      // plans there), so its time is charged with it.
+      const auto t0 = std::chrono::steady_clock::now();
       if (policy->WantsPrivileged()) {
         const HarvestLookahead lookahead(sim);
         policy->Privileged(PrivilegedInfo{rec.sign.sign, rec.sign.visible_fraction_now, &lookahead});
       }
-      const auto t0 = std::chrono::steady_clock::now();
       SlowResult result = policy->Slow(obs);
       const double measured = Seconds(t0);
       double latency = 0.0;
@@ -120,7 +122,10 @@ EpisodeLog RunEpisode(const HarvestWorld& world, const EpisodeSpec& spec, const 
     }
     fast_latency_sum += latency;
     ++fast_calls;
-    actions.push_back(PendingAction{action, t + latency});
+    // A fast call shorter than a tick acts in its own tick, as a control
+    // loop that meets its period does; a longer one acts whole ticks later.
+    const double delay = std::floor(latency / o.tick_s() + 1e-9) * o.tick_s();
+    actions.push_back(PendingAction{action, t + delay});
     while (!actions.empty() && actions.front().apply_s <= t + 1e-9) {
       applied = actions.front().action;
       actions.pop_front();

@@ -298,6 +298,29 @@ TEST_F(HarvestEpisodes, TheStartSignAgreesWithTheRollouts) {
   EXPECT_GT(escapes, 0);
 }
 
+TEST_F(HarvestEpisodes, TheSignGatedRuleNeverCutsBlindOnStillLeaves) {
+  // With still leaves the true sign is exact, so the rule cuts only where
+  // it sees the cut zone and escapes the starts where approaching hurts.
+  const HarvestOptions o = Still();
+  int hurts = 0, recovered = 0;
+  for (const EpisodeSpec& spec : Specs(o)) {
+    const EpisodeLog oracle = Run(spec, ReferencePolicy::kOracleSign, o);
+    EXPECT_NE(oracle.outcome.result, EpisodeResult::kBlindCut) << spec.episode_id;
+    EXPECT_TRUE(oracle.outcome.undamaged) << spec.episode_id;
+    if (oracle.start.s_phys >= 0) EXPECT_TRUE(oracle.outcome.success) << spec.episode_id;
+    if (oracle.start.s_phys < 0) {
+      ++hurts;
+      recovered += oracle.outcome.success;
+      const bool changed_view = std::any_of(oracle.ticks.begin(), oracle.ticks.end(), [](const auto& t) {
+        return t.option == HarvestOption::kReconfigureWrist || t.option == HarvestOption::kReposition;
+      });
+      EXPECT_TRUE(changed_view) << spec.episode_id;
+    }
+  }
+  EXPECT_GT(hurts, 0);
+  EXPECT_GT(recovered, 0);
+}
+
 TEST_F(HarvestEpisodes, ObservationsCarryNoGroundTruthAndFollowTheLayout) {
   HarvestOptions o;
   o.image_width = 48;

@@ -155,6 +155,12 @@ std::string CocoImportSummary::ToString() const {
   if (num_ignored_annotations) {
     out += "; " + std::to_string(num_ignored_annotations) + " annotations of ignored categories";
   }
+  if (!unmatched.empty()) {
+    int dropped = 0;
+    for (const CocoUnmatchedImage& u : unmatched) dropped += u.num_annotations;
+    out += "; skipped " + std::to_string(unmatched.size()) + " images that match no view (" +
+           std::to_string(dropped) + " annotations), listed in " + rejects_file.string();
+  }
   return out;
 }
 
@@ -170,6 +176,7 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
   const ViewIndex index(session);
   std::map<int64_t, size_t> view_of_image;     // COCO image id -> view index
   std::map<size_t, int64_t> image_of_view;     // the reverse, to catch two images on one view
+  std::map<int64_t, size_t> unmatched_index;   // COCO image id -> summary.unmatched index
   const Json& images = coco.at("images");
   for (size_t i = 0; i < images.size(); ++i) {
     const Json& im = images[i];
@@ -195,9 +202,16 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       }
     }
     if (matches.empty()) {
-      issues.push_back(Issue{file, item, pointer + "/file_name",
-                             "COCO image " + std::to_string(id) + " (file_name " + file_name +
-                                 ") matches no view of session " + session.session_id});
+      const std::string message = "COCO image " + std::to_string(id) + " (file_name " + file_name +
+                                  ") matches no view of session " + session.session_id;
+      if (options.skip_unmatched) {
+        unmatched_index[id] = summary.unmatched.size();
+        summary.unmatched.push_back(CocoUnmatchedImage{id, file_name, pointer, message, 0});
+      } else {
+        issues.push_back(Issue{file, item, pointer + "/file_name",
+                               message + " (pass --skip-unmatched to import the other images and list "
+                                         "these in a rejects file)"});
+      }
       continue;
     }
     if (matches.size() > 1) {
@@ -356,6 +370,10 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
                              "unknown category id " + std::to_string(category_id)});
       ok = false;
     }
+    if (const auto skipped = unmatched_index.find(image_id); skipped != unmatched_index.end()) {
+      ++summary.unmatched[skipped->second].num_annotations;
+      continue;
+    }
     // Images and categories with their own errors were reported above.
     const auto view_it = view_of_image.find(image_id);
     const auto plan_it = plans.find(category_id);
@@ -424,6 +442,11 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     if (!an.instance_id) ++counts.without_identity;
     out.annotations.push_back(std::move(an));
   }
+  if (issues.empty() && !summary.unmatched.empty() && view_of_image.empty()) {
+    issues.push_back(Issue{file, "", "/images",
+                           "none of the " + std::to_string(images.size()) + " COCO images matches a view of session " +
+                               session.session_id + "; is this the session the annotations are for?"});
+  }
   if (!issues.empty()) throw InputError(std::move(issues));
   for (const auto& [name, ids] : instances) summary.categories[name].instances = static_cast<int>(ids.size());
   summary.num_images = static_cast<int>(view_of_image.size());
@@ -442,6 +465,18 @@ CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options) {
     issues.push_back(Issue{file, "", p, "number is NaN or infinite"});
   }
   if (!issues.empty()) throw InputError(std::move(issues));
+  if (coco.is_array()) {
+    // A COCO *results* file (what detectors and `mmpose`/`pycocotools`
+    // evaluation write) is a bare array of annotations with scores.
+    const bool results = !coco.empty() && coco[0].is_object() && coco[0].contains("image_id") &&
+                         coco[0].contains("score");
+    throw InputError(Issue{file, "", "",
+                           std::string("the file is a JSON array") +
+                               (results ? " of detections with scores, i.e. a COCO results file" : "") +
+                               "; import coco reads a COCO keypoint dataset, one JSON object with \"images\", "
+                               "\"annotations\" and \"categories\" (CVAT: export the task as COCO Keypoints "
+                               "1.0)"});
+  }
   RequireJsonSchema(coco, "annotations.schema.json", file);
 
   LoadOptions load;
@@ -455,6 +490,24 @@ CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options) {
   const fs::path session_file = options.session_dir / kSessionFileName;
   Json session_json = ReadJsonFile(session_file);
   session_json["annotations"] = kAnnotationsFileName;
+  if (!summary.unmatched.empty()) {
+    summary.rejects_file = options.rejects_file.empty() ? options.session_dir / kImportRejectsFileName
+                                                        : options.rejects_file;
+    Json rejected = Json::array();
+    for (const CocoUnmatchedImage& u : summary.unmatched) {
+      rejected.push_back(Json{{"image_id", u.image_id},
+                              {"file_name", u.file_name},
+                              {"pointer", u.pointer},
+                              {"reason", "no_matching_view"},
+                              {"message", u.message},
+                              {"num_annotations", u.num_annotations}});
+    }
+    WriteJsonFile(summary.rejects_file, Json{{"format", "seereach.import_rejects"},
+                                             {"format_version", 1},
+                                             {"session_id", session.session_id},
+                                             {"annotations_file", file},
+                                             {"images", std::move(rejected)}});
+  }
   // annotations.json first: until session.json names it, the old state holds.
   WriteJsonFile(options.session_dir / kAnnotationsFileName, AnnotationsToJson(annotations, session));
   WriteJsonFile(session_file, session_json);

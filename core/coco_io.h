@@ -37,6 +37,9 @@
 
 namespace seereach {
 
+// Default name of the list of skipped images, in the session directory.
+inline constexpr const char* kImportRejectsFileName = "import_rejects.json";
+
 enum class PixelOrigin {
   kCorner,  // image on [0, W] x [0, H]; pixel centres at +0.5 (CVAT, Label Studio, COLMAP)
   kCentre,  // pixel centres at integers (seereach, OpenCV)
@@ -48,6 +51,14 @@ struct CocoImportOptions {
   PixelOrigin pixel_origin = PixelOrigin::kCorner;
   // COCO category name (compared case-insensitively) -> "bunch", "leaf" or "ignore".
   std::map<std::string, std::string> category_map;
+  // Images that match no view (COLMAP registered only some frames, the
+  // annotation task has all of them) are skipped with their annotations and
+  // listed in rejects_file, instead of being errors. Ties and two images on
+  // one view stay errors. At least one image must match.
+  bool skip_unmatched = false;
+  // With skip_unmatched: where the list goes (schemas/import_rejects.schema.json);
+  // empty: SESSION/import_rejects.json. Written only when images were skipped.
+  std::filesystem::path rejects_file;
 
   bool IsValid(std::string* error) const;
 };
@@ -58,6 +69,14 @@ struct CocoCategoryCounts {
   int without_identity = 0;  // annotations with no instance id
 };
 
+struct CocoUnmatchedImage {
+  int64_t image_id = 0;
+  std::string file_name;
+  std::string pointer;  // "/images/N"
+  std::string message;
+  int num_annotations = 0;  // its annotations, not imported
+};
+
 struct CocoImportSummary {
   int num_images = 0;               // COCO images, each matched to a view
   int num_annotations = 0;          // annotations written
@@ -65,6 +84,10 @@ struct CocoImportSummary {
   std::map<std::string, CocoCategoryCounts> categories;  // "bunch", "leaf"
   // Not errors, but worth reading: seereach keypoints a category lacks.
   std::vector<std::string> warnings;
+  // With skip_unmatched: the images left out, in file order, and where they
+  // were listed (empty when none was skipped).
+  std::vector<CocoUnmatchedImage> unmatched;
+  std::filesystem::path rejects_file;
   std::string ToString() const;
 };
 

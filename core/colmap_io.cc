@@ -1,5 +1,7 @@
 #include "core/colmap_io.h"
 
+#include <algorithm>
+#include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -16,6 +18,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/image_io.h"
 
 namespace fs = std::filesystem;
 
@@ -30,6 +33,13 @@ constexpr int64_t kMaxColmapDatabaseImageId = 2147483647;
 std::string FormatDouble(double value) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.17g", value);
+  return buf;
+}
+
+// For messages: six significant digits.
+std::string ShortDouble(double value) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.6g", value);
   return buf;
 }
 
@@ -87,30 +97,106 @@ bool IsSafeRelativePath(const std::string& name) {
   return true;
 }
 
-bool HasSeparateFocals(const std::string& model) {
-  return model == "PINHOLE" || model == "OPENCV" || model == "FULL_OPENCV" ||
-         model == "OPENCV_FISHEYE" || model == "THIN_PRISM_FISHEYE";
+// Focal lengths at the front of the parameters: 0 for EQUIRECTANGULAR, 1 for
+// the single-focal models, else fx and fy.
+int ColmapNumFocals(const std::string& model) {
+  if (model == "EQUIRECTANGULAR") return 0;
+  static const std::set<std::string> kSingle = {"SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL",
+                                                "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE",
+                                                "SIMPLE_DIVISION", "SIMPLE_FISHEYE"};
+  return kSingle.count(model) ? 1 : 2;
+}
+
+// The checks of a camera's values that the text and binary readers share;
+// each problem is one message (without the "camera N: " prefix).
+std::vector<std::string> CheckColmapCameraValues(const ColmapCamera& cam, int64_t width, int64_t height) {
+  std::vector<std::string> problems;
+  if (width < 1 || height < 1 || width > 65535 || height > 65535) {
+    problems.push_back("WIDTH and HEIGHT must be integers in [1, 65535], found " + std::to_string(width) +
+                       " " + std::to_string(height));
+  }
+  for (size_t k = 0; k < cam.params.size(); ++k) {
+    if (!std::isfinite(cam.params[k])) {
+      problems.push_back("parameter " + std::to_string(k + 1) + " is not a finite number");
+      return problems;
+    }
+  }
+  const int num_focals = ColmapNumFocals(cam.model);
+  for (int k = 0; k < num_focals && k < static_cast<int>(cam.params.size()); ++k) {
+    if (!(cam.params[k] > 0)) {
+      problems.push_back("focal length must be positive, found " + FormatDouble(cam.params[k]));
+      break;
+    }
+  }
+  return problems;
+}
+
+std::string KnownModelNames() {
+  std::string names;
+  for (const ColmapCameraModelInfo& m : kColmapCameraModels) names += (names.empty() ? "" : ", ") + std::string(m.name);
+  return names;
+}
+
+constexpr std::string_view kUtf8Bom = "\xEF\xBB\xBF";
+
+// The bytes of a text model file. A UTF-8 byte order mark (which COLMAP
+// neither writes nor reads, and which editors do not show) is reported and
+// skipped, so the rest of the file is still checked.
+std::string ReadColmapTextFile(const fs::path& path, std::vector<Issue>* issues) {
+  std::string text = ReadFileBytes(path);
+  if (std::string_view(text).substr(0, kUtf8Bom.size()) == kUtf8Bom) {
+    issues->push_back(Issue{path.string(), LineItem(1), "",
+                            "the file starts with a UTF-8 byte order mark (BOM, bytes EF BB BF, invisible in "
+                            "most editors), which COLMAP neither writes nor reads; save the file as UTF-8 "
+                            "without BOM"});
+    text.erase(0, kUtf8Bom.size());
+  }
+  return text;
+}
+
+// An image line: IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID with a unit
+// quaternion, then a NAME that is not a number. Used to recognise an image
+// line where a POINTS2D line should be (2D points practically never form a
+// unit quaternion followed by a non-number).
+bool LooksLikeImageLine(const std::vector<std::string_view>& tokens) {
+  if (tokens.size() < 10) return false;
+  int64_t id = 0;
+  double v[7];
+  if (!ParseInt(tokens[0], &id) || !ParseInt(tokens[8], &id) || ParseDouble(tokens[9], &v[0])) return false;
+  for (int k = 0; k < 7; ++k) {
+    if (!ParseDouble(tokens[1 + k], &v[k])) return false;
+  }
+  return std::abs(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]) - 1.0) <=
+         kQuaternionRejectTolerance;
 }
 
 }  // namespace
 
+std::string ColmapCamera::Item() const {
+  if (line > 0) return LineItem(line);
+  if (!record.empty()) return record;
+  return "camera " + std::to_string(id);
+}
+
+std::string ColmapImage::Item() const {
+  if (line > 0) return LineItem(line);
+  if (!record.empty()) return record;
+  return "image " + std::to_string(id);
+}
+
 std::optional<int> ColmapModelNumParams(const std::string& model) {
-  static const std::map<std::string, int> kNumParams = {
-      {"SIMPLE_PINHOLE", 3}, {"PINHOLE", 4},        {"SIMPLE_RADIAL", 4},
-      {"RADIAL", 5},         {"OPENCV", 8},         {"OPENCV_FISHEYE", 8},
-      {"FULL_OPENCV", 12},   {"FOV", 5},            {"SIMPLE_RADIAL_FISHEYE", 4},
-      {"RADIAL_FISHEYE", 5}, {"THIN_PRISM_FISHEYE", 12}};
-  const auto it = kNumParams.find(model);
-  if (it == kNumParams.end()) return std::nullopt;
-  return it->second;
+  for (const ColmapCameraModelInfo& m : kColmapCameraModels) {
+    if (model == m.name) return m.num_params;
+  }
+  return std::nullopt;
 }
 
 std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
   const std::string file = path.string();
-  const std::string text = ReadFileBytes(path);
+  std::vector<Issue> issues;
+  const std::string text = ReadColmapTextFile(path, &issues);
   const std::vector<std::string_view> lines = SplitLines(text);
   std::vector<ColmapCamera> cameras;
-  std::vector<Issue> issues;
   for (size_t i = 0; i < lines.size(); ++i) {
     if (IsBlankOrComment(lines[i])) continue;
     const int line = static_cast<int>(i + 1);
@@ -132,19 +218,14 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
       continue;
     }
     const std::string where = "camera " + std::to_string(cam.id) + ": ";
-    if (!ParseInt(tokens[2], &width) || !ParseInt(tokens[3], &height) || width < 1 ||
-        height < 1 || width > 65535 || height > 65535) {
+    if (!ParseInt(tokens[2], &width) || !ParseInt(tokens[3], &height)) {
       fail(where + "WIDTH and HEIGHT must be integers in [1, 65535], found '" +
            std::string(tokens[2]) + "' '" + std::string(tokens[3]) + "'");
       continue;
     }
-    cam.width = static_cast<int>(width);
-    cam.height = static_cast<int>(height);
     const std::optional<int> num_params = ColmapModelNumParams(cam.model);
     if (!num_params) {
-      fail(where + "unknown camera model '" + cam.model +
-           "' (seereach imports SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV, "
-           "FULL_OPENCV)");
+      fail(where + "unknown camera model '" + cam.model + "' (COLMAP defines " + KnownModelNames() + ")");
       continue;
     }
     const size_t found = tokens.size() - 4;
@@ -164,13 +245,11 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
       cam.params.push_back(value);
     }
     if (!ok) continue;
-    const int num_focals = HasSeparateFocals(cam.model) ? 2 : 1;
-    for (int k = 0; k < num_focals && ok; ++k) {
-      if (!(cam.params[k] > 0)) {
-        fail(where + "focal length must be positive, found " + FormatDouble(cam.params[k]));
-        ok = false;
-      }
-    }
+    const std::vector<std::string> problems = CheckColmapCameraValues(cam, width, height);
+    for (const std::string& problem : problems) fail(where + problem);
+    ok = problems.empty();
+    cam.width = static_cast<int>(width);
+    cam.height = static_cast<int>(height);
     if (ok) cameras.push_back(std::move(cam));
   }
   if (!issues.empty()) throw InputError(std::move(issues));
@@ -179,10 +258,10 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
 
 std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
   const std::string file = path.string();
-  const std::string text = ReadFileBytes(path);
+  std::vector<Issue> issues;
+  const std::string text = ReadColmapTextFile(path, &issues);
   const std::vector<std::string_view> lines = SplitLines(text);
   std::vector<ColmapImage> images;
-  std::vector<Issue> issues;
   for (size_t i = 0; i < lines.size(); ++i) {
     if (IsBlankOrComment(lines[i])) continue;
     const int line = static_cast<int>(i + 1);
@@ -190,12 +269,28 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
       issues.push_back(Issue{file, LineItem(at), "", message});
     };
     // As in COLMAP, the line after an image line is always its POINTS2D
-    // line (possibly empty), even when it looks like another image line.
+    // line (possibly empty). Only when that line is itself an image line is
+    // the POINTS2D line taken as missing (and the next image read from it).
     const size_t points_index = i + 1;
     const bool has_points_line = points_index < lines.size();
-    i = points_index;
+    const std::vector<std::string_view> next_tokens =
+        has_points_line ? SplitWhitespace(lines[points_index]) : std::vector<std::string_view>();
+    const bool points_line_missing = !has_points_line || LooksLikeImageLine(next_tokens);
+    if (!points_line_missing) i = points_index;
 
     const std::vector<std::string_view> tokens = SplitWhitespace(lines[line - 1]);
+    if (tokens.size() > 10 && LooksLikeImageLine(tokens)) {
+      // NAME runs to the end of the line: a name with spaces.
+      const std::string_view text_line = lines[line - 1];
+      std::string name(text_line.substr(static_cast<size_t>(tokens[9].data() - text_line.data())));
+      name.erase(name.find_last_not_of(" \t") + 1);
+      fail(line, "image " + std::string(tokens[0]) + ": NAME '" + name +
+                     "' contains a space; COLMAP text models cannot hold names with spaces (fields are "
+                     "separated by spaces, so this line has " + std::to_string(tokens.size()) +
+                     " fields instead of 10); rename the image, or import the binary model (images.bin), "
+                     "which can hold such names");
+      continue;
+    }
     if (tokens.size() != 10) {
       fail(line, "malformed image line: expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME "
                  "(10 fields), found " + std::to_string(tokens.size()) +
@@ -209,6 +304,20 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
       continue;
     }
     const std::string where = "image " + std::to_string(image.id) + ": ";
+    if (points_line_missing) {
+      if (has_points_line) {
+        fail(line, where + "the POINTS2D line is missing: line " + std::to_string(line + 1) +
+                       ", right after this image line, is the image line of image " +
+                       std::string(next_tokens[0]) +
+                       ". Every image line is followed by its POINTS2D line, empty when the image has no "
+                       "2D points; a tool or editor that drops empty lines writes such files");
+      } else {
+        fail(line, where + "the file ends after this image line, without its POINTS2D line. Every image "
+                       "line is followed by one (empty when the image has no 2D points), so the file may be "
+                       "truncated; if it is complete, end it with an empty line");
+      }
+      continue;
+    }
     static const char* kNames[7] = {"QW", "QX", "QY", "QZ", "TX", "TY", "TZ"};
     double v[7];
     bool ok = true;
@@ -235,38 +344,90 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
     Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
     const double norm = q.norm();
     if (std::abs(norm - 1.0) > kQuaternionRejectTolerance) {
-      fail(line, where + "quaternion QW QX QY QZ is not unit (norm " + FormatDouble(norm) +
+      fail(line, where + "quaternion QW QX QY QZ is not unit (norm " + ShortDouble(norm) +
                      ", tolerance 1e-3)");
       continue;
     }
     image.cam_from_world_rotation = q.normalized();
     image.cam_from_world_translation = Eigen::Vector3d(v[4], v[5], v[6]);
 
-    if (has_points_line) {
-      const int pline = line + 1;
-      const std::vector<std::string_view> pts = SplitWhitespace(lines[points_index]);
-      if (pts.size() % 3 != 0) {
-        fail(pline, where + "malformed POINTS2D line: expected triples X Y POINT3D_ID, found " +
-                        std::to_string(pts.size()) + " fields");
-        continue;
-      }
-      for (size_t k = 0; k < pts.size() && ok; k += 3) {
-        ColmapPoint2D p;
-        if (!ParseDouble(pts[k], &p.xy.x()) || !ParseDouble(pts[k + 1], &p.xy.y()) ||
-            !ParseInt(pts[k + 2], &p.point3d_id) || p.point3d_id < -1) {
-          fail(pline, where + "POINTS2D entry " + std::to_string(k / 3) +
-                          " is not X Y POINT3D_ID (two finite numbers and an integer >= -1)");
-          ok = false;
-        }
-        image.points2d.push_back(p);
-      }
-      if (!ok) continue;
+    const int pline = line + 1;
+    const std::vector<std::string_view>& pts = next_tokens;
+    if (pts.size() % 3 != 0) {
+      fail(pline, where + "malformed POINTS2D line: expected triples X Y POINT3D_ID, found " +
+                      std::to_string(pts.size()) + " fields");
+      continue;
     }
+    for (size_t k = 0; k < pts.size() && ok; k += 3) {
+      ColmapPoint2D p;
+      if (!ParseDouble(pts[k], &p.xy.x()) || !ParseDouble(pts[k + 1], &p.xy.y()) ||
+          !ParseInt(pts[k + 2], &p.point3d_id) || p.point3d_id < -1) {
+        fail(pline, where + "POINTS2D entry " + std::to_string(k / 3) +
+                        " is not X Y POINT3D_ID (two finite numbers and an integer >= -1)");
+        ok = false;
+      }
+      image.points2d.push_back(p);
+    }
+    if (!ok) continue;
     images.push_back(std::move(image));
   }
   if (!issues.empty()) throw InputError(std::move(issues));
   return images;
 }
+
+namespace {
+
+// The checks across cameras and images that text and binary models share:
+// unique ids and names, images of known cameras, cameras seereach can use.
+void CheckColmapModelAcrossFiles(const ColmapModel& model, const std::string& cameras_file,
+                                 const std::string& images_file, std::vector<Issue>* issues) {
+  std::map<int64_t, std::string> camera_items;
+  for (const ColmapCamera& cam : model.cameras) {
+    const auto [it, inserted] = camera_items.emplace(cam.id, cam.Item());
+    if (!inserted) {
+      issues->push_back(Issue{cameras_file, cam.Item(), "",
+                              "camera " + std::to_string(cam.id) + ": duplicate CAMERA_ID (first at " +
+                                  it->second + ")"});
+    }
+    try {
+      CameraFromColmap(cam, cameras_file);
+    } catch (const InputError& e) {
+      issues->insert(issues->end(), e.issues().begin(), e.issues().end());
+    }
+  }
+  std::map<int64_t, std::string> image_items;
+  std::map<std::string, std::string> name_items;
+  for (const ColmapImage& image : model.images) {
+    const std::string where = "image " + std::to_string(image.id) + ": ";
+    const auto [it, inserted] = image_items.emplace(image.id, image.Item());
+    if (!inserted) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "duplicate IMAGE_ID (first at " + it->second + ")"});
+    }
+    const auto [nit, name_inserted] = name_items.emplace(image.name, image.Item());
+    if (!name_inserted) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "NAME " + image.name + " is already used at " + nit->second});
+    }
+    if (!camera_items.count(image.camera_id)) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "CAMERA_ID " + std::to_string(image.camera_id) + " is not in " +
+                                  cameras_file});
+    }
+  }
+  if (model.cameras.empty()) {
+    issues->push_back(Issue{cameras_file, "", "", "no cameras; a session needs at least one"});
+  }
+  if (model.images.empty()) {
+    issues->push_back(Issue{images_file, "", "", "no images; a session needs at least one view"});
+  }
+}
+
+void AppendIssues(const InputError& e, std::vector<Issue>* issues) {
+  issues->insert(issues->end(), e.issues().begin(), e.issues().end());
+}
+
+}  // namespace
 
 ColmapModel ReadColmapTextModel(const fs::path& model_dir) {
   if (!fs::is_directory(model_dir)) {
@@ -277,8 +438,8 @@ ColmapModel ReadColmapTextModel(const fs::path& model_dir) {
   for (const fs::path& p : {cameras_path, images_path}) {
     if (!fs::is_regular_file(p)) {
       throw InputError(Issue{p.string(), "", "",
-                             "missing; seereach reads COLMAP text models (export a binary model "
-                             "with 'colmap model_converter --output_type TXT')"});
+                             "missing; a COLMAP model directory holds cameras.txt and images.txt (text "
+                             "model) or cameras.bin and images.bin (binary model)"});
     }
   }
   ColmapModel model;
@@ -287,65 +448,509 @@ ColmapModel ReadColmapTextModel(const fs::path& model_dir) {
   try {
     model.cameras = ReadColmapCamerasText(cameras_path);
   } catch (const InputError& e) {
-    issues.insert(issues.end(), e.issues().begin(), e.issues().end());
+    AppendIssues(e, &issues);
   }
   try {
     model.images = ReadColmapImagesText(images_path);
   } catch (const InputError& e) {
-    issues.insert(issues.end(), e.issues().begin(), e.issues().end());
+    AppendIssues(e, &issues);
   }
   if (!issues.empty()) throw InputError(std::move(issues));
+  CheckColmapModelAcrossFiles(model, cameras_path.string(), images_path.string(), &issues);
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return model;
+}
 
-  const std::string cameras_file = cameras_path.string();
-  const std::string images_file = images_path.string();
-  std::map<int64_t, int> camera_lines;
-  for (const ColmapCamera& cam : model.cameras) {
-    const auto [it, inserted] = camera_lines.emplace(cam.id, cam.line);
-    if (!inserted) {
-      issues.push_back(Issue{cameras_file, LineItem(cam.line), "",
-                             "camera " + std::to_string(cam.id) + ": duplicate CAMERA_ID (first at line " +
-                                 std::to_string(it->second) + ")"});
+// ------------------------------------------------------------ binary models
+
+namespace {
+
+static_assert(std::endian::native == std::endian::little,
+              "COLMAP binary models are little endian; reading them assumes a little-endian host");
+
+// Sequential reads from the bytes of one binary file. Running out of bytes
+// throws InputError naming the file, the record being read and the offset:
+// after that nothing in the file can be framed.
+class BinaryCursor {
+ public:
+  BinaryCursor(std::string file, std::string bytes) : file_(std::move(file)), bytes_(std::move(bytes)) {}
+
+  size_t pos() const { return pos_; }
+  size_t remaining() const { return bytes_.size() - pos_; }
+  const std::string& file() const { return file_; }
+
+  template <typename T>
+  T Read(const std::string& item, const char* what) {
+    if (remaining() < sizeof(T)) {
+      throw InputError(Issue{file_, item, "",
+                             std::string("truncated: ") + what + " at byte " + std::to_string(pos_) +
+                                 " needs " + std::to_string(sizeof(T)) + " bytes, the file has " +
+                                 std::to_string(remaining()) + " left"});
     }
-    try {
-      CameraFromColmap(cam, cameras_file);
-    } catch (const InputError& e) {
-      issues.insert(issues.end(), e.issues().begin(), e.issues().end());
+    T value;
+    std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return value;
+  }
+
+  double ReadDouble(const std::string& item, const char* what) { return Read<double>(item, what); }
+
+  // A NUL-terminated string.
+  std::string ReadCString(const std::string& item, const char* what) {
+    const size_t end = bytes_.find('\0', pos_);
+    if (end == std::string::npos) {
+      throw InputError(Issue{file_, item, "",
+                             std::string("truncated: ") + what + " starting at byte " + std::to_string(pos_) +
+                                 " has no terminating NUL byte before the end of the file"});
+    }
+    std::string out = bytes_.substr(pos_, end - pos_);
+    pos_ = end + 1;
+    return out;
+  }
+
+  // A record count, checked against the bytes left (each record needs at
+  // least min_record_bytes), so a corrupt count cannot exhaust memory.
+  uint64_t ReadCount(const std::string& item, const char* what, size_t min_record_bytes) {
+    const size_t at = pos_;
+    const uint64_t count = Read<uint64_t>(item, what);
+    if (count > remaining() / min_record_bytes) {
+      throw InputError(Issue{file_, item, "",
+                             std::string(what) + " at byte " + std::to_string(at) + " is " + std::to_string(count) +
+                                 ", but the " + std::to_string(remaining()) + " bytes left hold at most " +
+                                 std::to_string(remaining() / min_record_bytes) +
+                                 "; the file is corrupt or not a COLMAP binary model file"});
+    }
+    return count;
+  }
+
+  // After the last record: leftover bytes mean the file is not what its
+  // header says.
+  void ExpectEnd(std::vector<Issue>* issues) const {
+    if (remaining() != 0) {
+      issues->push_back(Issue{file_, "", "",
+                              std::to_string(remaining()) + " bytes after the last record (byte " +
+                                  std::to_string(pos_) + " on); the file is corrupt or not this kind of COLMAP "
+                                  "binary model file"});
     }
   }
-  std::map<int64_t, int> image_lines;
-  std::map<std::string, int> name_lines;
+
+ private:
+  std::string file_;
+  std::string bytes_;
+  size_t pos_ = 0;
+};
+
+std::string RecordItem(uint64_t index, size_t byte) {
+  return "record " + std::to_string(index + 1) + " at byte " + std::to_string(byte);
+}
+
+// qw qx qy qz tx ty tz, as every COLMAP binary file stores a rigid transform;
+// nullopt with a message when not finite or the quaternion is not unit.
+std::optional<Pose> ReadBinaryPose(BinaryCursor& in, const std::string& item, const char* what,
+                                   std::string* problem) {
+  double v[7];
+  for (double& x : v) x = in.ReadDouble(item, what);
+  for (int k = 0; k < 7; ++k) {
+    if (!std::isfinite(v[k])) {
+      static const char* kNames[7] = {"QW", "QX", "QY", "QZ", "TX", "TY", "TZ"};
+      *problem = std::string(what) + ": " + kNames[k] + " is not a finite number";
+      return std::nullopt;
+    }
+  }
+  const Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
+  if (std::abs(q.norm() - 1.0) > kQuaternionRejectTolerance) {
+    *problem = std::string(what) + ": quaternion QW QX QY QZ is not unit (norm " + ShortDouble(q.norm()) +
+               ", tolerance 1e-3)";
+    return std::nullopt;
+  }
+  Pose pose;
+  pose.rotation = q.normalized();
+  pose.translation = Eigen::Vector3d(v[4], v[5], v[6]);
+  return pose;
+}
+
+// COLMAP's point3D_t: uint64 with the maximum meaning "no 3D point".
+constexpr uint64_t kColmapInvalidPoint3DId = std::numeric_limits<uint64_t>::max();
+
+// Thrown after recording a problem that leaves the rest of a binary file
+// unframeable.
+struct StopParsing {};
+
+// COLMAP's SensorType.
+constexpr int kColmapSensorCamera = 0;
+constexpr int kColmapSensorImu = 1;
+
+}  // namespace
+
+// cameras.bin: uint64 count; per camera uint32 camera_id, int32 model_id,
+// uint64 width, uint64 height, then the model's parameters as doubles.
+std::vector<ColmapCamera> ReadColmapCamerasBinary(const fs::path& path) {
+  BinaryCursor in(path.string(), ReadFileBytes(path));
+  std::vector<ColmapCamera> cameras;
+  std::vector<Issue> issues;
+  try {
+    const uint64_t count = in.ReadCount("", "camera count", 24);
+    for (uint64_t i = 0; i < count; ++i) {
+      ColmapCamera cam;
+      cam.record = RecordItem(i, in.pos());
+      cam.id = in.Read<uint32_t>(cam.record, "CAMERA_ID");
+      const int32_t model_id = in.Read<int32_t>(cam.record, "model id");
+      const std::string where = "camera " + std::to_string(cam.id) + ": ";
+      constexpr int kNumModels = static_cast<int>(std::size(kColmapCameraModels));
+      if (model_id < 0 || model_id >= kNumModels) {
+        // The parameter count is unknown, so nothing after this can be read.
+        issues.push_back(Issue{in.file(), cam.record, "",
+                               where + "model id " + std::to_string(model_id) +
+                                   " is not a COLMAP camera model (COLMAP defines ids 0 to " +
+                                   std::to_string(kNumModels - 1) + ": " + KnownModelNames() +
+                                   "); the rest of the file cannot be read"});
+        throw StopParsing{};
+      }
+      cam.model = kColmapCameraModels[model_id].name;
+      const uint64_t width = in.Read<uint64_t>(cam.record, "WIDTH");
+      const uint64_t height = in.Read<uint64_t>(cam.record, "HEIGHT");
+      for (int k = 0; k < kColmapCameraModels[model_id].num_params; ++k) {
+        cam.params.push_back(in.ReadDouble(cam.record, "camera parameter"));
+      }
+      constexpr uint64_t kMaxInt64 = std::numeric_limits<int64_t>::max();
+      const int64_t w = static_cast<int64_t>(std::min(width, kMaxInt64));
+      const int64_t h = static_cast<int64_t>(std::min(height, kMaxInt64));
+      const std::vector<std::string> problems = CheckColmapCameraValues(cam, w, h);
+      for (const std::string& problem : problems) issues.push_back(Issue{in.file(), cam.record, "", where + problem});
+      cam.width = static_cast<int>(std::min<int64_t>(w, 65535));
+      cam.height = static_cast<int>(std::min<int64_t>(h, 65535));
+      if (problems.empty()) cameras.push_back(std::move(cam));
+    }
+    in.ExpectEnd(&issues);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  } catch (const StopParsing&) {
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return cameras;
+}
+
+// images.bin: uint64 count; per image uint32 image_id, cam_from_world as
+// qw qx qy qz tx ty tz (doubles), uint32 camera_id, the NUL-terminated name,
+// uint64 number of 2D points, then per point double x, double y, uint64
+// point3D_id (2^64 - 1: none).
+std::vector<ColmapImage> ReadColmapImagesBinary(const fs::path& path) {
+  BinaryCursor in(path.string(), ReadFileBytes(path));
+  std::vector<ColmapImage> images;
+  std::vector<Issue> issues;
+  try {
+    const uint64_t count = in.ReadCount("", "image count", 4 + 56 + 4 + 1 + 8);
+    for (uint64_t i = 0; i < count; ++i) {
+      ColmapImage image;
+      image.record = RecordItem(i, in.pos());
+      image.id = in.Read<uint32_t>(image.record, "IMAGE_ID");
+      const std::string where = "image " + std::to_string(image.id) + ": ";
+      std::vector<std::string> problems;
+      std::string pose_problem;
+      const std::optional<Pose> pose = ReadBinaryPose(in, image.record, "cam_from_world", &pose_problem);
+      if (!pose) problems.push_back(pose_problem);
+      image.camera_id = in.Read<uint32_t>(image.record, "CAMERA_ID");
+      image.name = in.ReadCString(image.record, "NAME");
+      if (image.name.empty()) {
+        problems.push_back("NAME is empty");
+      } else if (!IsSafeRelativePath(image.name)) {
+        problems.push_back("NAME '" + image.name + "' must be a relative path that stays inside the image directory");
+      }
+      const uint64_t num_points = in.ReadCount(image.record, "number of 2D points", 24);
+      image.points2d.resize(num_points);
+      bool points_ok = true;
+      for (uint64_t k = 0; k < num_points; ++k) {
+        ColmapPoint2D& p = image.points2d[k];
+        p.xy.x() = in.ReadDouble(image.record, "2D point");
+        p.xy.y() = in.ReadDouble(image.record, "2D point");
+        const uint64_t id = in.Read<uint64_t>(image.record, "POINT3D_ID");
+        p.point3d_id = id == kColmapInvalidPoint3DId ? -1 : static_cast<int64_t>(id);
+        if (points_ok && (!p.xy.allFinite() || (id != kColmapInvalidPoint3DId && p.point3d_id < 0))) {
+          problems.push_back("2D point " + std::to_string(k) +
+                             " is not X Y POINT3D_ID (two finite numbers and a 63-bit id or 2^64 - 1)");
+          points_ok = false;
+        }
+      }
+      for (const std::string& problem : problems) issues.push_back(Issue{in.file(), image.record, "", where + problem});
+      if (!problems.empty()) continue;
+      image.cam_from_world_rotation = pose->rotation;
+      image.cam_from_world_translation = pose->translation;
+      images.push_back(std::move(image));
+    }
+    in.ExpectEnd(&issues);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  } catch (const StopParsing&) {
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return images;
+}
+
+// rigs.bin (COLMAP 3.12): uint64 count; per rig uint32 rig_id, uint32
+// number of sensors; when there is one, the reference sensor as int32 type,
+// uint32 id; then per other sensor int32 type, uint32 id, uint8 has_pose
+// and, when 1, sensor_from_rig as qw qx qy qz tx ty tz.
+std::vector<ColmapRig> ReadColmapRigsBinary(const fs::path& path) {
+  BinaryCursor in(path.string(), ReadFileBytes(path));
+  std::vector<ColmapRig> rigs;
+  std::vector<Issue> issues;
+  try {
+    const uint64_t count = in.ReadCount("", "rig count", 8);
+    for (uint64_t i = 0; i < count; ++i) {
+      ColmapRig rig;
+      rig.record = RecordItem(i, in.pos());
+      rig.id = in.Read<uint32_t>(rig.record, "rig_id");
+      const std::string where = "rig " + std::to_string(rig.id) + ": ";
+      const uint32_t num_sensors = in.Read<uint32_t>(rig.record, "number of sensors");
+      if (num_sensors > in.remaining() / 8) {
+        issues.push_back(Issue{in.file(), rig.record, "",
+                               where + "number of sensors " + std::to_string(num_sensors) +
+                                   " exceeds the rest of the file; the file is corrupt"});
+        throw StopParsing{};
+      }
+      std::vector<std::string> problems;
+      for (uint32_t k = 0; k < num_sensors; ++k) {
+        ColmapRigSensor sensor;
+        sensor.type = in.Read<int32_t>(rig.record, "sensor type");
+        sensor.id = in.Read<uint32_t>(rig.record, "sensor id");
+        if (k > 0 && in.Read<uint8_t>(rig.record, "has_pose") != 0) {
+          std::string problem;
+          const std::optional<Pose> pose = ReadBinaryPose(in, rig.record, "sensor_from_rig", &problem);
+          if (!pose) problems.push_back("sensor " + std::to_string(sensor.id) + ": " + problem);
+          sensor.sensor_from_rig = pose;
+        }
+        if (sensor.type != kColmapSensorCamera && sensor.type != kColmapSensorImu) {
+          problems.push_back("sensor " + std::to_string(sensor.id) + " has type " + std::to_string(sensor.type) +
+                             ", which COLMAP does not define (0 camera, 1 IMU)");
+        }
+        rig.sensors.push_back(sensor);
+      }
+      for (const std::string& problem : problems) issues.push_back(Issue{in.file(), rig.record, "", where + problem});
+      if (problems.empty()) rigs.push_back(std::move(rig));
+    }
+    in.ExpectEnd(&issues);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  } catch (const StopParsing&) {
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return rigs;
+}
+
+// frames.bin (COLMAP 3.12): uint64 count; per frame uint32 frame_id,
+// uint32 rig_id, rig_from_world as qw qx qy qz tx ty tz, uint32 number of
+// data ids, then per data id int32 sensor type, uint32 sensor id, uint64
+// data id (the image id for cameras).
+std::vector<ColmapFrame> ReadColmapFramesBinary(const fs::path& path) {
+  BinaryCursor in(path.string(), ReadFileBytes(path));
+  std::vector<ColmapFrame> frames;
+  std::vector<Issue> issues;
+  try {
+    const uint64_t count = in.ReadCount("", "frame count", 4 + 4 + 56 + 4);
+    for (uint64_t i = 0; i < count; ++i) {
+      ColmapFrame frame;
+      frame.record = RecordItem(i, in.pos());
+      frame.id = in.Read<uint32_t>(frame.record, "frame_id");
+      frame.rig_id = in.Read<uint32_t>(frame.record, "rig_id");
+      const std::string where = "frame " + std::to_string(frame.id) + ": ";
+      std::string problem;
+      const std::optional<Pose> pose = ReadBinaryPose(in, frame.record, "rig_from_world", &problem);
+      const uint32_t num_data = in.Read<uint32_t>(frame.record, "number of data ids");
+      if (num_data > in.remaining() / 16) {
+        issues.push_back(Issue{in.file(), frame.record, "",
+                               where + "number of data ids " + std::to_string(num_data) +
+                                   " exceeds the rest of the file; the file is corrupt"});
+        throw StopParsing{};
+      }
+      for (uint32_t k = 0; k < num_data; ++k) {
+        ColmapFrameData data;
+        data.sensor_type = in.Read<int32_t>(frame.record, "sensor type");
+        data.sensor_id = in.Read<uint32_t>(frame.record, "sensor id");
+        const uint64_t id = in.Read<uint64_t>(frame.record, "data id");
+        if (id > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+          if (problem.empty()) problem = "data id " + std::to_string(id) + " does not fit 63 bits";
+        }
+        data.data_id = static_cast<int64_t>(id);
+        frame.data.push_back(data);
+      }
+      if (!problem.empty()) {
+        issues.push_back(Issue{in.file(), frame.record, "", where + problem});
+        continue;
+      }
+      frame.rig_from_world = *pose;
+      frames.push_back(std::move(frame));
+    }
+    in.ExpectEnd(&issues);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  } catch (const StopParsing&) {
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return frames;
+}
+
+namespace {
+
+// With rigs and frames, images.bin's pose of each image is derived from its
+// frame: cam_from_world = sensor_from_rig * rig_from_world. The two must
+// agree (to rounding), or the files are from different reconstructions.
+void CheckColmapRigsAndFrames(const ColmapModel& model, const std::string& images_file,
+                              const std::string& rigs_file, const std::string& frames_file,
+                              std::vector<Issue>* issues) {
+  std::map<int64_t, const ColmapRig*> rigs;
+  for (const ColmapRig& rig : model.rigs) {
+    if (!rigs.emplace(rig.id, &rig).second) {
+      issues->push_back(Issue{rigs_file, rig.record, "", "rig " + std::to_string(rig.id) + ": duplicate rig_id"});
+    }
+  }
+  std::map<int64_t, const ColmapFrame*> frame_of_image;
+  std::set<int64_t> frame_ids;
+  for (const ColmapFrame& frame : model.frames) {
+    const std::string where = "frame " + std::to_string(frame.id) + ": ";
+    if (!frame_ids.insert(frame.id).second) {
+      issues->push_back(Issue{frames_file, frame.record, "", where + "duplicate frame_id"});
+    }
+    if (!rigs.count(frame.rig_id)) {
+      issues->push_back(Issue{frames_file, frame.record, "",
+                              where + "rig_id " + std::to_string(frame.rig_id) + " is not in " + rigs_file});
+    }
+    for (const ColmapFrameData& data : frame.data) {
+      if (data.sensor_type != kColmapSensorCamera) continue;
+      const auto [it, inserted] = frame_of_image.emplace(data.data_id, &frame);
+      if (!inserted) {
+        issues->push_back(Issue{frames_file, frame.record, "",
+                                where + "image " + std::to_string(data.data_id) + " is also in frame " +
+                                    std::to_string(it->second->id)});
+      }
+    }
+  }
+  if (!issues->empty()) return;
   for (const ColmapImage& image : model.images) {
     const std::string where = "image " + std::to_string(image.id) + ": ";
-    const auto [it, inserted] = image_lines.emplace(image.id, image.line);
-    if (!inserted) {
-      issues.push_back(Issue{images_file, LineItem(image.line), "",
-                             where + "duplicate IMAGE_ID (first at line " +
-                                 std::to_string(it->second) + ")"});
+    const auto it = frame_of_image.find(image.id);
+    if (it == frame_of_image.end()) {
+      issues->push_back(Issue{images_file, image.Item(), "", where + "is in no frame of " + frames_file});
+      continue;
     }
-    const auto [nit, name_inserted] = name_lines.emplace(image.name, image.line);
-    if (!name_inserted) {
-      issues.push_back(Issue{images_file, LineItem(image.line), "",
-                             where + "NAME " + image.name + " is already used at line " +
-                                 std::to_string(nit->second)});
+    const ColmapFrame& frame = *it->second;
+    const ColmapRig& rig = *rigs.at(frame.rig_id);
+    int64_t frame_camera = -1;
+    for (const ColmapFrameData& data : frame.data) {
+      if (data.sensor_type == kColmapSensorCamera && data.data_id == image.id) frame_camera = data.sensor_id;
     }
-    if (!camera_lines.count(image.camera_id)) {
-      issues.push_back(Issue{images_file, LineItem(image.line), "",
-                             where + "CAMERA_ID " + std::to_string(image.camera_id) +
-                                 " is not in " + cameras_file});
+    if (frame_camera != image.camera_id) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "CAMERA_ID " + std::to_string(image.camera_id) + " but frame " +
+                                  std::to_string(frame.id) + " lists it under camera " +
+                                  std::to_string(frame_camera)});
+      continue;
+    }
+    const ColmapRigSensor* sensor = nullptr;
+    for (const ColmapRigSensor& s : rig.sensors) {
+      if (s.type == kColmapSensorCamera && s.id == image.camera_id) sensor = &s;
+    }
+    if (sensor == nullptr) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "camera " + std::to_string(image.camera_id) + " is not a sensor of rig " +
+                                  std::to_string(rig.id) + " (frame " + std::to_string(frame.id) + ")"});
+      continue;
+    }
+    const bool is_reference = sensor == &rig.sensors.front();
+    // A rig sensor without a calibrated pose gives nothing to compare with.
+    if (!is_reference && !sensor->sensor_from_rig) continue;
+    const Pose sensor_from_rig = is_reference ? Pose() : *sensor->sensor_from_rig;
+    const Pose expected = sensor_from_rig * frame.rig_from_world;
+    Pose actual;
+    actual.rotation = image.cam_from_world_rotation;
+    actual.translation = image.cam_from_world_translation;
+    const double angle = expected.rotation.angularDistance(actual.rotation);
+    const double offset = (expected.translation - actual.translation).norm();
+    if (angle > 1e-9 || offset > 1e-9 * (1.0 + expected.translation.norm())) {
+      issues->push_back(Issue{images_file, image.Item(), "",
+                              where + "its pose differs from frame " + std::to_string(frame.id) +
+                                  "'s rig_from_world composed with camera " + std::to_string(image.camera_id) +
+                                  "'s sensor_from_rig by " + ShortDouble(angle * 180.0 / std::numbers::pi) +
+                                  " deg and " + ShortDouble(offset) +
+                                  " (model units); images.bin and frames.bin are not of one reconstruction"});
     }
   }
-  if (model.cameras.empty()) {
-    issues.push_back(Issue{cameras_file, "", "", "no cameras; a session needs at least one"});
+}
+
+}  // namespace
+
+ColmapModel ReadColmapBinaryModel(const fs::path& model_dir) {
+  if (!fs::is_directory(model_dir)) {
+    throw InputError(Issue{model_dir.string(), "", "", "COLMAP model directory does not exist"});
   }
-  if (model.images.empty()) {
-    issues.push_back(Issue{images_file, "", "", "no images; a session needs at least one view"});
+  const fs::path cameras_path = model_dir / kColmapCamerasBinaryFile;
+  const fs::path images_path = model_dir / kColmapImagesBinaryFile;
+  const fs::path rigs_path = model_dir / kColmapRigsBinaryFile;
+  const fs::path frames_path = model_dir / kColmapFramesBinaryFile;
+  for (const fs::path& p : {cameras_path, images_path}) {
+    if (!fs::is_regular_file(p)) {
+      throw InputError(Issue{p.string(), "", "",
+                             "missing; a COLMAP binary model holds cameras.bin and images.bin"});
+    }
+  }
+  const bool has_rigs = fs::is_regular_file(rigs_path);
+  const bool has_frames = fs::is_regular_file(frames_path);
+  if (has_rigs != has_frames) {
+    throw InputError(Issue{(has_rigs ? frames_path : rigs_path).string(), "", "",
+                           std::string("missing, but ") + (has_rigs ? "rigs.bin" : "frames.bin") +
+                               " is there; COLMAP 3.12 and later write both"});
+  }
+  ColmapModel model;
+  model.binary = true;
+  std::vector<Issue> issues;
+  try {
+    model.cameras = ReadColmapCamerasBinary(cameras_path);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  }
+  try {
+    model.images = ReadColmapImagesBinary(images_path);
+  } catch (const InputError& e) {
+    AppendIssues(e, &issues);
+  }
+  if (has_rigs) {
+    try {
+      model.rigs = ReadColmapRigsBinary(rigs_path);
+    } catch (const InputError& e) {
+      AppendIssues(e, &issues);
+    }
+    try {
+      model.frames = ReadColmapFramesBinary(frames_path);
+    } catch (const InputError& e) {
+      AppendIssues(e, &issues);
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  // Binary files list records in whatever order COLMAP held them (3.8 writes
+  // them from a hash map); the session gets them in id order.
+  std::stable_sort(model.cameras.begin(), model.cameras.end(),
+                   [](const ColmapCamera& a, const ColmapCamera& b) { return a.id < b.id; });
+  std::stable_sort(model.images.begin(), model.images.end(),
+                   [](const ColmapImage& a, const ColmapImage& b) { return a.id < b.id; });
+  CheckColmapModelAcrossFiles(model, cameras_path.string(), images_path.string(), &issues);
+  if (has_rigs && issues.empty()) {
+    CheckColmapRigsAndFrames(model, images_path.string(), rigs_path.string(), frames_path.string(), &issues);
   }
   if (!issues.empty()) throw InputError(std::move(issues));
   return model;
 }
 
+ColmapModel ReadColmapModel(const fs::path& model_dir) {
+  if (!fs::is_directory(model_dir)) {
+    throw InputError(Issue{model_dir.string(), "", "", "COLMAP model directory does not exist"});
+  }
+  if (fs::is_regular_file(model_dir / kColmapCamerasBinaryFile)) return ReadColmapBinaryModel(model_dir);
+  if (fs::is_regular_file(model_dir / kColmapCamerasFile)) return ReadColmapTextModel(model_dir);
+  throw InputError(Issue{model_dir.string(), "", "",
+                         "holds neither cameras.bin (a COLMAP binary model) nor cameras.txt (a text model)"});
+}
+
 Camera CameraFromColmap(const ColmapCamera& colmap, const std::string& file) {
-  const std::string item = colmap.line > 0 ? LineItem(colmap.line) : "camera " + std::to_string(colmap.id);
+  const std::string item = colmap.Item();
   const std::string where = "camera " + std::to_string(colmap.id) + ": ";
   auto fail = [&](const std::string& message) -> InputError {
     return InputError(Issue{file, item, "", where + message});
@@ -1004,11 +1609,21 @@ bool ColmapImportOptions::IsValid(std::string* error) const {
 }
 
 std::string ColmapImportSummary::ToString() const {
+  // Models with counts, in order of first appearance: "SIMPLE_RADIAL x8".
+  std::vector<std::pair<std::string, int>> counts;
+  for (const std::string& m : source_models) {
+    auto it = std::find_if(counts.begin(), counts.end(), [&](const auto& c) { return c.first == m; });
+    if (it == counts.end()) counts.emplace_back(m, 1);
+    else ++it->second;
+  }
   std::string models;
-  for (const std::string& m : source_models) models += (models.empty() ? "" : ", ") + m;
+  for (const auto& [name, n] : counts) models += (models.empty() ? "" : ", ") + name + " x" + std::to_string(n);
   return "imported " + std::to_string(num_views) + " views, " + std::to_string(num_cameras) +
-         " cameras (" + models + "); images: " + std::to_string(num_hard_linked) +
-         " hard-linked, " + std::to_string(num_copied) + " copied";
+         " cameras (" + models + ") from a " + (binary ? "binary" : "text") + " model" +
+         (num_rigs > 0 ? " with " + std::to_string(num_rigs) + " rigs, " + std::to_string(num_frames) + " frames"
+                       : std::string()) +
+         "; images: " + std::to_string(num_hard_linked) + " hard-linked, " + std::to_string(num_copied) +
+         " copied";
 }
 
 ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
@@ -1018,9 +1633,11 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
     throw UsageError("output " + options.output_dir.string() +
                      " already exists; choose another path or pass --overwrite");
   }
-  const ColmapModel model = ReadColmapTextModel(options.model_dir);
-  const std::string images_file = (options.model_dir / kColmapImagesFile).string();
-  const std::string cameras_file = (options.model_dir / kColmapCamerasFile).string();
+  const ColmapModel model = ReadColmapModel(options.model_dir);
+  const std::string images_file =
+      (options.model_dir / (model.binary ? kColmapImagesBinaryFile : kColmapImagesFile)).string();
+  const std::string cameras_file =
+      (options.model_dir / (model.binary ? kColmapCamerasBinaryFile : kColmapCamerasFile)).string();
   if (!fs::is_directory(options.images_dir)) {
     throw InputError(Issue{options.images_dir.string(), "", "", "image directory does not exist"});
   }
@@ -1028,9 +1645,31 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
   for (const ColmapImage& image : model.images) {
     const fs::path src = options.images_dir / image.name;
     if (!fs::is_regular_file(src)) {
-      issues.push_back(Issue{images_file, LineItem(image.line), "",
+      issues.push_back(Issue{images_file, image.Item(), "",
                              "image " + std::to_string(image.id) + ": " + image.name +
                                  " is missing from " + options.images_dir.string()});
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  // Each image must have its camera's size (the header is read, not the pixels).
+  std::map<int64_t, const ColmapCamera*> camera_by_id;
+  for (const ColmapCamera& c : model.cameras) camera_by_id[c.id] = &c;
+  for (const ColmapImage& image : model.images) {
+    const fs::path src = options.images_dir / image.name;
+    const ColmapCamera& camera = *camera_by_id.at(image.camera_id);
+    const std::optional<cv::Size> size = ReadImageSize(src);
+    const std::string where = "image " + std::to_string(image.id) + ": ";
+    if (!size) {
+      issues.push_back(Issue{images_file, image.Item(), "", where + src.string() + " is not a readable image"});
+    } else if (size->width != camera.width || size->height != camera.height) {
+      issues.push_back(Issue{images_file, image.Item(), "",
+                             where + src.string() + " is " + std::to_string(size->width) + "x" +
+                                 std::to_string(size->height) + " but camera " + std::to_string(camera.id) +
+                                 " (" + cameras_file + ", " + camera.Item() + ") is " +
+                                 std::to_string(camera.width) + "x" + std::to_string(camera.height) +
+                                 (size->width == camera.height && size->height == camera.width
+                                      ? " (width and height swapped: a rotated image?)"
+                                      : "")});
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));
@@ -1051,6 +1690,9 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
                             {"model", fs::absolute(options.model_dir).lexically_normal().string()},
                             {"images", fs::absolute(options.images_dir).lexically_normal().string()}};
   ColmapImportSummary summary;
+  summary.binary = model.binary;
+  summary.num_rigs = static_cast<int>(model.rigs.size());
+  summary.num_frames = static_cast<int>(model.frames.size());
   for (const ColmapCamera& c : model.cameras) {
     session.cameras.push_back(CameraFromColmap(c, cameras_file));
     summary.source_models.push_back(c.model);

@@ -1,6 +1,8 @@
 #pragma once
-// COLMAP text models (cameras.txt, images.txt, points3D.txt) in and out of
-// seereach sessions (docs/importers.md).
+// COLMAP models in and out of seereach sessions (docs/importers.md): text
+// models (cameras.txt, images.txt, points3D.txt) both ways, binary models
+// (cameras.bin, images.bin, points3D.bin, and COLMAP 3.12's rigs.bin and
+// frames.bin) on import.
 //
 // Two conventions differ between COLMAP and seereach, and every conversion
 // here goes through the two functions that handle them:
@@ -15,9 +17,8 @@
 // Camera models. COLMAP SIMPLE_PINHOLE and PINHOLE become PINHOLE;
 // SIMPLE_RADIAL, RADIAL and OPENCV become OPENCV with the missing
 // coefficients zero; FULL_OPENCV is accepted only when its rational
-// denominator k4..k6 is zero (then it is OPENCV with k3). The other COLMAP
-// models (fisheye, FOV, thin prism) have no seereach equivalent and are
-// rejected. Export maps PINHOLE to PINHOLE, OPENCV with k3 = 0 to OPENCV and
+// denominator k4..k6 is zero (then it is OPENCV with k3). Every other model
+// COLMAP defines (kColmapCameraModels) is rejected by name. Export maps PINHOLE to PINHOLE, OPENCV with k3 = 0 to OPENCV and
 // OPENCV with k3 != 0 to FULL_OPENCV (k4..k6 = 0).
 //
 // Numbers are written with %.17g, so export followed by import returns the
@@ -42,6 +43,10 @@ inline constexpr const char* kColmapCamerasFile = "cameras.txt";
 inline constexpr const char* kColmapImagesFile = "images.txt";
 inline constexpr const char* kColmapPoints3DFile = "points3D.txt";
 inline constexpr const char* kColmapPoints3DBinaryFile = "points3D.bin";
+inline constexpr const char* kColmapCamerasBinaryFile = "cameras.bin";
+inline constexpr const char* kColmapImagesBinaryFile = "images.bin";
+inline constexpr const char* kColmapRigsBinaryFile = "rigs.bin";
+inline constexpr const char* kColmapFramesBinaryFile = "frames.bin";
 // Layout of `seereach export colmap --database` (docs/importers.md).
 inline constexpr const char* kColmapDatabaseFile = "database.db";
 inline constexpr const char* kColmapKeypointMapFile = "keypoint_map.json";
@@ -54,7 +59,12 @@ struct ColmapCamera {
   int width = 0;
   int height = 0;
   std::vector<double> params;
-  int line = 0;  // 1-based line number in cameras.txt (0 when built in memory)
+  int line = 0;  // 1-based line number in cameras.txt (0 when built in memory or binary)
+  std::string record;  // binary: "record 2 at byte 56" (empty for text)
+
+  // Where the camera is in its file: "line 4", "record 2 at byte 56", or
+  // "camera ID" when built in memory.
+  std::string Item() const;
 };
 
 struct ColmapPoint2D {
@@ -70,13 +80,63 @@ struct ColmapImage {
   int64_t camera_id = 0;
   std::string name;  // relative to the image directory
   std::vector<ColmapPoint2D> points2d;
-  int line = 0;  // 1-based line number of the image line in images.txt
+  int line = 0;  // 1-based line number of the image line in images.txt (0 for binary)
+  std::string record;  // binary: "record 2 at byte 56" (empty for text)
+
+  std::string Item() const;  // as ColmapCamera::Item
+};
+
+// COLMAP 3.12 rigs (rigs.bin): the sensors of one rigid platform, the first
+// being the reference sensor (identity sensor_from_rig).
+struct ColmapRigSensor {
+  int type = 0;        // COLMAP SensorType: 0 camera, 1 IMU
+  int64_t id = 0;      // camera id for cameras
+  std::optional<Pose> sensor_from_rig;  // absent: the reference sensor, or not calibrated
+};
+
+struct ColmapRig {
+  int64_t id = 0;
+  std::vector<ColmapRigSensor> sensors;  // sensors[0] is the reference sensor
+  std::string record;
+};
+
+struct ColmapFrameData {
+  int sensor_type = 0;
+  int64_t sensor_id = 0;
+  int64_t data_id = 0;  // the image id for camera sensors
+};
+
+// One frame (frames.bin): the rig's pose at one instant and the images taken.
+struct ColmapFrame {
+  int64_t id = 0;
+  int64_t rig_id = 0;
+  Pose rig_from_world;
+  std::vector<ColmapFrameData> data;
+  std::string record;
 };
 
 struct ColmapModel {
   std::vector<ColmapCamera> cameras;
   std::vector<ColmapImage> images;
+  // Only binary models of COLMAP 3.12 and later have rigs and frames.
+  std::vector<ColmapRig> rigs;
+  std::vector<ColmapFrame> frames;
+  bool binary = false;  // read from the .bin files
 };
+
+// Every camera model COLMAP defines, by its model id (the index), with its
+// parameter count: the ids of cameras.bin and of the database.
+struct ColmapCameraModelInfo {
+  const char* name;
+  int num_params;
+};
+inline constexpr ColmapCameraModelInfo kColmapCameraModels[] = {
+    {"SIMPLE_PINHOLE", 3}, {"PINHOLE", 4},          {"SIMPLE_RADIAL", 4},
+    {"RADIAL", 5},         {"OPENCV", 8},           {"OPENCV_FISHEYE", 8},
+    {"FULL_OPENCV", 12},   {"FOV", 5},              {"SIMPLE_RADIAL_FISHEYE", 4},
+    {"RADIAL_FISHEYE", 5}, {"THIN_PRISM_FISHEYE", 12}, {"RAD_TAN_THIN_PRISM_FISHEYE", 16},
+    {"SIMPLE_DIVISION", 4}, {"DIVISION", 5},        {"SIMPLE_FISHEYE", 3},
+    {"FISHEYE", 4},        {"EUCM", 6},             {"EQUIRECTANGULAR", 2}};
 
 // One line of points3D.txt (or one record of points3D.bin).
 struct ColmapPoint3D {
@@ -125,6 +185,27 @@ std::vector<ColmapImage> ReadColmapImagesText(const std::filesystem::path& path)
 // Both files of MODEL_DIR plus the checks across them (unique ids and
 // names, images referencing known cameras, camera models seereach supports).
 ColmapModel ReadColmapTextModel(const std::filesystem::path& model_dir);
+
+// The binary files (COLMAP's WriteCamerasBinary / WriteImagesBinary /
+// WriteRigsBinary / WriteFramesBinary layouts, little endian; documented in
+// docs/importers.md), with the same checks and messages as the text files:
+// each problem names the file and the record ("record 3 at byte 120").
+// A truncated file or an unknown model id ends that file's parse (the rest
+// cannot be framed); other problems are collected record by record.
+std::vector<ColmapCamera> ReadColmapCamerasBinary(const std::filesystem::path& path);
+std::vector<ColmapImage> ReadColmapImagesBinary(const std::filesystem::path& path);
+std::vector<ColmapRig> ReadColmapRigsBinary(const std::filesystem::path& path);
+std::vector<ColmapFrame> ReadColmapFramesBinary(const std::filesystem::path& path);
+// cameras.bin and images.bin, and rigs.bin with frames.bin when present
+// (both or neither), plus the text model's checks across files and, with
+// rigs: every image in exactly one frame, of a rig that holds its camera,
+// and its pose equal to sensor_from_rig * rig_from_world of that frame.
+// Cameras and images are returned in id order (the files' order is
+// arbitrary: COLMAP 3.8 writes them from a hash map).
+ColmapModel ReadColmapBinaryModel(const std::filesystem::path& model_dir);
+// The binary model when MODEL_DIR has cameras.bin (COLMAP reads binary
+// first, too), else the text model; an error naming both when neither.
+ColmapModel ReadColmapModel(const std::filesystem::path& model_dir);
 
 // The two convention-handling conversions. CameraFromColmap throws
 // InputError naming `file` and the camera's line for models seereach cannot
@@ -182,7 +263,7 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
 
 // ---- seereach import colmap ----
 struct ColmapImportOptions {
-  std::filesystem::path model_dir;     // holds cameras.txt and images.txt
+  std::filesystem::path model_dir;     // holds cameras.bin and images.bin, or cameras.txt and images.txt
   std::filesystem::path images_dir;    // image NAMEs of images.txt are relative to this
   std::filesystem::path output_dir;    // the new session directory
   bool overwrite = false;
@@ -200,6 +281,9 @@ struct ColmapImportSummary {
   int num_hard_linked = 0;  // images hard-linked into SESSION/images
   int num_copied = 0;       // images copied (other filesystem, or linking refused)
   std::vector<std::string> source_models;  // COLMAP model name per camera, in file order
+  bool binary = false;      // the model was read from the .bin files
+  int num_rigs = 0;         // rigs.bin records (COLMAP 3.12 binary models)
+  int num_frames = 0;       // frames.bin records
   std::string ToString() const;
 };
 

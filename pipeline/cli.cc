@@ -1,6 +1,8 @@
 #include "pipeline/cli.h"
 
 #include <algorithm>
+#include <cctype>
+#include <map>
 #include <cstdio>
 #include <iostream>
 #include <thread>
@@ -28,8 +30,37 @@ void AddGlobalOptions(CLI::App* app, GlobalOptions* globals, bool with_seed) {
   }
 }
 
+std::string IssueKind(const Issue& issue) {
+  std::string kind = issue.file + "\n";
+  bool in_quote = false;
+  for (size_t i = 0; i < issue.message.size(); ++i) {
+    const char c = issue.message[i];
+    if (c == '\'') {
+      in_quote = !in_quote;
+      if (in_quote) kind += "'*'";
+    } else if (in_quote) {
+      continue;
+    } else if (std::isdigit(static_cast<unsigned char>(c))) {
+      if (kind.back() != '#') kind += '#';
+    } else {
+      kind += c;
+    }
+  }
+  return kind;
+}
+
 void PrintIssues(const std::vector<Issue>& issues) {
-  for (const Issue& issue : issues) std::fprintf(stderr, "error: %s\n", issue.ToString().c_str());
+  std::map<std::string, int> total, shown;
+  for (const Issue& issue : issues) ++total[IssueKind(issue)];
+  for (const Issue& issue : issues) {
+    const std::string kind = IssueKind(issue);
+    int& n = shown[kind];
+    if (n >= kMaxIssuesPerKind) continue;
+    std::fprintf(stderr, "error: %s\n", issue.ToString().c_str());
+    if (++n == kMaxIssuesPerKind && total[kind] > kMaxIssuesPerKind) {
+      std::fprintf(stderr, "  ... and %d more of the same kind\n", total[kind] - kMaxIssuesPerKind);
+    }
+  }
 }
 
 namespace {
@@ -113,6 +144,9 @@ int Main(int argc, char** argv) {
       return static_cast<int>(fn());
     } catch (const InputError& e) {
       PrintIssues(e.issues());
+      if (e.issues().size() > 1) {
+        std::fprintf(stderr, "%zu errors in total; nothing was written\n", e.issues().size());
+      }
       return static_cast<int>(ExitCode::kError);
     } catch (const UsageError& e) {
       std::fprintf(stderr, "usage error: %s\n", e.what());

@@ -38,7 +38,12 @@ using CommandSetup = void (*)(CLI::App& app, GlobalOptions* globals, RunFunction
 // Runs the CLI; returns the process exit code.
 int Main(int argc, char** argv);
 
-// Prints the issues of an InputError to stderr, one per line.
+// Prints the issues of an InputError to stderr, one per line, at most
+// kMaxIssuesPerKind of each kind, then "... and N more of the same kind".
+// Two issues are of one kind when they are in the same file and their
+// messages differ only in numbers and 'quoted' text.
+inline constexpr int kMaxIssuesPerKind = 10;
+std::string IssueKind(const Issue& issue);
 void PrintIssues(const std::vector<Issue>& issues);
 
 }  // namespace seereach::cli

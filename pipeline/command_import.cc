@@ -1,5 +1,5 @@
 // `seereach import colmap ...` and `seereach import coco ...`: bring what
-// labs already have (COLMAP text models, CVAT / Label Studio COCO keypoints)
+// labs already have (COLMAP models, CVAT / Label Studio COCO keypoints)
 // into a session. The work is in core/colmap_io.h and core/coco_io.h.
 
 #include <cstdio>
@@ -23,20 +23,24 @@ struct ImportCocoCommandOptions {
   std::string annotations, session;
   std::string pixel_origin = "corner";
   std::vector<std::string> category_map;
+  bool skip_unmatched = false;
+  std::string rejects;
 };
 
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP text model, or COCO keypoint annotations");
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
   CLI::App* colmap = sub->add_subcommand(
-      "colmap", "create a session from a COLMAP text model (cameras.txt, images.txt) and its images");
-  colmap->add_option("--model", colmap_opts->model, "COLMAP text model directory")->required();
+      "colmap", "create a session from a COLMAP model (binary: cameras.bin, images.bin [rigs.bin, frames.bin]; or text: "
+      "cameras.txt, images.txt) and its images");
+  colmap->add_option("--model", colmap_opts->model,
+                     "COLMAP model directory (binary when it holds cameras.bin, else text)")->required();
   colmap->add_option("--images", colmap_opts->images,
-                     "directory the image NAMEs of images.txt are relative to")->required();
+                     "directory the image NAMEs of the model are relative to")->required();
   colmap->add_option("--out", colmap_opts->out, "new session directory (created atomically)")->required();
   colmap->add_flag("--overwrite", colmap_opts->overwrite, "replace --out if it exists");
   colmap->add_option("--session-id", colmap_opts->session_id, "session id (default: the name of --out)");
@@ -58,6 +62,11 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       ->check(CLI::IsMember({"corner", "centre", "center"}));
   coco->add_option("--category-map", coco_opts->category_map,
                    "NAME=bunch|leaf|ignore for categories not named bunch or leaf (repeatable)");
+  coco->add_flag("--skip-unmatched", coco_opts->skip_unmatched,
+                 "import the images that match a view and list the others in a rejects file "
+                 "(exit code 3); default: an image that matches no view is an error");
+  coco->add_option("--rejects", coco_opts->rejects,
+                   "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
   AddGlobalOptions(coco, globals, /*with_seed=*/false);
 
   // The CLI prints the help of the top-level command; show both forms there.
@@ -89,10 +98,15 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       }
       options.category_map[entry.substr(0, eq)] = entry.substr(eq + 1);
     }
+    if (!coco_opts->rejects.empty() && !coco_opts->skip_unmatched) {
+      throw UsageError("--rejects needs --skip-unmatched");
+    }
+    options.skip_unmatched = coco_opts->skip_unmatched;
+    options.rejects_file = coco_opts->rejects;
     const CocoImportSummary summary = ImportCocoAnnotations(options);
     for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
     std::printf("%s: %s\n", coco_opts->session.c_str(), summary.ToString().c_str());
-    return ExitCode::kSuccess;
+    return summary.unmatched.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
   };
 }
 

@@ -146,6 +146,11 @@ void ApplyMutation(const fs::path& session, const Json& m, const fs::path& file,
     RequireKeys(m, {"op", "file", "text"}, {}, file, where);
     if (!m["text"].is_string()) throw CaseError(file, where + "/text must be a string");
     AtomicWriteFile(SessionFile(session, m, file, where), m["text"].get<std::string>());
+  } else if (op == "write_hex") {
+    // Binary files (COLMAP .bin models) written byte by byte.
+    RequireKeys(m, {"op", "file", "hex"}, {}, file, where);
+    AtomicWriteFile(SessionFile(session, m, file, where),
+                    HexToBytes(RequireString(m, "hex", file, where), file, where));
   } else if (op == "truncate") {
     RequireKeys(m, {"op", "file", "keep_bytes"}, {}, file, where);
     const fs::path path = SessionFile(session, m, file, where);

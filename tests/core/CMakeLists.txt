@@ -11,3 +11,5 @@ seereach_add_test(validate_test SOURCES validate_test.cc LIBS seereach_reconstru
 
 find_package(SQLite3 REQUIRED)
 seereach_add_test(colmap_database_test SOURCES colmap_database_test.cc LIBS seereach_reconstruction SQLite::SQLite3)
+seereach_add_test(colmap_binary_test SOURCES colmap_binary_test.cc
+                  LIBS seereach_reconstruction seereach_test_subprocess ${OpenCV_LIBS})

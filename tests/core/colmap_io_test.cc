@@ -333,7 +333,8 @@ TEST(ColmapIo, ImagesTextParsesPointsAndNormalisesNearUnitQuaternions) {
                   "# comment\n"
                   "7 0.99999 0 0 0 1 2 3 1 a.png\n"
                   "1.5 2.5 -1 3.5 4.5 12\n"
-                  "8 0 1 0 0 0 0 0 1 b.png\n");
+                  "8 0 1 0 0 0 0 0 1 b.png\n"
+                  "\n");
   const std::vector<ColmapImage> images = ReadColmapImagesText(tmp.path() / "images.txt");
   ASSERT_EQ(images.size(), 2u);
   EXPECT_NEAR(images[0].cam_from_world_rotation.norm(), 1.0, 1e-15);
@@ -343,6 +344,38 @@ TEST(ColmapIo, ImagesTextParsesPointsAndNormalisesNearUnitQuaternions) {
   EXPECT_EQ(images[0].points2d[1].point3d_id, 12);
   EXPECT_TRUE(images[1].points2d.empty());
   EXPECT_EQ(images[1].line, 4);
+}
+
+// Without the empty POINTS2D line of its last image the file may have been
+// cut at an image boundary; without any POINTS2D lines each image is named
+// (not the next one, whose line was read as the POINTS2D line).
+TEST(ColmapIo, ImagesTextMissingPoints2DLinesNameTheirImage) {
+  TempDir tmp;
+  AtomicWriteFile(tmp.path() / "images.txt",
+                  "7 1 0 0 0 1 2 3 1 a.png\n"
+                  "8 0 1 0 0 0 0 0 1 b.png\n"
+                  "9 0 0 1 0 0 0 0 1 c.png\n");
+  try {
+    ReadColmapImagesText(tmp.path() / "images.txt");
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    ASSERT_EQ(e.issues().size(), 3u);
+    EXPECT_EQ(e.issues()[0].item, "line 1");
+    EXPECT_NE(e.issues()[0].message.find("image 7: the POINTS2D line is missing: line 2, right after this image "
+                                         "line, is the image line of image 8"),
+              std::string::npos)
+        << e.issues()[0].message;
+    EXPECT_EQ(e.issues()[1].item, "line 2");
+    EXPECT_NE(e.issues()[1].message.find("image 8: the POINTS2D line is missing"), std::string::npos);
+    EXPECT_EQ(e.issues()[2].item, "line 3");
+    EXPECT_NE(e.issues()[2].message.find("image 9: the file ends after this image line"), std::string::npos);
+  }
+  // A POINTS2D line whose numbers happen to start like an image line but
+  // end in a number is still read as points.
+  AtomicWriteFile(tmp.path() / "images.txt",
+                  "7 1 0 0 0 1 2 3 1 a.png\n"
+                  "5 0 -1 0 0 -1 3 4 -1 6 7 -1\n");
+  ASSERT_EQ(ReadColmapImagesText(tmp.path() / "images.txt").at(0).points2d.size(), 4u);
 }
 
 }  // namespace

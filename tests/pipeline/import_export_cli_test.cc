@@ -102,6 +102,11 @@ TEST_F(CliTest, ImportColmapThenValidatePasses) {
   const RunResult imported = Run(ImportColmapArgs(ColmapModel()));
   ASSERT_EQ(imported.exit_code, 0) << imported.err;
   EXPECT_NE(imported.out.find("imported 6 views, 6 cameras"), std::string::npos) << imported.out;
+  // Each model once, with its count, and the format read.
+  EXPECT_NE(imported.out.find("(SIMPLE_PINHOLE x1, PINHOLE x1, SIMPLE_RADIAL x1, RADIAL x1, OPENCV x1, FULL_OPENCV x1) "
+                              "from a text model"),
+            std::string::npos)
+      << imported.out;
   const RunResult validated = Run("validate " + (tmp_ / "session").string());
   EXPECT_EQ(validated.exit_code, 0) << validated.err << validated.out;
   const Json info = ParseJson(Run("info --json " + (tmp_ / "session").string()).out, "info");
@@ -235,6 +240,59 @@ class CocoCliTest : public CliTest {
 TEST_F(CocoCliTest, ImageWithNoView) {
   ExpectRejected([](Json& j) { j["images"][2]["file_name"] = "frames/000099.png"; },
                  {"image 3", "field /images/2/file_name", "frames/000099.png", "matches no view"});
+}
+
+TEST_F(CocoCliTest, ImageWithNoViewSuggestsSkipUnmatched) {
+  ExpectRejected([](Json& j) { j["images"][2]["file_name"] = "frames/000099.png"; }, {"pass --skip-unmatched"});
+}
+
+// A task with more frames than the session has views: the matching images
+// import, the other is listed with its annotation count, exit code 3.
+TEST_F(CocoCliTest, SkipUnmatchedImportsTheRestAndListsTheOthers) {
+  const fs::path session = SampleSessionCopy();
+  Json coco = ReadJsonFile(kCocoFixtures / "cvat_keypoints.json");
+  coco["images"][2]["file_name"] = "frames/000099.png";
+  const int64_t skipped_id = coco["images"][2]["id"].get<int64_t>();
+  int skipped_annotations = 0;
+  for (const Json& a : coco["annotations"]) skipped_annotations += a["image_id"].get<int64_t>() == skipped_id;
+  ASSERT_GT(skipped_annotations, 0);
+  const fs::path file = tmp_ / "partial.json";
+  WriteJsonFile(file, coco);
+  const RunResult r = Run("import coco --annotations " + file.string() + " --session " + session.string() +
+                          " --skip-unmatched");
+  EXPECT_EQ(r.exit_code, 3) << r.err << r.out;
+  EXPECT_NE(r.out.find("skipped 1 images that match no view (" + std::to_string(skipped_annotations) +
+                       " annotations), listed in " + (session / "import_rejects.json").string()),
+            std::string::npos)
+      << r.out;
+  const Json rejects = ReadJsonFile(session / "import_rejects.json");
+  EXPECT_TRUE(ValidateJsonSchema(rejects, "import_rejects.schema.json", "import_rejects.json").empty());
+  ASSERT_EQ(rejects["images"].size(), 1u);
+  EXPECT_EQ(rejects["images"][0]["image_id"], skipped_id);
+  EXPECT_EQ(rejects["images"][0]["file_name"], "frames/000099.png");
+  EXPECT_EQ(rejects["images"][0]["pointer"], "/images/2");
+  EXPECT_EQ(rejects["images"][0]["num_annotations"], skipped_annotations);
+  const Json imported = ReadJsonFile(session / "annotations.json");
+  EXPECT_EQ(imported["annotations"].size(), coco["annotations"].size() - skipped_annotations);
+  EXPECT_EQ(Run("validate --no-files " + session.string()).exit_code, 0);
+
+  // --rejects puts the list elsewhere; a file none of whose images match is
+  // still an error, option or not.
+  const fs::path elsewhere = tmp_ / "skipped.json";
+  EXPECT_EQ(Run("import coco --annotations " + file.string() + " --session " + session.string() +
+                " --skip-unmatched --rejects " + elsewhere.string())
+                .exit_code,
+            3);
+  EXPECT_TRUE(fs::is_regular_file(elsewhere));
+  for (Json& im : coco["images"]) im["file_name"] = "other/" + im["id"].dump() + "_x.png";
+  WriteJsonFile(file, coco);
+  const RunResult none = Run("import coco --annotations " + file.string() + " --session " + session.string() +
+                             " --skip-unmatched");
+  EXPECT_EQ(none.exit_code, 1);
+  EXPECT_NE(none.err.find("matches a view of session"), std::string::npos) << none.err;
+  EXPECT_EQ(Run("import coco --annotations " + file.string() + " --session " + session.string() + " --rejects x.json")
+                .exit_code,
+            2);
 }
 
 TEST_F(CocoCliTest, KeypointCountMismatch) {

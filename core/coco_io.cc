@@ -478,12 +478,32 @@ CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options) {
                                "1.0)"});
   }
   RequireJsonSchema(coco, "annotations.schema.json", file);
+  return ImportCocoDocument(coco, file, options, [](Issue*) {});
+}
 
+CocoImportSummary ImportCocoDocument(const Json& coco, const std::string& file, const CocoImportOptions& options,
+                                     const std::function<void(Issue*)>& locate) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("import: " + error);
   LoadOptions load;
   load.load_annotations = false;  // replaced, so an old broken file must not block the import
   const Session session = LoadSession(options.session_dir, load);
   CocoImportSummary summary;
-  Annotations annotations = ConvertCocoAnnotations(coco, file, session, options, &summary);
+  Annotations annotations;
+  try {
+    annotations = ConvertCocoAnnotations(coco, file, session, options, &summary);
+  } catch (const InputError& e) {
+    std::vector<Issue> issues = e.issues();
+    for (Issue& issue : issues) {
+      if (issue.file == file) locate(&issue);
+    }
+    throw InputError(std::move(issues));
+  }
+  for (CocoUnmatchedImage& u : summary.unmatched) {
+    Issue where{file, "", u.pointer, ""};
+    locate(&where);
+    if (where.field.empty()) u.pointer = where.item;
+  }
 
   // session.json is updated in place, not re-serialised from the model, so
   // every field (ground_truth, covariance form) stays as it was.

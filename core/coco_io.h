@@ -28,6 +28,7 @@
 // unchanged or has the new annotations.json and a session.json naming it.
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -102,5 +103,12 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
 // writes SESSION/annotations.json and sets session.json's "annotations"
 // field (both atomic). Throws InputError / UsageError before writing anything.
 CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options);
+
+// The same from a COCO document built in memory from another format (CVAT
+// XML): `file` names the source in messages, and `locate` rewrites each
+// issue's JSON pointer into the COCO document as a place in the source
+// (e.g. its line), both for errors and for the rejects file.
+CocoImportSummary ImportCocoDocument(const Json& coco, const std::string& file, const CocoImportOptions& options,
+                                     const std::function<void(Issue*)>& locate);
 
 }  // namespace seereach

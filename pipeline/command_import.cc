@@ -7,6 +7,7 @@
 
 #include "core/coco_io.h"
 #include "core/colmap_io.h"
+#include "core/cvat_io.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
 
@@ -20,6 +21,7 @@ struct ImportColmapCommandOptions {
 };
 
 struct ImportCocoCommandOptions {
+  std::string frame_name_format = "frame_%06d.png";  // import cvat only
   std::string annotations, session;
   std::string pixel_origin = "corner";
   std::vector<std::string> category_map;
@@ -30,7 +32,7 @@ struct ImportCocoCommandOptions {
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO keypoint annotations");
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO / CVAT XML keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
@@ -69,10 +71,31 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                    "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
   AddGlobalOptions(coco, globals, /*with_seed=*/false);
 
-  // The CLI prints the help of the top-level command; show both forms there.
-  sub->footer([colmap, coco]() { return "\n" + colmap->help() + "\n" + coco->help(); });
+  auto cvat_opts = std::make_shared<ImportCocoCommandOptions>();
+  CLI::App* cvat = sub->add_subcommand(
+      "cvat", "add keypoint annotations from a CVAT XML export (CVAT for images / for video 1.1, skeletons) "
+              "to a session");
+  cvat->add_option("--annotations", cvat_opts->annotations, "CVAT XML file (annotations.xml)")->required();
+  cvat->add_option("--session", cvat_opts->session, "session directory to annotate")->required();
+  cvat->add_option("--pixel-origin", cvat_opts->pixel_origin,
+                   "corner: image spans [0, W] (CVAT); centre: pixel centres at integers")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"corner", "centre", "center"}));
+  cvat->add_option("--category-map", cvat_opts->category_map,
+                   "NAME=bunch|leaf|ignore for skeleton labels not named bunch or leaf (repeatable)");
+  cvat->add_flag("--skip-unmatched", cvat_opts->skip_unmatched,
+                 "import the images that match a view and list the others in a rejects file (exit code 3)");
+  cvat->add_option("--rejects", cvat_opts->rejects,
+                   "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
+  cvat->add_option("--frame-name-format", cvat_opts->frame_name_format,
+                   "CVAT for video: image name of frame N, printf style")
+      ->capture_default_str();
+  AddGlobalOptions(cvat, globals, /*with_seed=*/false);
 
-  *run = [colmap, colmap_opts, rot, trans, coco, coco_opts]() {
+  // The CLI prints the help of the top-level command; show every form there.
+  sub->footer([colmap, coco, cvat]() { return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help(); });
+
+  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts]() {
     if (colmap->parsed()) {
       ColmapImportOptions options;
       options.model_dir = colmap_opts->model;
@@ -86,26 +109,36 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       std::printf("%s: %s\n", colmap_opts->out.c_str(), summary.ToString().c_str());
       return ExitCode::kSuccess;
     }
+    const bool is_cvat = cvat->parsed();
+    const ImportCocoCommandOptions& o = is_cvat ? *cvat_opts : *coco_opts;
     CocoImportOptions options;
-    options.annotations_file = coco_opts->annotations;
-    options.session_dir = coco_opts->session;
+    options.annotations_file = o.annotations;
+    options.session_dir = o.session;
     options.pixel_origin =
-        coco_opts->pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
-    for (const std::string& entry : coco_opts->category_map) {
+        o.pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
+    for (const std::string& entry : o.category_map) {
       const size_t eq = entry.find('=');
       if (eq == std::string::npos || eq == 0) {
         throw UsageError("--category-map " + entry + ": expected NAME=bunch|leaf|ignore");
       }
       options.category_map[entry.substr(0, eq)] = entry.substr(eq + 1);
     }
-    if (!coco_opts->rejects.empty() && !coco_opts->skip_unmatched) {
+    if (!o.rejects.empty() && !o.skip_unmatched) {
       throw UsageError("--rejects needs --skip-unmatched");
     }
-    options.skip_unmatched = coco_opts->skip_unmatched;
-    options.rejects_file = coco_opts->rejects;
-    const CocoImportSummary summary = ImportCocoAnnotations(options);
+    options.skip_unmatched = o.skip_unmatched;
+    options.rejects_file = o.rejects;
+    CocoImportSummary summary;
+    if (is_cvat) {
+      CvatImportOptions cvat_options;
+      cvat_options.coco = options;
+      cvat_options.frame_name_format = o.frame_name_format;
+      summary = ImportCvatAnnotations(cvat_options);
+    } else {
+      summary = ImportCocoAnnotations(options);
+    }
     for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
-    std::printf("%s: %s\n", coco_opts->session.c_str(), summary.ToString().c_str());
+    std::printf("%s: %s\n", o.session.c_str(), summary.ToString().c_str());
     return summary.unmatched.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
   };
 }

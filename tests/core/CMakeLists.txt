@@ -13,3 +13,4 @@ find_package(SQLite3 REQUIRED)
 seereach_add_test(colmap_database_test SOURCES colmap_database_test.cc LIBS seereach_reconstruction SQLite::SQLite3)
 seereach_add_test(colmap_binary_test SOURCES colmap_binary_test.cc
                   LIBS seereach_reconstruction seereach_test_subprocess ${OpenCV_LIBS})
+seereach_add_test(cvat_io_test SOURCES cvat_io_test.cc LIBS seereach_reconstruction)

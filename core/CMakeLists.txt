@@ -16,6 +16,7 @@ add_library(seereach_core
   colmap_io.cc
   coco_io.cc
   cvat_io.cc
+  label_studio_io.cc
 )
 seereach_embed_schemas(seereach_core)
 target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -502,7 +502,7 @@ CocoImportSummary ImportCocoDocument(const Json& coco, const std::string& file, 
   for (CocoUnmatchedImage& u : summary.unmatched) {
     Issue where{file, "", u.pointer, ""};
     locate(&where);
-    if (where.field.empty()) u.pointer = where.item;
+    u.pointer = where.field.empty() ? where.item : where.field;
   }
 
   // session.json is updated in place, not re-serialised from the model, so

@@ -8,6 +8,7 @@
 #include "core/coco_io.h"
 #include "core/colmap_io.h"
 #include "core/cvat_io.h"
+#include "core/label_studio_io.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
 
@@ -32,7 +33,7 @@ struct ImportCocoCommandOptions {
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO / CVAT XML keypoint annotations");
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO / CVAT XML / Label Studio keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
@@ -92,10 +93,30 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       ->capture_default_str();
   AddGlobalOptions(cvat, globals, /*with_seed=*/false);
 
-  // The CLI prints the help of the top-level command; show every form there.
-  sub->footer([colmap, coco, cvat]() { return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help(); });
+  auto ls_opts = std::make_shared<ImportCocoCommandOptions>();
+  CLI::App* ls = sub->add_subcommand(
+      "label-studio", "add keypoint annotations from a Label Studio JSON export (KeyPointLabels inside labelled "
+                      "rectangles) to a session");
+  ls->add_option("--annotations", ls_opts->annotations, "Label Studio JSON export (array of tasks)")->required();
+  ls->add_option("--session", ls_opts->session, "session directory to annotate")->required();
+  ls->add_option("--pixel-origin", ls_opts->pixel_origin,
+                 "corner: image spans [0, W] (Label Studio); centre: pixel centres at integers")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"corner", "centre", "center"}));
+  ls->add_option("--category-map", ls_opts->category_map,
+                 "NAME=bunch|leaf|ignore for rectangle labels not named bunch or leaf (repeatable)");
+  ls->add_flag("--skip-unmatched", ls_opts->skip_unmatched,
+               "import the images that match a view and list the others in a rejects file (exit code 3)");
+  ls->add_option("--rejects", ls_opts->rejects,
+                 "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
+  AddGlobalOptions(ls, globals, /*with_seed=*/false);
 
-  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts]() {
+  // The CLI prints the help of the top-level command; show every form there.
+  sub->footer([colmap, coco, cvat, ls]() {
+    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help();
+  });
+
+  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts, ls, ls_opts]() {
     if (colmap->parsed()) {
       ColmapImportOptions options;
       options.model_dir = colmap_opts->model;
@@ -110,7 +131,8 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       return ExitCode::kSuccess;
     }
     const bool is_cvat = cvat->parsed();
-    const ImportCocoCommandOptions& o = is_cvat ? *cvat_opts : *coco_opts;
+    const bool is_ls = ls->parsed();
+    const ImportCocoCommandOptions& o = is_cvat ? *cvat_opts : is_ls ? *ls_opts : *coco_opts;
     CocoImportOptions options;
     options.annotations_file = o.annotations;
     options.session_dir = o.session;
@@ -134,6 +156,8 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       cvat_options.coco = options;
       cvat_options.frame_name_format = o.frame_name_format;
       summary = ImportCvatAnnotations(cvat_options);
+    } else if (is_ls) {
+      summary = ImportLabelStudioAnnotations(options);
     } else {
       summary = ImportCocoAnnotations(options);
     }

@@ -14,3 +14,4 @@ seereach_add_test(colmap_database_test SOURCES colmap_database_test.cc LIBS seer
 seereach_add_test(colmap_binary_test SOURCES colmap_binary_test.cc
                   LIBS seereach_reconstruction seereach_test_subprocess ${OpenCV_LIBS})
 seereach_add_test(cvat_io_test SOURCES cvat_io_test.cc LIBS seereach_reconstruction)
+seereach_add_test(label_studio_io_test SOURCES label_studio_io_test.cc LIBS seereach_reconstruction)

@@ -6,7 +6,7 @@ BUILD_DIR ?= build
 ASAN_BUILD_DIR ?= build-asan
 JOBS ?= $(shell nproc)
 
-.PHONY: all deps build demo test test-sanitize bench clean
+.PHONY: all deps build demo test test-sanitize fuzz bench clean
 
 all: build
 
@@ -26,8 +26,14 @@ test-sanitize: deps
 	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=ON -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test $(ASAN_BUILD_DIR)
 
+FUZZ_BUILD_DIR ?= build-fuzz
+FUZZ_SECONDS ?= 30
+
+fuzz: deps
+	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR)
+
 bench: build
 	@scripts/bench $(BUILD_DIR)
 
 clean:
-	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) out
+	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) $(FUZZ_BUILD_DIR) out

@@ -1,0 +1,14 @@
+// CVAT XML to the COCO document.
+#include "core/cvat_io.h"
+#include "core/error.h"
+#include "fuzz/fuzz_support.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace seereach;
+  const auto path = fuzz::WriteScratch("annotations.xml", std::string_view(reinterpret_cast<const char*>(data), size));
+  try {
+    ConvertCvatXml(path, "frame_%06d.png");
+  } catch (const InputError&) {
+  }
+  return 0;
+}

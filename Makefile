@@ -7,7 +7,7 @@ ASAN_BUILD_DIR ?= build-asan
 TSAN_BUILD_DIR ?= build-tsan
 JOBS ?= $(shell nproc)
 
-.PHONY: all deps build demo test test-sanitize test-tsan bench clean
+.PHONY: all deps build demo test test-sanitize test-tsan fuzz bench clean
 
 all: build
 
@@ -34,8 +34,14 @@ test-tsan: deps
 	@scripts/build $(TSAN_BUILD_DIR) -DSEEREACH_SANITIZE=thread -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test-tsan $(TSAN_BUILD_DIR)
 
+FUZZ_BUILD_DIR ?= build-fuzz
+FUZZ_SECONDS ?= 30
+
+fuzz: deps
+	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR)
+
 bench: build
 	@scripts/bench $(BUILD_DIR)
 
 clean:
-	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) $(TSAN_BUILD_DIR) out
+	rm -rf $(BUILD_DIR) $(ASAN_BUILD_DIR) $(TSAN_BUILD_DIR) $(FUZZ_BUILD_DIR) out

@@ -28,6 +28,7 @@
 // unchanged or has the new annotations.json and a session.json naming it.
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -36,6 +37,9 @@
 #include "core/session.h"
 
 namespace seereach {
+
+// Default name of the list of skipped images, in the session directory.
+inline constexpr const char* kImportRejectsFileName = "import_rejects.json";
 
 enum class PixelOrigin {
   kCorner,  // image on [0, W] x [0, H]; pixel centres at +0.5 (CVAT, Label Studio, COLMAP)
@@ -48,6 +52,14 @@ struct CocoImportOptions {
   PixelOrigin pixel_origin = PixelOrigin::kCorner;
   // COCO category name (compared case-insensitively) -> "bunch", "leaf" or "ignore".
   std::map<std::string, std::string> category_map;
+  // Images that match no view (COLMAP registered only some frames, the
+  // annotation task has all of them) are skipped with their annotations and
+  // listed in rejects_file, instead of being errors. Ties and two images on
+  // one view stay errors. At least one image must match.
+  bool skip_unmatched = false;
+  // With skip_unmatched: where the list goes (schemas/import_rejects.schema.json);
+  // empty: SESSION/import_rejects.json. Written only when images were skipped.
+  std::filesystem::path rejects_file;
 
   bool IsValid(std::string* error) const;
 };
@@ -58,6 +70,14 @@ struct CocoCategoryCounts {
   int without_identity = 0;  // annotations with no instance id
 };
 
+struct CocoUnmatchedImage {
+  int64_t image_id = 0;
+  std::string file_name;
+  std::string pointer;  // "/images/N"
+  std::string message;
+  int num_annotations = 0;  // its annotations, not imported
+};
+
 struct CocoImportSummary {
   int num_images = 0;               // COCO images, each matched to a view
   int num_annotations = 0;          // annotations written
@@ -65,6 +85,10 @@ struct CocoImportSummary {
   std::map<std::string, CocoCategoryCounts> categories;  // "bunch", "leaf"
   // Not errors, but worth reading: seereach keypoints a category lacks.
   std::vector<std::string> warnings;
+  // With skip_unmatched: the images left out, in file order, and where they
+  // were listed (empty when none was skipped).
+  std::vector<CocoUnmatchedImage> unmatched;
+  std::filesystem::path rejects_file;
   std::string ToString() const;
 };
 
@@ -79,5 +103,12 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
 // writes SESSION/annotations.json and sets session.json's "annotations"
 // field (both atomic). Throws InputError / UsageError before writing anything.
 CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options);
+
+// The same from a COCO document built in memory from another format (CVAT
+// XML): `file` names the source in messages, and `locate` rewrites each
+// issue's JSON pointer into the COCO document as a place in the source
+// (e.g. its line), both for errors and for the rejects file.
+CocoImportSummary ImportCocoDocument(const Json& coco, const std::string& file, const CocoImportOptions& options,
+                                     const std::function<void(Issue*)>& locate);
 
 }  // namespace seereach

@@ -1,5 +1,5 @@
 // `seereach import colmap ...` and `seereach import coco ...`: bring what
-// labs already have (COLMAP text models, CVAT / Label Studio COCO keypoints)
+// labs already have (COLMAP models, CVAT / Label Studio COCO keypoints)
 // into a session. The work is in core/colmap_io.h and core/coco_io.h.
 
 #include <cstdio>
@@ -7,6 +7,8 @@
 
 #include "core/coco_io.h"
 #include "core/colmap_io.h"
+#include "core/cvat_io.h"
+#include "core/label_studio_io.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
 
@@ -20,23 +22,28 @@ struct ImportColmapCommandOptions {
 };
 
 struct ImportCocoCommandOptions {
+  std::string frame_name_format = "frame_%06d.png";  // import cvat only
   std::string annotations, session;
   std::string pixel_origin = "corner";
   std::vector<std::string> category_map;
+  bool skip_unmatched = false;
+  std::string rejects;
 };
 
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP text model, or COCO keypoint annotations");
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO / CVAT XML / Label Studio keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
   CLI::App* colmap = sub->add_subcommand(
-      "colmap", "create a session from a COLMAP text model (cameras.txt, images.txt) and its images");
-  colmap->add_option("--model", colmap_opts->model, "COLMAP text model directory")->required();
+      "colmap", "create a session from a COLMAP model (binary: cameras.bin, images.bin [rigs.bin, frames.bin]; or text: "
+      "cameras.txt, images.txt) and its images");
+  colmap->add_option("--model", colmap_opts->model,
+                     "COLMAP model directory (binary when it holds cameras.bin, else text)")->required();
   colmap->add_option("--images", colmap_opts->images,
-                     "directory the image NAMEs of images.txt are relative to")->required();
+                     "directory the image NAMEs of the model are relative to")->required();
   colmap->add_option("--out", colmap_opts->out, "new session directory (created atomically)")->required();
   colmap->add_flag("--overwrite", colmap_opts->overwrite, "replace --out if it exists");
   colmap->add_option("--session-id", colmap_opts->session_id, "session id (default: the name of --out)");
@@ -58,12 +65,58 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       ->check(CLI::IsMember({"corner", "centre", "center"}));
   coco->add_option("--category-map", coco_opts->category_map,
                    "NAME=bunch|leaf|ignore for categories not named bunch or leaf (repeatable)");
+  coco->add_flag("--skip-unmatched", coco_opts->skip_unmatched,
+                 "import the images that match a view and list the others in a rejects file "
+                 "(exit code 3); default: an image that matches no view is an error");
+  coco->add_option("--rejects", coco_opts->rejects,
+                   "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
   AddGlobalOptions(coco, globals, /*with_seed=*/false);
 
-  // The CLI prints the help of the top-level command; show both forms there.
-  sub->footer([colmap, coco]() { return "\n" + colmap->help() + "\n" + coco->help(); });
+  auto cvat_opts = std::make_shared<ImportCocoCommandOptions>();
+  CLI::App* cvat = sub->add_subcommand(
+      "cvat", "add keypoint annotations from a CVAT XML export (CVAT for images / for video 1.1, skeletons) "
+              "to a session");
+  cvat->add_option("--annotations", cvat_opts->annotations, "CVAT XML file (annotations.xml)")->required();
+  cvat->add_option("--session", cvat_opts->session, "session directory to annotate")->required();
+  cvat->add_option("--pixel-origin", cvat_opts->pixel_origin,
+                   "corner: image spans [0, W] (CVAT); centre: pixel centres at integers")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"corner", "centre", "center"}));
+  cvat->add_option("--category-map", cvat_opts->category_map,
+                   "NAME=bunch|leaf|ignore for skeleton labels not named bunch or leaf (repeatable)");
+  cvat->add_flag("--skip-unmatched", cvat_opts->skip_unmatched,
+                 "import the images that match a view and list the others in a rejects file (exit code 3)");
+  cvat->add_option("--rejects", cvat_opts->rejects,
+                   "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
+  cvat->add_option("--frame-name-format", cvat_opts->frame_name_format,
+                   "CVAT for video: image name of frame N, printf style")
+      ->capture_default_str();
+  AddGlobalOptions(cvat, globals, /*with_seed=*/false);
 
-  *run = [colmap, colmap_opts, rot, trans, coco, coco_opts]() {
+  auto ls_opts = std::make_shared<ImportCocoCommandOptions>();
+  CLI::App* ls = sub->add_subcommand(
+      "label-studio", "add keypoint annotations from a Label Studio JSON export (KeyPointLabels inside labelled "
+                      "rectangles) to a session");
+  ls->add_option("--annotations", ls_opts->annotations, "Label Studio JSON export (array of tasks)")->required();
+  ls->add_option("--session", ls_opts->session, "session directory to annotate")->required();
+  ls->add_option("--pixel-origin", ls_opts->pixel_origin,
+                 "corner: image spans [0, W] (Label Studio); centre: pixel centres at integers")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"corner", "centre", "center"}));
+  ls->add_option("--category-map", ls_opts->category_map,
+                 "NAME=bunch|leaf|ignore for rectangle labels not named bunch or leaf (repeatable)");
+  ls->add_flag("--skip-unmatched", ls_opts->skip_unmatched,
+               "import the images that match a view and list the others in a rejects file (exit code 3)");
+  ls->add_option("--rejects", ls_opts->rejects,
+                 "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
+  AddGlobalOptions(ls, globals, /*with_seed=*/false);
+
+  // The CLI prints the help of the top-level command; show every form there.
+  sub->footer([colmap, coco, cvat, ls]() {
+    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help();
+  });
+
+  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts, ls, ls_opts]() {
     if (colmap->parsed()) {
       ColmapImportOptions options;
       options.model_dir = colmap_opts->model;
@@ -77,22 +130,40 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       std::printf("%s: %s\n", colmap_opts->out.c_str(), summary.ToString().c_str());
       return ExitCode::kSuccess;
     }
+    const bool is_cvat = cvat->parsed();
+    const bool is_ls = ls->parsed();
+    const ImportCocoCommandOptions& o = is_cvat ? *cvat_opts : is_ls ? *ls_opts : *coco_opts;
     CocoImportOptions options;
-    options.annotations_file = coco_opts->annotations;
-    options.session_dir = coco_opts->session;
+    options.annotations_file = o.annotations;
+    options.session_dir = o.session;
     options.pixel_origin =
-        coco_opts->pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
-    for (const std::string& entry : coco_opts->category_map) {
+        o.pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
+    for (const std::string& entry : o.category_map) {
       const size_t eq = entry.find('=');
       if (eq == std::string::npos || eq == 0) {
         throw UsageError("--category-map " + entry + ": expected NAME=bunch|leaf|ignore");
       }
       options.category_map[entry.substr(0, eq)] = entry.substr(eq + 1);
     }
-    const CocoImportSummary summary = ImportCocoAnnotations(options);
+    if (!o.rejects.empty() && !o.skip_unmatched) {
+      throw UsageError("--rejects needs --skip-unmatched");
+    }
+    options.skip_unmatched = o.skip_unmatched;
+    options.rejects_file = o.rejects;
+    CocoImportSummary summary;
+    if (is_cvat) {
+      CvatImportOptions cvat_options;
+      cvat_options.coco = options;
+      cvat_options.frame_name_format = o.frame_name_format;
+      summary = ImportCvatAnnotations(cvat_options);
+    } else if (is_ls) {
+      summary = ImportLabelStudioAnnotations(options);
+    } else {
+      summary = ImportCocoAnnotations(options);
+    }
     for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
-    std::printf("%s: %s\n", coco_opts->session.c_str(), summary.ToString().c_str());
-    return ExitCode::kSuccess;
+    std::printf("%s: %s\n", o.session.c_str(), summary.ToString().c_str());
+    return summary.unmatched.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
   };
 }
 

@@ -20,6 +20,7 @@ void SetupRunCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -38,6 +39,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupMergeCommand,
     SetupSlurmCommand,
     SetupHarvestCommand,
+    SetupDatasetCommand,
 };
 
 }  // namespace seereach::cli

@@ -1,0 +1,66 @@
+// `seereach dataset build|info|show`: training datasets of expert episodes
+// in HDF5 (dataset/dataset.h, docs/dataset-format.md).
+
+#include <cstdio>
+
+#include "dataset/dataset.h"
+#include "pipeline/commands.h"
+
+namespace seereach::cli {
+namespace {
+
+struct DatasetCommandOptions {
+  std::string config;
+  std::string out;
+  std::string file;
+  std::string show_out;
+  int64_t demo = 1;
+};
+
+}  // namespace
+
+void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
+  auto opts = std::make_shared<DatasetCommandOptions>();
+  CLI::App* sub = app.add_subcommand(
+      "dataset", "training datasets: expert harvest episodes with sign targets, in HDF5 (robomimic layout)");
+  sub->require_subcommand(1);
+
+  CLI::App* build = sub->add_subcommand("build", "build a dataset from DATASET.yaml (atomically)");
+  build->add_option("--config", opts->config, "dataset configuration (experiments/smoke-dataset.yaml)")->required();
+  build->add_option("--out", opts->out, "output HDF5 file")->required();
+  AddGlobalOptions(build, globals, /*with_seed=*/false);
+
+  CLI::App* info = sub->add_subcommand("info", "counts per split and sign class, in-band share, sizes");
+  info->add_option("file", opts->file, "dataset HDF5 file")->required();
+  AddGlobalOptions(info, globals, /*with_seed=*/false);
+
+  CLI::App* show = sub->add_subcommand("show", "PNG frames and an HTML page of one demo");
+  show->add_option("file", opts->file, "dataset HDF5 file")->required();
+  show->add_option("--demo", opts->demo, "episode id (demo_N)")->required();
+  show->add_option("--out", opts->show_out, "output directory (replaced atomically)")->required();
+  AddGlobalOptions(show, globals, /*with_seed=*/false);
+
+  sub->footer([build, info, show]() { return "\n" + build->help() + "\n" + info->help() + "\n" + show->help(); });
+
+  *run = [opts, globals, build, info]() {
+    if (build->parsed()) {
+      dataset::DatasetBuildOptions o;
+      o.config = dataset::LoadDatasetConfig(opts->config);
+      o.config_file = opts->config;
+      o.out_file = opts->out;
+      o.num_threads = ResolveThreads(globals->threads);
+      const dataset::DatasetBuildSummary s = dataset::BuildDataset(o);
+      std::printf("%s\nwrote %s\n", s.ToText().c_str(), s.out_file.string().c_str());
+      return ExitCode::kSuccess;
+    }
+    if (info->parsed()) {
+      std::printf("%s\n", dataset::ReadDatasetInfo(opts->file).ToText().c_str());
+      return ExitCode::kSuccess;
+    }
+    dataset::ShowDemo(opts->file, opts->demo, opts->show_out);
+    std::printf("wrote %s/index.html\n", opts->show_out.c_str());
+    return ExitCode::kSuccess;
+  };
+}
+
+}  // namespace seereach::cli

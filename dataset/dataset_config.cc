@@ -144,7 +144,8 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
   c.held_out_cultivar = Get<std::string>(splits, "held_out_cultivar", "");
   const std::set<uint64_t> known(c.scene_seeds.begin(), c.scene_seeds.end());
   std::map<uint64_t, std::string> assigned;
-  for (const auto& [split, seeds] : Sub(splits, "assign").items()) {
+  const Json assign = Sub(splits, "assign");
+  for (const auto& [split, seeds] : assign.items()) {
     for (size_t i = 0; i < seeds.size(); ++i) {
       const uint64_t s = seeds[i].get<uint64_t>();
       const std::string at = fmt::format("/splits/assign/{}/{}", split, i);

@@ -86,7 +86,11 @@ TEST(DatasetConfig, WrongTypeIsNamedWithItsLine) {
 TEST(DatasetConfig, SceneInTwoSplitsIsRefused) {
   const std::string e = ConfigError(
       "scenes: {first_seed: 5, count: 3}\nsplits:\n  assign:\n    train: [5, 6]\n    test: [6]\n");
-  EXPECT_NE(e.find("c.yaml:5"), std::string::npos) << e;
+  // Either listing of seed 6 may be the one named (keys are read in order of name).
+  EXPECT_TRUE(e.find("c.yaml:4: key '/splits/assign/train/1'") != std::string::npos ||
+              e.find("c.yaml:5: key '/splits/assign/test/0'") != std::string::npos)
+      << e;
+  EXPECT_NE(e.find("scene seed 6"), std::string::npos) << e;
   EXPECT_NE(e.find("two splits"), std::string::npos) << e;
 }
 
@@ -125,7 +129,9 @@ TEST(DatasetBuild, LayoutCountsAndSplitsByBunch) {
       const ds::DemoRecord d = ds::ReadDemo(TinyFile(), std::stoll(name.substr(5)));
       EXPECT_EQ(d.split, split);
       const std::string key = d.cultivar + "/" + std::to_string(d.scene_seed) + "/" + std::to_string(d.target_bunch);
-      if (split_of_bunch.count(key)) EXPECT_EQ(split_of_bunch[key], split) << key;
+      if (split_of_bunch.count(key)) {
+        EXPECT_EQ(split_of_bunch[key], split) << key;
+      }
       split_of_bunch[key] = split;
     }
   }

@@ -57,7 +57,8 @@ struct Label {
   int hard_class = kClassZero;
   double u = 0, entropy = 0, d_m = 0, band_eps = 0;
   std::optional<double> d_star_m, d_star_q05_m, d_star_q95_m;
-  bool in_band = false;
+  std::optional<double> axis_offset_rel;
+  bool in_band = false, in_band_d_star = false, in_band_axis = false;
   std::string regime;
   int num_candidate_leaves = 0;
   Eigen::Vector3d camera_centre = Eigen::Vector3d::Zero(), target_centre = Eigen::Vector3d::Zero();
@@ -106,6 +107,9 @@ Label FromSoftLabel(const SoftLabel& s, int input) {
   l.d_star_q05_m = s.d_star_min_q05_m;
   l.d_star_q95_m = s.d_star_min_q95_m;
   l.in_band = s.in_band;
+  l.in_band_d_star = s.in_band_d_star;
+  l.in_band_axis = s.in_band_axis;
+  l.axis_offset_rel = s.axis_offset_rel;
   l.band_eps = s.band_eps;
   l.regime = s.regime;
   l.num_candidate_leaves = s.num_candidate_leaves;
@@ -726,8 +730,10 @@ bool AuditOptions::IsValid(std::string* error) const {
 std::string AuditSummary::ToText() const {
   std::ostringstream out;
   out << "audit: " << num_sessions << " session(s), " << num_views << " views, " << num_bunches << " bunches, "
-      << num_labels << " labels, " << num_in_band << " in band\n";
-  out << "  mean u in band " << F(mean_u_in_band, 4) << ", outside " << F(mean_u_outside_band, 4) << "\n";
+      << num_labels << " labels, " << num_in_band << " in band (" << num_in_band_d_star << " near d*, "
+      << num_in_band_axis << " near dL = r_L)\n";
+  out << "  mean u in band " << F(mean_u_in_band, 4) << " (near d* " << F(mean_u_in_band_d_star, 4)
+      << ", near dL = r_L " << F(mean_u_in_band_axis, 4) << "), outside " << F(mean_u_outside_band, 4) << "\n";
   if (num_labels_with_truth > 0) {
     auto line = [&](const char* name, const CalibrationSubset& s) {
       out << "  " << name << " (n = " << s.num_labels << "): ECE +1 " << F(s.plus.ece, 4) << ", -1 "
@@ -736,6 +742,8 @@ std::string AuditSummary::ToText() const {
     };
     line("all", all);
     line("in band", in_band);
+    line("  near d*", in_band_d_star);
+    line("  near dL = r_L", in_band_axis);
     line("outside band", outside_band);
   } else {
     out << "  no ground truth: calibration not computed\n";
@@ -792,14 +800,16 @@ AuditSummary RunAudit(const AuditOptions& options) {
   summary.num_sessions = static_cast<int>(options.inputs.size());
   summary.num_labels = static_cast<int>(labels.size());
   std::set<std::pair<int, int64_t>> views, bunches;
-  std::vector<const Label*> all, in_band, outside_band;
-  double u_in = 0, u_out = 0;
+  std::vector<const Label*> all, in_band, outside_band, in_d_star, in_axis;
+  double u_in = 0, u_out = 0, u_d_star = 0, u_axis = 0;
   for (const Label& l : labels) {
     views.insert({l.input, l.view_id});
     bunches.insert({l.input, l.bunch_id});
     all.push_back(&l);
     (l.in_band ? in_band : outside_band).push_back(&l);
     (l.in_band ? u_in : u_out) += l.u;
+    if (l.in_band_d_star) in_d_star.push_back(&l), u_d_star += l.u;
+    if (l.in_band_axis) in_axis.push_back(&l), u_axis += l.u;
     if (l.truth_class) ++summary.num_labels_with_truth;
   }
   summary.num_views = static_cast<int>(views.size());
@@ -807,10 +817,16 @@ AuditSummary RunAudit(const AuditOptions& options) {
   summary.num_in_band = static_cast<int>(in_band.size());
   summary.mean_u_in_band = in_band.empty() ? 0 : u_in / static_cast<double>(in_band.size());
   summary.mean_u_outside_band = outside_band.empty() ? 0 : u_out / static_cast<double>(outside_band.size());
+  summary.num_in_band_d_star = static_cast<int>(in_d_star.size());
+  summary.num_in_band_axis = static_cast<int>(in_axis.size());
+  summary.mean_u_in_band_d_star = in_d_star.empty() ? 0 : u_d_star / static_cast<double>(in_d_star.size());
+  summary.mean_u_in_band_axis = in_axis.empty() ? 0 : u_axis / static_cast<double>(in_axis.size());
   summary.has_truth = std::all_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.truth.has_value(); });
   summary.all = Calibrate(all, options.num_calibration_bins);
   summary.in_band = Calibrate(in_band, options.num_calibration_bins);
   summary.outside_band = Calibrate(outside_band, options.num_calibration_bins);
+  summary.in_band_d_star = Calibrate(in_d_star, options.num_calibration_bins);
+  summary.in_band_axis = Calibrate(in_axis, options.num_calibration_bins);
   int num_missing_leaf = 0, num_signed_with_check = 0;
   std::vector<const Label*> with_deciding_leaf;
   for (const Label* l : all) {
@@ -875,14 +891,16 @@ AuditSummary RunAudit(const AuditOptions& options) {
   // ---- CSV ----
   {
     std::string csv = Join({"session_id", "view_id", "bunch_instance_id", "p_plus", "p_minus", "p_zero", "m",
-                            "hard_label", "u", "entropy", "in_band", "d_m", "d_star_min_m", "regime",
+                            "hard_label", "u", "entropy", "in_band", "in_band_d_star", "in_band_axis", "d_m",
+                            "d_star_min_m", "axis_offset_rel", "regime",
                             "num_candidate_leaves", "track_views", "triangulation_angle_deg", "rms_residual_px",
                             "cut_point_sd_mm", "true_sign", "p_true", "deciding_leaf_reconstructed", "q_margin", "q_views", "q_angle", "q_residual",
                             "label_quality", "rank"});
     for (const Label& l : labels) {
       csv += Join({l.session_id, std::to_string(l.view_id), std::to_string(l.bunch_id), F(l.p_plus, 6),
                    F(l.p_minus, 6), F(l.p_zero, 6), F(l.m, 6), kClassHard[l.hard_class], F(l.u, 6),
-                   F(l.entropy, 6), l.in_band ? "true" : "false", F(l.d_m, 6), F(l.d_star_m, 6), l.regime,
+                   F(l.entropy, 6), l.in_band ? "true" : "false", l.in_band_d_star ? "true" : "false",
+                   l.in_band_axis ? "true" : "false", F(l.d_m, 6), F(l.d_star_m, 6), F(l.axis_offset_rel, 6), l.regime,
                    std::to_string(l.num_candidate_leaves), l.has_recon ? std::to_string(l.track_views) : "",
                    l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
                    F(l.cut_point_sd_mm, 4), l.truth_class ? kClassSign[*l.truth_class] : "",
@@ -910,7 +928,11 @@ AuditSummary RunAudit(const AuditOptions& options) {
     AtomicWriteFile(staging / "bunches.csv", csv);
   }
   const std::pair<const char*, const CalibrationSubset*> subsets[] = {
-      {"all", &summary.all}, {"in_band", &summary.in_band}, {"outside_band", &summary.outside_band}};
+      {"all", &summary.all},
+      {"in_band", &summary.in_band},
+      {"in_band_d_star", &summary.in_band_d_star},
+      {"in_band_axis", &summary.in_band_axis},
+      {"outside_band", &summary.outside_band}};
   if (with_truth) {
     std::string metrics = Join({"subset", "num_labels", "ece_plus", "ece_minus", "ece_zero", "brier", "accuracy"});
     std::string bins = Join({"subset", "event", "bin", "count", "mean_predicted", "observed_frequency",
@@ -1041,11 +1063,36 @@ AuditSummary RunAudit(const AuditOptions& options) {
     }
     u_plot.AddLegend("in band", "#e6550d");
     u_plot.AddLegend("outside", "#3182bd");
+
+    // The second boundary: near-axis (ΔL ≤ r_L, s = −1) against lateral
+    // (s = +1 beyond d*), where the sign flips without passing through 0.
+    svg::Plot axis_plot("uncertainty u against the relative offset from \u0394L = r_L",
+                        "(\u0394L \u2212 r_L) / r_L", "u", 560, 420);
+    axis_plot.SetXRange(-1, 1);
+    axis_plot.SetYRange(0, 0.7);
+    axis_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
+    int without_axis = 0;
+    for (const Label& l : labels) {
+      if (!l.axis_offset_rel) {
+        ++without_axis;
+        continue;
+      }
+      const double x = std::clamp(*l.axis_offset_rel, -1.0, 1.0);
+      axis_plot.AddPoint(x, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5,
+                         LabelKey(l) + ": (\u0394L \u2212 r_L)/r_L " + F(*l.axis_offset_rel, 3) + ", u " + F(l.u));
+    }
+    axis_plot.AddLegend("in band", "#e6550d");
+    axis_plot.AddLegend("outside", "#3182bd");
     html << "<section id=\"band\"><h2>d versus d*</h2><p class=\"note\">Band: |d \u2212 d*_min| \u2264 \u03b5 d*_min with "
             "\u03b5 = "
          << F(eps, 3) << "; horizontal whiskers: 5\u201395 % of d*_min. " << without
-         << " label(s) have no lateral leaf in any sample (no d*) and are not drawn.</p><div class=\"grid\">"
-         << scatter.Render() << u_plot.Render() << "</div></section>\n";
+         << " label(s) have no lateral leaf in any sample (no d*) and are not drawn. The second boundary, "
+            "where the sign flips between \u22121 and +1: |\u0394L \u2212 r_L| \u2264 \u03b5 r_L for the "
+            "near-axis or lateral leaf closest to it (median over samples); "
+         << without_axis << " label(s) have no such leaf. In band: near either boundary ("
+         << summary.num_in_band_d_star << " near d*, " << summary.num_in_band_axis
+         << " near \u0394L = r_L).</p><div class=\"grid\">" << scatter.Render() << u_plot.Render()
+         << axis_plot.Render() << "</div></section>\n";
   }
 
   // Calibration.
@@ -1256,11 +1303,14 @@ AuditSummary RunAudit(const AuditOptions& options) {
   j["sessions"] = sessions;
   j["counts"] = Json{{"sessions", summary.num_sessions}, {"views", summary.num_views},
                      {"bunches", summary.num_bunches}, {"labels", summary.num_labels},
-                     {"in_band", summary.num_in_band}, {"with_truth", summary.num_labels_with_truth}};
+                     {"in_band", summary.num_in_band}, {"in_band_d_star", summary.num_in_band_d_star},
+                     {"in_band_axis", summary.num_in_band_axis}, {"with_truth", summary.num_labels_with_truth}};
   j["band_share"] = summary.num_labels ? static_cast<double>(summary.num_in_band) / summary.num_labels : 0.0;
   j["distributions"] = Json{{"p_plus", StatsJson(p_plus)}, {"p_minus", StatsJson(p_minus)},
                             {"p_zero", StatsJson(p_zero)}, {"u", StatsJson(us)}};
   j["uncertainty"] = Json{{"mean_u_in_band", summary.mean_u_in_band},
+                          {"mean_u_in_band_d_star", summary.mean_u_in_band_d_star},
+                          {"mean_u_in_band_axis", summary.mean_u_in_band_axis},
                           {"mean_u_outside_band", summary.mean_u_outside_band},
                           {"ratio", has_u_ratio ? Json(u_ratio) : Json(nullptr)}};
   j["belief_histogram_source"] = summary.belief_histogram_source;

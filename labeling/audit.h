@@ -92,12 +92,15 @@ struct AuditSummary {
   int num_views = 0;    // distinct (session, view) among the labels
   int num_bunches = 0;  // distinct (session, bunch)
   int num_labels = 0;
-  int num_in_band = 0;
+  int num_in_band = 0;            // near either boundary (in_band_d_star or in_band_axis)
+  int num_in_band_d_star = 0;     // |d − d*_min| ≤ ε d*_min
+  int num_in_band_axis = 0;       // |ΔL − r_L| ≤ ε r_L
+  double mean_u_in_band_d_star = 0, mean_u_in_band_axis = 0;
   double mean_u_in_band = 0;
   double mean_u_outside_band = 0;
   bool has_truth = false;  // every session had ground truth
   int num_labels_with_truth = 0;
-  CalibrationSubset all, in_band, outside_band;
+  CalibrationSubset all, in_band, outside_band, in_band_d_star, in_band_axis;
   std::string belief_histogram_source;  // "samples", "quantiles", "mixed" or "none"
   std::filesystem::path report_file;
 

@@ -233,7 +233,7 @@ struct LeafModel {
 
 // Per-sample arrays of one entry (K each; xyz arrays 3K, normals 4K).
 struct EntryScratch {
-  std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, l, delta_l, d_star;
+  std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, axis_offset, l, delta_l, d_star;
   std::vector<ApproachSign> combined;
   std::vector<SelectLevel> levels;
 
@@ -241,7 +241,7 @@ struct EntryScratch {
     const size_t k = static_cast<size_t>(num_samples);
     normals.resize(4 * k);
     for (auto* v : {&offset_b, &b, &u}) v->resize(3 * k);
-    for (auto* v : {&d, &r_b, &d_star_min, &l, &delta_l, &d_star}) v->resize(k);
+    for (auto* v : {&d, &r_b, &d_star_min, &axis_offset, &l, &delta_l, &d_star}) v->resize(k);
     combined.resize(k);
   }
 };
@@ -469,7 +469,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
   // B (and r_B): 3 (4) normals per sample from the entry's own stream.
   Rng target_rng(entry_seed);
   target_rng.ZigguratNormals(w.normals.data(), 3 * static_cast<size_t>(K));
-  int d_star_min_count = 0;
+  int d_star_min_count = 0, axis_offset_count = 0;
   for (int k = 0; k < K; ++k) {
     const Eigen::Vector3d z_b(w.normals[3 * k], w.normals[3 * k + 1], w.normals[3 * k + 2]);
     const Eigen::Vector3d offset_b = factor_b * z_b;
@@ -488,6 +488,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     w.d[k] = d_k;
     w.combined[k] = ApproachSign::kNone;
     w.d_star_min[k] = kInfinity;
+    w.axis_offset[k] = kInfinity;
   }
   if (sample_r_b) {
     target_rng.ZigguratNormals(w.normals.data(), K);
@@ -537,6 +538,12 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
       w.delta_l[k] = delta_l_m;
       if (s.has_d_star) w.d_star[num_d_star++] = s.d_star_m;
       if (s.regime == LeafRegime::kLateral) w.d_star_min[k] = std::min(w.d_star_min[k], s.d_star_m);
+      // The near-axis/lateral boundary ΔL = r_L, where the sign flips
+      // between −1 and +1: the occluding leaf nearest to it, relative to r_L.
+      if ((s.regime == LeafRegime::kNearAxis || s.regime == LeafRegime::kLateral) && r_l > 0) {
+        const double offset = (delta_l_m - r_l) / r_l;
+        if (std::abs(offset) < std::abs(w.axis_offset[k])) w.axis_offset[k] = offset;
+      }
       ++regime_counts[static_cast<int>(s.regime)];
       ++sign_counts[ToInt(s.sign) + 1];
       if (keep) {
@@ -576,6 +583,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     entry.count_minus += w.combined[k] == ApproachSign::kHurts;
     entry.count_zero += w.combined[k] == ApproachSign::kNone;
     if (std::isfinite(w.d_star_min[k])) w.d_star_min[d_star_min_count++] = w.d_star_min[k];
+    if (std::isfinite(w.axis_offset[k])) w.axis_offset[axis_offset_count++] = w.axis_offset[k];
   }
   if (keep) {
     keep->sign.resize(K);
@@ -591,6 +599,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
   entry.d_m = Summarise(w.d.data(), K, &w.levels);
   entry.d_star_min_fraction_defined = static_cast<double>(d_star_min_count) / K;
   if (d_star_min_count > 0) entry.d_star_min_m = Summarise(w.d_star_min.data(), d_star_min_count, &w.levels);
+  entry.axis_offset_fraction_defined = static_cast<double>(axis_offset_count) / K;
+  if (axis_offset_count > 0) entry.axis_offset_rel = Summarise(w.axis_offset.data(), axis_offset_count, &w.levels);
   return entry;
 }
 
@@ -879,6 +889,8 @@ Json BeliefToJson(const Belief& belief) {
         {"ess", e.ess},
         {"d_star_min_m",
          e.d_star_min_m ? OptionalSummaryToJson(e.d_star_min_m, e.d_star_min_fraction_defined) : Json(nullptr)},
+        {"axis_offset_rel",
+         e.axis_offset_rel ? OptionalSummaryToJson(e.axis_offset_rel, e.axis_offset_fraction_defined) : Json(nullptr)},
         {"leaves", leaves}});
   }
   Json options{{"samples", belief.num_samples},
@@ -937,6 +949,8 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
     e.ess = je.at("ess").get<double>();
     e.d_star_min_m = OptionalSummaryFromJson(je.at("d_star_min_m"));
     if (e.d_star_min_m) e.d_star_min_fraction_defined = je.at("d_star_min_m").at("fraction_defined").get<double>();
+    e.axis_offset_rel = OptionalSummaryFromJson(je.at("axis_offset_rel"));
+    if (e.axis_offset_rel) e.axis_offset_fraction_defined = je.at("axis_offset_rel").at("fraction_defined").get<double>();
     for (const Json& jl : je.at("leaves")) {
       LeafBelief l;
       l.leaf_instance_id = jl.at("leaf_instance_id").get<int64_t>();
@@ -964,11 +978,96 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
   return belief;
 }
 
+std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file) {
+  std::vector<Issue> issues;
+  constexpr double kTol = 1e-9;
+  auto probabilities = [&](const std::string& item, const std::string& field, std::initializer_list<double> ps) {
+    double sum = 0;
+    for (double p : ps) {
+      if (!(p >= 0 && p <= 1)) {
+        issues.push_back(Issue{file, item, field, "a probability outside [0, 1]: " + Json(p).dump()});
+        return;
+      }
+      sum += p;
+    }
+    if (std::abs(sum - 1) > kTol) {
+      issues.push_back(Issue{file, item, field, "probabilities sum to " + Json(sum).dump() + ", not 1"});
+    }
+  };
+  auto summary = [&](const std::string& item, const std::string& field, const SampleSummary& s) {
+    if (!(s.sd >= 0)) issues.push_back(Issue{file, item, field + "/sd", "negative standard deviation"});
+    if (!(s.q05 <= s.q50 && s.q50 <= s.q95)) {
+      issues.push_back(Issue{file, item, field, "quantiles out of order (q05 <= q50 <= q95 fails)"});
+    }
+  };
+  auto fraction = [&](const std::string& item, const std::string& field, double f) {
+    if (!(f >= 0 && f <= 1)) issues.push_back(Issue{file, item, field, "a fraction outside [0, 1]: " + Json(f).dump()});
+  };
+  for (size_t i = 0; i < belief.entries.size(); ++i) {
+    const BeliefEntry& e = belief.entries[i];
+    const std::string item = "view " + std::to_string(e.view_id) + " bunch " + std::to_string(e.bunch_instance_id);
+    const std::string at = "/entries/" + std::to_string(i);
+    if (i > 0) {
+      const BeliefEntry& p = belief.entries[i - 1];
+      if (std::pair(p.view_id, p.bunch_instance_id) >= std::pair(e.view_id, e.bunch_instance_id)) {
+        issues.push_back(Issue{file, item, at, "entries are not sorted by (view_id, bunch_instance_id) without repeats"});
+      }
+    }
+    if (e.count_plus + e.count_minus + e.count_zero != e.count_total) {
+      issues.push_back(Issue{file, item, at + "/counts",
+                             "plus + minus + zero = " + std::to_string(e.count_plus + e.count_minus + e.count_zero) +
+                                 " but total = " + std::to_string(e.count_total)});
+    } else if (e.count_total != belief.num_samples) {
+      issues.push_back(Issue{file, item, at + "/counts/total",
+                             "total " + std::to_string(e.count_total) + " is not options.samples = " +
+                                 std::to_string(belief.num_samples)});
+    }
+    probabilities(item, at + "/sign_probability", {e.p_plus, e.p_minus, e.p_zero});
+    if (!(e.weight_sum > 0)) issues.push_back(Issue{file, item, at + "/weight_sum", "weight_sum must be positive"});
+    if (!(e.ess > 0 && e.ess <= static_cast<double>(e.count_total) * (1 + kTol))) {
+      issues.push_back(Issue{file, item, at + "/ess",
+                             "effective sample size " + Json(e.ess).dump() + " is not in (0, " +
+                                 std::to_string(e.count_total) + "]"});
+    }
+    if (!(e.target_radius_m >= 0)) {
+      issues.push_back(Issue{file, item, at + "/target_radius_m", "negative target radius"});
+    }
+    summary(item, at + "/d_m", e.d_m);
+    if (e.d_star_min_m) {
+      summary(item, at + "/d_star_min_m", *e.d_star_min_m);
+      fraction(item, at + "/d_star_min_m/fraction_defined", e.d_star_min_fraction_defined);
+    }
+    if (e.axis_offset_rel) {
+      summary(item, at + "/axis_offset_rel", *e.axis_offset_rel);
+      fraction(item, at + "/axis_offset_rel/fraction_defined", e.axis_offset_fraction_defined);
+    }
+    std::set<int64_t> leaf_ids;
+    for (size_t k = 0; k < e.leaves.size(); ++k) {
+      const LeafBelief& l = e.leaves[k];
+      const std::string lat = at + "/leaves/" + std::to_string(k);
+      const std::string litem = item + " leaf " + std::to_string(l.leaf_instance_id);
+      if (!leaf_ids.insert(l.leaf_instance_id).second) {
+        issues.push_back(Issue{file, litem, lat + "/leaf_instance_id", "the leaf is listed twice"});
+      }
+      probabilities(litem, lat + "/regime_probability", {l.p_near_axis, l.p_lateral, l.p_distant, l.p_not_between});
+      probabilities(litem, lat + "/sign_probability", {l.p_plus, l.p_minus, l.p_zero});
+      summary(litem, lat + "/delta_L_m", l.delta_L_m);
+      summary(litem, lat + "/L_m", l.L_m);
+      if (l.d_star_m) summary(litem, lat + "/d_star_m", *l.d_star_m);
+      fraction(litem, lat + "/d_star_m/fraction_defined", l.d_star_fraction_defined);
+    }
+  }
+  return issues;
+}
+
 Belief ReadBelief(const std::filesystem::path& belief_dir) {
   const std::filesystem::path file = belief_dir / kBeliefFileName;
   const Json j = ReadJsonFile(file);
   RequireJsonSchema(j, "belief.schema.json", file.string());
-  return BeliefFromJson(j, file.string());
+  Belief belief = BeliefFromJson(j, file.string());
+  std::vector<Issue> issues = CheckBelief(belief, file.string());
+  if (!issues.empty()) throw InputError(std::move(issues));
+  return belief;
 }
 
 std::string Sha256File(const std::filesystem::path& path) {

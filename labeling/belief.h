@@ -127,6 +127,10 @@ struct BeliefEntry {
   // Per sample, the smallest d* over the leaves that are lateral in it.
   std::optional<SampleSummary> d_star_min_m;
   double d_star_min_fraction_defined = 0;
+  // (ΔL − r_L) / r_L of the near-axis or lateral leaf closest to the
+  // near-axis/lateral boundary, per sample; over the samples that have one.
+  std::optional<SampleSummary> axis_offset_rel;
+  double axis_offset_fraction_defined = 0;
   std::vector<LeafBelief> leaves;
 };
 
@@ -186,7 +190,13 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
 Json BeliefToJson(const Belief& belief);
 // From a document that passed belief.schema.json; `file` is for messages.
 Belief BeliefFromJson(const Json& json, const std::string& file);
-// Reads and schema-validates BELIEF_DIR/belief.json.
+// The meaning of a parsed belief, beyond its schema: sign and regime
+// probabilities in [0, 1] summing to 1, counts that add up to K =
+// options.samples, weight_sum > 0 and 0 < ess ≤ K, ordered quantiles,
+// fractions in [0, 1], entries sorted and unique, unique leaves per entry.
+// Issues name `file`, the entry ("view 3 bunch 7") and the JSON pointer.
+std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file);
+// Reads BELIEF_DIR/belief.json, validates its schema and its meaning (CheckBelief).
 Belief ReadBelief(const std::filesystem::path& belief_dir);
 
 // Lower-case hex SHA-256 of a file's bytes.

@@ -135,8 +135,15 @@ SoftLabel ComputeLabel(const BeliefEntry& e, const std::string& session_id, doub
     l.d_star_min_m = e.d_star_min_m->q50;
     l.d_star_min_q05_m = e.d_star_min_m->q05;
     l.d_star_min_q95_m = e.d_star_min_m->q95;
-    l.in_band = std::abs(l.d_m - *l.d_star_min_m) <= band_eps * *l.d_star_min_m;
+    l.in_band_d_star = std::abs(l.d_m - *l.d_star_min_m) <= band_eps * *l.d_star_min_m;
   }
+  if (e.axis_offset_rel) {
+    l.axis_offset_rel = e.axis_offset_rel->q50;
+    l.axis_offset_rel_q05 = e.axis_offset_rel->q05;
+    l.axis_offset_rel_q95 = e.axis_offset_rel->q95;
+    l.in_band_axis = std::abs(*l.axis_offset_rel) <= band_eps;
+  }
+  l.in_band = l.in_band_d_star || l.in_band_axis;
   l.band_eps = band_eps;
   if (const LeafBelief* leaf = DecidingLeaf(e, l.hard_label)) {
     l.deciding_leaf_instance_id = leaf->leaf_instance_id;
@@ -172,7 +179,12 @@ Json LabelToJson(const SoftLabel& l) {
               {"d_star_min_m", NumberOrNull(l.d_star_min_m)},
               {"d_star_min_q05_m", NumberOrNull(l.d_star_min_q05_m)},
               {"d_star_min_q95_m", NumberOrNull(l.d_star_min_q95_m)},
+              {"axis_offset_rel", NumberOrNull(l.axis_offset_rel)},
+              {"axis_offset_rel_q05", NumberOrNull(l.axis_offset_rel_q05)},
+              {"axis_offset_rel_q95", NumberOrNull(l.axis_offset_rel_q95)},
               {"in_band", l.in_band},
+              {"in_band_d_star", l.in_band_d_star},
+              {"in_band_axis", l.in_band_axis},
               {"band_eps", l.band_eps},
               {"regime", l.regime},
               {"deciding_leaf_instance_id",
@@ -208,7 +220,12 @@ SoftLabel LabelFromJson(const Json& j, const std::string& file, int line) {
   l.d_star_min_m = OptionalNumber(j.at("d_star_min_m"));
   l.d_star_min_q05_m = OptionalNumber(j.at("d_star_min_q05_m"));
   l.d_star_min_q95_m = OptionalNumber(j.at("d_star_min_q95_m"));
+  l.axis_offset_rel = OptionalNumber(j.at("axis_offset_rel"));
+  l.axis_offset_rel_q05 = OptionalNumber(j.at("axis_offset_rel_q05"));
+  l.axis_offset_rel_q95 = OptionalNumber(j.at("axis_offset_rel_q95"));
   l.in_band = j.at("in_band").get<bool>();
+  l.in_band_d_star = j.at("in_band_d_star").get<bool>();
+  l.in_band_axis = j.at("in_band_axis").get<bool>();
   l.band_eps = j.at("band_eps").get<double>();
   l.regime = j.at("regime").get<std::string>();
   if (!j.at("deciding_leaf_instance_id").is_null()) {
@@ -218,6 +235,75 @@ SoftLabel LabelFromJson(const Json& j, const std::string& file, int line) {
   l.camera_centre_m = Vec3FromJson(j.at("camera_centre_m"));
   l.target_centre_m = Vec3FromJson(j.at("target_centre_m"));
   return l;
+}
+
+std::vector<Issue> CheckLabel(const SoftLabel& l, const std::string& file, int line) {
+  std::vector<Issue> issues;
+  const std::string item = "line " + std::to_string(line);
+  constexpr double kTol = 1e-9;
+  auto add = [&](const std::string& field, const std::string& message) {
+    issues.push_back(Issue{file, item, field, message});
+  };
+  if (l.count_plus + l.count_minus + l.count_zero != l.count_total) {
+    add("/counts", "plus + minus + zero = " + std::to_string(l.count_plus + l.count_minus + l.count_zero) +
+                       " but total = " + std::to_string(l.count_total));
+  }
+  using Named = std::pair<const char*, double>;
+  for (const auto& [name, p] : {Named{"/p_plus", l.p_plus}, Named{"/p_minus", l.p_minus}, Named{"/p_zero", l.p_zero}}) {
+    if (!(p >= 0 && p <= 1)) add(name, "a probability outside [0, 1]: " + Json(p).dump());
+  }
+  if (!issues.empty()) return issues;
+  const double sum = l.p_plus + l.p_minus + l.p_zero;
+  if (std::abs(sum - 1) > kTol) {
+    add("/p_plus", "p_plus + p_minus + p_zero = " + Json(sum).dump() + ", not 1");
+    return issues;
+  }
+  // What ComputeLabel makes of these probabilities.
+  BeliefEntry e;
+  e.p_plus = l.p_plus;
+  e.p_minus = l.p_minus;
+  e.p_zero = l.p_zero;
+  e.d_m.q50 = l.d_m;
+  if (l.d_star_min_m) {
+    e.d_star_min_m = SampleSummary{};
+    e.d_star_min_m->q50 = *l.d_star_min_m;
+  }
+  if (l.axis_offset_rel) {
+    e.axis_offset_rel = SampleSummary{};
+    e.axis_offset_rel->q50 = *l.axis_offset_rel;
+  }
+  const SoftLabel expect = ComputeLabel(e, l.session_id, l.band_eps);
+  auto same = [&](const char* field, double got, double want) {
+    if (std::abs(got - want) > kTol) {
+      add(field, Json(got).dump() + " does not follow from p_plus, p_minus, p_zero (expected " + Json(want).dump() + ")");
+    }
+  };
+  same("/m", l.m, expect.m);
+  same("/target/helps", l.helps, expect.helps);
+  same("/target/hurts", l.hurts, expect.hurts);
+  same("/target/ambiguous", l.ambiguous, expect.ambiguous);
+  same("/u", l.u, expect.u);
+  same("/entropy", l.entropy_bits, expect.entropy_bits);
+  if (issues.empty() && l.hard_label != expect.hard_label) {
+    add("/hard_label", std::string("\"") + HardLabelName(l.hard_label) + "\" is not the argmax of the target (\"" +
+                           HardLabelName(expect.hard_label) + "\")");
+  }
+  if (l.in_band_d_star != expect.in_band_d_star) {
+    add("/in_band_d_star",
+        std::string(l.in_band_d_star ? "true" : "false") + " does not follow from d_m, d_star_min_m and band_eps");
+  }
+  if (l.in_band_axis != expect.in_band_axis) {
+    add("/in_band_axis",
+        std::string(l.in_band_axis ? "true" : "false") + " does not follow from axis_offset_rel and band_eps");
+  }
+  if (l.in_band != (l.in_band_d_star || l.in_band_axis)) {
+    add("/in_band", "in_band must be in_band_d_star or in_band_axis");
+  }
+  if (l.d_star_min_m && l.d_star_min_q05_m && l.d_star_min_q95_m &&
+      !(*l.d_star_min_q05_m <= *l.d_star_min_m && *l.d_star_min_m <= *l.d_star_min_q95_m)) {
+    add("/d_star_min_m", "quantiles out of order (q05 <= median <= q95 fails)");
+  }
+  return issues;
 }
 
 std::vector<SoftLabel> ReadLabels(const std::filesystem::path& label_dir) {
@@ -252,7 +338,13 @@ std::vector<SoftLabel> ReadLabels(const std::filesystem::path& label_dir) {
       issues.insert(issues.end(), found.begin(), found.end());
       continue;
     }
-    labels.push_back(LabelFromJson(j, file, line));
+    SoftLabel label = LabelFromJson(j, file, line);
+    found = CheckLabel(label, file, line);
+    if (!found.empty()) {
+      issues.insert(issues.end(), found.begin(), found.end());
+      continue;
+    }
+    labels.push_back(std::move(label));
   }
   if (!issues.empty()) throw InputError(std::move(issues));
   return labels;
@@ -261,7 +353,8 @@ std::vector<SoftLabel> ReadLabels(const std::filesystem::path& label_dir) {
 std::string LabelsCsvHeader() {
   return "session_id,view_id,bunch_instance_id,count_plus,count_minus,count_zero,count_total,p_plus,p_minus,p_zero,"
          "m,target_helps,target_hurts,target_ambiguous,hard_label,u,entropy,d_m,d_star_min_m,d_star_min_q05_m,"
-         "d_star_min_q95_m,in_band,band_eps,regime,deciding_leaf_instance_id,num_candidate_leaves,"
+         "d_star_min_q95_m,axis_offset_rel,axis_offset_rel_q05,axis_offset_rel_q95,in_band,in_band_d_star,in_band_axis,"
+         "band_eps,regime,deciding_leaf_instance_id,num_candidate_leaves,"
          "camera_centre_x_m,camera_centre_y_m,camera_centre_z_m,target_centre_x_m,target_centre_y_m,"
          "target_centre_z_m\n";
 }
@@ -284,7 +377,12 @@ std::string LabelToCsvRow(const SoftLabel& l) {
   add(CsvOptional(l.d_star_min_m));
   add(CsvOptional(l.d_star_min_q05_m));
   add(CsvOptional(l.d_star_min_q95_m));
+  add(CsvOptional(l.axis_offset_rel));
+  add(CsvOptional(l.axis_offset_rel_q05));
+  add(CsvOptional(l.axis_offset_rel_q95));
   add(l.in_band ? "true" : "false");
+  add(l.in_band_d_star ? "true" : "false");
+  add(l.in_band_axis ? "true" : "false");
   add(CsvNumber(l.band_eps));
   add(l.regime);
   add(l.deciding_leaf_instance_id ? std::to_string(*l.deciding_leaf_instance_id) : std::string());

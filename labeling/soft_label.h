@@ -15,7 +15,11 @@
 //   entropy      of (P+, P−, P0), in bits (0 log 0 = 0; at most log2 3)
 //   d_m          the median of the belief's d samples
 //   d_star_min_m the median over samples of the smallest lateral d*
-//   in_band      |d − d*_min| ≤ ε d*_min (false when no sample is lateral)
+//   in_band      near one of the two boundaries where the sign changes:
+//                |d − d*_min| ≤ ε d*_min (lateral/clear; false when no
+//                sample is lateral) or |(ΔL − r_L)/r_L| ≤ ε with the
+//                belief's axis_offset_rel median (near-axis/lateral, where
+//                the sign flips between −1 and +1)
 //   regime       the most probable regime of the deciding leaf (see
 //                DecidingLeaf in soft_label.cc and docs/labels.md)
 //
@@ -70,7 +74,13 @@ struct SoftLabel {
   double d_m = 0;
   std::optional<double> d_star_min_m;  // median
   std::optional<double> d_star_min_q05_m, d_star_min_q95_m;
-  bool in_band = false;
+  // Median and 5/95 % quantiles of the belief's axis_offset_rel: how far
+  // the occluding leaf is from the near-axis/lateral boundary ΔL = r_L,
+  // relative to r_L; null when no sample has a near-axis or lateral leaf.
+  std::optional<double> axis_offset_rel, axis_offset_rel_q05, axis_offset_rel_q95;
+  bool in_band = false;         // in_band_d_star || in_band_axis
+  bool in_band_d_star = false;  // |d − d*_min| ≤ ε d*_min
+  bool in_band_axis = false;    // |axis_offset_rel| ≤ ε
   double band_eps = kDefaultBandEps;
   std::string regime = "none";  // "near-axis", "lateral", "distant", "none"
   std::optional<int64_t> deciding_leaf_instance_id;
@@ -87,7 +97,12 @@ std::vector<SoftLabel> ComputeLabels(const Belief& belief, double band_eps);
 Json LabelToJson(const SoftLabel& label);
 // From one line that passed label.schema.json; `file` and `line` (1-based) for messages.
 SoftLabel LabelFromJson(const Json& json, const std::string& file, int line);
-// Reads LABEL_DIR/labels.jsonl, validating each line against its schema;
+// The meaning of one parsed label, beyond its schema: counts that add up to
+// the total, P+, P−, P0 in [0, 1] summing to 1, and m, the target, u, the
+// entropy, the hard label and in_band as ComputeLabel defines them from
+// those (a label edited by hand or by another tool is caught here).
+std::vector<Issue> CheckLabel(const SoftLabel& label, const std::string& file, int line);
+// Reads LABEL_DIR/labels.jsonl, validating each line against its schema and CheckLabel;
 // throws InputError naming the file, the line ("line N") and the field.
 std::vector<SoftLabel> ReadLabels(const std::filesystem::path& label_dir);
 

@@ -17,7 +17,6 @@ struct BeliefCommandOptions {
   std::string target;
   double target_radius_m = -1;
   bool no_progress = false;
-  bool no_partial_leaves = false;
 };
 
 }  // namespace
@@ -42,8 +41,10 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                   "fixed target radius r_B, metres (default: cut zone from ground truth or 0.012; bunch radius sampled)");
   sub->add_option("--inflate-cov", options->inflate_cov, "multiply every covariance by this (sensitivity)")
       ->capture_default_str();
-  sub->add_flag("--no-partial-leaves", opts->no_partial_leaves,
-                "ignore leaves the reconstruction rejected, even when their centre and rim were triangulated");
+  sub->add_flag("--partial-leaves,!--no-partial-leaves", options->partial_leaves,
+                "also evaluate leaves the reconstruction rejected but whose centre and rim were triangulated "
+                "(docs/belief.md)")
+      ->capture_default_str();
   sub->add_flag("--keep-samples", options->keep_samples, "also write every draw to BELIEF_DIR/samples.bin");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
   AddGlobalOptions(sub, globals, /*with_seed=*/true);
@@ -55,7 +56,6 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     o.seed = globals->seed;
     o.num_threads = ResolveThreads(globals->threads);
     o.show_progress = !opts->no_progress;
-    o.partial_leaves = !opts->no_partial_leaves;
     if (!opts->target.empty()) {
       o.target = BeliefTargetFromName(opts->target);
       if (!o.target) throw UsageError("--target must be cut_zone or bunch, not '" + opts->target + "'");

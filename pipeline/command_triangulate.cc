@@ -1,7 +1,9 @@
 // `seereach triangulate SESSION --out RECON_DIR`: robust triangulation,
 // bundle adjustment with pose priors and covariances (reconstruction/triangulate.h).
 
+#include <cmath>
 #include <cstdio>
+#include <string>
 
 #include "reconstruction/triangulate.h"
 #include "pipeline/commands.h"
@@ -13,10 +15,25 @@ struct TriangulateCommandOptions {
   std::string session;
   std::string out;
   std::string loss = "huber";
+  std::string sigma_px = "auto";
   bool fixed_poses = false;
   bool no_progress = false;
   bool no_depth_fusion = false;
 };
+
+double ParseSigmaPx(const std::string& text) {
+  size_t used = 0;
+  double value = 0;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || !(value > 0 && std::isfinite(value))) {
+    throw UsageError("--sigma-px must be a positive number of pixels or auto, not '" + text + "'");
+  }
+  return value;
+}
 
 }  // namespace
 
@@ -27,7 +44,10 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
       "triangulate", "triangulate keypoint tracks, bundle-adjust with pose priors, write geometry with covariances");
   sub->add_option("session", opts->session, "session directory (holds session.json)")->required();
   sub->add_option("--out", opts->out, "output directory (reconstruction.json, rejects.json)")->required();
-  sub->add_option("--sigma-px", options->sigma_px, "keypoint detection noise, pixels (1 sigma)")->capture_default_str();
+  sub->add_option("--sigma-px", opts->sigma_px,
+                  "keypoint detection noise, pixels (1 sigma), or auto: estimate it per category (bunch, leaf, "
+                  "occluded) from the adjustment's residuals and adjust again with it")
+      ->capture_default_str();
   sub->add_flag("--no-depth-fusion", opts->no_depth_fusion,
                 "do not fit depth maps (PCL) nor write octomap.bt, even when the session has depth and masks");
   sub->add_option("--occluded-sigma-scale", options->occluded_sigma_scale,
@@ -56,6 +76,10 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
     o.num_threads = ResolveThreads(globals->threads);
     o.show_progress = !opts->no_progress;
     o.fuse_depth = !opts->no_depth_fusion;
+    o.sigma_px_auto = opts->sigma_px == "auto";
+    if (!o.sigma_px_auto) {
+      o.sigma_px = ParseSigmaPx(opts->sigma_px);
+    }
     o.bundle_adjustment.refine_poses = !opts->fixed_poses;
     const auto loss = RobustLossFromName(opts->loss);
     if (!loss) throw UsageError("--loss must be huber, cauchy or none, not '" + opts->loss + "'");

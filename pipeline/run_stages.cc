@@ -27,7 +27,7 @@ T Opt(const Json& options, const char* key) {
 
 Json TriangulateDefaults() {
   const TriangulateOptions d;
-  return Json{{"sigma_px", d.sigma_px},
+  return Json{{"sigma_px", d.sigma_px_auto ? Json("auto") : Json(d.sigma_px)},
               {"occluded_sigma_scale", d.occluded_sigma_scale},
               {"fuse_depth", d.fuse_depth},
               {"loss", "huber"},
@@ -46,7 +46,8 @@ Json RunTriangulateStage(const StageContext& c) {
   o.seed = c.seed;
   o.num_threads = c.num_threads;
   o.show_progress = false;
-  o.sigma_px = Opt<double>(c.options, "sigma_px");
+  o.sigma_px_auto = c.options.at("sigma_px").is_string();
+  if (!o.sigma_px_auto) o.sigma_px = Opt<double>(c.options, "sigma_px");
   o.occluded_sigma_scale = Opt<double>(c.options, "occluded_sigma_scale");
   o.fuse_depth = Opt<bool>(c.options, "fuse_depth");
   const auto loss = RobustLossFromName(Opt<std::string>(c.options, "loss"));
@@ -84,6 +85,7 @@ Json BeliefDefaults() {
               {"target_radius_m", nullptr},
               {"inflate_cov", d.inflate_cov},
               {"candidate_sigma", d.candidate_sigma},
+              {"partial_leaves", d.partial_leaves},
               {"keep_samples", d.keep_samples}};
 }
 
@@ -105,6 +107,7 @@ Json RunBeliefStage(const StageContext& c) {
   o.inflate_cov = Opt<double>(c.options, "inflate_cov");
   o.candidate_sigma = Opt<double>(c.options, "candidate_sigma");
   o.keep_samples = Opt<bool>(c.options, "keep_samples");
+  o.partial_leaves = Opt<bool>(c.options, "partial_leaves");
   const BeliefSummary s = RunBelief(o);
   return Json{{"entries", s.num_entries},
               {"views", s.num_views},
@@ -178,9 +181,9 @@ Json RunSampleStage(const StageContext& c) {
 
 std::vector<StageDefinition> MakeSessionStages() {
   std::vector<StageDefinition> stages;
-  stages.push_back({"triangulate", {"session"}, TriangulateDefaults(), 1, RunTriangulateStage});
-  stages.push_back({"belief", {"session", "triangulate"}, BeliefDefaults(), 1, RunBeliefStage});
-  stages.push_back({"label", {"session", "triangulate", "belief"}, LabelDefaults(), 1, RunLabelStage});
+  stages.push_back({"triangulate", {"session"}, TriangulateDefaults(), 2, RunTriangulateStage});
+  stages.push_back({"belief", {"session", "triangulate"}, BeliefDefaults(), 2, RunBeliefStage});
+  stages.push_back({"label", {"session", "triangulate", "belief"}, LabelDefaults(), 2, RunLabelStage});
   stages.push_back({"sample", {"label"}, SampleDefaults(), 1, RunSampleStage});
   return stages;
 }

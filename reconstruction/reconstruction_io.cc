@@ -1,6 +1,10 @@
 #include "reconstruction/reconstruction_io.h"
 
 #include <cmath>
+#include <map>
+#include <set>
+
+#include <Eigen/Eigenvalues>
 
 #include "core/atomic_file.h"
 #include "core/quaternion.h"
@@ -22,7 +26,43 @@ const LeafDisk* Reconstruction::FindLeaf(int64_t instance_id) const {
   return nullptr;
 }
 
+const PixelNoiseCategory* PixelNoise::Find(const std::string& category) const {
+  for (const auto& c : categories) if (c.category == category) return &c;
+  return nullptr;
+}
+
 namespace {
+
+Json PixelNoiseToJson(const PixelNoise& p) {
+  Json categories = Json::object();
+  for (const PixelNoiseCategory& c : p.categories) {
+    categories[c.category] = Json{{"sigma_px", c.sigma_px},
+                                  {"estimate_px", c.estimate_px ? Json(*c.estimate_px) : Json(nullptr)},
+                                  {"num_observations", c.num_observations},
+                                  {"reliable", c.reliable},
+                                  {"source", c.source}};
+  }
+  return Json{{"method", p.method}, {"num_passes", p.num_passes}, {"categories", categories}};
+}
+
+PixelNoise PixelNoiseFromJson(const Json& j) {
+  PixelNoise p;
+  p.method = j.at("method").get<std::string>();
+  p.num_passes = j.at("num_passes").get<int>();
+  for (const char* name : {"bunch", "leaf", "occluded"}) {
+    const auto it = j.at("categories").find(name);
+    if (it == j.at("categories").end()) continue;
+    PixelNoiseCategory c;
+    c.category = name;
+    c.sigma_px = it->at("sigma_px").get<double>();
+    if (!it->at("estimate_px").is_null()) c.estimate_px = it->at("estimate_px").get<double>();
+    c.num_observations = it->at("num_observations").get<int>();
+    c.reliable = it->at("reliable").get<bool>();
+    c.source = it->at("source").get<std::string>();
+    p.categories.push_back(c);
+  }
+  return p;
+}
 
 template <typename Derived>
 Json MatrixToJson(const Eigen::MatrixBase<Derived>& m) {
@@ -190,6 +230,7 @@ Json ReconstructionToJson(const Reconstruction& r) {
               {"format_version", kReconstructionFormatVersion},
               {"session_id", r.session_id},
               {"sigma_px", r.sigma_px},
+              {"pixel_noise", PixelNoiseToJson(r.pixel_noise)},
               {"bundle_adjustment", SummaryToJson(r.bundle_adjustment)},
               {"covariance", {{"method", r.covariance_method}, {"rank_deficient", r.covariance_rank_deficient}}},
               {"bunches", bunches},
@@ -219,11 +260,152 @@ Json RejectsToJson(const Reconstruction& r) {
               {"objects", objects}};
 }
 
+std::string CheckCovarianceMatrix(const Eigen::MatrixXd& c) {
+  if (!c.allFinite()) return "covariance has NaN or infinite entries";
+  for (int i = 0; i < c.rows(); ++i) {
+    if (c(i, i) < 0) {
+      return "covariance has a negative variance (diagonal entry " + std::to_string(i) + " is " + Json(c(i, i)).dump() +
+             ")";
+    }
+    if (c(i, i) > kMaxReconstructionVariance) {
+      return "covariance has an absurd variance (diagonal entry " + std::to_string(i) + " is " + Json(c(i, i)).dump() +
+             ", above " + Json(kMaxReconstructionVariance).dump() + ")";
+    }
+  }
+  const double scale = c.cwiseAbs().maxCoeff();
+  if (scale == 0) return "";
+  if ((c - c.transpose()).cwiseAbs().maxCoeff() > 1e-9 * scale) return "covariance is not symmetric";
+  const Eigen::MatrixXd sym = 0.5 * (c + c.transpose());
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sym, Eigen::EigenvaluesOnly);
+  const double min_eig = eig.eigenvalues().minCoeff();
+  // Relative tolerance: covariances propagated through Jacobians (the leaf
+  // normal's rank-2 block) carry rounding of that order.
+  if (min_eig < -1e-9 * eig.eigenvalues().cwiseAbs().maxCoeff()) {
+    return "covariance is not positive semi-definite (smallest eigenvalue " + Json(min_eig).dump() + ")";
+  }
+  return "";
+}
+
+std::vector<Issue> CheckReconstruction(const Reconstruction& r, const std::string& file) {
+  std::vector<Issue> issues;
+  auto add = [&](const std::string& item, const std::string& field, const std::string& message) {
+    issues.push_back(Issue{file, item, field, message});
+  };
+  auto check_cov = [&](const std::string& item, const std::string& field, const Eigen::MatrixXd& c) {
+    const std::string problem = CheckCovarianceMatrix(c);
+    if (!problem.empty()) add(item, field, problem);
+  };
+  auto check_variance = [&](const std::string& item, const std::string& field, double v) {
+    if (!(v >= 0 && v <= kMaxReconstructionVariance)) {
+      add(item, field, "variance " + Json(v).dump() + " is outside [0, " + Json(kMaxReconstructionVariance).dump() + "]");
+    }
+  };
+  auto check_depth = [&](const std::string& item, const std::string& field, const std::optional<DepthEstimate>& d) {
+    if (!d) return;
+    check_cov(item, field + "/centre_covariance", d->centre_covariance);
+    check_variance(item, field + "/radius_variance_m2", d->radius_variance_m2);
+  };
+  std::set<int64_t> bunch_ids;
+  std::map<int64_t, const BunchGeometry*> bunch_by_id;
+  for (size_t i = 0; i < r.bunches.size(); ++i) {
+    const BunchGeometry& b = r.bunches[i];
+    const std::string item = "bunch " + std::to_string(b.instance_id);
+    const std::string at = "/bunches/" + std::to_string(i);
+    if (!bunch_ids.insert(b.instance_id).second) add(item, at + "/instance_id", "duplicate bunch instance id");
+    bunch_by_id[b.instance_id] = &b;
+    if (b.cut_point_covariance) check_cov(item, at + "/cut_point_covariance", *b.cut_point_covariance);
+    if (b.centre_covariance) check_cov(item, at + "/centre_covariance", *b.centre_covariance);
+    if (!(b.radius_m >= 0)) add(item, at + "/radius_m", "negative radius");
+    check_variance(item, at + "/radius_variance_m2", b.radius_variance_m2);
+    check_depth(item, at + "/depth", b.depth);
+  }
+  std::set<int64_t> leaf_ids;
+  for (size_t i = 0; i < r.leaves.size(); ++i) {
+    const LeafDisk& l = r.leaves[i];
+    const std::string item = "leaf " + std::to_string(l.instance_id);
+    const std::string at = "/leaves/" + std::to_string(i);
+    if (!leaf_ids.insert(l.instance_id).second) add(item, at + "/instance_id", "duplicate leaf instance id");
+    if (std::abs(l.normal.norm() - 1) > 1e-6) {
+      add(item, at + "/normal", "normal is not a unit vector (length " + Json(l.normal.norm()).dump() + ")");
+    }
+    if (!(l.radius_m >= 0)) add(item, at + "/radius_m", "negative radius");
+    if (l.covariance) check_cov(item, at + "/covariance", *l.covariance);
+    check_depth(item, at + "/depth", l.depth);
+    for (size_t k = 0; k < l.may_occlude.size(); ++k) {
+      const LeafOcclusion& o = l.may_occlude[k];
+      const std::string oat = at + "/may_occlude/" + std::to_string(k);
+      const auto bunch = bunch_by_id.find(o.bunch_instance_id);
+      if (bunch == bunch_by_id.end()) {
+        add(item, oat + "/bunch_instance_id",
+            "names bunch " + std::to_string(o.bunch_instance_id) + ", which is not in the reconstruction");
+        continue;
+      }
+      // |Cov(p_i, b_j)| ≤ sqrt(Var p_i · Var b_j): a cross-covariance beyond
+      // it cannot belong to these marginals.
+      auto check_cross = [&](const std::optional<Eigen::Matrix3d>& cross, const std::optional<Eigen::Matrix3d>& point,
+                             const char* name) {
+        if (!cross) return;
+        const std::string field = oat + "/cross_covariance/" + name;
+        if (!l.covariance || !point) {
+          add(item, field, "a cross-covariance without both marginal covariances");
+          return;
+        }
+        // A negative marginal variance is reported on its own.
+        if ((l.covariance->diagonal().head<3>().array() < 0).any() || (point->diagonal().array() < 0).any()) return;
+        for (int a = 0; a < 3; ++a) {
+          for (int b = 0; b < 3; ++b) {
+            const double bound = std::sqrt((*l.covariance)(a, a) * (*point)(b, b));
+            if (!(std::abs((*cross)(a, b)) <= bound * (1 + 1e-6) + 1e-300)) {
+              add(item, field,
+                  "entry (" + std::to_string(a) + ", " + std::to_string(b) + ") = " + Json((*cross)(a, b)).dump() +
+                      " exceeds the bound sqrt(var leaf centre * var bunch point) = " + Json(bound).dump());
+              return;
+            }
+          }
+        }
+      };
+      check_cross(o.cross_covariance_cut_point, bunch->second->cut_point_covariance, "leaf_centre_cut_point");
+      check_cross(o.cross_covariance_centre, bunch->second->centre_covariance, "leaf_centre_bunch_centre");
+    }
+  }
+  for (size_t i = 0; i < r.tracks.size(); ++i) {
+    const TrackRecord& t = r.tracks[i];
+    const std::string item = "track " + t.key.ToString();
+    const std::string at = "/tracks/" + std::to_string(i);
+    if (t.covariance) check_cov(item, at + "/covariance", *t.covariance);
+    if (t.residuals_px.size() != t.view_ids.size()) {
+      add(item, at + "/residuals_px",
+          std::to_string(t.residuals_px.size()) + " residuals for " + std::to_string(t.view_ids.size()) +
+              " inlier views (one per view)");
+    }
+    if (!(t.rms_residual_px >= 0)) add(item, at + "/rms_residual_px", "negative RMS residual");
+  }
+  std::set<int64_t> pose_ids;
+  for (size_t i = 0; i < r.poses.size(); ++i) {
+    const PoseRecord& p = r.poses[i];
+    const std::string item = "view " + std::to_string(p.view_id);
+    const std::string at = "/poses/" + std::to_string(i);
+    if (!pose_ids.insert(p.view_id).second) add(item, at + "/view_id", "duplicate pose view id");
+    if (p.covariance) check_cov(item, at + "/covariance", *p.covariance);
+  }
+  if (!(r.sigma_px > 0)) add("", "/sigma_px", "sigma_px must be positive");
+  for (const PixelNoiseCategory& c : r.pixel_noise.categories) {
+    const std::string at = "/pixel_noise/categories/" + c.category;
+    if (!(c.sigma_px > 0 && c.sigma_px < 1e4)) add("", at + "/sigma_px", "not a pixel noise: " + Json(c.sigma_px).dump());
+    if (c.estimate_px && !(*c.estimate_px >= 0 && *c.estimate_px < 1e4)) {
+      add("", at + "/estimate_px", "not a pixel noise: " + Json(*c.estimate_px).dump());
+    }
+  }
+  return issues;
+}
+
 Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const std::string& file) {
   Reconstruction r;
+  std::vector<Issue> parse_issues;
   try {
     r.session_id = j.at("session_id").get<std::string>();
     r.sigma_px = j.at("sigma_px").get<double>();
+    r.pixel_noise = PixelNoiseFromJson(j.at("pixel_noise"));
     r.bundle_adjustment = SummaryFromJson(j.at("bundle_adjustment"));
     r.covariance_method = j.at("covariance").at("method").get<std::string>();
     r.covariance_rank_deficient = j.at("covariance").at("rank_deficient").get<bool>();
@@ -279,6 +461,14 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
       r.tracks.push_back(rec);
     }
     for (const Json& p : j.at("poses")) {
+      const Json& q = p.at("world_from_cam").at("rotation_wxyz");
+      double norm2 = 0;
+      for (const Json& v : q) norm2 += v.get<double>() * v.get<double>();
+      if (std::abs(std::sqrt(norm2) - 1) > 1e-6) {
+        parse_issues.push_back(Issue{file, "view " + std::to_string(p.at("view_id").get<int64_t>()),
+                                     "/poses/" + std::to_string(r.poses.size()) + "/world_from_cam/rotation_wxyz",
+                                     "not a unit quaternion (norm " + Json(std::sqrt(norm2)).dump() + ")"});
+      }
       r.poses.push_back(PoseRecord{p.at("view_id").get<int64_t>(), PoseFromJson(p.at("world_from_cam")),
                                    p.at("refined").get<bool>(), OptionalMatrixFromJson<6, 6>(p.at("covariance"))});
     }
@@ -297,6 +487,9 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
   if (r.session_id != rejects.value("session_id", std::string())) {
     throw InputError(Issue{file, "", "/session_id", "reconstruction and rejects belong to different sessions"});
   }
+  std::vector<Issue> issues = CheckReconstruction(r, file);
+  issues.insert(issues.begin(), parse_issues.begin(), parse_issues.end());
+  if (!issues.empty()) throw InputError(std::move(issues));
   return r;
 }
 

@@ -67,9 +67,31 @@ struct PoseRecord {
   std::optional<Matrix6d> covariance;  // session convention (core/session.h)
 };
 
+// The keypoint noise of one category of observations ("bunch" and "leaf":
+// visible keypoints, COCO v = 2; "occluded": v = 1 of either), and its
+// a-posteriori estimate from the adjustment's residuals (triangulate.h,
+// docs/reconstruction.md "Pixel noise").
+struct PixelNoiseCategory {
+  std::string category;
+  double sigma_px = 1.0;                  // used to weight the residuals and scale the covariances
+  std::optional<double> estimate_px;      // from the residuals; nullopt without redundant observations
+  int num_observations = 0;               // residuals of tracks with >= 3 inlier views (the redundant ones)
+  bool reliable = false;                  // enough of them for the estimate to be trusted
+  std::string source = "given";           // of sigma_px: "given", "estimate", "pooled" (all categories), "nominal"
+};
+
+struct PixelNoise {
+  std::string method = "given";  // "given" (--sigma-px N) or "auto"
+  int num_passes = 1;            // adjustments run (auto: until the estimate reproduces the sigma used)
+  std::vector<PixelNoiseCategory> categories;  // bunch, leaf, occluded (when used)
+  const PixelNoiseCategory* Find(const std::string& category) const;
+};
+
 struct Reconstruction {
   std::string session_id;
+  // The bunch keypoints' noise used (every category's is in pixel_noise).
   double sigma_px = 1.0;
+  PixelNoise pixel_noise;
   BundleAdjustmentSummary bundle_adjustment;
   std::string covariance_method;
   bool covariance_rank_deficient = false;
@@ -88,7 +110,26 @@ struct Reconstruction {
 Json ReconstructionToJson(const Reconstruction& reconstruction);
 Json RejectsToJson(const Reconstruction& reconstruction);
 // From documents that passed their schemas; `file` is used in messages.
+// Also checks their meaning (CheckReconstruction) and throws InputError
+// with every problem found.
 Reconstruction ReconstructionFromJson(const Json& reconstruction, const Json& rejects, const std::string& file);
+
+// A variance above this (a standard deviation over 1 km, or 1000 rad) is
+// not a measurement of a vineyard: a reader that sampled from it would
+// produce nonsense without a word.
+inline constexpr double kMaxReconstructionVariance = 1e6;
+
+// The meaning of a parsed reconstruction, beyond its schema: every
+// covariance symmetric, positive semi-definite, with a non-negative
+// diagonal and no variance above kMaxReconstructionVariance; each leaf ×
+// bunch cross-covariance within the Cauchy–Schwarz bound of the two
+// marginals; unit leaf normals and quaternions; one residual per inlier
+// view; unique instance ids; may_occlude naming reconstructed bunches.
+// Issues name `file`, the item ("bunch 3") and the JSON pointer.
+std::vector<Issue> CheckReconstruction(const Reconstruction& reconstruction, const std::string& file);
+
+// The same checks on one covariance: "" when it is fine, else what is wrong.
+std::string CheckCovarianceMatrix(const Eigen::MatrixXd& covariance);
 
 // Writes both files into `dir` (created if missing), each atomically.
 void WriteReconstruction(const Reconstruction& reconstruction, const std::filesystem::path& dir);

@@ -4,6 +4,7 @@
 #include "reconstruction/depth_merge.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -40,6 +41,12 @@ bool TriangulateOptions::IsValid(std::string* error) const {
     *error = "high_residual_sigma must be positive";
     return false;
   }
+  for (const auto* sigma : {&bunch_sigma_px, &leaf_sigma_px, &occluded_sigma_px}) {
+    if (*sigma && !(**sigma > 0 && std::isfinite(**sigma))) {
+      *error = "per-category sigma_px must be positive";
+      return false;
+    }
+  }
   std::string sub;
   if (!triangulation.IsValid(&sub)) *error = "triangulation: " + sub;
   else if (!bundle_adjustment.IsValid(&sub)) *error = "bundle adjustment: " + sub;
@@ -49,6 +56,14 @@ bool TriangulateOptions::IsValid(std::string* error) const {
 }
 
 std::string TriangulateSummary::ToText() const {
+  std::string noise = "pixel noise (" + pixel_noise.method + "):";
+  for (const PixelNoiseCategory& c : pixel_noise.categories) {
+    char part[160];
+    std::snprintf(part, sizeof part, " %s %.3f px%s%s", c.category.c_str(), c.sigma_px,
+                  c.estimate_px ? (" (estimate " + std::to_string(*c.estimate_px).substr(0, 5) + ")").c_str() : "",
+                  c.reliable ? "" : " [few redundant observations]");
+    noise += part;
+  }
   char buf[1024];
   std::snprintf(buf, sizeof buf,
                 "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
@@ -59,7 +74,7 @@ std::string TriangulateSummary::ToText() const {
                 num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.BriefReport().c_str(),
                 covariance_method.c_str(), covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s,
                 total_time_s);
-  return buf;
+  return buf + noise + "\n";
 }
 
 namespace {
@@ -112,6 +127,34 @@ struct Component {
   bool covariance_failed = false;
 };
 
+// Residuals by noise category, for the a-posteriori estimate: each
+// residual e of a track with n >= 3 inlier views enters as e² / (1 − 3/(2n)).
+// A point fitted to n 2-D observations takes 3 of their 2n degrees of
+// freedom, so on average e² ~ σ² (1 − 3/(2n)) χ²(2); dividing by the share
+// left makes every entry σ² χ²(2), whose median is σ² · 2 ln 2. Poses
+// refined under their priors take a little more, which the estimate
+// ignores (docs/reconstruction.md).
+enum NoiseCategory { kNoiseBunch = 0, kNoiseLeaf = 1, kNoiseOccluded = 2 };
+constexpr const char* kNoiseCategoryNames[3] = {"bunch", "leaf", "occluded"};
+struct NoiseResiduals {
+  std::array<std::vector<double>, 3> scaled_sq;
+  std::array<bool, 3> present = {false, false, false};  // any observation of the category was used
+};
+
+std::optional<double> RobustSigma(std::vector<double> scaled_sq) {
+  if (scaled_sq.empty()) return std::nullopt;
+  std::sort(scaled_sq.begin(), scaled_sq.end());
+  const size_t n = scaled_sq.size();
+  const double median = n % 2 ? scaled_sq[n / 2] : 0.5 * (scaled_sq[n / 2 - 1] + scaled_sq[n / 2]);
+  return std::sqrt(median / (2 * std::log(2.0)));
+}
+
+double ObservationSigma(const TriangulateOptions& o, const std::string& category, bool occluded, double built) {
+  if (occluded) return o.occluded_sigma_px.value_or(built);
+  if (category == "bunch") return o.bunch_sigma_px.value_or(built);
+  return o.leaf_sigma_px.value_or(built);
+}
+
 const std::vector<std::string>& GroupKeypoints(const std::string& category) {
   static const std::vector<std::string> kBunch = {"cut_point", "peduncle_top", "centre"};
   static const std::vector<std::string> kLeaf = {"centre", "tip", "base", "left", "right"};
@@ -120,24 +163,31 @@ const std::vector<std::string>& GroupKeypoints(const std::string& category) {
 
 }  // namespace
 
-Reconstruction ReconstructSession(const Session& session, const TriangulateOptions& options,
-                                  TriangulateSummary* summary_out) {
-  std::string error;
-  if (!options.IsValid(&error)) throw UsageError("triangulate: " + error);
+namespace {
+
+// One adjustment with the noise the options give; `noise` receives the
+// residuals by category.
+Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions& options,
+                               TriangulateSummary* summary_out, NoiseResiduals* noise) {
   const auto start = Clock::now();
   TriangulateSummary summary;
   Reconstruction recon;
   recon.session_id = session.session_id;
-  recon.sigma_px = options.sigma_px;
+  recon.sigma_px = options.bunch_sigma_px.value_or(options.sigma_px);
   summary.num_views = static_cast<int>(session.views.size());
 
   if (!session.annotations) {
     throw InputError(Issue{kAnnotationsFileName, "", "", "the session has no annotations; nothing to triangulate"});
   }
   std::vector<Issue> warnings;
-  const std::vector<Track> tracks =
-      BuildTracksFromIdentity(session, options.sigma_px, options.occluded_sigma_scale, &warnings,
-                              &summary.num_without_identity);
+  std::vector<Track> tracks = BuildTracksFromIdentity(session, options.sigma_px, options.occluded_sigma_scale,
+                                                      &warnings, &summary.num_without_identity);
+  for (Track& track : tracks) {
+    for (TrackObservation& o : track.observations) {
+      o.sigma_px = ObservationSigma(options, track.key.category, o.occluded, o.sigma_px);
+      noise->present[o.occluded ? kNoiseOccluded : track.key.category == "bunch" ? kNoiseBunch : kNoiseLeaf] = true;
+    }
+  }
   for (const Issue& w : warnings) SEEREACH_LOG_WARN("{}", w.ToString());
   if (tracks.empty() && summary.num_without_identity > 0) {
     throw InputError(Issue{kAnnotationsFileName, "", "/annotations",
@@ -437,7 +487,7 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
       const int v = view_index.at(an.view_id);
       rim.camera = view_camera[v];
       rim.world_from_cam = poses[v].world_from_cam;
-      rim.sigma_px = options.sigma_px;
+      rim.sigma_px = recon.sigma_px;
       rims.push_back(rim);
     }
     // The radius does not depend on the centre's covariance, its variance
@@ -602,6 +652,13 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
         const double ee = std::max(e, 0.0);
         ss += ee * ee;
         whitened_ss += ee * ee / (tracks[t].observations[k].sigma_px * tracks[t].observations[k].sigma_px);
+        if (r.inliers.size() >= 3 && e >= 0) {
+          const double n = static_cast<double>(r.inliers.size());
+          const int category = tracks[t].observations[k].occluded ? kNoiseOccluded
+                               : tracks[t].key.category == "bunch" ? kNoiseBunch
+                                                                    : kNoiseLeaf;
+          noise->scaled_sq[category].push_back(ee * ee / (1 - 1.5 / n));
+        }
       }
       for (size_t k = 0; k < track_views[t].size(); ++k) {
         if (!inlier_set.count(static_cast<int>(k))) rec.outlier_view_ids.push_back(tracks[t].observations[k].view_id);
@@ -688,6 +745,82 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
   summary.num_leaves = static_cast<int>(recon.leaves.size());
   summary.num_rejected_objects = static_cast<int>(recon.object_rejects.size());
   summary.total_time_s = Seconds(start);
+  for (int c = 0; c < 3; ++c) {
+    if (!noise->present[c]) continue;
+    PixelNoiseCategory category;
+    category.category = kNoiseCategoryNames[c];
+    category.sigma_px = c == kNoiseOccluded ? options.occluded_sigma_px.value_or(options.sigma_px *
+                                                                                  options.occluded_sigma_scale)
+                        : c == kNoiseBunch  ? options.bunch_sigma_px.value_or(options.sigma_px)
+                                            : options.leaf_sigma_px.value_or(options.sigma_px);
+    category.estimate_px = RobustSigma(noise->scaled_sq[c]);
+    category.num_observations = static_cast<int>(noise->scaled_sq[c].size());
+    category.reliable = category.num_observations >= kMinPixelNoiseObservations;
+    recon.pixel_noise.categories.push_back(category);
+  }
+  if (summary_out) *summary_out = summary;
+  return recon;
+}
+
+}  // namespace
+
+Reconstruction ReconstructSession(const Session& session, const TriangulateOptions& options,
+                                  TriangulateSummary* summary_out) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("triangulate: " + error);
+  TriangulateSummary summary;
+  NoiseResiduals noise;
+  Reconstruction recon = ReconstructOnce(session, options, &summary, &noise);
+  if (!options.sigma_px_auto) {
+    recon.pixel_noise.method = "given";
+    summary.pixel_noise = recon.pixel_noise;
+    if (summary_out) *summary_out = summary;
+    return recon;
+  }
+  // Adjust again with the estimated noise until the estimate reproduces
+  // the sigma it was made with: the residuals' weights, the robust loss
+  // and the re-admitted detections all depend on it.
+  TriangulateOptions pass = options;
+  pass.sigma_px_auto = false;
+  std::map<std::string, std::string> source;
+  for (const auto& c : recon.pixel_noise.categories) source[c.category] = "nominal";
+  int passes = 1;
+  for (;;) {
+    std::vector<double> all;
+    for (const auto& v : noise.scaled_sq) all.insert(all.end(), v.begin(), v.end());
+    const std::optional<double> pooled = RobustSigma(all);
+    const bool pooled_ok = static_cast<int>(all.size()) >= kMinPixelNoiseObservations;
+    bool changed = false;
+    std::map<std::string, std::string> next_source;
+    TriangulateOptions next_pass = pass;
+    for (const PixelNoiseCategory& c : recon.pixel_noise.categories) {
+      double next = c.sigma_px;
+      std::string from = "nominal";
+      if (c.reliable && c.estimate_px) {
+        next = std::max(*c.estimate_px, kMinPixelNoise_px);
+        from = "estimate";
+      } else if (pooled_ok && pooled) {
+        next = std::max(*pooled, kMinPixelNoise_px);
+        from = "pooled";
+      }
+      if (from != source[c.category] || std::abs(next - c.sigma_px) > 0.02 * c.sigma_px) changed = true;
+      next_source[c.category] = from;
+      std::optional<double>* slot = c.category == "bunch"  ? &next_pass.bunch_sigma_px
+                                    : c.category == "leaf" ? &next_pass.leaf_sigma_px
+                                                           : &next_pass.occluded_sigma_px;
+      if (from != "nominal") *slot = next;
+    }
+    if (!changed || passes >= kMaxPixelNoisePasses) break;
+    pass = next_pass;
+    source = next_source;
+    noise = NoiseResiduals();
+    recon = ReconstructOnce(session, pass, &summary, &noise);
+    ++passes;
+  }
+  recon.pixel_noise.method = "auto";
+  recon.pixel_noise.num_passes = passes;
+  for (PixelNoiseCategory& c : recon.pixel_noise.categories) c.source = source[c.category];
+  summary.pixel_noise = recon.pixel_noise;
   if (summary_out) *summary_out = summary;
   return recon;
 }

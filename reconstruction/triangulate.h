@@ -17,6 +17,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include "core/session.h"
@@ -31,11 +32,20 @@ namespace seereach {
 struct TriangulateOptions {
   std::filesystem::path session_dir;
   std::filesystem::path output_dir;
-  // Keypoint detection noise. Sessions carry no per-keypoint sigma yet.
+  // Keypoint detection noise, pixels. Sessions do not state it; with
+  // sigma_px_auto it is only the first pass's weight.
   double sigma_px = 1.0;
   // COCO v = 1 keypoints (labelled but occluded: the annotator's estimate)
   // are used with sigma_px times this; 0 ignores them.
   double occluded_sigma_scale = 3.0;
+  // Estimate the noise from the adjustment's own residuals, per category
+  // (bunch, leaf, occluded), and adjust again with it until the estimate
+  // reproduces the sigma used (at most kMaxPixelNoisePasses adjustments).
+  // The covariances then follow the estimated noise. docs/reconstruction.md.
+  bool sigma_px_auto = true;
+  // Per-category noise overriding sigma_px (and sigma_px ×
+  // occluded_sigma_scale for occluded keypoints) where set.
+  std::optional<double> bunch_sigma_px, leaf_sigma_px, occluded_sigma_px;
   // With depth maps and instance masks in the session: fit leaves and
   // bunches in the depth (PCL), fuse them with the keypoint estimates, and
   // write RECON_DIR/octomap.bt.
@@ -54,6 +64,15 @@ struct TriangulateOptions {
   bool IsValid(std::string* error) const;
 };
 
+// A category's estimate is trusted from this many redundant residuals
+// (tracks with at least 3 inlier views): the median of chi-square(2)
+// draws then has a relative standard error of about 5 % in sigma.
+inline constexpr int kMinPixelNoiseObservations = 100;
+inline constexpr int kMaxPixelNoisePasses = 3;
+// Estimates are clamped to at least this (noise-free input would give 0,
+// and a zero sigma cannot weight a residual).
+inline constexpr double kMinPixelNoise_px = 0.01;
+
 struct TriangulateSummary {
   int num_views = 0;
   int num_tracks = 0;
@@ -65,6 +84,7 @@ struct TriangulateSummary {
   int num_leaves = 0;
   int num_rejected_objects = 0;
   int num_without_identity = 0;  // annotations skipped for lack of an instance id
+  PixelNoise pixel_noise;
   bool associated = false;       // identity came from association (no ids in the input)
   int num_association_tracks = 0;
   int depth_leaves_fused = 0;    // objects whose depth estimate was fused in

@@ -58,7 +58,8 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
           }
           continue;
         }
-        track.observations.push_back(TrackObservation{an.view_id, Eigen::Vector2d(kp.x, kp.y), sigma, an.id});
+        track.observations.push_back(
+            TrackObservation{an.view_id, Eigen::Vector2d(kp.x, kp.y), sigma, an.id, kp.visibility == 1});
       }
     }
   }

@@ -32,6 +32,7 @@ struct TrackObservation {
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
   double sigma_px = 1.0;
   int64_t annotation_id = 0;  // 0 when the detection has no annotation
+  bool occluded = false;      // COCO v = 1: the annotator's estimate of a hidden point
 };
 
 struct TrackKey {

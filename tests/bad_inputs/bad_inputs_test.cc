@@ -73,14 +73,22 @@ std::vector<std::string> RequireStringList(const Json& object, const std::string
   return out;
 }
 
-// Case files name session files relative to the session; they must stay inside.
+// Case files name files relative to the session, or with the prefix
+// "{work}/" relative to the temporary directory that holds it (where setup
+// commands write reconstructions, beliefs and labels); they must stay inside.
 fs::path SessionFile(const fs::path& session, const Json& mutation, const fs::path& file,
                      const std::string& where) {
-  const std::string rel = RequireString(mutation, "file", file, where);
-  if (fs::path(rel).is_absolute() || rel.find("..") != std::string::npos) {
-    throw CaseError(file, where + "/file must be relative to the session");
+  std::string rel = RequireString(mutation, "file", file, where);
+  fs::path base = session;
+  const std::string work_prefix = "{work}/";
+  if (rel.rfind(work_prefix, 0) == 0) {
+    rel = rel.substr(work_prefix.size());
+    base = session.parent_path();
   }
-  return session / rel;
+  if (rel.empty() || fs::path(rel).is_absolute() || rel.find("..") != std::string::npos) {
+    throw CaseError(file, where + "/file must be relative to the session or to {work}");
+  }
+  return base / rel;
 }
 
 Json ReadCaseJson(const fs::path& path, const fs::path& case_file, const std::string& where) {
@@ -123,6 +131,35 @@ void ApplyMutation(const fs::path& session, const Json& m, const fs::path& file,
       throw CaseError(file, where + ": patch does not apply: " + e.what());
     }
     AtomicWriteFile(path, DumpJson(doc));
+  } else if (op == "patch_line") {
+    // JSON Patch on line `line` (1-based) of a JSON Lines file; the line is
+    // written back compact, as seereach writes it.
+    RequireKeys(m, {"op", "file", "line", "patch"}, {}, file, where);
+    const fs::path path = SessionFile(session, m, file, where);
+    if (!fs::is_regular_file(path)) throw CaseError(file, where + ": " + path.filename().string() + " is not there");
+    if (!m["line"].is_number_unsigned() || m["line"].get<size_t>() < 1) {
+      throw CaseError(file, where + "/line must be a positive integer");
+    }
+    std::vector<std::string> lines;
+    {
+      const std::string bytes = ReadFileBytes(path);
+      size_t pos = 0;
+      while (pos < bytes.size()) {
+        const size_t end = std::min(bytes.find('\n', pos), bytes.size());
+        lines.push_back(bytes.substr(pos, end - pos));
+        pos = end + 1;
+      }
+    }
+    const size_t line = m["line"].get<size_t>();
+    if (line > lines.size()) throw CaseError(file, where + "/line is past the end of the file");
+    try {
+      lines[line - 1] = Json::parse(lines[line - 1]).patch(m["patch"]).dump();
+    } catch (const Json::exception& e) {
+      throw CaseError(file, where + ": patch does not apply: " + e.what());
+    }
+    std::string text;
+    for (const std::string& l : lines) text += l + "\n";
+    AtomicWriteFile(path, text);
   } else if (op == "raw_value") {
     // Replaces the value at `pointer` by raw bytes that JSON cannot hold:
     // NaN / Infinity tokens, invalid UTF-8.
@@ -264,7 +301,7 @@ TEST_P(BadInputTest, FailsCleanlyAndTouchesNothing) {
   std::vector<std::string> expected;
   try {
     RequireKeys(spec, {"description", "base", "mutations", "command", "expect_exit", "expect_stderr"},
-                {"expect_error_lines"}, case_file, "case");
+                {"expect_error_lines", "setup"}, case_file, "case");
     RequireString(spec, "description", case_file, "case");
     const std::string base = RequireString(spec, "base", case_file, "case");
     if (base == "sample_session") {
@@ -273,6 +310,25 @@ TEST_P(BadInputTest, FailsCleanlyAndTouchesNothing) {
       fs::create_directory(session);
     } else {
       throw CaseError(case_file, "base must be \"sample_session\" or \"empty\"");
+    }
+    // Setup: seereach commands that make the later stages' inputs
+    // (triangulate, belief, label) before the mutations spoil one of them.
+    if (spec.contains("setup")) {
+      if (!spec["setup"].is_array() || spec["setup"].empty()) {
+        throw CaseError(case_file, "setup must be a non-empty array of commands");
+      }
+      for (size_t i = 0; i < spec["setup"].size(); ++i) {
+        Json holder{{"command", spec["setup"][i]}};
+        std::vector<std::string> setup = {SEEREACH_BIN};
+        for (const std::string& arg : RequireStringList(holder, "command", case_file)) {
+          setup.push_back(ReplaceAll(ReplaceAll(arg, "{session}", session.string()), "{work}", temp.path().string()));
+        }
+        const test_support::ProcessResult r = test_support::RunProcess(setup, temp.path());
+        if (r.signal != 0 || (r.exit_code != 0 && r.exit_code != 3)) {
+          throw CaseError(case_file, "setup/" + std::to_string(i) + " failed (exit " + std::to_string(r.exit_code) +
+                                         "): " + r.stderr_text);
+        }
+      }
     }
     if (!spec["mutations"].is_array()) throw CaseError(case_file, "mutations must be an array");
     for (size_t i = 0; i < spec["mutations"].size(); ++i) {
@@ -286,10 +342,10 @@ TEST_P(BadInputTest, FailsCleanlyAndTouchesNothing) {
     }
     command.push_back(SEEREACH_BIN);
     for (const std::string& arg : RequireStringList(spec, "command", case_file)) {
-      command.push_back(ReplaceAll(arg, "{session}", session.string()));
+      command.push_back(ReplaceAll(ReplaceAll(arg, "{session}", session.string()), "{work}", temp.path().string()));
     }
     for (const std::string& s : RequireStringList(spec, "expect_stderr", case_file)) {
-      expected.push_back(ReplaceAll(s, "{session}", session.string()));
+      expected.push_back(ReplaceAll(ReplaceAll(s, "{session}", session.string()), "{work}", temp.path().string()));
     }
   } catch (const CaseError& e) {
     FAIL() << "malformed case file: " << e.what();

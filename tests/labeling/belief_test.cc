@@ -330,6 +330,7 @@ TEST(Belief, RejectedLeavesWithTriangulatedCentreAndTipAreEvaluated) {
   recon.tracks = {c, t};
   recon.object_rejects.push_back(ObjectReject{"leaf", 200, "missing_keypoint", "base rejected"});
   BeliefOptions options = Options(32);
+  options.partial_leaves = true;
   const BeliefEntry with = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), options));
   ASSERT_EQ(with.leaves.size(), 1u);
   EXPECT_TRUE(with.leaves[0].partial);
@@ -423,6 +424,81 @@ TEST(Belief, ReconstructionOfAnotherSessionIsRejectedNamingTheField) {
   } catch (const InputError& e) {
     EXPECT_EQ(e.issues()[0].field, "/poses/0/view_id");
   }
+}
+
+// The second boundary: per sample the near-axis or lateral leaf closest to
+// ΔL = r_L, as (ΔL − r_L) / r_L; exact geometry gives the closed form.
+TEST(Belief, AxisOffsetIsTheRelativeOffsetOfTheLeafNearestTheAxisBoundary) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
+  // Near-axis: ΔL = 0.01, r_L = 0.04 → −0.75. Lateral: ΔL = 0.045, r_L = 0.04 → +0.125 (closer to 0).
+  for (const auto& [id, p] : std::vector<std::pair<int64_t, Eigen::Vector3d>>{{100, {0.01, 0.0, 0.6}},
+                                                                              {101, {0.045, 0.0, 0.7}}}) {
+    LeafDisk leaf = Leaf(id, p, 0.04);
+    leaf.may_occlude.push_back(Occlusion(1));
+    recon.leaves.push_back(leaf);
+  }
+  const Belief both = ComputeBelief(session, recon, CutZone(0.012), Options(16));
+  const BeliefEntry& e = OnlyEntry(both);
+  ASSERT_TRUE(e.axis_offset_rel.has_value());
+  EXPECT_NEAR(e.axis_offset_rel->q50, 0.125, 1e-12);
+  EXPECT_DOUBLE_EQ(e.axis_offset_fraction_defined, 1.0);
+  recon.leaves.pop_back();
+  const Belief near_axis = ComputeBelief(session, recon, CutZone(0.012), Options(16));
+  EXPECT_NEAR(OnlyEntry(near_axis).axis_offset_rel->q50, -0.75, 1e-12);
+  // A distant leaf is not near that boundary: no offset.
+  recon.leaves = {Leaf(102, Eigen::Vector3d(0.2, 0.0, 0.6), 0.04)};
+  recon.leaves[0].may_occlude.push_back(Occlusion(1));
+  const Belief distant = ComputeBelief(session, recon, CutZone(0.012), Options(16));
+  EXPECT_FALSE(OnlyEntry(distant).axis_offset_rel.has_value());
+}
+
+// A belief that passes its schema but not its meaning is refused naming the
+// entry and the field: probabilities that do not sum to 1, counts that do
+// not add up, a total that is not K, quantiles out of order.
+TEST(Belief, CheckBeliefNamesEntryAndFieldOfMeaninglessValues) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
+  LeafDisk leaf = Leaf(100, Eigen::Vector3d(0.01, 0.0, 0.6), 0.04);
+  leaf.may_occlude.push_back(Occlusion(1));
+  recon.leaves.push_back(leaf);
+  const Belief good = ComputeBelief(session, recon, CutZone(0.012), Options(16));
+  EXPECT_TRUE(CheckBelief(good, "b.json").empty());
+  const Belief round = BeliefFromJson(BeliefToJson(good), "b.json");
+  EXPECT_TRUE(CheckBelief(round, "b.json").empty());
+  auto first_issue = [](Belief b) {
+    const std::vector<Issue> issues = CheckBelief(b, "b.json");
+    EXPECT_EQ(issues.size(), 1u);
+    return issues.empty() ? Issue{} : issues[0];
+  };
+  Belief bad = good;
+  bad.entries[0].p_plus += 0.25;
+  Issue issue = first_issue(bad);
+  EXPECT_EQ(issue.file, "b.json");
+  EXPECT_EQ(issue.item, "view 7 bunch 1");
+  EXPECT_EQ(issue.field, "/entries/0/sign_probability");
+  EXPECT_NE(issue.message.find("sum to"), std::string::npos);
+  bad = good;
+  bad.entries[0].count_zero += 3;
+  EXPECT_EQ(first_issue(bad).field, "/entries/0/counts");
+  bad = good;
+  bad.num_samples = 20;
+  EXPECT_EQ(first_issue(bad).field, "/entries/0/counts/total");
+  bad = good;
+  bad.entries[0].leaves[0].p_near_axis = 0.5;
+  issue = first_issue(bad);
+  EXPECT_EQ(issue.field, "/entries/0/leaves/0/regime_probability");
+  EXPECT_EQ(issue.item, "view 7 bunch 1 leaf 100");
+  bad = good;
+  bad.entries[0].d_m.q05 = bad.entries[0].d_m.q95 + 1;
+  EXPECT_EQ(first_issue(bad).field, "/entries/0/d_m");
+  bad = good;
+  bad.entries[0].ess = 1e6;
+  EXPECT_EQ(first_issue(bad).field, "/entries/0/ess");
 }
 
 TEST(Belief, JsonRoundTripsAndMatchesItsSchema) {

@@ -107,6 +107,67 @@ TEST(SoftLabel, BandUsesTheMedianDStarMin) {
   EXPECT_FALSE(none.d_star_min_m.has_value());
 }
 
+TEST(SoftLabel, AxisBandUsesTheMedianAxisOffsetAndInBandIsEither) {
+  BeliefEntry e = Entry(40, 60, 0);
+  e.axis_offset_rel = SampleSummary{0.06, 0.02, 0.02, 0.05, 0.09};
+  const SoftLabel near = ComputeLabel(e, "s", 0.1);
+  EXPECT_TRUE(near.in_band_axis);
+  EXPECT_FALSE(near.in_band_d_star);
+  EXPECT_TRUE(near.in_band);
+  EXPECT_DOUBLE_EQ(*near.axis_offset_rel, 0.05);
+  EXPECT_DOUBLE_EQ(*near.axis_offset_rel_q05, 0.02);
+  EXPECT_DOUBLE_EQ(*near.axis_offset_rel_q95, 0.09);
+  const SoftLabel far = ComputeLabel(e, "s", 0.04);  // 0.05 > 0.04
+  EXPECT_FALSE(far.in_band_axis);
+  EXPECT_FALSE(far.in_band);
+  e.d_m = SampleSummary{0.8, 0, 0.8, 0.8, 0.8};
+  e.d_star_min_m = SampleSummary{0.78, 0.01, 0.77, 0.78, 0.79};
+  const SoftLabel d_star = ComputeLabel(e, "s", 0.04);  // |0.8 − 0.78| ≤ 0.0312
+  EXPECT_TRUE(d_star.in_band_d_star);
+  EXPECT_FALSE(d_star.in_band_axis);
+  EXPECT_TRUE(d_star.in_band);
+}
+
+// A label whose numbers contradict each other (edited by hand or another
+// tool) is refused naming the line and the field.
+TEST(SoftLabel, CheckLabelNamesTheFieldThatDoesNotFollow) {
+  BeliefEntry e = Entry(30, 10, 60);
+  e.d_star_min_m = SampleSummary{0.75, 0.05, 0.7, 0.75, 0.85};
+  e.axis_offset_rel = SampleSummary{0.3, 0.1, 0.1, 0.3, 0.5};
+  const SoftLabel good = ComputeLabel(e, "s", 0.1);
+  EXPECT_TRUE(CheckLabel(good, "l.jsonl", 4).empty());
+  auto field_of = [](const SoftLabel& l) {
+    const std::vector<Issue> issues = CheckLabel(l, "l.jsonl", 4);
+    EXPECT_FALSE(issues.empty());
+    if (!issues.empty()) {
+      EXPECT_EQ(issues[0].file, "l.jsonl");
+      EXPECT_EQ(issues[0].item, "line 4");
+    }
+    return issues.empty() ? std::string() : issues[0].field;
+  };
+  SoftLabel bad = good;
+  bad.p_plus += 0.2;
+  EXPECT_EQ(field_of(bad), "/p_plus");
+  bad = good;
+  bad.count_total = 7;
+  EXPECT_EQ(field_of(bad), "/counts");
+  bad = good;
+  bad.helps = 0.5;
+  EXPECT_EQ(field_of(bad), "/target/helps");
+  bad = good;
+  bad.u = 0;
+  EXPECT_EQ(field_of(bad), "/u");
+  bad = good;
+  bad.hard_label = HardLabel::kHurts;
+  EXPECT_EQ(field_of(bad), "/hard_label");
+  bad = good;
+  bad.in_band_d_star = !bad.in_band_d_star;
+  EXPECT_EQ(field_of(bad), "/in_band_d_star");
+  bad = good;
+  bad.in_band = !bad.in_band;
+  EXPECT_EQ(field_of(bad), "/in_band");
+}
+
 TEST(SoftLabel, RegimeIsThatOfTheDecidingLeaf) {
   BeliefEntry e = Entry(80, 0, 20);
   LeafBelief lateral;

@@ -24,9 +24,11 @@ namespace fs = std::filesystem;
 namespace seereach {
 namespace {
 
+// The tests below assert against a known pixel noise of 1 px.
 TriangulateOptions QuietOptions() {
   TriangulateOptions o;
   o.show_progress = false;
+  o.sigma_px_auto = false;
   return o;
 }
 
@@ -413,6 +415,150 @@ TEST(Triangulate, FixedPosesWhenTheSessionHasNoPoseCovariance) {
   for (const PoseRecord& p : r.poses) {
     EXPECT_FALSE(p.refined);
     EXPECT_FALSE(p.covariance.has_value());
+  }
+}
+
+// --sigma-px auto on sessions whose true pixel noise is 2 px while the
+// nominal weight is 1 px: the estimate per category comes back within 10 %
+// of the truth, the covariances follow it (cut-point NEES near 3, the
+// chi-square(3) mean) and reconstruction.json's pixel_noise says so.
+TEST(Triangulate, AutoSigmaEstimatesTheTruePixelNoiseAndScalesTheCovariances) {
+  for (const double true_sigma : {1.0, 2.0}) {
+    double bunch_sum = 0, leaf_sum = 0, nees_sum = 0;
+    int trials = 0, n = 0, inside = 0;
+    for (int trial = 0; trial < 8; ++trial) {
+      SyntheticSessionOptions so;
+      so.num_views = 16;
+      so.num_bunches = 8;
+      so.leaves_per_bunch = 2;
+      so.seed = 300 + trial;
+      const testing::NoisySession ns = testing::MakeNoisySession(so, true_sigma, true, 0.0, 3000 + trial);
+      TriangulateOptions o = QuietOptions();
+      o.sigma_px_auto = true;
+      const Reconstruction r = ReconstructSession(ns.session, o, nullptr);
+      ASSERT_EQ(r.pixel_noise.method, "auto");
+      const PixelNoiseCategory* bunch = r.pixel_noise.Find("bunch");
+      const PixelNoiseCategory* leaf = r.pixel_noise.Find("leaf");
+      ASSERT_NE(bunch, nullptr);
+      ASSERT_NE(leaf, nullptr);
+      ASSERT_TRUE(bunch->reliable && leaf->reliable) << bunch->num_observations << " " << leaf->num_observations;
+      EXPECT_EQ(bunch->source, "estimate");
+      EXPECT_GE(r.pixel_noise.num_passes, 2);
+      EXPECT_NEAR(r.sigma_px, bunch->sigma_px, 1e-12);
+      bunch_sum += bunch->sigma_px;
+      leaf_sum += leaf->sigma_px;
+      ++trials;
+      for (const BunchGeometry& b : r.bunches) {
+        ASSERT_TRUE(b.cut_point_covariance.has_value());
+        const Eigen::Vector3d e = b.cut_point - testing::TruePoint(ns.truth, TrackKey{"bunch", b.instance_id, "cut_point"});
+        const double nees = Nees(e, *b.cut_point_covariance);
+        nees_sum += nees;
+        inside += nees <= kChiSquare3Quantile95;
+        ++n;
+      }
+    }
+    const double mean_nees = nees_sum / n;
+    std::printf("true sigma %.1f px: estimated bunch %.3f, leaf %.3f px; cut point NEES %.2f, inside %.2f (%d)\n",
+                true_sigma, bunch_sum / trials, leaf_sum / trials, mean_nees, static_cast<double>(inside) / n, n);
+    EXPECT_NEAR(bunch_sum / trials, true_sigma, 0.1 * true_sigma);
+    EXPECT_NEAR(leaf_sum / trials, true_sigma, 0.1 * true_sigma);
+    EXPECT_GT(mean_nees, 2.0);
+    EXPECT_LT(mean_nees, 4.2);
+  }
+}
+
+TEST(Triangulate, GivenSigmaIsReportedWithItsEstimate) {
+  SyntheticSessionOptions so;
+  so.num_views = 8;
+  so.num_bunches = 5;
+  so.leaves_per_bunch = 2;
+  const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.0, 77);
+  TriangulateOptions o = QuietOptions();
+  o.sigma_px = 3.0;
+  const Reconstruction r = ReconstructSession(ns.session, o, nullptr);
+  EXPECT_EQ(r.pixel_noise.method, "given");
+  EXPECT_EQ(r.pixel_noise.num_passes, 1);
+  const PixelNoiseCategory* leaf = r.pixel_noise.Find("leaf");
+  ASSERT_NE(leaf, nullptr);
+  EXPECT_EQ(leaf->source, "given");
+  EXPECT_DOUBLE_EQ(leaf->sigma_px, 3.0);
+  // The estimate is the residuals' own, whatever sigma weighted them.
+  ASSERT_TRUE(leaf->estimate_px.has_value());
+  EXPECT_NEAR(*leaf->estimate_px, 1.0, 0.2);
+}
+
+TEST(ReconstructionCheck, CovarianceMatrixRules) {
+  Eigen::Matrix3d ok;
+  ok << 4e-6, 1e-6, 0, 1e-6, 2e-6, 0, 0, 0, 1e-6;
+  EXPECT_EQ(CheckCovarianceMatrix(ok), "");
+  EXPECT_EQ(CheckCovarianceMatrix(Eigen::Matrix3d::Zero()), "");
+  Eigen::Matrix3d c = ok;
+  c(1, 1) = -1e-6;
+  EXPECT_NE(CheckCovarianceMatrix(c).find("negative variance (diagonal entry 1"), std::string::npos);
+  c = ok;
+  c(2, 2) = 1e300;
+  EXPECT_NE(CheckCovarianceMatrix(c).find("absurd variance"), std::string::npos);
+  c = ok;
+  c(0, 1) = 3e-6;
+  EXPECT_EQ(CheckCovarianceMatrix(c), "covariance is not symmetric");
+  // Symmetric, non-negative diagonal, but |c01| > sqrt(c00 c11): indefinite.
+  c = ok;
+  c(0, 1) = c(1, 0) = 5e-6;
+  EXPECT_NE(CheckCovarianceMatrix(c).find("not positive semi-definite"), std::string::npos);
+  c = ok;
+  c(0, 0) = std::nan("");
+  EXPECT_NE(CheckCovarianceMatrix(c).find("NaN"), std::string::npos);
+}
+
+// A reconstruction that passes its schema but not its meaning is refused
+// naming the file, the object and the field, with every problem listed.
+TEST(ReconstructionCheck, ReadingRejectsMeaninglessCovariancesNamingObjectAndField) {
+  SyntheticSessionOptions so;
+  so.num_views = 8;
+  so.num_bunches = 2;
+  so.leaves_per_bunch = 2;
+  const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.0, 5);
+  const Reconstruction good = ReconstructSession(ns.session, QuietOptions(), nullptr);
+  ASSERT_FALSE(good.bunches.empty());
+  ASSERT_FALSE(good.leaves.empty());
+  EXPECT_TRUE(CheckReconstruction(good, "r.json").empty());
+  const Reconstruction round = ReconstructionFromJson(ReconstructionToJson(good), RejectsToJson(good), "r.json");
+  EXPECT_EQ(round.bunches.size(), good.bunches.size());
+
+  Reconstruction bad = good;
+  (*bad.bunches[0].cut_point_covariance)(2, 2) = -1e-6;
+  (*bad.leaves[0].covariance)(0, 0) = 1e300;
+  bad.tracks[0].residuals_px.push_back(0.5);
+  try {
+    ReconstructionFromJson(ReconstructionToJson(bad), RejectsToJson(bad), "r.json");
+    FAIL() << "accepted";
+  } catch (const InputError& e) {
+    ASSERT_EQ(e.issues().size(), 3u) << e.what();
+    EXPECT_EQ(e.issues()[0].item, "bunch " + std::to_string(good.bunches[0].instance_id));
+    EXPECT_EQ(e.issues()[0].field, "/bunches/0/cut_point_covariance");
+    EXPECT_NE(e.issues()[0].message.find("negative variance"), std::string::npos);
+    EXPECT_EQ(e.issues()[1].field, "/leaves/0/covariance");
+    EXPECT_NE(e.issues()[1].message.find("absurd"), std::string::npos);
+    EXPECT_EQ(e.issues()[2].field, "/tracks/0/residuals_px");
+    EXPECT_EQ(e.issues()[0].file, "r.json");
+  }
+
+  // A cross-covariance larger than the marginals allow.
+  bad = good;
+  LeafDisk* leaf = nullptr;
+  for (LeafDisk& l : bad.leaves) {
+    for (LeafOcclusion& o : l.may_occlude) {
+      if (o.cross_covariance_cut_point && !leaf) {
+        leaf = &l;
+        *o.cross_covariance_cut_point = Eigen::Matrix3d::Identity();
+      }
+    }
+  }
+  if (leaf) {
+    const std::vector<Issue> issues = CheckReconstruction(bad, "r.json");
+    ASSERT_EQ(issues.size(), 1u);
+    EXPECT_NE(issues[0].field.find("/cross_covariance/leaf_centre_cut_point"), std::string::npos);
+    EXPECT_NE(issues[0].message.find("exceeds the bound"), std::string::npos);
   }
 }
 

@@ -77,6 +77,7 @@ SoftLabel MakeLabel(const std::string& session_id, const Case& c) {
   l.d_star_min_q05_m = *l.d_star_min_m - 0.02;
   l.d_star_min_q95_m = *l.d_star_min_m + 0.02;
   l.in_band = c.in_band;
+  l.in_band_d_star = c.in_band;
   l.band_eps = 0.1;
   l.regime = c.p_minus > 0 ? "near-axis" : (c.p_plus > 0 ? "lateral" : "distant");
   l.num_candidate_leaves = 1;
@@ -179,6 +180,10 @@ TEST(Audit, WorkedExampleNumbers) {
   EXPECT_EQ(summary.num_bunches, 1);
   EXPECT_EQ(summary.num_labels, 20);
   EXPECT_EQ(summary.num_in_band, 3);
+  EXPECT_EQ(summary.num_in_band_d_star, 3);  // no label has an axis offset
+  EXPECT_EQ(summary.num_in_band_axis, 0);
+  EXPECT_EQ(summary.in_band_d_star.num_labels, 3);
+  EXPECT_NEAR(summary.in_band_d_star.brier, 0.5, 1e-15);
   EXPECT_EQ(summary.num_labels_with_truth, 20);
   EXPECT_DOUBLE_EQ(summary.mean_u_in_band, 0.5);
   EXPECT_DOUBLE_EQ(summary.mean_u_outside_band, 0.0);

@@ -83,8 +83,10 @@ struct BeliefOptions {
   double candidate_sigma = 5.0;
   // Also evaluate leaves the reconstruction rejected as objects but whose
   // centre and rim points were triangulated (PartialLeaves in belief.cc,
-  // docs/belief.md).
-  bool partial_leaves = true;
+  // docs/belief.md). Off by default: pooled over fresh seeds they make the
+  // labels worse (docs/labels.md), their estimates being confidently wrong
+  // where the missing keypoints would have decided the regime.
+  bool partial_leaves = false;
   bool keep_samples = false;
   bool show_progress = false;
 
@@ -155,7 +157,7 @@ struct Belief {
   std::optional<double> target_radius_m;  // set when one radius serves every bunch
   double inflate_cov = 1.0;
   double candidate_sigma = 5.0;
-  bool partial_leaves = true;
+  bool partial_leaves = false;
   std::string reconstruction_sha256;  // of reconstruction.json; empty in memory
   std::string reconstruction_dir;     // relative to the belief directory; empty in memory
   std::vector<BeliefEntry> entries;   // sorted by (view_id, bunch_instance_id)

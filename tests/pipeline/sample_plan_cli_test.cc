@@ -66,7 +66,10 @@ class SamplePlanCli : public ::testing::Test {
     // rounding, so planned and true distances agree to float precision.
     Seereach({"sim", "--bunches", "4", "--views-per-bunch", "5", "--width", "320", "--height", "240", "--seed", "3",
          "--exact", "--threads", "2", "--out", s});
-    Seereach({"triangulate", s, "--out", (*dir_ / "r").string(), "--no-depth-fusion", "--no-progress", "--threads", "2"},
+    // A stated 1 px: `auto` would estimate the exact sensors' noise as ~0,
+    // and the d* ranges the round trip below relies on would collapse.
+    Seereach({"triangulate", s, "--out", (*dir_ / "r").string(), "--sigma-px", "1", "--no-depth-fusion", "--no-progress",
+              "--threads", "2"},
              /*rejects_ok=*/true);
     Seereach({"belief", s, "--recon", (*dir_ / "r").string(), "--out", (*dir_ / "b").string(), "--samples", "512",
          "--no-progress", "--threads", "2"});

@@ -83,8 +83,10 @@ struct BeliefOptions {
   double candidate_sigma = 5.0;
   // Also evaluate leaves the reconstruction rejected as objects but whose
   // centre and rim points were triangulated (PartialLeaves in belief.cc,
-  // docs/belief.md).
-  bool partial_leaves = true;
+  // docs/belief.md). Off by default: pooled over fresh seeds they make the
+  // labels worse (docs/labels.md), their estimates being confidently wrong
+  // where the missing keypoints would have decided the regime.
+  bool partial_leaves = false;
   bool keep_samples = false;
   bool show_progress = false;
 
@@ -127,6 +129,10 @@ struct BeliefEntry {
   // Per sample, the smallest d* over the leaves that are lateral in it.
   std::optional<SampleSummary> d_star_min_m;
   double d_star_min_fraction_defined = 0;
+  // (ΔL − r_L) / r_L of the near-axis or lateral leaf closest to the
+  // near-axis/lateral boundary, per sample; over the samples that have one.
+  std::optional<SampleSummary> axis_offset_rel;
+  double axis_offset_fraction_defined = 0;
   std::vector<LeafBelief> leaves;
 };
 
@@ -151,7 +157,7 @@ struct Belief {
   std::optional<double> target_radius_m;  // set when one radius serves every bunch
   double inflate_cov = 1.0;
   double candidate_sigma = 5.0;
-  bool partial_leaves = true;
+  bool partial_leaves = false;
   std::string reconstruction_sha256;  // of reconstruction.json; empty in memory
   std::string reconstruction_dir;     // relative to the belief directory; empty in memory
   std::vector<BeliefEntry> entries;   // sorted by (view_id, bunch_instance_id)
@@ -186,7 +192,13 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
 Json BeliefToJson(const Belief& belief);
 // From a document that passed belief.schema.json; `file` is for messages.
 Belief BeliefFromJson(const Json& json, const std::string& file);
-// Reads and schema-validates BELIEF_DIR/belief.json.
+// The meaning of a parsed belief, beyond its schema: sign and regime
+// probabilities in [0, 1] summing to 1, counts that add up to K =
+// options.samples, weight_sum > 0 and 0 < ess ≤ K, ordered quantiles,
+// fractions in [0, 1], entries sorted and unique, unique leaves per entry.
+// Issues name `file`, the entry ("view 3 bunch 7") and the JSON pointer.
+std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file);
+// Reads BELIEF_DIR/belief.json, validates its schema and its meaning (CheckBelief).
 Belief ReadBelief(const std::filesystem::path& belief_dir);
 
 // Lower-case hex SHA-256 of a file's bytes.

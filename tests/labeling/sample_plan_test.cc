@@ -69,7 +69,8 @@ fs::path WriteLabels(const fs::path& dir, const Json& provenance, double band_ep
       l.d_star_min_q05_m = 0.95 * *f.d_star_m;
       l.d_star_min_q95_m = 1.05 * *f.d_star_m;
       l.regime = "lateral";
-      l.in_band = std::abs(l.d_m - *f.d_star_m) <= band_eps * *f.d_star_m;
+      l.in_band_d_star = std::abs(l.d_m - *f.d_star_m) <= band_eps * *f.d_star_m;
+      l.in_band = l.in_band_d_star;
     }
     l.band_eps = band_eps;
     in_band += l.in_band;

@@ -4,6 +4,7 @@ find_package(assimp REQUIRED)
 add_library(seereach_sim
   renderer.cc
   embree_packet.cc
+  srgb.cc
   visibility.cc
   cultivar.cc
   mesh_io.cc

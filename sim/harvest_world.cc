@@ -14,6 +14,7 @@
 #include "labeling/criterion.h"
 #include "labeling/sample_plan.h"
 #include "sim/harvest.h"
+#include "sim/srgb.h"
 
 namespace seereach::sim {
 namespace {
@@ -28,32 +29,6 @@ constexpr uint64_t kDamageTag = 0x444d;
 constexpr int kMaskSize = 512;
 // Shading of the drawn leaves: the renderer's default ambient share.
 constexpr float kAmbient = 0.3f;
-
-// Linear [0, 1] to 8-bit sRGB, the renderer's transfer function.
-class Srgb {
- public:
-  static constexpr int kSize = 4096;
-  Srgb() {
-    for (int i = 0; i < kSize; ++i) {
-      const double c = static_cast<double>(i) / (kSize - 1);
-      const double s = c <= 0.0031308 ? 12.92 * c : 1.055 * std::pow(c, 1.0 / 2.4) - 0.055;
-      table_[i] = static_cast<uint8_t>(std::clamp(std::lround(255.0 * s), 0L, 255L));
-    }
-  }
-  uint8_t operator()(float linear) const {
-    const float scaled = linear * (kSize - 1) + 0.5f;
-    if (!(scaled > 0.0f)) return table_[0];
-    return table_[std::min(static_cast<int>(scaled), kSize - 1)];
-  }
-
- private:
-  uint8_t table_[kSize];
-};
-
-const Srgb& SrgbTable() {
-  static const Srgb table;
-  return table;
-}
 
 bool PointInTriangle(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b,
                      const Eigen::Vector2d& c) {
@@ -604,7 +579,7 @@ Observation HarvestEpisodeSim::Observe(int index) const {
   const Eigen::Matrix3d rot = pose.rotation.toRotationMatrix();
   const Eigen::Vector3d origin = pose.translation;
   const Eigen::Vector3d sun = world_->scene().render.sun_direction_world.normalized();
-  const Srgb& srgb = SrgbTable();
+  const SrgbEncoder& srgb = Srgb();
   // Only leaves whose bounding sphere meets the view cone can be drawn.
   const Eigen::Vector3d axis = rot.col(2);
   const double half_diagonal = std::atan(std::hypot(camera.width, camera.height) * 0.5 / camera.fx);

@@ -18,6 +18,7 @@
 #include "core/error.h"
 #include "reconstruction/camera_model.h"
 #include "sim/embree_packet.h"
+#include "sim/srgb.h"
 
 namespace seereach::sim {
 namespace {
@@ -37,33 +38,6 @@ struct ObjectInfo {
   // transpose of their linear part; flattened objects use the identity.
   Eigen::Matrix3f world_normal_from_hit_normal = Eigen::Matrix3f::Identity();
 };
-
-// Linear [0, 1] to 8-bit sRGB through a table: cheap in the hot path and the
-// same for every pixel and thread.
-class SrgbEncoder {
- public:
-  static constexpr int kSize = 4096;
-  SrgbEncoder() {
-    for (int i = 0; i < kSize; ++i) {
-      const double c = static_cast<double>(i) / (kSize - 1);
-      const double s = c <= 0.0031308 ? 12.92 * c : 1.055 * std::pow(c, 1.0 / 2.4) - 0.055;
-      table_[i] = static_cast<uint8_t>(std::clamp(std::lround(255.0 * s), 0L, 255L));
-    }
-  }
-  uint8_t operator()(float linear) const {
-    const float scaled = linear * (kSize - 1) + 0.5f;
-    if (!(scaled > 0.0f)) return table_[0];
-    return table_[std::min(static_cast<int>(scaled), kSize - 1)];
-  }
-
- private:
-  uint8_t table_[kSize];
-};
-
-const SrgbEncoder& Srgb() {
-  static const SrgbEncoder encoder;
-  return encoder;
-}
 
 // Normalised image coordinates (x, y) of each pixel centre; the ray in the
 // camera frame is (x, y, 1), so the hit distance along it is the z-depth.

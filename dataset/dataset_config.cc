@@ -84,21 +84,7 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
       if (p.empty()) return file;
     }
   };
-  const Json schema = Json::parse(EmbeddedSchemaText(kSchema));
-  const std::vector<std::string> unknown = UnknownKeys(document, schema);
-  if (!unknown.empty()) {
-    std::string message;
-    for (const std::string& p : unknown) message += (message.empty() ? "" : "\n") + where(p) + ": unknown key '" + p + "'";
-    throw UsageError(message);
-  }
-  const std::vector<Issue> issues = ValidateJsonSchema(document, kSchema, file);
-  if (!issues.empty()) {
-    std::string message;
-    for (const Issue& issue : issues) {
-      message += (message.empty() ? "" : "\n") + where(issue.field) + ": key '" + issue.field + "': " + issue.message;
-    }
-    throw UsageError(message);
-  }
+  CheckConfigAgainstSchema(document, kSchema, file, where);
 
   DatasetConfig c;
   c.document = document;

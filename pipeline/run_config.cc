@@ -169,6 +169,27 @@ std::vector<std::string> UnknownKeys(const Json& json, const Json& schema) {
   return unknown;
 }
 
+void CheckConfigAgainstSchema(const Json& document, const char* schema_name, const std::string& file,
+                              const std::function<std::string(const std::string&)>& where) {
+  const Json schema = Json::parse(EmbeddedSchemaText(schema_name));
+  const std::vector<std::string> unknown = UnknownKeys(document, schema);
+  if (!unknown.empty()) {
+    std::string message;
+    for (const std::string& p : unknown) {
+      message += (message.empty() ? "" : "\n") + where(p) + ": unknown key '" + p + "'";
+    }
+    throw UsageError(message);
+  }
+  const std::vector<Issue> issues = ValidateJsonSchema(document, schema_name, file);
+  if (!issues.empty()) {
+    std::string message;
+    for (const Issue& issue : issues) {
+      message += (message.empty() ? "" : "\n") + where(issue.field) + ": key '" + issue.field + "': " + issue.message;
+    }
+    throw UsageError(message);
+  }
+}
+
 RunConfig LoadRunConfig(const fs::path& config_file, const std::vector<ConfigOverride>& overrides) {
   Json document = Json::object();
   std::map<std::string, int> lines;
@@ -198,23 +219,7 @@ RunConfig LoadRunConfig(const fs::path& config_file, const std::vector<ConfigOve
       if (p.empty()) return config_file.empty() ? std::string("command line") : file;
     }
   };
-  const Json schema = Json::parse(EmbeddedSchemaText(kSchema));
-  const std::vector<std::string> unknown = UnknownKeys(document, schema);
-  if (!unknown.empty()) {
-    std::string message;
-    for (const std::string& p : unknown) {
-      message += (message.empty() ? "" : "\n") + where(p) + ": unknown key '" + p + "'";
-    }
-    throw UsageError(message);
-  }
-  const std::vector<Issue> issues = ValidateJsonSchema(document, kSchema, file);
-  if (!issues.empty()) {
-    std::string message;
-    for (const Issue& issue : issues) {
-      message += (message.empty() ? "" : "\n") + where(issue.field) + ": key '" + issue.field + "': " + issue.message;
-    }
-    throw UsageError(message);
-  }
+  CheckConfigAgainstSchema(document, kSchema, file, where);
 
   RunConfig config;
   config.document = document;

@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -99,6 +100,13 @@ RunConfig LoadRunConfig(const std::filesystem::path& config_file,
 // Every key under `json` that `schema` does not declare where it says
 // additionalProperties: false, as JSON pointers.
 std::vector<std::string> UnknownKeys(const Json& json, const Json& schema);
+
+// Checks a configuration document against the embedded schema `schema_name`:
+// unknown keys first, then the schema's own violations, every one on its
+// own line prefixed by where(pointer) (the file and line, or the flag).
+// Throws UsageError listing them all.
+void CheckConfigAgainstSchema(const Json& document, const char* schema_name, const std::string& file,
+                              const std::function<std::string(const std::string&)>& where);
 
 // The session directories of the config, sorted by directory name, each
 // name once (the name is the session's folder in the workspace). Throws

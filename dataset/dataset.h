@@ -135,13 +135,29 @@ ViewTruth ClassifyView(const sim::VineyardScene& scene, const Eigen::Vector3d& c
 // Split of a bunch (cultivar, scene seed, bunch id) under the configuration.
 std::string BunchSplit(const DatasetConfig& config, const std::string& cultivar, uint64_t scene_seed, int bunch);
 
+// A build simulates one scene (cultivar x scene seed) at a time into a part
+// file in the work directory, then assembles the parts into the dataset
+// file in scene order. Parts are written atomically, so an interrupted
+// build continues with `resume`, and shards (scenes i with i % count ==
+// index) can build the parts of one work directory in separate processes
+// (a Slurm array); the assembled file is the same bytes either way.
 struct DatasetBuildOptions {
   DatasetConfig config;
   std::filesystem::path config_file;
   std::filesystem::path out_file;
+  std::filesystem::path work_dir;  // empty: <out_file>.parts beside the output
   int num_threads = 1;
+  bool resume = false;      // reuse the parts of an interrupted build of the same configuration
+  int shard_index = 0;      // build only this shard's parts and do not assemble (shard_count > 1)
+  int shard_count = 1;
+  bool keep_parts = false;  // keep the work directory after assembling
   bool IsValid(std::string* error) const;
+  std::filesystem::path EffectiveWorkDir() const;
 };
+
+// "I/N" (0 <= I < N) or "slurm" (SLURM_ARRAY_TASK_ID of SLURM_ARRAY_TASK_COUNT
+// tasks, ids from SLURM_ARRAY_TASK_MIN); throws UsageError otherwise.
+std::pair<int, int> ParseShardSpec(const std::string& spec);
 
 struct DatasetBuildSummary {
   int episodes = 0;
@@ -153,13 +169,21 @@ struct DatasetBuildSummary {
   uintmax_t file_bytes = 0;
   double seconds_total = 0.0;
   std::filesystem::path out_file;
+  int parts_built = 0, parts_reused = 0;
+  bool assembled = false;  // false for a shard: its parts are in the work directory
   std::string ToText() const;
 };
 
-// Builds the dataset into options.out_file atomically (temporary file in the
-// same directory, renamed at the end). Throws UsageError for bad options,
-// InputError for an unwritable output.
+// Builds the parts that are missing (all of them, or the shard's), then,
+// unless sharded, assembles options.out_file atomically (temporary file in
+// the same directory, renamed at the end) and removes the work directory.
+// Throws UsageError for bad options or a work directory left by another
+// build without `resume`, InputError for an unwritable output or a part of
+// another configuration.
 DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options);
+// Assembles the dataset from a work directory whose parts are all present
+// (after every shard has run); throws InputError naming the missing ones.
+DatasetBuildSummary MergeDatasetParts(const DatasetBuildOptions& options);
 
 // ---- Reading ---------------------------------------------------------------
 

@@ -271,49 +271,239 @@ bool DatasetBuildOptions::IsValid(std::string* error) const {
     *error = "--threads must be at least 1";
     return false;
   }
+  if (shard_count < 1 || shard_index < 0 || shard_index >= shard_count) {
+    *error = fmt::format("shard {} of {}: need 0 <= index < count", shard_index, shard_count);
+    return false;
+  }
   return config.IsValid(error);
 }
 
 std::string DatasetBuildSummary::ToText() const {
+  const std::string parts = fmt::format("{} parts built, {} reused", parts_built, parts_reused);
+  if (!assembled) {
+    return fmt::format("dataset shard: {} in {:.2f} s; the dataset is assembled by `seereach dataset merge` once every "
+                       "shard has run",
+                       parts, seconds_total);
+  }
   std::string splits;
   for (const auto& [k, v] : demos_per_split) splits += fmt::format("{}{} {}", splits.empty() ? "" : ", ", k, v);
   const double mb = static_cast<double>(file_bytes) / 1e6;
   return fmt::format("dataset: {} episodes ({}), {} slow ticks, {} fast ticks; boundary starts {} ({} fell back to "
                      "uniform); in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
-                     "episodes/s, {:.2f} MB/s)",
+                     "episodes/s, {:.2f} MB/s); {}",
                      episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks,
                      100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, seconds_total,
-                     episodes / std::max(seconds_total, 1e-9), mb / std::max(seconds_total, 1e-9));
+                     episodes / std::max(seconds_total, 1e-9), mb / std::max(seconds_total, 1e-9), parts);
 }
 
-DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
-  std::string error;
-  if (!options.IsValid(&error)) throw UsageError("dataset build: " + error);
-  const auto t_start = std::chrono::steady_clock::now();
+namespace {
+
+// One scene of the build: the unit of parts, resume and shards.
+struct Unit {
+  int index = 0;  // cultivar-major, then scene seed
+  int cultivar_index = 0;
+  int scene_index = 0;
+};
+
+std::vector<Unit> Units(const DatasetConfig& c) {
+  std::vector<Unit> units;
+  for (size_t ci = 0; ci < c.cultivars.size(); ++ci) {
+    for (size_t si = 0; si < c.scene_seeds.size(); ++si) {
+      units.push_back(Unit{static_cast<int>(units.size()), static_cast<int>(ci), static_cast<int>(si)});
+    }
+  }
+  return units;
+}
+
+fs::path PartPath(const fs::path& work_dir, const DatasetConfig& c, const Unit& u) {
+  return work_dir / fmt::format("part-{:05d}-{}-{}.h5", u.index, c.cultivars[u.cultivar_index], c.scene_seeds[u.scene_index]);
+}
+
+// Plans the scene's episodes and runs the expert on them. Episode ids and
+// seeds are functions of the scene's position only, so any subset of scenes
+// can be built alone.
+std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, int num_threads, Progress* progress,
+                                     std::vector<bool>* fallbacks) {
+  const sim::HarvestOptions& ho = c.harvest;
+  const sim::Cultivar cultivar = sim::LoadCultivar(c.cultivars[u.cultivar_index]);
+  sim::SceneOptions so;
+  so.num_bunches = c.bunches_per_scene;
+  so.seed = c.scene_seeds[u.scene_index];
+  const sim::HarvestWorld world(cultivar, so);
+  if (static_cast<int>(world.scene().bunches.size()) != c.bunches_per_scene) {
+    throw std::logic_error(fmt::format("scene {} of {} has {} bunches, {} requested", so.seed, cultivar.name,
+                                       world.scene().bunches.size(), c.bunches_per_scene));
+  }
+  int64_t index = static_cast<int64_t>(u.index) * c.bunches_per_scene * c.episodes_per_bunch;
+  std::vector<EpisodePlan> plans;
+  for (int b = 0; b < c.bunches_per_scene; ++b) {
+    for (int k = 0; k < c.episodes_per_bunch; ++k, ++index) {
+      EpisodePlan p;
+      p.cultivar_index = u.cultivar_index;
+      p.scene_index = u.scene_index;
+      p.spec.episode_id = index + 1;
+      p.spec.scene_seed = so.seed;
+      p.spec.target_bunch = b;
+      p.spec.seed = MixSeed(MixSeed(c.seed, kEpisodeTag), static_cast<uint64_t>(index)) & kJsonSeedMask;
+      // Exactly round(F * n) of the first n episodes start in band, spread evenly.
+      const double f = c.strategy == StartStrategy::kBoundary ? c.boundary_fraction : 0.0;
+      p.boundary = std::floor((index + 1) * f) > std::floor(index * f);
+      bool ok = false;
+      if (p.boundary) {
+        Rng rng(MixSeed(c.seed, kBoundaryStartTag), static_cast<uint64_t>(index));
+        ok = DrawBoundaryStart(world, ho, c.band_eps, &rng, &p.spec);
+        p.boundary_fallback = !ok;
+      }
+      if (!ok) {
+        Rng rng(MixSeed(c.seed, kUniformStartTag), static_cast<uint64_t>(index));
+        if (!DrawUniformStart(world, ho, &rng, &p.spec)) {
+          throw UsageError(fmt::format("dataset build: no possible start for episode {} (cultivar {}, scene {}, "
+                                       "bunch {}) in {} attempts with the sampling options",
+                                       index + 1, cultivar.name, so.seed, b, kStartAttempts));
+        }
+      }
+      p.split = BunchSplit(c, cultivar.name, so.seed, b);
+      plans.push_back(std::move(p));
+    }
+  }
+  std::vector<DemoRecord> demos(plans.size());
+  ParallelFor(static_cast<int>(plans.size()), num_threads, [&](int i) {
+    DemoRecord& d = demos[i];
+    const EpisodePlan& p = plans[i];
+    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps, &d);
+    const sim::EpisodeLog log = sim::RunEpisode(world, p.spec, ho, &policy, cultivar.name);
+    d.episode_id = p.spec.episode_id;
+    d.cultivar = cultivar.name;
+    d.scene_seed = p.spec.scene_seed;
+    d.target_bunch = p.spec.target_bunch;
+    d.target_bunch_instance_id = log.target_bunch_instance_id;
+    d.episode_seed = p.spec.seed;
+    d.start_kind = p.boundary && !p.boundary_fallback ? "boundary" : "uniform";
+    d.split = p.split;
+    d.instruction = log.instruction;
+    d.result = sim::EpisodeResultName(log.outcome.result);
+    d.success = log.outcome.success;
+    d.cycle_time_s = log.outcome.cycle_time_s;
+    const Eigen::Vector3d& cc = p.spec.start.camera_centre_world;
+    d.start_camera_centre_m = {cc.x(), cc.y(), cc.z()};
+    d.start_extension_m = p.spec.start.extension_m;
+    d.start_heading_offset_rad = p.spec.start.heading_offset_rad;
+    FillChunks(c.action_chunk, &d);
+    progress->Advance();
+  });
+  fallbacks->clear();
+  for (const EpisodePlan& p : plans) fallbacks->push_back(p.boundary_fallback);
+  return demos;
+}
+
+// Removes what a killed process left: hidden temporaries named
+// .<name>.tmp-<pid> in `dir` whose name starts with `prefix`.
+void RemoveStaleTemporaries(const fs::path& dir, const std::string& prefix) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("." + prefix, 0) == 0 && name.find(".tmp-") != std::string::npos) fs::remove(entry.path(), ec);
+  }
+}
+
+// Moves a finished temporary into place, durably.
+void CommitFile(const fs::path& temp, const fs::path& final_path) {
+  FsyncFile(temp);
+  std::error_code ec;
+  fs::rename(temp, final_path, ec);
+  if (ec) throw InputError(Issue{final_path.string(), "", "", "cannot move the finished file into place: " + ec.message()});
+  FsyncFile(final_path.parent_path().empty() ? fs::path(".") : final_path.parent_path());
+}
+
+struct TempGuard {
+  fs::path path;
+  bool keep = false;
+  ~TempGuard() {
+    std::error_code ec;
+    if (!keep) fs::remove(path, ec);
+  }
+};
+
+fs::path TemporaryBeside(const fs::path& file) {
+  const fs::path dir = file.parent_path().empty() ? fs::path(".") : file.parent_path();
+  return dir / ("." + file.filename().string() + ".tmp-" + std::to_string(::getpid()));
+}
+
+// The part of `unit` is in place and belongs to this configuration.
+bool PartPresent(const fs::path& part, const std::string& config_hash, const Unit& u) {
+  if (!fs::exists(part)) return false;
+  const Json info = ReadPartInfo(part);
+  if (info.at("config_hash").get<std::string>() != config_hash) {
+    throw InputError(Issue{part.string(), "", "config_hash",
+                           fmt::format("this part was built from another configuration (hash {}, this one {}): use "
+                                       "the configuration it was built with, or remove the work directory",
+                                       info.at("config_hash").get<std::string>(), config_hash)});
+  }
+  if (info.at("unit_index").get<int>() != u.index) {
+    throw InputError(Issue{part.string(), "", "unit_index", "the part's scene index does not match its file name"});
+  }
+  return true;
+}
+
+void WritePart(const fs::path& part, const DatasetConfig& c, const std::string& config_hash, const Unit& u,
+               const std::vector<DemoRecord>& demos, const std::vector<bool>& fallbacks) {
+  const fs::path temp = TemporaryBeside(part);
+  TempGuard guard{temp};
+  {
+    WriterSettings ws;
+    ws.action_chunk = c.action_chunk;
+    ws.gzip_level = 1;  // parts are temporary: fast compression
+    ws.frames_per_chunk = c.frames_per_chunk;
+    DatasetWriter writer(temp, ws);
+    Json ids = Json::array(), fb = Json::array();
+    for (const DemoRecord& d : demos) {
+      writer.WriteDemo(d);
+      ids.push_back(d.episode_id);
+    }
+    for (bool f : fallbacks) fb.push_back(f);
+    const Json info{{"format", "seereach.dataset_part"},
+                    {"format_version", 1},
+                    {"config_hash", config_hash},
+                    {"unit_index", u.index},
+                    {"cultivar", c.cultivars[u.cultivar_index]},
+                    {"scene_seed", c.scene_seeds[u.scene_index]},
+                    {"episode_ids", ids},
+                    {"boundary_fallbacks", fb}};
+    RequireJsonSchema(info, "dataset_part.schema.json", part.string());
+    writer.FinishPart(info);
+  }
+  CommitFile(temp, part);
+  guard.keep = true;
+}
+
+// Writes the dataset file from the parts of every scene, in scene order.
+DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path& work_dir, const std::string& config_hash,
+                             const Json& effective) {
   const DatasetConfig& c = options.config;
   const sim::HarvestOptions& ho = c.harvest;
-
-  const Json effective = c.ToJson();
-  const std::string config_hash = Sha256OfBytes(effective.dump());
   const fs::path out = options.out_file;
-  const fs::path dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
-  if (!fs::is_directory(dir)) {
-    throw InputError(Issue{out.string(), "", "", "the output directory '" + dir.string() + "' does not exist"});
+  const std::vector<Unit> units = Units(c);
+  std::vector<std::string> missing;
+  for (const Unit& u : units) {
+    if (!PartPresent(PartPath(work_dir, c, u), config_hash, u)) missing.push_back(PartPath(work_dir, c, u).filename().string());
   }
-  const fs::path temp = dir / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
+  if (!missing.empty()) {
+    std::string list;
+    for (size_t i = 0; i < std::min<size_t>(missing.size(), 5); ++i) list += (i ? ", " : "") + missing[i];
+    throw InputError(Issue{work_dir.string(), "", "",
+                           fmt::format("{} of {} parts are missing ({}{}): run the shards that build them, or "
+                                       "`seereach dataset build --resume`",
+                                       missing.size(), units.size(), list, missing.size() > 5 ? ", ..." : "")});
+  }
+  RemoveStaleTemporaries(out.parent_path().empty() ? fs::path(".") : out.parent_path(), out.filename().string());
+  const fs::path temp = TemporaryBeside(out);
+  TempGuard guard{temp};
   WriterSettings ws;
   ws.action_chunk = c.action_chunk;
   ws.gzip_level = c.gzip_level;
   ws.frames_per_chunk = c.frames_per_chunk;
   ws.env_args = Json{{"env_name", "seereach.harvest"}, {"type", "seereach"}, {"env_kwargs", effective}};
-  struct TempGuard {
-    fs::path path;
-    bool keep = false;
-    ~TempGuard() {
-      std::error_code ec;
-      if (!keep) fs::remove(path, ec);
-    }
-  } guard{temp};
   DatasetWriter writer(temp, ws);
 
   DatasetBuildSummary summary;
@@ -324,92 +514,26 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   int64_t in_band_samples = 0;
   int start_in_band = 0;
   std::array<int64_t, 3> sign_counts = {0, 0, 0};
-  const int per_scene = c.bunches_per_scene * c.episodes_per_bunch;
-  const int total = static_cast<int>(c.cultivars.size() * c.scene_seeds.size()) * per_scene;
-  Progress progress("dataset", static_cast<size_t>(total));
-  int64_t index = 0;
-  for (size_t ci = 0; ci < c.cultivars.size(); ++ci) {
-    const sim::Cultivar cultivar = sim::LoadCultivar(c.cultivars[ci]);
-    for (size_t si = 0; si < c.scene_seeds.size(); ++si) {
-      sim::SceneOptions so;
-      so.num_bunches = c.bunches_per_scene;
-      so.seed = c.scene_seeds[si];
-      const sim::HarvestWorld world(cultivar, so);
-      const int bunches = std::min<int>(c.bunches_per_scene, static_cast<int>(world.scene().bunches.size()));
-      std::vector<EpisodePlan> plans;
-      for (int b = 0; b < bunches; ++b) {
-        for (int k = 0; k < c.episodes_per_bunch; ++k, ++index) {
-          EpisodePlan p;
-          p.cultivar_index = static_cast<int>(ci);
-          p.scene_index = static_cast<int>(si);
-          p.spec.episode_id = index + 1;
-          p.spec.scene_seed = so.seed;
-          p.spec.target_bunch = b;
-          p.spec.seed = MixSeed(MixSeed(c.seed, kEpisodeTag), static_cast<uint64_t>(index)) & kJsonSeedMask;
-          // Exactly round(F * n) of the first n episodes start in band, spread evenly.
-          const double f = c.strategy == StartStrategy::kBoundary ? c.boundary_fraction : 0.0;
-          p.boundary = std::floor((index + 1) * f) > std::floor(index * f);
-          bool ok = false;
-          if (p.boundary) {
-            Rng rng(MixSeed(c.seed, kBoundaryStartTag), static_cast<uint64_t>(index));
-            ok = DrawBoundaryStart(world, ho, c.band_eps, &rng, &p.spec);
-            p.boundary_fallback = !ok;
-          }
-          if (!ok) {
-            Rng rng(MixSeed(c.seed, kUniformStartTag), static_cast<uint64_t>(index));
-            if (!DrawUniformStart(world, ho, &rng, &p.spec)) {
-              throw UsageError(fmt::format("dataset build: no possible start for episode {} (cultivar {}, scene {}, "
-                                           "bunch {}) in {} attempts with the sampling options",
-                                           index + 1, cultivar.name, so.seed, b, kStartAttempts));
-            }
-          }
-          p.split = BunchSplit(c, cultivar.name, so.seed, b);
-          plans.push_back(std::move(p));
-        }
-      }
-      std::vector<DemoRecord> demos(plans.size());
-      ParallelFor(static_cast<int>(plans.size()), options.num_threads, [&](int i) {
-        DemoRecord& d = demos[i];
-        const EpisodePlan& p = plans[i];
-        RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps, &d);
-        const sim::EpisodeLog log = sim::RunEpisode(world, p.spec, ho, &policy, cultivar.name);
-        d.episode_id = p.spec.episode_id;
-        d.cultivar = cultivar.name;
-        d.scene_seed = p.spec.scene_seed;
-        d.target_bunch = p.spec.target_bunch;
-        d.target_bunch_instance_id = log.target_bunch_instance_id;
-        d.episode_seed = p.spec.seed;
-        d.start_kind = p.boundary && !p.boundary_fallback ? "boundary" : "uniform";
-        d.split = p.split;
-        d.instruction = log.instruction;
-        d.result = sim::EpisodeResultName(log.outcome.result);
-        d.success = log.outcome.success;
-        d.cycle_time_s = log.outcome.cycle_time_s;
-        const Eigen::Vector3d& cc = p.spec.start.camera_centre_world;
-        d.start_camera_centre_m = {cc.x(), cc.y(), cc.z()};
-        d.start_extension_m = p.spec.start.extension_m;
-        d.start_heading_offset_rad = p.spec.start.heading_offset_rad;
-        FillChunks(c.action_chunk, &d);
-        progress.Advance();
-      });
-      for (size_t i = 0; i < demos.size(); ++i) {
-        const DemoRecord& d = demos[i];
-        writer.WriteDemo(d);
-        masks[d.split].push_back(fmt::format("demo_{}", d.episode_id));
-        ++summary.episodes;
-        summary.slow_ticks += d.num_slow();
-        summary.fast_ticks += d.num_fast();
-        summary.boundary_starts += d.start_kind == "boundary";
-        summary.boundary_fallbacks += plans[i].boundary_fallback;
-        if (!d.in_band.empty() && d.in_band[0]) ++start_in_band;
-        for (int j = 0; j < d.num_slow(); ++j) {
-          in_band_samples += d.in_band[j];
-          sign_counts[d.s_phys[j] > 0 ? 0 : (d.s_phys[j] < 0 ? 1 : 2)]++;
-        }
+  for (const Unit& u : units) {
+    Json info;
+    const std::vector<DemoRecord> demos = ReadPartDemos(PartPath(work_dir, c, u), &info);
+    const Json& fallbacks = info.at("boundary_fallbacks");
+    for (size_t i = 0; i < demos.size(); ++i) {
+      const DemoRecord& d = demos[i];
+      writer.WriteDemo(d);
+      masks[d.split].push_back(fmt::format("demo_{}", d.episode_id));
+      ++summary.episodes;
+      summary.slow_ticks += d.num_slow();
+      summary.fast_ticks += d.num_fast();
+      summary.boundary_starts += d.start_kind == "boundary";
+      summary.boundary_fallbacks += i < fallbacks.size() && fallbacks[i].get<bool>();
+      if (!d.in_band.empty() && d.in_band[0]) ++start_in_band;
+      for (int j = 0; j < d.num_slow(); ++j) {
+        in_band_samples += d.in_band[j];
+        sign_counts[d.s_phys[j] > 0 ? 0 : (d.s_phys[j] < 0 ? 1 : 2)]++;
       }
     }
   }
-  progress.Finish();
   summary.start_in_band_share = summary.episodes ? static_cast<double>(start_in_band) / summary.episodes : 0.0;
   summary.sample_in_band_share = summary.slow_ticks ? static_cast<double>(in_band_samples) / summary.slow_ticks : 0.0;
   for (const auto& [k, v] : masks) summary.demos_per_split[k] = static_cast<int>(v.size());
@@ -491,13 +615,127 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
       {"features", features}};
   RequireJsonSchema(meta, "dataset_meta.schema.json", out.string());
   writer.Finish(masks, meta);
-  FsyncFile(temp);
-  std::error_code ec;
-  fs::rename(temp, out, ec);
-  if (ec) throw InputError(Issue{out.string(), "", "", "cannot move the finished file into place: " + ec.message()});
+  CommitFile(temp, out);
   guard.keep = true;
-  FsyncFile(dir);
+  summary.assembled = true;
   summary.file_bytes = fs::file_size(out);
+  if (!options.keep_parts) {
+    std::error_code ec;
+    fs::remove_all(work_dir, ec);
+  }
+  return summary;
+}
+
+void CheckOutputDirectory(const fs::path& out) {
+  const fs::path dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
+  if (!fs::is_directory(dir)) {
+    throw InputError(Issue{out.string(), "", "", "the output directory '" + dir.string() + "' does not exist"});
+  }
+}
+
+}  // namespace
+
+fs::path DatasetBuildOptions::EffectiveWorkDir() const {
+  if (!work_dir.empty()) return work_dir;
+  return fs::path(out_file.string() + ".parts");
+}
+
+std::pair<int, int> ParseShardSpec(const std::string& spec) {
+  auto number = [&](const std::string& text, const char* what) {
+    size_t used = 0;
+    int value = -1;
+    try {
+      value = std::stoi(text, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != text.size() || text.empty()) {
+      throw UsageError(fmt::format("--shard '{}': {} '{}' is not an integer", spec, what, text));
+    }
+    return value;
+  };
+  int index = 0, count = 1;
+  if (spec == "slurm") {
+    const char* id = std::getenv("SLURM_ARRAY_TASK_ID");
+    const char* n = std::getenv("SLURM_ARRAY_TASK_COUNT");
+    const char* min = std::getenv("SLURM_ARRAY_TASK_MIN");
+    if (!id || !n) throw UsageError("--shard slurm: SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set (not a Slurm array task)");
+    index = number(id, "SLURM_ARRAY_TASK_ID") - (min ? number(min, "SLURM_ARRAY_TASK_MIN") : 0);
+    count = number(n, "SLURM_ARRAY_TASK_COUNT");
+  } else {
+    const size_t slash = spec.find('/');
+    if (slash == std::string::npos) throw UsageError(fmt::format("--shard '{}': expected I/N or slurm", spec));
+    index = number(spec.substr(0, slash), "I");
+    count = number(spec.substr(slash + 1), "N");
+  }
+  if (count < 1 || index < 0 || index >= count) {
+    throw UsageError(fmt::format("--shard '{}': need 0 <= I < N, got I = {}, N = {}", spec, index, count));
+  }
+  return {index, count};
+}
+
+DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("dataset build: " + error);
+  const auto t_start = std::chrono::steady_clock::now();
+  const DatasetConfig& c = options.config;
+  const Json effective = c.ToJson();
+  const std::string config_hash = Sha256OfBytes(effective.dump());
+  CheckOutputDirectory(options.out_file);
+  const fs::path work_dir = options.EffectiveWorkDir();
+  const bool sharded = options.shard_count > 1;
+  std::error_code ec;
+  // Shards share the work directory, so for them existing parts are normal;
+  // a single build meets them only after an interruption.
+  if (!sharded && !options.resume && fs::exists(work_dir) && !fs::is_empty(work_dir, ec)) {
+    throw UsageError(fmt::format("dataset build: the work directory {} holds parts of an interrupted build: pass "
+                                 "--resume to continue it, or remove the directory",
+                                 work_dir.string()));
+  }
+  fs::create_directories(work_dir, ec);
+  if (ec) throw InputError(Issue{work_dir.string(), "", "", "cannot create the work directory: " + ec.message()});
+  if (!sharded) RemoveStaleTemporaries(work_dir, "part-");
+
+  std::vector<Unit> todo;
+  int reused = 0;
+  for (const Unit& u : Units(c)) {
+    if (u.index % options.shard_count != options.shard_index) continue;
+    if (PartPresent(PartPath(work_dir, c, u), config_hash, u)) {
+      ++reused;
+    } else {
+      todo.push_back(u);
+    }
+  }
+  Progress progress("dataset", todo.size() * static_cast<size_t>(c.bunches_per_scene * c.episodes_per_bunch));
+  for (const Unit& u : todo) {
+    std::vector<bool> fallbacks;
+    const std::vector<DemoRecord> demos = SimulateUnit(c, u, options.num_threads, &progress, &fallbacks);
+    WritePart(PartPath(work_dir, c, u), c, config_hash, u, demos, fallbacks);
+  }
+  progress.Finish();
+
+  DatasetBuildSummary summary;
+  if (!sharded) summary = Assemble(options, work_dir, config_hash, effective);
+  summary.out_file = options.out_file;
+  summary.parts_built = static_cast<int>(todo.size());
+  summary.parts_reused = reused;
+  summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  SEEREACH_LOG_INFO("{}", summary.ToText());
+  return summary;
+}
+
+DatasetBuildSummary MergeDatasetParts(const DatasetBuildOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("dataset merge: " + error);
+  const auto t_start = std::chrono::steady_clock::now();
+  const Json effective = options.config.ToJson();
+  CheckOutputDirectory(options.out_file);
+  const fs::path work_dir = options.EffectiveWorkDir();
+  if (!fs::is_directory(work_dir)) {
+    throw InputError(Issue{work_dir.string(), "", "", "no such work directory (build the shards into it first)"});
+  }
+  DatasetBuildSummary summary = Assemble(options, work_dir, Sha256OfBytes(effective.dump()), effective);
+  summary.parts_reused = static_cast<int>(Units(options.config).size());
   summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;

@@ -399,6 +399,18 @@ void DatasetWriter::Finish(const std::map<std::string, std::vector<std::string>>
   impl_->f.Reset();
 }
 
+void DatasetWriter::FinishPart(const Json& info) {
+  const std::string& file = impl_->file;
+  WriteInt64Attr(impl_->data.get(), "total", impl_->total, file);
+  {
+    Handle m = MakeGroup(impl_->f.get(), "part", file);
+    WriteStringAttr(m.get(), "info", info.dump(2), file);
+  }
+  impl_->data.Reset();
+  Check(H5Fflush(impl_->f.get(), H5F_SCOPE_GLOBAL), file, "cannot flush the part file");
+  impl_->f.Reset();
+}
+
 // ---- Readers -------------------------------------------------------------------
 
 std::string DatasetInfo::ToText() const {
@@ -452,13 +464,13 @@ DatasetInfo ReadDatasetInfo(const fs::path& path) {
   return info;
 }
 
-DemoRecord ReadDemo(const fs::path& path, int64_t episode_id) {
-  Json meta;
-  Handle f = OpenDataset(path, &meta);
-  const std::string file = path.string();
+namespace {
+
+// One /data/demo_<id> group of a dataset or part file.
+DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   const std::string g = fmt::format("data/demo_{}", episode_id);
-  if (!Exists(f.get(), g)) Fail(file, fmt::format("no demo {} (demo_{}) in the file", episode_id, episode_id));
-  Handle demo(Check(H5Gopen2(f.get(), g.c_str(), H5P_DEFAULT), file, g), H5Gclose);
+  if (!Exists(f, g)) Fail(file, fmt::format("no demo {} (demo_{}) in the file", episode_id, episode_id));
+  Handle demo(Check(H5Gopen2(f, g.c_str(), H5P_DEFAULT), file, g), H5Gclose);
   const hid_t id = demo.get();
   DemoRecord d;
   d.episode_id = episode_id;
@@ -507,6 +519,48 @@ DemoRecord ReadDemo(const fs::path& path, int64_t episode_id) {
   d.fast_option = ReadArray<int8_t>(id, "fast/option", file);
   d.fast_slow_index = ReadArray<int32_t>(id, "fast/slow_index", file);
   return d;
+}
+
+// Opens a part file read-only and checks its /part info.
+Handle OpenPart(const fs::path& path, Json* info) {
+  SilenceHdf5();
+  const std::string file = path.string();
+  if (!fs::is_regular_file(path)) Fail(file, "no such part file");
+  if (H5Fis_hdf5(file.c_str()) <= 0) Fail(file, "not an HDF5 file (or its first bytes are damaged)");
+  Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!f.valid()) Fail(file, "cannot open the HDF5 file: truncated or corrupt");
+  if (!Exists(f.get(), "part") || !Exists(f.get(), "data")) Fail(file, "not a seereach dataset part (no /part, /data)");
+  Json j;
+  try {
+    j = Json::parse(ReadStringAttr(f.get(), "part", "info", file));
+  } catch (const Json::parse_error& e) {
+    Fail(file, std::string("/part attribute info is not JSON: ") + e.what());
+  }
+  const std::vector<Issue> issues = ValidateJsonSchema(j, "dataset_part.schema.json", file + " /part info");
+  if (!issues.empty()) throw InputError(issues);
+  *info = std::move(j);
+  return f;
+}
+
+}  // namespace
+
+DemoRecord ReadDemo(const fs::path& path, int64_t episode_id) {
+  Json meta;
+  Handle f = OpenDataset(path, &meta);
+  return ReadDemoGroup(f.get(), path.string(), episode_id);
+}
+
+Json ReadPartInfo(const fs::path& path) {
+  Json info;
+  OpenPart(path, &info);
+  return info;
+}
+
+std::vector<DemoRecord> ReadPartDemos(const fs::path& path, Json* info) {
+  Handle f = OpenPart(path, info);
+  std::vector<DemoRecord> demos;
+  for (const Json& id : info->at("episode_ids")) demos.push_back(ReadDemoGroup(f.get(), path.string(), id.get<int64_t>()));
+  return demos;
 }
 
 Json ReadDatasetMeta(const fs::path& path) {

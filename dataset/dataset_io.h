@@ -33,6 +33,9 @@ class DatasetWriter {
   void WriteDemo(const DemoRecord& demo);
   // masks: split -> demo names; meta: /meta attribute "info".
   void Finish(const std::map<std::string, std::vector<std::string>>& masks, const Json& meta);
+  // A part file instead (one scene's demos of a resumable or sharded build):
+  // /data as above and /part attribute "info" (schemas/dataset_part.schema.json).
+  void FinishPart(const Json& info);
 
  private:
   struct Impl;
@@ -41,5 +44,10 @@ class DatasetWriter {
 
 // The /meta attribute "info" of a dataset file, checked (ReadDatasetInfo's checks).
 Json ReadDatasetMeta(const std::filesystem::path& path);
+
+// A part file's /part info, checked; and its demos in episode order.
+// Throw InputError naming the file for a missing, truncated or foreign file.
+Json ReadPartInfo(const std::filesystem::path& path);
+std::vector<DemoRecord> ReadPartDemos(const std::filesystem::path& path, Json* info);
 
 }  // namespace seereach::dataset

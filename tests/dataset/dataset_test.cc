@@ -2,8 +2,12 @@
 // split disjointness, the boundary sampler against the uniform one, replay
 // of stored frames, and the bad-input cases of the CLI.
 
+#include <signal.h>
+
+#include <chrono>
 #include <fstream>
 #include <set>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -11,6 +15,7 @@
 #include "core/error.h"
 #include "dataset/dataset.h"
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/pipeline/run_test_support.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -239,6 +244,168 @@ TEST(DatasetCli, BuildErrorsExitWithTheirCodes) {
   EXPECT_EQ(u.exit_code, 1);
   EXPECT_NE(u.stderr_text.find("does not exist"), std::string::npos) << u.stderr_text;
   EXPECT_FALSE(fs::exists(dir.path() / "x.h5"));
+}
+
+// A dataset of 6 scenes: enough parts for shards of unequal size and for a
+// kill to land between parts.
+std::string SixSceneConfig() {
+  std::string text = kTinyConfig;
+  text.replace(text.find("count: 2"), 8, "count: 6");
+  return text;
+}
+
+std::vector<fs::path> HiddenFiles(const fs::path& dir) {
+  std::vector<fs::path> hidden;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.path().filename().string()[0] == '.') hidden.push_back(e.path());
+  }
+  return hidden;
+}
+
+TEST(DatasetBuild, ShardsMergedEqualASingleProcessBuild) {
+  TempDir dir;
+  const fs::path config = WriteText(dir.path() / "six.yaml", SixSceneConfig());
+  ds::DatasetBuildOptions single;
+  single.config = ds::LoadDatasetConfig(config);
+  single.out_file = dir.path() / "single.h5";
+  const ds::DatasetBuildSummary s = ds::BuildDataset(single);
+  EXPECT_EQ(s.parts_built, 6);
+  EXPECT_FALSE(fs::exists(dir.path() / "single.h5.parts")) << "the work directory is removed after assembling";
+
+  // Three shards into one work directory, in an order other than 0, 1, 2.
+  ds::DatasetBuildOptions shard = single;
+  shard.out_file = dir.path() / "sharded.h5";
+  shard.shard_count = 3;
+  for (int index : {2, 0, 1}) {
+    shard.shard_index = index;
+    shard.num_threads = 1 + index % 2;
+    const ds::DatasetBuildSummary part = ds::BuildDataset(shard);
+    EXPECT_FALSE(part.assembled);
+    EXPECT_EQ(part.parts_built, 2);
+    EXPECT_FALSE(fs::exists(shard.out_file)) << "a shard does not assemble";
+  }
+  // Merging before every shard has run names what is missing.
+  const fs::path work = shard.EffectiveWorkDir();
+  fs::rename(work / "part-00004-medium_leaf-44.h5", dir.path() / "held.h5");
+  try {
+    ds::MergeDatasetParts(shard);
+    ADD_FAILURE() << "merge with a missing part must fail";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("1 of 6 parts are missing (part-00004-medium_leaf-44.h5)"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(shard.out_file));
+  fs::rename(dir.path() / "held.h5", work / "part-00004-medium_leaf-44.h5");
+  const ds::DatasetBuildSummary merged = ds::MergeDatasetParts(shard);
+  EXPECT_TRUE(merged.assembled);
+  EXPECT_EQ(seereach::ReadFileBytes(shard.out_file), seereach::ReadFileBytes(single.out_file));
+  EXPECT_FALSE(fs::exists(work));
+}
+
+TEST(DatasetBuild, PartsOfAnotherConfigurationOrAStaleWorkDirAreRefused) {
+  TempDir dir;
+  ds::DatasetBuildOptions o;
+  o.config = ds::LoadDatasetConfig(WriteText(dir.path() / "c.yaml", kTinyConfig));
+  o.out_file = dir.path() / "x.h5";
+  o.shard_count = 2;
+  ds::BuildDataset(o);  // shard 0: one part in x.h5.parts
+  o.shard_count = 1;
+  try {
+    ds::BuildDataset(o);
+    ADD_FAILURE() << "a work directory with parts needs --resume";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("--resume"), std::string::npos) << e.what();
+  }
+  ds::DatasetBuildOptions other = o;
+  std::string text = kTinyConfig;
+  text.replace(text.find("seed: 3"), 7, "seed: 4");
+  other.config = ds::LoadDatasetConfig(WriteText(dir.path() / "other.yaml", text));
+  other.resume = true;
+  try {
+    ds::BuildDataset(other);
+    ADD_FAILURE() << "a part of another configuration must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("another configuration"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("part-00000-medium_leaf-40.h5"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(o.out_file));
+  o.resume = true;
+  const ds::DatasetBuildSummary resumed = ds::BuildDataset(o);
+  EXPECT_EQ(resumed.parts_reused, 1);
+  EXPECT_EQ(resumed.parts_built, 1);
+  EXPECT_EQ(seereach::ReadFileBytes(o.out_file), seereach::ReadFileBytes(TinyFile()));
+}
+
+TEST(DatasetBuild, ShardSpecs) {
+  EXPECT_EQ(ds::ParseShardSpec("0/1"), std::make_pair(0, 1));
+  EXPECT_EQ(ds::ParseShardSpec("3/4"), std::make_pair(3, 4));
+  for (const char* bad : {"4/4", "-1/2", "1", "a/2", "1/0", "1/2x"}) {
+    EXPECT_THROW(ds::ParseShardSpec(bad), UsageError) << bad;
+  }
+  ::setenv("SLURM_ARRAY_TASK_ID", "5", 1);
+  ::setenv("SLURM_ARRAY_TASK_COUNT", "4", 1);
+  ::setenv("SLURM_ARRAY_TASK_MIN", "3", 1);
+  EXPECT_EQ(ds::ParseShardSpec("slurm"), std::make_pair(2, 4));
+  ::unsetenv("SLURM_ARRAY_TASK_ID");
+  EXPECT_THROW(ds::ParseShardSpec("slurm"), UsageError);
+  ::unsetenv("SLURM_ARRAY_TASK_COUNT");
+  ::unsetenv("SLURM_ARRAY_TASK_MIN");
+}
+
+// kill -9 of a real `seereach dataset build` between and inside parts, then
+// --resume: the file is byte-identical to an uninterrupted build's and no
+// temporary is left.
+TEST(DatasetCli, KilledBuildResumedEqualsAnUninterruptedOne) {
+  TempDir dir;
+  const fs::path config = WriteText(dir.path() / "six.yaml", SixSceneConfig());
+  auto args = [&](const fs::path& out, bool resume) {
+    std::vector<std::string> a = {SEEREACH_BIN, "dataset", "build", "--config", config.string(), "--out", out.string(),
+                                  "--threads", "2"};
+    if (resume) a.push_back("--resume");
+    return a;
+  };
+  const auto reference = RunProcess(args(dir.path() / "reference.h5", false));
+  ASSERT_EQ(reference.exit_code, 0) << reference.stderr_text;
+
+  const fs::path out = dir.path() / "killed.h5";
+  const fs::path work = dir.path() / "killed.h5.parts";
+  int killed_midway = 0;
+  std::string log;
+  for (int attempt = 0; attempt < 8 && !fs::exists(out); ++attempt) {
+    const size_t before = fs::exists(work) ? std::distance(fs::directory_iterator(work), fs::directory_iterator()) : 0;
+    const pid_t pid = seereach::test_support::Spawn(args(out, attempt > 0), dir.path() / "killed.log");
+    // Kill once this attempt has committed a part (or after a timeout).
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (std::chrono::steady_clock::now() < deadline) {
+      size_t parts = 0;
+      if (fs::exists(work)) {
+        for (const auto& e : fs::directory_iterator(work)) parts += e.path().filename().string()[0] != '.';
+      }
+      if (parts > before || fs::exists(out)) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(40 * attempt));
+    ::kill(pid, SIGKILL);
+    const int status = seereach::test_support::Wait(pid);
+    size_t parts = 0;
+    if (fs::exists(work)) {
+      for (const auto& e : fs::directory_iterator(work)) parts += e.path().filename().string()[0] != '.';
+    }
+    log += "attempt " + std::to_string(attempt) + ": " + (status == 128 + SIGKILL ? "killed" : "finished") + ", " +
+           std::to_string(parts) + "/6 parts\n";
+    if (status == 128 + SIGKILL && parts > 0 && parts < 6) ++killed_midway;
+  }
+  EXPECT_GE(killed_midway, 2) << log;
+  const auto rerun = RunProcess(args(out, false));
+  if (fs::exists(work)) {
+    EXPECT_EQ(rerun.exit_code, 2) << "a leftover work directory needs --resume\n" << rerun.stderr_text;
+  }
+  const auto resumed = RunProcess(args(out, true));
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text << log;
+  EXPECT_EQ(seereach::ReadFileBytes(out), seereach::ReadFileBytes(dir.path() / "reference.h5")) << log;
+  EXPECT_FALSE(fs::exists(work));
+  EXPECT_TRUE(HiddenFiles(dir.path()).empty()) << HiddenFiles(dir.path()).front();
+  RecordProperty("kills", log);
 }
 
 }  // namespace

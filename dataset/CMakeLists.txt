@@ -1,6 +1,6 @@
 # Training datasets (HDF5): expert episodes with sign targets.
 find_package(HDF5 REQUIRED COMPONENTS C)
-add_library(seereach_dataset dataset_config.cc dataset_build.cc dataset_hdf5.cc dataset_show.cc)
+add_library(seereach_dataset dataset_config.cc dataset_build.cc dataset_hdf5.cc dataset_show.cc reconstruction_targets.cc)
 target_link_libraries(seereach_dataset PUBLIC seereach_sim seereach_batch PRIVATE ${HDF5_C_LIBRARIES})
 # HDF5's headers are private: only this library's .cc files include them.
 target_include_directories(seereach_dataset PRIVATE ${HDF5_C_INCLUDE_DIRS})

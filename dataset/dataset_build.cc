@@ -18,6 +18,7 @@
 #include "core/rng.h"
 #include "dataset/dataset.h"
 #include "dataset/dataset_io.h"
+#include "dataset/reconstruction_targets.h"
 #include "labeling/criterion.h"
 #include "pipeline/run_hash.h"
 
@@ -29,6 +30,7 @@ namespace {
 constexpr uint64_t kEpisodeTag = 0x4450;
 constexpr uint64_t kUniformStartTag = 0x5553;
 constexpr uint64_t kBoundaryStartTag = 0x4253;
+constexpr uint64_t kReconstructionTag = 0x5243;
 constexpr int kStartAttempts = 200;
 constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
@@ -61,8 +63,9 @@ int ArgmaxOption(const sim::Action& a) {
 // tick comes from the lookahead the simulator hands to privileged policies.
 class RecordingPolicy : public sim::HarvestPolicy {
  public:
-  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, double band_eps, DemoRecord* demo)
-      : inner_(std::move(inner)), band_eps_(band_eps), demo_(demo) {}
+  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, double band_eps, DemoRecord* demo,
+                  std::vector<Pose>* world_from_cam)
+      : inner_(std::move(inner)), band_eps_(band_eps), demo_(demo), world_from_cam_(world_from_cam) {}
   std::string Name() const override { return inner_->Name(); }
   void BeginEpisode(const sim::EpisodeContext& context) override { inner_->BeginEpisode(context); }
   bool WantsPrivileged() const override { return true; }
@@ -71,6 +74,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
     const sim::HarvestEpisodeSim& s = info.lookahead->sim();
     const double radius = s.world().scene().bunches[s.spec().target_bunch].peduncle.cut_zone_radius_m;
     const ViewTruth v = ClassifyView(s.world().scene(), s.CameraCentre(), s.target_world(), radius, band_eps_);
+    world_from_cam_->push_back(s.CameraPose());
     // Exact geometry: the soft target is one-hot on the physical sign.
     const int sign = info.s_phys;
     demo_->sign_target.push_back(sign > 0 ? 1.0f : 0.0f);
@@ -114,6 +118,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
   std::unique_ptr<sim::HarvestPolicy> inner_;
   double band_eps_;
   DemoRecord* demo_;
+  std::vector<Pose>* world_from_cam_;  // the wrist camera at each slow tick
 };
 
 // Action chunks: the commands of the `chunk` fast ticks from each slow tick on.
@@ -322,8 +327,9 @@ fs::path PartPath(const fs::path& work_dir, const DatasetConfig& c, const Unit& 
 // Plans the scene's episodes and runs the expert on them. Episode ids and
 // seeds are functions of the scene's position only, so any subset of scenes
 // can be built alone.
-std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, int num_threads, Progress* progress,
-                                     std::vector<bool>* fallbacks) {
+std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, const fs::path& work_dir, int num_threads,
+                                     Progress* progress, std::vector<bool>* fallbacks,
+                                     ReconstructionTargetStats* reconstruction) {
   const sim::HarvestOptions& ho = c.harvest;
   const sim::Cultivar cultivar = sim::LoadCultivar(c.cultivars[u.cultivar_index]);
   sim::SceneOptions so;
@@ -367,10 +373,12 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, int 
     }
   }
   std::vector<DemoRecord> demos(plans.size());
+  std::vector<std::vector<Pose>> world_from_cam(plans.size());
   ParallelFor(static_cast<int>(plans.size()), num_threads, [&](int i) {
     DemoRecord& d = demos[i];
     const EpisodePlan& p = plans[i];
-    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps, &d);
+    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps, &d,
+                           &world_from_cam[i]);
     const sim::EpisodeLog log = sim::RunEpisode(world, p.spec, ho, &policy, cultivar.name);
     d.episode_id = p.spec.episode_id;
     d.cultivar = cultivar.name;
@@ -393,6 +401,12 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, int 
   });
   fallbacks->clear();
   for (const EpisodePlan& p : plans) fallbacks->push_back(p.boundary_fallback);
+  if (c.sign_source == "reconstruction") {
+    const fs::path scratch = work_dir / fmt::format(".part-{:05d}-recon.tmp-{}", u.index, ::getpid());
+    *reconstruction = ReplaceTargetsFromReconstruction(
+        c, cultivar, so, world.scene(), MixSeed(MixSeed(c.seed, kReconstructionTag), static_cast<uint64_t>(u.index)),
+        world_from_cam, scratch, num_threads, &demos);
+  }
   return demos;
 }
 
@@ -403,7 +417,7 @@ void RemoveStaleTemporaries(const fs::path& dir, const std::string& prefix) {
   if (!fs::is_directory(dir, ec)) return;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
     const std::string name = entry.path().filename().string();
-    if (name.rfind("." + prefix, 0) == 0 && name.find(".tmp-") != std::string::npos) fs::remove(entry.path(), ec);
+    if (name.rfind("." + prefix, 0) == 0 && name.find(".tmp-") != std::string::npos) fs::remove_all(entry.path(), ec);
   }
 }
 
@@ -447,7 +461,8 @@ bool PartPresent(const fs::path& part, const std::string& config_hash, const Uni
 }
 
 void WritePart(const fs::path& part, const DatasetConfig& c, const std::string& config_hash, const Unit& u,
-               const std::vector<DemoRecord>& demos, const std::vector<bool>& fallbacks) {
+               const std::vector<DemoRecord>& demos, const std::vector<bool>& fallbacks,
+               const ReconstructionTargetStats& reconstruction) {
   const fs::path temp = TemporaryBeside(part);
   TempGuard guard{temp};
   {
@@ -462,14 +477,17 @@ void WritePart(const fs::path& part, const DatasetConfig& c, const std::string& 
       ids.push_back(d.episode_id);
     }
     for (bool f : fallbacks) fb.push_back(f);
-    const Json info{{"format", "seereach.dataset_part"},
-                    {"format_version", 1},
-                    {"config_hash", config_hash},
-                    {"unit_index", u.index},
-                    {"cultivar", c.cultivars[u.cultivar_index]},
-                    {"scene_seed", c.scene_seeds[u.scene_index]},
-                    {"episode_ids", ids},
-                    {"boundary_fallbacks", fb}};
+    Json info{{"format", "seereach.dataset_part"},
+              {"format_version", 1},
+              {"config_hash", config_hash},
+              {"unit_index", u.index},
+              {"cultivar", c.cultivars[u.cultivar_index]},
+              {"scene_seed", c.scene_seeds[u.scene_index]},
+              {"episode_ids", ids},
+              {"boundary_fallbacks", fb}};
+    if (c.sign_source == "reconstruction") {
+      info["reconstruction_targets"] = Json{{"labelled", reconstruction.labelled}, {"missing", reconstruction.missing}};
+    }
     RequireJsonSchema(info, "dataset_part.schema.json", part.string());
     writer.FinishPart(info);
   }
@@ -514,10 +532,15 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
   int64_t in_band_samples = 0;
   int start_in_band = 0;
   std::array<int64_t, 3> sign_counts = {0, 0, 0};
+  ReconstructionTargetStats reconstruction;
   for (const Unit& u : units) {
     Json info;
     const std::vector<DemoRecord> demos = ReadPartDemos(PartPath(work_dir, c, u), &info);
     const Json& fallbacks = info.at("boundary_fallbacks");
+    if (info.contains("reconstruction_targets")) {
+      reconstruction.labelled += info["reconstruction_targets"].at("labelled").get<int64_t>();
+      reconstruction.missing += info["reconstruction_targets"].at("missing").get<int64_t>();
+    }
     for (size_t i = 0; i < demos.size(); ++i) {
       const DemoRecord& d = demos[i];
       writer.WriteDemo(d);
@@ -530,7 +553,8 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
       if (!d.in_band.empty() && d.in_band[0]) ++start_in_band;
       for (int j = 0; j < d.num_slow(); ++j) {
         in_band_samples += d.in_band[j];
-        sign_counts[d.s_phys[j] > 0 ? 0 : (d.s_phys[j] < 0 ? 1 : 2)]++;
+        const float* t = &d.sign_target[3 * j];
+        sign_counts[std::max_element(t, t + 3) - t]++;
       }
     }
   }
@@ -580,7 +604,7 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
       {"fast/slow_index", feature("int32", {}, Json::array())}};
   Json splits_json = Json::object();
   for (const auto& [k, v] : masks) splits_json[k] = static_cast<int>(v.size());
-  const Json meta{
+  Json meta{
       {"format", "seereach.dataset"},
       {"format_version", kDatasetFormatVersion},
       {"codebase_version", SEEREACH_VERSION},
@@ -613,6 +637,9 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
        }()},
       {"vocabulary", sim::HarvestVocabulary()},
       {"features", features}};
+  if (c.sign_source == "reconstruction") {
+    meta["reconstruction_targets"] = Json{{"labelled", reconstruction.labelled}, {"missing", reconstruction.missing}};
+  }
   RequireJsonSchema(meta, "dataset_meta.schema.json", out.string());
   writer.Finish(masks, meta);
   CommitFile(temp, out);
@@ -709,8 +736,10 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   Progress progress("dataset", todo.size() * static_cast<size_t>(c.bunches_per_scene * c.episodes_per_bunch));
   for (const Unit& u : todo) {
     std::vector<bool> fallbacks;
-    const std::vector<DemoRecord> demos = SimulateUnit(c, u, options.num_threads, &progress, &fallbacks);
-    WritePart(PartPath(work_dir, c, u), c, config_hash, u, demos, fallbacks);
+    ReconstructionTargetStats reconstruction;
+    const std::vector<DemoRecord> demos =
+        SimulateUnit(c, u, work_dir, options.num_threads, &progress, &fallbacks, &reconstruction);
+    WritePart(PartPath(work_dir, c, u), c, config_hash, u, demos, fallbacks, reconstruction);
   }
   progress.Finish();
 

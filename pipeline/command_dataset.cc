@@ -17,6 +17,7 @@ struct DatasetCommandOptions {
   std::string show_out;
   std::string work_dir;
   std::string shard;
+  std::string sign_source;
   bool resume = false;
   bool keep_parts = false;
   int64_t demo = 1;
@@ -39,6 +40,10 @@ void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
                     "I/N: build only the parts of scenes i with i % N == I and do not assemble (`slurm`: the Slurm "
                     "array task); then `dataset merge`");
   build->add_flag("--keep-parts", opts->keep_parts, "keep the work directory after assembling");
+  build->add_option("--sign-source", opts->sign_source,
+                    "override the configuration's sign_source: truth (the simulator's physical sign) or "
+                    "reconstruction (capture -> triangulate -> belief -> label on the episodes' views)")
+      ->check(CLI::IsMember({"truth", "reconstruction"}));
   AddGlobalOptions(build, globals, /*with_seed=*/false);
 
   CLI::App* merge = sub->add_subcommand("merge", "assemble the dataset from the parts every shard built");
@@ -46,6 +51,8 @@ void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   merge->add_option("--out", opts->out, "output HDF5 file")->required();
   merge->add_option("--work-dir", opts->work_dir, "directory of the per-scene parts (default OUT.parts)");
   merge->add_flag("--keep-parts", opts->keep_parts, "keep the work directory after assembling");
+  merge->add_option("--sign-source", opts->sign_source, "as given to the shards' builds")
+      ->check(CLI::IsMember({"truth", "reconstruction"}));
   AddGlobalOptions(merge, globals, /*with_seed=*/false);
 
   CLI::App* info = sub->add_subcommand("info", "counts per split and sign class, in-band share, sizes");
@@ -66,6 +73,7 @@ void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
     if (build->parsed() || merge->parsed()) {
       dataset::DatasetBuildOptions o;
       o.config = dataset::LoadDatasetConfig(opts->config);
+      if (!opts->sign_source.empty()) o.config.sign_source = opts->sign_source;
       o.config_file = opts->config;
       o.out_file = opts->out;
       o.work_dir = opts->work_dir;

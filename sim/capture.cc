@@ -543,8 +543,6 @@ std::string CaptureSummary::ToText() const {
   return buf;
 }
 
-namespace {
-
 // FNV-1a over the scene's ground-truth geometry: the same scene gives the
 // same digest, a different cultivar file, seed or generator another.
 std::string SceneDigest(const VineyardScene& scene) {
@@ -557,6 +555,8 @@ std::string SceneDigest(const VineyardScene& scene) {
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
   return buf;
 }
+
+namespace {
 
 Json SceneOptionsJson(const SceneOptions& s) {
   return Json{{"num_bunches", s.num_bunches},

@@ -114,6 +114,11 @@ CaptureSummary SimulateCapture(const Cultivar& cultivar, const SceneOptions& sce
                                const CaptureOptions& options, const std::filesystem::path& out_dir,
                                bool overwrite = false);
 
+// FNV-1a over the scene's ground-truth geometry (provenance "scene_digest"):
+// the same scene gives the same digest, another cultivar file, seed or
+// generator another.
+std::string SceneDigest(const VineyardScene& scene);
+
 // A view given from outside instead of planned by the simulator (a sample
 // plan, docs/sampling.md): rendered exactly at `world_from_cam` (the true
 // pose; the session's pose carries the sensor noise of the options).

@@ -246,6 +246,47 @@ TEST(DatasetCli, BuildErrorsExitWithTheirCodes) {
   EXPECT_FALSE(fs::exists(dir.path() / "x.h5"));
 }
 
+// sign_source reconstruction: every slow tick gets the label of its view
+// (or is counted as missing), the targets are distributions with
+// E[s] = helps - hurts, they carry the belief's uncertainty (not one-hot
+// like the truth's), and the file is the same for 1 and 2 threads.
+TEST(DatasetBuild, ReconstructionTargetsAreLabelsOfTheEpisodesViews) {
+  TempDir dir;
+  std::string text = kTinyConfig;
+  text += "sign_source: reconstruction\n";
+  const fs::path config = WriteText(dir.path() / "rec.yaml", text);
+  ds::DatasetBuildOptions o;
+  o.config = ds::LoadDatasetConfig(config);
+  o.out_file = dir.path() / "rec1.h5";
+  o.num_threads = 1;
+  ds::BuildDataset(o);
+  o.out_file = dir.path() / "rec2.h5";
+  o.num_threads = 2;
+  ds::BuildDataset(o);
+  EXPECT_EQ(seereach::ReadFileBytes(dir.path() / "rec1.h5"), seereach::ReadFileBytes(dir.path() / "rec2.h5"));
+
+  const ds::DatasetInfo info = ds::ReadDatasetInfo(dir.path() / "rec1.h5");
+  EXPECT_EQ(info.meta.at("sign_source"), "reconstruction");
+  const seereach::Json& counts = info.meta.at("reconstruction_targets");
+  EXPECT_EQ(counts.at("labelled").get<int64_t>() + counts.at("missing").get<int64_t>(), info.slow_ticks);
+  EXPECT_GT(counts.at("labelled").get<int64_t>(), info.slow_ticks / 2);
+  int soft = 0, differs_from_truth = 0;
+  for (int64_t id = 1; id <= info.demos; ++id) {
+    const ds::DemoRecord d = ds::ReadDemo(dir.path() / "rec1.h5", id);
+    for (int j = 0; j < d.num_slow(); ++j) {
+      const float* t = &d.sign_target[3 * j];
+      EXPECT_NEAR(t[0] + t[1] + t[2], 1.0, 1e-5);
+      EXPECT_NEAR(d.gate_target[j], t[0] - t[1], 1e-6);
+      EXPECT_TRUE(t[0] == 0.0f || t[1] == 0.0f) << "helps and hurts are never both positive";
+      soft += *std::max_element(t, t + 3) < 0.999f;
+      const int truth_index = d.s_phys[j] > 0 ? 0 : (d.s_phys[j] < 0 ? 1 : 2);
+      differs_from_truth += t[truth_index] < 0.999f;
+    }
+  }
+  EXPECT_GT(soft, 0) << "labels from a belief carry uncertainty";
+  EXPECT_GT(differs_from_truth, 0);
+}
+
 // A dataset of 6 scenes: enough parts for shards of unequal size and for a
 // kill to land between parts.
 std::string SixSceneConfig() {

@@ -211,5 +211,56 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   EXPECT_NE(log("merge.out").find("merge: 4 sessions"), std::string::npos) << log("merge.out");
 }
 
+// `seereach dataset build --shard slurm` as a 3-task array into one work
+// directory, then `dataset merge` in a job that waits for it: the file is
+// the same bytes as a single-process build.
+TEST(Slurm, DatasetArrayAndDependentMergeEqualASingleProcessBuild) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root: the test starts munged, slurmctld and slurmd itself";
+  for (const char* tool : {"/usr/sbin/munged", "/usr/sbin/slurmctld", "/usr/sbin/slurmd", "/usr/bin/sbatch",
+                           "/usr/bin/scontrol", "/usr/bin/sinfo"}) {
+    if (!fs::exists(tool)) GTEST_SKIP() << tool << " is not installed (Debian packages slurm-wlm and munge)";
+  }
+  TempDir tmp("seereach-slurm-dataset");
+  const fs::path config = tmp.path() / "dataset.yaml";
+  std::ofstream(config) << "name: slurm\nseed: 5\ncultivars: [medium_leaf]\nscenes: {first_seed: 60, count: 5}\n"
+                        << "episodes: {bunches_per_scene: 2, per_bunch: 2}\nobservation: {width: 24, height: 24}\n"
+                        << "max_episode_s: 12\nexpert_budget_s: 10\n";
+  const fs::path local = tmp.path() / "local.h5";
+  const auto built = RunProcess({SEEREACH_BIN, "dataset", "build", "--config", config.string(), "--out", local.string()});
+  ASSERT_EQ(built.exit_code, 0) << built.stderr_text;
+
+  SingleNodeSlurm slurm(tmp.path() / "slurm");
+  const std::string error = slurm.Start();
+  ASSERT_TRUE(error.empty()) << error;
+  const fs::path out = tmp.path() / "cluster.h5";
+  const std::string build = std::string(SEEREACH_BIN) + " dataset build --config " + config.string() + " --out " +
+                            out.string() + " --shard slurm";
+  const auto array = RunProcess({"/usr/bin/sbatch", "--parsable", "--array=1-3", "--cpus-per-task=1", "--mem=400M",
+                                 "--output=" + (tmp.path() / "shard-%a.out").string(), "--wrap", build});
+  ASSERT_EQ(array.exit_code, 0) << array.stderr_text;
+  const std::string array_job = array.stdout_text.substr(0, array.stdout_text.find_first_of(";\n"));
+  const std::string merge_cmd =
+      std::string(SEEREACH_BIN) + " dataset merge --config " + config.string() + " --out " + out.string();
+  const auto merge = RunProcess({"/usr/bin/sbatch", "--parsable", "--dependency=afterok:" + array_job,
+                                 "--cpus-per-task=1", "--mem=400M", "--output=" + (tmp.path() / "merge.out").string(),
+                                 "--wrap", merge_cmd});
+  ASSERT_EQ(merge.exit_code, 0) << merge.stderr_text;
+  const std::string merge_job = merge.stdout_text.substr(0, merge.stdout_text.find_first_of(";\n"));
+  std::string state;
+  const bool finished = SingleNodeSlurm::WaitFor([&] {
+    state = JobState(merge_job);
+    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
+           state.find("DependencyNeverSatisfied") != std::string::npos;
+  }, 120);
+  auto log = [&](const std::string& name) {
+    return fs::exists(tmp.path() / name) ? ReadFileBytes(tmp.path() / name) : std::string();
+  };
+  ASSERT_TRUE(finished) << "merge job " << merge_job << " still " << state;
+  ASSERT_EQ(state, "COMPLETED") << log("shard-1.out") << log("shard-2.out") << log("shard-3.out") << log("merge.out");
+  EXPECT_NE(log("shard-2.out").find("2 parts built"), std::string::npos) << log("shard-2.out");
+  EXPECT_EQ(ReadFileBytes(out), ReadFileBytes(local)) << log("merge.out");
+  EXPECT_FALSE(fs::exists(tmp.path() / "cluster.h5.parts"));
+}
+
 }  // namespace
 }  // namespace seereach

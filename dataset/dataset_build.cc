@@ -468,7 +468,7 @@ void WritePart(const fs::path& part, const DatasetConfig& c, const std::string& 
   {
     WriterSettings ws;
     ws.action_chunk = c.action_chunk;
-    ws.gzip_level = 1;  // parts are temporary: fast compression
+    ws.gzip_level = 0;  // parts are temporary: stored uncompressed, compressed once when assembled
     ws.frames_per_chunk = c.frames_per_chunk;
     DatasetWriter writer(temp, ws);
     Json ids = Json::array(), fb = Json::array();

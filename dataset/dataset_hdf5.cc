@@ -139,8 +139,11 @@ void WriteArray(hid_t loc, const char* name, const std::vector<T>& data, std::ve
     std::vector<hsize_t> chunk = dims;
     chunk[0] = std::min<hsize_t>(dims[0], static_cast<hsize_t>(frames));
     Check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), file, "chunking");
-    Check(H5Pset_shuffle(dcpl.get()), file, "shuffle filter");
-    Check(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(gzip_level)), file, "gzip filter");
+    // Level 0: chunked, stored as is (no deflate pass that would store anyway).
+    if (gzip_level > 0) {
+      Check(H5Pset_shuffle(dcpl.get()), file, "shuffle filter");
+      Check(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(gzip_level)), file, "gzip filter");
+    }
   }
   Handle set(Check(H5Dcreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
                    std::string("cannot create dataset ") + name),

@@ -1,0 +1,5 @@
+# libtorch's thread pools are sized once, in a global test environment.
+add_library(seereach_test_torch_env OBJECT torch_environment.cc)
+target_link_libraries(seereach_test_torch_env PRIVATE GTest::gtest torch)
+seereach_add_test(trainer_model_test SOURCES model_test.cc $<TARGET_OBJECTS:seereach_test_torch_env>
+                  LIBS seereach_trainer)

@@ -2,4 +2,5 @@
 add_library(seereach_test_torch_env OBJECT torch_environment.cc)
 target_link_libraries(seereach_test_torch_env PRIVATE GTest::gtest torch)
 seereach_add_test(trainer_model_test SOURCES model_test.cc $<TARGET_OBJECTS:seereach_test_torch_env>
-                  LIBS seereach_trainer)
+                  LIBS seereach_trainer torch)
+target_include_directories(trainer_model_test PRIVATE ${PROJECT_SOURCE_DIR})

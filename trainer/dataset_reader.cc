@@ -1,0 +1,181 @@
+// The trainer's HDF5 reader (libhdf5 C API): one split into memory, every
+// shape checked against /meta so that a file of another layout is refused
+// before training starts.
+
+#include "trainer/dataset_reader.h"
+
+#include <cmath>
+#include <cstring>
+
+#include <fmt/format.h>
+#include <hdf5.h>
+
+#include "dataset/dataset.h"
+#include "dataset/dataset_io.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach::trainer {
+namespace {
+
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  hid_t get() const { return id_; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+[[noreturn]] void Fail(const std::string& file, const std::string& item, const std::string& what) {
+  throw InputError(Issue{file, item, "", what});
+}
+
+template <typename T>
+hid_t NativeType();
+template <> hid_t NativeType<uint8_t>() { return H5T_NATIVE_UINT8; }
+template <> hid_t NativeType<int8_t>() { return H5T_NATIVE_INT8; }
+template <> hid_t NativeType<uint16_t>() { return H5T_NATIVE_UINT16; }
+template <> hid_t NativeType<int32_t>() { return H5T_NATIVE_INT32; }
+template <> hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
+
+// Appends dataset `path` of group `demo` to `out`, checking its shape is
+// rows x row_shape.
+template <typename T>
+void Append(hid_t demo, const std::string& demo_name, const std::string& path, int64_t rows,
+            const std::vector<hsize_t>& row_shape, const std::string& file, std::vector<T>* out) {
+  const std::string where = demo_name + "/" + path;
+  if (H5Lexists(demo, path.substr(0, path.find('/')).c_str(), H5P_DEFAULT) <= 0 ||
+      H5Lexists(demo, path.c_str(), H5P_DEFAULT) <= 0) {
+    Fail(file, where, "missing");
+  }
+  Handle set(H5Dopen2(demo, path.c_str(), H5P_DEFAULT), H5Dclose);
+  if (set.get() < 0) Fail(file, where, "cannot open");
+  Handle space(H5Dget_space(set.get()), H5Sclose);
+  const int rank = H5Sget_simple_extent_ndims(space.get());
+  std::vector<hsize_t> dims(std::max(rank, 0));
+  H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+  std::vector<hsize_t> expected{static_cast<hsize_t>(rows)};
+  expected.insert(expected.end(), row_shape.begin(), row_shape.end());
+  if (dims != expected) {
+    Fail(file, where, fmt::format("shape {} where the layout says {}", fmt::join(dims, "x"), fmt::join(expected, "x")));
+  }
+  size_t count = 1;
+  for (hsize_t d : dims) count *= d;
+  const size_t offset = out->size();
+  out->resize(offset + count);
+  if (count > 0 && H5Dread(set.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data() + offset) < 0) {
+    Fail(file, where, "cannot read (truncated or corrupt file)");
+  }
+}
+
+std::vector<std::string> ReadMask(hid_t f, const std::string& split, const std::string& file) {
+  const std::string path = "mask/" + split;
+  if (H5Lexists(f, "mask", H5P_DEFAULT) <= 0 || H5Lexists(f, path.c_str(), H5P_DEFAULT) <= 0) {
+    Fail(file, "/" + path, "the dataset has no split '" + split + "'");
+  }
+  Handle set(H5Dopen2(f, path.c_str(), H5P_DEFAULT), H5Dclose);
+  Handle type(H5Dget_type(set.get()), H5Tclose);
+  if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0) {
+    Fail(file, "/" + path, "not a list of fixed-length demo names");
+  }
+  const size_t width = H5Tget_size(type.get());
+  Handle space(H5Dget_space(set.get()), H5Sclose);
+  hsize_t n = 0;
+  H5Sget_simple_extent_dims(space.get(), &n, nullptr);
+  std::vector<char> buffer(n * width);
+  if (n > 0 && H5Dread(set.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()) < 0) {
+    Fail(file, "/" + path, "cannot read");
+  }
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < n; ++i) names.emplace_back(&buffer[i * width], strnlen(&buffer[i * width], width));
+  return names;
+}
+
+}  // namespace
+
+std::string SplitData::SampleName(int64_t i) const {
+  return fmt::format("demo_{} slow tick {}", episode_id.at(i), tick.at(i));
+}
+
+DatasetHeader ReadDatasetHeader(const fs::path& file) {
+  DatasetHeader h;
+  h.meta = dataset::ReadDatasetMeta(file);  // format, layout version, schema
+  h.config_hash = h.meta.at("config_hash").get<std::string>();
+  h.vocab_size = static_cast<int>(h.meta.at("vocabulary").size());
+  const Json& config = h.meta.at("config");
+  h.action_chunk = config.at("action_chunk").get<int>();
+  h.width = config.at("observation").at("width").get<int>();
+  h.height = config.at("observation").at("height").get<int>();
+  if (h.vocab_size < 1) Fail(file.string(), "/meta", "empty vocabulary");
+  return h;
+}
+
+SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std::string& split) {
+  const std::string file = path.string();
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (f.get() < 0) Fail(file, "", "cannot open the HDF5 file");
+  const std::vector<std::string> demos = ReadMask(f.get(), split, file);
+  if (demos.empty()) Fail(file, "/mask/" + split, "split '" + split + "' has no demos");
+  SplitData s;
+  s.split = split;
+  s.height = header.height;
+  s.width = header.width;
+  s.action_chunk = header.action_chunk;
+  const hsize_t h = header.height, w = header.width, k = header.action_chunk;
+  for (const std::string& demo_name : demos) {
+    const std::string group_path = "data/" + demo_name;
+    if (H5Lexists(f.get(), group_path.c_str(), H5P_DEFAULT) <= 0) {
+      Fail(file, "/mask/" + split, "names '" + demo_name + "', which is not in /data");
+    }
+    Handle g(H5Gopen2(f.get(), group_path.c_str(), H5P_DEFAULT), H5Gclose);
+    int64_t rows = 0;
+    int32_t episode_id = 0;
+    {
+      Handle a(H5Aopen(g.get(), "num_samples", H5P_DEFAULT), H5Aclose);
+      if (a.get() < 0 || H5Aread(a.get(), H5T_NATIVE_INT64, &rows) < 0) Fail(file, demo_name, "no num_samples attribute");
+      Handle b(H5Aopen(g.get(), "episode_id", H5P_DEFAULT), H5Aclose);
+      if (b.get() < 0 || H5Aread(b.get(), H5T_NATIVE_INT32, &episode_id) < 0) {
+        Fail(file, demo_name, "no episode_id attribute");
+      }
+    }
+    Append<uint8_t>(g.get(), demo_name, "obs/rgb", rows, {h, w, 3}, file, &s.rgb);
+    Append<uint16_t>(g.get(), demo_name, "obs/depth_mm", rows, {h, w}, file, &s.depth_mm);
+    Append<float>(g.get(), demo_name, "obs/proprio", rows, {14}, file, &s.proprio);
+    Append<int32_t>(g.get(), demo_name, "obs/instruction_tokens", rows, {16}, file, &s.instruction);
+    Append<float>(g.get(), demo_name, "actions", rows, {6 * k}, file, &s.actions);
+    Append<uint8_t>(g.get(), demo_name, "action_mask", rows, {k}, file, &s.action_mask);
+    Append<int8_t>(g.get(), demo_name, "option", rows, {}, file, &s.option);
+    Append<float>(g.get(), demo_name, "sign/target", rows, {3}, file, &s.sign_target);
+    Append<float>(g.get(), demo_name, "sign/gate_target", rows, {}, file, &s.gate_target);
+    Append<uint8_t>(g.get(), demo_name, "sign/in_band", rows, {}, file, &s.in_band);
+    Append<float>(g.get(), demo_name, "sign/visible_fraction", rows, {}, file, &s.visible_fraction);
+    for (int64_t t = 0; t < rows; ++t) {
+      s.episode_id.push_back(episode_id);
+      s.tick.push_back(static_cast<int32_t>(t));
+    }
+    s.size += rows;
+  }
+  if (s.size == 0) Fail(file, "/mask/" + split, "split '" + split + "' has no samples");
+  for (int64_t i = 0; i < s.size; ++i) {
+    if (s.option[i] < 0 || s.option[i] >= 8) {
+      Fail(file, s.SampleName(i), fmt::format("option {} outside 0..7", s.option[i]));
+    }
+    for (int j = 0; j < 16; ++j) {
+      const int32_t id = s.instruction[i * 16 + j];
+      if (id < 0 || id >= header.vocab_size) {
+        Fail(file, s.SampleName(i), fmt::format("instruction token {} outside the vocabulary of {}", id, header.vocab_size));
+      }
+    }
+  }
+  return s;
+}
+
+}  // namespace seereach::trainer

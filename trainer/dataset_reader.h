@@ -1,0 +1,54 @@
+#pragma once
+// Reads one split of a training dataset (docs/dataset-format.md) into
+// memory with libhdf5, checking the layout version and the shapes against
+// /meta. libtorch-free: batches are assembled from these arrays by the
+// trainer's loader.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/json.h"
+
+namespace seereach::trainer {
+
+// Every slow-tick sample of a split, concatenated demo after demo (in the
+// mask's order), row-major as in the file.
+struct SplitData {
+  std::string split;
+  int64_t size = 0;  // samples
+  int height = 0, width = 0, action_chunk = 0;
+  std::vector<uint8_t> rgb;               // size x H x W x 3
+  std::vector<uint16_t> depth_mm;         // size x H x W
+  std::vector<float> proprio;             // size x 14
+  std::vector<int32_t> instruction;       // size x 16
+  std::vector<float> actions;             // size x 6K
+  std::vector<uint8_t> action_mask;       // size x K
+  std::vector<int8_t> option;             // size
+  std::vector<float> sign_target;         // size x 3
+  std::vector<float> gate_target;         // size
+  std::vector<uint8_t> in_band;           // size
+  std::vector<float> visible_fraction;    // size
+  std::vector<int32_t> episode_id;        // size: the demo_N each sample came from
+  std::vector<int32_t> tick;              // size: its slow tick within the demo
+
+  // "demo_12 slow tick 3", for messages naming a sample.
+  std::string SampleName(int64_t i) const;
+};
+
+struct DatasetHeader {
+  Json meta;                 // /meta info, checked against its schema
+  std::string config_hash;
+  int vocab_size = 0;
+  int action_chunk = 0;
+  int height = 0, width = 0;
+};
+
+// Throws InputError naming the file: not a dataset, another layout version.
+DatasetHeader ReadDatasetHeader(const std::filesystem::path& file);
+// Throws InputError naming the file and the split or dataset: a missing or
+// empty split, shapes that disagree with /meta, option ids out of range.
+SplitData ReadSplit(const std::filesystem::path& file, const DatasetHeader& header, const std::string& split);
+
+}  // namespace seereach::trainer

@@ -1,0 +1,374 @@
+// The trainer end to end on the smoke dataset: loss terms against closed
+// forms, a smoke train whose loss falls, whose options generalise and whose
+// sign head fits the train split, resume after a real kill -9 bit-identical to an
+// uninterrupted run, refused checkpoints and inputs, NaN in a batch, and
+// 2 data-parallel ranks against one process.
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <torch/types.h>
+
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "tests/bad_inputs/subprocess.h"
+#include "tests/pipeline/run_test_support.h"
+#include "tests/support/temp_dir.h"
+#include "trainer/dataset_reader.h"
+#include "trainer/losses.h"
+#include "trainer/policy_model.h"
+#include "trainer/train.h"
+
+namespace fs = std::filesystem;
+
+namespace seereach::trainer {
+namespace {
+
+// ---- Loss terms ---------------------------------------------------------------
+
+TEST(Losses, SoftTargetCrossEntropyIsTheClosedForm) {
+  const double x[2][3] = {{1.0, 2.0, 0.5}, {-1.0, 0.0, 3.0}};
+  const double t[2][3] = {{0.2, 0.5, 0.3}, {1.0, 0.0, 0.0}};
+  double expected = 0;
+  for (int i = 0; i < 2; ++i) {
+    const double lse = std::log(std::exp(x[i][0]) + std::exp(x[i][1]) + std::exp(x[i][2]));
+    for (int j = 0; j < 3; ++j) expected -= t[i][j] * (x[i][j] - lse) / 2.0;
+  }
+  const torch::Tensor logits = torch::tensor({1.0, 2.0, 0.5, -1.0, 0.0, 3.0}, torch::kFloat64).view({2, 3});
+  const torch::Tensor target = torch::tensor({0.2, 0.5, 0.3, 1.0, 0.0, 0.0}, torch::kFloat64).view({2, 3});
+  EXPECT_NEAR(SoftTargetCrossEntropy(logits, target).item<double>(), expected, 1e-12);
+}
+
+TEST(Losses, MaskedCommandMseAveragesOnlyValidTicks) {
+  // K = 2: sample 0 has both ticks, sample 1 only the first.
+  torch::Tensor pred = torch::zeros({2, 12});
+  torch::Tensor target = torch::zeros({2, 12});
+  pred[0][0] = 1.0f;   // tick 0: error 1
+  pred[0][7] = 2.0f;   // tick 1: error 4
+  pred[1][3] = 3.0f;   // tick 0: error 9
+  pred[1][9] = 100.0f; // tick 1 of sample 1: masked
+  const torch::Tensor mask = torch::tensor({1.0f, 1.0f, 1.0f, 0.0f}).view({2, 2});
+  EXPECT_NEAR(MaskedCommandMse(pred, target, mask).item<float>(), (1.0 + 4.0 + 9.0) / 18.0, 1e-6);
+}
+
+LossInputs SomeInputs(int sign_outputs) {
+  torch::manual_seed(11);
+  LossInputs in;
+  in.option_logits = torch::randn({4, 8});
+  in.commands_normalised = torch::randn({4, 12});
+  in.sign_logits = torch::randn({4, sign_outputs});
+  in.g = torch::tanh(torch::randn({4}));
+  in.option = torch::tensor({0, 3, 7, 2}, torch::kInt64);
+  in.actions_normalised = torch::randn({4, 12});
+  in.action_mask = torch::ones({4, 2});
+  in.sign_target = torch::tensor({1.0f, 0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f, 1.0f, 1.0f, 0.0f, 0.0f}).view({4, 3});
+  in.gate_target = torch::tensor({1.0f, -1.0f, 0.0f, 1.0f});
+  in.visible_fraction = torch::tensor({1.0f, 0.5f, 0.97f, 0.2f});
+  return in;
+}
+
+TEST(Losses, EachVariantWeightsExactlyItsTerms) {
+  const LossWeights w{2.0, 3.0, 0.5};
+  double ce = 0;
+  {
+    const LossInputs in = SomeInputs(3);
+    const torch::Tensor lp = torch::log_softmax(in.option_logits, 1);
+    for (int i = 0; i < 4; ++i) ce -= lp[i][in.option[i].item<int64_t>()].item<double>() / 4.0;
+    const LossTerms full = ComputeLoss(Variant::kFull, w, in);
+    EXPECT_NEAR(full.option_ce.item<double>(), ce, 1e-6);
+    const double gate = (in.g - in.gate_target).square().mean().item<double>();
+    EXPECT_NEAR(full.gate.item<double>(), gate, 1e-6);
+    EXPECT_NEAR(full.sign.item<double>(), SoftTargetCrossEntropy(in.sign_logits, in.sign_target).item<double>(), 1e-7);
+    EXPECT_NEAR(full.total.item<double>(),
+                ce + 0.5 * full.command_mse.item<double>() + 2.0 * full.sign.item<double>() + 3.0 * gate, 1e-5);
+    const LossTerms no_gate = ComputeLoss(Variant::kNoGate, w, in);
+    EXPECT_EQ(no_gate.gate.item<double>(), 0.0);
+    EXPECT_NEAR(no_gate.sign.item<double>(), full.sign.item<double>(), 1e-7);
+    const LossTerms none = ComputeLoss(Variant::kNoSignHead, w, in);
+    EXPECT_EQ(none.sign.item<double>(), 0.0);
+    EXPECT_EQ(none.gate.item<double>(), 0.0);
+    EXPECT_NEAR(none.total.item<double>(), ce + 0.5 * none.command_mse.item<double>(), 1e-5);
+  }
+  {
+    const LossInputs in = SomeInputs(1);
+    const LossTerms reg = ComputeLoss(Variant::kRegression, w, in);
+    EXPECT_NEAR(reg.sign.item<double>(), (in.g - in.gate_target).square().mean().item<double>(), 1e-7);
+    EXPECT_EQ(reg.gate.item<double>(), 0.0);
+    // Presence: BCE of the logit against visible_fraction < 0.95 = (0, 1, 0, 1).
+    const LossTerms pres = ComputeLoss(Variant::kPresence, w, in);
+    double bce = 0;
+    const double y[4] = {0, 1, 0, 1};
+    for (int i = 0; i < 4; ++i) {
+      const double s = in.sign_logits[i][0].item<double>();
+      const double p = 1.0 / (1.0 + std::exp(-s));
+      bce -= (y[i] * std::log(p) + (1 - y[i]) * std::log(1 - p)) / 4.0;
+    }
+    EXPECT_NEAR(pres.sign.item<double>(), bce, 1e-6);
+    EXPECT_EQ(pres.gate.item<double>(), 0.0);
+  }
+}
+
+// ---- Runs on the smoke dataset -----------------------------------------------
+
+const fs::path kSource = SEEREACH_SOURCE_DIR;
+
+// Datasets built by the real `seereach dataset build`, each at most once
+// per test process (CTest runs every test in its own process).
+fs::path BuiltDataset(const std::string& config) {
+  static test_support::TempDir* dir = new test_support::TempDir("seereach-train-data");
+  const fs::path out = dir->path() / (config + ".h5");
+  if (!fs::exists(out)) {
+    const auto r = test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                                             (kSource / "experiments" / (config + ".yaml")).string(), "--out",
+                                             out.string()});
+    if (r.exit_code != 0) throw std::runtime_error("dataset build failed: " + r.stderr_text);
+  }
+  return out;
+}
+
+class SmokeData : public ::testing::Test {
+ protected:
+  // The smoke dataset (32 episodes, 48x48): runs that exercise mechanics.
+  static fs::path Dataset() { return BuiltDataset("smoke-dataset"); }
+
+  // A TRAIN.yaml in `dir` with the given model and train blocks.
+  static fs::path WriteConfig(const fs::path& dir, const std::string& model, const std::string& train,
+                              const fs::path& dataset = Dataset()) {
+    fs::create_directories(dir);
+    const fs::path file = dir / "train.yaml";
+    AtomicWriteFile(file, "dataset: " + dataset.string() +
+                              "\nseed: 3\nthreads: 2\nmodel: " + model +
+                              "\noptimizer: {lr: 0.003, grad_clip: 1.0, schedule: cosine, warmup_steps: 10}\n"
+                              "train: " + train + "\n");
+    return file;
+  }
+};
+
+std::map<std::string, torch::Tensor> Weights(const fs::path& checkpoint) {
+  const LoadedPolicy p = LoadPolicyCheckpoint(checkpoint);
+  std::map<std::string, torch::Tensor> out;
+  for (const auto& item : p.model->named_parameters()) out[item.key()] = item.value().clone();
+  return out;
+}
+
+TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignHeadFitsTrain) {
+  test_support::TempDir tmp("seereach-train-smoke");
+  // experiments/smoke-train.yaml on experiments/smoke-train-dataset.yaml.
+  TrainOptions o;
+  o.config = LoadTrainConfig(kSource / "experiments" / "smoke-train.yaml");
+  o.config.dataset = BuiltDataset("smoke-train-dataset");
+  o.config.document = o.config.ToJson();
+  o.out_dir = tmp.path() / "run";
+  const TrainSummary s = Train(o);
+  ASSERT_EQ(s.steps, 300);
+  // Train loss: mean of the first and of the last 30 logged steps (rows every 10).
+  std::vector<double> train_loss;
+  std::ifstream in(o.out_dir / "metrics.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    const Json j = Json::parse(line);
+    if (j.at("split") == "train") train_loss.push_back(j.at("loss").get<double>());
+  }
+  ASSERT_EQ(train_loss.size(), 30u);
+  const double first = (train_loss[0] + train_loss[1] + train_loss[2]) / 3.0;
+  const double last = (train_loss[27] + train_loss[28] + train_loss[29]) / 3.0;
+  EXPECT_LT(last, 0.7 * first) << "train loss " << first << " -> " << last;
+  // Options generalise: valid option accuracy beats always answering the
+  // most frequent option.
+  const DatasetHeader header = ReadDatasetHeader(o.config.dataset);
+  const SplitData valid = ReadSplit(o.config.dataset, header, "valid");
+  int64_t option_counts[8] = {0};
+  for (int8_t opt : valid.option) option_counts[opt]++;
+  const double option_majority = static_cast<double>(*std::max_element(option_counts, option_counts + 8)) / valid.size;
+  EXPECT_GT(s.last_eval.at("option_acc").get<double>(), option_majority + 0.1) << s.ToText();
+  // The sign head learns: on the train split its accuracy beats the
+  // majority class (recomputed here from the checkpoint, inputs converted
+  // as the model contract says). On the valid split of this small set it
+  // does not beat the majority class (docs/trainer.md), so only "not below".
+  const SplitData train = ReadSplit(o.config.dataset, header, "train");
+  LoadedPolicy policy = LoadPolicyCheckpoint(o.out_dir);
+  torch::NoGradGuard no_grad;
+  const int64_t n = train.size, h = train.height, w = train.width;
+  torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(train.rgb.data()), {n, h, w, 3}, torch::kUInt8);
+  torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(train.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
+                            .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
+  const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
+                                         depth.clamp_max(2000.0) / 2000.0}, 1);
+  const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(train.instruction.data()), {n, 16}, torch::kInt32);
+  const torch::Tensor proprio = torch::from_blob(const_cast<float*>(train.proprio.data()), {n, 14});
+  const torch::Tensor target = torch::from_blob(const_cast<float*>(train.sign_target.data()), {n, 3}).argmax(1);
+  const SlowOutputs slow = policy.model->SlowPart(rgbd, instr, proprio);
+  const double train_acc = slow.sign_probs.argmax(1).eq(target).to(torch::kFloat64).mean().item<double>();
+  const torch::Tensor counts = torch::bincount(target, {}, 3);
+  const double train_majority = counts.max().item<int64_t>() / static_cast<double>(n);
+  EXPECT_GT(train_acc, train_majority) << "train sign accuracy " << train_acc << " vs majority " << train_majority;
+  EXPECT_GE(s.last_eval.at("sign_acc").get<double>(), s.valid_majority_share) << s.ToText();
+  RecordProperty("train_sign_acc", std::to_string(train_acc));
+  std::printf("train sign accuracy %.3f (majority %.3f)\n", train_acc, train_majority);
+  RecordProperty("summary", s.ToText());
+  std::printf("%s\n", s.ToText().c_str());
+  EXPECT_TRUE(fs::is_regular_file(o.out_dir / "metrics.csv"));
+  EXPECT_NE(ReadFileBytes(o.out_dir / "metrics.csv").rfind("step,split,loss,", 0), std::string::npos);
+  EXPECT_NE(ReadFileBytes(o.out_dir / "curve.svg").find("<polyline"), std::string::npos);
+  EXPECT_EQ(ReadFileBytes(o.out_dir / "checkpoints" / "last"), "000300\n");
+}
+
+TEST_F(SmokeData, ResumeAfterKillNineIsBitIdentical) {
+  test_support::TempDir tmp("seereach-train-kill");
+  const fs::path config = WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                      "{steps: 40, batch_size: 16, eval_every: 20, checkpoint_every: 5, log_every: 5}");
+  auto args = [&](const fs::path& out, bool resume) {
+    std::vector<std::string> a{SEEREACH_BIN, "train", "--config", config.string(), "--out", out.string()};
+    if (resume) a.push_back("--resume");
+    return a;
+  };
+  const auto whole = test_support::RunProcess(args(tmp.path() / "whole", false));
+  ASSERT_EQ(whole.exit_code, 0) << whole.stderr_text;
+
+  const fs::path killed = tmp.path() / "killed";
+  const pid_t pid = test_support::Spawn(args(killed, false), tmp.path() / "killed.log");
+  // Kill once a checkpoint past the first exists, mid-run.
+  const fs::path last = killed / "checkpoints" / "last";
+  for (int i = 0; i < 6000; ++i) {
+    if (fs::exists(last) && ReadFileBytes(last) >= "000015") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ::kill(pid, SIGKILL);
+  ASSERT_EQ(test_support::Wait(pid), 128 + SIGKILL) << "the run finished before its kill";
+  const std::string at_kill = ReadFileBytes(last);
+  ASSERT_LT(at_kill, "000040\n");
+  const auto resumed = test_support::RunProcess(args(killed, true));
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text;
+  RecordProperty("killed_at_checkpoint", at_kill);
+
+  const auto a = Weights(tmp.path() / "whole");
+  const auto b = Weights(killed);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+  // The metrics were cut back to the checkpoint and continued: one row per logged step.
+  int rows = 0;
+  std::ifstream in(killed / "metrics.jsonl");
+  for (std::string line; std::getline(in, line);) ++rows;
+  EXPECT_EQ(rows, 40 / 5 + 2);
+
+  // A checkpoint of another model configuration is refused, naming the key.
+  const fs::path wider = WriteConfig(tmp.path() / "wider", "{variant: full, width: 0.5}",
+                                     "{steps: 40, batch_size: 16, eval_every: 20, checkpoint_every: 5, log_every: 5}");
+  const auto refused =
+      test_support::RunProcess({SEEREACH_BIN, "train", "--config", wider.string(), "--out", killed.string(), "--resume"});
+  EXPECT_EQ(refused.exit_code, 1);
+  EXPECT_NE(refused.stderr_text.find("width"), std::string::npos) << refused.stderr_text;
+  EXPECT_NE(refused.stderr_text.find("another model configuration"), std::string::npos) << refused.stderr_text;
+  const auto c = Weights(killed);
+  for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, c.at(name))) << name << " changed by a refused run";
+}
+
+TEST_F(SmokeData, NanInABatchStopsNamingStepAndSampleAndKeepsTheLastCheckpoint) {
+  test_support::TempDir tmp("seereach-train-nan");
+  const fs::path poisoned = tmp.path() / "poisoned.h5";
+  fs::copy_file(Dataset(), poisoned);
+  // NaN in one proprio value of the first train demo, through h5py.
+  const auto py = test_support::RunProcess(
+      {"/usr/bin/python3", "-c",
+       "import h5py, numpy as np, sys\n"
+       "f = h5py.File(sys.argv[1], 'r+')\n"
+       "d = f['mask/train'][0].decode()\n"
+       "p = f['data/' + d + '/obs/proprio']\n"
+       "v = p[()]; v[1, 2] = np.nan; p[...] = v\n"
+       "print(d)\n",
+       poisoned.string()});
+  ASSERT_EQ(py.exit_code, 0) << py.stderr_text;
+  std::string demo = py.stdout_text.substr(0, py.stdout_text.find('\n'));
+  TrainOptions o;
+  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                         "{steps: 200, batch_size: 1, eval_every: 100, checkpoint_every: 2}", poisoned));
+  o.out_dir = tmp.path() / "run";
+  try {
+    Train(o);
+    FAIL() << "trained through a NaN";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(demo + " slow tick 1"), std::string::npos) << what;
+    EXPECT_NE(what.find("obs/proprio"), std::string::npos) << what;
+    const size_t at = what.find("of step ");
+    ASSERT_NE(at, std::string::npos) << what;
+    const int64_t step = std::stoll(what.substr(at + 8));
+    const std::string last = ReadFileBytes(o.out_dir / "checkpoints" / "last");
+    EXPECT_LT(std::stoll(last), step);
+    EXPECT_NE(what.find(last.substr(0, 6)), std::string::npos) << "names the last good checkpoint: " << what;
+    const LoadedPolicy p = LoadPolicyCheckpoint(o.out_dir);
+    for (const auto& item : p.model->parameters()) EXPECT_TRUE(item.isfinite().all().item<bool>());
+  }
+}
+
+TEST_F(SmokeData, BadInputsAreRefusedWithTheirNames) {
+  test_support::TempDir tmp("seereach-train-bad");
+  // An unknown key, with its line.
+  AtomicWriteFile(tmp.path() / "bad.yaml", "dataset: x.h5\nmodel: {variant: full}\ntrain: {stepz: 3}\n");
+  try {
+    LoadTrainConfig(tmp.path() / "bad.yaml");
+    FAIL();
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.yaml:3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("stepz"), std::string::npos) << e.what();
+  }
+  AtomicWriteFile(tmp.path() / "variant.yaml", "dataset: x.h5\nmodel: {variant: gated}\n");
+  EXPECT_THROW(LoadTrainConfig(tmp.path() / "variant.yaml"), UsageError);
+  // A missing split.
+  TrainOptions o;
+  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}", "{steps: 2}"));
+  o.config.valid_split = "heldout_cultivar";
+  o.out_dir = tmp.path() / "run";
+  try {
+    Train(o);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("heldout_cultivar"), std::string::npos) << e.what();
+  }
+  // Not a dataset.
+  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}", "{steps: 2}",
+                                         tmp.path() / "train.yaml"));
+  EXPECT_THROW(Train(o), InputError);
+  // A directory that is not a run: refused, nothing written into it.
+  const fs::path foreign = tmp.path() / "foreign";
+  fs::create_directories(foreign);
+  AtomicWriteFile(foreign / "notes.txt", "mine");
+  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}", "{steps: 2}"));
+  o.out_dir = foreign;
+  EXPECT_THROW(Train(o), UsageError);
+  o.resume = true;
+  EXPECT_THROW(Train(o), InputError);
+  EXPECT_EQ(std::distance(fs::directory_iterator(foreign), fs::directory_iterator{}), 1);
+}
+
+TEST_F(SmokeData, TwoDataParallelRanksMatchOneProcess) {
+  test_support::TempDir tmp("seereach-train-ddp");
+  const fs::path config = WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                      "{steps: 5, batch_size: 16, eval_every: 5, checkpoint_every: 5}");
+  const auto single = test_support::RunProcess(
+      {SEEREACH_BIN, "train", "--config", config.string(), "--out", (tmp.path() / "single").string()});
+  ASSERT_EQ(single.exit_code, 0) << single.stderr_text;
+  const std::string port = std::to_string(29600 + (::getpid() % 300));
+  std::vector<pid_t> ranks;
+  for (int r = 0; r < 2; ++r) {
+    ranks.push_back(test_support::Spawn({SEEREACH_BIN, "train", "--config", config.string(), "--out",
+                                         (tmp.path() / "ddp").string(), "--rank",
+                                         std::to_string(r), "--world-size", "2", "--master-port", port},
+                                        tmp.path() / ("rank" + std::to_string(r) + ".log")));
+  }
+  for (pid_t p : ranks) EXPECT_EQ(test_support::Wait(p), 0) << ReadFileBytes(tmp.path() / "rank0.log");
+  const auto a = Weights(tmp.path() / "single");
+  const auto b = Weights(tmp.path() / "ddp");
+  double max_diff = 0;
+  for (const auto& [name, t] : a) max_diff = std::max(max_diff, (t - b.at(name)).abs().max().item<double>());
+  // Same global batch; the sums differ only in float reduction order. After
+  // 5 AdamW steps at lr <= 3e-3 that stays far below one step's size.
+  EXPECT_LT(max_diff, 1e-4);
+  RecordProperty("max_abs_weight_difference", std::to_string(max_diff));
+  std::printf("1 vs 2 ranks: max |w1 - w2| = %.3g\n", max_diff);
+}
+
+}  // namespace
+}  // namespace seereach::trainer

@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <fstream>
 #include <random>
 #include <regex>
@@ -209,6 +210,54 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   }
   EXPECT_EQ(OutputHashes(tmp.path() / "cluster"), OutputHashes(tmp.path() / "local")) << log("merge.out");
   EXPECT_NE(log("merge.out").find("merge: 4 sessions"), std::string::npos) << log("merge.out");
+
+  // A 2-task data-parallel training job on the same cluster: `srun` gives
+  // the ranks (SLURM_PROCID / SLURM_NTASKS), rank 0 hosts the rendezvous.
+  // Its valid loss after 5 steps equals a single process on the same
+  // global batch up to float reduction order.
+  const fs::path dataset = tmp.path() / "smoke.h5";
+  const auto built = RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                                 std::string(SEEREACH_SOURCE_DIR) + "/experiments/smoke-dataset.yaml", "--out",
+                                 dataset.string()});
+  ASSERT_EQ(built.exit_code, 0) << built.stderr_text;
+  const fs::path train_config = tmp.path() / "train.yaml";
+  std::ofstream(train_config) << "dataset: " << dataset.string() << "\nseed: 3\nthreads: 1\n"
+                              << "model: {variant: full, width: 0.25}\n"
+                              << "train: {steps: 5, batch_size: 16, eval_every: 5, checkpoint_every: 5}\n";
+  const auto single = RunProcess({SEEREACH_BIN, "train", "--config", train_config.string(), "--out",
+                                  (tmp.path() / "train-single").string()});
+  ASSERT_EQ(single.exit_code, 0) << single.stderr_text;
+  const fs::path job = tmp.path() / "train.sbatch";
+  std::ofstream(job) << "#!/bin/bash\n#SBATCH --job-name=seereach-train\n#SBATCH --ntasks=2\n#SBATCH --cpus-per-task=1\n"
+                     << "#SBATCH --mem=3000M\n#SBATCH --time=00:10:00\n#SBATCH --output=" << (tmp.path() / "train.out").string()
+                     << "\nsrun " << SEEREACH_BIN << " train --config " << train_config.string() << " --out "
+                     << (tmp.path() / "train-slurm").string() << " --master-port " << FreePort() << "\n";
+  const auto submitted = RunProcess({"/usr/bin/sbatch", "--parsable", job.string()});
+  ASSERT_EQ(submitted.exit_code, 0) << submitted.stderr_text;
+  const std::string train_job = submitted.stdout_text.substr(0, submitted.stdout_text.find_first_of(";\n"));
+  const bool trained = SingleNodeSlurm::WaitFor([&] {
+    state = JobState(train_job);
+    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT";
+  }, 180);
+  const std::string train_log = fs::exists(tmp.path() / "train.out") ? ReadFileBytes(tmp.path() / "train.out") : "";
+  ASSERT_TRUE(trained) << "training job " << train_job << " still " << state;
+  ASSERT_EQ(state, "COMPLETED") << train_log;
+  EXPECT_EQ(ReadFileBytes(tmp.path() / "train-slurm" / "checkpoints" / "last"), "000005\n");
+  auto valid_loss = [](const fs::path& run) {
+    std::ifstream in(run / "metrics.jsonl");
+    double loss = NAN;
+    for (std::string line; std::getline(in, line);) {
+      std::smatch m;
+      if (line.find("\"split\":\"valid\"") != std::string::npos &&
+          std::regex_search(line, m, std::regex("\"loss\":([-0-9.eE+]+)"))) {
+        loss = std::stod(m[1]);
+      }
+    }
+    return loss;
+  };
+  const double a = valid_loss(tmp.path() / "train-single");
+  const double b = valid_loss(tmp.path() / "train-slurm");
+  EXPECT_NEAR(a, b, 1e-4 * std::abs(a)) << train_log;
 }
 
 }  // namespace

@@ -1,4 +1,4 @@
-# About a minute on 2 threads: the full model on the smoke training set.
+# 1-3 minutes on 2 threads: the full model on the smoke training set.
 #   seereach dataset build --config experiments/smoke-train-dataset.yaml --out out/smoke-train-dataset.h5
 #   seereach train --config experiments/smoke-train.yaml --out out/smoke-train
 dataset: ../out/smoke-train-dataset.h5

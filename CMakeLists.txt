@@ -58,6 +58,7 @@ add_subdirectory(reconstruction)
 add_subdirectory(labeling)
 add_subdirectory(sim)
 add_subdirectory(dataset)
+add_subdirectory(policy)
 add_subdirectory(pipeline)
 
 if(SEEREACH_BUILD_TESTS)

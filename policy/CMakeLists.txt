@@ -1,0 +1,8 @@
+# The edge runtime of the policy model: the native model file, the fp32
+# graph and the two-rate executor. Eigen and the standard library only.
+add_library(seereach_policy
+  model_config.cc
+  model_file.cc
+  runtime.cc)
+target_include_directories(seereach_policy PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(seereach_policy PUBLIC Eigen3::Eigen Threads::Threads PRIVATE nlohmann_json::nlohmann_json)

@@ -1,0 +1,122 @@
+#pragma once
+// The fp32 runtime of the policy model (docs/policy.md "Runtime"): the
+// contract's slow part (encoder, sign head, intent) and fast part (two
+// attention decoders over the cached tokens) as two independent objects,
+// each owning its preallocated buffers, so the two branches run on two
+// threads without sharing anything but the (read-only) weights and the
+// features the slow one hands over. No heap allocation happens in Run().
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "policy/model_file.h"
+
+namespace seereach::policy {
+
+// What a Run() reports besides its outputs.
+enum class RunStatus {
+  kOk = 0,
+  kNonFiniteInput,   // a NaN or infinity in the inputs: outputs untouched
+  kBadToken,         // an instruction token outside [0, vocab_size): outputs untouched
+  kNonFiniteOutput,  // the model produced a NaN or infinity
+};
+const char* RunStatusName(RunStatus status);
+
+// The model's weights, resolved once from the file (which it owns).
+class PolicyModel {
+ public:
+  explicit PolicyModel(ModelFile file);
+  static std::shared_ptr<const PolicyModel> Load(const std::filesystem::path& path);
+  const ModelConfig& config() const { return file_.config(); }
+  const ModelFile& file() const { return file_; }
+
+  struct Linear {
+    const float* weight = nullptr;  // [out, in] row-major
+    const float* bias = nullptr;    // [out]
+    int out = 0, in = 0;
+  };
+  struct Conv {
+    const float* weight = nullptr;  // [out, in, 3, 3]
+    const float* bias = nullptr;
+    int out = 0, in = 0;
+  };
+  struct Stream {
+    Linear q, k, v, fc1, cmd, opt;
+  };
+  std::array<Conv, 4> conv;
+  Linear token_proj, global_proj, proprio_fc1, proprio_fc2, fuse, intent, head_fc1, head_fc2;
+  const float* instr_embed = nullptr;  // [V, D]
+  Linear fast_proprio_fc1, fast_proprio_fc2;
+  Stream base, arm;
+  const float* gate_w = nullptr;  // [8]
+
+ private:
+  ModelFile file_;
+};
+
+// Converts a wrist observation to the model's rgbd input (4 x H x W, CHW):
+// R, G, B = byte / 255, D = min(depth_mm, 2000) / 2000, 0 = no reading.
+void FillRgbd(const uint8_t* rgb_hwc, const uint16_t* depth_mm, int height, int width, float* rgbd_chw);
+
+// The features the slow part hands to the fast part.
+struct SlowFeatures {
+  const float* tokens = nullptr;         // T x D
+  const float* z = nullptr;              // D
+  const float* intent_logits = nullptr;  // 8
+  float g = 0.0f;
+};
+
+class SlowBranch {
+ public:
+  explicit SlowBranch(std::shared_ptr<const PolicyModel> model);
+  // rgbd: 4 x H x W (CHW); instruction: 16 token ids; proprio: 14 raw values.
+  RunStatus Run(const float* rgbd, const int32_t* instruction, const float* proprio);
+
+  const std::vector<float>& tokens() const { return tokens_; }  // T x D
+  const std::vector<float>& z() const { return z_; }
+  const std::array<float, kNumOptions>& intent_logits() const { return intent_; }
+  // 3 (full, no-gate), 1 (regression; presence: the occlusion logit) or 0 values.
+  const std::vector<float>& sign_logits() const { return sign_logits_; }
+  // helps, hurts, ambiguous (no sign head: 0, 0, 1).
+  const std::array<float, 3>& sign_probabilities() const { return sign_p_; }
+  float g() const { return g_; }
+  SlowFeatures features() const { return {tokens_.data(), z_.data(), intent_.data(), g_}; }
+  const PolicyModel& model() const { return *model_; }
+
+ private:
+  std::shared_ptr<const PolicyModel> model_;
+  std::vector<float> act_[2];  // conv ping-pong, CHW
+  std::vector<float> col_;     // im2col tile
+  std::vector<float> tokens_, z_, glob_, instr_, pn_, h_, ps_, cat_, head_h_, sign_logits_;
+  std::array<float, kNumOptions> intent_{};
+  std::array<float, 3> sign_p_{};
+  float g_ = 0.0f;
+};
+
+class FastBranch {
+ public:
+  explicit FastBranch(std::shared_ptr<const PolicyModel> model);
+  // `features` from a SlowBranch of the same model (or a copy of them); `g`
+  // is the gate value to use (the watchdog may override the slow one).
+  RunStatus Run(const SlowFeatures& features, float g, const float* proprio);
+
+  const std::array<float, kNumOptions>& option_logits() const { return option_logits_; }
+  const std::array<float, kNumOptions>& option_probabilities() const { return option_p_; }
+  const std::vector<float>& commands() const { return commands_; }  // K x 6, dataset units
+  const PolicyModel& model() const { return *model_; }
+
+ private:
+  std::shared_ptr<const PolicyModel> model_;
+  std::vector<float> pn_, h_, pf_, q0_, q_, u_, scores_, tbar_, ctx_, cat_, hid_, cmd_base_, cmd_arm_, commands_;
+  std::array<float, kNumOptions> opt_base_{}, opt_arm_{}, option_logits_{}, option_p_{};
+};
+
+// FLOPs (multiply-adds count as two) of one run at batch 1.
+struct BranchFlops {
+  double slow = 0, fast = 0;
+};
+BranchFlops CountFlops(const ModelConfig& config);
+
+}  // namespace seereach::policy

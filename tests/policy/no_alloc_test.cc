@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "policy/runtime.h"
+#include "policy/two_rate.h"
 #include "tests/policy/reference_model.h"
 #include "tests/support/temp_dir.h"
 
@@ -108,6 +109,29 @@ TEST_P(NoAllocPerWidth, RunAllocatesNothingOnEitherBranch) {
   }
   const long slow_and_fast = g_allocations.load() - before;
   EXPECT_EQ(slow_and_fast, 0);
+}
+
+TEST(NoAlloc, HandoffAndWatchdogAllocateNothing) {
+  const ModelConfig config = test::SmallConfig(Variant::kFull, 1.0, 96, 96);
+  test_support::TempDir dir("policy-noalloc-2rate");
+  WriteModelFile(dir.path() / "m.srm", config, test::RandomTensors(config, 2));
+  auto model = PolicyModel::Load(dir.path() / "m.srm");
+  SlowBranch slow(model);
+  LatestFeatures latest(config.tokens() * config.feature_dim(), config.feature_dim());
+  FastController controller(model, {1.0, 2.0});
+  const auto in = test::MakeInputs(config, 4);
+  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest), RunStatus::kOk);
+  controller.Tick(latest.Latest(), 0.0, in.proprio.data());
+  const long before = g_allocations.load();
+  for (int i = 0; i < 30; ++i) {
+    if (i % 10 == 0) {
+      ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), i * 0.1, latest),
+                RunStatus::kOk);
+    }
+    // Fresh, stale and paused ticks alike.
+    controller.Tick(latest.Latest(), i * 0.1 + (i % 3) * 1.2, in.proprio.data());
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Widths, NoAllocPerWidth, ::testing::Values(0.25, 1.0, 4.0));

@@ -60,6 +60,7 @@ add_subdirectory(sim)
 add_subdirectory(dataset)
 add_subdirectory(trainer)
 add_subdirectory(policy)
+add_subdirectory(policy_export)
 add_subdirectory(pipeline)
 
 if(SEEREACH_BUILD_TESTS)

@@ -4,6 +4,8 @@ add_library(seereach_policy
   model_config.cc
   model_file.cc
   runtime.cc
-  two_rate.cc)
+  two_rate.cc
+  bench.cc
+  harvest_adapter.cc)
 target_include_directories(seereach_policy PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_policy PUBLIC Eigen3::Eigen Threads::Threads PRIVATE nlohmann_json::nlohmann_json)

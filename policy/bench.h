@@ -1,0 +1,54 @@
+#pragma once
+// Latency of the runtime's two branches at batch 1 (`seereach policy
+// bench`): percentiles over repeated runs on one thread each, optionally
+// while a bounded competing CPU load runs, the rates they allow, FLOPs per
+// branch and a labelled estimate for a Jetson Orin NX core from stated peak
+// figures. Figures, not assertions: docs/BENCHMARKS.md reports them.
+
+#include <string>
+#include <vector>
+
+#include "policy/runtime.h"
+
+namespace seereach::policy {
+
+struct BenchOptions {
+  int slow_iterations = 200;
+  int fast_iterations = 2000;
+  int warmup = 5;
+  // Competing load: this many threads spinning on arithmetic for the whole
+  // measurement, stopped when it ends (0 = idle only).
+  int load_threads = 0;
+  // Peak fp32 GFLOP/s of one core here and of one Orin NX core, for the estimate.
+  double host_core_peak_gflops = 0.0;   // 0: not estimated
+  double orin_core_peak_gflops = 32.0;  // Cortex-A78AE, 2 GHz x 2 x 128-bit FMA pipes
+  bool Check(std::string* error) const;
+};
+
+struct LatencyStats {
+  double p50_ms = 0, p99_ms = 0, max_ms = 0, mean_ms = 0;
+  int runs = 0;
+};
+LatencyStats Summarize(std::vector<double> samples_ms);
+
+struct BranchBench {
+  LatencyStats slow, fast;
+  double slow_rate_hz = 0, fast_rate_hz = 0;  // 1 / p99
+};
+
+struct BenchReport {
+  std::string model;
+  ModelConfig config;
+  BranchFlops flops;
+  BranchBench idle;
+  BranchBench loaded;  // runs == 0 when no load was asked for
+  int load_threads = 0;
+  double orin_slow_p50_ms = 0, orin_fast_p50_ms = 0;  // estimates (0 when not asked)
+  std::string ToText() const;
+  std::string ToJson() const;
+};
+
+BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options);
+BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptions& options);
+
+}  // namespace seereach::policy

@@ -1,0 +1,159 @@
+// Export parity: a randomly initialised libtorch policy (trainer/) saved as a
+// checkpoint, exported to the native file and run by the runtime, against
+// libtorch's own SlowPart / FastPart on the same inputs.
+
+#include <cmath>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "core/error.h"
+#include "policy/runtime.h"
+#include "policy_export/export_model.h"
+#include "tests/support/temp_dir.h"
+#include "trainer/policy_model.h"
+
+namespace seereach::policy {
+namespace {
+
+namespace fs = std::filesystem;
+
+trainer::ModelConfig TrainerConfig(trainer::Variant variant, double width) {
+  trainer::ModelConfig c;
+  c.variant = variant;
+  c.width = width;
+  c.image_height = 48;
+  c.image_width = 64;
+  c.vocab_size = 24;
+  c.action_chunk = 5;
+  for (int i = 0; i < kProprioSize; ++i) {
+    c.proprio_mean[i] = 0.2f * static_cast<float>(i) - 1.0f;
+    c.proprio_std[i] = 0.3f + 0.07f * static_cast<float>(i);
+  }
+  c.command_scale = {0.1f, 0.1f, 0.2f, 0.05f, 0.3f, 0.3f};
+  c.dataset_hash = "parity";
+  return c;
+}
+
+// A checkpoint folder as the trainer writes it (model/config.json + weights.pt).
+fs::path WriteCheckpoint(const fs::path& run, const trainer::ModelConfig& config, uint64_t seed) {
+  torch::manual_seed(seed);
+  trainer::PolicyModel model = trainer::MakePolicyModel(config);
+  {
+    // A fresh gate is zero; make it non-zero so the g path is exercised.
+    torch::NoGradGuard no_grad;
+    model->gate->w.copy_(torch::randn({kNumOptions}));
+  }
+  const fs::path dir = run / "checkpoints" / "000010" / "model";
+  fs::create_directories(dir);
+  trainer::WriteModelConfig(dir / "config.json", config);
+  trainer::SavePolicyWeights(*model, dir / "weights.pt");
+  return run / "checkpoints" / "000010";
+}
+
+struct Parity {
+  double sign_p = 0, commands = 0, g = 0, option_p = 0;
+  int argmax_same = 0, n = 0;
+};
+
+Parity Compare(const fs::path& checkpoint, const fs::path& model_file, int n) {
+  trainer::LoadedPolicy loaded = trainer::LoadPolicyCheckpoint(checkpoint);
+  const trainer::ModelConfig& c = loaded.config;
+  torch::manual_seed(99);
+  const torch::Tensor rgbd = torch::rand({n, 4, c.image_height, c.image_width});
+  torch::Tensor instruction = torch::randint(1, c.vocab_size, {n, kInstructionLength}, torch::kInt64);
+  instruction.narrow(1, 6, kInstructionLength - 6).zero_();  // pads after six words
+  instruction[0].zero_();                                     // one all-pad instruction
+  const torch::Tensor proprio = torch::randn({n, kProprioSize}) * 2.0;
+  const torch::Tensor proprio_fast = torch::randn({n, kProprioSize}) * 2.0;
+  torch::NoGradGuard no_grad;
+  const trainer::SlowOutputs s = loaded.model->SlowPart(rgbd, instruction, proprio);
+  const trainer::FastOutputs f = loaded.model->FastPart(s.tokens, s.z, s.intent_logits, s.g, proprio_fast);
+  const torch::Tensor option_p = torch::softmax(f.option_logits, 1);
+
+  auto model = PolicyModel::Load(model_file);
+  SlowBranch slow(model);
+  FastBranch fast(model);
+  Parity p;
+  p.n = n;
+  const torch::Tensor instr32 = instruction.to(torch::kInt32).contiguous();
+  for (int i = 0; i < n; ++i) {
+    const torch::Tensor x = rgbd[i].contiguous(), pr = proprio[i].contiguous(), pf = proprio_fast[i].contiguous();
+    EXPECT_EQ(slow.Run(x.data_ptr<float>(), instr32[i].data_ptr<int32_t>(), pr.data_ptr<float>()), RunStatus::kOk);
+    EXPECT_EQ(fast.Run(slow.features(), slow.g(), pf.data_ptr<float>()), RunStatus::kOk);
+    p.g = std::max(p.g, std::abs(double(slow.g()) - s.g[i].item<double>()));
+    if (s.sign_probs.defined()) {
+      for (int k = 0; k < 3; ++k) {
+        p.sign_p = std::max(p.sign_p, std::abs(double(slow.sign_probabilities()[k]) - s.sign_probs[i][k].item<double>()));
+      }
+    }
+    for (int k = 0; k < 6 * c.action_chunk; ++k) {
+      p.commands = std::max(p.commands, std::abs(double(fast.commands()[k]) - f.commands[i][k].item<double>()));
+    }
+    int best = 0;
+    for (int o = 0; o < kNumOptions; ++o) {
+      p.option_p = std::max(p.option_p, std::abs(double(fast.option_probabilities()[o]) - option_p[i][o].item<double>()));
+      if (fast.option_logits()[o] > fast.option_logits()[best]) best = o;
+    }
+    p.argmax_same += best == f.option_logits[i].argmax().item<int64_t>();
+  }
+  return p;
+}
+
+struct Case {
+  trainer::Variant variant;
+  double width;
+};
+class ExportParity : public ::testing::TestWithParam<Case> {};
+
+TEST_P(ExportParity, NativeFp32MatchesLibtorch) {
+  test_support::TempDir dir("policy-parity");
+  const fs::path ckpt = WriteCheckpoint(dir.path() / "run", TrainerConfig(GetParam().variant, GetParam().width), 7);
+  policy_export::ExportModelOptions options;
+  options.checkpoint = ckpt;
+  options.out_dir = dir.path() / "export";
+  const auto summary = policy_export::ExportModel(options);
+  ASSERT_TRUE(fs::is_regular_file(dir.path() / "export" / "model.srm"));
+  EXPECT_EQ(summary.bytes, fs::file_size(dir.path() / "export" / "model.srm"));
+  const Parity p = Compare(ckpt, summary.file, 48);
+  EXPECT_LE(p.sign_p, 1e-4);
+  EXPECT_LE(p.commands, 1e-4);
+  EXPECT_LE(p.g, 1e-4);
+  EXPECT_LE(p.option_p, 1e-4);
+  EXPECT_EQ(p.argmax_same, p.n);
+  RecordProperty("max_abs_sign_p", std::to_string(p.sign_p));
+  RecordProperty("max_abs_commands", std::to_string(p.commands));
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, ExportParity,
+                         ::testing::Values(Case{trainer::Variant::kFull, 1.0}, Case{trainer::Variant::kFull, 0.25},
+                                           Case{trainer::Variant::kNoGate, 0.5},
+                                           Case{trainer::Variant::kNoSignHead, 0.5},
+                                           Case{trainer::Variant::kRegression, 0.5},
+                                           Case{trainer::Variant::kPresence, 0.5}));
+
+TEST(Export, RunDirResolvesThroughLastAndRefusesAnExistingOut) {
+  test_support::TempDir dir("policy-export");
+  WriteCheckpoint(dir.path() / "run", TrainerConfig(trainer::Variant::kFull, 0.25), 3);
+  fs::create_directory_symlink("000010", dir.path() / "run" / "checkpoints" / "last");
+  policy_export::ExportModelOptions options;
+  options.checkpoint = dir.path() / "run";
+  options.out_dir = dir.path() / "export";
+  EXPECT_NO_THROW(policy_export::ExportModel(options));
+  EXPECT_ANY_THROW(policy_export::ExportModel(options));  // --out exists, no --overwrite
+  options.overwrite = true;
+  EXPECT_NO_THROW(policy_export::ExportModel(options));
+}
+
+TEST(Export, NotACheckpointIsAnInputError) {
+  test_support::TempDir dir("policy-export-bad");
+  policy_export::ExportModelOptions options;
+  options.checkpoint = dir.path();
+  options.out_dir = dir.path() / "export";
+  EXPECT_THROW(policy_export::ExportModel(options), InputError);
+  EXPECT_FALSE(fs::exists(dir.path() / "export"));
+}
+
+}  // namespace
+}  // namespace seereach::policy

@@ -8,3 +8,7 @@ foreach(target ${SEEREACH_FUZZ_TARGETS})
   target_link_libraries(${target} PRIVATE seereach_core)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()
+# The policy model loader links only the edge runtime.
+add_executable(fuzz_policy_model fuzz_policy_model.cc)
+target_link_libraries(fuzz_policy_model PRIVATE seereach_policy)
+target_link_options(fuzz_policy_model PRIVATE -fsanitize=fuzzer)

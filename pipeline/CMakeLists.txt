@@ -13,7 +13,8 @@ add_library(seereach_pipeline
   command_sample.cc
   command_audit.cc
   command_harvest.cc
-  command_dataset.cc)
+  command_dataset.cc
+  command_policy.cc)
 # `seereach run` / merge / slurm: the batch runner and its stage table.
 find_package(yaml-cpp REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
@@ -22,6 +23,7 @@ target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstructio
 target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_merge.cc command_slurm.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
 target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset CLI11::CLI11)
+target_link_libraries(seereach_pipeline PUBLIC seereach_policy seereach_policy_export)
 
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)

@@ -2,12 +2,15 @@
 // cameras, poses and annotated keypoints as a COLMAP text model, or as the
 // database + fixed-pose model that `colmap point_triangulator` reads
 // (core/colmap_io.h).
+// `seereach export model CHECKPOINT --format native --out DIR`: a trainer
+// checkpoint as the edge runtime's native model file (policy_export/).
 
 #include <cstdio>
 #include <memory>
 
 #include "core/colmap_io.h"
 #include "pipeline/commands.h"
+#include "policy_export/export_model.h"
 
 namespace seereach::cli {
 namespace {
@@ -18,10 +21,18 @@ struct ExportColmapCommandOptions {
   bool database = false;
 };
 
+struct ExportModelCommandOptions {
+  std::string checkpoint, out;
+  std::string format = "native";
+  bool int8 = false;
+  bool overwrite = false;
+};
+
 }  // namespace
 
 void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("export", "export a session to other tools' formats (COLMAP)");
+  CLI::App* sub = app.add_subcommand(
+      "export", "export a session to other tools' formats (COLMAP), or a trained policy for the edge runtime");
   sub->require_subcommand(1);
   auto opts = std::make_shared<ExportColmapCommandOptions>();
   CLI::App* colmap = sub->add_subcommand(
@@ -33,10 +44,35 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                    "write the inputs of `colmap point_triangulator` instead: database.db (keypoints, "
                    "matches by instance identity), keypoint_map.json and sparse/ with empty POINTS2D lines");
   AddGlobalOptions(colmap, globals, /*with_seed=*/false);
-  // The CLI prints the help of the top-level command; show the subcommand's there.
-  sub->footer([colmap]() { return "\n" + colmap->help(); });
 
-  *run = [opts]() {
+  auto model_opts = std::make_shared<ExportModelCommandOptions>();
+  CLI::App* model = sub->add_subcommand(
+      "model", "write a trainer checkpoint as the edge runtime's native model file (DIR/model.srm, fp32)");
+  model->add_option("checkpoint", model_opts->checkpoint,
+                    "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
+      ->required();
+  model->add_option("--format", model_opts->format, "native (the runtime's mmap-able file)")
+      ->check(CLI::IsMember({"native", "onnx"}));
+  model->add_flag("--int8", model_opts->int8, "int8 weights (not available in this build)");
+  model->add_option("--out", model_opts->out, "new output directory (created atomically)")->required();
+  model->add_flag("--overwrite", model_opts->overwrite, "replace --out if it exists");
+  AddGlobalOptions(model, globals, /*with_seed=*/false);
+  // The CLI prints the help of the top-level command; show the subcommands' there.
+  sub->footer([colmap, model]() { return "\n" + colmap->help() + "\n" + model->help(); });
+
+  *run = [opts, model_opts, model]() {
+    if (model->parsed()) {
+      policy_export::ExportModelOptions options;
+      options.checkpoint = model_opts->checkpoint;
+      options.format =
+          model_opts->format == "onnx" ? policy_export::ExportFormat::kOnnx : policy_export::ExportFormat::kNative;
+      options.int8 = model_opts->int8;
+      options.out_dir = model_opts->out;
+      options.overwrite = model_opts->overwrite;
+      const policy_export::ExportModelSummary summary = policy_export::ExportModel(options);
+      std::printf("%s\n", summary.ToText().c_str());
+      return ExitCode::kSuccess;
+    }
     ColmapExportOptions options;
     options.session_dir = opts->session;
     options.output_dir = opts->out;

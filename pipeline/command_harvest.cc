@@ -1,9 +1,12 @@
 // `seereach harvest`: closed-loop harvest episodes of a reference policy in
-// generated rows or from a start plan (sim/harvest.h, docs/harvest.md).
+// generated rows or from a start plan (sim/harvest.h, docs/harvest.md), or
+// of an exported model (`--policy MODEL.srm`, the edge runtime in policy/).
 
 #include <cstdio>
+#include <filesystem>
 
 #include "pipeline/commands.h"
+#include "policy/harvest_adapter.h"
 #include "sim/harvest.h"
 
 namespace seereach::cli {
@@ -15,7 +18,32 @@ struct HarvestCommandOptions {
   double slow_latency_ms = 0;
   double fast_latency_ms = 0;
   int image_size = 96;
+  policy::WatchdogOptions watchdog;
 };
+
+// `--policy MODEL.srm`: the runtime over the exported model, one policy
+// object per episode sharing the mapped weights.
+void UseExportedModel(const HarvestCommandOptions& opts, sim::HarvestRunOptions* o) {
+  std::shared_ptr<const policy::PolicyModel> model;
+  try {
+    model = policy::PolicyModel::Load(o->policy);
+  } catch (const policy::ModelError& e) {
+    throw InputError(Issue{e.file(), "model", e.field(), e.message()});
+  }
+  const policy::ModelConfig& c = model->config();
+  if (c.image_width != opts.image_size || c.image_height != opts.image_size) {
+    throw InputError(Issue{o->policy, "model", "config/model/image_width",
+                           "the model takes " + std::to_string(c.image_width) + "x" + std::to_string(c.image_height) +
+                               " images; --image-size is " + std::to_string(opts.image_size)});
+  }
+  std::string error;
+  if (!opts.watchdog.Check(&error)) throw UsageError("--stale-after-s / --pause-after-s: " + error);
+  const std::string name = "model:" + std::filesystem::path(o->policy).filename().string();
+  const policy::WatchdogOptions watchdog = opts.watchdog;
+  o->policy_factory = [model, watchdog, name]() {
+    return std::make_unique<policy::RuntimeHarvestPolicy>(model, watchdog, name);
+  };
+}
 
 }  // namespace
 
@@ -24,7 +52,15 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   auto options = std::make_shared<sim::HarvestRunOptions>();
   CLI::App* sub = app.add_subcommand(
       "harvest", "closed-loop harvest episodes: a quadruped with an arm, eight options, blind cuts, an expert");
-  sub->add_option("--policy", options->policy, "always-approach, random, expert or oracle-sign")->capture_default_str();
+  sub->add_option("--policy", options->policy,
+                  "always-approach, random, expert, oracle-sign, or an exported model file (MODEL.srm)")
+      ->capture_default_str();
+  sub->add_option("--stale-after-s", opts->watchdog.stale_after_s,
+                  "exported model: features older than this -> sign treated as ambiguous (g = 0)")
+      ->capture_default_str();
+  sub->add_option("--pause-after-s", opts->watchdog.pause_after_s,
+                  "exported model: features older than this -> the safe option (pause)")
+      ->capture_default_str();
   sub->add_option("--episodes", options->episodes, "number of episodes")->capture_default_str();
   sub->add_option("--out", opts->out, "output directory (episodes.jsonl, summary.json, trajectories/)")->required();
   sub->add_flag("--overwrite", options->overwrite, "replace --out if it exists");
@@ -67,6 +103,13 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
     o.harvest.image_width = o.harvest.image_height = opts->image_size;
     if (slow_latency->count() > 0) o.harvest.slow_latency_ms = opts->slow_latency_ms;
     if (fast_latency->count() > 0) o.harvest.fast_latency_ms = opts->fast_latency_ms;
+    if (!sim::ReferencePolicyFromName(o.policy)) {
+      if (!std::filesystem::is_regular_file(o.policy)) {
+        throw UsageError("--policy: '" + o.policy +
+                         "' is neither a built-in policy (always-approach, random, expert, oracle-sign) nor a model file");
+      }
+      UseExportedModel(*opts, &o);
+    }
     const sim::HarvestRunSummary summary = sim::RunHarvest(o);
     std::printf("%s\nwrote %s\n", summary.ToText().c_str(), summary.out_dir.string().c_str());
     return ExitCode::kSuccess;

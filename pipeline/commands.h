@@ -21,6 +21,7 @@ void SetupMergeCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -40,6 +41,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupSlurmCommand,
     SetupHarvestCommand,
     SetupDatasetCommand,
+    SetupPolicyCommand,
 };
 
 }  // namespace seereach::cli

@@ -3,14 +3,18 @@
 // libtorch's own SlowPart / FastPart on the same inputs.
 
 #include <cmath>
+#include <cstdio>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json.h"
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
+#include "tests/bad_inputs/subprocess.h"
 #include "tests/support/temp_dir.h"
 #include "trainer/policy_model.h"
 
@@ -122,8 +126,10 @@ TEST_P(ExportParity, NativeFp32MatchesLibtorch) {
   EXPECT_LE(p.g, 1e-4);
   EXPECT_LE(p.option_p, 1e-4);
   EXPECT_EQ(p.argmax_same, p.n);
-  RecordProperty("max_abs_sign_p", std::to_string(p.sign_p));
-  RecordProperty("max_abs_commands", std::to_string(p.commands));
+  char figures[160];
+  std::snprintf(figures, sizeof figures, "sign_p %.3g, g %.3g, option_p %.3g, commands %.3g", p.sign_p, p.g, p.option_p,
+                p.commands);
+  RecordProperty("max_abs_delta", figures);
 }
 
 INSTANTIATE_TEST_SUITE_P(Variants, ExportParity,
@@ -153,6 +159,49 @@ TEST(Export, NotACheckpointIsAnInputError) {
   options.out_dir = dir.path() / "export";
   EXPECT_THROW(policy_export::ExportModel(options), InputError);
   EXPECT_FALSE(fs::exists(dir.path() / "export"));
+}
+
+// The commands end to end: export, bench (its JSON validates), harvest.
+TEST(PolicyCli, ExportBenchAndHarvestRunTheExportedModel) {
+  test_support::TempDir dir("policy-cli");
+  trainer::ModelConfig config = TrainerConfig(trainer::Variant::kFull, 0.25);
+  config.image_height = config.image_width = 32;
+  config.vocab_size = 64;
+  const fs::path ckpt = WriteCheckpoint(dir.path() / "run", config, 5);
+  const std::string out = (dir.path() / "exported").string();
+  auto run = [](std::vector<std::string> args) {
+    args.insert(args.begin(), SEEREACH_BIN);
+    return test_support::RunProcess(args, "");
+  };
+  auto r = run({"export", "model", ckpt.string(), "--format", "native", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const std::string model = out + "/model.srm";
+  ASSERT_TRUE(fs::is_regular_file(model));
+  r = run({"export", "model", ckpt.string(), "--format", "onnx", "--out", out + "2"});
+  EXPECT_EQ(r.exit_code, 2) << r.stderr_text;
+  EXPECT_FALSE(fs::exists(out + "2"));
+
+  const std::string json = (dir.path() / "bench.json").string();
+  r = run({"policy", "bench", model, "--load", "--load-threads", "1", "--slow-iterations", "3", "--fast-iterations",
+           "5", "--host-peak-gflops", "30", "--json", json});
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const Json j = ReadJsonFile(json);
+  EXPECT_TRUE(ValidateJsonSchema(j, "policy_bench.schema.json", json).empty());
+  EXPECT_EQ(j["idle"]["slow"]["runs"], 3);
+  EXPECT_EQ(j["loaded"]["fast"]["runs"], 5);
+  EXPECT_TRUE(j.contains("orin_nx_estimate"));
+
+  r = run({"harvest", "--policy", model, "--image-size", "32", "--episodes", "2", "--svg", "0", "--out",
+           (dir.path() / "harvest").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const std::string episodes = ReadFileBytes(dir.path() / "harvest" / "episodes.jsonl");
+  EXPECT_NE(episodes.find("model:model.srm"), std::string::npos) << episodes.substr(0, 300);
+  // The default 96 x 96 camera does not fit a 32 x 32 model: an input error naming the file.
+  r = run({"harvest", "--policy", model, "--episodes", "1", "--out", (dir.path() / "h2").string()});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.stderr_text.find(model), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("the model takes 32x32 images; --image-size is 96"), std::string::npos) << r.stderr_text;
+  EXPECT_FALSE(fs::exists(dir.path() / "h2"));
 }
 
 }  // namespace

@@ -169,7 +169,12 @@ void TwoRateRunner::SlowLoop() {
     clock_->SleepUntil(next, stop_);
     if (stop_.load()) break;
     const double now = clock_->NowSeconds();
-    if (slow_source_(now, &inputs_)) {
+    const ModelConfig& c = model_->config();
+    const size_t rgbd_size = 4 * static_cast<size_t>(c.image_height) * c.image_width;
+    // A source that hands over inputs of the wrong size is skipped, never read past.
+    if (slow_source_(now, &inputs_) && inputs_.rgbd.size() == rgbd_size &&
+        inputs_.instruction.size() == static_cast<size_t>(kInstructionLength) &&
+        inputs_.proprio.size() == static_cast<size_t>(kProprioSize)) {
       RunSlowAndPublish(slow_, inputs_.rgbd.data(), inputs_.instruction.data(), inputs_.proprio.data(),
                         inputs_.observation_time_s, latest_);
       slow_runs_.fetch_add(1);

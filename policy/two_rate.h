@@ -141,7 +141,8 @@ struct SlowInputs {
 // fast_rate_hz, sharing only the model's weights and the handoff.
 class TwoRateRunner {
  public:
-  // slow_source fills the next observation (return false to skip a tick);
+  // slow_source fills the next observation (return false to skip a tick;
+  // inputs not of the model's sizes are skipped too);
   // fast_source fills the 14 proprioception values; sink receives every
   // fast decision. The callbacks run on the branch threads.
   using SlowSource = std::function<bool(double now_s, SlowInputs* inputs)>;

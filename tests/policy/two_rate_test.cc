@@ -209,5 +209,33 @@ TEST(TwoRateRunner, SlowBranchStalledThreeSecondsZeroesGThenPauses) {
   EXPECT_GE(runner.slow_runs(), 4);
 }
 
+TEST(TwoRateRunner, InputsOfTheWrongSizeAreSkippedAndTheFastBranchPauses) {
+  test_support::TempDir dir("policy-runner-size");
+  auto model = SmallModel(dir);
+  TwoRateOptions options;
+  options.slow_rate_hz = 20.0;
+  options.fast_rate_hz = 20.0;
+  SteadyClock clock;
+  std::atomic<int> ticks{0}, paused{0};
+  TwoRateRunner runner(
+      model, options, &clock,
+      [&](double now, SlowInputs* inputs) {
+        inputs->rgbd.assign(10, 0.5f);  // not 4 x H x W
+        inputs->observation_time_s = now;
+        return true;
+      },
+      [&](double, float* proprio) { std::fill(proprio, proprio + kProprioSize, 0.0f); },
+      [&](double, const FastDecision& d) {
+        ++ticks;
+        paused += d.paused ? 1 : 0;
+      });
+  runner.Start();
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  runner.Stop();
+  EXPECT_EQ(runner.slow_runs(), 0);
+  EXPECT_GT(ticks.load(), 0);
+  EXPECT_EQ(paused.load(), ticks.load());
+}
+
 }  // namespace
 }  // namespace seereach::policy

@@ -51,7 +51,8 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   model->add_option("checkpoint", model_opts->checkpoint,
                     "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
       ->required();
-  model->add_option("--format", model_opts->format, "native (the runtime's mmap-able file)")
+  model->add_option("--format", model_opts->format,
+                    "native (the runtime's mmap-able file); onnx is not available in this build")
       ->check(CLI::IsMember({"native", "onnx"}));
   model->add_flag("--int8", model_opts->int8, "int8 weights (not available in this build)");
   model->add_option("--out", model_opts->out, "new output directory (created atomically)")->required();

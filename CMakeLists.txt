@@ -59,6 +59,8 @@ add_subdirectory(labeling)
 add_subdirectory(sim)
 add_subdirectory(dataset)
 add_subdirectory(trainer)
+add_subdirectory(policy)
+add_subdirectory(policy_export)
 add_subdirectory(pipeline)
 
 if(SEEREACH_BUILD_TESTS)

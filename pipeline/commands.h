@@ -22,6 +22,7 @@ void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -42,6 +43,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupHarvestCommand,
     SetupDatasetCommand,
     SetupTrainCommand,
+    SetupPolicyCommand,
 };
 
 }  // namespace seereach::cli

@@ -1,5 +1,4 @@
-# Export of trainer checkpoints for the edge runtime (links libtorch through
-# seereach_trainer; the runtime in policy/ does not).
-find_package(Torch REQUIRED)
+# Export of trainer checkpoints for the edge runtime (includes the trainer's
+# policy_model.h, so it links libtorch itself; the runtime in policy/ does not).
 add_library(seereach_policy_export export_model.cc)
-target_link_libraries(seereach_policy_export PUBLIC seereach_core PRIVATE seereach_policy seereach_trainer fmt::fmt)
+target_link_libraries(seereach_policy_export PUBLIC seereach_core PRIVATE seereach_policy seereach_trainer torch fmt::fmt)

@@ -5,9 +5,8 @@ seereach_add_test(policy_model_file_test SOURCES model_file_test.cc LIBS seereac
 seereach_add_test(policy_no_alloc_test SOURCES no_alloc_test.cc LIBS seereach_policy)
 seereach_add_test(policy_two_rate_test SOURCES two_rate_test.cc LIBS seereach_policy)
 # libtorch parity of the exported native file (links the trainer).
-find_package(Torch REQUIRED)
 seereach_add_test(policy_export_parity_test NEEDS_BINARY SOURCES export_parity_test.cc
-                  LIBS seereach_policy seereach_policy_export seereach_trainer seereach_test_subprocess)
+                  LIBS seereach_policy seereach_policy_export seereach_trainer torch seereach_test_subprocess)
 seereach_add_test(policy_harvest_adapter_test SOURCES harvest_adapter_test.cc LIBS seereach_policy seereach_sim)
 add_executable(write_random_model write_random_model.cc)
 target_link_libraries(write_random_model PRIVATE seereach_policy CLI11::CLI11)

@@ -1,5 +1,6 @@
 add_library(seereach_labeling
   criterion.cc
+  leaf_shape.cc
   disk_raycast.cc
   calibration.cc
   svg.cc

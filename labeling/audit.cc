@@ -68,8 +68,10 @@ struct Label {
   int track_views = 0;
   double triangulation_angle_deg = 0, rms_residual_px = 0;
   std::optional<double> cut_point_sd_mm;
-  // Truth.
+  // Truth: the labels' model on the true geometry, and the physical sign.
+  std::string occluder_model = "disk";
   std::optional<int> truth_class;
+  std::optional<int> physical_class;
   // For a true sign of +-1 with a reconstruction and simulator ids: whether
   // any leaf that decides the true sign was reconstructed (a label cannot
   // know about a leaf the reconstruction lacks).
@@ -115,6 +117,7 @@ Label FromSoftLabel(const SoftLabel& s, int input) {
   l.num_candidate_leaves = s.num_candidate_leaves;
   l.camera_centre = s.camera_centre_m;
   l.target_centre = s.target_centre_m;
+  l.occluder_model = s.occluder_model;
   return l;
 }
 
@@ -150,7 +153,9 @@ std::vector<Label> LoadLabels(const fs::path& labels_dir, int input, const Sessi
 
 // True sign per (view id, bunch instance id), from ground_truth.json.
 struct Truth {
-  std::map<std::pair<int64_t, int64_t>, int> sign;
+  std::map<std::pair<int64_t, int64_t>, int> sign;  // the disk criterion
+  std::map<std::pair<int64_t, int64_t>, int> lobed_polygon_sign;
+  std::map<std::pair<int64_t, int64_t>, int> s_phys;
   // The leaves whose own sign is the view's sign (those that decide it).
   std::map<std::pair<int64_t, int64_t>, std::vector<int64_t>> deciding_leaves;
 };
@@ -174,6 +179,8 @@ Truth ReadTruth(const fs::path& path) {
       }
       const std::pair<int64_t, int64_t> key{view["view_id"].get<int64_t>(), it->second};
       truth.sign[key] = vb["sign"].get<int>();
+      truth.lobed_polygon_sign[key] = vb["lobed_polygon_sign"].get<int>();
+      truth.s_phys[key] = vb["s_phys"].get<int>();
       std::vector<int64_t>& deciding = truth.deciding_leaves[key];
       for (const Json& leaf : vb["leaves"]) {
         if (leaf["sign"].get<int>() != 0 && leaf["sign"].get<int>() == vb["sign"].get<int>()) {
@@ -388,8 +395,12 @@ void AttachQuality(const LoadedInput& in, const AuditInput& input, Label* l) {
       const auto it = input.truth_bunch_id.find(l->bunch_id);
       truth_id = it == input.truth_bunch_id.end() ? -1 : it->second;
     }
-    const auto it = in.truth->sign.find({l->view_id, truth_id});
-    if (it != in.truth->sign.end()) {
+    const auto& contract = l->occluder_model == "lobed_polygon" ? in.truth->lobed_polygon_sign : in.truth->sign;
+    const auto it = contract.find({l->view_id, truth_id});
+    if (const auto phys = in.truth->s_phys.find({l->view_id, truth_id}); phys != in.truth->s_phys.end()) {
+      l->physical_class = SignToClass(phys->second);
+    }
+    if (it != contract.end()) {
       l->truth_class = SignToClass(it->second);
       l->q_truth = l->p_of(*l->truth_class);
       if (in.recon && input.truth_bunch_id.empty() && it->second != 0) {
@@ -408,20 +419,23 @@ void AttachQuality(const LoadedInput& in, const AuditInput& input, Label* l) {
   l->quality = l->q_margin * l->q_views * l->q_angle * l->q_residual * l->q_truth;
 }
 
-CalibrationSubset Calibrate(const std::vector<const Label*>& labels, int num_bins) {
+// `truth_of` picks the truth the labels are judged against.
+CalibrationSubset Calibrate(const std::vector<const Label*>& labels, int num_bins,
+                            std::optional<int> Label::*truth_of = &Label::truth_class) {
   CalibrationSubset s;
   std::vector<double> p[3];
   std::vector<uint8_t> happened[3];
   std::vector<ClassProbabilities> probabilities;
   std::vector<int> truth, hard;
   for (const Label* l : labels) {
-    if (!l->truth_class) continue;
+    const std::optional<int>& t = l->*truth_of;
+    if (!t) continue;
     for (int c = 0; c < 3; ++c) {
       p[c].push_back(l->p_of(c));
-      happened[c].push_back(*l->truth_class == c ? 1 : 0);
+      happened[c].push_back(*t == c ? 1 : 0);
     }
     probabilities.push_back(l->probabilities());
-    truth.push_back(*l->truth_class);
+    truth.push_back(*t);
     hard.push_back(l->hard_class);
   }
   s.num_labels = static_cast<int>(truth.size());
@@ -432,6 +446,48 @@ CalibrationSubset Calibrate(const std::vector<const Label*>& labels, int num_bin
   s.confusion = Confusion(truth, hard);
   s.accuracy = Accuracy(s.confusion);
   return s;
+}
+
+// The labels against the physical sign s_phys: all, in band, outside, and
+// the labels' occluder model ("mixed" when the inputs differ).
+void CalibratePhysical(const std::vector<Label>& labels, int num_bins, AuditSummary* summary) {
+  std::vector<const Label*> all, in_band, outside;
+  std::set<std::string> models;
+  for (const Label& l : labels) {
+    models.insert(l.occluder_model);
+    if (!l.physical_class) continue;
+    all.push_back(&l);
+    (l.in_band ? in_band : outside).push_back(&l);
+  }
+  summary->occluder_model = models.size() == 1 ? *models.begin() : (models.empty() ? "none" : "mixed");
+  summary->num_labels_with_physical_truth = static_cast<int>(all.size());
+  summary->physical_all = Calibrate(all, num_bins, &Label::physical_class);
+  summary->physical_in_band = Calibrate(in_band, num_bins, &Label::physical_class);
+  summary->physical_outside_band = Calibrate(outside, num_bins, &Label::physical_class);
+}
+
+Json ConfusionToJson(const ConfusionMatrix& m) {
+  Json confusion = Json::array();
+  for (const auto& row : m) confusion.push_back(Json(std::vector<int>(row.begin(), row.end())));
+  return confusion;
+}
+
+// audit.json's "physical_calibration": the subsets against s_phys.
+Json PhysicalCalibrationJson(const AuditSummary& summary, int num_bins) {
+  if (summary.num_labels_with_physical_truth == 0) return nullptr;
+  Json out{{"num_bins", num_bins}, {"class_order", Json::array({"+1", "-1", "0"})},
+           {"occluder_model", summary.occluder_model}};
+  const std::pair<const char*, const CalibrationSubset*> subsets[] = {{"all", &summary.physical_all},
+                                                                      {"in_band", &summary.physical_in_band},
+                                                                      {"outside_band", &summary.physical_outside_band}};
+  for (const auto& [name, s] : subsets) {
+    out[name] = Json{{"num_labels", s->num_labels},
+                     {"ece", {{"plus", s->plus.ece}, {"minus", s->minus.ece}, {"zero", s->zero.ece}}},
+                     {"brier", s->brier},
+                     {"accuracy", s->accuracy},
+                     {"confusion", ConfusionToJson(s->confusion)}};
+  }
+  return out;
 }
 
 const CalibrationResult& EventResult(const CalibrationSubset& s, int c) {
@@ -740,11 +796,25 @@ std::string AuditSummary::ToText() const {
           << F(s.minus.ece, 4) << ", 0 " << F(s.zero.ece, 4) << "; Brier " << F(s.brier, 4) << "; accuracy "
           << F(s.accuracy, 4) << "\n";
     };
+    out << "  against the " << occluder_model << " model on the true geometry (the label contract):\n";
     line("all", all);
     line("in band", in_band);
     line("  near d*", in_band_d_star);
     line("  near dL = r_L", in_band_axis);
     line("outside band", outside_band);
+    if (num_labels_with_physical_truth > 0) {
+      out << "  against the physical sign s_phys (ray casting on the meshes):\n";
+      line("all", physical_all);
+      line("in band", physical_in_band);
+      line("outside band", physical_outside_band);
+      auto matrix = [&](const char* name, const ConfusionMatrix& m) {
+        out << "  confusion vs " << name << " (rows true +1/-1/0, columns hard helps/hurts/ambiguous):";
+        for (const auto& row : m) out << " [" << row[0] << " " << row[1] << " " << row[2] << "]";
+        out << "\n";
+      };
+      matrix(occluder_model.c_str(), all.confusion);
+      matrix("s_phys", physical_all.confusion);
+    }
   } else {
     out << "  no ground truth: calibration not computed\n";
   }
@@ -827,6 +897,7 @@ AuditSummary RunAudit(const AuditOptions& options) {
   summary.outside_band = Calibrate(outside_band, options.num_calibration_bins);
   summary.in_band_d_star = Calibrate(in_d_star, options.num_calibration_bins);
   summary.in_band_axis = Calibrate(in_axis, options.num_calibration_bins);
+  CalibratePhysical(labels, options.num_calibration_bins, &summary);
   int num_missing_leaf = 0, num_signed_with_check = 0;
   std::vector<const Label*> with_deciding_leaf;
   for (const Label* l : all) {
@@ -1353,6 +1424,8 @@ AuditSummary RunAudit(const AuditOptions& options) {
     j["calibration"] = nullptr;
     j["targets"] = nullptr;
   }
+  j["occluder_model"] = summary.occluder_model;
+  j["physical_calibration"] = PhysicalCalibrationJson(summary, options.num_calibration_bins);
   Json ranked_json = Json::array();
   for (size_t i = 0; i < ranked.size() && static_cast<int>(i) < options.num_ranked; ++i) {
     const Label& l = *ranked[i];

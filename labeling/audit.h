@@ -30,7 +30,9 @@
 // s = -1, s = 0 the ECE of P(event) with 15 equal-mass bins
 // (labeling/calibration.h), the multi-class Brier score of (P+, P-, P0),
 // hard-label accuracy and the confusion matrix, for all labels, inside the
-// band and outside it.
+// band and outside it — against the labels' occluder model applied to the
+// true geometry, and against the physical sign s_phys (ray casting on the
+// meshes along the approach path), side by side.
 
 #include <cstdint>
 #include <filesystem>
@@ -101,6 +103,13 @@ struct AuditSummary {
   bool has_truth = false;  // every session had ground truth
   int num_labels_with_truth = 0;
   CalibrationSubset all, in_band, outside_band, in_band_d_star, in_band_axis;
+  // The labels' occluder model ("disk", "lobed_polygon", "mixed"). The
+  // subsets above are against that model's sign on the true geometry (the
+  // label contract); the physical ones below against s_phys, the ray-cast
+  // physical sign of ground_truth.json, side by side.
+  std::string occluder_model;
+  int num_labels_with_physical_truth = 0;
+  CalibrationSubset physical_all, physical_in_band, physical_outside_band;
   std::string belief_histogram_source;  // "samples", "quantiles", "mixed" or "none"
   std::filesystem::path report_file;
 

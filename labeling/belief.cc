@@ -218,6 +218,16 @@ SampleSummary Summarise(double* v, size_t n, std::vector<SelectLevel>* levels) {
   return s;
 }
 
+// A leaf's lobed polygon (labeling/leaf_shape.h) from its mean keypoint
+// tracks; each sample places it at the sampled centre, scaled by the
+// sampled radius over the mean one.
+struct LeafPolygonModel {
+  LeafShape shape;
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  Eigen::Vector3d tip_direction = Eigen::Vector3d::UnitY();
+  double reference_radius_m = 0;
+};
+
 // One candidate leaf, ready to sample: P | B = mean + gain (B - μ_B) +
 // factor.topRows<3>() z, r_L = max(0, radius + factor.row(3) z).
 struct LeafModel {
@@ -229,6 +239,7 @@ struct LeafModel {
   double radius_m = 0;
   Eigen::Matrix3d gain = Eigen::Matrix3d::Zero();
   Matrix4d factor = Matrix4d::Zero();
+  const LeafPolygonModel* polygon = nullptr;  // null: the disk criterion
 };
 
 // Per-sample arrays of one entry (K each; xyz arrays 3K, normals 4K).
@@ -384,7 +395,28 @@ std::vector<LeafDisk> PartialLeaves(const Reconstruction& recon) {
   return out;
 }
 
-BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk*>& leaves, const TargetSpec& target,
+// One sample through the lobed-polygon model, in the disk criterion's
+// result type (regime near-axis = the polygon crosses the approach line).
+SignResult PolygonSample(const LeafPolygonModel& model, const Eigen::Vector3d& camera, const Eigen::Vector3d& target,
+                         double r_b, const Eigen::Vector3d& leaf_centre, double r_l, const BeliefOptions& options) {
+  const double scale = model.reference_radius_m > 0 ? r_l / model.reference_radius_m : 1.0;
+  const auto polygon = PlaceLeafShape(model.shape, leaf_centre, model.normal, model.tip_direction, scale);
+  PolygonModelOptions o;
+  o.visible_fraction_min = options.visible_fraction_min;
+  o.closest_reach_m = options.closest_reach_m;
+  const PolygonSignResult r = EvaluatePolygonLeaf(camera, target, r_b, polygon, o);
+  SignResult s;
+  s.status = r.status;
+  s.regime = r.regime;
+  s.sign = r.sign;
+  s.occluded = r.hidden;
+  s.has_d_star = r.has_d_star;
+  s.d_star_m = r.d_star_m;
+  return s;
+}
+
+BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk*>& leaves,
+                         const std::map<int64_t, LeafPolygonModel>& polygons, const TargetSpec& target,
                          const BeliefOptions& options, BeliefEntrySamples* keep) {
   const BunchGeometry& bunch = *task.bunch;
   const double scale = std::sqrt(options.inflate_cov);
@@ -455,6 +487,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
                          leaf.instance_id, bunch.instance_id, clipped);
     }
     m.factor *= scale;
+    if (const auto it = polygons.find(leaf.instance_id); it != polygons.end()) m.polygon = &it->second;
     models.push_back(m);
   }
   const int n = static_cast<int>(models.size());
@@ -532,7 +565,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
       const Eigen::Vector3d target_to_leaf = p - b;
       const double l_m = -target_to_leaf.dot(u);
       const double delta_l_m = (target_to_leaf + l_m * u).norm();
-      const SignResult s = EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
+      const SignResult s = m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, options)
+                                     : EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
       w.combined[k] = CombineSigns(w.combined[k], s.sign);
       w.l[k] = l_m;
       w.delta_l[k] = delta_l_m;
@@ -716,6 +750,8 @@ bool BeliefOptions::IsValid(std::string* error) const {
     return fail("--target-radius-m must be a non-negative number");
   }
   if (!(std::isfinite(candidate_sigma) && candidate_sigma > 0)) return fail("candidate_sigma must be positive");
+  if (!(visible_fraction_min > 0 && visible_fraction_min <= 1)) return fail("--v-min must be in (0, 1]");
+  if (!(std::isfinite(closest_reach_m) && closest_reach_m >= 0)) return fail("--closest-reach-m must be a non-negative number");
   return true;
 }
 
@@ -793,6 +829,62 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
   if (!issues.empty()) throw InputError(std::move(issues));
 }
 
+namespace {
+
+// The lobed polygon of every candidate leaf, from its keypoint tracks and
+// fitted normal. A leaf that lacks them is an InputError naming the leaf
+// and the track, or with options.occluder_fallback a warning (the leaf is
+// then judged by the disk criterion).
+std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
+                                                 const std::vector<const LeafDisk*>& leaves,
+                                                 const BeliefOptions& options, std::vector<std::string>* warnings) {
+  const std::string file =
+      options.recon_dir.empty() ? std::string(kReconstructionFileName) : (options.recon_dir / kReconstructionFileName).string();
+  std::map<int64_t, LeafPolygonModel> out;
+  std::vector<Issue> issues;
+  for (const LeafDisk* leaf : leaves) {
+    const std::string item = "leaf " + std::to_string(leaf->instance_id);
+    std::string problem, field = "/leaves";
+    LeafKeypoints k;
+    Eigen::Vector3d* slots[5] = {&k.centre, &k.tip, &k.base, &k.left, &k.right};
+    const char* names[5] = {"centre", "tip", "base", "left", "right"};
+    for (int i = 0; i < 5 && problem.empty(); ++i) {
+      if (const TrackRecord* t = LeafTrack(recon, leaf->instance_id, names[i])) {
+        *slots[i] = t->point_world;
+      } else {
+        problem = std::string("no '") + names[i] + "' keypoint track: the lobed-polygon occluder model needs all five";
+        field = "/tracks";
+      }
+    }
+    const bool degenerate = std::find(leaf->flags.begin(), leaf->flags.end(), "degenerate_rim") != leaf->flags.end();
+    if (problem.empty() && degenerate) problem = "normal: the rim keypoints are collinear (flag degenerate_rim), no leaf plane";
+    LeafPolygonModel model;
+    if (problem.empty()) {
+      k.normal = leaf->normal.normalized();
+      std::string error;
+      if (BuildLeafShape(k, &model.shape, &error)) {
+        model.normal = k.normal;
+        model.tip_direction = k.tip - k.centre;
+        model.reference_radius_m = leaf->radius_m;
+        out.emplace(leaf->instance_id, model);
+        continue;
+      }
+      problem = error;
+    }
+    if (options.occluder_fallback) {
+      warnings->push_back(item + ": " + problem + "; judged by the disk criterion");
+    } else {
+      issues.push_back(Issue{file, item, field,
+                             problem + " (--occluder-model disk, or --occluder-fallback to use the disk for such leaves)"});
+    }
+  }
+  if (!issues.empty()) throw InputError(std::move(issues));
+  for (const std::string& w : *warnings) SEEREACH_LOG_WARN("belief: {}", w);
+  return out;
+}
+
+}  // namespace
+
 Belief ComputeBelief(const Session& session, const Reconstruction& recon, const TargetSpec& target,
                      const BeliefOptions& options, std::vector<BeliefEntrySamples>* samples) {
   std::string error;
@@ -807,6 +899,10 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   belief.inflate_cov = options.inflate_cov;
   belief.candidate_sigma = options.candidate_sigma;
   belief.partial_leaves = options.partial_leaves;
+  belief.occluder_model = options.occluder_model;
+  belief.occluder_fallback = options.occluder_fallback;
+  belief.visible_fraction_min = options.visible_fraction_min;
+  belief.closest_reach_m = options.closest_reach_m;
 
   std::map<int64_t, const PoseRecord*> refined;
   for (const PoseRecord& p : recon.poses) refined[p.view_id] = &p;
@@ -840,12 +936,17 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   for (const LeafDisk& l : partial) leaves.push_back(&l);
   std::sort(leaves.begin(), leaves.end(),
             [](const LeafDisk* a, const LeafDisk* b) { return a->instance_id < b->instance_id; });
+  std::map<int64_t, LeafPolygonModel> polygons;
+  if (options.occluder_model == OccluderModel::kLobedPolygon) {
+    polygons = LeafPolygons(recon, leaves, options, &belief.occluder_warnings);
+  }
   belief.entries.resize(tasks.size());
   if (samples) samples->assign(tasks.size(), BeliefEntrySamples{});
   std::optional<Progress> progress;
   if (options.show_progress) progress.emplace("belief", tasks.size());
   ParallelFor(static_cast<int>(tasks.size()), options.num_threads, [&](int i) {
-    belief.entries[i] = ComputeEntry(tasks[i], leaves, target, options, samples ? &(*samples)[i] : nullptr);
+    belief.entries[i] =
+        ComputeEntry(tasks[i], leaves, polygons, target, options, samples ? &(*samples)[i] : nullptr);
     if (progress) progress->Advance();
   });
   if (progress) progress->Finish();
@@ -900,7 +1001,12 @@ Json BeliefToJson(const Belief& belief) {
                {"target_radius_source", belief.target_radius_source},
                {"inflate_cov", belief.inflate_cov},
                {"candidate_sigma", belief.candidate_sigma},
-               {"partial_leaves", belief.partial_leaves}};
+               {"partial_leaves", belief.partial_leaves},
+               {"occluder_model", OccluderModelName(belief.occluder_model)},
+               {"occluder_fallback", belief.occluder_fallback},
+               {"visible_fraction_min", belief.visible_fraction_min},
+               {"closest_reach_m", belief.closest_reach_m},
+               {"occluder_warnings", belief.occluder_warnings}};
   return Json{{"format", "seereach.belief"},
               {"format_version", kBeliefFormatVersion},
               {"session_id", belief.session_id},
@@ -925,6 +1031,16 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
   belief.inflate_cov = o.at("inflate_cov").get<double>();
   belief.candidate_sigma = o.at("candidate_sigma").get<double>();
   belief.partial_leaves = o.at("partial_leaves").get<bool>();
+  // Beliefs written before the occluder model was an option used the disk.
+  if (o.contains("occluder_model")) {
+    const auto model = OccluderModelFromName(o.at("occluder_model").get<std::string>());
+    if (!model) throw InputError(Issue{file, "", "/options/occluder_model", "unknown occluder model"});
+    belief.occluder_model = *model;
+    belief.occluder_fallback = o.at("occluder_fallback").get<bool>();
+    belief.visible_fraction_min = o.at("visible_fraction_min").get<double>();
+    belief.closest_reach_m = o.at("closest_reach_m").get<double>();
+    belief.occluder_warnings = o.at("occluder_warnings").get<std::vector<std::string>>();
+  }
   belief.reconstruction_sha256 = j.at("inputs").at("reconstruction_sha256").get<std::string>();
   belief.reconstruction_dir = j.at("inputs").at("reconstruction_dir").get<std::string>();
   for (const Json& je : j.at("entries")) {

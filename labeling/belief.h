@@ -42,6 +42,7 @@
 
 #include "core/session.h"
 #include "labeling/criterion.h"
+#include "labeling/leaf_shape.h"
 #include "reconstruction/reconstruction_io.h"
 
 namespace seereach {
@@ -87,6 +88,18 @@ struct BeliefOptions {
   // labels worse (docs/labels.md), their estimates being confidently wrong
   // where the missing keypoints would have decided the regime.
   bool partial_leaves = false;
+  // Which occluder model turns each sample into a sign (labeling/leaf_shape.h):
+  // the lobed polygon (default: it agrees far better with the physical sign,
+  // docs/criterion.md) or the disk criterion. The polygon needs each
+  // candidate leaf's five keypoint tracks and a fitted normal; a leaf
+  // without them is an InputError naming the leaf and the missing track,
+  // unless occluder_fallback is set, when that leaf is judged by the disk
+  // criterion and a warning is recorded (belief.json, then the labels).
+  OccluderModel occluder_model = OccluderModel::kLobedPolygon;
+  bool occluder_fallback = false;
+  // Lobed polygon only: v_min of the physical sign and the arm's closest reach.
+  double visible_fraction_min = 0.95;
+  double closest_reach_m = 0.2;
   bool keep_samples = false;
   bool show_progress = false;
 
@@ -158,6 +171,13 @@ struct Belief {
   double inflate_cov = 1.0;
   double candidate_sigma = 5.0;
   bool partial_leaves = false;
+  OccluderModel occluder_model = OccluderModel::kDisk;
+  double visible_fraction_min = 0.95;  // lobed polygon only
+  double closest_reach_m = 0.2;        // lobed polygon only
+  bool occluder_fallback = false;
+  // One line per leaf judged by the disk criterion although the lobed
+  // polygon was asked for (occluder_fallback), naming the leaf and why.
+  std::vector<std::string> occluder_warnings;
   std::string reconstruction_sha256;  // of reconstruction.json; empty in memory
   std::string reconstruction_dir;     // relative to the belief directory; empty in memory
   std::vector<BeliefEntry> entries;   // sorted by (view_id, bunch_instance_id)

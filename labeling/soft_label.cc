@@ -158,7 +158,10 @@ SoftLabel ComputeLabel(const BeliefEntry& e, const std::string& session_id, doub
 std::vector<SoftLabel> ComputeLabels(const Belief& belief, double band_eps) {
   std::vector<SoftLabel> labels;
   labels.reserve(belief.entries.size());
-  for (const BeliefEntry& e : belief.entries) labels.push_back(ComputeLabel(e, belief.session_id, band_eps));
+  for (const BeliefEntry& e : belief.entries) {
+    labels.push_back(ComputeLabel(e, belief.session_id, band_eps));
+    labels.back().occluder_model = OccluderModelName(belief.occluder_model);
+  }
   return labels;
 }
 
@@ -191,13 +194,16 @@ Json LabelToJson(const SoftLabel& l) {
                l.deciding_leaf_instance_id ? Json(*l.deciding_leaf_instance_id) : Json(nullptr)},
               {"num_candidate_leaves", l.num_candidate_leaves},
               {"camera_centre_m", Vec3(l.camera_centre_m)},
-              {"target_centre_m", Vec3(l.target_centre_m)}};
+              {"target_centre_m", Vec3(l.target_centre_m)},
+              {"occluder_model", l.occluder_model}};
 }
 
 SoftLabel LabelFromJson(const Json& j, const std::string& file, int line) {
   SoftLabel l;
   l.session_id = j.at("session_id").get<std::string>();
   l.view_id = j.at("view_id").get<int64_t>();
+  // Labels written before the occluder model was an option used the disk.
+  if (j.contains("occluder_model")) l.occluder_model = j.at("occluder_model").get<std::string>();
   l.bunch_instance_id = j.at("bunch_instance_id").get<int64_t>();
   const Json& c = j.at("counts");
   l.count_plus = c.at("plus").get<int64_t>();
@@ -407,10 +413,12 @@ std::string LabelSummary::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "label %s: %d labels (helps %d, hurts %d, ambiguous %d), %d in band; mean u in band %.4f, outside "
-                "%.4f%s; %.3f s",
+                "%.4f%s; occluder model %s; %.3f s",
                 session_id.c_str(), num_labels, helps, hurts, ambiguous, in_band, mean_u_in_band, mean_u_outside_band,
-                belief_recomputed ? " (belief recomputed with inflated covariance)" : "", seconds);
-  return buf;
+                belief_recomputed ? " (belief recomputed)" : "", occluder_model.c_str(), seconds);
+  std::string text = buf;
+  for (const std::string& w : occluder_warnings) text += "\nwarning: " + w;
+  return text;
 }
 
 LabelSummary RunLabel(const LabelOptions& options) {
@@ -435,13 +443,16 @@ LabelSummary RunLabel(const LabelOptions& options) {
   const std::string belief_sha256 = Sha256File(belief_file);
   LabelSummary summary;
   summary.session_id = session.session_id;
-  if (options.inflate_cov != 1.0) {
+  const bool other_model = options.occluder_model && *options.occluder_model != belief.occluder_model;
+  if (options.inflate_cov != 1.0 || other_model) {
     const std::filesystem::path recon_dir =
         options.recon_dir.empty() ? options.belief_dir / belief.reconstruction_dir : options.recon_dir;
     const std::filesystem::path recon_file = recon_dir / kReconstructionFileName;
     if (!std::filesystem::exists(recon_file)) {
       throw InputError(Issue{belief_file.string(), "", "/inputs/reconstruction_dir",
-                             "--inflate-cov needs the reconstruction the belief was made from, but " +
+                             std::string(other_model ? "--occluder-model (another model than the belief's)"
+                                                     : "--inflate-cov") +
+                                 " needs the reconstruction the belief was made from, but " +
                                  recon_file.string() + " does not exist (pass --recon)"});
     }
     if (Sha256File(recon_file) != belief.reconstruction_sha256) {
@@ -460,6 +471,11 @@ LabelSummary RunLabel(const LabelOptions& options) {
     bo.inflate_cov = belief.inflate_cov * options.inflate_cov;
     bo.candidate_sigma = belief.candidate_sigma;
     bo.partial_leaves = belief.partial_leaves;
+    bo.occluder_model = options.occluder_model.value_or(belief.occluder_model);
+    bo.occluder_fallback = options.occluder_fallback || belief.occluder_fallback;
+    bo.visible_fraction_min = belief.visible_fraction_min;
+    bo.closest_reach_m = belief.closest_reach_m;
+    bo.recon_dir = recon_dir;
     bo.show_progress = options.show_progress;
     const TargetSpec target = ResolveTarget(session, bo);
     Belief recomputed = ComputeBelief(session, recon, target, bo);
@@ -469,6 +485,8 @@ LabelSummary RunLabel(const LabelOptions& options) {
     summary.belief_recomputed = true;
   }
   const std::vector<SoftLabel> labels = ComputeLabels(belief, options.band_eps);
+  summary.occluder_model = OccluderModelName(belief.occluder_model);
+  summary.occluder_warnings = belief.occluder_warnings;
 
   std::string jsonl, csv = LabelsCsvHeader();
   double u_in = 0, u_out = 0;
@@ -503,7 +521,9 @@ LabelSummary RunLabel(const LabelOptions& options) {
         {"target", BeliefTargetName(belief.target)},
         {"target_radius_m", belief.target_radius_m ? Json(*belief.target_radius_m) : Json(nullptr)},
         {"target_radius_source", belief.target_radius_source},
-        {"inflate_cov", belief.inflate_cov}}},
+        {"inflate_cov", belief.inflate_cov},
+        {"occluder_model", OccluderModelName(belief.occluder_model)},
+        {"occluder_warnings", belief.occluder_warnings}}},
       {"inputs", {{"belief_sha256", belief_sha256}, {"reconstruction_sha256", belief.reconstruction_sha256}}},
       {"counts",
        {{"labels", summary.num_labels},

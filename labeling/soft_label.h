@@ -87,6 +87,8 @@ struct SoftLabel {
   int num_candidate_leaves = 0;
   Eigen::Vector3d camera_centre_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d target_centre_m = Eigen::Vector3d::Zero();
+  // The occluder model of the belief behind the label ("disk", "lobed_polygon").
+  std::string occluder_model = "disk";
 };
 
 // The label of one belief entry. `band_eps` ≥ 0.
@@ -120,6 +122,12 @@ struct LabelOptions {
   double band_eps = kDefaultBandEps;
   // 1: use the belief as it is. Else recompute it with every covariance × F.
   double inflate_cov = 1.0;
+  // Set and different from the belief's model: the belief is recomputed in
+  // memory with this model (from the reconstruction, as for inflate_cov).
+  std::optional<OccluderModel> occluder_model;
+  // With a recomputed lobed-polygon belief: leaves without the keypoints
+  // the polygon needs fall back to the disk, with a warning in the labels.
+  bool occluder_fallback = false;
   int num_threads = 1;
   bool show_progress = false;
 
@@ -133,6 +141,8 @@ struct LabelSummary {
   int in_band = 0;
   double mean_u_in_band = 0, mean_u_outside_band = 0;
   bool belief_recomputed = false;
+  std::string occluder_model;
+  std::vector<std::string> occluder_warnings;  // leaves that fell back to the disk
   double seconds = 0;
   std::filesystem::path labels_file, csv_file, summary_file;
 

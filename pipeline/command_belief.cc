@@ -16,6 +16,7 @@ struct BeliefCommandOptions {
   std::string out;
   std::string target;
   double target_radius_m = -1;
+  std::string occluder_model = OccluderModelName(BeliefOptions{}.occluder_model);
   bool no_progress = false;
 };
 
@@ -45,6 +46,20 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                 "also evaluate leaves the reconstruction rejected but whose centre and rim were triangulated "
                 "(docs/belief.md)")
       ->capture_default_str();
+  sub->add_option("--occluder-model", opts->occluder_model,
+                  "how a leaf hides the target: lobed_polygon (the leaf's keypoints in its fitted plane) or disk "
+                  "(the circumscribed disk of the criterion); docs/criterion.md")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
+  sub->add_flag("--occluder-fallback", options->occluder_fallback,
+                "lobed_polygon: judge leaves lacking a keypoint track or plane by the disk, with a warning recorded "
+                "(default: an error naming the leaf and the track)");
+  sub->add_option("--v-min", options->visible_fraction_min,
+                  "lobed_polygon: the target counts as visible when at least this fraction of it is")
+      ->capture_default_str();
+  sub->add_option("--closest-reach-m", options->closest_reach_m,
+                  "lobed_polygon: the closest camera-to-target distance the arm reaches, m")
+      ->capture_default_str();
   sub->add_flag("--keep-samples", options->keep_samples, "also write every draw to BELIEF_DIR/samples.bin");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
   AddGlobalOptions(sub, globals, /*with_seed=*/true);
@@ -61,6 +76,7 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       if (!o.target) throw UsageError("--target must be cut_zone or bunch, not '" + opts->target + "'");
     }
     if (sub->count("--target-radius-m") > 0) o.target_radius_m = opts->target_radius_m;
+    o.occluder_model = *OccluderModelFromName(opts->occluder_model);
     const BeliefSummary summary = RunBelief(o);
     std::printf("%s\n", summary.ToText().c_str());
     std::printf("wrote %s\n", summary.belief_file.string().c_str());

@@ -16,6 +16,7 @@ struct LabelCommandOptions {
   std::string out;
   std::string recon;
   bool no_progress = false;
+  std::string occluder_model;
 };
 
 }  // namespace
@@ -40,6 +41,13 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
       ->capture_default_str();
   sub->add_option("--recon", opts->recon,
                   "reconstruction directory for --inflate-cov (default: the one belief.json names)");
+  sub->add_option("--occluder-model", opts->occluder_model,
+                  "disk or lobed_polygon (default: the belief's); another model than the belief's recomputes the "
+                  "belief from its reconstruction")
+      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
+  sub->add_flag("--occluder-fallback", options->occluder_fallback,
+                "with a recomputed lobed_polygon belief: leaves lacking keypoints fall back to the disk, with a "
+                "warning recorded in label_summary.json");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, options, globals]() {
@@ -50,6 +58,7 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
     o.recon_dir = opts->recon;
     o.num_threads = ResolveThreads(globals->threads);
     o.show_progress = !opts->no_progress;
+    if (!opts->occluder_model.empty()) o.occluder_model = OccluderModelFromName(opts->occluder_model);
     const LabelSummary summary = RunLabel(o);
     std::printf("%s\n", summary.ToText().c_str());
     std::printf("wrote %s\n", summary.labels_file.string().c_str());

@@ -86,6 +86,12 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   view->add_option("--standoff-min", o->capture.standoff_min_m, "closest planned camera-to-cut-point distance, m")->capture_default_str();
   view->add_option("--standoff-max", o->capture.standoff_max_m, "farthest planned camera-to-cut-point distance, m")->capture_default_str();
   view->add_option("--closest-reach", o->capture.closest_reach_m, "closest distance the arm reaches (ray-cast approach check), m")->capture_default_str();
+  view->add_option("--v-min", o->capture.visible_fraction_min,
+                   "physical sign s_phys: the target counts as visible when at least this fraction of it is")
+      ->capture_default_str();
+  view->add_option("--approach-distances", o->capture.approach_distances,
+                   "physical sign s_phys: distances cast from d down to the closest admissible reach")
+      ->capture_default_str();
   view->add_option("--width", o->capture.width, "image width, px")->capture_default_str();
   view->add_option("--height", o->capture.height, "image height, px")->capture_default_str();
   view->add_option("--hfov-deg", o->capture.horizontal_fov_deg, "horizontal field of view, degrees")->capture_default_str();

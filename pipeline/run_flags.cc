@@ -24,6 +24,9 @@ void AddRunFlags(CLI::App* app, RunFlags* f, bool with_sessions) {
   app->add_option("--stages", f->stages, "stages to run: triangulate, belief, label, sample, audit (key 'stages')")
       ->delimiter(',');
   app->add_option("--set", f->sets, "a stage option, STAGE.KEY=VALUE, e.g. belief.samples=512 (key 'options')");
+  app->add_option("--occluder-model", f->occluder_model,
+                  "occluder model of the belief stage: lobed_polygon or disk (key 'options.belief.occluder_model')")
+      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
   app->add_flag("--no-progress", f->no_progress, "no progress line, even on a terminal (key 'progress')");
   app->add_option("--log-level", f->log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()
@@ -45,6 +48,9 @@ std::vector<ConfigOverride> RunFlags::Overrides() const {
   if (given("--seed")) o.push_back({"/seed", seed, "--seed"});
   if (given("--stages")) o.push_back({"/stages", Json(stages), "--stages"});
   if (no_progress) o.push_back({"/progress", false, "--no-progress"});
+  if (given("--occluder-model")) {
+    o.push_back({"/options/belief/occluder_model", occluder_model, "--occluder-model"});
+  }
   for (const std::string& s : sets) {
     const size_t dot = s.find('.');
     const size_t eq = s.find('=');

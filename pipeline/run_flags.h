@@ -28,6 +28,7 @@ struct RunFlags {
   std::string log_level = "info";
   std::vector<std::string> stages;
   std::vector<std::string> sets;  // "stage.key=value"
+  std::string occluder_model;     // --occluder-model: options.belief.occluder_model
   bool no_progress = false;
   CLI::App* app = nullptr;
 

@@ -86,6 +86,10 @@ Json BeliefDefaults() {
               {"inflate_cov", d.inflate_cov},
               {"candidate_sigma", d.candidate_sigma},
               {"partial_leaves", d.partial_leaves},
+              {"occluder_model", OccluderModelName(d.occluder_model)},
+              {"occluder_fallback", d.occluder_fallback},
+              {"v_min", d.visible_fraction_min},
+              {"closest_reach_m", d.closest_reach_m},
               {"keep_samples", d.keep_samples}};
 }
 
@@ -108,6 +112,13 @@ Json RunBeliefStage(const StageContext& c) {
   o.candidate_sigma = Opt<double>(c.options, "candidate_sigma");
   o.keep_samples = Opt<bool>(c.options, "keep_samples");
   o.partial_leaves = Opt<bool>(c.options, "partial_leaves");
+  const std::string model = Opt<std::string>(c.options, "occluder_model");
+  const auto occluder = OccluderModelFromName(model);
+  if (!occluder) throw UsageError("options.belief.occluder_model: must be disk or lobed_polygon, not '" + model + "'");
+  o.occluder_model = *occluder;
+  o.occluder_fallback = Opt<bool>(c.options, "occluder_fallback");
+  o.visible_fraction_min = Opt<double>(c.options, "v_min");
+  o.closest_reach_m = Opt<double>(c.options, "closest_reach_m");
   const BeliefSummary s = RunBelief(o);
   return Json{{"entries", s.num_entries},
               {"views", s.num_views},

@@ -129,4 +129,63 @@ ApproachSignResult PhysicalApproachSign(const SegmentOccluder& occluder, const E
   return r;
 }
 
+bool ApproachCurveOptions::IsValid(std::string* error) const {
+  if (!(visible_fraction_min > 0.0 && visible_fraction_min <= 1.0)) {
+    *error = "visible_fraction_min must be in (0, 1]";
+  } else if (min_distances < 2) {
+    *error = "min_distances must be at least 2";
+  } else if (!(max_step_m > 0.0)) {
+    *error = "max_step_m must be positive";
+  } else if (!(ray_clearance_m >= 0.0)) {
+    *error = "ray_clearance_m must not be negative";
+  } else if (!sampling.IsValid(error)) {
+    return false;
+  } else {
+    return true;
+  }
+  return false;
+}
+
+ApproachCurve CastApproachCurve(const SegmentOccluder& occluder, const Eigen::Vector3d& camera_world,
+                                const Eigen::Vector3d& target_world, double target_radius_m,
+                                std::span<const int32_t> target_instance_ids, double closest_admissible_m,
+                                const ApproachCurveOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("approach curve options: " + error);
+  if (!(closest_admissible_m >= 0.0)) throw UsageError("approach curve: closest admissible distance must not be negative");
+  ApproachCurve r;
+  const double d = (target_world - camera_world).norm();
+  if (!(d >= kMinCameraDistance_m)) return r;
+  r.d_m = d;
+  r.closest_admissible_m = std::min(d, closest_admissible_m);
+  const Eigen::Vector3d u = (target_world - camera_world) / d;
+  const double span = d - r.closest_admissible_m;
+  int n = 1;
+  if (span > 1e-9) {
+    n = std::max(options.min_distances, 1 + static_cast<int>(std::ceil(span / options.max_step_m)));
+  }
+  r.distance_m.reserve(n);
+  r.visible_fraction.reserve(n);
+  for (int i = 0; i < n; ++i) {
+    // Evenly spaced, with both ends exact.
+    const double dp = i == 0 ? d : (i == n - 1 ? r.closest_admissible_m : d - span * i / (n - 1));
+    r.distance_m.push_back(dp);
+    r.visible_fraction.push_back(DiskVisibleFraction(occluder, target_world - dp * u, target_world, target_radius_m,
+                                                     target_instance_ids, options.sampling,
+                                                     options.ray_clearance_m));
+  }
+  const bool visible_now = r.visible_fraction[0] >= options.visible_fraction_min;
+  for (int i = 1; i < n; ++i) {
+    const bool visible = r.visible_fraction[i] >= options.visible_fraction_min;
+    if (!visible_now && visible && !r.clear_distance_m) r.clear_distance_m = r.distance_m[i];
+    if (visible_now && !visible && !r.hidden_distance_m) r.hidden_distance_m = r.distance_m[i];
+  }
+  if (visible_now) {
+    r.sign = r.hidden_distance_m ? -1 : 0;
+  } else {
+    r.sign = r.clear_distance_m ? +1 : -1;
+  }
+  return r;
+}
+
 }  // namespace seereach::sim

@@ -104,4 +104,38 @@ ApproachSignResult PhysicalApproachSign(const SegmentOccluder& occluder, const E
                                         std::span<const int32_t> target_instance_ids,
                                         const ApproachSignOptions& options = {});
 
+// The visible-fraction curve along the approach line down to a closest
+// admissible distance the caller decides (the ground-truth writer stops the
+// camera at the plane of a leaf whose disk crosses the line), and the sign
+// it implies under the rule above. Unlike PhysicalApproachSign it casts
+// every distance, so the whole curve is recorded.
+struct ApproachCurveOptions {
+  double visible_fraction_min = 0.95;  // v_min
+  int min_distances = 32;              // distances cast from d down to d_adm, both included
+  double max_step_m = 0.02;            // and at most this far apart
+  DiskSampling sampling;
+  double ray_clearance_m = 1e-4;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct ApproachCurve {
+  int sign = 0;  // +1, -1, 0 by the rule of PhysicalApproachSign
+  double d_m = 0.0;
+  double closest_admissible_m = 0.0;
+  // distance_m[0] = d, decreasing to distance_m.back() = d_adm (one entry
+  // when d ≤ d_adm); visible_fraction[i] at distance_m[i].
+  std::vector<double> distance_m;
+  std::vector<double> visible_fraction;
+  std::optional<double> clear_distance_m;   // hidden now: the largest d' at which it is visible
+  std::optional<double> hidden_distance_m;  // visible now: the largest d' at which it is hidden
+};
+
+// Throws UsageError for invalid options. A camera closer than
+// kMinCameraDistance_m gives sign 0 and an empty curve.
+ApproachCurve CastApproachCurve(const SegmentOccluder& occluder, const Eigen::Vector3d& camera_world,
+                                const Eigen::Vector3d& target_world, double target_radius_m,
+                                std::span<const int32_t> target_instance_ids, double closest_admissible_m,
+                                const ApproachCurveOptions& options = {});
+
 }  // namespace seereach::sim

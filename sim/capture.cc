@@ -18,7 +18,9 @@
 #include "core/rng.h"
 #include "core/session.h"
 #include "labeling/criterion.h"
+#include "labeling/leaf_shape.h"
 #include "reconstruction/camera_model.h"
+#include "sim/approach_sign.h"
 #include "sim/renderer.h"
 #include "sim/visibility.h"
 
@@ -30,8 +32,18 @@ namespace {
 constexpr double kDegToRad = M_PI / 180.0;
 constexpr int64_t kBunchCategoryId = 1;
 constexpr int64_t kLeafCategoryId = 2;
-// How close the camera may come to a leaf it would otherwise push through.
+// How close the camera may come to a leaf (or other obstacle) it would
+// otherwise push through.
 constexpr double kLeafStandoff_m = 0.01;
+
+// Index of a sign in the confusion matrices: +1 → 0, −1 → 1, 0 → 2.
+int SignIndex(int sign) { return sign > 0 ? 0 : (sign < 0 ? 1 : 2); }
+
+Json ConfusionJson(const std::array<std::array<int, 3>, 3>& m) {
+  Json rows = Json::array();
+  for (const auto& row : m) rows.push_back(Json::array({row[0], row[1], row[2]}));
+  return rows;
+}
 
 // Rng streams: one per view for planning, one per view for sensor noise, so
 // adding a noise draw never changes where the cameras are.
@@ -96,6 +108,7 @@ struct ViewOutput {
   int missed = 0;
   int outliers = 0;
   int helps = 0, hurts = 0, none = 0, pairs = 0, disagreements = 0;
+  std::array<std::array<int, 3>, 3> criterion_vs_s_phys{}, polygon_vs_s_phys{};
 };
 
 // What the robot records: the pose with noise; the covariance written with
@@ -130,6 +143,33 @@ class CaptureWriter {
       }
     }
     leaf_outline_ = LeafOutlinePoints();
+    // The lobed-polygon model of every leaf from its true keypoints, as
+    // reconstruction would estimate them without noise.
+    for (const Leaf& leaf : scene.leaves) {
+      const auto it = leaf_objects_.find(leaf.id);
+      if (it == leaf_objects_.end() || leaf_outline_.size() != 4) continue;
+      LeafKeypoints k;
+      k.centre = leaf.centre_world;
+      k.tip = it->second->world_from_object * leaf_outline_[0];
+      k.base = it->second->world_from_object * leaf_outline_[1];
+      k.left = it->second->world_from_object * leaf_outline_[2];
+      k.right = it->second->world_from_object * leaf_outline_[3];
+      k.normal = leaf.normal_world.normalized();
+      LeafShape shape;
+      std::string error;
+      if (!BuildLeafShape(k, &shape, &error)) continue;
+      leaf_keypoints_[leaf.id] = k;
+      leaf_polygons_[leaf.id] = PlaceLeafShape(shape, k.centre, k.normal, k.tip - k.centre);
+    }
+  }
+
+  // True keypoints of a leaf (centre, tip, base, left, right), for ground_truth.json.
+  Json LeafKeypointsJson(int leaf_id) const {
+    const auto it = leaf_keypoints_.find(leaf_id);
+    if (it == leaf_keypoints_.end()) return nullptr;
+    const LeafKeypoints& k = it->second;
+    return Json{{"centre", Vec(k.centre)}, {"tip", Vec(k.tip)}, {"base", Vec(k.base)}, {"left", Vec(k.left)},
+                {"right", Vec(k.right)}};
   }
 
   std::vector<PlannedView> PlanViews() const {
@@ -416,6 +456,7 @@ class CaptureWriter {
         ray["visible_fraction_at_d_star_minus_1pct"] = nullptr;
       }
       ray["approach_clears"] = clears;
+      const Json approach = PhysicalSign(b, c, t, &out->criterion_vs_s_phys, &out->polygon_vs_s_phys, sign);
       // The criterion's claims, in ray-cast terms: 0 — clear now; +1 —
       // hidden now, clear after approaching; −1 — hidden and stays hidden.
       bool agrees = true;
@@ -429,11 +470,76 @@ class CaptureWriter {
       out->disagreements += !agrees;
       Json bj{{"bunch_id", b.id}, {"d_m", d}, {"sign", ToInt(sign)}, {"leaves", leaves},
               {"raycast", ray}, {"criterion_agrees_with_raycast", agrees},
+              {"s_phys", approach["s_phys"]}, {"lobed_polygon_sign", approach["lobed_polygon_sign"]},
+              {"approach", approach["approach"]},
               {"d_star_min_m", std::isfinite(d_star_min) ? Json(d_star_min) : Json(nullptr)}};
       bunches.push_back(bj);
     }
     return Json{{"view_id", v.view_id}, {"target_bunch_id", v.target_bunch},
                 {"true_world_from_cam", PoseJson(v.true_world_from_cam)}, {"bunches", bunches}};
+  }
+
+  // The physical sign of one view × bunch (the rule of sim/approach_sign.h):
+  // the visible fraction cast along C(d') = B − d'u from d down to d_adm, the
+  // largest of the arm's closest reach, the plane of a leaf whose disk the
+  // line crosses plus kLeafStandoff_m (the camera cannot pass through a
+  // leaf), and the first other object on the line plus the same clearance.
+  // Also the lobed-polygon model's sign on the true leaves, and both models'
+  // confusion counts against s_phys.
+  Json PhysicalSign(const Bunch& b, const Eigen::Vector3d& c, const TargetDisk& t,
+                    std::array<std::array<int, 3>, 3>* criterion_vs, std::array<std::array<int, 3>, 3>* polygon_vs,
+                    ApproachSign criterion_sign) const {
+    const double d = (t.centre_world - c).norm();
+    const Eigen::Vector3d u = (t.centre_world - c) / d;
+    double d_adm = o_.closest_reach_m;
+    std::string stopped_by = "reach";
+    for (const Leaf& leaf : scene_.leaves) {
+      // Where the line meets the leaf's (tilted) plane, and whether that
+      // point is on the leaf's disk.
+      const Eigen::Vector3d n = leaf.normal_world.normalized();
+      const double denom = u.dot(n);
+      if (std::abs(denom) < 1e-12) continue;
+      const double s = (leaf.centre_world - c).dot(n) / denom;  // distance from the camera
+      if (!(s > 0 && s < d)) continue;
+      if ((c + s * u - leaf.centre_world).norm() > leaf.radius_m) continue;
+      const double stop = d - s + kLeafStandoff_m;
+      if (stop > d_adm) {
+        d_adm = stop;
+        stopped_by = "leaf";
+      }
+    }
+    const int32_t own[2] = {b.instance_id, b.peduncle.instance_id};
+    if (d > d_adm) {
+      const RendererOccluder occluder(renderer_);
+      const auto hit = FirstObstacleDistance(occluder, c, u, d - d_adm, own);
+      if (hit && d - *hit + kLeafStandoff_m > d_adm) {
+        d_adm = d - *hit + kLeafStandoff_m;
+        stopped_by = "obstacle";
+      }
+    }
+    ApproachCurveOptions curve_options;
+    curve_options.visible_fraction_min = o_.visible_fraction_min;
+    curve_options.min_distances = o_.approach_distances;
+    const ApproachCurve curve =
+        CastApproachCurve(RendererOccluder(renderer_), c, t.centre_world, t.radius_m, own, d_adm, curve_options);
+
+    PolygonModelOptions polygon_options;
+    polygon_options.visible_fraction_min = o_.visible_fraction_min;
+    polygon_options.closest_reach_m = o_.closest_reach_m;
+    polygon_options.compute_d_star = false;
+    ApproachSign polygon_sign = ApproachSign::kNone;
+    for (const auto& [leaf_id, polygon] : leaf_polygons_) {
+      polygon_sign = CombineSigns(polygon_sign, EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon,
+                                                                    polygon_options).sign);
+    }
+    ++(*criterion_vs)[SignIndex(ToInt(criterion_sign))][SignIndex(curve.sign)];
+    ++(*polygon_vs)[SignIndex(ToInt(polygon_sign))][SignIndex(curve.sign)];
+    Json approach{{"v_min", o_.visible_fraction_min},
+                  {"closest_admissible_m", curve.closest_admissible_m},
+                  {"stopped_by", stopped_by},
+                  {"distance_m", curve.distance_m},
+                  {"visible_fraction", curve.visible_fraction}};
+    return Json{{"s_phys", curve.sign}, {"lobed_polygon_sign", ToInt(polygon_sign)}, {"approach", approach}};
   }
 
   const VineyardScene& scene_;
@@ -442,6 +548,8 @@ class CaptureWriter {
   const CaptureOptions& o_;
   std::map<int, const RenderObject*> leaf_objects_;
   std::vector<Eigen::Vector3d> leaf_outline_;
+  std::map<int, LeafKeypoints> leaf_keypoints_;
+  std::map<int, std::array<Eigen::Vector3d, kLeafPolygonVertices>> leaf_polygons_;
 };
 
 Json SceneGroundTruth(const VineyardScene& scene) {
@@ -522,6 +630,8 @@ bool CaptureOptions::IsValid(std::string* error) const {
   if (views_per_bunch < 1) *error = "views per bunch must be at least 1";
   else if (!(standoff_min_m > 0) || !(standoff_max_m >= standoff_min_m)) *error = "standoff range must satisfy 0 < min <= max";
   else if (!(closest_reach_m > 0)) *error = "closest reach must be positive";
+  else if (!(visible_fraction_min > 0 && visible_fraction_min <= 1)) *error = "v_min must be in (0, 1]";
+  else if (approach_distances < 2) *error = "approach distances must be at least 2";
   else if (lateral_offset_max_m < 0 || height_offset_max_m < 0) *error = "offsets must be non-negative";
   else if (tilt_sd_deg < 0 || roll_sd_deg < 0) *error = "tilt and roll sd must be non-negative";
   else if (width < 16 || height < 16 || width > 8192 || height > 8192) *error = "image size must be 16..8192 pixels";
@@ -540,7 +650,22 @@ std::string CaptureSummary::ToText() const {
                 num_bunches, num_leaves, num_views, num_annotations, num_missed, num_outlier_keypoints,
                 num_view_bunch_pairs, signs_helps, signs_hurts, signs_none, criterion_raycast_disagreements,
                 seconds_total, seconds_scene, seconds_render, seconds_write);
-  return buf;
+  std::string text = buf;
+  auto matrix = [&](const char* name, const std::array<std::array<int, 3>, 3>& m) {
+    int agree = 0, total = 0;
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) total += m[r][k];
+      agree += m[r][r];
+    }
+    char line[256];
+    std::snprintf(line, sizeof line, "\n%-14s vs s_phys (rows: model +1/-1/0, columns: s_phys +1/-1/0): "
+                  "[%d %d %d] [%d %d %d] [%d %d %d]; agreement %d of %d",
+                  name, m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2], agree, total);
+    text += line;
+  };
+  matrix("criterion", criterion_vs_s_phys);
+  matrix("lobed polygon", polygon_vs_s_phys);
+  return text;
 }
 
 namespace {
@@ -686,6 +811,12 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
     summary.signs_hurts += outputs[i].hurts;
     summary.signs_none += outputs[i].none;
     summary.criterion_raycast_disagreements += outputs[i].disagreements;
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) {
+        summary.criterion_vs_s_phys[r][k] += outputs[i].criterion_vs_s_phys[r][k];
+        summary.polygon_vs_s_phys[r][k] += outputs[i].polygon_vs_s_phys[r][k];
+      }
+    }
     gt_views.push_back(std::move(outputs[i].ground_truth));
   }
   summary.num_annotations = static_cast<int>(annotations.annotations.size());
@@ -703,6 +834,7 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
   if (given) session.provenance["plan"] = given->plan_provenance;
 
   Json gt = SceneGroundTruth(scene);
+  for (Json& leaf : gt["leaves"]) leaf["keypoints_m"] = writer.LeafKeypointsJson(leaf["id"].get<int>());
   gt["format"] = "seereach.ground_truth";
   gt["format_version"] = 1;
   gt["session_id"] = session.session_id;
@@ -718,7 +850,14 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
                    {"helps", summary.signs_helps},
                    {"hurts", summary.signs_hurts},
                    {"none", summary.signs_none},
-                   {"criterion_raycast_disagreements", summary.criterion_raycast_disagreements}};
+                   {"criterion_raycast_disagreements", summary.criterion_raycast_disagreements},
+                   {"sign_order", Json::array({1, -1, 0})},
+                   {"criterion_vs_s_phys", ConfusionJson(summary.criterion_vs_s_phys)},
+                   {"lobed_polygon_vs_s_phys", ConfusionJson(summary.polygon_vs_s_phys)}};
+  gt["s_phys_options"] = {{"v_min", options.visible_fraction_min},
+                          {"min_distances", options.approach_distances},
+                          {"max_step_m", ApproachCurveOptions{}.max_step_m},
+                          {"obstacle_clearance_m", kLeafStandoff_m}};
   RequireJsonSchema(gt, "ground_truth.schema.json", (out_dir / kGroundTruthFileName).string());
   WriteJsonFile(out.staging() / kGroundTruthFileName, gt);
   // session.json names the ground truth, so `seereach validate` checks it too.

@@ -15,6 +15,7 @@
 // parallel into preallocated slots, so the output is byte-identical for any
 // thread count.
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -67,6 +68,12 @@ struct CaptureOptions {
   // The closest camera-to-target distance the arm can reach; the ray-cast
   // "does approaching clear the target" check goes down to it.
   double closest_reach_m = 0.2;
+  // The physical sign s_phys (ground_truth.json): the target counts as
+  // visible when at least this fraction of it is (v_min), and its visible
+  // fraction is cast at this many distances from d down to the closest
+  // admissible reach (at most 2 cm apart).
+  double visible_fraction_min = 0.95;
+  int approach_distances = 32;
   // Camera centre offsets perpendicular to the bunch's approach axis,
   // uniform in ±this (lateral and height).
   double lateral_offset_max_m = 0.2;
@@ -101,6 +108,11 @@ struct CaptureSummary {
   int signs_helps = 0, signs_hurts = 0, signs_none = 0;  // criterion, per view × bunch
   // Views whose criterion sign and ray-cast outcome disagree (see ground_truth docs).
   int criterion_raycast_disagreements = 0;
+  // Confusion matrices against the physical sign s_phys: [model sign][s_phys],
+  // index 0 = +1, 1 = −1, 2 = 0. "criterion" is the disk criterion, "polygon"
+  // the lobed-polygon model (labeling/leaf_shape.h), both on the true geometry.
+  std::array<std::array<int, 3>, 3> criterion_vs_s_phys{};
+  std::array<std::array<int, 3>, 3> polygon_vs_s_phys{};
   double seconds_scene = 0, seconds_render = 0, seconds_write = 0, seconds_total = 0;
 
   std::string ToText() const;

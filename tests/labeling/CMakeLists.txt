@@ -5,6 +5,7 @@ add_executable(criterion_check criterion_check.cc)
 target_link_libraries(criterion_check PRIVATE seereach_criterion_study CLI11::CLI11)
 
 seereach_add_test(labeling_criterion_test SOURCES criterion_test.cc LIBS seereach_labeling)
+seereach_add_test(labeling_leaf_shape_test SOURCES leaf_shape_test.cc LIBS seereach_labeling)
 seereach_add_test(labeling_calibration_test SOURCES calibration_test.cc LIBS seereach_labeling)
 seereach_add_test(labeling_audit_test SOURCES audit_test.cc LIBS seereach_labeling)
 seereach_add_test(labeling_sample_plan_test SOURCES sample_plan_test.cc LIBS seereach_labeling)

@@ -140,8 +140,17 @@ void WriteFixture(const fs::path& session_dir, const fs::path& labels_dir, const
                    {"visible_fraction_at_closest_reach", nullptr},
                    {"visible_fraction_at_d_star_minus_1pct", nullptr},
                    {"approach_clears", true}};
+      // The physical sign: the disk's truth except views 1-5, where the
+      // mesh is physically hidden all the way (s_phys = -1).
+      const int s_phys = c.view_id <= 5 ? -1 : c.true_sign;
+      Json approach{{"v_min", 0.95},
+                    {"closest_admissible_m", 0.2},
+                    {"stopped_by", "reach"},
+                    {"distance_m", Json::array({0.6, 0.2})},
+                    {"visible_fraction", Json::array({1.0, 1.0})}};
       Json vb{{"bunch_id", 0},     {"d_m", 0.6}, {"sign", c.true_sign}, {"leaves", Json::array()},
-              {"raycast", raycast}, {"criterion_agrees_with_raycast", true}, {"d_star_min_m", nullptr}};
+              {"raycast", raycast}, {"criterion_agrees_with_raycast", true}, {"d_star_min_m", nullptr},
+              {"s_phys", s_phys},  {"lobed_polygon_sign", c.true_sign}, {"approach", approach}};
       views.push_back(Json{{"view_id", c.view_id},
                            {"target_bunch_id", 0},
                            {"true_world_from_cam",
@@ -149,8 +158,12 @@ void WriteFixture(const fs::path& session_dir, const fs::path& labels_dir, const
                            {"bunches", Json::array({vb})}});
     }
     gt["views"] = views;
+    const Json zero3 = Json::array({Json::array({0, 0, 0}), Json::array({0, 0, 0}), Json::array({0, 0, 0})});
     gt["summary"] = Json{{"view_bunch_pairs", cases.size()}, {"helps", 0}, {"hurts", 0}, {"none", 0},
-                         {"criterion_raycast_disagreements", 0}};
+                         {"criterion_raycast_disagreements", 0}, {"sign_order", Json::array({1, -1, 0})},
+                         {"criterion_vs_s_phys", zero3}, {"lobed_polygon_vs_s_phys", zero3}};
+    gt["s_phys_options"] = Json{{"v_min", 0.95}, {"min_distances", 32}, {"max_step_m", 0.02},
+                                {"obstacle_clearance_m", 0.01}};
     WriteJsonFile(session_dir / kGroundTruthFileName, gt);
   }
 
@@ -240,6 +253,31 @@ TEST(Audit, WorkedExampleNumbers) {
   EXPECT_EQ(html.find("<script"), std::string::npos);
   EXPECT_EQ(html.find("http://"), html.find("http://www.w3.org/2000/svg"));  // only the SVG namespace
   EXPECT_EQ(html.find("https://"), std::string::npos);
+}
+
+TEST(Audit, PhysicalSignSideBySide) {
+  test_support::TempDir tmp("audit-test");
+  WriteFixture(tmp.path() / "session", tmp.path() / "labels", WorkedCases(), /*with_truth=*/true);
+  const AuditSummary summary =
+      RunAudit(OptionsFor(tmp.path() / "session", tmp.path() / "labels", tmp.path() / "report"));
+  EXPECT_EQ(summary.occluder_model, "disk");
+  EXPECT_EQ(summary.num_labels_with_physical_truth, 20);
+  // The contract figures are those of WorkedExampleNumbers.
+  EXPECT_NEAR(summary.all.accuracy, 17.0 / 20, 1e-15);
+  // Against s_phys, views 1-5 (P+ = 1) are wrong: rows true +1/-1/0,
+  // columns helps/hurts/ambiguous.
+  const ConfusionMatrix expected{{{5, 0, 2}, {6, 1, 0}, {0, 0, 6}}};
+  EXPECT_EQ(summary.physical_all.confusion, expected);
+  EXPECT_NEAR(summary.physical_all.accuracy, 12.0 / 20, 1e-15);
+  // Brier: views 1-5 and 20 contribute 2 each, the three in-band 0.5 each.
+  EXPECT_NEAR(summary.physical_all.brier, 13.5 / 20, 1e-15);
+  EXPECT_EQ(summary.physical_in_band.num_labels, 3);
+  EXPECT_EQ(summary.physical_outside_band.num_labels, 17);
+  const Json audit = ReadJsonFile(tmp.path() / "report" / kAuditFileName);
+  EXPECT_EQ(audit["occluder_model"], "disk");
+  EXPECT_EQ(audit["physical_calibration"]["all"]["num_labels"], 20);
+  EXPECT_NEAR(audit["physical_calibration"]["all"]["brier"].get<double>(), 13.5 / 20, 1e-12);
+  EXPECT_NE(summary.ToText().find("s_phys"), std::string::npos);
 }
 
 TEST(Audit, DeterministicBytes) {

@@ -156,6 +156,69 @@ TEST_F(BeliefLabelCli, RunsEndToEndAndIsIdenticalForAnyThreadCount) {
   EXPECT_GT(total_u(Root() / "labels-inflated"), total_u(Root() / "labels1"));
 }
 
+TEST_F(BeliefLabelCli, OccluderModelFlagRoundTrip) {
+  const fs::path s = Root() / "a", r = Root() / "a-recon";
+  // Default: the lobed polygon, recorded in the belief and every label.
+  const auto poly = Belief(s, r, Root() / "belief-poly");
+  ASSERT_EQ(poly.exit_code, 0) << poly.stderr_text;
+  EXPECT_EQ(ReadJsonFile(Root() / "belief-poly" / "belief.json")["options"]["occluder_model"], "lobed_polygon");
+  const auto disk = Belief(s, r, Root() / "belief-disk", {"--occluder-model", "disk"});
+  ASSERT_EQ(disk.exit_code, 0) << disk.stderr_text;
+  EXPECT_EQ(ReadJsonFile(Root() / "belief-disk" / "belief.json")["options"]["occluder_model"], "disk");
+  ASSERT_EQ(Label(s, Root() / "belief-poly", Root() / "labels-poly").exit_code, 0);
+  ASSERT_EQ(Label(s, Root() / "belief-disk", Root() / "labels-disk").exit_code, 0);
+  for (const SoftLabel& l : ReadLabels(Root() / "labels-poly")) EXPECT_EQ(l.occluder_model, "lobed_polygon");
+  for (const SoftLabel& l : ReadLabels(Root() / "labels-disk")) EXPECT_EQ(l.occluder_model, "disk");
+  EXPECT_EQ(ReadJsonFile(Root() / "labels-disk" / "label_summary.json")["belief_options"]["occluder_model"], "disk");
+  // label --occluder-model with another model than the belief's recomputes
+  // it from the reconstruction: the labels are those of a belief made with
+  // that model, byte for byte.
+  const auto relabel = Label(s, Root() / "belief-disk", Root() / "labels-relabel", {"--occluder-model", "lobed_polygon"});
+  ASSERT_EQ(relabel.exit_code, 0) << relabel.stderr_text;
+  EXPECT_EQ(ReadFileBytes(Root() / "labels-relabel" / "labels.jsonl"),
+            ReadFileBytes(Root() / "labels-poly" / "labels.jsonl"));
+  EXPECT_TRUE(ReadJsonFile(Root() / "labels-relabel" / "label_summary.json")["options"]["belief_recomputed"].get<bool>());
+  // An unknown model is a usage error.
+  EXPECT_EQ(Belief(s, r, Root() / "belief-bad", {"--occluder-model", "polygon"}).exit_code, 2);
+  EXPECT_FALSE(fs::exists(Root() / "belief-bad"));
+}
+
+TEST_F(BeliefLabelCli, MissingLeafKeypointIsAnErrorOrARecordedFallback) {
+  const fs::path s = Root() / "a", r = Root() / "a-recon-no-tip";
+  fs::create_directories(r);
+  for (const auto& e : fs::directory_iterator(Root() / "a-recon")) fs::copy(e.path(), r / e.path().filename());
+  Json recon = ReadJsonFile(r / "reconstruction.json");
+  // Drop the tip track of the first reconstructed leaf.
+  const int64_t leaf = recon["leaves"][0]["instance_id"].get<int64_t>();
+  Json& tracks = recon["tracks"];
+  size_t before = tracks.size();
+  for (size_t i = 0; i < tracks.size(); ++i) {
+    const Json& t = tracks[i];
+    if (t["category"] == "leaf" && t["instance_id"] == leaf && t["keypoint"] == "tip") {
+      tracks.erase(i);
+      break;
+    }
+  }
+  ASSERT_EQ(tracks.size(), before - 1);
+  WriteJsonFile(r / "reconstruction.json", recon);
+  const auto refused = Belief(s, r, Root() / "belief-no-tip");
+  EXPECT_EQ(refused.exit_code, 1);
+  EXPECT_NE(refused.stderr_text.find("leaf " + std::to_string(leaf)), std::string::npos) << refused.stderr_text;
+  EXPECT_NE(refused.stderr_text.find("'tip'"), std::string::npos) << refused.stderr_text;
+  EXPECT_FALSE(fs::exists(Root() / "belief-no-tip"));
+  // With the fallback the leaf is judged by the disk, and the labels say so.
+  const auto fallback = Belief(s, r, Root() / "belief-fallback", {"--occluder-fallback"});
+  ASSERT_EQ(fallback.exit_code, 0) << fallback.stderr_text;
+  const auto label = Label(s, Root() / "belief-fallback", Root() / "labels-fallback");
+  ASSERT_EQ(label.exit_code, 0) << label.stderr_text;
+  const Json warnings =
+      ReadJsonFile(Root() / "labels-fallback" / "label_summary.json")["belief_options"]["occluder_warnings"];
+  ASSERT_EQ(warnings.size(), 1u);
+  EXPECT_NE(warnings[0].get<std::string>().find("leaf " + std::to_string(leaf)), std::string::npos);
+  EXPECT_NE(warnings[0].get<std::string>().find("disk"), std::string::npos);
+  EXPECT_NE(label.stdout_text.find("warning: leaf " + std::to_string(leaf)), std::string::npos) << label.stdout_text;
+}
+
 TEST_F(BeliefLabelCli, ReconstructionOfAnotherSessionIsRejected) {
   const fs::path out = Root() / "belief-mismatch";
   const auto r = Belief(Root() / "a", Root() / "b-recon", out);

@@ -15,6 +15,8 @@
 #include "core/session.h"
 #include "core/session_validate.h"
 #include "reconstruction/camera_model.h"
+#include "labeling/criterion.h"
+#include "sim/approach_sign.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
 #include "tests/support/temp_dir.h"
@@ -172,6 +174,130 @@ TEST(Capture, GroundTruthGeometryIsConsistent) {
     }
   }
   EXPECT_GT(leaves_checked, 5);
+}
+
+// One disk leaf parallel to the target plane, intersected analytically: the
+// independent scene in which the criterion's d* is exact.
+class ParallelDiskOccluder : public SegmentOccluder {
+ public:
+  ParallelDiskOccluder(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double radius)
+      : centre_(centre), normal_(normal.normalized()), radius_(radius) {}
+  void Occluded(const Eigen::Vector3d& from, std::span<const Eigen::Vector3d> to, std::span<const int32_t>,
+                double clearance_m, std::vector<uint8_t>* blocked) const override {
+    blocked->assign(to.size(), 0);
+    for (size_t i = 0; i < to.size(); ++i) {
+      const Eigen::Vector3d seg = to[i] - from;
+      const double len = seg.norm();
+      if (!(len > clearance_m)) continue;
+      const double denom = seg.dot(normal_);
+      if (std::abs(denom) < 1e-15) continue;
+      const double t = (centre_ - from).dot(normal_) / denom;  // fraction of the segment
+      if (!(t > 0 && t * len < len - clearance_m)) continue;
+      (*blocked)[i] = (from + t * seg - centre_).norm() <= radius_;
+    }
+  }
+
+ private:
+  Eigen::Vector3d centre_, normal_;
+  double radius_;
+};
+
+TEST(PhysicalSign, SingleParallelDiskLeafMatchesTheClosedForm) {
+  // Target at the origin facing -z; the camera on the axis at d = 1 m.
+  const Eigen::Vector3d target(0, 0, 0), u(0, 0, 1);
+  const double r_b = 0.02, d = 1.0, L = 0.3, r_l = 0.05;
+  ApproachCurveOptions o;
+  o.visible_fraction_min = 1.0;  // "visible" = no sample hidden, the criterion's semantics
+  o.min_distances = 64;
+  struct Case {
+    double delta_l;
+    int expected;
+  };
+  // Lateral: d* = r_B L / (r_B + r_L - ΔL) = 0.006 / 0.01 = 0.6 m < d → +1,
+  // clear at d* (within the sampling). Near-axis (ΔL < r_L): −1 down to the
+  // leaf. Distant (ΔL ≥ r_B + r_L): 0.
+  for (const Case& c : {Case{0.06, +1}, Case{0.03, -1}, Case{0.08, 0}}) {
+    SCOPED_TRACE(c.delta_l);
+    const Eigen::Vector3d leaf = target - L * u + Eigen::Vector3d(c.delta_l, 0, 0);
+    const ParallelDiskOccluder occluder(leaf, u, r_l);
+    const Eigen::Vector3d camera = target - d * u;
+    // The camera stops 1 cm in front of a leaf its line crosses, as the ground truth does.
+    const double d_adm = c.delta_l <= r_l ? L + 0.01 : 0.2;
+    const ApproachCurve curve = CastApproachCurve(occluder, camera, target, r_b, {}, d_adm, o);
+    EXPECT_EQ(curve.sign, c.expected);
+    ASSERT_GE(curve.distance_m.size(), 64u);
+    EXPECT_DOUBLE_EQ(curve.distance_m.front(), d);
+    EXPECT_DOUBLE_EQ(curve.distance_m.back(), d_adm);
+    double d_star = 0;
+    const bool lateral = OnsetDistance(L, c.delta_l, r_b, r_l, &d_star) && c.delta_l > r_l;
+    for (size_t i = 0; i < curve.distance_m.size(); ++i) {
+      const double dp = curve.distance_m[i];
+      if (c.expected == 0) EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
+      if (c.expected == -1) EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+      // Lateral: hidden beyond d* (by more than the rim sampling's slack), clear below it.
+      if (lateral && dp < d_star) EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
+      if (lateral && dp > 1.02 * d_star) EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+    }
+    if (c.expected == 1) {
+      ASSERT_TRUE(curve.clear_distance_m.has_value());
+      EXPECT_LE(*curve.clear_distance_m, d_star);
+      EXPECT_GT(*curve.clear_distance_m, d_star - (d - d_adm) / 63 - 1e-12);
+    }
+  }
+}
+
+TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
+  TempDir tmp("seereach-capture");
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  const fs::path out = tmp.path() / "s";
+  const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(41, 6), SmallOptions(41), out);
+  const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  int pairs = 0, polygon_agree = 0, disk_agree = 0;
+  std::array<std::array<int, 3>, 3> disk{}, polygon{};
+  auto index = [](int s) { return s > 0 ? 0 : (s < 0 ? 1 : 2); };
+  for (const Json& v : gt["views"]) {
+    for (const Json& vb : v["bunches"]) {
+      const Json& a = vb["approach"];
+      const auto& dist = a["distance_m"];
+      const auto& vis = a["visible_fraction"];
+      ASSERT_EQ(dist.size(), vis.size());
+      EXPECT_NEAR(dist.front().get<double>(), vb["d_m"].get<double>(), 1e-12);
+      EXPECT_NEAR(dist.back().get<double>(), a["closest_admissible_m"].get<double>(), 1e-12);
+      if (vb["d_m"].get<double>() > a["closest_admissible_m"].get<double>()) EXPECT_GE(dist.size(), 32u);
+      EXPECT_GE(a["closest_admissible_m"].get<double>(), std::min(gt["closest_reach_m"].get<double>(), vb["d_m"].get<double>()));
+      // The sign follows from the recorded curve by the stated rule.
+      const double v_min = a["v_min"].get<double>();
+      const bool visible_now = vis[0].get<double>() >= v_min;
+      bool any_visible = false, any_hidden = false;
+      for (size_t i = 1; i < vis.size(); ++i) {
+        any_visible |= vis[i].get<double>() >= v_min;
+        any_hidden |= vis[i].get<double>() < v_min;
+      }
+      const int expected = visible_now ? (any_hidden ? -1 : 0) : (any_visible ? 1 : -1);
+      EXPECT_EQ(vb["s_phys"].get<int>(), expected);
+      ++disk[index(vb["sign"].get<int>())][index(expected)];
+      ++polygon[index(vb["lobed_polygon_sign"].get<int>())][index(expected)];
+      disk_agree += vb["sign"].get<int>() == expected;
+      polygon_agree += vb["lobed_polygon_sign"].get<int>() == expected;
+      ++pairs;
+    }
+  }
+  ASSERT_GT(pairs, 30);
+  EXPECT_EQ(summary.criterion_vs_s_phys, disk);
+  EXPECT_EQ(summary.polygon_vs_s_phys, polygon);
+  for (int r = 0; r < 3; ++r) {
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(gt["summary"]["criterion_vs_s_phys"][r][k].get<int>(), disk[r][k]);
+      EXPECT_EQ(gt["summary"]["lobed_polygon_vs_s_phys"][r][k].get<int>(), polygon[r][k]);
+    }
+  }
+  // The lobed polygon models the mesh far better than its circumscribed
+  // disk; on the small session it must agree with s_phys at least 85 % of
+  // the time and more often than the disk does.
+  EXPECT_GE(polygon_agree, 0.85 * pairs) << polygon_agree << " of " << pairs;
+  EXPECT_GT(polygon_agree, disk_agree);
+  // Keypoints for every leaf.
+  for (const Json& leaf : gt["leaves"]) EXPECT_TRUE(leaf["keypoints_m"].is_object());
 }
 
 TEST(Capture, PoseNoiseMatchesItsCovariance) {

@@ -1,0 +1,431 @@
+#include "labeling/leaf_shape.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Geometry>
+
+namespace seereach {
+namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+constexpr double kTwoPi = 2.0 * M_PI;
+// The fixed-size path takes up to kMaxInput vertices; each clipping plane
+// can at most double a (non-convex) polygon's vertex count.
+constexpr int kMaxInput = kLeafPolygonVertices;
+constexpr int kMaxClipped = 4 * kMaxInput;
+
+double Cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+// Signed area of the circle (radius r, at the origin) ∩ the triangle
+// (origin, a, b): split the edge where it crosses the circle; pieces inside
+// contribute their triangle, pieces outside their circular sector.
+double TriangleCircleArea(const Eigen::Vector2d& a, const Eigen::Vector2d& b, double r) {
+  const Eigen::Vector2d e = b - a;
+  const double qa = e.squaredNorm();
+  Eigen::Vector2d points[4];
+  int n = 0;
+  points[n++] = a;
+  if (qa > 0) {
+    const double qb = a.dot(e);
+    const double qc = a.squaredNorm() - r * r;
+    const double disc = qb * qb - qa * qc;
+    if (disc > 0) {
+      const double root = std::sqrt(disc);
+      const double t1 = (-qb - root) / qa, t2 = (-qb + root) / qa;
+      if (t1 > 0 && t1 < 1) points[n++] = a + t1 * e;
+      if (t2 > 0 && t2 < 1) points[n++] = a + t2 * e;
+    }
+  }
+  points[n++] = b;
+  double area = 0;
+  for (int i = 0; i + 1 < n; ++i) {
+    const Eigen::Vector2d& p = points[i];
+    const Eigen::Vector2d& q = points[i + 1];
+    if ((0.5 * (p + q)).squaredNorm() < r * r) {
+      area += 0.5 * Cross(p, q);
+    } else {
+      area += 0.5 * r * r * std::atan2(Cross(p, q), p.dot(q));
+    }
+  }
+  return area;
+}
+
+// Crossing-number test of the origin against a closed polygon.
+bool ContainsOrigin(std::span<const Eigen::Vector2d> polygon) {
+  bool inside = false;
+  const size_t n = polygon.size();
+  for (size_t i = 0, j = n - 1; i < n; j = i++) {
+    const Eigen::Vector2d& a = polygon[i];
+    const Eigen::Vector2d& b = polygon[j];
+    if ((a.y() > 0) != (b.y() > 0)) {
+      const double x = a.x() + (0.0 - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+      if (x > 0) inside = !inside;
+    }
+  }
+  return inside;
+}
+
+// A leaf polygon in the approach frame: per vertex (L, q_a, q_b).
+struct AxisFrame {
+  double d = 0;
+  Eigen::Vector3d u, a, b;
+};
+
+AxisFrame MakeFrame(const Eigen::Vector3d& camera, const Eigen::Vector3d& target) {
+  AxisFrame f;
+  f.d = (target - camera).norm();
+  f.u = (target - camera) / f.d;
+  // A perpendicular basis; which one does not matter (areas and insideness
+  // are rotation invariant).
+  const Eigen::Vector3d helper = std::abs(f.u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  f.a = f.u.cross(helper).normalized();
+  f.b = f.u.cross(f.a);
+  return f;
+}
+
+// Clips the polygon (points (L, qa, qb)) to lo < L < hi (Sutherland–Hodgman,
+// one plane at a time) and projects it from the camera at distance d_cam
+// onto the target plane: q · d_cam / (d_cam − L).
+int ShadowPolygon(std::span<const Eigen::Vector3d> axial, double lo, double hi, double d_cam,
+                  std::array<Eigen::Vector2d, kMaxClipped>* shadow) {
+  std::array<Eigen::Vector3d, kMaxClipped> buf_a, buf_b;
+  int n = 0;
+  for (const Eigen::Vector3d& p : axial) {
+    if (n == kMaxClipped) break;
+    buf_a[n++] = p;
+  }
+  auto clip = [](const std::array<Eigen::Vector3d, kMaxClipped>& in, int n_in, double bound, bool keep_above,
+                 std::array<Eigen::Vector3d, kMaxClipped>* out) {
+    int m = 0;
+    for (int i = 0; i < n_in; ++i) {
+      const Eigen::Vector3d& p = in[i];
+      const Eigen::Vector3d& q = in[(i + 1) % n_in];
+      const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
+      const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
+      if (p_in && m < kMaxClipped) (*out)[m++] = p;
+      if (p_in != q_in && m < kMaxClipped) {
+        const double t = (bound - p.x()) / (q.x() - p.x());
+        (*out)[m++] = p + t * (q - p);
+      }
+    }
+    return m;
+  };
+  n = clip(buf_a, n, lo, true, &buf_b);
+  if (n < 3) return 0;
+  n = clip(buf_b, n, hi, false, &buf_a);
+  if (n < 3) return 0;
+  for (int i = 0; i < n; ++i) {
+    const double k = d_cam / (d_cam - buf_a[i].x());
+    (*shadow)[i] = Eigen::Vector2d(buf_a[i].y(), buf_a[i].z()) * k;
+  }
+  return n;
+}
+
+struct ShadowAt {
+  int num_vertices = 0;
+  double hidden_fraction = 0;
+  bool contains_axis = false;
+};
+
+// The shadow of the (axial-frame) polygon from the camera at distance d_cam
+// on the axis: the part of the leaf strictly between the planes counts.
+ShadowAt Shadow(std::span<const Eigen::Vector3d> axial, double d_cam, double r_b) {
+  std::array<Eigen::Vector2d, kMaxClipped> shadow;
+  ShadowAt s;
+  // A leaf point within a micrometre per metre of the camera plane would
+  // project to infinity; it is at the lens and hides everything anyway.
+  const double hi = d_cam * (1.0 - 1e-6);
+  s.num_vertices = ShadowPolygon(axial, 0.0, hi, d_cam, &shadow);
+  if (s.num_vertices == 0) return s;
+  const std::span<const Eigen::Vector2d> poly(shadow.data(), s.num_vertices);
+  s.contains_axis = ContainsOrigin(poly);
+  if (r_b > 0) {
+    s.hidden_fraction = std::clamp(CirclePolygonOverlapArea(r_b, poly) / (M_PI * r_b * r_b), 0.0, 1.0);
+  } else {
+    s.hidden_fraction = s.contains_axis ? 1.0 : 0.0;
+  }
+  return s;
+}
+
+}  // namespace
+
+const char* OccluderModelName(OccluderModel model) {
+  switch (model) {
+    case OccluderModel::kDisk:
+      return "disk";
+    case OccluderModel::kLobedPolygon:
+      return "lobed_polygon";
+  }
+  return "unknown";
+}
+
+std::optional<OccluderModel> OccluderModelFromName(const std::string& name) {
+  if (name == "disk") return OccluderModel::kDisk;
+  if (name == "lobed_polygon") return OccluderModel::kLobedPolygon;
+  return std::nullopt;
+}
+
+bool BuildLeafShape(const LeafKeypoints& k, LeafShape* shape, std::string* error) {
+  const Eigen::Vector3d* all[5] = {&k.centre, &k.tip, &k.base, &k.left, &k.right};
+  for (const Eigen::Vector3d* p : all) {
+    if (!p->allFinite()) {
+      *error = "a leaf keypoint is not finite";
+      return false;
+    }
+  }
+  if (!k.normal.allFinite() || std::abs(k.normal.norm() - 1.0) > 1e-6) {
+    *error = "normal: not a unit vector";
+    return false;
+  }
+  const Eigen::Vector3d& n = k.normal;
+  auto in_plane = [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector3d r = p - k.centre;
+    return Eigen::Vector3d(r - r.dot(n) * n);
+  };
+  const Eigen::Vector3d t = in_plane(k.tip);
+  const double rho_t = t.norm();
+  if (!(rho_t > 1e-6)) {
+    *error = "tip: at the leaf centre";
+    return false;
+  }
+  const Eigen::Vector3d e_y = t / rho_t;
+  const Eigen::Vector3d e_x = e_y.cross(n);
+  auto polar = [&](const Eigen::Vector3d& p, double* rho, double* theta) {
+    const Eigen::Vector3d r = in_plane(p);
+    const double x = r.dot(e_x), y = r.dot(e_y);
+    *rho = std::hypot(x, y);
+    *theta = std::atan2(y, x);
+    if (*theta < 0) *theta += kTwoPi;  // [0, 2π); the tip is at π/2
+  };
+  double rho_l, th_l, rho_r, th_r, rho_b, th_b;
+  polar(k.left, &rho_l, &th_l);
+  polar(k.right, &rho_r, &th_r);
+  polar(k.base, &rho_b, &th_b);
+  if (!(rho_b > 1e-6)) {
+    *error = "base: at the leaf centre";
+    return false;
+  }
+  // The two side lobes, by side of the tip–base line (which of them a
+  // person calls left depends on which face of the leaf they see).
+  double rho_a = rho_l, th_a = th_l, rho_c = rho_r, th_c = th_r;
+  if (th_a < M_PI / 2 || th_a > 1.5 * M_PI) {
+    std::swap(rho_a, rho_c);
+    std::swap(th_a, th_c);
+  }
+  if (th_c < M_PI / 2) th_c += kTwoPi;  // the side right of the tip, in (3π/2, 5π/2)
+  const bool a_ok = th_a > M_PI / 2 && th_a < 1.5 * M_PI;
+  const bool c_ok = th_c > 1.5 * M_PI && th_c < 2.5 * M_PI;
+  if (!a_ok || !c_ok || !(rho_a > 1e-6) || !(rho_c > 1e-6)) {
+    *error = "left/right: the side lobes are not on the two sides of the tip";
+    return false;
+  }
+  if (!(th_b > th_a && th_b < th_c)) {
+    *error = "base: not between the side lobes, opposite the tip";
+    return false;
+  }
+  // Lower lobes: one lobe spacing past the side lobes, kept between the
+  // side lobe and the base when the spacing is wide.
+  double th_la = 2 * th_a - M_PI / 2;
+  if (!(th_la < th_b)) th_la = 0.5 * (th_a + th_b);
+  double th_lc = 2 * th_c - 2.5 * M_PI;
+  if (!(th_lc > th_b)) th_lc = 0.5 * (th_b + th_c);
+  const double depth = rho_b / ((rho_t + rho_a + rho_c) / 3.0);
+  auto point = [](double rho, double theta) { return Eigen::Vector2d(rho * std::cos(theta), rho * std::sin(theta)); };
+  auto sinus = [&](double rho1, double th1, double rho2, double th2) {
+    return point(depth * 0.5 * (rho1 + rho2), 0.5 * (th1 + th2));
+  };
+  const double th_t = M_PI / 2, th_t2 = 2.5 * M_PI;
+  shape->vertices_m = {point(rho_t, th_t),
+                       sinus(rho_t, th_t, rho_a, th_a),
+                       point(rho_a, th_a),
+                       sinus(rho_a, th_a, rho_a, th_la),
+                       point(rho_a, th_la),
+                       point(rho_b, th_b),
+                       point(rho_c, th_lc),
+                       sinus(rho_c, th_lc, rho_c, th_c),
+                       point(rho_c, th_c),
+                       sinus(rho_c, th_c, rho_t, th_t2)};
+  shape->radius_m = rho_t;
+  return true;
+}
+
+std::array<Eigen::Vector3d, kLeafPolygonVertices> PlaceLeafShape(const LeafShape& shape,
+                                                                 const Eigen::Vector3d& centre_world,
+                                                                 const Eigen::Vector3d& normal_world,
+                                                                 const Eigen::Vector3d& tip_direction_world,
+                                                                 double scale) {
+  const Eigen::Vector3d n = normal_world.normalized();
+  Eigen::Vector3d e_y = tip_direction_world - tip_direction_world.dot(n) * n;
+  if (!(e_y.norm() > 1e-12)) e_y = n.unitOrthogonal();
+  e_y.normalize();
+  const Eigen::Vector3d e_x = e_y.cross(n);
+  std::array<Eigen::Vector3d, kLeafPolygonVertices> out;
+  for (int i = 0; i < kLeafPolygonVertices; ++i) {
+    out[i] = centre_world + scale * (shape.vertices_m[i].x() * e_x + shape.vertices_m[i].y() * e_y);
+  }
+  return out;
+}
+
+bool PolygonModelOptions::IsValid(std::string* error) const {
+  if (!(visible_fraction_min > 0.0 && visible_fraction_min <= 1.0)) {
+    *error = "visible fraction minimum (v_min) must be in (0, 1]";
+    return false;
+  }
+  if (!(closest_reach_m >= 0.0) || !std::isfinite(closest_reach_m)) {
+    *error = "closest reach must be a non-negative number";
+    return false;
+  }
+  return true;
+}
+
+double CirclePolygonOverlapArea(double radius, std::span<const Eigen::Vector2d> vertices) {
+  if (vertices.size() < 3 || !(radius > 0)) return 0.0;
+  double area = 0;
+  for (size_t i = 0; i < vertices.size(); ++i) {
+    area += TriangleCircleArea(vertices[i], vertices[(i + 1) % vertices.size()], radius);
+  }
+  return std::abs(area);
+}
+
+namespace {
+
+// The polygon in the axial frame of (camera, target); -1 when it has more
+// vertices than the fixed-size path takes.
+int ToAxial(const AxisFrame& f, const Eigen::Vector3d& target, std::span<const Eigen::Vector3d> polygon,
+            std::array<Eigen::Vector3d, kMaxClipped>* axial) {
+  if (polygon.size() > static_cast<size_t>(kMaxInput)) return -1;
+  int n = 0;
+  for (const Eigen::Vector3d& p : polygon) {
+    const Eigen::Vector3d r = p - target;
+    (*axial)[n++] = Eigen::Vector3d(-r.dot(f.u), r.dot(f.a), r.dot(f.b));
+  }
+  return n;
+}
+
+}  // namespace
+
+double PolygonHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                             double target_radius_m, std::span<const Eigen::Vector3d> polygon_world) {
+  const PolygonSignResult r = EvaluatePolygonLeaf(camera_world, target_world, target_radius_m, polygon_world,
+                                                  PolygonModelOptions{1.0, 0.0, false});
+  return r.hidden_fraction;
+}
+
+PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                                      double target_radius_m, std::span<const Eigen::Vector3d> polygon_world,
+                                      const PolygonModelOptions& options) {
+  PolygonSignResult r;
+  r.d_star_m = kInfinity;
+  bool finite = camera_world.allFinite() && target_world.allFinite() && std::isfinite(target_radius_m);
+  for (const Eigen::Vector3d& p : polygon_world) finite = finite && p.allFinite();
+  if (!finite) {
+    r.status = CriterionStatus::kNonFiniteInput;
+    return r;
+  }
+  if (target_radius_m < 0) {
+    r.status = CriterionStatus::kNegativeRadius;
+    return r;
+  }
+  const double d = (target_world - camera_world).norm();
+  if (!(d >= kMinCameraDistance_m)) {
+    r.status = CriterionStatus::kCameraAtTarget;
+    return r;
+  }
+  const AxisFrame f = MakeFrame(camera_world, target_world);
+  r.d_m = d;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : polygon_world) centroid += p;
+  if (!polygon_world.empty()) centroid /= static_cast<double>(polygon_world.size());
+  const Eigen::Vector3d pb = centroid - target_world;
+  r.L_m = -pb.dot(f.u);
+  r.delta_L_m = (pb - pb.dot(f.u) * f.u).norm();
+
+  std::array<Eigen::Vector3d, kMaxClipped> axial_buf;
+  std::vector<Eigen::Vector3d> axial_big;
+  std::span<const Eigen::Vector3d> axial;
+  const int n_axial = ToAxial(f, target_world, polygon_world, &axial_buf);
+  if (n_axial >= 0) {
+    axial = std::span<const Eigen::Vector3d>(axial_buf.data(), n_axial);
+  } else {
+    // Large polygons (tests approximating a disk): the general path.
+    axial_big.reserve(polygon_world.size());
+    for (const Eigen::Vector3d& p : polygon_world) {
+      const Eigen::Vector3d q = p - target_world;
+      axial_big.emplace_back(-q.dot(f.u), q.dot(f.a), q.dot(f.b));
+    }
+    axial = axial_big;
+  }
+  auto shadow = [&](double d_cam) {
+    if (axial.size() <= static_cast<size_t>(kMaxInput)) return Shadow(axial, d_cam, target_radius_m);
+    // Unbounded variant for large polygons.
+    ShadowAt s;
+    std::vector<Eigen::Vector3d> a(axial.begin(), axial.end()), b;
+    const double hi = d_cam * (1.0 - 1e-6);
+    auto clip = [](const std::vector<Eigen::Vector3d>& in, double bound, bool keep_above) {
+      std::vector<Eigen::Vector3d> out;
+      for (size_t i = 0; i < in.size(); ++i) {
+        const Eigen::Vector3d& p = in[i];
+        const Eigen::Vector3d& q = in[(i + 1) % in.size()];
+        const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
+        const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
+        if (p_in) out.push_back(p);
+        if (p_in != q_in) out.push_back(p + (bound - p.x()) / (q.x() - p.x()) * (q - p));
+      }
+      return out;
+    };
+    b = clip(clip(a, 0.0, true), hi, false);
+    if (b.size() < 3) return s;
+    std::vector<Eigen::Vector2d> poly;
+    for (const Eigen::Vector3d& p : b) poly.push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+    s.num_vertices = static_cast<int>(poly.size());
+    s.contains_axis = ContainsOrigin(poly);
+    s.hidden_fraction = target_radius_m > 0 ? std::clamp(CirclePolygonOverlapArea(target_radius_m, poly) /
+                                                             (M_PI * target_radius_m * target_radius_m),
+                                                         0.0, 1.0)
+                                            : (s.contains_axis ? 1.0 : 0.0);
+    return s;
+  };
+
+  const ShadowAt now = shadow(d);
+  if (now.num_vertices == 0) {
+    r.regime = LeafRegime::kNotCandidate;
+    return r;
+  }
+  // The overlap sums one term per edge, so a shadow that misses the target
+  // still leaves rounding of ~1e-16 of its area: a part per billion is the
+  // least that counts as hidden (v_min = 1 means "any overlap" above that).
+  const double threshold = std::max(1.0 - options.visible_fraction_min, 1e-9);
+  r.hidden_fraction = now.hidden_fraction;
+  r.hidden = now.hidden_fraction > threshold;
+  r.crosses_axis = now.contains_axis;
+  if (!r.hidden) {
+    r.regime = r.crosses_axis ? LeafRegime::kNearAxis : LeafRegime::kDistant;
+    return r;
+  }
+  if (r.crosses_axis) {
+    r.regime = LeafRegime::kNearAxis;
+    r.sign = ApproachSign::kHurts;
+    return r;
+  }
+  r.regime = LeafRegime::kLateral;
+  const double reach = options.closest_reach_m;
+  if (!(reach < d) || shadow(reach).hidden_fraction > threshold) {
+    r.sign = ApproachSign::kHurts;  // still hidden where the arm stops
+    return r;
+  }
+  r.sign = ApproachSign::kHelps;
+  if (options.compute_d_star) {
+    double lo = reach, hi = d;  // clear at lo, hidden at hi
+    while (hi - lo > 1e-4 * hi) {
+      const double mid = 0.5 * (lo + hi);
+      (shadow(mid).hidden_fraction > threshold ? hi : lo) = mid;
+    }
+    r.has_d_star = true;
+    r.d_star_m = lo;
+  }
+  return r;
+}
+
+}  // namespace seereach

@@ -1,0 +1,140 @@
+#pragma once
+// A shape-aware occluder model: the leaf as a planar lobed polygon, tilted
+// by its fitted normal, instead of the circumscribed disk of
+// labeling/criterion.h (which stays the named, selectable "disk" model).
+//
+// The polygon is built only from what reconstruction estimates on real
+// data: the five leaf keypoints (centre, tip, base, left, right) and the
+// leaf plane's normal. In the leaf plane (origin at the centre, e_y towards
+// the tip) it has ten vertices, in angular order:
+//   tip, sinus, left lobe tip, sinus, lower-left lobe tip, base (the
+//   petiolar sinus), lower-right lobe tip, sinus, right lobe tip, sinus.
+// The lower lobes are not annotated; they are placed by the palmate
+// (five-lobed) layout of a grape leaf: as far past the side lobe as the side
+// lobe is from the tip (angle), at the side lobe's distance from the centre.
+// The four lobe sinuses are as deep, relative to their lobes, as the
+// petiolar sinus that the base keypoint marks: radius = (|base| / mean lobe
+// radius) × mean radius of the two lobes beside it.
+//
+// Evaluation (the disk criterion's geometry, generalised). For the camera C,
+// target centre B (radius r_B, a disk facing the camera) and axis
+// u = (B − C)/d, each leaf point Q has an axial distance L_Q = (B − Q)·u and
+// a lateral offset q_Q ⊥ u. From C(d') = B − d'u its shadow on the target
+// plane is q_Q · d'/(d' − L_Q): central projection maps the planar polygon
+// (clipped to 0 < L < d) onto a polygon, whose overlap with the target disk
+// is computed in closed form (polygon ∩ circle: one triangle–circle term per
+// edge). A point's shadow is inside the target iff d' > d*_Q =
+// r_B L_Q / (r_B − |q_Q|), so as the camera approaches the set of occluding
+// leaf points only shrinks: "any overlap" is monotone in d', and for a
+// parallel disk leaf min_Q d*_Q is the criterion's d*.
+//
+//   hidden       the shadow covers more than 1 − v_min of the target's area
+//                (v_min = 1: any overlap above 1e-9 of it, below the rounding
+//                of the area sum: the disk criterion's semantics)
+//   crosses axis the approach line C → B meets the polygon (the shadow
+//                contains the axis point): the camera would have to pass
+//                through the leaf, so approaching cannot clear it
+//   sign         0 when not hidden; −1 when hidden and crossing the axis, or
+//                hidden still at the closest reach; +1 otherwise
+//   d*           the generalised critical distance: the largest d' < d at
+//                which the leaf no longer hides the target (bisection on the
+//                closed-form overlap, to 1e-4 relative); +inf when none
+//
+// Cost per evaluation (10 vertices): the sign takes one projection, one
+// clip and one overlap (about 0.3 µs), plus one overlap at the closest reach
+// when hidden and lateral; d* about 15 more. docs/BENCHMARKS.md has the
+// measured figure.
+//
+// Not modelled: leaf curl (the leaf is planar), holes, lobes whose shape
+// departs from the palmate layout above, and occluders other than leaves
+// (canes, posts, other bunches) unless the caller passes them as polygons.
+
+#include <array>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "labeling/criterion.h"
+
+namespace seereach {
+
+// Which occluder model turns geometry into a sign.
+enum class OccluderModel { kDisk, kLobedPolygon };
+const char* OccluderModelName(OccluderModel model);  // "disk", "lobed_polygon"
+std::optional<OccluderModel> OccluderModelFromName(const std::string& name);
+
+inline constexpr int kLeafPolygonVertices = 10;
+
+// The five keypoints (world, metres) and the plane's unit normal.
+struct LeafKeypoints {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Vector3d tip = Eigen::Vector3d::Zero();
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();
+  Eigen::Vector3d left = Eigen::Vector3d::Zero();
+  Eigen::Vector3d right = Eigen::Vector3d::Zero();
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+};
+
+// The polygon in the leaf frame: vertex i at centre + x_i e_x + y_i e_y,
+// e_y the tip direction in the plane, e_x = e_y × normal.
+struct LeafShape {
+  std::array<Eigen::Vector2d, kLeafPolygonVertices> vertices_m;
+  double radius_m = 0;  // |tip − centre| in the plane: the scale the belief resamples
+};
+
+// Builds the shape; false (with *error naming the keypoint) when the
+// keypoints do not span a lobed leaf: a tip at the centre, a normal that is
+// not unit, or left/right/base not on their sides of the tip–base axis.
+bool BuildLeafShape(const LeafKeypoints& keypoints, LeafShape* shape, std::string* error);
+
+// The world polygon of `shape` with its centre at `centre_world`, in the
+// plane of `normal_world`, e_y along `tip_direction_world` (projected into
+// the plane), every vertex scaled by `scale`.
+std::array<Eigen::Vector3d, kLeafPolygonVertices> PlaceLeafShape(const LeafShape& shape,
+                                                                 const Eigen::Vector3d& centre_world,
+                                                                 const Eigen::Vector3d& normal_world,
+                                                                 const Eigen::Vector3d& tip_direction_world,
+                                                                 double scale = 1.0);
+
+struct PolygonModelOptions {
+  double visible_fraction_min = 0.95;  // v_min, as the physical sign
+  // The closest camera-to-target distance the arm reaches: a leaf that
+  // still hides the target there makes approaching useless (−1).
+  double closest_reach_m = 0.2;
+  bool compute_d_star = true;  // else d_star_m stays +inf (the sign does not need it)
+
+  bool IsValid(std::string* error) const;
+};
+
+struct PolygonSignResult {
+  CriterionStatus status = CriterionStatus::kOk;
+  LeafRegime regime = LeafRegime::kInvalid;  // near-axis = crosses the axis; lateral; distant = not hidden
+  ApproachSign sign = ApproachSign::kNone;
+  bool hidden = false;
+  bool crosses_axis = false;
+  double hidden_fraction = 0;  // of the target's area, at d
+  double d_m = 0;
+  double L_m = 0;        // (B − centroid)·u, for reports
+  double delta_L_m = 0;  // lateral offset of the centroid
+  bool has_d_star = false;
+  double d_star_m = 0;  // +inf when !has_d_star
+};
+
+// Fraction of the target disk (radius r_B, centre B, facing C) that the
+// polygon's shadow covers, for the camera at C. The polygon is clipped to
+// the slab strictly between target and camera planes.
+double PolygonHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                             double target_radius_m, std::span<const Eigen::Vector3d> polygon_world);
+
+PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                                      double target_radius_m, std::span<const Eigen::Vector3d> polygon_world,
+                                      const PolygonModelOptions& options);
+
+// Area of the intersection of the circle of radius r at the origin and the
+// simple polygon `vertices` (either orientation), in closed form.
+double CirclePolygonOverlapArea(double radius, std::span<const Eigen::Vector2d> vertices);
+
+}  // namespace seereach

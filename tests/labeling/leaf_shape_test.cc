@@ -1,0 +1,213 @@
+// The lobed-polygon occluder model (labeling/leaf_shape.h) against closed
+// forms: circle/polygon areas, the disk criterion in the limit of a round
+// leaf parallel to the target, an edge-on leaf, the closest reach.
+
+#include "labeling/leaf_shape.h"
+
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include "core/rng.h"
+#include "labeling/criterion.h"
+
+namespace seereach {
+namespace {
+
+std::vector<Eigen::Vector2d> Square(double x0, double y0, double x1, double y1) {
+  return {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
+}
+
+TEST(CirclePolygonOverlap, ClosedForms) {
+  // Square inside the circle: the square's area.
+  EXPECT_NEAR(CirclePolygonOverlapArea(1.0, Square(-0.5, -0.5, 0.5, 0.5)), 1.0, 1e-12);
+  // Circle inside a large square: πr².
+  EXPECT_NEAR(CirclePolygonOverlapArea(0.3, Square(-5, -5, 5, 5)), M_PI * 0.09, 1e-12);
+  // Half plane through the centre: half the circle, either orientation.
+  std::vector<Eigen::Vector2d> half = Square(0, -5, 5, 5);
+  EXPECT_NEAR(CirclePolygonOverlapArea(1.0, half), M_PI / 2, 1e-12);
+  std::reverse(half.begin(), half.end());
+  EXPECT_NEAR(CirclePolygonOverlapArea(1.0, half), M_PI / 2, 1e-12);
+  // A chord at x = h: the circular segment r² acos(h/r) − h sqrt(r² − h²).
+  const double h = 0.4;
+  EXPECT_NEAR(CirclePolygonOverlapArea(1.0, Square(h, -5, 5, 5)), std::acos(h) - h * std::sqrt(1 - h * h), 1e-12);
+  // Disjoint.
+  EXPECT_EQ(CirclePolygonOverlapArea(1.0, Square(2, 2, 3, 3)), 0.0);
+}
+
+// A regular N-gon circumscribing the disk of radius r (vertices at
+// r / cos(π/N)), in the plane through `centre` with normal `normal`.
+std::vector<Eigen::Vector3d> RoundLeaf(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double r, int n) {
+  const Eigen::Vector3d a = normal.unitOrthogonal(), b = normal.cross(a);
+  const double rv = r / std::cos(M_PI / n);
+  std::vector<Eigen::Vector3d> out;
+  for (int i = 0; i < n; ++i) {
+    const double t = 2 * M_PI * (i + 0.5) / n;
+    out.push_back(centre + rv * (std::cos(t) * a + std::sin(t) * b));
+  }
+  return out;
+}
+
+TEST(LobedPolygon, RoundUntiltedLeafReducesToTheDiskCriterion) {
+  // With v_min = 1 (any overlap hides) and no reach limit, a round leaf
+  // parallel to the target is the disk criterion's leaf: same sign, same d*.
+  PolygonModelOptions o;
+  o.visible_fraction_min = 1.0;
+  o.closest_reach_m = 0.0;
+  Rng rng(20261218, 0);
+  int compared = 0, lateral = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const double r_b = rng.Uniform(0.01, 0.15), r_l = rng.Uniform(0.03, 0.12);
+    const double dl = rng.Uniform(0, 1.5 * (r_b + r_l)), L = rng.Uniform(0.02, 0.6);
+    const double d = rng.Uniform(L + 0.01, 2.0);
+    // Stay away from the boundaries, where a 720-gon and a disk may differ.
+    if (std::abs(dl - r_l) < 0.01 * r_l || std::abs(dl - (r_b + r_l)) < 0.01 * (r_b + r_l)) continue;
+    const SignResult disk = EvaluateApproach(d, L, dl, r_b, r_l);
+    if (disk.has_d_star && std::abs(d - disk.d_star_m) < 0.01 * disk.d_star_m) continue;
+    // A general 3D frame: axis u, target B, leaf P = B − L u + ΔL e.
+    const Eigen::Vector3d u = Eigen::Vector3d(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1)).normalized();
+    const Eigen::Vector3d e = u.unitOrthogonal();
+    const Eigen::Vector3d b(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1));
+    const Eigen::Vector3d c = b - d * u, p = b - L * u + dl * e;
+    const std::vector<Eigen::Vector3d> leaf = RoundLeaf(p, u, r_l, 720);
+    const PolygonSignResult poly = EvaluatePolygonLeaf(c, b, r_b, leaf, o);
+    ASSERT_EQ(poly.status, CriterionStatus::kOk);
+    EXPECT_EQ(ToInt(poly.sign), ToInt(disk.sign)) << "r_B " << r_b << " r_L " << r_l << " dL " << dl << " L " << L
+                                                  << " d " << d;
+    if (disk.sign == ApproachSign::kHelps) {
+      ASSERT_TRUE(poly.has_d_star);
+      EXPECT_NEAR(poly.d_star_m, disk.d_star_m, 2e-3 * disk.d_star_m);
+      ++lateral;
+    }
+    ++compared;
+  }
+  EXPECT_GT(compared, 2000);
+  EXPECT_GT(lateral, 100);
+}
+
+TEST(LobedPolygon, EdgeOnLeafHidesNothingThatTheDiskHides) {
+  // A leaf whose plane contains the camera centre and the approach axis
+  // casts a line, not an area: the disk criterion (which ignores the tilt)
+  // calls it near-axis.
+  const Eigen::Vector3d b(0, 0, 0), c(0, 0, -1), p(0, 0.01, -0.3);
+  const std::vector<Eigen::Vector3d> leaf = RoundLeaf(p, Eigen::Vector3d::UnitX(), 0.05, 64);
+  const PolygonSignResult r = EvaluatePolygonLeaf(c, b, 0.02, leaf, PolygonModelOptions{});
+  EXPECT_EQ(r.sign, ApproachSign::kNone);
+  EXPECT_NEAR(r.hidden_fraction, 0.0, 1e-9);
+  EXPECT_EQ(EvaluateLeaf(ComputeLeafGeometry(c, b, p), 0.02, 0.05).sign, ApproachSign::kHurts);
+}
+
+TEST(LobedPolygon, ClosestReachAndVisibleFractionThreshold) {
+  // Lateral round leaf with d* = r_B L / (r_B + r_L − ΔL) = 0.02·0.3/0.01 = 0.6 m.
+  const Eigen::Vector3d b(0, 0, 0), u(0, 0, 1), c = b - 1.0 * u, p = b - 0.3 * u + Eigen::Vector3d(0.06, 0, 0);
+  const std::vector<Eigen::Vector3d> leaf = RoundLeaf(p, u, 0.05, 720);
+  PolygonModelOptions o;
+  o.visible_fraction_min = 1.0;
+  o.closest_reach_m = 0.2;
+  PolygonSignResult r = EvaluatePolygonLeaf(c, b, 0.02, leaf, o);
+  EXPECT_EQ(r.sign, ApproachSign::kHelps);
+  EXPECT_NEAR(r.d_star_m, 0.6, 1e-3);
+  // The arm stops before d*: approaching cannot clear it.
+  o.closest_reach_m = 0.7;
+  EXPECT_EQ(EvaluatePolygonLeaf(c, b, 0.02, leaf, o).sign, ApproachSign::kHurts);
+  // Hidden fraction at d against the lens of the shadow (closed form): the
+  // shadow is the leaf scaled by k = d/(d − L) about the axis point.
+  const double k = 1.0 / 0.7;
+  const double rs = 0.05 * k, cs = 0.06 * k, rb = 0.02;
+  const double lens = rb * rb * std::acos((cs * cs + rb * rb - rs * rs) / (2 * cs * rb)) +
+                      rs * rs * std::acos((cs * cs + rs * rs - rb * rb) / (2 * cs * rs)) -
+                      0.5 * std::sqrt((-cs + rb + rs) * (cs + rb - rs) * (cs - rb + rs) * (cs + rb + rs));
+  EXPECT_NEAR(r.hidden_fraction, lens / (M_PI * rb * rb), 2e-3);
+  // Hidden means more than 1 − v_min of the target: a shadow of fraction f
+  // counts when 1 − v_min is just below f, not when it is just above.
+  o.closest_reach_m = 0.2;
+  o.visible_fraction_min = 1.0 - 0.99 * r.hidden_fraction;
+  EXPECT_EQ(EvaluatePolygonLeaf(c, b, 0.02, leaf, o).sign, ApproachSign::kHelps);
+  o.visible_fraction_min = 1.0 - 1.01 * r.hidden_fraction;
+  EXPECT_EQ(EvaluatePolygonLeaf(c, b, 0.02, leaf, o).sign, ApproachSign::kNone);
+}
+
+LeafKeypoints PalmateKeypoints(const Eigen::Vector3d& centre, const Eigen::Matrix3d& rotation, double r) {
+  auto at = [&](double rho, double deg) {
+    const double t = deg * M_PI / 180;
+    return Eigen::Vector3d(centre + rotation * Eigen::Vector3d(rho * r * std::cos(t), rho * r * std::sin(t), 0));
+  };
+  LeafKeypoints k;
+  k.centre = centre;
+  k.tip = at(1.0, 90);
+  k.left = at(0.97, 162);
+  k.right = at(0.97, 18);
+  k.base = at(0.59, 270);
+  k.normal = rotation.col(2);
+  return k;
+}
+
+TEST(LeafShape, PalmateLayoutFromTheKeypoints) {
+  const Eigen::Matrix3d rot = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const LeafKeypoints k = PalmateKeypoints(Eigen::Vector3d(0.1, 0.2, 0.3), rot, 0.08);
+  LeafShape shape;
+  std::string error;
+  ASSERT_TRUE(BuildLeafShape(k, &shape, &error)) << error;
+  EXPECT_NEAR(shape.radius_m, 0.08, 1e-12);
+  // Tip first, on +y; lower lobes at 162 + 72 = 234° and 18 − 72 = −54°.
+  EXPECT_NEAR(shape.vertices_m[0].x(), 0.0, 1e-12);
+  EXPECT_NEAR(shape.vertices_m[0].y(), 0.08, 1e-12);
+  EXPECT_NEAR(std::atan2(shape.vertices_m[4].y(), shape.vertices_m[4].x()) * 180 / M_PI, 234 - 360, 1e-9);
+  EXPECT_NEAR(std::atan2(shape.vertices_m[6].y(), shape.vertices_m[6].x()) * 180 / M_PI, -54, 1e-9);
+  EXPECT_NEAR(shape.vertices_m[4].norm(), 0.97 * 0.08, 1e-12);
+  // Sinus depth from the base: 0.59 / mean(1, 0.97, 0.97) of the mean lobe radius.
+  EXPECT_NEAR(shape.vertices_m[1].norm(), 0.59 / (2.94 / 3) * 0.985 * 0.08, 1e-12);
+  // Vertices in angular order (a simple star-shaped polygon about the centre).
+  double prev = -1e9;
+  for (int i = 0; i < kLeafPolygonVertices; ++i) {
+    double a = std::atan2(shape.vertices_m[i].y(), shape.vertices_m[i].x());
+    if (a < M_PI / 2 - 1e-9) a += 2 * M_PI;
+    EXPECT_GT(a, prev);
+    prev = a;
+  }
+  // Left/right named from the other face give the same polygon.
+  LeafKeypoints swapped = k;
+  std::swap(swapped.left, swapped.right);
+  LeafShape shape2;
+  ASSERT_TRUE(BuildLeafShape(swapped, &shape2, &error));
+  for (int i = 0; i < kLeafPolygonVertices; ++i) EXPECT_NEAR((shape.vertices_m[i] - shape2.vertices_m[i]).norm(), 0, 1e-12);
+  // Placed back where it came from: the tip vertex is the tip keypoint.
+  const auto world = PlaceLeafShape(shape, k.centre, k.normal, k.tip - k.centre);
+  EXPECT_NEAR((world[0] - k.tip).norm(), 0, 1e-12);
+  EXPECT_NEAR((world[2] - k.left).norm(), 0, 1e-12);
+  EXPECT_NEAR((world[5] - k.base).norm(), 0, 1e-12);
+}
+
+TEST(LeafShape, BadKeypointsNameTheField) {
+  const LeafKeypoints good = PalmateKeypoints(Eigen::Vector3d::Zero(), Eigen::Matrix3d::Identity(), 0.1);
+  LeafShape shape;
+  std::string error;
+  LeafKeypoints k = good;
+  k.tip = k.centre;
+  EXPECT_FALSE(BuildLeafShape(k, &shape, &error));
+  EXPECT_NE(error.find("tip"), std::string::npos);
+  k = good;
+  k.base = k.centre;
+  EXPECT_FALSE(BuildLeafShape(k, &shape, &error));
+  EXPECT_NE(error.find("base"), std::string::npos);
+  k = good;
+  k.left = k.right;
+  EXPECT_FALSE(BuildLeafShape(k, &shape, &error));
+  EXPECT_NE(error.find("left/right"), std::string::npos);
+  k = good;
+  k.normal = Eigen::Vector3d(0, 0, 2);
+  EXPECT_FALSE(BuildLeafShape(k, &shape, &error));
+  EXPECT_NE(error.find("normal"), std::string::npos);
+}
+
+TEST(OccluderModel, NamesRoundTrip) {
+  for (OccluderModel m : {OccluderModel::kDisk, OccluderModel::kLobedPolygon}) {
+    EXPECT_EQ(OccluderModelFromName(OccluderModelName(m)), m);
+  }
+  EXPECT_FALSE(OccluderModelFromName("polygon").has_value());
+}
+
+}  // namespace
+}  // namespace seereach

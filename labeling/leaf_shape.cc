@@ -231,22 +231,9 @@ bool BuildLeafShape(const LeafKeypoints& k, LeafShape* shape, std::string* error
   if (!(th_la < th_b)) th_la = 0.5 * (th_a + th_b);
   double th_lc = 2 * th_c - 2.5 * M_PI;
   if (!(th_lc > th_b)) th_lc = 0.5 * (th_b + th_c);
-  const double depth = rho_b / ((rho_t + rho_a + rho_c) / 3.0);
   auto point = [](double rho, double theta) { return Eigen::Vector2d(rho * std::cos(theta), rho * std::sin(theta)); };
-  auto sinus = [&](double rho1, double th1, double rho2, double th2) {
-    return point(depth * 0.5 * (rho1 + rho2), 0.5 * (th1 + th2));
-  };
-  const double th_t = M_PI / 2, th_t2 = 2.5 * M_PI;
-  shape->vertices_m = {point(rho_t, th_t),
-                       sinus(rho_t, th_t, rho_a, th_a),
-                       point(rho_a, th_a),
-                       sinus(rho_a, th_a, rho_a, th_la),
-                       point(rho_a, th_la),
-                       point(rho_b, th_b),
-                       point(rho_c, th_lc),
-                       sinus(rho_c, th_lc, rho_c, th_c),
-                       point(rho_c, th_c),
-                       sinus(rho_c, th_c, rho_t, th_t2)};
+  shape->vertices_m = {point(rho_t, M_PI / 2), point(rho_a, th_a),  point(rho_a, th_la),
+                       point(rho_b, th_b),     point(rho_c, th_lc), point(rho_c, th_c)};
   shape->radius_m = rho_t;
   return true;
 }

@@ -6,15 +6,18 @@
 // The polygon is built only from what reconstruction estimates on real
 // data: the five leaf keypoints (centre, tip, base, left, right) and the
 // leaf plane's normal. In the leaf plane (origin at the centre, e_y towards
-// the tip) it has ten vertices, in angular order:
-//   tip, sinus, left lobe tip, sinus, lower-left lobe tip, base (the
-//   petiolar sinus), lower-right lobe tip, sinus, right lobe tip, sinus.
+// the tip) it has six vertices, in angular order:
+//   tip, left lobe tip, lower-left lobe tip, base (the petiolar sinus),
+//   lower-right lobe tip, right lobe tip.
 // The lower lobes are not annotated; they are placed by the palmate
 // (five-lobed) layout of a grape leaf: as far past the side lobe as the side
 // lobe is from the tip (angle), at the side lobe's distance from the centre.
-// The four lobe sinuses are as deep, relative to their lobes, as the
-// petiolar sinus that the base keypoint marks: radius = (|base| / mean lobe
-// radius) × mean radius of the two lobes beside it.
+// The sinuses between the lobes are not annotated either and are not
+// guessed: the edges run straight from lobe tip to lobe tip, so the blade
+// between two lobes that bulges out of that chord and the sinus cut into it
+// cancel to first order (for a palmate leaf whose lobes are as wide as the
+// sinuses are deep: docs/criterion.md gives the area of the simulator's
+// mesh against it).
 //
 // Evaluation (the disk criterion's geometry, generalised). For the camera C,
 // target centre B (radius r_B, a disk facing the camera) and axis
@@ -40,7 +43,7 @@
 //                which the leaf no longer hides the target (bisection on the
 //                closed-form overlap, to 1e-4 relative); +inf when none
 //
-// Cost per evaluation (10 vertices): the sign takes one projection, one
+// Cost per evaluation (6 vertices): the sign takes one projection, one
 // clip and one overlap (about 0.3 µs), plus one overlap at the closest reach
 // when hidden and lateral; d* about 15 more. docs/BENCHMARKS.md has the
 // measured figure.
@@ -66,7 +69,7 @@ enum class OccluderModel { kDisk, kLobedPolygon };
 const char* OccluderModelName(OccluderModel model);  // "disk", "lobed_polygon"
 std::optional<OccluderModel> OccluderModelFromName(const std::string& name);
 
-inline constexpr int kLeafPolygonVertices = 10;
+inline constexpr int kLeafPolygonVertices = 6;
 
 // The five keypoints (world, metres) and the plane's unit normal.
 struct LeafKeypoints {

@@ -151,14 +151,14 @@ TEST(LeafShape, PalmateLayoutFromTheKeypoints) {
   std::string error;
   ASSERT_TRUE(BuildLeafShape(k, &shape, &error)) << error;
   EXPECT_NEAR(shape.radius_m, 0.08, 1e-12);
-  // Tip first, on +y; lower lobes at 162 + 72 = 234° and 18 − 72 = −54°.
+  // Tip first, on +y; lower lobes at 162 + 72 = 234° and 18 − 72 = −54°,
+  // as far out as the side lobes; the base is the petiolar sinus.
   EXPECT_NEAR(shape.vertices_m[0].x(), 0.0, 1e-12);
   EXPECT_NEAR(shape.vertices_m[0].y(), 0.08, 1e-12);
-  EXPECT_NEAR(std::atan2(shape.vertices_m[4].y(), shape.vertices_m[4].x()) * 180 / M_PI, 234 - 360, 1e-9);
-  EXPECT_NEAR(std::atan2(shape.vertices_m[6].y(), shape.vertices_m[6].x()) * 180 / M_PI, -54, 1e-9);
-  EXPECT_NEAR(shape.vertices_m[4].norm(), 0.97 * 0.08, 1e-12);
-  // Sinus depth from the base: 0.59 / mean(1, 0.97, 0.97) of the mean lobe radius.
-  EXPECT_NEAR(shape.vertices_m[1].norm(), 0.59 / (2.94 / 3) * 0.985 * 0.08, 1e-12);
+  EXPECT_NEAR(std::atan2(shape.vertices_m[2].y(), shape.vertices_m[2].x()) * 180 / M_PI, 234 - 360, 1e-9);
+  EXPECT_NEAR(std::atan2(shape.vertices_m[4].y(), shape.vertices_m[4].x()) * 180 / M_PI, -54, 1e-9);
+  EXPECT_NEAR(shape.vertices_m[2].norm(), 0.97 * 0.08, 1e-12);
+  EXPECT_NEAR(shape.vertices_m[3].norm(), 0.59 * 0.08, 1e-12);
   // Vertices in angular order (a simple star-shaped polygon about the centre).
   double prev = -1e9;
   for (int i = 0; i < kLeafPolygonVertices; ++i) {
@@ -176,8 +176,9 @@ TEST(LeafShape, PalmateLayoutFromTheKeypoints) {
   // Placed back where it came from: the tip vertex is the tip keypoint.
   const auto world = PlaceLeafShape(shape, k.centre, k.normal, k.tip - k.centre);
   EXPECT_NEAR((world[0] - k.tip).norm(), 0, 1e-12);
-  EXPECT_NEAR((world[2] - k.left).norm(), 0, 1e-12);
-  EXPECT_NEAR((world[5] - k.base).norm(), 0, 1e-12);
+  EXPECT_NEAR((world[1] - k.left).norm(), 0, 1e-12);
+  EXPECT_NEAR((world[3] - k.base).norm(), 0, 1e-12);
+  EXPECT_NEAR((world[5] - k.right).norm(), 0, 1e-12);
 }
 
 TEST(LeafShape, BadKeypointsNameTheField) {

@@ -250,7 +250,11 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");
   const fs::path out = tmp.path() / "s";
-  const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(41, 6), SmallOptions(41), out);
+  CaptureOptions options = SmallOptions(41);
+  options.views_per_bunch = 8;
+  options.width = 320;
+  options.height = 240;
+  const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(41, 8), options, out);
   const Json gt = ReadJsonFile(out / kGroundTruthFileName);
   int pairs = 0, polygon_agree = 0, disk_agree = 0;
   std::array<std::array<int, 3>, 3> disk{}, polygon{};

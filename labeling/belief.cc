@@ -867,9 +867,14 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
         model.tip_direction = k.tip - k.centre;
         model.reference_radius_m = leaf->radius_m;
         out.emplace(leaf->instance_id, model);
-        continue;
+      } else {
+        // Every keypoint is there but they are not in a palmate layout
+        // (noise on a small or edge-on leaf, a folded leaf): the data are
+        // complete, the polygon is not defined, so the disk judges this
+        // leaf — always recorded, never silent.
+        warnings->push_back(item + ": keypoints not in a lobed layout (" + error + "); judged by the disk criterion");
       }
-      problem = error;
+      continue;
     }
     if (options.occluder_fallback) {
       warnings->push_back(item + ": " + problem + "; judged by the disk criterion");

@@ -95,6 +95,8 @@ struct BeliefOptions {
   // without them is an InputError naming the leaf and the missing track,
   // unless occluder_fallback is set, when that leaf is judged by the disk
   // criterion and a warning is recorded (belief.json, then the labels).
+  // A leaf whose keypoints are all there but not in a lobed layout (noise
+  // on a small or edge-on leaf) is always judged by the disk, with a warning.
   OccluderModel occluder_model = OccluderModel::kLobedPolygon;
   bool occluder_fallback = false;
   // Lobed polygon only: v_min of the physical sign and the arm's closest reach.

@@ -213,9 +213,15 @@ TEST_F(BeliefLabelCli, MissingLeafKeypointIsAnErrorOrARecordedFallback) {
   ASSERT_EQ(label.exit_code, 0) << label.stderr_text;
   const Json warnings =
       ReadJsonFile(Root() / "labels-fallback" / "label_summary.json")["belief_options"]["occluder_warnings"];
-  ASSERT_EQ(warnings.size(), 1u);
-  EXPECT_NE(warnings[0].get<std::string>().find("leaf " + std::to_string(leaf)), std::string::npos);
-  EXPECT_NE(warnings[0].get<std::string>().find("disk"), std::string::npos);
+  int found = 0;
+  for (const Json& w : warnings) {
+    const std::string text = w.get<std::string>();
+    if (text.find("leaf " + std::to_string(leaf) + ": no 'tip'") != std::string::npos) {
+      ++found;
+      EXPECT_NE(text.find("disk"), std::string::npos) << text;
+    }
+  }
+  EXPECT_EQ(found, 1) << warnings.dump();
   EXPECT_NE(label.stdout_text.find("warning: leaf " + std::to_string(leaf)), std::string::npos) << label.stdout_text;
 }
 

@@ -70,8 +70,11 @@ LeafOcclusion Occlusion(int64_t bunch) {
   return o;
 }
 
+// These tests check the sampling against the disk criterion's closed
+// forms, on reconstructions built without keypoint tracks: the disk model.
 BeliefOptions Options(int samples, int threads = 1) {
   BeliefOptions o;
+  o.occluder_model = OccluderModel::kDisk;
   o.num_samples = samples;
   o.num_threads = threads;
   o.seed = 11;

@@ -844,6 +844,12 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
   std::vector<Issue> issues;
   for (const LeafDisk* leaf : leaves) {
     const std::string item = "leaf " + std::to_string(leaf->instance_id);
+    if (std::find(leaf->flags.begin(), leaf->flags.end(), kPartialLeafFlag) != leaf->flags.end()) {
+      // --partial-leaves asked for leaves built from incomplete tracks: the
+      // polygon is not defined for them by construction, so the disk.
+      warnings->push_back(item + ": a partial leaf (--partial-leaves) lacks keypoints; judged by the disk criterion");
+      continue;
+    }
     std::string problem, field = "/leaves";
     LeafKeypoints k;
     Eigen::Vector3d* slots[5] = {&k.centre, &k.tip, &k.base, &k.left, &k.right};

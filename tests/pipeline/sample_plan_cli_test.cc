@@ -71,8 +71,9 @@ class SamplePlanCli : public ::testing::Test {
     Seereach({"triangulate", s, "--out", (*dir_ / "r").string(), "--sigma-px", "1", "--no-depth-fusion", "--no-progress",
               "--threads", "2"},
              /*rejects_ok=*/true);
+    // The disk model: the band is checked against the ground truth's disk d*.
     Seereach({"belief", s, "--recon", (*dir_ / "r").string(), "--out", (*dir_ / "b").string(), "--samples", "512",
-         "--no-progress", "--threads", "2"});
+         "--occluder-model", "disk", "--no-progress", "--threads", "2"});
     Seereach({"label", s, "--belief", (*dir_ / "b").string(), "--out", (*dir_ / "l").string(), "--no-progress"});
   }
   static void TearDownTestSuite() {

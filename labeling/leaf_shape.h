@@ -44,9 +44,10 @@
 //                closed-form overlap, to 1e-4 relative); +inf when none
 //
 // Cost per evaluation (6 vertices): the sign takes one projection, one
-// clip and one overlap (about 0.3 µs), plus one overlap at the closest reach
-// when hidden and lateral; d* about 15 more. docs/BENCHMARKS.md has the
-// measured figure.
+// clip and one circle ∩ polygon overlap, plus one overlap at the closest
+// reach when the leaf hides the target laterally, and d* about 14 more
+// (bisection). In the belief stage that is 2–2.7× the disk criterion per
+// sample (docs/BENCHMARKS.md, "Occluder models").
 //
 // Not modelled: leaf curl (the leaf is planar), holes, lobes whose shape
 // departs from the palmate layout above, and occluders other than leaves

@@ -1,4 +1,4 @@
-// Belief-stage benchmark (issue 5): belief samples evaluated per second on
+// Belief-stage benchmark: belief samples evaluated per second on
 // 2 threads. A sample is one (B, r_B, P, r_L) draw of one candidate leaf
 // pushed through the criterion (ComputeLeafGeometry + EvaluateLeaf), with
 // its normal draws, the joint-Gaussian transform, the multi-leaf fold and

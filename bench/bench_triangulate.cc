@@ -1,4 +1,4 @@
-// Triangulate-stage benchmark (issue 4): triangulation + bundle adjustment
+// Triangulate-stage benchmark: triangulation + bundle adjustment
 // + covariances of a 100-bunch, 800-view session on 2 threads, with the
 // covariances from the Schur path and from ceres::Covariance (the path it
 // replaced), side by side. Counters: wall-clock triangulation, adjustment

@@ -1,6 +1,6 @@
 #pragma once
 // `seereach evaluate`: accuracy of a reconstruction against the simulator's
-// ground truth (ground_truth.json), with the figures of issue 4.
+// ground truth (ground_truth.json): the figures of docs/reconstruction.md.
 
 #include <filesystem>
 #include <map>

@@ -1,7 +1,7 @@
 #pragma once
 // Accuracy of a reconstruction against known geometry (simulator or
 // synthetic truth), given as plain structs so that nothing here depends on
-// sim/. Reports the figures of issue 4: cut point errors (median, 95th
+// sim/. Reports the figures of docs/reconstruction.md: cut point errors (median, 95th
 // percentile, RMSE), covariance honesty (NEES and the fraction of true
 // points inside their 95 % ellipsoid), leaf centre, normal and radius errors.
 

@@ -13,7 +13,7 @@
 // joint 15x15 covariance of the five points (cross blocks included: the
 // points share poses) and J the Jacobian of the fit.
 //
-// Occlusion (DESIGN.md §2): a leaf may occlude a bunch when, from some
+// Occlusion (docs/design.md §2): a leaf may occlude a bunch when, from some
 // view's camera centre C, the leaf lies between C and the bunch
 // (0 < L < d) and its disk overlaps the bunch's cone,
 // (dL - r_L) / (d - L) < r_B / d.

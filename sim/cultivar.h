@@ -5,7 +5,7 @@
 // Files live in data/cultivars/NAME.json (schemas/cultivar.schema.json,
 // docs/cultivars.md).
 //
-// Leaf placement is given in the criterion's own terms (DESIGN.md §2): for
+// Leaf placement is given in the criterion's own terms (docs/design.md §2): for
 // each leaf placed for a bunch, the lateral offset ΔL from the bunch's
 // nominal approach axis and the distance L from the bunch along that axis
 // towards the robot. The offset range against r_L and r_B + r_L decides how
@@ -105,8 +105,11 @@ struct Cultivar {
   MeshFiles meshes;
 };
 
-// Where shipped assets live: $SEEREACH_DATA_DIR if set, else the source
-// tree's data/ directory compiled in at build time.
+// Where shipped assets live: $SEEREACH_DATA_DIR if set; else the data
+// installed beside the executable (P/share/seereach/data for
+// P/bin/seereach) when it exists; else, for an executable in the build
+// tree, the source tree's data/. An installed executable never uses the
+// source tree: without its installed data it names the installed path.
 std::filesystem::path DefaultDataDir();
 
 // Parses and checks a cultivar held in memory. Mesh paths are resolved

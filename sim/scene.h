@@ -11,7 +11,7 @@
 // camera on the robot side looking at the bunch, roughly -y (with yaw and
 // pitch noise). Leaves placed for a bunch sit at
 //     P = B - L u + ΔL e,   e a unit vector perpendicular to u,
-// with ΔL and L drawn from the cultivar, so the regimes of DESIGN.md §2
+// with ΔL and L drawn from the cultivar, so the regimes of docs/design.md §2
 // (near-axis ΔL <= r_L, lateral r_L < ΔL < r_B + r_L, distant) are under
 // the cultivar's control. Canopy (background) leaves are kept out of every
 // bunch's approach corridor, so they never stand between the robot and a

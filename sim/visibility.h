@@ -6,7 +6,7 @@
 // fraction is the share of points whose segment from the camera centre is
 // not blocked by any object other than the target's own instances. This is
 // the simulator's ground truth that the approach-effect criterion
-// (DESIGN.md §2) is checked against.
+// (docs/design.md §2) is checked against.
 
 #include <cstdint>
 #include <span>

@@ -192,7 +192,7 @@ TEST_F(DepthFusionTest, FitsLeafDisksAgainstGroundTruth) {
                            b.centre_m.size(), 1e3 * Median(b.centre_m), 100 * Median(b.radius_rel));
   ASSERT_GE(e.centre_m.size(), 20u);
   ASSERT_GE(b.centre_m.size(), 5u);
-  // Issue 4 targets for leaves (centre median <= 5 mm, radius <= 5 %), on
+  // The reconstruction's targets for leaves (centre median <= 5 mm, radius <= 5 %), on
   // the leaves placed for bunches; canopy leaves, often half hidden behind
   // them, get a looser bound.
   EXPECT_LE(Median(b.centre_m), 0.005);

@@ -129,7 +129,7 @@ TEST(Capture, ExactCaptureProjectsGroundTruth) {
 }
 
 // The ground truth's (d, L, ΔL) follow from its own positions by plain
-// vector algebra (DESIGN.md §2), and the view sign follows the multi-leaf rule.
+// vector algebra (docs/design.md §2), and the view sign follows the multi-leaf rule.
 TEST(Capture, GroundTruthGeometryIsConsistent) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");

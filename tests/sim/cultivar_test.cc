@@ -87,7 +87,7 @@ TEST(CultivarTest, ShippedCultivarsDifferInLeafSizeAndDensity) {
   EXPECT_LE(medium.leaves.per_bunch.max, large.leaves.per_bunch.min);
 }
 
-// Every shipped cultivar can produce all three regimes of DESIGN.md §2:
+// Every shipped cultivar can produce all three regimes of docs/design.md §2:
 // offsets below the smallest leaf radius (near-axis), between, and beyond
 // the largest r_B + r_L (distant).
 TEST(CultivarTest, ShippedOffsetRangesCoverAllRegimes) {

@@ -297,7 +297,7 @@ TEST(SceneTest, LeafPlacementReproducesSampledOffsetAndDistance) {
   EXPECT_EQ(bunch_leaves, scene.summary.num_bunch_leaves);
 }
 
-// All three regimes occur, and the summary counts them as DESIGN.md §2
+// All three regimes occur, and the summary counts them as docs/design.md §2
 // defines them.
 TEST(SceneTest, AllRegimesOccur) {
   for (const char* name : {"small_leaf_sparse", "medium_leaf", "large_leaf_dense"}) {

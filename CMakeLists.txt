@@ -14,6 +14,8 @@ set(SEEREACH_SANITIZE "" CACHE STRING
     "Sanitizer build: address (AddressSanitizer + UndefinedBehaviorSanitizer), thread (ThreadSanitizer), or empty")
 option(SEEREACH_BUILD_TESTS "Build the tests" ON)
 option(SEEREACH_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+option(SEEREACH_WERROR "Treat compiler warnings as errors (CI turns it on)" OFF)
+option(SEEREACH_FUZZ "libFuzzer targets for the parsers (needs clang; see scripts/fuzz)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -22,6 +24,9 @@ if(CCACHE_PROGRAM)
 endif()
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(SEEREACH_WERROR)
+  add_compile_options(-Werror)
+endif()
 # Sanitizer builds compile at -O1 with line tables only (-g1): enough for
 # symbolised reports, and about half the compile time of -O2 -g on the
 # Eigen/PCL/Ceres translation units. The later -O1 -g1 override the build
@@ -40,17 +45,16 @@ else()
   set(SEEREACH_SANITIZER "")
 endif()
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(nlohmann_json 3.10 REQUIRED)
-find_package(CLI11 REQUIRED)
-find_package(spdlog REQUIRED)
-find_package(fmt REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
-find_package(Threads REQUIRED)
+include(cmake/Dependencies.cmake)
 
 # Version string compiled into the binary (also part of cache keys later).
 set(SEEREACH_VERSION_STRING "${PROJECT_VERSION}")
 
+include(GNUInstallDirs)
+set(SEEREACH_INSTALL_DATADIR "${CMAKE_INSTALL_DATADIR}/seereach")
+# The installed binary's way from its own folder to its data, compiled in
+# (sim/cultivar.cc), so an installed tree can be moved as a whole.
+file(RELATIVE_PATH SEEREACH_BIN_TO_DATADIR "/${CMAKE_INSTALL_BINDIR}" "/${SEEREACH_INSTALL_DATADIR}")
 include(cmake/EmbedSchemas.cmake)
 
 add_subdirectory(core)
@@ -62,15 +66,19 @@ add_subdirectory(pipeline)
 
 if(SEEREACH_BUILD_TESTS)
   enable_testing()
-  find_package(GTest REQUIRED)
   include(GoogleTest)
   add_subdirectory(tests)
 endif()
 if(SEEREACH_BUILD_BENCHMARKS)
-  find_package(benchmark REQUIRED)
   add_subdirectory(bench)
 endif()
-option(SEEREACH_FUZZ "libFuzzer targets for the parsers (needs clang; see scripts/fuzz)" OFF)
 if(SEEREACH_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# `cmake --install BUILD --prefix P`: P/bin/seereach, the shipped data in
+# P/share/seereach/data and the schemas in P/share/seereach/schemas. The
+# binary finds its data relative to its own path (sim/cultivar.h).
+install(TARGETS seereach RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY data/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/data)
+install(DIRECTORY schemas/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/schemas)

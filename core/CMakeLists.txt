@@ -1,9 +1,6 @@
-find_package(SQLite3 REQUIRED)
-# CVAT XML (core/cvat_io.cc).
-find_package(LibXml2 REQUIRED)
-
 add_library(seereach_core
   error.cc
+  executable_path.cc
   atomic_file.cc
   json.cc
   log.cc
@@ -23,5 +20,5 @@ target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt Threads::Threads
          ${OpenCV_LIBS}
-  PRIVATE SQLite::SQLite3 LibXml2::LibXml2)
+  PRIVATE SQLite::SQLite3 LibXml2::LibXml2 valijson)
 target_compile_definitions(seereach_core PUBLIC SEEREACH_VERSION="${SEEREACH_VERSION_STRING}")

@@ -1,5 +1,4 @@
 # Training datasets (HDF5): expert episodes with sign targets.
-find_package(HDF5 REQUIRED COMPONENTS C)
 add_library(seereach_dataset dataset_config.cc dataset_build.cc dataset_hdf5.cc dataset_show.cc)
 target_link_libraries(seereach_dataset PUBLIC seereach_sim seereach_batch PRIVATE ${HDF5_C_LIBRARIES})
 # HDF5's headers are private: only this library's .cc files include them.

@@ -15,8 +15,6 @@ add_library(seereach_pipeline
   command_harvest.cc
   command_dataset.cc)
 # `seereach run` / merge / slurm: the batch runner and its stage table.
-find_package(yaml-cpp REQUIRED)
-find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 add_library(seereach_batch run_hash.cc run_config.cc run_stages.cc run.cc merge.cc slurm.cc)
 target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstruction seereach_labeling PRIVATE yaml-cpp OpenSSL::Crypto)
 target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_merge.cc command_slurm.cc)

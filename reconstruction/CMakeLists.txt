@@ -13,10 +13,7 @@ add_library(seereach_reconstruction
   association.cc
   depth_fusion.cc)
 target_link_libraries(seereach_reconstruction PUBLIC seereach_core)
-find_package(Ceres REQUIRED)
 target_link_libraries(seereach_reconstruction PRIVATE Ceres::ceres)
 # Depth fusion: PCL and OctoMap stay private to depth_fusion.cc.
-find_package(PCL 1.13 REQUIRED COMPONENTS common filters sample_consensus segmentation)
-find_package(octomap REQUIRED)
 target_include_directories(seereach_reconstruction PRIVATE ${PCL_INCLUDE_DIRS} ${OCTOMAP_INCLUDE_DIRS})
 target_link_libraries(seereach_reconstruction PRIVATE ${PCL_LIBRARIES} ${OCTOMAP_LIBRARIES})

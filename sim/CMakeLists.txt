@@ -1,6 +1,3 @@
-find_package(embree 3 REQUIRED)
-find_package(assimp REQUIRED)
-
 add_library(seereach_sim
   renderer.cc
   embree_packet.cc
@@ -20,8 +17,12 @@ add_library(seereach_sim
 target_link_libraries(seereach_sim
   PUBLIC seereach_core seereach_reconstruction seereach_labeling ${OpenCV_LIBS}
   PRIVATE embree assimp::assimp)
-# Shipped cultivars and meshes; $SEEREACH_DATA_DIR overrides at run time.
+# Shipped cultivars and meshes (sim/cultivar.h, DefaultDataDir): installed
+# beside the binary, the source tree's for binaries in the build tree;
+# $SEEREACH_DATA_DIR overrides at run time.
 target_compile_definitions(seereach_sim PRIVATE SEEREACH_DEFAULT_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+set_property(SOURCE cultivar.cc APPEND PROPERTY COMPILE_DEFINITIONS
+             SEEREACH_BUILD_DIR="${PROJECT_BINARY_DIR}" SEEREACH_BIN_TO_DATADIR="${SEEREACH_BIN_TO_DATADIR}")
 
 # Procedural unit meshes (berry, leaf, cane, post, ground) used by the
 # renderer's tests and benchmark.

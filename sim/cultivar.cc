@@ -7,6 +7,7 @@
 #include <fmt/ranges.h>
 
 #include "core/error.h"
+#include "core/executable_path.h"
 
 namespace seereach::sim {
 namespace {
@@ -122,7 +123,13 @@ std::filesystem::path DefaultDataDir() {
   if (const char* env = std::getenv("SEEREACH_DATA_DIR"); env != nullptr && env[0] != '\0') {
     return std::filesystem::path(env);
   }
-  return std::filesystem::path(SEEREACH_DEFAULT_DATA_DIR);
+  const std::filesystem::path exe = ExecutablePath();
+  if (exe.empty()) return std::filesystem::path(SEEREACH_DEFAULT_DATA_DIR);
+  const std::filesystem::path installed = (exe.parent_path() / SEEREACH_BIN_TO_DATADIR / "data").lexically_normal();
+  std::error_code ec;
+  if (std::filesystem::is_directory(installed, ec)) return installed;
+  if (IsWithin(exe, SEEREACH_BUILD_DIR)) return std::filesystem::path(SEEREACH_DEFAULT_DATA_DIR);
+  return installed;
 }
 
 Cultivar CultivarFromJson(const Json& json, const std::filesystem::path& file) {

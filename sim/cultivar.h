@@ -105,11 +105,8 @@ struct Cultivar {
   MeshFiles meshes;
 };
 
-// Where shipped assets live: $SEEREACH_DATA_DIR if set; else the data
-// installed beside the executable (P/share/seereach/data for
-// P/bin/seereach) when it exists; else, for an executable in the build
-// tree, the source tree's data/. An installed executable never uses the
-// source tree: without its installed data it names the installed path.
+// Shipped assets: $SEEREACH_DATA_DIR, else P/share/seereach/data beside P/bin/seereach,
+// else (only for executables in the build tree) the source tree's data/.
 std::filesystem::path DefaultDataDir();
 
 // Parses and checks a cultivar held in memory. Mesh paths are resolved

@@ -494,7 +494,6 @@ Proprioception HarvestEpisodeSim::Proprio() const {
 
 double HarvestEpisodeSim::VisibleFraction() const {
   const HarvestOccluder occluder(*this, t_);
-  const double radius = world_->scene().bunches[spec_->target_bunch].peduncle.cut_zone_radius_m;
   return DiskVisibleFraction(occluder, CameraCentre(), target_, radius, target_ids_, DiskSampling{}, 1e-4);
 }
 

@@ -10,7 +10,6 @@ seereach_add_test(atomic_file_test SOURCES atomic_file_test.cc LIBS seereach_cor
 seereach_add_test(session_test SOURCES session_test.cc LIBS seereach_reconstruction)
 seereach_add_test(validate_test SOURCES validate_test.cc LIBS seereach_reconstruction)
 
-find_package(SQLite3 REQUIRED)
 seereach_add_test(colmap_database_test SOURCES colmap_database_test.cc LIBS seereach_reconstruction SQLite::SQLite3)
 seereach_add_test(colmap_binary_test SOURCES colmap_binary_test.cc
                   LIBS seereach_reconstruction seereach_test_subprocess ${OpenCV_LIBS})

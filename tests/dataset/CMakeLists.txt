@@ -4,7 +4,6 @@ seereach_add_test(dataset_test NEEDS_BINARY SOURCES dataset_test.cc LIBS seereac
 # without seereach's code.
 add_executable(dataset_replay_tool replay_tool.cc)
 target_link_libraries(dataset_replay_tool PRIVATE seereach_dataset)
-find_program(SEEREACH_DEBIAN_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SEEREACH_DEBIAN_PYTHON)
   add_test(NAME dataset_h5py_test
            COMMAND ${SEEREACH_DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/h5py_test.py

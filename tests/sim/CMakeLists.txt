@@ -1,4 +1,3 @@
-find_package(embree 3 REQUIRED)
 seereach_add_test(sim_renderer_test SOURCES renderer_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_visibility_test SOURCES visibility_test.cc LIBS seereach_sim seereach_mesh_shapes)
 seereach_add_test(sim_cultivar_test SOURCES cultivar_test.cc LIBS seereach_sim)

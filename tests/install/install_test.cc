@@ -1,0 +1,91 @@
+// `cmake --install` into a temporary prefix, the prefix moved elsewhere, and
+// the installed `seereach` run from there: it must find its data (cultivars,
+// meshes, the sample session) in PREFIX/share/seereach, and never the source
+// tree's.
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
+
+namespace seereach {
+namespace {
+
+namespace fs = std::filesystem;
+using test_support::ProcessResult;
+using test_support::RunProcess;
+using test_support::TempDir;
+
+std::string Describe(const ProcessResult& r) {
+  return "exit " + std::to_string(r.exit_code) + "\nstdout:\n" + r.stdout_text + "\nstderr:\n" + r.stderr_text;
+}
+
+class InstalledSeereach : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    // The override would hide which data the binary finds by itself.
+    ::unsetenv("SEEREACH_DATA_DIR");
+    const fs::path staged = tmp_.path() / "staged";
+    const ProcessResult install =
+        RunProcess({SEEREACH_CMAKE_COMMAND, "--install", SEEREACH_BUILD_DIR, "--prefix", staged.string(), "--strip"});
+    ASSERT_EQ(install.exit_code, 0) << Describe(install);
+    // Moved after installing: nothing may depend on the path it was installed to.
+    prefix_ = tmp_.path() / "moved";
+    fs::rename(staged, prefix_);
+    seereach_ = (prefix_ / "bin" / "seereach").string();
+    work_ = tmp_.path() / "work";
+    fs::create_directories(work_);
+  }
+
+  ProcessResult Sim(const fs::path& out) {
+    return RunProcess({seereach_, "sim", "--cultivar", "medium_leaf", "--bunches", "1", "--views-per-bunch", "2",
+                       "--width", "160", "--height", "120", "--seed", "3", "--out", out.string()},
+                      work_);
+  }
+
+  TempDir tmp_{"seereach-install"};
+  fs::path prefix_;
+  fs::path work_;
+  std::string seereach_;
+};
+
+TEST_F(InstalledSeereach, HoldsTheBinaryItsDataAndTheSchemas) {
+  EXPECT_TRUE(fs::is_regular_file(prefix_ / "bin" / "seereach"));
+  EXPECT_TRUE(fs::is_regular_file(prefix_ / "share/seereach/data/cultivars/medium_leaf.json"));
+  EXPECT_TRUE(fs::is_directory(prefix_ / "share/seereach/data/meshes"));
+  EXPECT_TRUE(fs::is_regular_file(prefix_ / "share/seereach/data/sample_session/session.json"));
+  EXPECT_TRUE(fs::is_regular_file(prefix_ / "share/seereach/schemas/session.schema.json"));
+}
+
+TEST_F(InstalledSeereach, SimulatesAndValidatesFromTheMovedPrefix) {
+  const fs::path session = work_ / "session";
+  const ProcessResult sim = Sim(session);
+  ASSERT_EQ(sim.exit_code, 0) << Describe(sim);
+  EXPECT_TRUE(fs::is_regular_file(session / "session.json"));
+
+  const ProcessResult validate = RunProcess({seereach_, "validate", session.string()}, work_);
+  EXPECT_EQ(validate.exit_code, 0) << Describe(validate);
+  const ProcessResult sample =
+      RunProcess({seereach_, "validate", (prefix_ / "share/seereach/data/sample_session").string()}, work_);
+  EXPECT_EQ(sample.exit_code, 0) << Describe(sample);
+}
+
+// Without its installed data the binary fails and names the installed path:
+// it does not fall back to the source tree, whose data/ is still there.
+TEST_F(InstalledSeereach, NeverFallsBackToTheSourceTree) {
+  ASSERT_TRUE(fs::is_regular_file(fs::path(SEEREACH_SOURCE_DIR) / "data/cultivars/medium_leaf.json"));
+  fs::remove_all(prefix_ / "share/seereach/data/cultivars");
+  const ProcessResult sim = Sim(work_ / "session");
+  EXPECT_NE(sim.exit_code, 0) << Describe(sim);
+  const std::string installed_cultivars = (prefix_ / "share/seereach/data/cultivars").string();
+  EXPECT_NE(sim.stderr_text.find(installed_cultivars), std::string::npos) << Describe(sim);
+  EXPECT_EQ(sim.stderr_text.find(std::string(SEEREACH_SOURCE_DIR) + "/data"), std::string::npos) << Describe(sim);
+  EXPECT_FALSE(fs::exists(work_ / "session" / "session.json"));
+}
+
+}  // namespace
+}  // namespace seereach

@@ -56,6 +56,7 @@ set(SEEREACH_INSTALL_DATADIR "${CMAKE_INSTALL_DATADIR}/seereach")
 # (sim/cultivar.cc), so an installed tree can be moved as a whole.
 file(RELATIVE_PATH SEEREACH_BIN_TO_DATADIR "/${CMAKE_INSTALL_BINDIR}" "/${SEEREACH_INSTALL_DATADIR}")
 include(cmake/EmbedSchemas.cmake)
+include(cmake/Layering.cmake)
 
 add_subdirectory(core)
 add_subdirectory(reconstruction)
@@ -82,3 +83,7 @@ endif()
 install(TARGETS seereach RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY data/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/data)
 install(DIRECTORY schemas/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/schemas)
+
+# Every seereach library links only libraries at or below its level
+# (docs/design.md §5); checked now that every target exists.
+seereach_check_layering()

@@ -1,0 +1,1 @@
+add_library(seereach_core STATIC core.c)

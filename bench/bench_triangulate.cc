@@ -5,7 +5,7 @@
 // (BA + covariance) and total seconds, plus the BA solver and covariance
 // seconds summed over the connected components.
 //
-// Sessions: the synthetic generator's (reconstruction/synthetic.h: 100
+// Sessions: the synthetic generator's (core/synthetic.h: 100
 // bunches, 800 views at 0.5-0.9 m, pixel noise 1 px and pose noise drawn
 // from the recorded 2 mm / 0.2 degree covariance); and, with
 // --session=DIR, a session on disk such as the simulator's
@@ -23,7 +23,7 @@
 
 #include "core/rng.h"
 #include "core/session.h"
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 #include "reconstruction/triangulate.h"
 
 namespace seereach {

@@ -6,6 +6,9 @@ add_library(seereach_core
   log.cc
   progress.cc
   rng.cc
+  camera_model.cc
+  synthetic.cc
+  sha256.cc
   session.cc
   session_validate.cc
   session_info.cc
@@ -20,5 +23,5 @@ target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt Threads::Threads
          ${OpenCV_LIBS}
-  PRIVATE SQLite::SQLite3 LibXml2::LibXml2 valijson)
+  PRIVATE SQLite::SQLite3 LibXml2::LibXml2 OpenSSL::Crypto valijson)
 target_compile_definitions(seereach_core PUBLIC SEEREACH_VERSION="${SEEREACH_VERSION_STRING}")

@@ -4,6 +4,7 @@
 #include <set>
 
 #include "core/atomic_file.h"
+#include "core/pose_json.h"
 #include "core/quaternion.h"
 
 namespace fs = std::filesystem;
@@ -77,12 +78,6 @@ const View* Session::FindViewByImage(const std::string& image) const {
 // ---------------------------------------------------------------- to JSON
 
 namespace {
-
-Json PoseToJson(const Pose& pose) {
-  const Eigen::Quaterniond& q = pose.rotation;
-  return Json{{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}},
-              {"translation_m", {pose.translation.x(), pose.translation.y(), pose.translation.z()}}};
-}
 
 Json CovarianceToJson(const Matrix6d& cov) {
   // Diagonal covariances are written as sigmas: shorter and what robots report.
@@ -182,21 +177,18 @@ Eigen::Quaterniond UnitQuaternionFromWxyz(double w, double x, double y, double z
 
 namespace {
 
-Pose PoseFromJson(const Json& j, const std::string& file, const std::string& item,
-                  const std::string& pointer, std::vector<Issue>* issues) {
+// PoseFromJson, with the session's contract on the quaternion: unit within
+// kQuaternionRejectTolerance, else an issue (and the pose as stored).
+Pose CheckedPoseFromJson(const Json& j, const std::string& file, const std::string& item,
+                         const std::string& pointer, std::vector<Issue>* issues) {
   const Json& q = j.at("rotation_wxyz");
+  const Eigen::Quaterniond quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
+  const double norm = quat.norm();
+  if (std::isfinite(norm) && std::abs(norm - 1.0) <= kQuaternionRejectTolerance) return PoseFromJson(j);
+  issues->push_back(Issue{file, item, pointer + "/rotation_wxyz",
+                          "quaternion is not unit (norm " + std::to_string(norm) + ", tolerance 1e-3)"});
   const Json& t = j.at("translation_m");
   Pose pose;
-  Eigen::Quaterniond quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
-                          q[3].get<double>());
-  const double norm = quat.norm();
-  if (!std::isfinite(norm) || std::abs(norm - 1.0) > kQuaternionRejectTolerance) {
-    issues->push_back(Issue{file, item, pointer + "/rotation_wxyz",
-                            "quaternion is not unit (norm " + std::to_string(norm) +
-                                ", tolerance 1e-3)"});
-  } else {
-    quat = UnitQuaternionFromWxyz(quat.w(), quat.x(), quat.y(), quat.z());
-  }
   pose.rotation = quat;
   pose.translation = Eigen::Vector3d(t[0].get<double>(), t[1].get<double>(), t[2].get<double>());
   return pose;
@@ -264,7 +256,7 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
     if (vj.contains("depth")) v.depth = vj["depth"].get<std::string>();
     if (vj.contains("instance_mask")) v.instance_mask = vj["instance_mask"].get<std::string>();
     v.camera_id = vj.at("camera_id").get<int64_t>();
-    v.world_from_cam = PoseFromJson(vj.at("world_from_cam"), file, item,
+    v.world_from_cam = CheckedPoseFromJson(vj.at("world_from_cam"), file, item,
                                     pointer + "/world_from_cam", &issues);
     if (vj.contains("pose_covariance")) v.pose_covariance = CovarianceFromJson(vj["pose_covariance"]);
     v.timestamp_s = vj.value("timestamp_s", 0.0);

@@ -16,10 +16,10 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
+#include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "dataset/dataset_io.h"
 #include "labeling/criterion.h"
-#include "pipeline/run_hash.h"
 
 namespace fs = std::filesystem;
 

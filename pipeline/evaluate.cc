@@ -7,7 +7,7 @@
 #include <tuple>
 
 #include "core/json.h"
-#include "core/quaternion.h"
+#include "core/pose_json.h"
 #include "reconstruction/cramer_rao.h"
 
 namespace seereach {
@@ -36,13 +36,7 @@ ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& file) {
     truth.bunches.push_back(t);
   }
   for (const Json& v : gt["views"]) {
-    const Json& pose = v["true_world_from_cam"];
-    const Json& q = pose["rotation_wxyz"];
-    Pose world_from_cam;
-    world_from_cam.rotation = UnitQuaternionFromWxyz(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
-                                                     q[3].get<double>());
-    world_from_cam.translation = Vec(pose["translation_m"]);
-    truth.world_from_cam[v["view_id"].get<int64_t>()] = world_from_cam;
+    truth.world_from_cam[v["view_id"].get<int64_t>()] = PoseFromJson(v["true_world_from_cam"]);
   }
   for (const Json& l : gt["leaves"]) {
     TruthLeaf t;

@@ -1,5 +1,5 @@
 #pragma once
-// SHA-256 (OpenSSL libcrypto) of bytes, files and directory trees: the
+// SHA-256 of directory trees (core/sha256.h for bytes and files): the
 // content hashes behind the cache of `seereach run`.
 
 #include <cstdint>
@@ -8,12 +8,9 @@
 #include <string_view>
 #include <vector>
 
-namespace seereach {
+#include "core/sha256.h"
 
-// Lower-case hex digest.
-std::string Sha256OfBytes(std::string_view bytes);
-// Streams the file; throws InputError naming it when it cannot be read.
-std::string Sha256OfFile(const std::filesystem::path& path);
+namespace seereach {
 
 // One regular file of a tree, with what the stat cache compares.
 struct TreeFile {

@@ -1,6 +1,4 @@
 add_library(seereach_reconstruction
-  camera_model.cc
-  synthetic.cc
   triangulation.cc
   bundle_adjustment.cc
   covariance.cc

@@ -18,28 +18,21 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include "core/camera_model.h"
 #include "core/error.h"
+#include "core/math.h"
 #include "core/parallel.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/triangulation.h"
 
 namespace seereach {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr double kDegToRad = M_PI / 180.0;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 const char* const kCategories[] = {"bunch", "leaf"};
 constexpr int kNumCategories = 2;
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
-
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d m;
-  m << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return m;
-}
 
 // Index of the median in a sorted list of n errors: the upper median, so
 // that a strict majority of the keypoints must be within the gate
@@ -338,7 +331,7 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
       continue;
     }
     seed.angle_deg = std::max(seed.angle_deg,
-                              TriangulationAngle(ga.centre_world, gb.centre_world, p.point_world) / kDegToRad);
+                              TriangulationAngle(ga.centre_world, gb.centre_world, p.point_world) / kRadiansPerDegree);
     seed.hypothesis[k] = p;
     ++agree;
   }
@@ -588,12 +581,12 @@ std::map<int, int> Associator::Refine(std::map<int, int> members, int category, 
                      errors_px.end());
     track->median_error_px = errors_px[errors_px.size() / 2];
   }
-  track->max_triangulation_angle_deg = max_angle / kDegToRad;
+  track->max_triangulation_angle_deg = max_angle / kRadiansPerDegree;
   return members;
 }
 
 void Associator::PrepareViews() {
-  const double default_rot_var = std::pow(o_.default_pose_sigma_rotation_deg * kDegToRad, 2);
+  const double default_rot_var = std::pow(o_.default_pose_sigma_rotation_deg * kRadiansPerDegree, 2);
   const double default_trans_var = std::pow(o_.default_pose_sigma_translation_mm * 1e-3, 2);
   for (const View& view : session_.views) {
     const Camera* camera = session_.FindCamera(view.camera_id);

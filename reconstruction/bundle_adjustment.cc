@@ -7,7 +7,8 @@
 #include <ceres/rotation.h>
 #include <Eigen/Dense>
 
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
+#include "core/math.h"
 
 namespace seereach {
 
@@ -171,12 +172,6 @@ std::string TerminationName(ceres::TerminationType type) {
     case ceres::USER_FAILURE: return "USER_FAILURE";
   }
   return "UNKNOWN";
-}
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
 }
 
 }  // namespace

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <vector>
 
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "reconstruction/bundle_adjustment.h"
-#include "reconstruction/camera_model.h"
 
 namespace seereach {
 

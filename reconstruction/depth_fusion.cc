@@ -33,10 +33,11 @@
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/error.h"
+#include "core/math.h"
 #include "core/parallel.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 
 namespace seereach {
 namespace {
@@ -46,21 +47,6 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
-double Quantile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const double pos = q * static_cast<double>(values.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
 }
 
 // ---- Smallest enclosing circle (Welzl, iterative) on the convex hull ----

@@ -5,7 +5,7 @@
 
 #include <Eigen/Dense>
 
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
 
 namespace seereach {
 

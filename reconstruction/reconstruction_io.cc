@@ -7,7 +7,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "core/atomic_file.h"
-#include "core/quaternion.h"
+#include "core/pose_json.h"
 
 namespace fs = std::filesystem;
 
@@ -89,20 +89,6 @@ template <int R, int C>
 std::optional<Eigen::Matrix<double, R, C>> OptionalMatrixFromJson(const Json& j) {
   if (j.is_null()) return std::nullopt;
   return MatrixFromJson<R, C>(j);
-}
-
-Json PoseToJson(const Pose& pose) {
-  const Eigen::Quaterniond& q = pose.rotation;
-  return Json{{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"translation_m", MatrixToJson(pose.translation)}};
-}
-
-Pose PoseFromJson(const Json& j) {
-  Pose pose;
-  const Json& q = j.at("rotation_wxyz");
-  pose.rotation = UnitQuaternionFromWxyz(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
-                                         q.at(3).get<double>());
-  pose.translation = MatrixFromJson<3, 1>(j.at("translation_m"));
-  return pose;
 }
 
 Json SummaryToJson(const BundleAdjustmentSummary& s) {

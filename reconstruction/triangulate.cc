@@ -16,11 +16,11 @@
 #include <set>
 #include <thread>
 
+#include "core/camera_model.h"
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 
 namespace seereach {
 

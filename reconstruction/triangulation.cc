@@ -3,18 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <numbers>
 
 #include <Eigen/Dense>
 
+#include "core/camera_model.h"
+#include "core/math.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 
 namespace seereach {
-
-namespace {
-constexpr double kDegToRad = std::numbers::pi / 180.0;
-}  // namespace
 
 std::string TrackKey::ToString() const {
   return category + " " + std::to_string(instance_id) + " " + keypoint;
@@ -191,10 +187,8 @@ double CompletionThreshold(const TriangulationObservation& obs, const PreparedOb
       obs.camera->fy / xc.z(), -obs.camera->fy * xc.y() / (xc.z() * xc.z());
   const Eigen::Matrix3d r_cw = o.cam_from_world.rotation.toRotationMatrix();
   const Eigen::Vector3d d = point - o.centre;
-  Eigen::Matrix3d skew;
-  skew << 0, -d.z(), d.y(), d.z(), 0, -d.x(), -d.y(), d.x(), 0;
   Eigen::Matrix<double, 2, 6> j;
-  j.leftCols<3>() = projection * r_cw * skew;
+  j.leftCols<3>() = projection * r_cw * Skew(d);
   j.rightCols<3>() = -projection * r_cw;
   Eigen::Matrix2d cov = j * *obs.pose_covariance * j.transpose();
   cov.diagonal().array() += obs.sigma_px * obs.sigma_px;
@@ -269,8 +263,8 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
     }
   }
 
-  const double create_thr = options.create_max_angle_error_deg * kDegToRad;
-  const double min_angle = options.min_tri_angle_deg * kDegToRad;
+  const double create_thr = options.create_max_angle_error_deg * kRadiansPerDegree;
+  const double min_angle = options.min_tri_angle_deg * kRadiansPerDegree;
   int best_count = 0;
   double best_score = 0;
   Eigen::Vector3d best_point = Eigen::Vector3d::Zero();
@@ -362,7 +356,7 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
                      " needed";
     return result;
   }
-  result.triangulation_angle_deg = MaxPairAngle(prepared, inliers, point) / kDegToRad;
+  result.triangulation_angle_deg = MaxPairAngle(prepared, inliers, point) / kRadiansPerDegree;
   if (result.triangulation_angle_deg < options.min_tri_angle_deg) {
     result.status = TriangulationStatus::kSmallAngle;
     result.message = "triangulation angle " + std::to_string(result.triangulation_angle_deg) +

@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/math.h"
 #include "core/rng.h"
 #include "labeling/criterion.h"
 #include "labeling/sample_plan.h"
@@ -19,7 +20,6 @@
 namespace seereach::sim {
 namespace {
 
-constexpr double kDegToRad = M_PI / 180.0;
 // Rng stream tags of an episode seed.
 constexpr uint64_t kSwayTag = 0x5357;
 constexpr uint64_t kEstimateTag = 0x4553;
@@ -44,7 +44,7 @@ Camera WristCamera(const HarvestOptions& o) {
   c.id = 1;
   c.width = o.image_width;
   c.height = o.image_height;
-  c.fx = c.fy = 0.5 * o.image_width / std::tan(0.5 * o.horizontal_fov_deg * kDegToRad);
+  c.fx = c.fy = 0.5 * o.image_width / std::tan(0.5 * o.horizontal_fov_deg * kRadiansPerDegree);
   c.cx = 0.5 * (o.image_width - 1);
   c.cy = 0.5 * (o.image_height - 1);
   return c;
@@ -429,9 +429,9 @@ HarvestEpisodeSim::HarvestEpisodeSim(const HarvestWorld& world, const EpisodeSpe
   const Eigen::Vector2d h0(n0.x(), n0.y());
   if (h0.norm() < 1e-6 * rho0) impossible("start/camera_centre_m", "camera straight above or below the target");
   const double pitch = std::asin(std::clamp(n0.z() / rho0, -1.0, 1.0));
-  if (std::abs(pitch) > options.dexterity_cone_deg * kDegToRad + 1e-9) {
+  if (std::abs(pitch) > options.dexterity_cone_deg * kRadiansPerDegree + 1e-9) {
     impossible("start/camera_centre_m", fmt::format("line of sight {:.1f} deg from level, outside the {} deg dexterity cone",
-                                                    pitch / kDegToRad, options.dexterity_cone_deg));
+                                                    pitch / kRadiansPerDegree, options.dexterity_cone_deg));
   }
   const double e = spec.start.extension_m;
   if (!(e >= 0.0 && e <= options.reach_limit_m)) {
@@ -494,6 +494,7 @@ Proprioception HarvestEpisodeSim::Proprio() const {
 
 double HarvestEpisodeSim::VisibleFraction() const {
   const HarvestOccluder occluder(*this, t_);
+  const double radius = world_->scene().bunches[spec_->target_bunch].peduncle.cut_zone_radius_m;
   return DiskVisibleFraction(occluder, CameraCentre(), target_, radius, target_ids_, DiskSampling{}, 1e-4);
 }
 
@@ -514,7 +515,6 @@ StartClass HarvestEpisodeSim::Classify() const {
   c.visible_fraction = c.sign.visible_fraction_now;
   const Eigen::Vector3d cam = CameraCentre();
   c.d_m = (target_ - cam).norm();
-  const double radius = world_->scene().bunches[spec_->target_bunch].peduncle.cut_zone_radius_m;
   c.d_star_m = LateralOnsetDistance(*world_, spec_->target_bunch, (cam - target_).normalized());
   if (c.d_star_m) c.in_band = std::abs(c.d_m - *c.d_star_m) <= options_->band_eps * *c.d_star_m;
   return c;
@@ -789,7 +789,7 @@ bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
         const double wy = std::clamp(std::isfinite(a[1]) ? a[1] : 0.0, -o.wrist_rate_max_radps, o.wrist_rate_max_radps);
         const double wp = std::clamp(std::isfinite(a[2]) ? a[2] : 0.0, -o.wrist_rate_max_radps, o.wrist_rate_max_radps);
         double yaw = state_.wrist_yaw_rad + wy * move_dt, pitch = state_.wrist_pitch_rad + wp * move_dt;
-        const double cone = o.dexterity_cone_deg * kDegToRad;
+        const double cone = o.dexterity_cone_deg * kRadiansPerDegree;
         const double norm = std::hypot(yaw, pitch);
         if (norm > cone) {
           yaw *= cone / norm;

@@ -15,8 +15,8 @@
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 
+#include "core/camera_model.h"
 #include "core/error.h"
-#include "reconstruction/camera_model.h"
 #include "sim/embree_packet.h"
 #include "sim/srgb.h"
 

@@ -16,7 +16,7 @@
 #include <sqlite3.h>
 
 #include "core/atomic_file.h"
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

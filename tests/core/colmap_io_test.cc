@@ -12,8 +12,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/atomic_file.h"
-#include "reconstruction/camera_model.h"
-#include "reconstruction/synthetic.h"
+#include "core/camera_model.h"
+#include "core/synthetic.h"
 
 namespace fs = std::filesystem;
 

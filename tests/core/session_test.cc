@@ -13,7 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 
 namespace fs = std::filesystem;
 

@@ -17,7 +17,7 @@
 #include "core/image_io.h"
 #include "core/json.h"
 #include "core/session.h"
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 
 namespace fs = std::filesystem;
 

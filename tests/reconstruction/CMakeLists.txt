@@ -1,4 +1,3 @@
-seereach_add_test(reconstruction_camera_model_test SOURCES camera_model_test.cc LIBS seereach_reconstruction)
 seereach_add_test(reconstruction_triangulation_test SOURCES triangulation_test.cc LIBS seereach_reconstruction)
 seereach_add_test(reconstruction_adjustment_test SOURCES bundle_adjustment_test.cc LIBS seereach_reconstruction)
 seereach_add_test(reconstruction_objects_test SOURCES objects_test.cc LIBS seereach_reconstruction)

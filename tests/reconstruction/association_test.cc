@@ -15,10 +15,10 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "core/session.h"
 #include "reconstruction/association.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/triangulation.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"

@@ -18,10 +18,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "core/json.h"
 #include "core/session.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/depth_fusion.h"
 #include "reconstruction/depth_merge.h"
 #include "sim/capture.h"

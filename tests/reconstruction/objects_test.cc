@@ -5,8 +5,8 @@
 
 #include <Eigen/Dense>
 
+#include "core/camera_model.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/depth_merge.h"
 #include "reconstruction/objects.h"
 

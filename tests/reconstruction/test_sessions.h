@@ -10,10 +10,10 @@
 
 #include <Eigen/Geometry>
 
+#include "core/camera_model.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
+#include "core/synthetic.h"
 #include "reconstruction/evaluation.h"
-#include "reconstruction/synthetic.h"
 #include "reconstruction/triangulation.h"
 
 namespace seereach::testing {

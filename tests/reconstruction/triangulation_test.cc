@@ -4,8 +4,8 @@
 
 #include <cmath>
 
+#include "core/camera_model.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/triangulation.h"
 #include "test_sessions.h"
 

@@ -11,10 +11,10 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/json.h"
 #include "core/session.h"
 #include "core/session_validate.h"
-#include "reconstruction/camera_model.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
 #include "tests/support/temp_dir.h"

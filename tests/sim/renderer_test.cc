@@ -7,8 +7,8 @@
 #include <gtest/gtest.h>
 #include <Eigen/Geometry>
 
+#include "core/camera_model.h"
 #include "core/error.h"
-#include "reconstruction/camera_model.h"
 #include "sim/tools/mesh_shapes.h"
 
 namespace seereach::sim {

@@ -1,2 +1,2 @@
 add_executable(write_synthetic_session write_synthetic_session.cc)
-target_link_libraries(write_synthetic_session PRIVATE seereach_reconstruction CLI11::CLI11)
+target_link_libraries(write_synthetic_session PRIVATE seereach_core CLI11::CLI11)

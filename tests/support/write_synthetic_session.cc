@@ -1,4 +1,4 @@
-// Writes a synthetic test session (reconstruction/synthetic.h) to a directory.
+// Writes a synthetic test session (core/synthetic.h) to a directory.
 // Used to regenerate data/sample_session and by shell-level tests.
 
 #include <cstdio>
@@ -6,7 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"write a synthetic seereach session with known geometry"};

@@ -1,4 +1,4 @@
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
 
 #include <cmath>
 

@@ -1,13 +1,13 @@
-#include "reconstruction/synthetic.h"
+#include "core/synthetic.h"
 
 #include <cmath>
 
 #include <opencv2/imgproc.hpp>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/image_io.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 
 namespace fs = std::filesystem;
 

@@ -3,8 +3,8 @@
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>
 
+#include "core/camera_model.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
 
 namespace seereach {
 namespace {

@@ -165,17 +165,19 @@ const std::vector<std::string>& GroupKeypoints(const std::string& category) {
 
 namespace {
 
-// One adjustment with the noise the options give; `noise` receives the
-// residuals by category.
-Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions& options,
-                               TriangulateSummary* summary_out, NoiseResiduals* noise) {
-  const auto start = Clock::now();
-  TriangulateSummary summary;
-  Reconstruction recon;
-  recon.session_id = session.session_id;
-  recon.sigma_px = options.bunch_sigma_px.value_or(options.sigma_px);
-  summary.num_views = static_cast<int>(session.views.size());
+// The steps of one adjustment (ReconstructOnce), in order, each with what
+// it hands on.
 
+// 1. The session's tracks from instance identity, each observation with the
+// noise the options give its category, and where each view's camera is.
+struct SessionTracks {
+  std::vector<Track> tracks;
+  std::map<int64_t, int> view_index;       // view id -> index in session.views
+  std::vector<const Camera*> view_camera;  // per view index
+};
+
+SessionTracks BuildSessionTracks(const Session& session, const TriangulateOptions& options,
+                                 TriangulateSummary& summary, NoiseResiduals* noise) {
   if (!session.annotations) {
     throw InputError(Issue{kAnnotationsFileName, "", "", "the session has no annotations; nothing to triangulate"});
   }
@@ -197,8 +199,24 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
   for (size_t v = 0; v < session.views.size(); ++v) view_index[session.views[v].id] = static_cast<int>(v);
   std::vector<const Camera*> view_camera(session.views.size());
   for (size_t v = 0; v < session.views.size(); ++v) view_camera[v] = session.FindCamera(session.views[v].camera_id);
+  return SessionTracks{std::move(tracks), std::move(view_index), std::move(view_camera)};
+}
 
-  // ---- Robust triangulation, per track.
+// 2. Robust triangulation, per track; the accepted tracks become points, the
+// others track rejects.
+struct TriangulatedTracks {
+  std::vector<TriangulationResult> results;   // per track
+  std::vector<std::vector<int>> track_views;  // per track: global view index per observation (-1 unknown)
+  std::vector<int> point_of_track;            // per track: its point, -1 when rejected
+  std::vector<int> track_of_point;            // per point: its track
+};
+
+TriangulatedTracks TriangulateTracks(const Session& session, const TriangulateOptions& options,
+                                     const SessionTracks& st, Clock::time_point start, TriangulateSummary& summary,
+                                     Reconstruction& recon) {
+  const std::vector<Track>& tracks = st.tracks;
+  const std::map<int64_t, int>& view_index = st.view_index;
+  const std::vector<const Camera*>& view_camera = st.view_camera;
   const int num_tracks = static_cast<int>(tracks.size());
   summary.num_tracks = num_tracks;
   std::vector<TriangulationResult> results(num_tracks);
@@ -238,11 +256,33 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     point_of_track[t] = static_cast<int>(track_of_point.size());
     track_of_point.push_back(t);
   }
-  const int num_points = static_cast<int>(track_of_point.size());
   summary.num_rejected_tracks = static_cast<int>(recon.track_rejects.size());
-  summary.num_triangulated = num_points;
+  summary.num_triangulated = static_cast<int>(track_of_point.size());
+  return TriangulatedTracks{std::move(results), std::move(track_views), std::move(point_of_track),
+                            std::move(track_of_point)};
+}
 
-  // ---- Components: points joined through the poses that will be free.
+// 3. Components: points joined through the poses that will be free; the
+// object groups (the keypoints of one bunch or leaf), split over them.
+struct AdjustmentLayout {
+  std::vector<bool> view_free;  // per view: its pose is refined
+  std::vector<Component> components;
+  std::vector<int> component_of_point;  // per point
+  std::vector<int> local_of_point;      // per point: its index in its component
+  std::map<std::pair<std::string, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
+  std::vector<std::vector<int>> groups;                                        // global points, per object group
+  std::map<std::pair<std::string, int64_t>, int> group_of_object;
+};
+
+AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
+                                  const TriangulatedTracks& tt) {
+  const std::vector<Track>& tracks = st.tracks;
+  const std::vector<TriangulationResult>& results = tt.results;
+  const std::vector<std::vector<int>>& track_views = tt.track_views;
+  const std::vector<int>& point_of_track = tt.point_of_track;
+  const std::vector<int>& track_of_point = tt.track_of_point;
+  const int num_tracks = static_cast<int>(tracks.size());
+  const int num_points = static_cast<int>(track_of_point.size());
   const int num_views = static_cast<int>(session.views.size());
   std::vector<bool> view_free(num_views, false);
   for (int v = 0; v < num_views; ++v) {
@@ -296,8 +336,31 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
       components[c].group_ids.push_back(static_cast<int>(g));
     }
   }
+  return AdjustmentLayout{std::move(view_free),      std::move(components), std::move(component_of_point),
+                          std::move(local_of_point), std::move(object_points), std::move(groups),
+                          std::move(group_of_object)};
+}
 
-  // ---- Adjustment, per component.
+// The point of an object's keypoint (-1 when it has none).
+int PointOf(const std::map<std::pair<std::string, int64_t>, std::vector<int>>& object_points,
+            const std::string& category, int64_t instance, const std::string& keypoint) {
+  const auto& names = GroupKeypoints(category);
+  const auto& slots = object_points.at({category, instance});
+  return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
+}
+
+// 4. Adjustment, per component, with track completion between two passes;
+// the tracks' inliers become the adjusted ones.
+void AdjustComponents(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
+                      TriangulatedTracks* tt, AdjustmentLayout* layout, TriangulateSummary& summary) {
+  const std::vector<Track>& tracks = st.tracks;
+  const std::vector<const Camera*>& view_camera = st.view_camera;
+  std::vector<TriangulationResult>& results = tt->results;
+  const std::vector<std::vector<int>>& track_views = tt->track_views;
+  const std::vector<int>& track_of_point = tt->track_of_point;
+  const std::vector<bool>& view_free = layout->view_free;
+  std::vector<Component>& components = layout->components;
+  const int num_points = static_cast<int>(track_of_point.size());
   const auto adjust_start = Clock::now();
   {
     std::unique_ptr<Progress> progress;
@@ -402,8 +465,17 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     const int t = track_of_point[p];
     summary.num_outlier_observations += static_cast<int>(track_views[t].size() - results[t].inliers.size());
   }
+}
 
-  // Refined values (covariances below).
+// 5. Refined values (their covariances come in step 8).
+struct RefinedValues {
+  std::vector<PoseRecord> poses;             // per view
+  std::vector<Eigen::Vector3d> point_world;  // per point
+};
+
+RefinedValues CollectRefinedValues(const Session& session, const AdjustmentLayout& layout, int num_points) {
+  const std::vector<Component>& components = layout.components;
+  const int num_views = static_cast<int>(session.views.size());
   std::vector<PoseRecord> poses(num_views);
   for (int v = 0; v < num_views; ++v) {
     poses[v] = PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
@@ -419,15 +491,35 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
   for (const Component& comp : components) {
     for (size_t lp = 0; lp < comp.points.size(); ++lp) point_world[comp.points[lp]] = comp.refined_points[lp];
   }
+  return RefinedValues{std::move(poses), std::move(point_world)};
+}
 
-  // ---- Objects, values first: which leaf may occlude which bunch decides
-  // the cross-covariances the covariance pass computes.
+// 6. Objects, values first: which leaf may occlude which bunch decides the
+// cross-covariances the covariance pass computes.
+struct LeafInputs {
+  std::array<Eigen::Vector3d, 5> points;
+  Eigen::Vector3d viewer;
+  std::pair<std::string, int64_t> object;
+};
+
+struct ObjectValues {
+  std::vector<std::vector<BunchRimObservation>> bunch_rims;  // per recon.bunches entry
+  std::vector<LeafInputs> leaf_inputs;                       // per recon.leaves entry
+};
+
+ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
+                             const TriangulatedTracks& tt, const AdjustmentLayout& layout,
+                             const RefinedValues& refined, TriangulateSummary& summary, Reconstruction& recon) {
+  const std::vector<Track>& tracks = st.tracks;
+  const std::map<int64_t, int>& view_index = st.view_index;
+  const std::vector<const Camera*>& view_camera = st.view_camera;
+  const std::vector<TriangulationResult>& results = tt.results;
+  const std::vector<std::vector<int>>& track_views = tt.track_views;
+  const std::vector<int>& track_of_point = tt.track_of_point;
+  const auto& object_points = layout.object_points;
+  const std::vector<PoseRecord>& poses = refined.poses;
+  const std::vector<Eigen::Vector3d>& point_world = refined.point_world;
   const auto objects_start = Clock::now();
-  auto point_of = [&](const std::string& category, int64_t instance, const std::string& keypoint) {
-    const auto& names = GroupKeypoints(category);
-    const auto& slots = object_points.at({category, instance});
-    return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
-  };
   auto missing_reason = [&](const TrackKey& key) {
     for (const TrackReject& r : recon.track_rejects) {
       if (r.key == key) return key.keypoint + " rejected (" + r.reason + "): " + r.message;
@@ -441,8 +533,8 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
   for (const auto& [object, slots] : object_points) {
     const auto& [category, instance] = object;
     if (category != "bunch") continue;
-    const int cut = point_of(category, instance, "cut_point");
-    const int centre = point_of(category, instance, "centre");
+    const int cut = PointOf(object_points, category, instance, "cut_point");
+    const int centre = PointOf(object_points, category, instance, "centre");
     if (cut < 0 || centre < 0) {
       const std::string which = cut < 0 ? "cut_point" : "centre";
       recon.object_rejects.push_back(ObjectReject{category, instance, "missing_" + which,
@@ -504,11 +596,6 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     recon.bunches.push_back(bunch);
     bunch_rims.push_back(std::move(rims));
   }
-  struct LeafInputs {
-    std::array<Eigen::Vector3d, 5> points;
-    Eigen::Vector3d viewer;
-    std::pair<std::string, int64_t> object;
-  };
   std::vector<LeafInputs> leaf_inputs;  // per recon.leaves entry
   for (const auto& [object, slots] : object_points) {
     const auto& [category, instance] = object;
@@ -548,18 +635,27 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     leaf_inputs.push_back(in);
   }
   summary.objects_time_s = Seconds(objects_start);
+  return ObjectValues{std::move(bunch_rims), std::move(leaf_inputs)};
+}
 
-  // Leaf-bunch pairs for the cross-covariances: the leaf centre, then the
-  // bunch's cut point and centre where they are in the leaf centre's
-  // component (elsewhere they share no free pose: independent, zero).
-  struct PairGroup {
-    size_t leaf = 0, occlusion = 0;
-    int cut_slot = -1, centre_slot = -1;  // position in the group, -1 when independent
-  };
+// 7. Leaf-bunch pairs for the cross-covariances: the leaf centre, then the
+// bunch's cut point and centre where they are in the leaf centre's
+// component (elsewhere they share no free pose: independent, zero). Their
+// groups follow the object groups of each component.
+struct PairGroup {
+  size_t leaf = 0, occlusion = 0;
+  int cut_slot = -1, centre_slot = -1;  // position in the group, -1 when independent
+};
+
+std::vector<PairGroup> AddLeafBunchPairGroups(const Reconstruction& recon, AdjustmentLayout* layout) {
+  const auto& object_points = layout->object_points;
+  const std::vector<int>& component_of_point = layout->component_of_point;
+  const std::vector<int>& local_of_point = layout->local_of_point;
+  std::vector<Component>& components = layout->components;
   std::vector<PairGroup> pairs;
   for (size_t li = 0; li < recon.leaves.size(); ++li) {
     const LeafDisk& leaf = recon.leaves[li];
-    const int leaf_centre = point_of("leaf", leaf.instance_id, "centre");
+    const int leaf_centre = PointOf(object_points, "leaf", leaf.instance_id, "centre");
     const int c = component_of_point[leaf_centre];
     for (size_t oi = 0; oi < leaf.may_occlude.size(); ++oi) {
       const int64_t b = leaf.may_occlude[oi].bunch_instance_id;
@@ -567,7 +663,7 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
       std::vector<int> local = {local_of_point[leaf_centre]};
       for (const auto& [keypoint, slot] : {std::pair<const char*, int*>{"cut_point", &pair.cut_slot},
                                            std::pair<const char*, int*>{"centre", &pair.centre_slot}}) {
-        const int p = point_of("bunch", b, keypoint);
+        const int p = PointOf(object_points, "bunch", b, keypoint);
         if (component_of_point[p] != c) continue;
         *slot = static_cast<int>(local.size());
         local.push_back(local_of_point[p]);
@@ -578,8 +674,13 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
       pairs.push_back(pair);
     }
   }
+  return pairs;
+}
 
-  // ---- Covariance, per component.
+// 8. Covariance, per component.
+void ComputeComponentCovariances(const TriangulateOptions& options, AdjustmentLayout* layout,
+                                 TriangulateSummary& summary) {
+  std::vector<Component>& components = layout->components;
   const auto covariance_start = Clock::now();
   {
     std::unique_ptr<Progress> progress;
@@ -605,8 +706,23 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     if (progress) progress->Finish();
   }
   summary.adjustment_time_s += Seconds(covariance_start);
+}
 
-  // ---- Collect: summary, poses, tracks.
+// 9. Collect: summary, poses, tracks (and the residuals for the noise
+// estimate). Returns the points' covariances.
+std::vector<std::optional<Eigen::Matrix3d>> CollectTracks(const TriangulateOptions& options, const SessionTracks& st,
+                                                          const TriangulatedTracks& tt,
+                                                          const AdjustmentLayout& layout, RefinedValues* refined,
+                                                          NoiseResiduals* noise, TriangulateSummary& summary,
+                                                          Reconstruction& recon) {
+  const std::vector<Track>& tracks = st.tracks;
+  const std::vector<TriangulationResult>& results = tt.results;
+  const std::vector<std::vector<int>>& track_views = tt.track_views;
+  const std::vector<int>& track_of_point = tt.track_of_point;
+  const std::vector<Component>& components = layout.components;
+  std::vector<PoseRecord>& poses = refined->poses;
+  const std::vector<Eigen::Vector3d>& point_world = refined->point_world;
+  const int num_points = static_cast<int>(track_of_point.size());
   std::set<std::string> methods;
   for (const Component& comp : components) {
     summary.bundle_adjustment.Accumulate(comp.summary);
@@ -676,10 +792,16 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
   }
   std::sort(recon.tracks.begin(), recon.tracks.end(),
             [](const TrackRecord& a, const TrackRecord& b) { return a.key < b.key; });
+  return point_cov;
+}
 
-  // Joint covariance of each object group: within-component blocks from
-  // the covariance pass, zero across components (no shared free pose:
-  // independent).
+// 10. Joint covariance of each object group: within-component blocks from
+// the covariance pass, zero across components (no shared free pose:
+// independent).
+std::vector<std::optional<Eigen::MatrixXd>> GroupCovariances(
+    const AdjustmentLayout& layout, const std::vector<std::optional<Eigen::Matrix3d>>& point_cov) {
+  const std::vector<std::vector<int>>& groups = layout.groups;
+  const std::vector<Component>& components = layout.components;
   std::vector<std::optional<Eigen::MatrixXd>> group_cov(groups.size());
   for (size_t g = 0; g < groups.size(); ++g) {
     Eigen::MatrixXd joint = Eigen::MatrixXd::Zero(3 * groups[g].size(), 3 * groups[g].size());
@@ -709,13 +831,25 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
           group_cov[g]->block<3, 3>(3 * slot[a], 3 * slot[b]) = comp.group_covariances[i]->block<3, 3>(3 * a, 3 * b);
     }
   }
+  return group_cov;
+}
 
-  // ---- Objects, covariances.
+// 11. Objects, covariances.
+void SetObjectCovariances(const AdjustmentLayout& layout, const ObjectValues& objects,
+                          const std::vector<PairGroup>& pairs,
+                          const std::vector<std::optional<Eigen::Matrix3d>>& point_cov,
+                          const std::vector<std::optional<Eigen::MatrixXd>>& group_cov, TriangulateSummary& summary,
+                          Reconstruction& recon) {
+  const auto& object_points = layout.object_points;
+  const auto& group_of_object = layout.group_of_object;
+  const std::vector<Component>& components = layout.components;
+  const std::vector<std::vector<BunchRimObservation>>& bunch_rims = objects.bunch_rims;
+  const std::vector<LeafInputs>& leaf_inputs = objects.leaf_inputs;
   const auto object_covariance_start = Clock::now();
   for (size_t bi = 0; bi < recon.bunches.size(); ++bi) {
     BunchGeometry& bunch = recon.bunches[bi];
-    bunch.cut_point_covariance = point_cov[point_of("bunch", bunch.instance_id, "cut_point")];
-    bunch.centre_covariance = point_cov[point_of("bunch", bunch.instance_id, "centre")];
+    bunch.cut_point_covariance = point_cov[PointOf(object_points, "bunch", bunch.instance_id, "cut_point")];
+    bunch.centre_covariance = point_cov[PointOf(object_points, "bunch", bunch.instance_id, "centre")];
     const RadiusEstimate radius =
         EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), bunch_rims[bi]);
     bunch.radius_variance_m2 = radius.variance_m2;
@@ -741,6 +875,12 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     }
   }
   summary.objects_time_s += Seconds(object_covariance_start);
+}
+
+// 12. Counts, and the pixel noise by category from the residuals.
+void FinishSummary(const TriangulateOptions& options, const NoiseResiduals& noise_residuals, Clock::time_point start,
+                   TriangulateSummary& summary, Reconstruction& recon) {
+  const NoiseResiduals* noise = &noise_residuals;
   summary.num_bunches = static_cast<int>(recon.bunches.size());
   summary.num_leaves = static_cast<int>(recon.leaves.size());
   summary.num_rejected_objects = static_cast<int>(recon.object_rejects.size());
@@ -758,6 +898,32 @@ Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions&
     category.reliable = category.num_observations >= kMinPixelNoiseObservations;
     recon.pixel_noise.categories.push_back(category);
   }
+}
+
+// One adjustment with the noise the options give; `noise` receives the
+// residuals by category.
+Reconstruction ReconstructOnce(const Session& session, const TriangulateOptions& options,
+                               TriangulateSummary* summary_out, NoiseResiduals* noise) {
+  const auto start = Clock::now();
+  TriangulateSummary summary;
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.sigma_px = options.bunch_sigma_px.value_or(options.sigma_px);
+  summary.num_views = static_cast<int>(session.views.size());
+
+  const SessionTracks st = BuildSessionTracks(session, options, summary, noise);
+  TriangulatedTracks tt = TriangulateTracks(session, options, st, start, summary, recon);
+  AdjustmentLayout layout = LayOutAdjustment(session, options, st, tt);
+  AdjustComponents(session, options, st, &tt, &layout, summary);
+  RefinedValues refined = CollectRefinedValues(session, layout, static_cast<int>(tt.track_of_point.size()));
+  const ObjectValues objects = EstimateObjects(session, options, st, tt, layout, refined, summary, recon);
+  const std::vector<PairGroup> pairs = AddLeafBunchPairGroups(recon, &layout);
+  ComputeComponentCovariances(options, &layout, summary);
+  const std::vector<std::optional<Eigen::Matrix3d>> point_cov =
+      CollectTracks(options, st, tt, layout, &refined, noise, summary, recon);
+  const std::vector<std::optional<Eigen::MatrixXd>> group_cov = GroupCovariances(layout, point_cov);
+  SetObjectCovariances(layout, objects, pairs, point_cov, group_cov, summary, recon);
+  FinishSummary(options, *noise, start, summary, recon);
   if (summary_out) *summary_out = summary;
   return recon;
 }

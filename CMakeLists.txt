@@ -64,6 +64,7 @@ add_subdirectory(labeling)
 add_subdirectory(sim)
 add_subdirectory(dataset)
 add_subdirectory(pipeline)
+add_subdirectory(tools)
 
 if(SEEREACH_BUILD_TESTS)
   enable_testing()

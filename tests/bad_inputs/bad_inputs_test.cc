@@ -21,6 +21,7 @@
 #include "core/json.h"
 #include "core/rng.h"
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -251,22 +252,7 @@ std::map<std::string, std::string> Snapshot(const fs::path& dir) {
   return files;
 }
 
-class TempDir {
- public:
-  TempDir() {
-    std::string name = (fs::temp_directory_path() / "seereach-bad-input-XXXXXX").string();
-    if (::mkdtemp(name.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = name;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 std::vector<fs::path> FindCaseFiles() {
   std::vector<fs::path> files;

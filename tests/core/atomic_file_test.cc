@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -21,12 +22,6 @@ namespace {
 
 class AtomicFileTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string name = (fs::temp_directory_path() / "seereach-atomic-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(name.data()), nullptr);
-    dir_ = name;
-  }
-  void TearDown() override { fs::remove_all(dir_); }
 
   std::set<std::string> Entries(const fs::path& dir) const {
     std::set<std::string> out;
@@ -34,7 +29,8 @@ class AtomicFileTest : public ::testing::Test {
     return out;
   }
 
-  fs::path dir_;
+  test_support::TempDir tmp_{"seereach-atomic"};
+  const fs::path dir_ = tmp_.path();
 };
 
 TEST_F(AtomicFileTest, WritesExactBytesAndCreatesParents) {

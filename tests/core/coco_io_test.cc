@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -20,17 +21,13 @@ const fs::path kSample = fs::path(SEEREACH_SOURCE_DIR) / "data/sample_session";
 
 class TempSession {
  public:
-  TempSession() {
-    std::string pattern = (fs::temp_directory_path() / "seereach-coco-XXXXXX").string();
-    root_ = ::mkdtemp(pattern.data());
-    fs::copy(kSample, root_ / "session", fs::copy_options::recursive);
-  }
-  ~TempSession() { fs::remove_all(root_); }
+  TempSession() { fs::copy(kSample, root_ / "session", fs::copy_options::recursive); }
   fs::path dir() const { return root_ / "session"; }
   fs::path root() const { return root_; }
 
  private:
-  fs::path root_;
+  test_support::TempDir tmp_{"seereach-coco"};
+  const fs::path root_ = tmp_.path();
 };
 
 CocoImportOptions Options(const TempSession& t, const std::string& file) {

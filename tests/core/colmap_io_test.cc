@@ -14,6 +14,7 @@
 #include "core/atomic_file.h"
 #include "core/camera_model.h"
 #include "core/synthetic.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -22,18 +23,7 @@ namespace {
 
 const fs::path kFixture = fs::path(SEEREACH_SOURCE_DIR) / "tests/data/colmap/all_models";
 
-class TempDir {
- public:
-  TempDir() {
-    std::string pattern = (fs::temp_directory_path() / "seereach-colmap-XXXXXX").string();
-    path_ = ::mkdtemp(pattern.data());
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 // Blank images of the fixture's size for every NAME in images.txt.
 void WriteFixtureImages(const fs::path& dir) {

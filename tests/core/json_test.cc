@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -110,9 +111,8 @@ TEST(Json, DumpIsDeterministicSortedAndRoundTrips) {
 }
 
 TEST(Json, WriteJsonFileRoundTripsAndOrderedKeepsOrder) {
-  std::string name = (fs::temp_directory_path() / "seereach-json-XXXXXX").string();
-  ASSERT_NE(::mkdtemp(name.data()), nullptr);
-  const fs::path dir = name;
+  const test_support::TempDir tmp("seereach-json");
+  const fs::path dir = tmp.path();
   const Json j = {{"b", 1}, {"a", {true, nullptr, "s"}}};
   WriteJsonFile(dir / "x.json", j);
   EXPECT_EQ(ReadJsonFile(dir / "x.json"), j);
@@ -123,7 +123,6 @@ TEST(Json, WriteJsonFileRoundTripsAndOrderedKeepsOrder) {
   WriteJsonFile(dir / "o.json", o);
   const std::string text = ReadFileBytes(dir / "o.json");
   EXPECT_LT(text.find("\"z\""), text.find("\"a\""));
-  fs::remove_all(dir);
 }
 
 TEST(Json, EmbeddedSchemasArePresent) {

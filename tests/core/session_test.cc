@@ -14,6 +14,7 @@
 
 #include "core/atomic_file.h"
 #include "core/synthetic.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -22,12 +23,6 @@ namespace {
 
 class SessionTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string name = (fs::temp_directory_path() / "seereach-session-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(name.data()), nullptr);
-    dir_ = name;
-  }
-  void TearDown() override { fs::remove_all(dir_); }
 
   // Saves `session`, edits session.json with `edit`, and returns the issues
   // LoadSession reports (none when it loads).
@@ -45,7 +40,8 @@ class SessionTest : public ::testing::Test {
     return {};
   }
 
-  fs::path dir_;
+  test_support::TempDir tmp_{"seereach-session"};
+  const fs::path dir_ = tmp_.path();
 };
 
 void ExpectSameSession(const Session& a, const Session& b) {

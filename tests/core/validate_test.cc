@@ -18,6 +18,7 @@
 #include "core/json.h"
 #include "core/session.h"
 #include "core/synthetic.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -83,9 +84,6 @@ TEST(CheckCovariance, AcceptsPsdAndRejectsTheRest) {
 class ValidateEditTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string name = (fs::temp_directory_path() / "seereach-validate-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(name.data()), nullptr);
-    tmp_ = name;
     dir_ = tmp_ / "session";
     SyntheticSessionOptions options;
     options.num_views = 3;
@@ -97,7 +95,6 @@ class ValidateEditTest : public ::testing::Test {
     const ValidationReport r = ValidateSession(dir_, Quiet());
     ASSERT_TRUE(r.valid() && r.warnings.empty()) << Describe(r);
   }
-  void TearDown() override { fs::remove_all(tmp_); }
 
   template <typename Edit>
   void EditJson(const std::string& file, Edit edit) {
@@ -117,7 +114,9 @@ class ValidateEditTest : public ::testing::Test {
     EXPECT_NE(e.message.find(text), std::string::npos) << Describe(r);
   }
 
-  fs::path tmp_, dir_;
+  test_support::TempDir temp_{"seereach-validate"};
+  const fs::path tmp_ = temp_.path();
+  fs::path dir_;
   std::string session_file_, ann_file_;
 };
 

@@ -1,9 +1,7 @@
 seereach_add_test(dataset_test NEEDS_BINARY SOURCES dataset_test.cc LIBS seereach_dataset seereach_test_subprocess)
 
 # The h5py test: Debian's python3 with h5py and numpy reads a built file
-# without seereach's code.
-add_executable(dataset_replay_tool replay_tool.cc)
-target_link_libraries(dataset_replay_tool PRIVATE seereach_dataset)
+# without seereach's code; tools/dataset_replay_tool re-simulates a demo.
 if(SEEREACH_DEBIAN_PYTHON)
   add_test(NAME dataset_h5py_test
            COMMAND ${SEEREACH_DEBIAN_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/h5py_test.py

@@ -3,8 +3,6 @@
 // input must exit 1 (or 2 for usage), name the file and line or JSON
 // pointer on stderr, and create or change nothing.
 
-#include <sys/wait.h>
-
 #include <cstdio>
 #include <functional>
 #include <fstream>
@@ -15,6 +13,8 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -32,25 +32,13 @@ struct RunResult {
 
 class CliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string pattern = (fs::temp_directory_path() / "seereach-cli-XXXXXX").string();
-    tmp_ = ::mkdtemp(pattern.data());
-  }
-  void TearDown() override { fs::remove_all(tmp_); }
-
+  // `args` split at spaces (no shell: the paths here have none).
   RunResult Run(const std::string& args) {
-    const fs::path err_file = tmp_ / "stderr.txt";
-    const std::string command = std::string(SEEREACH_BIN) + " " + args + " 2>" + err_file.string();
-    RunResult r;
-    FILE* pipe = ::popen(command.c_str(), "r");
-    EXPECT_NE(pipe, nullptr);
-    char buf[4096];
-    size_t n;
-    while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) r.out.append(buf, n);
-    const int status = ::pclose(pipe);
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.err = ReadFileBytes(err_file);
-    return r;
+    std::vector<std::string> argv{SEEREACH_BIN};
+    std::istringstream words(args);
+    for (std::string word; words >> word;) argv.push_back(word);
+    const test_support::ProcessResult p = test_support::RunProcess(argv);
+    return RunResult{p.exit_code, p.stdout_text, p.stderr_text};
   }
 
   // A copy of the COLMAP fixture (line `line` replaced when given) and its images.
@@ -95,7 +83,8 @@ class CliTest : public ::testing::Test {
     }
   }
 
-  fs::path tmp_;
+  test_support::TempDir dir_{"seereach-cli"};
+  const fs::path tmp_ = dir_.path();
 };
 
 TEST_F(CliTest, ImportColmapThenValidatePasses) {

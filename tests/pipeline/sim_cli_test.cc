@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using seereach::test_support::RunProcess;
@@ -16,13 +17,8 @@ namespace {
 
 class SimCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string name = (fs::temp_directory_path() / "seereach-simcli-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(name.data()), nullptr);
-    dir_ = name;
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  seereach::test_support::TempDir tmp_{"seereach-simcli"};
+  const fs::path dir_ = tmp_.path();
 };
 
 TEST_F(SimCli, WritesASessionThatValidates) {

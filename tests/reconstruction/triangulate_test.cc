@@ -18,6 +18,8 @@
 #include "reconstruction/evaluation.h"
 #include "reconstruction/triangulate.h"
 #include "test_sessions.h"
+#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 
@@ -264,22 +266,15 @@ TEST(Triangulate, DegenerateTracksAreRejectedWithAReasonAndTheRestGoesOn) {
   EXPECT_TRUE(FindNonFiniteNumbers(RejectsToJson(r)).empty());
 }
 
-fs::path FreshDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("seereach_recon_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  return dir;
-}
-
 TEST(Triangulate, CommandWritesSchemaValidFilesAndExitsThreeOnRejects) {
-  const fs::path root = FreshDir("cli");
+  const test_support::TempDir tmp("seereach-recon-cli");
+  const fs::path root = tmp.path();
   const DegenerateSession d = MakeDegenerateSession();
   WriteSyntheticSession(d.synthetic, root / "session");
   const fs::path out = root / "recon";
-  const std::string cmd = std::string(SEEREACH_BIN) + " triangulate " + (root / "session").string() + " --out " +
-                          out.string() + " --no-progress --threads 2 > " + (root / "log.txt").string() + " 2>&1";
-  const int status = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 3) << ReadFileBytes(root / "log.txt");
+  const test_support::ProcessResult run = test_support::RunProcess(
+      {SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(), "--no-progress", "--threads", "2"});
+  EXPECT_EQ(run.exit_code, 3) << run.stderr_text;
   const Json recon = ReadJsonFile(out / kReconstructionFileName);
   const Json rejects = ReadJsonFile(out / kRejectsFileName);
   EXPECT_TRUE(ValidateJsonSchema(recon, "reconstruction.schema.json", "r").empty());
@@ -295,20 +290,17 @@ TEST(Triangulate, CommandWritesSchemaValidFilesAndExitsThreeOnRejects) {
   EXPECT_EQ(back.track_rejects.size(), 5u);
   EXPECT_EQ(back.bunches.size(), 2u);
   EXPECT_EQ(DumpJson(ReconstructionToJson(back)), DumpJson(recon));
-  fs::remove_all(root);
 }
 
 TEST(Triangulate, CleanSessionExitsZero) {
-  const fs::path root = FreshDir("clean");
+  const test_support::TempDir tmp("seereach-recon-clean");
+  const fs::path root = tmp.path();
   SyntheticSessionOptions so;
   so.num_views = 6;
   WriteSyntheticSession(MakeSyntheticSession(so), root / "session");
-  const std::string cmd = std::string(SEEREACH_BIN) + " triangulate " + (root / "session").string() + " --out " +
-                          (root / "recon").string() + " --no-progress > /dev/null 2>&1";
-  const int status = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 0);
-  fs::remove_all(root);
+  const test_support::ProcessResult run = test_support::RunProcess(
+      {SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", (root / "recon").string(), "--no-progress"});
+  EXPECT_EQ(run.exit_code, 0) << run.stderr_text;
 }
 
 TEST(Triangulate, OutputDoesNotDependOnTheThreadCount) {

@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "core/json.h"
 #include "core/rng.h"
+#include "tests/support/temp_dir.h"
 
 namespace seereach::sim {
 namespace {
@@ -22,13 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 
 const fs::path kDataDir = fs::path(SEEREACH_SOURCE_DIR) / "data";
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("seereach_cultivar_test_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
 
 // A shipped cultivar as JSON with its mesh paths made absolute, so a copy
 // written anywhere still finds the meshes.
@@ -43,7 +37,8 @@ Json ShippedJson(const std::string& name) {
 // Writes `json` and expects loading it to fail with an issue at `field`
 // naming the written file.
 void ExpectBadField(const Json& json, const std::string& test_name, const std::string& field) {
-  const fs::path file = TempDir(test_name) / "bad.json";
+  const test_support::TempDir tmp_dir("seereach-cultivar-" + test_name);
+  const fs::path file = tmp_dir.path() / "bad.json";
   WriteJsonFile(file, json);
   try {
     LoadCultivarFile(file);
@@ -126,7 +121,8 @@ TEST(CultivarTest, UnknownNameListsAvailableCultivars) {
 }
 
 TEST(CultivarTest, DataDirFromEnvironment) {
-  const fs::path dir = TempDir("env");
+  const test_support::TempDir tmp_dir("seereach-cultivar-env");
+  const fs::path dir = tmp_dir.path();
   Json json = ShippedJson("medium_leaf");
   json["name"] = "env_only";
   WriteJsonFile(dir / "cultivars" / "env_only.json", json);
@@ -138,7 +134,8 @@ TEST(CultivarTest, DataDirFromEnvironment) {
 }
 
 TEST(CultivarTest, NameMustMatchFileName) {
-  const fs::path dir = TempDir("rename");
+  const test_support::TempDir tmp_dir("seereach-cultivar-rename");
+  const fs::path dir = tmp_dir.path();
   WriteJsonFile(dir / "cultivars" / "other.json", ShippedJson("medium_leaf"));
   try {
     LoadCultivar("other", dir);
@@ -213,7 +210,8 @@ TEST(CultivarTest, EveryIssueIsReported) {
   Json json = ShippedJson("medium_leaf");
   json["leaves"]["radius_m"]["min"] = -0.01;
   json["trellis"]["row_length_m"] = 0.0;
-  const fs::path file = TempDir("two_issues") / "bad.json";
+  const test_support::TempDir tmp_dir("seereach-cultivar-two_issues");
+  const fs::path file = tmp_dir.path() / "bad.json";
   WriteJsonFile(file, json);
   try {
     LoadCultivarFile(file);

@@ -20,6 +20,7 @@
 #include "sim/cultivar.h"
 #include "sim/mesh_io.h"
 #include "sim/tools/mesh_shapes.h"
+#include "tests/support/temp_dir.h"
 
 namespace seereach::sim {
 namespace {
@@ -28,13 +29,6 @@ namespace fs = std::filesystem;
 
 const fs::path kDataDir = fs::path(SEEREACH_SOURCE_DIR) / "data";
 const fs::path kMeshDir = kDataDir / "meshes";
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("seereach_scene_test_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
 
 // ---- meshes ---------------------------------------------------------------
 
@@ -119,7 +113,8 @@ TEST(MeshIoTest, LeafIsFlatFacingPlusZInsideUnitDisk) {
 
 // A file with several parts (and quads) loads as one triangle mesh.
 TEST(MeshIoTest, MultiPartFileIsMergedAndTriangulated) {
-  const fs::path path = TempDir("multi") / "two_parts.obj";
+  const test_support::TempDir tmp_dir("seereach-scene-multi");
+  const fs::path path = tmp_dir.path() / "two_parts.obj";
   AtomicWriteFile(path,
                   "o first\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n"
                   "o second\nv 0 0 2\nv 1 0 2\nv 0 1 2\nf 5 6 7\n");
@@ -135,7 +130,8 @@ TEST(MeshIoTest, MultiPartFileIsMergedAndTriangulated) {
 }
 
 TEST(MeshIoTest, MissingMeshNamesTheFile) {
-  const fs::path path = TempDir("missing") / "absent.obj";
+  const test_support::TempDir tmp_dir("seereach-scene-missing");
+  const fs::path path = tmp_dir.path() / "absent.obj";
   try {
     LoadTriangleMesh(path);
     FAIL() << "no InputError";
@@ -145,7 +141,8 @@ TEST(MeshIoTest, MissingMeshNamesTheFile) {
 }
 
 TEST(MeshIoTest, CorruptMeshNamesTheFile) {
-  const fs::path dir = TempDir("corrupt");
+  const test_support::TempDir tmp_dir("seereach-scene-corrupt");
+  const fs::path dir = tmp_dir.path();
   const std::pair<const char*, const char*> cases[] = {
       {"empty.obj", ""},
       {"garbage.obj", "\x01\x02\x03 not a mesh at all \xff\xfe\n"},
@@ -535,7 +532,8 @@ TEST(SceneTest, InvalidOptionsAreUsageErrors) {
 
 TEST(SceneTest, MissingMeshAtGenerationNamesTheMeshFile) {
   Cultivar cultivar = Load("medium_leaf");
-  const fs::path dir = TempDir("generation");
+  const test_support::TempDir tmp_dir("seereach-scene-generation");
+  const fs::path dir = tmp_dir.path();
   cultivar.meshes.leaf = dir / "removed_leaf.obj";
   try {
     GenerateVineyardRow(cultivar, Options(2, 1));

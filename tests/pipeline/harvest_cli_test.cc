@@ -14,6 +14,7 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "core/pose_json.h"
 #include "labeling/sample_plan.h"
 #include "sim/cultivar.h"
 #include "sim/scene.h"
@@ -30,11 +31,6 @@ seereach::test_support::ProcessResult Harvest(const std::vector<std::string>& ar
   std::vector<std::string> argv = {SEEREACH_BIN, "harvest"};
   argv.insert(argv.end(), args.begin(), args.end());
   return RunProcess(argv);
-}
-
-Json PoseJson(const seereach::Pose& p) {
-  return Json{{"rotation_wxyz", {p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z()}},
-              {"translation_m", {p.translation.x(), p.translation.y(), p.translation.z()}}};
 }
 
 // The shipped example plan (a simulator session's provenance: medium_leaf,
@@ -56,7 +52,7 @@ Json PlanWithStarts(const Eigen::Vector3d& shift = Eigen::Vector3d::Zero(), doub
     s["bunch_instance_id"] = b.instance_id;
     s["target_centre_m"] = {cut.x(), cut.y(), cut.z()};
     s["d_m"] = distance;
-    s["world_from_cam"] = PoseJson(seereach::LookAtPose(cut - distance * b.approach_dir_world, cut));
+    s["world_from_cam"] = seereach::PoseToJson(seereach::LookAtPose(cut - distance * b.approach_dir_world, cut));
     s["d_star_m"] = nullptr;
     s["in_band"] = false;
   }
@@ -134,7 +130,7 @@ TEST(HarvestCli, BadInputNamesTheFieldAndWritesNothing) {
     const Eigen::Vector3d cut(s["target_centre_m"][0], s["target_centre_m"][1], s["target_centre_m"][2]);
     const Eigen::Vector3d camera = cut + Eigen::Vector3d(-3.0, 0.3, 0.0);
     s["d_m"] = (cut - camera).norm();
-    s["world_from_cam"] = PoseJson(seereach::LookAtPose(camera, cut));
+    s["world_from_cam"] = seereach::PoseToJson(seereach::LookAtPose(camera, cut));
   }
   const std::string beyond_file = Write(tmp.path() / "beyond.json", beyond);
   const std::string close_file = Write(tmp.path() / "close.json", PlanWithStarts(Eigen::Vector3d::Zero(), 0.05));

@@ -160,7 +160,9 @@ TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
     ba_fixed.Solve();
     const CovarianceResult cov_fixed = ComputeCovariances(&ba_fixed, {}, options);
     for (int p = 0; p < np; ++p) {
-      if (cov.points[p] && cov_fixed.points[p]) EXPECT_GT(cov.points[p]->trace(), 1.2 * cov_fixed.points[p]->trace());
+      if (cov.points[p] && cov_fixed.points[p]) {
+        EXPECT_GT(cov.points[p]->trace(), 1.2 * cov_fixed.points[p]->trace());
+      }
     }
   }
 }

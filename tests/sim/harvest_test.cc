@@ -254,7 +254,9 @@ TEST_F(HarvestEpisodes, ExpertNeverDoesWorseThanAlwaysApproach) {
     const EpisodeLog ex = Run(spec, ReferencePolicy::kExpert, o);
     EXPECT_GE(ex.outcome.success, aa.outcome.success) << spec.episode_id;
     EXPECT_GE(ex.outcome.undamaged, aa.outcome.undamaged) << spec.episode_id;
-    if (aa.outcome.success) EXPECT_LE(ex.outcome.cycle_time_s, aa.outcome.cycle_time_s + 1e-9) << spec.episode_id;
+    if (aa.outcome.success) {
+      EXPECT_LE(ex.outcome.cycle_time_s, aa.outcome.cycle_time_s + 1e-9) << spec.episode_id;
+    }
     better += ex.outcome.success && !aa.outcome.success;
   }
   EXPECT_GT(better, 0);
@@ -307,7 +309,9 @@ TEST_F(HarvestEpisodes, TheSignGatedRuleNeverCutsBlindOnStillLeaves) {
     const EpisodeLog oracle = Run(spec, ReferencePolicy::kOracleSign, o);
     EXPECT_NE(oracle.outcome.result, EpisodeResult::kBlindCut) << spec.episode_id;
     EXPECT_TRUE(oracle.outcome.undamaged) << spec.episode_id;
-    if (oracle.start.s_phys >= 0) EXPECT_TRUE(oracle.outcome.success) << spec.episode_id;
+    if (oracle.start.s_phys >= 0) {
+      EXPECT_TRUE(oracle.outcome.success) << spec.episode_id;
+    }
     if (oracle.start.s_phys < 0) {
       ++hurts;
       recovered += oracle.outcome.success;
@@ -343,7 +347,9 @@ TEST_F(HarvestEpisodes, ObservationsCarryNoGroundTruthAndFollowTheLayout) {
   // Depth at the image centre: the camera looks at the estimated target.
   const int centre = (20 * 48 + 24);
   const double d_est = a.proprio.camera_to_target_estimate_m;
-  if (a.depth_mm[centre] > 0) EXPECT_LE(a.depth_mm[centre] * 1e-3, d_est + 0.1);
+  if (a.depth_mm[centre] > 0) {
+    EXPECT_LE(a.depth_mm[centre] * 1e-3, d_est + 0.1);
+  }
 }
 
 TEST(HarvestRun, ByteIdenticalForAnyThreadCount) {
@@ -389,7 +395,9 @@ TEST(HarvestRun, FixedLatencyDelaysTheFirstAction) {
   // Ticks before the first slow result (0.6 s) pause; the slow ticks come
   // no faster than their latency allows.
   for (const Json& t : j["ticks"]) {
-    if (t["t_s"].get<double>() < 0.6 - 1e-9) EXPECT_EQ(t["option"], "pause");
+    if (t["t_s"].get<double>() < 0.6 - 1e-9) {
+      EXPECT_EQ(t["option"], "pause");
+    }
   }
   EXPECT_EQ(j["ticks"][6]["option"], "approach");
   const Json& slow = j["slow_ticks"];

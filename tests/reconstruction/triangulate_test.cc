@@ -315,7 +315,9 @@ TEST(Triangulate, OutputDoesNotDependOnTheThreadCount) {
       o.bundle_adjustment.refine_poses = !fixed;
       const std::string text = DumpJson(ReconstructionToJson(ReconstructSession(ns.session, o, nullptr)));
       if (threads == 1 && !fixed) reference = text;
-      if (!fixed) EXPECT_EQ(text, reference);
+      if (!fixed) {
+        EXPECT_EQ(text, reference);
+      }
     }
   }
 }

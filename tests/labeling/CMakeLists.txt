@@ -16,9 +16,6 @@ seereach_add_test(labeling_criterion_raycast_test
   SOURCES criterion_raycast_test.cc LIBS seereach_criterion_study)
 
 if(SEEREACH_BUILD_BENCHMARKS)
-  find_package(benchmark QUIET)
-  if(benchmark_FOUND)
-    add_executable(criterion_benchmark criterion_benchmark.cc)
-    target_link_libraries(criterion_benchmark PRIVATE seereach_labeling benchmark::benchmark)
-  endif()
+  add_executable(criterion_benchmark criterion_benchmark.cc)
+  target_link_libraries(criterion_benchmark PRIVATE seereach_labeling benchmark::benchmark)
 endif()

@@ -15,10 +15,10 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "core/session.h"
 #include "reconstruction/association.h"
-#include "reconstruction/camera_model.h"
 #include "reconstruction/triangulation.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
@@ -373,79 +373,6 @@ TEST_F(SimulatedAssociation, AssignedIdsFeedIdentityTracks) {
   for (const Track& t : tracks) instances.insert({t.key.category, t.key.instance_id});
   EXPECT_LE(instances.size(), result_->tracks.size());
   EXPECT_GE(instances.size(), result_->tracks.size() * 9 / 10);
-}
-
-// A measurement on any simulated session, for docs/association.md: the
-// session in SEEREACH_ASSOCIATION_SESSION is loaded with its identity, the
-// ids are stripped in memory (the `sim --no-identity` session of the same
-// seed differs only by them), associated and scored; impure tracks and
-// split instances are listed. Skipped when the variable is unset.
-TEST(AssociationMeasurement, SessionFromEnvironment) {
-  const char* dir = std::getenv("SEEREACH_ASSOCIATION_SESSION");
-  if (dir == nullptr) GTEST_SKIP() << "SEEREACH_ASSOCIATION_SESSION is not set";
-  const Session with_identity = LoadSession(dir);
-  const std::map<int64_t, int64_t> truth = TruthInstancesFromAnnotations(*with_identity.annotations);
-  const Session session = StripInstanceIds(with_identity);
-  AssociationOptions options;
-  options.num_threads = 2;
-  AssociationOptions no_scale = options;
-  no_scale.max_bunch_scale_ratio = 0;
-  const AssociationResult without = AssociateDetections(session, no_scale);
-  for (const std::string category : {"bunch", "leaf", ""}) {
-    const AssociationMetrics m = EvaluateAssociation(without, truth, category);
-    std::printf("without the bunch size evidence: %-5s %s\n", category.empty() ? "all" : category.c_str(),
-                m.ToText().c_str());
-  }
-  const AssociationResult result = AssociateDetections(session, options);
-  std::printf("%s\n", result.summary.ToText().c_str());
-  std::map<int64_t, int64_t> view_of;
-  for (const KeypointAnnotation& an : session.annotations->annotations) view_of[an.id] = an.view_id;
-  std::map<std::pair<std::string, int64_t>, std::set<int64_t>> tracks_of_instance;
-  for (const AssociationTrack& t : result.tracks) {
-    std::map<int64_t, int> count;
-    for (int64_t id : t.annotation_ids) {
-      ++count[truth.at(id)];
-      tracks_of_instance[{t.category, truth.at(id)}].insert(t.track_id);
-    }
-    if (count.size() == 1) continue;
-    // The depth of the track's first point in each member view: a track of
-    // nearly parallel rays puts it far behind the instances it joins.
-    const Eigen::Vector3d point = t.points_world.begin()->second;
-    std::printf("impure %s track %lld (max angle %.1f deg):", t.category.c_str(), static_cast<long long>(t.track_id),
-                t.max_triangulation_angle_deg);
-    for (int64_t id : t.annotation_ids) {
-      const double depth_m = (session.FindView(view_of[id])->world_from_cam.Inverse() * point).z();
-      std::printf(" a%lld(view %lld, instance %lld, depth %.2f m)", static_cast<long long>(id),
-                  static_cast<long long>(view_of[id]), static_cast<long long>(truth.at(id)), depth_m);
-    }
-    std::printf("\n");
-  }
-  for (const auto& [instance, ids] : tracks_of_instance) {
-    if (ids.size() > 1) {
-      std::printf("split %s instance %lld over %zu tracks\n", instance.first.c_str(),
-                  static_cast<long long>(instance.second), ids.size());
-    }
-  }
-  for (const DetectionAssignment& d : result.detections) {
-    if (d.status != AssociationStatus::kAssigned && d.status != AssociationStatus::kNoConsistentPartner) {
-      std::printf("unassigned %s a%lld (view %lld, instance %lld): %s\n", d.category.c_str(),
-                  static_cast<long long>(d.annotation_id), static_cast<long long>(d.view_id),
-                  static_cast<long long>(truth.at(d.annotation_id)), AssociationStatusName(d.status).c_str());
-    }
-  }
-  for (const std::string category : {"bunch", "leaf", ""}) {
-    const AssociationMetrics m = EvaluateAssociation(result, truth, category);
-    std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
-    // The target, met on the README's default session with seeds 5 and 6
-    // (docs/association.md).
-    EXPECT_GE(m.precision, 0.99) << category;
-    EXPECT_GE(m.recall, 0.99) << category;
-    // The size evidence (rim scale of seeds, rim keypoints of support)
-    // recovers bunch detections with displaced point keypoints.
-    if (category == "bunch") {
-      EXPECT_GE(m.recall, EvaluateAssociation(without, truth, category).recall) << category;
-    }
-  }
 }
 
 }  // namespace

@@ -11,10 +11,10 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/json.h"
 #include "core/session.h"
 #include "core/session_validate.h"
-#include "reconstruction/camera_model.h"
 #include "labeling/criterion.h"
 #include "sim/approach_sign.h"
 #include "sim/capture.h"
@@ -131,7 +131,7 @@ TEST(Capture, ExactCaptureProjectsGroundTruth) {
 }
 
 // The ground truth's (d, L, ΔL) follow from its own positions by plain
-// vector algebra (DESIGN.md §2), and the view sign follows the multi-leaf rule.
+// vector algebra (docs/design.md §2), and the view sign follows the multi-leaf rule.
 TEST(Capture, GroundTruthGeometryIsConsistent) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");

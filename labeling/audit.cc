@@ -21,7 +21,7 @@
 #include "labeling/belief.h"
 #include "labeling/soft_label.h"
 #include "labeling/svg.h"
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
 #include "reconstruction/evaluation.h"
 #include "reconstruction/reconstruction_io.h"
 
@@ -1190,7 +1190,7 @@ AuditSummary RunAudit(const AuditOptions& options) {
            << F(reconstructed.brier, 4) << ", ECE s=+1 / \u22121 / 0 " << F(reconstructed.plus.ece, 4) << " / "
            << F(reconstructed.minus.ece, 4) << " / " << F(reconstructed.zero.ece, 4) << ".</p>";
     }
-    html << "<h3>Targets (issue 5)</h3><table><tr><th class=\"l\">target</th><th>measured</th><th></th></tr>";
+    html << "<h3>Acceptance targets</h3><table><tr><th class=\"l\">target</th><th>measured</th><th></th></tr>";
     for (int c = 0; c < 3; ++c) {
       const double ece = EventResult(summary.all, c).ece;
       html << "<tr><td class=\"l\">ECE s=" << kClassSign[c] << " \u2264 " << F(kTargetMaxEce, 2) << "</td><td>"

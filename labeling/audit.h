@@ -1,7 +1,7 @@
 #pragma once
 // `seereach audit SESSION --labels LABEL_DIR [--recon RECON_DIR]
 // [--belief BELIEF_DIR] --out REPORT_DIR`, as a library call: the
-// label-uncertainty report of issue 5 (docs/audit.md).
+// label-uncertainty report (docs/audit.md).
 //
 // REPORT_DIR (written atomically as a directory, byte-identical for the
 // same inputs):
@@ -50,7 +50,7 @@ inline constexpr const char* kAuditReportFileName = "index.html";
 inline constexpr int kAuditFormatVersion = 1;
 inline constexpr double kReferenceAngleDeg = 5.0;
 
-// The acceptance targets of issue 5, reported as pass/fail.
+// The acceptance targets, reported as pass/fail.
 inline constexpr double kTargetMaxEce = 0.05;
 inline constexpr double kTargetMaxBrier = 0.05;
 inline constexpr double kTargetMinAccuracyOutsideBand = 0.97;

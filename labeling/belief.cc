@@ -19,7 +19,7 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
 
 namespace seereach {
 namespace {

@@ -1,6 +1,6 @@
 #pragma once
 // `seereach belief SESSION --recon RECON_DIR --out BELIEF_DIR`, as a library
-// call: Monte Carlo beliefs over the approach geometry (DESIGN.md §3).
+// call: Monte Carlo beliefs over the approach geometry (docs/design.md §3).
 //
 // For every view × bunch whose target projects into the view, K samples
 // θ_k = (B, r_B, P_1..P_n, r_L1..r_Ln) are drawn from the reconstruction's

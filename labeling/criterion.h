@@ -1,5 +1,5 @@
 #pragma once
-// The approach-effect criterion (DESIGN.md §2): does moving the camera
+// The approach-effect criterion (docs/design.md §2): does moving the camera
 // towards a target along the line of sight help, hurt or not change what a
 // leaf hides of it?
 //
@@ -23,7 +23,7 @@
 // checks it by casting rays.
 //
 // Semantics at the boundaries, chosen so that every case in the regime
-// table of DESIGN.md §2 holds without exceptions:
+// table of docs/design.md §2 holds without exceptions:
 //
 //   * The leaf is a closed disk; the target is its relative interior (the
 //     open disk when r_B > 0, the single point when r_B = 0). "Occluded"

@@ -4,7 +4,7 @@
 // The criterion (labeling/criterion.h) decides occlusion from one formula,
 // d > d*. This file decides it the slow way, without that formula: the
 // target is a disk of radius r_B centred at B facing the camera, the leaf a
-// disk of radius r_L centred at P parallel to it (DESIGN.md §2 "What the
+// disk of radius r_L centred at P parallel to it (docs/design.md §2 "What the
 // criterion is exact about"), and a target point counts as hidden when the
 // segment from the camera centre to it meets the leaf disk, found by
 // intersecting the segment with the leaf's plane.

@@ -172,7 +172,7 @@ Pose LookAtPose(const Eigen::Vector3d& centre_m, const Eigen::Vector3d& target_m
 
 namespace {
 
-// ε and F out of range are bad input, as for `seereach label` (issue 5: exit 1).
+// ε and F out of range are bad input, as for `seereach label` (exit 1).
 void RequireBandOptions(const SamplePlanOptions& options) {
   if (!(options.band_fraction >= 0 && options.band_fraction <= 1)) {
     throw InputError(Issue{"command line", "", "--band-fraction",

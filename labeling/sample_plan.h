@@ -1,5 +1,5 @@
 #pragma once
-// Boundary-focused sampling (DESIGN.md §3, docs/sampling.md): where to put
+// Boundary-focused sampling (docs/design.md §3, docs/sampling.md): where to put
 // the camera for training data, given the soft labels of a session.
 //
 // Every label (view × bunch) defines an approach axis: the line from its

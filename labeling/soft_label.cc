@@ -423,7 +423,7 @@ std::string LabelSummary::ToText() const {
 
 LabelSummary RunLabel(const LabelOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  // A negative band is bad input, not a usage error (issue 5: exit 1).
+  // A negative band is bad input, not a usage error (exit 1).
   if (!(std::isfinite(options.band_eps) && options.band_eps >= 0)) {
     throw InputError(Issue{"command line", "", "--band-eps",
                            "the band half-width epsilon must be a number >= 0, not " +

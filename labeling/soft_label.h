@@ -1,6 +1,6 @@
 #pragma once
 // `seereach label SESSION --belief BELIEF_DIR --out LABEL_DIR`, as a
-// library call: soft sign labels from a belief, exactly as DESIGN.md §3
+// library call: soft sign labels from a belief, exactly as docs/design.md §3
 // defines them.
 //
 //   P+, P−, P0   the belief's weighted probabilities of the combined sign

@@ -30,7 +30,7 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   sub->footer(
       "Per view x bunch whose target projects into the view: K draws of (B, r_B, P, r_L) from the\n"
       "reconstruction's Gaussian posterior (joint with the leaf/bunch cross-covariances when the\n"
-      "reconstruction has them), each evaluated by the criterion of DESIGN.md section 2; writes\n"
+      "reconstruction has them), each evaluated by the criterion of docs/design.md §2; writes\n"
       "BELIEF_DIR/belief.json (and samples.bin with --keep-samples). See docs/belief.md.");
   sub->add_option("session", opts->session, "session directory (holds session.json)")->required();
   sub->add_option("--recon", opts->recon, "reconstruction directory (reconstruction.json)")->required();

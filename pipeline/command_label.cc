@@ -1,5 +1,5 @@
 // `seereach label SESSION --belief BELIEF_DIR --out LABEL_DIR`: soft sign
-// labels (DESIGN.md §3) from a belief (labeling/soft_label.h).
+// labels (docs/design.md §3) from a belief (labeling/soft_label.h).
 
 #include <cstdio>
 #include <memory>

@@ -19,7 +19,7 @@
 #include "core/session.h"
 #include "labeling/criterion.h"
 #include "labeling/leaf_shape.h"
-#include "reconstruction/camera_model.h"
+#include "core/camera_model.h"
 #include "sim/approach_sign.h"
 #include "sim/renderer.h"
 #include "sim/visibility.h"

@@ -2,7 +2,7 @@
 // The capture writer behind `seereach sim`: plans the robot's views of each
 // bunch, renders them, and writes a capture session in the same format as a
 // real one (docs/session-format.md) plus ground_truth.json with the exact
-// geometry and, for every view × bunch, what the criterion of DESIGN.md §2
+// geometry and, for every view × bunch, what the criterion of docs/design.md §2
 // says and what ray casting says.
 //
 // "Measured" versus true: the session holds what a robot would record —
@@ -45,7 +45,7 @@ struct SensorNoiseOptions {
   static SensorNoiseOptions Exact();  // everything zero
 };
 
-// What the sign is about (DESIGN.md §2: "the target radius r_B is a
+// What the sign is about (docs/design.md §2: "the target radius r_B is a
 // parameter"): the peduncle's cut zone (a disk of the cut-zone radius at
 // the cut point), or the whole bunch (a disk of the bunch radius at its centre).
 enum class TargetKind { kCutZone, kBunch };

@@ -1,4 +1,4 @@
-// The criterion against ray casting on random disk scenes (DESIGN.md §2,
+// The criterion against ray casting on random disk scenes (docs/design.md §2,
 // "What the criterion is exact about"): the ray cast decides occlusion
 // without the d* formula, so any disagreement away from the onset is a bug
 // in one of the two.

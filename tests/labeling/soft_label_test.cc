@@ -1,4 +1,4 @@
-// Soft labels against DESIGN.md §3 computed by hand: the target, the hard
+// Soft labels against docs/design.md §3 computed by hand: the target, the hard
 // label and its tie-break, u, entropy, the band; the identities
 // helps − hurts = P+ − P− and helps + hurts + ambiguous = 1 over many
 // beliefs; JSON/CSV round trip; a labels.jsonl with a missing field is

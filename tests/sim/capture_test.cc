@@ -232,11 +232,19 @@ TEST(PhysicalSign, SingleParallelDiskLeafMatchesTheClosedForm) {
     const bool lateral = OnsetDistance(L, c.delta_l, r_b, r_l, &d_star) && c.delta_l > r_l;
     for (size_t i = 0; i < curve.distance_m.size(); ++i) {
       const double dp = curve.distance_m[i];
-      if (c.expected == 0) EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
-      if (c.expected == -1) EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+      if (c.expected == 0) {
+        EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
+      }
+      if (c.expected == -1) {
+        EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+      }
       // Lateral: hidden beyond d* (by more than the rim sampling's slack), clear below it.
-      if (lateral && dp < d_star) EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
-      if (lateral && dp > 1.02 * d_star) EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+      if (lateral && dp < d_star) {
+        EXPECT_EQ(curve.visible_fraction[i], 1.0) << dp;
+      }
+      if (lateral && dp > 1.02 * d_star) {
+        EXPECT_LT(curve.visible_fraction[i], 1.0) << dp;
+      }
     }
     if (c.expected == 1) {
       ASSERT_TRUE(curve.clear_distance_m.has_value());
@@ -267,7 +275,9 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
       ASSERT_EQ(dist.size(), vis.size());
       EXPECT_NEAR(dist.front().get<double>(), vb["d_m"].get<double>(), 1e-12);
       EXPECT_NEAR(dist.back().get<double>(), a["closest_admissible_m"].get<double>(), 1e-12);
-      if (vb["d_m"].get<double>() > a["closest_admissible_m"].get<double>()) EXPECT_GE(dist.size(), 32u);
+      if (vb["d_m"].get<double>() > a["closest_admissible_m"].get<double>()) {
+        EXPECT_GE(dist.size(), 32u);
+      }
       EXPECT_GE(a["closest_admissible_m"].get<double>(), std::min(gt["closest_reach_m"].get<double>(), vb["d_m"].get<double>()));
       // The sign follows from the recorded curve by the stated rule.
       const double v_min = a["v_min"].get<double>();

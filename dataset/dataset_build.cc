@@ -34,22 +34,7 @@ constexpr uint64_t kReconstructionTag = 0x5243;
 constexpr int kStartAttempts = 200;
 constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
-std::array<float, kProprioSize> ProprioVector(const sim::Proprioception& p) {
-  return {static_cast<float>(p.time_s),
-          static_cast<float>(p.base_x_m),
-          static_cast<float>(p.base_y_m),
-          static_cast<float>(p.base_heading_rad),
-          static_cast<float>(p.arm_extension_m),
-          static_cast<float>(p.wrist_yaw_rad),
-          static_cast<float>(p.wrist_pitch_rad),
-          static_cast<float>(p.target_estimate_m[0]),
-          static_cast<float>(p.target_estimate_m[1]),
-          static_cast<float>(p.target_estimate_m[2]),
-          static_cast<float>(p.camera_to_target_estimate_m),
-          static_cast<float>(p.current_option),
-          static_cast<float>(p.option_elapsed_s),
-          p.restoring ? 1.0f : 0.0f};
-}
+static_assert(kProprioSize == sim::kProprioVectorSize, "obs/proprio is the simulator's proprioception vector");
 
 int ArgmaxOption(const sim::Action& a) {
   int best = 0;
@@ -95,7 +80,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
     demo_->slow_fast_index.push_back(static_cast<int32_t>(demo_->fast_t_s.size()));
     demo_->rgb.insert(demo_->rgb.end(), obs.rgb.begin(), obs.rgb.end());
     demo_->depth_mm.insert(demo_->depth_mm.end(), obs.depth_mm.begin(), obs.depth_mm.end());
-    const auto p = ProprioVector(obs.proprio);
+    const auto p = sim::ProprioVector(obs.proprio);
     demo_->proprio.insert(demo_->proprio.end(), p.begin(), p.end());
     for (int k = 0; k < kInstructionLength; ++k) {
       demo_->instruction_tokens.push_back(k < static_cast<int>(obs.instruction_tokens.size()) ? obs.instruction_tokens[k] : 0);
@@ -105,7 +90,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
   sim::Action Fast(const sim::SlowResult& cached, const sim::Proprioception& p) override {
     const sim::Action a = inner_->Fast(cached, p);
     demo_->fast_t_s.push_back(p.time_s);
-    const auto pv = ProprioVector(p);
+    const auto pv = sim::ProprioVector(p);
     demo_->fast_proprio.insert(demo_->fast_proprio.end(), pv.begin(), pv.end());
     for (double v : a.base_command) demo_->fast_command.push_back(v);
     for (double v : a.arm_command) demo_->fast_command.push_back(v);

@@ -4,22 +4,7 @@
 
 namespace seereach::policy {
 
-std::array<float, kProprioSize> ProprioVector(const sim::Proprioception& p) {
-  return {static_cast<float>(p.time_s),
-          static_cast<float>(p.base_x_m),
-          static_cast<float>(p.base_y_m),
-          static_cast<float>(p.base_heading_rad),
-          static_cast<float>(p.arm_extension_m),
-          static_cast<float>(p.wrist_yaw_rad),
-          static_cast<float>(p.wrist_pitch_rad),
-          static_cast<float>(p.target_estimate_m[0]),
-          static_cast<float>(p.target_estimate_m[1]),
-          static_cast<float>(p.target_estimate_m[2]),
-          static_cast<float>(p.camera_to_target_estimate_m),
-          static_cast<float>(p.current_option),
-          static_cast<float>(p.option_elapsed_s),
-          p.restoring ? 1.0f : 0.0f};
-}
+static_assert(kProprioSize == sim::kProprioVectorSize, "the model reads the dataset's proprioception vector");
 
 RuntimeHarvestPolicy::RuntimeHarvestPolicy(std::shared_ptr<const PolicyModel> model, WatchdogOptions watchdog,
                                            std::string name)
@@ -44,7 +29,7 @@ sim::SlowResult RuntimeHarvestPolicy::Slow(const sim::Observation& obs) {
   for (int k = 0; k < kInstructionLength; ++k) {
     instruction_[k] = k < static_cast<int>(obs.instruction_tokens.size()) ? obs.instruction_tokens[k] : 0;
   }
-  const auto proprio = ProprioVector(obs.proprio);
+  const auto proprio = sim::ProprioVector(obs.proprio);
   if (slow_.Run(rgbd_.data(), instruction_.data(), proprio.data()) != RunStatus::kOk) {
     ++rejected_;
     return out;
@@ -75,7 +60,7 @@ sim::Action RuntimeHarvestPolicy::Fast(const sim::SlowResult& cached, const sim:
   } else {
     packet_.sequence = 0;  // nothing usable: the watchdog pauses
   }
-  const auto pv = ProprioVector(proprio);
+  const auto pv = sim::ProprioVector(proprio);
   const FastDecision& d_out = fast_.Tick(packet_, proprio.time_s, pv.data());
   stale_ += d_out.stale && !d_out.paused;
   paused_ += d_out.paused;

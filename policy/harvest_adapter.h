@@ -15,9 +15,6 @@
 
 namespace seereach::policy {
 
-// The dataset's obs/proprio order (docs/dataset-format.md).
-std::array<float, kProprioSize> ProprioVector(const sim::Proprioception& p);
-
 class RuntimeHarvestPolicy final : public sim::HarvestPolicy {
  public:
   RuntimeHarvestPolicy(std::shared_ptr<const PolicyModel> model, WatchdogOptions watchdog, std::string name);

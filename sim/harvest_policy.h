@@ -62,6 +62,26 @@ struct Proprioception {
   bool restoring = false;         // the current option's restoration time is still running
 };
 
+// Proprioception as the 14 floats a dataset stores (obs/proprio, names in
+// its /meta) and a trained model reads, in this order.
+inline constexpr int kProprioVectorSize = 14;
+inline std::array<float, kProprioVectorSize> ProprioVector(const Proprioception& p) {
+  return {static_cast<float>(p.time_s),
+          static_cast<float>(p.base_x_m),
+          static_cast<float>(p.base_y_m),
+          static_cast<float>(p.base_heading_rad),
+          static_cast<float>(p.arm_extension_m),
+          static_cast<float>(p.wrist_yaw_rad),
+          static_cast<float>(p.wrist_pitch_rad),
+          static_cast<float>(p.target_estimate_m[0]),
+          static_cast<float>(p.target_estimate_m[1]),
+          static_cast<float>(p.target_estimate_m[2]),
+          static_cast<float>(p.camera_to_target_estimate_m),
+          static_cast<float>(p.current_option),
+          static_cast<float>(p.option_elapsed_s),
+          p.restoring ? 1.0f : 0.0f};
+}
+
 struct Observation {
   int width = 0;
   int height = 0;

@@ -47,7 +47,7 @@ TEST(RuntimeHarvestPolicy, CallbacksComputeWhatTheBranchesCompute) {
   FillRgbd(obs.rgb.data(), obs.depth_mm.data(), 32, 32, rgbd.data());
   std::vector<int32_t> instr(kInstructionLength, 0);
   for (size_t k = 0; k < obs.instruction_tokens.size() && k < instr.size(); ++k) instr[k] = obs.instruction_tokens[k];
-  const auto pv = ProprioVector(obs.proprio);
+  const auto pv = sim::ProprioVector(obs.proprio);
   SlowBranch slow(model);
   ASSERT_EQ(slow.Run(rgbd.data(), instr.data(), pv.data()), RunStatus::kOk);
   EXPECT_EQ(r.gate, slow.g());
@@ -56,7 +56,7 @@ TEST(RuntimeHarvestPolicy, CallbacksComputeWhatTheBranchesCompute) {
   p.time_s = 1.2;
   const sim::Action a = policy.Fast(r, p);
   FastBranch fast(model);
-  const auto pv2 = ProprioVector(p);
+  const auto pv2 = sim::ProprioVector(p);
   ASSERT_EQ(fast.Run(slow.features(), slow.g(), pv2.data()), RunStatus::kOk);
   for (int o = 0; o < kNumOptions; ++o) EXPECT_FLOAT_EQ(a.option_probabilities[o], fast.option_probabilities()[o]);
   for (int ch = 0; ch < 3; ++ch) {

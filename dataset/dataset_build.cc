@@ -708,18 +708,18 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   if (ec) throw InputError(Issue{work_dir.string(), "", "", "cannot create the work directory: " + ec.message()});
   if (!sharded) RemoveStaleTemporaries(work_dir, "part-");
 
-  std::vector<Unit> todo;
+  std::vector<Unit> to_build;
   int reused = 0;
   for (const Unit& u : Units(c)) {
     if (u.index % options.shard_count != options.shard_index) continue;
     if (PartPresent(PartPath(work_dir, c, u), config_hash, u)) {
       ++reused;
     } else {
-      todo.push_back(u);
+      to_build.push_back(u);
     }
   }
-  Progress progress("dataset", todo.size() * static_cast<size_t>(c.bunches_per_scene * c.episodes_per_bunch));
-  for (const Unit& u : todo) {
+  Progress progress("dataset", to_build.size() * static_cast<size_t>(c.bunches_per_scene * c.episodes_per_bunch));
+  for (const Unit& u : to_build) {
     std::vector<bool> fallbacks;
     ReconstructionTargetStats reconstruction;
     const std::vector<DemoRecord> demos =
@@ -731,7 +731,7 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   DatasetBuildSummary summary;
   if (!sharded) summary = Assemble(options, work_dir, config_hash, effective);
   summary.out_file = options.out_file;
-  summary.parts_built = static_cast<int>(todo.size());
+  summary.parts_built = static_cast<int>(to_build.size());
   summary.parts_reused = reused;
   summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());

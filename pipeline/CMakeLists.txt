@@ -31,3 +31,4 @@ target_link_libraries(seereach_pipeline PUBLIC seereach_policy seereach_policy_e
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)
 set_target_properties(seereach PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+target_link_libraries(seereach_pipeline PUBLIC seereach_planner)

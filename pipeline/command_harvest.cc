@@ -1,11 +1,15 @@
 // `seereach harvest`: closed-loop harvest episodes of a reference policy in
-// generated rows or from a start plan (sim/harvest.h, docs/harvest.md), or
-// of an exported model (`--policy MODEL.srm`, the edge runtime in policy/).
+// generated rows or from a start plan (sim/harvest.h, docs/harvest.md), of
+// an exported model (`--policy MODEL.srm`, the edge runtime in policy/), or
+// of the active-viewpoint baseline over either (`--policy active-viewpoint
+// --inner-policy ...`, planner/active_viewpoint.h, docs/planner.md).
 
 #include <cstdio>
 #include <filesystem>
 
+#include "core/json.h"
 #include "pipeline/commands.h"
+#include "planner/active_viewpoint.h"
 #include "policy/harvest_adapter.h"
 #include "sim/harvest.h"
 
@@ -19,30 +23,52 @@ struct HarvestCommandOptions {
   double fast_latency_ms = 0;
   int image_size = 96;
   policy::WatchdogOptions watchdog;
+  std::string inner_policy = "always-approach";
+  planner::ActiveViewpointOptions nbv;
 };
 
-// `--policy MODEL.srm`: the runtime over the exported model, one policy
-// object per episode sharing the mapped weights.
-void UseExportedModel(const HarvestCommandOptions& opts, sim::HarvestRunOptions* o) {
+using PolicyFactory = std::function<std::unique_ptr<sim::HarvestPolicy>()>;
+
+// An exported model file: the runtime over it, one policy object per
+// episode sharing the mapped weights.
+PolicyFactory ExportedModelFactory(const HarvestCommandOptions& opts, const std::string& path) {
   std::shared_ptr<const policy::PolicyModel> model;
   try {
-    model = policy::PolicyModel::Load(o->policy);
+    model = policy::PolicyModel::Load(path);
   } catch (const policy::ModelError& e) {
     throw InputError(Issue{e.file(), "model", e.field(), e.message()});
   }
   const policy::ModelConfig& c = model->config();
   if (c.image_width != opts.image_size || c.image_height != opts.image_size) {
-    throw InputError(Issue{o->policy, "model", "config/model/image_width",
+    throw InputError(Issue{path, "model", "config/model/image_width",
                            "the model takes " + std::to_string(c.image_width) + "x" + std::to_string(c.image_height) +
                                " images; --image-size is " + std::to_string(opts.image_size)});
   }
   std::string error;
   if (!opts.watchdog.Check(&error)) throw UsageError("--stale-after-s / --pause-after-s: " + error);
-  const std::string name = "model:" + std::filesystem::path(o->policy).filename().string();
+  const std::string name = "model:" + std::filesystem::path(path).filename().string();
   const policy::WatchdogOptions watchdog = opts.watchdog;
-  o->policy_factory = [model, watchdog, name]() {
-    return std::make_unique<policy::RuntimeHarvestPolicy>(model, watchdog, name);
-  };
+  return [model, watchdog, name]() { return std::make_unique<policy::RuntimeHarvestPolicy>(model, watchdog, name); };
+}
+
+// `--policy active-viewpoint`: the planner over `--inner-policy` (a
+// reference policy or an exported model); every episode's report goes to
+// `sink`.
+PolicyFactory ActiveViewpointFactory(const HarvestCommandOptions& opts, const sim::HarvestOptions& harvest,
+                                     std::shared_ptr<planner::ActiveViewpointReportSink> sink) {
+  std::string error;
+  if (!opts.nbv.IsValid(&error)) throw UsageError("--nbv-*: " + error);
+  PolicyFactory inner;
+  if (const auto reference = sim::ReferencePolicyFromName(opts.inner_policy)) {
+    inner = [reference, harvest]() { return sim::MakeReferencePolicy(*reference, harvest); };
+  } else if (std::filesystem::is_regular_file(opts.inner_policy)) {
+    inner = ExportedModelFactory(opts, opts.inner_policy);
+  } else {
+    throw UsageError("--inner-policy: '" + opts.inner_policy +
+                     "' is neither a built-in policy (always-approach, random, expert, oracle-sign) nor a model file");
+  }
+  const planner::ActiveViewpointOptions nbv = opts.nbv;
+  return [inner, nbv, harvest, sink]() { return planner::MakeActiveViewpointPolicy(inner(), nbv, harvest, sink); };
 }
 
 }  // namespace
@@ -53,7 +79,56 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   CLI::App* sub = app.add_subcommand(
       "harvest", "closed-loop harvest episodes: a quadruped with an arm, eight options, blind cuts, an expert");
   sub->add_option("--policy", options->policy,
-                  "always-approach, random, expert, oracle-sign, or an exported model file (MODEL.srm)")
+                  "always-approach, random, expert, oracle-sign, an exported model file (MODEL.srm), or "
+                  "active-viewpoint (the next-best-view planner over --inner-policy; docs/planner.md)")
+      ->capture_default_str();
+  sub->add_option("--inner-policy", opts->inner_policy,
+                  "active-viewpoint: the policy in control while the target is visible (a built-in one or MODEL.srm)")
+      ->capture_default_str();
+  planner::ActiveViewpointOptions& nbv = opts->nbv;
+  sub->add_option("--nbv-voxel-size-m", nbv.voxel_size_m, "active-viewpoint: occupancy voxel edge")->capture_default_str();
+  sub->add_option("--nbv-region-radius-m", nbv.target_region_radius_m,
+                  "active-viewpoint: unknown voxels within this of the estimated target count as gain")
+      ->capture_default_str();
+  sub->add_option("--nbv-rays-per-axis", nbv.rays_per_axis,
+                  "active-viewpoint: gain rays per candidate = this squared, over the target region")
+      ->capture_default_str();
+  sub->add_option("--nbv-max-range-m", nbv.ray_max_range_m, "active-viewpoint: gain rays end here")->capture_default_str();
+  sub->add_option("--nbv-integration-range-m", nbv.integration_max_range_m,
+                  "active-viewpoint: depth readings fused into the map up to this range")
+      ->capture_default_str();
+  sub->add_option("--nbv-cost-per-m", nbv.cost_per_m, "active-viewpoint: movement cost, voxels per metre of camera travel")
+      ->capture_default_str();
+  sub->add_option("--nbv-cost-per-rad", nbv.cost_per_rad, "active-viewpoint: movement cost, voxels per radian of wrist turn")
+      ->capture_default_str();
+  sub->add_option("--nbv-cost-per-s", nbv.cost_per_s,
+                  "active-viewpoint: movement cost, voxels per second of the option's restoration time")
+      ->capture_default_str();
+  sub->add_option("--nbv-min-utility", nbv.min_utility_voxels,
+                  "active-viewpoint: a move must beat staying by this many voxels")
+      ->capture_default_str();
+  sub->add_option("--nbv-max-moves", nbv.max_moves_per_episode, "active-viewpoint: NBV moves per episode at most")
+      ->capture_default_str();
+  sub->add_option("--nbv-occlusion-radius-m", nbv.occlusion_radius_m,
+                  "active-viewpoint: the estimated target's image disk, this radius at its depth")
+      ->capture_default_str();
+  sub->add_option("--nbv-occlusion-margin-m", nbv.occlusion_margin_m,
+                  "active-viewpoint: a reading this much closer than the target is an occluder")
+      ->capture_default_str();
+  sub->add_option("--nbv-occlusion-fraction", nbv.occlusion_fraction_min,
+                  "active-viewpoint: occluded when this share of the disk's readings are occluders")
+      ->capture_default_str();
+  sub->add_option("--nbv-wrist-yaw-offsets-rad", nbv.wrist_yaw_offsets_rad,
+                  "active-viewpoint: wrist yaw candidates, offsets from the current yaw")
+      ->capture_default_str();
+  sub->add_option("--nbv-wrist-pitch-offsets-rad", nbv.wrist_pitch_offsets_rad,
+                  "active-viewpoint: wrist pitch candidates, offsets from the current pitch")
+      ->capture_default_str();
+  sub->add_option("--nbv-base-offsets-m", nbv.base_offsets_m,
+                  "active-viewpoint: base reposition candidates, offsets along the row")
+      ->capture_default_str();
+  sub->add_option("--nbv-back-off-offsets-m", nbv.back_off_offsets_m,
+                  "active-viewpoint: back-off candidates, added camera distances")
       ->capture_default_str();
   sub->add_option("--stale-after-s", opts->watchdog.stale_after_s,
                   "exported model: features older than this -> sign treated as ambiguous (g = 0)")
@@ -103,15 +178,30 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
     o.harvest.image_width = o.harvest.image_height = opts->image_size;
     if (slow_latency->count() > 0) o.harvest.slow_latency_ms = opts->slow_latency_ms;
     if (fast_latency->count() > 0) o.harvest.fast_latency_ms = opts->fast_latency_ms;
-    if (!sim::ReferencePolicyFromName(o.policy)) {
+    std::shared_ptr<planner::ActiveViewpointReportSink> sink;
+    if (o.policy == "active-viewpoint") {
+      sink = std::make_shared<planner::ActiveViewpointReportSink>();
+      o.policy_factory = ActiveViewpointFactory(*opts, o.harvest, sink);
+    } else if (!sim::ReferencePolicyFromName(o.policy)) {
       if (!std::filesystem::is_regular_file(o.policy)) {
         throw UsageError("--policy: '" + o.policy +
-                         "' is neither a built-in policy (always-approach, random, expert, oracle-sign) nor a model file");
+                         "' is neither a built-in policy (always-approach, random, expert, oracle-sign, "
+                         "active-viewpoint) nor a model file");
       }
-      UseExportedModel(*opts, &o);
+      o.policy_factory = ExportedModelFactory(*opts, o.policy);
     }
     const sim::HarvestRunSummary summary = sim::RunHarvest(o);
-    std::printf("%s\nwrote %s\n", summary.ToText().c_str(), summary.out_dir.string().c_str());
+    std::printf("%s\n", summary.ToText().c_str());
+    if (sink) {
+      // Written after the run's directory appeared: the planner's reports
+      // exist only once every episode has run.
+      const auto reports = sink->Reports();
+      const Json report = planner::ActiveViewpointRunJson(reports, opts->nbv);
+      RequireJsonSchema(report, "active_viewpoint_report.schema.json", "active_viewpoint.json");
+      WriteJsonFile(summary.out_dir / "active_viewpoint.json", report);
+      std::printf("%s\n", planner::ActiveViewpointRunText(reports).c_str());
+    }
+    std::printf("wrote %s\n", summary.out_dir.string().c_str());
     return ExitCode::kSuccess;
   };
 }

@@ -200,8 +200,11 @@ int OccupancyMap::InsertDepth(const std::vector<uint16_t>& depth_mm, const Wrist
       ++used;
     }
   }
+  // Discretized: readings that end in one voxel cast one ray (a close
+  // view puts dozens of pixels in a voxel), which keeps fusion within the
+  // slow branch's period.
   impl_->tree.insertPointCloud(scan, Point(world_from_cam.translation), max_range_m, /*lazy_eval=*/true,
-                               /*discretize=*/false);
+                               /*discretize=*/true);
   impl_->tree.updateInnerOccupancy();
   return used;
 }

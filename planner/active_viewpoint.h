@@ -57,7 +57,7 @@ struct ActiveViewpointOptions {
   std::vector<double> back_off_offsets_m = {0.15};
   // Gain rays: a rays_per_axis x rays_per_axis grid over the target
   // region's angular extent, each cast up to ray_max_range_m.
-  int rays_per_axis = 24;
+  int rays_per_axis = 16;
   double ray_max_range_m = 1.5;
   // Movement cost in voxels: per metre of camera travel, per radian of
   // wrist rotation, per second of the option's restoration time.

@@ -12,9 +12,11 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "core/atomic_file.h"
 #include "core/json.h"
 #include "planner/active_viewpoint.h"
 #include "sim/harvest.h"
+#include "tests/support/temp_dir.h"
 
 namespace seereach::planner {
 namespace {
@@ -332,12 +334,16 @@ TEST_F(ActiveViewpointEpisodes, DefersToTheInnerPolicyWhereTheTargetIsVisible) {
   const sim::HarvestOptions o = Options();
   int compared = 0;
   for (const sim::EpisodeSpec& spec : Specs(o)) {
+    // Ground truth only picks the starts worth trying (the cut zone seen at
+    // the start); the wrapper must then never have found it occluded.
+    const sim::EpisodeLog plain = RunPlain(spec, o);
+    if (plain.start.visible_fraction < o.visible_fraction_min) continue;
     const Run wrapped = RunWrapped(spec, o);
     if (wrapped.report.occluded_observations > 0) continue;
     EXPECT_EQ(wrapped.report.handed_back, "never_occluded");
     EXPECT_TRUE(wrapped.report.decisions.empty());
     EXPECT_EQ(wrapped.log.policy, "active-viewpoint/always-approach");
-    ExpectSameTicks(wrapped.log, RunPlain(spec, o));
+    ExpectSameTicks(wrapped.log, plain);
     if (++compared == 4) break;
   }
   EXPECT_EQ(compared, 4);
@@ -363,31 +369,80 @@ TEST_F(ActiveViewpointEpisodes, SameEpisodeSameTrajectory) {
 }
 
 // The figure, not a threshold: success with and without the planner on the
-// starts whose cut zone the simulator says is hidden (ground truth picks the
-// set; the policies never see it).
+// starts whose cut zone the simulator says is hidden, and on the others
+// (ground truth splits the set; the policies never see it).
 TEST_F(ActiveViewpointEpisodes, ClosedLoopOnOccludedStarts) {
   const sim::HarvestOptions o = Options();
-  int n = 0, plain_success = 0, nbv_success = 0, nbv_undamaged = 0, plain_undamaged = 0, flagged = 0;
+  struct Tally {
+    int n = 0, plain_success = 0, nbv_success = 0, plain_undamaged = 0, nbv_undamaged = 0, flagged = 0, moved = 0;
+  };
+  Tally hidden, visible;
+  std::vector<ActiveViewpointEpisodeReport> reports;
   for (const sim::EpisodeSpec& spec : Specs(o)) {
     const sim::EpisodeLog plain = RunPlain(spec, o);
-    if (plain.start.visible_fraction >= o.visible_fraction_min) continue;
     const Run wrapped = RunWrapped(spec, o);
-    ++n;
-    plain_success += plain.outcome.success;
-    plain_undamaged += plain.outcome.undamaged;
-    nbv_success += wrapped.log.outcome.success;
-    nbv_undamaged += wrapped.log.outcome.undamaged;
-    flagged += wrapped.report.occluded_observations > 0;
+    Tally& t = plain.start.visible_fraction < o.visible_fraction_min ? hidden : visible;
+    reports.push_back(wrapped.report);
+    ++t.n;
+    t.plain_success += plain.outcome.success;
+    t.plain_undamaged += plain.outcome.undamaged;
+    t.nbv_success += wrapped.log.outcome.success;
+    t.nbv_undamaged += wrapped.log.outcome.undamaged;
+    // The depth test at the first slow tick, against the truth at the start.
+    t.flagged += !wrapped.report.decisions.empty() && wrapped.report.decisions.front().t_s == 0.0;
+    t.moved += wrapped.report.nbv_moves > 0;
   }
-  ASSERT_GT(n, 0);
-  RecordProperty("occluded_starts", n);
-  RecordProperty("always_approach_success", plain_success);
-  RecordProperty("active_viewpoint_success", nbv_success);
-  std::printf("occluded starts %d (flagged by the depth test %d): success always-approach %d, active-viewpoint %d; "
-              "undamaged %d vs %d\n",
-              n, flagged, plain_success, nbv_success, plain_undamaged, nbv_undamaged);
-  // The depth test sees most hidden starts (an independent check of it).
-  EXPECT_GE(flagged, (n + 1) / 2);
+  ASSERT_GT(hidden.n, 0);
+  ASSERT_GT(visible.n, 0);
+  RecordProperty("hidden_starts", hidden.n);
+  RecordProperty("always_approach_success_hidden", hidden.plain_success);
+  RecordProperty("active_viewpoint_success_hidden", hidden.nbv_success);
+  for (const auto& [name, t] : {std::pair<const char*, const Tally&>{"hidden", hidden}, {"visible", visible}}) {
+    std::printf("%s starts %d (flagged at t=0 %d, moved %d): success always-approach %d, active-viewpoint %d; "
+                "undamaged %d vs %d\n",
+                name, t.n, t.flagged, t.moved, t.plain_success, t.nbv_success, t.plain_undamaged, t.nbv_undamaged);
+  }
+  std::printf("%s\n", ActiveViewpointRunText(reports).c_str());
+  // The depth test sees most hidden starts and flags fewer visible ones (an
+  // independent check of it against the simulator's visible fraction).
+  EXPECT_GE(hidden.flagged, (hidden.n + 1) / 2);
+  EXPECT_LT(static_cast<double>(visible.flagged) / visible.n, static_cast<double>(hidden.flagged) / hidden.n);
+}
+
+// Through the harvest command's library function, as `seereach harvest
+// --policy active-viewpoint` runs it: the same bytes for any thread count,
+// and the planner's report follows its schema.
+TEST(ActiveViewpointRun, ByteIdenticalForAnyThreadCountAndTheReportValidates) {
+  test_support::TempDir tmp;
+  std::string episodes[2], reports[2];
+  for (int k = 0; k < 2; ++k) {
+    sim::HarvestRunOptions o;
+    o.policy = "active-viewpoint";
+    o.episodes = 6;
+    o.seed = 3;
+    o.num_threads = k == 0 ? 1 : 3;
+    o.svg_episodes = 0;
+    o.harvest.image_width = o.harvest.image_height = 48;
+    o.harvest.bunches_per_scene = 3;
+    o.out_dir = tmp.path() / ("run" + std::to_string(k));
+    auto sink = std::make_shared<ActiveViewpointReportSink>();
+    const sim::HarvestOptions h = o.harvest;
+    o.policy_factory = [h, sink]() {
+      return MakeActiveViewpointPolicy(sim::MakeReferencePolicy(sim::ReferencePolicy::kAlwaysApproach, h),
+                                       ActiveViewpointOptions{}, h, sink);
+    };
+    sim::RunHarvest(o);
+    episodes[k] = ReadFileBytes(o.out_dir / "episodes.jsonl");
+    const auto r = sink->Reports();
+    ASSERT_EQ(r.size(), 6u);
+    for (size_t i = 0; i < r.size(); ++i) EXPECT_EQ(r[i].episode_id, static_cast<int64_t>(i) + 1);
+    const Json j = ActiveViewpointRunJson(r, ActiveViewpointOptions{});
+    EXPECT_NO_THROW(RequireJsonSchema(j, "active_viewpoint_report.schema.json", "active_viewpoint.json"));
+    reports[k] = DumpJson(j);
+  }
+  EXPECT_EQ(episodes[0], episodes[1]);
+  EXPECT_EQ(reports[0], reports[1]);
+  EXPECT_NE(episodes[0].find("active-viewpoint/always-approach"), std::string::npos);
 }
 
 }  // namespace

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <limits>
 
+#include <time.h>
+
 #include <Eigen/Geometry>
 #include <fmt/format.h>
 
@@ -28,6 +30,12 @@ octomap::point3d Point(const Eigen::Vector3d& p) {
 }
 
 Json Vec3(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 bool Finite(const std::vector<double>& values) {
   return std::all_of(values.begin(), values.end(), [](double v) { return std::isfinite(v); });
@@ -412,6 +420,7 @@ std::vector<ViewpointCandidate> GenerateCandidates(const sim::Proprioception& p,
 NbvDecision PlanNextBestView(const OccupancyMap& map, const sim::Proprioception& p,
                              const ActiveViewpointOptions& options, const sim::HarvestOptions& harvest) {
   const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = ThreadCpuSeconds();
   NbvDecision dec;
   dec.t_s = p.time_s;
   const Eigen::Vector3d target = TargetEstimateOf(p);
@@ -433,6 +442,7 @@ NbvDecision PlanNextBestView(const OccupancyMap& map, const sim::Proprioception&
   }
   dec.move = dec.best > 0 && dec.candidates[dec.best].utility >= dec.candidates[0].utility + options.min_utility_voxels;
   dec.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  dec.cpu_seconds = ThreadCpuSeconds() - cpu0;
   return dec;
 }
 
@@ -505,18 +515,25 @@ Json ActiveViewpointRunJson(const std::vector<ActiveViewpointEpisodeReport>& rep
 }
 
 std::string ActiveViewpointRunText(const std::vector<ActiveViewpointEpisodeReport>& reports) {
-  std::vector<double> ms;
+  std::vector<double> ms, cpu_ms;
   int occluded = 0, moves = 0;
   for (const ActiveViewpointEpisodeReport& r : reports) {
     occluded += r.occluded_observations > 0;
     moves += r.nbv_moves;
-    for (const NbvDecision& d : r.decisions) ms.push_back(d.seconds * 1e3);
+    for (const NbvDecision& d : r.decisions) {
+      ms.push_back(d.seconds * 1e3);
+      cpu_ms.push_back(d.cpu_seconds * 1e3);
+    }
   }
   std::sort(ms.begin(), ms.end());
-  auto at = [&](double q) { return ms.empty() ? 0.0 : ms[static_cast<size_t>(q * (ms.size() - 1) + 0.5)]; };
+  std::sort(cpu_ms.begin(), cpu_ms.end());
+  auto at = [](const std::vector<double>& v, double q) {
+    return v.empty() ? 0.0 : v[static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
+  };
   return fmt::format("active-viewpoint: {} of {} episodes occluded at a slow tick, {} NBV moves, {} NBV evaluations "
-                     "(median {:.2f} ms, p90 {:.2f} ms wall)",
-                     occluded, reports.size(), moves, ms.size(), at(0.5), at(0.9));
+                     "(wall median {:.2f} ms, p90 {:.2f} ms; CPU median {:.2f} ms, p90 {:.2f} ms)",
+                     occluded, reports.size(), moves, ms.size(), at(ms, 0.5), at(ms, 0.9), at(cpu_ms, 0.5),
+                     at(cpu_ms, 0.9));
 }
 
 // ---- The policy ------------------------------------------------------------------------

@@ -175,7 +175,10 @@ struct NbvDecision {
   std::vector<ViewpointCandidate> candidates;
   int best = 0;            // index into candidates (0 = stay)
   bool move = false;       // best is a move worth its cost
-  double seconds = 0.0;    // wall time of the evaluation (not written: not reproducible)
+  // Wall and this thread's CPU time of the evaluation (not written: not
+  // reproducible; CPU time is the figure that a loaded machine distorts least).
+  double seconds = 0.0;
+  double cpu_seconds = 0.0;
   // The decision without its timing; all candidates when `with_candidates`.
   Json ToJson(bool with_candidates) const;
 };
@@ -252,8 +255,8 @@ class ActiveViewpointPolicy final : public sim::HarvestPolicy {
 Json ActiveViewpointRunJson(const std::vector<ActiveViewpointEpisodeReport>& reports,
                             const ActiveViewpointOptions& options);
 // One line for the log: episodes occluded, moves, and the median and 90th
-// percentile wall time of one NBV evaluation (not written to files: not
-// reproducible).
+// percentile wall and CPU time of one NBV evaluation (not written to files:
+// not reproducible).
 std::string ActiveViewpointRunText(const std::vector<ActiveViewpointEpisodeReport>& reports);
 
 // The standard model (or a reference policy) `inner` with the planner on

@@ -11,8 +11,8 @@
 
 #include <time.h>
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 // OctoMap's header templates print debug lines on stderr unless told not to.
 #define OCTOMAP_NODEBUGOUT
@@ -298,9 +298,12 @@ bool OccupancyMap::SegmentBlocked(const Eigen::Vector3d& a, const Eigen::Vector3
 // ---- Occlusion test -------------------------------------------------------------------
 
 Json OcclusionTest::ToJson() const {
-  return Json{{"target_depth_m", target_depth_m}, {"disk_radius_px", disk_radius_px},
-              {"pixels", pixels},                 {"readings", readings},
-              {"occluders", occluders},           {"occluded_fraction", occluded_fraction},
+  return Json{{"target_depth_m", target_depth_m},
+              {"disk_radius_px", disk_radius_px},
+              {"pixels", pixels},
+              {"readings", readings},
+              {"occluders", occluders},
+              {"occluded_fraction", occluded_fraction},
               {"occluded", occluded}};
 }
 
@@ -321,8 +324,10 @@ OcclusionTest TestOcclusion(const sim::Observation& obs, const sim::HarvestOptio
   t.disk_radius_px = std::max(1.0, camera.fx * options.occlusion_radius_m / target_cam.z());
   const double r = t.disk_radius_px;
   const double closer_than_m = t.target_depth_m - options.occlusion_margin_m;
-  const int x0 = std::max(0, static_cast<int>(std::floor(u - r))), x1 = std::min(camera.width - 1, static_cast<int>(std::ceil(u + r)));
-  const int y0 = std::max(0, static_cast<int>(std::floor(v - r))), y1 = std::min(camera.height - 1, static_cast<int>(std::ceil(v + r)));
+  const int x0 = std::max(0, static_cast<int>(std::floor(u - r))),
+            x1 = std::min(camera.width - 1, static_cast<int>(std::ceil(u + r)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(v - r))),
+            y1 = std::min(camera.height - 1, static_cast<int>(std::ceil(v + r)));
   for (int y = y0; y <= y1; ++y) {
     for (int x = x0; x <= x1; ++x) {
       if ((x - u) * (x - u) + (y - v) * (y - v) > r * r) continue;
@@ -395,7 +400,8 @@ std::vector<ViewpointCandidate> GenerateCandidates(const sim::Proprioception& p,
     // The reposition keeps the extension unless the camera would come
     // closer than the closest reach (the simulator's rule).
     const double root = std::hypot(x - target.x(), p.base_y_m - target.y());
-    const double e = std::clamp(std::min(p.arm_extension_m, root - harvest.closest_reach_m), 0.0, harvest.reach_limit_m);
+    const double e =
+        std::clamp(std::min(p.arm_extension_m, root - harvest.closest_reach_m), 0.0, harvest.reach_limit_m);
     ViewpointCandidate c;
     c.kind = ViewpointKind::kReposition;
     c.plan = {sim::PlanStep{sim::HarvestOption::kReposition, x}};
@@ -530,10 +536,10 @@ std::string ActiveViewpointRunText(const std::vector<ActiveViewpointEpisodeRepor
   auto at = [](const std::vector<double>& v, double q) {
     return v.empty() ? 0.0 : v[static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
   };
-  return fmt::format("active-viewpoint: {} of {} episodes occluded at a slow tick, {} NBV moves, {} NBV evaluations "
-                     "(wall median {:.2f} ms, p90 {:.2f} ms; CPU median {:.2f} ms, p90 {:.2f} ms)",
-                     occluded, reports.size(), moves, ms.size(), at(ms, 0.5), at(ms, 0.9), at(cpu_ms, 0.5),
-                     at(cpu_ms, 0.9));
+  return fmt::format(
+      "active-viewpoint: {} of {} episodes occluded at a slow tick, {} NBV moves, {} NBV evaluations "
+      "(wall median {:.2f} ms, p90 {:.2f} ms; CPU median {:.2f} ms, p90 {:.2f} ms)",
+      occluded, reports.size(), moves, ms.size(), at(ms, 0.5), at(ms, 0.9), at(cpu_ms, 0.5), at(cpu_ms, 0.9));
 }
 
 // ---- The policy ------------------------------------------------------------------------

@@ -135,9 +135,9 @@ class OccupancyMap {
 struct OcclusionTest {
   double target_depth_m = 0.0;  // z-depth of the estimated target
   double disk_radius_px = 0.0;
-  int pixels = 0;     // in the disk
-  int readings = 0;   // with a depth reading
-  int occluders = 0;  // readings closer than the target depth minus the margin
+  int pixels = 0;                  // in the disk
+  int readings = 0;                // with a depth reading
+  int occluders = 0;               // readings closer than the target depth minus the margin
   double occluded_fraction = 0.0;  // occluders / readings (0 without readings)
   bool occluded = false;
   Json ToJson() const;
@@ -173,8 +173,8 @@ struct NbvDecision {
   int region_voxels = 0;
   int region_unknown_voxels = 0;
   std::vector<ViewpointCandidate> candidates;
-  int best = 0;            // index into candidates (0 = stay)
-  bool move = false;       // best is a move worth its cost
+  int best = 0;       // index into candidates (0 = stay)
+  bool move = false;  // best is a move worth its cost
   // Wall and this thread's CPU time of the evaluation (not written: not
   // reproducible; CPU time is the figure that a loaded machine distorts least).
   double seconds = 0.0;
@@ -262,9 +262,8 @@ std::string ActiveViewpointRunText(const std::vector<ActiveViewpointEpisodeRepor
 // The standard model (or a reference policy) `inner` with the planner on
 // top. With a sink, every episode's report is added to it when the next
 // episode begins or the policy is destroyed.
-std::unique_ptr<sim::HarvestPolicy> MakeActiveViewpointPolicy(std::unique_ptr<sim::HarvestPolicy> inner,
-                                                              const ActiveViewpointOptions& options,
-                                                              const sim::HarvestOptions& harvest,
-                                                              std::shared_ptr<ActiveViewpointReportSink> sink = nullptr);
+std::unique_ptr<sim::HarvestPolicy> MakeActiveViewpointPolicy(
+    std::unique_ptr<sim::HarvestPolicy> inner, const ActiveViewpointOptions& options,
+    const sim::HarvestOptions& harvest, std::shared_ptr<ActiveViewpointReportSink> sink = nullptr);
 
 }  // namespace seereach::planner

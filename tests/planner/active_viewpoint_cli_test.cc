@@ -36,7 +36,8 @@ TEST(ActiveViewpointCli, WritesTheLogsAndThePlannersReport) {
   const Json summary = seereach::ReadJsonFile(out / "summary.json");
   EXPECT_EQ(summary["policy"], "active-viewpoint");
   const Json report = seereach::ReadJsonFile(out / "active_viewpoint.json");
-  EXPECT_TRUE(seereach::ValidateJsonSchema(report, "active_viewpoint_report.schema.json", "active_viewpoint.json").empty());
+  EXPECT_TRUE(
+      seereach::ValidateJsonSchema(report, "active_viewpoint_report.schema.json", "active_viewpoint.json").empty());
   EXPECT_EQ(report["episodes_total"], 4);
   EXPECT_EQ(report["options"]["max_moves_per_episode"], 2);
   for (const Json& e : report["episodes"]) EXPECT_LE(e["nbv_moves"].get<int>(), 2);
@@ -45,7 +46,8 @@ TEST(ActiveViewpointCli, WritesTheLogsAndThePlannersReport) {
 TEST(ActiveViewpointCli, BadOptionsAreUsageErrorsAndWriteNothing) {
   seereach::test_support::TempDir tmp;
   const fs::path out = tmp.path() / "run";
-  const auto unknown = Harvest({"--policy", "active-viewpoint", "--inner-policy", "no-such-policy", "--out", out.string()});
+  const auto unknown =
+      Harvest({"--policy", "active-viewpoint", "--inner-policy", "no-such-policy", "--out", out.string()});
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.stderr_text.find("--inner-policy"), std::string::npos) << unknown.stderr_text;
   const auto rays = Harvest({"--policy", "active-viewpoint", "--nbv-rays-per-axis", "0", "--out", out.string()});

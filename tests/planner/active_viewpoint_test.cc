@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/atomic_file.h"
 #include "core/json.h"
@@ -138,7 +138,8 @@ struct SyntheticScene {
     if (std::abs(dir.y()) > 1e-12) {
       const double t = (plate_y - origin.y()) / dir.y();
       const Eigen::Vector3d q = origin + t * dir;
-      if (t > 0 && std::abs(q.x() - target.x()) <= plate_half_m && std::abs(q.z() - target.z()) <= plate_half_m) best = t;
+      if (t > 0 && std::abs(q.x() - target.x()) <= plate_half_m && std::abs(q.z() - target.z()) <= plate_half_m)
+        best = t;
       const double tw = (wall_y - origin.y()) / dir.y();
       if (tw > 0) best = std::min(best, tw);
     }
@@ -165,7 +166,8 @@ struct SyntheticScene {
       for (int x = 0; x < c.width; ++x) {
         const Eigen::Vector3d dir = rot * Eigen::Vector3d((x - c.cx) / c.fx, (y - c.cy) / c.fy, 1.0);
         const double t = Hit(pose.translation, dir);
-        if (std::isfinite(t) && t < 60.0) obs.depth_mm[static_cast<size_t>(y) * c.width + x] = static_cast<uint16_t>(std::lround(t * 1e3));
+        if (std::isfinite(t) && t < 60.0)
+          obs.depth_mm[static_cast<size_t>(y) * c.width + x] = static_cast<uint16_t>(std::lround(t * 1e3));
       }
     }
     obs.proprio = p;
@@ -398,9 +400,10 @@ TEST_F(ActiveViewpointEpisodes, ClosedLoopOnOccludedStarts) {
   RecordProperty("always_approach_success_hidden", hidden.plain_success);
   RecordProperty("active_viewpoint_success_hidden", hidden.nbv_success);
   for (const auto& [name, t] : {std::pair<const char*, const Tally&>{"hidden", hidden}, {"visible", visible}}) {
-    std::printf("%s starts %d (flagged at t=0 %d, moved %d): success always-approach %d, active-viewpoint %d; "
-                "undamaged %d vs %d\n",
-                name, t.n, t.flagged, t.moved, t.plain_success, t.nbv_success, t.plain_undamaged, t.nbv_undamaged);
+    std::printf(
+        "%s starts %d (flagged at t=0 %d, moved %d): success always-approach %d, active-viewpoint %d; "
+        "undamaged %d vs %d\n",
+        name, t.n, t.flagged, t.moved, t.plain_success, t.nbv_success, t.plain_undamaged, t.nbv_undamaged);
   }
   std::printf("%s\n", ActiveViewpointRunText(reports).c_str());
   // The depth test sees most hidden starts and flags fewer visible ones (an

@@ -1,6 +1,7 @@
-// `seereach import colmap ...` and `seereach import coco ...`: bring what
-// labs already have (COLMAP models, CVAT / Label Studio COCO keypoints)
-// into a session. The work is in core/colmap_io.h and core/coco_io.h.
+// `seereach import colmap|ros2|coco|cvat|label-studio ...`: bring what
+// labs already have (COLMAP models, ROS 2 bags, CVAT / Label Studio
+// keypoints) into a session. The work is in core/colmap_io.h,
+// core/ros2_import.h, core/coco_io.h, core/cvat_io.h and core/label_studio_io.h.
 
 #include <cstdio>
 #include <memory>
@@ -10,6 +11,7 @@
 #include "core/cvat_io.h"
 #include "core/label_studio_io.h"
 #include "core/log.h"
+#include "core/ros2_import.h"
 #include "pipeline/commands.h"
 
 namespace seereach::cli {
@@ -19,6 +21,11 @@ struct ImportColmapCommandOptions {
   std::string model, images, out, session_id;
   bool overwrite = false;
   double sigma_rot_deg = 0, sigma_trans_mm = 0;
+};
+
+struct ImportRos2CommandOptions {
+  std::string bag, out;
+  Ros2ImportOptions options;
 };
 
 struct ImportCocoCommandOptions {
@@ -33,7 +40,7 @@ struct ImportCocoCommandOptions {
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model, or COCO / CVAT XML / Label Studio keypoint annotations");
+  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model or a ROS 2 bag, or COCO / CVAT XML / Label Studio keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
@@ -111,12 +118,48 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                  "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
   AddGlobalOptions(ls, globals, /*with_seed=*/false);
 
+  auto ros2_opts = std::make_shared<ImportRos2CommandOptions>();
+  Ros2ImportOptions& r2 = ros2_opts->options;
+  CLI::App* ros2 = sub->add_subcommand(
+      "ros2", "create a session from a ROS 2 bag (SQLite storage: metadata.yaml + .db3): Image, CameraInfo, "
+              "poses from the tf tree at each image's stamp");
+  ros2->add_option("bag", ros2_opts->bag, "bag directory (holds metadata.yaml)")->required();
+  ros2->add_option("--out", ros2_opts->out, "new session directory (created atomically)")->required();
+  ros2->add_flag("--overwrite", r2.overwrite, "replace --out if it exists");
+  ros2->add_option("--session-id", r2.session_id, "session id (default: the name of --out)");
+  ros2->add_option("--image-topic", r2.image_topic,
+                   "sensor_msgs/msg/Image topic, rgb8, bgr8 or mono8 (default: the bag's only Image topic)");
+  ros2->add_option("--depth-topic", r2.depth_topic,
+                   "registered depth, sensor_msgs/msg/Image 16UC1 (mm) or 32FC1 (m) (default: none)");
+  ros2->add_option("--camera-info-topic", r2.camera_info_topic,
+                   "sensor_msgs/msg/CameraInfo topic (default: the image topic's sibling camera_info, else the only one)");
+  ros2->add_option("--world-frame", r2.world_frame, "tf frame of the session's world (default: the root of the tf tree)");
+  ros2->add_option("--camera-frame", r2.camera_frame,
+                   "tf frame of the camera, an optical frame: x right, y down, z forward (default: the images' "
+                   "header.frame_id)");
+  ros2->add_option("--tf-topic", r2.tf_topic, "dynamic transforms")->capture_default_str();
+  ros2->add_option("--tf-static-topic", r2.tf_static_topic, "static transforms")->capture_default_str();
+  ros2->add_option("--depth-max-offset-ms", r2.depth_max_offset_ms,
+                   "pair a depth image with the colour image of the nearest stamp within this")
+      ->capture_default_str();
+  AddGlobalOptions(ros2, globals, /*with_seed=*/false);
+
   // The CLI prints the help of the top-level command; show every form there.
-  sub->footer([colmap, coco, cvat, ls]() {
-    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help();
+  sub->footer([colmap, coco, cvat, ls, ros2]() {
+    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help() + "\n" +
+           ros2->help();
   });
 
-  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts, ls, ls_opts]() {
+  *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts, ls, ls_opts, ros2, ros2_opts]() {
+    if (ros2->parsed()) {
+      Ros2ImportOptions options = ros2_opts->options;
+      options.bag_dir = ros2_opts->bag;
+      options.output_dir = ros2_opts->out;
+      const Ros2ImportSummary summary = ImportRos2Bag(options);
+      for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
+      std::printf("%s: %s\n", ros2_opts->out.c_str(), summary.ToString().c_str());
+      return ExitCode::kSuccess;
+    }
     if (colmap->parsed()) {
       ColmapImportOptions options;
       options.model_dir = colmap_opts->model;

@@ -16,3 +16,4 @@ seereach_add_test(colmap_binary_test SOURCES colmap_binary_test.cc
 seereach_add_test(cvat_io_test SOURCES cvat_io_test.cc LIBS seereach_core)
 seereach_add_test(label_studio_io_test SOURCES label_studio_io_test.cc LIBS seereach_core)
 seereach_add_test(camera_model_test SOURCES camera_model_test.cc LIBS seereach_core)
+seereach_add_test(ros2_import_test SOURCES ros2_import_test.cc LIBS seereach_core SQLite::SQLite3 ${OpenCV_LIBS})

@@ -11,3 +11,4 @@ add_library(seereach_labeling
 target_link_libraries(seereach_labeling PUBLIC seereach_core seereach_reconstruction Eigen3::Eigen PRIVATE OpenSSL::Crypto)
 # Audit crops (PNG encoding) stay private to audit.cc; OpenCV is found at the top level.
 target_link_libraries(seereach_labeling PRIVATE ${OpenCV_LIBS})
+target_sources(seereach_labeling PRIVATE cvat_review.cc)

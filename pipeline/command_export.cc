@@ -4,11 +4,15 @@
 // (core/colmap_io.h).
 // `seereach export model CHECKPOINT --format native --out DIR`: a trainer
 // checkpoint as the edge runtime's native model file (policy_export/).
+// `seereach export cvat SESSION --labels L --audit A --top N --out DIR`: the
+// audit's most likely wrong labels' views as a CVAT review task (labeling/cvat_review.h).
 
 #include <cstdio>
 #include <memory>
 
 #include "core/colmap_io.h"
+#include "core/log.h"
+#include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
 #include "policy_export/export_model.h"
 
@@ -19,6 +23,12 @@ struct ExportColmapCommandOptions {
   std::string session, out;
   bool overwrite = false;
   bool database = false;
+};
+
+struct ExportCvatCommandOptions {
+  std::string session;
+  CvatReviewExportOptions options;
+  std::string labels, audit, out;
 };
 
 struct ExportModelCommandOptions {
@@ -58,10 +68,32 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   model->add_option("--out", model_opts->out, "new output directory (created atomically)")->required();
   model->add_flag("--overwrite", model_opts->overwrite, "replace --out if it exists");
   AddGlobalOptions(model, globals, /*with_seed=*/false);
+  auto cvat_opts = std::make_shared<ExportCvatCommandOptions>();
+  CLI::App* cvat = sub->add_subcommand(
+      "cvat", "write the views of the audit's N most likely wrong labels as a CVAT for images 1.1 task (annotations.xml, "
+              "images, review.json); import the corrected XML back with `import cvat --merge`");
+  cvat->add_option("session", cvat_opts->session, "session directory")->required();
+  cvat->add_option("--labels", cvat_opts->labels, "LABEL_DIR of `seereach label`")->required();
+  cvat->add_option("--audit", cvat_opts->audit, "REPORT_DIR of `seereach audit` (or its audit.json)")->required();
+  cvat->add_option("--top", cvat_opts->options.top, "labels taken from the audit's ranking")->capture_default_str();
+  cvat->add_option("--out", cvat_opts->out, "new task directory (created atomically)")->required();
+  cvat->add_flag("--overwrite", cvat_opts->options.overwrite, "replace --out if it exists");
+  AddGlobalOptions(cvat, globals, /*with_seed=*/false);
   // The CLI prints the help of the top-level command; show the subcommands' there.
-  sub->footer([colmap, model]() { return "\n" + colmap->help() + "\n" + model->help(); });
+  sub->footer([colmap, model, cvat]() { return "\n" + colmap->help() + "\n" + model->help() + "\n" + cvat->help(); });
 
-  *run = [opts, model_opts, model]() {
+  *run = [opts, model_opts, model, cvat, cvat_opts]() {
+    if (cvat->parsed()) {
+      CvatReviewExportOptions options = cvat_opts->options;
+      options.session_dir = cvat_opts->session;
+      options.labels_dir = cvat_opts->labels;
+      options.audit = cvat_opts->audit;
+      options.output_dir = cvat_opts->out;
+      const CvatReviewExportSummary summary = ExportCvatReview(options);
+      for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
+      std::printf("%s: %s\n", cvat_opts->out.c_str(), summary.ToString().c_str());
+      return ExitCode::kSuccess;
+    }
     if (model->parsed()) {
       policy_export::ExportModelOptions options;
       options.checkpoint = model_opts->checkpoint;

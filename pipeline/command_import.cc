@@ -12,6 +12,7 @@
 #include "core/label_studio_io.h"
 #include "core/log.h"
 #include "core/ros2_import.h"
+#include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
 
 namespace seereach::cli {
@@ -34,6 +35,7 @@ struct ImportCocoCommandOptions {
   std::string pixel_origin = "corner";
   std::vector<std::string> category_map;
   bool skip_unmatched = false;
+  bool merge = false;  // import cvat only
   std::string rejects;
 };
 
@@ -95,6 +97,9 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                  "import the images that match a view and list the others in a rejects file (exit code 3)");
   cvat->add_option("--rejects", cvat_opts->rejects,
                    "with --skip-unmatched: where to list the skipped images (default SESSION/import_rejects.json)");
+  cvat->add_flag("--merge", cvat_opts->merge,
+                 "replace only the annotations of the views the XML holds (a review task of `export cvat`); "
+                 "keep the other views'");
   cvat->add_option("--frame-name-format", cvat_opts->frame_name_format,
                    "CVAT for video: image name of frame N, printf style")
       ->capture_default_str();
@@ -198,6 +203,11 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       CvatImportOptions cvat_options;
       cvat_options.coco = options;
       cvat_options.frame_name_format = o.frame_name_format;
+      if (o.merge) {
+        const CvatMergeSummary merged = MergeCvatAnnotations(cvat_options);
+        std::printf("%s: %s\n", o.session.c_str(), merged.ToString().c_str());
+        return ExitCode::kSuccess;
+      }
       summary = ImportCvatAnnotations(cvat_options);
     } else if (is_ls) {
       summary = ImportLabelStudioAnnotations(options);

@@ -161,6 +161,7 @@ void WriteBag(const fs::path& dir, const std::vector<std::pair<std::string, std:
             "\n        serialization_format: cdr\n        offered_qos_profiles: \"\"\n      message_count: " +
             std::to_string(count) + "\n";
   }
+  ASSERT_EQ(sqlite3_exec(db, "BEGIN", nullptr, nullptr, nullptr), SQLITE_OK);  // one commit, as rosbag2 batches
   sqlite3_stmt* stmt = nullptr;
   ASSERT_EQ(sqlite3_prepare_v2(db, "INSERT INTO messages(topic_id, timestamp, data) VALUES(?1, ?2, ?3)", -1, &stmt,
                                nullptr),
@@ -178,6 +179,7 @@ void WriteBag(const fs::path& dir, const std::vector<std::pair<std::string, std:
     ASSERT_EQ(sqlite3_step(stmt), SQLITE_DONE);
   }
   sqlite3_finalize(stmt);
+  ASSERT_EQ(sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   AtomicWriteFile(dir / "metadata.yaml", yaml);
 }
@@ -301,6 +303,36 @@ TEST(Ros2Tf, InterpolatesAndComposesAsTheClosedForm) {
 }
 
 // ---- Real bags ----
+
+constexpr int kW = 8, kH = 6;
+
+// Colour pixel (x, y) of image i, channel c in RGB order.
+uint8_t Pixel(int i, int x, int y, int c) { return static_cast<uint8_t>(17 * i + 31 * x + 7 * y + 80 * c); }
+
+std::vector<uint8_t> ColourData(int i, const std::string& encoding, uint32_t step) {
+  std::vector<uint8_t> d(static_cast<size_t>(step) * kH, 0);
+  for (int y = 0; y < kH; ++y) {
+    for (int x = 0; x < kW; ++x) {
+      if (encoding == "mono8") {
+        d[y * step + x] = Pixel(i, x, y, 0);
+      } else {
+        for (int c = 0; c < 3; ++c) {
+          const int ch = encoding == "rgb8" ? c : 2 - c;  // bgr8 stores blue first
+          d[y * step + 3 * x + ch] = Pixel(i, x, y, c);
+        }
+      }
+    }
+  }
+  return d;
+}
+
+// A camera 0.3 m up and 0.1 m forward on base_link, looking along its x axis.
+Pose CamInBaseForEvo() {
+  Pose p;
+  p.translation = Eigen::Vector3d(0.1, 0, 0.3);
+  p.rotation = Eigen::Quaterniond(-0.5, 0.5, -0.5, 0.5);
+  return p;
+}
 
 TEST(Ros2RealBags, EvoTfExampleDecodesAndLookupsReproduceTheSamples) {
   REQUIRE_FIXTURE("evo_tf_example");
@@ -428,29 +460,89 @@ TEST(Ros2RealBags, WalBagShippedWithoutItsWalFilesOpensReadOnly) {
   EXPECT_FALSE(fs::exists(dir / "talker.db3-wal"));
 }
 
-// ---- Whole imports of bags written here ----
-
-constexpr int kW = 8, kH = 6;
-
-// Colour pixel (x, y) of image i, channel c in RGB order.
-uint8_t Pixel(int i, int x, int y, int c) { return static_cast<uint8_t>(17 * i + 31 * x + 7 * y + 80 * c); }
-
-std::vector<uint8_t> ColourData(int i, const std::string& encoding, uint32_t step) {
-  std::vector<uint8_t> d(static_cast<size_t>(step) * kH, 0);
-  for (int y = 0; y < kH; ++y) {
-    for (int x = 0; x < kW; ++x) {
-      if (encoding == "mono8") {
-        d[y * step + x] = Pixel(i, x, y, 0);
-      } else {
-        for (int c = 0; c < 3; ++c) {
-          const int ch = encoding == "rgb8" ? c : 2 - c;  // bgr8 stores blue first
-          d[y * step + 3 * x + ch] = Pixel(i, x, y, c);
-        }
-      }
+// Real tf from evo's bag (odom -> base_footprint moving, base_footprint ->
+// base_link static), copied byte for byte into a bag that adds a camera on
+// base_link and images between and at the real samples: the whole import
+// on real transforms, checked against composing the decoded samples here.
+TEST(Ros2RealBags, ImportOnEvoRealTfComposesTheChain) {
+  REQUIRE_FIXTURE("evo_tf_example");
+  const fs::path db_file = kFixtures / "evo_tf_example" / "tf_example.db3";
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(("file:" + fs::absolute(db_file).string() + "?immutable=1").c_str(), &db,
+                            SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr),
+            SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db,
+                               "SELECT t.name, m.timestamp, m.data FROM messages m JOIN topics t ON t.id = m.topic_id "
+                               "ORDER BY m.timestamp, m.id",
+                               -1, &stmt, nullptr),
+            SQLITE_OK);
+  std::vector<BagMessage> messages;
+  while (sqlite3_step(stmt) == SQLITE_ROW) {
+    const auto* blob = static_cast<const uint8_t*>(sqlite3_column_blob(stmt, 2));
+    messages.push_back({reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0)), sqlite3_column_int64(stmt, 1),
+                        std::vector<uint8_t>(blob, blob + sqlite3_column_bytes(stmt, 2))});
+  }
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  ASSERT_EQ(messages.size(), 518u);
+  // The samples of the moving edge, and the static one.
+  std::vector<RosTransformStamped> footprint;
+  std::optional<RosTransformStamped> link;
+  for (const BagMessage& m : messages) {
+    for (const RosTransformStamped& t : DecodeRosTfMessage(m.data)) {
+      if (m.topic == "/tf_static") link = t;
+      if (m.topic == "/tf" && t.child_frame_id == "base_footprint") footprint.push_back(t);
     }
   }
-  return d;
+  ASSERT_TRUE(link);
+  ASSERT_EQ(link->child_frame_id, "base_link");
+  ASSERT_GT(footprint.size(), 300u);
+  const Pose cam = CamInBaseForEvo();
+  messages.push_back({"/tf_static", messages.front().timestamp_ns,
+                      EncodeTf({{0, "base_link", "cam_optical_frame", cam.translation, cam.rotation}})});
+  // Images at sample 100's own stamp and half-way between samples 300 and 301.
+  const int64_t t_at = footprint[100].header.stamp.Nanoseconds();
+  const int64_t t_a = footprint[300].header.stamp.Nanoseconds(), t_b = footprint[301].header.stamp.Nanoseconds();
+  ASSERT_LT(t_a, t_b);
+  const int64_t t_mid = t_a + (t_b - t_a) / 2;
+  for (const int64_t t : {t_at, t_mid}) {
+    messages.push_back({"/cam/camera_info", t, EncodeCameraInfo(t, "cam_optical_frame", kW, kH, Intrinsics{})});
+    messages.push_back({"/cam/image_raw", t,
+                        EncodeImage(t, "cam_optical_frame", kW, kH, "rgb8", 3 * kW, ColourData(0, "rgb8", 3 * kW))});
+  }
+  TempDir temp;
+  WriteBag(temp.path() / "bag",
+           {{"/tf_static", kRosTfMessageType}, {"/tf", kRosTfMessageType}, {"/cam/image_raw", kRosImageType},
+            {"/cam/camera_info", kRosCameraInfoType}},
+           messages);
+  Ros2ImportOptions o;
+  o.bag_dir = temp.path() / "bag";
+  o.output_dir = temp.path() / "session";
+  const Ros2ImportSummary summary = ImportRos2Bag(o);
+  EXPECT_EQ(summary.world_frame, "odom");
+  EXPECT_EQ(summary.num_views, 2);
+  const Session s = LoadSession(o.output_dir);
+  const auto as_pose = [](const RosTransformStamped& t) {
+    Pose p;
+    p.translation = t.translation;
+    p.rotation = t.rotation.normalized();
+    return p;
+  };
+  const double alpha = static_cast<double>(t_mid - t_a) / static_cast<double>(t_b - t_a);
+  Pose mid;
+  mid.translation = (1 - alpha) * footprint[300].translation + alpha * footprint[301].translation;
+  mid.rotation = as_pose(footprint[300]).rotation.slerp(alpha, as_pose(footprint[301]).rotation);
+  const Pose expect[2] = {as_pose(footprint[100]) * as_pose(*link) * cam, mid * as_pose(*link) * cam};
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LT((s.views[i].world_from_cam.translation - expect[i].translation).norm(), 1e-9) << i;
+    EXPECT_LT(s.views[i].world_from_cam.rotation.angularDistance(expect[i].rotation), 1e-9) << i;
+  }
+  // The robot moved between the two images: the poses differ.
+  EXPECT_GT((s.views[0].world_from_cam.translation - s.views[1].world_from_cam.translation).norm(), 1e-3);
 }
+
+// ---- Whole imports of bags written here ----
 
 Eigen::Quaterniond Rz(double a) { return Eigen::Quaterniond(Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ())); }
 

@@ -13,6 +13,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/json.h"
 
 namespace fs = std::filesystem;
 
@@ -174,7 +175,10 @@ std::string Ros2ImportSummary::ToString() const {
   return std::to_string(num_views) + " views from " + image_topic + " (" + std::to_string(num_with_depth) +
          " with depth" + (depth_topic.empty() ? std::string() : " from " + depth_topic) + "), camera " + camera_model +
          " from " + camera_info_topic + ", poses world_from_cam = " + world_frame + " <- " + camera_frame + " from " +
-         std::to_string(num_tf_transforms) + " tf transforms, over " + span;
+         std::to_string(num_tf_transforms) + " tf transforms, over " + span +
+         (skipped.empty() ? std::string()
+                          : "; " + std::to_string(skipped.size()) + " images without a pose skipped (listed in " +
+                                kRos2ImportRejectsFileName + ")");
 }
 
 namespace {
@@ -335,6 +339,7 @@ bool SameCalibration(const RosCameraInfo& a, const RosCameraInfo& b) {
 
 struct PendingView {
   int64_t stamp_ns = 0;
+  bool skipped = false;  // no pose, left out with skip_unposed
   Ros2Message where;  // data not kept
   Pose world_from_cam;
   std::optional<size_t> depth;  // index into the depth messages
@@ -564,6 +569,17 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     } else {
       pose = tf.Lookup(summary.world_frame, summary.camera_frame, v.stamp_ns, &why);
     }
+    if (!pose && options.skip_unposed) {
+      v.skipped = true;
+      summary.skipped.push_back(Json{{"topic", summary.image_topic},
+                                     {"message_index", v.where.index},
+                                     {"file", v.where.file.filename().string()},
+                                     {"row_id", v.where.row_id},
+                                     {"stamp_ns", v.stamp_ns},
+                                     {"reason", "no_pose"},
+                                     {"message", "no pose " + summary.world_frame + " <- " + summary.camera_frame + ": " + why}});
+      continue;
+    }
     if (!pose) {
       issues.push_back(Issue{v.where.file.string(), MessageItem(summary.image_topic, v.where), "header.stamp",
                              "no pose " + summary.world_frame + " <- " + summary.camera_frame + ": " + why});
@@ -585,6 +601,12 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));
+  std::erase_if(pending, [](const PendingView& v) { return v.skipped; });
+  if (pending.empty()) {
+    throw InputError(Issue{metadata_file, "topic " + summary.image_topic, "header.stamp",
+                           "no image has a pose " + summary.world_frame + " <- " + summary.camera_frame + " (" +
+                               summary.skipped.front()["message"].get<std::string>() + ")"});
+  }
   if (!summary.depth_topic.empty()) {
     const auto n = std::count_if(pending.begin(), pending.end(), [](const PendingView& v) { return v.depth.has_value(); });
     if (static_cast<size_t>(n) < pending.size()) {
@@ -614,7 +636,9 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
   if (!summary.depth_topic.empty()) session.provenance["depth_topic"] = summary.depth_topic;
   session.cameras.push_back(camera);
   std::map<size_t, std::vector<size_t>> views_of_depth;  // depth message index -> views
+  std::map<int64_t, size_t> view_of_message;              // image message index -> view
   for (size_t i = 0; i < pending.size(); ++i) {
+    view_of_message[pending[i].where.index] = i;
     char name[32];
     std::snprintf(name, sizeof(name), "%06zu.png", i + 1);
     View view;
@@ -634,12 +658,11 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
   summary.last_stamp_s = session.views.back().timestamp_s;
 
   AtomicDirectory dir(options.output_dir, options.overwrite);
-  size_t next = 0;
   ForEachRos2Message(bag, summary.image_topic, [&](const Ros2Message& m) {
-    // Every message passed the checks above, in the same order.
-    const RosImage img = DecodeRosImage(m.data);
-    WriteImageAtomic(dir.staging() / session.views[next].image, ColourToMat(img));
-    ++next;
+    // Every message passed the checks above.
+    const auto it = view_of_message.find(m.index);
+    if (it == view_of_message.end()) return;  // skipped: no pose
+    WriteImageAtomic(dir.staging() / session.views[it->second].image, ColourToMat(DecodeRosImage(m.data)));
   });
   if (!summary.depth_topic.empty()) {
     ForEachRos2Message(bag, summary.depth_topic, [&](const Ros2Message& m) {
@@ -650,6 +673,15 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     });
   }
   SaveSession(session, dir.staging());
+  if (!summary.skipped.empty()) {
+    const Json rejects{{"format", "seereach.ros2_import_rejects"},
+                       {"format_version", 1},
+                       {"session_id", session.session_id},
+                       {"bag", fs::absolute(options.bag_dir).lexically_normal().string()},
+                       {"images", summary.skipped}};
+    RequireJsonSchema(rejects, "ros2_import_rejects.schema.json", kRos2ImportRejectsFileName);
+    WriteJsonFile(dir.staging() / kRos2ImportRejectsFileName, rejects);
+  }
   dir.Commit();
   summary.num_views = static_cast<int>(session.views.size());
   return summary;

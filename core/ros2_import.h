@@ -34,6 +34,7 @@
 #include <string>
 #include <vector>
 
+#include "core/json.h"
 #include "core/ros2_bag.h"
 #include "core/session.h"
 
@@ -73,6 +74,9 @@ class TfBuffer {
   std::map<std::string, int> frames_;  // every frame named, parent or child
 };
 
+// Images left out by skip_unposed (schemas/ros2_import_rejects.schema.json).
+inline constexpr const char* kRos2ImportRejectsFileName = "ros2_import_rejects.json";
+
 struct Ros2ImportOptions {
   std::filesystem::path bag_dir;     // holds metadata.yaml
   std::filesystem::path output_dir;  // the new session directory
@@ -88,6 +92,10 @@ struct Ros2ImportOptions {
   // A depth image pairs with the colour image whose header stamp is nearest,
   // when at most this far apart.
   double depth_max_offset_ms = 10.0;
+  // Images whose stamp the tf samples do not cover (typically the first
+  // frames, before tf is published) are left out and listed in
+  // SESSION/ros2_import_rejects.json instead of being errors.
+  bool skip_unposed = false;
 
   bool IsValid(std::string* error) const;
 };
@@ -101,6 +109,8 @@ struct Ros2ImportSummary {
   int num_tf_transforms = 0;  // transforms read from the tf topics
   double first_stamp_s = 0, last_stamp_s = 0;
   std::vector<std::string> warnings;
+  // With skip_unposed: the images left out (entries of ros2_import_rejects.json).
+  std::vector<Json> skipped;
   std::string ToString() const;
 };
 

@@ -144,6 +144,9 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                    "header.frame_id)");
   ros2->add_option("--tf-topic", r2.tf_topic, "dynamic transforms")->capture_default_str();
   ros2->add_option("--tf-static-topic", r2.tf_static_topic, "static transforms")->capture_default_str();
+  ros2->add_flag("--skip-unposed", r2.skip_unposed,
+                 "leave out images whose stamp the tf samples do not cover, listed in SESSION/ros2_import_rejects.json "
+                 "(exit code 3); default: such an image is an error");
   ros2->add_option("--depth-max-offset-ms", r2.depth_max_offset_ms,
                    "pair a depth image with the colour image of the nearest stamp within this")
       ->capture_default_str();
@@ -163,7 +166,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       const Ros2ImportSummary summary = ImportRos2Bag(options);
       for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
       std::printf("%s: %s\n", ros2_opts->out.c_str(), summary.ToString().c_str());
-      return ExitCode::kSuccess;
+      return summary.skipped.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
     }
     if (colmap->parsed()) {
       ColmapImportOptions options;

@@ -16,6 +16,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json.h"
 #include "core/ros2_bag.h"
 #include "core/ros2_import.h"
 #include "core/session.h"
@@ -704,6 +705,40 @@ TEST(Ros2Import, NamedWorldFrameAndDepthToleranceAreHonoured) {
     const Eigen::Vector3d expect = map_t + Rz(0.5) * s1.views[i].world_from_cam.translation;
     EXPECT_LT((s2.views[i].world_from_cam.translation - expect).norm(), 1e-9);
   }
+}
+
+TEST(Ros2Import, SkipUnposedLeavesOutImagesOutsideTheTfSamplesAndListsThem) {
+  TempDir temp;
+  SyntheticBag b;
+  b.image_times = {-0.2, 0.37, 0.5, 1.3};  // the first and last lie outside [0, 1] s
+  b.encodings = {"rgb8", "rgb8", "rgb8", "rgb8"};
+  b.Build();
+  WriteBag(temp.path() / "bag", b.topics, b.messages);
+  Ros2ImportOptions o = Options(temp.path() / "bag", temp.path() / "session");
+  EXPECT_THROW(ImportRos2Bag(o), InputError);  // strict by default
+  EXPECT_FALSE(fs::exists(o.output_dir));
+  o.skip_unposed = true;
+  const Ros2ImportSummary summary = ImportRos2Bag(o);
+  EXPECT_EQ(summary.num_views, 2);
+  ASSERT_EQ(summary.skipped.size(), 2u);
+  const Session s = LoadSession(o.output_dir);
+  ASSERT_EQ(s.views.size(), 2u);
+  for (size_t i = 0; i < 2; ++i) {
+    const Pose expect = BaseAt(b.image_times[i + 1]) * CamInBase();
+    EXPECT_LT((s.views[i].world_from_cam.translation - expect.translation).norm(), 1e-9);
+    // The images are those of messages 1 and 2.
+    const cv::Mat img = cv::imread((o.output_dir / s.views[i].image).string(), cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(img.empty());
+    EXPECT_EQ(img.at<cv::Vec3b>(0, 0)[2], Pixel(static_cast<int>(i + 1), 0, 0, 0));
+  }
+  const Json rejects = ReadJsonFile(o.output_dir / kRos2ImportRejectsFileName);
+  RequireJsonSchema(rejects, "ros2_import_rejects.schema.json", "rejects");
+  ASSERT_EQ(rejects["images"].size(), 2u);
+  EXPECT_EQ(rejects["images"][0]["message_index"], 0);
+  EXPECT_EQ(rejects["images"][1]["message_index"], 3);
+  EXPECT_NE(rejects["images"][1]["message"].get<std::string>().find("after the last"), std::string::npos);
+  const ValidationReport report = ValidateSession(o.output_dir, ValidateOptions{1, true, false});
+  EXPECT_TRUE(report.valid()) << report.Summary();
 }
 
 TEST(Ros2Import, BadBagsAreClearErrorsAndWriteNothing) {

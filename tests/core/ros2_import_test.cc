@@ -258,6 +258,16 @@ TEST(Ros2Cdr, EveryCutOfAMessageIsAnErrorNamingAField) {
   } catch (const CdrError& e) {
     EXPECT_EQ(e.field(), "transforms[0].transform.rotation.w");
   }
+  // Frames end up in session.json: a string must be UTF-8.
+  EXPECT_EQ(DecodeRosImage(EncodeImage(1, "caméra_optical_frame", 1, 1, "mono8", 1, {7})).header.frame_id,
+            "caméra_optical_frame");
+  try {
+    DecodeRosImage(EncodeImage(1, "cam\xff", 1, 1, "mono8", 1, {7}));
+    FAIL();
+  } catch (const CdrError& e) {
+    EXPECT_EQ(e.field(), "header.frame_id");
+    EXPECT_NE(std::string(e.what()).find("not valid UTF-8"), std::string::npos);
+  }
   // A sequence count larger than the bytes left is refused before allocating.
   std::vector<uint8_t> huge = {0x00, 0x01, 0x00, 0x00, 0xff, 0xff, 0xff, 0x7f};
   EXPECT_THROW(DecodeRosTfMessage(huge), CdrError);

@@ -437,7 +437,10 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
 
   // The tf tree.
   TfBuffer tf;
-  for (const auto& [topic, is_static] : {std::pair{options.tf_static_topic, true}, std::pair{options.tf_topic, false}}) {
+  for (const auto& entry : {std::pair{options.tf_static_topic, true}, std::pair{options.tf_topic, false}}) {
+    // Named copies: lambdas cannot capture structured bindings before clang 16.
+    const std::string topic = entry.first;
+    const bool is_static = entry.second;
     const Ros2Topic* t = bag.FindTopic(topic);
     if (t == nullptr) continue;
     if (t->type != kRosTfMessageType) {

@@ -355,7 +355,9 @@ TEST(Ros2RealBags, EvoTfExampleDecodesAndLookupsReproduceTheSamples) {
   TfBuffer tf;
   std::vector<RosTransformStamped> dynamic;
   int64_t last = INT64_MIN;
-  for (const auto& [topic, is_static] : {std::pair{"/tf_static", true}, std::pair{"/tf", false}}) {
+  for (const auto& entry : {std::pair{"/tf_static", true}, std::pair{"/tf", false}}) {
+    const std::string topic = entry.first;
+    const bool is_static = entry.second;
     ForEachRos2Message(bag, topic, [&](const Ros2Message& m) {
       if (!is_static) {
         EXPECT_GE(m.timestamp_ns, last);

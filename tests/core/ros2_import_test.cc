@@ -695,6 +695,26 @@ TEST(Ros2Import, PosesFromTheTfChainMatchTheClosedFormAndImagesRoundTrip) {
   }
 }
 
+TEST(Ros2Import, SameBagGivesByteIdenticalSessions) {
+  TempDir temp;
+  SyntheticBag b;
+  b.Build();
+  WriteBag(temp.path() / "bag", b.topics, b.messages);
+  Ros2ImportOptions o = Options(temp.path() / "bag", temp.path() / "a");
+  o.session_id = "row12";
+  ImportRos2Bag(o);
+  o.output_dir = temp.path() / "b";
+  ImportRos2Bag(o);
+  size_t files = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(temp.path() / "a")) {
+    if (!entry.is_regular_file()) continue;
+    const fs::path rel = fs::relative(entry.path(), temp.path() / "a");
+    EXPECT_EQ(ReadFileBytes(entry.path()), ReadFileBytes(temp.path() / "b" / rel)) << rel;
+    ++files;
+  }
+  EXPECT_EQ(files, 1u + 4u + 4u);  // session.json, images, depth maps
+}
+
 TEST(Ros2Import, NamedWorldFrameAndDepthToleranceAreHonoured) {
   TempDir temp;
   SyntheticBag b;

@@ -1,9 +1,10 @@
 # The edge runtime of the policy model: the native model file, the fp32
-# graph and the two-rate executor. Eigen and the standard library only.
+# and int8 graph, int8 quantization and the two-rate executor. Eigen and the standard library only.
 add_library(seereach_policy
   model_config.cc
   model_file.cc
   runtime.cc
+  quantize.cc
   two_rate.cc
   bench.cc
   harvest_adapter.cc)

@@ -118,7 +118,15 @@ std::string ModelFileBytes(const ModelConfig& config, const std::vector<TensorTo
       throw ModelError("(writer)", "tensor " + t.name, "appears twice");
     }
   }
-  CheckAgainstContract(config, have, "(writer)");
+  const bool quantized = CheckAgainstContract(config, have, "(writer)");
+  if (quantized == quantization_json.empty()) {
+    throw ModelError("(writer)", "quantization", "an int8 file needs its quantization record, an fp32 file has none");
+  }
+  for (const TensorToWrite& t : tensors) {
+    if (t.dtype == DType::kInt8 && std::find(t.int8_values.begin(), t.int8_values.end(), int8_t{-128}) != t.int8_values.end()) {
+      throw ModelError("(writer)", "tensor " + t.name, "int8 values must lie in [-127, 127] (symmetric)");
+    }
+  }
 
   Json section;
   section["model"] = Json::parse(ModelConfigToJsonText(config));
@@ -144,7 +152,7 @@ std::string ModelFileBytes(const ModelConfig& config, const std::vector<TensorTo
 
   std::string out(file_size, '\0');
   std::memcpy(out.data(), kModelFileMagic, 8);
-  Store<uint32_t>(&out, 8, kModelFileVersion);
+  Store<uint32_t>(&out, 8, quantized ? kModelFileVersion : kModelFileVersionFp32);
   Store<uint32_t>(&out, 12, kModelFileHeaderSize);
   Store<uint64_t>(&out, 16, file_size);
   Store<uint64_t>(&out, 24, config_offset);
@@ -326,7 +334,10 @@ void ModelFile::Parse() {
   } catch (const ModelError& e) {
     throw ModelError(f, "config/model" + e.field(), e.message());
   }
-  if (section.contains("quantization")) quantization_json_ = section["quantization"].dump();
+  if (section.contains("quantization")) {
+    if (!section["quantization"].is_object()) throw ModelError(f, "config/quantization", "must be an object");
+    quantization_json_ = section["quantization"].dump();
+  }
 
   std::map<std::string, std::pair<DType, std::vector<int64_t>>> have;
   std::vector<std::pair<uint64_t, uint64_t>> ranges;
@@ -376,10 +387,18 @@ void ModelFile::Parse() {
     if (ranges[i].first < ranges[i - 1].second) throw ModelError(f, "table", "two tensors overlap");
   }
   quantized_ = CheckAgainstContract(config_, have, f);
+  if (quantized_ && version < 2) throw ModelError(f, "header/version", "is 1, but the file has int8 tensors (version 2 and later)");
+  if (!quantized_ && !quantization_json_.empty()) throw ModelError(f, "config/quantization", "present in a file without int8 tensors");
   // Scales must be positive and finite or the kernels would divide by zero.
   for (const auto& [name, view] : tensors_) {
     const bool is_scale = name.ends_with(kWeightScaleSuffix) || name.ends_with(kInputScaleSuffix);
-    if (view.dtype != DType::kFloat32) continue;
+    if (view.dtype == DType::kInt8) {
+      const int8_t* q = view.i8();
+      for (int64_t i = 0; i < view.elements(); ++i) {
+        if (q[i] == -128) throw ModelError(f, "tensor " + name, "value " + std::to_string(i) + " is -128, outside the symmetric int8 range");
+      }
+      continue;
+    }
     for (int64_t i = 0; i < view.elements(); ++i) {
       const float v = Load<float>(static_cast<const uint8_t*>(view.data) + 4 * i);
       if (!std::isfinite(v)) throw ModelError(f, "tensor " + name, "value " + std::to_string(i) + " is not finite");

@@ -17,7 +17,11 @@
 namespace seereach::policy {
 
 inline constexpr char kModelFileMagic[8] = {'S', 'R', 'M', 'O', 'D', 'E', 'L', '\0'};
-inline constexpr uint32_t kModelFileVersion = 1;
+// Version 1: fp32 tensors only. Version 2 adds int8 weights (dtype 2) with
+// their scales and the "quantization" record; fp32 files are still written
+// as version 1, so a version-1 reader keeps reading them.
+inline constexpr uint32_t kModelFileVersion = 2;
+inline constexpr uint32_t kModelFileVersionFp32 = 1;
 inline constexpr size_t kModelFileHeaderSize = 64;
 inline constexpr size_t kTensorEntrySize = 128;
 inline constexpr size_t kTensorNameSize = 80;

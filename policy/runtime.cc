@@ -4,6 +4,9 @@
 #include <cmath>
 
 #include <Eigen/Core>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace seereach::policy {
 namespace {
@@ -39,16 +42,110 @@ void TiledGemm(C& c, const A& a, const B& b) {
 
 const float* F32(const ModelFile& file, const std::string& name) { return file.tensor(name).f32(); }
 
-PolicyModel::Linear MakeLinear(const ModelFile& file, const std::string& name) {
-  const TensorView& w = file.tensor(name + ".weight");
-  if (w.dtype != DType::kFloat32) {
-    throw ModelError(file.path(), "tensor " + name + ".weight", "int8 weights need the int8 runtime");
-  }
-  return {w.f32(), F32(file, name + ".bias"), static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1])};
+// ---- int8 kernels ---------------------------------------------------------
+// Symmetric int8: q = round(x / scale) clamped to [-127, 127], held in int16
+// lanes; products accumulate exactly in int32 (|q_w q_x| <= 16129, so even
+// k = 2^17 terms cannot overflow).
+
+constexpr int kLanes = 8;
+int PadK(int k) { return (k + kLanes - 1) / kLanes * kLanes; }
+
+// fmin/fmax send a NaN to the bound instead of into an undefined cast.
+inline int16_t QuantizeOne(float x, float inv_scale) {
+  const float v = std::fmax(-127.0f, std::fmin(127.0f, x * inv_scale));
+  return static_cast<int16_t>(v >= 0.0f ? v + 0.5f : v - 0.5f);
 }
 
-// y = W x + b
-void Apply(const PolicyModel::Linear& l, const float* x, float* y) {
+#if defined(__SSE2__)
+inline int32_t HorizontalSum(__m128i v) {
+  v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(1, 0, 3, 2)));
+  v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm_cvtsi128_si32(v);
+}
+inline __m128i Load8(const int16_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); }
+#endif
+
+// out[r] = w_r . x over n lanes (n a multiple of 8), for the four rows w_r.
+inline void Dot4(const int16_t* w0, const int16_t* w1, const int16_t* w2, const int16_t* w3, const int16_t* x, int n,
+                 int32_t* out) {
+#if defined(__SSE2__)
+  __m128i a0 = _mm_setzero_si128(), a1 = a0, a2 = a0, a3 = a0;
+  for (int i = 0; i < n; i += kLanes) {
+    const __m128i xv = Load8(x + i);
+    a0 = _mm_add_epi32(a0, _mm_madd_epi16(Load8(w0 + i), xv));
+    a1 = _mm_add_epi32(a1, _mm_madd_epi16(Load8(w1 + i), xv));
+    a2 = _mm_add_epi32(a2, _mm_madd_epi16(Load8(w2 + i), xv));
+    a3 = _mm_add_epi32(a3, _mm_madd_epi16(Load8(w3 + i), xv));
+  }
+  out[0] = HorizontalSum(a0);
+  out[1] = HorizontalSum(a1);
+  out[2] = HorizontalSum(a2);
+  out[3] = HorizontalSum(a3);
+#else
+  int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  for (int i = 0; i < n; ++i) {
+    s0 += int32_t{w0[i]} * x[i];
+    s1 += int32_t{w1[i]} * x[i];
+    s2 += int32_t{w2[i]} * x[i];
+    s3 += int32_t{w3[i]} * x[i];
+  }
+  out[0] = s0;
+  out[1] = s1;
+  out[2] = s2;
+  out[3] = s3;
+#endif
+}
+
+inline int32_t Dot1(const int16_t* w, const int16_t* x, int n) {
+#if defined(__SSE2__)
+  __m128i a = _mm_setzero_si128();
+  for (int i = 0; i < n; i += kLanes) a = _mm_add_epi32(a, _mm_madd_epi16(Load8(w + i), Load8(x + i)));
+  return HorizontalSum(a);
+#else
+  int32_t s = 0;
+  for (int i = 0; i < n; ++i) s += int32_t{w[i]} * x[i];
+  return s;
+#endif
+}
+
+// y[o * stride] = bias[o] + weight_scale[o] * input_scale * (q_o . x), o < out.
+void QuantMatVec(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, float* y,
+                 size_t stride) {
+  const int k = q.k_padded;
+  int o = 0;
+  int32_t acc[4];
+  for (; o + 4 <= out; o += 4) {
+    const int16_t* w = q.values + static_cast<size_t>(o) * k;
+    Dot4(w, w + k, w + 2 * k, w + 3 * k, x, k, acc);
+    for (int r = 0; r < 4; ++r) y[(o + r) * stride] = bias[o + r] + q.weight_scale[o + r] * q.input_scale * acc[r];
+  }
+  for (; o < out; ++o) {
+    y[o * stride] = bias[o] + q.weight_scale[o] * q.input_scale * Dot1(q.values + static_cast<size_t>(o) * k, x, k);
+  }
+}
+
+// x (n values) quantized with `scale` into q (k_padded lanes, the tail zero).
+void QuantizeVector(const float* x, int n, float scale, int k_padded, int16_t* q) {
+  const float inv = 1.0f / scale;
+  for (int i = 0; i < n; ++i) q[i] = QuantizeOne(x[i], inv);
+  for (int i = n; i < k_padded; ++i) q[i] = 0;
+}
+
+void Observe(ActivationRanges* ranges, int id, const float* x, size_t n) {
+  if (!ranges) return;
+  float m = ranges->max_abs[id];
+  for (size_t i = 0; i < n; ++i) m = std::max(m, std::abs(x[i]));
+  ranges->max_abs[id] = m;
+}
+
+// y = W x + b; `q` is scratch of at least l.q.k_padded lanes for an int8 layer.
+void Apply(const PolicyModel::Linear& l, const float* x, float* y, int16_t* q, ActivationRanges* observer) {
+  Observe(observer, l.id, x, l.in);
+  if (l.q.values) {
+    QuantizeVector(x, l.in, l.q.input_scale, l.q.k_padded, q);
+    QuantMatVec(l.q, l.bias, l.out, q, y, 1);
+    return;
+  }
   Eigen::Map<const RowMat> w(l.weight, l.out, l.in);
   Eigen::Map<const Vec> xv(x, l.in);
   Eigen::Map<Vec> yv(y, l.out);
@@ -110,6 +207,37 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   }
 }
 
+// The int8 convolution: the input quantized once, im2col on the quantized
+// values into pixel-major rows (one row of k_padded lanes per output pixel),
+// then every output channel's dot product with each row.
+void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, int16_t* qin,
+                    int16_t* col) {
+  const int ho = h / 2, wo = w / 2, p = ho * wo, k = conv.in * 9, kp = conv.q.k_padded;
+  const float inv = 1.0f / conv.q.input_scale;
+  const size_t n_in = static_cast<size_t>(conv.in) * h * w;
+  for (size_t i = 0; i < n_in; ++i) qin[i] = QuantizeOne(in[i], inv);
+  for (int p0 = 0; p0 < p; p0 += kConvTile) {
+    const int n = std::min(kConvTile, p - p0);
+    for (int j = 0; j < n; ++j) {
+      int16_t* row = col + static_cast<size_t>(j) * kp;
+      const int oy = (p0 + j) / wo, ox = (p0 + j) % wo;
+      for (int ci = 0; ci < conv.in; ++ci) {
+        const int16_t* plane = qin + static_cast<size_t>(ci) * h * w;
+        for (int ky = 0; ky < 3; ++ky) {
+          const int iy = 2 * oy - 1 + ky;
+          for (int kx = 0; kx < 3; ++kx) {
+            const int ix = 2 * ox - 1 + kx;
+            row[ci * 9 + ky * 3 + kx] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? plane[iy * w + ix] : int16_t{0};
+          }
+        }
+      }
+      for (int i = k; i < kp; ++i) row[i] = 0;
+    }
+    for (int j = 0; j < n; ++j) QuantMatVec(conv.q, conv.bias, conv.out, col + static_cast<size_t>(j) * kp, out + p0 + j, p);
+  }
+  Relu(out, conv.out * p);
+}
+
 }  // namespace
 
 const char* RunStatusName(RunStatus status) {
@@ -124,39 +252,81 @@ const char* RunStatusName(RunStatus status) {
 
 PolicyModel::PolicyModel(ModelFile file) : file_(std::move(file)) {
   const ModelFile& f = file_;
-  if (f.quantized()) throw ModelError(f.path(), "", "an int8 model file: load it with the int8 runtime");
+  // One buffer for every widened int8 weight, sized first so the pointers
+  // into it stay valid.
+  size_t widened = 0;
+  for (const auto& [name, view] : f.tensors()) {
+    if (view.dtype == DType::kInt8) widened += static_cast<size_t>(view.shape[0]) * PadK(static_cast<int>(view.elements() / view.shape[0]));
+  }
+  widened_.assign(widened, 0);
+  auto linear = [&](const std::string& name) {
+    const TensorView& w = f.tensor(name + ".weight");
+    Linear l;
+    l.bias = F32(f, name + ".bias");
+    l.out = static_cast<int>(w.shape[0]);
+    l.in = static_cast<int>(w.shape[1]);
+    l.id = static_cast<int>(layer_names_.size());
+    layer_names_.push_back(name);
+    ResolveQuant(name, l.in, &l.q, &l.weight);
+    return l;
+  };
   for (int i = 0; i < 4; ++i) {
     const std::string name = "enc.conv" + std::to_string(i);
     const TensorView& w = f.tensor(name + ".weight");
-    conv[i] = {w.f32(), F32(f, name + ".bias"), static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1])};
+    Conv& cv = conv[i];
+    cv.bias = F32(f, name + ".bias");
+    cv.out = static_cast<int>(w.shape[0]);
+    cv.in = static_cast<int>(w.shape[1]);
+    cv.id = static_cast<int>(layer_names_.size());
+    layer_names_.push_back(name);
+    ResolveQuant(name, cv.in * 9, &cv.q, &cv.weight);
   }
-  token_proj = MakeLinear(f, "enc.token_proj");
-  global_proj = MakeLinear(f, "enc.global_proj");
-  proprio_fc1 = MakeLinear(f, "enc.proprio_fc1");
-  proprio_fc2 = MakeLinear(f, "enc.proprio_fc2");
-  fuse = MakeLinear(f, "enc.fuse");
-  intent = MakeLinear(f, "intent");
+  token_proj = linear("enc.token_proj");
+  global_proj = linear("enc.global_proj");
+  proprio_fc1 = linear("enc.proprio_fc1");
+  proprio_fc2 = linear("enc.proprio_fc2");
+  fuse = linear("enc.fuse");
+  intent = linear("intent");
   instr_embed = F32(f, "enc.instr_embed.weight");
   const Variant v = config().variant;
   if (v == Variant::kFull || v == Variant::kNoGate || v == Variant::kRegression) {
-    head_fc1 = MakeLinear(f, "sign.fc1");
-    head_fc2 = MakeLinear(f, "sign.fc2");
+    head_fc1 = linear("sign.fc1");
+    head_fc2 = linear("sign.fc2");
   } else if (v == Variant::kPresence) {
-    head_fc1 = MakeLinear(f, "presence.fc1");
-    head_fc2 = MakeLinear(f, "presence.fc2");
+    head_fc1 = linear("presence.fc1");
+    head_fc2 = linear("presence.fc2");
   }
-  fast_proprio_fc1 = MakeLinear(f, "fast.proprio_fc1");
-  fast_proprio_fc2 = MakeLinear(f, "fast.proprio_fc2");
+  fast_proprio_fc1 = linear("fast.proprio_fc1");
+  fast_proprio_fc2 = linear("fast.proprio_fc2");
   for (auto [stream, name] : {std::pair{&base, "base"}, std::pair{&arm, "arm"}}) {
     const std::string p = name;
-    stream->q = MakeLinear(f, p + ".q");
-    stream->k = MakeLinear(f, p + ".k");
-    stream->v = MakeLinear(f, p + ".v");
-    stream->fc1 = MakeLinear(f, p + ".fc1");
-    stream->cmd = MakeLinear(f, p + ".cmd");
-    stream->opt = MakeLinear(f, p + ".opt");
+    stream->q = linear(p + ".q");
+    stream->k = linear(p + ".k");
+    stream->v = linear(p + ".v");
+    stream->fc1 = linear(p + ".fc1");
+    stream->cmd = linear(p + ".cmd");
+    stream->opt = linear(p + ".opt");
   }
   gate_w = F32(f, "gate.w");
+}
+
+void PolicyModel::ResolveQuant(const std::string& layer, int k, QuantWeight* q, const float** weight) {
+  const TensorView& w = file_.tensor(layer + ".weight");
+  if (w.dtype == DType::kFloat32) {
+    *weight = w.f32();
+    return;
+  }
+  // The loader has checked the scales' presence, shapes and positivity.
+  const int out = static_cast<int>(w.shape[0]);
+  q->k_padded = PadK(k);
+  q->weight_scale = F32(file_, layer + ".weight" + kWeightScaleSuffix);
+  q->input_scale = F32(file_, layer + kInputScaleSuffix)[0];
+  int16_t* dst = widened_.data() + widened_used_;
+  for (int o = 0; o < out; ++o) {
+    for (int i = 0; i < k; ++i) dst[static_cast<size_t>(o) * q->k_padded + i] = w.i8()[static_cast<size_t>(o) * k + i];
+  }
+  widened_used_ += static_cast<size_t>(out) * q->k_padded;
+  q->values = dst;
 }
 
 std::shared_ptr<const PolicyModel> PolicyModel::Load(const std::filesystem::path& path) {
@@ -185,6 +355,22 @@ SlowBranch::SlowBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
   act_[0].assign(largest, 0.0f);
   act_[1].assign(largest, 0.0f);
   col_.assign(col, 0.0f);
+  if (model_->quantized()) {
+    // Quantized inputs: the largest conv input, the tokens' transposed input,
+    // any linear input; and the im2col tile.
+    size_t qin = static_cast<size_t>(PadK(3 * d)) + kProprioSize + kLanes;
+    size_t qcol = 0;
+    int hh = c.image_height, ww = c.image_width;
+    for (int i = 0; i < 4; ++i) {
+      qin = std::max(qin, static_cast<size_t>(model_->conv[i].in) * hh * ww);
+      qcol = std::max(qcol, static_cast<size_t>(PadK(model_->conv[i].in * 9)) * kConvTile);
+      hh /= 2;
+      ww /= 2;
+    }
+    qin = std::max(qin, static_cast<size_t>(c.tokens()) * PadK(model_->token_proj.in));
+    qin_.assign(qin, 0);
+    qcol_.assign(qcol, 0);
+  }
   tokens_.assign(static_cast<size_t>(c.tokens()) * d, 0.0f);
   for (auto* v : {&z_, &glob_, &instr_, &h_, &ps_, &head_h_}) v->assign(d, 0.0f);
   pn_.assign(kProprioSize, 0.0f);
@@ -207,19 +393,40 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
   int h = c.image_height, w = c.image_width;
   for (int i = 0; i < 4; ++i) {
     float* out = act_[i % 2].data();
-    Conv3x3s2(m.conv[i], x, h, w, out, col_.data());
+    Observe(observer_, m.conv[i].id, x, static_cast<size_t>(m.conv[i].in) * h * w);
+    if (m.conv[i].q.values) {
+      Conv3x3s2Quant(m.conv[i], x, h, w, out, qin_.data(), qcol_.data());
+    } else {
+      Conv3x3s2(m.conv[i], x, h, w, out, col_.data());
+    }
     x = out;
     h /= 2;
     w /= 2;
   }
   // tokens = X^T W^T + b: X is CHW (4c x T), i.e. T x 4c column-major.
   const int c4 = m.token_proj.in;
-  Eigen::Map<const ColMat> xt(x, t, c4);
-  Eigen::Map<const RowMat> wtp(m.token_proj.weight, d, c4);
-  Eigen::Map<RowMat> tok(tokens_.data(), t, d);
-  TiledGemm(tok, xt, wtp.transpose());
-  for (int i = 0; i < t; ++i) {
-    for (int j = 0; j < d; ++j) tokens_[static_cast<size_t>(i) * d + j] += m.token_proj.bias[j];
+  Observe(observer_, m.token_proj.id, x, static_cast<size_t>(c4) * t);
+  if (m.token_proj.q.values) {
+    // Quantized and transposed to token-major rows, then one dot product per (token, feature).
+    const PolicyModel::QuantWeight& q = m.token_proj.q;
+    const float inv = 1.0f / q.input_scale;
+    for (int i = 0; i < t; ++i) {
+      int16_t* row = qin_.data() + static_cast<size_t>(i) * q.k_padded;
+      for (int ch = 0; ch < c4; ++ch) row[ch] = QuantizeOne(x[static_cast<size_t>(ch) * t + i], inv);
+      for (int ch = c4; ch < q.k_padded; ++ch) row[ch] = 0;
+    }
+    for (int i = 0; i < t; ++i) {
+      QuantMatVec(q, m.token_proj.bias, d, qin_.data() + static_cast<size_t>(i) * q.k_padded,
+                  tokens_.data() + static_cast<size_t>(i) * d, 1);
+    }
+  } else {
+    Eigen::Map<const ColMat> xt(x, t, c4);
+    Eigen::Map<const RowMat> wtp(m.token_proj.weight, d, c4);
+    Eigen::Map<RowMat> tok(tokens_.data(), t, d);
+    TiledGemm(tok, xt, wtp.transpose());
+    for (int i = 0; i < t; ++i) {
+      for (int j = 0; j < d; ++j) tokens_[static_cast<size_t>(i) * d + j] += m.token_proj.bias[j];
+    }
   }
   // glob = relu(global_proj(mean_t tokens)), into cat[0:D].
   std::fill(h_.begin(), h_.end(), 0.0f);
@@ -227,7 +434,7 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
     for (int j = 0; j < d; ++j) h_[j] += tokens_[static_cast<size_t>(i) * d + j];
   }
   for (int j = 0; j < d; ++j) h_[j] /= static_cast<float>(t);
-  Apply(m.global_proj, h_.data(), cat_.data());
+  Apply(m.global_proj, h_.data(), cat_.data(), qin_.data(), observer_);
   Relu(cat_.data(), d);
   // Masked mean of the instruction embeddings, into cat[D:2D].
   float* instr = cat_.data() + d;
@@ -244,21 +451,21 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
   }
   // Proprioception, into cat[2D:3D].
   Normalize(c, proprio, pn_.data());
-  Apply(m.proprio_fc1, pn_.data(), h_.data());
+  Apply(m.proprio_fc1, pn_.data(), h_.data(), qin_.data(), observer_);
   Relu(h_.data(), d);
-  Apply(m.proprio_fc2, h_.data(), cat_.data() + 2 * d);
+  Apply(m.proprio_fc2, h_.data(), cat_.data() + 2 * d, qin_.data(), observer_);
   Relu(cat_.data() + 2 * d, d);
   // z and intent.
-  Apply(m.fuse, cat_.data(), z_.data());
+  Apply(m.fuse, cat_.data(), z_.data(), qin_.data(), observer_);
   Relu(z_.data(), d);
-  Apply(m.intent, z_.data(), intent_.data());
+  Apply(m.intent, z_.data(), intent_.data(), qin_.data(), observer_);
   // Sign head.
   g_ = 0.0f;
   sign_p_ = {0.0f, 0.0f, 1.0f};
   if (!sign_logits_.empty()) {
-    Apply(m.head_fc1, z_.data(), head_h_.data());
+    Apply(m.head_fc1, z_.data(), head_h_.data(), qin_.data(), observer_);
     Relu(head_h_.data(), d);
-    Apply(m.head_fc2, head_h_.data(), sign_logits_.data());
+    Apply(m.head_fc2, head_h_.data(), sign_logits_.data(), qin_.data(), observer_);
     if (c.variant == Variant::kFull || c.variant == Variant::kNoGate) {
       Softmax(sign_logits_.data(), sign_p_.data(), 3);
       g_ = sign_p_[0] - sign_p_[1];
@@ -284,6 +491,7 @@ FastBranch::FastBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
   cmd_base_.assign(3 * c.action_chunk, 0.0f);
   cmd_arm_.assign(3 * c.action_chunk, 0.0f);
   commands_.assign(kCommandSize * c.action_chunk, 0.0f);
+  if (model_->quantized()) qin_.assign(PadK(2 * d) + PadK(kProprioSize), 0);
 }
 
 RunStatus FastBranch::Run(const SlowFeatures& features, float g, const float* proprio) {
@@ -292,34 +500,47 @@ RunStatus FastBranch::Run(const SlowFeatures& features, float g, const float* pr
   const int d = c.feature_dim(), t = c.tokens(), k = c.action_chunk;
   if (!AllFinite(proprio, kProprioSize) || !std::isfinite(g)) return RunStatus::kNonFiniteInput;
   Normalize(c, proprio, pn_.data());
-  Apply(m.fast_proprio_fc1, pn_.data(), h_.data());
+  Apply(m.fast_proprio_fc1, pn_.data(), h_.data(), qin_.data(), observer_);
   Relu(h_.data(), d);
-  Apply(m.fast_proprio_fc2, h_.data(), pf_.data());
+  Apply(m.fast_proprio_fc2, h_.data(), pf_.data(), qin_.data(), observer_);
   Relu(pf_.data(), d);
   for (int j = 0; j < d; ++j) q0_[j] = features.z[j] + pf_[j];
 
   Eigen::Map<const RowMat> tok(features.tokens, t, d);
   const float inv_sqrt_d = 1.0f / std::sqrt(static_cast<float>(d));
   for (auto [s, cmd, opt] : {std::tuple{&m.base, &cmd_base_, &opt_base_}, std::tuple{&m.arm, &cmd_arm_, &opt_arm_}}) {
-    Apply(s->q, q0_.data(), q_.data());
+    Apply(s->q, q0_.data(), q_.data(), qin_.data(), observer_);
     // k_t.q = tokens_t.(Wk^T q) + bk.q; the constant bk.q cancels in the
     // softmax. ctx = sum_t a_t (Wv tokens_t + bv) = Wv (sum_t a_t tokens_t) + bv.
     // Both identities are exact and save the two T x D x D projections.
-    Eigen::Map<const RowMat> wk(s->k.weight, d, d);
+    // k and v take the tokens in the contract graph: that is their range.
+    Observe(observer_, s->k.id, features.tokens, static_cast<size_t>(t) * d);
+    Observe(observer_, s->v.id, features.tokens, static_cast<size_t>(t) * d);
     Eigen::Map<Vec> u(u_.data(), d);
-    u.noalias() = wk.transpose() * Eigen::Map<const Vec>(q_.data(), d);
+    if (s->k.q.values) {
+      // Wk^T q with Wk's int8 rows: the per-row scale folds into q.
+      u.setZero();
+      for (int o = 0; o < d; ++o) {
+        const float qo = q_[o] * s->k.q.weight_scale[o];
+        const int16_t* row = s->k.q.values + static_cast<size_t>(o) * s->k.q.k_padded;
+        for (int i = 0; i < d; ++i) u_[i] += qo * static_cast<float>(row[i]);
+      }
+    } else {
+      Eigen::Map<const RowMat> wk(s->k.weight, d, d);
+      u.noalias() = wk.transpose() * Eigen::Map<const Vec>(q_.data(), d);
+    }
     Eigen::Map<Vec> scores(scores_.data(), t);
     scores.noalias() = tok * u;
     for (int i = 0; i < t; ++i) scores_[i] *= inv_sqrt_d;
     Softmax(scores_.data(), scores_.data(), t);
     Eigen::Map<Vec> tbar(tbar_.data(), d);
     tbar.noalias() = tok.transpose() * scores;
-    Apply(s->v, tbar_.data(), cat_.data());
+    Apply(s->v, tbar_.data(), cat_.data(), qin_.data(), nullptr);
     std::copy(q0_.begin(), q0_.end(), cat_.begin() + d);
-    Apply(s->fc1, cat_.data(), hid_.data());
+    Apply(s->fc1, cat_.data(), hid_.data(), qin_.data(), observer_);
     Relu(hid_.data(), d);
-    Apply(s->cmd, hid_.data(), cmd->data());
-    Apply(s->opt, hid_.data(), opt->data());
+    Apply(s->cmd, hid_.data(), cmd->data(), qin_.data(), observer_);
+    Apply(s->opt, hid_.data(), opt->data(), qin_.data(), observer_);
   }
   for (int o = 0; o < kNumOptions; ++o) {
     option_logits_[o] = features.intent_logits[o] + opt_base_[o] + opt_arm_[o] + g * m.gate_w[o];

@@ -1,6 +1,7 @@
 #pragma once
-// The fp32 runtime of the policy model (docs/policy.md "Runtime"): the
-// contract's slow part (encoder, sign head, intent) and fast part (two
+// The runtime of the policy model (docs/policy.md "Runtime"), fp32 and int8
+// layers alike (an int8 file runs its quantized layers through the int8
+// kernels, any fp32 layer through the fp32 ones): the contract's slow part (encoder, sign head, intent) and fast part (two
 // attention decoders over the cached tokens) as two independent objects,
 // each owning its preallocated buffers, so the two branches run on two
 // threads without sharing anything but the (read-only) weights and the
@@ -9,6 +10,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "policy/model_file.h"
@@ -32,15 +34,29 @@ class PolicyModel {
   const ModelConfig& config() const { return file_.config(); }
   const ModelFile& file() const { return file_; }
 
+  // An int8 weight as the kernels use it: the file's int8 values widened
+  // once at load to int16 lanes (SSE2 multiplies 16-bit lanes; the values
+  // stay in [-127, 127]), each row zero-padded to `k_padded` (a multiple of
+  // 8) so the dot products need no tail.
+  struct QuantWeight {
+    const int16_t* values = nullptr;       // [out, k_padded]
+    const float* weight_scale = nullptr;   // [out]: w = weight_scale[o] * q
+    float input_scale = 0.0f;              // x = input_scale * q, calibrated at export
+    int k_padded = 0;
+  };
   struct Linear {
-    const float* weight = nullptr;  // [out, in] row-major
+    const float* weight = nullptr;  // [out, in] row-major; null for an int8 layer
     const float* bias = nullptr;    // [out]
     int out = 0, in = 0;
+    QuantWeight q;                  // q.values non-null for an int8 layer
+    int id = -1;                    // index into layer_names()
   };
   struct Conv {
-    const float* weight = nullptr;  // [out, in, 3, 3]
+    const float* weight = nullptr;  // [out, in, 3, 3]; null for an int8 layer
     const float* bias = nullptr;
     int out = 0, in = 0;
+    QuantWeight q;                  // k = in * 9
+    int id = -1;
   };
   struct Stream {
     Linear q, k, v, fc1, cmd, opt;
@@ -52,8 +68,26 @@ class PolicyModel {
   Stream base, arm;
   const float* gate_w = nullptr;  // [8]
 
+  // The quantizable layers (conv, linear) by id: "enc.conv0", "base.k", ...
+  const std::vector<std::string>& layer_names() const { return layer_names_; }
+  // Whether any layer runs through the int8 kernels.
+  bool quantized() const { return file_.quantized(); }
+
  private:
+  void ResolveQuant(const std::string& layer, int k, QuantWeight* q, const float** weight);
   ModelFile file_;
+  std::vector<std::string> layer_names_;
+  std::vector<int16_t> widened_;  // every QuantWeight's values, allocated once at load
+  size_t widened_used_ = 0;
+};
+
+// Max |x| over every input each quantizable layer sees, indexed by
+// PolicyModel::layer_names() (the int8 export's calibration). The input is
+// the layer's input in the contract graph: for base/arm.k and .v that is the
+// tokens (the runtime itself applies them through the identities of
+// docs/policy.md "Runtime").
+struct ActivationRanges {
+  std::vector<float> max_abs;
 };
 
 // Converts a wrist observation to the model's rgbd input (4 x H x W, CHW):
@@ -73,6 +107,9 @@ class SlowBranch {
   explicit SlowBranch(std::shared_ptr<const PolicyModel> model);
   // rgbd: 4 x H x W (CHW); instruction: 16 token ids; proprio: 14 raw values.
   RunStatus Run(const float* rgbd, const int32_t* instruction, const float* proprio);
+  // Calibration: while set, Run() also records each layer's input range
+  // (sized to the model's layers by the caller; nullptr to stop).
+  void set_observer(ActivationRanges* ranges) { observer_ = ranges; }
 
   const std::vector<float>& tokens() const { return tokens_; }  // T x D
   const std::vector<float>& z() const { return z_; }
@@ -87,8 +124,10 @@ class SlowBranch {
 
  private:
   std::shared_ptr<const PolicyModel> model_;
+  ActivationRanges* observer_ = nullptr;
   std::vector<float> act_[2];  // conv ping-pong, CHW
   std::vector<float> col_;     // im2col tile
+  std::vector<int16_t> qin_, qcol_;  // int8 layers: quantized input, quantized im2col tile
   std::vector<float> tokens_, z_, glob_, instr_, pn_, h_, ps_, cat_, head_h_, sign_logits_;
   std::array<float, kNumOptions> intent_{};
   std::array<float, 3> sign_p_{};
@@ -101,6 +140,7 @@ class FastBranch {
   // `features` from a SlowBranch of the same model (or a copy of them); `g`
   // is the gate value to use (the watchdog may override the slow one).
   RunStatus Run(const SlowFeatures& features, float g, const float* proprio);
+  void set_observer(ActivationRanges* ranges) { observer_ = ranges; }
 
   const std::array<float, kNumOptions>& option_logits() const { return option_logits_; }
   const std::array<float, kNumOptions>& option_probabilities() const { return option_p_; }
@@ -109,6 +149,8 @@ class FastBranch {
 
  private:
   std::shared_ptr<const PolicyModel> model_;
+  ActivationRanges* observer_ = nullptr;
+  std::vector<int16_t> qin_;
   std::vector<float> pn_, h_, pf_, q0_, q_, u_, scores_, tbar_, ctx_, cat_, hid_, cmd_base_, cmd_arm_, commands_;
   std::array<float, kNumOptions> opt_base_{}, opt_arm_{}, option_logits_{}, option_p_{};
 };

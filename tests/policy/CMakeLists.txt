@@ -1,5 +1,6 @@
 # Tests of the edge runtime (policy/).
 seereach_add_test(policy_runtime_test SOURCES runtime_test.cc LIBS seereach_policy)
+seereach_add_test(policy_int8_test SOURCES int8_test.cc LIBS seereach_policy)
 seereach_add_test(policy_model_file_test SOURCES model_file_test.cc LIBS seereach_policy)
 # Own binary: it replaces the global allocation functions to count them.
 seereach_add_test(policy_no_alloc_test SOURCES no_alloc_test.cc LIBS seereach_policy)

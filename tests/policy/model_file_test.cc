@@ -105,8 +105,8 @@ TEST(ModelFile, ForeignAndNewerFilesAreRefused) {
   std::memcpy(foreign.data(), "\x89PNG\r\n\x1a\n", 8);
   EXPECT_THAT(LoadError(foreign), HasSubstr("not a seereach model file"));
   std::string newer = b;
-  Put<uint32_t>(&newer, 8, 2);
-  EXPECT_THAT(LoadError(newer), HasSubstr("header/version: is 2, newer than this runtime reads (1)"));
+  Put<uint32_t>(&newer, 8, 3);
+  EXPECT_THAT(LoadError(newer), HasSubstr("header/version: is 3, newer than this runtime reads (2)"));
   std::string trailing = b + std::string(64, '\0');
   EXPECT_THAT(LoadError(trailing), HasSubstr("trailing bytes"));
 }

@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "policy/quantize.h"
 #include "policy/runtime.h"
 #include "policy/two_rate.h"
 #include "tests/policy/reference_model.h"
@@ -109,6 +110,35 @@ TEST_P(NoAllocPerWidth, RunAllocatesNothingOnEitherBranch) {
   }
   const long slow_and_fast = g_allocations.load() - before;
   EXPECT_EQ(slow_and_fast, 0);
+}
+
+// The int8 kernels (quantized convolutions, token projection, linears and
+// the int8 k of the fast part) on their preallocated scratch.
+TEST_P(NoAllocPerWidth, Int8RunAllocatesNothingOnEitherBranch) {
+  const ModelConfig config = test::SmallConfig(Variant::kFull, GetParam(), 96, 96);
+  test_support::TempDir dir("policy-noalloc-int8");
+  const auto fp32 = test::RandomTensors(config, 2);
+  WriteModelFile(dir.path() / "m.srm", config, fp32);
+  const auto in = test::MakeInputs(config, 4);
+  const ActivationRanges ranges = CalibrateRanges(PolicyModel::Load(dir.path() / "m.srm"), 1, [&](int, CalibrationSample* s) {
+    s->rgbd = in.rgbd;
+    s->instruction = in.instruction;
+    s->proprio = in.proprio;
+  });
+  auto fp32_model = PolicyModel::Load(dir.path() / "m.srm");
+  WriteModelFile(dir.path() / "q.srm", config, QuantizeTensors(config, fp32, *fp32_model, ranges), R"({"scheme": "test"})");
+  auto model = PolicyModel::Load(dir.path() / "q.srm");
+  ASSERT_TRUE(model->quantized());
+  SlowBranch slow(model);
+  FastBranch fast(model);
+  ASSERT_EQ(slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()), RunStatus::kOk);
+  ASSERT_EQ(fast.Run(slow.features(), slow.g(), in.proprio.data()), RunStatus::kOk);
+  const long before = g_allocations.load();
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_EQ(slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()), RunStatus::kOk);
+    for (int j = 0; j < 10; ++j) ASSERT_EQ(fast.Run(slow.features(), slow.g(), in.proprio.data()), RunStatus::kOk);
+  }
+  EXPECT_EQ(g_allocations.load() - before, 0);
 }
 
 TEST(NoAlloc, HandoffAndWatchdogAllocateNothing) {

@@ -5,6 +5,7 @@
 // as the contract writes it: k and v projections of every token), which the
 // runtime is checked against.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <map>
@@ -69,8 +70,30 @@ class ReferenceModel {
   ReferenceModel(const ModelConfig& config, const std::vector<TensorToWrite>& tensors) : c_(config) {
     for (const auto& t : tensors) w_[t.name] = t.values;
   }
+  // The int8 model as simulated quantization: `tensors` hold the dequantized
+  // weights (scale * q), and each layer's input is rounded to its grid
+  // (input_scales[layer] * round(x / scale), clamped to +-127) before the
+  // layer, as the runtime's int8 kernels do: k's input is not rounded (the
+  // runtime applies k to q), and v is applied to the attention-weighted
+  // mean of the tokens (docs/policy.md "Runtime").
+  ReferenceModel(const ModelConfig& config, const std::vector<TensorToWrite>& tensors,
+                 std::map<std::string, double> input_scales)
+      : ReferenceModel(config, tensors) {
+    input_scale_ = std::move(input_scales);
+  }
 
-  std::vector<double> Linear(const std::string& name, const std::vector<double>& x) const {
+  std::vector<double> Rounded(const std::string& layer, std::vector<double> x) const {
+    auto it = input_scale_.find(layer);
+    if (it == input_scale_.end()) return x;
+    for (auto& v : x) {
+      const double q = std::clamp(static_cast<double>(static_cast<float>(v) * static_cast<float>(1.0 / it->second)), -127.0, 127.0);
+      v = it->second * (q >= 0 ? std::floor(q + 0.5) : std::ceil(q - 0.5));
+    }
+    return x;
+  }
+
+  std::vector<double> Linear(const std::string& name, const std::vector<double>& input, bool round = true) const {
+    const std::vector<double> x = round ? Rounded(name, input) : input;
     const auto& w = w_.at(name + ".weight");
     const auto& b = w_.at(name + ".bias");
     const size_t out = b.size(), in = x.size();
@@ -106,6 +129,7 @@ class ReferenceModel {
     std::vector<double> x(rgbd, rgbd + 4 * h * w);
     for (int l = 0; l < 4; ++l) {
       const std::string name = "enc.conv" + std::to_string(l);
+      x = Rounded(name, std::move(x));
       const auto& wt = w_.at(name + ".weight");
       const auto& b = w_.at(name + ".bias");
       const int cout = static_cast<int>(b.size()), ho = h / 2, wo = w / 2;
@@ -181,10 +205,11 @@ class ReferenceModel {
       const auto q = Linear(p + ".q", q0);
       std::vector<double> scores(t);
       std::vector<std::vector<double>> v(t);
+      const bool simulated = !input_scale_.empty();
       for (int ti = 0; ti < t; ++ti) {
         std::vector<double> tok(r->tokens.begin() + ti * d, r->tokens.begin() + (ti + 1) * d);
-        const auto kk = Linear(p + ".k", tok);
-        v[ti] = Linear(p + ".v", tok);
+        const auto kk = Linear(p + ".k", tok, /*round=*/false);
+        v[ti] = simulated ? tok : Linear(p + ".v", tok);
         double dot = 0;
         for (int j = 0; j < d; ++j) dot += kk[j] * q[j];
         scores[ti] = dot / std::sqrt(double(d));
@@ -193,6 +218,10 @@ class ReferenceModel {
       std::vector<double> cat(2 * d, 0);
       for (int ti = 0; ti < t; ++ti)
         for (int j = 0; j < d; ++j) cat[j] += a[ti] * v[ti][j];
+      if (simulated) {
+        const auto ctx = Linear(p + ".v", std::vector<double>(cat.begin(), cat.begin() + d));
+        std::copy(ctx.begin(), ctx.end(), cat.begin());
+      }
       for (int j = 0; j < d; ++j) cat[d + j] = q0[j];
       const auto h = Relu(Linear(p + ".fc1", cat));
       cmd[si++] = Linear(p + ".cmd", h);
@@ -210,6 +239,7 @@ class ReferenceModel {
  private:
   ModelConfig c_;
   std::map<std::string, std::vector<float>> w_;
+  std::map<std::string, double> input_scale_;
 };
 
 // A random observation in the model's input ranges.

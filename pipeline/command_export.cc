@@ -2,8 +2,9 @@
 // cameras, poses and annotated keypoints as a COLMAP text model, or as the
 // database + fixed-pose model that `colmap point_triangulator` reads
 // (core/colmap_io.h).
-// `seereach export model CHECKPOINT --format native --out DIR`: a trainer
-// checkpoint as the edge runtime's native model file (policy_export/).
+// `seereach export model CHECKPOINT --format native [--int8] --out DIR`: a
+// trainer checkpoint as the edge runtime's native model file, fp32 or int8
+// calibrated on the training dataset's valid split (policy_export/).
 
 #include <cstdio>
 #include <memory>
@@ -26,6 +27,8 @@ struct ExportModelCommandOptions {
   std::string format = "native";
   bool int8 = false;
   bool overwrite = false;
+  std::string calibration_dataset, calibration_split;
+  int calibration_samples = 256;
 };
 
 }  // namespace
@@ -47,14 +50,22 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
 
   auto model_opts = std::make_shared<ExportModelCommandOptions>();
   CLI::App* model = sub->add_subcommand(
-      "model", "write a trainer checkpoint as the edge runtime's native model file (DIR/model.srm, fp32)");
+      "model", "write a trainer checkpoint as the edge runtime's native model file (DIR/model.srm, fp32 or int8)");
   model->add_option("checkpoint", model_opts->checkpoint,
                     "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
       ->required();
   model->add_option("--format", model_opts->format,
                     "native (the runtime's mmap-able file); onnx is not available in this build")
       ->check(CLI::IsMember({"native", "onnx"}));
-  model->add_flag("--int8", model_opts->int8, "int8 weights (not available in this build)");
+  model->add_flag("--int8", model_opts->int8,
+                  "int8 weights (per output channel) and activation scales calibrated on the valid split of the "
+                  "dataset the checkpoint was trained on");
+  model->add_option("--calibration-dataset", model_opts->calibration_dataset,
+                    "--int8: calibrate on this dataset instead (its config_hash must be the model's)");
+  model->add_option("--calibration-split", model_opts->calibration_split, "--int8: its split (default: the run's valid split)");
+  model->add_option("--calibration-samples", model_opts->calibration_samples,
+                    "--int8: evenly spaced samples of the split to calibrate on")
+      ->capture_default_str();
   model->add_option("--out", model_opts->out, "new output directory (created atomically)")->required();
   model->add_flag("--overwrite", model_opts->overwrite, "replace --out if it exists");
   AddGlobalOptions(model, globals, /*with_seed=*/false);
@@ -70,6 +81,9 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       options.int8 = model_opts->int8;
       options.out_dir = model_opts->out;
       options.overwrite = model_opts->overwrite;
+      options.calibration_dataset = model_opts->calibration_dataset;
+      options.calibration_split = model_opts->calibration_split;
+      options.calibration_samples = model_opts->calibration_samples;
       const policy_export::ExportModelSummary summary = policy_export::ExportModel(options);
       std::printf("%s\n", summary.ToText().c_str());
       return ExitCode::kSuccess;

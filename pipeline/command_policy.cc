@@ -1,5 +1,6 @@
-// `seereach policy bench MODEL [--load]`: latency of the edge runtime's two
-// branches at batch 1 (policy/bench.h, docs/policy.md).
+// `seereach policy bench MODEL [--compare MODEL2]... [--load]`: latency of
+// the edge runtime's two branches at batch 1, several models (fp32 / int8)
+// side by side in one run (policy/bench.h, docs/policy.md).
 
 #include <cstdio>
 #include <thread>
@@ -14,6 +15,7 @@ namespace {
 
 struct PolicyBenchCommandOptions {
   std::string model, json_out;
+  std::vector<std::string> compare;
   bool load = false;
   policy::BenchOptions bench;
 };
@@ -27,6 +29,9 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   CLI::App* bench = sub->add_subcommand(
       "bench", "p50/p99/max latency of the slow and fast branch at batch 1, idle and under a competing load");
   bench->add_option("model", opts->model, "native model file (seereach export model)")->required();
+  bench->add_option("--compare", opts->compare,
+                    "also bench these model files (e.g. the int8 export of the same checkpoint) and print a "
+                    "side-by-side table");
   bench->add_flag("--load", opts->load, "also measure while busy threads (one per core) compete for the CPU");
   bench->add_option("--load-threads", opts->bench.load_threads, "competing threads with --load (default: one per core)");
   bench->add_option("--slow-iterations", opts->bench.slow_iterations, "timed slow runs")->capture_default_str();
@@ -51,14 +56,23 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     std::string error;
     if (!b.Check(&error)) throw UsageError("policy bench: " + error);
     policy::BenchReport report;
+    std::vector<policy::BenchRow> rows;
     try {
       report = policy::BenchModel(opts->model, b);
+      std::printf("%s", report.ToText().c_str());
+      rows.push_back(policy::RowOf(report));
+      for (const std::string& other : opts->compare) {
+        const policy::BenchReport r = policy::BenchModel(other, b);
+        std::printf("%s", r.ToText().c_str());
+        rows.push_back(policy::RowOf(r));
+      }
     } catch (const policy::ModelError& e) {
       throw InputError(Issue{e.file(), "model", e.field(), e.message()});
     }
-    std::printf("%s", report.ToText().c_str());
+    if (rows.size() > 1) std::printf("%s", policy::SideBySideText(rows).c_str());
     if (!opts->json_out.empty()) {
-      const Json j = Json::parse(report.ToJson());
+      Json j = Json::parse(report.ToJson());
+      if (rows.size() > 1) j["compare"] = Json::parse(policy::RowsJson(rows));
       RequireJsonSchema(j, "policy_bench.schema.json", opts->json_out);
       WriteJsonFile(opts->json_out, j);
     }

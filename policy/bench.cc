@@ -117,6 +117,7 @@ BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptio
   auto model = PolicyModel::Load(model_file);
   BenchReport r;
   r.model = model_file.string();
+  r.quantized = model->quantized();
   r.config = model->config();
   r.flops = CountFlops(r.config);
   r.idle = MeasureBranches(model, options);
@@ -148,8 +149,8 @@ nlohmann::json StatsJson(const LatencyStats& s) {
 std::string BenchReport::ToText() const {
   char head[400];
   std::snprintf(head, sizeof head,
-                "%s: variant %s, width %g, %dx%d, D %d, T %d; %.2f MFLOP slow, %.3f MFLOP fast (contract graph)\n",
-                model.c_str(), VariantName(config.variant), config.width, config.image_width, config.image_height,
+                "%s: %s, variant %s, width %g, %dx%d, D %d, T %d; %.2f MFLOP slow, %.3f MFLOP fast (contract graph)\n",
+                model.c_str(), quantized ? "int8" : "fp32", VariantName(config.variant), config.width, config.image_width, config.image_height,
                 config.feature_dim(), config.tokens(), flops.slow * 1e-6, flops.fast * 1e-6);
   std::string out = head;
   out += "idle (batch 1, one thread per branch):\n";
@@ -170,6 +171,7 @@ std::string BenchReport::ToText() const {
 std::string BenchReport::ToJson() const {
   nlohmann::json j;
   j["model"] = model;
+  j["precision"] = quantized ? "int8" : "fp32";
   j["variant"] = VariantName(config.variant);
   j["width"] = config.width;
   j["flops"] = {{"slow", flops.slow}, {"fast", flops.fast}};
@@ -179,6 +181,45 @@ std::string BenchReport::ToJson() const {
   }
   if (orin_slow_p50_ms > 0) j["orin_nx_estimate"] = {{"slow_p50_ms", orin_slow_p50_ms}, {"fast_p50_ms", orin_fast_p50_ms}};
   return j.dump(2) + "\n";
+}
+
+BenchRow RowOf(const BenchReport& report) {
+  return {std::string("native ") + (report.quantized ? "int8" : "fp32"), report.model, report.idle, report.loaded};
+}
+
+std::string SideBySideText(const std::vector<BenchRow>& rows) {
+  if (rows.empty()) return "";
+  std::string out = "side by side (batch 1, one thread per branch; ms):\n";
+  char buf[400];
+  std::snprintf(buf, sizeof buf, "  %-24s %10s %10s %10s %10s   %s\n", "", "slow p50", "slow p99", "fast p50", "fast p99",
+                "p50 vs first row (slow, fast)");
+  out += buf;
+  auto block = [&](const char* what, bool loaded) {
+    const BranchBench& first = loaded ? rows[0].loaded : rows[0].idle;
+    if (first.slow.runs == 0) return;
+    out += std::string("  ") + what + ":\n";
+    for (const BenchRow& r : rows) {
+      const BranchBench& b = loaded ? r.loaded : r.idle;
+      if (b.slow.runs == 0) continue;
+      std::snprintf(buf, sizeof buf, "  %-24s %10.3f %10.3f %10.4f %10.4f   x%.2f, x%.2f\n", r.label.c_str(), b.slow.p50_ms,
+                    b.slow.p99_ms, b.fast.p50_ms, b.fast.p99_ms, b.slow.p50_ms / first.slow.p50_ms,
+                    b.fast.p50_ms / first.fast.p50_ms);
+      out += buf;
+    }
+  };
+  block("idle", false);
+  block("under the competing load", true);
+  return out;
+}
+
+std::string RowsJson(const std::vector<BenchRow>& rows) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const BenchRow& r : rows) {
+    nlohmann::json j{{"label", r.label}, {"model", r.model}, {"idle", {{"slow", StatsJson(r.idle.slow)}, {"fast", StatsJson(r.idle.fast)}}}};
+    if (r.loaded.slow.runs > 0) j["loaded"] = {{"slow", StatsJson(r.loaded.slow)}, {"fast", StatsJson(r.loaded.fast)}};
+    a.push_back(j);
+  }
+  return a.dump();
 }
 
 }  // namespace seereach::policy

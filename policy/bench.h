@@ -38,6 +38,7 @@ struct BranchBench {
 
 struct BenchReport {
   std::string model;
+  bool quantized = false;  // an int8 file
   ModelConfig config;
   BranchFlops flops;
   BranchBench idle;
@@ -50,5 +51,19 @@ struct BenchReport {
 
 BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options);
 BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptions& options);
+
+// One line of a side-by-side table: a runtime on one model, idle and
+// (when measured) loaded.
+struct BenchRow {
+  std::string label;  // "native fp32", "native int8", "OpenCV DNN", ...
+  std::string model;
+  BranchBench idle, loaded;
+};
+BenchRow RowOf(const BenchReport& report);
+// The rows as a table of p50 / p99 per branch, idle and loaded, and each
+// row's p50 relative to the first.
+std::string SideBySideText(const std::vector<BenchRow>& rows);
+// {"label", "model", "idle", "loaded"?} per row (policy_bench.schema.json "compare").
+std::string RowsJson(const std::vector<BenchRow>& rows);
 
 }  // namespace seereach::policy

@@ -5,7 +5,10 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json.h"
 #include "policy/model_file.h"
+#include "policy/quantize.h"
+#include "trainer/dataset_reader.h"
 #include "trainer/policy_model.h"
 
 namespace seereach::policy_export {
@@ -17,11 +20,18 @@ void ExportModelOptions::Check() const {
   if (format == ExportFormat::kOnnx) {
     throw UsageError("export model: --format onnx is not available in this build (only native)");
   }
-  if (int8) throw UsageError("export model: --int8 is not available in this build (only fp32)");
+  if (int8 && format != ExportFormat::kNative) throw UsageError("export model: --int8 is for --format native");
+  if (calibration_samples < 1) throw UsageError("export model: --calibration-samples must be at least 1");
+  if (!int8 && (!calibration_dataset.empty() || !calibration_split.empty())) {
+    throw UsageError("export model: --calibration-dataset and --calibration-split go with --int8");
+  }
 }
 
 std::string ExportModelSummary::ToText() const {
-  return fmt::format("{} ({} bytes, {} tensors, variant {}, width {})", file.string(), bytes, tensors, variant, width);
+  std::string text = fmt::format("{} ({} bytes, {} tensors, variant {}, width {}, {})", file.string(), bytes, tensors,
+                                 variant, width, int8 ? "int8" : "fp32");
+  if (int8) text += fmt::format("; activation scales calibrated on {} samples of {}", calibration_samples, calibration_dataset);
+  return text;
 }
 
 namespace {
@@ -36,6 +46,92 @@ policy::ModelConfig RuntimeConfig(const fs::path& model_dir) {
   } catch (const policy::ModelError& e) {
     throw InputError(Issue{e.file(), "model config", e.field(), e.message()});
   }
+}
+
+// Where the int8 calibration reads its samples: the options, else the
+// dataset and valid split the checkpoint's training state names.
+struct CalibrationSource {
+  fs::path dataset;
+  std::string split;
+};
+CalibrationSource FindCalibrationSource(const ExportModelOptions& options, const fs::path& model_dir) {
+  CalibrationSource source{options.calibration_dataset, options.calibration_split};
+  if (!source.dataset.empty() && !source.split.empty()) return source;
+  const fs::path state = model_dir.parent_path() / "training_state" / "state.json";
+  if (!fs::is_regular_file(state)) {
+    if (source.dataset.empty()) {
+      throw UsageError("export model: --int8 needs --calibration-dataset (" + state.string() +
+                       " is missing, so the training dataset is unknown)");
+    }
+    source.split = "valid";
+    return source;
+  }
+  const Json j = ReadJsonFile(state);
+  const Json* train = j.contains("train_config") ? &j["train_config"] : nullptr;
+  if (source.dataset.empty()) {
+    if (!train || !train->contains("dataset") || !(*train)["dataset"].is_string()) {
+      throw InputError(Issue{state.string(), "training state", "/train_config/dataset", "missing: cannot find the calibration dataset"});
+    }
+    source.dataset = (*train)["dataset"].get<std::string>();
+  }
+  if (source.split.empty()) {
+    source.split = "valid";
+    if (train && train->contains("data") && (*train)["data"].contains("valid_split")) {
+      source.split = (*train)["data"]["valid_split"].get<std::string>();
+    }
+  }
+  return source;
+}
+
+// Calibrates the fp32 model on evenly spaced samples of the split and
+// returns the int8 tensors and the record stored beside them.
+std::vector<policy::TensorToWrite> Quantize(const policy::ModelConfig& config,
+                                            const std::vector<policy::TensorToWrite>& fp32, const CalibrationSource& source,
+                                            int max_samples, Json* record, int* used) {
+  const trainer::DatasetHeader header = trainer::ReadDatasetHeader(source.dataset);
+  if (header.config_hash != config.dataset_hash) {
+    throw InputError(Issue{source.dataset.string(), "calibration dataset", "/meta/config_hash",
+                           "is " + header.config_hash + ", the model was trained on " + config.dataset_hash});
+  }
+  const trainer::SplitData split = trainer::ReadSplit(source.dataset, header, source.split);
+  if (split.height != config.image_height || split.width != config.image_width) {
+    throw InputError(Issue{source.dataset.string(), "calibration dataset", "/meta",
+                           fmt::format("images are {}x{}, the model takes {}x{}", split.width, split.height,
+                                       config.image_width, config.image_height)});
+  }
+  const int64_t n = std::min<int64_t>(max_samples, split.size);
+  // The fp32 model in memory: the bytes outlive the model below.
+  const std::string bytes = policy::ModelFileBytes(config, fp32);
+  auto model = std::make_shared<const policy::PolicyModel>(
+      policy::ModelFile::FromBytes(bytes.data(), bytes.size(), "(fp32 model for calibration)"));
+  const size_t pixels = static_cast<size_t>(split.height) * split.width;
+  policy::ActivationRanges ranges;
+  try {
+    ranges = policy::CalibrateRanges(model, static_cast<int>(n), [&](int i, policy::CalibrationSample* s) {
+      const int64_t at = i * split.size / n;
+      policy::FillRgbd(split.rgb.data() + at * pixels * 3, split.depth_mm.data() + at * pixels, split.height,
+                       split.width, s->rgbd.data());
+      std::copy_n(split.instruction.data() + at * policy::kInstructionLength, policy::kInstructionLength,
+                  s->instruction.begin());
+      std::copy_n(split.proprio.data() + at * policy::kProprioSize, policy::kProprioSize, s->proprio.begin());
+    });
+  } catch (const policy::ModelError& e) {
+    throw InputError(Issue{source.dataset.string(), source.split + " " + e.field(), "", e.message()});
+  }
+  *used = static_cast<int>(n);
+  *record = Json{{"format", "seereach.int8_calibration"},
+                 {"format_version", 1},
+                 {"weights", "int8, symmetric, one scale per output channel: max |row| / 127"},
+                 {"activations", "int8, symmetric, one scale per layer input: max |x| / 127 over the calibration runs"},
+                 {"dataset", source.dataset.filename().string()},
+                 {"dataset_hash", header.config_hash},
+                 {"split", source.split},
+                 {"split_samples", split.size},
+                 {"samples", n},
+                 {"selection", "evenly spaced: sample floor(i * split_samples / samples), i < samples"},
+                 {"layers", static_cast<int>(model->layer_names().size())}};
+  RequireJsonSchema(*record, "policy_quantization.schema.json", "(int8 calibration record)");
+  return policy::QuantizeTensors(config, fp32, *model, ranges);
 }
 
 }  // namespace
@@ -58,10 +154,18 @@ ExportModelSummary ExportModel(const ExportModelOptions& options) {
   for (const auto& item : loaded.model->named_parameters(true)) add(item.key(), item.value());
   for (const auto& item : loaded.model->named_buffers(true)) add(item.key(), item.value());
 
+  Json record;
+  int calibrated = 0;
+  CalibrationSource source;
+  if (options.int8) {
+    source = FindCalibrationSource(options, model_dir);
+    tensors = Quantize(config, tensors, source, options.calibration_samples, &record, &calibrated);
+  }
+
   AtomicDirectory dir(options.out_dir, options.overwrite);
   const fs::path staged = dir.staging() / "model.srm";
   try {
-    policy::WriteModelFile(staged, config, tensors);
+    policy::WriteModelFile(staged, config, tensors, options.int8 ? record.dump() : "");
   } catch (const policy::ModelError& e) {
     throw InputError(Issue{(model_dir / "weights.pt").string(), "tensor", e.field(), e.message()});
   }
@@ -70,6 +174,9 @@ ExportModelSummary ExportModel(const ExportModelOptions& options) {
   summary.tensors = static_cast<int>(tensors.size());
   summary.variant = policy::VariantName(config.variant);
   summary.width = config.width;
+  summary.int8 = options.int8;
+  summary.calibration_samples = calibrated;
+  summary.calibration_dataset = source.dataset.string();
   dir.Commit();
   summary.file = options.out_dir / "model.srm";
   return summary;

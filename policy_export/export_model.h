@@ -16,6 +16,13 @@ struct ExportModelOptions {
   bool int8 = false;
   std::filesystem::path out_dir;
   bool overwrite = false;
+  // --int8 calibration: the dataset (empty: the one the checkpoint was
+  // trained on, from its training_state/state.json), its split (empty: the
+  // run's valid split) and how many of its samples (evenly spaced; all when
+  // the split has fewer).
+  std::filesystem::path calibration_dataset;
+  std::string calibration_split;
+  int calibration_samples = 256;
   // Throws UsageError on a meaningless combination.
   void Check() const;
 };
@@ -26,12 +33,17 @@ struct ExportModelSummary {
   int tensors = 0;
   std::string variant;
   double width = 0;
+  bool int8 = false;
+  int calibration_samples = 0;  // int8: samples the activation scales were calibrated on
+  std::string calibration_dataset;
   std::string ToText() const;
 };
 
 // Loads the checkpoint (trainer/policy_model.h), checks its config against
-// the runtime's reading of the contract, and writes OUT_DIR/model.srm; the
-// directory appears atomically. Throws InputError for a bad checkpoint.
+// the runtime's reading of the contract, and writes OUT_DIR/model.srm (fp32,
+// or int8 calibrated on the dataset's valid split: policy/quantize.h); the
+// directory appears atomically. Throws InputError for a bad checkpoint or
+// calibration dataset (another dataset hash or image size included).
 ExportModelSummary ExportModel(const ExportModelOptions& options);
 
 }  // namespace seereach::policy_export

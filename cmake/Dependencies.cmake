@@ -52,3 +52,11 @@ endif()
 if(SEEREACH_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
 endif()
+
+# policy_export/: the ONNX writer (Debian's libonnx-dev; its config defines
+# ONNX_ML, so only onnx-ml.pb.h is needed) and OpenCV's DNN module, which
+# runs the exported graphs in the parity test and `policy bench --onnx`.
+find_package(ONNX REQUIRED CONFIG)
+if(NOT TARGET opencv_dnn)
+  message(FATAL_ERROR "OpenCV's dnn module (libopencv-dnn-dev) is required by policy_export")
+endif()

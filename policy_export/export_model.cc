@@ -8,6 +8,7 @@
 #include "core/json.h"
 #include "policy/model_file.h"
 #include "policy/quantize.h"
+#include "policy_export/onnx_export.h"
 #include "trainer/dataset_reader.h"
 #include "trainer/policy_model.h"
 
@@ -17,9 +18,6 @@ namespace fs = std::filesystem;
 void ExportModelOptions::Check() const {
   if (checkpoint.empty()) throw UsageError("export model: the checkpoint directory is required");
   if (out_dir.empty()) throw UsageError("export model: --out is required");
-  if (format == ExportFormat::kOnnx) {
-    throw UsageError("export model: --format onnx is not available in this build (only native)");
-  }
   if (int8 && format != ExportFormat::kNative) throw UsageError("export model: --int8 is for --format native");
   if (calibration_samples < 1) throw UsageError("export model: --calibration-samples must be at least 1");
   if (!int8 && (!calibration_dataset.empty() || !calibration_split.empty())) {
@@ -28,7 +26,9 @@ void ExportModelOptions::Check() const {
 }
 
 std::string ExportModelSummary::ToText() const {
-  std::string text = fmt::format("{} ({} bytes, {} tensors, variant {}, width {}, {})", file.string(), bytes, tensors,
+  std::string names;
+  for (const auto& f : files) names += (names.empty() ? "" : " + ") + f.string();
+  std::string text = fmt::format("{} ({} bytes, {} tensors, variant {}, width {}, {})", names, bytes, tensors,
                                  variant, width, int8 ? "int8" : "fp32");
   if (int8) text += fmt::format("; activation scales calibrated on {} samples of {}", calibration_samples, calibration_dataset);
   return text;
@@ -163,22 +163,38 @@ ExportModelSummary ExportModel(const ExportModelOptions& options) {
   }
 
   AtomicDirectory dir(options.out_dir, options.overwrite);
+  ExportModelSummary summary;
+  summary.tensors = static_cast<int>(tensors.size());
+  summary.variant = policy::VariantName(config.variant);
+  summary.width = config.width;
+  if (options.format == ExportFormat::kOnnx) {
+    OnnxGraphs graphs;
+    try {
+      graphs = BuildOnnxGraphs(config, tensors);
+    } catch (const std::runtime_error& e) {
+      throw InputError(Issue{(model_dir / "weights.pt").string(), "ONNX graph", "", e.what()});
+    }
+    AtomicWriteFile(dir.staging() / "slow.onnx", graphs.slow);
+    AtomicWriteFile(dir.staging() / "fast.onnx", graphs.fast);
+    summary.bytes = graphs.slow.size() + graphs.fast.size();
+    dir.Commit();
+    summary.file = options.out_dir / "slow.onnx";
+    summary.files = {summary.file, options.out_dir / "fast.onnx"};
+    return summary;
+  }
   const fs::path staged = dir.staging() / "model.srm";
   try {
     policy::WriteModelFile(staged, config, tensors, options.int8 ? record.dump() : "");
   } catch (const policy::ModelError& e) {
     throw InputError(Issue{(model_dir / "weights.pt").string(), "tensor", e.field(), e.message()});
   }
-  ExportModelSummary summary;
   summary.bytes = fs::file_size(staged);
-  summary.tensors = static_cast<int>(tensors.size());
-  summary.variant = policy::VariantName(config.variant);
-  summary.width = config.width;
   summary.int8 = options.int8;
   summary.calibration_samples = calibrated;
   summary.calibration_dataset = source.dataset.string();
   dir.Commit();
   summary.file = options.out_dir / "model.srm";
+  summary.files = {summary.file};
   return summary;
 }
 

@@ -1,10 +1,11 @@
 #pragma once
 // Export of a trainer checkpoint for the edge (docs/policy.md "Export"):
-// the native model file the runtime in policy/ maps. libtorch stays inside
-// export_model.cc.
+// the native model file the runtime in policy/ maps, or the two ONNX graphs
+// (onnx_export.h). libtorch stays inside export_model.cc.
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace seereach::policy_export {
 
@@ -28,7 +29,8 @@ struct ExportModelOptions {
 };
 
 struct ExportModelSummary {
-  std::filesystem::path file;  // the written model
+  std::filesystem::path file;  // the written model (native: model.srm; onnx: slow.onnx, beside fast.onnx)
+  std::vector<std::filesystem::path> files;  // every file written
   size_t bytes = 0;
   int tensors = 0;
   std::string variant;
@@ -42,7 +44,8 @@ struct ExportModelSummary {
 // Loads the checkpoint (trainer/policy_model.h), checks its config against
 // the runtime's reading of the contract, and writes OUT_DIR/model.srm (fp32,
 // or int8 calibrated on the dataset's valid split: policy/quantize.h); the
-// directory appears atomically. Throws InputError for a bad checkpoint or
+// directory appears atomically; --format onnx writes OUT_DIR/slow.onnx and
+// OUT_DIR/fast.onnx instead. Throws InputError for a bad checkpoint or
 // calibration dataset (another dataset hash or image size included).
 ExportModelSummary ExportModel(const ExportModelOptions& options);
 

@@ -15,3 +15,7 @@ target_link_libraries(write_random_model PRIVATE seereach_policy CLI11::CLI11)
 seereach_add_test(policy_trained_parity_test NEEDS_BINARY SOURCES trained_parity_test.cc
                   $<TARGET_OBJECTS:seereach_test_torch_env>
                   LIBS seereach_policy seereach_policy_export seereach_trainer seereach_core torch seereach_test_subprocess)
+# The ONNX graphs: python3-onnx's checker and shape inference, OpenCV DNN vs the native runtime.
+seereach_add_test(policy_onnx_test SOURCES onnx_test.cc $<TARGET_OBJECTS:seereach_test_torch_env>
+                  LIBS seereach_policy seereach_policy_export seereach_trainer seereach_core torch seereach_test_subprocess)
+target_compile_definitions(policy_onnx_test PRIVATE SEEREACH_DEBIAN_PYTHON="${SEEREACH_DEBIAN_PYTHON}")

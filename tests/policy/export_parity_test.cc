@@ -15,6 +15,7 @@
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/policy/trainer_checkpoint.h"
 #include "tests/support/temp_dir.h"
 #include "trainer/policy_model.h"
 
@@ -23,38 +24,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-trainer::ModelConfig TrainerConfig(trainer::Variant variant, double width) {
-  trainer::ModelConfig c;
-  c.variant = variant;
-  c.width = width;
-  c.image_height = 48;
-  c.image_width = 64;
-  c.vocab_size = 24;
-  c.action_chunk = 5;
-  for (int i = 0; i < kProprioSize; ++i) {
-    c.proprio_mean[i] = 0.2f * static_cast<float>(i) - 1.0f;
-    c.proprio_std[i] = 0.3f + 0.07f * static_cast<float>(i);
-  }
-  c.command_scale = {0.1f, 0.1f, 0.2f, 0.05f, 0.3f, 0.3f};
-  c.dataset_hash = "parity";
-  return c;
-}
-
-// A checkpoint folder as the trainer writes it (model/config.json + weights.pt).
-fs::path WriteCheckpoint(const fs::path& run, const trainer::ModelConfig& config, uint64_t seed) {
-  torch::manual_seed(seed);
-  trainer::PolicyModel model = trainer::MakePolicyModel(config);
-  {
-    // A fresh gate is zero; make it non-zero so the g path is exercised.
-    torch::NoGradGuard no_grad;
-    model->gate->w.copy_(torch::randn({kNumOptions}));
-  }
-  const fs::path dir = run / "checkpoints" / "000010" / "model";
-  fs::create_directories(dir);
-  trainer::WriteModelConfig(dir / "config.json", config);
-  trainer::SavePolicyWeights(*model, dir / "weights.pt");
-  return run / "checkpoints" / "000010";
-}
+using test::TrainerConfig;
+using test::WriteCheckpoint;
 
 struct Parity {
   double sign_p = 0, commands = 0, g = 0, option_p = 0;
@@ -177,8 +148,8 @@ TEST(PolicyCli, ExportBenchAndHarvestRunTheExportedModel) {
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const std::string model = out + "/model.srm";
   ASSERT_TRUE(fs::is_regular_file(model));
-  r = run({"export", "model", ckpt.string(), "--format", "onnx", "--out", out + "2"});
-  EXPECT_EQ(r.exit_code, 2) << r.stderr_text;
+  r = run({"export", "model", ckpt.string(), "--format", "onnx", "--int8", "--out", out + "2"});
+  EXPECT_EQ(r.exit_code, 2) << r.stderr_text;  // int8 is a native-file format
   EXPECT_FALSE(fs::exists(out + "2"));
 
   const std::string json = (dir.path() / "bench.json").string();

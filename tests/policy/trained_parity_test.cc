@@ -1,8 +1,9 @@
 // Parity of the exported models on a trained checkpoint: the smoke training
 // set built by `seereach dataset build`, a short run of the trainer, then
-// the native fp32 export against libtorch and the int8 export (calibrated
-// on the run's valid split, found through the checkpoint) against fp32, on
-// every sample of the valid split.
+// on every sample of the valid split: the native fp32 export against
+// libtorch, the int8 export (calibrated on the run's valid split, found
+// through the checkpoint) against fp32, and the ONNX graphs run by OpenCV's
+// DNN module against fp32. One test, so the run is trained once.
 
 #include <cmath>
 #include <cstdio>
@@ -14,6 +15,7 @@
 #include "core/json.h"
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
+#include "policy_export/opencv_dnn_policy.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/temp_dir.h"
 #include "trainer/dataset_reader.h"
@@ -55,7 +57,7 @@ fs::path TrainSmokeRun(const fs::path& dir, fs::path* dataset) {
   return o.out_dir;
 }
 
-TEST(TrainedCheckpoint, Int8AgreesWithFp32AndFp32WithLibtorchOnTheValidSplit) {
+TEST(TrainedCheckpoint, Int8AndOnnxAgreeWithFp32AndFp32WithLibtorchOnTheValidSplit) {
   test_support::TempDir dir("policy-trained");
   fs::path dataset;
   const fs::path run = TrainSmokeRun(dir.path(), &dataset);
@@ -67,6 +69,10 @@ TEST(TrainedCheckpoint, Int8AgreesWithFp32AndFp32WithLibtorchOnTheValidSplit) {
   options.out_dir = dir.path() / "int8";
   options.int8 = true;
   const auto int8_summary = policy_export::ExportModel(options);
+  options.out_dir = dir.path() / "onnx";
+  options.int8 = false;
+  options.format = policy_export::ExportFormat::kOnnx;
+  policy_export::ExportModel(options);
   EXPECT_TRUE(int8_summary.int8);
   EXPECT_EQ(int8_summary.calibration_dataset, dataset.string());  // found through the checkpoint's state
   EXPECT_LT(int8_summary.bytes, fp32_summary.bytes / 2);
@@ -87,9 +93,10 @@ TEST(TrainedCheckpoint, Int8AgreesWithFp32AndFp32WithLibtorchOnTheValidSplit) {
   const size_t pixels = static_cast<size_t>(c.image_height) * c.image_width;
   SlowBranch slow32(fp32), slow8(int8);
   FastBranch fast32(fp32), fast8(int8);
+  policy_export::OpenCvDnnPolicy dnn(dir.path() / "onnx", c);
   std::vector<float> rgbd(4 * pixels);
-  int options_agree = 0, sign32 = 0, sign8 = 0;
-  double max_sign_p = 0, max_command = 0;
+  int options_agree = 0, sign32 = 0, sign8 = 0, dnn_options_agree = 0;
+  double max_sign_p = 0, max_command = 0, dnn_sign_p = 0, dnn_command = 0;
   std::vector<float> sign_p32(valid.size * 3), commands32(valid.size * 6 * c.action_chunk);
   for (int64_t i = 0; i < valid.size; ++i) {
     FillRgbd(valid.rgb.data() + i * pixels * 3, valid.depth_mm.data() + i * pixels, c.image_height, c.image_width,
@@ -100,7 +107,17 @@ TEST(TrainedCheckpoint, Int8AgreesWithFp32AndFp32WithLibtorchOnTheValidSplit) {
     ASSERT_EQ(slow8.Run(rgbd.data(), instr, proprio), RunStatus::kOk);
     ASSERT_EQ(fast32.Run(slow32.features(), slow32.g(), proprio), RunStatus::kOk);
     ASSERT_EQ(fast8.Run(slow8.features(), slow8.g(), proprio), RunStatus::kOk);
-    options_agree += Argmax(fast32.option_logits().data(), kNumOptions) == Argmax(fast8.option_logits().data(), kNumOptions);
+    dnn.RunSlow(rgbd.data(), instr, proprio);
+    dnn.RunFast(proprio);
+    const int best32 = Argmax(fast32.option_logits().data(), kNumOptions);
+    options_agree += best32 == Argmax(fast8.option_logits().data(), kNumOptions);
+    dnn_options_agree += best32 == Argmax(dnn.option_logits().data(), kNumOptions);
+    for (int k = 0; k < 3; ++k) {
+      dnn_sign_p = std::max(dnn_sign_p, double(std::abs(slow32.sign_probabilities()[k] - dnn.sign_probabilities()[k])));
+    }
+    for (size_t k = 0; k < fast32.commands().size(); ++k) {
+      dnn_command = std::max(dnn_command, double(std::abs(fast32.commands()[k] - dnn.commands()[k])));
+    }
     const int target = Argmax(valid.sign_target.data() + i * 3, 3);
     sign32 += Argmax(slow32.sign_probabilities().data(), 3) == target;
     sign8 += Argmax(slow8.sign_probabilities().data(), 3) == target;
@@ -125,6 +142,13 @@ TEST(TrainedCheckpoint, Int8AgreesWithFp32AndFp32WithLibtorchOnTheValidSplit) {
   RecordProperty("int8_vs_fp32", figures);
   EXPECT_GE(agreement, 0.99) << figures;
   EXPECT_LE(std::abs(acc32 - acc8), 0.01) << figures;
+  std::snprintf(figures, sizeof figures, "OpenCV DNN vs native fp32: max |dp_sign| %.3g, max |dcommand| %.3g, same option %d / %lld",
+                dnn_sign_p, dnn_command, dnn_options_agree, static_cast<long long>(valid.size));
+  std::printf("%s\n", figures);
+  RecordProperty("onnx_vs_fp32", figures);
+  EXPECT_LE(dnn_sign_p, 1e-4) << figures;
+  EXPECT_LE(dnn_command, 1e-4) << figures;
+  EXPECT_EQ(dnn_options_agree, valid.size) << figures;
 
   // fp32 against libtorch on the same split, batched.
   trainer::LoadedPolicy loaded = trainer::LoadPolicyCheckpoint(run);

@@ -9,6 +9,7 @@
 #include "core/json.h"
 #include "pipeline/commands.h"
 #include "policy/bench.h"
+#include "policy_export/opencv_dnn_policy.h"
 
 namespace seereach::cli {
 namespace {
@@ -16,6 +17,7 @@ namespace {
 struct PolicyBenchCommandOptions {
   std::string model, json_out;
   std::vector<std::string> compare;
+  std::string onnx_dir;
   bool load = false;
   policy::BenchOptions bench;
 };
@@ -32,6 +34,9 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   bench->add_option("--compare", opts->compare,
                     "also bench these model files (e.g. the int8 export of the same checkpoint) and print a "
                     "side-by-side table");
+  bench->add_option("--onnx", opts->onnx_dir,
+                    "also time DIR/slow.onnx + fast.onnx (export model --format onnx of the same checkpoint) "
+                    "through OpenCV DNN, one thread, same inputs, side by side");
   bench->add_flag("--load", opts->load, "also measure while busy threads (one per core) compete for the CPU");
   bench->add_option("--load-threads", opts->bench.load_threads, "competing threads with --load (default: one per core)");
   bench->add_option("--slow-iterations", opts->bench.slow_iterations, "timed slow runs")->capture_default_str();
@@ -66,8 +71,12 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
         std::printf("%s", r.ToText().c_str());
         rows.push_back(policy::RowOf(r));
       }
+      if (!opts->onnx_dir.empty()) rows.push_back(policy_export::BenchOpenCvDnn(opts->onnx_dir, report.config, b));
     } catch (const policy::ModelError& e) {
       throw InputError(Issue{e.file(), "model", e.field(), e.message()});
+    } catch (const std::runtime_error& e) {
+      if (opts->onnx_dir.empty()) throw;
+      throw InputError(Issue{opts->onnx_dir, "ONNX graphs", "", e.what()});
     }
     if (rows.size() > 1) std::printf("%s", policy::SideBySideText(rows).c_str());
     if (!opts->json_out.empty()) {

@@ -49,58 +49,50 @@ double NowMs() {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-// Threads that compete for the cores until destroyed.
-class CompetingLoad {
- public:
-  explicit CompetingLoad(int threads) {
-    for (int i = 0; i < threads; ++i) {
-      threads_.emplace_back([this, i] {
-        volatile double x = 1.0 + i;
-        while (!stop_.load(std::memory_order_relaxed)) {
-          for (int k = 0; k < 10000; ++k) x = x * 1.0000001 + 1e-9;
-        }
-      });
-    }
-  }
-  ~CompetingLoad() {
-    stop_ = true;
-    for (auto& t : threads_) t.join();
-  }
-
- private:
-  std::atomic<bool> stop_{false};
-  std::vector<std::thread> threads_;
-};
-
 }  // namespace
 
-BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options) {
-  const ModelConfig& c = model->config();
+CompetingLoad::CompetingLoad(int threads) {
+  for (int i = 0; i < threads; ++i) {
+    threads_.emplace_back([this, i] {
+      volatile double x = 1.0 + i;
+      while (!stop_.load(std::memory_order_relaxed)) {
+        for (int k = 0; k < 10000; ++k) x = x * 1.0000001 + 1e-9;
+      }
+    });
+  }
+}
+
+CompetingLoad::~CompetingLoad() {
+  stop_ = true;
+  for (auto& t : threads_) t.join();
+}
+
+BenchInputs MakeBenchInputs(const ModelConfig& c) {
   std::mt19937 rng(1);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::vector<float> rgbd(4 * static_cast<size_t>(c.image_height) * c.image_width), proprio(kProprioSize);
-  for (auto& v : rgbd) v = u(rng);
-  for (int i = 0; i < kProprioSize; ++i) proprio[i] = c.proprio_mean[i] + c.proprio_std[i] * (u(rng) - 0.5f);
-  std::vector<int32_t> instruction(kInstructionLength, 0);
-  for (int i = 0; i < 5 && c.vocab_size > 1; ++i) instruction[i] = 1 + static_cast<int32_t>(rng() % (c.vocab_size - 1));
-  SlowBranch slow(model);
-  FastBranch fast(model);
-  const RunStatus first = slow.Run(rgbd.data(), instruction.data(), proprio.data());
-  if (first != RunStatus::kOk || fast.Run(slow.features(), slow.g(), proprio.data()) != RunStatus::kOk) {
-    throw ModelError(model->file().path(), "", std::string("the model does not run on bench inputs: ") + RunStatusName(first));
-  }
+  BenchInputs in;
+  in.rgbd.resize(4 * static_cast<size_t>(c.image_height) * c.image_width);
+  in.proprio.resize(kProprioSize);
+  for (auto& v : in.rgbd) v = u(rng);
+  for (int i = 0; i < kProprioSize; ++i) in.proprio[i] = c.proprio_mean[i] + c.proprio_std[i] * (u(rng) - 0.5f);
+  in.instruction.assign(kInstructionLength, 0);
+  for (int i = 0; i < 5 && c.vocab_size > 1; ++i) in.instruction[i] = 1 + static_cast<int32_t>(rng() % (c.vocab_size - 1));
+  return in;
+}
+
+BranchBench TimeBranches(const std::function<void()>& slow, const std::function<void()>& fast,
+                         const BenchOptions& options) {
   std::vector<double> slow_ms, fast_ms;
-  for (int i = 0; i < options.warmup; ++i) slow.Run(rgbd.data(), instruction.data(), proprio.data());
+  for (int i = 0; i < options.warmup; ++i) slow();
   for (int i = 0; i < options.slow_iterations; ++i) {
     const double t0 = NowMs();
-    slow.Run(rgbd.data(), instruction.data(), proprio.data());
+    slow();
     slow_ms.push_back(NowMs() - t0);
   }
-  for (int i = 0; i < options.warmup; ++i) fast.Run(slow.features(), slow.g(), proprio.data());
+  for (int i = 0; i < options.warmup; ++i) fast();
   for (int i = 0; i < options.fast_iterations; ++i) {
-    proprio[0] += 0.01f;  // fresh proprioception each tick
     const double t0 = NowMs();
-    fast.Run(slow.features(), slow.g(), proprio.data());
+    fast();
     fast_ms.push_back(NowMs() - t0);
   }
   BranchBench b;
@@ -109,6 +101,22 @@ BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, con
   b.slow_rate_hz = b.slow.p99_ms > 0 ? 1000.0 / b.slow.p99_ms : 0;
   b.fast_rate_hz = b.fast.p99_ms > 0 ? 1000.0 / b.fast.p99_ms : 0;
   return b;
+}
+
+BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options) {
+  BenchInputs in = MakeBenchInputs(model->config());
+  SlowBranch slow(model);
+  FastBranch fast(model);
+  const RunStatus first = slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data());
+  if (first != RunStatus::kOk || fast.Run(slow.features(), slow.g(), in.proprio.data()) != RunStatus::kOk) {
+    throw ModelError(model->file().path(), "", std::string("the model does not run on bench inputs: ") + RunStatusName(first));
+  }
+  return TimeBranches([&] { slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()); },
+                      [&] {
+                        in.proprio[0] += 0.01f;  // fresh proprioception each tick
+                        fast.Run(slow.features(), slow.g(), in.proprio.data());
+                      },
+                      options);
 }
 
 BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptions& options) {

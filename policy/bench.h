@@ -5,7 +5,10 @@
 // branch and a labelled estimate for a Jetson Orin NX core from stated peak
 // figures. Figures, not assertions: docs/BENCHMARKS.md reports them.
 
+#include <atomic>
+#include <functional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "policy/runtime.h"
@@ -47,6 +50,33 @@ struct BenchReport {
   double orin_slow_p50_ms = 0, orin_fast_p50_ms = 0;  // estimates (0 when not asked)
   std::string ToText() const;
   std::string ToJson() const;
+};
+
+// The bench's inputs for a model (fixed seed): an image, a five-word
+// instruction, proprioception around the mean.
+struct BenchInputs {
+  std::vector<float> rgbd, proprio;
+  std::vector<int32_t> instruction;
+};
+BenchInputs MakeBenchInputs(const ModelConfig& config);
+
+// Times batch-1 calls: options.warmup untimed, then slow_iterations calls of
+// `slow` and fast_iterations of `fast`, each on its own clock reading.
+BranchBench TimeBranches(const std::function<void()>& slow, const std::function<void()>& fast,
+                         const BenchOptions& options);
+
+// Busy threads (arithmetic spin) competing for the cores until destroyed:
+// the bench's --load, bounded by the object's lifetime.
+class CompetingLoad {
+ public:
+  explicit CompetingLoad(int threads);
+  ~CompetingLoad();
+  CompetingLoad(const CompetingLoad&) = delete;
+  CompetingLoad& operator=(const CompetingLoad&) = delete;
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::vector<std::thread> threads_;
 };
 
 BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <map>
 #include <stdexcept>
 
@@ -268,6 +269,16 @@ std::string BuildFast(const ModelConfig& c, const Tensors& w) {
 }
 
 }  // namespace
+
+std::string OnnxModelConfigText(const std::string& file) {
+  onnx::ModelProto m;
+  std::ifstream in(file, std::ios::binary);
+  if (!in || !m.ParseFromIstream(&in)) throw std::runtime_error(file + ": not a readable ONNX model");
+  for (const auto& p : m.metadata_props()) {
+    if (p.key() == "seereach.policy_model") return p.value();
+  }
+  throw std::runtime_error(file + ": no seereach.policy_model metadata (not exported by seereach)");
+}
 
 std::string CheckOnnx(const std::string& bytes) {
   onnx::ModelProto m;

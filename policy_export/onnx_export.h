@@ -36,6 +36,10 @@ OnnxGraphs BuildOnnxGraphs(const policy::ModelConfig& config, const std::vector<
 // on a graph input (which OpenCV's DNN module does not run).
 void InstructionWeights(const int32_t* instruction, int vocab_size, float* weights);
 
+// The model config JSON a graph carries (metadata "seereach.policy_model");
+// throws std::runtime_error naming the file when it has none.
+std::string OnnxModelConfigText(const std::string& file);
+
 // Runs onnx::checker::check_model and strict shape inference on a
 // serialized model; returns "" or the error.
 std::string CheckOnnx(const std::string& bytes);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/dnn.hpp>
 
 #include "policy_export/onnx_export.h"
@@ -44,6 +45,11 @@ void CopyOut(const cv::Mat& m, float* out, size_t n) {
 
 OpenCvDnnPolicy::OpenCvDnnPolicy(const std::filesystem::path& dir, const policy::ModelConfig& config)
     : nets_(std::make_unique<Nets>()), config_(config) {
+  for (const char* name : {"slow.onnx", "fast.onnx"}) {
+    if (OnnxModelConfigText((dir / name).string()) != policy::ModelConfigToJsonText(config)) {
+      throw std::runtime_error((dir / name).string() + ": exported from another model config than the one given");
+    }
+  }
   nets_->slow = Read(dir / "slow.onnx");
   nets_->fast = Read(dir / "fast.onnx");
   nets_->slow_outputs = {"tokens", "z", "intent_logits", "g"};
@@ -95,6 +101,34 @@ void OpenCvDnnPolicy::RunFast(const float* tokens, const float* z, const float* 
   CopyOut(out[0], option_logits_.data(), option_logits_.size());
   CopyOut(out[1], option_p_.data(), option_p_.size());
   CopyOut(out[2], commands_.data(), commands_.size());
+}
+
+policy::BenchRow BenchOpenCvDnn(const std::filesystem::path& dir, const policy::ModelConfig& config,
+                                const policy::BenchOptions& options) {
+  OpenCvDnnPolicy dnn(dir, config);
+  const int threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  policy::BenchInputs in = policy::MakeBenchInputs(config);
+  auto slow = [&] { dnn.RunSlow(in.rgbd.data(), in.instruction.data(), in.proprio.data()); };
+  auto fast = [&] {
+    in.proprio[0] += 0.01f;
+    dnn.RunFast(in.proprio.data());
+  };
+  policy::BenchRow row;
+  row.label = "OpenCV DNN (ONNX)";
+  row.model = (dir / "slow.onnx").string() + " + fast.onnx";
+  try {
+    row.idle = policy::TimeBranches(slow, fast, options);
+    if (options.load_threads > 0) {
+      policy::CompetingLoad load(options.load_threads);
+      row.loaded = policy::TimeBranches(slow, fast, options);
+    }
+  } catch (const cv::Exception& e) {
+    cv::setNumThreads(threads);
+    throw std::runtime_error(row.model + ": OpenCV DNN failed: " + e.what());
+  }
+  cv::setNumThreads(threads);
+  return row;
 }
 
 }  // namespace seereach::policy_export

@@ -9,6 +9,7 @@
 #include <memory>
 #include <vector>
 
+#include "policy/bench.h"
 #include "policy/model_config.h"
 
 namespace seereach::policy_export {
@@ -46,5 +47,12 @@ class OpenCvDnnPolicy {
   std::array<float, 3> sign_p_{};
   float g_ = 0.0f;
 };
+
+// `policy bench --onnx DIR`: the graphs in DIR timed through OpenCV DNN with
+// the native bench's inputs and loops (policy/bench.h), OpenCV limited to one
+// thread (as each native branch), idle and, with options.load_threads, under
+// the same competing load.
+policy::BenchRow BenchOpenCvDnn(const std::filesystem::path& dir, const policy::ModelConfig& config,
+                                const policy::BenchOptions& options);
 
 }  // namespace seereach::policy_export

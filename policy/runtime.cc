@@ -7,6 +7,9 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace seereach::policy {
 namespace {
@@ -41,6 +44,103 @@ void TiledGemm(C& c, const A& a, const B& b) {
 }
 
 const float* F32(const ModelFile& file, const std::string& name) { return file.tensor(name).f32(); }
+
+// ---- fp32 GEMM with AVX2 + FMA, chosen at run time ---------------------------
+// The build targets baseline x86-64 (SSE2, no -march), where Eigen's
+// kernels cannot use AVX2; the convolutions and the token projection are
+// most of the slow branch, so on a CPU that has AVX2 and FMA they go
+// through this kernel (a function compiled for that target, called only
+// after the CPU check), elsewhere through Eigen.
+#if defined(__x86_64__)
+bool CpuHasAvx2Fma() {
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has;
+}
+
+// c[r * ldc + j] = sum_kk a[r * k + kk] * b[kk * n + j] for r < rows, j < n:
+// blocks of 4 rows x 16 columns in eight accumulators.
+__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int k, const float* b, int n, float* c,
+                                                  size_t ldc) {
+  int r = 0;
+  for (; r + 4 <= rows; r += 4) {
+    const float* a0 = a + static_cast<size_t>(r) * k;
+    const float* a1 = a0 + k;
+    const float* a2 = a1 + k;
+    const float* a3 = a2 + k;
+    float* c0 = c + r * ldc;
+    int j = 0;
+    for (; j + 16 <= n; j += 16) {
+      __m256 s00 = _mm256_setzero_ps(), s01 = s00, s10 = s00, s11 = s00, s20 = s00, s21 = s00, s30 = s00, s31 = s00;
+      for (int kk = 0; kk < k; ++kk) {
+        const float* bp = b + static_cast<size_t>(kk) * n + j;
+        const __m256 b0 = _mm256_loadu_ps(bp), b1 = _mm256_loadu_ps(bp + 8);
+        __m256 x = _mm256_broadcast_ss(a0 + kk);
+        s00 = _mm256_fmadd_ps(x, b0, s00);
+        s01 = _mm256_fmadd_ps(x, b1, s01);
+        x = _mm256_broadcast_ss(a1 + kk);
+        s10 = _mm256_fmadd_ps(x, b0, s10);
+        s11 = _mm256_fmadd_ps(x, b1, s11);
+        x = _mm256_broadcast_ss(a2 + kk);
+        s20 = _mm256_fmadd_ps(x, b0, s20);
+        s21 = _mm256_fmadd_ps(x, b1, s21);
+        x = _mm256_broadcast_ss(a3 + kk);
+        s30 = _mm256_fmadd_ps(x, b0, s30);
+        s31 = _mm256_fmadd_ps(x, b1, s31);
+      }
+      _mm256_storeu_ps(c0 + j, s00);
+      _mm256_storeu_ps(c0 + j + 8, s01);
+      _mm256_storeu_ps(c0 + ldc + j, s10);
+      _mm256_storeu_ps(c0 + ldc + j + 8, s11);
+      _mm256_storeu_ps(c0 + 2 * ldc + j, s20);
+      _mm256_storeu_ps(c0 + 2 * ldc + j + 8, s21);
+      _mm256_storeu_ps(c0 + 3 * ldc + j, s30);
+      _mm256_storeu_ps(c0 + 3 * ldc + j + 8, s31);
+    }
+    for (; j + 8 <= n; j += 8) {
+      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+      for (int kk = 0; kk < k; ++kk) {
+        const __m256 bv = _mm256_loadu_ps(b + static_cast<size_t>(kk) * n + j);
+        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
+        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
+        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
+        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
+      }
+      _mm256_storeu_ps(c0 + j, s0);
+      _mm256_storeu_ps(c0 + ldc + j, s1);
+      _mm256_storeu_ps(c0 + 2 * ldc + j, s2);
+      _mm256_storeu_ps(c0 + 3 * ldc + j, s3);
+    }
+    if (j < n) {
+      // The last 1..7 columns through masked loads and stores.
+      const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+      const __m256i mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - j), lane);
+      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+      for (int kk = 0; kk < k; ++kk) {
+        const __m256 bv = _mm256_maskload_ps(b + static_cast<size_t>(kk) * n + j, mask);
+        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
+        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
+        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
+        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
+      }
+      _mm256_maskstore_ps(c0 + j, mask, s0);
+      _mm256_maskstore_ps(c0 + ldc + j, mask, s1);
+      _mm256_maskstore_ps(c0 + 2 * ldc + j, mask, s2);
+      _mm256_maskstore_ps(c0 + 3 * ldc + j, mask, s3);
+    }
+  }
+  for (; r < rows; ++r) {
+    const float* ar = a + static_cast<size_t>(r) * k;
+    for (int j = 0; j < n; ++j) {
+      float s = 0;
+      for (int kk = 0; kk < k; ++kk) s += ar[kk] * b[static_cast<size_t>(kk) * n + j];
+      c[r * ldc + j] = s;
+    }
+  }
+}
+#else
+bool CpuHasAvx2Fma() { return false; }
+void GemmAvx2(const float*, int, int, const float*, int, float*, size_t) {}
+#endif
 
 // ---- int8 kernels ---------------------------------------------------------
 // Symmetric int8: q = round(x / scale) clamped to [-127, 127], held in int16
@@ -176,6 +276,21 @@ void Normalize(const ModelConfig& c, const float* proprio, float* pn) {
   for (int i = 0; i < kProprioSize; ++i) pn[i] = (proprio[i] - c.proprio_mean[i]) / c.proprio_std[i];
 }
 
+// The input offset of each of the 9 taps (ky * 3 + kx) of output pixels
+// p0 .. p0 + n - 1 within one input plane, -1 where the tap falls in the
+// zero padding: computed once per tile, shared by every input channel.
+void TapOffsets(int p0, int n, int h, int w, int wo, int (*offsets)[kConvTile]) {
+  for (int j = 0; j < n; ++j) {
+    const int iy0 = 2 * ((p0 + j) / wo) - 1, ix0 = 2 * ((p0 + j) % wo) - 1;
+    for (int ky = 0; ky < 3; ++ky) {
+      for (int kx = 0; kx < 3; ++kx) {
+        const int iy = iy0 + ky, ix = ix0 + kx;
+        offsets[ky * 3 + kx][j] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? iy * w + ix : -1;
+      }
+    }
+  }
+}
+
 // 3x3, stride 2, padding 1 convolution + bias + ReLU: im2col over tiles of
 // output pixels, GEMM through Eigen.
 void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, float* col) {
@@ -183,22 +298,22 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   Eigen::Map<const RowMat> weight(conv.weight, conv.out, k);
   for (int p0 = 0; p0 < p; p0 += kConvTile) {
     const int n = std::min(kConvTile, p - p0);
+    int offsets[9][kConvTile];
+    TapOffsets(p0, n, h, w, wo, offsets);
     for (int ci = 0; ci < conv.in; ++ci) {
       const float* plane = in + static_cast<size_t>(ci) * h * w;
-      for (int ky = 0; ky < 3; ++ky) {
-        for (int kx = 0; kx < 3; ++kx) {
-          float* row = col + static_cast<size_t>(ci * 9 + ky * 3 + kx) * n;
-          for (int j = 0; j < n; ++j) {
-            const int oy = (p0 + j) / wo, ox = (p0 + j) % wo;
-            const int iy = 2 * oy - 1 + ky, ix = 2 * ox - 1 + kx;
-            row[j] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? plane[iy * w + ix] : 0.0f;
-          }
-        }
+      for (int tap = 0; tap < 9; ++tap) {
+        float* row = col + static_cast<size_t>(ci * 9 + tap) * n;
+        for (int j = 0; j < n; ++j) row[j] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : 0.0f;
       }
     }
-    Eigen::Map<const RowMat> cols(col, k, n);
-    Eigen::Map<RowMat, 0, Eigen::OuterStride<>> o(out + p0, conv.out, n, Eigen::OuterStride<>(p));
-    TiledGemm(o, weight, cols);
+    if (CpuHasAvx2Fma()) {
+      GemmAvx2(conv.weight, conv.out, k, col, n, out + p0, static_cast<size_t>(p));
+    } else {
+      Eigen::Map<const RowMat> cols(col, k, n);
+      Eigen::Map<RowMat, 0, Eigen::OuterStride<>> o(out + p0, conv.out, n, Eigen::OuterStride<>(p));
+      TiledGemm(o, weight, cols);
+    }
   }
   for (int co = 0; co < conv.out; ++co) {
     float* plane = out + static_cast<size_t>(co) * p;
@@ -218,18 +333,13 @@ void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w
   for (size_t i = 0; i < n_in; ++i) qin[i] = QuantizeOne(in[i], inv);
   for (int p0 = 0; p0 < p; p0 += kConvTile) {
     const int n = std::min(kConvTile, p - p0);
+    int offsets[9][kConvTile];
+    TapOffsets(p0, n, h, w, wo, offsets);
     for (int j = 0; j < n; ++j) {
       int16_t* row = col + static_cast<size_t>(j) * kp;
-      const int oy = (p0 + j) / wo, ox = (p0 + j) % wo;
       for (int ci = 0; ci < conv.in; ++ci) {
         const int16_t* plane = qin + static_cast<size_t>(ci) * h * w;
-        for (int ky = 0; ky < 3; ++ky) {
-          const int iy = 2 * oy - 1 + ky;
-          for (int kx = 0; kx < 3; ++kx) {
-            const int ix = 2 * ox - 1 + kx;
-            row[ci * 9 + ky * 3 + kx] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? plane[iy * w + ix] : int16_t{0};
-          }
-        }
+        for (int tap = 0; tap < 9; ++tap) row[ci * 9 + tap] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : int16_t{0};
       }
       for (int i = k; i < kp; ++i) row[i] = 0;
     }
@@ -372,6 +482,7 @@ SlowBranch::SlowBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
     qcol_.assign(qcol, 0);
   }
   tokens_.assign(static_cast<size_t>(c.tokens()) * d, 0.0f);
+  tokens_t_.assign(tokens_.size(), 0.0f);
   for (auto* v : {&z_, &glob_, &instr_, &h_, &ps_, &head_h_}) v->assign(d, 0.0f);
   pn_.assign(kProprioSize, 0.0f);
   cat_.assign(3 * d, 0.0f);
@@ -418,6 +529,14 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
     for (int i = 0; i < t; ++i) {
       QuantMatVec(q, m.token_proj.bias, d, qin_.data() + static_cast<size_t>(i) * q.k_padded,
                   tokens_.data() + static_cast<size_t>(i) * d, 1);
+    }
+  } else if (CpuHasAvx2Fma()) {
+    // tokens^T (D x T) = W (D x 4c) X (4c x T), then transposed with the bias.
+    GemmAvx2(m.token_proj.weight, d, c4, x, t, tokens_t_.data(), static_cast<size_t>(t));
+    for (int i = 0; i < t; ++i) {
+      for (int j = 0; j < d; ++j) {
+        tokens_[static_cast<size_t>(i) * d + j] = tokens_t_[static_cast<size_t>(j) * t + i] + m.token_proj.bias[j];
+      }
     }
   } else {
     Eigen::Map<const ColMat> xt(x, t, c4);

@@ -1,6 +1,7 @@
 #include "policy/runtime.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include <Eigen/Core>
@@ -51,10 +52,12 @@ const float* F32(const ModelFile& file, const std::string& name) { return file.t
 // most of the slow branch, so on a CPU that has AVX2 and FMA they go
 // through this kernel (a function compiled for that target, called only
 // after the CPU check), elsewhere through Eigen.
+std::atomic<bool> g_avx2_allowed{true};
+
 #if defined(__x86_64__)
 bool CpuHasAvx2Fma() {
   static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return has;
+  return has && g_avx2_allowed.load(std::memory_order_relaxed);
 }
 
 // c[r * ldc + j] = sum_kk a[r * k + kk] * b[kk * n + j] for r < rows, j < n:
@@ -147,7 +150,7 @@ void GemmAvx2(const float*, int, int, const float*, int, float*, size_t) {}
 // lanes; products accumulate exactly in int32 (|q_w q_x| <= 16129, so even
 // k = 2^17 terms cannot overflow).
 
-constexpr int kLanes = 8;
+constexpr int kLanes = 16;  // rows padded for one AVX2 (or two SSE2) register of int16
 int PadK(int k) { return (k + kLanes - 1) / kLanes * kLanes; }
 
 // fmin/fmax send a NaN to the bound instead of into an undefined cast.
@@ -170,7 +173,7 @@ inline void Dot4(const int16_t* w0, const int16_t* w1, const int16_t* w2, const 
                  int32_t* out) {
 #if defined(__SSE2__)
   __m128i a0 = _mm_setzero_si128(), a1 = a0, a2 = a0, a3 = a0;
-  for (int i = 0; i < n; i += kLanes) {
+  for (int i = 0; i < n; i += 8) {
     const __m128i xv = Load8(x + i);
     a0 = _mm_add_epi32(a0, _mm_madd_epi16(Load8(w0 + i), xv));
     a1 = _mm_add_epi32(a1, _mm_madd_epi16(Load8(w1 + i), xv));
@@ -199,7 +202,7 @@ inline void Dot4(const int16_t* w0, const int16_t* w1, const int16_t* w2, const 
 inline int32_t Dot1(const int16_t* w, const int16_t* x, int n) {
 #if defined(__SSE2__)
   __m128i a = _mm_setzero_si128();
-  for (int i = 0; i < n; i += kLanes) a = _mm_add_epi32(a, _mm_madd_epi16(Load8(w + i), Load8(x + i)));
+  for (int i = 0; i < n; i += 8) a = _mm_add_epi32(a, _mm_madd_epi16(Load8(w + i), Load8(x + i)));
   return HorizontalSum(a);
 #else
   int32_t s = 0;
@@ -208,20 +211,70 @@ inline int32_t Dot1(const int16_t* w, const int16_t* x, int n) {
 #endif
 }
 
-// y[o * stride] = bias[o] + weight_scale[o] * input_scale * (q_o . x), o < out.
-void QuantMatVec(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, float* y,
-                 size_t stride) {
+#if defined(__x86_64__)
+// Dot4 with 16 lanes per step (AVX2 vpmaddwd), for CPUs that have it.
+__attribute__((target("avx2"))) void Dot4Avx2(const int16_t* w0, const int16_t* w1, const int16_t* w2,
+                                              const int16_t* w3, const int16_t* x, int n, int32_t* out) {
+  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
+  for (int i = 0; i < n; i += 16) {
+    const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + i)), xv));
+    a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w1 + i)), xv));
+    a2 = _mm256_add_epi32(a2, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w2 + i)), xv));
+    a3 = _mm256_add_epi32(a3, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w3 + i)), xv));
+  }
+  const __m256i* acc[4] = {&a0, &a1, &a2, &a3};
+  for (int r = 0; r < 4; ++r) {
+    __m128i v = _mm_add_epi32(_mm256_castsi256_si128(*acc[r]), _mm256_extracti128_si256(*acc[r], 1));
+    v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(1, 0, 3, 2)));
+    v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(2, 3, 0, 1)));
+    out[r] = _mm_cvtsi128_si32(v);
+  }
+}
+#endif
+
+// y[o * row_stride + j * col_stride] = bias[o] + weight_scale[o] * input_scale
+// * (q_o . x_j) for o < out and the n inputs x_j = x + j * k_padded: four
+// weight rows at a time against every input, so the rows stay in L1 while
+// the inputs stream.
+void QuantGemm(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, int n, float* y,
+               size_t row_stride, size_t col_stride) {
   const int k = q.k_padded;
+#if defined(__x86_64__)
+  const bool avx2 = CpuHasAvx2Fma();
+#endif
   int o = 0;
   int32_t acc[4];
   for (; o + 4 <= out; o += 4) {
     const int16_t* w = q.values + static_cast<size_t>(o) * k;
-    Dot4(w, w + k, w + 2 * k, w + 3 * k, x, k, acc);
-    for (int r = 0; r < 4; ++r) y[(o + r) * stride] = bias[o + r] + q.weight_scale[o + r] * q.input_scale * acc[r];
+    float scale[4];
+    for (int r = 0; r < 4; ++r) scale[r] = q.weight_scale[o + r] * q.input_scale;
+    for (int j = 0; j < n; ++j) {
+      const int16_t* xj = x + static_cast<size_t>(j) * k;
+#if defined(__x86_64__)
+      if (avx2) {
+        Dot4Avx2(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+      } else {
+        Dot4(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+      }
+#else
+      Dot4(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+#endif
+      for (int r = 0; r < 4; ++r) y[(o + r) * row_stride + j * col_stride] = bias[o + r] + scale[r] * acc[r];
+    }
   }
   for (; o < out; ++o) {
-    y[o * stride] = bias[o] + q.weight_scale[o] * q.input_scale * Dot1(q.values + static_cast<size_t>(o) * k, x, k);
+    const float scale = q.weight_scale[o] * q.input_scale;
+    for (int j = 0; j < n; ++j) {
+      y[o * row_stride + j * col_stride] =
+          bias[o] + scale * Dot1(q.values + static_cast<size_t>(o) * k, x + static_cast<size_t>(j) * k, k);
+    }
   }
+}
+
+void QuantMatVec(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, float* y,
+                 size_t stride) {
+  QuantGemm(q, bias, out, x, 1, y, stride, 0);
 }
 
 // x (n values) quantized with `scale` into q (k_padded lanes, the tail zero).
@@ -343,12 +396,14 @@ void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w
       }
       for (int i = k; i < kp; ++i) row[i] = 0;
     }
-    for (int j = 0; j < n; ++j) QuantMatVec(conv.q, conv.bias, conv.out, col + static_cast<size_t>(j) * kp, out + p0 + j, p);
+    QuantGemm(conv.q, conv.bias, conv.out, col, n, out + p0, static_cast<size_t>(p), 1);
   }
   Relu(out, conv.out * p);
 }
 
 }  // namespace
+
+void AllowAvx2Kernels(bool allowed) { g_avx2_allowed.store(allowed, std::memory_order_relaxed); }
 
 const char* RunStatusName(RunStatus status) {
   switch (status) {
@@ -526,10 +581,7 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
       for (int ch = 0; ch < c4; ++ch) row[ch] = QuantizeOne(x[static_cast<size_t>(ch) * t + i], inv);
       for (int ch = c4; ch < q.k_padded; ++ch) row[ch] = 0;
     }
-    for (int i = 0; i < t; ++i) {
-      QuantMatVec(q, m.token_proj.bias, d, qin_.data() + static_cast<size_t>(i) * q.k_padded,
-                  tokens_.data() + static_cast<size_t>(i) * d, 1);
-    }
+    QuantGemm(q, m.token_proj.bias, d, qin_.data(), t, tokens_.data(), 1, static_cast<size_t>(d));
   } else if (CpuHasAvx2Fma()) {
     // tokens^T (D x T) = W (D x 4c) X (4c x T), then transposed with the bias.
     GemmAvx2(m.token_proj.weight, d, c4, x, t, tokens_t_.data(), static_cast<size_t>(t));

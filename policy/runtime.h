@@ -156,6 +156,11 @@ class FastBranch {
   std::array<float, kNumOptions> opt_base_{}, opt_arm_{}, option_logits_{}, option_p_{};
 };
 
+// Whether the fp32 GEMMs may take the AVX2 + FMA kernel when the CPU has it
+// (default true); false forces the portable Eigen path, so tests check both
+// on one machine.
+void AllowAvx2Kernels(bool allowed);
+
 // FLOPs (multiply-adds count as two) of one run at batch 1.
 struct BranchFlops {
   double slow = 0, fast = 0;

@@ -90,8 +90,18 @@ struct Case {
 };
 class Int8VsReference : public ::testing::TestWithParam<Case> {};
 
-TEST_P(Int8VsReference, KernelsMatchSimulatedQuantization) {
-  const Case p = GetParam();
+void CheckInt8AgainstReference(const Case& p);
+
+TEST_P(Int8VsReference, KernelsMatchSimulatedQuantization) { CheckInt8AgainstReference(GetParam()); }
+
+// The SSE2 (or scalar) kernels a CPU without AVX2 runs.
+TEST_P(Int8VsReference, PortableKernelsMatchToo) {
+  AllowAvx2Kernels(false);
+  CheckInt8AgainstReference(GetParam());
+  AllowAvx2Kernels(true);
+}
+
+void CheckInt8AgainstReference(const Case& p) {
   const ModelConfig config = test::SmallConfig(p.variant, p.width, p.h, p.w);
   test_support::TempDir dir("policy-int8");
   const Int8Model m = MakeInt8Model(config, 21, dir.path());

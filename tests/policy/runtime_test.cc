@@ -28,8 +28,19 @@ double MaxAbsDiff(const float* a, const std::vector<double>& b) {
   return m;
 }
 
-TEST_P(RuntimeVsReference, SlowAndFastMatchTheContract) {
-  const Case p = GetParam();
+void CheckAgainstReference(const Case& p);
+
+TEST_P(RuntimeVsReference, SlowAndFastMatchTheContract) { CheckAgainstReference(GetParam()); }
+
+// The same with the AVX2 kernel off: the portable Eigen path (what a CPU
+// without AVX2 + FMA runs).
+TEST_P(RuntimeVsReference, PortablePathMatchesTheContractToo) {
+  AllowAvx2Kernels(false);
+  CheckAgainstReference(GetParam());
+  AllowAvx2Kernels(true);
+}
+
+void CheckAgainstReference(const Case& p) {
   const ModelConfig config = test::SmallConfig(p.variant, p.width, p.h, p.w);
   const auto tensors = test::RandomTensors(config, 11);
   test_support::TempDir dir("policy-runtime");

@@ -161,6 +161,19 @@ TEST(PolicyCli, ExportBenchAndHarvestRunTheExportedModel) {
   EXPECT_EQ(j["idle"]["slow"]["runs"], 3);
   EXPECT_EQ(j["loaded"]["fast"]["runs"], 5);
   EXPECT_TRUE(j.contains("orin_nx_estimate"));
+  // Side by side: the same file twice and its ONNX graphs through OpenCV DNN.
+  r = run({"export", "model", ckpt.string(), "--format", "onnx", "--out", out + "-onnx"});
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const std::string json2 = (dir.path() / "bench2.json").string();
+  r = run({"policy", "bench", model, "--compare", model, "--onnx", out + "-onnx", "--slow-iterations", "2",
+           "--fast-iterations", "3", "--json", json2});
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  EXPECT_NE(r.stdout_text.find("side by side"), std::string::npos) << r.stdout_text;
+  const Json j2 = ReadJsonFile(json2);
+  EXPECT_TRUE(ValidateJsonSchema(j2, "policy_bench.schema.json", json2).empty()) << j2.dump();
+  ASSERT_EQ(j2["compare"].size(), 3u);
+  EXPECT_EQ(j2["compare"][2]["label"], "OpenCV DNN (ONNX)");
+  EXPECT_EQ(j2["compare"][2]["idle"]["fast"]["runs"], 3);
 
   r = run({"harvest", "--policy", model, "--image-size", "32", "--episodes", "2", "--svg", "0", "--out",
            (dir.path() / "harvest").string()});

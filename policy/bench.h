@@ -5,7 +5,10 @@
 // branch and a labelled estimate for a Jetson Orin NX core from stated peak
 // figures. Figures, not assertions: docs/BENCHMARKS.md reports them.
 
+#include <atomic>
+#include <functional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "policy/runtime.h"
@@ -38,6 +41,7 @@ struct BranchBench {
 
 struct BenchReport {
   std::string model;
+  bool quantized = false;  // an int8 file
   ModelConfig config;
   BranchFlops flops;
   BranchBench idle;
@@ -48,7 +52,48 @@ struct BenchReport {
   std::string ToJson() const;
 };
 
+// The bench's inputs for a model (fixed seed): an image, a five-word
+// instruction, proprioception around the mean.
+struct BenchInputs {
+  std::vector<float> rgbd, proprio;
+  std::vector<int32_t> instruction;
+};
+BenchInputs MakeBenchInputs(const ModelConfig& config);
+
+// Times batch-1 calls: options.warmup untimed, then slow_iterations calls of
+// `slow` and fast_iterations of `fast`, each on its own clock reading.
+BranchBench TimeBranches(const std::function<void()>& slow, const std::function<void()>& fast,
+                         const BenchOptions& options);
+
+// Busy threads (arithmetic spin) competing for the cores until destroyed:
+// the bench's --load, bounded by the object's lifetime.
+class CompetingLoad {
+ public:
+  explicit CompetingLoad(int threads);
+  ~CompetingLoad();
+  CompetingLoad(const CompetingLoad&) = delete;
+  CompetingLoad& operator=(const CompetingLoad&) = delete;
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::vector<std::thread> threads_;
+};
+
 BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, const BenchOptions& options);
 BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptions& options);
+
+// One line of a side-by-side table: a runtime on one model, idle and
+// (when measured) loaded.
+struct BenchRow {
+  std::string label;  // "native fp32", "native int8", "OpenCV DNN", ...
+  std::string model;
+  BranchBench idle, loaded;
+};
+BenchRow RowOf(const BenchReport& report);
+// The rows as a table of p50 / p99 per branch, idle and loaded, and each
+// row's p50 relative to the first.
+std::string SideBySideText(const std::vector<BenchRow>& rows);
+// {"label", "model", "idle", "loaded"?} per row (policy_bench.schema.json "compare").
+std::string RowsJson(const std::vector<BenchRow>& rows);
 
 }  // namespace seereach::policy

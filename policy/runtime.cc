@@ -1,9 +1,16 @@
 #include "policy/runtime.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include <Eigen/Core>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace seereach::policy {
 namespace {
@@ -39,16 +46,259 @@ void TiledGemm(C& c, const A& a, const B& b) {
 
 const float* F32(const ModelFile& file, const std::string& name) { return file.tensor(name).f32(); }
 
-PolicyModel::Linear MakeLinear(const ModelFile& file, const std::string& name) {
-  const TensorView& w = file.tensor(name + ".weight");
-  if (w.dtype != DType::kFloat32) {
-    throw ModelError(file.path(), "tensor " + name + ".weight", "int8 weights need the int8 runtime");
-  }
-  return {w.f32(), F32(file, name + ".bias"), static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1])};
+// ---- fp32 GEMM with AVX2 + FMA, chosen at run time ---------------------------
+// The build targets baseline x86-64 (SSE2, no -march), where Eigen's
+// kernels cannot use AVX2; the convolutions and the token projection are
+// most of the slow branch, so on a CPU that has AVX2 and FMA they go
+// through this kernel (a function compiled for that target, called only
+// after the CPU check), elsewhere through Eigen.
+std::atomic<bool> g_avx2_allowed{true};
+
+#if defined(__x86_64__)
+bool CpuHasAvx2Fma() {
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return has && g_avx2_allowed.load(std::memory_order_relaxed);
 }
 
-// y = W x + b
-void Apply(const PolicyModel::Linear& l, const float* x, float* y) {
+// c[r * ldc + j] = sum_kk a[r * k + kk] * b[kk * n + j] for r < rows, j < n:
+// blocks of 4 rows x 16 columns in eight accumulators.
+__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int k, const float* b, int n, float* c,
+                                                  size_t ldc) {
+  int r = 0;
+  for (; r + 4 <= rows; r += 4) {
+    const float* a0 = a + static_cast<size_t>(r) * k;
+    const float* a1 = a0 + k;
+    const float* a2 = a1 + k;
+    const float* a3 = a2 + k;
+    float* c0 = c + r * ldc;
+    int j = 0;
+    for (; j + 16 <= n; j += 16) {
+      __m256 s00 = _mm256_setzero_ps(), s01 = s00, s10 = s00, s11 = s00, s20 = s00, s21 = s00, s30 = s00, s31 = s00;
+      for (int kk = 0; kk < k; ++kk) {
+        const float* bp = b + static_cast<size_t>(kk) * n + j;
+        const __m256 b0 = _mm256_loadu_ps(bp), b1 = _mm256_loadu_ps(bp + 8);
+        __m256 x = _mm256_broadcast_ss(a0 + kk);
+        s00 = _mm256_fmadd_ps(x, b0, s00);
+        s01 = _mm256_fmadd_ps(x, b1, s01);
+        x = _mm256_broadcast_ss(a1 + kk);
+        s10 = _mm256_fmadd_ps(x, b0, s10);
+        s11 = _mm256_fmadd_ps(x, b1, s11);
+        x = _mm256_broadcast_ss(a2 + kk);
+        s20 = _mm256_fmadd_ps(x, b0, s20);
+        s21 = _mm256_fmadd_ps(x, b1, s21);
+        x = _mm256_broadcast_ss(a3 + kk);
+        s30 = _mm256_fmadd_ps(x, b0, s30);
+        s31 = _mm256_fmadd_ps(x, b1, s31);
+      }
+      _mm256_storeu_ps(c0 + j, s00);
+      _mm256_storeu_ps(c0 + j + 8, s01);
+      _mm256_storeu_ps(c0 + ldc + j, s10);
+      _mm256_storeu_ps(c0 + ldc + j + 8, s11);
+      _mm256_storeu_ps(c0 + 2 * ldc + j, s20);
+      _mm256_storeu_ps(c0 + 2 * ldc + j + 8, s21);
+      _mm256_storeu_ps(c0 + 3 * ldc + j, s30);
+      _mm256_storeu_ps(c0 + 3 * ldc + j + 8, s31);
+    }
+    for (; j + 8 <= n; j += 8) {
+      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+      for (int kk = 0; kk < k; ++kk) {
+        const __m256 bv = _mm256_loadu_ps(b + static_cast<size_t>(kk) * n + j);
+        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
+        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
+        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
+        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
+      }
+      _mm256_storeu_ps(c0 + j, s0);
+      _mm256_storeu_ps(c0 + ldc + j, s1);
+      _mm256_storeu_ps(c0 + 2 * ldc + j, s2);
+      _mm256_storeu_ps(c0 + 3 * ldc + j, s3);
+    }
+    if (j < n) {
+      // The last 1..7 columns through masked loads and stores.
+      const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+      const __m256i mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - j), lane);
+      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
+      for (int kk = 0; kk < k; ++kk) {
+        const __m256 bv = _mm256_maskload_ps(b + static_cast<size_t>(kk) * n + j, mask);
+        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
+        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
+        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
+        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
+      }
+      _mm256_maskstore_ps(c0 + j, mask, s0);
+      _mm256_maskstore_ps(c0 + ldc + j, mask, s1);
+      _mm256_maskstore_ps(c0 + 2 * ldc + j, mask, s2);
+      _mm256_maskstore_ps(c0 + 3 * ldc + j, mask, s3);
+    }
+  }
+  for (; r < rows; ++r) {
+    const float* ar = a + static_cast<size_t>(r) * k;
+    for (int j = 0; j < n; ++j) {
+      float s = 0;
+      for (int kk = 0; kk < k; ++kk) s += ar[kk] * b[static_cast<size_t>(kk) * n + j];
+      c[r * ldc + j] = s;
+    }
+  }
+}
+#else
+bool CpuHasAvx2Fma() { return false; }
+void GemmAvx2(const float*, int, int, const float*, int, float*, size_t) {}
+#endif
+
+// ---- int8 kernels ---------------------------------------------------------
+// Symmetric int8: q = round(x / scale) clamped to [-127, 127], held in int16
+// lanes; products accumulate exactly in int32 (|q_w q_x| <= 16129, so even
+// k = 2^17 terms cannot overflow).
+
+constexpr int kLanes = 16;  // rows padded for one AVX2 (or two SSE2) register of int16
+int PadK(int k) { return (k + kLanes - 1) / kLanes * kLanes; }
+
+// fmin/fmax send a NaN to the bound instead of into an undefined cast.
+inline int16_t QuantizeOne(float x, float inv_scale) {
+  const float v = std::fmax(-127.0f, std::fmin(127.0f, x * inv_scale));
+  return static_cast<int16_t>(v >= 0.0f ? v + 0.5f : v - 0.5f);
+}
+
+#if defined(__SSE2__)
+inline int32_t HorizontalSum(__m128i v) {
+  v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(1, 0, 3, 2)));
+  v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm_cvtsi128_si32(v);
+}
+inline __m128i Load8(const int16_t* p) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)); }
+#endif
+
+// out[r] = w_r . x over n lanes (n a multiple of 8), for the four rows w_r.
+inline void Dot4(const int16_t* w0, const int16_t* w1, const int16_t* w2, const int16_t* w3, const int16_t* x, int n,
+                 int32_t* out) {
+#if defined(__SSE2__)
+  __m128i a0 = _mm_setzero_si128(), a1 = a0, a2 = a0, a3 = a0;
+  for (int i = 0; i < n; i += 8) {
+    const __m128i xv = Load8(x + i);
+    a0 = _mm_add_epi32(a0, _mm_madd_epi16(Load8(w0 + i), xv));
+    a1 = _mm_add_epi32(a1, _mm_madd_epi16(Load8(w1 + i), xv));
+    a2 = _mm_add_epi32(a2, _mm_madd_epi16(Load8(w2 + i), xv));
+    a3 = _mm_add_epi32(a3, _mm_madd_epi16(Load8(w3 + i), xv));
+  }
+  out[0] = HorizontalSum(a0);
+  out[1] = HorizontalSum(a1);
+  out[2] = HorizontalSum(a2);
+  out[3] = HorizontalSum(a3);
+#else
+  int32_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  for (int i = 0; i < n; ++i) {
+    s0 += int32_t{w0[i]} * x[i];
+    s1 += int32_t{w1[i]} * x[i];
+    s2 += int32_t{w2[i]} * x[i];
+    s3 += int32_t{w3[i]} * x[i];
+  }
+  out[0] = s0;
+  out[1] = s1;
+  out[2] = s2;
+  out[3] = s3;
+#endif
+}
+
+inline int32_t Dot1(const int16_t* w, const int16_t* x, int n) {
+#if defined(__SSE2__)
+  __m128i a = _mm_setzero_si128();
+  for (int i = 0; i < n; i += 8) a = _mm_add_epi32(a, _mm_madd_epi16(Load8(w + i), Load8(x + i)));
+  return HorizontalSum(a);
+#else
+  int32_t s = 0;
+  for (int i = 0; i < n; ++i) s += int32_t{w[i]} * x[i];
+  return s;
+#endif
+}
+
+#if defined(__x86_64__)
+// Dot4 with 16 lanes per step (AVX2 vpmaddwd), for CPUs that have it.
+__attribute__((target("avx2"))) void Dot4Avx2(const int16_t* w0, const int16_t* w1, const int16_t* w2,
+                                              const int16_t* w3, const int16_t* x, int n, int32_t* out) {
+  __m256i a0 = _mm256_setzero_si256(), a1 = a0, a2 = a0, a3 = a0;
+  for (int i = 0; i < n; i += 16) {
+    const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + i));
+    a0 = _mm256_add_epi32(a0, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w0 + i)), xv));
+    a1 = _mm256_add_epi32(a1, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w1 + i)), xv));
+    a2 = _mm256_add_epi32(a2, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w2 + i)), xv));
+    a3 = _mm256_add_epi32(a3, _mm256_madd_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(w3 + i)), xv));
+  }
+  const __m256i* acc[4] = {&a0, &a1, &a2, &a3};
+  for (int r = 0; r < 4; ++r) {
+    __m128i v = _mm_add_epi32(_mm256_castsi256_si128(*acc[r]), _mm256_extracti128_si256(*acc[r], 1));
+    v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(1, 0, 3, 2)));
+    v = _mm_add_epi32(v, _mm_shuffle_epi32(v, _MM_SHUFFLE(2, 3, 0, 1)));
+    out[r] = _mm_cvtsi128_si32(v);
+  }
+}
+#endif
+
+// y[o * row_stride + j * col_stride] = bias[o] + weight_scale[o] * input_scale
+// * (q_o . x_j) for o < out and the n inputs x_j = x + j * k_padded: four
+// weight rows at a time against every input, so the rows stay in L1 while
+// the inputs stream.
+void QuantGemm(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, int n, float* y,
+               size_t row_stride, size_t col_stride) {
+  const int k = q.k_padded;
+#if defined(__x86_64__)
+  const bool avx2 = CpuHasAvx2Fma();
+#endif
+  int o = 0;
+  int32_t acc[4];
+  for (; o + 4 <= out; o += 4) {
+    const int16_t* w = q.values + static_cast<size_t>(o) * k;
+    float scale[4];
+    for (int r = 0; r < 4; ++r) scale[r] = q.weight_scale[o + r] * q.input_scale;
+    for (int j = 0; j < n; ++j) {
+      const int16_t* xj = x + static_cast<size_t>(j) * k;
+#if defined(__x86_64__)
+      if (avx2) {
+        Dot4Avx2(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+      } else {
+        Dot4(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+      }
+#else
+      Dot4(w, w + k, w + 2 * k, w + 3 * k, xj, k, acc);
+#endif
+      for (int r = 0; r < 4; ++r) y[(o + r) * row_stride + j * col_stride] = bias[o + r] + scale[r] * acc[r];
+    }
+  }
+  for (; o < out; ++o) {
+    const float scale = q.weight_scale[o] * q.input_scale;
+    for (int j = 0; j < n; ++j) {
+      y[o * row_stride + j * col_stride] =
+          bias[o] + scale * Dot1(q.values + static_cast<size_t>(o) * k, x + static_cast<size_t>(j) * k, k);
+    }
+  }
+}
+
+void QuantMatVec(const PolicyModel::QuantWeight& q, const float* bias, int out, const int16_t* x, float* y,
+                 size_t stride) {
+  QuantGemm(q, bias, out, x, 1, y, stride, 0);
+}
+
+// x (n values) quantized with `scale` into q (k_padded lanes, the tail zero).
+void QuantizeVector(const float* x, int n, float scale, int k_padded, int16_t* q) {
+  const float inv = 1.0f / scale;
+  for (int i = 0; i < n; ++i) q[i] = QuantizeOne(x[i], inv);
+  for (int i = n; i < k_padded; ++i) q[i] = 0;
+}
+
+void Observe(ActivationRanges* ranges, int id, const float* x, size_t n) {
+  if (!ranges) return;
+  float m = ranges->max_abs[id];
+  for (size_t i = 0; i < n; ++i) m = std::max(m, std::abs(x[i]));
+  ranges->max_abs[id] = m;
+}
+
+// y = W x + b; `q` is scratch of at least l.q.k_padded lanes for an int8 layer.
+void Apply(const PolicyModel::Linear& l, const float* x, float* y, int16_t* q, ActivationRanges* observer) {
+  Observe(observer, l.id, x, l.in);
+  if (l.q.values) {
+    QuantizeVector(x, l.in, l.q.input_scale, l.q.k_padded, q);
+    QuantMatVec(l.q, l.bias, l.out, q, y, 1);
+    return;
+  }
   Eigen::Map<const RowMat> w(l.weight, l.out, l.in);
   Eigen::Map<const Vec> xv(x, l.in);
   Eigen::Map<Vec> yv(y, l.out);
@@ -79,6 +329,21 @@ void Normalize(const ModelConfig& c, const float* proprio, float* pn) {
   for (int i = 0; i < kProprioSize; ++i) pn[i] = (proprio[i] - c.proprio_mean[i]) / c.proprio_std[i];
 }
 
+// The input offset of each of the 9 taps (ky * 3 + kx) of output pixels
+// p0 .. p0 + n - 1 within one input plane, -1 where the tap falls in the
+// zero padding: computed once per tile, shared by every input channel.
+void TapOffsets(int p0, int n, int h, int w, int wo, int (*offsets)[kConvTile]) {
+  for (int j = 0; j < n; ++j) {
+    const int iy0 = 2 * ((p0 + j) / wo) - 1, ix0 = 2 * ((p0 + j) % wo) - 1;
+    for (int ky = 0; ky < 3; ++ky) {
+      for (int kx = 0; kx < 3; ++kx) {
+        const int iy = iy0 + ky, ix = ix0 + kx;
+        offsets[ky * 3 + kx][j] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? iy * w + ix : -1;
+      }
+    }
+  }
+}
+
 // 3x3, stride 2, padding 1 convolution + bias + ReLU: im2col over tiles of
 // output pixels, GEMM through Eigen.
 void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, float* col) {
@@ -86,22 +351,22 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   Eigen::Map<const RowMat> weight(conv.weight, conv.out, k);
   for (int p0 = 0; p0 < p; p0 += kConvTile) {
     const int n = std::min(kConvTile, p - p0);
+    int offsets[9][kConvTile];
+    TapOffsets(p0, n, h, w, wo, offsets);
     for (int ci = 0; ci < conv.in; ++ci) {
       const float* plane = in + static_cast<size_t>(ci) * h * w;
-      for (int ky = 0; ky < 3; ++ky) {
-        for (int kx = 0; kx < 3; ++kx) {
-          float* row = col + static_cast<size_t>(ci * 9 + ky * 3 + kx) * n;
-          for (int j = 0; j < n; ++j) {
-            const int oy = (p0 + j) / wo, ox = (p0 + j) % wo;
-            const int iy = 2 * oy - 1 + ky, ix = 2 * ox - 1 + kx;
-            row[j] = (iy >= 0 && iy < h && ix >= 0 && ix < w) ? plane[iy * w + ix] : 0.0f;
-          }
-        }
+      for (int tap = 0; tap < 9; ++tap) {
+        float* row = col + static_cast<size_t>(ci * 9 + tap) * n;
+        for (int j = 0; j < n; ++j) row[j] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : 0.0f;
       }
     }
-    Eigen::Map<const RowMat> cols(col, k, n);
-    Eigen::Map<RowMat, 0, Eigen::OuterStride<>> o(out + p0, conv.out, n, Eigen::OuterStride<>(p));
-    TiledGemm(o, weight, cols);
+    if (CpuHasAvx2Fma()) {
+      GemmAvx2(conv.weight, conv.out, k, col, n, out + p0, static_cast<size_t>(p));
+    } else {
+      Eigen::Map<const RowMat> cols(col, k, n);
+      Eigen::Map<RowMat, 0, Eigen::OuterStride<>> o(out + p0, conv.out, n, Eigen::OuterStride<>(p));
+      TiledGemm(o, weight, cols);
+    }
   }
   for (int co = 0; co < conv.out; ++co) {
     float* plane = out + static_cast<size_t>(co) * p;
@@ -110,7 +375,35 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   }
 }
 
+// The int8 convolution: the input quantized once, im2col on the quantized
+// values into pixel-major rows (one row of k_padded lanes per output pixel),
+// then every output channel's dot product with each row.
+void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, int16_t* qin,
+                    int16_t* col) {
+  const int ho = h / 2, wo = w / 2, p = ho * wo, k = conv.in * 9, kp = conv.q.k_padded;
+  const float inv = 1.0f / conv.q.input_scale;
+  const size_t n_in = static_cast<size_t>(conv.in) * h * w;
+  for (size_t i = 0; i < n_in; ++i) qin[i] = QuantizeOne(in[i], inv);
+  for (int p0 = 0; p0 < p; p0 += kConvTile) {
+    const int n = std::min(kConvTile, p - p0);
+    int offsets[9][kConvTile];
+    TapOffsets(p0, n, h, w, wo, offsets);
+    for (int j = 0; j < n; ++j) {
+      int16_t* row = col + static_cast<size_t>(j) * kp;
+      for (int ci = 0; ci < conv.in; ++ci) {
+        const int16_t* plane = qin + static_cast<size_t>(ci) * h * w;
+        for (int tap = 0; tap < 9; ++tap) row[ci * 9 + tap] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : int16_t{0};
+      }
+      for (int i = k; i < kp; ++i) row[i] = 0;
+    }
+    QuantGemm(conv.q, conv.bias, conv.out, col, n, out + p0, static_cast<size_t>(p), 1);
+  }
+  Relu(out, conv.out * p);
+}
+
 }  // namespace
+
+void AllowAvx2Kernels(bool allowed) { g_avx2_allowed.store(allowed, std::memory_order_relaxed); }
 
 const char* RunStatusName(RunStatus status) {
   switch (status) {
@@ -124,39 +417,81 @@ const char* RunStatusName(RunStatus status) {
 
 PolicyModel::PolicyModel(ModelFile file) : file_(std::move(file)) {
   const ModelFile& f = file_;
-  if (f.quantized()) throw ModelError(f.path(), "", "an int8 model file: load it with the int8 runtime");
+  // One buffer for every widened int8 weight, sized first so the pointers
+  // into it stay valid.
+  size_t widened = 0;
+  for (const auto& [name, view] : f.tensors()) {
+    if (view.dtype == DType::kInt8) widened += static_cast<size_t>(view.shape[0]) * PadK(static_cast<int>(view.elements() / view.shape[0]));
+  }
+  widened_.assign(widened, 0);
+  auto linear = [&](const std::string& name) {
+    const TensorView& w = f.tensor(name + ".weight");
+    Linear l;
+    l.bias = F32(f, name + ".bias");
+    l.out = static_cast<int>(w.shape[0]);
+    l.in = static_cast<int>(w.shape[1]);
+    l.id = static_cast<int>(layer_names_.size());
+    layer_names_.push_back(name);
+    ResolveQuant(name, l.in, &l.q, &l.weight);
+    return l;
+  };
   for (int i = 0; i < 4; ++i) {
     const std::string name = "enc.conv" + std::to_string(i);
     const TensorView& w = f.tensor(name + ".weight");
-    conv[i] = {w.f32(), F32(f, name + ".bias"), static_cast<int>(w.shape[0]), static_cast<int>(w.shape[1])};
+    Conv& cv = conv[i];
+    cv.bias = F32(f, name + ".bias");
+    cv.out = static_cast<int>(w.shape[0]);
+    cv.in = static_cast<int>(w.shape[1]);
+    cv.id = static_cast<int>(layer_names_.size());
+    layer_names_.push_back(name);
+    ResolveQuant(name, cv.in * 9, &cv.q, &cv.weight);
   }
-  token_proj = MakeLinear(f, "enc.token_proj");
-  global_proj = MakeLinear(f, "enc.global_proj");
-  proprio_fc1 = MakeLinear(f, "enc.proprio_fc1");
-  proprio_fc2 = MakeLinear(f, "enc.proprio_fc2");
-  fuse = MakeLinear(f, "enc.fuse");
-  intent = MakeLinear(f, "intent");
+  token_proj = linear("enc.token_proj");
+  global_proj = linear("enc.global_proj");
+  proprio_fc1 = linear("enc.proprio_fc1");
+  proprio_fc2 = linear("enc.proprio_fc2");
+  fuse = linear("enc.fuse");
+  intent = linear("intent");
   instr_embed = F32(f, "enc.instr_embed.weight");
   const Variant v = config().variant;
   if (v == Variant::kFull || v == Variant::kNoGate || v == Variant::kRegression) {
-    head_fc1 = MakeLinear(f, "sign.fc1");
-    head_fc2 = MakeLinear(f, "sign.fc2");
+    head_fc1 = linear("sign.fc1");
+    head_fc2 = linear("sign.fc2");
   } else if (v == Variant::kPresence) {
-    head_fc1 = MakeLinear(f, "presence.fc1");
-    head_fc2 = MakeLinear(f, "presence.fc2");
+    head_fc1 = linear("presence.fc1");
+    head_fc2 = linear("presence.fc2");
   }
-  fast_proprio_fc1 = MakeLinear(f, "fast.proprio_fc1");
-  fast_proprio_fc2 = MakeLinear(f, "fast.proprio_fc2");
+  fast_proprio_fc1 = linear("fast.proprio_fc1");
+  fast_proprio_fc2 = linear("fast.proprio_fc2");
   for (auto [stream, name] : {std::pair{&base, "base"}, std::pair{&arm, "arm"}}) {
     const std::string p = name;
-    stream->q = MakeLinear(f, p + ".q");
-    stream->k = MakeLinear(f, p + ".k");
-    stream->v = MakeLinear(f, p + ".v");
-    stream->fc1 = MakeLinear(f, p + ".fc1");
-    stream->cmd = MakeLinear(f, p + ".cmd");
-    stream->opt = MakeLinear(f, p + ".opt");
+    stream->q = linear(p + ".q");
+    stream->k = linear(p + ".k");
+    stream->v = linear(p + ".v");
+    stream->fc1 = linear(p + ".fc1");
+    stream->cmd = linear(p + ".cmd");
+    stream->opt = linear(p + ".opt");
   }
   gate_w = F32(f, "gate.w");
+}
+
+void PolicyModel::ResolveQuant(const std::string& layer, int k, QuantWeight* q, const float** weight) {
+  const TensorView& w = file_.tensor(layer + ".weight");
+  if (w.dtype == DType::kFloat32) {
+    *weight = w.f32();
+    return;
+  }
+  // The loader has checked the scales' presence, shapes and positivity.
+  const int out = static_cast<int>(w.shape[0]);
+  q->k_padded = PadK(k);
+  q->weight_scale = F32(file_, layer + ".weight" + kWeightScaleSuffix);
+  q->input_scale = F32(file_, layer + kInputScaleSuffix)[0];
+  int16_t* dst = widened_.data() + widened_used_;
+  for (int o = 0; o < out; ++o) {
+    for (int i = 0; i < k; ++i) dst[static_cast<size_t>(o) * q->k_padded + i] = w.i8()[static_cast<size_t>(o) * k + i];
+  }
+  widened_used_ += static_cast<size_t>(out) * q->k_padded;
+  q->values = dst;
 }
 
 std::shared_ptr<const PolicyModel> PolicyModel::Load(const std::filesystem::path& path) {
@@ -185,7 +520,24 @@ SlowBranch::SlowBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
   act_[0].assign(largest, 0.0f);
   act_[1].assign(largest, 0.0f);
   col_.assign(col, 0.0f);
+  if (model_->quantized()) {
+    // Quantized inputs: the largest conv input, the tokens' transposed input,
+    // any linear input; and the im2col tile.
+    size_t qin = static_cast<size_t>(PadK(3 * d)) + kProprioSize + kLanes;
+    size_t qcol = 0;
+    int hh = c.image_height, ww = c.image_width;
+    for (int i = 0; i < 4; ++i) {
+      qin = std::max(qin, static_cast<size_t>(model_->conv[i].in) * hh * ww);
+      qcol = std::max(qcol, static_cast<size_t>(PadK(model_->conv[i].in * 9)) * kConvTile);
+      hh /= 2;
+      ww /= 2;
+    }
+    qin = std::max(qin, static_cast<size_t>(c.tokens()) * PadK(model_->token_proj.in));
+    qin_.assign(qin, 0);
+    qcol_.assign(qcol, 0);
+  }
   tokens_.assign(static_cast<size_t>(c.tokens()) * d, 0.0f);
+  tokens_t_.assign(tokens_.size(), 0.0f);
   for (auto* v : {&z_, &glob_, &instr_, &h_, &ps_, &head_h_}) v->assign(d, 0.0f);
   pn_.assign(kProprioSize, 0.0f);
   cat_.assign(3 * d, 0.0f);
@@ -207,19 +559,45 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
   int h = c.image_height, w = c.image_width;
   for (int i = 0; i < 4; ++i) {
     float* out = act_[i % 2].data();
-    Conv3x3s2(m.conv[i], x, h, w, out, col_.data());
+    Observe(observer_, m.conv[i].id, x, static_cast<size_t>(m.conv[i].in) * h * w);
+    if (m.conv[i].q.values) {
+      Conv3x3s2Quant(m.conv[i], x, h, w, out, qin_.data(), qcol_.data());
+    } else {
+      Conv3x3s2(m.conv[i], x, h, w, out, col_.data());
+    }
     x = out;
     h /= 2;
     w /= 2;
   }
   // tokens = X^T W^T + b: X is CHW (4c x T), i.e. T x 4c column-major.
   const int c4 = m.token_proj.in;
-  Eigen::Map<const ColMat> xt(x, t, c4);
-  Eigen::Map<const RowMat> wtp(m.token_proj.weight, d, c4);
-  Eigen::Map<RowMat> tok(tokens_.data(), t, d);
-  TiledGemm(tok, xt, wtp.transpose());
-  for (int i = 0; i < t; ++i) {
-    for (int j = 0; j < d; ++j) tokens_[static_cast<size_t>(i) * d + j] += m.token_proj.bias[j];
+  Observe(observer_, m.token_proj.id, x, static_cast<size_t>(c4) * t);
+  if (m.token_proj.q.values) {
+    // Quantized and transposed to token-major rows, then one dot product per (token, feature).
+    const PolicyModel::QuantWeight& q = m.token_proj.q;
+    const float inv = 1.0f / q.input_scale;
+    for (int i = 0; i < t; ++i) {
+      int16_t* row = qin_.data() + static_cast<size_t>(i) * q.k_padded;
+      for (int ch = 0; ch < c4; ++ch) row[ch] = QuantizeOne(x[static_cast<size_t>(ch) * t + i], inv);
+      for (int ch = c4; ch < q.k_padded; ++ch) row[ch] = 0;
+    }
+    QuantGemm(q, m.token_proj.bias, d, qin_.data(), t, tokens_.data(), 1, static_cast<size_t>(d));
+  } else if (CpuHasAvx2Fma()) {
+    // tokens^T (D x T) = W (D x 4c) X (4c x T), then transposed with the bias.
+    GemmAvx2(m.token_proj.weight, d, c4, x, t, tokens_t_.data(), static_cast<size_t>(t));
+    for (int i = 0; i < t; ++i) {
+      for (int j = 0; j < d; ++j) {
+        tokens_[static_cast<size_t>(i) * d + j] = tokens_t_[static_cast<size_t>(j) * t + i] + m.token_proj.bias[j];
+      }
+    }
+  } else {
+    Eigen::Map<const ColMat> xt(x, t, c4);
+    Eigen::Map<const RowMat> wtp(m.token_proj.weight, d, c4);
+    Eigen::Map<RowMat> tok(tokens_.data(), t, d);
+    TiledGemm(tok, xt, wtp.transpose());
+    for (int i = 0; i < t; ++i) {
+      for (int j = 0; j < d; ++j) tokens_[static_cast<size_t>(i) * d + j] += m.token_proj.bias[j];
+    }
   }
   // glob = relu(global_proj(mean_t tokens)), into cat[0:D].
   std::fill(h_.begin(), h_.end(), 0.0f);
@@ -227,7 +605,7 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
     for (int j = 0; j < d; ++j) h_[j] += tokens_[static_cast<size_t>(i) * d + j];
   }
   for (int j = 0; j < d; ++j) h_[j] /= static_cast<float>(t);
-  Apply(m.global_proj, h_.data(), cat_.data());
+  Apply(m.global_proj, h_.data(), cat_.data(), qin_.data(), observer_);
   Relu(cat_.data(), d);
   // Masked mean of the instruction embeddings, into cat[D:2D].
   float* instr = cat_.data() + d;
@@ -244,21 +622,21 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
   }
   // Proprioception, into cat[2D:3D].
   Normalize(c, proprio, pn_.data());
-  Apply(m.proprio_fc1, pn_.data(), h_.data());
+  Apply(m.proprio_fc1, pn_.data(), h_.data(), qin_.data(), observer_);
   Relu(h_.data(), d);
-  Apply(m.proprio_fc2, h_.data(), cat_.data() + 2 * d);
+  Apply(m.proprio_fc2, h_.data(), cat_.data() + 2 * d, qin_.data(), observer_);
   Relu(cat_.data() + 2 * d, d);
   // z and intent.
-  Apply(m.fuse, cat_.data(), z_.data());
+  Apply(m.fuse, cat_.data(), z_.data(), qin_.data(), observer_);
   Relu(z_.data(), d);
-  Apply(m.intent, z_.data(), intent_.data());
+  Apply(m.intent, z_.data(), intent_.data(), qin_.data(), observer_);
   // Sign head.
   g_ = 0.0f;
   sign_p_ = {0.0f, 0.0f, 1.0f};
   if (!sign_logits_.empty()) {
-    Apply(m.head_fc1, z_.data(), head_h_.data());
+    Apply(m.head_fc1, z_.data(), head_h_.data(), qin_.data(), observer_);
     Relu(head_h_.data(), d);
-    Apply(m.head_fc2, head_h_.data(), sign_logits_.data());
+    Apply(m.head_fc2, head_h_.data(), sign_logits_.data(), qin_.data(), observer_);
     if (c.variant == Variant::kFull || c.variant == Variant::kNoGate) {
       Softmax(sign_logits_.data(), sign_p_.data(), 3);
       g_ = sign_p_[0] - sign_p_[1];
@@ -284,6 +662,7 @@ FastBranch::FastBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
   cmd_base_.assign(3 * c.action_chunk, 0.0f);
   cmd_arm_.assign(3 * c.action_chunk, 0.0f);
   commands_.assign(kCommandSize * c.action_chunk, 0.0f);
+  if (model_->quantized()) qin_.assign(PadK(2 * d) + PadK(kProprioSize), 0);
 }
 
 RunStatus FastBranch::Run(const SlowFeatures& features, float g, const float* proprio) {
@@ -292,34 +671,47 @@ RunStatus FastBranch::Run(const SlowFeatures& features, float g, const float* pr
   const int d = c.feature_dim(), t = c.tokens(), k = c.action_chunk;
   if (!AllFinite(proprio, kProprioSize) || !std::isfinite(g)) return RunStatus::kNonFiniteInput;
   Normalize(c, proprio, pn_.data());
-  Apply(m.fast_proprio_fc1, pn_.data(), h_.data());
+  Apply(m.fast_proprio_fc1, pn_.data(), h_.data(), qin_.data(), observer_);
   Relu(h_.data(), d);
-  Apply(m.fast_proprio_fc2, h_.data(), pf_.data());
+  Apply(m.fast_proprio_fc2, h_.data(), pf_.data(), qin_.data(), observer_);
   Relu(pf_.data(), d);
   for (int j = 0; j < d; ++j) q0_[j] = features.z[j] + pf_[j];
 
   Eigen::Map<const RowMat> tok(features.tokens, t, d);
   const float inv_sqrt_d = 1.0f / std::sqrt(static_cast<float>(d));
   for (auto [s, cmd, opt] : {std::tuple{&m.base, &cmd_base_, &opt_base_}, std::tuple{&m.arm, &cmd_arm_, &opt_arm_}}) {
-    Apply(s->q, q0_.data(), q_.data());
+    Apply(s->q, q0_.data(), q_.data(), qin_.data(), observer_);
     // k_t.q = tokens_t.(Wk^T q) + bk.q; the constant bk.q cancels in the
     // softmax. ctx = sum_t a_t (Wv tokens_t + bv) = Wv (sum_t a_t tokens_t) + bv.
     // Both identities are exact and save the two T x D x D projections.
-    Eigen::Map<const RowMat> wk(s->k.weight, d, d);
+    // k and v take the tokens in the contract graph: that is their range.
+    Observe(observer_, s->k.id, features.tokens, static_cast<size_t>(t) * d);
+    Observe(observer_, s->v.id, features.tokens, static_cast<size_t>(t) * d);
     Eigen::Map<Vec> u(u_.data(), d);
-    u.noalias() = wk.transpose() * Eigen::Map<const Vec>(q_.data(), d);
+    if (s->k.q.values) {
+      // Wk^T q with Wk's int8 rows: the per-row scale folds into q.
+      u.setZero();
+      for (int o = 0; o < d; ++o) {
+        const float qo = q_[o] * s->k.q.weight_scale[o];
+        const int16_t* row = s->k.q.values + static_cast<size_t>(o) * s->k.q.k_padded;
+        for (int i = 0; i < d; ++i) u_[i] += qo * static_cast<float>(row[i]);
+      }
+    } else {
+      Eigen::Map<const RowMat> wk(s->k.weight, d, d);
+      u.noalias() = wk.transpose() * Eigen::Map<const Vec>(q_.data(), d);
+    }
     Eigen::Map<Vec> scores(scores_.data(), t);
     scores.noalias() = tok * u;
     for (int i = 0; i < t; ++i) scores_[i] *= inv_sqrt_d;
     Softmax(scores_.data(), scores_.data(), t);
     Eigen::Map<Vec> tbar(tbar_.data(), d);
     tbar.noalias() = tok.transpose() * scores;
-    Apply(s->v, tbar_.data(), cat_.data());
+    Apply(s->v, tbar_.data(), cat_.data(), qin_.data(), nullptr);
     std::copy(q0_.begin(), q0_.end(), cat_.begin() + d);
-    Apply(s->fc1, cat_.data(), hid_.data());
+    Apply(s->fc1, cat_.data(), hid_.data(), qin_.data(), observer_);
     Relu(hid_.data(), d);
-    Apply(s->cmd, hid_.data(), cmd->data());
-    Apply(s->opt, hid_.data(), opt->data());
+    Apply(s->cmd, hid_.data(), cmd->data(), qin_.data(), observer_);
+    Apply(s->opt, hid_.data(), opt->data(), qin_.data(), observer_);
   }
   for (int o = 0; o < kNumOptions; ++o) {
     option_logits_[o] = features.intent_logits[o] + opt_base_[o] + opt_arm_[o] + g * m.gate_w[o];

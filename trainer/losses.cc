@@ -2,12 +2,27 @@
 
 #include "trainer/losses.h"
 
+#include <algorithm>
+
 #include <torch/nn/functional/loss.h>
 
 namespace seereach::trainer {
 
 torch::Tensor SoftTargetCrossEntropy(const torch::Tensor& logits, const torch::Tensor& target) {
   return -(target * torch::log_softmax(logits, 1)).sum(1).mean();
+}
+
+torch::Tensor WeightedSoftTargetCrossEntropy(const torch::Tensor& logits, const torch::Tensor& target,
+                                             const torch::Tensor& class_weights) {
+  return -(class_weights.unsqueeze(0) * target * torch::log_softmax(logits, 1)).sum(1).mean();
+}
+
+torch::Tensor SignClassWeights(const torch::Tensor& targets, double alpha) {
+  const int64_t n = targets.size(0);
+  const torch::Tensor counts = torch::bincount(targets.argmax(1), {}, 3).to(torch::kFloat64);
+  const torch::Tensor share = counts.clamp_min(1.0) / static_cast<double>(std::max<int64_t>(n, 1));
+  const torch::Tensor w = share.pow(-alpha);
+  return (w / (share * w).sum()).to(torch::kFloat32);
 }
 
 torch::Tensor MaskedCommandMse(const torch::Tensor& prediction, const torch::Tensor& target, const torch::Tensor& mask) {
@@ -26,11 +41,18 @@ LossTerms ComputeLoss(Variant variant, const LossWeights& weights, const LossInp
   switch (variant) {
     case Variant::kFull:
     case Variant::kNoGate:
-      t.sign = SoftTargetCrossEntropy(in.sign_logits, in.sign_target);
+      t.sign = weights.sign_class_weights.defined()
+                   ? WeightedSoftTargetCrossEntropy(in.sign_logits, in.sign_target, weights.sign_class_weights)
+                   : SoftTargetCrossEntropy(in.sign_logits, in.sign_target);
       break;
-    case Variant::kRegression:
-      t.sign = (in.g - in.gate_target).square().mean();
+    case Variant::kRegression: {
+      // Weighted per sample by the class of its hard label.
+      const torch::Tensor sq = (in.g - in.gate_target).square();
+      t.sign = weights.sign_class_weights.defined()
+                   ? (weights.sign_class_weights.index_select(0, in.sign_target.argmax(1)) * sq).mean()
+                   : sq.mean();
       break;
+    }
     case Variant::kPresence: {
       const torch::Tensor occluded = in.visible_fraction.lt(0.95).to(torch::kFloat32);
       t.sign = torch::nn::functional::binary_cross_entropy_with_logits(in.sign_logits.squeeze(1), occluded);

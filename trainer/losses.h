@@ -12,10 +12,23 @@ struct LossWeights {
   double lambda_sign = 1.0;
   double lambda_gate = 0.5;
   double lambda_cmd = 1.0;
+  // Per sign class (helps, hurts, ambiguous) weights of L_sign; undefined =
+  // every class 1 (SignClassWeights).
+  torch::Tensor sign_class_weights;
 };
 
 // Mean over the batch of -sum_j target_j log softmax(logits)_j.
 torch::Tensor SoftTargetCrossEntropy(const torch::Tensor& logits, const torch::Tensor& target);
+// The same with class j's term weighted by class_weights[j]:
+// mean over the batch of -sum_j w_j target_j log softmax(logits)_j.
+torch::Tensor WeightedSoftTargetCrossEntropy(const torch::Tensor& logits, const torch::Tensor& target,
+                                             const torch::Tensor& class_weights);
+// Class weights w_j = f_j^-alpha / sum_k f_k^(1-alpha) from the shares f_j of
+// the hard labels (argmax of the target, N x 3) of the train split, so the
+// expected weight of a sample is 1; alpha = 0 gives all ones, alpha = 1
+// inverse-frequency (balanced) weights. A class without samples gets the
+// share of one sample.
+torch::Tensor SignClassWeights(const torch::Tensor& targets, double alpha);
 // Mean of (prediction - target)^2 over the elements where mask (per chunk
 // tick, N x K) is 1; prediction/target N x 6K in the [k*6 + c] layout.
 torch::Tensor MaskedCommandMse(const torch::Tensor& prediction, const torch::Tensor& target, const torch::Tensor& mask);

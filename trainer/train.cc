@@ -278,7 +278,8 @@ struct StepResult {
   FastOutputs fast;
 };
 
-StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const Batch& b, bool scale_to_global) {
+StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const torch::Tensor& sign_class_weights,
+                   const Batch& b, bool scale_to_global) {
   StepResult r;
   r.slow = model.SlowPart(b.rgbd, b.instruction, b.proprio);
   r.fast = model.FastPart(r.slow.tokens, r.slow.z, r.slow.intent_logits, r.slow.g, b.proprio);
@@ -293,7 +294,8 @@ StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const Batc
   in.sign_target = b.sign_target;
   in.gate_target = b.gate_target;
   in.visible_fraction = b.visible_fraction;
-  r.terms = ComputeLoss(config.variant, LossWeights{config.lambda_sign, config.lambda_gate, config.lambda_cmd}, in);
+  r.terms = ComputeLoss(config.variant,
+                        LossWeights{config.lambda_sign, config.lambda_gate, config.lambda_cmd, sign_class_weights}, in);
   if (scale_to_global) {
     // Per-rank means re-weighted to this rank's share of the global batch,
     // so the sum over ranks of the gradients is the global batch's gradient.
@@ -329,6 +331,11 @@ struct EvalMetrics {
   double loss = 0, option_ce = 0, command_mse = 0, sign = 0, gate = 0;
   double sign_acc = NAN, sign_acc_in_band = NAN, sign_acc_out_band = NAN;
   double option_acc = 0, command_rmse = 0, gate_corr = NAN;
+  // Recall of each sign class (helps, hurts, ambiguous; argmax of the
+  // target) and their mean over the classes present: accuracy alone rewards
+  // always answering the majority class.
+  double sign_recall[3] = {NAN, NAN, NAN};
+  double sign_balanced_acc = NAN;
   int64_t samples = 0;
   Json ToJson() const {
     auto num = [](double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); };
@@ -343,16 +350,21 @@ struct EvalMetrics {
                 {"option_acc", num(option_acc)},
                 {"command_rmse", num(command_rmse)},
                 {"gate_corr", num(gate_corr)},
+                {"sign_recall_helps", num(sign_recall[0])},
+                {"sign_recall_hurts", num(sign_recall[1])},
+                {"sign_recall_ambiguous", num(sign_recall[2])},
+                {"sign_balanced_acc", num(sign_balanced_acc)},
                 {"samples", samples}};
   }
 };
 
-EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const SplitData& valid,
-                     const std::vector<float>& command_scale) {
+EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const torch::Tensor& sign_class_weights,
+                     const SplitData& valid, const std::vector<float>& command_scale) {
   torch::NoGradGuard no_grad;
   model.eval();
   EvalMetrics m;
   int64_t sign_hits = 0, in_hits = 0, in_total = 0, out_hits = 0, out_total = 0, option_hits = 0;
+  int64_t class_hits[3] = {0, 0, 0}, class_total[3] = {0, 0, 0};
   double sq_sum = 0, ticks = 0;
   std::vector<double> g_all, e_all;
   const bool has_sign = config.variant == Variant::kFull || config.variant == Variant::kNoGate ||
@@ -361,7 +373,7 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const Sp
     std::vector<int64_t> idx;
     for (int64_t i = first; i < std::min(valid.size, first + config.batch_size); ++i) idx.push_back(i);
     const Batch b = MakeBatch(valid, idx, command_scale, Augment{}, 0, 0);
-    const StepResult r = Forward(model, config, b, false);
+    const StepResult r = Forward(model, config, sign_class_weights, b, false);
     const double n = static_cast<double>(idx.size());
     m.loss += r.terms.total.item<double>() * n;
     m.option_ce += r.terms.option_ce.item<double>() * n;
@@ -381,6 +393,9 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const Sp
       if (!has_sign) continue;
       const bool h = hit[j].item<bool>();
       sign_hits += h;
+      const int64_t c = truth[j].item<int64_t>();
+      class_total[c]++;
+      class_hits[c] += h;
       if (b.in_band[j].item<uint8_t>()) {
         in_total++;
         in_hits += h;
@@ -403,6 +418,15 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const Sp
     m.sign_acc = sign_hits / n;
     if (in_total) m.sign_acc_in_band = static_cast<double>(in_hits) / in_total;
     if (out_total) m.sign_acc_out_band = static_cast<double>(out_hits) / out_total;
+    double recall_sum = 0;
+    int present = 0;
+    for (int c = 0; c < 3; ++c) {
+      if (!class_total[c]) continue;
+      m.sign_recall[c] = static_cast<double>(class_hits[c]) / class_total[c];
+      recall_sum += m.sign_recall[c];
+      present++;
+    }
+    if (present) m.sign_balanced_acc = recall_sum / present;
   }
   const double gm = std::accumulate(g_all.begin(), g_all.end(), 0.0) / n;
   const double em = std::accumulate(e_all.begin(), e_all.end(), 0.0) / n;
@@ -439,7 +463,8 @@ struct MetricRow {
 
 const char* kCsvHeader =
     "step,split,loss,option_ce,command_mse,sign_loss,gate_loss,lr,samples_per_s,sign_acc,sign_acc_in_band,"
-    "sign_acc_out_band,option_acc,command_rmse,gate_corr\n";
+    "sign_acc_out_band,option_acc,command_rmse,gate_corr,sign_recall_helps,sign_recall_hurts,sign_recall_ambiguous,"
+    "sign_balanced_acc\n";
 
 std::string CsvCell(const Json& j, const char* key) {
   if (!j.contains(key) || j.at(key).is_null()) return "";
@@ -450,7 +475,8 @@ std::string CsvLine(const Json& row) {
   std::string line = fmt::format("{},{}", row.at("step").get<int64_t>(), row.at("split").get<std::string>());
   for (const char* key : {"loss", "option_ce", "command_mse", "sign_loss", "gate_loss", "lr", "samples_per_s",
                           "sign_acc", "sign_acc_in_band", "sign_acc_out_band", "option_acc", "command_rmse",
-                          "gate_corr"}) {
+                          "gate_corr", "sign_recall_helps", "sign_recall_hurts", "sign_recall_ambiguous",
+                          "sign_balanced_acc"}) {
     line += "," + CsvCell(row, key);
   }
   return line + "\n";
@@ -684,6 +710,15 @@ std::string TrainSummary::ToText() const {
                         "command rmse {}, gate-E[s] corr {}\n",
                         f("loss"), f("sign_acc"), f("sign_acc_in_band"), f("sign_acc_out_band"), valid_majority_share,
                         f("option_acc"), f("command_rmse"), f("gate_corr"));
+    if (last_eval.contains("sign_balanced_acc") && !last_eval.at("sign_balanced_acc").is_null()) {
+      text += fmt::format("valid sign: balanced acc {} (recall helps {}, hurts {}, ambiguous {})\n",
+                          f("sign_balanced_acc"), f("sign_recall_helps"), f("sign_recall_hurts"),
+                          f("sign_recall_ambiguous"));
+    }
+  }
+  if (sign_class_weights.size() == 3) {
+    text += fmt::format("sign classes weighted (helps, hurts, ambiguous) {:.3f}, {:.3f}, {:.3f}\n", sign_class_weights[0],
+                        sign_class_weights[1], sign_class_weights[2]);
   }
   if (stopped_early) text += "stopped early (no better valid loss)\n";
   text += "last checkpoint " + last_checkpoint.string();
@@ -719,6 +754,12 @@ TrainSummary Train(const TrainOptions& options) {
   const SplitData train = ReadSplit(config.dataset, header, config.train_split);
   const SplitData valid = ReadSplit(config.dataset, header, config.valid_split);
   const Normalisation norm = ComputeNormalisation(train);
+  torch::Tensor sign_class_weights;
+  if (config.sign_class_balance > 0.0) {
+    const torch::Tensor targets =
+        torch::from_blob(const_cast<float*>(train.sign_target.data()), {train.size, 3}, torch::kFloat32);
+    sign_class_weights = SignClassWeights(targets, config.sign_class_balance);
+  }
 
   ModelConfig mc;
   mc.variant = config.variant;
@@ -772,6 +813,9 @@ TrainSummary Train(const TrainOptions& options) {
     counts[std::max_element(t, t + 3) - t]++;
   }
   summary.valid_majority_share = static_cast<double>(*std::max_element(counts, counts + 3)) / valid.size;
+  if (sign_class_weights.defined()) {
+    for (int c = 0; c < 3; ++c) summary.sign_class_weights.push_back(sign_class_weights[c].item<double>());
+  }
 
   std::ofstream jsonl, csv;
   if (writer) {
@@ -805,7 +849,7 @@ TrainSummary Train(const TrainOptions& options) {
     const double lr = LearningRate(config, state.step);
     for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
     optimizer.zero_grad();
-    StepResult r = Forward(*model, config, b, comm.active());
+    StepResult r = Forward(*model, config, sign_class_weights, b, comm.active());
     torch::Tensor terms = torch::stack({r.terms.total, r.terms.option_ce, r.terms.command_mse, r.terms.sign, r.terms.gate}).detach().clone();
     r.terms.total.backward();
     AllReduceGradients(comm, params);
@@ -848,7 +892,7 @@ TrainSummary Train(const TrainOptions& options) {
     if (state.step % config.eval_every == 0 || state.step == config.steps) {
       torch::Tensor flag = torch::zeros({1});
       if (writer) {
-        const EvalMetrics m = Evaluate(*model, config, valid, norm.command_scale);
+        const EvalMetrics m = Evaluate(*model, config, sign_class_weights, valid, norm.command_scale);
         Json row = m.ToJson();
         row["step"] = state.step;
         row["split"] = config.valid_split;
@@ -916,7 +960,7 @@ std::vector<BenchRow> RunTrainBench(const BenchOptions& options) {
     b.global_size = n;
     auto step = [&] {
       optimizer.zero_grad();
-      StepResult r = Forward(*model, tc, b, false);
+      StepResult r = Forward(*model, tc, torch::Tensor(), b, false);
       r.terms.total.backward();
       torch::nn::utils::clip_grad_norm_(params, 1.0);
       optimizer.step();

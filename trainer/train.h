@@ -26,6 +26,9 @@ struct TrainConfig {
   double lambda_sign = 1.0;
   double lambda_gate = 0.5;
   double lambda_cmd = 1.0;
+  // alpha of the sign classes' weights in L_sign (losses.h SignClassWeights):
+  // 0 = unweighted, 1 = inverse train-split frequency.
+  double sign_class_balance = 0.0;
   double lr = 1e-3;
   double weight_decay = 1e-4;
   double beta1 = 0.9, beta2 = 0.999;
@@ -82,6 +85,7 @@ struct TrainSummary {
   double first_train_loss = 0.0, last_train_loss = 0.0;
   Json last_eval;                     // the last validation metrics
   double valid_majority_share = 0.0;  // share of the most frequent sign class in valid
+  std::vector<double> sign_class_weights;  // helps, hurts, ambiguous; empty when unweighted
   double samples_per_s = 0.0;
   bool stopped_early = false;
   std::filesystem::path last_checkpoint;

@@ -35,6 +35,7 @@ bool TrainConfig::IsValid(std::string* error) const {
   if (threads < 1) return fail("threads: must be at least 1");
   if (!(width > 0.0) || width > 16.0) return fail("model/width: must be in (0, 16]");
   if (!(lr > 0.0)) return fail("optimizer/lr: must be positive");
+  if (!(sign_class_balance >= 0.0 && sign_class_balance <= 1.0)) return fail("loss/sign_class_balance: must be in [0, 1]");
   if (schedule != "cosine" && schedule != "step" && schedule != "constant") {
     return fail("optimizer/schedule: cosine, step or constant");
   }
@@ -53,7 +54,10 @@ Json TrainConfig::ToJson() const {
       {"seed", seed},
       {"threads", threads},
       {"model", Json{{"variant", VariantName(variant)}, {"width", width}}},
-      {"loss", Json{{"lambda_sign", lambda_sign}, {"lambda_gate", lambda_gate}, {"lambda_cmd", lambda_cmd}}},
+      {"loss", Json{{"lambda_sign", lambda_sign},
+                     {"lambda_gate", lambda_gate},
+                     {"lambda_cmd", lambda_cmd},
+                     {"sign_class_balance", sign_class_balance}}},
       {"optimizer", Json{{"lr", lr},
                          {"weight_decay", weight_decay},
                          {"beta1", beta1},
@@ -101,9 +105,12 @@ TrainConfig TrainConfigFromJson(const Json& document, const std::string& file, c
   c.lambda_sign = Get<double>(loss, "lambda_sign", c.lambda_sign);
   c.lambda_gate = Get<double>(loss, "lambda_gate", c.lambda_gate);
   c.lambda_cmd = Get<double>(loss, "lambda_cmd", c.lambda_cmd);
+  c.sign_class_balance = Get<double>(loss, "sign_class_balance", c.sign_class_balance);
   // The variants that have no head train no head: their lambda would
   // weight a zero term, so they are recorded as 0.
   if (c.variant == Variant::kNoSignHead) c.lambda_sign = 0.0;
+  // Only the sign head's classes are weighted (presence has other classes).
+  if (c.variant == Variant::kNoSignHead || c.variant == Variant::kPresence) c.sign_class_balance = 0.0;
   if (c.variant != Variant::kFull) c.lambda_gate = 0.0;
   const Json opt = Sub(document, "optimizer");
   c.lr = Get<double>(opt, "lr", c.lr);

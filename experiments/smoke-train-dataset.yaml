@@ -1,11 +1,12 @@
-# The smoke training set: the smoke dataset's settings over 24 scenes
-# (192 episodes, ~960 slow ticks at 48x48, ~10-20 s to build), enough
-# samples of each sign class for a smoke train to learn the sign.
+# The smoke training set: the smoke dataset's settings over 192 scenes
+# (1 536 episodes, ~7 500 slow ticks at 48x48, ~30-60 s to build on 2
+# threads): ~600 train ticks whose target is hidden (helps or hurts), enough
+# for a smoke train's sign head to generalise (docs/trainer.md).
 #   seereach dataset build --config experiments/smoke-train-dataset.yaml --out out/smoke-train-dataset.h5
 name: smoke-train-dataset
 seed: 7
 cultivars: [medium_leaf]
-scenes: {first_seed: 100, count: 24}
+scenes: {first_seed: 100, count: 192}
 episodes: {bunches_per_scene: 4, per_bunch: 2}
 sampling: {strategy: boundary, boundary_fraction: 0.6, band_eps: 0.1}
 sign_source: truth

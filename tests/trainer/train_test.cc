@@ -11,6 +11,7 @@
 
 #include <gtest/gtest.h>
 #include <torch/types.h>
+#include <torch/utils.h>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -42,6 +43,46 @@ TEST(Losses, SoftTargetCrossEntropyIsTheClosedForm) {
   EXPECT_NEAR(SoftTargetCrossEntropy(logits, target).item<double>(), expected, 1e-12);
 }
 
+TEST(Losses, ClassWeightedSoftTargetCrossEntropyIsTheClosedForm) {
+  const double x[2][3] = {{1.0, 2.0, 0.5}, {-1.0, 0.0, 3.0}};
+  const double t[2][3] = {{0.2, 0.5, 0.3}, {1.0, 0.0, 0.0}};
+  const double w[3] = {2.0, 0.5, 0.25};
+  double expected = 0;
+  for (int i = 0; i < 2; ++i) {
+    const double lse = std::log(std::exp(x[i][0]) + std::exp(x[i][1]) + std::exp(x[i][2]));
+    for (int j = 0; j < 3; ++j) expected -= w[j] * t[i][j] * (x[i][j] - lse) / 2.0;
+  }
+  const torch::Tensor logits = torch::tensor({1.0, 2.0, 0.5, -1.0, 0.0, 3.0}, torch::kFloat64).view({2, 3});
+  const torch::Tensor target = torch::tensor({0.2, 0.5, 0.3, 1.0, 0.0, 0.0}, torch::kFloat64).view({2, 3});
+  const torch::Tensor weights = torch::tensor({2.0, 0.5, 0.25}, torch::kFloat64);
+  EXPECT_NEAR(WeightedSoftTargetCrossEntropy(logits, target, weights).item<double>(), expected, 1e-12);
+}
+
+TEST(Losses, SignClassWeightsFollowTheTrainShares) {
+  // Hard labels: 1 helps, 3 hurts, 6 ambiguous -> shares 0.1, 0.3, 0.6.
+  std::vector<float> rows;
+  for (int i = 0; i < 10; ++i) {
+    const int c = i < 1 ? 0 : (i < 4 ? 1 : 2);
+    for (int j = 0; j < 3; ++j) rows.push_back(j == c ? 0.9f : 0.05f);
+  }
+  const torch::Tensor targets = torch::tensor(rows).view({10, 3});
+  const double share[3] = {0.1, 0.3, 0.6};
+  for (double alpha : {0.0, 0.5, 1.0}) {
+    double norm = 0;
+    for (double f : share) norm += std::pow(f, 1.0 - alpha);
+    const torch::Tensor w = SignClassWeights(targets, alpha);
+    double expected_weight = 0;
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_NEAR(w[c].item<double>(), std::pow(share[c], -alpha) / norm, 1e-6) << "alpha " << alpha << " class " << c;
+      expected_weight += share[c] * w[c].item<double>();
+    }
+    EXPECT_NEAR(expected_weight, 1.0, 1e-6);
+  }
+  // Balanced (alpha = 1): every class carries the same total weight.
+  const torch::Tensor w = SignClassWeights(targets, 1.0);
+  EXPECT_NEAR(0.1 * w[0].item<double>(), 0.6 * w[2].item<double>(), 1e-6);
+}
+
 TEST(Losses, MaskedCommandMseAveragesOnlyValidTicks) {
   // K = 2: sample 0 has both ticks, sample 1 only the first.
   torch::Tensor pred = torch::zeros({2, 12});
@@ -71,7 +112,7 @@ LossInputs SomeInputs(int sign_outputs) {
 }
 
 TEST(Losses, EachVariantWeightsExactlyItsTerms) {
-  const LossWeights w{2.0, 3.0, 0.5};
+  const LossWeights w{2.0, 3.0, 0.5, torch::Tensor()};
   double ce = 0;
   {
     const LossInputs in = SomeInputs(3);
@@ -154,7 +195,40 @@ std::map<std::string, torch::Tensor> Weights(const fs::path& checkpoint) {
   return out;
 }
 
-TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignHeadFitsTrain) {
+// Sign accuracy, per-class recall and majority share of a checkpoint on a
+// split, recomputed here with the inputs converted as the model contract
+// says (docs/trainer.md "The model"), independently of the trainer's metrics.
+struct SignScores {
+  double accuracy = 0, majority = 0, balanced = 0;
+  double recall[3] = {0, 0, 0};
+};
+
+SignScores ScoreSign(PolicyModelImpl& model, const SplitData& split) {
+  torch::NoGradGuard no_grad;
+  const int64_t n = split.size, h = split.height, w = split.width;
+  torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(split.rgb.data()), {n, h, w, 3}, torch::kUInt8);
+  torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(split.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
+                            .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
+  const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
+                                         depth.clamp_max(2000.0) / 2000.0}, 1);
+  const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(split.instruction.data()), {n, 16}, torch::kInt32);
+  const torch::Tensor proprio = torch::from_blob(const_cast<float*>(split.proprio.data()), {n, 14});
+  const torch::Tensor target = torch::from_blob(const_cast<float*>(split.sign_target.data()), {n, 3}).argmax(1);
+  const torch::Tensor predicted = model.SlowPart(rgbd, instr, proprio).sign_probs.argmax(1);
+  SignScores out;
+  const torch::Tensor hit = predicted.eq(target);
+  out.accuracy = hit.to(torch::kFloat64).mean().item<double>();
+  const torch::Tensor counts = torch::bincount(target, {}, 3);
+  out.majority = counts.max().item<int64_t>() / static_cast<double>(n);
+  for (int c = 0; c < 3; ++c) {
+    const torch::Tensor of_c = target.eq(c);
+    out.recall[c] = hit.logical_and(of_c).sum().item<int64_t>() / static_cast<double>(of_c.sum().item<int64_t>());
+    out.balanced += out.recall[c] / 3.0;
+  }
+  return out;
+}
+
+TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   test_support::TempDir tmp("seereach-train-smoke");
   // experiments/smoke-train.yaml on experiments/smoke-train-dataset.yaml.
   TrainOptions o;
@@ -162,18 +236,23 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignHeadFitsTrain) {
   o.config.dataset = BuiltDataset("smoke-train-dataset");
   o.config.document = o.config.ToJson();
   o.out_dir = tmp.path() / "run";
+  // The configuration's intra-op threads (1), as `seereach train` sets
+  // them: results are bit-identical per thread count, and the seeds in
+  // docs/trainer.md were measured on 1 thread.
+  torch::set_num_threads(o.config.threads);
   const TrainSummary s = Train(o);
-  ASSERT_EQ(s.steps, 300);
-  // Train loss: mean of the first and of the last 30 logged steps (rows every 10).
+  ASSERT_EQ(s.steps, 2500);
+  // Train loss: mean of the first and of the last 3 logged rows (each the
+  // mean of 50 steps).
   std::vector<double> train_loss;
   std::ifstream in(o.out_dir / "metrics.jsonl");
   for (std::string line; std::getline(in, line);) {
     const Json j = Json::parse(line);
     if (j.at("split") == "train") train_loss.push_back(j.at("loss").get<double>());
   }
-  ASSERT_EQ(train_loss.size(), 30u);
+  ASSERT_EQ(train_loss.size(), 50u);
   const double first = (train_loss[0] + train_loss[1] + train_loss[2]) / 3.0;
-  const double last = (train_loss[27] + train_loss[28] + train_loss[29]) / 3.0;
+  const double last = (train_loss[47] + train_loss[48] + train_loss[49]) / 3.0;
   EXPECT_LT(last, 0.7 * first) << "train loss " << first << " -> " << last;
   // Options generalise: valid option accuracy beats always answering the
   // most frequent option.
@@ -183,36 +262,39 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignHeadFitsTrain) {
   for (int8_t opt : valid.option) option_counts[opt]++;
   const double option_majority = static_cast<double>(*std::max_element(option_counts, option_counts + 8)) / valid.size;
   EXPECT_GT(s.last_eval.at("option_acc").get<double>(), option_majority + 0.1) << s.ToText();
-  // The sign head learns: on the train split its accuracy beats the
-  // majority class (recomputed here from the checkpoint, inputs converted
-  // as the model contract says). On the valid split of this small set it
-  // does not beat the majority class (docs/trainer.md), so only "not below".
-  const SplitData train = ReadSplit(o.config.dataset, header, "train");
+  // The sign generalises: on the valid split the last checkpoint's sign
+  // accuracy beats always answering the majority class (ambiguous, 0.830)
+  // by a margin, and it finds hidden targets (hurts recall). The shipped
+  // seed 1 gives +0.044, balanced 0.552, hurts recall 0.536; seed 2 passes
+  // the same bounds, seed 3 stays on the class prior (docs/trainer.md
+  // "Smoke train"), so the bounds are seed 1's with room, not a claim for
+  // every seed.
+  constexpr double kSignMargin = 0.02;      // 30 of the 1 494 valid ticks
+  constexpr double kBalancedMargin = 0.1;   // over 1/3, always one class
+  constexpr double kHurtsRecall = 0.3;
   LoadedPolicy policy = LoadPolicyCheckpoint(o.out_dir);
-  torch::NoGradGuard no_grad;
-  const int64_t n = train.size, h = train.height, w = train.width;
-  torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(train.rgb.data()), {n, h, w, 3}, torch::kUInt8);
-  torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(train.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
-                            .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
-  const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
-                                         depth.clamp_max(2000.0) / 2000.0}, 1);
-  const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(train.instruction.data()), {n, 16}, torch::kInt32);
-  const torch::Tensor proprio = torch::from_blob(const_cast<float*>(train.proprio.data()), {n, 14});
-  const torch::Tensor target = torch::from_blob(const_cast<float*>(train.sign_target.data()), {n, 3}).argmax(1);
-  const SlowOutputs slow = policy.model->SlowPart(rgbd, instr, proprio);
-  const double train_acc = slow.sign_probs.argmax(1).eq(target).to(torch::kFloat64).mean().item<double>();
-  const torch::Tensor counts = torch::bincount(target, {}, 3);
-  const double train_majority = counts.max().item<int64_t>() / static_cast<double>(n);
-  EXPECT_GT(train_acc, train_majority) << "train sign accuracy " << train_acc << " vs majority " << train_majority;
-  EXPECT_GE(s.last_eval.at("sign_acc").get<double>(), s.valid_majority_share) << s.ToText();
-  RecordProperty("train_sign_acc", std::to_string(train_acc));
-  std::printf("train sign accuracy %.3f (majority %.3f)\n", train_acc, train_majority);
+  const SignScores v = ScoreSign(*policy.model, valid);
+  // One batch here, batches of 32 in the trainer: float sums may order
+  // differently, so allow one tick whose argmax flips.
+  EXPECT_NEAR(v.accuracy, s.last_eval.at("sign_acc").get<double>(), 1.5 / valid.size) << "the trainer's metric";
+  EXPECT_NEAR(v.majority, s.valid_majority_share, 1e-12);
+  EXPECT_GT(v.accuracy, v.majority + kSignMargin) << s.ToText();
+  EXPECT_GT(v.balanced, 1.0 / 3.0 + kBalancedMargin) << s.ToText();
+  EXPECT_GT(v.recall[1], kHurtsRecall) << s.ToText();
+  const SignScores t = ScoreSign(*policy.model, ReadSplit(o.config.dataset, header, "train"));
+  EXPECT_GT(t.accuracy, t.majority) << "train sign accuracy " << t.accuracy << " vs majority " << t.majority;
+  RecordProperty("valid_sign_acc", std::to_string(v.accuracy));
+  RecordProperty("valid_sign_majority", std::to_string(v.majority));
+  RecordProperty("valid_sign_balanced_acc", std::to_string(v.balanced));
+  std::printf("valid sign accuracy %.3f (majority %.3f), balanced %.3f, recall helps %.3f hurts %.3f ambiguous %.3f; "
+              "train %.3f (majority %.3f)\n",
+              v.accuracy, v.majority, v.balanced, v.recall[0], v.recall[1], v.recall[2], t.accuracy, t.majority);
   RecordProperty("summary", s.ToText());
   std::printf("%s\n", s.ToText().c_str());
   EXPECT_TRUE(fs::is_regular_file(o.out_dir / "metrics.csv"));
   EXPECT_NE(ReadFileBytes(o.out_dir / "metrics.csv").rfind("step,split,loss,", 0), std::string::npos);
   EXPECT_NE(ReadFileBytes(o.out_dir / "curve.svg").find("<polyline"), std::string::npos);
-  EXPECT_EQ(ReadFileBytes(o.out_dir / "checkpoints" / "last"), "000300\n");
+  EXPECT_EQ(ReadFileBytes(o.out_dir / "checkpoints" / "last"), "002500\n");
 }
 
 TEST_F(SmokeData, ResumeAfterKillNineIsBitIdentical) {

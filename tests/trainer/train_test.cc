@@ -138,6 +138,17 @@ TEST(Losses, EachVariantWeightsExactlyItsTerms) {
     const LossTerms reg = ComputeLoss(Variant::kRegression, w, in);
     EXPECT_NEAR(reg.sign.item<double>(), (in.g - in.gate_target).square().mean().item<double>(), 1e-7);
     EXPECT_EQ(reg.gate.item<double>(), 0.0);
+    // Class-weighted regression: each sample's squared error times the
+    // weight of its hard label (targets: helps, hurts, ambiguous, helps).
+    const double cw[3] = {2.0, 0.5, 0.25};
+    const int label[4] = {0, 1, 2, 0};
+    double weighted = 0;
+    for (int i = 0; i < 4; ++i) {
+      const double e = in.g[i].item<double>() - in.gate_target[i].item<double>();
+      weighted += cw[label[i]] * e * e / 4.0;
+    }
+    const LossWeights ww{2.0, 3.0, 0.5, torch::tensor({2.0f, 0.5f, 0.25f})};
+    EXPECT_NEAR(ComputeLoss(Variant::kRegression, ww, in).sign.item<double>(), weighted, 1e-6);
     // Presence: BCE of the logit against visible_fraction < 0.95 = (0, 1, 0, 1).
     const LossTerms pres = ComputeLoss(Variant::kPresence, w, in);
     double bce = 0;

@@ -277,7 +277,7 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   // accuracy beats always answering the majority class (ambiguous, 0.830)
   // by a margin, and it finds hidden targets (hurts recall). The shipped
   // seed 1 gives +0.044, balanced 0.552, hurts recall 0.536; seed 2 passes
-  // the same bounds, seed 3 stays on the class prior (docs/trainer.md
+  // the same bounds, seeds 3-5 stay on the class prior (docs/trainer.md
   // "Smoke train"), so the bounds are seed 1's with room, not a claim for
   // every seed.
   constexpr double kSignMargin = 0.02;      // 30 of the 1 494 valid ticks

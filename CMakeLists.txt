@@ -66,6 +66,7 @@ add_subdirectory(dataset)
 add_subdirectory(trainer)
 add_subdirectory(policy)
 add_subdirectory(policy_export)
+add_subdirectory(experiment)
 add_subdirectory(pipeline)
 add_subdirectory(tools)
 

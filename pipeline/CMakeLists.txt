@@ -27,6 +27,8 @@ target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
 target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset
                       seereach_trainer CLI11::CLI11)
 target_link_libraries(seereach_pipeline PUBLIC seereach_policy seereach_policy_export)
+target_sources(seereach_pipeline PRIVATE command_experiment.cc)
+target_link_libraries(seereach_pipeline PUBLIC seereach_experiment)
 
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)

@@ -23,6 +23,7 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
 void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
+void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
@@ -44,6 +45,7 @@ inline constexpr CommandSetup kCommands[] = {
     SetupDatasetCommand,
     SetupTrainCommand,
     SetupPolicyCommand,
+    SetupExperimentCommand,
 };
 
 }  // namespace seereach::cli

@@ -189,6 +189,7 @@ void ParseTraining(ExperimentConfig* c) {
                      c->train_config_file.string() + "'");
   }
   c->train_document = YamlToJson(ReadFileBytes(c->train_config_file), c->train_config_file.string(), &c->train_lines);
+  if (t.contains("set")) c->train_document.merge_patch(t.at("set"));
   if (t.contains("steps")) c->train_steps = t.at("steps").get<int64_t>();
   // The training config must parse as it is (its dataset is replaced per policy).
   try {
@@ -397,6 +398,9 @@ CellRef ParseCell(const ExperimentConfig& c, const Json& j, const std::string& a
                                             p->gate_scales.end())) {
     fail("gate_scale",
          fmt::format("the rule refers to a missing cell: policy '{}' has no gate scale {}", r.policy, *r.gate_scale));
+  }
+  if (r.gate_scale && *r.gate_scale != 1.0 && r.suite != "test") {
+    fail("suite", "cells at other gate scales are evaluated on the 'test' suite only");
   }
   if (r.slow_latency_ms) {
     const auto& sweep = c.latency.slow_sweep_ms;

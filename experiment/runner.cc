@@ -220,8 +220,11 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
     for (double w : p.widths) {
       for (uint64_t seed : p.seeds) {
         const size_t m = add_model(p, d, w, seed);
+        // Other gate strengths serve the Pareto front, which reads the test suite.
         for (const SuiteSpec& s : c.evaluation.suites) {
-          for (double g : p.gate_scales) pending.push_back({&p, m, &s, g, std::nullopt});
+          for (double g : p.gate_scales) {
+            if (g == 1.0 || s.name == "test") pending.push_back({&p, m, &s, g, std::nullopt});
+          }
         }
         if (swept && w == p.widths.front()) {
           for (double ms : c.latency.slow_sweep_ms) pending.push_back({&p, m, c.FindSuite("test"), 1.0, ms});

@@ -7,6 +7,7 @@
 // a trajectory picture and no console errors. Conclusions are not checked:
 // the smoke scale says nothing about the policies.
 
+#include <cstdio>
 #include <filesystem>
 #include <regex>
 #include <set>
@@ -50,37 +51,19 @@ std::string FindChromium() {
   return "";
 }
 
-class SmokeExperiment : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    tmp_ = new test_support::TempDir("experiment-smoke");
-    first_ = new ProcessResult(RunProcess({SEEREACH_BIN, "experiment", "--config", kConfig, "--out", Out().string(),
-                                           "--threads", "2", "--log-level", "warn"}));
-  }
-  static void TearDownTestSuite() {
-    delete first_;
-    delete tmp_;
-  }
-  static fs::path Out() { return tmp_->path() / "out"; }
-  static ProcessResult Rerun() {
-    return RunProcess({SEEREACH_BIN, "experiment", "--config", kConfig, "--out", Out().string(), "--threads", "2",
-                       "--log-level", "warn"});
-  }
-  static test_support::TempDir* tmp_;
-  static ProcessResult* first_;
-};
-test_support::TempDir* SmokeExperiment::tmp_ = nullptr;
-ProcessResult* SmokeExperiment::first_ = nullptr;
+ProcessResult RunSmoke(const fs::path& out) {
+  return RunProcess({SEEREACH_BIN, "experiment", "--config", kConfig, "--out", out.string(), "--threads", "2",
+                     "--log-level", "warn"});
+}
 
-TEST_F(SmokeExperiment, RunsTheWholeChainAndWritesTheReport) {
-  ASSERT_EQ(first_->exit_code, 0) << first_->stderr_text << first_->stdout_text;
-  EXPECT_GT(Ran(first_->stdout_text, "datasets"), 0) << first_->stdout_text;
-  EXPECT_GT(Ran(first_->stdout_text, "trainings"), 0) << first_->stdout_text;
-  EXPECT_GT(Ran(first_->stdout_text, "cells"), 0) << first_->stdout_text;
+// The report's structure after the first run (checked inside the one test
+// below: CTest runs each test in its own process, and the chain is the
+// expensive part).
+void CheckReport(const fs::path& out) {
   for (const char* f : {"report.html", "results.json", "report.md", "experiment_config.json"}) {
-    EXPECT_TRUE(fs::is_regular_file(Out() / f)) << f;
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
   }
-  const Json results = ReadJsonFile(Out() / "results.json");
+  const Json results = ReadJsonFile(out / "results.json");
   EXPECT_TRUE(ValidateJsonSchema(results, "experiment_results.schema.json", "results.json").empty());
   for (const char* e : {"E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "pareto"}) {
     ASSERT_TRUE(results.at("experiments").contains(e)) << e;
@@ -115,28 +98,27 @@ TEST_F(SmokeExperiment, RunsTheWholeChainAndWritesTheReport) {
     if (c.at("policy") == "always-approach") approach = s;
   }
   EXPECT_GE(expert, approach);
-  const std::string md = ReadFileBytes(Out() / "report.md");
+  const std::string md = ReadFileBytes(out / "report.md");
   EXPECT_NE(md.find("#### Verdicts"), std::string::npos);
   EXPECT_NE(md.find("No robot was used"), std::string::npos);
 }
 
-TEST_F(SmokeExperiment, RerunDoesNoWorkAndRemovedCellIsRedone) {
-  ASSERT_EQ(first_->exit_code, 0) << first_->stderr_text;
-  const std::string before = ReadFileBytes(Out() / "results.json");
-  const ProcessResult again = Rerun();
+// A rerun does no work; a lost cell (as after a kill between stages) is the
+// only stage that runs again, with the same episodes.
+void CheckCacheAndResume(const fs::path& out) {
+  const std::string before = ReadFileBytes(out / "results.json");
+  const ProcessResult again = RunSmoke(out);
   ASSERT_EQ(again.exit_code, 0) << again.stderr_text;
   for (const char* what : {"datasets", "trainings", "exports", "benches", "sign", "cells"}) {
     EXPECT_EQ(Ran(again.stdout_text, what), 0) << what << ": " << again.stdout_text;
   }
-  EXPECT_EQ(ReadFileBytes(Out() / "results.json"), before);
-  // A lost cell (as after a kill between stages): only it runs again, and
-  // it gives the same episodes.
+  EXPECT_EQ(ReadFileBytes(out / "results.json"), before);
   fs::path cell;
-  for (const auto& entry : fs::directory_iterator(Out() / "stages" / "cell")) cell = entry.path();
+  for (const auto& entry : fs::directory_iterator(out / "stages" / "cell")) cell = entry.path();
   ASSERT_FALSE(cell.empty());
   const std::string cell_json = ReadFileBytes(cell / "cell.json");
   fs::remove_all(cell);
-  const ProcessResult resumed = Rerun();
+  const ProcessResult resumed = RunSmoke(out);
   ASSERT_EQ(resumed.exit_code, 0) << resumed.stderr_text;
   EXPECT_EQ(Ran(resumed.stdout_text, "cells"), 1) << resumed.stdout_text;
   EXPECT_EQ(Ran(resumed.stdout_text, "trainings"), 0) << resumed.stdout_text;
@@ -144,11 +126,12 @@ TEST_F(SmokeExperiment, RerunDoesNoWorkAndRemovedCellIsRedone) {
   a.erase("seconds");
   b.erase("seconds");
   EXPECT_EQ(a, b);
-  EXPECT_EQ(ReadFileBytes(Out() / "results.json"), before);
+  EXPECT_EQ(ReadFileBytes(out / "results.json"), before);
 }
 
-TEST_F(SmokeExperiment, BadConfigFailsBeforeAnyWork) {
-  const fs::path bad = tmp_->path() / "bad.yaml";
+TEST(SmokeExperiment, BadConfigFailsBeforeAnyWork) {
+  test_support::TempDir tmp("experiment-bad");
+  const fs::path bad = tmp.path() / "bad.yaml";
   std::string text = ReadFileBytes(kConfig);
   text = std::regex_replace(text, std::regex("metric: sign_accuracy_offline, subset: in_band"),
                             "metric: sign_accuracy_offlin, subset: in_band");
@@ -157,22 +140,26 @@ TEST_F(SmokeExperiment, BadConfigFailsBeforeAnyWork) {
   text = std::regex_replace(text, std::regex("config: demo-train.yaml"),
                             "config: " + std::string(SEEREACH_SOURCE_DIR) + "/experiments/demo-train.yaml");
   AtomicWriteFile(bad, text);
-  const fs::path out = tmp_->path() / "bad-out";
+  const fs::path out = tmp.path() / "bad-out";
   const ProcessResult r = RunProcess({SEEREACH_BIN, "experiment", "--config", bad.string(), "--out", out.string()});
-  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("unknown metric 'sign_accuracy_offlin'"), std::string::npos) << r.stderr_text;
   EXPECT_NE(r.stderr_text.find("bad.yaml:"), std::string::npos) << r.stderr_text;
   EXPECT_FALSE(fs::exists(out));
 }
 
-TEST_F(SmokeExperiment, ReportRendersInHeadlessChromium) {
-  ASSERT_EQ(first_->exit_code, 0) << first_->stderr_text;
+// report.html in headless Chromium, offline: sections, plots with marks,
+// the drill-down and its trajectory pictures, no console errors.
+void CheckBrowser(const fs::path& out, const fs::path& profile) {
   const std::string chromium = FindChromium();
-  if (chromium.empty()) GTEST_SKIP() << "chromium is not installed (scripts/install-deps)";
-  const std::string url = "file://" + (Out() / "report.html").string();
+  if (chromium.empty()) {
+    std::printf("chromium is not installed (scripts/install-deps): browser check skipped\n");
+    return;
+  }
+  const std::string url = "file://" + (out / "report.html").string();
   const ProcessResult dom = RunProcess({chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                                         "--disable-extensions", "--proxy-server=127.0.0.1:9",
-                                        "--user-data-dir=" + (tmp_->path() / "profile").string(),
+                                        "--user-data-dir=" + profile.string(),
                                         "--enable-logging=stderr", "--v=0", "--window-size=1280,2000", "--dump-dom",
                                         url});
   ASSERT_EQ(dom.exit_code, 0) << dom.stderr_text;
@@ -192,9 +179,31 @@ TEST_F(SmokeExperiment, ReportRendersInHeadlessChromium) {
   const std::regex href("href=\"(stages/cell/[^\"]+\\.svg)\"");
   int links = 0;
   for (auto it = std::sregex_iterator(html.begin(), html.end(), href); it != std::sregex_iterator(); ++it, ++links) {
-    EXPECT_TRUE(fs::is_regular_file(Out() / (*it)[1].str())) << (*it)[1].str();
+    EXPECT_TRUE(fs::is_regular_file(out / (*it)[1].str())) << (*it)[1].str();
   }
   EXPECT_GE(links, 10);
+}
+
+TEST(SmokeExperiment, WholeChainReportCacheResumeAndBrowser) {
+  test_support::TempDir tmp("experiment-smoke");
+  const fs::path out = tmp.path() / "out";
+  const ProcessResult first = RunSmoke(out);
+  ASSERT_EQ(first.exit_code, 0) << first.stderr_text << first.stdout_text;
+  EXPECT_GT(Ran(first.stdout_text, "datasets"), 0) << first.stdout_text;
+  EXPECT_GT(Ran(first.stdout_text, "trainings"), 0) << first.stdout_text;
+  EXPECT_GT(Ran(first.stdout_text, "cells"), 0) << first.stdout_text;
+  {
+    SCOPED_TRACE("report");
+    CheckReport(out);
+  }
+  {
+    SCOPED_TRACE("browser");
+    CheckBrowser(out, tmp.path() / "profile");
+  }
+  {
+    SCOPED_TRACE("cache and resume");
+    CheckCacheAndResume(out);
+  }
 }
 
 }  // namespace

@@ -73,9 +73,10 @@ bool StageDone(const Stage& s) {
 Json ReadStamp(const Stage& s) { return ReadJsonFile(s.dir / "stamp.json"); }
 
 // Fills a staging folder with `produce`, writes the stamp last and renames
-// the folder into place: a stage folder exists whole or not at all.
-void CommitStage(const Stage& s, const std::function<Json(const fs::path& staging)>& produce) {
-  const auto t0 = Clock::now();
+// the folder into place: a stage folder exists whole or not at all. The
+// stamp's seconds count from `started` (the stage's work before the commit).
+void CommitStage(const Stage& s, Clock::time_point started,
+                 const std::function<Json(const fs::path& staging)>& produce) {
   fs::create_directories(s.dir.parent_path());
   AtomicDirectory out(s.dir, /*replace=*/true);
   const Json result = produce(out.staging());
@@ -86,7 +87,7 @@ void CommitStage(const Stage& s, const std::function<Json(const fs::path& stagin
                    {"program_version", SEEREACH_VERSION},
                    {"inputs", s.inputs},
                    {"result", result},
-                   {"seconds", SecondsSince(t0)}};
+                   {"seconds", SecondsSince(started)}};
   RequireJsonSchema(stamp, "experiment_stage.schema.json", (s.dir / "stamp.json").string());
   WriteJsonFile(out.staging() / "stamp.json", stamp);
   out.Commit();
@@ -482,6 +483,7 @@ fs::path TrainRunDir(const Stage& s) { return s.dir / "run"; }
 fs::path ModelFile(const Stage& s) { return s.dir / "model" / "model.srm"; }
 
 void RunDatasetStage(const Stage& s, const DatasetEntry& d, const fs::path& out, int threads) {
+  const auto started = Clock::now();
   const fs::path work = out / "work" / ("dataset-" + s.key.substr(0, 16));
   fs::create_directories(work);
   dataset::DatasetBuildOptions o;
@@ -492,7 +494,7 @@ void RunDatasetStage(const Stage& s, const DatasetEntry& d, const fs::path& out,
   o.num_threads = threads;
   o.resume = true;
   const dataset::DatasetBuildSummary summary = dataset::BuildDataset(o);
-  CommitStage(s, [&](const fs::path& staging) {
+  CommitStage(s, started, [&](const fs::path& staging) {
     fs::rename(o.out_file, staging / "dataset.h5");
     const dataset::DatasetInfo info = dataset::ReadDatasetInfo(staging / "dataset.h5");
     auto count = [&](const char* split) {
@@ -505,6 +507,7 @@ void RunDatasetStage(const Stage& s, const DatasetEntry& d, const fs::path& out,
 }
 
 void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::path& out, int threads) {
+  const auto started = Clock::now();
   const fs::path work = out / "work" / ("train-" + m.train.key.substr(0, 16));
   fs::create_directories(work.parent_path());
   const fs::path config_file = work.string() + ".train.yaml";
@@ -518,7 +521,7 @@ void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::pat
   o.out_dir = work;
   o.resume = fs::is_regular_file(work / "train_config.json");
   const trainer::TrainSummary summary = trainer::Train(o);
-  CommitStage(m.train, [&](const fs::path& staging) {
+  CommitStage(m.train, started, [&](const fs::path& staging) {
     fs::rename(work, staging / "run");
     return Json{{"steps", summary.steps},
                 {"train_samples", summary.train_samples},
@@ -532,6 +535,7 @@ void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::pat
 }
 
 void RunExportStage(const ModelUnit& m, const fs::path& out) {
+  const auto started = Clock::now();
   const fs::path work = out / "work" / ("export-" + m.exported.key.substr(0, 16));
   policy_export::ExportModelOptions o;
   o.checkpoint = m.policy->checkpoint.empty() ? TrainRunDir(m.train) : m.policy->checkpoint;
@@ -539,7 +543,7 @@ void RunExportStage(const ModelUnit& m, const fs::path& out) {
   o.overwrite = true;
   o.Check();
   const policy_export::ExportModelSummary summary = policy_export::ExportModel(o);
-  CommitStage(m.exported, [&](const fs::path& staging) {
+  CommitStage(m.exported, started, [&](const fs::path& staging) {
     fs::rename(work, staging / "model");
     const std::shared_ptr<const policy::PolicyModel> model = policy::PolicyModel::Load(staging / "model" / "model.srm");
     if (model->config().dataset_hash != m.dataset->config_hash) {
@@ -553,6 +557,7 @@ void RunExportStage(const ModelUnit& m, const fs::path& out) {
 }
 
 void RunBenchStage(const ModelUnit& m, const ExperimentConfig& c) {
+  const auto started = Clock::now();
   policy::BenchOptions o;
   o.slow_iterations = c.latency.slow_iterations;
   o.fast_iterations = c.latency.fast_iterations;
@@ -561,13 +566,14 @@ void RunBenchStage(const ModelUnit& m, const ExperimentConfig& c) {
   const policy::BenchReport report = policy::BenchModel(ModelFile(m.exported), o);
   const Json bench = Json::parse(report.ToJson());
   RequireJsonSchema(bench, "policy_bench.schema.json", "bench.json");
-  CommitStage(m.bench, [&](const fs::path& staging) {
+  CommitStage(m.bench, started, [&](const fs::path& staging) {
     WriteJsonFile(staging / "bench.json", bench);
     return Json{{"slow_p50_ms", report.idle.slow.p50_ms}, {"fast_p50_ms", report.idle.fast.p50_ms}};
   });
 }
 
 void RunSignStage(const ModelUnit& m, const Stage& split_stage) {
+  const auto started = Clock::now();
   const std::shared_ptr<const policy::PolicyModel> model = policy::PolicyModel::Load(ModelFile(m.exported));
   policy::SlowBranch slow(model);
   const fs::path file = DatasetFile(split_stage);
@@ -603,7 +609,7 @@ void RunSignStage(const ModelUnit& m, const Stage& split_stage) {
       demos.push_back(Json{{"demo", name}, {"in_n", in_n}, {"in_correct", in_c}, {"out_n", out_n}, {"out_correct", out_c}});
     }
   }
-  CommitStage(m.sign, [&](const fs::path& staging) {
+  CommitStage(m.sign, started, [&](const fs::path& staging) {
     WriteJsonFile(staging / "sign.json", Json{{"format", "seereach.experiment_sign"}, {"demos", demos}});
     return Json{{"demos", demos.size()}};
   });
@@ -691,7 +697,7 @@ void RunCellStage(const ExperimentConfig& c, const CellUnit& cu, const SuiteEpis
   });
   progress.Finish();
   cell.seconds = SecondsSince(t0);
-  CommitStage(cu.stage, [&](const fs::path& staging) {
+  CommitStage(cu.stage, t0, [&](const fs::path& staging) {
     fs::create_directories(staging / "trajectories");
     for (int i = 0; i < n; ++i) {
       if (!svgs[i].empty()) AtomicWriteFile(staging / cell.episodes[i].trajectory, svgs[i]);
@@ -838,7 +844,8 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
           RequireDone(ds, "dataset " + m.dataset->name);
           RunTrainStage(m, ds, out, threads);
         } else {
-          CommitStage(m.train, [&](const fs::path&) { return Json{{"checkpoint", m.policy->checkpoint.string()}}; });
+          CommitStage(m.train, Clock::now(),
+                      [&](const fs::path&) { return Json{{"checkpoint", m.policy->checkpoint.string()}}; });
         }
         ++summary.trainings.run;
       }

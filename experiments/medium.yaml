@@ -1,6 +1,7 @@
 # The medium-scale run of docs/EXPERIMENTS.md "Results": the smoke training
 # set's settings (48x48, 20 s episodes) over 48 scenes, 120 training steps
-# of batch 16, 3 training seeds per learned policy, 40 episodes per cell:
+# of batch 16, 3 training seeds per learned policy (1 for the compact and
+# instruction-aware stand-ins), 40 episodes per cell:
 # what fits in about half an hour on a shared 2-core machine. A scale for
 # checking the method, not for settling the hypotheses.
 #   seereach experiment --config experiments/medium.yaml --out out/experiment-medium
@@ -19,8 +20,8 @@ policies:
   regression: {variant: regression, widths: [0.25], seeds: [1, 2, 3]}
   uniform-sampling: {variant: full, dataset: uniform, widths: [0.25], seeds: [1, 2, 3], family: full-uniform}
   standard-edge-vla: {variant: no-sign-head, widths: [0.5], seeds: [1, 2, 3]}
-  compact-vla: {variant: no-sign-head, widths: [0.125], seeds: [1, 2, 3]}
-  instruction-aware: {variant: presence, widths: [0.25], seeds: [1, 2, 3]}
+  compact-vla: {variant: no-sign-head, widths: [0.125], seeds: [1]}
+  instruction-aware: {variant: presence, widths: [0.25], seeds: [1]}
   always-approach: {type: always-approach}
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}

@@ -1,7 +1,7 @@
 # CI-sized experiment: the whole chain (datasets -> train -> export ->
 # bench -> closed-loop cells -> report) in a few minutes on 2 cores. It checks
-# the machinery and the report's structure, not the hypotheses: 30 training
-# steps and 6 episodes per cell say nothing about the policies.
+# the machinery and the report's structure, not the hypotheses: 20 training
+# steps and 4 episodes per cell say nothing about the policies.
 #   seereach experiment --config experiments/smoke.yaml --out out/experiment-smoke
 name: smoke
 seed: 1
@@ -10,7 +10,7 @@ datasets:
   boundary: {config: smoke-dataset.yaml}
   uniform: {config: smoke-dataset.yaml, set: {sampling: {strategy: uniform, boundary_fraction: 0}}}
 learning_curve: {policy: full, datasets: [boundary, uniform], scene_counts: [2, 4]}
-training: {config: demo-train.yaml, steps: 30}
+training: {config: demo-train.yaml, steps: 20}
 policies:
   full: {variant: full, dataset: boundary, widths: [0.25], seeds: [1], gate_scales: [0, 1, 2]}
   no-gate: {variant: no-gate, widths: [0.25]}
@@ -24,7 +24,7 @@ policies:
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}
 evaluation:
-  episodes: 6
+  episodes: 4
   seed: 11
   band_fraction: 0.3
   trajectories: 2
@@ -34,7 +34,7 @@ evaluation:
 latency:
   charge: measured
   quantum_ms: 10
-  bench: {slow_iterations: 10, fast_iterations: 100, host_core_peak_gflops: 33.6}
+  bench: {slow_iterations: 5, fast_iterations: 50, host_core_peak_gflops: 33.6}
   slow_sweep_ms: [0, 1000]
   sweep_policies: [full]
 statistics: {bootstrap: 500, seed: 1, confidence: 0.95}

@@ -77,7 +77,7 @@ void CheckReport(const fs::path& out) {
   std::set<std::string> seen;
   for (const Json& c : results.at("cells")) {
     seen.insert(c.at("policy").get<std::string>() + "/" + c.at("suite").get<std::string>());
-    EXPECT_EQ(c.at("episodes").get<int>(), 6);
+    EXPECT_EQ(c.at("episodes").get<int>(), 4);
   }
   for (const char* p : {"full", "no-gate", "no-sign-head", "regression", "uniform-sampling", "standard-edge-vla",
                         "compact-vla", "instruction-aware", "always-approach", "oracle-sign", "expert"}) {

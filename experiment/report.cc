@@ -878,7 +878,9 @@ Json BuildResults(const ExperimentConfig& c, const std::vector<DatasetResult>& d
   }
   Json experiments = Json::object();
   const std::vector<VerdictResult> verdicts = Verdicts(a);
-  for (const Section& s : Sections(a)) {
+  std::vector<Section> sections = Sections(a);
+  sections.push_back(ParetoSection(a, Pareto(a)));
+  for (const Section& s : sections) {
     Json tables = Json::array();
     for (const Table& t : s.tables) tables.push_back(t.ToJson());
     Json ids = Json::array();

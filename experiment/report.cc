@@ -208,6 +208,26 @@ class Analysis {
     return v;
   }
 
+
+ public:
+  // The accuracy of always predicting s = 0 on the same frames (one seed's
+  // frames: every seed sees the same ones).
+  Interval ConstantZero(const Group& g, const std::string& subset) const {
+    std::vector<double> num, den;
+    const auto models = Models(g);
+    if (models.empty()) return {};
+    const ModelResult& m = *models.front();
+    for (size_t i = 0; i < m.in_n.size(); ++i) {
+      double n = 0, k = 0;
+      if (subset != "out_of_band") n += m.in_n[i], k += m.in_zero[i];
+      if (subset != "in_band") n += m.out_n[i], k += m.out_zero[i];
+      num.push_back(k);
+      den.push_back(n);
+    }
+    return BootstrapRatio(num, den, boot_);
+  }
+
+ private:
   // Ratio over the split dataset's test demos, counts summed over seeds.
   Interval Offline(const Group& g, const std::string& subset) const {
     std::vector<double> num, den;
@@ -437,16 +457,19 @@ Section SignSection(const Analysis& a) {
   Section s{"E1", "E1 — sign accuracy on held-out bunches, in and outside the (1 ± ε) d* band (H1)", "", {}, {}};
   s.text = "Offline: the exported runtime's slow branch on every slow tick of the split dataset's test-split demos "
            "(held-out bunches), against the simulator's s_phys; interval by bootstrap over demos, counts pooled over "
-           "training seeds. Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
+           "training seeds; beside it the accuracy of always answering s = 0 on the same frames (the majority class). Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
            "s_phys, bootstrap over episodes.";
-  Table t{{"policy", "offline, in band", "offline, outside", "closed loop start, in band", "closed loop start, outside"}, {}};
+  Table t{{"policy", "offline, in band", "offline, outside", "always s = 0, in band / outside (same frames)",
+           "closed loop start, in band", "closed loop start, outside"}, {}};
   std::vector<std::string> labels;
   std::vector<Interval> values;
   for (const Group* g : DefaultCells(a, "test")) {
     const PolicySpec* p = a.config().FindPolicy(g->policy);
     if (!p->has_sign_output()) continue;
     const Interval in = a.Metric(*g, "sign_accuracy_offline", "in_band");
+    const Interval zero_in = a.ConstantZero(*g, "in_band"), zero_out = a.ConstantZero(*g, "out_of_band");
     t.rows.push_back({GroupLabel(*g), Fmt(in), Fmt(a.Metric(*g, "sign_accuracy_offline", "out_of_band")),
+                      zero_in.valid() ? fmt::format("{:.3f} / {:.3f}", zero_in.estimate, zero_out.estimate) : "–",
                       Fmt(a.Metric(*g, "sign_accuracy", "in_band")), Fmt(a.Metric(*g, "sign_accuracy", "out_of_band"))});
     labels.push_back(g->policy + " in band");
     values.push_back(in);

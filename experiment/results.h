@@ -59,6 +59,7 @@ struct ModelResult {
   // Offline sign accuracy on the split dataset's test frames, per demo:
   // frames and correct ones, in band and outside.
   std::vector<double> in_n, in_correct, out_n, out_correct;
+  std::vector<double> in_zero, out_zero;  // frames with s_phys = 0: what a constant "ambiguous" gets right
   Json train;  // the training summary
   double train_seconds = 0.0;
 };

@@ -183,7 +183,7 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
     m.bench.key = Key(m.bench.kind, m.bench.inputs);
     m.bench.dir = stages / "bench" / m.bench.key.substr(0, 16);
     m.sign.kind = "sign";
-    m.sign.inputs = Json{{"export", m.exported.key}, {"dataset", split_stage.key}, {"split", "test"}};
+    m.sign.inputs = Json{{"export", m.exported.key}, {"dataset", split_stage.key}, {"split", "test"}, {"version", 2}};
     m.sign.key = Key(m.sign.kind, m.sign.inputs);
     m.sign.dir = stages / "sign" / m.sign.key.substr(0, 16);
     const std::string identity = m.exported.key + p.name;
@@ -589,7 +589,7 @@ void RunSignStage(const ModelUnit& m, const Stage& split_stage) {
         throw InputError(Issue{file.string(), name, "/obs",
                                fmt::format("frames are {}x{}, the model takes {}x{}", d.width, d.height, w, h)});
       }
-      int in_n = 0, in_c = 0, out_n = 0, out_c = 0;
+      int in_n = 0, in_c = 0, out_n = 0, out_c = 0, in_zero = 0, out_zero = 0;
       const size_t px = static_cast<size_t>(h) * w;
       for (int t = 0; t < d.num_slow(); ++t) {
         policy::FillRgbd(d.rgb.data() + t * px * 3, d.depth_mm.data() + t * px, h, w, rgbd.data());
@@ -601,12 +601,20 @@ void RunSignStage(const ModelUnit& m, const Stage& split_stage) {
         if (d.in_band[t]) {
           ++in_n;
           in_c += correct;
+          in_zero += d.s_phys[t] == 0;
         } else {
           ++out_n;
           out_c += correct;
+          out_zero += d.s_phys[t] == 0;
         }
       }
-      demos.push_back(Json{{"demo", name}, {"in_n", in_n}, {"in_correct", in_c}, {"out_n", out_n}, {"out_correct", out_c}});
+      demos.push_back(Json{{"demo", name},
+                           {"in_n", in_n},
+                           {"in_correct", in_c},
+                           {"in_zero", in_zero},
+                           {"out_n", out_n},
+                           {"out_correct", out_c},
+                           {"out_zero", out_zero}});
     }
   }
   CommitStage(m.sign, started, [&](const fs::path& staging) {
@@ -941,6 +949,8 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
         mr.in_correct.push_back(d.at("in_correct").get<double>());
         mr.out_n.push_back(d.at("out_n").get<double>());
         mr.out_correct.push_back(d.at("out_correct").get<double>());
+        mr.in_zero.push_back(d.at("in_zero").get<double>());
+        mr.out_zero.push_back(d.at("out_zero").get<double>());
       }
       models.push_back(std::move(mr));
     }

@@ -618,7 +618,9 @@ void RunSignStage(const ModelUnit& m, const Stage& split_stage) {
     }
   }
   CommitStage(m.sign, started, [&](const fs::path& staging) {
-    WriteJsonFile(staging / "sign.json", Json{{"format", "seereach.experiment_sign"}, {"demos", demos}});
+    const Json sign{{"format", "seereach.experiment_sign"}, {"demos", demos}};
+    RequireJsonSchema(sign, "experiment_sign.schema.json", "sign.json");
+    WriteJsonFile(staging / "sign.json", sign);
     return Json{{"demos", demos.size()}};
   });
 }
@@ -940,10 +942,12 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
       mr.seed = m.seed;
       mr.export_key = m.exported.key;
       mr.bench = ReadJsonFile(m.bench.dir / "bench.json");
+      RequireJsonSchema(mr.bench, "policy_bench.schema.json", (m.bench.dir / "bench.json").string());
       const Json train_stamp = ReadStamp(m.train);
       mr.train = train_stamp.at("result");
       mr.train_seconds = train_stamp.at("seconds").get<double>();
       const Json sign = ReadJsonFile(m.sign.dir / "sign.json");
+      RequireJsonSchema(sign, "experiment_sign.schema.json", (m.sign.dir / "sign.json").string());
       for (const Json& d : sign.at("demos")) {
         mr.in_n.push_back(d.at("in_n").get<double>());
         mr.in_correct.push_back(d.at("in_correct").get<double>());

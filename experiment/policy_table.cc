@@ -1,5 +1,6 @@
 #include "experiment/policy_table.h"
 
+#include "planner/active_viewpoint.h"
 #include "policy/harvest_adapter.h"
 
 namespace seereach::experiment {
@@ -19,6 +20,13 @@ const std::map<std::string, PolicyType>& PolicyTable() {
        {true, "a trained policy, exported and run by the edge runtime (policy/harvest_adapter.h)",
         [](const PolicyContext& c) -> std::unique_ptr<sim::HarvestPolicy> {
           return std::make_unique<policy::RuntimeHarvestPolicy>(c.model, policy::WatchdogOptions{}, c.name);
+        }}},
+      {"active-viewpoint",
+       {true, "the trained model plus the next-best-view planner of planner/ (ActiveVLA's role)",
+        [](const PolicyContext& c) -> std::unique_ptr<sim::HarvestPolicy> {
+          return planner::MakeActiveViewpointPolicy(
+              std::make_unique<policy::RuntimeHarvestPolicy>(c.model, policy::WatchdogOptions{}, c.name),
+              planner::ActiveViewpointOptions{}, *c.harvest);
         }}},
       {"always-approach", Reference(sim::ReferencePolicy::kAlwaysApproach, "approach to the closest reach, cut")},
       {"oracle-sign", Reference(sim::ReferencePolicy::kOracleSign, "sign-gated rule fed the true s_phys")},

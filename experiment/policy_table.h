@@ -3,11 +3,6 @@
 // to make one HarvestPolicy per episode. The config's `type:` keys are this
 // table's keys, so a new policy kind is one entry here (docs/EXPERIMENTS.md
 // "Adding a policy").
-//
-// Pending: `active-viewpoint` (the standard model plus a next-best-view
-// planner, planner/) is not in the table yet; it is added by one entry
-// with needs_model = true that wraps the runtime policy made from
-// context.model.
 
 #include <functional>
 #include <map>

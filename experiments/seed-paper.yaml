@@ -25,7 +25,8 @@ policies:
   standard-edge-vla: {variant: no-sign-head, widths: [2.0], seeds: [1, 2, 3], family: standard-edge-vla}
   compact-vla: {variant: no-sign-head, widths: [0.25], seeds: [1, 2, 3], family: compact-vla}
   instruction-aware: {variant: presence, widths: [1.0], seeds: [1, 2, 3], family: instruction-aware}
-  # Pending (planner/): active-viewpoint: {type: active-viewpoint, variant: no-sign-head, widths: [2.0], seeds: [1, 2, 3]}
+  # ActiveVLA's role: the standard edge VLA stand-in plus the next-best-view planner (planner/).
+  active-viewpoint: {type: active-viewpoint, variant: no-sign-head, widths: [2.0], seeds: [1, 2, 3], family: active-viewpoint}
   always-approach: {type: always-approach}
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}

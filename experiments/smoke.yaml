@@ -20,6 +20,7 @@ policies:
   standard-edge-vla: {variant: no-sign-head, widths: [0.5]}
   compact-vla: {variant: no-sign-head, widths: [0.125]}
   instruction-aware: {variant: presence, widths: [0.25]}
+  active-viewpoint: {type: active-viewpoint, variant: no-sign-head, widths: [0.5]}
   always-approach: {type: always-approach}
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}

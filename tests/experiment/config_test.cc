@@ -1,5 +1,5 @@
 // EXPERIMENTS.yaml checks before any work: the shipped configs load; an
-// unknown policy type (the pending active-viewpoint baseline), variant or
+// unknown policy type, variant or
 // metric, a verdict rule on a cell the config does not define, and a
 // checkpoint trained on another dataset are errors naming the key and its
 // line.
@@ -100,11 +100,11 @@ TEST_F(ConfigTest, ValidConfigParsesGridAndDerivedDatasets) {
 }
 
 TEST_F(ConfigTest, UnknownPolicyTypeNamesKeyAndLine) {
-  const std::string e = Error(Config(kPolicies + "  active-viewpoint: {type: active-viewpoint}\n",
+  const std::string e = Error(Config(kPolicies + "  nbv-vla: {type: nbv-vla}\n",
                                      Rule("{metric: success, cell: {policy: full}, test: at_least, value: 0.5}")));
   EXPECT_NE(e.find("experiment.yaml:10"), std::string::npos) << e;
-  EXPECT_NE(e.find("/policies/active-viewpoint/type"), std::string::npos) << e;
-  EXPECT_NE(e.find("unknown policy type 'active-viewpoint'"), std::string::npos) << e;
+  EXPECT_NE(e.find("/policies/nbv-vla/type"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown policy type 'nbv-vla'"), std::string::npos) << e;
 }
 
 TEST_F(ConfigTest, UnknownVariantAndUnknownKey) {

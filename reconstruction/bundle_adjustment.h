@@ -51,12 +51,14 @@ struct BundleAdjustmentOptions {
   double loss_scale = 3.0;
   bool refine_poses = true;  // false: every pose fixed, whatever its covariance
   int max_num_iterations = 100;
-  // Stopping rule. A relative cost change below 1e-8 of a cost of about N/2
-  // (N whitened residuals) leaves the estimate about 1e-4 sqrt(N) from the
-  // optimum in the Mahalanobis norm of its own covariance (0.03 for 90 000
-  // residuals): far inside one standard deviation, while tighter tolerances
-  // only buy iterations. Tests that compare solvers set their own.
-  double function_tolerance = 1e-8;
+  // Stopping rule. A relative cost change below 1e-7 of a cost of about N/2
+  // (N whitened residuals) leaves the estimate about 3e-4 sqrt(N) from the
+  // optimum in the Mahalanobis norm of its own covariance (0.1 for 90 000
+  // residuals): well inside one standard deviation. At 1e-8 some sessions
+  // spent 100 iterations creeping along a flat valley (each step 2e-8 of the
+  // cost, trust-region ratio 2, the same accuracy to the reported digits),
+  // hitting the iteration limit. Tests that compare solvers set their own.
+  double function_tolerance = 1e-7;
   double gradient_tolerance = 1e-12;
   double parameter_tolerance = 1e-10;
   int dense_schur_max_poses = 40;

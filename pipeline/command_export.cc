@@ -65,7 +65,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                     "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
       ->required();
   model->add_option("--format", model_opts->format,
-                    "native (the runtime's mmap-able file); onnx is not available in this build")
+                    "native (the runtime's mmap-able file) or onnx (slow.onnx and fast.onnx, libonnx; fp32 only)")
       ->check(CLI::IsMember({"native", "onnx"}));
   model->add_flag("--int8", model_opts->int8,
                   "int8 weights (per output channel) and activation scales calibrated on the valid split of the "

@@ -722,7 +722,7 @@ void RunCellStage(const ExperimentConfig& c, const CellUnit& cu, const SuiteEpis
 }
 
 void CountStage(const Stage& s, bool mine, StageCounts* counts, std::vector<std::string>* plan_lines,
-                std::vector<const Stage*>* todo) {
+                std::vector<const Stage*>* to_run) {
   ++counts->total;
   const bool done = StageDone(s);
   if (done) {
@@ -730,7 +730,7 @@ void CountStage(const Stage& s, bool mine, StageCounts* counts, std::vector<std:
   } else if (!mine) {
     ++counts->other_shards;
   } else {
-    todo->push_back(&s);
+    to_run->push_back(&s);
   }
   plan_lines->push_back(fmt::format("{:8s} {} {}", s.kind, s.key.substr(0, 16),
                                     done ? "done" : (mine ? "to run" : "other shard")));
@@ -822,10 +822,10 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
 
   // Datasets.
   if (all || options.phase == Phase::kDatasets || options.plan_only) {
-    std::vector<const Stage*> todo;
-    for (const auto& [name, s] : plan.datasets) CountStage(s, mine(s.index), &summary.datasets, &summary.plan, &todo);
+    std::vector<const Stage*> to_run;
+    for (const auto& [name, s] : plan.datasets) CountStage(s, mine(s.index), &summary.datasets, &summary.plan, &to_run);
     if (!options.plan_only) {
-      for (const Stage* s : todo) {
+      for (const Stage* s : to_run) {
         for (const auto& [name, st] : plan.datasets) {
           if (&st == s) {
             SEEREACH_LOG_INFO("experiment: building dataset {} ({})", name, s->key.substr(0, 16));
@@ -841,12 +841,12 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
     const Stage& split_stage = plan.datasets.at(c.evaluation.split_dataset);
     for (const ModelUnit& m : plan.models) {
       const bool my = mine(m.train.index);
-      std::vector<const Stage*> todo;
-      CountStage(m.train, my, &summary.trainings, &summary.plan, &todo);
-      CountStage(m.exported, my, &summary.exports, &summary.plan, &todo);
-      CountStage(m.bench, my, &summary.benches, &summary.plan, &todo);
-      CountStage(m.sign, my, &summary.signs, &summary.plan, &todo);
-      if (options.plan_only || todo.empty()) continue;
+      std::vector<const Stage*> to_run;
+      CountStage(m.train, my, &summary.trainings, &summary.plan, &to_run);
+      CountStage(m.exported, my, &summary.exports, &summary.plan, &to_run);
+      CountStage(m.bench, my, &summary.benches, &summary.plan, &to_run);
+      CountStage(m.sign, my, &summary.signs, &summary.plan, &to_run);
+      if (options.plan_only || to_run.empty()) continue;
       SEEREACH_LOG_INFO("experiment: model {} width {} seed {} on {}", m.policy->name, m.width, m.seed, m.dataset->name);
       if (!StageDone(m.train)) {
         if (m.policy->checkpoint.empty()) {
@@ -895,9 +895,9 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
         ++summary.cells.total;
         continue;
       }
-      std::vector<const Stage*> todo;
-      CountStage(cu.stage, mine(cu.stage.index), &summary.cells, &summary.plan, &todo);
-      if (!todo.empty()) by_suite[cu.suite->name].push_back(&cu);
+      std::vector<const Stage*> to_run;
+      CountStage(cu.stage, mine(cu.stage.index), &summary.cells, &summary.plan, &to_run);
+      if (!to_run.empty()) by_suite[cu.suite->name].push_back(&cu);
     }
     if (!options.plan_only) {
       for (const SuiteSpec& suite : c.evaluation.suites) {

@@ -113,16 +113,6 @@ Json ActiveViewpointOptions::ToJson() const {
 
 // ---- Kinematics -----------------------------------------------------------------
 
-WristIntrinsics WristIntrinsicsOf(const sim::HarvestOptions& o) {
-  WristIntrinsics c;
-  c.width = o.image_width;
-  c.height = o.image_height;
-  c.fx = c.fy = 0.5 * o.image_width / std::tan(0.5 * o.horizontal_fov_deg * kRadiansPerDegree);
-  c.cx = 0.5 * (o.image_width - 1);
-  c.cy = 0.5 * (o.image_height - 1);
-  return c;
-}
-
 Eigen::Vector3d CameraCentreOf(const Eigen::Vector3d& target, double base_x_m, double base_y_m, double extension_m,
                                double wrist_yaw_rad, double wrist_pitch_rad) {
   const Eigen::Vector2d rel(base_x_m - target.x(), base_y_m - target.y());
@@ -192,7 +182,7 @@ void OccupancyMap::Clear() { impl_->tree.clear(); }
 double OccupancyMap::voxel_size_m() const { return impl_->tree.getResolution(); }
 int64_t OccupancyMap::num_leaves() const { return static_cast<int64_t>(impl_->tree.getNumLeafNodes()); }
 
-int OccupancyMap::InsertDepth(const std::vector<uint16_t>& depth_mm, const WristIntrinsics& camera,
+int OccupancyMap::InsertDepth(const std::vector<uint16_t>& depth_mm, const Camera& camera,
                               const Pose& world_from_cam, double max_range_m, int pixel_stride) {
   SEEREACH_CHECK(depth_mm.size() == static_cast<size_t>(camera.width) * camera.height, "depth image size");
   octomap::Pointcloud scan;
@@ -310,7 +300,7 @@ Json OcclusionTest::ToJson() const {
 OcclusionTest TestOcclusion(const sim::Observation& obs, const sim::HarvestOptions& harvest,
                             const ActiveViewpointOptions& options) {
   OcclusionTest t;
-  const WristIntrinsics camera = WristIntrinsicsOf(harvest);
+  const Camera camera = sim::WristCamera(harvest);
   if (obs.width != camera.width || obs.height != camera.height ||
       obs.depth_mm.size() != static_cast<size_t>(camera.width) * camera.height) {
     return t;
@@ -582,7 +572,7 @@ void ActiveViewpointPolicy::BeginEpisode(const sim::EpisodeContext& context) {
 sim::SlowResult ActiveViewpointPolicy::Slow(const sim::Observation& obs) {
   ++report_.slow_calls;
   sim::SlowResult result = inner_->Slow(obs);
-  const WristIntrinsics camera = WristIntrinsicsOf(harvest_);
+  const Camera camera = sim::WristCamera(harvest_);
   if (obs.width != camera.width || obs.height != camera.height ||
       obs.depth_mm.size() != static_cast<size_t>(camera.width) * camera.height) {
     return result;  // not this camera's image: nothing to fuse or test

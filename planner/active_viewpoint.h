@@ -74,14 +74,6 @@ struct ActiveViewpointOptions {
   Json ToJson() const;
 };
 
-// The wrist camera's pinhole model, the robot's own calibration (the
-// simulator's wrist camera: docs/harvest.md "Constants").
-struct WristIntrinsics {
-  int width = 0, height = 0;
-  double fx = 0, fy = 0, cx = 0, cy = 0;
-};
-WristIntrinsics WristIntrinsicsOf(const sim::HarvestOptions& options);
-
 // The camera centre from the robot's state by the arm's kinematics
 // (sim/harvest.h): C = T^ + (D - e)(cos p Rz(y) h + sin p z).
 Eigen::Vector3d CameraCentreOf(const Eigen::Vector3d& target_estimate_m, double base_x_m, double base_y_m,
@@ -105,7 +97,7 @@ class OccupancyMap {
   double voxel_size_m() const;
   // Fuses a z-depth image (mm, 0 = no reading) taken from world_from_cam:
   // free space along each ray, occupied at its end. Returns the readings used.
-  int InsertDepth(const std::vector<uint16_t>& depth_mm, const WristIntrinsics& camera, const Pose& world_from_cam,
+  int InsertDepth(const std::vector<uint16_t>& depth_mm, const Camera& camera, const Pose& world_from_cam,
                   double max_range_m, int pixel_stride);
   // One observation of the voxel holding `point_m`.
   void MarkOccupied(const Eigen::Vector3d& point_m);

@@ -119,6 +119,10 @@ struct HarvestOptions {
   Json ToJson() const;
 };
 
+// The wrist camera's pinhole model (image size and horizontal field of view
+// of the options; principal point at the image centre).
+Camera WristCamera(const HarvestOptions& options);
+
 struct RobotState {
   double base_x_m = 0.0;
   double base_y_m = 0.0;

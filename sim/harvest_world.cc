@@ -39,6 +39,8 @@ bool PointInTriangle(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const E
   return !(neg && pos);
 }
 
+}  // namespace
+
 Camera WristCamera(const HarvestOptions& o) {
   Camera c;
   c.id = 1;
@@ -49,8 +51,6 @@ Camera WristCamera(const HarvestOptions& o) {
   c.cy = 0.5 * (o.image_height - 1);
   return c;
 }
-
-}  // namespace
 
 const char* HarvestOptionName(HarvestOption option) {
   switch (option) {

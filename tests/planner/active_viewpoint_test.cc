@@ -154,7 +154,7 @@ struct SyntheticScene {
     return std::abs(q.x() - target.x()) <= plate_half_m && std::abs(q.z() - target.z()) <= plate_half_m;
   }
   sim::Observation Observe(const sim::Proprioception& p, const sim::HarvestOptions& h) const {
-    const WristIntrinsics c = WristIntrinsicsOf(h);
+    const Camera c = sim::WristCamera(h);
     const Pose pose = CameraPoseOf(p);
     const Eigen::Matrix3d rot = pose.rotation.toRotationMatrix();
     sim::Observation obs;
@@ -222,7 +222,7 @@ TEST(NextBestView, PicksAViewThatClearsASyntheticOccluder) {
   EXPECT_EQ(occ.occluders, occ.readings);  // the plate covers the whole disk
 
   OccupancyMap map(o.voxel_size_m);
-  EXPECT_GT(map.InsertDepth(obs.depth_mm, WristIntrinsicsOf(h), CameraPoseOf(p), o.integration_max_range_m, 1), 0);
+  EXPECT_GT(map.InsertDepth(obs.depth_mm, sim::WristCamera(h), CameraPoseOf(p), o.integration_max_range_m, 1), 0);
   const NbvDecision d = PlanNextBestView(map, p, o, h);
   ASSERT_TRUE(d.move);
   const ViewpointCandidate& best = d.candidates[d.best];

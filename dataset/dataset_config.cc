@@ -72,6 +72,7 @@ Json DatasetConfig::ToJson() const {
               {"action_chunk", action_chunk},
               {"max_episode_s", harvest.max_episode_s},
               {"expert_budget_s", harvest.expert_budget_s},
+              {"expert_cut_margin_m", harvest.expert_cut_margin_m},
               {"splits", splits},
               {"storage", Json{{"gzip_level", gzip_level}, {"frames_per_chunk", frames_per_chunk}}}};
 }
@@ -120,6 +121,7 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
                             static_cast<int>(std::lround(c.harvest.tick_hz / c.harvest.slow_hz)));
   c.harvest.max_episode_s = Get<double>(document, "max_episode_s", c.harvest.max_episode_s);
   c.harvest.expert_budget_s = Get<double>(document, "expert_budget_s", c.harvest.expert_budget_s);
+  c.harvest.expert_cut_margin_m = Get<double>(document, "expert_cut_margin_m", c.harvest.expert_cut_margin_m);
   c.harvest.band_eps = c.band_eps;
   c.harvest.bunches_per_scene = c.bunches_per_scene;
   c.harvest.episodes_per_bunch = c.episodes_per_bunch;

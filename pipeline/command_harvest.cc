@@ -166,6 +166,9 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   sub->add_option("--expert-budget-s", options->harvest.expert_budget_s,
                   "the expert skips when no plan succeeds within this")
       ->capture_default_str();
+  sub->add_option("--expert-cut-margin-m", options->harvest.expert_cut_margin_m,
+                  "the expert's shorter approach stops this far inside the cut reach before it cuts")
+      ->capture_default_str();
   sub->add_option("--svg", options->svg_episodes, "write trajectory pictures of the first N episodes")->capture_default_str();
   AddGlobalOptions(sub, globals, /*with_seed=*/true);
   *run = [opts, options, globals, cultivar, slow_latency, fast_latency]() {

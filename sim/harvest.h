@@ -113,6 +113,12 @@ struct HarvestOptions {
   int episodes_per_bunch = 2;
   double band_eps = 0.1;     // in band: |d - d*| <= eps d*
   double expert_budget_s = 20.0;  // the expert skips when no plan succeeds within this
+  // The expert's shorter approach stops this far inside the cut reach
+  // before it cuts (the longer one goes to the closest reach). A learned
+  // policy imitates the cut as a threshold on its distance: 3 cm cut its
+  // out-of-reach cuts by two thirds but did not raise its success over
+  // both cultivars (docs/trainer.md "Closed loop"), so 1 cm stays.
+  double expert_cut_margin_m = 0.01;
 
   double tick_s() const { return 1.0 / tick_hz; }
   bool IsValid(std::string* error) const;

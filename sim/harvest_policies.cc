@@ -208,7 +208,7 @@ ExpertPlan PlanExpert(const HarvestLookahead& lookahead, const HarvestOptions& o
     size_t order = 0;
   };
   std::vector<Candidate> candidates;
-  const double goals[] = {o.closest_reach_m, std::max(o.closest_reach_m, o.cut_reach_m - 0.01)};
+  const double goals[] = {o.closest_reach_m, o.cut_reach_m - o.expert_cut_margin_m};
   for (const auto& pre : premoves) {
     for (double goal : goals) {
       for (bool lean_first : {false, true}) {

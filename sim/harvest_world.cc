@@ -165,6 +165,10 @@ bool HarvestOptions::IsValid(std::string* error) const {
     return false;
   }
   if (!positive(max_episode_s, "max_episode_s") || !positive(expert_budget_s, "expert_budget_s")) return false;
+  if (!(expert_cut_margin_m >= 0.0 && expert_cut_margin_m <= cut_reach_m - closest_reach_m)) {
+    *error = "expert_cut_margin_m must be in [0, cut_reach_m - closest_reach_m]";
+    return false;
+  }
   if ((slow_latency_ms && !nonneg(*slow_latency_ms, "slow_latency_ms")) ||
       (fast_latency_ms && !nonneg(*fast_latency_ms, "fast_latency_ms")))
     return false;
@@ -244,7 +248,8 @@ Json HarvestOptions::ToJson() const {
               {"bunches_per_scene", bunches_per_scene},
               {"episodes_per_bunch", episodes_per_bunch},
               {"band_eps", band_eps},
-              {"expert_budget_s", expert_budget_s}};
+              {"expert_budget_s", expert_budget_s},
+              {"expert_cut_margin_m", expert_cut_margin_m}};
 }
 
 // ---- World ---------------------------------------------------------------

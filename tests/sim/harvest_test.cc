@@ -262,6 +262,29 @@ TEST_F(HarvestEpisodes, ExpertNeverDoesWorseThanAlwaysApproach) {
   EXPECT_GT(better, 0);
 }
 
+// The expert cuts from at most the cut reach less its margin (where its
+// shorter approach ends), never from the reach's edge.
+TEST_F(HarvestEpisodes, TheExpertCutsFromInsideItsMargin) {
+  for (double margin : {0.01, 0.03}) {
+    HarvestOptions o = Still();
+    o.expert_cut_margin_m = margin;
+    int at_margin = 0;
+    for (const EpisodeSpec& spec : Specs(o)) {
+      const EpisodeLog ex = Run(spec, ReferencePolicy::kExpert, o);
+      if (!ex.outcome.success) continue;
+      const double d = ex.outcome.cut_distance_m;
+      EXPECT_LE(d, o.cut_reach_m - margin + 2e-3) << "margin " << margin << " episode " << spec.episode_id;
+      at_margin += std::abs(d - (o.cut_reach_m - margin)) < 2e-3;
+    }
+    EXPECT_GT(at_margin, 0) << "margin " << margin;
+  }
+  HarvestOptions bad;
+  bad.expert_cut_margin_m = bad.cut_reach_m - bad.closest_reach_m + 0.01;
+  std::string error;
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_NE(error.find("expert_cut_margin_m"), std::string::npos) << error;
+}
+
 TEST_F(HarvestEpisodes, TheStartSignAgreesWithTheRollouts) {
   // Leaves still and the target known exactly: s_phys is then exactly what
   // approaching does.

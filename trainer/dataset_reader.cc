@@ -98,6 +98,41 @@ std::vector<std::string> ReadMask(hid_t f, const std::string& split, const std::
   return names;
 }
 
+// The fast ticks of one demo regrouped per slow tick (SplitData's fast_*).
+void AppendFastTicks(hid_t demo, const std::string& demo_name, int64_t rows, int64_t fast_rows, int k,
+                     const std::string& file, SplitData* s) {
+  std::vector<int32_t> fast_index, slow_index;
+  std::vector<int8_t> option_chunk;
+  std::vector<float> proprio, command;
+  Append<int32_t>(demo, demo_name, "slow/fast_index", rows, {}, file, &fast_index);
+  Append<int32_t>(demo, demo_name, "fast/slow_index", fast_rows, {}, file, &slow_index);
+  Append<int8_t>(demo, demo_name, "option_chunk", rows, {static_cast<hsize_t>(k)}, file, &option_chunk);
+  Append<float>(demo, demo_name, "fast/proprio", fast_rows, {14}, file, &proprio);
+  Append<float>(demo, demo_name, "fast/command", fast_rows, {6}, file, &command);
+  for (int64_t t = 0; t < rows; ++t) {
+    if (fast_index[t] < 0 || fast_index[t] >= fast_rows) {
+      Fail(file, fmt::format("{}/slow/fast_index", demo_name),
+           fmt::format("slow tick {}: fast tick {} outside 0..{}", t, fast_index[t], fast_rows - 1));
+    }
+    if (slow_index[fast_index[t]] != t) {
+      Fail(file, fmt::format("{}/fast/slow_index", demo_name),
+           fmt::format("fast tick {} (slow tick {}'s own) acts on slow tick {}", fast_index[t], t,
+                       slow_index[fast_index[t]]));
+    }
+    for (int j = 0; j < k; ++j) {
+      const int64_t f = fast_index[t] + j;
+      const bool valid = f < fast_rows && slow_index[f] == t;
+      s->fast_option.push_back(valid ? option_chunk[t * k + j] : int8_t{-1});
+      for (int c = 0; c < 14; ++c) s->fast_proprio.push_back(valid ? proprio[f * 14 + c] : 0.0f);
+      for (int i = 0; i < k; ++i) {
+        const bool step = valid && f + i < fast_rows;
+        s->fast_action_mask.push_back(step ? 1 : 0);
+        for (int c = 0; c < 6; ++c) s->fast_actions.push_back(step ? command[(f + i) * 6 + c] : 0.0f);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 std::string SplitData::SampleName(int64_t i) const {
@@ -136,7 +171,7 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
       Fail(file, "/mask/" + split, "names '" + demo_name + "', which is not in /data");
     }
     Handle g(H5Gopen2(f.get(), group_path.c_str(), H5P_DEFAULT), H5Gclose);
-    int64_t rows = 0;
+    int64_t rows = 0, fast_rows = 0;
     int32_t episode_id = 0;
     {
       Handle a(H5Aopen(g.get(), "num_samples", H5P_DEFAULT), H5Aclose);
@@ -144,6 +179,10 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
       Handle b(H5Aopen(g.get(), "episode_id", H5P_DEFAULT), H5Aclose);
       if (b.get() < 0 || H5Aread(b.get(), H5T_NATIVE_INT32, &episode_id) < 0) {
         Fail(file, demo_name, "no episode_id attribute");
+      }
+      Handle c(H5Aopen(g.get(), "num_fast_ticks", H5P_DEFAULT), H5Aclose);
+      if (c.get() < 0 || H5Aread(c.get(), H5T_NATIVE_INT64, &fast_rows) < 0) {
+        Fail(file, demo_name, "no num_fast_ticks attribute");
       }
     }
     Append<uint8_t>(g.get(), demo_name, "obs/rgb", rows, {h, w, 3}, file, &s.rgb);
@@ -157,6 +196,7 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
     Append<float>(g.get(), demo_name, "sign/gate_target", rows, {}, file, &s.gate_target);
     Append<uint8_t>(g.get(), demo_name, "sign/in_band", rows, {}, file, &s.in_band);
     Append<float>(g.get(), demo_name, "sign/visible_fraction", rows, {}, file, &s.visible_fraction);
+    AppendFastTicks(g.get(), demo_name, rows, fast_rows, static_cast<int>(k), file, &s);
     for (int64_t t = 0; t < rows; ++t) {
       s.episode_id.push_back(episode_id);
       s.tick.push_back(static_cast<int32_t>(t));
@@ -167,6 +207,11 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
   for (int64_t i = 0; i < s.size; ++i) {
     if (s.option[i] < 0 || s.option[i] >= 8) {
       Fail(file, s.SampleName(i), fmt::format("option {} outside 0..7", s.option[i]));
+    }
+    for (int64_t j = i * s.action_chunk; j < (i + 1) * s.action_chunk; ++j) {
+      if (s.fast_option[j] < -1 || s.fast_option[j] >= 8) {
+        Fail(file, s.SampleName(i), fmt::format("option_chunk {} outside -1..7", s.fast_option[j]));
+      }
     }
     for (int j = 0; j < 16; ++j) {
       const int32_t id = s.instruction[i * 16 + j];

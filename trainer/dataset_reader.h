@@ -32,6 +32,15 @@ struct SplitData {
   std::vector<float> visible_fraction;    // size
   std::vector<int32_t> episode_id;        // size: the demo_N each sample came from
   std::vector<int32_t> tick;              // size: its slow tick within the demo
+  // The K fast ticks that act on this slow tick's features (fast/slow_index
+  // equal to it), as the runtime's fast branch sees them: tick k of sample
+  // i is row i*K + k. A tick past the episode's end (or one that uses
+  // another slow tick's features) has option -1, zero proprioception and an
+  // all-zero mask.
+  std::vector<float> fast_proprio;        // size x K x 14
+  std::vector<int8_t> fast_option;        // size x K, -1 = no such tick
+  std::vector<float> fast_actions;        // size x K x 6K: the commands of the K fast ticks from that tick on
+  std::vector<uint8_t> fast_action_mask;  // size x K x K
 
   // "demo_12 slow tick 3", for messages naming a sample.
   std::string SampleName(int64_t i) const;

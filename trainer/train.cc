@@ -96,29 +96,59 @@ struct Batch {
   int64_t step = 0;
   std::vector<int64_t> indices;  // this rank's samples
   int64_t global_size = 0;       // samples of the global batch (all ranks)
-  double global_mask_ticks = 0;  // valid chunk ticks of the global batch
+  double global_mask_ticks = 0;  // valid command-chunk steps of the global batch
   double local_mask_ticks = 0;
-  torch::Tensor rgbd, instruction, proprio, option, actions_normalised, action_mask, sign_target, gate_target,
-      visible_fraction, in_band;
+  double global_option_ticks = 0;  // fast ticks with an option label in the global batch
+  double local_option_ticks = 0;
+  // Per sample: rgbd, instruction, proprio (the slow tick's), sign_target,
+  // gate_target, visible_fraction, in_band. Per supervised fast tick
+  // (ticks_per_sample rows per sample, sample-major): fast_proprio, option
+  // (-100 = no label, cross_entropy's ignore index), actions_normalised,
+  // action_mask.
+  int ticks_per_sample = 1;
+  torch::Tensor rgbd, instruction, proprio, sign_target, gate_target, visible_fraction, in_band;
+  torch::Tensor fast_proprio, option, actions_normalised, action_mask;
 };
+
+// Fast ticks per sample that supervise the fast part (TrainConfig::action_ticks).
+int TicksPerSample(const TrainConfig& config, int action_chunk) {
+  return config.action_ticks == "slow_tick" ? 1 : action_chunk;
+}
+
+// Labelled fast ticks and valid command steps of samples `indices`, counted
+// as MakeBatch counts them.
+std::pair<double, double> CountTicks(const SplitData& s, const std::vector<int64_t>& indices, int ticks_per_sample) {
+  const int k = s.action_chunk;
+  double options = 0, steps = 0;
+  for (int64_t i : indices) {
+    for (int t = 0; t < ticks_per_sample; ++t) {
+      options += s.fast_option[i * k + t] >= 0;
+      for (int u = 0; u < k; ++u) steps += s.fast_action_mask[(i * k + t) * k + u];
+    }
+  }
+  return {options, steps};
+}
 
 // Fills a batch from samples `indices` of `s`. Augmentation draws from
 // Rng(seed, step, sample position), so it does not depend on threads or
 // on where a run was resumed.
 Batch MakeBatch(const SplitData& s, const std::vector<int64_t>& indices, const std::vector<float>& command_scale,
-                const Augment& augment, uint64_t seed, int64_t step) {
+                const Augment& augment, uint64_t seed, int64_t step, int ticks_per_sample) {
   const int64_t n = static_cast<int64_t>(indices.size());
   const int h = s.height, w = s.width, k = s.action_chunk;
   const int64_t hw = static_cast<int64_t>(h) * w;
+  const int per = ticks_per_sample;
   Batch b;
   b.step = step;
   b.indices = indices;
+  b.ticks_per_sample = per;
   b.rgbd = torch::empty({n, 4, h, w});
   b.instruction = torch::empty({n, kInstructionLength}, torch::kInt64);
   b.proprio = torch::empty({n, kProprioSize});
-  b.option = torch::empty({n}, torch::kInt64);
-  b.actions_normalised = torch::empty({n, 6 * k});
-  b.action_mask = torch::empty({n, k});
+  b.fast_proprio = torch::empty({n * per, kProprioSize});
+  b.option = torch::empty({n * per}, torch::kInt64);
+  b.actions_normalised = torch::empty({n * per, 6 * k});
+  b.action_mask = torch::empty({n * per, k});
   b.sign_target = torch::empty({n, 3});
   b.gate_target = torch::empty({n});
   b.visible_fraction = torch::empty({n});
@@ -126,6 +156,7 @@ Batch MakeBatch(const SplitData& s, const std::vector<int64_t>& indices, const s
   float* rgbd = b.rgbd.data_ptr<float>();
   int64_t* instr = b.instruction.data_ptr<int64_t>();
   float* proprio = b.proprio.data_ptr<float>();
+  float* fast_proprio = b.fast_proprio.data_ptr<float>();
   int64_t* option = b.option.data_ptr<int64_t>();
   float* actions = b.actions_normalised.data_ptr<float>();
   float* mask = b.action_mask.data_ptr<float>();
@@ -162,15 +193,21 @@ Batch MakeBatch(const SplitData& s, const std::vector<int64_t>& indices, const s
     }
     for (int t = 0; t < kInstructionLength; ++t) instr[j * kInstructionLength + t] = s.instruction[i * kInstructionLength + t];
     for (int t = 0; t < kProprioSize; ++t) proprio[j * kProprioSize + t] = s.proprio[i * kProprioSize + t];
-    option[j] = s.option[i];
-    for (int t = 0; t < k; ++t) {
-      mask[j * k + t] = s.action_mask[i * k + t] ? 1.0f : 0.0f;
-      b.local_mask_ticks += mask[j * k + t];
-      for (int c = 0; c < 6; ++c) {
-        const float a = s.actions[i * 6 * k + t * 6 + c];
-        // Ticks past the episode's end carry no command; they are masked
-        // out of the loss and zeroed here so they cannot poison it.
-        actions[j * 6 * k + t * 6 + c] = s.action_mask[i * k + t] ? a / command_scale[c] : 0.0f;
+    for (int f = 0; f < per; ++f) {
+      const int64_t src = i * k + f;  // fast tick f of sample i in SplitData's fast_* arrays
+      const int64_t dst = j * per + f;
+      for (int t = 0; t < kProprioSize; ++t) fast_proprio[dst * kProprioSize + t] = s.fast_proprio[src * kProprioSize + t];
+      option[dst] = s.fast_option[src] >= 0 ? s.fast_option[src] : -100;
+      b.local_option_ticks += s.fast_option[src] >= 0;
+      for (int t = 0; t < k; ++t) {
+        const bool valid = s.fast_action_mask[src * k + t] != 0;
+        mask[dst * k + t] = valid ? 1.0f : 0.0f;
+        b.local_mask_ticks += valid;
+        for (int c = 0; c < 6; ++c) {
+          // Steps past the episode's end carry no command; they are masked
+          // out of the loss and zeroed here so they cannot poison it.
+          actions[dst * 6 * k + t * 6 + c] = valid ? s.fast_actions[src * 6 * k + t * 6 + c] / command_scale[c] : 0.0f;
+        }
       }
     }
     for (int c = 0; c < 3; ++c) target[j * 3 + c] = s.sign_target[i * 3 + c];
@@ -180,6 +217,7 @@ Batch MakeBatch(const SplitData& s, const std::vector<int64_t>& indices, const s
   }
   b.global_size = n;
   b.global_mask_ticks = b.local_mask_ticks;
+  b.global_option_ticks = b.local_option_ticks;
   return b;
 }
 
@@ -223,14 +261,13 @@ class Prefetcher {
             const int local = config.batch_size / world_size;
             for (int64_t step = first; step < last; ++step) {
               const std::vector<int64_t> global = sampler.GlobalBatch(step, config.batch_size);
-              double global_mask = 0;
-              for (int64_t i : global) {
-                for (int t = 0; t < data.action_chunk; ++t) global_mask += data.action_mask[i * data.action_chunk + t];
-              }
+              const int per = TicksPerSample(config, data.action_chunk);
+              const auto [global_options, global_steps] = CountTicks(data, global, per);
               const std::vector<int64_t> mine(global.begin() + rank * local, global.begin() + (rank + 1) * local);
-              Batch b = MakeBatch(data, mine, command_scale, augment, config.seed, step);
+              Batch b = MakeBatch(data, mine, command_scale, augment, config.seed, step, per);
               b.global_size = config.batch_size;
-              b.global_mask_ticks = global_mask;
+              b.global_mask_ticks = global_steps;
+              b.global_option_ticks = global_options;
               std::unique_lock<std::mutex> lock(mutex_);
               space_.wait(lock, [&] { return stop_ || queue_.size() < 2; });
               if (stop_) return;
@@ -282,7 +319,13 @@ StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const torc
                    const Batch& b, bool scale_to_global) {
   StepResult r;
   r.slow = model.SlowPart(b.rgbd, b.instruction, b.proprio);
-  r.fast = model.FastPart(r.slow.tokens, r.slow.z, r.slow.intent_logits, r.slow.g, b.proprio);
+  // Every supervised fast tick reads its sample's slow features, as the
+  // runtime's fast branch reads the cached ones.
+  const auto per_tick = [&](const torch::Tensor& x) {
+    return b.ticks_per_sample == 1 ? x : x.repeat_interleave(b.ticks_per_sample, 0);
+  };
+  r.fast = model.FastPart(per_tick(r.slow.tokens), per_tick(r.slow.z), per_tick(r.slow.intent_logits),
+                          per_tick(r.slow.g), b.fast_proprio);
   LossInputs in;
   in.option_logits = r.fast.option_logits;
   in.commands_normalised = r.fast.commands_normalised;
@@ -301,8 +344,9 @@ StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const torc
     // so the sum over ranks of the gradients is the global batch's gradient.
     const double sample_share = static_cast<double>(b.indices.size()) / static_cast<double>(b.global_size);
     const double tick_share = b.local_mask_ticks / std::max(1.0, b.global_mask_ticks);
+    const double option_share = b.local_option_ticks / std::max(1.0, b.global_option_ticks);
     LossTerms& t = r.terms;
-    t.option_ce = t.option_ce * sample_share;
+    t.option_ce = t.option_ce * option_share;
     t.command_mse = t.command_mse * tick_share;
     t.sign = t.sign * sample_share;
     t.gate = t.gate * sample_share;
@@ -315,12 +359,15 @@ StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const torc
 // Non-finite values in a batch's inputs: the first sample that has one.
 void CheckBatchFinite(const Batch& b, const SplitData& s, const fs::path& dataset, const std::string& last_good) {
   const std::pair<const char*, const torch::Tensor*> fields[] = {
-      {"obs/proprio", &b.proprio}, {"actions", &b.actions_normalised}, {"sign/target", &b.sign_target},
-      {"sign/gate_target", &b.gate_target}, {"sign/visible_fraction", &b.visible_fraction}};
+      {"obs/proprio", &b.proprio},       {"fast/proprio", &b.fast_proprio},
+      {"fast/command", &b.actions_normalised}, {"sign/target", &b.sign_target},
+      {"sign/gate_target", &b.gate_target},    {"sign/visible_fraction", &b.visible_fraction}};
+  const int64_t samples = static_cast<int64_t>(b.indices.size());
   for (const auto& [name, tensor] : fields) {
     const torch::Tensor bad = tensor->view({tensor->size(0), -1}).isfinite().logical_not().any(1);
     if (!bad.any().item<bool>()) continue;
-    const int64_t j = bad.nonzero()[0][0].item<int64_t>();
+    // Per-tick tensors have ticks_per_sample rows per sample.
+    const int64_t j = bad.nonzero()[0][0].item<int64_t>() / (tensor->size(0) / samples);
     throw InputError(Issue{dataset.string(), s.SampleName(b.indices[j]), name,
                            fmt::format("non-finite value in the batch of step {} (stopped; last good checkpoint: {})",
                                        b.step + 1, last_good)});
@@ -365,18 +412,19 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const to
   EvalMetrics m;
   int64_t sign_hits = 0, in_hits = 0, in_total = 0, out_hits = 0, out_total = 0, option_hits = 0;
   int64_t class_hits[3] = {0, 0, 0}, class_total[3] = {0, 0, 0};
-  double sq_sum = 0, ticks = 0;
+  double sq_sum = 0, ticks = 0, option_ticks = 0;
   std::vector<double> g_all, e_all;
   const bool has_sign = config.variant == Variant::kFull || config.variant == Variant::kNoGate ||
                         config.variant == Variant::kRegression;
   for (int64_t first = 0; first < valid.size; first += config.batch_size) {
     std::vector<int64_t> idx;
     for (int64_t i = first; i < std::min(valid.size, first + config.batch_size); ++i) idx.push_back(i);
-    const Batch b = MakeBatch(valid, idx, command_scale, Augment{}, 0, 0);
+    const Batch b = MakeBatch(valid, idx, command_scale, Augment{}, 0, 0, TicksPerSample(config, valid.action_chunk));
     const StepResult r = Forward(model, config, sign_class_weights, b, false);
     const double n = static_cast<double>(idx.size());
     m.loss += r.terms.total.item<double>() * n;
-    m.option_ce += r.terms.option_ce.item<double>() * n;
+    m.option_ce += r.terms.option_ce.item<double>() * b.local_option_ticks;
+    option_ticks += b.local_option_ticks;
     m.sign += r.terms.sign.item<double>() * n;
     m.gate += r.terms.gate.item<double>() * n;
     const torch::Tensor mask = b.action_mask.unsqueeze(2).expand({-1, -1, kCommandChannels});
@@ -408,12 +456,12 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const to
   }
   const double n = static_cast<double>(m.samples);
   m.loss /= n;
-  m.option_ce /= n;
+  m.option_ce /= std::max(1.0, option_ticks);
   m.sign /= n;
   m.gate /= n;
   m.command_mse = sq_sum / std::max(1.0, ticks);
   m.command_rmse = std::sqrt(m.command_mse);
-  m.option_acc = option_hits / n;
+  m.option_acc = option_hits / std::max(1.0, option_ticks);
   if (has_sign) {
     m.sign_acc = sign_hits / n;
     if (in_total) m.sign_acc_in_band = static_cast<double>(in_hits) / in_total;
@@ -950,9 +998,12 @@ std::vector<BenchRow> RunTrainBench(const BenchOptions& options) {
     b.rgbd = torch::rand({n, 4, options.image_size, options.image_size});
     b.instruction = torch::randint(1, 32, {n, kInstructionLength}, torch::kInt64);
     b.proprio = torch::randn({n, kProprioSize});
-    b.option = torch::randint(0, 8, {n}, torch::kInt64);
-    b.actions_normalised = torch::randn({n, 6 * k});
-    b.action_mask = torch::ones({n, k});
+    b.ticks_per_sample = TicksPerSample(tc, k);
+    const int64_t tick_rows = static_cast<int64_t>(n) * b.ticks_per_sample;
+    b.fast_proprio = torch::randn({tick_rows, kProprioSize});
+    b.option = torch::randint(0, 8, {tick_rows}, torch::kInt64);
+    b.actions_normalised = torch::randn({tick_rows, 6 * k});
+    b.action_mask = torch::ones({tick_rows, k});
     b.sign_target = torch::softmax(torch::randn({n, 3}), 1);
     b.gate_target = b.sign_target.select(1, 0) - b.sign_target.select(1, 1);
     b.visible_fraction = torch::rand({n});

@@ -29,6 +29,11 @@ struct TrainConfig {
   // alpha of the sign classes' weights in L_sign (losses.h SignClassWeights):
   // 0 = unweighted, 1 = inverse train-split frequency.
   double sign_class_balance = 0.0;
+  // Which ticks supervise the fast part (option and command chunk):
+  // "every_fast_tick" runs it on each of the K fast ticks after a slow tick,
+  // on that tick's proprioception, as the runtime does; "slow_tick" only on
+  // the slow tick itself (docs/trainer.md "Which ticks supervise").
+  std::string action_ticks = "every_fast_tick";
   double lr = 1e-3;
   double weight_decay = 1e-4;
   double beta1 = 0.9, beta2 = 0.999;

@@ -36,6 +36,9 @@ bool TrainConfig::IsValid(std::string* error) const {
   if (!(width > 0.0) || width > 16.0) return fail("model/width: must be in (0, 16]");
   if (!(lr > 0.0)) return fail("optimizer/lr: must be positive");
   if (!(sign_class_balance >= 0.0 && sign_class_balance <= 1.0)) return fail("loss/sign_class_balance: must be in [0, 1]");
+  if (action_ticks != "every_fast_tick" && action_ticks != "slow_tick") {
+    return fail("loss/action_ticks: every_fast_tick or slow_tick");
+  }
   if (schedule != "cosine" && schedule != "step" && schedule != "constant") {
     return fail("optimizer/schedule: cosine, step or constant");
   }
@@ -57,7 +60,8 @@ Json TrainConfig::ToJson() const {
       {"loss", Json{{"lambda_sign", lambda_sign},
                      {"lambda_gate", lambda_gate},
                      {"lambda_cmd", lambda_cmd},
-                     {"sign_class_balance", sign_class_balance}}},
+                     {"sign_class_balance", sign_class_balance},
+                     {"action_ticks", action_ticks}}},
       {"optimizer", Json{{"lr", lr},
                          {"weight_decay", weight_decay},
                          {"beta1", beta1},
@@ -106,6 +110,7 @@ TrainConfig TrainConfigFromJson(const Json& document, const std::string& file, c
   c.lambda_gate = Get<double>(loss, "lambda_gate", c.lambda_gate);
   c.lambda_cmd = Get<double>(loss, "lambda_cmd", c.lambda_cmd);
   c.sign_class_balance = Get<double>(loss, "sign_class_balance", c.sign_class_balance);
+  c.action_ticks = Get<std::string>(loss, "action_ticks", c.action_ticks);
   // The variants that have no head train no head: their lambda would
   // weight a zero term, so they are recorded as 0.
   if (c.variant == Variant::kNoSignHead) c.lambda_sign = 0.0;

@@ -239,6 +239,115 @@ SignScores ScoreSign(PolicyModelImpl& model, const SplitData& split) {
   return out;
 }
 
+// The fast ticks regrouped per slow tick (SplitData's fast_*) against the
+// per-slow-tick arrays of the same file: tick 0 is the slow tick itself;
+// tick k is k fast periods later; the command chunk of tick k is the slow
+// chunk shifted by k, continued by the next slow tick's chunk; each tick's
+// running option is the option chosen at the tick before.
+TEST_F(SmokeData, FastTicksAreTheFileRegroupedPerSlowTick) {
+  const DatasetHeader header = ReadDatasetHeader(Dataset());
+  const SplitData s = ReadSplit(Dataset(), header, "train");
+  const int k = s.action_chunk;
+  ASSERT_EQ(k, 5);
+  const double tick_s = 1.0 / header.meta.at("config").at("rates").at("tick_hz").get<double>();
+  int64_t checked_next = 0, ends = 0;
+  for (int64_t i = 0; i < s.size; ++i) {
+    const bool next_in_demo = i + 1 < s.size && s.episode_id[i + 1] == s.episode_id[i];
+    EXPECT_EQ(s.fast_option[i * k], s.option[i]) << s.SampleName(i);
+    for (int c = 0; c < 14; ++c) ASSERT_EQ(s.fast_proprio[i * k * 14 + c], s.proprio[i * 14 + c]) << s.SampleName(i);
+    for (int t = 0; t < k; ++t) {
+      const int64_t row = i * k + t;
+      const bool labelled = s.fast_option[row] >= 0;
+      EXPECT_EQ(labelled, s.action_mask[i * k + t] != 0) << s.SampleName(i) << " tick " << t;
+      if (!labelled) {
+        ++ends;
+        EXPECT_FALSE(next_in_demo) << s.SampleName(i) << ": a tick without a label before the demo's end";
+        for (int u = 0; u < k; ++u) EXPECT_EQ(s.fast_action_mask[row * k + u], 0);
+        continue;
+      }
+      EXPECT_NEAR(s.fast_proprio[row * 14], s.proprio[i * 14] + t * tick_s, 1e-4) << s.SampleName(i) << " tick " << t;
+      if (t > 0) {
+        EXPECT_EQ(s.fast_proprio[row * 14 + 11], s.fast_option[row - 1]) << s.SampleName(i) << " tick " << t;
+      }
+      for (int u = 0; u < k; ++u) {
+        const int step = t + u;
+        const uint8_t mask = s.fast_action_mask[row * k + u];
+        if (step < k) {
+          ASSERT_EQ(mask, s.action_mask[i * k + step]);
+          for (int c = 0; c < 6; ++c) {
+            if (mask) {
+              EXPECT_EQ(s.fast_actions[(row * k + u) * 6 + c], s.actions[(i * k + step) * 6 + c]);
+            }
+          }
+        } else if (next_in_demo) {
+          ASSERT_EQ(mask, s.action_mask[(i + 1) * k + step - k]);
+          for (int c = 0; c < 6; ++c) {
+            if (mask) {
+              EXPECT_EQ(s.fast_actions[(row * k + u) * 6 + c], s.actions[((i + 1) * k + step - k) * 6 + c]);
+            }
+          }
+          ++checked_next;
+        } else {
+          EXPECT_EQ(mask, 0) << s.SampleName(i) << ": a command step past the demo's end";
+        }
+      }
+    }
+  }
+  EXPECT_GT(checked_next, 0);
+  EXPECT_GT(ends, 0);
+}
+
+// The trainer's valid option loss and accuracy, recomputed here tick by
+// tick: the fast part run once per labelled fast tick on that tick's
+// proprioception and its slow tick's features (every_fast_tick), or once
+// per slow tick (slow_tick).
+TEST_F(SmokeData, OptionLossIsOverTheTicksTheConfigurationNames) {
+  for (const std::string ticks : {"every_fast_tick", "slow_tick"}) {
+    test_support::TempDir tmp("seereach-train-ticks");
+    TrainOptions o;
+    o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                           "{steps: 1, batch_size: 8, eval_every: 1, checkpoint_every: 1, log_every: 1}"));
+    o.config.action_ticks = ticks;
+    o.config.document = o.config.ToJson();
+    o.out_dir = tmp.path() / "run";
+    const TrainSummary summary = Train(o);
+    const DatasetHeader header = ReadDatasetHeader(Dataset());
+    const SplitData v = ReadSplit(Dataset(), header, "valid");
+    LoadedPolicy policy = LoadPolicyCheckpoint(o.out_dir);
+    torch::NoGradGuard no_grad;
+    policy.model->eval();
+    const int64_t n = v.size, h = v.height, w = v.width;
+    const int k = v.action_chunk;
+    torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(v.rgb.data()), {n, h, w, 3}, torch::kUInt8);
+    torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(v.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
+                              .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
+    const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
+                                           depth.clamp_max(2000.0) / 2000.0}, 1);
+    const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(v.instruction.data()), {n, 16}, torch::kInt32);
+    const torch::Tensor proprio = torch::from_blob(const_cast<float*>(v.proprio.data()), {n, 14});
+    const SlowOutputs slow = policy.model->SlowPart(rgbd, instr, proprio);
+    double ce_sum = 0;
+    int64_t hits = 0, labelled = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      for (int t = 0; t < (ticks == "slow_tick" ? 1 : k); ++t) {
+        const int label = v.fast_option[i * k + t];
+        if (label < 0) continue;
+        const torch::Tensor p = torch::from_blob(const_cast<float*>(&v.fast_proprio[(i * k + t) * 14]), {1, 14});
+        const FastOutputs f = policy.model->FastPart(slow.tokens.narrow(0, i, 1), slow.z.narrow(0, i, 1),
+                                                     slow.intent_logits.narrow(0, i, 1), slow.g.narrow(0, i, 1), p);
+        const torch::Tensor logits = f.option_logits[0].to(torch::kFloat64);
+        ce_sum += (torch::logsumexp(logits, 0) - logits[label]).item<double>();
+        hits += logits.argmax().item<int64_t>() == label;
+        labelled++;
+      }
+    }
+    EXPECT_EQ(labelled > n, ticks == "every_fast_tick");
+    EXPECT_NEAR(summary.last_eval.at("option_ce").get<double>(), ce_sum / labelled, 1e-4) << ticks;
+    EXPECT_NEAR(summary.last_eval.at("option_acc").get<double>(), static_cast<double>(hits) / labelled, 1.5 / labelled)
+        << ticks;
+  }
+}
+
 TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   test_support::TempDir tmp("seereach-train-smoke");
   // experiments/smoke-train.yaml on experiments/smoke-train-dataset.yaml.
@@ -269,17 +378,22 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   // most frequent option.
   const DatasetHeader header = ReadDatasetHeader(o.config.dataset);
   const SplitData valid = ReadSplit(o.config.dataset, header, "valid");
-  int64_t option_counts[8] = {0};
-  for (int8_t opt : valid.option) option_counts[opt]++;
-  const double option_majority = static_cast<double>(*std::max_element(option_counts, option_counts + 8)) / valid.size;
+  // Over the fast ticks, which the trainer's option accuracy scores.
+  int64_t option_counts[8] = {0}, labelled = 0;
+  for (int8_t opt : valid.fast_option) {
+    if (opt < 0) continue;
+    option_counts[opt]++;
+    labelled++;
+  }
+  const double option_majority = static_cast<double>(*std::max_element(option_counts, option_counts + 8)) / labelled;
   EXPECT_GT(s.last_eval.at("option_acc").get<double>(), option_majority + 0.1) << s.ToText();
   // The sign generalises: on the valid split the last checkpoint's sign
   // accuracy beats always answering the majority class (ambiguous, 0.830)
   // by a margin, and it finds hidden targets (hurts recall). The shipped
-  // seed 1 gives +0.044, balanced 0.552, hurts recall 0.536; seed 2 passes
-  // the same bounds, seeds 3-5 stay on the class prior (docs/trainer.md
-  // "Smoke train"), so the bounds are seed 1's with room, not a claim for
-  // every seed.
+  // seed 1 gives +0.035, balanced 0.522, hurts recall 0.518; seeds 2 and 3
+  // pass the same bounds, seeds 4 and 5 stay on the class prior
+  // (docs/trainer.md "Smoke train"), so the bounds are seed 1's with room,
+  // not a claim for every seed.
   constexpr double kSignMargin = 0.02;      // 30 of the 1 494 valid ticks
   constexpr double kBalancedMargin = 0.1;   // over 1/3, always one class
   constexpr double kHurtsRecall = 0.3;
@@ -306,6 +420,32 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   EXPECT_NE(ReadFileBytes(o.out_dir / "metrics.csv").rfind("step,split,loss,", 0), std::string::npos);
   EXPECT_NE(ReadFileBytes(o.out_dir / "curve.svg").find("<polyline"), std::string::npos);
   EXPECT_EQ(ReadFileBytes(o.out_dir / "checkpoints" / "last"), "002500\n");
+
+  // Closed loop: the exported model completes the task on 200 episodes of
+  // unseen scenes (harvest seed 21) and does not dither until the time
+  // limit. Measured: success 0.660, 15 timeouts (0.075); the same recipe
+  // trained on slow ticks only (loss.action_ticks slow_tick) gives 0.650
+  // with 47 timeouts (0.235) on the same episodes (docs/trainer.md
+  // "Closed loop"). always-approach succeeds on 0.760 of them.
+  const fs::path model = tmp.path() / "model";
+  const auto exported = test_support::RunProcess(
+      {SEEREACH_BIN, "export", "model", o.out_dir.string(), "--format", "native", "--out", model.string()});
+  ASSERT_EQ(exported.exit_code, 0) << exported.stderr_text;
+  const fs::path episodes = tmp.path() / "harvest";
+  const auto harvest = test_support::RunProcess(
+      {SEEREACH_BIN, "harvest", "--policy", (model / "model.srm").string(), "--image-size", "48", "--episodes", "200",
+       "--bunches-per-scene", "4", "--seed", "21", "--threads", "2", "--out", episodes.string()});
+  ASSERT_EQ(harvest.exit_code, 0) << harvest.stderr_text;
+  int timeouts = 0, n = 0;
+  std::ifstream log(episodes / "episodes.jsonl");
+  for (std::string line; std::getline(log, line); ++n) {
+    timeouts += Json::parse(line).at("outcome").at("result") == "timeout";
+  }
+  ASSERT_EQ(n, 200);
+  const double success = Json::parse(ReadFileBytes(episodes / "summary.json")).at("success_rate").get<double>();
+  std::printf("closed loop: success %.3f, %d timeouts of %d episodes\n", success, timeouts, n);
+  EXPECT_GE(success, 0.5) << "closed-loop success";
+  EXPECT_LE(timeouts, 30) << "episodes that ran into the time limit";
 }
 
 TEST_F(SmokeData, ResumeAfterKillNineIsBitIdentical) {

@@ -487,7 +487,7 @@ Section SuccessSection(const Analysis& a, const std::string& id, const std::stri
            "seeds; the difference to the sign-aware model is a paired bootstrap over the same episodes.";
   const PolicySpec* main = ByVariant(a.config(), "full", "full", a.config().evaluation.split_dataset);
   const Group* ref = main ? a.Default(main->name) : nullptr;
-  Table t{{"policy", "success", "undamaged", "mean cycle time (s)", ref ? "success − " + ref->policy : "difference"}, {}};
+  Table t{{"policy", "success", "undamaged", "mean cycle time (s)", ref ? ref->policy + " − this row (success)" : "difference"}, {}};
   std::vector<std::string> labels;
   std::vector<Interval> values;
   for (const Group* g : DefaultCells(a, "test")) {

@@ -1,18 +1,18 @@
 # The medium-scale run of docs/EXPERIMENTS.md "Results": the smoke training
-# set's settings (48x48, 20 s episodes) over 48 scenes, 120 training steps
-# of batch 16, 3 training seeds per learned policy (1 for the compact and
-# instruction-aware stand-ins), 40 episodes per cell:
-# what fits in about half an hour on a shared 2-core machine. A scale for
-# checking the method, not for settling the hypotheses.
+# recipe (experiments/smoke-train.yaml: 2 500 steps of batch 32 on 48x48,
+# 20 s episodes) on 192 scenes per dataset, 3 training seeds per learned
+# policy (1 for the compact and instruction-aware stand-ins), 100 episodes
+# per cell: what fits in about an hour on an idle 2-core machine. A scale
+# for checking the method, not for settling the hypotheses.
 #   seereach experiment --config experiments/medium.yaml --out out/experiment-medium
 name: medium
 seed: 1
 threads: 2
 datasets:
-  boundary: {config: smoke-train-dataset.yaml, set: {scenes: {count: 48}}}
-  uniform: {config: smoke-train-dataset.yaml, set: {scenes: {count: 48}, sampling: {strategy: uniform, boundary_fraction: 0}}}
-learning_curve: {policy: full, datasets: [boundary, uniform], scene_counts: [12, 48]}
-training: {config: smoke-train.yaml, steps: 120, set: {train: {batch_size: 16, eval_every: 120, checkpoint_every: 120}, optimizer: {warmup_steps: 10}}}
+  boundary: {config: smoke-train-dataset.yaml}
+  uniform: {config: smoke-train-dataset.yaml, set: {sampling: {strategy: uniform, boundary_fraction: 0}}}
+learning_curve: {policy: full, datasets: [boundary, uniform], scene_counts: [48, 192]}
+training: {config: smoke-train.yaml, set: {train: {eval_every: 500, checkpoint_every: 2500}}}
 policies:
   full: {variant: full, dataset: boundary, widths: [0.25, 0.5], seeds: [1, 2, 3], gate_scales: [1, 0, 2]}
   no-gate: {variant: no-gate, widths: [0.25], seeds: [1, 2, 3]}
@@ -22,11 +22,12 @@ policies:
   standard-edge-vla: {variant: no-sign-head, widths: [0.5], seeds: [1, 2, 3]}
   compact-vla: {variant: no-sign-head, widths: [0.125], seeds: [1]}
   instruction-aware: {variant: presence, widths: [0.25], seeds: [1]}
+  active-viewpoint: {type: active-viewpoint, variant: no-sign-head, widths: [0.5], seeds: [1, 2, 3], family: active-viewpoint}
   always-approach: {type: always-approach}
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}
 evaluation:
-  episodes: 40
+  episodes: 100
   seed: 11
   band_fraction: 0.3
   trajectories: 2
@@ -62,7 +63,7 @@ verdicts:
     statement: At the smallest dataset size, boundary-focused sampling beats uniform sampling
     experiment: E7
     rules:
-      - {metric: success, cell: {policy: full, dataset: boundary@12}, baseline: {policy: full, dataset: uniform@12}, test: greater, value: 0}
+      - {metric: success, cell: {policy: full, dataset: boundary@48}, baseline: {policy: full, dataset: uniform@48}, test: greater, value: 0}
   H5:
     statement: The exported runtime meets 1 Hz slow and 10 Hz fast here and, by estimate, on one Orin NX core
     experiment: E8

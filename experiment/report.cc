@@ -1,5 +1,5 @@
-// The experiment report (experiment/report.h): cells pooled over training
-// seeds, bootstrap intervals, the pre-registered verdicts, E1-E10, the
+// The experiment report (experiment/report.h): cells grouped over training
+// seeds, two-level bootstrap intervals (seeds and episodes), the pre-registered verdicts, E1-E10, the
 // Pareto front, and the three output files.
 
 #include "experiment/report.h"
@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <set>
 
@@ -21,7 +22,7 @@ namespace fs = std::filesystem;
 namespace seereach::experiment {
 namespace {
 
-// A cell pooled over its training seeds.
+// A cell over its training seeds.
 struct Group {
   std::string policy, family, type, variant, suite, dataset;
   double width = 0.0, gate_scale = 1.0;
@@ -59,27 +60,45 @@ std::optional<double> EpisodeValue(const EpisodeRecord& e, const std::string& me
 }
 
 // Per-episode values averaged over the group's seeds, keyed by episode index.
-std::map<int, double> Pooled(const Group& g, const std::string& metric, const std::string& subset) {
-  std::map<int, std::pair<double, int>> sum;
-  for (const CellResult* c : g.seeds) {
-    for (const EpisodeRecord& e : c->episodes) {
+// A group's per-episode values: rows are its training seeds, columns the
+// episode indices (sorted) that have a value under some seed, NaN where a
+// seed's episode has none.
+struct SeedTable {
+  std::vector<int> episodes;
+  std::vector<std::vector<double>> values;
+};
+
+SeedTable BySeed(const Group& g, const std::string& metric, const std::string& subset) {
+  std::map<int, std::vector<double>> columns;
+  const size_t seeds = g.seeds.size();
+  for (size_t s = 0; s < seeds; ++s) {
+    for (const EpisodeRecord& e : g.seeds[s]->episodes) {
       if (!InSubset(e, subset)) continue;
       const std::optional<double> v = EpisodeValue(e, metric);
       if (!v) continue;
-      auto& s = sum[e.index];
-      s.first += *v;
-      ++s.second;
+      auto [it, fresh] = columns.try_emplace(e.index, seeds, NAN);
+      it->second[s] = *v;
     }
   }
-  std::map<int, double> out;
-  for (const auto& [i, s] : sum) out[i] = s.first / s.second;
-  return out;
+  SeedTable t;
+  t.values.assign(seeds, {});
+  for (const auto& [index, column] : columns) {
+    t.episodes.push_back(index);
+    for (size_t s = 0; s < seeds; ++s) t.values[s].push_back(column[s]);
+  }
+  return t;
 }
 
-std::vector<double> Values(const std::map<int, double>& m) {
-  std::vector<double> v;
-  for (const auto& [i, x] : m) v.push_back(x);
-  return v;
+// The columns of t whose episode index is in `keep` (sorted).
+SeedTable Columns(const SeedTable& t, const std::vector<int>& keep) {
+  SeedTable out;
+  out.values.assign(t.values.size(), {});
+  for (size_t c = 0; c < t.episodes.size(); ++c) {
+    if (!std::binary_search(keep.begin(), keep.end(), t.episodes[c])) continue;
+    out.episodes.push_back(t.episodes[c]);
+    for (size_t s = 0; s < t.values.size(); ++s) out.values[s].push_back(t.values[s][c]);
+  }
+  return out;
 }
 
 class Analysis {
@@ -134,7 +153,7 @@ class Analysis {
   Interval Metric(const Group& g, const std::string& metric, const std::string& subset) const {
     if (metric == "sign_accuracy_offline") return Offline(g, subset);
     if (IsLatency(metric)) return Latency(g, metric);
-    return BootstrapMean(Values(Pooled(g, metric, subset)), boot_);
+    return TwoLevelBootstrapMean(BySeed(g, metric, subset).values, boot_);
   }
 
   // cell - baseline: paired on common episodes of one suite, else unpaired.
@@ -143,16 +162,12 @@ class Analysis {
       const std::vector<double> va = PerSeed(a, metric, subset), vb = PerSeed(b, metric, subset);
       return UnpairedBootstrapDifference(va, vb, boot_);
     }
-    const std::map<int, double> pa = Pooled(a, metric, subset), pb = Pooled(b, metric, subset);
-    if (a.suite != b.suite) return UnpairedBootstrapDifference(Values(pa), Values(pb), boot_);
-    std::vector<double> va, vb;
-    for (const auto& [i, x] : pa) {
-      if (pb.count(i)) {
-        va.push_back(x);
-        vb.push_back(pb.at(i));
-      }
-    }
-    return PairedBootstrapDifference(va, vb, boot_);
+    const SeedTable ta = BySeed(a, metric, subset), tb = BySeed(b, metric, subset);
+    if (a.suite != b.suite) return TwoLevelBootstrapDifference(ta.values, tb.values, false, boot_);
+    std::vector<int> common;
+    std::set_intersection(ta.episodes.begin(), ta.episodes.end(), tb.episodes.begin(), tb.episodes.end(),
+                          std::back_inserter(common));
+    return TwoLevelBootstrapDifference(Columns(ta, common).values, Columns(tb, common).values, true, boot_);
   }
 
   std::vector<const ModelResult*> Models(const Group& g) const {
@@ -457,8 +472,9 @@ Section SignSection(const Analysis& a) {
   Section s{"E1", "E1 — sign accuracy on held-out bunches, in and outside the (1 ± ε) d* band (H1)", "", {}, {}};
   s.text = "Offline: the exported runtime's slow branch on every slow tick of the split dataset's test-split demos "
            "(held-out bunches), against the simulator's s_phys; interval by bootstrap over demos, counts pooled over "
-           "training seeds; beside it the accuracy of always answering s = 0 on the same frames (the majority class). Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
-           "s_phys, bootstrap over episodes.";
+           "training seeds; beside it the accuracy of always answering s = 0 on the same frames (the majority "
+           "class). Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
+           "s_phys, bootstrap over training seeds and episodes.";
   Table t{{"policy", "offline, in band", "offline, outside", "always s = 0, in band / outside (same frames)",
            "closed loop start, in band", "closed loop start, outside"}, {}};
   std::vector<std::string> labels;
@@ -483,8 +499,9 @@ Section SignSection(const Analysis& a) {
 
 Section SuccessSection(const Analysis& a, const std::string& id, const std::string& subset, const std::string& title) {
   Section s{id, title, "", {}, {}};
-  s.text = "Success, undamaged rate and mean cycle time on the test suite (held-out bunches), pooled over training "
-           "seeds; the difference to the sign-aware model is a paired bootstrap over the same episodes.";
+  s.text = "Success, undamaged rate and mean cycle time on the test suite (held-out bunches) over the training seeds; "
+           "intervals resample seeds and episodes, and the difference to the sign-aware model pairs the same "
+           "episodes.";
   const PolicySpec* main = ByVariant(a.config(), "full", "full", a.config().evaluation.split_dataset);
   const Group* ref = main ? a.Default(main->name) : nullptr;
   Table t{{"policy", "success", "undamaged", "mean cycle time (s)", ref ? ref->policy + " − this row (success)" : "difference"}, {}};
@@ -515,7 +532,8 @@ Section AblationSection(const Analysis& a, const std::string& id, const std::str
     s.text = "Not in this config (needs the full model and '" + other_name + "').";
     return s;
   }
-  s.text = "Paired over the same test episodes: " + gm->policy + " − " + go->policy + ".";
+  s.text = "Paired over the same test episodes, each side's training seeds resampled: " + gm->policy + " − " +
+           go->policy + ".";
   Table t{{"metric", "subset", gm->policy, go->policy, "difference (paired)"}, {}};
   for (const std::string& metric : metrics) {
     for (const std::string& subset : subsets) {
@@ -851,7 +869,7 @@ std::string ScaleText(const ExperimentConfig& c, const std::vector<CellResult>& 
     if (p.learned()) seeds.insert(p.seeds.begin(), p.seeds.end());
   }
   return fmt::format("{} cells × {} episodes, {} exported models, {} training seed(s) per learned policy at most, "
-                     "bootstrap {} resamples, {:.0f} % intervals",
+                     "bootstrap {} resamples of training seeds and episodes, {:.0f} % intervals",
                      cells.size(), CellEpisodes(cells), models.size(), seeds.size(), c.statistics.bootstrap,
                      100 * c.statistics.confidence);
 }

@@ -35,7 +35,90 @@ double ResampledMean(const std::vector<double>& x, Rng* rng) {
   return s / static_cast<double>(x.size());
 }
 
+// Mean of the present values of x over the rows `seeds` and the columns
+// `episodes` (indices, with repeats); NaN when none is present.
+double TableMean(const std::vector<std::vector<double>>& x, const std::vector<size_t>& seeds,
+                 const std::vector<size_t>& episodes) {
+  double s = 0.0;
+  size_t n = 0;
+  for (size_t r : seeds) {
+    for (size_t e : episodes) {
+      const double v = x[r][e];
+      if (std::isnan(v)) continue;
+      s += v;
+      ++n;
+    }
+  }
+  return n ? s / static_cast<double>(n) : NAN;
+}
+
+std::vector<size_t> Draw(size_t n, Rng* rng) {
+  std::vector<size_t> out(n);
+  for (size_t& i : out) i = rng->UniformInt(n);
+  return out;
+}
+
+std::vector<size_t> All(size_t n) {
+  std::vector<size_t> out(n);
+  for (size_t i = 0; i < n; ++i) out[i] = i;
+  return out;
+}
+
+// Columns of x; throws when rows differ in length. 0 for an empty table.
+size_t Columns(const std::vector<std::vector<double>>& x, const char* what) {
+  if (x.empty()) return 0;
+  for (const auto& row : x) {
+    if (row.size() != x.front().size()) throw std::invalid_argument(std::string(what) + ": rows differ in length");
+  }
+  return x.front().size();
+}
+
 }  // namespace
+
+Interval TwoLevelBootstrapMean(const std::vector<std::vector<double>>& x, const BootstrapOptions& o) {
+  Interval r;
+  const size_t episodes = Columns(x, "TwoLevelBootstrapMean");
+  if (episodes == 0) return r;
+  r.estimate = TableMean(x, All(x.size()), All(episodes));
+  if (std::isnan(r.estimate)) return r;
+  r.n = static_cast<int>(episodes);
+  Rng rng(o.seed, 0x54574f4c);
+  std::vector<double> means;
+  means.reserve(o.resamples);
+  for (int b = 0; b < o.resamples; ++b) {
+    const std::vector<size_t> s = Draw(x.size(), &rng);
+    const double m = TableMean(x, s, Draw(episodes, &rng));
+    // A resample without any present value has no mean; it is left out.
+    if (!std::isnan(m)) means.push_back(m);
+  }
+  if (means.empty()) means.push_back(r.estimate);
+  PercentileInterval(&means, o.confidence, &r);
+  return r;
+}
+
+Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b,
+                                     bool paired, const BootstrapOptions& o) {
+  Interval r;
+  const size_t na = Columns(a, "TwoLevelBootstrapDifference"), nb = Columns(b, "TwoLevelBootstrapDifference");
+  if (paired && na != nb) throw std::invalid_argument("TwoLevelBootstrapDifference: paired sides differ in episodes");
+  if (na == 0 || nb == 0) return r;
+  r.estimate = TableMean(a, All(a.size()), All(na)) - TableMean(b, All(b.size()), All(nb));
+  if (std::isnan(r.estimate)) return r;
+  r.n = static_cast<int>(std::min(na, nb));
+  Rng rng(o.seed, paired ? 0x54574c50 : 0x54574c55);
+  std::vector<double> diffs;
+  diffs.reserve(o.resamples);
+  for (int k = 0; k < o.resamples; ++k) {
+    const std::vector<size_t> sa = Draw(a.size(), &rng), sb = Draw(b.size(), &rng);
+    const std::vector<size_t> ea = Draw(na, &rng);
+    const std::vector<size_t> eb = paired ? ea : Draw(nb, &rng);
+    const double d = TableMean(a, sa, ea) - TableMean(b, sb, eb);
+    if (!std::isnan(d)) diffs.push_back(d);
+  }
+  if (diffs.empty()) diffs.push_back(r.estimate);
+  PercentileInterval(&diffs, o.confidence, &r);
+  return r;
+}
 
 Json Interval::ToJson() const {
   if (!valid()) return Json{{"estimate", nullptr}, {"lo", nullptr}, {"hi", nullptr}, {"n", 0}};

@@ -40,6 +40,19 @@ Interval PairedBootstrapDifference(const std::vector<double>& a, const std::vect
 Interval UnpairedBootstrapDifference(const std::vector<double>& a, const std::vector<double>& b,
                                      const BootstrapOptions& options);
 
+// Training seeds x episodes: x[s][e] is episode e's value under seed s,
+// NaN where it has none. The estimate is the mean of every present value;
+// the interval resamples seeds and, within the resample, episodes (a
+// two-level bootstrap), so it carries the seed-to-seed spread as well as
+// the episode-to-episode one. Rows must have equal length. With one seed it
+// is the bootstrap over episodes.
+Interval TwoLevelBootstrapMean(const std::vector<std::vector<double>>& x, const BootstrapOptions& options);
+// mean(a) - mean(b). paired: the columns are the same episodes, resampled
+// together for both sides (each side's seeds resampled on their own, since
+// two policies' seeds are unrelated); unpaired: each side resampled alone.
+Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b,
+                                     bool paired, const BootstrapOptions& options);
+
 // Outcome of a rule: an interval for the metric (at_least / at_most against
 // `value`) or for the difference cell - baseline (greater / less / not_worse
 // by the margin `value`).

@@ -1,10 +1,13 @@
 // The report's statistics against independent expectations: the bootstrap
 // interval of a Bernoulli mean covers the true p about 95 % of the time and
 // is about as wide as the normal approximation's; a paired bootstrap
-// removes the shared per-episode variation an unpaired one keeps; ratios;
+// removes the shared per-episode variation an unpaired one keeps; the
+// two-level (seeds and episodes) interval carries the seed-to-seed spread;
+// ratios;
 // the rule decisions at their edges; Pareto non-dominance on a hand case.
 
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -85,6 +88,78 @@ TEST(Bootstrap, PairedDifferenceRemovesTheSharedEpisodeVariation) {
   EXPECT_LT(unpaired.lo, 0.0);
   EXPECT_GT(unpaired.hi - unpaired.lo, 5.0 * (paired.hi - paired.lo));
   EXPECT_THROW(PairedBootstrapDifference({1.0}, {1.0, 2.0}, Options(1)), std::invalid_argument);
+}
+
+// Five training seeds whose success rates differ (drawn from U(0.3, 0.9),
+// mean 0.6), 100 episodes each: the two-level interval covers the recipe's
+// mean rate about 95 % of the time; the bootstrap over episodes of the
+// seed-averaged episodes, which ignores the seed-to-seed spread, rarely does.
+TEST(Bootstrap, TwoLevelIntervalCarriesTheSeedToSeedSpread) {
+  const int seeds = 5, n = 100, datasets = 300;
+  Rng rng(11);
+  int two_level = 0, episodes_only = 0;
+  for (int k = 0; k < datasets; ++k) {
+    std::vector<std::vector<double>> x(seeds, std::vector<double>(n));
+    std::vector<double> averaged(n, 0.0);
+    for (auto& row : x) {
+      const double p = rng.Uniform(0.3, 0.9);
+      for (int e = 0; e < n; ++e) {
+        row[e] = rng.Bernoulli(p) ? 1.0 : 0.0;
+        averaged[e] += row[e] / seeds;
+      }
+    }
+    const Interval t = TwoLevelBootstrapMean(x, Options(static_cast<uint64_t>(k) + 1, 500));
+    const Interval e = BootstrapMean(averaged, Options(static_cast<uint64_t>(k) + 1, 500));
+    EXPECT_NEAR(t.estimate, e.estimate, 1e-12);
+    EXPECT_EQ(t.n, n);
+    two_level += t.lo <= 0.6 && 0.6 <= t.hi;
+    episodes_only += e.lo <= 0.6 && 0.6 <= e.hi;
+  }
+  std::printf("coverage of the recipe's mean: two-level %d / %d, episodes only %d / %d\n", two_level, datasets,
+              episodes_only, datasets);
+  // A percentile bootstrap over 5 seeds is a little narrow ((n-1)/n of the
+  // variance); the episode-only interval is about 3.5x too narrow.
+  EXPECT_GT(two_level, 0.85 * datasets);
+  EXPECT_LT(episodes_only, 0.6 * datasets);
+}
+
+TEST(Bootstrap, TwoLevelWithOneSeedIsTheBootstrapOverEpisodes) {
+  Rng rng(3);
+  std::vector<double> x(400);
+  for (double& v : x) v = rng.Bernoulli(0.4) ? 1.0 : 0.0;
+  const Interval one = TwoLevelBootstrapMean({x}, Options(9, 2000)), plain = BootstrapMean(x, Options(9, 2000));
+  EXPECT_DOUBLE_EQ(one.estimate, plain.estimate);
+  EXPECT_NEAR(one.hi - one.lo, plain.hi - plain.lo, 0.1 * (plain.hi - plain.lo));
+  // Missing values are left out of the mean, not counted as 0.
+  std::vector<double> y = {1.0, NAN, 0.0, 1.0};
+  EXPECT_DOUBLE_EQ(TwoLevelBootstrapMean({y}, Options(1)).estimate, 2.0 / 3.0);
+  EXPECT_THROW(TwoLevelBootstrapMean({{1.0, 0.0}, {1.0}}, Options(1)), std::invalid_argument);
+  EXPECT_FALSE(TwoLevelBootstrapMean({}, Options(1)).valid());
+}
+
+// Two policies, three seeds each, on episodes of shared difficulty: the
+// paired two-level difference removes the episodes' shared variation, the
+// unpaired one keeps it; both are centred on the true 0.2.
+TEST(Bootstrap, TwoLevelPairedDifferenceRemovesTheSharedEpisodeVariation) {
+  Rng rng(8);
+  const int n = 200;
+  std::vector<double> difficulty(n);
+  for (double& d : difficulty) d = rng.Uniform(0.0, 1.0);
+  std::vector<std::vector<double>> a(3, std::vector<double>(n)), b(3, std::vector<double>(n));
+  for (int s = 0; s < 3; ++s) {
+    for (int e = 0; e < n; ++e) {
+      a[s][e] = difficulty[e] + 0.2 + rng.Normal(0.0, 0.02);
+      b[s][e] = difficulty[e] + rng.Normal(0.0, 0.02);
+    }
+  }
+  const Interval paired = TwoLevelBootstrapDifference(a, b, true, Options(4));
+  const Interval unpaired = TwoLevelBootstrapDifference(a, b, false, Options(4));
+  EXPECT_NEAR(paired.estimate, 0.2, 0.01);
+  EXPECT_DOUBLE_EQ(paired.estimate, unpaired.estimate);
+  EXPECT_LT(5.0 * (paired.hi - paired.lo), unpaired.hi - unpaired.lo);
+  EXPECT_LT(paired.lo, 0.2);
+  EXPECT_GT(paired.hi, 0.2);
+  EXPECT_THROW(TwoLevelBootstrapDifference(a, {{1.0}}, true, Options(4)), std::invalid_argument);
 }
 
 TEST(Bootstrap, RatioIsTheRatioOfSumsAndResamplesPairsTogether) {

@@ -3,7 +3,11 @@ seereach_add_test(policy_runtime_test SOURCES runtime_test.cc LIBS seereach_poli
 seereach_add_test(policy_int8_test SOURCES int8_test.cc LIBS seereach_policy)
 seereach_add_test(policy_model_file_test SOURCES model_file_test.cc LIBS seereach_policy)
 # Own binary: it replaces the global allocation functions to count them.
-seereach_add_test(policy_no_alloc_test SOURCES no_alloc_test.cc LIBS seereach_policy)
+# Not under a sanitizer, which replaces malloc and operator new itself (the
+# two replacements crash the binary before main).
+if(NOT SEEREACH_SANITIZER)
+  seereach_add_test(policy_no_alloc_test SOURCES no_alloc_test.cc LIBS seereach_policy)
+endif()
 seereach_add_test(policy_two_rate_test SOURCES two_rate_test.cc LIBS seereach_policy)
 # libtorch parity of the exported native file (links the trainer).
 seereach_add_test(policy_export_parity_test NEEDS_BINARY SOURCES export_parity_test.cc

@@ -43,6 +43,12 @@ struct DatasetConfig {
   double band_eps = 0.1;           // eps
   std::string sign_source = "truth";
   int action_chunk = 5;  // fast ticks of commands per slow tick
+  // At a fast tick where the expert switches options, the probability that
+  // the simulator runs the previous tick's action once more. The dataset
+  // still records the expert's choice, so the demonstrations also visit the
+  // states one tick past each switch, where a policy that imitates them
+  // lands when it switches late (and learns to switch from there).
+  double expert_switch_delay_probability = 0.0;
   // Splits by bunch: fractions of train / valid / test, scene seeds assigned
   // to a split outright, and a cultivar held out whole.
   double train_fraction = 0.8;

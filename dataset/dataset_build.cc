@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -31,6 +32,7 @@ constexpr uint64_t kEpisodeTag = 0x4450;
 constexpr uint64_t kUniformStartTag = 0x5553;
 constexpr uint64_t kBoundaryStartTag = 0x4253;
 constexpr uint64_t kReconstructionTag = 0x5243;
+constexpr uint64_t kSwitchDelayTag = 0x5344;
 constexpr int kStartAttempts = 200;
 constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
@@ -46,13 +48,24 @@ int ArgmaxOption(const sim::Action& a) {
 
 // Wraps the expert and records what it saw and did; the truth of every slow
 // tick comes from the lookahead the simulator hands to privileged policies.
+// With a switch delay probability, some of the expert's option switches
+// run one tick late (DatasetConfig::expert_switch_delay_probability); what
+// is recorded is always the expert's own action.
 class RecordingPolicy : public sim::HarvestPolicy {
  public:
-  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, double band_eps, DemoRecord* demo,
-                  std::vector<Pose>* world_from_cam)
-      : inner_(std::move(inner)), band_eps_(band_eps), demo_(demo), world_from_cam_(world_from_cam) {}
+  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, double band_eps, double switch_delay_probability,
+                  DemoRecord* demo, std::vector<Pose>* world_from_cam)
+      : inner_(std::move(inner)),
+        band_eps_(band_eps),
+        switch_delay_probability_(switch_delay_probability),
+        demo_(demo),
+        world_from_cam_(world_from_cam) {}
   std::string Name() const override { return inner_->Name(); }
-  void BeginEpisode(const sim::EpisodeContext& context) override { inner_->BeginEpisode(context); }
+  void BeginEpisode(const sim::EpisodeContext& context) override {
+    inner_->BeginEpisode(context);
+    delay_rng_.emplace(MixSeed(context.seed, kSwitchDelayTag), 0);
+    executed_.reset();
+  }
   bool WantsPrivileged() const override { return true; }
   void Privileged(const sim::PrivilegedInfo& info) override {
     if (inner_->WantsPrivileged()) inner_->Privileged(info);
@@ -96,12 +109,20 @@ class RecordingPolicy : public sim::HarvestPolicy {
     for (double v : a.arm_command) demo_->fast_command.push_back(v);
     demo_->fast_option.push_back(static_cast<int8_t>(ArgmaxOption(a)));
     demo_->fast_slow_index.push_back(static_cast<int32_t>(demo_->slow_t_s.size()) - 1);
+    // One draw per tick, whether or not it switches: the stream does not
+    // depend on the switches before it.
+    const bool delay = switch_delay_probability_ > 0.0 && delay_rng_->Uniform() < switch_delay_probability_;
+    if (delay && executed_ && ArgmaxOption(*executed_) != ArgmaxOption(a)) return *executed_;
+    executed_ = a;
     return a;
   }
 
  private:
   std::unique_ptr<sim::HarvestPolicy> inner_;
   double band_eps_;
+  double switch_delay_probability_;
+  std::optional<Rng> delay_rng_;
+  std::optional<sim::Action> executed_;  // what the simulator ran at the last tick
   DemoRecord* demo_;
   std::vector<Pose>* world_from_cam_;  // the wrist camera at each slow tick
 };
@@ -362,8 +383,8 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, cons
   ParallelFor(static_cast<int>(plans.size()), num_threads, [&](int i) {
     DemoRecord& d = demos[i];
     const EpisodePlan& p = plans[i];
-    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps, &d,
-                           &world_from_cam[i]);
+    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps,
+                           c.expert_switch_delay_probability, &d, &world_from_cam[i]);
     const sim::EpisodeLog log = sim::RunEpisode(world, p.spec, ho, &policy, cultivar.name);
     d.episode_id = p.spec.episode_id;
     d.cultivar = cultivar.name;

@@ -40,6 +40,10 @@ bool DatasetConfig::IsValid(std::string* error) const {
     *error = fmt::format("splits: train + valid + test must be 1, got {}", train_fraction + valid_fraction + test_fraction);
     return false;
   }
+  if (!(expert_switch_delay_probability >= 0.0 && expert_switch_delay_probability < 1.0)) {
+    *error = "expert_switch_delay_probability: must be in [0, 1)";
+    return false;
+  }
   if (harvest.slow_hz > harvest.tick_hz) {
     *error = "rates: slow_hz must not exceed tick_hz";
     return false;
@@ -73,6 +77,7 @@ Json DatasetConfig::ToJson() const {
               {"max_episode_s", harvest.max_episode_s},
               {"expert_budget_s", harvest.expert_budget_s},
               {"expert_cut_margin_m", harvest.expert_cut_margin_m},
+              {"expert_switch_delay_probability", expert_switch_delay_probability},
               {"splits", splits},
               {"storage", Json{{"gzip_level", gzip_level}, {"frames_per_chunk", frames_per_chunk}}}};
 }
@@ -122,6 +127,8 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
   c.harvest.max_episode_s = Get<double>(document, "max_episode_s", c.harvest.max_episode_s);
   c.harvest.expert_budget_s = Get<double>(document, "expert_budget_s", c.harvest.expert_budget_s);
   c.harvest.expert_cut_margin_m = Get<double>(document, "expert_cut_margin_m", c.harvest.expert_cut_margin_m);
+  c.expert_switch_delay_probability =
+      Get<double>(document, "expert_switch_delay_probability", c.expert_switch_delay_probability);
   c.harvest.band_eps = c.band_eps;
   c.harvest.bunches_per_scene = c.bunches_per_scene;
   c.harvest.episodes_per_bunch = c.episodes_per_bunch;

@@ -140,6 +140,8 @@ sim::Observation ReplayObservation(const fs::path& file, int64_t episode_id, int
   spec.start.heading_offset_rad = d.start_heading_offset_rad;
   sim::HarvestEpisodeSim s(world, spec, c.harvest);
   const int target_tick = d.slow_fast_index[slow_index];
+  const int fast_ticks = static_cast<int>(d.fast_option.size());
+  sim::Action executed;
   for (int f = 0; f < target_tick; ++f) {
     sim::Action a;
     a.option_probabilities[d.fast_option[f]] = 1.0;
@@ -147,8 +149,14 @@ sim::Observation ReplayObservation(const fs::path& file, int64_t episode_id, int
       a.base_command[k] = d.fast_command[f * kCommandSize + k];
       a.arm_command[k] = d.fast_command[f * kCommandSize + 3 + k];
     }
+    // A delayed switch (expert_switch_delay_probability) ran the previous
+    // tick's action instead: the next tick's running option says so.
+    const bool delayed = f > 0 && f + 1 < fast_ticks &&
+                         static_cast<int>(d.fast_proprio[(f + 1) * kProprioSize + 11]) != d.fast_option[f];
+    if (delayed) a = executed;
     sim::HarvestEpisodeSim::TickRecord rec;
     s.Step(a, &rec);
+    executed = a;
   }
   return s.Observe(slow_index);
 }

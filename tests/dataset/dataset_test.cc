@@ -167,6 +167,45 @@ TEST(DatasetBuild, StoredFramesEqualADirectRenderOfTheReplayedState) {
   }
 }
 
+// Delayed switches: the proprioception's running option (what the
+// simulator ran) lags the recorded expert option at some switches when the
+// probability is positive, at none when it is 0; a lagging tick kept the
+// option that was running, and the expert's choice is recorded again.
+TEST(DatasetBuild, DelayedSwitchesRunTheOldOptionAndRecordTheExperts) {
+  TempDir dir;
+  std::string delayed = kTinyConfig;
+  delayed += "expert_switch_delay_probability: 0.5\n";
+  Build(delayed, dir.path() / "delayed.h5", 2);
+  int lagging_plain = 0, lagging_delayed = 0, switches_delayed = 0;
+  for (int64_t id = 1; id <= 8; ++id) {
+    for (const bool with_delay : {false, true}) {
+      const ds::DemoRecord d = ds::ReadDemo(with_delay ? dir.path() / "delayed.h5" : TinyFile(), id);
+      const size_t n = d.fast_option.size();
+      for (size_t t = 1; t < n; ++t) {
+        const int running = static_cast<int>(d.fast_proprio[t * ds::kProprioSize + 11]);
+        if (running == d.fast_option[t - 1]) continue;
+        (with_delay ? lagging_delayed : lagging_plain)++;
+        if (!with_delay) continue;
+        // It kept running the option it ran before, and the expert asks again.
+        EXPECT_EQ(running, static_cast<int>(d.fast_proprio[(t - 1) * ds::kProprioSize + 11]))
+            << "demo " << id << " tick " << t;
+        switches_delayed += d.fast_option[t] == d.fast_option[t - 1];
+      }
+    }
+  }
+  EXPECT_EQ(lagging_plain, 0);
+  EXPECT_GT(lagging_delayed, 0);
+  // The replay runs what the simulator ran: the stored frames come back.
+  for (int64_t id = 1; id <= 8; ++id) {
+    const ds::DemoRecord d = ds::ReadDemo(dir.path() / "delayed.h5", id);
+    const int j = d.num_slow() - 1;
+    const seereach::sim::Observation obs = ds::ReplayObservation(dir.path() / "delayed.h5", id, j);
+    EXPECT_TRUE(std::equal(obs.rgb.begin(), obs.rgb.end(), d.rgb.begin() + j * 24 * 24 * 3)) << "demo " << id;
+  }
+  EXPECT_GT(switches_delayed, 0);
+  EXPECT_NE(ConfigError("scenes: {count: 1}\nexpert_switch_delay_probability: 1\n"), "");
+}
+
 TEST(DatasetBuild, BoundaryStartsAreInBandAndUniformOnesMostlyNot) {
   TempDir dir;
   std::string uniform = kTinyConfig;

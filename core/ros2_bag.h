@@ -126,6 +126,9 @@ struct RosTransformStamped {  // geometry_msgs/msg/TransformStamped
 // data. Trailing bytes after the last field are allowed (CDR pads messages
 // to 4 bytes, and newer distributions may append fields).
 RosImage DecodeRosImage(std::span<const uint8_t> data);
+// The image's pixels point into the buffer: a temporary one would leave
+// them dangling (AddressSanitizer found a test doing it).
+RosImage DecodeRosImage(std::vector<uint8_t>&& data) = delete;
 RosCameraInfo DecodeRosCameraInfo(std::span<const uint8_t> data);
 std::vector<RosTransformStamped> DecodeRosTfMessage(std::span<const uint8_t> data);  // tf2_msgs/msg/TFMessage
 

@@ -199,7 +199,8 @@ std::string ErrorText(const std::function<void()>& fn) {
 TEST(Ros2Cdr, DecodesWhatAnIndependentEncoderWritesInBothByteOrders) {
   for (const bool le : {true, false}) {
     const std::vector<uint8_t> pixels = {1, 2, 3, 4, 5, 6};
-    const RosImage img = DecodeRosImage(EncodeImage(1234567890123, "cam_optical_frame", 2, 1, "rgb8", 6, pixels, le));
+    const std::vector<uint8_t> message = EncodeImage(1234567890123, "cam_optical_frame", 2, 1, "rgb8", 6, pixels, le);
+    const RosImage img = DecodeRosImage(message);
     EXPECT_EQ(img.header.stamp.sec, 1234);
     EXPECT_EQ(img.header.stamp.nanosec, 567890123u);
     EXPECT_EQ(img.header.frame_id, "cam_optical_frame");
@@ -259,10 +260,11 @@ TEST(Ros2Cdr, EveryCutOfAMessageIsAnErrorNamingAField) {
     EXPECT_EQ(e.field(), "transforms[0].transform.rotation.w");
   }
   // Frames end up in session.json: a string must be UTF-8.
-  EXPECT_EQ(DecodeRosImage(EncodeImage(1, "caméra_optical_frame", 1, 1, "mono8", 1, {7})).header.frame_id,
-            "caméra_optical_frame");
+  const std::vector<uint8_t> utf8 = EncodeImage(1, "caméra_optical_frame", 1, 1, "mono8", 1, {7});
+  EXPECT_EQ(DecodeRosImage(utf8).header.frame_id, "caméra_optical_frame");
+  const std::vector<uint8_t> not_utf8 = EncodeImage(1, "cam\xff", 1, 1, "mono8", 1, {7});
   try {
-    DecodeRosImage(EncodeImage(1, "cam\xff", 1, 1, "mono8", 1, {7}));
+    DecodeRosImage(not_utf8);
     FAIL();
   } catch (const CdrError& e) {
     EXPECT_EQ(e.field(), "header.frame_id");

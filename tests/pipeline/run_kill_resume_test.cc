@@ -60,25 +60,41 @@ TEST(RunKillResume, KilledAtRandomTimesThenRerunEqualsAnUninterruptedRun) {
   const auto expected = OutputHashes(tmp.path() / "reference");
   ASSERT_GT(expected.size(), 6u);
 
-  // Each attempt is killed after a random share of an uninterrupted run's
-  // duration. The workspace keeps what earlier attempts finished, so the
-  // kills fall further and further into the run; they land before, inside
-  // and between the stages of different sessions.
+  // Each attempt is killed once it has committed 0-3 more stages, after a
+  // random further share of a stage's mean duration, so the kills land
+  // before, inside and between the stages of different sessions. Progress,
+  // not wall time, decides: a run slowed by load (a sanitizer build, other
+  // jobs) is still killed inside. The workspace keeps what earlier attempts
+  // finished, so the kills fall further and further into the run.
   const fs::path workspace = tmp.path() / "killed";
   const size_t total_stages = CommittedStages(tmp.path() / "reference");
+  const double stage_s = duration_s / static_cast<double>(total_stages);
   Rng rng(20261212);
   int killed = 0;
   int killed_midway = 0;  // with some but not all stages committed
   std::string kill_log;
   for (int attempt = 0; attempt < 6; ++attempt) {
+    const size_t target = CommittedStages(workspace) + rng.UniformInt(4);
+    const double extra_s = rng.Uniform(0.0, 1.0) * stage_s;
     const pid_t pid = test_support::Spawn(RunArgs(tmp.path() / "sessions", workspace), tmp.path() / "killed.log");
-    const double delay_s = rng.Uniform(0.15, 0.6) * duration_s;
-    std::this_thread::sleep_for(std::chrono::duration<double>(delay_s));
-    ::kill(pid, SIGKILL);
-    const int status = test_support::Wait(pid);
+    int status = -1;
+    while (CommittedStages(workspace) < target) {
+      int raw = 0;
+      if (::waitpid(pid, &raw, WNOHANG) == pid) {
+        status = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    if (status < 0) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(extra_s));
+      ::kill(pid, SIGKILL);
+      status = test_support::Wait(pid);
+    }
     const size_t committed = CommittedStages(workspace);
-    kill_log += std::to_string(delay_s) + " s: " + (status == 128 + SIGKILL ? "killed" : "finished") + ", " +
-                std::to_string(committed) + "/" + std::to_string(total_stages) + " stages committed\n";
+    kill_log += "after " + std::to_string(target) + " stages + " + std::to_string(extra_s) + " s: " +
+                (status == 128 + SIGKILL ? "killed" : "finished") + ", " + std::to_string(committed) + "/" +
+                std::to_string(total_stages) + " stages committed\n";
     if (status == 128 + SIGKILL) {
       ++killed;
       if (committed > 0 && committed < total_stages) ++killed_midway;

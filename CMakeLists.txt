@@ -34,6 +34,13 @@ endif()
 if(SEEREACH_SANITIZE MATCHES "^(ON|on|On|TRUE|true|1|address)$")
   add_compile_options(-O1 -g1 -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # Under AddressSanitizer Eigen stops trusting malloc's 16-byte alignment
+  # and switches to its own offset allocator, while Debian's PCL, built
+  # without it, frees Eigen's memory with plain free: the two copies of
+  # Eigen's aligned_malloc/free disagree (ASan: bad-free in
+  # pcl::RandomSampleConsensus). Keep this build's Eigen on malloc, as PCL's
+  # is; malloc stays 16-byte aligned under ASan on x86-64.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
   set(SEEREACH_SANITIZER address)
 elseif(SEEREACH_SANITIZE STREQUAL "thread")
   add_compile_options(-O1 -g1 -fno-omit-frame-pointer -fsanitize=thread)

@@ -19,6 +19,7 @@
 #include "core/colmap_io.h"
 #include "core/error.h"
 #include "tests/bad_inputs/subprocess.h"
+#include "tests/support/fixtures.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -30,8 +31,8 @@ using test_support::RunProcess;
 using test_support::TempDir;
 
 const fs::path kAllModels = fs::path(SEEREACH_SOURCE_DIR) / "tests/data/colmap/all_models";
-// Third-party models (see SOURCES.md there); tests skip when absent.
-const fs::path kFixtures = fs::path(SEEREACH_SOURCE_DIR) / ".." / "shared" / "fixtures" / "colmap";
+// Third-party models (tests/support/fixtures.h); tests skip when absent.
+const fs::path kFixtures = test_support::ThirdPartyFixture("colmap");
 
 std::string FindOnPath(const std::string& program) {
   const char* path = std::getenv("PATH");

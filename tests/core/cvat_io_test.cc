@@ -14,6 +14,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/session.h"
+#include "tests/support/fixtures.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -23,7 +24,7 @@ namespace {
 
 using test_support::TempDir;
 
-const fs::path kFixtures = fs::path(SEEREACH_SOURCE_DIR) / ".." / "shared" / "fixtures" / "cvat";
+const fs::path kFixtures = test_support::ThirdPartyFixture("cvat");
 const fs::path kSampleSession = fs::path(SEEREACH_SOURCE_DIR) / "data" / "sample_session";
 
 std::string Messages(const InputError& e) {

@@ -1,7 +1,7 @@
 // ROS 2 bag import: the CDR decoder against an independent encoder written
 // here (both byte orders, every cut of a message), the bag reader on real
-// bags from public repositories (../shared/fixtures/ros2_bag, SOURCES.md
-// there; skipped when absent), and the whole import on bags this test
+// bags from public repositories (tests/support/fixtures.h, docs/testing.md;
+// skipped when absent), and the whole import on bags this test
 // writes (SQLite + CDR): image encodings, depth, and poses from a tf chain
 // checked against the closed form of the trajectory, plus the errors a bad
 // bag must give (topic, message index, field).
@@ -21,6 +21,7 @@
 #include "core/ros2_import.h"
 #include "core/session.h"
 #include "core/session_validate.h"
+#include "tests/support/fixtures.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -30,7 +31,7 @@ namespace {
 
 using test_support::TempDir;
 
-const fs::path kFixtures = fs::path(SEEREACH_SOURCE_DIR) / ".." / "shared" / "fixtures" / "ros2_bag";
+const fs::path kFixtures = test_support::ThirdPartyFixture("ros2_bag");
 
 #define REQUIRE_FIXTURE(dir) \
   if (!fs::is_directory(kFixtures / (dir))) GTEST_SKIP() << "fixture " << (kFixtures / (dir)) << " is absent"

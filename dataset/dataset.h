@@ -49,6 +49,15 @@ struct DatasetConfig {
   // states one tick past each switch, where a policy that imitates them
   // lands when it switches late (and learns to switch from there).
   double expert_switch_delay_probability = 0.0;
+  // Rollout episodes (DAgger-style): in a share `rollout_fraction` of the
+  // episodes an exported model (`rollout_policy`, a .srm file) drives the
+  // robot while the file records what the expert, planning again at every
+  // slow tick from where the model took it, would have done. The others
+  // are the expert's own episodes, as without rollouts.
+  double rollout_fraction = 0.0;
+  std::string rollout_policy;                  // as written in the configuration
+  std::filesystem::path rollout_policy_file;   // resolved against the configuration's folder
+  std::string rollout_policy_sha256;           // of the model file; part of the configuration hash
   // Splits by bunch: fractions of train / valid / test, scene seeds assigned
   // to a split outright, and a cultivar held out whole.
   double train_fraction = 0.8;
@@ -112,6 +121,11 @@ struct DemoRecord {
   std::vector<double> fast_command;  // N x kCommandSize, exact (replay)
   std::vector<int8_t> fast_option;   // N
   std::vector<int32_t> fast_slow_index;  // N
+  // Rollout episodes only: what the simulator ran (the model's option and
+  // commands), beside the expert's labels above.
+  bool rollout = false;
+  std::vector<int8_t> executed_option;     // N
+  std::vector<double> executed_command;    // N x kCommandSize
 
   int num_slow() const { return static_cast<int>(slow_t_s.size()); }
   int num_fast() const { return static_cast<int>(fast_t_s.size()); }
@@ -125,6 +139,7 @@ struct EpisodePlan {
   bool boundary = false;
   bool boundary_fallback = false;  // no in-band start found: started uniform
   std::string split;
+  bool rollout = false;  // the rollout model drives, the replanning expert labels
 };
 
 // d* of the line of sight from `camera` to `target` (the smallest d* of the
@@ -169,6 +184,7 @@ struct DatasetBuildSummary {
   int episodes = 0;
   int64_t slow_ticks = 0, fast_ticks = 0;
   int boundary_starts = 0, boundary_fallbacks = 0;
+  int rollout_episodes = 0, rollout_successes = 0;  // episodes the rollout model drove, and its harvests
   double start_in_band_share = 0.0;   // episodes whose first slow tick is in band
   double sample_in_band_share = 0.0;  // slow ticks in band
   std::map<std::string, int> demos_per_split;

@@ -22,6 +22,7 @@
 #include "dataset/dataset_io.h"
 #include "dataset/reconstruction_targets.h"
 #include "labeling/criterion.h"
+#include "policy/harvest_adapter.h"
 
 namespace fs = std::filesystem;
 
@@ -33,6 +34,7 @@ constexpr uint64_t kUniformStartTag = 0x5553;
 constexpr uint64_t kBoundaryStartTag = 0x4253;
 constexpr uint64_t kReconstructionTag = 0x5243;
 constexpr uint64_t kSwitchDelayTag = 0x5344;
+constexpr uint64_t kRolloutTag = 0x524f;
 constexpr int kStartAttempts = 200;
 constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
@@ -49,13 +51,16 @@ int ArgmaxOption(const sim::Action& a) {
 // Wraps the expert and records what it saw and did; the truth of every slow
 // tick comes from the lookahead the simulator hands to privileged policies.
 // With a switch delay probability, some of the expert's option switches
-// run one tick late (DatasetConfig::expert_switch_delay_probability); what
-// is recorded is always the expert's own action.
+// run one tick late (DatasetConfig::expert_switch_delay_probability). With
+// an executor (a rollout episode), the executor's actions run and the
+// expert only labels. What is recorded as the label is always the expert's
+// own action.
 class RecordingPolicy : public sim::HarvestPolicy {
  public:
-  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, double band_eps, double switch_delay_probability,
-                  DemoRecord* demo, std::vector<Pose>* world_from_cam)
+  RecordingPolicy(std::unique_ptr<sim::HarvestPolicy> inner, std::unique_ptr<sim::HarvestPolicy> executor,
+                  double band_eps, double switch_delay_probability, DemoRecord* demo, std::vector<Pose>* world_from_cam)
       : inner_(std::move(inner)),
+        executor_(std::move(executor)),
         band_eps_(band_eps),
         switch_delay_probability_(switch_delay_probability),
         demo_(demo),
@@ -63,8 +68,10 @@ class RecordingPolicy : public sim::HarvestPolicy {
   std::string Name() const override { return inner_->Name(); }
   void BeginEpisode(const sim::EpisodeContext& context) override {
     inner_->BeginEpisode(context);
+    if (executor_) executor_->BeginEpisode(context);
     delay_rng_.emplace(MixSeed(context.seed, kSwitchDelayTag), 0);
     executed_.reset();
+    demo_->rollout = executor_ != nullptr;
   }
   bool WantsPrivileged() const override { return true; }
   void Privileged(const sim::PrivilegedInfo& info) override {
@@ -98,7 +105,10 @@ class RecordingPolicy : public sim::HarvestPolicy {
     for (int k = 0; k < kInstructionLength; ++k) {
       demo_->instruction_tokens.push_back(k < static_cast<int>(obs.instruction_tokens.size()) ? obs.instruction_tokens[k] : 0);
     }
-    return inner_->Slow(obs);
+    sim::SlowResult expert = inner_->Slow(obs);
+    // The expert's fast calls read only whether a result arrived, so the
+    // result the simulator caches (and delays) is the executor's.
+    return executor_ ? executor_->Slow(obs) : expert;
   }
   sim::Action Fast(const sim::SlowResult& cached, const sim::Proprioception& p) override {
     const sim::Action a = inner_->Fast(cached, p);
@@ -109,6 +119,13 @@ class RecordingPolicy : public sim::HarvestPolicy {
     for (double v : a.arm_command) demo_->fast_command.push_back(v);
     demo_->fast_option.push_back(static_cast<int8_t>(ArgmaxOption(a)));
     demo_->fast_slow_index.push_back(static_cast<int32_t>(demo_->slow_t_s.size()) - 1);
+    if (executor_) {
+      const sim::Action x = executor_->Fast(cached, p);
+      demo_->executed_option.push_back(static_cast<int8_t>(sim::ChosenOption(x)));
+      for (double v : x.base_command) demo_->executed_command.push_back(v);
+      for (double v : x.arm_command) demo_->executed_command.push_back(v);
+      return x;
+    }
     // One draw per tick, whether or not it switches: the stream does not
     // depend on the switches before it.
     const bool delay = switch_delay_probability_ > 0.0 && delay_rng_->Uniform() < switch_delay_probability_;
@@ -119,6 +136,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
 
  private:
   std::unique_ptr<sim::HarvestPolicy> inner_;
+  std::unique_ptr<sim::HarvestPolicy> executor_;  // null: the expert's own episode
   double band_eps_;
   double switch_delay_probability_;
   std::optional<Rng> delay_rng_;
@@ -299,10 +317,14 @@ std::string DatasetBuildSummary::ToText() const {
   std::string splits;
   for (const auto& [k, v] : demos_per_split) splits += fmt::format("{}{} {}", splits.empty() ? "" : ", ", k, v);
   const double mb = static_cast<double>(file_bytes) / 1e6;
+  const std::string rollouts =
+      rollout_episodes ? fmt::format("; {} rollout episodes, the model harvested {} ({:.1f} %)", rollout_episodes,
+                                     rollout_successes, 100.0 * rollout_successes / rollout_episodes)
+                       : "";
   return fmt::format("dataset: {} episodes ({}), {} slow ticks, {} fast ticks; boundary starts {} ({} fell back to "
-                     "uniform); in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
+                     "uniform){}; in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
                      "episodes/s, {:.2f} MB/s); {}",
-                     episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks,
+                     episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks, rollouts,
                      100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, seconds_total,
                      episodes / std::max(seconds_total, 1e-9), mb / std::max(seconds_total, 1e-9), parts);
 }
@@ -334,6 +356,7 @@ fs::path PartPath(const fs::path& work_dir, const DatasetConfig& c, const Unit& 
 // seeds are functions of the scene's position only, so any subset of scenes
 // can be built alone.
 std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, const fs::path& work_dir, int num_threads,
+                                     const std::shared_ptr<const policy::PolicyModel>& rollout_model,
                                      Progress* progress, std::vector<bool>* fallbacks,
                                      ReconstructionTargetStats* reconstruction) {
   const sim::HarvestOptions& ho = c.harvest;
@@ -375,6 +398,10 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, cons
         }
       }
       p.split = BunchSplit(c, cultivar.name, so.seed, b);
+      // A hash of its own, so the starts and splits are those of the same
+      // configuration without rollouts.
+      const uint64_t h = MixSeed(MixSeed(c.seed, kRolloutTag), static_cast<uint64_t>(index));
+      p.rollout = c.rollout_fraction > 0.0 && static_cast<double>(h >> 11) * 0x1.0p-53 < c.rollout_fraction;
       plans.push_back(std::move(p));
     }
   }
@@ -383,8 +410,11 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, cons
   ParallelFor(static_cast<int>(plans.size()), num_threads, [&](int i) {
     DemoRecord& d = demos[i];
     const EpisodePlan& p = plans[i];
-    RecordingPolicy policy(sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho), c.band_eps,
-                           c.expert_switch_delay_probability, &d, &world_from_cam[i]);
+    RecordingPolicy policy(
+        p.rollout ? sim::MakeReplanningExpert(ho) : sim::MakeReferencePolicy(sim::ReferencePolicy::kExpert, ho),
+        p.rollout ? std::make_unique<policy::RuntimeHarvestPolicy>(rollout_model, policy::WatchdogOptions{}, "rollout")
+                  : nullptr,
+        c.band_eps, c.expert_switch_delay_probability, &d, &world_from_cam[i]);
     const sim::EpisodeLog log = sim::RunEpisode(world, p.spec, ho, &policy, cultivar.name);
     d.episode_id = p.spec.episode_id;
     d.cultivar = cultivar.name;
@@ -556,6 +586,8 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
       summary.fast_ticks += d.num_fast();
       summary.boundary_starts += d.start_kind == "boundary";
       summary.boundary_fallbacks += i < fallbacks.size() && fallbacks[i].get<bool>();
+      summary.rollout_episodes += d.rollout;
+      summary.rollout_successes += d.rollout && d.success;
       if (!d.in_band.empty() && d.in_band[0]) ++start_in_band;
       for (int j = 0; j < d.num_slow(); ++j) {
         in_band_samples += d.in_band[j];
@@ -608,6 +640,10 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
       {"fast/command", feature("float64", {kCommandSize}, command_names)},
       {"fast/option", feature("int8", {}, Json::array())},
       {"fast/slow_index", feature("int32", {}, Json::array())}};
+  if (c.rollout_fraction > 0.0) {
+    features["fast/executed_option"] = feature("int8", {}, Json::array());
+    features["fast/executed_command"] = feature("float64", {kCommandSize}, command_names);
+  }
   Json splits_json = Json::object();
   for (const auto& [k, v] : masks) splits_json[k] = static_cast<int>(v.size());
   Json meta{
@@ -707,6 +743,32 @@ std::pair<int, int> ParseShardSpec(const std::string& spec) {
   return {index, count};
 }
 
+// The rollout model (null without rollouts), checked against the
+// configuration: the bytes it was hashed with, the observation size.
+std::shared_ptr<const policy::PolicyModel> LoadRolloutModel(const DatasetConfig& c) {
+  if (c.rollout_fraction <= 0.0) return nullptr;
+  const std::string file = c.rollout_policy_file.string();
+  if (!fs::is_regular_file(c.rollout_policy_file)) {
+    throw InputError(Issue{file, "", "rollout/policy", "no such model file"});
+  }
+  if (Sha256OfFile(c.rollout_policy_file) != c.rollout_policy_sha256) {
+    throw InputError(Issue{file, "", "rollout/policy_sha256", "the model file changed after the configuration was read"});
+  }
+  std::shared_ptr<const policy::PolicyModel> model;
+  try {
+    model = policy::PolicyModel::Load(file);
+  } catch (const policy::ModelError& e) {
+    throw InputError(Issue{e.file(), "model", e.field(), e.message()});
+  }
+  const policy::ModelConfig& m = model->config();
+  if (m.image_width != c.harvest.image_width || m.image_height != c.harvest.image_height) {
+    throw InputError(Issue{file, "model", "config/model/image_width",
+                           fmt::format("the model takes {}x{} images; the dataset's observation is {}x{}", m.image_width,
+                                       m.image_height, c.harvest.image_width, c.harvest.image_height)});
+  }
+  return model;
+}
+
 DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("dataset build: " + error);
@@ -739,12 +801,13 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
       to_build.push_back(u);
     }
   }
+  const std::shared_ptr<const policy::PolicyModel> rollout_model = to_build.empty() ? nullptr : LoadRolloutModel(c);
   Progress progress("dataset", to_build.size() * static_cast<size_t>(c.bunches_per_scene * c.episodes_per_bunch));
   for (const Unit& u : to_build) {
     std::vector<bool> fallbacks;
     ReconstructionTargetStats reconstruction;
     const std::vector<DemoRecord> demos =
-        SimulateUnit(c, u, work_dir, options.num_threads, &progress, &fallbacks, &reconstruction);
+        SimulateUnit(c, u, work_dir, options.num_threads, rollout_model, &progress, &fallbacks, &reconstruction);
     WritePart(PartPath(work_dir, c, u), c, config_hash, u, demos, fallbacks, reconstruction);
   }
   progress.Finish();

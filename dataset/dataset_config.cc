@@ -10,6 +10,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/rng.h"
+#include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "pipeline/run_config.h"
 #include "sim/cultivar.h"
@@ -44,6 +45,19 @@ bool DatasetConfig::IsValid(std::string* error) const {
     *error = "expert_switch_delay_probability: must be in [0, 1)";
     return false;
   }
+  if (!(rollout_fraction >= 0.0 && rollout_fraction <= 1.0)) {
+    *error = "rollout/fraction: must be in [0, 1]";
+    return false;
+  }
+  if (rollout_fraction > 0.0 && rollout_policy.empty()) {
+    *error = "rollout/policy: a model file is needed when rollout/fraction > 0";
+    return false;
+  }
+  if (rollout_fraction > 0.0 && expert_switch_delay_probability > 0.0) {
+    *error = "rollout and expert_switch_delay_probability: choose one (a rollout episode runs the model's actions, not "
+             "the expert's delayed ones)";
+    return false;
+  }
   if (harvest.slow_hz > harvest.tick_hz) {
     *error = "rates: slow_hz must not exceed tick_hz";
     return false;
@@ -60,7 +74,7 @@ Json DatasetConfig::ToJson() const {
   for (const auto& [split, seeds] : assign) assign_json[split] = seeds;
   Json splits{{"train", train_fraction}, {"valid", valid_fraction}, {"test", test_fraction}, {"assign", assign_json}};
   if (!held_out_cultivar.empty()) splits["held_out_cultivar"] = held_out_cultivar;
-  return Json{{"name", name},
+  Json out{{"name", name},
               {"seed", seed},
               {"cultivars", cultivars},
               {"scenes", Json{{"first_seed", scene_seeds.front()}, {"count", scene_seeds.size()}}},
@@ -80,6 +94,13 @@ Json DatasetConfig::ToJson() const {
               {"expert_switch_delay_probability", expert_switch_delay_probability},
               {"splits", splits},
               {"storage", Json{{"gzip_level", gzip_level}, {"frames_per_chunk", frames_per_chunk}}}};
+  // Absent without rollouts, so earlier configurations keep their hash. The
+  // model is named by its bytes' hash; the path is kept as written, so the
+  // file's bytes do not depend on where the checkout is.
+  if (rollout_fraction > 0.0) {
+    out["rollout"] = Json{{"policy", rollout_policy}, {"policy_sha256", rollout_policy_sha256}, {"fraction", rollout_fraction}};
+  }
+  return out;
 }
 
 DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& file,
@@ -129,6 +150,11 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
   c.harvest.expert_cut_margin_m = Get<double>(document, "expert_cut_margin_m", c.harvest.expert_cut_margin_m);
   c.expert_switch_delay_probability =
       Get<double>(document, "expert_switch_delay_probability", c.expert_switch_delay_probability);
+  const Json rollout = Sub(document, "rollout");
+  c.rollout_fraction = Get<double>(rollout, "fraction", rollout.contains("policy") ? 1.0 : 0.0);
+  c.rollout_policy = Get<std::string>(rollout, "policy", "");
+  c.rollout_policy_file = c.rollout_policy;
+  c.rollout_policy_sha256 = Get<std::string>(rollout, "policy_sha256", "");
   c.harvest.band_eps = c.band_eps;
   c.harvest.bunches_per_scene = c.bunches_per_scene;
   c.harvest.episodes_per_bunch = c.episodes_per_bunch;
@@ -191,7 +217,21 @@ DatasetConfig LoadDatasetConfig(const fs::path& file) {
   std::map<std::string, int> lines;
   const Json document = YamlToJson(ReadFileBytes(file), file.string(), &lines);
   if (!document.is_object()) throw UsageError(file.string() + ": the configuration must be a mapping of keys");
-  return DatasetConfigFromJson(document, file.string(), lines);
+  DatasetConfig c = DatasetConfigFromJson(document, file.string(), lines);
+  if (c.rollout_fraction > 0.0) {
+    const std::string at = file.string() + (lines.count("/rollout/policy") ? ":" + std::to_string(lines.at("/rollout/policy")) : "");
+    if (c.rollout_policy_file.is_relative()) c.rollout_policy_file = (file.parent_path() / c.rollout_policy_file).lexically_normal();
+    if (!fs::is_regular_file(c.rollout_policy_file)) {
+      throw UsageError(at + ": key '/rollout/policy': no such model file '" + c.rollout_policy_file.string() + "'");
+    }
+    const std::string sha = Sha256OfFile(c.rollout_policy_file);
+    if (!c.rollout_policy_sha256.empty() && c.rollout_policy_sha256 != sha) {
+      throw UsageError(at + ": key '/rollout/policy_sha256': the model file " + c.rollout_policy_file.string() +
+                       " has SHA-256 " + sha + ", not the " + c.rollout_policy_sha256 + " the configuration pins");
+    }
+    c.rollout_policy_sha256 = sha;
+  }
+  return c;
 }
 
 std::string BunchSplit(const DatasetConfig& config, const std::string& cultivar, uint64_t scene_seed, int bunch) {

@@ -382,7 +382,13 @@ void DatasetWriter::WriteDemo(const DemoRecord& d) {
     WriteArray(fast.get(), "command", d.fast_command, {n, kCommandSize}, false, fr, gz, file);
     WriteArray(fast.get(), "option", d.fast_option, {n}, false, fr, gz, file);
     WriteArray(fast.get(), "slow_index", d.fast_slow_index, {n}, false, fr, gz, file);
+    // Only in rollout episodes, so files without rollouts keep their bytes.
+    if (d.rollout) {
+      WriteArray(fast.get(), "executed_option", d.executed_option, {n}, false, fr, gz, file);
+      WriteArray(fast.get(), "executed_command", d.executed_command, {n, kCommandSize}, false, fr, gz, file);
+    }
   }
+  if (d.rollout) WriteScalarAttr<uint8_t>(id, "rollout", 1, file);
   impl_->total += static_cast<int64_t>(t);
 }
 
@@ -521,6 +527,23 @@ DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   d.fast_command = ReadArray<double>(id, "fast/command", file);
   d.fast_option = ReadArray<int8_t>(id, "fast/option", file);
   d.fast_slow_index = ReadArray<int32_t>(id, "fast/slow_index", file);
+  d.rollout = H5Aexists_by_name(id, ".", "rollout", H5P_DEFAULT) > 0 && ReadScalarAttr<uint8_t>(id, ".", "rollout", file) != 0;
+  if (d.rollout) {
+    d.executed_option = ReadArray<int8_t>(id, "fast/executed_option", file);
+    d.executed_command = ReadArray<double>(id, "fast/executed_command", file);
+    const size_t n = d.fast_t_s.size();
+    if (d.executed_option.size() != n || d.executed_command.size() != n * kCommandSize) {
+      Fail(file, fmt::format("{}/fast/executed_option, executed_command: {} and {} values for {} fast ticks (expected {} "
+                             "and {})",
+                             g, d.executed_option.size(), d.executed_command.size(), n, n, n * kCommandSize));
+    }
+    for (size_t i = 0; i < n; ++i) {
+      if (d.executed_option[i] < 0 || d.executed_option[i] >= sim::kNumHarvestOptions) {
+        Fail(file, fmt::format("{}/fast/executed_option[{}]: option {} is not one of the {} options", g, i,
+                               d.executed_option[i], sim::kNumHarvestOptions));
+      }
+    }
+  }
   return d;
 }
 

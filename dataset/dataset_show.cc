@@ -97,21 +97,37 @@ void ShowDemo(const fs::path& file, int64_t episode_id, const fs::path& out_dir)
       "instruction \"{7}\"; result {8} in {9:.1f} s; {10} slow ticks, {11} fast ticks.</p>",
       episode_id, file.filename().string(), d.cultivar, d.scene_seed, d.target_bunch, d.start_kind, d.split,
       d.instruction, d.result, d.cycle_time_s, t, d.num_fast());
+  if (d.rollout) {
+    int differ = 0;
+    for (int f = 0; f < d.num_fast(); ++f) differ += d.executed_option[f] != d.fast_option[f];
+    html += fmt::format(
+        "<p>A rollout episode: the model drove (its result above), the replanning expert labelled. The model ran "
+        "another option than the expert's at {} of {} fast ticks; the option column is the expert's, the "
+        "next the model's.</p>",
+        differ, d.num_fast());
+  }
   html += Plot({{"helps", helps}, {"hurts", hurts}, {"ambiguous", ambiguous}, {"gate E[s]", gate}}, "Sign targets");
   html += Plot({{"d (m)", dm}, {"d* (m)", dstar}}, "Distance to the target and d*");
   html += Plot({{"base forward (m/s)", fwd}, {"arm extension (m/s)", ext}}, "Commands at the slow ticks");
   html += "<table><tr><th>tick</th><th>t (s)</th><th>rgb</th><th>depth</th><th>target (helps, hurts, ambiguous)</th>"
-          "<th>E[s]</th><th>d (m)</th><th>d* (m)</th><th>in band</th><th>regime</th><th>option</th></tr>";
+          "<th>E[s]</th><th>d (m)</th><th>d* (m)</th><th>in band</th><th>regime</th><th>option</th>";
+  html += d.rollout ? "<th>model ran</th></tr>" : "</tr>";
   for (int j = 0; j < t; ++j) {
     const int opt = d.option[j];
     html += fmt::format(
         "<tr><td>{0}</td><td>{1:.1f}</td><td><img src='frames/rgb_{0:04d}.png' width='{2}'></td>"
         "<td><img src='frames/depth_view_{0:04d}.png' width='{2}'></td><td>({3:.2f}, {4:.2f}, {5:.2f})</td>"
-        "<td>{6:+.2f}</td><td>{7}</td><td>{8}</td><td>{9}</td><td>{10}</td><td>{11}</td></tr>",
+        "<td>{6:+.2f}</td><td>{7}</td><td>{8}</td><td>{9}</td><td>{10}</td><td>{11}</td>",
         j, d.slow_t_s[j], std::max(96, w), d.sign_target[3 * j], d.sign_target[3 * j + 1], d.sign_target[3 * j + 2],
         d.gate_target[j], Num(d.d_m[j]), Num(d.d_star_m[j]), d.in_band[j] ? "yes" : "no",
         ViewRegimeName(static_cast<ViewRegime>(d.regime[j])),
         opt >= 0 && opt < static_cast<int>(option_names.size()) ? option_names[opt] : "–");
+    if (d.rollout) {
+      const int f = d.slow_fast_index[j];
+      const int ran = f < d.num_fast() ? d.executed_option[f] : -1;
+      html += fmt::format("<td>{}</td>", ran >= 0 && ran < static_cast<int>(option_names.size()) ? option_names[ran] : "–");
+    }
+    html += "</tr>";
   }
   html += "</table></body></html>\n";
   AtomicWriteFile(out.staging() / "index.html", html);
@@ -143,15 +159,18 @@ sim::Observation ReplayObservation(const fs::path& file, int64_t episode_id, int
   const int fast_ticks = static_cast<int>(d.fast_option.size());
   sim::Action executed;
   for (int f = 0; f < target_tick; ++f) {
+    // A rollout episode ran the model's actions, stored beside the labels.
+    const std::vector<int8_t>& option = d.rollout ? d.executed_option : d.fast_option;
+    const std::vector<double>& command = d.rollout ? d.executed_command : d.fast_command;
     sim::Action a;
-    a.option_probabilities[d.fast_option[f]] = 1.0;
+    a.option_probabilities[option[f]] = 1.0;
     for (int k = 0; k < 3; ++k) {
-      a.base_command[k] = d.fast_command[f * kCommandSize + k];
-      a.arm_command[k] = d.fast_command[f * kCommandSize + 3 + k];
+      a.base_command[k] = command[f * kCommandSize + k];
+      a.arm_command[k] = command[f * kCommandSize + 3 + k];
     }
     // A delayed switch (expert_switch_delay_probability) ran the previous
     // tick's action instead: the next tick's running option says so.
-    const bool delayed = f > 0 && f + 1 < fast_ticks &&
+    const bool delayed = !d.rollout && f > 0 && f + 1 < fast_ticks &&
                          static_cast<int>(d.fast_proprio[(f + 1) * kProprioSize + 11]) != d.fast_option[f];
     if (delayed) a = executed;
     sim::HarvestEpisodeSim::TickRecord rec;

@@ -220,6 +220,10 @@ struct StartClass {
   ApproachSignResult sign;
 };
 
+// The option an action runs: the most probable one, the first of equals;
+// NaN never wins and an action with no number runs pause.
+HarvestOption ChosenOption(const Action& action);
+
 // The simulator state of one episode; copyable, so the expert can roll
 // copies forward (HarvestLookahead).
 class HarvestEpisodeSim {
@@ -341,6 +345,11 @@ enum class ReferencePolicy { kAlwaysApproach, kRandom, kExpert, kOracleSign };
 const char* ReferencePolicyName(ReferencePolicy policy);
 std::optional<ReferencePolicy> ReferencePolicyFromName(const std::string& name);
 std::unique_ptr<HarvestPolicy> MakeReferencePolicy(ReferencePolicy policy, const HarvestOptions& options);
+// The expert that searches again at every slow call from the state the
+// robot is in, keeping its follower when the rest of its plan is found
+// again. Its actions label the states another policy drives the robot to
+// (the dataset's `rollout` episodes, DAgger-style).
+std::unique_ptr<HarvestPolicy> MakeReplanningExpert(const HarvestOptions& options);
 
 // The expert's search (exposed for tests): the fastest successful plan from
 // the lookahead's state within options.expert_budget_s, or {skip}.

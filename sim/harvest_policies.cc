@@ -295,17 +295,26 @@ class FixedPlanPolicy : public HarvestPolicy {
   PlanFollower follower_;
 };
 
+// Plans once, at the first slow call; or, with `replan`, again at every
+// slow call from wherever the robot is (another policy may be driving it).
 class ExpertPolicy : public HarvestPolicy {
  public:
-  explicit ExpertPolicy(const HarvestOptions& o) : o_(o) {}
-  std::string Name() const override { return "expert"; }
+  ExpertPolicy(const HarvestOptions& o, bool replan) : o_(o), replan_(replan) {}
+  std::string Name() const override { return replan_ ? "replanning-expert" : "expert"; }
   bool WantsPrivileged() const override { return true; }
   void BeginEpisode(const EpisodeContext&) override { planned_ = false; }
   void Privileged(const PrivilegedInfo& info) override {
-    if (planned_ || !info.lookahead) return;
+    if ((planned_ && !replan_) || !info.lookahead) return;
     // The plan starts when this slow call's result arrives.
     const double delay = o_.slow_latency_ms ? *o_.slow_latency_ms * 1e-3 : 0.0;
     plan_ = PlanExpert(*info.lookahead, o_, delay);
+    // The rest of the plan being followed, found again, keeps its follower
+    // (and what it learned about stalled motions).
+    if (planned_ && !follower_.done()) {
+      const std::vector<PlanStep> rest(follower_.plan().begin() + static_cast<std::ptrdiff_t>(follower_.index()),
+                                       follower_.plan().end());
+      if (SamePlan(plan_.plan, rest)) return;
+    }
     follower_ = PlanFollower(plan_.plan, o_);
     planned_ = true;
   }
@@ -321,6 +330,7 @@ class ExpertPolicy : public HarvestPolicy {
 
  private:
   HarvestOptions o_;
+  bool replan_;
   bool planned_ = false;
   ExpertPlan plan_;
   PlanFollower follower_;
@@ -454,10 +464,14 @@ std::unique_ptr<HarvestPolicy> MakeReferencePolicy(ReferencePolicy policy, const
   switch (policy) {
     case ReferencePolicy::kAlwaysApproach: return std::make_unique<FixedPlanPolicy>(options);
     case ReferencePolicy::kRandom: return std::make_unique<RandomPolicy>(options);
-    case ReferencePolicy::kExpert: return std::make_unique<ExpertPolicy>(options);
+    case ReferencePolicy::kExpert: return std::make_unique<ExpertPolicy>(options, false);
     case ReferencePolicy::kOracleSign: return std::make_unique<OracleSignPolicy>(options);
   }
   return nullptr;
+}
+
+std::unique_ptr<HarvestPolicy> MakeReplanningExpert(const HarvestOptions& options) {
+  return std::make_unique<ExpertPolicy>(options, true);
 }
 
 }  // namespace seereach::sim

@@ -697,10 +697,7 @@ void HarvestEpisodeSim::DoCut() {
   Finish(EpisodeResult::kBlindCut, end);
 }
 
-bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
-  if (ended_) return false;
-  const HarvestOptions& o = *options_;
-  const double dt = o.tick_s();
+HarvestOption ChosenOption(const Action& action) {
   int best = static_cast<int>(HarvestOption::kPause);
   double best_p = -std::numeric_limits<double>::infinity();
   for (int i = 0; i < kNumHarvestOptions; ++i) {
@@ -710,7 +707,15 @@ bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
       best = i;
     }
   }
-  const HarvestOption option = static_cast<HarvestOption>(best);
+  return static_cast<HarvestOption>(best);
+}
+
+bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
+  if (ended_) return false;
+  const HarvestOptions& o = *options_;
+  const double dt = o.tick_s();
+  const HarvestOption option = ChosenOption(action);
+  const int best = static_cast<int>(option);
   if (option != mode_ || outcome_.num_ticks == 0) {
     if (option != mode_) {
       mode_ = option;

@@ -1,4 +1,4 @@
-seereach_add_test(dataset_test NEEDS_BINARY SOURCES dataset_test.cc LIBS seereach_dataset seereach_test_subprocess)
+seereach_add_test(dataset_test NEEDS_BINARY SOURCES dataset_test.cc LIBS seereach_dataset seereach_policy seereach_test_subprocess)
 
 # The h5py test: Debian's python3 with h5py and numpy reads a built file
 # without seereach's code; tools/dataset_replay_tool re-simulates a demo.

@@ -13,7 +13,10 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/sha256.h"
 #include "dataset/dataset.h"
+#include "policy/model_file.h"
+#include "tests/policy/reference_model.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/pipeline/run_test_support.h"
 #include "tests/support/temp_dir.h"
@@ -204,6 +207,100 @@ TEST(DatasetBuild, DelayedSwitchesRunTheOldOptionAndRecordTheExperts) {
   }
   EXPECT_GT(switches_delayed, 0);
   EXPECT_NE(ConfigError("scenes: {count: 1}\nexpert_switch_delay_probability: 1\n"), "");
+}
+
+// Rollout episodes: a model drives and the replanning expert labels. The
+// simulator ran the model's options (the running option in the next
+// tick's proprioception), the replay with the stored executed actions
+// gives the stored frames back, every episode starts as in the same
+// configuration without rollouts, the first label of each is the expert's
+// first action there, and the expert's own episodes are those of that
+// configuration, byte for byte in their arrays.
+TEST(DatasetBuild, RolloutEpisodesRunTheModelAndTheExpertLabelsThem) {
+  TempDir dir;
+  namespace pol = seereach::policy;
+  pol::ModelConfig m = pol::test::SmallConfig(pol::Variant::kFull, 0.25, 32, 32);
+  m.vocab_size = static_cast<int>(seereach::sim::HarvestVocabulary().size());
+  m.action_chunk = 5;
+  pol::WriteModelFile(dir.path() / "m.srm", m, pol::test::RandomTensors(m, 7));
+  std::string plain = kTinyConfig;
+  plain.replace(plain.find("width: 24, height: 24"), 21, "width: 32, height: 32");
+  Build(plain, dir.path() / "plain.h5", 1);
+  const ds::DatasetBuildSummary with =
+      Build(plain + "rollout: {policy: m.srm, fraction: 0.5}\n", dir.path() / "rollout.h5", 2);
+  const ds::DatasetInfo info = ds::ReadDatasetInfo(dir.path() / "rollout.h5");
+  EXPECT_EQ(info.meta.at("config").at("rollout").at("policy_sha256"), seereach::Sha256OfFile(dir.path() / "m.srm"));
+  EXPECT_TRUE(info.meta.at("features").contains("fast/executed_option"));
+  int rollouts = 0, disagreements = 0;
+  for (int64_t id = 1; id <= 8; ++id) {
+    const ds::DemoRecord a = ds::ReadDemo(dir.path() / "plain.h5", id);
+    const ds::DemoRecord b = ds::ReadDemo(dir.path() / "rollout.h5", id);
+    EXPECT_FALSE(a.rollout);
+    EXPECT_EQ(a.start_camera_centre_m, b.start_camera_centre_m) << "demo " << id;
+    EXPECT_EQ(a.split, b.split) << "demo " << id;
+    ASSERT_FALSE(b.fast_option.empty());
+    EXPECT_EQ(a.fast_option[0], b.fast_option[0]) << "demo " << id;
+    EXPECT_EQ(std::vector<double>(a.fast_command.begin(), a.fast_command.begin() + ds::kCommandSize),
+              std::vector<double>(b.fast_command.begin(), b.fast_command.begin() + ds::kCommandSize))
+        << "demo " << id;
+    if (!b.rollout) {
+      EXPECT_EQ(a.rgb, b.rgb) << "demo " << id;
+      EXPECT_EQ(a.fast_command, b.fast_command) << "demo " << id;
+      EXPECT_EQ(a.fast_option, b.fast_option) << "demo " << id;
+      EXPECT_TRUE(b.executed_option.empty());
+      continue;
+    }
+    ++rollouts;
+    const size_t n = b.fast_option.size();
+    ASSERT_EQ(b.executed_option.size(), n);
+    ASSERT_EQ(b.executed_command.size(), n * ds::kCommandSize);
+    for (size_t t = 0; t < n; ++t) {
+      if (t + 1 < n) {
+        EXPECT_EQ(static_cast<int>(b.fast_proprio[(t + 1) * ds::kProprioSize + 11]), b.executed_option[t])
+            << "demo " << id << " tick " << t;
+      }
+      disagreements += b.executed_option[t] != b.fast_option[t];
+    }
+    const int j = b.num_slow() - 1;
+    const seereach::sim::Observation obs = ds::ReplayObservation(dir.path() / "rollout.h5", id, j);
+    EXPECT_TRUE(std::equal(obs.rgb.begin(), obs.rgb.end(), b.rgb.begin() + j * 32 * 32 * 3)) << "demo " << id;
+  }
+  EXPECT_EQ(with.rollout_episodes, rollouts);
+  EXPECT_GT(rollouts, 0);
+  EXPECT_LT(rollouts, 8);
+  // A model with random weights is not the expert.
+  EXPECT_GT(disagreements, 0);
+  // Same bytes for any thread count.
+  Build(plain + "rollout: {policy: m.srm, fraction: 0.5}\n", dir.path() / "rollout1.h5", 1);
+  EXPECT_EQ(seereach::ReadFileBytes(dir.path() / "rollout.h5"), seereach::ReadFileBytes(dir.path() / "rollout1.h5"));
+}
+
+TEST(DatasetBuild, BadRolloutsAreRefusedNamingTheKey) {
+  TempDir dir;
+  namespace pol = seereach::policy;
+  pol::ModelConfig m = pol::test::SmallConfig(pol::Variant::kFull, 0.25, 32, 32);
+  m.vocab_size = static_cast<int>(seereach::sim::HarvestVocabulary().size());
+  pol::WriteModelFile(dir.path() / "m.srm", m, pol::test::RandomTensors(m, 7));
+  auto error = [&](const std::string& text) {
+    try {
+      ds::LoadDatasetConfig(WriteText(dir.path() / "c.yaml", text));
+    } catch (const UsageError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error("scenes: {count: 1}\nrollout: {policy: missing.srm}\n").find("no such model file"), std::string::npos);
+  EXPECT_NE(error("scenes: {count: 1}\nrollout: {policy: m.srm, fraction: 1.5}\n").find("rollout"), std::string::npos);
+  EXPECT_NE(error("scenes: {count: 1}\nrollout: {fraction: 0.5}\n").find("policy"), std::string::npos);
+  const std::string pinned = error("scenes: {count: 1}\nrollout: {policy: m.srm, policy_sha256: " + std::string(64, 'a') + "}\n");
+  EXPECT_NE(pinned.find("policy_sha256"), std::string::npos) << pinned;
+  EXPECT_NE(error("scenes: {count: 1}\nexpert_switch_delay_probability: 0.2\nrollout: {policy: m.srm}\n").find("choose one"),
+            std::string::npos);
+  // The model's image size must be the observation's: an input error at
+  // build time, and nothing is written.
+  std::string small = kTinyConfig;  // 24 x 24 observations
+  EXPECT_THROW(Build(small + "rollout: {policy: m.srm}\n", dir.path() / "x.h5", 1), InputError);
+  EXPECT_FALSE(fs::exists(dir.path() / "x.h5"));
 }
 
 TEST(DatasetBuild, BoundaryStartsAreInBandAndUniformOnesMostlyNot) {

@@ -262,6 +262,24 @@ TEST_F(HarvestEpisodes, ExpertNeverDoesWorseThanAlwaysApproach) {
   EXPECT_GT(better, 0);
 }
 
+// Searching again at every slow tick from where it is, the expert still
+// harvests every episode its one-shot plan harvests: on its own path the
+// search finds the rest of its plan again (and keeps its follower), or a
+// plan as good.
+TEST_F(HarvestEpisodes, TheReplanningExpertHarvestsWhatTheExpertHarvests) {
+  const HarvestOptions o;  // with sway and the target estimate error
+  int harvested = 0;
+  for (const EpisodeSpec& spec : Specs(o)) {
+    const EpisodeLog ex = Run(spec, ReferencePolicy::kExpert, o);
+    auto replanning = MakeReplanningExpert(o);
+    EXPECT_EQ(replanning->Name(), "replanning-expert");
+    const EpisodeLog re = RunEpisode(*world_, spec, o, replanning.get(), "medium_leaf");
+    EXPECT_GE(re.outcome.success, ex.outcome.success) << spec.episode_id;
+    harvested += re.outcome.success;
+  }
+  EXPECT_GT(harvested, 0);
+}
+
 // The expert cuts from at most the cut reach less its margin (where its
 // shorter approach ends), never from the reach's edge.
 TEST_F(HarvestEpisodes, TheExpertCutsFromInsideItsMargin) {

@@ -217,6 +217,7 @@ struct DatasetInfo {
   int64_t slow_ticks = 0, fast_ticks = 0;
   std::array<int64_t, 3> sign_counts = {0, 0, 0};  // argmax of the soft target: helps, hurts, ambiguous
   int64_t in_band = 0;
+  int rollout_demos = 0, rollout_successes = 0;  // demos the rollout model drove, and its harvests
   uintmax_t file_bytes = 0;
   std::string ToText() const;
 };

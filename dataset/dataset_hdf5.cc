@@ -436,6 +436,12 @@ std::string DatasetInfo::ToText() const {
   out += fmt::format("sampling: {} (F = {}, eps = {}); in band: {:.1f} % of samples, {:.1f} % of starts\n",
                      s.value("strategy", ""), s.value("boundary_fraction", 0.0), s.value("band_eps", 0.0),
                      100.0 * in_band / total, 100.0 * s.value("start_in_band_share", 0.0));
+  if (rollout_demos > 0) {
+    const Json& r = meta.at("config").at("rollout");
+    out += fmt::format("rollouts: {} demos driven by the model {} (SHA-256 {}), which harvested {} ({:.1f} %)\n",
+                       rollout_demos, r.value("policy", ""), r.value("policy_sha256", "").substr(0, 12),
+                       rollout_successes, 100.0 * rollout_successes / rollout_demos);
+  }
   out += fmt::format("config hash {}, {}", meta.value("config_hash", ""), meta.value("program_version", ""));
   return out;
 }
@@ -465,6 +471,11 @@ DatasetInfo ReadDatasetInfo(const fs::path& path) {
     info.slow_ticks += static_cast<int64_t>(band.size());
     info.fast_ticks += ReadInt64Attr(data.get(), name, "num_fast_ticks", file);
     for (uint8_t b : band) info.in_band += b;
+    if (H5Aexists_by_name(data.get(), name, "rollout", H5P_DEFAULT) > 0) {
+      const bool rollout = ReadScalarAttr<uint8_t>(data.get(), name, "rollout", file) != 0;
+      info.rollout_demos += rollout;
+      info.rollout_successes += rollout && ReadScalarAttr<uint8_t>(data.get(), name, "success", file) != 0;
+    }
     for (size_t j = 0; j + 2 < target.size(); j += 3) {
       info.sign_counts[std::max_element(target.begin() + j, target.begin() + j + 3) - (target.begin() + j)]++;
     }

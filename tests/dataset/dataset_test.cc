@@ -9,6 +9,7 @@
 #include <set>
 #include <thread>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
@@ -266,6 +267,9 @@ TEST(DatasetBuild, RolloutEpisodesRunTheModelAndTheExpertLabelsThem) {
     EXPECT_TRUE(std::equal(obs.rgb.begin(), obs.rgb.end(), b.rgb.begin() + j * 32 * 32 * 3)) << "demo " << id;
   }
   EXPECT_EQ(with.rollout_episodes, rollouts);
+  EXPECT_EQ(info.rollout_demos, rollouts);
+  EXPECT_EQ(info.rollout_successes, with.rollout_successes);
+  EXPECT_NE(info.ToText().find(fmt::format("rollouts: {} demos", rollouts)), std::string::npos) << info.ToText();
   EXPECT_GT(rollouts, 0);
   EXPECT_LT(rollouts, 8);
   // A model with random weights is not the expert.

@@ -40,14 +40,6 @@ constexpr uint64_t kJsonSeedMask = (1ull << 53) - 1;
 
 static_assert(kProprioSize == sim::kProprioVectorSize, "obs/proprio is the simulator's proprioception vector");
 
-int ArgmaxOption(const sim::Action& a) {
-  int best = 0;
-  for (int k = 1; k < sim::kNumHarvestOptions; ++k) {
-    if (a.option_probabilities[k] > a.option_probabilities[best]) best = k;
-  }
-  return best;
-}
-
 // Wraps the expert and records what it saw and did; the truth of every slow
 // tick comes from the lookahead the simulator hands to privileged policies.
 // With a switch delay probability, some of the expert's option switches
@@ -117,7 +109,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
     demo_->fast_proprio.insert(demo_->fast_proprio.end(), pv.begin(), pv.end());
     for (double v : a.base_command) demo_->fast_command.push_back(v);
     for (double v : a.arm_command) demo_->fast_command.push_back(v);
-    demo_->fast_option.push_back(static_cast<int8_t>(ArgmaxOption(a)));
+    demo_->fast_option.push_back(static_cast<int8_t>(sim::ChosenOption(a)));
     demo_->fast_slow_index.push_back(static_cast<int32_t>(demo_->slow_t_s.size()) - 1);
     if (executor_) {
       const sim::Action x = executor_->Fast(cached, p);
@@ -129,7 +121,7 @@ class RecordingPolicy : public sim::HarvestPolicy {
     // One draw per tick, whether or not it switches: the stream does not
     // depend on the switches before it.
     const bool delay = switch_delay_probability_ > 0.0 && delay_rng_->Uniform() < switch_delay_probability_;
-    if (delay && executed_ && ArgmaxOption(*executed_) != ArgmaxOption(a)) return *executed_;
+    if (delay && executed_ && sim::ChosenOption(*executed_) != sim::ChosenOption(a)) return *executed_;
     executed_ = a;
     return a;
   }

@@ -159,10 +159,7 @@ Action PlanFollower::Next(const Proprioception& p) {
     }
     Proprioception snapshot = p;
     // Remember which option this call chose, so the next call can judge it.
-    int chosen = 0;
-    for (int i = 0; i < kNumHarvestOptions; ++i) {
-      if (a.option_probabilities[i] > a.option_probabilities[chosen]) chosen = i;
-    }
+    const int chosen = static_cast<int>(ChosenOption(a));
     snapshot.current_option = chosen;
     snapshot.restoring = p.current_option != chosen || p.restoring;
     last_ = snapshot;

@@ -1,6 +1,14 @@
 # Tests mirror the source folders. seereach_add_test(NAME [NEEDS_BINARY] SOURCES ... LIBS ...)
 # builds one GoogleTest binary and registers its tests with CTest.
 set(SEEREACH_TEST_DATA_DIR "${PROJECT_SOURCE_DIR}/tests")
+# Per-test limit. Sanitizer builds run 5-12x slower (the smoke train with its
+# 200 closed-loop episodes took over 600 s under ASan on a loaded 2-core
+# machine), so they get three times as long.
+if(SEEREACH_SANITIZER)
+  set(SEEREACH_TEST_TIMEOUT_S 1800)
+else()
+  set(SEEREACH_TEST_TIMEOUT_S 600)
+endif()
 
 # Tests that run the `seereach` executable (SEEREACH_BIN) say NEEDS_BINARY,
 # so library tests build without waiting for (or linking) the whole CLI.
@@ -13,7 +21,7 @@ function(seereach_add_test name)
     target_compile_definitions(${name} PRIVATE SEEREACH_BIN="$<TARGET_FILE:seereach>")
     add_dependencies(${name} seereach)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${SEEREACH_TEST_TIMEOUT_S})
 endfunction()
 
 add_subdirectory(support)

@@ -79,6 +79,12 @@ struct DatasetConfig {
 DatasetConfig LoadDatasetConfig(const std::filesystem::path& file);
 DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& file,
                                     const std::map<std::string, int>& lines);
+// Resolves `rollout.policy` against `base_dir` (the configuration's folder)
+// and records the model file's SHA-256, refusing a pinned one that differs;
+// nothing without rollouts. LoadDatasetConfig calls it; callers of
+// DatasetConfigFromJson on a configuration file call it themselves. Throws
+// UsageError starting with `where`.
+void ResolveRolloutPolicy(const std::filesystem::path& base_dir, const std::string& where, DatasetConfig* config);
 
 // One episode as stored.
 struct DemoRecord {

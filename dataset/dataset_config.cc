@@ -218,20 +218,24 @@ DatasetConfig LoadDatasetConfig(const fs::path& file) {
   const Json document = YamlToJson(ReadFileBytes(file), file.string(), &lines);
   if (!document.is_object()) throw UsageError(file.string() + ": the configuration must be a mapping of keys");
   DatasetConfig c = DatasetConfigFromJson(document, file.string(), lines);
-  if (c.rollout_fraction > 0.0) {
-    const std::string at = file.string() + (lines.count("/rollout/policy") ? ":" + std::to_string(lines.at("/rollout/policy")) : "");
-    if (c.rollout_policy_file.is_relative()) c.rollout_policy_file = (file.parent_path() / c.rollout_policy_file).lexically_normal();
-    if (!fs::is_regular_file(c.rollout_policy_file)) {
-      throw UsageError(at + ": key '/rollout/policy': no such model file '" + c.rollout_policy_file.string() + "'");
-    }
-    const std::string sha = Sha256OfFile(c.rollout_policy_file);
-    if (!c.rollout_policy_sha256.empty() && c.rollout_policy_sha256 != sha) {
-      throw UsageError(at + ": key '/rollout/policy_sha256': the model file " + c.rollout_policy_file.string() +
-                       " has SHA-256 " + sha + ", not the " + c.rollout_policy_sha256 + " the configuration pins");
-    }
-    c.rollout_policy_sha256 = sha;
-  }
+  ResolveRolloutPolicy(file.parent_path(),
+                       file.string() + (lines.count("/rollout/policy") ? ":" + std::to_string(lines.at("/rollout/policy")) : ""),
+                       &c);
   return c;
+}
+
+void ResolveRolloutPolicy(const fs::path& base_dir, const std::string& where, DatasetConfig* c) {
+  if (c->rollout_fraction <= 0.0) return;
+  if (c->rollout_policy_file.is_relative()) c->rollout_policy_file = (base_dir / c->rollout_policy_file).lexically_normal();
+  if (!fs::is_regular_file(c->rollout_policy_file)) {
+    throw UsageError(where + ": key '/rollout/policy': no such model file '" + c->rollout_policy_file.string() + "'");
+  }
+  const std::string sha = Sha256OfFile(c->rollout_policy_file);
+  if (!c->rollout_policy_sha256.empty() && c->rollout_policy_sha256 != sha) {
+    throw UsageError(where + ": key '/rollout/policy_sha256': the model file " + c->rollout_policy_file.string() +
+                     " has SHA-256 " + sha + ", not the " + c->rollout_policy_sha256 + " the configuration pins");
+  }
+  c->rollout_policy_sha256 = sha;
 }
 
 std::string BunchSplit(const DatasetConfig& config, const std::string& cultivar, uint64_t scene_seed, int bunch) {

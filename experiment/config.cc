@@ -126,6 +126,7 @@ DatasetEntry MakeDataset(const std::string& name, const fs::path& file, Json doc
   d.config_file = file;
   d.document = std::move(document);
   d.config = dataset::DatasetConfigFromJson(d.document, file.string(), lines);
+  dataset::ResolveRolloutPolicy(file.parent_path(), file.string(), &d.config);
   d.config_hash = Sha256OfBytes(d.config.ToJson().dump());
   d.scene_count = static_cast<int>(d.config.scene_seeds.size());
   return d;

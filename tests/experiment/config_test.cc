@@ -99,6 +99,18 @@ TEST_F(ConfigTest, ValidConfigParsesGridAndDerivedDatasets) {
   EXPECT_EQ(c.FindDataset("boundary@4"), nullptr);
 }
 
+// A dataset with rollouts resolves its model against the dataset
+// configuration's folder, as `seereach dataset build` does: a missing model
+// is a usage error naming it, not a build-time surprise.
+TEST_F(ConfigTest, RolloutDatasetsResolveTheirModel) {
+  std::string text = Config(kPolicies, Rule("{metric: success, cell: {policy: full}, test: at_least, value: 0.5}"));
+  const std::string set = "set: {sampling: {strategy: uniform, boundary_fraction: 0}}";
+  text.replace(text.find(set), set.size(), "set: {rollout: {policy: no-such-model.srm}}");
+  const std::string e = Error(text);
+  EXPECT_NE(e.find("no such model file"), std::string::npos) << e;
+  EXPECT_NE(e.find((kExperiments / "no-such-model.srm").string()), std::string::npos) << e;
+}
+
 TEST_F(ConfigTest, UnknownPolicyTypeNamesKeyAndLine) {
   const std::string e = Error(Config(kPolicies + "  nbv-vla: {type: nbv-vla}\n",
                                      Rule("{metric: success, cell: {policy: full}, test: at_least, value: 0.5}")));

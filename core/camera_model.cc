@@ -1,16 +1,17 @@
 #include "core/camera_model.h"
 
+#include <algorithm>
 #include <cmath>
+#include <numbers>
 
 #include <Eigen/Dense>
 
 namespace seereach {
 
-std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
-                                                     const Eigen::Vector2d& pixel) {
-  const Eigen::Vector2d target((pixel.x() - camera.cx) / camera.fx, (pixel.y() - camera.cy) / camera.fy);
-  if (camera.model == CameraModelType::kPinhole) return target;
-  const auto& k = camera.distortion;
+namespace {
+
+// Inverts OpenCV's radial-tangential distortion by Gauss-Newton.
+std::optional<Eigen::Vector2d> UndistortOpenCv(const std::array<double, 5>& k, const Eigen::Vector2d& target) {
   Eigen::Vector2d p = target;
   for (int iter = 0; iter < 50; ++iter) {
     const double x = p.x(), y = p.y();
@@ -35,6 +36,91 @@ std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
   DistortNormalized(k, p.x(), p.y(), &xd, &yd);
   if (std::hypot(xd - target.x(), yd - target.y()) > 1e-9) return std::nullopt;
   return p;
+}
+
+// Inverts Kannala-Brandt: Newton on theta in [0, pi/2) for
+// theta_d(theta) = |target|, then r = tan(theta). Only solutions on the
+// rising branch of theta_d (the lens's image) are returned.
+std::optional<Eigen::Vector2d> UndistortFisheye(const std::array<double, 5>& k, const Eigen::Vector2d& target) {
+  const double theta_d = target.norm();
+  if (theta_d < 1e-12) return target;
+  const auto f = [&](double t) {
+    const double t2 = t * t;
+    return t * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))));
+  };
+  const auto df = [&](double t) {
+    const double t2 = t * t;
+    return 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])));
+  };
+  constexpr double kHalfPi = 0.5 * std::numbers::pi;
+  double theta = std::min(theta_d, 0.99 * kHalfPi);
+  bool converged = false;
+  for (int iter = 0; iter < 50 && !converged; ++iter) {
+    const double slope = df(theta);
+    if (!(slope > 0)) return std::nullopt;
+    double next = theta - (f(theta) - theta_d) / slope;
+    if (next >= kHalfPi) next = 0.5 * (theta + kHalfPi);
+    if (next <= 0) next = 0.5 * theta;
+    converged = std::abs(next - theta) < 1e-15 * (1 + theta) || std::abs(f(next) - theta_d) < 1e-15;
+    theta = next;
+  }
+  if (!(std::abs(f(theta) - theta_d) < 1e-12) || !(df(theta) > 0) || !(theta < kHalfPi)) return std::nullopt;
+  return target * (std::tan(theta) / theta_d);
+}
+
+// Inverts FOV in closed form: r = tan(r_d omega) / (2 tan(omega / 2)),
+// defined while r_d omega < pi / 2.
+std::optional<Eigen::Vector2d> UndistortFov(double omega, const Eigen::Vector2d& target) {
+  const double a = 2.0 * std::tan(0.5 * omega) / omega;
+  const double r_d = target.norm();
+  if (r_d < 1e-12) return target / a;
+  if (!(r_d * omega < 0.5 * std::numbers::pi)) return std::nullopt;
+  return target * (std::tan(r_d * omega) / (a * omega * r_d));
+}
+
+}  // namespace
+
+std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
+                                                     const Eigen::Vector2d& pixel) {
+  const Eigen::Vector2d target((pixel.x() - camera.cx) / camera.fx, (pixel.y() - camera.cy) / camera.fy);
+  switch (camera.model) {
+    case CameraModelType::kPinhole: return target;
+    case CameraModelType::kOpenCV: return UndistortOpenCv(camera.distortion, target);
+    case CameraModelType::kOpenCVFisheye: return UndistortFisheye(camera.distortion, target);
+    case CameraModelType::kFov: return UndistortFov(camera.distortion[0], target);
+  }
+  return std::nullopt;
+}
+
+Eigen::Vector2d NormalizedToPixel(const Camera& camera, const Eigen::Vector2d& normalized) {
+  double xd, yd;
+  ApplyDistortion(camera, normalized.x(), normalized.y(), &xd, &yd);
+  return Eigen::Vector2d(camera.fx * xd + camera.cx, camera.fy * yd + camera.cy);
+}
+
+Eigen::Matrix2d NormalizedToPixelJacobian(const Camera& camera, const Eigen::Vector2d& normalized) {
+  // Central differences: the models are smooth, and 1e-6 of a normalised
+  // unit leaves an error of ~1e-12 relative, far below any use of it here.
+  if (camera.model == CameraModelType::kPinhole) return Eigen::Vector2d(camera.fx, camera.fy).asDiagonal();
+  constexpr double h = 1e-6;
+  Eigen::Matrix2d j;
+  for (int axis = 0; axis < 2; ++axis) {
+    Eigen::Vector2d step = Eigen::Vector2d::Zero();
+    step[axis] = h;
+    j.col(axis) = (NormalizedToPixel(camera, normalized + step) - NormalizedToPixel(camera, normalized - step)) /
+                  (2 * h);
+  }
+  return j;
+}
+
+bool InUnfoldedRegion(const Camera& camera, const Eigen::Vector2d& normalized) {
+  if (camera.model == CameraModelType::kPinhole) return true;
+  if (camera.model == CameraModelType::kOpenCV) {
+    const auto& k = camera.distortion;
+    const double r2 = normalized.squaredNorm();
+    if (!(1.0 + r2 * (k[0] + r2 * (k[1] + r2 * k[4])) > 0.0)) return false;
+  }
+  return NormalizedToPixelJacobian(camera, normalized).determinant() > 0.0;
 }
 
 std::optional<Eigen::Vector3d> PixelRayCam(const Camera& camera, const Eigen::Vector2d& pixel) {

@@ -993,10 +993,35 @@ Camera CameraFromColmap(const ColmapCamera& colmap, const std::string& file) {
       }
       cam.distortion[4] = p[8];
     }
+  } else if (m == "SIMPLE_RADIAL_FISHEYE" || m == "RADIAL_FISHEYE") {
+    // theta_d = theta (1 + k1 theta^2 [+ k2 theta^4]): Kannala-Brandt with
+    // the higher terms zero.
+    cam.fx = cam.fy = p[0];
+    cam.cx = p[1];
+    cam.cy = p[2];
+    cam.model = CameraModelType::kOpenCVFisheye;
+    cam.distortion[0] = p[3];
+    if (m == "RADIAL_FISHEYE") cam.distortion[1] = p[4];
+  } else if (m == "OPENCV_FISHEYE" || m == "FOV") {
+    cam.fx = p[0];
+    cam.fy = p[1];
+    cam.cx = p[2];
+    cam.cy = p[3];
+    if (m == "OPENCV_FISHEYE") {
+      cam.model = CameraModelType::kOpenCVFisheye;
+      cam.distortion = {p[4], p[5], p[6], p[7], 0.0};
+    } else {
+      if (!(p[4] > 0.0 && p[4] < std::numbers::pi)) {
+        throw fail("FOV omega " + FormatDouble(p[4]) + " rad is outside (0, pi)");
+      }
+      cam.model = CameraModelType::kFov;
+      cam.distortion[0] = p[4];
+    }
   } else {
     throw fail("camera model " + m +
                " has no seereach equivalent (supported: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, "
-               "RADIAL, OPENCV, FULL_OPENCV with k4 = k5 = k6 = 0)");
+               "RADIAL, OPENCV, FULL_OPENCV with k4 = k5 = k6 = 0, OPENCV_FISHEYE, SIMPLE_RADIAL_FISHEYE, "
+               "RADIAL_FISHEYE, FOV)");
   }
   // COLMAP: centre of the top-left pixel at (0.5, 0.5); seereach: (0, 0).
   cam.cx -= 0.5;
@@ -1015,6 +1040,12 @@ ColmapCamera CameraToColmap(const Camera& camera) {
   if (camera.model == CameraModelType::kPinhole) {
     out.model = "PINHOLE";
     out.params = {camera.fx, camera.fy, cx, cy};
+  } else if (camera.model == CameraModelType::kOpenCVFisheye) {
+    out.model = "OPENCV_FISHEYE";
+    out.params = {camera.fx, camera.fy, cx, cy, d[0], d[1], d[2], d[3]};
+  } else if (camera.model == CameraModelType::kFov) {
+    out.model = "FOV";
+    out.params = {camera.fx, camera.fy, cx, cy, d[0]};
   } else if (d[4] == 0.0) {
     out.model = "OPENCV";
     out.params = {camera.fx, camera.fy, cx, cy, d[0], d[1], d[2], d[3]};
@@ -1349,7 +1380,7 @@ namespace {
 int ColmapModelCode(const std::string& model) {
   static const std::map<std::string, int> kCodes = {{"SIMPLE_PINHOLE", 0}, {"PINHOLE", 1}, {"SIMPLE_RADIAL", 2},
                                                     {"RADIAL", 3},         {"OPENCV", 4},  {"OPENCV_FISHEYE", 5},
-                                                    {"FULL_OPENCV", 6}};
+                                                    {"FULL_OPENCV", 6},    {"FOV", 7}};
   return kCodes.at(model);
 }
 

@@ -325,9 +325,16 @@ Camera CameraFromInfo(const RosCameraInfo& info, const std::string& file, const 
   } else if (model.empty() && all_zero) {
     c.model = CameraModelType::kPinhole;
   } else if (model == "equidistant" || model == "fisheye") {
-    bad("distortion_model", "'" + model + "' (Kannala-Brandt fisheye) has no seereach camera model yet");
+    // ROS's equidistant model is OpenCV's cv::fisheye: D = k1, k2, k3, k4.
+    if (info.d.size() != 4) {
+      bad("d", model + " has 4 coefficients, D has " + std::to_string(info.d.size()));
+      return c;
+    }
+    for (size_t i = 0; i < 4; ++i) c.distortion[i] = info.d[i];
+    c.model = CameraModelType::kOpenCVFisheye;
   } else {
-    bad("distortion_model", "'" + model + "' is not read (plumb_bob, rational_polynomial with k4..k6 = 0, or none)");
+    bad("distortion_model",
+        "'" + model + "' is not read (plumb_bob, rational_polynomial with k4..k6 = 0, equidistant, or none)");
   }
   return c;
 }

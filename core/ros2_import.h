@@ -12,8 +12,8 @@
 //   65.535 m readings become 0 = no reading).
 // - Camera: sensor_msgs/msg/CameraInfo (K, D, size; every message must
 //   agree). plumb_bob and rational_polynomial with k4..k6 = 0 become OPENCV
-//   (PINHOLE when D is zero); equidistant (fisheye) and other models are
-//   refused by name. ROS and seereach both put pixel centres at integers,
+//   (PINHOLE when D is zero), equidistant becomes OPENCV_FISHEYE; other
+//   models are refused by name. ROS and seereach both put pixel centres at integers,
 //   so K is taken as it is.
 // - Poses: world_from_cam = the tf chain (tf2_msgs/msg/TFMessage on /tf and
 //   /tf_static) from the camera frame to the world frame at each image's

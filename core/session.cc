@@ -1,6 +1,7 @@
 #include "core/session.h"
 
 #include <cmath>
+#include <numbers>
 #include <set>
 
 #include "core/atomic_file.h"
@@ -15,14 +16,28 @@ std::string CameraModelName(CameraModelType type) {
   switch (type) {
     case CameraModelType::kPinhole: return "PINHOLE";
     case CameraModelType::kOpenCV: return "OPENCV";
+    case CameraModelType::kOpenCVFisheye: return "OPENCV_FISHEYE";
+    case CameraModelType::kFov: return "FOV";
   }
   return "UNKNOWN";
 }
 
 std::optional<CameraModelType> CameraModelFromName(const std::string& name) {
-  if (name == "PINHOLE") return CameraModelType::kPinhole;
-  if (name == "OPENCV") return CameraModelType::kOpenCV;
+  for (CameraModelType type : {CameraModelType::kPinhole, CameraModelType::kOpenCV,
+                               CameraModelType::kOpenCVFisheye, CameraModelType::kFov}) {
+    if (name == CameraModelName(type)) return type;
+  }
   return std::nullopt;
+}
+
+std::vector<std::string> DistortionCoefficientNames(CameraModelType type) {
+  switch (type) {
+    case CameraModelType::kPinhole: return {};
+    case CameraModelType::kOpenCV: return {"k1", "k2", "p1", "p2", "k3"};
+    case CameraModelType::kOpenCVFisheye: return {"k1", "k2", "k3", "k4"};
+    case CameraModelType::kFov: return {"omega"};
+  }
+  return {};
 }
 
 Pose Pose::Inverse() const {
@@ -109,10 +124,11 @@ Json SessionToJson(const Session& s) {
   for (const Camera& c : s.cameras) {
     Json cj{{"id", c.id}, {"model", CameraModelName(c.model)}, {"width", c.width},
             {"height", c.height}, {"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy}};
-    if (c.model == CameraModelType::kOpenCV) {
-      cj["distortion"] = {{"k1", c.distortion[0]}, {"k2", c.distortion[1]},
-                          {"p1", c.distortion[2]}, {"p2", c.distortion[3]},
-                          {"k3", c.distortion[4]}};
+    const std::vector<std::string> names = DistortionCoefficientNames(c.model);
+    if (!names.empty()) {
+      Json d = Json::object();
+      for (size_t k = 0; k < names.size(); ++k) d[names[k]] = c.distortion[k];
+      cj["distortion"] = d;
     }
     cams.push_back(cj);
   }
@@ -235,9 +251,12 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
     c.cx = cj.at("cx").get<double>();
     c.cy = cj.at("cy").get<double>();
     if (cj.contains("distortion")) {
-      const Json& d = cj["distortion"];
-      c.distortion = {d.at("k1").get<double>(), d.at("k2").get<double>(), d.at("p1").get<double>(),
-                      d.at("p2").get<double>(), d.at("k3").get<double>()};
+      const std::vector<std::string> names = DistortionCoefficientNames(c.model);
+      for (size_t k = 0; k < names.size(); ++k) c.distortion[k] = cj["distortion"].at(names[k]).get<double>();
+    }
+    if (c.model == CameraModelType::kFov && !(c.distortion[0] > 0.0 && c.distortion[0] < std::numbers::pi)) {
+      issues.push_back(Issue{file, item, pointer + "/distortion/omega",
+                             "FOV omega " + std::to_string(c.distortion[0]) + " rad is outside (0, pi)"});
     }
     if (!camera_ids.insert(c.id).second) {
       issues.push_back(Issue{file, item, pointer + "/id", "duplicate camera id"});

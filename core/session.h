@@ -35,12 +35,18 @@ inline constexpr const char* kAnnotationsFileName = "annotations.json";
 inline constexpr const char* kGroundTruthFileName = "ground_truth.json";
 inline constexpr int kSessionFormatVersion = 1;
 
+// COLMAP's names and parameter orders (docs/session-format.md).
 enum class CameraModelType {
-  kPinhole,  // fx, fy, cx, cy
-  kOpenCV,   // fx, fy, cx, cy + k1, k2, p1, p2, k3 (OpenCV radial-tangential)
+  kPinhole,        // fx, fy, cx, cy
+  kOpenCV,         // + k1, k2, p1, p2, k3 (OpenCV radial-tangential)
+  kOpenCVFisheye,  // + k1, k2, k3, k4 (Kannala-Brandt, OpenCV's cv::fisheye)
+  kFov,            // + omega (Devernay-Faugeras field-of-view model, rad)
 };
 std::string CameraModelName(CameraModelType type);
 std::optional<CameraModelType> CameraModelFromName(const std::string& name);
+// Names of the model's distortion coefficients, in Camera::distortion order
+// (empty for PINHOLE); the keys of the camera's "distortion" object.
+std::vector<std::string> DistortionCoefficientNames(CameraModelType type);
 
 struct Camera {
   int64_t id = 0;
@@ -48,7 +54,9 @@ struct Camera {
   int width = 0;
   int height = 0;
   double fx = 0, fy = 0, cx = 0, cy = 0;
-  // k1, k2, p1, p2, k3 (OpenCV order); all zero for kPinhole.
+  // The model's coefficients first (DistortionCoefficientNames), the rest
+  // zero: k1, k2, p1, p2, k3 for kOpenCV; k1, k2, k3, k4 for
+  // kOpenCVFisheye; omega for kFov; all zero for kPinhole.
   std::array<double, 5> distortion{};
 };
 

@@ -66,13 +66,17 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
   cam.id = 1;
   cam.width = o.width;
   cam.height = o.height;
-  cam.fx = cam.fy = 0.9 * o.width;
+  cam.model = o.camera_model;
+  // The fisheye models get a wide-angle focal length (about 130 degrees
+  // across the width, corners 80 degrees off the axis), the others a normal
+  // one (about 58 degrees).
+  const bool wide = o.camera_model == CameraModelType::kOpenCVFisheye || o.camera_model == CameraModelType::kFov;
+  cam.fx = cam.fy = (wide ? 0.45 : 0.9) * o.width;
   cam.cx = 0.5 * o.width - 0.5 + 1.5;
   cam.cy = 0.5 * o.height - 0.5 - 1.0;
-  if (o.distortion) {
-    cam.model = CameraModelType::kOpenCV;
-    cam.distortion = {-0.08, 0.02, 0.0005, -0.0003, 0.0};
-  }
+  if (o.camera_model == CameraModelType::kOpenCV) cam.distortion = {-0.08, 0.02, 0.0005, -0.0003, 0.0};
+  if (o.camera_model == CameraModelType::kOpenCVFisheye) cam.distortion = {0.03, -0.012, 0.003, -0.0004, 0.0};
+  if (o.camera_model == CameraModelType::kFov) cam.distortion = {0.85, 0.0, 0.0, 0.0, 0.0};
   s.cameras.push_back(cam);
 
   // Bunches along the row (x axis) at y = 0, hanging at z ~ 1 m.
@@ -148,10 +152,14 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
         an.keypoints.push_back(MakeKeypoint(cam, view.world_from_cam, b.peduncle_top));
         const Keypoint c = MakeKeypoint(cam, view.world_from_cam, b.centre);
         an.keypoints.push_back(c);
-        const double depth = (cam_from_world * b.centre).z();
-        const double r_px = cam.fx * b.radius_m / depth;
-        for (const Eigen::Vector2d& off : {Eigen::Vector2d(0, -r_px), Eigen::Vector2d(0, r_px),
-                                          Eigen::Vector2d(-r_px, 0), Eigen::Vector2d(r_px, 0)}) {
+        // The silhouette's half-size to first order: radius / depth through
+        // the lens's local magnification at the centre.
+        const Eigen::Vector3d centre_cam = cam_from_world * b.centre;
+        const Eigen::Matrix2d magnification = NormalizedToPixelJacobian(cam, centre_cam.head<2>() / centre_cam.z());
+        const double rx_px = magnification(0, 0) * b.radius_m / centre_cam.z();
+        const double ry_px = magnification(1, 1) * b.radius_m / centre_cam.z();
+        for (const Eigen::Vector2d& off : {Eigen::Vector2d(0, -ry_px), Eigen::Vector2d(0, ry_px),
+                                          Eigen::Vector2d(-rx_px, 0), Eigen::Vector2d(rx_px, 0)}) {
           Keypoint k{c.x + off.x(), c.y + off.y(), c.visibility};
           if (k.visibility == 0 || !IsInsideImage(cam, Eigen::Vector2d(k.x, k.y))) k = Keypoint{0, 0, 0};
           an.keypoints.push_back(k);
@@ -203,7 +211,8 @@ void WriteSyntheticSession(const SyntheticSession& synthetic, const fs::path& di
       const Eigen::Vector3d pc = cam_from_world * p;
       const auto px = ProjectCamPoint(cam, pc);
       if (!px) return;
-      const int r_px = std::max(1, static_cast<int>(std::lround(cam.fx * radius_m / pc.z())));
+      const double magnification = NormalizedToPixelJacobian(cam, pc.head<2>() / pc.z())(0, 0);
+      const int r_px = std::max(1, static_cast<int>(std::lround(magnification * radius_m / pc.z())));
       const cv::Point centre(static_cast<int>(std::lround(px->x())), static_cast<int>(std::lround(px->y())));
       cv::circle(image, centre, r_px, colour, cv::FILLED);
       if (!depth.empty()) {

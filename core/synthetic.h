@@ -24,7 +24,8 @@ struct SyntheticSessionOptions {
   int leaves_per_bunch = 1;
   int width = 320;
   int height = 240;
-  bool distortion = true;        // OPENCV model with mild distortion, else PINHOLE
+  // OPENCV has mild distortion; OPENCV_FISHEYE and FOV a wide-angle lens.
+  CameraModelType camera_model = CameraModelType::kOpenCV;
   bool with_depth = true;
   bool with_annotations = true;
   bool with_identity = true;     // instance ids on annotations

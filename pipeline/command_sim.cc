@@ -22,6 +22,7 @@ struct SimCommandOptions {
   bool exact = false;
   bool overwrite = false;
   bool no_distortion = false;
+  std::string camera = "opencv";
   bool no_depth = false;
   bool no_masks = false;
   bool list = false;
@@ -95,7 +96,13 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   view->add_option("--width", o->capture.width, "image width, px")->capture_default_str();
   view->add_option("--height", o->capture.height, "image height, px")->capture_default_str();
   view->add_option("--hfov-deg", o->capture.horizontal_fov_deg, "horizontal field of view, degrees")->capture_default_str();
-  view->add_flag("--no-distortion", o->no_distortion, "PINHOLE camera instead of mild OPENCV distortion");
+  auto* camera = view->add_option("--camera", o->camera,
+                                   "camera model: opencv (mild barrel distortion), pinhole, fisheye (OPENCV_FISHEYE, "
+                                   "Kannala-Brandt) or fov (FOV); the field of view is the horizontal one at the "
+                                   "image border")
+                      ->check(CLI::IsMember({"opencv", "pinhole", "fisheye", "fov"}))
+                      ->capture_default_str();
+  view->add_flag("--no-distortion", o->no_distortion, "same as --camera pinhole")->excludes(camera);
   view->add_flag("--no-depth", o->no_depth, "do not write depth maps");
   view->add_flag("--no-masks", o->no_masks, "do not write instance masks");
   auto* noise = sub->add_option_group("noise");
@@ -149,7 +156,11 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
     capture.num_threads = ResolveThreads(globals->threads);
     capture.identity = !o->no_identity;
     capture.target = o->target == "bunch" ? sim::TargetKind::kBunch : sim::TargetKind::kCutZone;
-    capture.distortion = !o->no_distortion;
+    const std::string camera = o->no_distortion ? "pinhole" : o->camera;
+    capture.camera_model = camera == "pinhole"   ? CameraModelType::kPinhole
+                           : camera == "fisheye" ? CameraModelType::kOpenCVFisheye
+                           : camera == "fov"     ? CameraModelType::kFov
+                                                 : CameraModelType::kOpenCV;
     capture.write_depth = !o->no_depth;
     capture.write_masks = !o->no_masks;
     if (o->exact) capture.noise = sim::SensorNoiseOptions::Exact();

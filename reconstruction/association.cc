@@ -93,9 +93,11 @@ struct ViewGeometry {
   Eigen::Matrix3d rotation_cw = Eigen::Matrix3d::Identity();
   Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();
   Matrix6d pose_covariance = Matrix6d::Zero();
-  // Keypoint noise in normalised units, per axis.
+  // Keypoint noise in normalised units, per axis: exact for PINHOLE; for
+  // the other models the largest over the image border, for the prefilters
+  // (Predict maps the pixel noise through the lens at the point).
   Eigen::Vector2d pixel_variance = Eigen::Vector2d::Ones();
-  double fx = 1, fy = 1;
+  double sigma_px = 1;
   // Per-axis angular variance of a ray at min_depth (epipolar prefilter).
   double ray_variance_at_min_depth = 0;
   // The image in normalised coordinates: the bounding box of its undistorted
@@ -173,8 +175,18 @@ class Associator {
     j_pose.leftCols<3>() = *j_point * Skew(x_world - g.centre_world);
     j_pose.rightCols<3>() = -*j_point;
     *observation_cov = j_pose * g.pose_covariance * j_pose.transpose();
-    observation_cov->diagonal() += g.pixel_variance;
+    if (g.camera->model == CameraModelType::kPinhole) {
+      observation_cov->diagonal() += g.pixel_variance;
+    } else {
+      *observation_cov += NormalizedPixelCovariance(g, *xn);
+    }
     return true;
+  }
+
+  // Isotropic pixel noise in normalised units at a normalised point.
+  static Eigen::Matrix2d NormalizedPixelCovariance(const ViewGeometry& g, const Eigen::Vector2d& xn) {
+    const Eigen::Matrix2d to_normalized = NormalizedToPixelJacobian(*g.camera, xn).inverse();
+    return g.sigma_px * g.sigma_px * to_normalized * to_normalized.transpose();
   }
 
   // Mahalanobis distance of observation `x` in view v from a point estimate.
@@ -565,8 +577,8 @@ std::map<int, int> Associator::Refine(std::map<int, int> members, int category, 
       Eigen::Matrix<double, 2, 3> j;
       Eigen::Matrix2d s;
       if (Predict(v, h[k].point_world, &xn, &j, &s)) {
-        const Eigen::Vector2d r = x - xn;
-        errors_px.push_back(std::hypot(r.x() * views_[v].fx, r.y() * views_[v].fy));
+        const Camera& camera = *views_[v].camera;
+        errors_px.push_back((NormalizedToPixel(camera, x) - NormalizedToPixel(camera, xn)).norm());
       }
     }
     for (size_t a = 0; a < used.size(); ++a) {
@@ -603,8 +615,7 @@ void Associator::PrepareViews() {
       g.pose_covariance.diagonal() << default_rot_var, default_rot_var, default_rot_var, default_trans_var,
           default_trans_var, default_trans_var;
     }
-    g.fx = camera->fx;
-    g.fy = camera->fy;
+    g.sigma_px = o_.sigma_px;
     g.pixel_variance = Eigen::Vector2d(std::pow(o_.sigma_px / camera->fx, 2), std::pow(o_.sigma_px / camera->fy, 2));
     g.ray_variance_at_min_depth = g.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0 +
                                   g.pose_covariance.bottomRightCorner<3, 3>().trace() / 3.0 /
@@ -631,6 +642,9 @@ void Associator::PrepareViews() {
         if (!xn) continue;
         g.image_min_n = g.image_min_n.cwiseMin(*xn);
         g.image_max_n = g.image_max_n.cwiseMax(*xn);
+        if (camera->model != CameraModelType::kPinhole) {
+          g.pixel_variance = g.pixel_variance.cwiseMax(NormalizedPixelCovariance(g, *xn).diagonal());
+        }
       }
     }
     if (!g.image_min_n.allFinite() || !g.image_max_n.allFinite()) continue;

@@ -28,8 +28,13 @@ RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::M
       weighted += half_normalized / variance;
     };
     // Pairs (top, bottom) = (0, 1) along y and (left, right) = (2, 3) along x.
+    // The lens's local magnification at the centre turns pixels into
+    // normalised units (fx, fy for PINHOLE; a fisheye's shrinks off axis).
     const std::optional<Eigen::Vector2d> centre_px = ProjectWorldPoint(*o.camera, o.world_from_cam, centre);
-    for (const auto& [a, b, f, axis] : {std::tuple{0, 1, o.camera->fy, 1}, std::tuple{2, 3, o.camera->fx, 0}}) {
+    const Eigen::Vector3d centre_cam = cam_from_world * centre;
+    const Eigen::Matrix2d magnification = NormalizedToPixelJacobian(*o.camera, centre_cam.head<2>() / z);
+    for (const auto& [a, b, f, axis] :
+         {std::tuple{0, 1, magnification(1, 1), 1}, std::tuple{2, 3, magnification(0, 0), 0}}) {
       if (o.rim_valid[a] && o.rim_valid[b]) {
         add(0.5 * (o.rim_px[b](axis) - o.rim_px[a](axis)) / f, 0.5 * s2 / (f * f));
         continue;

@@ -85,12 +85,28 @@ Camera MakeCamera(const CaptureOptions& o) {
   c.id = 1;
   c.width = o.width;
   c.height = o.height;
-  c.fx = c.fy = 0.5 * o.width / std::tan(0.5 * o.horizontal_fov_deg * kDegToRad);
+  c.model = o.camera_model;
   c.cx = 0.5 * (o.width - 1);
   c.cy = 0.5 * (o.height - 1);
-  if (o.distortion) {
-    c.model = CameraModelType::kOpenCV;
-    c.distortion = {-0.05, 0.01, 0.0, 0.0, 0.0};
+  const double half_fov_rad = 0.5 * o.horizontal_fov_deg * kDegToRad;
+  switch (o.camera_model) {
+    case CameraModelType::kPinhole:
+    case CameraModelType::kOpenCV: {
+      c.fx = c.fy = 0.5 * o.width / std::tan(half_fov_rad);
+      if (o.camera_model == CameraModelType::kOpenCV) c.distortion = {-0.05, 0.01, 0.0, 0.0, 0.0};
+      break;
+    }
+    case CameraModelType::kOpenCVFisheye:
+    case CameraModelType::kFov: {
+      // Coefficients of the order real wide-angle wrist cameras calibrate to.
+      c.distortion = o.camera_model == CameraModelType::kOpenCVFisheye
+                         ? std::array<double, 5>{0.02, -0.01, 0.002, 0.0, 0.0}
+                         : std::array<double, 5>{0.9, 0.0, 0.0, 0.0, 0.0};
+      double xd, yd;
+      ApplyDistortion(c, std::tan(half_fov_rad), 0.0, &xd, &yd);
+      c.fx = c.fy = 0.5 * o.width / xd;
+      break;
+    }
   }
   return c;
 }
@@ -636,6 +652,11 @@ bool CaptureOptions::IsValid(std::string* error) const {
   else if (tilt_sd_deg < 0 || roll_sd_deg < 0) *error = "tilt and roll sd must be non-negative";
   else if (width < 16 || height < 16 || width > 8192 || height > 8192) *error = "image size must be 16..8192 pixels";
   else if (!(horizontal_fov_deg > 1 && horizontal_fov_deg < 170)) *error = "horizontal field of view must be in (1, 170) degrees";
+  else if (!UnprojectToNormalized(MakeCamera(*this), Eigen::Vector2d(-0.5, -0.5))) {
+    *error = "the image corners of a " + CameraModelName(camera_model) + " camera with a " +
+             std::to_string(horizontal_fov_deg) + " degree horizontal field of view are 90 degrees or more off the "
+             "axis, where depth has no meaning: use a smaller field of view";
+  }
   else if (num_threads < 1) *error = "threads must be at least 1";
   else return noise.IsValid(error);
   return false;
@@ -705,7 +726,7 @@ Json CaptureOptionsJson(const CaptureOptions& o) {
               {"width", o.width},
               {"height", o.height},
               {"horizontal_fov_deg", o.horizontal_fov_deg},
-              {"distortion", o.distortion},
+              {"camera_model", CameraModelName(o.camera_model)},
               {"identity", o.identity},
               {"write_depth", o.write_depth},
               {"write_masks", o.write_masks}};
@@ -883,6 +904,7 @@ class ProvenanceReader {
     }
     return j_[key];
   }
+  bool Has(const char* key) const { return j_.is_object() && j_.contains(key); }
   double Number(const char* key) const { return At(key, &Json::is_number, "a number").get<double>(); }
   int Int(const char* key) const { return At(key, &Json::is_number_integer, "an integer").get<int>(); }
   uint64_t Seed(const char* key) const { return At(key, &Json::is_number_unsigned, "a non-negative integer").get<uint64_t>(); }
@@ -944,7 +966,13 @@ SimProvenance OptionsFromProvenance(const Json& provenance, const std::string& f
   o.width = c.Int("width");
   o.height = c.Int("height");
   o.horizontal_fov_deg = c.Number("horizontal_fov_deg");
-  o.distortion = c.Bool("distortion");
+  // Sessions written before the fisheye models record "distortion" instead.
+  const std::string model =
+      !c.Has("camera_model") && c.Has("distortion") ? (c.Bool("distortion") ? "OPENCV" : "PINHOLE")
+                                                    : c.String("camera_model");
+  const std::optional<CameraModelType> type = CameraModelFromName(model);
+  if (!type) c.Fail("camera_model", "'" + model + "' is not PINHOLE, OPENCV, OPENCV_FISHEYE or FOV");
+  o.camera_model = *type;
   o.identity = c.Bool("identity");
   o.write_depth = c.Bool("write_depth");
   o.write_masks = c.Bool("write_masks");

@@ -85,7 +85,10 @@ struct CaptureOptions {
   int width = 640;
   int height = 480;
   double horizontal_fov_deg = 60.0;
-  bool distortion = true;  // OPENCV model with mild barrel distortion, else PINHOLE
+  // The wrist camera's model (core/camera_model.h): OPENCV has mild barrel
+  // distortion; OPENCV_FISHEYE and FOV are wide-angle lenses whose focal
+  // length puts the horizontal field of view at the image border.
+  CameraModelType camera_model = CameraModelType::kOpenCV;
   bool identity = true;    // write instance ids on annotations
   bool write_depth = true;
   bool write_masks = true;  // 16-bit instance masks (masks/), as a segmenter would give

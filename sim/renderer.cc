@@ -46,26 +46,6 @@ struct RayTable {
   int64_t num_invalid = 0;
 };
 
-// Whether the distortion model is locally invertible and unfolded at the
-// normalised point: positive radial factor and a positive Jacobian
-// determinant. Strong radial terms make the model fold back (points far off
-// axis map into the image again, mirrored); such solutions of the
-// unprojection are not what the lens sees.
-bool InUnfoldedDistortionRegion(const Camera& camera, const Eigen::Vector2d& p) {
-  if (camera.model != CameraModelType::kOpenCV) return true;
-  const auto& k = camera.distortion;
-  const double r2 = p.squaredNorm();
-  if (!(1.0 + r2 * (k[0] + r2 * (k[1] + r2 * k[4])) > 0.0)) return false;
-  constexpr double h = 1e-6;
-  double xp, yp, xm, ym, xq, yq, xn, yn;
-  DistortNormalized(k, p.x() + h, p.y(), &xp, &yp);
-  DistortNormalized(k, p.x() - h, p.y(), &xm, &ym);
-  DistortNormalized(k, p.x(), p.y() + h, &xq, &yq);
-  DistortNormalized(k, p.x(), p.y() - h, &xn, &yn);
-  const double det = (xp - xm) * (yq - yn) - (xq - xn) * (yp - ym);
-  return det > 0.0;
-}
-
 bool SameCamera(const Camera& a, const Camera& b) {
   return a.model == b.model && a.width == b.width && a.height == b.height && a.fx == b.fx &&
          a.fy == b.fy && a.cx == b.cx && a.cy == b.cy && a.distortion == b.distortion;
@@ -322,7 +302,7 @@ std::shared_ptr<const RayTable> Renderer::Impl::GetRayTable(const Camera& camera
     float* row = table->xy.data() + 2 * static_cast<size_t>(y) * camera.width;
     for (int x = 0; x < camera.width; ++x) {
       const auto n = UnprojectToNormalized(camera, Eigen::Vector2d(x, y));
-      if (n && n->allFinite() && InUnfoldedDistortionRegion(camera, *n)) {
+      if (n && n->allFinite() && InUnfoldedRegion(camera, *n)) {
         row[2 * x] = static_cast<float>(n->x());
         row[2 * x + 1] = static_cast<float>(n->y());
       } else {

@@ -194,29 +194,46 @@ TEST(ColmapBinary, ImportFromBinaryGivesTheSessionOfTheText) {
   EXPECT_EQ(a, b);
 }
 
-TEST(ColmapBinary, UnsupportedModelsWrittenByColmapAreRefusedByName) {
+// Fisheye cameras in a binary model written by COLMAP itself import
+// parameter for parameter; the models seereach lacks are refused by name.
+TEST(ColmapBinary, FisheyeModelsWrittenByColmapImportAndTheRestAreRefusedByName) {
   REQUIRE_COLMAP();
   TempDir tmp;
   fs::create_directories(tmp.path() / "txt");
   AtomicWriteFile(tmp.path() / "txt/cameras.txt",
                   "1 OPENCV_FISHEYE 64 48 30 31 32 24 0.01 -0.002 0.0003 0\n"
-                  "2 FOV 64 48 30 31 32 24 0.9\n"
-                  "3 THIN_PRISM_FISHEYE 64 48 30 31 32 24 0.01 0 0 0 0 0 0 0\n");
-  AtomicWriteFile(tmp.path() / "txt/images.txt", "1 1 0 0 0 0 0 1 1 a.png\n\n");
+                  "2 FOV 64 48 30 31 32 24 0.9\n");
+  AtomicWriteFile(tmp.path() / "txt/images.txt", "1 1 0 0 0 0 0 1 1 a.png\n\n2 1 0 0 0 0 0 2 2 b.png\n\n");
   AtomicWriteFile(tmp.path() / "txt/points3D.txt", "");
+  ConvertWithColmap(tmp.path() / "txt", tmp.path() / "bin", "BIN");
+  const ColmapModel model = ReadColmapBinaryModel(tmp.path() / "bin");
+  ASSERT_EQ(model.cameras.size(), 2u);
+  for (const ColmapCamera& colmap : model.cameras) {
+    const Camera c = CameraFromColmap(colmap, "cameras.bin");
+    EXPECT_EQ(c.fx, 30);
+    EXPECT_EQ(c.cy, 23.5);
+    if (colmap.id == 1) {
+      EXPECT_EQ(c.model, CameraModelType::kOpenCVFisheye);
+      EXPECT_EQ(c.distortion, (std::array<double, 5>{0.01, -0.002, 0.0003, 0.0, 0.0}));
+    } else {
+      EXPECT_EQ(c.model, CameraModelType::kFov);
+      EXPECT_EQ(c.distortion[0], 0.9);
+    }
+  }
+
+  AtomicWriteFile(tmp.path() / "txt/cameras.txt",
+                  "1 THIN_PRISM_FISHEYE 64 48 30 31 32 24 0.01 0 0 0 0 0 0 0\n"
+                  "2 THIN_PRISM_FISHEYE 64 48 30 31 32 24 0 0 0 0 0 0 0 0\n");
+  fs::remove_all(tmp.path() / "bin");
   ConvertWithColmap(tmp.path() / "txt", tmp.path() / "bin", "BIN");
   try {
     ReadColmapBinaryModel(tmp.path() / "bin");
-    FAIL() << "fisheye cameras accepted";
+    FAIL() << "thin-prism cameras accepted";
   } catch (const InputError& e) {
     const std::string m = Messages(e);
-    ASSERT_EQ(e.issues().size(), 3u) << m;
-    for (const char* model : {"OPENCV_FISHEYE", "FOV", "THIN_PRISM_FISHEYE"}) {
-      EXPECT_NE(m.find("camera model " + std::string(model) + " has no seereach equivalent"), std::string::npos) << m;
-    }
-    // COLMAP 3.8 writes cameras in hash-map order: camera 1 is the last record.
-    EXPECT_NE(m.find("cameras.bin: record 3 at byte "), std::string::npos) << m;
-    EXPECT_NE(m.find(": camera 1: camera model OPENCV_FISHEYE"), std::string::npos) << m;
+    ASSERT_EQ(e.issues().size(), 2u) << m;
+    EXPECT_NE(m.find("camera model THIN_PRISM_FISHEYE has no seereach equivalent"), std::string::npos) << m;
+    EXPECT_NE(m.find("cameras.bin: record "), std::string::npos) << m;
   }
 }
 
@@ -230,8 +247,10 @@ TEST(ColmapBinary, EveryColmapModelIdIsSupportedOrRefusedByName) {
       "EUCM",           "EQUIRECTANGULAR"};
   const std::vector<int> num_params = {3, 4, 4, 5, 8, 8, 12, 5, 4, 5, 12, 16, 4, 5, 3, 4, 6, 2};
   ASSERT_EQ(std::size(kColmapCameraModels), names.size());
-  const std::set<std::string> supported = {"SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV",
-                                           "FULL_OPENCV"};
+  const std::set<std::string> supported = {"SIMPLE_PINHOLE",        "PINHOLE",        "SIMPLE_RADIAL",
+                                           "RADIAL",                "OPENCV",         "FULL_OPENCV",
+                                           "OPENCV_FISHEYE",        "FOV",            "SIMPLE_RADIAL_FISHEYE",
+                                           "RADIAL_FISHEYE"};
   for (size_t id = 0; id < names.size(); ++id) {
     SCOPED_TRACE(names[id]);
     EXPECT_EQ(kColmapCameraModels[id].name, names[id]);
@@ -243,13 +262,15 @@ TEST(ColmapBinary, EveryColmapModelIdIsSupportedOrRefusedByName) {
     if (names[id] == "EQUIRECTANGULAR") {
       params = {64, 48};
     } else {
-      const bool single = kColmapCameraModels[id].num_params % 2 == 1 || names[id].rfind("SIMPLE_", 0) == 0 ||
-                          names[id] == "RADIAL" || names[id] == "RADIAL_FISHEYE";
+      const bool single = names[id] != "FOV" && (kColmapCameraModels[id].num_params % 2 == 1 ||
+                                                 names[id].rfind("SIMPLE_", 0) == 0 || names[id] == "RADIAL" ||
+                                                 names[id] == "RADIAL_FISHEYE");
       size_t k = 0;
       params[k++] = 50;
       if (!single) params[k++] = 50;
       params[k++] = 32;
       params[k++] = 24;
+      if (names[id] == "FOV") params[k] = 0.9;  // omega must be in (0, pi)
     }
     AtomicWriteFile(tmp.path() / "cameras.bin", CamerasBin(static_cast<int32_t>(id), params));
     AtomicWriteFile(tmp.path() / "images.bin",

@@ -81,7 +81,7 @@ SyntheticSessionOptions SmallSession() {
   so.leaves_per_bunch = 1;
   so.width = 160;
   so.height = 120;
-  so.distortion = false;
+  so.camera_model = CameraModelType::kPinhole;
   so.with_depth = false;
   so.seed = 3;
   return so;

@@ -212,9 +212,52 @@ TEST(ColmapIo, FullOpenCvWithRationalTermsAndFisheyeAreRejected) {
     EXPECT_EQ(e.issues().at(0).item, "line 7");
     EXPECT_NE(e.issues().at(0).message.find("k4"), std::string::npos);
   }
-  cam.model = "OPENCV_FISHEYE";
-  cam.params = {58, 59, 32.5, 23.5, 0.1, 0, 0, 0};
+  cam.model = "FOV";
+  cam.params = {58, 59, 32.5, 23.5, 0.0};
+  try {
+    CameraFromColmap(cam, "cameras.txt");
+    FAIL() << "omega = 0 accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(e.issues().at(0).message.find("FOV omega 0 rad is outside (0, pi)"), std::string::npos)
+        << e.issues().at(0).message;
+  }
+  cam.model = "THIN_PRISM_FISHEYE";
+  cam.params = {58, 59, 32.5, 23.5, 0.1, 0, 0, 0, 0, 0, 0, 0};
   EXPECT_THROW(CameraFromColmap(cam, "cameras.txt"), InputError);
+}
+
+// COLMAP's fisheye models map onto OPENCV_FISHEYE (the radial-fisheye ones
+// are Kannala-Brandt with the higher terms zero) and FOV, parameter for
+// parameter, with COLMAP's half-pixel shift of the principal point.
+TEST(ColmapIo, FisheyeModelsImportParameterForParameter) {
+  ColmapCamera cam;
+  cam.id = 3;
+  cam.width = 64;
+  cam.height = 48;
+  cam.model = "OPENCV_FISHEYE";
+  cam.params = {58, 59, 32.5, 23.5, 0.1, -0.02, 0.003, -0.0004};
+  Camera c = CameraFromColmap(cam, "cameras.txt");
+  EXPECT_EQ(c.model, CameraModelType::kOpenCVFisheye);
+  EXPECT_EQ(c.fy, 59);
+  EXPECT_EQ(c.cx, 32.0);
+  EXPECT_EQ(c.distortion, (std::array<double, 5>{0.1, -0.02, 0.003, -0.0004, 0.0}));
+  cam.model = "RADIAL_FISHEYE";
+  cam.params = {58, 32.5, 23.5, 0.1, -0.02};
+  c = CameraFromColmap(cam, "cameras.txt");
+  EXPECT_EQ(c.model, CameraModelType::kOpenCVFisheye);
+  EXPECT_EQ(c.fx, 58);
+  EXPECT_EQ(c.fy, 58);
+  EXPECT_EQ(c.distortion, (std::array<double, 5>{0.1, -0.02, 0.0, 0.0, 0.0}));
+  cam.model = "SIMPLE_RADIAL_FISHEYE";
+  cam.params = {58, 32.5, 23.5, 0.1};
+  EXPECT_EQ(CameraFromColmap(cam, "cameras.txt").distortion, (std::array<double, 5>{0.1, 0.0, 0.0, 0.0, 0.0}));
+  cam.model = "FOV";
+  cam.params = {58, 59, 32.5, 23.5, 0.9};
+  c = CameraFromColmap(cam, "cameras.txt");
+  EXPECT_EQ(c.model, CameraModelType::kFov);
+  EXPECT_EQ(c.distortion[0], 0.9);
+  EXPECT_EQ(CameraToColmap(c).model, "FOV");
+  EXPECT_EQ(CameraToColmap(c).params, (std::vector<double>{58, 59, 32.5, 23.5, 0.9}));
 }
 
 void ExpectSameSession(const Session& a, const Session& b) {
@@ -248,7 +291,7 @@ void ExpectSameSession(const Session& a, const Session& b) {
 
 struct RoundTripCase {
   uint64_t seed;
-  bool distortion;
+  CameraModelType camera_model;
   double k3;
   const char* colmap_model;
 };
@@ -260,13 +303,13 @@ TEST_P(ColmapRoundTrip, ExportThenImportIsLossless) {
   TempDir tmp;
   SyntheticSessionOptions so;
   so.seed = c.seed;
-  so.distortion = c.distortion;
+  so.camera_model = c.camera_model;
   so.num_views = 4;
   so.width = 96;
   so.height = 72;
   so.with_depth = false;
   SyntheticSession synthetic = MakeSyntheticSession(so);
-  synthetic.session.cameras[0].distortion[4] = c.k3;
+  if (c.k3 != 0.0) synthetic.session.cameras[0].distortion[4] = c.k3;
   WriteSyntheticSession(synthetic, tmp.path() / "original");
   const Session original = LoadSession(tmp.path() / "original");
 
@@ -312,10 +355,15 @@ TEST_P(ColmapRoundTrip, ExportThenImportIsLossless) {
 
 INSTANTIATE_TEST_SUITE_P(
     Sessions, ColmapRoundTrip,
-    ::testing::Values(RoundTripCase{1, false, 0.0, "PINHOLE"}, RoundTripCase{2, false, 0.0, "PINHOLE"},
-                      RoundTripCase{3, false, 0.0, "PINHOLE"}, RoundTripCase{1, true, 0.0, "OPENCV"},
-                      RoundTripCase{4, true, 0.0, "OPENCV"}, RoundTripCase{7, true, 0.0, "OPENCV"},
-                      RoundTripCase{5, true, 0.004, "FULL_OPENCV"}));
+    ::testing::Values(RoundTripCase{1, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                      RoundTripCase{2, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                      RoundTripCase{3, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                      RoundTripCase{1, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                      RoundTripCase{4, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                      RoundTripCase{7, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                      RoundTripCase{5, CameraModelType::kOpenCV, 0.004, "FULL_OPENCV"},
+                      RoundTripCase{6, CameraModelType::kOpenCVFisheye, 0.0, "OPENCV_FISHEYE"},
+                      RoundTripCase{8, CameraModelType::kFov, 0.0, "FOV"}));
 
 TEST(ColmapIo, ImagesTextParsesPointsAndNormalisesNearUnitQuaternions) {
   TempDir tmp;

@@ -11,10 +11,12 @@
 #include <numbers>
 
 #include <gtest/gtest.h>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sqlite3.h>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "core/json.h"
 #include "core/ros2_bag.h"
@@ -641,6 +643,40 @@ Ros2ImportOptions Options(const fs::path& bag, const fs::path& out) {
   return o;
 }
 
+// ROS's equidistant model is OpenCV's cv::fisheye (D = k1..k4): the
+// session's camera projects as cv::fisheye::projectPoints does with K and D.
+TEST(Ros2Import, EquidistantCalibrationsBecomeOpenCvFisheyeCameras) {
+  TempDir temp;
+  SyntheticBag b;
+  b.Build();
+  Intrinsics fisheye;
+  fisheye.model = "equidistant";
+  fisheye.d = {0.02, -0.004, 0.0007, -0.0001};
+  for (BagMessage& m : b.messages) {
+    if (m.topic == "/cam/color/camera_info") {
+      m.data = EncodeCameraInfo(m.timestamp_ns, "cam_optical_frame", kW, kH, fisheye);
+    }
+  }
+  WriteBag(temp.path() / "bag", b.topics, b.messages);
+  const Ros2ImportOptions o = Options(temp.path() / "bag", temp.path() / "session");
+  ImportRos2Bag(o);
+  const Session s = LoadSession(o.output_dir);
+  ASSERT_EQ(s.cameras.size(), 1u);
+  const Camera& c = s.cameras[0];
+  EXPECT_EQ(c.model, CameraModelType::kOpenCVFisheye);
+  const std::vector<cv::Point3d> object = {{0.3, -0.2, 1.0}, {-0.9, 0.4, 0.7}, {0.01, 0.02, 2.0}};
+  std::vector<cv::Point2d> expect;
+  const cv::Matx33d k(fisheye.fx, 0, fisheye.cx, 0, fisheye.fy, fisheye.cy, 0, 0, 1);
+  const cv::Vec4d d(fisheye.d[0], fisheye.d[1], fisheye.d[2], fisheye.d[3]);
+  cv::fisheye::projectPoints(object, expect, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), k, d);
+  for (size_t i = 0; i < object.size(); ++i) {
+    const auto px = ProjectCamPoint(c, Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
+    ASSERT_TRUE(px.has_value());
+    EXPECT_NEAR(px->x(), expect[i].x, 1e-9);
+    EXPECT_NEAR(px->y(), expect[i].y, 1e-9);
+  }
+}
+
 TEST(Ros2Import, PosesFromTheTfChainMatchTheClosedFormAndImagesRoundTrip) {
   for (const std::string depth_encoding : {"16UC1", "32FC1"}) {
     TempDir temp;
@@ -804,18 +840,29 @@ TEST(Ros2Import, BadBagsAreClearErrorsAndWriteNothing) {
       {"camera frame not in the tf tree", nullptr,
        [](SyntheticBag* b) { std::erase_if(b->messages, [](const BagMessage& m) { return m.topic == "/tf_static"; }); },
        {"camera frame 'cam_optical_frame' is not in the tf tree"}},
-      {"fisheye calibration", nullptr,
+      {"fisheye calibration with five coefficients", nullptr,
        [](SyntheticBag* b) {
          Intrinsics fisheye;
          fisheye.model = "equidistant";
-         fisheye.d = {0.1, 0.01, 0, 0};
+         fisheye.d = {0.1, 0.01, 0, 0, 0};
          for (BagMessage& m : b->messages) {
            if (m.topic == "/cam/color/camera_info") {
              m.data = EncodeCameraInfo(m.timestamp_ns, "cam_optical_frame", kW, kH, fisheye);
            }
          }
        },
-       {"topic /cam/color/camera_info message 0", "field distortion_model", "'equidistant'"}},
+       {"topic /cam/color/camera_info message 0", "field d", "equidistant has 4 coefficients, D has 5"}},
+      {"unknown distortion model", nullptr,
+       [](SyntheticBag* b) {
+         Intrinsics other;
+         other.model = "double_sphere";
+         for (BagMessage& m : b->messages) {
+           if (m.topic == "/cam/color/camera_info") {
+             m.data = EncodeCameraInfo(m.timestamp_ns, "cam_optical_frame", kW, kH, other);
+           }
+         }
+       },
+       {"topic /cam/color/camera_info message 0", "field distortion_model", "'double_sphere' is not read"}},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);

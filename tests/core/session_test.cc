@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <set>
 #include <string>
 
@@ -108,11 +109,16 @@ void ExpectSameSession(const Session& a, const Session& b) {
 }
 
 TEST_F(SessionTest, RoundTripsSyntheticSessions) {
-  for (uint64_t seed : {1, 2, 3}) {
+  const std::map<uint64_t, CameraModelType> models = {{1, CameraModelType::kOpenCV},
+                                                      {2, CameraModelType::kPinhole},
+                                                      {3, CameraModelType::kOpenCV},
+                                                      {4, CameraModelType::kOpenCVFisheye},
+                                                      {5, CameraModelType::kFov}};
+  for (const auto& [seed, model] : models) {
     SCOPED_TRACE("seed " + std::to_string(seed));
     SyntheticSessionOptions options;
     options.seed = seed;
-    options.distortion = seed != 2;  // PINHOLE for seed 2
+    options.camera_model = model;
     options.with_identity = seed != 3;
     options.num_views = 3 + static_cast<int>(seed);
     const Session original = MakeSyntheticSession(options).session;
@@ -202,6 +208,36 @@ TEST_F(SessionTest, ReportsEveryIdProblem) {
   EXPECT_TRUE(got.count({"/views/3/image", "image " + s.views[0].image + " is used by another view"}));
 }
 
+// Each model's distortion keys are its own: a fisheye camera with OPENCV's
+// keys, a FOV camera without omega or with omega outside (0, pi), and
+// distortion on a PINHOLE camera are refused at the field.
+TEST_F(SessionTest, DistortionKeysMustBeTheModels) {
+  SyntheticSessionOptions options;
+  options.num_views = 2;
+  options.with_annotations = false;
+  options.camera_model = CameraModelType::kOpenCVFisheye;
+  const Session fisheye = MakeSyntheticSession(options).session;
+  auto issues = LoadEdited(fisheye, [](Json& j) {
+    j["cameras"][0]["distortion"] = {{"k1", 0.1}, {"k2", 0}, {"p1", 0}, {"p2", 0}, {"k3", 0}};
+  });
+  ASSERT_FALSE(issues.empty());
+  EXPECT_EQ(issues[0].field.rfind("/cameras/0/distortion", 0), 0u) << issues[0].ToString();
+  options.camera_model = CameraModelType::kFov;
+  const Session fov = MakeSyntheticSession(options).session;
+  EXPECT_TRUE(LoadEdited(fov, [](Json&) {}).empty());
+  issues = LoadEdited(fov, [](Json& j) { j["cameras"][0]["distortion"] = Json::object(); });
+  ASSERT_FALSE(issues.empty());
+  EXPECT_NE(issues[0].ToString().find("omega"), std::string::npos) << issues[0].ToString();
+  issues = LoadEdited(fov, [](Json& j) { j["cameras"][0]["distortion"]["omega"] = 3.5; });
+  ASSERT_EQ(issues.size(), 1u);
+  EXPECT_EQ(issues[0].field, "/cameras/0/distortion/omega");
+  EXPECT_NE(issues[0].message.find("outside (0, pi)"), std::string::npos) << issues[0].message;
+  issues = LoadEdited(fov, [](Json& j) { j["cameras"][0]["model"] = "PINHOLE"; });
+  ASSERT_FALSE(issues.empty());
+  EXPECT_EQ(issues[0].field.rfind("/cameras/0", 0), 0u) << issues[0].ToString();
+  EXPECT_NE(issues[0].ToString().find("'distortion'"), std::string::npos) << issues[0].ToString();
+}
+
 TEST_F(SessionTest, RejectsPathsLeavingTheSession) {
   SyntheticSessionOptions options;
   options.num_views = 2;
@@ -287,10 +323,13 @@ TEST(Pose, InverseAndCompositionAgreeWithPointMapping) {
 }
 
 TEST(CameraModel, NamesRoundTrip) {
-  for (CameraModelType t : {CameraModelType::kPinhole, CameraModelType::kOpenCV}) {
+  for (CameraModelType t : {CameraModelType::kPinhole, CameraModelType::kOpenCV, CameraModelType::kOpenCVFisheye,
+                            CameraModelType::kFov}) {
     EXPECT_EQ(CameraModelFromName(CameraModelName(t)), t);
   }
   EXPECT_FALSE(CameraModelFromName("FISHEYE").has_value());
+  EXPECT_EQ(DistortionCoefficientNames(CameraModelType::kOpenCVFisheye),
+            (std::vector<std::string>{"k1", "k2", "k3", "k4"}));
 }
 
 }  // namespace

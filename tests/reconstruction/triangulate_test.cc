@@ -69,7 +69,8 @@ TEST(Triangulate, NoiseFreeSessionIsReconstructedExactly) {
 // Over many noisy trials: NEES of every triangulated point (its marginal
 // covariance, pose uncertainty included) and RMSE against the Cramér-Rao
 // bound from the Fisher information at the true values.
-TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
+void ExpectHonestAndEfficientCovariances(CameraModelType camera_model) {
+  SCOPED_TRACE(CameraModelName(camera_model));
   const int trials = 40;
   double nees_sum = 0, sq_err = 0, crlb_trace = 0;
   int n = 0, inside = 0, cut_n = 0;
@@ -78,6 +79,7 @@ TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
     SyntheticSessionOptions so;
     so.num_views = 8;
     so.seed = 100 + trial;
+    so.camera_model = camera_model;
     const testing::NoisySession ns = testing::MakeNoisySession(so, 1.0, true, 0.0, 1000 + trial);
     const Reconstruction r = ReconstructSession(ns.session, QuietOptions(), nullptr);
     ASSERT_EQ(r.track_rejects.size(), 0u);
@@ -120,13 +122,52 @@ TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
   const double mean_nees = nees_sum / n;
   const double inside_fraction = static_cast<double>(inside) / n;
   const double efficiency = std::sqrt(sq_err / crlb_trace);
-  std::printf("points %d: mean NEES %.3f (cut points %.3f over %d), inside 95%%: %.3f, RMSE/CRLB %.3f, RMSE %.2f mm\n",
-              n, mean_nees, cut_nees / cut_n, cut_n, inside_fraction, efficiency, 1e3 * std::sqrt(sq_err / n));
+  std::printf("%s: points %d: mean NEES %.3f (cut points %.3f over %d), inside 95%%: %.3f, RMSE/CRLB %.3f, "
+              "RMSE %.2f mm\n",
+              CameraModelName(camera_model).c_str(), n, mean_nees, cut_nees / cut_n, cut_n, inside_fraction,
+              efficiency, 1e3 * std::sqrt(sq_err / n));
   EXPECT_GT(mean_nees, 2.4);
   EXPECT_LT(mean_nees, 3.6);
   EXPECT_GT(inside_fraction, 0.90);
   EXPECT_LT(inside_fraction, 0.98);
   EXPECT_LE(efficiency, 1.2);
+}
+
+TEST(Triangulate, CovariancesAreHonestAndEfficientUnderPixelAndPoseNoise) {
+  ExpectHonestAndEfficientCovariances(CameraModelType::kOpenCV);
+}
+
+// The same targets through wide-angle lenses (about 130 degrees across,
+// corners 80 degrees off the axis): the projection, its Jacobians and the
+// association's noise model carry the fisheye models.
+TEST(Triangulate, FisheyeCovariancesMeetThePinholeTargets) {
+  ExpectHonestAndEfficientCovariances(CameraModelType::kOpenCVFisheye);
+  ExpectHonestAndEfficientCovariances(CameraModelType::kFov);
+}
+
+TEST(Triangulate, NoiseFreeFisheyeSessionsAreReconstructedExactly) {
+  for (CameraModelType model : {CameraModelType::kOpenCVFisheye, CameraModelType::kFov}) {
+    SCOPED_TRACE(CameraModelName(model));
+    SyntheticSessionOptions so;
+    so.num_views = 8;
+    so.camera_model = model;
+    const SyntheticSession s = MakeSyntheticSession(so);
+    TriangulateSummary summary;
+    const Reconstruction r = ReconstructSession(s.session, QuietOptions(), &summary);
+    EXPECT_FALSE(summary.any_rejected());
+    ASSERT_EQ(r.tracks.size(), 16u);
+    for (const TrackRecord& t : r.tracks) {
+      EXPECT_LT((t.point_world - testing::TruePoint(s, t.key)).norm(), 1e-9) << t.key.ToString();
+    }
+    const EvaluationReport e = EvaluateReconstruction(r, testing::TruthOf(s));
+    EXPECT_EQ(e.num_bunches_found, 2);
+    EXPECT_LT(e.cut_point_rmse_m, 1e-9);
+    EXPECT_LT(e.leaf_centre_median_m, 1e-9);
+    EXPECT_LT(e.leaf_normal_median_deg, 1e-6);
+    for (const auto& b : r.bunches) {
+      EXPECT_NEAR(b.radius_m, s.bunches[b.instance_id - 1].radius_m, 1e-9);
+    }
+  }
 }
 
 TEST(Triangulate, OutlierDetectionsAreRejected) {

@@ -363,7 +363,7 @@ TEST(Capture, ProvenanceRecordsEveryOption) {
   o.closest_reach_m = 0.25;
   o.lateral_offset_max_m = 0.1;
   o.tilt_sd_deg = 1.5;
-  o.distortion = false;
+  o.camera_model = CameraModelType::kOpenCVFisheye;
   o.write_masks = false;
   o.noise.keypoint_sigma_px = 0.5;
   SceneOptions scene = SmallScene(62, 2);
@@ -392,7 +392,7 @@ TEST(Capture, ProvenanceRecordsEveryOption) {
   EXPECT_EQ(p.capture.width, 160);
   EXPECT_EQ(p.capture.height, 120);
   EXPECT_EQ(p.capture.horizontal_fov_deg, o.horizontal_fov_deg);
-  EXPECT_FALSE(p.capture.distortion);
+  EXPECT_EQ(p.capture.camera_model, CameraModelType::kOpenCVFisheye);
   EXPECT_TRUE(p.capture.identity);
   EXPECT_TRUE(p.capture.write_depth);
   EXPECT_FALSE(p.capture.write_masks);
@@ -414,6 +414,20 @@ TEST(Capture, ProvenanceRecordsEveryOption) {
     ADD_FAILURE() << "expected InputError";
   } catch (const InputError& e) {
     EXPECT_EQ(e.issues()[0].field, "/session_provenance/capture/closest_reach_m");
+  }
+  // Sessions written before the fisheye models record a "distortion" flag.
+  Json legacy = s.provenance;
+  legacy["capture"].erase("camera_model");
+  legacy["capture"]["distortion"] = false;
+  EXPECT_EQ(OptionsFromProvenance(legacy, "plan.json", "/p").capture.camera_model, CameraModelType::kPinhole);
+  Json unknown = s.provenance;
+  unknown["capture"]["camera_model"] = "EUCM";
+  try {
+    OptionsFromProvenance(unknown, "plan.json", "/session_provenance");
+    ADD_FAILURE() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.issues()[0].field, "/session_provenance/capture/camera_model");
+    EXPECT_NE(e.issues()[0].message.find("'EUCM'"), std::string::npos) << e.issues()[0].message;
   }
 }
 

@@ -17,6 +17,13 @@ SessionSummary SummarizeSession(const std::filesystem::path& session_dir) {
   out.instruction = s.instruction;
   out.source = s.provenance.value("source", std::string("unknown"));
   out.num_cameras = static_cast<int>(s.cameras.size());
+  for (const Camera& c : s.cameras) {
+    char line[160];
+    std::snprintf(line, sizeof line, "camera %lld: %s %dx%d, fx %.1f, fy %.1f", static_cast<long long>(c.id),
+                  CameraModelName(c.model).c_str(), c.width, c.height, c.fx, c.fy);
+    out.cameras.push_back(line);
+    out.camera_models.push_back(CameraModelName(c.model));
+  }
   out.num_views = static_cast<int>(s.views.size());
   double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
   uint64_t valid = 0, total = 0;
@@ -73,8 +80,10 @@ std::string SessionSummary::ToText() const {
   std::snprintf(buf, sizeof buf, "session %s (source: %s)\n", session_id.c_str(), source.c_str());
   out += buf;
   if (!instruction.empty()) out += "  instruction: " + instruction + "\n";
-  std::snprintf(buf, sizeof buf, "  cameras: %d\n  views: %d (%.2f s span)\n", num_cameras,
-                num_views, timestamp_span_s);
+  std::snprintf(buf, sizeof buf, "  cameras: %d\n", num_cameras);
+  out += buf;
+  for (const std::string& c : cameras) out += "    " + c + "\n";
+  std::snprintf(buf, sizeof buf, "  views: %d (%.2f s span)\n", num_views, timestamp_span_s);
   out += buf;
   if (num_views_with_depth) {
     std::snprintf(buf, sizeof buf, "  depth: %d views, %.1f %% of pixels with a reading, %.3f-%.3f m\n",
@@ -106,7 +115,7 @@ Json SessionSummary::ToJson() const {
                   {"occluded_keypoints", c.occluded_keypoints}};
   }
   return Json{{"session_id", session_id}, {"instruction", instruction}, {"source", source},
-              {"cameras", num_cameras}, {"views", num_views},
+              {"cameras", num_cameras}, {"camera_models", camera_models}, {"views", num_views},
               {"views_with_depth", num_views_with_depth}, {"depth_coverage", depth_coverage},
               {"depth_min_m", depth_min_m}, {"depth_max_m", depth_max_m},
               {"timestamp_span_s", timestamp_span_s}, {"categories", cats}};

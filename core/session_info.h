@@ -22,6 +22,9 @@ struct SessionSummary {
   std::string instruction;
   std::string source;
   int num_cameras = 0;
+  // Per camera: its model's name, and a line with id, model, size, focal lengths.
+  std::vector<std::string> camera_models;
+  std::vector<std::string> cameras;
   int num_views = 0;
   int num_views_with_depth = 0;
   double depth_coverage = 0.0;  // share of depth pixels with a reading, over views with depth

@@ -175,30 +175,63 @@ std::string FindOnPath(const std::string& program) {
   return "";
 }
 
-TEST_F(ColmapCompare, ColmapPointTriangulatorFindsTheTrueCutPoints) {
-  const std::string colmap = FindOnPath("colmap");
-  if (colmap.empty()) GTEST_SKIP() << "colmap is not on PATH (Debian package `colmap`); skipping the COLMAP run";
-  const fs::path out = tmp_->path() / "triangulated";
+// COLMAP's point_triangulator on an exported database: the report of
+// `seereach evaluate --colmap-model` on what it triangulated.
+Json TriangulateWithColmap(const std::string& colmap, const fs::path& session, const fs::path& exported,
+                           const fs::path& work) {
+  const fs::path out = work / "triangulated";
   fs::create_directories(out);
   const auto tri = RunProcess({"/usr/bin/env", "QT_QPA_PLATFORM=offscreen", colmap, "point_triangulator",
-                               "--database_path", (Export() / "database.db").string(), "--image_path",
-                               (Session() / "images").string(), "--input_path", (Export() / "sparse").string(),
+                               "--database_path", (exported / "database.db").string(), "--image_path",
+                               (session / "images").string(), "--input_path", (exported / "sparse").string(),
                                "--output_path", out.string(), "--Mapper.min_num_matches", "1",
                                "--Mapper.ba_refine_focal_length", "0", "--Mapper.ba_refine_extra_params", "0",
                                "--Mapper.ba_refine_principal_point", "0", "--Mapper.extract_colors", "0"});
-  ASSERT_EQ(tri.exit_code, 0) << tri.stdout_text << tri.stderr_text;
+  EXPECT_EQ(tri.exit_code, 0) << tri.stdout_text << tri.stderr_text;
+  const fs::path report = work / "colmap_real.json";
+  const auto r = RunProcess({SEEREACH_BIN, "evaluate", session.string(), "--colmap-model", out.string(),
+                             "--colmap-map", (exported / "keypoint_map.json").string(), "--json", report.string()});
+  EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
+  return r.exit_code == 0 ? ReadJsonFile(report) : Json::object();
+}
 
-  const fs::path report = tmp_->path() / "colmap_real.json";
-  const auto r = RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--colmap-model", out.string(),
-                             "--colmap-map", (Export() / "keypoint_map.json").string(), "--json", report.string()});
-  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  const Json j = ReadJsonFile(report);
+TEST_F(ColmapCompare, ColmapPointTriangulatorFindsTheTrueCutPoints) {
+  const std::string colmap = FindOnPath("colmap");
+  if (colmap.empty()) GTEST_SKIP() << "colmap is not on PATH (Debian package `colmap`); skipping the COLMAP run";
+  const Json j = TriangulateWithColmap(colmap, Session(), Export(), tmp_->path());
+  ASSERT_TRUE(j.contains("cut_point_errors_m"));
   // Exact keypoints and poses: COLMAP must find the truth up to float32
   // keypoints. A pixel-convention or pose-convention slip (0.5 px, an
   // inverted pose) costs far more than 0.2 mm at these distances.
-  EXPECT_GE(j["num_bunches_found"].get<int>(), 2) << r.stdout_text;
-  for (const Json& e : j["cut_point_errors_m"]) EXPECT_LT(e.get<double>(), 2e-4) << r.stdout_text;
+  EXPECT_GE(j["num_bunches_found"].get<int>(), 2);
+  for (const Json& e : j["cut_point_errors_m"]) EXPECT_LT(e.get<double>(), 2e-4);
   EXPECT_GT(j["colmap_mapping"]["mean_track_purity"].get<double>(), 0.99);
+}
+
+// The same through a 120-degree fisheye lens: the keypoints are projected
+// by seereach's OPENCV_FISHEYE and triangulated through COLMAP's own, so a
+// difference between the two models would move the cut points. (Seed 22
+// is not used: there COLMAP puts one bunch's cut point 0.5-1 mm off with a
+// 120-degree PINHOLE camera as well, so it is that scene's geometry in
+// COLMAP's triangulator, not the lens model.)
+TEST_F(ColmapCompare, ColmapTriangulatesAFisheyeSessionThroughItsOwnModel) {
+  const std::string colmap = FindOnPath("colmap");
+  if (colmap.empty()) GTEST_SKIP() << "colmap is not on PATH (Debian package `colmap`); skipping the COLMAP run";
+  TempDir work("seereach-colmapfish");
+  const fs::path session = work.path() / "session";
+  const auto sim = RunProcess({SEEREACH_BIN, "sim", "--camera", "fisheye", "--hfov-deg", "120", "--bunches", "3",
+                               "--views-per-bunch", "5", "--width", "320", "--height", "240", "--no-depth",
+                               "--no-masks", "--exact", "--seed", "23", "--out", session.string()});
+  ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
+  const fs::path exported = work.path() / "colmap";
+  const auto ex = RunProcess({SEEREACH_BIN, "export", "colmap", session.string(), "--database", "--out",
+                              exported.string()});
+  ASSERT_EQ(ex.exit_code, 0) << ex.stderr_text;
+  ASSERT_EQ(ReadColmapCamerasText(exported / "sparse" / "cameras.txt").at(0).model, "OPENCV_FISHEYE");
+  const Json j = TriangulateWithColmap(colmap, session, exported, work.path());
+  ASSERT_TRUE(j.contains("cut_point_errors_m"));
+  EXPECT_GE(j["num_bunches_found"].get<int>(), 2);
+  for (const Json& e : j["cut_point_errors_m"]) EXPECT_LT(e.get<double>(), 2e-4);
 }
 
 }  // namespace

@@ -77,6 +77,9 @@ TEST_F(SimCli, FisheyeSessionMeetsThePinholeAccuracyTargets) {
   ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
   const seereach::Session s = seereach::LoadSession(session);
   ASSERT_EQ(s.cameras.at(0).model, seereach::CameraModelType::kOpenCVFisheye);
+  const auto info = RunProcess({SEEREACH_BIN, "info", "--json", session});
+  ASSERT_EQ(info.exit_code, 0) << info.stderr_text;
+  EXPECT_EQ(seereach::Json::parse(info.stdout_text)["camera_models"], seereach::Json::array({"OPENCV_FISHEYE"}));
   const std::string recon = (dir_ / "r").string();
   const auto tri = RunProcess({SEEREACH_BIN, "triangulate", session, "--out", recon, "--occluded-sigma-scale", "1",
                                "--no-depth-fusion"});

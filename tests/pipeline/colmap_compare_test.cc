@@ -208,30 +208,33 @@ TEST_F(ColmapCompare, ColmapPointTriangulatorFindsTheTrueCutPoints) {
   EXPECT_GT(j["colmap_mapping"]["mean_track_purity"].get<double>(), 0.99);
 }
 
-// The same through a 120-degree fisheye lens: the keypoints are projected
-// by seereach's OPENCV_FISHEYE and triangulated through COLMAP's own, so a
-// difference between the two models would move the cut points. (Seed 22
-// is not used: there COLMAP puts one bunch's cut point 0.5-1 mm off with a
-// 120-degree PINHOLE camera as well, so it is that scene's geometry in
-// COLMAP's triangulator, not the lens model.)
-TEST_F(ColmapCompare, ColmapTriangulatesAFisheyeSessionThroughItsOwnModel) {
+// The same through 120-degree fisheye lenses: the keypoints are projected
+// by seereach's OPENCV_FISHEYE and FOV and triangulated through COLMAP's
+// own models, so a difference between the two implementations would move
+// the cut points. (Seed 22 is not used: there COLMAP puts one bunch's cut
+// point 0.5-1 mm off with a 120-degree PINHOLE camera as well, so it is
+// that scene's geometry in COLMAP's triangulator, not the lens model.)
+TEST_F(ColmapCompare, ColmapTriangulatesFisheyeSessionsThroughItsOwnModels) {
   const std::string colmap = FindOnPath("colmap");
   if (colmap.empty()) GTEST_SKIP() << "colmap is not on PATH (Debian package `colmap`); skipping the COLMAP run";
-  TempDir work("seereach-colmapfish");
-  const fs::path session = work.path() / "session";
-  const auto sim = RunProcess({SEEREACH_BIN, "sim", "--camera", "fisheye", "--hfov-deg", "120", "--bunches", "3",
-                               "--views-per-bunch", "5", "--width", "320", "--height", "240", "--no-depth",
-                               "--no-masks", "--exact", "--seed", "23", "--out", session.string()});
-  ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
-  const fs::path exported = work.path() / "colmap";
-  const auto ex = RunProcess({SEEREACH_BIN, "export", "colmap", session.string(), "--database", "--out",
-                              exported.string()});
-  ASSERT_EQ(ex.exit_code, 0) << ex.stderr_text;
-  ASSERT_EQ(ReadColmapCamerasText(exported / "sparse" / "cameras.txt").at(0).model, "OPENCV_FISHEYE");
-  const Json j = TriangulateWithColmap(colmap, session, exported, work.path());
-  ASSERT_TRUE(j.contains("cut_point_errors_m"));
-  EXPECT_GE(j["num_bunches_found"].get<int>(), 2);
-  for (const Json& e : j["cut_point_errors_m"]) EXPECT_LT(e.get<double>(), 2e-4);
+  for (const auto& [camera, colmap_model] : {std::pair{"fisheye", "OPENCV_FISHEYE"}, std::pair{"fov", "FOV"}}) {
+    SCOPED_TRACE(camera);
+    TempDir work("seereach-colmapfish");
+    const fs::path session = work.path() / "session";
+    const auto sim = RunProcess({SEEREACH_BIN, "sim", "--camera", camera, "--hfov-deg", "120", "--bunches", "3",
+                                 "--views-per-bunch", "5", "--width", "320", "--height", "240", "--no-depth",
+                                 "--no-masks", "--exact", "--seed", "23", "--out", session.string()});
+    ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
+    const fs::path exported = work.path() / "colmap";
+    const auto ex = RunProcess({SEEREACH_BIN, "export", "colmap", session.string(), "--database", "--out",
+                                exported.string()});
+    ASSERT_EQ(ex.exit_code, 0) << ex.stderr_text;
+    ASSERT_EQ(ReadColmapCamerasText(exported / "sparse" / "cameras.txt").at(0).model, colmap_model);
+    const Json j = TriangulateWithColmap(colmap, session, exported, work.path());
+    ASSERT_TRUE(j.contains("cut_point_errors_m"));
+    EXPECT_GE(j["num_bunches_found"].get<int>(), 2);
+    for (const Json& e : j["cut_point_errors_m"]) EXPECT_LT(e.get<double>(), 2e-4);
+  }
 }
 
 }  // namespace

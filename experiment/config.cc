@@ -215,7 +215,7 @@ void ParsePolicies(ExperimentConfig* c) {
     }
     p.family = entry.value("family", name);
     const bool learned = type->second.needs_model;
-    for (const char* key : {"variant", "dataset", "widths", "seeds", "gate_scales", "steps", "checkpoint"}) {
+    for (const char* key : {"variant", "dataset", "widths", "seeds", "gate_scales", "steps", "checkpoint", "dagger"}) {
       if (!learned && entry.contains(key)) {
         throw UsageError(where(key) + "a policy of type '" + p.type + "' is not trained; '" + key + "' means nothing");
       }
@@ -269,6 +269,22 @@ void ParsePolicies(ExperimentConfig* c) {
         if (std::abs(mc.width - p.widths.front()) > 1e-9) {
           throw UsageError(where("checkpoint") + fmt::format("the checkpoint has width {}, the policy says {}",
                                                              mc.width, p.widths.front()));
+        }
+      }
+      if (entry.contains("dagger")) {
+        const Json& dg = entry.at("dagger");
+        if (!p.checkpoint.empty()) throw UsageError(where("dagger") + "a given checkpoint is not trained here");
+        p.dagger_dataset = dg.at("dataset").get<std::string>();
+        p.dagger_fraction = dg.value("fraction", p.dagger_fraction);
+        const DatasetEntry* d = c->FindDataset(p.dagger_dataset);
+        if (!d) throw UsageError(where("dagger/dataset") + "no dataset '" + p.dagger_dataset + "' in /datasets");
+        if (d->config.rollout_fraction > 0.0) {
+          throw UsageError(where("dagger/dataset") + "dataset '" + d->name +
+                           "' already has a rollout policy; the round-0 model is the rollout policy here");
+        }
+        if (d->config.expert_switch_delay_probability > 0.0) {
+          throw UsageError(where("dagger/dataset") + "dataset '" + d->name +
+                           "' delays the expert's switches, which rollout episodes cannot (the model's actions run)");
         }
       }
     }
@@ -513,6 +529,11 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file) {
     if (!p || !p->learned() || !p->checkpoint.empty()) {
       throw UsageError(c.Where("/learning_curve/policy") + ": key '/learning_curve/policy': '" +
                        c.learning_curve.policy + "' is not a policy trained by this config");
+    }
+    if (p->dagger()) {
+      throw UsageError(c.Where("/learning_curve/policy") + ": key '/learning_curve/policy': '" +
+                       c.learning_curve.policy + "' is trained in a DAgger round, which the learning curve does not "
+                       "vary; name an expert-only policy");
     }
   }
   ParseEvaluation(&c);

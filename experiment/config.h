@@ -44,7 +44,14 @@ struct PolicySpec {
   std::vector<double> gate_scales{1.0};
   int64_t steps = 0;  // 0: the training config's
   std::filesystem::path checkpoint;  // a run trained elsewhere instead of training
+  // One DAgger round (docs/EXPERIMENTS.md): the model trained on `dataset`
+  // drives `dagger_fraction` of the episodes of `dagger_dataset` (its
+  // configuration without a rollout policy), the replanning expert labels
+  // them, and the policy's model is the one trained on that. Empty: none.
+  std::string dagger_dataset;
+  double dagger_fraction = 0.5;
   bool learned() const;
+  bool dagger() const { return !dagger_dataset.empty(); }
   bool has_sign_output() const;  // the model predicts the sign (full, no-gate, regression)
   bool has_gate() const;         // gate scales mean something (full, regression)
 };

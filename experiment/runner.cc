@@ -102,6 +102,18 @@ struct ModelUnit {
   uint64_t seed = 1;
   Json train_document;
   Stage train, exported, bench, sign;
+  // A DAgger round 0 is trained and exported only: it drives the rollouts
+  // of the round-1 model's dataset (plan.rollouts[rollout]).
+  bool evaluated = true;
+  int rollout = -1;
+};
+
+// The dataset of a DAgger round 1: `base` with rollouts of round 0's model.
+struct RolloutUnit {
+  size_t round0 = 0;  // index into plan.models
+  const DatasetEntry* base = nullptr;
+  double fraction = 0.5;
+  Stage stage;
 };
 
 struct CellUnit {
@@ -115,6 +127,7 @@ struct CellUnit {
 
 struct Plan {
   std::map<std::string, Stage> datasets;  // by dataset name
+  std::vector<RolloutUnit> rollouts;
   std::vector<ModelUnit> models;
   std::vector<CellUnit> cells;
 };
@@ -150,19 +163,23 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
 
   std::map<std::string, size_t> model_by_key;
   std::map<std::string, int> train_index;
-  auto add_model = [&](const PolicySpec& p, const DatasetEntry& d, double width, uint64_t seed) {
+  // rollout >= 0: trained on plan.rollouts[rollout]'s dataset, in round 0's shard.
+  auto add_model = [&](const PolicySpec& p, const DatasetEntry& d, double width, uint64_t seed, bool evaluated = true,
+                       int rollout = -1) {
     ModelUnit m;
     m.policy = &p;
     m.dataset = &d;
     m.width = width;
     m.seed = seed;
+    m.evaluated = evaluated;
+    m.rollout = rollout;
     if (p.checkpoint.empty()) {
-      const Stage& ds = dataset_stage(d);
+      const std::string dataset_key = rollout >= 0 ? plan.rollouts[rollout].stage.key : dataset_stage(d).key;
       m.train_document = TrainDocument(c, p, width, seed, threads);
       Json doc = m.train_document;
       doc.erase("threads");  // the thread count changes nothing the trainer writes
       m.train.kind = "train";
-      m.train.inputs = Json{{"dataset", ds.key}, {"train_config", doc}};
+      m.train.inputs = Json{{"dataset", dataset_key}, {"train_config", doc}};
     } else {
       m.train.kind = "checkpoint";
       m.train.inputs = Json{{"checkpoint", fs::absolute(p.checkpoint).lexically_normal().string()},
@@ -186,12 +203,15 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
     m.sign.inputs = Json{{"export", m.exported.key}, {"dataset", split_stage.key}, {"split", "test"}, {"version", 2}};
     m.sign.key = Key(m.sign.kind, m.sign.inputs);
     m.sign.dir = stages / "sign" / m.sign.key.substr(0, 16);
-    const std::string identity = m.exported.key + p.name;
+    const std::string identity = m.exported.key + p.name + (evaluated ? "" : "#round0");
     if (model_by_key.count(identity)) return model_by_key.at(identity);
     // Models that share a training stage (the same run under two policy
-    // names) share a shard index, so two shards never train one run.
+    // names) share a shard index, so two shards never train one run; a
+    // DAgger round 1 runs in its round 0's shard, after it.
     const auto shared = train_index.find(m.train.key);
-    const int index = shared != train_index.end() ? shared->second : static_cast<int>(plan.models.size());
+    const int index = rollout >= 0                  ? plan.rollouts[rollout].stage.index
+                      : shared != train_index.end() ? shared->second
+                                                    : static_cast<int>(plan.models.size());
     train_index.emplace(m.train.key, index);
     m.train.index = m.exported.index = m.bench.index = m.sign.index = index;
     plan.models.push_back(std::move(m));
@@ -218,9 +238,31 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
       continue;
     }
     const DatasetEntry& d = *c.FindDataset(p.dataset);
+    // A DAgger policy: round 0 on its dataset, the rollout dataset built
+    // with round 0's exported model, round 1 on that; round 1 is evaluated.
+    auto add_policy_model = [&](double w, uint64_t seed) {
+      if (!p.dagger()) return add_model(p, d, w, seed);
+      const size_t round0 = add_model(p, d, w, seed, /*evaluated=*/false);
+      RolloutUnit ru;
+      ru.round0 = round0;
+      ru.base = c.FindDataset(p.dagger_dataset);
+      ru.fraction = p.dagger_fraction;
+      ru.stage.kind = "rollout-dataset";
+      ru.stage.inputs = Json{{"name", ru.base->name},
+                             {"config", ru.base->config.ToJson()},
+                             {"fraction", ru.fraction},
+                             {"round0", plan.models[round0].exported.key}};
+      ru.stage.key = Key(ru.stage.kind, ru.stage.inputs);
+      ru.stage.dir = stages / "dataset" / ru.stage.key.substr(0, 16);
+      ru.stage.index = plan.models[round0].train.index;
+      plan.rollouts.push_back(std::move(ru));
+      // Named by the policy's dataset, as verdict rules and the report look
+      // its cells up; the rollout unit says what it was trained on.
+      return add_model(p, d, w, seed, true, static_cast<int>(plan.rollouts.size()) - 1);
+    };
     for (double w : p.widths) {
       for (uint64_t seed : p.seeds) {
-        const size_t m = add_model(p, d, w, seed);
+        const size_t m = add_policy_model(w, seed);
         // Other gate strengths serve the Pareto front, which reads the test suite.
         for (const SuiteSpec& s : c.evaluation.suites) {
           for (double g : p.gate_scales) {
@@ -500,10 +542,31 @@ void RunDatasetStage(const Stage& s, const DatasetEntry& d, const fs::path& out,
     auto count = [&](const char* split) {
       return info.masks.count(split) ? static_cast<int>(info.masks.at(split).size()) : 0;
     };
-    return Json{{"train_demos", count("train")}, {"valid_demos", count("valid")}, {"test_demos", count("test")},
-                {"episodes", summary.episodes}, {"build_seconds", summary.seconds_total}};
+    return Json{{"train_demos", count("train")},
+                {"valid_demos", count("valid")},
+                {"test_demos", count("test")},
+                {"episodes", summary.episodes},
+                {"rollout_episodes", summary.rollout_episodes},
+                {"rollout_successes", summary.rollout_successes},
+                {"config_hash", Sha256OfBytes(d.config.ToJson().dump())},
+                {"build_seconds", summary.seconds_total}};
   });
   fs::remove_all(work);
+}
+
+// A DAgger round 1's dataset: the base configuration with round 0's
+// exported model as the rollout policy. The policy is named by its path
+// under the experiment folder, so the configuration hash (and the dataset's
+// bytes) do not depend on where the folder is.
+void RunRolloutDatasetStage(const RolloutUnit& ru, const ModelUnit& round0, const fs::path& out, int threads) {
+  DatasetEntry d = *ru.base;
+  d.config.rollout_fraction = ru.fraction;
+  d.config.rollout_policy = fs::relative(ModelFile(round0.exported), out).generic_string();
+  d.config.rollout_policy_file = fs::absolute(ModelFile(round0.exported));
+  d.config.rollout_policy_sha256.clear();
+  dataset::ResolveRolloutPolicy(out, "experiment rollout dataset '" + d.name + "'", &d.config);
+  d.config_hash = Sha256OfBytes(d.config.ToJson().dump());
+  RunDatasetStage(ru.stage, d, out, threads);
 }
 
 void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::path& out, int threads) {
@@ -534,7 +597,8 @@ void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::pat
   });
 }
 
-void RunExportStage(const ModelUnit& m, const fs::path& out) {
+// `dataset_hash`: the configuration hash the model must have been trained on.
+void RunExportStage(const ModelUnit& m, const std::string& dataset_hash, const fs::path& out) {
   const auto started = Clock::now();
   const fs::path work = out / "work" / ("export-" + m.exported.key.substr(0, 16));
   policy_export::ExportModelOptions o;
@@ -546,10 +610,10 @@ void RunExportStage(const ModelUnit& m, const fs::path& out) {
   CommitStage(m.exported, started, [&](const fs::path& staging) {
     fs::rename(work, staging / "model");
     const std::shared_ptr<const policy::PolicyModel> model = policy::PolicyModel::Load(staging / "model" / "model.srm");
-    if (model->config().dataset_hash != m.dataset->config_hash) {
+    if (model->config().dataset_hash != dataset_hash) {
       throw InputError(Issue{o.checkpoint.string(), "checkpoint", "/dataset_hash",
                              "trained on another dataset than '" + m.dataset->name + "' (config_hash " +
-                                 m.dataset->config_hash.substr(0, 12) + ")"});
+                                 dataset_hash.substr(0, 12) + ")"});
     }
     return Json{{"bytes", summary.bytes}, {"tensors", summary.tensors}, {"variant", summary.variant},
                 {"width", summary.width}};
@@ -842,16 +906,29 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
     for (const ModelUnit& m : plan.models) {
       const bool my = mine(m.train.index);
       std::vector<const Stage*> to_run;
+      const RolloutUnit* ru = m.rollout >= 0 ? &plan.rollouts[m.rollout] : nullptr;
+      if (ru) CountStage(ru->stage, my, &summary.datasets, &summary.plan, &to_run);
       CountStage(m.train, my, &summary.trainings, &summary.plan, &to_run);
       CountStage(m.exported, my, &summary.exports, &summary.plan, &to_run);
-      CountStage(m.bench, my, &summary.benches, &summary.plan, &to_run);
-      CountStage(m.sign, my, &summary.signs, &summary.plan, &to_run);
+      if (m.evaluated) {
+        CountStage(m.bench, my, &summary.benches, &summary.plan, &to_run);
+        CountStage(m.sign, my, &summary.signs, &summary.plan, &to_run);
+      }
       if (options.plan_only || to_run.empty()) continue;
-      SEEREACH_LOG_INFO("experiment: model {} width {} seed {} on {}", m.policy->name, m.width, m.seed, m.dataset->name);
+      SEEREACH_LOG_INFO("experiment: model {} width {} seed {} on {}{}", m.policy->name, m.width, m.seed,
+                        ru ? ru->base->name : m.dataset->name,
+                        ru ? " with rollouts of round 0 (DAgger round 1)" : m.evaluated ? "" : " (DAgger round 0)");
+      const Stage& ds = ru ? ru->stage : plan.datasets.at(m.dataset->name);
+      if (ru && !StageDone(ru->stage)) {
+        const ModelUnit& round0 = plan.models[ru->round0];
+        RequireDone(round0.exported, "the DAgger round-0 model of " + m.policy->name);
+        SEEREACH_LOG_INFO("experiment: building rollout dataset {} ({})", ru->base->name, ru->stage.key.substr(0, 16));
+        RunRolloutDatasetStage(*ru, round0, out, threads);
+        ++summary.datasets.run;
+      }
       if (!StageDone(m.train)) {
         if (m.policy->checkpoint.empty()) {
-          const Stage& ds = plan.datasets.at(m.dataset->name);
-          RequireDone(ds, "dataset " + m.dataset->name);
+          RequireDone(ds, "dataset " + (ru ? ru->base->name : m.dataset->name));
           RunTrainStage(m, ds, out, threads);
         } else {
           CommitStage(m.train, Clock::now(),
@@ -860,9 +937,12 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
         ++summary.trainings.run;
       }
       if (!StageDone(m.exported)) {
-        RunExportStage(m, out);
+        RunExportStage(m, ru ? ReadStamp(ru->stage).at("result").at("config_hash").get<std::string>()
+                             : m.dataset->config_hash,
+                       out);
         ++summary.exports.run;
       }
+      if (!m.evaluated) continue;
       if (!StageDone(m.bench)) {
         RunBenchStage(m, c);
         ++summary.benches.run;
@@ -932,6 +1012,7 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
     }
     std::vector<ModelResult> models;
     for (const ModelUnit& m : plan.models) {
+      if (!m.evaluated) continue;
       for (const Stage* s : {&m.train, &m.exported, &m.bench, &m.sign}) RequireDone(*s, "model " + m.policy->name);
       ModelResult mr;
       mr.policy = m.policy->name;

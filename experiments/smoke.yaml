@@ -13,6 +13,10 @@ learning_curve: {policy: full, datasets: [boundary, uniform], scene_counts: [2, 
 training: {config: demo-train.yaml, steps: 20}
 policies:
   full: {variant: full, dataset: boundary, widths: [0.25], seeds: [1], gate_scales: [0, 1, 2]}
+  # One DAgger round: full's model drives half the episodes of a rebuilt
+  # boundary dataset, the replanning expert labels them, and this policy is
+  # the model trained on that (docs/EXPERIMENTS.md "DAgger policies").
+  full-dagger: {variant: full, dataset: boundary, widths: [0.25], seeds: [1], dagger: {dataset: boundary, fraction: 0.5}}
   no-gate: {variant: no-gate, widths: [0.25]}
   no-sign-head: {variant: no-sign-head, widths: [0.25]}
   regression: {variant: regression, widths: [0.25]}

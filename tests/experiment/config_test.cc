@@ -111,6 +111,40 @@ TEST_F(ConfigTest, RolloutDatasetsResolveTheirModel) {
   EXPECT_NE(e.find((kExperiments / "no-such-model.srm").string()), std::string::npos) << e;
 }
 
+// A DAgger policy names the dataset its round 1 is built from; that dataset
+// must not already have a rollout policy or delayed expert switches, a
+// checkpoint cannot take a round, and the learning curve does not vary one.
+TEST_F(ConfigTest, DaggerPoliciesAreCheckedBeforeAnyWork) {
+  const std::string rule = Rule("{metric: success, cell: {policy: full-dagger}, test: at_least, value: 0.5}");
+  const ExperimentConfig c = LoadExperimentConfig(
+      Write(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: uniform, fraction: 0.25}}\n", rule)));
+  const PolicySpec* p = c.FindPolicy("full-dagger");
+  ASSERT_NE(p, nullptr);
+  EXPECT_TRUE(p->dagger());
+  EXPECT_EQ(p->dataset, "boundary");
+  EXPECT_EQ(p->dagger_dataset, "uniform");
+  EXPECT_EQ(p->dagger_fraction, 0.25);
+  EXPECT_FALSE(c.FindPolicy("full")->dagger());
+
+  std::string e = Error(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: nowhere}}\n", rule));
+  EXPECT_NE(e.find("/policies/full-dagger/dagger/dataset"), std::string::npos) << e;
+  EXPECT_NE(e.find("no dataset 'nowhere'"), std::string::npos) << e;
+  e = Error(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: boundary, fraction: 0}}\n", rule));
+  EXPECT_NE(e.find("/policies/full-dagger/dagger/fraction"), std::string::npos) << e;
+  std::string text = Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: uniform}}\n", rule);
+  const std::string set = "set: {sampling: {strategy: uniform, boundary_fraction: 0}}";
+  text.replace(text.find(set), set.size(), "set: {expert_switch_delay_probability: 0.2}");
+  e = Error(text);
+  EXPECT_NE(e.find("delays the expert's switches"), std::string::npos) << e;
+  e = Error(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: uniform}}\n", rule,
+                   "learning_curve: {policy: full-dagger, datasets: [boundary], scene_counts: [2]}\n"));
+  EXPECT_NE(e.find("/learning_curve/policy"), std::string::npos) << e;
+  EXPECT_NE(e.find("DAgger round"), std::string::npos) << e;
+  e = Error(Config("  expert: {type: expert, dagger: {dataset: boundary}}\n",
+                   Rule("{metric: success, cell: {policy: expert}, test: at_least, value: 0.5}")));
+  EXPECT_NE(e.find("/policies/expert/dagger"), std::string::npos) << e;
+}
+
 TEST_F(ConfigTest, UnknownPolicyTypeNamesKeyAndLine) {
   const std::string e = Error(Config(kPolicies + "  nbv-vla: {type: nbv-vla}\n",
                                      Rule("{metric: success, cell: {policy: full}, test: at_least, value: 0.5}")));

@@ -79,8 +79,9 @@ void CheckReport(const fs::path& out) {
     seen.insert(c.at("policy").get<std::string>() + "/" + c.at("suite").get<std::string>());
     EXPECT_EQ(c.at("episodes").get<int>(), 4);
   }
-  for (const char* p : {"full", "no-gate", "no-sign-head", "regression", "uniform-sampling", "standard-edge-vla",
-                        "compact-vla", "instruction-aware", "always-approach", "oracle-sign", "expert"}) {
+  for (const char* p : {"full", "full-dagger", "no-gate", "no-sign-head", "regression", "uniform-sampling",
+                        "standard-edge-vla", "compact-vla", "instruction-aware", "always-approach", "oracle-sign",
+                        "expert"}) {
     EXPECT_TRUE(seen.count(std::string(p) + "/test")) << p;
     EXPECT_TRUE(seen.count(std::string(p) + "/heldout")) << p;
   }
@@ -101,6 +102,44 @@ void CheckReport(const fs::path& out) {
   const std::string md = ReadFileBytes(out / "report.md");
   EXPECT_NE(md.find("#### Verdicts"), std::string::npos);
   EXPECT_NE(md.find("No robot was used"), std::string::npos);
+}
+
+// The DAgger round of full-dagger: one rollout dataset, built with round
+// 0's exported model (the full policy's: the same training) driving some of
+// its episodes, and a training on it whose exported model records that
+// dataset's configuration hash.
+void CheckDagger(const fs::path& out) {
+  std::vector<Json> rollout_stamps, train_stamps;
+  for (const auto& kind : fs::directory_iterator(out / "stages")) {
+    for (const auto& stage : fs::directory_iterator(kind.path())) {
+      const Json stamp = ReadJsonFile(stage.path() / "stamp.json");
+      if (stamp.at("kind") == "rollout-dataset") rollout_stamps.push_back(stamp);
+      if (stamp.at("kind") == "train") train_stamps.push_back(stamp);
+    }
+  }
+  ASSERT_EQ(rollout_stamps.size(), 1u);
+  const Json& rollout = rollout_stamps[0];
+  EXPECT_GT(rollout.at("result").at("rollout_episodes").get<int>(), 0);
+  EXPECT_LT(rollout.at("result").at("rollout_episodes").get<int>(), rollout.at("result").at("episodes").get<int>());
+  const std::string round0_export = rollout.at("inputs").at("round0").get<std::string>();
+  const fs::path round0_model = out / "stages" / "export" / round0_export.substr(0, 16) / "model" / "model.srm";
+  EXPECT_TRUE(fs::is_regular_file(round0_model)) << round0_model;
+  int trained_on_rollouts = 0;
+  for (const Json& t : train_stamps) {
+    if (t.at("inputs").at("dataset") != rollout.at("key")) continue;
+    ++trained_on_rollouts;
+    const fs::path checkpoints = out / "stages" / "train" / t.at("key").get<std::string>().substr(0, 16) / "run" /
+                                 "checkpoints";
+    int configs = 0;
+    for (const auto& checkpoint : fs::directory_iterator(checkpoints)) {
+      const fs::path model_config = checkpoint.path() / "model" / "config.json";
+      if (!fs::is_regular_file(model_config)) continue;
+      ++configs;
+      EXPECT_EQ(ReadJsonFile(model_config).at("dataset_hash"), rollout.at("result").at("config_hash"));
+    }
+    EXPECT_GT(configs, 0) << checkpoints;
+  }
+  EXPECT_EQ(trained_on_rollouts, 1);
 }
 
 // A rerun does no work; a lost cell (as after a kill between stages) is the
@@ -195,6 +234,10 @@ TEST(SmokeExperiment, WholeChainReportCacheResumeAndBrowser) {
   {
     SCOPED_TRACE("report");
     CheckReport(out);
+  }
+  {
+    SCOPED_TRACE("dagger");
+    CheckDagger(out);
   }
   {
     SCOPED_TRACE("browser");

@@ -5,6 +5,7 @@
 // line.
 
 #include <filesystem>
+#include <map>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -69,11 +70,13 @@ class ConfigTest : public ::testing::Test {
 };
 
 TEST_F(ConfigTest, ShippedConfigsLoad) {
-  for (const char* name : {"smoke.yaml", "seed-paper.yaml"}) {
+  for (const char* name : {"smoke.yaml", "seed-paper.yaml", "medium.yaml", "dagger.yaml"}) {
     SCOPED_TRACE(name);
     const ExperimentConfig c = LoadExperimentConfig(kExperiments / name);
     EXPECT_FALSE(c.policies.empty());
-    EXPECT_EQ(c.hypotheses.size(), 6u + (std::string(name) == "seed-paper.yaml" ? 3u : 0u));
+    const std::map<std::string, size_t> hypotheses = {
+        {"smoke.yaml", 6}, {"seed-paper.yaml", 9}, {"medium.yaml", 9}, {"dagger.yaml", 4}};
+    EXPECT_EQ(c.hypotheses.size(), hypotheses.at(name));
     for (const PolicySpec& p : c.policies) {
       if (p.learned() && std::string(name) == "seed-paper.yaml") {
         EXPECT_GE(p.seeds.size(), 3u) << p.name;

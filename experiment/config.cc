@@ -276,6 +276,7 @@ void ParsePolicies(ExperimentConfig* c) {
         if (!p.checkpoint.empty()) throw UsageError(where("dagger") + "a given checkpoint is not trained here");
         p.dagger_dataset = dg.at("dataset").get<std::string>();
         p.dagger_fraction = dg.value("fraction", p.dagger_fraction);
+        p.dagger_aggregate = dg.value("aggregate", p.dagger_aggregate);
         const DatasetEntry* d = c->FindDataset(p.dagger_dataset);
         if (!d) throw UsageError(where("dagger/dataset") + "no dataset '" + p.dagger_dataset + "' in /datasets");
         if (d->config.rollout_fraction > 0.0) {

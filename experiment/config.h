@@ -50,6 +50,7 @@ struct PolicySpec {
   // them, and the policy's model is the one trained on that. Empty: none.
   std::string dagger_dataset;
   double dagger_fraction = 0.5;
+  bool dagger_aggregate = false;  // round 1 also trains on round 0's dataset
   bool learned() const;
   bool dagger() const { return !dagger_dataset.empty(); }
   bool has_sign_output() const;  // the model predicts the sign (full, no-gate, regression)

@@ -29,6 +29,7 @@
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
 #include "sim/harvest.h"
+#include "trainer/dataset_reader.h"
 #include "trainer/train.h"
 
 namespace fs = std::filesystem;
@@ -180,6 +181,8 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
       doc.erase("threads");  // the thread count changes nothing the trainer writes
       m.train.kind = "train";
       m.train.inputs = Json{{"dataset", dataset_key}, {"train_config", doc}};
+      // An aggregated round also trains on round 0's dataset.
+      if (rollout >= 0 && p.dagger_aggregate) m.train.inputs["extra_datasets"] = Json::array({dataset_stage(d).key});
     } else {
       m.train.kind = "checkpoint";
       m.train.inputs = Json{{"checkpoint", fs::absolute(p.checkpoint).lexically_normal().string()},
@@ -569,13 +572,18 @@ void RunRolloutDatasetStage(const RolloutUnit& ru, const ModelUnit& round0, cons
   RunDatasetStage(ru.stage, d, out, threads);
 }
 
-void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const fs::path& out, int threads) {
+void RunTrainStage(const ModelUnit& m, const Stage& dataset_stage, const std::vector<const Stage*>& extra_stages,
+                   const fs::path& out, int threads) {
   const auto started = Clock::now();
   const fs::path work = out / "work" / ("train-" + m.train.key.substr(0, 16));
   fs::create_directories(work.parent_path());
   const fs::path config_file = work.string() + ".train.yaml";
   Json doc = m.train_document;
   doc["dataset"] = fs::absolute(DatasetFile(dataset_stage)).string();
+  if (!extra_stages.empty()) {
+    doc["extra_datasets"] = Json::array();
+    for (const Stage* s : extra_stages) doc["extra_datasets"].push_back(fs::absolute(DatasetFile(*s)).string());
+  }
   doc["threads"] = threads;
   trainer::TrainOptions o;
   o.config = trainer::TrainConfigFromJson(doc, config_file.string(), work.parent_path(), {});
@@ -926,10 +934,13 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
         RunRolloutDatasetStage(*ru, round0, out, threads);
         ++summary.datasets.run;
       }
+      std::vector<const Stage*> extra;
+      if (ru && m.policy->dagger_aggregate) extra.push_back(&plan.datasets.at(m.dataset->name));
       if (!StageDone(m.train)) {
         if (m.policy->checkpoint.empty()) {
           RequireDone(ds, "dataset " + (ru ? ru->base->name : m.dataset->name));
-          RunTrainStage(m, ds, out, threads);
+          for (const Stage* e : extra) RequireDone(*e, "dataset " + m.dataset->name);
+          RunTrainStage(m, ds, extra, out, threads);
         } else {
           CommitStage(m.train, Clock::now(),
                       [&](const fs::path&) { return Json{{"checkpoint", m.policy->checkpoint.string()}}; });
@@ -937,9 +948,10 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
         ++summary.trainings.run;
       }
       if (!StageDone(m.exported)) {
-        RunExportStage(m, ru ? ReadStamp(ru->stage).at("result").at("config_hash").get<std::string>()
-                             : m.dataset->config_hash,
-                       out);
+        std::vector<std::string> hashes = {ru ? ReadStamp(ru->stage).at("result").at("config_hash").get<std::string>()
+                                              : m.dataset->config_hash};
+        if (!extra.empty()) hashes.push_back(m.dataset->config_hash);
+        RunExportStage(m, trainer::AggregateDatasetHash(hashes), out);
         ++summary.exports.run;
       }
       if (!m.evaluated) continue;

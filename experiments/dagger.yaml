@@ -4,8 +4,10 @@
 #   full-two      the same on small_leaf_sparse + medium_leaf, expert only (E2c),
 #   full-dagger   round 1: each seed's full model drives half the episodes of
 #                 the two-cultivar set, the replanning expert labels them (R2),
+#   full-dagger-agg  the same round trained on that set and round 0's together
+#                 (DAgger's aggregation),
 # against always-approach and the oracle, on the test bunches of medium_leaf
-# and on the held-out large_leaf_dense. About 30 minutes on 2 cores:
+# and on the held-out large_leaf_dense. About 25 minutes on 2 cores:
 #   seereach experiment --config experiments/dagger.yaml --out out/dagger
 name: dagger
 seed: 1
@@ -18,6 +20,7 @@ policies:
   full: {variant: full, dataset: medium, widths: [0.5], seeds: [1, 2, 3, 4, 5]}
   full-two: {variant: full, dataset: two-cultivars, widths: [0.5], seeds: [1, 2, 3, 4, 5], family: full-two-cultivars}
   full-dagger: {variant: full, dataset: medium, widths: [0.5], seeds: [1, 2, 3, 4, 5], family: full-dagger, dagger: {dataset: two-cultivars, fraction: 0.5}}
+  full-dagger-agg: {variant: full, dataset: medium, widths: [0.5], seeds: [1, 2, 3, 4, 5], family: full-dagger-agg, dagger: {dataset: two-cultivars, fraction: 0.5, aggregate: true}}
   always-approach: {type: always-approach}
   oracle-sign: {type: oracle-sign}
   expert: {type: expert}
@@ -56,3 +59,13 @@ verdicts:
     experiment: E2
     rules:
       - {metric: success, cell: {policy: full-dagger}, baseline: {policy: always-approach}, test: not_worse, value: 0.05}
+  R5:
+    statement: The aggregated DAgger round lifts the learned policy above always-approach on the held-out cultivar
+    experiment: E10
+    rules:
+      - {metric: success, cell: {policy: full-dagger-agg, suite: heldout}, baseline: {policy: always-approach, suite: heldout}, test: greater, value: 0}
+  R6:
+    statement: Aggregating round 0's data is no worse than the rollout set alone on the held-out cultivar (margin 0.05)
+    experiment: E10
+    rules:
+      - {metric: success, cell: {policy: full-dagger-agg, suite: heldout}, baseline: {policy: full-dagger, suite: heldout}, test: not_worse, value: 0.05}

@@ -17,6 +17,8 @@ policies:
   # boundary dataset, the replanning expert labels them, and this policy is
   # the model trained on that (docs/EXPERIMENTS.md "DAgger policies").
   full-dagger: {variant: full, dataset: boundary, widths: [0.25], seeds: [1], dagger: {dataset: boundary, fraction: 0.5}}
+  # The same round trained on the rollout set and round 0's set together.
+  full-dagger-agg: {variant: full, dataset: boundary, widths: [0.25], seeds: [1], dagger: {dataset: boundary, fraction: 0.5, aggregate: true}}
   no-gate: {variant: no-gate, widths: [0.25]}
   no-sign-head: {variant: no-sign-head, widths: [0.25]}
   regression: {variant: regression, widths: [0.25]}

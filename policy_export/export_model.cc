@@ -53,9 +53,12 @@ policy::ModelConfig RuntimeConfig(const fs::path& model_dir) {
 struct CalibrationSource {
   fs::path dataset;
   std::string split;
+  // The training's extra datasets (TRAIN.yaml extra_datasets): the model
+  // records the aggregate hash of dataset and these.
+  std::vector<fs::path> extra_datasets;
 };
 CalibrationSource FindCalibrationSource(const ExportModelOptions& options, const fs::path& model_dir) {
-  CalibrationSource source{options.calibration_dataset, options.calibration_split};
+  CalibrationSource source{options.calibration_dataset, options.calibration_split, {}};
   if (!source.dataset.empty() && !source.split.empty()) return source;
   const fs::path state = model_dir.parent_path() / "training_state" / "state.json";
   if (!fs::is_regular_file(state)) {
@@ -73,6 +76,11 @@ CalibrationSource FindCalibrationSource(const ExportModelOptions& options, const
       throw InputError(Issue{state.string(), "training state", "/train_config/dataset", "missing: cannot find the calibration dataset"});
     }
     source.dataset = (*train)["dataset"].get<std::string>();
+    if (train->contains("extra_datasets")) {
+      for (const std::string& e : (*train)["extra_datasets"].get<std::vector<std::string>>()) {
+        source.extra_datasets.emplace_back(e);
+      }
+    }
   }
   if (source.split.empty()) {
     source.split = "valid";
@@ -89,9 +97,16 @@ std::vector<policy::TensorToWrite> Quantize(const policy::ModelConfig& config,
                                             const std::vector<policy::TensorToWrite>& fp32, const CalibrationSource& source,
                                             int max_samples, Json* record, int* used) {
   const trainer::DatasetHeader header = trainer::ReadDatasetHeader(source.dataset);
-  if (header.config_hash != config.dataset_hash) {
+  std::vector<std::string> hashes = {header.config_hash};
+  for (const fs::path& extra : source.extra_datasets) hashes.push_back(trainer::ReadDatasetHeader(extra).config_hash);
+  if (trainer::AggregateDatasetHash(hashes) != config.dataset_hash) {
     throw InputError(Issue{source.dataset.string(), "calibration dataset", "/meta/config_hash",
-                           "is " + header.config_hash + ", the model was trained on " + config.dataset_hash});
+                           "is " + header.config_hash +
+                               (source.extra_datasets.empty()
+                                    ? ""
+                                    : fmt::format(" (with the {} extra datasets of the training, aggregate {})",
+                                                  source.extra_datasets.size(), trainer::AggregateDatasetHash(hashes))) +
+                               ", the model was trained on " + config.dataset_hash});
   }
   const trainer::SplitData split = trainer::ReadSplit(source.dataset, header, source.split);
   if (split.height != config.image_height || split.width != config.image_width) {

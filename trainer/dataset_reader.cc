@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 #include <hdf5.h>
 
+#include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "dataset/dataset_io.h"
 
@@ -136,7 +137,58 @@ void AppendFastTicks(hid_t demo, const std::string& demo_name, int64_t rows, int
 }  // namespace
 
 std::string SplitData::SampleName(int64_t i) const {
-  return fmt::format("demo_{} slow tick {}", episode_id.at(i), tick.at(i));
+  const std::string name = fmt::format("demo_{} slow tick {}", episode_id.at(i), tick.at(i));
+  if (file_index.empty()) return name;
+  return fs::path(files.at(file_index.at(i))).filename().string() + " " + name;
+}
+
+void CheckJoinable(const DatasetHeader& primary, const fs::path& primary_file, const DatasetHeader& extra,
+                   const fs::path& extra_file) {
+  auto fail = [&](const std::string& what) {
+    Fail(extra_file.string(), "/meta", "cannot join the training on " + primary_file.string() + ": " + what);
+  };
+  if (extra.width != primary.width || extra.height != primary.height) {
+    fail(fmt::format("its observations are {}x{}, not {}x{}", extra.width, extra.height, primary.width, primary.height));
+  }
+  if (extra.action_chunk != primary.action_chunk) {
+    fail(fmt::format("its action chunk is {}, not {}", extra.action_chunk, primary.action_chunk));
+  }
+  if (extra.meta.at("vocabulary") != primary.meta.at("vocabulary")) fail("its instruction vocabulary differs");
+}
+
+void AppendSplit(const SplitData& more, SplitData* into) {
+  if (into->file_index.empty()) into->file_index.assign(static_cast<size_t>(into->size), 0);
+  const auto first_file = static_cast<uint8_t>(into->files.size());
+  into->files.insert(into->files.end(), more.files.begin(), more.files.end());
+  for (int64_t i = 0; i < more.size; ++i) {
+    into->file_index.push_back(static_cast<uint8_t>(first_file + (more.file_index.empty() ? 0 : more.file_index[i])));
+  }
+  auto append = [](auto& a, const auto& b) { a.insert(a.end(), b.begin(), b.end()); };
+  append(into->rgb, more.rgb);
+  append(into->depth_mm, more.depth_mm);
+  append(into->proprio, more.proprio);
+  append(into->instruction, more.instruction);
+  append(into->actions, more.actions);
+  append(into->action_mask, more.action_mask);
+  append(into->option, more.option);
+  append(into->sign_target, more.sign_target);
+  append(into->gate_target, more.gate_target);
+  append(into->in_band, more.in_band);
+  append(into->visible_fraction, more.visible_fraction);
+  append(into->episode_id, more.episode_id);
+  append(into->tick, more.tick);
+  append(into->fast_proprio, more.fast_proprio);
+  append(into->fast_option, more.fast_option);
+  append(into->fast_actions, more.fast_actions);
+  append(into->fast_action_mask, more.fast_action_mask);
+  into->size += more.size;
+}
+
+std::string AggregateDatasetHash(const std::vector<std::string>& config_hashes) {
+  if (config_hashes.size() == 1) return config_hashes.front();
+  std::string joined = "aggregate:";
+  for (size_t i = 0; i < config_hashes.size(); ++i) joined += (i ? "+" : "") + config_hashes[i];
+  return Sha256OfBytes(joined);
 }
 
 DatasetHeader ReadDatasetHeader(const fs::path& file) {
@@ -161,6 +213,7 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
   if (demos.empty()) Fail(file, "/mask/" + split, "split '" + split + "' has no demos");
   SplitData s;
   s.split = split;
+  s.files = {file};
   s.height = header.height;
   s.width = header.width;
   s.action_chunk = header.action_chunk;

@@ -42,7 +42,13 @@ struct SplitData {
   std::vector<float> fast_actions;        // size x K x 6K: the commands of the K fast ticks from that tick on
   std::vector<uint8_t> fast_action_mask;  // size x K x K
 
-  // "demo_12 slow tick 3", for messages naming a sample.
+  // The files the samples come from and, once several are joined
+  // (AppendSplit), each sample's index into them.
+  std::vector<std::string> files;
+  std::vector<uint8_t> file_index;  // size, or empty with one file
+
+  // "demo_12 slow tick 3" ("B.h5 demo_12 slow tick 3" when several files
+  // are joined), for messages naming a sample.
   std::string SampleName(int64_t i) const;
 };
 
@@ -59,5 +65,17 @@ DatasetHeader ReadDatasetHeader(const std::filesystem::path& file);
 // Throws InputError naming the file and the split or dataset: a missing or
 // empty split, shapes that disagree with /meta, option ids out of range.
 SplitData ReadSplit(const std::filesystem::path& file, const DatasetHeader& header, const std::string& split);
+
+// Whether a dataset can join another's training (TrainConfig's
+// extra_datasets): the same observation size, action chunk and instruction
+// vocabulary. Throws InputError naming `extra_file` and what differs.
+void CheckJoinable(const DatasetHeader& primary, const std::filesystem::path& primary_file,
+                   const DatasetHeader& extra, const std::filesystem::path& extra_file);
+// Appends `more`'s samples to `into` (same split, joinable datasets).
+void AppendSplit(const SplitData& more, SplitData* into);
+// What a model trained on several datasets records as its dataset_hash:
+// the one hash itself, else SHA-256 of "aggregate:" and the hashes in order
+// joined by '+'.
+std::string AggregateDatasetHash(const std::vector<std::string>& config_hashes);
 
 }  // namespace seereach::trainer

@@ -799,8 +799,16 @@ TrainSummary Train(const TrainOptions& options) {
   }
 
   const DatasetHeader header = ReadDatasetHeader(config.dataset);
-  const SplitData train = ReadSplit(config.dataset, header, config.train_split);
-  const SplitData valid = ReadSplit(config.dataset, header, config.valid_split);
+  SplitData train = ReadSplit(config.dataset, header, config.train_split);
+  SplitData valid = ReadSplit(config.dataset, header, config.valid_split);
+  std::vector<std::string> dataset_hashes = {header.config_hash};
+  for (const fs::path& extra : config.extra_datasets) {
+    const DatasetHeader h = ReadDatasetHeader(extra);
+    CheckJoinable(header, config.dataset, h, extra);
+    AppendSplit(ReadSplit(extra, h, config.train_split), &train);
+    AppendSplit(ReadSplit(extra, h, config.valid_split), &valid);
+    dataset_hashes.push_back(h.config_hash);
+  }
   const Normalisation norm = ComputeNormalisation(train);
   torch::Tensor sign_class_weights;
   if (config.sign_class_balance > 0.0) {
@@ -819,7 +827,7 @@ TrainSummary Train(const TrainOptions& options) {
   mc.proprio_mean = norm.proprio_mean;
   mc.proprio_std = norm.proprio_std;
   mc.command_scale = norm.command_scale;
-  mc.dataset_hash = header.config_hash;
+  mc.dataset_hash = AggregateDatasetHash(dataset_hashes);
   if (!mc.IsValid(&error)) {
     throw InputError(Issue{config.dataset.string(), "dataset", "", "cannot train on it: " + error});
   }
@@ -878,8 +886,9 @@ TrainSummary Train(const TrainOptions& options) {
       curve.push_back(MetricRow{row.at("step").get<int64_t>(), row.at("split").get<std::string>(), row.at("loss").get<double>()});
     }
   };
-  const std::string title = fmt::format("{} width {} on {}", VariantName(config.variant), config.width,
-                                        config.dataset.filename().string());
+  const std::string title =
+      fmt::format("{} width {} on {}{}", VariantName(config.variant), config.width, config.dataset.filename().string(),
+                  config.extra_datasets.empty() ? "" : fmt::format(" + {} more", config.extra_datasets.size()));
   std::string last_good = state.step > 0 ? (run / "checkpoints" / StepName(state.step)).string() : "none";
 
   Progress progress("train", static_cast<size_t>(config.steps));

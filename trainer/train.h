@@ -17,6 +17,9 @@ namespace seereach::trainer {
 struct TrainConfig {
   Json document;  // the effective configuration (every key), recorded in the run
   std::filesystem::path dataset;
+  // Datasets whose splits join `dataset`'s (DAgger's aggregation of
+  // rounds); the model then records AggregateDatasetHash of all of them.
+  std::vector<std::filesystem::path> extra_datasets;
   std::string train_split = "train";
   std::string valid_split = "valid";
   uint64_t seed = 1;

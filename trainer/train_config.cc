@@ -51,7 +51,7 @@ bool TrainConfig::IsValid(std::string* error) const {
 }
 
 Json TrainConfig::ToJson() const {
-  return Json{
+  Json out{
       {"dataset", dataset.string()},
       {"data", Json{{"train_split", train_split}, {"valid_split", valid_split}}},
       {"seed", seed},
@@ -79,6 +79,13 @@ Json TrainConfig::ToJson() const {
                      {"log_every", log_every},
                      {"early_stopping_patience", early_stopping_patience}}},
       {"augment", Json{{"color_jitter", color_jitter}, {"depth_noise_mm", depth_noise_mm}}}};
+  // Absent without extra datasets, so earlier runs keep their documents.
+  if (!extra_datasets.empty()) {
+    Json extra = Json::array();
+    for (const fs::path& d : extra_datasets) extra.push_back(d.string());
+    out["extra_datasets"] = extra;
+  }
+  return out;
 }
 
 TrainConfig TrainConfigFromJson(const Json& document, const std::string& file, const fs::path& base_dir,
@@ -93,6 +100,12 @@ TrainConfig TrainConfigFromJson(const Json& document, const std::string& file, c
   TrainConfig c;
   const fs::path dataset = Get<std::string>(document, "dataset", "");
   c.dataset = dataset.is_absolute() ? dataset : (base_dir / dataset).lexically_normal();
+  if (document.contains("extra_datasets")) {
+    for (const std::string& e : document.at("extra_datasets").get<std::vector<std::string>>()) {
+      const fs::path extra(e);
+      c.extra_datasets.push_back(extra.is_absolute() ? extra : (base_dir / extra).lexically_normal());
+    }
+  }
   const Json data = Sub(document, "data");
   c.train_split = Get<std::string>(data, "train_split", c.train_split);
   c.valid_split = Get<std::string>(data, "valid_split", c.valid_split);

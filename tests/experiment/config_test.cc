@@ -75,7 +75,7 @@ TEST_F(ConfigTest, ShippedConfigsLoad) {
     const ExperimentConfig c = LoadExperimentConfig(kExperiments / name);
     EXPECT_FALSE(c.policies.empty());
     const std::map<std::string, size_t> hypotheses = {
-        {"smoke.yaml", 6}, {"seed-paper.yaml", 9}, {"medium.yaml", 9}, {"dagger.yaml", 4}};
+        {"smoke.yaml", 6}, {"seed-paper.yaml", 9}, {"medium.yaml", 9}, {"dagger.yaml", 6}};
     EXPECT_EQ(c.hypotheses.size(), hypotheses.at(name));
     for (const PolicySpec& p : c.policies) {
       if (p.learned() && std::string(name) == "seed-paper.yaml") {
@@ -127,7 +127,13 @@ TEST_F(ConfigTest, DaggerPoliciesAreCheckedBeforeAnyWork) {
   EXPECT_EQ(p->dataset, "boundary");
   EXPECT_EQ(p->dagger_dataset, "uniform");
   EXPECT_EQ(p->dagger_fraction, 0.25);
+  EXPECT_FALSE(p->dagger_aggregate);
   EXPECT_FALSE(c.FindPolicy("full")->dagger());
+  EXPECT_TRUE(LoadExperimentConfig(Write(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: uniform, "
+                                                            "aggregate: true}}\n",
+                                                rule)))
+                  .FindPolicy("full-dagger")
+                  ->dagger_aggregate);
 
   std::string e = Error(Config(kPolicies + "  full-dagger: {variant: full, dagger: {dataset: nowhere}}\n", rule));
   EXPECT_NE(e.find("/policies/full-dagger/dagger/dataset"), std::string::npos) << e;

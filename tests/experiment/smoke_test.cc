@@ -9,6 +9,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <regex>
 #include <set>
 #include <string>
@@ -18,6 +19,7 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "core/sha256.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/temp_dir.h"
 
@@ -79,7 +81,7 @@ void CheckReport(const fs::path& out) {
     seen.insert(c.at("policy").get<std::string>() + "/" + c.at("suite").get<std::string>());
     EXPECT_EQ(c.at("episodes").get<int>(), 4);
   }
-  for (const char* p : {"full", "full-dagger", "no-gate", "no-sign-head", "regression", "uniform-sampling",
+  for (const char* p : {"full", "full-dagger", "full-dagger-agg", "no-gate", "no-sign-head", "regression", "uniform-sampling",
                         "standard-edge-vla", "compact-vla", "instruction-aware", "always-approach", "oracle-sign",
                         "expert"}) {
     EXPECT_TRUE(seen.count(std::string(p) + "/test")) << p;
@@ -104,15 +106,19 @@ void CheckReport(const fs::path& out) {
   EXPECT_NE(md.find("No robot was used"), std::string::npos);
 }
 
-// The DAgger round of full-dagger: one rollout dataset, built with round
-// 0's exported model (the full policy's: the same training) driving some of
-// its episodes, and a training on it whose exported model records that
-// dataset's configuration hash.
+// The DAgger rounds of full-dagger and full-dagger-agg: one rollout
+// dataset (the same inputs: shared), built with round 0's exported model
+// (the full policy's: the same training) driving some of its episodes; two
+// trainings on it, one with round 0's dataset as an extra dataset; their
+// checkpoints record that dataset's hash, and the aggregated one
+// SHA-256("aggregate:" + rollout hash + "+" + round 0's dataset hash).
 void CheckDagger(const fs::path& out) {
   std::vector<Json> rollout_stamps, train_stamps;
+  std::map<std::string, Json> by_key;
   for (const auto& kind : fs::directory_iterator(out / "stages")) {
     for (const auto& stage : fs::directory_iterator(kind.path())) {
       const Json stamp = ReadJsonFile(stage.path() / "stamp.json");
+      by_key[stamp.at("key").get<std::string>()] = stamp;
       if (stamp.at("kind") == "rollout-dataset") rollout_stamps.push_back(stamp);
       if (stamp.at("kind") == "train") train_stamps.push_back(stamp);
     }
@@ -124,10 +130,20 @@ void CheckDagger(const fs::path& out) {
   const std::string round0_export = rollout.at("inputs").at("round0").get<std::string>();
   const fs::path round0_model = out / "stages" / "export" / round0_export.substr(0, 16) / "model" / "model.srm";
   EXPECT_TRUE(fs::is_regular_file(round0_model)) << round0_model;
-  int trained_on_rollouts = 0;
+  const std::string rollout_hash = rollout.at("result").at("config_hash").get<std::string>();
+  int plain = 0, aggregated = 0;
   for (const Json& t : train_stamps) {
     if (t.at("inputs").at("dataset") != rollout.at("key")) continue;
-    ++trained_on_rollouts;
+    std::string expected = rollout_hash;
+    if (t.at("inputs").contains("extra_datasets")) {
+      ++aggregated;
+      ASSERT_EQ(t.at("inputs").at("extra_datasets").size(), 1u);
+      const Json& base = by_key.at(t.at("inputs").at("extra_datasets")[0].get<std::string>());
+      EXPECT_EQ(base.at("kind"), "dataset");
+      expected = Sha256OfBytes("aggregate:" + rollout_hash + "+" + base.at("result").at("config_hash").get<std::string>());
+    } else {
+      ++plain;
+    }
     const fs::path checkpoints = out / "stages" / "train" / t.at("key").get<std::string>().substr(0, 16) / "run" /
                                  "checkpoints";
     int configs = 0;
@@ -135,11 +151,12 @@ void CheckDagger(const fs::path& out) {
       const fs::path model_config = checkpoint.path() / "model" / "config.json";
       if (!fs::is_regular_file(model_config)) continue;
       ++configs;
-      EXPECT_EQ(ReadJsonFile(model_config).at("dataset_hash"), rollout.at("result").at("config_hash"));
+      EXPECT_EQ(ReadJsonFile(model_config).at("dataset_hash"), expected);
     }
     EXPECT_GT(configs, 0) << checkpoints;
   }
-  EXPECT_EQ(trained_on_rollouts, 1);
+  EXPECT_EQ(plain, 1);
+  EXPECT_EQ(aggregated, 1);
 }
 
 // A rerun does no work; a lost cell (as after a kill between stages) is the

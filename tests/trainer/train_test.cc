@@ -15,6 +15,8 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json.h"
+#include "core/sha256.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/pipeline/run_test_support.h"
 #include "tests/support/temp_dir.h"
@@ -533,6 +535,68 @@ TEST_F(SmokeData, NanInABatchStopsNamingStepAndSampleAndKeepsTheLastCheckpoint) 
     EXPECT_NE(what.find(last.substr(0, 6)), std::string::npos) << "names the last good checkpoint: " << what;
     const LoadedPolicy p = LoadPolicyCheckpoint(o.out_dir);
     for (const auto& item : p.model->parameters()) EXPECT_TRUE(item.isfinite().all().item<bool>());
+  }
+}
+
+// TRAIN.yaml extra_datasets: the splits of every dataset join, the model
+// records the aggregate hash (not the first dataset's), int8 calibration of
+// the checkpoint checks that aggregate, and a dataset of another observation
+// size is refused naming its file.
+TEST_F(SmokeData, ExtraDatasetsJoinTheTrainingAndTheModelRecordsTheirAggregateHash) {
+  test_support::TempDir tmp("seereach-train-extra");
+  auto build = [&](const std::string& name, const std::string& replace, const std::string& with) {
+    std::string text = ReadFileBytes(kSource / "experiments" / "smoke-dataset.yaml");
+    const size_t at = text.find(replace);
+    if (at == std::string::npos) throw std::runtime_error("no '" + replace + "' in smoke-dataset.yaml");
+    text.replace(at, replace.size(), with);
+    AtomicWriteFile(tmp.path() / (name + ".yaml"), text);
+    const fs::path out = tmp.path() / (name + ".h5");
+    const auto r = test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                                             (tmp.path() / (name + ".yaml")).string(), "--out", out.string()});
+    if (r.exit_code != 0) throw std::runtime_error("dataset build failed: " + r.stderr_text);
+    return out;
+  };
+  const fs::path a = Dataset();
+  const fs::path b = build("other-seed", "\nseed: 7\n", "\nseed: 8\n");
+  const DatasetHeader ha = ReadDatasetHeader(a), hb = ReadDatasetHeader(b);
+  ASSERT_NE(ha.config_hash, hb.config_hash);
+
+  TrainOptions o;
+  o.config = LoadTrainConfig(WriteConfig(tmp.path() / "cfg", "{variant: full, width: 0.25}", "{steps: 4, eval_every: 4}"));
+  o.config.extra_datasets = {b};
+  o.config.document = o.config.ToJson();
+  o.out_dir = tmp.path() / "run";
+  const TrainSummary summary = Train(o);
+  const int64_t train_a = ReadSplit(a, ha, "train").size, train_b = ReadSplit(b, hb, "train").size;
+  EXPECT_EQ(summary.train_samples, train_a + train_b);
+  EXPECT_EQ(summary.valid_samples, ReadSplit(a, ha, "valid").size + ReadSplit(b, hb, "valid").size);
+  const std::string aggregate = AggregateDatasetHash({ha.config_hash, hb.config_hash});
+  EXPECT_EQ(aggregate, Sha256OfBytes("aggregate:" + ha.config_hash + "+" + hb.config_hash));
+  EXPECT_EQ(AggregateDatasetHash({ha.config_hash}), ha.config_hash);
+  EXPECT_EQ(ReadJsonFile(summary.last_checkpoint / "model" / "config.json").at("dataset_hash"), aggregate);
+  EXPECT_EQ(ReadJsonFile(o.out_dir / "train_config.json").at("extra_datasets"), Json::array({b.string()}));
+
+  // Joined samples name their file.
+  SplitData joined = ReadSplit(a, ha, "train");
+  AppendSplit(ReadSplit(b, hb, "train"), &joined);
+  EXPECT_EQ(joined.SampleName(train_a).rfind(b.filename().string() + " demo_", 0), 0u) << joined.SampleName(train_a);
+  EXPECT_EQ(joined.SampleName(0).rfind(a.filename().string() + " demo_", 0), 0u) << joined.SampleName(0);
+
+  const auto int8 = test_support::RunProcess({SEEREACH_BIN, "export", "model", o.out_dir.string(), "--format", "native",
+                                              "--int8", "--out", (tmp.path() / "int8").string()});
+  EXPECT_EQ(int8.exit_code, 0) << int8.stderr_text;
+
+  const fs::path small = build("small", "observation: {width: 48, height: 48}", "observation: {width: 32, height: 32}");
+  o.config.extra_datasets = {small};
+  o.config.document = o.config.ToJson();
+  o.out_dir = tmp.path() / "run-small";
+  try {
+    Train(o);
+    FAIL() << "a 32x32 dataset joined a 48x48 training";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(small.string()), std::string::npos) << m;
+    EXPECT_NE(m.find("its observations are 32x32, not 48x48"), std::string::npos) << m;
   }
 }
 

@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 
 #include <fmt/format.h>
 
@@ -911,11 +912,16 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
   // Models: train -> export -> bench -> offline sign accuracy, per model.
   if (all || options.phase == Phase::kModels || options.plan_only) {
     const Stage& split_stage = plan.datasets.at(c.evaluation.split_dataset);
+    std::set<std::string> rollouts_counted;  // two DAgger policies may share a rollout dataset
     for (const ModelUnit& m : plan.models) {
       const bool my = mine(m.train.index);
       std::vector<const Stage*> to_run;
       const RolloutUnit* ru = m.rollout >= 0 ? &plan.rollouts[m.rollout] : nullptr;
-      if (ru) CountStage(ru->stage, my, &summary.datasets, &summary.plan, &to_run);
+      if (ru && rollouts_counted.insert(ru->stage.key).second) {
+        CountStage(ru->stage, my, &summary.datasets, &summary.plan, &to_run);
+      } else if (ru && !StageDone(ru->stage)) {
+        to_run.push_back(&ru->stage);
+      }
       CountStage(m.train, my, &summary.trainings, &summary.plan, &to_run);
       CountStage(m.exported, my, &summary.exports, &summary.plan, &to_run);
       if (m.evaluated) {

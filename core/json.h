@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -21,6 +22,10 @@ using OrderedJson = nlohmann::ordered_json;
 // file, invalid UTF-8, truncation or syntax errors.
 Json ReadJsonFile(const std::filesystem::path& path);
 Json ParseJson(const std::string& text, const std::string& file_for_messages);
+
+// Whether the bytes are well-formed UTF-8 (no overlong forms, surrogates or
+// code points beyond U+10FFFF): what JSON strings must be.
+bool IsValidUtf8(std::string_view bytes);
 
 // Serialises deterministically (sorted keys, shortest round-trip doubles,
 // 2-space indent, trailing newline) and writes atomically.

@@ -12,52 +12,11 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach {
-namespace {
-
-// Strings end up in session.json (frames, topics), which must be UTF-8:
-// check here, where the message and field can still be named.
-bool IsUtf8(const std::string& s) {
-  size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    size_t n = 0;
-    uint32_t cp = 0;
-    if (c < 0x80) {
-      ++i;
-      continue;
-    } else if ((c & 0xE0) == 0xC0) {
-      n = 1;
-      cp = c & 0x1F;
-    } else if ((c & 0xF0) == 0xE0) {
-      n = 2;
-      cp = c & 0x0F;
-    } else if ((c & 0xF8) == 0xF0) {
-      n = 3;
-      cp = c & 0x07;
-    } else {
-      return false;
-    }
-    if (i + n >= s.size()) return false;
-    for (size_t k = 1; k <= n; ++k) {
-      const auto cc = static_cast<unsigned char>(s[i + k]);
-      if ((cc & 0xC0) != 0x80) return false;
-      cp = (cp << 6) | (cc & 0x3F);
-    }
-    // Overlong forms, surrogates and code points beyond Unicode.
-    if ((n == 1 && cp < 0x80) || (n == 2 && cp < 0x800) || (n == 3 && cp < 0x10000) || cp > 0x10FFFF ||
-        (cp >= 0xD800 && cp <= 0xDFFF)) {
-      return false;
-    }
-    i += n + 1;
-  }
-  return true;
-}
-
-}  // namespace
 
 CdrError::CdrError(std::string field, size_t offset, const std::string& what)
     : std::runtime_error(what), field_(std::move(field)), offset_(offset) {}
@@ -138,7 +97,7 @@ std::string CdrReader::String(const std::string& field) {
   if (p[length - 1] != 0) throw CdrError(field, at + length - 1, "string is not NUL-terminated");
   const std::string s(reinterpret_cast<const char*>(p), length - 1);
   if (s.find('\0') != std::string::npos) throw CdrError(field, at, "string holds a NUL before its end");
-  if (!IsUtf8(s)) throw CdrError(field, at, "string is not valid UTF-8");
+  if (!IsValidUtf8(s)) throw CdrError(field, at, "string is not valid UTF-8");
   return s;
 }
 
@@ -511,7 +470,7 @@ Ros2Bag OpenRos2Bag(const fs::path& dir) {
     }
   }
   for (auto& [name, topic] : by_name) {
-    if (!IsUtf8(name) || !IsUtf8(topic.type)) {
+    if (!IsValidUtf8(name) || !IsValidUtf8(topic.type)) {
       issues.push_back(Issue{bag.db_files.front().string(), "", "", "a topic name or type is not valid UTF-8"});
       continue;
     }

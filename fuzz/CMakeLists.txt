@@ -13,3 +13,11 @@ endforeach()
 add_executable(fuzz_policy_model fuzz_policy_model.cc)
 target_link_libraries(fuzz_policy_model PRIVATE seereach_policy)
 target_link_options(fuzz_policy_model PRIVATE -fsanitize=fuzzer)
+# The belief and pipeline configuration readers sit above core (labeling,
+# the batch runner): building them pulls reconstruction's Ceres and PCL code.
+add_executable(fuzz_belief fuzz_belief.cc fuzz_support.cc)
+target_link_libraries(fuzz_belief PRIVATE seereach_labeling)
+target_link_options(fuzz_belief PRIVATE -fsanitize=fuzzer)
+add_executable(fuzz_pipeline_config fuzz_pipeline_config.cc fuzz_support.cc)
+target_link_libraries(fuzz_pipeline_config PRIVATE seereach_batch)
+target_link_options(fuzz_pipeline_config PRIVATE -fsanitize=fuzzer)

@@ -110,8 +110,10 @@ RunSummary MergeShards(const MergeOptions& options) {
 
   for (const auto& [name, index] : session_shard) {  // sorted by name
     const RunSummary& shard = shards[index];
-    const SessionRecord& record =
-        *std::find_if(shard.sessions.begin(), shard.sessions.end(), [&](const SessionRecord& r) { return r.name == name; });
+    // A named copy: clang before 16 cannot capture a structured binding.
+    const std::string& session_name = name;
+    const SessionRecord& record = *std::find_if(shard.sessions.begin(), shard.sessions.end(),
+                                                [&](const SessionRecord& r) { return r.name == session_name; });
     const fs::path target_session = summary.workspace / kSessionsDirName / name;
     const fs::path source_session = shard.workspace / kSessionsDirName / name;
     if (fs::equivalent(shard.workspace, summary.workspace)) {

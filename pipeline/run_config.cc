@@ -139,6 +139,18 @@ Json ParseYamlScalar(const std::string& text) {
 }
 
 Json YamlToJson(const std::string& text, const std::string& file, std::map<std::string, int>* lines) {
+  // yaml-cpp passes any bytes through; configuration strings must be
+  // UTF-8 (they become JSON, and the schema checks count characters).
+  if (!IsValidUtf8(text)) {
+    // A newline byte is never part of a multi-byte sequence: check by line.
+    int line = 1;
+    for (size_t start = 0; start <= text.size(); ++line) {
+      const size_t end = std::min(text.find('\n', start), text.size());
+      if (!IsValidUtf8(std::string_view(text).substr(start, end - start))) break;
+      start = end + 1;
+    }
+    throw UsageError(Line(file, line) + ": not valid UTF-8 (save the file as UTF-8)");
+  }
   YAML::Node root;
   try {
     root = YAML::Load(text);

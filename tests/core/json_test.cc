@@ -50,6 +50,28 @@ TEST(Json, EmptyAndNonUtf8Inputs) {
   EXPECT_NE(issues[0].message.find("UTF-8"), std::string::npos) << issues[0].message;
 }
 
+// A number beyond double's range is valid JSON that nlohmann refuses with
+// another exception type than a syntax error (found by fuzz_belief): it is
+// an InputError naming the file and the number, not an uncaught exception.
+TEST(Json, NumbersBeyondADoubleAreInputErrors) {
+  const auto issues = ParseIssues("{\"weight_sum\": 0.94022e2787688097}", "belief.json");
+  ASSERT_EQ(issues.size(), 1u);
+  EXPECT_EQ(issues[0].file, "belief.json");
+  EXPECT_NE(issues[0].message.find("0.94022e2787688097"), std::string::npos) << issues[0].message;
+  EXPECT_NE(issues[0].message.find("beyond the range of a double"), std::string::npos) << issues[0].message;
+}
+
+TEST(Json, Utf8ValidityFollowsTheStandard) {
+  EXPECT_TRUE(IsValidUtf8(""));
+  EXPECT_TRUE(IsValidUtf8("caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x8d\x87"));  // é, €, grapes
+  EXPECT_FALSE(IsValidUtf8("caf\xe9"));                                  // Latin-1
+  EXPECT_FALSE(IsValidUtf8("\xc0\xaf"));                                 // overlong '/'
+  EXPECT_FALSE(IsValidUtf8("\xed\xa0\x80"));                             // a surrogate
+  EXPECT_FALSE(IsValidUtf8("\xf4\x90\x80\x80"));                         // beyond U+10FFFF
+  EXPECT_FALSE(IsValidUtf8("\xe2\x82"));                                 // truncated
+  EXPECT_FALSE(IsValidUtf8("\x80\x80\x80\x80\x80\x80\x80"));             // continuation bytes only
+}
+
 TEST(Json, NonFiniteTokensAreReportedWithTheirPointers) {
   const auto issues = ParseIssues(
       R"({"views": [{"t": [0, NaN]}, {"t": [Infinity]}], "a/b": {"c~d": -Infinity}, "s": "NaN"})",

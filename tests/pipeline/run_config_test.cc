@@ -111,6 +111,10 @@ TEST(RunConfig, UnknownKeysAndWrongTypesNameTheKeyAndLine) {
                 .find("--set label.eps=1: unknown key '/options/label/eps'"),
             std::string::npos);
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(tmp.path() / "none.yaml", {}); }).find("no such file"), std::string::npos);
+  // Bytes that are not UTF-8 (found by fuzz_pipeline_config: the schema's
+  // string-length check read past a table on them) name their line.
+  std::ofstream(file, std::ios::trunc) << "workspace: w\nseed: 1\nname: \x80\x80\x80\x80\x80\x80\x80\x80\n";
+  EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("p.yaml:3: not valid UTF-8"), std::string::npos);
 }
 
 TEST(RunConfig, SchemaListsExactlyTheOptionsOfEveryStage) {

@@ -134,7 +134,15 @@ Json ParseYamlScalar(const std::string& text) {
       return text;
     }
   }
-  if (std::regex_match(text, number)) return std::stod(text);
+  if (std::regex_match(text, number)) {
+    // Beyond a double's range (1e999, 1e-999): kept as written, as an
+    // integer beyond 64 bits is, so the schema names the key.
+    try {
+      return std::stod(text);
+    } catch (const std::out_of_range&) {
+      return text;
+    }
+  }
   return text;
 }
 

@@ -47,6 +47,11 @@ TEST(RunConfig, YamlScalarsAreTypedAndQuotedOnesStayStrings) {
   EXPECT_NE(UsageMessage([] { YamlToJson("a: 1\na: 2\n", "f.yaml", nullptr); }).find("f.yaml:2: key '/a' given twice"),
             std::string::npos);
   EXPECT_NE(UsageMessage([] { YamlToJson("a: [1, 2\n", "f.yaml", nullptr); }).find("not valid YAML"), std::string::npos);
+  // Numbers beyond 64-bit integers or doubles stay the text they were
+  // (found by fuzz_pipeline_config: std::stod threw out of the reader).
+  EXPECT_EQ(ParseYamlScalar("1e999"), "1e999");
+  EXPECT_EQ(ParseYamlScalar("1e-999"), "1e-999");
+  EXPECT_EQ(ParseYamlScalar("99999999999999999999"), "99999999999999999999");
 }
 
 TEST(RunConfig, ShardSpecs) {

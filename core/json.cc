@@ -109,15 +109,24 @@ bool IsValidUtf8(std::string_view s) {
   return true;
 }
 
+namespace {
+
+// nlohmann's message without its "[json.exception...] " prefix (the rest
+// has line and column).
+std::string NlohmannMessage(const Json::exception& e) {
+  std::string what = e.what();
+  const auto pos = what.find("] ");
+  return pos == std::string::npos ? what : what.substr(pos + 2);
+}
+
+}  // namespace
+
 Json ParseJson(const std::string& text, const std::string& file) {
   try {
     return Json::parse(text);
   } catch (const Json::out_of_range& e) {
     // A number beyond double's range (1e999): valid JSON, not representable.
-    std::string what = e.what();
-    const auto pos = what.find("] ");
-    if (pos != std::string::npos) what = what.substr(pos + 2);
-    throw InputError(Issue{file, "", "", "invalid JSON: " + what + " (beyond the range of a double)"});
+    throw InputError(Issue{file, "", "", "invalid JSON: " + NlohmannMessage(e) + " (beyond the range of a double)"});
   } catch (const Json::parse_error& e) {
     bool found = false;
     const std::string marked = MarkNonFiniteTokens(text, &found);
@@ -133,11 +142,7 @@ Json ParseJson(const std::string& text, const std::string& file) {
         throw InputError(std::move(issues));
       }
     }
-    // nlohmann's message includes line/column; strip its "[json.exception...]" prefix.
-    std::string what = e.what();
-    const auto pos = what.find("] ");
-    if (pos != std::string::npos) what = what.substr(pos + 2);
-    if (text.empty()) what = "file is empty";
+    const std::string what = text.empty() ? "file is empty" : NlohmannMessage(e);
     throw InputError(Issue{file, "", "", "invalid JSON: " + what});
   }
 }

@@ -917,10 +917,9 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
       const bool my = mine(m.train.index);
       std::vector<const Stage*> to_run;
       const RolloutUnit* ru = m.rollout >= 0 ? &plan.rollouts[m.rollout] : nullptr;
+      // A shared set is built by the first of its policies (same shard, earlier in the plan).
       if (ru && rollouts_counted.insert(ru->stage.key).second) {
         CountStage(ru->stage, my, &summary.datasets, &summary.plan, &to_run);
-      } else if (ru && !StageDone(ru->stage)) {
-        to_run.push_back(&ru->stage);
       }
       CountStage(m.train, my, &summary.trainings, &summary.plan, &to_run);
       CountStage(m.exported, my, &summary.exports, &summary.plan, &to_run);

@@ -17,7 +17,8 @@ RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::M
   int partial = 0;
   for (const BunchRimObservation& o : observations) {
     const Pose cam_from_world = o.world_from_cam.Inverse();
-    const double z = (cam_from_world * centre).z();
+    const Eigen::Vector3d centre_cam = cam_from_world * centre;
+    const double z = centre_cam.z();
     if (!(z > 0)) continue;
     const double s2 = o.sigma_px * o.sigma_px;
     // Normalised half-size estimates (pixels over focal length) and their variances.
@@ -30,8 +31,7 @@ RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::M
     // Pairs (top, bottom) = (0, 1) along y and (left, right) = (2, 3) along x.
     // The lens's local magnification at the centre turns pixels into
     // normalised units (fx, fy for PINHOLE; a fisheye's shrinks off axis).
-    const std::optional<Eigen::Vector2d> centre_px = ProjectWorldPoint(*o.camera, o.world_from_cam, centre);
-    const Eigen::Vector3d centre_cam = cam_from_world * centre;
+    const std::optional<Eigen::Vector2d> centre_px = ProjectCamPoint(*o.camera, centre_cam);
     const Eigen::Matrix2d magnification = NormalizedToPixelJacobian(*o.camera, centre_cam.head<2>() / z);
     for (const auto& [a, b, f, axis] :
          {std::tuple{0, 1, magnification(1, 1), 1}, std::tuple{2, 3, magnification(0, 0), 0}}) {

@@ -77,15 +77,12 @@ TEST(CameraModel, UnprojectionMatchesOpenCvUndistortPoints) {
   }
 }
 
+// The OpenCV camera's image and principal point with a wide-angle lens.
 Camera FisheyeCamera() {
-  Camera c;
+  Camera c = OpenCvCamera();
   c.model = CameraModelType::kOpenCVFisheye;
-  c.width = 640;
-  c.height = 480;
   c.fx = 260.5;
   c.fy = 259.0;
-  c.cx = 321.3;
-  c.cy = 238.7;
   c.distortion = {0.012, -0.031, 0.024, -0.0061, 0.0};
   return c;
 }

@@ -12,3 +12,8 @@ target_link_libraries(bench_triangulate PRIVATE seereach_reconstruction benchmar
 # criterion) per second on 1 and 2 threads (docs/BENCHMARKS.md, "Belief").
 add_executable(bench_belief bench_belief.cc)
 target_link_libraries(bench_belief PRIVATE seereach_labeling benchmark::benchmark)
+
+# bench_depth_fusion: FuseDepth of a session on disk, one thread, time per
+# view and per phase (docs/BENCHMARKS.md, "Depth fusion").
+add_executable(bench_depth_fusion bench_depth_fusion.cc)
+target_link_libraries(bench_depth_fusion PRIVATE seereach_reconstruction benchmark::benchmark)

@@ -192,7 +192,7 @@ Json RunSampleStage(const StageContext& c) {
 
 std::vector<StageDefinition> MakeSessionStages() {
   std::vector<StageDefinition> stages;
-  stages.push_back({"triangulate", {"session"}, TriangulateDefaults(), 2, RunTriangulateStage});
+  stages.push_back({"triangulate", {"session"}, TriangulateDefaults(), 3, RunTriangulateStage});
   stages.push_back({"belief", {"session", "triangulate"}, BeliefDefaults(), 2, RunBeliefStage});
   stages.push_back({"label", {"session", "triangulate", "belief"}, LabelDefaults(), 2, RunLabelStage});
   stages.push_back({"sample", {"label"}, SampleDefaults(), 1, RunSampleStage});

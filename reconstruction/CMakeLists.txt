@@ -9,7 +9,9 @@ add_library(seereach_reconstruction
   triangulate.cc
   depth_merge.cc
   association.cc
-  depth_fusion.cc)
+  depth_fusion.cc
+  leaf_disk.cc
+  point_filters.cc)
 target_link_libraries(seereach_reconstruction PUBLIC seereach_core)
 target_link_libraries(seereach_reconstruction PRIVATE Ceres::ceres)
 # Depth fusion: PCL and OctoMap stay private to depth_fusion.cc.

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <sstream>
 #include <unordered_map>
+#include <tuple>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -24,8 +25,6 @@
 #include <pcl/ModelCoefficients.h>
 #include <pcl/console/print.h>
 #include <pcl/PointIndices.h>
-#include <pcl/filters/statistical_outlier_removal.h>
-#include <pcl/filters/voxel_grid.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/sample_consensus/method_types.h>
@@ -35,9 +34,11 @@
 #include "core/atomic_file.h"
 #include "core/camera_model.h"
 #include "core/error.h"
+#include "core/flat_index.h"
 #include "core/math.h"
 #include "core/parallel.h"
-#include "core/rng.h"
+#include "reconstruction/leaf_disk.h"
+#include "reconstruction/point_filters.h"
 
 namespace seereach {
 namespace {
@@ -47,80 +48,6 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// ---- Smallest enclosing circle (Welzl, iterative) on the convex hull ----
-
-struct Circle {
-  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-  double radius = 0;
-  bool Contains(const Eigen::Vector2d& p) const { return (p - centre).norm() <= radius * (1 + 1e-12) + 1e-12; }
-};
-
-double Cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-  return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-}
-
-// Andrew's monotone chain; the hull without collinear points.
-std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> p) {
-  std::sort(p.begin(), p.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  if (p.size() < 3) return p;
-  std::vector<Eigen::Vector2d> hull(2 * p.size());
-  size_t k = 0;
-  for (size_t i = 0; i < p.size(); ++i) {
-    while (k >= 2 && Cross(hull[k - 2], hull[k - 1], p[i]) <= 0) --k;
-    hull[k++] = p[i];
-  }
-  for (size_t i = p.size() - 1, t = k + 1; i > 0; --i) {
-    while (k >= t && Cross(hull[k - 2], hull[k - 1], p[i - 1]) <= 0) --k;
-    hull[k++] = p[i - 1];
-  }
-  hull.resize(k - 1);
-  return hull;
-}
-
-Circle CircleFrom2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-  return {0.5 * (a + b), 0.5 * (a - b).norm()};
-}
-
-Circle CircleFrom3(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
-  const Eigen::Vector2d ab = b - a, ac = c - a;
-  const double d = 2.0 * (ab.x() * ac.y() - ab.y() * ac.x());
-  if (std::abs(d) < 1e-18) {
-    // Collinear: the circle over the farthest pair.
-    Circle best = CircleFrom2(a, b);
-    for (const Circle& c2 : {CircleFrom2(a, c), CircleFrom2(b, c)}) {
-      if (c2.radius > best.radius) best = c2;
-    }
-    return best;
-  }
-  const double ab2 = ab.squaredNorm(), ac2 = ac.squaredNorm();
-  const Eigen::Vector2d offset((ac.y() * ab2 - ab.y() * ac2) / d, (ab.x() * ac2 - ac.x() * ab2) / d);
-  return {a + offset, offset.norm()};
-}
-
-Circle SmallestEnclosingCircle(const std::vector<Eigen::Vector2d>& points) {
-  std::vector<Eigen::Vector2d> p = ConvexHull(points);
-  if (p.empty()) return {};
-  // Welzl's expected linear time needs a random order; a fixed seed keeps
-  // the result reproducible (the circle itself is unique anyway).
-  Rng rng(0x5EC0C1);
-  for (size_t i = p.size(); i > 1; --i) std::swap(p[i - 1], p[rng.UniformInt(i)]);
-  Circle c{p[0], 0.0};
-  for (size_t i = 1; i < p.size(); ++i) {
-    if (c.Contains(p[i])) continue;
-    c = {p[i], 0.0};
-    for (size_t j = 0; j < i; ++j) {
-      if (c.Contains(p[j])) continue;
-      c = CircleFrom2(p[i], p[j]);
-      for (size_t k = 0; k < j; ++k) {
-        if (!c.Contains(p[k])) c = CircleFrom3(p[i], p[j], p[k]);
-      }
-    }
-  }
-  return c;
 }
 
 // ---- Inputs gathered per view ----
@@ -135,11 +62,15 @@ struct ViewData {
   bool has_mask = false;
   int64_t num_back_projected = 0;
   // Per instance, voxel-downsampled world points.
-  std::map<int64_t, Cloud> instances;
+  std::map<int64_t, std::vector<Eigen::Vector3d>> instances;
   // Instances whose eroded mask touches the image border in this view.
   std::vector<int64_t> touches_border;
-  // Strided world points for the occupancy map.
-  std::vector<Eigen::Vector3f> scan_world;
+  // World points for the occupancy map: every object pixel, and the
+  // strided background.
+  std::vector<Eigen::Vector3f> scan_objects, scan_background;
+  // Distance from the camera centre to the farthest bunch point (0: no
+  // bunch in view) and to the farthest object point.
+  double farthest_bunch_m = 0, farthest_object_m = 0;
 };
 
 // Unit-z rays (x, y, 1) of every pixel of a camera; NaN where the
@@ -201,30 +132,41 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
   const Eigen::Matrix3d r = view.world_from_cam.rotation.toRotationMatrix();
   const Eigen::Vector3d t = view.world_from_cam.translation;
   const int stride = options.octomap_pixel_stride;
-  std::map<int64_t, Cloud> raw;
+  std::map<int64_t, std::vector<Eigen::Vector3d>> raw;
   std::map<int64_t, bool> border;
   for (int y = 0; y < camera.height; ++y) {
     const uint16_t* drow = depth->ptr<uint16_t>(y);
+    const uint16_t* mrow = mask ? mask->ptr<uint16_t>(y) : nullptr;
+    const bool scan_row = options.build_octomap && y % stride == 0;
     for (int x = 0; x < camera.width; ++x) {
       if (drow[x] == 0) continue;
+      const int64_t id = mrow ? mrow[x] : 0;
+      const auto category = id == 0 ? categories.end() : categories.find(id);
+      const bool object = category != categories.end();
+      const bool scan = options.build_octomap && (object || (scan_row && x % stride == 0));
+      if (!object && !scan) continue;
       const double z = drow[x] * 1e-3;
       if (z < options.min_depth_m || z > options.max_depth_m) continue;
       const Eigen::Vector3d& ray = rays[static_cast<size_t>(y) * camera.width + x];
       if (!std::isfinite(ray.x())) continue;
       const Eigen::Vector3d p_world = r * (ray * z) + t;
-      const int64_t id = mask ? mask->at<uint16_t>(y, x) : 0;
-      const auto category = id == 0 ? categories.end() : categories.find(id);
-      if (options.build_octomap && (category != categories.end() || (y % stride == 0 && x % stride == 0))) {
-        out.scan_world.push_back(p_world.cast<float>());
+      if (!object) {
+        if (scan) out.scan_background.push_back(p_world.cast<float>());
+        continue;
       }
-      if (category == categories.end()) continue;
+      if (scan) {
+        out.scan_objects.push_back(p_world.cast<float>());
+        const double range = (ray * z).norm();
+        out.farthest_object_m = std::max(out.farthest_object_m, range);
+        if (category->second == "bunch") out.farthest_bunch_m = std::max(out.farthest_bunch_m, range);
+      }
       const int e = category->second == "leaf" ? options.leaf_mask_erosion_px : options.bunch_mask_erosion_px;
       // Eroded mask: the whole neighbourhood inside the image and the same id.
       bool keep = y - e >= 0 && y + e < camera.height && x - e >= 0 && x + e < camera.width;
       for (int dy = -e; keep && dy <= e; ++dy) {
-        const uint16_t* mrow = mask->ptr<uint16_t>(y + dy);
+        const uint16_t* nrow = mask->ptr<uint16_t>(y + dy);
         for (int dx = -e; dx <= e; ++dx) {
-          if (mrow[x + dx] != id) {
+          if (nrow[x + dx] != id) {
             keep = false;
             break;
           }
@@ -232,18 +174,12 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
       }
       if (!keep) continue;
       if (y - e == 0 || x - e == 0 || y + e == camera.height - 1 || x + e == camera.width - 1) border[id] = true;
-      raw[id].push_back(pcl::PointXYZ(static_cast<float>(p_world.x()), static_cast<float>(p_world.y()),
-                                      static_cast<float>(p_world.z())));
+      raw[id].push_back(p_world);
       ++out.num_back_projected;
     }
   }
-  for (auto& [id, cloud] : raw) {
-    Cloud::Ptr input(new Cloud(std::move(cloud)));
-    pcl::VoxelGrid<pcl::PointXYZ> grid;
-    grid.setInputCloud(input);
-    const float s = static_cast<float>(options.voxel_size_m);
-    grid.setLeafSize(s, s, s);
-    grid.filter(out.instances[id]);
+  for (auto& [id, points] : raw) {
+    out.instances[id] = VoxelCentroids(points, options.voxel_size_m);
     if (border.count(id)) out.touches_border.push_back(id);
   }
   return out;
@@ -263,6 +199,9 @@ struct LeafFit {
   Matrix7d fit_covariance = Matrix7d::Zero();  // plane noise + outline model
   std::vector<int> inliers;
   double rms = 0;
+  // The delete-one-view refits of the circumscribed circle (its per-view
+  // outlines also gave the full fit's circle).
+  std::optional<PlaneDiskJackknife> refits;
 };
 
 // Every k-th point, k the smallest stride that leaves at most `max_points`.
@@ -292,40 +231,50 @@ Eigen::Vector3d OrientTowardsCameras(const Eigen::Vector3d& normal, const Eigen:
   return s < 0 ? -normal : normal;
 }
 
-// `ransac` false: `subset` is already the inlier set (the jackknife refits
-// of a fit's inliers), and only the least-squares plane and the disk are
-// computed.
+// The plane through the points and the disk of the centroid method: the
+// centroid of the projected points, radius their `quantile` distance from it.
+PlaneDisk CentroidDisk(const std::vector<Eigen::Vector3d>& points, double quantile) {
+  PlaneDisk d = FitPlaneDisk(points);
+  Eigen::Vector2d m = Eigen::Vector2d::Zero();
+  std::vector<Eigen::Vector2d> q;
+  for (const auto& p : points) {
+    q.emplace_back((p - d.mean).dot(d.u), (p - d.mean).dot(d.w));
+    m += q.back();
+  }
+  m /= static_cast<double>(q.size());
+  std::vector<double> dist;
+  for (const auto& x : q) dist.push_back((x - m).norm());
+  d.centre = d.mean + m.x() * d.u + m.y() * d.w;
+  d.radius = Quantile(std::move(dist), quantile);
+  return d;
+}
+
+// RANSAC finds the plane on every k-th point of `subset` (at most
+// ransac_max_points); the inliers are then all points within the threshold
+// of it, and the least-squares plane and the disk are fitted to them.
 std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<int>& subset,
                                    const std::vector<ViewInfo>& views, const DepthFusionOptions& options,
-                                   std::string* reason, bool ransac = true) {
+                                   std::string* reason) {
   std::vector<Eigen::Vector3d> sub;
   sub.reserve(subset.size());
   for (int i : subset) sub.push_back(pts.points[i]);
   pcl::PointIndices inliers;
-  if (ransac) {
-    // RANSAC finds the plane on every k-th point (at most
-    // ransac_max_points); the inliers are then all points within the
-    // threshold of it.
-    pcl::SACSegmentation<pcl::PointXYZ> seg;
-    seg.setModelType(pcl::SACMODEL_PLANE);
-    seg.setMethodType(pcl::SAC_RANSAC);
-    seg.setDistanceThreshold(options.plane_distance_threshold_m);
-    seg.setMaxIterations(options.plane_max_iterations);
-    seg.setOptimizeCoefficients(true);
-    seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
-    pcl::PointIndices sample_inliers;
-    pcl::ModelCoefficients coefficients;
-    seg.segment(sample_inliers, coefficients);
-    if (coefficients.values.size() == 4) {
-      const Eigen::Vector3d normal(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
-      const double offset = coefficients.values[3];
-      for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
-        if (std::abs(normal.dot(sub[i]) + offset) <= options.plane_distance_threshold_m) inliers.indices.push_back(i);
-      }
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(pcl::SACMODEL_PLANE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(options.plane_distance_threshold_m);
+  seg.setMaxIterations(options.plane_max_iterations);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
+  pcl::PointIndices sample_inliers;
+  pcl::ModelCoefficients coefficients;
+  seg.segment(sample_inliers, coefficients);
+  if (coefficients.values.size() == 4) {
+    const Eigen::Vector3d normal(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
+    const double offset = coefficients.values[3];
+    for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
+      if (std::abs(normal.dot(sub[i]) + offset) <= options.plane_distance_threshold_m) inliers.indices.push_back(i);
     }
-  } else {
-    inliers.indices.resize(sub.size());
-    std::iota(inliers.indices.begin(), inliers.indices.end(), 0);
   }
   if (static_cast<int>(inliers.indices.size()) < options.min_points) {
     *reason = fmt::format("plane fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
@@ -356,7 +305,16 @@ std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<
   fit.rms = std::sqrt(ss / n);
   Eigen::Vector2d m;
   if (options.leaf_centre_method == LeafCentreMethod::kCircumscribedCircle) {
-    const Circle c = SmallestEnclosingCircle(q);
+    std::vector<Eigen::Vector3d> inlier_points;
+    std::vector<int> inlier_views;
+    for (int i : fit.inliers) {
+      inlier_points.push_back(pts.points[i]);
+      inlier_views.push_back(pts.view_index[i]);
+    }
+    fit.refits.emplace(inlier_points, inlier_views, fit.normal);
+    std::vector<Eigen::Vector2d> outline;
+    for (const Eigen::Vector3d& p : fit.refits->OutlinePoints()) outline.emplace_back((p - mean).dot(u), (p - mean).dot(w));
+    const Circle2 c = SmallestEnclosingCircle(outline);
     m = c.centre;
     fit.radius = c.radius;
   } else {
@@ -527,7 +485,7 @@ std::optional<SphereFit> FitSilhouetteOnce(const InstancePoints& pts, const std:
   std::vector<Eigen::Vector2d> q;
   q.reserve(subset.size());
   for (int i : subset) q.emplace_back((pts.points[i] - mean).dot(u), (pts.points[i] - mean).dot(w));
-  const Circle c = SmallestEnclosingCircle(q);
+  const Circle2 c = SmallestEnclosingCircle(q);
   if (c.radius < options.sphere_min_radius_m || c.radius > options.sphere_max_radius_m) {
     *reason = fmt::format("silhouette radius {:.4f} m outside [{}, {}]", c.radius, options.sphere_min_radius_m,
                           options.sphere_max_radius_m);
@@ -559,7 +517,8 @@ std::optional<SphereFit> FitSilhouetteOnce(const InstancePoints& pts, const std:
 }
 
 // Delete-one-view jackknife: covariance of a parameter vector from the
-// refits without each contributing view; nullopt with fewer than 3 views.
+// refits without each contributing view (`refit(view)`, the view an index
+// into the session's views); nullopt with fewer than 3 views.
 template <int N, typename Refit>
 std::optional<Eigen::Matrix<double, N, N>> JackknifeOverViews(const InstancePoints& pts, const std::vector<int>& all,
                                                                Refit&& refit) {
@@ -570,11 +529,7 @@ std::optional<Eigen::Matrix<double, N, N>> JackknifeOverViews(const InstancePoin
   if (views.size() < 3) return std::nullopt;
   std::vector<Eigen::Matrix<double, N, 1>> estimates;
   for (int v : views) {
-    std::vector<int> subset;
-    for (int i : all) {
-      if (pts.view_index[i] != v) subset.push_back(i);
-    }
-    const std::optional<Eigen::Matrix<double, N, 1>> theta = refit(subset);
+    const std::optional<Eigen::Matrix<double, N, 1>> theta = refit(v);
     if (theta) estimates.push_back(*theta);
   }
   const int k = static_cast<int>(estimates.size());
@@ -585,6 +540,15 @@ std::optional<Eigen::Matrix<double, N, N>> JackknifeOverViews(const InstancePoin
   Eigen::Matrix<double, N, N> cov = Eigen::Matrix<double, N, N>::Zero();
   for (const auto& e : estimates) cov += (e - mean) * (e - mean).transpose();
   return cov * (static_cast<double>(k - 1) / k);
+}
+
+std::vector<int> WithoutView(const InstancePoints& pts, const std::vector<int>& all, int view) {
+  std::vector<int> subset;
+  subset.reserve(all.size());
+  for (int i : all) {
+    if (pts.view_index[i] != view) subset.push_back(i);
+  }
+  return subset;
 }
 
 // Share of points per view among `used`, and the views.
@@ -640,39 +604,17 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
   // Statistical outlier removal on one point per voxel of all views
   // together (the views' clouds overlap, so this is several times fewer
   // points than the union); a point stays when its voxel does.
-  std::vector<int> voxel_of(raw.points.size());
-  std::vector<Eigen::Vector3d> voxel_sum;
-  std::vector<int> voxel_count;
-  {
-    std::unordered_map<uint64_t, int> index;
-    const double inv = 1.0 / options.voxel_size_m;
-    // 21 bits per axis: +-2 km at 2 mm, far beyond max_depth_m.
-    auto cell = [&](double x) {
-      return static_cast<uint64_t>(static_cast<int64_t>(std::floor(x * inv)) + (1 << 20)) & 0x1fffff;
-    };
-    for (size_t i = 0; i < raw.points.size(); ++i) {
-      const Eigen::Vector3d& p = raw.points[i];
-      const uint64_t key = cell(p.x()) | cell(p.y()) << 21 | cell(p.z()) << 42;
-      const auto [it, inserted] = index.emplace(key, static_cast<int>(voxel_sum.size()));
-      if (inserted) {
-        voxel_sum.push_back(Eigen::Vector3d::Zero());
-        voxel_count.push_back(0);
-      }
-      voxel_of[i] = it->second;
-      voxel_sum[it->second] += p;
-      ++voxel_count[it->second];
-    }
+  std::vector<int> voxel_of;
+  const std::vector<Eigen::Vector3d> voxels = VoxelCentroids(raw.points, options.outlier_voxel_size_m, &voxel_of);
+  if (static_cast<int>(voxels.size()) <= options.outlier_mean_k) {
+    out.reject = fmt::format("{} occupied voxels (outlier removal needs more than {})", voxels.size(),
+                             options.outlier_mean_k);
+    return out;
   }
-  std::vector<Eigen::Vector3d> voxels(voxel_sum.size());
-  for (size_t v = 0; v < voxels.size(); ++v) voxels[v] = voxel_sum[v] / voxel_count[v];
-  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
-  sor.setInputCloud(ToCloud(voxels));
-  sor.setMeanK(options.outlier_mean_k);
-  sor.setStddevMulThresh(options.outlier_stddev_mult);
-  pcl::Indices kept_voxels;
-  sor.filter(kept_voxels);
-  std::vector<char> voxel_kept(voxels.size(), 0);
-  for (int v : kept_voxels) voxel_kept[v] = 1;
+  // The neighbour search's cells: three voxels, so a surface's 16 nearest
+  // voxel centroids lie within a cell's 3x3x3 block.
+  const std::vector<char> voxel_kept =
+      StatisticalInliers(voxels, options.outlier_mean_k, options.outlier_stddev_mult, 3 * options.outlier_voxel_size_m);
   std::vector<int> all;
   all.reserve(raw.points.size());
   for (size_t i = 0; i < raw.points.size(); ++i) {
@@ -704,10 +646,18 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     // Refits of the inliers without each view: the plane and the disk
     // change with the view left out, the inlier selection hardly does, so
     // RANSAC is not repeated (it was 8 of 9 RANSAC runs per leaf).
-    const auto jack = JackknifeOverViews<7>(raw, fit->inliers, [&](const std::vector<int>& subset) {
-      std::string ignored;
-      const std::optional<LeafFit> f = FitLeafOnce(raw, subset, views, options, &ignored, /*ransac=*/false);
+    // Refits without each view: the circumscribed circle's from the fit's
+    // per-view sums and outlines (leaf_disk.h), the centroid's directly.
+    const auto jack = JackknifeOverViews<7>(raw, fit->inliers, [&](int view) {
       std::optional<Eigen::Matrix<double, 7, 1>> theta;
+      std::optional<PlaneDisk> f;
+      if (fit->refits) {
+        if (fit->refits->NumPointsWithout(view) >= options.min_points) f = fit->refits->Without(view);
+      } else {
+        std::vector<Eigen::Vector3d> rest;
+        for (int i : WithoutView(raw, fit->inliers, view)) rest.push_back(raw.points[i]);
+        if (static_cast<int>(rest.size()) >= options.min_points) f = CentroidDisk(rest, options.radius_quantile);
+      }
       if (f) {
         theta.emplace();
         *theta << f->centre, (f->normal.dot(fit->normal) < 0 ? -f->normal : f->normal), f->radius;
@@ -744,7 +694,9 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     const Eigen::Vector4f start(static_cast<float>(fit->centre.x()), static_cast<float>(fit->centre.y()),
                                 static_cast<float>(fit->centre.z()), static_cast<float>(fit->radius));
     const bool sphere = options.bunch_method == BunchMethod::kSphere;
-    const auto jack = JackknifeOverViews<4>(raw, sphere ? fit->inliers : all, [&](const std::vector<int>& subset) {
+    const std::vector<int>& jack_points = sphere ? fit->inliers : all;
+    const auto jack = JackknifeOverViews<4>(raw, jack_points, [&](int view) {
+      const std::vector<int> subset = WithoutView(raw, jack_points, view);
       std::string ignored;
       const std::optional<SphereFit> f =
           sphere ? FitSphereOnce(raw, subset, options, &ignored, start) : fit_bunch(subset, &ignored);
@@ -810,6 +762,9 @@ bool DepthFusionOptions::IsValid(std::string* error) const {
     return fail("need 0 < min_depth_m < max_depth_m (finite)");
   }
   if (!(voxel_size_m > 0) || !std::isfinite(voxel_size_m)) return fail("voxel_size_m must be positive");
+  if (!(outlier_voxel_size_m > 0) || !std::isfinite(outlier_voxel_size_m)) {
+    return fail("outlier_voxel_size_m must be positive");
+  }
   if (outlier_mean_k < 2) return fail("outlier_mean_k must be at least 2");
   if (!(outlier_stddev_mult > 0)) return fail("outlier_stddev_mult must be positive");
   if (min_points < 10) return fail("min_points must be at least 10");
@@ -833,6 +788,7 @@ bool DepthFusionOptions::IsValid(std::string* error) const {
   }
   if (!(octomap_max_range_m > 0)) return fail("octomap_max_range_m must be positive");
   if (octomap_pixel_stride < 1) return fail("octomap_pixel_stride must be at least 1");
+  if (!(octomap_corridor_margin_m >= 0)) return fail("octomap_corridor_margin_m must be non-negative (or infinity)");
   if (num_threads < 1) return fail("num_threads must be at least 1");
   return true;
 }
@@ -896,10 +852,8 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
     summary.num_points_back_projected += data[v].num_back_projected;
     for (const auto& [id, cloud] : data[v].instances) {
       InstancePoints& ip = instances[id];
-      for (const pcl::PointXYZ& p : cloud) {
-        ip.points.emplace_back(p.x, p.y, p.z);
-        ip.view_index.push_back(static_cast<int>(v));
-      }
+      ip.points.insert(ip.points.end(), cloud.begin(), cloud.end());
+      ip.view_index.insert(ip.view_index.end(), cloud.size(), static_cast<int>(v));
       summary.num_points_after_voxel += static_cast<int64_t>(cloud.size());
       ++views_seen[id];
     }
@@ -941,16 +895,91 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
   if (options.build_octomap) {
     const auto octo_start = Clock::now();
     octomap::OcTree tree(options.octomap_resolution_m);
-    for (size_t v = 0; v < data.size(); ++v) {
-      if (data[v].reject) continue;
-      octomap::Pointcloud scan;
-      scan.reserve(data[v].scan_world.size());
-      for (const Eigen::Vector3f& p : data[v].scan_world) scan.push_back(p.x(), p.y(), p.z());
+    // Each view is one scan, as OcTree::insertPointCloud (discretised: one
+    // ray per endpoint voxel, to its centre) inserts it, except that the
+    // background's rays are cut at the corridor's end (the farthest object
+    // point plus a margin) and so mark no endpoint: free and occupied cells
+    // of both parts, occupied winning, then the updates. The cells come from
+    // the tree's const ray casting with buffers of our own (the library's
+    // own update shares one buffer), for a few views in parallel, and are
+    // applied in view order, so the map does not depend on the thread count;
+    // within a scan every cell is updated once, so the order of its updates
+    // does not change the map, and sorting them keeps the tree walks local.
+    struct ScanUpdate {
+      std::vector<uint64_t> free, occupied;  // packed keys, z major, ascending
+    };
+    const auto pack = [](const octomap::OcTreeKey& k) {
+      return uint64_t{k[2]} << 32 | uint64_t{k[1]} << 16 | uint64_t{k[0]};
+    };
+    auto compute = [&](size_t v) {
       const Eigen::Vector3d& c = views[v].centre_world;
-      tree.insertPointCloud(scan, octomap::point3d(static_cast<float>(c.x()), static_cast<float>(c.y()),
-                                                   static_cast<float>(c.z())),
-                            options.octomap_max_range_m, /*lazy_eval=*/true, /*discretize=*/true);
-      ++summary.num_octomap_scans;
+      const octomap::point3d origin(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z()));
+      ScanUpdate u;
+      FlatIndex free(1 << 16), occupied(1 << 12);
+      std::vector<uint64_t> free_keys;
+      octomap::KeyRay ray;
+      const auto carve = [&](const octomap::point3d& end) {
+        if (!tree.computeRayKeys(origin, end, ray)) return;
+        for (const octomap::OcTreeKey& k : ray) {
+          bool inserted = false;
+          free.Insert(pack(k), &inserted);
+          if (inserted) free_keys.push_back(pack(k));
+        }
+      };
+      const auto cast = [&](const std::vector<Eigen::Vector3f>& points, double max_range) {
+        FlatIndex endpoints(points.size() / 4);
+        for (const Eigen::Vector3f& p : points) {
+          const octomap::OcTreeKey key = tree.coordToKey(octomap::point3d(p.x(), p.y(), p.z()));
+          bool inserted = false;
+          endpoints.Insert(pack(key), &inserted);
+          if (!inserted) continue;
+          const octomap::point3d end = tree.keyToCoord(key);
+          if ((end - origin).norm() <= max_range) {
+            carve(end);
+            octomap::OcTreeKey end_key;
+            if (tree.coordToKeyChecked(end, end_key)) {
+              occupied.Insert(pack(end_key), &inserted);
+              if (inserted) u.occupied.push_back(pack(end_key));
+            }
+          } else {
+            carve(origin + (end - origin).normalized() * static_cast<float>(max_range));
+          }
+        }
+      };
+      cast(data[v].scan_objects, options.octomap_max_range_m);
+      const double corridor_end = data[v].farthest_bunch_m > 0    ? data[v].farthest_bunch_m
+                                  : data[v].farthest_object_m > 0 ? data[v].farthest_object_m
+                                                                  : options.octomap_max_range_m;
+      cast(data[v].scan_background,
+           std::min(options.octomap_max_range_m, corridor_end + options.octomap_corridor_margin_m));
+      u.free.reserve(free_keys.size());
+      for (uint64_t k : free_keys) {
+        if (occupied.Find(k) < 0) u.free.push_back(k);
+      }
+      std::sort(u.free.begin(), u.free.end());
+      std::sort(u.occupied.begin(), u.occupied.end());
+      return u;
+    };
+    std::vector<size_t> used;
+    for (size_t v = 0; v < data.size(); ++v) {
+      if (!data[v].reject) used.push_back(v);
+    }
+    // Views per batch: enough for the threads, few enough to bound the
+    // memory of the pending updates.
+    const size_t batch = static_cast<size_t>(std::max(1, 2 * options.num_threads));
+    for (size_t first = 0; first < used.size(); first += batch) {
+      const size_t count = std::min(batch, used.size() - first);
+      std::vector<ScanUpdate> updates(count);
+      ParallelFor(static_cast<int>(count), options.num_threads, [&](int i) { updates[i] = compute(used[first + i]); });
+      for (const ScanUpdate& u : updates) {
+        const auto unpack = [](uint64_t k) {
+          return octomap::OcTreeKey(static_cast<uint16_t>(k), static_cast<uint16_t>(k >> 16),
+                                    static_cast<uint16_t>(k >> 32));
+        };
+        for (uint64_t k : u.free) tree.updateNode(unpack(k), false, /*lazy_eval=*/true);
+        for (uint64_t k : u.occupied) tree.updateNode(unpack(k), true, /*lazy_eval=*/true);
+        ++summary.num_octomap_scans;
+      }
     }
     tree.updateInnerOccupancy();
     // The .bt layout of AbstractOccupancyOcTree::writeBinary, byte for byte (maximum-likelihood

@@ -11,10 +11,11 @@
 //     whole (2e+1)^2 neighbourhood carries the same instance id (the mask
 //     eroded by e pixels, per category), which drops the mixed pixels at
 //     object edges.
-//     Each (instance, view) cloud is voxel-downsampled on its own, so every
-//     point remembers the view it came from; the views are then
-//     concatenated per instance.
-//  2. Statistical outlier removal (PCL) cleans each instance's cloud.
+//     Each (instance, view) cloud is voxel-downsampled on its own
+//     (point_filters.h), so every point remembers the view it came from;
+//     the views are then concatenated per instance.
+//  2. Statistical outlier removal (point_filters.h; PCL's rule, an exact
+//     grid k-nearest search) cleans each instance's cloud.
 //  3. Leaves: a RANSAC plane (PCL SACMODEL_PLANE, refined on its inliers);
 //     the inliers are projected into the plane and the disk is the
 //     circumscribed circle of their outline (LeafCentreMethod); the normal
@@ -29,7 +30,8 @@
 //         (poses of different views independent);
 //       - the view-to-view spread: the delete-one-view jackknife of the
 //         whole fit, which sees occlusion (each view shows a different part
-//         of the outline) and misregistration;
+//         of the outline) and misregistration (a leaf's refits from per-view
+//         sums and outlines, leaf_disk.h);
 //       - the fit's own noise (Gauss-Newton covariance of the plane from
 //         the residuals) and, for the disk centre and radius, an outline
 //         model term, `outline_sigma_fraction` x radius, in the plane: the
@@ -37,8 +39,10 @@
 //         circle through its outline is off by a fraction of the radius
 //         that no residual reveals (calibrated in docs/depth_fusion.md).
 //  6. All views go into one OctoMap OcTree, each as a scan from its camera
-//     centre (free space carved along every ray), serialised in OctoMap's
-//     binary format (.bt) for later visibility queries (OccupancyMap).
+//     centre (free space carved along every ray; the background's rays only
+//     through the corridor in front of what the view looked at),
+//     serialised in OctoMap's binary format (.bt) for later visibility
+//     queries (OccupancyMap).
 //
 // Instances are classified by the annotations' category for their
 // instance_id (COCO "bunch" / "leaf"); instances without a categorised
@@ -96,8 +100,10 @@ struct DepthFusionOptions {
   double max_depth_m = 3.0;
   // Voxel grid of every (instance, view) cloud.
   double voxel_size_m = 0.002;
-  // Statistical outlier removal: neighbours, and the cut in standard
-  // deviations of the mean neighbour distance.
+  // Statistical outlier removal on one point per voxel of this edge (all
+  // views together): neighbours, and the cut in standard deviations of the
+  // mean neighbour distance. A point stays when its voxel does.
+  double outlier_voxel_size_m = 0.002;
   int outlier_mean_k = 16;
   double outlier_stddev_mult = 2.5;
   // Fewer cleaned points than this: the instance is not fitted.
@@ -138,6 +144,13 @@ struct DepthFusionOptions {
   // bunches all go in (the endpoints are merged per voxel anyway), so thin
   // leaves are not carved away by the rays that pass them.
   int octomap_pixel_stride = 4;
+  // Background rays (pixels of no leaf or bunch) carve free space only up to
+  // the farthest leaf or bunch point of their view plus this margin: the
+  // corridor between the camera and what it looked at, which is where
+  // visibility is asked. Free space farther back stays unknown; it was three
+  // quarters of the map's cost (docs/depth_fusion.md). Infinity: the whole
+  // range, as a plain scan.
+  double octomap_corridor_margin_m = 0.1;
 
   int num_threads = 1;
 

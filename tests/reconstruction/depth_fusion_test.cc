@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -345,6 +346,16 @@ TEST(DepthFusionOptions, Validation) {
   o = {};
   o.radius_quantile = 1.5;
   EXPECT_FALSE(o.IsValid(&error));
+  o = {};
+  o.outlier_voxel_size_m = -0.002;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("outlier_voxel_size_m"), std::string::npos);
+  o = {};
+  o.octomap_corridor_margin_m = std::nan("");
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("octomap_corridor_margin_m"), std::string::npos);
+  o.octomap_corridor_margin_m = std::numeric_limits<double>::infinity();
+  EXPECT_TRUE(o.IsValid(&error)) << error;
   o = {};
   o.num_threads = 0;
   EXPECT_FALSE(o.IsValid(&error));

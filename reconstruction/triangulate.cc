@@ -64,6 +64,14 @@ std::string TriangulateSummary::ToText() const {
                   c.reliable ? "" : " [few redundant observations]");
     noise += part;
   }
+  std::string per_pass = "BA per noise pass:";
+  for (size_t i = 0; i < noise_passes.size(); ++i) {
+    const BundleAdjustmentSummary& p = noise_passes[i];
+    char part[160];
+    std::snprintf(part, sizeof part, "%s %d iterations %.3f s (%.1f ms/iteration)", i == 0 ? "" : ";",
+                  p.num_iterations, p.time_s, p.num_iterations > 0 ? 1e3 * p.time_s / p.num_iterations : 0.0);
+    per_pass += part;
+  }
   char buf[1024];
   std::snprintf(buf, sizeof buf,
                 "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
@@ -74,7 +82,7 @@ std::string TriangulateSummary::ToText() const {
                 num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.BriefReport().c_str(),
                 covariance_method.c_str(), covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s,
                 total_time_s);
-  return buf + noise + "\n";
+  return buf + noise + "\n" + (noise_passes.empty() ? "" : per_pass + "\n");
 }
 
 namespace {
@@ -937,9 +945,11 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
   TriangulateSummary summary;
   NoiseResiduals noise;
   Reconstruction recon = ReconstructOnce(session, options, &summary, &noise);
+  std::vector<BundleAdjustmentSummary> noise_passes = {summary.bundle_adjustment};
   if (!options.sigma_px_auto) {
     recon.pixel_noise.method = "given";
     summary.pixel_noise = recon.pixel_noise;
+    summary.noise_passes = noise_passes;
     if (summary_out) *summary_out = summary;
     return recon;
   }
@@ -981,8 +991,10 @@ Reconstruction ReconstructSession(const Session& session, const TriangulateOptio
     source = next_source;
     noise = NoiseResiduals();
     recon = ReconstructOnce(session, pass, &summary, &noise);
+    noise_passes.push_back(summary.bundle_adjustment);
     ++passes;
   }
+  summary.noise_passes = noise_passes;
   recon.pixel_noise.method = "auto";
   recon.pixel_noise.num_passes = passes;
   for (PixelNoiseCategory& c : recon.pixel_noise.categories) c.source = source[c.category];

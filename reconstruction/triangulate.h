@@ -92,6 +92,9 @@ struct TriangulateSummary {
   double depth_time_s = 0;
   std::filesystem::path octomap_file;  // empty when no depth
   BundleAdjustmentSummary bundle_adjustment;
+  // The adjustment of every pixel-noise pass, in order (one without
+  // sigma_px_auto); the last is `bundle_adjustment`.
+  std::vector<BundleAdjustmentSummary> noise_passes;
   std::string covariance_method;
   double triangulation_time_s = 0;
   double adjustment_time_s = 0;  // BA and covariance (wall clock)

@@ -470,8 +470,16 @@ TEST(Triangulate, AutoSigmaEstimatesTheTruePixelNoiseAndScalesTheCovariances) {
       const testing::NoisySession ns = testing::MakeNoisySession(so, true_sigma, true, 0.0, 3000 + trial);
       TriangulateOptions o = QuietOptions();
       o.sigma_px_auto = true;
-      const Reconstruction r = ReconstructSession(ns.session, o, nullptr);
+      TriangulateSummary summary;
+      const Reconstruction r = ReconstructSession(ns.session, o, &summary);
       ASSERT_EQ(r.pixel_noise.method, "auto");
+      // Every noise pass's adjustment is reported, the last as the summary's.
+      ASSERT_EQ(static_cast<int>(summary.noise_passes.size()), r.pixel_noise.num_passes);
+      EXPECT_EQ(summary.noise_passes.back().num_iterations, summary.bundle_adjustment.num_iterations);
+      EXPECT_EQ(summary.noise_passes.back().final_cost, summary.bundle_adjustment.final_cost);
+      EXPECT_NE(summary.ToText().find("BA per noise pass: " + std::to_string(summary.noise_passes[0].num_iterations) +
+                                      " iterations"),
+                std::string::npos);
       const PixelNoiseCategory* bunch = r.pixel_noise.Find("bunch");
       const PixelNoiseCategory* leaf = r.pixel_noise.Find("leaf");
       ASSERT_NE(bunch, nullptr);

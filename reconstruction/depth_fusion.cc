@@ -7,8 +7,6 @@
 #include <map>
 #include <numeric>
 #include <sstream>
-#include <unordered_map>
-#include <tuple>
 #include <utility>
 
 #include <Eigen/Cholesky>

@@ -11,7 +11,8 @@ add_library(seereach_reconstruction
   association.cc
   depth_fusion.cc
   leaf_disk.cc
-  point_filters.cc)
+  point_filters.cc
+  sphere_fit.cc)
 target_link_libraries(seereach_reconstruction PUBLIC seereach_core)
 target_link_libraries(seereach_reconstruction PRIVATE Ceres::ceres)
 # Depth fusion: PCL and OctoMap stay private to depth_fusion.cc.

@@ -37,6 +37,7 @@
 #include "core/parallel.h"
 #include "reconstruction/leaf_disk.h"
 #include "reconstruction/point_filters.h"
+#include "reconstruction/sphere_fit.h"
 
 namespace seereach {
 namespace {
@@ -353,76 +354,40 @@ struct SphereFit {
   bool fit_covariance_ok = false;
 };
 
-// Least squares sphere (centre, radius) through `points[indices]`, residual
-// |p - c| - r, by Gauss-Newton from `start` with the analytic Jacobian (the
-// objective PCL's optimizeModelCoefficients minimises, by Levenberg-Marquardt
-// with numeric differences, which was a quarter of the fitting time).
-Eigen::Vector4d RefineSphere(const std::vector<Eigen::Vector3d>& points, const pcl::Indices& indices,
-                             Eigen::Vector4d x) {
-  for (int iteration = 0; iteration < 20; ++iteration) {
-    Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
-    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
-    for (const int i : indices) {
-      const Eigen::Vector3d d = points[i] - x.head<3>();
-      const double len = d.norm();
-      if (!(len > 0)) continue;
-      Eigen::Vector4d j;
-      j << -d / len, -1.0;
-      jtj += j * j.transpose();
-      jtr += j * (len - x(3));
-    }
-    const Eigen::LDLT<Eigen::Matrix4d> ldlt(jtj);
-    if (ldlt.info() != Eigen::Success) break;
-    const Eigen::Vector4d step = -ldlt.solve(jtr);
-    if (!step.allFinite()) break;
-    x += step;
-    if (step.norm() < 1e-9) break;
-  }
-  return x;
-}
-
-// `start` set: `subset` is already the inlier set (the jackknife refits of
-// a fit's inliers), and the sphere is only refined on it from `start`.
+// RANSAC on every k-th point of `subset` (as for leaves), then the sphere is
+// refined on all points within the threshold of it.
 std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vector<int>& subset,
-                                       const DepthFusionOptions& options, std::string* reason,
-                                       const std::optional<Eigen::Vector4f>& start = std::nullopt) {
+                                       const DepthFusionOptions& options, std::string* reason) {
   std::vector<Eigen::Vector3d> sub;
   sub.reserve(subset.size());
   for (int i : subset) sub.push_back(pts.points[i]);
   pcl::PointIndices inliers;
   pcl::ModelCoefficients coefficients;
-  if (!start) {
-    // RANSAC on every k-th point (as for leaves), then the sphere is
-    // refined on all points within the threshold of it.
-    pcl::SACSegmentation<pcl::PointXYZ> seg;
-    seg.setModelType(pcl::SACMODEL_SPHERE);
-    seg.setMethodType(pcl::SAC_RANSAC);
-    seg.setDistanceThreshold(options.sphere_distance_threshold_m);
-    seg.setMaxIterations(options.sphere_max_iterations);
-    seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
-    seg.setOptimizeCoefficients(true);
-    seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
-    pcl::PointIndices sample_inliers;
-    pcl::ModelCoefficients sample_model;
-    seg.segment(sample_inliers, sample_model);
-    if (sample_model.values.size() == 4) {
-      const Eigen::Vector3d c(sample_model.values[0], sample_model.values[1], sample_model.values[2]);
-      const double r = sample_model.values[3];
-      for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
-        if (std::abs((sub[i] - c).norm() - r) <= options.sphere_distance_threshold_m) inliers.indices.push_back(i);
-      }
-      if (static_cast<int>(inliers.indices.size()) >= options.min_points) {
-        const Eigen::Vector4d refined = RefineSphere(sub, inliers.indices, Eigen::Vector4d(c.x(), c.y(), c.z(), r));
-        coefficients.values = {static_cast<float>(refined(0)), static_cast<float>(refined(1)),
-                               static_cast<float>(refined(2)), static_cast<float>(refined(3))};
-      }
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(pcl::SACMODEL_SPHERE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(options.sphere_distance_threshold_m);
+  seg.setMaxIterations(options.sphere_max_iterations);
+  seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
+  pcl::PointIndices sample_inliers;
+  pcl::ModelCoefficients sample_model;
+  seg.segment(sample_inliers, sample_model);
+  if (sample_model.values.size() == 4) {
+    const Eigen::Vector3d c(sample_model.values[0], sample_model.values[1], sample_model.values[2]);
+    const double r = sample_model.values[3];
+    for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
+      if (std::abs((sub[i] - c).norm() - r) <= options.sphere_distance_threshold_m) inliers.indices.push_back(i);
     }
-  } else {
-    inliers.indices.resize(sub.size());
-    std::iota(inliers.indices.begin(), inliers.indices.end(), 0);
-    const Eigen::Vector4d refined = RefineSphere(sub, inliers.indices, start->cast<double>());
-    coefficients.values = {static_cast<float>(refined(0)), static_cast<float>(refined(1)),
-                           static_cast<float>(refined(2)), static_cast<float>(refined(3))};
+    if (static_cast<int>(inliers.indices.size()) >= options.min_points) {
+      // Gauss-Newton with the analytic Jacobian (sphere_fit.h): PCL's own
+      // refinement is Levenberg-Marquardt with numeric differences, which was
+      // a quarter of the fitting time.
+      const Eigen::Vector4d refined = RefineSphere(sub, inliers.indices, Eigen::Vector4d(c.x(), c.y(), c.z(), r));
+      coefficients.values = {static_cast<float>(refined(0)), static_cast<float>(refined(1)),
+                             static_cast<float>(refined(2)), static_cast<float>(refined(3))};
+    }
   }
   if (static_cast<int>(inliers.indices.size()) < options.min_points || coefficients.values.size() != 4) {
     *reason = fmt::format("sphere fit found {} inliers (fewer than {})", inliers.indices.size(), options.min_points);
@@ -689,17 +654,35 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     bunch.view_ids = ViewIds(shares, session);
     Eigen::Matrix4d cov = fit->fit_covariance;
     cov.topLeftCorner<3, 3>() += PoseCovariance(fit->centre, std::nullopt, shares, views).topLeftCorner<3, 3>();
-    const Eigen::Vector4f start(static_cast<float>(fit->centre.x()), static_cast<float>(fit->centre.y()),
-                                static_cast<float>(fit->centre.z()), static_cast<float>(fit->radius));
+    // Refits without each view: the sphere's by one Gauss-Newton step from
+    // the fit (sphere_fit.h), the silhouette's directly.
     const bool sphere = options.bunch_method == BunchMethod::kSphere;
+    std::optional<SphereJackknife> refits;
+    if (sphere) {
+      std::vector<Eigen::Vector3d> inlier_points;
+      std::vector<int> inlier_views;
+      for (int i : fit->inliers) {
+        inlier_points.push_back(raw.points[i]);
+        inlier_views.push_back(raw.view_index[i]);
+      }
+      refits.emplace(inlier_points, inlier_views,
+                     Eigen::Vector4d(fit->centre.x(), fit->centre.y(), fit->centre.z(), fit->radius));
+    }
     const std::vector<int>& jack_points = sphere ? fit->inliers : all;
     const auto jack = JackknifeOverViews<4>(raw, jack_points, [&](int view) {
-      const std::vector<int> subset = WithoutView(raw, jack_points, view);
-      std::string ignored;
-      const std::optional<SphereFit> f =
-          sphere ? FitSphereOnce(raw, subset, options, &ignored, start) : fit_bunch(subset, &ignored);
       std::optional<Eigen::Vector4d> theta;
-      if (f) theta = Eigen::Vector4d(f->centre.x(), f->centre.y(), f->centre.z(), f->radius);
+      if (refits) {
+        if (refits->NumPointsWithout(view) < options.min_points) return theta;
+        theta = refits->Without(view);
+        if (theta && ((*theta)(3) < options.sphere_min_radius_m || (*theta)(3) > options.sphere_max_radius_m)) {
+          theta.reset();
+        }
+        return theta;
+      }
+      std::string ignored;
+      if (const std::optional<SphereFit> f = fit_bunch(WithoutView(raw, jack_points, view), &ignored)) {
+        theta = Eigen::Vector4d(f->centre.x(), f->centre.y(), f->centre.z(), f->radius);
+      }
       return theta;
     });
     if (jack) {

@@ -70,8 +70,7 @@ using Matrix7d = Eigen::Matrix<double, 7, 7>;
 
 enum class LeafCentreMethod {
   // Centre and radius of the smallest circle enclosing the projected
-  // inliers, after dropping the outermost `1 - radius_quantile` of them
-  // around a first circle (robust to stray points).
+  // inliers (strays are the outlier removal's and the plane test's job).
   kCircumscribedCircle,
   // Centroid of the projected inliers; radius = `radius_quantile` of their
   // distances from it.

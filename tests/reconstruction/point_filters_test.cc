@@ -1,8 +1,8 @@
 // Depth fusion's PCL-free geometry against brute force: the voxel grid
 // against a direct grouping, the grid k-nearest search and the outlier rule
 // against an all-pairs search, the convex hull and the smallest enclosing
-// circle against exhaustive checks, and the jackknife's delete-one-group
-// refits against refitting the remaining points from scratch.
+// circle against exhaustive checks, and the leaf and sphere jackknifes'
+// delete-one-group refits against refitting the remaining points.
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +16,7 @@
 #include "core/rng.h"
 #include "reconstruction/leaf_disk.h"
 #include "reconstruction/point_filters.h"
+#include "reconstruction/sphere_fit.h"
 
 namespace seereach {
 namespace {
@@ -211,6 +212,43 @@ TEST(PlaneDiskJackknife, RefitsEqualRefittingTheRemainingPoints) {
   const std::optional<PlaneDisk> all = jack.Without(99);
   ASSERT_TRUE(all);
   EXPECT_LT((all->centre - full.centre).norm(), 3e-5);
+}
+
+TEST(SphereJackknife, OneStepRefitsEqualConvergedRefits) {
+  // The visible cap of a 5 cm bunch from 6 views, each seeing a different
+  // side of it, with 1.5 mm noise: what the depth points of a bunch are.
+  Rng rng(7, 0);
+  const Eigen::Vector3d centre(0.05, -0.1, 0.7);
+  const double radius = 0.05;
+  std::vector<Eigen::Vector3d> points;
+  std::vector<int> view;
+  for (int v = 0; v < 6; ++v) {
+    const double azimuth0 = v * 0.9;
+    for (int i = 0; i < 800; ++i) {
+      const double az = azimuth0 + rng.Uniform(0, 1.6), el = rng.Uniform(-0.9, 0.9);
+      const Eigen::Vector3d dir(std::cos(el) * std::sin(az), std::sin(el), -std::cos(el) * std::cos(az));
+      points.push_back(centre + (radius + 0.0015 * rng.Normal()) * dir);
+      view.push_back(v);
+    }
+  }
+  std::vector<int> all(points.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  const Eigen::Vector4d full = RefineSphere(points, all, Eigen::Vector4d(0.06, -0.09, 0.71, 0.04));
+  EXPECT_LT((full.head<3>() - centre).norm(), 1e-3);
+  const SphereJackknife jack(points, view, full);
+  for (int v = 0; v < 6; ++v) {
+    std::vector<int> rest;
+    for (int i : all) {
+      if (view[i] != v) rest.push_back(i);
+    }
+    EXPECT_EQ(jack.NumPointsWithout(v), static_cast<int>(rest.size()));
+    const Eigen::Vector4d converged = RefineSphere(points, rest, full);
+    const std::optional<Eigen::Vector4d> one_step = jack.Without(v);
+    ASSERT_TRUE(one_step);
+    // One Gauss-Newton step: its error is a small fraction of the step.
+    EXPECT_LT((*one_step - converged).norm(), 0.05 * (converged - full).norm() + 1e-7) << "view " << v;
+    EXPECT_GT((converged - full).norm(), 1e-5);  // the refits do move
+  }
 }
 
 }  // namespace

@@ -5,7 +5,8 @@
 // its phases, and the point counts.
 //
 //   seereach sim --bunches 30 --seed 202 --out S
-//   bench_depth_fusion --session=S [--threads=N] [--octomap-stride=N] [--no-octomap]
+//   bench_depth_fusion --session=S [--threads=N] [--octomap-stride=N] [--corridor-margin=M|inf]
+//                      [--no-octomap]
 //
 // See docs/BENCHMARKS.md ("Depth fusion").
 
@@ -61,6 +62,8 @@ int main(int argc, char** argv) {
       options.num_threads = std::stoi(a.substr(10));
     } else if (a.rfind("--octomap-stride=", 0) == 0) {
       options.octomap_pixel_stride = std::stoi(a.substr(17));
+    } else if (a.rfind("--corridor-margin=", 0) == 0) {
+      options.octomap_corridor_margin_m = std::stod(a.substr(18));  // "inf": the whole range
     } else if (a == "--no-octomap") {
       options.build_octomap = false;
     } else {

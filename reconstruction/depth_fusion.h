@@ -146,9 +146,9 @@ struct DepthFusionOptions {
   // Background rays (pixels of no leaf or bunch) carve free space only up to
   // the farthest leaf or bunch point of their view plus this margin: the
   // corridor between the camera and what it looked at, which is where
-  // visibility is asked. Free space farther back stays unknown; it was three
-  // quarters of the map's cost (docs/depth_fusion.md). Infinity: the whole
-  // range, as a plain scan.
+  // visibility is asked. Free space farther back stays unknown; it was half
+  // of the map's cost (docs/depth_fusion.md). Infinity: the whole range, as
+  // a plain scan.
   double octomap_corridor_margin_m = 0.1;
 
   int num_threads = 1;

@@ -192,6 +192,17 @@ struct InstancePoints {
   std::vector<int> view_index;  // into the session's views
 };
 
+InstancePoints Subset(const InstancePoints& pts, const std::vector<int>& indices) {
+  InstancePoints out;
+  out.points.reserve(indices.size());
+  out.view_index.reserve(indices.size());
+  for (int i : indices) {
+    out.points.push_back(pts.points[i]);
+    out.view_index.push_back(pts.view_index[i]);
+  }
+  return out;
+}
+
 struct LeafFit {
   Eigen::Vector3d centre, normal;
   double radius = 0;
@@ -230,6 +241,25 @@ Eigen::Vector3d OrientTowardsCameras(const Eigen::Vector3d& normal, const Eigen:
   return s < 0 ? -normal : normal;
 }
 
+// PCL's RANSAC (fixed seed, one thread) on every k-th point of `sub` (at
+// most ransac_max_points); the model's coefficients, empty when none was
+// found. Radius limits only for spheres.
+std::vector<float> RansacModel(const std::vector<Eigen::Vector3d>& sub, int model, double threshold_m,
+                               int max_iterations, const DepthFusionOptions& options) {
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(model);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(threshold_m);
+  seg.setMaxIterations(max_iterations);
+  if (model == pcl::SACMODEL_SPHERE) seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
+  pcl::PointIndices sample_inliers;
+  pcl::ModelCoefficients coefficients;
+  seg.segment(sample_inliers, coefficients);
+  return coefficients.values;
+}
+
 // The plane through the points and the disk of the centroid method: the
 // centroid of the projected points, radius their `quantile` distance from it.
 PlaneDisk CentroidDisk(const std::vector<Eigen::Vector3d>& points, double quantile) {
@@ -258,19 +288,11 @@ std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<
   sub.reserve(subset.size());
   for (int i : subset) sub.push_back(pts.points[i]);
   pcl::PointIndices inliers;
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setModelType(pcl::SACMODEL_PLANE);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(options.plane_distance_threshold_m);
-  seg.setMaxIterations(options.plane_max_iterations);
-  seg.setOptimizeCoefficients(true);
-  seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
-  pcl::PointIndices sample_inliers;
-  pcl::ModelCoefficients coefficients;
-  seg.segment(sample_inliers, coefficients);
-  if (coefficients.values.size() == 4) {
-    const Eigen::Vector3d normal(coefficients.values[0], coefficients.values[1], coefficients.values[2]);
-    const double offset = coefficients.values[3];
+  const std::vector<float> plane = RansacModel(sub, pcl::SACMODEL_PLANE, options.plane_distance_threshold_m,
+                                               options.plane_max_iterations, options);
+  if (plane.size() == 4) {
+    const Eigen::Vector3d normal(plane[0], plane[1], plane[2]);
+    const double offset = plane[3];
     for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
       if (std::abs(normal.dot(sub[i]) + offset) <= options.plane_distance_threshold_m) inliers.indices.push_back(i);
     }
@@ -304,13 +326,8 @@ std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<
   fit.rms = std::sqrt(ss / n);
   Eigen::Vector2d m;
   if (options.leaf_centre_method == LeafCentreMethod::kCircumscribedCircle) {
-    std::vector<Eigen::Vector3d> inlier_points;
-    std::vector<int> inlier_views;
-    for (int i : fit.inliers) {
-      inlier_points.push_back(pts.points[i]);
-      inlier_views.push_back(pts.view_index[i]);
-    }
-    fit.refits.emplace(inlier_points, inlier_views, fit.normal);
+    const InstancePoints inliers_of_fit = Subset(pts, fit.inliers);
+    fit.refits.emplace(inliers_of_fit.points, inliers_of_fit.view_index, fit.normal);
     std::vector<Eigen::Vector2d> outline;
     for (const Eigen::Vector3d& p : fit.refits->OutlinePoints()) outline.emplace_back((p - mean).dot(u), (p - mean).dot(w));
     const Circle2 c = SmallestEnclosingCircle(outline);
@@ -363,20 +380,11 @@ std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vec
   for (int i : subset) sub.push_back(pts.points[i]);
   pcl::PointIndices inliers;
   pcl::ModelCoefficients coefficients;
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setModelType(pcl::SACMODEL_SPHERE);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(options.sphere_distance_threshold_m);
-  seg.setMaxIterations(options.sphere_max_iterations);
-  seg.setRadiusLimits(options.sphere_min_radius_m, options.sphere_max_radius_m);
-  seg.setOptimizeCoefficients(true);
-  seg.setInputCloud(ToCloud(EveryKth(sub, options.ransac_max_points)));
-  pcl::PointIndices sample_inliers;
-  pcl::ModelCoefficients sample_model;
-  seg.segment(sample_inliers, sample_model);
-  if (sample_model.values.size() == 4) {
-    const Eigen::Vector3d c(sample_model.values[0], sample_model.values[1], sample_model.values[2]);
-    const double r = sample_model.values[3];
+  const std::vector<float> sphere = RansacModel(sub, pcl::SACMODEL_SPHERE, options.sphere_distance_threshold_m,
+                                                options.sphere_max_iterations, options);
+  if (sphere.size() == 4) {
+    const Eigen::Vector3d c(sphere[0], sphere[1], sphere[2]);
+    const double r = sphere[3];
     for (int i = 0; i < static_cast<int>(sub.size()); ++i) {
       if (std::abs((sub[i] - c).norm() - r) <= options.sphere_distance_threshold_m) inliers.indices.push_back(i);
     }
@@ -659,13 +667,8 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     const bool sphere = options.bunch_method == BunchMethod::kSphere;
     std::optional<SphereJackknife> refits;
     if (sphere) {
-      std::vector<Eigen::Vector3d> inlier_points;
-      std::vector<int> inlier_views;
-      for (int i : fit->inliers) {
-        inlier_points.push_back(raw.points[i]);
-        inlier_views.push_back(raw.view_index[i]);
-      }
-      refits.emplace(inlier_points, inlier_views,
+      const InstancePoints inliers = Subset(raw, fit->inliers);
+      refits.emplace(inliers.points, inliers.view_index,
                      Eigen::Vector4d(fit->centre.x(), fit->centre.y(), fit->centre.z(), fit->radius));
     }
     const std::vector<int>& jack_points = sphere ? fit->inliers : all;

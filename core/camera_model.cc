@@ -78,6 +78,26 @@ std::optional<Eigen::Vector2d> UndistortFov(double omega, const Eigen::Vector2d&
   return target * (std::tan(r_d * omega) / (a * omega * r_d));
 }
 
+// A value with its gradient in the two normalised coordinates: forward-mode
+// derivatives through the templated distortion models (what they need).
+struct Dual {
+  double v = 0;
+  Eigen::Vector2d d = Eigen::Vector2d::Zero();
+  Dual() = default;
+  explicit Dual(double value) : v(value) {}
+  Dual(double value, const Eigen::Vector2d& grad) : v(value), d(grad) {}
+};
+Dual operator+(const Dual& a, const Dual& b) { return {a.v + b.v, a.d + b.d}; }
+Dual operator-(const Dual& a, const Dual& b) { return {a.v - b.v, a.d - b.d}; }
+Dual operator*(const Dual& a, const Dual& b) { return {a.v * b.v, b.v * a.d + a.v * b.d}; }
+Dual operator/(const Dual& a, const Dual& b) { return {a.v / b.v, (a.d - (a.v / b.v) * b.d) / b.v}; }
+bool operator<(const Dual& a, const Dual& b) { return a.v < b.v; }
+Dual sqrt(const Dual& a) {
+  const double r = std::sqrt(a.v);
+  return {r, a.d / (2 * r)};
+}
+Dual atan(const Dual& a) { return {std::atan(a.v), a.d / (1 + a.v * a.v)}; }
+
 }  // namespace
 
 std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
@@ -99,17 +119,15 @@ Eigen::Vector2d NormalizedToPixel(const Camera& camera, const Eigen::Vector2d& n
 }
 
 Eigen::Matrix2d NormalizedToPixelJacobian(const Camera& camera, const Eigen::Vector2d& normalized) {
-  // Central differences: the models are smooth, and 1e-6 of a normalised
-  // unit leaves an error of ~1e-12 relative, far below any use of it here.
   if (camera.model == CameraModelType::kPinhole) return Eigen::Vector2d(camera.fx, camera.fy).asDiagonal();
-  constexpr double h = 1e-6;
+  // Forward-mode derivatives through the same templated distortion that
+  // projects (the association evaluates this for every predicted keypoint).
+  const Dual x(normalized.x(), Eigen::Vector2d::UnitX()), y(normalized.y(), Eigen::Vector2d::UnitY());
+  Dual xd, yd;
+  ApplyDistortion(camera, x, y, &xd, &yd);
   Eigen::Matrix2d j;
-  for (int axis = 0; axis < 2; ++axis) {
-    Eigen::Vector2d step = Eigen::Vector2d::Zero();
-    step[axis] = h;
-    j.col(axis) = (NormalizedToPixel(camera, normalized + step) - NormalizedToPixel(camera, normalized - step)) /
-                  (2 * h);
-  }
+  j.row(0) = camera.fx * xd.d.transpose();
+  j.row(1) = camera.fy * yd.d.transpose();
   return j;
 }
 

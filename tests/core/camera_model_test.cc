@@ -235,6 +235,27 @@ TEST(CameraModel, AutodiffThroughEveryModelMatchesFiniteDifferences) {
 
 // The Jacobian that maps pixel noise into normalised units: exact for
 // PINHOLE, and for FISHEYE it matches a finite difference of the projection.
+// The forward-mode Jacobian against central differences of the projection,
+// for every distorted model, off the axis and inside the near-axis series.
+TEST(CameraModel, NormalizedToPixelJacobianMatchesCentralDifferences) {
+  Camera fov = OpenCvCamera();
+  fov.model = CameraModelType::kFov;
+  fov.distortion = {1.7, 0, 0, 0, 0};
+  for (const Camera& cam : {OpenCvCamera(), FisheyeCamera(), fov}) {
+    for (const Eigen::Vector2d& n : {Eigen::Vector2d(0.31, -0.22), Eigen::Vector2d(-0.9, 0.6),
+                                     Eigen::Vector2d(2e-6, -3e-6), Eigen::Vector2d(0, 0)}) {
+      const Eigen::Matrix2d j = NormalizedToPixelJacobian(cam, n);
+      constexpr double h = 1e-7;
+      for (int axis = 0; axis < 2; ++axis) {
+        const Eigen::Vector2d step = h * Eigen::Vector2d::Unit(axis);
+        const Eigen::Vector2d central = (NormalizedToPixel(cam, n + step) - NormalizedToPixel(cam, n - step)) / (2 * h);
+        EXPECT_LT((j.col(axis) - central).norm(), 1e-5 * central.norm())
+            << CameraModelName(cam.model) << " at " << n.transpose() << " axis " << axis;
+      }
+    }
+  }
+}
+
 TEST(CameraModel, NormalizedToPixelJacobianIsTheProjectionsDerivative) {
   Camera pinhole = OpenCvCamera();
   pinhole.model = CameraModelType::kPinhole;

@@ -11,8 +11,10 @@
 #include <mutex>
 #include <queue>
 #include <set>
+#include <span>
 #include <thread>
 #include <tuple>
+#include <unordered_map>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -107,6 +109,10 @@ struct ViewGeometry {
   // Largest eigenvalues of the pose covariance's rotation (rad^2) and
   // translation (m^2) blocks.
   double rotation_variance = 0, translation_variance = 0;
+  // The view's region (world axis-aligned box): the image pyramid, widened
+  // by the largest InView margin, from the centre out to max_depth_m. Every
+  // point InView accepts lies in it. Unbounded without a depth limit.
+  Eigen::Vector3d region_min = Eigen::Vector3d::Constant(-kInf), region_max = Eigen::Vector3d::Constant(kInf);
 };
 
 struct Detection {
@@ -200,28 +206,46 @@ class Associator {
     return std::sqrt(r.dot(s.inverse() * r));
   }
 
-  // Whether a world point can be a labelled keypoint in view v: its
-  // projection must lie in the image, up to the gate of a point at the image
-  // border (pixel noise and pose noise; rotation noise moves a point at
-  // normalised radius r by (1 + r^2) times the angle). Labelled keypoints
-  // are inside the image, and the linearised gate of a point predicted far
-  // outside it means nothing: at 80 degrees off the axis 0.2 degree of
-  // rotation noise spans the whole image.
-  bool InImage(int v, const Eigen::Vector3d& x_world, const Eigen::Vector2d& xn) const {
-    const ViewGeometry& g = views_[v];
+  // Normalised projection and depth of a world point in view v, without
+  // the noise model: the cheap test before Predict.
+  void Project(int v, const Eigen::Vector3d& x_world, Eigen::Vector2d* xn, double* depth) const {
+    const Eigen::Vector3d xc = views_[v].cam_from_world * x_world;
+    *depth = xc.z();
+    *xn = xc.head<2>() / xc.z();
+  }
+
+  // The margin InView widens the image by for a point at `distance2`
+  // (squared metres) from the camera.
+  double ImageMargin(const ViewGeometry& g, double distance2) const {
     const double f = 1.0 + g.image_max_r2;
-    const double distance2 = (x_world - g.centre_world).squaredNorm();
-    const double margin = o_.max_mahalanobis * std::sqrt(g.pixel_variance.maxCoeff() + f * f * g.rotation_variance +
-                                                         f * g.translation_variance / distance2);
+    return o_.max_mahalanobis * std::sqrt(g.pixel_variance.maxCoeff() + f * f * g.rotation_variance +
+                                          f * g.translation_variance / distance2);
+  }
+
+  // Whether a world point at `depth` (>= min_depth_m) can be a labelled
+  // keypoint in view v: within max_depth_m, and its projection in the image,
+  // up to the gate of a point at the image border (pixel noise and pose
+  // noise; rotation noise moves a point at normalised radius r by (1 + r^2)
+  // times the angle). Labelled keypoints are inside the image, and the
+  // linearised gate of a point predicted far outside it means nothing: at
+  // 80 degrees off the axis 0.2 degree of rotation noise spans the whole
+  // image.
+  bool InView(int v, const Eigen::Vector3d& x_world, const Eigen::Vector2d& xn, double depth) const {
+    const ViewGeometry& g = views_[v];
+    if (!(depth <= o_.max_depth_m)) return false;
+    const double margin = ImageMargin(g, (x_world - g.centre_world).squaredNorm());
     return (xn.array() >= g.image_min_n.array() - margin).all() && (xn.array() <= g.image_max_n.array() + margin).all();
   }
+
+  // The views whose region holds at least one usable point of `h`, in
+  // increasing order: the only views where the hypothesis can be InView.
+  std::vector<int> ViewsHolding(const Hypothesis& h) const;
 
   // Weighted multi-view triangulation of one point from (view, normalised
   // observation) pairs: DLT, then Gauss-Newton on the Mahalanobis residuals;
   // the covariance is the inverse of the Gauss-Newton information.
   PointEstimate Triangulate(const std::vector<std::pair<int, Eigen::Vector2d>>& obs) const {
-    PointEstimate out;
-    if (obs.size() < 2) return out;
+    if (obs.size() < 2) return PointEstimate{};
     std::vector<Pose> poses;
     std::vector<Eigen::Vector2d> xs;
     for (const auto& [v, x] : obs) {
@@ -229,8 +253,34 @@ class Associator {
       xs.push_back(x);
     }
     const std::optional<Eigen::Vector3d> init = TriangulateDlt(poses, xs);
-    if (!init) return out;
-    Eigen::Vector3d x = *init;
+    if (!init) return PointEstimate{};
+    return RefinePoint(obs, *init);
+  }
+
+  // The same from two views, started from the midpoint of the rays' closest
+  // approach (the seeds triangulate millions of pairs; the Gauss-Newton
+  // steps below converge to the same point from either start).
+  PointEstimate TriangulatePair(int va, const Eigen::Vector2d& xa, int vb, const Eigen::Vector2d& xb) const {
+    const ViewGeometry& ga = views_[va];
+    const ViewGeometry& gb = views_[vb];
+    const Eigen::Vector3d ray_a = ga.rotation_cw.transpose() * xa.homogeneous();
+    const Eigen::Vector3d ray_b = gb.rotation_cw.transpose() * xb.homogeneous();
+    const Eigen::Vector3d w = ga.centre_world - gb.centre_world;
+    const double aa = ray_a.squaredNorm(), ab = ray_a.dot(ray_b), bb = ray_b.squaredNorm();
+    const double aw = ray_a.dot(w), bw = ray_b.dot(w);
+    const double denom = aa * bb - ab * ab;
+    // Parallel rays have no midpoint (and no usable depth).
+    if (!(denom > 1e-12 * aa * bb)) return PointEstimate{};
+    const double s = (ab * bw - bb * aw) / denom, t = (aa * bw - ab * aw) / denom;
+    const Eigen::Vector3d init = 0.5 * (ga.centre_world + s * ray_a + gb.centre_world + t * ray_b);
+    const std::array<std::pair<int, Eigen::Vector2d>, 2> obs{{{va, xa}, {vb, xb}}};
+    return RefinePoint(obs, init);
+  }
+
+  // Gauss-Newton on the Mahalanobis residuals from `init`.
+  PointEstimate RefinePoint(std::span<const std::pair<int, Eigen::Vector2d>> obs, const Eigen::Vector3d& init) const {
+    PointEstimate out;
+    Eigen::Vector3d x = init;
     Eigen::Matrix3d info = Eigen::Matrix3d::Zero();
     for (int iter = 0; iter < 5; ++iter) {
       info.setZero();
@@ -279,6 +329,13 @@ class Associator {
 
   // View geometry of every view whose camera is known.
   void PrepareViews();
+  // The grid of view regions and each view's overlapping views (with a
+  // depth limit only).
+  void IndexRegions();
+  // Grid cell of a world point (clamped to the grid) and its hash key.
+  static constexpr double kMaxCell = (1 << 21) - 1;
+  Eigen::Vector3i Cell(const Eigen::Vector3d& x_world) const;
+  static uint64_t CellKey(const Eigen::Vector3i& cell);
 
   const Session& session_;
   const AssociationOptions& o_;
@@ -290,6 +347,14 @@ class Associator {
   std::vector<int> num_slots_;  // per category
   std::vector<std::vector<std::string>> slot_names_;
   std::vector<char> assigned_;
+  // With a depth limit: a grid over the view regions (cell key -> views
+  // whose region meets the cell) and, per view, the other views whose
+  // regions overlap its own, in increasing order.
+  bool bounded_ = false;
+  Eigen::Vector3d grid_origin_ = Eigen::Vector3d::Zero();
+  double cell_m_ = 1;
+  std::unordered_map<uint64_t, std::vector<int>> views_of_cell_;
+  std::vector<std::vector<int>> overlapping_;
   int refine_rounds_ = 0;
   int centre_slot_ = -1;  // the bunch "centre" slot
 };
@@ -306,8 +371,11 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
   const Eigen::Matrix3d essential = Skew(t_ba) * r_ba;
   const double var_a = ga.pixel_variance.mean() + ga.ray_variance_at_min_depth;
   const double var_b = gb.pixel_variance.mean() + gb.ray_variance_at_min_depth;
-  std::vector<double> epipolar;
-  std::vector<int> shared;
+  // Buffers reused across the millions of pairs a thread tests.
+  thread_local std::vector<double> epipolar, sorted;
+  thread_local std::vector<int> shared;
+  epipolar.clear();
+  shared.clear();
   for (size_t k = 0; k < da.valid.size(); ++k) {
     if (!da.valid[k] || !db.valid[k]) continue;
     const Eigen::Vector3d xa = da.normalized[k].homogeneous();
@@ -319,7 +387,7 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
     shared.push_back(static_cast<int>(k));
   }
   if (shared.empty()) return std::nullopt;
-  std::vector<double> sorted = epipolar;
+  sorted = epipolar;
   std::nth_element(sorted.begin(), sorted.begin() + MedianIndex(static_cast<int>(sorted.size())), sorted.end());
   if (!(sorted[MedianIndex(static_cast<int>(sorted.size()))] <= o_.max_epipolar_sigma)) return std::nullopt;
 
@@ -329,12 +397,22 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
   seed.det_a = a;
   seed.det_b = b;
   seed.hypothesis.assign(da.valid.size(), PointEstimate{});
-  int agree = 0;
+  const int need = MedianIndex(static_cast<int>(shared.size())) + 1;
+  int agree = 0, disagree = 0;
   for (size_t s = 0; s < shared.size(); ++s) {
+    // Once the majority is out of reach the rest cannot change the answer.
+    if (static_cast<int>(shared.size()) - disagree < need) return std::nullopt;
+    ++disagree;
     const int k = shared[s];
     if (!(epipolar[s] <= o_.max_epipolar_sigma)) continue;
-    PointEstimate p = Triangulate({{da.view, da.normalized[k]}, {db.view, db.normalized[k]}});
+    PointEstimate p = TriangulatePair(da.view, da.normalized[k], db.view, db.normalized[k]);
     if (!p.ok) continue;
+    Eigen::Vector2d xn;
+    double depth = 0;
+    Project(da.view, p.point_world, &xn, &depth);
+    if (!InView(da.view, p.point_world, xn, depth)) continue;
+    Project(db.view, p.point_world, &xn, &depth);
+    if (!InView(db.view, p.point_world, xn, depth)) continue;
     // The fit's own residuals: the point is not yet uncertain about itself.
     PointEstimate fixed = p;
     fixed.covariance.setZero();
@@ -345,9 +423,10 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
     seed.angle_deg = std::max(seed.angle_deg,
                               TriangulationAngle(ga.centre_world, gb.centre_world, p.point_world) / kRadiansPerDegree);
     seed.hypothesis[k] = p;
+    --disagree;
     ++agree;
   }
-  if (agree < MedianIndex(static_cast<int>(shared.size())) + 1) return std::nullopt;
+  if (agree < need) return std::nullopt;
   if (!(seed.angle_deg >= o_.min_seed_angle_deg)) return std::nullopt;
   // Two detections of one bunch agree on its size (scale x depth).
   if (o_.max_bunch_scale_ratio > 0 && da.scale > 0 && db.scale > 0 && centre_slot_ >= 0 &&
@@ -393,7 +472,7 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
   std::array<double, kNumRim> rim_radius2{};
   const double gate2 = o_.max_mahalanobis * o_.max_mahalanobis;
   std::vector<double> errors;
-  for (int v = 0; v < static_cast<int>(views_.size()); ++v) {
+  for (int v : ViewsHolding(h)) {
     if (fixed_views.count(v)) continue;
     const std::vector<int>& candidates = by_view_[category][v];
     if (candidates.empty()) continue;
@@ -401,18 +480,21 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
     for (int k = 0; k < slots; ++k) {
       usable[k] = 0;
       if (!h[k].ok) continue;
-      Eigen::Matrix<double, 2, 3> j;
-      Eigen::Matrix2d s;
-      if (!Predict(v, h[k].point_world, &predicted[k], &j, &s)) {
+      double depth = 0;
+      Project(v, h[k].point_world, &predicted[k], &depth);
+      if (!(depth >= o_.min_depth_m)) {
         behind = true;
         break;
       }
       // A point predicted outside the image cannot match a labelled
       // keypoint: detections that label it count it as a miss.
-      if (!InImage(v, h[k].point_world, predicted[k])) {
+      if (!InView(v, h[k].point_world, predicted[k], depth)) {
         radius2[k] = -1;
         continue;
       }
+      Eigen::Matrix<double, 2, 3> j;
+      Eigen::Matrix2d s;
+      Predict(v, h[k].point_world, &predicted[k], &j, &s);
       s += j * h[k].covariance * j.transpose();
       inverse_cov[k] = s.inverse();
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(s, Eigen::EigenvaluesOnly);
@@ -434,7 +516,8 @@ std::map<int, int> Associator::Support(const Hypothesis& h, int category, const 
         const Eigen::Vector3d x_world = h[centre_slot_].point_world + (i % 2 == 0 ? -radius_m : radius_m) * axis;
         Eigen::Matrix<double, 2, 3> j;
         Eigen::Matrix2d cov;
-        if (!Predict(v, x_world, &rim_predicted[i], &j, &cov) || !InImage(v, x_world, rim_predicted[i])) {
+        if (!Predict(v, x_world, &rim_predicted[i], &j, &cov) ||
+            !InView(v, x_world, rim_predicted[i], (g.cam_from_world * x_world).z())) {
           rim_radius2[i] = -1;
           continue;
         }
@@ -651,9 +734,102 @@ void Associator::PrepareViews() {
     g.image_max_r2 = std::max(g.image_min_n.cwiseAbs2().sum(), g.image_max_n.cwiseAbs2().sum());
     g.image_max_r2 = std::max({g.image_max_r2, Eigen::Vector2d(g.image_min_n.x(), g.image_max_n.y()).squaredNorm(),
                                Eigen::Vector2d(g.image_max_n.x(), g.image_min_n.y()).squaredNorm()});
+    if (std::isfinite(o_.max_depth_m)) {
+      // The pyramid is the convex hull of the centre and its far corners.
+      const double margin = ImageMargin(g, o_.min_depth_m * o_.min_depth_m);
+      const Eigen::Vector2d lo = g.image_min_n.array() - margin, hi = g.image_max_n.array() + margin;
+      g.region_min = g.region_max = g.centre_world;
+      for (const Eigen::Vector2d& corner : {lo, hi, Eigen::Vector2d(lo.x(), hi.y()), Eigen::Vector2d(hi.x(), lo.y())}) {
+        const Eigen::Vector3d x_world =
+            g.centre_world + g.rotation_cw.transpose() * (o_.max_depth_m * Eigen::Vector3d(corner.x(), corner.y(), 1.0));
+        g.region_min = g.region_min.cwiseMin(x_world);
+        g.region_max = g.region_max.cwiseMax(x_world);
+      }
+      // Rounding: a point on the boundary stays inside.
+      g.region_min.array() -= 1e-6;
+      g.region_max.array() += 1e-6;
+    }
     view_index_[view.id] = static_cast<int>(views_.size());
     views_.push_back(g);
   }
+}
+
+Eigen::Vector3i Associator::Cell(const Eigen::Vector3d& x_world) const {
+  Eigen::Vector3i cell;
+  for (int i = 0; i < 3; ++i) {
+    cell[i] = static_cast<int>(std::clamp(std::floor((x_world[i] - grid_origin_[i]) / cell_m_), 0.0, kMaxCell));
+  }
+  return cell;
+}
+
+uint64_t Associator::CellKey(const Eigen::Vector3i& cell) {
+  return (static_cast<uint64_t>(cell[0]) << 42) | (static_cast<uint64_t>(cell[1]) << 21) |
+         static_cast<uint64_t>(cell[2]);
+}
+
+void Associator::IndexRegions() {
+  bounded_ = std::isfinite(o_.max_depth_m) && !views_.empty();
+  if (!bounded_) return;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(kInf), hi = Eigen::Vector3d::Constant(-kInf);
+  for (const ViewGeometry& g : views_) {
+    lo = lo.cwiseMin(g.region_min);
+    hi = hi.cwiseMax(g.region_max);
+  }
+  grid_origin_ = lo;
+  // Cells of half the depth limit: a view's region meets a few per axis;
+  // coarser when the regions span more than the key's cells per axis.
+  cell_m_ = std::max(0.5 * o_.max_depth_m, (hi - lo).maxCoeff() / (0.5 * kMaxCell));
+  auto overlap = [](const ViewGeometry& a, const ViewGeometry& b) {
+    return (a.region_min.array() <= b.region_max.array()).all() && (b.region_min.array() <= a.region_max.array()).all();
+  };
+  std::vector<std::vector<uint64_t>> cells_of(views_.size());
+  for (int v = 0; v < static_cast<int>(views_.size()); ++v) {
+    const ViewGeometry& g = views_[v];
+    const Eigen::Vector3i first = Cell(g.region_min), last = Cell(g.region_max);
+    for (int x = first[0]; x <= last[0]; ++x) {
+      for (int y = first[1]; y <= last[1]; ++y) {
+        for (int z = first[2]; z <= last[2]; ++z) {
+          const uint64_t key = CellKey(Eigen::Vector3i(x, y, z));
+          views_of_cell_[key].push_back(v);
+          cells_of[v].push_back(key);
+        }
+      }
+    }
+  }
+  overlapping_.assign(views_.size(), {});
+  ParallelFor(static_cast<int>(views_.size()), o_.num_threads, [&](int v) {
+    std::vector<int>& out = overlapping_[v];
+    for (uint64_t key : cells_of[v]) {
+      for (int w : views_of_cell_.at(key)) {
+        if (w != v && overlap(views_[v], views_[w])) out.push_back(w);
+      }
+    }
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+  });
+}
+
+std::vector<int> Associator::ViewsHolding(const Hypothesis& h) const {
+  std::vector<int> out;
+  if (!bounded_) {
+    out.resize(views_.size());
+    for (int v = 0; v < static_cast<int>(views_.size()); ++v) out[v] = v;
+    return out;
+  }
+  for (const PointEstimate& p : h) {
+    if (!p.ok) continue;
+    const auto it = views_of_cell_.find(CellKey(Cell(p.point_world)));
+    if (it == views_of_cell_.end()) continue;
+    for (int v : it->second) {
+      const ViewGeometry& g = views_[v];
+      if ((p.point_world.array() >= g.region_min.array()).all() && (p.point_world.array() <= g.region_max.array()).all()) {
+        out.push_back(v);
+      }
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
 }
 
 AssociationResult Associator::Run() {
@@ -745,6 +921,7 @@ AssociationResult Associator::Run() {
     result.detections.push_back(out);
   }
   assigned_.assign(detections_.size(), 0);
+  IndexRegions();
 
   // Seeds: every pair of same-category detections in different views.
   const Clock::time_point seeds_start = Clock::now();
@@ -752,11 +929,22 @@ AssociationResult Associator::Run() {
   std::vector<std::vector<Seed>> seeds_of(num_det);
   ParallelFor(num_det, o_.num_threads, [&](int a) {
     const Detection& da = detections_[a];
-    for (int b = a + 1; b < num_det; ++b) {
-      const Detection& db = detections_[b];
-      if (db.category != da.category || db.view == da.view) continue;
-      if (std::optional<Seed> s = MakeSeed(a, b)) seeds_of[a].push_back(std::move(*s));
+    if (!bounded_) {
+      for (int b = a + 1; b < num_det; ++b) {
+        const Detection& db = detections_[b];
+        if (db.category != da.category || db.view == da.view) continue;
+        if (std::optional<Seed> s = MakeSeed(a, b)) seeds_of[a].push_back(std::move(*s));
+      }
+      return;
     }
+    for (int w : overlapping_[da.view]) {
+      for (int b : by_view_[da.category][w]) {
+        if (b <= a) continue;
+        if (std::optional<Seed> s = MakeSeed(a, b)) seeds_of[a].push_back(std::move(*s));
+      }
+    }
+    // Partners in detection order, as the unbounded search finds them.
+    std::sort(seeds_of[a].begin(), seeds_of[a].end(), [](const Seed& x, const Seed& y) { return x.det_b < y.det_b; });
   });
   std::vector<Seed> seeds;
   std::vector<char> has_partner(detections_.size(), 0);
@@ -912,6 +1100,7 @@ bool AssociationOptions::IsValid(std::string* error) const {
   }
   if (!(min_seed_angle_deg >= 0) || !(min_seed_angle_deg < 90)) return fail("min_seed_angle_deg must be in [0, 90)");
   if (!(min_depth_m > 0) || !std::isfinite(min_depth_m)) return fail("min_depth_m must be positive");
+  if (!(max_depth_m > min_depth_m)) return fail("max_depth_m must be greater than min_depth_m (infinity: no limit)");
   if (min_visibility < 1 || min_visibility > 2) return fail("min_visibility must be 1 or 2");
   if (!(max_bunch_scale_ratio == 0 || max_bunch_scale_ratio > 1)) {
     return fail("max_bunch_scale_ratio must be 0 (off) or greater than 1");
@@ -942,6 +1131,9 @@ std::string AssociationSummary::ToText() const {
   std::snprintf(buf, sizeof buf, "association: %d detections, %d assigned to %d tracks (%d seeds, %d scorings); %.2f s",
                 num_detections, num_assigned, num_tracks, num_seeds, num_seeds_scored, seconds_total);
   std::string text = buf;
+  std::snprintf(buf, sizeof buf, " (seeds %.2f s, scoring %.2f s, greedy %.2f s)", seconds_seeds, seconds_scoring,
+                seconds_greedy);
+  text += buf;
   for (const auto& [name, count] : num_by_status) {
     if (name != "assigned") text += "; " + name + " " + std::to_string(count);
   }

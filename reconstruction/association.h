@@ -15,16 +15,19 @@
 //     the view's pose covariance pushed through the projection (so 2 mm /
 //     0.2 degree of pose noise widens the gate by the right amount at the
 //     right depth).
-//  2. Seeds: every pair of detections in two different views whose shared
+//  2. Seeds: every pair of detections in two views whose regions (their
+//     image pyramids up to max_depth_m) overlap, and whose shared
 //     keypoints lie, by their median, within the epipolar gate; their
-//     shared keypoints are triangulated (two-view DLT + Gauss-Newton) and a
+//     shared keypoints are triangulated (ray midpoint + Gauss-Newton) and a
 //     seed survives when the majority of them fit both views (Mahalanobis
-//     gate), lie in front of both cameras, and the pair sees the point
-//     under a usable triangulation angle.
+//     gate), lie in both views (in front, within max_depth_m, inside the
+//     image), and the pair sees the point under a usable triangulation
+//     angle.
 //  3. Scoring: a seed is projected, with its point covariance, into every
-//     other view; the best-fitting unassigned detection of that view (median
-//     Mahalanobis distance over the shared keypoints) supports it when it
-//     is within the gate. A point predicted outside the image counts as a
+//     other view whose region holds one of its points; the best-fitting
+//     unassigned detection of that view (median Mahalanobis distance over
+//     the shared keypoints) supports it when it is within the gate. A point
+//     predicted outside the image (or beyond max_depth_m) counts as a
 //     miss (the linearised gate means nothing there); bunch rim keypoints,
 //     predicted from the centre and the track's radius, count like point
 //     keypoints. Score = number of views.
@@ -78,6 +81,15 @@ struct AssociationOptions {
   double min_seed_angle_deg = 2.0;
   // Points must be at least this far in front of every camera of a track.
   double min_depth_m = 0.05;
+  // And at most this far (the depth along the camera's axis): a hypothesis
+  // point beyond it counts as outside the view. This bounds the region each
+  // view can see, so seeds are only formed between views whose regions
+  // overlap and a hypothesis is only scored in the views whose region holds
+  // it: the work grows with the session's length instead of its square.
+  // 3 m is the depth range depth fusion trusts; the simulator's labelled
+  // instances lie at 0.05-2.0 m (docs/association.md). Infinity searches
+  // every pair of views.
+  double max_depth_m = 3.0;
   // Only keypoints with at least this COCO visibility are used (1: labelled
   // but occluded, 2: visible).
   int min_visibility = 1;

@@ -1017,6 +1017,7 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
                    [](const KeypointAnnotation& a) { return a.instance_id.has_value(); })) {
     AssociationOptions association;
     association.sigma_px = options.sigma_px;
+    association.num_threads = options.num_threads;
     const AssociationResult result = AssociateDetections(session, association);
     summary.associated = true;
     summary.num_association_tracks = static_cast<int>(result.tracks.size());

@@ -1,15 +1,17 @@
 // Association measured on any simulated session, for docs/association.md:
 //
-//   association_measure SESSION_DIR
+//   association_measure SESSION_DIR [--max-depth-m M] [--no-ablation]
 //
 // The session is loaded with its identity, the ids are stripped in memory
 // (the `sim --no-identity` session of the same seed differs only by them),
 // associated and scored against the stripped ids, with and without the bunch
-// size evidence; impure tracks, split instances and unassigned detections
-// are listed. Exit 0 when precision and recall are >= 0.99 for every
+// size evidence (--no-ablation: with it only); impure tracks, split
+// instances and unassigned detections are listed. --max-depth-m sets
+// AssociationOptions::max_depth_m ("inf": every pair of views). Exit 0 when precision and recall are >= 0.99 for every
 // category (the target), 1 when not, 2 on bad usage or input.
 
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <set>
 #include <string>
@@ -24,19 +26,19 @@
 namespace seereach {
 namespace {
 
-int Measure(const std::string& dir) {
+int Measure(const std::string& dir, const AssociationOptions& options, bool ablation) {
   const Session with_identity = LoadSession(dir);
   const std::map<int64_t, int64_t> truth = TruthInstancesFromAnnotations(*with_identity.annotations);
   const Session session = StripInstanceIds(with_identity);
-  AssociationOptions options;
-  options.num_threads = 2;
-  AssociationOptions no_scale = options;
-  no_scale.max_bunch_scale_ratio = 0;
-  const AssociationResult without = AssociateDetections(session, no_scale);
-  for (const std::string category : {"bunch", "leaf", ""}) {
-    const AssociationMetrics m = EvaluateAssociation(without, truth, category);
-    std::printf("without the bunch size evidence: %-5s %s\n", category.empty() ? "all" : category.c_str(),
-                m.ToText().c_str());
+  if (ablation) {
+    AssociationOptions no_scale = options;
+    no_scale.max_bunch_scale_ratio = 0;
+    const AssociationResult without = AssociateDetections(session, no_scale);
+    for (const std::string category : {"bunch", "leaf", ""}) {
+      const AssociationMetrics m = EvaluateAssociation(without, truth, category);
+      std::printf("without the bunch size evidence: %-5s %s\n", category.empty() ? "all" : category.c_str(),
+                  m.ToText().c_str());
+    }
   }
   const AssociationResult result = AssociateDetections(session, options);
   std::printf("%s\n", result.summary.ToText().c_str());
@@ -89,12 +91,32 @@ int Measure(const std::string& dir) {
 }  // namespace seereach
 
 int main(int argc, char** argv) {
-  if (argc != 2) {
-    std::fprintf(stderr, "usage: %s SESSION_DIR\n", argv[0]);
+  seereach::AssociationOptions options;
+  options.num_threads = 2;
+  bool ablation = true, bad_usage = false;
+  std::string dir;
+  for (int i = 1; i < argc && !bad_usage; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--no-ablation") {
+      ablation = false;
+    } else if (arg == "--max-depth-m" && i + 1 < argc) {
+      char* end = nullptr;
+      options.max_depth_m = std::strtod(argv[++i], &end);
+      bad_usage = *end != '\0';
+    } else if (dir.empty() && arg.rfind("--", 0) != 0) {
+      dir = arg;
+    } else {
+      bad_usage = true;
+    }
+  }
+  std::string error;
+  if (bad_usage || dir.empty() || !options.IsValid(&error)) {
+    std::fprintf(stderr, "usage: %s SESSION_DIR [--max-depth-m M] [--no-ablation]%s%s\n", argv[0],
+                 error.empty() ? "" : "\n", error.c_str());
     return 2;
   }
   try {
-    return seereach::Measure(argv[1]);
+    return seereach::Measure(dir, options, ablation);
   } catch (const seereach::InputError& e) {
     std::fprintf(stderr, "%s\n", e.what());
     return 2;

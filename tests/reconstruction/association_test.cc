@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <set>
 #include <string>
@@ -132,6 +133,11 @@ TEST(Association, OptionsValidate) {
   o.min_visibility = 0;
   EXPECT_FALSE(o.IsValid(&error));
   o = AssociationOptions{};
+  o.max_depth_m = o.min_depth_m;
+  EXPECT_FALSE(o.IsValid(&error));
+  o.max_depth_m = std::numeric_limits<double>::infinity();
+  EXPECT_TRUE(o.IsValid(&error)) << error;
+  o = AssociationOptions{};
   o.num_threads = 0;
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_THROW(AssociateDetections(Session{}, o), UsageError);
@@ -219,6 +225,35 @@ TEST(Association, SeparatesLeavesOnOneRayOfOneView) {
   EXPECT_EQ(m.num_tracks, 2);
   EXPECT_DOUBLE_EQ(m.precision, 1.0);
   EXPECT_DOUBLE_EQ(m.recall, 1.0);
+}
+
+TEST(Association, PointsBeyondTheDepthLimitAreNotInAnyView) {
+  // A leaf near the arc's centre (0.6 m from the cameras) and one 2.9 m
+  // behind it (about 3.5 m deep in every view, inside every image).
+  HandScene s = MakeHandScene({LeafPoints({0.0, 0.0, 1.0}, 0.1), LeafPoints({0.0, 2.9, 1.0}, -0.3)}, 3);
+  for (const View& view : s.session.views) {
+    const Eigen::Vector3d far_cam = view.world_from_cam.Inverse() * Eigen::Vector3d(0.0, 2.9, 1.0);
+    ASSERT_GT(far_cam.z(), 3.3);
+    ASSERT_LT(far_cam.z(), 3.7);
+  }
+  AssociationOptions limited = ExactOptions();  // the default limit, 3 m
+  const AssociationResult r = AssociateDetections(s.session, limited);
+  ASSERT_EQ(r.tracks.size(), 1u);
+  for (const DetectionAssignment& d : r.detections) {
+    if (s.truth.at(d.annotation_id) == 101) {
+      EXPECT_EQ(d.status, AssociationStatus::kNoConsistentPartner);
+    } else {
+      EXPECT_EQ(d.status, AssociationStatus::kAssigned);
+    }
+  }
+  for (const double max_depth_m : {4.0, std::numeric_limits<double>::infinity()}) {
+    AssociationOptions deeper = ExactOptions();
+    deeper.max_depth_m = max_depth_m;
+    const AssociationMetrics m = EvaluateAssociation(AssociateDetections(s.session, deeper), s.truth);
+    EXPECT_EQ(m.num_tracks, 2) << max_depth_m;
+    EXPECT_DOUBLE_EQ(m.precision, 1.0) << max_depth_m;
+    EXPECT_DOUBLE_EQ(m.recall, 1.0) << max_depth_m;
+  }
 }
 
 TEST(Association, MetricsCountPairs) {
@@ -352,6 +387,26 @@ TEST_F(SimulatedAssociation, IdenticalForAnyThreadCount) {
   for (size_t t = 0; t < two.tracks.size(); ++t) {
     EXPECT_EQ(two.tracks[t].annotation_ids, result_->tracks[t].annotation_ids);
     EXPECT_EQ(two.tracks[t].median_error_px, result_->tracks[t].median_error_px);
+  }
+}
+
+// The depth limit only drops hypotheses beyond it: on this session
+// (instances at most ~2 m deep) it forms fewer seeds than the search over
+// every pair of views, and loses no correct pair nor adds a wrong one in
+// any category (here: one correct leaf pair more, one wrong pair fewer).
+TEST_F(SimulatedAssociation, DepthLimitLosesNothingAgainstEveryPairOfViews) {
+  AssociationOptions every_pair;
+  every_pair.num_threads = 2;
+  every_pair.max_depth_m = std::numeric_limits<double>::infinity();
+  const AssociationResult all = AssociateDetections(*session_, every_pair);
+  EXPECT_LT(result_->summary.num_seeds, all.summary.num_seeds);
+  for (const std::string category : {"bunch", "leaf"}) {
+    const AssociationMetrics limited = EvaluateAssociation(*result_, *truth_, category);
+    const AssociationMetrics unlimited = EvaluateAssociation(all, *truth_, category);
+    EXPECT_GE(limited.num_correct_pairs, unlimited.num_correct_pairs) << category;
+    EXPECT_LE(limited.num_predicted_pairs - limited.num_correct_pairs,
+              unlimited.num_predicted_pairs - unlimited.num_correct_pairs)
+        << category;
   }
 }
 

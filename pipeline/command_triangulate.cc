@@ -14,7 +14,7 @@ namespace {
 struct TriangulateCommandOptions {
   std::string session;
   std::string out;
-  std::string loss = "huber";
+  std::string loss = RobustLossName(BundleAdjustmentOptions{}.loss);
   std::string sigma_px = "auto";
   bool fixed_poses = false;
   bool no_progress = false;
@@ -53,7 +53,7 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
   sub->add_option("--occluded-sigma-scale", options->occluded_sigma_scale,
                   "use COCO v=1 (occluded) keypoints with sigma-px times this; 0 ignores them")
       ->capture_default_str();
-  sub->add_option("--loss", opts->loss, "robust loss: huber, cauchy or none")->capture_default_str();
+  sub->add_option("--loss", opts->loss, "robust loss: huber, soft_l1, cauchy or none")->capture_default_str();
   sub->add_option("--loss-scale", options->bundle_adjustment.loss_scale, "robust loss scale, in sigmas")
       ->capture_default_str();
   sub->add_option("--create-max-angle-error-deg", options->triangulation.create_max_angle_error_deg,
@@ -82,7 +82,7 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
     }
     o.bundle_adjustment.refine_poses = !opts->fixed_poses;
     const auto loss = RobustLossFromName(opts->loss);
-    if (!loss) throw UsageError("--loss must be huber, cauchy or none, not '" + opts->loss + "'");
+    if (!loss) throw UsageError("--loss must be huber, soft_l1, cauchy or none, not '" + opts->loss + "'");
     o.bundle_adjustment.loss = *loss;
     const TriangulateSummary summary = RunTriangulate(o);
     std::printf("%s", summary.ToText().c_str());

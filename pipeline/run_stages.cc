@@ -30,7 +30,7 @@ Json TriangulateDefaults() {
   return Json{{"sigma_px", d.sigma_px_auto ? Json("auto") : Json(d.sigma_px)},
               {"occluded_sigma_scale", d.occluded_sigma_scale},
               {"fuse_depth", d.fuse_depth},
-              {"loss", "huber"},
+              {"loss", RobustLossName(d.bundle_adjustment.loss)},
               {"loss_scale", d.bundle_adjustment.loss_scale},
               {"refine_poses", d.bundle_adjustment.refine_poses},
               {"create_max_angle_error_deg", d.triangulation.create_max_angle_error_deg},

@@ -17,6 +17,7 @@ std::string RobustLossName(RobustLoss loss) {
     case RobustLoss::kNone: return "none";
     case RobustLoss::kHuber: return "huber";
     case RobustLoss::kCauchy: return "cauchy";
+    case RobustLoss::kSoftL1: return "soft_l1";
   }
   return "none";
 }
@@ -25,6 +26,7 @@ std::optional<RobustLoss> RobustLossFromName(const std::string& name) {
   if (name == "none") return RobustLoss::kNone;
   if (name == "huber") return RobustLoss::kHuber;
   if (name == "cauchy") return RobustLoss::kCauchy;
+  if (name == "soft_l1") return RobustLoss::kSoftL1;
   return std::nullopt;
 }
 
@@ -211,6 +213,7 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
     ceres::LossFunction* loss = nullptr;
     if (options_.loss == RobustLoss::kHuber) loss = new ceres::HuberLoss(options_.loss_scale);
     else if (options_.loss == RobustLoss::kCauchy) loss = new ceres::CauchyLoss(options_.loss_scale);
+    else if (options_.loss == RobustLoss::kSoftL1) loss = new ceres::SoftLOneLoss(options_.loss_scale);
     const double inv_sigma = 1.0 / o.sigma_px;
     if (pose_free_[o.view]) {
       auto* cost = new ceres::AutoDiffCostFunction<FreePoseReprojection, 2, 3, 6>(new FreePoseReprojection{

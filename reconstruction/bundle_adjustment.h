@@ -40,12 +40,20 @@ class Problem;
 
 namespace seereach {
 
-enum class RobustLoss { kNone, kHuber, kCauchy };
-std::string RobustLossName(RobustLoss loss);  // "none", "huber", "cauchy"
+// kSoftL1 is the pseudo-Huber loss, 2 b^2 (sqrt(1 + s / b^2) - 1) of the
+// squared residual s at scale b: quadratic near 0 and linear far out like
+// Huber, but smooth, so the solver's model of a residual does not jump where
+// it crosses the scale.
+enum class RobustLoss { kNone, kHuber, kCauchy, kSoftL1 };
+std::string RobustLossName(RobustLoss loss);  // "none", "huber", "cauchy", "soft_l1"
 std::optional<RobustLoss> RobustLossFromName(const std::string& name);
 
 struct BundleAdjustmentOptions {
-  RobustLoss loss = RobustLoss::kHuber;
+  // Soft L1 rather than Huber: with Huber, residuals crossing the scale make
+  // the solver's model of them jump between quadratic and linear; 4 of 20
+  // fresh sessions took 44-106 iterations per pass, against at most 24
+  // under soft L1 at the same accuracy (docs/BENCHMARKS.md).
+  RobustLoss loss = RobustLoss::kSoftL1;
   // Scale of the robust loss in whitened units (sigmas): residuals beyond it
   // are down-weighted. Applies to reprojection residuals, never to priors.
   double loss_scale = 3.0;

@@ -5,7 +5,8 @@
 # simulates DIR/session with the given `seereach sim` arguments (no depth,
 # no masks: the triangulation below does not use them), triangulates it with
 # --sigma-px SIGMA_PX --occluded-sigma-scale 1 --no-depth-fusion and writes
-# DIR/eval.json. Uses $SEEREACH and $THREADS.
+# DIR/eval.json. Uses $SEEREACH and $THREADS; the array TRIANGULATE_ARGS
+# (optional) adds triangulate options.
 recon_evaluate() {
   local dir=$1 sigma=$2
   shift 2
@@ -16,7 +17,8 @@ recon_evaluate() {
     >"$dir/sim.log" 2>&1
   local status=0
   "$SEEREACH" triangulate "$dir/session" --out "$dir/recon" --sigma-px "$sigma" --occluded-sigma-scale 1 \
-    --no-depth-fusion --threads "$THREADS" --no-progress --log-level warn >"$dir/triangulate.log" 2>&1 ||
+    --no-depth-fusion --threads "$THREADS" --no-progress --log-level warn ${TRIANGULATE_ARGS[@]+"${TRIANGULATE_ARGS[@]}"} \
+    >"$dir/triangulate.log" 2>&1 ||
     status=$?
   # Exit 3: some tracks were rejected (rejects.json); the rest is written.
   if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then

@@ -168,11 +168,11 @@ TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
 }
 
 // The Schur path against ceres::Covariance on the same problem, away from
-// the truth (noisy pixels, one gross outlier per point inside the Huber or
-// Cauchy tail, so the loss's correction matters): points, the joint blocks
+// the truth (noisy pixels, one gross outlier per point inside the Huber,
+// soft L1 or Cauchy tail, so the loss's correction matters): points, the joint blocks
 // of groups, poses, on both elimination sides.
 TEST(Covariance, SchurMatchesCeresCovarianceWithARobustLoss) {
-  for (const RobustLoss loss : {RobustLoss::kHuber, RobustLoss::kCauchy}) {
+  for (const RobustLoss loss : {RobustLoss::kHuber, RobustLoss::kSoftL1, RobustLoss::kCauchy}) {
     for (const int num_views : {3, 8}) {
       SCOPED_TRACE(RobustLossName(loss) + " " + std::to_string(num_views) + " views");
       Scene s = MakeScene(num_views, true);
@@ -307,7 +307,7 @@ TEST(BundleAdjustment, OptionsAndLossNames) {
   o.loss_scale = 0;
   EXPECT_FALSE(o.IsValid(&error));
   EXPECT_FALSE(error.empty());
-  for (RobustLoss l : {RobustLoss::kNone, RobustLoss::kHuber, RobustLoss::kCauchy}) {
+  for (RobustLoss l : {RobustLoss::kNone, RobustLoss::kHuber, RobustLoss::kCauchy, RobustLoss::kSoftL1}) {
     EXPECT_EQ(RobustLossFromName(RobustLossName(l)), l);
   }
   EXPECT_FALSE(RobustLossFromName("l2").has_value());

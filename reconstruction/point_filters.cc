@@ -86,13 +86,17 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
   // pass vectorises over 8 lanes (the neighbour distances are a few mm, so
   // float's 1e-7 relative rounding is far below anything the cut sees).
   std::vector<float> bx, by, bz, d2;
+  std::vector<int> near;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   std::vector<double> best(k);  // the k smallest squared distances, ascending
   // The k nearest of `candidates` to p (their coordinates in bx/by/bz;
   // `self` = p's own position among them, or -1): the squared distances in
   // one vectorisable pass, then a sorted insertion of the few that beat the
   // current k-th. Returns the k-th squared distance (infinity with fewer than
-  // k candidates) and the sum of the k distances.
+  // k candidates) and the sum of the k distances. `hint` (squared) is a
+  // guess of the k-th distance: when at least k candidates lie within it,
+  // the k nearest are among them and only those are inserted (the same k,
+  // so the same sum).
   auto gather = [&](const std::vector<int>& candidates) {
     bx.resize(candidates.size());
     by.resize(candidates.size());
@@ -104,23 +108,32 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
       bz[n] = static_cast<float>(q.z());
     }
   };
-  auto k_nearest = [&](const Eigen::Vector3d& p, int self, double* sum) {
+  auto k_nearest = [&](const Eigen::Vector3d& p, int self, double hint, double* sum) {
     const size_t n = bx.size();
     d2.resize(n);
     const Eigen::Vector3d rel = p - origin;
     const float px = static_cast<float>(rel.x()), py = static_cast<float>(rel.y()), pz = static_cast<float>(rel.z());
-    const float* x = bx.data();
-    const float* y = by.data();
-    const float* z = bz.data();
-    float* out = d2.data();
-    for (size_t j = 0; j < n; ++j) {
-      const float dx = x[j] - px, dy = y[j] - py, dz = z[j] - pz;
-      out[j] = dx * dx + dy * dy + dz * dz;
-    }
+    // Through Eigen's packet code: GCC's -O2 cost model leaves this loop
+    // scalar. The same operations in the same order, so the same bits.
+    using Floats = Eigen::Map<const Eigen::ArrayXf>;
+    const Eigen::Index size = static_cast<Eigen::Index>(n);
+    Eigen::Map<Eigen::ArrayXf>(d2.data(), size) = (Floats(bx.data(), size) - px).square() +
+                                                  (Floats(by.data(), size) - py).square() +
+                                                  (Floats(bz.data(), size) - pz).square();
+    const float* out = d2.data();
     if (self >= 0) d2[self] = std::numeric_limits<float>::infinity();
-    int filled = 0;
+    near.resize(n);
+    size_t num_near = 0;
+    const float hint_f = static_cast<float>(hint);
     for (size_t j = 0; j < n; ++j) {
-      const double d = d2[j];
+      near[num_near] = static_cast<int>(j);
+      num_near += out[j] <= hint_f ? 1 : 0;
+    }
+    const bool use_near = num_near >= static_cast<size_t>(k);
+    const size_t count = use_near ? num_near : n;
+    int filled = 0;
+    for (size_t jj = 0; jj < count; ++jj) {
+      const double d = d2[use_near ? static_cast<size_t>(near[jj]) : jj];
       if (filled == k && !(d < best[k - 1])) continue;
       if (!std::isfinite(d)) continue;
       int pos = filled < k ? filled++ : k - 1;
@@ -147,6 +160,7 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
   std::stable_sort(neighbours.begin(), neighbours.end(), [](const CellIndex& a, const CellIndex& b) {
     return std::abs(a.x) + std::abs(a.y) + std::abs(a.z) < std::abs(b.x) + std::abs(b.y) + std::abs(b.z);
   });
+  double hint = std::numeric_limits<double>::infinity();
   for (size_t c = 0; c < cells.size(); ++c) {
     const CellIndex& cell = cells[c];
     // The cell's own points first (so a point's own position is known),
@@ -170,7 +184,10 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
         return std::min(to_lo, to_hi) * cell_size_m;
       };
       double sum = 0;
-      double kth = k_nearest(p, m - start[c], &sum);
+      double kth = k_nearest(p, m - start[c], hint, &sum);
+      // Neighbouring points have similar k-th distances: the last one, 1.2x
+      // wider, is the next point's guess (measured: 1.1-1.2x is fastest).
+      if (std::isfinite(kth)) hint = 1.44 * kth;
       if (kth <= clearance(1) * clearance(1)) {
         mean[i] = sum / k;
         continue;
@@ -191,7 +208,7 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
         }
         const auto self = std::find(wide.begin(), wide.end(), i);
         gather(wide);
-        kth = k_nearest(p, self == wide.end() ? -1 : static_cast<int>(self - wide.begin()), &sum);
+        kth = k_nearest(p, self == wide.end() ? -1 : static_cast<int>(self - wide.begin()), hint, &sum);
         if (all_points || kth <= clearance(r) * clearance(r)) break;
       }
       gather(block);

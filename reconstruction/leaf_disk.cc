@@ -61,8 +61,43 @@ PlaneDisk PlaneDiskFrom(const Eigen::Vector3d& mean, const Eigen::Matrix3d& scat
 }  // namespace
 
 std::vector<int> ConvexHullIndices(const std::vector<Eigen::Vector2d>& p) {
-  std::vector<int> order(p.size());
-  std::iota(order.begin(), order.end(), 0);
+  std::vector<int> order;
+  order.reserve(p.size());
+  // Akl-Toussaint: the points extreme along 8 directions span a polygon
+  // inside the hull; a point well inside it is no hull vertex, and most of
+  // a leaf's points are, so the sort below sees only the rest. "Well":
+  // beyond a relative margin, so rounding cannot drop a vertex.
+  if (p.size() > 16) {
+    const auto dot = [&](int i, double a, double b) { return a * p[i].x() + b * p[i].y(); };
+    constexpr double kDirections[8][2] = {{1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}, {-1, -1}, {0, -1}, {1, -1}};
+    int extreme[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (int i = 1; i < static_cast<int>(p.size()); ++i) {
+      for (int d = 0; d < 8; ++d) {
+        if (dot(i, kDirections[d][0], kDirections[d][1]) >
+            dot(extreme[d], kDirections[d][0], kDirections[d][1])) {
+          extreme[d] = i;
+        }
+      }
+    }
+    std::vector<int> polygon;
+    for (int d = 0; d < 8; ++d) {
+      if (polygon.empty() || p[polygon.back()] != p[extreme[d]]) polygon.push_back(extreme[d]);
+    }
+    while (polygon.size() > 1 && p[polygon.front()] == p[polygon.back()]) polygon.pop_back();
+    double scale = 0;
+    for (int i : polygon) scale = std::max(scale, (p[i] - p[polygon.front()]).squaredNorm());
+    const double margin = 1e-9 * scale;
+    for (int i = 0; i < static_cast<int>(p.size()); ++i) {
+      bool inside = polygon.size() >= 3;
+      for (size_t e = 0; e < polygon.size() && inside; ++e) {
+        inside = Cross(p[polygon[e]], p[polygon[(e + 1) % polygon.size()]], p[i]) > margin;
+      }
+      if (!inside) order.push_back(i);
+    }
+  } else {
+    order.resize(p.size());
+    std::iota(order.begin(), order.end(), 0);
+  }
   std::sort(order.begin(), order.end(), [&](int a, int b) {
     return p[a].x() < p[b].x() || (p[a].x() == p[b].x() && p[a].y() < p[b].y());
   });

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <set>
 #include <tuple>
 #include <vector>
 
@@ -133,6 +134,52 @@ TEST(ConvexHullIndices, EveryPointInsideAndEveryVertexExtreme) {
     bool still_vertex = false;
     for (int s : smaller) still_vertex |= (without[s] - q[h]).norm() == 0;
     EXPECT_FALSE(still_vertex);
+  }
+}
+
+// Against gift wrapping (an independent algorithm): dense leaf-like point
+// sets, where most points are dropped before the sort, including points on
+// the hull's edges and repeated extreme points, which must not be vertices
+// twice.
+TEST(ConvexHullIndices, SameVerticesAsGiftWrapping) {
+  Rng rng(9, 0);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<Eigen::Vector2d> q;
+    const int n = 20 + 150 * trial;
+    for (int i = 0; i < n; ++i) {
+      const double r = 0.05 * std::sqrt(rng.Uniform(0, 1)), a = rng.Uniform(0, 2 * M_PI);
+      q.emplace_back(r * std::cos(a) + 0.3, 1.2 * r * std::sin(a) - 0.1);
+    }
+    // A square around them with points along its sides and a repeated corner.
+    for (int i = 0; i <= 10; ++i) {
+      const double t = -0.07 + 0.014 * i;
+      q.emplace_back(0.3 + t, -0.1 - 0.07);
+      q.emplace_back(0.3 + 0.07, -0.1 + t);
+    }
+    q.emplace_back(0.3 + 0.07, -0.1 - 0.07);
+    // Gift wrapping from the lowest-then-leftmost point, counter-clockwise,
+    // skipping collinear points (the farthest along a collinear edge wins).
+    int start = 0;
+    for (int i = 1; i < static_cast<int>(q.size()); ++i) {
+      if (q[i].y() < q[start].y() || (q[i].y() == q[start].y() && q[i].x() < q[start].x())) start = i;
+    }
+    std::set<std::pair<double, double>> expected;
+    int current = start;
+    do {
+      expected.insert({q[current].x(), q[current].y()});
+      int next = current == 0 ? 1 : 0;
+      for (int i = 0; i < static_cast<int>(q.size()); ++i) {
+        const Eigen::Vector2d a = q[next] - q[current], b = q[i] - q[current];
+        const double cross = a.x() * b.y() - a.y() * b.x();
+        if (cross < 0 || (cross == 0 && b.squaredNorm() > a.squaredNorm())) next = i;
+      }
+      current = next;
+    } while (q[current] != q[start]);
+    std::set<std::pair<double, double>> got;
+    const std::vector<int> hull = ConvexHullIndices(q);
+    for (int h : hull) got.insert({q[h].x(), q[h].y()});
+    EXPECT_EQ(got.size(), hull.size()) << "a vertex twice, n = " << q.size();
+    EXPECT_EQ(got, expected) << "n = " << q.size();
   }
 }
 

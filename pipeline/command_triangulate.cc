@@ -65,6 +65,10 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
                   "deviations of its predicted error (0: the fixed threshold only)")->capture_default_str();
   sub->add_option("--min-tri-angle-deg", options->triangulation.min_tri_angle_deg,
                   "minimum triangulation angle, degrees")->capture_default_str();
+  sub->add_option("--association-max-depth-m", options->association.max_depth_m,
+                  "sessions without instance ids: detections are associated only where their points are at most "
+                  "this deep in the views (inf: any depth, every pair of views searched)")
+      ->capture_default_str();
   sub->add_flag("--fixed-poses", opts->fixed_poses, "keep every pose fixed, whatever its covariance");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
   AddGlobalOptions(sub, globals, /*with_seed=*/true);

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <exception>
 #include <map>
 #include <memory>
@@ -51,6 +52,7 @@ bool TriangulateOptions::IsValid(std::string* error) const {
   if (!triangulation.IsValid(&sub)) *error = "triangulation: " + sub;
   else if (!bundle_adjustment.IsValid(&sub)) *error = "bundle adjustment: " + sub;
   else if (!covariance.IsValid(&sub)) *error = "covariance: " + sub;
+  else if (!association.IsValid(&sub)) *error = "association: " + sub;
   else return true;
   return false;
 }
@@ -1015,7 +1017,7 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
   if (session.annotations && !session.annotations->annotations.empty() &&
       std::none_of(session.annotations->annotations.begin(), session.annotations->annotations.end(),
                    [](const KeypointAnnotation& a) { return a.instance_id.has_value(); })) {
-    AssociationOptions association;
+    AssociationOptions association = options.association;
     association.sigma_px = options.sigma_px;
     association.num_threads = options.num_threads;
     const AssociationResult result = AssociateDetections(session, association);
@@ -1023,6 +1025,19 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
     summary.num_association_tracks = static_cast<int>(result.tracks.size());
     SEEREACH_LOG_INFO("triangulate: no instance ids; associated {} detections into {} tracks",
                       session.annotations->annotations.size(), result.tracks.size());
+    if (result.tracks.empty()) {
+      std::string statuses;
+      for (const auto& [status, count] : result.summary.num_by_status) {
+        statuses += (statuses.empty() ? "" : ", ") + status + " " + std::to_string(count);
+      }
+      char limit[32];
+      std::snprintf(limit, sizeof limit, "%g", association.max_depth_m);
+      throw InputError(Issue{kAnnotationsFileName, "", "/annotations",
+                             "no instance ids, and associating the " +
+                                 std::to_string(session.annotations->annotations.size()) +
+                                 " detections across views found no track (" + statuses +
+                                 "); cameras farther than " + limit + " m from what they see need a larger --association-max-depth-m"});
+    }
     session = SessionWithAssociatedIds(session, result);
   }
   Reconstruction recon = ReconstructSession(session, options, &summary);

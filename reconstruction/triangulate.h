@@ -21,6 +21,7 @@
 #include <string>
 
 #include "core/session.h"
+#include "reconstruction/association.h"
 #include "reconstruction/bundle_adjustment.h"
 #include "reconstruction/covariance.h"
 #include "reconstruction/depth_fusion.h"
@@ -57,6 +58,9 @@ struct TriangulateOptions {
   TriangulationOptions triangulation;
   BundleAdjustmentOptions bundle_adjustment;
   CovarianceOptions covariance;
+  // For sessions without instance ids (their sigma_px and num_threads are
+  // this struct's).
+  AssociationOptions association;
   // After the adjustment, a track whose RMS whitened residual exceeds this
   // is flagged "high_residual" (kept: the flag is for audits).
   double high_residual_sigma = 3.0;

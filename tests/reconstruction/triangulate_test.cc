@@ -15,6 +15,7 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "reconstruction/association.h"
 #include "reconstruction/evaluation.h"
 #include "reconstruction/triangulate.h"
 #include "test_sessions.h"
@@ -603,6 +604,44 @@ TEST(ReconstructionCheck, ReadingRejectsMeaninglessCovariancesNamingObjectAndFie
     EXPECT_NE(issues[0].field.find("/cross_covariance/leaf_centre_cut_point"), std::string::npos);
     EXPECT_NE(issues[0].message.find("exceeds the bound"), std::string::npos);
   }
+}
+
+// Without instance ids the command associates first, within
+// --association-max-depth-m: the cameras stand 0.5-1.0 m from the row, so
+// infinity gives what the default 3 m gives, and 0.3 m associates nothing:
+// an input error that says so and writes nothing.
+TEST(Triangulate, AssociationDepthLimitFromTheCommandLine) {
+  const test_support::TempDir tmp("seereach-recon-assoc");
+  const fs::path root = tmp.path();
+  SyntheticSessionOptions so;
+  so.num_views = 6;
+  SyntheticSession synthetic = MakeSyntheticSession(so);
+  synthetic.session = StripInstanceIds(synthetic.session);
+  WriteSyntheticSession(synthetic, root / "session");
+  auto bunches = [&](const std::string& max_depth) -> int {
+    const fs::path out = root / ("recon-" + max_depth);
+    const test_support::ProcessResult run =
+        test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(),
+                                  "--no-progress", "--association-max-depth-m", max_depth});
+    EXPECT_TRUE(run.exit_code == 0 || run.exit_code == 3) << max_depth << ": " << run.stderr_text;
+    if (!fs::exists(out / "reconstruction.json")) return -1;
+    return static_cast<int>(ReadJsonFile(out / "reconstruction.json").at("bunches").size());
+  };
+  const int limited = bunches("3");
+  EXPECT_EQ(limited, static_cast<int>(synthetic.bunches.size()));
+  EXPECT_EQ(bunches("inf"), limited);
+  const test_support::ProcessResult none =
+      test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out",
+                                (root / "none").string(), "--no-progress", "--association-max-depth-m", "0.3"});
+  EXPECT_EQ(none.exit_code, 1);
+  EXPECT_NE(none.stderr_text.find("found no track"), std::string::npos) << none.stderr_text;
+  EXPECT_NE(none.stderr_text.find("--association-max-depth-m"), std::string::npos) << none.stderr_text;
+  EXPECT_FALSE(fs::exists(root / "none"));
+  const test_support::ProcessResult bad =
+      test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out",
+                                (root / "bad").string(), "--no-progress", "--association-max-depth-m", "0.01"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.stderr_text.find("max_depth_m"), std::string::npos) << bad.stderr_text;
 }
 
 TEST(Triangulate, InvalidOptionsAreUsageErrors) {

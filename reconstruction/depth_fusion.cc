@@ -133,6 +133,11 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
   const int stride = options.octomap_pixel_stride;
   std::map<int64_t, std::vector<Eigen::Vector3d>> raw;
   std::map<int64_t, bool> border;
+  // Instance ids come in runs along a row: the map lookups are redone only
+  // when the id changes.
+  int64_t last_id = -1;
+  auto category = categories.end();
+  std::vector<Eigen::Vector3d>* points = nullptr;
   for (int y = 0; y < camera.height; ++y) {
     const uint16_t* drow = depth->ptr<uint16_t>(y);
     const uint16_t* mrow = mask ? mask->ptr<uint16_t>(y) : nullptr;
@@ -140,7 +145,11 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
     for (int x = 0; x < camera.width; ++x) {
       if (drow[x] == 0) continue;
       const int64_t id = mrow ? mrow[x] : 0;
-      const auto category = id == 0 ? categories.end() : categories.find(id);
+      if (id != last_id) {
+        last_id = id;
+        category = id == 0 ? categories.end() : categories.find(id);
+        points = nullptr;
+      }
       const bool object = category != categories.end();
       const bool scan = options.build_octomap && (object || (scan_row && x % stride == 0));
       if (!object && !scan) continue;
@@ -173,7 +182,8 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
       }
       if (!keep) continue;
       if (y - e == 0 || x - e == 0 || y + e == camera.height - 1 || x + e == camera.width - 1) border[id] = true;
-      raw[id].push_back(p_world);
+      if (!points) points = &raw[id];
+      points->push_back(p_world);
       ++out.num_back_projected;
     }
   }

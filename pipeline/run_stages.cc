@@ -36,7 +36,8 @@ Json TriangulateDefaults() {
               {"create_max_angle_error_deg", d.triangulation.create_max_angle_error_deg},
               {"complete_max_reproj_error_px", d.triangulation.complete_max_reproj_error_px},
               {"min_tri_angle_deg", d.triangulation.min_tri_angle_deg},
-              {"high_residual_sigma", d.high_residual_sigma}};
+              {"high_residual_sigma", d.high_residual_sigma},
+              {"association_max_depth_m", d.association.max_depth_m}};
 }
 
 Json RunTriangulateStage(const StageContext& c) {
@@ -59,6 +60,7 @@ Json RunTriangulateStage(const StageContext& c) {
   o.triangulation.complete_max_reproj_error_px = Opt<double>(c.options, "complete_max_reproj_error_px");
   o.triangulation.min_tri_angle_deg = Opt<double>(c.options, "min_tri_angle_deg");
   o.high_residual_sigma = Opt<double>(c.options, "high_residual_sigma");
+  o.association.max_depth_m = Opt<double>(c.options, "association_max_depth_m");
   fs::create_directories(c.output_dir);
   const TriangulateSummary s = RunTriangulate(o);
   return Json{{"views", s.num_views},

@@ -116,6 +116,14 @@ TEST(RunConfig, UnknownKeysAndWrongTypesNameTheKeyAndLine) {
                 .find("--set label.eps=1: unknown key '/options/label/eps'"),
             std::string::npos);
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(tmp.path() / "none.yaml", {}); }).find("no such file"), std::string::npos);
+  // The association's depth limit: metres beyond min_depth_m.
+  const RunConfig deeper = LoadRunConfig("", {{"/options/triangulate/association_max_depth_m", 8.0, "--set"}});
+  EXPECT_EQ(deeper.stage_options.at("triangulate").at("association_max_depth_m"), 8.0);
+  EXPECT_NE(UsageMessage([&] {
+              LoadRunConfig("", {{"/options/triangulate/association_max_depth_m", 0.01,
+                                  "--set triangulate.association_max_depth_m=0.01"}});
+            }).find("key '/options/triangulate/association_max_depth_m'"),
+            std::string::npos);
   // Bytes that are not UTF-8 (found by fuzz_pipeline_config: the schema's
   // string-length check read past a table on them) name their line.
   std::ofstream(file, std::ios::trunc) << "workspace: w\nseed: 1\nname: \x80\x80\x80\x80\x80\x80\x80\x80\n";

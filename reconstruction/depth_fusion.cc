@@ -294,9 +294,7 @@ PlaneDisk CentroidDisk(const std::vector<Eigen::Vector3d>& points, double quanti
 std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<int>& subset,
                                    const std::vector<ViewInfo>& views, const DepthFusionOptions& options,
                                    std::string* reason) {
-  std::vector<Eigen::Vector3d> sub;
-  sub.reserve(subset.size());
-  for (int i : subset) sub.push_back(pts.points[i]);
+  const std::vector<Eigen::Vector3d> sub = Subset(pts, subset).points;
   pcl::PointIndices inliers;
   const std::vector<float> plane = RansacModel(sub, pcl::SACMODEL_PLANE, options.plane_distance_threshold_m,
                                                options.plane_max_iterations, options);
@@ -385,9 +383,7 @@ struct SphereFit {
 // refined on all points within the threshold of it.
 std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vector<int>& subset,
                                        const DepthFusionOptions& options, std::string* reason) {
-  std::vector<Eigen::Vector3d> sub;
-  sub.reserve(subset.size());
-  for (int i : subset) sub.push_back(pts.points[i]);
+  const std::vector<Eigen::Vector3d> sub = Subset(pts, subset).points;
   pcl::PointIndices inliers;
   pcl::ModelCoefficients coefficients;
   const std::vector<float> sphere = RansacModel(sub, pcl::SACMODEL_SPHERE, options.sphere_distance_threshold_m,

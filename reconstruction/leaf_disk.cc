@@ -68,13 +68,15 @@ std::vector<int> ConvexHullIndices(const std::vector<Eigen::Vector2d>& p) {
   // a leaf's points are, so the sort below sees only the rest. "Well":
   // beyond a relative margin, so rounding cannot drop a vertex.
   if (p.size() > 16) {
-    const auto dot = [&](int i, double a, double b) { return a * p[i].x() + b * p[i].y(); };
     constexpr double kDirections[8][2] = {{1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}, {-1, -1}, {0, -1}, {1, -1}};
     int extreme[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    double best[8];
+    for (int d = 0; d < 8; ++d) best[d] = kDirections[d][0] * p[0].x() + kDirections[d][1] * p[0].y();
     for (int i = 1; i < static_cast<int>(p.size()); ++i) {
       for (int d = 0; d < 8; ++d) {
-        if (dot(i, kDirections[d][0], kDirections[d][1]) >
-            dot(extreme[d], kDirections[d][0], kDirections[d][1])) {
+        const double along = kDirections[d][0] * p[i].x() + kDirections[d][1] * p[i].y();
+        if (along > best[d]) {
+          best[d] = along;
           extreme[d] = i;
         }
       }

@@ -90,10 +90,10 @@ if(SEEREACH_FUZZ)
   add_subdirectory(fuzz)
 endif()
 
-# `cmake --install BUILD --prefix P`: P/bin/seereach, the shipped data in
+# `cmake --install BUILD --prefix P`: P/bin/seereach and P/bin/seereach-torch, the shipped data in
 # P/share/seereach/data and the schemas in P/share/seereach/schemas. The
 # binary finds its data relative to its own path (sim/cultivar.h).
-install(TARGETS seereach RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS seereach seereach-torch RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY data/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/data)
 install(DIRECTORY schemas/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/schemas)
 

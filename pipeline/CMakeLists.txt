@@ -24,13 +24,21 @@ seereach_set_layer(seereach_batch batch)
 target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstruction seereach_labeling PRIVATE yaml-cpp)
 target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_merge.cc command_slurm.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
-target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset
-                      seereach_trainer CLI11::CLI11)
-target_link_libraries(seereach_pipeline PUBLIC seereach_policy seereach_policy_export)
 target_sources(seereach_pipeline PRIVATE command_experiment.cc)
-target_link_libraries(seereach_pipeline PUBLIC seereach_experiment)
+# Nothing here links libtorch (tests/pipeline checks the executable).
+target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset
+                      seereach_policy seereach_policy_onnx seereach_planner CLI11::CLI11)
 
+# train, export model and experiment run in process here (torch_commands.h).
+add_library(seereach_pipeline_torch torch_commands.cc)
+target_link_libraries(seereach_pipeline_torch PUBLIC seereach_pipeline
+                      PRIVATE seereach_trainer seereach_policy_export seereach_experiment seereach_dataset)
+
+# `seereach` forwards the libtorch commands to `seereach-torch` beside it.
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)
-set_target_properties(seereach PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-target_link_libraries(seereach_pipeline PUBLIC seereach_planner)
+add_executable(seereach-torch torch_main.cc)
+target_link_libraries(seereach-torch PRIVATE seereach_pipeline_torch)
+set_target_properties(seereach seereach-torch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+# Building `seereach` builds both, so `build/bin` always holds a working pair.
+add_dependencies(seereach seereach-torch)

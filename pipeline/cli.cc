@@ -1,14 +1,22 @@
 #include "pipeline/cli.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
-#include <map>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <iostream>
+#include <map>
 #include <thread>
 
+#include <fmt/format.h>
+
+#include "core/executable_path.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
+#include "pipeline/torch_commands.h"
 
 namespace seereach::cli {
 
@@ -75,14 +83,43 @@ void PrintCommandList(const CLI::App& app) {
               "            3 finished but some items were rejected (see the rejects file)\n");
 }
 
+std::vector<std::string>& MutableCommandLine() {
+  static std::vector<std::string> arguments;
+  return arguments;
+}
+
 }  // namespace
 
-int Main(int argc, char** argv) {
+const std::vector<std::string>& CommandLine() { return MutableCommandLine(); }
+
+ExitCode ForwardToTorchExecutable() {
+  const std::filesystem::path self = ExecutablePath();
+  const std::filesystem::path torch = self.parent_path() / kTorchExecutableName;
+  std::vector<std::string> arguments = CommandLine();
+  if (arguments.empty()) arguments.push_back(torch.string());
+  arguments[0] = torch.string();
+  std::vector<char*> argv;
+  for (std::string& a : arguments) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::fflush(stdout);
+  std::fflush(stderr);
+  ::execv(torch.c_str(), argv.data());
+  const int error = errno;
+  const std::string command = arguments.size() > 1 ? arguments[1] : std::string("this command");
+  throw InputError(Issue{torch.string(), "", "",
+                         fmt::format("'seereach {}' runs in {} (libtorch), installed beside seereach; it could "
+                                     "not be started: {} (install it there, or build the {} target)",
+                                     command, kTorchExecutableName, std::strerror(error), kTorchExecutableName)});
+}
+
+int Main(int argc, char** argv, const TorchCommands* torch) {
   InitLogging();
+  MutableCommandLine().assign(argv, argv + argc);
   CLI::App app{"seereach: sign-aware vineyard harvesting toolkit", "seereach"};
   app.require_subcommand(0, 1);
   app.set_version_flag("--version", std::string("seereach ") + SEEREACH_VERSION);
   GlobalOptions globals;
+  globals.torch = torch;
   RunFunction run;
   std::vector<std::pair<CLI::App*, RunFunction>> commands;
   for (CommandSetup setup : kCommands) {

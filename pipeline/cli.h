@@ -15,10 +15,15 @@
 
 namespace seereach::cli {
 
+struct TorchCommands;  // pipeline/torch_commands.h
+
 struct GlobalOptions {
   std::string log_level = "info";
   int threads = 0;  // 0 = all hardware threads
   uint64_t seed = 0;
+  // The libtorch commands' in-process implementations; null in `seereach`,
+  // which hands those commands to `seereach-torch`.
+  const TorchCommands* torch = nullptr;
 };
 
 // Resolves threads = 0 to the hardware concurrency (at least 1).
@@ -35,8 +40,12 @@ using RunFunction = std::function<ExitCode()>;
 // and stores what to run when the subcommand is chosen.
 using CommandSetup = void (*)(CLI::App& app, GlobalOptions* globals, RunFunction* run);
 
-// Runs the CLI; returns the process exit code.
-int Main(int argc, char** argv);
+// Runs the CLI; returns the process exit code. `torch` runs the libtorch
+// commands in process (`seereach-torch`); without it they are forwarded.
+int Main(int argc, char** argv, const TorchCommands* torch = nullptr);
+
+// The arguments the running `Main` was given, argv[0] included.
+const std::vector<std::string>& CommandLine();
 
 // Prints the issues of an InputError to stderr, one per line, at most
 // kMaxIssuesPerKind of each kind, then "... and N more of the same kind".

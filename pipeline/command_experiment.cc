@@ -1,26 +1,12 @@
 // `seereach experiment`: trains, exports and evaluates every policy of an
 // EXPERIMENTS.yaml, cached, resumable and shardable, and writes the report
-// (experiment/runner.h, docs/EXPERIMENTS.md).
+// (experiment/runner.h, docs/EXPERIMENTS.md). It runs in seereach-torch
+// (pipeline/torch_commands.h).
 
-#include <cstdio>
-
-#include "dataset/dataset.h"
-#include "experiment/runner.h"
 #include "pipeline/commands.h"
-#include "trainer/train.h"
+#include "pipeline/torch_commands.h"
 
 namespace seereach::cli {
-namespace {
-
-struct ExperimentCommandOptions {
-  std::string config;
-  std::string out;
-  std::string phase = "all";
-  std::string shard;
-  bool plan = false;
-};
-
-}  // namespace
 
 void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   auto opts = std::make_shared<ExperimentCommandOptions>();
@@ -35,21 +21,7 @@ void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* 
   sub->add_flag("--plan", opts->plan, "list the stages and whether they are done; run nothing");
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, globals]() {
-    experiment::ExperimentOptions o;
-    o.config_file = opts->config;
-    o.out_dir = opts->out;
-    o.threads = globals->threads;
-    o.phase = experiment::ParsePhase(opts->phase);
-    o.plan_only = opts->plan;
-    if (!opts->shard.empty()) std::tie(o.shard_index, o.shard_count) = dataset::ParseShardSpec(opts->shard);
-    // libtorch's pools are sized before any tensor work (training runs in-process).
-    trainer::InitTorchThreads(globals->threads > 0 ? globals->threads : 2);
-    const experiment::ExperimentSummary s = experiment::RunExperiment(o);
-    if (o.plan_only) {
-      for (const std::string& line : s.plan) std::printf("%s\n", line.c_str());
-    }
-    std::printf("%s\n", s.ToText().c_str());
-    return ExitCode::kSuccess;
+    return globals->torch ? globals->torch->experiment(*opts, *globals) : ForwardToTorchExecutable();
   };
 }
 

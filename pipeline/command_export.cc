@@ -4,7 +4,8 @@
 // (core/colmap_io.h).
 // `seereach export model CHECKPOINT --format native [--int8] --out DIR`: a
 // trainer checkpoint as the edge runtime's native model file, fp32 or int8
-// calibrated on the training dataset's valid split (policy_export/).
+// calibrated on the training dataset's valid split (policy_export/; it runs
+// in seereach-torch, pipeline/torch_commands.h).
 // `seereach export cvat SESSION --labels L --audit A --top N --out DIR`: the
 // audit's most likely wrong labels' views as a CVAT review task (labeling/cvat_review.h).
 
@@ -15,7 +16,7 @@
 #include "core/log.h"
 #include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
-#include "policy_export/export_model.h"
+#include "pipeline/torch_commands.h"
 
 namespace seereach::cli {
 namespace {
@@ -30,15 +31,6 @@ struct ExportCvatCommandOptions {
   std::string session;
   CvatReviewExportOptions options;
   std::string labels, audit, out;
-};
-
-struct ExportModelCommandOptions {
-  std::string checkpoint, out;
-  std::string format = "native";
-  bool int8 = false;
-  bool overwrite = false;
-  std::string calibration_dataset, calibration_split;
-  int calibration_samples = 256;
 };
 
 }  // namespace
@@ -93,7 +85,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   // The CLI prints the help of the top-level command; show the subcommands' there.
   sub->footer([colmap, model, cvat]() { return "\n" + colmap->help() + "\n" + model->help() + "\n" + cvat->help(); });
 
-  *run = [opts, model_opts, model, cvat, cvat_opts]() {
+  *run = [opts, model_opts, model, cvat, cvat_opts, globals]() {
     if (cvat->parsed()) {
       CvatReviewExportOptions options = cvat_opts->options;
       options.session_dir = cvat_opts->session;
@@ -106,19 +98,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       return ExitCode::kSuccess;
     }
     if (model->parsed()) {
-      policy_export::ExportModelOptions options;
-      options.checkpoint = model_opts->checkpoint;
-      options.format =
-          model_opts->format == "onnx" ? policy_export::ExportFormat::kOnnx : policy_export::ExportFormat::kNative;
-      options.int8 = model_opts->int8;
-      options.out_dir = model_opts->out;
-      options.overwrite = model_opts->overwrite;
-      options.calibration_dataset = model_opts->calibration_dataset;
-      options.calibration_split = model_opts->calibration_split;
-      options.calibration_samples = model_opts->calibration_samples;
-      const policy_export::ExportModelSummary summary = policy_export::ExportModel(options);
-      std::printf("%s\n", summary.ToText().c_str());
-      return ExitCode::kSuccess;
+      return globals->torch ? globals->torch->export_model(*model_opts, *globals) : ForwardToTorchExecutable();
     }
     ColmapExportOptions options;
     options.session_dir = opts->session;

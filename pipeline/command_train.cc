@@ -1,28 +1,12 @@
 // `seereach train`: trains the sign-aware policy from TRAIN.yaml, resumes,
 // runs as one rank of a data-parallel job, or measures throughput
-// (trainer/train.h, docs/trainer.md).
-
-#include <cstdio>
-
-#include <fmt/format.h>
+// (trainer/train.h, docs/trainer.md). It runs in seereach-torch
+// (pipeline/torch_commands.h).
 
 #include "pipeline/commands.h"
-#include "trainer/train.h"
+#include "pipeline/torch_commands.h"
 
 namespace seereach::cli {
-namespace {
-
-struct TrainCommandOptions {
-  std::string config;
-  std::string out;
-  std::string dataset;
-  bool resume = false;
-  bool bench = false;
-  trainer::DistributedOptions distributed;
-  trainer::BenchOptions bench_options;
-};
-
-}  // namespace
 
 void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   auto opts = std::make_shared<TrainCommandOptions>();
@@ -43,31 +27,7 @@ void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   sub->add_option("--bench-steps", opts->bench_options.steps, "steps per repeat")->capture_default_str();
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, globals]() {
-    if (opts->bench) {
-      trainer::InitTorchThreads(globals->threads > 0 ? globals->threads : 2);
-      std::printf("width  samples/s  step_ms  slow_params  fast_params  slow_MMAC  fast_MMAC\n");
-      for (const trainer::BenchRow& r : trainer::RunTrainBench(opts->bench_options)) {
-        std::printf("%5.2f  %9.1f  %7.1f  %11lld  %11lld  %9.2f  %9.3f\n", r.width, r.samples_per_s, r.step_ms,
-                    static_cast<long long>(r.slow_params), static_cast<long long>(r.fast_params), r.slow_macs / 1e6,
-                    r.fast_macs / 1e6);
-      }
-      return ExitCode::kSuccess;
-    }
-    if (opts->config.empty() || opts->out.empty()) throw UsageError("train: --config and --out are required");
-    trainer::TrainOptions o;
-    o.config = trainer::LoadTrainConfig(opts->config);
-    if (!opts->dataset.empty()) o.config.dataset = opts->dataset;
-    if (globals->threads > 0) o.config.threads = globals->threads;
-    o.config.document = o.config.ToJson();
-    o.config_file = opts->config;
-    o.out_dir = opts->out;
-    o.resume = opts->resume;
-    o.distributed = trainer::DistributedFromEnvironment(opts->distributed);
-    // Thread pools are sized before any tensor work.
-    trainer::InitTorchThreads(o.config.threads);
-    const trainer::TrainSummary s = trainer::Train(o);
-    if (o.distributed.rank == 0) std::printf("%s\n", s.ToText().c_str());
-    return ExitCode::kSuccess;
+    return globals->torch ? globals->torch->train(*opts, *globals) : ForwardToTorchExecutable();
   };
 }
 

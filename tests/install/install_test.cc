@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -55,6 +56,7 @@ class InstalledSeereach : public ::testing::Test {
 
 TEST_F(InstalledSeereach, HoldsTheBinaryItsDataAndTheSchemas) {
   EXPECT_TRUE(fs::is_regular_file(prefix_ / "bin" / "seereach"));
+  EXPECT_TRUE(fs::is_regular_file(prefix_ / "bin" / "seereach-torch"));
   EXPECT_TRUE(fs::is_regular_file(prefix_ / "share/seereach/data/cultivars/medium_leaf.json"));
   EXPECT_TRUE(fs::is_directory(prefix_ / "share/seereach/data/meshes"));
   EXPECT_TRUE(fs::is_regular_file(prefix_ / "share/seereach/data/sample_session/session.json"));
@@ -85,6 +87,42 @@ TEST_F(InstalledSeereach, NeverFallsBackToTheSourceTree) {
   EXPECT_NE(sim.stderr_text.find(installed_cultivars), std::string::npos) << Describe(sim);
   EXPECT_EQ(sim.stderr_text.find(std::string(SEEREACH_SOURCE_DIR) + "/data"), std::string::npos) << Describe(sim);
   EXPECT_FALSE(fs::exists(work_ / "session" / "session.json"));
+}
+
+// `seereach` does not load libtorch (its start-up cost); the commands that
+// need it run in `seereach-torch` beside it, with the same arguments, and a
+// missing `seereach-torch` is an error naming where it was looked for.
+TEST_F(InstalledSeereach, RunsTheLibtorchCommandsInSeereachTorchBesideIt) {
+  ::setenv("LD_DEBUG", "libs", 1);
+  const ProcessResult version = RunProcess({seereach_, "--version"}, work_);
+  ::unsetenv("LD_DEBUG");
+  ASSERT_EQ(version.exit_code, 0) << Describe(version);
+  EXPECT_NE(version.stderr_text.find("libstdc++"), std::string::npos) << "LD_DEBUG printed nothing";
+  EXPECT_EQ(version.stderr_text.find("libtorch"), std::string::npos) << "seereach loads libtorch";
+
+  const std::vector<std::string> bench = {seereach_, "train", "--bench", "--bench-widths", "0.25", "--bench-size",
+                                          "32", "--bench-batch", "2", "--bench-steps", "1", "--threads", "1"};
+  const ProcessResult forwarded = RunProcess(bench, work_);
+  ASSERT_EQ(forwarded.exit_code, 0) << Describe(forwarded);
+  EXPECT_EQ(forwarded.stdout_text.rfind("width  samples/s", 0), 0u) << Describe(forwarded);
+  EXPECT_NE(forwarded.stdout_text.find("\n 0.25 "), std::string::npos) << Describe(forwarded);
+
+  const fs::path torch = prefix_ / "bin" / "seereach-torch";
+  fs::remove(torch);
+  const ProcessResult missing = RunProcess(bench, work_);
+  EXPECT_EQ(missing.exit_code, 1) << Describe(missing);
+  EXPECT_NE(missing.stderr_text.find(torch.string()), std::string::npos) << Describe(missing);
+  EXPECT_NE(missing.stderr_text.find("'seereach train' runs in seereach-torch"), std::string::npos)
+      << Describe(missing);
+  EXPECT_EQ(missing.stdout_text, "");
+  // Help and usage errors of those commands, and every other command, need no seereach-torch.
+  const ProcessResult help = RunProcess({seereach_, "help", "train"}, work_);
+  EXPECT_EQ(help.exit_code, 0) << Describe(help);
+  EXPECT_NE(help.stdout_text.find("--resume"), std::string::npos) << Describe(help);
+  const ProcessResult usage = RunProcess({seereach_, "experiment", "--out", "x"}, work_);
+  EXPECT_EQ(usage.exit_code, 2) << Describe(usage);
+  EXPECT_NE(usage.stderr_text.find("--config"), std::string::npos) << Describe(usage);
+  EXPECT_EQ(Sim(work_ / "session").exit_code, 0);
 }
 
 }  // namespace

@@ -85,6 +85,24 @@ TEST(Cli, UsageErrorsExitTwo) {
   EXPECT_EQ(Seereach({"info", kSample.string(), "--bogus"}).exit_code, 2);
 }
 
+// The libtorch commands parse in `seereach` exactly as in `seereach-torch`
+// (pipeline/torch_commands.h): the same help, the same usage errors.
+TEST(Cli, TheLibtorchCommandsParseAsInSeereachTorch) {
+  const std::string torch = (fs::path(SEEREACH_BIN).parent_path() / "seereach-torch").string();
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"help"}, {"help", "train"}, {"export", "--help"}, {"experiment", "--help"}, {"train", "--bench-size", "x"},
+           {"experiment", "--config", "c.yaml"}, {"export", "model"}}) {
+    const ProcessResult light = Seereach(args);
+    std::vector<std::string> torch_args = args;
+    torch_args.insert(torch_args.begin(), torch);
+    const ProcessResult full = test_support::RunProcess(torch_args);
+    EXPECT_EQ(light.exit_code, full.exit_code) << args[0];
+    EXPECT_EQ(light.stdout_text, full.stdout_text) << args[0];
+    EXPECT_EQ(light.stderr_text, full.stderr_text) << args[0];
+  }
+  EXPECT_TRUE(Contains(Seereach({"help"}).stdout_text, "experiment"));
+}
+
 TEST(Cli, ValidateSampleSucceeds) {
   const Json session = ReadJsonFile(kSample / "session.json");
   const Json annotations = ReadJsonFile(kSample / "annotations.json");

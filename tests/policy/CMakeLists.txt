@@ -14,7 +14,7 @@ seereach_add_test(policy_export_parity_test NEEDS_BINARY SOURCES export_parity_t
                   LIBS seereach_policy seereach_policy_export seereach_trainer torch seereach_test_subprocess)
 seereach_add_test(policy_harvest_adapter_test SOURCES harvest_adapter_test.cc LIBS seereach_policy seereach_sim)
 add_executable(write_random_model write_random_model.cc)
-target_link_libraries(write_random_model PRIVATE seereach_policy seereach_policy_export CLI11::CLI11)
+target_link_libraries(write_random_model PRIVATE seereach_policy seereach_policy_onnx CLI11::CLI11)
 # int8 vs fp32 and fp32 vs libtorch on a checkpoint trained in the test.
 seereach_add_test(policy_trained_parity_test NEEDS_BINARY SOURCES trained_parity_test.cc
                   $<TARGET_OBJECTS:seereach_test_torch_env>

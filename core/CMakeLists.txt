@@ -1,6 +1,7 @@
 add_library(seereach_core
   error.cc
   executable_path.cc
+  blas_threads.cc
   atomic_file.cc
   json.cc
   log.cc

@@ -13,6 +13,7 @@
 
 #include <fmt/format.h>
 
+#include "core/blas_threads.h"
 #include "core/executable_path.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
@@ -114,6 +115,9 @@ ExitCode ForwardToTorchExecutable() {
 
 int Main(int argc, char** argv, const TorchCommands* torch) {
   InitLogging();
+  // seereach parallelises over views and sessions itself; libtorch's commands
+  // size BLAS with their own thread count (trainer::InitTorchThreads).
+  SetBlasThreads(1);
   MutableCommandLine().assign(argv, argv + argc);
   CLI::App app{"seereach: sign-aware vineyard harvesting toolkit", "seereach"};
   app.require_subcommand(0, 1);

@@ -25,6 +25,7 @@
 #include <torch/utils.h>
 
 #include "core/atomic_file.h"
+#include "core/blas_threads.h"
 #include "core/error.h"
 #include "core/progress.h"
 #include "core/rng.h"
@@ -741,6 +742,9 @@ torch::optim::AdamW MakeOptimizer(const std::vector<torch::Tensor>& params, cons
 
 void InitTorchThreads(int threads) {
   torch::set_num_threads(threads);
+  // libtorch hands its matrix products to OpenBLAS, which does not follow
+  // set_num_threads.
+  SetBlasThreads(threads);
   torch::set_num_interop_threads(1);
   at::globalContext().setDeterministicAlgorithms(true, false);
 }

@@ -100,7 +100,7 @@ struct TrainSummary {
   std::string ToText() const;
 };
 
-// Sizes libtorch's thread pools; call once at process start, before any
+// Sizes libtorch's thread pools and OpenBLAS's; call once at process start, before any
 // tensor work (set_num_interop_threads aborts afterwards).
 void InitTorchThreads(int threads);
 

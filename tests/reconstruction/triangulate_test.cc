@@ -364,6 +364,34 @@ TEST(Triangulate, OutputDoesNotDependOnTheThreadCount) {
   }
 }
 
+// OpenBLAS (under CHOLMOD's supernodal factorisation in the Schur solve)
+// defaults to one thread per core, and its blocked products sum in an
+// order that depends on that count: without `SetBlasThreads(1)` this
+// session's reconstruction.json differed between 1 and 4 BLAS threads in
+// the last digits of the covariances. The machine's core count must not
+// change the bytes.
+TEST(Triangulate, OutputDoesNotDependOnTheMachinesCoreCount) {
+  const test_support::TempDir tmp("seereach-recon-blas");
+  const fs::path root = tmp.path();
+  const test_support::ProcessResult sim = test_support::RunProcess(
+      {SEEREACH_BIN, "sim", "--bunches", "10", "--views-per-bunch", "8", "--no-depth", "--no-masks", "--seed", "11",
+       "--width", "320", "--height", "240", "--out", (root / "session").string()});
+  ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
+  std::string reference;
+  for (const char* blas_threads : {"1", "4"}) {
+    ::setenv("OPENBLAS_NUM_THREADS", blas_threads, 1);
+    const fs::path out = root / (std::string("recon-") + blas_threads);
+    const test_support::ProcessResult run = test_support::RunProcess(
+        {SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(), "--no-progress",
+         "--threads", "1"});
+    ::unsetenv("OPENBLAS_NUM_THREADS");
+    ASSERT_TRUE(run.exit_code == 0 || run.exit_code == 3) << run.stderr_text;
+    const std::string bytes = ReadFileBytes(out / "reconstruction.json");
+    if (reference.empty()) reference = bytes;
+    EXPECT_TRUE(bytes == reference) << "reconstruction.json differs with OPENBLAS_NUM_THREADS=" << blas_threads;
+  }
+}
+
 // The leaf-centre / bunch-point cross-covariances of `may_occlude` (the
 // points share free poses) against ceres::Covariance on the whole problem,
 // on a noisy session so the robust loss and the residuals are not trivial;

@@ -31,7 +31,6 @@ test-sanitize: deps
 # The tests of code that shares memory across threads, under ThreadSanitizer
 # (docs/testing.md lists them).
 test-tsan: deps
-	@scripts/build $(TSAN_BUILD_DIR) -DSEEREACH_SANITIZE=thread -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test-tsan $(TSAN_BUILD_DIR)
 
 FUZZ_BUILD_DIR ?= build-fuzz

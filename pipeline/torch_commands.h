@@ -2,7 +2,7 @@
 // The commands that run libtorch — `train`, `export model` and `experiment`
 // — execute in a second executable, `seereach-torch`, installed beside
 // `seereach`. libtorch's static initialisers cost about 0.35 s at every
-// process start (docs/BENCHMARKS.md, "Start-up"), so `seereach` itself does
+// process start (docs/BENCHMARKS.md, "Start-up and BLAS threads"), so `seereach` itself does
 // not link it: it parses these commands' options like any other (help and
 // usage errors stay local) and then replaces itself by `seereach-torch`
 // with the same arguments. `seereach-torch` is the whole CLI with these

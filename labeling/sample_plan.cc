@@ -11,6 +11,7 @@
 
 #include "core/atomic_file.h"
 #include "core/log.h"
+#include "core/pose_json.h"
 #include "core/rng.h"
 #include "labeling/soft_label.h"
 
@@ -63,11 +64,6 @@ std::optional<std::pair<double, double>> BandInRange(const LabelAxis& label, dou
   const double b = std::min(hi, (1.0 + eps) * *label.d_star_m);
   if (a > b) return std::nullopt;
   return std::make_pair(a, b);
-}
-
-Json PoseJson(const Pose& p) {
-  return Json{{"rotation_wxyz", {p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z()}},
-              {"translation_m", Vec(p.translation)}};
 }
 
 }  // namespace
@@ -299,7 +295,7 @@ Json SamplePlanToJson(const SamplePlan& plan) {
                            {"bunch_instance_id", s.bunch_instance_id},
                            {"source_view_id", s.source_view_id},
                            {"d_m", s.d_m},
-                           {"world_from_cam", PoseJson(s.world_from_cam)},
+                           {"world_from_cam", PoseToJson(s.world_from_cam)},
                            {"target_centre_m", Vec(s.target_centre_m)},
                            {"in_band", s.in_band},
                            {"d_star_m", s.d_star_m ? Json(*s.d_star_m) : Json(nullptr)},

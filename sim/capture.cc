@@ -14,6 +14,7 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
+#include "core/pose_json.h"
 #include "core/progress.h"
 #include "core/rng.h"
 #include "core/session.h"
@@ -55,11 +56,6 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 }
 
 Json Vec(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
-
-Json PoseJson(const Pose& p) {
-  return Json{{"rotation_wxyz", {p.rotation.w(), p.rotation.x(), p.rotation.y(), p.rotation.z()}},
-              {"translation_m", Vec(p.translation)}};
-}
 
 Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w) {
   const double angle = w.norm();
@@ -492,7 +488,7 @@ class CaptureWriter {
       bunches.push_back(bj);
     }
     return Json{{"view_id", v.view_id}, {"target_bunch_id", v.target_bunch},
-                {"true_world_from_cam", PoseJson(v.true_world_from_cam)}, {"bunches", bunches}};
+                {"true_world_from_cam", PoseToJson(v.true_world_from_cam)}, {"bunches", bunches}};
   }
 
   // The physical sign of one view × bunch (the rule of sim/approach_sign.h):

@@ -2,8 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <bit>
-#include <cstring>
 #include <map>
 #include <numbers>
 #include <set>
@@ -213,94 +211,36 @@ struct LeafDraws {
 };
 using EntryDraws = std::vector<LeafDraws>;
 
-class ByteReader {
- public:
-  ByteReader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {}
-  template <typename T>
-  T Read() {
-    T v;
-    Need(sizeof(T));
-    std::memcpy(&v, bytes_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return v;
-  }
-  template <typename T>
-  std::vector<T> ReadArray(size_t n) {
-    Need(n * sizeof(T));
-    std::vector<T> v(n);
-    if (n) std::memcpy(v.data(), bytes_.data() + pos_, n * sizeof(T));
-    pos_ += n * sizeof(T);
-    return v;
-  }
-  void Skip(size_t n) {
-    Need(n);
-    pos_ += n;
-  }
-  bool AtEnd() const { return pos_ == bytes_.size(); }
-  [[noreturn]] void Fail(const std::string& message) const {
-    throw InputError(Issue{file_, "", "", message + " (at byte " + std::to_string(pos_) + ")"});
-  }
-
- private:
-  void Need(size_t n) const {
-    if (bytes_.size() - pos_ < n) Fail("file is truncated");
-  }
-  const std::string& bytes_;
-  std::string file_;
-  size_t pos_ = 0;
-};
-
+// The draws of `wanted` entries, through the samples.bin reader of
+// labeling/belief.h.
 std::map<std::pair<int64_t, int64_t>, EntryDraws> ReadBeliefSamples(const fs::path& path, const Belief& belief,
                                                                     const std::set<std::pair<int64_t, int64_t>>& wanted) {
-  static_assert(std::endian::native == std::endian::little, "samples.bin is little-endian");
-  const std::string bytes = ReadFileBytes(path);
-  ByteReader in(bytes, path.string());
-  const std::vector<char> magic = in.ReadArray<char>(8);
-  if (std::string(magic.begin(), magic.end()) != "SRBELIEF") in.Fail("not a seereach belief samples file");
-  if (in.Read<uint32_t>() != 1) in.Fail("unknown samples.bin version");
-  const uint32_t num_entries = in.Read<uint32_t>();
-  const uint32_t k = in.Read<uint32_t>();
-  in.Skip(4 + 8);
-  if (num_entries != belief.entries.size()) in.Fail("holds " + std::to_string(num_entries) + " entries, belief.json " + std::to_string(belief.entries.size()));
+  const std::vector<BeliefEntrySamples> samples =
+      BeliefSamplesFromBytes(ReadFileBytes(path), belief, path.string(), [&](int64_t view_id, int64_t bunch_id) {
+        return wanted.count({view_id, bunch_id}) > 0;
+      });
   std::map<std::pair<int64_t, int64_t>, EntryDraws> out;
-  for (uint32_t e = 0; e < num_entries; ++e) {
-    const int64_t view_id = in.Read<int64_t>();
-    const int64_t bunch_id = in.Read<int64_t>();
-    const uint32_t n = in.Read<uint32_t>();
-    in.Skip(4);
+  for (size_t e = 0; e < samples.size(); ++e) {
     const BeliefEntry& entry = belief.entries[e];
-    if (view_id != entry.view_id || bunch_id != entry.bunch_instance_id || n != entry.leaves.size()) {
-      in.Fail("entry " + std::to_string(e) + " does not match belief.json");
-    }
-    const std::vector<int64_t> leaf_ids = in.ReadArray<int64_t>(n);
-    const bool keep = wanted.count({view_id, bunch_id}) > 0;
-    if (!keep) {
-      in.Skip(static_cast<size_t>(k) * (8 + 24 + 8 + 8 + 1) + static_cast<size_t>(n) * k * (24 + 8 + 8 + 8 + 8 + 1 + 1));
-      continue;
-    }
-    const std::vector<double> weight = in.ReadArray<double>(k);
-    in.Skip(static_cast<size_t>(k) * (24 + 8 + 8 + 1));
+    if (!wanted.count({entry.view_id, entry.bunch_instance_id})) continue;
+    const BeliefEntrySamples& s = samples[e];
     EntryDraws draws;
-    for (uint32_t j = 0; j < n; ++j) {
+    for (size_t j = 0; j < entry.leaves.size(); ++j) {
       LeafDraws leaf;
-      leaf.leaf_instance_id = leaf_ids[j];
-      in.Skip(static_cast<size_t>(k) * (24 + 8));
-      leaf.weight = weight;
-      leaf.L = in.ReadArray<double>(k);
-      leaf.delta_L = in.ReadArray<double>(k);
-      const std::vector<double> d_star = in.ReadArray<double>(k);
-      for (uint32_t i = 0; i < k; ++i) {
-        if (std::isfinite(d_star[i])) {
-          leaf.d_star.push_back(d_star[i]);
-          leaf.weight_d_star.push_back(weight[i]);
+      leaf.leaf_instance_id = entry.leaves[j].leaf_instance_id;
+      leaf.weight = s.weight;
+      leaf.L = s.L[j];
+      leaf.delta_L = s.delta_L[j];
+      for (size_t i = 0; i < s.d_star[j].size(); ++i) {
+        if (std::isfinite(s.d_star[j][i])) {
+          leaf.d_star.push_back(s.d_star[j][i]);
+          leaf.weight_d_star.push_back(s.weight[i]);
         }
       }
-      in.Skip(static_cast<size_t>(k) * 2);
       draws.push_back(std::move(leaf));
     }
-    out[{view_id, bunch_id}] = std::move(draws);
+    out[{entry.view_id, entry.bunch_instance_id}] = std::move(draws);
   }
-  if (!in.AtEnd()) in.Fail("has bytes after the last entry");
   return out;
 }
 

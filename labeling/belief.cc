@@ -1,8 +1,7 @@
 #include "labeling/belief.h"
 
-#include <openssl/evp.h>
-
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +18,7 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
+#include "core/sha256.h"
 #include "core/camera_model.h"
 
 namespace seereach {
@@ -664,6 +664,9 @@ Eigen::Vector3d Vec3FromJson(const Json& j) {
   return Eigen::Vector3d(j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>());
 }
 
+constexpr char kSamplesMagic[] = "SRBELIEF";
+constexpr uint32_t kSamplesVersion = 1;
+
 template <typename T>
 void Append(std::string* out, T value) {
   char bytes[sizeof(T)];
@@ -676,13 +679,24 @@ void AppendAll(std::string* out, const std::vector<T>& values) {
   out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
 }
 
-// samples.bin, docs/belief.md. x86-64 and aarch64 are little-endian, which
-// the layout specifies, so the arrays are copied as they are in memory.
-std::string SamplesToBytes(const Belief& belief, const std::vector<BeliefEntrySamples>& samples) {
+std::optional<BeliefTarget> TargetNamedBy(const Json& j) {
+  if (j.is_string()) return BeliefTargetFromName(j.get<std::string>());
+  if (j.is_object() && j.contains("kind") && j["kind"].is_string()) {
+    return BeliefTargetFromName(j["kind"].get<std::string>());
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+// x86-64 and aarch64 are little-endian, which the layout specifies, so the
+// arrays are copied as they are in memory.
+std::string BeliefSamplesToBytes(const Belief& belief, const std::vector<BeliefEntrySamples>& samples) {
   static_assert(std::endian::native == std::endian::little, "samples.bin is little-endian");
+  SEEREACH_CHECK(samples.size() == belief.entries.size(), "one sample set per belief entry");
   std::string out;
-  out.append("SRBELIEF", 8);
-  Append<uint32_t>(&out, 1);
+  out.append(kSamplesMagic, 8);
+  Append<uint32_t>(&out, kSamplesVersion);
   Append<uint32_t>(&out, static_cast<uint32_t>(belief.entries.size()));
   Append<uint32_t>(&out, static_cast<uint32_t>(belief.num_samples));
   Append<uint32_t>(&out, 0);
@@ -713,15 +727,96 @@ std::string SamplesToBytes(const Belief& belief, const std::vector<BeliefEntrySa
   return out;
 }
 
-std::optional<BeliefTarget> TargetNamedBy(const Json& j) {
-  if (j.is_string()) return BeliefTargetFromName(j.get<std::string>());
-  if (j.is_object() && j.contains("kind") && j["kind"].is_string()) {
-    return BeliefTargetFromName(j["kind"].get<std::string>());
+std::vector<BeliefEntrySamples> BeliefSamplesFromBytes(const std::string& bytes, const Belief& belief,
+                                                       const std::string& file,
+                                                       const std::function<bool(int64_t, int64_t)>& wanted) {
+  static_assert(std::endian::native == std::endian::little, "samples.bin is little-endian");
+  size_t pos = 0;
+  auto fail = [&](const std::string& message) {
+    throw InputError(Issue{file, "", "", message + " (at byte " + std::to_string(pos) + ")"});
+  };
+  auto need = [&](size_t count, size_t size) {
+    if (size != 0 && count > (bytes.size() - pos) / size) fail("file is truncated");
+  };
+  auto read = [&]<typename T>(T* value) {
+    need(1, sizeof(T));
+    std::memcpy(value, bytes.data() + pos, sizeof(T));
+    pos += sizeof(T);
+  };
+  auto read_array = [&]<typename T>(std::vector<T>* values, size_t count) {
+    need(count, sizeof(T));
+    values->resize(count);
+    if (count) std::memcpy(values->data(), bytes.data() + pos, count * sizeof(T));
+    pos += count * sizeof(T);
+  };
+  auto skip = [&](size_t count, size_t size) {
+    need(count, size);
+    pos += count * size;
+  };
+  if (bytes.size() < 8 || bytes.compare(0, 8, kSamplesMagic, 8) != 0) fail("not a seereach belief samples file");
+  pos = 8;
+  uint32_t version = 0, num_entries = 0, k = 0;
+  read(&version);
+  if (version != kSamplesVersion) fail("unknown samples.bin version " + std::to_string(version));
+  read(&num_entries);
+  read(&k);
+  skip(1, 4 + 8);
+  if (num_entries != belief.entries.size()) {
+    fail("holds " + std::to_string(num_entries) + " entries, belief.json " + std::to_string(belief.entries.size()));
   }
-  return std::nullopt;
+  if (static_cast<int64_t>(k) != belief.num_samples) {
+    fail("holds " + std::to_string(k) + " samples per entry, belief.json " + std::to_string(belief.num_samples));
+  }
+  std::vector<BeliefEntrySamples> out(num_entries);
+  for (uint32_t e = 0; e < num_entries; ++e) {
+    int64_t view_id = 0, bunch_id = 0;
+    uint32_t n = 0, reserved = 0;
+    read(&view_id);
+    read(&bunch_id);
+    read(&n);
+    read(&reserved);
+    const BeliefEntry& entry = belief.entries[e];
+    bool same = view_id == entry.view_id && bunch_id == entry.bunch_instance_id && n == entry.leaves.size();
+    if (same) {
+      std::vector<int64_t> leaf_ids;
+      read_array(&leaf_ids, n);
+      for (size_t j = 0; same && j < leaf_ids.size(); ++j) same = leaf_ids[j] == entry.leaves[j].leaf_instance_id;
+    }
+    if (!same) fail("entry " + std::to_string(e) + " does not match belief.json (view, bunch or leaves)");
+    // Per sample: weight, target xyz and radius, d, sign; per leaf and
+    // sample: xyz, radius, L, delta_L, d*, regime, sign.
+    constexpr size_t kEntryBytes = 8 + 24 + 8 + 8 + 1, kLeafBytes = 24 + 8 + 8 + 8 + 8 + 1 + 1;
+    if (wanted && !wanted(view_id, bunch_id)) {
+      need(k, kEntryBytes + static_cast<size_t>(n) * kLeafBytes);
+      skip(k, kEntryBytes + static_cast<size_t>(n) * kLeafBytes);
+      continue;
+    }
+    BeliefEntrySamples& s = out[e];
+    read_array(&s.weight, k);
+    read_array(&s.target_xyz, 3 * static_cast<size_t>(k));
+    read_array(&s.target_radius, k);
+    read_array(&s.d, k);
+    read_array(&s.sign, k);
+    s.leaf_xyz.resize(n);
+    s.leaf_radius.resize(n);
+    s.L.resize(n);
+    s.delta_L.resize(n);
+    s.d_star.resize(n);
+    s.regime.resize(n);
+    s.leaf_sign.resize(n);
+    for (uint32_t i = 0; i < n; ++i) {
+      read_array(&s.leaf_xyz[i], 3 * static_cast<size_t>(k));
+      read_array(&s.leaf_radius[i], k);
+      read_array(&s.L[i], k);
+      read_array(&s.delta_L[i], k);
+      read_array(&s.d_star[i], k);
+      read_array(&s.regime[i], k);
+      read_array(&s.leaf_sign[i], k);
+    }
+  }
+  if (pos != bytes.size()) fail("has bytes after the last entry");
+  return out;
 }
-
-}  // namespace
 
 SampleSummary SummariseSamples(std::vector<double> values) {
   std::vector<SelectLevel> levels;
@@ -1197,22 +1292,6 @@ Belief ReadBelief(const std::filesystem::path& belief_dir) {
   return belief;
 }
 
-std::string Sha256File(const std::filesystem::path& path) {
-  const std::string bytes = ReadFileBytes(path);
-  unsigned char digest[EVP_MAX_MD_SIZE];
-  unsigned int length = 0;
-  if (EVP_Digest(bytes.data(), bytes.size(), digest, &length, EVP_sha256(), nullptr) != 1) {
-    throw std::runtime_error("SHA-256 of " + path.string() + " failed");
-  }
-  std::string hex;
-  char buf[3];
-  for (unsigned int i = 0; i < length; ++i) {
-    std::snprintf(buf, sizeof buf, "%02x", digest[i]);
-    hex += buf;
-  }
-  return hex;
-}
-
 std::string BeliefSummary::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
@@ -1233,7 +1312,7 @@ BeliefSummary RunBelief(const BeliefOptions& options) {
   const TargetSpec target = ResolveTarget(session, options);
   std::vector<BeliefEntrySamples> samples;
   Belief belief = ComputeBelief(session, recon, target, options, options.keep_samples ? &samples : nullptr);
-  belief.reconstruction_sha256 = Sha256File(options.recon_dir / kReconstructionFileName);
+  belief.reconstruction_sha256 = Sha256OfFile(options.recon_dir / kReconstructionFileName);
   belief.reconstruction_dir =
       std::filesystem::weakly_canonical(options.recon_dir)
           .lexically_relative(std::filesystem::weakly_canonical(options.output_dir))
@@ -1269,7 +1348,7 @@ BeliefSummary RunBelief(const BeliefOptions& options) {
   // samples.bin first, so belief.json never names draws that are not there.
   const std::filesystem::path samples_file = options.output_dir / kBeliefSamplesFileName;
   if (options.keep_samples) {
-    AtomicWriteFile(samples_file, SamplesToBytes(belief, samples));
+    AtomicWriteFile(samples_file, BeliefSamplesToBytes(belief, samples));
     summary.samples_file = samples_file;
   } else {
     // A samples.bin of an earlier run would not match this belief.json.

@@ -34,6 +34,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -223,9 +224,6 @@ std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file);
 // Reads BELIEF_DIR/belief.json, validates its schema and its meaning (CheckBelief).
 Belief ReadBelief(const std::filesystem::path& belief_dir);
 
-// Lower-case hex SHA-256 of a file's bytes.
-std::string Sha256File(const std::filesystem::path& path);
-
 struct BeliefSummary {
   std::string session_id;
   int num_entries = 0;
@@ -242,6 +240,19 @@ struct BeliefSummary {
   // One line, without a trailing newline (the log and the command add it).
   std::string ToText() const;
 };
+
+// samples.bin (docs/belief.md, "samples.bin"): the draws of every entry of
+// `belief`, in its entry order, `samples[e]` for `belief.entries[e]`.
+std::string BeliefSamplesToBytes(const Belief& belief, const std::vector<BeliefEntrySamples>& samples);
+
+// The inverse, checked against the belief it belongs to: the header, each
+// entry's view, bunch, leaf ids and sample count, and the length. Entries
+// for which `wanted(view_id, bunch_instance_id)` is false are skipped and
+// left empty (a file can hold millions of draws). Throws InputError naming
+// `file` and the byte offset.
+std::vector<BeliefEntrySamples> BeliefSamplesFromBytes(
+    const std::string& bytes, const Belief& belief, const std::string& file,
+    const std::function<bool(int64_t view_id, int64_t bunch_instance_id)>& wanted = {});
 
 // Loads the session and the reconstruction, checks they match, computes the
 // belief and writes BELIEF_DIR/belief.json (and samples.bin with

@@ -9,6 +9,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "core/sha256.h"
 #include "reconstruction/reconstruction_io.h"
 
 namespace seereach {
@@ -440,7 +441,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
                                (options.session_dir / kSessionFileName).string() + " has session_id '" +
                                session.session_id + "'"});
   }
-  const std::string belief_sha256 = Sha256File(belief_file);
+  const std::string belief_sha256 = Sha256OfFile(belief_file);
   LabelSummary summary;
   summary.session_id = session.session_id;
   const bool other_model = options.occluder_model && *options.occluder_model != belief.occluder_model;
@@ -455,7 +456,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
                                  " needs the reconstruction the belief was made from, but " +
                                  recon_file.string() + " does not exist (pass --recon)"});
     }
-    if (Sha256File(recon_file) != belief.reconstruction_sha256) {
+    if (Sha256OfFile(recon_file) != belief.reconstruction_sha256) {
       throw InputError(Issue{recon_file.string(), "", "",
                              "this is not the reconstruction the belief was made from (its SHA-256 differs from " +
                                  belief_file.string() + " /inputs/reconstruction_sha256)"});

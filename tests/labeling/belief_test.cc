@@ -522,6 +522,92 @@ TEST(Belief, JsonRoundTripsAndMatchesItsSchema) {
   EXPECT_EQ(DumpJson(BeliefToJson(BeliefFromJson(j, "belief.json"))), DumpJson(j));
 }
 
+// samples.bin: the reader returns the writer's draws bit for bit, skips the
+// entries not asked for, and names the byte where a damaged or mismatched
+// file goes wrong.
+TEST(Belief, SamplesFileRoundTripsAndMismatchesAreNamed) {
+  Session session = OneViewSession();
+  View second = session.views[0];
+  second.id = 8;
+  second.world_from_cam.translation = Eigen::Vector3d(0.02, 0, -0.05);
+  session.views.push_back(second);
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  for (int i = 0; i < 2; ++i) {
+    BunchGeometry b = Bunch(1 + i, Eigen::Vector3d(0.1 * i, 0, 0.8));
+    b.cut_point_covariance = Eigen::Matrix3d::Identity() * 4e-6;
+    recon.bunches.push_back(b);
+    LeafDisk leaf = Leaf(100 + i, Eigen::Vector3d(0.1 * i + 0.03, 0, 0.55), 0.04);
+    leaf.covariance = Matrix7d::Identity() * 4e-6;
+    recon.leaves.push_back(leaf);
+  }
+  std::vector<BeliefEntrySamples> written;
+  const Belief belief = ComputeBelief(session, recon, CutZone(0.012), Options(64), &written);
+  ASSERT_EQ(belief.entries.size(), 4u);
+  ASSERT_FALSE(belief.entries[0].leaves.empty());
+  const std::string bytes = BeliefSamplesToBytes(belief, written);
+  // Header 32 bytes; per entry 24 + 8 per leaf id, 49 per sample and 58 per leaf and sample.
+  size_t expected_size = 32;
+  for (const BeliefEntry& e : belief.entries) expected_size += 24 + e.leaves.size() * (8 + 58 * 64) + 49 * 64;
+  EXPECT_EQ(bytes.size(), expected_size);
+
+  const std::vector<BeliefEntrySamples> read = BeliefSamplesFromBytes(bytes, belief, "samples.bin");
+  ASSERT_EQ(read.size(), written.size());
+  for (size_t e = 0; e < read.size(); ++e) {
+    EXPECT_EQ(read[e].weight, written[e].weight);
+    EXPECT_EQ(read[e].target_xyz, written[e].target_xyz);
+    EXPECT_EQ(read[e].d, written[e].d);
+    EXPECT_EQ(read[e].sign, written[e].sign);
+    EXPECT_EQ(read[e].leaf_xyz, written[e].leaf_xyz);
+    EXPECT_EQ(read[e].L, written[e].L);
+    EXPECT_EQ(read[e].delta_L, written[e].delta_L);
+    EXPECT_EQ(read[e].d_star, written[e].d_star);  // +inf where undefined, equal to itself
+    EXPECT_EQ(read[e].target_radius, written[e].target_radius);
+    EXPECT_EQ(read[e].leaf_radius, written[e].leaf_radius);
+    EXPECT_EQ(read[e].regime, written[e].regime);
+    EXPECT_EQ(read[e].leaf_sign, written[e].leaf_sign);
+  }
+  EXPECT_EQ(BeliefSamplesToBytes(belief, read), bytes);
+
+  const BeliefEntry& third = belief.entries[2];
+  const std::vector<BeliefEntrySamples> one = BeliefSamplesFromBytes(
+      bytes, belief, "samples.bin", [&](int64_t view, int64_t bunch) {
+        return view == third.view_id && bunch == third.bunch_instance_id;
+      });
+  EXPECT_TRUE(one[0].weight.empty());
+  EXPECT_EQ(one[2].weight, written[2].weight);
+  EXPECT_EQ(one[2].L, written[2].L);
+
+  auto error_of = [&](const std::string& damaged, const Belief& against) {
+    try {
+      BeliefSamplesFromBytes(damaged, against, "dir/samples.bin");
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.issues().at(0).file, "dir/samples.bin");
+      return e.issues().at(0).message;
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(error_of(bytes.substr(0, bytes.size() - 1), belief).find("file is truncated"), 0u);
+  EXPECT_NE(error_of(bytes + "x", belief).find("has bytes after the last entry (at byte " +
+                                                   std::to_string(bytes.size()) + ")"),
+            std::string::npos);
+  std::string magic = bytes;
+  magic[0] = 'X';
+  EXPECT_NE(error_of(magic, belief).find("not a seereach belief samples file"), std::string::npos);
+  std::string version = bytes;
+  version[8] = 2;
+  EXPECT_NE(error_of(version, belief).find("unknown samples.bin version 2"), std::string::npos);
+  Belief other_leaf = belief;
+  other_leaf.entries[1].leaves[0].leaf_instance_id += 1;
+  EXPECT_NE(error_of(bytes, other_leaf).find("entry 1 does not match belief.json"), std::string::npos);
+  Belief fewer = belief;
+  fewer.entries.pop_back();
+  EXPECT_NE(error_of(bytes, fewer).find("holds 4 entries, belief.json 3"), std::string::npos);
+  Belief more_samples = belief;
+  more_samples.num_samples = 65;
+  EXPECT_NE(error_of(bytes, more_samples).find("holds 64 samples per entry, belief.json 65"), std::string::npos);
+}
+
 // The commands print ToText() with a newline and the log adds its own, so a
 // newline inside would show as a blank line on stdout or stderr.
 TEST(Belief, SummaryTextsAreOneLineWithoutNewline) {

@@ -12,41 +12,12 @@
 #include "core/error.h"
 #include "dataset/dataset.h"
 #include "dataset/dataset_io.h"
+#include "dataset/hdf5_handle.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach::dataset {
 namespace {
-
-// An HDF5 identifier closed by its own close function.
-class Handle {
- public:
-  Handle() = default;
-  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
-  ~Handle() { Reset(); }
-  Handle(Handle&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = -1; }
-  Handle& operator=(Handle&& o) noexcept {
-    if (this != &o) {
-      Reset();
-      id_ = o.id_;
-      close_ = o.close_;
-      o.id_ = -1;
-    }
-    return *this;
-  }
-  Handle(const Handle&) = delete;
-  Handle& operator=(const Handle&) = delete;
-  hid_t get() const { return id_; }
-  bool valid() const { return id_ >= 0; }
-  void Reset() {
-    if (id_ >= 0 && close_) close_(id_);
-    id_ = -1;
-  }
-
- private:
-  hid_t id_ = -1;
-  herr_t (*close_)(hid_t) = nullptr;
-};
 
 [[noreturn]] void Fail(const std::string& file, const std::string& what) {
   throw InputError(Issue{file, "", "", what});
@@ -65,15 +36,6 @@ hid_t Check(hid_t id, const std::string& file, const std::string& what) {
 // what failed instead.
 void SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
-template <typename T>
-hid_t NativeType();
-template <> hid_t NativeType<uint8_t>() { return H5T_NATIVE_UINT8; }
-template <> hid_t NativeType<int8_t>() { return H5T_NATIVE_INT8; }
-template <> hid_t NativeType<uint16_t>() { return H5T_NATIVE_UINT16; }
-template <> hid_t NativeType<int32_t>() { return H5T_NATIVE_INT32; }
-template <> hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
-template <> hid_t NativeType<double>() { return H5T_NATIVE_DOUBLE; }
-
 // The little-endian file types, so the bytes do not depend on the machine.
 template <typename T>
 hid_t FileType();
@@ -84,20 +46,20 @@ template <> hid_t FileType<int32_t>() { return H5T_STD_I32LE; }
 template <> hid_t FileType<float>() { return H5T_IEEE_F32LE; }
 template <> hid_t FileType<double>() { return H5T_IEEE_F64LE; }
 
-Handle MakeGroup(hid_t parent, const std::string& name, const std::string& file) {
-  Handle gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
+Hdf5Handle MakeGroup(hid_t parent, const std::string& name, const std::string& file) {
+  Hdf5Handle gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
   Check(H5Pset_obj_track_times(gcpl.get(), 0), file, "group properties");
-  return Handle(Check(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), file,
+  return Hdf5Handle(Check(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), file,
                       "cannot create group " + name),
                 H5Gclose);
 }
 
 void WriteStringAttr(hid_t loc, const char* name, const std::string& value, const std::string& file) {
-  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+  Hdf5Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(type.get(), H5T_VARIABLE);
   H5Tset_cset(type.get(), H5T_CSET_UTF8);
-  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  Handle attr(Check(H5Acreate2(loc, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
+  Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Hdf5Handle attr(Check(H5Acreate2(loc, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
                     std::string("cannot create attribute ") + name),
               H5Aclose);
   const char* data = value.c_str();
@@ -106,23 +68,23 @@ void WriteStringAttr(hid_t loc, const char* name, const std::string& value, cons
 
 template <typename T>
 void WriteScalarAttr(hid_t loc, const char* name, T value, const std::string& file) {
-  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  Handle attr(Check(H5Acreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
+  Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Hdf5Handle attr(Check(H5Acreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
                     std::string("cannot create attribute ") + name),
               H5Aclose);
-  Check(H5Awrite(attr.get(), NativeType<T>(), &value), file, std::string("cannot write attribute ") + name);
+  Check(H5Awrite(attr.get(), Hdf5NativeType<T>(), &value), file, std::string("cannot write attribute ") + name);
 }
 
 void WriteInt64Attr(hid_t loc, const char* name, int64_t value, const std::string& file) {
-  Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  Handle attr(Check(H5Acreate2(loc, name, H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
+  Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+  Hdf5Handle attr(Check(H5Acreate2(loc, name, H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
               H5Aclose);
   Check(H5Awrite(attr.get(), H5T_NATIVE_INT64, &value), file, name);
 }
 
 void WriteDoubleArrayAttr(hid_t loc, const char* name, const double* values, hsize_t n, const std::string& file) {
-  Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  Handle attr(Check(H5Acreate2(loc, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
+  Hdf5Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
+  Hdf5Handle attr(Check(H5Acreate2(loc, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
               H5Aclose);
   Check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, values), file, name);
 }
@@ -132,8 +94,8 @@ void WriteDoubleArrayAttr(hid_t loc, const char* name, const double* values, hsi
 template <typename T>
 void WriteArray(hid_t loc, const char* name, const std::vector<T>& data, std::vector<hsize_t> dims, bool compress,
                 int frames, int gzip_level, const std::string& file) {
-  Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
-  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  Hdf5Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
+  Hdf5Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
   Check(H5Pset_obj_track_times(dcpl.get(), 0), file, "dataset properties");
   if (compress && dims[0] > 0) {
     std::vector<hsize_t> chunk = dims;
@@ -145,11 +107,11 @@ void WriteArray(hid_t loc, const char* name, const std::vector<T>& data, std::ve
       Check(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(gzip_level)), file, "gzip filter");
     }
   }
-  Handle set(Check(H5Dcreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
+  Hdf5Handle set(Check(H5Dcreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
                    std::string("cannot create dataset ") + name),
              H5Dclose);
   if (!data.empty()) {
-    Check(H5Dwrite(set.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), file,
+    Check(H5Dwrite(set.get(), Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), file,
           std::string("cannot write dataset ") + name);
   }
 }
@@ -160,14 +122,14 @@ void WriteNames(hid_t loc, const std::string& name, const std::vector<std::strin
   for (const std::string& n : names) width = std::max(width, n.size());
   std::vector<char> buffer(std::max<size_t>(names.size(), 1) * width, '\0');
   for (size_t i = 0; i < names.size(); ++i) std::memcpy(&buffer[i * width], names[i].data(), names[i].size());
-  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+  Hdf5Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(type.get(), width);
   H5Tset_strpad(type.get(), H5T_STR_NULLPAD);
   const hsize_t n = names.size();
-  Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  Hdf5Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
+  Hdf5Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
   H5Pset_obj_track_times(dcpl.get(), 0);
-  Handle set(Check(H5Dcreate2(loc, name.c_str(), type.get(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
+  Hdf5Handle set(Check(H5Dcreate2(loc, name.c_str(), type.get(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
                    "cannot create mask " + name),
              H5Dclose);
   if (n > 0) Check(H5Dwrite(set.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), file, "mask " + name);
@@ -190,8 +152,8 @@ bool Exists(hid_t loc, const std::string& path) {
 template <typename T>
 std::vector<T> ReadArray(hid_t loc, const std::string& path, const std::string& file, std::vector<hsize_t>* dims_out = nullptr) {
   if (!Exists(loc, path)) Fail(file, "no dataset '" + path + "': not the seereach dataset layout");
-  Handle set(Check(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), file, "cannot open dataset " + path), H5Dclose);
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hdf5Handle set(Check(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), file, "cannot open dataset " + path), H5Dclose);
+  Hdf5Handle space(H5Dget_space(set.get()), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
   std::vector<hsize_t> dims(std::max(rank, 0));
   H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
@@ -199,7 +161,7 @@ std::vector<T> ReadArray(hid_t loc, const std::string& path, const std::string& 
   for (hsize_t d : dims) n *= d;
   std::vector<T> data(n);
   if (n > 0) {
-    Check(H5Dread(set.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), file,
+    Check(H5Dread(set.get(), Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), file,
           "cannot read dataset " + path + " (truncated or corrupt file)");
   }
   if (dims_out) *dims_out = dims;
@@ -210,18 +172,18 @@ std::string ReadStringAttr(hid_t loc, const char* obj, const char* name, const s
   if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0) {
     Fail(file, fmt::format("no attribute '{}' on '{}': not the seereach dataset layout", name, obj));
   }
-  Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
-  Handle ftype(H5Aget_type(attr.get()), H5Tclose);
+  Hdf5Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
+  Hdf5Handle ftype(H5Aget_type(attr.get()), H5Tclose);
   if (H5Tget_class(ftype.get()) != H5T_STRING || H5Tis_variable_str(ftype.get()) <= 0) {
     Fail(file, fmt::format("attribute '{}' of '{}' is not a string", name, obj));
   }
-  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+  Hdf5Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(type.get(), H5T_VARIABLE);
   H5Tset_cset(type.get(), H5T_CSET_UTF8);
   char* data = nullptr;
   Check(H5Aread(attr.get(), type.get(), &data), file, std::string("cannot read attribute ") + name);
   std::string value = data ? data : "";
-  Handle space(H5Aget_space(attr.get()), H5Sclose);
+  Hdf5Handle space(H5Aget_space(attr.get()), H5Sclose);
   H5Dvlen_reclaim(type.get(), space.get(), H5P_DEFAULT, &data);
   return value;
 }
@@ -229,28 +191,28 @@ std::string ReadStringAttr(hid_t loc, const char* obj, const char* name, const s
 template <typename T>
 T ReadScalarAttr(hid_t loc, const char* obj, const char* name, const std::string& file) {
   if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0) Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
-  Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
+  Hdf5Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
   T value{};
-  Check(H5Aread(attr.get(), NativeType<T>(), &value), file, name);
+  Check(H5Aread(attr.get(), Hdf5NativeType<T>(), &value), file, name);
   return value;
 }
 
 int64_t ReadInt64Attr(hid_t loc, const char* obj, const char* name, const std::string& file) {
   if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0) Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
-  Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
+  Hdf5Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
   int64_t value = 0;
   Check(H5Aread(attr.get(), H5T_NATIVE_INT64, &value), file, name);
   return value;
 }
 
 std::vector<std::string> ReadNames(hid_t loc, const std::string& path, const std::string& file) {
-  Handle set(Check(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), file, "cannot open " + path), H5Dclose);
-  Handle type(H5Dget_type(set.get()), H5Tclose);
+  Hdf5Handle set(Check(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), file, "cannot open " + path), H5Dclose);
+  Hdf5Handle type(H5Dget_type(set.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0) {
     Fail(file, path + " is not a list of fixed-length names");
   }
   const size_t width = H5Tget_size(type.get());
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hdf5Handle space(H5Dget_space(set.get()), H5Sclose);
   hsize_t n = 0;
   H5Sget_simple_extent_dims(space.get(), &n, nullptr);
   std::vector<char> buffer(n * width);
@@ -264,12 +226,12 @@ std::vector<std::string> ReadNames(hid_t loc, const std::string& path, const std
 }
 
 // Opens a dataset file read-only with the checks every reader needs.
-Handle OpenDataset(const fs::path& path, Json* meta) {
+Hdf5Handle OpenDataset(const fs::path& path, Json* meta) {
   SilenceHdf5();
   const std::string file = path.string();
   if (!fs::is_regular_file(path)) Fail(file, "no such file");
   if (H5Fis_hdf5(file.c_str()) <= 0) Fail(file, "not an HDF5 file (or its first bytes are damaged)");
-  Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  Hdf5Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!f.valid()) Fail(file, "cannot open the HDF5 file: truncated or corrupt");
   if (!Exists(f.get(), "meta") || !Exists(f.get(), "data") || !Exists(f.get(), "mask")) {
     Fail(file, "an HDF5 file without the groups /data, /mask and /meta: not a seereach dataset");
@@ -299,8 +261,8 @@ Handle OpenDataset(const fs::path& path, Json* meta) {
 struct DatasetWriter::Impl {
   std::string file;
   WriterSettings settings;
-  Handle f;
-  Handle data;
+  Hdf5Handle f;
+  Hdf5Handle data;
   int64_t total = 0;
 };
 
@@ -308,10 +270,10 @@ DatasetWriter::DatasetWriter(const fs::path& path, const WriterSettings& setting
   SilenceHdf5();
   impl_->file = path.string();
   impl_->settings = settings;
-  Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+  Hdf5Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
   H5Pset_obj_track_times(fcpl.get(), 0);
-  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
-  impl_->f = Handle(H5Fcreate(impl_->file.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
+  Hdf5Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  impl_->f = Hdf5Handle(H5Fcreate(impl_->file.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
   if (!impl_->f.valid()) Fail(impl_->file, "cannot create the output file (is the directory writable?)");
   impl_->data = MakeGroup(impl_->f.get(), "data", impl_->file);
   WriteStringAttr(impl_->data.get(), "env_args", settings.env_args.dump(), impl_->file);
@@ -323,7 +285,7 @@ void DatasetWriter::WriteDemo(const DemoRecord& d) {
   const std::string& file = impl_->file;
   const WriterSettings& s = impl_->settings;
   const hsize_t t = d.num_slow(), n = d.num_fast(), h = d.height, w = d.width, k = s.action_chunk;
-  Handle g = MakeGroup(impl_->data.get(), fmt::format("demo_{}", d.episode_id), file);
+  Hdf5Handle g = MakeGroup(impl_->data.get(), fmt::format("demo_{}", d.episode_id), file);
   const hid_t id = g.get();
   WriteInt64Attr(id, "num_samples", static_cast<int64_t>(t), file);
   WriteInt64Attr(id, "num_fast_ticks", static_cast<int64_t>(n), file);
@@ -346,7 +308,7 @@ void DatasetWriter::WriteDemo(const DemoRecord& d) {
 
   const int fr = s.frames_per_chunk, gz = s.gzip_level;
   {
-    Handle obs = MakeGroup(id, "obs", file);
+    Hdf5Handle obs = MakeGroup(id, "obs", file);
     WriteArray(obs.get(), "rgb", d.rgb, {t, h, w, 3}, true, fr, gz, file);
     WriteArray(obs.get(), "depth_mm", d.depth_mm, {t, h, w}, true, fr, gz, file);
     WriteArray(obs.get(), "proprio", d.proprio, {t, kProprioSize}, false, fr, gz, file);
@@ -360,7 +322,7 @@ void DatasetWriter::WriteDemo(const DemoRecord& d) {
   if (t > 0) dones.back() = 1;
   WriteArray(id, "dones", dones, {t}, false, fr, gz, file);
   {
-    Handle sign = MakeGroup(id, "sign", file);
+    Hdf5Handle sign = MakeGroup(id, "sign", file);
     WriteArray(sign.get(), "target", d.sign_target, {t, 3}, false, fr, gz, file);
     WriteArray(sign.get(), "gate_target", d.gate_target, {t}, false, fr, gz, file);
     WriteArray(sign.get(), "s_phys", d.s_phys, {t}, false, fr, gz, file);
@@ -371,12 +333,12 @@ void DatasetWriter::WriteDemo(const DemoRecord& d) {
     WriteArray(sign.get(), "visible_fraction", d.visible_fraction, {t}, false, fr, gz, file);
   }
   {
-    Handle slow = MakeGroup(id, "slow", file);
+    Hdf5Handle slow = MakeGroup(id, "slow", file);
     WriteArray(slow.get(), "t_s", d.slow_t_s, {t}, false, fr, gz, file);
     WriteArray(slow.get(), "fast_index", d.slow_fast_index, {t}, false, fr, gz, file);
   }
   {
-    Handle fast = MakeGroup(id, "fast", file);
+    Hdf5Handle fast = MakeGroup(id, "fast", file);
     WriteArray(fast.get(), "t_s", d.fast_t_s, {n}, false, fr, gz, file);
     WriteArray(fast.get(), "proprio", d.fast_proprio, {n, kProprioSize}, false, fr, gz, file);
     WriteArray(fast.get(), "command", d.fast_command, {n, kCommandSize}, false, fr, gz, file);
@@ -396,11 +358,11 @@ void DatasetWriter::Finish(const std::map<std::string, std::vector<std::string>>
   const std::string& file = impl_->file;
   WriteInt64Attr(impl_->data.get(), "total", impl_->total, file);
   {
-    Handle mask = MakeGroup(impl_->f.get(), "mask", file);
+    Hdf5Handle mask = MakeGroup(impl_->f.get(), "mask", file);
     for (const auto& [split, names] : masks) WriteNames(mask.get(), split, names, file);
   }
   {
-    Handle m = MakeGroup(impl_->f.get(), "meta", file);
+    Hdf5Handle m = MakeGroup(impl_->f.get(), "meta", file);
     WriteStringAttr(m.get(), "info", meta.dump(2), file);
   }
   impl_->data.Reset();
@@ -412,7 +374,7 @@ void DatasetWriter::FinishPart(const Json& info) {
   const std::string& file = impl_->file;
   WriteInt64Attr(impl_->data.get(), "total", impl_->total, file);
   {
-    Handle m = MakeGroup(impl_->f.get(), "part", file);
+    Hdf5Handle m = MakeGroup(impl_->f.get(), "part", file);
     WriteStringAttr(m.get(), "info", info.dump(2), file);
   }
   impl_->data.Reset();
@@ -449,9 +411,9 @@ std::string DatasetInfo::ToText() const {
 DatasetInfo ReadDatasetInfo(const fs::path& path) {
   DatasetInfo info;
   info.file = path;
-  Handle f = OpenDataset(path, &info.meta);
+  Hdf5Handle f = OpenDataset(path, &info.meta);
   const std::string file = path.string();
-  Handle mask(Check(H5Gopen2(f.get(), "mask", H5P_DEFAULT), file, "/mask"), H5Gclose);
+  Hdf5Handle mask(Check(H5Gopen2(f.get(), "mask", H5P_DEFAULT), file, "/mask"), H5Gclose);
   H5G_info_t gi;
   Check(H5Gget_info(mask.get(), &gi), file, "/mask");
   for (hsize_t i = 0; i < gi.nlinks; ++i) {
@@ -459,7 +421,7 @@ DatasetInfo ReadDatasetInfo(const fs::path& path) {
     H5Lget_name_by_idx(mask.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name, sizeof(name), H5P_DEFAULT);
     info.masks[name] = ReadNames(mask.get(), name, file);
   }
-  Handle data(Check(H5Gopen2(f.get(), "data", H5P_DEFAULT), file, "/data"), H5Gclose);
+  Hdf5Handle data(Check(H5Gopen2(f.get(), "data", H5P_DEFAULT), file, "/data"), H5Gclose);
   Check(H5Gget_info(data.get(), &gi), file, "/data");
   info.demos = static_cast<int>(gi.nlinks);
   for (hsize_t i = 0; i < gi.nlinks; ++i) {
@@ -490,7 +452,7 @@ namespace {
 DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   const std::string g = fmt::format("data/demo_{}", episode_id);
   if (!Exists(f, g)) Fail(file, fmt::format("no demo {} (demo_{}) in the file", episode_id, episode_id));
-  Handle demo(Check(H5Gopen2(f, g.c_str(), H5P_DEFAULT), file, g), H5Gclose);
+  Hdf5Handle demo(Check(H5Gopen2(f, g.c_str(), H5P_DEFAULT), file, g), H5Gclose);
   const hid_t id = demo.get();
   DemoRecord d;
   d.episode_id = episode_id;
@@ -506,7 +468,7 @@ DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   d.success = ReadScalarAttr<uint8_t>(id, ".", "success", file) != 0;
   d.cycle_time_s = ReadScalarAttr<double>(id, ".", "cycle_time_s", file);
   {
-    Handle attr(Check(H5Aopen_by_name(id, ".", "start_camera_centre_m", H5P_DEFAULT, H5P_DEFAULT), file, "start"), H5Aclose);
+    Hdf5Handle attr(Check(H5Aopen_by_name(id, ".", "start_camera_centre_m", H5P_DEFAULT, H5P_DEFAULT), file, "start"), H5Aclose);
     Check(H5Aread(attr.get(), H5T_NATIVE_DOUBLE, d.start_camera_centre_m.data()), file, "start_camera_centre_m");
   }
   d.start_extension_m = ReadScalarAttr<double>(id, ".", "start_extension_m", file);
@@ -559,12 +521,12 @@ DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
 }
 
 // Opens a part file read-only and checks its /part info.
-Handle OpenPart(const fs::path& path, Json* info) {
+Hdf5Handle OpenPart(const fs::path& path, Json* info) {
   SilenceHdf5();
   const std::string file = path.string();
   if (!fs::is_regular_file(path)) Fail(file, "no such part file");
   if (H5Fis_hdf5(file.c_str()) <= 0) Fail(file, "not an HDF5 file (or its first bytes are damaged)");
-  Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  Hdf5Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!f.valid()) Fail(file, "cannot open the HDF5 file: truncated or corrupt");
   if (!Exists(f.get(), "part") || !Exists(f.get(), "data")) Fail(file, "not a seereach dataset part (no /part, /data)");
   Json j;
@@ -583,7 +545,7 @@ Handle OpenPart(const fs::path& path, Json* info) {
 
 DemoRecord ReadDemo(const fs::path& path, int64_t episode_id) {
   Json meta;
-  Handle f = OpenDataset(path, &meta);
+  Hdf5Handle f = OpenDataset(path, &meta);
   return ReadDemoGroup(f.get(), path.string(), episode_id);
 }
 
@@ -594,7 +556,7 @@ Json ReadPartInfo(const fs::path& path) {
 }
 
 std::vector<DemoRecord> ReadPartDemos(const fs::path& path, Json* info) {
-  Handle f = OpenPart(path, info);
+  Hdf5Handle f = OpenPart(path, info);
   std::vector<DemoRecord> demos;
   for (const Json& id : info->at("episode_ids")) demos.push_back(ReadDemoGroup(f.get(), path.string(), id.get<int64_t>()));
   return demos;

@@ -13,38 +13,17 @@
 #include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "dataset/dataset_io.h"
+#include "dataset/hdf5_handle.h"
 
 namespace fs = std::filesystem;
 
 namespace seereach::trainer {
 namespace {
 
-class Handle {
- public:
-  Handle(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
-  ~Handle() {
-    if (id_ >= 0) close_(id_);
-  }
-  Handle(const Handle&) = delete;
-  Handle& operator=(const Handle&) = delete;
-  hid_t get() const { return id_; }
-
- private:
-  hid_t id_;
-  herr_t (*close_)(hid_t);
-};
-
+using dataset::Hdf5Handle;
 [[noreturn]] void Fail(const std::string& file, const std::string& item, const std::string& what) {
   throw InputError(Issue{file, item, "", what});
 }
-
-template <typename T>
-hid_t NativeType();
-template <> hid_t NativeType<uint8_t>() { return H5T_NATIVE_UINT8; }
-template <> hid_t NativeType<int8_t>() { return H5T_NATIVE_INT8; }
-template <> hid_t NativeType<uint16_t>() { return H5T_NATIVE_UINT16; }
-template <> hid_t NativeType<int32_t>() { return H5T_NATIVE_INT32; }
-template <> hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
 
 // Appends dataset `path` of group `demo` to `out`, checking its shape is
 // rows x row_shape.
@@ -56,9 +35,9 @@ void Append(hid_t demo, const std::string& demo_name, const std::string& path, i
       H5Lexists(demo, path.c_str(), H5P_DEFAULT) <= 0) {
     Fail(file, where, "missing");
   }
-  Handle set(H5Dopen2(demo, path.c_str(), H5P_DEFAULT), H5Dclose);
+  Hdf5Handle set(H5Dopen2(demo, path.c_str(), H5P_DEFAULT), H5Dclose);
   if (set.get() < 0) Fail(file, where, "cannot open");
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hdf5Handle space(H5Dget_space(set.get()), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
   std::vector<hsize_t> dims(std::max(rank, 0));
   H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
@@ -71,7 +50,7 @@ void Append(hid_t demo, const std::string& demo_name, const std::string& path, i
   for (hsize_t d : dims) count *= d;
   const size_t offset = out->size();
   out->resize(offset + count);
-  if (count > 0 && H5Dread(set.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data() + offset) < 0) {
+  if (count > 0 && H5Dread(set.get(), dataset::Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data() + offset) < 0) {
     Fail(file, where, "cannot read (truncated or corrupt file)");
   }
 }
@@ -81,13 +60,13 @@ std::vector<std::string> ReadMask(hid_t f, const std::string& split, const std::
   if (H5Lexists(f, "mask", H5P_DEFAULT) <= 0 || H5Lexists(f, path.c_str(), H5P_DEFAULT) <= 0) {
     Fail(file, "/" + path, "the dataset has no split '" + split + "'");
   }
-  Handle set(H5Dopen2(f, path.c_str(), H5P_DEFAULT), H5Dclose);
-  Handle type(H5Dget_type(set.get()), H5Tclose);
+  Hdf5Handle set(H5Dopen2(f, path.c_str(), H5P_DEFAULT), H5Dclose);
+  Hdf5Handle type(H5Dget_type(set.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) > 0) {
     Fail(file, "/" + path, "not a list of fixed-length demo names");
   }
   const size_t width = H5Tget_size(type.get());
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hdf5Handle space(H5Dget_space(set.get()), H5Sclose);
   hsize_t n = 0;
   H5Sget_simple_extent_dims(space.get(), &n, nullptr);
   std::vector<char> buffer(n * width);
@@ -207,7 +186,7 @@ DatasetHeader ReadDatasetHeader(const fs::path& file) {
 SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std::string& split) {
   const std::string file = path.string();
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  Hdf5Handle f(H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (f.get() < 0) Fail(file, "", "cannot open the HDF5 file");
   const std::vector<std::string> demos = ReadMask(f.get(), split, file);
   if (demos.empty()) Fail(file, "/mask/" + split, "split '" + split + "' has no demos");
@@ -223,17 +202,17 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
     if (H5Lexists(f.get(), group_path.c_str(), H5P_DEFAULT) <= 0) {
       Fail(file, "/mask/" + split, "names '" + demo_name + "', which is not in /data");
     }
-    Handle g(H5Gopen2(f.get(), group_path.c_str(), H5P_DEFAULT), H5Gclose);
+    Hdf5Handle g(H5Gopen2(f.get(), group_path.c_str(), H5P_DEFAULT), H5Gclose);
     int64_t rows = 0, fast_rows = 0;
     int32_t episode_id = 0;
     {
-      Handle a(H5Aopen(g.get(), "num_samples", H5P_DEFAULT), H5Aclose);
+      Hdf5Handle a(H5Aopen(g.get(), "num_samples", H5P_DEFAULT), H5Aclose);
       if (a.get() < 0 || H5Aread(a.get(), H5T_NATIVE_INT64, &rows) < 0) Fail(file, demo_name, "no num_samples attribute");
-      Handle b(H5Aopen(g.get(), "episode_id", H5P_DEFAULT), H5Aclose);
+      Hdf5Handle b(H5Aopen(g.get(), "episode_id", H5P_DEFAULT), H5Aclose);
       if (b.get() < 0 || H5Aread(b.get(), H5T_NATIVE_INT32, &episode_id) < 0) {
         Fail(file, demo_name, "no episode_id attribute");
       }
-      Handle c(H5Aopen(g.get(), "num_fast_ticks", H5P_DEFAULT), H5Aclose);
+      Hdf5Handle c(H5Aopen(g.get(), "num_fast_ticks", H5P_DEFAULT), H5Aclose);
       if (c.get() < 0 || H5Aread(c.get(), H5T_NATIVE_INT64, &fast_rows) < 0) {
         Fail(file, demo_name, "no num_fast_ticks attribute");
       }

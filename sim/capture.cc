@@ -13,6 +13,7 @@
 #include "core/atomic_file.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/math.h"
 #include "core/parallel.h"
 #include "core/pose_json.h"
 #include "core/progress.h"
@@ -30,7 +31,6 @@ namespace fs = std::filesystem;
 namespace seereach::sim {
 namespace {
 
-constexpr double kDegToRad = M_PI / 180.0;
 constexpr int64_t kBunchCategoryId = 1;
 constexpr int64_t kLeafCategoryId = 2;
 // How close the camera may come to a leaf (or other obstacle) it would
@@ -84,7 +84,7 @@ Camera MakeCamera(const CaptureOptions& o) {
   c.model = o.camera_model;
   c.cx = 0.5 * (o.width - 1);
   c.cy = 0.5 * (o.height - 1);
-  const double half_fov_rad = 0.5 * o.horizontal_fov_deg * kDegToRad;
+  const double half_fov_rad = DegToRad(0.5 * o.horizontal_fov_deg);
   switch (o.camera_model) {
     case CameraModelType::kPinhole:
     case CameraModelType::kOpenCV: {
@@ -127,7 +127,7 @@ struct ViewOutput {
 // it says how much.
 Pose MeasuredPose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& centre, const SensorNoiseOptions& noise,
                   Rng* rng) {
-  const double sr = noise.pose_sigma_rotation_deg * kDegToRad;
+  const double sr = DegToRad(noise.pose_sigma_rotation_deg);
   const double st = noise.pose_sigma_translation_mm * 1e-3;
   const Eigen::Vector3d dtheta(rng->Normal(0, sr), rng->Normal(0, sr), rng->Normal(0, sr));
   const Eigen::Vector3d dt(rng->Normal(0, st), rng->Normal(0, st), rng->Normal(0, st));
@@ -211,9 +211,9 @@ class CaptureWriter {
         // Wrist tilt: retry until the target stays in the image.
         for (int attempt = 0; attempt < 10; ++attempt) {
           const Eigen::Matrix3d tilt =
-              (Eigen::AngleAxisd(rng.Normal(0, o_.tilt_sd_deg * kDegToRad), Eigen::Vector3d::UnitX()) *
-               Eigen::AngleAxisd(rng.Normal(0, o_.tilt_sd_deg * kDegToRad), Eigen::Vector3d::UnitY()) *
-               Eigen::AngleAxisd(rng.Normal(0, o_.roll_sd_deg * kDegToRad), Eigen::Vector3d::UnitZ()))
+              (Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.tilt_sd_deg)), Eigen::Vector3d::UnitX()) *
+               Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.tilt_sd_deg)), Eigen::Vector3d::UnitY()) *
+               Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.roll_sd_deg)), Eigen::Vector3d::UnitZ()))
                   .toRotationMatrix();
           rotation = aim * tilt;
           Pose p;
@@ -792,7 +792,7 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
   annotations.categories.push_back(KeypointCategory{kLeafCategoryId, "leaf", LeafKeypointNames()});
   Json gt_views = Json::array();
   int64_t next_annotation = 1;
-  const double sr = options.noise.pose_sigma_rotation_deg * kDegToRad;
+  const double sr = DegToRad(options.noise.pose_sigma_rotation_deg);
   const double st = options.noise.pose_sigma_translation_mm * 1e-3;
   for (size_t i = 0; i < planned.size(); ++i) {
     const PlannedView& pv = planned[i];

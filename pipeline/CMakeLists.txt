@@ -25,7 +25,7 @@ target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstructio
 target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_merge.cc command_slurm.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
 target_sources(seereach_pipeline PRIVATE command_experiment.cc)
-# Nothing here links libtorch (tests/pipeline checks the executable).
+# Nothing here links libtorch (install_test checks that seereach does not load it).
 target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset
                       seereach_policy seereach_policy_onnx seereach_planner CLI11::CLI11)
 

@@ -95,6 +95,10 @@ const std::vector<std::string>& CommandLine() { return MutableCommandLine(); }
 
 ExitCode ForwardToTorchExecutable() {
   const std::filesystem::path self = ExecutablePath();
+  if (self.empty()) {
+    throw InputError(Issue{"/proc/self/exe", "", "",
+                           fmt::format("cannot find the running executable, so not {} beside it", kTorchExecutableName)});
+  }
   const std::filesystem::path torch = self.parent_path() / kTorchExecutableName;
   std::vector<std::string> arguments = CommandLine();
   if (arguments.empty()) arguments.push_back(torch.string());

@@ -7,7 +7,7 @@ ASAN_BUILD_DIR ?= build-asan
 TSAN_BUILD_DIR ?= build-tsan
 JOBS ?= $(shell nproc)
 
-.PHONY: all deps build demo test test-sanitize test-tsan fuzz bench clean
+.PHONY: all deps build demo test test-sanitize test-sanitize-layers test-tsan fuzz bench clean
 
 all: build
 
@@ -27,6 +27,11 @@ test: build
 test-sanitize: deps
 	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=address -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test $(ASAN_BUILD_DIR)
+
+# The tests of core, reconstruction, labeling, sim and pipeline under ASan +
+# UBSan, without the training-heavy rest (docs/testing.md).
+test-sanitize-layers: deps
+	@scripts/test-sanitize-layers $(ASAN_BUILD_DIR)
 
 # The tests of code that shares memory across threads, under ThreadSanitizer
 # (docs/testing.md lists them).

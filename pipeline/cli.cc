@@ -93,7 +93,7 @@ std::vector<std::string>& MutableCommandLine() {
 
 const std::vector<std::string>& CommandLine() { return MutableCommandLine(); }
 
-ExitCode ForwardToTorchExecutable() {
+ExitCode ForwardToTorchExecutable(const char* command) {
   const std::filesystem::path self = ExecutablePath();
   if (self.empty()) {
     throw InputError(Issue{"/proc/self/exe", "", "",
@@ -110,7 +110,6 @@ ExitCode ForwardToTorchExecutable() {
   std::fflush(stderr);
   ::execv(torch.c_str(), argv.data());
   const int error = errno;
-  const std::string command = arguments.size() > 1 ? arguments[1] : std::string("this command");
   throw InputError(Issue{torch.string(), "", "",
                          fmt::format("'seereach {}' runs in {} (libtorch), installed beside seereach; it could "
                                      "not be started: {} (install it there, or build the {} target)",

@@ -21,7 +21,7 @@ void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* 
   sub->add_flag("--plan", opts->plan, "list the stages and whether they are done; run nothing");
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, globals]() {
-    return globals->torch ? globals->torch->experiment(*opts, *globals) : ForwardToTorchExecutable();
+    return globals->torch ? globals->torch->experiment(*opts, *globals) : ForwardToTorchExecutable("experiment");
   };
 }
 

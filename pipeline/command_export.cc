@@ -98,7 +98,8 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       return ExitCode::kSuccess;
     }
     if (model->parsed()) {
-      return globals->torch ? globals->torch->export_model(*model_opts, *globals) : ForwardToTorchExecutable();
+      return globals->torch ? globals->torch->export_model(*model_opts, *globals)
+                            : ForwardToTorchExecutable("export model");
     }
     ColmapExportOptions options;
     options.session_dir = opts->session;

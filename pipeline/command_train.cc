@@ -27,7 +27,7 @@ void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   sub->add_option("--bench-steps", opts->bench_options.steps, "steps per repeat")->capture_default_str();
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, globals]() {
-    return globals->torch ? globals->torch->train(*opts, *globals) : ForwardToTorchExecutable();
+    return globals->torch ? globals->torch->train(*opts, *globals) : ForwardToTorchExecutable("train");
   };
 }
 

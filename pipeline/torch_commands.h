@@ -56,7 +56,7 @@ inline constexpr char kTorchExecutableName[] = "seereach-torch";
 
 // Replaces this process by `seereach-torch` with the arguments `Main` was
 // given. Returns only on failure: it throws InputError naming the path it
-// looked for.
-ExitCode ForwardToTorchExecutable();
+// looked for and `command` ("export model").
+ExitCode ForwardToTorchExecutable(const char* command);
 
 }  // namespace seereach::cli

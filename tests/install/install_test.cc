@@ -115,6 +115,12 @@ TEST_F(InstalledSeereach, RunsTheLibtorchCommandsInSeereachTorchBesideIt) {
   EXPECT_NE(missing.stderr_text.find("'seereach train' runs in seereach-torch"), std::string::npos)
       << Describe(missing);
   EXPECT_EQ(missing.stdout_text, "");
+  const ProcessResult missing_export =
+      RunProcess({seereach_, "export", "model", (work_ / "run").string(), "--out", (work_ / "model").string()}, work_);
+  EXPECT_EQ(missing_export.exit_code, 1) << Describe(missing_export);
+  EXPECT_NE(missing_export.stderr_text.find("'seereach export model' runs in seereach-torch"), std::string::npos)
+      << Describe(missing_export);
+  EXPECT_FALSE(fs::exists(work_ / "model"));
   // Help and usage errors of those commands, and every other command, need no seereach-torch.
   const ProcessResult help = RunProcess({seereach_, "help", "train"}, work_);
   EXPECT_EQ(help.exit_code, 0) << Describe(help);

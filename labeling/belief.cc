@@ -787,7 +787,6 @@ std::vector<BeliefEntrySamples> BeliefSamplesFromBytes(const std::string& bytes,
     // sample: xyz, radius, L, delta_L, d*, regime, sign.
     constexpr size_t kEntryBytes = 8 + 24 + 8 + 8 + 1, kLeafBytes = 24 + 8 + 8 + 8 + 8 + 1 + 1;
     if (wanted && !wanted(view_id, bunch_id)) {
-      need(k, kEntryBytes + static_cast<size_t>(n) * kLeafBytes);
       skip(k, kEntryBytes + static_cast<size_t>(n) * kLeafBytes);
       continue;
     }

@@ -100,8 +100,7 @@ ExitCode ForwardToTorchExecutable(const char* command) {
                            fmt::format("cannot find the running executable, so not {} beside it", kTorchExecutableName)});
   }
   const std::filesystem::path torch = self.parent_path() / kTorchExecutableName;
-  std::vector<std::string> arguments = CommandLine();
-  if (arguments.empty()) arguments.push_back(torch.string());
+  std::vector<std::string> arguments = CommandLine();  // argv[0] and a command, or nothing forwards
   arguments[0] = torch.string();
   std::vector<char*> argv;
   for (std::string& a : arguments) argv.push_back(a.data());

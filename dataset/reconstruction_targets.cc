@@ -64,6 +64,9 @@ ReconstructionTargetStats ReplaceTargetsFromReconstruction(
     TriangulateSummary summary;
     const Reconstruction reconstruction = ReconstructSession(session, triangulate, &summary);
     BeliefOptions belief_options;
+    // The lobed polygon, as docs/dataset-format.md measured these targets;
+    // the depth outline (the belief stage's default) is not measured here.
+    belief_options.occluder_model = OccluderModel::kLobedPolygon;
     belief_options.seed = seed;
     belief_options.num_threads = num_threads;
     const Belief belief = ComputeBelief(session, reconstruction, belief_options);

@@ -153,6 +153,7 @@ std::vector<Label> LoadLabels(const fs::path& labels_dir, int input, const Sessi
 struct Truth {
   std::map<std::pair<int64_t, int64_t>, int> sign;  // the disk criterion
   std::map<std::pair<int64_t, int64_t>, int> lobed_polygon_sign;
+  std::map<std::pair<int64_t, int64_t>, int> depth_outline_sign;
   std::map<std::pair<int64_t, int64_t>, int> s_phys;
   // The leaves whose own sign is the view's sign (those that decide it).
   std::map<std::pair<int64_t, int64_t>, std::vector<int64_t>> deciding_leaves;
@@ -178,6 +179,7 @@ Truth ReadTruth(const fs::path& path) {
       const std::pair<int64_t, int64_t> key{view["view_id"].get<int64_t>(), it->second};
       truth.sign[key] = vb["sign"].get<int>();
       truth.lobed_polygon_sign[key] = vb["lobed_polygon_sign"].get<int>();
+      if (vb.contains("depth_outline_sign")) truth.depth_outline_sign[key] = vb["depth_outline_sign"].get<int>();
       truth.s_phys[key] = vb["s_phys"].get<int>();
       std::vector<int64_t>& deciding = truth.deciding_leaves[key];
       for (const Json& leaf : vb["leaves"]) {
@@ -335,7 +337,9 @@ void AttachQuality(const LoadedInput& in, const AuditInput& input, Label* l) {
       const auto it = input.truth_bunch_id.find(l->bunch_id);
       truth_id = it == input.truth_bunch_id.end() ? -1 : it->second;
     }
-    const auto& contract = l->occluder_model == "lobed_polygon" ? in.truth->lobed_polygon_sign : in.truth->sign;
+    const auto& contract = l->occluder_model == "lobed_polygon"   ? in.truth->lobed_polygon_sign
+                           : l->occluder_model == "depth_outline" ? in.truth->depth_outline_sign
+                                                                  : in.truth->sign;
     const auto it = contract.find({l->view_id, truth_id});
     if (const auto phys = in.truth->s_phys.find({l->view_id, truth_id}); phys != in.truth->s_phys.end()) {
       l->physical_class = SignToClass(phys->second);

@@ -218,13 +218,12 @@ SampleSummary Summarise(double* v, size_t n, std::vector<SelectLevel>* levels) {
   return s;
 }
 
-// A leaf's lobed polygon (labeling/leaf_shape.h) from its mean keypoint
-// tracks; each sample places it at the sampled centre, scaled by the
-// sampled radius over the mean one.
+// A leaf's polygon (labeling/leaf_shape.h): the lobed polygon of its mean
+// keypoint tracks, or its outline measured from depth, as offsets from the
+// leaf's mean centre; each sample places it at the sampled centre, scaled
+// by the sampled radius over the mean one.
 struct LeafPolygonModel {
-  LeafShape shape;
-  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
-  Eigen::Vector3d tip_direction = Eigen::Vector3d::UnitY();
+  std::vector<Eigen::Vector3d> offsets_m;
   double reference_radius_m = 0;
 };
 
@@ -244,7 +243,8 @@ struct LeafModel {
 
 // Per-sample arrays of one entry (K each; xyz arrays 3K, normals 4K).
 struct EntryScratch {
-  std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, axis_offset, l, delta_l, d_star;
+  std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, axis_offset, l, delta_l, d_star, stop;
+  std::vector<double> leaf_p, leaf_r;  // every candidate leaf's sampled centre (3K each) and radius (K each)
   std::vector<ApproachSign> combined;
   std::vector<SelectLevel> levels;
 
@@ -252,8 +252,13 @@ struct EntryScratch {
     const size_t k = static_cast<size_t>(num_samples);
     normals.resize(4 * k);
     for (auto* v : {&offset_b, &b, &u}) v->resize(3 * k);
-    for (auto* v : {&d, &r_b, &d_star_min, &axis_offset, &l, &delta_l, &d_star}) v->resize(k);
+    for (auto* v : {&d, &r_b, &d_star_min, &axis_offset, &l, &delta_l, &d_star, &stop}) v->resize(k);
     combined.resize(k);
+  }
+  void ResizeLeaves(int num_leaves, int num_samples) {
+    const size_t nk = static_cast<size_t>(num_leaves) * static_cast<size_t>(num_samples);
+    leaf_p.resize(3 * nk);
+    leaf_r.resize(nk);
   }
 };
 
@@ -397,13 +402,25 @@ std::vector<LeafDisk> PartialLeaves(const Reconstruction& recon) {
 
 // One sample through the lobed-polygon model, in the disk criterion's
 // result type (regime near-axis = the polygon crosses the approach line).
+// `closest_m`: where the approach ends, the arm's reach or the stop in
+// front of a leaf.
 SignResult PolygonSample(const LeafPolygonModel& model, const Eigen::Vector3d& camera, const Eigen::Vector3d& target,
-                         double r_b, const Eigen::Vector3d& leaf_centre, double r_l, const BeliefOptions& options) {
+                         double r_b, const Eigen::Vector3d& leaf_centre, double r_l, double closest_m,
+                         const BeliefOptions& options) {
   const double scale = model.reference_radius_m > 0 ? r_l / model.reference_radius_m : 1.0;
-  const auto polygon = PlaceLeafShape(model.shape, leaf_centre, model.normal, model.tip_direction, scale);
+  std::array<Eigen::Vector3d, kMaxFastPolygonVertices> buffer;
+  std::vector<Eigen::Vector3d> large;
+  std::span<Eigen::Vector3d> polygon;
+  if (model.offsets_m.size() <= buffer.size()) {
+    polygon = std::span<Eigen::Vector3d>(buffer.data(), model.offsets_m.size());
+  } else {
+    large.resize(model.offsets_m.size());
+    polygon = large;
+  }
+  for (size_t i = 0; i < model.offsets_m.size(); ++i) polygon[i] = leaf_centre + scale * model.offsets_m[i];
   PolygonModelOptions o;
   o.visible_fraction_min = options.visible_fraction_min;
-  o.closest_reach_m = options.closest_reach_m;
+  o.closest_reach_m = closest_m;
   const PolygonSignResult r = EvaluatePolygonLeaf(camera, target, r_b, polygon, o);
   SignResult s;
   s.status = r.status;
@@ -544,28 +561,53 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     per_leaf(&keep->leaf_sign, K);
   }
 
-  // Leaf by leaf, each from its own stream (seeded by its instance id, so a
-  // leaf's draws do not depend on which other leaves are candidates), its
-  // summaries taken before the next leaf reuses the buffers.
+  // Every leaf's draws first, each from its own stream (seeded by its
+  // instance id, so a leaf's draws do not depend on which other leaves are
+  // candidates): with a polygon model the approach of sample k ends at the
+  // arm's reach or in front of the first leaf disk on its line, whichever
+  // comes first, so every leaf's sign needs every leaf's draw.
+  w.ResizeLeaves(n, K);
+  std::fill(w.stop.begin(), w.stop.end(), options.closest_reach_m);
+  const bool stops = options.occluder_model != OccluderModel::kDisk;
   for (int i = 0; i < n; ++i) {
     const LeafModel& m = models[i];
     Rng leaf_rng(MixSeed(entry_seed, static_cast<uint64_t>(m.leaf->instance_id)), 1);
     leaf_rng.ZigguratNormals(w.normals.data(), 4 * static_cast<size_t>(K));
-    std::array<int64_t, 5> regime_counts{};
-    std::array<int64_t, 3> sign_counts{};
-    size_t num_d_star = 0;
     for (int k = 0; k < K; ++k) {
       const Vector4d z(w.normals[4 * k], w.normals[4 * k + 1], w.normals[4 * k + 2], w.normals[4 * k + 3]);
       const Vector4d x = m.factor * z;
       const Eigen::Vector3d offset_b(w.offset_b[3 * k], w.offset_b[3 * k + 1], w.offset_b[3 * k + 2]);
-      const Eigen::Vector3d b(w.b[3 * k], w.b[3 * k + 1], w.b[3 * k + 2]);
-      const Eigen::Vector3d u(w.u[3 * k], w.u[3 * k + 1], w.u[3 * k + 2]);
       const Eigen::Vector3d p = m.mean + m.gain * offset_b + x.head<3>();
       const double r_l = std::max(0.0, m.radius_m + x(3));
+      const size_t ik = static_cast<size_t>(i) * K + k;
+      for (int a = 0; a < 3; ++a) w.leaf_p[3 * ik + a] = p(a);
+      w.leaf_r[ik] = r_l;
+      if (stops) {
+        const Eigen::Vector3d b(w.b[3 * k], w.b[3 * k + 1], w.b[3 * k + 2]);
+        w.stop[k] = std::max(w.stop[k], LeafStopDistance(task.camera_centre, b, p, m.leaf->normal, r_l,
+                                                         options.leaf_clearance_m));
+      }
+    }
+  }
+
+  // Then leaf by leaf, its summaries taken before the next leaf reuses the
+  // buffers.
+  for (int i = 0; i < n; ++i) {
+    const LeafModel& m = models[i];
+    std::array<int64_t, 5> regime_counts{};
+    std::array<int64_t, 3> sign_counts{};
+    size_t num_d_star = 0;
+    for (int k = 0; k < K; ++k) {
+      const size_t ik = static_cast<size_t>(i) * K + k;
+      const Eigen::Vector3d b(w.b[3 * k], w.b[3 * k + 1], w.b[3 * k + 2]);
+      const Eigen::Vector3d u(w.u[3 * k], w.u[3 * k + 1], w.u[3 * k + 2]);
+      const Eigen::Vector3d p(w.leaf_p[3 * ik], w.leaf_p[3 * ik + 1], w.leaf_p[3 * ik + 2]);
+      const double r_l = w.leaf_r[ik];
       const Eigen::Vector3d target_to_leaf = p - b;
       const double l_m = -target_to_leaf.dot(u);
       const double delta_l_m = (target_to_leaf + l_m * u).norm();
-      const SignResult s = m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, options)
+      const SignResult s = m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, w.stop[k],
+                                                     options)
                                      : EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
       w.combined[k] = CombineSigns(w.combined[k], s.sign);
       w.l[k] = l_m;
@@ -846,6 +888,9 @@ bool BeliefOptions::IsValid(std::string* error) const {
   if (!(std::isfinite(candidate_sigma) && candidate_sigma > 0)) return fail("candidate_sigma must be positive");
   if (!(visible_fraction_min > 0 && visible_fraction_min <= 1)) return fail("--v-min must be in (0, 1]");
   if (!(std::isfinite(closest_reach_m) && closest_reach_m >= 0)) return fail("--closest-reach-m must be a non-negative number");
+  if (!(std::isfinite(leaf_clearance_m) && leaf_clearance_m >= 0)) {
+    return fail("--leaf-clearance-m must be a non-negative number");
+  }
   return true;
 }
 
@@ -925,10 +970,12 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
 
 namespace {
 
-// The lobed polygon of every candidate leaf, from its keypoint tracks and
-// fitted normal. A leaf that lacks them is an InputError naming the leaf
-// and the track, or with options.occluder_fallback a warning (the leaf is
-// then judged by the disk criterion).
+// The polygon of every candidate leaf: its outline from depth
+// (kDepthOutline), or its lobed polygon from its keypoint tracks and fitted
+// normal. A leaf that lacks what its model needs is an InputError naming
+// the leaf and the field, or with options.occluder_fallback a warning: a
+// leaf without a depth outline is then judged by its lobed polygon, one
+// without keypoints by the disk criterion.
 std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
                                                  const std::vector<const LeafDisk*>& leaves,
                                                  const BeliefOptions& options, std::vector<std::string>* warnings) {
@@ -936,8 +983,58 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
       options.recon_dir.empty() ? std::string(kReconstructionFileName) : (options.recon_dir / kReconstructionFileName).string();
   std::map<int64_t, LeafPolygonModel> out;
   std::vector<Issue> issues;
+  std::map<int64_t, size_t> leaf_index;
+  for (size_t i = 0; i < recon.leaves.size(); ++i) leaf_index[recon.leaves[i].instance_id] = i;
+  // Depth outlines are the reconstruction's when any leaf has one; then a
+  // leaf without (depth fusion could not fit it: too few points, occluded
+  // in every view) has complete data but no outline, like a leaf whose
+  // keypoints are not in a lobed layout, and always goes to its lobed
+  // polygon with a warning. A reconstruction with none (no depth, or
+  // triangulated without depth fusion) lacks the model's input.
+  const bool outlines_exist = std::any_of(recon.leaves.begin(), recon.leaves.end(), [](const LeafDisk& l) {
+    return l.depth && l.depth->outline && l.depth->normal;
+  });
+  if (options.occluder_model == OccluderModel::kDepthOutline && !outlines_exist && !options.occluder_fallback &&
+      !leaves.empty()) {
+    // One message for the reconstruction, naming its first candidate leaf.
+    const LeafDisk* first = leaves.front();
+    const auto index = leaf_index.find(first->instance_id);
+    throw InputError(Issue{
+        file, "leaf " + std::to_string(first->instance_id),
+        index == leaf_index.end() ? "/leaves" : "/leaves/" + std::to_string(index->second) + "/depth/outline",
+        "no depth outline, nor has any other of the reconstruction's " + std::to_string(recon.leaves.size()) +
+            " leaves (a session without depth, or triangulated with --no-depth-fusion): the depth-outline occluder "
+            "model needs them (--occluder-model lobed_polygon or disk, or --occluder-fallback to use the lobed "
+            "polygon for such leaves)"});
+  }
   for (const LeafDisk* leaf : leaves) {
     const std::string item = "leaf " + std::to_string(leaf->instance_id);
+    // A leaf that left the depth outline because that was undefined for it
+    // goes on down the chain to the disk the same way.
+    bool undefined_upstream = false;
+    if (options.occluder_model == OccluderModel::kDepthOutline) {
+      std::string problem;
+      if (!outlines_exist) {
+        problem = "no depth outline, nor has any other leaf of the reconstruction";
+      } else if (!leaf->depth) {
+        problem = "no depth estimate (depth fusion could not fit this leaf)";
+      } else if (!leaf->depth->outline || !leaf->depth->normal) {
+        problem = "no outline in its depth estimate";
+      }
+      if (problem.empty()) {
+        // The outline about the depth disk's centre, as offsets from the
+        // leaf's (fused) centre that the samples move.
+        LeafPolygonModel model;
+        for (const Eigen::Vector3d& v : leaf->depth->outline->VerticesWorld(leaf->depth->centre, *leaf->depth->normal)) {
+          model.offsets_m.push_back(v - leaf->centre);
+        }
+        model.reference_radius_m = leaf->radius_m;
+        out.emplace(leaf->instance_id, std::move(model));
+        continue;
+      }
+      warnings->push_back(item + ": " + problem + "; judged by the lobed polygon");
+      undefined_upstream = outlines_exist;
+    }
     if (std::find(leaf->flags.begin(), leaf->flags.end(), kPartialLeafFlag) != leaf->flags.end()) {
       // --partial-leaves asked for leaves built from incomplete tracks: the
       // polygon is not defined for them by construction, so the disk.
@@ -962,11 +1059,13 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
     if (problem.empty()) {
       k.normal = leaf->normal.normalized();
       std::string error;
-      if (BuildLeafShape(k, &model.shape, &error)) {
-        model.normal = k.normal;
-        model.tip_direction = k.tip - k.centre;
+      LeafShape shape;
+      if (BuildLeafShape(k, &shape, &error)) {
+        for (const Eigen::Vector3d& v : PlaceLeafShape(shape, Eigen::Vector3d::Zero(), k.normal, k.tip - k.centre)) {
+          model.offsets_m.push_back(v);
+        }
         model.reference_radius_m = leaf->radius_m;
-        out.emplace(leaf->instance_id, model);
+        out.emplace(leaf->instance_id, std::move(model));
       } else {
         // Every keypoint is there but they are not in a palmate layout
         // (noise on a small or edge-on leaf, a folded leaf): the data are
@@ -976,7 +1075,7 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
       }
       continue;
     }
-    if (options.occluder_fallback) {
+    if (options.occluder_fallback || undefined_upstream) {
       warnings->push_back(item + ": " + problem + "; judged by the disk criterion");
     } else {
       issues.push_back(Issue{file, item, field,
@@ -1008,6 +1107,7 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   belief.occluder_fallback = options.occluder_fallback;
   belief.visible_fraction_min = options.visible_fraction_min;
   belief.closest_reach_m = options.closest_reach_m;
+  if (options.occluder_model != OccluderModel::kDisk) belief.leaf_clearance_m = options.leaf_clearance_m;
 
   std::map<int64_t, const PoseRecord*> refined;
   for (const PoseRecord& p : recon.poses) refined[p.view_id] = &p;
@@ -1042,7 +1142,7 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   std::sort(leaves.begin(), leaves.end(),
             [](const LeafDisk* a, const LeafDisk* b) { return a->instance_id < b->instance_id; });
   std::map<int64_t, LeafPolygonModel> polygons;
-  if (options.occluder_model == OccluderModel::kLobedPolygon) {
+  if (options.occluder_model != OccluderModel::kDisk) {
     polygons = LeafPolygons(recon, leaves, options, &belief.occluder_warnings);
   }
   belief.entries.resize(tasks.size());
@@ -1112,6 +1212,7 @@ Json BeliefToJson(const Belief& belief) {
                {"visible_fraction_min", belief.visible_fraction_min},
                {"closest_reach_m", belief.closest_reach_m},
                {"occluder_warnings", belief.occluder_warnings}};
+  if (belief.leaf_clearance_m) options["leaf_clearance_m"] = *belief.leaf_clearance_m;
   return Json{{"format", "seereach.belief"},
               {"format_version", kBeliefFormatVersion},
               {"session_id", belief.session_id},
@@ -1145,6 +1246,7 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
     belief.visible_fraction_min = o.at("visible_fraction_min").get<double>();
     belief.closest_reach_m = o.at("closest_reach_m").get<double>();
     belief.occluder_warnings = o.at("occluder_warnings").get<std::vector<std::string>>();
+    if (o.contains("leaf_clearance_m")) belief.leaf_clearance_m = o.at("leaf_clearance_m").get<double>();
   }
   belief.reconstruction_sha256 = j.at("inputs").at("reconstruction_sha256").get<std::string>();
   belief.reconstruction_dir = j.at("inputs").at("reconstruction_dir").get<std::string>();

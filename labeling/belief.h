@@ -90,19 +90,28 @@ struct BeliefOptions {
   // where the missing keypoints would have decided the regime.
   bool partial_leaves = false;
   // Which occluder model turns each sample into a sign (labeling/leaf_shape.h):
-  // the lobed polygon (default: it agrees far better with the physical sign,
-  // docs/criterion.md) or the disk criterion. The polygon needs each
-  // candidate leaf's five keypoint tracks and a fitted normal; a leaf
-  // without them is an InputError naming the leaf and the missing track,
-  // unless occluder_fallback is set, when that leaf is judged by the disk
-  // criterion and a warning is recorded (belief.json, then the labels).
-  // A leaf whose keypoints are all there but not in a lobed layout (noise
-  // on a small or edge-on leaf) is always judged by the disk, with a warning.
-  OccluderModel occluder_model = OccluderModel::kLobedPolygon;
+  // the depth outline (default: it agrees best with the physical sign,
+  // docs/criterion.md), the lobed polygon or the disk criterion.
+  // The depth outline needs the leaves' outlines from depth fusion
+  // (reconstruction.json leaves/depth/outline); the lobed polygon each
+  // candidate leaf's five keypoint tracks and a fitted normal. Missing
+  // input is an InputError naming the leaf and the field (for the depth
+  // outline: a reconstruction in which no leaf has one), unless
+  // occluder_fallback is set: then a leaf without a depth outline is judged
+  // by its lobed polygon, one without keypoints by the disk criterion, and
+  // a warning is recorded (belief.json, then the labels). Complete data
+  // that do not define the shape always fall back with a warning: a leaf
+  // that depth fusion could not fit where others have outlines goes to its
+  // lobed polygon, keypoints not in a lobed layout (noise on a small or
+  // edge-on leaf) to the disk.
+  OccluderModel occluder_model = OccluderModel::kDepthOutline;
   bool occluder_fallback = false;
-  // Lobed polygon only: v_min of the physical sign and the arm's closest reach.
+  // Polygon models only: v_min of the physical sign, the arm's closest
+  // reach, and the clearance the camera keeps in front of a leaf whose disk
+  // its approach line crosses (it stops there: LeafStopDistance).
   double visible_fraction_min = 0.95;
   double closest_reach_m = 0.2;
+  double leaf_clearance_m = kLeafClearance_m;
   bool keep_samples = false;
   bool show_progress = false;
 
@@ -177,9 +186,13 @@ struct Belief {
   OccluderModel occluder_model = OccluderModel::kDisk;
   double visible_fraction_min = 0.95;  // lobed polygon only
   double closest_reach_m = 0.2;        // lobed polygon only
+  // Polygon models; absent in beliefs made before the camera stopped in
+  // front of leaves.
+  std::optional<double> leaf_clearance_m;
   bool occluder_fallback = false;
-  // One line per leaf judged by the disk criterion although the lobed
-  // polygon was asked for (occluder_fallback), naming the leaf and why.
+  // One line per leaf judged by another model than the one asked for
+  // (occluder_fallback, or keypoints not in a lobed layout), naming the
+  // leaf and why.
   std::vector<std::string> occluder_warnings;
   std::string reconstruction_sha256;  // of reconstruction.json; empty in memory
   std::string reconstruction_dir;     // relative to the belief directory; empty in memory

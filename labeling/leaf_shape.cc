@@ -13,7 +13,7 @@ constexpr double kInfinity = std::numeric_limits<double>::infinity();
 constexpr double kTwoPi = 2.0 * M_PI;
 // The fixed-size path takes up to kMaxInput vertices; each clipping plane
 // can at most double a (non-convex) polygon's vertex count.
-constexpr int kMaxInput = kLeafPolygonVertices;
+constexpr int kMaxInput = kMaxFastPolygonVertices;
 constexpr int kMaxClipped = 4 * kMaxInput;
 
 double Cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
@@ -142,7 +142,23 @@ ShadowAt Shadow(std::span<const Eigen::Vector3d> axial, double d_cam, double r_b
   const std::span<const Eigen::Vector2d> poly(shadow.data(), s.num_vertices);
   s.contains_axis = ContainsOrigin(poly);
   if (r_b > 0) {
-    s.hidden_fraction = std::clamp(CirclePolygonOverlapArea(r_b, poly) / (M_PI * r_b * r_b), 0.0, 1.0);
+    // No edge within r_b of the axis: the target is wholly inside or wholly
+    // outside the shadow, without the per-edge arc terms (most leaves of a
+    // view are far from most targets).
+    bool touches = false;
+    const double r2 = r_b * r_b;
+    for (int i = 0; i < s.num_vertices && !touches; ++i) {
+      const Eigen::Vector2d& p = poly[i];
+      const Eigen::Vector2d e = poly[(i + 1) % s.num_vertices] - p;
+      const double len2 = e.squaredNorm();
+      const double t = len2 > 0 ? std::clamp(-p.dot(e) / len2, 0.0, 1.0) : 0.0;
+      touches = (p + t * e).squaredNorm() < r2;
+    }
+    if (!touches) {
+      s.hidden_fraction = s.contains_axis ? 1.0 : 0.0;
+    } else {
+      s.hidden_fraction = std::clamp(CirclePolygonOverlapArea(r_b, poly) / (M_PI * r_b * r_b), 0.0, 1.0);
+    }
   } else {
     s.hidden_fraction = s.contains_axis ? 1.0 : 0.0;
   }
@@ -157,6 +173,8 @@ const char* OccluderModelName(OccluderModel model) {
       return "disk";
     case OccluderModel::kLobedPolygon:
       return "lobed_polygon";
+    case OccluderModel::kDepthOutline:
+      return "depth_outline";
   }
   return "unknown";
 }
@@ -164,7 +182,23 @@ const char* OccluderModelName(OccluderModel model) {
 std::optional<OccluderModel> OccluderModelFromName(const std::string& name) {
   if (name == "disk") return OccluderModel::kDisk;
   if (name == "lobed_polygon") return OccluderModel::kLobedPolygon;
+  if (name == "depth_outline") return OccluderModel::kDepthOutline;
   return std::nullopt;
+}
+
+double LeafStopDistance(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                        const Eigen::Vector3d& leaf_centre_world, const Eigen::Vector3d& leaf_normal_world,
+                        double leaf_radius_m, double clearance_m) {
+  const double d = (target_world - camera_world).norm();
+  if (!(d > 0)) return 0.0;
+  const Eigen::Vector3d u = (target_world - camera_world) / d;
+  const Eigen::Vector3d n = leaf_normal_world.normalized();
+  const double denom = u.dot(n);
+  if (std::abs(denom) < 1e-12) return 0.0;
+  const double s = (leaf_centre_world - camera_world).dot(n) / denom;
+  if (!(s > 0 && s < d)) return 0.0;
+  if ((camera_world + s * u - leaf_centre_world).norm() > leaf_radius_m) return 0.0;
+  return d - s + clearance_m;
 }
 
 bool BuildLeafShape(const LeafKeypoints& k, LeafShape* shape, std::string* error) {

@@ -50,8 +50,9 @@
 // sample (docs/BENCHMARKS.md, "Occluder models").
 //
 // Not modelled: leaf curl (the leaf is planar), holes, lobes whose shape
-// departs from the palmate layout above, and occluders other than leaves
-// (canes, posts, other bunches) unless the caller passes them as polygons.
+// departs from the palmate layout above (the depth outline model measures
+// the shape instead), and occluders other than leaves (canes, posts, other
+// bunches) unless the caller passes them as polygons.
 
 #include <array>
 #include <optional>
@@ -65,12 +66,30 @@
 
 namespace seereach {
 
-// Which occluder model turns geometry into a sign.
-enum class OccluderModel { kDisk, kLobedPolygon };
-const char* OccluderModelName(OccluderModel model);  // "disk", "lobed_polygon"
+// Which occluder model turns geometry into a sign. kDepthOutline is the
+// same evaluation on the leaf's outline measured from depth
+// (reconstruction/leaf_outline.h) instead of the keypoints' lobed polygon.
+enum class OccluderModel { kDisk, kLobedPolygon, kDepthOutline };
+const char* OccluderModelName(OccluderModel model);  // "disk", "lobed_polygon", "depth_outline"
 std::optional<OccluderModel> OccluderModelFromName(const std::string& name);
 
 inline constexpr int kLeafPolygonVertices = 6;
+// Polygons up to this many vertices are evaluated without allocating.
+inline constexpr int kMaxFastPolygonVertices = 128;
+
+// The camera cannot pass through a leaf: the clearance it keeps in front of
+// the plane of a leaf whose disk its approach line crosses (the physical
+// sign's rule, sim/approach_sign.h, and the polygon models').
+inline constexpr double kLeafClearance_m = 0.01;
+
+// Where an approach from `camera_world` towards `target_world` stops in
+// front of the leaf disk (centre, normal, radius): the camera-to-target
+// distance d − s + clearance, s the distance from the camera at which the
+// line meets the leaf's plane within its disk; 0 when the line misses the
+// disk between camera and target (the leaf does not stop the approach).
+double LeafStopDistance(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                        const Eigen::Vector3d& leaf_centre_world, const Eigen::Vector3d& leaf_normal_world,
+                        double leaf_radius_m, double clearance_m);
 
 // The five keypoints (world, metres) and the plane's unit normal.
 struct LeafKeypoints {
@@ -105,8 +124,9 @@ std::array<Eigen::Vector3d, kLeafPolygonVertices> PlaceLeafShape(const LeafShape
 
 struct PolygonModelOptions {
   double visible_fraction_min = 0.95;  // v_min, as the physical sign
-  // The closest camera-to-target distance the arm reaches: a leaf that
-  // still hides the target there makes approaching useless (−1).
+  // The closest camera-to-target distance the approach reaches (the arm's
+  // reach, or the stop in front of another leaf: LeafStopDistance): a leaf
+  // that still hides the target there makes approaching useless (−1).
   double closest_reach_m = 0.2;
   bool compute_d_star = true;  // else d_star_m stays +inf (the sign does not need it)
 

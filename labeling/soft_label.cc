@@ -476,6 +476,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
     bo.occluder_fallback = options.occluder_fallback || belief.occluder_fallback;
     bo.visible_fraction_min = belief.visible_fraction_min;
     bo.closest_reach_m = belief.closest_reach_m;
+    bo.leaf_clearance_m = belief.leaf_clearance_m.value_or(kLeafClearance_m);
     bo.recon_dir = recon_dir;
     bo.show_progress = options.show_progress;
     const TargetSpec target = ResolveTarget(session, bo);

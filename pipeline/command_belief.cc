@@ -47,18 +47,24 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                 "(docs/belief.md)")
       ->capture_default_str();
   sub->add_option("--occluder-model", opts->occluder_model,
-                  "how a leaf hides the target: lobed_polygon (the leaf's keypoints in its fitted plane) or disk "
-                  "(the circumscribed disk of the criterion); docs/criterion.md")
+                  "how a leaf hides the target: depth_outline (the leaf's outline measured from depth), "
+                  "lobed_polygon (the leaf's keypoints in its fitted plane) or disk (the circumscribed disk of the "
+                  "criterion); docs/criterion.md")
       ->capture_default_str()
-      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
+      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
   sub->add_flag("--occluder-fallback", options->occluder_fallback,
-                "lobed_polygon: judge leaves lacking a keypoint track or plane by the disk, with a warning recorded "
-                "(default: an error naming the leaf and the track)");
+                "polygon models: judge a leaf lacking a depth outline by its lobed polygon, one lacking a keypoint "
+                "track or plane by the disk, with a warning recorded (default: an error naming the leaf and the "
+                "field)");
   sub->add_option("--v-min", options->visible_fraction_min,
-                  "lobed_polygon: the target counts as visible when at least this fraction of it is")
+                  "polygon models: the target counts as visible when at least this fraction of it is")
       ->capture_default_str();
   sub->add_option("--closest-reach-m", options->closest_reach_m,
-                  "lobed_polygon: the closest camera-to-target distance the arm reaches, m")
+                  "polygon models: the closest camera-to-target distance the arm reaches, m")
+      ->capture_default_str();
+  sub->add_option("--leaf-clearance-m", options->leaf_clearance_m,
+                  "polygon models: the camera stops this far in front of a leaf whose disk its approach line "
+                  "crosses, m")
       ->capture_default_str();
   sub->add_flag("--keep-samples", options->keep_samples, "also write every draw to BELIEF_DIR/samples.bin");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");

@@ -42,12 +42,12 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   sub->add_option("--recon", opts->recon,
                   "reconstruction directory for --inflate-cov (default: the one belief.json names)");
   sub->add_option("--occluder-model", opts->occluder_model,
-                  "disk or lobed_polygon (default: the belief's); another model than the belief's recomputes the "
-                  "belief from its reconstruction")
-      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
+                  "depth_outline, lobed_polygon or disk (default: the belief's); another model than the belief's "
+                  "recomputes the belief from its reconstruction")
+      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
   sub->add_flag("--occluder-fallback", options->occluder_fallback,
-                "with a recomputed lobed_polygon belief: leaves lacking keypoints fall back to the disk, with a "
-                "warning recorded in label_summary.json");
+                "with a recomputed polygon-model belief: leaves lacking a depth outline fall back to the lobed "
+                "polygon, those lacking keypoints to the disk, with a warning recorded in label_summary.json");
   sub->add_flag("--no-progress", opts->no_progress, "do not show progress");
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
   *run = [opts, options, globals]() {

@@ -25,8 +25,9 @@ void AddRunFlags(CLI::App* app, RunFlags* f, bool with_sessions) {
       ->delimiter(',');
   app->add_option("--set", f->sets, "a stage option, STAGE.KEY=VALUE, e.g. belief.samples=512 (key 'options')");
   app->add_option("--occluder-model", f->occluder_model,
-                  "occluder model of the belief stage: lobed_polygon or disk (key 'options.belief.occluder_model')")
-      ->check(CLI::IsMember({"disk", "lobed_polygon"}));
+                  "occluder model of the belief stage: depth_outline, lobed_polygon or disk "
+                  "(key 'options.belief.occluder_model')")
+      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
   app->add_flag("--no-progress", f->no_progress, "no progress line, even on a terminal (key 'progress')");
   app->add_option("--log-level", f->log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()

@@ -92,6 +92,7 @@ Json BeliefDefaults() {
               {"occluder_fallback", d.occluder_fallback},
               {"v_min", d.visible_fraction_min},
               {"closest_reach_m", d.closest_reach_m},
+              {"leaf_clearance_m", d.leaf_clearance_m},
               {"keep_samples", d.keep_samples}};
 }
 
@@ -116,11 +117,14 @@ Json RunBeliefStage(const StageContext& c) {
   o.partial_leaves = Opt<bool>(c.options, "partial_leaves");
   const std::string model = Opt<std::string>(c.options, "occluder_model");
   const auto occluder = OccluderModelFromName(model);
-  if (!occluder) throw UsageError("options.belief.occluder_model: must be disk or lobed_polygon, not '" + model + "'");
+  if (!occluder) {
+    throw UsageError("options.belief.occluder_model: must be depth_outline, lobed_polygon or disk, not '" + model + "'");
+  }
   o.occluder_model = *occluder;
   o.occluder_fallback = Opt<bool>(c.options, "occluder_fallback");
   o.visible_fraction_min = Opt<double>(c.options, "v_min");
   o.closest_reach_m = Opt<double>(c.options, "closest_reach_m");
+  o.leaf_clearance_m = Opt<double>(c.options, "leaf_clearance_m");
   const BeliefSummary s = RunBelief(o);
   return Json{{"entries", s.num_entries},
               {"views", s.num_views},

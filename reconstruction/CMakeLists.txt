@@ -11,6 +11,7 @@ add_library(seereach_reconstruction
   association.cc
   depth_fusion.cc
   leaf_disk.cc
+  leaf_outline.cc
   point_filters.cc
   sphere_fit.cc)
 target_link_libraries(seereach_reconstruction PUBLIC seereach_core)

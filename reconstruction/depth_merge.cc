@@ -13,6 +13,7 @@ DepthEstimate ToEstimate(const DepthLeaf& l) {
   d.radius_m = l.radius_m;
   d.radius_variance_m2 = l.covariance(6, 6);
   d.num_points = l.num_points;
+  d.outline = l.outline;
   return d;
 }
 

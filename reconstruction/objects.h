@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 
 #include "core/session.h"
+#include "reconstruction/leaf_outline.h"
 
 namespace seereach {
 
@@ -41,6 +42,7 @@ struct DepthEstimate {
   double radius_m = 0;
   double radius_variance_m2 = 0;
   int num_points = 0;
+  std::optional<LeafOutline> outline;  // leaves only, about `centre` in the plane of `normal`
 };
 
 struct BunchGeometry {

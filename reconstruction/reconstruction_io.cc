@@ -133,6 +133,12 @@ Json DepthToJson(const std::optional<DepthEstimate>& d) {
          {"radius_variance_m2", d->radius_variance_m2},
          {"num_points", d->num_points}};
   if (d->normal) j["normal"] = MatrixToJson(*d->normal);
+  if (d->outline) {
+    j["outline"] = Json{{"num_sectors", d->outline->num_sectors},
+                        {"frame_x", MatrixToJson(d->outline->frame_x_world)},
+                        {"angles_rad", d->outline->angle_rad},
+                        {"radii_m", d->outline->radius_m}};
+  }
   return j;
 }
 
@@ -145,6 +151,15 @@ std::optional<DepthEstimate> DepthFromJson(const Json& j) {
   d.radius_m = j.at("radius_m").get<double>();
   d.radius_variance_m2 = j.at("radius_variance_m2").get<double>();
   d.num_points = j.at("num_points").get<int>();
+  if (j.contains("outline")) {
+    const Json& o = j.at("outline");
+    LeafOutline outline;
+    outline.num_sectors = o.at("num_sectors").get<int>();
+    outline.frame_x_world = MatrixFromJson<3, 1>(o.at("frame_x"));
+    outline.angle_rad = o.at("angles_rad").get<std::vector<double>>();
+    outline.radius_m = o.at("radii_m").get<std::vector<double>>();
+    d.outline = std::move(outline);
+  }
   return d;
 }
 
@@ -290,6 +305,13 @@ std::vector<Issue> CheckReconstruction(const Reconstruction& r, const std::strin
     if (!d) return;
     check_cov(item, field + "/centre_covariance", d->centre_covariance);
     check_variance(item, field + "/radius_variance_m2", d->radius_variance_m2);
+    if (d->outline) {
+      if (!d->normal) {
+        add(item, field + "/outline", "an outline needs the depth estimate's normal");
+      } else if (const std::string problem = CheckLeafOutline(*d->outline, *d->normal); !problem.empty()) {
+        add(item, field + "/outline", problem);
+      }
+    }
   };
   std::set<int64_t> bunch_ids;
   std::map<int64_t, const BunchGeometry*> bunch_by_id;

@@ -21,6 +21,7 @@
 #include "core/session.h"
 #include "labeling/criterion.h"
 #include "labeling/leaf_shape.h"
+#include "reconstruction/leaf_outline.h"
 #include "core/camera_model.h"
 #include "sim/approach_sign.h"
 #include "sim/renderer.h"
@@ -35,7 +36,6 @@ constexpr int64_t kBunchCategoryId = 1;
 constexpr int64_t kLeafCategoryId = 2;
 // How close the camera may come to a leaf (or other obstacle) it would
 // otherwise push through.
-constexpr double kLeafStandoff_m = 0.01;
 
 // Index of a sign in the confusion matrices: +1 → 0, −1 → 1, 0 → 2.
 int SignIndex(int sign) { return sign > 0 ? 0 : (sign < 0 ? 1 : 2); }
@@ -120,7 +120,7 @@ struct ViewOutput {
   int missed = 0;
   int outliers = 0;
   int helps = 0, hurts = 0, none = 0, pairs = 0, disagreements = 0;
-  std::array<std::array<int, 3>, 3> criterion_vs_s_phys{}, polygon_vs_s_phys{};
+  std::array<std::array<int, 3>, 3> criterion_vs_s_phys{}, polygon_vs_s_phys{}, outline_vs_s_phys{};
 };
 
 // What the robot records: the pose with noise; the covariance written with
@@ -143,6 +143,39 @@ struct KeypointSource {
   Eigen::Vector3d point_world;
   std::vector<int32_t> own_instances;
 };
+
+// The outline of a flat mesh in its xy plane about the origin: along each of
+// `num_rays` rays at equal angles, the farthest crossing of a boundary edge
+// (an edge of one triangle only); rays that cross none are left out.
+std::vector<Eigen::Vector2d> MeshOutline(const TriangleMesh& mesh, int num_rays) {
+  std::map<std::pair<int, int>, int> edge_count;
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = t[k], b = t[(k + 1) % 3];
+      ++edge_count[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  std::vector<Eigen::Vector2d> out;
+  for (int i = 0; i < num_rays; ++i) {
+    const double angle = -M_PI + 2.0 * M_PI * i / num_rays;
+    const Eigen::Vector2d dir(std::cos(angle), std::sin(angle));
+    double best = 0;
+    for (const auto& [edge, count] : edge_count) {
+      if (count != 1) continue;
+      const Eigen::Vector2d p = mesh.vertices[edge.first].head<2>().cast<double>();
+      const Eigen::Vector2d q = mesh.vertices[edge.second].head<2>().cast<double>();
+      // Solve t dir = p + s (q − p), s in [0, 1].
+      const Eigen::Vector2d e = q - p;
+      const double den = dir.x() * (-e.y()) - dir.y() * (-e.x());
+      if (std::abs(den) < 1e-15) continue;
+      const double t = (p.x() * (-e.y()) - p.y() * (-e.x())) / den;
+      const double s = (dir.x() * p.y() - dir.y() * p.x()) / den;
+      if (s >= 0 && s <= 1 && t > best) best = t;
+    }
+    if (best > 0) out.push_back(best * dir);
+  }
+  return out;
+}
 
 class CaptureWriter {
  public:
@@ -172,6 +205,16 @@ class CaptureWriter {
       if (!BuildLeafShape(k, &shape, &error)) continue;
       leaf_keypoints_[leaf.id] = k;
       leaf_polygons_[leaf.id] = PlaceLeafShape(shape, k.centre, k.normal, k.tip - k.centre);
+    }
+    // The depth-outline model of every leaf from its mesh's own outline
+    // (the rays of reconstruction/leaf_outline.h against the mesh's boundary
+    // edges), as depth fusion would measure it without noise or occlusion.
+    if (!leaf_objects_.empty()) {
+      const std::vector<Eigen::Vector2d> unit = MeshOutline(*leaf_objects_.begin()->second->mesh, kDefaultLeafOutlineSectors);
+      for (const auto& [leaf_id, object] : leaf_objects_) {
+        std::vector<Eigen::Vector3d>& polygon = leaf_outlines_[leaf_id];
+        for (const Eigen::Vector2d& v : unit) polygon.push_back(object->world_from_object * Eigen::Vector3d(v.x(), v.y(), 0));
+      }
     }
   }
 
@@ -439,7 +482,7 @@ class CaptureWriter {
         sign = CombineSigns(sign, s.sign);
         // The camera cannot pass through a leaf: a leaf whose disk the line
         // of sight crosses (ΔL < r_L) stops the approach just in front of it.
-        if (s.regime == LeafRegime::kNearAxis) closest = std::max(closest, g.L_m + kLeafStandoff_m);
+        if (s.regime == LeafRegime::kNearAxis) closest = std::max(closest, g.L_m + kLeafClearance_m);
         if (s.sign == ApproachSign::kHelps) d_star_min = std::min(d_star_min, s.d_star_m);
         // Record the leaves that matter: candidates near enough the axis to
         // be near-axis, lateral, or within one (r_T + r_L) of the lateral band.
@@ -468,7 +511,7 @@ class CaptureWriter {
         ray["visible_fraction_at_d_star_minus_1pct"] = nullptr;
       }
       ray["approach_clears"] = clears;
-      const Json approach = PhysicalSign(b, c, t, &out->criterion_vs_s_phys, &out->polygon_vs_s_phys, sign);
+      const Json approach = PhysicalSign(b, c, t, sign, out);
       // The criterion's claims, in ray-cast terms: 0 — clear now; +1 —
       // hidden now, clear after approaching; −1 — hidden and stays hidden.
       bool agrees = true;
@@ -483,6 +526,7 @@ class CaptureWriter {
       Json bj{{"bunch_id", b.id}, {"d_m", d}, {"sign", ToInt(sign)}, {"leaves", leaves},
               {"raycast", ray}, {"criterion_agrees_with_raycast", agrees},
               {"s_phys", approach["s_phys"]}, {"lobed_polygon_sign", approach["lobed_polygon_sign"]},
+              {"depth_outline_sign", approach["depth_outline_sign"]},
               {"approach", approach["approach"]},
               {"d_star_min_m", std::isfinite(d_star_min) ? Json(d_star_min) : Json(nullptr)}};
       bunches.push_back(bj);
@@ -494,38 +538,33 @@ class CaptureWriter {
   // The physical sign of one view × bunch (the rule of sim/approach_sign.h):
   // the visible fraction cast along C(d') = B − d'u from d down to d_adm, the
   // largest of the arm's closest reach, the plane of a leaf whose disk the
-  // line crosses plus kLeafStandoff_m (the camera cannot pass through a
+  // line crosses plus kLeafClearance_m (the camera cannot pass through a
   // leaf), and the first other object on the line plus the same clearance.
-  // Also the lobed-polygon model's sign on the true leaves, and both models'
+  // Also the polygon models' signs on the true leaves (the lobed polygon
+  // from the true keypoints, the depth outline from the mesh's own outline,
+  // both stopped in front of a leaf as s_phys is), and the three models'
   // confusion counts against s_phys.
-  Json PhysicalSign(const Bunch& b, const Eigen::Vector3d& c, const TargetDisk& t,
-                    std::array<std::array<int, 3>, 3>* criterion_vs, std::array<std::array<int, 3>, 3>* polygon_vs,
-                    ApproachSign criterion_sign) const {
+  Json PhysicalSign(const Bunch& b, const Eigen::Vector3d& c, const TargetDisk& t, ApproachSign criterion_sign,
+                    ViewOutput* out) const {
     const double d = (t.centre_world - c).norm();
     const Eigen::Vector3d u = (t.centre_world - c) / d;
     double d_adm = o_.closest_reach_m;
     std::string stopped_by = "reach";
     for (const Leaf& leaf : scene_.leaves) {
-      // Where the line meets the leaf's (tilted) plane, and whether that
-      // point is on the leaf's disk.
-      const Eigen::Vector3d n = leaf.normal_world.normalized();
-      const double denom = u.dot(n);
-      if (std::abs(denom) < 1e-12) continue;
-      const double s = (leaf.centre_world - c).dot(n) / denom;  // distance from the camera
-      if (!(s > 0 && s < d)) continue;
-      if ((c + s * u - leaf.centre_world).norm() > leaf.radius_m) continue;
-      const double stop = d - s + kLeafStandoff_m;
+      const double stop =
+          LeafStopDistance(c, t.centre_world, leaf.centre_world, leaf.normal_world, leaf.radius_m, kLeafClearance_m);
       if (stop > d_adm) {
         d_adm = stop;
         stopped_by = "leaf";
       }
     }
+    const double leaf_stop = d_adm;
     const int32_t own[2] = {b.instance_id, b.peduncle.instance_id};
     if (d > d_adm) {
       const RendererOccluder occluder(renderer_);
       const auto hit = FirstObstacleDistance(occluder, c, u, d - d_adm, own);
-      if (hit && d - *hit + kLeafStandoff_m > d_adm) {
-        d_adm = d - *hit + kLeafStandoff_m;
+      if (hit && d - *hit + kLeafClearance_m > d_adm) {
+        d_adm = d - *hit + kLeafClearance_m;
         stopped_by = "obstacle";
       }
     }
@@ -537,21 +576,29 @@ class CaptureWriter {
 
     PolygonModelOptions polygon_options;
     polygon_options.visible_fraction_min = o_.visible_fraction_min;
-    polygon_options.closest_reach_m = o_.closest_reach_m;
+    polygon_options.closest_reach_m = leaf_stop;
     polygon_options.compute_d_star = false;
-    ApproachSign polygon_sign = ApproachSign::kNone;
+    ApproachSign polygon_sign = ApproachSign::kNone, outline_sign = ApproachSign::kNone;
     for (const auto& [leaf_id, polygon] : leaf_polygons_) {
       polygon_sign = CombineSigns(polygon_sign, EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon,
                                                                     polygon_options).sign);
     }
-    ++(*criterion_vs)[SignIndex(ToInt(criterion_sign))][SignIndex(curve.sign)];
-    ++(*polygon_vs)[SignIndex(ToInt(polygon_sign))][SignIndex(curve.sign)];
+    for (const auto& [leaf_id, polygon] : leaf_outlines_) {
+      outline_sign = CombineSigns(outline_sign, EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon,
+                                                                    polygon_options).sign);
+    }
+    ++out->criterion_vs_s_phys[SignIndex(ToInt(criterion_sign))][SignIndex(curve.sign)];
+    ++out->polygon_vs_s_phys[SignIndex(ToInt(polygon_sign))][SignIndex(curve.sign)];
+    ++out->outline_vs_s_phys[SignIndex(ToInt(outline_sign))][SignIndex(curve.sign)];
     Json approach{{"v_min", o_.visible_fraction_min},
                   {"closest_admissible_m", curve.closest_admissible_m},
                   {"stopped_by", stopped_by},
                   {"distance_m", curve.distance_m},
                   {"visible_fraction", curve.visible_fraction}};
-    return Json{{"s_phys", curve.sign}, {"lobed_polygon_sign", ToInt(polygon_sign)}, {"approach", approach}};
+    return Json{{"s_phys", curve.sign},
+                {"lobed_polygon_sign", ToInt(polygon_sign)},
+                {"depth_outline_sign", ToInt(outline_sign)},
+                {"approach", approach}};
   }
 
   const VineyardScene& scene_;
@@ -562,6 +609,7 @@ class CaptureWriter {
   std::vector<Eigen::Vector3d> leaf_outline_;
   std::map<int, LeafKeypoints> leaf_keypoints_;
   std::map<int, std::array<Eigen::Vector3d, kLeafPolygonVertices>> leaf_polygons_;
+  std::map<int, std::vector<Eigen::Vector3d>> leaf_outlines_;
 };
 
 Json SceneGroundTruth(const VineyardScene& scene) {
@@ -675,13 +723,14 @@ std::string CaptureSummary::ToText() const {
       agree += m[r][r];
     }
     char line[256];
-    std::snprintf(line, sizeof line, "\n%-14s vs s_phys (rows: model +1/-1/0, columns: s_phys +1/-1/0): "
+    std::snprintf(line, sizeof line, "\n%-15s vs s_phys (rows: model +1/-1/0, columns: s_phys +1/-1/0): "
                   "[%d %d %d] [%d %d %d] [%d %d %d]; agreement %d of %d",
                   name, m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2], agree, total);
     text += line;
   };
   matrix("criterion", criterion_vs_s_phys);
   matrix("lobed polygon", polygon_vs_s_phys);
+  matrix("depth outline", outline_vs_s_phys);
   return text;
 }
 
@@ -832,6 +881,7 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
       for (int k = 0; k < 3; ++k) {
         summary.criterion_vs_s_phys[r][k] += outputs[i].criterion_vs_s_phys[r][k];
         summary.polygon_vs_s_phys[r][k] += outputs[i].polygon_vs_s_phys[r][k];
+        summary.outline_vs_s_phys[r][k] += outputs[i].outline_vs_s_phys[r][k];
       }
     }
     gt_views.push_back(std::move(outputs[i].ground_truth));
@@ -870,11 +920,12 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
                    {"criterion_raycast_disagreements", summary.criterion_raycast_disagreements},
                    {"sign_order", Json::array({1, -1, 0})},
                    {"criterion_vs_s_phys", ConfusionJson(summary.criterion_vs_s_phys)},
-                   {"lobed_polygon_vs_s_phys", ConfusionJson(summary.polygon_vs_s_phys)}};
+                   {"lobed_polygon_vs_s_phys", ConfusionJson(summary.polygon_vs_s_phys)},
+                   {"depth_outline_vs_s_phys", ConfusionJson(summary.outline_vs_s_phys)}};
   gt["s_phys_options"] = {{"v_min", options.visible_fraction_min},
                           {"min_distances", options.approach_distances},
                           {"max_step_m", ApproachCurveOptions{}.max_step_m},
-                          {"obstacle_clearance_m", kLeafStandoff_m}};
+                          {"obstacle_clearance_m", kLeafClearance_m}};
   RequireJsonSchema(gt, "ground_truth.schema.json", (out_dir / kGroundTruthFileName).string());
   WriteJsonFile(out.staging() / kGroundTruthFileName, gt);
   // session.json names the ground truth, so `seereach validate` checks it too.

@@ -113,9 +113,11 @@ struct CaptureSummary {
   int criterion_raycast_disagreements = 0;
   // Confusion matrices against the physical sign s_phys: [model sign][s_phys],
   // index 0 = +1, 1 = −1, 2 = 0. "criterion" is the disk criterion, "polygon"
-  // the lobed-polygon model (labeling/leaf_shape.h), both on the true geometry.
+  // the lobed-polygon model (labeling/leaf_shape.h), "outline" the
+  // depth-outline model, all on the true geometry.
   std::array<std::array<int, 3>, 3> criterion_vs_s_phys{};
   std::array<std::array<int, 3>, 3> polygon_vs_s_phys{};
+  std::array<std::array<int, 3>, 3> outline_vs_s_phys{};
   double seconds_scene = 0, seconds_render = 0, seconds_write = 0, seconds_total = 0;
 
   std::string ToText() const;

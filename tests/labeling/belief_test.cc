@@ -12,6 +12,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
 #include "core/json.h"
 #include "core/rng.h"
 #include "labeling/criterion.h"
@@ -626,6 +627,127 @@ TEST(Belief, SummaryTextsAreOneLineWithoutNewline) {
 // labels equal the ground-truth signs in every case": simulate without
 // noise, triangulate (keypoint sigma tiny, so the posterior is a point),
 // belief, label, and compare every view x bunch with ground_truth.json.
+// A leaf with a depth outline: `rays` vertices on a circle of `outline_radius`
+// about `outline_centre` (world; the leaf faces the camera along -z).
+LeafDisk OutlinedLeaf(int64_t id, const Eigen::Vector3d& disk_centre, double disk_radius,
+                      const Eigen::Vector3d& outline_centre, double outline_radius, int rays) {
+  LeafDisk leaf = Leaf(id, disk_centre, disk_radius);
+  DepthEstimate depth;
+  depth.centre = disk_centre;
+  depth.normal = leaf.normal;
+  depth.radius_m = disk_radius;
+  LeafOutline outline;
+  outline.num_sectors = rays;
+  outline.frame_x_world = Eigen::Vector3d::UnitX();
+  // frame_y = normal × frame_x = -z × x = -y.
+  for (int i = 0; i < rays; ++i) {
+    const double a = -M_PI + 2 * M_PI * i / rays;
+    const Eigen::Vector3d v =
+        outline_centre + outline_radius * Eigen::Vector3d(std::cos(a), -std::sin(a), 0.0) - disk_centre;
+    outline.angle_rad.push_back(std::atan2(-v.y(), v.x()));
+    outline.radius_m.push_back(std::hypot(v.x(), v.y()));
+  }
+  // Sorted by angle, as MeasureLeafOutline writes them.
+  std::vector<size_t> order(outline.angle_rad.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return outline.angle_rad[a] < outline.angle_rad[b]; });
+  LeafOutline sorted = outline;
+  for (size_t i = 0; i < order.size(); ++i) {
+    sorted.angle_rad[i] = outline.angle_rad[order[i]];
+    sorted.radius_m[i] = outline.radius_m[order[i]];
+  }
+  depth.outline = sorted;
+  leaf.depth = depth;
+  leaf.may_occlude.push_back(Occlusion(1));
+  return leaf;
+}
+
+TEST(Belief, DepthOutlineApproachStopsInFrontOfALeafDiskOnTheLine) {
+  const Session session = OneViewSession();
+  const double r_b = 0.012;
+  const Eigen::Vector3d b(0.0, 0.0, 1.0);  // d = 1 from the camera at the origin
+  // Leaf A: a round outline (r 3 cm) 0.2 m in front of the target whose
+  // nearest vertex is 6 mm off the axis: it hides the target while
+  // d > d* = r_B L / (r_B - 0.006) = 0.4 and clears closer.
+  const LeafDisk a = OutlinedLeaf(100, Eigen::Vector3d(0.036, 0, 0.8), 0.03, Eigen::Vector3d(0.036, 0, 0.8), 0.03, 64);
+  // Leaf C at L_C from the target: its disk (r 5 cm about x = 3 cm) crosses
+  // the axis, its outline (a small circle at x = 7.5 cm) hides nothing.
+  auto stopper = [](double l_c) {
+    return OutlinedLeaf(101, Eigen::Vector3d(0.03, 0, 1.0 - l_c), 0.05, Eigen::Vector3d(0.075, 0, 1.0 - l_c), 0.005, 16);
+  };
+  BeliefOptions options = Options(16);
+  options.occluder_model = OccluderModel::kDepthOutline;
+  options.visible_fraction_min = 1.0;  // any overlap hides: d* in closed form
+  options.closest_reach_m = 0.2;
+  options.leaf_clearance_m = 0.01;
+  auto entry = [&](const std::vector<LeafDisk>& leaves) {
+    Reconstruction recon;
+    recon.session_id = session.session_id;
+    recon.bunches.push_back(Bunch(1, b));
+    recon.leaves = leaves;
+    return OnlyEntry(ComputeBelief(session, recon, CutZone(r_b), options));
+  };
+  // A alone: the arm's reach 0.2 < 0.4, approaching clears it.
+  EXPECT_EQ(entry({a}).count_plus, 16);
+  // C alone hides nothing.
+  EXPECT_EQ(entry({stopper(0.5)}).count_zero, 16);
+  // C at 0.5: the camera stops at 0.51 > d*, where A still hides the target.
+  EXPECT_EQ(entry({a, stopper(0.5)}).count_minus, 16);
+  // C at 0.35: the stop 0.36 is inside d*, A clears before it.
+  EXPECT_EQ(entry({a, stopper(0.35)}).count_plus, 16);
+  // The clearance moves the stop: 0.35 + 0.06 > 0.4.
+  options.leaf_clearance_m = 0.06;
+  EXPECT_EQ(entry({a, stopper(0.35)}).count_minus, 16);
+}
+
+TEST(Belief, DepthOutlineNeedsOutlinesOrAnExplicitFallback) {
+  const Session session = OneViewSession();
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 1.0)));
+  const LeafDisk outlined =
+      OutlinedLeaf(100, Eigen::Vector3d(0.036, 0, 0.8), 0.03, Eigen::Vector3d(0.036, 0, 0.8), 0.03, 64);
+  LeafDisk bare = Leaf(101, Eigen::Vector3d(0.2, 0, 0.7), 0.03);
+  bare.may_occlude.push_back(Occlusion(1));
+  BeliefOptions options = Options(8);
+  options.occluder_model = OccluderModel::kDepthOutline;
+
+  // No leaf has an outline (no depth): the model's input is missing.
+  recon.leaves = {bare};
+  try {
+    ComputeBelief(session, recon, CutZone(0.012), options);
+    ADD_FAILURE() << "a reconstruction without depth outlines was accepted";
+  } catch (const InputError& e) {
+    ASSERT_EQ(e.issues().size(), 1u);
+    EXPECT_EQ(e.issues()[0].item, "leaf 101");
+    EXPECT_EQ(e.issues()[0].field, "/leaves/0/depth/outline");
+    EXPECT_NE(e.issues()[0].message.find("--no-depth-fusion"), std::string::npos) << e.issues()[0].message;
+    EXPECT_NE(e.issues()[0].message.find("--occluder-fallback"), std::string::npos) << e.issues()[0].message;
+  }
+
+  // Others have outlines: leaf 101 (depth fusion could not fit it) goes to
+  // the lobed polygon, which needs its keypoint tracks (there are none), so
+  // to the disk; both steps recorded, without --occluder-fallback.
+  recon.leaves = {outlined, bare};
+  const Belief belief = ComputeBelief(session, recon, CutZone(0.012), options);
+  ASSERT_EQ(belief.occluder_warnings.size(), 2u);
+  EXPECT_NE(belief.occluder_warnings[0].find("leaf 101: no depth estimate"), std::string::npos);
+  EXPECT_NE(belief.occluder_warnings[0].find("judged by the lobed polygon"), std::string::npos);
+  EXPECT_NE(belief.occluder_warnings[1].find("leaf 101: no 'centre' keypoint track"), std::string::npos);
+  EXPECT_NE(belief.occluder_warnings[1].find("judged by the disk criterion"), std::string::npos);
+  ASSERT_TRUE(belief.leaf_clearance_m.has_value());
+  EXPECT_EQ(*belief.leaf_clearance_m, kLeafClearance_m);
+  // Leaf 100 keeps its outline: it hides the target at d = 1 and clears
+  // within the reach: +1.
+  EXPECT_EQ(OnlyEntry(belief).count_plus, 8);
+
+  // With --occluder-fallback and no outlines at all: the lobed polygon,
+  // then the disk, recorded.
+  options.occluder_fallback = true;
+  recon.leaves = {bare};
+  EXPECT_EQ(ComputeBelief(session, recon, CutZone(0.012), options).occluder_warnings.size(), 2u);
+}
+
 TEST(Belief, ExactGeometryLabelsEqualTheGroundTruthSigns) {
   test_support::TempDir tmp("seereach-belief-exact");
   const sim::Cultivar cultivar = sim::LoadCultivar("medium_leaf");

@@ -1,6 +1,7 @@
 // The lobed-polygon occluder model (labeling/leaf_shape.h) against closed
 // forms: circle/polygon areas, the disk criterion in the limit of a round
-// leaf parallel to the target, an edge-on leaf, the closest reach.
+// leaf parallel to the target, an edge-on leaf, the closest reach, the stop
+// in front of a leaf disk on the approach line.
 
 #include "labeling/leaf_shape.h"
 
@@ -203,8 +204,51 @@ TEST(LeafShape, BadKeypointsNameTheField) {
   EXPECT_NE(error.find("normal"), std::string::npos);
 }
 
+TEST(LeafStopDistance, TheApproachStopsInFrontOfALeafDiskOnItsLine) {
+  const Eigen::Vector3d camera(0, 0, 0), target(0, 0, 1);
+  const Eigen::Vector3d facing(0, 0, -1);
+  // A disk facing the camera 0.3 m in front of the target, on the axis:
+  // the camera stops 0.3 m + clearance from the target.
+  EXPECT_NEAR(LeafStopDistance(camera, target, Eigen::Vector3d(0.02, 0, 0.7), facing, 0.05, 0.01), 0.31, 1e-12);
+  // Its disk misses the axis (offset 6 cm > radius 5 cm): no stop.
+  EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0.06, 0, 0.7), facing, 0.05, 0.01), 0.0);
+  // Behind the target or behind the camera: no stop.
+  EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0, 0, 1.2), facing, 0.05, 0.01), 0.0);
+  EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0, 0, -0.2), facing, 0.05, 0.01), 0.0);
+  // Tilted by 60°: the line meets the plane where the tilt puts it. Plane
+  // through (0.03, 0, 0.7) with normal (sin 60°, 0, cos 60°): on the axis
+  // (x = 0) it is at z = 0.7 + 0.03 tan 60°, 0.03/cos 60° = 6 cm from the
+  // centre: inside a 7 cm disk, outside a 5 cm one.
+  const Eigen::Vector3d tilted(std::sin(M_PI / 3), 0, std::cos(M_PI / 3));
+  const double z = 0.7 + 0.03 * std::tan(M_PI / 3);
+  EXPECT_NEAR(LeafStopDistance(camera, target, Eigen::Vector3d(0.03, 0, 0.7), tilted, 0.07, 0.0), 1.0 - z, 1e-12);
+  EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0.03, 0, 0.7), tilted, 0.05, 0.0), 0.0);
+  // Edge-on to the line: no crossing.
+  EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0, 0, 0.7), Eigen::Vector3d(1, 0, 0), 0.05, 0.01), 0.0);
+}
+
+TEST(PolygonHiddenFraction, LargePolygonsTakeTheSamePathResult) {
+  // A 128-gon (the allocation-free path's largest) and the same outline
+  // with every vertex doubled (256, the general path) hide the same part.
+  std::vector<Eigen::Vector3d> fast, general;
+  for (int i = 0; i < kMaxFastPolygonVertices; ++i) {
+    const double a = 2 * M_PI * i / kMaxFastPolygonVertices;
+    const double r = 0.05 * (1.0 + 0.3 * std::cos(5 * a));
+    const Eigen::Vector3d v(0.04 + r * std::cos(a), r * std::sin(a), 0.6);
+    fast.push_back(v);
+    general.push_back(v);
+    general.push_back(v);
+  }
+  const Eigen::Vector3d camera(0, 0, 0), target(0, 0, 1);
+  for (double r_b : {0.012, 0.03, 0.05}) {
+    const double a = PolygonHiddenFraction(camera, target, r_b, fast);
+    EXPECT_GT(a, 0.0);
+    EXPECT_NEAR(a, PolygonHiddenFraction(camera, target, r_b, general), 1e-12) << r_b;
+  }
+}
+
 TEST(OccluderModel, NamesRoundTrip) {
-  for (OccluderModel m : {OccluderModel::kDisk, OccluderModel::kLobedPolygon}) {
+  for (OccluderModel m : {OccluderModel::kDisk, OccluderModel::kLobedPolygon, OccluderModel::kDepthOutline}) {
     EXPECT_EQ(OccluderModelFromName(OccluderModelName(m)), m);
   }
   EXPECT_FALSE(OccluderModelFromName("polygon").has_value());

@@ -158,8 +158,15 @@ TEST_F(BeliefLabelCli, RunsEndToEndAndIsIdenticalForAnyThreadCount) {
 
 TEST_F(BeliefLabelCli, OccluderModelFlagRoundTrip) {
   const fs::path s = Root() / "a", r = Root() / "a-recon";
-  // Default: the lobed polygon, recorded in the belief and every label.
-  const auto poly = Belief(s, r, Root() / "belief-poly");
+  // Default: the depth outline, recorded in the belief and every label.
+  const auto outline = Belief(s, r, Root() / "belief-outline");
+  ASSERT_EQ(outline.exit_code, 0) << outline.stderr_text;
+  const Json outline_options = ReadJsonFile(Root() / "belief-outline" / "belief.json")["options"];
+  EXPECT_EQ(outline_options["occluder_model"], "depth_outline");
+  EXPECT_EQ(outline_options["leaf_clearance_m"], 0.01);
+  ASSERT_EQ(Label(s, Root() / "belief-outline", Root() / "labels-outline").exit_code, 0);
+  for (const SoftLabel& l : ReadLabels(Root() / "labels-outline")) EXPECT_EQ(l.occluder_model, "depth_outline");
+  const auto poly = Belief(s, r, Root() / "belief-poly", {"--occluder-model", "lobed_polygon"});
   ASSERT_EQ(poly.exit_code, 0) << poly.stderr_text;
   EXPECT_EQ(ReadJsonFile(Root() / "belief-poly" / "belief.json")["options"]["occluder_model"], "lobed_polygon");
   const auto disk = Belief(s, r, Root() / "belief-disk", {"--occluder-model", "disk"});
@@ -201,13 +208,15 @@ TEST_F(BeliefLabelCli, MissingLeafKeypointIsAnErrorOrARecordedFallback) {
   }
   ASSERT_EQ(tracks.size(), before - 1);
   WriteJsonFile(r / "reconstruction.json", recon);
-  const auto refused = Belief(s, r, Root() / "belief-no-tip");
+  // The lobed polygon needs the keypoints (the depth outline does not).
+  const auto refused = Belief(s, r, Root() / "belief-no-tip", {"--occluder-model", "lobed_polygon"});
   EXPECT_EQ(refused.exit_code, 1);
   EXPECT_NE(refused.stderr_text.find("leaf " + std::to_string(leaf)), std::string::npos) << refused.stderr_text;
   EXPECT_NE(refused.stderr_text.find("'tip'"), std::string::npos) << refused.stderr_text;
   EXPECT_FALSE(fs::exists(Root() / "belief-no-tip"));
   // With the fallback the leaf is judged by the disk, and the labels say so.
-  const auto fallback = Belief(s, r, Root() / "belief-fallback", {"--occluder-fallback"});
+  const auto fallback =
+      Belief(s, r, Root() / "belief-fallback", {"--occluder-model", "lobed_polygon", "--occluder-fallback"});
   ASSERT_EQ(fallback.exit_code, 0) << fallback.stderr_text;
   const auto label = Label(s, Root() / "belief-fallback", Root() / "labels-fallback");
   ASSERT_EQ(label.exit_code, 0) << label.stderr_text;

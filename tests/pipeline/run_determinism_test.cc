@@ -89,9 +89,11 @@ TEST_F(RunCli, OneAndTwoThreadsWriteTheSameBytesAndARerunSkipsEverything) {
 
 TEST_F(RunCli, ChangedOptionOrDamagedOutputRerunsOnlyWhatIsAffected) {
   TempDir tmp("seereach-run-change");
-  // Without depth fusion (its octomap dominates the time; the thread test covers it).
-  const std::vector<std::string> fast = {"--set", "triangulate.fuse_depth=false"};
-  ASSERT_EQ(Run(tmp.path() / "w", {"--threads", "2", "--set", "triangulate.fuse_depth=false"}).exit_code, 0);
+  // Without depth fusion (its octomap dominates the time; the thread test
+  // covers it), so with the lobed polygon (the depth outline needs it).
+  const std::vector<std::string> fast = {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"};
+  ASSERT_EQ(Run(tmp.path() / "w", {"--threads", "2", "--set", "triangulate.fuse_depth=false", "--occluder-model",
+                                   "lobed_polygon"}).exit_code, 0);
   // A damaged output no longer matches its stamp: that stage reruns and
   // restores the same bytes; the other sessions are skipped.
   const fs::path recon = tmp.path() / "w" / "sessions" / "s1" / "triangulate" / "reconstruction.json";
@@ -107,12 +109,14 @@ TEST_F(RunCli, ChangedOptionOrDamagedOutputRerunsOnlyWhatIsAffected) {
   EXPECT_EQ(outcomes.at("s2/triangulate"), "skipped");
 
   // A different option is a different cache key.
-  const auto changed = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--set", "triangulate.sigma_px=1.5"});
+  const auto changed = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model",
+                                              "lobed_polygon", "--set", "triangulate.sigma_px=1.5"});
   ASSERT_EQ(changed.exit_code, 0) << changed.stderr_text;
   outcomes = Outcomes(Manifest(tmp.path() / "w"));
   for (const char* s : {"s0", "s1", "s2"}) EXPECT_EQ(outcomes.at(std::string(s) + "/triangulate"), "ran");
   // A label option changes the label stage's key only: triangulate and belief stay cached.
-  const auto relabel = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--set",
+  const auto relabel = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model",
+                                              "lobed_polygon", "--set",
                                               "triangulate.sigma_px=1.5", "--set", "label.band_eps=0.2"});
   ASSERT_EQ(relabel.exit_code, 0) << relabel.stderr_text;
   outcomes = Outcomes(Manifest(tmp.path() / "w"));
@@ -133,7 +137,7 @@ TEST_F(RunCli, ABadSessionIsRejectedAndTheOthersGoOn) {
   { std::ofstream(sessions / "broken" / "session.json") << "{\"format\": \"seereach.session\""; }
   const auto r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace",
                              (tmp.path() / "w").string(), "--seed", "3", "--no-progress", "--set",
-                             "triangulate.fuse_depth=false"});
+                             "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"});
   EXPECT_EQ(r.exit_code, 3) << r.stdout_text << r.stderr_text;
   EXPECT_NE(r.stdout_text.find("rejected sessions:"), std::string::npos) << r.stdout_text;
   EXPECT_NE(r.stdout_text.find("broken (triangulate)"), std::string::npos) << r.stdout_text;
@@ -153,7 +157,9 @@ TEST_F(RunCli, ABadSessionIsRejectedAndTheOthersGoOn) {
   EXPECT_FALSE(fs::exists(tmp.path() / "w" / "sessions" / "broken" / "triangulate"));
   // The same session's outputs equal those of the run without the bad one.
   TempDir good("seereach-run-good");
-  ASSERT_EQ(Run(good.path() / "w", {"--set", "triangulate.fuse_depth=false"}).exit_code, 0);
+  ASSERT_EQ(Run(good.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"})
+                .exit_code,
+            0);
   const auto all = OutputHashes(good.path() / "w");
   const auto some = OutputHashes(tmp.path() / "w");
   for (const char* f : {"sessions/s0/triangulate/reconstruction.json", "sessions/s1/triangulate/stage.json"}) {

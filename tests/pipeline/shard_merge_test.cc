@@ -22,7 +22,7 @@ test_support::ProcessResult RunShard(const fs::path& sessions, const fs::path& w
   std::vector<std::string> argv = {SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace",
                                    workspace.string(), "--seed", seed, "--threads", "2", "--no-progress",
                                    // Depth fusion's octomap dominates the time; the thread and kill tests cover it.
-                                   "--set", "triangulate.fuse_depth=false"};
+                                   "--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"};
   if (!shard.empty()) {
     argv.push_back("--shard");
     argv.push_back(shard);

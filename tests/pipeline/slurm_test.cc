@@ -165,12 +165,12 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   test_support::SimulateSessions(sessions, 4, 2, 3);
   const auto local = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace",
                                  (tmp.path() / "local").string(), "--seed", "11", "--threads", "2", "--no-progress",
-                                 "--set", "triangulate.fuse_depth=false"});
+                                 "--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"});
   ASSERT_EQ(local.exit_code, 0) << local.stdout_text << local.stderr_text;
 
   const fs::path config = tmp.path() / "PIPELINE.yaml";
   std::ofstream(config) << "sessions_dir: sessions\nworkspace: cluster\nseed: 11\n"
-                        << "options:\n  triangulate:\n    fuse_depth: false\n"
+                        << "options:\n  triangulate:\n    fuse_depth: false\n  belief:\n    occluder_model: lobed_polygon\n"
                         << "slurm:\n  job_name: seereach-test\n  cpus_per_task: 1\n  mem_mb: 400\n"
                         << "  time: \"00:10:00\"\n  merge_cpus: 1\n  merge_mem_mb: 400\n  merge_time: \"00:10:00\"\n";
   const auto scripts = RunProcess({SEEREACH_BIN, "slurm", "--config", config.string(), "--array", "2", "--out",

@@ -7,6 +7,7 @@ seereach_add_test(reconstruction_association_test SOURCES association_test.cc LI
 seereach_add_test(reconstruction_depth_fusion_test SOURCES depth_fusion_test.cc LIBS seereach_reconstruction seereach_sim)
 seereach_add_test(reconstruction_cramer_rao_test SOURCES cramer_rao_test.cc LIBS seereach_reconstruction)
 seereach_add_test(reconstruction_point_filters_test SOURCES point_filters_test.cc LIBS seereach_reconstruction)
+seereach_add_test(reconstruction_leaf_outline_test SOURCES leaf_outline_test.cc LIBS seereach_reconstruction)
 seereach_add_test(reconstruction_depth_fusion_octomap_test SOURCES depth_fusion_octomap_test.cc
                   LIBS seereach_reconstruction seereach_sim ${OCTOMAP_LIBRARIES})
 target_include_directories(reconstruction_depth_fusion_octomap_test PRIVATE ${OCTOMAP_INCLUDE_DIRS})

@@ -25,6 +25,8 @@
 #include "core/session.h"
 #include "reconstruction/depth_fusion.h"
 #include "reconstruction/depth_merge.h"
+#include "reconstruction/reconstruction_io.h"
+#include "sim/mesh_io.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
 #include "tests/support/temp_dir.h"
@@ -205,6 +207,64 @@ TEST_F(DepthFusionTest, FitsLeafDisksAgainstGroundTruth) {
   // outliers), and most true centres inside their 95 % ellipsoid.
   EXPECT_LE(Median(e.nees), 3.5);
   EXPECT_GE(static_cast<double>(inside) / e.nees.size(), 0.85);
+}
+
+// Area of a star polygon given by rays from its centre.
+double OutlineArea(const LeafOutline& o) {
+  double area = 0;
+  const size_t n = o.angle_rad.size();
+  for (size_t i = 0; i < n; ++i) {
+    const size_t j = (i + 1) % n;
+    const double span = std::fmod(o.angle_rad[j] - o.angle_rad[i] + 4 * M_PI, 2 * M_PI);
+    area += 0.5 * o.radius_m[i] * o.radius_m[j] * std::sin(span);
+  }
+  return area;
+}
+
+TEST_F(DepthFusionTest, MeasuresLeafOutlinesWithTheMeshArea) {
+  // The shipped leaf mesh's area per unit radius², the truth for a leaf of
+  // radius r: area r².
+  const sim::TriangleMesh mesh = sim::LoadTriangleMesh(sim::DefaultDataDir() / "meshes" / "leaf.obj");
+  double unit_area = 0;
+  for (const Eigen::Vector3i& t : mesh.triangles) {
+    const Eigen::Vector3f a = mesh.vertices[t[0]], b = mesh.vertices[t[1]], c = mesh.vertices[t[2]];
+    unit_area += 0.5 * std::abs(static_cast<double>((b - a).head<2>().x() * (c - a).head<2>().y() -
+                                                    (b - a).head<2>().y() * (c - a).head<2>().x()));
+  }
+  const auto truth = TruthLeaves();
+  const std::map<int64_t, bool> bunch_leaf = BunchLeafIds(*truth_);
+  std::vector<double> ratio;
+  for (const DepthLeaf& l : result_->leaves) {
+    ASSERT_TRUE(l.outline.has_value()) << l.instance_id;
+    EXPECT_EQ(l.outline->num_sectors, kDefaultLeafOutlineSectors);
+    EXPECT_EQ(CheckLeafOutline(*l.outline, l.normal), "") << l.instance_id;
+    if (std::count(l.flags.begin(), l.flags.end(), "cut_by_image_border") > 0 || !bunch_leaf.at(l.instance_id)) continue;
+    ratio.push_back(OutlineArea(*l.outline) / (unit_area * std::pow(truth.at(l.instance_id).radius_m, 2)));
+  }
+  ASSERT_GE(ratio.size(), 5u);
+  std::cout << fmt::format("outline area / mesh area: median {:.3f} over {} bunch leaves\n", Median(ratio), ratio.size());
+  // The median view's edge: within 10 % of the mesh's area (the union of
+  // the views' points overshoots by about 19 % at this noise).
+  EXPECT_NEAR(Median(ratio), 1.0, 0.10);
+
+  // The outline goes through reconstruction.json and back unchanged.
+  Reconstruction recon;
+  recon.session_id = session_->session_id;
+  LeafDisk leaf;
+  leaf.instance_id = result_->leaves[0].instance_id;
+  leaf.centre = result_->leaves[0].centre;
+  leaf.normal = result_->leaves[0].normal;
+  leaf.radius_m = result_->leaves[0].radius_m;
+  DepthFusionResult one;
+  one.leaves = {result_->leaves[0]};
+  recon.leaves = {leaf};
+  MergeDepthEstimates(one, &recon);
+  ASSERT_TRUE(recon.leaves[0].depth && recon.leaves[0].depth->outline);
+  const Reconstruction back = ReconstructionFromJson(ReconstructionToJson(recon), RejectsToJson(recon), "reconstruction.json");
+  ASSERT_TRUE(back.leaves[0].depth && back.leaves[0].depth->outline);
+  EXPECT_EQ(back.leaves[0].depth->outline->angle_rad, result_->leaves[0].outline->angle_rad);
+  EXPECT_EQ(back.leaves[0].depth->outline->radius_m, result_->leaves[0].outline->radius_m);
+  EXPECT_EQ(back.leaves[0].depth->outline->frame_x_world, result_->leaves[0].outline->frame_x_world);
 }
 
 TEST_F(DepthFusionTest, CircumscribedCircleBeatsCentroid) {

@@ -264,8 +264,8 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
   options.height = 240;
   const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(41, 8), options, out);
   const Json gt = ReadJsonFile(out / kGroundTruthFileName);
-  int pairs = 0, polygon_agree = 0, disk_agree = 0;
-  std::array<std::array<int, 3>, 3> disk{}, polygon{};
+  int pairs = 0, polygon_agree = 0, disk_agree = 0, outline_agree = 0;
+  std::array<std::array<int, 3>, 3> disk{}, polygon{}, outline{};
   auto index = [](int s) { return s > 0 ? 0 : (s < 0 ? 1 : 2); };
   for (const Json& v : gt["views"]) {
     for (const Json& vb : v["bunches"]) {
@@ -293,16 +293,20 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
       ++polygon[index(vb["lobed_polygon_sign"].get<int>())][index(expected)];
       disk_agree += vb["sign"].get<int>() == expected;
       polygon_agree += vb["lobed_polygon_sign"].get<int>() == expected;
+      ++outline[index(vb["depth_outline_sign"].get<int>())][index(expected)];
+      outline_agree += vb["depth_outline_sign"].get<int>() == expected;
       ++pairs;
     }
   }
   ASSERT_GT(pairs, 30);
   EXPECT_EQ(summary.criterion_vs_s_phys, disk);
   EXPECT_EQ(summary.polygon_vs_s_phys, polygon);
+  EXPECT_EQ(summary.outline_vs_s_phys, outline);
   for (int r = 0; r < 3; ++r) {
     for (int k = 0; k < 3; ++k) {
       EXPECT_EQ(gt["summary"]["criterion_vs_s_phys"][r][k].get<int>(), disk[r][k]);
       EXPECT_EQ(gt["summary"]["lobed_polygon_vs_s_phys"][r][k].get<int>(), polygon[r][k]);
+      EXPECT_EQ(gt["summary"]["depth_outline_vs_s_phys"][r][k].get<int>(), outline[r][k]);
     }
   }
   // The lobed polygon models the mesh far better than its circumscribed
@@ -310,6 +314,10 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
   // the time and more often than the disk does.
   EXPECT_GE(polygon_agree, 0.85 * pairs) << polygon_agree << " of " << pairs;
   EXPECT_GT(polygon_agree, disk_agree);
+  // The mesh's own outline leaves out only what no leaf model sees (canes,
+  // posts, v_min grazes): at least 93 % here, and above the lobed polygon.
+  EXPECT_GE(outline_agree, 0.93 * pairs) << outline_agree << " of " << pairs;
+  EXPECT_GT(outline_agree, polygon_agree);
   // Keypoints for every leaf.
   for (const Json& leaf : gt["leaves"]) EXPECT_TRUE(leaf["keypoints_m"].is_object());
 }

@@ -1003,7 +1003,8 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
         file, "leaf " + std::to_string(first->instance_id),
         index == leaf_index.end() ? "/leaves" : "/leaves/" + std::to_string(index->second) + "/depth/outline",
         "no depth outline, nor has any other of the reconstruction's " + std::to_string(recon.leaves.size()) +
-            " leaves (a session without depth, or triangulated with --no-depth-fusion): the depth-outline occluder "
+            " leaves (a session without depth, or triangulated with --no-depth-fusion or --leaf-outline-rays 0): the "
+            "depth-outline occluder "
             "model needs them (--occluder-model lobed_polygon or disk, or --occluder-fallback to use the lobed "
             "polygon for such leaves)"});
   }

@@ -50,6 +50,10 @@ void SetupTriangulateCommand(CLI::App& app, GlobalOptions* globals, RunFunction*
       ->capture_default_str();
   sub->add_flag("--no-depth-fusion", opts->no_depth_fusion,
                 "do not fit depth maps (PCL) nor write octomap.bt, even when the session has depth and masks");
+  sub->add_option("--leaf-outline-rays", options->depth_fusion.leaf_outline_rays,
+                  "depth fusion: rays of each leaf's measured outline (the depth_outline occluder model's input; "
+                  "0: none)")
+      ->capture_default_str();
   sub->add_option("--occluded-sigma-scale", options->occluded_sigma_scale,
                   "use COCO v=1 (occluded) keypoints with sigma-px times this; 0 ignores them")
       ->capture_default_str();

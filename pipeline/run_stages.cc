@@ -30,6 +30,7 @@ Json TriangulateDefaults() {
   return Json{{"sigma_px", d.sigma_px_auto ? Json("auto") : Json(d.sigma_px)},
               {"occluded_sigma_scale", d.occluded_sigma_scale},
               {"fuse_depth", d.fuse_depth},
+              {"leaf_outline_rays", d.depth_fusion.leaf_outline_rays},
               {"loss", RobustLossName(d.bundle_adjustment.loss)},
               {"loss_scale", d.bundle_adjustment.loss_scale},
               {"refine_poses", d.bundle_adjustment.refine_poses},
@@ -51,6 +52,7 @@ Json RunTriangulateStage(const StageContext& c) {
   if (!o.sigma_px_auto) o.sigma_px = Opt<double>(c.options, "sigma_px");
   o.occluded_sigma_scale = Opt<double>(c.options, "occluded_sigma_scale");
   o.fuse_depth = Opt<bool>(c.options, "fuse_depth");
+  o.depth_fusion.leaf_outline_rays = Opt<int>(c.options, "leaf_outline_rays");
   const auto loss = RobustLossFromName(Opt<std::string>(c.options, "loss"));
   if (!loss) throw UsageError("options.triangulate.loss: unknown loss");
   o.bundle_adjustment.loss = *loss;

@@ -617,10 +617,10 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     leaf.num_points = static_cast<int>(all.size());
     leaf.num_inliers = static_cast<int>(fit->inliers.size());
     leaf.plane_rms_m = fit->rms;
-    if (options.leaf_outline_sectors > 0) {
+    if (options.leaf_outline_rays > 0) {
       const InstancePoints inliers = Subset(raw, fit->inliers);
       LeafOutlineOptions outline_options;
-      outline_options.num_rays = options.leaf_outline_sectors;
+      outline_options.num_rays = options.leaf_outline_rays;
       outline_options.half_width_m = options.voxel_size_m;
       leaf.outline = MeasureLeafOutline(inliers.points, inliers.view_index, leaf.centre, leaf.normal, outline_options);
     }
@@ -771,8 +771,8 @@ bool DepthFusionOptions::IsValid(std::string* error) const {
   if (plane_max_iterations < 1 || sphere_max_iterations < 1) return fail("max iterations must be at least 1");
   if (ransac_max_points < 100) return fail("ransac_max_points must be at least 100");
   if (!(radius_quantile > 0.5 && radius_quantile <= 1.0)) return fail("radius_quantile must be in (0.5, 1]");
-  if (leaf_outline_sectors != 0 && (leaf_outline_sectors < 3 || leaf_outline_sectors > 4096)) {
-    return fail("leaf_outline_sectors must be 0 (no outline) or in [3, 4096]");
+  if (leaf_outline_rays != 0 && (leaf_outline_rays < 3 || leaf_outline_rays > 4096)) {
+    return fail("leaf_outline_rays must be 0 (no outline) or in [3, 4096]");
   }
   if (!(outline_sigma_fraction >= 0 && outline_sigma_fraction < 1)) {
     return fail("outline_sigma_fraction must be in [0, 1)");

@@ -122,7 +122,7 @@ struct DepthFusionOptions {
   // and radius, as a fraction of the radius; see the file comment.
   double outline_sigma_fraction = 0.045;
   // Angular sectors of the measured leaf outline (leaf_outline.h); 0: none.
-  int leaf_outline_sectors = kDefaultLeafOutlineSectors;
+  int leaf_outline_rays = kDefaultLeafOutlineSectors;
 
   BunchMethod bunch_method = BunchMethod::kSphere;
   double sphere_distance_threshold_m = 0.012;
@@ -175,7 +175,7 @@ struct DepthLeaf {
   int num_points = 0;   // cleaned points
   int num_inliers = 0;  // plane inliers
   double plane_rms_m = 0;
-  // The plane inliers' outline about `centre` (when leaf_outline_sectors > 0).
+  // The plane inliers' outline about `centre` (when leaf_outline_rays > 0).
   std::optional<LeafOutline> outline;
   std::vector<int64_t> view_ids;  // views that contributed points
   // "fewer_than_3_views" (no jackknife term in the covariance),

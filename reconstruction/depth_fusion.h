@@ -121,8 +121,8 @@ struct DepthFusionOptions {
   // One-sigma outline model error of the disk centre (per in-plane axis)
   // and radius, as a fraction of the radius; see the file comment.
   double outline_sigma_fraction = 0.045;
-  // Angular sectors of the measured leaf outline (leaf_outline.h); 0: none.
-  int leaf_outline_rays = kDefaultLeafOutlineSectors;
+  // Rays of the measured leaf outline (leaf_outline.h); 0: none.
+  int leaf_outline_rays = kDefaultLeafOutlineRays;
 
   BunchMethod bunch_method = BunchMethod::kSphere;
   double sphere_distance_threshold_m = 0.012;

@@ -24,13 +24,13 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
                                const Eigen::Vector3d& centre_world, const Eigen::Vector3d& normal_world,
                                const LeafOutlineOptions& options) {
   LeafOutline outline;
-  outline.num_sectors = options.num_rays;
+  outline.num_rays = options.num_rays;
   const Eigen::Vector3d n = normal_world.normalized();
   Eigen::Vector3d x = Eigen::Vector3d::UnitZ() - Eigen::Vector3d::UnitZ().dot(n) * n;
   if (x.norm() < 1e-6) x = Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitX().dot(n) * n;
   x.normalize();
   outline.frame_x_world = x;
-  if (options.num_rays <= 0) return outline;
+  if (options.num_rays <= 0 || points_world.empty()) return outline;
   const Eigen::Vector3d y = n.cross(x);
   std::vector<Eigen::Vector2d> q;
   q.reserve(points_world.size());
@@ -68,10 +68,10 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
 }
 
 std::string CheckLeafOutline(const LeafOutline& outline, const Eigen::Vector3d& normal_world) {
-  if (outline.num_sectors < 3) return "num_sectors must be at least 3";
+  if (outline.num_rays < 3) return "num_rays must be at least 3";
   if (outline.angle_rad.size() != outline.radius_m.size()) return "angles_rad and radii_m differ in length";
   if (outline.angle_rad.size() < 3) return "fewer than 3 vertices";
-  if (outline.angle_rad.size() > static_cast<size_t>(outline.num_sectors)) return "more vertices than sectors";
+  if (outline.angle_rad.size() > static_cast<size_t>(outline.num_rays)) return "more vertices than rays";
   if (!outline.frame_x_world.allFinite() || std::abs(outline.frame_x_world.norm() - 1.0) > 1e-6) {
     return "frame_x is not a unit vector";
   }

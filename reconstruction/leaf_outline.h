@@ -3,7 +3,7 @@
 // need the leaf's shape rather than its circumscribed disk.
 //
 // The plane inliers of a leaf are projected into its fitted plane; from
-// the disk centre `num_sectors` rays at equal angles are cast, and along
+// the disk centre `num_rays` rays at equal angles are cast, and along
 // each the farthest point within a narrow strip about the ray (half width
 // `half_width_m`, about the point spacing) gives the outline's distance in
 // that direction. The points, in angular order, are the vertices of a
@@ -14,7 +14,7 @@
 // in a sector that holds a sinus it lies on the lobe beside it, and the
 // sinus is filled.) A ray without a point in its strip (the part of the
 // leaf that no view saw, or that the image border cut) is left out: the
-// polygon then runs straight across it, and `num_sectors` minus the
+// polygon then runs straight across it, and `num_rays` minus the
 // vertex count says how many there were.
 
 #include <string>
@@ -24,12 +24,12 @@
 
 namespace seereach {
 
-// 64 sectors are 5.6 degrees, 1 cm of arc at 10 cm from the centre:
-// narrower than a grape leaf's sinuses.
-inline constexpr int kDefaultLeafOutlineSectors = 64;
+// 64 rays are 5.6 degrees apart, 1 cm of arc at 10 cm from the centre:
+// closer than most sinuses of a grape leaf are wide.
+inline constexpr int kDefaultLeafOutlineRays = 64;
 
 struct LeafOutline {
-  int num_sectors = 0;  // rays cast (equal angles from frame_x); some may have found no point
+  int num_rays = 0;  // rays cast (equal angles from frame_x); some may have found no point
   // In-plane unit vector the angles are measured from, towards
   // normal × frame_x (right-handed about the leaf's normal).
   Eigen::Vector3d frame_x_world = Eigen::Vector3d::UnitX();
@@ -43,7 +43,7 @@ struct LeafOutline {
 };
 
 struct LeafOutlineOptions {
-  int num_rays = kDefaultLeafOutlineSectors;
+  int num_rays = kDefaultLeafOutlineRays;
   // Half width of the strip about each ray: about the point spacing.
   double half_width_m = 0.002;
   // A view's edge along a ray counts when it is within this of the
@@ -64,7 +64,7 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
                                const LeafOutlineOptions& options);
 
 // Empty when `outline` is usable with `normal_world`, else what is wrong
-// (for messages naming the field): sector count, sizes, angle order and
+// (for messages naming the field): ray count, sizes, angle order and
 // range, radii, a frame_x that is not a unit vector in the plane.
 std::string CheckLeafOutline(const LeafOutline& outline, const Eigen::Vector3d& normal_world);
 

@@ -134,7 +134,7 @@ Json DepthToJson(const std::optional<DepthEstimate>& d) {
          {"num_points", d->num_points}};
   if (d->normal) j["normal"] = MatrixToJson(*d->normal);
   if (d->outline) {
-    j["outline"] = Json{{"num_sectors", d->outline->num_sectors},
+    j["outline"] = Json{{"num_rays", d->outline->num_rays},
                         {"frame_x", MatrixToJson(d->outline->frame_x_world)},
                         {"angles_rad", d->outline->angle_rad},
                         {"radii_m", d->outline->radius_m}};
@@ -154,7 +154,7 @@ std::optional<DepthEstimate> DepthFromJson(const Json& j) {
   if (j.contains("outline")) {
     const Json& o = j.at("outline");
     LeafOutline outline;
-    outline.num_sectors = o.at("num_sectors").get<int>();
+    outline.num_rays = o.at("num_rays").get<int>();
     outline.frame_x_world = MatrixFromJson<3, 1>(o.at("frame_x"));
     outline.angle_rad = o.at("angles_rad").get<std::vector<double>>();
     outline.radius_m = o.at("radii_m").get<std::vector<double>>();

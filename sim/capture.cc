@@ -210,7 +210,7 @@ class CaptureWriter {
     // (the rays of reconstruction/leaf_outline.h against the mesh's boundary
     // edges), as depth fusion would measure it without noise or occlusion.
     if (!leaf_objects_.empty()) {
-      const std::vector<Eigen::Vector2d> unit = MeshOutline(*leaf_objects_.begin()->second->mesh, kDefaultLeafOutlineSectors);
+      const std::vector<Eigen::Vector2d> unit = MeshOutline(*leaf_objects_.begin()->second->mesh, kDefaultLeafOutlineRays);
       for (const auto& [leaf_id, object] : leaf_objects_) {
         std::vector<Eigen::Vector3d>& polygon = leaf_outlines_[leaf_id];
         for (const Eigen::Vector2d& v : unit) polygon.push_back(object->world_from_object * Eigen::Vector3d(v.x(), v.y(), 0));

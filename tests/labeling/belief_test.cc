@@ -637,7 +637,7 @@ LeafDisk OutlinedLeaf(int64_t id, const Eigen::Vector3d& disk_centre, double dis
   depth.normal = leaf.normal;
   depth.radius_m = disk_radius;
   LeafOutline outline;
-  outline.num_sectors = rays;
+  outline.num_rays = rays;
   outline.frame_x_world = Eigen::Vector3d::UnitX();
   // frame_y = normal × frame_x = -z × x = -y.
   for (int i = 0; i < rays; ++i) {

@@ -236,7 +236,7 @@ TEST_F(DepthFusionTest, MeasuresLeafOutlinesWithTheMeshArea) {
   std::vector<double> ratio;
   for (const DepthLeaf& l : result_->leaves) {
     ASSERT_TRUE(l.outline.has_value()) << l.instance_id;
-    EXPECT_EQ(l.outline->num_sectors, kDefaultLeafOutlineSectors);
+    EXPECT_EQ(l.outline->num_rays, kDefaultLeafOutlineRays);
     EXPECT_EQ(CheckLeafOutline(*l.outline, l.normal), "") << l.instance_id;
     if (std::count(l.flags.begin(), l.flags.end(), "cut_by_image_border") > 0 || !bunch_leaf.at(l.instance_id)) continue;
     ratio.push_back(OutlineArea(*l.outline) / (unit_area * std::pow(truth.at(l.instance_id).radius_m, 2)));

@@ -126,7 +126,7 @@ TEST(LeafOutline, RaysWithoutPointsAreLeftOut) {
   AddGrid([](double x, double y) { return std::hypot(x, y) <= 0.1 && y > 0.005; }, 0, Eigen::Vector2d::Zero(),
           &points, &views);
   const LeafOutline o = MeasureLeafOutline(points, views, kCentre, kNormal, Rays(8));
-  EXPECT_EQ(o.num_sectors, 8);
+  EXPECT_EQ(o.num_rays, 8);
   ASSERT_EQ(o.angle_rad.size(), 3u);  // π/4, π/2, 3π/4
   for (double a : o.angle_rad) EXPECT_GT(a, 0.1);
   EXPECT_TRUE(CheckLeafOutline(o, kNormal).empty());
@@ -134,7 +134,7 @@ TEST(LeafOutline, RaysWithoutPointsAreLeftOut) {
 
 TEST(LeafOutline, VerticesWorldPlacesTheRaysInThePlane) {
   LeafOutline o;
-  o.num_sectors = 4;
+  o.num_rays = 4;
   o.frame_x_world = Eigen::Vector3d(0, 1, 0);
   o.angle_rad = {-M_PI / 2, 0.0, M_PI / 2};
   o.radius_m = {0.1, 0.2, 0.3};
@@ -149,7 +149,7 @@ TEST(LeafOutline, VerticesWorldPlacesTheRaysInThePlane) {
 
 TEST(LeafOutline, CheckNamesWhatIsWrong) {
   LeafOutline good;
-  good.num_sectors = 8;
+  good.num_rays = 8;
   good.frame_x_world = Eigen::Vector3d::UnitX();
   good.angle_rad = {-1.0, 0.0, 1.0};
   good.radius_m = {0.1, 0.1, 0.1};
@@ -166,13 +166,13 @@ TEST(LeafOutline, CheckNamesWhatIsWrong) {
   EXPECT_EQ(problem([](LeafOutline* o) { o->frame_x_world = Eigen::Vector3d(0, 0, 1); }),
             "frame_x is not in the leaf plane");
   EXPECT_EQ(problem([](LeafOutline* o) { o->frame_x_world = Eigen::Vector3d(2, 0, 0); }), "frame_x is not a unit vector");
-  EXPECT_EQ(problem([](LeafOutline* o) { o->num_sectors = 2; }), "num_sectors must be at least 3");
+  EXPECT_EQ(problem([](LeafOutline* o) { o->num_rays = 2; }), "num_rays must be at least 3");
   EXPECT_EQ(problem([](LeafOutline* o) {
-              o->num_sectors = 3;
+              o->num_rays = 3;
               o->angle_rad.push_back(2.0);
               o->radius_m.push_back(0.1);
             }),
-            "more vertices than sectors");
+            "more vertices than rays");
 }
 
 }  // namespace

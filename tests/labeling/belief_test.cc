@@ -748,6 +748,44 @@ TEST(Belief, DepthOutlineNeedsOutlinesOrAnExplicitFallback) {
   EXPECT_EQ(ComputeBelief(session, recon, CutZone(0.012), options).occluder_warnings.size(), 2u);
 }
 
+TEST(Belief, DepthOutlineIsIdenticalForAnyThreadCount) {
+  Session session = OneViewSession();
+  for (int v = 8; v < 14; ++v) {
+    View view = session.views[0];
+    view.id = v;
+    view.world_from_cam.translation = Eigen::Vector3d(0.01 * (v - 10), 0.0, -0.05 * (v - 8));
+    session.views.push_back(view);
+  }
+  Reconstruction recon;
+  recon.session_id = session.session_id;
+  for (int i = 0; i < 3; ++i) {
+    BunchGeometry b = Bunch(1 + i, Eigen::Vector3d(0.1 * (i - 1), 0, 1.0));
+    b.cut_point_covariance = Eigen::Matrix3d::Identity() * 4e-6;
+    recon.bunches.push_back(b);
+    // A hider near each bunch's axis and a stopper whose disk crosses it,
+    // both uncertain, so the samples differ in sign and in stop.
+    const double x = 0.1 * (i - 1);
+    LeafDisk hider = OutlinedLeaf(100 + i, Eigen::Vector3d(x + 0.036, 0, 0.8), 0.03, Eigen::Vector3d(x + 0.036, 0, 0.8),
+                                  0.03, 64);
+    hider.covariance = Matrix7d::Identity() * 4e-6;
+    LeafDisk stopper = OutlinedLeaf(200 + i, Eigen::Vector3d(x + 0.03, 0, 0.55), 0.05,
+                                    Eigen::Vector3d(x + 0.075, 0, 0.55), 0.005, 16);
+    stopper.covariance = Matrix7d::Identity() * 4e-6;
+    recon.leaves.push_back(hider);
+    recon.leaves.push_back(stopper);
+  }
+  BeliefOptions options = Options(300, 1);
+  options.occluder_model = OccluderModel::kDepthOutline;
+  const Belief one_thread = ComputeBelief(session, recon, CutZone(0.012), options);
+  options.num_threads = 3;
+  const std::string three = DumpJson(BeliefToJson(ComputeBelief(session, recon, CutZone(0.012), options)));
+  EXPECT_EQ(DumpJson(BeliefToJson(one_thread)), three);
+  // Not a degenerate case: some entries are uncertain.
+  int uncertain = 0;
+  for (const BeliefEntry& e : one_thread.entries) uncertain += e.count_plus > 0 && e.count_minus > 0;
+  EXPECT_GT(uncertain, 0);
+}
+
 TEST(Belief, ExactGeometryLabelsEqualTheGroundTruthSigns) {
   test_support::TempDir tmp("seereach-belief-exact");
   const sim::Cultivar cultivar = sim::LoadCultivar("medium_leaf");

@@ -186,6 +186,14 @@ std::optional<OccluderModel> OccluderModelFromName(const std::string& name) {
   return std::nullopt;
 }
 
+std::vector<std::string> OccluderModelNames() {
+  std::vector<std::string> names;
+  for (OccluderModel m : {OccluderModel::kDisk, OccluderModel::kLobedPolygon, OccluderModel::kDepthOutline}) {
+    names.push_back(OccluderModelName(m));
+  }
+  return names;
+}
+
 double LeafStopDistance(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
                         const Eigen::Vector3d& leaf_centre_world, const Eigen::Vector3d& leaf_normal_world,
                         double leaf_radius_m, double clearance_m) {

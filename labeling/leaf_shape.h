@@ -72,6 +72,7 @@ namespace seereach {
 enum class OccluderModel { kDisk, kLobedPolygon, kDepthOutline };
 const char* OccluderModelName(OccluderModel model);  // "disk", "lobed_polygon", "depth_outline"
 std::optional<OccluderModel> OccluderModelFromName(const std::string& name);
+std::vector<std::string> OccluderModelNames();  // every model's name, in enum order
 
 inline constexpr int kLeafPolygonVertices = 6;
 // Polygons up to this many vertices are evaluated without allocating.

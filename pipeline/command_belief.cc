@@ -51,7 +51,7 @@ void SetupBeliefCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                   "lobed_polygon (the leaf's keypoints in its fitted plane) or disk (the circumscribed disk of the "
                   "criterion); docs/criterion.md")
       ->capture_default_str()
-      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
+      ->check(CLI::IsMember(OccluderModelNames()));
   sub->add_flag("--occluder-fallback", options->occluder_fallback,
                 "polygon models: judge a leaf lacking a depth outline by its lobed polygon, one lacking a keypoint "
                 "track or plane by the disk, with a warning recorded (default: an error naming the leaf and the "

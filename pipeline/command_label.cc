@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <memory>
 
+#include "labeling/leaf_shape.h"
 #include "labeling/soft_label.h"
 #include "pipeline/commands.h"
 
@@ -44,7 +45,7 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   sub->add_option("--occluder-model", opts->occluder_model,
                   "depth_outline, lobed_polygon or disk (default: the belief's); another model than the belief's "
                   "recomputes the belief from its reconstruction")
-      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
+      ->check(CLI::IsMember(OccluderModelNames()));
   sub->add_flag("--occluder-fallback", options->occluder_fallback,
                 "with a recomputed polygon-model belief: leaves lacking a depth outline fall back to the lobed "
                 "polygon, those lacking keypoints to the disk, with a warning recorded in label_summary.json");

@@ -5,6 +5,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "labeling/leaf_shape.h"
 #include "pipeline/run.h"
 
 namespace seereach::cli {
@@ -27,7 +28,7 @@ void AddRunFlags(CLI::App* app, RunFlags* f, bool with_sessions) {
   app->add_option("--occluder-model", f->occluder_model,
                   "occluder model of the belief stage: depth_outline, lobed_polygon or disk "
                   "(key 'options.belief.occluder_model')")
-      ->check(CLI::IsMember({"disk", "lobed_polygon", "depth_outline"}));
+      ->check(CLI::IsMember(OccluderModelNames()));
   app->add_flag("--no-progress", f->no_progress, "no progress line, even on a terminal (key 'progress')");
   app->add_option("--log-level", f->log_level, "trace, debug, info, warn, error or off")
       ->capture_default_str()

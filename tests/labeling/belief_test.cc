@@ -45,6 +45,18 @@ Session OneViewSession() {
   return s;
 }
 
+// OneViewSession plus views 8-13, shifted along x and back along z.
+Session SevenViewSession() {
+  Session session = OneViewSession();
+  for (int v = 8; v < 14; ++v) {
+    View view = session.views[0];
+    view.id = v;
+    view.world_from_cam.translation = Eigen::Vector3d(0.01 * (v - 10), 0.0, -0.05 * (v - 8));
+    session.views.push_back(view);
+  }
+  return session;
+}
+
 BunchGeometry Bunch(int64_t id, const Eigen::Vector3d& cut_point) {
   BunchGeometry b;
   b.instance_id = id;
@@ -381,13 +393,7 @@ TEST(Belief, TargetsOutsideTheImageGetNoEntry) {
 }
 
 TEST(Belief, IdenticalForAnyThreadCountAndSeedMatters) {
-  Session session = OneViewSession();
-  for (int v = 8; v < 14; ++v) {
-    View view = session.views[0];
-    view.id = v;
-    view.world_from_cam.translation = Eigen::Vector3d(0.01 * (v - 10), 0.0, -0.05 * (v - 8));
-    session.views.push_back(view);
-  }
+  const Session session = SevenViewSession();
   Reconstruction recon;
   recon.session_id = session.session_id;
   for (int i = 0; i < 3; ++i) {
@@ -636,27 +642,25 @@ LeafDisk OutlinedLeaf(int64_t id, const Eigen::Vector3d& disk_centre, double dis
   depth.centre = disk_centre;
   depth.normal = leaf.normal;
   depth.radius_m = disk_radius;
+  // (angle, radius) about the disk centre, sorted by angle as
+  // MeasureLeafOutline writes them.
+  std::vector<std::pair<double, double>> vertices;
+  for (int i = 0; i < rays; ++i) {
+    const double a = -M_PI + 2 * M_PI * i / rays;
+    // frame_y = normal × frame_x = -z × x = -y.
+    const Eigen::Vector3d v =
+        outline_centre + outline_radius * Eigen::Vector3d(std::cos(a), -std::sin(a), 0.0) - disk_centre;
+    vertices.emplace_back(std::atan2(-v.y(), v.x()), std::hypot(v.x(), v.y()));
+  }
+  std::sort(vertices.begin(), vertices.end());
   LeafOutline outline;
   outline.num_rays = rays;
   outline.frame_x_world = Eigen::Vector3d::UnitX();
-  // frame_y = normal × frame_x = -z × x = -y.
-  for (int i = 0; i < rays; ++i) {
-    const double a = -M_PI + 2 * M_PI * i / rays;
-    const Eigen::Vector3d v =
-        outline_centre + outline_radius * Eigen::Vector3d(std::cos(a), -std::sin(a), 0.0) - disk_centre;
-    outline.angle_rad.push_back(std::atan2(-v.y(), v.x()));
-    outline.radius_m.push_back(std::hypot(v.x(), v.y()));
+  for (const auto& [angle, radius] : vertices) {
+    outline.angle_rad.push_back(angle);
+    outline.radius_m.push_back(radius);
   }
-  // Sorted by angle, as MeasureLeafOutline writes them.
-  std::vector<size_t> order(outline.angle_rad.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return outline.angle_rad[a] < outline.angle_rad[b]; });
-  LeafOutline sorted = outline;
-  for (size_t i = 0; i < order.size(); ++i) {
-    sorted.angle_rad[i] = outline.angle_rad[order[i]];
-    sorted.radius_m[i] = outline.radius_m[order[i]];
-  }
-  depth.outline = sorted;
+  depth.outline = outline;
   leaf.depth = depth;
   leaf.may_occlude.push_back(Occlusion(1));
   return leaf;
@@ -749,13 +753,7 @@ TEST(Belief, DepthOutlineNeedsOutlinesOrAnExplicitFallback) {
 }
 
 TEST(Belief, DepthOutlineIsIdenticalForAnyThreadCount) {
-  Session session = OneViewSession();
-  for (int v = 8; v < 14; ++v) {
-    View view = session.views[0];
-    view.id = v;
-    view.world_from_cam.translation = Eigen::Vector3d(0.01 * (v - 10), 0.0, -0.05 * (v - 8));
-    session.views.push_back(view);
-  }
+  const Session session = SevenViewSession();
   Reconstruction recon;
   recon.session_id = session.session_id;
   for (int i = 0; i < 3; ++i) {

@@ -227,7 +227,7 @@ TEST(LeafStopDistance, TheApproachStopsInFrontOfALeafDiskOnItsLine) {
   EXPECT_EQ(LeafStopDistance(camera, target, Eigen::Vector3d(0, 0, 0.7), Eigen::Vector3d(1, 0, 0), 0.05, 0.01), 0.0);
 }
 
-TEST(PolygonHiddenFraction, LargePolygonsTakeTheSamePathResult) {
+TEST(PolygonHiddenFraction, FastAndGeneralPathsAgreeOnLargePolygons) {
   // A 128-gon (the allocation-free path's largest) and the same outline
   // with every vertex doubled (256, the general path) hide the same part.
   std::vector<Eigen::Vector3d> fast, general;

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
 namespace seereach {
@@ -19,6 +21,117 @@ std::vector<Eigen::Vector3d> LeafOutline::VerticesWorld(const Eigen::Vector3d& c
   }
   return out;
 }
+
+namespace {
+
+// Each view's edge along every ray (ray-major, rays × views; 0 where the
+// view has no point in the ray's strip): its farthest point within
+// half_width of the ray, on the ray's side. A point is tried only on the
+// rays whose strips can hold it (within asin(half_width / ρ) of its angle,
+// and one ray more either side), with the test every ray would apply.
+void ViewEdges(const std::vector<Eigen::Vector2d>& q, const std::vector<int>& view_of_point, int num_views,
+               const std::vector<Eigen::Vector2d>& dirs, double half_width, std::vector<double>* edges) {
+  const int num_rays = static_cast<int>(dirs.size());
+  const double step = 2.0 * M_PI / num_rays;
+  edges->assign(static_cast<size_t>(num_rays) * num_views, 0.0);
+  for (size_t k = 0; k < q.size(); ++k) {
+    const Eigen::Vector2d& p = q[k];
+    const double rho = p.norm();
+    int lo = 0, hi = num_rays - 1;
+    if (rho > half_width) {
+      const double f = (std::atan2(p.y(), p.x()) + M_PI) / step;
+      const double s = std::asin(half_width / rho) / step;
+      lo = static_cast<int>(std::floor(f - s)) - 1;
+      hi = static_cast<int>(std::ceil(f + s)) + 1;
+      if (hi - lo + 1 >= num_rays) lo = 0, hi = num_rays - 1;
+    }
+    for (int j = lo; j <= hi; ++j) {
+      const int i = (j % num_rays + num_rays) % num_rays;
+      const Eigen::Vector2d& dir = dirs[i];
+      const double along = p.dot(dir);
+      double& edge = (*edges)[static_cast<size_t>(i) * num_views + view_of_point[k]];
+      if (along > edge && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= half_width) edge = along;
+    }
+  }
+}
+
+// Along each ray, the median edge of the views that saw the outline there
+// (within tolerance of the farthest; nearer ones saw a leaf or the image
+// border in front of it): their edges differ by registration and depth
+// noise, so the union's farthest point overshoots; their median does not.
+// 0 where no view has a point.
+std::vector<double> ConsensusEdges(const std::vector<double>& edges, int num_rays, int num_views, double tolerance) {
+  std::vector<double> out(num_rays, 0.0), seen;
+  for (int i = 0; i < num_rays; ++i) {
+    const double* row = edges.data() + static_cast<size_t>(i) * num_views;
+    const double farthest = *std::max_element(row, row + num_views);
+    if (farthest <= 0) continue;
+    seen.clear();
+    for (int v = 0; v < num_views; ++v) {
+      if (row[v] > 0 && row[v] >= farthest - tolerance) seen.push_back(row[v]);
+    }
+    std::sort(seen.begin(), seen.end());
+    const size_t m = seen.size();
+    out[i] = m % 2 == 1 ? seen[m / 2] : 0.5 * (seen[m / 2 - 1] + seen[m / 2]);
+  }
+  return out;
+}
+
+// The in-plane shift t of view v's points that brings its edges onto the
+// consensus: to first order a shift moves the edge along ray i by t·dir_i,
+// so t minimises Σ (e_i − c_i + t·dir_i)² over the rays where the view saw
+// the outline, trimmed to residuals within 2.5 robust sigmas (at a sinus
+// the edge moves much more than the shift) and refitted. Directions the
+// rays do not constrain (a view that saw one side) are left unshifted;
+// fewer than 6 rays: no shift.
+std::optional<Eigen::Vector2d> ViewShift(const std::vector<double>& edges, const std::vector<double>& consensus,
+                          const std::vector<Eigen::Vector2d>& dirs, int num_views, int view, double tolerance,
+                          double min_scale_m) {
+  const int num_rays = static_cast<int>(dirs.size());
+  std::vector<int> rays;
+  std::vector<double> residual;
+  for (int i = 0; i < num_rays; ++i) {
+    const double* row = edges.data() + static_cast<size_t>(i) * num_views;
+    const double farthest = *std::max_element(row, row + num_views);
+    if (consensus[i] > 0 && row[view] > 0 && row[view] >= farthest - tolerance) {
+      rays.push_back(i);
+      residual.push_back(row[view] - consensus[i]);
+    }
+  }
+  constexpr size_t kMinRays = 6;
+  if (rays.size() < kMinRays) return std::nullopt;
+  Eigen::Vector2d t = Eigen::Vector2d::Zero();
+  std::vector<double> abs_res(rays.size());
+  for (int iteration = 0; iteration < 3; ++iteration) {
+    for (size_t j = 0; j < rays.size(); ++j) abs_res[j] = std::abs(residual[j] + t.dot(dirs[rays[j]]));
+    std::vector<double> sorted = abs_res;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double keep = 2.5 * std::max(1.4826 * sorted[sorted.size() / 2], min_scale_m);
+    Eigen::Matrix2d a = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d b = Eigen::Vector2d::Zero();
+    size_t used = 0;
+    for (size_t j = 0; j < rays.size(); ++j) {
+      if (abs_res[j] > keep) continue;
+      const Eigen::Vector2d& dir = dirs[rays[j]];
+      a += dir * dir.transpose();
+      b += residual[j] * dir;
+      ++used;
+    }
+    if (used < kMinRays) return std::nullopt;
+    // Each unit of an eigenvalue is about one ray's worth of information
+    // along its direction: fewer than 2 leave that direction alone.
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(a);
+    t.setZero();
+    for (int c = 0; c < 2; ++c) {
+      if (eig.eigenvalues()(c) >= 2.0) {
+        t -= eig.eigenvectors().col(c) * (eig.eigenvectors().col(c).dot(b) / eig.eigenvalues()(c));
+      }
+    }
+  }
+  return t;
+}
+
+}  // namespace
 
 LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world, const std::vector<int>& view_of_point,
                                const Eigen::Vector3d& centre_world, const Eigen::Vector3d& normal_world,
@@ -37,32 +150,34 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
   for (const Eigen::Vector3d& p : points_world) q.emplace_back((p - centre_world).dot(x), (p - centre_world).dot(y));
   int num_views = 0;
   for (int v : view_of_point) num_views = std::max(num_views, v + 1);
-  std::vector<double> per_view(num_views), edges;
+  std::vector<Eigen::Vector2d> dirs(options.num_rays);
   for (int i = 0; i < options.num_rays; ++i) {
     const double a = -M_PI + 2.0 * M_PI * i / options.num_rays;
-    const Eigen::Vector2d dir(std::cos(a), std::sin(a));
-    std::fill(per_view.begin(), per_view.end(), 0.0);
+    dirs[i] = Eigen::Vector2d(std::cos(a), std::sin(a));
+  }
+  std::vector<double> edges;
+  ViewEdges(q, view_of_point, num_views, dirs, options.half_width_m, &edges);
+  std::vector<double> consensus = ConsensusEdges(edges, options.num_rays, num_views, options.view_tolerance_m);
+  for (int round = 0; round < options.align_rounds && num_views > 1; ++round) {
+    std::vector<std::optional<Eigen::Vector2d>> shift(num_views);
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    int shifted = 0;
+    for (int v = 0; v < num_views; ++v) {
+      shift[v] = ViewShift(edges, consensus, dirs, num_views, v, options.view_tolerance_m, options.half_width_m);
+      if (shift[v]) mean += *shift[v], ++shifted;
+    }
+    if (shifted == 0) break;
+    mean /= shifted;
     for (size_t k = 0; k < q.size(); ++k) {
-      const Eigen::Vector2d& p = q[k];
-      const double along = p.dot(dir);
-      if (along > per_view[view_of_point[k]] && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= options.half_width_m) {
-        per_view[view_of_point[k]] = along;
-      }
+      if (const std::optional<Eigen::Vector2d>& t = shift[view_of_point[k]]) q[k] += *t - mean;
     }
-    const double farthest = *std::max_element(per_view.begin(), per_view.end());
-    if (farthest <= 0) continue;
-    // The views that saw the outline there (not a leaf in front of it):
-    // their edges differ by registration and depth noise, so the union's
-    // farthest point overshoots; their median does not.
-    edges.clear();
-    for (double r : per_view) {
-      if (r > 0 && r >= farthest - options.view_tolerance_m) edges.push_back(r);
-    }
-    std::sort(edges.begin(), edges.end());
-    const size_t m = edges.size();
-    const double median = m % 2 == 1 ? edges[m / 2] : 0.5 * (edges[m / 2 - 1] + edges[m / 2]);
-    outline.angle_rad.push_back(a);
-    outline.radius_m.push_back(median);
+    ViewEdges(q, view_of_point, num_views, dirs, options.half_width_m, &edges);
+    consensus = ConsensusEdges(edges, options.num_rays, num_views, options.view_tolerance_m);
+  }
+  for (int i = 0; i < options.num_rays; ++i) {
+    if (consensus[i] <= 0) continue;
+    outline.angle_rad.push_back(-M_PI + 2.0 * M_PI * i / options.num_rays);
+    outline.radius_m.push_back(consensus[i]);
   }
   return outline;
 }

@@ -16,6 +16,16 @@
 // leaf that no view saw, or that the image border cut) is left out: the
 // polygon then runs straight across it, and `num_rays` minus the
 // vertex count says how many there were.
+//
+// Views are registered against each other before the edges are taken: a
+// view's pose error shifts all its points of the leaf alike, and a shift
+// across a sinus moves that view's edge out along the sinus's ray by the
+// shift over the tangent of the sinus's half angle — several times the
+// shift — so the median of misregistered views fills the sinuses and
+// rounds the lobe tips. Each view's in-plane shift is fitted to the
+// consensus outline on the rays where its edge agrees with it, the
+// shifts' mean is removed (the leaf stays where the views together put
+// it), and the edges are taken again.
 
 #include <string>
 #include <vector>
@@ -50,13 +60,17 @@ struct LeafOutlineOptions {
   // farthest view's: views whose edge is nearer saw a leaf or the image
   // border in front of the outline there.
   double view_tolerance_m = 0.015;
+  // Rounds of registering each view's points to the consensus outline
+  // (0: edges as the views' poses put them).
+  int align_rounds = 2;
 };
 
 // The outline of `points_world` (the leaf's plane inliers; view_of_point
 // the view each came from, 0-based) about `centre_world` in the plane of
 // unit `normal_world`. Along each ray every view's farthest point in the
 // strip is its edge there; the outline's distance is the median edge of
-// the views within view_tolerance_m of the farthest one. frame_x is the
+// the views within view_tolerance_m of the farthest one, after
+// align_rounds rounds of shifting each view onto that median. frame_x is the
 // world's up direction (z) projected into the plane, or x when the leaf
 // lies flat; the first ray is along it.
 LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world, const std::vector<int>& view_of_point,

@@ -119,6 +119,47 @@ TEST(LeafOutline, ShiftedViewsGiveTheMedianEdgeAndPartialViewsAreLeftOut) {
   EXPECT_NEAR(MeasureLeafOutline(points, views, kCentre, kNormal, strict).radius_m[2], 0.104, 1e-9);
 }
 
+// Eight views of the star, each misregistered by up to 7 mm (the pose
+// error of a noisy capture at arm's length): without registration the
+// median view's edge fills the notches by several millimetres (a shift
+// across a notch moves its edge out along the notch's ray by the shift over
+// the tangent of the notch's half angle); registered, the outline is the
+// star's own within the strip's reach again, and the views' mean shift
+// is kept (the outline stays where the views together put the leaf).
+TEST(LeafOutline, RegisteringTheViewsKeepsTheNotchesOfMisregisteredViews) {
+  const Eigen::Vector2d shifts[8] = {{0.007, 0.000},  {-0.003, 0.006}, {-0.005, -0.004}, {0.002, -0.007},
+                                     {0.006, 0.004},  {-0.007, 0.001}, {0.001, 0.005},   {-0.001, -0.005}};
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& s : shifts) mean += s / 8;
+  std::vector<Eigen::Vector3d> points;
+  std::vector<int> views;
+  for (int v = 0; v < 8; ++v) {
+    AddGrid([](double x, double y) { return std::hypot(x, y) <= StarRadius(std::atan2(y, x)); }, v, shifts[v],
+            &points, &views);
+  }
+  // The rays from the views' mean position, so that only the registration
+  // differs between the two measurements.
+  const Eigen::Vector3d centre = kCentre + Eigen::Vector3d(mean.x(), mean.y(), 0);
+  LeafOutlineOptions unaligned = Rays(120);
+  unaligned.align_rounds = 0;
+  const LeafOutline before = MeasureLeafOutline(points, views, centre, kNormal, unaligned);
+  const LeafOutline after = MeasureLeafOutline(points, views, centre, kNormal, Rays(120));
+  ASSERT_EQ(before.angle_rad.size(), 120u);
+  ASSERT_EQ(after.angle_rad.size(), 120u);
+  double notch_before = 1, notch_after = 1, worst_after = 0, worst_before = 0;
+  for (size_t i = 0; i < 120; ++i) {
+    const double expected = StarRadius(after.angle_rad[i]);
+    worst_before = std::max(worst_before, std::abs(before.radius_m[i] - expected));
+    worst_after = std::max(worst_after, std::abs(after.radius_m[i] - expected));
+    notch_before = std::min(notch_before, before.radius_m[i]);
+    notch_after = std::min(notch_after, after.radius_m[i]);
+  }
+  EXPECT_GT(worst_before, 0.012);  // measured 17 mm, at the notches
+  EXPECT_GT(notch_before, 0.042);
+  EXPECT_LT(notch_after, 0.041);
+  EXPECT_LT(worst_after, 0.004);  // measured 2.3 mm: the strip's reach on the notch's steep walls
+}
+
 TEST(LeafOutline, RaysWithoutPointsAreLeftOut) {
   std::vector<Eigen::Vector3d> points;
   std::vector<int> views;

@@ -245,6 +245,9 @@ struct LeafModel {
 struct EntryScratch {
   std::vector<double> normals, offset_b, b, u, d, r_b, d_star_min, axis_offset, l, delta_l, d_star, stop;
   std::vector<double> leaf_p, leaf_r;  // every candidate leaf's sampled centre (3K each) and radius (K each)
+  // Every candidate leaf's sign and (polygon models) hidden fraction now, K each.
+  std::vector<ApproachSign> leaf_sign;
+  std::vector<double> leaf_hidden;
   std::vector<ApproachSign> combined;
   std::vector<SelectLevel> levels;
 
@@ -259,6 +262,8 @@ struct EntryScratch {
     const size_t nk = static_cast<size_t>(num_leaves) * static_cast<size_t>(num_samples);
     leaf_p.resize(3 * nk);
     leaf_r.resize(nk);
+    leaf_sign.resize(nk);
+    leaf_hidden.resize(nk);
   }
 };
 
@@ -400,14 +405,21 @@ std::vector<LeafDisk> PartialLeaves(const Reconstruction& recon) {
   return out;
 }
 
-// One sample through the lobed-polygon model, in the disk criterion's
-// result type (regime near-axis = the polygon crosses the approach line).
-// `closest_m`: where the approach ends, the arm's reach or the stop in
-// front of a leaf.
+// A leaf's polygon placed for one sample: at the sampled centre, scaled by
+// the sampled radius over the mean one.
+void PlacePolygon(const LeafPolygonModel& model, const Eigen::Vector3d& leaf_centre, double r_l,
+                  std::span<Eigen::Vector3d> out) {
+  const double scale = model.reference_radius_m > 0 ? r_l / model.reference_radius_m : 1.0;
+  for (size_t i = 0; i < model.offsets_m.size(); ++i) out[i] = leaf_centre + scale * model.offsets_m[i];
+}
+
+// One sample through a polygon model, in the disk criterion's result type
+// (regime near-axis = the polygon crosses the approach line), and the
+// hidden fraction now in *hidden_fraction. `closest_m`: where the approach
+// ends, the arm's reach or the stop in front of a leaf.
 SignResult PolygonSample(const LeafPolygonModel& model, const Eigen::Vector3d& camera, const Eigen::Vector3d& target,
                          double r_b, const Eigen::Vector3d& leaf_centre, double r_l, double closest_m,
-                         const BeliefOptions& options) {
-  const double scale = model.reference_radius_m > 0 ? r_l / model.reference_radius_m : 1.0;
+                         const BeliefOptions& options, double* hidden_fraction) {
   std::array<Eigen::Vector3d, kMaxFastPolygonVertices> buffer;
   std::vector<Eigen::Vector3d> large;
   std::span<Eigen::Vector3d> polygon;
@@ -417,11 +429,12 @@ SignResult PolygonSample(const LeafPolygonModel& model, const Eigen::Vector3d& c
     large.resize(model.offsets_m.size());
     polygon = large;
   }
-  for (size_t i = 0; i < model.offsets_m.size(); ++i) polygon[i] = leaf_centre + scale * model.offsets_m[i];
+  PlacePolygon(model, leaf_centre, r_l, polygon);
   PolygonModelOptions o;
   o.visible_fraction_min = options.visible_fraction_min;
   o.closest_reach_m = closest_m;
   const PolygonSignResult r = EvaluatePolygonLeaf(camera, target, r_b, polygon, o);
+  *hidden_fraction = r.hidden_fraction;
   SignResult s;
   s.status = r.status;
   s.regime = r.regime;
@@ -430,6 +443,55 @@ SignResult PolygonSample(const LeafPolygonModel& model, const Eigen::Vector3d& c
   s.has_d_star = r.has_d_star;
   s.d_star_m = r.d_star_m;
   return s;
+}
+
+// The polygon models judge a sample's leaves together (CombinePolygonLeaves:
+// the union of their shadows), where two or more polygon leaves cover part
+// of its target now; a leaf judged by the disk (a fallback) keeps its own
+// sign. Rewrites w->combined for those samples.
+void CombineLeavesTogether(const EntryTask& task, const std::vector<LeafModel>& models, const BeliefOptions& options,
+                           EntryScratch* w) {
+  const int K = options.num_samples;
+  const int n = static_cast<int>(models.size());
+  thread_local std::vector<std::vector<Eigen::Vector3d>> placed;
+  thread_local std::vector<std::span<const Eigen::Vector3d>> polygons;
+  thread_local std::vector<PolygonSignResult> per_leaf;
+  if (placed.size() < static_cast<size_t>(n)) placed.resize(n);
+  for (int k = 0; k < K; ++k) {
+    if (w->combined[k] == ApproachSign::kHurts) continue;
+    int shading = 0;
+    for (int i = 0; i < n; ++i) {
+      shading += models[i].polygon && w->leaf_hidden[static_cast<size_t>(i) * K + k] > 0;
+    }
+    if (shading < 2) continue;
+    const Eigen::Vector3d b(w->b[3 * k], w->b[3 * k + 1], w->b[3 * k + 2]);
+    polygons.clear();
+    per_leaf.clear();
+    ApproachSign others = ApproachSign::kNone;
+    for (int i = 0; i < n; ++i) {
+      const size_t ik = static_cast<size_t>(i) * K + k;
+      if (!models[i].polygon) {
+        others = CombineSigns(others, w->leaf_sign[ik]);
+        continue;
+      }
+      if (!(w->leaf_hidden[ik] > 0)) continue;
+      std::vector<Eigen::Vector3d>& v = placed[polygons.size()];
+      v.resize(models[i].polygon->offsets_m.size());
+      PlacePolygon(*models[i].polygon, Eigen::Vector3d(w->leaf_p[3 * ik], w->leaf_p[3 * ik + 1], w->leaf_p[3 * ik + 2]),
+                   w->leaf_r[ik], v);
+      polygons.emplace_back(v);
+      PolygonSignResult r;
+      r.sign = w->leaf_sign[ik];
+      r.hidden_fraction = w->leaf_hidden[ik];
+      per_leaf.push_back(r);
+    }
+    PolygonModelOptions o;
+    o.visible_fraction_min = options.visible_fraction_min;
+    o.closest_reach_m = w->stop[k];
+    o.compute_d_star = false;
+    w->combined[k] = CombineSigns(
+        others, CombinePolygonLeaves(task.camera_centre, b, w->r_b[k], polygons, per_leaf, o));
+  }
 }
 
 BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk*>& leaves,
@@ -606,10 +668,13 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
       const Eigen::Vector3d target_to_leaf = p - b;
       const double l_m = -target_to_leaf.dot(u);
       const double delta_l_m = (target_to_leaf + l_m * u).norm();
+      double hidden = 0;
       const SignResult s = m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, w.stop[k],
-                                                     options)
+                                                     options, &hidden)
                                      : EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
       w.combined[k] = CombineSigns(w.combined[k], s.sign);
+      w.leaf_sign[ik] = s.sign;
+      w.leaf_hidden[ik] = hidden;
       w.l[k] = l_m;
       w.delta_l[k] = delta_l_m;
       if (s.has_d_star) w.d_star[num_d_star++] = s.d_star_m;
@@ -653,6 +718,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     lb.p_plus = static_cast<double>(sign_counts[2]) / K;
     entry.leaves.push_back(lb);
   }
+
+  if (stops) CombineLeavesTogether(task, models, options, &w);
 
   for (int k = 0; k < K; ++k) {
     entry.count_plus += w.combined[k] == ApproachSign::kHelps;

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -455,6 +457,136 @@ PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const
     r.d_star_m = lo;
   }
   return r;
+}
+
+namespace {
+
+// The shadow of a polygon on the target plane from the camera at distance
+// d_cam on the axis of `f` (the part of the leaf strictly between the
+// planes, as Shadow), any vertex count.
+void ShadowOf(const AxisFrame& f, const Eigen::Vector3d& target, std::span<const Eigen::Vector3d> polygon,
+              double d_cam, std::vector<Eigen::Vector3d>* scratch_a, std::vector<Eigen::Vector3d>* scratch_b,
+              std::vector<Eigen::Vector2d>* shadow) {
+  shadow->clear();
+  scratch_a->clear();
+  for (const Eigen::Vector3d& p : polygon) {
+    const Eigen::Vector3d r = p - target;
+    scratch_a->emplace_back(-r.dot(f.u), r.dot(f.a), r.dot(f.b));
+  }
+  auto clip = [](const std::vector<Eigen::Vector3d>& in, double bound, bool keep_above,
+                 std::vector<Eigen::Vector3d>* out) {
+    out->clear();
+    for (size_t i = 0; i < in.size(); ++i) {
+      const Eigen::Vector3d& p = in[i];
+      const Eigen::Vector3d& q = in[(i + 1) % in.size()];
+      const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
+      const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
+      if (p_in) out->push_back(p);
+      if (p_in != q_in) out->push_back(p + (bound - p.x()) / (q.x() - p.x()) * (q - p));
+    }
+  };
+  clip(*scratch_a, 0.0, true, scratch_b);
+  if (scratch_b->size() < 3) return;
+  clip(*scratch_b, d_cam * (1.0 - 1e-6), false, scratch_a);
+  if (scratch_a->size() < 3) return;
+  for (const Eigen::Vector3d& p : *scratch_a) shadow->push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+}
+
+}  // namespace
+
+double PolygonsHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                              double target_radius_m,
+                              std::span<const std::span<const Eigen::Vector3d>> polygons_world) {
+  const double r = target_radius_m;
+  if (!(r > 0)) return 0.0;
+  const AxisFrame f = MakeFrame(camera_world, target_world);
+  // Reused across calls: the belief calls this per sample in its rare
+  // graze cases.
+  thread_local std::vector<std::vector<Eigen::Vector2d>> shadows;
+  thread_local std::vector<Eigen::Vector3d> scratch_a, scratch_b;
+  thread_local std::vector<std::pair<double, double>> intervals;
+  thread_local std::vector<double> crossings;
+  if (shadows.size() < polygons_world.size()) shadows.resize(polygons_world.size());
+  for (size_t j = 0; j < polygons_world.size(); ++j) {
+    ShadowOf(f, target_world, polygons_world[j], f.d, &scratch_a, &scratch_b, &shadows[j]);
+  }
+  const double h = 2.0 * r / kUnionChords;
+  double covered = 0, total = 0;
+  for (int c = 0; c < kUnionChords; ++c) {
+    const double y = -r + (c + 0.5) * h;
+    const double half = std::sqrt(std::max(0.0, r * r - y * y));
+    total += 2.0 * half;
+    intervals.clear();
+    for (size_t j = 0; j < polygons_world.size(); ++j) {
+      const std::vector<Eigen::Vector2d>& poly = shadows[j];
+      crossings.clear();
+      for (size_t i = 0, k = poly.size() - 1; i < poly.size(); k = i++) {
+        const Eigen::Vector2d& a = poly[i];
+        const Eigen::Vector2d& b = poly[k];
+        if ((a.y() > y) != (b.y() > y)) crossings.push_back(a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y()));
+      }
+      std::sort(crossings.begin(), crossings.end());
+      // Even–odd: inside between the 1st and 2nd crossing, 3rd and 4th, ...
+      for (size_t i = 0; i + 1 < crossings.size(); i += 2) {
+        const double lo = std::max(crossings[i], -half), hi = std::min(crossings[i + 1], half);
+        if (hi > lo) intervals.emplace_back(lo, hi);
+      }
+    }
+    std::sort(intervals.begin(), intervals.end());
+    double end = -kInfinity;
+    for (const auto& [lo, hi] : intervals) {
+      if (hi <= end) continue;
+      covered += hi - std::max(lo, end);
+      end = hi;
+    }
+  }
+  return total > 0 ? std::clamp(covered / total, 0.0, 1.0) : 0.0;
+}
+
+ApproachSign CombinePolygonLeaves(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                                  double target_radius_m,
+                                  std::span<const std::span<const Eigen::Vector3d>> polygons_world,
+                                  std::span<const PolygonSignResult> per_leaf, const PolygonModelOptions& options) {
+  ApproachSign combined = ApproachSign::kNone;
+  for (const PolygonSignResult& r : per_leaf) combined = CombineSigns(combined, r.sign);
+  // A leaf that hurts alone hurts in any union; "any overlap" and a point
+  // target are decided by single leaves.
+  if (combined == ApproachSign::kHurts || options.visible_fraction_min >= 1.0 || !(target_radius_m > 0)) {
+    return combined;
+  }
+  const double threshold = 1.0 - options.visible_fraction_min;
+  thread_local std::vector<std::span<const Eigen::Vector3d>> shading;
+  shading.clear();
+  double sum_now = 0, max_now = 0;
+  for (size_t j = 0; j < per_leaf.size(); ++j) {
+    if (per_leaf[j].hidden_fraction > 0) {
+      shading.push_back(polygons_world[j]);
+      sum_now += per_leaf[j].hidden_fraction;
+      max_now = std::max(max_now, per_leaf[j].hidden_fraction);
+    }
+  }
+  if (shading.size() < 2) return combined;
+  const bool hidden_alone = max_now > threshold;
+  if (!hidden_alone &&
+      (sum_now <= threshold ||
+       PolygonsHiddenFraction(camera_world, target_world, target_radius_m, shading) <= threshold)) {
+    return ApproachSign::kNone;
+  }
+  // Hidden now, by one leaf (each hiding leaf clears at the end of the
+  // approach: combined is +1) or by the union only.
+  const double d = (target_world - camera_world).norm();
+  const double reach = options.closest_reach_m;
+  if (!(reach < d)) return ApproachSign::kHurts;
+  const Eigen::Vector3d camera_at_reach = target_world - reach * (target_world - camera_world) / d;
+  double sum_reach = 0;
+  for (const std::span<const Eigen::Vector3d>& polygon : shading) {
+    sum_reach += PolygonHiddenFraction(camera_at_reach, target_world, target_radius_m, polygon);
+  }
+  if (sum_reach > threshold &&
+      PolygonsHiddenFraction(camera_at_reach, target_world, target_radius_m, shading) > threshold) {
+    return ApproachSign::kHurts;
+  }
+  return ApproachSign::kHelps;
 }
 
 }  // namespace seereach

@@ -158,6 +158,40 @@ PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const
                                       double target_radius_m, std::span<const Eigen::Vector3d> polygon_world,
                                       const PolygonModelOptions& options);
 
+// Several leaves judged together, as the physical sign judges the scene:
+// the target is hidden when the union of the leaves' shadows covers more
+// than 1 − v_min of it, though no leaf alone may (two leaves grazing it
+// from either side). Shadows only shrink as the camera approaches (see
+// above), so the union's sign needs the union at two distances only: now
+// (d) and where the approach ends (options.closest_reach_m): hidden now and
+// still hidden there is −1, hidden now and clear there +1, not hidden 0.
+// `per_leaf` holds each polygon's EvaluatePolygonLeaf result with these
+// options (only sign and hidden_fraction are read). The union is computed
+// only when it can differ from the leaves one at a time: when no leaf alone
+// hides the target but their fractions sum to more than 1 − v_min, or when
+// the leaves that hide it each clear it at the end of the approach but
+// their fractions there sum to more; otherwise the result is CombineSigns
+// over per_leaf. v_min = 1 ("any overlap") or a target of radius 0 has no
+// such case.
+ApproachSign CombinePolygonLeaves(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                                  double target_radius_m,
+                                  std::span<const std::span<const Eigen::Vector3d>> polygons_world,
+                                  std::span<const PolygonSignResult> per_leaf, const PolygonModelOptions& options);
+
+// Chords across the target that PolygonsHiddenFraction sums over.
+inline constexpr int kUnionChords = 128;
+
+// Fraction of the target disk that the union of the polygons' shadows
+// covers, for the camera at C: along each of kUnionChords parallel chords
+// of the target (at the midpoints of equal strips) the covered length is
+// exact (the shadows' crossings, merged); the fraction is their sum over
+// the chords' summed length, so a full cover is exactly 1. Against the
+// closed form of one polygon it is within about 1e-3 (the midpoint rule
+// over the strips; tests). The target's radius must be positive.
+double PolygonsHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
+                              double target_radius_m,
+                              std::span<const std::span<const Eigen::Vector3d>> polygons_world);
+
 // Area of the intersection of the circle of radius r at the origin and the
 // simple polygon `vertices` (either orientation), in closed form.
 double CirclePolygonOverlapArea(double radius, std::span<const Eigen::Vector2d> vertices);

@@ -578,15 +578,18 @@ class CaptureWriter {
     polygon_options.visible_fraction_min = o_.visible_fraction_min;
     polygon_options.closest_reach_m = leaf_stop;
     polygon_options.compute_d_star = false;
-    ApproachSign polygon_sign = ApproachSign::kNone, outline_sign = ApproachSign::kNone;
-    for (const auto& [leaf_id, polygon] : leaf_polygons_) {
-      polygon_sign = CombineSigns(polygon_sign, EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon,
-                                                                    polygon_options).sign);
-    }
-    for (const auto& [leaf_id, polygon] : leaf_outlines_) {
-      outline_sign = CombineSigns(outline_sign, EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon,
-                                                                    polygon_options).sign);
-    }
+    // Each model judges the leaves together, as it does in the belief.
+    auto model_sign = [&](const auto& leaf_polygons) {
+      std::vector<std::span<const Eigen::Vector3d>> polygons;
+      std::vector<PolygonSignResult> per_leaf;
+      for (const auto& [leaf_id, polygon] : leaf_polygons) {
+        polygons.emplace_back(polygon);
+        per_leaf.push_back(EvaluatePolygonLeaf(c, t.centre_world, t.radius_m, polygon, polygon_options));
+      }
+      return CombinePolygonLeaves(c, t.centre_world, t.radius_m, polygons, per_leaf, polygon_options);
+    };
+    const ApproachSign polygon_sign = model_sign(leaf_polygons_);
+    const ApproachSign outline_sign = model_sign(leaf_outlines_);
     ++out->criterion_vs_s_phys[SignIndex(ToInt(criterion_sign))][SignIndex(curve.sign)];
     ++out->polygon_vs_s_phys[SignIndex(ToInt(polygon_sign))][SignIndex(curve.sign)];
     ++out->outline_vs_s_phys[SignIndex(ToInt(outline_sign))][SignIndex(curve.sign)];

@@ -1,7 +1,9 @@
 // The lobed-polygon occluder model (labeling/leaf_shape.h) against closed
 // forms: circle/polygon areas, the disk criterion in the limit of a round
 // leaf parallel to the target, an edge-on leaf, the closest reach, the stop
-// in front of a leaf disk on the approach line.
+// in front of a leaf disk on the approach line; several leaves judged
+// together (the union of their shadows) against the sum of disjoint
+// closed-form lenses.
 
 #include "labeling/leaf_shape.h"
 
@@ -245,6 +247,144 @@ TEST(PolygonHiddenFraction, FastAndGeneralPathsAgreeOnLargePolygons) {
     EXPECT_GT(a, 0.0);
     EXPECT_NEAR(a, PolygonHiddenFraction(camera, target, r_b, general), 1e-12) << r_b;
   }
+}
+
+// A five-lobed leaf outline, as the depth outline measures one.
+std::vector<Eigen::Vector3d> LobedLeaf(const Eigen::Vector3d& centre, const Eigen::Vector3d& normal, double r,
+                                       double phase) {
+  const Eigen::Vector3d a = normal.unitOrthogonal(), b = normal.cross(a);
+  std::vector<Eigen::Vector3d> out;
+  for (int i = 0; i < 64; ++i) {
+    const double t = 2 * M_PI * i / 64;
+    const double rr = r * (1.0 + 0.3 * std::cos(5 * t + phase)) / 1.3;
+    out.push_back(centre + rr * (std::cos(t) * a + std::sin(t) * b));
+  }
+  return out;
+}
+
+TEST(PolygonsHiddenFraction, OneShadowIsTheClosedFormAndOverlapsCountOnce) {
+  // One polygon: the chords' sum against the closed form, on random leaves
+  // (tilted, at random depths and offsets) and targets.
+  Rng rng(20261224, 0);
+  const Eigen::Vector3d camera(0, 0, 0), target(0, 0, 1);
+  int partial = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    const double r_b = 0.01 + 0.04 * rng.Uniform();
+    const Eigen::Vector3d centre(0.12 * (rng.Uniform() - 0.5), 0.12 * (rng.Uniform() - 0.5), 0.3 + 0.6 * rng.Uniform());
+    const Eigen::Vector3d normal =
+        Eigen::Vector3d(0.5 * (rng.Uniform() - 0.5), 0.5 * (rng.Uniform() - 0.5), 1.0).normalized();
+    const std::vector<Eigen::Vector3d> leaf = LobedLeaf(centre, normal, 0.03 + 0.05 * rng.Uniform(), rng.Uniform());
+    const double exact = PolygonHiddenFraction(camera, target, r_b, leaf);
+    const std::span<const Eigen::Vector3d> one[1] = {leaf};
+    EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, one), exact, 1.5e-3) << trial;
+    partial += exact > 0.01 && exact < 0.99;
+  }
+  EXPECT_GT(partial, 60);  // the trials cover partly hidden targets, not only all-or-nothing
+
+  // Two shadows counted once where they overlap: a leaf twice is the leaf
+  // once; two half-planes (large squares parallel to the target) on either
+  // side of the axis that overlap in a strip cover the whole target; two
+  // disjoint ones cover the sum of their parts.
+  const std::vector<Eigen::Vector3d> leaf = LobedLeaf(Eigen::Vector3d(0.02, 0, 0.5), Eigen::Vector3d::UnitZ(), 0.05, 0);
+  const std::span<const Eigen::Vector3d> once[1] = {leaf}, twice[2] = {leaf, leaf};
+  EXPECT_EQ(PolygonsHiddenFraction(camera, target, 0.03, twice), PolygonsHiddenFraction(camera, target, 0.03, once));
+  auto half_plane = [](double x0, double x1) {
+    // At z = 0.5 the shadow on the target plane is twice the square.
+    return std::vector<Eigen::Vector3d>{{x0, -1, 0.5}, {x1, -1, 0.5}, {x1, 1, 0.5}, {x0, 1, 0.5}};
+  };
+  const double r_b = 0.04;
+  const std::vector<Eigen::Vector3d> left = half_plane(-1, 0.005), right = half_plane(-0.005, 1);
+  const std::span<const Eigen::Vector3d> overlapping[2] = {left, right};
+  EXPECT_DOUBLE_EQ(PolygonsHiddenFraction(camera, target, r_b, overlapping), 1.0);
+  const std::vector<Eigen::Vector3d> far_left = half_plane(-1, -0.012), far_right = half_plane(0.008, 1);
+  const std::span<const Eigen::Vector3d> l1[1] = {far_left}, r1[1] = {far_right}, both[2] = {far_left, far_right};
+  EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, both),
+              PolygonsHiddenFraction(camera, target, r_b, l1) + PolygonsHiddenFraction(camera, target, r_b, r1), 1e-12);
+  EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, both),
+              PolygonHiddenFraction(camera, target, r_b, far_left) + PolygonHiddenFraction(camera, target, r_b, far_right),
+              1.5e-3);
+}
+
+// Two round leaves parallel to the target on either side of the axis, at
+// the same lateral offset: their shadows are disjoint, so the union hides
+// exactly the sum of the closed-form lenses.
+struct GrazingPair {
+  Eigen::Vector3d camera{0, 0, -1}, target{0, 0, 0};
+  double r_b = 0.02;
+  std::vector<Eigen::Vector3d> left, right;
+  PolygonModelOptions options;
+
+  // Leaves of radius 0.05 at L = 0.3, offset so that each alone hides
+  // `fraction` of the target now (bisection on the closed form).
+  explicit GrazingPair(double fraction) {
+    const Eigen::Vector3d u(0, 0, 1);
+    double lo = 0.03, hi = 0.07;  // hides much at lo, nothing at hi
+    for (int i = 0; i < 60; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (PolygonHiddenFraction(camera, target, r_b, Leaf(mid, u)) > fraction ? lo : hi) = mid;
+    }
+    left = Leaf(-lo, u);
+    right = Leaf(lo, u);
+    options.visible_fraction_min = 0.95;
+    options.compute_d_star = false;
+  }
+  static std::vector<Eigen::Vector3d> Leaf(double x, const Eigen::Vector3d& u) {
+    return RoundLeaf(Eigen::Vector3d(x, 0, -0.3), u, 0.05, 720);
+  }
+  // Each leaf's hidden fraction with the camera at distance d' on the axis.
+  double EachAt(double d) const {
+    return PolygonHiddenFraction(target - d * Eigen::Vector3d::UnitZ(), target, r_b, right);
+  }
+  ApproachSign Together(double reach_m, ApproachSign* alone) {
+    options.closest_reach_m = reach_m;
+    const std::span<const Eigen::Vector3d> polygons[2] = {left, right};
+    const PolygonSignResult per_leaf[2] = {EvaluatePolygonLeaf(camera, target, r_b, left, options),
+                                           EvaluatePolygonLeaf(camera, target, r_b, right, options)};
+    *alone = CombineSigns(per_leaf[0].sign, per_leaf[1].sign);
+    return CombinePolygonLeaves(camera, target, r_b, polygons, per_leaf, options);
+  }
+};
+
+TEST(CombinePolygonLeaves, TwoGrazingLeavesHideTogetherWhatNeitherHidesAlone) {
+  // Each hides 4 % (< 1 − v_min = 5 %): alone, neither hides the target;
+  // together 8 %.
+  GrazingPair pair(0.04);
+  ASSERT_NEAR(pair.EachAt(1.0), 0.04, 1e-6);
+  ApproachSign alone;
+  // Lateral leaves: approaching moves their shadows off the target. Where
+  // the approach ends their sum is below 5 %: the union clears, +1.
+  ASSERT_LT(2 * pair.EachAt(0.4), 0.05);
+  EXPECT_EQ(pair.Together(0.4, &alone), ApproachSign::kHelps);
+  EXPECT_EQ(alone, ApproachSign::kNone);
+  // An approach that ends where together they still hide more than 5 %: −1.
+  ASSERT_GT(2 * pair.EachAt(0.97), 0.05);
+  EXPECT_EQ(pair.Together(0.97, &alone), ApproachSign::kHurts);
+  EXPECT_EQ(alone, ApproachSign::kNone);
+  // At 2 % each the union hides 4 %: visible, 0, as alone.
+  GrazingPair light(0.02);
+  EXPECT_EQ(light.Together(0.4, &alone), ApproachSign::kNone);
+  EXPECT_EQ(alone, ApproachSign::kNone);
+}
+
+TEST(CombinePolygonLeaves, LeavesThatEachClearAloneCanStillHideTogether) {
+  // Each hides 8 % now (hidden alone). Find the end of the approach where
+  // each hides 3 %: alone each clears there (+1), together they hide 6 %.
+  GrazingPair pair(0.08);
+  double lo = 0.2, hi = 1.0;  // clear at lo, 3 % or more at hi
+  for (int i = 0; i < 60; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (pair.EachAt(mid) > 0.03 ? hi : lo) = mid;
+  }
+  ApproachSign alone;
+  EXPECT_EQ(pair.Together(hi, &alone), ApproachSign::kHurts);
+  EXPECT_EQ(alone, ApproachSign::kHelps);
+  // Closer still, where the two together leave more than 95 % visible: +1.
+  const double clear = 0.35;
+  ASSERT_LT(2 * pair.EachAt(clear), 0.05);
+  EXPECT_EQ(pair.Together(clear, &alone), ApproachSign::kHelps);
+  // v_min = 1 ("any overlap"): single leaves decide, as before.
+  pair.options.visible_fraction_min = 1.0;
+  EXPECT_EQ(pair.Together(hi, &alone), alone);
 }
 
 TEST(OccluderModel, NamesRoundTrip) {

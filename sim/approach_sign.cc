@@ -45,9 +45,22 @@ double DiskVisibleFraction(const SegmentOccluder& occluder, const Eigen::Vector3
   const std::vector<Eigen::Vector3d> points = DiskSamplePoints(disk, sampling);
   std::vector<uint8_t> blocked;
   occluder.Occluded(camera_world, points, target_instance_ids, ray_clearance_m, &blocked);
-  int visible = 0;
-  for (uint8_t b : blocked) visible += b == 0;
-  return points.empty() ? 0.0 : static_cast<double>(visible) / static_cast<double>(points.size());
+  if (sampling.rim_counts_as_area) {
+    int visible = 0;
+    for (uint8_t b : blocked) visible += b == 0;
+    return points.empty() ? 0.0 : static_cast<double>(visible) / static_cast<double>(points.size());
+  }
+  // The interior points carry equal shares of the area, the rim points
+  // none: they only tell "touched" from "wholly visible" (an interior seen
+  // whole with a rim point blocked reads half an interior share below 1).
+  const size_t interior = std::min(points.size(), static_cast<size_t>(std::max(0, sampling.num_interior_points)));
+  size_t visible_interior = 0, visible_rim = 0;
+  for (size_t i = 0; i < blocked.size(); ++i) (i < interior ? visible_interior : visible_rim) += blocked[i] == 0;
+  if (interior == 0) return points.empty() ? 0.0 : static_cast<double>(visible_rim) / static_cast<double>(points.size());
+  if (visible_interior == interior && visible_rim < points.size() - interior) {
+    return 1.0 - 0.5 / static_cast<double>(interior);
+  }
+  return static_cast<double>(visible_interior) / static_cast<double>(interior);
 }
 
 std::optional<double> FirstObstacleDistance(const SegmentOccluder& occluder, const Eigen::Vector3d& from_world,

@@ -82,7 +82,12 @@ struct ApproachSignResult {
 };
 
 // Visible fraction of a disk target (centre, radius, facing `camera`) from
-// `camera_world`, ignoring `target_instance_ids`.
+// `camera_world`, ignoring `target_instance_ids`: the share of the
+// sampling's points that are visible, or with !sampling.rim_counts_as_area
+// the share of its interior points (equal areas), and with every interior
+// point visible but a rim point hidden 1 − 0.5 / interior points (touched:
+// not visible under v_min = 1, visible under any v_min < 1 that the
+// interior can resolve).
 double DiskVisibleFraction(const SegmentOccluder& occluder, const Eigen::Vector3d& camera_world,
                            const Eigen::Vector3d& target_world, double target_radius_m,
                            std::span<const int32_t> target_instance_ids, const DiskSampling& sampling,
@@ -113,7 +118,11 @@ struct ApproachCurveOptions {
   double visible_fraction_min = 0.95;  // v_min
   int min_distances = 32;              // distances cast from d down to d_adm, both included
   double max_step_m = 0.02;            // and at most this far apart
-  DiskSampling sampling;
+  // The share of the area: 256 interior points, 0.4 % of it each, a
+  // twelfth of the default 1 − v_min (DiskSampling's default 48 are 2.1 %
+  // each, so a share near 5 % read as 1 to 3 points), and the rim only
+  // for "touched".
+  DiskSampling sampling{256, 16, false};
   double ray_clearance_m = 1e-4;
 
   bool IsValid(std::string* error) const;

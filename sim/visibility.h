@@ -31,6 +31,13 @@ struct DiskSampling {
   // Points equally spaced on the rim, so an occluder grazing the edge of
   // the region is seen.
   int num_rim_points = 16;
+  // Whether a rim point weighs in a visible fraction like an interior
+  // point. Counted so, a grazing occluder weighs several times its area (a
+  // chord cutting 5 % off the disk crosses 20 % of its rim); the physical
+  // sign's approach curve counts the interior only and lets the rim tell
+  // "touched" from "wholly visible" (sim/approach_sign.h). The harvest
+  // simulator still counts them alike.
+  bool rim_counts_as_area = true;
 
   bool IsValid(std::string* error) const;
 };

@@ -254,6 +254,45 @@ TEST(PhysicalSign, SingleParallelDiskLeafMatchesTheClosedForm) {
   }
 }
 
+TEST(PhysicalSign, VisibleFractionIsTheShareOfTheTargetsAreaInClosedForm) {
+  // A parallel disk leaf whose shadow cuts a lens off the target: the
+  // visible fraction against 1 − lens / (π r_B²). Counted as area, the rim
+  // points would read a lens of 3 % as about 6 % hidden, over 1 − v_min.
+  const Eigen::Vector3d target(0, 0, 0), u(0, 0, 1);
+  const double r_b = 0.02, d = 1.0, L = 0.3, r_l = 0.05;
+  const double k = d / (d - L), rs = r_l * k;
+  ApproachCurveOptions o;
+  o.min_distances = 2;
+  for (double hidden : {0.01, 0.03, 0.045, 0.06, 0.2, 0.5}) {
+    SCOPED_TRACE(hidden);
+    // The shadow's centre offset cs that cuts `hidden` off (bisection on the lens).
+    auto lens = [&](double cs) {
+      return (r_b * r_b * std::acos((cs * cs + r_b * r_b - rs * rs) / (2 * cs * r_b)) +
+              rs * rs * std::acos((cs * cs + rs * rs - r_b * r_b) / (2 * cs * rs)) -
+              0.5 * std::sqrt((-cs + r_b + rs) * (cs + r_b - rs) * (cs - r_b + rs) * (cs + r_b + rs))) /
+             (M_PI * r_b * r_b);
+    };
+    double lo = rs - r_b + 1e-9, hi = rs + r_b - 1e-9;  // lens shrinks as cs grows
+    for (int i = 0; i < 80; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (lens(mid) > hidden ? lo : hi) = mid;
+    }
+    const ParallelDiskOccluder occluder(target - L * u + Eigen::Vector3d(lo / k, 0, 0), u, r_l);
+    const ApproachCurve curve = CastApproachCurve(occluder, target - d * u, target, r_b, {}, 0.9, o);
+    // 256 equal-area points: within a few points' share of the closed form.
+    EXPECT_NEAR(curve.visible_fraction.front(), 1.0 - hidden, 0.012);
+    // Hidden under v_min = 0.95 exactly when the lens is above 5 %.
+    EXPECT_EQ(curve.visible_fraction.front() >= 0.95, hidden < 0.05);
+  }
+  // Touched on the rim only: just under 1 — visible under v_min = 0.95,
+  // hidden under "any overlap" (v_min = 1).
+  const double graze = rs + r_b - 1e-4;
+  const ParallelDiskOccluder rim(target - L * u + Eigen::Vector3d(graze / k, 0, 0), u, r_l);
+  const ApproachCurve touched = CastApproachCurve(rim, target - d * u, target, r_b, {}, 0.9, o);
+  EXPECT_LT(touched.visible_fraction.front(), 1.0);
+  EXPECT_GT(touched.visible_fraction.front(), 0.995);
+}
+
 TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");

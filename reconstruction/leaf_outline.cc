@@ -24,25 +24,40 @@ std::vector<Eigen::Vector3d> LeafOutline::VerticesWorld(const Eigen::Vector3d& c
 
 namespace {
 
+// atan2(y, x) to within 1.51e-3 rad (a rational fit of atan on [0, 1],
+// folded to the octants), without the library call's cost.
+double FastAtan2(double y, double x) {
+  const double ax = std::abs(x), ay = std::abs(y);
+  const double z = std::min(ax, ay) / std::max(ax, ay);
+  double a = M_PI_4 * z - z * (z - 1.0) * (0.2447 + 0.0663 * z);
+  if (ay > ax) a = M_PI_2 - a;
+  if (x < 0) a = M_PI - a;
+  return y < 0 ? -a : a;
+}
+constexpr double kFastAtan2Error = 2e-3;  // bound used for the ray ranges
+
 // Each view's edge along every ray (ray-major, rays × views; 0 where the
 // view has no point in the ray's strip): its farthest point within
 // half_width of the ray, on the ray's side. A point is tried only on the
-// rays whose strips can hold it (within asin(half_width / ρ) of its angle,
-// and one ray more either side), with the test every ray would apply.
+// rays whose strips can hold it — within asin(half_width / ρ) of its angle,
+// bounded above by (π/2)·half_width / ρ (asin is convex on [0, 1]), widened
+// by the angle approximation's error and one ray either side — with the
+// test every ray would apply, so the edges are those of trying every ray.
 void ViewEdges(const std::vector<Eigen::Vector2d>& q, const std::vector<int>& view_of_point, int num_views,
                const std::vector<Eigen::Vector2d>& dirs, double half_width, std::vector<double>* edges) {
   const int num_rays = static_cast<int>(dirs.size());
   const double step = 2.0 * M_PI / num_rays;
+  const double margin = 1.0 + kFastAtan2Error / step;
   edges->assign(static_cast<size_t>(num_rays) * num_views, 0.0);
   for (size_t k = 0; k < q.size(); ++k) {
     const Eigen::Vector2d& p = q[k];
     const double rho = p.norm();
     int lo = 0, hi = num_rays - 1;
     if (rho > half_width) {
-      const double f = (std::atan2(p.y(), p.x()) + M_PI) / step;
-      const double s = std::asin(half_width / rho) / step;
-      lo = static_cast<int>(std::floor(f - s)) - 1;
-      hi = static_cast<int>(std::ceil(f + s)) + 1;
+      const double f = (FastAtan2(p.y(), p.x()) + M_PI) / step;
+      const double s = M_PI_2 * half_width / rho / step + margin;
+      lo = static_cast<int>(std::floor(f - s));
+      hi = static_cast<int>(std::ceil(f + s));
       if (hi - lo + 1 >= num_rays) lo = 0, hi = num_rays - 1;
     }
     for (int j = lo; j <= hi; ++j) {
@@ -148,15 +163,24 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
   std::vector<Eigen::Vector2d> q;
   q.reserve(points_world.size());
   for (const Eigen::Vector3d& p : points_world) q.emplace_back((p - centre_world).dot(x), (p - centre_world).dot(y));
+  // The views that have points, numbered in order (a leaf is seen by a few
+  // of a session's views; the per-view loops below run over those only).
+  int max_view = 0;
+  for (int v : view_of_point) max_view = std::max(max_view, v);
+  std::vector<int> compact(max_view + 1, -1), view(view_of_point.size());
+  for (int v : view_of_point) compact[v] = 0;
   int num_views = 0;
-  for (int v : view_of_point) num_views = std::max(num_views, v + 1);
+  for (int& c : compact) {
+    if (c == 0) c = num_views++;
+  }
+  for (size_t k = 0; k < view.size(); ++k) view[k] = compact[view_of_point[k]];
   std::vector<Eigen::Vector2d> dirs(options.num_rays);
   for (int i = 0; i < options.num_rays; ++i) {
     const double a = -M_PI + 2.0 * M_PI * i / options.num_rays;
     dirs[i] = Eigen::Vector2d(std::cos(a), std::sin(a));
   }
   std::vector<double> edges;
-  ViewEdges(q, view_of_point, num_views, dirs, options.half_width_m, &edges);
+  ViewEdges(q, view, num_views, dirs, options.half_width_m, &edges);
   std::vector<double> consensus = ConsensusEdges(edges, options.num_rays, num_views, options.view_tolerance_m);
   for (int round = 0; round < options.align_rounds && num_views > 1; ++round) {
     std::vector<std::optional<Eigen::Vector2d>> shift(num_views);
@@ -169,9 +193,9 @@ LeafOutline MeasureLeafOutline(const std::vector<Eigen::Vector3d>& points_world,
     if (shifted == 0) break;
     mean /= shifted;
     for (size_t k = 0; k < q.size(); ++k) {
-      if (const std::optional<Eigen::Vector2d>& t = shift[view_of_point[k]]) q[k] += *t - mean;
+      if (const std::optional<Eigen::Vector2d>& t = shift[view[k]]) q[k] += *t - mean;
     }
-    ViewEdges(q, view_of_point, num_views, dirs, options.half_width_m, &edges);
+    ViewEdges(q, view, num_views, dirs, options.half_width_m, &edges);
     consensus = ConsensusEdges(edges, options.num_rays, num_views, options.view_tolerance_m);
   }
   for (int i = 0; i < options.num_rays; ++i) {

@@ -186,7 +186,7 @@ inline constexpr int kUnionChords = 128;
 // of the target (at the midpoints of equal strips) the covered length is
 // exact (the shadows' crossings, merged); the fraction is their sum over
 // the chords' summed length, so a full cover is exactly 1. Against the
-// closed form of one polygon it is within about 1e-3 (the midpoint rule
+// closed form of one polygon it is within 1.5e-3 (the midpoint rule
 // over the strips; tests). The target's radius must be positive.
 double PolygonsHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
                               double target_radius_m,

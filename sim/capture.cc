@@ -925,10 +925,14 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
                    {"criterion_vs_s_phys", ConfusionJson(summary.criterion_vs_s_phys)},
                    {"lobed_polygon_vs_s_phys", ConfusionJson(summary.polygon_vs_s_phys)},
                    {"depth_outline_vs_s_phys", ConfusionJson(summary.outline_vs_s_phys)}};
+  const DiskSampling s_phys_sampling = ApproachCurveOptions{}.sampling;
   gt["s_phys_options"] = {{"v_min", options.visible_fraction_min},
                           {"min_distances", options.approach_distances},
                           {"max_step_m", ApproachCurveOptions{}.max_step_m},
-                          {"obstacle_clearance_m", kLeafClearance_m}};
+                          {"obstacle_clearance_m", kLeafClearance_m},
+                          {"interior_rays", s_phys_sampling.num_interior_points},
+                          {"rim_rays", s_phys_sampling.num_rim_points},
+                          {"rim_counts_as_area", s_phys_sampling.rim_counts_as_area}};
   RequireJsonSchema(gt, "ground_truth.schema.json", (out_dir / kGroundTruthFileName).string());
   WriteJsonFile(out.staging() / kGroundTruthFileName, gt);
   // session.json names the ground truth, so `seereach validate` checks it too.

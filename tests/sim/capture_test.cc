@@ -303,6 +303,10 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
   options.height = 240;
   const CaptureSummary summary = SimulateCapture(cultivar, SmallScene(41, 8), options, out);
   const Json gt = ReadJsonFile(out / kGroundTruthFileName);
+  // How the visible fraction was estimated: the share of 256 interior rays.
+  EXPECT_EQ(gt["s_phys_options"]["interior_rays"].get<int>(), 256);
+  EXPECT_EQ(gt["s_phys_options"]["rim_rays"].get<int>(), 16);
+  EXPECT_FALSE(gt["s_phys_options"]["rim_counts_as_area"].get<bool>());
   int pairs = 0, polygon_agree = 0, disk_agree = 0, outline_agree = 0;
   std::array<std::array<int, 3>, 3> disk{}, polygon{}, outline{};
   auto index = [](int s) { return s > 0 ? 0 : (s < 0 ? 1 : 2); };

@@ -125,6 +125,30 @@ int ShadowPolygon(std::span<const Eigen::Vector3d> axial, double lo, double hi, 
   return n;
 }
 
+// ShadowPolygon for any vertex count (the general path of large polygons
+// and of the union of shadows), into reused buffers; `shadow` is left
+// empty when fewer than 3 vertices survive the clipping.
+void ShadowPolygonAnySize(std::span<const Eigen::Vector3d> axial, double d_cam, std::vector<Eigen::Vector3d>* scratch_a,
+                          std::vector<Eigen::Vector3d>* scratch_b, std::vector<Eigen::Vector2d>* shadow) {
+  auto clip = [](std::span<const Eigen::Vector3d> in, double bound, bool keep_above, std::vector<Eigen::Vector3d>* out) {
+    out->clear();
+    for (size_t i = 0; i < in.size(); ++i) {
+      const Eigen::Vector3d& p = in[i];
+      const Eigen::Vector3d& q = in[(i + 1) % in.size()];
+      const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
+      const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
+      if (p_in) out->push_back(p);
+      if (p_in != q_in) out->push_back(p + (bound - p.x()) / (q.x() - p.x()) * (q - p));
+    }
+  };
+  shadow->clear();
+  clip(axial, 0.0, true, scratch_a);
+  if (scratch_a->size() < 3) return;
+  clip(*scratch_a, d_cam * (1.0 - 1e-6), false, scratch_b);
+  if (scratch_b->size() < 3) return;
+  for (const Eigen::Vector3d& p : *scratch_b) shadow->push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+}
+
 struct ShadowAt {
   int num_vertices = 0;
   double hidden_fraction = 0;
@@ -392,24 +416,10 @@ PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const
     if (axial.size() <= static_cast<size_t>(kMaxInput)) return Shadow(axial, d_cam, target_radius_m);
     // Unbounded variant for large polygons.
     ShadowAt s;
-    std::vector<Eigen::Vector3d> a(axial.begin(), axial.end()), b;
-    const double hi = d_cam * (1.0 - 1e-6);
-    auto clip = [](const std::vector<Eigen::Vector3d>& in, double bound, bool keep_above) {
-      std::vector<Eigen::Vector3d> out;
-      for (size_t i = 0; i < in.size(); ++i) {
-        const Eigen::Vector3d& p = in[i];
-        const Eigen::Vector3d& q = in[(i + 1) % in.size()];
-        const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
-        const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
-        if (p_in) out.push_back(p);
-        if (p_in != q_in) out.push_back(p + (bound - p.x()) / (q.x() - p.x()) * (q - p));
-      }
-      return out;
-    };
-    b = clip(clip(a, 0.0, true), hi, false);
-    if (b.size() < 3) return s;
+    std::vector<Eigen::Vector3d> scratch_a, scratch_b;
     std::vector<Eigen::Vector2d> poly;
-    for (const Eigen::Vector3d& p : b) poly.push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+    ShadowPolygonAnySize(axial, d_cam, &scratch_a, &scratch_b, &poly);
+    if (poly.empty()) return s;
     s.num_vertices = static_cast<int>(poly.size());
     s.contains_axis = ContainsOrigin(poly);
     s.hidden_fraction = target_radius_m > 0 ? std::clamp(CirclePolygonOverlapArea(target_radius_m, poly) /
@@ -465,31 +475,14 @@ namespace {
 // d_cam on the axis of `f` (the part of the leaf strictly between the
 // planes, as Shadow), any vertex count.
 void ShadowOf(const AxisFrame& f, const Eigen::Vector3d& target, std::span<const Eigen::Vector3d> polygon,
-              double d_cam, std::vector<Eigen::Vector3d>* scratch_a, std::vector<Eigen::Vector3d>* scratch_b,
-              std::vector<Eigen::Vector2d>* shadow) {
-  shadow->clear();
-  scratch_a->clear();
+              double d_cam, std::vector<Eigen::Vector3d>* axial, std::vector<Eigen::Vector3d>* scratch_a,
+              std::vector<Eigen::Vector3d>* scratch_b, std::vector<Eigen::Vector2d>* shadow) {
+  axial->clear();
   for (const Eigen::Vector3d& p : polygon) {
     const Eigen::Vector3d r = p - target;
-    scratch_a->emplace_back(-r.dot(f.u), r.dot(f.a), r.dot(f.b));
+    axial->emplace_back(-r.dot(f.u), r.dot(f.a), r.dot(f.b));
   }
-  auto clip = [](const std::vector<Eigen::Vector3d>& in, double bound, bool keep_above,
-                 std::vector<Eigen::Vector3d>* out) {
-    out->clear();
-    for (size_t i = 0; i < in.size(); ++i) {
-      const Eigen::Vector3d& p = in[i];
-      const Eigen::Vector3d& q = in[(i + 1) % in.size()];
-      const bool p_in = keep_above ? p.x() > bound : p.x() < bound;
-      const bool q_in = keep_above ? q.x() > bound : q.x() < bound;
-      if (p_in) out->push_back(p);
-      if (p_in != q_in) out->push_back(p + (bound - p.x()) / (q.x() - p.x()) * (q - p));
-    }
-  };
-  clip(*scratch_a, 0.0, true, scratch_b);
-  if (scratch_b->size() < 3) return;
-  clip(*scratch_b, d_cam * (1.0 - 1e-6), false, scratch_a);
-  if (scratch_a->size() < 3) return;
-  for (const Eigen::Vector3d& p : *scratch_a) shadow->push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+  ShadowPolygonAnySize(*axial, d_cam, scratch_a, scratch_b, shadow);
 }
 
 }  // namespace
@@ -503,12 +496,12 @@ double PolygonsHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::
   // Reused across calls: the belief calls this per sample in its rare
   // graze cases.
   thread_local std::vector<std::vector<Eigen::Vector2d>> shadows;
-  thread_local std::vector<Eigen::Vector3d> scratch_a, scratch_b;
+  thread_local std::vector<Eigen::Vector3d> axial, scratch_a, scratch_b;
   thread_local std::vector<std::pair<double, double>> intervals;
   thread_local std::vector<double> crossings;
   if (shadows.size() < polygons_world.size()) shadows.resize(polygons_world.size());
   for (size_t j = 0; j < polygons_world.size(); ++j) {
-    ShadowOf(f, target_world, polygons_world[j], f.d, &scratch_a, &scratch_b, &shadows[j]);
+    ShadowOf(f, target_world, polygons_world[j], f.d, &axial, &scratch_a, &scratch_b, &shadows[j]);
   }
   const double h = 2.0 * r / kUnionChords;
   double covered = 0, total = 0;

@@ -17,7 +17,7 @@ add_library(seereach_pipeline
   command_train.cc
   command_policy.cc)
 # `seereach run` / merge / slurm: the batch runner and its stage table.
-add_library(seereach_batch run_hash.cc run_config.cc run_stages.cc run.cc merge.cc slurm.cc)
+add_library(seereach_batch run_hash.cc run_config.cc stage_options.cc run_stages.cc run.cc merge.cc slurm.cc)
 # Below dataset/, which reads its YAML configuration through the batch
 # runner's YamlToJson (pipeline/run_config.h).
 seereach_set_layer(seereach_batch batch)

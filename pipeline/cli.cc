@@ -17,6 +17,7 @@
 #include "core/executable_path.h"
 #include "core/log.h"
 #include "pipeline/commands.h"
+#include "pipeline/stage_options.h"
 #include "pipeline/torch_commands.h"
 
 namespace seereach::cli {
@@ -133,9 +134,15 @@ int Main(int argc, char** argv, const TorchCommands* torch) {
     setup(app, &globals, &command_run);
     commands.emplace_back(app.get_subcommands({}).back(), std::move(command_run));
   }
-  std::string help_topic;
-  CLI::App* help = app.add_subcommand("help", "show the commands, or the options of one command");
-  help->add_option("command", help_topic, "command to describe");
+  std::vector<std::string> help_topic;
+  bool help_schema = false;
+  CLI::App* help = app.add_subcommand("help", "show the commands, the options of one command, or the stage options");
+  help->add_option("command", help_topic,
+                   "command to describe; 'options [STAGE]': every stage option with its flag, configuration key, "
+                   "type, default, unit and range");
+  help->add_flag("--schema", help_schema,
+                 "with 'options': print the pipeline configuration's JSON Schema (schemas/pipeline_config.schema.json) "
+                 "as the option tables make it");
 
   try {
     app.parse(argc, argv);
@@ -167,13 +174,27 @@ int Main(int argc, char** argv, const TorchCommands* torch) {
       PrintCommandList(app);
       return app.get_subcommands().empty() && !help->parsed() ? static_cast<int>(ExitCode::kUsage) : 0;
     }
-    for (auto& [sub, fn] : commands) {
-      if (sub->get_name() == help_topic) {
-        std::cout << sub->help();
-        return 0;
+    if (help_topic[0] == "options" && help_topic.size() <= 2) {
+      try {
+        std::cout << (help_schema ? PipelineConfigSchemaText()
+                                  : StageOptionsText(help_topic.size() == 2 ? help_topic[1] : ""));
+      } catch (const UsageError& e) {
+        std::fprintf(stderr, "usage error: %s\n", e.what());
+        return static_cast<int>(ExitCode::kUsage);
+      }
+      return 0;
+    }
+    if (help_topic.size() == 1) {
+      for (auto& [sub, fn] : commands) {
+        if (sub->get_name() == help_topic[0]) {
+          std::cout << sub->help();
+          return 0;
+        }
       }
     }
-    std::fprintf(stderr, "usage error: unknown command '%s'\n", help_topic.c_str());
+    std::string topic;
+    for (const std::string& word : help_topic) topic += (topic.empty() ? "" : " ") + word;
+    std::fprintf(stderr, "usage error: unknown command '%s'\n", topic.c_str());
     return static_cast<int>(ExitCode::kUsage);
   }
 

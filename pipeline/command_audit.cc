@@ -8,6 +8,7 @@
 #include "labeling/audit.h"
 #include "pipeline/commands.h"
 #include "pipeline/evaluate.h"
+#include "pipeline/option_flags.h"
 #include "reconstruction/reconstruction_io.h"
 
 namespace seereach::cli {
@@ -46,7 +47,6 @@ std::map<int64_t, int64_t> MatchBunchesByPosition(const std::filesystem::path& s
 
 void SetupAuditCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   auto o = std::make_shared<AuditCommandOptions>();
-  auto options = std::make_shared<AuditOptions>();
   CLI::App* sub = app.add_subcommand(
       "audit", "label-uncertainty report: distributions, d vs d*, calibration against the truth, drill-downs");
   sub->add_option("session", o->session, "session directory (holds session.json)")->required();
@@ -59,12 +59,11 @@ void SetupAuditCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
                 "needs --recon)");
   sub->add_option("--match-distance", o->match_distance_m, "largest distance for --match-by-position, m")
       ->capture_default_str();
-  sub->add_option("--bins", options->num_calibration_bins, "equal-mass bins of the ECE")->capture_default_str();
-  sub->add_option("--ranked", options->num_ranked, "length of the most-likely-wrong list")->capture_default_str();
-  sub->add_option("--drilldown", options->max_drilldown_bunches, "bunches in the drill-down")->capture_default_str();
+  const auto apply = AddOptionFlags(sub, AuditOptionTable());
   AddGlobalOptions(sub, globals, /*with_seed=*/false);
-  *run = [o, options]() {
-    AuditOptions opts = *options;
+  *run = [o, apply]() {
+    AuditOptions opts;
+    apply(&opts);
     AuditInput input;
     input.session_dir = o->session;
     input.labels_dir = o->labels;

@@ -25,3 +25,6 @@ seereach_add_test(audit_browser_test NEEDS_BINARY SOURCES audit_browser_test.cc
   LIBS seereach_core seereach_test_subprocess ${OpenCV_LIBS})
 
 seereach_add_test(harvest_cli_test NEEDS_BINARY SOURCES harvest_cli_test.cc LIBS seereach_sim seereach_test_subprocess)
+
+# The stage option tables against the subcommands and the configuration schema.
+seereach_add_test(stage_options_test SOURCES stage_options_test.cc LIBS seereach_pipeline)

@@ -262,13 +262,13 @@ TEST_F(BeliefLabelCli, BeliefWithAMissingFieldIsRejected) {
   EXPECT_FALSE(fs::exists(out));
 }
 
-TEST_F(BeliefLabelCli, NegativeBandIsBadInputAndWritesNothing) {
+TEST_F(BeliefLabelCli, NegativeBandIsAUsageErrorAndWritesNothing) {
   const fs::path belief_dir = Root() / "belief-band";
   ASSERT_EQ(Belief(Root() / "a", Root() / "a-recon", belief_dir).exit_code, 0);
   const fs::path out = Root() / "labels-band";
   const auto r = Label(Root() / "a", belief_dir, out, {"--band-eps", "-0.1"});
-  EXPECT_EQ(r.exit_code, 1) << r.stderr_text;
-  EXPECT_NE(r.stderr_text.find("--band-eps"), std::string::npos) << r.stderr_text;
+  EXPECT_EQ(r.exit_code, 2) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("--band-eps must be at least 0, not '-0.1'"), std::string::npos) << r.stderr_text;
   EXPECT_FALSE(fs::exists(out));
 }
 

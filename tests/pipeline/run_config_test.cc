@@ -130,29 +130,6 @@ TEST(RunConfig, UnknownKeysAndWrongTypesNameTheKeyAndLine) {
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("p.yaml:3: not valid UTF-8"), std::string::npos);
 }
 
-TEST(RunConfig, SchemaListsExactlyTheOptionsOfEveryStage) {
-  const Json schema = Json::parse(EmbeddedSchemaText("pipeline_config.schema.json"));
-  const Json& options = schema.at("properties").at("options").at("properties");
-  for (const StageDefinition& stage : SessionStages()) {
-    SCOPED_TRACE(stage.name);
-    ASSERT_TRUE(options.contains(stage.name));
-    std::set<std::string> declared, defaults;
-    for (const auto& [key, value] : options.at(stage.name).at("properties").items()) declared.insert(key);
-    for (const auto& [key, value] : stage.default_options.items()) defaults.insert(key);
-    EXPECT_EQ(declared, defaults);
-    // The defaults themselves pass the schema.
-    const Json document{{"options", {{stage.name, stage.default_options}}}};
-    EXPECT_TRUE(ValidateJsonSchema(document, "pipeline_config.schema.json", "defaults").empty());
-  }
-  if (AuditStageAvailable()) {
-    std::set<std::string> declared, defaults;
-    for (const auto& [key, value] : options.at("audit").at("properties").items()) declared.insert(key);
-    const Json audit_defaults = AuditDefaultOptions();
-    for (const auto& [key, value] : audit_defaults.items()) defaults.insert(key);
-    EXPECT_EQ(declared, defaults);
-  }
-}
-
 TEST(RunHash, Sha256AndTreeDigests) {
   // FIPS 180-2 test vectors.
   EXPECT_EQ(Sha256OfBytes("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");

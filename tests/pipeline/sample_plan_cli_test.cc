@@ -255,15 +255,16 @@ TEST_F(SamplePlanCli, BadPlansAreExit1NamingFileAndFieldAndWriteNothing) {
                                  (*dir_ / "never").string()});
   EXPECT_EQ(usage.exit_code, 2) << usage.stderr_text;
   EXPECT_NE(usage.stderr_text.find("--bunches"), std::string::npos) << usage.stderr_text;
-  // F outside [0, 1] and negative ε on the command line: exit 1, no plan.
+  // F outside [0, 1] and negative ε on the command line: usage errors
+  // naming the flag (exit 2), no plan.
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{"--band-fraction", "1.5"}, std::vector<std::string>{"--band-eps", "-0.1"}}) {
     std::vector<std::string> argv = {SEEREACH_BIN, "sample", "--labels", Labels().string(), "--out",
                                      (*dir_ / "never.json").string()};
     argv.insert(argv.end(), args.begin(), args.end());
     const auto r = RunProcess(argv);
-    EXPECT_EQ(r.exit_code, 1) << args[0] << ": " << r.stderr_text;
-    EXPECT_NE(r.stderr_text.find(args[0]), std::string::npos) << r.stderr_text;
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.stderr_text;
+    EXPECT_NE(r.stderr_text.find("usage error: " + args[0] + " must be"), std::string::npos) << r.stderr_text;
     EXPECT_FALSE(fs::exists(*dir_ / "never.json"));
   }
 }

@@ -669,7 +669,8 @@ TEST(Triangulate, AssociationDepthLimitFromTheCommandLine) {
       test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out",
                                 (root / "bad").string(), "--no-progress", "--association-max-depth-m", "0.01"});
   EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.stderr_text.find("max_depth_m"), std::string::npos) << bad.stderr_text;
+  EXPECT_NE(bad.stderr_text.find("--association-max-depth-m must be greater than 0.05, not '0.01'"), std::string::npos)
+      << bad.stderr_text;
 }
 
 TEST(Triangulate, InvalidOptionsAreUsageErrors) {

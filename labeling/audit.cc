@@ -766,11 +766,46 @@ std::string AuditSummary::ToText() const {
   return out.str();
 }
 
-AuditSummary RunAudit(const AuditOptions& options) {
-  std::string error;
-  if (!options.IsValid(&error)) throw UsageError(error);
+namespace {
 
-  // ---- Load ----
+// The audit's steps, each with a typed result: the inputs loaded, the
+// numbers, the drill-down's belief draws, then one writer per output.
+
+struct AuditInputs {
+  std::vector<LoadedInput> inputs;  // one per AuditInput
+  std::vector<Label> labels;        // sorted by (input, view, bunch)
+};
+
+struct AuditNumbers {
+  AuditSummary summary;
+  // Pointers into AuditInputs::labels.
+  std::vector<const Label*> all, in_band, outside_band;
+  bool with_truth = false;
+  // Labels whose true sign is +-1 and could be checked for a deciding leaf;
+  // those without one in the reconstruction; the calibration of the rest.
+  int num_signed_with_check = 0, num_missing_leaf = 0;
+  CalibrationSubset reconstructed;
+  // Mean u in band >= kTargetMinUncertaintyRatio x outside; the ratio where finite.
+  bool u_target = false, has_u_ratio = false;
+  double u_ratio = 0;
+  std::vector<const Label*> ranked;     // lowest label quality first; ties by (input, view, bunch)
+  std::map<const Label*, int> rank_of;  // 1-based
+  // The drill-down: the lowest-quality label of each bunch, lowest first.
+  std::vector<const Label*> drill;
+  std::set<std::pair<int, int64_t>> drilled;  // (input, bunch) of `drill`
+  std::vector<double> p_plus, p_minus, p_zero, us;  // per label, in label order
+
+  // The calibration subsets of the tables, in report order.
+  std::vector<std::pair<const char*, const CalibrationSubset*>> Subsets() const {
+    return {{"all", &summary.all},
+            {"in_band", &summary.in_band},
+            {"in_band_d_star", &summary.in_band_d_star},
+            {"in_band_axis", &summary.in_band_axis},
+            {"outside_band", &summary.outside_band}};
+  }
+};
+
+AuditInputs LoadAuditInputs(const AuditOptions& options) {
   std::vector<LoadedInput> loaded;
   std::vector<Label> labels;
   std::set<std::string> session_ids;
@@ -808,13 +843,21 @@ AuditSummary RunAudit(const AuditOptions& options) {
   std::sort(labels.begin(), labels.end(), [](const Label& a, const Label& b) {
     return std::tie(a.input, a.view_id, a.bunch_id) < std::tie(b.input, b.view_id, b.bunch_id);
   });
+  return {std::move(loaded), std::move(labels)};
+}
 
-  // ---- Numbers ----
-  AuditSummary summary;
+AuditNumbers ComputeAuditNumbers(const AuditInputs& data, const AuditOptions& options) {
+  const std::vector<Label>& labels = data.labels;
+  const std::vector<LoadedInput>& loaded = data.inputs;
+  AuditNumbers n;
+  AuditSummary& summary = n.summary;
   summary.num_sessions = static_cast<int>(options.inputs.size());
   summary.num_labels = static_cast<int>(labels.size());
   std::set<std::pair<int, int64_t>> views, bunches;
-  std::vector<const Label*> all, in_band, outside_band, in_d_star, in_axis;
+  std::vector<const Label*>& all = n.all;
+  std::vector<const Label*>& in_band = n.in_band;
+  std::vector<const Label*>& outside_band = n.outside_band;
+  std::vector<const Label*> in_d_star, in_axis;
   double u_in = 0, u_out = 0, u_d_star = 0, u_axis = 0;
   for (const Label& l : labels) {
     views.insert({l.input, l.view_id});
@@ -842,33 +885,33 @@ AuditSummary RunAudit(const AuditOptions& options) {
   summary.in_band_d_star = Calibrate(in_d_star, options.num_calibration_bins);
   summary.in_band_axis = Calibrate(in_axis, options.num_calibration_bins);
   CalibratePhysical(labels, options.num_calibration_bins, &summary);
-  int num_missing_leaf = 0, num_signed_with_check = 0;
   std::vector<const Label*> with_deciding_leaf;
   for (const Label* l : all) {
-    if (l->deciding_leaf_reconstructed) ++num_signed_with_check;
+    if (l->deciding_leaf_reconstructed) ++n.num_signed_with_check;
     if (l->deciding_leaf_reconstructed == false) {
-      ++num_missing_leaf;
+      ++n.num_missing_leaf;
     } else {
       with_deciding_leaf.push_back(l);
     }
   }
-  const CalibrationSubset reconstructed = Calibrate(with_deciding_leaf, options.num_calibration_bins);
-  const bool with_truth = summary.num_labels_with_truth > 0;
+  n.reconstructed = Calibrate(with_deciding_leaf, options.num_calibration_bins);
+  n.with_truth = summary.num_labels_with_truth > 0;
   // The target is the inequality itself, so it holds when u is 0 outside
   // the band; the ratio is only reported where it is finite.
-  const bool u_target = summary.mean_u_in_band > 0 && summary.mean_u_in_band >= kTargetMinUncertaintyRatio * summary.mean_u_outside_band;
-  const bool has_u_ratio = summary.mean_u_outside_band > 0;
-  const double u_ratio = has_u_ratio ? summary.mean_u_in_band / summary.mean_u_outside_band : 0;
+  n.u_target = summary.mean_u_in_band > 0 && summary.mean_u_in_band >= kTargetMinUncertaintyRatio * summary.mean_u_outside_band;
+  n.has_u_ratio = summary.mean_u_outside_band > 0;
+  n.u_ratio = n.has_u_ratio ? summary.mean_u_in_band / summary.mean_u_outside_band : 0;
 
   // Ranked: lowest label quality first; ties by (input, view, bunch).
-  std::vector<const Label*> ranked = all;
+  std::vector<const Label*>& ranked = n.ranked;
+  ranked = all;
   std::stable_sort(ranked.begin(), ranked.end(), [](const Label* a, const Label* b) { return a->quality < b->quality; });
-  std::map<const Label*, int> rank_of;
+  std::map<const Label*, int>& rank_of = n.rank_of;
   for (size_t i = 0; i < ranked.size(); ++i) rank_of[ranked[i]] = static_cast<int>(i) + 1;
 
   // Drill-down bunches: lowest label quality first; each shows the view of
   // its lowest-quality label.
-  std::vector<const Label*> drill;
+  std::vector<const Label*>& drill = n.drill;
   {
     std::set<std::pair<int, int64_t>> taken;
     for (const Label* l : ranked) {
@@ -876,10 +919,22 @@ AuditSummary RunAudit(const AuditOptions& options) {
       if (taken.insert({l->input, l->bunch_id}).second) drill.push_back(l);
     }
   }
-  std::set<std::pair<int, int64_t>> drilled;
-  for (const Label* l : drill) drilled.insert({l->input, l->bunch_id});
+  for (const Label* l : drill) n.drilled.insert({l->input, l->bunch_id});
+  for (const Label& l : labels) {
+    n.p_plus.push_back(l.p_plus);
+    n.p_minus.push_back(l.p_minus);
+    n.p_zero.push_back(l.p_zero);
+    n.us.push_back(l.u);
+  }
+  return n;
+}
 
-  // Belief histograms from the samples where the belief kept them.
+// Reads the drill-down entries' draws from samples.bin where the belief
+// kept them; returns where the belief plots come from: "samples",
+// "quantiles", "mixed" or "none".
+std::string LoadDrilldownDraws(const AuditOptions& options, const std::vector<const Label*>& drill,
+                               std::vector<LoadedInput>* inputs) {
+  std::vector<LoadedInput>& loaded = *inputs;
   int inputs_with_samples = 0, inputs_with_belief = 0;
   for (size_t i = 0; i < loaded.size(); ++i) {
     LoadedInput& in = loaded[i];
@@ -895,89 +950,91 @@ AuditSummary RunAudit(const AuditOptions& options) {
     in.has_samples = true;
     ++inputs_with_samples;
   }
-  summary.belief_histogram_source = inputs_with_belief == 0                     ? "none"
-                                    : inputs_with_samples == inputs_with_belief ? "samples"
-                                    : inputs_with_samples == 0                  ? "quantiles"
-                                                                                : "mixed";
+  return inputs_with_belief == 0                     ? "none"
+         : inputs_with_samples == inputs_with_belief ? "samples"
+         : inputs_with_samples == 0                  ? "quantiles"
+                                                       : "mixed";
+}
 
-  AtomicDirectory directory(options.output_dir, options.overwrite);
-  const fs::path& staging = directory.staging();
+void WriteLabelsCsv(const AuditInputs& data, const AuditNumbers& n, const fs::path& staging) {
+  const std::vector<Label>& labels = data.labels;
+  const std::map<const Label*, int>& rank_of = n.rank_of;
+  std::string csv = Join({"session_id", "view_id", "bunch_instance_id", "p_plus", "p_minus", "p_zero", "m",
+                          "hard_label", "u", "entropy", "in_band", "in_band_d_star", "in_band_axis", "d_m",
+                          "d_star_min_m", "axis_offset_rel", "regime",
+                          "num_candidate_leaves", "track_views", "triangulation_angle_deg", "rms_residual_px",
+                          "cut_point_sd_mm", "true_sign", "p_true", "deciding_leaf_reconstructed", "q_margin", "q_views", "q_angle", "q_residual",
+                          "label_quality", "rank"});
+  for (const Label& l : labels) {
+    csv += Join({l.session_id, std::to_string(l.view_id), std::to_string(l.bunch_id), F(l.p_plus, 6),
+                 F(l.p_minus, 6), F(l.p_zero, 6), F(l.m, 6), kClassHard[l.hard_class], F(l.u, 6),
+                 F(l.entropy, 6), l.in_band ? "true" : "false", l.in_band_d_star ? "true" : "false",
+                 l.in_band_axis ? "true" : "false", F(l.d_m, 6), F(l.d_star_m, 6), F(l.axis_offset_rel, 6), l.regime,
+                 std::to_string(l.num_candidate_leaves), l.has_recon ? std::to_string(l.track_views) : "",
+                 l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
+                 F(l.cut_point_sd_mm, 4), l.truth_class ? kClassSign[*l.truth_class] : "",
+                 l.truth_class ? F(l.q_truth, 6) : "",
+                 l.deciding_leaf_reconstructed ? (*l.deciding_leaf_reconstructed ? "true" : "false") : "",
+                 F(l.q_margin, 6), F(l.q_views, 6), F(l.q_angle, 6),
+                 F(l.q_residual, 6), F(l.quality, 6), std::to_string(rank_of.at(&l))});
+  }
+  AtomicWriteFile(staging / "labels.csv", csv);
+}
 
-  // ---- CSV ----
-  {
-    std::string csv = Join({"session_id", "view_id", "bunch_instance_id", "p_plus", "p_minus", "p_zero", "m",
-                            "hard_label", "u", "entropy", "in_band", "in_band_d_star", "in_band_axis", "d_m",
-                            "d_star_min_m", "axis_offset_rel", "regime",
-                            "num_candidate_leaves", "track_views", "triangulation_angle_deg", "rms_residual_px",
-                            "cut_point_sd_mm", "true_sign", "p_true", "deciding_leaf_reconstructed", "q_margin", "q_views", "q_angle", "q_residual",
-                            "label_quality", "rank"});
-    for (const Label& l : labels) {
-      csv += Join({l.session_id, std::to_string(l.view_id), std::to_string(l.bunch_id), F(l.p_plus, 6),
-                   F(l.p_minus, 6), F(l.p_zero, 6), F(l.m, 6), kClassHard[l.hard_class], F(l.u, 6),
-                   F(l.entropy, 6), l.in_band ? "true" : "false", l.in_band_d_star ? "true" : "false",
-                   l.in_band_axis ? "true" : "false", F(l.d_m, 6), F(l.d_star_m, 6), F(l.axis_offset_rel, 6), l.regime,
-                   std::to_string(l.num_candidate_leaves), l.has_recon ? std::to_string(l.track_views) : "",
-                   l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
-                   F(l.cut_point_sd_mm, 4), l.truth_class ? kClassSign[*l.truth_class] : "",
-                   l.truth_class ? F(l.q_truth, 6) : "",
-                   l.deciding_leaf_reconstructed ? (*l.deciding_leaf_reconstructed ? "true" : "false") : "",
-                   F(l.q_margin, 6), F(l.q_views, 6), F(l.q_angle, 6),
-                   F(l.q_residual, 6), F(l.quality, 6), std::to_string(rank_of[&l])});
-    }
-    AtomicWriteFile(staging / "labels.csv", csv);
+void WriteBunchesCsv(const AuditInputs& data, const AuditNumbers& n, const fs::path& staging) {
+  const std::vector<Label>& labels = data.labels;
+  std::string csv = Join({"session_id", "bunch_instance_id", "num_labels", "mean_u", "track_views",
+                          "triangulation_angle_deg", "rms_residual_px", "cut_point_sd_mm", "min_label_quality"});
+  std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
+  for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
+  for (const auto& [key, ls] : by_bunch) {
+    double u = 0, q = 1;
+    for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
+    const Label& l = *ls.front();
+    csv += Join({l.session_id, std::to_string(l.bunch_id), std::to_string(ls.size()),
+                 F(u / static_cast<double>(ls.size()), 6), l.has_recon ? std::to_string(l.track_views) : "",
+                 l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
+                 F(l.cut_point_sd_mm, 4), F(q, 6)});
   }
-  {
-    std::string csv = Join({"session_id", "bunch_instance_id", "num_labels", "mean_u", "track_views",
-                            "triangulation_angle_deg", "rms_residual_px", "cut_point_sd_mm", "min_label_quality"});
-    std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
-    for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
-    for (const auto& [key, ls] : by_bunch) {
-      double u = 0, q = 1;
-      for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
-      const Label& l = *ls.front();
-      csv += Join({l.session_id, std::to_string(l.bunch_id), std::to_string(ls.size()),
-                   F(u / static_cast<double>(ls.size()), 6), l.has_recon ? std::to_string(l.track_views) : "",
-                   l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
-                   F(l.cut_point_sd_mm, 4), F(q, 6)});
-    }
-    AtomicWriteFile(staging / "bunches.csv", csv);
-  }
-  const std::pair<const char*, const CalibrationSubset*> subsets[] = {
-      {"all", &summary.all},
-      {"in_band", &summary.in_band},
-      {"in_band_d_star", &summary.in_band_d_star},
-      {"in_band_axis", &summary.in_band_axis},
-      {"outside_band", &summary.outside_band}};
-  if (with_truth) {
-    std::string metrics = Join({"subset", "num_labels", "ece_plus", "ece_minus", "ece_zero", "brier", "accuracy"});
-    std::string bins = Join({"subset", "event", "bin", "count", "mean_predicted", "observed_frequency",
-                             "min_predicted", "max_predicted"});
-    std::string confusion = Join({"subset", "true_sign", "hard_label", "count"});
-    for (const auto& [name, s] : subsets) {
-      metrics += Join({name, std::to_string(s->num_labels), F(s->plus.ece, 6), F(s->minus.ece, 6),
-                       F(s->zero.ece, 6), F(s->brier, 6), F(s->accuracy, 6)});
-      for (int c = 0; c < 3; ++c) {
-        const CalibrationResult& r = EventResult(*s, c);
-        for (size_t b = 0; b < r.bins.size(); ++b) {
-          const ReliabilityBin& bin = r.bins[b];
-          bins += Join({name, std::string("s=") + kClassSign[c], std::to_string(b), std::to_string(bin.count),
-                        F(bin.mean_predicted, 6), F(bin.observed_frequency, 6), F(bin.min_predicted, 6),
-                        F(bin.max_predicted, 6)});
-        }
-      }
-      for (int t = 0; t < 3; ++t) {
-        for (int p = 0; p < 3; ++p) {
-          confusion += Join({name, kClassSign[t], kClassHard[p],
-                             std::to_string(s->confusion[static_cast<size_t>(t)][static_cast<size_t>(p)])});
-        }
+  AtomicWriteFile(staging / "bunches.csv", csv);
+}
+
+void WriteCalibrationCsvs(const AuditInputs& data, const AuditNumbers& n, const fs::path& staging) {
+  const bool with_truth = n.with_truth;
+  const auto subsets = n.Subsets();
+  if (!with_truth) return;
+  std::string metrics = Join({"subset", "num_labels", "ece_plus", "ece_minus", "ece_zero", "brier", "accuracy"});
+  std::string bins = Join({"subset", "event", "bin", "count", "mean_predicted", "observed_frequency",
+                           "min_predicted", "max_predicted"});
+  std::string confusion = Join({"subset", "true_sign", "hard_label", "count"});
+  for (const auto& [name, s] : subsets) {
+    metrics += Join({name, std::to_string(s->num_labels), F(s->plus.ece, 6), F(s->minus.ece, 6),
+                     F(s->zero.ece, 6), F(s->brier, 6), F(s->accuracy, 6)});
+    for (int c = 0; c < 3; ++c) {
+      const CalibrationResult& r = EventResult(*s, c);
+      for (size_t b = 0; b < r.bins.size(); ++b) {
+        const ReliabilityBin& bin = r.bins[b];
+        bins += Join({name, std::string("s=") + kClassSign[c], std::to_string(b), std::to_string(bin.count),
+                      F(bin.mean_predicted, 6), F(bin.observed_frequency, 6), F(bin.min_predicted, 6),
+                      F(bin.max_predicted, 6)});
       }
     }
-    AtomicWriteFile(staging / "calibration.csv", metrics);
-    AtomicWriteFile(staging / "calibration_bins.csv", bins);
-    AtomicWriteFile(staging / "confusion.csv", confusion);
+    for (int t = 0; t < 3; ++t) {
+      for (int p = 0; p < 3; ++p) {
+        confusion += Join({name, kClassSign[t], kClassHard[p],
+                           std::to_string(s->confusion[static_cast<size_t>(t)][static_cast<size_t>(p)])});
+      }
+    }
   }
+  AtomicWriteFile(staging / "calibration.csv", metrics);
+  AtomicWriteFile(staging / "calibration_bins.csv", bins);
+  AtomicWriteFile(staging / "confusion.csv", confusion);
+}
 
-  // ---- HTML ----
+// The page head and navigation.
+std::string HtmlHead(const AuditInputs& data, const AuditNumbers& n) {
+  const std::vector<LoadedInput>& loaded = data.inputs;
+  const bool with_truth = n.with_truth;
   std::ostringstream html;
   std::string title = "seereach label audit";
   if (loaded.size() == 1) title += ": " + loaded.front().session.session_id;
@@ -987,15 +1044,20 @@ AuditSummary RunAudit(const AuditOptions& options) {
   if (with_truth) html << "<a href=\"#calibration\">calibration</a>";
   html << "<a href=\"#quality\">reconstruction quality</a><a href=\"#ranked\">most likely wrong</a>"
           "<a href=\"#drilldown\">per-bunch drill-down</a></nav></header>\n";
+  return html.str();
+}
 
-  // Summary.
-  std::vector<double> p_plus, p_minus, p_zero, us;
-  for (const Label& l : labels) {
-    p_plus.push_back(l.p_plus);
-    p_minus.push_back(l.p_minus);
-    p_zero.push_back(l.p_zero);
-    us.push_back(l.u);
-  }
+// The cards, the distributions of P+, P-, P0 and u, regimes and band share.
+std::string HtmlSummary(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const std::vector<Label>& labels = data.labels;
+  const AuditSummary& summary = n.summary;
+  const std::vector<const Label*>& in_band = n.in_band;
+  const std::vector<const Label*>& outside_band = n.outside_band;
+  const std::vector<double>& p_plus = n.p_plus;
+  const std::vector<double>& p_minus = n.p_minus;
+  const std::vector<double>& p_zero = n.p_zero;
+  const std::vector<double>& us = n.us;
+  std::ostringstream html;
   html << "<section id=\"summary\"><h2>Summary</h2><div class=\"cards\">"
        << Card("sessions", std::to_string(summary.num_sessions)) << Card("views", std::to_string(summary.num_views))
        << Card("bunches", std::to_string(summary.num_bunches)) << Card("labels", std::to_string(summary.num_labels))
@@ -1030,286 +1092,334 @@ AuditSummary RunAudit(const AuditOptions& options) {
                           {"#e6550d", "#3182bd"});
   }
   html << "</div></section>\n";
+  return html.str();
+}
 
-  // d versus d*.
-  {
-    const double eps = labels.empty() ? 0.1 : labels.front().band_eps;
-    svg::Plot scatter("camera distance d versus d*_min (median), coloured by regime", "d*_min (m)", "d (m)", 560, 420);
-    // d* grows without bound as a leaf nears the distant regime: the axes
-    // stop at 3 x the largest d, and points beyond sit on the edge (their
-    // tooltips give the value).
-    double hi = 0, max_d = 0;
-    int without = 0;
+// d against d*, and u against the distance to either boundary.
+std::string HtmlBand(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const std::vector<Label>& labels = data.labels;
+  const AuditSummary& summary = n.summary;
+  std::ostringstream html;
+  const double eps = labels.empty() ? 0.1 : labels.front().band_eps;
+  svg::Plot scatter("camera distance d versus d*_min (median), coloured by regime", "d*_min (m)", "d (m)", 560, 420);
+  // d* grows without bound as a leaf nears the distant regime: the axes
+  // stop at 3 x the largest d, and points beyond sit on the edge (their
+  // tooltips give the value).
+  double hi = 0, max_d = 0;
+  int without = 0;
+  for (const Label& l : labels) {
+    max_d = std::max(max_d, l.d_m);
+    if (!l.d_star_m) {
+      ++without;
+      continue;
+    }
+    hi = std::max({hi, *l.d_star_m, l.d_m});
+  }
+  hi = hi > 0 ? std::min(hi, 3 * max_d) * 1.05 : 1;
+  auto edge = [hi](double v) { return std::min(v, hi); };
+  scatter.SetXRange(0, hi);
+  scatter.SetYRange(0, hi);
+  scatter.AddBand({{0, 0}, {hi, (1 - eps) * hi}, {hi, (1 + eps) * hi}}, svg::kColourBand, 0.6);
+  scatter.AddLine(0, 0, hi, hi, "#888888", 1, true);
+  for (const Label& l : labels) {
+    if (!l.d_star_m) continue;
+    if (l.d_star_q05_m && l.d_star_q95_m && labels.size() <= 4000) {
+      scatter.AddLine(edge(*l.d_star_q05_m), edge(l.d_m), edge(*l.d_star_q95_m), edge(l.d_m), RegimeColour(l.regime),
+                      0.6);
+    }
+    scatter.AddPoint(edge(*l.d_star_m), edge(l.d_m), RegimeColour(l.regime), 3,
+                     LabelKey(l) + ": d " + F(l.d_m, 3) + " m, d* " + F(*l.d_star_m, 3) + " m, P+ " + F(l.p_plus) +
+                         ", u " + F(l.u));
+  }
+  for (const char* r : {"near-axis", "lateral", "distant", "none"}) scatter.AddLegend(r, RegimeColour(r));
+  scatter.AddLegend("band (1 \u00b1 \u03b5) d*", svg::kColourBand);
+
+  svg::Plot u_plot("uncertainty u against the relative distance to d*", "(d \u2212 d*_min) / d*_min", "u", 560, 420);
+  u_plot.SetXRange(-1, 1);
+  u_plot.SetYRange(0, 0.7);
+  u_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
+  for (const Label& l : labels) {
+    if (!l.d_star_m || *l.d_star_m <= 0) continue;
+    const double x = std::clamp((l.d_m - *l.d_star_m) / *l.d_star_m, -1.0, 1.0);
+    u_plot.AddPoint(x, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5, LabelKey(l) + ": u " + F(l.u));
+  }
+  u_plot.AddLegend("in band", "#e6550d");
+  u_plot.AddLegend("outside", "#3182bd");
+
+  // The second boundary: near-axis (ΔL ≤ r_L, s = −1) against lateral
+  // (s = +1 beyond d*), where the sign flips without passing through 0.
+  svg::Plot axis_plot("uncertainty u against the relative offset from \u0394L = r_L",
+                      "(\u0394L \u2212 r_L) / r_L", "u", 560, 420);
+  axis_plot.SetXRange(-1, 1);
+  axis_plot.SetYRange(0, 0.7);
+  axis_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
+  int without_axis = 0;
+  for (const Label& l : labels) {
+    if (!l.axis_offset_rel) {
+      ++without_axis;
+      continue;
+    }
+    const double x = std::clamp(*l.axis_offset_rel, -1.0, 1.0);
+    axis_plot.AddPoint(x, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5,
+                       LabelKey(l) + ": (\u0394L \u2212 r_L)/r_L " + F(*l.axis_offset_rel, 3) + ", u " + F(l.u));
+  }
+  axis_plot.AddLegend("in band", "#e6550d");
+  axis_plot.AddLegend("outside", "#3182bd");
+  html << "<section id=\"band\"><h2>d versus d*</h2><p class=\"note\">Band: |d \u2212 d*_min| \u2264 \u03b5 d*_min with "
+          "\u03b5 = "
+       << F(eps, 3) << "; horizontal whiskers: 5\u201395 % of d*_min. " << without
+       << " label(s) have no lateral leaf in any sample (no d*) and are not drawn. The second boundary, "
+          "where the sign flips between \u22121 and +1: |\u0394L \u2212 r_L| \u2264 \u03b5 r_L for the "
+          "near-axis or lateral leaf closest to it (median over samples); "
+       << without_axis << " label(s) have no such leaf. In band: near either boundary ("
+       << summary.num_in_band_d_star << " near d*, " << summary.num_in_band_axis
+       << " near \u0394L = r_L).</p><div class=\"grid\">" << scatter.Render() << u_plot.Render()
+       << axis_plot.Render() << "</div></section>\n";
+  return html.str();
+}
+
+// Calibration against the true sign, the targets, reliability diagrams and confusion tables.
+std::string HtmlCalibration(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const AuditSummary& summary = n.summary;
+  const bool with_truth = n.with_truth;
+  const auto subsets = n.Subsets();
+  const int num_missing_leaf = n.num_missing_leaf;
+  const int num_signed_with_check = n.num_signed_with_check;
+  const CalibrationSubset& reconstructed = n.reconstructed;
+  const bool u_target = n.u_target;
+  const bool has_u_ratio = n.has_u_ratio;
+  const double u_ratio = n.u_ratio;
+  std::ostringstream html;
+  if (!with_truth) return "";
+  html << "<section id=\"calibration\"><h2>Calibration against the true sign</h2><p class=\"note\">"
+       << summary.num_labels_with_truth << " of " << summary.num_labels
+       << " labels matched to ground_truth.json. ECE with " << options.num_calibration_bins
+       << " equal-mass bins (ties kept in one bin); Brier = mean of \u03a3_c (p_c \u2212 [c = s])\u00b2 over "
+          "(P+, P\u2212, P0).</p>";
+  html << "<table><tr><th class=\"l\">subset</th><th>labels</th><th>ECE s=+1</th><th>ECE s=\u22121</th><th>ECE "
+          "s=0</th><th>Brier</th><th>accuracy</th></tr>";
+  for (const auto& [name, s] : subsets) {
+    html << "<tr><th class=\"l\">" << name << "</th><td>" << s->num_labels << "</td><td>" << F(s->plus.ece, 4)
+         << "</td><td>" << F(s->minus.ece, 4) << "</td><td>" << F(s->zero.ece, 4) << "</td><td>" << F(s->brier, 4)
+         << "</td><td>" << F(100 * s->accuracy, 2) << " %</td></tr>";
+  }
+  html << "</table>";
+  if (num_signed_with_check > 0) {
+    html << "<p class=\"note\">Of the " << num_signed_with_check
+         << " labels whose true sign is \u00b11, " << num_missing_leaf
+         << " have none of the leaves that decide it in the reconstruction, so no label could get them right. "
+            "On the other "
+         << reconstructed.num_labels << " labels: accuracy " << F(100 * reconstructed.accuracy, 2) << " %, Brier "
+         << F(reconstructed.brier, 4) << ", ECE s=+1 / \u22121 / 0 " << F(reconstructed.plus.ece, 4) << " / "
+         << F(reconstructed.minus.ece, 4) << " / " << F(reconstructed.zero.ece, 4) << ".</p>";
+  }
+  html << "<h3>Acceptance targets</h3><table><tr><th class=\"l\">target</th><th>measured</th><th></th></tr>";
+  for (int c = 0; c < 3; ++c) {
+    const double ece = EventResult(summary.all, c).ece;
+    html << "<tr><td class=\"l\">ECE s=" << kClassSign[c] << " \u2264 " << F(kTargetMaxEce, 2) << "</td><td>"
+         << F(ece, 4) << "</td><td>" << PassFail(ece <= kTargetMaxEce) << "</td></tr>";
+  }
+  html << "<tr><td class=\"l\">Brier \u2264 " << F(kTargetMaxBrier, 2) << "</td><td>" << F(summary.all.brier, 4)
+       << "</td><td>" << PassFail(summary.all.brier <= kTargetMaxBrier) << "</td></tr>";
+  html << "<tr><td class=\"l\">accuracy outside the band \u2265 " << F(100 * kTargetMinAccuracyOutsideBand, 0)
+       << " %</td><td>" << F(100 * summary.outside_band.accuracy, 2) << " %</td><td>"
+       << PassFail(summary.outside_band.accuracy >= kTargetMinAccuracyOutsideBand) << "</td></tr>";
+  html << "<tr><td class=\"l\">mean u in band \u2265 " << F(kTargetMinUncertaintyRatio, 0)
+       << " \u00d7 outside</td><td>"
+       << (has_u_ratio ? F(u_ratio, 2) + " \u00d7" : "u is 0 outside the band") << "</td><td>" << PassFail(u_target)
+       << "</td></tr></table>";
+  html << "<div class=\"grid\">";
+  const char* const event_titles[] = {"s = +1 (P+)", "s = \u22121 (P\u2212)", "s = 0 (P0)"};
+  for (int c = 0; c < 3; ++c) {
+    std::vector<svg::ReliabilitySeries> series;
+    const std::pair<const char*, const char*> colours[] = {{"all", "#333333"}, {"in band", "#e6550d"},
+                                                           {"outside", "#3182bd"}};
+    for (int k = 0; k < 3; ++k) {
+      const CalibrationResult& r = EventResult(*subsets[k].second, c);
+      svg::ReliabilitySeries s{colours[k].first, colours[k].second, {}, {}, {}};
+      for (const ReliabilityBin& b : r.bins) {
+        s.mean_predicted.push_back(b.mean_predicted);
+        s.observed_frequency.push_back(b.observed_frequency);
+        s.counts.push_back(b.count);
+      }
+      series.push_back(std::move(s));
+    }
+    html << svg::ReliabilityDiagram(std::string("reliability, ") + event_titles[c], series);
+  }
+  html << "</div><div class=\"grid\">" << ConfusionTable(summary.all.confusion, "all labels")
+       << ConfusionTable(summary.in_band.confusion, "inside the band")
+       << ConfusionTable(summary.outside_band.confusion, "outside the band") << "</div></section>\n";
+  return html.str();
+}
+
+// The reconstruction quality behind the labels, per bunch.
+std::string HtmlQuality(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const std::vector<Label>& labels = data.labels;
+  const std::vector<LoadedInput>& loaded = data.inputs;
+  const std::set<std::pair<int, int64_t>>& drilled = n.drilled;
+  std::ostringstream html;
+  html << "<section id=\"quality\"><h2>Reconstruction quality behind the labels</h2>";
+  const bool any_recon = std::any_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.recon.has_value(); });
+  if (!any_recon) {
+    html << "<p class=\"note\">No reconstruction given (--recon): geometry factors of the label quality are 1.</p>";
+  }
+  std::vector<double> quality;
+  for (const Label& l : labels) quality.push_back(l.quality);
+  html << "<p class=\"note\">Label quality q = q_margin \u00b7 q_views \u00b7 q_angle \u00b7 q_residual \u00b7 q_truth "
+          "(docs/audit.md): normalised margin of the label's own target, cut point seen in \u2265 3 views, "
+          "triangulation angle \u2265 "
+       << F(kReferenceAngleDeg, 1)
+       << "\u00b0, RMS residual \u2264 2\u03c3, and the probability the label gives the true sign.</p><div class=\"grid\">"
+       << svg::Histogram("label quality", "q", quality, 20, 0, 1, "#3182bd");
+  if (any_recon) {
+    svg::Plot geo("cut point uncertainty against label uncertainty", "cut point sd (mm, largest axis)", "u", 460, 300);
     for (const Label& l : labels) {
-      max_d = std::max(max_d, l.d_m);
-      if (!l.d_star_m) {
-        ++without;
-        continue;
-      }
-      hi = std::max({hi, *l.d_star_m, l.d_m});
+      if (l.cut_point_sd_mm) geo.AddPoint(*l.cut_point_sd_mm, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5, LabelKey(l));
     }
-    hi = hi > 0 ? std::min(hi, 3 * max_d) * 1.05 : 1;
-    auto edge = [hi](double v) { return std::min(v, hi); };
-    scatter.SetXRange(0, hi);
-    scatter.SetYRange(0, hi);
-    scatter.AddBand({{0, 0}, {hi, (1 - eps) * hi}, {hi, (1 + eps) * hi}}, svg::kColourBand, 0.6);
-    scatter.AddLine(0, 0, hi, hi, "#888888", 1, true);
-    for (const Label& l : labels) {
-      if (!l.d_star_m) continue;
-      if (l.d_star_q05_m && l.d_star_q95_m && labels.size() <= 4000) {
-        scatter.AddLine(edge(*l.d_star_q05_m), edge(l.d_m), edge(*l.d_star_q95_m), edge(l.d_m), RegimeColour(l.regime),
-                        0.6);
-      }
-      scatter.AddPoint(edge(*l.d_star_m), edge(l.d_m), RegimeColour(l.regime), 3,
-                       LabelKey(l) + ": d " + F(l.d_m, 3) + " m, d* " + F(*l.d_star_m, 3) + " m, P+ " + F(l.p_plus) +
-                           ", u " + F(l.u));
-    }
-    for (const char* r : {"near-axis", "lateral", "distant", "none"}) scatter.AddLegend(r, RegimeColour(r));
-    scatter.AddLegend("band (1 \u00b1 \u03b5) d*", svg::kColourBand);
-
-    svg::Plot u_plot("uncertainty u against the relative distance to d*", "(d \u2212 d*_min) / d*_min", "u", 560, 420);
-    u_plot.SetXRange(-1, 1);
-    u_plot.SetYRange(0, 0.7);
-    u_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
-    for (const Label& l : labels) {
-      if (!l.d_star_m || *l.d_star_m <= 0) continue;
-      const double x = std::clamp((l.d_m - *l.d_star_m) / *l.d_star_m, -1.0, 1.0);
-      u_plot.AddPoint(x, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5, LabelKey(l) + ": u " + F(l.u));
-    }
-    u_plot.AddLegend("in band", "#e6550d");
-    u_plot.AddLegend("outside", "#3182bd");
-
-    // The second boundary: near-axis (ΔL ≤ r_L, s = −1) against lateral
-    // (s = +1 beyond d*), where the sign flips without passing through 0.
-    svg::Plot axis_plot("uncertainty u against the relative offset from \u0394L = r_L",
-                        "(\u0394L \u2212 r_L) / r_L", "u", 560, 420);
-    axis_plot.SetXRange(-1, 1);
-    axis_plot.SetYRange(0, 0.7);
-    axis_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
-    int without_axis = 0;
-    for (const Label& l : labels) {
-      if (!l.axis_offset_rel) {
-        ++without_axis;
-        continue;
-      }
-      const double x = std::clamp(*l.axis_offset_rel, -1.0, 1.0);
-      axis_plot.AddPoint(x, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5,
-                         LabelKey(l) + ": (\u0394L \u2212 r_L)/r_L " + F(*l.axis_offset_rel, 3) + ", u " + F(l.u));
-    }
-    axis_plot.AddLegend("in band", "#e6550d");
-    axis_plot.AddLegend("outside", "#3182bd");
-    html << "<section id=\"band\"><h2>d versus d*</h2><p class=\"note\">Band: |d \u2212 d*_min| \u2264 \u03b5 d*_min with "
-            "\u03b5 = "
-         << F(eps, 3) << "; horizontal whiskers: 5\u201395 % of d*_min. " << without
-         << " label(s) have no lateral leaf in any sample (no d*) and are not drawn. The second boundary, "
-            "where the sign flips between \u22121 and +1: |\u0394L \u2212 r_L| \u2264 \u03b5 r_L for the "
-            "near-axis or lateral leaf closest to it (median over samples); "
-         << without_axis << " label(s) have no such leaf. In band: near either boundary ("
-         << summary.num_in_band_d_star << " near d*, " << summary.num_in_band_axis
-         << " near \u0394L = r_L).</p><div class=\"grid\">" << scatter.Render() << u_plot.Render()
-         << axis_plot.Render() << "</div></section>\n";
+    geo.AddLegend("in band", "#e6550d");
+    geo.AddLegend("outside", "#3182bd");
+    html << geo.Render();
   }
-
-  // Calibration.
-  if (with_truth) {
-    html << "<section id=\"calibration\"><h2>Calibration against the true sign</h2><p class=\"note\">"
-         << summary.num_labels_with_truth << " of " << summary.num_labels
-         << " labels matched to ground_truth.json. ECE with " << options.num_calibration_bins
-         << " equal-mass bins (ties kept in one bin); Brier = mean of \u03a3_c (p_c \u2212 [c = s])\u00b2 over "
-            "(P+, P\u2212, P0).</p>";
-    html << "<table><tr><th class=\"l\">subset</th><th>labels</th><th>ECE s=+1</th><th>ECE s=\u22121</th><th>ECE "
-            "s=0</th><th>Brier</th><th>accuracy</th></tr>";
-    for (const auto& [name, s] : subsets) {
-      html << "<tr><th class=\"l\">" << name << "</th><td>" << s->num_labels << "</td><td>" << F(s->plus.ece, 4)
-           << "</td><td>" << F(s->minus.ece, 4) << "</td><td>" << F(s->zero.ece, 4) << "</td><td>" << F(s->brier, 4)
-           << "</td><td>" << F(100 * s->accuracy, 2) << " %</td></tr>";
-    }
-    html << "</table>";
-    if (num_signed_with_check > 0) {
-      html << "<p class=\"note\">Of the " << num_signed_with_check
-           << " labels whose true sign is \u00b11, " << num_missing_leaf
-           << " have none of the leaves that decide it in the reconstruction, so no label could get them right. "
-              "On the other "
-           << reconstructed.num_labels << " labels: accuracy " << F(100 * reconstructed.accuracy, 2) << " %, Brier "
-           << F(reconstructed.brier, 4) << ", ECE s=+1 / \u22121 / 0 " << F(reconstructed.plus.ece, 4) << " / "
-           << F(reconstructed.minus.ece, 4) << " / " << F(reconstructed.zero.ece, 4) << ".</p>";
-    }
-    html << "<h3>Acceptance targets</h3><table><tr><th class=\"l\">target</th><th>measured</th><th></th></tr>";
-    for (int c = 0; c < 3; ++c) {
-      const double ece = EventResult(summary.all, c).ece;
-      html << "<tr><td class=\"l\">ECE s=" << kClassSign[c] << " \u2264 " << F(kTargetMaxEce, 2) << "</td><td>"
-           << F(ece, 4) << "</td><td>" << PassFail(ece <= kTargetMaxEce) << "</td></tr>";
-    }
-    html << "<tr><td class=\"l\">Brier \u2264 " << F(kTargetMaxBrier, 2) << "</td><td>" << F(summary.all.brier, 4)
-         << "</td><td>" << PassFail(summary.all.brier <= kTargetMaxBrier) << "</td></tr>";
-    html << "<tr><td class=\"l\">accuracy outside the band \u2265 " << F(100 * kTargetMinAccuracyOutsideBand, 0)
-         << " %</td><td>" << F(100 * summary.outside_band.accuracy, 2) << " %</td><td>"
-         << PassFail(summary.outside_band.accuracy >= kTargetMinAccuracyOutsideBand) << "</td></tr>";
-    html << "<tr><td class=\"l\">mean u in band \u2265 " << F(kTargetMinUncertaintyRatio, 0)
-         << " \u00d7 outside</td><td>"
-         << (has_u_ratio ? F(u_ratio, 2) + " \u00d7" : "u is 0 outside the band") << "</td><td>" << PassFail(u_target)
-         << "</td></tr></table>";
-    html << "<div class=\"grid\">";
-    const char* const event_titles[] = {"s = +1 (P+)", "s = \u22121 (P\u2212)", "s = 0 (P0)"};
-    for (int c = 0; c < 3; ++c) {
-      std::vector<svg::ReliabilitySeries> series;
-      const std::pair<const char*, const char*> colours[] = {{"all", "#333333"}, {"in band", "#e6550d"},
-                                                             {"outside", "#3182bd"}};
-      for (int k = 0; k < 3; ++k) {
-        const CalibrationResult& r = EventResult(*subsets[k].second, c);
-        svg::ReliabilitySeries s{colours[k].first, colours[k].second, {}, {}, {}};
-        for (const ReliabilityBin& b : r.bins) {
-          s.mean_predicted.push_back(b.mean_predicted);
-          s.observed_frequency.push_back(b.observed_frequency);
-          s.counts.push_back(b.count);
-        }
-        series.push_back(std::move(s));
-      }
-      html << svg::ReliabilityDiagram(std::string("reliability, ") + event_titles[c], series);
-    }
-    html << "</div><div class=\"grid\">" << ConfusionTable(summary.all.confusion, "all labels")
-         << ConfusionTable(summary.in_band.confusion, "inside the band")
-         << ConfusionTable(summary.outside_band.confusion, "outside the band") << "</div></section>\n";
+  html << "</div>";
+  html << "<table><tr><th class=\"l\">session</th><th>bunch</th><th>labels</th><th>mean u</th><th>views</th>"
+          "<th>angle (\u00b0)</th><th>RMS residual (px)</th><th>cut point sd (mm)</th><th>min quality</th></tr>";
+  std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
+  for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
+  for (const auto& [key, ls] : by_bunch) {
+    double u = 0, q = 1;
+    for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
+    const Label& l = *ls.front();
+    const std::string bunch_cell = drilled.count(key)
+                                       ? "<a href=\"#" + AnchorOf(key.first, key.second) + "\">" +
+                                             std::to_string(key.second) + "</a>"
+                                       : std::to_string(key.second);
+    html << "<tr><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << bunch_cell << "</td><td>"
+         << ls.size() << "</td><td>" << F(u / static_cast<double>(ls.size())) << "</td><td>"
+         << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
+         << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
+         << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td><td>" << F(l.cut_point_sd_mm, 2) << "</td><td>"
+         << F(q) << "</td></tr>";
   }
+  html << "</table></section>\n";
+  return html.str();
+}
 
-  // Reconstruction quality.
-  {
-    html << "<section id=\"quality\"><h2>Reconstruction quality behind the labels</h2>";
-    const bool any_recon = std::any_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.recon.has_value(); });
-    if (!any_recon) {
-      html << "<p class=\"note\">No reconstruction given (--recon): geometry factors of the label quality are 1.</p>";
+// The labels most likely to be wrong.
+std::string HtmlRanked(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const bool with_truth = n.with_truth;
+  const std::vector<const Label*>& ranked = n.ranked;
+  const std::set<std::pair<int, int64_t>>& drilled = n.drilled;
+  std::ostringstream html;
+  html << "<section id=\"ranked\"><h2>Labels most likely to be wrong</h2><table><tr><th>rank</th><th "
+          "class=\"l\">session</th><th>view</th><th>bunch</th><th>label</th><th>P+</th><th>P\u2212</th><th>P0</th>"
+          "<th>u</th><th>in band</th><th>views</th><th>angle (\u00b0)</th><th>RMS (px)</th>";
+  if (with_truth) html << "<th>true s</th><th>P(true s)</th><th>deciding leaf reconstructed</th>";
+  html << "<th>quality</th></tr>";
+  for (size_t i = 0; i < ranked.size() && static_cast<int>(i) < options.num_ranked; ++i) {
+    const Label& l = *ranked[i];
+    const bool linked = drilled.count({l.input, l.bunch_id}) > 0;
+    html << "<tr><td>" << i + 1 << "</td><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << l.view_id
+         << "</td><td>"
+         << (linked ? "<a href=\"#" + AnchorOf(l.input, l.bunch_id) + "\">" + std::to_string(l.bunch_id) + "</a>"
+                    : std::to_string(l.bunch_id))
+         << "</td><td style=\"color:" << kClassColour[l.hard_class] << "\">" << kClassHard[l.hard_class]
+         << "</td><td>" << F(l.p_plus) << "</td><td>" << F(l.p_minus) << "</td><td>" << F(l.p_zero) << "</td><td>"
+         << F(l.u) << "</td><td>" << (l.in_band ? "yes" : "no") << "</td><td>"
+         << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
+         << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
+         << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td>";
+    if (with_truth) {
+      html << "<td>" << (l.truth_class ? kClassSign[*l.truth_class] : "") << "</td><td>"
+           << (l.truth_class ? F(l.q_truth) : "") << "</td><td>"
+           << (l.deciding_leaf_reconstructed ? (*l.deciding_leaf_reconstructed ? "yes" : "no") : "") << "</td>";
     }
-    std::vector<double> quality;
-    for (const Label& l : labels) quality.push_back(l.quality);
-    html << "<p class=\"note\">Label quality q = q_margin \u00b7 q_views \u00b7 q_angle \u00b7 q_residual \u00b7 q_truth "
-            "(docs/audit.md): normalised margin of the label's own target, cut point seen in \u2265 3 views, "
-            "triangulation angle \u2265 "
-         << F(kReferenceAngleDeg, 1)
-         << "\u00b0, RMS residual \u2264 2\u03c3, and the probability the label gives the true sign.</p><div class=\"grid\">"
-         << svg::Histogram("label quality", "q", quality, 20, 0, 1, "#3182bd");
-    if (any_recon) {
-      svg::Plot geo("cut point uncertainty against label uncertainty", "cut point sd (mm, largest axis)", "u", 460, 300);
-      for (const Label& l : labels) {
-        if (l.cut_point_sd_mm) geo.AddPoint(*l.cut_point_sd_mm, l.u, l.in_band ? "#e6550d" : "#3182bd", 2.5, LabelKey(l));
-      }
-      geo.AddLegend("in band", "#e6550d");
-      geo.AddLegend("outside", "#3182bd");
-      html << geo.Render();
-    }
-    html << "</div>";
-    html << "<table><tr><th class=\"l\">session</th><th>bunch</th><th>labels</th><th>mean u</th><th>views</th>"
-            "<th>angle (\u00b0)</th><th>RMS residual (px)</th><th>cut point sd (mm)</th><th>min quality</th></tr>";
-    std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
-    for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
-    for (const auto& [key, ls] : by_bunch) {
-      double u = 0, q = 1;
-      for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
-      const Label& l = *ls.front();
-      const std::string bunch_cell = drilled.count(key)
-                                         ? "<a href=\"#" + AnchorOf(key.first, key.second) + "\">" +
-                                               std::to_string(key.second) + "</a>"
-                                         : std::to_string(key.second);
-      html << "<tr><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << bunch_cell << "</td><td>"
-           << ls.size() << "</td><td>" << F(u / static_cast<double>(ls.size())) << "</td><td>"
-           << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
-           << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
-           << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td><td>" << F(l.cut_point_sd_mm, 2) << "</td><td>"
-           << F(q) << "</td></tr>";
-    }
-    html << "</table></section>\n";
+    html << "<td>" << F(l.quality) << "</td></tr>";
   }
+  html << "</table></section>\n";
+  return html.str();
+}
 
-  // Ranked.
-  {
-    html << "<section id=\"ranked\"><h2>Labels most likely to be wrong</h2><table><tr><th>rank</th><th "
-            "class=\"l\">session</th><th>view</th><th>bunch</th><th>label</th><th>P+</th><th>P\u2212</th><th>P0</th>"
-            "<th>u</th><th>in band</th><th>views</th><th>angle (\u00b0)</th><th>RMS (px)</th>";
-    if (with_truth) html << "<th>true s</th><th>P(true s)</th><th>deciding leaf reconstructed</th>";
-    html << "<th>quality</th></tr>";
-    for (size_t i = 0; i < ranked.size() && static_cast<int>(i) < options.num_ranked; ++i) {
-      const Label& l = *ranked[i];
-      const bool linked = drilled.count({l.input, l.bunch_id}) > 0;
-      html << "<tr><td>" << i + 1 << "</td><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << l.view_id
-           << "</td><td>"
-           << (linked ? "<a href=\"#" + AnchorOf(l.input, l.bunch_id) + "\">" + std::to_string(l.bunch_id) + "</a>"
-                      : std::to_string(l.bunch_id))
-           << "</td><td style=\"color:" << kClassColour[l.hard_class] << "\">" << kClassHard[l.hard_class]
-           << "</td><td>" << F(l.p_plus) << "</td><td>" << F(l.p_minus) << "</td><td>" << F(l.p_zero) << "</td><td>"
-           << F(l.u) << "</td><td>" << (l.in_band ? "yes" : "no") << "</td><td>"
-           << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
-           << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
-           << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td>";
-      if (with_truth) {
-        html << "<td>" << (l.truth_class ? kClassSign[*l.truth_class] : "") << "</td><td>"
-             << (l.truth_class ? F(l.q_truth) : "") << "</td><td>"
-             << (l.deciding_leaf_reconstructed ? (*l.deciding_leaf_reconstructed ? "yes" : "no") : "") << "</td>";
-      }
-      html << "<td>" << F(l.quality) << "</td></tr>";
-    }
-    html << "</table></section>\n";
+// Per bunch: its crop, the belief plots and its labels (writes the crops into `staging`).
+std::string HtmlDrilldown(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options, const fs::path& staging) {
+  const std::vector<Label>& labels = data.labels;
+  const std::vector<LoadedInput>& loaded = data.inputs;
+  const AuditSummary& summary = n.summary;
+  const bool with_truth = n.with_truth;
+  const std::vector<const Label*>& drill = n.drill;
+  std::ostringstream html;
+  html << "<section id=\"drilldown\"><h2>Per-bunch drill-down</h2><p class=\"note\">" << drill.size()
+       << " bunch(es), lowest label quality first; each shows the view of its lowest-quality label. White dot: "
+          "reprojected cut point; yellow: its 2\u03c3 ellipse; leaf outlines coloured by their most probable "
+          "regime (orange near-axis, green lateral, purple distant, grey not between).";
+  html << " Belief plots: ";
+  if (summary.belief_histogram_source == "none") {
+    html << "none (no --belief given).";
+  } else if (summary.belief_histogram_source == "samples") {
+    html << "histograms of the draws in samples.bin (belief --keep-samples), one outline per leaf.";
+  } else {
+    html << "histograms of the draws in samples.bin where the belief kept them (--keep-samples), otherwise "
+            "5\u201395 % ranges with the median from the quantile summaries in belief.json.";
   }
-
-  // Drill-down.
-  {
-    html << "<section id=\"drilldown\"><h2>Per-bunch drill-down</h2><p class=\"note\">" << drill.size()
-         << " bunch(es), lowest label quality first; each shows the view of its lowest-quality label. White dot: "
-            "reprojected cut point; yellow: its 2\u03c3 ellipse; leaf outlines coloured by their most probable "
-            "regime (orange near-axis, green lateral, purple distant, grey not between).";
-    html << " Belief plots: ";
-    if (summary.belief_histogram_source == "none") {
-      html << "none (no --belief given).";
-    } else if (summary.belief_histogram_source == "samples") {
-      html << "histograms of the draws in samples.bin (belief --keep-samples), one outline per leaf.";
-    } else {
-      html << "histograms of the draws in samples.bin where the belief kept them (--keep-samples), otherwise "
-              "5\u201395 % ranges with the median from the quantile summaries in belief.json.";
+  html << "</p>";
+  for (const Label* l : drill) {
+    const LoadedInput& in = loaded[static_cast<size_t>(l->input)];
+    const BeliefEntry* entry = nullptr;
+    if (in.belief) {
+      for (const BeliefEntry& e : in.belief->entries) {
+        if (e.view_id == l->view_id && e.bunch_instance_id == l->bunch_id) entry = &e;
+      }
     }
-    html << "</p>";
-    for (const Label* l : drill) {
-      const LoadedInput& in = loaded[static_cast<size_t>(l->input)];
-      const BeliefEntry* entry = nullptr;
-      if (in.belief) {
-        for (const BeliefEntry& e : in.belief->entries) {
-          if (e.view_id == l->view_id && e.bunch_instance_id == l->bunch_id) entry = &e;
-        }
-      }
-      const std::string crop_name =
-          "s" + std::to_string(l->input) + "-v" + std::to_string(l->view_id) + "-b" + std::to_string(l->bunch_id) + ".png";
-      const Crop crop = RenderCrop(in, *l, entry, staging, crop_name, options.crop_size_px);
-      html << "<div class=\"bunch\" id=\"" << AnchorOf(l->input, l->bunch_id) << "\"><h3>" << EscapeXml(l->session_id)
-           << " \u00b7 bunch " << l->bunch_id << " \u00b7 view " << l->view_id << "</h3>";
-      if (!crop.note.empty()) html << "<p class=\"note\">" << EscapeXml(crop.note) << "</p>";
-      html << "<div class=\"grid\">" << crop.svg;
-      if (entry && entry->leaves.empty()) html << "<p class=\"note\">no candidate leaf in this view</p>";
-      const auto draws = in.draws.find({l->view_id, l->bunch_id});
-      if (entry && !entry->leaves.empty() && draws != in.draws.end()) {
-        html << LeafHistograms("\u0394L per leaf", "\u0394L (m)", draws->second, *entry, 0)
-             << LeafHistograms("L per leaf", "L (m)", draws->second, *entry, 1)
-             << LeafHistograms("d* per leaf", "d* (m)", draws->second, *entry, 2);
-      } else if (entry && !entry->leaves.empty()) {
-        html << QuantileStrips("\u0394L per leaf", "\u0394L (m)", *entry, 0)
-             << QuantileStrips("L per leaf", "L (m)", *entry, 1) << QuantileStrips("d* per leaf", "d* (m)", *entry, 2);
-      }
-      html << "</div><table><tr><th>view</th><th>d (m)</th><th>d*_min (m)</th><th>regime</th><th>P+</th><th>P\u2212</th>"
-              "<th>P0</th><th>u</th><th>in band</th>"
-           << (with_truth ? "<th>true s</th>" : "") << "<th>quality</th></tr>";
-      for (const Label& other : labels) {
-        if (other.input != l->input || other.bunch_id != l->bunch_id) continue;
-        html << "<tr><td>" << other.view_id << "</td><td>" << F(other.d_m) << "</td><td>" << F(other.d_star_m)
-             << "</td><td style=\"color:" << RegimeColour(other.regime) << "\">" << other.regime << "</td><td>"
-             << F(other.p_plus) << "</td><td>" << F(other.p_minus) << "</td><td>" << F(other.p_zero) << "</td><td>"
-             << F(other.u) << "</td><td>" << (other.in_band ? "yes" : "no") << "</td>";
-        if (with_truth) html << "<td>" << (other.truth_class ? kClassSign[*other.truth_class] : "") << "</td>";
-        html << "<td>" << F(other.quality) << "</td></tr>";
-      }
-      html << "</table></div>\n";
+    const std::string crop_name =
+        "s" + std::to_string(l->input) + "-v" + std::to_string(l->view_id) + "-b" + std::to_string(l->bunch_id) + ".png";
+    const Crop crop = RenderCrop(in, *l, entry, staging, crop_name, options.crop_size_px);
+    html << "<div class=\"bunch\" id=\"" << AnchorOf(l->input, l->bunch_id) << "\"><h3>" << EscapeXml(l->session_id)
+         << " \u00b7 bunch " << l->bunch_id << " \u00b7 view " << l->view_id << "</h3>";
+    if (!crop.note.empty()) html << "<p class=\"note\">" << EscapeXml(crop.note) << "</p>";
+    html << "<div class=\"grid\">" << crop.svg;
+    if (entry && entry->leaves.empty()) html << "<p class=\"note\">no candidate leaf in this view</p>";
+    const auto draws = in.draws.find({l->view_id, l->bunch_id});
+    if (entry && !entry->leaves.empty() && draws != in.draws.end()) {
+      html << LeafHistograms("\u0394L per leaf", "\u0394L (m)", draws->second, *entry, 0)
+           << LeafHistograms("L per leaf", "L (m)", draws->second, *entry, 1)
+           << LeafHistograms("d* per leaf", "d* (m)", draws->second, *entry, 2);
+    } else if (entry && !entry->leaves.empty()) {
+      html << QuantileStrips("\u0394L per leaf", "\u0394L (m)", *entry, 0)
+           << QuantileStrips("L per leaf", "L (m)", *entry, 1) << QuantileStrips("d* per leaf", "d* (m)", *entry, 2);
     }
-    html << "</section>\n";
+    html << "</div><table><tr><th>view</th><th>d (m)</th><th>d*_min (m)</th><th>regime</th><th>P+</th><th>P\u2212</th>"
+            "<th>P0</th><th>u</th><th>in band</th>"
+         << (with_truth ? "<th>true s</th>" : "") << "<th>quality</th></tr>";
+    for (const Label& other : labels) {
+      if (other.input != l->input || other.bunch_id != l->bunch_id) continue;
+      html << "<tr><td>" << other.view_id << "</td><td>" << F(other.d_m) << "</td><td>" << F(other.d_star_m)
+           << "</td><td style=\"color:" << RegimeColour(other.regime) << "\">" << other.regime << "</td><td>"
+           << F(other.p_plus) << "</td><td>" << F(other.p_minus) << "</td><td>" << F(other.p_zero) << "</td><td>"
+           << F(other.u) << "</td><td>" << (other.in_band ? "yes" : "no") << "</td>";
+      if (with_truth) html << "<td>" << (other.truth_class ? kClassSign[*other.truth_class] : "") << "</td>";
+      html << "<td>" << F(other.quality) << "</td></tr>";
+    }
+    html << "</table></div>\n";
   }
-  html << "</body></html>\n";
-  AtomicWriteFile(staging / kAuditReportFileName, html.str());
+  html << "</section>\n";
+  return html.str();
+}
 
-  // ---- JSON ----
+Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options) {
+  const std::vector<LoadedInput>& loaded = data.inputs;
+  const AuditSummary& summary = n.summary;
+  const bool with_truth = n.with_truth;
+  const auto subsets = n.Subsets();
+  const std::vector<const Label*>& ranked = n.ranked;
+  const int num_missing_leaf = n.num_missing_leaf;
+  const int num_signed_with_check = n.num_signed_with_check;
+  const CalibrationSubset& reconstructed = n.reconstructed;
+  const bool u_target = n.u_target;
+  const bool has_u_ratio = n.has_u_ratio;
+  const double u_ratio = n.u_ratio;
+  const std::vector<double>& p_plus = n.p_plus;
+  const std::vector<double>& p_minus = n.p_minus;
+  const std::vector<double>& p_zero = n.p_zero;
+  const std::vector<double>& us = n.us;
   Json j;
   j["format"] = "seereach.audit";
   j["format_version"] = kAuditFormatVersion;
@@ -1386,9 +1496,33 @@ AuditSummary RunAudit(const AuditOptions& options) {
   const auto non_finite = FindNonFiniteNumbers(j);
   SEEREACH_CHECK(non_finite.empty(), "audit.json would hold a non-finite number");
   RequireJsonSchema(j, "audit.schema.json", kAuditFileName);
-  WriteJsonFile(staging / kAuditFileName, j);
+  return j;
 
+}
+
+}  // namespace
+
+AuditSummary RunAudit(const AuditOptions& options) {
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError(error);
+  AuditInputs data = LoadAuditInputs(options);
+  AuditNumbers numbers = ComputeAuditNumbers(data, options);
+  numbers.summary.belief_histogram_source = LoadDrilldownDraws(options, numbers.drill, &data.inputs);
+
+  AtomicDirectory directory(options.output_dir, options.overwrite);
+  const fs::path& staging = directory.staging();
+  WriteLabelsCsv(data, numbers, staging);
+  WriteBunchesCsv(data, numbers, staging);
+  WriteCalibrationCsvs(data, numbers, staging);
+  const std::string html = HtmlHead(data, numbers) + HtmlSummary(data, numbers, options) +
+                           HtmlBand(data, numbers, options) + HtmlCalibration(data, numbers, options) +
+                           HtmlQuality(data, numbers, options) + HtmlRanked(data, numbers, options) +
+                           HtmlDrilldown(data, numbers, options, staging) + "</body></html>\n";
+  AtomicWriteFile(staging / kAuditReportFileName, html);
+  WriteJsonFile(staging / kAuditFileName, AuditJson(data, numbers, options));
   directory.Commit();
+
+  AuditSummary summary = numbers.summary;
   summary.report_file = options.output_dir / kAuditReportFileName;
   return summary;
 }

@@ -4,6 +4,7 @@ add_library(seereach_core
   blas_threads.cc
   atomic_file.cc
   json.cc
+  config_file.cc
   log.cc
   progress.cc
   rng.cc

@@ -7,12 +7,12 @@
 
 #include <fmt/format.h>
 
+#include "core/config_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/rng.h"
 #include "core/sha256.h"
 #include "dataset/dataset.h"
-#include "pipeline/run_config.h"
 #include "sim/cultivar.h"
 
 namespace fs = std::filesystem;

@@ -4,4 +4,4 @@
 add_library(seereach_experiment config.cc policy_table.cc stats.cc runner.cc report.cc)
 target_link_libraries(seereach_experiment PUBLIC seereach_core seereach_sim seereach_dataset seereach_policy
                       seereach_planner
-                      PRIVATE seereach_trainer seereach_policy_export seereach_batch fmt::fmt)
+                      PRIVATE seereach_trainer seereach_policy_export fmt::fmt)

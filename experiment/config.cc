@@ -10,11 +10,11 @@
 
 #include <fmt/format.h>
 
+#include "core/config_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/sha256.h"
 #include "experiment/policy_table.h"
-#include "pipeline/run_config.h"
 #include "sim/cultivar.h"
 #include "trainer/model_config.h"
 #include "trainer/train.h"

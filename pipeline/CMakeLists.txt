@@ -18,10 +18,8 @@ add_library(seereach_pipeline
   command_policy.cc)
 # `seereach run` / merge / slurm: the batch runner and its stage table.
 add_library(seereach_batch run_hash.cc run_config.cc stage_options.cc run_stages.cc run.cc merge.cc slurm.cc)
-# Below dataset/, which reads its YAML configuration through the batch
-# runner's YamlToJson (pipeline/run_config.h).
 seereach_set_layer(seereach_batch batch)
-target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstruction seereach_labeling PRIVATE yaml-cpp)
+target_link_libraries(seereach_batch PUBLIC seereach_core seereach_reconstruction seereach_labeling)
 target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_merge.cc command_slurm.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
 target_sources(seereach_pipeline PRIVATE command_experiment.cc)

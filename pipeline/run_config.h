@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "core/config_file.h"
 #include "core/json.h"
 
 namespace seereach {
@@ -80,33 +81,12 @@ struct ConfigOverride {
   std::string origin;   // "--workspace", "--set belief.samples=512"
 };
 
-// Parses a YAML document into JSON: plain scalars become null, booleans,
-// integers or numbers when they read as such (YAML 1.2 core schema), quoted
-// scalars stay strings. `lines` receives the source line of every node by
-// JSON pointer. Throws UsageError with the line on syntax errors or
-// duplicate keys.
-Json YamlToJson(const std::string& text, const std::string& file_for_messages,
-                std::map<std::string, int>* lines);
-// A plain YAML scalar read the same way ("512" -> 512, "true" -> true).
-Json ParseYamlScalar(const std::string& text);
-
 // Loads the config file (may be empty: flags only), applies the overrides,
 // resolves relative paths (file: against the file's directory; flags:
 // against the current directory) and validates. Throws UsageError naming
 // the key for unknown keys, wrong types and bad values.
 RunConfig LoadRunConfig(const std::filesystem::path& config_file,
                         const std::vector<ConfigOverride>& overrides);
-
-// Every key under `json` that `schema` does not declare where it says
-// additionalProperties: false, as JSON pointers.
-std::vector<std::string> UnknownKeys(const Json& json, const Json& schema);
-
-// Checks a configuration document against the embedded schema `schema_name`:
-// unknown keys first, then the schema's own violations, every one on its
-// own line prefixed by where(pointer) (the file and line, or the flag).
-// Throws UsageError listing them all.
-void CheckConfigAgainstSchema(const Json& document, const char* schema_name, const std::string& file,
-                              const std::function<std::string(const std::string&)>& where);
 
 // The session directories of the config, sorted by directory name, each
 // name once (the name is the session's folder in the workspace). Throws

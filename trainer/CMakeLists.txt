@@ -5,7 +5,7 @@ add_library(seereach_trainer model_config.cc policy_model.cc losses.cc dataset_r
 # torch is PRIVATE so that its compile flags do not reach the targets that
 # link the trainer through train.h only (the CLI): what includes
 # policy_model.h or losses.h links `torch` itself.
-target_link_libraries(seereach_trainer PUBLIC seereach_core PRIVATE torch seereach_dataset seereach_batch
+target_link_libraries(seereach_trainer PUBLIC seereach_core PRIVATE torch seereach_dataset
                       ${HDF5_C_LIBRARIES} fmt::fmt)
 target_include_directories(seereach_trainer PRIVATE ${HDF5_C_INCLUDE_DIRS})
 target_compile_definitions(seereach_trainer PRIVATE ${HDF5_C_DEFINITIONS})

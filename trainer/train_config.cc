@@ -6,9 +6,9 @@
 
 #include <fmt/format.h>
 
+#include "core/config_file.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
-#include "pipeline/run_config.h"
 #include "trainer/train.h"
 
 namespace fs = std::filesystem;

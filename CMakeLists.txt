@@ -66,6 +66,7 @@ include(cmake/EmbedSchemas.cmake)
 include(cmake/Layering.cmake)
 
 add_subdirectory(core)
+add_subdirectory(io)
 add_subdirectory(reconstruction)
 add_subdirectory(labeling)
 add_subdirectory(sim)

@@ -1,6 +1,6 @@
 # The layering rule (docs/design.md §5): every seereach library links only
 # libraries at or below its own level. Levels, lowest first:
-set(SEEREACH_LAYERS core policy reconstruction labeling sim planner dataset trainer policy_export experiment batch pipeline)
+set(SEEREACH_LAYERS core io policy reconstruction labeling sim planner dataset trainer policy_export experiment batch pipeline)
 # A library's level is its target property SEEREACH_LAYER when set
 # (seereach_set_layer), else the name of the top-level folder that defines
 # it. Libraries defined under tests/, bench/ and fuzz/ are not checked: a

@@ -15,17 +15,11 @@ add_library(seereach_core
   session_validate.cc
   session_info.cc
   image_io.cc
-  colmap_io.cc
-  coco_io.cc
-  cvat_io.cc
-  label_studio_io.cc
-  ros2_bag.cc
-  ros2_import.cc
 )
 seereach_embed_schemas(seereach_core)
 target_include_directories(seereach_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(seereach_core
   PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt Threads::Threads
          ${OpenCV_LIBS}
-  PRIVATE SQLite::SQLite3 LibXml2::LibXml2 OpenSSL::Crypto valijson yaml-cpp)
+  PRIVATE OpenSSL::Crypto valijson yaml-cpp)
 target_compile_definitions(seereach_core PUBLIC SEEREACH_VERSION="${SEEREACH_VERSION_STRING}")

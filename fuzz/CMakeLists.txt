@@ -6,7 +6,7 @@ set(SEEREACH_FUZZ_TARGETS fuzz_colmap_text fuzz_colmap_binary fuzz_cvat_xml fuzz
                            fuzz_coco)
 foreach(target ${SEEREACH_FUZZ_TARGETS})
   add_executable(${target} ${target}.cc fuzz_support.cc)
-  target_link_libraries(${target} PRIVATE seereach_core)
+  target_link_libraries(${target} PRIVATE seereach_io)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()
 # The policy model loader links only the edge runtime.

@@ -4,7 +4,7 @@
 // session.
 #include <filesystem>
 
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 #include "core/error.h"
 #include "core/session.h"
 #include "core/synthetic.h"

@@ -1,6 +1,6 @@
 // COLMAP binary files: the first byte picks cameras.bin, images.bin,
 // rigs.bin or frames.bin, the rest is the file.
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/error.h"
 #include "fuzz/fuzz_support.h"
 

@@ -1,6 +1,6 @@
 // COLMAP text model: cameras.txt, a NUL byte, images.txt. Bad input must be
 // an InputError, never a crash, hang or sanitizer report.
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/error.h"
 #include "fuzz/fuzz_support.h"
 

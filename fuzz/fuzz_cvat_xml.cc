@@ -1,5 +1,5 @@
 // CVAT XML to the COCO document.
-#include "core/cvat_io.h"
+#include "io/cvat_io.h"
 #include "core/error.h"
 #include "fuzz/fuzz_support.h"
 

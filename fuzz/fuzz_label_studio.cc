@@ -2,7 +2,7 @@
 // reports malformed JSON as InputError).
 #include "core/error.h"
 #include "core/json.h"
-#include "core/label_studio_io.h"
+#include "io/label_studio_io.h"
 #include "fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -3,7 +3,7 @@
 // or a .db3 file read as a bag (every message of every topic decoded by its
 // type).
 #include "core/error.h"
-#include "core/ros2_bag.h"
+#include "io/ros2_bag.h"
 #include "fuzz/fuzz_support.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

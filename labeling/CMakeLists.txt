@@ -8,7 +8,7 @@ add_library(seereach_labeling
   belief.cc
   soft_label.cc
   sample_plan.cc)
-target_link_libraries(seereach_labeling PUBLIC seereach_core seereach_reconstruction Eigen3::Eigen PRIVATE OpenSSL::Crypto)
+target_link_libraries(seereach_labeling PUBLIC seereach_core seereach_io seereach_reconstruction Eigen3::Eigen PRIVATE OpenSSL::Crypto)
 # Audit crops (PNG encoding) stay private to audit.cc; OpenCV is found at the top level.
 target_link_libraries(seereach_labeling PRIVATE ${OpenCV_LIBS})
 target_sources(seereach_labeling PRIVATE cvat_review.cc)

@@ -7,7 +7,7 @@
 #include <set>
 
 #include "core/atomic_file.h"
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 #include "core/error.h"
 #include "core/json.h"
 #include "core/session.h"

@@ -27,7 +27,7 @@
 #include <string>
 #include <vector>
 
-#include "core/cvat_io.h"
+#include "io/cvat_io.h"
 
 namespace seereach {
 

@@ -24,7 +24,7 @@ target_sources(seereach_pipeline PRIVATE run_flags.cc command_run.cc command_mer
 target_link_libraries(seereach_pipeline PUBLIC seereach_batch)
 target_sources(seereach_pipeline PRIVATE command_experiment.cc)
 # Nothing here links libtorch (install_test checks that seereach does not load it).
-target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_reconstruction seereach_sim seereach_dataset
+target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_io seereach_reconstruction seereach_sim seereach_dataset
                       seereach_policy seereach_policy_onnx seereach_planner CLI11::CLI11)
 
 # train, export model and experiment run in process here (torch_commands.h).

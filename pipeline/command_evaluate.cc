@@ -6,7 +6,7 @@
 
 #include <cstdio>
 
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/session.h"
 #include "pipeline/commands.h"
 #include "pipeline/evaluate.h"

@@ -1,7 +1,7 @@
 // `seereach export colmap SESSION --out DIR [--database]`: the session's
 // cameras, poses and annotated keypoints as a COLMAP text model, or as the
 // database + fixed-pose model that `colmap point_triangulator` reads
-// (core/colmap_io.h).
+// (io/colmap_io.h).
 // `seereach export model CHECKPOINT --format native [--int8] --out DIR`: a
 // trainer checkpoint as the edge runtime's native model file, fp32 or int8
 // calibrated on the training dataset's valid split (policy_export/; it runs
@@ -12,7 +12,7 @@
 #include <cstdio>
 #include <memory>
 
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/log.h"
 #include "labeling/cvat_review.h"
 #include "pipeline/commands.h"

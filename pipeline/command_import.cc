@@ -1,17 +1,17 @@
 // `seereach import colmap|ros2|coco|cvat|label-studio ...`: bring what
 // labs already have (COLMAP models, ROS 2 bags, CVAT / Label Studio
-// keypoints) into a session. The work is in core/colmap_io.h,
-// core/ros2_import.h, core/coco_io.h, core/cvat_io.h and core/label_studio_io.h.
+// keypoints) into a session. The work is in io/colmap_io.h,
+// io/ros2_import.h, io/coco_io.h, io/cvat_io.h and io/label_studio_io.h.
 
 #include <cstdio>
 #include <memory>
 
-#include "core/coco_io.h"
-#include "core/colmap_io.h"
-#include "core/cvat_io.h"
-#include "core/label_studio_io.h"
+#include "io/coco_io.h"
+#include "io/colmap_io.h"
+#include "io/cvat_io.h"
+#include "io/label_studio_io.h"
 #include "core/log.h"
-#include "core/ros2_import.h"
+#include "io/ros2_import.h"
 #include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
 

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/json.h"
 #include "core/session.h"
 #include "reconstruction/evaluation.h"

@@ -29,6 +29,7 @@ add_subdirectory(labeling)
 
 add_subdirectory(schemas)
 add_subdirectory(core)
+add_subdirectory(io)
 add_subdirectory(pipeline)
 add_subdirectory(bad_inputs)
 add_subdirectory(sim)

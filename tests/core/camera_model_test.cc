@@ -9,7 +9,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "core/camera_model.h"
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/rng.h"
 #include "tests/support/fixtures.h"
 

@@ -8,7 +8,7 @@ seereach_add_test(cli_test NEEDS_BINARY SOURCES cli_test.cc LIBS seereach_core s
 seereach_add_test(sim_cli_test NEEDS_BINARY SOURCES sim_cli_test.cc LIBS seereach_core seereach_test_subprocess)
 
 seereach_add_test(colmap_compare_test NEEDS_BINARY SOURCES colmap_compare_test.cc
-                  LIBS seereach_core seereach_test_subprocess)
+                  LIBS seereach_io seereach_test_subprocess)
 
 # `seereach run` / merge / slurm (pipeline/run.h).
 seereach_add_test(run_config_test SOURCES run_config_test.cc LIBS seereach_batch)

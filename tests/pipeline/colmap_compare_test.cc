@@ -17,7 +17,7 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/json.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/temp_dir.h"

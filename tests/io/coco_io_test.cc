@@ -2,7 +2,7 @@
 // the shipped sample session; file-name matching, keypoint reordering, the
 // pixel-origin shift, identity, and errors that leave the session untouched.
 
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 
 #include <functional>
 

@@ -1,4 +1,4 @@
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 
 #include <algorithm>
 #include <cctype>

@@ -5,7 +5,7 @@
 // matrices that the exact synthetic projections satisfy. Plus the
 // points3D.txt / points3D.bin readers.
 
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 
 #include <cstring>
 #include <map>

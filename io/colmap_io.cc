@@ -1,4 +1,4 @@
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 
 #include <algorithm>
 #include <bit>

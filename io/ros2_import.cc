@@ -1,4 +1,4 @@
-#include "core/ros2_import.h"
+#include "io/ros2_import.h"
 
 #include <algorithm>
 #include <bit>

@@ -4,7 +4,7 @@
 // its labels named, and a CVAT file made from the sample session's own
 // annotations imports back to the same keypoints.
 
-#include "core/cvat_io.h"
+#include "io/cvat_io.h"
 
 #include <cmath>
 #include <cstdio>

@@ -1,4 +1,4 @@
-#include "core/label_studio_io.h"
+#include "io/label_studio_io.h"
 
 #include <algorithm>
 #include <cctype>

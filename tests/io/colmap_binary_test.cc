@@ -16,7 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/atomic_file.h"
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 #include "core/error.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/fixtures.h"

@@ -6,7 +6,7 @@
 // "skeleton" in <meta>) has point labels (<parent> = the skeleton) whose
 // names are the keypoint names. The file is turned into the COCO keypoint
 // document CVAT's own "COCO Keypoints 1.0" export would hold, and imported
-// through the COCO path (core/coco_io.h), so the category map, keypoint
+// through the COCO path (io/coco_io.h), so the category map, keypoint
 // names, image matching, pixel origin and --skip-unmatched behave the same.
 // Errors name the XML file and line.
 //
@@ -25,7 +25,7 @@
 #include <filesystem>
 #include <string>
 
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 #include "core/json.h"
 
 namespace seereach {

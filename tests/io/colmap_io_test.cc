@@ -2,7 +2,7 @@
 // against COLMAP's own projection formulas, and lossless round trips of
 // synthetic sessions.
 
-#include "core/colmap_io.h"
+#include "io/colmap_io.h"
 
 #include <cmath>
 #include <fstream>

@@ -1,4 +1,4 @@
-#include "core/cvat_io.h"
+#include "io/cvat_io.h"
 
 #include <algorithm>
 #include <cctype>

@@ -1,6 +1,6 @@
 #pragma once
 // `seereach import ros2`: a robot recording (a ROS 2 bag in rosbag2's SQLite
-// storage, core/ros2_bag.h) to a session (docs/importers.md).
+// storage, io/ros2_bag.h) to a session (docs/importers.md).
 //
 // - Images: sensor_msgs/msg/Image in rgb8, bgr8 or mono8 become
 //   SESSION/images/NNNNNN.png (lossless), one view per message, in
@@ -35,7 +35,7 @@
 #include <vector>
 
 #include "core/json.h"
-#include "core/ros2_bag.h"
+#include "io/ros2_bag.h"
 #include "core/session.h"
 
 namespace seereach {

@@ -4,7 +4,7 @@
 // same keypoints; keypoints without a parent rectangle and COCO files are
 // refused with a JSON pointer into the export.
 
-#include "core/label_studio_io.h"
+#include "io/label_studio_io.h"
 
 #include <gtest/gtest.h>
 

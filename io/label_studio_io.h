@@ -8,7 +8,7 @@
 // drawn as its children (their "parentID" is the rectangle's "id"). The
 // keypoint's label is the keypoint name. Coordinates are percentages of
 // original_width / original_height. The file becomes a COCO keypoint
-// document and is imported through the COCO path (core/coco_io.h); errors
+// document and is imported through the COCO path (io/coco_io.h); errors
 // carry JSON pointers into the Label Studio file.
 //
 // - The image of a task is data.image (else the first string of data);
@@ -21,7 +21,7 @@
 
 #include <filesystem>
 
-#include "core/coco_io.h"
+#include "io/coco_io.h"
 #include "core/json.h"
 
 namespace seereach {

@@ -1,4 +1,4 @@
-#include "core/ros2_bag.h"
+#include "io/ros2_bag.h"
 
 #include <algorithm>
 #include <bit>

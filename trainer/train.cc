@@ -599,6 +599,65 @@ struct State {
   int evals_without_improvement = 0;
 };
 
+// libtorch keys an optimizer's state by the address of each parameter's
+// tensor (torch/optim/serialize.h), and its own serialization writes that
+// key and iterates a hash map over it: the bytes would change from run to
+// run. The checkpoint stores the state by parameter index instead (one
+// parameter group: MakeOptimizer).
+std::string OptimizerStateKey(const torch::Tensor& param) {
+  return c10::guts::to_string(param.unsafeGetTensorImpl());
+}
+
+void SaveOptimizerState(const torch::optim::AdamW& optimizer, const fs::path& file) {
+  const std::vector<torch::Tensor>& params = optimizer.param_groups().at(0).params();
+  torch::serialize::OutputArchive archive;
+  archive.write("num_params", torch::tensor(static_cast<int64_t>(params.size())));
+  for (size_t i = 0; i < params.size(); ++i) {
+    const auto it = optimizer.state().find(OptimizerStateKey(params[i]));
+    if (it == optimizer.state().end()) continue;  // no step taken with a gradient for it yet
+    const auto& s = static_cast<const torch::optim::AdamWParamState&>(*it->second);
+    const std::string prefix = "param_" + std::to_string(i) + "_";
+    archive.write(prefix + "step", torch::tensor(s.step()));
+    archive.write(prefix + "exp_avg", s.exp_avg());
+    archive.write(prefix + "exp_avg_sq", s.exp_avg_sq());
+    if (s.max_exp_avg_sq().defined()) archive.write(prefix + "max_exp_avg_sq", s.max_exp_avg_sq());
+  }
+  archive.save_to(file.string());
+}
+
+void LoadOptimizerState(const fs::path& file, torch::optim::AdamW* optimizer) {
+  const std::vector<torch::Tensor>& params = optimizer->param_groups().at(0).params();
+  torch::serialize::InputArchive archive;
+  archive.load_from(file.string());
+  torch::Tensor count;
+  if (!archive.try_read("num_params", count)) {
+    throw InputError(Issue{file.string(), "checkpoint", "num_params",
+                           "not an optimizer state of this seereach version (no num_params); train into a new --out"});
+  }
+  if (count.item<int64_t>() != static_cast<int64_t>(params.size())) {
+    throw InputError(Issue{file.string(), "checkpoint", "num_params",
+                           fmt::format("holds the state of {} parameters, the model has {}", count.item<int64_t>(),
+                                       params.size())});
+  }
+  for (size_t i = 0; i < params.size(); ++i) {
+    const std::string prefix = "param_" + std::to_string(i) + "_";
+    torch::Tensor step, exp_avg, exp_avg_sq, max_exp_avg_sq;
+    if (!archive.try_read(prefix + "step", step)) continue;
+    archive.read(prefix + "exp_avg", exp_avg);
+    archive.read(prefix + "exp_avg_sq", exp_avg_sq);
+    if (!exp_avg.sizes().equals(params[i].sizes()) || !exp_avg_sq.sizes().equals(params[i].sizes())) {
+      throw InputError(Issue{file.string(), "checkpoint", prefix + "exp_avg",
+                             "its shape differs from the model's parameter " + std::to_string(i)});
+    }
+    auto state = std::make_unique<torch::optim::AdamWParamState>();
+    state->step(step.item<int64_t>());
+    state->exp_avg(exp_avg);
+    state->exp_avg_sq(exp_avg_sq);
+    if (archive.try_read(prefix + "max_exp_avg_sq", max_exp_avg_sq)) state->max_exp_avg_sq(max_exp_avg_sq);
+    optimizer->state()[OptimizerStateKey(params[i])] = std::move(state);
+  }
+}
+
 void SaveCheckpoint(const fs::path& run, PolicyModelImpl& model, torch::optim::AdamW& optimizer, const State& state,
                     const std::string& train_config_text) {
   const fs::path checkpoints = run / "checkpoints";
@@ -609,9 +668,7 @@ void SaveCheckpoint(const fs::path& run, PolicyModelImpl& model, torch::optim::A
   fs::create_directories(tmp / "training_state");
   WriteModelConfig(tmp / "model" / "config.json", model.config());
   SavePolicyWeights(model, tmp / "model" / "weights.pt");
-  torch::serialize::OutputArchive opt_archive;
-  optimizer.save(opt_archive);
-  opt_archive.save_to((tmp / "training_state" / "optimizer.pt").string());
+  SaveOptimizerState(optimizer, tmp / "training_state" / "optimizer.pt");
   torch::serialize::OutputArchive rng_archive;
   rng_archive.write("cpu_generator", at::detail::getDefaultCPUGenerator().get_state());
   rng_archive.save_to((tmp / "training_state" / "rng.pt").string());
@@ -661,9 +718,7 @@ bool LoadCheckpoint(const fs::path& run, PolicyModelImpl& model, torch::optim::A
                                "' differs); resume with the same TRAIN.yaml or train into a new --out"});
   }
   LoadPolicyWeights(model, model_dir / "weights.pt");
-  torch::serialize::InputArchive opt_archive;
-  opt_archive.load_from((ckpt / "training_state" / "optimizer.pt").string());
-  optimizer.load(opt_archive);
+  LoadOptimizerState(ckpt / "training_state" / "optimizer.pt", &optimizer);
   torch::serialize::InputArchive rng_archive;
   rng_archive.load_from((ckpt / "training_state" / "rng.pt").string());
   torch::Tensor rng_state;

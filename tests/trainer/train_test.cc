@@ -482,6 +482,13 @@ TEST_F(SmokeData, ResumeAfterKillNineIsBitIdentical) {
   const auto b = Weights(killed);
   ASSERT_EQ(a.size(), b.size());
   for (const auto& [name, t] : a) EXPECT_TRUE(torch::equal(t, b.at(name))) << name;
+  // The last checkpoint's files too, byte for byte: the optimizer state is
+  // stored by parameter index, not by where its tensors were in memory.
+  for (const char* file : {"training_state/optimizer.pt", "model/weights.pt", "training_state/rng.pt"}) {
+    EXPECT_EQ(ReadFileBytes(tmp.path() / "whole" / "checkpoints" / "000040" / file),
+              ReadFileBytes(killed / "checkpoints" / "000040" / file))
+        << file;
+  }
   // The metrics were cut back to the checkpoint and continued: one row per logged step.
   int rows = 0;
   std::ifstream in(killed / "metrics.jsonl");

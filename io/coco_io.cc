@@ -144,7 +144,7 @@ bool CocoImportOptions::IsValid(std::string* error) const {
   return true;
 }
 
-std::string CocoImportSummary::ToString() const {
+std::string CocoImportSummary::ToText() const {
   std::string out = "imported " + std::to_string(num_annotations) + " annotations on " +
                     std::to_string(num_images) + " images";
   for (const auto& [name, c] : categories) {

@@ -89,7 +89,7 @@ struct CocoImportSummary {
   // were listed (empty when none was skipped).
   std::vector<CocoUnmatchedImage> unmatched;
   std::filesystem::path rejects_file;
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // Converts a COCO document (already schema-checked) for `session`. Throws

@@ -1639,7 +1639,7 @@ bool ColmapImportOptions::IsValid(std::string* error) const {
   return false;
 }
 
-std::string ColmapImportSummary::ToString() const {
+std::string ColmapImportSummary::ToText() const {
   // Models with counts, in order of first appearance: "SIMPLE_RADIAL x8".
   std::vector<std::pair<std::string, int>> counts;
   for (const std::string& m : source_models) {
@@ -1781,7 +1781,7 @@ bool ColmapExportOptions::IsValid(std::string* error) const {
   return false;
 }
 
-std::string ColmapExportSummary::ToString() const {
+std::string ColmapExportSummary::ToText() const {
   return "exported " + std::to_string(num_images) + " images, " + std::to_string(num_cameras) +
          " cameras, " + std::to_string(num_points2d) +
          " 2D keypoints; image names are relative to " +

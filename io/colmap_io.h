@@ -284,7 +284,7 @@ struct ColmapImportSummary {
   bool binary = false;      // the model was read from the .bin files
   int num_rigs = 0;         // rigs.bin records (COLMAP 3.12 binary models)
   int num_frames = 0;       // frames.bin records
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // Reads the model, checks every listed image exists under images_dir, and
@@ -315,7 +315,7 @@ struct ColmapExportSummary {
   // "images" when every view's image lies under images/, else "".
   std::string image_root;
   std::optional<ColmapDatabaseSummary> database;  // with write_database
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // Writes cameras.txt, images.txt and an empty points3D.txt into a new

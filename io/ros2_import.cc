@@ -169,7 +169,7 @@ bool Ros2ImportOptions::IsValid(std::string* error) const {
   return false;
 }
 
-std::string Ros2ImportSummary::ToString() const {
+std::string Ros2ImportSummary::ToText() const {
   char span[64];
   std::snprintf(span, sizeof(span), "%.3f s", last_stamp_s - first_stamp_s);
   return std::to_string(num_views) + " views from " + image_topic + " (" + std::to_string(num_with_depth) +

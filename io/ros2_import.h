@@ -111,7 +111,7 @@ struct Ros2ImportSummary {
   std::vector<std::string> warnings;
   // With skip_unposed: the images left out (entries of ros2_import_rejects.json).
   std::vector<Json> skipped;
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // Throws InputError for bad input (nothing is written) and UsageError for

@@ -52,13 +52,13 @@ bool CvatReviewExportOptions::IsValid(std::string* error) const {
   return false;
 }
 
-std::string CvatReviewExportSummary::ToString() const {
+std::string CvatReviewExportSummary::ToText() const {
   return std::to_string(num_labels) + " of the " + std::to_string(num_ranked_in_audit) +
          " ranked labels of the session, " + std::to_string(num_views) + " views, " + std::to_string(num_annotations) +
          " annotations as a CVAT for images 1.1 task";
 }
 
-std::string CvatMergeSummary::ToString() const {
+std::string CvatMergeSummary::ToText() const {
   return std::to_string(num_views) + " views reviewed: " + std::to_string(num_annotations_removed) +
          " annotations replaced by " + std::to_string(num_annotations_imported) + "; other views unchanged";
 }

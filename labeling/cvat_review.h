@@ -51,7 +51,7 @@ struct CvatReviewExportSummary {
   int num_views = 0;
   int num_annotations = 0;
   std::vector<std::string> warnings;
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // Throws InputError for bad input (a ranked label missing from LABEL_DIR,
@@ -67,7 +67,7 @@ struct CvatMergeSummary {
   int num_annotations_removed = 0;   // their annotations before
   int num_annotations_imported = 0;  // their annotations now
   std::vector<std::string> warnings;
-  std::string ToString() const;
+  std::string ToText() const;
 };
 
 // `import cvat --merge`: the XML's annotations replace those of the views

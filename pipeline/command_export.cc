@@ -94,7 +94,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       options.output_dir = cvat_opts->out;
       const CvatReviewExportSummary summary = ExportCvatReview(options);
       for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
-      std::printf("%s: %s\n", cvat_opts->out.c_str(), summary.ToString().c_str());
+      std::printf("%s: %s\n", cvat_opts->out.c_str(), summary.ToText().c_str());
       return ExitCode::kSuccess;
     }
     if (model->parsed()) {
@@ -107,7 +107,7 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     options.overwrite = opts->overwrite;
     options.write_database = opts->database;
     const ColmapExportSummary summary = ExportColmapModel(options);
-    std::printf("%s: %s\n", opts->out.c_str(), summary.ToString().c_str());
+    std::printf("%s: %s\n", opts->out.c_str(), summary.ToText().c_str());
     return ExitCode::kSuccess;
   };
 }

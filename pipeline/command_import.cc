@@ -165,7 +165,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       options.output_dir = ros2_opts->out;
       const Ros2ImportSummary summary = ImportRos2Bag(options);
       for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
-      std::printf("%s: %s\n", ros2_opts->out.c_str(), summary.ToString().c_str());
+      std::printf("%s: %s\n", ros2_opts->out.c_str(), summary.ToText().c_str());
       return summary.skipped.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
     }
     if (colmap->parsed()) {
@@ -178,7 +178,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       if (rot->count()) options.pose_sigma_rotation_deg = colmap_opts->sigma_rot_deg;
       if (trans->count()) options.pose_sigma_translation_mm = colmap_opts->sigma_trans_mm;
       const ColmapImportSummary summary = ImportColmapModel(options);
-      std::printf("%s: %s\n", colmap_opts->out.c_str(), summary.ToString().c_str());
+      std::printf("%s: %s\n", colmap_opts->out.c_str(), summary.ToText().c_str());
       return ExitCode::kSuccess;
     }
     const bool is_cvat = cvat->parsed();
@@ -208,7 +208,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       cvat_options.frame_name_format = o.frame_name_format;
       if (o.merge) {
         const CvatMergeSummary merged = MergeCvatAnnotations(cvat_options);
-        std::printf("%s: %s\n", o.session.c_str(), merged.ToString().c_str());
+        std::printf("%s: %s\n", o.session.c_str(), merged.ToText().c_str());
         return ExitCode::kSuccess;
       }
       summary = ImportCvatAnnotations(cvat_options);
@@ -218,7 +218,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       summary = ImportCocoAnnotations(options);
     }
     for (const std::string& w : summary.warnings) SEEREACH_LOG_WARN("{}", w);
-    std::printf("%s: %s\n", o.session.c_str(), summary.ToString().c_str());
+    std::printf("%s: %s\n", o.session.c_str(), summary.ToText().c_str());
     return summary.unmatched.empty() ? ExitCode::kSuccess : ExitCode::kRejected;
   };
 }

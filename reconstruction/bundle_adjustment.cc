@@ -64,7 +64,7 @@ void BundleAdjustmentSummary::Accumulate(const BundleAdjustmentSummary& other) {
   }
 }
 
-std::string BundleAdjustmentSummary::BriefReport() const {
+std::string BundleAdjustmentSummary::ToText() const {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "BA: %d problem(s), %d points, %d free + %d fixed poses, %d observations, "

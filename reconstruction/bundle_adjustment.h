@@ -100,7 +100,7 @@ struct BundleAdjustmentSummary {
 
   // Adds another component's summary (costs, counts and times add up).
   void Accumulate(const BundleAdjustmentSummary& other);
-  std::string BriefReport() const;
+  std::string ToText() const;
 };
 
 struct BAView {

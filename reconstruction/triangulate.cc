@@ -81,7 +81,7 @@ std::string TriangulateSummary::ToText() const {
                 "%s\ncovariance: %s, %.3f s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
                 "total %.3f s\n",
                 num_tracks, num_triangulated, num_rejected_tracks, num_outlier_observations, num_observations,
-                num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.BriefReport().c_str(),
+                num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.ToText().c_str(),
                 covariance_method.c_str(), covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s,
                 total_time_s);
   return buf + noise + "\n" + (noise_passes.empty() ? "" : per_pass + "\n");

@@ -186,7 +186,7 @@ TEST(ColmapBinary, ImportFromBinaryGivesTheSessionOfTheText) {
   const ColmapImportSummary binary_summary = ImportColmapModel(options);
   EXPECT_FALSE(text_summary.binary);
   EXPECT_TRUE(binary_summary.binary);
-  EXPECT_NE(binary_summary.ToString().find("from a binary model"), std::string::npos);
+  EXPECT_NE(binary_summary.ToText().find("from a binary model"), std::string::npos);
   Json a = ReadJsonFile(tmp.path() / "from_text" / kSessionFileName);
   Json b = ReadJsonFile(tmp.path() / "from_binary" / kSessionFileName);
   a["provenance"].erase("model");
@@ -426,8 +426,8 @@ TEST(ColmapBinary, RealPycolmap312ModelWithRigsAndFramesImports) {
   EXPECT_EQ(summary.num_cameras, 8);
   EXPECT_EQ(summary.num_rigs, 8);
   EXPECT_EQ(summary.num_frames, 8);
-  EXPECT_NE(summary.ToString().find("(SIMPLE_RADIAL x8) from a binary model with 8 rigs, 8 frames"), std::string::npos)
-      << summary.ToString();
+  EXPECT_NE(summary.ToText().find("(SIMPLE_RADIAL x8) from a binary model with 8 rigs, 8 frames"), std::string::npos)
+      << summary.ToText();
   const Session s = LoadSession(options.output_dir);
   std::set<int64_t> view_ids, camera_ids;
   for (const View& v : s.views) view_ids.insert(v.id);

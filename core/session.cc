@@ -54,6 +54,29 @@ Pose Pose::operator*(const Pose& other) const {
   return out;
 }
 
+const char* ObjectCategoryName(ObjectCategory category) {
+  return category == ObjectCategory::kBunch ? "bunch" : "leaf";
+}
+
+std::optional<ObjectCategory> ObjectCategoryFromName(std::string_view name) {
+  for (ObjectCategory c : kObjectCategories) {
+    if (name == ObjectCategoryName(c)) return c;
+  }
+  return std::nullopt;
+}
+
+void to_json(Json& j, ObjectCategory category) { j = ObjectCategoryName(category); }
+
+void from_json(const Json& j, ObjectCategory& category) {
+  const std::optional<ObjectCategory> c = j.is_string() ? ObjectCategoryFromName(j.get<std::string>()) : std::nullopt;
+  if (!c) throw InputError(Issue{"", "", "", "category " + j.dump() + " is neither \"bunch\" nor \"leaf\""});
+  category = *c;
+}
+
+const std::vector<std::string>& KeypointNames(ObjectCategory category) {
+  return category == ObjectCategory::kBunch ? BunchKeypointNames() : LeafKeypointNames();
+}
+
 const std::vector<std::string>& BunchKeypointNames() {
   static const std::vector<std::string> kNames = {
       "cut_point", "peduncle_top", "centre", "rim_top", "rim_bottom", "rim_left", "rim_right"};

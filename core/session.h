@@ -21,6 +21,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -94,10 +95,24 @@ struct Keypoint {
   int visibility = 0;
 };
 
+// The objects a session annotates. Files name them ("bunch", "leaf"); in
+// memory they are this enum, and ObjectCategoryName is the one name table.
+enum class ObjectCategory { kBunch, kLeaf };
+inline constexpr ObjectCategory kObjectCategories[] = {ObjectCategory::kBunch, ObjectCategory::kLeaf};
+const char* ObjectCategoryName(ObjectCategory category);
+std::optional<ObjectCategory> ObjectCategoryFromName(std::string_view name);
+// In JSON a category is its name (Json{{"category", c}} writes "bunch");
+// reading another name throws InputError (the schemas admit only these).
+void to_json(Json& j, ObjectCategory category);
+void from_json(const Json& j, ObjectCategory& category);
+
 struct KeypointCategory {
   int64_t id = 0;
-  std::string name;  // "bunch" or "leaf"
+  std::string name;  // "bunch" or "leaf" in a valid session
   std::vector<std::string> keypoint_names;
+
+  // The object this category annotates; unset for a name that is neither.
+  std::optional<ObjectCategory> object() const { return ObjectCategoryFromName(name); }
 };
 
 struct KeypointAnnotation {
@@ -123,6 +138,7 @@ struct Annotations {
 // after these). Order matters: it is the COCO keypoint order.
 const std::vector<std::string>& BunchKeypointNames();
 const std::vector<std::string>& LeafKeypointNames();
+const std::vector<std::string>& KeypointNames(ObjectCategory category);
 
 struct Session {
   std::filesystem::path root;  // directory that holds session.json

@@ -319,7 +319,7 @@ std::optional<double> CovarianceSdMm(const std::optional<Eigen::Matrix3d>& covar
 void AttachQuality(const LoadedInput& in, const AuditInput& input, Label* l) {
   if (in.recon) {
     l->has_recon = true;
-    const TrackRecord* track = in.recon->FindTrack(TrackKey{"bunch", l->bunch_id, "cut_point"});
+    const TrackRecord* track = in.recon->FindTrack(TrackKey{ObjectCategory::kBunch, l->bunch_id, "cut_point"});
     if (track) {
       l->track_views = static_cast<int>(track->view_ids.size());
       l->triangulation_angle_deg = track->triangulation_angle_deg;

@@ -301,7 +301,7 @@ double TargetRadius(const BunchGeometry& bunch, const TargetSpec& target) {
 }
 
 const TrackRecord* LeafTrack(const Reconstruction& recon, int64_t id, const char* keypoint) {
-  return recon.FindTrack(TrackKey{"leaf", id, keypoint});
+  return recon.FindTrack(TrackKey{ObjectCategory::kLeaf, id, keypoint});
 }
 
 // The largest distance from the centre to the side-lobe tips and the base
@@ -363,7 +363,7 @@ std::vector<LeafDisk> PartialLeaves(const Reconstruction& recon) {
   for (const LeafDisk& leaf : recon.leaves) done.insert(leaf.instance_id);
   std::vector<LeafDisk> out;
   for (const ObjectReject& reject : recon.object_rejects) {
-    if (reject.category != "leaf" || !done.insert(reject.instance_id).second) continue;
+    if (reject.category != ObjectCategory::kLeaf || !done.insert(reject.instance_id).second) continue;
     const TrackRecord* centre = LeafTrack(recon, reject.instance_id, "centre");
     const TrackRecord* tip_track = LeafTrack(recon, reject.instance_id, "tip");
     const TrackRecord* base_track = LeafTrack(recon, reject.instance_id, "base");

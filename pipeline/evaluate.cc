@@ -71,7 +71,7 @@ std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& sessio
     return out;
   }
   std::map<TrackKey, Eigen::Vector3d> true_points;
-  for (const TruthBunch& b : truth.bunches) true_points[TrackKey{"bunch", b.instance_id, "cut_point"}] = b.cut_point;
+  for (const TruthBunch& b : truth.bunches) true_points[TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"}] = b.cut_point;
   CramerRaoOptions options;
   options.sigma_px = sigma_px;
   const CramerRaoResult bound = ComputeCramerRaoBound(session, recon, truth.world_from_cam, true_points, options);
@@ -80,7 +80,7 @@ std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& sessio
     return out;
   }
   for (const TruthBunch& b : truth.bunches) {
-    const auto it = bound.point_bounds.find(TrackKey{"bunch", b.instance_id, "cut_point"});
+    const auto it = bound.point_bounds.find(TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"});
     if (it != bound.point_bounds.end()) out[b.instance_id] = it->second;
   }
   char buf[256];

@@ -31,7 +31,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 constexpr double kInf = std::numeric_limits<double>::infinity();
-const char* const kCategories[] = {"bunch", "leaf"};
 constexpr int kNumCategories = 2;
 
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
@@ -439,7 +438,7 @@ std::optional<Seed> Associator::MakeSeed(int a, int b) const {
 }
 
 double Associator::HypothesisRadius(const Hypothesis& h, int category, const std::vector<int>& detections) const {
-  if (o_.max_bunch_scale_ratio <= 0 || kCategories[category] != std::string("bunch") || centre_slot_ < 0 ||
+  if (o_.max_bunch_scale_ratio <= 0 || kObjectCategories[category] != ObjectCategory::kBunch || centre_slot_ < 0 ||
       !h[centre_slot_].ok) {
     return 0;
   }
@@ -845,10 +844,10 @@ AssociationResult Associator::Run() {
   std::map<int64_t, std::pair<int, std::vector<int>>> category_slots;  // category id -> (category, slot per keypoint)
   for (const KeypointCategory& c : annotations.categories) {
     for (int ci = 0; ci < kNumCategories; ++ci) {
-      if (c.name != kCategories[ci] || !slot_names_[ci].empty()) continue;
+      if (c.object() != kObjectCategories[ci] || !slot_names_[ci].empty()) continue;
       std::vector<int> slot_of(c.keypoint_names.size(), -1);
       for (size_t i = 0; i < c.keypoint_names.size(); ++i) {
-        if (!IsPointKeypoint(c.name, c.keypoint_names[i])) continue;
+        if (!IsPointKeypoint(kObjectCategories[ci], c.keypoint_names[i])) continue;
         slot_of[i] = static_cast<int>(slot_names_[ci].size());
         slot_names_[ci].push_back(c.keypoint_names[i]);
       }
@@ -1009,7 +1008,7 @@ AssociationResult Associator::Run() {
       members[detections_[seed.det_a].view] = seed.det_a;
       members[detections_[seed.det_b].view] = seed.det_b;
       seed.track = AssociationTrack{};
-      seed.track.category = kCategories[category];
+      seed.track.category = kObjectCategories[category];
       seed.members = Refine(std::move(members), category, &seed.track, &seed.cost);
       seed.refined = true;
       seed.score = static_cast<int>(seed.members.size());

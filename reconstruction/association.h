@@ -144,7 +144,7 @@ struct DetectionAssignment {
 
 struct AssociationTrack {
   int64_t track_id = 0;  // 1, 2, ... in category order, then smallest annotation id
-  std::string category;
+  ObjectCategory category = ObjectCategory::kBunch;
   std::vector<int64_t> annotation_ids;  // one per view, sorted by view id
   std::vector<int64_t> view_ids;        // same order
   // Triangulated points of the keypoints that have at least two inlier

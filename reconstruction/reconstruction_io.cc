@@ -121,7 +121,7 @@ Json KeyToJson(const TrackKey& key) {
 }
 
 TrackKey KeyFromJson(const Json& j) {
-  return TrackKey{j.at("category").get<std::string>(), j.at("instance_id").get<int64_t>(),
+  return TrackKey{j.at("category").get<ObjectCategory>(), j.at("instance_id").get<int64_t>(),
                   j.at("keypoint").get<std::string>()};
 }
 
@@ -486,7 +486,7 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
                                             t.at("view_ids").get<std::vector<int64_t>>()});
     }
     for (const Json& o : rejects.at("objects")) {
-      r.object_rejects.push_back(ObjectReject{o.at("category").get<std::string>(), o.at("instance_id").get<int64_t>(),
+      r.object_rejects.push_back(ObjectReject{o.at("category").get<ObjectCategory>(), o.at("instance_id").get<int64_t>(),
                                               o.at("reason").get<std::string>(), o.at("message").get<std::string>()});
     }
   } catch (const Json::exception& e) {

@@ -54,7 +54,7 @@ struct TrackReject {
 };
 
 struct ObjectReject {
-  std::string category;  // "bunch" or "leaf"
+  ObjectCategory category = ObjectCategory::kBunch;
   int64_t instance_id = 0;
   std::string reason;    // e.g. "missing_keypoint"
   std::string message;

@@ -159,16 +159,16 @@ std::optional<double> RobustSigma(std::vector<double> scaled_sq) {
   return std::sqrt(median / (2 * std::log(2.0)));
 }
 
-double ObservationSigma(const TriangulateOptions& o, const std::string& category, bool occluded, double built) {
+double ObservationSigma(const TriangulateOptions& o, ObjectCategory category, bool occluded, double built) {
   if (occluded) return o.occluded_sigma_px.value_or(built);
-  if (category == "bunch") return o.bunch_sigma_px.value_or(built);
+  if (category == ObjectCategory::kBunch) return o.bunch_sigma_px.value_or(built);
   return o.leaf_sigma_px.value_or(built);
 }
 
-const std::vector<std::string>& GroupKeypoints(const std::string& category) {
+const std::vector<std::string>& GroupKeypoints(ObjectCategory category) {
   static const std::vector<std::string> kBunch = {"cut_point", "peduncle_top", "centre"};
   static const std::vector<std::string> kLeaf = {"centre", "tip", "base", "left", "right"};
-  return category == "bunch" ? kBunch : kLeaf;
+  return category == ObjectCategory::kBunch ? kBunch : kLeaf;
 }
 
 }  // namespace
@@ -197,7 +197,7 @@ SessionTracks BuildSessionTracks(const Session& session, const TriangulateOption
   for (Track& track : tracks) {
     for (TrackObservation& o : track.observations) {
       o.sigma_px = ObservationSigma(options, track.key.category, o.occluded, o.sigma_px);
-      noise->present[o.occluded ? kNoiseOccluded : track.key.category == "bunch" ? kNoiseBunch : kNoiseLeaf] = true;
+      noise->present[o.occluded ? kNoiseOccluded : track.key.category == ObjectCategory::kBunch ? kNoiseBunch : kNoiseLeaf] = true;
     }
   }
   for (const Issue& w : warnings) SEEREACH_LOG_WARN("{}", w.ToString());
@@ -279,9 +279,9 @@ struct AdjustmentLayout {
   std::vector<Component> components;
   std::vector<int> component_of_point;  // per point
   std::vector<int> local_of_point;      // per point: its index in its component
-  std::map<std::pair<std::string, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
+  std::map<std::pair<ObjectCategory, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
   std::vector<std::vector<int>> groups;                                        // global points, per object group
-  std::map<std::pair<std::string, int64_t>, int> group_of_object;
+  std::map<std::pair<ObjectCategory, int64_t>, int> group_of_object;
 };
 
 AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
@@ -319,7 +319,7 @@ AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptio
     components[it->second].points.push_back(p);
   }
   // Object groups (global points), split over components.
-  std::map<std::pair<std::string, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
+  std::map<std::pair<ObjectCategory, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
   for (int t = 0; t < num_tracks; ++t) {
     const TrackKey& key = tracks[t].key;
     auto& slots = object_points[{key.category, key.instance_id}];
@@ -329,7 +329,7 @@ AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptio
     if (pos != names.end()) slots[pos - names.begin()] = point_of_track[t];
   }
   std::vector<std::vector<int>> groups;
-  std::map<std::pair<std::string, int64_t>, int> group_of_object;
+  std::map<std::pair<ObjectCategory, int64_t>, int> group_of_object;
   for (const auto& [object, slots] : object_points) {
     std::vector<int> g;
     for (int p : slots) if (p >= 0) g.push_back(p);
@@ -352,8 +352,8 @@ AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptio
 }
 
 // The point of an object's keypoint (-1 when it has none).
-int PointOf(const std::map<std::pair<std::string, int64_t>, std::vector<int>>& object_points,
-            const std::string& category, int64_t instance, const std::string& keypoint) {
+int PointOf(const std::map<std::pair<ObjectCategory, int64_t>, std::vector<int>>& object_points,
+            ObjectCategory category, int64_t instance, const std::string& keypoint) {
   const auto& names = GroupKeypoints(category);
   const auto& slots = object_points.at({category, instance});
   return slots[std::find(names.begin(), names.end(), keypoint) - names.begin()];
@@ -509,7 +509,7 @@ RefinedValues CollectRefinedValues(const Session& session, const AdjustmentLayou
 struct LeafInputs {
   std::array<Eigen::Vector3d, 5> points;
   Eigen::Vector3d viewer;
-  std::pair<std::string, int64_t> object;
+  std::pair<ObjectCategory, int64_t> object;
 };
 
 struct ObjectValues {
@@ -542,7 +542,7 @@ ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& o
   const Annotations& annotations = *session.annotations;
   for (const auto& [object, slots] : object_points) {
     const auto& [category, instance] = object;
-    if (category != "bunch") continue;
+    if (category != ObjectCategory::kBunch) continue;
     const int cut = PointOf(object_points, category, instance, "cut_point");
     const int centre = PointOf(object_points, category, instance, "centre");
     if (cut < 0 || centre < 0) {
@@ -609,7 +609,7 @@ ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& o
   std::vector<LeafInputs> leaf_inputs;  // per recon.leaves entry
   for (const auto& [object, slots] : object_points) {
     const auto& [category, instance] = object;
-    if (category != "leaf") continue;
+    if (category != ObjectCategory::kLeaf) continue;
     LeafInputs in;
     in.object = object;
     std::string missing;
@@ -665,7 +665,7 @@ std::vector<PairGroup> AddLeafBunchPairGroups(const Reconstruction& recon, Adjus
   std::vector<PairGroup> pairs;
   for (size_t li = 0; li < recon.leaves.size(); ++li) {
     const LeafDisk& leaf = recon.leaves[li];
-    const int leaf_centre = PointOf(object_points, "leaf", leaf.instance_id, "centre");
+    const int leaf_centre = PointOf(object_points, ObjectCategory::kLeaf, leaf.instance_id, "centre");
     const int c = component_of_point[leaf_centre];
     for (size_t oi = 0; oi < leaf.may_occlude.size(); ++oi) {
       const int64_t b = leaf.may_occlude[oi].bunch_instance_id;
@@ -673,7 +673,7 @@ std::vector<PairGroup> AddLeafBunchPairGroups(const Reconstruction& recon, Adjus
       std::vector<int> local = {local_of_point[leaf_centre]};
       for (const auto& [keypoint, slot] : {std::pair<const char*, int*>{"cut_point", &pair.cut_slot},
                                            std::pair<const char*, int*>{"centre", &pair.centre_slot}}) {
-        const int p = PointOf(object_points, "bunch", b, keypoint);
+        const int p = PointOf(object_points, ObjectCategory::kBunch, b, keypoint);
         if (component_of_point[p] != c) continue;
         *slot = static_cast<int>(local.size());
         local.push_back(local_of_point[p]);
@@ -781,7 +781,7 @@ std::vector<std::optional<Eigen::Matrix3d>> CollectTracks(const TriangulateOptio
         if (r.inliers.size() >= 3 && e >= 0) {
           const double n = static_cast<double>(r.inliers.size());
           const int category = tracks[t].observations[k].occluded ? kNoiseOccluded
-                               : tracks[t].key.category == "bunch" ? kNoiseBunch
+                               : tracks[t].key.category == ObjectCategory::kBunch ? kNoiseBunch
                                                                     : kNoiseLeaf;
           noise->scaled_sq[category].push_back(ee * ee / (1 - 1.5 / n));
         }
@@ -858,8 +858,8 @@ void SetObjectCovariances(const AdjustmentLayout& layout, const ObjectValues& ob
   const auto object_covariance_start = Clock::now();
   for (size_t bi = 0; bi < recon.bunches.size(); ++bi) {
     BunchGeometry& bunch = recon.bunches[bi];
-    bunch.cut_point_covariance = point_cov[PointOf(object_points, "bunch", bunch.instance_id, "cut_point")];
-    bunch.centre_covariance = point_cov[PointOf(object_points, "bunch", bunch.instance_id, "centre")];
+    bunch.cut_point_covariance = point_cov[PointOf(object_points, ObjectCategory::kBunch, bunch.instance_id, "cut_point")];
+    bunch.centre_covariance = point_cov[PointOf(object_points, ObjectCategory::kBunch, bunch.instance_id, "centre")];
     const RadiusEstimate radius =
         EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), bunch_rims[bi]);
     bunch.radius_variance_m2 = radius.variance_m2;

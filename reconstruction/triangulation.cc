@@ -13,11 +13,11 @@
 namespace seereach {
 
 std::string TrackKey::ToString() const {
-  return category + " " + std::to_string(instance_id) + " " + keypoint;
+  return std::string(ObjectCategoryName(category)) + " " + std::to_string(instance_id) + " " + keypoint;
 }
 
-bool IsPointKeypoint(const std::string& category, const std::string& keypoint) {
-  if (category == "bunch") return keypoint.rfind("rim_", 0) != 0;
+bool IsPointKeypoint(ObjectCategory category, const std::string& keypoint) {
+  if (category == ObjectCategory::kBunch) return keypoint.rfind("rim_", 0) != 0;
   return true;
 }
 
@@ -29,7 +29,9 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
     const Annotations& a = *session.annotations;
     for (const KeypointAnnotation& an : a.annotations) {
       const KeypointCategory* category = a.FindCategory(an.category_id);
-      if (category == nullptr) continue;  // LoadSession guarantees this does not happen
+      // LoadSession refuses an unknown category id or name.
+      if (category == nullptr || !category->object()) continue;
+      const ObjectCategory object = *category->object();
       if (!an.instance_id) {
         ++without_identity;
         continue;
@@ -39,9 +41,9 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
         const Keypoint& kp = an.keypoints[k];
         const std::string& name = category->keypoint_names[k];
         const bool usable = kp.visibility == 2 || (kp.visibility == 1 && occluded_sigma_scale > 0);
-        if (!usable || !IsPointKeypoint(category->name, name)) continue;
+        if (!usable || !IsPointKeypoint(object, name)) continue;
         const double sigma = kp.visibility == 2 ? sigma_px : sigma_px * occluded_sigma_scale;
-        TrackKey key{category->name, *an.instance_id, name};
+        TrackKey key{object, *an.instance_id, name};
         Track& track = tracks[key];
         track.key = key;
         const bool duplicate = std::any_of(track.observations.begin(), track.observations.end(),

@@ -36,7 +36,7 @@ struct TrackObservation {
 };
 
 struct TrackKey {
-  std::string category;  // "bunch" or "leaf"
+  ObjectCategory category = ObjectCategory::kBunch;
   int64_t instance_id = 0;
   std::string keypoint;  // e.g. "cut_point", "tip"
 
@@ -52,7 +52,7 @@ struct Track {
 // Keypoints that name one physical 3D point. The bunch rim keypoints mark
 // the silhouette, whose 3D position changes with the viewpoint, so they are
 // not triangulated (they give the bunch radius, see objects.h).
-bool IsPointKeypoint(const std::string& category, const std::string& keypoint);
+bool IsPointKeypoint(ObjectCategory category, const std::string& keypoint);
 
 // Tracks from annotation instance ids: one per (category, instance,
 // point keypoint), visible (visibility 2) detections only, sorted by key.

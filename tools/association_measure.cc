@@ -44,7 +44,7 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
   std::printf("%s\n", result.summary.ToText().c_str());
   std::map<int64_t, int64_t> view_of;
   for (const KeypointAnnotation& an : session.annotations->annotations) view_of[an.id] = an.view_id;
-  std::map<std::pair<std::string, int64_t>, std::set<int64_t>> tracks_of_instance;
+  std::map<std::pair<ObjectCategory, int64_t>, std::set<int64_t>> tracks_of_instance;
   for (const AssociationTrack& t : result.tracks) {
     std::map<int64_t, int> count;
     for (int64_t id : t.annotation_ids) {
@@ -55,7 +55,7 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
     // The depth of the track's first point in each member view: a track of
     // nearly parallel rays puts it far behind the instances it joins.
     const Eigen::Vector3d point = t.points_world.begin()->second;
-    std::printf("impure %s track %lld (max angle %.1f deg):", t.category.c_str(), static_cast<long long>(t.track_id),
+    std::printf("impure %s track %lld (max angle %.1f deg):", ObjectCategoryName(t.category), static_cast<long long>(t.track_id),
                 t.max_triangulation_angle_deg);
     for (int64_t id : t.annotation_ids) {
       const double depth_m = (session.FindView(view_of[id])->world_from_cam.Inverse() * point).z();
@@ -66,7 +66,7 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
   }
   for (const auto& [instance, ids] : tracks_of_instance) {
     if (ids.size() > 1) {
-      std::printf("split %s instance %lld over %zu tracks\n", instance.first.c_str(),
+      std::printf("split %s instance %lld over %zu tracks\n", ObjectCategoryName(instance.first),
                   static_cast<long long>(instance.second), ids.size());
     }
   }

@@ -339,12 +339,12 @@ TEST(Belief, RejectedLeavesWithTriangulatedCentreAndTipAreEvaluated) {
   // fit (its base track failed) but whose centre and tip it triangulated.
   const Eigen::Vector3d centre(0.005, 0, 0.5), tip(0.005, -0.05, 0.5);
   TrackRecord c, t;
-  c.key = TrackKey{"leaf", 200, "centre"};
+  c.key = TrackKey{ObjectCategory::kLeaf, 200, "centre"};
   c.point_world = centre;
-  t.key = TrackKey{"leaf", 200, "tip"};
+  t.key = TrackKey{ObjectCategory::kLeaf, 200, "tip"};
   t.point_world = tip;
   recon.tracks = {c, t};
-  recon.object_rejects.push_back(ObjectReject{"leaf", 200, "missing_keypoint", "base rejected"});
+  recon.object_rejects.push_back(ObjectReject{ObjectCategory::kLeaf, 200, "missing_keypoint", "base rejected"});
   BeliefOptions options = Options(32);
   options.partial_leaves = true;
   const BeliefEntry with = OnlyEntry(ComputeBelief(session, recon, CutZone(0.012), options));
@@ -356,14 +356,14 @@ TEST(Belief, RejectedLeavesWithTriangulatedCentreAndTipAreEvaluated) {
   // the full leaves' α: one full leaf with its centre at 40 % of base → tip.
   recon.tracks = {t};
   TrackRecord b;
-  b.key = TrackKey{"leaf", 200, "base"};
+  b.key = TrackKey{ObjectCategory::kLeaf, 200, "base"};
   b.point_world = Eigen::Vector3d(0.005, 0.05, 0.5);
   recon.tracks.push_back(b);
   LeafDisk full = Leaf(300, Eigen::Vector3d(1.0, 0.02, 0.5), 0.05);  // far off the axis
   for (const auto& [k, p] : std::vector<std::pair<const char*, Eigen::Vector3d>>{
            {"tip", Eigen::Vector3d(1.0, -0.04, 0.5)}, {"base", Eigen::Vector3d(1.0, 0.06, 0.5)}}) {
     TrackRecord r;
-    r.key = TrackKey{"leaf", 300, k};
+    r.key = TrackKey{ObjectCategory::kLeaf, 300, k};
     r.point_world = p;
     recon.tracks.push_back(r);
   }

@@ -152,7 +152,7 @@ TEST(Association, RecoversLeavesExactlyAndNamesOneViewDetections) {
   const AssociationResult r = AssociateDetections(s.session, ExactOptions());
   ASSERT_EQ(r.tracks.size(), 2u);
   for (const AssociationTrack& t : r.tracks) {
-    EXPECT_EQ(t.category, "leaf");
+    EXPECT_EQ(t.category, ObjectCategory::kLeaf);
     EXPECT_EQ(t.annotation_ids.size(), 5u);
     EXPECT_LT(t.median_error_px, 1e-6);
     EXPECT_EQ(t.points_world.size(), 5u);
@@ -352,7 +352,7 @@ TEST_F(SimulatedAssociation, MeetsPrecisionAndRecallTargets) {
 TEST_F(SimulatedAssociation, TracksAreUniquePerViewAndNumberedInOrder) {
   std::set<int64_t> seen;
   int64_t expected_id = 1;
-  std::string last_category = "bunch";
+  ObjectCategory last_category = ObjectCategory::kBunch;
   for (const AssociationTrack& t : result_->tracks) {
     EXPECT_EQ(t.track_id, expected_id++);
     EXPECT_GE(t.annotation_ids.size(), 2u);
@@ -362,7 +362,7 @@ TEST_F(SimulatedAssociation, TracksAreUniquePerViewAndNumberedInOrder) {
       EXPECT_EQ(result_->Find(id)->track_id, t.track_id);
     }
     if (t.category != last_category) {
-      EXPECT_EQ(last_category, "bunch");
+      EXPECT_EQ(last_category, ObjectCategory::kBunch);
       last_category = t.category;
     }
     // Every track point is in front of every camera of the track.
@@ -424,7 +424,7 @@ TEST_F(SimulatedAssociation, AssignedIdsFeedIdentityTracks) {
   const std::vector<Track> tracks = BuildTracksFromIdentity(associated, 1.0, 0.0, nullptr, &without);
   EXPECT_EQ(without, result_->summary.num_detections - result_->summary.num_assigned);
   // Every identity track comes from one association track.
-  std::set<std::pair<std::string, int64_t>> instances;
+  std::set<std::pair<ObjectCategory, int64_t>> instances;
   for (const Track& t : tracks) instances.insert({t.key.category, t.key.instance_id});
   EXPECT_LE(instances.size(), result_->tracks.size());
   EXPECT_GE(instances.size(), result_->tracks.size() * 9 / 10);

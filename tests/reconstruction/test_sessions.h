@@ -73,7 +73,7 @@ inline NoisySession MakeNoisySession(const SyntheticSessionOptions& options, dou
 
 // The true 3D point of a point track.
 inline Eigen::Vector3d TruePoint(const SyntheticSession& s, const TrackKey& key) {
-  if (key.category == "bunch") {
+  if (key.category == ObjectCategory::kBunch) {
     for (const auto& b : s.bunches) {
       if (b.instance_id != key.instance_id) continue;
       if (key.keypoint == "cut_point") return b.cut_point;

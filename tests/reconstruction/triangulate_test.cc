@@ -185,8 +185,8 @@ TEST(Triangulate, OutlierDetectionsAreRejected) {
     for (const auto& an : a.annotations) {
       const KeypointCategory* c = a.FindCategory(an.category_id);
       for (size_t k = 0; k < an.keypoints.size(); ++k) {
-        if (ns.outliers.count({an.id, static_cast<int>(k)}) && IsPointKeypoint(c->name, c->keypoint_names[k])) {
-          bad.insert({an.view_id, TrackKey{c->name, *an.instance_id, c->keypoint_names[k]}});
+        if (ns.outliers.count({an.id, static_cast<int>(k)}) && IsPointKeypoint(*c->object(), c->keypoint_names[k])) {
+          bad.insert({an.view_id, TrackKey{*c->object(), *an.instance_id, c->keypoint_names[k]}});
         }
       }
     }
@@ -522,7 +522,7 @@ TEST(Triangulate, AutoSigmaEstimatesTheTruePixelNoiseAndScalesTheCovariances) {
       ++trials;
       for (const BunchGeometry& b : r.bunches) {
         ASSERT_TRUE(b.cut_point_covariance.has_value());
-        const Eigen::Vector3d e = b.cut_point - testing::TruePoint(ns.truth, TrackKey{"bunch", b.instance_id, "cut_point"});
+        const Eigen::Vector3d e = b.cut_point - testing::TruePoint(ns.truth, TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"});
         const double nees = Nees(e, *b.cut_point_covariance);
         nees_sum += nees;
         inside += nees <= kChiSquare3Quantile95;

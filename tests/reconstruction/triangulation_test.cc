@@ -177,7 +177,7 @@ TEST(Tracks, FromIdentityKeepsPointKeypointsOnly) {
     EXPECT_TRUE(std::is_sorted(t.observations.begin(), t.observations.end(),
                                [](auto& a, auto& b) { return a.view_id < b.view_id; }));
   }
-  EXPECT_FALSE(IsPointKeypoint("bunch", "rim_left"));
+  EXPECT_FALSE(IsPointKeypoint(ObjectCategory::kBunch, "rim_left"));
 }
 
 // The completion threshold follows the pose covariance: a detection 6 px

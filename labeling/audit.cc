@@ -794,6 +794,14 @@ struct AuditNumbers {
   std::vector<const Label*> drill;
   std::set<std::pair<int, int64_t>> drilled;  // (input, bunch) of `drill`
   std::vector<double> p_plus, p_minus, p_zero, us;  // per label, in label order
+  // Per (input, bunch): its first label (the bunch's reconstruction figures
+  // are the same on all), how many, their mean u and lowest quality.
+  struct BunchRow {
+    const Label* first = nullptr;
+    size_t num_labels = 0;
+    double mean_u = 0, min_quality = 1;
+  };
+  std::map<std::pair<int, int64_t>, BunchRow> bunches;
 
   // The calibration subsets of the tables, in report order.
   std::vector<std::pair<const char*, const CalibrationSubset*>> Subsets() const {
@@ -920,6 +928,15 @@ AuditNumbers ComputeAuditNumbers(const AuditInputs& data, const AuditOptions& op
     }
   }
   for (const Label* l : drill) n.drilled.insert({l->input, l->bunch_id});
+  std::map<std::pair<int, int64_t>, double> u_sum;
+  for (const Label& l : labels) {
+    AuditNumbers::BunchRow& row = n.bunches[{l.input, l.bunch_id}];
+    if (!row.first) row.first = &l;
+    ++row.num_labels;
+    u_sum[{l.input, l.bunch_id}] += l.u;
+    row.min_quality = std::min(row.min_quality, l.quality);
+  }
+  for (auto& [key, row] : n.bunches) row.mean_u = u_sum.at(key) / static_cast<double>(row.num_labels);
   for (const Label& l : labels) {
     n.p_plus.push_back(l.p_plus);
     n.p_minus.push_back(l.p_minus);
@@ -982,19 +999,14 @@ void WriteLabelsCsv(const AuditInputs& data, const AuditNumbers& n, const fs::pa
 }
 
 void WriteBunchesCsv(const AuditInputs& data, const AuditNumbers& n, const fs::path& staging) {
-  const std::vector<Label>& labels = data.labels;
   std::string csv = Join({"session_id", "bunch_instance_id", "num_labels", "mean_u", "track_views",
                           "triangulation_angle_deg", "rms_residual_px", "cut_point_sd_mm", "min_label_quality"});
-  std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
-  for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
-  for (const auto& [key, ls] : by_bunch) {
-    double u = 0, q = 1;
-    for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
-    const Label& l = *ls.front();
-    csv += Join({l.session_id, std::to_string(l.bunch_id), std::to_string(ls.size()),
-                 F(u / static_cast<double>(ls.size()), 6), l.has_recon ? std::to_string(l.track_views) : "",
+  for (const auto& [key, bunch] : n.bunches) {
+    const Label& l = *bunch.first;
+    csv += Join({l.session_id, std::to_string(l.bunch_id), std::to_string(bunch.num_labels), F(bunch.mean_u, 6),
+                 l.has_recon ? std::to_string(l.track_views) : "",
                  l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
-                 F(l.cut_point_sd_mm, 4), F(q, 6)});
+                 F(l.cut_point_sd_mm, 4), F(bunch.min_quality, 6)});
   }
   AtomicWriteFile(staging / "bunches.csv", csv);
 }
@@ -1283,22 +1295,18 @@ std::string HtmlQuality(const AuditInputs& data, const AuditNumbers& n, const Au
   html << "</div>";
   html << "<table><tr><th class=\"l\">session</th><th>bunch</th><th>labels</th><th>mean u</th><th>views</th>"
           "<th>angle (\u00b0)</th><th>RMS residual (px)</th><th>cut point sd (mm)</th><th>min quality</th></tr>";
-  std::map<std::pair<int, int64_t>, std::vector<const Label*>> by_bunch;
-  for (const Label& l : labels) by_bunch[{l.input, l.bunch_id}].push_back(&l);
-  for (const auto& [key, ls] : by_bunch) {
-    double u = 0, q = 1;
-    for (const Label* l : ls) u += l->u, q = std::min(q, l->quality);
-    const Label& l = *ls.front();
+  for (const auto& [key, bunch] : n.bunches) {
+    const Label& l = *bunch.first;
     const std::string bunch_cell = drilled.count(key)
                                        ? "<a href=\"#" + AnchorOf(key.first, key.second) + "\">" +
                                              std::to_string(key.second) + "</a>"
                                        : std::to_string(key.second);
     html << "<tr><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << bunch_cell << "</td><td>"
-         << ls.size() << "</td><td>" << F(u / static_cast<double>(ls.size())) << "</td><td>"
+         << bunch.num_labels << "</td><td>" << F(bunch.mean_u) << "</td><td>"
          << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
          << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
          << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td><td>" << F(l.cut_point_sd_mm, 2) << "</td><td>"
-         << F(q) << "</td></tr>";
+         << F(bunch.min_quality) << "</td></tr>";
   }
   html << "</table></section>\n";
   return html.str();

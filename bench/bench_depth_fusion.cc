@@ -30,10 +30,10 @@ void Run(benchmark::State& state, const Session& session, const DepthFusionOptio
     const DepthFusionResult r = FuseDepth(session, options);
     benchmark::DoNotOptimize(r.leaves.data());
     sum = r.summary;
-    total += sum.seconds_total;
-    back_projection += sum.seconds_back_projection;
-    fits += sum.seconds_fitting;
-    octomap += sum.seconds_octomap;
+    total += sum.total_time_s;
+    back_projection += sum.back_projection_time_s;
+    fits += sum.fitting_time_s;
+    octomap += sum.octomap_time_s;
   }
   const double per_view_ms = 1e3 / (static_cast<double>(state.iterations()) * std::max(1, sum.num_views_used));
   state.counters["ms_per_view"] = total * per_view_ms;

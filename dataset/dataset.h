@@ -195,7 +195,7 @@ struct DatasetBuildSummary {
   double sample_in_band_share = 0.0;  // slow ticks in band
   std::map<std::string, int> demos_per_split;
   uintmax_t file_bytes = 0;
-  double seconds_total = 0.0;
+  double total_time_s = 0.0;
   std::filesystem::path out_file;
   int parts_built = 0, parts_reused = 0;
   bool assembled = false;  // false for a shard: its parts are in the work directory

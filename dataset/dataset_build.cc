@@ -304,7 +304,7 @@ std::string DatasetBuildSummary::ToText() const {
   if (!assembled) {
     return fmt::format("dataset shard: {} in {:.2f} s; the dataset is assembled by `seereach dataset merge` once every "
                        "shard has run",
-                       parts, seconds_total);
+                       parts, total_time_s);
   }
   std::string splits;
   for (const auto& [k, v] : demos_per_split) splits += fmt::format("{}{} {}", splits.empty() ? "" : ", ", k, v);
@@ -317,8 +317,8 @@ std::string DatasetBuildSummary::ToText() const {
                      "uniform){}; in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
                      "episodes/s, {:.2f} MB/s); {}",
                      episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks, rollouts,
-                     100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, seconds_total,
-                     episodes / std::max(seconds_total, 1e-9), mb / std::max(seconds_total, 1e-9), parts);
+                     100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, total_time_s,
+                     episodes / std::max(total_time_s, 1e-9), mb / std::max(total_time_s, 1e-9), parts);
 }
 
 namespace {
@@ -809,7 +809,7 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   summary.out_file = options.out_file;
   summary.parts_built = static_cast<int>(to_build.size());
   summary.parts_reused = reused;
-  summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  summary.total_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;
 }
@@ -826,7 +826,7 @@ DatasetBuildSummary MergeDatasetParts(const DatasetBuildOptions& options) {
   }
   DatasetBuildSummary summary = Assemble(options, work_dir, Sha256OfBytes(effective.dump()), effective);
   summary.parts_reused = static_cast<int>(Units(options.config).size());
-  summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  summary.total_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;
 }

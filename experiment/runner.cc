@@ -553,7 +553,7 @@ void RunDatasetStage(const Stage& s, const DatasetEntry& d, const fs::path& out,
                 {"rollout_episodes", summary.rollout_episodes},
                 {"rollout_successes", summary.rollout_successes},
                 {"config_hash", Sha256OfBytes(d.config.ToJson().dump())},
-                {"build_seconds", summary.seconds_total}};
+                {"build_seconds", summary.total_time_s}};
   });
   fs::remove_all(work);
 }
@@ -866,7 +866,7 @@ std::string ExperimentSummary::ToText() const {
   };
   std::string text = "experiment: " + line("datasets", datasets) + "; " + line("trainings", trainings) + "; " +
                      line("exports", exports) + "; " + line("benches", benches) + "; " + line("sign", signs) + "; " +
-                     line("cells", cells) + fmt::format("; {:.1f} s", seconds_total);
+                     line("cells", cells) + fmt::format("; {:.1f} s", total_time_s);
   if (report_written) text += "; report " + report_html.string();
   return text;
 }
@@ -1078,7 +1078,7 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
   }
   std::error_code ec;
   if (fs::is_directory(out / "work", ec) && fs::is_empty(out / "work", ec)) fs::remove(out / "work", ec);
-  summary.seconds_total = SecondsSince(t0);
+  summary.total_time_s = SecondsSince(t0);
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;
 }

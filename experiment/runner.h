@@ -42,7 +42,7 @@ struct ExperimentSummary {
   StageCounts datasets, trainings, exports, benches, signs, cells;
   bool report_written = false;
   std::filesystem::path report_html, results_json, report_md;
-  double seconds_total = 0.0;
+  double total_time_s = 0.0;
   std::vector<std::string> plan;  // one line per stage (plan_only)
   std::string ToText() const;
 };

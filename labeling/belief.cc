@@ -1467,7 +1467,7 @@ std::string BeliefSummary::ToText() const {
                 "belief %s: %d view x bunch entries (%d views, %d bunches), %d leaf evaluations, %lld samples "
                 "evaluated, target %s; most probable sign +1: %d, -1: %d, 0: %d; %.3f s",
                 session_id.c_str(), num_entries, num_views, num_bunches, num_leaf_evaluations,
-                static_cast<long long>(num_samples_evaluated), target.c_str(), plus, minus, zero, seconds);
+                static_cast<long long>(num_samples_evaluated), target.c_str(), plus, minus, zero, time_s);
   return buf;
 }
 
@@ -1526,7 +1526,7 @@ BeliefSummary RunBelief(const BeliefOptions& options) {
   }
   WriteJsonFile(options.output_dir / kBeliefFileName, json);
   summary.belief_file = options.output_dir / kBeliefFileName;
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;
 }

@@ -246,7 +246,7 @@ struct BeliefSummary {
   int64_t num_samples_evaluated = 0;  // (B, P, r_B, r_L) draws through the criterion
   int plus = 0, minus = 0, zero = 0;  // entries whose most probable sign is +1 / −1 / 0
   std::string target;
-  double seconds = 0;
+  double time_s = 0;
   std::filesystem::path belief_file;
   std::filesystem::path samples_file;  // empty without keep_samples
 

@@ -414,7 +414,7 @@ std::string SamplePlanSummary::ToText() const {
                 "%d labels of %d bunches (%d with a d* band in range); %d samples over [%.3f, %.3f] m: "
                 "%d drawn from the band (%d asked), %d in band; %.2f s",
                 num_labels, num_bunches, num_band_bunches, num_samples, min_distance_m, max_distance_m,
-                num_drawn_from_band, band_budget_requested, num_in_band, seconds_total);
+                num_drawn_from_band, band_budget_requested, num_in_band, total_time_s);
   return buf;
 }
 
@@ -444,7 +444,7 @@ SamplePlanSummary RunSamplePlan(const SamplePlanOptions& options) {
   summary.min_distance_m = plan.min_distance_m;
   summary.max_distance_m = plan.max_distance_m;
   summary.plan_file = options.output_file;
-  summary.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  summary.total_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return summary;
 }
 

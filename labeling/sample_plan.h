@@ -161,7 +161,7 @@ struct SamplePlanSummary {
   int band_budget_requested = 0;
   double min_distance_m = 0, max_distance_m = 0;
   std::filesystem::path plan_file;
-  double seconds_total = 0;
+  double total_time_s = 0;
 
   std::string ToText() const;
 };

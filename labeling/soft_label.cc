@@ -416,7 +416,7 @@ std::string LabelSummary::ToText() const {
                 "label %s: %d labels (helps %d, hurts %d, ambiguous %d), %d in band; mean u in band %.4f, outside "
                 "%.4f%s; occluder model %s; %.3f s",
                 session_id.c_str(), num_labels, helps, hurts, ambiguous, in_band, mean_u_in_band, mean_u_outside_band,
-                belief_recomputed ? " (belief recomputed)" : "", occluder_model.c_str(), seconds);
+                belief_recomputed ? " (belief recomputed)" : "", occluder_model.c_str(), time_s);
   std::string text = buf;
   for (const std::string& w : occluder_warnings) text += "\nwarning: " + w;
   return text;
@@ -547,7 +547,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
   AtomicWriteFile(summary.labels_file, jsonl);
   AtomicWriteFile(summary.csv_file, csv);
   WriteJsonFile(summary.summary_file, summary_json);
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   SEEREACH_LOG_INFO("{}", summary.ToText());
   return summary;
 }

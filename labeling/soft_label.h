@@ -143,7 +143,7 @@ struct LabelSummary {
   bool belief_recomputed = false;
   std::string occluder_model;
   std::vector<std::string> occluder_warnings;  // leaves that fell back to the disk
-  double seconds = 0;
+  double time_s = 0;
   std::filesystem::path labels_file, csv_file, summary_file;
 
   std::string ToText() const;

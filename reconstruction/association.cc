@@ -955,7 +955,7 @@ AssociationResult Associator::Run() {
   }
   seeds_of.clear();
   result.summary.num_seeds = static_cast<int>(seeds.size());
-  result.summary.seconds_seeds = Seconds(seeds_start);
+  result.summary.seeds_time_s = Seconds(seeds_start);
 
   const Clock::time_point scoring_start = Clock::now();
   ParallelFor(static_cast<int>(seeds.size()), o_.num_threads, [&](int i) {
@@ -963,7 +963,7 @@ AssociationResult Associator::Run() {
     seeds[i].epoch = 0;
   });
   int num_scored = static_cast<int>(seeds.size());
-  result.summary.seconds_scoring = Seconds(scoring_start);
+  result.summary.scoring_time_s = Seconds(scoring_start);
 
   // Greedy best-first with lazy re-scoring. Key: more views, then lower
   // cost, then lower seed index (seeds are in annotation id order).
@@ -1028,7 +1028,7 @@ AssociationResult Associator::Run() {
     accepted.push_back(std::move(a));
     ++epoch;
   }
-  result.summary.seconds_greedy = Seconds(greedy_start);
+  result.summary.greedy_time_s = Seconds(greedy_start);
 
   // Deterministic numbering: category order, then smallest annotation id.
   for (Accepted& a : accepted) {
@@ -1077,7 +1077,7 @@ AssociationResult Associator::Run() {
     ++s.num_by_status[AssociationStatusName(d.status)];
     if (d.track_id) ++s.num_assigned;
   }
-  s.seconds_total = Seconds(start);
+  s.total_time_s = Seconds(start);
   return result;
 }
 
@@ -1128,10 +1128,10 @@ std::string AssociationStatusName(AssociationStatus status) {
 std::string AssociationSummary::ToText() const {
   char buf[256];
   std::snprintf(buf, sizeof buf, "association: %d detections, %d assigned to %d tracks (%d seeds, %d scorings); %.2f s",
-                num_detections, num_assigned, num_tracks, num_seeds, num_seeds_scored, seconds_total);
+                num_detections, num_assigned, num_tracks, num_seeds, num_seeds_scored, total_time_s);
   std::string text = buf;
-  std::snprintf(buf, sizeof buf, " (seeds %.2f s, scoring %.2f s, greedy %.2f s)", seconds_seeds, seconds_scoring,
-                seconds_greedy);
+  std::snprintf(buf, sizeof buf, " (seeds %.2f s, scoring %.2f s, greedy %.2f s)", seeds_time_s, scoring_time_s,
+                greedy_time_s);
   text += buf;
   for (const auto& [name, count] : num_by_status) {
     if (name != "assigned") text += "; " + name + " " + std::to_string(count);

@@ -162,7 +162,7 @@ struct AssociationSummary {
   int num_seeds_scored = 0;    // scorings, including lazy re-scorings
   int num_refine_rounds = 0;
   std::map<std::string, int> num_by_status;  // AssociationStatusName -> count
-  double seconds_seeds = 0, seconds_scoring = 0, seconds_greedy = 0, seconds_total = 0;
+  double seeds_time_s = 0, scoring_time_s = 0, greedy_time_s = 0, total_time_s = 0;
 
   std::string ToText() const;
 };

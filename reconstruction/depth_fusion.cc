@@ -800,7 +800,7 @@ std::string DepthFusionSummary::ToText() const {
       "{:.2f}, octomap {:.2f})",
       DepthFusionStatusName(status), num_views_used, num_views, num_points_back_projected, num_points_after_voxel,
       num_points_removed_as_outliers, num_leaves, num_bunches, num_octomap_scans, num_octomap_occupied_leaves,
-      seconds_total, seconds_back_projection, seconds_fitting, seconds_octomap);
+      total_time_s, back_projection_time_s, fitting_time_s, octomap_time_s);
 }
 
 DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& options) {
@@ -839,7 +839,7 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
     }
     data[i] = BackProjectView(session, view, *camera, rays.at(camera->id), categories, options);
   });
-  summary.seconds_back_projection = SecondsSince(start);
+  summary.back_projection_time_s = SecondsSince(start);
 
   std::map<int64_t, InstancePoints> instances;
   std::map<int64_t, int> border_views, views_seen;
@@ -861,7 +861,7 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
   }
   if (summary.num_views_used == 0) {
     summary.status = DepthFusionStatus::kNoDepth;
-    summary.seconds_total = SecondsSince(start);
+    summary.total_time_s = SecondsSince(start);
     return result;
   }
 
@@ -890,7 +890,7 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
   }
   summary.num_leaves = static_cast<int>(result.leaves.size());
   summary.num_bunches = static_cast<int>(result.bunches.size());
-  summary.seconds_fitting = SecondsSince(fit_start);
+  summary.fitting_time_s = SecondsSince(fit_start);
 
   if (options.build_octomap) {
     const auto octo_start = Clock::now();
@@ -998,9 +998,9 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
     for (auto it = tree.begin_leafs(); it != tree.end_leafs(); ++it) {
       if (tree.isNodeOccupied(*it)) ++summary.num_octomap_occupied_leaves;
     }
-    summary.seconds_octomap = SecondsSince(octo_start);
+    summary.octomap_time_s = SecondsSince(octo_start);
   }
-  summary.seconds_total = SecondsSince(start);
+  summary.total_time_s = SecondsSince(start);
   return result;
 }
 

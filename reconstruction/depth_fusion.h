@@ -221,7 +221,7 @@ struct DepthFusionSummary {
   int num_bunches = 0;
   int num_octomap_scans = 0;
   int64_t num_octomap_occupied_leaves = 0;
-  double seconds_back_projection = 0, seconds_fitting = 0, seconds_octomap = 0, seconds_total = 0;
+  double back_projection_time_s = 0, fitting_time_s = 0, octomap_time_s = 0, total_time_s = 0;
 
   std::string ToText() const;
 };

@@ -717,7 +717,7 @@ std::string CaptureSummary::ToText() const {
                 "%.2f s (scene %.2f, render+annotate %.2f, write %.2f)",
                 num_bunches, num_leaves, num_views, num_annotations, num_missed, num_outlier_keypoints,
                 num_view_bunch_pairs, signs_helps, signs_hurts, signs_none, criterion_raycast_disagreements,
-                seconds_total, seconds_scene, seconds_render, seconds_write);
+                total_time_s, seconds_scene, seconds_render, seconds_write);
   std::string text = buf;
   auto matrix = [&](const char* name, const std::array<std::array<int, 3>, 3>& m) {
     int agree = 0, total = 0;
@@ -940,7 +940,7 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
   SaveSession(session, out.staging());
   out.Commit();
   summary.seconds_write = Seconds(t2);
-  summary.seconds_total = Seconds(t0);
+  summary.total_time_s = Seconds(t0);
   return summary;
 }
 

@@ -118,7 +118,7 @@ struct CaptureSummary {
   std::array<std::array<int, 3>, 3> criterion_vs_s_phys{};
   std::array<std::array<int, 3>, 3> polygon_vs_s_phys{};
   std::array<std::array<int, 3>, 3> outline_vs_s_phys{};
-  double seconds_scene = 0, seconds_render = 0, seconds_write = 0, seconds_total = 0;
+  double seconds_scene = 0, seconds_render = 0, seconds_write = 0, total_time_s = 0;
 
   std::string ToText() const;
 };

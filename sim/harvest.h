@@ -422,7 +422,7 @@ struct HarvestRunSummary {
   int episodes = 0;
   double success_rate = 0, undamaged_rate = 0, mean_cycle_time_s = 0;
   int64_t ticks = 0;
-  double seconds_total = 0;
+  double total_time_s = 0;
   std::filesystem::path out_dir;
   Json summary;
   std::string ToText() const;

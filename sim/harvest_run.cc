@@ -123,8 +123,8 @@ bool HarvestRunOptions::IsValid(std::string* error) const {
 std::string HarvestRunSummary::ToText() const {
   return fmt::format("harvest: {} episodes, success {:.3f}, undamaged {:.3f}, mean cycle time {:.2f} s, {} ticks, "
                      "{:.2f} s ({:.1f} episodes/s, {:.0f} ticks/s)",
-                     episodes, success_rate, undamaged_rate, mean_cycle_time_s, ticks, seconds_total,
-                     episodes / std::max(seconds_total, 1e-9), ticks / std::max(seconds_total, 1e-9));
+                     episodes, success_rate, undamaged_rate, mean_cycle_time_s, ticks, total_time_s,
+                     episodes / std::max(total_time_s, 1e-9), ticks / std::max(total_time_s, 1e-9));
 }
 
 Json SummarizeEpisodes(const std::vector<EpisodeLog>& logs, const HarvestRunOptions& options) {
@@ -369,7 +369,7 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
   s.ticks = summary["ticks"].get<int64_t>();
   s.out_dir = options.out_dir;
   s.summary = summary;
-  s.seconds_total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  s.total_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   SEEREACH_LOG_INFO("{}", s.ToText());
   return s;
 }

@@ -77,7 +77,9 @@ namespace {
 
 void PrintCommandList(const CLI::App& app) {
   std::printf("seereach %s — sign-aware vineyard harvesting toolkit\n\n", SEEREACH_VERSION);
-  std::printf("usage: seereach <command> [options]\n       seereach help <command>\n\ncommands:\n");
+  std::printf("usage: seereach <command> [options]\n       seereach help <command>\n"
+              "       seereach help options [STAGE]   (every stage option: flag, pipeline key, default, range)\n\n"
+              "commands:\n");
   for (const CLI::App* sub : app.get_subcommands({})) {
     std::printf("  %-12s %s\n", sub->get_name().c_str(), sub->get_description().c_str());
   }

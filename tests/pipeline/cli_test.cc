@@ -66,6 +66,25 @@ TEST(Cli, HelpOfOneCommandShowsItsOptions) {
   EXPECT_TRUE(Contains(info.stdout_text, "--json")) << info.stdout_text;
 }
 
+TEST(Cli, HelpOptionsListsStageOptionsAndTheirSchema) {
+  const ProcessResult belief = Seereach({"help", "options", "belief"});
+  EXPECT_EQ(belief.exit_code, 0) << belief.stderr_text;
+  for (const char* part : {"options.belief ", "samples  --samples", "occluder_model  --occluder-model",
+                           "partial_leaves  --partial-leaves,!--no-partial-leaves"}) {
+    EXPECT_TRUE(Contains(belief.stdout_text, part)) << part << "\n" << belief.stdout_text;
+  }
+  EXPECT_FALSE(Contains(belief.stdout_text, "options.triangulate")) << belief.stdout_text;
+  // A stage command's help names each flag's configuration key.
+  EXPECT_TRUE(Contains(Seereach({"help", "belief"}).stdout_text, "(key belief.samples)"));
+  const ProcessResult schema = Seereach({"help", "options", "--schema"});
+  EXPECT_EQ(schema.exit_code, 0);
+  EXPECT_EQ(Json::parse(schema.stdout_text), ReadJsonFile(fs::path(SEEREACH_SOURCE_DIR) / "schemas" /
+                                                          "pipeline_config.schema.json"));
+  const ProcessResult unknown = Seereach({"help", "options", "nosuch"});
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_TRUE(Contains(unknown.stderr_text, "no stage 'nosuch'")) << unknown.stderr_text;
+}
+
 TEST(Cli, Version) {
   const ProcessResult r = Seereach({"--version"});
   EXPECT_EQ(r.exit_code, 0);

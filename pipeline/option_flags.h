@@ -55,7 +55,7 @@ std::function<void(Options*)> AddOptionFlags(CLI::App* sub, const OptionTable<Op
       flag.option = sub->add_flag(info.flags, *flag.value, help);
     } else {
       flag.option = sub->add_option(info.flags, *flag.text, help)->type_name(TypeName(info));
-      if (!value.is_null()) flag.option->default_str(value.is_string() ? value.get<std::string>() : DumpJson(value));
+      if (!value.is_null()) flag.option->default_str(value.is_string() ? value.get<std::string>() : value.dump());
     }
     flags.push_back(std::move(flag));
   }

@@ -724,6 +724,12 @@ bool AuditOptions::IsValid(std::string* error) const {
   if (num_ranked < 0) return fail("the length of the ranked list must not be negative");
   if (max_drilldown_bunches < 0) return fail("the number of drill-downs must not be negative");
   if (crop_size_px < 32 || crop_size_px > 2048) return fail("the crop size must be in [32, 2048] px");
+  if (!(match_distance_m > 0)) return fail("the matching distance must be positive");
+  if (match_by_position) {
+    for (const AuditInput& in : inputs) {
+      if (!in.recon_dir) return fail("matching by position needs each session's reconstruction (--recon)");
+    }
+  }
   return true;
 }
 
@@ -818,7 +824,7 @@ AuditInputs LoadAuditInputs(const AuditOptions& options) {
   std::vector<Label> labels;
   std::set<std::string> session_ids;
   for (size_t i = 0; i < options.inputs.size(); ++i) {
-    const AuditInput& input = options.inputs[i];
+    AuditInput input = options.inputs[i];
     LoadedInput in;
     in.session = LoadSession(input.session_dir, LoadOptions{.load_annotations = false});
     if (!session_ids.insert(in.session.session_id).second) {
@@ -842,6 +848,18 @@ AuditInputs LoadAuditInputs(const AuditOptions& options) {
       }
     }
     if (in.session.ground_truth) in.truth = ReadTruth(in.session.root / *in.session.ground_truth);
+    if (options.match_by_position && input.truth_bunch_id.empty()) {
+      if (!in.session.ground_truth) {
+        throw InputError(Issue{(input.session_dir / kSessionFileName).string(), "", "/ground_truth",
+                               "matching by position needs a session with ground truth"});
+      }
+      Reconstruction matched = *in.recon;
+      MatchInstancesToTruth(LoadReconstructionTruth(in.session.root / *in.session.ground_truth),
+                            options.match_distance_m, &matched);
+      for (size_t b = 0; b < matched.bunches.size(); ++b) {
+        input.truth_bunch_id[in.recon->bunches[b].instance_id] = matched.bunches[b].instance_id;
+      }
+    }
     std::vector<Label> session_labels = LoadLabels(input.labels_dir, static_cast<int>(i), in.session);
     for (Label& l : session_labels) AttachQuality(in, input, &l);
     labels.insert(labels.end(), std::make_move_iterator(session_labels.begin()),

@@ -63,8 +63,8 @@ struct AuditInput {
   std::optional<std::filesystem::path> recon_dir;
   std::optional<std::filesystem::path> belief_dir;
   // Label bunch instance id -> ground-truth bunch instance id, for sessions
-  // reconstructed without identity (pipeline/command_audit.cc builds it by
-  // position). Empty: the ids are the simulator's.
+  // reconstructed without identity. Empty: the ids are the simulator's, or
+  // AuditOptions::match_by_position builds it.
   std::map<int64_t, int64_t> truth_bunch_id;
 };
 
@@ -76,6 +76,13 @@ struct AuditOptions {
   int num_ranked = 25;             // length of the most-likely-wrong list
   int max_drilldown_bunches = 40;  // drill-downs, lowest label quality first
   int crop_size_px = 240;          // crops are scaled to this width
+  // Sessions associated without identity (their bunch ids are association
+  // track ids): match each reconstructed bunch to the nearest true one by
+  // cut point, within match_distance_m (reconstruction/evaluation.h
+  // MatchInstancesToTruth), as `seereach evaluate --match-by-position`
+  // does. Needs every input's reconstruction and ground truth.
+  bool match_by_position = false;
+  double match_distance_m = 0.05;
 
   bool IsValid(std::string* error) const;
 };

@@ -14,9 +14,6 @@
 
 namespace seereach {
 
-// Reads SESSION/ground_truth.json (schema-checked) into plain truth structs.
-ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& ground_truth_file);
-
 // The detection noise of the session's measurement model for the
 // Cramér–Rao bound: the simulator's keypoint_sigma_px from the session's
 // provenance, else `fallback_sigma_px` (the reconstruction's sigma_px).
@@ -30,14 +27,6 @@ double MeasurementSigmaPx(const Session& session, double fallback_sigma_px);
 std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& session, const Reconstruction& reconstruction,
                                                            const ReconstructionTruth& truth, double sigma_px,
                                                            std::string* note);
-
-// When the reconstruction's instance ids are association track ids rather
-// than the simulator's, relabels each reconstructed bunch and leaf with the
-// id of the nearest true one (cut point / leaf centre), provided it lies
-// within `max_distance_m`; unmatched objects keep an id no truth has.
-// Returns the number of objects relabelled.
-int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_m,
-                          Reconstruction* reconstruction);
 
 // report.ToJson() plus "bunch_ids" (the instance id of each entry of
 // cut_point_errors_m), so that two reports can be compared on the bunches

@@ -284,6 +284,14 @@ OptionTable<AuditOptions> MakeAuditTable() {
   f.push_back(Plain<O>({.key = "crop_size_px", .flags = "--crop-size-px", .kind = OptionKind::kInteger, .unit = "px",
                         .help = "width the drill-down's crops are scaled to", .minimum = 32, .maximum = 2048},
                        [](auto& o) -> auto& { return o.crop_size_px; }));
+  f.push_back(Plain<O>({.key = "match_by_position", .flags = "--match-by-position", .kind = OptionKind::kBoolean,
+                        .help = "match bunches to the ground truth by cut point position (sessions associated "
+                                "without identity; needs each session's reconstruction)"},
+                       [](auto& o) -> auto& { return o.match_by_position; }));
+  f.push_back(Plain<O>({.key = "match_distance_m", .flags = "--match-distance", .kind = OptionKind::kNumber,
+                        .unit = "m", .help = "largest cut point distance for match_by_position", .minimum = 0,
+                        .exclusive_minimum = true},
+                       [](auto& o) -> auto& { return o.match_distance_m; }));
   return {"audit", std::move(f)};
 }
 
@@ -478,10 +486,6 @@ const std::vector<CommandOnlyFlag>& CommandOnlyFlags() {
       {"audit", "--recon", path},
       {"audit", "--belief", path},
       {"audit", "--out", path},
-      {"audit", "--match-by-position",
-       "run: the dataset's audit matches bunches by instance id (sessions associated without identity are audited "
-       "with the command)"},
-      {"audit", "--match-distance", "goes with --match-by-position"},
   };
   return flags;
 }

@@ -6,6 +6,7 @@
 // points inside their 95 % ellipsoid), leaf centre, normal and radius errors.
 
 #include <cstdint>
+#include <filesystem>
 #include <map>
 #include <string>
 #include <vector>
@@ -87,5 +88,16 @@ EvaluationReport EvaluateReconstruction(const Reconstruction& reconstruction, co
 // were computed.
 void AddCutPointBounds(const std::map<int64_t, Eigen::Matrix3d>& cut_point_bound_by_bunch, const std::string& note,
                        EvaluationReport* report);
+
+// Reads SESSION/ground_truth.json (schema-checked) into plain truth structs.
+ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& ground_truth_file);
+
+// When the reconstruction's instance ids are association track ids rather
+// than the simulator's, relabels each reconstructed bunch and leaf with the
+// id of the nearest true one (cut point / leaf centre), provided it lies
+// within `max_distance_m`; unmatched objects keep an id no truth has.
+// Returns the number of objects relabelled.
+int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_m,
+                          Reconstruction* reconstruction);
 
 }  // namespace seereach

@@ -262,6 +262,42 @@ TEST_F(BeliefLabelCli, BeliefWithAMissingFieldIsRejected) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// A session associated without identity: its bunch ids are association
+// track ids, so the audit matches them to the truth by cut point position
+// (the library's AuditOptions::match_by_position, also run's
+// audit.match_by_position).
+TEST_F(BeliefLabelCli, AuditMatchesBunchesByPositionForSessionsWithoutIdentity) {
+  const fs::path c = Root() / "c";
+  ASSERT_EQ(RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "4", "--seed", "7",
+                        "--no-identity", "--out", c.string(), "--threads", "2"})
+                .exit_code,
+            0);
+  const auto tri = RunProcess({SEEREACH_BIN, "triangulate", c.string(), "--out", (Root() / "c-recon").string(),
+                               "--no-progress"});
+  ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
+  ASSERT_EQ(Belief(c, Root() / "c-recon", Root() / "c-belief", {"--occluder-model", "lobed_polygon"}).exit_code, 0);
+  ASSERT_EQ(Label(c, Root() / "c-belief", Root() / "c-labels").exit_code, 0);
+  auto audit = [&](const std::string& out, std::vector<std::string> extra) {
+    std::vector<std::string> args = {SEEREACH_BIN, "audit", c.string(), "--labels", (Root() / "c-labels").string(),
+                                     "--out", (Root() / out).string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return RunProcess(args);
+  };
+  const auto no_recon = audit("audit-no-recon", {"--match-by-position"});
+  EXPECT_EQ(no_recon.exit_code, 2);
+  EXPECT_NE(no_recon.stderr_text.find("needs each session's reconstruction"), std::string::npos) << no_recon.stderr_text;
+  EXPECT_FALSE(fs::exists(Root() / "audit-no-recon"));
+  const std::string recon = (Root() / "c-recon").string();
+  ASSERT_EQ(audit("audit-by-id", {"--recon", recon}).exit_code, 0);
+  const auto matched = audit("audit-matched", {"--recon", recon, "--match-by-position"});
+  ASSERT_EQ(matched.exit_code, 0) << matched.stderr_text;
+  const Json by_id = ReadJsonFile(Root() / "audit-by-id" / "audit.json");
+  const Json by_position = ReadJsonFile(Root() / "audit-matched" / "audit.json");
+  EXPECT_EQ(by_position.at("counts").at("with_truth"), by_position.at("counts").at("labels"));
+  // Association ids are not the simulator's: matching changes what the truth says.
+  EXPECT_NE(by_id.at("calibration"), by_position.at("calibration"));
+}
+
 TEST_F(BeliefLabelCli, NegativeBandIsAUsageErrorAndWritesNothing) {
   const fs::path belief_dir = Root() / "belief-band";
   ASSERT_EQ(Belief(Root() / "a", Root() / "a-recon", belief_dir).exit_code, 0);

@@ -451,9 +451,11 @@ const OptionTable<AuditOptions>& AuditOptionTable() {
 
 const std::vector<StageOptionInfos>& AllStageOptions() {
   static const std::vector<StageOptionInfos> all = {
-      {"triangulate", TriangulateOptionTable().Infos()}, {"belief", BeliefOptionTable().Infos()},
-      {"label", LabelOptionTable().Infos()},             {"sample", SampleOptionTable().Infos()},
-      {"audit", AuditOptionTable().Infos()}};
+      {"triangulate", TriangulateOptionTable().Infos(), TriangulateOptionTable().Values()},
+      {"belief", BeliefOptionTable().Infos(), BeliefOptionTable().Values()},
+      {"label", LabelOptionTable().Infos(), LabelOptionTable().Values()},
+      {"sample", SampleOptionTable().Infos(), SampleOptionTable().Values()},
+      {"audit", AuditOptionTable().Infos(), AuditOptionTable().Values()}};
   return all;
 }
 
@@ -514,17 +516,10 @@ std::string PipelineConfigSchemaText() {
 std::string StageOptionsText(const std::string& stage) {
   std::ostringstream out;
   bool found = false;
-  auto defaults = [](const std::string& name) -> Json {
-    if (name == "triangulate") return TriangulateOptionTable().Values();
-    if (name == "belief") return BeliefOptionTable().Values();
-    if (name == "label") return LabelOptionTable().Values();
-    if (name == "sample") return SampleOptionTable().Values();
-    return AuditOptionTable().Values();
-  };
   for (const StageOptionInfos& s : AllStageOptions()) {
     if (!stage.empty() && s.stage != stage) continue;
     found = true;
-    const Json values = defaults(s.stage);
+    const Json& values = s.defaults;
     out << "options." << s.stage << "  (seereach " << s.stage << " FLAG; seereach run --set " << s.stage
         << ".KEY=VALUE; PIPELINE.yaml options: " << s.stage << ": KEY: VALUE)\n";
     for (const OptionInfo& info : s.options) {

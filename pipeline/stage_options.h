@@ -115,6 +115,7 @@ const OptionTable<AuditOptions>& AuditOptionTable();
 struct StageOptionInfos {
   std::string stage;  // triangulate, belief, label, sample, audit (also the subcommand's name)
   std::vector<OptionInfo> options;
+  Json defaults;  // every key with the library's default
 };
 const std::vector<StageOptionInfos>& AllStageOptions();
 

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <fstream>
+#include <map>
 #include <regex>
 #include <set>
 #include <sstream>
 
 #include "core/atomic_file.h"
+#include "core/config_file.h"
 #include "core/error.h"
 
 namespace fs = std::filesystem;

@@ -7,12 +7,9 @@
 
 #include <cstdint>
 #include <filesystem>
-#include <functional>
-#include <map>
 #include <string>
 #include <vector>
 
-#include "core/config_file.h"
 #include "core/json.h"
 
 namespace seereach {

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "core/config_file.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "labeling/leaf_shape.h"

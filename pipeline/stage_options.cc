@@ -4,9 +4,9 @@
 #include <limits>
 #include <sstream>
 
+#include "core/config_file.h"
 #include "core/error.h"
 #include "labeling/leaf_shape.h"
-#include "pipeline/run_config.h"
 
 // The tables name only the fields of OptionInfo an option sets; GCC 12's
 // -Wextra warns about every designated initializer that leaves one out.

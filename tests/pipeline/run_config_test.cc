@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/config_file.h"
 #include "core/error.h"
 #include "pipeline/run.h"
 #include "pipeline/run_config.h"

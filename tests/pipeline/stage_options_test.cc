@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/config_file.h"
 #include "core/error.h"
 #include "core/json.h"
 #include "pipeline/commands.h"

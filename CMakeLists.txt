@@ -15,7 +15,8 @@ set(SEEREACH_SANITIZE "" CACHE STRING
 option(SEEREACH_BUILD_TESTS "Build the tests" ON)
 option(SEEREACH_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 option(SEEREACH_WERROR "Treat compiler warnings as errors (CI turns it on)" OFF)
-option(SEEREACH_FUZZ "libFuzzer targets for the parsers (needs clang; see scripts/fuzz)" OFF)
+option(SEEREACH_FUZZ "libFuzzer targets for the parsers (needs clang and SEEREACH_SANITIZE=address; see scripts/fuzz)" OFF)
+option(SEEREACH_TORCH "Build the libtorch half: trainer, model export, experiments and seereach-torch" ON)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -52,6 +53,27 @@ else()
   set(SEEREACH_SANITIZER "")
 endif()
 
+# Fuzz builds (scripts/fuzz, scripts/test-sanitize-layers) are clang ASan +
+# UBSan builds whose every translation unit also carries libFuzzer's coverage
+# instrumentation, so one set of objects serves the fuzz targets and the
+# sanitizer tests.
+if(SEEREACH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SEEREACH_FUZZ=ON needs clang (CC=clang CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  if(NOT SEEREACH_SANITIZER STREQUAL "address")
+    message(FATAL_ERROR "SEEREACH_FUZZ=ON needs SEEREACH_SANITIZE=address")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+# Debian 12's clang (14) cannot compile libtorch 1.13's headers as C++20:
+# C++20's constexpr std::vector destructor needs c10::IValue complete where
+# ATen's List.h has it forward-declared only.
+if(SEEREACH_TORCH AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "clang cannot compile libtorch 1.13's headers as C++20; configure with -DSEEREACH_TORCH=OFF "
+                      "(no trainer, model export, experiments or seereach-torch) or build with GCC")
+endif()
+
 include(cmake/Dependencies.cmake)
 
 # Version string compiled into the binary (also part of cache keys later).
@@ -72,10 +94,14 @@ add_subdirectory(labeling)
 add_subdirectory(sim)
 add_subdirectory(planner)
 add_subdirectory(dataset)
-add_subdirectory(trainer)
+if(SEEREACH_TORCH)
+  add_subdirectory(trainer)
+endif()
 add_subdirectory(policy)
 add_subdirectory(policy_export)
-add_subdirectory(experiment)
+if(SEEREACH_TORCH)
+  add_subdirectory(experiment)
+endif()
 add_subdirectory(pipeline)
 add_subdirectory(tools)
 
@@ -94,7 +120,10 @@ endif()
 # `cmake --install BUILD --prefix P`: P/bin/seereach and P/bin/seereach-torch, the shipped data in
 # P/share/seereach/data and the schemas in P/share/seereach/schemas. The
 # binary finds its data relative to its own path (sim/cultivar.h).
-install(TARGETS seereach seereach-torch RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS seereach RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+if(SEEREACH_TORCH)
+  install(TARGETS seereach-torch RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
 install(DIRECTORY data/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/data)
 install(DIRECTORY schemas/ DESTINATION ${SEEREACH_INSTALL_DATADIR}/schemas)
 

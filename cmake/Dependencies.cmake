@@ -40,7 +40,9 @@ find_package(yaml-cpp REQUIRED)
 # trainer/ and policy_export/: libtorch (CPU). GLOBAL because its imported
 # targets are linked from several folders (trainer, policy_export, tests).
 # The edge runtime in policy/ needs nothing beyond Eigen.
-find_package(Torch REQUIRED GLOBAL)
+if(SEEREACH_TORCH)
+  find_package(Torch REQUIRED GLOBAL)
+endif()
 
 # Tests and benchmarks.
 if(SEEREACH_BUILD_TESTS)
@@ -56,6 +58,9 @@ endif()
 # policy_export/: the ONNX writer (Debian's libonnx-dev; its config defines
 # ONNX_ML, so only onnx-ml.pb.h is needed) and OpenCV's DNN module, which
 # runs the exported graphs in the parity test and `policy bench --onnx`.
+# ONNX's config links protobuf::libprotobuf without finding it (libtorch's
+# config does, when it is there).
+find_package(Protobuf REQUIRED)
 find_package(ONNX REQUIRED CONFIG)
 if(NOT TARGET opencv_dnn)
   message(FATAL_ERROR "OpenCV's dnn module (libopencv-dnn-dev) is required by policy_export")

@@ -27,16 +27,18 @@ target_sources(seereach_pipeline PRIVATE command_experiment.cc)
 target_link_libraries(seereach_pipeline PUBLIC seereach_core seereach_io seereach_reconstruction seereach_sim seereach_dataset
                       seereach_policy seereach_policy_onnx seereach_planner CLI11::CLI11)
 
-# train, export model and experiment run in process here (torch_commands.h).
-add_library(seereach_pipeline_torch torch_commands.cc)
-target_link_libraries(seereach_pipeline_torch PUBLIC seereach_pipeline
-                      PRIVATE seereach_trainer seereach_policy_export seereach_experiment seereach_dataset)
-
 # `seereach` forwards the libtorch commands to `seereach-torch` beside it.
 add_executable(seereach main.cc)
 target_link_libraries(seereach PRIVATE seereach_pipeline)
-add_executable(seereach-torch torch_main.cc)
-target_link_libraries(seereach-torch PRIVATE seereach_pipeline_torch)
-set_target_properties(seereach seereach-torch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-# Building `seereach` builds both, so `build/bin` always holds a working pair.
-add_dependencies(seereach seereach-torch)
+set_target_properties(seereach PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+if(SEEREACH_TORCH)
+  # train, export model and experiment run in process here (torch_commands.h).
+  add_library(seereach_pipeline_torch torch_commands.cc)
+  target_link_libraries(seereach_pipeline_torch PUBLIC seereach_pipeline
+                        PRIVATE seereach_trainer seereach_policy_export seereach_experiment seereach_dataset)
+  add_executable(seereach-torch torch_main.cc)
+  target_link_libraries(seereach-torch PRIVATE seereach_pipeline_torch)
+  set_target_properties(seereach-torch PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+  # Building `seereach` builds both, so `build/bin` always holds a working pair.
+  add_dependencies(seereach seereach-torch)
+endif()

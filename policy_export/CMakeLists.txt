@@ -7,6 +7,8 @@ seereach_set_layer(seereach_policy_onnx policy_export)
 target_link_libraries(seereach_policy_onnx PUBLIC seereach_core seereach_policy PRIVATE fmt::fmt onnx opencv_dnn)
 # Export of trainer checkpoints for the edge runtime (includes the trainer's
 # policy_model.h, so it links libtorch itself; the runtime in policy/ does not).
-add_library(seereach_policy_export export_model.cc)
-target_link_libraries(seereach_policy_export PUBLIC seereach_core seereach_policy_onnx
-                      PRIVATE seereach_trainer torch fmt::fmt)
+if(SEEREACH_TORCH)
+  add_library(seereach_policy_export export_model.cc)
+  target_link_libraries(seereach_policy_export PUBLIC seereach_core seereach_policy_onnx
+                        PRIVATE seereach_trainer torch fmt::fmt)
+endif()

@@ -107,6 +107,7 @@ TEST(Cli, UsageErrorsExitTwo) {
 // The libtorch commands parse in `seereach` exactly as in `seereach-torch`
 // (pipeline/torch_commands.h): the same help, the same usage errors.
 TEST(Cli, TheLibtorchCommandsParseAsInSeereachTorch) {
+  if (!SEEREACH_HAS_TORCH) GTEST_SKIP() << "built without libtorch (SEEREACH_TORCH=OFF): no seereach-torch";
   const std::string torch = (fs::path(SEEREACH_BIN).parent_path() / "seereach-torch").string();
   for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
            {"help"}, {"help", "train"}, {"export", "--help"}, {"experiment", "--help"}, {"train", "--bench-size", "x"},

@@ -211,6 +211,7 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   EXPECT_EQ(OutputHashes(tmp.path() / "cluster"), OutputHashes(tmp.path() / "local")) << log("merge.out");
   EXPECT_NE(log("merge.out").find("merge: 4 sessions"), std::string::npos) << log("merge.out");
 
+  if (!SEEREACH_HAS_TORCH) GTEST_SKIP() << "built without libtorch (SEEREACH_TORCH=OFF): the training half needs seereach-torch";
   // A 2-task data-parallel training job on the same cluster: `srun` gives
   // the ranks (SLURM_PROCID / SLURM_NTASKS), rank 0 hosts the rendezvous.
   // Its valid loss after 5 steps equals a single process on the same

@@ -98,7 +98,10 @@ TEST(BundleAdjustment, IterativeSchurReachesTheSparseSchurSolution) {
   EXPECT_EQ(sb.linear_solver, "ITERATIVE_SCHUR");
   ASSERT_TRUE(sa.usable && sb.usable);
   EXPECT_NEAR(sb.final_cost, sa.final_cost, 1e-9 * sa.final_cost);
-  for (size_t p = 0; p < s.truth.size(); ++p) EXPECT_LT((a.Point(static_cast<int>(p)) - b.Point(static_cast<int>(p))).norm(), 1e-8);
+  // Points to 0.1 um: a cost equal to 1e-9 leaves them free along the flat
+  // directions by about 1e-8 m, and the rounding of the compiler decides where
+  // (GCC's builds agree to below 1e-8 m, clang 14's differ by up to 1.2e-8 m).
+  for (size_t p = 0; p < s.truth.size(); ++p) EXPECT_LT((a.Point(static_cast<int>(p)) - b.Point(static_cast<int>(p))).norm(), 1e-7);
   for (int v = 0; v < 24; ++v) {
     EXPECT_LT((a.RefinedPose(v).translation - b.RefinedPose(v).translation).norm(), 1e-8);
     EXPECT_LT(a.RefinedPose(v).rotation.angularDistance(b.RefinedPose(v).rotation), 1e-8);

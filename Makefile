@@ -5,9 +5,11 @@
 BUILD_DIR ?= build
 ASAN_BUILD_DIR ?= build-asan
 TSAN_BUILD_DIR ?= build-tsan
+FUZZ_BUILD_DIR ?= build-fuzz
+FUZZ_SECONDS ?= 30
 JOBS ?= $(shell nproc)
 
-.PHONY: all deps build demo test test-sanitize test-sanitize-layers test-tsan fuzz bench clean
+.PHONY: all deps build demo test check test-sanitize test-sanitize-layers test-tsan fuzz bench clean
 
 all: build
 
@@ -23,23 +25,28 @@ demo: build
 test: build
 	@scripts/test $(BUILD_DIR)
 
+# What CI runs (.ci/run) and the README's test command: every test, then
+# core's and io's tests under clang's ASan + UBSan, then each fuzz target for
+# FUZZ_SECONDS; the last two share one build (build-fuzz). What fits beside
+# the normal suite in CI's time: docs/testing.md.
+check: test
+	@scripts/test-sanitize-layers $(FUZZ_BUILD_DIR) core io
+	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR)
+
 # The whole suite under AddressSanitizer + UndefinedBehaviorSanitizer.
 test-sanitize: deps
 	@scripts/build $(ASAN_BUILD_DIR) -DSEEREACH_SANITIZE=address -DSEEREACH_BUILD_BENCHMARKS=OFF
 	@scripts/test $(ASAN_BUILD_DIR)
 
-# The tests of core, reconstruction, labeling, sim and pipeline under ASan +
-# UBSan, without the training-heavy rest (docs/testing.md).
+# The tests of every library below the libtorch half under clang's ASan +
+# UBSan, in the fuzz targets' build (docs/testing.md).
 test-sanitize-layers: deps
-	@scripts/test-sanitize-layers $(ASAN_BUILD_DIR)
+	@scripts/test-sanitize-layers $(FUZZ_BUILD_DIR)
 
 # The tests of code that shares memory across threads, under ThreadSanitizer
 # (docs/testing.md lists them).
 test-tsan: deps
 	@scripts/test-tsan $(TSAN_BUILD_DIR)
-
-FUZZ_BUILD_DIR ?= build-fuzz
-FUZZ_SECONDS ?= 30
 
 fuzz: deps
 	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR)

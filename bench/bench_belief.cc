@@ -66,8 +66,8 @@ Scene MakeScene() {
     for (int l = 0; l < 5; ++l) {
       LeafDisk leaf;
       leaf.instance_id = leaf_id++;
-      leaf.centre = bunch.cut_point + Eigen::Vector3d(rng.Uniform(-0.06, 0.06), rng.Uniform(-0.06, 0.06),
-                                                      -rng.Uniform(0.05, 0.5));
+      leaf.centre = bunch.cut_point +
+                    Eigen::Vector3d(rng.Uniform(-0.06, 0.06), rng.Uniform(-0.06, 0.06), -rng.Uniform(0.05, 0.5));
       leaf.radius_m = rng.Uniform(0.03, 0.06);
       Matrix7d cov = Matrix7d::Identity() * 1e-5;
       cov(6, 6) = 4e-6;

@@ -78,8 +78,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   const seereach::Session session = seereach::LoadSession(session_dir);
-  benchmark::RegisterBenchmark("BM_FuseDepth",
-                               [&](benchmark::State& state) { seereach::Run(state, session, options); })
+  benchmark::RegisterBenchmark("BM_FuseDepth", [&](benchmark::State& state) { seereach::Run(state, session, options); })
       ->Unit(benchmark::kSecond)
       ->Iterations(1)
       ->UseRealTime();

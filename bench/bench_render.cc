@@ -45,8 +45,8 @@ BenchScene MakeBenchScene() {
   const auto post = std::make_shared<const TriangleMesh>(MakePrism(8));
   const auto ground = std::make_shared<const TriangleMesh>(MakeGroundSquare());
   int32_t next_id = 1;
-  auto add = [&](std::shared_ptr<const TriangleMesh> mesh, const Eigen::Affine3d& world_from_object,
-                 SemanticClass cls, const Eigen::Vector3f& albedo) {
+  auto add = [&](std::shared_ptr<const TriangleMesh> mesh, const Eigen::Affine3d& world_from_object, SemanticClass cls,
+                 const Eigen::Vector3f& albedo) {
     out.scene.objects.push_back(RenderObject{mesh, world_from_object, next_id++, cls, albedo});
     return out.scene.objects.back().instance_id;
   };
@@ -115,9 +115,8 @@ BenchScene MakeBenchScene() {
   world_from_cam_level.col(0) = Eigen::Vector3d::UnitX();
   world_from_cam_level.col(1) = -Eigen::Vector3d::UnitZ();
   world_from_cam_level.col(2) = Eigen::Vector3d::UnitY();
-  out.world_from_cam.rotation =
-      Eigen::Quaterniond(world_from_cam_level * Eigen::AngleAxisd(-10.0 * std::numbers::pi / 180.0,
-                                                                  Eigen::Vector3d::UnitX()));
+  out.world_from_cam.rotation = Eigen::Quaterniond(
+      world_from_cam_level * Eigen::AngleAxisd(-10.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitX()));
   out.world_from_cam.translation = Eigen::Vector3d(0.0, -1.0, 1.35);
   return out;
 }
@@ -177,9 +176,9 @@ void BM_PeduncleVisibility(benchmark::State& state) {
   const std::vector<int32_t> exclude = {s.peduncle_instance_id};
   double fraction = 0.0;
   for (auto _ : state) {
-    fraction = ComputeDiskVisibility(renderer, s.world_from_cam.translation, s.peduncle_cut_zone, DiskSampling{},
-                                     exclude)
-                   .visible_fraction;
+    fraction =
+        ComputeDiskVisibility(renderer, s.world_from_cam.translation, s.peduncle_cut_zone, DiskSampling{}, exclude)
+            .visible_fraction;
     benchmark::DoNotOptimize(fraction);
   }
   state.counters["visible_fraction"] = fraction;

@@ -21,8 +21,7 @@ namespace {
 
 std::string UniqueSuffix() {
   // Unique per process and call; not part of any output, so it need not be seeded.
-  static thread_local std::mt19937_64 gen(std::random_device{}() ^
-                                          static_cast<uint64_t>(::getpid()));
+  static thread_local std::mt19937_64 gen(std::random_device{}() ^ static_cast<uint64_t>(::getpid()));
   std::ostringstream os;
   os << std::hex << gen();
   return os.str();
@@ -37,8 +36,7 @@ void FsyncDirectory(const fs::path& dir) {
 }
 
 [[noreturn]] void Fail(const fs::path& path, const std::string& what, int err) {
-  throw std::runtime_error("cannot write " + path.string() + ": " + what + ": " +
-                           std::strerror(err));
+  throw std::runtime_error("cannot write " + path.string() + ": " + what + ": " + std::strerror(err));
 }
 
 }  // namespace
@@ -51,8 +49,7 @@ void AtomicWriteFile(const fs::path& path, std::string_view bytes) {
     if (ec) Fail(path, "creating directory " + parent.string(), ec.value());
   }
   const fs::path tmp =
-      (parent.empty() ? fs::path(".") : parent) /
-      ("." + path.filename().string() + ".tmp-" + UniqueSuffix());
+      (parent.empty() ? fs::path(".") : parent) / ("." + path.filename().string() + ".tmp-" + UniqueSuffix());
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
   if (fd < 0) Fail(path, "creating temporary file", errno);
   size_t written = 0;
@@ -91,12 +88,10 @@ std::string ReadFileBytes(const fs::path& path) {
   return os.str();
 }
 
-AtomicDirectory::AtomicDirectory(fs::path target, bool replace)
-    : target_(std::move(target)), replace_(replace) {
+AtomicDirectory::AtomicDirectory(fs::path target, bool replace) : target_(std::move(target)), replace_(replace) {
   if (target_.filename().empty()) target_ = target_.parent_path();
   if (!replace_ && fs::exists(target_)) {
-    throw UsageError("output " + target_.string() +
-                     " already exists; choose another path or remove it");
+    throw UsageError("output " + target_.string() + " already exists; choose another path or remove it");
   }
   const fs::path parent = target_.has_parent_path() ? target_.parent_path() : fs::path(".");
   std::error_code ec;

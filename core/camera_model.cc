@@ -100,8 +100,7 @@ Dual atan(const Dual& a) { return {std::atan(a.v), a.d / (1 + a.v * a.v)}; }
 
 }  // namespace
 
-std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
-                                                     const Eigen::Vector2d& pixel) {
+std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera, const Eigen::Vector2d& pixel) {
   const Eigen::Vector2d target((pixel.x() - camera.cx) / camera.fx, (pixel.y() - camera.cy) / camera.fy);
   switch (camera.model) {
     case CameraModelType::kPinhole: return target;
@@ -150,8 +149,7 @@ std::optional<Eigen::Vector3d> PixelRayCam(const Camera& camera, const Eigen::Ve
 bool IsInsideImage(const Camera& camera, const Eigen::Vector2d& pixel) {
   // Pixel centres are at integer coordinates (OpenCV), so the image spans
   // [-0.5, width - 0.5) x [-0.5, height - 0.5).
-  return pixel.x() >= -0.5 && pixel.y() >= -0.5 && pixel.x() < camera.width - 0.5 &&
-         pixel.y() < camera.height - 0.5;
+  return pixel.x() >= -0.5 && pixel.y() >= -0.5 && pixel.x() < camera.width - 0.5 && pixel.y() < camera.height - 0.5;
 }
 
 }  // namespace seereach

@@ -104,16 +104,14 @@ bool ProjectCamPoint(const Camera& camera, const T* point_cam, T* pixel) {
   return true;
 }
 
-inline std::optional<Eigen::Vector2d> ProjectCamPoint(const Camera& camera,
-                                                      const Eigen::Vector3d& point_cam) {
+inline std::optional<Eigen::Vector2d> ProjectCamPoint(const Camera& camera, const Eigen::Vector3d& point_cam) {
   Eigen::Vector2d px;
   if (!ProjectCamPoint(camera, point_cam.data(), px.data())) return std::nullopt;
   return px;
 }
 
 // World point through a world_from_cam pose.
-inline std::optional<Eigen::Vector2d> ProjectWorldPoint(const Camera& camera,
-                                                        const Pose& world_from_cam,
+inline std::optional<Eigen::Vector2d> ProjectWorldPoint(const Camera& camera, const Pose& world_from_cam,
                                                         const Eigen::Vector3d& point_world) {
   return ProjectCamPoint(camera, world_from_cam.Inverse() * point_world);
 }
@@ -121,8 +119,7 @@ inline std::optional<Eigen::Vector2d> ProjectWorldPoint(const Camera& camera,
 // Pixel to normalised coordinates (x, y) with z = 1, undoing distortion.
 // Returns nullopt if the iteration does not converge (outside the region
 // where the distortion model is invertible).
-std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera,
-                                                     const Eigen::Vector2d& pixel);
+std::optional<Eigen::Vector2d> UnprojectToNormalized(const Camera& camera, const Eigen::Vector2d& pixel);
 
 // Normalised undistorted coordinates to pixels (no visibility check).
 Eigen::Vector2d NormalizedToPixel(const Camera& camera, const Eigen::Vector2d& normalized);

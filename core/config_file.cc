@@ -9,17 +9,14 @@
 namespace seereach {
 namespace {
 
-std::string Line(const std::string& file, int line) {
-  return line > 0 ? file + ":" + std::to_string(line) : file;
-}
+std::string Line(const std::string& file, int line) { return line > 0 ? file + ":" + std::to_string(line) : file; }
 
 Json NodeToJson(const YAML::Node& node, const std::string& pointer, const std::string& file,
                 std::map<std::string, int>* lines) {
   if (lines) (*lines)[pointer] = node.Mark().line + 1;
   switch (node.Type()) {
     case YAML::NodeType::Undefined:
-    case YAML::NodeType::Null:
-      return nullptr;
+    case YAML::NodeType::Null: return nullptr;
     case YAML::NodeType::Scalar:
       // Quoted scalars carry the non-specific tag "!": always strings.
       if (node.Tag() == "!") return node.Scalar();
@@ -103,20 +100,20 @@ Json YamlToJson(const std::string& text, const std::string& file, std::map<std::
 
 std::vector<std::string> UnknownKeys(const Json& json, const Json& schema) {
   std::vector<std::string> unknown;
-  std::function<void(const Json&, const Json&, const std::string&)> walk =
-      [&](const Json& value, const Json& s, const std::string& pointer) {
-        if (value.is_object() && s.contains("properties")) {
-          const Json& properties = s.at("properties");
-          const bool closed = s.contains("additionalProperties") && s.at("additionalProperties") == false;
-          for (const auto& [key, child] : value.items()) {
-            const std::string p = pointer + "/" + JsonPointerToken(key);
-            if (properties.contains(key)) walk(child, properties.at(key), p);
-            else if (closed) unknown.push_back(p);
-          }
-        } else if (value.is_array() && s.contains("items") && s.at("items").is_object()) {
-          for (size_t i = 0; i < value.size(); ++i) walk(value[i], s.at("items"), pointer + "/" + std::to_string(i));
-        }
-      };
+  std::function<void(const Json&, const Json&, const std::string&)> walk = [&](const Json& value, const Json& s,
+                                                                               const std::string& pointer) {
+    if (value.is_object() && s.contains("properties")) {
+      const Json& properties = s.at("properties");
+      const bool closed = s.contains("additionalProperties") && s.at("additionalProperties") == false;
+      for (const auto& [key, child] : value.items()) {
+        const std::string p = pointer + "/" + JsonPointerToken(key);
+        if (properties.contains(key)) walk(child, properties.at(key), p);
+        else if (closed) unknown.push_back(p);
+      }
+    } else if (value.is_array() && s.contains("items") && s.at("items").is_object()) {
+      for (size_t i = 0; i < value.size(); ++i) walk(value[i], s.at("items"), pointer + "/" + std::to_string(i));
+    }
+  };
   walk(json, schema, "");
   return unknown;
 }

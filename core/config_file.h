@@ -17,8 +17,7 @@ namespace seereach {
 // scalars stay strings. `lines` receives the source line of every node by
 // JSON pointer. Throws UsageError with the line on syntax errors or
 // duplicate keys.
-Json YamlToJson(const std::string& text, const std::string& file_for_messages,
-                std::map<std::string, int>* lines);
+Json YamlToJson(const std::string& text, const std::string& file_for_messages, std::map<std::string, int>* lines);
 // A plain YAML scalar read the same way ("512" -> 512, "true" -> true).
 Json ParseYamlScalar(const std::string& text);
 

@@ -26,12 +26,10 @@ std::string Join(const std::vector<Issue>& issues) {
 
 InputError::InputError(Issue issue) : InputError(std::vector<Issue>{std::move(issue)}) {}
 
-InputError::InputError(std::vector<Issue> issues)
-    : std::runtime_error(Join(issues)), issues_(std::move(issues)) {}
+InputError::InputError(std::vector<Issue> issues) : std::runtime_error(Join(issues)), issues_(std::move(issues)) {}
 
 void CheckFailed(const char* expr, const char* file, int line, const std::string& msg) {
-  std::fprintf(stderr, "seereach: internal check failed at %s:%d: %s (%s)\n", file, line,
-               expr, msg.c_str());
+  std::fprintf(stderr, "seereach: internal check failed at %s:%d: %s (%s)\n", file, line, expr, msg.c_str());
   std::abort();
 }
 

@@ -23,10 +23,10 @@ enum class ExitCode : int {
 
 // One problem found in an input: where it is and what is wrong.
 struct Issue {
-  std::string file;    // path of the file, as given by the user
-  std::string item;    // item id ("view 3", "camera 1", "annotation 17"), may be empty
-  std::string field;   // JSON pointer into the file ("/views/2/world_from_cam"), may be empty
-  std::string message; // what is wrong, in words
+  std::string file;     // path of the file, as given by the user
+  std::string item;     // item id ("view 3", "camera 1", "annotation 17"), may be empty
+  std::string field;    // JSON pointer into the file ("/views/2/world_from_cam"), may be empty
+  std::string message;  // what is wrong, in words
 
   std::string ToString() const;
 };
@@ -55,7 +55,7 @@ std::string JsonPointerToken(const std::string& token);
 
 }  // namespace seereach
 
-#define SEEREACH_CHECK(cond, msg)                                          \
-  do {                                                                     \
+#define SEEREACH_CHECK(cond, msg)                                           \
+  do {                                                                      \
     if (!(cond)) ::seereach::CheckFailed(#cond, __FILE__, __LINE__, (msg)); \
   } while (false)

@@ -147,13 +147,9 @@ Json ParseJson(const std::string& text, const std::string& file) {
   }
 }
 
-Json ReadJsonFile(const std::filesystem::path& path) {
-  return ParseJson(ReadFileBytes(path), path.string());
-}
+Json ReadJsonFile(const std::filesystem::path& path) { return ParseJson(ReadFileBytes(path), path.string()); }
 
-std::string DumpJson(const Json& json) {
-  return json.dump(2, ' ', false, Json::error_handler_t::strict) + "\n";
-}
+std::string DumpJson(const Json& json) { return json.dump(2, ' ', false, Json::error_handler_t::strict) + "\n"; }
 
 // nlohmann writes NaN and infinity as null without a word; a stage that
 // produced one has a bug, and the file would silently lose the value.
@@ -282,8 +278,7 @@ const std::string& EmbeddedSchemaText(const std::string& schema_name) {
   return it->second;
 }
 
-std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schema_name,
-                                      const std::string& file) {
+std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schema_name, const std::string& file) {
   const valijson::Schema& schema = Cache().Get(schema_name);
   valijson::Validator validator(valijson::Validator::kStrongTypes);
   valijson::ValidationResults results;
@@ -319,9 +314,8 @@ std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schem
     // valijson's "Failed to validate ..." lines restate a more specific
     // message of the same pointer (if-then-else); keep them only when alone.
     const std::vector<std::string>& messages = by_pointer[pointer];
-    const bool has_specific = std::any_of(messages.begin(), messages.end(), [](const std::string& m) {
-      return m.rfind("Failed to validate", 0) != 0;
-    });
+    const bool has_specific = std::any_of(messages.begin(), messages.end(),
+                                          [](const std::string& m) { return m.rfind("Failed to validate", 0) != 0; });
     for (const std::string& message : messages) {
       // Skip a parent whose failure is explained by a more specific child.
       // An unknown key is its own, deeper field, unless errors below it

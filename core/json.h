@@ -40,8 +40,7 @@ std::vector<Issue> ValidateJsonSchema(const Json& json, const std::string& schem
                                       const std::string& file_for_messages);
 
 // Throws InputError with every violation if there is any.
-void RequireJsonSchema(const Json& json, const std::string& schema_name,
-                       const std::string& file_for_messages);
+void RequireJsonSchema(const Json& json, const std::string& schema_name, const std::string& file_for_messages);
 
 // The names of all embedded schemas, and the text of one (throws if unknown).
 std::vector<std::string> EmbeddedSchemaNames();

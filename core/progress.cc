@@ -9,8 +9,11 @@ namespace seereach {
 bool Progress::StderrIsTerminal() { return ::isatty(STDERR_FILENO) == 1; }
 
 Progress::Progress(std::string label, size_t total)
-    : label_(std::move(label)), total_(total), enabled_(StderrIsTerminal()),
-      start_(std::chrono::steady_clock::now()), last_draw_(start_) {}
+    : label_(std::move(label)),
+      total_(total),
+      enabled_(StderrIsTerminal()),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_) {}
 
 Progress::~Progress() { Finish(); }
 
@@ -33,11 +36,10 @@ void Progress::Finish() {
 }
 
 void Progress::Draw(size_t done, bool final_line) {
-  const double elapsed =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const double pct = total_ ? 100.0 * static_cast<double>(done) / static_cast<double>(total_) : 100.0;
-  std::fprintf(stderr, "\r%s: %zu/%zu (%.0f%%) %.1fs%s", label_.c_str(), done, total_, pct,
-               elapsed, final_line ? "\n" : "");
+  std::fprintf(stderr, "\r%s: %zu/%zu (%.0f%%) %.1fs%s", label_.c_str(), done, total_, pct, elapsed,
+               final_line ? "\n" : "");
   std::fflush(stderr);
 }
 

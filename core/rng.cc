@@ -101,7 +101,8 @@ inline double DrawZiggurat(Rng& rng, const ZigguratTables& t) {
     // Through int64: the conversion of a uint64 that may use the top bit costs a branch.
     const double u = static_cast<double>(static_cast<int64_t>(bits >> 12)) * 0x1.0p-52;
     const double x = u * t.width[layer];
-    if (u < t.inner[layer]) [[likely]] return WithSign(x, bits);
+    if (u < t.inner[layer]) [[likely]]
+      return WithSign(x, bits);
     if (layer == 0) {
       // The tail x > r (Marsaglia 1964): r + e with e ~ Exp(r) accepted
       // with probability exp(-e²/2). 1 - Uniform() is in (0, 1].

@@ -23,8 +23,8 @@ std::string CameraModelName(CameraModelType type) {
 }
 
 std::optional<CameraModelType> CameraModelFromName(const std::string& name) {
-  for (CameraModelType type : {CameraModelType::kPinhole, CameraModelType::kOpenCV,
-                               CameraModelType::kOpenCVFisheye, CameraModelType::kFov}) {
+  for (CameraModelType type :
+       {CameraModelType::kPinhole, CameraModelType::kOpenCV, CameraModelType::kOpenCVFisheye, CameraModelType::kFov}) {
     if (name == CameraModelName(type)) return type;
   }
   return std::nullopt;
@@ -78,8 +78,8 @@ const std::vector<std::string>& KeypointNames(ObjectCategory category) {
 }
 
 const std::vector<std::string>& BunchKeypointNames() {
-  static const std::vector<std::string> kNames = {
-      "cut_point", "peduncle_top", "centre", "rim_top", "rim_bottom", "rim_left", "rim_right"};
+  static const std::vector<std::string> kNames = {"cut_point",  "peduncle_top", "centre",   "rim_top",
+                                                  "rim_bottom", "rim_left",     "rim_right"};
   return kNames;
 }
 
@@ -89,27 +89,32 @@ const std::vector<std::string>& LeafKeypointNames() {
 }
 
 const KeypointCategory* Annotations::FindCategory(int64_t id) const {
-  for (const auto& c : categories) if (c.id == id) return &c;
+  for (const auto& c : categories)
+    if (c.id == id) return &c;
   return nullptr;
 }
 
 const KeypointCategory* Annotations::FindCategory(const std::string& name) const {
-  for (const auto& c : categories) if (c.name == name) return &c;
+  for (const auto& c : categories)
+    if (c.name == name) return &c;
   return nullptr;
 }
 
 const Camera* Session::FindCamera(int64_t id) const {
-  for (const auto& c : cameras) if (c.id == id) return &c;
+  for (const auto& c : cameras)
+    if (c.id == id) return &c;
   return nullptr;
 }
 
 const View* Session::FindView(int64_t id) const {
-  for (const auto& v : views) if (v.id == id) return &v;
+  for (const auto& v : views)
+    if (v.id == id) return &v;
   return nullptr;
 }
 
 const View* Session::FindViewByImage(const std::string& image) const {
-  for (const auto& v : views) if (v.image == image) return &v;
+  for (const auto& v : views)
+    if (v.image == image) return &v;
   return nullptr;
 }
 
@@ -145,8 +150,10 @@ Json SessionToJson(const Session& s) {
   if (s.ground_truth) j["ground_truth"] = *s.ground_truth;
   Json cams = Json::array();
   for (const Camera& c : s.cameras) {
-    Json cj{{"id", c.id}, {"model", CameraModelName(c.model)}, {"width", c.width},
-            {"height", c.height}, {"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy}};
+    Json cj{{"id", c.id},       {"model", CameraModelName(c.model)},
+            {"width", c.width}, {"height", c.height},
+            {"fx", c.fx},       {"fy", c.fy},
+            {"cx", c.cx},       {"cy", c.cy}};
     const std::vector<std::string> names = DistortionCoefficientNames(c.model);
     if (!names.empty()) {
       Json d = Json::object();
@@ -158,8 +165,11 @@ Json SessionToJson(const Session& s) {
   j["cameras"] = cams;
   Json views = Json::array();
   for (const View& v : s.views) {
-    Json vj{{"id", v.id}, {"image", v.image}, {"camera_id", v.camera_id},
-            {"world_from_cam", PoseToJson(v.world_from_cam)}, {"timestamp_s", v.timestamp_s}};
+    Json vj{{"id", v.id},
+            {"image", v.image},
+            {"camera_id", v.camera_id},
+            {"world_from_cam", PoseToJson(v.world_from_cam)},
+            {"timestamp_s", v.timestamp_s}};
     if (v.depth) vj["depth"] = *v.depth;
     if (v.instance_mask) vj["instance_mask"] = *v.instance_mask;
     if (v.pose_covariance) vj["pose_covariance"] = CovarianceToJson(*v.pose_covariance);
@@ -183,8 +193,7 @@ Json AnnotationsToJson(const Annotations& a, const Session& s) {
   }
   Json cats = Json::array();
   for (const auto& c : a.categories) {
-    cats.push_back(Json{{"id", c.id}, {"name", c.name}, {"keypoints", c.keypoint_names},
-                        {"skeleton", Json::array()}});
+    cats.push_back(Json{{"id", c.id}, {"name", c.name}, {"keypoints", c.keypoint_names}, {"skeleton", Json::array()}});
   }
   Json anns = Json::array();
   for (const auto& an : a.annotations) {
@@ -196,7 +205,7 @@ Json AnnotationsToJson(const Annotations& a, const Session& s) {
       kps.push_back(k.visibility);
       if (k.visibility > 0) ++labelled;
     }
-    Json aj{{"id", an.id}, {"image_id", an.view_id}, {"category_id", an.category_id},
+    Json aj{{"id", an.id},      {"image_id", an.view_id},    {"category_id", an.category_id},
             {"keypoints", kps}, {"num_keypoints", labelled}, {"iscrowd", 0}};
     if (an.instance_id) aj["instance_id"] = *an.instance_id;
     if (an.bbox) aj["bbox"] = {(*an.bbox)[0], (*an.bbox)[1], (*an.bbox)[2], (*an.bbox)[3]};
@@ -218,8 +227,8 @@ namespace {
 
 // PoseFromJson, with the session's contract on the quaternion: unit within
 // kQuaternionRejectTolerance, else an issue (and the pose as stored).
-Pose CheckedPoseFromJson(const Json& j, const std::string& file, const std::string& item,
-                         const std::string& pointer, std::vector<Issue>* issues) {
+Pose CheckedPoseFromJson(const Json& j, const std::string& file, const std::string& item, const std::string& pointer,
+                         std::vector<Issue>* issues) {
   const Json& q = j.at("rotation_wxyz");
   const Eigen::Quaterniond quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>());
   const double norm = quat.norm();
@@ -298,8 +307,7 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
     if (vj.contains("depth")) v.depth = vj["depth"].get<std::string>();
     if (vj.contains("instance_mask")) v.instance_mask = vj["instance_mask"].get<std::string>();
     v.camera_id = vj.at("camera_id").get<int64_t>();
-    v.world_from_cam = CheckedPoseFromJson(vj.at("world_from_cam"), file, item,
-                                    pointer + "/world_from_cam", &issues);
+    v.world_from_cam = CheckedPoseFromJson(vj.at("world_from_cam"), file, item, pointer + "/world_from_cam", &issues);
     if (vj.contains("pose_covariance")) v.pose_covariance = CovarianceFromJson(vj["pose_covariance"]);
     v.timestamp_s = vj.value("timestamp_s", 0.0);
     if (vj.contains("robot_state")) v.robot_state = vj["robot_state"];
@@ -310,13 +318,12 @@ Session ParseSessionJson(const Json& j, const std::string& file, std::vector<Iss
       issues.push_back(Issue{file, item, pointer + "/image", "image " + v.image + " is used by another view"});
     }
     if (!camera_ids.count(v.camera_id)) {
-      issues.push_back(Issue{file, item, pointer + "/camera_id",
-                             "unknown camera id " + std::to_string(v.camera_id)});
+      issues.push_back(Issue{file, item, pointer + "/camera_id", "unknown camera id " + std::to_string(v.camera_id)});
     }
     const fs::path rel(v.image);
     if (rel.is_absolute() || v.image.find("..") != std::string::npos) {
-      issues.push_back(Issue{file, item, pointer + "/image",
-                             "image path must be relative to the session and stay inside it"});
+      issues.push_back(
+          Issue{file, item, pointer + "/image", "image path must be relative to the session and stay inside it"});
     }
     for (const auto& [field, path] : {std::pair{"depth", v.depth}, std::pair{"instance_mask", v.instance_mask}}) {
       if (path && (fs::path(*path).is_absolute() || path->find("..") != std::string::npos)) {
@@ -336,8 +343,7 @@ Session SessionFromJson(const Json& j, const std::string& file) {
   return s;
 }
 
-Annotations ParseAnnotationsJson(const Json& j, const std::string& file,
-                                 std::vector<Issue>* issues_out) {
+Annotations ParseAnnotationsJson(const Json& j, const std::string& file, std::vector<Issue>* issues_out) {
   std::vector<Issue>& issues = *issues_out;
   Annotations a;
   std::set<int64_t> category_ids;
@@ -348,8 +354,8 @@ Annotations ParseAnnotationsJson(const Json& j, const std::string& file,
     c.name = cj.at("name").get<std::string>();
     c.keypoint_names = cj.at("keypoints").get<std::vector<std::string>>();
     if (!category_ids.insert(c.id).second) {
-      issues.push_back(Issue{file, "category " + std::to_string(c.id),
-                             "/categories/" + std::to_string(i) + "/id", "duplicate category id"});
+      issues.push_back(Issue{file, "category " + std::to_string(c.id), "/categories/" + std::to_string(i) + "/id",
+                             "duplicate category id"});
     }
     a.categories.push_back(std::move(c));
   }
@@ -368,20 +374,20 @@ Annotations ParseAnnotationsJson(const Json& j, const std::string& file,
     const Json& kps = aj.at("keypoints");
     const KeypointCategory* cat = a.FindCategory(an.category_id);
     if (!cat) {
-      issues.push_back(Issue{file, item, pointer + "/category_id",
-                             "unknown category id " + std::to_string(an.category_id)});
+      issues.push_back(
+          Issue{file, item, pointer + "/category_id", "unknown category id " + std::to_string(an.category_id)});
     } else if (kps.size() != 3 * cat->keypoint_names.size()) {
       issues.push_back(Issue{file, item, pointer + "/keypoints",
                              "expected " + std::to_string(3 * cat->keypoint_names.size()) +
-                                 " numbers (x, y, v per keypoint of category " + cat->name +
-                                 "), found " + std::to_string(kps.size())});
+                                 " numbers (x, y, v per keypoint of category " + cat->name + "), found " +
+                                 std::to_string(kps.size())});
     } else {
       for (size_t k = 0; k < kps.size(); k += 3) {
         Keypoint kp{kps[k].get<double>(), kps[k + 1].get<double>(), 0};
         const double v = kps[k + 2].get<double>();
         if (v != 0.0 && v != 1.0 && v != 2.0) {
-          issues.push_back(Issue{file, item, pointer + "/keypoints/" + std::to_string(k + 2),
-                                 "COCO visibility must be 0, 1 or 2"});
+          issues.push_back(
+              Issue{file, item, pointer + "/keypoints/" + std::to_string(k + 2), "COCO visibility must be 0, 1 or 2"});
         }
         kp.visibility = static_cast<int>(v);
         an.keypoints.push_back(kp);
@@ -402,15 +408,13 @@ Annotations ParseAnnotationsJson(const Json& j, const std::string& file,
           an.instance_id = std::stoll(text, &used);
           if (used != text.size()) throw std::invalid_argument(text);
         } catch (const std::exception&) {
-          issues.push_back(Issue{file, item, pointer + "/attributes/track_id",
-                                 "track_id is not an integer"});
+          issues.push_back(Issue{file, item, pointer + "/attributes/track_id", "track_id is not an integer"});
         }
       }
     }
     if (aj.contains("bbox")) {
       const Json& b = aj["bbox"];
-      an.bbox = std::array<double, 4>{b[0].get<double>(), b[1].get<double>(), b[2].get<double>(),
-                                      b[3].get<double>()};
+      an.bbox = std::array<double, 4>{b[0].get<double>(), b[1].get<double>(), b[2].get<double>(), b[3].get<double>()};
     }
     if (aj.contains("score")) an.score = aj["score"].get<double>();
     a.annotations.push_back(std::move(an));
@@ -463,8 +467,7 @@ Session LoadSession(const fs::path& session_dir, const LoadOptions& options) {
         throw InputError(Issue{session_file.string(), "", "/annotations",
                                "annotation file " + ann_file.string() + " does not exist"});
       }
-      s.annotations = AnnotationsFromJson(
-          LoadAndCheckDocument(ann_file, "annotations.schema.json"), ann_file.string());
+      s.annotations = AnnotationsFromJson(LoadAndCheckDocument(ann_file, "annotations.schema.json"), ann_file.string());
     }
   }
   return s;

@@ -167,8 +167,7 @@ Annotations AnnotationsFromJson(const Json& json, const std::string& file);
 // The same, appending every problem to `issues` instead of throwing, and
 // returning what could be parsed (for the validator, which reports all).
 Session ParseSessionJson(const Json& json, const std::string& file, std::vector<Issue>* issues);
-Annotations ParseAnnotationsJson(const Json& json, const std::string& file,
-                                 std::vector<Issue>* issues);
+Annotations ParseAnnotationsJson(const Json& json, const std::string& file, std::vector<Issue>* issues);
 
 // ---- Loading and saving ----
 struct LoadOptions {

@@ -94,13 +94,11 @@ std::string SessionSummary::ToText() const {
   out += buf;
   if (categories.empty()) out += "  annotations: none\n";
   for (const auto& [name, c] : categories) {
-    std::snprintf(buf, sizeof buf,
-                  "  %s: %d detections, %d instances%s, keypoints %d visible / %d occluded\n",
-                  name.c_str(), c.annotations, c.instances,
-                  c.without_identity ? (" (" + std::to_string(c.without_identity) +
-                                        " detections without identity)").c_str()
-                                     : "",
-                  c.visible_keypoints, c.occluded_keypoints);
+    std::snprintf(
+        buf, sizeof buf, "  %s: %d detections, %d instances%s, keypoints %d visible / %d occluded\n", name.c_str(),
+        c.annotations, c.instances,
+        c.without_identity ? (" (" + std::to_string(c.without_identity) + " detections without identity)").c_str() : "",
+        c.visible_keypoints, c.occluded_keypoints);
     out += buf;
   }
   return out;
@@ -109,16 +107,24 @@ std::string SessionSummary::ToText() const {
 Json SessionSummary::ToJson() const {
   Json cats = Json::object();
   for (const auto& [name, c] : categories) {
-    cats[name] = {{"annotations", c.annotations}, {"instances", c.instances},
+    cats[name] = {{"annotations", c.annotations},
+                  {"instances", c.instances},
                   {"without_identity", c.without_identity},
                   {"visible_keypoints", c.visible_keypoints},
                   {"occluded_keypoints", c.occluded_keypoints}};
   }
-  return Json{{"session_id", session_id}, {"instruction", instruction}, {"source", source},
-              {"cameras", num_cameras}, {"camera_models", camera_models}, {"views", num_views},
-              {"views_with_depth", num_views_with_depth}, {"depth_coverage", depth_coverage},
-              {"depth_min_m", depth_min_m}, {"depth_max_m", depth_max_m},
-              {"timestamp_span_s", timestamp_span_s}, {"categories", cats}};
+  return Json{{"session_id", session_id},
+              {"instruction", instruction},
+              {"source", source},
+              {"cameras", num_cameras},
+              {"camera_models", camera_models},
+              {"views", num_views},
+              {"views_with_depth", num_views_with_depth},
+              {"depth_coverage", depth_coverage},
+              {"depth_min_m", depth_min_m},
+              {"depth_max_m", depth_max_m},
+              {"timestamp_span_s", timestamp_span_s},
+              {"categories", cats}};
 }
 
 }  // namespace seereach

@@ -10,11 +10,11 @@
 namespace seereach {
 
 struct CategoryCounts {
-  int annotations = 0;        // detections over all views
-  int instances = 0;          // distinct instance ids (0 when identity is unknown)
-  int without_identity = 0;   // detections with no instance id
-  int visible_keypoints = 0;  // COCO v = 2
-  int occluded_keypoints = 0; // COCO v = 1
+  int annotations = 0;         // detections over all views
+  int instances = 0;           // distinct instance ids (0 when identity is unknown)
+  int without_identity = 0;    // detections with no instance id
+  int visible_keypoints = 0;   // COCO v = 2
+  int occluded_keypoints = 0;  // COCO v = 1
 };
 
 struct SessionSummary {

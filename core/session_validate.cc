@@ -26,11 +26,11 @@ bool ValidateOptions::IsValid(std::string* error) const {
 }
 
 std::string ValidationReport::Summary() const {
-  return std::string(valid() ? "valid" : "INVALID") + ": " + std::to_string(num_cameras) +
-         " cameras, " + std::to_string(num_views) + " views, " + std::to_string(num_annotations) +
-         " annotations; " + std::to_string(num_images_checked) + " images and " +
-         std::to_string(num_depth_checked) + " depth maps decoded; " +
-         std::to_string(errors.size()) + " errors, " + std::to_string(warnings.size()) + " warnings";
+  return std::string(valid() ? "valid" : "INVALID") + ": " + std::to_string(num_cameras) + " cameras, " +
+         std::to_string(num_views) + " views, " + std::to_string(num_annotations) + " annotations; " +
+         std::to_string(num_images_checked) + " images and " + std::to_string(num_depth_checked) +
+         " depth maps decoded; " + std::to_string(errors.size()) + " errors, " + std::to_string(warnings.size()) +
+         " warnings";
 }
 
 std::string CheckCovariance(const Eigen::MatrixXd& c) {
@@ -41,8 +41,7 @@ std::string CheckCovariance(const Eigen::MatrixXd& c) {
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sym, Eigen::EigenvaluesOnly);
   const double min_eig = eig.eigenvalues().minCoeff();
   if (min_eig < -1e-12 * scale) {
-    return "covariance is not positive semi-definite (smallest eigenvalue " +
-           std::to_string(min_eig) + ")";
+    return "covariance is not positive semi-definite (smallest eigenvalue " + std::to_string(min_eig) + ")";
   }
   return "";
 }
@@ -57,8 +56,7 @@ struct ViewResult {
 
 // Decodes the view's files. Header-only checks would be faster but miss
 // truncated files, which are the common corruption in the field.
-ViewResult CheckViewFiles(const Session& session, const View& view, size_t index,
-                          const std::string& session_file) {
+ViewResult CheckViewFiles(const Session& session, const View& view, size_t index, const std::string& session_file) {
   ViewResult r;
   const std::string item = "view " + std::to_string(view.id);
   const std::string pointer = "/views/" + std::to_string(index);
@@ -73,8 +71,8 @@ ViewResult CheckViewFiles(const Session& session, const View& view, size_t index
     if (fs::path(rel).is_absolute() || rel.find("..") != std::string::npos) return std::nullopt;
     const fs::path path = session.root / rel;
     if (!fs::is_regular_file(path)) {
-      r.errors.push_back(Issue{session_file, item, pointer + "/" + field,
-                               field + " file " + path.string() + " does not exist"});
+      r.errors.push_back(
+          Issue{session_file, item, pointer + "/" + field, field + " file " + path.string() + " does not exist"});
       return std::nullopt;
     }
     cv::Mat m = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
@@ -85,19 +83,17 @@ ViewResult CheckViewFiles(const Session& session, const View& view, size_t index
     }
     if (camera && (m.cols != camera->width || m.rows != camera->height)) {
       r.errors.push_back(Issue{path.string(), item, pointer + "/" + field,
-                               std::string(what) + " is " + std::to_string(m.cols) + "x" +
-                                   std::to_string(m.rows) + " but camera " +
-                                   std::to_string(camera->id) + " is " + size_text});
+                               std::string(what) + " is " + std::to_string(m.cols) + "x" + std::to_string(m.rows) +
+                                   " but camera " + std::to_string(camera->id) + " is " + size_text});
     }
     return m;
   };
-  auto require_16bit = [&](const cv::Mat& m, const std::string& rel, const std::string& field,
-                           const char* what) {
+  auto require_16bit = [&](const cv::Mat& m, const std::string& rel, const std::string& field, const char* what) {
     if (m.type() == CV_16UC1) return;
     r.errors.push_back(Issue{(session.root / rel).string(), item, pointer + "/" + field,
                              std::string(what) + " must be a single-channel 16-bit PNG, found " +
-                                 std::to_string(m.channels()) + " channel(s) of " +
-                                 std::to_string(8 * m.elemSize1()) + "-bit data"});
+                                 std::to_string(m.channels()) + " channel(s) of " + std::to_string(8 * m.elemSize1()) +
+                                 "-bit data"});
   };
 
   if (load(view.image, "image", "image")) r.image_checked = true;
@@ -115,14 +111,13 @@ ViewResult CheckViewFiles(const Session& session, const View& view, size_t index
   return r;
 }
 
-void CheckPosesAndCameras(const Json& j, const Session& s, const std::string& file,
-                          ValidationReport* report) {
+void CheckPosesAndCameras(const Json& j, const Session& s, const std::string& file, ValidationReport* report) {
   for (size_t i = 0; i < s.cameras.size(); ++i) {
     const Camera& c = s.cameras[i];
     const std::string pointer = "/cameras/" + std::to_string(i);
     if (c.cx < 0 || c.cx > c.width || c.cy < 0 || c.cy > c.height) {
-      report->warnings.push_back(Issue{file, "camera " + std::to_string(c.id), pointer + "/cx",
-                                       "principal point lies outside the image"});
+      report->warnings.push_back(
+          Issue{file, "camera " + std::to_string(c.id), pointer + "/cx", "principal point lies outside the image"});
     }
   }
   for (size_t i = 0; i < s.views.size(); ++i) {
@@ -130,15 +125,13 @@ void CheckPosesAndCameras(const Json& j, const Session& s, const std::string& fi
     const std::string item = "view " + std::to_string(v.id);
     const std::string pointer = "/views/" + std::to_string(i);
     const Json& q = j["views"][i]["world_from_cam"]["rotation_wxyz"];
-    const double norm = std::sqrt(q[0].get<double>() * q[0].get<double>() +
-                                  q[1].get<double>() * q[1].get<double>() +
-                                  q[2].get<double>() * q[2].get<double>() +
-                                  q[3].get<double>() * q[3].get<double>());
+    const double norm = std::sqrt(q[0].get<double>() * q[0].get<double>() + q[1].get<double>() * q[1].get<double>() +
+                                  q[2].get<double>() * q[2].get<double>() + q[3].get<double>() * q[3].get<double>());
     const double dev = std::abs(norm - 1.0);
     if (dev > kQuaternionNormTolerance && dev <= kQuaternionRejectTolerance) {
-      report->warnings.push_back(Issue{file, item, pointer + "/world_from_cam/rotation_wxyz",
-                                       "quaternion norm " + std::to_string(norm) +
-                                           " is off by more than 1e-6; normalised"});
+      report->warnings.push_back(
+          Issue{file, item, pointer + "/world_from_cam/rotation_wxyz",
+                "quaternion norm " + std::to_string(norm) + " is off by more than 1e-6; normalised"});
     }
     if (v.pose_covariance) {
       const std::string why = CheckCovariance(*v.pose_covariance);
@@ -149,8 +142,8 @@ void CheckPosesAndCameras(const Json& j, const Session& s, const std::string& fi
   }
 }
 
-void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
-                      const std::string& file, ValidationReport* report) {
+void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s, const std::string& file,
+                      ValidationReport* report) {
   // COCO images must be the session's views: same id, same file name.
   const Json& images = aj["images"];
   for (size_t i = 0; i < images.size(); ++i) {
@@ -162,9 +155,9 @@ void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
       report->errors.push_back(Issue{file, "image " + std::to_string(id), pointer + "/id",
                                      "COCO image id " + std::to_string(id) + " is not a view id"});
     } else if (v->image != name) {
-      report->errors.push_back(Issue{file, "image " + std::to_string(id), pointer + "/file_name",
-                                     "file_name " + name + " differs from view " +
-                                         std::to_string(id) + "'s image " + v->image});
+      report->errors.push_back(
+          Issue{file, "image " + std::to_string(id), pointer + "/file_name",
+                "file_name " + name + " differs from view " + std::to_string(id) + "'s image " + v->image});
     }
   }
   for (const char* required : {"bunch", "leaf"}) {
@@ -174,7 +167,8 @@ void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
     for (size_t k = 0; k < names.size(); ++k) {
       if (k >= cat->keypoint_names.size() || cat->keypoint_names[k] != names[k]) {
         size_t index = 0;
-        for (size_t c = 0; c < a.categories.size(); ++c) if (&a.categories[c] == cat) index = c;
+        for (size_t c = 0; c < a.categories.size(); ++c)
+          if (&a.categories[c] == cat) index = c;
         report->errors.push_back(Issue{file, std::string("category ") + required,
                                        "/categories/" + std::to_string(index) + "/keypoints",
                                        "keypoint " + std::to_string(k) + " must be '" + names[k] + "'"});
@@ -197,21 +191,20 @@ void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
     const std::string pointer = "/annotations/" + std::to_string(i);
     const View* v = s.FindView(an.view_id);
     if (!v) {
-      report->errors.push_back(Issue{file, item, pointer + "/image_id",
-                                     "image_id " + std::to_string(an.view_id) + " is not a view"});
+      report->errors.push_back(
+          Issue{file, item, pointer + "/image_id", "image_id " + std::to_string(an.view_id) + " is not a view"});
       continue;
     }
     const Camera* cam = s.FindCamera(v->camera_id);
     for (size_t k = 0; cam && k < an.keypoints.size(); ++k) {
       const Keypoint& kp = an.keypoints[k];
       if (kp.visibility == 0) continue;
-      if (!std::isfinite(kp.x) || !std::isfinite(kp.y) || kp.x < -0.5 || kp.y < -0.5 ||
-          kp.x >= cam->width - 0.5 || kp.y >= cam->height - 0.5) {
+      if (!std::isfinite(kp.x) || !std::isfinite(kp.y) || kp.x < -0.5 || kp.y < -0.5 || kp.x >= cam->width - 0.5 ||
+          kp.y >= cam->height - 0.5) {
         report->errors.push_back(Issue{file, item, pointer + "/keypoints/" + std::to_string(3 * k),
-                                       "keypoint " + std::to_string(k) + " at (" +
-                                           std::to_string(kp.x) + ", " + std::to_string(kp.y) +
-                                           ") is outside the " + std::to_string(cam->width) + "x" +
-                                           std::to_string(cam->height) + " image of view " +
+                                       "keypoint " + std::to_string(k) + " at (" + std::to_string(kp.x) + ", " +
+                                           std::to_string(kp.y) + ") is outside the " + std::to_string(cam->width) +
+                                           "x" + std::to_string(cam->height) + " image of view " +
                                            std::to_string(v->id)});
       }
     }
@@ -219,9 +212,9 @@ void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
       auto [it, inserted] = seen.emplace(std::make_tuple(an.view_id, an.category_id, *an.instance_id), an.id);
       if (!inserted) {
         report->errors.push_back(Issue{file, item, pointer + "/instance_id",
-                                       "instance " + std::to_string(*an.instance_id) +
-                                           " appears twice in view " + std::to_string(an.view_id) +
-                                           " (also annotation " + std::to_string(it->second) + ")"});
+                                       "instance " + std::to_string(*an.instance_id) + " appears twice in view " +
+                                           std::to_string(an.view_id) + " (also annotation " +
+                                           std::to_string(it->second) + ")"});
       }
     }
   }
@@ -229,8 +222,7 @@ void CheckAnnotations(const Json& aj, const Annotations& a, const Session& s,
 
 // Reads and schema-checks a document; returns false (with issues) when
 // later content checks cannot run on it.
-bool LoadChecked(const fs::path& path, const std::string& schema, Json* out,
-                 std::vector<Issue>* errors) {
+bool LoadChecked(const fs::path& path, const std::string& schema, Json* out, std::vector<Issue>* errors) {
   try {
     *out = ReadJsonFile(path);
   } catch (const InputError& e) {
@@ -278,8 +270,8 @@ ValidationReport ValidateSession(const fs::path& session_dir, const ValidateOpti
     const fs::path ann_path = session_dir / ann_rel;
     Json aj;
     if (!fs::exists(ann_path)) {
-      report.errors.push_back(Issue{session_file, "", "/annotations",
-                                    "annotation file " + ann_path.string() + " does not exist"});
+      report.errors.push_back(
+          Issue{session_file, "", "/annotations", "annotation file " + ann_path.string() + " does not exist"});
     } else if (LoadChecked(ann_path, "annotations.schema.json", &aj, &report.errors)) {
       Annotations a = ParseAnnotationsJson(aj, ann_path.string(), &report.errors);
       report.num_annotations = static_cast<int>(a.annotations.size());
@@ -292,8 +284,8 @@ ValidationReport ValidateSession(const fs::path& session_dir, const ValidateOpti
     const auto names = EmbeddedSchemaNames();
     Json gj;
     if (!fs::exists(gt_path)) {
-      report.errors.push_back(Issue{session_file, "", "/ground_truth",
-                                    "ground truth file " + gt_path.string() + " does not exist"});
+      report.errors.push_back(
+          Issue{session_file, "", "/ground_truth", "ground truth file " + gt_path.string() + " does not exist"});
     } else if (std::find(names.begin(), names.end(), "ground_truth.schema.json") != names.end()) {
       LoadChecked(gt_path, "ground_truth.schema.json", &gj, &report.errors);
     }

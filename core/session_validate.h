@@ -15,8 +15,8 @@
 namespace seereach {
 
 struct ValidateOptions {
-  int num_threads = 1;       // views are checked in parallel; output order is fixed
-  bool check_files = true;   // decode images and depth maps
+  int num_threads = 1;      // views are checked in parallel; output order is fixed
+  bool check_files = true;  // decode images and depth maps
   bool show_progress = true;
 
   bool IsValid(std::string* error) const;
@@ -34,8 +34,7 @@ struct ValidationReport {
   std::string Summary() const;
 };
 
-ValidationReport ValidateSession(const std::filesystem::path& session_dir,
-                                 const ValidateOptions& options = {});
+ValidationReport ValidateSession(const std::filesystem::path& session_dir, const ValidateOptions& options = {});
 
 // Checks a 6x6 (or any square) covariance: finite, symmetric within a
 // relative 1e-9, positive semi-definite within a relative -1e-12. Returns an

@@ -59,8 +59,10 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
   Session& s = out.session;
   s.session_id = "synthetic-" + std::to_string(o.seed);
   s.instruction = "harvest the ripe bunches; cut at the peduncle";
-  s.provenance = Json{{"source", "synthetic"}, {"tool", "seereach synthetic session generator"},
-                      {"tool_version", SEEREACH_VERSION}, {"seed", o.seed}};
+  s.provenance = Json{{"source", "synthetic"},
+                      {"tool", "seereach synthetic session generator"},
+                      {"tool_version", SEEREACH_VERSION},
+                      {"seed", o.seed}};
 
   Camera cam;
   cam.id = 1;
@@ -93,13 +95,13 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
       SyntheticLeaf leaf;
       leaf.instance_id = 1000 + b * 100 + l;
       leaf.radius_m = rng.Uniform(0.05, 0.08);
-      leaf.centre = bunch.centre + Eigen::Vector3d(rng.Uniform(-0.12, 0.12), rng.Uniform(0.08, 0.2),
-                                                   rng.Uniform(-0.08, 0.1));
+      leaf.centre =
+          bunch.centre + Eigen::Vector3d(rng.Uniform(-0.12, 0.12), rng.Uniform(0.08, 0.2), rng.Uniform(-0.08, 0.1));
       leaf.normal = Eigen::Vector3d(rng.Uniform(-0.2, 0.2), 1.0, rng.Uniform(-0.2, 0.2)).normalized();
       const Eigen::Vector3d e1 = leaf.normal.cross(Eigen::Vector3d::UnitX()).normalized();
       const Eigen::Vector3d e2 = leaf.normal.cross(e1).normalized();
-      leaf.rim = {leaf.centre + leaf.radius_m * e1, leaf.centre - leaf.radius_m * e1,
-                  leaf.centre + leaf.radius_m * e2, leaf.centre - leaf.radius_m * e2};
+      leaf.rim = {leaf.centre + leaf.radius_m * e1, leaf.centre - leaf.radius_m * e1, leaf.centre + leaf.radius_m * e2,
+                  leaf.centre - leaf.radius_m * e2};
       out.leaves.push_back(leaf);
     }
   }
@@ -159,7 +161,7 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
         const double rx_px = magnification(0, 0) * b.radius_m / centre_cam.z();
         const double ry_px = magnification(1, 1) * b.radius_m / centre_cam.z();
         for (const Eigen::Vector2d& off : {Eigen::Vector2d(0, -ry_px), Eigen::Vector2d(0, ry_px),
-                                          Eigen::Vector2d(-rx_px, 0), Eigen::Vector2d(rx_px, 0)}) {
+                                           Eigen::Vector2d(-rx_px, 0), Eigen::Vector2d(rx_px, 0)}) {
           Keypoint k{c.x + off.x(), c.y + off.y(), c.visibility};
           if (k.visibility == 0 || !IsInsideImage(cam, Eigen::Vector2d(k.x, k.y))) k = Keypoint{0, 0, 0};
           an.keypoints.push_back(k);

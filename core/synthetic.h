@@ -28,11 +28,11 @@ struct SyntheticSessionOptions {
   CameraModelType camera_model = CameraModelType::kOpenCV;
   bool with_depth = true;
   bool with_annotations = true;
-  bool with_identity = true;     // instance ids on annotations
+  bool with_identity = true;  // instance ids on annotations
   bool with_pose_covariance = true;
   double sigma_rotation_rad = 0.0035;  // ~0.2 degrees, recorded as the pose covariance
   double sigma_translation_m = 0.002;
-  double standoff_min_m = 0.5;   // camera-to-row distance range
+  double standoff_min_m = 0.5;  // camera-to-row distance range
   double standoff_max_m = 0.9;
   uint64_t seed = 1;
 

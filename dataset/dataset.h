@@ -22,7 +22,8 @@ namespace seereach::dataset {
 
 inline constexpr int kDatasetFormatVersion = 1;
 inline constexpr int kProprioSize = 14;
-inline constexpr int kCommandSize = 6;  // base (forward, lateral, yaw rate) + arm (extension rate, wrist yaw, wrist pitch rates)
+inline constexpr int kCommandSize =
+    6;  // base (forward, lateral, yaw rate) + arm (extension rate, wrist yaw, wrist pitch rates)
 inline constexpr int kInstructionLength = 16;
 // Regime codes of a slow tick (docs/dataset-format.md "Sign targets").
 enum class ViewRegime : uint8_t { kNone = 0, kLateral = 1, kNearAxis = 2 };
@@ -55,9 +56,9 @@ struct DatasetConfig {
   // slow tick from where the model took it, would have done. The others
   // are the expert's own episodes, as without rollouts.
   double rollout_fraction = 0.0;
-  std::string rollout_policy;                  // as written in the configuration
-  std::filesystem::path rollout_policy_file;   // resolved against the configuration's folder
-  std::string rollout_policy_sha256;           // of the model file; part of the configuration hash
+  std::string rollout_policy;                 // as written in the configuration
+  std::filesystem::path rollout_policy_file;  // resolved against the configuration's folder
+  std::string rollout_policy_sha256;          // of the model file; part of the configuration hash
   // Splits by bunch: fractions of train / valid / test, scene seeds assigned
   // to a split outright, and a cultivar held out whole.
   double train_fraction = 0.8;
@@ -106,32 +107,32 @@ struct DemoRecord {
   int width = 0, height = 0;
   // Per slow tick (T).
   std::vector<double> slow_t_s;
-  std::vector<int32_t> slow_fast_index;  // the fast tick at which the observation was taken
-  std::vector<uint8_t> rgb;              // T x H x W x 3
-  std::vector<uint16_t> depth_mm;        // T x H x W
-  std::vector<float> proprio;            // T x kProprioSize
+  std::vector<int32_t> slow_fast_index;     // the fast tick at which the observation was taken
+  std::vector<uint8_t> rgb;                 // T x H x W x 3
+  std::vector<uint16_t> depth_mm;           // T x H x W
+  std::vector<float> proprio;               // T x kProprioSize
   std::vector<int32_t> instruction_tokens;  // T x kInstructionLength, <pad> = 0
-  std::vector<float> actions;            // T x chunk x kCommandSize
-  std::vector<uint8_t> action_mask;      // T x chunk: 1 where the fast tick exists
-  std::vector<int8_t> option;            // T: the expert's option at the slow tick
-  std::vector<int8_t> option_chunk;      // T x chunk (-1 past the end)
-  std::vector<float> sign_target;        // T x 3: helps, hurts, ambiguous
-  std::vector<float> gate_target;        // T: E[s]
-  std::vector<int8_t> s_phys;            // T
-  std::vector<float> d_m, d_star_m;      // T (d_star NaN where no lateral leaf)
-  std::vector<uint8_t> in_band, regime;  // T
-  std::vector<float> visible_fraction;   // T
+  std::vector<float> actions;               // T x chunk x kCommandSize
+  std::vector<uint8_t> action_mask;         // T x chunk: 1 where the fast tick exists
+  std::vector<int8_t> option;               // T: the expert's option at the slow tick
+  std::vector<int8_t> option_chunk;         // T x chunk (-1 past the end)
+  std::vector<float> sign_target;           // T x 3: helps, hurts, ambiguous
+  std::vector<float> gate_target;           // T: E[s]
+  std::vector<int8_t> s_phys;               // T
+  std::vector<float> d_m, d_star_m;         // T (d_star NaN where no lateral leaf)
+  std::vector<uint8_t> in_band, regime;     // T
+  std::vector<float> visible_fraction;      // T
   // Per fast tick (N).
   std::vector<double> fast_t_s;
-  std::vector<float> fast_proprio;  // N x kProprioSize
-  std::vector<double> fast_command;  // N x kCommandSize, exact (replay)
-  std::vector<int8_t> fast_option;   // N
+  std::vector<float> fast_proprio;       // N x kProprioSize
+  std::vector<double> fast_command;      // N x kCommandSize, exact (replay)
+  std::vector<int8_t> fast_option;       // N
   std::vector<int32_t> fast_slow_index;  // N
   // Rollout episodes only: what the simulator ran (the model's option and
   // commands), beside the expert's labels above.
   bool rollout = false;
-  std::vector<int8_t> executed_option;     // N
-  std::vector<double> executed_command;    // N x kCommandSize
+  std::vector<int8_t> executed_option;   // N
+  std::vector<double> executed_command;  // N x kCommandSize
 
   int num_slow() const { return static_cast<int>(slow_t_s.size()); }
   int num_fast() const { return static_cast<int>(fast_t_s.size()); }
@@ -174,8 +175,8 @@ struct DatasetBuildOptions {
   std::filesystem::path out_file;
   std::filesystem::path work_dir;  // empty: <out_file>.parts beside the output
   int num_threads = 1;
-  bool resume = false;      // reuse the parts of an interrupted build of the same configuration
-  int shard_index = 0;      // build only this shard's parts and do not assemble (shard_count > 1)
+  bool resume = false;  // reuse the parts of an interrupted build of the same configuration
+  int shard_index = 0;  // build only this shard's parts and do not assemble (shard_count > 1)
   int shard_count = 1;
   bool keep_parts = false;  // keep the work directory after assembling
   bool IsValid(std::string* error) const;
@@ -191,8 +192,8 @@ struct DatasetBuildSummary {
   int64_t slow_ticks = 0, fast_ticks = 0;
   int boundary_starts = 0, boundary_fallbacks = 0;
   int rollout_episodes = 0, rollout_successes = 0;  // episodes the rollout model drove, and its harvests
-  double start_in_band_share = 0.0;   // episodes whose first slow tick is in band
-  double sample_in_band_share = 0.0;  // slow ticks in band
+  double start_in_band_share = 0.0;                 // episodes whose first slow tick is in band
+  double sample_in_band_share = 0.0;                // slow ticks in band
   std::map<std::string, int> demos_per_split;
   uintmax_t file_bytes = 0;
   double total_time_s = 0.0;
@@ -217,7 +218,7 @@ DatasetBuildSummary MergeDatasetParts(const DatasetBuildOptions& options);
 
 struct DatasetInfo {
   std::filesystem::path file;
-  Json meta;  // /meta attribute "info" (schemas/dataset_meta.schema.json)
+  Json meta;                                              // /meta attribute "info" (schemas/dataset_meta.schema.json)
   std::map<std::string, std::vector<std::string>> masks;  // split -> demo names
   int demos = 0;
   int64_t slow_ticks = 0, fast_ticks = 0;

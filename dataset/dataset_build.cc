@@ -3,12 +3,12 @@
 // it, derives the sign targets from the simulator's truth and streams the
 // demos into one HDF5 file written atomically (dataset/dataset.h).
 
+#include <fcntl.h>
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <optional>
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <fmt/format.h>
 
@@ -95,7 +95,8 @@ class RecordingPolicy : public sim::HarvestPolicy {
     const auto p = sim::ProprioVector(obs.proprio);
     demo_->proprio.insert(demo_->proprio.end(), p.begin(), p.end());
     for (int k = 0; k < kInstructionLength; ++k) {
-      demo_->instruction_tokens.push_back(k < static_cast<int>(obs.instruction_tokens.size()) ? obs.instruction_tokens[k] : 0);
+      demo_->instruction_tokens.push_back(
+          k < static_cast<int>(obs.instruction_tokens.size()) ? obs.instruction_tokens[k] : 0);
     }
     sim::SlowResult expert = inner_->Slow(obs);
     // The expert's fast calls read only whether a result arrived, so the
@@ -256,10 +257,20 @@ const char* ViewRegimeName(ViewRegime regime) {
 }
 
 const std::vector<std::string>& ProprioNames() {
-  static const std::vector<std::string> names = {
-      "time_s",          "base_x_m",        "base_y_m",          "base_heading_rad", "arm_extension_m",
-      "wrist_yaw_rad",   "wrist_pitch_rad", "target_estimate_x_m", "target_estimate_y_m", "target_estimate_z_m",
-      "camera_to_target_estimate_m", "current_option", "option_elapsed_s", "restoring"};
+  static const std::vector<std::string> names = {"time_s",
+                                                 "base_x_m",
+                                                 "base_y_m",
+                                                 "base_heading_rad",
+                                                 "arm_extension_m",
+                                                 "wrist_yaw_rad",
+                                                 "wrist_pitch_rad",
+                                                 "target_estimate_x_m",
+                                                 "target_estimate_y_m",
+                                                 "target_estimate_z_m",
+                                                 "camera_to_target_estimate_m",
+                                                 "current_option",
+                                                 "option_elapsed_s",
+                                                 "restoring"};
   return names;
 }
 
@@ -270,8 +281,8 @@ ViewTruth ClassifyView(const sim::VineyardScene& scene, const Eigen::Vector3d& c
   bool near_axis = false;
   double d_star = std::numeric_limits<double>::infinity();
   for (const sim::Leaf& leaf : scene.leaves) {
-    const SignResult s =
-        EvaluateLeaf(ComputeLeafGeometry(camera_world, target_world, leaf.centre_world), target_radius_m, leaf.radius_m);
+    const SignResult s = EvaluateLeaf(ComputeLeafGeometry(camera_world, target_world, leaf.centre_world),
+                                      target_radius_m, leaf.radius_m);
     if (s.regime == LeafRegime::kNearAxis && s.occluded) near_axis = true;
     if (s.regime == LeafRegime::kLateral && s.has_d_star) d_star = std::min(d_star, s.d_star_m);
   }
@@ -302,9 +313,10 @@ bool DatasetBuildOptions::IsValid(std::string* error) const {
 std::string DatasetBuildSummary::ToText() const {
   const std::string parts = fmt::format("{} parts built, {} reused", parts_built, parts_reused);
   if (!assembled) {
-    return fmt::format("dataset shard: {} in {:.2f} s; the dataset is assembled by `seereach dataset merge` once every "
-                       "shard has run",
-                       parts, total_time_s);
+    return fmt::format(
+        "dataset shard: {} in {:.2f} s; the dataset is assembled by `seereach dataset merge` once every "
+        "shard has run",
+        parts, total_time_s);
   }
   std::string splits;
   for (const auto& [k, v] : demos_per_split) splits += fmt::format("{}{} {}", splits.empty() ? "" : ", ", k, v);
@@ -313,12 +325,13 @@ std::string DatasetBuildSummary::ToText() const {
       rollout_episodes ? fmt::format("; {} rollout episodes, the model harvested {} ({:.1f} %)", rollout_episodes,
                                      rollout_successes, 100.0 * rollout_successes / rollout_episodes)
                        : "";
-  return fmt::format("dataset: {} episodes ({}), {} slow ticks, {} fast ticks; boundary starts {} ({} fell back to "
-                     "uniform){}; in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
-                     "episodes/s, {:.2f} MB/s); {}",
-                     episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks, rollouts,
-                     100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, total_time_s,
-                     episodes / std::max(total_time_s, 1e-9), mb / std::max(total_time_s, 1e-9), parts);
+  return fmt::format(
+      "dataset: {} episodes ({}), {} slow ticks, {} fast ticks; boundary starts {} ({} fell back to "
+      "uniform){}; in band: {:.1f} % of starts, {:.1f} % of samples; {:.2f} MB; {:.2f} s ({:.2f} "
+      "episodes/s, {:.2f} MB/s); {}",
+      episodes, splits, slow_ticks, fast_ticks, boundary_starts, boundary_fallbacks, rollouts,
+      100.0 * start_in_band_share, 100.0 * sample_in_band_share, mb, total_time_s,
+      episodes / std::max(total_time_s, 1e-9), mb / std::max(total_time_s, 1e-9), parts);
 }
 
 namespace {
@@ -341,7 +354,8 @@ std::vector<Unit> Units(const DatasetConfig& c) {
 }
 
 fs::path PartPath(const fs::path& work_dir, const DatasetConfig& c, const Unit& u) {
-  return work_dir / fmt::format("part-{:05d}-{}-{}.h5", u.index, c.cultivars[u.cultivar_index], c.scene_seeds[u.scene_index]);
+  return work_dir /
+         fmt::format("part-{:05d}-{}-{}.h5", u.index, c.cultivars[u.cultivar_index], c.scene_seeds[u.scene_index]);
 }
 
 // Plans the scene's episodes and runs the expert on them. Episode ids and
@@ -384,9 +398,10 @@ std::vector<DemoRecord> SimulateUnit(const DatasetConfig& c, const Unit& u, cons
       if (!ok) {
         Rng rng(MixSeed(c.seed, kUniformStartTag), static_cast<uint64_t>(index));
         if (!DrawUniformStart(world, ho, &rng, &p.spec)) {
-          throw UsageError(fmt::format("dataset build: no possible start for episode {} (cultivar {}, scene {}, "
-                                       "bunch {}) in {} attempts with the sampling options",
-                                       index + 1, cultivar.name, so.seed, b, kStartAttempts));
+          throw UsageError(
+              fmt::format("dataset build: no possible start for episode {} (cultivar {}, scene {}, "
+                          "bunch {}) in {} attempts with the sampling options",
+                          index + 1, cultivar.name, so.seed, b, kStartAttempts));
         }
       }
       p.split = BunchSplit(c, cultivar.name, so.seed, b);
@@ -454,7 +469,8 @@ void CommitFile(const fs::path& temp, const fs::path& final_path) {
   FsyncFile(temp);
   std::error_code ec;
   fs::rename(temp, final_path, ec);
-  if (ec) throw InputError(Issue{final_path.string(), "", "", "cannot move the finished file into place: " + ec.message()});
+  if (ec)
+    throw InputError(Issue{final_path.string(), "", "", "cannot move the finished file into place: " + ec.message()});
   FsyncFile(final_path.parent_path().empty() ? fs::path(".") : final_path.parent_path());
 }
 
@@ -524,15 +540,16 @@ void WritePart(const fs::path& part, const DatasetConfig& c, const std::string& 
 }
 
 // Writes the dataset file from the parts of every scene, in scene order.
-DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path& work_dir, const std::string& config_hash,
-                             const Json& effective) {
+DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path& work_dir,
+                             const std::string& config_hash, const Json& effective) {
   const DatasetConfig& c = options.config;
   const sim::HarvestOptions& ho = c.harvest;
   const fs::path out = options.out_file;
   const std::vector<Unit> units = Units(c);
   std::vector<std::string> missing;
   for (const Unit& u : units) {
-    if (!PartPresent(PartPath(work_dir, c, u), config_hash, u)) missing.push_back(PartPath(work_dir, c, u).filename().string());
+    if (!PartPresent(PartPath(work_dir, c, u), config_hash, u))
+      missing.push_back(PartPath(work_dir, c, u).filename().string());
   }
   if (!missing.empty()) {
     std::string list;
@@ -607,70 +624,70 @@ DatasetBuildSummary Assemble(const DatasetBuildOptions& options, const fs::path&
     for (const Json& n : command_names) chunk_names.push_back(fmt::format("{}@{}", n.get<std::string>(), k));
   }
   for (int k = 0; k < kInstructionLength; ++k) token_names.push_back(fmt::format("token_{}", k));
-  Json features{
-      {"obs/rgb", feature("uint8", {h, w, 3}, Json::array({"height", "width", "channel"}))},
-      {"obs/depth_mm", feature("uint16", {h, w}, Json::array({"height", "width"}))},
-      {"obs/proprio", feature("float32", {kProprioSize}, ProprioNames())},
-      {"obs/instruction_tokens", feature("int32", {kInstructionLength}, token_names)},
-      {"actions", feature("float32", {chunk * kCommandSize}, chunk_names)},
-      {"action_mask", feature("uint8", {chunk}, step_names)},
-      {"option", feature("int8", {}, Json::array())},
-      {"dones", feature("uint8", {}, Json::array())},
-      {"option_chunk", feature("int8", {chunk}, step_names)},
-      {"sign/target", feature("float32", {3}, sign_names)},
-      {"sign/gate_target", feature("float32", {}, Json::array())},
-      {"sign/s_phys", feature("int8", {}, Json::array())},
-      {"sign/d_m", feature("float32", {}, Json::array())},
-      {"sign/d_star_m", feature("float32", {}, Json::array())},
-      {"sign/in_band", feature("uint8", {}, Json::array())},
-      {"sign/regime", feature("uint8", {}, Json::array({"none", "lateral", "near_axis"}))},
-      {"sign/visible_fraction", feature("float32", {}, Json::array())},
-      {"slow/t_s", feature("float64", {}, Json::array())},
-      {"slow/fast_index", feature("int32", {}, Json::array())},
-      {"fast/t_s", feature("float64", {}, Json::array())},
-      {"fast/proprio", feature("float32", {kProprioSize}, ProprioNames())},
-      {"fast/command", feature("float64", {kCommandSize}, command_names)},
-      {"fast/option", feature("int8", {}, Json::array())},
-      {"fast/slow_index", feature("int32", {}, Json::array())}};
+  Json features{{"obs/rgb", feature("uint8", {h, w, 3}, Json::array({"height", "width", "channel"}))},
+                {"obs/depth_mm", feature("uint16", {h, w}, Json::array({"height", "width"}))},
+                {"obs/proprio", feature("float32", {kProprioSize}, ProprioNames())},
+                {"obs/instruction_tokens", feature("int32", {kInstructionLength}, token_names)},
+                {"actions", feature("float32", {chunk * kCommandSize}, chunk_names)},
+                {"action_mask", feature("uint8", {chunk}, step_names)},
+                {"option", feature("int8", {}, Json::array())},
+                {"dones", feature("uint8", {}, Json::array())},
+                {"option_chunk", feature("int8", {chunk}, step_names)},
+                {"sign/target", feature("float32", {3}, sign_names)},
+                {"sign/gate_target", feature("float32", {}, Json::array())},
+                {"sign/s_phys", feature("int8", {}, Json::array())},
+                {"sign/d_m", feature("float32", {}, Json::array())},
+                {"sign/d_star_m", feature("float32", {}, Json::array())},
+                {"sign/in_band", feature("uint8", {}, Json::array())},
+                {"sign/regime", feature("uint8", {}, Json::array({"none", "lateral", "near_axis"}))},
+                {"sign/visible_fraction", feature("float32", {}, Json::array())},
+                {"slow/t_s", feature("float64", {}, Json::array())},
+                {"slow/fast_index", feature("int32", {}, Json::array())},
+                {"fast/t_s", feature("float64", {}, Json::array())},
+                {"fast/proprio", feature("float32", {kProprioSize}, ProprioNames())},
+                {"fast/command", feature("float64", {kCommandSize}, command_names)},
+                {"fast/option", feature("int8", {}, Json::array())},
+                {"fast/slow_index", feature("int32", {}, Json::array())}};
   if (c.rollout_fraction > 0.0) {
     features["fast/executed_option"] = feature("int8", {}, Json::array());
     features["fast/executed_command"] = feature("float64", {kCommandSize}, command_names);
   }
   Json splits_json = Json::object();
   for (const auto& [k, v] : masks) splits_json[k] = static_cast<int>(v.size());
-  Json meta{
-      {"format", "seereach.dataset"},
-      {"format_version", kDatasetFormatVersion},
-      {"codebase_version", SEEREACH_VERSION},
-      {"program_version", std::string("seereach ") + SEEREACH_VERSION},
-      {"name", c.name},
-      {"config_hash", config_hash},
-      {"config", effective},
-      {"robot_type", "quadruped_arm"},
-      {"total_episodes", summary.episodes},
-      {"total_slow_ticks", summary.slow_ticks},
-      {"total_fast_ticks", summary.fast_ticks},
-      {"fps", Json{{"slow", ho.slow_hz}, {"fast", ho.tick_hz}}},
-      {"cultivars", c.cultivars},
-      {"scene_seeds", c.scene_seeds},
-      {"seed", c.seed},
-      {"sign_source", c.sign_source},
-      {"sampling", Json{{"strategy", c.strategy == StartStrategy::kBoundary ? "boundary" : "uniform"},
-                        {"boundary_fraction", c.boundary_fraction},
-                        {"band_eps", c.band_eps},
-                        {"boundary_starts", summary.boundary_starts},
-                        {"boundary_fallbacks", summary.boundary_fallbacks},
-                        {"start_in_band_share", summary.start_in_band_share},
-                        {"sample_in_band_share", summary.sample_in_band_share}}},
-      {"sign_counts", Json{{"helps", sign_counts[0]}, {"hurts", sign_counts[1]}, {"ambiguous", sign_counts[2]}}},
-      {"splits", splits_json},
-      {"option_names", [] {
-         Json names = Json::array();
-         for (int k = 0; k < sim::kNumHarvestOptions; ++k) names.push_back(sim::HarvestOptionName(static_cast<sim::HarvestOption>(k)));
-         return names;
-       }()},
-      {"vocabulary", sim::HarvestVocabulary()},
-      {"features", features}};
+  Json meta{{"format", "seereach.dataset"},
+            {"format_version", kDatasetFormatVersion},
+            {"codebase_version", SEEREACH_VERSION},
+            {"program_version", std::string("seereach ") + SEEREACH_VERSION},
+            {"name", c.name},
+            {"config_hash", config_hash},
+            {"config", effective},
+            {"robot_type", "quadruped_arm"},
+            {"total_episodes", summary.episodes},
+            {"total_slow_ticks", summary.slow_ticks},
+            {"total_fast_ticks", summary.fast_ticks},
+            {"fps", Json{{"slow", ho.slow_hz}, {"fast", ho.tick_hz}}},
+            {"cultivars", c.cultivars},
+            {"scene_seeds", c.scene_seeds},
+            {"seed", c.seed},
+            {"sign_source", c.sign_source},
+            {"sampling", Json{{"strategy", c.strategy == StartStrategy::kBoundary ? "boundary" : "uniform"},
+                              {"boundary_fraction", c.boundary_fraction},
+                              {"band_eps", c.band_eps},
+                              {"boundary_starts", summary.boundary_starts},
+                              {"boundary_fallbacks", summary.boundary_fallbacks},
+                              {"start_in_band_share", summary.start_in_band_share},
+                              {"sample_in_band_share", summary.sample_in_band_share}}},
+            {"sign_counts", Json{{"helps", sign_counts[0]}, {"hurts", sign_counts[1]}, {"ambiguous", sign_counts[2]}}},
+            {"splits", splits_json},
+            {"option_names",
+             [] {
+               Json names = Json::array();
+               for (int k = 0; k < sim::kNumHarvestOptions; ++k)
+                 names.push_back(sim::HarvestOptionName(static_cast<sim::HarvestOption>(k)));
+               return names;
+             }()},
+            {"vocabulary", sim::HarvestVocabulary()},
+            {"features", features}};
   if (c.sign_source == "reconstruction") {
     meta["reconstruction_targets"] = Json{{"labelled", reconstruction.labelled}, {"missing", reconstruction.missing}};
   }
@@ -720,7 +737,9 @@ std::pair<int, int> ParseShardSpec(const std::string& spec) {
     const char* id = std::getenv("SLURM_ARRAY_TASK_ID");
     const char* n = std::getenv("SLURM_ARRAY_TASK_COUNT");
     const char* min = std::getenv("SLURM_ARRAY_TASK_MIN");
-    if (!id || !n) throw UsageError("--shard slurm: SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set (not a Slurm array task)");
+    if (!id || !n)
+      throw UsageError(
+          "--shard slurm: SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set (not a Slurm array task)");
     index = number(id, "SLURM_ARRAY_TASK_ID") - (min ? number(min, "SLURM_ARRAY_TASK_MIN") : 0);
     count = number(n, "SLURM_ARRAY_TASK_COUNT");
   } else {
@@ -744,7 +763,8 @@ std::shared_ptr<const policy::PolicyModel> LoadRolloutModel(const DatasetConfig&
     throw InputError(Issue{file, "", "rollout/policy", "no such model file"});
   }
   if (Sha256OfFile(c.rollout_policy_file) != c.rollout_policy_sha256) {
-    throw InputError(Issue{file, "", "rollout/policy_sha256", "the model file changed after the configuration was read"});
+    throw InputError(
+        Issue{file, "", "rollout/policy_sha256", "the model file changed after the configuration was read"});
   }
   std::shared_ptr<const policy::PolicyModel> model;
   try {
@@ -755,8 +775,8 @@ std::shared_ptr<const policy::PolicyModel> LoadRolloutModel(const DatasetConfig&
   const policy::ModelConfig& m = model->config();
   if (m.image_width != c.harvest.image_width || m.image_height != c.harvest.image_height) {
     throw InputError(Issue{file, "model", "config/model/image_width",
-                           fmt::format("the model takes {}x{} images; the dataset's observation is {}x{}", m.image_width,
-                                       m.image_height, c.harvest.image_width, c.harvest.image_height)});
+                           fmt::format("the model takes {}x{} images; the dataset's observation is {}x{}",
+                                       m.image_width, m.image_height, c.harvest.image_width, c.harvest.image_height)});
   }
   return model;
 }
@@ -775,9 +795,10 @@ DatasetBuildSummary BuildDataset(const DatasetBuildOptions& options) {
   // Shards share the work directory, so for them existing parts are normal;
   // a single build meets them only after an interruption.
   if (!sharded && !options.resume && fs::exists(work_dir) && !fs::is_empty(work_dir, ec)) {
-    throw UsageError(fmt::format("dataset build: the work directory {} holds parts of an interrupted build: pass "
-                                 "--resume to continue it, or remove the directory",
-                                 work_dir.string()));
+    throw UsageError(
+        fmt::format("dataset build: the work directory {} holds parts of an interrupted build: pass "
+                    "--resume to continue it, or remove the directory",
+                    work_dir.string()));
   }
   fs::create_directories(work_dir, ec);
   if (ec) throw InputError(Issue{work_dir.string(), "", "", "cannot create the work directory: " + ec.message()});

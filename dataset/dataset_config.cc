@@ -7,8 +7,8 @@
 
 #include <fmt/format.h>
 
-#include "core/config_file.h"
 #include "core/atomic_file.h"
+#include "core/config_file.h"
 #include "core/error.h"
 #include "core/rng.h"
 #include "core/sha256.h"
@@ -38,7 +38,8 @@ bool DatasetConfig::IsValid(std::string* error) const {
     return false;
   }
   if (std::abs(train_fraction + valid_fraction + test_fraction - 1.0) > 1e-9) {
-    *error = fmt::format("splits: train + valid + test must be 1, got {}", train_fraction + valid_fraction + test_fraction);
+    *error =
+        fmt::format("splits: train + valid + test must be 1, got {}", train_fraction + valid_fraction + test_fraction);
     return false;
   }
   if (!(expert_switch_delay_probability >= 0.0 && expert_switch_delay_probability < 1.0)) {
@@ -54,8 +55,9 @@ bool DatasetConfig::IsValid(std::string* error) const {
     return false;
   }
   if (rollout_fraction > 0.0 && expert_switch_delay_probability > 0.0) {
-    *error = "rollout and expert_switch_delay_probability: choose one (a rollout episode runs the model's actions, not "
-             "the expert's delayed ones)";
+    *error =
+        "rollout and expert_switch_delay_probability: choose one (a rollout episode runs the model's actions, not "
+        "the expert's delayed ones)";
     return false;
   }
   if (harvest.slow_hz > harvest.tick_hz) {
@@ -75,30 +77,31 @@ Json DatasetConfig::ToJson() const {
   Json splits{{"train", train_fraction}, {"valid", valid_fraction}, {"test", test_fraction}, {"assign", assign_json}};
   if (!held_out_cultivar.empty()) splits["held_out_cultivar"] = held_out_cultivar;
   Json out{{"name", name},
-              {"seed", seed},
-              {"cultivars", cultivars},
-              {"scenes", Json{{"first_seed", scene_seeds.front()}, {"count", scene_seeds.size()}}},
-              {"episodes", Json{{"bunches_per_scene", bunches_per_scene}, {"per_bunch", episodes_per_bunch}}},
-              {"sampling", Json{{"strategy", strategy == StartStrategy::kBoundary ? "boundary" : "uniform"},
-                                {"boundary_fraction", boundary_fraction},
-                                {"band_eps", band_eps},
-                                {"start_distance_min_m", harvest.start_distance_min_m},
-                                {"start_distance_max_m", harvest.start_distance_max_m}}},
-              {"sign_source", sign_source},
-              {"observation", Json{{"width", harvest.image_width}, {"height", harvest.image_height}}},
-              {"rates", Json{{"tick_hz", harvest.tick_hz}, {"slow_hz", harvest.slow_hz}}},
-              {"action_chunk", action_chunk},
-              {"max_episode_s", harvest.max_episode_s},
-              {"expert_budget_s", harvest.expert_budget_s},
-              {"expert_cut_margin_m", harvest.expert_cut_margin_m},
-              {"expert_switch_delay_probability", expert_switch_delay_probability},
-              {"splits", splits},
-              {"storage", Json{{"gzip_level", gzip_level}, {"frames_per_chunk", frames_per_chunk}}}};
+           {"seed", seed},
+           {"cultivars", cultivars},
+           {"scenes", Json{{"first_seed", scene_seeds.front()}, {"count", scene_seeds.size()}}},
+           {"episodes", Json{{"bunches_per_scene", bunches_per_scene}, {"per_bunch", episodes_per_bunch}}},
+           {"sampling", Json{{"strategy", strategy == StartStrategy::kBoundary ? "boundary" : "uniform"},
+                             {"boundary_fraction", boundary_fraction},
+                             {"band_eps", band_eps},
+                             {"start_distance_min_m", harvest.start_distance_min_m},
+                             {"start_distance_max_m", harvest.start_distance_max_m}}},
+           {"sign_source", sign_source},
+           {"observation", Json{{"width", harvest.image_width}, {"height", harvest.image_height}}},
+           {"rates", Json{{"tick_hz", harvest.tick_hz}, {"slow_hz", harvest.slow_hz}}},
+           {"action_chunk", action_chunk},
+           {"max_episode_s", harvest.max_episode_s},
+           {"expert_budget_s", harvest.expert_budget_s},
+           {"expert_cut_margin_m", harvest.expert_cut_margin_m},
+           {"expert_switch_delay_probability", expert_switch_delay_probability},
+           {"splits", splits},
+           {"storage", Json{{"gzip_level", gzip_level}, {"frames_per_chunk", frames_per_chunk}}}};
   // Absent without rollouts, so earlier configurations keep their hash. The
   // model is named by its bytes' hash; the path is kept as written, so the
   // file's bytes do not depend on where the checkout is.
   if (rollout_fraction > 0.0) {
-    out["rollout"] = Json{{"policy", rollout_policy}, {"policy_sha256", rollout_policy_sha256}, {"fraction", rollout_fraction}};
+    out["rollout"] =
+        Json{{"policy", rollout_policy}, {"policy_sha256", rollout_policy_sha256}, {"fraction", rollout_fraction}};
   }
   return out;
 }
@@ -143,8 +146,8 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
   const Json rates = Sub(document, "rates");
   c.harvest.tick_hz = Get<double>(rates, "tick_hz", c.harvest.tick_hz);
   c.harvest.slow_hz = Get<double>(rates, "slow_hz", c.harvest.slow_hz);
-  c.action_chunk = Get<int>(document, "action_chunk",
-                            static_cast<int>(std::lround(c.harvest.tick_hz / c.harvest.slow_hz)));
+  c.action_chunk =
+      Get<int>(document, "action_chunk", static_cast<int>(std::lround(c.harvest.tick_hz / c.harvest.slow_hz)));
   c.harvest.max_episode_s = Get<double>(document, "max_episode_s", c.harvest.max_episode_s);
   c.harvest.expert_budget_s = Get<double>(document, "expert_budget_s", c.harvest.expert_budget_s);
   c.harvest.expert_cut_margin_m = Get<double>(document, "expert_cut_margin_m", c.harvest.expert_cut_margin_m);
@@ -184,15 +187,16 @@ DatasetConfig DatasetConfigFromJson(const Json& document, const std::string& fil
   }
   if (!c.held_out_cultivar.empty()) {
     if (std::find(c.cultivars.begin(), c.cultivars.end(), c.held_out_cultivar) == c.cultivars.end()) {
-      throw UsageError(where("/splits/held_out_cultivar") + ": key '/splits/held_out_cultivar': '" + c.held_out_cultivar +
-                       "' is not one of the cultivars");
+      throw UsageError(where("/splits/held_out_cultivar") + ": key '/splits/held_out_cultivar': '" +
+                       c.held_out_cultivar + "' is not one of the cultivars");
     }
     if (c.cultivars.size() < 2) {
       throw UsageError(where("/splits/held_out_cultivar") +
                        ": key '/splits/held_out_cultivar': holding out the only cultivar leaves no training data");
     }
     if (!assigned.empty()) {
-      throw UsageError(where("/splits/assign") + ": key '/splits/assign': scene seeds are shared by every cultivar, so "
+      throw UsageError(where("/splits/assign") +
+                       ": key '/splits/assign': scene seeds are shared by every cultivar, so "
                        "assigning them puts the held-out cultivar's bunches of those scenes in two splits");
     }
   }
@@ -218,15 +222,16 @@ DatasetConfig LoadDatasetConfig(const fs::path& file) {
   const Json document = YamlToJson(ReadFileBytes(file), file.string(), &lines);
   if (!document.is_object()) throw UsageError(file.string() + ": the configuration must be a mapping of keys");
   DatasetConfig c = DatasetConfigFromJson(document, file.string(), lines);
-  ResolveRolloutPolicy(file.parent_path(),
-                       file.string() + (lines.count("/rollout/policy") ? ":" + std::to_string(lines.at("/rollout/policy")) : ""),
-                       &c);
+  ResolveRolloutPolicy(
+      file.parent_path(),
+      file.string() + (lines.count("/rollout/policy") ? ":" + std::to_string(lines.at("/rollout/policy")) : ""), &c);
   return c;
 }
 
 void ResolveRolloutPolicy(const fs::path& base_dir, const std::string& where, DatasetConfig* c) {
   if (c->rollout_fraction <= 0.0) return;
-  if (c->rollout_policy_file.is_relative()) c->rollout_policy_file = (base_dir / c->rollout_policy_file).lexically_normal();
+  if (c->rollout_policy_file.is_relative())
+    c->rollout_policy_file = (base_dir / c->rollout_policy_file).lexically_normal();
   if (!fs::is_regular_file(c->rollout_policy_file)) {
     throw UsageError(where + ": key '/rollout/policy': no such model file '" + c->rollout_policy_file.string() + "'");
   }

@@ -39,19 +39,37 @@ void SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 // The little-endian file types, so the bytes do not depend on the machine.
 template <typename T>
 hid_t FileType();
-template <> hid_t FileType<uint8_t>() { return H5T_STD_U8LE; }
-template <> hid_t FileType<int8_t>() { return H5T_STD_I8LE; }
-template <> hid_t FileType<uint16_t>() { return H5T_STD_U16LE; }
-template <> hid_t FileType<int32_t>() { return H5T_STD_I32LE; }
-template <> hid_t FileType<float>() { return H5T_IEEE_F32LE; }
-template <> hid_t FileType<double>() { return H5T_IEEE_F64LE; }
+template <>
+hid_t FileType<uint8_t>() {
+  return H5T_STD_U8LE;
+}
+template <>
+hid_t FileType<int8_t>() {
+  return H5T_STD_I8LE;
+}
+template <>
+hid_t FileType<uint16_t>() {
+  return H5T_STD_U16LE;
+}
+template <>
+hid_t FileType<int32_t>() {
+  return H5T_STD_I32LE;
+}
+template <>
+hid_t FileType<float>() {
+  return H5T_IEEE_F32LE;
+}
+template <>
+hid_t FileType<double>() {
+  return H5T_IEEE_F64LE;
+}
 
 Hdf5Handle MakeGroup(hid_t parent, const std::string& name, const std::string& file) {
   Hdf5Handle gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose);
   Check(H5Pset_obj_track_times(gcpl.get(), 0), file, "group properties");
   return Hdf5Handle(Check(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), file,
-                      "cannot create group " + name),
-                H5Gclose);
+                          "cannot create group " + name),
+                    H5Gclose);
 }
 
 void WriteStringAttr(hid_t loc, const char* name, const std::string& value, const std::string& file) {
@@ -60,8 +78,8 @@ void WriteStringAttr(hid_t loc, const char* name, const std::string& value, cons
   H5Tset_cset(type.get(), H5T_CSET_UTF8);
   Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
   Hdf5Handle attr(Check(H5Acreate2(loc, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
-                    std::string("cannot create attribute ") + name),
-              H5Aclose);
+                        std::string("cannot create attribute ") + name),
+                  H5Aclose);
   const char* data = value.c_str();
   Check(H5Awrite(attr.get(), type.get(), &data), file, std::string("cannot write attribute ") + name);
 }
@@ -70,22 +88,22 @@ template <typename T>
 void WriteScalarAttr(hid_t loc, const char* name, T value, const std::string& file) {
   Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
   Hdf5Handle attr(Check(H5Acreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), file,
-                    std::string("cannot create attribute ") + name),
-              H5Aclose);
+                        std::string("cannot create attribute ") + name),
+                  H5Aclose);
   Check(H5Awrite(attr.get(), Hdf5NativeType<T>(), &value), file, std::string("cannot write attribute ") + name);
 }
 
 void WriteInt64Attr(hid_t loc, const char* name, int64_t value, const std::string& file) {
   Hdf5Handle space(H5Screate(H5S_SCALAR), H5Sclose);
   Hdf5Handle attr(Check(H5Acreate2(loc, name, H5T_STD_I64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
-              H5Aclose);
+                  H5Aclose);
   Check(H5Awrite(attr.get(), H5T_NATIVE_INT64, &value), file, name);
 }
 
 void WriteDoubleArrayAttr(hid_t loc, const char* name, const double* values, hsize_t n, const std::string& file) {
   Hdf5Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
   Hdf5Handle attr(Check(H5Acreate2(loc, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT), file, name),
-              H5Aclose);
+                  H5Aclose);
   Check(H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, values), file, name);
 }
 
@@ -108,8 +126,8 @@ void WriteArray(hid_t loc, const char* name, const std::vector<T>& data, std::ve
     }
   }
   Hdf5Handle set(Check(H5Dcreate2(loc, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
-                   std::string("cannot create dataset ") + name),
-             H5Dclose);
+                       std::string("cannot create dataset ") + name),
+                 H5Dclose);
   if (!data.empty()) {
     Check(H5Dwrite(set.get(), Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()), file,
           std::string("cannot write dataset ") + name);
@@ -129,9 +147,9 @@ void WriteNames(hid_t loc, const std::string& name, const std::vector<std::strin
   Hdf5Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
   Hdf5Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
   H5Pset_obj_track_times(dcpl.get(), 0);
-  Hdf5Handle set(Check(H5Dcreate2(loc, name.c_str(), type.get(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), file,
-                   "cannot create mask " + name),
-             H5Dclose);
+  Hdf5Handle set(Check(H5Dcreate2(loc, name.c_str(), type.get(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
+                       file, "cannot create mask " + name),
+                 H5Dclose);
   if (n > 0) Check(H5Dwrite(set.get(), type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), file, "mask " + name);
 }
 
@@ -150,7 +168,8 @@ bool Exists(hid_t loc, const std::string& path) {
 }
 
 template <typename T>
-std::vector<T> ReadArray(hid_t loc, const std::string& path, const std::string& file, std::vector<hsize_t>* dims_out = nullptr) {
+std::vector<T> ReadArray(hid_t loc, const std::string& path, const std::string& file,
+                         std::vector<hsize_t>* dims_out = nullptr) {
   if (!Exists(loc, path)) Fail(file, "no dataset '" + path + "': not the seereach dataset layout");
   Hdf5Handle set(Check(H5Dopen2(loc, path.c_str(), H5P_DEFAULT), file, "cannot open dataset " + path), H5Dclose);
   Hdf5Handle space(H5Dget_space(set.get()), H5Sclose);
@@ -190,7 +209,8 @@ std::string ReadStringAttr(hid_t loc, const char* obj, const char* name, const s
 
 template <typename T>
 T ReadScalarAttr(hid_t loc, const char* obj, const char* name, const std::string& file) {
-  if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0) Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
+  if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0)
+    Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
   Hdf5Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
   T value{};
   Check(H5Aread(attr.get(), Hdf5NativeType<T>(), &value), file, name);
@@ -198,7 +218,8 @@ T ReadScalarAttr(hid_t loc, const char* obj, const char* name, const std::string
 }
 
 int64_t ReadInt64Attr(hid_t loc, const char* obj, const char* name, const std::string& file) {
-  if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0) Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
+  if (H5Aexists_by_name(loc, obj, name, H5P_DEFAULT) <= 0)
+    Fail(file, fmt::format("no attribute '{}' on '{}'", name, obj));
   Hdf5Handle attr(Check(H5Aopen_by_name(loc, obj, name, H5P_DEFAULT, H5P_DEFAULT), file, name), H5Aclose);
   int64_t value = 0;
   Check(H5Aread(attr.get(), H5T_NATIVE_INT64, &value), file, name);
@@ -245,8 +266,8 @@ Hdf5Handle OpenDataset(const fs::path& path, Json* meta) {
   }
   if (!j.is_object() || j.value("format", "") != "seereach.dataset") Fail(file, "/meta: not a seereach dataset");
   if (j.value("format_version", 0) != kDatasetFormatVersion) {
-    Fail(file, fmt::format("/meta: dataset layout version {}, this program reads version {}", j.value("format_version", 0),
-                           kDatasetFormatVersion));
+    Fail(file, fmt::format("/meta: dataset layout version {}, this program reads version {}",
+                           j.value("format_version", 0), kDatasetFormatVersion));
   }
   const std::vector<Issue> issues = ValidateJsonSchema(j, "dataset_meta.schema.json", file + " /meta info");
   if (!issues.empty()) throw InputError(issues);
@@ -385,9 +406,9 @@ void DatasetWriter::FinishPart(const Json& info) {
 // ---- Readers -------------------------------------------------------------------
 
 std::string DatasetInfo::ToText() const {
-  std::string out = fmt::format("{}: seereach dataset '{}', {} demos, {} slow ticks, {} fast ticks, {:.2f} MB\n",
-                                file.string(), meta.value("name", ""), demos, slow_ticks, fast_ticks,
-                                static_cast<double>(file_bytes) / 1e6);
+  std::string out =
+      fmt::format("{}: seereach dataset '{}', {} demos, {} slow ticks, {} fast ticks, {:.2f} MB\n", file.string(),
+                  meta.value("name", ""), demos, slow_ticks, fast_ticks, static_cast<double>(file_bytes) / 1e6);
   out += "splits:";
   for (const auto& [k, v] : masks) out += fmt::format(" {} {}", k, v.size());
   const int64_t total = std::max<int64_t>(slow_ticks, 1);
@@ -468,7 +489,8 @@ DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   d.success = ReadScalarAttr<uint8_t>(id, ".", "success", file) != 0;
   d.cycle_time_s = ReadScalarAttr<double>(id, ".", "cycle_time_s", file);
   {
-    Hdf5Handle attr(Check(H5Aopen_by_name(id, ".", "start_camera_centre_m", H5P_DEFAULT, H5P_DEFAULT), file, "start"), H5Aclose);
+    Hdf5Handle attr(Check(H5Aopen_by_name(id, ".", "start_camera_centre_m", H5P_DEFAULT, H5P_DEFAULT), file, "start"),
+                    H5Aclose);
     Check(H5Aread(attr.get(), H5T_NATIVE_DOUBLE, d.start_camera_centre_m.data()), file, "start_camera_centre_m");
   }
   d.start_extension_m = ReadScalarAttr<double>(id, ".", "start_extension_m", file);
@@ -500,15 +522,17 @@ DemoRecord ReadDemoGroup(hid_t f, const std::string& file, int64_t episode_id) {
   d.fast_command = ReadArray<double>(id, "fast/command", file);
   d.fast_option = ReadArray<int8_t>(id, "fast/option", file);
   d.fast_slow_index = ReadArray<int32_t>(id, "fast/slow_index", file);
-  d.rollout = H5Aexists_by_name(id, ".", "rollout", H5P_DEFAULT) > 0 && ReadScalarAttr<uint8_t>(id, ".", "rollout", file) != 0;
+  d.rollout =
+      H5Aexists_by_name(id, ".", "rollout", H5P_DEFAULT) > 0 && ReadScalarAttr<uint8_t>(id, ".", "rollout", file) != 0;
   if (d.rollout) {
     d.executed_option = ReadArray<int8_t>(id, "fast/executed_option", file);
     d.executed_command = ReadArray<double>(id, "fast/executed_command", file);
     const size_t n = d.fast_t_s.size();
     if (d.executed_option.size() != n || d.executed_command.size() != n * kCommandSize) {
-      Fail(file, fmt::format("{}/fast/executed_option, executed_command: {} and {} values for {} fast ticks (expected {} "
-                             "and {})",
-                             g, d.executed_option.size(), d.executed_command.size(), n, n, n * kCommandSize));
+      Fail(file,
+           fmt::format("{}/fast/executed_option, executed_command: {} and {} values for {} fast ticks (expected {} "
+                       "and {})",
+                       g, d.executed_option.size(), d.executed_command.size(), n, n, n * kCommandSize));
     }
     for (size_t i = 0; i < n; ++i) {
       if (d.executed_option[i] < 0 || d.executed_option[i] >= sim::kNumHarvestOptions) {
@@ -558,7 +582,8 @@ Json ReadPartInfo(const fs::path& path) {
 std::vector<DemoRecord> ReadPartDemos(const fs::path& path, Json* info) {
   Hdf5Handle f = OpenPart(path, info);
   std::vector<DemoRecord> demos;
-  for (const Json& id : info->at("episode_ids")) demos.push_back(ReadDemoGroup(f.get(), path.string(), id.get<int64_t>()));
+  for (const Json& id : info->at("episode_ids"))
+    demos.push_back(ReadDemoGroup(f.get(), path.string(), id.get<int64_t>()));
   return demos;
 }
 

@@ -109,8 +109,9 @@ void ShowDemo(const fs::path& file, int64_t episode_id, const fs::path& out_dir)
   html += Plot({{"helps", helps}, {"hurts", hurts}, {"ambiguous", ambiguous}, {"gate E[s]", gate}}, "Sign targets");
   html += Plot({{"d (m)", dm}, {"d* (m)", dstar}}, "Distance to the target and d*");
   html += Plot({{"base forward (m/s)", fwd}, {"arm extension (m/s)", ext}}, "Commands at the slow ticks");
-  html += "<table><tr><th>tick</th><th>t (s)</th><th>rgb</th><th>depth</th><th>target (helps, hurts, ambiguous)</th>"
-          "<th>E[s]</th><th>d (m)</th><th>d* (m)</th><th>in band</th><th>regime</th><th>option</th>";
+  html +=
+      "<table><tr><th>tick</th><th>t (s)</th><th>rgb</th><th>depth</th><th>target (helps, hurts, ambiguous)</th>"
+      "<th>E[s]</th><th>d (m)</th><th>d* (m)</th><th>in band</th><th>regime</th><th>option</th>";
   html += d.rollout ? "<th>model ran</th></tr>" : "</tr>";
   for (int j = 0; j < t; ++j) {
     const int opt = d.option[j];
@@ -125,7 +126,8 @@ void ShowDemo(const fs::path& file, int64_t episode_id, const fs::path& out_dir)
     if (d.rollout) {
       const int f = d.slow_fast_index[j];
       const int ran = f < d.num_fast() ? d.executed_option[f] : -1;
-      html += fmt::format("<td>{}</td>", ran >= 0 && ran < static_cast<int>(option_names.size()) ? option_names[ran] : "–");
+      html +=
+          fmt::format("<td>{}</td>", ran >= 0 && ran < static_cast<int>(option_names.size()) ? option_names[ran] : "–");
     }
     html += "</tr>";
   }
@@ -138,7 +140,8 @@ sim::Observation ReplayObservation(const fs::path& file, int64_t episode_id, int
   const DemoRecord d = ReadDemo(file, episode_id);
   const Json meta = ReadDatasetMeta(file);
   if (slow_index < 0 || slow_index >= d.num_slow()) {
-    throw InputError(Issue{file.string(), fmt::format("demo_{}", episode_id), "", fmt::format("no slow tick {}", slow_index)});
+    throw InputError(
+        Issue{file.string(), fmt::format("demo_{}", episode_id), "", fmt::format("no slow tick {}", slow_index)});
   }
   const DatasetConfig c = DatasetConfigFromJson(meta.at("config"), file.string() + " /meta config", {});
   sim::SceneOptions so;

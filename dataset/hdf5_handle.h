@@ -41,11 +41,29 @@ class Hdf5Handle {
 
 template <typename T>
 hid_t Hdf5NativeType();
-template <> inline hid_t Hdf5NativeType<uint8_t>() { return H5T_NATIVE_UINT8; }
-template <> inline hid_t Hdf5NativeType<int8_t>() { return H5T_NATIVE_INT8; }
-template <> inline hid_t Hdf5NativeType<uint16_t>() { return H5T_NATIVE_UINT16; }
-template <> inline hid_t Hdf5NativeType<int32_t>() { return H5T_NATIVE_INT32; }
-template <> inline hid_t Hdf5NativeType<float>() { return H5T_NATIVE_FLOAT; }
-template <> inline hid_t Hdf5NativeType<double>() { return H5T_NATIVE_DOUBLE; }
+template <>
+inline hid_t Hdf5NativeType<uint8_t>() {
+  return H5T_NATIVE_UINT8;
+}
+template <>
+inline hid_t Hdf5NativeType<int8_t>() {
+  return H5T_NATIVE_INT8;
+}
+template <>
+inline hid_t Hdf5NativeType<uint16_t>() {
+  return H5T_NATIVE_UINT16;
+}
+template <>
+inline hid_t Hdf5NativeType<int32_t>() {
+  return H5T_NATIVE_INT32;
+}
+template <>
+inline hid_t Hdf5NativeType<float>() {
+  return H5T_NATIVE_FLOAT;
+}
+template <>
+inline hid_t Hdf5NativeType<double>() {
+  return H5T_NATIVE_DOUBLE;
+}
 
 }  // namespace seereach::dataset

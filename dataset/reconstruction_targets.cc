@@ -19,10 +19,12 @@ namespace fs = std::filesystem;
 
 namespace seereach::dataset {
 
-ReconstructionTargetStats ReplaceTargetsFromReconstruction(
-    const DatasetConfig& config, const sim::Cultivar& cultivar, const sim::SceneOptions& scene_options,
-    const sim::VineyardScene& scene, uint64_t seed, const std::vector<std::vector<Pose>>& world_from_cam,
-    const fs::path& scratch, int num_threads, std::vector<DemoRecord>* demos) {
+ReconstructionTargetStats ReplaceTargetsFromReconstruction(const DatasetConfig& config, const sim::Cultivar& cultivar,
+                                                           const sim::SceneOptions& scene_options,
+                                                           const sim::VineyardScene& scene, uint64_t seed,
+                                                           const std::vector<std::vector<Pose>>& world_from_cam,
+                                                           const fs::path& scratch, int num_threads,
+                                                           std::vector<DemoRecord>* demos) {
   struct ScratchGuard {
     fs::path path;
     ~ScratchGuard() {
@@ -37,7 +39,8 @@ ReconstructionTargetStats ReplaceTargetsFromReconstruction(
   given.scene_digest = sim::SceneDigest(scene);
   given.file = "(dataset build)";
   given.views_pointer = "/episodes";
-  given.plan_provenance = Json{{"source", "dataset episodes"}, {"cultivar", cultivar.name}, {"scene_seed", scene_options.seed}};
+  given.plan_provenance =
+      Json{{"source", "dataset episodes"}, {"cultivar", cultivar.name}, {"scene_seed", scene_options.seed}};
   std::vector<std::pair<size_t, int>> tick_of_view;  // view id - 1 -> (demo, slow tick)
   for (size_t i = 0; i < demos->size(); ++i) {
     for (size_t j = 0; j < world_from_cam[i].size(); ++j) {

@@ -25,9 +25,11 @@ struct ReconstructionTargetStats {
 // Replaces sign/target and sign/gate_target of `demos` (one scene's, with
 // `world_from_cam[i][j]` the camera of demo i's slow tick j). `scratch` is a
 // directory that must not exist; it is removed before returning.
-ReconstructionTargetStats ReplaceTargetsFromReconstruction(
-    const DatasetConfig& config, const sim::Cultivar& cultivar, const sim::SceneOptions& scene_options,
-    const sim::VineyardScene& scene, uint64_t seed, const std::vector<std::vector<Pose>>& world_from_cam,
-    const std::filesystem::path& scratch, int num_threads, std::vector<DemoRecord>* demos);
+ReconstructionTargetStats ReplaceTargetsFromReconstruction(const DatasetConfig& config, const sim::Cultivar& cultivar,
+                                                           const sim::SceneOptions& scene_options,
+                                                           const sim::VineyardScene& scene, uint64_t seed,
+                                                           const std::vector<std::vector<Pose>>& world_from_cam,
+                                                           const std::filesystem::path& scratch, int num_threads,
+                                                           std::vector<DemoRecord>* demos);
 
 }  // namespace seereach::dataset

@@ -10,8 +10,8 @@
 
 #include <fmt/format.h>
 
-#include "core/config_file.h"
 #include "core/atomic_file.h"
+#include "core/config_file.h"
 #include "core/error.h"
 #include "core/sha256.h"
 #include "experiment/policy_table.h"
@@ -71,13 +71,13 @@ Json CellRef::ToJson() const {
 }
 
 const std::vector<std::string>& EpisodeMetricNames() {
-  static const std::vector<std::string> names = {"success",  "undamaged",  "cycle_time_s", "blind_cut",
-                                                 "berry_loss", "skip",     "sign_accuracy", "sign_accuracy_offline"};
+  static const std::vector<std::string> names = {"success",    "undamaged", "cycle_time_s",  "blind_cut",
+                                                 "berry_loss", "skip",      "sign_accuracy", "sign_accuracy_offline"};
   return names;
 }
 const std::vector<std::string>& LatencyMetricNames() {
-  static const std::vector<std::string> names = {"slow_latency_ms",      "fast_latency_ms",      "total_latency_ms",
-                                                 "slow_rate_hz",         "fast_rate_hz",         "orin_slow_latency_ms",
+  static const std::vector<std::string> names = {"slow_latency_ms",     "fast_latency_ms", "total_latency_ms",
+                                                 "slow_rate_hz",        "fast_rate_hz",    "orin_slow_latency_ms",
                                                  "orin_fast_latency_ms"};
   return names;
 }
@@ -169,8 +169,9 @@ void ParseLearningCurve(ExperimentConfig* c) {
     const DatasetEntry base = *d;
     for (int count : s.scene_counts) {
       if (count > base.scene_count) {
-        throw UsageError(c->Where("/learning_curve/scene_counts") + ": key '/learning_curve/scene_counts': " +
-                         fmt::format("{} scenes is more than dataset '{}' has ({})", count, base.name, base.scene_count));
+        throw UsageError(
+            c->Where("/learning_curve/scene_counts") + ": key '/learning_curve/scene_counts': " +
+            fmt::format("{} scenes is more than dataset '{}' has ({})", count, base.name, base.scene_count));
       }
       if (count == base.scene_count) continue;  // the dataset itself
       Json document = base.document;
@@ -267,8 +268,8 @@ void ParsePolicies(ExperimentConfig* c) {
                            "', the policy says '" + p.variant + "'");
         }
         if (std::abs(mc.width - p.widths.front()) > 1e-9) {
-          throw UsageError(where("checkpoint") + fmt::format("the checkpoint has width {}, the policy says {}",
-                                                             mc.width, p.widths.front()));
+          throw UsageError(where("checkpoint") +
+                           fmt::format("the checkpoint has width {}, the policy says {}", mc.width, p.widths.front()));
         }
       }
       if (entry.contains("dagger")) {
@@ -335,13 +336,14 @@ void ParseEvaluation(ExperimentConfig* c) {
                        "' is held out but a training dataset trains on it");
     }
     if (!ss.held_out_cultivar && !trained_cultivars.count(ss.cultivar)) {
-      throw UsageError(c->Where(at + "/held_out") + ": key '" + at + "/held_out': no dataset trains on '" + ss.cultivar +
-                       "': mark the suite held_out: true");
+      throw UsageError(c->Where(at + "/held_out") + ": key '" + at + "/held_out': no dataset trains on '" +
+                       ss.cultivar + "': mark the suite held_out: true");
     }
     s.suites.push_back(ss);
   }
   if (!c->FindSuite("test")) {
-    throw UsageError(c->Where("/evaluation/suites") + ": key '/evaluation/suites': a suite named 'test' (the held-out "
+    throw UsageError(c->Where("/evaluation/suites") +
+                     ": key '/evaluation/suites': a suite named 'test' (the held-out "
                      "test split of a training cultivar) is required; the comparisons default to it");
   }
   // The test bunches must be test bunches for every training dataset too: a
@@ -425,8 +427,8 @@ CellRef ParseCell(const ExperimentConfig& c, const Json& j, const std::string& a
     const auto& pols = c.latency.sweep_policies;
     if (std::find(sweep.begin(), sweep.end(), *r.slow_latency_ms) == sweep.end() ||
         std::find(pols.begin(), pols.end(), r.policy) == pols.end()) {
-      fail("slow_latency_ms", fmt::format("the rule refers to a missing cell: no sweep cell of '{}' at {} ms",
-                                          r.policy, *r.slow_latency_ms));
+      fail("slow_latency_ms", fmt::format("the rule refers to a missing cell: no sweep cell of '{}' at {} ms", r.policy,
+                                          *r.slow_latency_ms));
     }
     if (r.suite != "test") fail("suite", "sweep cells are evaluated on the 'test' suite only");
   }
@@ -475,7 +477,8 @@ void ParseVerdicts(ExperimentConfig* c) {
       rule.subset = r.value("subset", rule.subset);
       const auto& subsets = SubsetNames();
       if (std::find(subsets.begin(), subsets.end(), rule.subset) == subsets.end()) {
-        fail("subset", "unknown subset '" + rule.subset + "' (known: all, in_band, out_of_band, s_plus, s_minus, s_zero)");
+        fail("subset",
+             "unknown subset '" + rule.subset + "' (known: all, in_band, out_of_band, s_plus, s_minus, s_zero)");
       }
       rule.test = r.at("test").get<std::string>();
       rule.value = r.at("value").get<double>();
@@ -533,7 +536,8 @@ ExperimentConfig LoadExperimentConfig(const fs::path& file) {
     }
     if (p->dagger()) {
       throw UsageError(c.Where("/learning_curve/policy") + ": key '/learning_curve/policy': '" +
-                       c.learning_curve.policy + "' is trained in a DAgger round, which the learning curve does not "
+                       c.learning_curve.policy +
+                       "' is trained in a DAgger round, which the learning curve does not "
                        "vary; name an expert-only policy");
     }
   }

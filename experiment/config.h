@@ -36,13 +36,13 @@ struct DatasetEntry {
 struct PolicySpec {
   std::string name;
   std::string type = "model";
-  std::string family;  // Pareto front grouping (default: the name)
+  std::string family;   // Pareto front grouping (default: the name)
   std::string variant;  // learned: trainer variant name
   std::string dataset;  // learned: a DatasetEntry name
   std::vector<double> widths;
   std::vector<uint64_t> seeds;
   std::vector<double> gate_scales{1.0};
-  int64_t steps = 0;  // 0: the training config's
+  int64_t steps = 0;                 // 0: the training config's
   std::filesystem::path checkpoint;  // a run trained elsewhere instead of training
   // One DAgger round (docs/EXPERIMENTS.md): the model trained on `dataset`
   // drives `dagger_fraction` of the episodes of `dagger_dataset` (its
@@ -69,14 +69,14 @@ struct EvaluationSpec {
   double band_fraction = 0.3;  // share of starts drawn inside (1 +- eps) d*
   std::string split_dataset;   // whose test split the episodes use
   std::vector<SuiteSpec> suites;
-  int trajectories = 2;  // trajectory pictures of the first this many episodes per cell
+  int trajectories = 2;       // trajectory pictures of the first this many episodes per cell
   int bunches_per_scene = 0;  // from the split dataset
 };
 
 struct LatencySpec {
-  std::string charge = "measured";  // measured | fixed | none
+  std::string charge = "measured";      // measured | fixed | none
   double slow_ms = 0.0, fast_ms = 0.0;  // fixed
-  double quantum_ms = 10.0;  // measured p50 rounded up to a multiple of this, so reruns charge the same
+  double quantum_ms = 10.0;             // measured p50 rounded up to a multiple of this, so reruns charge the same
   int slow_iterations = 50;
   int fast_iterations = 500;
   double host_core_peak_gflops = 0.0;
@@ -125,7 +125,7 @@ struct VerdictRule {
 struct Hypothesis {
   std::string id;  // H1 ... H6 (or any id)
   std::string statement;
-  std::string experiment;  // E1 ... E10
+  std::string experiment;          // E1 ... E10
   std::vector<VerdictRule> rules;  // all must hold
 };
 

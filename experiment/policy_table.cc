@@ -7,9 +7,8 @@ namespace seereach::experiment {
 namespace {
 
 PolicyType Reference(sim::ReferencePolicy which, std::string description) {
-  return PolicyType{false, std::move(description), [which](const PolicyContext& c) {
-                      return sim::MakeReferencePolicy(which, *c.harvest);
-                    }};
+  return PolicyType{false, std::move(description),
+                    [which](const PolicyContext& c) { return sim::MakeReferencePolicy(which, *c.harvest); }};
 }
 
 }  // namespace

@@ -103,8 +103,8 @@ SeedTable Columns(const SeedTable& t, const std::vector<int>& keep) {
 
 class Analysis {
  public:
-  Analysis(const ExperimentConfig& c, const std::vector<DatasetResult>& datasets, const std::vector<ModelResult>& models,
-           const std::vector<CellResult>& cells)
+  Analysis(const ExperimentConfig& c, const std::vector<DatasetResult>& datasets,
+           const std::vector<ModelResult>& models, const std::vector<CellResult>& cells)
       : c_(c), datasets_(datasets), models_(models) {
     boot_.resamples = c.statistics.bootstrap;
     boot_.seed = c.statistics.seed;
@@ -199,8 +199,10 @@ class Analysis {
     if (metric == "slow_rate_hz") return 1000.0 / idle.at("slow").at("p99_ms").get<double>();
     if (metric == "fast_rate_hz") return 1000.0 / idle.at("fast").at("p99_ms").get<double>();
     const bool orin = m.bench.contains("orin_nx_estimate");
-    if (metric == "orin_slow_latency_ms") return orin ? m.bench.at("orin_nx_estimate").at("slow_p50_ms").get<double>() : NAN;
-    if (metric == "orin_fast_latency_ms") return orin ? m.bench.at("orin_nx_estimate").at("fast_p50_ms").get<double>() : NAN;
+    if (metric == "orin_slow_latency_ms")
+      return orin ? m.bench.at("orin_nx_estimate").at("slow_p50_ms").get<double>() : NAN;
+    if (metric == "orin_fast_latency_ms")
+      return orin ? m.bench.at("orin_nx_estimate").at("fast_p50_ms").get<double>() : NAN;
     throw std::invalid_argument("not a latency metric: " + metric);
   }
 
@@ -222,7 +224,6 @@ class Analysis {
     }
     return v;
   }
-
 
  public:
   // The accuracy of always predicting s = 0 on the same frames (one seed's
@@ -380,14 +381,16 @@ std::string LinePlot(const std::string& title, const std::string& xlabel, const 
   s += fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#000\"/>", L, T, L, H - B);
   for (int k = 0; k <= 4; ++k) {
     const double yv = y0 + k * (y1 - y0) / 4, xv = x0 + k * (x1 - x0) / 4;
-    s += fmt::format("<text x=\"{}\" y=\"{:.1f}\" font-size=\"10\" text-anchor=\"end\">{:.2f}</text>", L - 4, py(yv) + 3, yv);
+    s += fmt::format("<text x=\"{}\" y=\"{:.1f}\" font-size=\"10\" text-anchor=\"end\">{:.2f}</text>", L - 4,
+                     py(yv) + 3, yv);
     s += fmt::format("<text x=\"{:.1f}\" y=\"{}\" font-size=\"10\" text-anchor=\"middle\">{:.3g}</text>", px(xv),
                      H - B + 14, xv);
   }
   s += fmt::format("<text x=\"{}\" y=\"{}\" font-size=\"11\" text-anchor=\"middle\">{}</text>", (L + W - R) / 2, H - 8,
                    Escape(xlabel));
-  s += fmt::format("<text x=\"14\" y=\"{}\" font-size=\"11\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">{}</text>",
-                   (T + H - B) / 2, (T + H - B) / 2, Escape(ylabel));
+  s += fmt::format(
+      "<text x=\"14\" y=\"{}\" font-size=\"11\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">{}</text>",
+      (T + H - B) / 2, (T + H - B) / 2, Escape(ylabel));
   for (size_t k = 0; k < series.size(); ++k) {
     const Series& se = series[k];
     const char* colour = kColours[k % 8];
@@ -396,23 +399,28 @@ std::string LinePlot(const std::string& title, const std::string& xlabel, const 
       if (!se.y[i].valid()) continue;
       const double cx = px(se.x[i]), cy = py(se.y[i].estimate);
       poly += fmt::format("{:.1f},{:.1f} ", cx, cy);
-      s += fmt::format("<line class=\"err\" x1=\"{0:.1f}\" y1=\"{1:.1f}\" x2=\"{0:.1f}\" y2=\"{2:.1f}\" stroke=\"{3}\"/>",
-                       cx, py(se.y[i].lo), py(se.y[i].hi), colour);
+      s += fmt::format(
+          "<line class=\"err\" x1=\"{0:.1f}\" y1=\"{1:.1f}\" x2=\"{0:.1f}\" y2=\"{2:.1f}\" stroke=\"{3}\"/>", cx,
+          py(se.y[i].lo), py(se.y[i].hi), colour);
       const bool filled = i < se.highlight.size() ? se.highlight[i] : true;
-      s += fmt::format("<circle class=\"mark\" cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" stroke=\"{}\" fill=\"{}\"><title>{}</title></circle>",
-                       cx, cy, colour, filled ? colour : "#fff",
-                       Escape(i < se.labels.size() ? se.labels[i] : se.name));
+      s += fmt::format(
+          "<circle class=\"mark\" cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" stroke=\"{}\" "
+          "fill=\"{}\"><title>{}</title></circle>",
+          cx, cy, colour, filled ? colour : "#fff", Escape(i < se.labels.size() ? se.labels[i] : se.name));
     }
     if (lines && !poly.empty()) {
       s += fmt::format("<polyline points=\"{}\" fill=\"none\" stroke=\"{}\"/>", poly, colour);
     }
-    s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"10\" height=\"10\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" font-size=\"11\">{}</text>",
-                     W - R + 10, T + 16 * k, colour, W - R + 24, T + 9 + 16 * k, Escape(se.name));
+    s += fmt::format(
+        "<rect x=\"{}\" y=\"{}\" width=\"10\" height=\"10\" fill=\"{}\"/><text x=\"{}\" y=\"{}\" "
+        "font-size=\"11\">{}</text>",
+        W - R + 10, T + 16 * k, colour, W - R + 24, T + 9 + 16 * k, Escape(se.name));
   }
   return s + "</svg>\n";
 }
 
-std::string BarPlot(const std::string& title, const std::vector<std::string>& labels, const std::vector<Interval>& values) {
+std::string BarPlot(const std::string& title, const std::vector<std::string>& labels,
+                    const std::vector<Interval>& values) {
   const double W = 640, L = 160, R = 20, T = 30, bar = 18;
   const double H = T + bar * 1.5 * labels.size() + 30;
   double x1 = 1.0;
@@ -429,15 +437,18 @@ std::string BarPlot(const std::string& title, const std::vector<std::string>& la
     s += fmt::format("<text x=\"{}\" y=\"{:.1f}\" font-size=\"11\" text-anchor=\"end\">{}</text>", L - 6, y + 13,
                      Escape(labels[i]));
     if (!values[i].valid()) continue;
-    s += fmt::format("<rect class=\"mark\" x=\"{}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{}\" fill=\"#1f77b4\"><title>{}</title></rect>",
-                     L, y, px(values[i].estimate) - L, bar, Escape(Fmt(values[i])));
+    s += fmt::format(
+        "<rect class=\"mark\" x=\"{}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{}\" "
+        "fill=\"#1f77b4\"><title>{}</title></rect>",
+        L, y, px(values[i].estimate) - L, bar, Escape(Fmt(values[i])));
     s += fmt::format("<line class=\"err\" x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"#000\"/>",
                      px(values[i].lo), y + bar / 2, px(values[i].hi), y + bar / 2);
   }
   s += fmt::format("<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#000\"/>", L, T - 4, L, H - 24);
-  s += fmt::format("<text x=\"{}\" y=\"{}\" font-size=\"10\">0</text><text x=\"{}\" y=\"{}\" font-size=\"10\" "
-                   "text-anchor=\"end\">{:.2f}</text>",
-                   L, H - 10, W - R, H - 10, x1);
+  s += fmt::format(
+      "<text x=\"{}\" y=\"{}\" font-size=\"10\">0</text><text x=\"{}\" y=\"{}\" font-size=\"10\" "
+      "text-anchor=\"end\">{:.2f}</text>",
+      L, H - 10, W - R, H - 10, x1);
   return s + "</svg>\n";
 }
 
@@ -470,13 +481,15 @@ const PolicySpec* ByVariant(const ExperimentConfig& c, const std::string& name, 
 
 Section SignSection(const Analysis& a) {
   Section s{"E1", "E1 — sign accuracy on held-out bunches, in and outside the (1 ± ε) d* band (H1)", "", {}, {}};
-  s.text = "Offline: the exported runtime's slow branch on every slow tick of the split dataset's test-split demos "
-           "(held-out bunches), against the simulator's s_phys; interval by bootstrap over demos, counts pooled over "
-           "training seeds; beside it the accuracy of always answering s = 0 on the same frames (the majority "
-           "class). Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
-           "s_phys, bootstrap over training seeds and episodes.";
+  s.text =
+      "Offline: the exported runtime's slow branch on every slow tick of the split dataset's test-split demos "
+      "(held-out bunches), against the simulator's s_phys; interval by bootstrap over demos, counts pooled over "
+      "training seeds; beside it the accuracy of always answering s = 0 on the same frames (the majority "
+      "class). Closed loop: the sign at the first slow tick of each evaluation episode against the start's "
+      "s_phys, bootstrap over training seeds and episodes.";
   Table t{{"policy", "offline, in band", "offline, outside", "always s = 0, in band / outside (same frames)",
-           "closed loop start, in band", "closed loop start, outside"}, {}};
+           "closed loop start, in band", "closed loop start, outside"},
+          {}};
   std::vector<std::string> labels;
   std::vector<Interval> values;
   for (const Group* g : DefaultCells(a, "test")) {
@@ -486,7 +499,8 @@ Section SignSection(const Analysis& a) {
     const Interval zero_in = a.ConstantZero(*g, "in_band"), zero_out = a.ConstantZero(*g, "out_of_band");
     t.rows.push_back({GroupLabel(*g), Fmt(in), Fmt(a.Metric(*g, "sign_accuracy_offline", "out_of_band")),
                       zero_in.valid() ? fmt::format("{:.3f} / {:.3f}", zero_in.estimate, zero_out.estimate) : "–",
-                      Fmt(a.Metric(*g, "sign_accuracy", "in_band")), Fmt(a.Metric(*g, "sign_accuracy", "out_of_band"))});
+                      Fmt(a.Metric(*g, "sign_accuracy", "in_band")),
+                      Fmt(a.Metric(*g, "sign_accuracy", "out_of_band"))});
     labels.push_back(g->policy + " in band");
     values.push_back(in);
     labels.push_back(g->policy + " outside");
@@ -499,12 +513,15 @@ Section SignSection(const Analysis& a) {
 
 Section SuccessSection(const Analysis& a, const std::string& id, const std::string& subset, const std::string& title) {
   Section s{id, title, "", {}, {}};
-  s.text = "Success, undamaged rate and mean cycle time on the test suite (held-out bunches) over the training seeds; "
-           "intervals resample seeds and episodes, and the difference to the sign-aware model pairs the same "
-           "episodes.";
+  s.text =
+      "Success, undamaged rate and mean cycle time on the test suite (held-out bunches) over the training seeds; "
+      "intervals resample seeds and episodes, and the difference to the sign-aware model pairs the same "
+      "episodes.";
   const PolicySpec* main = ByVariant(a.config(), "full", "full", a.config().evaluation.split_dataset);
   const Group* ref = main ? a.Default(main->name) : nullptr;
-  Table t{{"policy", "success", "undamaged", "mean cycle time (s)", ref ? ref->policy + " − this row (success)" : "difference"}, {}};
+  Table t{{"policy", "success", "undamaged", "mean cycle time (s)",
+           ref ? ref->policy + " − this row (success)" : "difference"},
+          {}};
   std::vector<std::string> labels;
   std::vector<Interval> values;
   for (const Group* g : DefaultCells(a, "test")) {
@@ -520,9 +537,9 @@ Section SuccessSection(const Analysis& a, const std::string& id, const std::stri
   return s;
 }
 
-Section AblationSection(const Analysis& a, const std::string& id, const std::string& title, const std::string& other_name,
-                        const std::string& other_variant, const std::vector<std::string>& subsets,
-                        const std::vector<std::string>& metrics) {
+Section AblationSection(const Analysis& a, const std::string& id, const std::string& title,
+                        const std::string& other_name, const std::string& other_variant,
+                        const std::vector<std::string>& subsets, const std::vector<std::string>& metrics) {
   Section s{id, title, "", {}, {}};
   const PolicySpec* main = ByVariant(a.config(), "full", "full", a.config().evaluation.split_dataset);
   const PolicySpec* other = ByVariant(a.config(), other_name, other_variant, "");
@@ -566,7 +583,8 @@ Section CurveSection(const Analysis& a) {
     }
     std::sort(members.begin(), members.end(), [](auto* x, auto* y) { return x->scene_count < y->scene_count; });
     for (const DatasetEntry* d : members) {
-      if (d->name != base || std::find(lc.scene_counts.begin(), lc.scene_counts.end(), d->scene_count) == lc.scene_counts.end()) {
+      if (d->name != base ||
+          std::find(lc.scene_counts.begin(), lc.scene_counts.end(), d->scene_count) == lc.scene_counts.end()) {
         if (!d->base.empty() &&
             std::find(lc.scene_counts.begin(), lc.scene_counts.end(), d->scene_count) == lc.scene_counts.end()) {
           continue;
@@ -587,17 +605,20 @@ Section CurveSection(const Analysis& a) {
     series.push_back(se);
   }
   s.tables.push_back(t);
-  s.plots.push_back(LinePlot("learning curve: success on the test suite", "training episodes", "success rate", series, true));
+  s.plots.push_back(
+      LinePlot("learning curve: success on the test suite", "training episodes", "success rate", series, true));
   return s;
 }
 
 Section LatencySection(const Analysis& a) {
   Section s{"E8", "E8 — latency per branch and the rates achieved, here and estimated for Orin NX (H5)", "", {}, {}};
-  s.text = "The exported runtime's branches at batch 1 on one core each (policy/bench.h), median over training seeds of "
-           "the per-model p50/p99; rates are 1/p99. The Orin NX figures are estimates from FLOPs and stated peak "
-           "figures (docs/policy.md), not measurements. Charged: what the evaluation charged in simulated time.";
-  Table t{{"policy", "dataset", "width", "slow p50 / p99 (ms)", "fast p50 / p99 (ms)", "slow / fast rate (Hz)", "slow / fast MFLOP",
-           "Orin NX est. slow / fast (ms)", "charged slow / fast (ms)"}, {}};
+  s.text =
+      "The exported runtime's branches at batch 1 on one core each (policy/bench.h), median over training seeds of "
+      "the per-model p50/p99; rates are 1/p99. The Orin NX figures are estimates from FLOPs and stated peak "
+      "figures (docs/policy.md), not measurements. Charged: what the evaluation charged in simulated time.";
+  Table t{{"policy", "dataset", "width", "slow p50 / p99 (ms)", "fast p50 / p99 (ms)", "slow / fast rate (Hz)",
+           "slow / fast MFLOP", "Orin NX est. slow / fast (ms)", "charged slow / fast (ms)"},
+          {}};
   std::set<std::string> seen;
   for (const std::string& id : a.order()) {
     const Group& g = a.group(id);
@@ -626,7 +647,8 @@ Section LatencySection(const Analysis& a) {
                      med([&](auto& m) { return idle(m, "fast", "p99_ms"); })),
          fmt::format("{:.0f} / {:.0f}", med([](auto& m) { return Analysis::LatencyOf(m, "slow_rate_hz"); }),
                      med([](auto& m) { return Analysis::LatencyOf(m, "fast_rate_hz"); })),
-         fmt::format("{:.2f} / {:.3f}", med([](auto& m) { return m.bench.at("flops").at("slow").template get<double>(); }) / 1e6,
+         fmt::format("{:.2f} / {:.3f}",
+                     med([](auto& m) { return m.bench.at("flops").at("slow").template get<double>(); }) / 1e6,
                      med([](auto& m) { return m.bench.at("flops").at("fast").template get<double>(); }) / 1e6),
          std::isfinite(orin_slow) ? fmt::format("{:.2f} / {:.3f}", orin_slow, orin_fast) : "not estimated",
          fmt::format("{:.0f} / {:.0f}", g.seeds.front()->slow_latency_ms, g.seeds.front()->fast_latency_ms)});
@@ -636,10 +658,12 @@ Section LatencySection(const Analysis& a) {
 }
 
 Section SafetySection(const Analysis& a) {
-  Section s{"E9", "E9 — what can be checked without hardware: berry damage, blind cuts, slow-branch latency", "", {}, {}};
-  s.text = "No robot was used: every figure here is from the closed-loop simulator (sim/harvest.h). Blind-cut rate, "
-           "berry loss (mean fraction of berries lost) and undamaged rate on the test suite; then success against the "
-           "slow branch's charged latency (the fast branch keeps its measured latency).";
+  Section s{
+      "E9", "E9 — what can be checked without hardware: berry damage, blind cuts, slow-branch latency", "", {}, {}};
+  s.text =
+      "No robot was used: every figure here is from the closed-loop simulator (sim/harvest.h). Blind-cut rate, "
+      "berry loss (mean fraction of berries lost) and undamaged rate on the test suite; then success against the "
+      "slow branch's charged latency (the fast branch keeps its measured latency).";
   Table t{{"policy", "blind-cut rate", "mean berry loss", "undamaged", "skip rate"}, {}};
   for (const Group* g : DefaultCells(a, "test")) {
     t.rows.push_back({GroupLabel(*g), Fmt(a.Metric(*g, "blind_cut", "all")), Fmt(a.Metric(*g, "berry_loss", "all"), 4),
@@ -667,7 +691,8 @@ Section SafetySection(const Analysis& a) {
   }
   s.tables.push_back(sweep);
   if (!series.empty()) {
-    s.plots.push_back(LinePlot("success against charged slow-branch latency", "slow latency (ms)", "success rate", series, true));
+    s.plots.push_back(
+        LinePlot("success against charged slow-branch latency", "slow latency (ms)", "success rate", series, true));
   }
   return s;
 }
@@ -684,7 +709,9 @@ Section TransferSection(const Analysis& a) {
   }
   s.text = "The same policies, not retrained, on the held-out cultivar '" + held->cultivar +
            "' (the test bunch positions of the split dataset's scenes); the difference is unpaired (other episodes).";
-  Table t{{"policy", "success, test", "success, " + held->name, "difference", "in band, test", "in band, " + held->name}, {}};
+  Table t{
+      {"policy", "success, test", "success, " + held->name, "difference", "in band, test", "in band, " + held->name},
+      {}};
   for (const Group* g : DefaultCells(a, "test")) {
     const Group* h = a.Default(g->policy, held->name);
     if (!h) continue;
@@ -726,14 +753,15 @@ std::vector<ParetoPoint> Pareto(const Analysis& a) {
 
 Section ParetoSection(const Analysis& a, const std::vector<ParetoPoint>& pts) {
   Section s{"pareto", "Pareto front — success against fast + slow latency over widths and gate strengths", "", {}, {}};
-  s.text = "Each learned family over its widths and w_gate scales (the fast branch sees g·k, which is w_gate scaled by "
-           "k); latency is the measured slow p50 + fast p50 of the exported runtime; filled marks (and ★) are the "
-           "non-dominated points (no other point is as fast and as successful, one of them strictly).";
+  s.text =
+      "Each learned family over its widths and w_gate scales (the fast branch sees g·k, which is w_gate scaled by "
+      "k); latency is the measured slow p50 + fast p50 of the exported runtime; filled marks (and ★) are the "
+      "non-dominated points (no other point is as fast and as successful, one of them strictly).";
   Table t{{"family", "width", "gate scale", "slow + fast latency (ms)", "success", "non-dominated"}, {}};
   std::map<std::string, Series> by_family;
   for (const ParetoPoint& p : pts) {
-    t.rows.push_back({p.family, fmt::format("{}", p.width), fmt::format("{}", p.gate), fmt::format("{:.2f}", p.latency_ms),
-                      Fmt(p.success), p.front ? "★" : ""});
+    t.rows.push_back({p.family, fmt::format("{}", p.width), fmt::format("{}", p.gate),
+                      fmt::format("{:.2f}", p.latency_ms), Fmt(p.success), p.front ? "★" : ""});
     Series& se = by_family[p.family];
     se.name = p.family;
     se.x.push_back(p.latency_ms);
@@ -806,9 +834,10 @@ Table VerdictTable(const std::vector<VerdictResult>& verdicts, const std::string
 // ---- Drill-down ---------------------------------------------------------------
 
 std::string DrillDown(const Analysis& a) {
-  std::string h = "<section id=\"episodes\"><h2>Per-episode drill-down</h2>\n"
-                  "<p>Every cell (one training seed each) with its episodes; trajectory pictures (top view of the camera "
-                  "and base paths, visibility over time) for the first episodes of each cell.</p>\n";
+  std::string h =
+      "<section id=\"episodes\"><h2>Per-episode drill-down</h2>\n"
+      "<p>Every cell (one training seed each) with its episodes; trajectory pictures (top view of the camera "
+      "and base paths, visibility over time) for the first episodes of each cell.</p>\n";
   for (const std::string& id : a.order()) {
     const Group& g = a.group(id);
     for (const CellResult* c : g.seeds) {
@@ -830,12 +859,12 @@ std::string DrillDown(const Analysis& a) {
             image_shown = true;
           }
         }
-        h += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.3f}</td><td>{}</td><td>{}</td><td>{:+d}</td>"
-                         "<td>{}</td><td>{:.1f}</td><td>{:.3f}</td><td>{}</td><td>{}</td></tr>",
-                         e.episode_id, e.scene_seed, e.bunch, e.d_m,
-                         e.d_star_m ? fmt::format("{:.3f}", *e.d_star_m) : "–", e.in_band ? "yes" : "no", e.s_phys,
-                         e.result, e.cycle_time_s, e.berry_loss,
-                         e.start_sign ? fmt::format("{:+d}", *e.start_sign) : "–", traj);
+        h += fmt::format(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.3f}</td><td>{}</td><td>{}</td><td>{:+d}</td>"
+            "<td>{}</td><td>{:.1f}</td><td>{:.3f}</td><td>{}</td><td>{}</td></tr>",
+            e.episode_id, e.scene_seed, e.bunch, e.d_m, e.d_star_m ? fmt::format("{:.3f}", *e.d_star_m) : "–",
+            e.in_band ? "yes" : "no", e.s_phys, e.result, e.cycle_time_s, e.berry_loss,
+            e.start_sign ? fmt::format("{:+d}", *e.start_sign) : "–", traj);
       }
       h += "</tbody></table></details>\n";
     }
@@ -861,17 +890,21 @@ std::vector<Section> Sections(const Analysis& a) {
   return s;
 }
 
-int CellEpisodes(const std::vector<CellResult>& cells) { return cells.empty() ? 0 : static_cast<int>(cells.front().episodes.size()); }
+int CellEpisodes(const std::vector<CellResult>& cells) {
+  return cells.empty() ? 0 : static_cast<int>(cells.front().episodes.size());
+}
 
-std::string ScaleText(const ExperimentConfig& c, const std::vector<CellResult>& cells, const std::vector<ModelResult>& models) {
+std::string ScaleText(const ExperimentConfig& c, const std::vector<CellResult>& cells,
+                      const std::vector<ModelResult>& models) {
   std::set<uint64_t> seeds;
   for (const PolicySpec& p : c.policies) {
     if (p.learned()) seeds.insert(p.seeds.begin(), p.seeds.end());
   }
-  return fmt::format("{} cells × {} episodes, {} exported models, {} training seed(s) per learned policy at most, "
-                     "bootstrap {} resamples of training seeds and episodes, {:.0f} % intervals",
-                     cells.size(), CellEpisodes(cells), models.size(), seeds.size(), c.statistics.bootstrap,
-                     100 * c.statistics.confidence);
+  return fmt::format(
+      "{} cells × {} episodes, {} exported models, {} training seed(s) per learned policy at most, "
+      "bootstrap {} resamples of training seeds and episodes, {:.0f} % intervals",
+      cells.size(), CellEpisodes(cells), models.size(), seeds.size(), c.statistics.bootstrap,
+      100 * c.statistics.confidence);
 }
 
 }  // namespace
@@ -1015,18 +1048,20 @@ ReportFiles WriteReport(const fs::path& out_dir, const ExperimentConfig& c, cons
       "</title><style>body{font-family:sans-serif;margin:1.5em;max-width:1200px}table{border-collapse:collapse;"
       "margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}th{background:#eee}"
       ".verdict-supported{color:#060}.verdict-refuted{color:#a00}section{margin-bottom:2em}</style></head><body>\n";
-  html += "<h1>Experiment " + Escape(c.name) + "</h1>\n<p id=\"scale\">" + Escape(results.at("scale").get<std::string>()) +
-          ". Config: " + Escape(facts.config_file) + " (sha256 " + facts.config_hash.substr(0, 12) +
-          "), program " + SEEREACH_VERSION + ", latency charged: " + Escape(c.latency.charge) +
+  html += "<h1>Experiment " + Escape(c.name) + "</h1>\n<p id=\"scale\">" +
+          Escape(results.at("scale").get<std::string>()) + ". Config: " + Escape(facts.config_file) + " (sha256 " +
+          facts.config_hash.substr(0, 12) + "), program " + SEEREACH_VERSION +
+          ", latency charged: " + Escape(c.latency.charge) +
           ". No robot was used: every result is from the closed-loop simulator.</p>\n";
-  html += "<section id=\"verdicts\"><h2>Verdicts of the pre-registered rules</h2>\n" + TableHtml(VerdictTable(verdicts, "")) +
-          "</section>\n";
+  html += "<section id=\"verdicts\"><h2>Verdicts of the pre-registered rules</h2>\n" +
+          TableHtml(VerdictTable(verdicts, "")) + "</section>\n";
   std::string md = "### Experiment `" + c.name + "`\n\n" + results.at("scale").get<std::string>() +
                    "; latency charged: " + c.latency.charge + ". No robot was used.\n\n#### Verdicts\n\n" +
                    TableMd(VerdictTable(verdicts, "")) + "\n";
   sections.push_back(pareto);
   for (const Section& s : sections) {
-    html += "<section class=\"experiment\" id=\"" + s.id + "\"><h2>" + Escape(s.title) + "</h2><p>" + Escape(s.text) + "</p>\n";
+    html += "<section class=\"experiment\" id=\"" + s.id + "\"><h2>" + Escape(s.title) + "</h2><p>" + Escape(s.text) +
+            "</p>\n";
     md += "#### " + s.title + "\n\n" + s.text + "\n\n";
     for (const Table& t : s.tables) {
       html += TableHtml(t);

@@ -42,7 +42,7 @@ struct CellResult {
   double width = 0.0;  // 0 for policies that are not trained
   uint64_t seed = 0;
   double gate_scale = 1.0;
-  bool sweep = false;  // a cell of the slow-latency sweep
+  bool sweep = false;                                   // a cell of the slow-latency sweep
   double slow_latency_ms = 0.0, fast_latency_ms = 0.0;  // charged
   double seconds = 0.0;
   std::vector<EpisodeRecord> episodes;
@@ -60,7 +60,7 @@ struct ModelResult {
   // frames and correct ones, in band and outside.
   std::vector<double> in_n, in_correct, out_n, out_correct;
   std::vector<double> in_zero, out_zero;  // frames with s_phys = 0: what a constant "ambiguous" gets right
-  Json train;  // the training summary
+  Json train;                             // the training summary
   double train_seconds = 0.0;
 };
 

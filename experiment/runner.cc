@@ -57,7 +57,7 @@ struct Stage {
   std::string kind;
   std::string key;
   Json inputs;
-  fs::path dir;  // DIR/stages/<kind>/<key>
+  fs::path dir;   // DIR/stages/<kind>/<key>
   int index = 0;  // within its phase, for shards
 };
 
@@ -186,8 +186,8 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
       if (rollout >= 0 && p.dagger_aggregate) m.train.inputs["extra_datasets"] = Json::array({dataset_stage(d).key});
     } else {
       m.train.kind = "checkpoint";
-      m.train.inputs = Json{{"checkpoint", fs::absolute(p.checkpoint).lexically_normal().string()},
-                            {"dataset_hash", d.config_hash}};
+      m.train.inputs =
+          Json{{"checkpoint", fs::absolute(p.checkpoint).lexically_normal().string()}, {"dataset_hash", d.config_hash}};
     }
     m.train.key = Key(m.train.kind, m.train.inputs);
     m.train.dir = stages / "train" / m.train.key.substr(0, 16);
@@ -283,10 +283,10 @@ Plan MakePlan(const ExperimentConfig& c, const fs::path& out, int threads) {
     const PolicySpec& p = *c.FindPolicy(c.learning_curve.policy);
     for (const std::string& base : c.learning_curve.datasets) {
       for (const DatasetEntry& d : c.datasets) {
-        const bool member = d.name == base || (d.base == base && std::find(c.learning_curve.scene_counts.begin(),
-                                                                            c.learning_curve.scene_counts.end(),
-                                                                            d.scene_count) !=
-                                                                      c.learning_curve.scene_counts.end());
+        const bool member =
+            d.name == base ||
+            (d.base == base && std::find(c.learning_curve.scene_counts.begin(), c.learning_curve.scene_counts.end(),
+                                         d.scene_count) != c.learning_curve.scene_counts.end());
         if (!member) continue;
         for (uint64_t seed : p.seeds) {
           const size_t before = plan.models.size();
@@ -510,8 +510,8 @@ EpisodeRecord Record(int index, const sim::EpisodeLog& log, const EvaluatedPolic
     const auto& calls = policy.slow_calls();
     for (size_t k = 0; k < log.slow_ticks.size(); ++k) {
       const sim::SlowTickRecord& tick = log.slow_ticks[k];
-      const auto call = std::find_if(calls.begin(), calls.end(),
-                                     [&](const auto& s) { return std::abs(s.time_s - tick.t_s) < 1e-9; });
+      const auto call =
+          std::find_if(calls.begin(), calls.end(), [&](const auto& s) { return std::abs(s.time_s - tick.t_s) < 1e-9; });
       if (call == calls.end() || !call->valid) continue;
       const int predicted = SignOf(call->p);
       if (k == 0) r.start_sign = predicted;
@@ -624,8 +624,8 @@ void RunExportStage(const ModelUnit& m, const std::string& dataset_hash, const f
                              "trained on another dataset than '" + m.dataset->name + "' (config_hash " +
                                  dataset_hash.substr(0, 12) + ")"});
     }
-    return Json{{"bytes", summary.bytes}, {"tensors", summary.tensors}, {"variant", summary.variant},
-                {"width", summary.width}};
+    return Json{
+        {"bytes", summary.bytes}, {"tensors", summary.tensors}, {"variant", summary.variant}, {"width", summary.width}};
   });
 }
 
@@ -734,8 +734,8 @@ Json CellInputs(const ExperimentConfig& c, const CellUnit& cu, const sim::Harves
               {"harvest", ho.ToJson()}};
 }
 
-void RunCellStage(const ExperimentConfig& c, const CellUnit& cu, const SuiteEpisodes& se, const sim::HarvestOptions& base,
-                  int threads) {
+void RunCellStage(const ExperimentConfig& c, const CellUnit& cu, const SuiteEpisodes& se,
+                  const sim::HarvestOptions& base, int threads) {
   const auto [slow, fast] = ChargedLatency(c, cu);
   sim::HarvestOptions ho = base;
   if (cu.model || cu.sweep_slow_ms) {
@@ -805,8 +805,8 @@ void CountStage(const Stage& s, bool mine, StageCounts* counts, std::vector<std:
   } else {
     to_run->push_back(&s);
   }
-  plan_lines->push_back(fmt::format("{:8s} {} {}", s.kind, s.key.substr(0, 16),
-                                    done ? "done" : (mine ? "to run" : "other shard")));
+  plan_lines->push_back(
+      fmt::format("{:8s} {} {}", s.kind, s.key.substr(0, 16), done ? "done" : (mine ? "to run" : "other shard")));
 }
 
 void RequireDone(const Stage& s, const std::string& what) {
@@ -852,8 +852,9 @@ bool ExperimentOptions::IsValid(std::string* error) const {
     return false;
   }
   if (shard_count > 1 && (phase == Phase::kAll || phase == Phase::kReport)) {
-    *error = "--shard needs --phase datasets, models or cells (the phases' stages are independent; run the next "
-             "phase after every shard of this one has finished)";
+    *error =
+        "--shard needs --phase datasets, models or cells (the phases' stages are independent; run the next "
+        "phase after every shard of this one has finished)";
     return false;
   }
   return true;
@@ -879,7 +880,8 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
   for (const DatasetEntry& d : c.datasets) {
     const auto& a = c.FindDataset(c.evaluation.split_dataset)->config.harvest;
     if (d.config.harvest.image_width != a.image_width || d.config.harvest.image_height != a.image_height) {
-      throw UsageError(c.Where("/datasets") + ": dataset '" + d.name + "' has another observation size than the split "
+      throw UsageError(c.Where("/datasets") + ": dataset '" + d.name +
+                       "' has another observation size than the split "
                        "dataset: its models could not be evaluated on the same episodes");
     }
   }
@@ -930,7 +932,9 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
       if (options.plan_only || to_run.empty()) continue;
       SEEREACH_LOG_INFO("experiment: model {} width {} seed {} on {}{}", m.policy->name, m.width, m.seed,
                         ru ? ru->base->name : m.dataset->name,
-                        ru ? " with rollouts of round 0 (DAgger round 1)" : m.evaluated ? "" : " (DAgger round 0)");
+                        ru            ? " with rollouts of round 0 (DAgger round 1)"
+                        : m.evaluated ? ""
+                                      : " (DAgger round 0)");
       const Stage& ds = ru ? ru->stage : plan.datasets.at(m.dataset->name);
       if (ru && !StageDone(ru->stage)) {
         const ModelUnit& round0 = plan.models[ru->round0];
@@ -947,8 +951,9 @@ ExperimentSummary RunExperiment(const ExperimentOptions& options) {
           for (const Stage* e : extra) RequireDone(*e, "dataset " + m.dataset->name);
           RunTrainStage(m, ds, extra, out, threads);
         } else {
-          CommitStage(m.train, Clock::now(),
-                      [&](const fs::path&) { return Json{{"checkpoint", m.policy->checkpoint.string()}}; });
+          CommitStage(m.train, Clock::now(), [&](const fs::path&) {
+            return Json{{"checkpoint", m.policy->checkpoint.string()}};
+          });
         }
         ++summary.trainings.run;
       }

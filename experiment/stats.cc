@@ -96,8 +96,9 @@ Interval TwoLevelBootstrapMean(const std::vector<std::vector<double>>& x, const 
   return r;
 }
 
-Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b,
-                                     bool paired, const BootstrapOptions& o) {
+Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a,
+                                     const std::vector<std::vector<double>>& b, bool paired,
+                                     const BootstrapOptions& o) {
   Interval r;
   const size_t na = Columns(a, "TwoLevelBootstrapDifference"), nb = Columns(b, "TwoLevelBootstrapDifference");
   if (paired && na != nb) throw std::invalid_argument("TwoLevelBootstrapDifference: paired sides differ in episodes");

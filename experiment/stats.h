@@ -31,7 +31,8 @@ struct BootstrapOptions {
 Interval BootstrapMean(const std::vector<double>& x, const BootstrapOptions& options);
 // sum(num) / sum(den), resampling (num_i, den_i) pairs together (a cluster
 // bootstrap: demos with several frames each).
-Interval BootstrapRatio(const std::vector<double>& num, const std::vector<double>& den, const BootstrapOptions& options);
+Interval BootstrapRatio(const std::vector<double>& num, const std::vector<double>& den,
+                        const BootstrapOptions& options);
 // mean(a - b) over paired elements (the same episodes), resampling pairs.
 Interval PairedBootstrapDifference(const std::vector<double>& a, const std::vector<double>& b,
                                    const BootstrapOptions& options);
@@ -50,8 +51,9 @@ Interval TwoLevelBootstrapMean(const std::vector<std::vector<double>>& x, const 
 // mean(a) - mean(b). paired: the columns are the same episodes, resampled
 // together for both sides (each side's seeds resampled on their own, since
 // two policies' seeds are unrelated); unpaired: each side resampled alone.
-Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b,
-                                     bool paired, const BootstrapOptions& options);
+Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a,
+                                     const std::vector<std::vector<double>>& b, bool paired,
+                                     const BootstrapOptions& options);
 
 // Outcome of a rule: an interval for the metric (at_least / at_most against
 // `value`) or for the difference cell - baseline (greater / less / not_worse

@@ -4,11 +4,11 @@
 // session.
 #include <filesystem>
 
-#include "io/coco_io.h"
 #include "core/error.h"
 #include "core/session.h"
 #include "core/synthetic.h"
 #include "fuzz/fuzz_support.h"
+#include "io/coco_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace seereach;

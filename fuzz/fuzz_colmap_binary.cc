@@ -1,8 +1,8 @@
 // COLMAP binary files: the first byte picks cameras.bin, images.bin,
 // rigs.bin or frames.bin, the rest is the file.
-#include "io/colmap_io.h"
 #include "core/error.h"
 #include "fuzz/fuzz_support.h"
+#include "io/colmap_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace seereach;

@@ -1,7 +1,7 @@
 // CVAT XML to the COCO document.
-#include "io/cvat_io.h"
 #include "core/error.h"
 #include "fuzz/fuzz_support.h"
+#include "io/cvat_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace seereach;

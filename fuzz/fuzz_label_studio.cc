@@ -2,8 +2,8 @@
 // reports malformed JSON as InputError).
 #include "core/error.h"
 #include "core/json.h"
-#include "io/label_studio_io.h"
 #include "fuzz/fuzz_support.h"
+#include "io/label_studio_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace seereach;

@@ -3,8 +3,8 @@
 // or a .db3 file read as a bag (every message of every topic decoded by its
 // type).
 #include "core/error.h"
-#include "io/ros2_bag.h"
 #include "fuzz/fuzz_support.h"
+#include "io/ros2_bag.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace seereach;

@@ -31,7 +31,8 @@ std::string Trim(const std::string& s) {
 // Keypoint names as annotators type them: "Cut Point", "cut-point", "center".
 std::string NormalizeKeypointName(const std::string& name) {
   std::string out = Lower(Trim(name));
-  for (char& c : out) if (c == ' ' || c == '-') c = '_';
+  for (char& c : out)
+    if (c == ' ' || c == '-') c = '_';
   if (out == "center") out = "centre";
   return out;
 }
@@ -104,9 +105,8 @@ struct CategoryPlan {
   std::vector<int> source_index;
 };
 
-std::optional<int64_t> InstanceIdentity(const Json& aj, const std::string& file,
-                                        const std::string& item, const std::string& pointer,
-                                        std::vector<Issue>* issues) {
+std::optional<int64_t> InstanceIdentity(const Json& aj, const std::string& file, const std::string& item,
+                                        const std::string& pointer, std::vector<Issue>* issues) {
   if (aj.contains("instance_id")) return aj["instance_id"].get<int64_t>();
   if (aj.contains("track_id")) return aj["track_id"].get<int64_t>();
   if (!aj.contains("attributes") || !aj["attributes"].contains("track_id")) return std::nullopt;
@@ -119,8 +119,7 @@ std::optional<int64_t> InstanceIdentity(const Json& aj, const std::string& file,
     if (used == text.size()) return id;
   } catch (const std::exception&) {
   }
-  issues->push_back(Issue{file, item, pointer + "/attributes/track_id",
-                          "track_id '" + text + "' is not an integer"});
+  issues->push_back(Issue{file, item, pointer + "/attributes/track_id", "track_id '" + text + "' is not an integer"});
   return std::nullopt;
 }
 
@@ -145,11 +144,11 @@ bool CocoImportOptions::IsValid(std::string* error) const {
 }
 
 std::string CocoImportSummary::ToText() const {
-  std::string out = "imported " + std::to_string(num_annotations) + " annotations on " +
-                    std::to_string(num_images) + " images";
+  std::string out =
+      "imported " + std::to_string(num_annotations) + " annotations on " + std::to_string(num_images) + " images";
   for (const auto& [name, c] : categories) {
-    out += "; " + name + ": " + std::to_string(c.annotations) + " annotations, " +
-           std::to_string(c.instances) + " instances";
+    out += "; " + name + ": " + std::to_string(c.annotations) + " annotations, " + std::to_string(c.instances) +
+           " instances";
     if (c.without_identity) out += " (" + std::to_string(c.without_identity) + " without identity)";
   }
   if (num_ignored_annotations) {
@@ -158,15 +157,14 @@ std::string CocoImportSummary::ToText() const {
   if (!unmatched.empty()) {
     int dropped = 0;
     for (const CocoUnmatchedImage& u : unmatched) dropped += u.num_annotations;
-    out += "; skipped " + std::to_string(unmatched.size()) + " images that match no view (" +
-           std::to_string(dropped) + " annotations), listed in " + rejects_file.string();
+    out += "; skipped " + std::to_string(unmatched.size()) + " images that match no view (" + std::to_string(dropped) +
+           " annotations), listed in " + rejects_file.string();
   }
   return out;
 }
 
-Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
-                                   const Session& session, const CocoImportOptions& options,
-                                   CocoImportSummary* summary_out) {
+Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file, const Session& session,
+                                   const CocoImportOptions& options, CocoImportSummary* summary_out) {
   CocoImportSummary summary;
   std::vector<Issue> issues;
   std::map<std::string, std::string> category_map;
@@ -174,9 +172,9 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
 
   // ---- images -> views
   const ViewIndex index(session);
-  std::map<int64_t, size_t> view_of_image;     // COCO image id -> view index
-  std::map<size_t, int64_t> image_of_view;     // the reverse, to catch two images on one view
-  std::map<int64_t, size_t> unmatched_index;   // COCO image id -> summary.unmatched index
+  std::map<int64_t, size_t> view_of_image;    // COCO image id -> view index
+  std::map<size_t, int64_t> image_of_view;    // the reverse, to catch two images on one view
+  std::map<int64_t, size_t> unmatched_index;  // COCO image id -> summary.unmatched index
   const Json& images = coco.at("images");
   for (size_t i = 0; i < images.size(); ++i) {
     const Json& im = images[i];
@@ -217,18 +215,17 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     if (matches.size() > 1) {
       std::string names;
       for (size_t v : matches) names += (names.empty() ? "" : ", ") + session.views[v].image;
-      issues.push_back(Issue{file, item, pointer + "/file_name",
-                             "COCO image " + std::to_string(id) + " (file_name " + file_name +
-                                 ") matches several views: " + names});
+      issues.push_back(
+          Issue{file, item, pointer + "/file_name",
+                "COCO image " + std::to_string(id) + " (file_name " + file_name + ") matches several views: " + names});
       continue;
     }
     const size_t v = matches.front();
     const View& view = session.views[v];
     if (const auto [it, inserted] = image_of_view.emplace(v, id); !inserted) {
       issues.push_back(Issue{file, item, pointer + "/file_name",
-                             "COCO image " + std::to_string(id) + " (file_name " + file_name +
-                                 ") and COCO image " + std::to_string(it->second) +
-                                 " both match view " + std::to_string(view.id) + " (" +
+                             "COCO image " + std::to_string(id) + " (file_name " + file_name + ") and COCO image " +
+                                 std::to_string(it->second) + " both match view " + std::to_string(view.id) + " (" +
                                  view.image + ")"});
       continue;
     }
@@ -236,10 +233,9 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     if (cam && ((im.contains("width") && im["width"].get<int>() != cam->width) ||
                 (im.contains("height") && im["height"].get<int>() != cam->height))) {
       issues.push_back(Issue{file, item, pointer,
-                             "COCO image " + std::to_string(id) + " (file_name " + file_name +
-                                 ") is " + std::to_string(im.value("width", 0)) + "x" +
-                                 std::to_string(im.value("height", 0)) + " but view " +
-                                 std::to_string(view.id) + " (" + view.image + ") is " +
+                             "COCO image " + std::to_string(id) + " (file_name " + file_name + ") is " +
+                                 std::to_string(im.value("width", 0)) + "x" + std::to_string(im.value("height", 0)) +
+                                 " but view " + std::to_string(view.id) + " (" + view.image + ") is " +
                                  std::to_string(cam->width) + "x" + std::to_string(cam->height)});
       continue;
     }
@@ -271,7 +267,8 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       issues.push_back(Issue{file, item, pointer + "/name",
                              "unknown category '" + name +
                                  "': seereach takes bunch and leaf; map other names with "
-                                 "--category-map '" + name + "=bunch|leaf|ignore'"});
+                                 "--category-map '" +
+                                 name + "=bunch|leaf|ignore'"});
       continue;
     }
     CategoryPlan plan;
@@ -281,8 +278,7 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       continue;
     }
     KeypointCategory& dest = target == "bunch" ? bunch : leaf;
-    const std::vector<std::string>& required =
-        target == "bunch" ? BunchKeypointNames() : LeafKeypointNames();
+    const std::vector<std::string>& required = target == "bunch" ? BunchKeypointNames() : LeafKeypointNames();
     std::vector<std::string> names;
     std::map<std::string, int> position;
     bool ok = true;
@@ -291,8 +287,7 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       names.push_back(NormalizeKeypointName(kps[k].get<std::string>()));
       if (!position.emplace(names.back(), static_cast<int>(k)).second) {
         issues.push_back(Issue{file, item, pointer + "/keypoints/" + std::to_string(k),
-                               "keypoint name '" + kps[k].get<std::string>() +
-                                   "' appears twice in category " + name});
+                               "keypoint name '" + kps[k].get<std::string>() + "' appears twice in category " + name});
         ok = false;
       }
     }
@@ -307,18 +302,16 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       std::string all;
       for (const std::string& r : required) all += (all.empty() ? "" : ", ") + r;
       issues.push_back(Issue{file, item, pointer + "/keypoints",
-                             "category " + name + " has none of the seereach " + target +
-                                 " keypoints (" + all + ")"});
+                             "category " + name + " has none of the seereach " + target + " keypoints (" + all + ")"});
       continue;
     }
     if (!missing.empty()) {
-      summary.warnings.push_back(file + ": category " + name + " lacks " + target + " keypoints " +
-                                 missing + "; they are imported as not labelled (v = 0)");
+      summary.warnings.push_back(file + ": category " + name + " lacks " + target + " keypoints " + missing +
+                                 "; they are imported as not labelled (v = 0)");
     }
     // Keypoints seereach does not define are kept, after the seereach ones.
     for (const std::string& n : names) {
-      if (std::find(dest.keypoint_names.begin(), dest.keypoint_names.end(), n) ==
-          dest.keypoint_names.end()) {
+      if (std::find(dest.keypoint_names.begin(), dest.keypoint_names.end(), n) == dest.keypoint_names.end()) {
         dest.keypoint_names.push_back(n);
       }
     }
@@ -360,14 +353,13 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     const int64_t category_id = aj.at("category_id").get<int64_t>();
     bool ok = true;
     if (!image_ids.count(image_id)) {
-      issues.push_back(Issue{file, item, pointer + "/image_id",
-                             "unknown image id " + std::to_string(image_id)});
+      issues.push_back(Issue{file, item, pointer + "/image_id", "unknown image id " + std::to_string(image_id)});
       ok = false;
     }
     const auto category_it = category_json_by_id.find(category_id);
     if (category_it == category_json_by_id.end()) {
-      issues.push_back(Issue{file, item, pointer + "/category_id",
-                             "unknown category id " + std::to_string(category_id)});
+      issues.push_back(
+          Issue{file, item, pointer + "/category_id", "unknown category id " + std::to_string(category_id)});
       ok = false;
     }
     if (const auto skipped = unmatched_index.find(image_id); skipped != unmatched_index.end()) {
@@ -388,9 +380,8 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     const Json& kps = aj.at("keypoints");
     if (kps.size() != 3 * declared) {
       issues.push_back(Issue{file, item, pointer + "/keypoints",
-                             "keypoint count mismatch: category " +
-                                 category_json->at("name").get<std::string>() + " declares " +
-                                 std::to_string(declared) + " keypoints, so " +
+                             "keypoint count mismatch: category " + category_json->at("name").get<std::string>() +
+                                 " declares " + std::to_string(declared) + " keypoints, so " +
                                  std::to_string(3 * declared) + " numbers (x, y, v), found " +
                                  std::to_string(kps.size())});
       continue;
@@ -398,8 +389,8 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
     for (size_t k = 2; k < kps.size(); k += 3) {
       const double v = kps[k].get<double>();
       if (v != 0.0 && v != 1.0 && v != 2.0) {
-        issues.push_back(Issue{file, item, pointer + "/keypoints/" + std::to_string(k),
-                               "COCO visibility must be 0, 1 or 2"});
+        issues.push_back(
+            Issue{file, item, pointer + "/keypoints/" + std::to_string(k), "COCO visibility must be 0, 1 or 2"});
         ok = false;
       }
     }
@@ -424,17 +415,16 @@ Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
       if (const auto [it, inserted] = seen.emplace(key, id); !inserted) {
         issues.push_back(Issue{file, item, pointer,
                                plan.target + " instance " + std::to_string(*an.instance_id) +
-                                   " appears twice in view " + std::to_string(view.id) +
-                                   " (annotations " + std::to_string(it->second) + " and " +
-                                   std::to_string(id) + ")"});
+                                   " appears twice in view " + std::to_string(view.id) + " (annotations " +
+                                   std::to_string(it->second) + " and " + std::to_string(id) + ")"});
         continue;
       }
       instances[plan.target].insert(*an.instance_id);
     }
     if (aj.contains("bbox")) {
       const Json& b = aj["bbox"];
-      an.bbox = std::array<double, 4>{b[0].get<double>() - shift, b[1].get<double>() - shift,
-                                      b[2].get<double>(), b[3].get<double>()};
+      an.bbox = std::array<double, 4>{b[0].get<double>() - shift, b[1].get<double>() - shift, b[2].get<double>(),
+                                      b[3].get<double>()};
     }
     if (aj.contains("score")) an.score = aj["score"].get<double>();
     CocoCategoryCounts& counts = summary.categories[plan.target];
@@ -468,8 +458,8 @@ CocoImportSummary ImportCocoAnnotations(const CocoImportOptions& options) {
   if (coco.is_array()) {
     // A COCO *results* file (what detectors and `mmpose`/`pycocotools`
     // evaluation write) is a bare array of annotations with scores.
-    const bool results = !coco.empty() && coco[0].is_object() && coco[0].contains("image_id") &&
-                         coco[0].contains("score");
+    const bool results =
+        !coco.empty() && coco[0].is_object() && coco[0].contains("image_id") && coco[0].contains("score");
     throw InputError(Issue{file, "", "",
                            std::string("the file is a JSON array") +
                                (results ? " of detections with scores, i.e. a COCO results file" : "") +
@@ -511,8 +501,8 @@ CocoImportSummary ImportCocoDocument(const Json& coco, const std::string& file, 
   Json session_json = ReadJsonFile(session_file);
   session_json["annotations"] = kAnnotationsFileName;
   if (!summary.unmatched.empty()) {
-    summary.rejects_file = options.rejects_file.empty() ? options.session_dir / kImportRejectsFileName
-                                                        : options.rejects_file;
+    summary.rejects_file =
+        options.rejects_file.empty() ? options.session_dir / kImportRejectsFileName : options.rejects_file;
     Json rejected = Json::array();
     for (const CocoUnmatchedImage& u : summary.unmatched) {
       rejected.push_back(Json{{"image_id", u.image_id},

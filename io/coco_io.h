@@ -79,9 +79,9 @@ struct CocoUnmatchedImage {
 };
 
 struct CocoImportSummary {
-  int num_images = 0;               // COCO images, each matched to a view
-  int num_annotations = 0;          // annotations written
-  int num_ignored_annotations = 0;  // of categories mapped to "ignore"
+  int num_images = 0;                                    // COCO images, each matched to a view
+  int num_annotations = 0;                               // annotations written
+  int num_ignored_annotations = 0;                       // of categories mapped to "ignore"
   std::map<std::string, CocoCategoryCounts> categories;  // "bunch", "leaf"
   // Not errors, but worth reading: seereach keypoints a category lacks.
   std::vector<std::string> warnings;
@@ -95,9 +95,8 @@ struct CocoImportSummary {
 // Converts a COCO document (already schema-checked) for `session`. Throws
 // InputError listing every problem (file, annotation or image id, JSON
 // pointer). `summary` may be null.
-Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file,
-                                   const Session& session, const CocoImportOptions& options,
-                                   CocoImportSummary* summary);
+Annotations ConvertCocoAnnotations(const Json& coco, const std::string& file, const Session& session,
+                                   const CocoImportOptions& options, CocoImportSummary* summary);
 
 // Reads and schema-checks the COCO file, loads the session, converts, then
 // writes SESSION/annotations.json and sets session.json's "annotations"

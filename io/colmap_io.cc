@@ -93,7 +93,8 @@ std::string LineItem(int line) { return "line " + std::to_string(line); }
 bool IsSafeRelativePath(const std::string& name) {
   const fs::path p(name);
   if (p.is_absolute()) return false;
-  for (const fs::path& part : p) if (part == "..") return false;
+  for (const fs::path& part : p)
+    if (part == "..") return false;
   return true;
 }
 
@@ -101,9 +102,9 @@ bool IsSafeRelativePath(const std::string& name) {
 // the single-focal models, else fx and fy.
 int ColmapNumFocals(const std::string& model) {
   if (model == "EQUIRECTANGULAR") return 0;
-  static const std::set<std::string> kSingle = {"SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL",
-                                                "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE",
-                                                "SIMPLE_DIVISION", "SIMPLE_FISHEYE"};
+  static const std::set<std::string> kSingle = {"SIMPLE_PINHOLE",        "SIMPLE_RADIAL",  "RADIAL",
+                                                "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE", "SIMPLE_DIVISION",
+                                                "SIMPLE_FISHEYE"};
   return kSingle.count(model) ? 1 : 2;
 }
 
@@ -112,8 +113,8 @@ int ColmapNumFocals(const std::string& model) {
 std::vector<std::string> CheckColmapCameraValues(const ColmapCamera& cam, int64_t width, int64_t height) {
   std::vector<std::string> problems;
   if (width < 1 || height < 1 || width > 65535 || height > 65535) {
-    problems.push_back("WIDTH and HEIGHT must be integers in [1, 65535], found " + std::to_string(width) +
-                       " " + std::to_string(height));
+    problems.push_back("WIDTH and HEIGHT must be integers in [1, 65535], found " + std::to_string(width) + " " +
+                       std::to_string(height));
   }
   for (size_t k = 0; k < cam.params.size(); ++k) {
     if (!std::isfinite(cam.params[k])) {
@@ -166,8 +167,7 @@ bool LooksLikeImageLine(const std::vector<std::string_view>& tokens) {
   for (int k = 0; k < 7; ++k) {
     if (!ParseDouble(tokens[1 + k], &v[k])) return false;
   }
-  return std::abs(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]) - 1.0) <=
-         kQuaternionRejectTolerance;
+  return std::abs(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]) - 1.0) <= kQuaternionRejectTolerance;
 }
 
 }  // namespace
@@ -200,9 +200,7 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
   for (size_t i = 0; i < lines.size(); ++i) {
     if (IsBlankOrComment(lines[i])) continue;
     const int line = static_cast<int>(i + 1);
-    auto fail = [&](const std::string& message) {
-      issues.push_back(Issue{file, LineItem(line), "", message});
-    };
+    auto fail = [&](const std::string& message) { issues.push_back(Issue{file, LineItem(line), "", message}); };
     const std::vector<std::string_view> tokens = SplitWhitespace(lines[i]);
     if (tokens.size() < 4) {
       fail("malformed camera line: expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[], found " +
@@ -219,8 +217,8 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
     }
     const std::string where = "camera " + std::to_string(cam.id) + ": ";
     if (!ParseInt(tokens[2], &width) || !ParseInt(tokens[3], &height)) {
-      fail(where + "WIDTH and HEIGHT must be integers in [1, 65535], found '" +
-           std::string(tokens[2]) + "' '" + std::string(tokens[3]) + "'");
+      fail(where + "WIDTH and HEIGHT must be integers in [1, 65535], found '" + std::string(tokens[2]) + "' '" +
+           std::string(tokens[3]) + "'");
       continue;
     }
     const std::optional<int> num_params = ColmapModelNumParams(cam.model);
@@ -230,16 +228,15 @@ std::vector<ColmapCamera> ReadColmapCamerasText(const fs::path& path) {
     }
     const size_t found = tokens.size() - 4;
     if (found != static_cast<size_t>(*num_params)) {
-      fail(where + "camera model " + cam.model + " takes " + std::to_string(*num_params) +
-           " parameters, found " + std::to_string(found));
+      fail(where + "camera model " + cam.model + " takes " + std::to_string(*num_params) + " parameters, found " +
+           std::to_string(found));
       continue;
     }
     bool ok = true;
     for (size_t k = 4; k < tokens.size() && ok; ++k) {
       double value = 0;
       if (!ParseDouble(tokens[k], &value)) {
-        fail(where + "parameter " + std::to_string(k - 3) + " '" + std::string(tokens[k]) +
-             "' is not a finite number");
+        fail(where + "parameter " + std::to_string(k - 3) + " '" + std::string(tokens[k]) + "' is not a finite number");
         ok = false;
       }
       cam.params.push_back(value);
@@ -265,9 +262,7 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
   for (size_t i = 0; i < lines.size(); ++i) {
     if (IsBlankOrComment(lines[i])) continue;
     const int line = static_cast<int>(i + 1);
-    auto fail = [&](int at, const std::string& message) {
-      issues.push_back(Issue{file, LineItem(at), "", message});
-    };
+    auto fail = [&](int at, const std::string& message) { issues.push_back(Issue{file, LineItem(at), "", message}); };
     // As in COLMAP, the line after an image line is always its POINTS2D
     // line (possibly empty). Only when that line is itself an image line is
     // the POINTS2D line taken as missing (and the next image read from it).
@@ -286,15 +281,17 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
       name.erase(name.find_last_not_of(" \t") + 1);
       fail(line, "image " + std::string(tokens[0]) + ": NAME '" + name +
                      "' contains a space; COLMAP text models cannot hold names with spaces (fields are "
-                     "separated by spaces, so this line has " + std::to_string(tokens.size()) +
+                     "separated by spaces, so this line has " +
+                     std::to_string(tokens.size()) +
                      " fields instead of 10); rename the image, or import the binary model (images.bin), "
                      "which can hold such names");
       continue;
     }
     if (tokens.size() != 10) {
-      fail(line, "malformed image line: expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME "
-                 "(10 fields), found " + std::to_string(tokens.size()) +
-                 "; every image line is followed by a POINTS2D line, which may be empty");
+      fail(line,
+           "malformed image line: expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME "
+           "(10 fields), found " +
+               std::to_string(tokens.size()) + "; every image line is followed by a POINTS2D line, which may be empty");
       continue;
     }
     ColmapImage image;
@@ -307,12 +304,12 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
     if (points_line_missing) {
       if (has_points_line) {
         fail(line, where + "the POINTS2D line is missing: line " + std::to_string(line + 1) +
-                       ", right after this image line, is the image line of image " +
-                       std::string(next_tokens[0]) +
+                       ", right after this image line, is the image line of image " + std::string(next_tokens[0]) +
                        ". Every image line is followed by its POINTS2D line, empty when the image has no "
                        "2D points; a tool or editor that drops empty lines writes such files");
       } else {
-        fail(line, where + "the file ends after this image line, without its POINTS2D line. Every image "
+        fail(line, where +
+                       "the file ends after this image line, without its POINTS2D line. Every image "
                        "line is followed by one (empty when the image has no 2D points), so the file may be "
                        "truncated; if it is complete, end it with an empty line");
       }
@@ -323,29 +320,24 @@ std::vector<ColmapImage> ReadColmapImagesText(const fs::path& path) {
     bool ok = true;
     for (int k = 0; k < 7 && ok; ++k) {
       if (!ParseDouble(tokens[1 + k], &v[k])) {
-        fail(line, where + kNames[k] + " '" + std::string(tokens[1 + k]) +
-                       "' is not a finite number");
+        fail(line, where + kNames[k] + " '" + std::string(tokens[1 + k]) + "' is not a finite number");
         ok = false;
       }
     }
     if (!ok) continue;
-    if (!ParseInt(tokens[8], &image.camera_id) || image.camera_id < 0 ||
-        image.camera_id > kMaxColmapId) {
-      fail(line, where + "CAMERA_ID '" + std::string(tokens[8]) +
-                     "' is not an integer in [0, 2^32)");
+    if (!ParseInt(tokens[8], &image.camera_id) || image.camera_id < 0 || image.camera_id > kMaxColmapId) {
+      fail(line, where + "CAMERA_ID '" + std::string(tokens[8]) + "' is not an integer in [0, 2^32)");
       continue;
     }
     image.name = std::string(tokens[9]);
     if (!IsSafeRelativePath(image.name)) {
-      fail(line, where + "NAME '" + image.name +
-                     "' must be a relative path that stays inside the image directory");
+      fail(line, where + "NAME '" + image.name + "' must be a relative path that stays inside the image directory");
       continue;
     }
     Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
     const double norm = q.norm();
     if (std::abs(norm - 1.0) > kQuaternionRejectTolerance) {
-      fail(line, where + "quaternion QW QX QY QZ is not unit (norm " + ShortDouble(norm) +
-                     ", tolerance 1e-3)");
+      fail(line, where + "quaternion QW QX QY QZ is not unit (norm " + ShortDouble(norm) + ", tolerance 1e-3)");
       continue;
     }
     image.cam_from_world_rotation = q.normalized();
@@ -385,9 +377,9 @@ void CheckColmapModelAcrossFiles(const ColmapModel& model, const std::string& ca
   for (const ColmapCamera& cam : model.cameras) {
     const auto [it, inserted] = camera_items.emplace(cam.id, cam.Item());
     if (!inserted) {
-      issues->push_back(Issue{cameras_file, cam.Item(), "",
-                              "camera " + std::to_string(cam.id) + ": duplicate CAMERA_ID (first at " +
-                                  it->second + ")"});
+      issues->push_back(
+          Issue{cameras_file, cam.Item(), "",
+                "camera " + std::to_string(cam.id) + ": duplicate CAMERA_ID (first at " + it->second + ")"});
     }
     try {
       CameraFromColmap(cam, cameras_file);
@@ -401,18 +393,17 @@ void CheckColmapModelAcrossFiles(const ColmapModel& model, const std::string& ca
     const std::string where = "image " + std::to_string(image.id) + ": ";
     const auto [it, inserted] = image_items.emplace(image.id, image.Item());
     if (!inserted) {
-      issues->push_back(Issue{images_file, image.Item(), "",
-                              where + "duplicate IMAGE_ID (first at " + it->second + ")"});
+      issues->push_back(
+          Issue{images_file, image.Item(), "", where + "duplicate IMAGE_ID (first at " + it->second + ")"});
     }
     const auto [nit, name_inserted] = name_items.emplace(image.name, image.Item());
     if (!name_inserted) {
-      issues->push_back(Issue{images_file, image.Item(), "",
-                              where + "NAME " + image.name + " is already used at " + nit->second});
+      issues->push_back(
+          Issue{images_file, image.Item(), "", where + "NAME " + image.name + " is already used at " + nit->second});
     }
     if (!camera_items.count(image.camera_id)) {
       issues->push_back(Issue{images_file, image.Item(), "",
-                              where + "CAMERA_ID " + std::to_string(image.camera_id) + " is not in " +
-                                  cameras_file});
+                              where + "CAMERA_ID " + std::to_string(image.camera_id) + " is not in " + cameras_file});
     }
   }
   if (model.cameras.empty()) {
@@ -483,9 +474,9 @@ class BinaryCursor {
   T Read(const std::string& item, const char* what) {
     if (remaining() < sizeof(T)) {
       throw InputError(Issue{file_, item, "",
-                             std::string("truncated: ") + what + " at byte " + std::to_string(pos_) +
-                                 " needs " + std::to_string(sizeof(T)) + " bytes, the file has " +
-                                 std::to_string(remaining()) + " left"});
+                             std::string("truncated: ") + what + " at byte " + std::to_string(pos_) + " needs " +
+                                 std::to_string(sizeof(T)) + " bytes, the file has " + std::to_string(remaining()) +
+                                 " left"});
     }
     T value;
     std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
@@ -529,7 +520,8 @@ class BinaryCursor {
     if (remaining() != 0) {
       issues->push_back(Issue{file_, "", "",
                               std::to_string(remaining()) + " bytes after the last record (byte " +
-                                  std::to_string(pos_) + " on); the file is corrupt or not this kind of COLMAP "
+                                  std::to_string(pos_) +
+                                  " on); the file is corrupt or not this kind of COLMAP "
                                   "binary model file"});
     }
   }
@@ -546,8 +538,7 @@ std::string RecordItem(uint64_t index, size_t byte) {
 
 // qw qx qy qz tx ty tz, as every COLMAP binary file stores a rigid transform;
 // nullopt with a message when not finite or the quaternion is not unit.
-std::optional<Pose> ReadBinaryPose(BinaryCursor& in, const std::string& item, const char* what,
-                                   std::string* problem) {
+std::optional<Pose> ReadBinaryPose(BinaryCursor& in, const std::string& item, const char* what, std::string* problem) {
   double v[7];
   for (double& x : v) x = in.ReadDouble(item, what);
   for (int k = 0; k < 7; ++k) {
@@ -559,8 +550,8 @@ std::optional<Pose> ReadBinaryPose(BinaryCursor& in, const std::string& item, co
   }
   const Eigen::Quaterniond q(v[0], v[1], v[2], v[3]);
   if (std::abs(q.norm() - 1.0) > kQuaternionRejectTolerance) {
-    *problem = std::string(what) + ": quaternion QW QX QY QZ is not unit (norm " + ShortDouble(q.norm()) +
-               ", tolerance 1e-3)";
+    *problem =
+        std::string(what) + ": quaternion QW QX QY QZ is not unit (norm " + ShortDouble(q.norm()) + ", tolerance 1e-3)";
     return std::nullopt;
   }
   Pose pose;
@@ -599,11 +590,10 @@ std::vector<ColmapCamera> ReadColmapCamerasBinary(const fs::path& path) {
       constexpr int kNumModels = static_cast<int>(std::size(kColmapCameraModels));
       if (model_id < 0 || model_id >= kNumModels) {
         // The parameter count is unknown, so nothing after this can be read.
-        issues.push_back(Issue{in.file(), cam.record, "",
-                               where + "model id " + std::to_string(model_id) +
-                                   " is not a COLMAP camera model (COLMAP defines ids 0 to " +
-                                   std::to_string(kNumModels - 1) + ": " + KnownModelNames() +
-                                   "); the rest of the file cannot be read"});
+        issues.push_back(Issue{
+            in.file(), cam.record, "",
+            where + "model id " + std::to_string(model_id) + " is not a COLMAP camera model (COLMAP defines ids 0 to " +
+                std::to_string(kNumModels - 1) + ": " + KnownModelNames() + "); the rest of the file cannot be read"});
         throw StopParsing{};
       }
       cam.model = kColmapCameraModels[model_id].name;
@@ -794,9 +784,8 @@ namespace {
 // With rigs and frames, images.bin's pose of each image is derived from its
 // frame: cam_from_world = sensor_from_rig * rig_from_world. The two must
 // agree (to rounding), or the files are from different reconstructions.
-void CheckColmapRigsAndFrames(const ColmapModel& model, const std::string& images_file,
-                              const std::string& rigs_file, const std::string& frames_file,
-                              std::vector<Issue>* issues) {
+void CheckColmapRigsAndFrames(const ColmapModel& model, const std::string& images_file, const std::string& rigs_file,
+                              const std::string& frames_file, std::vector<Issue>* issues) {
   std::map<int64_t, const ColmapRig*> rigs;
   for (const ColmapRig& rig : model.rigs) {
     if (!rigs.emplace(rig.id, &rig).second) {
@@ -818,9 +807,9 @@ void CheckColmapRigsAndFrames(const ColmapModel& model, const std::string& image
       if (data.sensor_type != kColmapSensorCamera) continue;
       const auto [it, inserted] = frame_of_image.emplace(data.data_id, &frame);
       if (!inserted) {
-        issues->push_back(Issue{frames_file, frame.record, "",
-                                where + "image " + std::to_string(data.data_id) + " is also in frame " +
-                                    std::to_string(it->second->id)});
+        issues->push_back(Issue{
+            frames_file, frame.record, "",
+            where + "image " + std::to_string(data.data_id) + " is also in frame " + std::to_string(it->second->id)});
       }
     }
   }
@@ -841,8 +830,7 @@ void CheckColmapRigsAndFrames(const ColmapModel& model, const std::string& image
     if (frame_camera != image.camera_id) {
       issues->push_back(Issue{images_file, image.Item(), "",
                               where + "CAMERA_ID " + std::to_string(image.camera_id) + " but frame " +
-                                  std::to_string(frame.id) + " lists it under camera " +
-                                  std::to_string(frame_camera)});
+                                  std::to_string(frame.id) + " lists it under camera " + std::to_string(frame_camera)});
       continue;
     }
     const ColmapRigSensor* sensor = nullptr;
@@ -888,8 +876,7 @@ ColmapModel ReadColmapBinaryModel(const fs::path& model_dir) {
   const fs::path frames_path = model_dir / kColmapFramesBinaryFile;
   for (const fs::path& p : {cameras_path, images_path}) {
     if (!fs::is_regular_file(p)) {
-      throw InputError(Issue{p.string(), "", "",
-                             "missing; a COLMAP binary model holds cameras.bin and images.bin"});
+      throw InputError(Issue{p.string(), "", "", "missing; a COLMAP binary model holds cameras.bin and images.bin"});
     }
   }
   const bool has_rigs = fs::is_regular_file(rigs_path);
@@ -958,8 +945,8 @@ Camera CameraFromColmap(const ColmapCamera& colmap, const std::string& file) {
   const std::optional<int> num_params = ColmapModelNumParams(colmap.model);
   if (!num_params) throw fail("unknown camera model '" + colmap.model + "'");
   if (colmap.params.size() != static_cast<size_t>(*num_params)) {
-    throw fail("camera model " + colmap.model + " takes " + std::to_string(*num_params) +
-               " parameters, found " + std::to_string(colmap.params.size()));
+    throw fail("camera model " + colmap.model + " takes " + std::to_string(*num_params) + " parameters, found " +
+               std::to_string(colmap.params.size()));
   }
   const std::vector<double>& p = colmap.params;
   Camera cam;
@@ -987,8 +974,8 @@ Camera CameraFromColmap(const ColmapCamera& colmap, const std::string& file) {
     if (m != "PINHOLE") cam.distortion = {p[4], p[5], p[6], p[7], 0.0};
     if (m == "FULL_OPENCV") {
       if (p[9] != 0.0 || p[10] != 0.0 || p[11] != 0.0) {
-        throw fail("FULL_OPENCV with a rational denominator (k4, k5, k6 = " + FormatDouble(p[9]) +
-                   ", " + FormatDouble(p[10]) + ", " + FormatDouble(p[11]) +
+        throw fail("FULL_OPENCV with a rational denominator (k4, k5, k6 = " + FormatDouble(p[9]) + ", " +
+                   FormatDouble(p[10]) + ", " + FormatDouble(p[11]) +
                    ") has no seereach equivalent; only k4 = k5 = k6 = 0 is supported");
       }
       cam.distortion[4] = p[8];
@@ -1067,11 +1054,11 @@ std::string ColmapCamerasText(const Session& session) {
   std::string out =
       "# Camera list with one line of data per camera:\n"
       "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
-      "# Number of cameras: " + std::to_string(session.cameras.size()) + "\n";
+      "# Number of cameras: " +
+      std::to_string(session.cameras.size()) + "\n";
   for (const Camera& camera : session.cameras) {
     const ColmapCamera c = CameraToColmap(camera);
-    out += std::to_string(c.id) + " " + c.model + " " + std::to_string(c.width) + " " +
-           std::to_string(c.height);
+    out += std::to_string(c.id) + " " + c.model + " " + std::to_string(c.width) + " " + std::to_string(c.height);
     for (double p : c.params) out += " " + FormatDouble(p);
     out += "\n";
   }
@@ -1109,8 +1096,7 @@ std::string ColmapImageName(const View& view, const std::string& image_prefix) {
 
 }  // namespace
 
-std::string ColmapImagesText(const Session& session, const std::string& image_prefix,
-                             bool with_points2d) {
+std::string ColmapImagesText(const Session& session, const std::string& image_prefix, bool with_points2d) {
   const std::string session_file = (session.root / kSessionFileName).string();
   const std::map<int64_t, std::vector<ExportedKeypoint>> by_view = ExportedKeypointsByView(session);
   std::string body;
@@ -1120,8 +1106,7 @@ std::string ColmapImagesText(const Session& session, const std::string& image_pr
     const View& view = session.views[i];
     const std::string name = ColmapImageName(view, image_prefix);
     if (name.find_first_of(" \t\r\n") != std::string::npos) {
-      issues.push_back(Issue{session_file, "view " + std::to_string(view.id),
-                             "/views/" + std::to_string(i) + "/image",
+      issues.push_back(Issue{session_file, "view " + std::to_string(view.id), "/views/" + std::to_string(i) + "/image",
                              "COLMAP image names cannot contain whitespace"});
       continue;
     }
@@ -1148,17 +1133,16 @@ std::string ColmapImagesText(const Session& session, const std::string& image_pr
   std::snprintf(mean, sizeof mean, "%.6g",
                 session.views.empty() ? 0.0 : static_cast<double>(num_points) / session.views.size());
   const std::string points_note =
-      with_points2d
-          ? "# Written by seereach export colmap. Poses are cam_from_world. POINTS2D lists the\n"
-            "# labelled keypoints (COCO v > 0) of the image: annotations in annotations.json\n"
-            "# order, each annotation's keypoints in its category's keypoint order.\n"
-          : "# Written by seereach export colmap --database. Poses are cam_from_world. POINTS2D\n"
-            "# lines are empty: the keypoints are in database.db (see keypoint_map.json).\n";
+      with_points2d ? "# Written by seereach export colmap. Poses are cam_from_world. POINTS2D lists the\n"
+                      "# labelled keypoints (COCO v > 0) of the image: annotations in annotations.json\n"
+                      "# order, each annotation's keypoints in its category's keypoint order.\n"
+                    : "# Written by seereach export colmap --database. Poses are cam_from_world. POINTS2D\n"
+                      "# lines are empty: the keypoints are in database.db (see keypoint_map.json).\n";
   return "# Image list with two lines of data per image:\n"
          "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n"
          "#   POINTS2D[] as (X, Y, POINT3D_ID)\n"
-         "# Number of images: " + std::to_string(session.views.size()) +
-         ", mean observations per image: " + mean + "\n" + points_note + body;
+         "# Number of images: " +
+         std::to_string(session.views.size()) + ", mean observations per image: " + mean + "\n" + points_note + body;
 }
 
 std::string ColmapPoints3DText() {
@@ -1468,15 +1452,14 @@ void BindBlob(SqliteDatabase& db, sqlite3_stmt* stmt, int index, const std::vect
   if (values.empty()) {
     db.Check(sqlite3_bind_null(stmt, index));
   } else {
-    db.Check(sqlite3_bind_blob(stmt, index, values.data(), static_cast<int>(values.size() * sizeof(T)),
-                               SQLITE_TRANSIENT));
+    db.Check(
+        sqlite3_bind_blob(stmt, index, values.data(), static_cast<int>(values.size() * sizeof(T)), SQLITE_TRANSIENT));
   }
 }
 
 }  // namespace
 
-ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKeypointMap& map,
-                                          const fs::path& file) {
+ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKeypointMap& map, const fs::path& file) {
   if (fs::exists(file)) throw std::runtime_error(file.string() + " already exists");
   const std::string session_file = (session.root / kSessionFileName).string();
   std::vector<Issue> issues;
@@ -1502,9 +1485,9 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
   db.Exec(kColmapSchemaSql);
   db.Exec("BEGIN TRANSACTION;");
   {
-    Statement insert{db.Prepare(
-        "INSERT INTO cameras(camera_id, model, width, height, params, prior_focal_length) "
-        "VALUES(?, ?, ?, ?, ?, 1);")};
+    Statement insert{
+        db.Prepare("INSERT INTO cameras(camera_id, model, width, height, params, prior_focal_length) "
+                   "VALUES(?, ?, ?, ?, ?, 1);")};
     for (const Camera& camera : session.cameras) {
       const ColmapCamera c = CameraToColmap(camera);
       db.Check(sqlite3_bind_int64(insert.stmt, 1, c.id));
@@ -1521,9 +1504,9 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
   std::map<IdentityKey, std::vector<std::pair<int64_t, uint32_t>>> identities;
   std::map<int64_t, Pose> cam_from_world;
   {
-    Statement insert_image{db.Prepare(
-        "INSERT INTO images(image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, prior_tx, "
-        "prior_ty, prior_tz) VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?);")};
+    Statement insert_image{
+        db.Prepare("INSERT INTO images(image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, prior_tx, "
+                   "prior_ty, prior_tz) VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?);")};
     Statement insert_keypoints{db.Prepare("INSERT INTO keypoints(image_id, rows, cols, data) VALUES(?, ?, 2, ?);")};
     for (size_t i = 0; i < session.views.size(); ++i) {
       const View& view = session.views[i];
@@ -1536,7 +1519,7 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
       db.Check(sqlite3_bind_int64(insert_image.stmt, 1, view.id));
       db.Check(sqlite3_bind_text(insert_image.stmt, 2, image.name.c_str(), -1, SQLITE_TRANSIENT));
       db.Check(sqlite3_bind_int64(insert_image.stmt, 3, view.camera_id));
-      const double prior[7] = {pose.rotation.w(),    pose.rotation.x(),    pose.rotation.y(), pose.rotation.z(),
+      const double prior[7] = {pose.rotation.w(),    pose.rotation.x(),    pose.rotation.y(),   pose.rotation.z(),
                                pose.translation.x(), pose.translation.y(), pose.translation.z()};
       for (int k = 0; k < 7; ++k) db.Check(sqlite3_bind_double(insert_image.stmt, 4 + k, prior[k]));
       db.StepAndReset(insert_image.stmt);
@@ -1583,9 +1566,9 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
   }
   {
     Statement insert_matches{db.Prepare("INSERT INTO matches(pair_id, rows, cols, data) VALUES(?, ?, 2, ?);")};
-    Statement insert_geometry{db.Prepare(
-        "INSERT INTO two_view_geometries(pair_id, rows, cols, data, config, F, E, H, qvec, tvec) "
-        "VALUES(?, ?, 2, ?, ?, NULL, ?, NULL, ?, ?);")};
+    Statement insert_geometry{
+        db.Prepare("INSERT INTO two_view_geometries(pair_id, rows, cols, data, config, F, E, H, qvec, tvec) "
+                   "VALUES(?, ?, 2, ?, ?, NULL, ?, NULL, ?, ?);")};
     for (const auto& [pair_id, matches] : pairs) {
       const int64_t rows = static_cast<int64_t>(matches.size() / 2);
       db.Check(sqlite3_bind_int64(insert_matches.stmt, 1, pair_id));
@@ -1649,12 +1632,11 @@ std::string ColmapImportSummary::ToText() const {
   }
   std::string models;
   for (const auto& [name, n] : counts) models += (models.empty() ? "" : ", ") + name + " x" + std::to_string(n);
-  return "imported " + std::to_string(num_views) + " views, " + std::to_string(num_cameras) +
-         " cameras (" + models + ") from a " + (binary ? "binary" : "text") + " model" +
+  return "imported " + std::to_string(num_views) + " views, " + std::to_string(num_cameras) + " cameras (" + models +
+         ") from a " + (binary ? "binary" : "text") + " model" +
          (num_rigs > 0 ? " with " + std::to_string(num_rigs) + " rigs, " + std::to_string(num_frames) + " frames"
                        : std::string()) +
-         "; images: " + std::to_string(num_hard_linked) + " hard-linked, " + std::to_string(num_copied) +
-         " copied";
+         "; images: " + std::to_string(num_hard_linked) + " hard-linked, " + std::to_string(num_copied) + " copied";
 }
 
 ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
@@ -1676,9 +1658,9 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
   for (const ColmapImage& image : model.images) {
     const fs::path src = options.images_dir / image.name;
     if (!fs::is_regular_file(src)) {
-      issues.push_back(Issue{images_file, image.Item(), "",
-                             "image " + std::to_string(image.id) + ": " + image.name +
-                                 " is missing from " + options.images_dir.string()});
+      issues.push_back(Issue{
+          images_file, image.Item(), "",
+          "image " + std::to_string(image.id) + ": " + image.name + " is missing from " + options.images_dir.string()});
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));
@@ -1695,9 +1677,9 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
     } else if (size->width != camera.width || size->height != camera.height) {
       issues.push_back(Issue{images_file, image.Item(), "",
                              where + src.string() + " is " + std::to_string(size->width) + "x" +
-                                 std::to_string(size->height) + " but camera " + std::to_string(camera.id) +
-                                 " (" + cameras_file + ", " + camera.Item() + ") is " +
-                                 std::to_string(camera.width) + "x" + std::to_string(camera.height) +
+                                 std::to_string(size->height) + " but camera " + std::to_string(camera.id) + " (" +
+                                 cameras_file + ", " + camera.Item() + ") is " + std::to_string(camera.width) + "x" +
+                                 std::to_string(camera.height) +
                                  (size->width == camera.height && size->height == camera.width
                                       ? " (width and height swapped: a rotated image?)"
                                       : "")});
@@ -1760,8 +1742,7 @@ ColmapImportSummary ImportColmapModel(const ColmapImportOptions& options) {
     }
     fs::copy_file(src, dst, ec);
     if (ec) {
-      throw std::runtime_error("cannot copy " + src.string() + " to " + dst.string() + ": " +
-                               ec.message());
+      throw std::runtime_error("cannot copy " + src.string() + " to " + dst.string() + ": " + ec.message());
     }
     ++summary.num_copied;
   }
@@ -1782,11 +1763,9 @@ bool ColmapExportOptions::IsValid(std::string* error) const {
 }
 
 std::string ColmapExportSummary::ToText() const {
-  return "exported " + std::to_string(num_images) + " images, " + std::to_string(num_cameras) +
-         " cameras, " + std::to_string(num_points2d) +
-         " 2D keypoints; image names are relative to " +
-         (image_root.empty() ? std::string("the session directory")
-                             : "SESSION/" + image_root) +
+  return "exported " + std::to_string(num_images) + " images, " + std::to_string(num_cameras) + " cameras, " +
+         std::to_string(num_points2d) + " 2D keypoints; image names are relative to " +
+         (image_root.empty() ? std::string("the session directory") : "SESSION/" + image_root) +
          (database ? "; database: " + std::to_string(database->num_keypoints) + " keypoints, " +
                          std::to_string(database->num_image_pairs) + " image pairs, " +
                          std::to_string(database->num_matches) + " matches"
@@ -1806,15 +1785,13 @@ ColmapExportSummary ExportColmapModel(const ColmapExportOptions& options) {
   for (size_t i = 0; i < session.cameras.size(); ++i) {
     if (session.cameras[i].id > kMaxColmapId) {
       issues.push_back(Issue{session_file, "camera " + std::to_string(session.cameras[i].id),
-                             "/cameras/" + std::to_string(i) + "/id",
-                             "COLMAP camera ids must be below 2^32"});
+                             "/cameras/" + std::to_string(i) + "/id", "COLMAP camera ids must be below 2^32"});
     }
   }
   for (size_t i = 0; i < session.views.size(); ++i) {
     if (session.views[i].id > kMaxColmapId) {
       issues.push_back(Issue{session_file, "view " + std::to_string(session.views[i].id),
-                             "/views/" + std::to_string(i) + "/id",
-                             "COLMAP image ids must be below 2^32"});
+                             "/views/" + std::to_string(i) + "/id", "COLMAP image ids must be below 2^32"});
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));

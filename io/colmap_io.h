@@ -18,8 +18,8 @@
 // SIMPLE_RADIAL, RADIAL and OPENCV become OPENCV with the missing
 // coefficients zero; FULL_OPENCV is accepted only when its rational
 // denominator k4..k6 is zero (then it is OPENCV with k3). Every other model
-// COLMAP defines (kColmapCameraModels) is rejected by name. Export maps PINHOLE to PINHOLE, OPENCV with k3 = 0 to OPENCV and
-// OPENCV with k3 != 0 to FULL_OPENCV (k4..k6 = 0).
+// COLMAP defines (kColmapCameraModels) is rejected by name. Export maps PINHOLE to PINHOLE, OPENCV with k3 = 0 to
+// OPENCV and OPENCV with k3 != 0 to FULL_OPENCV (k4..k6 = 0).
 //
 // Numbers are written with %.17g, so export followed by import returns the
 // same doubles up to the rounding of the pose inversion and the 0.5 shift.
@@ -59,7 +59,7 @@ struct ColmapCamera {
   int width = 0;
   int height = 0;
   std::vector<double> params;
-  int line = 0;  // 1-based line number in cameras.txt (0 when built in memory or binary)
+  int line = 0;        // 1-based line number in cameras.txt (0 when built in memory or binary)
   std::string record;  // binary: "record 2 at byte 56" (empty for text)
 
   // Where the camera is in its file: "line 4", "record 2 at byte 56", or
@@ -80,7 +80,7 @@ struct ColmapImage {
   int64_t camera_id = 0;
   std::string name;  // relative to the image directory
   std::vector<ColmapPoint2D> points2d;
-  int line = 0;  // 1-based line number of the image line in images.txt (0 for binary)
+  int line = 0;        // 1-based line number of the image line in images.txt (0 for binary)
   std::string record;  // binary: "record 2 at byte 56" (empty for text)
 
   std::string Item() const;  // as ColmapCamera::Item
@@ -89,8 +89,8 @@ struct ColmapImage {
 // COLMAP 3.12 rigs (rigs.bin): the sensors of one rigid platform, the first
 // being the reference sensor (identity sensor_from_rig).
 struct ColmapRigSensor {
-  int type = 0;        // COLMAP SensorType: 0 camera, 1 IMU
-  int64_t id = 0;      // camera id for cameras
+  int type = 0;                         // COLMAP SensorType: 0 camera, 1 IMU
+  int64_t id = 0;                       // camera id for cameras
   std::optional<Pose> sensor_from_rig;  // absent: the reference sensor, or not calibrated
 };
 
@@ -130,21 +130,32 @@ struct ColmapCameraModelInfo {
   const char* name;
   int num_params;
 };
-inline constexpr ColmapCameraModelInfo kColmapCameraModels[] = {
-    {"SIMPLE_PINHOLE", 3}, {"PINHOLE", 4},          {"SIMPLE_RADIAL", 4},
-    {"RADIAL", 5},         {"OPENCV", 8},           {"OPENCV_FISHEYE", 8},
-    {"FULL_OPENCV", 12},   {"FOV", 5},              {"SIMPLE_RADIAL_FISHEYE", 4},
-    {"RADIAL_FISHEYE", 5}, {"THIN_PRISM_FISHEYE", 12}, {"RAD_TAN_THIN_PRISM_FISHEYE", 16},
-    {"SIMPLE_DIVISION", 4}, {"DIVISION", 5},        {"SIMPLE_FISHEYE", 3},
-    {"FISHEYE", 4},        {"EUCM", 6},             {"EQUIRECTANGULAR", 2}};
+inline constexpr ColmapCameraModelInfo kColmapCameraModels[] = {{"SIMPLE_PINHOLE", 3},
+                                                                {"PINHOLE", 4},
+                                                                {"SIMPLE_RADIAL", 4},
+                                                                {"RADIAL", 5},
+                                                                {"OPENCV", 8},
+                                                                {"OPENCV_FISHEYE", 8},
+                                                                {"FULL_OPENCV", 12},
+                                                                {"FOV", 5},
+                                                                {"SIMPLE_RADIAL_FISHEYE", 4},
+                                                                {"RADIAL_FISHEYE", 5},
+                                                                {"THIN_PRISM_FISHEYE", 12},
+                                                                {"RAD_TAN_THIN_PRISM_FISHEYE", 16},
+                                                                {"SIMPLE_DIVISION", 4},
+                                                                {"DIVISION", 5},
+                                                                {"SIMPLE_FISHEYE", 3},
+                                                                {"FISHEYE", 4},
+                                                                {"EUCM", 6},
+                                                                {"EQUIRECTANGULAR", 2}};
 
 // One line of points3D.txt (or one record of points3D.bin).
 struct ColmapPoint3D {
   int64_t id = 0;
   Eigen::Vector3d xyz = Eigen::Vector3d::Zero();  // world frame, metres for seereach sessions
-  double error_px = 0;                             // COLMAP's mean reprojection error
-  std::vector<std::pair<int64_t, int>> track;      // (IMAGE_ID, POINT2D_IDX)
-  int line = 0;                                    // 1-based line in points3D.txt (0 for .bin)
+  double error_px = 0;                            // COLMAP's mean reprojection error
+  std::vector<std::pair<int64_t, int>> track;     // (IMAGE_ID, POINT2D_IDX)
+  int line = 0;                                   // 1-based line in points3D.txt (0 for .bin)
 };
 
 // Identity of each 2D point COLMAP sees: entry POINT2D_IDX of an image is
@@ -153,14 +164,14 @@ struct ColmapPoint3D {
 // ExportColmapModel and the row order of the database's keypoints table.
 struct ColmapKeypointRef {
   int64_t annotation_id = 0;
-  std::string category;               // "bunch" or "leaf"
-  std::optional<int64_t> instance_id; // absent when the annotation has no identity
-  std::string keypoint;               // keypoint name of the category
+  std::string category;                // "bunch" or "leaf"
+  std::optional<int64_t> instance_id;  // absent when the annotation has no identity
+  std::string keypoint;                // keypoint name of the category
 };
 
 struct ColmapKeypointMapImage {
-  int64_t image_id = 0;  // == view id
-  std::string name;      // NAME in images.txt and the database
+  int64_t image_id = 0;                      // == view id
+  std::string name;                          // NAME in images.txt and the database
   std::vector<ColmapKeypointRef> keypoints;  // indexed by POINT2D_IDX
 };
 
@@ -220,8 +231,7 @@ std::string ColmapCamerasText(const Session& session);
 // With with_points2d false every POINTS2D line is empty, as
 // `colmap point_triangulator` expects when the keypoints come from the
 // database.
-std::string ColmapImagesText(const Session& session, const std::string& image_prefix,
-                             bool with_points2d = true);
+std::string ColmapImagesText(const Session& session, const std::string& image_prefix, bool with_points2d = true);
 std::string ColmapPoints3DText();
 
 // The keypoint identity of every POINTS2D entry that ColmapImagesText writes.
@@ -263,11 +273,11 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
 
 // ---- seereach import colmap ----
 struct ColmapImportOptions {
-  std::filesystem::path model_dir;     // holds cameras.bin and images.bin, or cameras.txt and images.txt
-  std::filesystem::path images_dir;    // image NAMEs of images.txt are relative to this
-  std::filesystem::path output_dir;    // the new session directory
+  std::filesystem::path model_dir;   // holds cameras.bin and images.bin, or cameras.txt and images.txt
+  std::filesystem::path images_dir;  // image NAMEs of images.txt are relative to this
+  std::filesystem::path output_dir;  // the new session directory
   bool overwrite = false;
-  std::string session_id;              // empty: the output directory's name
+  std::string session_id;  // empty: the output directory's name
   // Both or neither: written as a diagonal pose covariance on every view.
   std::optional<double> pose_sigma_rotation_deg;
   std::optional<double> pose_sigma_translation_mm;
@@ -278,12 +288,12 @@ struct ColmapImportOptions {
 struct ColmapImportSummary {
   int num_cameras = 0;
   int num_views = 0;
-  int num_hard_linked = 0;  // images hard-linked into SESSION/images
-  int num_copied = 0;       // images copied (other filesystem, or linking refused)
+  int num_hard_linked = 0;                 // images hard-linked into SESSION/images
+  int num_copied = 0;                      // images copied (other filesystem, or linking refused)
   std::vector<std::string> source_models;  // COLMAP model name per camera, in file order
-  bool binary = false;      // the model was read from the .bin files
-  int num_rigs = 0;         // rigs.bin records (COLMAP 3.12 binary models)
-  int num_frames = 0;       // frames.bin records
+  bool binary = false;                     // the model was read from the .bin files
+  int num_rigs = 0;                        // rigs.bin records (COLMAP 3.12 binary models)
+  int num_frames = 0;                      // frames.bin records
   std::string ToText() const;
 };
 

@@ -163,9 +163,10 @@ class Converter {
         if (!l.parent.empty()) continue;
         names += (names.empty() ? "" : ", ") + l.name + " (" + (l.type.empty() ? "any" : l.type) + ")";
       }
-      Fail(meta, "no skeleton labels: seereach imports keypoint instances as CVAT skeletons (a skeleton label "
-                 "whose point labels are the keypoint names); this file's labels are " +
-                     (names.empty() ? std::string("none") : names));
+      Fail(meta,
+           "no skeleton labels: seereach imports keypoint instances as CVAT skeletons (a skeleton label "
+           "whose point labels are the keypoint names); this file's labels are " +
+               (names.empty() ? std::string("none") : names));
       Throw();
     }
     if (!issues_.empty()) Throw();
@@ -357,7 +358,8 @@ std::optional<size_t> PointerIndex(const std::string& pointer, const std::string
 }
 
 void ReplaceAll(std::string* s, const std::string& from, const std::string& to) {
-  for (size_t p = s->find(from); p != std::string::npos; p = s->find(from, p + to.size())) s->replace(p, from.size(), to);
+  for (size_t p = s->find(from); p != std::string::npos; p = s->find(from, p + to.size()))
+    s->replace(p, from.size(), to);
 }
 
 }  // namespace
@@ -413,8 +415,8 @@ CvatConversion ConvertCvatXml(const fs::path& path, const std::string& frame_nam
   if (!doc || !first.message.empty()) {
     std::string message = first.message.empty() ? "unknown error" : first.message;
     while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) message.pop_back();
-    throw InputError(Issue{file, first.line > 0 ? "line " + std::to_string(first.line) : "", "",
-                           "not well-formed XML: " + message});
+    throw InputError(
+        Issue{file, first.line > 0 ? "line " + std::to_string(first.line) : "", "", "not well-formed XML: " + message});
   }
   return Converter(file, frame_name_format).Run(xmlDocGetRootElement(doc.get()));
 }
@@ -426,7 +428,8 @@ CocoImportSummary ImportCvatAnnotations(const CvatImportOptions& options) {
   const CvatConversion conv = ConvertCvatXml(options.coco.annotations_file, options.frame_name_format);
   auto locate = [&](Issue* issue) {
     const std::vector<std::pair<std::string, const std::vector<int>*>> tables = {
-        {"/images/", &conv.image_lines}, {"/annotations/", &conv.annotation_lines},
+        {"/images/", &conv.image_lines},
+        {"/annotations/", &conv.annotation_lines},
         {"/categories/", &conv.category_lines}};
     for (const auto& [prefix, lines] : tables) {
       const std::optional<size_t> index = PointerIndex(issue->field, prefix);

@@ -25,8 +25,8 @@
 #include <filesystem>
 #include <string>
 
-#include "io/coco_io.h"
 #include "core/json.h"
+#include "io/coco_io.h"
 
 namespace seereach {
 
@@ -40,9 +40,9 @@ struct CvatImportOptions {
 
 // What the XML held besides the keypoint instances.
 struct CvatConversion {
-  Json coco;                 // the COCO keypoint document
-  int num_skipped_points = 0;   // plain <points> shapes
-  int num_skipped_shapes = 0;   // boxes, polygons, polylines, ...
+  Json coco;                          // the COCO keypoint document
+  int num_skipped_points = 0;         // plain <points> shapes
+  int num_skipped_shapes = 0;         // boxes, polygons, polylines, ...
   std::vector<int> image_lines;       // XML line of COCO images[i]
   std::vector<int> annotation_lines;  // ... of annotations[i]
   std::vector<int> category_lines;    // ... of categories[i]

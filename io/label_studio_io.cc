@@ -31,11 +31,10 @@ bool FiniteNumber(const Json& j, const char* key) {
 LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::string& file) {
   std::vector<Issue> issues;
   if (!tasks.is_array()) {
-    throw InputError(Issue{file, "", "", "a Label Studio JSON export is an array of tasks; this file holds a JSON " +
-                                             std::string(tasks.type_name()) +
-                                             (tasks.is_object() && tasks.contains("images")
-                                                  ? " with \"images\": a COCO file (use import coco)"
-                                                  : "")});
+    throw InputError(Issue{
+        file, "", "",
+        "a Label Studio JSON export is an array of tasks; this file holds a JSON " + std::string(tasks.type_name()) +
+            (tasks.is_object() && tasks.contains("images") ? " with \"images\": a COCO file (use import coco)" : "")});
   }
   // Categories (rectangle labels) and their keypoint names, in order of appearance.
   std::vector<std::string> category_names;
@@ -138,9 +137,10 @@ LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::strin
       const auto rect = rectangle_of.find(parent);
       if (rect == rectangle_of.end()) {
         issues.push_back(Issue{file, "region " + k.json->value("id", ""), k.pointer + "/parentID",
-                               parent.empty() ? "keypoint without a parent region: draw each instance's keypoints "
-                                                "inside (as children of) a rectangle labelled with its category"
-                                              : "keypoint parent '" + parent + "' is not a labelled rectangle of this task"});
+                               parent.empty()
+                                   ? "keypoint without a parent region: draw each instance's keypoints "
+                                     "inside (as children of) a rectangle labelled with its category"
+                                   : "keypoint parent '" + parent + "' is not a labelled rectangle of this task"});
         continue;
       }
       if (!FiniteNumber(v, "x") || !FiniteNumber(v, "y") || !FiniteNumber(*k.json, "original_width") ||
@@ -151,8 +151,8 @@ LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::strin
       }
       const std::string label = FirstLabel((*rect->second->json)["value"], "rectanglelabels");
       const std::vector<std::string>& names = keypoint_names[label];
-      const size_t index = static_cast<size_t>(
-          std::find(names.begin(), names.end(), FirstLabel(v, "keypointlabels")) - names.begin());
+      const size_t index =
+          static_cast<size_t>(std::find(names.begin(), names.end(), FirstLabel(v, "keypointlabels")) - names.begin());
       if (index >= names.size()) continue;  // unlabelled keypoint region
       Json& kps = instance_keypoints[parent];
       // Percent of the image; the COCO path then applies the pixel origin.
@@ -195,8 +195,7 @@ CocoImportSummary ImportLabelStudioAnnotations(const CocoImportOptions& options)
       issue->field.clear();
       return;
     }
-    for (const auto& [prefix, pointers] :
-         std::vector<std::pair<std::string, const std::vector<std::string>*>>{
+    for (const auto& [prefix, pointers] : std::vector<std::pair<std::string, const std::vector<std::string>*>>{
              {"/images/", &conv.image_pointers}, {"/annotations/", &conv.annotation_pointers}}) {
       if (issue->field.rfind(prefix, 0) != 0) continue;
       size_t i = prefix.size(), n = 0;

@@ -21,8 +21,8 @@
 
 #include <filesystem>
 
-#include "io/coco_io.h"
 #include "core/json.h"
+#include "io/coco_io.h"
 
 namespace seereach {
 

@@ -44,16 +44,18 @@ void CdrReader::Align(size_t n, const std::string& field) {
   const size_t rel = pos_ - 4;
   const size_t pad = (n - rel % n) % n;
   if (pad > remaining()) {
-    throw CdrError(field, pos_, "truncated: the message ends at byte " + std::to_string(data_.size()) +
-                                    " inside the padding before this field");
+    throw CdrError(field, pos_,
+                   "truncated: the message ends at byte " + std::to_string(data_.size()) +
+                       " inside the padding before this field");
   }
   pos_ += pad;
 }
 
 const uint8_t* CdrReader::Take(size_t n, const std::string& field) {
   if (n > remaining()) {
-    throw CdrError(field, pos_, "truncated: needs " + std::to_string(n) + " bytes at byte " + std::to_string(pos_) +
-                                    ", the message has " + std::to_string(remaining()) + " left");
+    throw CdrError(field, pos_,
+                   "truncated: needs " + std::to_string(n) + " bytes at byte " + std::to_string(pos_) +
+                       ", the message has " + std::to_string(remaining()) + " left");
   }
   const uint8_t* p = data_.data() + pos_;
   pos_ += n;
@@ -90,8 +92,9 @@ std::string CdrReader::String(const std::string& field) {
   const size_t at = pos_;
   if (length == 0) throw CdrError(field, at - 4, "string length 0: a CDR string counts its terminating NUL");
   if (length > remaining()) {
-    throw CdrError(field, at, "truncated: string length " + std::to_string(length) + " but the message has " +
-                                  std::to_string(remaining()) + " bytes left");
+    throw CdrError(field, at,
+                   "truncated: string length " + std::to_string(length) + " but the message has " +
+                       std::to_string(remaining()) + " bytes left");
   }
   const uint8_t* p = Take(length, field);
   if (p[length - 1] != 0) throw CdrError(field, at + length - 1, "string is not NUL-terminated");
@@ -256,7 +259,8 @@ Ros2Metadata ParseRos2Metadata(const std::string& yaml_text, const std::string& 
   Ros2Metadata m;
   const int64_t version = YamlInt(info, "version", file, top);
   if (version < 1 || version > 100) {
-    throw InputError(Issue{file, "", top + "/version", "version " + std::to_string(version) + " is not a rosbag2 version"});
+    throw InputError(
+        Issue{file, "", top + "/version", "version " + std::to_string(version) + " is not a rosbag2 version"});
   }
   m.version = static_cast<int>(version);
   m.storage_identifier = YamlString(info, "storage_identifier", file, top, true);
@@ -405,9 +409,9 @@ const Ros2Topic* Ros2Bag::FindTopic(const std::string& name) const {
 
 Ros2Bag OpenRos2Bag(const fs::path& dir) {
   if (!fs::is_directory(dir)) {
-    throw InputError(Issue{dir.string(), "", "",
-                           fs::exists(dir) ? "not a directory: a ROS 2 bag is the directory that holds metadata.yaml"
-                                           : "does not exist"});
+    throw InputError(Issue{
+        dir.string(), "", "",
+        fs::exists(dir) ? "not a directory: a ROS 2 bag is the directory that holds metadata.yaml" : "does not exist"});
   }
   const fs::path metadata_file = dir / kRos2MetadataFile;
   if (!fs::is_regular_file(metadata_file)) {
@@ -425,9 +429,9 @@ Ros2Bag OpenRos2Bag(const fs::path& dir) {
                                "to storage_id sqlite3)"});
   }
   if (!bag.metadata.compression_format.empty()) {
-    throw InputError(Issue{metadata_file.string(), "", top + "/compression_format",
-                           "compressed bags (" + bag.metadata.compression_format +
-                               ") are not read; decompress with `ros2 bag convert`"});
+    throw InputError(Issue{
+        metadata_file.string(), "", top + "/compression_format",
+        "compressed bags (" + bag.metadata.compression_format + ") are not read; decompress with `ros2 bag convert`"});
   }
   std::map<std::string, Ros2Topic> by_name;
   std::vector<Issue> issues;
@@ -441,8 +445,8 @@ Ros2Bag OpenRos2Bag(const fs::path& dir) {
       continue;
     }
     if (!fs::is_regular_file(file)) {
-      issues.push_back(Issue{metadata_file.string(), "", top + "/relative_file_paths",
-                             "'" + rel + "' is not in " + dir.string()});
+      issues.push_back(
+          Issue{metadata_file.string(), "", top + "/relative_file_paths", "'" + rel + "' is not in " + dir.string()});
       continue;
     }
     bag.db_files.push_back(file);
@@ -508,7 +512,8 @@ void ForEachRos2Message(const Ros2Bag& bag, const std::string& topic,
   }
   std::sort(keys.begin(), keys.end());
   std::vector<std::unique_ptr<Statement>> fetch;
-  for (const auto& db : dbs) fetch.push_back(std::make_unique<Statement>(db->Prepare("SELECT data FROM messages WHERE id = ?1")));
+  for (const auto& db : dbs)
+    fetch.push_back(std::make_unique<Statement>(db->Prepare("SELECT data FROM messages WHERE id = ?1")));
   for (size_t i = 0; i < keys.size(); ++i) {
     const auto& [timestamp, f, row] = keys[i];
     sqlite3_stmt* s = fetch[f]->stmt;

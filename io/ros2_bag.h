@@ -95,7 +95,7 @@ struct RosImage {  // sensor_msgs/msg/Image
   uint32_t width = 0;
   std::string encoding;
   uint8_t is_bigendian = 0;
-  uint32_t step = 0;  // bytes per row
+  uint32_t step = 0;              // bytes per row
   std::span<const uint8_t> data;  // points into the buffer given to the decoder
 };
 
@@ -105,7 +105,7 @@ struct RosCameraInfo {  // sensor_msgs/msg/CameraInfo
   uint32_t width = 0;
   std::string distortion_model;
   std::vector<double> d;
-  std::array<double, 9> k{};   // row-major 3x3
+  std::array<double, 9> k{};  // row-major 3x3
   std::array<double, 9> r{};
   std::array<double, 12> p{};  // row-major 3x4
   uint32_t binning_x = 0;
@@ -114,7 +114,7 @@ struct RosCameraInfo {  // sensor_msgs/msg/CameraInfo
   bool roi_do_rectify = false;
 };
 
-struct RosTransformStamped {  // geometry_msgs/msg/TransformStamped
+struct RosTransformStamped {   // geometry_msgs/msg/TransformStamped
   RosHeader header;            // header.frame_id: the parent frame
   std::string child_frame_id;  // the transform maps child coordinates into the parent
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
@@ -164,7 +164,7 @@ struct Ros2Bag {
   std::filesystem::path dir;
   Ros2Metadata metadata;
   std::vector<std::filesystem::path> db_files;  // dir / relative_file_paths
-  std::vector<Ros2Topic> topics;  // from the .db3 files' topics tables (counts: rows), by name
+  std::vector<Ros2Topic> topics;                // from the .db3 files' topics tables (counts: rows), by name
 
   const Ros2Topic* FindTopic(const std::string& name) const;
 };
@@ -180,10 +180,10 @@ Ros2Bag OpenRos2Bag(const std::filesystem::path& dir);
 
 // One stored message of a topic.
 struct Ros2Message {
-  int64_t index = 0;         // 0-based position in the topic, in time order
-  int64_t timestamp_ns = 0;  // the recording time (not the header stamp)
-  std::filesystem::path file;  // the .db3 that holds it
-  int64_t row_id = 0;          // its id in that file's messages table
+  int64_t index = 0;              // 0-based position in the topic, in time order
+  int64_t timestamp_ns = 0;       // the recording time (not the header stamp)
+  std::filesystem::path file;     // the .db3 that holds it
+  int64_t row_id = 0;             // its id in that file's messages table
   std::span<const uint8_t> data;  // valid during the callback only
 };
 

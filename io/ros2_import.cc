@@ -39,8 +39,10 @@ std::string TfBuffer::Add(const RosTransformStamped& t, bool is_static) {
     edge.parent = parent;
     edge.is_static = is_static;
   } else if (edge.parent != parent) {
-    return "frame '" + child + "' already has parent '" + edge.parent + "'; a tf tree gives each frame one parent, "
-           "this transform names '" + parent + "'";
+    return "frame '" + child + "' already has parent '" + edge.parent +
+           "'; a tf tree gives each frame one parent, "
+           "this transform names '" +
+           parent + "'";
   } else if (edge.is_static != is_static) {
     return "transform " + parent + " -> " + child + " is published both on the static and the dynamic tf topic";
   }
@@ -102,10 +104,9 @@ std::optional<Pose> TfBuffer::EdgeAt(const std::string& child, const Edge& edge,
     const double gap = before ? (s.front().first - t) * 1e-9 : (t - s.back().first) * 1e-9;
     char buf[48];
     std::snprintf(buf, sizeof(buf), "%.6f", gap);
-    *why = "transform " + edge.parent + " -> " + child + " has no sample around t = " + Seconds(t) +
-           " s: its " + std::to_string(s.size()) + " samples span [" + Seconds(s.front().first) + ", " +
-           Seconds(s.back().first) + "] s, t is " + buf + " s " + (before ? "before the first" : "after the last") +
-           " (tf does not extrapolate)";
+    *why = "transform " + edge.parent + " -> " + child + " has no sample around t = " + Seconds(t) + " s: its " +
+           std::to_string(s.size()) + " samples span [" + Seconds(s.front().first) + ", " + Seconds(s.back().first) +
+           "] s, t is " + buf + " s " + (before ? "before the first" : "after the last") + " (tf does not extrapolate)";
     return std::nullopt;
   }
   const auto lo = hi - 1;
@@ -163,7 +164,8 @@ std::optional<Pose> TfBuffer::Lookup(const std::string& target, const std::strin
 bool Ros2ImportOptions::IsValid(std::string* error) const {
   if (bag_dir.empty()) *error = "the bag directory is required";
   else if (output_dir.empty()) *error = "--out is required";
-  else if (!std::isfinite(depth_max_offset_ms) || depth_max_offset_ms < 0) *error = "--depth-max-offset-ms must be >= 0";
+  else if (!std::isfinite(depth_max_offset_ms) || depth_max_offset_ms < 0)
+    *error = "--depth-max-offset-ms must be >= 0";
   else if (!depth_topic.empty() && depth_topic == image_topic) *error = "--depth-topic and --image-topic are the same";
   else return true;
   return false;
@@ -188,9 +190,9 @@ std::string MessageItem(const std::string& topic, const Ros2Message& m) {
 }
 
 Issue CdrIssue(const std::string& topic, const Ros2Message& m, const CdrError& e) {
-  return Issue{m.file.string(), MessageItem(topic, m), e.field(),
-               std::string(e.what()) + " (byte " + std::to_string(e.offset()) + " of " + std::to_string(m.data.size()) +
-                   ")"};
+  return Issue{
+      m.file.string(), MessageItem(topic, m), e.field(),
+      std::string(e.what()) + " (byte " + std::to_string(e.offset()) + " of " + std::to_string(m.data.size()) + ")"};
 }
 
 // Bytes per pixel of the encodings read; 0 for others.
@@ -208,7 +210,8 @@ bool IsDepth(const std::string& e) { return e == "16UC1" || e == "mono16" || e =
 // Size and layout checks shared by colour and depth; empty when fine.
 std::string CheckImageLayout(const RosImage& img) {
   const int bpp = BytesPerPixel(img.encoding);
-  if (img.width == 0 || img.height == 0) return "image is " + std::to_string(img.width) + "x" + std::to_string(img.height);
+  if (img.width == 0 || img.height == 0)
+    return "image is " + std::to_string(img.width) + "x" + std::to_string(img.height);
   if (static_cast<uint64_t>(img.step) < static_cast<uint64_t>(img.width) * bpp) {
     return "step " + std::to_string(img.step) + " is less than width " + std::to_string(img.width) + " x " +
            std::to_string(bpp) + " bytes per pixel of " + img.encoding;
@@ -298,9 +301,9 @@ Camera CameraFromInfo(const RosCameraInfo& info, const std::string& file, const 
   if (k[1] != 0) bad("k", "skew K[1] is not 0; seereach cameras have no skew");
   if (k[3] != 0 || k[6] != 0 || k[7] != 0 || k[8] != 1) bad("k", "K is not of the form [fx 0 cx; 0 fy cy; 0 0 1]");
   if (info.binning_x > 1 || info.binning_y > 1) bad("binning_x", "binning is not supported");
-  const bool full_roi = (info.roi_width == 0 && info.roi_height == 0) ||
-                        (info.roi_x_offset == 0 && info.roi_y_offset == 0 && info.roi_width == info.width &&
-                         info.roi_height == info.height);
+  const bool full_roi =
+      (info.roi_width == 0 && info.roi_height == 0) || (info.roi_x_offset == 0 && info.roi_y_offset == 0 &&
+                                                        info.roi_width == info.width && info.roi_height == info.height);
   if (!full_roi) bad("roi", "a region of interest is not supported");
   for (double v : info.d) {
     if (!std::isfinite(v)) {
@@ -347,7 +350,7 @@ bool SameCalibration(const RosCameraInfo& a, const RosCameraInfo& b) {
 struct PendingView {
   int64_t stamp_ns = 0;
   bool skipped = false;  // no pose, left out with skip_unposed
-  Ros2Message where;  // data not kept
+  Ros2Message where;     // data not kept
   Pose world_from_cam;
   std::optional<size_t> depth;  // index into the depth messages
 };
@@ -358,7 +361,8 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("import ros2: " + error);
   if (!options.overwrite && fs::exists(options.output_dir)) {
-    throw UsageError("output " + options.output_dir.string() + " already exists; choose another path or pass --overwrite");
+    throw UsageError("output " + options.output_dir.string() +
+                     " already exists; choose another path or pass --overwrite");
   }
   const Ros2Bag bag = OpenRos2Bag(options.bag_dir);
   const std::string metadata_file = (bag.dir / kRos2MetadataFile).string();
@@ -451,7 +455,8 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     const Ros2Topic* t = bag.FindTopic(topic);
     if (t == nullptr) continue;
     if (t->type != kRosTfMessageType) {
-      throw InputError(Issue{metadata_file, "topic " + topic, "", "is " + t->type + ", tf topics are " + kRosTfMessageType});
+      throw InputError(
+          Issue{metadata_file, "topic " + topic, "", "is " + t->type + ", tf topics are " + kRosTfMessageType});
     }
     ForEachRos2Message(bag, topic, [&](const Ros2Message& m) {
       try {
@@ -459,7 +464,8 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
         for (size_t i = 0; i < transforms.size(); ++i) {
           const std::string why = tf.Add(transforms[i], is_static);
           if (!why.empty()) {
-            issues.push_back(Issue{m.file.string(), MessageItem(topic, m), "transforms[" + std::to_string(i) + "]", why});
+            issues.push_back(
+                Issue{m.file.string(), MessageItem(topic, m), "transforms[" + std::to_string(i) + "]", why});
           }
           ++summary.num_tf_transforms;
         }
@@ -581,13 +587,14 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     }
     if (!pose && options.skip_unposed) {
       v.skipped = true;
-      summary.skipped.push_back(Json{{"topic", summary.image_topic},
-                                     {"message_index", v.where.index},
-                                     {"file", v.where.file.filename().string()},
-                                     {"row_id", v.where.row_id},
-                                     {"stamp_ns", v.stamp_ns},
-                                     {"reason", "no_pose"},
-                                     {"message", "no pose " + summary.world_frame + " <- " + summary.camera_frame + ": " + why}});
+      summary.skipped.push_back(
+          Json{{"topic", summary.image_topic},
+               {"message_index", v.where.index},
+               {"file", v.where.file.filename().string()},
+               {"row_id", v.where.row_id},
+               {"stamp_ns", v.stamp_ns},
+               {"reason", "no_pose"},
+               {"message", "no pose " + summary.world_frame + " <- " + summary.camera_frame + ": " + why}});
       continue;
     }
     if (!pose) {
@@ -618,7 +625,8 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
                                summary.skipped.front()["message"].get<std::string>() + ")"});
   }
   if (!summary.depth_topic.empty()) {
-    const auto n = std::count_if(pending.begin(), pending.end(), [](const PendingView& v) { return v.depth.has_value(); });
+    const auto n =
+        std::count_if(pending.begin(), pending.end(), [](const PendingView& v) { return v.depth.has_value(); });
     if (static_cast<size_t>(n) < pending.size()) {
       summary.warnings.push_back(std::to_string(pending.size() - n) + " of " + std::to_string(pending.size()) +
                                  " images have no depth image within " + std::to_string(options.depth_max_offset_ms) +
@@ -634,7 +642,8 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
     if (out.filename().empty()) out = out.parent_path();
     session.session_id = out.filename().string();
   }
-  if (session.session_id.empty() || session.session_id == "." || session.session_id == "..") session.session_id = "ros2";
+  if (session.session_id.empty() || session.session_id == "." || session.session_id == "..")
+    session.session_id = "ros2";
   session.provenance = Json{{"source", "capture"},
                             {"tool", "seereach import ros2"},
                             {"tool_version", SEEREACH_VERSION},
@@ -646,7 +655,7 @@ Ros2ImportSummary ImportRos2Bag(const Ros2ImportOptions& options) {
   if (!summary.depth_topic.empty()) session.provenance["depth_topic"] = summary.depth_topic;
   session.cameras.push_back(camera);
   std::map<size_t, std::vector<size_t>> views_of_depth;  // depth message index -> views
-  std::map<int64_t, size_t> view_of_message;              // image message index -> view
+  std::map<int64_t, size_t> view_of_message;             // image message index -> view
   for (size_t i = 0; i < pending.size(); ++i) {
     view_of_message[pending[i].where.index] = i;
     char name[32];

@@ -35,8 +35,8 @@
 #include <vector>
 
 #include "core/json.h"
-#include "io/ros2_bag.h"
 #include "core/session.h"
+#include "io/ros2_bag.h"
 
 namespace seereach {
 
@@ -81,12 +81,12 @@ struct Ros2ImportOptions {
   std::filesystem::path bag_dir;     // holds metadata.yaml
   std::filesystem::path output_dir;  // the new session directory
   bool overwrite = false;
-  std::string session_id;            // empty: the output directory's name
-  std::string image_topic;           // empty: the bag's only Image topic (besides depth_topic)
-  std::string depth_topic;           // empty: no depth
-  std::string camera_info_topic;     // empty: IMAGE_TOPIC's sibling camera_info, else the only CameraInfo topic
-  std::string world_frame;           // empty: the root of the camera frame's tf tree
-  std::string camera_frame;          // empty: the images' header.frame_id
+  std::string session_id;         // empty: the output directory's name
+  std::string image_topic;        // empty: the bag's only Image topic (besides depth_topic)
+  std::string depth_topic;        // empty: no depth
+  std::string camera_info_topic;  // empty: IMAGE_TOPIC's sibling camera_info, else the only CameraInfo topic
+  std::string world_frame;        // empty: the root of the camera frame's tf tree
+  std::string camera_frame;       // empty: the images' header.frame_id
   std::string tf_topic = "/tf";
   std::string tf_static_topic = "/tf_static";
   // A depth image pairs with the colour image whose header stamp is nearest,

@@ -14,12 +14,12 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/json.h"
 #include "core/session.h"
 #include "labeling/belief.h"
 #include "labeling/soft_label.h"
 #include "labeling/svg.h"
-#include "core/camera_model.h"
 #include "reconstruction/evaluation.h"
 #include "reconstruction/reconstruction_io.h"
 
@@ -98,8 +98,8 @@ Label FromSoftLabel(const SoftLabel& s, int input) {
   l.t_helps = s.helps;
   l.t_hurts = s.hurts;
   l.t_ambiguous = s.ambiguous;
-  l.hard_class = s.hard_label == HardLabel::kHelps ? kClassPlus
-                                                    : (s.hard_label == HardLabel::kHurts ? kClassMinus : kClassZero);
+  l.hard_class =
+      s.hard_label == HardLabel::kHelps ? kClassPlus : (s.hard_label == HardLabel::kHurts ? kClassMinus : kClassZero);
   l.u = s.u;
   l.entropy = s.entropy_bits;
   l.d_m = s.d_m;
@@ -140,9 +140,9 @@ std::vector<Label> LoadLabels(const fs::path& labels_dir, int input, const Sessi
                              "view " + std::to_string(l.view_id) + " is not in session '" + session.session_id + "'"});
     }
     if (!seen.insert({l.view_id, l.bunch_id}).second) {
-      throw InputError(Issue{file, item, "/bunch_instance_id",
-                             "second label for view " + std::to_string(l.view_id) + ", bunch " +
-                                 std::to_string(l.bunch_id)});
+      throw InputError(
+          Issue{file, item, "/bunch_instance_id",
+                "second label for view " + std::to_string(l.view_id) + ", bunch " + std::to_string(l.bunch_id)});
     }
     labels.push_back(std::move(l));
   }
@@ -215,8 +215,8 @@ using EntryDraws = std::vector<LeafDraws>;
 
 // The draws of `wanted` entries, through the samples.bin reader of
 // labeling/belief.h.
-std::map<std::pair<int64_t, int64_t>, EntryDraws> ReadBeliefSamples(const fs::path& path, const Belief& belief,
-                                                                    const std::set<std::pair<int64_t, int64_t>>& wanted) {
+std::map<std::pair<int64_t, int64_t>, EntryDraws> ReadBeliefSamples(
+    const fs::path& path, const Belief& belief, const std::set<std::pair<int64_t, int64_t>>& wanted) {
   const std::vector<BeliefEntrySamples> samples =
       BeliefSamplesFromBytes(ReadFileBytes(path), belief, path.string(), [&](int64_t view_id, int64_t bunch_id) {
         return wanted.count({view_id, bunch_id}) > 0;
@@ -325,7 +325,8 @@ void AttachQuality(const LoadedInput& in, const AuditInput& input, Label* l) {
       l->triangulation_angle_deg = track->triangulation_angle_deg;
       l->rms_residual_px = track->rms_residual_px;
     }
-    if (const BunchGeometry* b = in.recon->FindBunch(l->bunch_id)) l->cut_point_sd_mm = CovarianceSdMm(b->cut_point_covariance);
+    if (const BunchGeometry* b = in.recon->FindBunch(l->bunch_id))
+      l->cut_point_sd_mm = CovarianceSdMm(b->cut_point_covariance);
     l->q_views = std::clamp((l->track_views - 1) / 2.0, 0.0, 1.0);
     l->q_angle = std::min(1.0, l->triangulation_angle_deg / kReferenceAngleDeg);
     const double reference_px = 2.0 * in.recon->sigma_px;
@@ -419,7 +420,8 @@ Json ConfusionToJson(const ConfusionMatrix& m) {
 // audit.json's "physical_calibration": the subsets against s_phys.
 Json PhysicalCalibrationJson(const AuditSummary& summary, int num_bins) {
   if (summary.num_labels_with_physical_truth == 0) return nullptr;
-  Json out{{"num_bins", num_bins}, {"class_order", Json::array({"+1", "-1", "0"})},
+  Json out{{"num_bins", num_bins},
+           {"class_order", Json::array({"+1", "-1", "0"})},
            {"occluder_model", summary.occluder_model}};
   const std::pair<const char*, const CalibrationSubset*> subsets[] = {{"all", &summary.physical_all},
                                                                       {"in_band", &summary.physical_in_band},
@@ -491,7 +493,6 @@ std::optional<Eigen::Matrix<double, 2, 3>> ProjectionJacobian(const Camera& came
   return jacobian;
 }
 
-
 Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* entry, const fs::path& staging,
                 const std::string& crop_name, int crop_size_px) {
   Crop crop;
@@ -548,9 +549,9 @@ Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* en
       cv::resize(image(clipped), scaled, cv::Size(display_width, display_height), 0, 0, cv::INTER_AREA);
       std::vector<uchar> png;
       cv::imencode(".png", scaled, png, {cv::IMWRITE_PNG_COMPRESSION, 6});
-      AtomicWriteFile(staging / "crops" / crop_name, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
-      plot.SetImage("crops/" + crop_name, clipped.x, clipped.y, clipped.x + clipped.width,
-                    clipped.y + clipped.height);
+      AtomicWriteFile(staging / "crops" / crop_name,
+                      std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+      plot.SetImage("crops/" + crop_name, clipped.x, clipped.y, clipped.x + clipped.width, clipped.y + clipped.height);
     }
   }
 
@@ -578,7 +579,8 @@ Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* en
       constexpr int kSegments = 48;
       for (int s = 0; s < kSegments && ok; ++s) {
         const double t = 2 * std::numbers::pi * s / kSegments;
-        const auto px = ProjectWorldPoint(*camera, pose, disk->centre + disk->radius_m * (std::cos(t) * a + std::sin(t) * b));
+        const auto px =
+            ProjectWorldPoint(*camera, pose, disk->centre + disk->radius_m * (std::cos(t) * a + std::sin(t) * b));
         if (!px) ok = false;
         else outline.emplace_back(px->x(), px->y());
       }
@@ -602,8 +604,7 @@ Crop RenderCrop(const LoadedInput& in, const Label& label, const BeliefEntry* en
 
 // Quantile strips of one belief quantity over the leaves of an entry:
 // a bar from q05 to q95 with the median marked.
-std::string QuantileStrips(const std::string& title, const std::string& x_label, const BeliefEntry& entry,
-                           int which) {
+std::string QuantileStrips(const std::string& title, const std::string& x_label, const BeliefEntry& entry, int which) {
   svg::Plot plot(title, x_label, "leaf", 300, 60 + 26 * std::max<int>(1, static_cast<int>(entry.leaves.size())));
   const double rows = static_cast<double>(std::max<size_t>(1, entry.leaves.size()));
   plot.SetYRange(-0.5, rows - 0.5);
@@ -685,8 +686,7 @@ std::string PassFail(bool pass) {
 }
 
 std::string ConfusionTable(const ConfusionMatrix& c, const std::string& caption) {
-  std::string h = "<table><caption>" + EscapeXml(caption) +
-                  "</caption><tr><th class=\"l\">true \\ label</th>";
+  std::string h = "<table><caption>" + EscapeXml(caption) + "</caption><tr><th class=\"l\">true \\ label</th>";
   for (int p = 0; p < 3; ++p) h += std::string("<th>") + kClassHard[p] + " (" + kClassSign[p] + ")</th>";
   h += "</tr>";
   int max_count = 1;
@@ -699,8 +699,7 @@ std::string ConfusionTable(const ConfusionMatrix& c, const std::string& caption)
       const int v = c[static_cast<size_t>(t)][static_cast<size_t>(p)];
       const double alpha = 0.08 + 0.6 * v / max_count;
       const std::string colour = t == p ? "27,158,119" : "217,95,2";
-      h += "<td style=\"background:rgba(" + colour + "," + F(v ? alpha : 0.0, 2) + ")\">" + std::to_string(v) +
-           "</td>";
+      h += "<td style=\"background:rgba(" + colour + "," + F(v ? alpha : 0.0, 2) + ")\">" + std::to_string(v) + "</td>";
     }
     h += "</tr>";
   }
@@ -798,7 +797,7 @@ struct AuditNumbers {
   std::map<const Label*, int> rank_of;  // 1-based
   // The drill-down: the lowest-quality label of each bunch, lowest first.
   std::vector<const Label*> drill;
-  std::set<std::pair<int, int64_t>> drilled;  // (input, bunch) of `drill`
+  std::set<std::pair<int, int64_t>> drilled;        // (input, bunch) of `drill`
   std::vector<double> p_plus, p_minus, p_zero, us;  // per label, in label order
   // Per (input, bunch): its first label (the bunch's reconstruction figures
   // are the same on all), how many, their mean u and lowest quality.
@@ -834,17 +833,17 @@ AuditInputs LoadAuditInputs(const AuditOptions& options) {
     if (input.recon_dir) {
       in.recon = ReadReconstruction(*input.recon_dir);
       if (in.recon->session_id != in.session.session_id) {
-        throw InputError(Issue{(*input.recon_dir / kReconstructionFileName).string(), "", "/session_id",
-                               "reconstruction is of session '" + in.recon->session_id + "', not '" +
-                                   in.session.session_id + "'"});
+        throw InputError(
+            Issue{(*input.recon_dir / kReconstructionFileName).string(), "", "/session_id",
+                  "reconstruction is of session '" + in.recon->session_id + "', not '" + in.session.session_id + "'"});
       }
     }
     if (input.belief_dir) {
       in.belief = ReadBelief(*input.belief_dir);
       if (in.belief->session_id != in.session.session_id) {
-        throw InputError(Issue{(*input.belief_dir / kBeliefFileName).string(), "", "/session_id",
-                               "belief is of session '" + in.belief->session_id + "', not '" +
-                                   in.session.session_id + "'"});
+        throw InputError(
+            Issue{(*input.belief_dir / kBeliefFileName).string(), "", "/session_id",
+                  "belief is of session '" + in.belief->session_id + "', not '" + in.session.session_id + "'"});
       }
     }
     if (in.session.ground_truth) in.truth = ReadTruth(in.session.root / *in.session.ground_truth);
@@ -904,7 +903,8 @@ AuditNumbers ComputeAuditNumbers(const AuditInputs& data, const AuditOptions& op
   summary.num_in_band_axis = static_cast<int>(in_axis.size());
   summary.mean_u_in_band_d_star = in_d_star.empty() ? 0 : u_d_star / static_cast<double>(in_d_star.size());
   summary.mean_u_in_band_axis = in_axis.empty() ? 0 : u_axis / static_cast<double>(in_axis.size());
-  summary.has_truth = std::all_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.truth.has_value(); });
+  summary.has_truth =
+      std::all_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.truth.has_value(); });
   summary.all = Calibrate(all, options.num_calibration_bins);
   summary.in_band = Calibrate(in_band, options.num_calibration_bins);
   summary.outside_band = Calibrate(outside_band, options.num_calibration_bins);
@@ -924,14 +924,16 @@ AuditNumbers ComputeAuditNumbers(const AuditInputs& data, const AuditOptions& op
   n.with_truth = summary.num_labels_with_truth > 0;
   // The target is the inequality itself, so it holds when u is 0 outside
   // the band; the ratio is only reported where it is finite.
-  n.u_target = summary.mean_u_in_band > 0 && summary.mean_u_in_band >= kTargetMinUncertaintyRatio * summary.mean_u_outside_band;
+  n.u_target =
+      summary.mean_u_in_band > 0 && summary.mean_u_in_band >= kTargetMinUncertaintyRatio * summary.mean_u_outside_band;
   n.has_u_ratio = summary.mean_u_outside_band > 0;
   n.u_ratio = n.has_u_ratio ? summary.mean_u_in_band / summary.mean_u_outside_band : 0;
 
   // Ranked: lowest label quality first; ties by (input, view, bunch).
   std::vector<const Label*>& ranked = n.ranked;
   ranked = all;
-  std::stable_sort(ranked.begin(), ranked.end(), [](const Label* a, const Label* b) { return a->quality < b->quality; });
+  std::stable_sort(ranked.begin(), ranked.end(),
+                   [](const Label* a, const Label* b) { return a->quality < b->quality; });
   std::map<const Label*, int>& rank_of = n.rank_of;
   for (size_t i = 0; i < ranked.size(); ++i) rank_of[ranked[i]] = static_cast<int>(i) + 1;
 
@@ -988,30 +990,75 @@ std::string LoadDrilldownDraws(const AuditOptions& options, const std::vector<co
   return inputs_with_belief == 0                     ? "none"
          : inputs_with_samples == inputs_with_belief ? "samples"
          : inputs_with_samples == 0                  ? "quantiles"
-                                                       : "mixed";
+                                                     : "mixed";
 }
 
 void WriteLabelsCsv(const AuditInputs& data, const AuditNumbers& n, const fs::path& staging) {
   const std::vector<Label>& labels = data.labels;
   const std::map<const Label*, int>& rank_of = n.rank_of;
-  std::string csv = Join({"session_id", "view_id", "bunch_instance_id", "p_plus", "p_minus", "p_zero", "m",
-                          "hard_label", "u", "entropy", "in_band", "in_band_d_star", "in_band_axis", "d_m",
-                          "d_star_min_m", "axis_offset_rel", "regime",
-                          "num_candidate_leaves", "track_views", "triangulation_angle_deg", "rms_residual_px",
-                          "cut_point_sd_mm", "true_sign", "p_true", "deciding_leaf_reconstructed", "q_margin", "q_views", "q_angle", "q_residual",
-                          "label_quality", "rank"});
+  std::string csv = Join({"session_id",
+                          "view_id",
+                          "bunch_instance_id",
+                          "p_plus",
+                          "p_minus",
+                          "p_zero",
+                          "m",
+                          "hard_label",
+                          "u",
+                          "entropy",
+                          "in_band",
+                          "in_band_d_star",
+                          "in_band_axis",
+                          "d_m",
+                          "d_star_min_m",
+                          "axis_offset_rel",
+                          "regime",
+                          "num_candidate_leaves",
+                          "track_views",
+                          "triangulation_angle_deg",
+                          "rms_residual_px",
+                          "cut_point_sd_mm",
+                          "true_sign",
+                          "p_true",
+                          "deciding_leaf_reconstructed",
+                          "q_margin",
+                          "q_views",
+                          "q_angle",
+                          "q_residual",
+                          "label_quality",
+                          "rank"});
   for (const Label& l : labels) {
-    csv += Join({l.session_id, std::to_string(l.view_id), std::to_string(l.bunch_id), F(l.p_plus, 6),
-                 F(l.p_minus, 6), F(l.p_zero, 6), F(l.m, 6), kClassHard[l.hard_class], F(l.u, 6),
-                 F(l.entropy, 6), l.in_band ? "true" : "false", l.in_band_d_star ? "true" : "false",
-                 l.in_band_axis ? "true" : "false", F(l.d_m, 6), F(l.d_star_m, 6), F(l.axis_offset_rel, 6), l.regime,
-                 std::to_string(l.num_candidate_leaves), l.has_recon ? std::to_string(l.track_views) : "",
-                 l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
-                 F(l.cut_point_sd_mm, 4), l.truth_class ? kClassSign[*l.truth_class] : "",
+    csv += Join({l.session_id,
+                 std::to_string(l.view_id),
+                 std::to_string(l.bunch_id),
+                 F(l.p_plus, 6),
+                 F(l.p_minus, 6),
+                 F(l.p_zero, 6),
+                 F(l.m, 6),
+                 kClassHard[l.hard_class],
+                 F(l.u, 6),
+                 F(l.entropy, 6),
+                 l.in_band ? "true" : "false",
+                 l.in_band_d_star ? "true" : "false",
+                 l.in_band_axis ? "true" : "false",
+                 F(l.d_m, 6),
+                 F(l.d_star_m, 6),
+                 F(l.axis_offset_rel, 6),
+                 l.regime,
+                 std::to_string(l.num_candidate_leaves),
+                 l.has_recon ? std::to_string(l.track_views) : "",
+                 l.has_recon ? F(l.triangulation_angle_deg, 4) : "",
+                 l.has_recon ? F(l.rms_residual_px, 4) : "",
+                 F(l.cut_point_sd_mm, 4),
+                 l.truth_class ? kClassSign[*l.truth_class] : "",
                  l.truth_class ? F(l.q_truth, 6) : "",
                  l.deciding_leaf_reconstructed ? (*l.deciding_leaf_reconstructed ? "true" : "false") : "",
-                 F(l.q_margin, 6), F(l.q_views, 6), F(l.q_angle, 6),
-                 F(l.q_residual, 6), F(l.quality, 6), std::to_string(rank_of.at(&l))});
+                 F(l.q_margin, 6),
+                 F(l.q_views, 6),
+                 F(l.q_angle, 6),
+                 F(l.q_residual, 6),
+                 F(l.quality, 6),
+                 std::to_string(rank_of.at(&l))});
   }
   AtomicWriteFile(staging / "labels.csv", csv);
 }
@@ -1022,9 +1069,8 @@ void WriteBunchesCsv(const AuditInputs& data, const AuditNumbers& n, const fs::p
   for (const auto& [key, bunch] : n.bunches) {
     const Label& l = *bunch.first;
     csv += Join({l.session_id, std::to_string(l.bunch_id), std::to_string(bunch.num_labels), F(bunch.mean_u, 6),
-                 l.has_recon ? std::to_string(l.track_views) : "",
-                 l.has_recon ? F(l.triangulation_angle_deg, 4) : "", l.has_recon ? F(l.rms_residual_px, 4) : "",
-                 F(l.cut_point_sd_mm, 4), F(bunch.min_quality, 6)});
+                 l.has_recon ? std::to_string(l.track_views) : "", l.has_recon ? F(l.triangulation_angle_deg, 4) : "",
+                 l.has_recon ? F(l.rms_residual_px, 4) : "", F(l.cut_point_sd_mm, 4), F(bunch.min_quality, 6)});
   }
   AtomicWriteFile(staging / "bunches.csv", csv);
 }
@@ -1034,12 +1080,12 @@ void WriteCalibrationCsvs(const AuditInputs& data, const AuditNumbers& n, const 
   const auto subsets = n.Subsets();
   if (!with_truth) return;
   std::string metrics = Join({"subset", "num_labels", "ece_plus", "ece_minus", "ece_zero", "brier", "accuracy"});
-  std::string bins = Join({"subset", "event", "bin", "count", "mean_predicted", "observed_frequency",
-                           "min_predicted", "max_predicted"});
+  std::string bins = Join(
+      {"subset", "event", "bin", "count", "mean_predicted", "observed_frequency", "min_predicted", "max_predicted"});
   std::string confusion = Join({"subset", "true_sign", "hard_label", "count"});
   for (const auto& [name, s] : subsets) {
-    metrics += Join({name, std::to_string(s->num_labels), F(s->plus.ece, 6), F(s->minus.ece, 6),
-                     F(s->zero.ece, 6), F(s->brier, 6), F(s->accuracy, 6)});
+    metrics += Join({name, std::to_string(s->num_labels), F(s->plus.ece, 6), F(s->minus.ece, 6), F(s->zero.ece, 6),
+                     F(s->brier, 6), F(s->accuracy, 6)});
     for (int c = 0; c < 3; ++c) {
       const CalibrationResult& r = EventResult(*s, c);
       for (size_t b = 0; b < r.bins.size(); ++b) {
@@ -1070,7 +1116,8 @@ std::string HtmlHead(const AuditInputs& data, const AuditNumbers& n) {
   if (loaded.size() == 1) title += ": " + loaded.front().session.session_id;
   html << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>" << EscapeXml(title)
        << "</title><style>" << kStyle << "</style></head><body>\n";
-  html << "<header><h1>" << EscapeXml(title) << "</h1><nav><a href=\"#summary\">summary</a><a href=\"#band\">d vs d*</a>";
+  html << "<header><h1>" << EscapeXml(title)
+       << "</h1><nav><a href=\"#summary\">summary</a><a href=\"#band\">d vs d*</a>";
   if (with_truth) html << "<a href=\"#calibration\">calibration</a>";
   html << "<a href=\"#quality\">reconstruction quality</a><a href=\"#ranked\">most likely wrong</a>"
           "<a href=\"#drilldown\">per-bunch drill-down</a></nav></header>\n";
@@ -1095,8 +1142,10 @@ std::string HtmlSummary(const AuditInputs& data, const AuditNumbers& n, const Au
        << Card("mean u in band / outside", F(summary.mean_u_in_band, 3) + " / " + F(summary.mean_u_outside_band, 3))
        << "</div>\n";
   html << "<table><tr><th class=\"l\"></th><th>mean</th><th>q05</th><th>median</th><th>q95</th></tr>";
-  for (const auto& [name, v] : {std::pair<const char*, const std::vector<double>*>{"P+", &p_plus}, {"P&minus;", &p_minus},
-                                {"P0", &p_zero}, {"u", &us}}) {
+  for (const auto& [name, v] : {std::pair<const char*, const std::vector<double>*>{"P+", &p_plus},
+                                {"P&minus;", &p_minus},
+                                {"P0", &p_zero},
+                                {"u", &us}}) {
     const Stats s = StatsOf(*v);
     html << "<tr><th class=\"l\">" << name << "</th><td>" << F(s.mean) << "</td><td>" << F(s.q05) << "</td><td>"
          << F(s.q50) << "</td><td>" << F(s.q95) << "</td></tr>";
@@ -1112,8 +1161,7 @@ std::string HtmlSummary(const AuditInputs& data, const AuditNumbers& n, const Au
     for (const Label& l : labels) {
       for (int r = 0; r < 4; ++r) regime_counts[r] += l.regime == regimes[r];
     }
-    html << svg::BarChart("labels by deciding regime", "labels",
-                          {"near-axis", "lateral", "distant", "none"},
+    html << svg::BarChart("labels by deciding regime", "labels", {"near-axis", "lateral", "distant", "none"},
                           {static_cast<double>(regime_counts[0]), static_cast<double>(regime_counts[1]),
                            static_cast<double>(regime_counts[2]), static_cast<double>(regime_counts[3])},
                           {svg::kColourNearAxis, svg::kColourLateral, svg::kColourDistant, svg::kColourNone});
@@ -1157,9 +1205,9 @@ std::string HtmlBand(const AuditInputs& data, const AuditNumbers& n, const Audit
       scatter.AddLine(edge(*l.d_star_q05_m), edge(l.d_m), edge(*l.d_star_q95_m), edge(l.d_m), RegimeColour(l.regime),
                       0.6);
     }
-    scatter.AddPoint(edge(*l.d_star_m), edge(l.d_m), RegimeColour(l.regime), 3,
-                     LabelKey(l) + ": d " + F(l.d_m, 3) + " m, d* " + F(*l.d_star_m, 3) + " m, P+ " + F(l.p_plus) +
-                         ", u " + F(l.u));
+    scatter.AddPoint(
+        edge(*l.d_star_m), edge(l.d_m), RegimeColour(l.regime), 3,
+        LabelKey(l) + ": d " + F(l.d_m, 3) + " m, d* " + F(*l.d_star_m, 3) + " m, P+ " + F(l.p_plus) + ", u " + F(l.u));
   }
   for (const char* r : {"near-axis", "lateral", "distant", "none"}) scatter.AddLegend(r, RegimeColour(r));
   scatter.AddLegend("band (1 \u00b1 \u03b5) d*", svg::kColourBand);
@@ -1178,8 +1226,8 @@ std::string HtmlBand(const AuditInputs& data, const AuditNumbers& n, const Audit
 
   // The second boundary: near-axis (ΔL ≤ r_L, s = −1) against lateral
   // (s = +1 beyond d*), where the sign flips without passing through 0.
-  svg::Plot axis_plot("uncertainty u against the relative offset from \u0394L = r_L",
-                      "(\u0394L \u2212 r_L) / r_L", "u", 560, 420);
+  svg::Plot axis_plot("uncertainty u against the relative offset from \u0394L = r_L", "(\u0394L \u2212 r_L) / r_L", "u",
+                      560, 420);
   axis_plot.SetXRange(-1, 1);
   axis_plot.SetYRange(0, 0.7);
   axis_plot.AddBand({{-eps, 0}, {eps, 0}, {eps, 0.7}, {-eps, 0.7}}, svg::kColourBand, 0.6);
@@ -1195,16 +1243,16 @@ std::string HtmlBand(const AuditInputs& data, const AuditNumbers& n, const Audit
   }
   axis_plot.AddLegend("in band", "#e6550d");
   axis_plot.AddLegend("outside", "#3182bd");
-  html << "<section id=\"band\"><h2>d versus d*</h2><p class=\"note\">Band: |d \u2212 d*_min| \u2264 \u03b5 d*_min with "
-          "\u03b5 = "
-       << F(eps, 3) << "; horizontal whiskers: 5\u201395 % of d*_min. " << without
-       << " label(s) have no lateral leaf in any sample (no d*) and are not drawn. The second boundary, "
-          "where the sign flips between \u22121 and +1: |\u0394L \u2212 r_L| \u2264 \u03b5 r_L for the "
-          "near-axis or lateral leaf closest to it (median over samples); "
-       << without_axis << " label(s) have no such leaf. In band: near either boundary ("
-       << summary.num_in_band_d_star << " near d*, " << summary.num_in_band_axis
-       << " near \u0394L = r_L).</p><div class=\"grid\">" << scatter.Render() << u_plot.Render()
-       << axis_plot.Render() << "</div></section>\n";
+  html
+      << "<section id=\"band\"><h2>d versus d*</h2><p class=\"note\">Band: |d \u2212 d*_min| \u2264 \u03b5 d*_min with "
+         "\u03b5 = "
+      << F(eps, 3) << "; horizontal whiskers: 5\u201395 % of d*_min. " << without
+      << " label(s) have no lateral leaf in any sample (no d*) and are not drawn. The second boundary, "
+         "where the sign flips between \u22121 and +1: |\u0394L \u2212 r_L| \u2264 \u03b5 r_L for the "
+         "near-axis or lateral leaf closest to it (median over samples); "
+      << without_axis << " label(s) have no such leaf. In band: near either boundary (" << summary.num_in_band_d_star
+      << " near d*, " << summary.num_in_band_axis << " near \u0394L = r_L).</p><div class=\"grid\">" << scatter.Render()
+      << u_plot.Render() << axis_plot.Render() << "</div></section>\n";
   return html.str();
 }
 
@@ -1235,8 +1283,8 @@ std::string HtmlCalibration(const AuditInputs& data, const AuditNumbers& n, cons
   }
   html << "</table>";
   if (num_signed_with_check > 0) {
-    html << "<p class=\"note\">Of the " << num_signed_with_check
-         << " labels whose true sign is \u00b11, " << num_missing_leaf
+    html << "<p class=\"note\">Of the " << num_signed_with_check << " labels whose true sign is \u00b11, "
+         << num_missing_leaf
          << " have none of the leaves that decide it in the reconstruction, so no label could get them right. "
             "On the other "
          << reconstructed.num_labels << " labels: accuracy " << F(100 * reconstructed.accuracy, 2) << " %, Brier "
@@ -1254,16 +1302,15 @@ std::string HtmlCalibration(const AuditInputs& data, const AuditNumbers& n, cons
   html << "<tr><td class=\"l\">accuracy outside the band \u2265 " << F(100 * kTargetMinAccuracyOutsideBand, 0)
        << " %</td><td>" << F(100 * summary.outside_band.accuracy, 2) << " %</td><td>"
        << PassFail(summary.outside_band.accuracy >= kTargetMinAccuracyOutsideBand) << "</td></tr>";
-  html << "<tr><td class=\"l\">mean u in band \u2265 " << F(kTargetMinUncertaintyRatio, 0)
-       << " \u00d7 outside</td><td>"
+  html << "<tr><td class=\"l\">mean u in band \u2265 " << F(kTargetMinUncertaintyRatio, 0) << " \u00d7 outside</td><td>"
        << (has_u_ratio ? F(u_ratio, 2) + " \u00d7" : "u is 0 outside the band") << "</td><td>" << PassFail(u_target)
        << "</td></tr></table>";
   html << "<div class=\"grid\">";
   const char* const event_titles[] = {"s = +1 (P+)", "s = \u22121 (P\u2212)", "s = 0 (P0)"};
   for (int c = 0; c < 3; ++c) {
     std::vector<svg::ReliabilitySeries> series;
-    const std::pair<const char*, const char*> colours[] = {{"all", "#333333"}, {"in band", "#e6550d"},
-                                                           {"outside", "#3182bd"}};
+    const std::pair<const char*, const char*> colours[] = {
+        {"all", "#333333"}, {"in band", "#e6550d"}, {"outside", "#3182bd"}};
     for (int k = 0; k < 3; ++k) {
       const CalibrationResult& r = EventResult(*subsets[k].second, c);
       svg::ReliabilitySeries s{colours[k].first, colours[k].second, {}, {}, {}};
@@ -1289,7 +1336,8 @@ std::string HtmlQuality(const AuditInputs& data, const AuditNumbers& n, const Au
   const std::set<std::pair<int, int64_t>>& drilled = n.drilled;
   std::ostringstream html;
   html << "<section id=\"quality\"><h2>Reconstruction quality behind the labels</h2>";
-  const bool any_recon = std::any_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.recon.has_value(); });
+  const bool any_recon =
+      std::any_of(loaded.begin(), loaded.end(), [](const LoadedInput& in) { return in.recon.has_value(); });
   if (!any_recon) {
     html << "<p class=\"note\">No reconstruction given (--recon): geometry factors of the label quality are 1.</p>";
   }
@@ -1299,7 +1347,8 @@ std::string HtmlQuality(const AuditInputs& data, const AuditNumbers& n, const Au
           "(docs/audit.md): normalised margin of the label's own target, cut point seen in \u2265 3 views, "
           "triangulation angle \u2265 "
        << F(kReferenceAngleDeg, 1)
-       << "\u00b0, RMS residual \u2264 2\u03c3, and the probability the label gives the true sign.</p><div class=\"grid\">"
+       << "\u00b0, RMS residual \u2264 2\u03c3, and the probability the label gives the true sign.</p><div "
+          "class=\"grid\">"
        << svg::Histogram("label quality", "q", quality, 20, 0, 1, "#3182bd");
   if (any_recon) {
     svg::Plot geo("cut point uncertainty against label uncertainty", "cut point sd (mm, largest axis)", "u", 460, 300);
@@ -1315,10 +1364,9 @@ std::string HtmlQuality(const AuditInputs& data, const AuditNumbers& n, const Au
           "<th>angle (\u00b0)</th><th>RMS residual (px)</th><th>cut point sd (mm)</th><th>min quality</th></tr>";
   for (const auto& [key, bunch] : n.bunches) {
     const Label& l = *bunch.first;
-    const std::string bunch_cell = drilled.count(key)
-                                       ? "<a href=\"#" + AnchorOf(key.first, key.second) + "\">" +
-                                             std::to_string(key.second) + "</a>"
-                                       : std::to_string(key.second);
+    const std::string bunch_cell = drilled.count(key) ? "<a href=\"#" + AnchorOf(key.first, key.second) + "\">" +
+                                                            std::to_string(key.second) + "</a>"
+                                                      : std::to_string(key.second);
     html << "<tr><td class=\"l\">" << EscapeXml(l.session_id) << "</td><td>" << bunch_cell << "</td><td>"
          << bunch.num_labels << "</td><td>" << F(bunch.mean_u) << "</td><td>"
          << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
@@ -1348,9 +1396,9 @@ std::string HtmlRanked(const AuditInputs& data, const AuditNumbers& n, const Aud
          << "</td><td>"
          << (linked ? "<a href=\"#" + AnchorOf(l.input, l.bunch_id) + "\">" + std::to_string(l.bunch_id) + "</a>"
                     : std::to_string(l.bunch_id))
-         << "</td><td style=\"color:" << kClassColour[l.hard_class] << "\">" << kClassHard[l.hard_class]
-         << "</td><td>" << F(l.p_plus) << "</td><td>" << F(l.p_minus) << "</td><td>" << F(l.p_zero) << "</td><td>"
-         << F(l.u) << "</td><td>" << (l.in_band ? "yes" : "no") << "</td><td>"
+         << "</td><td style=\"color:" << kClassColour[l.hard_class] << "\">" << kClassHard[l.hard_class] << "</td><td>"
+         << F(l.p_plus) << "</td><td>" << F(l.p_minus) << "</td><td>" << F(l.p_zero) << "</td><td>" << F(l.u)
+         << "</td><td>" << (l.in_band ? "yes" : "no") << "</td><td>"
          << (l.has_recon ? std::to_string(l.track_views) : "") << "</td><td>"
          << (l.has_recon ? F(l.triangulation_angle_deg, 2) : "") << "</td><td>"
          << (l.has_recon ? F(l.rms_residual_px, 2) : "") << "</td>";
@@ -1366,7 +1414,8 @@ std::string HtmlRanked(const AuditInputs& data, const AuditNumbers& n, const Aud
 }
 
 // Per bunch: its crop, the belief plots and its labels (writes the crops into `staging`).
-std::string HtmlDrilldown(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options, const fs::path& staging) {
+std::string HtmlDrilldown(const AuditInputs& data, const AuditNumbers& n, const AuditOptions& options,
+                          const fs::path& staging) {
   const std::vector<Label>& labels = data.labels;
   const std::vector<LoadedInput>& loaded = data.inputs;
   const AuditSummary& summary = n.summary;
@@ -1395,8 +1444,8 @@ std::string HtmlDrilldown(const AuditInputs& data, const AuditNumbers& n, const 
         if (e.view_id == l->view_id && e.bunch_instance_id == l->bunch_id) entry = &e;
       }
     }
-    const std::string crop_name =
-        "s" + std::to_string(l->input) + "-v" + std::to_string(l->view_id) + "-b" + std::to_string(l->bunch_id) + ".png";
+    const std::string crop_name = "s" + std::to_string(l->input) + "-v" + std::to_string(l->view_id) + "-b" +
+                                  std::to_string(l->bunch_id) + ".png";
     const Crop crop = RenderCrop(in, *l, entry, staging, crop_name, options.crop_size_px);
     html << "<div class=\"bunch\" id=\"" << AnchorOf(l->input, l->bunch_id) << "\"><h3>" << EscapeXml(l->session_id)
          << " \u00b7 bunch " << l->bunch_id << " \u00b7 view " << l->view_id << "</h3>";
@@ -1452,13 +1501,15 @@ Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOption
   Json sessions = Json::array();
   for (const LoadedInput& in : loaded) sessions.push_back(in.session.session_id);
   j["sessions"] = sessions;
-  j["counts"] = Json{{"sessions", summary.num_sessions}, {"views", summary.num_views},
-                     {"bunches", summary.num_bunches}, {"labels", summary.num_labels},
-                     {"in_band", summary.num_in_band}, {"in_band_d_star", summary.num_in_band_d_star},
+  j["counts"] = Json{{"sessions", summary.num_sessions},         {"views", summary.num_views},
+                     {"bunches", summary.num_bunches},           {"labels", summary.num_labels},
+                     {"in_band", summary.num_in_band},           {"in_band_d_star", summary.num_in_band_d_star},
                      {"in_band_axis", summary.num_in_band_axis}, {"with_truth", summary.num_labels_with_truth}};
   j["band_share"] = summary.num_labels ? static_cast<double>(summary.num_in_band) / summary.num_labels : 0.0;
-  j["distributions"] = Json{{"p_plus", StatsJson(p_plus)}, {"p_minus", StatsJson(p_minus)},
-                            {"p_zero", StatsJson(p_zero)}, {"u", StatsJson(us)}};
+  j["distributions"] = Json{{"p_plus", StatsJson(p_plus)},
+                            {"p_minus", StatsJson(p_minus)},
+                            {"p_zero", StatsJson(p_zero)},
+                            {"u", StatsJson(us)}};
   j["uncertainty"] = Json{{"mean_u_in_band", summary.mean_u_in_band},
                           {"mean_u_in_band_d_star", summary.mean_u_in_band_d_star},
                           {"mean_u_in_band_axis", summary.mean_u_in_band_axis},
@@ -1475,14 +1526,19 @@ Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOption
         const CalibrationResult& r = EventResult(*s, c);
         Json bins = Json::array();
         for (const ReliabilityBin& b : r.bins) {
-          bins.push_back(Json{{"count", b.count}, {"mean_predicted", b.mean_predicted},
-                              {"observed_frequency", b.observed_frequency}, {"min_predicted", b.min_predicted},
+          bins.push_back(Json{{"count", b.count},
+                              {"mean_predicted", b.mean_predicted},
+                              {"observed_frequency", b.observed_frequency},
+                              {"min_predicted", b.min_predicted},
                               {"max_predicted", b.max_predicted}});
         }
         events[c == kClassPlus ? "plus" : (c == kClassMinus ? "minus" : "zero")] = Json{{"ece", r.ece}, {"bins", bins}};
       }
-      calibration[name] = Json{{"num_labels", s->num_labels}, {"events", events}, {"brier", s->brier},
-                               {"accuracy", s->accuracy}, {"confusion", confusion}};
+      calibration[name] = Json{{"num_labels", s->num_labels},
+                               {"events", events},
+                               {"brier", s->brier},
+                               {"accuracy", s->accuracy},
+                               {"confusion", confusion}};
     }
     calibration["num_bins"] = options.num_calibration_bins;
     if (num_signed_with_check > 0) {
@@ -1493,13 +1549,12 @@ Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOption
     }
     calibration["class_order"] = Json::array({"+1", "-1", "0"});
     j["calibration"] = calibration;
-    j["targets"] = Json{
-        {"ece_plus", summary.all.plus.ece <= kTargetMaxEce},
-        {"ece_minus", summary.all.minus.ece <= kTargetMaxEce},
-        {"ece_zero", summary.all.zero.ece <= kTargetMaxEce},
-        {"brier", summary.all.brier <= kTargetMaxBrier},
-        {"accuracy_outside_band", summary.outside_band.accuracy >= kTargetMinAccuracyOutsideBand},
-        {"uncertainty_ratio", u_target}};
+    j["targets"] = Json{{"ece_plus", summary.all.plus.ece <= kTargetMaxEce},
+                        {"ece_minus", summary.all.minus.ece <= kTargetMaxEce},
+                        {"ece_zero", summary.all.zero.ece <= kTargetMaxEce},
+                        {"brier", summary.all.brier <= kTargetMaxBrier},
+                        {"accuracy_outside_band", summary.outside_band.accuracy >= kTargetMinAccuracyOutsideBand},
+                        {"uncertainty_ratio", u_target}};
   } else {
     j["calibration"] = nullptr;
     j["targets"] = nullptr;
@@ -1509,10 +1564,17 @@ Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOption
   Json ranked_json = Json::array();
   for (size_t i = 0; i < ranked.size() && static_cast<int>(i) < options.num_ranked; ++i) {
     const Label& l = *ranked[i];
-    Json r{{"rank", i + 1}, {"session_id", l.session_id}, {"view_id", l.view_id}, {"bunch_instance_id", l.bunch_id},
-           {"hard_label", kClassHard[l.hard_class]}, {"u", l.u}, {"in_band", l.in_band}, {"label_quality", l.quality},
-           {"true_sign", l.truth_class ? Json(*l.truth_class == kClassPlus ? 1 : (*l.truth_class == kClassMinus ? -1 : 0))
-                                       : Json(nullptr)}};
+    Json r{
+        {"rank", i + 1},
+        {"session_id", l.session_id},
+        {"view_id", l.view_id},
+        {"bunch_instance_id", l.bunch_id},
+        {"hard_label", kClassHard[l.hard_class]},
+        {"u", l.u},
+        {"in_band", l.in_band},
+        {"label_quality", l.quality},
+        {"true_sign", l.truth_class ? Json(*l.truth_class == kClassPlus ? 1 : (*l.truth_class == kClassMinus ? -1 : 0))
+                                    : Json(nullptr)}};
     ranked_json.push_back(r);
   }
   j["most_likely_wrong"] = ranked_json;
@@ -1523,7 +1585,6 @@ Json AuditJson(const AuditInputs& data, const AuditNumbers& n, const AuditOption
   SEEREACH_CHECK(non_finite.empty(), "audit.json would hold a non-finite number");
   RequireJsonSchema(j, "audit.schema.json", kAuditFileName);
   return j;
-
 }
 
 }  // namespace

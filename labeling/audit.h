@@ -101,9 +101,9 @@ struct AuditSummary {
   int num_views = 0;    // distinct (session, view) among the labels
   int num_bunches = 0;  // distinct (session, bunch)
   int num_labels = 0;
-  int num_in_band = 0;            // near either boundary (in_band_d_star or in_band_axis)
-  int num_in_band_d_star = 0;     // |d − d*_min| ≤ ε d*_min
-  int num_in_band_axis = 0;       // |ΔL − r_L| ≤ ε r_L
+  int num_in_band = 0;         // near either boundary (in_band_d_star or in_band_axis)
+  int num_in_band_d_star = 0;  // |d − d*_min| ≤ ε d*_min
+  int num_in_band_axis = 0;    // |ΔL − r_L| ≤ ε r_L
   double mean_u_in_band_d_star = 0, mean_u_in_band_axis = 0;
   double mean_u_in_band = 0;
   double mean_u_outside_band = 0;

@@ -13,13 +13,13 @@
 #include <Eigen/Eigenvalues>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "core/rng.h"
 #include "core/sha256.h"
-#include "core/camera_model.h"
 
 namespace seereach {
 namespace {
@@ -157,8 +157,8 @@ void SelectRanks(double* v, size_t n, const size_t* ranks, double* out, int coun
     }
     const double* first = level.gathered.data() + offset[s];
     const auto [bucket_lo, bucket_hi] = std::minmax_element(first, first + (offset[s + 1] - offset[s]));
-    SelectRanks(level.gathered.data() + offset[s], offset[s + 1] - offset[s], local, local_out, local_count,
-                depth + 1, levels, *bucket_lo, *bucket_hi);
+    SelectRanks(level.gathered.data() + offset[s], offset[s + 1] - offset[s], local, local_out, local_count, depth + 1,
+                levels, *bucket_lo, *bucket_hi);
     for (int i = 0, j = 0; i < count; ++i) {
       if (rank_bucket[i] == needed[s]) out[i] = local_out[j++];
     }
@@ -489,8 +489,8 @@ void CombineLeavesTogether(const EntryTask& task, const std::vector<LeafModel>& 
     o.visible_fraction_min = options.visible_fraction_min;
     o.closest_reach_m = w->stop[k];
     o.compute_d_star = false;
-    w->combined[k] = CombineSigns(
-        others, CombinePolygonLeaves(task.camera_centre, b, w->r_b[k], polygons, per_leaf, o));
+    w->combined[k] =
+        CombineSigns(others, CombinePolygonLeaves(task.camera_centre, b, w->r_b[k], polygons, per_leaf, o));
   }
 }
 
@@ -531,8 +531,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     if (!occlusion) {
       const LeafGeometry g = ComputeLeafGeometry(task.camera_centre, mu_b, leaf.centre);
       if (g.status != CriterionStatus::kOk) continue;
-      const double sigma_pos =
-          std::sqrt(options.inflate_cov * LargestEigenvalue(cov_b + cov_p.topLeftCorner<3, 3>()));
+      const double sigma_pos = std::sqrt(options.inflate_cov * LargestEigenvalue(cov_b + cov_p.topLeftCorner<3, 3>()));
       const double sigma_rad =
           std::sqrt(options.inflate_cov * (std::max(cov_p(3, 3), 0.0) + r_b_sd * r_b_sd / options.inflate_cov));
       const double k = options.candidate_sigma;
@@ -550,7 +549,7 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     const std::optional<Eigen::Matrix3d>* cross = nullptr;
     if (occlusion) {
       cross = target.kind == BeliefTarget::kCutZone ? &occlusion->cross_covariance_cut_point
-                                                     : &occlusion->cross_covariance_centre;
+                                                    : &occlusion->cross_covariance_centre;
     }
     if (cross && cross->has_value()) {
       // Cov(P, B) = C (rows leaf centre, cols target point): P | B has mean
@@ -562,8 +561,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
     }
     const double clipped = PsdFactor<4>(conditional, &m.factor);
     if (clipped > 1e-9) {
-      SEEREACH_LOG_DEBUG("belief: leaf {} and bunch {}: conditional covariance clipped ({:.2e})",
-                         leaf.instance_id, bunch.instance_id, clipped);
+      SEEREACH_LOG_DEBUG("belief: leaf {} and bunch {}: conditional covariance clipped ({:.2e})", leaf.instance_id,
+                         bunch.instance_id, clipped);
     }
     m.factor *= scale;
     if (const auto it = polygons.find(leaf.instance_id); it != polygons.end()) m.polygon = &it->second;
@@ -646,8 +645,8 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
       w.leaf_r[ik] = r_l;
       if (stops) {
         const Eigen::Vector3d b(w.b[3 * k], w.b[3 * k + 1], w.b[3 * k + 2]);
-        w.stop[k] = std::max(w.stop[k], LeafStopDistance(task.camera_centre, b, p, m.leaf->normal, r_l,
-                                                         options.leaf_clearance_m));
+        w.stop[k] = std::max(w.stop[k],
+                             LeafStopDistance(task.camera_centre, b, p, m.leaf->normal, r_l, options.leaf_clearance_m));
       }
     }
   }
@@ -669,9 +668,9 @@ BeliefEntry ComputeEntry(const EntryTask& task, const std::vector<const LeafDisk
       const double l_m = -target_to_leaf.dot(u);
       const double delta_l_m = (target_to_leaf + l_m * u).norm();
       double hidden = 0;
-      const SignResult s = m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, w.stop[k],
-                                                     options, &hidden)
-                                     : EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
+      const SignResult s =
+          m.polygon ? PolygonSample(*m.polygon, task.camera_centre, b, w.r_b[k], p, r_l, w.stop[k], options, &hidden)
+                    : EvaluateApproach(w.d[k], l_m, delta_l_m, w.r_b[k], r_l);
       w.combined[k] = CombineSigns(w.combined[k], s.sign);
       w.leaf_sign[ik] = s.sign;
       w.leaf_hidden[ik] = hidden;
@@ -931,9 +930,7 @@ SampleSummary SummariseSamples(std::vector<double> values) {
   return Summarise(values.data(), values.size(), &levels);
 }
 
-const char* BeliefTargetName(BeliefTarget target) {
-  return target == BeliefTarget::kCutZone ? "cut_zone" : "bunch";
-}
+const char* BeliefTargetName(BeliefTarget target) { return target == BeliefTarget::kCutZone ? "cut_zone" : "bunch"; }
 
 std::optional<BeliefTarget> BeliefTargetFromName(const std::string& name) {
   if (name == "cut_zone") return BeliefTarget::kCutZone;
@@ -954,7 +951,8 @@ bool BeliefOptions::IsValid(std::string* error) const {
   }
   if (!(std::isfinite(candidate_sigma) && candidate_sigma > 0)) return fail("candidate_sigma must be positive");
   if (!(visible_fraction_min > 0 && visible_fraction_min <= 1)) return fail("--v-min must be in (0, 1]");
-  if (!(std::isfinite(closest_reach_m) && closest_reach_m >= 0)) return fail("--closest-reach-m must be a non-negative number");
+  if (!(std::isfinite(closest_reach_m) && closest_reach_m >= 0))
+    return fail("--closest-reach-m must be a non-negative number");
   if (!(std::isfinite(leaf_clearance_m) && leaf_clearance_m >= 0)) {
     return fail("--leaf-clearance-m must be a non-negative number");
   }
@@ -987,9 +985,9 @@ TargetSpec ResolveTarget(const Session& session, const BeliefOptions& options) {
       spec.per_bunch.emplace_back(b["instance_id"].get<int64_t>(), b["cut_zone_radius_m"].get<double>());
     }
     // One radius for all when the ground truth's bunches agree (a cultivar constant).
-    if (!spec.per_bunch.empty() &&
-        std::all_of(spec.per_bunch.begin(), spec.per_bunch.end(),
-                    [&](const auto& p) { return p.second == spec.per_bunch.front().second; })) {
+    if (!spec.per_bunch.empty() && std::all_of(spec.per_bunch.begin(), spec.per_bunch.end(), [&](const auto& p) {
+          return p.second == spec.per_bunch.front().second;
+        })) {
       spec.fixed_radius_m = spec.per_bunch.front().second;
       spec.per_bunch.clear();
     }
@@ -1006,8 +1004,8 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
   if (recon.session_id != session.session_id) {
     throw InputError(Issue{file, "", "/session_id",
                            "reconstruction is of session '" + recon.session_id + "' but " +
-                               (session.root / kSessionFileName).string() + " has session_id '" +
-                               session.session_id + "'"});
+                               (session.root / kSessionFileName).string() + " has session_id '" + session.session_id +
+                               "'"});
   }
   std::vector<Issue> issues;
   for (size_t i = 0; i < recon.poses.size(); ++i) {
@@ -1024,11 +1022,10 @@ void CheckReconstructionMatchesSession(const Session& session, const Reconstruct
       for (size_t v = 0; v < leaf.may_occlude[o].view_ids.size(); ++v) {
         const int64_t id = leaf.may_occlude[o].view_ids[v];
         if (session.FindView(id)) continue;
-        issues.push_back(Issue{file, "leaf " + std::to_string(leaf.instance_id),
-                               "/leaves/" + std::to_string(l) + "/may_occlude/" + std::to_string(o) + "/view_ids/" +
-                                   std::to_string(v),
-                               "view " + std::to_string(id) + " is not in " +
-                                   (session.root / kSessionFileName).string()});
+        issues.push_back(Issue{
+            file, "leaf " + std::to_string(leaf.instance_id),
+            "/leaves/" + std::to_string(l) + "/may_occlude/" + std::to_string(o) + "/view_ids/" + std::to_string(v),
+            "view " + std::to_string(id) + " is not in " + (session.root / kSessionFileName).string()});
       }
     }
   }
@@ -1046,8 +1043,8 @@ namespace {
 std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
                                                  const std::vector<const LeafDisk*>& leaves,
                                                  const BeliefOptions& options, std::vector<std::string>* warnings) {
-  const std::string file =
-      options.recon_dir.empty() ? std::string(kReconstructionFileName) : (options.recon_dir / kReconstructionFileName).string();
+  const std::string file = options.recon_dir.empty() ? std::string(kReconstructionFileName)
+                                                     : (options.recon_dir / kReconstructionFileName).string();
   std::map<int64_t, LeafPolygonModel> out;
   std::vector<Issue> issues;
   std::map<int64_t, size_t> leaf_index;
@@ -1093,7 +1090,8 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
         // The outline about the depth disk's centre, as offsets from the
         // leaf's (fused) centre that the samples move.
         LeafPolygonModel model;
-        for (const Eigen::Vector3d& v : leaf->depth->outline->VerticesWorld(leaf->depth->centre, *leaf->depth->normal)) {
+        for (const Eigen::Vector3d& v :
+             leaf->depth->outline->VerticesWorld(leaf->depth->centre, *leaf->depth->normal)) {
           model.offsets_m.push_back(v - leaf->centre);
         }
         model.reference_radius_m = leaf->radius_m;
@@ -1122,7 +1120,8 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
       }
     }
     const bool degenerate = std::find(leaf->flags.begin(), leaf->flags.end(), "degenerate_rim") != leaf->flags.end();
-    if (problem.empty() && degenerate) problem = "normal: the rim keypoints are collinear (flag degenerate_rim), no leaf plane";
+    if (problem.empty() && degenerate)
+      problem = "normal: the rim keypoints are collinear (flag degenerate_rim), no leaf plane";
     LeafPolygonModel model;
     if (problem.empty()) {
       k.normal = leaf->normal.normalized();
@@ -1146,8 +1145,9 @@ std::map<int64_t, LeafPolygonModel> LeafPolygons(const Reconstruction& recon,
     if (options.occluder_fallback || undefined_upstream) {
       warnings->push_back(item + ": " + problem + "; judged by the disk criterion");
     } else {
-      issues.push_back(Issue{file, item, field,
-                             problem + " (--occluder-model disk, or --occluder-fallback to use the disk for such leaves)"});
+      issues.push_back(
+          Issue{file, item, field,
+                problem + " (--occluder-model disk, or --occluder-fallback to use the disk for such leaves)"});
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));
@@ -1218,8 +1218,7 @@ Belief ComputeBelief(const Session& session, const Reconstruction& recon, const 
   std::optional<Progress> progress;
   if (options.show_progress) progress.emplace("belief", tasks.size());
   ParallelFor(static_cast<int>(tasks.size()), options.num_threads, [&](int i) {
-    belief.entries[i] =
-        ComputeEntry(tasks[i], leaves, polygons, target, options, samples ? &(*samples)[i] : nullptr);
+    belief.entries[i] = ComputeEntry(tasks[i], leaves, polygons, target, options, samples ? &(*samples)[i] : nullptr);
     if (progress) progress->Advance();
   });
   if (progress) progress->Finish();
@@ -1235,19 +1234,20 @@ Json BeliefToJson(const Belief& belief) {
   for (const BeliefEntry& e : belief.entries) {
     Json leaves = Json::array();
     for (const LeafBelief& l : e.leaves) {
-      leaves.push_back(Json{
-          {"leaf_instance_id", l.leaf_instance_id},
-          {"named_by_may_occlude", l.named_by_may_occlude},
-          {"partial", l.partial},
-          {"cross_covariance", l.cross_covariance},
-          {"has_covariance", l.has_covariance},
-          {"delta_L_m", SummaryToJson(l.delta_L_m)},
-          {"L_m", SummaryToJson(l.L_m)},
-          {"d_star_m", OptionalSummaryToJson(l.d_star_m, l.d_star_fraction_defined)},
-          {"regime_probability",
-           {{"near_axis", l.p_near_axis}, {"lateral", l.p_lateral}, {"distant", l.p_distant},
-            {"not_between", l.p_not_between}}},
-          {"sign_probability", {{"plus", l.p_plus}, {"minus", l.p_minus}, {"zero", l.p_zero}}}});
+      leaves.push_back(Json{{"leaf_instance_id", l.leaf_instance_id},
+                            {"named_by_may_occlude", l.named_by_may_occlude},
+                            {"partial", l.partial},
+                            {"cross_covariance", l.cross_covariance},
+                            {"has_covariance", l.has_covariance},
+                            {"delta_L_m", SummaryToJson(l.delta_L_m)},
+                            {"L_m", SummaryToJson(l.L_m)},
+                            {"d_star_m", OptionalSummaryToJson(l.d_star_m, l.d_star_fraction_defined)},
+                            {"regime_probability",
+                             {{"near_axis", l.p_near_axis},
+                              {"lateral", l.p_lateral},
+                              {"distant", l.p_distant},
+                              {"not_between", l.p_not_between}}},
+                            {"sign_probability", {{"plus", l.p_plus}, {"minus", l.p_minus}, {"zero", l.p_zero}}}});
     }
     entries.push_back(Json{
         {"view_id", e.view_id},
@@ -1257,7 +1257,8 @@ Json BeliefToJson(const Belief& belief) {
         {"target_radius_m", e.target_radius_m},
         {"target_has_covariance", e.target_has_covariance},
         {"d_m", SummaryToJson(e.d_m)},
-        {"counts", {{"plus", e.count_plus}, {"minus", e.count_minus}, {"zero", e.count_zero}, {"total", e.count_total}}},
+        {"counts",
+         {{"plus", e.count_plus}, {"minus", e.count_minus}, {"zero", e.count_zero}, {"total", e.count_total}}},
         {"sign_probability", {{"plus", e.p_plus}, {"minus", e.p_minus}, {"zero", e.p_zero}}},
         {"weight_sum", e.weight_sum},
         {"ess", e.ess},
@@ -1281,14 +1282,14 @@ Json BeliefToJson(const Belief& belief) {
                {"closest_reach_m", belief.closest_reach_m},
                {"occluder_warnings", belief.occluder_warnings}};
   if (belief.leaf_clearance_m) options["leaf_clearance_m"] = *belief.leaf_clearance_m;
-  return Json{{"format", "seereach.belief"},
-              {"format_version", kBeliefFormatVersion},
-              {"session_id", belief.session_id},
-              {"options", options},
-              {"inputs",
-               {{"reconstruction_sha256", belief.reconstruction_sha256},
-                {"reconstruction_dir", belief.reconstruction_dir}}},
-              {"entries", entries}};
+  return Json{
+      {"format", "seereach.belief"},
+      {"format_version", kBeliefFormatVersion},
+      {"session_id", belief.session_id},
+      {"options", options},
+      {"inputs",
+       {{"reconstruction_sha256", belief.reconstruction_sha256}, {"reconstruction_dir", belief.reconstruction_dir}}},
+      {"entries", entries}};
 }
 
 Belief BeliefFromJson(const Json& j, const std::string& file) {
@@ -1341,7 +1342,8 @@ Belief BeliefFromJson(const Json& j, const std::string& file) {
     e.d_star_min_m = OptionalSummaryFromJson(je.at("d_star_min_m"));
     if (e.d_star_min_m) e.d_star_min_fraction_defined = je.at("d_star_min_m").at("fraction_defined").get<double>();
     e.axis_offset_rel = OptionalSummaryFromJson(je.at("axis_offset_rel"));
-    if (e.axis_offset_rel) e.axis_offset_fraction_defined = je.at("axis_offset_rel").at("fraction_defined").get<double>();
+    if (e.axis_offset_rel)
+      e.axis_offset_fraction_defined = je.at("axis_offset_rel").at("fraction_defined").get<double>();
     for (const Json& jl : je.at("leaves")) {
       LeafBelief l;
       l.leaf_instance_id = jl.at("leaf_instance_id").get<int64_t>();
@@ -1401,7 +1403,8 @@ std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file) {
     if (i > 0) {
       const BeliefEntry& p = belief.entries[i - 1];
       if (std::pair(p.view_id, p.bunch_instance_id) >= std::pair(e.view_id, e.bunch_instance_id)) {
-        issues.push_back(Issue{file, item, at, "entries are not sorted by (view_id, bunch_instance_id) without repeats"});
+        issues.push_back(
+            Issue{file, item, at, "entries are not sorted by (view_id, bunch_instance_id) without repeats"});
       }
     }
     if (e.count_plus + e.count_minus + e.count_zero != e.count_total) {
@@ -1410,15 +1413,15 @@ std::vector<Issue> CheckBelief(const Belief& belief, const std::string& file) {
                                  " but total = " + std::to_string(e.count_total)});
     } else if (e.count_total != belief.num_samples) {
       issues.push_back(Issue{file, item, at + "/counts/total",
-                             "total " + std::to_string(e.count_total) + " is not options.samples = " +
-                                 std::to_string(belief.num_samples)});
+                             "total " + std::to_string(e.count_total) +
+                                 " is not options.samples = " + std::to_string(belief.num_samples)});
     }
     probabilities(item, at + "/sign_probability", {e.p_plus, e.p_minus, e.p_zero});
     if (!(e.weight_sum > 0)) issues.push_back(Issue{file, item, at + "/weight_sum", "weight_sum must be positive"});
     if (!(e.ess > 0 && e.ess <= static_cast<double>(e.count_total) * (1 + kTol))) {
-      issues.push_back(Issue{file, item, at + "/ess",
-                             "effective sample size " + Json(e.ess).dump() + " is not in (0, " +
-                                 std::to_string(e.count_total) + "]"});
+      issues.push_back(Issue{
+          file, item, at + "/ess",
+          "effective sample size " + Json(e.ess).dump() + " is not in (0, " + std::to_string(e.count_total) + "]"});
     }
     if (!(e.target_radius_m >= 0)) {
       issues.push_back(Issue{file, item, at + "/target_radius_m", "negative target radius"});
@@ -1482,10 +1485,9 @@ BeliefSummary RunBelief(const BeliefOptions& options) {
   std::vector<BeliefEntrySamples> samples;
   Belief belief = ComputeBelief(session, recon, target, options, options.keep_samples ? &samples : nullptr);
   belief.reconstruction_sha256 = Sha256OfFile(options.recon_dir / kReconstructionFileName);
-  belief.reconstruction_dir =
-      std::filesystem::weakly_canonical(options.recon_dir)
-          .lexically_relative(std::filesystem::weakly_canonical(options.output_dir))
-          .generic_string();
+  belief.reconstruction_dir = std::filesystem::weakly_canonical(options.recon_dir)
+                                  .lexically_relative(std::filesystem::weakly_canonical(options.output_dir))
+                                  .generic_string();
   const Json json = BeliefToJson(belief);
   const std::vector<std::string> non_finite = FindNonFiniteNumbers(json);
   SEEREACH_CHECK(non_finite.empty(), "belief.json would hold a non-finite number at " +

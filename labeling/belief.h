@@ -144,7 +144,7 @@ struct BeliefEntry {
   int64_t bunch_instance_id = 0;
   Eigen::Vector3d camera_centre_m = Eigen::Vector3d::Zero();  // C (fixed)
   Eigen::Vector3d target_centre_m = Eigen::Vector3d::Zero();  // mean of B
-  double target_radius_m = 0;  // mean of r_B
+  double target_radius_m = 0;                                 // mean of r_B
   bool target_has_covariance = true;
   SampleSummary d_m;
   int64_t count_plus = 0, count_minus = 0, count_zero = 0, count_total = 0;
@@ -167,7 +167,7 @@ struct BeliefEntrySamples {
   std::vector<int8_t> sign;
   // Per leaf (outer), per sample (inner).
   std::vector<std::vector<double>> leaf_xyz, leaf_radius, L, delta_L, d_star;  // d_star: +inf when undefined
-  std::vector<std::vector<uint8_t>> regime;  // LeafRegime values
+  std::vector<std::vector<uint8_t>> regime;                                    // LeafRegime values
   std::vector<std::vector<int8_t>> leaf_sign;
 };
 
@@ -204,7 +204,7 @@ struct Belief {
 struct TargetSpec {
   BeliefTarget kind = BeliefTarget::kCutZone;
   std::string radius_source;
-  std::optional<double> fixed_radius_m;              // every bunch
+  std::optional<double> fixed_radius_m;               // every bunch
   std::vector<std::pair<int64_t, double>> per_bunch;  // instance id → cut-zone radius (ground truth)
 };
 TargetSpec ResolveTarget(const Session& session, const BeliefOptions& options);
@@ -242,7 +242,7 @@ struct BeliefSummary {
   int num_entries = 0;
   int num_views = 0;
   int num_bunches = 0;
-  int num_leaf_evaluations = 0;  // candidate leaves summed over entries
+  int num_leaf_evaluations = 0;       // candidate leaves summed over entries
   int64_t num_samples_evaluated = 0;  // (B, P, r_B, r_L) draws through the criterion
   int plus = 0, minus = 0, zero = 0;  // entries whose most probable sign is +1 / −1 / 0
   std::string target;

@@ -56,8 +56,8 @@ CalibrationResult ExpectedCalibrationError(std::span<const double> predicted, st
     bin.observed_frequency = static_cast<double>(acc.num_happened) / acc.count;
     bin.min_predicted = acc.min_predicted;
     bin.max_predicted = acc.max_predicted;
-    ece += static_cast<double>(acc.count) / static_cast<double>(n) *
-           std::abs(bin.mean_predicted - bin.observed_frequency);
+    ece +=
+        static_cast<double>(acc.count) / static_cast<double>(n) * std::abs(bin.mean_predicted - bin.observed_frequency);
     result.bins.push_back(bin);
   }
   result.ece = ece;

@@ -34,7 +34,7 @@ struct ReliabilityBin {
 
 struct CalibrationResult {
   int num_samples = 0;
-  double ece = 0;  // 0 when there are no samples
+  double ece = 0;                    // 0 when there are no samples
   std::vector<ReliabilityBin> bins;  // ascending in predicted probability
 };
 

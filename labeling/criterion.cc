@@ -23,42 +23,30 @@ SignResult Invalid(CriterionStatus status) {
 
 const char* CriterionStatusName(CriterionStatus status) {
   switch (status) {
-    case CriterionStatus::kOk:
-      return "ok";
-    case CriterionStatus::kCameraAtTarget:
-      return "camera at target (no approach axis)";
-    case CriterionStatus::kNonFiniteInput:
-      return "non-finite input";
-    case CriterionStatus::kNegativeRadius:
-      return "negative radius";
-    case CriterionStatus::kNegativeOffset:
-      return "negative lateral offset";
+    case CriterionStatus::kOk: return "ok";
+    case CriterionStatus::kCameraAtTarget: return "camera at target (no approach axis)";
+    case CriterionStatus::kNonFiniteInput: return "non-finite input";
+    case CriterionStatus::kNegativeRadius: return "negative radius";
+    case CriterionStatus::kNegativeOffset: return "negative lateral offset";
   }
   return "unknown status";
 }
 
 const char* LeafRegimeName(LeafRegime regime) {
   switch (regime) {
-    case LeafRegime::kInvalid:
-      return "invalid";
-    case LeafRegime::kNotCandidate:
-      return "not a candidate";
-    case LeafRegime::kNearAxis:
-      return "near-axis";
-    case LeafRegime::kLateral:
-      return "lateral";
-    case LeafRegime::kDistant:
-      return "distant";
+    case LeafRegime::kInvalid: return "invalid";
+    case LeafRegime::kNotCandidate: return "not a candidate";
+    case LeafRegime::kNearAxis: return "near-axis";
+    case LeafRegime::kLateral: return "lateral";
+    case LeafRegime::kDistant: return "distant";
   }
   return "unknown regime";
 }
 
-LeafGeometry ComputeLeafGeometry(const Eigen::Vector3d& camera_center_world,
-                                 const Eigen::Vector3d& target_center_world,
+LeafGeometry ComputeLeafGeometry(const Eigen::Vector3d& camera_center_world, const Eigen::Vector3d& target_center_world,
                                  const Eigen::Vector3d& leaf_center_world) {
   LeafGeometry geometry;
-  if (!camera_center_world.allFinite() || !target_center_world.allFinite() ||
-      !leaf_center_world.allFinite()) {
+  if (!camera_center_world.allFinite() || !target_center_world.allFinite() || !leaf_center_world.allFinite()) {
     geometry.status = CriterionStatus::kNonFiniteInput;
     return geometry;
   }
@@ -86,8 +74,7 @@ LeafGeometry ComputeLeafGeometry(const Eigen::Vector3d& camera_center_world,
   return geometry;
 }
 
-bool OnsetDistance(double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m,
-                   double* d_star_m) {
+bool OnsetDistance(double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m, double* d_star_m) {
   const double denominator = target_radius_m + leaf_radius_m - delta_L_m;
   if (!(denominator > 0.0)) return false;
   // Overflows to +inf only for a denominator near the smallest doubles, the
@@ -96,10 +83,9 @@ bool OnsetDistance(double L_m, double delta_L_m, double target_radius_m, double 
   return true;
 }
 
-SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double target_radius_m,
-                            double leaf_radius_m) {
-  if (!std::isfinite(d_m) || !std::isfinite(L_m) || !std::isfinite(delta_L_m) ||
-      !std::isfinite(target_radius_m) || !std::isfinite(leaf_radius_m)) {
+SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m) {
+  if (!std::isfinite(d_m) || !std::isfinite(L_m) || !std::isfinite(delta_L_m) || !std::isfinite(target_radius_m) ||
+      !std::isfinite(leaf_radius_m)) {
     return Invalid(CriterionStatus::kNonFiniteInput);
   }
   if (d_m < kMinCameraDistance_m) return Invalid(CriterionStatus::kCameraAtTarget);
@@ -123,8 +109,7 @@ SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double tar
     return result;
   }
 
-  result.has_d_star = OnsetDistance(L_m, delta_L_m, target_radius_m, leaf_radius_m,
-                                    &result.d_star_m);
+  result.has_d_star = OnsetDistance(L_m, delta_L_m, target_radius_m, leaf_radius_m, &result.d_star_m);
   if (!result.has_d_star) result.d_star_m = kInfinity;
 
   if (delta_L_m <= leaf_radius_m) {
@@ -150,11 +135,9 @@ SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double tar
   return result;
 }
 
-SignResult EvaluateLeaf(const LeafGeometry& geometry, double target_radius_m,
-                        double leaf_radius_m) {
+SignResult EvaluateLeaf(const LeafGeometry& geometry, double target_radius_m, double leaf_radius_m) {
   if (geometry.status != CriterionStatus::kOk) return Invalid(geometry.status);
-  return EvaluateApproach(geometry.d_m, geometry.L_m, geometry.delta_L_m, target_radius_m,
-                          leaf_radius_m);
+  return EvaluateApproach(geometry.d_m, geometry.L_m, geometry.delta_L_m, target_radius_m, leaf_radius_m);
 }
 
 ApproachSign CombineLeafSigns(std::span<const ApproachSign> leaf_signs) {

@@ -65,10 +65,10 @@ inline constexpr double kMinCameraDistance_m = 1e-9;
 
 enum class CriterionStatus : uint8_t {
   kOk = 0,
-  kCameraAtTarget,   // d < kMinCameraDistance_m: no approach axis
-  kNonFiniteInput,   // a coordinate or radius is NaN or infinite
-  kNegativeRadius,   // r_B < 0 or r_L < 0
-  kNegativeOffset,   // ΔL < 0 passed to EvaluateApproach
+  kCameraAtTarget,  // d < kMinCameraDistance_m: no approach axis
+  kNonFiniteInput,  // a coordinate or radius is NaN or infinite
+  kNegativeRadius,  // r_B < 0 or r_L < 0
+  kNegativeOffset,  // ΔL < 0 passed to EvaluateApproach
 };
 
 // Name for messages and reports ("ok", "camera at target", ...).
@@ -84,11 +84,11 @@ enum class ApproachSign : int8_t {
 inline int ToInt(ApproachSign sign) { return static_cast<int>(sign); }
 
 enum class LeafRegime : uint8_t {
-  kInvalid = 0,    // status != kOk
-  kNotCandidate,   // not 0 < L < d: leaf behind the target or behind the camera
-  kNearAxis,       // ΔL ≤ r_L
-  kLateral,        // r_L < ΔL < r_B + r_L
-  kDistant,        // ΔL ≥ r_B + r_L
+  kInvalid = 0,   // status != kOk
+  kNotCandidate,  // not 0 < L < d: leaf behind the target or behind the camera
+  kNearAxis,      // ΔL ≤ r_L
+  kLateral,       // r_L < ΔL < r_B + r_L
+  kDistant,       // ΔL ≥ r_B + r_L
 };
 
 const char* LeafRegimeName(LeafRegime regime);
@@ -98,10 +98,10 @@ const char* LeafRegimeName(LeafRegime regime);
 // C, B and P.
 struct LeafGeometry {
   CriterionStatus status = CriterionStatus::kOk;
-  double d_m = 0.0;                                     // |B - C|
-  Eigen::Vector3d u_world = Eigen::Vector3d::Zero();    // approach axis, unit (zero if invalid)
-  double L_m = 0.0;                                     // (B - P) · u
-  double delta_L_m = 0.0;                               // lateral offset of P from the axis
+  double d_m = 0.0;                                   // |B - C|
+  Eigen::Vector3d u_world = Eigen::Vector3d::Zero();  // approach axis, unit (zero if invalid)
+  double L_m = 0.0;                                   // (B - P) · u
+  double delta_L_m = 0.0;                             // lateral offset of P from the axis
 };
 
 // What the criterion says about one leaf.
@@ -123,24 +123,20 @@ struct SignResult {
 // d, u, L, ΔL from the camera centre C, target centre B and leaf centre P
 // (world coordinates, metres). Invalid when d < kMinCameraDistance_m or a
 // coordinate is not finite.
-LeafGeometry ComputeLeafGeometry(const Eigen::Vector3d& camera_center_world,
-                                 const Eigen::Vector3d& target_center_world,
+LeafGeometry ComputeLeafGeometry(const Eigen::Vector3d& camera_center_world, const Eigen::Vector3d& target_center_world,
                                  const Eigen::Vector3d& leaf_center_world);
 
 // Regime, d* and sign of one leaf of radius r_L for a target of radius r_B.
-SignResult EvaluateLeaf(const LeafGeometry& geometry, double target_radius_m,
-                        double leaf_radius_m);
+SignResult EvaluateLeaf(const LeafGeometry& geometry, double target_radius_m, double leaf_radius_m);
 
 // The same from the scalars directly, for callers that sample (d, L, ΔL)
 // rather than points. d_m must be ≥ kMinCameraDistance_m; delta_L_m ≥ 0.
-SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double target_radius_m,
-                            double leaf_radius_m);
+SignResult EvaluateApproach(double d_m, double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m);
 
 // d* = r_B L / (r_B + r_L - ΔL), the camera distance at which the leaf's
 // shadow touches the target's rim. Returns false (and leaves *d_star_m
 // alone) when ΔL ≥ r_B + r_L, where no finite onset exists.
-bool OnsetDistance(double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m,
-                   double* d_star_m);
+bool OnsetDistance(double L_m, double delta_L_m, double target_radius_m, double leaf_radius_m, double* d_star_m);
 
 // The view's sign from its leaves' signs: -1 if any leaf hurts, else +1 if
 // any helps, else 0. A hurting leaf dominates because approaching cannot

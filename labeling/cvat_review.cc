@@ -7,10 +7,10 @@
 #include <set>
 
 #include "core/atomic_file.h"
-#include "io/coco_io.h"
 #include "core/error.h"
 #include "core/json.h"
 #include "core/session.h"
+#include "io/coco_io.h"
 #include "labeling/audit.h"
 #include "labeling/soft_label.h"
 
@@ -65,9 +65,11 @@ std::string CvatMergeSummary::ToText() const {
 
 std::string CvatReviewXml(const Session& session, const std::vector<int64_t>& views, const std::string& task_name) {
   const Annotations& ann = *session.annotations;
-  std::string x = "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  <meta>\n"
-                  "    <task>\n      <name>" + XmlEscape(task_name) + "</name>\n      <size>" +
-                  std::to_string(views.size()) + "</size>\n      <mode>annotation</mode>\n      <labels>\n";
+  std::string x =
+      "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  <meta>\n"
+      "    <task>\n      <name>" +
+      XmlEscape(task_name) + "</name>\n      <size>" + std::to_string(views.size()) +
+      "</size>\n      <mode>annotation</mode>\n      <labels>\n";
   for (const KeypointCategory& c : ann.categories) {
     x += "        <label>\n          <name>" + XmlEscape(c.name) +
          "</name>\n          <type>skeleton</type>\n          <attributes>\n            <attribute>\n"
@@ -76,8 +78,9 @@ std::string CvatReviewXml(const Session& session, const std::vector<int64_t>& vi
          "              <values>0\n1000000000\n1</values>\n            </attribute>\n          </attributes>\n"
          "        </label>\n";
     for (const std::string& k : c.keypoint_names) {
-      x += "        <label>\n          <name>" + XmlEscape(k) + "</name>\n          <type>points</type>\n          <parent>" +
-           XmlEscape(c.name) + "</parent>\n        </label>\n";
+      x += "        <label>\n          <name>" + XmlEscape(k) +
+           "</name>\n          <type>points</type>\n          <parent>" + XmlEscape(c.name) +
+           "</parent>\n        </label>\n";
     }
   }
   x += "      </labels>\n    </task>\n  </meta>\n";
@@ -110,7 +113,8 @@ CvatReviewExportSummary ExportCvatReview(const CvatReviewExportOptions& options)
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("export cvat: " + error);
   if (!options.overwrite && fs::exists(options.output_dir)) {
-    throw UsageError("output " + options.output_dir.string() + " already exists; choose another path or pass --overwrite");
+    throw UsageError("output " + options.output_dir.string() +
+                     " already exists; choose another path or pass --overwrite");
   }
   const Session session = LoadSession(options.session_dir);
   const std::string session_file = (options.session_dir / kSessionFileName).string();
@@ -171,8 +175,8 @@ CvatReviewExportSummary ExportCvatReview(const CvatReviewExportOptions& options)
   }
   if (!issues.empty()) throw InputError(std::move(issues));
   if (summary.num_labels == 0) {
-    throw InputError(Issue{audit_file.string(), "", "/most_likely_wrong",
-                           "ranks no label of session " + session.session_id});
+    throw InputError(
+        Issue{audit_file.string(), "", "/most_likely_wrong", "ranks no label of session " + session.session_id});
   }
   if (summary.num_labels < options.top) {
     summary.warnings.push_back("the audit ranks " + std::to_string(summary.num_ranked_in_audit) +
@@ -191,12 +195,9 @@ CvatReviewExportSummary ExportCvatReview(const CvatReviewExportOptions& options)
   }
   if (!issues.empty()) throw InputError(std::move(issues));
 
-  const Json manifest{{"format", "seereach.cvat_review"},
-                      {"format_version", 1},
-                      {"session_id", session.session_id},
-                      {"annotations_file", kCvatReviewXmlFile},
-                      {"pixel_origin", "corner"},
-                      {"labels", entries}};
+  const Json manifest{{"format", "seereach.cvat_review"}, {"format_version", 1},
+                      {"session_id", session.session_id}, {"annotations_file", kCvatReviewXmlFile},
+                      {"pixel_origin", "corner"},         {"labels", entries}};
   RequireJsonSchema(manifest, "cvat_review.schema.json", kCvatReviewManifestFile);
   AtomicDirectory dir(options.output_dir, options.overwrite);
   for (int64_t id : views) {
@@ -252,9 +253,8 @@ CvatMergeSummary MergeCvatAnnotations(const CvatImportOptions& options) {
       continue;
     }
     const int64_t coco_id = images[i]["id"].get<int64_t>();
-    const bool has_annotations =
-        std::any_of(conv.coco["annotations"].begin(), conv.coco["annotations"].end(),
-                    [&](const Json& a) { return a["image_id"].get<int64_t>() == coco_id; });
+    const bool has_annotations = std::any_of(conv.coco["annotations"].begin(), conv.coco["annotations"].end(),
+                                             [&](const Json& a) { return a["image_id"].get<int64_t>() == coco_id; });
     if (!has_annotations) {
       issues.push_back(Issue{file, "line " + std::to_string(conv.image_lines[i]), "",
                              "image '" + name + "' has no skeletons and is not a view's image path of session " +

@@ -46,7 +46,7 @@ struct CvatReviewExportOptions {
 };
 
 struct CvatReviewExportSummary {
-  int num_labels = 0;  // ranked labels of this session taken (at most top)
+  int num_labels = 0;           // ranked labels of this session taken (at most top)
   int num_ranked_in_audit = 0;  // ranked labels of this session in audit.json
   int num_views = 0;
   int num_annotations = 0;

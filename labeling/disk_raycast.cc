@@ -25,9 +25,8 @@ void PlaneBasis(const Eigen::Vector3d& n, Eigen::Vector3d* e1, Eigen::Vector3d* 
 // closed leaf disk? The leaf plane must lie strictly between the two
 // (0 < s < 1 along the segment): a leaf in the target plane or through the
 // camera centre is not in front of the target.
-bool SegmentHitsLeaf(const Eigen::Vector3d& c, const Eigen::Vector3d& t,
-                     const Eigen::Vector3d& leaf_center, const Eigen::Vector3d& n,
-                     double leaf_radius_sq) {
+bool SegmentHitsLeaf(const Eigen::Vector3d& c, const Eigen::Vector3d& t, const Eigen::Vector3d& leaf_center,
+                     const Eigen::Vector3d& n, double leaf_radius_sq) {
   const Eigen::Vector3d ray = t - c;
   const double along = ray.dot(n);
   if (!(along > 0.0)) return false;
@@ -40,8 +39,7 @@ bool SegmentHitsLeaf(const Eigen::Vector3d& c, const Eigen::Vector3d& t,
 }  // namespace
 
 bool DiskScene::IsValid(std::string* error) const {
-  if (!target_center_world.allFinite() || !leaf_center_world.allFinite() ||
-      !normal_world.allFinite()) {
+  if (!target_center_world.allFinite() || !leaf_center_world.allFinite() || !normal_world.allFinite()) {
     *error = "scene coordinates must be finite";
     return false;
   }
@@ -94,8 +92,7 @@ Eigen::Vector3d CameraOnAxis(const DiskScene& scene, double d_m) {
   return scene.target_center_world - d_m * scene.normal_world;
 }
 
-DiskRaycastResult RaycastDiskTarget(const DiskScene& scene,
-                                    const Eigen::Vector3d& camera_center_world,
+DiskRaycastResult RaycastDiskTarget(const DiskScene& scene, const Eigen::Vector3d& camera_center_world,
                                     const DiskTargetSamples& samples, bool stop_at_first_block) {
   const Eigen::Vector3d& n = scene.normal_world;
   const Eigen::Vector3d& b = scene.target_center_world;
@@ -115,8 +112,7 @@ DiskRaycastResult RaycastDiskTarget(const DiskScene& scene,
   const Eigen::Vector3d extremal_point = b + scene.target_radius_m * extremal_direction;
   ++result.num_rays;
   result.extremal_rim_blocked =
-      SegmentHitsLeaf(camera_center_world, extremal_point, scene.leaf_center_world, n,
-                      leaf_radius_sq);
+      SegmentHitsLeaf(camera_center_world, extremal_point, scene.leaf_center_world, n, leaf_radius_sq);
   if (result.extremal_rim_blocked) {
     ++result.num_blocked;
     if (stop_at_first_block) return result;
@@ -124,19 +120,16 @@ DiskRaycastResult RaycastDiskTarget(const DiskScene& scene,
 
   const std::vector<Eigen::Vector2d>& points = samples.points();
   for (size_t i = 0; i < points.size(); ++i) {
-    const Eigen::Vector3d target_point =
-        b + scene.target_radius_m * (points[i].x() * e1 + points[i].y() * e2);
+    const Eigen::Vector3d target_point = b + scene.target_radius_m * (points[i].x() * e1 + points[i].y() * e2);
     ++result.num_rays;
-    if (!SegmentHitsLeaf(camera_center_world, target_point, scene.leaf_center_world, n,
-                         leaf_radius_sq)) {
+    if (!SegmentHitsLeaf(camera_center_world, target_point, scene.leaf_center_world, n, leaf_radius_sq)) {
       continue;
     }
     ++result.num_blocked;
     if (static_cast<int>(i) < samples.num_interior()) ++result.num_interior_blocked;
     if (stop_at_first_block) break;
   }
-  result.occluded_area_fraction =
-      static_cast<double>(result.num_interior_blocked) / result.num_interior;
+  result.occluded_area_fraction = static_cast<double>(result.num_interior_blocked) / result.num_interior;
   return result;
 }
 
@@ -149,16 +142,14 @@ double DiskOverlapArea(double r1_m, double r2_m, double center_distance_m) {
   const double cos1 = std::clamp((c * c + r1_m * r1_m - r2_m * r2_m) / (2.0 * c * r1_m), -1.0, 1.0);
   const double cos2 = std::clamp((c * c + r2_m * r2_m - r1_m * r1_m) / (2.0 * c * r2_m), -1.0, 1.0);
   const double kite = (-c + r1_m + r2_m) * (c + r1_m - r2_m) * (c - r1_m + r2_m) * (c + r1_m + r2_m);
-  return r1_m * r1_m * std::acos(cos1) + r2_m * r2_m * std::acos(cos2) -
-         0.5 * std::sqrt(std::max(kite, 0.0));
+  return r1_m * r1_m * std::acos(cos1) + r2_m * r2_m * std::acos(cos2) - 0.5 * std::sqrt(std::max(kite, 0.0));
 }
 
 double ShadowOverlapFraction(const DiskScene& scene, double d_m) {
   const Eigen::Vector3d target_to_leaf = scene.leaf_center_world - scene.target_center_world;
   const double leaf_depth_m = -target_to_leaf.dot(scene.normal_world);
   if (!(leaf_depth_m > 0.0 && leaf_depth_m < d_m)) return 0.0;
-  const double lateral_m =
-      (target_to_leaf + leaf_depth_m * scene.normal_world).norm();
+  const double lateral_m = (target_to_leaf + leaf_depth_m * scene.normal_world).norm();
   const double scale = d_m / (d_m - leaf_depth_m);
   const double r_b = scene.target_radius_m;
   // A point target is wholly hidden or wholly seen.

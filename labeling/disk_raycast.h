@@ -86,10 +86,8 @@ Eigen::Vector3d CameraOnAxis(const DiskScene& scene, double d_m);
 // the first blocked ray (for "is it occluded" questions); the counts are
 // then partial. The scene must be valid and the camera on the target's
 // front side.
-DiskRaycastResult RaycastDiskTarget(const DiskScene& scene,
-                                    const Eigen::Vector3d& camera_center_world,
-                                    const DiskTargetSamples& samples,
-                                    bool stop_at_first_block = false);
+DiskRaycastResult RaycastDiskTarget(const DiskScene& scene, const Eigen::Vector3d& camera_center_world,
+                                    const DiskTargetSamples& samples, bool stop_at_first_block = false);
 
 // Area of the intersection of two disks with radii r1, r2 whose centres are
 // center_distance apart (closed form, the circular lens).

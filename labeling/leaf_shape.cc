@@ -130,7 +130,8 @@ int ShadowPolygon(std::span<const Eigen::Vector3d> axial, double lo, double hi, 
 // empty when fewer than 3 vertices survive the clipping.
 void ShadowPolygonAnySize(std::span<const Eigen::Vector3d> axial, double d_cam, std::vector<Eigen::Vector3d>* scratch_a,
                           std::vector<Eigen::Vector3d>* scratch_b, std::vector<Eigen::Vector2d>* shadow) {
-  auto clip = [](std::span<const Eigen::Vector3d> in, double bound, bool keep_above, std::vector<Eigen::Vector3d>* out) {
+  auto clip = [](std::span<const Eigen::Vector3d> in, double bound, bool keep_above,
+                 std::vector<Eigen::Vector3d>* out) {
     out->clear();
     for (size_t i = 0; i < in.size(); ++i) {
       const Eigen::Vector3d& p = in[i];
@@ -146,7 +147,8 @@ void ShadowPolygonAnySize(std::span<const Eigen::Vector3d> axial, double d_cam, 
   if (scratch_a->size() < 3) return;
   clip(*scratch_a, d_cam * (1.0 - 1e-6), false, scratch_b);
   if (scratch_b->size() < 3) return;
-  for (const Eigen::Vector3d& p : *scratch_b) shadow->push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
+  for (const Eigen::Vector3d& p : *scratch_b)
+    shadow->push_back(Eigen::Vector2d(p.y(), p.z()) * (d_cam / (d_cam - p.x())));
 }
 
 struct ShadowAt {
@@ -195,12 +197,9 @@ ShadowAt Shadow(std::span<const Eigen::Vector3d> axial, double d_cam, double r_b
 
 const char* OccluderModelName(OccluderModel model) {
   switch (model) {
-    case OccluderModel::kDisk:
-      return "disk";
-    case OccluderModel::kLobedPolygon:
-      return "lobed_polygon";
-    case OccluderModel::kDepthOutline:
-      return "depth_outline";
+    case OccluderModel::kDisk: return "disk";
+    case OccluderModel::kLobedPolygon: return "lobed_polygon";
+    case OccluderModel::kDepthOutline: return "depth_outline";
   }
   return "unknown";
 }
@@ -422,10 +421,11 @@ PolygonSignResult EvaluatePolygonLeaf(const Eigen::Vector3d& camera_world, const
     if (poly.empty()) return s;
     s.num_vertices = static_cast<int>(poly.size());
     s.contains_axis = ContainsOrigin(poly);
-    s.hidden_fraction = target_radius_m > 0 ? std::clamp(CirclePolygonOverlapArea(target_radius_m, poly) /
-                                                             (M_PI * target_radius_m * target_radius_m),
-                                                         0.0, 1.0)
-                                            : (s.contains_axis ? 1.0 : 0.0);
+    s.hidden_fraction =
+        target_radius_m > 0
+            ? std::clamp(CirclePolygonOverlapArea(target_radius_m, poly) / (M_PI * target_radius_m * target_radius_m),
+                         0.0, 1.0)
+            : (s.contains_axis ? 1.0 : 0.0);
     return s;
   };
 
@@ -474,8 +474,8 @@ namespace {
 // The shadow of a polygon on the target plane from the camera at distance
 // d_cam on the axis of `f` (the part of the leaf strictly between the
 // planes, as Shadow), any vertex count.
-void ShadowOf(const AxisFrame& f, const Eigen::Vector3d& target, std::span<const Eigen::Vector3d> polygon,
-              double d_cam, std::vector<Eigen::Vector3d>* axial, std::vector<Eigen::Vector3d>* scratch_a,
+void ShadowOf(const AxisFrame& f, const Eigen::Vector3d& target, std::span<const Eigen::Vector3d> polygon, double d_cam,
+              std::vector<Eigen::Vector3d>* axial, std::vector<Eigen::Vector3d>* scratch_a,
               std::vector<Eigen::Vector3d>* scratch_b, std::vector<Eigen::Vector2d>* shadow) {
   axial->clear();
   for (const Eigen::Vector3d& p : polygon) {
@@ -560,9 +560,8 @@ ApproachSign CombinePolygonLeaves(const Eigen::Vector3d& camera_world, const Eig
   }
   if (shading.size() < 2) return combined;
   const bool hidden_alone = max_now > threshold;
-  if (!hidden_alone &&
-      (sum_now <= threshold ||
-       PolygonsHiddenFraction(camera_world, target_world, target_radius_m, shading) <= threshold)) {
+  if (!hidden_alone && (sum_now <= threshold ||
+                        PolygonsHiddenFraction(camera_world, target_world, target_radius_m, shading) <= threshold)) {
     return ApproachSign::kNone;
   }
   // Hidden now, by one leaf (each hiding leaf clears at the end of the

@@ -189,8 +189,7 @@ inline constexpr int kUnionChords = 128;
 // closed form of one polygon it is within 1.5e-3 (the midpoint rule
 // over the strips; tests). The target's radius must be positive.
 double PolygonsHiddenFraction(const Eigen::Vector3d& camera_world, const Eigen::Vector3d& target_world,
-                              double target_radius_m,
-                              std::span<const std::span<const Eigen::Vector3d>> polygons_world);
+                              double target_radius_m, std::span<const std::span<const Eigen::Vector3d>> polygons_world);
 
 // Area of the intersection of the circle of radius r at the origin and the
 // simple polygon `vertices` (either orientation), in closed form.

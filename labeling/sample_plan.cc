@@ -99,13 +99,13 @@ LabelSet ReadLabelSet(const fs::path& label_dir) {
       issues.push_back(Issue{set.labels_file, LineItem(line), field, message});
     };
     if (l.session_id != set.session_id) {
-      fail("/session_id", "is '" + l.session_id + "', but " + set.summary_file + " is for session '" +
-                              set.session_id + "'");
+      fail("/session_id",
+           "is '" + l.session_id + "', but " + set.summary_file + " is for session '" + set.session_id + "'");
     } else if (!((l.target_centre_m - l.camera_centre_m).norm() > 0)) {
       fail("/target_centre_m", "equals camera_centre_m: the label has no approach axis");
     } else if (!seen.insert({l.view_id, l.bunch_instance_id}).second) {
-      fail("/view_id", "view " + std::to_string(l.view_id) + " × bunch " + std::to_string(l.bunch_instance_id) +
-                           " appears twice");
+      fail("/view_id",
+           "view " + std::to_string(l.view_id) + " × bunch " + std::to_string(l.bunch_instance_id) + " appears twice");
     } else {
       LabelAxis a;
       a.line = line;
@@ -148,7 +148,8 @@ bool SamplePlanOptions::IsValid(std::string* error) const {
 }
 
 int SamplePlan::NumInBand() const {
-  return static_cast<int>(std::count_if(samples.begin(), samples.end(), [](const PlannedSample& s) { return s.in_band; }));
+  return static_cast<int>(
+      std::count_if(samples.begin(), samples.end(), [](const PlannedSample& s) { return s.in_band; }));
 }
 
 Pose LookAtPose(const Eigen::Vector3d& centre_m, const Eigen::Vector3d& target_m) {
@@ -171,9 +172,9 @@ namespace {
 // ε and F out of range are bad input, as for `seereach label` (exit 1).
 void RequireBandOptions(const SamplePlanOptions& options) {
   if (!(options.band_fraction >= 0 && options.band_fraction <= 1)) {
-    throw InputError(Issue{"command line", "", "--band-fraction",
-                           "the share of the budget in the band must be in [0, 1], not " +
-                               Json(options.band_fraction).dump()});
+    throw InputError(
+        Issue{"command line", "", "--band-fraction",
+              "the share of the budget in the band must be in [0, 1], not " + Json(options.band_fraction).dump()});
   }
   if (options.band_eps && !(std::isfinite(*options.band_eps) && *options.band_eps >= 0 && *options.band_eps < 1)) {
     throw InputError(Issue{"command line", "", "--band-eps",
@@ -197,7 +198,8 @@ SamplePlan ComputeSamplePlan(const LabelSet& labels, const SamplePlanOptions& op
   plan.band_fraction = options.band_fraction;
   plan.budget = options.budget;
   plan.seed = options.seed;
-  plan.plan_id = labels.session_id + "-plan-" + SampleStrategyName(options.strategy) + "-" + std::to_string(options.seed);
+  plan.plan_id =
+      labels.session_id + "-plan-" + SampleStrategyName(options.strategy) + "-" + std::to_string(options.seed);
 
   // ε: as asked, else the one the labels were made with (they must agree).
   if (options.band_eps) {
@@ -218,9 +220,10 @@ SamplePlan ComputeSamplePlan(const LabelSet& labels, const SamplePlanOptions& op
 
   // Reachable range: from the options, else the simulator's closest reach
   // and farthest standoff recorded in the session provenance.
-  const Json* capture = labels.session_provenance.contains("capture") && labels.session_provenance["capture"].is_object()
-                            ? &labels.session_provenance["capture"]
-                            : nullptr;
+  const Json* capture =
+      labels.session_provenance.contains("capture") && labels.session_provenance["capture"].is_object()
+          ? &labels.session_provenance["capture"]
+          : nullptr;
   auto from_provenance = [&](const char* key, const char* flag) {
     if (!capture || !capture->contains(key) || !(*capture)[key].is_number()) {
       throw InputError(Issue{labels.summary_file, "", std::string("/session_provenance/capture/") + key,
@@ -228,8 +231,10 @@ SamplePlan ComputeSamplePlan(const LabelSet& labels, const SamplePlanOptions& op
     }
     return (*capture)[key].get<double>();
   };
-  plan.min_distance_m = options.min_distance_m ? *options.min_distance_m : from_provenance("closest_reach_m", "--min-distance-m");
-  plan.max_distance_m = options.max_distance_m ? *options.max_distance_m : from_provenance("standoff_max_m", "--max-distance-m");
+  plan.min_distance_m =
+      options.min_distance_m ? *options.min_distance_m : from_provenance("closest_reach_m", "--min-distance-m");
+  plan.max_distance_m =
+      options.max_distance_m ? *options.max_distance_m : from_provenance("standoff_max_m", "--max-distance-m");
   plan.distance_range_source = options.min_distance_m && options.max_distance_m ? "options" : "session_provenance";
   if (!(plan.min_distance_m > 0 && plan.max_distance_m > plan.min_distance_m)) {
     throw InputError(Issue{labels.summary_file, "", "/session_provenance/capture",
@@ -251,14 +256,15 @@ SamplePlan ComputeSamplePlan(const LabelSet& labels, const SamplePlanOptions& op
     plan.band_budget_requested = static_cast<int>(std::lround(options.band_fraction * options.budget));
     plan.band_budget_planned = band_by_bunch.empty() ? 0 : plan.band_budget_requested;
     if (plan.band_budget_planned < plan.band_budget_requested) {
-      SEEREACH_LOG_WARN("sample: no label of session {} has a d* band inside [{}, {}] m; the {} band samples "
-                        "are drawn over the whole range",
-                        labels.session_id, lo, hi, plan.band_budget_requested);
+      SEEREACH_LOG_WARN(
+          "sample: no label of session {} has a d* band inside [{}, {}] m; the {} band samples "
+          "are drawn over the whole range",
+          labels.session_id, lo, hi, plan.band_budget_requested);
     }
   }
 
-  auto add_samples = [&](const std::map<int64_t, std::vector<const LabelAxis*>>& groups, int n,
-                         uint64_t order_stream, bool band) {
+  auto add_samples = [&](const std::map<int64_t, std::vector<const LabelAxis*>>& groups, int n, uint64_t order_stream,
+                         bool band) {
     const std::vector<int> counts = Allocate(n, static_cast<int>(groups.size()), options.seed, order_stream);
     int g = 0;
     for (const auto& [bunch, members] : groups) {
@@ -302,8 +308,8 @@ Json SamplePlanToJson(const SamplePlan& plan) {
                            {"strategy", SampleStrategyName(plan.strategy)},
                            {"drawn_from", s.drawn_from_band ? "band" : "range"}});
   }
-  const int drawn_from_band = static_cast<int>(std::count_if(
-      plan.samples.begin(), plan.samples.end(), [](const PlannedSample& s) { return s.drawn_from_band; }));
+  const int drawn_from_band = static_cast<int>(std::count_if(plan.samples.begin(), plan.samples.end(),
+                                                             [](const PlannedSample& s) { return s.drawn_from_band; }));
   return Json{{"format", kSamplePlanFormat},
               {"format_version", kSamplePlanFormatVersion},
               {"plan_id", plan.plan_id},
@@ -363,8 +369,8 @@ SamplePlan ReadSamplePlan(const fs::path& plan_file) {
   }
   const Json& samples = j["samples"];
   if (summary["num_samples"].get<size_t>() != samples.size()) {
-    fail("", "/summary/num_samples", "says " + summary["num_samples"].dump() + ", but the plan has " +
-                                         std::to_string(samples.size()) + " samples");
+    fail("", "/summary/num_samples",
+         "says " + summary["num_samples"].dump() + ", but the plan has " + std::to_string(samples.size()) + " samples");
   }
   for (size_t i = 0; i < samples.size(); ++i) {
     const Json& sj = samples[i];
@@ -396,7 +402,8 @@ SamplePlan ReadSamplePlan(const fs::path& plan_file) {
     const Eigen::Vector3d to_target = s.target_centre_m - s.world_from_cam.translation;
     if (std::abs(to_target.norm() - s.d_m) > kPlanDistanceTolerance * std::max(1.0, s.d_m)) {
       fail(item, at + "/d_m", "is not the distance from world_from_cam's centre to target_centre_m");
-    } else if ((s.world_from_cam.rotation * Eigen::Vector3d::UnitZ() - to_target.normalized()).norm() > kPlanAimTolerance) {
+    } else if ((s.world_from_cam.rotation * Eigen::Vector3d::UnitZ() - to_target.normalized()).norm() >
+               kPlanAimTolerance) {
       fail(item, at + "/world_from_cam/rotation_wxyz", "does not look at target_centre_m");
     }
     if (s.in_band != InBand(s.d_m, s.d_star_m, plan.band_eps)) {

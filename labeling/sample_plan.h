@@ -87,9 +87,9 @@ struct SamplePlanOptions {
   std::filesystem::path output_file;  // plan.json
   bool overwrite = false;
   SampleStrategy strategy = SampleStrategy::kBoundary;
-  double band_fraction = 0.5;          // F: share of the budget drawn inside the band
-  std::optional<double> band_eps;      // ε; default: the labels' band_eps
-  int budget = 200;                    // N: planned samples in all
+  double band_fraction = 0.5;      // F: share of the budget drawn inside the band
+  std::optional<double> band_eps;  // ε; default: the labels' band_eps
+  int budget = 200;                // N: planned samples in all
   // Reachable camera-to-target distances; default from the session
   // provenance (the simulator's closest reach to its farthest standoff).
   std::optional<double> min_distance_m;
@@ -125,7 +125,7 @@ struct SamplePlan {
   double max_distance_m = 0.0;
   std::string distance_range_source;  // "session_provenance" or "options"
   int num_bunches = 0;
-  int num_band_bunches = 0;     // bunches with at least one label whose band meets the range
+  int num_band_bunches = 0;       // bunches with at least one label whose band meets the range
   int band_budget_requested = 0;  // round(F·N) (boundary), 0 (uniform)
   int band_budget_planned = 0;    // less when no label has a band in range
   std::vector<PlannedSample> samples;

@@ -92,12 +92,9 @@ std::string CsvText(const std::string& s) {
 
 const char* HardLabelName(HardLabel label) {
   switch (label) {
-    case HardLabel::kHelps:
-      return "helps";
-    case HardLabel::kHurts:
-      return "hurts";
-    case HardLabel::kAmbiguous:
-      return "ambiguous";
+    case HardLabel::kHelps: return "helps";
+    case HardLabel::kHurts: return "hurts";
+    case HardLabel::kAmbiguous: return "ambiguous";
   }
   return "ambiguous";
 }
@@ -167,36 +164,36 @@ std::vector<SoftLabel> ComputeLabels(const Belief& belief, double band_eps) {
 }
 
 Json LabelToJson(const SoftLabel& l) {
-  return Json{{"session_id", l.session_id},
-              {"view_id", l.view_id},
-              {"bunch_instance_id", l.bunch_instance_id},
-              {"counts", {{"plus", l.count_plus}, {"minus", l.count_minus}, {"zero", l.count_zero}, {"total", l.count_total}}},
-              {"p_plus", l.p_plus},
-              {"p_minus", l.p_minus},
-              {"p_zero", l.p_zero},
-              {"m", l.m},
-              {"target", {{"helps", l.helps}, {"hurts", l.hurts}, {"ambiguous", l.ambiguous}}},
-              {"hard_label", HardLabelName(l.hard_label)},
-              {"u", l.u},
-              {"entropy", l.entropy_bits},
-              {"d_m", l.d_m},
-              {"d_star_min_m", NumberOrNull(l.d_star_min_m)},
-              {"d_star_min_q05_m", NumberOrNull(l.d_star_min_q05_m)},
-              {"d_star_min_q95_m", NumberOrNull(l.d_star_min_q95_m)},
-              {"axis_offset_rel", NumberOrNull(l.axis_offset_rel)},
-              {"axis_offset_rel_q05", NumberOrNull(l.axis_offset_rel_q05)},
-              {"axis_offset_rel_q95", NumberOrNull(l.axis_offset_rel_q95)},
-              {"in_band", l.in_band},
-              {"in_band_d_star", l.in_band_d_star},
-              {"in_band_axis", l.in_band_axis},
-              {"band_eps", l.band_eps},
-              {"regime", l.regime},
-              {"deciding_leaf_instance_id",
-               l.deciding_leaf_instance_id ? Json(*l.deciding_leaf_instance_id) : Json(nullptr)},
-              {"num_candidate_leaves", l.num_candidate_leaves},
-              {"camera_centre_m", Vec3(l.camera_centre_m)},
-              {"target_centre_m", Vec3(l.target_centre_m)},
-              {"occluder_model", l.occluder_model}};
+  return Json{
+      {"session_id", l.session_id},
+      {"view_id", l.view_id},
+      {"bunch_instance_id", l.bunch_instance_id},
+      {"counts", {{"plus", l.count_plus}, {"minus", l.count_minus}, {"zero", l.count_zero}, {"total", l.count_total}}},
+      {"p_plus", l.p_plus},
+      {"p_minus", l.p_minus},
+      {"p_zero", l.p_zero},
+      {"m", l.m},
+      {"target", {{"helps", l.helps}, {"hurts", l.hurts}, {"ambiguous", l.ambiguous}}},
+      {"hard_label", HardLabelName(l.hard_label)},
+      {"u", l.u},
+      {"entropy", l.entropy_bits},
+      {"d_m", l.d_m},
+      {"d_star_min_m", NumberOrNull(l.d_star_min_m)},
+      {"d_star_min_q05_m", NumberOrNull(l.d_star_min_q05_m)},
+      {"d_star_min_q95_m", NumberOrNull(l.d_star_min_q95_m)},
+      {"axis_offset_rel", NumberOrNull(l.axis_offset_rel)},
+      {"axis_offset_rel_q05", NumberOrNull(l.axis_offset_rel_q05)},
+      {"axis_offset_rel_q95", NumberOrNull(l.axis_offset_rel_q95)},
+      {"in_band", l.in_band},
+      {"in_band_d_star", l.in_band_d_star},
+      {"in_band_axis", l.in_band_axis},
+      {"band_eps", l.band_eps},
+      {"regime", l.regime},
+      {"deciding_leaf_instance_id", l.deciding_leaf_instance_id ? Json(*l.deciding_leaf_instance_id) : Json(nullptr)},
+      {"num_candidate_leaves", l.num_candidate_leaves},
+      {"camera_centre_m", Vec3(l.camera_centre_m)},
+      {"target_centre_m", Vec3(l.target_centre_m)},
+      {"occluder_model", l.occluder_model}};
 }
 
 SoftLabel LabelFromJson(const Json& j, const std::string& file, int line) {
@@ -282,7 +279,8 @@ std::vector<Issue> CheckLabel(const SoftLabel& l, const std::string& file, int l
   const SoftLabel expect = ComputeLabel(e, l.session_id, l.band_eps);
   auto same = [&](const char* field, double got, double want) {
     if (std::abs(got - want) > kTol) {
-      add(field, Json(got).dump() + " does not follow from p_plus, p_minus, p_zero (expected " + Json(want).dump() + ")");
+      add(field,
+          Json(got).dump() + " does not follow from p_plus, p_minus, p_zero (expected " + Json(want).dump() + ")");
     }
   };
   same("/m", l.m, expect.m);
@@ -427,8 +425,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
   // A negative band is bad input, not a usage error (exit 1).
   if (!(std::isfinite(options.band_eps) && options.band_eps >= 0)) {
     throw InputError(Issue{"command line", "", "--band-eps",
-                           "the band half-width epsilon must be a number >= 0, not " +
-                               Json(options.band_eps).dump()});
+                           "the band half-width epsilon must be a number >= 0, not " + Json(options.band_eps).dump()});
   }
   std::string error;
   if (!options.IsValid(&error)) throw UsageError(error);
@@ -450,11 +447,11 @@ LabelSummary RunLabel(const LabelOptions& options) {
         options.recon_dir.empty() ? options.belief_dir / belief.reconstruction_dir : options.recon_dir;
     const std::filesystem::path recon_file = recon_dir / kReconstructionFileName;
     if (!std::filesystem::exists(recon_file)) {
-      throw InputError(Issue{belief_file.string(), "", "/inputs/reconstruction_dir",
-                             std::string(other_model ? "--occluder-model (another model than the belief's)"
-                                                     : "--inflate-cov") +
-                                 " needs the reconstruction the belief was made from, but " +
-                                 recon_file.string() + " does not exist (pass --recon)"});
+      throw InputError(
+          Issue{belief_file.string(), "", "/inputs/reconstruction_dir",
+                std::string(other_model ? "--occluder-model (another model than the belief's)" : "--inflate-cov") +
+                    " needs the reconstruction the belief was made from, but " + recon_file.string() +
+                    " does not exist (pass --recon)"});
     }
     if (Sha256OfFile(recon_file) != belief.reconstruction_sha256) {
       throw InputError(Issue{recon_file.string(), "", "",
@@ -515,7 +512,8 @@ LabelSummary RunLabel(const LabelOptions& options) {
       {"session_id", session.session_id},
       {"session_provenance", session.provenance},
       {"options",
-       {{"band_eps", options.band_eps}, {"inflate_cov", options.inflate_cov},
+       {{"band_eps", options.band_eps},
+        {"inflate_cov", options.inflate_cov},
         {"belief_recomputed", summary.belief_recomputed}}},
       {"belief_options",
        {{"samples", belief.num_samples},
@@ -538,8 +536,7 @@ LabelSummary RunLabel(const LabelOptions& options) {
        {{"in_band", summary.in_band ? Json(summary.mean_u_in_band) : Json(nullptr)},
         {"outside_band", outside ? Json(summary.mean_u_outside_band) : Json(nullptr)}}},
       {"files", {{"labels", kLabelsFileName}, {"csv", kLabelsCsvFileName}}}};
-  RequireJsonSchema(summary_json, "label_summary.schema.json",
-                    (options.output_dir / kLabelSummaryFileName).string());
+  RequireJsonSchema(summary_json, "label_summary.schema.json", (options.output_dir / kLabelSummaryFileName).string());
 
   summary.labels_file = options.output_dir / kLabelsFileName;
   summary.csv_file = options.output_dir / kLabelsCsvFileName;

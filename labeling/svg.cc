@@ -253,16 +253,16 @@ std::string Plot::Render() const {
     for (double t : xt) {
       if (!show_x_ticks_ || t < f.x_lo || t > f.x_hi) continue;
       const double x = f.X(t);
-      out << "<line x1=\"" << n(x) << "\" y1=\"" << n(f.top) << "\" x2=\"" << n(x) << "\" y2=\""
-          << n(f.top + f.height) << "\" stroke=\"#eeeeee\"/>";
+      out << "<line x1=\"" << n(x) << "\" y1=\"" << n(f.top) << "\" x2=\"" << n(x) << "\" y2=\"" << n(f.top + f.height)
+          << "\" stroke=\"#eeeeee\"/>";
       out << "<text x=\"" << n(x) << "\" y=\"" << n(f.top + f.height + 14)
           << "\" text-anchor=\"middle\" class=\"tick\">" << FormatNumber(t, xd) << "</text>\n";
     }
     for (double t : yt) {
       if (!show_y_ticks_ || t < f.y_lo || t > f.y_hi) continue;
       const double y = f.Y(t, y_down_);
-      out << "<line x1=\"" << n(f.left) << "\" y1=\"" << n(y) << "\" x2=\"" << n(f.left + f.width) << "\" y2=\""
-          << n(y) << "\" stroke=\"#eeeeee\"/>";
+      out << "<line x1=\"" << n(f.left) << "\" y1=\"" << n(y) << "\" x2=\"" << n(f.left + f.width) << "\" y2=\"" << n(y)
+          << "\" stroke=\"#eeeeee\"/>";
       out << "<text x=\"" << n(f.left - 4) << "\" y=\"" << n(y + 4) << "\" text-anchor=\"end\" class=\"tick\">"
           << FormatNumber(t, yd) << "</text>\n";
     }
@@ -282,9 +282,9 @@ std::string Plot::Render() const {
   if (image_) {
     const double x0 = f.X(image_->x0), x1 = f.X(image_->x1);
     const double ya = f.Y(image_->y0, y_down_), yb = f.Y(image_->y1, y_down_);
-    out << "<image class=\"mark\" href=\"" << EscapeXml(image_->href) << "\" x=\"" << n(std::min(x0, x1))
-        << "\" y=\"" << n(std::min(ya, yb)) << "\" width=\"" << n(std::abs(x1 - x0)) << "\" height=\""
-        << n(std::abs(yb - ya)) << "\" preserveAspectRatio=\"none\"/>\n";
+    out << "<image class=\"mark\" href=\"" << EscapeXml(image_->href) << "\" x=\"" << n(std::min(x0, x1)) << "\" y=\""
+        << n(std::min(ya, yb)) << "\" width=\"" << n(std::abs(x1 - x0)) << "\" height=\"" << n(std::abs(yb - ya))
+        << "\" preserveAspectRatio=\"none\"/>\n";
   }
 
   auto points_attr = [&](const std::vector<std::pair<double, double>>& xy) {
@@ -304,18 +304,17 @@ std::string Plot::Render() const {
       case MarkKind::kBar: {
         const double x0 = f.X(m.xy[0].first), x1 = f.X(m.xy[1].first);
         const double y0 = f.Y(m.xy[0].second, y_down_), y1 = f.Y(m.xy[1].second, y_down_);
-        out << "<rect class=\"mark\" x=\"" << n(std::min(x0, x1)) << "\" y=\"" << n(std::min(y0, y1))
-            << "\" width=\"" << n(std::abs(x1 - x0)) << "\" height=\"" << n(std::abs(y1 - y0)) << "\" fill=\""
-            << m.colour << "\">";
+        out << "<rect class=\"mark\" x=\"" << n(std::min(x0, x1)) << "\" y=\"" << n(std::min(y0, y1)) << "\" width=\""
+            << n(std::abs(x1 - x0)) << "\" height=\"" << n(std::abs(y1 - y0)) << "\" fill=\"" << m.colour << "\">";
         if (!m.text.empty()) out << "<title>" << EscapeXml(m.text) << "</title>";
         out << "</rect>\n";
         break;
       }
       case MarkKind::kLine:
         out << "<line class=\"mark\" x1=\"" << n(f.X(m.xy[0].first)) << "\" y1=\"" << n(f.Y(m.xy[0].second, y_down_))
-            << "\" x2=\"" << n(f.X(m.xy[1].first)) << "\" y2=\"" << n(f.Y(m.xy[1].second, y_down_))
-            << "\" stroke=\"" << m.colour << "\" stroke-width=\"" << n(m.size) << "\""
-            << (m.flag ? " stroke-dasharray=\"4 3\"" : "") << "/>\n";
+            << "\" x2=\"" << n(f.X(m.xy[1].first)) << "\" y2=\"" << n(f.Y(m.xy[1].second, y_down_)) << "\" stroke=\""
+            << m.colour << "\" stroke-width=\"" << n(m.size) << "\"" << (m.flag ? " stroke-dasharray=\"4 3\"" : "")
+            << "/>\n";
         break;
       case MarkKind::kPolyline:
         out << '<' << (m.flag ? "polygon" : "polyline") << " class=\"mark\" points=\"" << points_attr(m.xy)
@@ -334,9 +333,8 @@ std::string Plot::Render() const {
             << "\" class=\"note\" fill=\"" << m.colour << "\">" << EscapeXml(m.text) << "</text>\n";
         break;
       case MarkKind::kPoint:
-        out << "<circle class=\"mark\" cx=\"" << n(f.X(m.xy[0].first)) << "\" cy=\""
-            << n(f.Y(m.xy[0].second, y_down_)) << "\" r=\"" << n(m.size) << "\" fill=\"" << m.colour
-            << "\" fill-opacity=\"0.8\">";
+        out << "<circle class=\"mark\" cx=\"" << n(f.X(m.xy[0].first)) << "\" cy=\"" << n(f.Y(m.xy[0].second, y_down_))
+            << "\" r=\"" << n(m.size) << "\" fill=\"" << m.colour << "\" fill-opacity=\"0.8\">";
         if (!m.text.empty()) out << "<title>" << EscapeXml(m.text) << "</title>";
         out << "</circle>\n";
         break;
@@ -346,8 +344,8 @@ std::string Plot::Render() const {
   if (clip_) out << "</svg>\n";
   double lx = f.left;
   for (const auto& [label, colour] : legend_) {
-    out << "<rect x=\"" << n(lx) << "\" y=\"" << n(kMarginTop - 4) << "\" width=\"10\" height=\"10\" fill=\""
-        << colour << "\"/><text x=\"" << n(lx + 14) << "\" y=\"" << n(kMarginTop + 5) << "\" class=\"legend\">"
+    out << "<rect x=\"" << n(lx) << "\" y=\"" << n(kMarginTop - 4) << "\" width=\"10\" height=\"10\" fill=\"" << colour
+        << "\"/><text x=\"" << n(lx + 14) << "\" y=\"" << n(kMarginTop + 5) << "\" class=\"legend\">"
         << EscapeXml(label) << "</text>\n";
     lx += 24 + 6.5 * static_cast<double>(label.size());
   }

@@ -86,7 +86,7 @@ class Plot {
     double a = 0, b = 0, angle_deg = 0;
     bool flag = false;  // dashed line / closed polyline
     double opacity = 1;
-    std::string text;   // tooltip or label
+    std::string text;  // tooltip or label
   };
   struct Frame;
   Frame ComputeFrame() const;

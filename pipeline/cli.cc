@@ -77,14 +77,16 @@ namespace {
 
 void PrintCommandList(const CLI::App& app) {
   std::printf("seereach %s — sign-aware vineyard harvesting toolkit\n\n", SEEREACH_VERSION);
-  std::printf("usage: seereach <command> [options]\n       seereach help <command>\n"
-              "       seereach help options [STAGE]   (every stage option: flag, pipeline key, default, range)\n\n"
-              "commands:\n");
+  std::printf(
+      "usage: seereach <command> [options]\n       seereach help <command>\n"
+      "       seereach help options [STAGE]   (every stage option: flag, pipeline key, default, range)\n\n"
+      "commands:\n");
   for (const CLI::App* sub : app.get_subcommands({})) {
     std::printf("  %-12s %s\n", sub->get_name().c_str(), sub->get_description().c_str());
   }
-  std::printf("\nexit codes: 0 success, 1 error (nothing written), 2 usage error,\n"
-              "            3 finished but some items were rejected (see the rejects file)\n");
+  std::printf(
+      "\nexit codes: 0 success, 1 error (nothing written), 2 usage error,\n"
+      "            3 finished but some items were rejected (see the rejects file)\n");
 }
 
 std::vector<std::string>& MutableCommandLine() {
@@ -99,8 +101,9 @@ const std::vector<std::string>& CommandLine() { return MutableCommandLine(); }
 ExitCode ForwardToTorchExecutable(const char* command) {
   const std::filesystem::path self = ExecutablePath();
   if (self.empty()) {
-    throw InputError(Issue{"/proc/self/exe", "", "",
-                           fmt::format("cannot find the running executable, so not {} beside it", kTorchExecutableName)});
+    throw InputError(
+        Issue{"/proc/self/exe", "", "",
+              fmt::format("cannot find the running executable, so not {} beside it", kTorchExecutableName)});
   }
   const std::filesystem::path torch = self.parent_path() / kTorchExecutableName;
   std::vector<std::string> arguments = CommandLine();  // argv[0] and a command, or nothing forwards
@@ -151,7 +154,8 @@ int Main(int argc, char** argv, const TorchCommands* torch) {
   } catch (const CLI::CallForHelp&) {
     // `seereach --help` and `seereach <cmd> --help`
     CLI::App* chosen = nullptr;
-    for (auto& [sub, fn] : commands) if (sub->parsed()) chosen = sub;
+    for (auto& [sub, fn] : commands)
+      if (sub->parsed()) chosen = sub;
     // Nested commands (`import colmap --help`): describe the deepest one given.
     while (chosen) {
       CLI::App* deeper = nullptr;

@@ -35,14 +35,16 @@ void SetupDatasetCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   build->add_option("--config", opts->config, "dataset configuration (experiments/smoke-dataset.yaml)")->required();
   build->add_option("--out", opts->out, "output HDF5 file")->required();
   build->add_option("--work-dir", opts->work_dir, "directory of the per-scene parts (default OUT.parts)");
-  build->add_flag("--resume", opts->resume, "continue an interrupted build: reuse the parts already in the work directory");
+  build->add_flag("--resume", opts->resume,
+                  "continue an interrupted build: reuse the parts already in the work directory");
   build->add_option("--shard", opts->shard,
                     "I/N: build only the parts of scenes i with i % N == I and do not assemble (`slurm`: the Slurm "
                     "array task); then `dataset merge`");
   build->add_flag("--keep-parts", opts->keep_parts, "keep the work directory after assembling");
-  build->add_option("--sign-source", opts->sign_source,
-                    "override the configuration's sign_source: truth (the simulator's physical sign) or "
-                    "reconstruction (capture -> triangulate -> belief -> label on the episodes' views)")
+  build
+      ->add_option("--sign-source", opts->sign_source,
+                   "override the configuration's sign_source: truth (the simulator's physical sign) or "
+                   "reconstruction (capture -> triangulate -> belief -> label on the episodes' views)")
       ->check(CLI::IsMember({"truth", "reconstruction"}));
   AddGlobalOptions(build, globals, /*with_seed=*/false);
 

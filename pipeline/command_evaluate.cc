@@ -6,8 +6,8 @@
 
 #include <cstdio>
 
-#include "io/colmap_io.h"
 #include "core/session.h"
+#include "io/colmap_io.h"
 #include "pipeline/commands.h"
 #include "pipeline/evaluate.h"
 #include "reconstruction/reconstruction_io.h"
@@ -29,8 +29,8 @@ struct EvaluateCommandOptions {
 
 void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
   auto o = std::make_shared<EvaluateCommandOptions>();
-  CLI::App* sub = app.add_subcommand(
-      "evaluate", "accuracy of a reconstruction against a simulated session's ground truth");
+  CLI::App* sub =
+      app.add_subcommand("evaluate", "accuracy of a reconstruction against a simulated session's ground truth");
   sub->add_option("session", o->session, "simulated session directory (has ground_truth.json)")->required();
   CLI::Option* recon =
       sub->add_option("--recon", o->recon, "reconstruction directory written by `seereach triangulate`");
@@ -58,14 +58,13 @@ void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
     if (!o->colmap_model.empty()) {
       std::filesystem::path model_dir = std::filesystem::path(o->colmap_model).lexically_normal();
       if (model_dir.filename().empty()) model_dir = model_dir.parent_path();  // "DIR/triangulated/"
-      const std::filesystem::path map_file = o->colmap_map.empty()
-                                                 ? model_dir.parent_path() / kColmapKeypointMapFile
-                                                 : std::filesystem::path(o->colmap_map);
+      const std::filesystem::path map_file = o->colmap_map.empty() ? model_dir.parent_path() / kColmapKeypointMapFile
+                                                                   : std::filesystem::path(o->colmap_map);
       const ColmapKeypointMap map = ReadColmapKeypointMap(map_file);
       if (map.session_id != session.session_id) {
-        throw InputError(Issue{map_file.string(), "", "/session_id",
-                               "keypoint map is of session '" + map.session_id + "', not '" +
-                                   session.session_id + "'"});
+        throw InputError(
+            Issue{map_file.string(), "", "/session_id",
+                  "keypoint map is of session '" + map.session_id + "', not '" + session.session_id + "'"});
       }
       const ColmapEvaluation evaluation = EvaluateColmapModel(model_dir, map, truth);
       std::printf("%s", evaluation.ToText().c_str());
@@ -74,10 +73,9 @@ void SetupEvaluateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
     }
     Reconstruction recon = ReadReconstruction(o->recon);
     if (recon.session_id != session.session_id) {
-      throw InputError(Issue{(std::filesystem::path(o->recon) / kReconstructionFileName).string(), "",
-                             "/session_id",
-                             "reconstruction is of session '" + recon.session_id + "', not '" +
-                                 session.session_id + "'"});
+      throw InputError(
+          Issue{(std::filesystem::path(o->recon) / kReconstructionFileName).string(), "", "/session_id",
+                "reconstruction is of session '" + recon.session_id + "', not '" + session.session_id + "'"});
     }
     std::map<int64_t, Eigen::Matrix3d> bounds;
     std::string bound_note = "objects matched by position: the tracks carry association ids, not the truth's";

@@ -13,7 +13,8 @@ void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* 
   CLI::App* sub = app.add_subcommand(
       "experiment", "train, export and evaluate every policy of EXPERIMENTS.yaml; statistics, verdicts, report");
   sub->add_option("--config", opts->config, "experiment configuration (experiments/smoke.yaml)")->required();
-  sub->add_option("--out", opts->out, "experiment directory (stages/, results.json, report.html, report.md)")->required();
+  sub->add_option("--out", opts->out, "experiment directory (stages/, results.json, report.html, report.md)")
+      ->required();
   sub->add_option("--phase", opts->phase, "all, or one of datasets, models, cells, report (for shards)")
       ->capture_default_str();
   sub->add_option("--shard", opts->shard,

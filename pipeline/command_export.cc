@@ -12,8 +12,8 @@
 #include <cstdio>
 #include <memory>
 
-#include "io/colmap_io.h"
 #include "core/log.h"
+#include "io/colmap_io.h"
 #include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
 #include "pipeline/torch_commands.h"
@@ -53,28 +53,33 @@ void SetupExportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   auto model_opts = std::make_shared<ExportModelCommandOptions>();
   CLI::App* model = sub->add_subcommand(
       "model", "write a trainer checkpoint as the edge runtime's native model file (DIR/model.srm, fp32 or int8)");
-  model->add_option("checkpoint", model_opts->checkpoint,
-                    "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
+  model
+      ->add_option("checkpoint", model_opts->checkpoint,
+                   "RUN_DIR (its checkpoints/last), RUN_DIR/checkpoints/<step> or its model/ folder")
       ->required();
-  model->add_option("--format", model_opts->format,
-                    "native (the runtime's mmap-able file) or onnx (slow.onnx and fast.onnx, libonnx; fp32 only)")
+  model
+      ->add_option("--format", model_opts->format,
+                   "native (the runtime's mmap-able file) or onnx (slow.onnx and fast.onnx, libonnx; fp32 only)")
       ->check(CLI::IsMember({"native", "onnx"}));
   model->add_flag("--int8", model_opts->int8,
                   "int8 weights (per output channel) and activation scales calibrated on the valid split of the "
                   "dataset the checkpoint was trained on");
   model->add_option("--calibration-dataset", model_opts->calibration_dataset,
                     "--int8: calibrate on this dataset instead (its config_hash must be the model's)");
-  model->add_option("--calibration-split", model_opts->calibration_split, "--int8: its split (default: the run's valid split)");
-  model->add_option("--calibration-samples", model_opts->calibration_samples,
-                    "--int8: evenly spaced samples of the split to calibrate on")
+  model->add_option("--calibration-split", model_opts->calibration_split,
+                    "--int8: its split (default: the run's valid split)");
+  model
+      ->add_option("--calibration-samples", model_opts->calibration_samples,
+                   "--int8: evenly spaced samples of the split to calibrate on")
       ->capture_default_str();
   model->add_option("--out", model_opts->out, "new output directory (created atomically)")->required();
   model->add_flag("--overwrite", model_opts->overwrite, "replace --out if it exists");
   AddGlobalOptions(model, globals, /*with_seed=*/false);
   auto cvat_opts = std::make_shared<ExportCvatCommandOptions>();
   CLI::App* cvat = sub->add_subcommand(
-      "cvat", "write the views of the audit's N most likely wrong labels as a CVAT for images 1.1 task (annotations.xml, "
-              "images, review.json); import the corrected XML back with `import cvat --merge`");
+      "cvat",
+      "write the views of the audit's N most likely wrong labels as a CVAT for images 1.1 task (annotations.xml, "
+      "images, review.json); import the corrected XML back with `import cvat --merge`");
   cvat->add_option("session", cvat_opts->session, "session directory")->required();
   cvat->add_option("--labels", cvat_opts->labels, "LABEL_DIR of `seereach label`")->required();
   cvat->add_option("--audit", cvat_opts->audit, "REPORT_DIR of `seereach audit` (or its audit.json)")->required();

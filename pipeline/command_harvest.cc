@@ -86,20 +86,24 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
                   "active-viewpoint: the policy in control while the target is visible (a built-in one or MODEL.srm)")
       ->capture_default_str();
   planner::ActiveViewpointOptions& nbv = opts->nbv;
-  sub->add_option("--nbv-voxel-size-m", nbv.voxel_size_m, "active-viewpoint: occupancy voxel edge")->capture_default_str();
+  sub->add_option("--nbv-voxel-size-m", nbv.voxel_size_m, "active-viewpoint: occupancy voxel edge")
+      ->capture_default_str();
   sub->add_option("--nbv-region-radius-m", nbv.target_region_radius_m,
                   "active-viewpoint: unknown voxels within this of the estimated target count as gain")
       ->capture_default_str();
   sub->add_option("--nbv-rays-per-axis", nbv.rays_per_axis,
                   "active-viewpoint: gain rays per candidate = this squared, over the target region")
       ->capture_default_str();
-  sub->add_option("--nbv-max-range-m", nbv.ray_max_range_m, "active-viewpoint: gain rays end here")->capture_default_str();
+  sub->add_option("--nbv-max-range-m", nbv.ray_max_range_m, "active-viewpoint: gain rays end here")
+      ->capture_default_str();
   sub->add_option("--nbv-integration-range-m", nbv.integration_max_range_m,
                   "active-viewpoint: depth readings fused into the map up to this range")
       ->capture_default_str();
-  sub->add_option("--nbv-cost-per-m", nbv.cost_per_m, "active-viewpoint: movement cost, voxels per metre of camera travel")
+  sub->add_option("--nbv-cost-per-m", nbv.cost_per_m,
+                  "active-viewpoint: movement cost, voxels per metre of camera travel")
       ->capture_default_str();
-  sub->add_option("--nbv-cost-per-rad", nbv.cost_per_rad, "active-viewpoint: movement cost, voxels per radian of wrist turn")
+  sub->add_option("--nbv-cost-per-rad", nbv.cost_per_rad,
+                  "active-viewpoint: movement cost, voxels per radian of wrist turn")
       ->capture_default_str();
   sub->add_option("--nbv-cost-per-s", nbv.cost_per_s,
                   "active-viewpoint: movement cost, voxels per second of the option's restoration time")
@@ -139,7 +143,8 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   sub->add_option("--episodes", options->episodes, "number of episodes")->capture_default_str();
   sub->add_option("--out", opts->out, "output directory (episodes.jsonl, summary.json, trajectories/)")->required();
   sub->add_flag("--overwrite", options->overwrite, "replace --out if it exists");
-  CLI::Option* cultivar = sub->add_option("--cultivar", options->cultivar, "cultivar name or file")->capture_default_str();
+  CLI::Option* cultivar =
+      sub->add_option("--cultivar", options->cultivar, "cultivar name or file")->capture_default_str();
   sub->add_option("--start-plan", opts->start_plan,
                   "start the episodes at the samples of a plan of `seereach sample` (its scene, its cultivar)");
   sub->add_flag("--charge-latency", options->harvest.charge_latency,
@@ -148,8 +153,10 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
                                               "charge this fixed latency for every slow call instead (deterministic)");
   CLI::Option* fast_latency = sub->add_option("--fast-latency-ms", opts->fast_latency_ms,
                                               "charge this fixed latency for every fast call instead (deterministic)");
-  sub->add_option("--tick-hz", options->harvest.tick_hz, "control ticks per second (fast callback)")->capture_default_str();
-  sub->add_option("--slow-hz", options->harvest.slow_hz, "observations per second (slow callback)")->capture_default_str();
+  sub->add_option("--tick-hz", options->harvest.tick_hz, "control ticks per second (fast callback)")
+      ->capture_default_str();
+  sub->add_option("--slow-hz", options->harvest.slow_hz, "observations per second (slow callback)")
+      ->capture_default_str();
   sub->add_option("--image-size", opts->image_size, "wrist camera image width = height, px")->capture_default_str();
   sub->add_option("--bunches-per-scene", options->harvest.bunches_per_scene, "bunches in each generated row")
       ->capture_default_str();
@@ -169,7 +176,8 @@ void SetupHarvestCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run
   sub->add_option("--expert-cut-margin-m", options->harvest.expert_cut_margin_m,
                   "the expert's shorter approach stops this far inside the cut reach before it cuts")
       ->capture_default_str();
-  sub->add_option("--svg", options->svg_episodes, "write trajectory pictures of the first N episodes")->capture_default_str();
+  sub->add_option("--svg", options->svg_episodes, "write trajectory pictures of the first N episodes")
+      ->capture_default_str();
   AddGlobalOptions(sub, globals, /*with_seed=*/true);
   *run = [opts, options, globals, cultivar, slow_latency, fast_latency]() {
     sim::HarvestRunOptions o = *options;

@@ -6,11 +6,11 @@
 #include <cstdio>
 #include <memory>
 
+#include "core/log.h"
 #include "io/coco_io.h"
 #include "io/colmap_io.h"
 #include "io/cvat_io.h"
 #include "io/label_studio_io.h"
-#include "core/log.h"
 #include "io/ros2_import.h"
 #include "labeling/cvat_review.h"
 #include "pipeline/commands.h"
@@ -42,17 +42,21 @@ struct ImportCocoCommandOptions {
 }  // namespace
 
 void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
-  CLI::App* sub = app.add_subcommand("import", "import a COLMAP model or a ROS 2 bag, or COCO / CVAT XML / Label Studio keypoint annotations");
+  CLI::App* sub = app.add_subcommand(
+      "import", "import a COLMAP model or a ROS 2 bag, or COCO / CVAT XML / Label Studio keypoint annotations");
   sub->require_subcommand(1);
 
   auto colmap_opts = std::make_shared<ImportColmapCommandOptions>();
   CLI::App* colmap = sub->add_subcommand(
-      "colmap", "create a session from a COLMAP model (binary: cameras.bin, images.bin [rigs.bin, frames.bin]; or text: "
+      "colmap",
+      "create a session from a COLMAP model (binary: cameras.bin, images.bin [rigs.bin, frames.bin]; or text: "
       "cameras.txt, images.txt) and its images");
-  colmap->add_option("--model", colmap_opts->model,
-                     "COLMAP model directory (binary when it holds cameras.bin, else text)")->required();
-  colmap->add_option("--images", colmap_opts->images,
-                     "directory the image NAMEs of the model are relative to")->required();
+  colmap
+      ->add_option("--model", colmap_opts->model,
+                   "COLMAP model directory (binary when it holds cameras.bin, else text)")
+      ->required();
+  colmap->add_option("--images", colmap_opts->images, "directory the image NAMEs of the model are relative to")
+      ->required();
   colmap->add_option("--out", colmap_opts->out, "new session directory (created atomically)")->required();
   colmap->add_flag("--overwrite", colmap_opts->overwrite, "replace --out if it exists");
   colmap->add_option("--session-id", colmap_opts->session_id, "session id (default: the name of --out)");
@@ -63,8 +67,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   AddGlobalOptions(colmap, globals, /*with_seed=*/false);
 
   auto coco_opts = std::make_shared<ImportCocoCommandOptions>();
-  CLI::App* coco = sub->add_subcommand(
-      "coco", "add COCO keypoint annotations (CVAT, Label Studio) to a session");
+  CLI::App* coco = sub->add_subcommand("coco", "add COCO keypoint annotations (CVAT, Label Studio) to a session");
   coco->add_option("--annotations", coco_opts->annotations, "COCO keypoint JSON file")->required();
   coco->add_option("--session", coco_opts->session, "session directory to annotate")->required();
   coco->add_option("--pixel-origin", coco_opts->pixel_origin,
@@ -83,8 +86,9 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
 
   auto cvat_opts = std::make_shared<ImportCocoCommandOptions>();
   CLI::App* cvat = sub->add_subcommand(
-      "cvat", "add keypoint annotations from a CVAT XML export (CVAT for images / for video 1.1, skeletons) "
-              "to a session");
+      "cvat",
+      "add keypoint annotations from a CVAT XML export (CVAT for images / for video 1.1, skeletons) "
+      "to a session");
   cvat->add_option("--annotations", cvat_opts->annotations, "CVAT XML file (annotations.xml)")->required();
   cvat->add_option("--session", cvat_opts->session, "session directory to annotate")->required();
   cvat->add_option("--pixel-origin", cvat_opts->pixel_origin,
@@ -106,9 +110,10 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   AddGlobalOptions(cvat, globals, /*with_seed=*/false);
 
   auto ls_opts = std::make_shared<ImportCocoCommandOptions>();
-  CLI::App* ls = sub->add_subcommand(
-      "label-studio", "add keypoint annotations from a Label Studio JSON export (KeyPointLabels inside labelled "
-                      "rectangles) to a session");
+  CLI::App* ls =
+      sub->add_subcommand("label-studio",
+                          "add keypoint annotations from a Label Studio JSON export (KeyPointLabels inside labelled "
+                          "rectangles) to a session");
   ls->add_option("--annotations", ls_opts->annotations, "Label Studio JSON export (array of tasks)")->required();
   ls->add_option("--session", ls_opts->session, "session directory to annotate")->required();
   ls->add_option("--pixel-origin", ls_opts->pixel_origin,
@@ -126,8 +131,9 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
   auto ros2_opts = std::make_shared<ImportRos2CommandOptions>();
   Ros2ImportOptions& r2 = ros2_opts->options;
   CLI::App* ros2 = sub->add_subcommand(
-      "ros2", "create a session from a ROS 2 bag (SQLite storage: metadata.yaml + .db3): Image, CameraInfo, "
-              "poses from the tf tree at each image's stamp");
+      "ros2",
+      "create a session from a ROS 2 bag (SQLite storage: metadata.yaml + .db3): Image, CameraInfo, "
+      "poses from the tf tree at each image's stamp");
   ros2->add_option("bag", ros2_opts->bag, "bag directory (holds metadata.yaml)")->required();
   ros2->add_option("--out", ros2_opts->out, "new session directory (created atomically)")->required();
   ros2->add_flag("--overwrite", r2.overwrite, "replace --out if it exists");
@@ -136,9 +142,11 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                    "sensor_msgs/msg/Image topic, rgb8, bgr8 or mono8 (default: the bag's only Image topic)");
   ros2->add_option("--depth-topic", r2.depth_topic,
                    "registered depth, sensor_msgs/msg/Image 16UC1 (mm) or 32FC1 (m) (default: none)");
-  ros2->add_option("--camera-info-topic", r2.camera_info_topic,
-                   "sensor_msgs/msg/CameraInfo topic (default: the image topic's sibling camera_info, else the only one)");
-  ros2->add_option("--world-frame", r2.world_frame, "tf frame of the session's world (default: the root of the tf tree)");
+  ros2->add_option(
+      "--camera-info-topic", r2.camera_info_topic,
+      "sensor_msgs/msg/CameraInfo topic (default: the image topic's sibling camera_info, else the only one)");
+  ros2->add_option("--world-frame", r2.world_frame,
+                   "tf frame of the session's world (default: the root of the tf tree)");
   ros2->add_option("--camera-frame", r2.camera_frame,
                    "tf frame of the camera, an optical frame: x right, y down, z forward (default: the images' "
                    "header.frame_id)");
@@ -154,8 +162,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
 
   // The CLI prints the help of the top-level command; show every form there.
   sub->footer([colmap, coco, cvat, ls, ros2]() {
-    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help() + "\n" +
-           ros2->help();
+    return "\n" + colmap->help() + "\n" + coco->help() + "\n" + cvat->help() + "\n" + ls->help() + "\n" + ros2->help();
   });
 
   *run = [colmap, colmap_opts, rot, trans, coco_opts, cvat, cvat_opts, ls, ls_opts, ros2, ros2_opts]() {
@@ -187,8 +194,7 @@ void SetupImportCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     CocoImportOptions options;
     options.annotations_file = o.annotations;
     options.session_dir = o.session;
-    options.pixel_origin =
-        o.pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
+    options.pixel_origin = o.pixel_origin == "corner" ? PixelOrigin::kCorner : PixelOrigin::kCentre;
     for (const std::string& entry : o.category_map) {
       const size_t eq = entry.find('=');
       if (eq == std::string::npos || eq == 0) {

@@ -27,8 +27,7 @@ void SetupLabelCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
       "was made from (found through belief.json, or --recon). See docs/labels.md.");
   sub->add_option("session", paths->session, "session directory (holds session.json)")->required();
   sub->add_option("--belief", paths->belief, "belief directory (belief.json)")->required();
-  sub->add_option("--out", paths->out, "output directory (labels.jsonl, labels.csv, label_summary.json)")
-      ->required();
+  sub->add_option("--out", paths->out, "output directory (labels.jsonl, labels.csv, label_summary.json)")->required();
   sub->add_option("--recon", paths->recon,
                   "reconstruction directory for a recomputed belief (default: the one belief.json names)");
   const auto apply = AddOptionFlags(sub, LabelOptionTable());

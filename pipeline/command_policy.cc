@@ -38,14 +38,17 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
                     "also time DIR/slow.onnx + fast.onnx (export model --format onnx of the same checkpoint) "
                     "through OpenCV DNN, one thread, same inputs, side by side");
   bench->add_flag("--load", opts->load, "also measure while busy threads (one per core) compete for the CPU");
-  bench->add_option("--load-threads", opts->bench.load_threads, "competing threads with --load (default: one per core)");
+  bench->add_option("--load-threads", opts->bench.load_threads,
+                    "competing threads with --load (default: one per core)");
   bench->add_option("--slow-iterations", opts->bench.slow_iterations, "timed slow runs")->capture_default_str();
   bench->add_option("--fast-iterations", opts->bench.fast_iterations, "timed fast runs")->capture_default_str();
-  bench->add_option("--host-peak-gflops", opts->bench.host_core_peak_gflops,
-                    "peak fp32 GFLOP/s of one core here, to print an Orin NX estimate (0: none)")
+  bench
+      ->add_option("--host-peak-gflops", opts->bench.host_core_peak_gflops,
+                   "peak fp32 GFLOP/s of one core here, to print an Orin NX estimate (0: none)")
       ->capture_default_str();
-  bench->add_option("--orin-peak-gflops", opts->bench.orin_core_peak_gflops,
-                    "peak fp32 GFLOP/s of one Orin NX core for the estimate")
+  bench
+      ->add_option("--orin-peak-gflops", opts->bench.orin_core_peak_gflops,
+                   "peak fp32 GFLOP/s of one Orin NX core for the estimate")
       ->capture_default_str();
   bench->add_option("--json", opts->json_out, "also write the figures as JSON to this file");
   AddGlobalOptions(bench, globals, /*with_seed=*/false);

@@ -36,9 +36,11 @@ struct SimCommandOptions {
 // the plan's session, so the scene is the one the plan was made in.
 ExitCode RunPlannedSim(const SimCommandOptions& o, const GlobalOptions& globals, const std::string& cultivar_override) {
   const SamplePlan plan = ReadSamplePlan(o.plan);
-  const sim::SimProvenance recorded = sim::OptionsFromProvenance(plan.session_provenance, o.plan, "/session_provenance");
+  const sim::SimProvenance recorded =
+      sim::OptionsFromProvenance(plan.session_provenance, o.plan, "/session_provenance");
   const std::filesystem::path data_dir = o.data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o.data_dir);
-  const sim::Cultivar cultivar = sim::LoadCultivar(cultivar_override.empty() ? recorded.cultivar : cultivar_override, data_dir);
+  const sim::Cultivar cultivar =
+      sim::LoadCultivar(cultivar_override.empty() ? recorded.cultivar : cultivar_override, data_dir);
   sim::CaptureOptions capture = recorded.capture;
   // The ground truth is about the target the plan's distances are to.
   capture.target = plan.target == "bunch" ? sim::TargetKind::kBunch : sim::TargetKind::kCutZone;
@@ -60,7 +62,8 @@ ExitCode RunPlannedSim(const SimCommandOptions& o, const GlobalOptions& globals,
                                {"seed", plan.seed},
                                {"num_samples", static_cast<int>(plan.samples.size())},
                                {"noise", o.no_noise ? "none" : "as recorded"}};
-  const sim::CaptureSummary summary = sim::SimulateGivenViews(cultivar, recorded.scene, capture, given, o.out, o.overwrite);
+  const sim::CaptureSummary summary =
+      sim::SimulateGivenViews(cultivar, recorded.scene, capture, given, o.out, o.overwrite);
   SEEREACH_LOG_INFO("sim: wrote {} from plan {}: {}", o.out, plan.plan_id, summary.ToText());
   return ExitCode::kSuccess;
 }
@@ -74,7 +77,8 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
       ->capture_default_str();
   sub->add_option("--bunches", o->bunches, "bunches in the row")->capture_default_str()->check(CLI::PositiveNumber);
   sub->add_option("--views-per-bunch", o->capture.views_per_bunch, "views planned per bunch")
-      ->capture_default_str()->check(CLI::PositiveNumber);
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   sub->add_option("--out", o->out, "output session directory")->required();
   sub->add_flag("--overwrite", o->overwrite, "replace --out if it exists");
   sub->add_flag("--no-identity", o->no_identity, "drop instance ids from annotations (association must solve it)");
@@ -84,9 +88,13 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
       ->capture_default_str()
       ->check(CLI::IsMember({"cut_zone", "bunch"}));
   auto* view = sub->add_option_group("views");
-  view->add_option("--standoff-min", o->capture.standoff_min_m, "closest planned camera-to-cut-point distance, m")->capture_default_str();
-  view->add_option("--standoff-max", o->capture.standoff_max_m, "farthest planned camera-to-cut-point distance, m")->capture_default_str();
-  view->add_option("--closest-reach", o->capture.closest_reach_m, "closest distance the arm reaches (ray-cast approach check), m")->capture_default_str();
+  view->add_option("--standoff-min", o->capture.standoff_min_m, "closest planned camera-to-cut-point distance, m")
+      ->capture_default_str();
+  view->add_option("--standoff-max", o->capture.standoff_max_m, "farthest planned camera-to-cut-point distance, m")
+      ->capture_default_str();
+  view->add_option("--closest-reach", o->capture.closest_reach_m,
+                   "closest distance the arm reaches (ray-cast approach check), m")
+      ->capture_default_str();
   view->add_option("--v-min", o->capture.visible_fraction_min,
                    "physical sign s_phys: the target counts as visible when at least this fraction of it is")
       ->capture_default_str();
@@ -95,26 +103,33 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
       ->capture_default_str();
   view->add_option("--width", o->capture.width, "image width, px")->capture_default_str();
   view->add_option("--height", o->capture.height, "image height, px")->capture_default_str();
-  view->add_option("--hfov-deg", o->capture.horizontal_fov_deg, "horizontal field of view, degrees")->capture_default_str();
+  view->add_option("--hfov-deg", o->capture.horizontal_fov_deg, "horizontal field of view, degrees")
+      ->capture_default_str();
   auto* camera = view->add_option("--camera", o->camera,
-                                   "camera model: opencv (mild barrel distortion), pinhole, fisheye (OPENCV_FISHEYE, "
-                                   "Kannala-Brandt) or fov (FOV); the field of view is the horizontal one at the "
-                                   "image border")
-                      ->check(CLI::IsMember({"opencv", "pinhole", "fisheye", "fov"}))
-                      ->capture_default_str();
+                                  "camera model: opencv (mild barrel distortion), pinhole, fisheye (OPENCV_FISHEYE, "
+                                  "Kannala-Brandt) or fov (FOV); the field of view is the horizontal one at the "
+                                  "image border")
+                     ->check(CLI::IsMember({"opencv", "pinhole", "fisheye", "fov"}))
+                     ->capture_default_str();
   view->add_flag("--no-distortion", o->no_distortion, "same as --camera pinhole")->excludes(camera);
   view->add_flag("--no-depth", o->no_depth, "do not write depth maps");
   view->add_flag("--no-masks", o->no_masks, "do not write instance masks");
   auto* noise = sub->add_option_group("noise");
   auto& n = o->capture.noise;
   noise->add_flag("--exact", o->exact, "no sensor noise at all (exact poses, keypoints and depth)");
-  noise->add_option("--pose-sigma-mm", n.pose_sigma_translation_mm, "camera centre noise per axis, mm")->capture_default_str();
-  noise->add_option("--pose-sigma-deg", n.pose_sigma_rotation_deg, "camera rotation noise per axis, degrees")->capture_default_str();
+  noise->add_option("--pose-sigma-mm", n.pose_sigma_translation_mm, "camera centre noise per axis, mm")
+      ->capture_default_str();
+  noise->add_option("--pose-sigma-deg", n.pose_sigma_rotation_deg, "camera rotation noise per axis, degrees")
+      ->capture_default_str();
   noise->add_option("--keypoint-sigma-px", n.keypoint_sigma_px, "keypoint noise, px")->capture_default_str();
-  noise->add_option("--miss-rate", n.missed_detection_rate, "share of instances not annotated in a view")->capture_default_str();
-  noise->add_option("--outlier-rate", n.outlier_rate, "share of keypoints displaced as outliers")->capture_default_str();
-  noise->add_option("--depth-sigma-mm", n.depth_sigma_mm_at_1m, "depth noise at 1 m (grows with z^2), mm")->capture_default_str();
-  noise->add_option("--depth-hole-rate", n.depth_hole_rate, "share of depth pixels without a reading")->capture_default_str();
+  noise->add_option("--miss-rate", n.missed_detection_rate, "share of instances not annotated in a view")
+      ->capture_default_str();
+  noise->add_option("--outlier-rate", n.outlier_rate, "share of keypoints displaced as outliers")
+      ->capture_default_str();
+  noise->add_option("--depth-sigma-mm", n.depth_sigma_mm_at_1m, "depth noise at 1 m (grows with z^2), mm")
+      ->capture_default_str();
+  noise->add_option("--depth-hole-rate", n.depth_hole_rate, "share of depth pixels without a reading")
+      ->capture_default_str();
   sub->add_option("--plan", o->plan,
                   "render the views of a sample plan (plan.json of `seereach sample`) in the scene of its session")
       ->check(CLI::ExistingFile);
@@ -139,7 +154,8 @@ void SetupSimCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) {
       return RunPlannedSim(*o, *globals, cultivar_option->count() > 0 ? o->cultivar : std::string());
     }
     if (o->no_noise) throw UsageError("--no-noise applies with --plan only (use --exact)");
-    const std::filesystem::path data_dir = o->data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o->data_dir);
+    const std::filesystem::path data_dir =
+        o->data_dir.empty() ? sim::DefaultDataDir() : std::filesystem::path(o->data_dir);
     if (o->list) {
       for (const std::string& name : sim::ListCultivars(data_dir)) {
         const sim::Cultivar c = sim::LoadCultivar(name, data_dir);

@@ -26,9 +26,11 @@ void SetupSlurmCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   auto flags = std::make_shared<RunFlags>();
   auto options = std::make_shared<SlurmOptions>();
   auto out = std::make_shared<std::string>();
-  CLI::App* sub = app.add_subcommand(
-      "slurm", "write sbatch scripts: a job array over N shards and a merge job that depends on it");
-  sub->add_option("--array", options->num_shards, "number of shards (array tasks)")->required()->check(CLI::PositiveNumber);
+  CLI::App* sub =
+      app.add_subcommand("slurm", "write sbatch scripts: a job array over N shards and a merge job that depends on it");
+  sub->add_option("--array", options->num_shards, "number of shards (array tasks)")
+      ->required()
+      ->check(CLI::PositiveNumber);
   sub->add_option("--out", *out, "directory for the scripts")->required();
   AddRunFlags(sub, flags.get(), /*with_sessions=*/true);
   *run = [flags, options, out]() {

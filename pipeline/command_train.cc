@@ -18,7 +18,8 @@ void SetupTrainCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run) 
   sub->add_flag("--resume", opts->resume, "continue the run in --out from its last checkpoint (bit-identical)");
   sub->add_option("--rank", opts->distributed.rank, "this process's rank (default: SLURM_PROCID, else 0)");
   sub->add_option("--world-size", opts->distributed.world_size, "number of ranks (default: SLURM_NTASKS, else 1)");
-  sub->add_option("--master-addr", opts->distributed.master_addr, "address of rank 0's TCPStore")->capture_default_str();
+  sub->add_option("--master-addr", opts->distributed.master_addr, "address of rank 0's TCPStore")
+      ->capture_default_str();
   sub->add_option("--master-port", opts->distributed.master_port, "port of rank 0's TCPStore")->capture_default_str();
   sub->add_flag("--bench", opts->bench, "measure training samples/s per width on random inputs (no --config)");
   sub->add_option("--bench-widths", opts->bench_options.widths, "widths to measure")->capture_default_str();

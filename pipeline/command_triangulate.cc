@@ -5,9 +5,9 @@
 #include <memory>
 #include <string>
 
-#include "reconstruction/triangulate.h"
 #include "pipeline/commands.h"
 #include "pipeline/option_flags.h"
+#include "reconstruction/triangulate.h"
 
 namespace seereach::cli {
 

@@ -39,9 +39,9 @@ void SetupValidateCommand(CLI::App& app, GlobalOptions* globals, RunFunction* ru
         }
         return out;
       };
-      WriteJsonFile(opts->report_json, Json{{"valid", report.valid()},
-                                            {"errors", to_json(report.errors)},
-                                            {"warnings", to_json(report.warnings)}});
+      WriteJsonFile(
+          opts->report_json,
+          Json{{"valid", report.valid()}, {"errors", to_json(report.errors)}, {"warnings", to_json(report.warnings)}});
     }
     std::printf("%s: %s\n", opts->session.c_str(), report.Summary().c_str());
     return report.valid() ? ExitCode::kSuccess : ExitCode::kError;

@@ -27,25 +27,10 @@ void SetupExperimentCommand(CLI::App& app, GlobalOptions* globals, RunFunction* 
 
 // In the order `seereach help` lists them.
 inline constexpr CommandSetup kCommands[] = {
-    SetupValidateCommand,
-    SetupInfoCommand,
-    SetupTriangulateCommand,
-    SetupSimCommand,
-    SetupEvaluateCommand,
-    SetupImportCommand,
-    SetupExportCommand,
-    SetupBeliefCommand,
-    SetupLabelCommand,
-    SetupSampleCommand,
-    SetupAuditCommand,
-    SetupRunCommand,
-    SetupMergeCommand,
-    SetupSlurmCommand,
-    SetupHarvestCommand,
-    SetupDatasetCommand,
-    SetupTrainCommand,
-    SetupPolicyCommand,
-    SetupExperimentCommand,
+    SetupValidateCommand, SetupInfoCommand,   SetupTriangulateCommand, SetupSimCommand,        SetupEvaluateCommand,
+    SetupImportCommand,   SetupExportCommand, SetupBeliefCommand,      SetupLabelCommand,      SetupSampleCommand,
+    SetupAuditCommand,    SetupRunCommand,    SetupMergeCommand,       SetupSlurmCommand,      SetupHarvestCommand,
+    SetupDatasetCommand,  SetupTrainCommand,  SetupPolicyCommand,      SetupExperimentCommand,
 };
 
 }  // namespace seereach::cli

@@ -33,7 +33,8 @@ std::map<int64_t, Eigen::Matrix3d> CutPointCramerRaoBounds(const Session& sessio
     return out;
   }
   std::map<TrackKey, Eigen::Vector3d> true_points;
-  for (const TruthBunch& b : truth.bunches) true_points[TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"}] = b.cut_point;
+  for (const TruthBunch& b : truth.bunches)
+    true_points[TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"}] = b.cut_point;
   CramerRaoOptions options;
   options.sigma_px = sigma_px;
   const CramerRaoResult bound = ComputeCramerRaoBound(session, recon, truth.world_from_cam, true_points, options);
@@ -64,9 +65,8 @@ Json ColmapPointMapping::ToJson() const {
               {"num_cut_points", num_cut_points}};
 }
 
-Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points,
-                                              const ColmapKeypointMap& map, const std::string& points_file,
-                                              ColmapPointMapping* mapping) {
+Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points, const ColmapKeypointMap& map,
+                                              const std::string& points_file, ColmapPointMapping* mapping) {
   using Identity = std::tuple<std::string, int64_t, std::string>;  // category, instance, keypoint
   std::map<int64_t, const ColmapKeypointMapImage*> images;
   for (const ColmapKeypointMapImage& image : map.images) images[image.image_id] = &image;
@@ -88,9 +88,10 @@ Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& 
     for (const auto& [image_id, idx] : p.track) {
       const auto it = images.find(image_id);
       if (it == images.end() || idx < 0 || static_cast<size_t>(idx) >= it->second->keypoints.size()) {
-        issues.push_back(Issue{points_file, p.line > 0 ? "line " + std::to_string(p.line) : "point " + std::to_string(p.id),
-                               "", "track element (" + std::to_string(image_id) + ", " + std::to_string(idx) +
-                                       ") is not in the keypoint map; was the model made from this export?"});
+        issues.push_back(Issue{points_file,
+                               p.line > 0 ? "line " + std::to_string(p.line) : "point " + std::to_string(p.id), "",
+                               "track element (" + std::to_string(image_id) + ", " + std::to_string(idx) +
+                                   ") is not in the keypoint map; was the model made from this export?"});
         continue;
       }
       const ColmapKeypointRef& ref = it->second->keypoints[idx];

@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
-#include "io/colmap_io.h"
 #include "core/json.h"
 #include "core/session.h"
+#include "io/colmap_io.h"
 #include "reconstruction/evaluation.h"
 
 namespace seereach {
@@ -38,11 +38,11 @@ Json EvaluationJson(const EvaluationReport& report);
 // How a COLMAP model's 3D points were tied back to annotation identities.
 struct ColmapPointMapping {
   int num_points3d = 0;
-  int num_points_mapped = 0;     // majority of the track is one (category, instance, keypoint)
-  int num_points_duplicate = 0;  // mapped to an identity another point represents better
+  int num_points_mapped = 0;        // majority of the track is one (category, instance, keypoint)
+  int num_points_duplicate = 0;     // mapped to an identity another point represents better
   int num_points_unidentified = 0;  // no observation of the track has an instance identity
-  double mean_track_purity = 0;  // mapped points: share of the track agreeing with its majority
-  int num_cut_points = 0;        // bunches that got a cut point
+  double mean_track_purity = 0;     // mapped points: share of the track agreeing with its majority
+  int num_cut_points = 0;           // bunches that got a cut point
 
   Json ToJson() const;
 };
@@ -56,8 +56,7 @@ struct ColmapPointMapping {
 // its centre keypoint was triangulated too; COLMAP gives no covariances, and
 // no leaves are built. Throws InputError naming `points_file` when a track
 // refers to an image or POINT2D_IDX the map does not have.
-Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points,
-                                              const ColmapKeypointMap& map,
+Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points, const ColmapKeypointMap& map,
                                               const std::string& points_file, ColmapPointMapping* mapping);
 
 struct ColmapEvaluation {

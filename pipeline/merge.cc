@@ -20,11 +20,13 @@ void CopyStageFolder(const fs::path& from, const fs::path& target, const std::st
   fs::create_directories(target.parent_path());
   fs::copy(from, staging, fs::copy_options::recursive);
   std::vector<TreeFile> files = ListTree(staging);
-  files.erase(std::remove_if(files.begin(), files.end(), [](const TreeFile& f) { return f.path == kStageStampFileName; }),
-              files.end());
+  files.erase(
+      std::remove_if(files.begin(), files.end(), [](const TreeFile& f) { return f.path == kStageStampFileName; }),
+      files.end());
   if (TreeDigest(files) != expected_sha256) {
     fs::remove_all(staging);
-    throw InputError(Issue{from.string(), "", "", "the stage's files do not hash to what its shard's manifest recorded"});
+    throw InputError(
+        Issue{from.string(), "", "", "the stage's files do not hash to what its shard's manifest recorded"});
   }
   CommitDirectory(staging, target);
 }
@@ -73,7 +75,8 @@ RunSummary MergeShards(const MergeOptions& options) {
     if (!fs::exists(file)) throw InputError(Issue{file.string(), "", "", "no run manifest: the shard has not run yet"});
     bool complete = false;
     RunSummary s = ReadRunManifest(file, &complete);
-    if (!complete) throw InputError(Issue{file.string(), "", "/complete", "the shard's run did not finish; run it again"});
+    if (!complete)
+      throw InputError(Issue{file.string(), "", "/complete", "the shard's run did not finish; run it again"});
     if (s.command != "run") throw InputError(Issue{file.string(), "", "/command", "not the manifest of a shard run"});
     if (!shards.empty() && s.settings_sha256 != shards.front().settings_sha256) {
       throw InputError(Issue{file.string(), "", "/settings_sha256",
@@ -128,7 +131,8 @@ RunSummary MergeShards(const MergeOptions& options) {
         fs::remove_all(target);  // failed or not run: as the shard left it
         continue;
       }
-      if (!SameStamp(source_session / st.stage, target)) CopyStageFolder(source_session / st.stage, target, st.output_sha256);
+      if (!SameStamp(source_session / st.stage, target))
+        CopyStageFolder(source_session / st.stage, target, st.output_sha256);
     }
     summary.sessions.push_back(record);
   }

@@ -8,9 +8,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cstring>
-#include <mutex>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -28,9 +28,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
+double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 
 Json TreeToJson(const std::vector<TreeFile>& files, bool with_mtime) {
   Json array = Json::array();
@@ -54,9 +52,9 @@ std::vector<TreeFile> TreeFromJson(const Json& array) {
 // The outputs of a stage folder: every file but the stamp.
 std::vector<TreeFile> StageOutputs(const fs::path& dir) {
   std::vector<TreeFile> files = ListTree(dir);
-  files.erase(std::remove_if(files.begin(), files.end(),
-                             [](const TreeFile& f) { return f.path == kStageStampFileName; }),
-              files.end());
+  files.erase(
+      std::remove_if(files.begin(), files.end(), [](const TreeFile& f) { return f.path == kStageStampFileName; }),
+      files.end());
   return files;
 }
 
@@ -73,7 +71,8 @@ std::string SessionDigest(const fs::path& session_dir, const fs::path& cache_fil
     }
   }
   if (!fs::exists(session_dir / "session.json")) {
-    throw InputError(Issue{(session_dir / "session.json").string(), "", "", "no session.json in the session directory"});
+    throw InputError(
+        Issue{(session_dir / "session.json").string(), "", "", "no session.json in the session directory"});
   }
   const std::vector<TreeFile> files = ListTree(session_dir, previous);
   bool changed = files.size() != previous.size();
@@ -105,8 +104,8 @@ std::string StageKey(const StageDefinition& stage, const Json& options, uint64_t
   return Sha256OfBytes(DumpJson(key_document));
 }
 
-Json StampJson(const std::string& stage, const std::string& key, const Json& options, uint64_t seed,
-               const Json& inputs, const std::vector<TreeFile>& outputs, const Json& counts) {
+Json StampJson(const std::string& stage, const std::string& key, const Json& options, uint64_t seed, const Json& inputs,
+               const std::vector<TreeFile>& outputs, const Json& counts) {
   return Json{{"format", "seereach.stage_stamp"},
               {"format_version", 1},
               {"stage", stage},
@@ -172,7 +171,7 @@ SessionRecord ProcessSession(const fs::path& session_dir, const RunConfig& confi
   const fs::path session_ws = workspace / kSessionsDirName / record.name;
   fs::create_directories(session_ws);
   RemoveHiddenLeftovers(session_ws);
-  std::map<std::string, std::string> hashes;    // input name -> sha256
+  std::map<std::string, std::string> hashes;  // input name -> sha256
   std::map<std::string, fs::path> stage_dirs;
   for (const std::string& name : stages) {
     const StageDefinition& stage = *FindSessionStage(name);
@@ -191,7 +190,8 @@ SessionRecord ProcessSession(const fs::path& session_dir, const RunConfig& confi
     try {
       for (const std::string& input : stage.inputs) {
         if (input == "session" && !hashes.count("session")) {
-          hashes["session"] = SessionDigest(session_dir, workspace / "cache" / kSessionsDirName / (record.name + ".json"));
+          hashes["session"] =
+              SessionDigest(session_dir, workspace / "cache" / kSessionsDirName / (record.name + ".json"));
         }
         r.inputs[input] = hashes.at(input);
       }
@@ -251,7 +251,8 @@ std::string SessionLine(const SessionRecord& r) {
 }  // namespace
 
 int RunSummary::num_rejected() const {
-  return static_cast<int>(std::count_if(sessions.begin(), sessions.end(), [](const SessionRecord& s) { return s.rejected; }));
+  return static_cast<int>(
+      std::count_if(sessions.begin(), sessions.end(), [](const SessionRecord& s) { return s.rejected; }));
 }
 
 int RunSummary::CountStages(const std::string& outcome) const {
@@ -269,10 +270,11 @@ ExitCode RunSummary::exit_code() const {
 }
 
 std::string RunSummary::ToText() const {
-  std::string text = fmt::format("{}: {} sessions ({} ok, {} rejected){}; stages: {} ran, {} skipped (cached), {} failed\n",
-                                 command, sessions.size(), sessions.size() - num_rejected(), num_rejected(),
-                                 shard.sharded() ? ", shard " + shard.ToString() : "", CountStages("ran"),
-                                 CountStages("skipped"), CountStages("failed"));
+  std::string text =
+      fmt::format("{}: {} sessions ({} ok, {} rejected){}; stages: {} ran, {} skipped (cached), {} failed\n", command,
+                  sessions.size(), sessions.size() - num_rejected(), num_rejected(),
+                  shard.sharded() ? ", shard " + shard.ToString() : "", CountStages("ran"), CountStages("skipped"),
+                  CountStages("failed"));
   if (dataset.outcome != "not_run") {
     text += "dataset: " + dataset.outcome;
     if (dataset.outcome == "failed") text += ": " + dataset.error;
@@ -335,11 +337,13 @@ void CommitDirectory(const fs::path& staging, const fs::path& target) {
   const std::string parent = target.parent_path().string();
   if (fs::exists(target)) {
     if (::renameat2(AT_FDCWD, staging.c_str(), AT_FDCWD, target.c_str(), RENAME_EXCHANGE) != 0) {
-      throw std::runtime_error("cannot swap " + staging.string() + " into " + target.string() + ": " + std::strerror(errno));
+      throw std::runtime_error("cannot swap " + staging.string() + " into " + target.string() + ": " +
+                               std::strerror(errno));
     }
     fs::remove_all(staging);  // now the old folder
   } else if (::rename(staging.c_str(), target.c_str()) != 0) {
-    throw std::runtime_error("cannot rename " + staging.string() + " to " + target.string() + ": " + std::strerror(errno));
+    throw std::runtime_error("cannot rename " + staging.string() + " to " + target.string() + ": " +
+                             std::strerror(errno));
   }
   const int fd = ::open(parent.c_str(), O_RDONLY | O_DIRECTORY);
   if (fd >= 0) {
@@ -351,7 +355,8 @@ void CommitDirectory(const fs::path& staging, const fs::path& target) {
 std::vector<std::string> EnabledStages(const RunConfig& config) {
   std::vector<std::string> enabled;
   for (const StageDefinition& s : SessionStages()) {
-    if (config.stages.empty() || std::count(config.stages.begin(), config.stages.end(), s.name)) enabled.push_back(s.name);
+    if (config.stages.empty() || std::count(config.stages.begin(), config.stages.end(), s.name))
+      enabled.push_back(s.name);
   }
   for (const std::string& name : config.stages) {
     if (name == "audit") {
@@ -393,15 +398,18 @@ Json RunManifestToJson(const RunSummary& s, bool complete) {
   for (const SessionRecord& r : s.sessions) {
     Json stages = Json::array();
     for (const StageRecord& st : r.stages) {
-      Json j{{"stage", st.stage}, {"outcome", st.outcome}, {"options", st.options}, {"inputs", st.inputs},
-             {"duration_s", st.duration_s}, {"counts", st.counts}};
+      Json j{{"stage", st.stage},   {"outcome", st.outcome},       {"options", st.options},
+             {"inputs", st.inputs}, {"duration_s", st.duration_s}, {"counts", st.counts}};
       if (!st.key.empty()) j["key"] = st.key;
       if (!st.output_sha256.empty()) j["output_sha256"] = st.output_sha256;
       if (!st.error.empty()) j["error"] = st.error;
       stages.push_back(std::move(j));
     }
-    Json j{{"name", r.name}, {"session_dir", r.session_dir.string()}, {"rejected", r.rejected},
-           {"duration_s", r.duration_s}, {"stages", stages}};
+    Json j{{"name", r.name},
+           {"session_dir", r.session_dir.string()},
+           {"rejected", r.rejected},
+           {"duration_s", r.duration_s},
+           {"stages", stages}};
     if (r.rejected) {
       j["reject_stage"] = r.reject_stage;
       j["reason"] = r.reason;
@@ -474,8 +482,8 @@ void UpdateDataset(const RunConfig& config, RunSummary* summary) {
   const fs::path target = summary->workspace / kDatasetDirName;
   DatasetContext context;
   context.num_threads = summary->num_threads;
-  context.audit_options = AuditEnabled(config) ? EffectiveOptions(AuditDefaultOptions(), config.stage_options, "audit")
-                                               : Json(nullptr);
+  context.audit_options =
+      AuditEnabled(config) ? EffectiveOptions(AuditDefaultOptions(), config.stage_options, "audit") : Json(nullptr);
   Json inputs = Json::array();
   for (const SessionRecord& r : summary->sessions) {
     if (r.rejected) {
@@ -483,7 +491,8 @@ void UpdateDataset(const RunConfig& config, RunSummary* summary) {
       // depend on where the sessions are mounted.
       std::string reason = r.reason;
       const std::string dir = r.session_dir.string();
-      for (size_t at; !dir.empty() && (at = reason.find(dir)) != std::string::npos;) reason.replace(at, dir.size(), r.name);
+      for (size_t at; !dir.empty() && (at = reason.find(dir)) != std::string::npos;)
+        reason.replace(at, dir.size(), r.name);
       context.rejected.push_back(Json{{"name", r.name}, {"stage", r.reject_stage}, {"reason", reason}});
       continue;
     }
@@ -503,8 +512,8 @@ void UpdateDataset(const RunConfig& config, RunSummary* summary) {
   }
   const Json options{{"audit", context.audit_options}, {"rejected", context.rejected}};
   const Json key_inputs{{"sessions", inputs}};
-  d.key = Sha256OfBytes(DumpJson(Json{{"stage", "dataset"}, {"seereach_version", SEEREACH_VERSION},
-                                      {"options", options}, {"inputs", key_inputs}}));
+  d.key = Sha256OfBytes(DumpJson(Json{
+      {"stage", "dataset"}, {"seereach_version", SEEREACH_VERSION}, {"options", options}, {"inputs", key_inputs}}));
   try {
     Json stamp = CachedStamp(target, d.key);
     if (!stamp.is_null()) {
@@ -559,7 +568,8 @@ RunSummary RunPipeline(const RunConfig& config) {
   std::vector<bool> done(sessions.size(), false);
   std::mutex mutex;
   ParallelFor(n, workers, [&](int i) {
-    SessionRecord record = ProcessSession(sessions[i], config, summary.workspace, stages, stage_threads, progress.get());
+    SessionRecord record =
+        ProcessSession(sessions[i], config, summary.workspace, stages, stage_threads, progress.get());
     std::lock_guard<std::mutex> guard(mutex);
     if (!terminal || record.rejected) SEEREACH_LOG_INFO("{}", SessionLine(record));
     summary.sessions[i] = std::move(record);

@@ -45,8 +45,8 @@ struct StageRecord {
   // "not_run" (an earlier stage failed).
   std::string outcome;
   std::string key;
-  Json inputs = Json::object();  // input name -> sha256
-  Json options = Json::object(); // effective options
+  Json inputs = Json::object();   // input name -> sha256
+  Json options = Json::object();  // effective options
   std::string output_sha256;
   double duration_s = 0;
   std::string error;

@@ -18,9 +18,7 @@ namespace {
 
 constexpr const char* kSchema = "pipeline_config.schema.json";
 
-std::string Line(const std::string& file, int line) {
-  return line > 0 ? file + ":" + std::to_string(line) : file;
-}
+std::string Line(const std::string& file, int line) { return line > 0 ? file + ":" + std::to_string(line) : file; }
 
 // Sets `value` at `pointer`, creating the objects on the way.
 void SetAt(Json* document, const std::string& pointer, const Json& value, const std::string& origin) {
@@ -117,7 +115,8 @@ RunConfig LoadRunConfig(const fs::path& config_file, const std::vector<ConfigOve
   RunConfig config;
   config.document = document;
   config.config_file = absolute_config;
-  for (const Json& s : Get<Json>(document, "sessions", Json::array())) config.sessions.emplace_back(s.get<std::string>());
+  for (const Json& s : Get<Json>(document, "sessions", Json::array()))
+    config.sessions.emplace_back(s.get<std::string>());
   config.sessions_dir = Get<std::string>(document, "sessions_dir", "");
   config.session_list = Get<std::string>(document, "session_list", "");
   config.workspace = Get<std::string>(document, "workspace", "");
@@ -153,7 +152,8 @@ bool RunConfig::IsValid(std::string* error) const {
     return false;
   }
   if (sessions.empty() && sessions_dir.empty() && session_list.empty()) {
-    *error = "no sessions: give session directories, --sessions-dir, --session-list or the same keys in the configuration";
+    *error =
+        "no sessions: give session directories, --sessions-dir, --session-list or the same keys in the configuration";
     return false;
   }
   if (threads < 0) {
@@ -200,8 +200,8 @@ std::vector<fs::path> ResolveSessions(const RunConfig& config) {
       if (p.is_relative()) p = base / p;
       p = p.lexically_normal();
       if (!fs::is_directory(p)) {
-        throw UsageError(config.session_list.string() + ":" + std::to_string(number) +
-                         ": session directory '" + p.string() + "' does not exist");
+        throw UsageError(config.session_list.string() + ":" + std::to_string(number) + ": session directory '" +
+                         p.string() + "' does not exist");
       }
       sessions.push_back(p);
     }

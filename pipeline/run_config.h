@@ -75,15 +75,14 @@ struct RunConfig {
 struct ConfigOverride {
   std::string pointer;  // "/workspace", "/options/belief/samples"
   Json value;
-  std::string origin;   // "--workspace", "--set belief.samples=512"
+  std::string origin;  // "--workspace", "--set belief.samples=512"
 };
 
 // Loads the config file (may be empty: flags only), applies the overrides,
 // resolves relative paths (file: against the file's directory; flags:
 // against the current directory) and validates. Throws UsageError naming
 // the key for unknown keys, wrong types and bad values.
-RunConfig LoadRunConfig(const std::filesystem::path& config_file,
-                        const std::vector<ConfigOverride>& overrides);
+RunConfig LoadRunConfig(const std::filesystem::path& config_file, const std::vector<ConfigOverride>& overrides);
 
 // The session directories of the config, sorted by directory name, each
 // name once (the name is the session's folder in the workspace). Throws

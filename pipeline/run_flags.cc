@@ -18,10 +18,12 @@ void AddRunFlags(CLI::App* app, RunFlags* f, bool with_sessions) {
     app->add_option("sessions", f->sessions, "session directories (key 'sessions')");
     app->add_option("--sessions-dir", f->sessions_dir, "every subdirectory is a session (key 'sessions_dir')");
     app->add_option("--session-list", f->session_list, "file with one session directory per line (key 'session_list')");
-    app->add_option("--shard", f->shard, "process the I-th of N round-robin subsets of the sorted sessions, 1 <= I <= N (key 'shard')");
+    app->add_option("--shard", f->shard,
+                    "process the I-th of N round-robin subsets of the sorted sessions, 1 <= I <= N (key 'shard')");
   }
   app->add_option("--workspace", f->workspace, "workspace directory (key 'workspace')");
-  app->add_option("--threads", f->threads, "worker threads, 0 = all cores (key 'threads')")->check(CLI::NonNegativeNumber);
+  app->add_option("--threads", f->threads, "worker threads, 0 = all cores (key 'threads')")
+      ->check(CLI::NonNegativeNumber);
   app->add_option("--seed", f->seed, "random seed (key 'seed')");
   app->add_option("--stages", f->stages, "stages to run: triangulate, belief, label, sample, audit (key 'stages')")
       ->delimiter(',');

@@ -25,8 +25,7 @@ struct TreeFile {
 // interrupted writes). Hashes only files whose (path, size, mtime) is not
 // in `previous` (a listing from an earlier call), so re-hashing an unchanged
 // session costs one stat per file, as git's index does.
-std::vector<TreeFile> ListTree(const std::filesystem::path& root,
-                               const std::vector<TreeFile>& previous = {});
+std::vector<TreeFile> ListTree(const std::filesystem::path& root, const std::vector<TreeFile>& previous = {});
 
 // Digest of a listing: sha256 over "path\0size\0sha256\n" lines, in order.
 // Independent of mtimes, so equal content gives equal digests anywhere.

@@ -70,8 +70,11 @@ Json RunLabelStage(const StageContext& c) {
   o.num_threads = c.num_threads;
   o.show_progress = false;
   const LabelSummary s = RunLabel(o);
-  return Json{{"labels", s.num_labels}, {"helps", s.helps},     {"hurts", s.hurts},
-              {"ambiguous", s.ambiguous}, {"in_band", s.in_band}};
+  return Json{{"labels", s.num_labels},
+              {"helps", s.helps},
+              {"hurts", s.hurts},
+              {"ambiguous", s.ambiguous},
+              {"in_band", s.in_band}};
 }
 
 // ---- sample ----
@@ -194,10 +197,10 @@ Json BuildDataset(const DatasetContext& c) {
                     {"plans", num_plans},
                     {"audited_sessions", audited}};
   WriteJsonFile(c.output_dir / "dataset.json", Json{{"format", "seereach.dataset"},
-                                                     {"format_version", 1},
-                                                     {"sessions", sessions},
-                                                     {"rejected", c.rejected},
-                                                     {"counts", counts}});
+                                                    {"format_version", 1},
+                                                    {"sessions", sessions},
+                                                    {"rejected", c.rejected},
+                                                    {"counts", counts}});
   return counts;
 }
 

@@ -49,7 +49,7 @@ const StageDefinition* FindSessionStage(const std::string& name);
 // The dataset step over every accepted session: concatenated labels, the
 // sample plans, and (when available) one audit over everything.
 struct DatasetSession {
-  std::string name;                    // workspace folder name
+  std::string name;  // workspace folder name
   std::filesystem::path session_dir;
   std::map<std::string, std::filesystem::path> stage_dirs;  // committed stage outputs
 };
@@ -58,7 +58,7 @@ struct DatasetContext {
   std::filesystem::path output_dir;      // does not exist yet
   Json audit_options;
   int num_threads = 1;
-  Json rejected = Json::array();         // [{name, stage, reason}], recorded in dataset.json
+  Json rejected = Json::array();  // [{name, stage, reason}], recorded in dataset.json
 };
 // Names of the stages whose outputs the dataset step reads, when enabled.
 bool AuditStageAvailable();

@@ -65,7 +65,7 @@ SlurmScripts WriteSlurmScripts(const RunConfig& config, const SlurmOptions& opti
   if (!options.IsValid(&error)) throw UsageError(error);
   if (!config.IsValid(&error)) throw UsageError(error);
   if (config.shard.sharded()) throw UsageError("slurm: the configuration names a shard; the array makes the shards");
-  EnabledStages(config);   // unknown stages are usage errors now, not on the cluster
+  EnabledStages(config);    // unknown stages are usage errors now, not on the cluster
   ResolveSessions(config);  // so are missing session directories
   const fs::path workspace = fs::absolute(config.workspace).lexically_normal();
   for (const std::string& word : {workspace.string(), fs::absolute(options.output_dir).string()}) {
@@ -73,8 +73,8 @@ SlurmScripts WriteSlurmScripts(const RunConfig& config, const SlurmOptions& opti
       throw UsageError("slurm: paths with spaces or shell characters cannot go into #SBATCH lines: '" + word + "'");
     }
   }
-  const std::string bin = config.slurm.seereach_bin.empty() ? fs::absolute(options.seereach_bin).string()
-                                                            : config.slurm.seereach_bin;
+  const std::string bin =
+      config.slurm.seereach_bin.empty() ? fs::absolute(options.seereach_bin).string() : config.slurm.seereach_bin;
   const fs::path out = fs::absolute(options.output_dir).lexically_normal();
   const fs::path logs = workspace / "slurm";
   const std::string n = std::to_string(options.num_shards);
@@ -100,8 +100,9 @@ SlurmScripts WriteSlurmScripts(const RunConfig& config, const SlurmOptions& opti
   shard += bin_q + " run --config " + config_q + " --shard \"${task}/" + n + "\" --workspace " +
            ShellQuote((workspace / "shards").string()) + "/\"${task}\" --threads \"${SLURM_CPUS_PER_TASK:-" +
            std::to_string(s.cpus_per_task) + "}\" --no-progress || rc=$?\n";
-  shard += "# 3: some sessions were rejected. That is recorded in the shard's manifest\n"
-           "# and reported by the merge job, which must still run (afterok).\n";
+  shard +=
+      "# 3: some sessions were rejected. That is recorded in the shard's manifest\n"
+      "# and reported by the merge job, which must still run (afterok).\n";
   shard += "if [ \"$rc\" -eq 3 ]; then exit 0; fi\nexit \"$rc\"\n";
 
   std::string merge = SbatchHeader(config, s.job_name + "-merge", "", s.merge_cpus, s.merge_mem_mb, s.merge_time_limit,
@@ -109,7 +110,8 @@ SlurmScripts WriteSlurmScripts(const RunConfig& config, const SlurmOptions& opti
   merge += "exec " + bin_q + " merge --config " + config_q + " --shards " + n + " --threads \"${SLURM_CPUS_PER_TASK:-" +
            std::to_string(s.merge_cpus) + "}\"\n";
 
-  std::string submit = "#!/bin/bash\n# Submits the shard array and the merge job that waits for it.\nset -euo pipefail\n";
+  std::string submit =
+      "#!/bin/bash\n# Submits the shard array and the merge job that waits for it.\nset -euo pipefail\n";
   submit += "cd " + ShellQuote(out.string()) + "\n";
   submit += "mkdir -p " + ShellQuote(logs.string()) + "\n";
   submit += "array=$(sbatch --parsable shard.sbatch)\n";

@@ -75,68 +75,119 @@ std::string RangeText(const OptionInfo& info) {
 OptionTable<TriangulateOptions> MakeTriangulateTable() {
   using O = TriangulateOptions;
   std::vector<OptionField<O>> f;
-  f.push_back({{.key = "sigma_px", .flags = "--sigma-px", .kind = OptionKind::kNumberOrAuto, .unit = "px",
+  f.push_back({{.key = "sigma_px",
+                .flags = "--sigma-px",
+                .kind = OptionKind::kNumberOrAuto,
+                .unit = "px",
                 .help = "keypoint detection noise, pixels (1 sigma), or auto: estimate it per category (bunch, leaf, "
                         "occluded) from the adjustment's residuals and adjust again with it",
-                .minimum = 0, .exclusive_minimum = true},
+                .minimum = 0,
+                .exclusive_minimum = true},
                [](const O& o) { return o.sigma_px_auto ? Json("auto") : Json(o.sigma_px); },
                [](const Json& v, O* o) {
                  o->sigma_px_auto = v.is_string();
                  if (!o->sigma_px_auto) o->sigma_px = v.get<double>();
                }});
-  f.push_back(Plain<O>({.key = "occluded_sigma_scale", .flags = "--occluded-sigma-scale", .kind = OptionKind::kNumber,
-                        .help = "use COCO v=1 (occluded) keypoints with sigma-px times this; 0 ignores them",
-                        .minimum = 0},
-                       [](auto& o) -> auto& { return o.occluded_sigma_scale; }));
-  f.push_back(Plain<O>({.key = "fuse_depth", .flags = "--fuse-depth,!--no-depth-fusion", .kind = OptionKind::kBoolean,
-                        .help = "fit depth maps (PCL) and write octomap.bt when the session has depth and masks "
-                                "(--no-depth-fusion: do not)"},
-                       [](auto& o) -> auto& { return o.fuse_depth; }));
-  f.push_back(Plain<O>({.key = "leaf_outline_rays", .flags = "--leaf-outline-rays", .kind = OptionKind::kInteger,
-                        .help = "depth fusion: rays of each leaf's measured outline (the depth_outline occluder "
-                                "model's input; 0: none, else 3 to 4096)",
-                        .minimum = 0, .maximum = 4096},
-                       [](auto& o) -> auto& { return o.depth_fusion.leaf_outline_rays; }));
-  f.push_back({{.key = "loss", .flags = "--loss", .kind = OptionKind::kChoice, .help = "robust loss of the adjustment",
+  f.push_back(Plain<O>(
+      {.key = "occluded_sigma_scale",
+       .flags = "--occluded-sigma-scale",
+       .kind = OptionKind::kNumber,
+       .help = "use COCO v=1 (occluded) keypoints with sigma-px times this; 0 ignores them",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.occluded_sigma_scale; }));
+  f.push_back(Plain<O>(
+      {.key = "fuse_depth",
+       .flags = "--fuse-depth,!--no-depth-fusion",
+       .kind = OptionKind::kBoolean,
+       .help = "fit depth maps (PCL) and write octomap.bt when the session has depth and masks "
+               "(--no-depth-fusion: do not)"},
+      [](auto& o) -> auto& { return o.fuse_depth; }));
+  f.push_back(Plain<O>(
+      {.key = "leaf_outline_rays",
+       .flags = "--leaf-outline-rays",
+       .kind = OptionKind::kInteger,
+       .help = "depth fusion: rays of each leaf's measured outline (the depth_outline occluder "
+               "model's input; 0: none, else 3 to 4096)",
+       .minimum = 0,
+       .maximum = 4096},
+      [](auto& o) -> auto& { return o.depth_fusion.leaf_outline_rays; }));
+  f.push_back({{.key = "loss",
+                .flags = "--loss",
+                .kind = OptionKind::kChoice,
+                .help = "robust loss of the adjustment",
                 .choices = {"huber", "soft_l1", "cauchy", "none"}},
                [](const O& o) { return Json(RobustLossName(o.bundle_adjustment.loss)); },
                [](const Json& v, O* o) { o->bundle_adjustment.loss = *RobustLossFromName(v.get<std::string>()); }});
-  f.push_back(Plain<O>({.key = "loss_scale", .flags = "--loss-scale", .kind = OptionKind::kNumber, .unit = "sigma",
-                        .help = "robust loss scale, in sigmas", .minimum = 0, .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.bundle_adjustment.loss_scale; }));
-  f.push_back(Plain<O>({.key = "refine_poses", .flags = "--refine-poses,!--fixed-poses", .kind = OptionKind::kBoolean,
-                        .help = "refine the poses that have a covariance (--fixed-poses: keep every pose fixed)"},
-                       [](auto& o) -> auto& { return o.bundle_adjustment.refine_poses; }));
-  f.push_back(Plain<O>({.key = "create_max_angle_error_deg", .flags = "--create-max-angle-error-deg",
-                        .kind = OptionKind::kNumber, .unit = "deg", .help = "RANSAC creation threshold, degrees",
-                        .minimum = 0, .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.triangulation.create_max_angle_error_deg; }));
-  f.push_back(Plain<O>({.key = "complete_max_reproj_error_px", .flags = "--complete-max-reproj-error-px",
-                        .kind = OptionKind::kNumber, .unit = "px",
-                        .help = "inlier threshold on the reprojection error, pixels", .minimum = 0,
-                        .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.triangulation.complete_max_reproj_error_px; }));
-  f.push_back(Plain<O>({.key = "complete_max_reproj_error_sigma", .flags = "--complete-max-reproj-error-sigma",
-                        .kind = OptionKind::kNumber, .unit = "sigma",
-                        .help = "widen the inlier threshold of an observation with a pose covariance to this many "
-                                "standard deviations of its predicted error (0: the fixed threshold only)",
-                        .minimum = 0},
-                       [](auto& o) -> auto& { return o.triangulation.complete_max_reproj_error_sigma; }));
-  f.push_back(Plain<O>({.key = "min_tri_angle_deg", .flags = "--min-tri-angle-deg", .kind = OptionKind::kNumber,
-                        .unit = "deg", .help = "minimum triangulation angle, degrees", .minimum = 0},
-                       [](auto& o) -> auto& { return o.triangulation.min_tri_angle_deg; }));
-  f.push_back(Plain<O>({.key = "high_residual_sigma", .flags = "--high-residual-sigma", .kind = OptionKind::kNumber,
-                        .unit = "sigma",
-                        .help = "flag a track high_residual when its RMS whitened residual exceeds this (kept; the "
-                                "flag is for audits)",
-                        .minimum = 0, .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.high_residual_sigma; }));
-  f.push_back({{.key = "association_max_depth_m", .flags = "--association-max-depth-m", .kind = OptionKind::kNumber,
+  f.push_back(Plain<O>(
+      {.key = "loss_scale",
+       .flags = "--loss-scale",
+       .kind = OptionKind::kNumber,
+       .unit = "sigma",
+       .help = "robust loss scale, in sigmas",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.bundle_adjustment.loss_scale; }));
+  f.push_back(Plain<O>(
+      {.key = "refine_poses",
+       .flags = "--refine-poses,!--fixed-poses",
+       .kind = OptionKind::kBoolean,
+       .help = "refine the poses that have a covariance (--fixed-poses: keep every pose fixed)"},
+      [](auto& o) -> auto& { return o.bundle_adjustment.refine_poses; }));
+  f.push_back(Plain<O>(
+      {.key = "create_max_angle_error_deg",
+       .flags = "--create-max-angle-error-deg",
+       .kind = OptionKind::kNumber,
+       .unit = "deg",
+       .help = "RANSAC creation threshold, degrees",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.triangulation.create_max_angle_error_deg; }));
+  f.push_back(Plain<O>(
+      {.key = "complete_max_reproj_error_px",
+       .flags = "--complete-max-reproj-error-px",
+       .kind = OptionKind::kNumber,
+       .unit = "px",
+       .help = "inlier threshold on the reprojection error, pixels",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.triangulation.complete_max_reproj_error_px; }));
+  f.push_back(Plain<O>(
+      {.key = "complete_max_reproj_error_sigma",
+       .flags = "--complete-max-reproj-error-sigma",
+       .kind = OptionKind::kNumber,
+       .unit = "sigma",
+       .help = "widen the inlier threshold of an observation with a pose covariance to this many "
+               "standard deviations of its predicted error (0: the fixed threshold only)",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.triangulation.complete_max_reproj_error_sigma; }));
+  f.push_back(Plain<O>(
+      {.key = "min_tri_angle_deg",
+       .flags = "--min-tri-angle-deg",
+       .kind = OptionKind::kNumber,
+       .unit = "deg",
+       .help = "minimum triangulation angle, degrees",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.triangulation.min_tri_angle_deg; }));
+  f.push_back(Plain<O>(
+      {.key = "high_residual_sigma",
+       .flags = "--high-residual-sigma",
+       .kind = OptionKind::kNumber,
+       .unit = "sigma",
+       .help = "flag a track high_residual when its RMS whitened residual exceeds this (kept; the "
+               "flag is for audits)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.high_residual_sigma; }));
+  f.push_back({{.key = "association_max_depth_m",
+                .flags = "--association-max-depth-m",
+                .kind = OptionKind::kNumber,
                 .unit = "m",
                 .help = "sessions without instance ids: detections are associated only where their points are at "
                         "most this deep in the views (more than 0.05; inf, or a depth beyond the whole scene, "
                         "searches every pair of views)",
-                .minimum = 0.05, .exclusive_minimum = true, .infinity = true},
+                .minimum = 0.05,
+                .exclusive_minimum = true,
+                .infinity = true},
                [](const O& o) { return NumberOrInf(o.association.max_depth_m); },
                [](const Json& v, O* o) { o->association.max_depth_m = FromNumberOrInf(v); }});
   return {"triangulate", std::move(f)};
@@ -150,148 +201,254 @@ std::vector<std::string> WithAuto(std::vector<std::string> names) {
 OptionTable<BeliefOptions> MakeBeliefTable() {
   using O = BeliefOptions;
   std::vector<OptionField<O>> f;
-  f.push_back(Plain<O>({.key = "samples", .flags = "--samples", .kind = OptionKind::kInteger,
-                        .help = "samples K per view x bunch", .minimum = 1},
-                       [](auto& o) -> auto& { return o.num_samples; }));
-  f.push_back({{.key = "target", .flags = "--target", .kind = OptionKind::kChoice,
-                .help = "what the sign is about: cut_zone or bunch (auto: what the session's ground truth names, "
-                        "else cut_zone)",
-                .choices = WithAuto({BeliefTargetName(BeliefTarget::kCutZone), BeliefTargetName(BeliefTarget::kBunch)})},
-               [](const O& o) { return Json(o.target ? BeliefTargetName(*o.target) : "auto"); },
-               [](const Json& v, O* o) { o->target = BeliefTargetFromName(v.get<std::string>()); }});
-  f.push_back(Optional<O>({.key = "target_radius_m", .flags = "--target-radius-m", .kind = OptionKind::kNumber,
-                           .unit = "m",
-                           .help = "fixed target radius r_B, metres (null: the cut zone from ground truth or 0.012; "
-                                   "the bunch radius sampled)",
-                           .minimum = 0, .exclusive_minimum = true},
-                          [](auto& o) -> auto& { return o.target_radius_m; }));
-  f.push_back(Plain<O>({.key = "inflate_cov", .flags = "--inflate-cov", .kind = OptionKind::kNumber,
-                        .help = "multiply every covariance by this (sensitivity)", .minimum = 0,
-                        .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.inflate_cov; }));
-  f.push_back(Plain<O>({.key = "candidate_sigma", .flags = "--candidate-sigma", .kind = OptionKind::kNumber,
-                        .unit = "sigma", .help = "leaves within this many standard deviations of mattering are "
-                                                 "candidates",
-                        .minimum = 0, .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.candidate_sigma; }));
-  f.push_back(Plain<O>({.key = "partial_leaves", .flags = "--partial-leaves,!--no-partial-leaves",
-                        .kind = OptionKind::kBoolean,
-                        .help = "also evaluate leaves the reconstruction rejected but whose centre and rim were "
-                                "triangulated (docs/belief.md)"},
-                       [](auto& o) -> auto& { return o.partial_leaves; }));
-  f.push_back({{.key = "occluder_model", .flags = "--occluder-model", .kind = OptionKind::kChoice,
+  f.push_back(Plain<O>(
+      {.key = "samples",
+       .flags = "--samples",
+       .kind = OptionKind::kInteger,
+       .help = "samples K per view x bunch",
+       .minimum = 1},
+      [](auto& o) -> auto& { return o.num_samples; }));
+  f.push_back(
+      {{.key = "target",
+        .flags = "--target",
+        .kind = OptionKind::kChoice,
+        .help = "what the sign is about: cut_zone or bunch (auto: what the session's ground truth names, "
+                "else cut_zone)",
+        .choices = WithAuto({BeliefTargetName(BeliefTarget::kCutZone), BeliefTargetName(BeliefTarget::kBunch)})},
+       [](const O& o) { return Json(o.target ? BeliefTargetName(*o.target) : "auto"); },
+       [](const Json& v, O* o) { o->target = BeliefTargetFromName(v.get<std::string>()); }});
+  f.push_back(Optional<O>(
+      {.key = "target_radius_m",
+       .flags = "--target-radius-m",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "fixed target radius r_B, metres (null: the cut zone from ground truth or 0.012; "
+               "the bunch radius sampled)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.target_radius_m; }));
+  f.push_back(Plain<O>(
+      {.key = "inflate_cov",
+       .flags = "--inflate-cov",
+       .kind = OptionKind::kNumber,
+       .help = "multiply every covariance by this (sensitivity)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.inflate_cov; }));
+  f.push_back(Plain<O>(
+      {.key = "candidate_sigma",
+       .flags = "--candidate-sigma",
+       .kind = OptionKind::kNumber,
+       .unit = "sigma",
+       .help = "leaves within this many standard deviations of mattering are "
+               "candidates",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.candidate_sigma; }));
+  f.push_back(Plain<O>(
+      {.key = "partial_leaves",
+       .flags = "--partial-leaves,!--no-partial-leaves",
+       .kind = OptionKind::kBoolean,
+       .help = "also evaluate leaves the reconstruction rejected but whose centre and rim were "
+               "triangulated (docs/belief.md)"},
+      [](auto& o) -> auto& { return o.partial_leaves; }));
+  f.push_back({{.key = "occluder_model",
+                .flags = "--occluder-model",
+                .kind = OptionKind::kChoice,
                 .help = "how a leaf hides the target: depth_outline (the leaf's outline measured from depth), "
                         "lobed_polygon (the leaf's keypoints in its fitted plane) or disk (the circumscribed disk of "
                         "the criterion); docs/criterion.md",
                 .choices = OccluderModelNames()},
                [](const O& o) { return Json(OccluderModelName(o.occluder_model)); },
                [](const Json& v, O* o) { o->occluder_model = *OccluderModelFromName(v.get<std::string>()); }});
-  f.push_back(Plain<O>({.key = "occluder_fallback", .flags = "--occluder-fallback", .kind = OptionKind::kBoolean,
-                        .help = "polygon models: judge a leaf lacking a depth outline by its lobed polygon, one "
-                                "lacking a keypoint track or plane by the disk, with a warning recorded (default: an "
-                                "error naming the leaf and the field)"},
-                       [](auto& o) -> auto& { return o.occluder_fallback; }));
-  f.push_back(Plain<O>({.key = "v_min", .flags = "--v-min", .kind = OptionKind::kNumber,
-                        .help = "polygon models: the target counts as visible when at least this fraction of it is",
-                        .minimum = 0, .exclusive_minimum = true, .maximum = 1},
-                       [](auto& o) -> auto& { return o.visible_fraction_min; }));
-  f.push_back(Plain<O>({.key = "closest_reach_m", .flags = "--closest-reach-m", .kind = OptionKind::kNumber,
-                        .unit = "m", .help = "polygon models: the closest camera-to-target distance the arm reaches",
-                        .minimum = 0},
-                       [](auto& o) -> auto& { return o.closest_reach_m; }));
-  f.push_back(Plain<O>({.key = "leaf_clearance_m", .flags = "--leaf-clearance-m", .kind = OptionKind::kNumber,
-                        .unit = "m",
-                        .help = "polygon models: the camera stops this far in front of a leaf whose disk its "
-                                "approach line crosses",
-                        .minimum = 0},
-                       [](auto& o) -> auto& { return o.leaf_clearance_m; }));
-  f.push_back(Plain<O>({.key = "keep_samples", .flags = "--keep-samples", .kind = OptionKind::kBoolean,
-                        .help = "also write every draw to samples.bin"},
-                       [](auto& o) -> auto& { return o.keep_samples; }));
+  f.push_back(Plain<O>(
+      {.key = "occluder_fallback",
+       .flags = "--occluder-fallback",
+       .kind = OptionKind::kBoolean,
+       .help = "polygon models: judge a leaf lacking a depth outline by its lobed polygon, one "
+               "lacking a keypoint track or plane by the disk, with a warning recorded (default: an "
+               "error naming the leaf and the field)"},
+      [](auto& o) -> auto& { return o.occluder_fallback; }));
+  f.push_back(Plain<O>(
+      {.key = "v_min",
+       .flags = "--v-min",
+       .kind = OptionKind::kNumber,
+       .help = "polygon models: the target counts as visible when at least this fraction of it is",
+       .minimum = 0,
+       .exclusive_minimum = true,
+       .maximum = 1},
+      [](auto& o) -> auto& { return o.visible_fraction_min; }));
+  f.push_back(Plain<O>(
+      {.key = "closest_reach_m",
+       .flags = "--closest-reach-m",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "polygon models: the closest camera-to-target distance the arm reaches",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.closest_reach_m; }));
+  f.push_back(Plain<O>(
+      {.key = "leaf_clearance_m",
+       .flags = "--leaf-clearance-m",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "polygon models: the camera stops this far in front of a leaf whose disk its "
+               "approach line crosses",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.leaf_clearance_m; }));
+  f.push_back(Plain<O>(
+      {.key = "keep_samples",
+       .flags = "--keep-samples",
+       .kind = OptionKind::kBoolean,
+       .help = "also write every draw to samples.bin"},
+      [](auto& o) -> auto& { return o.keep_samples; }));
   return {"belief", std::move(f)};
 }
 
 OptionTable<LabelOptions> MakeLabelTable() {
   using O = LabelOptions;
   std::vector<OptionField<O>> f;
-  f.push_back(Plain<O>({.key = "band_eps", .flags = "--band-eps", .kind = OptionKind::kNumber,
-                        .help = "band half-width: in band when |d - d*| <= eps d*", .minimum = 0},
-                       [](auto& o) -> auto& { return o.band_eps; }));
-  f.push_back(Plain<O>({.key = "inflate_cov", .flags = "--inflate-cov", .kind = OptionKind::kNumber,
-                        .help = "recompute the belief with every covariance times this (sensitivity)", .minimum = 0,
-                        .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.inflate_cov; }));
-  f.push_back({{.key = "occluder_model", .flags = "--occluder-model", .kind = OptionKind::kChoice,
+  f.push_back(Plain<O>(
+      {.key = "band_eps",
+       .flags = "--band-eps",
+       .kind = OptionKind::kNumber,
+       .help = "band half-width: in band when |d - d*| <= eps d*",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.band_eps; }));
+  f.push_back(Plain<O>(
+      {.key = "inflate_cov",
+       .flags = "--inflate-cov",
+       .kind = OptionKind::kNumber,
+       .help = "recompute the belief with every covariance times this (sensitivity)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.inflate_cov; }));
+  f.push_back({{.key = "occluder_model",
+                .flags = "--occluder-model",
+                .kind = OptionKind::kChoice,
                 .help = "null: the belief's; another model than the belief's recomputes the belief from its "
                         "reconstruction",
-                .choices = OccluderModelNames(), .nullable = true},
+                .choices = OccluderModelNames(),
+                .nullable = true},
                [](const O& o) { return o.occluder_model ? Json(OccluderModelName(*o.occluder_model)) : Json(nullptr); },
                [](const Json& v, O* o) {
                  o->occluder_model = v.is_null() ? std::nullopt : OccluderModelFromName(v.get<std::string>());
                }});
-  f.push_back(Plain<O>({.key = "occluder_fallback", .flags = "--occluder-fallback", .kind = OptionKind::kBoolean,
-                        .help = "with a recomputed polygon-model belief: leaves lacking a depth outline fall back to "
-                                "the lobed polygon, those lacking keypoints to the disk, with a warning recorded in "
-                                "label_summary.json"},
-                       [](auto& o) -> auto& { return o.occluder_fallback; }));
+  f.push_back(Plain<O>(
+      {.key = "occluder_fallback",
+       .flags = "--occluder-fallback",
+       .kind = OptionKind::kBoolean,
+       .help = "with a recomputed polygon-model belief: leaves lacking a depth outline fall back to "
+               "the lobed polygon, those lacking keypoints to the disk, with a warning recorded in "
+               "label_summary.json"},
+      [](auto& o) -> auto& { return o.occluder_fallback; }));
   return {"label", std::move(f)};
 }
 
 OptionTable<SamplePlanOptions> MakeSampleTable() {
   using O = SamplePlanOptions;
   std::vector<OptionField<O>> f;
-  f.push_back({{.key = "strategy", .flags = "--strategy", .kind = OptionKind::kChoice,
-                .help = "boundary: band_fraction of the budget inside (1 ± ε)·d*, the rest over the range; uniform: "
-                        "all over the range",
-                .choices = {SampleStrategyName(SampleStrategy::kBoundary), SampleStrategyName(SampleStrategy::kUniform)}},
-               [](const O& o) { return Json(SampleStrategyName(o.strategy)); },
-               [](const Json& v, O* o) { o->strategy = *SampleStrategyFromName(v.get<std::string>()); }});
-  f.push_back(Plain<O>({.key = "band_fraction", .flags = "--band-fraction", .kind = OptionKind::kNumber,
-                        .help = "F: share of the budget drawn inside the band", .minimum = 0, .maximum = 1},
-                       [](auto& o) -> auto& { return o.band_fraction; }));
-  f.push_back(Optional<O>({.key = "band_eps", .flags = "--band-eps", .kind = OptionKind::kNumber,
-                           .help = "ε of the band (null: the labels' band_eps)", .minimum = 0},
-                          [](auto& o) -> auto& { return o.band_eps; }));
-  f.push_back(Plain<O>({.key = "budget", .flags = "--budget", .kind = OptionKind::kInteger,
-                        .help = "number of planned samples", .minimum = 1},
-                       [](auto& o) -> auto& { return o.budget; }));
-  f.push_back(Optional<O>({.key = "min_distance_m", .flags = "--min-distance-m", .kind = OptionKind::kNumber,
-                           .unit = "m",
-                           .help = "closest reachable camera-to-target distance (null: the session's closest reach)",
-                           .minimum = 0, .exclusive_minimum = true},
-                          [](auto& o) -> auto& { return o.min_distance_m; }));
-  f.push_back(Optional<O>({.key = "max_distance_m", .flags = "--max-distance-m", .kind = OptionKind::kNumber,
-                           .unit = "m",
-                           .help = "farthest reachable camera-to-target distance (null: the session's farthest "
-                                   "standoff)",
-                           .minimum = 0, .exclusive_minimum = true},
-                          [](auto& o) -> auto& { return o.max_distance_m; }));
+  f.push_back(
+      {{.key = "strategy",
+        .flags = "--strategy",
+        .kind = OptionKind::kChoice,
+        .help = "boundary: band_fraction of the budget inside (1 ± ε)·d*, the rest over the range; uniform: "
+                "all over the range",
+        .choices = {SampleStrategyName(SampleStrategy::kBoundary), SampleStrategyName(SampleStrategy::kUniform)}},
+       [](const O& o) { return Json(SampleStrategyName(o.strategy)); },
+       [](const Json& v, O* o) { o->strategy = *SampleStrategyFromName(v.get<std::string>()); }});
+  f.push_back(Plain<O>(
+      {.key = "band_fraction",
+       .flags = "--band-fraction",
+       .kind = OptionKind::kNumber,
+       .help = "F: share of the budget drawn inside the band",
+       .minimum = 0,
+       .maximum = 1},
+      [](auto& o) -> auto& { return o.band_fraction; }));
+  f.push_back(Optional<O>(
+      {.key = "band_eps",
+       .flags = "--band-eps",
+       .kind = OptionKind::kNumber,
+       .help = "ε of the band (null: the labels' band_eps)",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.band_eps; }));
+  f.push_back(Plain<O>(
+      {.key = "budget",
+       .flags = "--budget",
+       .kind = OptionKind::kInteger,
+       .help = "number of planned samples",
+       .minimum = 1},
+      [](auto& o) -> auto& { return o.budget; }));
+  f.push_back(Optional<O>(
+      {.key = "min_distance_m",
+       .flags = "--min-distance-m",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "closest reachable camera-to-target distance (null: the session's closest reach)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.min_distance_m; }));
+  f.push_back(Optional<O>(
+      {.key = "max_distance_m",
+       .flags = "--max-distance-m",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "farthest reachable camera-to-target distance (null: the session's farthest "
+               "standoff)",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.max_distance_m; }));
   return {"sample", std::move(f)};
 }
 
 OptionTable<AuditOptions> MakeAuditTable() {
   using O = AuditOptions;
   std::vector<OptionField<O>> f;
-  f.push_back(Plain<O>({.key = "calibration_bins", .flags = "--bins", .kind = OptionKind::kInteger,
-                        .help = "equal-mass bins of the ECE", .minimum = 1},
-                       [](auto& o) -> auto& { return o.num_calibration_bins; }));
-  f.push_back(Plain<O>({.key = "ranked", .flags = "--ranked", .kind = OptionKind::kInteger,
-                        .help = "length of the most-likely-wrong list", .minimum = 0},
-                       [](auto& o) -> auto& { return o.num_ranked; }));
-  f.push_back(Plain<O>({.key = "max_drilldown_bunches", .flags = "--drilldown", .kind = OptionKind::kInteger,
-                        .help = "bunches in the drill-down, lowest label quality first", .minimum = 0},
-                       [](auto& o) -> auto& { return o.max_drilldown_bunches; }));
-  f.push_back(Plain<O>({.key = "crop_size_px", .flags = "--crop-size-px", .kind = OptionKind::kInteger, .unit = "px",
-                        .help = "width the drill-down's crops are scaled to", .minimum = 32, .maximum = 2048},
-                       [](auto& o) -> auto& { return o.crop_size_px; }));
-  f.push_back(Plain<O>({.key = "match_by_position", .flags = "--match-by-position", .kind = OptionKind::kBoolean,
-                        .help = "match bunches to the ground truth by cut point position (sessions associated "
-                                "without identity; needs each session's reconstruction)"},
-                       [](auto& o) -> auto& { return o.match_by_position; }));
-  f.push_back(Plain<O>({.key = "match_distance_m", .flags = "--match-distance", .kind = OptionKind::kNumber,
-                        .unit = "m", .help = "largest cut point distance for match_by_position", .minimum = 0,
-                        .exclusive_minimum = true},
-                       [](auto& o) -> auto& { return o.match_distance_m; }));
+  f.push_back(Plain<O>(
+      {.key = "calibration_bins",
+       .flags = "--bins",
+       .kind = OptionKind::kInteger,
+       .help = "equal-mass bins of the ECE",
+       .minimum = 1},
+      [](auto& o) -> auto& { return o.num_calibration_bins; }));
+  f.push_back(Plain<O>(
+      {.key = "ranked",
+       .flags = "--ranked",
+       .kind = OptionKind::kInteger,
+       .help = "length of the most-likely-wrong list",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.num_ranked; }));
+  f.push_back(Plain<O>(
+      {.key = "max_drilldown_bunches",
+       .flags = "--drilldown",
+       .kind = OptionKind::kInteger,
+       .help = "bunches in the drill-down, lowest label quality first",
+       .minimum = 0},
+      [](auto& o) -> auto& { return o.max_drilldown_bunches; }));
+  f.push_back(Plain<O>(
+      {.key = "crop_size_px",
+       .flags = "--crop-size-px",
+       .kind = OptionKind::kInteger,
+       .unit = "px",
+       .help = "width the drill-down's crops are scaled to",
+       .minimum = 32,
+       .maximum = 2048},
+      [](auto& o) -> auto& { return o.crop_size_px; }));
+  f.push_back(Plain<O>(
+      {.key = "match_by_position",
+       .flags = "--match-by-position",
+       .kind = OptionKind::kBoolean,
+       .help = "match bunches to the ground truth by cut point position (sessions associated "
+               "without identity; needs each session's reconstruction)"},
+      [](auto& o) -> auto& { return o.match_by_position; }));
+  f.push_back(Plain<O>(
+      {.key = "match_distance_m",
+       .flags = "--match-distance",
+       .kind = OptionKind::kNumber,
+       .unit = "m",
+       .help = "largest cut point distance for match_by_position",
+       .minimum = 0,
+       .exclusive_minimum = true},
+      [](auto& o) -> auto& { return o.match_distance_m; }));
   return {"audit", std::move(f)};
 }
 
@@ -349,7 +506,9 @@ std::string OptionInfo::PrimaryFlag() const { return flags.substr(0, flags.find(
 Json OptionSchema(const OptionInfo& info) {
   Json schema = Json::object();
   // Whole bounds as integers, as a person writes them (0, not 0.0).
-  auto bound = [](double v) { return std::floor(v) == v && std::abs(v) < 1e15 ? Json(static_cast<int64_t>(v)) : Json(v); };
+  auto bound = [](double v) {
+    return std::floor(v) == v && std::abs(v) < 1e15 ? Json(static_cast<int64_t>(v)) : Json(v);
+  };
   auto bounds = [&](Json* s) {
     if (info.minimum) (*s)[info.exclusive_minimum ? "exclusiveMinimum" : "minimum"] = bound(*info.minimum);
     if (info.maximum) (*s)["maximum"] = bound(*info.maximum);
@@ -358,7 +517,7 @@ Json OptionSchema(const OptionInfo& info) {
     case OptionKind::kInteger:
     case OptionKind::kNumber:
     case OptionKind::kBoolean: {
-      const char* type = info.kind == OptionKind::kInteger ? "integer"
+      const char* type = info.kind == OptionKind::kInteger  ? "integer"
                          : info.kind == OptionKind::kNumber ? "number"
                                                             : "boolean";
       schema["type"] = info.nullable ? Json::array({type, "null"}) : Json(type);
@@ -403,8 +562,7 @@ std::string CheckOptionValue(const OptionInfo& info, const Json& value) {
       if (info.infinity && value.is_string() && value.get<std::string>() == "inf") return "";
       if (!IsNumber(value)) return info.infinity ? "must be a number or inf" : "must be a number";
       return bounds();
-    case OptionKind::kBoolean:
-      return value.is_boolean() ? "" : "must be true or false";
+    case OptionKind::kBoolean: return value.is_boolean() ? "" : "must be true or false";
     case OptionKind::kChoice:
       if (value.is_string()) {
         for (const std::string& c : info.choices) {
@@ -523,8 +681,8 @@ std::string StageOptionsText(const std::string& stage) {
     out << "options." << s.stage << "  (seereach " << s.stage << " FLAG; seereach run --set " << s.stage
         << ".KEY=VALUE; PIPELINE.yaml options: " << s.stage << ": KEY: VALUE)\n";
     for (const OptionInfo& info : s.options) {
-      out << "  " << info.key << "  " << info.flags << "\n      " << KindName(info)
-          << ", default " << values.at(info.key).dump();
+      out << "  " << info.key << "  " << info.flags << "\n      " << KindName(info) << ", default "
+          << values.at(info.key).dump();
       if (!info.unit.empty()) out << ", unit " << info.unit;
       const std::string range = RangeText(info);
       if (!range.empty()) out << ", " << range;

@@ -32,12 +32,12 @@ enum class OptionKind {
 };
 
 struct OptionInfo {
-  std::string key;    // under options.STAGE in a pipeline configuration
+  std::string key;  // under options.STAGE in a pipeline configuration
   // CLI11 names of the flag, e.g. "--loss-scale"; a boolean may add its
   // negation: "--refine-poses,!--fixed-poses".
   std::string flags;
   OptionKind kind = OptionKind::kNumber;
-  std::string unit;   // "m", "px", "deg", "sigma", ... ("" for none)
+  std::string unit;  // "m", "px", "deg", "sigma", ... ("" for none)
   std::string help;
   std::optional<double> minimum;
   bool exclusive_minimum = false;

@@ -4,6 +4,4 @@
 #include "pipeline/cli.h"
 #include "pipeline/torch_commands.h"
 
-int main(int argc, char** argv) {
-  return seereach::cli::Main(argc, argv, &seereach::cli::InProcessTorchCommands());
-}
+int main(int argc, char** argv) { return seereach::cli::Main(argc, argv, &seereach::cli::InProcessTorchCommands()); }

@@ -182,8 +182,8 @@ void OccupancyMap::Clear() { impl_->tree.clear(); }
 double OccupancyMap::voxel_size_m() const { return impl_->tree.getResolution(); }
 int64_t OccupancyMap::num_leaves() const { return static_cast<int64_t>(impl_->tree.getNumLeafNodes()); }
 
-int OccupancyMap::InsertDepth(const std::vector<uint16_t>& depth_mm, const Camera& camera,
-                              const Pose& world_from_cam, double max_range_m, int pixel_stride) {
+int OccupancyMap::InsertDepth(const std::vector<uint16_t>& depth_mm, const Camera& camera, const Pose& world_from_cam,
+                              double max_range_m, int pixel_stride) {
   SEEREACH_CHECK(depth_mm.size() == static_cast<size_t>(camera.width) * camera.height, "depth image size");
   octomap::Pointcloud scan;
   const Eigen::Matrix3d rot = world_from_cam.rotation.toRotationMatrix();

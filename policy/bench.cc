@@ -76,7 +76,8 @@ BenchInputs MakeBenchInputs(const ModelConfig& c) {
   for (auto& v : in.rgbd) v = u(rng);
   for (int i = 0; i < kProprioSize; ++i) in.proprio[i] = c.proprio_mean[i] + c.proprio_std[i] * (u(rng) - 0.5f);
   in.instruction.assign(kInstructionLength, 0);
-  for (int i = 0; i < 5 && c.vocab_size > 1; ++i) in.instruction[i] = 1 + static_cast<int32_t>(rng() % (c.vocab_size - 1));
+  for (int i = 0; i < 5 && c.vocab_size > 1; ++i)
+    in.instruction[i] = 1 + static_cast<int32_t>(rng() % (c.vocab_size - 1));
   return in;
 }
 
@@ -109,7 +110,8 @@ BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, con
   FastBranch fast(model);
   const RunStatus first = slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data());
   if (first != RunStatus::kOk || fast.Run(slow.features(), slow.g(), in.proprio.data()) != RunStatus::kOk) {
-    throw ModelError(model->file().path(), "", std::string("the model does not run on bench inputs: ") + RunStatusName(first));
+    throw ModelError(model->file().path(), "",
+                     std::string("the model does not run on bench inputs: ") + RunStatusName(first));
   }
   return TimeBranches([&] { slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()); },
                       [&] {
@@ -158,8 +160,9 @@ std::string BenchReport::ToText() const {
   char head[400];
   std::snprintf(head, sizeof head,
                 "%s: %s, variant %s, width %g, %dx%d, D %d, T %d; %.2f MFLOP slow, %.3f MFLOP fast (contract graph)\n",
-                model.c_str(), quantized ? "int8" : "fp32", VariantName(config.variant), config.width, config.image_width, config.image_height,
-                config.feature_dim(), config.tokens(), flops.slow * 1e-6, flops.fast * 1e-6);
+                model.c_str(), quantized ? "int8" : "fp32", VariantName(config.variant), config.width,
+                config.image_width, config.image_height, config.feature_dim(), config.tokens(), flops.slow * 1e-6,
+                flops.fast * 1e-6);
   std::string out = head;
   out += "idle (batch 1, one thread per branch):\n";
   out += Line("slow", idle.slow, idle.slow_rate_hz) + Line("fast", idle.fast, idle.fast_rate_hz);
@@ -169,8 +172,10 @@ std::string BenchReport::ToText() const {
   }
   if (orin_slow_p50_ms > 0) {
     char est[200];
-    std::snprintf(est, sizeof est, "Orin NX ESTIMATE (scaled by stated peak per-core GFLOP/s, not measured): slow p50 %.3f ms, fast p50 %.3f ms\n",
-                  orin_slow_p50_ms, orin_fast_p50_ms);
+    std::snprintf(
+        est, sizeof est,
+        "Orin NX ESTIMATE (scaled by stated peak per-core GFLOP/s, not measured): slow p50 %.3f ms, fast p50 %.3f ms\n",
+        orin_slow_p50_ms, orin_fast_p50_ms);
     out += est;
   }
   return out;
@@ -187,7 +192,8 @@ std::string BenchReport::ToJson() const {
   if (loaded.slow.runs > 0) {
     j["loaded"] = {{"slow", StatsJson(loaded.slow)}, {"fast", StatsJson(loaded.fast)}, {"threads", load_threads}};
   }
-  if (orin_slow_p50_ms > 0) j["orin_nx_estimate"] = {{"slow_p50_ms", orin_slow_p50_ms}, {"fast_p50_ms", orin_fast_p50_ms}};
+  if (orin_slow_p50_ms > 0)
+    j["orin_nx_estimate"] = {{"slow_p50_ms", orin_slow_p50_ms}, {"fast_p50_ms", orin_fast_p50_ms}};
   return j.dump(2) + "\n";
 }
 
@@ -199,8 +205,8 @@ std::string SideBySideText(const std::vector<BenchRow>& rows) {
   if (rows.empty()) return "";
   std::string out = "side by side (batch 1, one thread per branch; ms):\n";
   char buf[400];
-  std::snprintf(buf, sizeof buf, "  %-24s %10s %10s %10s %10s   %s\n", "", "slow p50", "slow p99", "fast p50", "fast p99",
-                "p50 vs first row (slow, fast)");
+  std::snprintf(buf, sizeof buf, "  %-24s %10s %10s %10s %10s   %s\n", "", "slow p50", "slow p99", "fast p50",
+                "fast p99", "p50 vs first row (slow, fast)");
   out += buf;
   auto block = [&](const char* what, bool loaded) {
     const BranchBench& first = loaded ? rows[0].loaded : rows[0].idle;
@@ -209,8 +215,8 @@ std::string SideBySideText(const std::vector<BenchRow>& rows) {
     for (const BenchRow& r : rows) {
       const BranchBench& b = loaded ? r.loaded : r.idle;
       if (b.slow.runs == 0) continue;
-      std::snprintf(buf, sizeof buf, "  %-24s %10.3f %10.3f %10.4f %10.4f   x%.2f, x%.2f\n", r.label.c_str(), b.slow.p50_ms,
-                    b.slow.p99_ms, b.fast.p50_ms, b.fast.p99_ms, b.slow.p50_ms / first.slow.p50_ms,
+      std::snprintf(buf, sizeof buf, "  %-24s %10.3f %10.3f %10.4f %10.4f   x%.2f, x%.2f\n", r.label.c_str(),
+                    b.slow.p50_ms, b.slow.p99_ms, b.fast.p50_ms, b.fast.p99_ms, b.slow.p50_ms / first.slow.p50_ms,
                     b.fast.p50_ms / first.fast.p50_ms);
       out += buf;
     }
@@ -223,7 +229,9 @@ std::string SideBySideText(const std::vector<BenchRow>& rows) {
 std::string RowsJson(const std::vector<BenchRow>& rows) {
   nlohmann::json a = nlohmann::json::array();
   for (const BenchRow& r : rows) {
-    nlohmann::json j{{"label", r.label}, {"model", r.model}, {"idle", {{"slow", StatsJson(r.idle.slow)}, {"fast", StatsJson(r.idle.fast)}}}};
+    nlohmann::json j{{"label", r.label},
+                     {"model", r.model},
+                     {"idle", {{"slow", StatsJson(r.idle.slow)}, {"fast", StatsJson(r.idle.fast)}}}};
     if (r.loaded.slow.runs > 0) j["loaded"] = {{"slow", StatsJson(r.loaded.slow)}, {"fast", StatsJson(r.loaded.fast)}};
     a.push_back(j);
   }

@@ -51,8 +51,9 @@ int IntField(const Json& doc, const std::string& key, const std::string& file, i
   if (!v.is_number_integer()) throw ModelError(file, "/" + key, "must be an integer");
   const int64_t x = v.get<int64_t>();
   if (x < lo || x > hi) {
-    throw ModelError(file, "/" + key, "is " + std::to_string(x) + ", must be in [" + std::to_string(lo) + ", " +
-                                          std::to_string(hi) + "]");
+    throw ModelError(
+        file, "/" + key,
+        "is " + std::to_string(x) + ", must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
   return static_cast<int>(x);
 }
@@ -85,10 +86,10 @@ ModelConfig ModelConfigFromJsonText(const std::string& text, const std::string& 
     throw ModelError(file, "", std::string("model config is not valid JSON: ") + e.what());
   }
   if (!doc.is_object()) throw ModelError(file, "", "model config must be a JSON object");
-  static const std::set<std::string> kKeys = {
-      "format",        "format_version",     "variant",      "width",         "image_height",
-      "image_width",   "vocab_size",         "instruction_length", "proprio_size", "action_chunk",
-      "num_options",   "proprio_mean",       "proprio_std",  "command_scale", "dataset_hash"};
+  static const std::set<std::string> kKeys = {"format",       "format_version", "variant",     "width",
+                                              "image_height", "image_width",    "vocab_size",  "instruction_length",
+                                              "proprio_size", "action_chunk",   "num_options", "proprio_mean",
+                                              "proprio_std",  "command_scale",  "dataset_hash"};
   for (auto it = doc.begin(); it != doc.end(); ++it) {
     if (!kKeys.count(it.key())) throw ModelError(file, "/" + it.key(), "unknown key");
   }

@@ -51,11 +51,13 @@ struct ModelConfig {
   std::string dataset_hash;
 
   // Derived sizes of the contract.
-  int channels() const;   // c = max(4, round(16 w))
+  int channels() const;     // c = max(4, round(16 w))
   int feature_dim() const;  // D = max(16, round(64 w))
-  int tokens() const;     // T = (H/16)(W/16)
+  int tokens() const;       // T = (H/16)(W/16)
   int command_outputs() const { return kCommandSize * action_chunk; }
-  bool has_sign_head() const { return variant == Variant::kFull || variant == Variant::kNoGate || variant == Variant::kRegression; }
+  bool has_sign_head() const {
+    return variant == Variant::kFull || variant == Variant::kNoGate || variant == Variant::kRegression;
+  }
   // Width of the sign logits output: 3, 1 (regression) or 0.
   int sign_logits_size() const;
 };

@@ -58,7 +58,8 @@ struct Expected {
 // Checks the tensor set against the contract: every required tensor present
 // with its shape, int8 weights carry their scales, nothing else. Returns
 // whether the set is quantized.
-bool CheckAgainstContract(const ModelConfig& config, const std::map<std::string, std::pair<DType, std::vector<int64_t>>>& have,
+bool CheckAgainstContract(const ModelConfig& config,
+                          const std::map<std::string, std::pair<DType, std::vector<int64_t>>>& have,
                           const std::string& file) {
   std::map<std::string, Expected> expected;
   for (const TensorSpec& spec : ContractTensors(config)) expected[spec.name] = {spec.shape, spec.quantizable};
@@ -69,20 +70,26 @@ bool CheckAgainstContract(const ModelConfig& config, const std::map<std::string,
     if (it == have.end()) throw ModelError(file, "tensor " + name, "missing (required by the model config)");
     const auto& [dtype, shape] = it->second;
     if (shape != spec.shape) {
-      throw ModelError(file, "tensor " + name, "has shape " + ShapeText(shape) + ", the model config needs " + ShapeText(spec.shape));
+      throw ModelError(file, "tensor " + name,
+                       "has shape " + ShapeText(shape) + ", the model config needs " + ShapeText(spec.shape));
     }
     if (dtype == DType::kInt8) {
-      if (!spec.allow_int8) throw ModelError(file, "tensor " + name, "must be float32 (only weight matrices may be int8)");
+      if (!spec.allow_int8)
+        throw ModelError(file, "tensor " + name, "must be float32 (only weight matrices may be int8)");
       any_int8 = true;
       const std::string layer = name.substr(0, name.size() - std::strlen(".weight"));
       const std::string scale = name + kWeightScaleSuffix, input_scale = layer + kInputScaleSuffix;
       auto s = have.find(scale);
-      if (s == have.end() || s->second.first != DType::kFloat32 || s->second.second != std::vector<int64_t>{spec.shape[0]}) {
-        throw ModelError(file, "tensor " + scale, "missing or not float32 [" + std::to_string(spec.shape[0]) + "] (int8 weight " + name + " needs it)");
+      if (s == have.end() || s->second.first != DType::kFloat32 ||
+          s->second.second != std::vector<int64_t>{spec.shape[0]}) {
+        throw ModelError(
+            file, "tensor " + scale,
+            "missing or not float32 [" + std::to_string(spec.shape[0]) + "] (int8 weight " + name + " needs it)");
       }
       auto a = have.find(input_scale);
       if (a == have.end() || a->second.first != DType::kFloat32 || a->second.second != std::vector<int64_t>{1}) {
-        throw ModelError(file, "tensor " + input_scale, "missing or not float32 [1] (int8 weight " + name + " needs it)");
+        throw ModelError(file, "tensor " + input_scale,
+                         "missing or not float32 [1] (int8 weight " + name + " needs it)");
       }
       extra_allowed.insert(scale);
       extra_allowed.insert(input_scale);
@@ -90,7 +97,8 @@ bool CheckAgainstContract(const ModelConfig& config, const std::map<std::string,
   }
   for (const auto& [name, info] : have) {
     if (!expected.count(name) && !extra_allowed.count(name)) {
-      throw ModelError(file, "tensor " + name, "is not part of the model for variant " + std::string(VariantName(config.variant)));
+      throw ModelError(file, "tensor " + name,
+                       "is not part of the model for variant " + std::string(VariantName(config.variant)));
     }
   }
   return any_int8;
@@ -103,7 +111,8 @@ std::string ModelFileBytes(const ModelConfig& config, const std::vector<TensorTo
   std::map<std::string, std::pair<DType, std::vector<int64_t>>> have;
   for (const TensorToWrite& t : tensors) {
     if (t.name.empty() || t.name.size() >= kTensorNameSize) {
-      throw ModelError("(writer)", "tensor " + t.name, "name must have 1.." + std::to_string(kTensorNameSize - 1) + " characters");
+      throw ModelError("(writer)", "tensor " + t.name,
+                       "name must have 1.." + std::to_string(kTensorNameSize - 1) + " characters");
     }
     if (t.shape.empty() || t.shape.size() > static_cast<size_t>(kMaxTensorRank)) {
       throw ModelError("(writer)", "tensor " + t.name, "rank must be 1..4");
@@ -112,7 +121,8 @@ std::string ModelFileBytes(const ModelConfig& config, const std::vector<TensorTo
     for (int64_t d : t.shape) n *= d;
     const size_t stored = t.dtype == DType::kInt8 ? t.int8_values.size() : t.values.size();
     if (static_cast<int64_t>(stored) != n) {
-      throw ModelError("(writer)", "tensor " + t.name, "has " + std::to_string(stored) + " values for shape " + ShapeText(t.shape));
+      throw ModelError("(writer)", "tensor " + t.name,
+                       "has " + std::to_string(stored) + " values for shape " + ShapeText(t.shape));
     }
     if (!have.emplace(t.name, std::make_pair(t.dtype, t.shape)).second) {
       throw ModelError("(writer)", "tensor " + t.name, "appears twice");
@@ -123,7 +133,8 @@ std::string ModelFileBytes(const ModelConfig& config, const std::vector<TensorTo
     throw ModelError("(writer)", "quantization", "an int8 file needs its quantization record, an fp32 file has none");
   }
   for (const TensorToWrite& t : tensors) {
-    if (t.dtype == DType::kInt8 && std::find(t.int8_values.begin(), t.int8_values.end(), int8_t{-128}) != t.int8_values.end()) {
+    if (t.dtype == DType::kInt8 &&
+        std::find(t.int8_values.begin(), t.int8_values.end(), int8_t{-128}) != t.int8_values.end()) {
       throw ModelError("(writer)", "tensor " + t.name, "int8 values must lie in [-127, 127] (symmetric)");
     }
   }
@@ -221,8 +232,9 @@ ModelFile ModelFile::Open(const std::filesystem::path& path) {
   const size_t size = static_cast<size_t>(st.st_size);
   if (size < kModelFileHeaderSize) {
     ::close(fd);
-    throw ModelError(name, "header", "file has " + std::to_string(size) + " bytes, shorter than the " +
-                                         std::to_string(kModelFileHeaderSize) + "-byte header (truncated or not a model file)");
+    throw ModelError(name, "header",
+                     "file has " + std::to_string(size) + " bytes, shorter than the " +
+                         std::to_string(kModelFileHeaderSize) + "-byte header (truncated or not a model file)");
   }
   void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
   ::close(fd);
@@ -283,7 +295,9 @@ const TensorView& ModelFile::tensor(const std::string& name) const {
 void ModelFile::Parse() {
   const std::string& f = name_;
   if (size_ < kModelFileHeaderSize) {
-    throw ModelError(f, "header", "file has " + std::to_string(size_) + " bytes, shorter than the 64-byte header (truncated or not a model file)");
+    throw ModelError(f, "header",
+                     "file has " + std::to_string(size_) +
+                         " bytes, shorter than the 64-byte header (truncated or not a model file)");
   }
   if (std::memcmp(data_, kModelFileMagic, 8) != 0) {
     throw ModelError(f, "header/magic", "not a seereach model file (the first 8 bytes are not \"SRMODEL\\0\")");
@@ -291,14 +305,16 @@ void ModelFile::Parse() {
   const uint32_t version = Load<uint32_t>(data_ + 8);
   if (version == 0) throw ModelError(f, "header/version", "is 0 (invalid)");
   if (version > kModelFileVersion) {
-    throw ModelError(f, "header/version", "is " + std::to_string(version) + ", newer than this runtime reads (" +
-                                              std::to_string(kModelFileVersion) + "); update seereach");
+    throw ModelError(f, "header/version",
+                     "is " + std::to_string(version) + ", newer than this runtime reads (" +
+                         std::to_string(kModelFileVersion) + "); update seereach");
   }
   if (Load<uint32_t>(data_ + 12) != kModelFileHeaderSize) throw ModelError(f, "header/header_size", "must be 64");
   const uint64_t file_size = Load<uint64_t>(data_ + 16);
   if (file_size != size_) {
-    throw ModelError(f, "header/file_size", "says " + std::to_string(file_size) + " bytes, the file has " +
-                                                std::to_string(size_) + (size_ < file_size ? " (truncated)" : " (trailing bytes)"));
+    throw ModelError(f, "header/file_size",
+                     "says " + std::to_string(file_size) + " bytes, the file has " + std::to_string(size_) +
+                         (size_ < file_size ? " (truncated)" : " (trailing bytes)"));
   }
   const uint64_t config_offset = Load<uint64_t>(data_ + 24), config_size = Load<uint64_t>(data_ + 32);
   const uint64_t table_offset = Load<uint64_t>(data_ + 40);
@@ -312,7 +328,8 @@ void ModelFile::Parse() {
       count > (size_ - table_offset) / kTensorEntrySize) {
     throw ModelError(f, "header/table", "tensor table lies outside the file or overlaps the config");
   }
-  if (data_offset < table_offset + uint64_t{count} * kTensorEntrySize || data_offset > size_ || data_offset % kTensorAlignment != 0) {
+  if (data_offset < table_offset + uint64_t{count} * kTensorEntrySize || data_offset > size_ ||
+      data_offset % kTensorAlignment != 0) {
     throw ModelError(f, "header/data_offset", "data section misplaced");
   }
 
@@ -387,15 +404,19 @@ void ModelFile::Parse() {
     if (ranges[i].first < ranges[i - 1].second) throw ModelError(f, "table", "two tensors overlap");
   }
   quantized_ = CheckAgainstContract(config_, have, f);
-  if (quantized_ && version < 2) throw ModelError(f, "header/version", "is 1, but the file has int8 tensors (version 2 and later)");
-  if (!quantized_ && !quantization_json_.empty()) throw ModelError(f, "config/quantization", "present in a file without int8 tensors");
+  if (quantized_ && version < 2)
+    throw ModelError(f, "header/version", "is 1, but the file has int8 tensors (version 2 and later)");
+  if (!quantized_ && !quantization_json_.empty())
+    throw ModelError(f, "config/quantization", "present in a file without int8 tensors");
   // Scales must be positive and finite or the kernels would divide by zero.
   for (const auto& [name, view] : tensors_) {
     const bool is_scale = name.ends_with(kWeightScaleSuffix) || name.ends_with(kInputScaleSuffix);
     if (view.dtype == DType::kInt8) {
       const int8_t* q = view.i8();
       for (int64_t i = 0; i < view.elements(); ++i) {
-        if (q[i] == -128) throw ModelError(f, "tensor " + name, "value " + std::to_string(i) + " is -128, outside the symmetric int8 range");
+        if (q[i] == -128)
+          throw ModelError(f, "tensor " + name,
+                           "value " + std::to_string(i) + " is -128, outside the symmetric int8 range");
       }
       continue;
     }

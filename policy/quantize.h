@@ -15,7 +15,7 @@ namespace seereach::policy {
 
 // One calibration input, in the runtime's layout.
 struct CalibrationSample {
-  std::vector<float> rgbd;          // 4 x H x W
+  std::vector<float> rgbd;           // 4 x H x W
   std::vector<int32_t> instruction;  // 16
   std::vector<float> proprio;        // 14 raw
 };

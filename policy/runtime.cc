@@ -392,7 +392,8 @@ void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w
       int16_t* row = col + static_cast<size_t>(j) * kp;
       for (int ci = 0; ci < conv.in; ++ci) {
         const int16_t* plane = qin + static_cast<size_t>(ci) * h * w;
-        for (int tap = 0; tap < 9; ++tap) row[ci * 9 + tap] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : int16_t{0};
+        for (int tap = 0; tap < 9; ++tap)
+          row[ci * 9 + tap] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : int16_t{0};
       }
       for (int i = k; i < kp; ++i) row[i] = 0;
     }
@@ -421,7 +422,8 @@ PolicyModel::PolicyModel(ModelFile file) : file_(std::move(file)) {
   // into it stay valid.
   size_t widened = 0;
   for (const auto& [name, view] : f.tensors()) {
-    if (view.dtype == DType::kInt8) widened += static_cast<size_t>(view.shape[0]) * PadK(static_cast<int>(view.elements() / view.shape[0]));
+    if (view.dtype == DType::kInt8)
+      widened += static_cast<size_t>(view.shape[0]) * PadK(static_cast<int>(view.elements() / view.shape[0]));
   }
   widened_.assign(widened, 0);
   auto linear = [&](const std::string& name) {
@@ -740,7 +742,7 @@ BranchFlops CountFlops(const ModelConfig& c) {
     w /= 2;
     f.slow += 2.0 * cout[i] * cin[i] * 9 * h * w;
   }
-  f.slow += 2.0 * t * 4 * c.channels() * d;          // token_proj
+  f.slow += 2.0 * t * 4 * c.channels() * d;  // token_proj
   f.slow += 2.0 * (d * d + kProprioSize * d + d * d + 3 * d * d + d * kNumOptions);
   if (c.has_sign_head() || c.variant == Variant::kPresence) f.slow += 2.0 * (d * d + d * c.sign_logits_size());
   f.fast += 2.0 * (kProprioSize * d + d * d);

@@ -1,11 +1,10 @@
 #pragma once
 // The runtime of the policy model (docs/policy.md "Runtime"), fp32 and int8
 // layers alike (an int8 file runs its quantized layers through the int8
-// kernels, any fp32 layer through the fp32 ones): the contract's slow part (encoder, sign head, intent) and fast part (two
-// attention decoders over the cached tokens) as two independent objects,
-// each owning its preallocated buffers, so the two branches run on two
-// threads without sharing anything but the (read-only) weights and the
-// features the slow one hands over. No heap allocation happens in Run().
+// kernels, any fp32 layer through the fp32 ones): the contract's slow part (encoder, sign head, intent) and fast part
+// (two attention decoders over the cached tokens) as two independent objects, each owning its preallocated buffers, so
+// the two branches run on two threads without sharing anything but the (read-only) weights and the features the slow
+// one hands over. No heap allocation happens in Run().
 
 #include <array>
 #include <cstdint>
@@ -39,23 +38,23 @@ class PolicyModel {
   // stay in [-127, 127]), each row zero-padded to `k_padded` (a multiple of
   // 8) so the dot products need no tail.
   struct QuantWeight {
-    const int16_t* values = nullptr;       // [out, k_padded]
-    const float* weight_scale = nullptr;   // [out]: w = weight_scale[o] * q
-    float input_scale = 0.0f;              // x = input_scale * q, calibrated at export
+    const int16_t* values = nullptr;      // [out, k_padded]
+    const float* weight_scale = nullptr;  // [out]: w = weight_scale[o] * q
+    float input_scale = 0.0f;             // x = input_scale * q, calibrated at export
     int k_padded = 0;
   };
   struct Linear {
     const float* weight = nullptr;  // [out, in] row-major; null for an int8 layer
     const float* bias = nullptr;    // [out]
     int out = 0, in = 0;
-    QuantWeight q;                  // q.values non-null for an int8 layer
-    int id = -1;                    // index into layer_names()
+    QuantWeight q;  // q.values non-null for an int8 layer
+    int id = -1;    // index into layer_names()
   };
   struct Conv {
     const float* weight = nullptr;  // [out, in, 3, 3]; null for an int8 layer
     const float* bias = nullptr;
     int out = 0, in = 0;
-    QuantWeight q;                  // k = in * 9
+    QuantWeight q;  // k = in * 9
     int id = -1;
   };
   struct Stream {
@@ -125,10 +124,10 @@ class SlowBranch {
  private:
   std::shared_ptr<const PolicyModel> model_;
   ActivationRanges* observer_ = nullptr;
-  std::vector<float> act_[2];  // conv ping-pong, CHW
-  std::vector<float> col_;     // im2col tile
+  std::vector<float> act_[2];        // conv ping-pong, CHW
+  std::vector<float> col_;           // im2col tile
   std::vector<int16_t> qin_, qcol_;  // int8 layers: quantized input, quantized im2col tile
-  std::vector<float> tokens_t_;  // D x T, the token projection before its transpose
+  std::vector<float> tokens_t_;      // D x T, the token projection before its transpose
   std::vector<float> tokens_, z_, glob_, instr_, pn_, h_, ps_, cat_, head_h_, sign_logits_;
   std::array<float, kNumOptions> intent_{};
   std::array<float, 3> sign_p_{};

@@ -97,8 +97,8 @@ const FastDecision& FastController::Tick(const FeaturePacket& features, double n
   }
   const bool stale = age > watchdog_.stale_after_s;
   const float g = stale ? 0.0f : features.g;
-  const RunStatus status =
-      fast_.Run(SlowFeatures{features.tokens.data(), features.z.data(), features.intent_logits.data(), features.g}, g, proprio);
+  const RunStatus status = fast_.Run(
+      SlowFeatures{features.tokens.data(), features.z.data(), features.intent_logits.data(), features.g}, g, proprio);
   if (status != RunStatus::kOk) {
     Pause(features, age);
     decision_.status = status;

@@ -96,8 +96,8 @@ struct FastDecision {
   float g_used = 0.0f;
   double feature_age_s = 0.0;
   uint64_t feature_sequence = 0;
-  bool stale = false;      // g forced to 0
-  bool paused = false;     // safe option output (no features, too old, or bad input)
+  bool stale = false;   // g forced to 0
+  bool paused = false;  // safe option output (no features, too old, or bad input)
   RunStatus status = RunStatus::kOk;
 };
 
@@ -131,9 +131,9 @@ struct TwoRateOptions {
 
 // The inputs of one slow tick, filled by the caller's source.
 struct SlowInputs {
-  std::vector<float> rgbd;         // 4 x H x W
+  std::vector<float> rgbd;           // 4 x H x W
   std::vector<int32_t> instruction;  // 16
-  std::vector<float> proprio;      // 14
+  std::vector<float> proprio;        // 14
   double observation_time_s = 0.0;
 };
 

@@ -28,9 +28,10 @@ void ExportModelOptions::Check() const {
 std::string ExportModelSummary::ToText() const {
   std::string names;
   for (const auto& f : files) names += (names.empty() ? "" : " + ") + f.string();
-  std::string text = fmt::format("{} ({} bytes, {} tensors, variant {}, width {}, {})", names, bytes, tensors,
-                                 variant, width, int8 ? "int8" : "fp32");
-  if (int8) text += fmt::format("; activation scales calibrated on {} samples of {}", calibration_samples, calibration_dataset);
+  std::string text = fmt::format("{} ({} bytes, {} tensors, variant {}, width {}, {})", names, bytes, tensors, variant,
+                                 width, int8 ? "int8" : "fp32");
+  if (int8)
+    text += fmt::format("; activation scales calibrated on {} samples of {}", calibration_samples, calibration_dataset);
   return text;
 }
 
@@ -73,7 +74,8 @@ CalibrationSource FindCalibrationSource(const ExportModelOptions& options, const
   const Json* train = j.contains("train_config") ? &j["train_config"] : nullptr;
   if (source.dataset.empty()) {
     if (!train || !train->contains("dataset") || !(*train)["dataset"].is_string()) {
-      throw InputError(Issue{state.string(), "training state", "/train_config/dataset", "missing: cannot find the calibration dataset"});
+      throw InputError(Issue{state.string(), "training state", "/train_config/dataset",
+                             "missing: cannot find the calibration dataset"});
     }
     source.dataset = (*train)["dataset"].get<std::string>();
     if (train->contains("extra_datasets")) {
@@ -94,19 +96,20 @@ CalibrationSource FindCalibrationSource(const ExportModelOptions& options, const
 // Calibrates the fp32 model on evenly spaced samples of the split and
 // returns the int8 tensors and the record stored beside them.
 std::vector<policy::TensorToWrite> Quantize(const policy::ModelConfig& config,
-                                            const std::vector<policy::TensorToWrite>& fp32, const CalibrationSource& source,
-                                            int max_samples, Json* record, int* used) {
+                                            const std::vector<policy::TensorToWrite>& fp32,
+                                            const CalibrationSource& source, int max_samples, Json* record, int* used) {
   const trainer::DatasetHeader header = trainer::ReadDatasetHeader(source.dataset);
   std::vector<std::string> hashes = {header.config_hash};
   for (const fs::path& extra : source.extra_datasets) hashes.push_back(trainer::ReadDatasetHeader(extra).config_hash);
   if (trainer::AggregateDatasetHash(hashes) != config.dataset_hash) {
-    throw InputError(Issue{source.dataset.string(), "calibration dataset", "/meta/config_hash",
-                           "is " + header.config_hash +
-                               (source.extra_datasets.empty()
-                                    ? ""
-                                    : fmt::format(" (with the {} extra datasets of the training, aggregate {})",
-                                                  source.extra_datasets.size(), trainer::AggregateDatasetHash(hashes))) +
-                               ", the model was trained on " + config.dataset_hash});
+    throw InputError(
+        Issue{source.dataset.string(), "calibration dataset", "/meta/config_hash",
+              "is " + header.config_hash +
+                  (source.extra_datasets.empty()
+                       ? ""
+                       : fmt::format(" (with the {} extra datasets of the training, aggregate {})",
+                                     source.extra_datasets.size(), trainer::AggregateDatasetHash(hashes))) +
+                  ", the model was trained on " + config.dataset_hash});
   }
   const trainer::SplitData split = trainer::ReadSplit(source.dataset, header, source.split);
   if (split.height != config.image_height || split.width != config.image_width) {

@@ -29,7 +29,7 @@ struct ExportModelOptions {
 };
 
 struct ExportModelSummary {
-  std::filesystem::path file;  // the written model (native: model.srm; onnx: slow.onnx, beside fast.onnx)
+  std::filesystem::path file;                // the written model (native: model.srm; onnx: slow.onnx, beside fast.onnx)
   std::vector<std::filesystem::path> files;  // every file written
   size_t bytes = 0;
   int tensors = 0;

@@ -38,7 +38,8 @@ class GraphBuilder {
   void Output(const std::string& name, const std::vector<int64_t>& shape) { Typed(graph_->add_output(), name, shape); }
 
   // A float initializer.
-  const std::string& Constant(const std::string& name, const std::vector<int64_t>& shape, const std::vector<float>& values) {
+  const std::string& Constant(const std::string& name, const std::vector<int64_t>& shape,
+                              const std::vector<float>& values) {
     onnx::TensorProto* t = graph_->add_initializer();
     t->set_name(name);
     t->set_data_type(onnx::TensorProto::FLOAT);
@@ -92,7 +93,8 @@ class GraphBuilder {
   std::string Finish() {
     onnx::checker::check_model(model_);
     std::string bytes;
-    if (!model_.SerializeToString(&bytes)) throw std::runtime_error("cannot serialize the " + graph_->name() + " graph");
+    if (!model_.SerializeToString(&bytes))
+      throw std::runtime_error("cannot serialize the " + graph_->name() + " graph");
     const std::string error = CheckOnnx(bytes);
     if (!error.empty()) throw std::runtime_error(graph_->name() + " graph: " + error);
     return bytes;
@@ -113,7 +115,8 @@ class Tensors {
  public:
   explicit Tensors(const std::vector<policy::TensorToWrite>& tensors) {
     for (const auto& t : tensors) {
-      if (t.dtype != policy::DType::kFloat32) throw std::runtime_error("ONNX export: tensor " + t.name + " is not fp32");
+      if (t.dtype != policy::DType::kFloat32)
+        throw std::runtime_error("ONNX export: tensor " + t.name + " is not fp32");
       by_name_[t.name] = &t;
     }
   }
@@ -176,10 +179,11 @@ std::string BuildSlow(const ModelConfig& c, const Tensors& w) {
   }
   b.Linear("instruction_weights", "enc.instr_embed_t", et, std::vector<float>(d, 0.0f), d, v, "instr");
   const std::string pn = NormalizedProprio(b, c, "enc.");
-  b.Relu(b.Linear(pn, "enc.proprio_fc1", w("enc.proprio_fc1.weight"), w("enc.proprio_fc1.bias"), d, policy::kProprioSize,
-                  "ps1_pre"),
+  b.Relu(b.Linear(pn, "enc.proprio_fc1", w("enc.proprio_fc1.weight"), w("enc.proprio_fc1.bias"), d,
+                  policy::kProprioSize, "ps1_pre"),
          "ps1");
-  b.Relu(b.Linear("ps1", "enc.proprio_fc2", w("enc.proprio_fc2.weight"), w("enc.proprio_fc2.bias"), d, d, "ps_pre"), "ps");
+  b.Relu(b.Linear("ps1", "enc.proprio_fc2", w("enc.proprio_fc2.weight"), w("enc.proprio_fc2.bias"), d, d, "ps_pre"),
+         "ps");
   GraphBuilder::Int(b.Node("Concat", {"glob", "instr", "ps"}, "fuse_in"), "axis", 1);
   b.Relu(b.Linear("fuse_in", "enc.fuse", w("enc.fuse.weight"), w("enc.fuse.bias"), d, 3 * d, "z_pre"), "z");
   b.Linear("z", "intent", w("intent.weight"), w("intent.bias"), policy::kNumOptions, d, "intent_logits");
@@ -212,7 +216,8 @@ std::string BuildSlow(const ModelConfig& c, const Tensors& w) {
 
 std::string BuildFast(const ModelConfig& c, const Tensors& w) {
   GraphBuilder b("fast", c);
-  const int64_t d = c.feature_dim(), t = c.tokens(), k3 = 3 * c.action_chunk, nk = policy::kCommandSize * c.action_chunk;
+  const int64_t d = c.feature_dim(), t = c.tokens(), k3 = 3 * c.action_chunk,
+                nk = policy::kCommandSize * c.action_chunk;
   b.Input("tokens", {1, t, d});
   b.Input("z", {1, d});
   b.Input("intent_logits", {1, policy::kNumOptions});
@@ -241,14 +246,16 @@ std::string BuildFast(const ModelConfig& c, const Tensors& w) {
     GraphBuilder::Int(b.Node("Softmax", {s + ".scores"}, s + ".attention"), "axis", 1);
     b.Node("MatMul", {s + ".attention", s + ".values"}, s + ".ctx");
     GraphBuilder::Int(b.Node("Concat", {s + ".ctx", "q0"}, s + ".fc1_in"), "axis", 1);
-    b.Relu(b.Linear(s + ".fc1_in", s + ".fc1", w(s + ".fc1.weight"), w(s + ".fc1.bias"), d, 2 * d, s + ".h_pre"), s + ".h");
+    b.Relu(b.Linear(s + ".fc1_in", s + ".fc1", w(s + ".fc1.weight"), w(s + ".fc1.bias"), d, 2 * d, s + ".h_pre"),
+           s + ".h");
     b.Linear(s + ".h", s + ".cmd", w(s + ".cmd.weight"), w(s + ".cmd.bias"), k3, d, s + ".commands");
     b.Linear(s + ".h", s + ".opt", w(s + ".opt.weight"), w(s + ".opt.bias"), policy::kNumOptions, d, s + ".options");
   }
   // option logits = intent + base.opt + arm.opt + g * gate.w (g as a 1 x 1 Gemm input).
   b.Node("Add", {"intent_logits", "base.options"}, "options_1");
   b.Node("Add", {"options_1", "arm.options"}, "options_2");
-  b.Linear("g", "gate", w("gate.w"), std::vector<float>(policy::kNumOptions, 0.0f), policy::kNumOptions, 1, "gate_term");
+  b.Linear("g", "gate", w("gate.w"), std::vector<float>(policy::kNumOptions, 0.0f), policy::kNumOptions, 1,
+           "gate_term");
   b.Node("Add", {"options_2", "gate_term"}, "option_logits");
   GraphBuilder::Int(b.Node("Softmax", {"option_logits"}, "option_probs"), "axis", 1);
   // commands[k*6 + ch] = (base | arm)[k*3 + ch mod 3] * command_scale[ch]: one

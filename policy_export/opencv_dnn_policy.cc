@@ -36,7 +36,9 @@ cv::Mat Blob(const std::vector<int>& shape, const float* data) {
 }
 
 void CopyOut(const cv::Mat& m, float* out, size_t n) {
-  if (m.total() != n) throw std::runtime_error("OpenCV DNN output has " + std::to_string(m.total()) + " values, expected " + std::to_string(n));
+  if (m.total() != n)
+    throw std::runtime_error("OpenCV DNN output has " + std::to_string(m.total()) + " values, expected " +
+                             std::to_string(n));
   const cv::Mat c = m.isContinuous() ? m : m.clone();
   std::copy_n(c.ptr<float>(), n, out);
 }
@@ -81,7 +83,8 @@ void OpenCvDnnPolicy::RunSlow(const float* rgbd, const int32_t* instruction, con
   sign_p_ = {0.0f, 0.0f, 1.0f};
   if (out.size() > 4) CopyOut(out[4], sign_p_.data(), 3);
   // Regression reports (max(g, 0), max(-g, 0), 1 - |g|), as the trainer does.
-  if (c.variant == policy::Variant::kRegression) sign_p_ = {std::max(g_, 0.0f), std::max(-g_, 0.0f), 1.0f - std::abs(g_)};
+  if (c.variant == policy::Variant::kRegression)
+    sign_p_ = {std::max(g_, 0.0f), std::max(-g_, 0.0f), 1.0f - std::abs(g_)};
 }
 
 void OpenCvDnnPolicy::RunFast(const float* proprio) { RunFast(tokens_.data(), z_.data(), intent_.data(), g_, proprio); }

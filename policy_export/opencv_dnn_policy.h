@@ -32,7 +32,9 @@ class OpenCvDnnPolicy {
   const std::vector<float>& tokens() const { return tokens_; }  // T x D
   const std::vector<float>& z() const { return z_; }
   const std::array<float, policy::kNumOptions>& intent_logits() const { return intent_; }
-  const std::array<float, 3>& sign_probabilities() const { return sign_p_; }  // full / no-gate; regression: from g; else 0, 0, 1
+  const std::array<float, 3>& sign_probabilities() const {
+    return sign_p_;
+  }  // full / no-gate; regression: from g; else 0, 0, 1
   float g() const { return g_; }
   const std::array<float, policy::kNumOptions>& option_logits() const { return option_logits_; }
   const std::array<float, policy::kNumOptions>& option_probabilities() const { return option_p_; }

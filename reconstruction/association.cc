@@ -50,8 +50,8 @@ const char* const kRimNames[kNumRim] = {"rim_top", "rim_bottom", "rim_left", "ri
 
 // The bunch rim keypoints in normalised coordinates (nullopt: not labelled).
 std::array<std::optional<Eigen::Vector2d>, kNumRim> RimPoints(const KeypointAnnotation& an,
-                                                               const KeypointCategory& category,
-                                                               const Camera& camera, int min_visibility) {
+                                                              const KeypointCategory& category, const Camera& camera,
+                                                              int min_visibility) {
   std::array<std::optional<Eigen::Vector2d>, kNumRim> rim;
   for (int i = 0; i < kNumRim; ++i) {
     const auto pos = std::find(category.keypoint_names.begin(), category.keypoint_names.end(), kRimNames[i]);
@@ -580,8 +580,7 @@ void Associator::ScoreSeed(Seed* seed) const {
   seed->cost = cost;
 }
 
-std::map<int, int> Associator::Refine(std::map<int, int> members, int category, AssociationTrack* track,
-                                      double* cost) {
+std::map<int, int> Associator::Refine(std::map<int, int> members, int category, AssociationTrack* track, double* cost) {
   const int slots = num_slots_[category];
   Hypothesis h(slots);
   std::vector<std::vector<std::pair<int, Eigen::Vector2d>>> inliers(slots);
@@ -665,8 +664,8 @@ std::map<int, int> Associator::Refine(std::map<int, int> members, int category, 
     }
     for (size_t a = 0; a < used.size(); ++a) {
       for (size_t b = a + 1; b < used.size(); ++b) {
-        max_angle = std::max(max_angle, TriangulationAngle(views_[used[a]].centre_world,
-                                                           views_[used[b]].centre_world, h[k].point_world));
+        max_angle = std::max(max_angle, TriangulationAngle(views_[used[a]].centre_world, views_[used[b]].centre_world,
+                                                           h[k].point_world));
       }
     }
   }
@@ -699,14 +698,14 @@ void Associator::PrepareViews() {
     }
     g.sigma_px = o_.sigma_px;
     g.pixel_variance = Eigen::Vector2d(std::pow(o_.sigma_px / camera->fx, 2), std::pow(o_.sigma_px / camera->fy, 2));
-    g.ray_variance_at_min_depth = g.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0 +
-                                  g.pose_covariance.bottomRightCorner<3, 3>().trace() / 3.0 /
-                                      (o_.min_depth_m * o_.min_depth_m);
+    g.ray_variance_at_min_depth =
+        g.pose_covariance.topLeftCorner<3, 3>().trace() / 3.0 +
+        g.pose_covariance.bottomRightCorner<3, 3>().trace() / 3.0 / (o_.min_depth_m * o_.min_depth_m);
     {
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> rot(g.pose_covariance.topLeftCorner<3, 3>(),
-                                                                Eigen::EigenvaluesOnly);
+                                                               Eigen::EigenvaluesOnly);
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> trans(g.pose_covariance.bottomRightCorner<3, 3>(),
-                                                                  Eigen::EigenvaluesOnly);
+                                                                 Eigen::EigenvaluesOnly);
       g.rotation_variance = std::max(0.0, rot.eigenvalues().maxCoeff());
       g.translation_variance = std::max(0.0, trans.eigenvalues().maxCoeff());
     }
@@ -740,7 +739,8 @@ void Associator::PrepareViews() {
       g.region_min = g.region_max = g.centre_world;
       for (const Eigen::Vector2d& corner : {lo, hi, Eigen::Vector2d(lo.x(), hi.y()), Eigen::Vector2d(hi.x(), lo.y())}) {
         const Eigen::Vector3d x_world =
-            g.centre_world + g.rotation_cw.transpose() * (o_.max_depth_m * Eigen::Vector3d(corner.x(), corner.y(), 1.0));
+            g.centre_world +
+            g.rotation_cw.transpose() * (o_.max_depth_m * Eigen::Vector3d(corner.x(), corner.y(), 1.0));
         g.region_min = g.region_min.cwiseMin(x_world);
         g.region_max = g.region_max.cwiseMax(x_world);
       }
@@ -821,7 +821,8 @@ std::vector<int> Associator::ViewsHolding(const Hypothesis& h) const {
     if (it == views_of_cell_.end()) continue;
     for (int v : it->second) {
       const ViewGeometry& g = views_[v];
-      if ((p.point_world.array() >= g.region_min.array()).all() && (p.point_world.array() <= g.region_max.array()).all()) {
+      if ((p.point_world.array() >= g.region_min.array()).all() &&
+          (p.point_world.array() <= g.region_max.array()).all()) {
         out.push_back(v);
       }
     }
@@ -906,8 +907,8 @@ AssociationResult Associator::Run() {
           d.rim_valid[i] = rim[i].has_value();
           if (rim[i]) d.rim[i] = *rim[i];
         }
-        d.scale = RimScale(rim, centre_slot_ >= 0 && d.valid[centre_slot_] ? std::optional(d.normalized[centre_slot_])
-                                                                           : std::nullopt);
+        d.scale = RimScale(
+            rim, centre_slot_ >= 0 && d.valid[centre_slot_] ? std::optional(d.normalized[centre_slot_]) : std::nullopt);
       }
       if (d.num_valid == 0) {
         out.status = AssociationStatus::kNoUsableKeypoints;
@@ -1063,8 +1064,8 @@ AssociationResult Associator::Run() {
       out.track_id = it->second;
       out.status = AssociationStatus::kAssigned;
     } else {
-      out.status = has_partner[detection_of[i]] ? AssociationStatus::kNotInAnyTrack
-                                                : AssociationStatus::kNoConsistentPartner;
+      out.status =
+          has_partner[detection_of[i]] ? AssociationStatus::kNotInAnyTrack : AssociationStatus::kNoConsistentPartner;
     }
   }
 

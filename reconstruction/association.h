@@ -124,11 +124,11 @@ struct AssociationOptions {
 // Why a detection is not in any track.
 enum class AssociationStatus {
   kAssigned,
-  kUnsupportedCategory,   // not "bunch" or "leaf", or keypoints do not match the category
-  kUnknownView,           // its view or camera is not in the session
-  kNoUsableKeypoints,     // no point keypoint with enough visibility that undistorts
-  kNoConsistentPartner,   // nothing in another view agrees with it (seen in one view only)
-  kNotInAnyTrack,         // it had partners, but no accepted track kept it
+  kUnsupportedCategory,  // not "bunch" or "leaf", or keypoints do not match the category
+  kUnknownView,          // its view or camera is not in the session
+  kNoUsableKeypoints,    // no point keypoint with enough visibility that undistorts
+  kNoConsistentPartner,  // nothing in another view agrees with it (seen in one view only)
+  kNotInAnyTrack,        // it had partners, but no accepted track kept it
 };
 // Stable identifiers: "assigned", "unsupported_category", "unknown_view",
 // "no_usable_keypoints", "no_consistent_partner", "not_in_any_track".
@@ -150,7 +150,7 @@ struct AssociationTrack {
   // Triangulated points of the keypoints that have at least two inlier
   // observations, by keypoint name.
   std::map<std::string, Eigen::Vector3d> points_world;
-  double median_error_px = 0;            // over all inlier keypoint observations
+  double median_error_px = 0;  // over all inlier keypoint observations
   double max_triangulation_angle_deg = 0;
 };
 
@@ -158,8 +158,8 @@ struct AssociationSummary {
   int num_detections = 0;
   int num_assigned = 0;
   int num_tracks = 0;
-  int num_seeds = 0;           // pairs that passed the two-view checks
-  int num_seeds_scored = 0;    // scorings, including lazy re-scorings
+  int num_seeds = 0;         // pairs that passed the two-view checks
+  int num_seeds_scored = 0;  // scorings, including lazy re-scorings
   int num_refine_rounds = 0;
   std::map<std::string, int> num_by_status;  // AssociationStatusName -> count
   double seeds_time_s = 0, scoring_time_s = 0, greedy_time_s = 0, total_time_s = 0;
@@ -199,7 +199,7 @@ Session StripInstanceIds(const Session& session);
 // a single view contribute no true pair, so recall counts instances seen in
 // at least two views, as the brief asks.
 struct AssociationMetrics {
-  int64_t num_detections = 0;           // with a truth entry
+  int64_t num_detections = 0;  // with a truth entry
   int64_t num_assigned = 0;
   int64_t num_multi_view_detections = 0;  // of instances detected in >= 2 views
   int64_t num_multi_view_assigned = 0;
@@ -207,13 +207,13 @@ struct AssociationMetrics {
   int64_t num_true_pairs = 0;
   int64_t num_correct_pairs = 0;
   int num_tracks = 0;
-  int num_pure_tracks = 0;             // every detection of one true instance
+  int num_pure_tracks = 0;  // every detection of one true instance
   int num_multi_view_instances = 0;
-  int num_split_instances = 0;         // detections spread over more than one track
-  int64_t num_without_truth = 0;       // detections the truth map does not know (ignored)
-  double precision = 1.0;              // correct / predicted pairs (1 when none predicted)
-  double recall = 1.0;                 // correct / true pairs (1 when none exist)
-  double assigned_fraction = 1.0;      // assigned / detections
+  int num_split_instances = 0;     // detections spread over more than one track
+  int64_t num_without_truth = 0;   // detections the truth map does not know (ignored)
+  double precision = 1.0;          // correct / predicted pairs (1 when none predicted)
+  double recall = 1.0;             // correct / true pairs (1 when none exist)
+  double assigned_fraction = 1.0;  // assigned / detections
   double multi_view_assigned_fraction = 1.0;
 
   std::string ToText() const;

@@ -33,9 +33,11 @@ std::optional<RobustLoss> RobustLossFromName(const std::string& name) {
 bool BundleAdjustmentOptions::IsValid(std::string* error) const {
   if (!(loss_scale > 0 && std::isfinite(loss_scale))) *error = "loss_scale must be positive";
   else if (max_num_iterations < 1) *error = "max_num_iterations must be positive";
-  else if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0)) *error = "tolerances must be non-negative";
+  else if (!(function_tolerance >= 0 && gradient_tolerance >= 0 && parameter_tolerance >= 0))
+    *error = "tolerances must be non-negative";
   else if (dense_schur_max_poses < 0) *error = "dense_schur_max_poses must be non-negative";
-  else if (sparse_schur_max_poses < dense_schur_max_poses) *error = "sparse_schur_max_poses must be at least dense_schur_max_poses";
+  else if (sparse_schur_max_poses < dense_schur_max_poses)
+    *error = "sparse_schur_max_poses must be at least dense_schur_max_poses";
   else if (num_threads < 1) *error = "num_threads must be positive";
   else return true;
   return false;
@@ -69,8 +71,8 @@ std::string BundleAdjustmentSummary::ToText() const {
   std::snprintf(buf, sizeof buf,
                 "BA: %d problem(s), %d points, %d free + %d fixed poses, %d observations, "
                 "cost %.6g -> %.6g, %d iterations, %s (%s), %.3f s",
-                num_problems, num_points, num_free_poses, num_fixed_poses, num_observations, initial_cost,
-                final_cost, num_iterations, termination.c_str(), linear_solver.c_str(), time_s);
+                num_problems, num_points, num_free_poses, num_fixed_poses, num_observations, initial_cost, final_cost,
+                num_iterations, termination.c_str(), linear_solver.c_str(), time_s);
   return buf;
 }
 
@@ -90,8 +92,8 @@ std::optional<Matrix6d> PoseWhitening(const Matrix6d& covariance) {
 namespace {
 
 template <typename T>
-bool ProjectAndWhiten(const Camera& camera, const T* point_cam, const Eigen::Vector2d& pixel,
-                      double inv_sigma, T* residual) {
+bool ProjectAndWhiten(const Camera& camera, const T* point_cam, const Eigen::Vector2d& pixel, double inv_sigma,
+                      T* residual) {
   T px[2];
   if (!ProjectCamPoint(camera, point_cam, px)) return false;
   residual[0] = (px[0] - T(pixel.x())) * T(inv_sigma);
@@ -228,8 +230,8 @@ BundleAdjuster::BundleAdjuster(BAProblem problem, const BundleAdjustmentOptions&
   }
   for (int v = 0; v < num_views; ++v) {
     if (!pose_free_[v]) continue;
-    p.AddResidualBlock(new PosePriorCost(*impl_->whitening[v], problem_.views[v].world_from_cam.translation),
-                       nullptr, PoseBlock(v));
+    p.AddResidualBlock(new PosePriorCost(*impl_->whitening[v], problem_.views[v].world_from_cam.translation), nullptr,
+                       PoseBlock(v));
   }
 }
 

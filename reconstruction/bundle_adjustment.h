@@ -95,7 +95,7 @@ struct BundleAdjustmentSummary {
   int num_free_poses = 0;
   int num_fixed_poses = 0;
   int num_observations = 0;
-  int num_problems = 0;     // independent problems solved (connected components)
+  int num_problems = 0;  // independent problems solved (connected components)
   std::string linear_solver;
 
   // Adds another component's summary (costs, counts and times add up).
@@ -105,7 +105,7 @@ struct BundleAdjustmentSummary {
 
 struct BAView {
   const Camera* camera = nullptr;
-  Pose world_from_cam;                   // the prior mean
+  Pose world_from_cam;  // the prior mean
   std::optional<Matrix6d> pose_covariance;
 };
 

@@ -28,7 +28,8 @@ std::optional<CovarianceAlgorithm> CovarianceAlgorithmFromName(const std::string
 
 bool CovarianceOptions::IsValid(std::string* error) const {
   if (max_dense_parameters < 0 || max_fallback_parameters < 0) *error = "parameter limits must be non-negative";
-  else if (!(min_reciprocal_condition_number > 0 && min_reciprocal_condition_number < 1)) *error = "min_reciprocal_condition_number must be in (0, 1)";
+  else if (!(min_reciprocal_condition_number > 0 && min_reciprocal_condition_number < 1))
+    *error = "min_reciprocal_condition_number must be in (0, 1)";
   else if (num_threads < 1) *error = "num_threads must be positive";
   else return true;
   return false;
@@ -198,8 +199,10 @@ bool BuildInformation(BundleAdjuster* adjuster, const std::vector<int>& point_of
                       const std::vector<int>& pose_of_compact, Information* info, std::string* error) {
   const ceres::Problem& problem = *adjuster->problem();
   std::unordered_map<const double*, int> point_index, pose_index;
-  for (size_t i = 0; i < point_of_compact.size(); ++i) point_index[adjuster->PointBlock(point_of_compact[i])] = static_cast<int>(i);
-  for (size_t v = 0; v < pose_of_compact.size(); ++v) pose_index[adjuster->PoseBlock(pose_of_compact[v])] = static_cast<int>(v);
+  for (size_t i = 0; i < point_of_compact.size(); ++i)
+    point_index[adjuster->PointBlock(point_of_compact[i])] = static_cast<int>(i);
+  for (size_t v = 0; v < pose_of_compact.size(); ++v)
+    pose_index[adjuster->PoseBlock(pose_of_compact[v])] = static_cast<int>(v);
   info->point.assign(point_of_compact.size(), Eigen::Matrix3d::Zero());
   info->pose.assign(pose_of_compact.size(), Matrix6d::Zero());
   info->point_pose.assign(point_of_compact.size(), {});
@@ -420,10 +423,10 @@ struct ArrowCovariance {
   bool available = false;
   bool pseudo_inverse = false;
   std::string message;
-  std::vector<Eigen::MatrixXd> eliminated;       // per eliminated block
-  std::vector<Eigen::MatrixXd> kept;             // per kept block
-  std::vector<Eigen::MatrixXd> eliminated_pairs; // per requested pair (e, f), Sigma_ef
-  std::vector<Eigen::MatrixXd> kept_pairs;       // per requested pair (k, l), Sigma_kl
+  std::vector<Eigen::MatrixXd> eliminated;        // per eliminated block
+  std::vector<Eigen::MatrixXd> kept;              // per kept block
+  std::vector<Eigen::MatrixXd> eliminated_pairs;  // per requested pair (e, f), Sigma_ef
+  std::vector<Eigen::MatrixXd> kept_pairs;        // per requested pair (k, l), Sigma_kl
 };
 
 // Returns nullopt when an eliminated block is singular (the other side
@@ -548,7 +551,8 @@ std::optional<ArrowCovariance> SolveArrow(const Arrow<E, K>& arrow,
     MatE sigma = ee_inverse[e];
     for (size_t a = 0; a < row.size(); ++a) {
       Eigen::Matrix<double, K, E> t = Eigen::Matrix<double, K, E>::Zero();
-      for (size_t b = 0; b < row.size(); ++b) t.noalias() += sigma_kk(row[a].first, row[b].first) * gain[e][b].transpose();
+      for (size_t b = 0; b < row.size(); ++b)
+        t.noalias() += sigma_kk(row[a].first, row[b].first) * gain[e][b].transpose();
       sigma.noalias() += gain[e][a] * t;
     }
     out.eliminated[e] = 0.5 * (sigma + sigma.transpose());
@@ -560,7 +564,8 @@ std::optional<ArrowCovariance> SolveArrow(const Arrow<E, K>& arrow,
     const auto& row_f = arrow.ek[f];
     for (size_t a = 0; a < row_e.size(); ++a) {
       Eigen::Matrix<double, K, E> t = Eigen::Matrix<double, K, E>::Zero();
-      for (size_t b = 0; b < row_f.size(); ++b) t.noalias() += sigma_kk(row_e[a].first, row_f[b].first) * gain[f][b].transpose();
+      for (size_t b = 0; b < row_f.size(); ++b)
+        t.noalias() += sigma_kk(row_e[a].first, row_f[b].first) * gain[f][b].transpose();
       sigma.noalias() += gain[e][a] * t;
     }
     out.eliminated_pairs.push_back(sigma);
@@ -608,7 +613,8 @@ CovarianceResult SchurCovariances(BundleAdjuster* adjuster, const std::vector<st
   for (const auto& group : point_groups) {
     for (size_t a = 0; a < group.size(); ++a) {
       for (size_t b = a + 1; b < group.size(); ++b) {
-        if (in_problem[group[a]] && in_problem[group[b]]) point_pairs.emplace_back(compact_point[group[a]], compact_point[group[b]]);
+        if (in_problem[group[a]] && in_problem[group[b]])
+          point_pairs.emplace_back(compact_point[group[a]], compact_point[group[b]]);
       }
     }
   }
@@ -659,7 +665,8 @@ CovarianceResult SchurCovariances(BundleAdjuster* adjuster, const std::vector<st
     if (finite(points[c])) result.points[point_of_compact[c]] = Eigen::Matrix3d(points[c]);
   }
   for (int c = 0; c < n; ++c) {
-    if (finite(poses[c])) result.poses[pose_of_compact[c]] = ToSessionConvention(*adjuster, pose_of_compact[c], poses[c]);
+    if (finite(poses[c]))
+      result.poses[pose_of_compact[c]] = ToSessionConvention(*adjuster, pose_of_compact[c], poses[c]);
   }
   size_t next_pair = 0;
   for (size_t g = 0; g < point_groups.size(); ++g) {
@@ -690,7 +697,7 @@ CovarianceResult SchurCovariances(BundleAdjuster* adjuster, const std::vector<st
 CovarianceResult ComputeCovariances(BundleAdjuster* adjuster, const std::vector<std::vector<int>>& point_groups,
                                     const CovarianceOptions& options) {
   return options.algorithm == CovarianceAlgorithm::kCeres ? CeresCovariances(adjuster, point_groups, options)
-                                                           : SchurCovariances(adjuster, point_groups, options);
+                                                          : SchurCovariances(adjuster, point_groups, options);
 }
 
 }  // namespace seereach

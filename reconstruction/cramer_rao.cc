@@ -72,7 +72,8 @@ CramerRaoResult ComputeCramerRaoBound(const Session& session, const Reconstructi
   BundleAdjustmentOptions model;
   model.loss = RobustLoss::kNone;  // Fisher information of the Gaussian model: J^T J
   BundleAdjuster adjuster(std::move(problem), model);
-  for (size_t v = 0; v < adjuster.input().views.size(); ++v) result.num_free_poses += adjuster.PoseIsFree(static_cast<int>(v));
+  for (size_t v = 0; v < adjuster.input().views.size(); ++v)
+    result.num_free_poses += adjuster.PoseIsFree(static_cast<int>(v));
   const CovarianceResult inverse = ComputeCovariances(&adjuster, {}, options.covariance);
   result.method = inverse.method;
   if (!inverse.success) {

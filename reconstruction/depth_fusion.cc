@@ -9,10 +9,10 @@
 #include <sstream>
 #include <utility>
 
+#include <fmt/format.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
-#include <fmt/format.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -21,8 +21,8 @@
 #define OCTOMAP_NODEBUGOUT
 #include <octomap/OcTree.h>
 #include <pcl/ModelCoefficients.h>
-#include <pcl/console/print.h>
 #include <pcl/PointIndices.h>
+#include <pcl/console/print.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/sample_consensus/method_types.h>
@@ -45,9 +45,7 @@ namespace {
 using Cloud = pcl::PointCloud<pcl::PointXYZ>;
 using Clock = std::chrono::steady_clock;
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+double SecondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 // ---- Inputs gathered per view ----
 
@@ -86,8 +84,7 @@ std::vector<Eigen::Vector3d> RayTable(const Camera& camera) {
   return rays;
 }
 
-std::optional<cv::Mat> ReadUint16Image(const std::filesystem::path& path, const Camera& camera,
-                                       std::string* reason) {
+std::optional<cv::Mat> ReadUint16Image(const std::filesystem::path& path, const Camera& camera, std::string* reason) {
   cv::Mat image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
   if (image.empty()) {
     *reason = "cannot read " + path.string();
@@ -296,8 +293,8 @@ std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<
                                    std::string* reason) {
   const std::vector<Eigen::Vector3d> sub = Subset(pts, subset).points;
   pcl::PointIndices inliers;
-  const std::vector<float> plane = RansacModel(sub, pcl::SACMODEL_PLANE, options.plane_distance_threshold_m,
-                                               options.plane_max_iterations, options);
+  const std::vector<float> plane =
+      RansacModel(sub, pcl::SACMODEL_PLANE, options.plane_distance_threshold_m, options.plane_max_iterations, options);
   if (plane.size() == 4) {
     const Eigen::Vector3d normal(plane[0], plane[1], plane[2]);
     const double offset = plane[3];
@@ -337,7 +334,8 @@ std::optional<LeafFit> FitLeafOnce(const InstancePoints& pts, const std::vector<
     const InstancePoints inliers_of_fit = Subset(pts, fit.inliers);
     fit.refits.emplace(inliers_of_fit.points, inliers_of_fit.view_index, fit.normal);
     std::vector<Eigen::Vector2d> outline;
-    for (const Eigen::Vector3d& p : fit.refits->OutlinePoints()) outline.emplace_back((p - mean).dot(u), (p - mean).dot(w));
+    for (const Eigen::Vector3d& p : fit.refits->OutlinePoints())
+      outline.emplace_back((p - mean).dot(u), (p - mean).dot(w));
     const Circle2 c = SmallestEnclosingCircle(outline);
     m = c.centre;
     fit.radius = c.radius;
@@ -432,7 +430,8 @@ std::optional<SphereFit> FitSphereOnce(const InstancePoints& pts, const std::vec
   const int n = static_cast<int>(fit.inliers.size());
   fit.rms = std::sqrt(ss / std::max(1, n));
   const Eigen::LDLT<Eigen::Matrix4d> ldlt(jtj);
-  if (ldlt.info() == Eigen::Success && ldlt.isPositive() && ldlt.vectorD().minCoeff() > 1e-9 * ldlt.vectorD().maxCoeff()) {
+  if (ldlt.info() == Eigen::Success && ldlt.isPositive() &&
+      ldlt.vectorD().minCoeff() > 1e-9 * ldlt.vectorD().maxCoeff()) {
     fit.fit_covariance = ss / std::max(1, n - 4) * ldlt.solve(Eigen::Matrix4d::Identity());
     fit.fit_covariance_ok = fit.fit_covariance.allFinite();
   }
@@ -498,7 +497,7 @@ std::optional<SphereFit> FitSilhouetteOnce(const InstancePoints& pts, const std:
 // into the session's views); nullopt with fewer than 3 views.
 template <int N, typename Refit>
 std::optional<Eigen::Matrix<double, N, N>> JackknifeOverViews(const InstancePoints& pts, const std::vector<int>& all,
-                                                               Refit&& refit) {
+                                                              Refit&& refit) {
   std::vector<int> views;
   for (int i : all) views.push_back(pts.view_index[i]);
   std::sort(views.begin(), views.end());
@@ -584,8 +583,8 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
   std::vector<int> voxel_of;
   const std::vector<Eigen::Vector3d> voxels = VoxelCentroids(raw.points, options.outlier_voxel_size_m, &voxel_of);
   if (static_cast<int>(voxels.size()) <= options.outlier_mean_k) {
-    out.reject = fmt::format("{} occupied voxels (outlier removal needs more than {})", voxels.size(),
-                             options.outlier_mean_k);
+    out.reject =
+        fmt::format("{} occupied voxels (outlier removal needs more than {})", voxels.size(), options.outlier_mean_k);
     return out;
   }
   // The neighbour search's cells: three voxels, so a surface's 16 nearest
@@ -719,30 +718,24 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
 
 const char* LeafCentreMethodName(LeafCentreMethod method) {
   switch (method) {
-    case LeafCentreMethod::kCircumscribedCircle:
-      return "circumscribed_circle";
-    case LeafCentreMethod::kCentroid:
-      return "centroid";
+    case LeafCentreMethod::kCircumscribedCircle: return "circumscribed_circle";
+    case LeafCentreMethod::kCentroid: return "centroid";
   }
   return "unknown";
 }
 
 const char* BunchMethodName(BunchMethod method) {
   switch (method) {
-    case BunchMethod::kSilhouette:
-      return "silhouette";
-    case BunchMethod::kSphere:
-      return "sphere";
+    case BunchMethod::kSilhouette: return "silhouette";
+    case BunchMethod::kSphere: return "sphere";
   }
   return "unknown";
 }
 
 const char* DepthFusionStatusName(DepthFusionStatus status) {
   switch (status) {
-    case DepthFusionStatus::kOk:
-      return "ok";
-    case DepthFusionStatus::kNoDepth:
-      return "no_depth";
+    case DepthFusionStatus::kOk: return "ok";
+    case DepthFusionStatus::kNoDepth: return "no_depth";
   }
   return "unknown";
 }
@@ -991,8 +984,7 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
     std::ostringstream stream;
     stream << "# Octomap OcTree binary file"
            << "\n# (feel free to add / change comments, but leave the first line as it is!)\n#\n"
-           << "id " << tree.getTreeType() << "\nsize " << tree.size() << "\nres " << tree.getResolution()
-           << "\ndata\n";
+           << "id " << tree.getTreeType() << "\nsize " << tree.size() << "\nres " << tree.getResolution() << "\ndata\n";
     tree.writeBinaryData(stream);
     result.octomap_binary = stream.str();
     for (auto it = tree.begin_leafs(); it != tree.end_leafs(); ++it) {

@@ -76,12 +76,13 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
       continue;
     }
     const Matrix7d& k = *leaf.covariance;
-    const auto centre = CombineEstimates(GaussianEstimate3{leaf.centre, k.block<3, 3>(0, 0)}, GaussianEstimate3{d.centre, d.covariance.block<3, 3>(0, 0)});
+    const auto centre = CombineEstimates(GaussianEstimate3{leaf.centre, k.block<3, 3>(0, 0)},
+                                         GaussianEstimate3{d.centre, d.covariance.block<3, 3>(0, 0)});
     const Eigen::Vector3d depth_normal = d.normal.dot(leaf.normal) >= 0 ? d.normal : Eigen::Vector3d(-d.normal);
     const auto normal = CombineNormals(NormalEstimate{leaf.normal, k.block<3, 3>(3, 3)},
                                        NormalEstimate{depth_normal, d.covariance.block<3, 3>(3, 3)});
-    const auto radius = CombineEstimates(GaussianEstimate1{leaf.radius_m, k(6, 6)},
-                                         GaussianEstimate1{d.radius_m, d.covariance(6, 6)});
+    const auto radius =
+        CombineEstimates(GaussianEstimate1{leaf.radius_m, k(6, 6)}, GaussianEstimate1{d.radius_m, d.covariance(6, 6)});
     if (!centre || !normal || !radius) {
       ++summary.skipped_no_covariance;
       continue;
@@ -116,7 +117,8 @@ DepthMergeSummary MergeDepthEstimates(const DepthFusionResult& depth, Reconstruc
       ++summary.skipped_no_covariance;
       continue;
     }
-    const auto centre = CombineEstimates(GaussianEstimate3{bunch.centre, *bunch.centre_covariance}, GaussianEstimate3{d.centre, d.centre_covariance});
+    const auto centre = CombineEstimates(GaussianEstimate3{bunch.centre, *bunch.centre_covariance},
+                                         GaussianEstimate3{d.centre, d.centre_covariance});
     const auto radius = CombineEstimates(GaussianEstimate1{bunch.radius_m, bunch.radius_variance_m2},
                                          GaussianEstimate1{d.radius_m, d.radius_variance_m2});
     if (!centre || !radius) {

@@ -38,7 +38,6 @@ Eigen::Vector3d Vec(const Json& j) {
 // they cannot collide with a true instance.
 constexpr int64_t kUnmatchedIdBase = 1'000'000'000;
 
-
 double Mean(const std::vector<double>& v) {
   if (v.empty()) return 0.0;
   double s = 0;
@@ -96,8 +95,7 @@ EvaluationReport EvaluateReconstruction(const Reconstruction& recon, const Recon
   return r;
 }
 
-void AddCutPointBounds(const std::map<int64_t, Eigen::Matrix3d>& bounds, const std::string& note,
-                       EvaluationReport* r) {
+void AddCutPointBounds(const std::map<int64_t, Eigen::Matrix3d>& bounds, const std::string& note, EvaluationReport* r) {
   double error_ss = 0, bound_trace = 0;
   int n = 0;
   for (size_t i = 0; i < r->bunch_ids.size(); ++i) {
@@ -148,8 +146,7 @@ std::string EvaluationReport::ToText() const {
                 1e3 * leaf_centre_median_m, 100 * leaf_radius_median_relative, leaf_normal_median_deg);
   std::string text = buf;
   if (crlb_computed) {
-    std::snprintf(buf, sizeof buf,
-                  "cut point RMSE / CRLB-RMSE: %.3f (bound %.2f mm RMSE over %d bunches; %s)\n",
+    std::snprintf(buf, sizeof buf, "cut point RMSE / CRLB-RMSE: %.3f (bound %.2f mm RMSE over %d bunches; %s)\n",
                   cut_point_rmse_over_crlb, 1e3 * cut_point_crlb_rmse_m, num_cut_points_with_crlb, crlb_note.c_str());
     text += buf;
   } else if (!crlb_note.empty()) {
@@ -201,14 +198,16 @@ int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_
   };
   std::set<int64_t> used_bunches, used_leaves;
   for (auto& b : recon->bunches) {
-    const int64_t id = nearest(truth.bunches, b.cut_point, [](const TruthBunch& t) { return t.cut_point; }, &used_bunches);
+    const int64_t id = nearest(
+        truth.bunches, b.cut_point, [](const TruthBunch& t) { return t.cut_point; }, &used_bunches);
     if (id >= 0) used_bunches.insert(id);
     const int64_t new_id = id >= 0 ? id : unmatched++;
     relabelled += new_id != b.instance_id;
     b.instance_id = new_id;
   }
   for (auto& l : recon->leaves) {
-    const int64_t id = nearest(truth.leaves, l.centre, [](const TruthLeaf& t) { return t.centre; }, &used_leaves);
+    const int64_t id = nearest(
+        truth.leaves, l.centre, [](const TruthLeaf& t) { return t.centre; }, &used_leaves);
     if (id >= 0) used_leaves.insert(id);
     const int64_t new_id = id >= 0 ? id : unmatched++;
     relabelled += new_id != l.instance_id;

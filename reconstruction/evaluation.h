@@ -97,7 +97,6 @@ ReconstructionTruth LoadReconstructionTruth(const std::filesystem::path& ground_
 // id of the nearest true one (cut point / leaf centre), provided it lies
 // within `max_distance_m`; unmatched objects keep an id no truth has.
 // Returns the number of objects relabelled.
-int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_m,
-                          Reconstruction* reconstruction);
+int MatchInstancesToTruth(const ReconstructionTruth& truth, double max_distance_m, Reconstruction* reconstruction);
 
 }  // namespace seereach

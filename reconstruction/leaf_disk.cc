@@ -20,7 +20,9 @@ bool Contains(const Circle2& c, const Eigen::Vector2d& p) {
   return (p - c.centre).norm() <= c.radius * (1 + 1e-12) + 1e-12;
 }
 
-Circle2 CircleFrom2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return {0.5 * (a + b), 0.5 * (a - b).norm()}; }
+Circle2 CircleFrom2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return {0.5 * (a + b), 0.5 * (a - b).norm()};
+}
 
 Circle2 CircleFrom3(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c) {
   const Eigen::Vector2d ab = b - a, ac = c - a;
@@ -100,9 +102,8 @@ std::vector<int> ConvexHullIndices(const std::vector<Eigen::Vector2d>& p) {
     order.resize(p.size());
     std::iota(order.begin(), order.end(), 0);
   }
-  std::sort(order.begin(), order.end(), [&](int a, int b) {
-    return p[a].x() < p[b].x() || (p[a].x() == p[b].x() && p[a].y() < p[b].y());
-  });
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return p[a].x() < p[b].x() || (p[a].x() == p[b].x() && p[a].y() < p[b].y()); });
   if (order.size() < 3) return order;
   std::vector<int> hull(2 * order.size());
   size_t k = 0;

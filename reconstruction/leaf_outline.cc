@@ -100,8 +100,8 @@ std::vector<double> ConsensusEdges(const std::vector<double>& edges, int num_ray
 // rays do not constrain (a view that saw one side) are left unshifted;
 // fewer than 6 rays: no shift.
 std::optional<Eigen::Vector2d> ViewShift(const std::vector<double>& edges, const std::vector<double>& consensus,
-                          const std::vector<Eigen::Vector2d>& dirs, int num_views, int view, double tolerance,
-                          double min_scale_m) {
+                                         const std::vector<Eigen::Vector2d>& dirs, int num_views, int view,
+                                         double tolerance, double min_scale_m) {
   const int num_rays = static_cast<int>(dirs.size());
   std::vector<int> rays;
   std::vector<double> residual;

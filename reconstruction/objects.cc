@@ -12,7 +12,7 @@ namespace seereach {
 RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::Matrix3d& centre_covariance,
                                    const std::vector<BunchRimObservation>& observations) {
   RadiusEstimate out;
-  std::vector<double> radii, weights;  // per view: radius, 1 / pixel-noise variance
+  std::vector<double> radii, weights;            // per view: radius, 1 / pixel-noise variance
   std::vector<Eigen::Vector3d> depth_gradients;  // d radius / d centre, per view
   int partial = 0;
   for (const BunchRimObservation& o : observations) {
@@ -100,7 +100,7 @@ Eigen::Matrix<double, 7, 1> DiskParameters(const Eigen::Matrix<double, 15, 1>& x
 }  // namespace
 
 LeafDisk FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
-                         const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer) {
+                     const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer) {
   Eigen::Matrix<double, 15, 1> x;
   for (int i = 0; i < 5; ++i) x.segment<3>(3 * i) = points[i];
   const Eigen::Vector3d raw_normal = (points[1] - points[2]).cross(points[3] - points[4]);

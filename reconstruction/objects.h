@@ -116,7 +116,7 @@ RadiusEstimate EstimateBunchRadius(const Eigen::Vector3d& centre, const Eigen::M
 // `joint_covariance` is 15x15 over them (nullopt: no covariance).
 // `viewer` orients the normal (towards it).
 LeafDisk FitLeafDisk(const std::array<Eigen::Vector3d, 5>& points,
-                         const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer);
+                     const std::optional<Eigen::MatrixXd>& joint_covariance, const Eigen::Vector3d& viewer);
 
 bool LeafOccludesFrom(const Eigen::Vector3d& camera_centre, const Eigen::Vector3d& bunch_centre, double bunch_radius_m,
                       const Eigen::Vector3d& leaf_centre, double leaf_radius_m);

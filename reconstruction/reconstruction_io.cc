@@ -14,20 +14,24 @@ namespace fs = std::filesystem;
 namespace seereach {
 
 const TrackRecord* Reconstruction::FindTrack(const TrackKey& key) const {
-  for (const auto& t : tracks) if (t.key == key) return &t;
+  for (const auto& t : tracks)
+    if (t.key == key) return &t;
   return nullptr;
 }
 const BunchGeometry* Reconstruction::FindBunch(int64_t instance_id) const {
-  for (const auto& b : bunches) if (b.instance_id == instance_id) return &b;
+  for (const auto& b : bunches)
+    if (b.instance_id == instance_id) return &b;
   return nullptr;
 }
 const LeafDisk* Reconstruction::FindLeaf(int64_t instance_id) const {
-  for (const auto& l : leaves) if (l.instance_id == instance_id) return &l;
+  for (const auto& l : leaves)
+    if (l.instance_id == instance_id) return &l;
   return nullptr;
 }
 
 const PixelNoiseCategory* PixelNoise::Find(const std::string& category) const {
-  for (const auto& c : categories) if (c.category == category) return &c;
+  for (const auto& c : categories)
+    if (c.category == category) return &c;
   return nullptr;
 }
 
@@ -92,11 +96,18 @@ std::optional<Eigen::Matrix<double, R, C>> OptionalMatrixFromJson(const Json& j)
 }
 
 Json SummaryToJson(const BundleAdjustmentSummary& s) {
-  return Json{{"initial_cost", s.initial_cost}, {"final_cost", s.final_cost}, {"num_iterations", s.num_iterations},
-              {"termination", s.termination}, {"message", s.message}, {"usable", s.usable},
-              {"num_points", s.num_points}, {"num_free_poses", s.num_free_poses},
-              {"num_fixed_poses", s.num_fixed_poses}, {"num_observations", s.num_observations},
-              {"num_problems", s.num_problems}, {"linear_solver", s.linear_solver}};
+  return Json{{"initial_cost", s.initial_cost},
+              {"final_cost", s.final_cost},
+              {"num_iterations", s.num_iterations},
+              {"termination", s.termination},
+              {"message", s.message},
+              {"usable", s.usable},
+              {"num_points", s.num_points},
+              {"num_free_poses", s.num_free_poses},
+              {"num_fixed_poses", s.num_fixed_poses},
+              {"num_observations", s.num_observations},
+              {"num_problems", s.num_problems},
+              {"linear_solver", s.linear_solver}};
 }
 
 BundleAdjustmentSummary SummaryFromJson(const Json& j) {
@@ -224,8 +235,10 @@ Json ReconstructionToJson(const Reconstruction& r) {
   }
   Json poses = Json::array();
   for (const PoseRecord& p : r.poses) {
-    poses.push_back(Json{{"view_id", p.view_id}, {"world_from_cam", PoseToJson(p.world_from_cam)},
-                         {"refined", p.refined}, {"covariance", OptionalMatrixToJson(p.covariance)}});
+    poses.push_back(Json{{"view_id", p.view_id},
+                         {"world_from_cam", PoseToJson(p.world_from_cam)},
+                         {"refined", p.refined},
+                         {"covariance", OptionalMatrixToJson(p.covariance)}});
   }
   return Json{{"format", "seereach-reconstruction"},
               {"format_version", kReconstructionFormatVersion},
@@ -251,8 +264,8 @@ Json RejectsToJson(const Reconstruction& r) {
   }
   Json objects = Json::array();
   for (const ObjectReject& o : r.object_rejects) {
-    objects.push_back(Json{{"category", o.category}, {"instance_id", o.instance_id}, {"reason", o.reason},
-                           {"message", o.message}});
+    objects.push_back(
+        Json{{"category", o.category}, {"instance_id", o.instance_id}, {"reason", o.reason}, {"message", o.message}});
   }
   return Json{{"format", "seereach-reconstruction-rejects"},
               {"format_version", kReconstructionFormatVersion},
@@ -298,7 +311,8 @@ std::vector<Issue> CheckReconstruction(const Reconstruction& r, const std::strin
   };
   auto check_variance = [&](const std::string& item, const std::string& field, double v) {
     if (!(v >= 0 && v <= kMaxReconstructionVariance)) {
-      add(item, field, "variance " + Json(v).dump() + " is outside [0, " + Json(kMaxReconstructionVariance).dump() + "]");
+      add(item, field,
+          "variance " + Json(v).dump() + " is outside [0, " + Json(kMaxReconstructionVariance).dump() + "]");
     }
   };
   auto check_depth = [&](const std::string& item, const std::string& field, const std::optional<DepthEstimate>& d) {
@@ -399,7 +413,8 @@ std::vector<Issue> CheckReconstruction(const Reconstruction& r, const std::strin
   if (!(r.sigma_px > 0)) add("", "/sigma_px", "sigma_px must be positive");
   for (const PixelNoiseCategory& c : r.pixel_noise.categories) {
     const std::string at = "/pixel_noise/categories/" + c.category;
-    if (!(c.sigma_px > 0 && c.sigma_px < 1e4)) add("", at + "/sigma_px", "not a pixel noise: " + Json(c.sigma_px).dump());
+    if (!(c.sigma_px > 0 && c.sigma_px < 1e4))
+      add("", at + "/sigma_px", "not a pixel noise: " + Json(c.sigma_px).dump());
     if (c.estimate_px && !(*c.estimate_px >= 0 && *c.estimate_px < 1e4)) {
       add("", at + "/estimate_px", "not a pixel noise: " + Json(*c.estimate_px).dump());
     }
@@ -439,8 +454,8 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
       g.radius_m = l.at("radius_m").get<double>();
       g.covariance = OptionalMatrixFromJson<7, 7>(l.at("covariance"));
       for (const Json& o : l.at("may_occlude")) {
-        LeafOcclusion occlusion{o.at("bunch_instance_id").get<int64_t>(),
-                                o.at("view_ids").get<std::vector<int64_t>>(), std::nullopt, std::nullopt};
+        LeafOcclusion occlusion{o.at("bunch_instance_id").get<int64_t>(), o.at("view_ids").get<std::vector<int64_t>>(),
+                                std::nullopt, std::nullopt};
         if (const auto cross = o.find("cross_covariance"); cross != o.end()) {
           if (cross->contains("leaf_centre_cut_point")) {
             occlusion.cross_covariance_cut_point = MatrixFromJson<3, 3>(cross->at("leaf_centre_cut_point"));
@@ -486,8 +501,9 @@ Reconstruction ReconstructionFromJson(const Json& j, const Json& rejects, const 
                                             t.at("view_ids").get<std::vector<int64_t>>()});
     }
     for (const Json& o : rejects.at("objects")) {
-      r.object_rejects.push_back(ObjectReject{o.at("category").get<ObjectCategory>(), o.at("instance_id").get<int64_t>(),
-                                              o.at("reason").get<std::string>(), o.at("message").get<std::string>()});
+      r.object_rejects.push_back(ObjectReject{o.at("category").get<ObjectCategory>(),
+                                              o.at("instance_id").get<int64_t>(), o.at("reason").get<std::string>(),
+                                              o.at("message").get<std::string>()});
     }
   } catch (const Json::exception& e) {
     throw InputError(Issue{file, "", "", std::string("malformed reconstruction: ") + e.what()});

@@ -48,7 +48,7 @@ struct TrackRecord {
 
 struct TrackReject {
   TrackKey key;
-  std::string reason;   // TriangulationStatusName(), e.g. "too_few_inliers"
+  std::string reason;  // TriangulationStatusName(), e.g. "too_few_inliers"
   std::string message;
   std::vector<int64_t> view_ids;
 };
@@ -56,7 +56,7 @@ struct TrackReject {
 struct ObjectReject {
   ObjectCategory category = ObjectCategory::kBunch;
   int64_t instance_id = 0;
-  std::string reason;    // e.g. "missing_keypoint"
+  std::string reason;  // e.g. "missing_keypoint"
   std::string message;
 };
 
@@ -73,16 +73,16 @@ struct PoseRecord {
 // docs/reconstruction.md "Pixel noise").
 struct PixelNoiseCategory {
   std::string category;
-  double sigma_px = 1.0;                  // used to weight the residuals and scale the covariances
-  std::optional<double> estimate_px;      // from the residuals; nullopt without redundant observations
-  int num_observations = 0;               // residuals of tracks with >= 3 inlier views (the redundant ones)
-  bool reliable = false;                  // enough of them for the estimate to be trusted
-  std::string source = "given";           // of sigma_px: "given", "estimate", "pooled" (all categories), "nominal"
+  double sigma_px = 1.0;              // used to weight the residuals and scale the covariances
+  std::optional<double> estimate_px;  // from the residuals; nullopt without redundant observations
+  int num_observations = 0;           // residuals of tracks with >= 3 inlier views (the redundant ones)
+  bool reliable = false;              // enough of them for the estimate to be trusted
+  std::string source = "given";       // of sigma_px: "given", "estimate", "pooled" (all categories), "nominal"
 };
 
 struct PixelNoise {
-  std::string method = "given";  // "given" (--sigma-px N) or "auto"
-  int num_passes = 1;            // adjustments run (auto: until the estimate reproduces the sigma used)
+  std::string method = "given";                // "given" (--sigma-px N) or "auto"
+  int num_passes = 1;                          // adjustments run (auto: until the estimate reproduces the sigma used)
   std::vector<PixelNoiseCategory> categories;  // bunch, leaf, occluded (when used)
   const PixelNoiseCategory* Find(const std::string& category) const;
 };

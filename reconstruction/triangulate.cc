@@ -70,20 +70,20 @@ std::string TriangulateSummary::ToText() const {
   for (size_t i = 0; i < noise_passes.size(); ++i) {
     const BundleAdjustmentSummary& p = noise_passes[i];
     char part[160];
-    std::snprintf(part, sizeof part, "%s %d iterations %.3f s (%.1f ms/iteration)", i == 0 ? "" : ";",
-                  p.num_iterations, p.time_s, p.num_iterations > 0 ? 1e3 * p.time_s / p.num_iterations : 0.0);
+    std::snprintf(part, sizeof part, "%s %d iterations %.3f s (%.1f ms/iteration)", i == 0 ? "" : ";", p.num_iterations,
+                  p.time_s, p.num_iterations > 0 ? 1e3 * p.time_s / p.num_iterations : 0.0);
     per_pass += part;
   }
   char buf[1024];
-  std::snprintf(buf, sizeof buf,
-                "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
-                "%d bunches, %d leaves, %d objects rejected\n"
-                "%s\ncovariance: %s, %.3f s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
-                "total %.3f s\n",
-                num_tracks, num_triangulated, num_rejected_tracks, num_outlier_observations, num_observations,
-                num_bunches, num_leaves, num_rejected_objects, bundle_adjustment.ToText().c_str(),
-                covariance_method.c_str(), covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s,
-                total_time_s);
+  std::snprintf(
+      buf, sizeof buf,
+      "%d tracks: %d triangulated, %d rejected; %d of %d observations dropped as outliers\n"
+      "%d bunches, %d leaves, %d objects rejected\n"
+      "%s\ncovariance: %s, %.3f s\ntime: triangulation %.3f s, adjustment + covariance %.3f s, objects %.3f s, "
+      "total %.3f s\n",
+      num_tracks, num_triangulated, num_rejected_tracks, num_outlier_observations, num_observations, num_bunches,
+      num_leaves, num_rejected_objects, bundle_adjustment.ToText().c_str(), covariance_method.c_str(),
+      covariance_time_s, triangulation_time_s, adjustment_time_s, objects_time_s, total_time_s);
   return buf + noise + "\n" + (noise_passes.empty() ? "" : per_pass + "\n");
 }
 
@@ -91,10 +91,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Seconds(Clock::time_point since) {
-  return std::chrono::duration<double>(Clock::now() - since).count();
-}
-
+double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 
 struct UnionFind {
   std::vector<int> parent;
@@ -112,11 +109,11 @@ struct UnionFind {
 
 // One connected component of the adjustment, and what came out of it.
 struct Component {
-  std::vector<int> points;  // global point indices, ascending
-  std::vector<int> views;   // global view indices, ascending
-  std::vector<std::vector<int>> groups;  // local point indices, per object group
-  std::vector<int> group_ids;            // which global group each is (object groups come first)
-  std::vector<int> pair_ids;             // then the leaf-bunch pair groups: which global pair each is
+  std::vector<int> points;                // global point indices, ascending
+  std::vector<int> views;                 // global view indices, ascending
+  std::vector<std::vector<int>> groups;   // local point indices, per object group
+  std::vector<int> group_ids;             // which global group each is (object groups come first)
+  std::vector<int> pair_ids;              // then the leaf-bunch pair groups: which global pair each is
   std::vector<std::vector<int>> inliers;  // per local point: observation indices of its track
   // Kept from the adjustment to the covariance (the pair groups depend on
   // the object geometry, which needs every component's refined values).
@@ -129,7 +126,7 @@ struct Component {
   std::vector<Pose> refined_poses;
   std::vector<bool> pose_free;
   std::vector<std::optional<Matrix6d>> pose_covariances;
-  std::vector<double> residuals_px;  // per observation, in BAProblem order
+  std::vector<double> residuals_px;                   // per observation, in BAProblem order
   std::vector<std::pair<int, int>> observation_keys;  // (global point, observation index in its track)
   std::string covariance_method;
   double covariance_time_s = 0;
@@ -186,8 +183,8 @@ struct SessionTracks {
   std::vector<const Camera*> view_camera;  // per view index
 };
 
-SessionTracks BuildSessionTracks(const Session& session, const TriangulateOptions& options,
-                                 TriangulateSummary& summary, NoiseResiduals* noise) {
+SessionTracks BuildSessionTracks(const Session& session, const TriangulateOptions& options, TriangulateSummary& summary,
+                                 NoiseResiduals* noise) {
   if (!session.annotations) {
     throw InputError(Issue{kAnnotationsFileName, "", "", "the session has no annotations; nothing to triangulate"});
   }
@@ -197,7 +194,9 @@ SessionTracks BuildSessionTracks(const Session& session, const TriangulateOption
   for (Track& track : tracks) {
     for (TrackObservation& o : track.observations) {
       o.sigma_px = ObservationSigma(options, track.key.category, o.occluded, o.sigma_px);
-      noise->present[o.occluded ? kNoiseOccluded : track.key.category == ObjectCategory::kBunch ? kNoiseBunch : kNoiseLeaf] = true;
+      noise->present[o.occluded                                     ? kNoiseOccluded
+                     : track.key.category == ObjectCategory::kBunch ? kNoiseBunch
+                                                                    : kNoiseLeaf] = true;
     }
   }
   for (const Issue& w : warnings) SEEREACH_LOG_WARN("{}", w.ToString());
@@ -221,9 +220,8 @@ struct TriangulatedTracks {
   std::vector<int> track_of_point;            // per point: its track
 };
 
-TriangulatedTracks TriangulateTracks(const Session& session, const TriangulateOptions& options,
-                                     const SessionTracks& st, Clock::time_point start, TriangulateSummary& summary,
-                                     Reconstruction& recon) {
+TriangulatedTracks TriangulateTracks(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
+                                     Clock::time_point start, TriangulateSummary& summary, Reconstruction& recon) {
   const std::vector<Track>& tracks = st.tracks;
   const std::map<int64_t, int>& view_index = st.view_index;
   const std::vector<const Camera*>& view_camera = st.view_camera;
@@ -280,7 +278,7 @@ struct AdjustmentLayout {
   std::vector<int> component_of_point;  // per point
   std::vector<int> local_of_point;      // per point: its index in its component
   std::map<std::pair<ObjectCategory, int64_t>, std::vector<int>> object_points;  // keypoint order of GroupKeypoints
-  std::vector<std::vector<int>> groups;                                        // global points, per object group
+  std::vector<std::vector<int>> groups;                                          // global points, per object group
   std::map<std::pair<ObjectCategory, int64_t>, int> group_of_object;
 };
 
@@ -332,7 +330,8 @@ AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptio
   std::map<std::pair<ObjectCategory, int64_t>, int> group_of_object;
   for (const auto& [object, slots] : object_points) {
     std::vector<int> g;
-    for (int p : slots) if (p >= 0) g.push_back(p);
+    for (int p : slots)
+      if (p >= 0) g.push_back(p);
     if (g.size() < 2) continue;
     group_of_object[object] = static_cast<int>(groups.size());
     groups.push_back(g);
@@ -346,7 +345,7 @@ AdjustmentLayout LayOutAdjustment(const Session& session, const TriangulateOptio
       components[c].group_ids.push_back(static_cast<int>(g));
     }
   }
-  return AdjustmentLayout{std::move(view_free),      std::move(components), std::move(component_of_point),
+  return AdjustmentLayout{std::move(view_free),      std::move(components),    std::move(component_of_point),
                           std::move(local_of_point), std::move(object_points), std::move(groups),
                           std::move(group_of_object)};
 }
@@ -383,7 +382,8 @@ void AdjustComponents(const Session& session, const TriangulateOptions& options,
       std::set<int> free_views;  // the free poses of this component: it must not grow new ones
       for (int p : comp.points) {
         const int t = track_of_point[p];
-        for (int k : results[t].inliers) if (view_free[track_views[t][k]]) free_views.insert(track_views[t][k]);
+        for (int k : results[t].inliers)
+          if (view_free[track_views[t][k]]) free_views.insert(track_views[t][k]);
       }
       std::unique_ptr<BundleAdjuster> adjuster;
       // Pass 0 adjusts the triangulated inliers; then detections that the
@@ -444,9 +444,11 @@ void AdjustComponents(const Session& session, const TriangulateOptions& options,
             const int v = track_views[t][k];
             if (view_free[v] && !free_views.count(v)) continue;
             const auto lv = local_view.find(v);
-            const Pose pose = lv == local_view.end() ? session.views[v].world_from_cam : adjuster->RefinedPose(lv->second);
+            const Pose pose =
+                lv == local_view.end() ? session.views[v].world_from_cam : adjuster->RefinedPose(lv->second);
             const auto px = ProjectWorldPoint(*view_camera[v], pose, x);
-            if (px && (*px - tracks[t].observations[k].pixel).norm() <= options.triangulation.complete_max_reproj_error_px) {
+            if (px &&
+                (*px - tracks[t].observations[k].pixel).norm() <= options.triangulation.complete_max_reproj_error_px) {
               next.push_back(k);
               added = true;
             }
@@ -456,7 +458,8 @@ void AdjustComponents(const Session& session, const TriangulateOptions& options,
         if (!added) break;
       }
       comp.residuals_px = adjuster->ReprojectionErrorsPx();
-      for (size_t lp = 0; lp < comp.points.size(); ++lp) comp.refined_points.push_back(adjuster->Point(static_cast<int>(lp)));
+      for (size_t lp = 0; lp < comp.points.size(); ++lp)
+        comp.refined_points.push_back(adjuster->Point(static_cast<int>(lp)));
       for (size_t lv = 0; lv < comp.views.size(); ++lv) {
         comp.refined_poses.push_back(adjuster->RefinedPose(static_cast<int>(lv)));
         comp.pose_free.push_back(adjuster->PoseIsFree(static_cast<int>(lv)));
@@ -469,7 +472,8 @@ void AdjustComponents(const Session& session, const TriangulateOptions& options,
   summary.adjustment_time_s = Seconds(adjust_start);
 
   for (const Component& comp : components) {
-    for (size_t lp = 0; lp < comp.points.size(); ++lp) results[track_of_point[comp.points[lp]]].inliers = comp.inliers[lp];
+    for (size_t lp = 0; lp < comp.points.size(); ++lp)
+      results[track_of_point[comp.points[lp]]].inliers = comp.inliers[lp];
   }
   for (int p = 0; p < num_points; ++p) {
     const int t = track_of_point[p];
@@ -488,7 +492,8 @@ RefinedValues CollectRefinedValues(const Session& session, const AdjustmentLayou
   const int num_views = static_cast<int>(session.views.size());
   std::vector<PoseRecord> poses(num_views);
   for (int v = 0; v < num_views; ++v) {
-    poses[v] = PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
+    poses[v] =
+        PoseRecord{session.views[v].id, session.views[v].world_from_cam, false, session.views[v].pose_covariance};
   }
   for (const Component& comp : components) {
     for (size_t lv = 0; lv < comp.views.size(); ++lv) {
@@ -518,8 +523,8 @@ struct ObjectValues {
 };
 
 ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& options, const SessionTracks& st,
-                             const TriangulatedTracks& tt, const AdjustmentLayout& layout,
-                             const RefinedValues& refined, TriangulateSummary& summary, Reconstruction& recon) {
+                             const TriangulatedTracks& tt, const AdjustmentLayout& layout, const RefinedValues& refined,
+                             TriangulateSummary& summary, Reconstruction& recon) {
   const std::vector<Track>& tracks = st.tracks;
   const std::map<int64_t, int>& view_index = st.view_index;
   const std::vector<const Camera*>& view_camera = st.view_camera;
@@ -547,8 +552,8 @@ ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& o
     const int centre = PointOf(object_points, category, instance, "centre");
     if (cut < 0 || centre < 0) {
       const std::string which = cut < 0 ? "cut_point" : "centre";
-      recon.object_rejects.push_back(ObjectReject{category, instance, "missing_" + which,
-                                                  missing_reason(TrackKey{category, instance, which})});
+      recon.object_rejects.push_back(
+          ObjectReject{category, instance, "missing_" + which, missing_reason(TrackKey{category, instance, which})});
       continue;
     }
     BunchGeometry bunch;
@@ -596,8 +601,8 @@ ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& o
     // does (set below).
     const RadiusEstimate radius = EstimateBunchRadius(bunch.centre, Eigen::Matrix3d::Zero(), rims);
     if (!radius.ok) {
-      recon.object_rejects.push_back(ObjectReject{category, instance, "no_radius",
-                                                  "no rim keypoint in any view where the centre is an inlier"});
+      recon.object_rejects.push_back(
+          ObjectReject{category, instance, "no_radius", "no rim keypoint in any view where the centre is an inlier"});
       continue;
     }
     bunch.radius_m = radius.radius_m;
@@ -627,7 +632,8 @@ ObjectValues EstimateObjects(const Session& session, const TriangulateOptions& o
     }
     in.viewer = Eigen::Vector3d::Zero();
     const int centre_track = track_of_point[slots[0]];
-    for (int k : results[centre_track].inliers) in.viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
+    for (int k : results[centre_track].inliers)
+      in.viewer += poses[track_views[centre_track][k]].world_from_cam.translation;
     in.viewer /= static_cast<double>(results[centre_track].inliers.size());
     LeafDisk leaf = FitLeafDisk(in.points, std::nullopt, in.viewer);
     leaf.instance_id = instance;
@@ -721,10 +727,9 @@ void ComputeComponentCovariances(const TriangulateOptions& options, AdjustmentLa
 // 9. Collect: summary, poses, tracks (and the residuals for the noise
 // estimate). Returns the points' covariances.
 std::vector<std::optional<Eigen::Matrix3d>> CollectTracks(const TriangulateOptions& options, const SessionTracks& st,
-                                                          const TriangulatedTracks& tt,
-                                                          const AdjustmentLayout& layout, RefinedValues* refined,
-                                                          NoiseResiduals* noise, TriangulateSummary& summary,
-                                                          Reconstruction& recon) {
+                                                          const TriangulatedTracks& tt, const AdjustmentLayout& layout,
+                                                          RefinedValues* refined, NoiseResiduals* noise,
+                                                          TriangulateSummary& summary, Reconstruction& recon) {
   const std::vector<Track>& tracks = st.tracks;
   const std::vector<TriangulationResult>& results = tt.results;
   const std::vector<std::vector<int>>& track_views = tt.track_views;
@@ -780,9 +785,9 @@ std::vector<std::optional<Eigen::Matrix3d>> CollectTracks(const TriangulateOptio
         whitened_ss += ee * ee / (tracks[t].observations[k].sigma_px * tracks[t].observations[k].sigma_px);
         if (r.inliers.size() >= 3 && e >= 0) {
           const double n = static_cast<double>(r.inliers.size());
-          const int category = tracks[t].observations[k].occluded ? kNoiseOccluded
+          const int category = tracks[t].observations[k].occluded                 ? kNoiseOccluded
                                : tracks[t].key.category == ObjectCategory::kBunch ? kNoiseBunch
-                                                                    : kNoiseLeaf;
+                                                                                  : kNoiseLeaf;
           noise->scaled_sq[category].push_back(ee * ee / (1 - 1.5 / n));
         }
       }
@@ -858,7 +863,8 @@ void SetObjectCovariances(const AdjustmentLayout& layout, const ObjectValues& ob
   const auto object_covariance_start = Clock::now();
   for (size_t bi = 0; bi < recon.bunches.size(); ++bi) {
     BunchGeometry& bunch = recon.bunches[bi];
-    bunch.cut_point_covariance = point_cov[PointOf(object_points, ObjectCategory::kBunch, bunch.instance_id, "cut_point")];
+    bunch.cut_point_covariance =
+        point_cov[PointOf(object_points, ObjectCategory::kBunch, bunch.instance_id, "cut_point")];
     bunch.centre_covariance = point_cov[PointOf(object_points, ObjectCategory::kBunch, bunch.instance_id, "centre")];
     const RadiusEstimate radius =
         EstimateBunchRadius(bunch.centre, bunch.centre_covariance.value_or(Eigen::Matrix3d::Zero()), bunch_rims[bi]);
@@ -899,10 +905,10 @@ void FinishSummary(const TriangulateOptions& options, const NoiseResiduals& nois
     if (!noise->present[c]) continue;
     PixelNoiseCategory category;
     category.category = kNoiseCategoryNames[c];
-    category.sigma_px = c == kNoiseOccluded ? options.occluded_sigma_px.value_or(options.sigma_px *
-                                                                                  options.occluded_sigma_scale)
-                        : c == kNoiseBunch  ? options.bunch_sigma_px.value_or(options.sigma_px)
-                                            : options.leaf_sigma_px.value_or(options.sigma_px);
+    category.sigma_px = c == kNoiseOccluded
+                            ? options.occluded_sigma_px.value_or(options.sigma_px * options.occluded_sigma_scale)
+                        : c == kNoiseBunch ? options.bunch_sigma_px.value_or(options.sigma_px)
+                                           : options.leaf_sigma_px.value_or(options.sigma_px);
     category.estimate_px = RobustSigma(noise->scaled_sq[c]);
     category.num_observations = static_cast<int>(noise->scaled_sq[c].size());
     category.reliable = category.num_observations >= kMinPixelNoiseObservations;
@@ -1035,15 +1041,14 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
       throw InputError(Issue{kAnnotationsFileName, "", "/annotations",
                              "no instance ids, and associating the " +
                                  std::to_string(session.annotations->annotations.size()) +
-                                 " detections across views found no track (" + statuses +
-                                 "); cameras farther than " + limit + " m from what they see need a larger --association-max-depth-m"});
+                                 " detections across views found no track (" + statuses + "); cameras farther than " +
+                                 limit + " m from what they see need a larger --association-max-depth-m"});
     }
     session = SessionWithAssociatedIds(session, result);
   }
   Reconstruction recon = ReconstructSession(session, options, &summary);
-  const bool has_depth = std::any_of(session.views.begin(), session.views.end(), [](const View& v) {
-    return v.depth.has_value() && v.instance_mask.has_value();
-  });
+  const bool has_depth = std::any_of(session.views.begin(), session.views.end(),
+                                     [](const View& v) { return v.depth.has_value() && v.instance_mask.has_value(); });
   if (options.fuse_depth && has_depth) {
     DepthFusionOptions depth_options = options.depth_fusion;
     depth_options.num_threads = options.num_threads;
@@ -1057,8 +1062,8 @@ TriangulateSummary RunTriangulate(const TriangulateOptions& options) {
       summary.octomap_file = options.output_dir / kOctoMapFileName;
     }
     summary.depth_time_s = Seconds(depth_start);
-    SEEREACH_LOG_INFO("triangulate: depth fusion: {}; fused {} leaves and {} bunches",
-                      depth.summary.ToText(), merged.leaves_fused, merged.bunches_fused);
+    SEEREACH_LOG_INFO("triangulate: depth fusion: {}; fused {} leaves and {} bunches", depth.summary.ToText(),
+                      merged.leaves_fused, merged.bunches_fused);
   }
   WriteReconstruction(recon, options.output_dir);
   summary.reconstruction_file = options.output_dir / kReconstructionFileName;

@@ -89,9 +89,9 @@ struct TriangulateSummary {
   int num_rejected_objects = 0;
   int num_without_identity = 0;  // annotations skipped for lack of an instance id
   PixelNoise pixel_noise;
-  bool associated = false;       // identity came from association (no ids in the input)
+  bool associated = false;  // identity came from association (no ids in the input)
   int num_association_tracks = 0;
-  int depth_leaves_fused = 0;    // objects whose depth estimate was fused in
+  int depth_leaves_fused = 0;  // objects whose depth estimate was fused in
   int depth_bunches_fused = 0;
   double depth_time_s = 0;
   std::filesystem::path octomap_file;  // empty when no depth

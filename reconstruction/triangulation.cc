@@ -50,9 +50,9 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
                                            [&](const TrackObservation& o) { return o.view_id == an.view_id; });
         if (duplicate) {
           if (warnings) {
-            warnings->push_back(Issue{kAnnotationsFileName, "annotation " + std::to_string(an.id), "",
-                                      "second detection of " + key.ToString() + " in view " +
-                                          std::to_string(an.view_id) + "; ignored"});
+            warnings->push_back(Issue{
+                kAnnotationsFileName, "annotation " + std::to_string(an.id), "",
+                "second detection of " + key.ToString() + " in view " + std::to_string(an.view_id) + "; ignored"});
           }
           continue;
         }
@@ -73,7 +73,8 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
 }
 
 bool TriangulationOptions::IsValid(std::string* error) const {
-  if (!(create_max_angle_error_deg > 0 && create_max_angle_error_deg < 90)) *error = "create_max_angle_error_deg must be in (0, 90)";
+  if (!(create_max_angle_error_deg > 0 && create_max_angle_error_deg < 90))
+    *error = "create_max_angle_error_deg must be in (0, 90)";
   else if (!(complete_max_reproj_error_px > 0)) *error = "complete_max_reproj_error_px must be positive";
   else if (!(complete_max_reproj_error_sigma >= 0)) *error = "complete_max_reproj_error_sigma must be non-negative";
   else if (!(min_tri_angle_deg >= 0 && min_tri_angle_deg < 90)) *error = "min_tri_angle_deg must be in [0, 90)";
@@ -156,9 +157,7 @@ struct PreparedObservation {
   Eigen::Vector3d ray_world;  // unit
 };
 
-bool InFront(const PreparedObservation& o, const Eigen::Vector3d& point) {
-  return (o.cam_from_world * point).z() > 0;
-}
+bool InFront(const PreparedObservation& o, const Eigen::Vector3d& point) { return (o.cam_from_world * point).z() > 0; }
 
 double AngularError(const PreparedObservation& o, const Eigen::Vector3d& point) {
   const Eigen::Vector3d v = point - o.centre;
@@ -185,8 +184,8 @@ double CompletionThreshold(const TriangulationObservation& obs, const PreparedOb
   const Eigen::Vector3d xc = o.cam_from_world * point;
   if (!(xc.z() > 0)) return fixed;
   Eigen::Matrix<double, 2, 3> projection;
-  projection << obs.camera->fx / xc.z(), 0, -obs.camera->fx * xc.x() / (xc.z() * xc.z()), 0,
-      obs.camera->fy / xc.z(), -obs.camera->fy * xc.y() / (xc.z() * xc.z());
+  projection << obs.camera->fx / xc.z(), 0, -obs.camera->fx * xc.x() / (xc.z() * xc.z()), 0, obs.camera->fy / xc.z(),
+      -obs.camera->fy * xc.y() / (xc.z() * xc.z());
   const Eigen::Matrix3d r_cw = o.cam_from_world.rotation.toRotationMatrix();
   const Eigen::Vector3d d = point - o.centre;
   Eigen::Matrix<double, 2, 6> j;
@@ -199,8 +198,7 @@ double CompletionThreshold(const TriangulationObservation& obs, const PreparedOb
   return std::isfinite(widened) ? std::max(fixed, widened) : fixed;
 }
 
-std::optional<Eigen::Vector3d> Dlt(const std::vector<PreparedObservation>& prepared,
-                                   const std::vector<int>& subset) {
+std::optional<Eigen::Vector3d> Dlt(const std::vector<PreparedObservation>& prepared, const std::vector<int>& subset) {
   std::vector<Pose> poses;
   std::vector<Eigen::Vector2d> normalized;
   for (int i : subset) {
@@ -348,8 +346,8 @@ TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation
   }
   result.point_world = point;
   result.inliers = inliers;
-  const int required = std::max(options.min_num_inliers,
-                                static_cast<int>(std::ceil(options.min_inlier_ratio * n - 1e-9)));
+  const int required =
+      std::max(options.min_num_inliers, static_cast<int>(std::ceil(options.min_inlier_ratio * n - 1e-9)));
   if (static_cast<int>(inliers.size()) < required) {
     result.status = TriangulationStatus::kTooFewInliers;
     result.message = std::to_string(inliers.size()) + " of " + std::to_string(n) +

@@ -101,10 +101,10 @@ struct TriangulationObservation {
 
 enum class TriangulationStatus {
   kSuccess,
-  kTooFewViews,         // fewer than two usable observations
-  kSmallAngle,          // no pair (or inlier set) reaches min_tri_angle_deg
-  kBehindCameras,       // every candidate point fails cheirality
-  kTooFewInliers,       // consensus too small (outliers, wrong association)
+  kTooFewViews,    // fewer than two usable observations
+  kSmallAngle,     // no pair (or inlier set) reaches min_tri_angle_deg
+  kBehindCameras,  // every candidate point fails cheirality
+  kTooFewInliers,  // consensus too small (outliers, wrong association)
 };
 // Stable identifiers used in rejects.json: "too_few_views", ...
 std::string TriangulationStatusName(TriangulationStatus status);
@@ -113,7 +113,7 @@ struct TriangulationResult {
   TriangulationStatus status = TriangulationStatus::kTooFewViews;
   std::string message;  // why, in words, when status != kSuccess
   Eigen::Vector3d point_world = Eigen::Vector3d::Zero();
-  std::vector<int> inliers;          // indices into the observations, ascending
+  std::vector<int> inliers;  // indices into the observations, ascending
   // Reprojection error per observation; negative where the point does not
   // project (behind the camera, or the pixel does not undistort).
   std::vector<double> residuals_px;
@@ -132,8 +132,7 @@ std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<Pose>& cam_from_
                                               const std::vector<Eigen::Vector2d>& normalized);
 
 // Angle (radians) at `point` between the rays from the two centres.
-double TriangulationAngle(const Eigen::Vector3d& centre1, const Eigen::Vector3d& centre2,
-                          const Eigen::Vector3d& point);
+double TriangulationAngle(const Eigen::Vector3d& centre1, const Eigen::Vector3d& centre2, const Eigen::Vector3d& point);
 
 TriangulationResult TriangulateRobust(const std::vector<TriangulationObservation>& observations,
                                       const TriangulationOptions& options, uint64_t seed);

@@ -56,7 +56,8 @@ double DiskVisibleFraction(const SegmentOccluder& occluder, const Eigen::Vector3
   const size_t interior = std::min(points.size(), static_cast<size_t>(std::max(0, sampling.num_interior_points)));
   size_t visible_interior = 0, visible_rim = 0;
   for (size_t i = 0; i < blocked.size(); ++i) (i < interior ? visible_interior : visible_rim) += blocked[i] == 0;
-  if (interior == 0) return points.empty() ? 0.0 : static_cast<double>(visible_rim) / static_cast<double>(points.size());
+  if (interior == 0)
+    return points.empty() ? 0.0 : static_cast<double>(visible_rim) / static_cast<double>(points.size());
   if (visible_interior == interior && visible_rim < points.size() - interior) {
     return 1.0 - 0.5 / static_cast<double>(interior);
   }
@@ -96,8 +97,8 @@ ApproachSignResult PhysicalApproachSign(const SegmentOccluder& occluder, const E
   r.d_m = d;
   const Eigen::Vector3d u = (target_world - camera_world) / d;
   auto visible_fraction = [&](double d_prime) {
-    return DiskVisibleFraction(occluder, target_world - d_prime * u, target_world, target_radius_m,
-                               target_instance_ids, options.sampling, options.ray_clearance_m);
+    return DiskVisibleFraction(occluder, target_world - d_prime * u, target_world, target_radius_m, target_instance_ids,
+                               options.sampling, options.ray_clearance_m);
   };
   r.visible_fraction_now = visible_fraction(d);
   r.num_distances = 1;
@@ -106,8 +107,7 @@ ApproachSignResult PhysicalApproachSign(const SegmentOccluder& occluder, const E
   // Where the approach ends: the closest reach, or an obstacle on the line.
   r.closest_admissible_m = std::min(d, options.closest_reach_m);
   if (d > options.closest_reach_m) {
-    const auto hit =
-        FirstObstacleDistance(occluder, camera_world, u, d - options.closest_reach_m, target_instance_ids);
+    const auto hit = FirstObstacleDistance(occluder, camera_world, u, d - options.closest_reach_m, target_instance_ids);
     if (hit) {
       r.stopped_by_obstacle = true;
       r.closest_admissible_m = d - std::max(0.0, *hit - options.obstacle_clearance_m);
@@ -165,7 +165,8 @@ ApproachCurve CastApproachCurve(const SegmentOccluder& occluder, const Eigen::Ve
                                 const ApproachCurveOptions& options) {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("approach curve options: " + error);
-  if (!(closest_admissible_m >= 0.0)) throw UsageError("approach curve: closest admissible distance must not be negative");
+  if (!(closest_admissible_m >= 0.0))
+    throw UsageError("approach curve: closest admissible distance must not be negative");
   ApproachCurve r;
   const double d = (target_world - camera_world).norm();
   if (!(d >= kMinCameraDistance_m)) return r;
@@ -184,8 +185,7 @@ ApproachCurve CastApproachCurve(const SegmentOccluder& occluder, const Eigen::Ve
     const double dp = i == 0 ? d : (i == n - 1 ? r.closest_admissible_m : d - span * i / (n - 1));
     r.distance_m.push_back(dp);
     r.visible_fraction.push_back(DiskVisibleFraction(occluder, target_world - dp * u, target_world, target_radius_m,
-                                                     target_instance_ids, options.sampling,
-                                                     options.ray_clearance_m));
+                                                     target_instance_ids, options.sampling, options.ray_clearance_m));
   }
   const bool visible_now = r.visible_fraction[0] >= options.visible_fraction_min;
   for (int i = 1; i < n; ++i) {

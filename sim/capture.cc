@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/atomic_file.h"
+#include "core/camera_model.h"
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/math.h"
@@ -22,7 +23,6 @@
 #include "labeling/criterion.h"
 #include "labeling/leaf_shape.h"
 #include "reconstruction/leaf_outline.h"
-#include "core/camera_model.h"
 #include "sim/approach_sign.h"
 #include "sim/renderer.h"
 #include "sim/visibility.h"
@@ -210,10 +210,12 @@ class CaptureWriter {
     // (the rays of reconstruction/leaf_outline.h against the mesh's boundary
     // edges), as depth fusion would measure it without noise or occlusion.
     if (!leaf_objects_.empty()) {
-      const std::vector<Eigen::Vector2d> unit = MeshOutline(*leaf_objects_.begin()->second->mesh, kDefaultLeafOutlineRays);
+      const std::vector<Eigen::Vector2d> unit =
+          MeshOutline(*leaf_objects_.begin()->second->mesh, kDefaultLeafOutlineRays);
       for (const auto& [leaf_id, object] : leaf_objects_) {
         std::vector<Eigen::Vector3d>& polygon = leaf_outlines_[leaf_id];
-        for (const Eigen::Vector2d& v : unit) polygon.push_back(object->world_from_object * Eigen::Vector3d(v.x(), v.y(), 0));
+        for (const Eigen::Vector2d& v : unit)
+          polygon.push_back(object->world_from_object * Eigen::Vector3d(v.x(), v.y(), 0));
       }
     }
   }
@@ -223,7 +225,10 @@ class CaptureWriter {
     const auto it = leaf_keypoints_.find(leaf_id);
     if (it == leaf_keypoints_.end()) return nullptr;
     const LeafKeypoints& k = it->second;
-    return Json{{"centre", Vec(k.centre)}, {"tip", Vec(k.tip)}, {"base", Vec(k.base)}, {"left", Vec(k.left)},
+    return Json{{"centre", Vec(k.centre)},
+                {"tip", Vec(k.tip)},
+                {"base", Vec(k.base)},
+                {"left", Vec(k.left)},
                 {"right", Vec(k.right)}};
   }
 
@@ -244,8 +249,7 @@ class CaptureWriter {
         const Eigen::Vector3d e2 = e1.cross(u).normalized();
         // Stratified distances: every view of a bunch in its own slice of
         // the standoff range, so the range is covered for any M.
-        const double d = o_.standoff_min_m +
-                         (k + rng.Uniform()) / m * (o_.standoff_max_m - o_.standoff_min_m);
+        const double d = o_.standoff_min_m + (k + rng.Uniform()) / m * (o_.standoff_max_m - o_.standoff_min_m);
         const Eigen::Vector3d centre = target - d * u +
                                        rng.Uniform(-o_.lateral_offset_max_m, o_.lateral_offset_max_m) * e1 +
                                        rng.Uniform(-o_.height_offset_max_m, o_.height_offset_max_m) * e2;
@@ -263,8 +267,8 @@ class CaptureWriter {
           p.rotation = Eigen::Quaterniond(rotation);
           p.translation = centre;
           const auto px = ProjectWorldPoint(camera_, p, target);
-          if (px && px->x() > 0.1 * camera_.width && px->x() < 0.9 * camera_.width &&
-              px->y() > 0.1 * camera_.height && px->y() < 0.9 * camera_.height) {
+          if (px && px->x() > 0.1 * camera_.width && px->x() < 0.9 * camera_.width && px->y() > 0.1 * camera_.height &&
+              px->y() < 0.9 * camera_.height) {
             break;
           }
           rotation = aim;
@@ -295,7 +299,8 @@ class CaptureWriter {
         issues.push_back(Issue{given.file, item, at + "/bunch_instance_id",
                                "no bunch with instance id " + std::to_string(g.bunch_instance_id) +
                                    " in the scene (its bunches are " + std::to_string(kBunchInstanceBase) + ".." +
-                                   std::to_string(kBunchInstanceBase + static_cast<int>(scene_.bunches.size()) - 1) + ")"});
+                                   std::to_string(kBunchInstanceBase + static_cast<int>(scene_.bunches.size()) - 1) +
+                                   ")"});
         continue;
       }
       if (g.view_id < 1 || !seen.emplace(g.view_id, i).second) {
@@ -308,8 +313,8 @@ class CaptureWriter {
       v.true_world_from_cam.rotation = g.world_from_cam.rotation.normalized();
       v.true_world_from_cam.translation = g.world_from_cam.translation;
       Rng rng(o_.seed, kPlanStream + static_cast<uint64_t>(v.view_id));
-      v.measured_world_from_cam =
-          MeasuredPose(v.true_world_from_cam.rotation.toRotationMatrix(), v.true_world_from_cam.translation, o_.noise, &rng);
+      v.measured_world_from_cam = MeasuredPose(v.true_world_from_cam.rotation.toRotationMatrix(),
+                                               v.true_world_from_cam.translation, o_.noise, &rng);
       views.push_back(v);
     }
     if (!issues.empty()) throw InputError(std::move(issues));
@@ -327,10 +332,13 @@ class CaptureWriter {
     const Eigen::Matrix3d r = pose.rotation.toRotationMatrix();
     for (const Bunch& b : scene_.bunches) {
       const std::vector<int32_t> own = {b.instance_id, b.peduncle.instance_id};
-      std::vector<KeypointSource> sources = {
-          {b.peduncle.cut_point_world, own}, {b.peduncle.top_world, own}, {b.centre_world, own},
-          {b.centre_world - b.radius_m * r.col(1), own}, {b.centre_world + b.radius_m * r.col(1), own},
-          {b.centre_world - b.radius_m * r.col(0), own}, {b.centre_world + b.radius_m * r.col(0), own}};
+      std::vector<KeypointSource> sources = {{b.peduncle.cut_point_world, own},
+                                             {b.peduncle.top_world, own},
+                                             {b.centre_world, own},
+                                             {b.centre_world - b.radius_m * r.col(1), own},
+                                             {b.centre_world + b.radius_m * r.col(1), own},
+                                             {b.centre_world - b.radius_m * r.col(0), own},
+                                             {b.centre_world + b.radius_m * r.col(0), own}};
       Annotate(kBunchCategoryId, b.instance_id, sources, pose, camera_centre, &rng, &out);
     }
     for (const Leaf& leaf : scene_.leaves) {
@@ -381,8 +389,7 @@ class CaptureWriter {
         base = p.cast<double>();
       }
     }
-    return {best_along(M_PI / 2), base, best_along(M_PI / 2 + 2 * M_PI / 5),
-            best_along(M_PI / 2 - 2 * M_PI / 5)};
+    return {best_along(M_PI / 2), base, best_along(M_PI / 2 + 2 * M_PI / 5), best_along(M_PI / 2 - 2 * M_PI / 5)};
   }
 
   cv::Mat NoisyDepth(const cv::Mat& depth_mm, Rng* rng) const {
@@ -406,8 +413,8 @@ class CaptureWriter {
     return out;
   }
 
-  void Annotate(int64_t category, int32_t instance, const std::vector<KeypointSource>& sources,
-                const Pose& pose, const Eigen::Vector3d& camera_centre, Rng* rng, ViewOutput* out) const {
+  void Annotate(int64_t category, int32_t instance, const std::vector<KeypointSource>& sources, const Pose& pose,
+                const Eigen::Vector3d& camera_centre, Rng* rng, ViewOutput* out) const {
     // Cheap cull before any ray: the instance's first point must be in front
     // and inside the image (bunch: cut point; leaf: centre).
     const auto first = ProjectWorldPoint(camera_, pose, sources[0].point_world);
@@ -488,8 +495,9 @@ class CaptureWriter {
         // be near-axis, lateral, or within one (r_T + r_L) of the lateral band.
         if (s.regime == LeafRegime::kNotCandidate || s.regime == LeafRegime::kInvalid) continue;
         if (s.regime == LeafRegime::kDistant && g.delta_L_m >= 2.0 * (r_t + leaf.radius_m)) continue;
-        Json lj{{"leaf_id", leaf.id}, {"L_m", g.L_m}, {"delta_L_m", g.delta_L_m},
-                {"regime", LeafRegimeName(s.regime)}, {"sign", ToInt(s.sign)}, {"occluded", s.occluded}};
+        Json lj{{"leaf_id", leaf.id},       {"L_m", g.L_m},
+                {"delta_L_m", g.delta_L_m}, {"regime", LeafRegimeName(s.regime)},
+                {"sign", ToInt(s.sign)},    {"occluded", s.occluded}};
         lj["d_star_m"] = s.has_d_star ? Json(s.d_star_m) : Json(nullptr);
         leaves.push_back(lj);
       }
@@ -523,16 +531,23 @@ class CaptureWriter {
       out->hurts += sign == ApproachSign::kHurts;
       out->none += sign == ApproachSign::kNone;
       out->disagreements += !agrees;
-      Json bj{{"bunch_id", b.id}, {"d_m", d}, {"sign", ToInt(sign)}, {"leaves", leaves},
-              {"raycast", ray}, {"criterion_agrees_with_raycast", agrees},
-              {"s_phys", approach["s_phys"]}, {"lobed_polygon_sign", approach["lobed_polygon_sign"]},
+      Json bj{{"bunch_id", b.id},
+              {"d_m", d},
+              {"sign", ToInt(sign)},
+              {"leaves", leaves},
+              {"raycast", ray},
+              {"criterion_agrees_with_raycast", agrees},
+              {"s_phys", approach["s_phys"]},
+              {"lobed_polygon_sign", approach["lobed_polygon_sign"]},
               {"depth_outline_sign", approach["depth_outline_sign"]},
               {"approach", approach["approach"]},
               {"d_star_min_m", std::isfinite(d_star_min) ? Json(d_star_min) : Json(nullptr)}};
       bunches.push_back(bj);
     }
-    return Json{{"view_id", v.view_id}, {"target_bunch_id", v.target_bunch},
-                {"true_world_from_cam", PoseToJson(v.true_world_from_cam)}, {"bunches", bunches}};
+    return Json{{"view_id", v.view_id},
+                {"target_bunch_id", v.target_bunch},
+                {"true_world_from_cam", PoseToJson(v.true_world_from_cam)},
+                {"bunches", bunches}};
   }
 
   // The physical sign of one view × bunch (the rule of sim/approach_sign.h):
@@ -618,9 +633,11 @@ class CaptureWriter {
 Json SceneGroundTruth(const VineyardScene& scene) {
   Json bunches = Json::array();
   for (const Bunch& b : scene.bunches) {
-    bunches.push_back(Json{{"id", b.id}, {"instance_id", b.instance_id},
+    bunches.push_back(Json{{"id", b.id},
+                           {"instance_id", b.instance_id},
                            {"peduncle_instance_id", b.peduncle.instance_id},
-                           {"centre_m", Vec(b.centre_world)}, {"radius_m", b.radius_m},
+                           {"centre_m", Vec(b.centre_world)},
+                           {"radius_m", b.radius_m},
                            {"cut_point_m", Vec(b.peduncle.cut_point_world)},
                            {"cut_zone_radius_m", b.peduncle.cut_zone_radius_m},
                            {"peduncle_top_m", Vec(b.peduncle.top_world)},
@@ -629,8 +646,11 @@ Json SceneGroundTruth(const VineyardScene& scene) {
   }
   Json leaves = Json::array();
   for (const Leaf& l : scene.leaves) {
-    leaves.push_back(Json{{"id", l.id}, {"instance_id", l.instance_id}, {"centre_m", Vec(l.centre_world)},
-                          {"normal", Vec(l.normal_world)}, {"radius_m", l.radius_m},
+    leaves.push_back(Json{{"id", l.id},
+                          {"instance_id", l.instance_id},
+                          {"centre_m", Vec(l.centre_world)},
+                          {"normal", Vec(l.normal_world)},
+                          {"radius_m", l.radius_m},
                           {"bunch_id", l.bunch_id ? Json(*l.bunch_id) : Json(nullptr)}});
   }
   return Json{{"bunches", bunches}, {"leaves", leaves}};
@@ -657,10 +677,10 @@ bool SensorNoiseOptions::IsValid(std::string* error) const {
     return false;
   };
   if (!nonneg(pose_sigma_translation_mm, "pose translation sigma") ||
-      !nonneg(pose_sigma_rotation_deg, "pose rotation sigma") ||
-      !nonneg(keypoint_sigma_px, "keypoint sigma") || !rate(missed_detection_rate, "missed detection rate") ||
-      !rate(outlier_rate, "outlier rate") || !nonneg(outlier_min_px, "outlier min distance") ||
-      !nonneg(depth_sigma_mm_at_1m, "depth sigma") || !rate(depth_hole_rate, "depth hole rate")) {
+      !nonneg(pose_sigma_rotation_deg, "pose rotation sigma") || !nonneg(keypoint_sigma_px, "keypoint sigma") ||
+      !rate(missed_detection_rate, "missed detection rate") || !rate(outlier_rate, "outlier rate") ||
+      !nonneg(outlier_min_px, "outlier min distance") || !nonneg(depth_sigma_mm_at_1m, "depth sigma") ||
+      !rate(depth_hole_rate, "depth hole rate")) {
     return false;
   }
   if (outlier_max_px < outlier_min_px) {
@@ -691,20 +711,22 @@ SensorNoiseOptions SensorNoiseOptions::Exact() {
 
 bool CaptureOptions::IsValid(std::string* error) const {
   if (views_per_bunch < 1) *error = "views per bunch must be at least 1";
-  else if (!(standoff_min_m > 0) || !(standoff_max_m >= standoff_min_m)) *error = "standoff range must satisfy 0 < min <= max";
+  else if (!(standoff_min_m > 0) || !(standoff_max_m >= standoff_min_m))
+    *error = "standoff range must satisfy 0 < min <= max";
   else if (!(closest_reach_m > 0)) *error = "closest reach must be positive";
   else if (!(visible_fraction_min > 0 && visible_fraction_min <= 1)) *error = "v_min must be in (0, 1]";
   else if (approach_distances < 2) *error = "approach distances must be at least 2";
   else if (lateral_offset_max_m < 0 || height_offset_max_m < 0) *error = "offsets must be non-negative";
   else if (tilt_sd_deg < 0 || roll_sd_deg < 0) *error = "tilt and roll sd must be non-negative";
   else if (width < 16 || height < 16 || width > 8192 || height > 8192) *error = "image size must be 16..8192 pixels";
-  else if (!(horizontal_fov_deg > 1 && horizontal_fov_deg < 170)) *error = "horizontal field of view must be in (1, 170) degrees";
+  else if (!(horizontal_fov_deg > 1 && horizontal_fov_deg < 170))
+    *error = "horizontal field of view must be in (1, 170) degrees";
   else if (!UnprojectToNormalized(MakeCamera(*this), Eigen::Vector2d(-0.5, -0.5))) {
     *error = "the image corners of a " + CameraModelName(camera_model) + " camera with a " +
-             std::to_string(horizontal_fov_deg) + " degree horizontal field of view are 90 degrees or more off the "
+             std::to_string(horizontal_fov_deg) +
+             " degree horizontal field of view are 90 degrees or more off the "
              "axis, where depth has no meaning: use a smaller field of view";
-  }
-  else if (num_threads < 1) *error = "threads must be at least 1";
+  } else if (num_threads < 1) *error = "threads must be at least 1";
   else return noise.IsValid(error);
   return false;
 }
@@ -726,7 +748,8 @@ std::string CaptureSummary::ToText() const {
       agree += m[r][r];
     }
     char line[256];
-    std::snprintf(line, sizeof line, "\n%-15s vs s_phys (rows: model +1/-1/0, columns: s_phys +1/-1/0): "
+    std::snprintf(line, sizeof line,
+                  "\n%-15s vs s_phys (rows: model +1/-1/0, columns: s_phys +1/-1/0): "
                   "[%d %d %d] [%d %d %d] [%d %d %d]; agreement %d of %d",
                   name, m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2], agree, total);
     text += line;
@@ -837,7 +860,8 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
   const auto t2 = std::chrono::steady_clock::now();
   Session session;
   session.session_id = given ? given->session_id : "sim-" + cultivar.name + "-" + std::to_string(options.seed);
-  session.instruction = "harvest the target bunch: cut its peduncle at the cut point without touching leaves or berries";
+  session.instruction =
+      "harvest the target bunch: cut its peduncle at the cut point without touching leaves or berries";
   session.cameras.push_back(camera);
   Annotations annotations;
   annotations.categories.push_back(KeypointCategory{kBunchCategoryId, "bunch", BunchKeypointNames()});
@@ -865,8 +889,10 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
     view.pose_covariance = cov;
     view.timestamp_s = 0.5 * static_cast<double>(i);
     const Bunch& target = scene.bunches[pv.target_bunch];
-    view.robot_state = Json{{"base_standoff_m", (BunchTarget(target, options.target).centre_world - pv.true_world_from_cam.translation).norm()},
-                            {"target_bunch_id", target.id}};
+    view.robot_state =
+        Json{{"base_standoff_m",
+              (BunchTarget(target, options.target).centre_world - pv.true_world_from_cam.translation).norm()},
+             {"target_bunch_id", target.id}};
     session.views.push_back(view);
     for (KeypointAnnotation& an : outputs[i].annotations) {
       an.id = next_annotation++;
@@ -891,16 +917,17 @@ CaptureSummary Simulate(const Cultivar& cultivar, const SceneOptions& scene_opti
   }
   summary.num_annotations = static_cast<int>(annotations.annotations.size());
   session.annotations = std::move(annotations);
-  session.provenance = Json{{"source", "sim"},
-                            {"tool", "seereach sim"},
-                            {"tool_version", SEEREACH_VERSION},
-                            {"seed", options.seed},
-                            {"cultivar", cultivar.name},
-                            {"noise", options.noise.ToJson()},
-                            {"notes", "poses and keypoints carry simulated sensor noise; ground_truth.json holds the truth"},
-                            {"scene", SceneOptionsJson(scene_options)},
-                            {"capture", CaptureOptionsJson(options)},
-                            {"scene_digest", scene_digest}};
+  session.provenance =
+      Json{{"source", "sim"},
+           {"tool", "seereach sim"},
+           {"tool_version", SEEREACH_VERSION},
+           {"seed", options.seed},
+           {"cultivar", cultivar.name},
+           {"noise", options.noise.ToJson()},
+           {"notes", "poses and keypoints carry simulated sensor noise; ground_truth.json holds the truth"},
+           {"scene", SceneOptionsJson(scene_options)},
+           {"capture", CaptureOptionsJson(options)},
+           {"scene_digest", scene_digest}};
   if (given) session.provenance["plan"] = given->plan_provenance;
 
   Json gt = SceneGroundTruth(scene);
@@ -961,7 +988,9 @@ class ProvenanceReader {
   bool Has(const char* key) const { return j_.is_object() && j_.contains(key); }
   double Number(const char* key) const { return At(key, &Json::is_number, "a number").get<double>(); }
   int Int(const char* key) const { return At(key, &Json::is_number_integer, "an integer").get<int>(); }
-  uint64_t Seed(const char* key) const { return At(key, &Json::is_number_unsigned, "a non-negative integer").get<uint64_t>(); }
+  uint64_t Seed(const char* key) const {
+    return At(key, &Json::is_number_unsigned, "a non-negative integer").get<uint64_t>();
+  }
   bool Bool(const char* key) const { return At(key, &Json::is_boolean, "true or false").get<bool>(); }
   std::string String(const char* key) const { return At(key, &Json::is_string, "a string").get<std::string>(); }
   ProvenanceReader Object(const char* key) const {
@@ -1021,9 +1050,9 @@ SimProvenance OptionsFromProvenance(const Json& provenance, const std::string& f
   o.height = c.Int("height");
   o.horizontal_fov_deg = c.Number("horizontal_fov_deg");
   // Sessions written before the fisheye models record "distortion" instead.
-  const std::string model =
-      !c.Has("camera_model") && c.Has("distortion") ? (c.Bool("distortion") ? "OPENCV" : "PINHOLE")
-                                                    : c.String("camera_model");
+  const std::string model = !c.Has("camera_model") && c.Has("distortion")
+                                ? (c.Bool("distortion") ? "OPENCV" : "PINHOLE")
+                                : c.String("camera_model");
   const std::optional<CameraModelType> type = CameraModelFromName(model);
   if (!type) c.Fail("camera_model", "'" + model + "' is not PINHOLE, OPENCV, OPENCV_FISHEYE or FOV");
   o.camera_model = *type;

@@ -37,8 +37,8 @@ struct SensorNoiseOptions {
   double outlier_rate = 0.05;              // a keypoint lands far from the truth
   double outlier_min_px = 15.0;            // outliers are displaced by at least this
   double outlier_max_px = 80.0;
-  double depth_sigma_mm_at_1m = 2.0;       // depth noise grows with z^2 (structured light / stereo)
-  double depth_hole_rate = 0.01;           // pixels without a reading
+  double depth_sigma_mm_at_1m = 2.0;  // depth noise grows with z^2 (structured light / stereo)
+  double depth_hole_rate = 0.01;      // pixels without a reading
 
   bool IsValid(std::string* error) const;
   Json ToJson() const;
@@ -89,7 +89,7 @@ struct CaptureOptions {
   // distortion; OPENCV_FISHEYE and FOV are wide-angle lenses whose focal
   // length puts the horizontal field of view at the image border.
   CameraModelType camera_model = CameraModelType::kOpenCV;
-  bool identity = true;    // write instance ids on annotations
+  bool identity = true;  // write instance ids on annotations
   bool write_depth = true;
   bool write_masks = true;  // 16-bit instance masks (masks/), as a segmenter would give
   SensorNoiseOptions noise;

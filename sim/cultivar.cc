@@ -79,8 +79,7 @@ class Reader {
     return c;
   }
 
-  std::filesystem::path Mesh(const Json& json, const std::string& pointer,
-                             const std::filesystem::path& base_dir) {
+  std::filesystem::path Mesh(const Json& json, const std::string& pointer, const std::filesystem::path& base_dir) {
     const std::filesystem::path path = (base_dir / json.get<std::string>()).lexically_normal();
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) {
@@ -155,9 +154,8 @@ Cultivar CultivarFromJson(const Json& json, const std::filesystem::path& file) {
   c.bunch.albedo_sd = r.NonNegative(b.at("albedo_sd"), "/bunch/albedo_sd");
   // A berry must fit inside the smallest bunch sphere with room to move.
   if (c.bunch.berry_radius_m.max >= c.bunch.radius_m.min) {
-    r.Fail("/bunch/berry_radius_m/max",
-           fmt::format("berry radius max {} must be smaller than bunch radius min {}",
-                       c.bunch.berry_radius_m.max, c.bunch.radius_m.min));
+    r.Fail("/bunch/berry_radius_m/max", fmt::format("berry radius max {} must be smaller than bunch radius min {}",
+                                                    c.bunch.berry_radius_m.max, c.bunch.radius_m.min));
   }
 
   const Json& l = json.at("leaves");
@@ -186,8 +184,8 @@ Cultivar CultivarFromJson(const Json& json, const std::filesystem::path& file) {
   tr.shoot_length_m = r.Positive(t.at("shoot_length_m"), "/trellis/shoot_length_m");
   tr.shoot_radius_m = r.Positive(t.at("shoot_radius_m"), "/trellis/shoot_radius_m");
   if (tr.post_height_m <= tr.cordon_height_m) {
-    r.Fail("/trellis/post_height_m", fmt::format("post height {} must exceed cordon height {}",
-                                                 tr.post_height_m, tr.cordon_height_m));
+    r.Fail("/trellis/post_height_m",
+           fmt::format("post height {} must exceed cordon height {}", tr.post_height_m, tr.cordon_height_m));
   }
 
   const std::filesystem::path base_dir = file.parent_path();
@@ -202,9 +200,7 @@ Cultivar CultivarFromJson(const Json& json, const std::filesystem::path& file) {
   return c;
 }
 
-Cultivar LoadCultivarFile(const std::filesystem::path& path) {
-  return CultivarFromJson(ReadJsonFile(path), path);
-}
+Cultivar LoadCultivarFile(const std::filesystem::path& path) { return CultivarFromJson(ReadJsonFile(path), path); }
 
 std::vector<std::string> ListCultivars(const std::filesystem::path& data_dir) {
   std::vector<std::string> names;
@@ -224,9 +220,10 @@ Cultivar LoadCultivar(const std::string& name_or_path, const std::filesystem::pa
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
     const std::vector<std::string> names = ListCultivars(data_dir);
-    throw InputError(Issue{path.string(), name_or_path, "",
-                           fmt::format("unknown cultivar '{}'; available: {}", name_or_path,
-                                       names.empty() ? std::string("(none)") : fmt::format("{}", fmt::join(names, ", ")))});
+    throw InputError(
+        Issue{path.string(), name_or_path, "",
+              fmt::format("unknown cultivar '{}'; available: {}", name_or_path,
+                          names.empty() ? std::string("(none)") : fmt::format("{}", fmt::join(names, ", ")))});
   }
   Cultivar c = LoadCultivarFile(path);
   if (c.name != name_or_path) {

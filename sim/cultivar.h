@@ -123,8 +123,7 @@ Cultivar LoadCultivarFile(const std::filesystem::path& path);
 // directory separator, else a cultivar name looked up as
 // DATA_DIR/cultivars/NAME.json. An unknown name throws InputError listing
 // the available names.
-Cultivar LoadCultivar(const std::string& name_or_path,
-                      const std::filesystem::path& data_dir = DefaultDataDir());
+Cultivar LoadCultivar(const std::string& name_or_path, const std::filesystem::path& data_dir = DefaultDataDir());
 
 // Names of the cultivars in DATA_DIR/cultivars, sorted.
 std::vector<std::string> ListCultivars(const std::filesystem::path& data_dir = DefaultDataDir());

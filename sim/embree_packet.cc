@@ -9,8 +9,8 @@ namespace seereach::sim {
 void RequirePacketAlignment(const void* p, size_t alignment_bytes, const char* what) {
   const auto address = reinterpret_cast<uintptr_t>(p);
   SEEREACH_CHECK(address % alignment_bytes == 0,
-                 fmt::format("{} at {:#x} is not {}-byte aligned, as Embree's packet queries require", what,
-                             address, alignment_bytes));
+                 fmt::format("{} at {:#x} is not {}-byte aligned, as Embree's packet queries require", what, address,
+                             alignment_bytes));
 }
 
 static_assert(alignof(PacketMask<4>) == 16 && alignof(PacketMask<8>) == 32 && alignof(PacketMask<16>) == 64);

@@ -63,13 +63,13 @@ struct HarvestOptions {
   // drawn once per episode (the reconstruction's cut-point error).
   double target_estimate_sigma_mm = 0.65;
   // Kinematics.
-  double reach_limit_m = 0.6;           // arm extension limit
-  double dexterity_cone_deg = 40.0;     // wrist angles: sqrt(yaw^2 + pitch^2) <= this
-  double base_min_standoff_m = 0.35;    // the arm root's distance from the row plane, at least
-  double closest_reach_m = 0.15;        // the closest camera-to-target distance (the cutter's length)
-  double cut_reach_m = 0.25;            // a cut reaches the target from at most this camera distance
-  double obstacle_clearance_m = 0.01;   // the camera stops this far before an obstacle
-  double visible_fraction_min = 0.95;   // v_min: the cut zone counts as visible
+  double reach_limit_m = 0.6;          // arm extension limit
+  double dexterity_cone_deg = 40.0;    // wrist angles: sqrt(yaw^2 + pitch^2) <= this
+  double base_min_standoff_m = 0.35;   // the arm root's distance from the row plane, at least
+  double closest_reach_m = 0.15;       // the closest camera-to-target distance (the cutter's length)
+  double cut_reach_m = 0.25;           // a cut reaches the target from at most this camera distance
+  double obstacle_clearance_m = 0.01;  // the camera stops this far before an obstacle
+  double visible_fraction_min = 0.95;  // v_min: the cut zone counts as visible
   // Speeds of the options' motions.
   double approach_speed_mps = 0.25;
   double lean_speed_mps = 0.20;
@@ -111,7 +111,7 @@ struct HarvestOptions {
   // Episodes per scene: every bunch of a scene is the target this many times.
   int bunches_per_scene = 6;
   int episodes_per_bunch = 2;
-  double band_eps = 0.1;     // in band: |d - d*| <= eps d*
+  double band_eps = 0.1;          // in band: |d - d*| <= eps d*
   double expert_budget_s = 20.0;  // the expert skips when no plan succeeds within this
   // The expert's shorter approach stops this far inside the cut reach
   // before it cuts (the longer one goes to the closest reach). A learned
@@ -170,7 +170,7 @@ class HarvestWorld {
 struct StartState {
   Eigen::Vector3d camera_centre_world = Eigen::Vector3d::Zero();
   double extension_m = 0.1;
-  double heading_offset_rad = 0.0;  // heading error of the base relative to facing the target
+  double heading_offset_rad = 0.0;        // heading error of the base relative to facing the target
   std::optional<int64_t> plan_sample_id;  // when it comes from a start plan
 };
 
@@ -309,8 +309,8 @@ class HarvestLookahead {
 
 struct PlanStep {
   HarvestOption option = HarvestOption::kPause;
-  double goal = 0.0;   // approach/lean/back off: camera distance; reposition: base x; pause: seconds
-  double goal2 = 0.0;  // reconfigure wrist: (yaw = goal, pitch = goal2)
+  double goal = 0.0;        // approach/lean/back off: camera distance; reposition: base x; pause: seconds
+  double goal2 = 0.0;       // reconfigure wrist: (yaw = goal, pitch = goal2)
   bool lean_first = false;  // approach/lean: use the arm before the base
 };
 

@@ -16,8 +16,8 @@ constexpr uint64_t kPolicySeedTag = 0x504f;
 Json Vec3(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
 
 Json StateJson(const RobotState& s) {
-  return Json{{"base_x_m", s.base_x_m},         {"base_y_m", s.base_y_m},
-              {"heading_rad", s.heading_rad},   {"arm_extension_m", s.extension_m},
+  return Json{{"base_x_m", s.base_x_m},           {"base_y_m", s.base_y_m},
+              {"heading_rad", s.heading_rad},     {"arm_extension_m", s.extension_m},
               {"wrist_yaw_rad", s.wrist_yaw_rad}, {"wrist_pitch_rad", s.wrist_pitch_rad}};
 }
 

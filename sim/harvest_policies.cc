@@ -53,7 +53,9 @@ std::string PlanToString(const std::vector<PlanStep>& plan) {
         s += fmt::format("(d={:.3f}{})", step.goal, step.lean_first ? ",lean first" : "");
         break;
       case HarvestOption::kReposition: s += fmt::format("(x={:.3f})", step.goal); break;
-      case HarvestOption::kReconfigureWrist: s += fmt::format("(yaw={:.3f},pitch={:.3f})", step.goal, step.goal2); break;
+      case HarvestOption::kReconfigureWrist:
+        s += fmt::format("(yaw={:.3f},pitch={:.3f})", step.goal, step.goal2);
+        break;
       case HarvestOption::kPause: s += fmt::format("({:.1f}s)", step.goal); break;
       default: break;
     }
@@ -153,9 +155,7 @@ Action PlanFollower::Next(const Proprioception& p) {
         break;
       }
       case HarvestOption::kSkip:
-      case HarvestOption::kCut:
-        a = OneHot(step.option);
-        break;
+      case HarvestOption::kCut: a = OneHot(step.option); break;
     }
     Proprioception snapshot = p;
     // Remember which option this call chose, so the next call can judge it.
@@ -195,7 +195,8 @@ ExpertPlan PlanExpert(const HarvestLookahead& lookahead, const HarvestOptions& o
       for (double dy : {0.4, -0.4}) {
         const double y = p.wrist_yaw_rad + dy;
         if (std::hypot(y, p.wrist_pitch_rad) > cone) continue;
-        premoves.push_back({PlanStep{HarvestOption::kReposition, x}, PlanStep{HarvestOption::kReconfigureWrist, y, p.wrist_pitch_rad}});
+        premoves.push_back({PlanStep{HarvestOption::kReposition, x},
+                            PlanStep{HarvestOption::kReconfigureWrist, y, p.wrist_pitch_rad}});
       }
     }
   }
@@ -250,8 +251,8 @@ ExpertPlan PlanExpert(const HarvestLookahead& lookahead, const HarvestOptions& o
   for (const Candidate& c : candidates) {
     if (t0 + c.bound_s >= best_time - 1e-9) break;
     PlanFollower follower(c.plan, o);
-    const EpisodeOutcome out = lookahead.Rollout(
-        [&follower](const Proprioception& q) { return follower.Next(q); }, o.expert_budget_s, delay_s);
+    const EpisodeOutcome out = lookahead.Rollout([&follower](const Proprioception& q) { return follower.Next(q); },
+                                                 o.expert_budget_s, delay_s);
     ++best.candidates_rolled_out;
     if (out.success && out.cycle_time_s < best_time - 1e-9) {
       best_time = out.cycle_time_s;
@@ -265,7 +266,8 @@ ExpertPlan PlanExpert(const HarvestLookahead& lookahead, const HarvestOptions& o
     best.predicted.result = EpisodeResult::kSkipped;
     best.predicted.cycle_time_s = t0 + delay_s;
   }
-  best.direct = std::none_of(best.plan.begin(), best.plan.end(), [](const PlanStep& s) { return IsViewpointChange(s.option); });
+  best.direct =
+      std::none_of(best.plan.begin(), best.plan.end(), [](const PlanStep& s) { return IsViewpointChange(s.option); });
   return best;
 }
 
@@ -369,7 +371,8 @@ class OracleSignPolicy : public HarvestPolicy {
             {PlanStep{HarvestOption::kReconfigureWrist, yaw0 - 0.4, pitch0}},
             {PlanStep{HarvestOption::kReconfigureWrist, yaw0, pitch0 + 0.3}},
             {PlanStep{HarvestOption::kReconfigureWrist, yaw0, pitch0 - 0.3}},
-            {PlanStep{HarvestOption::kReconfigureWrist, yaw0, pitch0}, PlanStep{HarvestOption::kReposition, start_.base_x_m + 0.2}},
+            {PlanStep{HarvestOption::kReconfigureWrist, yaw0, pitch0},
+             PlanStep{HarvestOption::kReposition, start_.base_x_m + 0.2}},
             {PlanStep{HarvestOption::kReposition, start_.base_x_m - 0.2}}};
         if (escapes_ < static_cast<int>(moves.size())) {
           plan = moves[escapes_++];

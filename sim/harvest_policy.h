@@ -27,14 +27,14 @@ namespace seereach::sim {
 // The eight options (docs/harvest.md "Options"). The order is part of the
 // log format and of a model's output layout.
 enum class HarvestOption : int8_t {
-  kApproach = 0,       // stabilize and approach: the base walks towards the target
-  kLeanIn = 1,         // the arm extends along the line of sight
-  kReposition = 2,     // the base steps sideways along the row: a new line of sight
-  kBackOff = 3,        // the base walks back and the arm retracts
+  kApproach = 0,          // stabilize and approach: the base walks towards the target
+  kLeanIn = 1,            // the arm extends along the line of sight
+  kReposition = 2,        // the base steps sideways along the row: a new line of sight
+  kBackOff = 3,           // the base walks back and the arm retracts
   kReconfigureWrist = 4,  // the wrist camera turns about the target within the dexterity cone
-  kPause = 5,          // hold still; leaves sway
-  kSkip = 6,           // give up on the target: ends the episode, no harvest, no damage
-  kCut = 7,            // irreversible: ends the episode
+  kPause = 5,             // hold still; leaves sway
+  kSkip = 6,              // give up on the target: ends the episode, no harvest, no damage
+  kCut = 7,               // irreversible: ends the episode
 };
 inline constexpr int kNumHarvestOptions = 8;
 const char* HarvestOptionName(HarvestOption option);
@@ -94,12 +94,13 @@ struct Observation {
 
 // What the slow branch caches for the fast one.
 struct SlowResult {
-  bool valid = false;          // false until the first slow call has finished
+  bool valid = false;  // false until the first slow call has finished
   double observation_time_s = 0.0;
   std::vector<float> features;  // model-defined
   int intent = -1;              // model-defined, e.g. the option the slow branch proposes
-  std::array<float, 3> sign_probabilities = {0.0f, 0.0f, 0.0f};  // helps, hurts, ambiguous (if the model has a sign head)
-  float gate = 0.0f;            // E[s], if the model has a gate
+  std::array<float, 3> sign_probabilities = {0.0f, 0.0f,
+                                             0.0f};  // helps, hurts, ambiguous (if the model has a sign head)
+  float gate = 0.0f;                                 // E[s], if the model has a gate
 };
 
 struct Action {

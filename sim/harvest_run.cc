@@ -57,8 +57,12 @@ struct Scene {
 Json GroupStats(const std::vector<const EpisodeLog*>& logs) {
   const int n = static_cast<int>(logs.size());
   if (n == 0) {
-    return Json{{"episodes", 0},          {"success_rate", nullptr},   {"undamaged_rate", nullptr},
-                {"mean_cycle_time_s", nullptr}, {"blind_cut_rate", nullptr}, {"skip_rate", nullptr},
+    return Json{{"episodes", 0},
+                {"success_rate", nullptr},
+                {"undamaged_rate", nullptr},
+                {"mean_cycle_time_s", nullptr},
+                {"blind_cut_rate", nullptr},
+                {"skip_rate", nullptr},
                 {"mean_berry_loss_fraction", nullptr}};
   }
   double success = 0, undamaged = 0, time = 0, blind = 0, skip = 0, loss = 0;
@@ -121,10 +125,11 @@ bool HarvestRunOptions::IsValid(std::string* error) const {
 }
 
 std::string HarvestRunSummary::ToText() const {
-  return fmt::format("harvest: {} episodes, success {:.3f}, undamaged {:.3f}, mean cycle time {:.2f} s, {} ticks, "
-                     "{:.2f} s ({:.1f} episodes/s, {:.0f} ticks/s)",
-                     episodes, success_rate, undamaged_rate, mean_cycle_time_s, ticks, total_time_s,
-                     episodes / std::max(total_time_s, 1e-9), ticks / std::max(total_time_s, 1e-9));
+  return fmt::format(
+      "harvest: {} episodes, success {:.3f}, undamaged {:.3f}, mean cycle time {:.2f} s, {} ticks, "
+      "{:.2f} s ({:.1f} episodes/s, {:.0f} ticks/s)",
+      episodes, success_rate, undamaged_rate, mean_cycle_time_s, ticks, total_time_s,
+      episodes / std::max(total_time_s, 1e-9), ticks / std::max(total_time_s, 1e-9));
 }
 
 Json SummarizeEpisodes(const std::vector<EpisodeLog>& logs, const HarvestRunOptions& options) {
@@ -189,13 +194,15 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
     const std::string file = options.start_plan.string();
     const SimProvenance prov = OptionsFromProvenance(plan->session_provenance, file, "/session_provenance");
     if (options.cultivar_given && prov.cultivar != options.cultivar) {
-      throw InputError(Issue{file, "", "/session_provenance/cultivar",
-                             fmt::format("the plan is for cultivar '{}', not --cultivar '{}': a start plan from another scene",
-                                         prov.cultivar, options.cultivar)});
+      throw InputError(
+          Issue{file, "", "/session_provenance/cultivar",
+                fmt::format("the plan is for cultivar '{}', not --cultivar '{}': a start plan from another scene",
+                            prov.cultivar, options.cultivar)});
     }
     if (plan->target != "cut_zone") {
-      throw InputError(Issue{file, "", "/target",
-                             fmt::format("is '{}'; harvest starts aim at the cut zone (labels with target cut_zone)", plan->target)});
+      throw InputError(Issue{
+          file, "", "/target",
+          fmt::format("is '{}'; harvest starts aim at the cut zone (labels with target cut_zone)", plan->target)});
     }
     if (plan->samples.empty()) throw InputError(Issue{file, "", "/samples", "the plan has no samples"});
     cultivar_name = prov.cultivar;
@@ -217,9 +224,8 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
       scenes.push_back(std::move(s));
     }
   }
-  ParallelFor(static_cast<int>(scenes.size()), options.num_threads, [&](int j) {
-    scenes[j].world = std::make_unique<HarvestWorld>(cultivar, scenes[j].options);
-  });
+  ParallelFor(static_cast<int>(scenes.size()), options.num_threads,
+              [&](int j) { scenes[j].world = std::make_unique<HarvestWorld>(cultivar, scenes[j].options); });
 
   std::vector<Issue> issues;
   for (int i = 0; i < options.episodes; ++i) {
@@ -239,17 +245,18 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
         if (b.instance_id == sample.bunch_instance_id) bunch = b.id;
       }
       if (bunch < 0) {
-        issues.push_back(Issue{options.start_plan.string(), fmt::format("sample {}", sample.sample_id), at + "/bunch_instance_id",
-                               fmt::format("no bunch {} in the plan's scene: a start plan from another scene",
-                                           sample.bunch_instance_id)});
+        issues.push_back(Issue{
+            options.start_plan.string(), fmt::format("sample {}", sample.sample_id), at + "/bunch_instance_id",
+            fmt::format("no bunch {} in the plan's scene: a start plan from another scene", sample.bunch_instance_id)});
         continue;
       }
       const Eigen::Vector3d cut = world.scene().bunches[bunch].peduncle.cut_point_world;
       if ((cut - sample.target_centre_m).norm() > 1e-6) {
-        issues.push_back(Issue{options.start_plan.string(), fmt::format("sample {}", sample.sample_id), at + "/target_centre_m",
-                               fmt::format("is {:.4f} m from bunch {}'s cut point in the regenerated scene: a start plan "
-                                           "from another scene",
-                                           (cut - sample.target_centre_m).norm(), sample.bunch_instance_id)});
+        issues.push_back(
+            Issue{options.start_plan.string(), fmt::format("sample {}", sample.sample_id), at + "/target_centre_m",
+                  fmt::format("is {:.4f} m from bunch {}'s cut point in the regenerated scene: a start plan "
+                              "from another scene",
+                              (cut - sample.target_centre_m).norm(), sample.bunch_instance_id)});
         continue;
       }
       spec.target_bunch = bunch;
@@ -291,9 +298,11 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
         const Eigen::Vector3d cut = world.scene().bunches[spec.target_bunch].peduncle.cut_point_world;
         const Eigen::Vector3d dir = (probe.camera_centre_world - cut).normalized();
         const auto d_star = LateralOnsetDistance(world, spec.target_bunch, dir);
-        if (!d_star || in_band * *d_star < ho.start_distance_min_m || in_band * *d_star > ho.start_distance_max_m) continue;
+        if (!d_star || in_band * *d_star < ho.start_distance_min_m || in_band * *d_star > ho.start_distance_max_m)
+          continue;
         const double scale = in_band * *d_star / d;
-        spec.start = StartAroundAxis(world, spec.target_bunch, in_band * *d_star, scale * lateral, scale * height, e_draw, ho);
+        spec.start =
+            StartAroundAxis(world, spec.target_bunch, in_band * *d_star, scale * lateral, scale * height, e_draw, ho);
       } else {
         spec.start = StartAroundAxis(world, spec.target_bunch, d, lateral, height, e_draw, ho);
       }
@@ -309,10 +318,11 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
       // No axis of this bunch has a lateral leaf within reach of the band:
       // a start over the range instead.
       for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
-        spec.start = StartAroundAxis(world, spec.target_bunch, rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m),
-                                     rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m),
-                                     rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m),
-                                     rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m), ho);
+        spec.start =
+            StartAroundAxis(world, spec.target_bunch, rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m),
+                            rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m),
+                            rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m),
+                            rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m), ho);
         try {
           HarvestEpisodeSim check(world, spec, ho);
           ok = true;
@@ -322,9 +332,10 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
       }
     }
     if (!ok) {
-      throw UsageError(fmt::format("harvest: no possible start for episode {} in {} attempts with the start options "
-                                   "(--start-distance-min-m/--start-distance-max-m ...): {}",
-                                   i + 1, kStartAttempts, last_error));
+      throw UsageError(
+          fmt::format("harvest: no possible start for episode {} in {} attempts with the start options "
+                      "(--start-distance-min-m/--start-distance-max-m ...): {}",
+                      i + 1, kStartAttempts, last_error));
     }
   }
   if (!issues.empty()) throw InputError(std::move(issues));
@@ -336,8 +347,7 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
   const std::optional<ReferencePolicy> reference = ReferencePolicyFromName(options.policy);
   Progress progress("harvest", static_cast<size_t>(options.episodes));
   ParallelFor(options.episodes, options.num_threads, [&](int i) {
-    std::unique_ptr<HarvestPolicy> policy =
-        reference ? MakeReferencePolicy(*reference, ho) : options.policy_factory();
+    std::unique_ptr<HarvestPolicy> policy = reference ? MakeReferencePolicy(*reference, ho) : options.policy_factory();
     logs[i] = RunEpisode(*scenes[scene_of[i]].world, specs[i], ho, policy.get(), cultivar_name);
     Json j = EpisodeLogToJson(logs[i]);
     RequireJsonSchema(j, "harvest_episode.schema.json", "episodes.jsonl");

@@ -6,8 +6,8 @@
 #include <limits>
 #include <set>
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 
 #include "core/error.h"
 #include "core/math.h"
@@ -79,8 +79,8 @@ const char* EpisodeResultName(EpisodeResult result) {
 
 const std::vector<std::string>& HarvestVocabulary() {
   static const std::vector<std::string> vocabulary = {
-      "<pad>", "<unk>", "<bos>", "<eos>", "harvest", "the", "bunch", "left", "right", "of", "post", "from",
-      "first", "second", "third", "fourth", "fifth", "sixth", "seventh", "eighth", "ninth", "tenth", "next"};
+      "<pad>", "<unk>",  "<bos>", "<eos>",  "harvest", "the",   "bunch",   "left",   "right", "of",    "post", "from",
+      "first", "second", "third", "fourth", "fifth",   "sixth", "seventh", "eighth", "ninth", "tenth", "next"};
   return vocabulary;
 }
 
@@ -127,7 +127,8 @@ bool HarvestOptions::IsValid(std::string* error) const {
     *error = "horizontal_fov_deg must be in (1, 170)";
     return false;
   }
-  if (!nonneg(depth_sigma_mm_at_1m, "depth_sigma_mm_at_1m") || !nonneg(target_estimate_sigma_mm, "target_estimate_sigma_mm"))
+  if (!nonneg(depth_sigma_mm_at_1m, "depth_sigma_mm_at_1m") ||
+      !nonneg(target_estimate_sigma_mm, "target_estimate_sigma_mm"))
     return false;
   if (!(depth_hole_rate >= 0.0 && depth_hole_rate <= 1.0)) {
     *error = "depth_hole_rate must be in [0, 1]";
@@ -406,7 +407,8 @@ HarvestEpisodeSim::HarvestEpisodeSim(const HarvestWorld& world, const EpisodeSpe
   target_ids_ = {bunch.instance_id, bunch.peduncle.instance_id};
   Rng estimate_rng(MixSeed(spec.seed, kEstimateTag));
   const double s = options.target_estimate_sigma_mm * 1e-3;
-  target_estimate_ = target_ + Eigen::Vector3d(estimate_rng.Normal(0, s), estimate_rng.Normal(0, s), estimate_rng.Normal(0, s));
+  target_estimate_ =
+      target_ + Eigen::Vector3d(estimate_rng.Normal(0, s), estimate_rng.Normal(0, s), estimate_rng.Normal(0, s));
   for (const auto& leaf : world.sway_leaves()) {
     Rng rng(MixSeed(spec.seed, kSwayTag), static_cast<uint64_t>(leaf.leaf_id));
     SwayParams p;
@@ -429,14 +431,16 @@ HarvestEpisodeSim::HarvestEpisodeSim(const HarvestWorld& world, const EpisodeSpe
   if (!c0.allFinite()) impossible("start/camera_centre_m", "not finite");
   if (rho0 < options.closest_reach_m - 1e-9) {
     impossible("start/camera_centre_m",
-               fmt::format("camera {:.3f} m from the target, closer than the closest reach {} m", rho0, options.closest_reach_m));
+               fmt::format("camera {:.3f} m from the target, closer than the closest reach {} m", rho0,
+                           options.closest_reach_m));
   }
   const Eigen::Vector2d h0(n0.x(), n0.y());
   if (h0.norm() < 1e-6 * rho0) impossible("start/camera_centre_m", "camera straight above or below the target");
   const double pitch = std::asin(std::clamp(n0.z() / rho0, -1.0, 1.0));
   if (std::abs(pitch) > options.dexterity_cone_deg * kRadiansPerDegree + 1e-9) {
-    impossible("start/camera_centre_m", fmt::format("line of sight {:.1f} deg from level, outside the {} deg dexterity cone",
-                                                    pitch / kRadiansPerDegree, options.dexterity_cone_deg));
+    impossible("start/camera_centre_m",
+               fmt::format("line of sight {:.1f} deg from level, outside the {} deg dexterity cone",
+                           pitch / kRadiansPerDegree, options.dexterity_cone_deg));
   }
   const double e = spec.start.extension_m;
   if (!(e >= 0.0 && e <= options.reach_limit_m)) {
@@ -446,7 +450,8 @@ HarvestEpisodeSim::HarvestEpisodeSim(const HarvestWorld& world, const EpisodeSpe
   const Eigen::Vector2d root = target_estimate_.head<2>() + (rho0 + e) * h;
   if (root.y() < options.base_min_standoff_m - 1e-9) {
     impossible("start/camera_centre_m", fmt::format("the base would stand {:.3f} m from the row plane, inside the row "
-                                                    "(it keeps {} m)", root.y(), options.base_min_standoff_m));
+                                                    "(it keeps {} m)",
+                                                    root.y(), options.base_min_standoff_m));
   }
   const double row = world.row_length_m();
   if (root.x() < 0.0 || root.x() > row || c0.x() < 0.0 || c0.x() > row) {
@@ -558,14 +563,15 @@ std::string HarvestEpisodeSim::Instruction() const {
     for (const Bunch& b : scene.bunches) {
       const bool same_side = (b.centre_world.x() > nearest->base_world.x()) == left;
       if (b.id != target.id && same_side &&
-          std::abs(b.centre_world.x() - nearest->base_world.x()) < std::abs(target.centre_world.x() - nearest->base_world.x())) {
+          std::abs(b.centre_world.x() - nearest->base_world.x()) <
+              std::abs(target.centre_world.x() - nearest->base_world.x())) {
         closest_on_side = false;
       }
     }
     if (closest_on_side) return std::string("harvest the bunch ") + (left ? "left" : "right") + " of the post";
   }
-  static const char* kOrdinals[] = {"first", "second", "third", "fourth", "fifth",
-                                    "sixth", "seventh", "eighth", "ninth", "tenth"};
+  static const char* kOrdinals[] = {"first", "second",  "third",  "fourth", "fifth",
+                                    "sixth", "seventh", "eighth", "ninth",  "tenth"};
   int rank = 0;  // counted from the robot's left (+x end)
   for (const Bunch& b : scene.bunches) rank += b.centre_world.x() > target.centre_world.x();
   return std::string("harvest the ") + (rank < 10 ? kOrdinals[rank] : "next") + " bunch from the left";
@@ -775,8 +781,8 @@ bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
       }
       case HarvestOption::kLeanIn: {
         const double v = std::clamp(std::isfinite(a[0]) ? a[0] : 0.0, 0.0, o.lean_speed_mps);
-        next.extension_m = std::max(state_.extension_m,
-                                    std::min({state_.extension_m + v * move_dt, o.reach_limit_m, d - o.closest_reach_m}));
+        next.extension_m = std::max(
+            state_.extension_m, std::min({state_.extension_m + v * move_dt, o.reach_limit_m, d - o.closest_reach_m}));
         break;
       }
       case HarvestOption::kReposition: {
@@ -809,8 +815,7 @@ bool HarvestEpisodeSim::Step(const Action& action, TickRecord* record) {
         next.wrist_pitch_rad = pitch;
         break;
       }
-      default:
-        break;
+      default: break;
     }
     // The camera may not pass through anything: stop an obstacle clearance
     // before the first object on the way (leaves frozen at this tick).

@@ -4,17 +4,16 @@
 #include <cmath>
 #include <string>
 
-#include <assimp/Importer.hpp>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
+#include <assimp/Importer.hpp>
 
 #include "core/error.h"
 
 namespace seereach::sim {
 namespace {
 
-void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& file_from_parent,
-                TriangleMesh* out) {
+void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& file_from_parent, TriangleMesh* out) {
   const aiMatrix4x4 file_from_node = file_from_parent * node.mTransformation;
   for (unsigned int m = 0; m < node.mNumMeshes; ++m) {
     const aiMesh& mesh = *scene.mMeshes[node.mMeshes[m]];
@@ -27,8 +26,7 @@ void AppendNode(const aiScene& scene, const aiNode& node, const aiMatrix4x4& fil
       const aiFace& face = mesh.mFaces[f];
       // Points and lines left after triangulation carry no surface.
       if (face.mNumIndices != 3) continue;
-      out->triangles.emplace_back(base + static_cast<int>(face.mIndices[0]),
-                                  base + static_cast<int>(face.mIndices[1]),
+      out->triangles.emplace_back(base + static_cast<int>(face.mIndices[0]), base + static_cast<int>(face.mIndices[1]),
                                   base + static_cast<int>(face.mIndices[2]));
     }
   }
@@ -48,9 +46,8 @@ TriangleMesh LoadTriangleMesh(const std::filesystem::path& path) {
   Assimp::Importer importer;
   // ValidateDataStructure makes assimp fail on out-of-range face indices
   // instead of handing them on.
-  const aiScene* scene = importer.ReadFile(
-      file, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_SortByPType |
-                aiProcess_ValidateDataStructure);
+  const aiScene* scene = importer.ReadFile(file, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                                                     aiProcess_SortByPType | aiProcess_ValidateDataStructure);
   if (scene == nullptr) {
     throw InputError(Issue{file, "", "", std::string("cannot read mesh: ") + importer.GetErrorString()});
   }

@@ -34,7 +34,7 @@ struct TriangleMesh {
 struct RenderObject {
   std::shared_ptr<const TriangleMesh> mesh;
   Eigen::Affine3d world_from_object = Eigen::Affine3d::Identity();  // may include scale
-  int32_t instance_id = 0;  // > 0; 0 is reserved for "no object"
+  int32_t instance_id = 0;                                          // > 0; 0 is reserved for "no object"
   SemanticClass semantic = SemanticClass::kBackground;
   Eigen::Vector3f albedo = Eigen::Vector3f(0.5f, 0.5f, 0.5f);  // linear RGB in [0, 1]
 };

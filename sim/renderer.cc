@@ -47,8 +47,8 @@ struct RayTable {
 };
 
 bool SameCamera(const Camera& a, const Camera& b) {
-  return a.model == b.model && a.width == b.width && a.height == b.height && a.fx == b.fx &&
-         a.fy == b.fy && a.cx == b.cx && a.cy == b.cy && a.distortion == b.distortion;
+  return a.model == b.model && a.width == b.width && a.height == b.height && a.fx == b.fx && a.fy == b.fy &&
+         a.cx == b.cx && a.cy == b.cy && a.distortion == b.distortion;
 }
 
 // Runs fn(row, worker) for every row, rows handed out in order from a shared
@@ -105,8 +105,7 @@ bool RenderOptions::IsValid(std::string* error) const {
     *error = fmt::format("num_threads must be >= 1, got {}", num_threads);
     return false;
   }
-  if (ray_packet_size != 1 && ray_packet_size != 4 && ray_packet_size != 8 &&
-      ray_packet_size != 16) {
+  if (ray_packet_size != 1 && ray_packet_size != 4 && ray_packet_size != 8 && ray_packet_size != 16) {
     *error = fmt::format("ray_packet_size must be 1, 4, 8 or 16, got {}", ray_packet_size);
     return false;
   }
@@ -146,8 +145,7 @@ struct Renderer::Impl {
   }
 
   RTCGeometry NewTriangleGeometry(const TriangleMesh& mesh, const Eigen::Affine3d* world_from_object) const;
-  std::shared_ptr<const RayTable> GetRayTable(const Camera& camera, int num_threads,
-                                              RenderSummary* summary) const;
+  std::shared_ptr<const RayTable> GetRayTable(const Camera& camera, int num_threads, RenderSummary* summary) const;
   void ShadeHit(int pixel, unsigned inst, unsigned geom, float t, float ng_x, float ng_y, float ng_z,
                 const Eigen::Vector3f& dir_world, float ambient, RenderOutput* out) const;
   template <int N>
@@ -198,8 +196,8 @@ Renderer::Impl::Impl(const RenderScene& render_scene, const RendererOptions& opt
       options.num_build_threads > 0 ? fmt::format("threads={}", options.num_build_threads) : std::string();
   device = rtcNewDevice(config.c_str());
   if (device == nullptr) {
-    throw std::runtime_error(fmt::format("Embree device creation failed (error {})",
-                                         static_cast<int>(rtcGetDeviceError(nullptr))));
+    throw std::runtime_error(
+        fmt::format("Embree device creation failed (error {})", static_cast<int>(rtcGetDeviceError(nullptr))));
   }
   // Robust traversal: no rays slipping through shared edges of a watertight
   // mesh (holes in the ground, false "visible" through a closed berry).
@@ -262,10 +260,10 @@ Renderer::Impl::~Impl() {
 RTCGeometry Renderer::Impl::NewTriangleGeometry(const TriangleMesh& mesh,
                                                 const Eigen::Affine3d* world_from_object) const {
   RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(
-      geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), mesh.vertices.size()));
-  auto* indices = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-      geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), mesh.triangles.size()));
+  auto* vertices = static_cast<float*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                               3 * sizeof(float), mesh.vertices.size()));
+  auto* indices = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                                 3 * sizeof(unsigned), mesh.triangles.size()));
   ThrowOnDeviceError("allocating mesh buffers");
   for (size_t v = 0; v < mesh.vertices.size(); ++v) {
     Eigen::Vector3f p = mesh.vertices[v];
@@ -312,8 +310,7 @@ std::shared_ptr<const RayTable> Renderer::Impl::GetRayTable(const Camera& camera
     }
   });
   for (int64_t n : invalid_per_row) table->num_invalid += n;
-  summary->ray_table_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary->ray_table_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   std::lock_guard<std::mutex> lock(cache_mutex);
   if (ray_tables.size() >= kMaxCachedRayTables) ray_tables.erase(ray_tables.begin());
@@ -321,9 +318,8 @@ std::shared_ptr<const RayTable> Renderer::Impl::GetRayTable(const Camera& camera
   return table;
 }
 
-void Renderer::Impl::ShadeHit(int pixel, unsigned inst, unsigned geom, float t, float ng_x, float ng_y,
-                              float ng_z, const Eigen::Vector3f& dir_world, float ambient,
-                              RenderOutput* out) const {
+void Renderer::Impl::ShadeHit(int pixel, unsigned inst, unsigned geom, float t, float ng_x, float ng_y, float ng_z,
+                              const Eigen::Vector3f& dir_world, float ambient, RenderOutput* out) const {
   const unsigned index = inst != kNoId ? inst : geom;
   const ObjectInfo& o = objects[index];
   Eigen::Vector3f n = o.world_normal_from_hit_normal * Eigen::Vector3f(ng_x, ng_y, ng_z);
@@ -344,9 +340,8 @@ void Renderer::Impl::ShadeHit(int pixel, unsigned inst, unsigned geom, float t, 
   out->semantic.ptr<uint8_t>()[pixel] = o.semantic;
 }
 
-void Renderer::Impl::TraceRowSingle(int row, const RayTable& table, int width,
-                                    const Eigen::Matrix3f& world_from_cam_r, const Eigen::Vector3f& origin,
-                                    const RenderOptions& options, RenderOutput* out,
+void Renderer::Impl::TraceRowSingle(int row, const RayTable& table, int width, const Eigen::Matrix3f& world_from_cam_r,
+                                    const Eigen::Vector3f& origin, const RenderOptions& options, RenderOutput* out,
                                     int64_t* num_hits) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
@@ -375,15 +370,14 @@ void Renderer::Impl::TraceRowSingle(int row, const RayTable& table, int width,
     rtcIntersect1(scene, &context, &rh);
     if (rh.hit.geomID == kNoId) continue;
     ++*num_hits;
-    ShadeHit(row * width + x, rh.hit.instID[0], rh.hit.geomID, rh.ray.tfar, rh.hit.Ng_x, rh.hit.Ng_y,
-             rh.hit.Ng_z, dir, ambient, out);
+    ShadeHit(row * width + x, rh.hit.instID[0], rh.hit.geomID, rh.ray.tfar, rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z, dir,
+             ambient, out);
   }
 }
 
 template <int N>
-void Renderer::Impl::TraceRowPacket(int row, const RayTable& table, int width,
-                                    const Eigen::Matrix3f& world_from_cam_r, const Eigen::Vector3f& origin,
-                                    const RenderOptions& options, RenderOutput* out,
+void Renderer::Impl::TraceRowPacket(int row, const RayTable& table, int width, const Eigen::Matrix3f& world_from_cam_r,
+                                    const Eigen::Vector3f& origin, const RenderOptions& options, RenderOutput* out,
                                     int64_t* num_hits) const {
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
@@ -436,8 +430,7 @@ Renderer::Renderer(const RenderScene& scene, const RendererOptions& options) {
 
 Renderer::~Renderer() = default;
 
-RenderOutput Renderer::Render(const Camera& camera, const Pose& world_from_cam,
-                              const RenderOptions& options) const {
+RenderOutput Renderer::Render(const Camera& camera, const Pose& world_from_cam, const RenderOptions& options) const {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("render options: " + error);
   if (camera.width <= 0 || camera.height <= 0 || !(camera.fx > 0.0) || !(camera.fy > 0.0) ||

@@ -97,8 +97,7 @@ class Renderer {
 
   // Renders one view. Throws UsageError for invalid options or a camera
   // without positive size and focal lengths. Thread-safe.
-  RenderOutput Render(const Camera& camera, const Pose& world_from_cam,
-                      const RenderOptions& options) const;
+  RenderOutput Render(const Camera& camera, const Pose& world_from_cam, const RenderOptions& options) const;
 
   // For each target point, whether the segment from `from_world` to it is
   // blocked by an object whose instance id is not in
@@ -106,13 +105,11 @@ class Renderer {
   // point, so a point on a surface is not blocked by that surface itself;
   // a point within `clearance_m` of `from_world` counts as unblocked.
   // Thread-safe.
-  std::vector<uint8_t> SegmentsOccluded(const Eigen::Vector3d& from_world,
-                                        std::span<const Eigen::Vector3d> to_world,
-                                        std::span<const int32_t> excluded_instance_ids,
-                                        double clearance_m) const;
+  std::vector<uint8_t> SegmentsOccluded(const Eigen::Vector3d& from_world, std::span<const Eigen::Vector3d> to_world,
+                                        std::span<const int32_t> excluded_instance_ids, double clearance_m) const;
 
   int num_objects() const;
-  int num_instanced_objects() const;   // objects placed through an instance
+  int num_instanced_objects() const;     // objects placed through an instance
   int64_t num_unique_triangles() const;  // triangles stored (shared meshes once)
   int64_t num_scene_triangles() const;   // triangles in the world (instances expanded)
 

@@ -41,11 +41,8 @@ struct UnitMeshes {
 };
 
 UnitMeshes LoadUnitMeshes(const MeshFiles& files) {
-  auto load = [](const std::filesystem::path& p) {
-    return std::make_shared<const TriangleMesh>(LoadTriangleMesh(p));
-  };
-  return UnitMeshes{load(files.berry), load(files.leaf), load(files.cane), load(files.post),
-                    load(files.ground)};
+  auto load = [](const std::filesystem::path& p) { return std::make_shared<const TriangleMesh>(LoadTriangleMesh(p)); };
+  return UnitMeshes{load(files.berry), load(files.leaf), load(files.cane), load(files.post), load(files.ground)};
 }
 
 Eigen::Vector3f VaryAlbedo(const Eigen::Vector3f& base, double sd, Rng* rng) {
@@ -114,8 +111,8 @@ Eigen::Affine3d SphereTransform(const Eigen::Vector3d& centre, double radius) {
 
 // Berry centres inside the bunch sphere (|c - B| + r <= r_B) and inside a
 // cone that narrows downwards, the usual shape of a grape cluster.
-std::vector<Berry> PlaceBerries(const Cultivar& cultivar, const Eigen::Vector3d& centre,
-                                double bunch_radius, Rng* rng) {
+std::vector<Berry> PlaceBerries(const Cultivar& cultivar, const Eigen::Vector3d& centre, double bunch_radius,
+                                Rng* rng) {
   const int count = cultivar.bunch.berry_count.Sample(rng);
   std::vector<Berry> berries;
   berries.reserve(count);
@@ -202,8 +199,7 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
     const double y = rng.Uniform(-0.02, 0.02);
     const Eigen::Vector3d top(x, y, trellis.cordon_height_m - trellis.cordon_radius_m);
     // Hanging direction: down, with a small sway.
-    const Eigen::Vector3d down =
-        Eigen::Vector3d(rng.Normal(0.0, 0.1), rng.Normal(0.0, 0.1), -1.0).normalized();
+    const Eigen::Vector3d down = Eigen::Vector3d(rng.Normal(0.0, 0.1), rng.Normal(0.0, 0.1), -1.0).normalized();
     const double peduncle_length = cultivar.bunch.peduncle_length_m.Sample(&rng);
     const Eigen::Vector3d bunch_top = top + peduncle_length * down;
     bunch.centre_world = bunch_top + bunch.radius_m * down;
@@ -213,12 +209,11 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
                               cultivar.bunch.peduncle_radius_m,
                               cultivar.bunch.cut_zone_radius_m,
                               kPeduncleInstanceBase + k};
-    bunch.rachis = Segment{bunch_top, bunch.centre_world + 0.6 * bunch.radius_m * down,
-                           cultivar.bunch.rachis_radius_m};
+    bunch.rachis = Segment{bunch_top, bunch.centre_world + 0.6 * bunch.radius_m * down, cultivar.bunch.rachis_radius_m};
     const double yaw = rng.Normal(0.0, options.approach_yaw_sd_rad);
     const double pitch = rng.Normal(0.0, options.approach_pitch_sd_rad);
-    bunch.approach_dir_world = Eigen::Vector3d(std::sin(yaw) * std::cos(pitch),
-                                               -std::cos(yaw) * std::cos(pitch), -std::sin(pitch));
+    bunch.approach_dir_world =
+        Eigen::Vector3d(std::sin(yaw) * std::cos(pitch), -std::cos(yaw) * std::cos(pitch), -std::sin(pitch));
     bunch.berries = PlaceBerries(cultivar, bunch.centre_world, bunch.radius_m, &rng);
     summary.num_berries += static_cast<int>(bunch.berries.size());
 
@@ -346,8 +341,8 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
     Eigen::Affine3d t = Eigen::Affine3d::Identity();
     t.translate(post.base_world);
     t.scale(Eigen::Vector3d(post.radius_m, post.radius_m, post.height_m));
-    scene.render.objects.push_back(
-        RenderObject{meshes.post, t, post.instance_id, SemanticClass::kPost, VaryAlbedo(kPostAlbedo, 0.03, &shoot_rng)});
+    scene.render.objects.push_back(RenderObject{meshes.post, t, post.instance_id, SemanticClass::kPost,
+                                                VaryAlbedo(kPostAlbedo, 0.03, &shoot_rng)});
     scene.posts.push_back(post);
   }
 

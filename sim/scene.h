@@ -77,8 +77,8 @@ struct Berry {
 };
 
 struct Peduncle {
-  Eigen::Vector3d top_world = Eigen::Vector3d::Zero();     // attachment at the cordon
-  Eigen::Vector3d bottom_world = Eigen::Vector3d::Zero();  // top of the bunch, where the rachis starts
+  Eigen::Vector3d top_world = Eigen::Vector3d::Zero();        // attachment at the cordon
+  Eigen::Vector3d bottom_world = Eigen::Vector3d::Zero();     // top of the bunch, where the rachis starts
   Eigen::Vector3d cut_point_world = Eigen::Vector3d::Zero();  // midway along the peduncle
   double radius_m = 0.0;
   double cut_zone_radius_m = 0.0;
@@ -99,10 +99,10 @@ struct Bunch {
 struct Leaf {
   int id = 0;  // index in VineyardScene::leaves
   int32_t instance_id = 0;
-  Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();  // P
+  Eigen::Vector3d centre_world = Eigen::Vector3d::Zero();   // P
   Eigen::Vector3d normal_world = Eigen::Vector3d::UnitY();  // unit; the mesh's +z
   double radius_m = 0.0;                                    // r_L
-  std::optional<int> bunch_id;  // the bunch it was placed for; none for canopy leaves
+  std::optional<int> bunch_id;                              // the bunch it was placed for; none for canopy leaves
   // The ΔL and L drawn for a bunch leaf (relative to that bunch's axis).
   std::optional<double> placed_offset_m;
   std::optional<double> placed_distance_m;

@@ -68,11 +68,10 @@ std::vector<Eigen::Vector3d> DiskSamplePoints(const DiskTarget& disk, const Disk
   return points;
 }
 
-std::vector<Eigen::Vector3d> SphereSamplePoints(const Eigen::Vector3d& centre_world, double radius_m,
-                                                int num_points) {
+std::vector<Eigen::Vector3d> SphereSamplePoints(const Eigen::Vector3d& centre_world, double radius_m, int num_points) {
   if (num_points < 1 || !(radius_m >= 0.0)) {
-    throw UsageError(fmt::format("sphere sampling needs >= 1 point and radius >= 0, got {} and {}",
-                                 num_points, radius_m));
+    throw UsageError(
+        fmt::format("sphere sampling needs >= 1 point and radius >= 0, got {} and {}", num_points, radius_m));
   }
   std::vector<Eigen::Vector3d> points;
   points.reserve(num_points);
@@ -88,8 +87,7 @@ std::vector<Eigen::Vector3d> SphereSamplePoints(const Eigen::Vector3d& centre_wo
 
 VisibilityResult ComputeVisibility(const Renderer& renderer, const Eigen::Vector3d& camera_centre_world,
                                    std::span<const Eigen::Vector3d> points_world,
-                                   std::span<const int32_t> target_instance_ids,
-                                   const VisibilityOptions& options) {
+                                   std::span<const int32_t> target_instance_ids, const VisibilityOptions& options) {
   std::string error;
   if (!options.IsValid(&error)) throw UsageError("visibility options: " + error);
   const std::vector<uint8_t> occluded =
@@ -101,15 +99,13 @@ VisibilityResult ComputeVisibility(const Renderer& renderer, const Eigen::Vector
     result.visible[i] = occluded[i] ? 0 : 1;
     result.num_visible += result.visible[i];
   }
-  result.visible_fraction =
-      result.num_points > 0 ? static_cast<double>(result.num_visible) / result.num_points : 0.0;
+  result.visible_fraction = result.num_points > 0 ? static_cast<double>(result.num_visible) / result.num_points : 0.0;
   return result;
 }
 
 VisibilityResult ComputeDiskVisibility(const Renderer& renderer, const Eigen::Vector3d& camera_centre_world,
                                        const DiskTarget& disk, const DiskSampling& sampling,
-                                       std::span<const int32_t> target_instance_ids,
-                                       const VisibilityOptions& options) {
+                                       std::span<const int32_t> target_instance_ids, const VisibilityOptions& options) {
   const std::vector<Eigen::Vector3d> points = DiskSamplePoints(disk, sampling);
   return ComputeVisibility(renderer, camera_centre_world, points, target_instance_ids, options);
 }

@@ -48,8 +48,7 @@ struct DiskSampling {
 std::vector<Eigen::Vector3d> DiskSamplePoints(const DiskTarget& disk, const DiskSampling& sampling);
 
 // Fibonacci-lattice points on a sphere's surface, near-uniform in area.
-std::vector<Eigen::Vector3d> SphereSamplePoints(const Eigen::Vector3d& centre_world, double radius_m,
-                                                int num_points);
+std::vector<Eigen::Vector3d> SphereSamplePoints(const Eigen::Vector3d& centre_world, double radius_m, int num_points);
 
 struct VisibilityOptions {
   // Segments stop this far short of each point, so a point lying on a
@@ -71,8 +70,7 @@ struct VisibilityResult {
 // for invalid options.
 VisibilityResult ComputeVisibility(const Renderer& renderer, const Eigen::Vector3d& camera_centre_world,
                                    std::span<const Eigen::Vector3d> points_world,
-                                   std::span<const int32_t> target_instance_ids,
-                                   const VisibilityOptions& options = {});
+                                   std::span<const int32_t> target_instance_ids, const VisibilityOptions& options = {});
 
 // Same for a disk target sampled with `sampling`.
 VisibilityResult ComputeDiskVisibility(const Renderer& renderer, const Eigen::Vector3d& camera_centre_world,

@@ -45,6 +45,7 @@ if(SEEREACH_TORCH)
   add_subdirectory(experiment)
 endif()
 add_subdirectory(layering)
+add_subdirectory(format)
 if(SEEREACH_TORCH)
   add_subdirectory(install)  # also checks the installed seereach-torch
 endif()

@@ -55,8 +55,8 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
     // The depth of the track's first point in each member view: a track of
     // nearly parallel rays puts it far behind the instances it joins.
     const Eigen::Vector3d point = t.points_world.begin()->second;
-    std::printf("impure %s track %lld (max angle %.1f deg):", ObjectCategoryName(t.category), static_cast<long long>(t.track_id),
-                t.max_triangulation_angle_deg);
+    std::printf("impure %s track %lld (max angle %.1f deg):", ObjectCategoryName(t.category),
+                static_cast<long long>(t.track_id), t.max_triangulation_angle_deg);
     for (int64_t id : t.annotation_ids) {
       const double depth_m = (session.FindView(view_of[id])->world_from_cam.Inverse() * point).z();
       std::printf(" a%lld(view %lld, instance %lld, depth %.2f m)", static_cast<long long>(id),

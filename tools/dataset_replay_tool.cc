@@ -18,7 +18,8 @@ int main(int argc, char** argv) {
         seereach::dataset::ReplayObservation(argv[1], std::stoll(argv[2]), std::stoi(argv[3]));
     std::ofstream out(argv[4], std::ios::binary);
     out.write(reinterpret_cast<const char*>(obs.rgb.data()), static_cast<std::streamsize>(obs.rgb.size()));
-    out.write(reinterpret_cast<const char*>(obs.depth_mm.data()), static_cast<std::streamsize>(obs.depth_mm.size() * 2));
+    out.write(reinterpret_cast<const char*>(obs.depth_mm.data()),
+              static_cast<std::streamsize>(obs.depth_mm.size() * 2));
     return out ? 0 : 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "%s\n", e.what());

@@ -50,7 +50,8 @@ void Append(hid_t demo, const std::string& demo_name, const std::string& path, i
   for (hsize_t d : dims) count *= d;
   const size_t offset = out->size();
   out->resize(offset + count);
-  if (count > 0 && H5Dread(set.get(), dataset::Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data() + offset) < 0) {
+  if (count > 0 &&
+      H5Dread(set.get(), dataset::Hdf5NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out->data() + offset) < 0) {
     Fail(file, where, "cannot read (truncated or corrupt file)");
   }
 }
@@ -127,7 +128,8 @@ void CheckJoinable(const DatasetHeader& primary, const fs::path& primary_file, c
     Fail(extra_file.string(), "/meta", "cannot join the training on " + primary_file.string() + ": " + what);
   };
   if (extra.width != primary.width || extra.height != primary.height) {
-    fail(fmt::format("its observations are {}x{}, not {}x{}", extra.width, extra.height, primary.width, primary.height));
+    fail(
+        fmt::format("its observations are {}x{}, not {}x{}", extra.width, extra.height, primary.width, primary.height));
   }
   if (extra.action_chunk != primary.action_chunk) {
     fail(fmt::format("its action chunk is {}, not {}", extra.action_chunk, primary.action_chunk));
@@ -207,7 +209,8 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
     int32_t episode_id = 0;
     {
       Hdf5Handle a(H5Aopen(g.get(), "num_samples", H5P_DEFAULT), H5Aclose);
-      if (a.get() < 0 || H5Aread(a.get(), H5T_NATIVE_INT64, &rows) < 0) Fail(file, demo_name, "no num_samples attribute");
+      if (a.get() < 0 || H5Aread(a.get(), H5T_NATIVE_INT64, &rows) < 0)
+        Fail(file, demo_name, "no num_samples attribute");
       Hdf5Handle b(H5Aopen(g.get(), "episode_id", H5P_DEFAULT), H5Aclose);
       if (b.get() < 0 || H5Aread(b.get(), H5T_NATIVE_INT32, &episode_id) < 0) {
         Fail(file, demo_name, "no episode_id attribute");
@@ -248,7 +251,8 @@ SplitData ReadSplit(const fs::path& path, const DatasetHeader& header, const std
     for (int j = 0; j < 16; ++j) {
       const int32_t id = s.instruction[i * 16 + j];
       if (id < 0 || id >= header.vocab_size) {
-        Fail(file, s.SampleName(i), fmt::format("instruction token {} outside the vocabulary of {}", id, header.vocab_size));
+        Fail(file, s.SampleName(i),
+             fmt::format("instruction token {} outside the vocabulary of {}", id, header.vocab_size));
       }
     }
   }

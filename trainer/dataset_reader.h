@@ -19,19 +19,19 @@ struct SplitData {
   std::string split;
   int64_t size = 0;  // samples
   int height = 0, width = 0, action_chunk = 0;
-  std::vector<uint8_t> rgb;               // size x H x W x 3
-  std::vector<uint16_t> depth_mm;         // size x H x W
-  std::vector<float> proprio;             // size x 14
-  std::vector<int32_t> instruction;       // size x 16
-  std::vector<float> actions;             // size x 6K
-  std::vector<uint8_t> action_mask;       // size x K
-  std::vector<int8_t> option;             // size
-  std::vector<float> sign_target;         // size x 3
-  std::vector<float> gate_target;         // size
-  std::vector<uint8_t> in_band;           // size
-  std::vector<float> visible_fraction;    // size
-  std::vector<int32_t> episode_id;        // size: the demo_N each sample came from
-  std::vector<int32_t> tick;              // size: its slow tick within the demo
+  std::vector<uint8_t> rgb;             // size x H x W x 3
+  std::vector<uint16_t> depth_mm;       // size x H x W
+  std::vector<float> proprio;           // size x 14
+  std::vector<int32_t> instruction;     // size x 16
+  std::vector<float> actions;           // size x 6K
+  std::vector<uint8_t> action_mask;     // size x K
+  std::vector<int8_t> option;           // size
+  std::vector<float> sign_target;       // size x 3
+  std::vector<float> gate_target;       // size
+  std::vector<uint8_t> in_band;         // size
+  std::vector<float> visible_fraction;  // size
+  std::vector<int32_t> episode_id;      // size: the demo_N each sample came from
+  std::vector<int32_t> tick;            // size: its slow tick within the demo
   // The K fast ticks that act on this slow tick's features (fast/slow_index
   // equal to it), as the runtime's fast branch sees them: tick k of sample
   // i is row i*K + k. A tick past the episode's end (or one that uses
@@ -53,7 +53,7 @@ struct SplitData {
 };
 
 struct DatasetHeader {
-  Json meta;                 // /meta info, checked against its schema
+  Json meta;  // /meta info, checked against its schema
   std::string config_hash;
   int vocab_size = 0;
   int action_chunk = 0;
@@ -69,8 +69,8 @@ SplitData ReadSplit(const std::filesystem::path& file, const DatasetHeader& head
 // Whether a dataset can join another's training (TrainConfig's
 // extra_datasets): the same observation size, action chunk and instruction
 // vocabulary. Throws InputError naming `extra_file` and what differs.
-void CheckJoinable(const DatasetHeader& primary, const std::filesystem::path& primary_file,
-                   const DatasetHeader& extra, const std::filesystem::path& extra_file);
+void CheckJoinable(const DatasetHeader& primary, const std::filesystem::path& primary_file, const DatasetHeader& extra,
+                   const std::filesystem::path& extra_file);
 // Appends `more`'s samples to `into` (same split, joinable datasets).
 void AppendSplit(const SplitData& more, SplitData* into);
 // What a model trained on several datasets records as its dataset_hash:

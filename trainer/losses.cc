@@ -25,7 +25,8 @@ torch::Tensor SignClassWeights(const torch::Tensor& targets, double alpha) {
   return (w / (share * w).sum()).to(torch::kFloat32);
 }
 
-torch::Tensor MaskedCommandMse(const torch::Tensor& prediction, const torch::Tensor& target, const torch::Tensor& mask) {
+torch::Tensor MaskedCommandMse(const torch::Tensor& prediction, const torch::Tensor& target,
+                               const torch::Tensor& mask) {
   const int64_t n = prediction.size(0);
   const int64_t k = mask.size(1);
   const torch::Tensor m = mask.view({n, k, 1}).expand({n, k, kCommandChannels});
@@ -58,13 +59,11 @@ LossTerms ComputeLoss(Variant variant, const LossWeights& weights, const LossInp
       t.sign = torch::nn::functional::binary_cross_entropy_with_logits(in.sign_logits.squeeze(1), occluded);
       break;
     }
-    case Variant::kNoSignHead:
-      t.sign = zero;
-      break;
+    case Variant::kNoSignHead: t.sign = zero; break;
   }
   t.gate = variant == Variant::kFull ? (in.g - in.gate_target).square().mean() : zero;
-  t.total = t.option_ce + weights.lambda_cmd * t.command_mse + weights.lambda_sign * t.sign +
-            weights.lambda_gate * t.gate;
+  t.total =
+      t.option_ce + weights.lambda_cmd * t.command_mse + weights.lambda_sign * t.sign + weights.lambda_gate * t.gate;
   return t;
 }
 

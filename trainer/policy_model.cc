@@ -58,7 +58,7 @@ EncoderImpl::Output EncoderImpl::forward(const torch::Tensor& rgbd, const torch:
   const torch::Tensor glob = torch::relu(global_proj(out.tokens.mean(1)));
   const torch::Tensor ids = instruction.to(torch::kInt64);
   const torch::Tensor mask = ids.ne(0).to(torch::kFloat32).unsqueeze(2);  // N x 16 x 1
-  const torch::Tensor count = mask.sum(1).clamp_min(1.0f);                 // all-pad -> zeros
+  const torch::Tensor count = mask.sum(1).clamp_min(1.0f);                // all-pad -> zeros
   const torch::Tensor instr = (instr_embed(ids) * mask).sum(1) / count;
   const torch::Tensor ps = torch::relu(proprio_fc2(torch::relu(proprio_fc1(proprio_normalised))));
   out.z = torch::relu(fuse(torch::cat({glob, instr, ps}, 1)));
@@ -92,9 +92,9 @@ StreamImpl::StreamImpl(int dim, int action_chunk, int num_options) {
 
 StreamImpl::Output StreamImpl::forward(const torch::Tensor& tokens, const torch::Tensor& q0) {
   const double scale = 1.0 / std::sqrt(static_cast<double>(q0.size(1)));
-  const torch::Tensor query = q(q0);                                     // N x D
-  const torch::Tensor keys = k(tokens);                                  // N x T x D
-  const torch::Tensor values = v(tokens);                                // N x T x D
+  const torch::Tensor query = q(q0);                                                     // N x D
+  const torch::Tensor keys = k(tokens);                                                  // N x T x D
+  const torch::Tensor values = v(tokens);                                                // N x T x D
   const torch::Tensor scores = torch::bmm(keys, query.unsqueeze(2)).squeeze(2) * scale;  // N x T
   const torch::Tensor a = torch::softmax(scores, 1);
   const torch::Tensor ctx = torch::bmm(a.unsqueeze(1), values).squeeze(1);  // N x D
@@ -118,17 +118,10 @@ PolicyModelImpl::PolicyModelImpl(const ModelConfig& config) : config_(config) {
   intent = register_module("intent", torch::nn::Linear(d, config.num_options));
   switch (config.variant) {
     case Variant::kFull:
-    case Variant::kNoGate:
-      sign = register_module("sign", Head(d, 3));
-      break;
-    case Variant::kRegression:
-      sign = register_module("sign", Head(d, 1));
-      break;
-    case Variant::kPresence:
-      presence = register_module("presence", Head(d, 1));
-      break;
-    case Variant::kNoSignHead:
-      break;
+    case Variant::kNoGate: sign = register_module("sign", Head(d, 3)); break;
+    case Variant::kRegression: sign = register_module("sign", Head(d, 1)); break;
+    case Variant::kPresence: presence = register_module("presence", Head(d, 1)); break;
+    case Variant::kNoSignHead: break;
   }
   fast = register_module("fast", FastProprio(d));
   base = register_module("base", Stream(d, config.action_chunk, config.num_options));
@@ -169,9 +162,7 @@ SlowOutputs PolicyModelImpl::SlowPart(const torch::Tensor& rgbd, const torch::Te
       out.sign_logits = presence(e.z);
       out.g = torch::zeros({n});
       break;
-    case Variant::kNoSignHead:
-      out.g = torch::zeros({n});
-      break;
+    case Variant::kNoSignHead: out.g = torch::zeros({n}); break;
   }
   return out;
 }
@@ -200,9 +191,8 @@ ParameterCounts CountParameters(PolicyModelImpl& model) {
   ParameterCounts counts;
   for (const auto& item : model.named_parameters(true)) {
     const std::string& name = item.key();
-    const bool fast_part =
-        name.rfind("fast.", 0) == 0 || name.rfind("base.", 0) == 0 || name.rfind("arm.", 0) == 0 ||
-        name.rfind("gate.", 0) == 0;
+    const bool fast_part = name.rfind("fast.", 0) == 0 || name.rfind("base.", 0) == 0 || name.rfind("arm.", 0) == 0 ||
+                           name.rfind("gate.", 0) == 0;
     (fast_part ? counts.fast : counts.slow) += item.value().numel();
   }
   return counts;
@@ -279,7 +269,8 @@ void LoadPolicyWeights(PolicyModelImpl& model, const fs::path& file) {
   try {
     archive.load_from(file.string());
   } catch (const c10::Error& e) {
-    throw InputError(Issue{file.string(), "weights", "", std::string("not a torch archive: ") + e.what_without_backtrace()});
+    throw InputError(
+        Issue{file.string(), "weights", "", std::string("not a torch archive: ") + e.what_without_backtrace()});
   }
   LoadModuleChecked(model, archive, "", file.string());
 }

@@ -16,13 +16,16 @@
 #include <thread>
 
 #include <fmt/format.h>
-#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
-#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+// First: torch/nn/utils/clip_grad.h uses Tensor and std::vector without
+// including them.
 #include <torch/types.h>
+
 #include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 #include <torch/serialize.h>
 #include <torch/utils.h>
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include "core/atomic_file.h"
 #include "core/blas_threads.h"
@@ -192,12 +195,14 @@ Batch MakeBatch(const SplitData& s, const std::vector<int64_t>& indices, const s
       if (d > 0 && augment.depth_noise_mm > 0.0) d = std::max(1.0, d + rng->Normal(0.0, augment.depth_noise_mm));
       dplane[p] = d > 0 ? static_cast<float>(std::min(d, 2000.0) / 2000.0) : 0.0f;
     }
-    for (int t = 0; t < kInstructionLength; ++t) instr[j * kInstructionLength + t] = s.instruction[i * kInstructionLength + t];
+    for (int t = 0; t < kInstructionLength; ++t)
+      instr[j * kInstructionLength + t] = s.instruction[i * kInstructionLength + t];
     for (int t = 0; t < kProprioSize; ++t) proprio[j * kProprioSize + t] = s.proprio[i * kProprioSize + t];
     for (int f = 0; f < per; ++f) {
       const int64_t src = i * k + f;  // fast tick f of sample i in SplitData's fast_* arrays
       const int64_t dst = j * per + f;
-      for (int t = 0; t < kProprioSize; ++t) fast_proprio[dst * kProprioSize + t] = s.fast_proprio[src * kProprioSize + t];
+      for (int t = 0; t < kProprioSize; ++t)
+        fast_proprio[dst * kProprioSize + t] = s.fast_proprio[src * kProprioSize + t];
       option[dst] = s.fast_option[src] >= 0 ? s.fast_option[src] : -100;
       b.local_option_ticks += s.fast_option[src] >= 0;
       for (int t = 0; t < k; ++t) {
@@ -236,7 +241,8 @@ class Sampler {
         perm_.resize(size_);
         std::iota(perm_.begin(), perm_.end(), 0);
         Rng rng(seed_ ^ kShuffleTag, static_cast<uint64_t>(epoch));
-        for (int64_t i = size_ - 1; i > 0; --i) std::swap(perm_[i], perm_[rng.UniformInt(static_cast<uint64_t>(i + 1))]);
+        for (int64_t i = size_ - 1; i > 0; --i)
+          std::swap(perm_[i], perm_[rng.UniformInt(static_cast<uint64_t>(i + 1))]);
       }
       out.push_back(perm_[p % size_]);
     }
@@ -351,18 +357,20 @@ StepResult Forward(PolicyModelImpl& model, const TrainConfig& config, const torc
     t.command_mse = t.command_mse * tick_share;
     t.sign = t.sign * sample_share;
     t.gate = t.gate * sample_share;
-    t.total = t.option_ce + config.lambda_cmd * t.command_mse + config.lambda_sign * t.sign +
-              config.lambda_gate * t.gate;
+    t.total =
+        t.option_ce + config.lambda_cmd * t.command_mse + config.lambda_sign * t.sign + config.lambda_gate * t.gate;
   }
   return r;
 }
 
 // Non-finite values in a batch's inputs: the first sample that has one.
 void CheckBatchFinite(const Batch& b, const SplitData& s, const fs::path& dataset, const std::string& last_good) {
-  const std::pair<const char*, const torch::Tensor*> fields[] = {
-      {"obs/proprio", &b.proprio},       {"fast/proprio", &b.fast_proprio},
-      {"fast/command", &b.actions_normalised}, {"sign/target", &b.sign_target},
-      {"sign/gate_target", &b.gate_target},    {"sign/visible_fraction", &b.visible_fraction}};
+  const std::pair<const char*, const torch::Tensor*> fields[] = {{"obs/proprio", &b.proprio},
+                                                                 {"fast/proprio", &b.fast_proprio},
+                                                                 {"fast/command", &b.actions_normalised},
+                                                                 {"sign/target", &b.sign_target},
+                                                                 {"sign/gate_target", &b.gate_target},
+                                                                 {"sign/visible_fraction", &b.visible_fraction}};
   const int64_t samples = static_cast<int64_t>(b.indices.size());
   for (const auto& [name, tensor] : fields) {
     const torch::Tensor bad = tensor->view({tensor->size(0), -1}).isfinite().logical_not().any(1);
@@ -415,8 +423,8 @@ EvalMetrics Evaluate(PolicyModelImpl& model, const TrainConfig& config, const to
   int64_t class_hits[3] = {0, 0, 0}, class_total[3] = {0, 0, 0};
   double sq_sum = 0, ticks = 0, option_ticks = 0;
   std::vector<double> g_all, e_all;
-  const bool has_sign = config.variant == Variant::kFull || config.variant == Variant::kNoGate ||
-                        config.variant == Variant::kRegression;
+  const bool has_sign =
+      config.variant == Variant::kFull || config.variant == Variant::kNoGate || config.variant == Variant::kRegression;
   for (int64_t first = 0; first < valid.size; first += config.batch_size) {
     std::vector<int64_t> idx;
     for (int64_t i = first; i < std::min(valid.size, first + config.batch_size); ++i) idx.push_back(i);
@@ -522,10 +530,10 @@ std::string CsvCell(const Json& j, const char* key) {
 
 std::string CsvLine(const Json& row) {
   std::string line = fmt::format("{},{}", row.at("step").get<int64_t>(), row.at("split").get<std::string>());
-  for (const char* key : {"loss", "option_ce", "command_mse", "sign_loss", "gate_loss", "lr", "samples_per_s",
-                          "sign_acc", "sign_acc_in_band", "sign_acc_out_band", "option_acc", "command_rmse",
-                          "gate_corr", "sign_recall_helps", "sign_recall_hurts", "sign_recall_ambiguous",
-                          "sign_balanced_acc"}) {
+  for (const char* key :
+       {"loss", "option_ce", "command_mse", "sign_loss", "gate_loss", "lr", "samples_per_s", "sign_acc",
+        "sign_acc_in_band", "sign_acc_out_band", "option_acc", "command_rmse", "gate_corr", "sign_recall_helps",
+        "sign_recall_hurts", "sign_recall_ambiguous", "sign_balanced_acc"}) {
     line += "," + CsvCell(row, key);
   }
   return line + "\n";
@@ -578,8 +586,8 @@ void WriteCurve(const fs::path& file, const std::vector<MetricRow>& rows, const 
       "<line x1=\"{}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n"
       "<text x=\"{}\" y=\"{}\">step {}</text><text x=\"{}\" y=\"{}\">0</text>\n"
       "<text x=\"4\" y=\"{}\">{:.3g}</text><text x=\"4\" y=\"{}\">{:.3g}</text>\n",
-      w, h, left, title, left, h - bottom, w - right, h - bottom, left, top, left, h - bottom, w - right - 60,
-      h - 10, max_step, left, h - 10, y(hi) + 4, hi, y(lo) + 4, lo);
+      w, h, left, title, left, h - bottom, w - right, h - bottom, left, top, left, h - bottom, w - right - 60, h - 10,
+      max_step, left, h - 10, y(hi) + 4, hi, y(lo) + 4, lo);
   for (const auto& [split, colour] : {std::pair<std::string, std::string>{"train", "#1f77b4"}, {"valid", "#d62728"}}) {
     std::string points;
     for (const MetricRow& r : rows) {
@@ -604,9 +612,7 @@ struct State {
 // key and iterates a hash map over it: the bytes would change from run to
 // run. The checkpoint stores the state by parameter index instead (one
 // parameter group: MakeOptimizer).
-std::string OptimizerStateKey(const torch::Tensor& param) {
-  return c10::guts::to_string(param.unsafeGetTensorImpl());
-}
+std::string OptimizerStateKey(const torch::Tensor& param) { return c10::guts::to_string(param.unsafeGetTensorImpl()); }
 
 void SaveOptimizerState(const torch::optim::AdamW& optimizer, const fs::path& file) {
   const std::vector<torch::Tensor>& params = optimizer.param_groups().at(0).params();
@@ -635,9 +641,9 @@ void LoadOptimizerState(const fs::path& file, torch::optim::AdamW* optimizer) {
                            "not an optimizer state of this seereach version (no num_params); train into a new --out"});
   }
   if (count.item<int64_t>() != static_cast<int64_t>(params.size())) {
-    throw InputError(Issue{file.string(), "checkpoint", "num_params",
-                           fmt::format("holds the state of {} parameters, the model has {}", count.item<int64_t>(),
-                                       params.size())});
+    throw InputError(
+        Issue{file.string(), "checkpoint", "num_params",
+              fmt::format("holds the state of {} parameters, the model has {}", count.item<int64_t>(), params.size())});
   }
   for (size_t i = 0; i < params.size(); ++i) {
     const std::string prefix = "param_" + std::to_string(i) + "_";
@@ -695,10 +701,11 @@ bool LoadCheckpoint(const fs::path& run, PolicyModelImpl& model, torch::optim::A
   const ModelConfig stored = ReadModelConfig(model_dir / "config.json");
   const std::string diff = model.config().FirstDifference(stored);
   if (!diff.empty()) {
-    throw InputError(Issue{(model_dir / "config.json").string(), "checkpoint", "/" + diff,
-                           fmt::format("the checkpoint's model has {} = {}, this run's has {}: another model "
-                                       "configuration (or dataset), refusing to resume",
-                                       diff, stored.ToJson().at(diff).dump(), model.config().ToJson().at(diff).dump())});
+    throw InputError(
+        Issue{(model_dir / "config.json").string(), "checkpoint", "/" + diff,
+              fmt::format("the checkpoint's model has {} = {}, this run's has {}: another model "
+                          "configuration (or dataset), refusing to resume",
+                          diff, stored.ToJson().at(diff).dump(), model.config().ToJson().at(diff).dump())});
   }
   const fs::path state_file = ckpt / "training_state" / "state.json";
   const Json j = ReadJsonFile(state_file);
@@ -770,7 +777,8 @@ class Communicator {
 void AllReduceGradients(Communicator& comm, const std::vector<torch::Tensor>& params) {
   if (!comm.active()) return;
   std::vector<torch::Tensor> grads;
-  for (const torch::Tensor& p : params) grads.push_back(p.grad().defined() ? p.grad().view(-1) : torch::zeros({p.numel()}));
+  for (const torch::Tensor& p : params)
+    grads.push_back(p.grad().defined() ? p.grad().view(-1) : torch::zeros({p.numel()}));
   torch::Tensor flat = torch::cat(grads);
   comm.SumInPlace(flat);
   int64_t offset = 0;
@@ -790,7 +798,8 @@ std::vector<torch::Tensor> TrainableParameters(PolicyModelImpl& model) {
 }
 
 torch::optim::AdamW MakeOptimizer(const std::vector<torch::Tensor>& params, const TrainConfig& c) {
-  return torch::optim::AdamW(params, torch::optim::AdamWOptions(c.lr).betas({c.beta1, c.beta2}).weight_decay(c.weight_decay));
+  return torch::optim::AdamW(params,
+                             torch::optim::AdamWOptions(c.lr).betas({c.beta1, c.beta2}).weight_decay(c.weight_decay));
 }
 
 }  // namespace
@@ -807,25 +816,28 @@ void InitTorchThreads(int threads) {
 std::string TrainSummary::ToText() const {
   std::string text = fmt::format("trained steps {}..{} on {} train samples ({} valid)\n", start_step, steps,
                                  train_samples, valid_samples);
-  text += fmt::format("train loss {:.4f} -> {:.4f}, {:.1f} samples/s\n", first_train_loss, last_train_loss, samples_per_s);
+  text +=
+      fmt::format("train loss {:.4f} -> {:.4f}, {:.1f} samples/s\n", first_train_loss, last_train_loss, samples_per_s);
   if (!last_eval.is_null()) {
     auto f = [&](const char* key) {
-      return last_eval.contains(key) && !last_eval.at(key).is_null() ? fmt::format("{:.3f}", last_eval.at(key).get<double>())
-                                                                     : std::string("-");
+      return last_eval.contains(key) && !last_eval.at(key).is_null()
+                 ? fmt::format("{:.3f}", last_eval.at(key).get<double>())
+                 : std::string("-");
     };
-    text += fmt::format("valid: loss {}, sign acc {} (in band {}, outside {}; majority class {:.3f}), option acc {}, "
-                        "command rmse {}, gate-E[s] corr {}\n",
-                        f("loss"), f("sign_acc"), f("sign_acc_in_band"), f("sign_acc_out_band"), valid_majority_share,
-                        f("option_acc"), f("command_rmse"), f("gate_corr"));
+    text += fmt::format(
+        "valid: loss {}, sign acc {} (in band {}, outside {}; majority class {:.3f}), option acc {}, "
+        "command rmse {}, gate-E[s] corr {}\n",
+        f("loss"), f("sign_acc"), f("sign_acc_in_band"), f("sign_acc_out_band"), valid_majority_share, f("option_acc"),
+        f("command_rmse"), f("gate_corr"));
     if (last_eval.contains("sign_balanced_acc") && !last_eval.at("sign_balanced_acc").is_null()) {
-      text += fmt::format("valid sign: balanced acc {} (recall helps {}, hurts {}, ambiguous {})\n",
-                          f("sign_balanced_acc"), f("sign_recall_helps"), f("sign_recall_hurts"),
-                          f("sign_recall_ambiguous"));
+      text +=
+          fmt::format("valid sign: balanced acc {} (recall helps {}, hurts {}, ambiguous {})\n", f("sign_balanced_acc"),
+                      f("sign_recall_helps"), f("sign_recall_hurts"), f("sign_recall_ambiguous"));
     }
   }
   if (sign_class_weights.size() == 3) {
-    text += fmt::format("sign classes weighted (helps, hurts, ambiguous) {:.3f}, {:.3f}, {:.3f}\n", sign_class_weights[0],
-                        sign_class_weights[1], sign_class_weights[2]);
+    text += fmt::format("sign classes weighted (helps, hurts, ambiguous) {:.3f}, {:.3f}, {:.3f}\n",
+                        sign_class_weights[0], sign_class_weights[1], sign_class_weights[2]);
   }
   if (stopped_early) text += "stopped early (no better valid loss)\n";
   text += "last checkpoint " + last_checkpoint.string();
@@ -840,7 +852,8 @@ TrainSummary Train(const TrainOptions& options) {
   const int rank = options.distributed.rank;
   const int world = options.distributed.world_size;
   if (config.batch_size % world != 0) {
-    throw UsageError(fmt::format("train/batch_size {} must be divisible by the world size {}", config.batch_size, world));
+    throw UsageError(
+        fmt::format("train/batch_size {} must be divisible by the world size {}", config.batch_size, world));
   }
   const fs::path& run = options.out_dir;
   const std::string config_text = config.document.dump();
@@ -912,7 +925,8 @@ TrainSummary Train(const TrainOptions& options) {
     WriteJsonFile(run / "train_config.json", config.document);
     for (const Json& r : TruncateMetrics(run, state.step)) {
       if (r.contains("loss") && !r.at("loss").is_null()) {
-        curve.push_back(MetricRow{r.at("step").get<int64_t>(), r.at("split").get<std::string>(), r.at("loss").get<double>()});
+        curve.push_back(
+            MetricRow{r.at("step").get<int64_t>(), r.at("split").get<std::string>(), r.at("loss").get<double>()});
       }
     }
   }
@@ -942,7 +956,8 @@ TrainSummary Train(const TrainOptions& options) {
     jsonl << row.dump() << "\n" << std::flush;
     csv << CsvLine(row) << std::flush;
     if (!row.at("loss").is_null()) {
-      curve.push_back(MetricRow{row.at("step").get<int64_t>(), row.at("split").get<std::string>(), row.at("loss").get<double>()});
+      curve.push_back(
+          MetricRow{row.at("step").get<int64_t>(), row.at("split").get<std::string>(), row.at("loss").get<double>()});
     }
   };
   const std::string title =
@@ -966,7 +981,10 @@ TrainSummary Train(const TrainOptions& options) {
     for (auto& group : optimizer.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
     optimizer.zero_grad();
     StepResult r = Forward(*model, config, sign_class_weights, b, comm.active());
-    torch::Tensor terms = torch::stack({r.terms.total, r.terms.option_ce, r.terms.command_mse, r.terms.sign, r.terms.gate}).detach().clone();
+    torch::Tensor terms =
+        torch::stack({r.terms.total, r.terms.option_ce, r.terms.command_mse, r.terms.sign, r.terms.gate})
+            .detach()
+            .clone();
     r.terms.total.backward();
     AllReduceGradients(comm, params);
     comm.SumInPlace(terms);

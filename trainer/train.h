@@ -40,7 +40,7 @@ struct TrainConfig {
   double lr = 1e-3;
   double weight_decay = 1e-4;
   double beta1 = 0.9, beta2 = 0.999;
-  double grad_clip = 1.0;  // max global L2 norm; 0 = off
+  double grad_clip = 1.0;           // max global L2 norm; 0 = off
   std::string schedule = "cosine";  // cosine | step | constant
   int warmup_steps = 0;
   double min_lr_fraction = 0.05;  // cosine: lr falls to this share of lr
@@ -91,8 +91,8 @@ struct TrainSummary {
   int64_t steps = 0;
   int64_t train_samples = 0, valid_samples = 0;
   double first_train_loss = 0.0, last_train_loss = 0.0;
-  Json last_eval;                     // the last validation metrics
-  double valid_majority_share = 0.0;  // share of the most frequent sign class in valid
+  Json last_eval;                          // the last validation metrics
+  double valid_majority_share = 0.0;       // share of the most frequent sign class in valid
   std::vector<double> sign_class_weights;  // helps, hurts, ambiguous; empty when unweighted
   double samples_per_s = 0.0;
   bool stopped_early = false;

@@ -6,8 +6,8 @@
 
 #include <fmt/format.h>
 
-#include "core/config_file.h"
 #include "core/atomic_file.h"
+#include "core/config_file.h"
 #include "core/error.h"
 #include "trainer/train.h"
 
@@ -35,7 +35,8 @@ bool TrainConfig::IsValid(std::string* error) const {
   if (threads < 1) return fail("threads: must be at least 1");
   if (!(width > 0.0) || width > 16.0) return fail("model/width: must be in (0, 16]");
   if (!(lr > 0.0)) return fail("optimizer/lr: must be positive");
-  if (!(sign_class_balance >= 0.0 && sign_class_balance <= 1.0)) return fail("loss/sign_class_balance: must be in [0, 1]");
+  if (!(sign_class_balance >= 0.0 && sign_class_balance <= 1.0))
+    return fail("loss/sign_class_balance: must be in [0, 1]");
   if (action_ticks != "every_fast_tick" && action_ticks != "slow_tick") {
     return fail("loss/action_ticks: every_fast_tick or slow_tick");
   }
@@ -51,34 +52,33 @@ bool TrainConfig::IsValid(std::string* error) const {
 }
 
 Json TrainConfig::ToJson() const {
-  Json out{
-      {"dataset", dataset.string()},
-      {"data", Json{{"train_split", train_split}, {"valid_split", valid_split}}},
-      {"seed", seed},
-      {"threads", threads},
-      {"model", Json{{"variant", VariantName(variant)}, {"width", width}}},
-      {"loss", Json{{"lambda_sign", lambda_sign},
-                     {"lambda_gate", lambda_gate},
-                     {"lambda_cmd", lambda_cmd},
-                     {"sign_class_balance", sign_class_balance},
-                     {"action_ticks", action_ticks}}},
-      {"optimizer", Json{{"lr", lr},
-                         {"weight_decay", weight_decay},
-                         {"beta1", beta1},
-                         {"beta2", beta2},
-                         {"grad_clip", grad_clip},
-                         {"schedule", schedule},
-                         {"warmup_steps", warmup_steps},
-                         {"min_lr_fraction", min_lr_fraction},
-                         {"step_size", step_size},
-                         {"gamma", gamma}}},
-      {"train", Json{{"steps", steps},
-                     {"batch_size", batch_size},
-                     {"eval_every", eval_every},
-                     {"checkpoint_every", checkpoint_every},
-                     {"log_every", log_every},
-                     {"early_stopping_patience", early_stopping_patience}}},
-      {"augment", Json{{"color_jitter", color_jitter}, {"depth_noise_mm", depth_noise_mm}}}};
+  Json out{{"dataset", dataset.string()},
+           {"data", Json{{"train_split", train_split}, {"valid_split", valid_split}}},
+           {"seed", seed},
+           {"threads", threads},
+           {"model", Json{{"variant", VariantName(variant)}, {"width", width}}},
+           {"loss", Json{{"lambda_sign", lambda_sign},
+                         {"lambda_gate", lambda_gate},
+                         {"lambda_cmd", lambda_cmd},
+                         {"sign_class_balance", sign_class_balance},
+                         {"action_ticks", action_ticks}}},
+           {"optimizer", Json{{"lr", lr},
+                              {"weight_decay", weight_decay},
+                              {"beta1", beta1},
+                              {"beta2", beta2},
+                              {"grad_clip", grad_clip},
+                              {"schedule", schedule},
+                              {"warmup_steps", warmup_steps},
+                              {"min_lr_fraction", min_lr_fraction},
+                              {"step_size", step_size},
+                              {"gamma", gamma}}},
+           {"train", Json{{"steps", steps},
+                          {"batch_size", batch_size},
+                          {"eval_every", eval_every},
+                          {"checkpoint_every", checkpoint_every},
+                          {"log_every", log_every},
+                          {"early_stopping_patience", early_stopping_patience}}},
+           {"augment", Json{{"color_jitter", color_jitter}, {"depth_noise_mm", depth_noise_mm}}}};
   // Absent without extra datasets, so earlier runs keep their documents.
   if (!extra_datasets.empty()) {
     Json extra = Json::array();

@@ -35,14 +35,12 @@ double Canonical(float v) {
 TriangleMesh MakeIcosphere(int subdivisions) {
   SEEREACH_CHECK(subdivisions >= 0 && subdivisions <= 6, "icosphere subdivisions out of range");
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
-  std::vector<Eigen::Vector3d> v = {
-      {-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
-      {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  std::vector<Eigen::Vector3d> v = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
+                                    {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
   for (Eigen::Vector3d& p : v) p.normalize();
-  std::vector<Eigen::Vector3i> f = {
-      {0, 11, 5}, {0, 5, 1}, {0, 1, 7}, {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
-      {11, 10, 2}, {10, 7, 6}, {7, 1, 8}, {3, 9, 4}, {3, 4, 2}, {3, 2, 6}, {3, 6, 8},
-      {3, 8, 9}, {4, 9, 5}, {2, 4, 11}, {6, 2, 10}, {8, 6, 7}, {9, 8, 1}};
+  std::vector<Eigen::Vector3i> f = {{0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                                    {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                                    {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
   for (int level = 0; level < subdivisions; ++level) {
     std::map<std::pair<int, int>, int> midpoint;
     auto mid = [&](int a, int b) {
@@ -88,17 +86,17 @@ TriangleMesh MakeGrapeLeaf(int outline_points) {
     // Broad lobes with narrow sinuses between them: a square root of the
     // raised cosine keeps the lobe tips wide.
     const double lobe = std::sqrt(std::max(0.0, 0.5 * (1.0 + std::cos(5.0 * from_tip))));
-    radius[i] = (0.60 + 0.36 * lobe + 0.025 * std::cos(30.0 * from_tip) -
-                 0.28 * std::exp(-(sinus * sinus) / (0.18 * 0.18))) *
-                (1.0 + 0.05 * std::sin(theta[i]));
+    radius[i] =
+        (0.60 + 0.36 * lobe + 0.025 * std::cos(30.0 * from_tip) - 0.28 * std::exp(-(sinus * sinus) / (0.18 * 0.18))) *
+        (1.0 + 0.05 * std::sin(theta[i]));
   }
   const double max_radius = *std::max_element(radius.begin(), radius.end());
   TriangleMesh mesh;
   mesh.vertices.emplace_back(0.0f, 0.0f, 0.0f);
   for (int i = 0; i < outline_points; ++i) {
     const double r = radius[i] / max_radius;
-    mesh.vertices.emplace_back(static_cast<float>(r * std::cos(theta[i])),
-                               static_cast<float>(r * std::sin(theta[i])), 0.0f);
+    mesh.vertices.emplace_back(static_cast<float>(r * std::cos(theta[i])), static_cast<float>(r * std::sin(theta[i])),
+                               0.0f);
   }
   for (int i = 0; i < outline_points; ++i) {
     mesh.triangles.emplace_back(0, 1 + i, 1 + (i + 1) % outline_points);
@@ -167,15 +165,13 @@ std::string MeshToObj(const TriangleMesh& mesh, const std::string& comment) {
 std::vector<ShippedMesh> MakeShippedMeshes() {
   std::vector<ShippedMesh> meshes;
   meshes.push_back({"berry.obj", "seereach berry: icosphere (2 subdivisions), radius 1", MakeIcosphere(2)});
-  meshes.push_back({"leaf.obj",
-                    "seereach grape leaf: five lobes in the xy plane, normal +z, circumscribed radius 1",
+  meshes.push_back({"leaf.obj", "seereach grape leaf: five lobes in the xy plane, normal +z, circumscribed radius 1",
                     MakeGrapeLeaf(150)});
-  meshes.push_back({"cane.obj", "seereach cane segment: cylinder, radius 1, z from 0 to 1, capped",
-                    MakeCylinder(12)});
-  meshes.push_back({"post.obj", "seereach trellis post: octagonal prism, circumradius 1, z from 0 to 1, capped",
-                    MakePrism(8)});
-  meshes.push_back({"ground.obj", "seereach ground tile: square [-0.5, 0.5]^2 at z = 0, normal +z",
-                    MakeGroundSquare()});
+  meshes.push_back({"cane.obj", "seereach cane segment: cylinder, radius 1, z from 0 to 1, capped", MakeCylinder(12)});
+  meshes.push_back(
+      {"post.obj", "seereach trellis post: octagonal prism, circumradius 1, z from 0 to 1, capped", MakePrism(8)});
+  meshes.push_back(
+      {"ground.obj", "seereach ground tile: square [-0.5, 0.5]^2 at z = 0, normal +z", MakeGroundSquare()});
   return meshes;
 }
 

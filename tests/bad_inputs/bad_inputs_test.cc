@@ -38,9 +38,8 @@ class CaseError : public std::runtime_error {
       : std::runtime_error(file.filename().string() + ": " + what) {}
 };
 
-void RequireKeys(const Json& object, const std::set<std::string>& required,
-                 const std::set<std::string>& optional, const fs::path& file,
-                 const std::string& where) {
+void RequireKeys(const Json& object, const std::set<std::string>& required, const std::set<std::string>& optional,
+                 const fs::path& file, const std::string& where) {
   if (!object.is_object()) throw CaseError(file, where + " must be an object");
   for (const std::string& key : required) {
     if (!object.contains(key)) throw CaseError(file, where + " lacks \"" + key + "\"");
@@ -52,16 +51,14 @@ void RequireKeys(const Json& object, const std::set<std::string>& required,
   }
 }
 
-std::string RequireString(const Json& object, const std::string& key, const fs::path& file,
-                          const std::string& where) {
+std::string RequireString(const Json& object, const std::string& key, const fs::path& file, const std::string& where) {
   if (!object.at(key).is_string() || object.at(key).get<std::string>().empty()) {
     throw CaseError(file, where + "/" + key + " must be a non-empty string");
   }
   return object.at(key).get<std::string>();
 }
 
-std::vector<std::string> RequireStringList(const Json& object, const std::string& key,
-                                           const fs::path& file) {
+std::vector<std::string> RequireStringList(const Json& object, const std::string& key, const fs::path& file) {
   const Json& list = object.at(key);
   if (!list.is_array() || list.empty()) throw CaseError(file, key + " must be a non-empty array");
   std::vector<std::string> out;
@@ -77,8 +74,7 @@ std::vector<std::string> RequireStringList(const Json& object, const std::string
 // Case files name files relative to the session, or with the prefix
 // "{work}/" relative to the temporary directory that holds it (where setup
 // commands write reconstructions, beliefs and labels); they must stay inside.
-fs::path SessionFile(const fs::path& session, const Json& mutation, const fs::path& file,
-                     const std::string& where) {
+fs::path SessionFile(const fs::path& session, const Json& mutation, const fs::path& file, const std::string& where) {
   std::string rel = RequireString(mutation, "file", file, where);
   fs::path base = session;
   const std::string work_prefix = "{work}/";
@@ -103,8 +99,7 @@ std::string HexToBytes(const std::string& hex, const fs::path& file, const std::
   if (hex.size() % 2 != 0) throw CaseError(file, where + "/hex must have an even length");
   std::string out;
   for (size_t i = 0; i < hex.size(); i += 2) {
-    if (!std::isxdigit(static_cast<unsigned char>(hex[i])) ||
-        !std::isxdigit(static_cast<unsigned char>(hex[i + 1]))) {
+    if (!std::isxdigit(static_cast<unsigned char>(hex[i])) || !std::isxdigit(static_cast<unsigned char>(hex[i + 1]))) {
       throw CaseError(file, where + "/hex has a non-hex digit");
     }
     out += static_cast<char>(std::stoi(hex.substr(i, 2), nullptr, 16));
@@ -176,8 +171,7 @@ void ApplyMutation(const fs::path& session, const Json& m, const fs::path& file,
     doc[pointer] = marker;
     std::string text = DumpJson(doc);
     const std::string raw = m.contains("text") ? RequireString(m, "text", file, where)
-                                               : HexToBytes(RequireString(m, "hex", file, where),
-                                                            file, where);
+                                               : HexToBytes(RequireString(m, "hex", file, where), file, where);
     text.replace(text.find("\"" + marker + "\""), marker.size() + 2, raw);
     AtomicWriteFile(path, text);
   } else if (op == "write_text") {
@@ -347,16 +341,15 @@ TEST_P(BadInputTest, FailsCleanlyAndTouchesNothing) {
   const auto after = Snapshot(temp.path());
 
   SCOPED_TRACE(spec["description"].get<std::string>());
-  ASSERT_EQ(run.signal, 0) << "seereach was killed by signal " << run.signal << "\nstderr:\n"
-                           << run.stderr_text;
+  ASSERT_EQ(run.signal, 0) << "seereach was killed by signal " << run.signal << "\nstderr:\n" << run.stderr_text;
   EXPECT_EQ(run.exit_code, spec["expect_exit"].get<int>()) << "stderr:\n" << run.stderr_text;
   for (const std::string& s : expected) {
-    EXPECT_NE(run.stderr_text.find(s), std::string::npos)
-        << "stderr lacks \"" << s << "\"; stderr:\n" << run.stderr_text;
+    EXPECT_NE(run.stderr_text.find(s), std::string::npos) << "stderr lacks \"" << s << "\"; stderr:\n"
+                                                          << run.stderr_text;
   }
   if (spec.contains("expect_error_lines")) {
-    EXPECT_EQ(CountErrorLines(run.stderr_text), spec["expect_error_lines"].get<int>())
-        << "stderr:\n" << run.stderr_text;
+    EXPECT_EQ(CountErrorLines(run.stderr_text), spec["expect_error_lines"].get<int>()) << "stderr:\n"
+                                                                                       << run.stderr_text;
   }
   EXPECT_EQ(run.stderr_text.find("internal check failed"), std::string::npos) << run.stderr_text;
   for (const auto& [path, bytes] : before) {

@@ -10,8 +10,8 @@
 namespace seereach::test_support {
 
 struct ProcessResult {
-  int exit_code = -1;     // the child's exit status when it exited normally
-  int signal = 0;         // the signal that killed it, 0 when it exited
+  int exit_code = -1;  // the child's exit status when it exited normally
+  int signal = 0;      // the signal that killed it, 0 when it exited
   std::string stdout_text;
   std::string stderr_text;
 };
@@ -19,7 +19,6 @@ struct ProcessResult {
 // Runs argv[0] with the arguments argv[1..] in `working_dir` (the current
 // directory when empty); standard input is /dev/null. stdout and stderr go
 // to files in a private temporary directory, never into `working_dir`.
-ProcessResult RunProcess(const std::vector<std::string>& argv,
-                         const std::filesystem::path& working_dir = {});
+ProcessResult RunProcess(const std::vector<std::string>& argv, const std::filesystem::path& working_dir = {});
 
 }  // namespace seereach::test_support

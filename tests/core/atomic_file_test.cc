@@ -22,7 +22,6 @@ namespace {
 
 class AtomicFileTest : public ::testing::Test {
  protected:
-
   std::set<std::string> Entries(const fs::path& dir) const {
     std::set<std::string> out;
     for (const auto& e : fs::directory_iterator(dir)) out.insert(e.path().filename().string());

@@ -9,8 +9,8 @@
 #include <opencv2/calib3d.hpp>
 
 #include "core/camera_model.h"
-#include "io/colmap_io.h"
 #include "core/rng.h"
+#include "io/colmap_io.h"
 #include "tests/support/fixtures.h"
 
 namespace seereach {
@@ -29,9 +29,7 @@ Camera OpenCvCamera() {
   return c;
 }
 
-cv::Mat CameraMatrix(const Camera& c) {
-  return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
-}
+cv::Mat CameraMatrix(const Camera& c) { return (cv::Mat_<double>(3, 3) << c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1); }
 
 cv::Mat DistCoeffs(const Camera& c) {
   return (cv::Mat_<double>(1, 5) << c.distortion[0], c.distortion[1], c.distortion[2], c.distortion[3],
@@ -110,8 +108,8 @@ TEST(CameraModel, FisheyeProjectionMatchesOpenCvFisheyeProjectPoints) {
   const Camera cam = FisheyeCamera();
   const std::vector<cv::Point3d> object = WideAnglePoints(9);
   std::vector<cv::Point2d> projected;
-  cv::fisheye::projectPoints(object, projected, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0),
-                             cv::Matx33d(CameraMatrix(cam)), FisheyeCoeffs(cam));
+  cv::fisheye::projectPoints(object, projected, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), cv::Matx33d(CameraMatrix(cam)),
+                             FisheyeCoeffs(cam));
   for (size_t i = 0; i < object.size(); ++i) {
     const auto px = ProjectCamPoint(cam, Eigen::Vector3d(object[i].x, object[i].y, object[i].z));
     ASSERT_TRUE(px.has_value());
@@ -127,7 +125,8 @@ TEST(CameraModel, FisheyeUnprojectionMatchesOpenCvFisheyeUndistortPoints) {
   for (int i = 0; i < 300; ++i) pixels.emplace_back(rng.Uniform(0, 639), rng.Uniform(0, 479));
   std::vector<cv::Point2d> normalized;
   cv::fisheye::undistortPoints(pixels, normalized, cv::Matx33d(CameraMatrix(cam)), FisheyeCoeffs(cam), cv::noArray(),
-                               cv::noArray(), cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
+                               cv::noArray(),
+                               cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 200, 1e-15));
   for (size_t i = 0; i < pixels.size(); ++i) {
     const auto n = UnprojectToNormalized(cam, Eigen::Vector2d(pixels[i].x, pixels[i].y));
     ASSERT_TRUE(n.has_value()) << i;
@@ -143,8 +142,7 @@ TEST(CameraModel, FisheyeUnprojectionMatchesOpenCvFisheyeUndistortPoints) {
 // f = 285 px): the image corners lie beyond 90 degrees, where a z-depth
 // camera has no ray, and every pixel inside round-trips.
 TEST(CameraModel, RealT265FisheyeCalibrationRoundTripsInsideItsImageCircle) {
-  const auto cameras_txt =
-      test_support::ThirdPartyFixture("colmap/kapture_t265_opencv_fisheye/colmap/cameras.txt");
+  const auto cameras_txt = test_support::ThirdPartyFixture("colmap/kapture_t265_opencv_fisheye/colmap/cameras.txt");
   if (!std::filesystem::exists(cameras_txt)) GTEST_SKIP() << "missing fixture " << cameras_txt;
   const std::vector<ColmapCamera> colmap = ReadColmapCamerasText(cameras_txt);
   ASSERT_EQ(colmap.size(), 2u);
@@ -213,8 +211,8 @@ TEST(CameraModel, AutodiffThroughEveryModelMatchesFiniteDifferences) {
   fov.model = CameraModelType::kFov;
   fov.distortion = {0.8, 0, 0, 0, 0};
   for (const Camera& cam : {OpenCvCamera(), FisheyeCamera(), fov}) {
-    for (const Eigen::Vector3d& p : {Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(1e-7, -2e-7, 0.9),
-                                     Eigen::Vector3d(-1.5, 0.9, 0.8)}) {
+    for (const Eigen::Vector3d& p :
+         {Eigen::Vector3d(0.4, -0.3, 1.2), Eigen::Vector3d(1e-7, -2e-7, 0.9), Eigen::Vector3d(-1.5, 0.9, 0.8)}) {
       if (cam.model == CameraModelType::kOpenCV && p.x() < -1) continue;  // beyond OpenCV's unfolded region
       Jet point[3], pixel[2];
       for (int k = 0; k < 3; ++k) point[k] = Jet(p[k], k);
@@ -222,8 +220,9 @@ TEST(CameraModel, AutodiffThroughEveryModelMatchesFiniteDifferences) {
       for (int k = 0; k < 3; ++k) {
         Eigen::Vector3d step = Eigen::Vector3d::Zero();
         step[k] = 1e-6;
-        const Eigen::Vector2d d = (*ProjectCamPoint(cam, Eigen::Vector3d(p + step)) -
-                                   *ProjectCamPoint(cam, Eigen::Vector3d(p - step))) / 2e-6;
+        const Eigen::Vector2d d =
+            (*ProjectCamPoint(cam, Eigen::Vector3d(p + step)) - *ProjectCamPoint(cam, Eigen::Vector3d(p - step))) /
+            2e-6;
         for (int a = 0; a < 2; ++a) {
           EXPECT_NEAR(pixel[a].v[k], d[a], 1e-5 * (1 + std::abs(d[a])))
               << CameraModelName(cam.model) << " axis " << a << " d/dp" << k;

@@ -64,18 +64,17 @@ TEST(Json, NumbersBeyondADoubleAreInputErrors) {
 TEST(Json, Utf8ValidityFollowsTheStandard) {
   EXPECT_TRUE(IsValidUtf8(""));
   EXPECT_TRUE(IsValidUtf8("caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x8d\x87"));  // é, €, grapes
-  EXPECT_FALSE(IsValidUtf8("caf\xe9"));                                  // Latin-1
-  EXPECT_FALSE(IsValidUtf8("\xc0\xaf"));                                 // overlong '/'
-  EXPECT_FALSE(IsValidUtf8("\xed\xa0\x80"));                             // a surrogate
-  EXPECT_FALSE(IsValidUtf8("\xf4\x90\x80\x80"));                         // beyond U+10FFFF
-  EXPECT_FALSE(IsValidUtf8("\xe2\x82"));                                 // truncated
-  EXPECT_FALSE(IsValidUtf8("\x80\x80\x80\x80\x80\x80\x80"));             // continuation bytes only
+  EXPECT_FALSE(IsValidUtf8("caf\xe9"));                                   // Latin-1
+  EXPECT_FALSE(IsValidUtf8("\xc0\xaf"));                                  // overlong '/'
+  EXPECT_FALSE(IsValidUtf8("\xed\xa0\x80"));                              // a surrogate
+  EXPECT_FALSE(IsValidUtf8("\xf4\x90\x80\x80"));                          // beyond U+10FFFF
+  EXPECT_FALSE(IsValidUtf8("\xe2\x82"));                                  // truncated
+  EXPECT_FALSE(IsValidUtf8("\x80\x80\x80\x80\x80\x80\x80"));              // continuation bytes only
 }
 
 TEST(Json, NonFiniteTokensAreReportedWithTheirPointers) {
   const auto issues = ParseIssues(
-      R"({"views": [{"t": [0, NaN]}, {"t": [Infinity]}], "a/b": {"c~d": -Infinity}, "s": "NaN"})",
-      "session.json");
+      R"({"views": [{"t": [0, NaN]}, {"t": [Infinity]}], "a/b": {"c~d": -Infinity}, "s": "NaN"})", "session.json");
   ASSERT_EQ(issues.size(), 3u);
   std::vector<std::string> fields;
   for (const Issue& i : issues) {

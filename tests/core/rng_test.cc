@@ -37,11 +37,15 @@ TEST(Rng, DifferentStreamsAndSeedsDiffer) {
   double sab = 0, sa = 0, sb = 0, saa = 0, sbb = 0;
   for (int i = 0; i < kDraws; ++i) {
     const double x = a.Uniform(), y = b.Uniform();
-    sab += x * y; sa += x; sb += y; saa += x * x; sbb += y * y;
+    sab += x * y;
+    sa += x;
+    sb += y;
+    saa += x * x;
+    sbb += y * y;
   }
   const double n = kDraws;
-  const double corr = (sab / n - sa / n * sb / n) /
-                      std::sqrt((saa / n - sa / n * sa / n) * (sbb / n - sb / n * sb / n));
+  const double corr =
+      (sab / n - sa / n * sb / n) / std::sqrt((saa / n - sa / n * sa / n) * (sbb / n - sb / n * sb / n));
   EXPECT_LT(std::abs(corr), 5.0 / std::sqrt(n));
 }
 

@@ -24,7 +24,6 @@ namespace {
 
 class SessionTest : public ::testing::Test {
  protected:
-
   // Saves `session`, edits session.json with `edit`, and returns the issues
   // LoadSession reports (none when it loads).
   template <typename Edit>
@@ -165,8 +164,7 @@ TEST_F(SessionTest, QuaternionWithinToleranceIsNormalised) {
   const double scale = 1.0 + 5e-4;  // inside kQuaternionRejectTolerance
   SaveSession(s, dir_);
   Json j = ReadJsonFile(dir_ / kSessionFileName);
-  j["views"][1]["world_from_cam"]["rotation_wxyz"] = {q.w() * scale, q.x() * scale, q.y() * scale,
-                                                       q.z() * scale};
+  j["views"][1]["world_from_cam"]["rotation_wxyz"] = {q.w() * scale, q.x() * scale, q.y() * scale, q.z() * scale};
   WriteJsonFile(dir_ / kSessionFileName, j);
   const Session loaded = LoadSession(dir_);
   const Eigen::Quaterniond& r = loaded.views[1].world_from_cam.rotation;
@@ -194,10 +192,10 @@ TEST_F(SessionTest, ReportsEveryIdProblem) {
   options.with_annotations = false;
   Session s = MakeSyntheticSession(options).session;
   Camera second = s.cameras[0];
-  s.cameras.push_back(second);  // duplicate camera id
-  s.views[1].id = s.views[0].id;           // duplicate view id
-  s.views[2].camera_id = 99;               // unknown camera
-  s.views[3].image = s.views[0].image;     // image used twice
+  s.cameras.push_back(second);          // duplicate camera id
+  s.views[1].id = s.views[0].id;        // duplicate view id
+  s.views[2].camera_id = 99;            // unknown camera
+  s.views[3].image = s.views[0].image;  // image used twice
   const auto issues = LoadEdited(s, [](Json&) {});
   ASSERT_EQ(issues.size(), 4u);
   std::set<std::pair<std::string, std::string>> got;
@@ -323,8 +321,8 @@ TEST(Pose, InverseAndCompositionAgreeWithPointMapping) {
 }
 
 TEST(CameraModel, NamesRoundTrip) {
-  for (CameraModelType t : {CameraModelType::kPinhole, CameraModelType::kOpenCV, CameraModelType::kOpenCVFisheye,
-                            CameraModelType::kFov}) {
+  for (CameraModelType t :
+       {CameraModelType::kPinhole, CameraModelType::kOpenCV, CameraModelType::kOpenCVFisheye, CameraModelType::kFov}) {
     EXPECT_EQ(CameraModelFromName(CameraModelName(t)), t);
   }
   EXPECT_FALSE(CameraModelFromName("FISHEYE").has_value());

@@ -171,16 +171,14 @@ TEST_F(ValidateEditTest, IndefiniteCovariance) {
 TEST_F(ValidateEditTest, MissingImage) {
   const Json j = ReadJsonFile(session_file_);
   fs::remove(dir_ / j["views"][1]["image"].get<std::string>());
-  ExpectOneError(ValidateSession(dir_, Quiet()), session_file_, "view 2", "/views/1/image",
-                 "does not exist");
+  ExpectOneError(ValidateSession(dir_, Quiet()), session_file_, "view 2", "/views/1/image", "does not exist");
 }
 
 TEST_F(ValidateEditTest, UndecodableImageNamesTheImageFile) {
   const Json j = ReadJsonFile(session_file_);
   const fs::path image = dir_ / j["views"][0]["image"].get<std::string>();
   AtomicWriteFile(image, "not a png at all");
-  ExpectOneError(ValidateSession(dir_, Quiet()), image.string(), "view 1", "/views/0/image",
-                 "cannot be decoded");
+  ExpectOneError(ValidateSession(dir_, Quiet()), image.string(), "view 1", "/views/0/image", "cannot be decoded");
 }
 
 TEST_F(ValidateEditTest, WrongImageSize) {
@@ -201,11 +199,9 @@ TEST_F(ValidateEditTest, DepthKinds) {
   ExpectOneError(ValidateSession(dir_, Quiet()), depth.string(), "view 2", "/views/1/depth",
                  "3 channel(s) of 16-bit data");
   WriteImageAtomic(depth, cv::Mat(71, 96, CV_16UC1, cv::Scalar(700)));
-  ExpectOneError(ValidateSession(dir_, Quiet()), depth.string(), "view 2", "/views/1/depth",
-                 "depth map is 96x71");
+  ExpectOneError(ValidateSession(dir_, Quiet()), depth.string(), "view 2", "/views/1/depth", "depth map is 96x71");
   fs::remove(depth);
-  ExpectOneError(ValidateSession(dir_, Quiet()), session_file_, "view 2", "/views/1/depth",
-                 "does not exist");
+  ExpectOneError(ValidateSession(dir_, Quiet()), session_file_, "view 2", "/views/1/depth", "does not exist");
 }
 
 TEST_F(ValidateEditTest, NoFilesSkipsDecoding) {
@@ -221,7 +217,7 @@ TEST_F(ValidateEditTest, NoFilesSkipsDecoding) {
 
 TEST_F(ValidateEditTest, KeypointOutOfBoundsOnlyWhenLabelled) {
   EditJson(ann_file_, [](Json& a) {
-    a["annotations"][1]["keypoints"][3] = 96.0;   // x of keypoint 1, just outside (>= w - 0.5)
+    a["annotations"][1]["keypoints"][3] = 96.0;  // x of keypoint 1, just outside (>= w - 0.5)
     a["annotations"][1]["keypoints"][5] = 2;
     a["annotations"][2]["keypoints"][0] = -50.0;  // outside but not labelled: allowed
     a["annotations"][2]["keypoints"][2] = 0;
@@ -267,7 +263,8 @@ TEST_F(ValidateEditTest, CocoImagesMustBeViews) {
 
 TEST_F(ValidateEditTest, LeafKeypointNamesAreChecked) {
   EditJson(ann_file_, [](Json& a) {
-    for (Json& c : a["categories"]) if (c["name"] == "leaf") c["keypoints"][2] = "stem";
+    for (Json& c : a["categories"])
+      if (c["name"] == "leaf") c["keypoints"][2] = "stem";
   });
   const ValidationReport r = ValidateSession(dir_, Quiet());
   ASSERT_EQ(r.errors.size(), 1u) << Describe(r);
@@ -295,7 +292,9 @@ TEST_F(ValidateEditTest, ReportsEverythingInTheSameOrderForAnyThreadCount) {
   fs::remove(dir_ / j["views"][0]["image"].get<std::string>());
   AtomicWriteFile(dir_ / j["views"][1]["depth"].get<std::string>(), "junk");
   AtomicWriteFile(dir_ / j["views"][2]["image"].get<std::string>(), "junk");
-  EditJson(session_file_, [](Json& s) { s["views"][2]["pose_covariance"] = {{"matrix_6x6", Json(std::vector<double>(36, -1.0))}}; });
+  EditJson(session_file_, [](Json& s) {
+    s["views"][2]["pose_covariance"] = {{"matrix_6x6", Json(std::vector<double>(36, -1.0))}};
+  });
   const ValidationReport one = ValidateSession(dir_, Quiet(1));
   const ValidationReport four = ValidateSession(dir_, Quiet(4));
   ASSERT_EQ(one.errors.size(), 4u) << Describe(one);

@@ -17,9 +17,9 @@
 #include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "policy/model_file.h"
-#include "tests/policy/reference_model.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/pipeline/run_test_support.h"
+#include "tests/policy/reference_model.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -93,8 +93,8 @@ TEST(DatasetConfig, WrongTypeIsNamedWithItsLine) {
 }
 
 TEST(DatasetConfig, SceneInTwoSplitsIsRefused) {
-  const std::string e = ConfigError(
-      "scenes: {first_seed: 5, count: 3}\nsplits:\n  assign:\n    train: [5, 6]\n    test: [6]\n");
+  const std::string e =
+      ConfigError("scenes: {first_seed: 5, count: 3}\nsplits:\n  assign:\n    train: [5, 6]\n    test: [6]\n");
   // Either listing of seed 6 may be the one named (keys are read in order of name).
   EXPECT_TRUE(e.find("c.yaml:4: key '/splits/assign/train/1'") != std::string::npos ||
               e.find("c.yaml:5: key '/splits/assign/test/0'") != std::string::npos)
@@ -293,13 +293,16 @@ TEST(DatasetBuild, BadRolloutsAreRefusedNamingTheKey) {
     }
     return std::string();
   };
-  EXPECT_NE(error("scenes: {count: 1}\nrollout: {policy: missing.srm}\n").find("no such model file"), std::string::npos);
+  EXPECT_NE(error("scenes: {count: 1}\nrollout: {policy: missing.srm}\n").find("no such model file"),
+            std::string::npos);
   EXPECT_NE(error("scenes: {count: 1}\nrollout: {policy: m.srm, fraction: 1.5}\n").find("rollout"), std::string::npos);
   EXPECT_NE(error("scenes: {count: 1}\nrollout: {fraction: 0.5}\n").find("policy"), std::string::npos);
-  const std::string pinned = error("scenes: {count: 1}\nrollout: {policy: m.srm, policy_sha256: " + std::string(64, 'a') + "}\n");
+  const std::string pinned =
+      error("scenes: {count: 1}\nrollout: {policy: m.srm, policy_sha256: " + std::string(64, 'a') + "}\n");
   EXPECT_NE(pinned.find("policy_sha256"), std::string::npos) << pinned;
-  EXPECT_NE(error("scenes: {count: 1}\nexpert_switch_delay_probability: 0.2\nrollout: {policy: m.srm}\n").find("choose one"),
-            std::string::npos);
+  EXPECT_NE(
+      error("scenes: {count: 1}\nexpert_switch_delay_probability: 0.2\nrollout: {policy: m.srm}\n").find("choose one"),
+      std::string::npos);
   // The model's image size must be the observation's: an input error at
   // build time, and nothing is written.
   std::string small = kTinyConfig;  // 24 x 24 observations
@@ -348,8 +351,8 @@ TEST(DatasetCli, InfoShowAndBadFiles) {
   const auto info = RunProcess({SEEREACH_BIN, "dataset", "info", TinyFile().string()});
   EXPECT_EQ(info.exit_code, 0) << info.stderr_text;
   EXPECT_NE(info.stdout_text.find("8 demos"), std::string::npos) << info.stdout_text;
-  const auto show = RunProcess({SEEREACH_BIN, "dataset", "show", TinyFile().string(), "--demo", "3", "--out",
-                                (dir.path() / "show").string()});
+  const auto show = RunProcess(
+      {SEEREACH_BIN, "dataset", "show", TinyFile().string(), "--demo", "3", "--out", (dir.path() / "show").string()});
   EXPECT_EQ(show.exit_code, 0) << show.stderr_text;
   EXPECT_TRUE(fs::exists(dir.path() / "show" / "index.html"));
   EXPECT_TRUE(fs::exists(dir.path() / "show" / "frames" / "rgb_0000.png"));
@@ -374,13 +377,13 @@ TEST(DatasetCli, InfoShowAndBadFiles) {
 TEST(DatasetCli, BuildErrorsExitWithTheirCodes) {
   TempDir dir;
   const fs::path bad = WriteText(dir.path() / "bad.yaml", "scenes: {count: 1}\nsplits: {tran: 0.8}\n");
-  const auto r = RunProcess({SEEREACH_BIN, "dataset", "build", "--config", bad.string(), "--out",
-                             (dir.path() / "x.h5").string()});
+  const auto r =
+      RunProcess({SEEREACH_BIN, "dataset", "build", "--config", bad.string(), "--out", (dir.path() / "x.h5").string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("bad.yaml:2"), std::string::npos) << r.stderr_text;
   const fs::path good = WriteText(dir.path() / "good.yaml", kTinyConfig);
-  const auto u = RunProcess({SEEREACH_BIN, "dataset", "build", "--config", good.string(), "--out",
-                             (dir.path() / "nodir" / "x.h5").string()});
+  const auto u = RunProcess(
+      {SEEREACH_BIN, "dataset", "build", "--config", good.string(), "--out", (dir.path() / "nodir" / "x.h5").string()});
   EXPECT_EQ(u.exit_code, 1);
   EXPECT_NE(u.stderr_text.find("does not exist"), std::string::npos) << u.stderr_text;
   EXPECT_FALSE(fs::exists(dir.path() / "x.h5"));
@@ -540,8 +543,8 @@ TEST(DatasetCli, KilledBuildResumedEqualsAnUninterruptedOne) {
   TempDir dir;
   const fs::path config = WriteText(dir.path() / "six.yaml", SixSceneConfig());
   auto args = [&](const fs::path& out, bool resume) {
-    std::vector<std::string> a = {SEEREACH_BIN, "dataset", "build", "--config", config.string(), "--out", out.string(),
-                                  "--threads", "2"};
+    std::vector<std::string> a = {SEEREACH_BIN, "dataset",    "build",     "--config", config.string(),
+                                  "--out",      out.string(), "--threads", "2"};
     if (resume) a.push_back("--resume");
     return a;
   };

@@ -29,16 +29,23 @@ std::string Config(const std::string& policies, const std::string& verdicts, con
   const std::string train = (kExperiments / "demo-train.yaml").string();
   return "name: t\n"
          "datasets:\n"
-         "  boundary: {config: " + dataset + "}\n"
-         "  uniform: {config: " + dataset + ", set: {sampling: {strategy: uniform, boundary_fraction: 0}}}\n"
-         "training: {config: " + train + ", steps: 5}\n"
-         "policies:\n" + policies +
+         "  boundary: {config: " +
+         dataset +
+         "}\n"
+         "  uniform: {config: " +
+         dataset +
+         ", set: {sampling: {strategy: uniform, boundary_fraction: 0}}}\n"
+         "training: {config: " +
+         train +
+         ", steps: 5}\n"
+         "policies:\n" +
+         policies +
          "evaluation:\n"
          "  episodes: 4\n"
          "  suites:\n"
          "    test: {cultivar: medium_leaf}\n"
-         "    heldout: {cultivar: large_leaf_dense, held_out: true}\n" + extra +
-         "verdicts:\n" + verdicts;
+         "    heldout: {cultivar: large_leaf_dense, held_out: true}\n" +
+         extra + "verdicts:\n" + verdicts;
 }
 
 const std::string kPolicies =
@@ -87,8 +94,9 @@ TEST_F(ConfigTest, ShippedConfigsLoad) {
 
 TEST_F(ConfigTest, ValidConfigParsesGridAndDerivedDatasets) {
   const ExperimentConfig c = LoadExperimentConfig(
-      Write(Config(kPolicies, Rule("{metric: success, subset: in_band, cell: {policy: full, width: 0.5}, "
-                                   "baseline: {policy: no-sign-head}, test: greater, value: 0}"),
+      Write(Config(kPolicies,
+                   Rule("{metric: success, subset: in_band, cell: {policy: full, width: 0.5}, "
+                        "baseline: {policy: no-sign-head}, test: greater, value: 0}"),
                    "learning_curve: {policy: full, datasets: [boundary, uniform], scene_counts: [2, 4]}\n")));
   ASSERT_NE(c.FindPolicy("full"), nullptr);
   EXPECT_EQ(c.FindPolicy("full")->widths, (std::vector<double>{0.25, 0.5}));
@@ -164,7 +172,7 @@ TEST_F(ConfigTest, UnknownPolicyTypeNamesKeyAndLine) {
 
 TEST_F(ConfigTest, UnknownVariantAndUnknownKey) {
   std::string e = Error(Config("  full: {variant: fancy}\n", Rule("{metric: success, cell: {policy: full}, test: "
-                                                                    "at_least, value: 0.5}")));
+                                                                  "at_least, value: 0.5}")));
   EXPECT_NE(e.find("/policies/full/variant"), std::string::npos) << e;
   EXPECT_NE(e.find("fancy"), std::string::npos) << e;
   e = Error(Config("  full: {variant: full, widht: [1]}\n",
@@ -178,7 +186,8 @@ TEST_F(ConfigTest, UnknownMetricAndSubset) {
   EXPECT_NE(e.find("/verdicts/H1/rules/0/metric"), std::string::npos) << e;
   EXPECT_NE(e.find("unknown metric 'happiness'"), std::string::npos) << e;
   EXPECT_NE(e.find("experiment.yaml:20"), std::string::npos) << e;
-  e = Error(Config(kPolicies, Rule("{metric: success, subset: inside, cell: {policy: full}, test: at_least, value: 1}")));
+  e = Error(
+      Config(kPolicies, Rule("{metric: success, subset: inside, cell: {policy: full}, test: at_least, value: 1}")));
   EXPECT_NE(e.find("unknown subset 'inside'"), std::string::npos) << e;
   // A policy without a sign head has no sign accuracy.
   e = Error(Config(kPolicies, Rule("{metric: sign_accuracy, cell: {policy: no-sign-head}, test: at_least, value: 1}")));
@@ -238,11 +247,12 @@ TEST_F(ConfigTest, CheckpointTrainedOnAnotherDataset) {
 }
 
 TEST_F(ConfigTest, HeldOutSuiteMustNotBeTrainedOn) {
-  const std::string e = Error(
-      "name: t\ndatasets:\n  boundary: {config: " + (kExperiments / "smoke-dataset.yaml").string() +
-      "}\ntraining: {config: " + (kExperiments / "demo-train.yaml").string() +
-      "}\npolicies:\n  expert: {type: expert}\nevaluation:\n  episodes: 2\n  suites:\n    test: {cultivar: medium_leaf}\n"
-      "    other: {cultivar: medium_leaf, held_out: true}\nverdicts: {}\n");
+  const std::string e =
+      Error("name: t\ndatasets:\n  boundary: {config: " + (kExperiments / "smoke-dataset.yaml").string() +
+            "}\ntraining: {config: " + (kExperiments / "demo-train.yaml").string() +
+            "}\npolicies:\n  expert: {type: expert}\nevaluation:\n  episodes: 2\n  suites:\n    test: {cultivar: "
+            "medium_leaf}\n"
+            "    other: {cultivar: medium_leaf, held_out: true}\nverdicts: {}\n");
   EXPECT_NE(e.find("/evaluation/suites/other/cultivar"), std::string::npos) << e;
   EXPECT_NE(e.find("held out but a training dataset trains on it"), std::string::npos) << e;
 }

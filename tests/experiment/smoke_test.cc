@@ -81,9 +81,9 @@ void CheckReport(const fs::path& out) {
     seen.insert(c.at("policy").get<std::string>() + "/" + c.at("suite").get<std::string>());
     EXPECT_EQ(c.at("episodes").get<int>(), 4);
   }
-  for (const char* p : {"full", "full-dagger", "full-dagger-agg", "no-gate", "no-sign-head", "regression", "uniform-sampling",
-                        "standard-edge-vla", "compact-vla", "instruction-aware", "always-approach", "oracle-sign",
-                        "expert"}) {
+  for (const char* p :
+       {"full", "full-dagger", "full-dagger-agg", "no-gate", "no-sign-head", "regression", "uniform-sampling",
+        "standard-edge-vla", "compact-vla", "instruction-aware", "always-approach", "oracle-sign", "expert"}) {
     EXPECT_TRUE(seen.count(std::string(p) + "/test")) << p;
     EXPECT_TRUE(seen.count(std::string(p) + "/heldout")) << p;
   }
@@ -140,12 +140,13 @@ void CheckDagger(const fs::path& out) {
       ASSERT_EQ(t.at("inputs").at("extra_datasets").size(), 1u);
       const Json& base = by_key.at(t.at("inputs").at("extra_datasets")[0].get<std::string>());
       EXPECT_EQ(base.at("kind"), "dataset");
-      expected = Sha256OfBytes("aggregate:" + rollout_hash + "+" + base.at("result").at("config_hash").get<std::string>());
+      expected =
+          Sha256OfBytes("aggregate:" + rollout_hash + "+" + base.at("result").at("config_hash").get<std::string>());
     } else {
       ++plain;
     }
-    const fs::path checkpoints = out / "stages" / "train" / t.at("key").get<std::string>().substr(0, 16) / "run" /
-                                 "checkpoints";
+    const fs::path checkpoints =
+        out / "stages" / "train" / t.at("key").get<std::string>().substr(0, 16) / "run" / "checkpoints";
     int configs = 0;
     for (const auto& checkpoint : fs::directory_iterator(checkpoints)) {
       const fs::path model_config = checkpoint.path() / "model" / "config.json";
@@ -213,17 +214,17 @@ void CheckBrowser(const fs::path& out, const fs::path& profile) {
     return;
   }
   const std::string url = "file://" + (out / "report.html").string();
-  const ProcessResult dom = RunProcess({chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
-                                        "--disable-extensions", "--proxy-server=127.0.0.1:9",
-                                        "--user-data-dir=" + profile.string(),
-                                        "--enable-logging=stderr", "--v=0", "--window-size=1280,2000", "--dump-dom",
-                                        url});
+  const ProcessResult dom =
+      RunProcess({chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-extensions",
+                  "--proxy-server=127.0.0.1:9", "--user-data-dir=" + profile.string(), "--enable-logging=stderr",
+                  "--v=0", "--window-size=1280,2000", "--dump-dom", url});
   ASSERT_EQ(dom.exit_code, 0) << dom.stderr_text;
   for (const char* problem : {"Uncaught", "Failed to load resource", "ERR_FILE_NOT_FOUND"}) {
     EXPECT_EQ(dom.stderr_text.find(problem), std::string::npos) << dom.stderr_text;
   }
   const std::string& html = dom.stdout_text;
-  for (const char* id : {"verdicts", "E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "pareto", "episodes"}) {
+  for (const char* id :
+       {"verdicts", "E1", "E2", "E3", "E4", "E5", "E6", "E7", "E8", "E9", "E10", "pareto", "episodes"}) {
     EXPECT_NE(html.find("id=\"" + std::string(id) + "\""), std::string::npos) << id;
   }
   EXPECT_GE(Count(html, "class=\"plot\""), 6u);

@@ -100,8 +100,9 @@ TEST_F(InstalledSeereach, RunsTheLibtorchCommandsInSeereachTorchBesideIt) {
   EXPECT_NE(version.stderr_text.find("libstdc++"), std::string::npos) << "LD_DEBUG printed nothing";
   EXPECT_EQ(version.stderr_text.find("libtorch"), std::string::npos) << "seereach loads libtorch";
 
-  const std::vector<std::string> bench = {seereach_, "train", "--bench", "--bench-widths", "0.25", "--bench-size",
-                                          "32", "--bench-batch", "2", "--bench-steps", "1", "--threads", "1"};
+  const std::vector<std::string> bench = {
+      seereach_, "train",         "--bench", "--bench-widths", "0.25", "--bench-size", "32", "--bench-batch",
+      "2",       "--bench-steps", "1",       "--threads",      "1"};
   const ProcessResult forwarded = RunProcess(bench, work_);
   ASSERT_EQ(forwarded.exit_code, 0) << Describe(forwarded);
   EXPECT_EQ(forwarded.stdout_text.rfind("width  samples/s", 0), 0u) << Describe(forwarded);

@@ -38,7 +38,8 @@ CocoImportOptions Options(const TempSession& t, const std::string& file) {
 }
 
 const KeypointAnnotation& FindAnnotation(const Annotations& a, int64_t id) {
-  for (const auto& an : a.annotations) if (an.id == id) return an;
+  for (const auto& an : a.annotations)
+    if (an.id == id) return an;
   throw std::runtime_error("no annotation " + std::to_string(id));
 }
 
@@ -101,14 +102,14 @@ TEST(CocoImport, LabelStudioExportIsReorderedByName) {
   ASSERT_EQ(a0.keypoints.size(), 8u);
   // Input order: rim_right, rim_left, Center, cut point, peduncle_top, rim_top, rim_bottom, stem_base.
   const std::vector<std::array<double, 3>> expected = {
-      {176.0, 45.0, 1},   // cut_point
-      {175.5, 37.5, 2},   // peduncle_top
-      {175.0, 100.0, 2},  // centre ("Center")
-      {175.0, 75.0, 2},   // rim_top
-      {175.0, 125.0, 2},  // rim_bottom
-      {150.0, 100.0, 2},  // rim_left
-      {200.0, 100.0, 2},  // rim_right
-      {175.75, 30.25, 2}, // stem_base
+      {176.0, 45.0, 1},    // cut_point
+      {175.5, 37.5, 2},    // peduncle_top
+      {175.0, 100.0, 2},   // centre ("Center")
+      {175.0, 75.0, 2},    // rim_top
+      {175.0, 125.0, 2},   // rim_bottom
+      {150.0, 100.0, 2},   // rim_left
+      {200.0, 100.0, 2},   // rim_right
+      {175.75, 30.25, 2},  // stem_base
   };
   for (size_t k = 0; k < expected.size(); ++k) {
     EXPECT_DOUBLE_EQ(a0.keypoints[k].x, expected[k][0]) << k;
@@ -165,14 +166,13 @@ TEST(CocoImport, FileNamesMatchOnTheLongestTrailingPath) {
     EXPECT_NE(e.issues().at(0).message.find("images/right/000001.png"), std::string::npos);
   }
   Json coco = OneImageCoco("task_3/right/000001.png");
-  coco["annotations"].push_back({{"id", 9}, {"image_id", 5}, {"category_id", 1},
-                                 {"keypoints", Json::array()}});
-  for (int k = 0; k < 7; ++k) coco["annotations"][0]["keypoints"].insert(coco["annotations"][0]["keypoints"].end(), {10.5, 20.5, 2});
+  coco["annotations"].push_back({{"id", 9}, {"image_id", 5}, {"category_id", 1}, {"keypoints", Json::array()}});
+  for (int k = 0; k < 7; ++k)
+    coco["annotations"][0]["keypoints"].insert(coco["annotations"][0]["keypoints"].end(), {10.5, 20.5, 2});
   const Annotations a = ConvertCocoAnnotations(coco, "coco.json", s, o, nullptr);
   ASSERT_EQ(a.annotations.size(), 1u);
   EXPECT_EQ(a.annotations[0].view_id, 2);
-  EXPECT_THROW(ConvertCocoAnnotations(OneImageCoco("other/000002.png"), "coco.json", s, o, nullptr),
-               InputError);
+  EXPECT_THROW(ConvertCocoAnnotations(OneImageCoco("other/000002.png"), "coco.json", s, o, nullptr), InputError);
 }
 
 TEST(CocoImport, CategoryMapRenamesAndIgnores) {
@@ -198,19 +198,18 @@ TEST(CocoImport, BadAnnotationsNameThePointerAndLeaveTheSessionUnchanged) {
     std::string item, field, words;
   };
   const std::vector<Case> cases = {
-      {[](Json& j) { j["annotations"][2]["image_id"] = 42; }, "annotation 3",
-       "/annotations/2/image_id", "unknown image id 42"},
-      {[](Json& j) { j["annotations"][1]["keypoints"].erase(0); }, "annotation 2",
-       "/annotations/1/keypoints", "keypoint count mismatch"},
-      {[](Json& j) { j["annotations"][0]["keypoints"][5] = 3; }, "annotation 1",
-       "/annotations/0/keypoints/5", "visibility"},
+      {[](Json& j) { j["annotations"][2]["image_id"] = 42; }, "annotation 3", "/annotations/2/image_id",
+       "unknown image id 42"},
+      {[](Json& j) { j["annotations"][1]["keypoints"].erase(0); }, "annotation 2", "/annotations/1/keypoints",
+       "keypoint count mismatch"},
+      {[](Json& j) { j["annotations"][0]["keypoints"][5] = 3; }, "annotation 1", "/annotations/0/keypoints/5",
+       "visibility"},
       {[](Json& j) { j["annotations"][3]["attributes"]["track_id"] = "b7"; }, "annotation 4",
        "/annotations/3/attributes/track_id", "not an integer"},
-      {[](Json& j) { j["annotations"][3]["attributes"]["track_id"] = 1; }, "annotation 5",
-       "/annotations/4", "appears twice in view 2 (annotations 4 and 5)"},
+      {[](Json& j) { j["annotations"][3]["attributes"]["track_id"] = 1; }, "annotation 5", "/annotations/4",
+       "appears twice in view 2 (annotations 4 and 5)"},
       {[](Json& j) { j["images"][1]["width"] = 640; }, "image 2", "/images/1", "640x240"},
-      {[](Json& j) { j["categories"][1]["keypoints"][3] = "Tip"; }, "category 2",
-       "/categories/1/keypoints/3", "twice"},
+      {[](Json& j) { j["categories"][1]["keypoints"][3] = "Tip"; }, "category 2", "/categories/1/keypoints/3", "twice"},
   };
   for (const Case& c : cases) {
     TempSession t;

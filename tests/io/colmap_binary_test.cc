@@ -16,8 +16,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/atomic_file.h"
-#include "io/colmap_io.h"
 #include "core/error.h"
+#include "io/colmap_io.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/fixtures.h"
 #include "tests/support/temp_dir.h"
@@ -53,7 +53,7 @@ void ConvertWithColmap(const fs::path& in, const fs::path& out, const std::strin
   ASSERT_EQ(r.exit_code, 0) << r.stdout_text << r.stderr_text;
 }
 
-#define REQUIRE_COLMAP()                                                                          \
+#define REQUIRE_COLMAP() \
   if (FindOnPath("colmap").empty()) GTEST_SKIP() << "colmap is not on PATH (Debian package colmap)"
 
 // Little-endian writers for hand-made binary files.
@@ -107,7 +107,8 @@ void ExpectSameModel(const ColmapModel& a, const ColmapModel& b, double toleranc
   for (size_t i = 0; i < a.cameras.size(); ++i) {
     const ColmapCamera& x = a.cameras[i];
     const ColmapCamera* y = nullptr;
-    for (const ColmapCamera& c : b.cameras) if (c.id == x.id) y = &c;
+    for (const ColmapCamera& c : b.cameras)
+      if (c.id == x.id) y = &c;
     ASSERT_NE(y, nullptr) << "camera " << x.id;
     EXPECT_EQ(x.model, y->model);
     EXPECT_EQ(x.width, y->width);
@@ -121,7 +122,8 @@ void ExpectSameModel(const ColmapModel& a, const ColmapModel& b, double toleranc
   ASSERT_EQ(a.images.size(), b.images.size());
   for (const ColmapImage& x : a.images) {
     const ColmapImage* y = nullptr;
-    for (const ColmapImage& im : b.images) if (im.id == x.id) y = &im;
+    for (const ColmapImage& im : b.images)
+      if (im.id == x.id) y = &im;
     ASSERT_NE(y, nullptr) << "image " << x.id;
     EXPECT_EQ(x.name, y->name);
     EXPECT_EQ(x.camera_id, y->camera_id);
@@ -170,8 +172,8 @@ TEST(ColmapBinary, ImportFromBinaryGivesTheSessionOfTheText) {
   REQUIRE_COLMAP();
   TempDir tmp;
   ConvertWithColmap(kAllModels, tmp.path() / "bin", "BIN");
-  for (const char* name : {"frame_001.png", "frame_002.png", "frame_003.png", "sub/frame_004.png",
-                           "frame_005.png", "frame_006.png"}) {
+  for (const char* name :
+       {"frame_001.png", "frame_002.png", "frame_003.png", "sub/frame_004.png", "frame_005.png", "frame_006.png"}) {
     fs::create_directories((tmp.path() / "images" / name).parent_path());
     ASSERT_TRUE(cv::imwrite((tmp.path() / "images" / name).string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(9, 9, 9))));
   }
@@ -239,18 +241,29 @@ TEST(ColmapBinary, FisheyeModelsWrittenByColmapImportAndTheRestAreRefusedByName)
 
 // Model ids in COLMAP's CameraModelId order (colmap/sensor/models.h).
 TEST(ColmapBinary, EveryColmapModelIdIsSupportedOrRefusedByName) {
-  const std::vector<std::string> names = {
-      "SIMPLE_PINHOLE", "PINHOLE",         "SIMPLE_RADIAL",  "RADIAL",
-      "OPENCV",         "OPENCV_FISHEYE",  "FULL_OPENCV",    "FOV",
-      "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE", "THIN_PRISM_FISHEYE", "RAD_TAN_THIN_PRISM_FISHEYE",
-      "SIMPLE_DIVISION", "DIVISION",       "SIMPLE_FISHEYE", "FISHEYE",
-      "EUCM",           "EQUIRECTANGULAR"};
+  const std::vector<std::string> names = {"SIMPLE_PINHOLE",
+                                          "PINHOLE",
+                                          "SIMPLE_RADIAL",
+                                          "RADIAL",
+                                          "OPENCV",
+                                          "OPENCV_FISHEYE",
+                                          "FULL_OPENCV",
+                                          "FOV",
+                                          "SIMPLE_RADIAL_FISHEYE",
+                                          "RADIAL_FISHEYE",
+                                          "THIN_PRISM_FISHEYE",
+                                          "RAD_TAN_THIN_PRISM_FISHEYE",
+                                          "SIMPLE_DIVISION",
+                                          "DIVISION",
+                                          "SIMPLE_FISHEYE",
+                                          "FISHEYE",
+                                          "EUCM",
+                                          "EQUIRECTANGULAR"};
   const std::vector<int> num_params = {3, 4, 4, 5, 8, 8, 12, 5, 4, 5, 12, 16, 4, 5, 3, 4, 6, 2};
   ASSERT_EQ(std::size(kColmapCameraModels), names.size());
-  const std::set<std::string> supported = {"SIMPLE_PINHOLE",        "PINHOLE",        "SIMPLE_RADIAL",
-                                           "RADIAL",                "OPENCV",         "FULL_OPENCV",
-                                           "OPENCV_FISHEYE",        "FOV",            "SIMPLE_RADIAL_FISHEYE",
-                                           "RADIAL_FISHEYE"};
+  const std::set<std::string> supported = {
+      "SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL",         "RADIAL",        "OPENCV", "FULL_OPENCV",
+      "OPENCV_FISHEYE", "FOV",     "SIMPLE_RADIAL_FISHEYE", "RADIAL_FISHEYE"};
   for (size_t id = 0; id < names.size(); ++id) {
     SCOPED_TRACE(names[id]);
     EXPECT_EQ(kColmapCameraModels[id].name, names[id]);
@@ -262,9 +275,9 @@ TEST(ColmapBinary, EveryColmapModelIdIsSupportedOrRefusedByName) {
     if (names[id] == "EQUIRECTANGULAR") {
       params = {64, 48};
     } else {
-      const bool single = names[id] != "FOV" && (kColmapCameraModels[id].num_params % 2 == 1 ||
-                                                 names[id].rfind("SIMPLE_", 0) == 0 || names[id] == "RADIAL" ||
-                                                 names[id] == "RADIAL_FISHEYE");
+      const bool single =
+          names[id] != "FOV" && (kColmapCameraModels[id].num_params % 2 == 1 || names[id].rfind("SIMPLE_", 0) == 0 ||
+                                 names[id] == "RADIAL" || names[id] == "RADIAL_FISHEYE");
       size_t k = 0;
       params[k++] = 50;
       if (!single) params[k++] = 50;
@@ -366,9 +379,8 @@ TEST(ColmapBinary, RigPosesComposeAndDisagreementIsReported) {
 TEST(ColmapBinary, EveryTruncationIsACleanError) {
   TempDir tmp;
   const std::string cameras = CamerasBin(4, {50, 51, 32, 24, 0.01, 0.001, 0, 0});
-  const std::string images =
-      ImagesBin({{1, 1, Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 1), "a.png"},
-                 {2, 1, Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.1, 0, 1), "b.png"}});
+  const std::string images = ImagesBin({{1, 1, Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 1), "a.png"},
+                                        {2, 1, Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.1, 0, 1), "b.png"}});
   AtomicWriteFile(tmp.path() / "cameras.bin", cameras);
   for (size_t cut = 0; cut < images.size(); ++cut) {
     AtomicWriteFile(tmp.path() / "images.bin", images.substr(0, cut));

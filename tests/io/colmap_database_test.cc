@@ -99,7 +99,8 @@ TEST(ColmapDatabase, RoundTripMatchesTheSession) {
   ASSERT_EQ(db.Count("cameras"), static_cast<int64_t>(session.cameras.size()));
   db.Query("SELECT camera_id, model, width, height, params, prior_focal_length FROM cameras", [&](sqlite3_stmt* s) {
     const Camera* cam = nullptr;
-    for (const Camera& c : session.cameras) if (c.id == sqlite3_column_int64(s, 0)) cam = &c;
+    for (const Camera& c : session.cameras)
+      if (c.id == sqlite3_column_int64(s, 0)) cam = &c;
     ASSERT_NE(cam, nullptr);
     EXPECT_EQ(sqlite3_column_int(s, 1), 1);
     EXPECT_EQ(sqlite3_column_int(s, 2), cam->width);
@@ -162,7 +163,8 @@ TEST(ColmapDatabase, RoundTripMatchesTheSession) {
       if (id1 >= id2) continue;
       for (size_t a = 0; a < ids1.size(); ++a) {
         for (size_t b = 0; b < ids2.size(); ++b) {
-          if (ids1[a] == ids2[b] && std::get<2>(ids1[a]).rfind("rim_", 0) != 0) expected_pairs[id1 * 2147483647 + id2].emplace(a, b);
+          if (ids1[a] == ids2[b] && std::get<2>(ids1[a]).rfind("rim_", 0) != 0)
+            expected_pairs[id1 * 2147483647 + id2].emplace(a, b);
         }
       }
     }
@@ -292,7 +294,7 @@ TEST(ColmapPoints3D, MalformedInputIsAnInputError) {
   AtomicWriteFile(tmp.path() / "points3D.txt", "1 0 nan 0 0 0 0 0.5 3 1\n");
   EXPECT_THROW(ReadColmapPoints3D(tmp.path()), InputError);
   fs::remove(tmp.path() / "points3D.txt");
-  EXPECT_THROW(ReadColmapPoints3D(tmp.path()), InputError);  // neither file
+  EXPECT_THROW(ReadColmapPoints3D(tmp.path()), InputError);                            // neither file
   AtomicWriteFile(tmp.path() / "points3D.bin", std::string("\x05\0\0\0\0\0\0\0", 8));  // count past the end
   EXPECT_THROW(ReadColmapPoints3D(tmp.path()), InputError);
 }

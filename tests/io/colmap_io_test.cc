@@ -27,8 +27,8 @@ using test_support::TempDir;
 
 // Blank images of the fixture's size for every NAME in images.txt.
 void WriteFixtureImages(const fs::path& dir) {
-  for (const char* name : {"frame_001.png", "frame_002.png", "frame_003.png", "sub/frame_004.png",
-                           "frame_005.png", "frame_006.png"}) {
+  for (const char* name :
+       {"frame_001.png", "frame_002.png", "frame_003.png", "sub/frame_004.png", "frame_005.png", "frame_006.png"}) {
     fs::create_directories((dir / name).parent_path());
     ASSERT_TRUE(cv::imwrite((dir / name).string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(40, 90, 30))));
   }
@@ -58,7 +58,11 @@ TEST(ColmapIo, FixturePosesAreTheInverseOfCamFromWorld) {
   EXPECT_EQ(s.provenance.at("model"), fs::absolute(kFixture).lexically_normal().string());
   ASSERT_EQ(s.views.size(), 6u);
   // Camera centre C = -R^T t, worked out by hand from the fixture's lines.
-  struct Expected { int64_t id; Eigen::Matrix3d r_cw; Eigen::Vector3d centre; };
+  struct Expected {
+    int64_t id;
+    Eigen::Matrix3d r_cw;
+    Eigen::Vector3d centre;
+  };
   const double h = std::sqrt(0.5);
   Eigen::Matrix3d r1 = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d r2;
@@ -77,8 +81,7 @@ TEST(ColmapIo, FixturePosesAreTheInverseOfCamFromWorld) {
     const View* v = s.FindView(e.id);
     ASSERT_NE(v, nullptr);
     EXPECT_LT((v->world_from_cam.translation - e.centre).norm(), 1e-12) << "view " << e.id;
-    EXPECT_LT((v->world_from_cam.rotation.toRotationMatrix() - e.r_cw.transpose()).norm(), 1e-12)
-        << "view " << e.id;
+    EXPECT_LT((v->world_from_cam.rotation.toRotationMatrix() - e.r_cw.transpose()).norm(), 1e-12) << "view " << e.id;
     EXPECT_EQ(v->camera_id, e.id);
     EXPECT_FALSE(v->pose_covariance);
   }
@@ -102,16 +105,14 @@ TEST(ColmapIo, CameraModelsMapToSessionModels) {
   EXPECT_EQ(c3->distortion, (std::array<double, 5>{-0.05, 0, 0, 0, 0}));
   EXPECT_EQ(s.FindCamera(4)->distortion, (std::array<double, 5>{-0.1, 0.02, 0, 0, 0}));
   EXPECT_EQ(s.FindCamera(5)->distortion, (std::array<double, 5>{-0.08, 0.015, 0.001, -0.0005, 0}));
-  EXPECT_EQ(s.FindCamera(6)->distortion,
-            (std::array<double, 5>{-0.08, 0.015, 0.001, -0.0005, 0.003}));
+  EXPECT_EQ(s.FindCamera(6)->distortion, (std::array<double, 5>{-0.08, 0.015, 0.001, -0.0005, 0.003}));
   EXPECT_EQ(s.FindCamera(6)->cx, 32.0);
   EXPECT_EQ(s.FindCamera(6)->width, 64);
 }
 
 // COLMAP's projection (src/colmap/sensor/models.h), in COLMAP's pixel
 // convention, written out per model from its parameter list.
-Eigen::Vector2d ColmapProject(const std::string& model, const std::vector<double>& p,
-                              const Eigen::Vector3d& cam) {
+Eigen::Vector2d ColmapProject(const std::string& model, const std::vector<double>& p, const Eigen::Vector3d& cam) {
   const double u = cam.x() / cam.z(), v = cam.y() / cam.z();
   const double u2 = u * u, v2 = v * v, uv = u * v, r2 = u2 + v2;
   double fx, fy, cx, cy, du = 0, dv = 0;
@@ -135,8 +136,7 @@ Eigen::Vector2d ColmapProject(const std::string& model, const std::vector<double
       dv = v * radial + 2 * p[7] * uv + p[6] * (r2 + 2 * v2);
     } else if (model == "FULL_OPENCV") {
       const double r4 = r2 * r2, r6 = r4 * r2;
-      const double radial = (1 + p[4] * r2 + p[5] * r4 + p[8] * r6) /
-                            (1 + p[9] * r2 + p[10] * r4 + p[11] * r6);
+      const double radial = (1 + p[4] * r2 + p[5] * r4 + p[8] * r6) / (1 + p[9] * r2 + p[10] * r4 + p[11] * r6);
       du = u * radial + 2 * p[6] * uv + p[7] * (r2 + 2 * u2) - u;
       dv = v * radial + 2 * p[7] * uv + p[6] * (r2 + 2 * v2) - v;
     }
@@ -154,7 +154,8 @@ TEST(ColmapIo, AllModelsProjectLikeColmapAfterTheHalfPixelShift) {
   const std::vector<Eigen::Vector3d> points_cam = {{0.21, -0.14, 1.0}, {-0.3, 0.25, 1.4}, {0.0, 0.0, 2.0}};
   for (const ColmapImage& image : images) {
     const ColmapCamera* colmap_cam = nullptr;
-    for (const ColmapCamera& c : cameras) if (c.id == image.camera_id) colmap_cam = &c;
+    for (const ColmapCamera& c : cameras)
+      if (c.id == image.camera_id) colmap_cam = &c;
     ASSERT_NE(colmap_cam, nullptr);
     const Eigen::Matrix3d r_cw = image.cam_from_world_rotation.toRotationMatrix();
     const Eigen::Vector3d t_cw = image.cam_from_world_translation;
@@ -165,8 +166,7 @@ TEST(ColmapIo, AllModelsProjectLikeColmapAfterTheHalfPixelShift) {
       const auto px = ProjectWorldPoint(*s.FindCamera(view->camera_id), view->world_from_cam, world);
       ASSERT_TRUE(px);
       EXPECT_LT((*px - (colmap_px - Eigen::Vector2d(0.5, 0.5))).norm(), 1e-9)
-          << colmap_cam->model << ": seereach " << px->transpose() << ", COLMAP "
-          << colmap_px.transpose();
+          << colmap_cam->model << ": seereach " << px->transpose() << ", COLMAP " << colmap_px.transpose();
     }
   }
 }
@@ -353,17 +353,16 @@ TEST_P(ColmapRoundTrip, ExportThenImportIsLossless) {
   ExpectSameSession(original, LoadSession(io.output_dir));
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Sessions, ColmapRoundTrip,
-    ::testing::Values(RoundTripCase{1, CameraModelType::kPinhole, 0.0, "PINHOLE"},
-                      RoundTripCase{2, CameraModelType::kPinhole, 0.0, "PINHOLE"},
-                      RoundTripCase{3, CameraModelType::kPinhole, 0.0, "PINHOLE"},
-                      RoundTripCase{1, CameraModelType::kOpenCV, 0.0, "OPENCV"},
-                      RoundTripCase{4, CameraModelType::kOpenCV, 0.0, "OPENCV"},
-                      RoundTripCase{7, CameraModelType::kOpenCV, 0.0, "OPENCV"},
-                      RoundTripCase{5, CameraModelType::kOpenCV, 0.004, "FULL_OPENCV"},
-                      RoundTripCase{6, CameraModelType::kOpenCVFisheye, 0.0, "OPENCV_FISHEYE"},
-                      RoundTripCase{8, CameraModelType::kFov, 0.0, "FOV"}));
+INSTANTIATE_TEST_SUITE_P(Sessions, ColmapRoundTrip,
+                         ::testing::Values(RoundTripCase{1, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                                           RoundTripCase{2, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                                           RoundTripCase{3, CameraModelType::kPinhole, 0.0, "PINHOLE"},
+                                           RoundTripCase{1, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                                           RoundTripCase{4, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                                           RoundTripCase{7, CameraModelType::kOpenCV, 0.0, "OPENCV"},
+                                           RoundTripCase{5, CameraModelType::kOpenCV, 0.004, "FULL_OPENCV"},
+                                           RoundTripCase{6, CameraModelType::kOpenCVFisheye, 0.0, "OPENCV_FISHEYE"},
+                                           RoundTripCase{8, CameraModelType::kFov, 0.0, "FOV"}));
 
 TEST(ColmapIo, ImagesTextParsesPointsAndNormalisesNearUnitQuaternions) {
   TempDir tmp;

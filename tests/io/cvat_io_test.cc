@@ -112,8 +112,9 @@ TEST(CvatXml, MalformedXmlNamesTheLine) {
 // it: skeleton labels bunch and leaf, pixel corners at (0, 0) (so +0.5),
 // track ids as attributes.
 std::string SampleAsCvat(const Session& s) {
-  std::string xml = "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n"
-                    "  <meta><task><labels>\n";
+  std::string xml =
+      "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n"
+      "  <meta><task><labels>\n";
   for (const KeypointCategory& c : s.annotations->categories) {
     xml += "    <label><name>" + c.name + "</name><type>skeleton</type></label>\n";
     for (const std::string& k : c.keypoint_names) {
@@ -132,7 +133,8 @@ std::string SampleAsCvat(const Session& s) {
       for (size_t k = 0; k < a.keypoints.size(); ++k) {
         const Keypoint& kp = a.keypoints[k];
         char buf[160];
-        std::snprintf(buf, sizeof buf, "      <points label=\"%s\" outside=\"%d\" occluded=\"%d\" points=\"%.17g,%.17g\"/>\n",
+        std::snprintf(buf, sizeof buf,
+                      "      <points label=\"%s\" outside=\"%d\" occluded=\"%d\" points=\"%.17g,%.17g\"/>\n",
                       c->keypoint_names[k].c_str(), kp.visibility == 0, kp.visibility == 1, kp.x + 0.5, kp.y + 0.5);
         xml += buf;
       }

@@ -11,18 +11,18 @@
 #include <numbers>
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <sqlite3.h>
 
 #include "core/atomic_file.h"
 #include "core/camera_model.h"
 #include "core/error.h"
 #include "core/json.h"
-#include "io/ros2_bag.h"
-#include "io/ros2_import.h"
 #include "core/session.h"
 #include "core/session_validate.h"
+#include "io/ros2_bag.h"
+#include "io/ros2_import.h"
 #include "tests/support/fixtures.h"
 #include "tests/support/temp_dir.h"
 
@@ -167,9 +167,9 @@ void WriteBag(const fs::path& dir, const std::vector<std::pair<std::string, std:
   }
   ASSERT_EQ(sqlite3_exec(db, "BEGIN", nullptr, nullptr, nullptr), SQLITE_OK);  // one commit, as rosbag2 batches
   sqlite3_stmt* stmt = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(db, "INSERT INTO messages(topic_id, timestamp, data) VALUES(?1, ?2, ?3)", -1, &stmt,
-                               nullptr),
-            SQLITE_OK);
+  ASSERT_EQ(
+      sqlite3_prepare_v2(db, "INSERT INTO messages(topic_id, timestamp, data) VALUES(?1, ?2, ?3)", -1, &stmt, nullptr),
+      SQLITE_OK);
   for (const BagMessage& m : messages) {
     int64_t topic_id = 0;
     for (size_t i = 0; i < topics.size(); ++i) {
@@ -296,7 +296,8 @@ TEST(Ros2Tf, InterpolatesAndComposesAsTheClosedForm) {
   const std::optional<Pose> p = tf.Lookup("map", "cam", 250000000, &why);
   ASSERT_TRUE(p) << why;
   const double t = 0.25;
-  const Eigen::Vector3d expect_t = Eigen::Vector3d(5, 0, 0) + Eigen::Vector3d(t, 2 * t, 0) + rz(0.5 * t) * Eigen::Vector3d(0.1, 0, 0.3);
+  const Eigen::Vector3d expect_t =
+      Eigen::Vector3d(5, 0, 0) + Eigen::Vector3d(t, 2 * t, 0) + rz(0.5 * t) * Eigen::Vector3d(0.1, 0, 0.3);
   const Eigen::Quaterniond expect_q = rz(0.5 * t) * q_cam;
   EXPECT_LT((p->translation - expect_t).norm(), 1e-12);
   EXPECT_LT(p->rotation.angularDistance(expect_q), 1e-12);
@@ -531,7 +532,9 @@ TEST(Ros2RealBags, ImportOnEvoRealTfComposesTheChain) {
   }
   TempDir temp;
   WriteBag(temp.path() / "bag",
-           {{"/tf_static", kRosTfMessageType}, {"/tf", kRosTfMessageType}, {"/cam/image_raw", kRosImageType},
+           {{"/tf_static", kRosTfMessageType},
+            {"/tf", kRosTfMessageType},
+            {"/cam/image_raw", kRosImageType},
             {"/cam/camera_info", kRosCameraInfoType}},
            messages);
   Ros2ImportOptions o;
@@ -594,8 +597,9 @@ struct SyntheticBag {
   std::string depth_encoding = "16UC1";
 
   void Build() {
-    messages.push_back({"/tf_static", kT0, EncodeTf({{kT0, "base_link", "cam_optical_frame", CamInBase().translation,
-                                                      CamInBase().rotation}})});
+    messages.push_back(
+        {"/tf_static", kT0,
+         EncodeTf({{kT0, "base_link", "cam_optical_frame", CamInBase().translation, CamInBase().rotation}})});
     for (int k = 0; k <= 10; ++k) {
       const double t = 0.1 * k;
       const int64_t ns = kT0 + static_cast<int64_t>(k) * 100000000;
@@ -606,10 +610,12 @@ struct SyntheticBag {
       const int64_t ns = kT0 + static_cast<int64_t>(std::llround(image_times[i] * 1e9));
       const std::string& e = encodings[i];
       const uint32_t step = (e == "mono8" ? kW : 3 * kW) + 4;  // padded rows
-      messages.push_back({"/cam/color/camera_info", ns, EncodeCameraInfo(ns, "cam_optical_frame", kW, kH, Intrinsics{})});
-      messages.push_back({"/cam/color/image_raw", ns,
-                          EncodeImage(ns, "cam_optical_frame", kW, kH, e, step, ColourData(static_cast<int>(i), e, step),
-                                      /*little_endian=*/i % 2 == 0)});
+      messages.push_back(
+          {"/cam/color/camera_info", ns, EncodeCameraInfo(ns, "cam_optical_frame", kW, kH, Intrinsics{})});
+      messages.push_back(
+          {"/cam/color/image_raw", ns,
+           EncodeImage(ns, "cam_optical_frame", kW, kH, e, step, ColourData(static_cast<int>(i), e, step),
+                       /*little_endian=*/i % 2 == 0)});
       std::vector<uint8_t> depth;
       const bool f32 = depth_encoding == "32FC1";
       for (int y = 0; y < kH; ++y) {
@@ -627,9 +633,9 @@ struct SyntheticBag {
           }
         }
       }
-      messages.push_back({"/cam/depth/image_rect", ns + 2000000,  // 2 ms after the colour image
-                          EncodeImage(ns + 2000000, "cam_optical_frame", kW, kH, depth_encoding, kW * (f32 ? 4 : 2),
-                                      depth)});
+      messages.push_back(
+          {"/cam/depth/image_rect", ns + 2000000,  // 2 ms after the colour image
+           EncodeImage(ns + 2000000, "cam_optical_frame", kW, kH, depth_encoding, kW * (f32 ? 4 : 2), depth)});
     }
   }
 };
@@ -724,7 +730,8 @@ TEST(Ros2Import, PosesFromTheTfChainMatchTheClosedFormAndImagesRoundTrip) {
       ASSERT_EQ(depth.type(), CV_16UC1);
       for (int y = 0; y < kH; ++y) {
         for (int x = 0; x < kW; ++x) {
-          const int expect_mm = depth_encoding == "32FC1" && x == 0 && y == 0 ? 0 : 500 + 10 * x + 100 * y + static_cast<int>(i);
+          const int expect_mm =
+              depth_encoding == "32FC1" && x == 0 && y == 0 ? 0 : 500 + 10 * x + 100 * y + static_cast<int>(i);
           ASSERT_EQ(depth.at<uint16_t>(y, x), expect_mm) << depth_encoding << " " << x << "," << y;
         }
       }
@@ -827,20 +834,29 @@ TEST(Ros2Import, BadBagsAreClearErrorsAndWriteNothing) {
     };
   };
   const std::vector<Case> cases = {
-      {"image before the first transform", [](SyntheticBag* b) { b->image_times[0] = -0.2; }, nullptr,
+      {"image before the first transform",
+       [](SyntheticBag* b) { b->image_times[0] = -0.2; },
+       nullptr,
        {"topic /cam/color/image_raw message 0", "field header.stamp", "odom -> base_link has no sample around",
         "before the first"}},
-      {"unknown encoding", [](SyntheticBag* b) { b->encodings[1] = "yuv422"; }, nullptr,
+      {"unknown encoding",
+       [](SyntheticBag* b) { b->encodings[1] = "yuv422"; },
+       nullptr,
        {"topic /cam/color/image_raw message 1", "field encoding", "'yuv422' is not read"}},
-      {"truncated image message", nullptr,
+      {"truncated image message",
+       nullptr,
        edit("/cam/color/image_raw", kT0 + 500000000, [](BagMessage* m) { m->data.resize(m->data.size() - 7); }),
        {"topic /cam/color/image_raw message 2", "field data", "truncated"}},
-      {"truncated tf message", nullptr, edit("/tf", kT0 + 300000000, [](BagMessage* m) { m->data.resize(90); }),
+      {"truncated tf message",
+       nullptr,
+       edit("/tf", kT0 + 300000000, [](BagMessage* m) { m->data.resize(90); }),
        {"topic /tf message 3", "field transforms[0].transform.rotation.", "truncated"}},
-      {"camera frame not in the tf tree", nullptr,
+      {"camera frame not in the tf tree",
+       nullptr,
        [](SyntheticBag* b) { std::erase_if(b->messages, [](const BagMessage& m) { return m.topic == "/tf_static"; }); },
        {"camera frame 'cam_optical_frame' is not in the tf tree"}},
-      {"fisheye calibration with five coefficients", nullptr,
+      {"fisheye calibration with five coefficients",
+       nullptr,
        [](SyntheticBag* b) {
          Intrinsics fisheye;
          fisheye.model = "equidistant";
@@ -852,7 +868,8 @@ TEST(Ros2Import, BadBagsAreClearErrorsAndWriteNothing) {
          }
        },
        {"topic /cam/color/camera_info message 0", "field d", "equidistant has 4 coefficients, D has 5"}},
-      {"unknown distortion model", nullptr,
+      {"unknown distortion model",
+       nullptr,
        [](SyntheticBag* b) {
          Intrinsics other;
          other.model = "double_sphere";

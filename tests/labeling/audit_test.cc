@@ -148,22 +148,28 @@ void WriteFixture(const fs::path& session_dir, const fs::path& labels_dir, const
                     {"stopped_by", "reach"},
                     {"distance_m", Json::array({0.6, 0.2})},
                     {"visible_fraction", Json::array({1.0, 1.0})}};
-      Json vb{{"bunch_id", 0},     {"d_m", 0.6}, {"sign", c.true_sign}, {"leaves", Json::array()},
-              {"raycast", raycast}, {"criterion_agrees_with_raycast", true}, {"d_star_min_m", nullptr},
-              {"s_phys", s_phys},  {"lobed_polygon_sign", c.true_sign}, {"approach", approach}};
-      views.push_back(Json{{"view_id", c.view_id},
-                           {"target_bunch_id", 0},
-                           {"true_world_from_cam",
-                            Json{{"rotation_wxyz", Json::array({1, 0, 0, 0})}, {"translation_m", Vec3(0, 0, 0)}}},
-                           {"bunches", Json::array({vb})}});
+      Json vb{{"bunch_id", 0},           {"d_m", 0.6},         {"sign", c.true_sign},
+              {"leaves", Json::array()}, {"raycast", raycast}, {"criterion_agrees_with_raycast", true},
+              {"d_star_min_m", nullptr}, {"s_phys", s_phys},   {"lobed_polygon_sign", c.true_sign},
+              {"approach", approach}};
+      views.push_back(Json{
+          {"view_id", c.view_id},
+          {"target_bunch_id", 0},
+          {"true_world_from_cam", Json{{"rotation_wxyz", Json::array({1, 0, 0, 0})}, {"translation_m", Vec3(0, 0, 0)}}},
+          {"bunches", Json::array({vb})}});
     }
     gt["views"] = views;
     const Json zero3 = Json::array({Json::array({0, 0, 0}), Json::array({0, 0, 0}), Json::array({0, 0, 0})});
-    gt["summary"] = Json{{"view_bunch_pairs", cases.size()}, {"helps", 0}, {"hurts", 0}, {"none", 0},
-                         {"criterion_raycast_disagreements", 0}, {"sign_order", Json::array({1, -1, 0})},
-                         {"criterion_vs_s_phys", zero3}, {"lobed_polygon_vs_s_phys", zero3}};
-    gt["s_phys_options"] = Json{{"v_min", 0.95}, {"min_distances", 32}, {"max_step_m", 0.02},
-                                {"obstacle_clearance_m", 0.01}};
+    gt["summary"] = Json{{"view_bunch_pairs", cases.size()},
+                         {"helps", 0},
+                         {"hurts", 0},
+                         {"none", 0},
+                         {"criterion_raycast_disagreements", 0},
+                         {"sign_order", Json::array({1, -1, 0})},
+                         {"criterion_vs_s_phys", zero3},
+                         {"lobed_polygon_vs_s_phys", zero3}};
+    gt["s_phys_options"] =
+        Json{{"v_min", 0.95}, {"min_distances", 32}, {"max_step_m", 0.02}, {"obstacle_clearance_m", 0.01}};
     WriteJsonFile(session_dir / kGroundTruthFileName, gt);
   }
 
@@ -416,7 +422,8 @@ TEST(Svg, MarksAreCountedAndTextEscaped) {
   plot.AddLine(0, 0, 1, 1, "#00ff00");
   const std::string out = plot.Render();
   size_t marks = 0;
-  for (size_t pos = out.find("class=\"mark\""); pos != std::string::npos; pos = out.find("class=\"mark\"", pos + 1)) ++marks;
+  for (size_t pos = out.find("class=\"mark\""); pos != std::string::npos; pos = out.find("class=\"mark\"", pos + 1))
+    ++marks;
   EXPECT_EQ(marks, 4u);
   EXPECT_NE(out.find("a &lt;title&gt;"), std::string::npos);
   EXPECT_NE(out.find("<title>tip &amp; more</title>"), std::string::npos);

@@ -156,11 +156,11 @@ TEST(Belief, ZeroCovarianceGivesTheCriterionOnTheMeans) {
     std::vector<std::pair<Eigen::Vector3d, double>> leaves;
   };
   const std::vector<Case> cases = {
-      {{{Eigen::Vector3d(0.01, 0.0, 0.6), 0.04}}},                                   // near-axis
-      {{{Eigen::Vector3d(0.045, 0.0, 0.7), 0.04}}},                                  // lateral, L = 0.1: d* = 0.171
-      {{{Eigen::Vector3d(0.045, 0.0, 0.1), 0.04}}},                                  // lateral, L = 0.7: d* = 1.2
-      {{{Eigen::Vector3d(0.2, 0.0, 0.6), 0.04}}},                                    // distant
-      {{{Eigen::Vector3d(0.0, 0.0, 0.9), 0.04}}},                                    // behind the target
+      {{{Eigen::Vector3d(0.01, 0.0, 0.6), 0.04}}},   // near-axis
+      {{{Eigen::Vector3d(0.045, 0.0, 0.7), 0.04}}},  // lateral, L = 0.1: d* = 0.171
+      {{{Eigen::Vector3d(0.045, 0.0, 0.1), 0.04}}},  // lateral, L = 0.7: d* = 1.2
+      {{{Eigen::Vector3d(0.2, 0.0, 0.6), 0.04}}},    // distant
+      {{{Eigen::Vector3d(0.0, 0.0, 0.9), 0.04}}},    // behind the target
       {{{Eigen::Vector3d(0.045, 0.0, 0.7), 0.04}, {Eigen::Vector3d(0.0, 0.01, 0.5), 0.03}}},  // helps + hurts
   };
   for (size_t i = 0; i < cases.size(); ++i) {
@@ -247,8 +247,8 @@ TEST(Belief, LateralLeafAtDStarWithSymmetricRadiusNoiseSplitsEvenly) {
 // a Gaussian X with var (κ−1)² σ_b² + κ² σ_p² − 2 κ (κ−1) c, c = Cov(p, b):
 //   P(+1) = Φ((d − κ L0) / sd(X)).
 double ClosedFormPPlus(double d, double L0, double kappa, double sigma_b, double sigma_p, double c) {
-  const double var = std::pow(kappa - 1, 2) * sigma_b * sigma_b + kappa * kappa * sigma_p * sigma_p -
-                     2 * kappa * (kappa - 1) * c;
+  const double var =
+      std::pow(kappa - 1, 2) * sigma_b * sigma_b + kappa * kappa * sigma_p * sigma_p - 2 * kappa * (kappa - 1) * c;
   return 0.5 * std::erfc(-(d - kappa * L0) / std::sqrt(var) / std::sqrt(2.0));
 }
 
@@ -385,8 +385,8 @@ TEST(Belief, TargetsOutsideTheImageGetNoEntry) {
   Reconstruction recon;
   recon.session_id = session.session_id;
   recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
-  recon.bunches.push_back(Bunch(2, Eigen::Vector3d(2.0, 0, 0.8)));   // far right of the image
-  recon.bunches.push_back(Bunch(3, Eigen::Vector3d(0, 0, -0.8)));    // behind the camera
+  recon.bunches.push_back(Bunch(2, Eigen::Vector3d(2.0, 0, 0.8)));  // far right of the image
+  recon.bunches.push_back(Bunch(3, Eigen::Vector3d(0, 0, -0.8)));   // behind the camera
   const Belief belief = ComputeBelief(session, recon, CutZone(0.012), Options(4));
   ASSERT_EQ(belief.entries.size(), 1u);
   EXPECT_EQ(belief.entries[0].bunch_instance_id, 1);
@@ -444,8 +444,8 @@ TEST(Belief, AxisOffsetIsTheRelativeOffsetOfTheLeafNearestTheAxisBoundary) {
   recon.session_id = session.session_id;
   recon.bunches.push_back(Bunch(1, Eigen::Vector3d(0, 0, 0.8)));
   // Near-axis: ΔL = 0.01, r_L = 0.04 → −0.75. Lateral: ΔL = 0.045, r_L = 0.04 → +0.125 (closer to 0).
-  for (const auto& [id, p] : std::vector<std::pair<int64_t, Eigen::Vector3d>>{{100, {0.01, 0.0, 0.6}},
-                                                                              {101, {0.045, 0.0, 0.7}}}) {
+  for (const auto& [id, p] :
+       std::vector<std::pair<int64_t, Eigen::Vector3d>>{{100, {0.01, 0.0, 0.6}}, {101, {0.045, 0.0, 0.7}}}) {
     LeafDisk leaf = Leaf(id, p, 0.04);
     leaf.may_occlude.push_back(Occlusion(1));
     recon.leaves.push_back(leaf);
@@ -578,9 +578,8 @@ TEST(Belief, SamplesFileRoundTripsAndMismatchesAreNamed) {
 
   const BeliefEntry& third = belief.entries[2];
   const std::vector<BeliefEntrySamples> one = BeliefSamplesFromBytes(
-      bytes, belief, "samples.bin", [&](int64_t view, int64_t bunch) {
-        return view == third.view_id && bunch == third.bunch_instance_id;
-      });
+      bytes, belief, "samples.bin",
+      [&](int64_t view, int64_t bunch) { return view == third.view_id && bunch == third.bunch_instance_id; });
   EXPECT_TRUE(one[0].weight.empty());
   EXPECT_EQ(one[2].weight, written[2].weight);
   EXPECT_EQ(one[2].L, written[2].L);
@@ -595,8 +594,8 @@ TEST(Belief, SamplesFileRoundTripsAndMismatchesAreNamed) {
     return std::string("no error");
   };
   EXPECT_EQ(error_of(bytes.substr(0, bytes.size() - 1), belief).find("file is truncated"), 0u);
-  EXPECT_NE(error_of(bytes + "x", belief).find("has bytes after the last entry (at byte " +
-                                                   std::to_string(bytes.size()) + ")"),
+  EXPECT_NE(error_of(bytes + "x", belief)
+                .find("has bytes after the last entry (at byte " + std::to_string(bytes.size()) + ")"),
             std::string::npos);
   std::string magic = bytes;
   magic[0] = 'X';
@@ -677,7 +676,8 @@ TEST(Belief, DepthOutlineApproachStopsInFrontOfALeafDiskOnTheLine) {
   // Leaf C at L_C from the target: its disk (r 5 cm about x = 3 cm) crosses
   // the axis, its outline (a small circle at x = 7.5 cm) hides nothing.
   auto stopper = [](double l_c) {
-    return OutlinedLeaf(101, Eigen::Vector3d(0.03, 0, 1.0 - l_c), 0.05, Eigen::Vector3d(0.075, 0, 1.0 - l_c), 0.005, 16);
+    return OutlinedLeaf(101, Eigen::Vector3d(0.03, 0, 1.0 - l_c), 0.05, Eigen::Vector3d(0.075, 0, 1.0 - l_c), 0.005,
+                        16);
   };
   BeliefOptions options = Options(16);
   options.occluder_model = OccluderModel::kDepthOutline;
@@ -763,11 +763,11 @@ TEST(Belief, DepthOutlineIsIdenticalForAnyThreadCount) {
     // A hider near each bunch's axis and a stopper whose disk crosses it,
     // both uncertain, so the samples differ in sign and in stop.
     const double x = 0.1 * (i - 1);
-    LeafDisk hider = OutlinedLeaf(100 + i, Eigen::Vector3d(x + 0.036, 0, 0.8), 0.03, Eigen::Vector3d(x + 0.036, 0, 0.8),
-                                  0.03, 64);
+    LeafDisk hider =
+        OutlinedLeaf(100 + i, Eigen::Vector3d(x + 0.036, 0, 0.8), 0.03, Eigen::Vector3d(x + 0.036, 0, 0.8), 0.03, 64);
     hider.covariance = Matrix7d::Identity() * 4e-6;
-    LeafDisk stopper = OutlinedLeaf(200 + i, Eigen::Vector3d(x + 0.03, 0, 0.55), 0.05,
-                                    Eigen::Vector3d(x + 0.075, 0, 0.55), 0.005, 16);
+    LeafDisk stopper =
+        OutlinedLeaf(200 + i, Eigen::Vector3d(x + 0.03, 0, 0.55), 0.05, Eigen::Vector3d(x + 0.075, 0, 0.55), 0.005, 16);
     stopper.covariance = Matrix7d::Identity() * 4e-6;
     recon.leaves.push_back(hider);
     recon.leaves.push_back(stopper);
@@ -835,8 +835,8 @@ TEST(Belief, ExactGeometryLabelsEqualTheGroundTruthSigns) {
   // Every ground-truth pair has a label, and both signs occur.
   EXPECT_EQ(compared, static_cast<int>(truth.size()));
   RecordProperty("compared", compared);
-  std::printf("exact geometry: %d view x bunch pairs, truth -1: %d, 0: %d, +1: %d\n", compared, by_sign[-1],
-              by_sign[0], by_sign[1]);
+  std::printf("exact geometry: %d view x bunch pairs, truth -1: %d, 0: %d, +1: %d\n", compared, by_sign[-1], by_sign[0],
+              by_sign[1]);
   EXPECT_GT(by_sign[-1] + by_sign[1], 0);
   EXPECT_GT(by_sign[0], 0);
 }

@@ -42,8 +42,8 @@ TEST(Calibration, UnevenSizesUseFloorOfRankTimesBinsOverN) {
   EXPECT_EQ(r.bins[0].count, 3);  // 0.1 0.2 0.3 with outcomes 0 0 1
   EXPECT_EQ(r.bins[1].count, 2);  // 0.4 0.6 with 0 1
   EXPECT_EQ(r.bins[2].count, 2);  // 0.7 0.9 with 1 1
-  const double expected = 3.0 / 7 * std::abs(0.2 - 1.0 / 3) + 2.0 / 7 * std::abs(0.5 - 0.5) +
-                          2.0 / 7 * std::abs(0.8 - 1.0);
+  const double expected =
+      3.0 / 7 * std::abs(0.2 - 1.0 / 3) + 2.0 / 7 * std::abs(0.5 - 0.5) + 2.0 / 7 * std::abs(0.8 - 1.0);
   EXPECT_NEAR(r.ece, expected, 1e-15);
 }
 

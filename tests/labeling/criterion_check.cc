@@ -16,8 +16,7 @@ int main(int argc, char** argv) {
   CLI::App app{"Compare the approach-effect criterion with ray casting on random disk scenes."};
   app.add_option("--configs", options.num_configs, "number of random configurations");
   app.add_option("--seed", options.seed, "random seed");
-  app.add_option("--interior-samples", options.num_interior_samples,
-                 "equal-area target samples per ray cast");
+  app.add_option("--interior-samples", options.num_interior_samples, "equal-area target samples per ray cast");
   app.add_option("--rim-samples", options.num_rim_samples, "rim samples per ray cast");
   app.add_option("--band", options.band, "relative band around d* excluded from agreement");
   app.add_option("--step", options.approach_step, "approach step factor for the area statistic");

@@ -40,12 +40,10 @@ Config DrawConfig(uint64_t seed, int index) {
     config.L_m = rng.Uniform(0.02, 0.6);
     // 1 - U lies in (0, 1], so d is in (L, 2] and never equals L.
     config.d_m = config.L_m + (1.0 - rng.Uniform()) * (2.0 - config.L_m);
-    const bool lateral = config.delta_L_m > config.r_L_m &&
-                         config.delta_L_m < config.r_B_m + config.r_L_m;
+    const bool lateral = config.delta_L_m > config.r_L_m && config.delta_L_m < config.r_B_m + config.r_L_m;
     const bool near_onset = rng.Bernoulli(0.5);
     if (lateral && near_onset) {
-      const double d_star =
-          config.r_B_m * config.L_m / (config.r_B_m + config.r_L_m - config.delta_L_m);
+      const double d_star = config.r_B_m * config.L_m / (config.r_B_m + config.r_L_m - config.delta_L_m);
       if (d_star < 2.0) {
         const double d = d_star * rng.Uniform(0.9, 1.1);
         config.d_m = std::clamp(d, std::nextafter(config.L_m, 3.0), 2.0);
@@ -80,14 +78,10 @@ Config DrawConfig(uint64_t seed, int index) {
 
 RegimeCounts* CountsFor(CriterionStudySummary* summary, LeafRegime regime) {
   switch (regime) {
-    case LeafRegime::kNearAxis:
-      return &summary->near_axis;
-    case LeafRegime::kLateral:
-      return &summary->lateral;
-    case LeafRegime::kDistant:
-      return &summary->distant;
-    default:
-      return &summary->not_candidate;
+    case LeafRegime::kNearAxis: return &summary->near_axis;
+    case LeafRegime::kLateral: return &summary->lateral;
+    case LeafRegime::kDistant: return &summary->distant;
+    default: return &summary->not_candidate;
   }
 }
 
@@ -133,9 +127,7 @@ std::string FormatCounts(const char* name, const RegimeCounts& c) {
 }
 
 std::string FormatGrowth(const char* name, const AreaGrowthStats& g, double step) {
-  const auto percent = [](int part, int whole) {
-    return whole > 0 ? 100.0 * part / whole : 0.0;
-  };
+  const auto percent = [](int part, int whole) { return whole > 0 ? 100.0 * part / whole : 0.0; };
   std::string text = fmt::format(
       "  {}: {} lateral cases occluded at d; step d -> {:.4g} d\n"
       "    occluded area grows (closed form): {} ({:.2f} %, 1 in {:.1f}), max growth {:.4f} % "
@@ -150,8 +142,8 @@ std::string FormatGrowth(const char* name, const AreaGrowthStats& g, double step
     text += fmt::format(
         "    largest growth at r_B {:.4f} m, r_L {:.4f} m, dL {:.4f} m, L {:.4f} m, d {:.4f} m, "
         "d* {:.4f} m\n",
-        g.max_growth_r_B_m, g.max_growth_r_L_m, g.max_growth_delta_L_m, g.max_growth_L_m,
-        g.max_growth_d_m, g.max_growth_d_star_m);
+        g.max_growth_r_B_m, g.max_growth_r_L_m, g.max_growth_delta_L_m, g.max_growth_L_m, g.max_growth_d_m,
+        g.max_growth_d_star_m);
   }
   return text;
 }
@@ -171,8 +163,7 @@ bool CriterionStudyOptions::IsValid(std::string* error) const {
     *error = "approach_step must be in (0, 1)";
     return false;
   }
-  if (near_axis_steps < 0 || near_axis_full_casts < 0 ||
-      !(near_axis_ratio > 0.0 && near_axis_ratio < 1.0)) {
+  if (near_axis_steps < 0 || near_axis_full_casts < 0 || !(near_axis_ratio > 0.0 && near_axis_ratio < 1.0)) {
     *error = "near_axis_steps and near_axis_full_casts must be >= 0, near_axis_ratio in (0, 1)";
     return false;
   }
@@ -193,33 +184,31 @@ CriterionStudySummary RunCriterionStudy(const CriterionStudyOptions& options) {
   CriterionStudySummary summary;
   for (int i = 0; i < options.num_configs; ++i) {
     const Config config = DrawConfig(options.seed, i);
-    const LeafGeometry geometry = ComputeLeafGeometry(
-        config.camera_world, config.scene.target_center_world, config.scene.leaf_center_world);
+    const LeafGeometry geometry =
+        ComputeLeafGeometry(config.camera_world, config.scene.target_center_world, config.scene.leaf_center_world);
     const SignResult result = EvaluateLeaf(geometry, config.r_B_m, config.r_L_m);
     SEEREACH_CHECK(result.status == CriterionStatus::kOk, CriterionStatusName(result.status));
 
     const DiskRaycastResult cast = RaycastDiskTarget(config.scene, config.camera_world, samples);
     const bool criterion_clear = !result.occluded;
     const bool agree = criterion_clear == cast.clear();
-    const bool in_band = result.has_d_star &&
-                         std::abs(config.d_m - result.d_star_m) <= options.band * result.d_star_m;
+    const bool in_band = result.has_d_star && std::abs(config.d_m - result.d_star_m) <= options.band * result.d_star_m;
     Count(CountsFor(&summary, result.regime), agree, in_band);
     Count(&summary.all, agree, in_band);
     if (!agree && !in_band) {
       ++summary.mismatches_outside_band;
       if (summary.mismatches.size() < 20) {
-        summary.mismatches.push_back(fmt::format(
-            "config {} ({}): r_B {} r_L {} dL {} L {} d {} d* {}: criterion {}, ray cast {} "
-            "({} of {} rays blocked)",
-            i, LeafRegimeName(result.regime), config.r_B_m, config.r_L_m, config.delta_L_m,
-            config.L_m, config.d_m, result.d_star_m, criterion_clear ? "clear" : "occluded",
-            cast.clear() ? "clear" : "occluded", cast.num_blocked, cast.num_rays));
+        summary.mismatches.push_back(
+            fmt::format("config {} ({}): r_B {} r_L {} dL {} L {} d {} d* {}: criterion {}, ray cast {} "
+                        "({} of {} rays blocked)",
+                        i, LeafRegimeName(result.regime), config.r_B_m, config.r_L_m, config.delta_L_m, config.L_m,
+                        config.d_m, result.d_star_m, criterion_clear ? "clear" : "occluded",
+                        cast.clear() ? "clear" : "occluded", cast.num_blocked, cast.num_rays));
       }
     }
     summary.max_area_fraction_error =
         std::max(summary.max_area_fraction_error,
-                 std::abs(cast.occluded_area_fraction -
-                          ShadowOverlapFraction(config.scene, config.d_m)));
+                 std::abs(cast.occluded_area_fraction - ShadowOverlapFraction(config.scene, config.d_m)));
 
     if (result.regime == LeafRegime::kNearAxis) {
       // The first grid distances are cast in full to compare blocked
@@ -230,9 +219,8 @@ CriterionStudySummary RunCriterionStudy(const CriterionStudyOptions& options) {
         const double d_k = config.L_m + (config.d_m - config.L_m) * std::pow(options.near_axis_ratio, k);
         const bool full = k <= options.near_axis_full_casts;
         ++summary.near_axis_distances_cast;
-        const DiskRaycastResult near =
-            RaycastDiskTarget(config.scene, CameraOnAxis(config.scene, d_k), samples,
-                              /*stop_at_first_block=*/!full);
+        const DiskRaycastResult near = RaycastDiskTarget(config.scene, CameraOnAxis(config.scene, d_k), samples,
+                                                         /*stop_at_first_block=*/!full);
         summary.near_axis_clear += near.clear();
         if (full) {
           ++summary.near_axis_steps_compared;
@@ -244,31 +232,26 @@ CriterionStudySummary RunCriterionStudy(const CriterionStudyOptions& options) {
 
     if (result.regime == LeafRegime::kLateral && result.occluded) {
       const double d_step = options.approach_step * config.d_m;
-      const DiskRaycastResult stepped =
-          RaycastDiskTarget(config.scene, CameraOnAxis(config.scene, d_step), samples);
-      const double growth_exact = ShadowOverlapFraction(config.scene, d_step) -
-                                  ShadowOverlapFraction(config.scene, config.d_m);
+      const DiskRaycastResult stepped = RaycastDiskTarget(config.scene, CameraOnAxis(config.scene, d_step), samples);
+      const double growth_exact =
+          ShadowOverlapFraction(config.scene, d_step) - ShadowOverlapFraction(config.scene, config.d_m);
       const double growth_raycast = stepped.occluded_area_fraction - cast.occluded_area_fraction;
       const double scale = config.d_m / (config.d_m - config.L_m);
       const bool shadow_inside = scale * (config.delta_L_m + config.r_L_m) <= config.r_B_m;
-      AddGrowth(&summary.growth_all, config, result.d_star_m, growth_exact, growth_raycast,
-                shadow_inside);
+      AddGrowth(&summary.growth_all, config, result.d_star_m, growth_exact, growth_raycast, shadow_inside);
       if (config.d_uniform) {
-        AddGrowth(&summary.growth_uniform_d, config, result.d_star_m, growth_exact,
-                  growth_raycast, shadow_inside);
+        AddGrowth(&summary.growth_uniform_d, config, result.d_star_m, growth_exact, growth_raycast, shadow_inside);
       }
     }
   }
   return summary;
 }
 
-std::string FormatCriterionStudy(const CriterionStudyOptions& options,
-                                 const CriterionStudySummary& summary) {
+std::string FormatCriterionStudy(const CriterionStudyOptions& options, const CriterionStudySummary& summary) {
   std::string text = fmt::format(
       "criterion vs ray cast: {} configs, seed {}, {} interior + {} rim + centre + extremal rim "
       "samples per cast, band |d - d*| <= {} d*\n",
-      options.num_configs, options.seed, options.num_interior_samples, options.num_rim_samples,
-      options.band);
+      options.num_configs, options.seed, options.num_interior_samples, options.num_rim_samples, options.band);
   text += FormatCounts("near-axis", summary.near_axis);
   text += FormatCounts("lateral", summary.lateral);
   text += FormatCounts("distant", summary.distant);

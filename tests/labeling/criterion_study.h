@@ -48,17 +48,17 @@ struct CriterionStudyOptions {
 
 struct RegimeCounts {
   int configs = 0;
-  int agree = 0;             // criterion and ray cast say the same
-  int outside_band = 0;      // configs with no d* or |d - d*| > band·d*
+  int agree = 0;         // criterion and ray cast say the same
+  int outside_band = 0;  // configs with no d* or |d - d*| > band·d*
   int outside_band_agree = 0;
   int in_band = 0;
   int in_band_agree = 0;
 };
 
 struct AreaGrowthStats {
-  int cases = 0;                    // lateral, occluded at d
-  int grows_closed_form = 0;        // exact shadow overlap larger after the step
-  int grows_raycast = 0;            // more interior samples blocked after the step
+  int cases = 0;                        // lateral, occluded at d
+  int grows_closed_form = 0;            // exact shadow overlap larger after the step
+  int grows_raycast = 0;                // more interior samples blocked after the step
   double max_growth_closed_form = 0.0;  // largest increase, fraction of target area
   double max_growth_raycast = 0.0;
   // Largest growth's configuration, to explain it.
@@ -96,7 +96,6 @@ struct CriterionStudySummary {
 CriterionStudySummary RunCriterionStudy(const CriterionStudyOptions& options);
 
 // Human-readable report of a summary (what criterion_check prints).
-std::string FormatCriterionStudy(const CriterionStudyOptions& options,
-                                 const CriterionStudySummary& summary);
+std::string FormatCriterionStudy(const CriterionStudyOptions& options, const CriterionStudySummary& summary);
 
 }  // namespace seereach

@@ -5,8 +5,8 @@
 #include <limits>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/rng.h"
 
@@ -15,9 +15,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-void ExpectNoNan(const SignResult& r) {
-  EXPECT_FALSE(std::isnan(r.d_star_m));
-}
+void ExpectNoNan(const SignResult& r) { EXPECT_FALSE(std::isnan(r.d_star_m)); }
 
 void ExpectNoNan(const LeafGeometry& g) {
   EXPECT_FALSE(std::isnan(g.d_m));
@@ -27,8 +25,8 @@ void ExpectNoNan(const LeafGeometry& g) {
 }
 
 TEST(LeafGeometry, AxisAlignedValues) {
-  const LeafGeometry g = ComputeLeafGeometry(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0, 0, 2),
-                                             Eigen::Vector3d(0.3, 0.4, 1.25));
+  const LeafGeometry g =
+      ComputeLeafGeometry(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0, 0, 2), Eigen::Vector3d(0.3, 0.4, 1.25));
   ASSERT_EQ(g.status, CriterionStatus::kOk);
   EXPECT_DOUBLE_EQ(g.d_m, 2.0);
   EXPECT_TRUE(g.u_world.isApprox(Eigen::Vector3d(0, 0, 1)));
@@ -42,8 +40,8 @@ TEST(LeafGeometry, InvariantUnderRigidMotion) {
   const Eigen::Vector3d c(0, 0, 0), b(0, 0, 1.5), p(-0.06, 0.08, 1.1);
   Rng rng(7);
   for (int i = 0; i < 100; ++i) {
-    const Eigen::Quaterniond q = Eigen::Quaterniond(rng.Normal(), rng.Normal(), rng.Normal(),
-                                                    rng.Normal()).normalized();
+    const Eigen::Quaterniond q =
+        Eigen::Quaterniond(rng.Normal(), rng.Normal(), rng.Normal(), rng.Normal()).normalized();
     const Eigen::Vector3d t(rng.Uniform(-5, 5), rng.Uniform(-5, 5), rng.Uniform(-5, 5));
     const LeafGeometry g = ComputeLeafGeometry(q * c + t, q * b + t, q * p + t);
     ASSERT_EQ(g.status, CriterionStatus::kOk);
@@ -89,27 +87,25 @@ TEST(LeafGeometry, CameraAtTargetIsInvalidWithoutNan) {
 
   // Just below the minimum distance is still "at the target"; just above
   // has a well-defined unit axis.
-  const LeafGeometry tiny =
-      ComputeLeafGeometry(b - Eigen::Vector3d(0, 0, 0.5 * kMinCameraDistance_m), b, b);
+  const LeafGeometry tiny = ComputeLeafGeometry(b - Eigen::Vector3d(0, 0, 0.5 * kMinCameraDistance_m), b, b);
   EXPECT_EQ(tiny.status, CriterionStatus::kCameraAtTarget);
-  const LeafGeometry small =
-      ComputeLeafGeometry(b - Eigen::Vector3d(0, 0, 4 * kMinCameraDistance_m), b, b);
+  const LeafGeometry small = ComputeLeafGeometry(b - Eigen::Vector3d(0, 0, 4 * kMinCameraDistance_m), b, b);
   ASSERT_EQ(small.status, CriterionStatus::kOk);
   EXPECT_NEAR(small.u_world.norm(), 1.0, 1e-6);
 }
 
 TEST(LeafGeometry, NonFiniteInputIsInvalid) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  const LeafGeometry g = ComputeLeafGeometry(Eigen::Vector3d(0, nan, 0), Eigen::Vector3d(0, 0, 1),
-                                             Eigen::Vector3d(0, 0, 0.5));
+  const LeafGeometry g =
+      ComputeLeafGeometry(Eigen::Vector3d(0, nan, 0), Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, 0.5));
   EXPECT_EQ(g.status, CriterionStatus::kNonFiniteInput);
   ExpectNoNan(g);
-  const LeafGeometry inf = ComputeLeafGeometry(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0, 0, 1),
-                                               Eigen::Vector3d(kInf, 0, 0.5));
+  const LeafGeometry inf =
+      ComputeLeafGeometry(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(kInf, 0, 0.5));
   EXPECT_EQ(inf.status, CriterionStatus::kNonFiniteInput);
   // Finite coordinates whose distance overflows.
-  const LeafGeometry huge = ComputeLeafGeometry(Eigen::Vector3d(-1e308, 0, 0),
-                                                Eigen::Vector3d(1e308, 0, 0), Eigen::Vector3d(0, 0, 0));
+  const LeafGeometry huge =
+      ComputeLeafGeometry(Eigen::Vector3d(-1e308, 0, 0), Eigen::Vector3d(1e308, 0, 0), Eigen::Vector3d(0, 0, 0));
   EXPECT_EQ(huge.status, CriterionStatus::kNonFiniteInput);
   ExpectNoNan(huge);
 }
@@ -157,8 +153,7 @@ TEST(EvaluateApproach, LateralOnsetDistance) {
   // At d = d* the shadow only touches the rim: clear, sign 0.
   const SignResult at = EvaluateApproach(far.d_star_m, 0.3, 0.05, 0.1, 0.04);
   EXPECT_EQ(at.sign, ApproachSign::kNone);
-  const SignResult above =
-      EvaluateApproach(std::nextafter(far.d_star_m, 2.0), 0.3, 0.05, 0.1, 0.04);
+  const SignResult above = EvaluateApproach(std::nextafter(far.d_star_m, 2.0), 0.3, 0.05, 0.1, 0.04);
   EXPECT_EQ(above.sign, ApproachSign::kHelps);
 }
 
@@ -218,8 +213,7 @@ TEST(EvaluateApproach, OffsetExactlyRadiusSumIsDistant) {
   EXPECT_EQ(r.d_star_m, kInf);
   EXPECT_FALSE(r.occluded);
   // One ulp inside: lateral with an enormous (finite or +inf) d*, clear at 1.5 m.
-  const SignResult inside =
-      EvaluateApproach(1.5, 0.25, std::nextafter(0.1875, 0.0), 0.125, 0.0625);
+  const SignResult inside = EvaluateApproach(1.5, 0.25, std::nextafter(0.1875, 0.0), 0.125, 0.0625);
   EXPECT_EQ(inside.regime, LeafRegime::kLateral);
   EXPECT_TRUE(inside.has_d_star);
   EXPECT_GT(inside.d_star_m, 1e12);
@@ -320,19 +314,15 @@ TEST(CombineSigns, ViewOfRealLeaves) {
   // view hurts. Without the near-axis leaf it helps.
   const Eigen::Vector3d c(0, 0, 0), b(0, 0, 1);
   const double r_B = 0.1;
-  const SignResult lateral =
-      EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0.11, 0, 0.7)), r_B, 0.05);
-  const SignResult near_axis =
-      EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0, 0.01, 0.6)), r_B, 0.05);
-  const SignResult behind =
-      EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0, 0, 1.2)), r_B, 0.05);
+  const SignResult lateral = EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0.11, 0, 0.7)), r_B, 0.05);
+  const SignResult near_axis = EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0, 0.01, 0.6)), r_B, 0.05);
+  const SignResult behind = EvaluateLeaf(ComputeLeafGeometry(c, b, Eigen::Vector3d(0, 0, 1.2)), r_B, 0.05);
   ASSERT_EQ(lateral.sign, ApproachSign::kHelps);
   ASSERT_EQ(near_axis.sign, ApproachSign::kHurts);
   ASSERT_EQ(behind.regime, LeafRegime::kNotCandidate);
   EXPECT_EQ(CombineLeafSigns(std::vector<ApproachSign>{lateral.sign, near_axis.sign, behind.sign}),
             ApproachSign::kHurts);
-  EXPECT_EQ(CombineLeafSigns(std::vector<ApproachSign>{behind.sign, lateral.sign}),
-            ApproachSign::kHelps);
+  EXPECT_EQ(CombineLeafSigns(std::vector<ApproachSign>{behind.sign, lateral.sign}), ApproachSign::kHelps);
 }
 
 }  // namespace

@@ -4,8 +4,8 @@
 #include <numbers>
 #include <string>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/rng.h"
 
@@ -16,8 +16,8 @@ constexpr double kPi = std::numbers::pi;
 
 // Target of radius r_B at B facing -n (camera at B - d n); leaf at depth L
 // in front of it, offset by ΔL along `lateral` (unit, normal to n).
-DiskScene MakeScene(const Eigen::Vector3d& b, const Eigen::Vector3d& n,
-                    const Eigen::Vector3d& lateral, double r_B, double r_L, double dL, double L) {
+DiskScene MakeScene(const Eigen::Vector3d& b, const Eigen::Vector3d& n, const Eigen::Vector3d& lateral, double r_B,
+                    double r_L, double dL, double L) {
   DiskScene scene;
   scene.target_center_world = b;
   scene.normal_world = n;
@@ -36,8 +36,8 @@ TEST(DiskOverlapArea, ClosedFormCases) {
   EXPECT_NEAR(DiskOverlapArea(1.0, 1.0, 1.0), 2.0 * kPi / 3.0 - std::sqrt(3.0) / 2.0, 1e-14);
   // Equal radii at distance c: 2 r² acos(c / 2r) - (c/2) sqrt(4r² - c²).
   const double r = 0.7, c = 0.4;
-  EXPECT_NEAR(DiskOverlapArea(r, r, c),
-              2 * r * r * std::acos(c / (2 * r)) - 0.5 * c * std::sqrt(4 * r * r - c * c), 1e-14);
+  EXPECT_NEAR(DiskOverlapArea(r, r, c), 2 * r * r * std::acos(c / (2 * r)) - 0.5 * c * std::sqrt(4 * r * r - c * c),
+              1e-14);
   EXPECT_NEAR(DiskOverlapArea(0.3, 0.8, 0.9), DiskOverlapArea(0.8, 0.3, 0.9), 1e-15);
   // Continuous at both tangencies.
   EXPECT_NEAR(DiskOverlapArea(1.0, 0.5, 1.5 - 1e-9), 0.0, 1e-12);
@@ -90,9 +90,8 @@ TEST(DiskTargetSamples, LayoutAndEqualArea) {
 TEST(RaycastDiskTarget, OnsetAtClosedFormDistance) {
   // r_B 0.1, r_L 0.04, ΔL 0.05, L 0.3: the rim ray meets the leaf edge at
   // d* = 1/3 (the section argument: 0.1 (d - 0.3)/d = 0.01).
-  const DiskScene scene = MakeScene(Eigen::Vector3d(0.2, -0.1, 1.0),
-                                    Eigen::Vector3d(0.6, 0.0, 0.8), Eigen::Vector3d(0.0, 1.0, 0.0),
-                                    0.1, 0.04, 0.05, 0.3);
+  const DiskScene scene = MakeScene(Eigen::Vector3d(0.2, -0.1, 1.0), Eigen::Vector3d(0.6, 0.0, 0.8),
+                                    Eigen::Vector3d(0.0, 1.0, 0.0), 0.1, 0.04, 0.05, 0.3);
   std::string error;
   ASSERT_TRUE(scene.IsValid(&error)) << error;
   const DiskTargetSamples samples{DiskRaycastOptions{}};
@@ -127,8 +126,7 @@ TEST(RaycastDiskTarget, LeafNotBetweenNeverBlocks) {
   // On the axis and large, but behind the target, in its plane, in the
   // camera plane and behind the camera.
   for (const double L : {-0.2, 0.0, 1.0, 1.4}) {
-    const DiskScene scene = MakeScene(Eigen::Vector3d(1, 2, 3), n, Eigen::Vector3d::UnitY(), 0.1,
-                                      0.5, 0.0, L);
+    const DiskScene scene = MakeScene(Eigen::Vector3d(1, 2, 3), n, Eigen::Vector3d::UnitY(), 0.1, 0.5, 0.0, L);
     EXPECT_TRUE(RaycastDiskTarget(scene, CameraOnAxis(scene, 1.0), samples).clear()) << "L " << L;
     EXPECT_EQ(ShadowOverlapFraction(scene, 1.0), 0.0);
   }
@@ -137,19 +135,17 @@ TEST(RaycastDiskTarget, LeafNotBetweenNeverBlocks) {
 TEST(RaycastDiskTarget, PointTarget) {
   const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
   const DiskTargetSamples samples{DiskRaycastOptions{}};
-  const DiskScene hidden = MakeScene(Eigen::Vector3d::Zero(), n, Eigen::Vector3d::UnitX(), 0.0,
-                                     0.05, 0.04, 0.3);
+  const DiskScene hidden = MakeScene(Eigen::Vector3d::Zero(), n, Eigen::Vector3d::UnitX(), 0.0, 0.05, 0.04, 0.3);
   EXPECT_FALSE(RaycastDiskTarget(hidden, CameraOnAxis(hidden, 1.0), samples).clear());
   EXPECT_EQ(ShadowOverlapFraction(hidden, 1.0), 1.0);
-  const DiskScene seen = MakeScene(Eigen::Vector3d::Zero(), n, Eigen::Vector3d::UnitX(), 0.0,
-                                   0.05, 0.06, 0.3);
+  const DiskScene seen = MakeScene(Eigen::Vector3d::Zero(), n, Eigen::Vector3d::UnitX(), 0.0, 0.05, 0.06, 0.3);
   EXPECT_TRUE(RaycastDiskTarget(seen, CameraOnAxis(seen, 1.0), samples).clear());
 }
 
 TEST(ShadowOverlapFraction, LeafOnAxis) {
   // Shadow radius k r_L with k = d / (d - L): fraction min(1, (k r_L / r_B)²).
-  const DiskScene scene = MakeScene(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(),
-                                    Eigen::Vector3d::UnitX(), 0.1, 0.03, 0.0, 0.5);
+  const DiskScene scene =
+      MakeScene(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), Eigen::Vector3d::UnitX(), 0.1, 0.03, 0.0, 0.5);
   EXPECT_NEAR(ShadowOverlapFraction(scene, 2.0), std::pow(2.0 / 1.5 * 0.03 / 0.1, 2), 1e-14);
   EXPECT_DOUBLE_EQ(ShadowOverlapFraction(scene, 0.6), 1.0);  // k = 6: shadow covers it
 }
@@ -170,8 +166,8 @@ TEST(RaycastDiskTarget, AreaFractionMatchesClosedForm) {
     Eigen::Vector3d n(rng.Normal(), rng.Normal(), rng.Normal());
     n.normalize();
     const Eigen::Vector3d lateral = n.unitOrthogonal();
-    const DiskScene scene = MakeScene(Eigen::Vector3d(rng.Uniform(), rng.Uniform(), rng.Uniform()),
-                                      n, lateral, r_B, r_L, dL, L);
+    const DiskScene scene =
+        MakeScene(Eigen::Vector3d(rng.Uniform(), rng.Uniform(), rng.Uniform()), n, lateral, r_B, r_L, dL, L);
     const DiskRaycastResult cast = RaycastDiskTarget(scene, CameraOnAxis(scene, d), samples);
     const double exact = ShadowOverlapFraction(scene, d);
     if (exact > 0.01 && exact < 0.99) ++partial;

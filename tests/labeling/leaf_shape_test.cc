@@ -10,8 +10,8 @@
 #include <cmath>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/rng.h"
 #include "labeling/criterion.h"
@@ -77,8 +77,8 @@ TEST(LobedPolygon, RoundUntiltedLeafReducesToTheDiskCriterion) {
     const std::vector<Eigen::Vector3d> leaf = RoundLeaf(p, u, r_l, 720);
     const PolygonSignResult poly = EvaluatePolygonLeaf(c, b, r_b, leaf, o);
     ASSERT_EQ(poly.status, CriterionStatus::kOk);
-    EXPECT_EQ(ToInt(poly.sign), ToInt(disk.sign)) << "r_B " << r_b << " r_L " << r_l << " dL " << dl << " L " << L
-                                                  << " d " << d;
+    EXPECT_EQ(ToInt(poly.sign), ToInt(disk.sign))
+        << "r_B " << r_b << " r_L " << r_l << " dL " << dl << " L " << L << " d " << d;
     if (disk.sign == ApproachSign::kHelps) {
       ASSERT_TRUE(poly.has_d_star);
       EXPECT_NEAR(poly.d_star_m, disk.d_star_m, 2e-3 * disk.d_star_m);
@@ -175,7 +175,8 @@ TEST(LeafShape, PalmateLayoutFromTheKeypoints) {
   std::swap(swapped.left, swapped.right);
   LeafShape shape2;
   ASSERT_TRUE(BuildLeafShape(swapped, &shape2, &error));
-  for (int i = 0; i < kLeafPolygonVertices; ++i) EXPECT_NEAR((shape.vertices_m[i] - shape2.vertices_m[i]).norm(), 0, 1e-12);
+  for (int i = 0; i < kLeafPolygonVertices; ++i)
+    EXPECT_NEAR((shape.vertices_m[i] - shape2.vertices_m[i]).norm(), 0, 1e-12);
   // Placed back where it came from: the tip vertex is the tip keypoint.
   const auto world = PlaceLeafShape(shape, k.centre, k.normal, k.tip - k.centre);
   EXPECT_NEAR((world[0] - k.tip).norm(), 0, 1e-12);
@@ -300,9 +301,10 @@ TEST(PolygonsHiddenFraction, OneShadowIsTheClosedFormAndOverlapsCountOnce) {
   const std::span<const Eigen::Vector3d> l1[1] = {far_left}, r1[1] = {far_right}, both[2] = {far_left, far_right};
   EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, both),
               PolygonsHiddenFraction(camera, target, r_b, l1) + PolygonsHiddenFraction(camera, target, r_b, r1), 1e-12);
-  EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, both),
-              PolygonHiddenFraction(camera, target, r_b, far_left) + PolygonHiddenFraction(camera, target, r_b, far_right),
-              1.5e-3);
+  EXPECT_NEAR(
+      PolygonsHiddenFraction(camera, target, r_b, both),
+      PolygonHiddenFraction(camera, target, r_b, far_left) + PolygonHiddenFraction(camera, target, r_b, far_right),
+      1.5e-3);
 }
 
 // Two round leaves parallel to the target on either side of the axis, at

@@ -38,7 +38,7 @@ struct FixtureLabel {
 // one view of three, 4 never; bunch 2's d* is near the closest reach, so
 // its band is clipped by the range.
 std::vector<FixtureLabel> FixtureLabels() {
-  return {{1, 1, 0.50}, {1, 2, 0.21}, {2, 1, 0.55}, {2, 3, std::nullopt}, {3, 3, 0.80},
+  return {{1, 1, 0.50},         {1, 2, 0.21}, {2, 1, 0.55},         {2, 3, std::nullopt}, {3, 3, 0.80},
           {3, 4, std::nullopt}, {4, 2, 0.19}, {4, 4, std::nullopt}, {5, 3, std::nullopt}};
 }
 
@@ -84,11 +84,20 @@ fs::path WriteLabels(const fs::path& dir, const Json& provenance, double band_ep
       {"session_provenance", provenance},
       {"options", {{"band_eps", band_eps}, {"inflate_cov", 1.0}, {"belief_recomputed", false}}},
       {"belief_options",
-       {{"samples", 64}, {"seed", 0}, {"target", "cut_zone"}, {"target_radius_m", 0.012},
-        {"target_radius_source", "default"}, {"inflate_cov", 1.0}}},
+       {{"samples", 64},
+        {"seed", 0},
+        {"target", "cut_zone"},
+        {"target_radius_m", 0.012},
+        {"target_radius_source", "default"},
+        {"inflate_cov", 1.0}}},
       {"inputs", {{"belief_sha256", std::string(64, '0')}, {"reconstruction_sha256", std::string(64, '0')}}},
-      {"counts", {{"labels", n}, {"helps", 0}, {"hurts", 0}, {"ambiguous", n}, {"in_band", in_band},
-                  {"outside_band", n - in_band}}},
+      {"counts",
+       {{"labels", n},
+        {"helps", 0},
+        {"hurts", 0},
+        {"ambiguous", n},
+        {"in_band", in_band},
+        {"outside_band", n - in_band}}},
       {"mean_u", {{"in_band", nullptr}, {"outside_band", 0.0}}},
       {"files", {{"labels", kLabelsFileName}, {"csv", kLabelsCsvFileName}}}};
   EXPECT_TRUE(ValidateJsonSchema(summary, "label_summary.schema.json", "summary").empty())
@@ -206,9 +215,9 @@ TEST(SamplePlan, PosesLieOnTheLabelsAxisAndLookAtTheTarget) {
     EXPECT_NEAR((a.target_centre_m - c).norm(), s.d_m, 1e-12);
     EXPECT_LT((s.target_centre_m - a.target_centre_m).norm(), 1e-15);
     const Eigen::Matrix3d r = s.world_from_cam.rotation.toRotationMatrix();
-    EXPECT_LT((r.col(2) - u).norm(), 1e-12);   // optical axis along the approach axis
-    EXPECT_NEAR(r.col(0).z(), 0.0, 1e-12);      // image x horizontal
-    EXPECT_LT(r.col(1).z(), 0.0);               // image y towards world down
+    EXPECT_LT((r.col(2) - u).norm(), 1e-12);  // optical axis along the approach axis
+    EXPECT_NEAR(r.col(0).z(), 0.0, 1e-12);    // image x horizontal
+    EXPECT_LT(r.col(1).z(), 0.0);             // image y towards world down
     EXPECT_NEAR(r.determinant(), 1.0, 1e-12);
     // The label's d* holds along the axis: the pose changes d only.
     EXPECT_EQ(s.d_star_m, a.d_star_m);

@@ -58,7 +58,8 @@ std::vector<std::string> ConsoleProblems(const std::string& log) {
   std::string line;
   while (std::getline(in, line)) {
     if (line.find("CONSOLE") != std::string::npos || line.find("Uncaught") != std::string::npos ||
-        line.find("Failed to load resource") != std::string::npos || line.find("ERR_FILE_NOT_FOUND") != std::string::npos) {
+        line.find("Failed to load resource") != std::string::npos ||
+        line.find("ERR_FILE_NOT_FOUND") != std::string::npos) {
       problems.push_back(line);
     }
   }
@@ -99,8 +100,8 @@ TEST(AuditBrowser, ReportRendersOfflineWithoutConsoleErrors) {
   fs::create_directories(out_dir);
   const std::string url = "file://" + (report / "index.html").string();
 
-  const ProcessResult dom = RunChromium(chromium, tmp.path() / "profile-dom",
-                                        {"--window-size=1280,2000", "--dump-dom", url});
+  const ProcessResult dom =
+      RunChromium(chromium, tmp.path() / "profile-dom", {"--window-size=1280,2000", "--dump-dom", url});
   ASSERT_EQ(dom.exit_code, 0) << dom.stderr_text;
   const std::vector<std::string> problems = ConsoleProblems(dom.stderr_text);
   EXPECT_TRUE(problems.empty()) << problems.front();
@@ -117,9 +118,9 @@ TEST(AuditBrowser, ReportRendersOfflineWithoutConsoleErrors) {
 
   const fs::path screenshot = out_dir / "audit_report.png";
   fs::remove(screenshot);
-  const ProcessResult shot = RunChromium(chromium, tmp.path() / "profile-shot",
-                                         {"--window-size=1280,2400", "--hide-scrollbars",
-                                          "--screenshot=" + screenshot.string(), url});
+  const ProcessResult shot =
+      RunChromium(chromium, tmp.path() / "profile-shot",
+                  {"--window-size=1280,2400", "--hide-scrollbars", "--screenshot=" + screenshot.string(), url});
   ASSERT_EQ(shot.exit_code, 0) << shot.stderr_text;
   ASSERT_TRUE(fs::exists(screenshot)) << shot.stderr_text;
   const cv::Mat image = cv::imread(screenshot.string(), cv::IMREAD_COLOR);
@@ -138,8 +139,7 @@ TEST(AuditBrowser, ConsoleErrorCheckCanFail) {
   seereach::AtomicWriteFile(page,
                             "<!DOCTYPE html><html><body><img src=\"missing.png\"><script>noSuchFunction();</script>"
                             "</body></html>\n");
-  const ProcessResult r =
-      RunChromium(chromium, tmp.path() / "profile", {"--dump-dom", "file://" + page.string()});
+  const ProcessResult r = RunChromium(chromium, tmp.path() / "profile", {"--dump-dom", "file://" + page.string()});
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   EXPECT_FALSE(ConsoleProblems(r.stderr_text).empty()) << r.stderr_text;
 }

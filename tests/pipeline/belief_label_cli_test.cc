@@ -35,9 +35,9 @@ class BeliefLabelCli : public ::testing::Test {
       const auto sim = RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "4", "--seed",
                                    name[0] == 'a' ? "5" : "6", "--out", (root / name).string(), "--threads", "2"});
       ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
-      const auto tri = RunProcess({SEEREACH_BIN, "triangulate", (root / name).string(), "--out",
-                                   (root / (std::string(name) + "-recon")).string(), "--no-progress", "--threads",
-                                   "2"});
+      const auto tri =
+          RunProcess({SEEREACH_BIN, "triangulate", (root / name).string(), "--out",
+                      (root / (std::string(name) + "-recon")).string(), "--no-progress", "--threads", "2"});
       ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
     }
   }
@@ -49,8 +49,8 @@ class BeliefLabelCli : public ::testing::Test {
 
 test_support::ProcessResult Belief(const fs::path& session, const fs::path& recon, const fs::path& out,
                                    const std::vector<std::string>& extra = {}) {
-  std::vector<std::string> argv = {SEEREACH_BIN, "belief", session.string(), "--recon", recon.string(), "--out",
-                                   out.string(), "--no-progress"};
+  std::vector<std::string> argv = {SEEREACH_BIN,   "belief", session.string(), "--recon",
+                                   recon.string(), "--out",  out.string(),     "--no-progress"};
   if (std::find(extra.begin(), extra.end(), "--samples") == extra.end()) {
     argv.insert(argv.end(), {"--samples", "256"});
   }
@@ -60,8 +60,8 @@ test_support::ProcessResult Belief(const fs::path& session, const fs::path& reco
 
 test_support::ProcessResult Label(const fs::path& session, const fs::path& belief, const fs::path& out,
                                   const std::vector<std::string>& extra = {}) {
-  std::vector<std::string> argv = {SEEREACH_BIN, "label", session.string(), "--belief", belief.string(), "--out",
-                                   out.string(), "--no-progress"};
+  std::vector<std::string> argv = {SEEREACH_BIN,    "label", session.string(), "--belief",
+                                   belief.string(), "--out", out.string(),     "--no-progress"};
   argv.insert(argv.end(), extra.begin(), extra.end());
   return RunProcess(argv);
 }
@@ -180,11 +180,13 @@ TEST_F(BeliefLabelCli, OccluderModelFlagRoundTrip) {
   // label --occluder-model with another model than the belief's recomputes
   // it from the reconstruction: the labels are those of a belief made with
   // that model, byte for byte.
-  const auto relabel = Label(s, Root() / "belief-disk", Root() / "labels-relabel", {"--occluder-model", "lobed_polygon"});
+  const auto relabel =
+      Label(s, Root() / "belief-disk", Root() / "labels-relabel", {"--occluder-model", "lobed_polygon"});
   ASSERT_EQ(relabel.exit_code, 0) << relabel.stderr_text;
   EXPECT_EQ(ReadFileBytes(Root() / "labels-relabel" / "labels.jsonl"),
             ReadFileBytes(Root() / "labels-poly" / "labels.jsonl"));
-  EXPECT_TRUE(ReadJsonFile(Root() / "labels-relabel" / "label_summary.json")["options"]["belief_recomputed"].get<bool>());
+  EXPECT_TRUE(
+      ReadJsonFile(Root() / "labels-relabel" / "label_summary.json")["options"]["belief_recomputed"].get<bool>());
   // An unknown model is a usage error.
   EXPECT_EQ(Belief(s, r, Root() / "belief-bad", {"--occluder-model", "polygon"}).exit_code, 2);
   EXPECT_FALSE(fs::exists(Root() / "belief-bad"));
@@ -268,24 +270,26 @@ TEST_F(BeliefLabelCli, BeliefWithAMissingFieldIsRejected) {
 // audit.match_by_position).
 TEST_F(BeliefLabelCli, AuditMatchesBunchesByPositionForSessionsWithoutIdentity) {
   const fs::path c = Root() / "c";
-  ASSERT_EQ(RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "4", "--seed", "7",
-                        "--no-identity", "--out", c.string(), "--threads", "2"})
+  ASSERT_EQ(RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "4", "--seed", "7", "--no-identity",
+                        "--out", c.string(), "--threads", "2"})
                 .exit_code,
             0);
-  const auto tri = RunProcess({SEEREACH_BIN, "triangulate", c.string(), "--out", (Root() / "c-recon").string(),
-                               "--no-progress"});
+  const auto tri =
+      RunProcess({SEEREACH_BIN, "triangulate", c.string(), "--out", (Root() / "c-recon").string(), "--no-progress"});
   ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
   ASSERT_EQ(Belief(c, Root() / "c-recon", Root() / "c-belief", {"--occluder-model", "lobed_polygon"}).exit_code, 0);
   ASSERT_EQ(Label(c, Root() / "c-belief", Root() / "c-labels").exit_code, 0);
   auto audit = [&](const std::string& out, std::vector<std::string> extra) {
-    std::vector<std::string> args = {SEEREACH_BIN, "audit", c.string(), "--labels", (Root() / "c-labels").string(),
-                                     "--out", (Root() / out).string()};
+    std::vector<std::string> args = {
+        SEEREACH_BIN,           "audit", c.string(), "--labels", (Root() / "c-labels").string(), "--out",
+        (Root() / out).string()};
     args.insert(args.end(), extra.begin(), extra.end());
     return RunProcess(args);
   };
   const auto no_recon = audit("audit-no-recon", {"--match-by-position"});
   EXPECT_EQ(no_recon.exit_code, 2);
-  EXPECT_NE(no_recon.stderr_text.find("needs each session's reconstruction"), std::string::npos) << no_recon.stderr_text;
+  EXPECT_NE(no_recon.stderr_text.find("needs each session's reconstruction"), std::string::npos)
+      << no_recon.stderr_text;
   EXPECT_FALSE(fs::exists(Root() / "audit-no-recon"));
   const std::string recon = (Root() / "c-recon").string();
   ASSERT_EQ(audit("audit-by-id", {"--recon", recon}).exit_code, 0);

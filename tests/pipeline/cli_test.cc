@@ -33,9 +33,7 @@ ProcessResult Seereach(std::vector<std::string> args) {
   return r;
 }
 
-bool Contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
+bool Contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 using test_support::TempDir;
 
@@ -78,8 +76,8 @@ TEST(Cli, HelpOptionsListsStageOptionsAndTheirSchema) {
   EXPECT_TRUE(Contains(Seereach({"help", "belief"}).stdout_text, "(key belief.samples)"));
   const ProcessResult schema = Seereach({"help", "options", "--schema"});
   EXPECT_EQ(schema.exit_code, 0);
-  EXPECT_EQ(Json::parse(schema.stdout_text), ReadJsonFile(fs::path(SEEREACH_SOURCE_DIR) / "schemas" /
-                                                          "pipeline_config.schema.json"));
+  EXPECT_EQ(Json::parse(schema.stdout_text),
+            ReadJsonFile(fs::path(SEEREACH_SOURCE_DIR) / "schemas" / "pipeline_config.schema.json"));
   const ProcessResult unknown = Seereach({"help", "options", "nosuch"});
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_TRUE(Contains(unknown.stderr_text, "no stage 'nosuch'")) << unknown.stderr_text;
@@ -109,9 +107,14 @@ TEST(Cli, UsageErrorsExitTwo) {
 TEST(Cli, TheLibtorchCommandsParseAsInSeereachTorch) {
   if (!SEEREACH_HAS_TORCH) GTEST_SKIP() << "built without libtorch (SEEREACH_TORCH=OFF): no seereach-torch";
   const std::string torch = (fs::path(SEEREACH_BIN).parent_path() / "seereach-torch").string();
-  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
-           {"help"}, {"help", "train"}, {"export", "--help"}, {"experiment", "--help"}, {"train", "--bench-size", "x"},
-           {"experiment", "--config", "c.yaml"}, {"export", "model"}}) {
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{{"help"},
+                                             {"help", "train"},
+                                             {"export", "--help"},
+                                             {"experiment", "--help"},
+                                             {"train", "--bench-size", "x"},
+                                             {"experiment", "--config", "c.yaml"},
+                                             {"export", "model"}}) {
     const ProcessResult light = Seereach(args);
     std::vector<std::string> torch_args = args;
     torch_args.insert(torch_args.begin(), torch);
@@ -131,9 +134,8 @@ TEST(Cli, ValidateSampleSucceeds) {
   EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
   EXPECT_FALSE(Contains(r.stderr_text, "error:")) << r.stderr_text;
   const std::string expected = "valid: " + std::to_string(session["cameras"].size()) + " cameras, " +
-                               std::to_string(views) + " views, " +
-                               std::to_string(annotations["annotations"].size()) + " annotations; " +
-                               std::to_string(views) + " images and " + std::to_string(views) +
+                               std::to_string(views) + " views, " + std::to_string(annotations["annotations"].size()) +
+                               " annotations; " + std::to_string(views) + " images and " + std::to_string(views) +
                                " depth maps decoded; 0 errors, 0 warnings";
   EXPECT_TRUE(Contains(r.stdout_text, expected)) << r.stdout_text;
   EXPECT_EQ(Seereach({"validate", "--threads", "3", kSample.string()}).stdout_text, r.stdout_text);
@@ -194,9 +196,8 @@ TEST(Cli, InfoTextMatchesTheSample) {
   ASSERT_EQ(expected.size(), 2u);
   for (const auto& [name, e] : expected) {
     const std::string line = name + ": " + std::to_string(e.annotations) + " detections, " +
-                             std::to_string(e.instances.size()) + " instances, keypoints " +
-                             std::to_string(e.visible) + " visible / " +
-                             std::to_string(e.occluded) + " occluded";
+                             std::to_string(e.instances.size()) + " instances, keypoints " + std::to_string(e.visible) +
+                             " visible / " + std::to_string(e.occluded) + " occluded";
     EXPECT_TRUE(Contains(r.stdout_text, line)) << line << "\n" << r.stdout_text;
   }
 }

@@ -17,8 +17,8 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
-#include "io/colmap_io.h"
 #include "core/json.h"
+#include "io/colmap_io.h"
 #include "tests/bad_inputs/subprocess.h"
 #include "tests/support/temp_dir.h"
 
@@ -70,12 +70,12 @@ class ColmapCompare : public ::testing::Test {
   // A small simulated session and its database export, shared by the tests.
   static void SetUpTestSuite() {
     tmp_ = new TempDir("seereach-colmapcmp");
-    const auto sim = RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "5", "--width", "320",
-                                 "--height", "240", "--no-depth", "--no-masks", "--exact", "--seed", "21", "--out",
-                                 Session().string()});
+    const auto sim =
+        RunProcess({SEEREACH_BIN, "sim", "--bunches", "3", "--views-per-bunch", "5", "--width", "320", "--height",
+                    "240", "--no-depth", "--no-masks", "--exact", "--seed", "21", "--out", Session().string()});
     ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
-    const auto exported = RunProcess({SEEREACH_BIN, "export", "colmap", Session().string(), "--database", "--out",
-                                      Export().string()});
+    const auto exported =
+        RunProcess({SEEREACH_BIN, "export", "colmap", Session().string(), "--database", "--out", Export().string()});
     ASSERT_EQ(exported.exit_code, 0) << exported.stderr_text;
   }
   static void TearDownTestSuite() {
@@ -139,12 +139,12 @@ TEST_F(ColmapCompare, EvaluatesAHandcraftedModelByTrackMajority) {
 
   // Our own reconstruction's report has the same layout, without "source".
   const fs::path recon = tmp_->path() / "recon";
-  const auto tri = RunProcess({SEEREACH_BIN, "triangulate", Session().string(), "--out", recon.string(),
-                               "--no-depth-fusion", "--no-progress"});
+  const auto tri = RunProcess(
+      {SEEREACH_BIN, "triangulate", Session().string(), "--out", recon.string(), "--no-depth-fusion", "--no-progress"});
   ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
   const fs::path ours = tmp_->path() / "ours_eval.json";
-  const auto ev = RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--recon", recon.string(), "--json",
-                              ours.string()});
+  const auto ev =
+      RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--recon", recon.string(), "--json", ours.string()});
   ASSERT_EQ(ev.exit_code, 0) << ev.stderr_text;
   const Json o = ReadJsonFile(ours);
   EXPECT_TRUE(ValidateJsonSchema(o, "evaluation.schema.json", ours.string()).empty()) << o.dump();
@@ -153,9 +153,10 @@ TEST_F(ColmapCompare, EvaluatesAHandcraftedModelByTrackMajority) {
   EXPECT_GT(o["num_bunches_found"].get<int>(), 0);
 
   // A track that points past the map is bad input, not a crash.
-  AtomicWriteFile(Export() / "model" / "points3D.txt", PointLine(1, Eigen::Vector3d::Zero(), 0.5, {{first[0].first, 100000}}));
-  const auto bad = RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--colmap-model",
-                               (Export() / "model").string()});
+  AtomicWriteFile(Export() / "model" / "points3D.txt",
+                  PointLine(1, Eigen::Vector3d::Zero(), 0.5, {{first[0].first, 100000}}));
+  const auto bad =
+      RunProcess({SEEREACH_BIN, "evaluate", Session().string(), "--colmap-model", (Export() / "model").string()});
   EXPECT_EQ(bad.exit_code, 1);
   EXPECT_NE(bad.stderr_text.find("not in the keypoint map"), std::string::npos) << bad.stderr_text;
   // Exactly one of --recon and --colmap-model.
@@ -181,16 +182,32 @@ Json TriangulateWithColmap(const std::string& colmap, const fs::path& session, c
                            const fs::path& work) {
   const fs::path out = work / "triangulated";
   fs::create_directories(out);
-  const auto tri = RunProcess({"/usr/bin/env", "QT_QPA_PLATFORM=offscreen", colmap, "point_triangulator",
-                               "--database_path", (exported / "database.db").string(), "--image_path",
-                               (session / "images").string(), "--input_path", (exported / "sparse").string(),
-                               "--output_path", out.string(), "--Mapper.min_num_matches", "1",
-                               "--Mapper.ba_refine_focal_length", "0", "--Mapper.ba_refine_extra_params", "0",
-                               "--Mapper.ba_refine_principal_point", "0", "--Mapper.extract_colors", "0"});
+  const auto tri = RunProcess({"/usr/bin/env",
+                               "QT_QPA_PLATFORM=offscreen",
+                               colmap,
+                               "point_triangulator",
+                               "--database_path",
+                               (exported / "database.db").string(),
+                               "--image_path",
+                               (session / "images").string(),
+                               "--input_path",
+                               (exported / "sparse").string(),
+                               "--output_path",
+                               out.string(),
+                               "--Mapper.min_num_matches",
+                               "1",
+                               "--Mapper.ba_refine_focal_length",
+                               "0",
+                               "--Mapper.ba_refine_extra_params",
+                               "0",
+                               "--Mapper.ba_refine_principal_point",
+                               "0",
+                               "--Mapper.extract_colors",
+                               "0"});
   EXPECT_EQ(tri.exit_code, 0) << tri.stdout_text << tri.stderr_text;
   const fs::path report = work / "colmap_real.json";
-  const auto r = RunProcess({SEEREACH_BIN, "evaluate", session.string(), "--colmap-model", out.string(),
-                             "--colmap-map", (exported / "keypoint_map.json").string(), "--json", report.string()});
+  const auto r = RunProcess({SEEREACH_BIN, "evaluate", session.string(), "--colmap-model", out.string(), "--colmap-map",
+                             (exported / "keypoint_map.json").string(), "--json", report.string()});
   EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
   return r.exit_code == 0 ? ReadJsonFile(report) : Json::object();
 }
@@ -221,13 +238,14 @@ TEST_F(ColmapCompare, ColmapTriangulatesFisheyeSessionsThroughItsOwnModels) {
     SCOPED_TRACE(camera);
     TempDir work("seereach-colmapfish");
     const fs::path session = work.path() / "session";
-    const auto sim = RunProcess({SEEREACH_BIN, "sim", "--camera", camera, "--hfov-deg", "120", "--bunches", "3",
-                                 "--views-per-bunch", "5", "--width", "320", "--height", "240", "--no-depth",
-                                 "--no-masks", "--exact", "--seed", "23", "--out", session.string()});
+    const auto sim = RunProcess({SEEREACH_BIN, "sim",   "--camera",          camera,       "--hfov-deg", "120",
+                                 "--bunches",  "3",     "--views-per-bunch", "5",          "--width",    "320",
+                                 "--height",   "240",   "--no-depth",        "--no-masks", "--exact",    "--seed",
+                                 "23",         "--out", session.string()});
     ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
     const fs::path exported = work.path() / "colmap";
-    const auto ex = RunProcess({SEEREACH_BIN, "export", "colmap", session.string(), "--database", "--out",
-                                exported.string()});
+    const auto ex =
+        RunProcess({SEEREACH_BIN, "export", "colmap", session.string(), "--database", "--out", exported.string()});
     ASSERT_EQ(ex.exit_code, 0) << ex.stderr_text;
     ASSERT_EQ(ReadColmapCamerasText(exported / "sparse" / "cameras.txt").at(0).model, colmap_model);
     const Json j = TriangulateWithColmap(colmap, session, exported, work.path());

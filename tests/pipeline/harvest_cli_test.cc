@@ -74,8 +74,8 @@ std::vector<Json> ReadLines(const fs::path& path) {
 TEST(HarvestCli, WritesValidLogsAndASummary) {
   seereach::test_support::TempDir tmp;
   const fs::path out = tmp.path() / "run";
-  const auto r = Harvest({"--policy", "oracle-sign", "--episodes", "6", "--seed", "3", "--threads", "2",
-                          "--image-size", "32", "--out", out.string()});
+  const auto r = Harvest({"--policy", "oracle-sign", "--episodes", "6", "--seed", "3", "--threads", "2", "--image-size",
+                          "32", "--out", out.string()});
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const auto lines = ReadLines(out / "episodes.jsonl");
   ASSERT_EQ(lines.size(), 6u);

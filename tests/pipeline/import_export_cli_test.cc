@@ -4,8 +4,8 @@
 // pointer on stderr, and create or change nothing.
 
 #include <cstdio>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -54,8 +54,8 @@ class CliTest : public ::testing::Test {
       for (int i = 1; std::getline(in, l); ++i) out += (i == line ? text : l) + "\n";
       AtomicWriteFile(model / file, out);
     }
-    for (const char* name : {"frame_001.png", "frame_002.png", "frame_003.png",
-                             "sub/frame_004.png", "frame_005.png", "frame_006.png"}) {
+    for (const char* name :
+         {"frame_001.png", "frame_002.png", "frame_003.png", "sub/frame_004.png", "frame_005.png", "frame_006.png"}) {
       fs::create_directories((tmp_ / "images" / name).parent_path());
       cv::imwrite((tmp_ / "images" / name).string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(10, 80, 20)));
     }
@@ -63,8 +63,8 @@ class CliTest : public ::testing::Test {
   }
 
   std::string ImportColmapArgs(const fs::path& model) {
-    return "import colmap --model " + model.string() + " --images " + (tmp_ / "images").string() +
-           " --out " + (tmp_ / "session").string();
+    return "import colmap --model " + model.string() + " --images " + (tmp_ / "images").string() + " --out " +
+           (tmp_ / "session").string();
   }
 
   fs::path SampleSessionCopy() {
@@ -105,9 +105,8 @@ TEST_F(CliTest, ImportColmapThenValidatePasses) {
 
 TEST_F(CliTest, ImportCocoThenInfoShowsInstanceCounts) {
   const fs::path session = SampleSessionCopy();
-  const RunResult imported = Run("import coco --annotations " +
-                                 (kCocoFixtures / "cvat_keypoints.json").string() + " --session " +
-                                 session.string());
+  const RunResult imported = Run("import coco --annotations " + (kCocoFixtures / "cvat_keypoints.json").string() +
+                                 " --session " + session.string());
   ASSERT_EQ(imported.exit_code, 0) << imported.err;
   const RunResult info = Run("info --json " + session.string());
   ASSERT_EQ(info.exit_code, 0) << info.err;
@@ -117,8 +116,7 @@ TEST_F(CliTest, ImportCocoThenInfoShowsInstanceCounts) {
   EXPECT_EQ(j.at("categories").at("leaf").at("instances"), 1);
   EXPECT_EQ(Run("validate --no-files " + session.string()).exit_code, 0);
 
-  const RunResult ls = Run("import coco --annotations " +
-                           (kCocoFixtures / "label_studio_keypoints.json").string() +
+  const RunResult ls = Run("import coco --annotations " + (kCocoFixtures / "label_studio_keypoints.json").string() +
                            " --session " + session.string());
   ASSERT_EQ(ls.exit_code, 0) << ls.err;
   EXPECT_NE(ls.err.find("lacks leaf keypoints right"), std::string::npos) << ls.err;
@@ -134,8 +132,8 @@ TEST_F(CliTest, ExportColmapThenImportGivesAValidSession) {
   for (const char* f : {"cameras.txt", "images.txt", "points3D.txt"}) EXPECT_TRUE(fs::exists(model / f));
   EXPECT_NE(ReadFileBytes(model / "cameras.txt").find(" OPENCV 320 240 "), std::string::npos);
   const RunResult imported =
-      Run("import colmap --model " + model.string() + " --images " +
-          (kSource / "data/sample_session/images").string() + " --out " + (tmp_ / "session").string());
+      Run("import colmap --model " + model.string() + " --images " + (kSource / "data/sample_session/images").string() +
+          " --out " + (tmp_ / "session").string());
   ASSERT_EQ(imported.exit_code, 0) << imported.err;
   EXPECT_EQ(Run("validate " + (tmp_ / "session").string()).exit_code, 0);
   // The output exists now: a second export without --overwrite is a usage error.
@@ -160,18 +158,20 @@ TEST_F(CliTest, WrongNumberOfCameraParams) {
 }
 
 TEST_F(CliTest, FullOpenCvWithRationalTerms) {
-  const RunResult r = Run(ImportColmapArgs(ColmapModel(
-      10, "cameras.txt", "6 FULL_OPENCV 64 48 58 59 32.5 23.5 -0.08 0.015 0.001 -0.0005 0.003 0.2 0 0")));
+  const RunResult r = Run(ImportColmapArgs(
+      ColmapModel(10, "cameras.txt", "6 FULL_OPENCV 64 48 58 59 32.5 23.5 -0.08 0.015 0.001 -0.0005 0.003 0.2 0 0")));
   ExpectColmapRejected(r, 1, {"cameras.txt", "line 10", "k4"});
 }
 
 TEST_F(CliTest, NonUnitQuaternion) {
-  const RunResult r = Run(ImportColmapArgs(ColmapModel(15, "images.txt", "3 0.5 0.5 0.5 0.6 -0.3 0.2 1.5 3 frame_003.png")));
+  const RunResult r =
+      Run(ImportColmapArgs(ColmapModel(15, "images.txt", "3 0.5 0.5 0.5 0.6 -0.3 0.2 1.5 3 frame_003.png")));
   ExpectColmapRejected(r, 1, {"images.txt", "line 15", "image 3", "not unit"});
 }
 
 TEST_F(CliTest, MalformedImageLine) {
-  const RunResult r = Run(ImportColmapArgs(ColmapModel(13, "images.txt", "2 0.70710678118654752 0 0 0.70710678118654752 1 2 3 frame_002.png")));
+  const RunResult r = Run(ImportColmapArgs(
+      ColmapModel(13, "images.txt", "2 0.70710678118654752 0 0 0.70710678118654752 1 2 3 frame_002.png")));
   ExpectColmapRejected(r, 1, {"images.txt", "line 13", "malformed image line"});
 }
 
@@ -247,8 +247,8 @@ TEST_F(CocoCliTest, SkipUnmatchedImportsTheRestAndListsTheOthers) {
   ASSERT_GT(skipped_annotations, 0);
   const fs::path file = tmp_ / "partial.json";
   WriteJsonFile(file, coco);
-  const RunResult r = Run("import coco --annotations " + file.string() + " --session " + session.string() +
-                          " --skip-unmatched");
+  const RunResult r =
+      Run("import coco --annotations " + file.string() + " --session " + session.string() + " --skip-unmatched");
   EXPECT_EQ(r.exit_code, 3) << r.err << r.out;
   EXPECT_NE(r.out.find("skipped 1 images that match no view (" + std::to_string(skipped_annotations) +
                        " annotations), listed in " + (session / "import_rejects.json").string()),
@@ -275,8 +275,8 @@ TEST_F(CocoCliTest, SkipUnmatchedImportsTheRestAndListsTheOthers) {
   EXPECT_TRUE(fs::is_regular_file(elsewhere));
   for (Json& im : coco["images"]) im["file_name"] = "other/" + im["id"].dump() + "_x.png";
   WriteJsonFile(file, coco);
-  const RunResult none = Run("import coco --annotations " + file.string() + " --session " + session.string() +
-                             " --skip-unmatched");
+  const RunResult none =
+      Run("import coco --annotations " + file.string() + " --session " + session.string() + " --skip-unmatched");
   EXPECT_EQ(none.exit_code, 1);
   EXPECT_NE(none.err.find("matches a view of session"), std::string::npos) << none.err;
   EXPECT_EQ(Run("import coco --annotations " + file.string() + " --session " + session.string() + " --rejects x.json")

@@ -34,7 +34,8 @@ std::string UsageMessage(const std::function<void()>& f) {
 
 TEST(RunConfig, YamlScalarsAreTypedAndQuotedOnesStayStrings) {
   std::map<std::string, int> lines;
-  const Json j = YamlToJson("a: 12\nb: -3\nc: 1.5e-3\nd: true\ne: ~\nf: \"12\"\ng: hello\nh: [1, x]\n", "f.yaml", &lines);
+  const Json j =
+      YamlToJson("a: 12\nb: -3\nc: 1.5e-3\nd: true\ne: ~\nf: \"12\"\ng: hello\nh: [1, x]\n", "f.yaml", &lines);
   EXPECT_EQ(j.at("a"), 12);
   EXPECT_EQ(j.at("b"), -3);
   EXPECT_DOUBLE_EQ(j.at("c").get<double>(), 1.5e-3);
@@ -47,7 +48,8 @@ TEST(RunConfig, YamlScalarsAreTypedAndQuotedOnesStayStrings) {
   EXPECT_EQ(lines.at("/h/1"), 8);
   EXPECT_NE(UsageMessage([] { YamlToJson("a: 1\na: 2\n", "f.yaml", nullptr); }).find("f.yaml:2: key '/a' given twice"),
             std::string::npos);
-  EXPECT_NE(UsageMessage([] { YamlToJson("a: [1, 2\n", "f.yaml", nullptr); }).find("not valid YAML"), std::string::npos);
+  EXPECT_NE(UsageMessage([] { YamlToJson("a: [1, 2\n", "f.yaml", nullptr); }).find("not valid YAML"),
+            std::string::npos);
   // Numbers beyond 64-bit integers or doubles stay the text they were
   // (found by fuzz_pipeline_config: std::stod threw out of the reader).
   EXPECT_EQ(ParseYamlScalar("1e999"), "1e999");
@@ -81,9 +83,11 @@ TEST(RunConfig, FileAndFlagsMergeWithPathsRelativeToWhereTheyWereGiven) {
   fs::create_directories(tmp.path() / "data" / "a");
   fs::create_directories(tmp.path() / "data" / "b");
   const fs::path file = tmp.path() / "PIPELINE.yaml";
-  std::ofstream(file) << "sessions_dir: data\nworkspace: ws\nseed: 4\nthreads: 3\n"
-                      << "options:\n  triangulate:\n    sigma_px: 2.0\nslurm:\n  mem_mb: 9000\n  setup: [\"module load x\"]\n";
-  const RunConfig c = LoadRunConfig(file, {{"/seed", 8, "--seed"}, {"/options/triangulate/fuse_depth", false, "--set"}});
+  std::ofstream(file)
+      << "sessions_dir: data\nworkspace: ws\nseed: 4\nthreads: 3\n"
+      << "options:\n  triangulate:\n    sigma_px: 2.0\nslurm:\n  mem_mb: 9000\n  setup: [\"module load x\"]\n";
+  const RunConfig c =
+      LoadRunConfig(file, {{"/seed", 8, "--seed"}, {"/options/triangulate/fuse_depth", false, "--set"}});
   EXPECT_EQ(c.sessions_dir, tmp.path() / "data");
   EXPECT_EQ(c.workspace, tmp.path() / "ws");
   EXPECT_EQ(c.seed, 8u);
@@ -108,13 +112,15 @@ TEST(RunConfig, UnknownKeysAndWrongTypesNameTheKeyAndLine) {
   TempDir tmp("seereach-config-bad");
   const fs::path file = tmp.path() / "p.yaml";
   std::ofstream(file) << "workspace: w\nslurm:\n  cpus: 4\n";
-  EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("p.yaml:3: unknown key '/slurm/cpus'"), std::string::npos);
+  EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("p.yaml:3: unknown key '/slurm/cpus'"),
+            std::string::npos);
   std::ofstream(file, std::ios::trunc) << "workspace: w\nseed: -1\n";
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("p.yaml:2: key '/seed'"), std::string::npos);
   std::ofstream(file, std::ios::trunc) << "workspace: w\nstages: [triangulate, bake]\n";
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(file, {}); }).find("key '/stages/1'"), std::string::npos);
-  EXPECT_NE(UsageMessage([&] { LoadRunConfig("", {{"/options/label/eps", 1, "--set label.eps=1"}}); })
-                .find("--set label.eps=1: unknown key '/options/label/eps'"),
+  EXPECT_NE(UsageMessage([&] {
+              LoadRunConfig("", {{"/options/label/eps", 1, "--set label.eps=1"}});
+            }).find("--set label.eps=1: unknown key '/options/label/eps'"),
             std::string::npos);
   EXPECT_NE(UsageMessage([&] { LoadRunConfig(tmp.path() / "none.yaml", {}); }).find("no such file"), std::string::npos);
   // The association's depth limit: metres beyond min_depth_m.
@@ -146,7 +152,7 @@ TEST(RunHash, Sha256AndTreeDigests) {
   EXPECT_EQ(files[0].sha256, Sha256OfBytes("abc"));
   EXPECT_EQ(files[1].path, "sub/a.txt");
   EXPECT_EQ(TreeDigest(files), Sha256OfBytes(std::string("b.txt\0003\0", 8) + Sha256OfBytes("abc") + "\n" +
-                                              std::string("sub/a.txt\0000\0", 12) + Sha256OfBytes("") + "\n"));
+                                             std::string("sub/a.txt\0000\0", 12) + Sha256OfBytes("") + "\n"));
   // An unchanged (size, mtime) reuses the previous hash: a listing with a
   // planted hash shows it was not recomputed; a changed size is re-hashed.
   auto planted = files;

@@ -30,8 +30,9 @@ class RunCli : public ::testing::Test {
   static void TearDownTestSuite() { delete dir_; }
   static fs::path Sessions() { return dir_->path() / "sessions"; }
   static test_support::ProcessResult Run(const fs::path& workspace, std::vector<std::string> extra = {}) {
-    std::vector<std::string> argv = {SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(),
-                                     "--workspace", workspace.string(), "--seed", "3", "--no-progress"};
+    std::vector<std::string> argv = {
+        SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(), "--workspace", workspace.string(),
+        "--seed",     "3",   "--no-progress"};
     argv.insert(argv.end(), extra.begin(), extra.end());
     return RunProcess(argv);
   }
@@ -60,8 +61,9 @@ TEST_F(RunCli, OneAndTwoThreadsWriteTheSameBytesAndARerunSkipsEverything) {
   EXPECT_TRUE(hashes.count("sessions/s0/triangulate/reconstruction.json"));
   EXPECT_TRUE(hashes.count("sessions/s2/triangulate/stage.json"));
   EXPECT_TRUE(hashes.count("dataset/dataset.json"));
-  for (const char* f : {"sessions/s1/belief/belief.json", "sessions/s1/label/labels.jsonl", "sessions/s1/sample/plan.json",
-                        "dataset/plans/s2.json", "dataset/audit/audit.json", "dataset/audit/index.html"}) {
+  for (const char* f :
+       {"sessions/s1/belief/belief.json", "sessions/s1/label/labels.jsonl", "sessions/s1/sample/plan.json",
+        "dataset/plans/s2.json", "dataset/audit/audit.json", "dataset/audit/index.html"}) {
     EXPECT_TRUE(hashes.count(f)) << f;
   }
   // The merged labels are the sessions' labels, concatenated in name order.
@@ -92,8 +94,10 @@ TEST_F(RunCli, ChangedOptionOrDamagedOutputRerunsOnlyWhatIsAffected) {
   // Without depth fusion (its octomap dominates the time; the thread test
   // covers it), so with the lobed polygon (the depth outline needs it).
   const std::vector<std::string> fast = {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"};
-  ASSERT_EQ(Run(tmp.path() / "w", {"--threads", "2", "--set", "triangulate.fuse_depth=false", "--occluder-model",
-                                   "lobed_polygon"}).exit_code, 0);
+  ASSERT_EQ(Run(tmp.path() / "w",
+                {"--threads", "2", "--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"})
+                .exit_code,
+            0);
   // A damaged output no longer matches its stamp: that stage reruns and
   // restores the same bytes; the other sessions are skipped.
   const fs::path recon = tmp.path() / "w" / "sessions" / "s1" / "triangulate" / "reconstruction.json";
@@ -115,9 +119,9 @@ TEST_F(RunCli, ChangedOptionOrDamagedOutputRerunsOnlyWhatIsAffected) {
   outcomes = Outcomes(Manifest(tmp.path() / "w"));
   for (const char* s : {"s0", "s1", "s2"}) EXPECT_EQ(outcomes.at(std::string(s) + "/triangulate"), "ran");
   // A label option changes the label stage's key only: triangulate and belief stay cached.
-  const auto relabel = Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model",
-                                              "lobed_polygon", "--set",
-                                              "triangulate.sigma_px=1.5", "--set", "label.band_eps=0.2"});
+  const auto relabel =
+      Run(tmp.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon", "--set",
+                             "triangulate.sigma_px=1.5", "--set", "label.band_eps=0.2"});
   ASSERT_EQ(relabel.exit_code, 0) << relabel.stderr_text;
   outcomes = Outcomes(Manifest(tmp.path() / "w"));
   EXPECT_EQ(outcomes.at("s0/triangulate"), "skipped");
@@ -157,9 +161,9 @@ TEST_F(RunCli, ABadSessionIsRejectedAndTheOthersGoOn) {
   EXPECT_FALSE(fs::exists(tmp.path() / "w" / "sessions" / "broken" / "triangulate"));
   // The same session's outputs equal those of the run without the bad one.
   TempDir good("seereach-run-good");
-  ASSERT_EQ(Run(good.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"})
-                .exit_code,
-            0);
+  ASSERT_EQ(
+      Run(good.path() / "w", {"--set", "triangulate.fuse_depth=false", "--occluder-model", "lobed_polygon"}).exit_code,
+      0);
   const auto all = OutputHashes(good.path() / "w");
   const auto some = OutputHashes(tmp.path() / "w");
   for (const char* f : {"sessions/s0/triangulate/reconstruction.json", "sessions/s1/triangulate/stage.json"}) {
@@ -175,32 +179,37 @@ TEST_F(RunCli, ConfigurationErrorsAreUsageErrorsThatWriteNothing) {
     std::ofstream(p) << text;
     return p.string();
   };
-  const std::string unknown = write("unknown.yaml", "sessions_dir: " + Sessions().string() + "\nworkspace: " +
-                                                         ws.string() + "\noptions:\n  belief:\n    samplez: 5\n");
+  const std::string unknown =
+      write("unknown.yaml", "sessions_dir: " + Sessions().string() + "\nworkspace: " + ws.string() +
+                                "\noptions:\n  belief:\n    samplez: 5\n");
   auto r = RunProcess({SEEREACH_BIN, "run", "--config", unknown});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.stderr_text.find("unknown.yaml:5: unknown key '/options/belief/samplez'"), std::string::npos) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("unknown.yaml:5: unknown key '/options/belief/samplez'"), std::string::npos)
+      << r.stderr_text;
 
-  const std::string wrong = write("wrong.yaml", "sessions_dir: " + Sessions().string() + "\nworkspace: " +
-                                                     ws.string() + "\nthreads: two\n");
+  const std::string wrong =
+      write("wrong.yaml", "sessions_dir: " + Sessions().string() + "\nworkspace: " + ws.string() + "\nthreads: two\n");
   r = RunProcess({SEEREACH_BIN, "run", "--config", wrong});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("wrong.yaml:3: key '/threads'"), std::string::npos) << r.stderr_text;
 
-  r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(), "--workspace", ws.string(), "--shard", "3/2"});
+  r = RunProcess(
+      {SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(), "--workspace", ws.string(), "--shard", "3/2"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("--shard '3/2'"), std::string::npos) << r.stderr_text;
 
-  r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", (tmp.path() / "nowhere").string(), "--workspace", ws.string()});
+  r = RunProcess(
+      {SEEREACH_BIN, "run", "--sessions-dir", (tmp.path() / "nowhere").string(), "--workspace", ws.string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("nowhere' does not exist"), std::string::npos) << r.stderr_text;
 
-  r = RunProcess({SEEREACH_BIN, "run", (Sessions() / "s0").string(), (tmp.path() / "missing").string(), "--workspace", ws.string()});
+  r = RunProcess({SEEREACH_BIN, "run", (Sessions() / "s0").string(), (tmp.path() / "missing").string(), "--workspace",
+                  ws.string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("missing' does not exist"), std::string::npos) << r.stderr_text;
 
-  r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(), "--workspace", ws.string(),
-                  "--set", "triangulate.loss=quadratic"});
+  r = RunProcess({SEEREACH_BIN, "run", "--sessions-dir", Sessions().string(), "--workspace", ws.string(), "--set",
+                  "triangulate.loss=quadratic"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.stderr_text.find("--set triangulate.loss=quadratic: key '/options/triangulate/loss'"), std::string::npos)
       << r.stderr_text;

@@ -23,8 +23,8 @@ using test_support::RunProcess;
 using test_support::TempDir;
 
 std::vector<std::string> RunArgs(const fs::path& sessions, const fs::path& workspace) {
-  return {SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace", workspace.string(),
-          "--threads", "2", "--seed", "5", "--no-progress"};
+  return {SEEREACH_BIN, "run", "--sessions-dir", sessions.string(), "--workspace", workspace.string(), "--threads", "2",
+          "--seed",     "5",   "--no-progress"};
 }
 
 std::vector<std::string> HiddenEntries(const fs::path& workspace) {
@@ -92,8 +92,8 @@ TEST(RunKillResume, KilledAtRandomTimesThenRerunEqualsAnUninterruptedRun) {
       status = test_support::Wait(pid);
     }
     const size_t committed = CommittedStages(workspace);
-    kill_log += "after " + std::to_string(target) + " stages + " + std::to_string(extra_s) + " s: " +
-                (status == 128 + SIGKILL ? "killed" : "finished") + ", " + std::to_string(committed) + "/" +
+    kill_log += "after " + std::to_string(target) + " stages + " + std::to_string(extra_s) +
+                " s: " + (status == 128 + SIGKILL ? "killed" : "finished") + ", " + std::to_string(committed) + "/" +
                 std::to_string(total_stages) + " stages committed\n";
     if (status == 128 + SIGKILL) {
       ++killed;

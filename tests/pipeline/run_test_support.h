@@ -22,14 +22,14 @@ extern char** environ;
 namespace seereach::test_support {
 
 // `seereach sim` sessions s0..s{n-1} under `dir` (small images, with depth).
-inline std::vector<std::filesystem::path> SimulateSessions(const std::filesystem::path& dir, int count,
-                                                           int bunches, int views_per_bunch) {
+inline std::vector<std::filesystem::path> SimulateSessions(const std::filesystem::path& dir, int count, int bunches,
+                                                           int views_per_bunch) {
   std::vector<std::filesystem::path> sessions;
   for (int i = 0; i < count; ++i) {
     const std::filesystem::path out = dir / ("s" + std::to_string(i));
     const ProcessResult r = RunProcess({SEEREACH_BIN, "sim", "--bunches", std::to_string(bunches), "--views-per-bunch",
-                                        std::to_string(views_per_bunch), "--width", "320", "--height", "240",
-                                        "--seed", std::to_string(100 + i), "--out", out.string()});
+                                        std::to_string(views_per_bunch), "--width", "320", "--height", "240", "--seed",
+                                        std::to_string(100 + i), "--out", out.string()});
     if (r.exit_code != 0) throw std::runtime_error("sim failed: " + r.stderr_text);
     sessions.push_back(out);
   }
@@ -43,7 +43,8 @@ inline std::map<std::string, std::string> OutputHashes(const std::filesystem::pa
   for (const char* part : {"sessions", "dataset"}) {
     const std::filesystem::path root = workspace / part;
     if (!std::filesystem::exists(root)) continue;
-    for (auto it = std::filesystem::recursive_directory_iterator(root); it != std::filesystem::recursive_directory_iterator(); ++it) {
+    for (auto it = std::filesystem::recursive_directory_iterator(root);
+         it != std::filesystem::recursive_directory_iterator(); ++it) {
       if (!it->is_regular_file()) continue;
       hashes[std::string(part) + "/" + std::filesystem::relative(it->path(), root).generic_string()] =
           Sha256OfFile(it->path());

@@ -16,9 +16,9 @@
 #include <optional>
 #include <string>
 
+#include <gtest/gtest.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
 #include "core/json.h"
@@ -33,7 +33,9 @@ namespace {
 
 constexpr double kEps = 0.1;
 
-Eigen::Vector3d Vec(const Json& j) { return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>()); }
+Eigen::Vector3d Vec(const Json& j) {
+  return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>());
+}
 
 Eigen::Quaterniond Quat(const Json& j) {
   return Eigen::Quaterniond(j[0].get<double>(), j[1].get<double>(), j[2].get<double>(), j[3].get<double>());
@@ -65,15 +67,15 @@ class SamplePlanCli : public ::testing::Test {
     // Exact sensors: the labels' target centres are the true ones to
     // rounding, so planned and true distances agree to float precision.
     Seereach({"sim", "--bunches", "4", "--views-per-bunch", "5", "--width", "320", "--height", "240", "--seed", "3",
-         "--exact", "--threads", "2", "--out", s});
+              "--exact", "--threads", "2", "--out", s});
     // A stated 1 px: `auto` would estimate the exact sensors' noise as ~0,
     // and the d* ranges the round trip below relies on would collapse.
-    Seereach({"triangulate", s, "--out", (*dir_ / "r").string(), "--sigma-px", "1", "--no-depth-fusion", "--no-progress",
-              "--threads", "2"},
+    Seereach({"triangulate", s, "--out", (*dir_ / "r").string(), "--sigma-px", "1", "--no-depth-fusion",
+              "--no-progress", "--threads", "2"},
              /*rejects_ok=*/true);
     // The disk model: the band is checked against the ground truth's disk d*.
     Seereach({"belief", s, "--recon", (*dir_ / "r").string(), "--out", (*dir_ / "b").string(), "--samples", "512",
-         "--occluder-model", "disk", "--no-progress", "--threads", "2"});
+              "--occluder-model", "disk", "--no-progress", "--threads", "2"});
     Seereach({"label", s, "--belief", (*dir_ / "b").string(), "--out", (*dir_ / "l").string(), "--no-progress"});
   }
   static void TearDownTestSuite() {
@@ -105,8 +107,8 @@ fs::path* SamplePlanCli::dir_ = nullptr;
 
 TEST_F(SamplePlanCli, BoundaryPlanRoundTripsThroughSimPlan) {
   const fs::path plan_file = *dir_ / "boundary.json";
-  const std::string printed = Seereach({"sample", "--labels", Labels().string(), "--out", plan_file.string(), "--budget",
-                                   "40", "--band-fraction", "0.5", "--seed", "1"});
+  const std::string printed = Seereach({"sample", "--labels", Labels().string(), "--out", plan_file.string(),
+                                        "--budget", "40", "--band-fraction", "0.5", "--seed", "1"});
   EXPECT_NE(printed.find("40 samples"), std::string::npos) << printed;
   const Json plan = seereach::ReadJsonFile(plan_file);
   ASSERT_GT(plan["summary"]["num_band_bunches"].get<int>(), 0) << "no lateral leaf in the scene: pick another seed";
@@ -133,9 +135,11 @@ TEST_F(SamplePlanCli, BoundaryPlanRoundTripsThroughSimPlan) {
     SCOPED_TRACE("sample " + std::to_string(i + 1));
     EXPECT_EQ(v["view_id"], s["sample_id"]);
     // Rendered exactly at the planned pose.
-    EXPECT_LT((Vec(v["true_world_from_cam"]["translation_m"]) - Vec(s["world_from_cam"]["translation_m"])).norm(), 1e-15);
-    EXPECT_LT(Quat(v["true_world_from_cam"]["rotation_wxyz"]).angularDistance(Quat(s["world_from_cam"]["rotation_wxyz"])),
-              1e-12);
+    EXPECT_LT((Vec(v["true_world_from_cam"]["translation_m"]) - Vec(s["world_from_cam"]["translation_m"])).norm(),
+              1e-15);
+    EXPECT_LT(
+        Quat(v["true_world_from_cam"]["rotation_wxyz"]).angularDistance(Quat(s["world_from_cam"]["rotation_wxyz"])),
+        1e-12);
     // Of the planned bunch.
     const Json& bunch = gt["bunches"][v["target_bunch_id"].get<size_t>()];
     EXPECT_EQ(bunch["instance_id"], s["bunch_instance_id"]);
@@ -173,8 +177,8 @@ TEST_F(SamplePlanCli, BoundaryPlanRoundTripsThroughSimPlan) {
   }
   EXPECT_EQ(drawn_from_band, 20);
   EXPECT_LT(worst_target_error, 1e-9);
-  std::printf("in band vs truth: %d agree, %d within the belief's d* range, %d not; worst target error %.1e m\n",
-              agree, explained, unexplained, worst_target_error);
+  std::printf("in band vs truth: %d agree, %d within the belief's d* range, %d not; worst target error %.1e m\n", agree,
+              explained, unexplained, worst_target_error);
   EXPECT_EQ(unexplained, 0);
   EXPECT_GE(agree, 20);
 }
@@ -182,7 +186,7 @@ TEST_F(SamplePlanCli, BoundaryPlanRoundTripsThroughSimPlan) {
 TEST_F(SamplePlanCli, UniformPlanInBandShareIsTheBandsShare) {
   const fs::path plan_file = *dir_ / "uniform.json";
   Seereach({"sample", "--labels", Labels().string(), "--out", plan_file.string(), "--strategy", "uniform", "--budget",
-       "2000", "--seed", "2"});
+            "2000", "--seed", "2"});
   const Json plan = seereach::ReadJsonFile(plan_file);
   const double lo = plan["options"]["min_distance_m"].get<double>();
   const double hi = plan["options"]["max_distance_m"].get<double>();
@@ -206,7 +210,8 @@ TEST_F(SamplePlanCli, PlannedSessionIsIdenticalForAnyThreadCountAndNoNoiseIsExac
   Seereach({"sample", "--labels", Labels().string(), "--out", plan_file.string(), "--budget", "6", "--seed", "5"});
   Seereach({"sim", "--plan", plan_file.string(), "--out", (*dir_ / "t1").string(), "--threads", "1"});
   Seereach({"sim", "--plan", plan_file.string(), "--out", (*dir_ / "t2").string(), "--threads", "2"});
-  for (const char* f : {"session.json", "ground_truth.json", "annotations.json", "images/000003.png", "depth/000006.png"}) {
+  for (const char* f :
+       {"session.json", "ground_truth.json", "annotations.json", "images/000003.png", "depth/000006.png"}) {
     EXPECT_EQ(seereach::ReadFileBytes(*dir_ / "t1" / f), seereach::ReadFileBytes(*dir_ / "t2" / f)) << f;
   }
   Seereach({"sim", "--plan", plan_file.string(), "--no-noise", "--out", (*dir_ / "exact").string()});
@@ -251,16 +256,16 @@ TEST_F(SamplePlanCli, BadPlansAreExit1NamingFileAndFieldAndWriteNothing) {
     EXPECT_FALSE(fs::exists(out));
   }
   // Scene options are the plan's: giving one is a usage error.
-  const auto usage = RunProcess({SEEREACH_BIN, "sim", "--plan", plan_file.string(), "--bunches", "3", "--out",
-                                 (*dir_ / "never").string()});
+  const auto usage = RunProcess(
+      {SEEREACH_BIN, "sim", "--plan", plan_file.string(), "--bunches", "3", "--out", (*dir_ / "never").string()});
   EXPECT_EQ(usage.exit_code, 2) << usage.stderr_text;
   EXPECT_NE(usage.stderr_text.find("--bunches"), std::string::npos) << usage.stderr_text;
   // F outside [0, 1] and negative ε on the command line: usage errors
   // naming the flag (exit 2), no plan.
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{"--band-fraction", "1.5"}, std::vector<std::string>{"--band-eps", "-0.1"}}) {
-    std::vector<std::string> argv = {SEEREACH_BIN, "sample", "--labels", Labels().string(), "--out",
-                                     (*dir_ / "never.json").string()};
+    std::vector<std::string> argv = {SEEREACH_BIN,      "sample", "--labels",
+                                     Labels().string(), "--out",  (*dir_ / "never.json").string()};
     argv.insert(argv.end(), args.begin(), args.end());
     const auto r = RunProcess(argv);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.stderr_text;

@@ -55,7 +55,8 @@ TEST(ShardMerge, ThreeShardsMergedEqualOneUnshardedRun) {
   EXPECT_EQ(owner, (std::map<std::string, int>{{"s0", 1}, {"s1", 2}, {"s2", 3}, {"s3", 1}}));
 
   // Missing a shard: refused, nothing merged.
-  auto r = RunProcess({SEEREACH_BIN, "merge", "--workspace", (tmp.path() / "merged").string(), shard_dirs[0], shard_dirs[1]});
+  auto r = RunProcess(
+      {SEEREACH_BIN, "merge", "--workspace", (tmp.path() / "merged").string(), shard_dirs[0], shard_dirs[1]});
   EXPECT_EQ(r.exit_code, 1) << r.stdout_text;
   EXPECT_NE(r.stderr_text.find("shard of 3, but 2"), std::string::npos) << r.stderr_text;
   EXPECT_FALSE(fs::exists(tmp.path() / "merged"));

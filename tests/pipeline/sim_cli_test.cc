@@ -28,8 +28,8 @@ class SimCli : public ::testing::Test {
 
 TEST_F(SimCli, WritesASessionThatValidates) {
   const std::string out = (dir_ / "s").string();
-  const auto sim = RunProcess({SEEREACH_BIN, "sim", "--bunches", "2", "--views-per-bunch", "2", "--width",
-                               "160", "--height", "120", "--seed", "4", "--out", out});
+  const auto sim = RunProcess({SEEREACH_BIN, "sim", "--bunches", "2", "--views-per-bunch", "2", "--width", "160",
+                               "--height", "120", "--seed", "4", "--out", out});
   ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
   EXPECT_NE(sim.stderr_text.find("4 views"), std::string::npos) << sim.stderr_text;
   const auto validate = RunProcess({SEEREACH_BIN, "validate", out});
@@ -71,9 +71,10 @@ TEST_F(SimCli, InvalidCultivarFileNamesFileAndField) {
 // 3 for the number of cut points; 2.4-3.6 is the pooled target).
 TEST_F(SimCli, FisheyeSessionMeetsThePinholeAccuracyTargets) {
   const std::string session = (dir_ / "s").string();
-  const auto sim = RunProcess({SEEREACH_BIN, "sim", "--camera", "fisheye", "--hfov-deg", "120", "--bunches", "16",
-                               "--views-per-bunch", "8", "--standoff-min", "0.4", "--standoff-max", "1.0",
-                               "--no-depth", "--no-masks", "--seed", "41", "--out", session});
+  const auto sim = RunProcess({SEEREACH_BIN,     "sim",  "--camera",          "fisheye",    "--hfov-deg",     "120",
+                               "--bunches",      "16",   "--views-per-bunch", "8",          "--standoff-min", "0.4",
+                               "--standoff-max", "1.0",  "--no-depth",        "--no-masks", "--seed",         "41",
+                               "--out",          session});
   ASSERT_EQ(sim.exit_code, 0) << sim.stderr_text;
   const seereach::Session s = seereach::LoadSession(session);
   ASSERT_EQ(s.cameras.at(0).model, seereach::CameraModelType::kOpenCVFisheye);
@@ -81,8 +82,8 @@ TEST_F(SimCli, FisheyeSessionMeetsThePinholeAccuracyTargets) {
   ASSERT_EQ(info.exit_code, 0) << info.stderr_text;
   EXPECT_EQ(seereach::Json::parse(info.stdout_text)["camera_models"], seereach::Json::array({"OPENCV_FISHEYE"}));
   const std::string recon = (dir_ / "r").string();
-  const auto tri = RunProcess({SEEREACH_BIN, "triangulate", session, "--out", recon, "--occluded-sigma-scale", "1",
-                               "--no-depth-fusion"});
+  const auto tri = RunProcess(
+      {SEEREACH_BIN, "triangulate", session, "--out", recon, "--occluded-sigma-scale", "1", "--no-depth-fusion"});
   ASSERT_TRUE(tri.exit_code == 0 || tri.exit_code == 3) << tri.stderr_text;
   const std::string eval_json = (dir_ / "eval.json").string();
   const auto eval = RunProcess({SEEREACH_BIN, "evaluate", session, "--recon", recon, "--json", eval_json});
@@ -104,10 +105,14 @@ TEST_F(SimCli, FisheyeSessionMeetsThePinholeAccuracyTargets) {
 }
 
 TEST_F(SimCli, ImpossibleParametersAreUsageErrors) {
-  for (const auto& args : std::vector<std::vector<std::string>>{
-           {"--views-per-bunch", "0"}, {"--bunches", "0"}, {"--outlier-rate", "2"},
-           {"--standoff-min", "-1"}, {"--keypoint-sigma-px", "-0.5"}, {"--camera", "kannala"},
-           {"--camera", "fisheye", "--hfov-deg", "165"}, {"--camera", "fov", "--no-distortion"}}) {
+  for (const auto& args : std::vector<std::vector<std::string>>{{"--views-per-bunch", "0"},
+                                                                {"--bunches", "0"},
+                                                                {"--outlier-rate", "2"},
+                                                                {"--standoff-min", "-1"},
+                                                                {"--keypoint-sigma-px", "-0.5"},
+                                                                {"--camera", "kannala"},
+                                                                {"--camera", "fisheye", "--hfov-deg", "165"},
+                                                                {"--camera", "fov", "--no-distortion"}}) {
     std::vector<std::string> argv = {SEEREACH_BIN, "sim", "--out", (dir_ / "s").string()};
     argv.insert(argv.end(), args.begin(), args.end());
     const auto r = RunProcess(argv);

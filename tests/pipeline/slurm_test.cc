@@ -70,11 +70,12 @@ class SingleNodeSlurm {
     AtomicWriteFile(key, bytes);
     fs::permissions(key, fs::perms::owner_read);
     const fs::path socket = dir_ / "munge" / "munge.socket";
-    pids_.push_back(test_support::Spawn({"/usr/sbin/munged", "--foreground", "--force", "--socket=" + socket.string(),
-                                         "--key-file=" + key.string(), "--log-file=" + (dir_ / "log" / "munged.log").string(),
-                                         "--pid-file=" + (dir_ / "munge" / "munged.pid").string(),
-                                         "--seed-file=" + (dir_ / "munge" / "munged.seed").string()},
-                                        dir_ / "log" / "munged.out"));
+    pids_.push_back(
+        test_support::Spawn({"/usr/sbin/munged", "--foreground", "--force", "--socket=" + socket.string(),
+                             "--key-file=" + key.string(), "--log-file=" + (dir_ / "log" / "munged.log").string(),
+                             "--pid-file=" + (dir_ / "munge" / "munged.pid").string(),
+                             "--seed-file=" + (dir_ / "munge" / "munged.seed").string()},
+                            dir_ / "log" / "munged.out"));
     if (!WaitFor([&] { return fs::exists(socket); }, 20)) return "munged did not create its socket";
 
     const auto node = RunProcess({"/usr/sbin/slurmd", "-C"});
@@ -102,7 +103,8 @@ class SingleNodeSlurm {
                         << "SchedulerType=sched/builtin\nJobCompType=jobcomp/none\n"
                         << "AccountingStorageType=accounting_storage/none\nJobAcctGatherType=jobacct_gather/none\n"
                         << "MpiDefault=none\nReturnToService=2\nMinJobAge=600\n"
-                        << "NodeName=" << host << " CPUs=" << cpus[1] << " RealMemory=" << memory[1] << " State=UNKNOWN\n"
+                        << "NodeName=" << host << " CPUs=" << cpus[1] << " RealMemory=" << memory[1]
+                        << " State=UNKNOWN\n"
                         << "PartitionName=seereach Nodes=" << host << " Default=YES MaxTime=INFINITE State=UP\n";
     ::setenv("SLURM_CONF", conf.c_str(), 1);
     pids_.push_back(test_support::Spawn({"/usr/sbin/slurmctld", "-D", "-i", "-c"}, dir_ / "log" / "slurmctld.out"));
@@ -169,12 +171,13 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   ASSERT_EQ(local.exit_code, 0) << local.stdout_text << local.stderr_text;
 
   const fs::path config = tmp.path() / "PIPELINE.yaml";
-  std::ofstream(config) << "sessions_dir: sessions\nworkspace: cluster\nseed: 11\n"
-                        << "options:\n  triangulate:\n    fuse_depth: false\n  belief:\n    occluder_model: lobed_polygon\n"
-                        << "slurm:\n  job_name: seereach-test\n  cpus_per_task: 1\n  mem_mb: 400\n"
-                        << "  time: \"00:10:00\"\n  merge_cpus: 1\n  merge_mem_mb: 400\n  merge_time: \"00:10:00\"\n";
-  const auto scripts = RunProcess({SEEREACH_BIN, "slurm", "--config", config.string(), "--array", "2", "--out",
-                                   (tmp.path() / "scripts").string()});
+  std::ofstream(config)
+      << "sessions_dir: sessions\nworkspace: cluster\nseed: 11\n"
+      << "options:\n  triangulate:\n    fuse_depth: false\n  belief:\n    occluder_model: lobed_polygon\n"
+      << "slurm:\n  job_name: seereach-test\n  cpus_per_task: 1\n  mem_mb: 400\n"
+      << "  time: \"00:10:00\"\n  merge_cpus: 1\n  merge_mem_mb: 400\n  merge_time: \"00:10:00\"\n";
+  const auto scripts = RunProcess(
+      {SEEREACH_BIN, "slurm", "--config", config.string(), "--array", "2", "--out", (tmp.path() / "scripts").string()});
   ASSERT_EQ(scripts.exit_code, 0) << scripts.stderr_text;
   const std::string shard_script = ReadFileBytes(tmp.path() / "scripts" / "shard.sbatch");
   EXPECT_NE(shard_script.find("#SBATCH --array=1-2\n"), std::string::npos) << shard_script;
@@ -192,17 +195,22 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   ids >> array_job >> merge_job;
   ASSERT_FALSE(merge_job.empty()) << submit.stdout_text;
   // The merge job waits on the array.
-  EXPECT_NE(RunProcess({"/usr/bin/scontrol", "show", "job", merge_job}).stdout_text.find("Dependency=afterok:" + array_job),
-            std::string::npos);
+  EXPECT_NE(
+      RunProcess({"/usr/bin/scontrol", "show", "job", merge_job}).stdout_text.find("Dependency=afterok:" + array_job),
+      std::string::npos);
 
   std::string state;
-  const bool finished = SingleNodeSlurm::WaitFor([&] {
-    state = JobState(merge_job);
-    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
-           state.find("DependencyNeverSatisfied") != std::string::npos;
-  }, 100);
+  const bool finished = SingleNodeSlurm::WaitFor(
+      [&] {
+        state = JobState(merge_job);
+        return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
+               state.find("DependencyNeverSatisfied") != std::string::npos;
+      },
+      100);
   const fs::path logs = tmp.path() / "cluster" / "slurm";
-  auto log = [&](const std::string& name) { return fs::exists(logs / name) ? ReadFileBytes(logs / name) : std::string(); };
+  auto log = [&](const std::string& name) {
+    return fs::exists(logs / name) ? ReadFileBytes(logs / name) : std::string();
+  };
   ASSERT_TRUE(finished) << "merge job " << merge_job << " still " << state;
   ASSERT_EQ(state, "COMPLETED") << log("shard-1.out") << log("shard-2.out") << log("merge.out");
   for (int task = 1; task <= 2; ++task) {
@@ -211,35 +219,39 @@ TEST(Slurm, ArrayAndDependentMergeOnASingleNodeClusterEqualALocalRun) {
   EXPECT_EQ(OutputHashes(tmp.path() / "cluster"), OutputHashes(tmp.path() / "local")) << log("merge.out");
   EXPECT_NE(log("merge.out").find("merge: 4 sessions"), std::string::npos) << log("merge.out");
 
-  if (!SEEREACH_HAS_TORCH) GTEST_SKIP() << "built without libtorch (SEEREACH_TORCH=OFF): the training half needs seereach-torch";
+  if (!SEEREACH_HAS_TORCH)
+    GTEST_SKIP() << "built without libtorch (SEEREACH_TORCH=OFF): the training half needs seereach-torch";
   // A 2-task data-parallel training job on the same cluster: `srun` gives
   // the ranks (SLURM_PROCID / SLURM_NTASKS), rank 0 hosts the rendezvous.
   // Its valid loss after 5 steps equals a single process on the same
   // global batch up to float reduction order.
   const fs::path dataset = tmp.path() / "smoke.h5";
-  const auto built = RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
-                                 std::string(SEEREACH_SOURCE_DIR) + "/experiments/smoke-dataset.yaml", "--out",
-                                 dataset.string()});
+  const auto built =
+      RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                  std::string(SEEREACH_SOURCE_DIR) + "/experiments/smoke-dataset.yaml", "--out", dataset.string()});
   ASSERT_EQ(built.exit_code, 0) << built.stderr_text;
   const fs::path train_config = tmp.path() / "train.yaml";
   std::ofstream(train_config) << "dataset: " << dataset.string() << "\nseed: 3\nthreads: 1\n"
                               << "model: {variant: full, width: 0.25}\n"
                               << "train: {steps: 5, batch_size: 16, eval_every: 5, checkpoint_every: 5}\n";
-  const auto single = RunProcess({SEEREACH_BIN, "train", "--config", train_config.string(), "--out",
-                                  (tmp.path() / "train-single").string()});
+  const auto single = RunProcess(
+      {SEEREACH_BIN, "train", "--config", train_config.string(), "--out", (tmp.path() / "train-single").string()});
   ASSERT_EQ(single.exit_code, 0) << single.stderr_text;
   const fs::path job = tmp.path() / "train.sbatch";
-  std::ofstream(job) << "#!/bin/bash\n#SBATCH --job-name=seereach-train\n#SBATCH --ntasks=2\n#SBATCH --cpus-per-task=1\n"
-                     << "#SBATCH --mem=3000M\n#SBATCH --time=00:10:00\n#SBATCH --output=" << (tmp.path() / "train.out").string()
-                     << "\nsrun " << SEEREACH_BIN << " train --config " << train_config.string() << " --out "
-                     << (tmp.path() / "train-slurm").string() << " --master-port " << FreePort() << "\n";
+  std::ofstream(job)
+      << "#!/bin/bash\n#SBATCH --job-name=seereach-train\n#SBATCH --ntasks=2\n#SBATCH --cpus-per-task=1\n"
+      << "#SBATCH --mem=3000M\n#SBATCH --time=00:10:00\n#SBATCH --output=" << (tmp.path() / "train.out").string()
+      << "\nsrun " << SEEREACH_BIN << " train --config " << train_config.string() << " --out "
+      << (tmp.path() / "train-slurm").string() << " --master-port " << FreePort() << "\n";
   const auto submitted = RunProcess({"/usr/bin/sbatch", "--parsable", job.string()});
   ASSERT_EQ(submitted.exit_code, 0) << submitted.stderr_text;
   const std::string train_job = submitted.stdout_text.substr(0, submitted.stdout_text.find_first_of(";\n"));
-  const bool trained = SingleNodeSlurm::WaitFor([&] {
-    state = JobState(train_job);
-    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT";
-  }, 180);
+  const bool trained = SingleNodeSlurm::WaitFor(
+      [&] {
+        state = JobState(train_job);
+        return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT";
+      },
+      180);
   const std::string train_log = fs::exists(tmp.path() / "train.out") ? ReadFileBytes(tmp.path() / "train.out") : "";
   ASSERT_TRUE(trained) << "training job " << train_job << " still " << state;
   ASSERT_EQ(state, "COMPLETED") << train_log;
@@ -276,7 +288,8 @@ TEST(Slurm, DatasetArrayAndDependentMergeEqualASingleProcessBuild) {
                         << "episodes: {bunches_per_scene: 2, per_bunch: 2}\nobservation: {width: 24, height: 24}\n"
                         << "max_episode_s: 12\nexpert_budget_s: 10\n";
   const fs::path local = tmp.path() / "local.h5";
-  const auto built = RunProcess({SEEREACH_BIN, "dataset", "build", "--config", config.string(), "--out", local.string()});
+  const auto built =
+      RunProcess({SEEREACH_BIN, "dataset", "build", "--config", config.string(), "--out", local.string()});
   ASSERT_EQ(built.exit_code, 0) << built.stderr_text;
 
   SingleNodeSlurm slurm(tmp.path() / "slurm");
@@ -291,17 +304,19 @@ TEST(Slurm, DatasetArrayAndDependentMergeEqualASingleProcessBuild) {
   const std::string array_job = array.stdout_text.substr(0, array.stdout_text.find_first_of(";\n"));
   const std::string merge_cmd =
       std::string(SEEREACH_BIN) + " dataset merge --config " + config.string() + " --out " + out.string();
-  const auto merge = RunProcess({"/usr/bin/sbatch", "--parsable", "--dependency=afterok:" + array_job,
-                                 "--cpus-per-task=1", "--mem=400M", "--output=" + (tmp.path() / "merge.out").string(),
-                                 "--wrap", merge_cmd});
+  const auto merge =
+      RunProcess({"/usr/bin/sbatch", "--parsable", "--dependency=afterok:" + array_job, "--cpus-per-task=1",
+                  "--mem=400M", "--output=" + (tmp.path() / "merge.out").string(), "--wrap", merge_cmd});
   ASSERT_EQ(merge.exit_code, 0) << merge.stderr_text;
   const std::string merge_job = merge.stdout_text.substr(0, merge.stdout_text.find_first_of(";\n"));
   std::string state;
-  const bool finished = SingleNodeSlurm::WaitFor([&] {
-    state = JobState(merge_job);
-    return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
-           state.find("DependencyNeverSatisfied") != std::string::npos;
-  }, 120);
+  const bool finished = SingleNodeSlurm::WaitFor(
+      [&] {
+        state = JobState(merge_job);
+        return state == "COMPLETED" || state == "FAILED" || state == "CANCELLED" || state == "TIMEOUT" ||
+               state.find("DependencyNeverSatisfied") != std::string::npos;
+      },
+      120);
   auto log = [&](const std::string& name) {
     return fs::exists(tmp.path() / name) ? ReadFileBytes(tmp.path() / name) : std::string();
   };

@@ -28,8 +28,7 @@ namespace {
 // A value of `info` other than its default `d`, and within its range.
 Json OtherValue(const OptionInfo& info, const Json& d) {
   switch (info.kind) {
-    case OptionKind::kBoolean:
-      return !d.get<bool>();
+    case OptionKind::kBoolean: return !d.get<bool>();
     case OptionKind::kChoice:
       for (const std::string& c : info.choices) {
         if (d.is_null() || c != d.get<std::string>()) return c;

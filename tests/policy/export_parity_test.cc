@@ -39,7 +39,7 @@ Parity Compare(const fs::path& checkpoint, const fs::path& model_file, int n) {
   const torch::Tensor rgbd = torch::rand({n, 4, c.image_height, c.image_width});
   torch::Tensor instruction = torch::randint(1, c.vocab_size, {n, kInstructionLength}, torch::kInt64);
   instruction.narrow(1, 6, kInstructionLength - 6).zero_();  // pads after six words
-  instruction[0].zero_();                                     // one all-pad instruction
+  instruction[0].zero_();                                    // one all-pad instruction
   const torch::Tensor proprio = torch::randn({n, kProprioSize}) * 2.0;
   const torch::Tensor proprio_fast = torch::randn({n, kProprioSize}) * 2.0;
   torch::NoGradGuard no_grad;
@@ -60,7 +60,8 @@ Parity Compare(const fs::path& checkpoint, const fs::path& model_file, int n) {
     p.g = std::max(p.g, std::abs(double(slow.g()) - s.g[i].item<double>()));
     if (s.sign_probs.defined()) {
       for (int k = 0; k < 3; ++k) {
-        p.sign_p = std::max(p.sign_p, std::abs(double(slow.sign_probabilities()[k]) - s.sign_probs[i][k].item<double>()));
+        p.sign_p =
+            std::max(p.sign_p, std::abs(double(slow.sign_probabilities()[k]) - s.sign_probs[i][k].item<double>()));
       }
     }
     for (int k = 0; k < 6 * c.action_chunk; ++k) {
@@ -68,7 +69,8 @@ Parity Compare(const fs::path& checkpoint, const fs::path& model_file, int n) {
     }
     int best = 0;
     for (int o = 0; o < kNumOptions; ++o) {
-      p.option_p = std::max(p.option_p, std::abs(double(fast.option_probabilities()[o]) - option_p[i][o].item<double>()));
+      p.option_p =
+          std::max(p.option_p, std::abs(double(fast.option_probabilities()[o]) - option_p[i][o].item<double>()));
       if (fast.option_logits()[o] > fast.option_logits()[best]) best = o;
     }
     p.argmax_same += best == f.option_logits[i].argmax().item<int64_t>();

@@ -96,7 +96,9 @@ TEST(RuntimeHarvestPolicy, ClosedLoopEpisodesAreDeterministicForAnyThreadCount) 
   for (int k = 0; k < 2; ++k) {
     sim::HarvestRunOptions o;
     o.policy = "model:m.srm";
-    o.policy_factory = [model] { return std::make_unique<RuntimeHarvestPolicy>(model, WatchdogOptions{}, "model:m.srm"); };
+    o.policy_factory = [model] {
+      return std::make_unique<RuntimeHarvestPolicy>(model, WatchdogOptions{}, "model:m.srm");
+    };
     o.episodes = 3;
     o.seed = 2;
     o.num_threads = k + 1;

@@ -84,8 +84,8 @@ TEST(ModelFile, HeaderFieldsAreWhereTheDocsSay) {
   const size_t table = Get<uint64_t>(b, 40);
   // Entries are sorted by name; the first is "arm.cmd.bias".
   EXPECT_EQ(std::string(b.data() + table), "arm.cmd.bias");
-  EXPECT_EQ(Get<uint32_t>(b, table + 80), 1u);  // float32
-  EXPECT_EQ(Get<uint32_t>(b, table + 84), 1u);  // rank
+  EXPECT_EQ(Get<uint32_t>(b, table + 80), 1u);    // float32
+  EXPECT_EQ(Get<uint32_t>(b, table + 84), 1u);    // rank
   EXPECT_EQ(Get<int64_t>(b, table + 88), 3 * 4);  // 3K
 }
 
@@ -167,11 +167,15 @@ TEST(ModelFile, ConfigMeaningIsValidated) {
     std::memcpy(x.data() + 64, text.data(), size);
     return LoadError(x);
   };
-  EXPECT_THAT(with_config("\"image_height\": 32", "\"image_height\": 33"), HasSubstr("config/model/image_height: must be divisible by 16"));
+  EXPECT_THAT(with_config("\"image_height\": 32", "\"image_height\": 33"),
+              HasSubstr("config/model/image_height: must be divisible by 16"));
   EXPECT_THAT(with_config("\"variant\": \"full\"", "\"variant\": \"fool\""), HasSubstr("config/model/variant"));
-  EXPECT_THAT(with_config("\"format_version\": 1", "\"format_version\": 3"), HasSubstr("newer than this runtime reads"));
-  EXPECT_THAT(with_config("\"vocab_size\": 23", "\"vocab_size\": 24"), HasSubstr("tensor enc.instr_embed.weight: has shape [23, 32], the model config needs [24, 32]"));
-  EXPECT_THAT(with_config("\"proprio_std\": [", "\"proprio_sdd\": ["), HasSubstr("config/model/proprio_sdd: unknown key"));
+  EXPECT_THAT(with_config("\"format_version\": 1", "\"format_version\": 3"),
+              HasSubstr("newer than this runtime reads"));
+  EXPECT_THAT(with_config("\"vocab_size\": 23", "\"vocab_size\": 24"),
+              HasSubstr("tensor enc.instr_embed.weight: has shape [23, 32], the model config needs [24, 32]"));
+  EXPECT_THAT(with_config("\"proprio_std\": [", "\"proprio_sdd\": ["),
+              HasSubstr("config/model/proprio_sdd: unknown key"));
 }
 
 TEST(ModelFile, WriterRefusesTensorsThatBreakTheContract) {

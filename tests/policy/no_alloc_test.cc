@@ -120,13 +120,15 @@ TEST_P(NoAllocPerWidth, Int8RunAllocatesNothingOnEitherBranch) {
   const auto fp32 = test::RandomTensors(config, 2);
   WriteModelFile(dir.path() / "m.srm", config, fp32);
   const auto in = test::MakeInputs(config, 4);
-  const ActivationRanges ranges = CalibrateRanges(PolicyModel::Load(dir.path() / "m.srm"), 1, [&](int, CalibrationSample* s) {
-    s->rgbd = in.rgbd;
-    s->instruction = in.instruction;
-    s->proprio = in.proprio;
-  });
+  const ActivationRanges ranges =
+      CalibrateRanges(PolicyModel::Load(dir.path() / "m.srm"), 1, [&](int, CalibrationSample* s) {
+        s->rgbd = in.rgbd;
+        s->instruction = in.instruction;
+        s->proprio = in.proprio;
+      });
   auto fp32_model = PolicyModel::Load(dir.path() / "m.srm");
-  WriteModelFile(dir.path() / "q.srm", config, QuantizeTensors(config, fp32, *fp32_model, ranges), R"({"scheme": "test"})");
+  WriteModelFile(dir.path() / "q.srm", config, QuantizeTensors(config, fp32, *fp32_model, ranges),
+                 R"({"scheme": "test"})");
   auto model = PolicyModel::Load(dir.path() / "q.srm");
   ASSERT_TRUE(model->quantized());
   SlowBranch slow(model);
@@ -150,7 +152,8 @@ TEST(NoAlloc, HandoffAndWatchdogAllocateNothing) {
   LatestFeatures latest(config.tokens() * config.feature_dim(), config.feature_dim());
   FastController controller(model, {1.0, 2.0});
   const auto in = test::MakeInputs(config, 4);
-  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest), RunStatus::kOk);
+  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest),
+            RunStatus::kOk);
   controller.Tick(latest.Latest(), 0.0, in.proprio.data());
   const long before = g_allocations.load();
   for (int i = 0; i < 30; ++i) {

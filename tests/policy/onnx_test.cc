@@ -64,7 +64,8 @@ Delta CompareOnRandomInputs(const fs::path& onnx_dir, const fs::path& native, in
     d.g = std::max(d.g, double(std::abs(slow.g() - dnn.g())));
     Max(&d.option_p, fast.option_probabilities().data(), dnn.option_probabilities().data(), kNumOptions);
     Max(&d.commands, fast.commands().data(), dnn.commands().data(), fast.commands().size());
-    d.argmax_same += Argmax(fast.option_logits().data(), kNumOptions) == Argmax(dnn.option_logits().data(), kNumOptions);
+    d.argmax_same +=
+        Argmax(fast.option_logits().data(), kNumOptions) == Argmax(dnn.option_logits().data(), kNumOptions);
   }
   return d;
 }
@@ -87,11 +88,13 @@ TEST_P(OnnxExport, PythonOnnxChecksBothGraphsAndOpenCvDnnMatchesTheRuntime) {
   options.format = policy_export::ExportFormat::kOnnx;
   const auto onnx = policy_export::ExportModel(options);
   ASSERT_EQ(onnx.files.size(), 2u);
-  const std::string slow = (dir.path() / "onnx" / "slow.onnx").string(), fast = (dir.path() / "onnx" / "fast.onnx").string();
+  const std::string slow = (dir.path() / "onnx" / "slow.onnx").string(),
+                    fast = (dir.path() / "onnx" / "fast.onnx").string();
   ASSERT_TRUE(fs::is_regular_file(slow));
   ASSERT_TRUE(fs::is_regular_file(fast));
 
-  const auto r = test_support::RunProcess({SEEREACH_DEBIAN_PYTHON, SEEREACH_SOURCE_DIR "/tests/policy/check_onnx.py", slow, fast}, "");
+  const auto r = test_support::RunProcess(
+      {SEEREACH_DEBIAN_PYTHON, SEEREACH_SOURCE_DIR "/tests/policy/check_onnx.py", slow, fast}, "");
   EXPECT_EQ(r.exit_code, 0) << r.stdout_text << r.stderr_text;
   EXPECT_NE(r.stdout_text.find("slow.onnx: ok (IR 7, opset 13"), std::string::npos) << r.stdout_text;
   EXPECT_NE(r.stdout_text.find("fast.onnx: ok (IR 7, opset 13"), std::string::npos) << r.stdout_text;
@@ -105,8 +108,8 @@ TEST_P(OnnxExport, PythonOnnxChecksBothGraphsAndOpenCvDnnMatchesTheRuntime) {
   EXPECT_LE(d.commands, 1e-4);
   EXPECT_EQ(d.argmax_same, d.n);
   char figures[200];
-  std::snprintf(figures, sizeof figures, "tokens %.3g, z %.3g, sign_p %.3g, g %.3g, option_p %.3g, commands %.3g", d.tokens,
-                d.z, d.sign_p, d.g, d.option_p, d.commands);
+  std::snprintf(figures, sizeof figures, "tokens %.3g, z %.3g, sign_p %.3g, g %.3g, option_p %.3g, commands %.3g",
+                d.tokens, d.z, d.sign_p, d.g, d.option_p, d.commands);
   RecordProperty("opencv_dnn_vs_native_max_abs_delta", figures);
   std::printf("OpenCV DNN vs native: %s\n", figures);
 }
@@ -134,7 +137,8 @@ TEST(Onnx, InstructionWeightsGiveTheMaskedMean) {
 
 TEST(Onnx, CheckerRefusesABrokenGraph) {
   test_support::TempDir dir("policy-onnx-bad");
-  const fs::path ckpt = test::WriteCheckpoint(dir.path() / "run", test::TrainerConfig(trainer::Variant::kFull, 0.25), 2);
+  const fs::path ckpt =
+      test::WriteCheckpoint(dir.path() / "run", test::TrainerConfig(trainer::Variant::kFull, 0.25), 2);
   policy_export::ExportModelOptions options;
   options.checkpoint = ckpt;
   options.out_dir = dir.path() / "onnx";

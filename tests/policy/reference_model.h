@@ -86,7 +86,8 @@ class ReferenceModel {
     auto it = input_scale_.find(layer);
     if (it == input_scale_.end()) return x;
     for (auto& v : x) {
-      const double q = std::clamp(static_cast<double>(static_cast<float>(v) * static_cast<float>(1.0 / it->second)), -127.0, 127.0);
+      const double q =
+          std::clamp(static_cast<double>(static_cast<float>(v) * static_cast<float>(1.0 / it->second)), -127.0, 127.0);
       v = it->second * (q >= 0 ? std::floor(q + 0.5) : std::ceil(q - 0.5));
     }
     return x;

@@ -51,7 +51,8 @@ void CheckAgainstReference(const Case& p) {
   FastBranch fast(model);
   const test::ReferenceModel ref(config, tensors);
   for (uint64_t seed = 1; seed <= 3; ++seed) {
-    const auto in = test::MakeInputs(config, seed, static_cast<int>(seed * 3) % 7);  // seed 3 -> 2 words, 2 -> 6, 1 -> 3
+    const auto in =
+        test::MakeInputs(config, seed, static_cast<int>(seed * 3) % 7);  // seed 3 -> 2 words, 2 -> 6, 1 -> 3
     ASSERT_EQ(slow.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()), RunStatus::kOk);
     test::Reference r;
     ref.Slow(in.rgbd.data(), in.instruction.data(), in.proprio.data(), &r);

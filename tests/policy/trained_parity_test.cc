@@ -123,7 +123,8 @@ TEST(TrainedCheckpoint, Int8AndOnnxAgreeWithFp32AndFp32WithLibtorchOnTheValidSpl
     sign8 += Argmax(slow8.sign_probabilities().data(), 3) == target;
     for (int k = 0; k < 3; ++k) {
       sign_p32[i * 3 + k] = slow32.sign_probabilities()[k];
-      max_sign_p = std::max(max_sign_p, double(std::abs(slow32.sign_probabilities()[k] - slow8.sign_probabilities()[k])));
+      max_sign_p =
+          std::max(max_sign_p, double(std::abs(slow32.sign_probabilities()[k] - slow8.sign_probabilities()[k])));
     }
     for (size_t k = 0; k < fast32.commands().size(); ++k) {
       commands32[i * fast32.commands().size() + k] = fast32.commands()[k];
@@ -142,8 +143,9 @@ TEST(TrainedCheckpoint, Int8AndOnnxAgreeWithFp32AndFp32WithLibtorchOnTheValidSpl
   RecordProperty("int8_vs_fp32", figures);
   EXPECT_GE(agreement, 0.99) << figures;
   EXPECT_LE(std::abs(acc32 - acc8), 0.01) << figures;
-  std::snprintf(figures, sizeof figures, "OpenCV DNN vs native fp32: max |dp_sign| %.3g, max |dcommand| %.3g, same option %d / %lld",
-                dnn_sign_p, dnn_command, dnn_options_agree, static_cast<long long>(valid.size));
+  std::snprintf(figures, sizeof figures,
+                "OpenCV DNN vs native fp32: max |dp_sign| %.3g, max |dcommand| %.3g, same option %d / %lld", dnn_sign_p,
+                dnn_command, dnn_options_agree, static_cast<long long>(valid.size));
   std::printf("%s\n", figures);
   RecordProperty("onnx_vs_fp32", figures);
   EXPECT_LE(dnn_sign_p, 1e-4) << figures;
@@ -155,10 +157,15 @@ TEST(TrainedCheckpoint, Int8AndOnnxAgreeWithFp32AndFp32WithLibtorchOnTheValidSpl
   torch::NoGradGuard no_grad;
   const int64_t h = valid.height, w = valid.width;
   torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(valid.rgb.data()), {valid.size, h, w, 3}, torch::kUInt8);
-  torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(valid.depth_mm.data()), {valid.size, 1, h, w}, torch::kInt16)
-                            .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
-  const torch::Tensor x = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0, depth.clamp_max(2000.0) / 2000.0}, 1);
-  const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(valid.instruction.data()), {valid.size, 16}, torch::kInt32);
+  torch::Tensor depth =
+      torch::from_blob(const_cast<uint16_t*>(valid.depth_mm.data()), {valid.size, 1, h, w}, torch::kInt16)
+          .to(torch::kInt32)
+          .bitwise_and(0xffff)
+          .to(torch::kFloat32);
+  const torch::Tensor x =
+      torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0, depth.clamp_max(2000.0) / 2000.0}, 1);
+  const torch::Tensor instr =
+      torch::from_blob(const_cast<int32_t*>(valid.instruction.data()), {valid.size, 16}, torch::kInt32);
   const torch::Tensor pr = torch::from_blob(const_cast<float*>(valid.proprio.data()), {valid.size, 14});
   const trainer::SlowOutputs s = loaded.model->SlowPart(x, instr, pr);
   const trainer::FastOutputs f = loaded.model->FastPart(s.tokens, s.z, s.intent_logits, s.g, pr);
@@ -189,10 +196,10 @@ TEST(Int8Export, CalibrationOnAnotherDatasetIsRefused) {
   trainer::WriteModelConfig(ckpt / "model" / "config.json", config);
   trainer::SavePolicyWeights(*model, ckpt / "model" / "weights.pt");
   dataset = dir.path() / "smoke.h5";
-  const auto r = test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
-                                           (kSource / "experiments" / "smoke-dataset.yaml").string(), "--out",
-                                           dataset.string()},
-                                          "");
+  const auto r =
+      test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                                (kSource / "experiments" / "smoke-dataset.yaml").string(), "--out", dataset.string()},
+                               "");
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   policy_export::ExportModelOptions options;
   options.checkpoint = ckpt;

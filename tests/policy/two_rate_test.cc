@@ -84,7 +84,8 @@ TEST(Watchdog, StaleFeaturesZeroTheGateThenPause) {
   // Before anything is published: the safe option.
   EXPECT_TRUE(controller.Tick(latest.Latest(), 0.0, in.proprio.data()).paused);
 
-  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest), RunStatus::kOk);
+  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest),
+            RunStatus::kOk);
   ASSERT_GT(std::abs(slow.g()), 1e-4f);  // so g = 0 is observable
   const double tick = 0.1;
   int first_stale = -1, first_pause = -1;
@@ -97,14 +98,16 @@ TEST(Watchdog, StaleFeaturesZeroTheGateThenPause) {
       EXPECT_FALSE(d.stale) << i;
       EXPECT_EQ(d.g_used, slow.g()) << i;
       ASSERT_EQ(direct.Run(slow.features(), slow.g(), in.proprio.data()), RunStatus::kOk);
-      for (int o = 0; o < kNumOptions; ++o) EXPECT_FLOAT_EQ(d.option_probabilities[o], direct.option_probabilities()[o]);
+      for (int o = 0; o < kNumOptions; ++o)
+        EXPECT_FLOAT_EQ(d.option_probabilities[o], direct.option_probabilities()[o]);
     } else if (age <= 2.0 + 1e-9) {
       if (first_stale < 0) first_stale = i;
       EXPECT_TRUE(d.stale) << i;
       EXPECT_FALSE(d.paused) << i;
       EXPECT_EQ(d.g_used, 0.0f);
       ASSERT_EQ(direct.Run(slow.features(), 0.0f, in.proprio.data()), RunStatus::kOk);
-      for (int o = 0; o < kNumOptions; ++o) EXPECT_FLOAT_EQ(d.option_probabilities[o], direct.option_probabilities()[o]);
+      for (int o = 0; o < kNumOptions; ++o)
+        EXPECT_FLOAT_EQ(d.option_probabilities[o], direct.option_probabilities()[o]);
     } else {
       if (first_pause < 0) first_pause = i;
       EXPECT_TRUE(d.paused) << i;
@@ -115,7 +118,8 @@ TEST(Watchdog, StaleFeaturesZeroTheGateThenPause) {
   EXPECT_EQ(first_stale, 11);  // the first tick past the 1.0 s bound
   EXPECT_EQ(first_pause, 21);
   // A fresh publish recovers at once.
-  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 3.5, latest), RunStatus::kOk);
+  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 3.5, latest),
+            RunStatus::kOk);
   const FastDecision& d = controller.Tick(latest.Latest(), 3.6, in.proprio.data());
   EXPECT_FALSE(d.stale);
   EXPECT_FALSE(d.paused);
@@ -130,7 +134,8 @@ TEST(Watchdog, NonFiniteProprioceptionPausesAndFlags) {
   LatestFeatures latest(c.tokens() * c.feature_dim(), c.feature_dim());
   FastController controller(model, {1.0, 2.0});
   auto in = test::MakeInputs(c, 8);
-  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest), RunStatus::kOk);
+  ASSERT_EQ(RunSlowAndPublish(slow, in.rgbd.data(), in.instruction.data(), in.proprio.data(), 0.0, latest),
+            RunStatus::kOk);
   in.proprio[3] = std::nanf("");
   const FastDecision& d = controller.Tick(latest.Latest(), 0.1, in.proprio.data());
   EXPECT_TRUE(d.paused);

@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/camera_model.h"
 #include "core/error.h"
@@ -75,8 +75,8 @@ HandScene MakeHandScene(const std::vector<std::vector<Eigen::Vector3d>>& leaf_po
     view.id = v + 1;
     view.camera_id = 1;
     view.image = "images/" + std::to_string(v) + ".png";
-    view.world_from_cam = LookAt(Eigen::Vector3d(0.6 * std::sin(a), -0.6 * std::cos(a), 1.0 + 0.03 * v),
-                                 Eigen::Vector3d(0, 0, 1.0));
+    view.world_from_cam =
+        LookAt(Eigen::Vector3d(0.6 * std::sin(a), -0.6 * std::cos(a), 1.0 + 0.03 * v), Eigen::Vector3d(0, 0, 1.0));
     s.session.views.push_back(view);
   }
   Annotations an;
@@ -146,9 +146,9 @@ TEST(Association, OptionsValidate) {
 TEST(Association, RecoversLeavesExactlyAndNamesOneViewDetections) {
   // Three leaves close together (their centres 5-7 cm apart), one of them
   // seen in a single view only.
-  HandScene s = MakeHandScene({LeafPoints({0.0, 0.0, 1.0}, 0.1), LeafPoints({0.05, 0.02, 1.02}, -0.4),
-                               LeafPoints({-0.04, -0.03, 0.97}, 0.8)},
-                              5, {{2, {3}}});
+  HandScene s = MakeHandScene(
+      {LeafPoints({0.0, 0.0, 1.0}, 0.1), LeafPoints({0.05, 0.02, 1.02}, -0.4), LeafPoints({-0.04, -0.03, 0.97}, 0.8)},
+      5, {{2, {3}}});
   const AssociationResult r = AssociateDetections(s.session, ExactOptions());
   ASSERT_EQ(r.tracks.size(), 2u);
   for (const AssociationTrack& t : r.tracks) {
@@ -186,9 +186,9 @@ TEST(Association, RecoversLeavesExactlyAndNamesOneViewDetections) {
 }
 
 TEST(Association, OutlierKeypointsAndMissedDetectionsDoNotBreakTracks) {
-  HandScene s = MakeHandScene({LeafPoints({0.0, 0.0, 1.0}, 0.1), LeafPoints({0.06, 0.01, 1.03}, -0.5),
-                               LeafPoints({-0.05, -0.02, 0.96}, 0.7)},
-                              6, {{1, {1, 2, 4, 5, 6}}});
+  HandScene s = MakeHandScene(
+      {LeafPoints({0.0, 0.0, 1.0}, 0.1), LeafPoints({0.06, 0.01, 1.03}, -0.5), LeafPoints({-0.05, -0.02, 0.96}, 0.7)},
+      6, {{1, {1, 2, 4, 5, 6}}});
   // Displace one keypoint of every detection by 40 px (a minority of 5),
   // cycling through the keypoints, plus pixel-level jitter on the rest.
   int n = 0;
@@ -215,8 +215,8 @@ TEST(Association, OutlierKeypointsAndMissedDetectionsDoNotBreakTracks) {
 TEST(Association, SeparatesLeavesOnOneRayOfOneView) {
   // Two leaves at the same image position in view 1 (one behind the other
   // along its ray): only the other views can tell them apart.
-  const Pose first = LookAt(Eigen::Vector3d(0.6 * std::sin(-0.25), -0.6 * std::cos(-0.25), 1.0),
-                            Eigen::Vector3d(0, 0, 1.0));
+  const Pose first =
+      LookAt(Eigen::Vector3d(0.6 * std::sin(-0.25), -0.6 * std::cos(-0.25), 1.0), Eigen::Vector3d(0, 0, 1.0));
   const Eigen::Vector3d near_centre(0, 0, 1.0);
   const Eigen::Vector3d ray = (near_centre - first.translation).normalized();
   HandScene s = MakeHandScene({LeafPoints(near_centre, 0.1), LeafPoints(near_centre + 0.15 * ray, 0.1)}, 3);

@@ -101,7 +101,8 @@ TEST(BundleAdjustment, IterativeSchurReachesTheSparseSchurSolution) {
   // Points to 0.1 um: a cost equal to 1e-9 leaves them free along the flat
   // directions by about 1e-8 m, and the rounding of the compiler decides where
   // (GCC's builds agree to below 1e-8 m, clang 14's differ by up to 1.2e-8 m).
-  for (size_t p = 0; p < s.truth.size(); ++p) EXPECT_LT((a.Point(static_cast<int>(p)) - b.Point(static_cast<int>(p))).norm(), 1e-7);
+  for (size_t p = 0; p < s.truth.size(); ++p)
+    EXPECT_LT((a.Point(static_cast<int>(p)) - b.Point(static_cast<int>(p))).norm(), 1e-7);
   for (int v = 0; v < 24; ++v) {
     EXPECT_LT((a.RefinedPose(v).translation - b.RefinedPose(v).translation).norm(), 1e-8);
     EXPECT_LT(a.RefinedPose(v).rotation.angularDistance(b.RefinedPose(v).rotation), 1e-8);
@@ -117,10 +118,10 @@ TEST(Covariance, MatchesTheInverseFisherInformationIncludingPoses) {
     int max_dense_parameters;
     std::string method;
   };
-  for (const Case& c : {Case{8, CovarianceAlgorithm::kSchur, 600, "schur"},
-                        Case{3, CovarianceAlgorithm::kSchur, 600, "schur"},
-                        Case{8, CovarianceAlgorithm::kCeres, 10000, "dense_svd"},
-                        Case{8, CovarianceAlgorithm::kCeres, 0, "sparse_qr"}}) {
+  for (const Case& c :
+       {Case{8, CovarianceAlgorithm::kSchur, 600, "schur"}, Case{3, CovarianceAlgorithm::kSchur, 600, "schur"},
+        Case{8, CovarianceAlgorithm::kCeres, 10000, "dense_svd"},
+        Case{8, CovarianceAlgorithm::kCeres, 0, "sparse_qr"}}) {
     SCOPED_TRACE(c.method + " " + std::to_string(c.num_views) + " views");
     const int num_views = c.num_views;
     Scene s = MakeScene(num_views, true);
@@ -282,7 +283,8 @@ TEST(Covariance, RankDeficientFallsBackToThePseudoInverseAndStaysFinite) {
     options.algorithm = algorithm;
     const CovarianceResult cov = ComputeCovariances(&ba, {}, options);
     EXPECT_TRUE(cov.rank_deficient);
-    EXPECT_EQ(cov.method, algorithm == CovarianceAlgorithm::kSchur ? "schur_pseudo_inverse" : "dense_svd_pseudo_inverse");
+    EXPECT_EQ(cov.method,
+              algorithm == CovarianceAlgorithm::kSchur ? "schur_pseudo_inverse" : "dense_svd_pseudo_inverse");
     ASSERT_TRUE(cov.points[0].has_value());
     EXPECT_TRUE(cov.points[0]->allFinite());
     // The observable directions keep their variance: the pseudo-inverse

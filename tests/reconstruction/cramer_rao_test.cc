@@ -97,10 +97,10 @@ TEST(CramerRao, PoseUncertaintyRaisesTheBound) {
   const Fixture free = MakeFixture(true);
   const Fixture fixed = MakeFixture(false);
   const CramerRaoResult a = ComputeCramerRaoBound(free.ns.session, free.recon, free.true_poses, free.true_points, {});
-  const CramerRaoResult b =
-      ComputeCramerRaoBound(fixed.ns.session, free.recon, fixed.true_poses, free.true_points, {});
+  const CramerRaoResult b = ComputeCramerRaoBound(fixed.ns.session, free.recon, fixed.true_poses, free.true_points, {});
   ASSERT_TRUE(a.success && b.success);
-  for (const auto& [key, bound] : a.point_bounds) EXPECT_GT(bound.trace(), b.point_bounds.at(key).trace()) << key.ToString();
+  for (const auto& [key, bound] : a.point_bounds)
+    EXPECT_GT(bound.trace(), b.point_bounds.at(key).trace()) << key.ToString();
 }
 
 TEST(CramerRao, AViewWithoutATruePoseIsNamed) {

@@ -56,9 +56,9 @@ std::string PlainInsertMap(const Session& session, const DepthFusionOptions& o) 
       }
     }
     const Eigen::Vector3d& c = view.world_from_cam.translation;
-    tree.insertPointCloud(scan, octomap::point3d(static_cast<float>(c.x()), static_cast<float>(c.y()),
-                                                 static_cast<float>(c.z())),
-                          o.octomap_max_range_m, /*lazy_eval=*/true, /*discretize=*/true);
+    tree.insertPointCloud(
+        scan, octomap::point3d(static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z())),
+        o.octomap_max_range_m, /*lazy_eval=*/true, /*discretize=*/true);
   }
   tree.updateInnerOccupancy();
   tree.toMaxLikelihood();
@@ -92,8 +92,8 @@ TEST(DepthFusionOctoMap, UnlimitedCorridorEqualsOctoMapsOwnInsertion) {
   const DepthFusionResult full = FuseDepth(session, unlimited);
   const std::string expected = PlainInsertMap(session, unlimited);
   ASSERT_FALSE(full.octomap_binary.empty());
-  EXPECT_TRUE(full.octomap_binary == expected) << "maps differ: " << full.octomap_binary.size() << " vs "
-                                               << expected.size() << " bytes";
+  EXPECT_TRUE(full.octomap_binary == expected)
+      << "maps differ: " << full.octomap_binary.size() << " vs " << expected.size() << " bytes";
 
   // The default corridor: fewer known cells, and the two maps agree on the
   // leaves and bunches, whose rays are never cut.

@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/atomic_file.h"
@@ -26,9 +26,9 @@
 #include "reconstruction/depth_fusion.h"
 #include "reconstruction/depth_merge.h"
 #include "reconstruction/reconstruction_io.h"
-#include "sim/mesh_io.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
+#include "sim/mesh_io.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -38,7 +38,9 @@ namespace {
 
 using test_support::TempDir;
 
-Eigen::Vector3d Vec(const Json& j) { return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>()); }
+Eigen::Vector3d Vec(const Json& j) {
+  return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>());
+}
 
 Pose PoseFrom(const Json& j) {
   Pose p;
@@ -187,10 +189,9 @@ TEST_F(DepthFusionTest, FitsLeafDisksAgainstGroundTruth) {
       "  all:      centre median {:.2f} mm, normal median {:.2f} deg, radius median rel {:.2f} %\n"
       "  complete: {} leaves, centre median {:.2f} mm (max {:.2f}), normal median {:.2f} deg, radius median rel "
       "{:.2f} %, centre NEES mean {:.2f} median {:.2f}, inside 95 %: {:.0f} %\n",
-      result_->leaves.size(), border, 1e3 * Median(all.centre_m), Median(all.normal_deg),
-      100 * Median(all.radius_rel), e.centre_m.size(), 1e3 * Median(e.centre_m),
-      1e3 * *std::max_element(e.centre_m.begin(), e.centre_m.end()), Median(e.normal_deg),
-      100 * Median(e.radius_rel), Mean(e.nees), Median(e.nees), 100.0 * inside / e.nees.size());
+      result_->leaves.size(), border, 1e3 * Median(all.centre_m), Median(all.normal_deg), 100 * Median(all.radius_rel),
+      e.centre_m.size(), 1e3 * Median(e.centre_m), 1e3 * *std::max_element(e.centre_m.begin(), e.centre_m.end()),
+      Median(e.normal_deg), 100 * Median(e.radius_rel), Mean(e.nees), Median(e.nees), 100.0 * inside / e.nees.size());
   std::cout << fmt::format("  bunch leaves (complete): {}, centre median {:.2f} mm, radius median rel {:.2f} %\n",
                            b.centre_m.size(), 1e3 * Median(b.centre_m), 100 * Median(b.radius_rel));
   ASSERT_GE(e.centre_m.size(), 20u);
@@ -238,11 +239,13 @@ TEST_F(DepthFusionTest, MeasuresLeafOutlinesWithTheMeshArea) {
     ASSERT_TRUE(l.outline.has_value()) << l.instance_id;
     EXPECT_EQ(l.outline->num_rays, kDefaultLeafOutlineRays);
     EXPECT_EQ(CheckLeafOutline(*l.outline, l.normal), "") << l.instance_id;
-    if (std::count(l.flags.begin(), l.flags.end(), "cut_by_image_border") > 0 || !bunch_leaf.at(l.instance_id)) continue;
+    if (std::count(l.flags.begin(), l.flags.end(), "cut_by_image_border") > 0 || !bunch_leaf.at(l.instance_id))
+      continue;
     ratio.push_back(OutlineArea(*l.outline) / (unit_area * std::pow(truth.at(l.instance_id).radius_m, 2)));
   }
   ASSERT_GE(ratio.size(), 5u);
-  std::cout << fmt::format("outline area / mesh area: median {:.3f} over {} bunch leaves\n", Median(ratio), ratio.size());
+  std::cout << fmt::format("outline area / mesh area: median {:.3f} over {} bunch leaves\n", Median(ratio),
+                           ratio.size());
   // The median view's edge: within 10 % of the mesh's area (the union of
   // the views' points overshoots by about 19 % at this noise).
   EXPECT_NEAR(Median(ratio), 1.0, 0.10);
@@ -260,7 +263,8 @@ TEST_F(DepthFusionTest, MeasuresLeafOutlinesWithTheMeshArea) {
   recon.leaves = {leaf};
   MergeDepthEstimates(one, &recon);
   ASSERT_TRUE(recon.leaves[0].depth && recon.leaves[0].depth->outline);
-  const Reconstruction back = ReconstructionFromJson(ReconstructionToJson(recon), RejectsToJson(recon), "reconstruction.json");
+  const Reconstruction back =
+      ReconstructionFromJson(ReconstructionToJson(recon), RejectsToJson(recon), "reconstruction.json");
   ASSERT_TRUE(back.leaves[0].depth && back.leaves[0].depth->outline);
   EXPECT_EQ(back.leaves[0].depth->outline->angle_rad, result_->leaves[0].outline->angle_rad);
   EXPECT_EQ(back.leaves[0].depth->outline->radius_m, result_->leaves[0].outline->radius_m);
@@ -294,10 +298,10 @@ TEST_F(DepthFusionTest, FitsBunchSpheres) {
     EXPECT_TRUE(b.centre_covariance.allFinite());
     EXPECT_GT(b.radius_variance_m2, 0);
   }
-  std::cout << fmt::format("bunches: {} fitted, centre median {:.2f} mm (max {:.2f}), radius median rel {:+.2f} %, "
-                           "centre NEES median {:.2f}\n",
-                           err.size(), 1e3 * Median(err), 1e3 * *std::max_element(err.begin(), err.end()),
-                           100 * Median(rel), Median(nees));
+  std::cout << fmt::format(
+      "bunches: {} fitted, centre median {:.2f} mm (max {:.2f}), radius median rel {:+.2f} %, "
+      "centre NEES median {:.2f}\n",
+      err.size(), 1e3 * Median(err), 1e3 * *std::max_element(err.begin(), err.end()), 100 * Median(rel), Median(nees));
   // Weak by nature (docs/depth_fusion.md): the visible berries are not the
   // bounding sphere. The covariance says so instead of hiding it.
   EXPECT_LE(Median(err), 0.020);

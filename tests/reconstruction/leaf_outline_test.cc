@@ -130,15 +130,15 @@ TEST(LeafOutline, ShiftedViewsGiveTheMedianEdgeAndPartialViewsAreLeftOut) {
 // star's own within the strip's reach again, and the views' mean shift
 // is kept (the outline stays where the views together put the leaf).
 TEST(LeafOutline, RegisteringTheViewsKeepsTheNotchesOfMisregisteredViews) {
-  const Eigen::Vector2d shifts[8] = {{0.007, 0.000},  {-0.003, 0.006}, {-0.005, -0.004}, {0.002, -0.007},
-                                     {0.006, 0.004},  {-0.007, 0.001}, {0.001, 0.005},   {-0.001, -0.005}};
+  const Eigen::Vector2d shifts[8] = {{0.007, 0.000}, {-0.003, 0.006}, {-0.005, -0.004}, {0.002, -0.007},
+                                     {0.006, 0.004}, {-0.007, 0.001}, {0.001, 0.005},   {-0.001, -0.005}};
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
   for (const Eigen::Vector2d& s : shifts) mean += s / 8;
   std::vector<Eigen::Vector3d> points;
   std::vector<int> views;
   for (int v = 0; v < 8; ++v) {
-    AddGrid([](double x, double y) { return std::hypot(x, y) <= StarRadius(std::atan2(y, x)); }, v, shifts[v],
-            &points, &views);
+    AddGrid([](double x, double y) { return std::hypot(x, y) <= StarRadius(std::atan2(y, x)); }, v, shifts[v], &points,
+            &views);
   }
   // The rays from the views' mean position, so that only the registration
   // differs between the two measurements.
@@ -208,7 +208,8 @@ TEST(LeafOutline, TryingEachPointOnNearbyRaysOnlyIsTheFullScan) {
       expected.push_back(m % 2 == 1 ? seen[m / 2] : 0.5 * (seen[m / 2 - 1] + seen[m / 2]));
     }
     ASSERT_EQ(measured.radius_m.size(), expected.size()) << num_rays;
-    for (size_t i = 0; i < expected.size(); ++i) EXPECT_EQ(measured.radius_m[i], expected[i]) << num_rays << " ray " << i;
+    for (size_t i = 0; i < expected.size(); ++i)
+      EXPECT_EQ(measured.radius_m[i], expected[i]) << num_rays << " ray " << i;
   }
 }
 
@@ -216,8 +217,8 @@ TEST(LeafOutline, RaysWithoutPointsAreLeftOut) {
   std::vector<Eigen::Vector3d> points;
   std::vector<int> views;
   // Half a disk (y > 0.005): rays pointing into y < 0 find no point.
-  AddGrid([](double x, double y) { return std::hypot(x, y) <= 0.1 && y > 0.005; }, 0, Eigen::Vector2d::Zero(),
-          &points, &views);
+  AddGrid([](double x, double y) { return std::hypot(x, y) <= 0.1 && y > 0.005; }, 0, Eigen::Vector2d::Zero(), &points,
+          &views);
   const LeafOutline o = MeasureLeafOutline(points, views, kCentre, kNormal, Rays(8));
   EXPECT_EQ(o.num_rays, 8);
   ASSERT_EQ(o.angle_rad.size(), 3u);  // π/4, π/2, 3π/4
@@ -252,13 +253,17 @@ TEST(LeafOutline, CheckNamesWhatIsWrong) {
     mutate(&o);
     return CheckLeafOutline(o, kNormal);
   };
-  EXPECT_EQ(problem([](LeafOutline* o) { o->angle_rad = {-1.0, 1.0, 0.0}; }), "angles are not strictly increasing at 2");
+  EXPECT_EQ(problem([](LeafOutline* o) {
+              o->angle_rad = {-1.0, 1.0, 0.0};
+            }),
+            "angles are not strictly increasing at 2");
   EXPECT_EQ(problem([](LeafOutline* o) { o->angle_rad[2] = 4.0; }), "angle 2 (4) is outside [-pi, pi)");
   EXPECT_EQ(problem([](LeafOutline* o) { o->radius_m[1] = -0.1; }), "radius 1 (-0.1) is not a positive number");
   EXPECT_EQ(problem([](LeafOutline* o) { o->radius_m.pop_back(); }), "angles_rad and radii_m differ in length");
   EXPECT_EQ(problem([](LeafOutline* o) { o->frame_x_world = Eigen::Vector3d(0, 0, 1); }),
             "frame_x is not in the leaf plane");
-  EXPECT_EQ(problem([](LeafOutline* o) { o->frame_x_world = Eigen::Vector3d(2, 0, 0); }), "frame_x is not a unit vector");
+  EXPECT_EQ(problem([](LeafOutline* o) { o->frame_x_world = Eigen::Vector3d(2, 0, 0); }),
+            "frame_x is not a unit vector");
   EXPECT_EQ(problem([](LeafOutline* o) { o->num_rays = 2; }), "num_rays must be at least 3");
   EXPECT_EQ(problem([](LeafOutline* o) {
               o->num_rays = 3;

@@ -11,8 +11,8 @@
 #include <tuple>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "core/rng.h"
 #include "reconstruction/leaf_disk.h"
@@ -31,7 +31,8 @@ std::vector<Eigen::Vector3d> Patch(int n, int strays, uint64_t seed) {
     const double x = rng.Uniform(-0.05, 0.05), y = rng.Uniform(-0.05, 0.05);
     p.emplace_back(x, y, 0.3 * x * x + 0.001 * rng.Normal());
   }
-  for (int i = 0; i < strays; ++i) p.emplace_back(rng.Uniform(-0.3, 0.3), rng.Uniform(-0.3, 0.3), rng.Uniform(0.05, 0.4));
+  for (int i = 0; i < strays; ++i)
+    p.emplace_back(rng.Uniform(-0.3, 0.3), rng.Uniform(-0.3, 0.3), rng.Uniform(0.05, 0.4));
   return p;
 }
 
@@ -230,7 +231,8 @@ TEST(PlaneDiskJackknife, RefitsEqualRefittingTheRemainingPoints) {
   for (int v = 0; v < 8; ++v) {
     const double a0 = v * 0.8;
     for (int i = 0; i < 1500; ++i) {
-      const double a = a0 + rng.Uniform(0, 3.5), r = 0.06 * std::sqrt(rng.Uniform(0, 1)) * (0.8 + 0.2 * std::cos(5 * a));
+      const double a = a0 + rng.Uniform(0, 3.5),
+                   r = 0.06 * std::sqrt(rng.Uniform(0, 1)) * (0.8 + 0.2 * std::cos(5 * a));
       points.push_back(centre + r * std::cos(a) * u + r * std::sin(a) * w + 0.001 * rng.Normal() * normal);
       view.push_back(10 + v);
     }

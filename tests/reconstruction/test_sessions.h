@@ -142,15 +142,17 @@ inline Eigen::MatrixXd FisherInformation(const Camera& camera, const std::vector
       plus(k) += h;
       minus(k) -= h;
       const Eigen::Matrix<double, 6, 1> zero = Eigen::Matrix<double, 6, 1>::Zero();
-      j.col(3 * o.point + k) = (ProjectPerturbed(camera, poses[o.view], plus, zero) -
-                                ProjectPerturbed(camera, poses[o.view], minus, zero)) / (2 * h);
+      j.col(3 * o.point + k) =
+          (ProjectPerturbed(camera, poses[o.view], plus, zero) - ProjectPerturbed(camera, poses[o.view], minus, zero)) /
+          (2 * h);
     }
     if (pose_col[o.view] >= 0) {
       for (int k = 0; k < 6; ++k) {
         Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
         d(k) = h;
         j.col(pose_col[o.view] + k) = (ProjectPerturbed(camera, poses[o.view], points[o.point], d) -
-                                       ProjectPerturbed(camera, poses[o.view], points[o.point], -d)) / (2 * h);
+                                       ProjectPerturbed(camera, poses[o.view], points[o.point], -d)) /
+                                      (2 * h);
       }
     }
     info += j.transpose() * j / (o.sigma_px * o.sigma_px);

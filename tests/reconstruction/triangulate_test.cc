@@ -123,10 +123,11 @@ void ExpectHonestAndEfficientCovariances(CameraModelType camera_model) {
   const double mean_nees = nees_sum / n;
   const double inside_fraction = static_cast<double>(inside) / n;
   const double efficiency = std::sqrt(sq_err / crlb_trace);
-  std::printf("%s: points %d: mean NEES %.3f (cut points %.3f over %d), inside 95%%: %.3f, RMSE/CRLB %.3f, "
-              "RMSE %.2f mm\n",
-              CameraModelName(camera_model).c_str(), n, mean_nees, cut_nees / cut_n, cut_n, inside_fraction,
-              efficiency, 1e3 * std::sqrt(sq_err / n));
+  std::printf(
+      "%s: points %d: mean NEES %.3f (cut points %.3f over %d), inside 95%%: %.3f, RMSE/CRLB %.3f, "
+      "RMSE %.2f mm\n",
+      CameraModelName(camera_model).c_str(), n, mean_nees, cut_nees / cut_n, cut_n, inside_fraction, efficiency,
+      1e3 * std::sqrt(sq_err / n));
   EXPECT_GT(mean_nees, 2.4);
   EXPECT_LT(mean_nees, 3.6);
   EXPECT_GT(inside_fraction, 0.90);
@@ -256,7 +257,8 @@ DegenerateSession MakeDegenerateSession() {
   const Eigen::Vector3d p77(0.0, 0.0, 1.0);
   Pose base = s.views.front().world_from_cam;
   Pose turned = base;
-  turned.rotation = (Eigen::Quaterniond(Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitZ())) * base.rotation).normalized();
+  turned.rotation =
+      (Eigen::Quaterniond(Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitZ())) * base.rotation).normalized();
   turned.translation += Eigen::Vector3d(1e-7, 0, 0);
   for (const Pose& p : {base, turned}) add_detection(add_view(p), 77, *ProjectWorldPoint(cam, p, p77));
   // 3. Behind the cameras: instance 78, rays through a point behind all views.
@@ -314,8 +316,9 @@ TEST(Triangulate, CommandWritesSchemaValidFilesAndExitsThreeOnRejects) {
   const DegenerateSession d = MakeDegenerateSession();
   WriteSyntheticSession(d.synthetic, root / "session");
   const fs::path out = root / "recon";
-  const test_support::ProcessResult run = test_support::RunProcess(
-      {SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(), "--no-progress", "--threads", "2"});
+  const test_support::ProcessResult run =
+      test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(),
+                                "--no-progress", "--threads", "2"});
   EXPECT_EQ(run.exit_code, 3) << run.stderr_text;
   const Json recon = ReadJsonFile(out / kReconstructionFileName);
   const Json rejects = ReadJsonFile(out / kRejectsFileName);
@@ -381,9 +384,9 @@ TEST(Triangulate, OutputDoesNotDependOnTheMachinesCoreCount) {
   for (const char* blas_threads : {"1", "4"}) {
     ::setenv("OPENBLAS_NUM_THREADS", blas_threads, 1);
     const fs::path out = root / (std::string("recon-") + blas_threads);
-    const test_support::ProcessResult run = test_support::RunProcess(
-        {SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(), "--no-progress",
-         "--threads", "1"});
+    const test_support::ProcessResult run =
+        test_support::RunProcess({SEEREACH_BIN, "triangulate", (root / "session").string(), "--out", out.string(),
+                                  "--no-progress", "--threads", "1"});
     ::unsetenv("OPENBLAS_NUM_THREADS");
     ASSERT_TRUE(run.exit_code == 0 || run.exit_code == 3) << run.stderr_text;
     const std::string bytes = ReadFileBytes(out / "reconstruction.json");
@@ -433,7 +436,8 @@ TEST(Triangulate, LeafBunchCrossCovariancesMatchCeresCovariance) {
       Eigen::Matrix<double, 6, 6> joint;
       joint << a.covariance->block<3, 3>(0, 0), *x.cross_covariance_cut_point,
           x.cross_covariance_cut_point->transpose(), *bunch->cut_point_covariance;
-      const double min_eigenvalue = Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>>(joint).eigenvalues().minCoeff();
+      const double min_eigenvalue =
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>>(joint).eigenvalues().minCoeff();
       EXPECT_GT(min_eigenvalue, 0);
       ++num_pairs;
     }
@@ -522,7 +526,8 @@ TEST(Triangulate, AutoSigmaEstimatesTheTruePixelNoiseAndScalesTheCovariances) {
       ++trials;
       for (const BunchGeometry& b : r.bunches) {
         ASSERT_TRUE(b.cut_point_covariance.has_value());
-        const Eigen::Vector3d e = b.cut_point - testing::TruePoint(ns.truth, TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"});
+        const Eigen::Vector3d e =
+            b.cut_point - testing::TruePoint(ns.truth, TrackKey{ObjectCategory::kBunch, b.instance_id, "cut_point"});
         const double nees = Nees(e, *b.cut_point_covariance);
         nees_sum += nees;
         inside += nees <= kChiSquare3Quantile95;

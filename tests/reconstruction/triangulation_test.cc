@@ -76,8 +76,9 @@ TEST(Triangulation, RobustIsExactWithoutNoiseAndReportsTheAngle) {
   EXPECT_LT((result.point_world - point).norm(), 1e-9);
   EXPECT_EQ(result.inliers.size(), 6u);
   // The widest pair is the two ends of the arc.
-  const double expected = TriangulationAngle(rig.world_from_cam.front().translation,
-                                             rig.world_from_cam.back().translation, point) * 180 / M_PI;
+  const double expected =
+      TriangulationAngle(rig.world_from_cam.front().translation, rig.world_from_cam.back().translation, point) * 180 /
+      M_PI;
   EXPECT_NEAR(result.triangulation_angle_deg, expected, 1e-9);
 }
 
@@ -144,8 +145,8 @@ TEST(Triangulation, OnlyOutliersIsRejected) {
   std::vector<TriangulationObservation> obs;
   Rng rng(11);
   for (const Pose& p : rig.world_from_cam) {
-    obs.push_back(
-        TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), rng.Uniform(0, 480)), std::nullopt, 0.0});
+    obs.push_back(TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), rng.Uniform(0, 480)),
+                                           std::nullopt, 0.0});
   }
   const auto result = TriangulateRobust(obs, TriangulationOptions{}, 1);
   EXPECT_FALSE(result.ok());

@@ -53,7 +53,9 @@ std::map<std::string, std::string> ReadTree(const fs::path& root) {
   return files;
 }
 
-Eigen::Vector3d Vec(const Json& j) { return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>()); }
+Eigen::Vector3d Vec(const Json& j) {
+  return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(), j[2].get<double>());
+}
 
 Pose PoseFrom(const Json& j) {
   Pose p;
@@ -321,7 +323,8 @@ TEST(PhysicalSign, GroundTruthRecordsSPhysAndConfusion) {
       if (vb["d_m"].get<double>() > a["closest_admissible_m"].get<double>()) {
         EXPECT_GE(dist.size(), 32u);
       }
-      EXPECT_GE(a["closest_admissible_m"].get<double>(), std::min(gt["closest_reach_m"].get<double>(), vb["d_m"].get<double>()));
+      EXPECT_GE(a["closest_admissible_m"].get<double>(),
+                std::min(gt["closest_reach_m"].get<double>(), vb["d_m"].get<double>()));
       // The sign follows from the recorded curve by the stated rule.
       const double v_min = a["v_min"].get<double>();
       const bool visible_now = vis[0].get<double>() >= v_min;

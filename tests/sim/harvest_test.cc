@@ -43,8 +43,8 @@ struct OneLeaf {
     RenderObject leaf;
     leaf.mesh = UnitDisk();
     leaf.instance_id = 5;
-    leaf.world_from_object = Eigen::Translation3d(dx, -L, 0.0) *
-                             Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()) * Eigen::Scaling(r_leaf);
+    leaf.world_from_object = Eigen::Translation3d(dx, -L, 0.0) * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()) *
+                             Eigen::Scaling(r_leaf);
     scene.objects.push_back(leaf);
     renderer = std::make_unique<Renderer>(scene);
   }
@@ -231,7 +231,8 @@ TEST_F(HarvestEpisodes, TheCameraNeverPassesThroughAnObject) {
       for (const auto& t : log.ticks) {
         const Eigen::Vector3d next[1] = {t.camera_world};
         if ((next[0] - prev).norm() > 1e-9) {
-          EXPECT_EQ(full.SegmentsOccluded(prev, next, {}, 0.0)[0], 0) << "episode " << spec.episode_id << " t " << t.t_s;
+          EXPECT_EQ(full.SegmentsOccluded(prev, next, {}, 0.0)[0], 0)
+              << "episode " << spec.episode_id << " t " << t.t_s;
         }
         prev = t.camera_world;
       }

@@ -79,15 +79,15 @@ class PlaneDepthTest : public ::testing::TestWithParam<bool> {};
 TEST_P(PlaneDepthTest, DepthIsClosedFormZDepth) {
   const bool instanced = GetParam();
   const Camera camera = PinholeCamera(160, 120, 140.0);
-  const Pose world_from_cam = MakePose(Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()),
-                                       Eigen::Vector3d(1.0, -2.0, 0.5));
+  const Pose world_from_cam =
+      MakePose(Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()), Eigen::Vector3d(1.0, -2.0, 0.5));
   // Plane in the camera frame: through (0, 0, 2) with a tilted normal.
   const Eigen::Vector3d n_cam = Eigen::Vector3d(0.3, -0.2, -1.0).normalized();
   const Eigen::Vector3d p0_cam(0.0, 0.0, 2.0);
   const auto square = Share(MakeGroundSquare());
   RenderScene scene;
-  scene.objects.push_back(Square(square, world_from_cam * p0_cam, world_from_cam.rotation * n_cam, 100.0, 1,
-                                 SemanticClass::kGround));
+  scene.objects.push_back(
+      Square(square, world_from_cam * p0_cam, world_from_cam.rotation * n_cam, 100.0, 1, SemanticClass::kGround));
   // A second user of the mesh, behind the camera, makes it instanced.
   scene.objects.push_back(Square(square, world_from_cam * Eigen::Vector3d(0, 0, -5), world_from_cam.rotation * n_cam,
                                  1.0, 2, SemanticClass::kGround));
@@ -116,8 +116,8 @@ INSTANTIATE_TEST_SUITE_P(FlattenedAndInstanced, PlaneDepthTest, ::testing::Value
 
 TEST(RendererTest, DepthBeyondSixtyFiveMetresIsZeroButMasksAreKept) {
   RenderScene scene;
-  scene.objects.push_back(Square(Share(MakeGroundSquare()), Eigen::Vector3d(0, 0, 70), Eigen::Vector3d(0, 0, -1),
-                                 500.0, 3, SemanticClass::kGround));
+  scene.objects.push_back(Square(Share(MakeGroundSquare()), Eigen::Vector3d(0, 0, 70), Eigen::Vector3d(0, 0, -1), 500.0,
+                                 3, SemanticClass::kGround));
   const Renderer renderer(scene);
   const RenderOutput out = renderer.Render(PinholeCamera(40, 30, 40.0), Pose{}, RenderOptions{});
   EXPECT_EQ(cv::countNonZero(out.depth_mm), 0);
@@ -167,8 +167,8 @@ TEST(RendererTest, DistortedCameraPlacesObjectsWhereProjectionPredicts) {
   camera.cx = 322.3;
   camera.cy = 241.7;
   camera.distortion = {-0.25, 0.08, 0.001, -0.0008, -0.01};
-  const Pose world_from_cam = MakePose(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 1, 0.2).normalized()),
-                                       Eigen::Vector3d(0.2, 0.1, -0.3));
+  const Pose world_from_cam =
+      MakePose(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0, 1, 0.2).normalized()), Eigen::Vector3d(0.2, 0.1, -0.3));
   const auto sphere = Share(MakeIcosphere(2));
   RenderScene scene;
   std::vector<Eigen::Vector2d> expected;
@@ -209,12 +209,12 @@ RenderScene LayeredScene() {
   RenderScene scene;
   const auto square = Share(MakeGroundSquare());
   const auto sphere = Share(MakeIcosphere(3));
-  scene.objects.push_back(Square(square, Eigen::Vector3d(0, 0, 3), Eigen::Vector3d(0, 0, -1), 1.5, 5,
-                                 SemanticClass::kGround));
+  scene.objects.push_back(
+      Square(square, Eigen::Vector3d(0, 0, 3), Eigen::Vector3d(0, 0, -1), 1.5, 5, SemanticClass::kGround));
   scene.objects.push_back(Sphere(sphere, Eigen::Vector3d(0, 0, 1.5), 0.2, 7, SemanticClass::kBerry));
   scene.objects.push_back(Sphere(sphere, Eigen::Vector3d(0.4, 0.3, 1.6), 0.1, 8, SemanticClass::kBerry));
-  scene.objects.push_back(Square(square, Eigen::Vector3d(0.1, 0, 1.0), Eigen::Vector3d(0.2, 0, -1), 0.25, 9,
-                                 SemanticClass::kLeaf));
+  scene.objects.push_back(
+      Square(square, Eigen::Vector3d(0.1, 0, 1.0), Eigen::Vector3d(0.2, 0, -1), 0.25, 9, SemanticClass::kLeaf));
   scene.objects.back().albedo = Eigen::Vector3f(0.1f, 0.4f, 0.05f);
   return scene;
 }
@@ -374,8 +374,8 @@ TEST(RendererTest, PixelsOutsideTheInvertibleDistortionRegionAreEmpty) {
   camera.model = CameraModelType::kOpenCV;
   camera.distortion = {-0.6, 0.0, 0.0, 0.0, 0.0};
   RenderScene scene;
-  scene.objects.push_back(Square(Share(MakeGroundSquare()), Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, -1),
-                                 100.0, 4, SemanticClass::kGround));
+  scene.objects.push_back(Square(Share(MakeGroundSquare()), Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(0, 0, -1), 100.0,
+                                 4, SemanticClass::kGround));
   const Renderer renderer(scene);
   const RenderOutput out = renderer.Render(camera, Pose{}, RenderOptions{});
   int64_t outside = 0;

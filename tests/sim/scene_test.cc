@@ -6,8 +6,8 @@
 #include "sim/scene.h"
 
 #include <cmath>
-#include <limits>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <set>
@@ -102,7 +102,8 @@ TEST(MeshIoTest, LeafIsFlatFacingPlusZInsideUnitDisk) {
   }
   double area = 0.0;
   for (const Eigen::Vector3i& t : mesh.triangles) {
-    const Eigen::Vector3f n = (mesh.vertices[t[1]] - mesh.vertices[t[0]]).cross(mesh.vertices[t[2]] - mesh.vertices[t[0]]);
+    const Eigen::Vector3f n =
+        (mesh.vertices[t[1]] - mesh.vertices[t[0]]).cross(mesh.vertices[t[2]] - mesh.vertices[t[0]]);
     EXPECT_GT(n.z(), 0.0f);
     area += 0.5 * n.z();
   }
@@ -363,8 +364,8 @@ TEST(SceneTest, CountsMatchOptionsAndCultivar) {
     for (const Bunch& b : scene.bunches) berries += static_cast<int>(b.berries.size());
     EXPECT_EQ(berries, s.num_berries);
     // Berries, a rachis and a peduncle per bunch, leaves, canes, posts, ground.
-    EXPECT_EQ(scene.render.objects.size(),
-              static_cast<size_t>(berries + 2 * 12) + scene.leaves.size() + scene.canes.size() + scene.posts.size() + 1);
+    EXPECT_EQ(scene.render.objects.size(), static_cast<size_t>(berries + 2 * 12) + scene.leaves.size() +
+                                               scene.canes.size() + scene.posts.size() + 1);
     EXPECT_EQ(s.num_render_objects, static_cast<int>(scene.render.objects.size()));
   }
   SceneOptions no_canopy = Options(4, 1);

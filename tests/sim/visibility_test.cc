@@ -14,8 +14,8 @@ namespace {
 
 const Eigen::Vector3d kCamera(0.0, 0.0, 0.0);
 // The target: a disk 1 m in front of the camera, facing it.
-const DiskTarget kDisk{.centre_world = Eigen::Vector3d(0, 0, 1), .normal_world = Eigen::Vector3d(0, 0, -1),
-                       .radius_m = 0.02};
+const DiskTarget kDisk{
+    .centre_world = Eigen::Vector3d(0, 0, 1), .normal_world = Eigen::Vector3d(0, 0, -1), .radius_m = 0.02};
 
 std::shared_ptr<const TriangleMesh> UnitSquare() {
   static const auto square = std::make_shared<const TriangleMesh>(MakeGroundSquare());
@@ -117,8 +117,8 @@ TEST_P(VisibilityTest, SphereHidesItsFarSide) {
   for (int32_t id : {40, 41}) {
     RenderObject o;
     o.mesh = sphere;
-    o.world_from_object = Eigen::Translation3d(id == 40 ? Eigen::Vector3d(0, 0, 1) : Eigen::Vector3d(5, 5, 5)) *
-                          Eigen::Scaling(0.05);
+    o.world_from_object =
+        Eigen::Translation3d(id == 40 ? Eigen::Vector3d(0, 0, 1) : Eigen::Vector3d(5, 5, 5)) * Eigen::Scaling(0.05);
     o.instance_id = id;
     scene.objects.push_back(o);
   }
@@ -133,8 +133,8 @@ TEST_P(VisibilityTest, SphereHidesItsFarSide) {
 INSTANTIATE_TEST_SUITE_P(FlattenedAndInstanced, VisibilityTest, ::testing::Values(false, true));
 
 TEST(DiskSamplePointsTest, PatternIsOnTheDiskAndEqualArea) {
-  const DiskTarget disk{.centre_world = Eigen::Vector3d(1, 2, 3), .normal_world = Eigen::Vector3d(1, -1, 2),
-                        .radius_m = 0.03};
+  const DiskTarget disk{
+      .centre_world = Eigen::Vector3d(1, 2, 3), .normal_world = Eigen::Vector3d(1, -1, 2), .radius_m = 0.03};
   const DiskSampling sampling{.num_interior_points = 40, .num_rim_points = 12};
   const std::vector<Eigen::Vector3d> points = DiskSamplePoints(disk, sampling);
   ASSERT_EQ(points.size(), 52u);

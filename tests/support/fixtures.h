@@ -15,9 +15,9 @@ namespace seereach::test_support {
 // The folder `name` of the third-party fixtures (it may not exist).
 inline std::filesystem::path ThirdPartyFixture(const std::string& name) {
   const char* dir = std::getenv("SEEREACH_FIXTURES_DIR");
-  const std::filesystem::path root =
-      dir != nullptr && *dir != '\0' ? std::filesystem::path(dir)
-                                     : std::filesystem::path(SEEREACH_SOURCE_DIR) / "fixtures";
+  const std::filesystem::path root = dir != nullptr && *dir != '\0'
+                                         ? std::filesystem::path(dir)
+                                         : std::filesystem::path(SEEREACH_SOURCE_DIR) / "fixtures";
   return root / name;
 }
 

@@ -85,7 +85,8 @@ TEST(PolicyModel, GateIsHelpsMinusHurtsAndBiasesTheOptions) {
   }
   // pi(option | s) = softmax(f_action + g w_gate).
   const torch::Tensor pi = torch::softmax(fast.option_logits, 1);
-  const torch::Tensor expected = torch::softmax(fast.f_action + 0.4f * torch::from_blob(const_cast<float*>(w), {1, 8}), 1);
+  const torch::Tensor expected =
+      torch::softmax(fast.f_action + 0.4f * torch::from_blob(const_cast<float*>(w), {1, 8}), 1);
   EXPECT_TRUE(torch::allclose(pi, expected, 1e-6, 1e-6));
   EXPECT_TRUE(model->gate->w.requires_grad());
 }
@@ -114,7 +115,8 @@ TEST(PolicyModel, FActionIsIntentPlusBothStreams) {
     }
   }
   // The attention is a softmax over the tokens of k.q / sqrt(D).
-  const torch::Tensor scores = torch::bmm(model->base->k(slow.tokens), model->base->q(q0).unsqueeze(2)).squeeze(2) / 4.0;
+  const torch::Tensor scores =
+      torch::bmm(model->base->k(slow.tokens), model->base->q(q0).unsqueeze(2)).squeeze(2) / 4.0;
   const torch::Tensor ctx = torch::bmm(torch::softmax(scores, 1).unsqueeze(1), model->base->v(slow.tokens)).squeeze(1);
   const torch::Tensor h = torch::relu(model->base->fc1(torch::cat({ctx, q0}, 1)));
   EXPECT_TRUE(torch::allclose(model->base->opt(h), b.option_logits, 1e-5, 1e-6));
@@ -208,10 +210,12 @@ TEST(PolicyModel, FullParameterNamesAreTheContract) {
   const ModelConfig c = SmallConfig(Variant::kFull);
   PolicyModel model(c);
   std::set<std::string> expected;
-  for (const char* m : {"enc.conv0", "enc.conv1", "enc.conv2", "enc.conv3", "enc.token_proj", "enc.global_proj",
-                        "enc.proprio_fc1", "enc.proprio_fc2", "enc.fuse", "intent", "sign.fc1", "sign.fc2",
-                        "fast.proprio_fc1", "fast.proprio_fc2", "base.q", "base.k", "base.v", "base.fc1", "base.cmd",
-                        "base.opt", "arm.q", "arm.k", "arm.v", "arm.fc1", "arm.cmd", "arm.opt"}) {
+  for (const char* m :
+       {"enc.conv0",        "enc.conv1",        "enc.conv2", "enc.conv3", "enc.token_proj", "enc.global_proj",
+        "enc.proprio_fc1",  "enc.proprio_fc2",  "enc.fuse",  "intent",    "sign.fc1",       "sign.fc2",
+        "fast.proprio_fc1", "fast.proprio_fc2", "base.q",    "base.k",    "base.v",         "base.fc1",
+        "base.cmd",         "base.opt",         "arm.q",     "arm.k",     "arm.v",          "arm.fc1",
+        "arm.cmd",          "arm.opt"}) {
     expected.insert(std::string(m) + ".weight");
     expected.insert(std::string(m) + ".bias");
   }

@@ -89,10 +89,10 @@ TEST(Losses, MaskedCommandMseAveragesOnlyValidTicks) {
   // K = 2: sample 0 has both ticks, sample 1 only the first.
   torch::Tensor pred = torch::zeros({2, 12});
   torch::Tensor target = torch::zeros({2, 12});
-  pred[0][0] = 1.0f;   // tick 0: error 1
-  pred[0][7] = 2.0f;   // tick 1: error 4
-  pred[1][3] = 3.0f;   // tick 0: error 9
-  pred[1][9] = 100.0f; // tick 1 of sample 1: masked
+  pred[0][0] = 1.0f;    // tick 0: error 1
+  pred[0][7] = 2.0f;    // tick 1: error 4
+  pred[1][3] = 3.0f;    // tick 0: error 9
+  pred[1][9] = 100.0f;  // tick 1 of sample 1: masked
   const torch::Tensor mask = torch::tensor({1.0f, 1.0f, 1.0f, 0.0f}).view({2, 2});
   EXPECT_NEAR(MaskedCommandMse(pred, target, mask).item<float>(), (1.0 + 4.0 + 9.0) / 18.0, 1e-6);
 }
@@ -175,9 +175,9 @@ fs::path BuiltDataset(const std::string& config) {
   static test_support::TempDir* dir = new test_support::TempDir("seereach-train-data");
   const fs::path out = dir->path() / (config + ".h5");
   if (!fs::exists(out)) {
-    const auto r = test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
-                                             (kSource / "experiments" / (config + ".yaml")).string(), "--out",
-                                             out.string()});
+    const auto r =
+        test_support::RunProcess({SEEREACH_BIN, "dataset", "build", "--config",
+                                  (kSource / "experiments" / (config + ".yaml")).string(), "--out", out.string()});
     if (r.exit_code != 0) throw std::runtime_error("dataset build failed: " + r.stderr_text);
   }
   return out;
@@ -193,10 +193,10 @@ class SmokeData : public ::testing::Test {
                               const fs::path& dataset = Dataset()) {
     fs::create_directories(dir);
     const fs::path file = dir / "train.yaml";
-    AtomicWriteFile(file, "dataset: " + dataset.string() +
-                              "\nseed: 3\nthreads: 2\nmodel: " + model +
+    AtomicWriteFile(file, "dataset: " + dataset.string() + "\nseed: 3\nthreads: 2\nmodel: " + model +
                               "\noptimizer: {lr: 0.003, grad_clip: 1.0, schedule: cosine, warmup_steps: 10}\n"
-                              "train: " + train + "\n");
+                              "train: " +
+                              train + "\n");
     return file;
   }
 };
@@ -221,9 +221,11 @@ SignScores ScoreSign(PolicyModelImpl& model, const SplitData& split) {
   const int64_t n = split.size, h = split.height, w = split.width;
   torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(split.rgb.data()), {n, h, w, 3}, torch::kUInt8);
   torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(split.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
-                            .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
-  const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
-                                         depth.clamp_max(2000.0) / 2000.0}, 1);
+                            .to(torch::kInt32)
+                            .bitwise_and(0xffff)
+                            .to(torch::kFloat32);
+  const torch::Tensor rgbd =
+      torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0, depth.clamp_max(2000.0) / 2000.0}, 1);
   const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(split.instruction.data()), {n, 16}, torch::kInt32);
   const torch::Tensor proprio = torch::from_blob(const_cast<float*>(split.proprio.data()), {n, 14});
   const torch::Tensor target = torch::from_blob(const_cast<float*>(split.sign_target.data()), {n, 3}).argmax(1);
@@ -307,8 +309,9 @@ TEST_F(SmokeData, OptionLossIsOverTheTicksTheConfigurationNames) {
   for (const std::string ticks : {"every_fast_tick", "slow_tick"}) {
     test_support::TempDir tmp("seereach-train-ticks");
     TrainOptions o;
-    o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
-                                           "{steps: 1, batch_size: 8, eval_every: 1, checkpoint_every: 1, log_every: 1}"));
+    o.config =
+        LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                    "{steps: 1, batch_size: 8, eval_every: 1, checkpoint_every: 1, log_every: 1}"));
     o.config.action_ticks = ticks;
     o.config.document = o.config.ToJson();
     o.out_dir = tmp.path() / "run";
@@ -322,9 +325,11 @@ TEST_F(SmokeData, OptionLossIsOverTheTicksTheConfigurationNames) {
     const int k = v.action_chunk;
     torch::Tensor rgb = torch::from_blob(const_cast<uint8_t*>(v.rgb.data()), {n, h, w, 3}, torch::kUInt8);
     torch::Tensor depth = torch::from_blob(const_cast<uint16_t*>(v.depth_mm.data()), {n, 1, h, w}, torch::kInt16)
-                              .to(torch::kInt32).bitwise_and(0xffff).to(torch::kFloat32);
-    const torch::Tensor rgbd = torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0,
-                                           depth.clamp_max(2000.0) / 2000.0}, 1);
+                              .to(torch::kInt32)
+                              .bitwise_and(0xffff)
+                              .to(torch::kFloat32);
+    const torch::Tensor rgbd =
+        torch::cat({rgb.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0, depth.clamp_max(2000.0) / 2000.0}, 1);
     const torch::Tensor instr = torch::from_blob(const_cast<int32_t*>(v.instruction.data()), {n, 16}, torch::kInt32);
     const torch::Tensor proprio = torch::from_blob(const_cast<float*>(v.proprio.data()), {n, 14});
     const SlowOutputs slow = policy.model->SlowPart(rgbd, instr, proprio);
@@ -396,8 +401,8 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   // pass the same bounds, seeds 4 and 5 stay on the class prior
   // (docs/trainer.md "Smoke train"), so the bounds are seed 1's with room,
   // not a claim for every seed.
-  constexpr double kSignMargin = 0.02;      // 30 of the 1 494 valid ticks
-  constexpr double kBalancedMargin = 0.1;   // over 1/3, always one class
+  constexpr double kSignMargin = 0.02;     // 30 of the 1 494 valid ticks
+  constexpr double kBalancedMargin = 0.1;  // over 1/3, always one class
   constexpr double kHurtsRecall = 0.3;
   LoadedPolicy policy = LoadPolicyCheckpoint(o.out_dir);
   const SignScores v = ScoreSign(*policy.model, valid);
@@ -413,9 +418,10 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
   RecordProperty("valid_sign_acc", std::to_string(v.accuracy));
   RecordProperty("valid_sign_majority", std::to_string(v.majority));
   RecordProperty("valid_sign_balanced_acc", std::to_string(v.balanced));
-  std::printf("valid sign accuracy %.3f (majority %.3f), balanced %.3f, recall helps %.3f hurts %.3f ambiguous %.3f; "
-              "train %.3f (majority %.3f)\n",
-              v.accuracy, v.majority, v.balanced, v.recall[0], v.recall[1], v.recall[2], t.accuracy, t.majority);
+  std::printf(
+      "valid sign accuracy %.3f (majority %.3f), balanced %.3f, recall helps %.3f hurts %.3f ambiguous %.3f; "
+      "train %.3f (majority %.3f)\n",
+      v.accuracy, v.majority, v.balanced, v.recall[0], v.recall[1], v.recall[2], t.accuracy, t.majority);
   RecordProperty("summary", s.ToText());
   std::printf("%s\n", s.ToText().c_str());
   EXPECT_TRUE(fs::is_regular_file(o.out_dir / "metrics.csv"));
@@ -434,9 +440,9 @@ TEST_F(SmokeData, LossFallsOptionsGeneraliseAndTheSignBeatsTheMajorityClass) {
       {SEEREACH_BIN, "export", "model", o.out_dir.string(), "--format", "native", "--out", model.string()});
   ASSERT_EQ(exported.exit_code, 0) << exported.stderr_text;
   const fs::path episodes = tmp.path() / "harvest";
-  const auto harvest = test_support::RunProcess(
-      {SEEREACH_BIN, "harvest", "--policy", (model / "model.srm").string(), "--image-size", "48", "--episodes", "200",
-       "--bunches-per-scene", "4", "--seed", "21", "--threads", "2", "--out", episodes.string()});
+  const auto harvest = test_support::RunProcess({SEEREACH_BIN, "harvest", "--policy", (model / "model.srm").string(),
+                                                 "--image-size", "48", "--episodes", "200", "--bunches-per-scene", "4",
+                                                 "--seed", "21", "--threads", "2", "--out", episodes.string()});
   ASSERT_EQ(harvest.exit_code, 0) << harvest.stderr_text;
   int timeouts = 0, n = 0;
   std::ifstream log(episodes / "episodes.jsonl");
@@ -498,8 +504,8 @@ TEST_F(SmokeData, ResumeAfterKillNineIsBitIdentical) {
   // A checkpoint of another model configuration is refused, naming the key.
   const fs::path wider = WriteConfig(tmp.path() / "wider", "{variant: full, width: 0.5}",
                                      "{steps: 40, batch_size: 16, eval_every: 20, checkpoint_every: 5, log_every: 5}");
-  const auto refused =
-      test_support::RunProcess({SEEREACH_BIN, "train", "--config", wider.string(), "--out", killed.string(), "--resume"});
+  const auto refused = test_support::RunProcess(
+      {SEEREACH_BIN, "train", "--config", wider.string(), "--out", killed.string(), "--resume"});
   EXPECT_EQ(refused.exit_code, 1);
   EXPECT_NE(refused.stderr_text.find("width"), std::string::npos) << refused.stderr_text;
   EXPECT_NE(refused.stderr_text.find("another model configuration"), std::string::npos) << refused.stderr_text;
@@ -512,20 +518,20 @@ TEST_F(SmokeData, NanInABatchStopsNamingStepAndSampleAndKeepsTheLastCheckpoint) 
   const fs::path poisoned = tmp.path() / "poisoned.h5";
   fs::copy_file(Dataset(), poisoned);
   // NaN in one proprio value of the first train demo, through h5py.
-  const auto py = test_support::RunProcess(
-      {"/usr/bin/python3", "-c",
-       "import h5py, numpy as np, sys\n"
-       "f = h5py.File(sys.argv[1], 'r+')\n"
-       "d = f['mask/train'][0].decode()\n"
-       "p = f['data/' + d + '/obs/proprio']\n"
-       "v = p[()]; v[1, 2] = np.nan; p[...] = v\n"
-       "print(d)\n",
-       poisoned.string()});
+  const auto py = test_support::RunProcess({"/usr/bin/python3", "-c",
+                                            "import h5py, numpy as np, sys\n"
+                                            "f = h5py.File(sys.argv[1], 'r+')\n"
+                                            "d = f['mask/train'][0].decode()\n"
+                                            "p = f['data/' + d + '/obs/proprio']\n"
+                                            "v = p[()]; v[1, 2] = np.nan; p[...] = v\n"
+                                            "print(d)\n",
+                                            poisoned.string()});
   ASSERT_EQ(py.exit_code, 0) << py.stderr_text;
   std::string demo = py.stdout_text.substr(0, py.stdout_text.find('\n'));
   TrainOptions o;
-  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
-                                         "{steps: 200, batch_size: 1, eval_every: 100, checkpoint_every: 2}", poisoned));
+  o.config =
+      LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}",
+                                  "{steps: 200, batch_size: 1, eval_every: 100, checkpoint_every: 2}", poisoned));
   o.out_dir = tmp.path() / "run";
   try {
     Train(o);
@@ -569,7 +575,8 @@ TEST_F(SmokeData, ExtraDatasetsJoinTheTrainingAndTheModelRecordsTheirAggregateHa
   ASSERT_NE(ha.config_hash, hb.config_hash);
 
   TrainOptions o;
-  o.config = LoadTrainConfig(WriteConfig(tmp.path() / "cfg", "{variant: full, width: 0.25}", "{steps: 4, eval_every: 4}"));
+  o.config =
+      LoadTrainConfig(WriteConfig(tmp.path() / "cfg", "{variant: full, width: 0.25}", "{steps: 4, eval_every: 4}"));
   o.config.extra_datasets = {b};
   o.config.document = o.config.ToJson();
   o.out_dir = tmp.path() / "run";
@@ -632,8 +639,8 @@ TEST_F(SmokeData, BadInputsAreRefusedWithTheirNames) {
     EXPECT_NE(std::string(e.what()).find("heldout_cultivar"), std::string::npos) << e.what();
   }
   // Not a dataset.
-  o.config = LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}", "{steps: 2}",
-                                         tmp.path() / "train.yaml"));
+  o.config =
+      LoadTrainConfig(WriteConfig(tmp.path(), "{variant: full, width: 0.25}", "{steps: 2}", tmp.path() / "train.yaml"));
   EXPECT_THROW(Train(o), InputError);
   // A directory that is not a run: refused, nothing written into it.
   const fs::path foreign = tmp.path() / "foreign";
@@ -657,10 +664,10 @@ TEST_F(SmokeData, TwoDataParallelRanksMatchOneProcess) {
   const std::string port = std::to_string(29600 + (::getpid() % 300));
   std::vector<pid_t> ranks;
   for (int r = 0; r < 2; ++r) {
-    ranks.push_back(test_support::Spawn({SEEREACH_BIN, "train", "--config", config.string(), "--out",
-                                         (tmp.path() / "ddp").string(), "--rank",
-                                         std::to_string(r), "--world-size", "2", "--master-port", port},
-                                        tmp.path() / ("rank" + std::to_string(r) + ".log")));
+    ranks.push_back(
+        test_support::Spawn({SEEREACH_BIN, "train", "--config", config.string(), "--out", (tmp.path() / "ddp").string(),
+                             "--rank", std::to_string(r), "--world-size", "2", "--master-port", port},
+                            tmp.path() / ("rank" + std::to_string(r) + ".log")));
   }
   for (pid_t p : ranks) EXPECT_EQ(test_support::Wait(p), 0) << ReadFileBytes(tmp.path() / "rank0.log");
   const auto a = Weights(tmp.path() / "single");

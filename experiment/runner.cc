@@ -614,7 +614,6 @@ void RunExportStage(const ModelUnit& m, const std::string& dataset_hash, const f
   o.checkpoint = m.policy->checkpoint.empty() ? TrainRunDir(m.train) : m.policy->checkpoint;
   o.out_dir = work;
   o.overwrite = true;
-  o.Check();
   const policy_export::ExportModelSummary summary = policy_export::ExportModel(o);
   CommitStage(m.exported, started, [&](const fs::path& staging) {
     fs::rename(work, staging / "model");

@@ -45,7 +45,7 @@ PolicyFactory ExportedModelFactory(const HarvestCommandOptions& opts, const std:
                                " images; --image-size is " + std::to_string(opts.image_size)});
   }
   std::string error;
-  if (!opts.watchdog.Check(&error)) throw UsageError("--stale-after-s / --pause-after-s: " + error);
+  if (!opts.watchdog.IsValid(&error)) throw UsageError("--stale-after-s / --pause-after-s: " + error);
   const std::string name = "model:" + std::filesystem::path(path).filename().string();
   const policy::WatchdogOptions watchdog = opts.watchdog;
   return [model, watchdog, name]() { return std::make_unique<policy::RuntimeHarvestPolicy>(model, watchdog, name); };

@@ -62,7 +62,7 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       b.load_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     }
     std::string error;
-    if (!b.Check(&error)) throw UsageError("policy bench: " + error);
+    if (!b.IsValid(&error)) throw UsageError("policy bench: " + error);
     policy::BenchReport report;
     std::vector<policy::BenchRow> rows;
     try {

@@ -12,7 +12,7 @@
 
 namespace seereach::policy {
 
-bool BenchOptions::Check(std::string* error) const {
+bool BenchOptions::IsValid(std::string* error) const {
   if (slow_iterations < 1 || fast_iterations < 1 || warmup < 0) {
     *error = "iterations must be >= 1 and warmup >= 0";
     return false;
@@ -123,7 +123,7 @@ BranchBench MeasureBranches(const std::shared_ptr<const PolicyModel>& model, con
 
 BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptions& options) {
   std::string error;
-  if (!options.Check(&error)) throw std::invalid_argument("bench: " + error);
+  if (!options.IsValid(&error)) throw std::invalid_argument("bench: " + error);
   auto model = PolicyModel::Load(model_file);
   BenchReport r;
   r.model = model_file.string();

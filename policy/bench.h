@@ -25,7 +25,7 @@ struct BenchOptions {
   // Peak fp32 GFLOP/s of one core here and of one Orin NX core, for the estimate.
   double host_core_peak_gflops = 0.0;   // 0: not estimated
   double orin_core_peak_gflops = 32.0;  // Cortex-A78AE, 2 GHz x 2 x 128-bit FMA pipes
-  bool Check(std::string* error) const;
+  bool IsValid(std::string* error) const;
 };
 
 struct LatencyStats {

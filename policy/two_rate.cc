@@ -42,7 +42,7 @@ const FeaturePacket& LatestFeatures::Latest() {
   return slots_[front_];
 }
 
-bool WatchdogOptions::Check(std::string* error) const {
+bool WatchdogOptions::IsValid(std::string* error) const {
   if (!(stale_after_s > 0) || !std::isfinite(stale_after_s)) {
     *error = "stale_after_s must be > 0";
     return false;
@@ -54,7 +54,7 @@ bool WatchdogOptions::Check(std::string* error) const {
   return true;
 }
 
-bool TwoRateOptions::Check(std::string* error) const {
+bool TwoRateOptions::IsValid(std::string* error) const {
   if (!(slow_rate_hz > 0 && slow_rate_hz <= 100)) {
     *error = "slow_rate_hz must be in (0, 100]";
     return false;
@@ -63,13 +63,13 @@ bool TwoRateOptions::Check(std::string* error) const {
     *error = "fast_rate_hz must be in (0, 1000]";
     return false;
   }
-  return watchdog.Check(error);
+  return watchdog.IsValid(error);
 }
 
 FastController::FastController(std::shared_ptr<const PolicyModel> model, WatchdogOptions watchdog)
     : fast_(model), watchdog_(watchdog) {
   std::string error;
-  if (!watchdog_.Check(&error)) throw std::invalid_argument("watchdog: " + error);
+  if (!watchdog_.IsValid(&error)) throw std::invalid_argument("watchdog: " + error);
   decision_.commands.assign(static_cast<size_t>(model->config().command_outputs()), 0.0f);
 }
 
@@ -141,7 +141,7 @@ TwoRateRunner::TwoRateRunner(std::shared_ptr<const PolicyModel> model, TwoRateOp
       slow_(model),
       fast_(model, options.watchdog) {
   std::string error;
-  if (!options_.Check(&error)) throw std::invalid_argument("two-rate options: " + error);
+  if (!options_.IsValid(&error)) throw std::invalid_argument("two-rate options: " + error);
   const ModelConfig& c = model->config();
   inputs_.rgbd.assign(4 * static_cast<size_t>(c.image_height) * c.image_width, 0.0f);
   inputs_.instruction.assign(kInstructionLength, 0);

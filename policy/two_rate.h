@@ -87,7 +87,7 @@ class LatestFeatures {
 struct WatchdogOptions {
   double stale_after_s = 1.5;  // older features: g = 0, flagged
   double pause_after_s = 3.0;  // older features: the safe option
-  bool Check(std::string* error) const;
+  bool IsValid(std::string* error) const;
 };
 
 struct FastDecision {
@@ -126,7 +126,7 @@ struct TwoRateOptions {
   double slow_rate_hz = 2.0;
   double fast_rate_hz = 10.0;
   WatchdogOptions watchdog;
-  bool Check(std::string* error) const;
+  bool IsValid(std::string* error) const;
 };
 
 // The inputs of one slow tick, filled by the caller's source.

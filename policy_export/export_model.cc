@@ -15,14 +15,21 @@
 namespace seereach::policy_export {
 namespace fs = std::filesystem;
 
-void ExportModelOptions::Check() const {
-  if (checkpoint.empty()) throw UsageError("export model: the checkpoint directory is required");
-  if (out_dir.empty()) throw UsageError("export model: --out is required");
-  if (int8 && format != ExportFormat::kNative) throw UsageError("export model: --int8 is for --format native");
-  if (calibration_samples < 1) throw UsageError("export model: --calibration-samples must be at least 1");
-  if (!int8 && (!calibration_dataset.empty() || !calibration_split.empty())) {
-    throw UsageError("export model: --calibration-dataset and --calibration-split go with --int8");
+bool ExportModelOptions::IsValid(std::string* error) const {
+  if (checkpoint.empty()) {
+    *error = "the checkpoint directory is required";
+  } else if (out_dir.empty()) {
+    *error = "--out is required";
+  } else if (int8 && format != ExportFormat::kNative) {
+    *error = "--int8 is for --format native";
+  } else if (calibration_samples < 1) {
+    *error = "--calibration-samples must be at least 1";
+  } else if (!int8 && (!calibration_dataset.empty() || !calibration_split.empty())) {
+    *error = "--calibration-dataset and --calibration-split go with --int8";
+  } else {
+    return true;
   }
+  return false;
 }
 
 std::string ExportModelSummary::ToText() const {
@@ -155,7 +162,8 @@ std::vector<policy::TensorToWrite> Quantize(const policy::ModelConfig& config,
 }  // namespace
 
 ExportModelSummary ExportModel(const ExportModelOptions& options) {
-  options.Check();
+  std::string error;
+  if (!options.IsValid(&error)) throw UsageError("export model: " + error);
   const fs::path model_dir = trainer::ResolveModelDir(options.checkpoint);
   const policy::ModelConfig config = RuntimeConfig(model_dir);
   trainer::LoadedPolicy loaded = trainer::LoadPolicyCheckpoint(options.checkpoint);

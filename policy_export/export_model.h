@@ -24,8 +24,8 @@ struct ExportModelOptions {
   std::filesystem::path calibration_dataset;
   std::string calibration_split;
   int calibration_samples = 256;
-  // Throws UsageError on a meaningless combination.
-  void Check() const;
+  // False, saying why, on a missing path or a meaningless combination.
+  bool IsValid(std::string* error) const;
 };
 
 struct ExportModelSummary {

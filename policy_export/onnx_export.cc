@@ -10,6 +10,8 @@
 #include <onnx/onnx_pb.h>
 #include <onnx/shape_inference/implementation.h>
 
+#include "core/error.h"
+
 namespace seereach::policy_export {
 namespace {
 
@@ -280,11 +282,11 @@ std::string BuildFast(const ModelConfig& c, const Tensors& w) {
 std::string OnnxModelConfigText(const std::string& file) {
   onnx::ModelProto m;
   std::ifstream in(file, std::ios::binary);
-  if (!in || !m.ParseFromIstream(&in)) throw std::runtime_error(file + ": not a readable ONNX model");
+  if (!in || !m.ParseFromIstream(&in)) throw InputError(Issue{file, "", "", "not a readable ONNX model"});
   for (const auto& p : m.metadata_props()) {
     if (p.key() == "seereach.policy_model") return p.value();
   }
-  throw std::runtime_error(file + ": no seereach.policy_model metadata (not exported by seereach)");
+  throw InputError(Issue{file, "", "", "no seereach.policy_model metadata (not exported by seereach)"});
 }
 
 std::string CheckOnnx(const std::string& bytes) {

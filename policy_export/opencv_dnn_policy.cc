@@ -7,6 +7,7 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/dnn.hpp>
 
+#include "core/error.h"
 #include "policy_export/onnx_export.h"
 
 namespace seereach::policy_export {
@@ -23,7 +24,7 @@ cv::dnn::Net Read(const std::filesystem::path& file) {
   try {
     net = cv::dnn::readNetFromONNX(file.string());
   } catch (const cv::Exception& e) {
-    throw std::runtime_error(file.string() + ": OpenCV DNN cannot read it: " + e.what());
+    throw InputError(Issue{file.string(), "", "", std::string("OpenCV DNN cannot read it: ") + e.what()});
   }
   net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
   net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
@@ -49,7 +50,7 @@ OpenCvDnnPolicy::OpenCvDnnPolicy(const std::filesystem::path& dir, const policy:
     : nets_(std::make_unique<Nets>()), config_(config) {
   for (const char* name : {"slow.onnx", "fast.onnx"}) {
     if (OnnxModelConfigText((dir / name).string()) != policy::ModelConfigToJsonText(config)) {
-      throw std::runtime_error((dir / name).string() + ": exported from another model config than the one given");
+      throw InputError(Issue{(dir / name).string(), "", "", "exported from another model config than the one given"});
     }
   }
   nets_->slow = Read(dir / "slow.onnx");

@@ -20,7 +20,7 @@
 #include "core/image_io.h"
 #include "core/json.h"
 #include "core/rng.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

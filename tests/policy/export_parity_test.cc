@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -14,8 +15,8 @@
 #include "core/json.h"
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
-#include "tests/bad_inputs/subprocess.h"
 #include "tests/policy/trainer_checkpoint.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 #include "trainer/policy_model.h"
 
@@ -176,6 +177,14 @@ TEST(PolicyCli, ExportBenchAndHarvestRunTheExportedModel) {
   ASSERT_EQ(j2["compare"].size(), 3u);
   EXPECT_EQ(j2["compare"][2]["label"], "OpenCV DNN (ONNX)");
   EXPECT_EQ(j2["compare"][2]["idle"]["fast"]["runs"], 3);
+  // A damaged graph is an input error naming the file.
+  const fs::path damaged = dir.path() / "damaged-onnx";
+  fs::copy(out + "-onnx", damaged);
+  std::ofstream(damaged / "slow.onnx", std::ios::binary | std::ios::trunc) << "not a protobuf";
+  r = run({"policy", "bench", model, "--onnx", damaged.string(), "--slow-iterations", "1", "--fast-iterations", "1"});
+  EXPECT_EQ(r.exit_code, 1) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find((damaged / "slow.onnx").string() + ": not a readable ONNX model"), std::string::npos)
+      << r.stderr_text;
 
   r = run({"harvest", "--policy", model, "--image-size", "32", "--episodes", "2", "--svg", "0", "--out",
            (dir.path() / "harvest").string()});

@@ -17,9 +17,9 @@
 #include "core/sha256.h"
 #include "dataset/dataset.h"
 #include "policy/model_file.h"
-#include "tests/bad_inputs/subprocess.h"
 #include "tests/pipeline/run_test_support.h"
 #include "tests/policy/reference_model.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

@@ -10,7 +10,7 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace seereach {

@@ -18,8 +18,8 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "io/colmap_io.h"
-#include "tests/bad_inputs/subprocess.h"
 #include "tests/support/fixtures.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

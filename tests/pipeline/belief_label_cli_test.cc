@@ -16,7 +16,7 @@
 #include "core/atomic_file.h"
 #include "core/json.h"
 #include "labeling/soft_label.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

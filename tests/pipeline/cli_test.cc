@@ -14,7 +14,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/json.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

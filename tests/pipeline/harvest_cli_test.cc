@@ -18,7 +18,7 @@
 #include "labeling/sample_plan.h"
 #include "sim/cultivar.h"
 #include "sim/scene.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "pipeline/run_hash.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 
 extern char** environ;
 

@@ -12,7 +12,7 @@
 
 #include "core/json.h"
 #include "core/session.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

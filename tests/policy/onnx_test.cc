@@ -15,9 +15,9 @@
 #include "policy_export/export_model.h"
 #include "policy_export/onnx_export.h"
 #include "policy_export/opencv_dnn_policy.h"
-#include "tests/bad_inputs/subprocess.h"
 #include "tests/policy/reference_model.h"
 #include "tests/policy/trainer_checkpoint.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace seereach::policy {

@@ -16,7 +16,7 @@
 #include "policy/runtime.h"
 #include "policy_export/export_model.h"
 #include "policy_export/opencv_dnn_policy.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 #include "trainer/dataset_reader.h"
 #include "trainer/policy_model.h"

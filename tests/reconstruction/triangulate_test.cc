@@ -19,7 +19,7 @@
 #include "reconstruction/evaluation.h"
 #include "reconstruction/triangulate.h"
 #include "test_sessions.h"
-#include "tests/bad_inputs/subprocess.h"
+#include "tests/support/subprocess.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;

@@ -8,4 +8,3 @@ seereach_add_test(session_test SOURCES session_test.cc LIBS seereach_core)
 seereach_add_test(validate_test SOURCES validate_test.cc LIBS seereach_core)
 
 seereach_add_test(camera_model_test SOURCES camera_model_test.cc LIBS seereach_io)
-seereach_add_test(cvat_review_test SOURCES cvat_review_test.cc LIBS seereach_labeling)

@@ -19,3 +19,6 @@ if(SEEREACH_BUILD_BENCHMARKS)
   add_executable(criterion_benchmark criterion_benchmark.cc)
   target_link_libraries(criterion_benchmark PRIVATE seereach_labeling benchmark::benchmark)
 endif()
+
+# labeling/cvat_review.h: the review task export and the corrected annotations back.
+seereach_add_test(cvat_review_test SOURCES cvat_review_test.cc LIBS seereach_labeling)

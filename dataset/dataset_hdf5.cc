@@ -38,30 +38,21 @@ void SilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
 // The little-endian file types, so the bytes do not depend on the machine.
 template <typename T>
-hid_t FileType();
-template <>
-hid_t FileType<uint8_t>() {
-  return H5T_STD_U8LE;
-}
-template <>
-hid_t FileType<int8_t>() {
-  return H5T_STD_I8LE;
-}
-template <>
-hid_t FileType<uint16_t>() {
-  return H5T_STD_U16LE;
-}
-template <>
-hid_t FileType<int32_t>() {
-  return H5T_STD_I32LE;
-}
-template <>
-hid_t FileType<float>() {
-  return H5T_IEEE_F32LE;
-}
-template <>
-hid_t FileType<double>() {
-  return H5T_IEEE_F64LE;
+hid_t FileType() {
+  if constexpr (std::is_same_v<T, uint8_t>) {
+    return H5T_STD_U8LE;
+  } else if constexpr (std::is_same_v<T, int8_t>) {
+    return H5T_STD_I8LE;
+  } else if constexpr (std::is_same_v<T, uint16_t>) {
+    return H5T_STD_U16LE;
+  } else if constexpr (std::is_same_v<T, int32_t>) {
+    return H5T_STD_I32LE;
+  } else if constexpr (std::is_same_v<T, float>) {
+    return H5T_IEEE_F32LE;
+  } else {
+    static_assert(std::is_same_v<T, double>, "no HDF5 file type for T");
+    return H5T_IEEE_F64LE;
+  }
 }
 
 Hdf5Handle MakeGroup(hid_t parent, const std::string& name, const std::string& file) {

@@ -7,6 +7,7 @@
 #include <hdf5.h>
 
 #include <cstdint>
+#include <type_traits>
 
 namespace seereach::dataset {
 
@@ -39,31 +40,23 @@ class Hdf5Handle {
   herr_t (*close_)(hid_t) = nullptr;
 };
 
+// The HDF5 memory type of T (the H5T_NATIVE_* values are run-time ids).
 template <typename T>
-hid_t Hdf5NativeType();
-template <>
-inline hid_t Hdf5NativeType<uint8_t>() {
-  return H5T_NATIVE_UINT8;
-}
-template <>
-inline hid_t Hdf5NativeType<int8_t>() {
-  return H5T_NATIVE_INT8;
-}
-template <>
-inline hid_t Hdf5NativeType<uint16_t>() {
-  return H5T_NATIVE_UINT16;
-}
-template <>
-inline hid_t Hdf5NativeType<int32_t>() {
-  return H5T_NATIVE_INT32;
-}
-template <>
-inline hid_t Hdf5NativeType<float>() {
-  return H5T_NATIVE_FLOAT;
-}
-template <>
-inline hid_t Hdf5NativeType<double>() {
-  return H5T_NATIVE_DOUBLE;
+hid_t Hdf5NativeType() {
+  if constexpr (std::is_same_v<T, uint8_t>) {
+    return H5T_NATIVE_UINT8;
+  } else if constexpr (std::is_same_v<T, int8_t>) {
+    return H5T_NATIVE_INT8;
+  } else if constexpr (std::is_same_v<T, uint16_t>) {
+    return H5T_NATIVE_UINT16;
+  } else if constexpr (std::is_same_v<T, int32_t>) {
+    return H5T_NATIVE_INT32;
+  } else if constexpr (std::is_same_v<T, float>) {
+    return H5T_NATIVE_FLOAT;
+  } else {
+    static_assert(std::is_same_v<T, double>, "no HDF5 native type for T");
+    return H5T_NATIVE_DOUBLE;
+  }
 }
 
 }  // namespace seereach::dataset

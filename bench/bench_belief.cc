@@ -66,8 +66,12 @@ Scene MakeScene() {
     for (int l = 0; l < 5; ++l) {
       LeafDisk leaf;
       leaf.instance_id = leaf_id++;
-      leaf.centre = bunch.cut_point +
-                    Eigen::Vector3d(rng.Uniform(-0.06, 0.06), rng.Uniform(-0.06, 0.06), -rng.Uniform(0.05, 0.5));
+      // One draw per statement, in the order GCC gives the expression they
+      // replace (core/rng.h).
+      const double below = rng.Uniform(0.05, 0.5);
+      const double offset_y = rng.Uniform(-0.06, 0.06);
+      const double offset_x = rng.Uniform(-0.06, 0.06);
+      leaf.centre = bunch.cut_point + Eigen::Vector3d(offset_x, offset_y, -below);
       leaf.radius_m = rng.Uniform(0.03, 0.06);
       Matrix7d cov = Matrix7d::Identity() * 1e-5;
       cov(6, 6) = 4e-6;

@@ -65,8 +65,12 @@ BenchScene MakeBenchScene() {
 
   for (int b = 0; b < kNumBunches; ++b) {
     Rng rng(kSeed, b);
-    const Eigen::Vector3d top(-0.75 + 1.5 * (b + rng.Uniform(0.2, 0.8)) / kNumBunches, rng.Uniform(-0.05, 0.05),
-                              rng.Uniform(1.15, 1.3));
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    const double top_z = rng.Uniform(1.15, 1.3);
+    const double top_y = rng.Uniform(-0.05, 0.05);
+    const double slot = rng.Uniform(0.2, 0.8);
+    const Eigen::Vector3d top(-0.75 + 1.5 * (b + slot) / kNumBunches, top_y, top_z);
     const double length = rng.Uniform(0.12, 0.18);
     const double width = rng.Uniform(0.04, 0.06);
     const Eigen::Vector3d knot = top - Eigen::Vector3d(0, 0, 0.03);
@@ -91,14 +95,21 @@ BenchScene MakeBenchScene() {
   }
   for (int l = 0; l < kNumLeaves; ++l) {
     Rng rng(kSeed, 1000 + l);
-    const Eigen::Vector3d centre(rng.Uniform(-0.8, 0.8), rng.Uniform(-0.15, 0.05), rng.Uniform(0.95, 1.45));
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    Eigen::Vector3d centre;
+    centre.z() = rng.Uniform(0.95, 1.45);
+    centre.y() = rng.Uniform(-0.15, 0.05);
+    centre.x() = rng.Uniform(-0.8, 0.8);
     // Leaves roughly face the row's side, tilted at random.
-    const Eigen::Vector3d normal =
-        (Eigen::Vector3d(0, -1, 0) + Eigen::Vector3d(rng.Normal(0, 0.5), 0.0, rng.Normal(0, 0.5))).normalized();
-    const Eigen::Affine3d world_from_leaf =
-        Eigen::Translation3d(centre) * Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), normal) *
-        Eigen::AngleAxisd(rng.Uniform(0.0, 2.0 * std::numbers::pi), Eigen::Vector3d::UnitZ()) *
-        Eigen::Scaling(rng.Uniform(0.07, 0.1));
+    const double tilt_z = rng.Normal(0, 0.5);
+    const double tilt_x = rng.Normal(0, 0.5);
+    const Eigen::Vector3d normal = (Eigen::Vector3d(0, -1, 0) + Eigen::Vector3d(tilt_x, 0.0, tilt_z)).normalized();
+    const double scale = rng.Uniform(0.07, 0.1);
+    const double spin = rng.Uniform(0.0, 2.0 * std::numbers::pi);
+    const Eigen::Affine3d world_from_leaf = Eigen::Translation3d(centre) *
+                                            Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), normal) *
+                                            Eigen::AngleAxisd(spin, Eigen::Vector3d::UnitZ()) * Eigen::Scaling(scale);
     add(leaf, world_from_leaf, SemanticClass::kLeaf, Eigen::Vector3f(0.15f, 0.4f, 0.08f));
   }
 

@@ -5,6 +5,17 @@
 //
 // Streams: Rng(seed, stream) gives an independent sequence per item (view,
 // bunch, sample block), so results do not depend on thread scheduling.
+//
+// Draw once per statement. C++ leaves the order of two draws inside one
+// expression to the compiler (a constructor's or a function's arguments, the
+// operands of + or *), and GCC and clang differ: Eigen::Vector3d(
+// rng.Uniform(), rng.Uniform(), rng.Uniform()) fills z first under GCC and x
+// first under clang. Where the simulator and the synthetic sessions had such
+// expressions they now draw in GCC's order (right to left), so a seed keeps
+// the scene of every figure made with it; the digest tests
+// (*.ASeedGivesTheSame*OnEveryCompiler) hold the order on every compiler.
+// A braced list, {rng.Uniform(), rng.Uniform()}, is evaluated left to right
+// by the standard.
 
 #include <cstddef>
 #include <cstdint>

@@ -86,8 +86,12 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
     SyntheticBunch bunch;
     bunch.instance_id = b + 1;
     bunch.radius_m = rng.Uniform(0.04, 0.07);
-    bunch.centre = Eigen::Vector3d(0.25 * (b - 0.5 * (o.num_bunches - 1)) + rng.Uniform(-0.03, 0.03),
-                                   rng.Uniform(-0.02, 0.02), 1.0 + rng.Uniform(-0.05, 0.05));
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    const double dz = rng.Uniform(-0.05, 0.05);
+    const double y = rng.Uniform(-0.02, 0.02);
+    const double dx = rng.Uniform(-0.03, 0.03);
+    bunch.centre = Eigen::Vector3d(0.25 * (b - 0.5 * (o.num_bunches - 1)) + dx, y, 1.0 + dz);
     bunch.peduncle_top = bunch.centre + Eigen::Vector3d(0, 0, bunch.radius_m + 0.05);
     bunch.cut_point = bunch.centre + Eigen::Vector3d(0, 0, bunch.radius_m + 0.025);
     out.bunches.push_back(bunch);
@@ -95,9 +99,15 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
       SyntheticLeaf leaf;
       leaf.instance_id = 1000 + b * 100 + l;
       leaf.radius_m = rng.Uniform(0.05, 0.08);
-      leaf.centre =
-          bunch.centre + Eigen::Vector3d(rng.Uniform(-0.12, 0.12), rng.Uniform(0.08, 0.2), rng.Uniform(-0.08, 0.1));
-      leaf.normal = Eigen::Vector3d(rng.Uniform(-0.2, 0.2), 1.0, rng.Uniform(-0.2, 0.2)).normalized();
+      // One draw per statement, in the order GCC gives the expression they
+      // replace (core/rng.h).
+      const double offset_z = rng.Uniform(-0.08, 0.1);
+      const double offset_y = rng.Uniform(0.08, 0.2);
+      const double offset_x = rng.Uniform(-0.12, 0.12);
+      leaf.centre = bunch.centre + Eigen::Vector3d(offset_x, offset_y, offset_z);
+      const double normal_z = rng.Uniform(-0.2, 0.2);
+      const double normal_x = rng.Uniform(-0.2, 0.2);
+      leaf.normal = Eigen::Vector3d(normal_x, 1.0, normal_z).normalized();
       const Eigen::Vector3d e1 = leaf.normal.cross(Eigen::Vector3d::UnitX()).normalized();
       const Eigen::Vector3d e2 = leaf.normal.cross(e1).normalized();
       leaf.rim = {leaf.centre + leaf.radius_m * e1, leaf.centre - leaf.radius_m * e1, leaf.centre + leaf.radius_m * e2,
@@ -121,8 +131,14 @@ SyntheticSession MakeSyntheticSession(const SyntheticSessionOptions& o) {
     }
     const double standoff = rng.Uniform(o.standoff_min_m, o.standoff_max_m);
     const double along = 0.3 * (o.num_views > 1 ? (2.0 * v / (o.num_views - 1) - 1.0) : 0.0);
-    const Eigen::Vector3d centre(along + rng.Uniform(-0.05, 0.05), standoff, 1.0 + rng.Uniform(-0.15, 0.15));
-    const Eigen::Vector3d look = row_centre + Eigen::Vector3d(rng.Uniform(-0.05, 0.05), 0, rng.Uniform(-0.05, 0.05));
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    const double dz = rng.Uniform(-0.15, 0.15);
+    const double dx = rng.Uniform(-0.05, 0.05);
+    const Eigen::Vector3d centre(along + dx, standoff, 1.0 + dz);
+    const double look_z = rng.Uniform(-0.05, 0.05);
+    const double look_x = rng.Uniform(-0.05, 0.05);
+    const Eigen::Vector3d look = row_centre + Eigen::Vector3d(look_x, 0, look_z);
     view.world_from_cam = LookAt(centre, look);
     if (o.with_pose_covariance) {
       Matrix6d cov = Matrix6d::Zero();

@@ -129,8 +129,11 @@ Pose MeasuredPose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& centre
                   Rng* rng) {
   const double sr = DegToRad(noise.pose_sigma_rotation_deg);
   const double st = noise.pose_sigma_translation_mm * 1e-3;
-  const Eigen::Vector3d dtheta(rng->Normal(0, sr), rng->Normal(0, sr), rng->Normal(0, sr));
-  const Eigen::Vector3d dt(rng->Normal(0, st), rng->Normal(0, st), rng->Normal(0, st));
+  // One draw per statement, in the order GCC gives the expression they
+  // replace (core/rng.h).
+  Eigen::Vector3d dtheta, dt;
+  for (int i = 2; i >= 0; --i) dtheta[i] = rng->Normal(0, sr);
+  for (int i = 2; i >= 0; --i) dt[i] = rng->Normal(0, st);
   Pose measured;
   measured.rotation = Eigen::Quaterniond(ExpSO3(dtheta) * rotation).normalized();
   measured.translation = centre + dt;
@@ -250,17 +253,23 @@ class CaptureWriter {
         // Stratified distances: every view of a bunch in its own slice of
         // the standoff range, so the range is covered for any M.
         const double d = o_.standoff_min_m + (k + rng.Uniform()) / m * (o_.standoff_max_m - o_.standoff_min_m);
-        const Eigen::Vector3d centre = target - d * u +
-                                       rng.Uniform(-o_.lateral_offset_max_m, o_.lateral_offset_max_m) * e1 +
-                                       rng.Uniform(-o_.height_offset_max_m, o_.height_offset_max_m) * e2;
+        // One draw per statement, in the order GCC gives the expression they
+        // replace (core/rng.h).
+        const double height_offset = rng.Uniform(-o_.height_offset_max_m, o_.height_offset_max_m);
+        const double lateral_offset = rng.Uniform(-o_.lateral_offset_max_m, o_.lateral_offset_max_m);
+        const Eigen::Vector3d centre = target - d * u + lateral_offset * e1 + height_offset * e2;
         const Eigen::Matrix3d aim = LookRotation(target - centre);
         Eigen::Matrix3d rotation = aim;
         // Wrist tilt: retry until the target stays in the image.
         for (int attempt = 0; attempt < 10; ++attempt) {
+          // One draw per statement, in the order GCC gives the expression they
+          // replace (core/rng.h).
+          const double roll = rng.Normal(0, DegToRad(o_.roll_sd_deg));
+          const double tilt_y = rng.Normal(0, DegToRad(o_.tilt_sd_deg));
+          const double tilt_x = rng.Normal(0, DegToRad(o_.tilt_sd_deg));
           const Eigen::Matrix3d tilt =
-              (Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.tilt_sd_deg)), Eigen::Vector3d::UnitX()) *
-               Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.tilt_sd_deg)), Eigen::Vector3d::UnitY()) *
-               Eigen::AngleAxisd(rng.Normal(0, DegToRad(o_.roll_sd_deg)), Eigen::Vector3d::UnitZ()))
+              (Eigen::AngleAxisd(tilt_x, Eigen::Vector3d::UnitX()) *
+               Eigen::AngleAxisd(tilt_y, Eigen::Vector3d::UnitY()) * Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()))
                   .toRotationMatrix();
           rotation = aim * tilt;
           Pose p;

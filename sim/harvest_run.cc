@@ -318,11 +318,13 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
       // No axis of this bunch has a lateral leaf within reach of the band:
       // a start over the range instead.
       for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
-        spec.start =
-            StartAroundAxis(world, spec.target_bunch, rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m),
-                            rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m),
-                            rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m),
-                            rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m), ho);
+        // One draw per statement, in the order GCC gives the expression they
+        // replace (core/rng.h).
+        const double extension = rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m);
+        const double height = rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m);
+        const double lateral = rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m);
+        const double distance = rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m);
+        spec.start = StartAroundAxis(world, spec.target_bunch, distance, lateral, height, extension, ho);
         try {
           HarvestEpisodeSim check(world, spec, ho);
           ok = true;

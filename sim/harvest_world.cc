@@ -407,8 +407,11 @@ HarvestEpisodeSim::HarvestEpisodeSim(const HarvestWorld& world, const EpisodeSpe
   target_ids_ = {bunch.instance_id, bunch.peduncle.instance_id};
   Rng estimate_rng(MixSeed(spec.seed, kEstimateTag));
   const double s = options.target_estimate_sigma_mm * 1e-3;
-  target_estimate_ =
-      target_ + Eigen::Vector3d(estimate_rng.Normal(0, s), estimate_rng.Normal(0, s), estimate_rng.Normal(0, s));
+  // One draw per statement, in the order GCC gives the expression they
+  // replace (core/rng.h).
+  Eigen::Vector3d estimate_error;
+  for (int i = 2; i >= 0; --i) estimate_error[i] = estimate_rng.Normal(0, s);
+  target_estimate_ = target_ + estimate_error;
   for (const auto& leaf : world.sway_leaves()) {
     Rng rng(MixSeed(spec.seed, kSwayTag), static_cast<uint64_t>(leaf.leaf_id));
     SwayParams p;

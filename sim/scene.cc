@@ -124,7 +124,9 @@ std::vector<Berry> PlaceBerries(const Cultivar& cultivar, const Eigen::Vector3d&
     for (int attempt = 0; attempt < kBerryAttempts; ++attempt) {
       Eigen::Vector3d p;
       do {
-        p = Eigen::Vector3d(rng->Uniform(-1, 1), rng->Uniform(-1, 1), rng->Uniform(-1, 1));
+        // One draw per statement, in the order GCC gives the expression
+        // they replace (core/rng.h).
+        for (int i = 2; i >= 0; --i) p[i] = rng->Uniform(-1, 1);
       } while (p.squaredNorm() > 1.0 || std::hypot(p.x(), p.y()) > 0.65 + 0.35 * p.z());
       const Eigen::Vector3d c = centre + inner * p;
       // Clearance: the worst ratio of distance to the allowed separation.
@@ -199,7 +201,11 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
     const double y = rng.Uniform(-0.02, 0.02);
     const Eigen::Vector3d top(x, y, trellis.cordon_height_m - trellis.cordon_radius_m);
     // Hanging direction: down, with a small sway.
-    const Eigen::Vector3d down = Eigen::Vector3d(rng.Normal(0.0, 0.1), rng.Normal(0.0, 0.1), -1.0).normalized();
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    const double sway_y = rng.Normal(0.0, 0.1);
+    const double sway_x = rng.Normal(0.0, 0.1);
+    const Eigen::Vector3d down = Eigen::Vector3d(sway_x, sway_y, -1.0).normalized();
     const double peduncle_length = cultivar.bunch.peduncle_length_m.Sample(&rng);
     const Eigen::Vector3d bunch_top = top + peduncle_length * down;
     bunch.centre_world = bunch_top + bunch.radius_m * down;
@@ -280,8 +286,12 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
       leaf.radius_m = cultivar.leaves.radius_m.Sample(&rng);
       bool placed = false;
       for (int attempt = 0; attempt < kCanopyAttempts && !placed; ++attempt) {
-        leaf.centre_world = Eigen::Vector3d(rng.Uniform(0.0, row_length), cultivar.canopy.depth_m.Sample(&rng),
-                                            trellis.cordon_height_m + cultivar.canopy.height_m.Sample(&rng));
+        // One draw per statement, in the order GCC gives the expression they
+        // replace (core/rng.h).
+        const double height = cultivar.canopy.height_m.Sample(&rng);
+        const double depth = cultivar.canopy.depth_m.Sample(&rng);
+        const double along = rng.Uniform(0.0, row_length);
+        leaf.centre_world = Eigen::Vector3d(along, depth, trellis.cordon_height_m + height);
         placed = !InBunchCorridor(scene.bunches, leaf.centre_world, leaf.radius_m);
       }
       if (!placed) {
@@ -321,7 +331,11 @@ VineyardScene GenerateVineyardRow(const Cultivar& cultivar, const SceneOptions& 
   for (int i = 0; i < num_shoots; ++i) {
     const double x = (i + 0.5) * row_length / num_shoots;
     const Eigen::Vector3d start(x, 0.0, trellis.cordon_height_m);
-    const Eigen::Vector3d lean(shoot_rng.Normal(0.0, 0.08), shoot_rng.Normal(0.0, 0.08), 1.0);
+    // One draw per statement, in the order GCC gives the expression they
+    // replace (core/rng.h).
+    const double lean_y = shoot_rng.Normal(0.0, 0.08);
+    const double lean_x = shoot_rng.Normal(0.0, 0.08);
+    const Eigen::Vector3d lean(lean_x, lean_y, 1.0);
     add_cane(Segment{start, start + trellis.shoot_length_m * lean.normalized(), trellis.shoot_radius_m}, false,
              &shoot_rng);
   }

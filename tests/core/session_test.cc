@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "core/atomic_file.h"
+#include "core/sha256.h"
 #include "core/synthetic.h"
 #include "tests/support/temp_dir.h"
 
@@ -153,6 +154,23 @@ TEST_F(SessionTest, RoundTripsFullCovarianceBboxScoreAndRobotState) {
   const Session loaded = LoadSession(dir_);
   EXPECT_EQ(*loaded.views[0].pose_covariance, *s.views[0].pose_covariance);  // exact
   ExpectSameSession(s, loaded);
+}
+
+// A seed names one session on every compiler and platform: the generator
+// draws one random number per statement, because the order of draws inside
+// one expression (a constructor's arguments, the operands of +) is the
+// compiler's. The digests are those of GCC 12's build, whose order the code
+// keeps; a change to the generator that means to change its sessions
+// updates them.
+TEST_F(SessionTest, ASeedGivesTheSameSessionOnEveryCompiler) {
+  SyntheticSessionOptions options;
+  options.seed = 7;
+  options.num_bunches = 3;
+  options.leaves_per_bunch = 2;
+  SaveSession(MakeSyntheticSession(options).session, dir_);
+  EXPECT_EQ(Sha256OfFile(dir_ / kSessionFileName), "c3045674f5132d95eeaee0fb8cfd91b5d0a00e2395024fd7f5afe555ad8a787a");
+  EXPECT_EQ(Sha256OfFile(dir_ / kAnnotationsFileName),
+            "d3e5f07036368084092ddeda7575f6cad605f7d41d33bd37eb4896d675ecd949");
 }
 
 TEST_F(SessionTest, QuaternionWithinToleranceIsNormalised) {

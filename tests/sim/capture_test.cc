@@ -15,10 +15,12 @@
 #include "core/json.h"
 #include "core/session.h"
 #include "core/session_validate.h"
+#include "core/sha256.h"
 #include "labeling/criterion.h"
 #include "sim/approach_sign.h"
 #include "sim/capture.h"
 #include "sim/cultivar.h"
+#include "sim/scene.h"
 #include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
@@ -100,6 +102,26 @@ TEST(Capture, ByteIdenticalForAnyThreadCountAndSeedSensitive) {
 
 // With --exact, every labelled keypoint is the projection of its 3D point
 // through the true pose, and the written pose is the true pose.
+// A seed names one scene and one capture on every compiler and platform
+// (docs/simulator.md): the simulator draws one random number per statement,
+// because the order of draws inside one expression (a constructor's
+// arguments, the operands of + or *) is the compiler's. The digests are
+// those of GCC 12's build, whose order the code keeps; a change to the
+// simulator that means to change its scenes updates them.
+TEST(Capture, ASeedGivesTheSameCaptureOnEveryCompiler) {
+  TempDir tmp("seereach-capture");
+  const Cultivar cultivar = LoadCultivar("medium_leaf");
+  EXPECT_EQ(SceneDigest(GenerateVineyardRow(cultivar, SmallScene(5))), "1da1e6824a1f7b9c");
+  CaptureOptions o = SmallOptions(5);
+  o.noise.pose_sigma_rotation_deg = 0.5;
+  o.noise.pose_sigma_translation_mm = 4.0;
+  SimulateCapture(cultivar, SmallScene(5), o, tmp.path() / "s");
+  EXPECT_EQ(Sha256OfFile(tmp.path() / "s" / kSessionFileName),
+            "23f957badeca96819c75ef8b32642b7dc0444859494ae6fe06b65bbe90f8944c");
+  EXPECT_EQ(Sha256OfFile(tmp.path() / "s" / kAnnotationsFileName),
+            "f975b536f8696ee0e343df8c38e48b7dfc1a500bd27b8e88b9173b8a96ee76b0");
+}
+
 TEST(Capture, ExactCaptureProjectsGroundTruth) {
   TempDir tmp("seereach-capture");
   const Cultivar cultivar = LoadCultivar("medium_leaf");

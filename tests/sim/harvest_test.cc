@@ -12,6 +12,7 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "core/sha256.h"
 #include "labeling/criterion.h"
 #include "labeling/disk_raycast.h"
 #include "sim/approach_sign.h"
@@ -420,6 +421,26 @@ TEST(HarvestRun, ByteIdenticalForAnyThreadCount) {
   int n = 0;
   for (const char* s : {"plus1", "minus1", "zero"}) n += summary["by_start_sign"][s]["episodes"].get<int>();
   EXPECT_EQ(n, 8);
+}
+
+// A seed names the same episodes on every compiler and platform, as it
+// names the same capture (Capture.ASeedGivesTheSameCaptureOnEveryCompiler
+// says why this needs one draw per statement). The digest is that of GCC
+// 12's build; a change to the harvest simulator that means to change its
+// episodes updates it.
+TEST(HarvestRun, ASeedGivesTheSameEpisodesOnEveryCompiler) {
+  test_support::TempDir tmp;
+  HarvestRunOptions o;
+  o.policy = "expert";
+  o.episodes = 6;
+  o.seed = 9;
+  o.svg_episodes = 0;
+  o.harvest.image_width = o.harvest.image_height = 32;
+  o.harvest.bunches_per_scene = 2;
+  o.out_dir = tmp.path() / "run";
+  RunHarvest(o);
+  EXPECT_EQ(Sha256OfFile(o.out_dir / "episodes.jsonl"),
+            "4288a5d6217691ca1617350d68dd4c2aafaafdd8c51b1ea5a58c61b622650289");
 }
 
 TEST(HarvestRun, FixedLatencyDelaysTheFirstAction) {

@@ -39,10 +39,11 @@ inline NoisySession MakeNoisySession(const SyntheticSessionOptions& options, dou
   if (pose_noise) {
     for (View& v : out.session.views) {
       const Matrix6d& cov = *v.pose_covariance;
-      const Eigen::Vector3d dtheta(std::sqrt(cov(0, 0)) * rng.Normal(), std::sqrt(cov(1, 1)) * rng.Normal(),
-                                   std::sqrt(cov(2, 2)) * rng.Normal());
-      const Eigen::Vector3d dc(std::sqrt(cov(3, 3)) * rng.Normal(), std::sqrt(cov(4, 4)) * rng.Normal(),
-                               std::sqrt(cov(5, 5)) * rng.Normal());
+      // One draw per statement, in the order GCC gives the expressions
+      // they replace (core/rng.h), so every compiler tests the same noise.
+      Eigen::Vector3d dtheta, dc;
+      for (int i = 2; i >= 0; --i) dtheta[i] = std::sqrt(cov(i, i)) * rng.Normal();
+      for (int i = 2; i >= 0; --i) dc[i] = std::sqrt(cov(3 + i, 3 + i)) * rng.Normal();
       v.world_from_cam.rotation = (ExpRotation(dtheta) * v.world_from_cam.rotation).normalized();
       v.world_from_cam.translation += dc;
     }

@@ -1173,7 +1173,7 @@ ColmapKeypointMap BuildColmapKeypointMap(const Session& session, const std::stri
       for (const ExportedKeypoint& e : it->second) {
         ColmapKeypointRef ref;
         ref.annotation_id = e.annotation->id;
-        ref.category = e.category != nullptr ? e.category->name : "";
+        if (e.category != nullptr) ref.category = e.category->object();
         ref.instance_id = e.annotation->instance_id;
         if (e.category != nullptr && e.index < e.category->keypoint_names.size()) {
           ref.keypoint = e.category->keypoint_names[e.index];
@@ -1203,7 +1203,7 @@ Json ColmapKeypointMapToJson(const ColmapKeypointMap& map) {
         ++j;
       }
       annotations.push_back(Json{{"annotation_id", first.annotation_id},
-                                 {"category", first.category},
+                                 {"category", first.category ? ObjectCategoryName(*first.category) : ""},
                                  {"instance_id", first.instance_id ? Json(*first.instance_id) : Json()},
                                  {"keypoints", std::move(names)}});
       i = j;
@@ -1233,7 +1233,8 @@ ColmapKeypointMap ReadColmapKeypointMap(const fs::path& file) {
     for (const Json& ja : ji["annotations"]) {
       ColmapKeypointRef ref;
       ref.annotation_id = ja["annotation_id"].get<int64_t>();
-      ref.category = ja["category"].get<std::string>();
+      // The schema admits "bunch", "leaf" and "" (an unknown category id).
+      ref.category = ObjectCategoryFromName(ja["category"].get<std::string>());
       if (!ja["instance_id"].is_null()) ref.instance_id = ja["instance_id"].get<int64_t>();
       for (const Json& name : ja["keypoints"]) {
         ref.keypoint = name.get<std::string>();
@@ -1392,8 +1393,8 @@ CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INT
 // A bunch's rim keypoints mark where its silhouette is in each view: a
 // different 3D point in every view, so matching them across views would
 // hand COLMAP false correspondences.
-bool IsSilhouetteKeypoint(const std::string& category, const std::string& keypoint) {
-  return category == "bunch" && keypoint.rfind("rim_", 0) == 0;
+bool IsSilhouetteKeypoint(ObjectCategory category, const std::string& keypoint) {
+  return category == ObjectCategory::kBunch && keypoint.rfind("rim_", 0) == 0;
 }
 
 // COLMAP's TwoViewGeometry::CALIBRATED.
@@ -1500,7 +1501,7 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
     }
   }
   // Keypoint rows per image and the keypoints of each identity, per image.
-  using IdentityKey = std::tuple<std::string, int64_t, std::string>;
+  using IdentityKey = std::tuple<ObjectCategory, int64_t, std::string>;
   std::map<IdentityKey, std::vector<std::pair<int64_t, uint32_t>>> identities;
   std::map<int64_t, Pose> cam_from_world;
   {
@@ -1537,8 +1538,11 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
         xy.push_back(static_cast<float>(kp.x + 0.5));
         xy.push_back(static_cast<float>(kp.y + 0.5));
         const ColmapKeypointRef& ref = image.keypoints[k];
-        if (!ref.instance_id || ref.keypoint.empty() || IsSilhouetteKeypoint(ref.category, ref.keypoint)) continue;
-        IdentityKey key{ref.category, *ref.instance_id, ref.keypoint};
+        if (!ref.category || !ref.instance_id || ref.keypoint.empty() ||
+            IsSilhouetteKeypoint(*ref.category, ref.keypoint)) {
+          continue;
+        }
+        IdentityKey key{*ref.category, *ref.instance_id, ref.keypoint};
         // A view that annotates one instance twice matches only its first copy.
         if (!seen.insert(key).second) continue;
         identities[key].emplace_back(view.id, static_cast<uint32_t>(k));

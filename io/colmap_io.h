@@ -164,9 +164,9 @@ struct ColmapPoint3D {
 // ExportColmapModel and the row order of the database's keypoints table.
 struct ColmapKeypointRef {
   int64_t annotation_id = 0;
-  std::string category;                // "bunch" or "leaf"
-  std::optional<int64_t> instance_id;  // absent when the annotation has no identity
-  std::string keypoint;                // keypoint name of the category
+  std::optional<ObjectCategory> category;  // unset for an annotation of an unknown category id
+  std::optional<int64_t> instance_id;      // absent when the annotation has no identity
+  std::string keypoint;                    // keypoint name of the category
 };
 
 struct ColmapKeypointMapImage {

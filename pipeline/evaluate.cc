@@ -67,7 +67,7 @@ Json ColmapPointMapping::ToJson() const {
 
 Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& points, const ColmapKeypointMap& map,
                                               const std::string& points_file, ColmapPointMapping* mapping) {
-  using Identity = std::tuple<std::string, int64_t, std::string>;  // category, instance, keypoint
+  using Identity = std::tuple<ObjectCategory, int64_t, std::string>;  // category, instance, keypoint
   std::map<int64_t, const ColmapKeypointMapImage*> images;
   for (const ColmapKeypointMapImage& image : map.images) images[image.image_id] = &image;
 
@@ -95,7 +95,7 @@ Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& 
         continue;
       }
       const ColmapKeypointRef& ref = it->second->keypoints[idx];
-      if (ref.instance_id) ++votes[Identity{ref.category, *ref.instance_id, ref.keypoint}];
+      if (ref.category && ref.instance_id) ++votes[Identity{*ref.category, *ref.instance_id, ref.keypoint}];
     }
     if (votes.empty()) {
       ++m.num_points_unidentified;
@@ -123,11 +123,11 @@ Reconstruction ReconstructionFromColmapPoints(const std::vector<ColmapPoint3D>& 
   recon.session_id = map.session_id;
   for (const auto& [identity, candidate] : best) {
     const auto& [category, instance, keypoint] = identity;
-    if (category != "bunch" || keypoint != "cut_point") continue;
+    if (category != ObjectCategory::kBunch || keypoint != "cut_point") continue;
     BunchGeometry bunch;
     bunch.instance_id = instance;
     bunch.cut_point = candidate.xyz;
-    const auto centre = best.find(Identity{"bunch", instance, "centre"});
+    const auto centre = best.find(Identity{ObjectCategory::kBunch, instance, "centre"});
     if (centre != best.end()) bunch.centre = centre->second.xyz;
     recon.bunches.push_back(bunch);
     ++m.num_cut_points;

@@ -874,7 +874,7 @@ AssociationResult Associator::Run() {
     out.annotation_id = an.id;
     out.view_id = an.view_id;
     const KeypointCategory* category = annotations.FindCategory(an.category_id);
-    out.category = category ? category->name : "";
+    if (category != nullptr) out.category = category->object();
     const auto cs = category_slots.find(an.category_id);
     const auto vi = view_index_.find(an.view_id);
     if (cs == category_slots.end() || an.keypoints.size() != category->keypoint_names.size()) {
@@ -1185,13 +1185,14 @@ Session StripInstanceIds(const Session& session) {
 
 AssociationMetrics EvaluateAssociation(const AssociationResult& result,
                                        const std::map<int64_t, int64_t>& truth_instance_by_annotation,
-                                       const std::string& category) {
+                                       std::optional<ObjectCategory> category) {
   AssociationMetrics m;
   // (category, true instance) -> detections; track -> (category, true instance) per member.
-  std::map<std::pair<std::string, int64_t>, std::vector<const DetectionAssignment*>> by_instance;
-  std::map<int64_t, std::vector<std::pair<std::string, int64_t>>> by_track;
+  using Instance = std::pair<std::optional<ObjectCategory>, int64_t>;
+  std::map<Instance, std::vector<const DetectionAssignment*>> by_instance;
+  std::map<int64_t, std::vector<Instance>> by_track;
   for (const DetectionAssignment& d : result.detections) {
-    if (!category.empty() && d.category != category) continue;
+    if (category && d.category != category) continue;
     const auto it = truth_instance_by_annotation.find(d.annotation_id);
     if (it == truth_instance_by_annotation.end()) {
       ++m.num_without_truth;
@@ -1223,7 +1224,7 @@ AssociationMetrics EvaluateAssociation(const AssociationResult& result,
     ++m.num_tracks;
     const int64_t n = static_cast<int64_t>(members.size());
     m.num_predicted_pairs += n * (n - 1) / 2;
-    std::map<std::pair<std::string, int64_t>, int64_t> count;
+    std::map<Instance, int64_t> count;
     for (const auto& key : members) ++count[key];
     for (const auto& [key, c] : count) m.num_correct_pairs += c * (c - 1) / 2;
     if (count.size() == 1) ++m.num_pure_tracks;

@@ -137,7 +137,8 @@ std::string AssociationStatusName(AssociationStatus status);
 struct DetectionAssignment {
   int64_t annotation_id = 0;
   int64_t view_id = 0;
-  std::string category;
+  // Unset when the annotation's category is neither object (kUnsupportedCategory).
+  std::optional<ObjectCategory> category;
   std::optional<int64_t> track_id;  // set iff status == kAssigned
   AssociationStatus status = AssociationStatus::kNoConsistentPartner;
 };
@@ -219,9 +220,9 @@ struct AssociationMetrics {
   std::string ToText() const;
 };
 
-// `category` empty: all categories; else only that one ("bunch", "leaf").
+// `category` unset: every detection; else only that object's.
 AssociationMetrics EvaluateAssociation(const AssociationResult& result,
                                        const std::map<int64_t, int64_t>& truth_instance_by_annotation,
-                                       const std::string& category = "");
+                                       std::optional<ObjectCategory> category = std::nullopt);
 
 }  // namespace seereach

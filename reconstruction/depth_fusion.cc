@@ -103,7 +103,7 @@ std::optional<cv::Mat> ReadUint16Image(const std::filesystem::path& path, const 
 }
 
 ViewData BackProjectView(const Session& session, const View& view, const Camera& camera,
-                         const std::vector<Eigen::Vector3d>& rays, const std::map<int64_t, std::string>& categories,
+                         const std::vector<Eigen::Vector3d>& rays, const std::map<int64_t, ObjectCategory>& categories,
                          const DepthFusionOptions& options) {
   ViewData out;
   if (!view.depth) {
@@ -163,9 +163,10 @@ ViewData BackProjectView(const Session& session, const View& view, const Camera&
         out.scan_objects.push_back(p_world.cast<float>());
         const double range = (ray * z).norm();
         out.farthest_object_m = std::max(out.farthest_object_m, range);
-        if (category->second == "bunch") out.farthest_bunch_m = std::max(out.farthest_bunch_m, range);
+        if (category->second == ObjectCategory::kBunch) out.farthest_bunch_m = std::max(out.farthest_bunch_m, range);
       }
-      const int e = category->second == "leaf" ? options.leaf_mask_erosion_px : options.bunch_mask_erosion_px;
+      const int e =
+          category->second == ObjectCategory::kLeaf ? options.leaf_mask_erosion_px : options.bunch_mask_erosion_px;
       // Eroded mask: the whole neighbourhood inside the image and the same id.
       bool keep = y - e >= 0 && y + e < camera.height && x - e >= 0 && x + e < camera.width;
       for (int dy = -e; keep && dy <= e; ++dy) {
@@ -569,7 +570,7 @@ struct InstanceOutcome {
   int64_t removed_as_outliers = 0;
 };
 
-InstanceOutcome FitInstance(int64_t id, const std::string& category, const InstancePoints& raw,
+InstanceOutcome FitInstance(int64_t id, ObjectCategory category, const InstancePoints& raw,
                             const std::vector<ViewInfo>& views, const Session& session,
                             const DepthFusionOptions& options) {
   InstanceOutcome out;
@@ -602,7 +603,7 @@ InstanceOutcome FitInstance(int64_t id, const std::string& category, const Insta
     return out;
   }
   std::string reason;
-  if (category == "leaf") {
+  if (category == ObjectCategory::kLeaf) {
     const std::optional<LeafFit> fit = FitLeafOnce(raw, all, views, options, &reason);
     if (!fit) {
       out.reject = reason;
@@ -808,11 +809,12 @@ DepthFusionResult FuseDepth(const Session& session, const DepthFusionOptions& op
   summary.num_views = static_cast<int>(session.views.size());
 
   // Category of each instance id, from the annotations.
-  std::map<int64_t, std::string> categories;
+  std::map<int64_t, ObjectCategory> categories;
   if (session.annotations) {
     for (const KeypointAnnotation& a : session.annotations->annotations) {
       const KeypointCategory* c = session.annotations->FindCategory(a.category_id);
-      if (a.instance_id && c && (c->name == "leaf" || c->name == "bunch")) categories.emplace(*a.instance_id, c->name);
+      const std::optional<ObjectCategory> object = c != nullptr ? c->object() : std::nullopt;
+      if (a.instance_id && object) categories.emplace(*a.instance_id, *object);
     }
   }
 

@@ -200,7 +200,7 @@ struct DepthBunch {
 // An instance that had depth but could not be fitted.
 struct DepthObjectReject {
   int64_t instance_id = 0;
-  std::string category;
+  ObjectCategory category = ObjectCategory::kBunch;
   std::string reason;
 };
 

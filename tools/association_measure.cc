@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <utility>
@@ -26,6 +27,10 @@
 namespace seereach {
 namespace {
 
+// Bunches, leaves, then every detection.
+constexpr std::optional<ObjectCategory> kEachCategoryThenAll[] = {ObjectCategory::kBunch, ObjectCategory::kLeaf,
+                                                                  std::nullopt};
+
 int Measure(const std::string& dir, const AssociationOptions& options, bool ablation) {
   const Session with_identity = LoadSession(dir);
   const std::map<int64_t, int64_t> truth = TruthInstancesFromAnnotations(*with_identity.annotations);
@@ -34,9 +39,9 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
     AssociationOptions no_scale = options;
     no_scale.max_bunch_scale_ratio = 0;
     const AssociationResult without = AssociateDetections(session, no_scale);
-    for (const std::string category : {"bunch", "leaf", ""}) {
+    for (const std::optional<ObjectCategory> category : kEachCategoryThenAll) {
       const AssociationMetrics m = EvaluateAssociation(without, truth, category);
-      std::printf("without the bunch size evidence: %-5s %s\n", category.empty() ? "all" : category.c_str(),
+      std::printf("without the bunch size evidence: %-5s %s\n", category ? ObjectCategoryName(*category) : "all",
                   m.ToText().c_str());
     }
   }
@@ -72,15 +77,16 @@ int Measure(const std::string& dir, const AssociationOptions& options, bool abla
   }
   for (const DetectionAssignment& d : result.detections) {
     if (d.status != AssociationStatus::kAssigned && d.status != AssociationStatus::kNoConsistentPartner) {
-      std::printf("unassigned %s a%lld (view %lld, instance %lld): %s\n", d.category.c_str(),
+      std::printf("unassigned %s a%lld (view %lld, instance %lld): %s\n",
+                  d.category ? ObjectCategoryName(*d.category) : "(other category)",
                   static_cast<long long>(d.annotation_id), static_cast<long long>(d.view_id),
                   static_cast<long long>(truth.at(d.annotation_id)), AssociationStatusName(d.status).c_str());
     }
   }
   bool met = true;
-  for (const std::string category : {"bunch", "leaf", ""}) {
+  for (const std::optional<ObjectCategory> category : kEachCategoryThenAll) {
     const AssociationMetrics m = EvaluateAssociation(result, truth, category);
-    std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
+    std::printf("%-5s %s\n", category ? ObjectCategoryName(*category) : "all", m.ToText().c_str());
     met = met && m.precision >= 0.99 && m.recall >= 0.99;
   }
   std::printf("target (precision and recall >= 0.99 per category): %s\n", met ? "met" : "missed");

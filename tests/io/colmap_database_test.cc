@@ -25,7 +25,7 @@ namespace seereach {
 namespace {
 
 using test_support::TempDir;
-using Identity = std::tuple<std::string, int64_t, std::string>;
+using Identity = std::tuple<std::optional<ObjectCategory>, int64_t, std::string>;
 
 class Db {
  public:
@@ -128,7 +128,7 @@ TEST(ColmapDatabase, RoundTripMatchesTheSession) {
     const KeypointCategory* cat = session.annotations->FindCategory(a.category_id);
     for (size_t k = 0; k < a.keypoints.size(); ++k) {
       if (a.keypoints[k].visibility == 0) continue;
-      identity_of[a.view_id].emplace_back(cat->name, *a.instance_id, cat->keypoint_names[k]);
+      identity_of[a.view_id].emplace_back(cat->object(), *a.instance_id, cat->keypoint_names[k]);
       xy_of[a.view_id].emplace_back(a.keypoints[k].x, a.keypoints[k].y);
     }
   }

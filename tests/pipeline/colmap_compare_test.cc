@@ -31,7 +31,7 @@ using test_support::RunProcess;
 using test_support::TempDir;
 
 // Observations (image id, POINT2D_IDX) of one identity in the keypoint map.
-std::vector<std::pair<int64_t, int>> Observations(const ColmapKeypointMap& map, const std::string& category,
+std::vector<std::pair<int64_t, int>> Observations(const ColmapKeypointMap& map, ObjectCategory category,
                                                   int64_t instance, const std::string& keypoint) {
   std::vector<std::pair<int64_t, int>> out;
   for (const ColmapKeypointMapImage& image : map.images) {
@@ -102,18 +102,18 @@ TEST_F(ColmapCompare, EvaluatesAHandcraftedModelByTrackMajority) {
   int k = 0;
   std::vector<int64_t> bunches;
   for (const auto& [instance, cut] : truth) {
-    const auto track = Observations(map, "bunch", instance, "cut_point");
+    const auto track = Observations(map, ObjectCategory::kBunch, instance, "cut_point");
     ASSERT_GE(track.size(), 2u) << "bunch " << instance;
     text += PointLine(id++, cut + Eigen::Vector3d(0.001 * (k + 1), 0, 0), 0.5, track);
     bunches.push_back(instance);
     ++k;
   }
   // A second, worse-supported point of the first cut point, far off: ignored.
-  const auto first = Observations(map, "bunch", bunches[0], "cut_point");
+  const auto first = Observations(map, ObjectCategory::kBunch, bunches[0], "cut_point");
   text += PointLine(id++, truth.at(bunches[0]) + Eigen::Vector3d(0.05, 0, 0), 0.1, {first[0]});
   // A track that is mostly bunch 1's centre: it is the centre, not a cut point.
-  const auto centre = Observations(map, "bunch", bunches[1], "centre");
-  const auto cut1 = Observations(map, "bunch", bunches[1], "cut_point");
+  const auto centre = Observations(map, ObjectCategory::kBunch, bunches[1], "centre");
+  const auto cut1 = Observations(map, ObjectCategory::kBunch, bunches[1], "cut_point");
   ASSERT_GE(centre.size(), 2u);
   text += PointLine(id++, Eigen::Vector3d(9, 9, 9), 0.5, {centre[0], centre[1], cut1[0]});
   fs::create_directories(Export() / "model");

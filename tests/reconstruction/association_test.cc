@@ -264,7 +264,7 @@ TEST(Association, MetricsCountPairs) {
     DetectionAssignment d;
     d.annotation_id = id;
     d.view_id = view;
-    d.category = "leaf";
+    d.category = ObjectCategory::kLeaf;
     d.track_id = track;
     d.status = track ? AssociationStatus::kAssigned : AssociationStatus::kNoConsistentPartner;
     r.detections.push_back(d);
@@ -287,7 +287,7 @@ TEST(Association, MetricsCountPairs) {
   EXPECT_EQ(m.num_split_instances, 2);
   EXPECT_EQ(m.num_pure_tracks, 0);
   EXPECT_DOUBLE_EQ(m.assigned_fraction, 5.0 / 6.0);
-  EXPECT_EQ(EvaluateAssociation(r, truth, "bunch").num_detections, 0);
+  EXPECT_EQ(EvaluateAssociation(r, truth, ObjectCategory::kBunch).num_detections, 0);
 }
 
 // ---- simulator sessions -----------------------------------------------------
@@ -336,16 +336,18 @@ AssociationResult* SimulatedAssociation::result_ = nullptr;
 TEST_F(SimulatedAssociation, MeetsPrecisionAndRecallTargets) {
   ASSERT_EQ(truth_->size(), session_->annotations->annotations.size());
   std::printf("%s\n", result_->summary.ToText().c_str());
-  for (const std::string category : {"bunch", "leaf", ""}) {
+  for (const std::optional<ObjectCategory> category :
+       {std::optional(ObjectCategory::kBunch), std::optional(ObjectCategory::kLeaf), std::optional<ObjectCategory>()}) {
     const AssociationMetrics m = EvaluateAssociation(*result_, *truth_, category);
-    std::printf("%-5s %s\n", category.empty() ? "all" : category.c_str(), m.ToText().c_str());
+    const char* name = category ? ObjectCategoryName(*category) : "all";
+    std::printf("%-5s %s\n", name, m.ToText().c_str());
     EXPECT_GT(m.num_true_pairs, 0);
     // Target 0.99 (measured 2026-12-12: bunches 1.000 / 1.000, leaves
     // 0.9965 / 0.9956; docs/association.md), also met on the README's
     // larger session.
-    EXPECT_GE(m.precision, 0.99) << category;
-    EXPECT_GE(m.recall, 0.99) << category;
-    EXPECT_GE(m.multi_view_assigned_fraction, 0.97) << category;
+    EXPECT_GE(m.precision, 0.99) << name;
+    EXPECT_GE(m.recall, 0.99) << name;
+    EXPECT_GE(m.multi_view_assigned_fraction, 0.97) << name;
   }
 }
 
@@ -400,13 +402,13 @@ TEST_F(SimulatedAssociation, DepthLimitLosesNothingAgainstEveryPairOfViews) {
   every_pair.max_depth_m = std::numeric_limits<double>::infinity();
   const AssociationResult all = AssociateDetections(*session_, every_pair);
   EXPECT_LT(result_->summary.num_seeds, all.summary.num_seeds);
-  for (const std::string category : {"bunch", "leaf"}) {
+  for (const ObjectCategory category : kObjectCategories) {
     const AssociationMetrics limited = EvaluateAssociation(*result_, *truth_, category);
     const AssociationMetrics unlimited = EvaluateAssociation(all, *truth_, category);
-    EXPECT_GE(limited.num_correct_pairs, unlimited.num_correct_pairs) << category;
+    EXPECT_GE(limited.num_correct_pairs, unlimited.num_correct_pairs) << ObjectCategoryName(category);
     EXPECT_LE(limited.num_predicted_pairs - limited.num_correct_pairs,
               unlimited.num_predicted_pairs - unlimited.num_correct_pairs)
-        << category;
+        << ObjectCategoryName(category);
   }
 }
 

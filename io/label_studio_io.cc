@@ -26,6 +26,14 @@ bool FiniteNumber(const Json& j, const char* key) {
   return j.contains(key) && j[key].is_number() && std::isfinite(j[key].get<double>());
 }
 
+// The region fields read as strings, when present and of another type.
+const char* NonStringField(const Json& region) {
+  for (const char* key : {"id", "type", "parentID"}) {
+    if (region.contains(key) && !region[key].is_string()) return key;
+  }
+  return nullptr;
+}
+
 }  // namespace
 
 LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::string& file) {
@@ -70,7 +78,14 @@ LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::strin
     if (task.contains("annotations") && task["annotations"].is_array()) {
       for (size_t a = 0; a < task["annotations"].size(); ++a) {
         const Json& an = task["annotations"][a];
-        if (!an.is_object() || an.value("was_cancelled", false)) continue;
+        if (!an.is_object()) continue;
+        if (an.contains("was_cancelled") && !an["was_cancelled"].is_boolean()) {
+          issues.push_back(Issue{
+              file, "task " + std::to_string(t), out.pointer + "/annotations/" + std::to_string(a) + "/was_cancelled",
+              std::string("was_cancelled must be true or false, not a ") + an["was_cancelled"].type_name()});
+          continue;
+        }
+        if (an.value("was_cancelled", false)) continue;
         annotation = &an;
         annotation_pointer = out.pointer + "/annotations/" + std::to_string(a);
       }
@@ -81,6 +96,11 @@ LabelStudioConversion ConvertLabelStudioJson(const Json& tasks, const std::strin
         const Json& region = result[r];
         const std::string pointer = annotation_pointer + "/result/" + std::to_string(r);
         if (!region.is_object() || !region.contains("value") || !region["value"].is_object()) continue;
+        if (const char* key = NonStringField(region)) {
+          issues.push_back(Issue{file, "task " + std::to_string(t), pointer + "/" + key,
+                                 std::string(key) + " must be a string, not a " + region[key].type_name()});
+          continue;
+        }
         const std::string type = region.value("type", "");
         if (type == "rectanglelabels") out.rectangles.push_back(Region{&region, pointer});
         else if (type == "keypointlabels") out.keypoints.push_back(Region{&region, pointer});

@@ -13,9 +13,10 @@
 // first under clang. Where the simulator and the synthetic sessions had such
 // expressions they now draw in GCC's order (right to left), so a seed keeps
 // the scene of every figure made with it; the digest tests
-// (*.ASeedGivesTheSame*OnEveryCompiler) hold the order on every compiler.
-// A braced list, {rng.Uniform(), rng.Uniform()}, is evaluated left to right
-// by the standard.
+// (*.ASeedGivesTheSame*OnEveryCompiler) hold the order on every compiler,
+// and scripts/check-rng-order (rng_order_test) finds a statement that draws
+// twice. A braced list, {rng.Uniform(), rng.Uniform()}, is evaluated left to
+// right by the standard; such a statement says so in an "rng-order:" comment.
 
 #include <cstddef>
 #include <cstdint>

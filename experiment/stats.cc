@@ -110,7 +110,8 @@ Interval TwoLevelBootstrapDifference(const std::vector<std::vector<double>>& a,
   std::vector<double> diffs;
   diffs.reserve(o.resamples);
   for (int k = 0; k < o.resamples; ++k) {
-    const std::vector<size_t> sa = Draw(a.size(), &rng), sb = Draw(b.size(), &rng);
+    const std::vector<size_t> sa = Draw(a.size(), &rng);
+    const std::vector<size_t> sb = Draw(b.size(), &rng);
     const std::vector<size_t> ea = Draw(na, &rng);
     const std::vector<size_t> eb = paired ? ea : Draw(nb, &rng);
     const double d = TableMean(a, sa, ea) - TableMean(b, sb, eb);

@@ -417,9 +417,11 @@ class RandomPolicy : public HarvestPolicy {
   void BeginEpisode(const EpisodeContext& c) override { rng_ = Rng(MixSeed(c.seed, kRandomPolicyTag)); }
   SlowResult Slow(const Observation&) override {
     action_ = OneHot(static_cast<HarvestOption>(rng_.UniformInt(kNumHarvestOptions)));
+    // rng-order: a braced list is evaluated left to right.
     action_.base_command = {rng_.Uniform(-o_.backoff_speed_mps, o_.approach_speed_mps),
                             rng_.Uniform(-o_.lateral_speed_mps, o_.lateral_speed_mps),
                             rng_.Uniform(-o_.yaw_rate_max_radps, o_.yaw_rate_max_radps)};
+    // rng-order: a braced list is evaluated left to right.
     action_.arm_command = {rng_.Uniform(-o_.lean_speed_mps, o_.lean_speed_mps),
                            rng_.Uniform(-o_.wrist_rate_max_radps, o_.wrist_rate_max_radps),
                            rng_.Uniform(-o_.wrist_rate_max_radps, o_.wrist_rate_max_radps)};

@@ -42,7 +42,10 @@ TEST(CameraModel, ProjectionMatchesOpenCvProjectPoints) {
   std::vector<cv::Point3d> object;
   for (int i = 0; i < 200; ++i) {
     const double z = rng.Uniform(0.3, 3.0);
-    object.emplace_back(rng.Uniform(-0.5, 0.5) * z, rng.Uniform(-0.4, 0.4) * z, z);
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = rng.Uniform(-0.4, 0.4) * z;
+    const double x = rng.Uniform(-0.5, 0.5) * z;
+    object.emplace_back(x, y, z);
   }
   std::vector<cv::Point2d> projected;
   cv::projectPoints(object, cv::Vec3d(0, 0, 0), cv::Vec3d(0, 0, 0), CameraMatrix(cam), DistCoeffs(cam), projected);
@@ -58,7 +61,11 @@ TEST(CameraModel, UnprojectionMatchesOpenCvUndistortPoints) {
   const Camera cam = OpenCvCamera();
   Rng rng(8);
   std::vector<cv::Point2d> pixels;
-  for (int i = 0; i < 200; ++i) pixels.emplace_back(rng.Uniform(20, 620), rng.Uniform(20, 460));
+  for (int i = 0; i < 200; ++i) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = rng.Uniform(20, 460);
+    pixels.emplace_back(rng.Uniform(20, 620), y);
+  }
   std::vector<cv::Point2d> normalized;
   // Enough iterations for OpenCV's fixed-point scheme to converge fully.
   cv::undistortPoints(pixels, normalized, CameraMatrix(cam), DistCoeffs(cam), cv::noArray(), cv::noArray(),
@@ -95,6 +102,7 @@ std::vector<cv::Point3d> WideAnglePoints(uint64_t seed) {
   Rng rng(seed);
   std::vector<cv::Point3d> object;
   for (int i = 0; i < 300; ++i) {
+    // rng-order: one arm of ?: draws.
     const double theta = i < 5 ? rng.Uniform(0.0, 1e-6) : rng.Uniform(0.0, 75.0) * std::numbers::pi / 180.0;
     const double phi = rng.Uniform(-std::numbers::pi, std::numbers::pi);
     const double range = rng.Uniform(0.3, 3.0);
@@ -122,7 +130,11 @@ TEST(CameraModel, FisheyeUnprojectionMatchesOpenCvFisheyeUndistortPoints) {
   const Camera cam = FisheyeCamera();
   Rng rng(10);
   std::vector<cv::Point2d> pixels;
-  for (int i = 0; i < 300; ++i) pixels.emplace_back(rng.Uniform(0, 639), rng.Uniform(0, 479));
+  for (int i = 0; i < 300; ++i) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = rng.Uniform(0, 479);
+    pixels.emplace_back(rng.Uniform(0, 639), y);
+  }
   std::vector<cv::Point2d> normalized;
   cv::fisheye::undistortPoints(pixels, normalized, cv::Matx33d(CameraMatrix(cam)), FisheyeCoeffs(cam), cv::noArray(),
                                cv::noArray(),

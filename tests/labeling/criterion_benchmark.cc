@@ -20,9 +20,18 @@ std::vector<Sample> MakeSamples(int n) {
   Rng rng(1);
   std::vector<Sample> samples(n);
   for (Sample& s : samples) {
-    s.camera = Eigen::Vector3d(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 0));
-    s.target = Eigen::Vector3d(rng.Uniform(-0.2, 0.2), rng.Uniform(-0.2, 0.2), rng.Uniform(0.5, 1.5));
-    s.leaf = s.target + Eigen::Vector3d(rng.Normal(0, 0.1), rng.Normal(0, 0.1), -rng.Uniform(0, 0.6));
+    // One draw per statement, in GCC's order (core/rng.h).
+    s.camera.z() = rng.Uniform(-1, 0);
+    s.camera.y() = rng.Uniform(-1, 1);
+    s.camera.x() = rng.Uniform(-1, 1);
+    s.target.z() = rng.Uniform(0.5, 1.5);
+    s.target.y() = rng.Uniform(-0.2, 0.2);
+    s.target.x() = rng.Uniform(-0.2, 0.2);
+    Eigen::Vector3d offset;
+    offset.z() = -rng.Uniform(0, 0.6);
+    offset.y() = rng.Normal(0, 0.1);
+    offset.x() = rng.Normal(0, 0.1);
+    s.leaf = s.target + offset;
     s.r_B = rng.Uniform(0.02, 0.15);
     s.r_L = rng.Uniform(0.03, 0.12);
   }

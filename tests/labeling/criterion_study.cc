@@ -23,7 +23,9 @@ struct Config {
 
 Eigen::Vector3d RandomUnit(Rng* rng) {
   while (true) {
-    const Eigen::Vector3d v(rng->Normal(), rng->Normal(), rng->Normal());
+    // One draw per statement, in GCC's order (core/rng.h).
+    Eigen::Vector3d v;
+    for (int i = 2; i >= 0; --i) v[i] = rng->Normal();
     const double norm = v.norm();
     if (norm > 1e-6) return v / norm;
   }
@@ -58,7 +60,9 @@ Config DrawConfig(uint64_t seed, int index) {
     config.L_m = rng.Uniform(config.d_m, config.d_m + 0.3);
   }
 
-  const Eigen::Vector3d target_world(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1));
+  // One draw per statement, in GCC's order (core/rng.h).
+  Eigen::Vector3d target_world;
+  for (int i = 2; i >= 0; --i) target_world[i] = rng.Uniform(-1, 1);
   const Eigen::Vector3d u = RandomUnit(&rng);
   Eigen::Vector3d lateral;
   do {

@@ -40,9 +40,12 @@ TEST(LeafGeometry, InvariantUnderRigidMotion) {
   const Eigen::Vector3d c(0, 0, 0), b(0, 0, 1.5), p(-0.06, 0.08, 1.1);
   Rng rng(7);
   for (int i = 0; i < 100; ++i) {
-    const Eigen::Quaterniond q =
-        Eigen::Quaterniond(rng.Normal(), rng.Normal(), rng.Normal(), rng.Normal()).normalized();
-    const Eigen::Vector3d t(rng.Uniform(-5, 5), rng.Uniform(-5, 5), rng.Uniform(-5, 5));
+    // One draw per statement, in GCC's order (core/rng.h).
+    Eigen::Vector4d wxyz;
+    for (int k = 3; k >= 0; --k) wxyz[k] = rng.Normal();
+    const Eigen::Quaterniond q = Eigen::Quaterniond(wxyz[0], wxyz[1], wxyz[2], wxyz[3]).normalized();
+    Eigen::Vector3d t;
+    for (int k = 2; k >= 0; --k) t[k] = rng.Uniform(-5, 5);
     const LeafGeometry g = ComputeLeafGeometry(q * c + t, q * b + t, q * p + t);
     ASSERT_EQ(g.status, CriterionStatus::kOk);
     EXPECT_NEAR(g.d_m, 1.5, 1e-12);

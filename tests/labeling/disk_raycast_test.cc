@@ -159,15 +159,19 @@ TEST(RaycastDiskTarget, AreaFractionMatchesClosedForm) {
   double max_error = 0.0;
   int partial = 0;
   for (int i = 0; i < 500; ++i) {
-    const double r_B = rng.Uniform(0.02, 0.15), r_L = rng.Uniform(0.03, 0.12);
+    const double r_B = rng.Uniform(0.02, 0.15);
+    const double r_L = rng.Uniform(0.03, 0.12);
     const double L = rng.Uniform(0.02, 0.6);
     const double d = L + (1.0 - rng.Uniform()) * (2.0 - L);
     const double dL = rng.Uniform(0.0, r_B + r_L);
-    Eigen::Vector3d n(rng.Normal(), rng.Normal(), rng.Normal());
+    // One draw per statement, in GCC's order (core/rng.h).
+    Eigen::Vector3d n;
+    for (int k = 2; k >= 0; --k) n[k] = rng.Normal();
     n.normalize();
     const Eigen::Vector3d lateral = n.unitOrthogonal();
-    const DiskScene scene =
-        MakeScene(Eigen::Vector3d(rng.Uniform(), rng.Uniform(), rng.Uniform()), n, lateral, r_B, r_L, dL, L);
+    Eigen::Vector3d origin;
+    for (int k = 2; k >= 0; --k) origin[k] = rng.Uniform();
+    const DiskScene scene = MakeScene(origin, n, lateral, r_B, r_L, dL, L);
     const DiskRaycastResult cast = RaycastDiskTarget(scene, CameraOnAxis(scene, d), samples);
     const double exact = ShadowOverlapFraction(scene, d);
     if (exact > 0.01 && exact < 0.99) ++partial;

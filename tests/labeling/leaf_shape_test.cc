@@ -62,17 +62,22 @@ TEST(LobedPolygon, RoundUntiltedLeafReducesToTheDiskCriterion) {
   Rng rng(20261218, 0);
   int compared = 0, lateral = 0;
   for (int i = 0; i < 3000; ++i) {
-    const double r_b = rng.Uniform(0.01, 0.15), r_l = rng.Uniform(0.03, 0.12);
-    const double dl = rng.Uniform(0, 1.5 * (r_b + r_l)), L = rng.Uniform(0.02, 0.6);
+    const double r_b = rng.Uniform(0.01, 0.15);
+    const double r_l = rng.Uniform(0.03, 0.12);
+    const double dl = rng.Uniform(0, 1.5 * (r_b + r_l));
+    const double L = rng.Uniform(0.02, 0.6);
     const double d = rng.Uniform(L + 0.01, 2.0);
     // Stay away from the boundaries, where a 720-gon and a disk may differ.
     if (std::abs(dl - r_l) < 0.01 * r_l || std::abs(dl - (r_b + r_l)) < 0.01 * (r_b + r_l)) continue;
     const SignResult disk = EvaluateApproach(d, L, dl, r_b, r_l);
     if (disk.has_d_star && std::abs(d - disk.d_star_m) < 0.01 * disk.d_star_m) continue;
     // A general 3D frame: axis u, target B, leaf P = B − L u + ΔL e.
-    const Eigen::Vector3d u = Eigen::Vector3d(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1)).normalized();
+    // One draw per statement, in GCC's order (core/rng.h).
+    Eigen::Vector3d u, b;
+    for (int k = 2; k >= 0; --k) u[k] = rng.Uniform(-1, 1);
+    u.normalize();
     const Eigen::Vector3d e = u.unitOrthogonal();
-    const Eigen::Vector3d b(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1));
+    for (int k = 2; k >= 0; --k) b[k] = rng.Uniform(-1, 1);
     const Eigen::Vector3d c = b - d * u, p = b - L * u + dl * e;
     const std::vector<Eigen::Vector3d> leaf = RoundLeaf(p, u, r_l, 720);
     const PolygonSignResult poly = EvaluatePolygonLeaf(c, b, r_b, leaf, o);
@@ -271,10 +276,18 @@ TEST(PolygonsHiddenFraction, OneShadowIsTheClosedFormAndOverlapsCountOnce) {
   int partial = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const double r_b = 0.01 + 0.04 * rng.Uniform();
-    const Eigen::Vector3d centre(0.12 * (rng.Uniform() - 0.5), 0.12 * (rng.Uniform() - 0.5), 0.3 + 0.6 * rng.Uniform());
-    const Eigen::Vector3d normal =
-        Eigen::Vector3d(0.5 * (rng.Uniform() - 0.5), 0.5 * (rng.Uniform() - 0.5), 1.0).normalized();
-    const std::vector<Eigen::Vector3d> leaf = LobedLeaf(centre, normal, 0.03 + 0.05 * rng.Uniform(), rng.Uniform());
+    // One draw per statement, in GCC's order (core/rng.h).
+    Eigen::Vector3d centre;
+    centre.z() = 0.3 + 0.6 * rng.Uniform();
+    centre.y() = 0.12 * (rng.Uniform() - 0.5);
+    centre.x() = 0.12 * (rng.Uniform() - 0.5);
+    Eigen::Vector3d normal(0, 0, 1.0);
+    normal.y() = 0.5 * (rng.Uniform() - 0.5);
+    normal.x() = 0.5 * (rng.Uniform() - 0.5);
+    normal.normalize();
+    const double phase = rng.Uniform();
+    const double radius = 0.03 + 0.05 * rng.Uniform();
+    const std::vector<Eigen::Vector3d> leaf = LobedLeaf(centre, normal, radius, phase);
     const double exact = PolygonHiddenFraction(camera, target, r_b, leaf);
     const std::span<const Eigen::Vector3d> one[1] = {leaf};
     EXPECT_NEAR(PolygonsHiddenFraction(camera, target, r_b, one), exact, 1.5e-3) << trial;

@@ -58,7 +58,9 @@ fs::path WriteLabels(const fs::path& dir, const Json& provenance, double band_ep
     l.bunch_instance_id = f.bunch;
     Rng rng(7, static_cast<uint64_t>(f.view_id * 100 + f.bunch));
     l.target_centre_m = Eigen::Vector3d(0.5 * f.bunch, 0.0, 1.2 + 0.1 * rng.Uniform());
-    const Eigen::Vector3d u = Eigen::Vector3d(rng.Uniform(-0.3, 0.3), -1.0, rng.Uniform(-0.2, 0.2)).normalized();
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double uz = rng.Uniform(-0.2, 0.2);
+    const Eigen::Vector3d u = Eigen::Vector3d(rng.Uniform(-0.3, 0.3), -1.0, uz).normalized();
     l.d_m = rng.Uniform(0.3, 1.1);
     l.camera_centre_m = l.target_centre_m - l.d_m * u;
     l.count_total = 64;

@@ -88,7 +88,11 @@ TEST(BundleAdjustment, SparseSchurForManyFreePoses) {
 TEST(BundleAdjustment, IterativeSchurReachesTheSparseSchurSolution) {
   Scene s = MakeScene(24, true);
   Rng rng(3, 0);
-  for (BAObservation& o : s.problem.observations) o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+  for (BAObservation& o : s.problem.observations) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double dy = rng.Normal();
+    o.pixel += Eigen::Vector2d(rng.Normal(), dy);
+  }
   BundleAdjustmentOptions sparse = TightTolerances(), iterative = TightTolerances();
   sparse.dense_schur_max_poses = iterative.dense_schur_max_poses = 4;
   iterative.sparse_schur_max_poses = 8;
@@ -183,7 +187,9 @@ TEST(Covariance, SchurMatchesCeresCovarianceWithARobustLoss) {
       Rng rng(7, static_cast<uint64_t>(num_views));
       std::vector<bool> outlier_added(s.problem.points.size(), false);
       for (BAObservation& o : s.problem.observations) {
-        o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+        // One draw per statement, in GCC's order (core/rng.h).
+        const double dy = rng.Normal();
+        o.pixel += Eigen::Vector2d(rng.Normal(), dy);
         if (!outlier_added[o.point]) {
           o.pixel.x() += 8.0;  // whitened residual ~8 > loss scale 3
           outlier_added[o.point] = true;

@@ -89,8 +89,13 @@ TEST(BunchRadius, ExactRimsGiveTheRadiusAndNoiseGivesAnHonestVariance) {
       const double r_px = cam.fx * radius / z;
       o.rim_px = {c + Eigen::Vector2d(0, -r_px), c + Eigen::Vector2d(0, r_px), c + Eigen::Vector2d(-r_px, 0),
                   c + Eigen::Vector2d(r_px, 0)};
-      if (rng)
-        for (auto& p : o.rim_px) p += sigma * Eigen::Vector2d(rng->Normal(), rng->Normal());
+      if (rng) {
+        for (auto& p : o.rim_px) {
+          // One draw per statement, in GCC's order (core/rng.h).
+          const double dy = rng->Normal();
+          p += sigma * Eigen::Vector2d(rng->Normal(), dy);
+        }
+      }
       o.sigma_px = sigma > 0 ? sigma : 1.0;
       obs.push_back(o);
     }

@@ -28,11 +28,16 @@ std::vector<Eigen::Vector3d> Patch(int n, int strays, uint64_t seed) {
   Rng rng(seed, 0);
   std::vector<Eigen::Vector3d> p;
   for (int i = 0; i < n; ++i) {
-    const double x = rng.Uniform(-0.05, 0.05), y = rng.Uniform(-0.05, 0.05);
+    const double x = rng.Uniform(-0.05, 0.05);
+    const double y = rng.Uniform(-0.05, 0.05);
     p.emplace_back(x, y, 0.3 * x * x + 0.001 * rng.Normal());
   }
-  for (int i = 0; i < strays; ++i)
-    p.emplace_back(rng.Uniform(-0.3, 0.3), rng.Uniform(-0.3, 0.3), rng.Uniform(0.05, 0.4));
+  for (int i = 0; i < strays; ++i) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double z = rng.Uniform(0.05, 0.4);
+    const double y = rng.Uniform(-0.3, 0.3);
+    p.emplace_back(rng.Uniform(-0.3, 0.3), y, z);
+  }
   return p;
 }
 
@@ -115,7 +120,11 @@ TEST(StatisticalInliers, FollowTheMeanPlusSdRuleAndDropStrays) {
 TEST(ConvexHullIndices, EveryPointInsideAndEveryVertexExtreme) {
   Rng rng(4, 0);
   std::vector<Eigen::Vector2d> q;
-  for (int i = 0; i < 500; ++i) q.emplace_back(rng.Normal(), 0.5 * rng.Normal());
+  for (int i = 0; i < 500; ++i) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = 0.5 * rng.Normal();
+    q.emplace_back(rng.Normal(), y);
+  }
   const std::vector<int> hull = ConvexHullIndices(q);
   ASSERT_GE(hull.size(), 3u);
   for (size_t a = 0; a < hull.size(); ++a) {
@@ -148,7 +157,8 @@ TEST(ConvexHullIndices, SameVerticesAsGiftWrapping) {
     std::vector<Eigen::Vector2d> q;
     const int n = 20 + 150 * trial;
     for (int i = 0; i < n; ++i) {
-      const double r = 0.05 * std::sqrt(rng.Uniform(0, 1)), a = rng.Uniform(0, 2 * M_PI);
+      const double r = 0.05 * std::sqrt(rng.Uniform(0, 1));
+      const double a = rng.Uniform(0, 2 * M_PI);
       q.emplace_back(r * std::cos(a) + 0.3, 1.2 * r * std::sin(a) - 0.1);
     }
     // A square around them with points along its sides and a repeated corner.
@@ -188,7 +198,11 @@ TEST(SmallestEnclosingCircle, IsTheSmallestOfAllPairAndTripleCircles) {
   Rng rng(5, 0);
   for (int trial = 0; trial < 20; ++trial) {
     std::vector<Eigen::Vector2d> q;
-    for (int i = 0; i < 25; ++i) q.emplace_back(rng.Uniform(-1, 1), rng.Uniform(-0.6, 0.6));
+    for (int i = 0; i < 25; ++i) {
+      // One draw per statement, in GCC's order (core/rng.h).
+      const double y = rng.Uniform(-0.6, 0.6);
+      q.emplace_back(rng.Uniform(-1, 1), y);
+    }
     const Circle2 c = SmallestEnclosingCircle(q);
     auto encloses = [&](const Eigen::Vector2d& centre, double r) {
       for (const auto& p : q) {
@@ -231,8 +245,8 @@ TEST(PlaneDiskJackknife, RefitsEqualRefittingTheRemainingPoints) {
   for (int v = 0; v < 8; ++v) {
     const double a0 = v * 0.8;
     for (int i = 0; i < 1500; ++i) {
-      const double a = a0 + rng.Uniform(0, 3.5),
-                   r = 0.06 * std::sqrt(rng.Uniform(0, 1)) * (0.8 + 0.2 * std::cos(5 * a));
+      const double a = a0 + rng.Uniform(0, 3.5);
+      const double r = 0.06 * std::sqrt(rng.Uniform(0, 1)) * (0.8 + 0.2 * std::cos(5 * a));
       points.push_back(centre + r * std::cos(a) * u + r * std::sin(a) * w + 0.001 * rng.Normal() * normal);
       view.push_back(10 + v);
     }
@@ -274,7 +288,8 @@ TEST(SphereJackknife, OneStepRefitsEqualConvergedRefits) {
   for (int v = 0; v < 6; ++v) {
     const double azimuth0 = v * 0.9;
     for (int i = 0; i < 800; ++i) {
-      const double az = azimuth0 + rng.Uniform(0, 1.6), el = rng.Uniform(-0.9, 0.9);
+      const double az = azimuth0 + rng.Uniform(0, 1.6);
+      const double el = rng.Uniform(-0.9, 0.9);
       const Eigen::Vector3d dir(std::cos(el) * std::sin(az), std::sin(el), -std::cos(el) * std::cos(az));
       points.push_back(centre + (radius + 0.0015 * rng.Normal()) * dir);
       view.push_back(v);

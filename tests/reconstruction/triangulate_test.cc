@@ -278,7 +278,9 @@ DegenerateSession MakeDegenerateSession() {
   // 5. Only outliers: instance 80, random pixels in every view.
   Rng rng(42);
   for (int v = 0; v < 8; ++v) {
-    add_detection(s.views[v].id, 80, Eigen::Vector2d(rng.Uniform(0, cam.width - 1), rng.Uniform(0, cam.height - 1)));
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = rng.Uniform(0, cam.height - 1);
+    add_detection(s.views[v].id, 80, Eigen::Vector2d(rng.Uniform(0, cam.width - 1), y));
   }
   (void)p79;
   return d;

@@ -87,7 +87,11 @@ TEST(Triangulation, RejectsOutliersByConsensus) {
   const Eigen::Vector3d point(0.02, 0.01, -0.04);
   auto obs = Observe(rig, point);
   Rng rng(3);
-  for (auto& o : obs) o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+  for (auto& o : obs) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double dy = rng.Normal();
+    o.pixel += Eigen::Vector2d(rng.Normal(), dy);
+  }
   obs[2].pixel += Eigen::Vector2d(60, -20);
   obs[7].pixel += Eigen::Vector2d(-15, 35);
   const auto result = TriangulateRobust(obs, TriangulationOptions{}, 5);
@@ -101,7 +105,11 @@ TEST(Triangulation, RandomPairsAreSeededAndDeterministic) {
   const Rig rig = MakeRig(40, 1.0, 0.8);  // 780 pairs > max_ransac_trials
   auto obs = Observe(rig, Eigen::Vector3d(0.01, 0.0, 0.0));
   Rng rng(4);
-  for (auto& o : obs) o.pixel += Eigen::Vector2d(rng.Normal(), rng.Normal());
+  for (auto& o : obs) {
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double dy = rng.Normal();
+    o.pixel += Eigen::Vector2d(rng.Normal(), dy);
+  }
   const auto a = TriangulateRobust(obs, TriangulationOptions{}, 9);
   const auto b = TriangulateRobust(obs, TriangulationOptions{}, 9);
   ASSERT_TRUE(a.ok());
@@ -145,8 +153,9 @@ TEST(Triangulation, OnlyOutliersIsRejected) {
   std::vector<TriangulationObservation> obs;
   Rng rng(11);
   for (const Pose& p : rig.world_from_cam) {
-    obs.push_back(TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), rng.Uniform(0, 480)),
-                                           std::nullopt, 0.0});
+    // One draw per statement, in GCC's order (core/rng.h).
+    const double y = rng.Uniform(0, 480);
+    obs.push_back(TriangulationObservation{&rig.camera, p, Eigen::Vector2d(rng.Uniform(0, 640), y), std::nullopt, 0.0});
   }
   const auto result = TriangulateRobust(obs, TriangulationOptions{}, 1);
   EXPECT_FALSE(result.ok());

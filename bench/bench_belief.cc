@@ -92,6 +92,10 @@ void BM_BeliefSamples(benchmark::State& state) {
   BeliefOptions options;
   options.num_samples = kSamples;
   options.num_threads = static_cast<int>(state.range(0));
+  // The disk criterion, which docs/BENCHMARKS.md measures; the default
+  // depth-outline model needs leaf outlines from depth, which this scene's
+  // reconstruction has not.
+  options.occluder_model = OccluderModel::kDisk;
   TargetSpec target;
   target.radius_source = "option";
   target.fixed_radius_m = 0.012;

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <exception>
 #include <fstream>
 #include <mutex>
 #include <numeric>
@@ -281,9 +282,10 @@ class Prefetcher {
               queue_.push_back(std::move(b));
               ready_.notify_one();
             }
-          } catch (const std::exception& e) {
+          } catch (...) {
+            // Rethrown by Next() as it was thrown, so an InputError stays one.
             std::lock_guard<std::mutex> lock(mutex_);
-            error_ = e.what();
+            error_ = std::current_exception();
             ready_.notify_one();
           }
         }) {}
@@ -297,8 +299,8 @@ class Prefetcher {
   }
   Batch Next() {
     std::unique_lock<std::mutex> lock(mutex_);
-    ready_.wait(lock, [&] { return !queue_.empty() || !error_.empty(); });
-    if (queue_.empty()) throw std::runtime_error("batch loader: " + error_);
+    ready_.wait(lock, [&] { return !queue_.empty() || error_ != nullptr; });
+    if (queue_.empty()) std::rethrow_exception(error_);
     Batch b = std::move(queue_.front());
     queue_.pop_front();
     space_.notify_one();
@@ -310,7 +312,7 @@ class Prefetcher {
   std::condition_variable ready_, space_;
   std::deque<Batch> queue_;
   bool stop_ = false;
-  std::string error_;
+  std::exception_ptr error_;
   std::thread thread_;
 };
 

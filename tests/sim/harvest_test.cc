@@ -395,19 +395,27 @@ TEST_F(HarvestEpisodes, ObservationsCarryNoGroundTruthAndFollowTheLayout) {
   }
 }
 
+// A run of `episodes` episodes of `policy` at 32x32 pixels into `out_dir`,
+// without trajectory pictures.
+HarvestRunOptions SmallRun(const std::string& policy, int episodes, const std::filesystem::path& out_dir) {
+  HarvestRunOptions o;
+  o.policy = policy;
+  o.episodes = episodes;
+  o.svg_episodes = 0;
+  o.harvest.image_width = o.harvest.image_height = 32;
+  o.out_dir = out_dir;
+  return o;
+}
+
 TEST(HarvestRun, ByteIdenticalForAnyThreadCount) {
   test_support::TempDir tmp;
   std::string bytes[2][3];
   for (int k = 0; k < 2; ++k) {
-    HarvestRunOptions o;
-    o.policy = "expert";
-    o.episodes = 8;
+    HarvestRunOptions o = SmallRun("expert", 8, tmp.path() / ("run" + std::to_string(k)));
     o.seed = 5;
     o.num_threads = k == 0 ? 1 : 3;
     o.svg_episodes = 2;
-    o.harvest.image_width = o.harvest.image_height = 32;
     o.harvest.bunches_per_scene = 2;
-    o.out_dir = tmp.path() / ("run" + std::to_string(k));
     RunHarvest(o);
     bytes[k][0] = ReadFileBytes(o.out_dir / "episodes.jsonl");
     bytes[k][1] = ReadFileBytes(o.out_dir / "summary.json");
@@ -430,14 +438,9 @@ TEST(HarvestRun, ByteIdenticalForAnyThreadCount) {
 // episodes updates it.
 TEST(HarvestRun, ASeedGivesTheSameEpisodesOnEveryCompiler) {
   test_support::TempDir tmp;
-  HarvestRunOptions o;
-  o.policy = "expert";
-  o.episodes = 6;
+  HarvestRunOptions o = SmallRun("expert", 6, tmp.path() / "run");
   o.seed = 9;
-  o.svg_episodes = 0;
-  o.harvest.image_width = o.harvest.image_height = 32;
   o.harvest.bunches_per_scene = 2;
-  o.out_dir = tmp.path() / "run";
   RunHarvest(o);
   EXPECT_EQ(Sha256OfFile(o.out_dir / "episodes.jsonl"),
             "4288a5d6217691ca1617350d68dd4c2aafaafdd8c51b1ea5a58c61b622650289");
@@ -445,13 +448,8 @@ TEST(HarvestRun, ASeedGivesTheSameEpisodesOnEveryCompiler) {
 
 TEST(HarvestRun, FixedLatencyDelaysTheFirstAction) {
   test_support::TempDir tmp;
-  HarvestRunOptions o;
-  o.policy = "always-approach";
-  o.episodes = 1;
-  o.svg_episodes = 0;
-  o.harvest.image_width = o.harvest.image_height = 32;
+  HarvestRunOptions o = SmallRun("always-approach", 1, tmp.path() / "lat");
   o.harvest.slow_latency_ms = 600.0;
-  o.out_dir = tmp.path() / "lat";
   RunHarvest(o);
   std::string line = ReadFileBytes(o.out_dir / "episodes.jsonl");
   const Json j = Json::parse(line);

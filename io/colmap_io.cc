@@ -19,6 +19,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/keypoints.h"
 
 namespace fs = std::filesystem;
 
@@ -1390,13 +1391,6 @@ CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INT
   cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL, F BLOB, E BLOB, H BLOB, qvec BLOB, tvec BLOB);
 )sql";
 
-// A bunch's rim keypoints mark where its silhouette is in each view: a
-// different 3D point in every view, so matching them across views would
-// hand COLMAP false correspondences.
-bool IsSilhouetteKeypoint(ObjectCategory category, const std::string& keypoint) {
-  return category == ObjectCategory::kBunch && keypoint.rfind("rim_", 0) == 0;
-}
-
 // COLMAP's TwoViewGeometry::CALIBRATED.
 constexpr int kColmapCalibrated = 2;
 
@@ -1538,8 +1532,7 @@ ColmapDatabaseSummary WriteColmapDatabase(const Session& session, const ColmapKe
         xy.push_back(static_cast<float>(kp.x + 0.5));
         xy.push_back(static_cast<float>(kp.y + 0.5));
         const ColmapKeypointRef& ref = image.keypoints[k];
-        if (!ref.category || !ref.instance_id || ref.keypoint.empty() ||
-            IsSilhouetteKeypoint(*ref.category, ref.keypoint)) {
+        if (!ref.category || !ref.instance_id || ref.keypoint.empty() || IsRimKeypoint(*ref.category, ref.keypoint)) {
           continue;
         }
         IdentityKey key{*ref.category, *ref.instance_id, ref.keypoint};

@@ -22,6 +22,7 @@
 
 #include "core/camera_model.h"
 #include "core/error.h"
+#include "core/keypoints.h"
 #include "core/math.h"
 #include "core/parallel.h"
 #include "reconstruction/triangulation.h"
@@ -848,7 +849,7 @@ AssociationResult Associator::Run() {
       if (c.object() != kObjectCategories[ci] || !slot_names_[ci].empty()) continue;
       std::vector<int> slot_of(c.keypoint_names.size(), -1);
       for (size_t i = 0; i < c.keypoint_names.size(); ++i) {
-        if (!IsPointKeypoint(kObjectCategories[ci], c.keypoint_names[i])) continue;
+        if (IsRimKeypoint(kObjectCategories[ci], c.keypoint_names[i])) continue;
         slot_of[i] = static_cast<int>(slot_names_[ci].size());
         slot_names_[ci].push_back(c.keypoint_names[i]);
       }

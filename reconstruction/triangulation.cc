@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 
 #include "core/camera_model.h"
+#include "core/keypoints.h"
 #include "core/math.h"
 #include "core/rng.h"
 
@@ -14,11 +15,6 @@ namespace seereach {
 
 std::string TrackKey::ToString() const {
   return std::string(ObjectCategoryName(category)) + " " + std::to_string(instance_id) + " " + keypoint;
-}
-
-bool IsPointKeypoint(ObjectCategory category, const std::string& keypoint) {
-  if (category == ObjectCategory::kBunch) return keypoint.rfind("rim_", 0) != 0;
-  return true;
 }
 
 std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_px, double occluded_sigma_scale,
@@ -41,7 +37,7 @@ std::vector<Track> BuildTracksFromIdentity(const Session& session, double sigma_
         const Keypoint& kp = an.keypoints[k];
         const std::string& name = category->keypoint_names[k];
         const bool usable = kp.visibility == 2 || (kp.visibility == 1 && occluded_sigma_scale > 0);
-        if (!usable || !IsPointKeypoint(object, name)) continue;
+        if (!usable || IsRimKeypoint(object, name)) continue;
         const double sigma = kp.visibility == 2 ? sigma_px : sigma_px * occluded_sigma_scale;
         TrackKey key{object, *an.instance_id, name};
         Track& track = tracks[key];

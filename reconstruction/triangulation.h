@@ -49,11 +49,6 @@ struct Track {
   std::vector<TrackObservation> observations;  // sorted by view id
 };
 
-// Keypoints that name one physical 3D point. The bunch rim keypoints mark
-// the silhouette, whose 3D position changes with the viewpoint, so they are
-// not triangulated (they give the bunch radius, see objects.h).
-bool IsPointKeypoint(ObjectCategory category, const std::string& keypoint);
-
 // Tracks from annotation instance ids: one per (category, instance,
 // point keypoint), visible (visibility 2) detections only, sorted by key.
 // A second detection of the same track in the same view is dropped and

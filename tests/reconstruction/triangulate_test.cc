@@ -15,6 +15,7 @@
 
 #include "core/atomic_file.h"
 #include "core/json.h"
+#include "core/keypoints.h"
 #include "reconstruction/association.h"
 #include "reconstruction/evaluation.h"
 #include "reconstruction/triangulate.h"
@@ -186,7 +187,7 @@ TEST(Triangulate, OutlierDetectionsAreRejected) {
     for (const auto& an : a.annotations) {
       const KeypointCategory* c = a.FindCategory(an.category_id);
       for (size_t k = 0; k < an.keypoints.size(); ++k) {
-        if (ns.outliers.count({an.id, static_cast<int>(k)}) && IsPointKeypoint(*c->object(), c->keypoint_names[k])) {
+        if (ns.outliers.count({an.id, static_cast<int>(k)}) && !IsRimKeypoint(*c->object(), c->keypoint_names[k])) {
           bad.insert({an.view_id, TrackKey{*c->object(), *an.instance_id, c->keypoint_names[k]}});
         }
       }

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "core/camera_model.h"
+#include "core/keypoints.h"
 #include "core/rng.h"
 #include "reconstruction/triangulation.h"
 #include "test_sessions.h"
@@ -181,13 +182,13 @@ TEST(Tracks, FromIdentityKeepsPointKeypointsOnly) {
   // 2 bunches x 3 point keypoints + 2 leaves x 5.
   ASSERT_EQ(tracks.size(), 16u);
   for (const Track& t : tracks) {
-    EXPECT_TRUE(IsPointKeypoint(t.key.category, t.key.keypoint));
+    EXPECT_FALSE(IsRimKeypoint(t.key.category, t.key.keypoint));
     EXPECT_GE(t.observations.size(), 2u);
     for (const auto& obs : t.observations) EXPECT_EQ(obs.sigma_px, 1.5);
     EXPECT_TRUE(std::is_sorted(t.observations.begin(), t.observations.end(),
                                [](auto& a, auto& b) { return a.view_id < b.view_id; }));
   }
-  EXPECT_FALSE(IsPointKeypoint(ObjectCategory::kBunch, "rim_left"));
+  EXPECT_TRUE(IsRimKeypoint(ObjectCategory::kBunch, "rim_left"));
 }
 
 // The completion threshold follows the pose covariance: a detection 6 px

@@ -21,7 +21,7 @@ policies:
   no-sign-head: {variant: no-sign-head, widths: [1.0], seeds: [1, 2, 3]}
   regression: {variant: regression, widths: [1.0, 0.5, 2.0], seeds: [1, 2, 3], gate_scales: [1, 0, 0.5, 2], family: regression}
   uniform-sampling: {variant: full, dataset: uniform, widths: [1.0], seeds: [1, 2, 3], family: full-uniform}
-  # The baseline stand-ins of issue 12 (experiments/train-*.yaml).
+  # Stand-ins for the published baselines (experiments/train-*.yaml).
   standard-edge-vla: {variant: no-sign-head, widths: [2.0], seeds: [1, 2, 3], family: standard-edge-vla}
   compact-vla: {variant: no-sign-head, widths: [0.25], seeds: [1, 2, 3], family: compact-vla}
   instruction-aware: {variant: presence, widths: [1.0], seeds: [1, 2, 3], family: instruction-aware}

@@ -150,7 +150,7 @@ struct LabelSummary {
 };
 
 // Throws InputError for bad input — including a negative band_eps (the
-// issue's contract: exit 1, nothing written) — and UsageError for other
+// bad-input contract: exit 1, nothing written) — and UsageError for other
 // invalid options. Nothing is written when it throws.
 LabelSummary RunLabel(const LabelOptions& options);
 

@@ -628,7 +628,7 @@ TEST(Belief, SummaryTextsAreOneLineWithoutNewline) {
   EXPECT_FALSE(label.ToText().empty());
 }
 
-// The issue's "with exact geometry (a session simulated without noise),
+// The requirement "with exact geometry (a session simulated without noise),
 // labels equal the ground-truth signs in every case": simulate without
 // noise, triangulate (keypoint sigma tiny, so the posterior is a point),
 // belief, label, and compare every view x bunch with ground_truth.json.

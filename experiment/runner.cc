@@ -433,13 +433,7 @@ SuiteEpisodes PlanSuite(const ExperimentConfig& c, const SuiteSpec& suite, const
     }
     for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
       // No axis of this bunch has a lateral leaf within the band: a start over the range.
-      // One draw per statement, in the order GCC gives the expression they
-      // replace (core/rng.h).
-      const double extension = rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m);
-      const double height = rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m);
-      const double lateral = rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m);
-      const double distance = rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m);
-      spec.start = sim::StartAroundAxis(world, bunch, distance, lateral, height, extension, ho);
+      spec.start = sim::RandomStartAroundAxis(world, bunch, ho, &rng);
       spec.start.heading_offset_rad = rng.Normal(0.0, 0.05);
       ok = Possible(world, spec, ho);
     }

@@ -181,6 +181,10 @@ struct StartState {
 StartState StartAroundAxis(const HarvestWorld& world, int bunch, double d_m, double lateral_m, double height_m,
                            double extension_m, const HarvestOptions& options);
 
+// StartAroundAxis at a distance, offsets and extension drawn uniformly over
+// the options' start ranges (four draws from `rng`).
+StartState RandomStartAroundAxis(const HarvestWorld& world, int bunch, const HarvestOptions& options, Rng* rng);
+
 struct EpisodeSpec {
   int64_t episode_id = 0;
   uint64_t scene_seed = 0;

@@ -100,6 +100,16 @@ StartState StartAroundAxis(const HarvestWorld& world, int bunch, double d_m, dou
   return start;
 }
 
+StartState RandomStartAroundAxis(const HarvestWorld& world, int bunch, const HarvestOptions& options, Rng* rng) {
+  // One draw per statement, in the order GCC gave the call they replace
+  // (core/rng.h): the last argument first.
+  const double extension = rng->Uniform(options.start_extension_min_m, options.start_extension_max_m);
+  const double height = rng->Uniform(-options.start_height_max_m, options.start_height_max_m);
+  const double lateral = rng->Uniform(-options.start_lateral_max_m, options.start_lateral_max_m);
+  const double distance = rng->Uniform(options.start_distance_min_m, options.start_distance_max_m);
+  return StartAroundAxis(world, bunch, distance, lateral, height, extension, options);
+}
+
 bool HarvestRunOptions::IsValid(std::string* error) const {
   if (!ReferencePolicyFromName(policy) && !policy_factory) {
     *error = fmt::format("--policy: unknown policy '{}' (always-approach, random, expert, oracle-sign)", policy);
@@ -318,13 +328,7 @@ HarvestRunSummary RunHarvest(const HarvestRunOptions& options) {
       // No axis of this bunch has a lateral leaf within reach of the band:
       // a start over the range instead.
       for (int attempt = 0; attempt < kStartAttempts && !ok; ++attempt) {
-        // One draw per statement, in the order GCC gives the expression they
-        // replace (core/rng.h).
-        const double extension = rng.Uniform(ho.start_extension_min_m, ho.start_extension_max_m);
-        const double height = rng.Uniform(-ho.start_height_max_m, ho.start_height_max_m);
-        const double lateral = rng.Uniform(-ho.start_lateral_max_m, ho.start_lateral_max_m);
-        const double distance = rng.Uniform(ho.start_distance_min_m, ho.start_distance_max_m);
-        spec.start = StartAroundAxis(world, spec.target_bunch, distance, lateral, height, extension, ho);
+        spec.start = RandomStartAroundAxis(world, spec.target_bunch, ho, &rng);
         try {
           HarvestEpisodeSim check(world, spec, ho);
           ok = true;

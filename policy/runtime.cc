@@ -19,7 +19,7 @@ using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 using ColMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
 using Vec = Eigen::Matrix<float, Eigen::Dynamic, 1>;
 
-// Output columns per im2col tile in the convolutions.
+// Output pixels per im2col tile in the int8 convolutions.
 constexpr int kConvTile = 64;
 // GEMM tiles: Eigen packs blocks of the operands into buffers it takes from
 // the stack below 128 KiB and from the heap above; tiles of at most 64 x 128
@@ -60,89 +60,104 @@ bool CpuHasAvx2Fma() {
   return has && g_avx2_allowed.load(std::memory_order_relaxed);
 }
 
-// c[r * ldc + j] = sum_kk a[r * k + kk] * b[kk * n + j] for r < rows, j < n:
-// blocks of 4 rows x 16 columns in eight accumulators.
-__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int k, const float* b, int n, float* c,
-                                                  size_t ldc) {
-  int r = 0;
-  for (; r + 4 <= rows; r += 4) {
-    const float* a0 = a + static_cast<size_t>(r) * k;
-    const float* a1 = a0 + k;
-    const float* a2 = a1 + k;
-    const float* a3 = a2 + k;
-    float* c0 = c + r * ldc;
-    int j = 0;
-    for (; j + 16 <= n; j += 16) {
-      __m256 s00 = _mm256_setzero_ps(), s01 = s00, s10 = s00, s11 = s00, s20 = s00, s21 = s00, s30 = s00, s31 = s00;
-      for (int kk = 0; kk < k; ++kk) {
-        const float* bp = b + static_cast<size_t>(kk) * n + j;
-        const __m256 b0 = _mm256_loadu_ps(bp), b1 = _mm256_loadu_ps(bp + 8);
-        __m256 x = _mm256_broadcast_ss(a0 + kk);
-        s00 = _mm256_fmadd_ps(x, b0, s00);
-        s01 = _mm256_fmadd_ps(x, b1, s01);
-        x = _mm256_broadcast_ss(a1 + kk);
-        s10 = _mm256_fmadd_ps(x, b0, s10);
-        s11 = _mm256_fmadd_ps(x, b1, s11);
-        x = _mm256_broadcast_ss(a2 + kk);
-        s20 = _mm256_fmadd_ps(x, b0, s20);
-        s21 = _mm256_fmadd_ps(x, b1, s21);
-        x = _mm256_broadcast_ss(a3 + kk);
-        s30 = _mm256_fmadd_ps(x, b0, s30);
-        s31 = _mm256_fmadd_ps(x, b1, s31);
-      }
-      _mm256_storeu_ps(c0 + j, s00);
-      _mm256_storeu_ps(c0 + j + 8, s01);
-      _mm256_storeu_ps(c0 + ldc + j, s10);
-      _mm256_storeu_ps(c0 + ldc + j + 8, s11);
-      _mm256_storeu_ps(c0 + 2 * ldc + j, s20);
-      _mm256_storeu_ps(c0 + 2 * ldc + j + 8, s21);
-      _mm256_storeu_ps(c0 + 3 * ldc + j, s30);
-      _mm256_storeu_ps(c0 + 3 * ldc + j + 8, s31);
-    }
-    for (; j + 8 <= n; j += 8) {
-      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
-      for (int kk = 0; kk < k; ++kk) {
-        const __m256 bv = _mm256_loadu_ps(b + static_cast<size_t>(kk) * n + j);
-        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
-        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
-        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
-        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
-      }
-      _mm256_storeu_ps(c0 + j, s0);
-      _mm256_storeu_ps(c0 + ldc + j, s1);
-      _mm256_storeu_ps(c0 + 2 * ldc + j, s2);
-      _mm256_storeu_ps(c0 + 3 * ldc + j, s3);
-    }
-    if (j < n) {
-      // The last 1..7 columns through masked loads and stores.
-      const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-      const __m256i mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - j), lane);
-      __m256 s0 = _mm256_setzero_ps(), s1 = s0, s2 = s0, s3 = s0;
-      for (int kk = 0; kk < k; ++kk) {
-        const __m256 bv = _mm256_maskload_ps(b + static_cast<size_t>(kk) * n + j, mask);
-        s0 = _mm256_fmadd_ps(_mm256_broadcast_ss(a0 + kk), bv, s0);
-        s1 = _mm256_fmadd_ps(_mm256_broadcast_ss(a1 + kk), bv, s1);
-        s2 = _mm256_fmadd_ps(_mm256_broadcast_ss(a2 + kk), bv, s2);
-        s3 = _mm256_fmadd_ps(_mm256_broadcast_ss(a3 + kk), bv, s3);
-      }
-      _mm256_maskstore_ps(c0 + j, mask, s0);
-      _mm256_maskstore_ps(c0 + ldc + j, mask, s1);
-      _mm256_maskstore_ps(c0 + 2 * ldc + j, mask, s2);
-      _mm256_maskstore_ps(c0 + 3 * ldc + j, mask, s3);
+// c[r * ldc + j] = sum_kk a[r * k + kk] * b_rows[kk][j] for r < rows, j < n.
+// B comes as one pointer per row so the convolutions can hand it runs of
+// their input planes without copying them. Blocks of 6 rows x 16 columns
+// (12 accumulators: 12 FMAs per 2 loads of B and 6 broadcasts of A, so the
+// FMA units rather than the load ports set the pace), over slices of
+// kGemmAvx2K rows of B, each 16-column panel of a slice (16 KiB) staying in
+// L1 while the rows of a kGemmAvx2M-row block of A (96 KiB, in L2) pass
+// over it; without that block, wide layers' weights (megabytes) would
+// stream from L3 once per panel. Each output is one FMA chain in k order
+// whatever the blocking: a slice's partial sums go through memory
+// unchanged.
+constexpr int kGemmAvx2K = 256, kGemmAvx2M = 96;
+
+template <int R, int V, bool kMasked>
+__attribute__((target("avx2,fma"))) inline void GemmAvx2Block(const float* a, int lda, int kc,
+                                                              const float* const* b_rows, int j, __m256i mask, float* c,
+                                                              size_t ldc, bool accumulate) {
+  __m256 s[R][V];
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) {
+      const float* cp = c + r * ldc + j + 8 * v;
+      s[r][v] = !accumulate ? _mm256_setzero_ps() : kMasked ? _mm256_maskload_ps(cp, mask) : _mm256_loadu_ps(cp);
     }
   }
-  for (; r < rows; ++r) {
-    const float* ar = a + static_cast<size_t>(r) * k;
-    for (int j = 0; j < n; ++j) {
-      float s = 0;
-      for (int kk = 0; kk < k; ++kk) s += ar[kk] * b[static_cast<size_t>(kk) * n + j];
-      c[r * ldc + j] = s;
+  for (int kk = 0; kk < kc; ++kk) {
+    const float* bp = b_rows[kk] + j;
+    __m256 bv[V];
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) bv[v] = kMasked ? _mm256_maskload_ps(bp + 8 * v, mask) : _mm256_loadu_ps(bp + 8 * v);
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      const __m256 x = _mm256_broadcast_ss(a + r * lda + kk);
+#pragma GCC unroll 2
+      for (int v = 0; v < V; ++v) s[r][v] = _mm256_fmadd_ps(x, bv[v], s[r][v]);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) {
+      float* cp = c + r * ldc + j + 8 * v;
+      if (kMasked) {
+        _mm256_maskstore_ps(cp, mask, s[r][v]);
+      } else {
+        _mm256_storeu_ps(cp, s[r][v]);
+      }
+    }
+  }
+}
+
+// Columns [j, min(j + 16, n)) of one block of R rows, for one slice of B.
+template <int R>
+__attribute__((target("avx2,fma"))) void GemmAvx2Rows(const float* a, int lda, int kc, const float* const* b_rows,
+                                                      int j, int n, float* c, size_t ldc, bool accumulate) {
+  const __m256i zero = _mm256_setzero_si256();
+  if (j + 16 <= n) {
+    GemmAvx2Block<R, 2, false>(a, lda, kc, b_rows, j, zero, c, ldc, accumulate);
+  } else if (j + 8 <= n) {
+    GemmAvx2Block<R, 1, false>(a, lda, kc, b_rows, j, zero, c, ldc, accumulate);
+    if (j + 8 < n) GemmAvx2Rows<R>(a, lda, kc, b_rows, j + 8, n, c, ldc, accumulate);
+  } else {
+    // The last 1..7 columns through masked loads and stores.
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256i mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - j), lane);
+    GemmAvx2Block<R, 1, true>(a, lda, kc, b_rows, j, mask, c, ldc, accumulate);
+  }
+}
+
+__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int k, const float* const* b_rows, int n,
+                                                  float* c, size_t ldc) {
+  for (int k0 = 0; k0 < k; k0 += kGemmAvx2K) {
+    const int kc = std::min(kGemmAvx2K, k - k0);
+    const bool accumulate = k0 > 0;
+    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
+      const int r1 = std::min(rows, r0 + kGemmAvx2M);
+      for (int j = 0; j < n; j += 16) {
+        int r = r0;
+        for (; r + 6 <= r1; r += 6)
+          GemmAvx2Rows<6>(a + static_cast<size_t>(r) * k + k0, k, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate);
+        const float* ar = a + static_cast<size_t>(r) * k + k0;
+        float* cr = c + r * ldc;
+        switch (r1 - r) {
+          case 5: GemmAvx2Rows<5>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 4: GemmAvx2Rows<4>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 3: GemmAvx2Rows<3>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 2: GemmAvx2Rows<2>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 1: GemmAvx2Rows<1>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          default: break;
+        }
+      }
     }
   }
 }
 #else
 bool CpuHasAvx2Fma() { return false; }
-void GemmAvx2(const float*, int, int, const float*, int, float*, size_t) {}
+void GemmAvx2(const float*, int, int, const float* const*, int, float*, size_t) {}
 #endif
 
 // ---- int8 kernels ---------------------------------------------------------
@@ -318,8 +333,20 @@ void Softmax(const float* logits, float* p, int n) {
   for (int i = 0; i < n; ++i) p[i] /= s;
 }
 
+// A float is not finite exactly when its exponent bits are all set; the
+// slow branch checks its whole image this way, four values per step.
 bool AllFinite(const float* x, size_t n) {
-  for (size_t i = 0; i < n; ++i) {
+  size_t i = 0;
+#if defined(__SSE2__)
+  const __m128i exponent = _mm_set1_epi32(0x7f800000);
+  __m128i bad = _mm_setzero_si128();
+  for (; i + 4 <= n; i += 4) {
+    const __m128i v = _mm_and_si128(_mm_loadu_si128(reinterpret_cast<const __m128i*>(x + i)), exponent);
+    bad = _mm_or_si128(bad, _mm_cmpeq_epi32(v, exponent));
+  }
+  if (_mm_movemask_epi8(bad) != 0) return false;
+#endif
+  for (; i < n; ++i) {
     if (!std::isfinite(x[i])) return false;
   }
   return true;
@@ -344,34 +371,121 @@ void TapOffsets(int p0, int n, int h, int w, int wo, int (*offsets)[kConvTile]) 
   }
 }
 
-// 3x3, stride 2, padding 1 convolution + bias + ReLU: im2col over tiles of
-// output pixels, GEMM through Eigen.
-void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, float* col) {
-  const int ho = h / 2, wo = w / 2, p = ho * wo, k = conv.in * 9;
-  Eigen::Map<const RowMat> weight(conv.weight, conv.out, k);
-  for (int p0 = 0; p0 < p; p0 += kConvTile) {
-    const int n = std::min(kConvTile, p - p0);
-    int offsets[9][kConvTile];
-    TapOffsets(p0, n, h, w, wo, offsets);
-    for (int ci = 0; ci < conv.in; ++ci) {
-      const float* plane = in + static_cast<size_t>(ci) * h * w;
-      for (int tap = 0; tap < 9; ++tap) {
-        float* row = col + static_cast<size_t>(ci * 9 + tap) * n;
-        for (int j = 0; j < n; ++j) row[j] = offsets[tap][j] >= 0 ? plane[offsets[tap][j]] : 0.0f;
+// 3x3, stride 2, padding 1 convolution + bias + ReLU, as a stride-1
+// convolution over the parity phases of the zero-padded input: phase (a, b)
+// holds padded pixel (2i + a, 2j + b) at (i, j), (ho + 1) x (wo + 1) of them,
+// so tap (ky, kx) of output pixel (oy, ox) is phase (ky % 2, kx % 2) at
+// (oy + ky / 2, ox + kx / 2). Computed on an output grid one column wider
+// than the output, the inputs of one tap for whole output rows are one
+// contiguous run of its phase plane, which the AVX2 GEMM reads in place
+// (the portable path copies the runs): splitting the phases touches each
+// input value once, where an im2col tile gathers it up to 9 times. The
+// extra column is dropped when a tile is stored.
+struct ConvGrid {
+  ConvGrid(int h, int w)
+      : ho(h / 2),
+        wo(w / 2),
+        pitch(wo + 1),
+        plane((ho + 1) * pitch),
+        rows_per_tile(std::min(ho, std::max(1, kConvTileColumns / pitch))) {}
+  // Output grid columns per GEMM tile, about: whole output rows of the wider grid.
+  static constexpr int kConvTileColumns = 128;
+  int ho, wo, pitch, plane, rows_per_tile;
+  int tile_columns() const { return rows_per_tile * pitch; }
+  // A run of the last phase plane may read one value past it (the dropped column).
+  size_t phase_floats(int channels) const { return static_cast<size_t>(channels) * 4 * plane + 1; }
+};
+
+// dst[j] = src[2 j] for j < n.
+void TakeEven(const float* src, int n, float* dst) {
+  int j = 0;
+#if defined(__SSE2__)
+  // Four values from eight; stops one group early so no load passes src[2 n - 1].
+  for (; j + 4 < n; j += 4) {
+    const __m128 lo = _mm_loadu_ps(src + 2 * j), hi = _mm_loadu_ps(src + 2 * j + 4);
+    _mm_storeu_ps(dst + j, _mm_shuffle_ps(lo, hi, _MM_SHUFFLE(2, 0, 2, 0)));
+  }
+#endif
+  for (; j < n; ++j) dst[j] = src[2 * j];
+}
+
+// dst[i] = max(src[i] + b, 0) for i < n; max(0, x) keeps a NaN as std::max(x, 0) does.
+void BiasRelu(const float* src, float b, int n, float* dst) {
+  int i = 0;
+#if defined(__SSE2__)
+  const __m128 bv = _mm_set1_ps(b), zero = _mm_setzero_ps();
+  for (; i + 4 <= n; i += 4) _mm_storeu_ps(dst + i, _mm_max_ps(zero, _mm_add_ps(_mm_loadu_ps(src + i), bv)));
+#endif
+  for (; i < n; ++i) dst[i] = std::max(src[i] + b, 0.0f);
+}
+
+void SplitPhases(const float* in, int channels, int h, int w, const ConvGrid& g, float* phases) {
+  for (int ci = 0; ci < channels; ++ci) {
+    const float* src = in + static_cast<size_t>(ci) * h * w;
+    for (int a = 0; a < 2; ++a) {
+      for (int b = 0; b < 2; ++b) {
+        float* dst = phases + static_cast<size_t>(ci * 4 + a * 2 + b) * g.plane;
+        for (int i = 0; i <= g.ho; ++i) {
+          float* row = dst + i * g.pitch;
+          const int y = 2 * i + a - 1;
+          if (y < 0 || y >= h) {
+            std::fill(row, row + g.pitch, 0.0f);
+            continue;
+          }
+          const float* s = src + static_cast<size_t>(y) * w;
+          if (b == 0) {
+            row[0] = 0.0f;
+            TakeEven(s + 1, g.wo, row + 1);
+          } else {
+            TakeEven(s, g.wo, row);
+            row[g.wo] = 0.0f;
+          }
+        }
       }
     }
-    if (CpuHasAvx2Fma()) {
-      GemmAvx2(conv.weight, conv.out, k, col, n, out + p0, static_cast<size_t>(p));
-    } else {
-      Eigen::Map<const RowMat> cols(col, k, n);
-      Eigen::Map<RowMat, 0, Eigen::OuterStride<>> o(out + p0, conv.out, n, Eigen::OuterStride<>(p));
-      TiledGemm(o, weight, cols);
-    }
   }
-  for (int co = 0; co < conv.out; ++co) {
-    float* plane = out + static_cast<size_t>(co) * p;
-    const float b = conv.bias[co];
-    for (int i = 0; i < p; ++i) plane[i] = std::max(plane[i] + b, 0.0f);
+}
+
+// Scratch of the fp32 convolutions, sized by the slow branch at load.
+struct ConvScratch {
+  float* phases;
+  const float** b_rows;  // in * 9
+  float* tile;           // out x tile columns
+  float* col;            // in * 9 x tile columns, the portable path's copy of the runs
+};
+
+void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out, const ConvScratch& scratch) {
+  const ConvGrid g(h, w);
+  const int k = conv.in * 9;
+  const size_t p = static_cast<size_t>(g.ho) * g.wo;
+  SplitPhases(in, conv.in, h, w, g, scratch.phases);
+  const bool avx2 = CpuHasAvx2Fma();
+  for (int oy0 = 0; oy0 < g.ho; oy0 += g.rows_per_tile) {
+    const int rows = std::min(g.rows_per_tile, g.ho - oy0), n = rows * g.pitch;
+    for (int ci = 0; ci < conv.in; ++ci) {
+      for (int tap = 0; tap < 9; ++tap) {
+        const int ky = tap / 3, kx = tap % 3;
+        scratch.b_rows[ci * 9 + tap] = scratch.phases + static_cast<size_t>(ci * 4 + (ky % 2) * 2 + kx % 2) * g.plane +
+                                       (oy0 + ky / 2) * g.pitch + kx / 2;
+      }
+    }
+    if (avx2) {
+      GemmAvx2(conv.weight, conv.out, k, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
+    } else {
+      for (int kk = 0; kk < k; ++kk)
+        std::copy(scratch.b_rows[kk], scratch.b_rows[kk] + n, scratch.col + static_cast<size_t>(kk) * n);
+      Eigen::Map<const RowMat> weight(conv.weight, conv.out, k);
+      Eigen::Map<const RowMat> cols(scratch.col, k, n);
+      Eigen::Map<RowMat> tile(scratch.tile, conv.out, n);
+      TiledGemm(tile, weight, cols);
+    }
+    for (int co = 0; co < conv.out; ++co) {
+      const float b = conv.bias[co];
+      for (int r = 0; r < rows; ++r) {
+        BiasRelu(scratch.tile + static_cast<size_t>(co) * n + r * g.pitch, b, g.wo,
+                 out + co * p + static_cast<size_t>(oy0 + r) * g.wo);
+      }
+    }
   }
 }
 
@@ -511,16 +625,24 @@ void FillRgbd(const uint8_t* rgb, const uint16_t* depth_mm, int height, int widt
 SlowBranch::SlowBranch(std::shared_ptr<const PolicyModel> model) : model_(std::move(model)) {
   const ModelConfig& c = model_->config();
   const int d = c.feature_dim();
-  size_t largest = 0, col = 0;
+  size_t largest = 0, phases = 0, rows = model_->token_proj.in, tile = 0, col = 0;
   int h = c.image_height, w = c.image_width;
   for (int i = 0; i < 4; ++i) {
+    const PolicyModel::Conv& conv = model_->conv[i];
+    const ConvGrid g(h, w);
+    phases = std::max(phases, g.phase_floats(conv.in));
+    rows = std::max(rows, static_cast<size_t>(conv.in) * 9);
+    tile = std::max(tile, static_cast<size_t>(conv.out) * g.tile_columns());
+    col = std::max(col, static_cast<size_t>(conv.in) * 9 * g.tile_columns());
     h /= 2;
     w /= 2;
-    largest = std::max(largest, static_cast<size_t>(model_->conv[i].out) * h * w);
-    col = std::max(col, static_cast<size_t>(model_->conv[i].in) * 9 * kConvTile);
+    largest = std::max(largest, static_cast<size_t>(conv.out) * h * w);
   }
   act_[0].assign(largest, 0.0f);
   act_[1].assign(largest, 0.0f);
+  phases_.assign(phases, 0.0f);
+  b_rows_.assign(rows, nullptr);
+  tile_.assign(tile, 0.0f);
   col_.assign(col, 0.0f);
   if (model_->quantized()) {
     // Quantized inputs: the largest conv input, the tokens' transposed input,
@@ -565,7 +687,7 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
     if (m.conv[i].q.values) {
       Conv3x3s2Quant(m.conv[i], x, h, w, out, qin_.data(), qcol_.data());
     } else {
-      Conv3x3s2(m.conv[i], x, h, w, out, col_.data());
+      Conv3x3s2(m.conv[i], x, h, w, out, {phases_.data(), b_rows_.data(), tile_.data(), col_.data()});
     }
     x = out;
     h /= 2;
@@ -586,7 +708,8 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
     QuantGemm(q, m.token_proj.bias, d, qin_.data(), t, tokens_.data(), 1, static_cast<size_t>(d));
   } else if (CpuHasAvx2Fma()) {
     // tokens^T (D x T) = W (D x 4c) X (4c x T), then transposed with the bias.
-    GemmAvx2(m.token_proj.weight, d, c4, x, t, tokens_t_.data(), static_cast<size_t>(t));
+    for (int ch = 0; ch < c4; ++ch) b_rows_[ch] = x + static_cast<size_t>(ch) * t;
+    GemmAvx2(m.token_proj.weight, d, c4, b_rows_.data(), t, tokens_t_.data(), static_cast<size_t>(t));
     for (int i = 0; i < t; ++i) {
       for (int j = 0; j < d; ++j) {
         tokens_[static_cast<size_t>(i) * d + j] = tokens_t_[static_cast<size_t>(j) * t + i] + m.token_proj.bias[j];

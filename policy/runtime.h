@@ -124,10 +124,11 @@ class SlowBranch {
  private:
   std::shared_ptr<const PolicyModel> model_;
   ActivationRanges* observer_ = nullptr;
-  std::vector<float> act_[2];        // conv ping-pong, CHW
-  std::vector<float> col_;           // im2col tile
-  std::vector<int16_t> qin_, qcol_;  // int8 layers: quantized input, quantized im2col tile
-  std::vector<float> tokens_t_;      // D x T, the token projection before its transpose
+  std::vector<float> act_[2];               // conv ping-pong, CHW
+  std::vector<float> phases_, tile_, col_;  // fp32 convolutions: input phases, output tile, portable runs
+  std::vector<const float*> b_rows_;        // fp32 GEMM operand rows
+  std::vector<int16_t> qin_, qcol_;         // int8 layers: quantized input, quantized im2col tile
+  std::vector<float> tokens_t_;             // D x T, the token projection before its transpose
   std::vector<float> tokens_, z_, glob_, instr_, pn_, h_, ps_, cat_, head_h_, sign_logits_;
   std::array<float, kNumOptions> intent_{};
   std::array<float, 3> sign_p_{};

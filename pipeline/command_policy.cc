@@ -19,6 +19,7 @@ struct PolicyBenchCommandOptions {
   std::vector<std::string> compare;
   std::string onnx_dir;
   bool load = false;
+  std::string kernels = "auto";
   policy::BenchOptions bench;
 };
 
@@ -50,6 +51,12 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
       ->add_option("--orin-peak-gflops", opts->bench.orin_core_peak_gflops,
                    "peak fp32 GFLOP/s of one Orin NX core for the estimate")
       ->capture_default_str();
+  bench
+      ->add_option("--kernels", opts->kernels,
+                   "widest instruction set the kernels may use (auto: the widest this CPU has; the header says which "
+                   "ran)")
+      ->check(CLI::IsMember({"auto", "avx512", "avx2", "portable"}))
+      ->capture_default_str();
   bench->add_option("--json", opts->json_out, "also write the figures as JSON to this file");
   AddGlobalOptions(bench, globals, /*with_seed=*/false);
   sub->footer([bench]() { return "\n" + bench->help(); });
@@ -63,6 +70,9 @@ void SetupPolicyCommand(CLI::App& app, GlobalOptions* globals, RunFunction* run)
     }
     std::string error;
     if (!b.IsValid(&error)) throw UsageError("policy bench: " + error);
+    policy::LimitKernels(opts->kernels == "portable" ? policy::KernelIsa::kPortable
+                         : opts->kernels == "avx2"   ? policy::KernelIsa::kAvx2
+                                                     : policy::KernelIsa::kAvx512);
     policy::BenchReport report;
     std::vector<policy::BenchRow> rows;
     try {

@@ -128,6 +128,7 @@ BenchReport BenchModel(const std::filesystem::path& model_file, const BenchOptio
   BenchReport r;
   r.model = model_file.string();
   r.quantized = model->quantized();
+  r.kernels = KernelIsaName(ActiveKernels());
   r.config = model->config();
   r.flops = CountFlops(r.config);
   r.idle = MeasureBranches(model, options);
@@ -159,10 +160,11 @@ nlohmann::json StatsJson(const LatencyStats& s) {
 std::string BenchReport::ToText() const {
   char head[400];
   std::snprintf(head, sizeof head,
-                "%s: %s, variant %s, width %g, %dx%d, D %d, T %d; %.2f MFLOP slow, %.3f MFLOP fast (contract graph)\n",
+                "%s: %s, variant %s, width %g, %dx%d, D %d, T %d; %.2f MFLOP slow, %.3f MFLOP fast (contract "
+                "graph); %s kernels\n",
                 model.c_str(), quantized ? "int8" : "fp32", VariantName(config.variant), config.width,
                 config.image_width, config.image_height, config.feature_dim(), config.tokens(), flops.slow * 1e-6,
-                flops.fast * 1e-6);
+                flops.fast * 1e-6, kernels.c_str());
   std::string out = head;
   out += "idle (batch 1, one thread per branch):\n";
   out += Line("slow", idle.slow, idle.slow_rate_hz) + Line("fast", idle.fast, idle.fast_rate_hz);
@@ -185,6 +187,7 @@ std::string BenchReport::ToJson() const {
   nlohmann::json j;
   j["model"] = model;
   j["precision"] = quantized ? "int8" : "fp32";
+  j["kernels"] = kernels;
   j["variant"] = VariantName(config.variant);
   j["width"] = config.width;
   j["flops"] = {{"slow", flops.slow}, {"fast", flops.fast}};

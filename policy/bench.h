@@ -42,6 +42,7 @@ struct BranchBench {
 struct BenchReport {
   std::string model;
   bool quantized = false;  // an int8 file
+  std::string kernels;     // KernelIsaName(ActiveKernels()) while measured
   ModelConfig config;
   BranchFlops flops;
   BranchBench idle;

@@ -46,19 +46,31 @@ void TiledGemm(C& c, const A& a, const B& b) {
 
 const float* F32(const ModelFile& file, const std::string& name) { return file.tensor(name).f32(); }
 
-// ---- fp32 GEMM with AVX2 + FMA, chosen at run time ---------------------------
+// ---- fp32 GEMM with AVX2 + FMA or AVX-512, chosen at run time ---------------
 // The build targets baseline x86-64 (SSE2, no -march), where Eigen's
 // kernels cannot use AVX2; the convolutions and the token projection are
-// most of the slow branch, so on a CPU that has AVX2 and FMA they go
-// through this kernel (a function compiled for that target, called only
-// after the CPU check), elsewhere through Eigen.
-std::atomic<bool> g_avx2_allowed{true};
+// most of the slow branch, so on a CPU that has AVX2 and FMA (or AVX-512)
+// they go through these kernels (functions compiled for that target, called
+// only after the CPU check), elsewhere through Eigen.
+std::atomic<int> g_kernel_limit{static_cast<int>(KernelIsa::kAvx512)};
 
 #if defined(__x86_64__)
-bool CpuHasAvx2Fma() {
-  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return has && g_avx2_allowed.load(std::memory_order_relaxed);
+KernelIsa CpuIsa() {
+  static const KernelIsa isa = __builtin_cpu_supports("avx512f")                                 ? KernelIsa::kAvx512
+                               : __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? KernelIsa::kAvx2
+                                                                                                 : KernelIsa::kPortable;
+  return isa;
 }
+#else
+KernelIsa CpuIsa() { return KernelIsa::kPortable; }
+#endif
+
+KernelIsa Active() {
+  return static_cast<KernelIsa>(std::min(static_cast<int>(CpuIsa()), g_kernel_limit.load(std::memory_order_relaxed)));
+}
+bool VectorKernels() { return Active() >= KernelIsa::kAvx2; }
+
+#if defined(__x86_64__)
 
 // c[r * ldc + j] = sum_kk a[r * k + kk] * b_rows[kk][j] for r < rows, j < n.
 // B comes as one pointer per row so the convolutions can hand it runs of
@@ -155,10 +167,94 @@ __attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int 
     }
   }
 }
+
+// GemmAvx2 with 512-bit registers: blocks of 6 rows x 32 columns (12
+// accumulators of 16 lanes), the same slices and row blocks, AVX-512's own
+// masks for the last columns; each output the same FMA chain as there.
+template <int R, int V>
+__attribute__((target("avx512f"))) inline void GemmAvx512Block(const float* a, int lda, int kc,
+                                                               const float* const* b_rows, int j, __mmask16 last,
+                                                               float* c, size_t ldc, bool accumulate) {
+  // Every vector but the last is whole; `last` masks the final one.
+  auto mask = [&](int v) { return v == V - 1 ? last : static_cast<__mmask16>(0xffff); };
+  __m512 s[R][V];
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v)
+      s[r][v] = accumulate ? _mm512_maskz_loadu_ps(mask(v), c + r * ldc + j + 16 * v) : _mm512_setzero_ps();
+  }
+  for (int kk = 0; kk < kc; ++kk) {
+    const float* bp = b_rows[kk] + j;
+    __m512 bv[V];
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) bv[v] = _mm512_maskz_loadu_ps(mask(v), bp + 16 * v);
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      const __m512 x = _mm512_set1_ps(a[r * lda + kk]);
+#pragma GCC unroll 2
+      for (int v = 0; v < V; ++v) s[r][v] = _mm512_fmadd_ps(x, bv[v], s[r][v]);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) _mm512_mask_storeu_ps(c + r * ldc + j + 16 * v, mask(v), s[r][v]);
+  }
+}
+
+// Columns [j, min(j + 32, n)) of one block of R rows, for one slice of B.
+template <int R>
+__attribute__((target("avx512f"))) void GemmAvx512Rows(const float* a, int lda, int kc, const float* const* b_rows,
+                                                       int j, int n, float* c, size_t ldc, bool accumulate) {
+  const int left = std::min(32, n - j);
+  const __mmask16 last = static_cast<__mmask16>((1u << (left > 16 ? left - 16 : left)) - 1u);
+  if (left > 16) {
+    GemmAvx512Block<R, 2>(a, lda, kc, b_rows, j, last, c, ldc, accumulate);
+  } else {
+    GemmAvx512Block<R, 1>(a, lda, kc, b_rows, j, last, c, ldc, accumulate);
+  }
+}
+
+__attribute__((target("avx512f"))) void GemmAvx512(const float* a, int rows, int k, const float* const* b_rows, int n,
+                                                   float* c, size_t ldc) {
+  for (int k0 = 0; k0 < k; k0 += kGemmAvx2K) {
+    const int kc = std::min(kGemmAvx2K, k - k0);
+    const bool accumulate = k0 > 0;
+    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
+      const int r1 = std::min(rows, r0 + kGemmAvx2M);
+      for (int j = 0; j < n; j += 32) {
+        int r = r0;
+        for (; r + 6 <= r1; r += 6)
+          GemmAvx512Rows<6>(a + static_cast<size_t>(r) * k + k0, k, kc, b_rows + k0, j, n, c + r * ldc, ldc,
+                            accumulate);
+        const float* ar = a + static_cast<size_t>(r) * k + k0;
+        float* cr = c + r * ldc;
+        switch (r1 - r) {
+          case 5: GemmAvx512Rows<5>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 4: GemmAvx512Rows<4>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 3: GemmAvx512Rows<3>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 2: GemmAvx512Rows<2>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 1: GemmAvx512Rows<1>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          default: break;
+        }
+      }
+    }
+  }
+}
 #else
-bool CpuHasAvx2Fma() { return false; }
 void GemmAvx2(const float*, int, int, const float* const*, int, float*, size_t) {}
+void GemmAvx512(const float*, int, int, const float* const*, int, float*, size_t) {}
 #endif
+
+// The widest fp32 GEMM the CPU and the limit allow (not the portable path).
+void GemmVector(const float* a, int rows, int k, const float* const* b_rows, int n, float* c, size_t ldc) {
+  if (Active() == KernelIsa::kAvx512) {
+    GemmAvx512(a, rows, k, b_rows, n, c, ldc);
+  } else {
+    GemmAvx2(a, rows, k, b_rows, n, c, ldc);
+  }
+}
 
 // ---- int8 kernels ---------------------------------------------------------
 // Symmetric int8: q = round(x / scale) clamped to [-127, 127], held in int16
@@ -256,7 +352,7 @@ void QuantGemm(const PolicyModel::QuantWeight& q, const float* bias, int out, co
                size_t row_stride, size_t col_stride) {
   const int k = q.k_padded;
 #if defined(__x86_64__)
-  const bool avx2 = CpuHasAvx2Fma();
+  const bool avx2 = VectorKernels();
 #endif
   int o = 0;
   int32_t acc[4];
@@ -459,7 +555,7 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   const int k = conv.in * 9;
   const size_t p = static_cast<size_t>(g.ho) * g.wo;
   SplitPhases(in, conv.in, h, w, g, scratch.phases);
-  const bool avx2 = CpuHasAvx2Fma();
+  const bool avx2 = VectorKernels();
   for (int oy0 = 0; oy0 < g.ho; oy0 += g.rows_per_tile) {
     const int rows = std::min(g.rows_per_tile, g.ho - oy0), n = rows * g.pitch;
     for (int ci = 0; ci < conv.in; ++ci) {
@@ -470,7 +566,7 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
       }
     }
     if (avx2) {
-      GemmAvx2(conv.weight, conv.out, k, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
+      GemmVector(conv.weight, conv.out, k, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
     } else {
       for (int kk = 0; kk < k; ++kk)
         std::copy(scratch.b_rows[kk], scratch.b_rows[kk] + n, scratch.col + static_cast<size_t>(kk) * n);
@@ -518,7 +614,17 @@ void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w
 
 }  // namespace
 
-void AllowAvx2Kernels(bool allowed) { g_avx2_allowed.store(allowed, std::memory_order_relaxed); }
+void LimitKernels(KernelIsa widest) { g_kernel_limit.store(static_cast<int>(widest), std::memory_order_relaxed); }
+KernelIsa ActiveKernels() { return Active(); }
+KernelIsa CpuKernels() { return CpuIsa(); }
+const char* KernelIsaName(KernelIsa isa) {
+  switch (isa) {
+    case KernelIsa::kPortable: return "portable";
+    case KernelIsa::kAvx2: return "avx2";
+    case KernelIsa::kAvx512: return "avx512";
+  }
+  return "?";
+}
 
 const char* RunStatusName(RunStatus status) {
   switch (status) {
@@ -706,10 +812,10 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
       for (int ch = c4; ch < q.k_padded; ++ch) row[ch] = 0;
     }
     QuantGemm(q, m.token_proj.bias, d, qin_.data(), t, tokens_.data(), 1, static_cast<size_t>(d));
-  } else if (CpuHasAvx2Fma()) {
+  } else if (VectorKernels()) {
     // tokens^T (D x T) = W (D x 4c) X (4c x T), then transposed with the bias.
     for (int ch = 0; ch < c4; ++ch) b_rows_[ch] = x + static_cast<size_t>(ch) * t;
-    GemmAvx2(m.token_proj.weight, d, c4, b_rows_.data(), t, tokens_t_.data(), static_cast<size_t>(t));
+    GemmVector(m.token_proj.weight, d, c4, b_rows_.data(), t, tokens_t_.data(), static_cast<size_t>(t));
     for (int i = 0; i < t; ++i) {
       for (int j = 0; j < d; ++j) {
         tokens_[static_cast<size_t>(i) * d + j] = tokens_t_[static_cast<size_t>(j) * t + i] + m.token_proj.bias[j];

@@ -156,10 +156,18 @@ class FastBranch {
   std::array<float, kNumOptions> opt_base_{}, opt_arm_{}, option_logits_{}, option_p_{};
 };
 
-// Whether the fp32 GEMMs may take the AVX2 + FMA kernel when the CPU has it
-// (default true); false forces the portable Eigen path, so tests check both
-// on one machine.
-void AllowAvx2Kernels(bool allowed);
+// The instruction sets of the kernels, narrowest first. The runtime takes
+// the widest the CPU has (the build itself targets baseline x86-64):
+// AVX-512 (F) for the fp32 GEMMs, AVX2 + FMA for them and the int8 dot
+// products, else the portable path (Eigen's SSE2 GEMMs, SSE2 int8).
+enum class KernelIsa { kPortable = 0, kAvx2 = 1, kAvx512 = 2 };
+// Caps the kernels at `widest` (default kAvx512, i.e. no cap), so tests and
+// benchmarks run every path on one machine. Not meant to change while a
+// branch runs.
+void LimitKernels(KernelIsa widest);
+KernelIsa ActiveKernels();  // what Run() uses now: the CPU's widest within the cap
+KernelIsa CpuKernels();     // the CPU's widest
+const char* KernelIsaName(KernelIsa isa);
 
 // FLOPs (multiply-adds count as two) of one run at batch 1.
 struct BranchFlops {

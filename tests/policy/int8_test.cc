@@ -96,9 +96,9 @@ TEST_P(Int8VsReference, KernelsMatchSimulatedQuantization) { CheckInt8AgainstRef
 
 // The SSE2 (or scalar) kernels a CPU without AVX2 runs.
 TEST_P(Int8VsReference, PortableKernelsMatchToo) {
-  AllowAvx2Kernels(false);
+  LimitKernels(KernelIsa::kPortable);
   CheckInt8AgainstReference(GetParam());
-  AllowAvx2Kernels(true);
+  LimitKernels(KernelIsa::kAvx512);
 }
 
 void CheckInt8AgainstReference(const Case& p) {

@@ -32,12 +32,20 @@ void CheckAgainstReference(const Case& p);
 
 TEST_P(RuntimeVsReference, SlowAndFastMatchTheContract) { CheckAgainstReference(GetParam()); }
 
-// The same with the AVX2 kernel off: the portable Eigen path (what a CPU
-// without AVX2 + FMA runs).
-TEST_P(RuntimeVsReference, PortablePathMatchesTheContractToo) {
-  AllowAvx2Kernels(false);
+// The same through the narrower kernels a CPU without AVX-512 (AVX2 + FMA)
+// or without AVX2 (the portable Eigen path) runs; the test above took the
+// widest this CPU has.
+TEST_P(RuntimeVsReference, Avx2PathMatchesTheContractToo) {
+  if (CpuKernels() < KernelIsa::kAvx2) GTEST_SKIP() << "this CPU has no AVX2 + FMA";
+  LimitKernels(KernelIsa::kAvx2);
   CheckAgainstReference(GetParam());
-  AllowAvx2Kernels(true);
+  LimitKernels(KernelIsa::kAvx512);
+}
+
+TEST_P(RuntimeVsReference, PortablePathMatchesTheContractToo) {
+  LimitKernels(KernelIsa::kPortable);
+  CheckAgainstReference(GetParam());
+  LimitKernels(KernelIsa::kAvx512);
 }
 
 void CheckAgainstReference(const Case& p) {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 
 #include <Eigen/Core>
 #if defined(__SSE2__)
@@ -63,6 +64,15 @@ KernelIsa CpuIsa() {
 }
 #else
 KernelIsa CpuIsa() { return KernelIsa::kPortable; }
+#endif
+
+#if defined(__x86_64__)
+bool CpuHasVnni() {
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vnni");
+  return has;
+}
+#else
+bool CpuHasVnni() { return false; }
 #endif
 
 KernelIsa Active() {
@@ -612,11 +622,256 @@ void Conv3x3s2Quant(const PolicyModel::Conv& conv, const float* in, int h, int w
   Relu(out, conv.out * p);
 }
 
+// ---- int8 convolution with AVX-512 VNNI ---------------------------------------
+// vpdpbusd multiplies 64 unsigned by 64 signed bytes and adds each group of
+// four products into one of 16 int32 lanes: four times the multiply-adds of
+// an fp32 FMA per instruction. The convolution keeps the fp32 one's shape
+// (parity phases, runs read in place, blocks of 6 rows x 32 pixels, slices
+// and row blocks) with 4 input channels per 32-bit lane: the phases hold,
+// per pixel, the rounded inputs of 4 consecutive channels as q + 128 (the
+// kernel's operand is unsigned), and Conv::vnni the matching weights.
+// Integer sums are exact in any order, so the outputs are bit-identical to
+// the int16 kernels' (tests/policy/int8_test.cc).
+
+// Scratch of the VNNI convolutions, sized by the slow branch at load.
+struct VnniScratch {
+  uint8_t* phases;         // groups x 4 phases x plane x 4 bytes, + kVnniSlack
+  const uint8_t** b_rows;  // groups * 9
+  int32_t* tile;           // out x tile columns
+  uint8_t* uplanes;        // 4 input planes, rounded (q + 128)
+  uint8_t* urows;          // 4 x row_capacity: one phase row of each of 4 channels
+  int row_capacity;
+};
+// A run may read one pixel (4 bytes) past the last phase plane (the dropped column).
+constexpr int kVnniSlack = 4;
+
+#if defined(__x86_64__)
+// out[i] = QuantizeOne(x[i], inv) + 128, 16 at a time; the same operations
+// as QuantizeOne, so the same values. (GCC 12's AVX-512 headers pass an
+// undefined vector as the unused merge source of unmasked operations, which
+// -Wmaybe-uninitialized reports.)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+__attribute__((target("avx512f"))) void QuantizeU8(const float* x, int n, float inv, uint8_t* out) {
+  const __m512 vinv = _mm512_set1_ps(inv), hi = _mm512_set1_ps(127.0f), lo = _mm512_set1_ps(-127.0f);
+  const __m512 half = _mm512_set1_ps(0.5f), neg_half = _mm512_set1_ps(-0.5f), zero = _mm512_setzero_ps();
+  const __m512i offset = _mm512_set1_epi32(128);
+  for (int i = 0; i < n; i += 16) {
+    const __mmask16 lanes = static_cast<__mmask16>(n - i >= 16 ? 0xffffu : (1u << (n - i)) - 1u);
+    // min(v, 127) takes 127 for a NaN, as fmin(127, NaN) does.
+    const __m512 v = _mm512_max_ps(_mm512_min_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(lanes, x + i), vinv), hi), lo);
+    const __mmask16 nonneg = _mm512_cmp_ps_mask(v, zero, _CMP_GE_OQ);
+    const __m512 r = _mm512_add_ps(v, _mm512_mask_blend_ps(nonneg, neg_half, half));
+    const __m512i q = _mm512_add_epi32(_mm512_cvttps_epi32(r), offset);
+    _mm512_mask_cvtepi32_storeu_epi8(out + i, lanes, q);
+  }
+}
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+// Interleaves 4 rows of n bytes: out[4 j + c] = rows[c][j].
+void Interleave4(const uint8_t* r0, const uint8_t* r1, const uint8_t* r2, const uint8_t* r3, int n, uint8_t* out) {
+  int j = 0;
+  for (; j + 16 <= n; j += 16) {
+    auto load = [&](const uint8_t* r) { return _mm_loadu_si128(reinterpret_cast<const __m128i*>(r + j)); };
+    const __m128i a = load(r0), b = load(r1), c = load(r2), d = load(r3);
+    const __m128i ab_lo = _mm_unpacklo_epi8(a, b), ab_hi = _mm_unpackhi_epi8(a, b);
+    const __m128i cd_lo = _mm_unpacklo_epi8(c, d), cd_hi = _mm_unpackhi_epi8(c, d);
+    __m128i* o = reinterpret_cast<__m128i*>(out + 4 * j);
+    _mm_storeu_si128(o, _mm_unpacklo_epi16(ab_lo, cd_lo));
+    _mm_storeu_si128(o + 1, _mm_unpackhi_epi16(ab_lo, cd_lo));
+    _mm_storeu_si128(o + 2, _mm_unpacklo_epi16(ab_hi, cd_hi));
+    _mm_storeu_si128(o + 3, _mm_unpackhi_epi16(ab_hi, cd_hi));
+  }
+  for (; j < n; ++j) {
+    out[4 * j] = r0[j];
+    out[4 * j + 1] = r1[j];
+    out[4 * j + 2] = r2[j];
+    out[4 * j + 3] = r3[j];
+  }
+}
+
+// dst[j] = src[2 j] for j < n, bytes.
+void TakeEvenBytes(const uint8_t* src, int n, uint8_t* dst) {
+  int j = 0;
+  const __m128i low = _mm_set1_epi16(0x00ff);
+  // Sixteen values from 32; stops one group early so no load passes src[2 n - 1].
+  for (; j + 16 < n; j += 16) {
+    const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + 2 * j));
+    const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(src + 2 * j + 16));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + j),
+                     _mm_packus_epi16(_mm_and_si128(a, low), _mm_and_si128(b, low)));
+  }
+  for (; j < n; ++j) dst[j] = src[2 * j];
+}
+
+// The input's phases, rounded on the layer's grid, 4 channels per pixel
+// (a missing channel and the zero padding are q = 0, i.e. 128): the 4
+// channels of a group rounded whole, then each phase row taken from their
+// rows and interleaved.
+void SplitPhasesU8(const float* in, int channels, int h, int w, const ConvGrid& g, float inv,
+                   const VnniScratch& scratch) {
+  const int groups = (channels + 3) / 4;
+  const size_t plane_in = static_cast<size_t>(h) * w;
+  for (int gi = 0; gi < groups; ++gi) {
+    for (int c = 0; c < 4 && gi * 4 + c < channels; ++c)
+      QuantizeU8(in + (gi * 4 + c) * plane_in, static_cast<int>(plane_in), inv, scratch.uplanes + c * plane_in);
+    for (int a = 0; a < 2; ++a) {
+      for (int b = 0; b < 2; ++b) {
+        uint8_t* dst = scratch.phases + (static_cast<size_t>(gi * 4 + a * 2 + b) * g.plane) * 4;
+        for (int i = 0; i <= g.ho; ++i) {
+          const int y = 2 * i + a - 1;
+          uint8_t* u[4];
+          for (int c = 0; c < 4; ++c) {
+            u[c] = scratch.urows + static_cast<size_t>(c) * scratch.row_capacity;
+            if (y < 0 || y >= h || gi * 4 + c >= channels) {
+              std::fill(u[c], u[c] + g.pitch, uint8_t{128});
+              continue;
+            }
+            const uint8_t* src = scratch.uplanes + c * plane_in + static_cast<size_t>(y) * w;
+            if (b == 0) {
+              u[c][0] = 128;
+              TakeEvenBytes(src + 1, g.wo, u[c] + 1);
+            } else {
+              TakeEvenBytes(src, g.wo, u[c]);
+              u[c][g.wo] = 128;
+            }
+          }
+          Interleave4(u[0], u[1], u[2], u[3], g.pitch, dst + static_cast<size_t>(i) * g.pitch * 4);
+        }
+      }
+    }
+  }
+}
+
+template <int R, int V>
+__attribute__((target("avx512f,avx512vnni"))) inline void VnniBlock(const int8_t* w, size_t w_stride, int kgc,
+                                                                    const uint8_t* const* b_rows, int j, __mmask16 last,
+                                                                    int32_t* c, size_t ldc, bool accumulate) {
+  auto mask = [&](int v) { return v == V - 1 ? last : static_cast<__mmask16>(0xffff); };
+  __m512i s[R][V];
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v)
+      s[r][v] = accumulate ? _mm512_maskz_loadu_epi32(mask(v), c + r * ldc + j + 16 * v) : _mm512_setzero_si512();
+  }
+  for (int kg = 0; kg < kgc; ++kg) {
+    const uint8_t* bp = b_rows[kg] + 4 * static_cast<size_t>(j);
+    __m512i bv[V];
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) bv[v] = _mm512_maskz_loadu_epi32(mask(v), bp + 64 * v);
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      int32_t quad;
+      std::memcpy(&quad, w + r * w_stride + 4 * static_cast<size_t>(kg), 4);
+      const __m512i x = _mm512_set1_epi32(quad);
+#pragma GCC unroll 2
+      for (int v = 0; v < V; ++v) s[r][v] = _mm512_dpbusd_epi32(s[r][v], bv[v], x);
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 2
+    for (int v = 0; v < V; ++v) _mm512_mask_storeu_epi32(c + r * ldc + j + 16 * v, mask(v), s[r][v]);
+  }
+}
+
+template <int R>
+__attribute__((target("avx512f,avx512vnni"))) void VnniRows(const int8_t* w, size_t w_stride, int kgc,
+                                                            const uint8_t* const* b_rows, int j, int n, int32_t* c,
+                                                            size_t ldc, bool accumulate) {
+  const int left = std::min(32, n - j);
+  const __mmask16 last = static_cast<__mmask16>((1u << (left > 16 ? left - 16 : left)) - 1u);
+  if (left > 16) {
+    VnniBlock<R, 2>(w, w_stride, kgc, b_rows, j, last, c, ldc, accumulate);
+  } else {
+    VnniBlock<R, 1>(w, w_stride, kgc, b_rows, j, last, c, ldc, accumulate);
+  }
+}
+
+// c[r * ldc + j] = sum over the kg groups of the 4-byte products of row r's
+// weights (w + r * 4 kg bytes) and b_rows[group][4 j ..].
+__attribute__((target("avx512f,avx512vnni"))) void VnniGemm(const int8_t* w, int rows, int kg,
+                                                            const uint8_t* const* b_rows, int n, int32_t* c,
+                                                            size_t ldc) {
+  const size_t w_stride = 4 * static_cast<size_t>(kg);
+  for (int k0 = 0; k0 < kg; k0 += kGemmAvx2K) {
+    const int kgc = std::min(kGemmAvx2K, kg - k0);
+    const bool accumulate = k0 > 0;
+    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
+      const int r1 = std::min(rows, r0 + kGemmAvx2M);
+      for (int j = 0; j < n; j += 32) {
+        int r = r0;
+        for (; r + 6 <= r1; r += 6)
+          VnniRows<6>(w + r * w_stride + 4 * k0, w_stride, kgc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate);
+        const int8_t* wr = w + r * w_stride + 4 * k0;
+        int32_t* cr = c + r * ldc;
+        switch (r1 - r) {
+          case 5: VnniRows<5>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 4: VnniRows<4>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 3: VnniRows<3>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 2: VnniRows<2>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          case 1: VnniRows<1>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
+          default: break;
+        }
+      }
+    }
+  }
+}
+
+// dst[i] = max(0, bias + scale * (src[i] - offset)) for i < n: the int8
+// kernels' float epilogue, bit for bit (a separate multiply and add).
+void DequantizeRelu(const int32_t* src, int32_t offset, float scale, float bias, int n, float* dst) {
+  const __m128i off = _mm_set1_epi32(offset);
+  const __m128 vs = _mm_set1_ps(scale), vb = _mm_set1_ps(bias), zero = _mm_setzero_ps();
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    const __m128i q = _mm_sub_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(src + i)), off);
+    _mm_storeu_ps(dst + i, _mm_max_ps(zero, _mm_add_ps(vb, _mm_mul_ps(vs, _mm_cvtepi32_ps(q)))));
+  }
+  for (; i < n; ++i) dst[i] = std::max(bias + scale * static_cast<float>(src[i] - offset), 0.0f);
+}
+
+void Conv3x3s2Vnni(const PolicyModel::Conv& conv, const float* in, int h, int w, float* out,
+                   const VnniScratch& scratch) {
+  const ConvGrid g(h, w);
+  const size_t p = static_cast<size_t>(g.ho) * g.wo;
+  const int kg = conv.groups * 9;
+  SplitPhasesU8(in, conv.in, h, w, g, 1.0f / conv.q.input_scale, scratch);
+  for (int oy0 = 0; oy0 < g.ho; oy0 += g.rows_per_tile) {
+    const int rows = std::min(g.rows_per_tile, g.ho - oy0), n = rows * g.pitch;
+    for (int gi = 0; gi < conv.groups; ++gi) {
+      for (int tap = 0; tap < 9; ++tap) {
+        const int ky = tap / 3, kx = tap % 3;
+        scratch.b_rows[gi * 9 + tap] = scratch.phases + (static_cast<size_t>(gi * 4 + (ky % 2) * 2 + kx % 2) * g.plane +
+                                                         static_cast<size_t>(oy0 + ky / 2) * g.pitch + kx / 2) *
+                                                            4;
+      }
+    }
+    VnniGemm(conv.vnni, conv.out, kg, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
+    for (int co = 0; co < conv.out; ++co) {
+      const float scale = conv.q.weight_scale[co] * conv.q.input_scale;
+      for (int r = 0; r < rows; ++r) {
+        DequantizeRelu(scratch.tile + static_cast<size_t>(co) * n + r * g.pitch, conv.vnni_offset[co], scale,
+                       conv.bias[co], g.wo, out + co * p + static_cast<size_t>(oy0 + r) * g.wo);
+      }
+    }
+  }
+}
+#else
+void Conv3x3s2Vnni(const PolicyModel::Conv&, const float*, int, int, float*, const VnniScratch&) {}
+#endif
+
 }  // namespace
 
 void LimitKernels(KernelIsa widest) { g_kernel_limit.store(static_cast<int>(widest), std::memory_order_relaxed); }
 KernelIsa ActiveKernels() { return Active(); }
 KernelIsa CpuKernels() { return CpuIsa(); }
+bool CpuHasInt8DotProduct() { return CpuHasVnni(); }
 const char* KernelIsaName(KernelIsa isa) {
   switch (isa) {
     case KernelIsa::kPortable: return "portable";
@@ -667,6 +922,43 @@ PolicyModel::PolicyModel(ModelFile file) : file_(std::move(file)) {
     cv.id = static_cast<int>(layer_names_.size());
     layer_names_.push_back(name);
     ResolveQuant(name, cv.in * 9, &cv.q, &cv.weight);
+  }
+  // The VNNI kernel's weights, whenever the CPU could take it (LimitKernels
+  // may allow it after load).
+  if (CpuHasVnni()) {
+    size_t bytes = 0, rows = 0;
+    for (const Conv& cv : conv) {
+      if (!cv.q.values) continue;
+      bytes += static_cast<size_t>(cv.out) * ((cv.in + 3) / 4) * 9 * 4;
+      rows += cv.out;
+    }
+    vnni_.assign(bytes, 0);
+    vnni_offsets_.assign(rows, 0);
+    int8_t* dst = vnni_.data();
+    int32_t* offset = vnni_offsets_.data();
+    for (int i = 0; i < 4; ++i) {
+      Conv& cv = conv[i];
+      if (!cv.q.values) continue;
+      const int8_t* wq = f.tensor("enc.conv" + std::to_string(i) + ".weight").i8();
+      const int k = cv.in * 9;
+      cv.groups = (cv.in + 3) / 4;
+      cv.vnni = dst;
+      cv.vnni_offset = offset;
+      for (int o = 0; o < cv.out; ++o) {
+        int32_t sum = 0;
+        for (int gi = 0; gi < cv.groups; ++gi) {
+          for (int tap = 0; tap < 9; ++tap) {
+            for (int c = 0; c < 4; ++c) {
+              const int ci = gi * 4 + c;
+              const int8_t v = ci < cv.in ? wq[static_cast<size_t>(o) * k + ci * 9 + tap] : int8_t{0};
+              *dst++ = v;
+              sum += v;
+            }
+          }
+        }
+        *offset++ = 128 * sum;
+      }
+    }
   }
   token_proj = linear("enc.token_proj");
   global_proj = linear("enc.global_proj");
@@ -765,6 +1057,29 @@ SlowBranch::SlowBranch(std::shared_ptr<const PolicyModel> model) : model_(std::m
     qin = std::max(qin, static_cast<size_t>(c.tokens()) * PadK(model_->token_proj.in));
     qin_.assign(qin, 0);
     qcol_.assign(qcol, 0);
+    size_t uphases = 0, ub_rows = 0, itile = 0, uplanes = 0;
+    int row = 0;
+    hh = c.image_height;
+    ww = c.image_width;
+    for (int i = 0; i < 4; ++i) {
+      const PolicyModel::Conv& conv = model_->conv[i];
+      if (conv.vnni) {
+        const ConvGrid g(hh, ww);
+        uphases = std::max(uphases, static_cast<size_t>(conv.groups) * 4 * g.plane * 4 + kVnniSlack);
+        ub_rows = std::max(ub_rows, static_cast<size_t>(conv.groups) * 9);
+        itile = std::max(itile, static_cast<size_t>(conv.out) * g.tile_columns());
+        row = std::max(row, g.pitch);
+        uplanes = std::max(uplanes, 4 * static_cast<size_t>(hh) * ww);
+      }
+      hh /= 2;
+      ww /= 2;
+    }
+    uphases_.assign(uphases, 0);
+    ub_rows_.assign(ub_rows, nullptr);
+    itile_.assign(itile, 0);
+    uplanes_.assign(uplanes, 0);
+    urows_.assign(4 * static_cast<size_t>(row), 0);
+    vnni_row_ = row;
   }
   tokens_.assign(static_cast<size_t>(c.tokens()) * d, 0.0f);
   tokens_t_.assign(tokens_.size(), 0.0f);
@@ -790,7 +1105,10 @@ RunStatus SlowBranch::Run(const float* rgbd, const int32_t* instruction, const f
   for (int i = 0; i < 4; ++i) {
     float* out = act_[i % 2].data();
     Observe(observer_, m.conv[i].id, x, static_cast<size_t>(m.conv[i].in) * h * w);
-    if (m.conv[i].q.values) {
+    if (m.conv[i].vnni && Active() == KernelIsa::kAvx512) {
+      Conv3x3s2Vnni(m.conv[i], x, h, w, out,
+                    {uphases_.data(), ub_rows_.data(), itile_.data(), uplanes_.data(), urows_.data(), vnni_row_});
+    } else if (m.conv[i].q.values) {
       Conv3x3s2Quant(m.conv[i], x, h, w, out, qin_.data(), qcol_.data());
     } else {
       Conv3x3s2(m.conv[i], x, h, w, out, {phases_.data(), b_rows_.data(), tile_.data(), col_.data()});

@@ -56,6 +56,14 @@ class PolicyModel {
     int out = 0, in = 0;
     QuantWeight q;  // k = in * 9
     int id = -1;
+    // An int8 layer's weights for the AVX-512 VNNI kernel (on a CPU that has
+    // it; else null): per output row, the k groups (g, tap) in order, each 4
+    // bytes holding the weights of input channels 4g .. 4g + 3 at that tap
+    // (0 past the last channel); and per row 128 x the sum of its weights,
+    // the term the kernel's unsigned inputs (q + 128) add to each sum.
+    const int8_t* vnni = nullptr;
+    const int32_t* vnni_offset = nullptr;
+    int groups = 0;  // ceil(in / 4)
   };
   struct Stream {
     Linear q, k, v, fc1, cmd, opt;
@@ -78,6 +86,8 @@ class PolicyModel {
   std::vector<std::string> layer_names_;
   std::vector<int16_t> widened_;  // every QuantWeight's values, allocated once at load
   size_t widened_used_ = 0;
+  std::vector<int8_t> vnni_;           // every Conv::vnni, allocated once at load
+  std::vector<int32_t> vnni_offsets_;  // every Conv::vnni_offset
 };
 
 // Max |x| over every input each quantizable layer sees, indexed by
@@ -124,11 +134,15 @@ class SlowBranch {
  private:
   std::shared_ptr<const PolicyModel> model_;
   ActivationRanges* observer_ = nullptr;
-  std::vector<float> act_[2];               // conv ping-pong, CHW
-  std::vector<float> phases_, tile_, col_;  // fp32 convolutions: input phases, output tile, portable runs
-  std::vector<const float*> b_rows_;        // fp32 GEMM operand rows
-  std::vector<int16_t> qin_, qcol_;         // int8 layers: quantized input, quantized im2col tile
-  std::vector<float> tokens_t_;             // D x T, the token projection before its transpose
+  std::vector<float> act_[2];                       // conv ping-pong, CHW
+  std::vector<float> phases_, tile_, col_;          // fp32 convolutions: input phases, output tile, portable runs
+  std::vector<const float*> b_rows_;                // fp32 GEMM operand rows
+  std::vector<int16_t> qin_, qcol_;                 // int8 layers: quantized input, quantized im2col tile
+  std::vector<uint8_t> uphases_, uplanes_, urows_;  // VNNI convolutions: input phases (q + 128), rounded input, rows
+  std::vector<const uint8_t*> ub_rows_;             // VNNI GEMM operand rows
+  std::vector<int32_t> itile_;                      // VNNI output tile
+  int vnni_row_ = 0;                                // values per channel in urows_
+  std::vector<float> tokens_t_;                     // D x T, the token projection before its transpose
   std::vector<float> tokens_, z_, glob_, instr_, pn_, h_, ps_, cat_, head_h_, sign_logits_;
   std::array<float, kNumOptions> intent_{};
   std::array<float, 3> sign_p_{};
@@ -167,6 +181,9 @@ enum class KernelIsa { kPortable = 0, kAvx2 = 1, kAvx512 = 2 };
 void LimitKernels(KernelIsa widest);
 KernelIsa ActiveKernels();  // what Run() uses now: the CPU's widest within the cap
 KernelIsa CpuKernels();     // the CPU's widest
+// Whether the CPU has the 8-bit dot product (AVX-512 VNNI) that the int8
+// convolutions take at kAvx512 (else they run the int16 AVX2 kernels).
+bool CpuHasInt8DotProduct();
 const char* KernelIsaName(KernelIsa isa);
 
 // FLOPs (multiply-adds count as two) of one run at batch 1.

@@ -94,11 +94,46 @@ void CheckInt8AgainstReference(const Case& p);
 
 TEST_P(Int8VsReference, KernelsMatchSimulatedQuantization) { CheckInt8AgainstReference(GetParam()); }
 
+// The int16 AVX2 kernels a CPU without AVX-512 VNNI runs (the test above
+// took the VNNI convolutions where this CPU has them).
+TEST_P(Int8VsReference, Avx2KernelsMatchToo) {
+  if (CpuKernels() < KernelIsa::kAvx2) GTEST_SKIP() << "this CPU has no AVX2 + FMA";
+  LimitKernels(KernelIsa::kAvx2);
+  CheckInt8AgainstReference(GetParam());
+  LimitKernels(KernelIsa::kAvx512);
+}
+
 // The SSE2 (or scalar) kernels a CPU without AVX2 runs.
 TEST_P(Int8VsReference, PortableKernelsMatchToo) {
   LimitKernels(KernelIsa::kPortable);
   CheckInt8AgainstReference(GetParam());
   LimitKernels(KernelIsa::kAvx512);
+}
+
+// Integer sums are exact in any order: the VNNI convolutions must give the
+// int16 kernels' outputs bit for bit.
+TEST_P(Int8VsReference, VnniConvolutionsGiveTheInt16KernelsBits) {
+  if (!CpuHasInt8DotProduct()) GTEST_SKIP() << "this CPU has no AVX-512 VNNI";
+  const ModelConfig config = test::SmallConfig(GetParam().variant, GetParam().width, GetParam().h, GetParam().w);
+  test_support::TempDir dir("policy-int8-vnni");
+  const Int8Model m = MakeInt8Model(config, 23, dir.path());
+  WriteModelFile(dir.path() / "int8.srm", config, m.int8, R"({"scheme": "test"})");
+  auto model = PolicyModel::Load(dir.path() / "int8.srm");
+  SlowBranch vnni(model), int16(model);
+  FastBranch fast_vnni(model), fast_int16(model);
+  for (uint64_t seed = 1; seed <= 3; ++seed) {
+    const auto in = test::MakeInputs(config, seed, 3);
+    ASSERT_EQ(vnni.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()), RunStatus::kOk);
+    LimitKernels(KernelIsa::kAvx2);
+    ASSERT_EQ(int16.Run(in.rgbd.data(), in.instruction.data(), in.proprio.data()), RunStatus::kOk);
+    LimitKernels(KernelIsa::kAvx512);
+    EXPECT_EQ(vnni.tokens(), int16.tokens());
+    EXPECT_EQ(vnni.z(), int16.z());
+    EXPECT_EQ(vnni.sign_logits(), int16.sign_logits());
+    ASSERT_EQ(fast_vnni.Run(vnni.features(), vnni.g(), in.proprio.data()), RunStatus::kOk);
+    ASSERT_EQ(fast_int16.Run(int16.features(), int16.g(), in.proprio.data()), RunStatus::kOk);
+    EXPECT_EQ(fast_vnni.commands(), fast_int16.commands());
+  }
 }
 
 void CheckInt8AgainstReference(const Case& p) {
@@ -167,7 +202,9 @@ INSTANTIATE_TEST_SUITE_P(Variants, Int8VsReference,
                                            Case{Variant::kNoGate, 0.25, 16, 16},
                                            Case{Variant::kNoSignHead, 0.5, 32, 32},
                                            Case{Variant::kRegression, 0.5, 32, 32},
-                                           Case{Variant::kPresence, 0.5, 32, 32}));
+                                           Case{Variant::kPresence, 0.5, 32, 32},
+                                           // 5, 10 and 20 channels: groups of 4 with a padded tail.
+                                           Case{Variant::kFull, 0.3125, 32, 32}));
 
 TEST(Int8, FileIsVersionTwoAndCarriesItsRecord) {
   const ModelConfig config = test::SmallConfig(Variant::kFull, 0.25, 16, 16);

@@ -1,9 +1,14 @@
 #include "reconstruction/point_filters.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "core/error.h"
 #include "core/flat_index.h"
@@ -28,7 +33,112 @@ uint64_t Key(const CellIndex& c) {
   return part(c.x) | part(c.y) << 21 | part(c.z) << 42;
 }
 
+// The distance pass of the k-nearest search: d2[j] = the squared distance
+// of candidate j (bx, by, bz) to p, computed as (dx dx + dy dy) + dz dz in
+// float with no FMA, so every path gives the same bits; d2[self] =
+// infinity (self < 0: none); near = the j with d2[j] <= hint, ascending.
+// Returns the size of near.
+size_t DistancesPortable(const float* bx, const float* by, const float* bz, size_t n, const float p[3], int self,
+                         float hint, float* d2, int* near) {
+  // Through Eigen's packet code: GCC's -O2 cost model leaves this loop
+  // scalar. The same operations in the same order, so the same bits.
+  using Floats = Eigen::Map<const Eigen::ArrayXf>;
+  const Eigen::Index size = static_cast<Eigen::Index>(n);
+  Eigen::Map<Eigen::ArrayXf>(d2, size) =
+      (Floats(bx, size) - p[0]).square() + (Floats(by, size) - p[1]).square() + (Floats(bz, size) - p[2]).square();
+  if (self >= 0) d2[self] = std::numeric_limits<float>::infinity();
+  size_t num_near = 0;
+  for (size_t j = 0; j < n; ++j) {
+    near[num_near] = static_cast<int>(j);
+    num_near += d2[j] <= hint ? 1 : 0;
+  }
+  return num_near;
+}
+
+#if defined(__x86_64__)
+// GCC 12's AVX-512 headers pass an undefined vector as the unused merge
+// source of unmasked operations, which -Wmaybe-uninitialized reports.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+// The same with 16 lanes and AVX-512's compress store for near.
+__attribute__((target("avx512f,popcnt"))) size_t DistancesAvx512(const float* bx, const float* by, const float* bz,
+                                                                 size_t n, const float p[3], int self, float hint,
+                                                                 float* d2, int* near) {
+  const __m512 px = _mm512_set1_ps(p[0]), py = _mm512_set1_ps(p[1]), pz = _mm512_set1_ps(p[2]);
+  auto lanes = [n](size_t j) { return static_cast<__mmask16>(n - j >= 16 ? 0xffffu : (1u << (n - j)) - 1u); };
+  for (size_t j = 0; j < n; j += 16) {
+    const __mmask16 m = lanes(j);
+    const __m512 dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, bx + j), px);
+    const __m512 dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, by + j), py);
+    const __m512 dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, bz + j), pz);
+    // GCC contracts a plain multiply and add into an FMA here (C++'s
+    // default -ffp-contract=fast), which would change the bits: the
+    // explicitly rounded forms are never contracted.
+    constexpr int kNearest = _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC;
+    const __m512 d = _mm512_add_round_ps(
+        _mm512_add_round_ps(_mm512_mul_round_ps(dx, dx, kNearest), _mm512_mul_round_ps(dy, dy, kNearest), kNearest),
+        _mm512_mul_round_ps(dz, dz, kNearest), kNearest);
+    _mm512_mask_storeu_ps(d2 + j, m, d);
+  }
+  if (self >= 0) d2[self] = std::numeric_limits<float>::infinity();
+  const __m512 h = _mm512_set1_ps(hint);
+  const __m512i iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  size_t num_near = 0;
+  for (size_t j = 0; j < n; j += 16) {
+    const __mmask16 m = lanes(j);
+    const __mmask16 le = _mm512_mask_cmp_ps_mask(m, _mm512_maskz_loadu_ps(m, d2 + j), h, _CMP_LE_OQ);
+    _mm512_mask_compressstoreu_epi32(near + num_near, le,
+                                     _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(j)), iota));
+    num_near += static_cast<size_t>(__builtin_popcount(le));
+  }
+  return num_near;
+}
+
+// The 16 smallest finite values of d2[idx[jj]] (idx null: d2[jj]) for jj <
+// count, ascending, into best (+infinity past the number of finite ones):
+// one sorted register, each candidate inserted without a branch (the lanes
+// above it shift up one). A value equal to one already held goes after it,
+// so the multiset, and the sorted sequence, is the insertion sort's.
+__attribute__((target("avx512f"))) void SixteenSmallestAvx512(const float* d2, const int* idx, size_t count,
+                                                              float best[16]) {
+  __m512 b = _mm512_set1_ps(std::numeric_limits<float>::infinity());
+  const __m512i up = _mm512_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14);
+  for (size_t jj = 0; jj < count; ++jj) {
+    const float d = d2[idx ? static_cast<size_t>(idx[jj]) : jj];
+    const __m512 v = _mm512_set1_ps(d);
+    // Lanes holding a larger value: a suffix, from d's place on (none for a
+    // value not below the 16th, or a NaN).
+    const __mmask16 above = _mm512_cmp_ps_mask(b, v, _CMP_GT_OQ);
+    const __mmask16 at = static_cast<__mmask16>(above & ~(above << 1));
+    b = _mm512_mask_blend_ps(above, b, _mm512_permutexvar_ps(up, b));
+    b = _mm512_mask_mov_ps(b, at, v);
+  }
+  _mm512_storeu_ps(best, b);
+}
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+std::atomic<bool> g_avx512_allowed{true};
+
+bool CpuHasAvx512() {
+  static const bool has = __builtin_cpu_supports("avx512f");
+  return has && g_avx512_allowed.load(std::memory_order_relaxed);
+}
+#else
+std::atomic<bool> g_avx512_allowed{true};
+void SixteenSmallestAvx512(const float*, const int*, size_t, float*) {}
+size_t DistancesAvx512(const float*, const float*, const float*, size_t, const float*, int, float, float*, int*) {
+  return 0;
+}
+bool CpuHasAvx512() { return false; }
+#endif
+
 }  // namespace
+
+void AllowAvx512NeighbourSearch(bool allowed) { g_avx512_allowed.store(allowed, std::memory_order_relaxed); }
 
 std::vector<Eigen::Vector3d> VoxelCentroids(const std::vector<Eigen::Vector3d>& points, double voxel_size_m,
                                             std::vector<int>* voxel_of) {
@@ -89,6 +199,7 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
   std::vector<int> near;
   Eigen::Vector3d origin = Eigen::Vector3d::Zero();
   std::vector<double> best(k);  // the k smallest squared distances, ascending
+  const bool avx512 = CpuHasAvx512();
   // The k nearest of `candidates` to p (their coordinates in bx/by/bz;
   // `self` = p's own position among them, or -1): the squared distances in
   // one vectorisable pass, then a sorted insertion of the few that beat the
@@ -111,26 +222,22 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
   auto k_nearest = [&](const Eigen::Vector3d& p, int self, double hint, double* sum) {
     const size_t n = bx.size();
     d2.resize(n);
-    const Eigen::Vector3d rel = p - origin;
-    const float px = static_cast<float>(rel.x()), py = static_cast<float>(rel.y()), pz = static_cast<float>(rel.z());
-    // Through Eigen's packet code: GCC's -O2 cost model leaves this loop
-    // scalar. The same operations in the same order, so the same bits.
-    using Floats = Eigen::Map<const Eigen::ArrayXf>;
-    const Eigen::Index size = static_cast<Eigen::Index>(n);
-    Eigen::Map<Eigen::ArrayXf>(d2.data(), size) = (Floats(bx.data(), size) - px).square() +
-                                                  (Floats(by.data(), size) - py).square() +
-                                                  (Floats(bz.data(), size) - pz).square();
-    const float* out = d2.data();
-    if (self >= 0) d2[self] = std::numeric_limits<float>::infinity();
     near.resize(n);
-    size_t num_near = 0;
-    const float hint_f = static_cast<float>(hint);
-    for (size_t j = 0; j < n; ++j) {
-      near[num_near] = static_cast<int>(j);
-      num_near += out[j] <= hint_f ? 1 : 0;
-    }
+    const Eigen::Vector3d rel = p - origin;
+    const float pf[3] = {static_cast<float>(rel.x()), static_cast<float>(rel.y()), static_cast<float>(rel.z())};
+    const size_t num_near = (avx512 ? DistancesAvx512 : DistancesPortable)(
+        bx.data(), by.data(), bz.data(), n, pf, self, static_cast<float>(hint), d2.data(), near.data());
     const bool use_near = num_near >= static_cast<size_t>(k);
     const size_t count = use_near ? num_near : n;
+    if (avx512 && k <= 16) {
+      float smallest[16];
+      SixteenSmallestAvx512(d2.data(), use_near ? near.data() : nullptr, count, smallest);
+      if (!std::isfinite(smallest[k - 1])) return std::numeric_limits<double>::infinity();
+      double s = 0;
+      for (int m = 0; m < k; ++m) s += std::sqrt(static_cast<double>(smallest[m]));
+      *sum = s;
+      return static_cast<double>(smallest[k - 1]);
+    }
     int filled = 0;
     for (size_t jj = 0; jj < count; ++jj) {
       const double d = d2[use_near ? static_cast<size_t>(near[jj]) : jj];

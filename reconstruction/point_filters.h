@@ -27,7 +27,15 @@ std::vector<Eigen::Vector3d> VoxelCentroids(const std::vector<Eigen::Vector3d>& 
 // shell would hold more cells than there are occupied ones. `cell_size_m`
 // sets the cost, not the answer (a few times the point spacing is best).
 // Requires more than k points.
+// On a CPU with AVX-512 the distance pass and, for k <= 16, the choice of
+// the k nearest take 16-lane kernels, with the same bits as the portable
+// code.
 std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& points, int k, double cell_size_m);
+
+// Whether MeanNeighbourDistances may take its AVX-512 kernels where the CPU
+// has them (default true); tests switch them off to check the portable
+// path on the same machine. Not meant to change during a search.
+void AllowAvx512NeighbourSearch(bool allowed);
 
 // PCL's StatisticalOutlierRemoval rule: a point is kept when its mean
 // distance to its k nearest neighbours is at most mean + stddev_mult x sd of

@@ -96,6 +96,27 @@ TEST(MeanNeighbourDistances, EqualAllPairsSearchForAnyCellSize) {
   }
 }
 
+// The AVX-512 kernels (k <= 16 also picks the k nearest in one register)
+// against the portable code: brute force within float rounding, and the same
+// bits as each other. Without AVX-512 both runs take the portable path.
+TEST(MeanNeighbourDistances, Avx512AndPortablePathsGiveTheSameBits) {
+  const std::vector<Eigen::Vector3d> p = Patch(2000, 10, 4);
+  for (const int k : {1, 5, 16, 20}) {
+    const std::vector<double> truth = BruteMeanDistances(p, k);
+    for (const double cell : {0.001, 0.006}) {
+      const std::vector<double> vector = MeanNeighbourDistances(p, k, cell);
+      AllowAvx512NeighbourSearch(false);
+      const std::vector<double> portable = MeanNeighbourDistances(p, k, cell);
+      AllowAvx512NeighbourSearch(true);
+      ASSERT_EQ(vector.size(), p.size());
+      EXPECT_EQ(vector, portable) << "k " << k << ", cell " << cell;
+      double worst = 0;
+      for (size_t i = 0; i < p.size(); ++i) worst = std::max(worst, std::abs(vector[i] - truth[i]) / truth[i]);
+      EXPECT_LT(worst, 1e-5) << "k " << k << ", cell " << cell;
+    }
+  }
+}
+
 TEST(StatisticalInliers, FollowTheMeanPlusSdRuleAndDropStrays) {
   const std::vector<Eigen::Vector3d> p = Patch(2500, 12, 3);
   const std::vector<double> d = BruteMeanDistances(p, 16);

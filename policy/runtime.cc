@@ -95,6 +95,38 @@ bool VectorKernels() { return Active() >= KernelIsa::kAvx2; }
 // unchanged.
 constexpr int kGemmAvx2K = 256, kGemmAvx2M = 96;
 
+// The blocking every vector GEMM here shares: slices of kGemmAvx2K k-steps
+// of B, blocks of kGemmAvx2M rows of A, panels of Kernel::kColumns columns,
+// and in a block 6 rows at a time, then the 1..5 left.
+// Kernel::Rows<R>(a, lda, kc, b_rows, j, n, c, ldc, accumulate) computes
+// one panel of R rows for one slice; A holds a_per_k values per k-step
+// (1 float, or 4 bytes for the VNNI kernel).
+template <class Kernel, class A, class B, class C>
+void BlockedGemm(const A* a, int rows, int k, int a_per_k, const B* const* b_rows, int n, C* c, size_t ldc) {
+  const size_t lda = static_cast<size_t>(k) * a_per_k;
+  for (int k0 = 0; k0 < k; k0 += kGemmAvx2K) {
+    const int kc = std::min(kGemmAvx2K, k - k0);
+    const bool accumulate = k0 > 0;
+    auto at = [&](int r) { return a + r * lda + static_cast<size_t>(k0) * a_per_k; };
+    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
+      const int r1 = std::min(rows, r0 + kGemmAvx2M);
+      for (int j = 0; j < n; j += Kernel::kColumns) {
+        int r = r0;
+        for (; r + 6 <= r1; r += 6)
+          Kernel::template Rows<6>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate);
+        switch (r1 - r) {
+          case 5: Kernel::template Rows<5>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate); break;
+          case 4: Kernel::template Rows<4>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate); break;
+          case 3: Kernel::template Rows<3>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate); break;
+          case 2: Kernel::template Rows<2>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate); break;
+          case 1: Kernel::template Rows<1>(at(r), lda, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate); break;
+          default: break;
+        }
+      }
+    }
+  }
+}
+
 template <int R, int V, bool kMasked>
 __attribute__((target("avx2,fma"))) inline void GemmAvx2Block(const float* a, int lda, int kc,
                                                               const float* const* b_rows, int j, __m256i mask, float* c,
@@ -152,30 +184,17 @@ __attribute__((target("avx2,fma"))) void GemmAvx2Rows(const float* a, int lda, i
   }
 }
 
-__attribute__((target("avx2,fma"))) void GemmAvx2(const float* a, int rows, int k, const float* const* b_rows, int n,
-                                                  float* c, size_t ldc) {
-  for (int k0 = 0; k0 < k; k0 += kGemmAvx2K) {
-    const int kc = std::min(kGemmAvx2K, k - k0);
-    const bool accumulate = k0 > 0;
-    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
-      const int r1 = std::min(rows, r0 + kGemmAvx2M);
-      for (int j = 0; j < n; j += 16) {
-        int r = r0;
-        for (; r + 6 <= r1; r += 6)
-          GemmAvx2Rows<6>(a + static_cast<size_t>(r) * k + k0, k, kc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate);
-        const float* ar = a + static_cast<size_t>(r) * k + k0;
-        float* cr = c + r * ldc;
-        switch (r1 - r) {
-          case 5: GemmAvx2Rows<5>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 4: GemmAvx2Rows<4>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 3: GemmAvx2Rows<3>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 2: GemmAvx2Rows<2>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 1: GemmAvx2Rows<1>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          default: break;
-        }
-      }
-    }
+struct Avx2Kernel {
+  static constexpr int kColumns = 16;
+  template <int R>
+  static void Rows(const float* a, size_t lda, int kc, const float* const* b_rows, int j, int n, float* c, size_t ldc,
+                   bool accumulate) {
+    GemmAvx2Rows<R>(a, static_cast<int>(lda), kc, b_rows, j, n, c, ldc, accumulate);
   }
+};
+
+void GemmAvx2(const float* a, int rows, int k, const float* const* b_rows, int n, float* c, size_t ldc) {
+  BlockedGemm<Avx2Kernel>(a, rows, k, 1, b_rows, n, c, ldc);
 }
 
 // GemmAvx2 with 512-bit registers: blocks of 6 rows x 32 columns (12
@@ -226,31 +245,17 @@ __attribute__((target("avx512f"))) void GemmAvx512Rows(const float* a, int lda, 
   }
 }
 
-__attribute__((target("avx512f"))) void GemmAvx512(const float* a, int rows, int k, const float* const* b_rows, int n,
-                                                   float* c, size_t ldc) {
-  for (int k0 = 0; k0 < k; k0 += kGemmAvx2K) {
-    const int kc = std::min(kGemmAvx2K, k - k0);
-    const bool accumulate = k0 > 0;
-    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
-      const int r1 = std::min(rows, r0 + kGemmAvx2M);
-      for (int j = 0; j < n; j += 32) {
-        int r = r0;
-        for (; r + 6 <= r1; r += 6)
-          GemmAvx512Rows<6>(a + static_cast<size_t>(r) * k + k0, k, kc, b_rows + k0, j, n, c + r * ldc, ldc,
-                            accumulate);
-        const float* ar = a + static_cast<size_t>(r) * k + k0;
-        float* cr = c + r * ldc;
-        switch (r1 - r) {
-          case 5: GemmAvx512Rows<5>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 4: GemmAvx512Rows<4>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 3: GemmAvx512Rows<3>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 2: GemmAvx512Rows<2>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 1: GemmAvx512Rows<1>(ar, k, kc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          default: break;
-        }
-      }
-    }
+struct Avx512Kernel {
+  static constexpr int kColumns = 32;
+  template <int R>
+  static void Rows(const float* a, size_t lda, int kc, const float* const* b_rows, int j, int n, float* c, size_t ldc,
+                   bool accumulate) {
+    GemmAvx512Rows<R>(a, static_cast<int>(lda), kc, b_rows, j, n, c, ldc, accumulate);
   }
+};
+
+void GemmAvx512(const float* a, int rows, int k, const float* const* b_rows, int n, float* c, size_t ldc) {
+  BlockedGemm<Avx512Kernel>(a, rows, k, 1, b_rows, n, c, ldc);
 }
 #else
 void GemmAvx2(const float*, int, int, const float* const*, int, float*, size_t) {}
@@ -793,34 +798,19 @@ __attribute__((target("avx512f,avx512vnni"))) void VnniRows(const int8_t* w, siz
   }
 }
 
+struct VnniKernel {
+  static constexpr int kColumns = 32;
+  template <int R>
+  static void Rows(const int8_t* w, size_t w_stride, int kgc, const uint8_t* const* b_rows, int j, int n, int32_t* c,
+                   size_t ldc, bool accumulate) {
+    VnniRows<R>(w, w_stride, kgc, b_rows, j, n, c, ldc, accumulate);
+  }
+};
+
 // c[r * ldc + j] = sum over the kg groups of the 4-byte products of row r's
 // weights (w + r * 4 kg bytes) and b_rows[group][4 j ..].
-__attribute__((target("avx512f,avx512vnni"))) void VnniGemm(const int8_t* w, int rows, int kg,
-                                                            const uint8_t* const* b_rows, int n, int32_t* c,
-                                                            size_t ldc) {
-  const size_t w_stride = 4 * static_cast<size_t>(kg);
-  for (int k0 = 0; k0 < kg; k0 += kGemmAvx2K) {
-    const int kgc = std::min(kGemmAvx2K, kg - k0);
-    const bool accumulate = k0 > 0;
-    for (int r0 = 0; r0 < rows; r0 += kGemmAvx2M) {
-      const int r1 = std::min(rows, r0 + kGemmAvx2M);
-      for (int j = 0; j < n; j += 32) {
-        int r = r0;
-        for (; r + 6 <= r1; r += 6)
-          VnniRows<6>(w + r * w_stride + 4 * k0, w_stride, kgc, b_rows + k0, j, n, c + r * ldc, ldc, accumulate);
-        const int8_t* wr = w + r * w_stride + 4 * k0;
-        int32_t* cr = c + r * ldc;
-        switch (r1 - r) {
-          case 5: VnniRows<5>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 4: VnniRows<4>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 3: VnniRows<3>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 2: VnniRows<2>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          case 1: VnniRows<1>(wr, w_stride, kgc, b_rows + k0, j, n, cr, ldc, accumulate); break;
-          default: break;
-        }
-      }
-    }
-  }
+void VnniGemm(const int8_t* w, int rows, int kg, const uint8_t* const* b_rows, int n, int32_t* c, size_t ldc) {
+  BlockedGemm<VnniKernel>(w, rows, kg, 4, b_rows, n, c, ldc);
 }
 
 // dst[i] = max(0, bias + scale * (src[i] - offset)) for i < n: the int8

@@ -62,16 +62,12 @@ KernelIsa CpuIsa() {
                                                                                                  : KernelIsa::kPortable;
   return isa;
 }
-#else
-KernelIsa CpuIsa() { return KernelIsa::kPortable; }
-#endif
-
-#if defined(__x86_64__)
 bool CpuHasVnni() {
   static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vnni");
   return has;
 }
 #else
+KernelIsa CpuIsa() { return KernelIsa::kPortable; }
 bool CpuHasVnni() { return false; }
 #endif
 
@@ -503,6 +499,14 @@ struct ConvGrid {
   static constexpr int kConvTileColumns = 128;
   int ho, wo, pitch, plane, rows_per_tile;
   int tile_columns() const { return rows_per_tile * pitch; }
+  // Where the run of tap (ky, kx) for the output rows from oy0 starts, in
+  // pixels from the phases' start, for the 4 phase planes of `set` (an input
+  // channel, or a VNNI channel group).
+  size_t RunStart(int set, int tap, int oy0) const {
+    const int ky = tap / 3, kx = tap % 3;
+    return static_cast<size_t>(set * 4 + (ky % 2) * 2 + kx % 2) * plane + static_cast<size_t>(oy0 + ky / 2) * pitch +
+           kx / 2;
+  }
   // A run of the last phase plane may read one value past it (the dropped column).
   size_t phase_floats(int channels) const { return static_cast<size_t>(channels) * 4 * plane + 1; }
 };
@@ -574,11 +578,7 @@ void Conv3x3s2(const PolicyModel::Conv& conv, const float* in, int h, int w, flo
   for (int oy0 = 0; oy0 < g.ho; oy0 += g.rows_per_tile) {
     const int rows = std::min(g.rows_per_tile, g.ho - oy0), n = rows * g.pitch;
     for (int ci = 0; ci < conv.in; ++ci) {
-      for (int tap = 0; tap < 9; ++tap) {
-        const int ky = tap / 3, kx = tap % 3;
-        scratch.b_rows[ci * 9 + tap] = scratch.phases + static_cast<size_t>(ci * 4 + (ky % 2) * 2 + kx % 2) * g.plane +
-                                       (oy0 + ky / 2) * g.pitch + kx / 2;
-      }
+      for (int tap = 0; tap < 9; ++tap) scratch.b_rows[ci * 9 + tap] = scratch.phases + g.RunStart(ci, tap, oy0);
     }
     if (avx2) {
       GemmVector(conv.weight, conv.out, k, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
@@ -835,12 +835,7 @@ void Conv3x3s2Vnni(const PolicyModel::Conv& conv, const float* in, int h, int w,
   for (int oy0 = 0; oy0 < g.ho; oy0 += g.rows_per_tile) {
     const int rows = std::min(g.rows_per_tile, g.ho - oy0), n = rows * g.pitch;
     for (int gi = 0; gi < conv.groups; ++gi) {
-      for (int tap = 0; tap < 9; ++tap) {
-        const int ky = tap / 3, kx = tap % 3;
-        scratch.b_rows[gi * 9 + tap] = scratch.phases + (static_cast<size_t>(gi * 4 + (ky % 2) * 2 + kx % 2) * g.plane +
-                                                         static_cast<size_t>(oy0 + ky / 2) * g.pitch + kx / 2) *
-                                                            4;
-      }
+      for (int tap = 0; tap < 9; ++tap) scratch.b_rows[gi * 9 + tap] = scratch.phases + 4 * g.RunStart(gi, tap, oy0);
     }
     VnniGemm(conv.vnni, conv.out, kg, scratch.b_rows, n, scratch.tile, static_cast<size_t>(n));
     for (int co = 0; co < conv.out; ++co) {

@@ -55,6 +55,8 @@ size_t DistancesPortable(const float* bx, const float* by, const float* bz, size
   return num_near;
 }
 
+std::atomic<bool> g_avx512_allowed{true};
+
 #if defined(__x86_64__)
 // GCC 12's AVX-512 headers pass an undefined vector as the unused merge
 // source of unmasked operations, which -Wmaybe-uninitialized reports.
@@ -121,14 +123,11 @@ __attribute__((target("avx512f"))) void SixteenSmallestAvx512(const float* d2, c
 #pragma GCC diagnostic pop
 #endif
 
-std::atomic<bool> g_avx512_allowed{true};
-
 bool CpuHasAvx512() {
   static const bool has = __builtin_cpu_supports("avx512f");
   return has && g_avx512_allowed.load(std::memory_order_relaxed);
 }
 #else
-std::atomic<bool> g_avx512_allowed{true};
 void SixteenSmallestAvx512(const float*, const int*, size_t, float*) {}
 size_t DistancesAvx512(const float*, const float*, const float*, size_t, const float*, int, float, float*, int*) {
   return 0;
@@ -229,26 +228,26 @@ std::vector<double> MeanNeighbourDistances(const std::vector<Eigen::Vector3d>& p
         bx.data(), by.data(), bz.data(), n, pf, self, static_cast<float>(hint), d2.data(), near.data());
     const bool use_near = num_near >= static_cast<size_t>(k);
     const size_t count = use_near ? num_near : n;
+    int filled = 0;
     if (avx512 && k <= 16) {
       float smallest[16];
       SixteenSmallestAvx512(d2.data(), use_near ? near.data() : nullptr, count, smallest);
-      if (!std::isfinite(smallest[k - 1])) return std::numeric_limits<double>::infinity();
-      double s = 0;
-      for (int m = 0; m < k; ++m) s += std::sqrt(static_cast<double>(smallest[m]));
-      *sum = s;
-      return static_cast<double>(smallest[k - 1]);
-    }
-    int filled = 0;
-    for (size_t jj = 0; jj < count; ++jj) {
-      const double d = d2[use_near ? static_cast<size_t>(near[jj]) : jj];
-      if (filled == k && !(d < best[k - 1])) continue;
-      if (!std::isfinite(d)) continue;
-      int pos = filled < k ? filled++ : k - 1;
-      while (pos > 0 && best[pos - 1] > d) {
-        best[pos] = best[pos - 1];
-        --pos;
+      while (filled < k && std::isfinite(smallest[filled])) {
+        best[filled] = smallest[filled];
+        ++filled;
       }
-      best[pos] = d;
+    } else {
+      for (size_t jj = 0; jj < count; ++jj) {
+        const double d = d2[use_near ? static_cast<size_t>(near[jj]) : jj];
+        if (filled == k && !(d < best[k - 1])) continue;
+        if (!std::isfinite(d)) continue;
+        int pos = filled < k ? filled++ : k - 1;
+        while (pos > 0 && best[pos - 1] > d) {
+          best[pos] = best[pos - 1];
+          --pos;
+        }
+        best[pos] = d;
+      }
     }
     if (filled < k) return std::numeric_limits<double>::infinity();
     double s = 0;

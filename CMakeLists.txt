@@ -53,6 +53,22 @@ else()
   set(SEEREACH_SANITIZER "")
 endif()
 
+# The normal build's debug information (-g) stays in a .dwo file beside
+# each object (split DWARF) instead of being copied into every executable
+# that links it: 6.7 of the build folder's 9.2 GB were those copies, about
+# 90 executables of up to 400 MB, and CI's disk is not always that large.
+# gdb and perf find the .dwo files through the objects' paths. Split DWARF
+# makes GCC add name tables for gdb to every object (another 200 MB in the
+# larger executables, and -gno-pubnames does not remove them); lld's
+# --gdb-index turns them into one index and drops them.
+find_program(SEEREACH_LLD ld.lld)
+if(NOT SEEREACH_SANITIZER)
+  add_compile_options(-gsplit-dwarf)
+  if(SEEREACH_LLD)
+    add_link_options(-fuse-ld=lld -Wl,--gdb-index)
+  endif()
+endif()
+
 # Fuzz builds (scripts/fuzz, scripts/test-sanitize-layers) are clang ASan +
 # UBSan builds whose every translation unit also carries libFuzzer's coverage
 # instrumentation, so one set of objects serves the fuzz targets and the

@@ -7,10 +7,6 @@ ASAN_BUILD_DIR ?= build-asan
 TSAN_BUILD_DIR ?= build-tsan
 FUZZ_BUILD_DIR ?= build-fuzz
 FUZZ_SECONDS ?= 30
-# The fuzz targets whose build is no more than core, io and the edge runtime:
-# the ones that fit beside the normal suite in CI (docs/testing.md).
-CHECK_FUZZ_TARGETS = fuzz_colmap_text fuzz_colmap_binary fuzz_cvat_xml fuzz_label_studio fuzz_policy_model \
-                     fuzz_ros2 fuzz_session fuzz_coco
 JOBS ?= $(shell nproc)
 
 .PHONY: all deps build demo test check test-sanitize test-sanitize-layers test-tsan fuzz bench clean
@@ -30,12 +26,12 @@ test: build
 	@scripts/test $(BUILD_DIR)
 
 # What CI runs (.ci/run) and the README's test command: every test, then
-# core's and io's tests under clang's ASan + UBSan, then the readers' fuzz
-# targets for FUZZ_SECONDS each; the last two share one build (build-fuzz).
+# core's and io's tests under clang's ASan + UBSan, then every reader's fuzz
+# target for FUZZ_SECONDS each; the last two share one build (build-fuzz).
 # What fits beside the normal suite in CI's time: docs/testing.md.
 check: test
 	@scripts/test-sanitize-layers $(FUZZ_BUILD_DIR) core io
-	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR) $(CHECK_FUZZ_TARGETS)
+	@scripts/fuzz $(FUZZ_SECONDS) $(FUZZ_BUILD_DIR)
 
 # The whole suite under AddressSanitizer + UndefinedBehaviorSanitizer.
 test-sanitize: deps

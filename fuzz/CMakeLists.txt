@@ -13,14 +13,18 @@ endforeach()
 add_executable(fuzz_policy_model fuzz_policy_model.cc)
 target_link_libraries(fuzz_policy_model PRIVATE seereach_policy)
 target_link_options(fuzz_policy_model PRIVATE -fsanitize=fuzzer)
-# The belief and pipeline configuration readers sit above core (labeling,
-# the batch runner): building them pulls reconstruction's Ceres and PCL code.
-add_executable(fuzz_belief fuzz_belief.cc fuzz_support.cc)
-target_link_libraries(fuzz_belief PRIVATE seereach_labeling)
-target_link_options(fuzz_belief PRIVATE -fsanitize=fuzzer)
-add_executable(fuzz_belief_samples fuzz_belief_samples.cc)
-target_link_libraries(fuzz_belief_samples PRIVATE seereach_labeling)
-target_link_options(fuzz_belief_samples PRIVATE -fsanitize=fuzzer)
-add_executable(fuzz_pipeline_config fuzz_pipeline_config.cc fuzz_support.cc)
-target_link_libraries(fuzz_pipeline_config PRIVATE seereach_batch)
+# The belief and pipeline configuration readers live in libraries above
+# reconstruction (labeling, the batch runner). Their sources are compiled
+# here on their own, over core and io, so that fuzzing them does not build
+# the Ceres and PCL code under the sanitizers (docs/testing.md).
+add_library(seereach_fuzz_belief_files OBJECT ${PROJECT_SOURCE_DIR}/labeling/belief_io.cc
+                                              ${PROJECT_SOURCE_DIR}/labeling/leaf_shape.cc)
+target_link_libraries(seereach_fuzz_belief_files PUBLIC seereach_io)
+foreach(target fuzz_belief fuzz_belief_samples)
+  add_executable(${target} ${target}.cc fuzz_support.cc)
+  target_link_libraries(${target} PRIVATE seereach_fuzz_belief_files)
+  target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+endforeach()
+add_executable(fuzz_pipeline_config fuzz_pipeline_config.cc fuzz_support.cc ${PROJECT_SOURCE_DIR}/pipeline/run_config.cc)
+target_link_libraries(fuzz_pipeline_config PRIVATE seereach_core)
 target_link_options(fuzz_pipeline_config PRIVATE -fsanitize=fuzzer)

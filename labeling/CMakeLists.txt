@@ -6,6 +6,7 @@ add_library(seereach_labeling
   svg.cc
   audit.cc
   belief.cc
+  belief_io.cc
   soft_label.cc
   sample_plan.cc)
 target_link_libraries(seereach_labeling PUBLIC seereach_core seereach_io seereach_reconstruction Eigen3::Eigen PRIVATE OpenSSL::Crypto)

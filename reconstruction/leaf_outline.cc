@@ -1,9 +1,11 @@
 #include "reconstruction/leaf_outline.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdio>
 #include <optional>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
@@ -43,29 +45,72 @@ constexpr double kFastAtan2Error = 2e-3;  // bound used for the ray ranges
 // bounded above by (π/2)·half_width / ρ (asin is convex on [0, 1]), widened
 // by the angle approximation's error and one ray either side — with the
 // test every ray would apply, so the edges are those of trying every ray.
+// Most points lie inside the outline, where the edges of their rays are
+// already farther than they are: a first pass tries each point on its
+// nearest ray only, and the second skips a point whose distance ρ (which
+// bounds its distance along any ray) is within the smallest edge of its
+// rays so far. A maximum does not depend on the order of its terms, so the
+// edges are the same bits.
 void ViewEdges(const std::vector<Eigen::Vector2d>& q, const std::vector<int>& view_of_point, int num_views,
                const std::vector<Eigen::Vector2d>& dirs, double half_width, std::vector<double>* edges) {
   const int num_rays = static_cast<int>(dirs.size());
   const double step = 2.0 * M_PI / num_rays;
   const double margin = 1.0 + kFastAtan2Error / step;
   edges->assign(static_cast<size_t>(num_rays) * num_views, 0.0);
+  auto try_ray = [&](size_t k, int i) {
+    const Eigen::Vector2d& p = q[k];
+    const Eigen::Vector2d& dir = dirs[i];
+    const double along = p.dot(dir);
+    double& edge = (*edges)[static_cast<size_t>(i) * num_views + view_of_point[k]];
+    if (along > edge && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= half_width) edge = along;
+  };
+  // Per point: ρ and its ray window [lo, hi] (indices taken modulo num_rays).
+  std::vector<double> rho(q.size());
+  std::vector<std::pair<int, int>> window(q.size());
   for (size_t k = 0; k < q.size(); ++k) {
     const Eigen::Vector2d& p = q[k];
-    const double rho = p.norm();
-    int lo = 0, hi = num_rays - 1;
-    if (rho > half_width) {
+    rho[k] = p.norm();
+    window[k] = {0, num_rays - 1};
+    if (rho[k] > half_width) {
       const double f = (FastAtan2(p.y(), p.x()) + M_PI) / step;
-      const double s = M_PI_2 * half_width / rho / step + margin;
-      lo = static_cast<int>(std::floor(f - s));
-      hi = static_cast<int>(std::ceil(f + s));
-      if (hi - lo + 1 >= num_rays) lo = 0, hi = num_rays - 1;
+      const double s = M_PI_2 * half_width / rho[k] / step + margin;
+      const int lo = static_cast<int>(std::floor(f - s)), hi = static_cast<int>(std::ceil(f + s));
+      if (hi - lo + 1 < num_rays) window[k] = {lo, hi};
+      try_ray(k, ((static_cast<int>(std::lround(f)) % num_rays) + num_rays) % num_rays);
     }
-    for (int j = lo; j <= hi; ++j) {
-      const int i = (j % num_rays + num_rays) % num_rays;
-      const Eigen::Vector2d& dir = dirs[i];
-      const double along = p.dot(dir);
-      double& edge = (*edges)[static_cast<size_t>(i) * num_views + view_of_point[k]];
-      if (along > edge && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= half_width) edge = along;
+  }
+  // The smallest edge of each view over any run of rays: a sparse table,
+  // level l holding the minimum over 2^l consecutive rays from each ray.
+  int levels = 1;
+  while ((2 << (levels - 1)) <= num_rays) ++levels;
+  std::vector<double> table(static_cast<size_t>(levels) * num_rays * num_views);
+  auto at = [&](int level, int ray, int v) -> double& {
+    return table[(static_cast<size_t>(level) * num_views + v) * num_rays + ray];
+  };
+  for (int i = 0; i < num_rays; ++i) {
+    for (int v = 0; v < num_views; ++v) at(0, i, v) = (*edges)[static_cast<size_t>(i) * num_views + v];
+  }
+  for (int l = 1; l < levels; ++l) {
+    const int half = 1 << (l - 1);
+    for (int v = 0; v < num_views; ++v) {
+      for (int i = 0; i + 2 * half <= num_rays; ++i) at(l, i, v) = std::min(at(l - 1, i, v), at(l - 1, i + half, v));
+    }
+  }
+  auto run_min = [&](int v, int a, int b) {  // 0 <= a <= b < num_rays
+    const int l = std::bit_width(static_cast<unsigned>(b - a + 1)) - 1;
+    return std::min(at(l, a, v), at(l, b - (1 << l) + 1, v));
+  };
+  // ρ bounds p·dir up to rounding (|dir| and the dot product's, a few ulps).
+  constexpr double kAlongBound = 1.0 + 1e-12;
+  for (size_t k = 0; k < q.size(); ++k) {
+    const int v = view_of_point[k];
+    const auto [lo, hi] = window[k];
+    const int a = (lo % num_rays + num_rays) % num_rays, b = (hi % num_rays + num_rays) % num_rays;
+    const double smallest = a <= b ? run_min(v, a, b) : std::min(run_min(v, a, num_rays - 1), run_min(v, 0, b));
+    if (rho[k] * kAlongBound < smallest) continue;
+    for (int j = lo, i = a; j <= hi; ++j) {
+      try_ray(k, i);
+      if (++i == num_rays) i = 0;
     }
   }
 }

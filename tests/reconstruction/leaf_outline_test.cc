@@ -163,53 +163,58 @@ TEST(LeafOutline, RegisteringTheViewsKeepsTheNotchesOfMisregisteredViews) {
   EXPECT_LT(worst_after, 0.004);  // measured 2.3 mm: the strip's reach on the notch's steep walls
 }
 
-// Each point is tried only on the rays whose strips can hold it: the same
-// radii, bit for bit, as trying every point on every ray (points near the
-// centre, where a strip holds a point at any angle, included).
+// Each point is tried only on the rays whose strips can hold it, and not
+// at all when its distance from the centre is within the edges its rays
+// already have: the same radii, bit for bit, as trying every point on
+// every ray (points near the centre, where a strip holds a point at any
+// angle, included), for a disk and for the star with its notches.
 TEST(LeafOutline, TryingEachPointOnNearbyRaysOnlyIsTheFullScan) {
-  std::vector<Eigen::Vector3d> points;
-  std::vector<int> views;
-  uint64_t state = 88172645463325252ull;
-  auto uniform = [&state] {  // xorshift64: a fixed, self-contained sequence
-    state ^= state << 13, state ^= state >> 7, state ^= state << 17;
-    return static_cast<double>(state >> 11) / 9007199254740992.0;
-  };
-  for (int k = 0; k < 4000; ++k) {
-    const double r = 0.1 * std::sqrt(uniform()) * (k % 10 == 0 ? 0.02 : 1.0), a = 2 * M_PI * uniform();
-    points.emplace_back(r * std::cos(a), r * std::sin(a), 0.5);
-    views.push_back(k % 5);
-  }
-  for (int num_rays : {7, 64, 200}) {
-    LeafOutlineOptions o = Rays(num_rays);
-    o.half_width_m = 0.003;
-    o.align_rounds = 0;
-    const LeafOutline measured = MeasureLeafOutline(points, views, kCentre, kNormal, o);
-    // The full scan: every ray, every point, the same strip test.
-    std::vector<double> expected;
-    for (int i = 0; i < num_rays; ++i) {
-      const double a = -M_PI + 2.0 * M_PI * i / num_rays;
-      const Eigen::Vector2d dir(std::cos(a), std::sin(a));
-      double edge[5] = {0, 0, 0, 0, 0};
-      for (size_t k = 0; k < points.size(); ++k) {
-        const Eigen::Vector2d p(points[k].x(), points[k].y());
-        const double along = p.dot(dir);
-        if (along > edge[views[k]] && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= o.half_width_m) {
-          edge[views[k]] = along;
-        }
-      }
-      const double farthest = *std::max_element(edge, edge + 5);
-      if (farthest <= 0) continue;
-      std::vector<double> seen;
-      for (double e : edge) {
-        if (e > 0 && e >= farthest - o.view_tolerance_m) seen.push_back(e);
-      }
-      std::sort(seen.begin(), seen.end());
-      const size_t m = seen.size();
-      expected.push_back(m % 2 == 1 ? seen[m / 2] : 0.5 * (seen[m / 2 - 1] + seen[m / 2]));
+  for (const bool star : {false, true}) {
+    std::vector<Eigen::Vector3d> points;
+    std::vector<int> views;
+    uint64_t state = 88172645463325252ull;
+    auto uniform = [&state] {  // xorshift64: a fixed, self-contained sequence
+      state ^= state << 13, state ^= state >> 7, state ^= state << 17;
+      return static_cast<double>(state >> 11) / 9007199254740992.0;
+    };
+    for (int k = 0; k < 4000; ++k) {
+      const double a = 2 * M_PI * uniform();
+      const double r = (star ? StarRadius(a) : 0.1) * std::sqrt(uniform()) * (k % 10 == 0 ? 0.02 : 1.0);
+      points.emplace_back(r * std::cos(a), r * std::sin(a), 0.5);
+      views.push_back(k % 5);
     }
-    ASSERT_EQ(measured.radius_m.size(), expected.size()) << num_rays;
-    for (size_t i = 0; i < expected.size(); ++i)
-      EXPECT_EQ(measured.radius_m[i], expected[i]) << num_rays << " ray " << i;
+    for (int num_rays : {7, 64, 200}) {
+      LeafOutlineOptions o = Rays(num_rays);
+      o.half_width_m = 0.003;
+      o.align_rounds = 0;
+      const LeafOutline measured = MeasureLeafOutline(points, views, kCentre, kNormal, o);
+      // The full scan: every ray, every point, the same strip test.
+      std::vector<double> expected;
+      for (int i = 0; i < num_rays; ++i) {
+        const double a = -M_PI + 2.0 * M_PI * i / num_rays;
+        const Eigen::Vector2d dir(std::cos(a), std::sin(a));
+        double edge[5] = {0, 0, 0, 0, 0};
+        for (size_t k = 0; k < points.size(); ++k) {
+          const Eigen::Vector2d p(points[k].x(), points[k].y());
+          const double along = p.dot(dir);
+          if (along > edge[views[k]] && std::abs(p.x() * dir.y() - p.y() * dir.x()) <= o.half_width_m) {
+            edge[views[k]] = along;
+          }
+        }
+        const double farthest = *std::max_element(edge, edge + 5);
+        if (farthest <= 0) continue;
+        std::vector<double> seen;
+        for (double e : edge) {
+          if (e > 0 && e >= farthest - o.view_tolerance_m) seen.push_back(e);
+        }
+        std::sort(seen.begin(), seen.end());
+        const size_t m = seen.size();
+        expected.push_back(m % 2 == 1 ? seen[m / 2] : 0.5 * (seen[m / 2 - 1] + seen[m / 2]));
+      }
+      ASSERT_EQ(measured.radius_m.size(), expected.size()) << num_rays;
+      for (size_t i = 0; i < expected.size(); ++i)
+        EXPECT_EQ(measured.radius_m[i], expected[i]) << (star ? "star " : "disk ") << num_rays << " ray " << i;
+    }
   }
 }
 
